@@ -1,0 +1,180 @@
+"""The `avoid` command: one thin subcommand per stage over that stage's ``run``.
+
+A user's mistake (``AvoidError``) prints one line and exits 1; ``--debug`` or
+``AVOID_DEBUG=1`` shows its traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+import time
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .config import Config, load_config
+from .errors import AvoidError
+from .paths import CLIPS_DIR, DEMOS_DIR, WORLDS_DIR, stage_dir
+
+app = typer.Typer(
+    name="avoid",
+    help=(
+        "Teach a simulated drone to avoid obstacles with one camera, by imitating a pilot "
+        "(Park & Oh, 3D-CNN), on headless PyBullet.\n\n"
+        "Stages run one at a time and talk through files:\n\n"
+        "  avoid gen-world --config configs/quick.yaml\n\n"
+        "  avoid record --config configs/quick.yaml --workers 2\n\n"
+        "  avoid preprocess --config configs/quick.yaml"
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    rich_markup_mode="markdown",
+)
+console = Console()
+err_console = Console(stderr=True)
+_DEBUG = {"on": bool(os.environ.get("AVOID_DEBUG"))}
+
+ConfigOpt = typer.Option(None, "--config", "-c", help="Pipeline config YAML (default: the built-in quick config).")
+SetOpt = typer.Option(None, "--set", "-s", help="Override a config field, e.g. --set sim.speed_mps=3 (repeatable).")
+ProgressOpt = typer.Option(True, "--progress/--no-progress", help="Show progress bars.")
+
+
+def _fail(message: str) -> None:
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(1)
+
+
+def handle_errors(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except AvoidError as e:
+            if _DEBUG["on"]:
+                raise
+            _fail(str(e))
+        except KeyboardInterrupt:
+            err_console.print("interrupted: finished outputs were kept")
+            raise typer.Exit(130)
+    return wrapper
+
+
+@app.callback()
+def main(debug: bool = typer.Option(False, "--debug", help="Show tracebacks for errors.")) -> None:
+    if debug:
+        _DEBUG["on"] = True
+
+
+def _config(config: Optional[Path], overrides: Optional[List[str]]) -> Config:
+    return load_config(config, overrides or [])
+
+
+def _table(title: str, columns: list[str], rows: list[list]) -> None:
+    t = Table(title=title, title_justify="left")
+    for c in columns:
+        t.add_column(c, justify="right" if c not in ("name", "kind", "world", "split", "outcome") else "left")
+    for r in rows:
+        t.add_row(*[f"{v:.3f}" if isinstance(v, float) else str(v) for v in r])
+    console.print(t)
+
+
+# ------------------------------------------------------------------- gen-world
+@app.command("gen-world", epilog=(
+    "Examples:\n\n"
+    "  avoid gen-world                                     # the quick config's train and test worlds into runs/quick/worlds\n\n"
+    "  avoid gen-world --kind test --count 50 --seed 7 --out /tmp/worlds\n\n"
+    "  avoid gen-world --kind test --count 3 --seed 1000 --prefix canonical --out worlds"))
+@handle_errors
+def gen_world_cmd(
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/worlds)."),
+    kind: List[str] = typer.Option(["train", "test"], "--kind", "-k", help="'train' arenas, 'test' corridors (repeatable)."),
+    count: Optional[int] = typer.Option(None, "--count", "-n", help="Worlds per kind (default: gen_world.train_count / test_count)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Generator seed (default: gen_world.seed)."),
+    prefix: Optional[str] = typer.Option(None, "--prefix", help="World names are <prefix>_<index> (default: <kind>_s<seed>)."),
+    progress: bool = ProgressOpt,
+) -> None:
+    """Generate random worlds from a seed, each checked crossable, with a top-down PNG each."""
+    from . import gen_world
+
+    cfg = _config(config, set_)
+    out = out or stage_dir(cfg.run_dir, WORLDS_DIR)
+    t0 = time.perf_counter()
+    rows = gen_world.run(cfg, out, tuple(kind), count, seed, prefix, progress)
+    _table(f"gen-world: {len(rows)} worlds in {out} ({time.perf_counter() - t0:.1f} s)",
+           ["name", "kind", "size (m)", "obstacles", "attempt", "pilot check (ticks)", "pilot min clearance (m)"],
+           [[r["name"], r["kind"], f"{r['length_m']:g} x {r['width_m']:g}", r["obstacles"], r["attempt"],
+             r["check_steps"], r["check_min_clearance_m"]] for r in rows])
+
+
+# ---------------------------------------------------------------------- record
+@app.command("record", epilog=(
+    "Examples:\n\n"
+    "  avoid record --workers 2                          # scripted pilot over <run_dir>/worlds\n\n"
+    "  avoid record --set record.episodes=100 --set record.noise.burst_prob=0.03\n\n"
+    "  avoid record --keys examples/keys/train_demo.keys --worlds worlds --out runs/human/demos"))
+@handle_errors
+def record_cmd(
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+    worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="World file or folder (default: <run_dir>/worlds)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/demos)."),
+    workers: Optional[int] = typer.Option(None, "--workers", "-j", help="Parallel episodes (default: record.workers)."),
+    keys: Optional[List[Path]] = typer.Option(None, "--keys", help="Replay this human keystroke file (repeatable)."),
+    progress: bool = ProgressOpt,
+) -> None:
+    """Fly a pilot (scripted, or replayed human keystrokes) and save every episode."""
+    from . import record
+
+    cfg = _config(config, set_)
+    if workers is not None:
+        cfg.record.workers = workers
+    worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
+    out = out or stage_dir(cfg.run_dir, DEMOS_DIR)
+    summary = record.run(cfg, worlds, out, [str(k) for k in keys] if keys else None, progress)
+    eps = summary["manifest"]["episodes"]
+    outcomes = {}
+    for e in eps:
+        outcomes[e["outcome"]] = outcomes.get(e["outcome"], 0) + 1
+    frames = sum(e["length"] for e in eps)
+    _table(f"record: {len(eps)} episodes in {out}",
+           ["pilot", "episodes", "frames", "recorded", "reused", "workers", "frames/s", "outcomes"],
+           [[summary["manifest"]["pilot"], len(eps), frames, summary["recorded"], summary["reused"],
+             summary["workers"], round(summary["fps"], 1), ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items()))]])
+
+
+# ------------------------------------------------------------------ preprocess
+@app.command("preprocess", epilog=(
+    "Examples:\n\n"
+    "  avoid preprocess                                  # <run_dir>/demos -> <run_dir>/clips\n\n"
+    "  avoid preprocess --demos runs/a/demos --demos runs/a/dagger1 --out runs/a/clips\n\n"
+    "  avoid preprocess --set preprocess.clip_length=4 --set preprocess.image_size=[48,48]"))
+@handle_errors
+def preprocess_cmd(
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+    demos: Optional[List[Path]] = typer.Option(None, "--demos", "-d", help="Demonstrations folder (repeatable; aggregated in order)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/clips)."),
+    progress: bool = ProgressOpt,
+) -> None:
+    """Grayscale, resize, cut clips of T frames, and split 7:3 by episode."""
+    from . import clips
+
+    cfg = _config(config, set_)
+    demos = demos or [stage_dir(cfg.run_dir, DEMOS_DIR)]
+    out = out or stage_dir(cfg.run_dir, CLIPS_DIR)
+    t0 = time.perf_counter()
+    meta = clips.run(cfg, list(demos), out, progress)
+    c = meta["counts"]
+    _table(f"preprocess: {meta['frames']} frames, clips of {meta['clip_length']} at "
+           f"{meta['image_size'][0]}x{meta['image_size'][1]} in {out} ({time.perf_counter() - t0:.1f} s; "
+           f"{meta['excluded_crashed']} crashed episodes excluded)",
+           ["split", "episodes", "clips", "left", "right", "straight"],
+           [[s, c[s]["episodes"], c[s]["clips"], c[s]["left"], c[s]["right"], c[s]["straight"]] for s in ("train", "test")])
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

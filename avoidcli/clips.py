@@ -1,0 +1,204 @@
+"""`avoid preprocess`: grayscale, resize, clips of T frames, and a 7:3 split by episode.
+
+The functions that turn camera frames into model input (``to_model_frames``) and
+frames into clips (``clip_windows``, ``ClipBuffer``) are the only copies of that logic:
+training reads what they wrote, and closed-loop evaluation calls them on live frames,
+so the network sees in flight exactly what it saw in training.
+
+Writes into the output folder::
+
+    <out>/
+      frames.npy    uint8 (F, h, w)   every frame of every kept episode, grayscale and resized,
+                                      episodes one after another; stored once
+      index.npz     (format below)    clips are windows into frames.npy, never copies
+      meta.json     format avoid.clips v1: clip_length, image_size [h, w], class_names,
+                    counts per split and class, the episodes (source folder and file, world,
+                    outcome, split, first frame, length), the sources' manifest hashes, config
+      config.yaml   the resolved config
+
+``index.npz``::
+
+    episode_start   int64 (E,)   index in frames.npy of each episode's first frame
+    episode_length  int64 (E,)   frames per episode
+    episode_split   uint8 (E,)   0 train, 1 test (whole episodes: no episode on both sides)
+    labels          uint8 (F,)   the command at each frame (0 left, 1 right, 2 straight)
+    train_clips     int64 (Ct,)  the last frame of each training clip
+    test_clips      int64 (Cv,)  the last frame of each test clip
+
+Clip ``e`` is frames ``e-T+1 .. e`` of its episode, labelled with ``labels[e]``; where
+that reaches before the episode's first frame, the first frame is repeated (a drone
+that has just started has seen nothing earlier), so every frame ends one clip.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from . import CLASS_NAMES
+from .config import Config, dump_config, to_dict
+from .errors import AvoidError
+from .fileio import atomic_path, save_npz, sha256_file, write_json, write_text
+from .paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META, MANIFEST, RESOLVED_CONFIG
+from .record import load_episode, read_manifest
+
+CLIPS_FORMAT = "avoid.clips"
+CLIPS_VERSION = 1
+
+
+# ------------------------------------------------------------ shared transforms
+def to_model_frames(rgb: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
+    """RGB frames (..., H, W, 3) uint8 -> grayscale (..., h, w) uint8 at ``image_size`` (h, w)."""
+    h, w = image_size
+    flat = rgb.reshape(-1, *rgb.shape[-3:])
+    out = np.empty((len(flat), h, w), np.uint8)
+    same = flat.shape[1:3] == (h, w)
+    for i, f in enumerate(flat):
+        g = cv2.cvtColor(f, cv2.COLOR_RGB2GRAY)
+        out[i] = g if same else cv2.resize(g, (w, h), interpolation=cv2.INTER_AREA)
+    return out.reshape(*rgb.shape[:-3], h, w)
+
+
+def clip_windows(ends: np.ndarray, frame_episode_start: np.ndarray, clip_length: int) -> np.ndarray:
+    """Frame indices (C, T) of the clips ending at ``ends``, clamped at each episode's start."""
+    ends = np.asarray(ends, dtype=np.int64)
+    offsets = np.arange(-clip_length + 1, 1, dtype=np.int64)
+    return np.maximum(ends[:, None] + offsets, frame_episode_start[ends][:, None])
+
+
+class ClipBuffer:
+    """The last T model frames of a live flight, assembled exactly as ``clip_windows`` does."""
+
+    def __init__(self, clip_length: int, image_size: tuple[int, int]):
+        self.clip_length = clip_length
+        self.image_size = image_size
+        self.frames: deque[np.ndarray] = deque(maxlen=clip_length)
+
+    def reset(self) -> None:
+        self.frames.clear()
+
+    def push(self, rgb: np.ndarray) -> np.ndarray:
+        """Add a camera frame; return the current clip (T, h, w) uint8."""
+        f = to_model_frames(rgb, self.image_size)
+        if not self.frames:
+            self.frames.extend([f] * self.clip_length)
+        else:
+            self.frames.append(f)
+        return np.stack(self.frames)
+
+
+# ----------------------------------------------------------------- the dataset
+class ClipData:
+    """preprocess's output, opened for reading (frames memory-mapped)."""
+
+    def __init__(self, folder: str | Path):
+        folder = Path(folder)
+        meta_path = folder / CLIP_META
+        if not folder.is_dir():
+            raise AvoidError(f"{folder}: clips folder not found; run 'avoid preprocess --out {folder}' first")
+        if not meta_path.is_file():
+            raise AvoidError(f"{meta_path}: missing; {folder} is not a finished 'avoid preprocess' output")
+        self.meta = json.loads(meta_path.read_text())
+        if self.meta.get("format") != CLIPS_FORMAT or self.meta.get("version") != CLIPS_VERSION:
+            raise AvoidError(f"{meta_path}: format {self.meta.get('format')} v{self.meta.get('version')} is not "
+                             f"{CLIPS_FORMAT} v{CLIPS_VERSION}; run 'avoid preprocess' again")
+        self.folder = folder
+        self.frames = np.load(folder / CLIP_FRAMES, mmap_mode="r")
+        with np.load(folder / CLIP_INDEX) as z:
+            self.index = {k: z[k] for k in z.files}
+        self.clip_length = int(self.meta["clip_length"])
+        self.image_size = tuple(self.meta["image_size"])
+        self.labels = self.index["labels"]
+        starts, lengths = self.index["episode_start"], self.index["episode_length"]
+        self.frame_episode_start = np.repeat(starts, lengths)
+
+    def clips(self, split: str) -> np.ndarray:
+        return self.index[f"{split}_clips"]
+
+    def windows(self, ends: np.ndarray) -> np.ndarray:
+        return clip_windows(ends, self.frame_episode_start, self.clip_length)
+
+    def batch(self, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Clips (B, T, h, w) uint8 and labels (B,) for the clips ending at ``ends``."""
+        return np.asarray(self.frames[self.windows(ends)]), self.labels[ends]
+
+
+# ------------------------------------------------------------------------- run
+def split_episodes(n: int, test_fraction: float, seed: int) -> np.ndarray:
+    """0 train / 1 test per episode: a seeded permutation, ``round(n * test_fraction)`` to test
+    (at least one on each side when there are two or more episodes and the fraction is > 0)."""
+    n_test = int(round(n * test_fraction))
+    if test_fraction > 0 and n >= 2:
+        n_test = min(max(n_test, 1), n - 1)
+    split = np.zeros(n, np.uint8)
+    perm = np.random.default_rng([seed, 7]).permutation(n)
+    split[perm[:n_test]] = 1
+    return split
+
+
+def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: bool = True) -> dict:
+    """Preprocess the episodes of ``demo_dirs`` (aggregated, in order) into ``out``."""
+    from tqdm import tqdm
+
+    pp = cfg.preprocess
+    out = Path(out)
+    if not demo_dirs:
+        raise AvoidError("preprocess: no demonstrations given; pass --demos DIR (repeatable)")
+    episodes, sources = [], []
+    for d in demo_dirs:
+        d = Path(d)
+        m = read_manifest(d)
+        sources.append({"folder": str(d), "manifest_sha256": sha256_file(d / MANIFEST), "episodes": len(m["episodes"])})
+        for e in m["episodes"]:
+            if not (d / e["file"]).is_file():
+                raise AvoidError(f"{d / MANIFEST}: lists {e['file']}, which is missing; rerun 'avoid record --out {d}'")
+            episodes.append({"source": str(d), **e})
+    excluded = [e for e in episodes if e["outcome"] == "crash" and not pp.include_crashed]
+    kept = [e for e in episodes if not (e["outcome"] == "crash" and not pp.include_crashed) and e["length"] > 0]
+    if not kept:
+        raise AvoidError(f"preprocess: no usable episodes in {', '.join(map(str, demo_dirs))} "
+                         f"({len(excluded)} crashed); record more, or set preprocess.include_crashed=true")
+    split = split_episodes(len(kept), pp.test_fraction, pp.seed)
+    lengths = np.array([e["length"] for e in kept], np.int64)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    total = int(lengths.sum())
+    h, w = pp.image_size
+    labels = np.empty(total, np.uint8)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / CLIP_FRAMES) as tmp:
+        frames = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8, shape=(total, h, w))
+        for e, s, n in tqdm(list(zip(kept, starts, lengths)), desc="preprocess", unit="episode", disable=not progress):
+            ep = load_episode(Path(e["source"]) / e["file"])
+            if len(ep["labels"]) != n:
+                raise AvoidError(f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; record again")
+            frames[s:s + n] = to_model_frames(ep["frames"], (h, w))
+            labels[s:s + n] = ep["labels"]
+        frames.flush()
+        del frames
+    frame_split = np.repeat(split, lengths)
+    all_ends = np.arange(total, dtype=np.int64)
+    save_npz(out / CLIP_INDEX, {
+        "episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
+        "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1],
+    })
+    counts = {}
+    for name, code in (("train", 0), ("test", 1)):
+        lab = labels[frame_split == code]
+        counts[name] = {"episodes": int((split == code).sum()), "clips": int(len(lab)),
+                        **{c: int((lab == i).sum()) for i, c in enumerate(CLASS_NAMES)}}
+    meta = {
+        "format": CLIPS_FORMAT, "version": CLIPS_VERSION, "clip_length": pp.clip_length,
+        "image_size": [h, w], "class_names": list(CLASS_NAMES), "frames": total, "counts": counts,
+        "excluded_crashed": len(excluded), "sources": sources,
+        "episodes": [{"source": e["source"], "file": e["file"], "world": e["world"], "outcome": e["outcome"],
+                      "split": "test" if sp else "train", "start": int(s), "length": int(n)}
+                     for e, sp, s, n in zip(kept, split, starts, lengths)],
+        "config": to_dict(pp),
+    }
+    write_json(out / CLIP_META, meta)
+    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    return meta

@@ -1,0 +1,333 @@
+"""Typed configuration for every stage, loaded strictly from YAML.
+
+One YAML file configures the whole pipeline; each stage reads its own sections.
+The dataclass defaults below *are* the quick config (``configs/quick.yaml`` spells
+them out, and a test keeps the two equal). Loading is strict: an unknown key is an
+error that names the closest valid key, a value of the wrong type is an error that
+names the field. Any field can be overridden from the command line with
+``--set section.field=value`` (the value is parsed as YAML).
+
+Units are in the field names or comments: ``_m`` metres, ``_s`` seconds,
+``_deg`` degrees, ``_hz`` hertz, ``_mps`` metres per second.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from .errors import AvoidError
+
+
+# --------------------------------------------------------------------------- worlds
+@dataclass
+class ArenaConfig:
+    """How one kind of world (train arena or test corridor) is generated."""
+
+    length_m: float = 40.0  # along x, from the back wall (x=0) to the end wall
+    width_m: float = 14.0  # along y, walls at y = +-width/2
+    wall_height_m: float = 3.0
+    obstacle_density: float = 2.0  # obstacles per 100 m^2 of the obstacle zone
+    box_fraction: float = 0.3  # share of obstacles that are boxes (the rest cylinders)
+    cylinder_radius_m: tuple[float, float] = (0.3, 0.6)  # uniform range
+    box_side_m: tuple[float, float] = (0.6, 1.2)  # side lengths, uniform range
+    obstacle_height_m: tuple[float, float] = (2.2, 3.0)  # all taller than the drone flies
+    obstacle_grey: tuple[float, float] = (0.05, 0.35)  # 0 black .. 1 white
+    min_gap_m: float = 1.4  # free space kept between any two obstacles (surface to surface)
+    wall_gap_m: float = 0.3  # free space kept between obstacles and the side walls
+    start_x_m: float = 2.0  # start pose x; the start heading is 0 (down the corridor)
+    start_clear_m: float = 6.0  # no obstacle closer than this ahead of the start
+    goal_margin_m: float = 3.0  # the goal line lies this far before the end wall
+    ground_grey: float = 0.55
+    wall_grey: float = 0.8
+
+    def __post_init__(self) -> None:
+        _check(self.length_m > self.start_x_m + self.start_clear_m + self.goal_margin_m,
+               "length_m", "must exceed start_x_m + start_clear_m + goal_margin_m")
+        _check(self.width_m > 1.0, "width_m", "must be more than 1 m")
+        _check(self.obstacle_density >= 0, "obstacle_density", "must be >= 0")
+        _check(0 <= self.box_fraction <= 1, "box_fraction", "must lie in [0, 1]")
+        for name in ("cylinder_radius_m", "box_side_m", "obstacle_height_m", "obstacle_grey"):
+            lo, hi = getattr(self, name)
+            _check(0 <= lo <= hi, name, "must be [low, high] with 0 <= low <= high")
+
+
+def _default_test_arena() -> ArenaConfig:
+    return ArenaConfig(length_m=100.0, width_m=10.0, obstacle_density=2.0)
+
+
+@dataclass
+class GenWorldConfig:
+    """`avoid gen-world`: how many worlds of each kind, from which seed."""
+
+    seed: int = 0  # world i of kind K has rng seed [seed, kind id, i, attempt]
+    train_count: int = 6
+    test_count: int = 20
+    max_attempts: int = 20  # regenerate an uncrossable world at most this often, then refuse
+    train: ArenaConfig = field(default_factory=ArenaConfig)
+    test: ArenaConfig = field(default_factory=_default_test_arena)
+
+
+# ------------------------------------------------------------------------ simulator
+@dataclass
+class CameraConfig:
+    """The forward monocular camera (PyBullet TinyRenderer, headless)."""
+
+    width: int = 64  # pixels
+    height: int = 64  # pixels
+    fov_deg: float = 90.0  # vertical field of view (square image: horizontal too)
+    near_m: float = 0.05
+    far_m: float = 40.0  # far clipping plane; also the range beyond which nothing is drawn
+    pitch_deg: float = 0.0  # positive looks down
+    panel_m: float = 4.0  # walls and ground are drawn as panels this long
+    cull: bool = True  # leave out of the renderer what the camera cannot see (same picture, faster)
+
+    def __post_init__(self) -> None:
+        _check(8 <= self.width <= 1024 and 8 <= self.height <= 1024, "width/height",
+               "must lie in [8, 1024] pixels")
+        _check(10 <= self.fov_deg <= 170, "fov_deg", "must lie in [10, 170]")
+
+
+@dataclass
+class SimConfig:
+    """The drone and its world: the paper's dynamics at a fixed altitude."""
+
+    speed_mps: float = 2.0  # constant forward speed
+    altitude_m: float = 1.0  # fixed flight (and camera) height
+    control_hz: float = 15.0  # control and camera rate, as in the paper
+    heading_step_deg: float = 3.0  # heading change per tick for left/right (and back to 0 for straight)
+    heading_limit_deg: float = 45.0  # |heading| never exceeds this
+    drone_radius_m: float = 0.25  # collision radius of the drone
+    time_limit_factor: float = 2.5  # truncate after this many times the straight-line crossing time
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+    def __post_init__(self) -> None:
+        _check(self.speed_mps > 0, "speed_mps", "must be > 0")
+        _check(self.control_hz > 0, "control_hz", "must be > 0")
+        _check(0 < self.heading_step_deg <= self.heading_limit_deg <= 90, "heading_step_deg",
+               "need 0 < heading_step_deg <= heading_limit_deg <= 90")
+        _check(self.drone_radius_m > 0, "drone_radius_m", "must be > 0")
+
+
+# --------------------------------------------------------------------------- pilots
+@dataclass
+class PilotConfig:
+    """The scripted pilot: receding-horizon choice among smooth manoeuvres.
+
+    Each tick it rolls out candidate manoeuvres (hold left or right for k ticks,
+    then straight) with the true dynamics against the true geometry, scores
+    them, and executes the first command of the best one.
+    """
+
+    horizon_s: float = 4.0  # how far ahead manoeuvres are rolled out
+    hold_ticks: tuple[int, ...] = (2, 4, 7, 10, 14, 19, 25, 32)  # manoeuvre lengths
+    safe_clearance_m: float = 1.0  # clearance below which a rollout is penalised
+    weight_clearance: float = 4.0  # per m^2 of clearance deficit, averaged over the rollout
+    weight_center: float = 0.6  # squared distance beyond the centre band (in half widths) at rollout end
+    center_band: float = 0.3  # no centring cost within this fraction of the half width of the axis
+    weight_heading: float = 0.3  # squared end heading, in units of the heading limit
+    weight_turn: float = 0.05  # cost of turning at all: straight wins ties
+    weight_switch: float = 0.15  # cost of choosing a command other than the last one
+
+
+# --------------------------------------------------------------------------- record
+@dataclass
+class NoiseConfig:
+    """DART-style noise injection: bursts of a random executed command.
+
+    The recorded label stays the pilot's own command, so the data holds recoveries.
+    """
+
+    burst_prob: float = 0.0  # chance per tick that a burst starts (0 disables noise)
+    burst_ticks: tuple[int, int] = (3, 8)  # burst length range, in ticks
+
+
+@dataclass
+class RecordConfig:
+    """`avoid record`: roll a pilot through worlds and save each episode."""
+
+    seed: int = 0  # episode i uses rng seed [seed, i]
+    episodes: int = 24
+    workers: int = 1
+    pilot: Literal["scripted", "keys"] = "scripted"
+    world_kind: Literal["train", "test", "any"] = "train"  # which worlds of a folder to fly
+    start_jitter_y_m: float = 2.0  # start y drawn uniformly in +-this (clipped to the free width)
+    start_jitter_heading_deg: float = 30.0  # start heading drawn uniformly in +-this
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+
+
+# ----------------------------------------------------------------------- preprocess
+@dataclass
+class PreprocessConfig:
+    """`avoid preprocess`: grayscale, resize, clips, and a split by episode."""
+
+    seed: int = 0  # seeds the episode split
+    clip_length: int = 8  # T frames per clip; the label is the command at the last frame
+    image_size: tuple[int, int] = (32, 32)  # (height, width) the model sees
+    test_fraction: float = 0.3  # the paper's 7:3 split, by whole episode
+    include_crashed: bool = False  # crashed episodes are excluded by default
+
+    def __post_init__(self) -> None:
+        _check(self.clip_length >= 1, "clip_length", "must be >= 1")
+        _check(0.0 <= self.test_fraction < 1.0, "test_fraction", "must lie in [0, 1)")
+        _check(all(4 <= s <= 512 for s in self.image_size), "image_size", "each side in [4, 512]")
+
+
+# ---------------------------------------------------------------------------- whole
+@dataclass
+class Config:
+    """The whole pipeline. Each stage reads the sections it needs."""
+
+    run_dir: str = "runs/quick"  # where the stages write, one sub-folder each
+    gen_world: GenWorldConfig = field(default_factory=GenWorldConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    pilot: PilotConfig = field(default_factory=PilotConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+
+
+# ------------------------------------------------------------------------- loading
+class ConfigError(AvoidError):
+    pass
+
+
+def _check(ok: bool, name: str, fix: str) -> None:
+    if not ok:
+        raise ConfigError(f"config field '{name}' {fix}")
+
+
+def to_dict(obj: Any) -> Any:
+    """A dataclass as plain YAML-ready data (tuples become lists)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    bad = lambda what: ConfigError(f"{source}: field '{where}' {what}")  # noqa: E731
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise bad(f"must be a mapping of {tp.__name__} fields, got {type(value).__name__}")
+        return from_dict(tp, value, source, prefix=where + ".")
+    if origin is Literal:
+        if value not in args:
+            raise bad(f"must be one of {', '.join(map(repr, args))}, got {value!r}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        for a in args:
+            try:
+                return _coerce(value, a, where, source)
+            except ConfigError:
+                pass
+        raise bad(f"has the wrong type: {value!r}")
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise bad(f"must be a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{where}[{i}]", source) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise bad(f"must be a list of {len(args)} values, got {len(value)}")
+        return tuple(_coerce(v, a, f"{where}[{i}]", source) for i, (v, a) in enumerate(zip(value, args)))
+    if origin is list:
+        if not isinstance(value, (list, tuple)):
+            raise bad(f"must be a list, got {value!r}")
+        return [_coerce(v, args[0], f"{where}[{i}]", source) for i, v in enumerate(value)]
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise bad(f"must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad(f"must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad(f"must be a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise bad(f"must be a string, got {value!r}")
+        return value
+    if tp is type(None):
+        if value is not None:
+            raise bad("must be null")
+        return None
+    return value
+
+
+def from_dict(cls: type, data: dict, source: str = "config", prefix: str = "") -> Any:
+    """Build dataclass ``cls`` from ``data``, rejecting unknown keys."""
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    kwargs = {}
+    for key, value in data.items():
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1)
+            hint = f"did you mean '{prefix}{close[0]}'?" if close else f"valid keys: {', '.join(names)}"
+            raise ConfigError(f"{source}: unknown config key '{prefix}{key}'; {hint}")
+        kwargs[key] = _coerce(value, hints[key], prefix + key, source)
+    try:
+        return cls(**kwargs)
+    except ConfigError as e:
+        raise ConfigError(f"{source}: {e}") from None
+
+
+def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> dict:
+    """Apply ``a.b.c=value`` overrides to nested ``data`` (the value is parsed as YAML)."""
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"{source} '{item}': expected KEY=VALUE, e.g. --set train.lr=0.0003")
+        key, raw = item.split("=", 1)
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        node = data
+        parts = key.strip().split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"{source} '{item}': '{p}' is not a section")
+        node[parts[-1]] = value
+    return data
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> Config:
+    """Load a pipeline config from YAML (or the defaults), then apply overrides."""
+    data: dict = {}
+    source = "defaults"
+    if path is not None:
+        path = Path(path)
+        source = str(path)
+        if not path.is_file():
+            raise ConfigError(f"{path}: config file not found; pass an existing file, e.g. --config configs/quick.yaml")
+        try:
+            loaded = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            line = f" line {mark.line + 1}" if mark else ""
+            raise ConfigError(f"{path}:{line} is not valid YAML; fix the syntax there") from None
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"{path}: a config must be a mapping of sections, e.g. 'sim:'")
+        data = loaded
+    if overrides:
+        data = apply_overrides(data, overrides)
+        source += " (with --set)"
+    return from_dict(Config, data, source)
+
+
+def dump_config(cfg: Any) -> str:
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)

@@ -1,0 +1,145 @@
+"""`avoid gen-world`: random worlds from a seed, each checked crossable before it is written.
+
+Writes into the output folder::
+
+    <out>/
+      <name>.yaml      one world file per world (format: avoidcli/world.py)
+      <name>.png       its top-down picture (x to the right, goal line red, start arrow orange)
+      manifest.json    format avoid.worlds v1: an index of the worlds in the folder, merged
+                       across runs: name, kind, file, sha256, seed, index, attempt, number of
+                       obstacles, and the scripted pilot's check flight (steps, min clearance)
+
+Obstacle placement: the count is ``obstacle_density`` per 100 m^2 of the obstacle zone
+(from ``start_clear_m`` ahead of the start to the goal line); positions and sizes are
+drawn uniformly from the ranges in the config, rejecting any candidate that would leave
+less than ``min_gap_m`` between obstacles or ``wall_gap_m`` to a wall. The finished world
+is flown by the scripted pilot without a camera; if it does not reach the goal line, the
+world is drawn again with the next attempt number, up to ``max_attempts``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import ArenaConfig, Config, to_dict
+from .errors import AvoidError
+from .fileio import write_json, write_text
+from .paths import MANIFEST
+from .pilots import fly_without_camera
+from .plots import topdown, write_png
+from .world import KINDS, Obstacle, World, WorldError
+
+WORLDS_MANIFEST_FORMAT = "avoid.worlds"
+WORLDS_MANIFEST_VERSION = 1
+KIND_IDS = {"train": 1, "test": 2}
+
+
+def _mm(v: float) -> float:
+    return round(float(v), 3)
+
+
+def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int, attempt: int) -> World:
+    """Draw one world (not yet checked crossable) from rng seed [seed, kind, index, attempt]."""
+    rng = np.random.default_rng([seed, KIND_IDS[kind], index, attempt])
+    goal_x = arena.length_m - arena.goal_margin_m
+    x_lo = arena.start_x_m + arena.start_clear_m
+    x_hi = goal_x - 0.5
+    half_w = arena.width_m / 2
+    n_target = int(round(arena.obstacle_density * (x_hi - x_lo) * arena.width_m / 100.0))
+    placed: list[Obstacle] = []
+    for _ in range(200 * max(n_target, 1)):
+        if len(placed) >= n_target:
+            break
+        is_box = rng.random() < arena.box_fraction
+        height = _mm(rng.uniform(*arena.obstacle_height_m))
+        g = _mm(rng.uniform(*arena.obstacle_grey))
+        if is_box:
+            sx, sy = _mm(rng.uniform(*arena.box_side_m)), _mm(rng.uniform(*arena.box_side_m))
+            ob = Obstacle("box", 0.0, 0.0, height, (g, g, g), size_x_m=sx, size_y_m=sy)
+            y_room = half_w - arena.wall_gap_m - sy / 2
+        else:
+            r = _mm(rng.uniform(*arena.cylinder_radius_m))
+            ob = Obstacle("cylinder", 0.0, 0.0, height, (g, g, g), radius_m=r)
+            y_room = half_w - arena.wall_gap_m - r
+        if y_room <= 0:
+            continue
+        ob.x_m = _mm(rng.uniform(x_lo, x_hi))
+        ob.y_m = _mm(rng.uniform(-y_room, y_room))
+        R = ob.bounding_radius_m
+        if all(np.hypot(ob.x_m - o.x_m, ob.y_m - o.y_m) - R - o.bounding_radius_m >= arena.min_gap_m for o in placed):
+            placed.append(ob)
+    placed.sort(key=lambda o: (o.x_m, o.y_m))
+    g = lambda v: (_mm(v), _mm(v), _mm(v))  # noqa: E731
+    return World(
+        name=name, kind=kind, length_m=_mm(arena.length_m), width_m=_mm(arena.width_m),
+        wall_height_m=_mm(arena.wall_height_m), ground_rgb=g(arena.ground_grey), wall_rgb=g(arena.wall_grey),
+        start_x_m=_mm(arena.start_x_m), start_y_m=0.0, start_heading_deg=0.0, goal_x_m=_mm(goal_x),
+        obstacles=placed, seed=seed, index=index, attempt=attempt, generator=to_dict(arena),
+    )
+
+
+@dataclass
+class GeneratedWorld:
+    world: World
+    check_steps: int
+    check_min_clearance_m: float
+
+
+def generate_world(cfg: Config, kind: str, name: str, seed: int, index: int) -> GeneratedWorld:
+    """A crossable world, or a WorldError after ``max_attempts`` uncrossable draws."""
+    arena = cfg.gen_world.train if kind == "train" else cfg.gen_world.test
+    for attempt in range(cfg.gen_world.max_attempts):
+        world = place_world(arena, kind, name, seed, index, attempt)
+        flight = fly_without_camera(world, cfg.sim, cfg.pilot)
+        if flight.outcome == "success":
+            return GeneratedWorld(world, flight.steps, flight.min_clearance_m)
+    raise WorldError(
+        f"gen-world: world '{name}' (seed {seed}, index {index}) was not crossable in "
+        f"{cfg.gen_world.max_attempts} attempts; lower gen_world.{kind}.obstacle_density or "
+        f"raise gen_world.{kind}.min_gap_m or gen_world.max_attempts")
+
+
+def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int | None = None,
+        seed: int | None = None, prefix: str | None = None, progress: bool = True) -> list[dict]:
+    """Generate worlds into ``out``; return one summary row per world."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    seed = cfg.gen_world.seed if seed is None else seed
+    for k in kinds:
+        if k not in KINDS:
+            raise AvoidError(f"gen-world: unknown kind '{k}'; use one of {', '.join(KINDS)}")
+    jobs = []
+    for kind in kinds:
+        n = count if count is not None else (cfg.gen_world.train_count if kind == "train" else cfg.gen_world.test_count)
+        pre = prefix or f"{kind}_s{seed}"
+        jobs += [(kind, f"{pre}_{i:03d}", i) for i in range(n)]
+    out.mkdir(parents=True, exist_ok=True)
+    manifest_path = out / MANIFEST
+    entries: dict[str, dict] = {}
+    if manifest_path.is_file():
+        try:
+            old = json.loads(manifest_path.read_text())
+            if old.get("format") == WORLDS_MANIFEST_FORMAT:
+                entries = {e["name"]: e for e in old.get("worlds", [])}
+        except (json.JSONDecodeError, KeyError, TypeError):
+            raise AvoidError(f"{manifest_path}: not a readable worlds manifest; delete it and run gen-world again") from None
+    rows = []
+    for kind, name, i in tqdm(jobs, desc="gen-world", unit="world", disable=not progress):
+        gen = generate_world(cfg, kind, name, seed, i)
+        world = gen.world
+        write_text(out / f"{name}.yaml", world.to_yaml())
+        write_png(out / f"{name}.png", topdown(world)[0])
+        row = {"name": name, "kind": kind, "file": f"{name}.yaml", "sha256": world.sha256, "seed": seed,
+               "index": i, "attempt": world.attempt, "obstacles": len(world.obstacles),
+               "length_m": world.length_m, "width_m": world.width_m,
+               "check_steps": gen.check_steps, "check_min_clearance_m": round(gen.check_min_clearance_m, 3)}
+        entries[name] = row
+        rows.append(row)
+    write_json(manifest_path, {"format": WORLDS_MANIFEST_FORMAT, "version": WORLDS_MANIFEST_VERSION,
+                               "worlds": [entries[k] for k in sorted(entries)]})
+    return rows

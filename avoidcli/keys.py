@@ -1,0 +1,139 @@
+"""Human keystroke recordings: a plain-text, versioned format tied to one world.
+
+Format ``avoid-keys 1``::
+
+    avoid-keys 1
+    # anything after '#' is a comment; blank lines are ignored
+    world train_s0_000 sha256:5f0c...e1     # the world's name and content hash (World.sha256)
+    0.000 down left                         # <time_s> <down|up> <left|right>
+    0.733 up left
+    1.200 down right
+    1.900 up right
+    30.000 end                              # the recording ends here
+
+Times are seconds since the start of the flight, non-decreasing. At control tick
+``i`` (time ``i / control_hz``) the command is the most recently pressed key that is
+still held, or straight when none is; events at exactly the tick's time count as
+having happened. The replayed episode ends at ``end`` (or earlier on a crash or
+success). Replay is a pure function of the file and the control rate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import LEFT, RIGHT, STRAIGHT
+from .errors import AvoidError
+
+KEYS_HEADER = "avoid-keys 1"
+KEY_CODES = {"left": LEFT, "right": RIGHT}
+
+
+class KeysError(AvoidError):
+    pass
+
+
+@dataclass
+class KeyRecording:
+    world_name: str
+    world_sha256: str
+    events: list[tuple[float, str, str]]  # (time_s, 'down'|'up', 'left'|'right')
+    end_s: float
+    source: str = "<memory>"
+
+    def commands(self, rate_hz: float) -> np.ndarray:
+        """One command per control tick, from t=0 up to (not including) the end time."""
+        n = int(math.floor(self.end_s * rate_hz + 1e-9))
+        out = np.full(n, STRAIGHT, dtype=np.uint8)
+        held: list[str] = []  # keys held, most recent last
+        j = 0
+        for i in range(n):
+            t = i / rate_hz
+            while j < len(self.events) and self.events[j][0] <= t + 1e-9:
+                _, kind, key = self.events[j]
+                if key in held:
+                    held.remove(key)
+                if kind == "down":
+                    held.append(key)
+                j += 1
+            out[i] = KEY_CODES[held[-1]] if held else STRAIGHT
+        return out
+
+    def to_text(self, comment: str = "") -> str:
+        lines = [KEYS_HEADER]
+        for c in comment.splitlines():
+            lines.append(f"# {c}")
+        lines.append(f"world {self.world_name} sha256:{self.world_sha256}")
+        lines += [f"{t:.3f} {kind} {key}" for t, kind, key in self.events]
+        lines.append(f"{self.end_s:.3f} end")
+        return "\n".join(lines) + "\n"
+
+
+def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
+    lines = text.splitlines()
+    body = [(n, ln.split("#", 1)[0].strip()) for n, ln in enumerate(lines, 1)]
+    body = [(n, ln) for n, ln in body if ln]
+    if not body or body[0][1] != KEYS_HEADER:
+        line = body[0][0] if body else 1
+        raise KeysError(f"{source}: line {line}: expected the header '{KEYS_HEADER}' as the first line")
+    world_name = world_sha = None
+    events: list[tuple[float, str, str]] = []
+    end_s = None
+    last_t = 0.0
+    for n, ln in body[1:]:
+        parts = ln.split()
+        if parts[0] == "world":
+            if len(parts) != 3 or not parts[2].startswith("sha256:"):
+                raise KeysError(f"{source}: line {n}: expected 'world <name> sha256:<hex>'")
+            world_name, world_sha = parts[1], parts[2][len("sha256:"):]
+            continue
+        if end_s is not None:
+            raise KeysError(f"{source}: line {n}: nothing may follow the 'end' line; remove it")
+        try:
+            t = float(parts[0])
+        except ValueError:
+            raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right' or '<time_s> end', got {ln!r}") from None
+        if not math.isfinite(t) or t < last_t:
+            raise KeysError(f"{source}: line {n}: time {parts[0]} goes backwards or is not finite; times must be non-decreasing")
+        last_t = t
+        if parts[1:] == ["end"]:
+            end_s = t
+            continue
+        if len(parts) != 3 or parts[1] not in ("down", "up") or parts[2] not in KEY_CODES:
+            raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right', got {ln!r}")
+        events.append((t, parts[1], parts[2]))
+    if world_name is None:
+        raise KeysError(f"{source}: no 'world <name> sha256:<hex>' line; add the world the keys were recorded in")
+    if end_s is None:
+        raise KeysError(f"{source}: line {len(lines)}: missing the final '<time_s> end' line; add it")
+    return KeyRecording(world_name, world_sha, events, end_s, source)
+
+
+def load_keys(path: str | Path) -> KeyRecording:
+    path = Path(path)
+    if not path.is_file():
+        raise KeysError(f"{path}: keystroke file not found; pass an existing file to --keys")
+    return parse_keys(path.read_text(), str(path))
+
+
+def keys_from_commands(commands: np.ndarray, rate_hz: float, world_name: str, world_sha256: str) -> KeyRecording:
+    """The keystrokes that replay exactly as ``commands`` (press at a command's first tick,
+    release when it changes). Used to turn a flight into an editable keystroke file."""
+    events: list[tuple[float, str, str]] = []
+    names = {LEFT: "left", RIGHT: "right"}
+    held = None
+    for i, c in enumerate(commands):
+        t = math.floor(i / rate_hz * 1000) / 1000  # at or just before the tick, never after
+        want = names.get(int(c))
+        if want != held:
+            if held is not None:
+                events.append((t, "up", held))
+            if want is not None:
+                events.append((t, "down", want))
+            held = want
+    end = math.ceil(len(commands) / rate_hz * 1000) / 1000
+    return KeyRecording(world_name, world_sha256, events, end)

@@ -1,0 +1,38 @@
+"""Every file and folder name of a run, in one place.
+
+A run folder (``run_dir`` in the config) holds one sub-folder per stage::
+
+    runs/quick/
+      worlds/        gen-world: <name>.yaml + <name>.png, manifest.json
+      demos/         record:    episode_00000.npz ..., manifest.json
+      clips/         preprocess: frames.npy, index.npz, meta.json
+      train/         train:     checkpoint.pt, metrics.jsonl, curves.png
+      eval/          eval:      summary.json, results.jsonl, trajectories_*.png
+"""
+
+from pathlib import Path
+
+WORLDS_DIR = "worlds"
+DEMOS_DIR = "demos"
+CLIPS_DIR = "clips"
+TRAIN_DIR = "train"
+EVAL_DIR = "eval"
+
+MANIFEST = "manifest.json"
+RESOLVED_CONFIG = "config.yaml"
+
+EPISODE_GLOB = "episode_*.npz"
+CLIP_FRAMES = "frames.npy"
+CLIP_INDEX = "index.npz"
+CLIP_META = "meta.json"
+
+#: The worlds shipped in the repository (train arenas and the three canonical test maps).
+REPO_WORLDS = Path(__file__).resolve().parent.parent / "worlds"
+
+
+def episode_file(index: int) -> str:
+    return f"episode_{index:05d}.npz"
+
+
+def stage_dir(run_dir: str | Path, stage: str) -> Path:
+    return Path(run_dir) / stage

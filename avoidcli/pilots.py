@@ -1,0 +1,139 @@
+"""Pilots: who chooses the command at each tick.
+
+Every pilot has ``reset()`` and ``act(obs, info) -> int`` (0 left, 1 right, 2 straight).
+
+- ``ScriptedPilot`` knows the world's geometry (privileged) and flies like a careful
+  human: it plans over smooth manoeuvres and keeps its command unless another is
+  clearly better. It works from any pose, so it can also label the states a trained
+  network visits (DAgger).
+- ``KeysPilot`` replays a recorded human keystroke file (see ``avoidcli/keys.py``).
+- ``StraightPilot`` always commands straight: the floor every policy is read against.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from . import LEFT, RIGHT, STRAIGHT
+from .config import PilotConfig, SimConfig
+from .keys import KeyRecording
+from .sim import Flight, Pose, step_heading
+from .world import World
+
+
+class StraightPilot:
+    name = "straight"
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs, info) -> int:
+        return STRAIGHT
+
+
+class ScriptedPilot:
+    """Receding-horizon choice among smooth manoeuvres, scored against the true geometry.
+
+    Candidates: straight for the whole horizon, or left or right held for ``k`` ticks
+    (``k`` in ``hold_ticks``) and then straight. Each is rolled out with the real
+    dynamics; a rollout that hits something costs more the sooner it hits; otherwise
+    it pays for clearance below ``safe_clearance_m``, for ending far from the
+    corridor's axis or turned away from it, and for switching command. The first
+    command of the cheapest candidate is flown, and planning starts again next tick.
+    """
+
+    name = "scripted"
+
+    def __init__(self, world: World, sim: SimConfig, cfg: PilotConfig | None = None):
+        self.world = world
+        self.sim = sim
+        self.cfg = cfg or PilotConfig()
+        self.geometry = world.geometry()
+        self.horizon = max(1, int(round(self.cfg.horizon_s * sim.control_hz)))
+        plans = [[STRAIGHT] * self.horizon]
+        for command in (LEFT, RIGHT):
+            for k in self.cfg.hold_ticks:
+                k = min(k, self.horizon)
+                plans.append([command] * k + [STRAIGHT] * (self.horizon - k))
+        self.plans = np.array(plans, dtype=np.int64)  # (C, H)
+        self.first = self.plans[:, 0]
+        self.step_rad = math.radians(sim.heading_step_deg)
+        self.limit_rad = math.radians(sim.heading_limit_deg)
+        self.offsets = lru_cache(maxsize=4096)(self._offsets)
+        self.last = STRAIGHT
+
+    def reset(self) -> None:
+        self.last = STRAIGHT
+
+    def _offsets(self, heading_key: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Displacement (C, H) in x and y of every candidate from heading ``heading_key``,
+        and the final heading (C,). Depends on the heading only, so it is cached."""
+        h = np.full(len(self.plans), heading_key)
+        dist = self.sim.speed_mps / self.sim.control_hz
+        dx = np.empty(self.plans.shape)
+        dy = np.empty(self.plans.shape)
+        for t in range(self.horizon):
+            h = step_heading(h, self.plans[:, t], self.step_rad, self.limit_rad)
+            dx[:, t] = dist * np.cos(h)
+            dy[:, t] = dist * np.sin(h)
+        return np.cumsum(dx, axis=1), np.cumsum(dy, axis=1), h
+
+    def choose(self, x: float, y: float, heading_rad: float) -> int:
+        cfg = self.cfg
+        ox, oy, h_end = self.offsets(round(heading_rad, 9))
+        px, py = x + ox, y + oy
+        reach = self.sim.speed_mps * cfg.horizon_s + 2.0
+        local = self.geometry.window(x - 1.0, x + reach)
+        local.x_hi = np.inf  # the goal line comes before the end wall: never plan against it
+        clearance = local.signed_distance(px, py) - self.sim.drone_radius_m  # (C, H)
+        beyond_goal = px >= self.world.goal_x_m
+        clearance = np.where(beyond_goal, np.inf, clearance)
+        hit = clearance <= 0.05
+        any_hit = hit.any(axis=1)
+        first_hit = np.where(any_hit, hit.argmax(axis=1), self.horizon)
+        deficit = np.maximum(cfg.safe_clearance_m - clearance, 0.0)
+        half_w = self.world.width_m / 2
+        off_axis = np.maximum(np.abs(py[:, -1]) / half_w - cfg.center_band, 0.0)
+        cost = (cfg.weight_clearance * (deficit ** 2).mean(axis=1)
+                + cfg.weight_center * off_axis ** 2
+                + cfg.weight_heading * (h_end / self.limit_rad) ** 2
+                + cfg.weight_turn * (self.first != STRAIGHT)
+                + cfg.weight_switch * (self.first != self.last))
+        cost = np.where(any_hit, 100.0 + 100.0 * (self.horizon - first_hit) / self.horizon, cost)
+        return int(self.first[int(np.argmin(cost))])
+
+    def act(self, obs, info) -> int:
+        self.last = self.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
+        return self.last
+
+
+class KeysPilot:
+    """Replays a keystroke recording: the command of tick i is the key state at i / rate."""
+
+    name = "keys"
+
+    def __init__(self, recording: KeyRecording, sim: SimConfig):
+        self.recording = recording
+        self.commands = recording.commands(sim.control_hz)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs, info) -> int | None:
+        """The command for this tick, or None once the recording has ended."""
+        step = info["step"]
+        return int(self.commands[step]) if step < len(self.commands) else None
+
+
+def fly_without_camera(world: World, sim: SimConfig, pilot_cfg: PilotConfig | None = None,
+                       pose: Pose | None = None) -> Flight:
+    """Fly the scripted pilot through ``world`` with no rendering; return the finished flight."""
+    flight = Flight(world, sim)
+    flight.reset(pose)
+    pilot = ScriptedPilot(world, sim, pilot_cfg)
+    while flight.outcome == "flying":
+        flight.step(pilot.act(None, flight.info()))
+    return flight

@@ -1,0 +1,302 @@
+"""`avoid record`: fly a pilot through worlds and save every episode.
+
+Writes into the output folder::
+
+    <out>/
+      episode_00000.npz   one file per episode (format below)
+      episode_00001.npz
+      ...
+      manifest.json       format avoid.demos v1: the resolved config (sim, pilot, record),
+                          pilot, run seed, worlds (name -> sha256), and per episode: file,
+                          index, seed, world, length, outcome, min clearance, sha256 of the file
+      config.yaml         the resolved config of this run
+
+Episode file, format ``avoid.episode`` version 1 (uncompressed ``.npz``; N ticks)::
+
+    frames       uint8   (N, H, W, 3)  RGB camera frame seen at each tick, before its command
+    labels       uint8   (N,)          the labeller's command at that frame (0 left, 1 right, 2 straight)
+    actions      uint8   (N,)          the command actually flown (differs from labels under noise
+                                       injection, or when a network flies and the pilot labels)
+    poses        float32 (N, 3)        x_m, y_m, heading_rad at the frame
+    clearance_m  float32 (N,)          distance to the nearest surface minus the drone's radius
+    t_s          float32 (N,)          time since the start of the episode
+    meta         str     ()            JSON: format, version, index, seed, world, world_sha256,
+                                       pilot, labeller, outcome, length, spec_sha256
+
+Episode ``i`` flies world ``i mod len(worlds)`` (keystroke replays: the world each file
+names) with rng seed ``[record.seed, i]`` for its start jitter and noise; nothing depends
+on the number of workers, so any ``--workers`` gives the same files. Episodes are written
+atomically as they finish; a rerun into the same folder reuses every episode whose spec
+(world, seed, pilot and config) is unchanged, so an interrupted run loses nothing it finished.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import STRAIGHT
+from .config import Config, dump_config, to_dict
+from .errors import AvoidError
+from .fileio import save_npz, sha256_bytes, sha256_file, write_json, write_text
+from .paths import EPISODE_GLOB, MANIFEST, RESOLVED_CONFIG, episode_file
+from .world import World, load_world, load_worlds
+
+EPISODE_FORMAT = "avoid.episode"
+EPISODE_VERSION = 1
+DEMOS_FORMAT = "avoid.demos"
+DEMOS_VERSION = 1
+ENDED = "ended"  # a keystroke replay that reached the end of its recording
+
+
+@dataclass
+class EpisodeSpec:
+    """Everything one episode depends on (and so its hash)."""
+
+    index: int
+    seed: int
+    world_file: str
+    world_sha256: str
+    pilot: str  # 'scripted' or 'keys'
+    config: dict  # sim, pilot, record sections
+    keys_file: str | None = None
+
+    def sha256(self) -> str:
+        d = {k: v for k, v in self.__dict__.items() if k not in ("world_file", "keys_file")}
+        if self.keys_file:
+            d["keys_sha256"] = sha256_file(self.keys_file)
+        return sha256_bytes(json.dumps(d, sort_keys=True).encode())
+
+
+# --------------------------------------------------------------------- worker
+_ENV_CACHE: dict[str, object] = {}
+
+
+def _config_from(spec: EpisodeSpec) -> Config:
+    from .config import from_dict
+
+    return from_dict(Config, spec.config, "episode spec")
+
+
+def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
+    """Fly one episode and write its file; return its manifest row."""
+    from .keys import load_keys
+    from .pilots import KeysPilot, ScriptedPilot
+    from .sim import AvoidEnv
+
+    cfg = _config_from(spec)
+    world = load_world(spec.world_file)
+    key = spec.world_file + json.dumps(spec.config["sim"], sort_keys=True)
+    env = _ENV_CACHE.get(key)
+    if env is None:
+        for old in _ENV_CACHE.values():
+            old.close()
+        _ENV_CACHE.clear()
+        env = _ENV_CACHE[key] = AvoidEnv(world, cfg.sim)
+    rng = np.random.default_rng([cfg.record.seed, spec.index])
+    if spec.pilot == "keys":
+        pilot = KeysPilot(load_keys(spec.keys_file), cfg.sim)
+        options = {}
+    else:
+        pilot = ScriptedPilot(world, cfg.sim, cfg.pilot)
+        options = {"jitter": (cfg.record.start_jitter_y_m, cfg.record.start_jitter_heading_deg)}
+    pilot.reset()
+    obs, info = env.reset(seed=int(rng.integers(2**31)), options=options)
+    noise = cfg.record.noise
+    burst_left, burst_cmd = 0, STRAIGHT
+    frames, labels, actions, poses, clear, times = [], [], [], [], [], []
+    outcome = "flying"
+    while True:
+        label = pilot.act(obs, info)
+        if label is None:  # a keystroke recording ended
+            outcome = ENDED
+            break
+        # DART-style noise: the executed command is perturbed for a short burst,
+        # the label stays the pilot's correction.
+        if burst_left == 0 and noise.burst_prob > 0 and rng.random() < noise.burst_prob:
+            burst_left = int(rng.integers(noise.burst_ticks[0], noise.burst_ticks[1] + 1))
+            burst_cmd = int(rng.integers(3))
+        action = burst_cmd if burst_left > 0 else label
+        burst_left = max(0, burst_left - 1)
+        frames.append(obs)
+        labels.append(label)
+        actions.append(action)
+        poses.append((info["x_m"], info["y_m"], np.radians(info["heading_deg"])))
+        clear.append(info["clearance_m"])
+        times.append(info["t_s"])
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            outcome = info["outcome"]
+            break
+    meta = {"format": EPISODE_FORMAT, "version": EPISODE_VERSION, "index": spec.index, "seed": spec.seed,
+            "world": world.name, "world_sha256": spec.world_sha256, "pilot": spec.pilot,
+            "labeller": "keys" if spec.pilot == "keys" else "scripted", "outcome": outcome,
+            "length": len(frames), "min_clearance_m": float(min(clear + [info["clearance_m"]])),
+            "spec_sha256": spec.sha256()}
+    path = Path(out_dir) / episode_file(spec.index)
+    cam = cfg.sim.camera
+    save_npz(path, {
+        "frames": np.stack(frames) if frames else np.zeros((0, cam.height, cam.width, 3), np.uint8),
+        "labels": np.array(labels, np.uint8), "actions": np.array(actions, np.uint8),
+        "poses": np.array(poses, np.float32).reshape(-1, 3), "clearance_m": np.array(clear, np.float32),
+        "t_s": np.array(times, np.float32), "meta": np.array(json.dumps(meta)),
+    })
+    return _row(meta, path)
+
+
+def _row(meta: dict, path: Path) -> dict:
+    return {"file": path.name, "index": meta["index"], "seed": meta["seed"], "world": meta["world"],
+            "length": meta["length"], "outcome": meta["outcome"],
+            "min_clearance_m": round(meta["min_clearance_m"], 4), "sha256": sha256_file(path)}
+
+
+def read_episode_meta(path: str | Path) -> dict:
+    """The meta of an episode file, checked for format and version."""
+    path = Path(path)
+    try:
+        with np.load(path) as z:
+            meta = json.loads(str(z["meta"]))
+    except Exception:
+        raise AvoidError(f"{path}: not a readable episode file; delete it and record again") from None
+    if meta.get("format") != EPISODE_FORMAT or meta.get("version") != EPISODE_VERSION:
+        raise AvoidError(f"{path}: episode format {meta.get('format')} v{meta.get('version')} is not "
+                         f"{EPISODE_FORMAT} v{EPISODE_VERSION}; record it again with this avoid")
+    return meta
+
+
+def load_episode(path: str | Path) -> dict[str, np.ndarray]:
+    meta = read_episode_meta(path)
+    with np.load(path) as z:
+        out = {k: z[k] for k in ("frames", "labels", "actions", "poses", "clearance_m", "t_s")}
+    out["meta"] = meta
+    return out
+
+
+# ------------------------------------------------------------------------ run
+def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: list[str] | None) -> list[EpisodeSpec]:
+    conf = {"sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot), "record": to_dict(cfg.record)}
+    specs = []
+    if cfg.record.pilot == "keys" or keys_files:
+        from .keys import load_keys
+
+        if not keys_files:
+            raise AvoidError("record: pilot 'keys' needs keystroke files; pass --keys FILE (repeatable)")
+        conf["record"]["pilot"] = "keys"
+        if worlds_source is None:
+            raise AvoidError("record: keystroke replay needs the worlds they were recorded in; pass --worlds DIR")
+        by_name = {}
+        src = Path(worlds_source)
+        files = [src] if src.is_file() else sorted(src.glob("*.yaml"))
+        for f in files:
+            try:
+                by_name[load_world(f).name] = f
+            except AvoidError:
+                continue
+        for i, kf in enumerate(keys_files):
+            rec = load_keys(kf)
+            if rec.world_name not in by_name:
+                raise AvoidError(f"{kf}: line 2: world '{rec.world_name}' is not in {worlds_source}; pass --worlds with the folder that holds it")
+            world = load_world(by_name[rec.world_name])
+            if world.sha256 != rec.world_sha256:
+                raise AvoidError(f"{kf}: line 2: world '{rec.world_name}' has sha256 {world.sha256[:12]}..., not "
+                                 f"{rec.world_sha256[:12]}...; the keys were recorded in another version of that world")
+            specs.append(EpisodeSpec(i, cfg.record.seed, str(by_name[rec.world_name]), world.sha256, "keys", conf, str(kf)))
+        return specs
+    if worlds_source is None:
+        raise AvoidError("record: no worlds given; pass --worlds DIR (e.g. the output of 'avoid gen-world')")
+    kind = None if cfg.record.world_kind == "any" else cfg.record.world_kind
+    worlds = load_worlds(worlds_source, kind=kind) if Path(worlds_source).is_dir() else load_worlds(worlds_source)
+    src = Path(worlds_source)
+    files = {w.name: (src if src.is_file() else src / f"{w.name}.yaml") for w in worlds}
+    for f, w in zip(files.values(), worlds):
+        if not f.is_file():
+            raise AvoidError(f"{src}: world '{w.name}' is not in a file named {w.name}.yaml; rename the file")
+    for i in range(cfg.record.episodes):
+        w = worlds[i % len(worlds)]
+        specs.append(EpisodeSpec(i, cfg.record.seed, str(files[w.name]), w.sha256, "scripted", conf))
+    return specs
+
+
+def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_files: list[str] | None = None,
+        progress: bool = True) -> dict:
+    """Record all episodes into ``out``; return a summary (also written as the manifest)."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    specs = episode_specs(cfg, worlds_source, keys_files)
+    out.mkdir(parents=True, exist_ok=True)
+    rows: dict[int, dict] = {}
+    todo = []
+    for spec in specs:
+        path = out / episode_file(spec.index)
+        if path.is_file():
+            try:
+                meta = read_episode_meta(path)
+                if meta.get("spec_sha256") == spec.sha256():
+                    rows[spec.index] = _row(meta, path)
+                    continue
+            except AvoidError:
+                pass
+        todo.append(spec)
+    reused = len(rows)
+    workers = max(1, min(cfg.record.workers, len(todo) or 1))
+    t0 = time.perf_counter()
+    bar = tqdm(total=len(todo), desc="record", unit="episode", disable=not progress)
+    if workers == 1:
+        for spec in todo:
+            rows[spec.index] = record_episode(spec, str(out))
+            bar.update()
+    else:
+        # spawn, not fork: each worker opens its own PyBullet client (and torch, for DAgger)
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(record_episode, s, str(out)) for s in todo]
+            try:
+                for fut in as_completed(futures):
+                    row = fut.result()
+                    rows[row["index"]] = row
+                    bar.update()
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    bar.close()
+    elapsed = time.perf_counter() - t0
+    # Episodes of an earlier, longer run that this run does not define are not ours: leave
+    # them on disk but out of the manifest.
+    ordered = [rows[s.index] for s in specs]
+    worlds = {}
+    for s in specs:
+        worlds[Path(s.world_file).stem if s.pilot != "keys" else load_world(s.world_file).name] = s.world_sha256
+    manifest = {
+        "format": DEMOS_FORMAT, "version": DEMOS_VERSION, "pilot": specs[0].pilot if specs else cfg.record.pilot,
+        "seed": cfg.record.seed, "config": specs[0].config if specs else {}, "worlds": worlds,
+        "episodes": ordered,
+    }
+    write_json(out / MANIFEST, manifest)
+    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    frames_new = sum(rows[s.index]["length"] for s in todo)
+    return {"manifest": manifest, "recorded": len(todo), "reused": reused, "workers": workers,
+            "elapsed_s": elapsed, "frames_recorded": frames_new,
+            "fps": frames_new / elapsed if elapsed > 0 and frames_new else 0.0}
+
+
+def read_manifest(demos_dir: str | Path) -> dict:
+    demos_dir = Path(demos_dir)
+    path = demos_dir / MANIFEST
+    if not demos_dir.is_dir():
+        raise AvoidError(f"{demos_dir}: demonstrations folder not found; run 'avoid record --out {demos_dir}' first")
+    if not path.is_file():
+        raise AvoidError(f"{path}: missing; {demos_dir} is not a finished 'avoid record' output (rerun record to finish it)")
+    try:
+        m = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise AvoidError(f"{path}: line {e.lineno}: not valid JSON; rerun 'avoid record' to rewrite it") from None
+    if m.get("format") != DEMOS_FORMAT or m.get("version") != DEMOS_VERSION:
+        raise AvoidError(f"{path}: format {m.get('format')} v{m.get('version')} is not {DEMOS_FORMAT} v{DEMOS_VERSION}; record again")
+    return m

@@ -1,0 +1,293 @@
+"""The simulator: the paper's drone dynamics, exact collision, and a headless PyBullet camera.
+
+``Flight`` is the drone without a camera (used by gen-world's crossability check and
+the scripted pilot's tests); ``AvoidEnv`` is the Gymnasium environment that adds the
+PyBullet camera and is what record and eval fly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ._quiet import import_pybullet
+
+pb = import_pybullet()
+
+from . import LEFT, RIGHT, STRAIGHT
+from .config import SimConfig
+from .world import Geometry, World
+
+#: Episode outcomes, as stored in episode files and results.
+FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
+
+
+# --------------------------------------------------------------------- dynamics
+def step_heading(heading: np.ndarray | float, action: np.ndarray | int, step: float, limit: float):
+    """The paper's heading rule, vectorised: left/right turn by ``step`` up to +-``limit``;
+    straight returns the heading towards 0 by ``step`` (and lands exactly on 0)."""
+    h = np.asarray(heading, dtype=np.float64)
+    a = np.asarray(action)
+    left = np.minimum(h + step, limit)
+    right = np.maximum(h - step, -limit)
+    straight = h - np.sign(h) * np.minimum(np.abs(h), step)
+    return np.where(a == LEFT, left, np.where(a == RIGHT, right, straight))
+
+
+@dataclass
+class Pose:
+    x_m: float
+    y_m: float
+    heading_rad: float
+
+
+class Flight:
+    """One drone flying one world at constant speed and altitude, without a camera.
+
+    Each ``step(action)`` is one control tick (1 / control_hz seconds): the heading
+    is updated by the paper's rule, then the drone moves ``speed * dt`` along it.
+    The outcome is checked after the move: clearance <= 0 is a crash, x >= goal_x
+    is a success, and more than ``max_steps`` ticks is a timeout.
+    """
+
+    def __init__(self, world: World, sim: SimConfig):
+        self.world = world
+        self.sim = sim
+        self.geometry = world.geometry()
+        self.dt = 1.0 / sim.control_hz
+        self.step_rad = math.radians(sim.heading_step_deg)
+        self.limit_rad = math.radians(sim.heading_limit_deg)
+        crossing_s = (world.goal_x_m - world.start_x_m) / sim.speed_mps
+        self.max_steps = int(math.ceil(sim.time_limit_factor * crossing_s * sim.control_hz))
+        self.reset()
+
+    def reset(self, pose: Pose | None = None) -> None:
+        w = self.world
+        self.pose = pose or Pose(w.start_x_m, w.start_y_m, math.radians(w.start_heading_deg))
+        self.pose.heading_rad = float(np.clip(self.pose.heading_rad, -self.limit_rad, self.limit_rad))
+        self.steps = 0
+        self.clearance_m = self._clearance()
+        self.min_clearance_m = self.clearance_m
+        self.outcome = CRASH if self.clearance_m <= 0 else FLYING
+
+    def _clearance(self) -> float:
+        d = self.geometry.signed_distance(np.array(self.pose.x_m), np.array(self.pose.y_m))
+        return float(d) - self.sim.drone_radius_m
+
+    def step(self, action: int) -> str:
+        if self.outcome != FLYING:
+            raise RuntimeError("step() after the flight ended; call reset()")
+        p = self.pose
+        h = float(step_heading(p.heading_rad, int(action), self.step_rad, self.limit_rad))
+        dist = self.sim.speed_mps * self.dt
+        self.pose = Pose(p.x_m + dist * math.cos(h), p.y_m + dist * math.sin(h), h)
+        self.steps += 1
+        self.clearance_m = self._clearance()
+        self.min_clearance_m = min(self.min_clearance_m, self.clearance_m)
+        if self.clearance_m <= 0:
+            self.outcome = CRASH
+        elif self.pose.x_m >= self.world.goal_x_m:
+            self.outcome = SUCCESS
+        elif self.steps >= self.max_steps:
+            self.outcome = TIMEOUT
+        return self.outcome
+
+    def info(self) -> dict[str, Any]:
+        p = self.pose
+        return {
+            "x_m": p.x_m, "y_m": p.y_m, "heading_deg": math.degrees(p.heading_rad),
+            "clearance_m": self.clearance_m, "min_clearance_m": self.min_clearance_m,
+            "progress_m": p.x_m - self.world.start_x_m, "step": self.steps,
+            "t_s": self.steps * self.dt, "outcome": self.outcome,
+        }
+
+
+# --------------------------------------------------------------------- renderer
+class Renderer:
+    """The world as a PyBullet scene (DIRECT mode, TinyRenderer) and the forward camera.
+
+    Bodies have visual shapes only: collision is computed exactly by ``Geometry``,
+    so PyBullet's job is the picture.
+    """
+
+    def __init__(self, world: World, sim: SimConfig):
+        self.sim = sim
+        cam = sim.camera
+        self.client = pb.connect(pb.DIRECT)
+        c = self.client
+        # Per body: id, colour, and a bounding circle (x, y, r) for view culling.
+        self.bodies: list[int] = []
+        self.colours: list[list[float]] = []
+        circles: list[tuple[float, float, float]] = []
+
+        def body(shape: int, pos, rgb, radius_2d: float, **kw) -> None:
+            vis = pb.createVisualShape(shape, rgbaColor=[*rgb, 1.0], physicsClientId=c, **kw)
+            self.bodies.append(pb.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=c))
+            self.colours.append([*rgb, 1.0])
+            circles.append((pos[0], pos[1], radius_2d))
+
+        L, W, H = world.length_m, world.width_m, world.wall_height_m
+        t = 0.1  # wall and ground thickness, m
+        # Long walls and the ground are cut into panels: TinyRenderer does not clip
+        # triangles at the near plane, so one 100 m box loses whole faces near the camera.
+        n_panels = max(1, int(math.ceil(L / cam.panel_m)))
+        pl = L / n_panels
+        for i in range(n_panels):
+            xc = (i + 0.5) * pl
+            body(pb.GEOM_BOX, [xc, 0, -t / 2], world.ground_rgb, math.hypot(pl / 2, W / 2 + 1),
+                 halfExtents=[pl / 2, W / 2 + 1, t / 2])
+            for y in (-W / 2 - t / 2, W / 2 + t / 2):
+                body(pb.GEOM_BOX, [xc, y, H / 2], world.wall_rgb, pl / 2, halfExtents=[pl / 2, t / 2, H / 2])
+        for x in (-t / 2, L + t / 2):
+            body(pb.GEOM_BOX, [x, 0, H / 2], world.wall_rgb, W / 2 + t, halfExtents=[t / 2, W / 2 + t, H / 2])
+        for o in world.obstacles:
+            pos = [o.x_m, o.y_m, o.height_m / 2]
+            if o.shape == "cylinder":
+                body(pb.GEOM_CYLINDER, pos, o.rgb, o.radius_m, radius=o.radius_m, length=o.height_m)
+            else:
+                body(pb.GEOM_BOX, pos, o.rgb, o.bounding_radius_m,
+                     halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2])
+        self.circles = np.array(circles, dtype=np.float64)
+        self.shown = np.ones(len(self.bodies), dtype=bool)
+        self.projection = pb.computeProjectionMatrixFOV(cam.fov_deg, cam.width / cam.height, cam.near_m, cam.far_m,
+                                                        physicsClientId=c)
+        self.pitch = math.radians(cam.pitch_deg)
+        # tan of half the horizontal field of view, widened a little so nothing pops at the edges
+        self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
+
+    def visible(self, pose: Pose) -> np.ndarray:
+        """Which bodies can appear in the frame at ``pose``: bounding circle within the
+        camera's range and horizontal field of view (conservative)."""
+        c = self.circles
+        dx, dy = c[:, 0] - pose.x_m, c[:, 1] - pose.y_m
+        ch, sh = math.cos(pose.heading_rad), math.sin(pose.heading_rad)
+        ahead = dx * ch + dy * sh
+        side = np.abs(-dx * sh + dy * ch)
+        r = c[:, 2]
+        in_range = (ahead + r > 0) & (ahead - r < self.sim.camera.far_m)
+        in_fov = side - r <= np.maximum(ahead + r, 0) * self.tan_half_hfov + r
+        return in_range & in_fov
+
+    def cull(self, pose: Pose) -> None:
+        # A body with alpha 0 is skipped by TinyRenderer; toggling it costs ~1 us, far
+        # less than drawing a body the camera cannot see (~10 us each).
+        want = self.visible(pose)
+        for i in np.flatnonzero(want != self.shown):
+            rgba = self.colours[i] if want[i] else self.colours[i][:3] + [0.0]
+            pb.changeVisualShape(self.bodies[i], -1, rgbaColor=rgba, physicsClientId=self.client)
+        self.shown = want
+
+    def view_matrix(self, pose: Pose):
+        eye = [pose.x_m, pose.y_m, self.sim.altitude_m]
+        cp = math.cos(self.pitch)
+        target = [eye[0] + math.cos(pose.heading_rad) * cp, eye[1] + math.sin(pose.heading_rad) * cp,
+                  eye[2] - math.sin(self.pitch)]
+        return pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=self.client)
+
+    def render(self, pose: Pose) -> np.ndarray:
+        """The camera frame at ``pose``: (height, width, 3) uint8 RGB."""
+        cam = self.sim.camera
+        if cam.cull:
+            self.cull(pose)
+        _, _, rgba, _, _ = pb.getCameraImage(cam.width, cam.height, self.view_matrix(pose), self.projection,
+                                             renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
+                                             physicsClientId=self.client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
+
+    def close(self) -> None:
+        if self.client is not None and pb.isConnected(self.client):
+            pb.disconnect(self.client)
+        self.client = None
+
+
+# -------------------------------------------------------------------------- env
+class AvoidEnv(gym.Env):
+    """Fly a drone through a world of obstacles with one forward camera.
+
+    ## Action space
+    ``Discrete(3)``: 0 left (heading += step, up to the limit), 1 right (heading -= step),
+    2 straight (heading returns towards 0 by one step). One action per control tick
+    (``sim.control_hz``, 15 Hz by default).
+
+    ## Observation space
+    ``Box(0, 255, (camera.height, camera.width, 3), uint8)``: the RGB frame of the
+    forward camera at the drone's pose, rendered headlessly by PyBullet's TinyRenderer.
+
+    ## Starting state
+    The world's start pose. ``reset(options={"start": (x_m, y_m, heading_deg)})`` sets
+    another; ``options={"jitter": (y_m, heading_deg)}`` draws the start y and heading
+    uniformly within those bounds around the world's start, from the env's seeded rng.
+
+    ## Reward
+    Metres of progress along the map per tick; -10 on a crash. (Imitation does not
+    use it; it is there for RL users.)
+
+    ## Episode end
+    Terminated on a crash (clearance to any obstacle or wall <= 0) or on crossing the
+    goal line (success). Truncated after ``time_limit_factor`` times the straight-line
+    crossing time.
+
+    ## Info
+    ``x_m, y_m, heading_deg`` (pose), ``clearance_m`` (distance to the nearest surface
+    minus the drone's radius), ``min_clearance_m``, ``progress_m``, ``step``, ``t_s``,
+    ``outcome`` ('flying', 'crash', 'success' or 'timeout').
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
+
+    def __init__(self, world: World, sim: SimConfig | None = None, render_mode: str | None = None):
+        self.world = world
+        self.sim = sim or SimConfig()
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": self.sim.control_hz}
+        cam = self.sim.camera
+        self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), dtype=np.uint8)
+        self.action_space = gym.spaces.Discrete(3)
+        self.flight = Flight(world, self.sim)
+        self.renderer: Renderer | None = None
+        self._frame: np.ndarray | None = None
+
+    def _observe(self) -> np.ndarray:
+        if self.renderer is None:
+            self.renderer = Renderer(self.world, self.sim)
+        self._frame = self.renderer.render(self.flight.pose)
+        return self._frame
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        w = self.world
+        x, y, hdeg = w.start_x_m, w.start_y_m, w.start_heading_deg
+        if "start" in options:
+            x, y, hdeg = options["start"]
+        if "jitter" in options:
+            jy, jh = options["jitter"]
+            free = w.width_m / 2 - self.sim.drone_radius_m - 0.5
+            y = float(np.clip(y + self.np_random.uniform(-jy, jy), -free, free))
+            hdeg = hdeg + float(self.np_random.uniform(-jh, jh))
+        self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)))
+        return self._observe(), self.flight.info()
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be 0 (left), 1 (right) or 2 (straight), got {action!r}")
+        x0 = self.flight.pose.x_m
+        outcome = self.flight.step(int(action))
+        reward = self.flight.pose.x_m - x0 - (10.0 if outcome == CRASH else 0.0)
+        terminated = outcome in (CRASH, SUCCESS)
+        truncated = outcome == TIMEOUT
+        return self._observe(), float(reward), terminated, truncated, self.flight.info()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._frame if self._frame is not None else self._observe()
+        return None
+
+    def close(self):
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None

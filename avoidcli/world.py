@@ -1,0 +1,295 @@
+"""The world format (load, validate, save) and the geometry the simulator and pilots share.
+
+World file, format ``avoid.world`` version 1 (YAML, written by ``World.to_yaml``)::
+
+    format: avoid.world
+    version: 1
+    name: test_s0_000          # unique name; keystroke files refer to it
+    kind: test                 # 'train' (arena for demonstrations) or 'test' (corridor to cross)
+    seed: 0                    # generator seed, index and attempt it came from
+    index: 0
+    attempt: 0
+    arena:
+      length_m: 100.0          # x from the back wall (x=0) to the end wall (x=length_m)
+      width_m: 10.0            # side walls at y = -width_m/2 and +width_m/2
+      wall_height_m: 3.0
+      ground_rgb: [0.55, 0.55, 0.55]   # colours are RGB in [0, 1]
+      wall_rgb: [0.8, 0.8, 0.8]
+    start: {x_m: 2.0, y_m: 0.0, heading_deg: 0.0}   # heading 0 looks down +x; positive turns left
+    goal_x_m: 97.0             # crossing x = goal_x_m ends the episode as a success
+    obstacles:                 # vertical prisms standing on the ground
+    - {shape: cylinder, x_m: 9.1, y_m: -2.3, radius_m: 0.41, height_m: 2.6, rgb: [0.2, 0.2, 0.2]}
+    - {shape: box, x_m: 14.0, y_m: 1.2, size_x_m: 0.8, size_y_m: 1.1, height_m: 2.4, rgb: [0.1, 0.1, 0.1]}
+    generator: {...}           # the ArenaConfig it was generated with (informational)
+
+Lengths are metres, angles degrees. Numbers are rounded to millimetres before the
+world is checked and written, so the file is exactly the world that was checked, and
+the same seed and config give the same bytes. A world's content hash (``World.sha256``)
+is the SHA-256 of that canonical YAML.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .errors import AvoidError
+from .fileio import sha256_bytes
+
+WORLD_FORMAT = "avoid.world"
+WORLD_VERSION = 1
+KINDS = ("train", "test")
+
+
+class WorldError(AvoidError):
+    pass
+
+
+@dataclass
+class Obstacle:
+    shape: str  # 'cylinder' or 'box'
+    x_m: float
+    y_m: float
+    height_m: float
+    rgb: tuple[float, float, float]
+    radius_m: float = 0.0  # cylinders
+    size_x_m: float = 0.0  # boxes (axis-aligned)
+    size_y_m: float = 0.0
+
+    @property
+    def bounding_radius_m(self) -> float:
+        if self.shape == "cylinder":
+            return self.radius_m
+        return 0.5 * math.hypot(self.size_x_m, self.size_y_m)
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {"shape": self.shape, "x_m": self.x_m, "y_m": self.y_m}
+        if self.shape == "cylinder":
+            d["radius_m"] = self.radius_m
+        else:
+            d["size_x_m"] = self.size_x_m
+            d["size_y_m"] = self.size_y_m
+        d["height_m"] = self.height_m
+        d["rgb"] = list(self.rgb)
+        return d
+
+
+@dataclass
+class World:
+    name: str
+    kind: str
+    length_m: float
+    width_m: float
+    start_x_m: float
+    start_y_m: float
+    start_heading_deg: float
+    goal_x_m: float
+    obstacles: list[Obstacle] = field(default_factory=list)
+    wall_height_m: float = 3.0
+    ground_rgb: tuple[float, float, float] = (0.55, 0.55, 0.55)
+    wall_rgb: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    seed: int = 0
+    index: int = 0
+    attempt: int = 0
+    generator: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ format
+    def to_dict(self) -> dict:
+        return {
+            "format": WORLD_FORMAT,
+            "version": WORLD_VERSION,
+            "name": self.name,
+            "kind": self.kind,
+            "seed": self.seed,
+            "index": self.index,
+            "attempt": self.attempt,
+            "arena": {
+                "length_m": self.length_m,
+                "width_m": self.width_m,
+                "wall_height_m": self.wall_height_m,
+                "ground_rgb": list(self.ground_rgb),
+                "wall_rgb": list(self.wall_rgb),
+            },
+            "start": {"x_m": self.start_x_m, "y_m": self.start_y_m, "heading_deg": self.start_heading_deg},
+            "goal_x_m": self.goal_x_m,
+            "obstacles": [o.to_dict() for o in self.obstacles],
+            "generator": self.generator,
+        }
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None, width=200)
+
+    @property
+    def sha256(self) -> str:
+        return sha256_bytes(self.to_yaml().encode())
+
+    def geometry(self) -> "Geometry":
+        return Geometry.from_world(self)
+
+
+# ---------------------------------------------------------------------- reading
+def _num(d: dict, key: str, where: str, src: str, positive: bool = False) -> float:
+    if key not in d:
+        raise WorldError(f"{src}: missing field '{where}{key}'; add it (see the format in avoidcli/world.py)")
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise WorldError(f"{src}: field '{where}{key}' must be a number, got {v!r}")
+    if positive and v <= 0:
+        raise WorldError(f"{src}: field '{where}{key}' must be > 0, got {v!r}")
+    return float(v)
+
+
+def _rgb(d: dict, key: str, where: str, src: str) -> tuple[float, float, float]:
+    v = d.get(key)
+    if "grey" in d and key == "rgb" and v is None:  # a grey level is accepted as shorthand
+        g = _num(d, "grey", where, src)
+        v = [g, g, g]
+    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(c, (int, float)) and 0 <= c <= 1 for c in v)):
+        raise WorldError(f"{src}: field '{where}{key}' must be [r, g, b] with each in [0, 1] (or 'grey: g'), got {v!r}")
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _mapping(d: Any, where: str, src: str) -> dict:
+    if not isinstance(d, dict):
+        raise WorldError(f"{src}: field '{where}' must be a mapping, got {type(d).__name__}")
+    return d
+
+
+def world_from_dict(data: Any, src: str) -> World:
+    data = _mapping(data, "<top>", src)
+    if data.get("format") != WORLD_FORMAT:
+        raise WorldError(f"{src}: not a world file (field 'format' must be '{WORLD_FORMAT}'); regenerate it with 'avoid gen-world'")
+    if data.get("version") != WORLD_VERSION:
+        raise WorldError(f"{src}: world format version {data.get('version')!r} is not supported (this avoid reads version {WORLD_VERSION}); regenerate it with 'avoid gen-world'")
+    for key in ("name", "kind"):
+        if not isinstance(data.get(key), str) or not data.get(key):
+            raise WorldError(f"{src}: field '{key}' must be a non-empty string")
+    if data["kind"] not in KINDS:
+        raise WorldError(f"{src}: field 'kind' must be one of {KINDS}, got {data['kind']!r}")
+    arena = _mapping(data.get("arena"), "arena", src)
+    start = _mapping(data.get("start"), "start", src)
+    length = _num(arena, "length_m", "arena.", src, positive=True)
+    width = _num(arena, "width_m", "arena.", src, positive=True)
+    obstacles = []
+    raw_obs = data.get("obstacles", [])
+    if not isinstance(raw_obs, list):
+        raise WorldError(f"{src}: field 'obstacles' must be a list")
+    for i, o in enumerate(raw_obs):
+        w = f"obstacles[{i}]."
+        o = _mapping(o, w[:-1], src)
+        shape = o.get("shape")
+        if shape not in ("cylinder", "box"):
+            raise WorldError(f"{src}: field '{w}shape' must be 'cylinder' or 'box', got {shape!r}")
+        ob = Obstacle(shape=shape, x_m=_num(o, "x_m", w, src), y_m=_num(o, "y_m", w, src),
+                      height_m=_num(o, "height_m", w, src, positive=True), rgb=_rgb(o, "rgb", w, src))
+        if shape == "cylinder":
+            ob.radius_m = _num(o, "radius_m", w, src, positive=True)
+        else:
+            ob.size_x_m = _num(o, "size_x_m", w, src, positive=True)
+            ob.size_y_m = _num(o, "size_y_m", w, src, positive=True)
+        obstacles.append(ob)
+    world = World(
+        name=data["name"], kind=data["kind"], length_m=length, width_m=width,
+        wall_height_m=_num(arena, "wall_height_m", "arena.", src, positive=True),
+        ground_rgb=_rgb(arena, "ground_rgb", "arena.", src), wall_rgb=_rgb(arena, "wall_rgb", "arena.", src),
+        start_x_m=_num(start, "x_m", "start.", src), start_y_m=_num(start, "y_m", "start.", src),
+        start_heading_deg=_num(start, "heading_deg", "start.", src),
+        goal_x_m=_num(data, "goal_x_m", "", src), obstacles=obstacles,
+        seed=int(data.get("seed", 0)), index=int(data.get("index", 0)), attempt=int(data.get("attempt", 0)),
+        generator=data.get("generator") or {},
+    )
+    if not 0 < world.start_x_m < world.goal_x_m < world.length_m:
+        raise WorldError(f"{src}: need 0 < start.x_m < goal_x_m < arena.length_m; fix those fields")
+    if abs(world.start_y_m) >= world.width_m / 2:
+        raise WorldError(f"{src}: field 'start.y_m' lies outside the side walls (|y| must be < width_m/2)")
+    return world
+
+
+def load_world(path: str | Path) -> World:
+    path = Path(path)
+    if not path.is_file():
+        raise WorldError(f"{path}: world file not found; generate worlds with 'avoid gen-world --out {path.parent}'")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        line = f" line {mark.line + 1}:" if mark else ""
+        raise WorldError(f"{path}:{line} not valid YAML; fix the syntax or regenerate with 'avoid gen-world'") from None
+    return world_from_dict(data, str(path))
+
+
+def load_worlds(source: str | Path, kind: str | None = None) -> list[World]:
+    """Worlds from one file or a folder of ``*.yaml`` world files (sorted by name)."""
+    source = Path(source)
+    if source.is_file():
+        worlds = [load_world(source)]
+    elif source.is_dir():
+        files = sorted(p for p in source.glob("*.yaml") if p.name != "config.yaml")
+        worlds = [load_world(p) for p in files]
+    else:
+        raise WorldError(f"{source}: no such world file or folder; run 'avoid gen-world' first or pass --worlds DIR")
+    if kind is not None:
+        worlds = [w for w in worlds if w.kind == kind]
+    if not worlds:
+        raise WorldError(f"{source}: holds no {kind + ' ' if kind else ''}world files; run 'avoid gen-world --out {source}'")
+    names = [w.name for w in worlds]
+    if len(set(names)) != len(names):
+        raise WorldError(f"{source}: two world files share a name; world names must be unique")
+    return worlds
+
+
+# --------------------------------------------------------------------- geometry
+@dataclass
+class Geometry:
+    """The world as arrays, for exact vectorised distance queries.
+
+    ``signed_distance(x, y)`` is the distance in metres from points to the nearest
+    surface (obstacle or wall), negative inside an obstacle. The simulator's
+    collision test, ``info['clearance_m']`` and the scripted pilot all use it.
+    """
+
+    cylinders: np.ndarray  # (N, 3): x, y, radius
+    boxes: np.ndarray  # (M, 4): centre x, centre y, half size x, half size y
+    y_lo: float
+    y_hi: float
+    x_lo: float
+    x_hi: float
+
+    @classmethod
+    def from_world(cls, world: World) -> "Geometry":
+        cyl = [(o.x_m, o.y_m, o.radius_m) for o in world.obstacles if o.shape == "cylinder"]
+        box = [(o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2) for o in world.obstacles if o.shape == "box"]
+        return cls(np.array(cyl, dtype=np.float64).reshape(-1, 3), np.array(box, dtype=np.float64).reshape(-1, 4),
+                   -world.width_m / 2, world.width_m / 2, 0.0, world.length_m)
+
+    def window(self, x0: float, x1: float, y0: float = -np.inf, y1: float = np.inf) -> "Geometry":
+        """Only the obstacles that can matter for points with x in [x0, x1] and y in [y0, y1]."""
+        c, b = self.cylinders, self.boxes
+        cm = (c[:, 0] + c[:, 2] >= x0) & (c[:, 0] - c[:, 2] <= x1) & (c[:, 1] + c[:, 2] >= y0) & (c[:, 1] - c[:, 2] <= y1)
+        bm = (b[:, 0] + b[:, 2] >= x0) & (b[:, 0] - b[:, 2] <= x1) & (b[:, 1] + b[:, 3] >= y0) & (b[:, 1] - b[:, 3] <= y1)
+        return Geometry(c[cm], b[bm], self.y_lo, self.y_hi, self.x_lo, self.x_hi)
+
+    def signed_distance(self, x: np.ndarray, y: np.ndarray, walls: bool = True) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        d = np.full(np.broadcast(x, y).shape, np.inf)
+        if walls:
+            d = np.minimum(d, np.minimum(y - self.y_lo, self.y_hi - y))
+            d = np.minimum(d, np.minimum(x - self.x_lo, self.x_hi - x))
+        if len(self.cylinders):
+            c = self.cylinders
+            dc = np.hypot(x[..., None] - c[:, 0], y[..., None] - c[:, 1]) - c[:, 2]
+            d = np.minimum(d, dc.min(axis=-1))
+        if len(self.boxes):
+            b = self.boxes
+            qx = np.abs(x[..., None] - b[:, 0]) - b[:, 2]
+            qy = np.abs(y[..., None] - b[:, 1]) - b[:, 3]
+            outside = np.hypot(np.maximum(qx, 0), np.maximum(qy, 0))
+            inside = np.minimum(np.maximum(qx, qy), 0)
+            d = np.minimum(d, (outside + inside).min(axis=-1))
+        return d
