@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import List, Optional
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -35,8 +36,9 @@ app = typer.Typer(
     add_completion=False,
     rich_markup_mode="markdown",
 )
-console = Console()
-err_console = Console(stderr=True)
+# Wide enough for the summary tables when output goes to a file or CI log.
+console = Console(width=None if sys.stdout.isatty() else 120)
+err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 200)
 _DEBUG = {"on": bool(os.environ.get("AVOID_DEBUG"))}
 
 ConfigOpt = typer.Option(None, "--config", "-c", help="Pipeline config YAML (default: the built-in quick config).")
@@ -66,8 +68,7 @@ def handle_errors(fn):
 
 @app.callback()
 def main(debug: bool = typer.Option(False, "--debug", help="Show tracebacks for errors.")) -> None:
-    if debug:
-        _DEBUG["on"] = True
+    _DEBUG["on"] = debug or bool(os.environ.get("AVOID_DEBUG"))
 
 
 def _config(config: Optional[Path], overrides: Optional[List[str]]) -> Config:
@@ -81,6 +82,19 @@ def _table(title: str, columns: list[str], rows: list[list]) -> None:
     for r in rows:
         t.add_row(*[f"{v:.3f}" if isinstance(v, float) else str(v) for v in r])
     console.print(t)
+
+
+# ---------------------------------------------------------------------- config
+@app.command("config", epilog=(
+    "Examples:\n\n"
+    "  avoid config                                      # the built-in defaults (= configs/quick.yaml)\n\n"
+    "  avoid config -c configs/paper.yaml --set sim.speed_mps=3"))
+@handle_errors
+def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt) -> None:
+    """Print the resolved config (after --config and --set) as YAML."""
+    from .config import dump_config
+
+    typer.echo(dump_config(_config(config, set_)), nl=False)
 
 
 # ------------------------------------------------------------------- gen-world
@@ -145,6 +159,35 @@ def record_cmd(
            ["pilot", "episodes", "frames", "recorded", "reused", "workers", "frames/s", "outcomes"],
            [[summary["manifest"]["pilot"], len(eps), frames, summary["recorded"], summary["reused"],
              summary["workers"], round(summary["fps"], 1), ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items()))]])
+
+
+@app.command("keys-from-episode", epilog=(
+    "Example:\n\n"
+    "  avoid keys-from-episode runs/quick/demos/episode_00000.npz --out my_flight.keys"))
+@handle_errors
+def keys_from_episode_cmd(
+    episode: Path = typer.Argument(..., help="An episode file written by 'avoid record'."),
+    out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write."),
+    worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Folder of the episode's world (default: from the demos manifest's config)."),
+) -> None:
+    """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/keys.py)."""
+    from .fileio import write_text
+    from .keys import keys_from_commands
+    from .record import load_episode
+
+    if not episode.is_file():
+        raise AvoidError(f"{episode}: episode file not found; pass a file from an 'avoid record' output folder")
+    ep = load_episode(episode)
+    meta = ep["meta"]
+    cfg = load_config(episode.parent / "config.yaml") if (episode.parent / "config.yaml").is_file() else Config()
+    rec = keys_from_commands(ep["actions"], cfg.sim.control_hz, meta["world"], meta["world_sha256"])
+    p = ep["poses"][0] if len(ep["poses"]) else None
+    note = (f"Made by 'avoid keys-from-episode {episode}': the commands flown in that episode ({meta['pilot']} pilot,\n"
+            f"outcome {meta['outcome']}), as key presses. Replay starts at the world's start pose")
+    if p is not None:
+        note += f";\nthe episode started at x={p[0]:.3f} y={p[1]:.3f} heading={float(np.degrees(p[2])):.3f} deg."
+    write_text(out, rec.to_text(note))
+    console.print(f"wrote {out}: {len(rec.events)} key events, {rec.end_s:.3f} s, world {meta['world']}")
 
 
 # ------------------------------------------------------------------ preprocess

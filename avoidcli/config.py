@@ -32,9 +32,9 @@ class ArenaConfig:
     """How one kind of world (train arena or test corridor) is generated."""
 
     length_m: float = 40.0  # along x, from the back wall (x=0) to the end wall
-    width_m: float = 14.0  # along y, walls at y = +-width/2
+    width_m: float = 12.0  # along y, walls at y = +-width/2
     wall_height_m: float = 3.0
-    obstacle_density: float = 2.0  # obstacles per 100 m^2 of the obstacle zone
+    obstacle_density: float = 3.0  # obstacles per 100 m^2 of the obstacle zone
     box_fraction: float = 0.3  # share of obstacles that are boxes (the rest cylinders)
     cylinder_radius_m: tuple[float, float] = (0.3, 0.6)  # uniform range
     box_side_m: tuple[float, float] = (0.6, 1.2)  # side lengths, uniform range
@@ -266,17 +266,33 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
     return value
 
 
-def from_dict(cls: type, data: dict, source: str = "config", prefix: str = "") -> Any:
-    """Build dataclass ``cls`` from ``data``, rejecting unknown keys."""
+def from_dict(cls: type, data: dict, source: str = "config", prefix: str = "", base: Any = None) -> Any:
+    """Build dataclass ``cls`` from ``data``, rejecting unknown keys.
+
+    Fields missing from ``data`` keep their value in ``base`` (by default ``cls()``), so
+    a partial section only changes what it names, however the section's default was made.
+    """
+    base = cls() if base is None else base
     hints = typing.get_type_hints(cls)
     names = [f.name for f in dataclasses.fields(cls)]
-    kwargs = {}
-    for key, value in data.items():
+    for key in data:
         if key not in names:
             close = difflib.get_close_matches(str(key), names, n=1)
             hint = f"did you mean '{prefix}{close[0]}'?" if close else f"valid keys: {', '.join(names)}"
             raise ConfigError(f"{source}: unknown config key '{prefix}{key}'; {hint}")
-        kwargs[key] = _coerce(value, hints[key], prefix + key, source)
+    kwargs = {}
+    for key in names:
+        current = getattr(base, key)
+        if key not in data:
+            kwargs[key] = current
+        elif dataclasses.is_dataclass(hints[key]):
+            value = data[key]
+            if not isinstance(value, dict):
+                raise ConfigError(f"{source}: field '{prefix}{key}' must be a mapping of "
+                                  f"{hints[key].__name__} fields, got {type(value).__name__}")
+            kwargs[key] = from_dict(hints[key], value, source, prefix + key + ".", current)
+        else:
+            kwargs[key] = _coerce(data[key], hints[key], prefix + key, source)
     try:
         return cls(**kwargs)
     except ConfigError as e:

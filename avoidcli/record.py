@@ -84,6 +84,7 @@ def _config_from(spec: EpisodeSpec) -> Config:
     return from_dict(Config, spec.config, "episode spec")
 
 
+
 def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     """Fly one episode and write its file; return its manifest row."""
     from .keys import load_keys
@@ -180,7 +181,10 @@ def load_episode(path: str | Path) -> dict[str, np.ndarray]:
 
 # ------------------------------------------------------------------------ run
 def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: list[str] | None) -> list[EpisodeSpec]:
-    conf = {"sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot), "record": to_dict(cfg.record)}
+    # Neither the worker count nor the number of episodes changes an episode, so neither
+    # is part of its spec: any --workers gives the same bytes, and a longer run reuses a shorter one's.
+    rec = {k: v for k, v in to_dict(cfg.record).items() if k not in ("workers", "episodes")}
+    conf = {"sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot), "record": rec}
     specs = []
     if cfg.record.pilot == "keys" or keys_files:
         from .keys import load_keys

@@ -239,7 +239,11 @@ class AvoidEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 
-    def __init__(self, world: World, sim: SimConfig | None = None, render_mode: str | None = None):
+    def __init__(self, world: World | str, sim: SimConfig | None = None, render_mode: str | None = None):
+        if not isinstance(world, World):
+            from .world import load_world
+
+            world = load_world(world)
         self.world = world
         self.sim = sim or SimConfig()
         self.render_mode = render_mode
@@ -291,3 +295,6 @@ class AvoidEnv(gym.Env):
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
+
+
+gym.register(id="avoid/Avoid-v0", entry_point="avoidcli.sim:AvoidEnv")

@@ -1,0 +1,45 @@
+# avoid: the README's two commands are `make demo` and `make test`.
+PY      ?= python3
+VENV    ?= .venv
+BIN     := $(VENV)/bin
+AVOID   := $(BIN)/avoid
+CONFIG  ?= configs/quick.yaml
+RUN_DIR ?= runs/quick
+
+.PHONY: setup demo test bench worlds example-keys clean
+
+# Everything from nothing: a virtual environment with the exact versions CI uses.
+$(VENV)/.installed: pyproject.toml constraints.txt
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade "pip>=24"
+	$(BIN)/pip install --quiet -c constraints.txt -e ".[test]"
+	touch $@
+
+setup: $(VENV)/.installed
+
+# The main job on the quick config: every stage, each reading and writing files under $(RUN_DIR).
+demo: setup
+	$(AVOID) gen-world  --config $(CONFIG) --set run_dir=$(RUN_DIR)
+	$(AVOID) record     --config $(CONFIG) --set run_dir=$(RUN_DIR)
+	$(AVOID) preprocess --config $(CONFIG) --set run_dir=$(RUN_DIR)
+
+test: setup
+	$(BIN)/python -m pytest
+
+bench: setup
+	$(BIN)/python benchmarks/run_all.py
+
+# The worlds shipped in worlds/: three training arenas and the three canonical test maps.
+worlds: setup
+	$(AVOID) gen-world --kind train --count 3 --seed 100 --prefix train_arena --out worlds --no-progress
+	$(AVOID) gen-world --kind test  --count 3 --seed 200 --prefix canonical   --out worlds --no-progress
+
+# The example keystroke file: a scripted flight (no start jitter) of worlds/train_arena_000,
+# turned into key presses and releases.
+example-keys: setup
+	$(AVOID) record --worlds worlds/train_arena_000.yaml --out runs/example-keys --no-progress \
+	  --set record.episodes=1 --set record.start_jitter_y_m=0 --set record.start_jitter_heading_deg=0
+	$(AVOID) keys-from-episode runs/example-keys/episode_00000.npz --out examples/keys/train_arena_000.keys
+
+clean:
+	rm -rf runs bench-results

@@ -1,0 +1,114 @@
+# The quick config: the whole pipeline in minutes on 2 CPU cores. These are the
+# built-in defaults (tests/test_config.py keeps them equal); print them with `avoid config`.
+run_dir: runs/quick
+gen_world:
+  seed: 0
+  train_count: 6
+  test_count: 20
+  max_attempts: 20
+  train:
+    length_m: 40.0
+    width_m: 12.0
+    wall_height_m: 3.0
+    obstacle_density: 3.0
+    box_fraction: 0.3
+    cylinder_radius_m:
+    - 0.3
+    - 0.6
+    box_side_m:
+    - 0.6
+    - 1.2
+    obstacle_height_m:
+    - 2.2
+    - 3.0
+    obstacle_grey:
+    - 0.05
+    - 0.35
+    min_gap_m: 1.4
+    wall_gap_m: 0.3
+    start_x_m: 2.0
+    start_clear_m: 6.0
+    goal_margin_m: 3.0
+    ground_grey: 0.55
+    wall_grey: 0.8
+  test:
+    length_m: 100.0
+    width_m: 10.0
+    wall_height_m: 3.0
+    obstacle_density: 2.0
+    box_fraction: 0.3
+    cylinder_radius_m:
+    - 0.3
+    - 0.6
+    box_side_m:
+    - 0.6
+    - 1.2
+    obstacle_height_m:
+    - 2.2
+    - 3.0
+    obstacle_grey:
+    - 0.05
+    - 0.35
+    min_gap_m: 1.4
+    wall_gap_m: 0.3
+    start_x_m: 2.0
+    start_clear_m: 6.0
+    goal_margin_m: 3.0
+    ground_grey: 0.55
+    wall_grey: 0.8
+sim:
+  speed_mps: 2.0
+  altitude_m: 1.0
+  control_hz: 15.0
+  heading_step_deg: 3.0
+  heading_limit_deg: 45.0
+  drone_radius_m: 0.25
+  time_limit_factor: 2.5
+  camera:
+    width: 64
+    height: 64
+    fov_deg: 90.0
+    near_m: 0.05
+    far_m: 40.0
+    pitch_deg: 0.0
+    panel_m: 4.0
+    cull: true
+pilot:
+  horizon_s: 4.0
+  hold_ticks:
+  - 2
+  - 4
+  - 7
+  - 10
+  - 14
+  - 19
+  - 25
+  - 32
+  safe_clearance_m: 1.0
+  weight_clearance: 4.0
+  weight_center: 0.6
+  center_band: 0.3
+  weight_heading: 0.3
+  weight_turn: 0.05
+  weight_switch: 0.15
+record:
+  seed: 0
+  episodes: 24
+  workers: 1
+  pilot: scripted
+  world_kind: train
+  start_jitter_y_m: 2.0
+  start_jitter_heading_deg: 30.0
+  noise:
+    burst_prob: 0.0
+    burst_ticks:
+    - 3
+    - 8
+preprocess:
+  seed: 0
+  clip_length: 8
+  image_size:
+  - 32
+  - 32
+  test_fraction: 0.3
+  include_crashed: false

@@ -1,0 +1,80 @@
+import numpy as np
+import pytest
+
+from avoidcli import clips, gen_world, record
+from avoidcli.clips import ClipBuffer, ClipData, clip_windows, to_model_frames
+from avoidcli.paths import CLIP_FRAMES
+from conftest import tiny_config
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("clips")
+    cfg = tiny_config(tmp, "record.episodes=10")
+    gen_world.run(cfg, tmp / "worlds", progress=False)
+    record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
+    meta = clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    return cfg, tmp, meta
+
+
+def test_split_is_7_to_3_by_episode(run):
+    cfg, tmp, meta = run
+    data = ClipData(tmp / "clips")
+    split = data.index["episode_split"]
+    assert (split == 1).sum() == 3 and (split == 0).sum() == 7
+    starts, lengths = data.index["episode_start"], data.index["episode_length"]
+    ep_of_frame = np.repeat(np.arange(len(starts)), lengths)
+    train_eps = set(ep_of_frame[data.windows(data.clips("train")).ravel()])
+    test_eps = set(ep_of_frame[data.windows(data.clips("test")).ravel()])
+    assert train_eps.isdisjoint(test_eps)  # no episode, and no frame of one, on both sides
+    assert len(data.clips("train")) + len(data.clips("test")) == meta["frames"]
+    assert meta["counts"]["train"]["clips"] == len(data.clips("train"))
+
+
+def test_frames_are_stored_once(run):
+    cfg, tmp, meta = run
+    T = cfg.preprocess.clip_length
+    h, w = cfg.preprocess.image_size
+    frames_bytes = meta["frames"] * h * w
+    on_disk = sum(p.stat().st_size for p in (tmp / "clips").iterdir())
+    assert on_disk < 1.2 * frames_bytes + 200_000  # about one copy of the frames
+    assert on_disk < T * frames_bytes / 2  # far from T copies
+
+
+def test_clips_are_grayscale_resized_windows_labelled_at_their_last_frame(run):
+    cfg, tmp, meta = run
+    data = ClipData(tmp / "clips")
+    ep = record.load_episode(tmp / "demos" / "episode_00000.npz")
+    e0 = meta["episodes"][0]
+    assert e0["file"] == "episode_00000.npz"
+    ends = np.arange(e0["start"], e0["start"] + e0["length"])
+    x, y = data.batch(ends)
+    assert x.shape == (len(ends), cfg.preprocess.clip_length, 16, 16) and x.dtype == np.uint8
+    assert np.array_equal(y, ep["labels"])
+    expect = to_model_frames(ep["frames"], (16, 16))
+    assert np.array_equal(x[:, -1], expect)
+    assert np.array_equal(x[0], np.repeat(expect[:1], cfg.preprocess.clip_length, axis=0))  # padded at the start
+
+
+def test_live_clip_buffer_matches_the_stored_clips(run):
+    cfg, tmp, meta = run
+    data = ClipData(tmp / "clips")
+    ep = record.load_episode(tmp / "demos" / "episode_00000.npz")
+    buf = ClipBuffer(cfg.preprocess.clip_length, tuple(cfg.preprocess.image_size))
+    x, _ = data.batch(np.arange(meta["episodes"][0]["length"]))
+    for i, frame in enumerate(ep["frames"]):
+        assert np.array_equal(buf.push(frame), x[i])
+
+
+def test_crashed_excluded_by_default_and_aggregation(run, tmp_path):
+    cfg, tmp, meta = run
+    # aggregate the same folder twice: twice the episodes, still a clean split
+    m2 = clips.run(cfg, [tmp / "demos", tmp / "demos"], tmp_path / "agg", progress=False)
+    assert m2["frames"] == 2 * meta["frames"]
+    assert sum(e["outcome"] == "crash" for e in m2["episodes"]) == 0
+
+
+def test_clip_windows_clamp_at_episode_start():
+    starts = np.array([0, 0, 0, 3, 3, 3, 3])
+    w = clip_windows(np.array([1, 4, 6]), starts, 3)
+    assert w.tolist() == [[0, 0, 1], [3, 3, 4], [4, 5, 6]]

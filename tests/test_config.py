@@ -1,0 +1,52 @@
+from pathlib import Path
+
+import pytest
+import yaml
+
+from avoidcli.config import Config, ConfigError, dump_config, load_config, to_dict
+from conftest import REPO
+
+
+def test_quick_yaml_is_the_builtin_default():
+    # configs/quick.yaml spells out the defaults: the two must not drift apart.
+    assert to_dict(load_config(REPO / "configs" / "quick.yaml")) == to_dict(Config())
+
+
+def test_unknown_key_names_the_closest_valid_key(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("sim:\n  sped_mps: 3\n")
+    with pytest.raises(ConfigError, match=r"c.yaml: unknown config key 'sim.sped_mps'; did you mean 'sim.speed_mps'"):
+        load_config(p)
+
+
+def test_wrong_type_names_the_field(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("record:\n  episodes: many\n")
+    with pytest.raises(ConfigError, match=r"field 'record.episodes' must be an integer"):
+        load_config(p)
+
+
+def test_invalid_yaml_names_the_line(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("sim:\n  speed_mps: [1,\n")
+    with pytest.raises(ConfigError, match=r"c.yaml: line \d+"):
+        load_config(p)
+
+
+def test_set_overrides_nested_fields_and_keeps_section_defaults():
+    cfg = load_config(None, ["gen_world.test.obstacle_density=2.5", "sim.camera.width=48"])
+    assert cfg.gen_world.test.obstacle_density == 2.5
+    assert cfg.gen_world.test.length_m == Config().gen_world.test.length_m  # not the train default
+    assert cfg.sim.camera.width == 48
+
+
+def test_validation_message_says_how_to_fix():
+    with pytest.raises(ConfigError, match="heading_step_deg"):
+        load_config(None, ["sim.heading_step_deg=90", "sim.heading_limit_deg=45"])
+
+
+def test_dump_round_trips(tmp_path):
+    cfg = load_config(None, ["record.episodes=7"])
+    p = tmp_path / "c.yaml"
+    p.write_text(dump_config(cfg))
+    assert to_dict(load_config(p)) == to_dict(cfg)

@@ -1,0 +1,47 @@
+import numpy as np
+import pytest
+
+from avoidcli import LEFT, RIGHT, STRAIGHT
+from avoidcli.keys import KeysError, keys_from_commands, load_keys, parse_keys
+from conftest import REPO
+
+GOOD = """avoid-keys 1
+world w sha256:abc
+0.000 down left
+0.200 down right
+0.400 up right
+0.600 up left
+1.000 end
+"""
+
+
+def test_key_state_per_tick():
+    c = parse_keys(GOOD).commands(10.0)
+    # left held 0-0.6 (right wins 0.2-0.4 as the latest press), then straight
+    assert list(c) == [LEFT, LEFT, RIGHT, RIGHT, LEFT, LEFT, STRAIGHT, STRAIGHT, STRAIGHT, STRAIGHT]
+
+
+def test_commands_round_trip_through_keys():
+    rng = np.random.default_rng(0)
+    cmds = np.repeat(rng.integers(0, 3, 40), rng.integers(1, 9, 40)).astype(np.uint8)
+    rec = keys_from_commands(cmds, 15.0, "w", "abc")
+    again = parse_keys(rec.to_text("a comment"), "x").commands(15.0)
+    assert np.array_equal(again, cmds)
+
+
+@pytest.mark.parametrize("text,match", [
+    ("avoid-keys 2\n", "line 1: expected the header 'avoid-keys 1'"),
+    ("avoid-keys 1\nworld w sha256:a\n0.5 down up\n1 end\n", "line 3: expected '<time_s> down|up left|right'"),
+    ("avoid-keys 1\nworld w sha256:a\n0.5 down left\n0.1 up left\n1 end\n", "line 4: time 0.1 goes backwards"),
+    ("avoid-keys 1\nworld w sha256:a\n0.5 down left\n", "missing the final '<time_s> end' line"),
+    ("avoid-keys 1\n0.5 down left\n1 end\n", "no 'world <name> sha256:<hex>' line"),
+    ("avoid-keys 1\nworld w\n1 end\n", "line 2: expected 'world <name> sha256:<hex>'"),
+])
+def test_malformed_keys_name_the_line(text, match):
+    with pytest.raises(KeysError, match=match):
+        parse_keys(text, "bad.keys")
+
+
+def test_example_file_parses():
+    rec = load_keys(REPO / "examples" / "keys" / "train_arena_000.keys")
+    assert rec.world_name == "train_arena_000" and rec.end_s > 5

@@ -1,0 +1,116 @@
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from avoidcli import gen_world, record
+from avoidcli.errors import AvoidError
+from avoidcli.paths import MANIFEST, episode_file
+from conftest import REPO, tiny_config
+
+ARRAYS = ("frames", "labels", "actions", "poses", "clearance_m", "t_s")
+
+
+@pytest.fixture
+def worlds(tmp_path):
+    cfg = tiny_config(tmp_path)
+    gen_world.run(cfg, tmp_path / "worlds", progress=False)
+    return tmp_path / "worlds"
+
+
+def test_workers_do_not_change_the_episodes(tmp_path, worlds):
+    cfg = tiny_config(tmp_path, "record.noise.burst_prob=0.05")
+    cfg.record.workers = 1
+    record.run(cfg, worlds, tmp_path / "w1", progress=False)
+    cfg.record.workers = 2
+    record.run(cfg, worlds, tmp_path / "w2", progress=False)
+    for i in range(cfg.record.episodes):
+        a = np.load(tmp_path / "w1" / episode_file(i))
+        b = np.load(tmp_path / "w2" / episode_file(i))
+        for k in ARRAYS:
+            assert np.array_equal(a[k], b[k]), (i, k)
+        assert (tmp_path / "w1" / episode_file(i)).read_bytes() == (tmp_path / "w2" / episode_file(i)).read_bytes()
+    assert (tmp_path / "w1" / MANIFEST).read_text() == (tmp_path / "w2" / MANIFEST).read_text()
+
+
+def test_episode_file_format(tmp_path, worlds):
+    cfg = tiny_config(tmp_path, "record.episodes=1")
+    record.run(cfg, worlds, tmp_path / "d", progress=False)
+    ep = record.load_episode(tmp_path / "d" / episode_file(0))
+    n = ep["meta"]["length"]
+    assert ep["frames"].shape == (n, 32, 32, 3) and ep["frames"].dtype == np.uint8
+    assert ep["labels"].shape == (n,) and set(np.unique(ep["labels"])) <= {0, 1, 2}
+    assert ep["poses"].shape == (n, 3) and ep["t_s"][1] == pytest.approx(1 / 15, abs=1e-6)
+    m = json.loads((tmp_path / "d" / MANIFEST).read_text())
+    assert m["format"] == "avoid.demos" and m["episodes"][0]["outcome"] == ep["meta"]["outcome"]
+    assert set(m["worlds"]) == {w for w in m["worlds"]} and all(len(v) == 64 for v in m["worlds"].values())
+
+
+def test_noise_injection_keeps_the_pilots_labels(tmp_path, worlds):
+    cfg = tiny_config(tmp_path, "record.noise.burst_prob=0.2", "record.episodes=2")
+    record.run(cfg, worlds, tmp_path / "d", progress=False)
+    ep = record.load_episode(tmp_path / "d" / episode_file(0))
+    assert (ep["labels"] != ep["actions"]).any()
+
+
+def test_interrupted_run_keeps_and_reuses_finished_episodes(tmp_path, worlds):
+    cfg = tiny_config(tmp_path)
+    out = tmp_path / "d"
+    record.run(cfg, worlds, out, progress=False)
+    before = (out / episode_file(1)).read_bytes()
+    (out / episode_file(2)).unlink()  # as if the run had died before episode 2 was written
+    (out / MANIFEST).unlink()
+    s = record.run(cfg, worlds, out, progress=False)
+    assert s["reused"] == 3 and s["recorded"] == 1
+    assert (out / episode_file(1)).read_bytes() == before
+    # a changed config re-records instead of reusing stale episodes
+    cfg2 = tiny_config(tmp_path, "sim.speed_mps=2.5")
+    assert record.run(cfg2, worlds, out, progress=False)["reused"] == 0
+
+
+def test_crashed_episodes_are_kept_and_flagged(tmp_path):
+    # A keystroke file that flies hard left crashes into the side wall.
+    from avoidcli.keys import KeyRecording
+    from avoidcli.world import load_world
+
+    w = load_world(REPO / "worlds" / "train_arena_000.yaml")
+    kf = tmp_path / "crash.keys"
+    kf.write_text(KeyRecording(w.name, w.sha256, [(0.0, "down", "left")], 60.0).to_text())
+    cfg = tiny_config(tmp_path)
+    s = record.run(cfg, REPO / "worlds", tmp_path / "d", keys_files=[str(kf)], progress=False)
+    assert s["manifest"]["episodes"][0]["outcome"] == "crash"
+    assert (tmp_path / "d" / episode_file(0)).is_file()
+
+
+def test_keystroke_replay_is_deterministic(tmp_path):
+    cfg = tiny_config(tmp_path)
+    keys = [str(REPO / "examples" / "keys" / "train_arena_000.keys")]
+    record.run(cfg, REPO / "worlds", tmp_path / "a", keys_files=keys, progress=False)
+    record.run(cfg, REPO / "worlds", tmp_path / "b", keys_files=keys, progress=False)
+    a, b = np.load(tmp_path / "a" / episode_file(0)), np.load(tmp_path / "b" / episode_file(0))
+    for k in ARRAYS:
+        assert np.array_equal(a[k], b[k])
+    assert json.loads(str(a["meta"]))["outcome"] == "success"
+
+
+def test_keys_for_another_version_of_the_world_are_refused(tmp_path):
+    text = (REPO / "examples" / "keys" / "train_arena_000.keys").read_text()
+    bad = tmp_path / "k.keys"
+    bad.write_text(text.replace("sha256:", "sha256:00"))
+    with pytest.raises(AvoidError, match="line 2: world 'train_arena_000' has sha256"):
+        record.run(tiny_config(tmp_path), REPO / "worlds", tmp_path / "d", keys_files=[str(bad)], progress=False)
+
+
+def test_keys_replay_reproduces_the_flight_it_was_made_from(tmp_path):
+    from avoidcli.keys import keys_from_commands
+
+    cfg = tiny_config(tmp_path, "record.episodes=1", "record.start_jitter_y_m=0", "record.start_jitter_heading_deg=0")
+    record.run(cfg, REPO / "worlds" / "train_arena_001.yaml", tmp_path / "s", progress=False)
+    src = record.load_episode(tmp_path / "s" / episode_file(0))
+    m = src["meta"]
+    kf = tmp_path / "k.keys"
+    kf.write_text(keys_from_commands(src["actions"], 15.0, m["world"], m["world_sha256"]).to_text())
+    record.run(cfg, REPO / "worlds", tmp_path / "r", keys_files=[str(kf)], progress=False)
+    rep = record.load_episode(tmp_path / "r" / episode_file(0))
+    assert np.array_equal(rep["frames"], src["frames"]) and np.array_equal(rep["poses"], src["poses"])
