@@ -79,7 +79,10 @@ class ScriptedPilot:
             h = step_heading(h, self.plans[:, t], self.step_rad, self.limit_rad)
             dx[:, t] = dist * np.cos(h)
             dy[:, t] = dist * np.sin(h)
-        return np.cumsum(dx, axis=1), np.cumsum(dy, axis=1), h
+        # Score every other tick: a step is speed/control_hz (0.13 m by default), and the
+        # hit margin below covers the gap between two scored points.
+        keep = np.arange(self.horizon)[self.horizon - 1::-2][::-1]
+        return np.cumsum(dx, axis=1)[:, keep], np.cumsum(dy, axis=1)[:, keep], h
 
     def choose(self, x: float, y: float, heading_rad: float) -> int:
         cfg = self.cfg
@@ -91,9 +94,10 @@ class ScriptedPilot:
         clearance = local.signed_distance(px, py) - self.sim.drone_radius_m  # (C, H)
         beyond_goal = px >= self.world.goal_x_m
         clearance = np.where(beyond_goal, np.inf, clearance)
-        hit = clearance <= 0.05
+        hit = clearance <= self.sim.speed_mps / self.sim.control_hz  # see _offsets
         any_hit = hit.any(axis=1)
-        first_hit = np.where(any_hit, hit.argmax(axis=1), self.horizon)
+        n_scored = hit.shape[1]
+        first_hit = np.where(any_hit, hit.argmax(axis=1), n_scored)
         deficit = np.maximum(cfg.safe_clearance_m - clearance, 0.0)
         half_w = self.world.width_m / 2
         off_axis = np.maximum(np.abs(py[:, -1]) / half_w - cfg.center_band, 0.0)
@@ -102,7 +106,7 @@ class ScriptedPilot:
                 + cfg.weight_heading * (h_end / self.limit_rad) ** 2
                 + cfg.weight_turn * (self.first != STRAIGHT)
                 + cfg.weight_switch * (self.first != self.last))
-        cost = np.where(any_hit, 100.0 + 100.0 * (self.horizon - first_hit) / self.horizon, cost)
+        cost = np.where(any_hit, 100.0 + 100.0 * (n_scored - first_hit) / n_scored, cost)
         return int(self.first[int(np.argmin(cost))])
 
     def act(self, obs, info) -> int:

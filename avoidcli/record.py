@@ -92,14 +92,15 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     from .sim import AvoidEnv
 
     cfg = _config_from(spec)
-    world = load_world(spec.world_file)
-    key = spec.world_file + json.dumps(spec.config["sim"], sort_keys=True)
+    # A worker keeps the environment (and its PyBullet scene) of the world it flew last.
+    key = spec.world_file + spec.world_sha256 + json.dumps(spec.config["sim"], sort_keys=True)
     env = _ENV_CACHE.get(key)
     if env is None:
         for old in _ENV_CACHE.values():
             old.close()
         _ENV_CACHE.clear()
-        env = _ENV_CACHE[key] = AvoidEnv(world, cfg.sim)
+        env = _ENV_CACHE[key] = AvoidEnv(load_world(spec.world_file), cfg.sim)
+    world = env.world
     rng = np.random.default_rng([cfg.record.seed, spec.index])
     if spec.pilot == "keys":
         pilot = KeysPilot(load_keys(spec.keys_file), cfg.sim)

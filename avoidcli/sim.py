@@ -30,6 +30,12 @@ FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
 def step_heading(heading: np.ndarray | float, action: np.ndarray | int, step: float, limit: float):
     """The paper's heading rule, vectorised: left/right turn by ``step`` up to +-``limit``;
     straight returns the heading towards 0 by ``step`` (and lands exactly on 0)."""
+    if isinstance(heading, float) and isinstance(action, int):  # one drone: plain floats are 10x faster
+        if action == LEFT:
+            return min(heading + step, limit)
+        if action == RIGHT:
+            return max(heading - step, -limit)
+        return heading - math.copysign(min(abs(heading), step), heading) if heading else 0.0
     h = np.asarray(heading, dtype=np.float64)
     a = np.asarray(action)
     left = np.minimum(h + step, limit)
@@ -75,14 +81,16 @@ class Flight:
         self.outcome = CRASH if self.clearance_m <= 0 else FLYING
 
     def _clearance(self) -> float:
-        d = self.geometry.signed_distance(np.array(self.pose.x_m), np.array(self.pose.y_m))
+        # No obstacle farther along x than the side walls' distance can be the nearest surface.
+        x, reach = self.pose.x_m, self.world.width_m / 2
+        d = self.geometry.window(x - reach, x + reach).signed_distance(np.array(x), np.array(self.pose.y_m))
         return float(d) - self.sim.drone_radius_m
 
     def step(self, action: int) -> str:
         if self.outcome != FLYING:
             raise RuntimeError("step() after the flight ended; call reset()")
         p = self.pose
-        h = float(step_heading(p.heading_rad, int(action), self.step_rad, self.limit_rad))
+        h = step_heading(float(p.heading_rad), int(action), self.step_rad, self.limit_rad)
         dist = self.sim.speed_mps * self.dt
         self.pose = Pose(p.x_m + dist * math.cos(h), p.y_m + dist * math.sin(h), h)
         self.steps += 1
@@ -277,7 +285,7 @@ class AvoidEnv(gym.Env):
         return self._observe(), self.flight.info()
 
     def step(self, action):
-        if not self.action_space.contains(action):
+        if not (isinstance(action, (int, np.integer)) and 0 <= action <= 2) and not self.action_space.contains(action):
             raise ValueError(f"action must be 0 (left), 1 (right) or 2 (straight), got {action!r}")
         x0 = self.flight.pose.x_m
         outcome = self.flight.step(int(action))

@@ -41,6 +41,7 @@ import yaml
 from .errors import AvoidError
 from .fileio import sha256_bytes
 
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 10x faster
 WORLD_FORMAT = "avoid.world"
 WORLD_VERSION = 1
 KINDS = ("train", "test")
@@ -215,7 +216,7 @@ def load_world(path: str | Path) -> World:
     if not path.is_file():
         raise WorldError(f"{path}: world file not found; generate worlds with 'avoid gen-world --out {path.parent}'")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_YAML_LOADER)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f" line {mark.line + 1}:" if mark else ""
@@ -251,10 +252,13 @@ class Geometry:
     ``signed_distance(x, y)`` is the distance in metres from points to the nearest
     surface (obstacle or wall), negative inside an obstacle. The simulator's
     collision test, ``info['clearance_m']`` and the scripted pilot all use it.
+
+    Every obstacle is a rounded rectangle (centre x, centre y, half size x, half size y,
+    corner radius): a box has radius 0, a cylinder of radius r is a 'box' of half size r
+    rounded by r. One formula then serves both, sorted by x for window queries.
     """
 
-    cylinders: np.ndarray  # (N, 3): x, y, radius
-    boxes: np.ndarray  # (M, 4): centre x, centre y, half size x, half size y
+    shapes: np.ndarray  # (N, 5): cx, cy, hx, hy, r
     y_lo: float
     y_hi: float
     x_lo: float
@@ -262,34 +266,36 @@ class Geometry:
 
     @classmethod
     def from_world(cls, world: World) -> "Geometry":
-        cyl = [(o.x_m, o.y_m, o.radius_m) for o in world.obstacles if o.shape == "cylinder"]
-        box = [(o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2) for o in world.obstacles if o.shape == "box"]
-        return cls(np.array(cyl, dtype=np.float64).reshape(-1, 3), np.array(box, dtype=np.float64).reshape(-1, 4),
-                   -world.width_m / 2, world.width_m / 2, 0.0, world.length_m)
+        rows = [(o.x_m, o.y_m, o.radius_m, o.radius_m, o.radius_m) if o.shape == "cylinder"
+                else (o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2, 0.0) for o in world.obstacles]
+        shapes = np.array(sorted(rows), dtype=np.float64).reshape(-1, 5)
+        return cls(shapes, -world.width_m / 2, world.width_m / 2, 0.0, world.length_m)
 
-    def window(self, x0: float, x1: float, y0: float = -np.inf, y1: float = np.inf) -> "Geometry":
-        """Only the obstacles that can matter for points with x in [x0, x1] and y in [y0, y1]."""
-        c, b = self.cylinders, self.boxes
-        cm = (c[:, 0] + c[:, 2] >= x0) & (c[:, 0] - c[:, 2] <= x1) & (c[:, 1] + c[:, 2] >= y0) & (c[:, 1] - c[:, 2] <= y1)
-        bm = (b[:, 0] + b[:, 2] >= x0) & (b[:, 0] - b[:, 2] <= x1) & (b[:, 1] + b[:, 3] >= y0) & (b[:, 1] - b[:, 3] <= y1)
-        return Geometry(c[cm], b[bm], self.y_lo, self.y_hi, self.x_lo, self.x_hi)
+    def __post_init__(self) -> None:
+        # The largest x half-extent, so a window query is a binary search on the sorted x.
+        self._reach = float(self.shapes[:, 2].max()) if len(self.shapes) else 0.0
+
+    def window(self, x0: float, x1: float) -> "Geometry":
+        """Only the obstacles that reach into x in [x0, x1]: O(log n) in the map's obstacles,
+        so queries cost the same on a 1 km map as on a 50 m one."""
+        i0, i1 = np.searchsorted(self.shapes[:, 0], [x0 - self._reach, x1 + self._reach])
+        g = Geometry.__new__(Geometry)
+        g.shapes = self.shapes[i0:i1]
+        g.y_lo, g.y_hi, g.x_lo, g.x_hi, g._reach = self.y_lo, self.y_hi, self.x_lo, self.x_hi, self._reach
+        return g
 
     def signed_distance(self, x: np.ndarray, y: np.ndarray, walls: bool = True) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
-        d = np.full(np.broadcast(x, y).shape, np.inf)
         if walls:
-            d = np.minimum(d, np.minimum(y - self.y_lo, self.y_hi - y))
-            d = np.minimum(d, np.minimum(x - self.x_lo, self.x_hi - x))
-        if len(self.cylinders):
-            c = self.cylinders
-            dc = np.hypot(x[..., None] - c[:, 0], y[..., None] - c[:, 1]) - c[:, 2]
-            d = np.minimum(d, dc.min(axis=-1))
-        if len(self.boxes):
-            b = self.boxes
-            qx = np.abs(x[..., None] - b[:, 0]) - b[:, 2]
-            qy = np.abs(y[..., None] - b[:, 1]) - b[:, 3]
-            outside = np.hypot(np.maximum(qx, 0), np.maximum(qy, 0))
-            inside = np.minimum(np.maximum(qx, qy), 0)
-            d = np.minimum(d, (outside + inside).min(axis=-1))
+            d = np.minimum(np.minimum(y - self.y_lo, self.y_hi - y), np.minimum(x - self.x_lo, self.x_hi - x))
+        else:
+            d = np.full(np.broadcast(x, y).shape, np.inf)
+        if len(self.shapes):
+            s = self.shapes
+            r = s[:, 4]
+            qx = np.abs(x[..., None] - s[:, 0]) - (s[:, 2] - r)
+            qy = np.abs(y[..., None] - s[:, 1]) - (s[:, 3] - r)
+            dist = np.hypot(np.maximum(qx, 0), np.maximum(qy, 0)) + np.minimum(np.maximum(qx, qy), 0) - r
+            d = np.minimum(d, dist.min(axis=-1))
         return d

@@ -1,0 +1,66 @@
+"""Shared benchmark plumbing: a row is (figure, value, baseline, ratio, target, note)."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+
+@dataclass
+class Row:
+    figure: str  # what is measured
+    value: float  # the measurement
+    baseline_name: str  # what it is compared with, measured in the same run
+    baseline: float
+    unit: str
+    target: str  # the bar, as a ratio, e.g. '>= 0.70'
+    passed: bool | None = None
+
+    @property
+    def ratio(self) -> float:
+        return self.value / self.baseline if self.baseline else float("nan")
+
+
+def check(ratio: float, target: str) -> bool:
+    op, num = target.split()
+    return ratio >= float(num) if op == ">=" else ratio <= float(num)
+
+
+def make_row(figure, value, baseline_name, baseline, unit, target) -> Row:
+    r = Row(figure, value, baseline_name, baseline, unit, target)
+    r.passed = check(r.ratio, target) if target else None
+    return r
+
+
+def timer() -> float:
+    return time.perf_counter()
+
+
+def machine() -> dict:
+    return {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
+            "python": platform.python_version()}
+
+
+def write_results(rows: list[Row], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = {"machine": machine(), "rows": [{**asdict(r), "ratio": r.ratio} for r in rows]}
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def print_table(rows: list[Row]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="avoid benchmarks (ratios against baselines measured in the same run)", title_justify="left")
+    for c in ("figure", "value", "baseline", "ratio", "target", "ok"):
+        t.add_column(c, justify="left" if c in ("figure", "baseline") else "right")
+    for r in rows:
+        t.add_row(r.figure, f"{r.value:,.1f} {r.unit}", f"{r.baseline_name}: {r.baseline:,.1f} {r.unit}",
+                  f"{r.ratio:.2f}", r.target or "-", {True: "yes", False: "NO", None: "-"}[r.passed])
+    Console(width=160).print(t)
