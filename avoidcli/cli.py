@@ -76,7 +76,8 @@ def _config(config: Optional[Path], overrides: Optional[List[str]]) -> Config:
 
 
 def _table(title: str, columns: list[str], rows: list[list]) -> None:
-    t = Table(title=title, title_justify="left")
+    console.print(f"[bold]{title}[/]", highlight=False)
+    t = Table()
     for c in columns:
         t.add_column(c, justify="right" if c not in ("name", "kind", "world", "split", "outcome") else "left")
     for r in rows:
