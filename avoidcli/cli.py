@@ -20,7 +20,7 @@ from rich.table import Table
 
 from .config import Config, load_config
 from .errors import AvoidError
-from .paths import CLIPS_DIR, DEMOS_DIR, WORLDS_DIR, stage_dir
+from .paths import CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR, WORLDS_DIR, stage_dir
 
 app = typer.Typer(
     name="avoid",
@@ -77,6 +77,10 @@ def _config(config: Optional[Path], overrides: Optional[List[str]]) -> Config:
 
 def _table(title: str, columns: list[str], rows: list[list]) -> None:
     console.print(f"[bold]{title}[/]", highlight=False)
+    _table_plain(columns, rows)
+
+
+def _table_plain(columns: list[str], rows: list[list]) -> None:
     t = Table()
     for c in columns:
         t.add_column(c, justify="right" if c not in ("name", "kind", "world", "split", "outcome") else "left")
@@ -140,14 +144,20 @@ def record_cmd(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/demos)."),
     workers: Optional[int] = typer.Option(None, "--workers", "-j", help="Parallel episodes (default: record.workers)."),
     keys: Optional[List[Path]] = typer.Option(None, "--keys", help="Replay this human keystroke file (repeatable)."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Let this network fly while the scripted pilot labels (DAgger)."),
+    beta: Optional[float] = typer.Option(None, "--beta", help="With --checkpoint: chance per tick that the pilot flies instead."),
     progress: bool = ProgressOpt,
 ) -> None:
-    """Fly a pilot (scripted, or replayed human keystrokes) and save every episode."""
+    """Fly a pilot (scripted, replayed human keystrokes, or a network labelled by the pilot) and save every episode."""
     from . import record
 
     cfg = _config(config, set_)
     if workers is not None:
         cfg.record.workers = workers
+    if checkpoint is not None:
+        cfg.record.pilot, cfg.record.checkpoint = "network", str(checkpoint)
+    if beta is not None:
+        cfg.record.beta = beta
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
     out = out or stage_dir(cfg.run_dir, DEMOS_DIR)
     summary = record.run(cfg, worlds, out, [str(k) for k in keys] if keys else None, progress)
@@ -218,6 +228,171 @@ def preprocess_cmd(
            f"{meta['excluded_crashed']} crashed episodes excluded)",
            ["split", "episodes", "clips", "left", "right", "straight"],
            [[s, c[s]["episodes"], c[s]["clips"], c[s]["left"], c[s]["right"], c[s]["straight"]] for s in ("train", "test")])
+
+
+# ----------------------------------------------------------------------- train
+@app.command("train", epilog=(
+    "Examples:\n\n"
+    "  avoid train                                       # <run_dir>/clips -> <run_dir>/train\n\n"
+    "  avoid train --set train.epochs=20 --set train.class_weights=none --device cpu\n\n"
+    "  avoid train --resume                              # continue from <out>/checkpoint.pt"))
+@handle_errors
+def train_cmd(
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+    clips: Optional[Path] = typer.Option(None, "--clips", help="preprocess's output folder (default: <run_dir>/clips)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/train)."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto (CUDA if present), cpu, cuda, cuda:N."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from the checkpoint in --out."),
+    progress: bool = ProgressOpt,
+) -> None:
+    """Train the paper's 3D-CNN on the clips; log metrics, plot curves, write a self-describing checkpoint."""
+    from . import train
+
+    cfg = _config(config, set_)
+    if device:
+        cfg.train.device = device
+    clips = clips or stage_dir(cfg.run_dir, CLIPS_DIR)
+    out = out or stage_dir(cfg.run_dir, TRAIN_DIR)
+    r = train.run(cfg, clips, out, resume=resume, progress=progress)
+    console.print(f"[bold]train: {r['steps']} steps on {r['device']} ({r['amp']}), "
+                  f"{r['train_clips']} train / {r['test_clips']} test clips -> {r['checkpoint']}[/]", highlight=False)
+    _table_plain(["step", "epoch", "train loss", "train acc", "test loss", "test acc", "clips/s", "time (s)"],
+                 [[r["step"], r["epoch"], r["train/loss"], r["train/acc"], r["test/loss"], r["test/acc"],
+                   r["clips_per_s"], r["time_s"]]])
+    console.print(f"curves: {out / train.CURVES}; metrics: {out / train.METRICS}")
+
+
+# ------------------------------------------------------------------------ eval
+def print_eval_summary(summary: dict, out: Path) -> None:
+    def rate(g):
+        if not g:
+            return "-"
+        lo, hi = g["ci95"]
+        return f"{g['successes']}/{g['worlds']}  {100 * g['success_rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
+
+    rows = []
+    for p, groups in summary["policies"].items():
+        rows.append([p, rate(groups.get("unseen")), rate(groups.get("canonical")),
+                     f"{groups['all']['mean_progress_frac']:.2f}", f"{groups['all']['mean_min_clearance_m']:.2f}"])
+    console.print(f"[bold]eval: closed loop on {len(summary['worlds'])} worlds "
+                  f"(success, 95% Wilson interval)[/]", highlight=False)
+    _table_plain(["policy", "unseen worlds", "canonical maps", "mean progress", "mean min clearance (m)"], rows)
+    off = summary.get("offline")
+    if off:
+        _table_plain(["split", "clips", "accuracy", "paper"],
+                     [[s, off[s]["clips"], f"{100 * off[s]['accuracy']:.1f}%", f"{100 * off[s]['paper_accuracy']:.0f}%"]
+                      for s in ("train", "test")])
+    console.print(f"pictures: {out / 'trajectories.png'} and {out / 'trajectories'}/; "
+                  f"results: {out / 'summary.json'}, {out / 'results.jsonl'}")
+
+
+@app.command("eval", epilog=(
+    "Examples:\n\n"
+    "  avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + canonical maps\n\n"
+    "  avoid eval --checkpoint ck.pt --fresh 100 --fresh-seed 7 --no-canonical\n\n"
+    "  avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]"))
+@handle_errors
+def eval_cmd(
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint to fly (default: <run_dir>/train/checkpoint.pt)."),
+    clips: Optional[Path] = typer.Option(None, "--clips", help="preprocess output for offline accuracy (default: <run_dir>/clips; skipped if absent)."),
+    worlds: Optional[List[Path]] = typer.Option(None, "--worlds", "-w", help="World file or folder to fly (repeatable; default: eval.worlds)."),
+    fresh: Optional[int] = typer.Option(None, "--fresh", help="Also fly N freshly generated test worlds."),
+    fresh_seed: Optional[int] = typer.Option(None, "--fresh-seed", help="gen-world seed of the fresh worlds."),
+    canonical: Optional[bool] = typer.Option(None, "--canonical/--no-canonical", help="Also fly the three canonical maps."),
+    batch_size: Optional[int] = typer.Option(None, "--batch-size", help="Worlds per forward pass in lockstep."),
+    video: bool = typer.Option(False, "--video", help="Film eval.video_worlds (default: the first canonical map)."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto, cpu, cuda, cuda:N."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/eval)."),
+    progress: bool = ProgressOpt,
+) -> None:
+    """Offline accuracy and closed-loop flights of the network, beside always-straight and the scripted pilot."""
+    from . import evaluate
+
+    cfg = _config(config, set_)
+    ec = cfg.eval
+    if fresh is not None:
+        ec.fresh_count = fresh
+    if fresh_seed is not None:
+        ec.fresh_seed = fresh_seed
+    if canonical is not None:
+        ec.canonical = canonical
+    if batch_size is not None:
+        ec.batch_size = batch_size
+    if device:
+        ec.device = device
+    checkpoint = checkpoint or stage_dir(cfg.run_dir, TRAIN_DIR) / "checkpoint.pt"
+    clips = clips or stage_dir(cfg.run_dir, CLIPS_DIR)
+    if not clips.is_dir():
+        clips = None
+    out = out or stage_dir(cfg.run_dir, EVAL_DIR)
+    summary = evaluate.run(cfg, checkpoint, out, clips_dir=clips, world_sources=[str(w) for w in worlds] if worlds else None,
+                           video=video, progress=progress)
+    print_eval_summary(summary, out)
+
+
+# ---------------------------------------------------------------------- dagger
+@app.command("dagger", epilog=(
+    "Examples:\n\n"
+    "  avoid dagger --checkpoint runs/quick/train/checkpoint.pt --demos runs/quick/demos\n\n"
+    "  avoid dagger --checkpoint ck.pt --demos d1 --set dagger.rounds=4 --set dagger.beta=0.3 --out runs/dagger"))
+@handle_errors
+def dagger_cmd(
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="The round-0 network."),
+    demos: List[Path] = typer.Option(..., "--demos", "-d", help="Base demonstrations to aggregate with (repeatable)."),
+    worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Worlds to fly (default: <run_dir>/worlds)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for dagger<r>/ (default: <run_dir>)."),
+    evaluate_rounds: bool = typer.Option(True, "--eval/--no-eval", help="Evaluate every round."),
+    progress: bool = ProgressOpt,
+) -> None:
+    """DAgger: rounds of record (network flies, pilot labels), preprocess (aggregated) and train."""
+    from . import dagger
+
+    cfg = _config(config, set_)
+    worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
+    out = out or Path(cfg.run_dir)
+
+    def on_round(res):
+        console.print(f"[bold]dagger round {res['round']}[/] (beta {res['beta']:.3f}): "
+                      f"{res['train']['train_clips']} train clips, test acc {100 * res['train']['test/acc']:.1f}% "
+                      f"-> {res['checkpoint']}", highlight=False)
+        if res["eval"]:
+            print_eval_summary(res["eval"], Path(res["dir"]) / "eval")
+
+    dagger.run(cfg, worlds, list(demos), checkpoint, out, evaluate_rounds, progress, on_round)
+
+
+# -------------------------------------------------------------------- pipeline
+@app.command("pipeline", epilog=(
+    "Examples:\n\n"
+    "  avoid pipeline                                    # the quick run: every stage and remedy, ~15 min on 2 cores\n\n"
+    "  avoid pipeline --config configs/paper.yaml"))
+@handle_errors
+def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+                 progress: bool = ProgressOpt) -> None:
+    """Everything: gen-world, then behaviour cloning and each remedy (record, preprocess, train, eval)."""
+    from . import pipeline
+
+    cfg = _config(config, set_)
+    t0 = time.perf_counter()
+    report = pipeline.run(cfg, progress=progress, log=lambda m: console.print(m, highlight=False))
+
+    def rate(g):
+        if not g:
+            return "-"
+        lo, hi = g["ci95"]
+        return f"{g['successes']}/{g['worlds']}  {100 * g['success_rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
+
+    pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
+    console.print(f"[bold]pipeline: closed-loop success on the same unseen worlds (95% Wilson interval), "
+                  f"{time.perf_counter() - t0:.0f} s[/]", highlight=False)
+    _table_plain(["variant", "train clips", "test acc (paper 81%)", "train acc (paper 96%)", "unseen worlds", "canonical maps"],
+                 [[r["variant"], r.get("train_clips", "-"), pct(r.get("test_acc")), pct(r.get("train_acc")),
+                   rate(r["unseen"]), rate(r["canonical"])] for r in report["rows"]])
+    final = report["final"]
+    console.print(f"final network: {final['variant']}; trajectories: {final['eval_dir']}/trajectories.png; "
+                  f"curves: {Path(final['eval_dir']).parent / 'train' / 'curves.png'}; report: {Path(cfg.run_dir) / 'report.md'}")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -20,7 +20,8 @@ Writes into the output folder::
 
     episode_start   int64 (E,)   index in frames.npy of each episode's first frame
     episode_length  int64 (E,)   frames per episode
-    episode_split   uint8 (E,)   0 train, 1 test (whole episodes: no episode on both sides)
+    episode_split   uint8 (E,)   0 train, 1 test (whole episodes: no episode on both sides;
+                                 each demonstrations folder split 7:3 on its own)
     labels          uint8 (F,)   the command at each frame (0 left, 1 right, 2 straight)
     train_clips     int64 (Ct,)  the last frame of each training clip
     test_clips      int64 (Cv,)  the last frame of each test clip
@@ -128,14 +129,16 @@ class ClipData:
 
 
 # ------------------------------------------------------------------------- run
-def split_episodes(n: int, test_fraction: float, seed: int) -> np.ndarray:
-    """0 train / 1 test per episode: a seeded permutation, ``round(n * test_fraction)`` to test
-    (at least one on each side when there are two or more episodes and the fraction is > 0)."""
+def split_episodes(n: int, test_fraction: float, seed: int, source_index: int = 0) -> np.ndarray:
+    """0 train / 1 test per episode of one demonstrations folder: a permutation seeded by
+    ``[seed, source_index]``, ``round(n * test_fraction)`` to test (at least one on each side
+    when there are two or more episodes and the fraction is > 0). Each folder is split on its
+    own, so aggregating another folder (DAgger) never moves an episode across the split."""
     n_test = int(round(n * test_fraction))
     if test_fraction > 0 and n >= 2:
         n_test = min(max(n_test, 1), n - 1)
     split = np.zeros(n, np.uint8)
-    perm = np.random.default_rng([seed, 7]).permutation(n)
+    perm = np.random.default_rng([seed, source_index]).permutation(n)
     split[perm[:n_test]] = 1
     return split
 
@@ -149,20 +152,28 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     if not demo_dirs:
         raise AvoidError("preprocess: no demonstrations given; pass --demos DIR (repeatable)")
     episodes, sources = [], []
-    for d in demo_dirs:
+    for k, d in enumerate(demo_dirs):
         d = Path(d)
         m = read_manifest(d)
         sources.append({"folder": str(d), "manifest_sha256": sha256_file(d / MANIFEST), "episodes": len(m["episodes"])})
         for e in m["episodes"]:
             if not (d / e["file"]).is_file():
                 raise AvoidError(f"{d / MANIFEST}: lists {e['file']}, which is missing; rerun 'avoid record --out {d}'")
-            episodes.append({"source": str(d), **e})
-    excluded = [e for e in episodes if e["outcome"] == "crash" and not pp.include_crashed]
-    kept = [e for e in episodes if not (e["outcome"] == "crash" and not pp.include_crashed) and e["length"] > 0]
+            episodes.append({"source": str(d), "source_index": k, **e})
+    # A crashed demonstration is the labeller's own failure: left out by default. When noise
+    # or a network flew (relabelled), the crash is theirs and the labels are the corrections we want.
+    def crashed_demo(e: dict) -> bool:
+        return e["outcome"] == "crash" and not e.get("relabelled", False) and not pp.include_crashed
+
+    excluded = [e for e in episodes if crashed_demo(e)]
+    kept = [e for e in episodes if not crashed_demo(e) and e["length"] > 0]
     if not kept:
         raise AvoidError(f"preprocess: no usable episodes in {', '.join(map(str, demo_dirs))} "
                          f"({len(excluded)} crashed); record more, or set preprocess.include_crashed=true")
-    split = split_episodes(len(kept), pp.test_fraction, pp.seed)
+    split = np.zeros(len(kept), np.uint8)
+    for k in range(len(demo_dirs)):
+        mine = [i for i, e in enumerate(kept) if e["source_index"] == k]
+        split[mine] = split_episodes(len(mine), pp.test_fraction, pp.seed, k)
     lengths = np.array([e["length"] for e in kept], np.int64)
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     total = int(lengths.sum())

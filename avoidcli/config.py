@@ -156,7 +156,9 @@ class RecordConfig:
     seed: int = 0  # episode i uses rng seed [seed, i]
     episodes: int = 24
     workers: int = 1
-    pilot: Literal["scripted", "keys"] = "scripted"
+    pilot: Literal["scripted", "keys", "network"] = "scripted"  # 'network': a checkpoint flies, the scripted pilot labels
+    checkpoint: str = ""  # the checkpoint that flies when pilot is 'network' (DAgger)
+    beta: float = 0.0  # with pilot 'network': chance per tick that the scripted pilot's command is flown instead
     world_kind: Literal["train", "test", "any"] = "train"  # which worlds of a folder to fly
     start_jitter_y_m: float = 2.0  # start y drawn uniformly in +-this (clipped to the free width)
     start_jitter_heading_deg: float = 30.0  # start heading drawn uniformly in +-this
@@ -172,12 +174,87 @@ class PreprocessConfig:
     clip_length: int = 8  # T frames per clip; the label is the command at the last frame
     image_size: tuple[int, int] = (32, 32)  # (height, width) the model sees
     test_fraction: float = 0.3  # the paper's 7:3 split, by whole episode
-    include_crashed: bool = False  # crashed episodes are excluded by default
+    include_crashed: bool = False  # crashed demonstrations are excluded by default (not those a network or noise flew)
 
     def __post_init__(self) -> None:
         _check(self.clip_length >= 1, "clip_length", "must be >= 1")
         _check(0.0 <= self.test_fraction < 1.0, "test_fraction", "must lie in [0, 1)")
         _check(all(4 <= s <= 512 for s in self.image_size), "image_size", "each side in [4, 512]")
+
+
+# ------------------------------------------------------------------------- model
+@dataclass
+class ModelConfig:
+    """The paper's 3D-CNN (avoidcli/models.py). Widths are ours; the layer pattern is the paper's."""
+
+    channels: tuple[int, int, int, int] = (8, 16, 32, 32)  # filters of the four 3x3x3 convolutions
+    hidden: int = 128  # units of the fully connected hidden layer
+    dropout: float = 0.0  # dropout before the output layer (the paper uses none)
+    init_std: float = 0.0  # truncated-normal std of the weights; 0 = He scaling sqrt(2 / fan_in)
+
+
+# ------------------------------------------------------------------------- train
+@dataclass
+class TrainConfig:
+    """`avoid train`: imitation by cross-entropy on the clips of preprocess's train split."""
+
+    seed: int = 0  # weights, batch order and augmentation all follow from it
+    epochs: int = 8  # passes over the training clips
+    batch_size: int = 64
+    lr: float = 0.001  # Adam, as in the paper
+    weight_decay: float = 0.0
+    class_weights: Literal["none", "balanced"] = "balanced"  # 'balanced': loss weights ~ 1 / class frequency
+    flip_augment: bool = True  # mirror half the clips left-right and swap left/right labels
+    eval_every: int = 100  # steps between test-split evaluations (and metric lines)
+    device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:1', ...
+    threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
+    precision: Literal["auto", "fp32", "bf16"] = "fp32"  # 'auto': bf16 autocast where the CPU has it natively, on CUDA
+    channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
+    init_from: str = ""  # warm start from this checkpoint's weights (DAgger rounds)
+
+    def __post_init__(self) -> None:
+        _check(self.epochs >= 1, "train.epochs", "must be >= 1")
+        _check(self.batch_size >= 1, "train.batch_size", "must be >= 1")
+        _check(self.lr > 0, "train.lr", "must be > 0")
+
+
+# -------------------------------------------------------------------------- eval
+@dataclass
+class EvalConfig:
+    """`avoid eval`: offline accuracy, and closed-loop flights on unseen test worlds."""
+
+    worlds: tuple[str, ...] = ("{run_dir}/worlds",)  # world files or folders; '{run_dir}' is expanded
+    world_kind: Literal["train", "test", "any"] = "test"  # which worlds of those folders to fly
+    canonical: bool = True  # also fly the three canonical test maps shipped in worlds/
+    fresh_count: int = 0  # also generate this many new test worlds ...
+    fresh_seed: int = 1000  # ... from this gen-world seed
+    batch_size: int = 64  # worlds flown in lockstep per forward pass (results do not depend on it)
+    baselines: bool = True  # also fly always-straight and the scripted pilot on the same worlds
+    offline: bool = True  # accuracy and confusion matrix on preprocess's splits
+    device: str = "auto"
+    threads: int = 0
+    video_worlds: tuple[str, ...] = ()  # names of worlds to film with --video (default: the first)
+
+
+# ------------------------------------------------------------------------ dagger
+@dataclass
+class DaggerConfig:
+    """DAgger rounds: the network flies (mixed with the pilot), the scripted pilot labels."""
+
+    rounds: int = 2
+    episodes: int = 24  # new episodes per round
+    beta: float = 0.5  # chance per tick that the pilot's command is flown in round 1 ...
+    beta_decay: float = 0.5  # ... multiplied by this each further round
+    epochs: int = 4  # training epochs per round, warm-started from the previous round
+
+
+# ---------------------------------------------------------------------- pipeline
+@dataclass
+class PipelineConfig:
+    """`avoid pipeline`: plain behaviour cloning, then each remedy, all on the same unseen worlds."""
+
+    noise: NoiseConfig = field(default_factory=lambda: NoiseConfig(burst_prob=0.04))  # the noise-injection variant's bursts
+    dagger: bool = True  # run DAgger rounds (dagger section) on top of the noise variant
 
 
 # ---------------------------------------------------------------------------- whole
@@ -191,6 +268,11 @@ class Config:
     pilot: PilotConfig = field(default_factory=PilotConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    dagger: DaggerConfig = field(default_factory=DaggerConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
 
 # ------------------------------------------------------------------------- loading

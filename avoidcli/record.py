@@ -71,11 +71,28 @@ class EpisodeSpec:
         d = {k: v for k, v in self.__dict__.items() if k not in ("world_file", "keys_file")}
         if self.keys_file:
             d["keys_sha256"] = sha256_file(self.keys_file)
+        if self.pilot == "network":
+            d["checkpoint_sha256"] = sha256_file(self.config["record"]["checkpoint"])
         return sha256_bytes(json.dumps(d, sort_keys=True).encode())
 
 
 # --------------------------------------------------------------------- worker
 _ENV_CACHE: dict[str, object] = {}
+_NETWORKS: dict[str, object] = {}
+
+
+def _network(checkpoint: str):
+    """The checkpoint's policy, loaded once per worker process."""
+    if checkpoint not in _NETWORKS:
+        import torch
+
+        from .models import NetworkPolicy
+
+        if mp.current_process().name != "MainProcess":
+            torch.set_num_threads(1)  # workers share the cores: one thread each
+        _NETWORKS.clear()
+        _NETWORKS[checkpoint] = NetworkPolicy(checkpoint)
+    return _NETWORKS[checkpoint]
 
 
 def _config_from(spec: EpisodeSpec) -> Config:
@@ -87,6 +104,7 @@ def _config_from(spec: EpisodeSpec) -> Config:
 
 def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     """Fly one episode and write its file; return its manifest row."""
+    from .clips import ClipBuffer
     from .keys import load_keys
     from .pilots import KeysPilot, ScriptedPilot
     from .sim import AvoidEnv
@@ -102,12 +120,16 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
         env = _ENV_CACHE[key] = AvoidEnv(load_world(spec.world_file), cfg.sim)
     world = env.world
     rng = np.random.default_rng([cfg.record.seed, spec.index])
+    network = None
     if spec.pilot == "keys":
         pilot = KeysPilot(load_keys(spec.keys_file), cfg.sim)
         options = {}
     else:
         pilot = ScriptedPilot(world, cfg.sim, cfg.pilot)
         options = {"jitter": (cfg.record.start_jitter_y_m, cfg.record.start_jitter_heading_deg)}
+        if spec.pilot == "network":
+            network = _network(cfg.record.checkpoint)
+            clip_buffer = ClipBuffer(network.clip_length, network.image_size)
     pilot.reset()
     obs, info = env.reset(seed=int(rng.integers(2**31)), options=options)
     noise = cfg.record.noise
@@ -124,7 +146,14 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
         if burst_left == 0 and noise.burst_prob > 0 and rng.random() < noise.burst_prob:
             burst_left = int(rng.integers(noise.burst_ticks[0], noise.burst_ticks[1] + 1))
             burst_cmd = int(rng.integers(3))
-        action = burst_cmd if burst_left > 0 else label
+        action = label
+        if network is not None and rng.random() >= cfg.record.beta:
+            # DAgger: the network flies (the pilot with chance beta), the pilot labels every frame
+            action = int(network.act(clip_buffer.push(obs)[None])[0])
+        elif network is not None:
+            clip_buffer.push(obs)
+        if burst_left > 0:
+            action = burst_cmd
         burst_left = max(0, burst_left - 1)
         frames.append(obs)
         labels.append(label)
@@ -139,6 +168,9 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     meta = {"format": EPISODE_FORMAT, "version": EPISODE_VERSION, "index": spec.index, "seed": spec.seed,
             "world": world.name, "world_sha256": spec.world_sha256, "pilot": spec.pilot,
             "labeller": "keys" if spec.pilot == "keys" else "scripted", "outcome": outcome,
+            # True when the flown commands were not all the labeller's (noise or a network flew):
+            # a crash is then not the labeller's, and its labels are kept by preprocess
+            "relabelled": bool(any(a != l for a, l in zip(actions, labels))),
             "length": len(frames), "min_clearance_m": float(min(clear + [info["clearance_m"]])),
             "spec_sha256": spec.sha256()}
     path = Path(out_dir) / episode_file(spec.index)
@@ -154,7 +186,7 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
 
 def _row(meta: dict, path: Path) -> dict:
     return {"file": path.name, "index": meta["index"], "seed": meta["seed"], "world": meta["world"],
-            "length": meta["length"], "outcome": meta["outcome"],
+            "length": meta["length"], "outcome": meta["outcome"], "relabelled": meta["relabelled"],
             "min_clearance_m": round(meta["min_clearance_m"], 4), "sha256": sha256_file(path)}
 
 
@@ -222,9 +254,16 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     for f, w in zip(files.values(), worlds):
         if not f.is_file():
             raise AvoidError(f"{src}: world '{w.name}' is not in a file named {w.name}.yaml; rename the file")
+    pilot = cfg.record.pilot
+    if pilot == "network":
+        from .models import load_checkpoint
+
+        if not cfg.record.checkpoint:
+            raise AvoidError("record: pilot 'network' needs a checkpoint; pass --checkpoint PATH")
+        load_checkpoint(cfg.record.checkpoint)  # fail now, with its message, not in a worker
     for i in range(cfg.record.episodes):
         w = worlds[i % len(worlds)]
-        specs.append(EpisodeSpec(i, cfg.record.seed, str(files[w.name]), w.sha256, "scripted", conf))
+        specs.append(EpisodeSpec(i, cfg.record.seed, str(files[w.name]), w.sha256, pilot, conf))
     return specs
 
 

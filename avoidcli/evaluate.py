@@ -1,0 +1,330 @@
+"""`avoid eval`: offline accuracy, and closed-loop flights of the network on unseen worlds.
+
+Writes into the output folder::
+
+    <out>/
+      summary.json        format avoid.eval v1: checkpoint (path, sha256, step), worlds (names,
+                          sha256), per policy ('network', 'straight', 'scripted', and for canonical
+                          and fresh worlds apart): worlds, successes, success_rate, ci95 [lo, hi]
+                          (Wilson), crashes, mean progress; offline: accuracy and confusion matrix
+                          (rows true, columns predicted; left, right, straight) on the test and
+                          train splits, next to the paper's 81% / 96%
+      results.jsonl       one line per (world, policy): world, world_sha256, canonical, policy,
+                          outcome, success, progress_m, progress_frac, time_s, steps,
+                          min_clearance_m, switches
+      trajectories.npz    x_m, y_m per tick for key '<policy>/<world>'
+      trajectories.png    the canonical maps from above with every policy's path (the paper's Figure 6)
+      trajectories/<world>.png   the same for each world
+      video_<world>.mp4   with --video: the camera view the network saw beside the map, the
+                          drone's position and the command it chose
+      config.yaml         the resolved config
+
+Closed loop: all worlds are flown together, in lockstep: each tick every flying drone's
+camera frame goes through ``ClipBuffer`` (the same grayscale, resize and clip assembly as
+training) and the clips go through the network as batches of ``eval.batch_size``. The
+network's input for a drone depends only on that drone's frames, so the outcome of a world
+does not depend on the batch size. The baselines (always-straight, the scripted pilot)
+need no camera: they fly the same dynamics and geometry without rendering.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import CLASS_NAMES, STRAIGHT
+from .clips import ClipBuffer, ClipData
+from .config import Config, dump_config, to_dict
+from .errors import AvoidError
+from .fileio import atomic_path, save_npz, sha256_file, write_json, write_text
+from .paths import REPO_WORLDS, RESOLVED_CONFIG
+from .pilots import ScriptedPilot, StraightPilot
+from .sim import SUCCESS, AvoidEnv, Flight
+from .world import World, load_worlds
+
+EVAL_FORMAT = "avoid.eval"
+EVAL_VERSION = 1
+PAPER_ACCURACY = {"train": 0.96, "test": 0.81}
+POLICIES = ("network", "straight", "scripted")
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval for k successes in n trials."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass
+class FlightRecord:
+    world: World
+    policy: str
+    canonical: bool
+    xy: list = field(default_factory=list)
+    actions: list = field(default_factory=list)
+    outcome: str = "flying"
+    steps: int = 0
+    min_clearance_m: float = float("inf")
+
+    def row(self, sim_dt: float) -> dict:
+        w = self.world
+        xy = np.array(self.xy)
+        progress = float(xy[-1, 0] - w.start_x_m) if len(xy) else 0.0
+        acts = np.array(self.actions)
+        return {"world": w.name, "world_sha256": w.sha256, "canonical": self.canonical, "policy": self.policy,
+                "outcome": self.outcome, "success": self.outcome == SUCCESS, "progress_m": round(progress, 3),
+                "progress_frac": round(min(1.0, progress / (w.goal_x_m - w.start_x_m)), 4),
+                "time_s": round(self.steps * sim_dt, 3), "steps": self.steps,
+                "min_clearance_m": round(float(self.min_clearance_m), 4),
+                "switches": int((np.diff(acts) != 0).sum()) if len(acts) > 1 else 0}
+
+
+# ------------------------------------------------------------------ closed loop
+def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg: Config, batch_size: int,
+                         video_names: set[str] | None = None, progress: bool = True) -> tuple[list[FlightRecord], dict]:
+    """Fly the network on every world at once; return the flights and any filmed frames."""
+    from tqdm import tqdm
+
+    envs = [AvoidEnv(w, cfg.sim) for w in worlds]
+    buffers = [ClipBuffer(policy.clip_length, policy.image_size) for _ in worlds]
+    records = [FlightRecord(w, "network", c) for w, c in zip(worlds, canonical)]
+    films: dict[str, list] = {n: [] for n in (video_names or ())}
+    obs = []
+    for env, rec in zip(envs, records):
+        o, info = env.reset(seed=0)
+        obs.append(o)
+        rec.xy.append((info["x_m"], info["y_m"]))
+        rec.min_clearance_m = info["clearance_m"]
+    active = list(range(len(worlds)))
+    max_steps = max(env.flight.max_steps for env in envs)
+    bar = tqdm(total=max_steps, desc="eval (network, lockstep)", unit="tick", disable=not progress)
+    decisions = 0
+    t0 = time.perf_counter()
+    while active:
+        clips = np.stack([buffers[i].push(obs[i]) for i in active])
+        actions = np.concatenate([policy.act(clips[j:j + batch_size]) for j in range(0, len(active), batch_size)])
+        decisions += len(active)
+        still = []
+        for i, a in zip(active, actions):
+            rec = records[i]
+            if rec.world.name in films:
+                films[rec.world.name].append((obs[i], clips[active.index(i)][-1], int(a), rec.xy[-1]))
+            o, _, term, trunc, info = envs[i].step(int(a))
+            obs[i] = o
+            rec.actions.append(int(a))
+            rec.xy.append((info["x_m"], info["y_m"]))
+            rec.steps = info["step"]
+            rec.min_clearance_m = min(rec.min_clearance_m, info["clearance_m"])
+            if term or trunc:
+                rec.outcome = info["outcome"]
+            else:
+                still.append(i)
+        active = still
+        bar.update()
+    bar.close()
+    for env in envs:
+        env.close()
+    elapsed = time.perf_counter() - t0
+    return records, {"films": films, "decisions": decisions, "elapsed_s": elapsed}
+
+
+def fly_baseline(name: str, world: World, canonical: bool, cfg: Config) -> FlightRecord:
+    """Always-straight or the scripted pilot, without a camera (they do not look)."""
+    flight = Flight(world, cfg.sim)
+    pilot = ScriptedPilot(world, cfg.sim, cfg.pilot) if name == "scripted" else StraightPilot()
+    rec = FlightRecord(world, name, canonical)
+    rec.xy.append((flight.pose.x_m, flight.pose.y_m))
+    rec.min_clearance_m = flight.clearance_m
+    while flight.outcome == "flying":
+        a = pilot.act(None, flight.info())
+        flight.step(a)
+        rec.actions.append(a)
+        rec.xy.append((flight.pose.x_m, flight.pose.y_m))
+    rec.outcome, rec.steps, rec.min_clearance_m = flight.outcome, flight.steps, flight.min_clearance_m
+    return rec
+
+
+# ----------------------------------------------------------------------- offline
+def offline_accuracy(checkpoint_path, clips_dir, device: str) -> dict:
+    import torch
+
+    from .models import load_checkpoint, model_from_checkpoint
+    from .train import Batches, _check_compatible, evaluate_clips, resolve_device
+
+    ck = load_checkpoint(checkpoint_path)
+    data = ClipData(clips_dir)
+    _check_compatible(ck, {"clip_length": data.clip_length, "image_size": list(data.image_size)}, Path(checkpoint_path))
+    dev = resolve_device(device)
+    model = model_from_checkpoint(ck).to(dev)
+    batches = Batches(data, 0, 256, False, dev)
+    out = {}
+    for split in ("test", "train"):
+        r = evaluate_clips(model, batches, data.clips(split), ck["data"]["norm_mean"], ck["data"]["norm_std"],
+                           dev, None, False)
+        out[split] = {"accuracy": r["acc"], "loss": r["loss"], "clips": r["n"], "confusion": r["confusion"],
+                      "paper_accuracy": PAPER_ACCURACY[split]}
+    out["clips_dir"] = str(clips_dir)
+    out["class_names"] = list(CLASS_NAMES)
+    return out
+
+
+# --------------------------------------------------------------------------- run
+def gather_worlds(cfg: Config, out: Path, extra_sources: list[str] | None = None) -> tuple[list[World], list[bool]]:
+    """The worlds to fly: eval.worlds (and extra sources), the canonical maps, fresh ones."""
+    ec = cfg.eval
+    kind = None if ec.world_kind == "any" else ec.world_kind
+    worlds: list[World] = []
+    canonical: list[bool] = []
+    sources = list(extra_sources) if extra_sources else [s.replace("{run_dir}", cfg.run_dir) for s in ec.worlds]
+    for src in sources:
+        for w in load_worlds(src, kind=kind):
+            worlds.append(w)
+            canonical.append(False)
+    if ec.canonical:
+        for w in load_worlds(REPO_WORLDS, kind="test"):
+            if w.name.startswith("canonical"):
+                worlds.append(w)
+                canonical.append(True)
+    if ec.fresh_count:
+        from . import gen_world
+
+        fresh_dir = out / "fresh_worlds"
+        gen_world.run(cfg, fresh_dir, kinds=("test",), count=ec.fresh_count, seed=ec.fresh_seed, progress=False)
+        for w in load_worlds(fresh_dir, kind="test"):
+            worlds.append(w)
+            canonical.append(False)
+    seen = set()
+    uniq = [(w, c) for w, c in zip(worlds, canonical) if not (w.sha256 in seen or seen.add(w.sha256))]
+    if not uniq:
+        raise AvoidError("eval: no worlds to fly; pass --worlds DIR, or set eval.canonical / eval.fresh_count")
+    return [w for w, _ in uniq], [c for _, c in uniq]
+
+
+def summarise(rows: list[dict]) -> dict:
+    out = {}
+    for policy in POLICIES:
+        for group, keep in (("all", lambda r: True), ("canonical", lambda r: r["canonical"]),
+                            ("unseen", lambda r: not r["canonical"])):
+            rs = [r for r in rows if r["policy"] == policy and keep(r)]
+            if not rs:
+                continue
+            k = sum(r["success"] for r in rs)
+            lo, hi = wilson_interval(k, len(rs))
+            out.setdefault(policy, {})[group] = {
+                "worlds": len(rs), "successes": k, "success_rate": k / len(rs), "ci95": [lo, hi],
+                "crashes": sum(r["outcome"] == "crash" for r in rs),
+                "mean_progress_frac": float(np.mean([r["progress_frac"] for r in rs])),
+                "mean_min_clearance_m": float(np.mean([r["min_clearance_m"] for r in rs])),
+            }
+    return out
+
+
+def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | Path | None = None,
+        world_sources: list[str] | None = None, video: bool = False, progress: bool = True) -> dict:
+    from .models import NetworkPolicy
+    from .plots import trajectories_figure, write_png
+    from .train import resolve_device
+
+    ec = cfg.eval
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if ec.threads:
+        import torch
+
+        torch.set_num_threads(ec.threads)
+    policy = NetworkPolicy(checkpoint, device=str(resolve_device(ec.device)))
+    worlds, canonical = gather_worlds(cfg, out, world_sources)
+    video_names = set()
+    if video:
+        video_names = set(ec.video_worlds) or {worlds[canonical.index(True)].name if any(canonical) else worlds[0].name}
+        unknown = video_names - {w.name for w in worlds}
+        if unknown:
+            raise AvoidError(f"eval.video_worlds: {', '.join(sorted(unknown))} not among the worlds flown; pick from {', '.join(w.name for w in worlds[:5])}, ...")
+
+    records, stats = fly_network_lockstep(policy, worlds, canonical, cfg, ec.batch_size, video_names, progress)
+    if ec.baselines:
+        for name in ("straight", "scripted"):
+            records += [fly_baseline(name, w, c, cfg) for w, c in zip(worlds, canonical)]
+    dt = 1.0 / cfg.sim.control_hz
+    rows = [r.row(dt) for r in records]
+
+    offline = None
+    if ec.offline and clips_dir is not None:
+        offline = offline_accuracy(checkpoint, clips_dir, ec.device)
+
+    # ---- files
+    write_text(out / "results.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
+    save_npz(out / "trajectories.npz", {f"{r.policy}/{r.world.name}": np.array(r.xy, np.float32) for r in records})
+    by_world: dict[str, list] = {}
+    for r in records:
+        by_world.setdefault(r.world.name, []).append((r.policy, np.array(r.xy), r.outcome == "crash"))
+    (out / "trajectories").mkdir(exist_ok=True)
+    figs = {}
+    for w in worlds:
+        img = trajectories_figure(w, by_world[w.name])
+        figs[w.name] = img
+        write_png(out / "trajectories" / f"{w.name}.png", img)
+    canon = [w.name for w, c in zip(worlds, canonical) if c] or [w.name for w in worlds[:3]]
+    write_png(out / "trajectories.png", _stack([figs[n] for n in canon]))
+    for name, frames in stats["films"].items():
+        _write_video(out / f"video_{name}.mp4", next(w for w in worlds if w.name == name), frames, policy.image_size)
+    ck = policy.checkpoint
+    summary = {
+        "format": EVAL_FORMAT, "version": EVAL_VERSION,
+        "checkpoint": {"path": str(checkpoint), "sha256": sha256_file(checkpoint), "step": ck["step"]},
+        "worlds": [{"name": w.name, "sha256": w.sha256, "canonical": c} for w, c in zip(worlds, canonical)],
+        "policies": summarise(rows), "offline": offline,
+        "closed_loop": {"decisions": stats["decisions"], "elapsed_s": round(stats["elapsed_s"], 3),
+                        "batch_size": ec.batch_size},
+        "paper": {"train_accuracy": 0.96, "test_accuracy": 0.81, "test_maps_crossed": "3/3"},
+    }
+    write_json(out / "summary.json", summary)
+    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    return summary
+
+
+def _stack(images: list[np.ndarray]) -> np.ndarray:
+    w = max(i.shape[1] for i in images)
+    pad = [np.pad(i, ((0, 6), (0, w - i.shape[1]), (0, 0)), constant_values=255) for i in images]
+    return np.concatenate(pad, axis=0)
+
+
+def _write_video(path: Path, world: World, frames: list, image_size) -> None:
+    """Camera view (as flown, and as the network saw it) beside the map with position and command."""
+    import cv2
+
+    from .plots import topdown
+
+    base, to_px = topdown(world, px_per_m=6.0)
+    side = 192
+    names = {0: "LEFT", 1: "RIGHT", 2: "STRAIGHT"}
+    h = max(side, base.shape[0] + 40)
+    width = 2 * side + base.shape[1] + 20
+    with atomic_path(path) as tmp:
+        vw = cv2.VideoWriter(str(tmp) + ".mp4", cv2.VideoWriter_fourcc(*"mp4v"), 15, (width, h))
+        trail = []
+        for rgb, seen, action, (x, y) in frames:
+            canvas = np.full((h, width, 3), 255, np.uint8)
+            canvas[:side, :side] = cv2.resize(rgb[:, :, ::-1], (side, side), interpolation=cv2.INTER_NEAREST)
+            canvas[:side, side:2 * side] = cv2.cvtColor(
+                cv2.resize(seen, (side, side), interpolation=cv2.INTER_NEAREST), cv2.COLOR_GRAY2BGR)
+            m = base.copy()
+            trail.append((x, y))
+            px, py = to_px(np.array(trail)[:, 0], np.array(trail)[:, 1])
+            cv2.polylines(m, [np.stack([px, py], 1).reshape(-1, 1, 2)], False, (200, 80, 20), 2)
+            cv2.circle(m, (int(px[-1]), int(py[-1])), 4, (0, 0, 255), -1)
+            canvas[40:40 + m.shape[0], 2 * side + 20:2 * side + 20 + m.shape[1]] = m
+            cv2.putText(canvas, f"command: {names[action]}", (2 * side + 20, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.7,
+                        (0, 0, 0), 2, cv2.LINE_AA)
+            vw.write(canvas)
+        vw.release()
+        Path(str(tmp) + ".mp4").replace(tmp)

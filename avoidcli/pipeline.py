@@ -1,0 +1,124 @@
+"""`avoid pipeline`: the whole pipeline, every stage through files, ending with the eval table.
+
+Writes into ``run_dir``::
+
+    worlds/               gen-world: train arenas and unseen test corridors
+    bc/                   plain behaviour cloning, as in the paper
+      demos/ clips/ train/ eval/
+    noise/                remedy 1: the same episodes recorded with noise injection (DART)
+      demos/ clips/ train/ eval/
+    dagger1/ dagger2/ ... remedy 2: DAgger rounds on top of the noise variant (avoidcli/dagger.py)
+    report.json           per variant: data sizes, offline accuracy, closed-loop success with
+                          95% intervals on the unseen and canonical worlds; the baselines' rows
+    report.md             the same as a table
+
+The network of the last variant is the run's result; its eval folder holds the trajectory
+pictures, and its train folder the loss and accuracy curves.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+from .config import Config, dump_config
+from .fileio import write_json, write_text
+from .paths import RESOLVED_CONFIG, WORLDS_DIR
+
+
+def variant_row(name: str, summary: dict, clips_meta: dict, train_result: dict, elapsed_s: float) -> dict:
+    pol = summary["policies"]["network"]
+    off = summary.get("offline") or {}
+    return {
+        "variant": name, "train_clips": clips_meta["counts"]["train"]["clips"],
+        "episodes": clips_meta["counts"]["train"]["episodes"] + clips_meta["counts"]["test"]["episodes"],
+        "test_acc": off.get("test", {}).get("accuracy"), "train_acc": off.get("train", {}).get("accuracy"),
+        "unseen": pol.get("unseen"), "canonical": pol.get("canonical"), "all": pol.get("all"),
+        "elapsed_s": round(elapsed_s, 1), "eval_dir": summary.get("_dir", ""),
+    }
+
+
+def baseline_rows(summary: dict) -> list[dict]:
+    return [{"variant": f"baseline: {p}", "unseen": summary["policies"][p].get("unseen"),
+             "canonical": summary["policies"][p].get("canonical"), "all": summary["policies"][p].get("all")}
+            for p in ("straight", "scripted") if p in summary["policies"]]
+
+
+def run(cfg: Config, progress: bool = True, log=print) -> dict:
+    from . import clips, dagger, evaluate, gen_world, record, train
+
+    t_all = time.perf_counter()
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_text(run_dir / RESOLVED_CONFIG, dump_config(cfg))
+    worlds = run_dir / WORLDS_DIR
+    log(f"[1/4] gen-world -> {worlds}")
+    gen_world.run(cfg, worlds, progress=progress)
+    rows, summaries = [], {}
+
+    def variant(name: str, vcfg: Config, demos_dirs: list[Path] | None = None) -> tuple[Path, Path]:
+        t0 = time.perf_counter()
+        d = run_dir / name
+        if demos_dirs is None:
+            record.run(vcfg, worlds, d / "demos", progress=progress)
+            demos_dirs = [d / "demos"]
+        meta = clips.run(vcfg, demos_dirs, d / "clips", progress=progress)
+        tr = train.run(vcfg, d / "clips", d / "train", progress=progress)
+        ck = d / "train" / train.CHECKPOINT
+        s = evaluate.run(vcfg, ck, d / "eval", clips_dir=d / "clips", progress=progress)
+        s["_dir"] = str(d / "eval")
+        summaries[name] = s
+        rows.append(variant_row(name, s, meta, tr, time.perf_counter() - t0))
+        log(_one_line(rows[-1]))
+        return ck, d / "demos"
+
+    log("[2/4] plain behaviour cloning (bc)")
+    bc = copy.deepcopy(cfg)
+    bc.record.noise.burst_prob = 0.0
+    ck, _ = variant("bc", bc)
+    log("[3/4] remedy: noise injection while recording (noise)")
+    nz = copy.deepcopy(cfg)
+    nz.record.noise = copy.deepcopy(cfg.pipeline.noise)
+    ck, noise_demos = variant("noise", nz)
+    if cfg.pipeline.dagger and cfg.dagger.rounds > 0:
+        log(f"[4/4] remedy: {cfg.dagger.rounds} DAgger rounds on top of the noise variant")
+
+        def on_round(res):
+            name = f"dagger{res['round']}"
+            res["eval"]["_dir"] = str(Path(res["dir"]) / "eval")
+            summaries[name] = res["eval"]
+            rows.append(variant_row(name, res["eval"], res["clips"], res["train"], 0.0))
+            log(_one_line(rows[-1]))
+
+        dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round)
+    first = summaries["bc"]
+    rows += baseline_rows(first)
+    report = {"format": "avoid.report", "version": 1, "run_dir": str(run_dir), "rows": rows,
+              "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
+              "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}
+    write_json(run_dir / "report.json", report)
+    write_text(run_dir / "report.md", report_markdown(report))
+    return report
+
+
+def _rate(g: dict | None) -> str:
+    if not g:
+        return "-"
+    lo, hi = g["ci95"]
+    return f"{g['successes']}/{g['worlds']} ({100 * g['success_rate']:.0f}%, 95% CI {100 * lo:.0f}-{100 * hi:.0f}%)"
+
+
+def _one_line(r: dict) -> str:
+    acc = f"test acc {100 * r['test_acc']:.1f}%" if r.get("test_acc") is not None else ""
+    return f"  {r['variant']}: unseen {_rate(r['unseen'])}, canonical {_rate(r['canonical'])} {acc}"
+
+
+def report_markdown(report: dict) -> str:
+    lines = ["| variant | episodes | train clips | offline test acc (paper 81%) | offline train acc (paper 96%) "
+             "| unseen worlds crossed | canonical maps crossed |", "|---|---|---|---|---|---|---|"]
+    for r in report["rows"]:
+        pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
+        lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
+                     f"| {pct(r.get('train_acc'))} | {_rate(r['unseen'])} | {_rate(r['canonical'])} |")
+    return "\n".join(lines) + "\n"

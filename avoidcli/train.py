@@ -1,0 +1,322 @@
+"""`avoid train`: fit the paper's 3D-CNN to preprocess's clips.
+
+Writes into the output folder::
+
+    <out>/
+      checkpoint.pt    format avoid.checkpoint v1 (torch.save of a dict):
+                         format, version, model_state, optimizer_state, model_config,
+                         config (the whole resolved config), step, epoch, metrics (the last line),
+                         data: clip_length, image_size [h, w], class_names, norm_mean, norm_std,
+                               clips_dir, clips_meta_sha256, train_clips, test_clips
+      metrics.jsonl    one JSON line every train.eval_every steps and at the end:
+                         step, epoch, time_s, clips_per_s, train/loss, train/acc (running, over the
+                         steps since the last line), test/loss, test/acc (the whole test split)
+      curves.png       training and test loss and accuracy against step (like the paper's Figure 4)
+      config.yaml      the resolved config
+
+Determinism: the batch of step ``s`` is drawn from a permutation seeded by
+``[train.seed, epoch]`` and its flips from a generator seeded by ``[train.seed, s]``, so a
+run resumed from its checkpoint takes exactly the steps an uninterrupted run takes; with
+the same data, seed and CPU thread count the weights are the same.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from . import CLASS_NAMES, LEFT, RIGHT
+from .clips import ClipData
+from .config import Config, dump_config, to_dict
+from .errors import AvoidError
+from .fileio import atomic_path, sha256_file, write_text
+from .models import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, Paper3DCNN, load_checkpoint, normalise
+from .paths import CLIP_META, RESOLVED_CONFIG
+
+CHECKPOINT = "checkpoint.pt"
+METRICS = "metrics.jsonl"
+CURVES = "curves.png"
+
+
+# ------------------------------------------------------------------- hardware
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise AvoidError(f"device '{name}': CUDA is not available here; use --device cpu or auto")
+    try:
+        return torch.device(name)
+    except RuntimeError:
+        raise AvoidError(f"device '{name}' is not a torch device; use auto, cpu or cuda[:N]") from None
+
+
+def cpu_has_native_bf16() -> bool:
+    """AVX-512 BF16 or AMX: bfloat16 matmuls and convolutions run natively (oneDNN)."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return any(f in flags for f in (" amx_bf16", " avx512_bf16"))
+
+
+def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
+    """The autocast dtype for ``precision`` on ``device``, or None for plain fp32."""
+    if precision == "fp32":
+        return None
+    if device.type == "cuda":
+        return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
+    if precision == "bf16" or cpu_has_native_bf16():
+        return torch.bfloat16
+    return None  # 'auto' on a CPU without native bf16: fp32 is faster there
+
+
+# ----------------------------------------------------------------------- data
+class Batches:
+    """Training batches, deterministic in (seed, step): see the module docstring."""
+
+    def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool, device: torch.device):
+        self.data = data
+        self.seed = seed
+        self.batch_size = batch_size
+        self.flip = flip
+        self.device = device
+        self.train_ends = data.clips("train")
+        self.steps_per_epoch = max(1, math.ceil(len(self.train_ends) / batch_size))
+        self.frames = torch.from_numpy(np.array(data.frames))  # (F, h, w) uint8, read into RAM
+        self.labels = torch.from_numpy(data.labels.astype(np.int64))
+        self.frame_episode_start = data.frame_episode_start
+        self._perm_epoch, self._perm = -1, None
+
+    def clips(self, ends: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = torch.from_numpy(self.data.windows(ends))
+        return self.frames[idx], self.labels[torch.from_numpy(ends)]
+
+    def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor]:
+        epoch, i = divmod(step, self.steps_per_epoch)
+        if epoch != self._perm_epoch:
+            rng = np.random.default_rng([self.seed, epoch])
+            self._perm, self._perm_epoch = rng.permutation(self.train_ends), epoch
+        ends = self._perm[i * self.batch_size:(i + 1) * self.batch_size]
+        x, y = self.clips(ends)
+        if self.flip:
+            g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 1]).integers(2**62)))
+            flip = torch.rand(len(y), generator=g) < 0.5
+            x = torch.where(flip[:, None, None, None], x.flip(-1), x)
+            swapped = torch.where(y == LEFT, RIGHT, torch.where(y == RIGHT, LEFT, y))
+            y = torch.where(flip, swapped, y)
+        return x, y
+
+
+def class_weights(labels: np.ndarray, mode: str) -> torch.Tensor | None:
+    if mode == "none":
+        return None
+    counts = np.bincount(labels, minlength=len(CLASS_NAMES)).astype(np.float64)
+    w = np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / len(CLASS_NAMES), 0.0)
+    return torch.tensor(w, dtype=torch.float32)
+
+
+# --------------------------------------------------------------------- eval
+@torch.no_grad()
+def evaluate_clips(model, batches: Batches, ends: np.ndarray, mean: float, std: float, device, amp_dtype,
+                   channels_last: bool, batch_size: int = 512) -> dict:
+    """Loss, accuracy, predictions and confusion matrix over the clips ending at ``ends``."""
+    model.eval()
+    preds, losses = [], []
+    for i in range(0, len(ends), batch_size):
+        x, y = batches.clips(ends[i:i + batch_size])
+        x = normalise(x.to(device), mean, std)
+        if channels_last:
+            x = x.contiguous(memory_format=torch.channels_last_3d)
+        with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
+            logits = model(x).float()
+        losses.append(F.cross_entropy(logits, y.to(device), reduction="sum").item())
+        preds.append(logits.argmax(1).cpu())
+    model.train()
+    pred = torch.cat(preds).numpy() if preds else np.zeros(0, np.int64)
+    true = batches.data.labels[ends].astype(np.int64)
+    conf = np.zeros((3, 3), np.int64)
+    np.add.at(conf, (true, pred), 1)
+    n = max(len(ends), 1)
+    return {"loss": sum(losses) / n, "acc": float((pred == true).mean()) if len(ends) else float("nan"),
+            "confusion": conf.tolist(), "n": int(len(ends))}
+
+
+# ---------------------------------------------------------------------- plots
+def plot_curves(metrics: list[dict], path: Path, title: str = "") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [m["step"] for m in metrics]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    a.plot(steps, [m["train/loss"] for m in metrics], color="tab:blue", label="train")
+    a.plot(steps, [m["test/loss"] for m in metrics], color="tab:red", label="test")
+    a.set_xlabel("step")
+    a.set_ylabel("cross-entropy loss")
+    a.set_title("imitation loss")
+    a.legend()
+    b.plot(steps, [m["train/acc"] for m in metrics], color="tab:blue", label="train")
+    b.plot(steps, [m["test/acc"] for m in metrics], color="tab:red", label="test")
+    b.axhline(0.96, color="tab:blue", ls=":", lw=1, label="paper train 96%")
+    b.axhline(0.81, color="tab:red", ls=":", lw=1, label="paper test 81%")
+    b.set_xlabel("step")
+    b.set_ylabel("clip accuracy")
+    b.set_ylim(0, 1)
+    b.set_title("accuracy")
+    b.legend(fontsize=7, loc="lower right")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------ run
+def _save_checkpoint(path: Path, model, opt, cfg: Config, data_info: dict, step: int, epoch: int, metrics: dict) -> None:
+    ck = {
+        "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+        "model_state": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+        "optimizer_state": opt.state_dict(), "model_config": to_dict(cfg.model), "config": to_dict(cfg),
+        "data": data_info, "step": step, "epoch": epoch, "metrics": metrics,
+    }
+    with atomic_path(path) as tmp:
+        torch.save(ck, tmp)
+
+
+def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = False, progress: bool = True,
+        max_steps: int | None = None) -> dict:
+    """Train on ``clips_dir`` into ``out``; return the final metrics line.
+
+    ``max_steps`` stops early (for tests of resuming); the schedule stays that of the full run.
+    """
+    from tqdm import tqdm
+
+    tc = cfg.train
+    out = Path(out)
+    data = ClipData(clips_dir)
+    if len(data.clips("train")) == 0:
+        raise AvoidError(f"{clips_dir}: the train split holds no clips; record more episodes")
+    device = resolve_device(tc.device)
+    if tc.threads:
+        torch.set_num_threads(tc.threads)
+    amp_dtype = autocast_dtype(tc.precision, device)
+    torch.manual_seed(tc.seed)
+    np.random.seed(tc.seed % 2**32)
+
+    # ---- data and normalisation (training split only)
+    batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment, device)
+    train_frames = np.unique(data.windows(data.clips("train")))
+    sample = np.asarray(data.frames[train_frames[:: max(1, len(train_frames) // 20000)]], dtype=np.float64)
+    mean, std = float(sample.mean()), float(sample.std() + 1e-6)
+    data_info = {
+        "clip_length": data.clip_length, "image_size": list(data.image_size), "class_names": list(CLASS_NAMES),
+        "norm_mean": mean, "norm_std": std, "clips_dir": str(clips_dir),
+        "clips_meta_sha256": sha256_file(Path(clips_dir) / CLIP_META),
+        "train_clips": int(len(data.clips("train"))), "test_clips": int(len(data.clips("test"))),
+    }
+
+    # ---- model and optimiser
+    model = Paper3DCNN(cfg.model, data.clip_length, data.image_size).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    step = 0
+    metrics: list[dict] = []
+    ck_path = out / CHECKPOINT
+    if resume and ck_path.is_file():
+        ck = load_checkpoint(ck_path)
+        _check_compatible(ck, data_info, ck_path)
+        model.load_state_dict(ck["model_state"])
+        opt.load_state_dict(ck["optimizer_state"])
+        step = int(ck["step"])
+        if (out / METRICS).is_file():
+            metrics = [json.loads(l) for l in (out / METRICS).read_text().splitlines() if l.strip()]
+            metrics = [m for m in metrics if m["step"] <= step]
+    elif tc.init_from:
+        ck = load_checkpoint(tc.init_from)
+        _check_compatible(ck, data_info, Path(tc.init_from))
+        model.load_state_dict(ck["model_state"])
+    if tc.channels_last:
+        model = model.to(memory_format=torch.channels_last_3d)
+    weights = class_weights(data.labels[data.clips("train")], tc.class_weights)
+    if weights is not None:
+        weights = weights.to(device)
+
+    total_steps = tc.epochs * batches.steps_per_epoch
+    stop = min(total_steps, max_steps) if max_steps is not None else total_steps
+    test_ends = data.clips("test")
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+
+    # ---- the loop
+    model.train()
+    run_loss = run_correct = run_n = 0.0
+    t_last, steps_since = time.perf_counter(), 0
+    t_start = time.perf_counter()
+    bar = tqdm(total=stop, initial=step, desc="train", unit="step", disable=not progress)
+    last = metrics[-1] if metrics else {}
+    while step < stop:
+        x, y = batches.batch(step)
+        x = normalise(x.to(device, non_blocking=True), mean, std)
+        y = y.to(device, non_blocking=True)
+        if tc.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last_3d)
+        with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
+            logits = model(x)
+        loss = F.cross_entropy(logits.float(), y, weight=weights)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        step += 1
+        steps_since += 1
+        bar.update()
+        run_loss += loss.item() * len(y)
+        run_correct += (logits.argmax(1) == y).sum().item()
+        run_n += len(y)
+        if step % tc.eval_every == 0 or step == stop:
+            test = evaluate_clips(model, batches, test_ends, mean, std, device, amp_dtype, tc.channels_last)
+            now = time.perf_counter()
+            last = {"step": step, "epoch": round(step / batches.steps_per_epoch, 3),
+                    "time_s": round(now - t_start, 2),
+                    "clips_per_s": round(run_n / max(now - t_last, 1e-9), 1),
+                    "train/loss": run_loss / max(run_n, 1), "train/acc": run_correct / max(run_n, 1),
+                    "test/loss": test["loss"], "test/acc": test["acc"]}
+            metrics.append(last)
+            with open(out / METRICS, "a" if (out / METRICS).is_file() and len(metrics) > 1 else "w") as f:
+                f.write(json.dumps(last) + "\n")
+            bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
+            _save_checkpoint(ck_path, model, opt, cfg, data_info, step, step // batches.steps_per_epoch, last)
+            run_loss = run_correct = run_n = 0.0
+            t_last, steps_since = time.perf_counter(), 0
+    bar.close()
+    # metrics.jsonl was appended line by line; rewrite it whole so it matches the checkpoint exactly
+    write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
+    if metrics:
+        plot_curves(metrics, out / CURVES, f"{out}  ({data_info['train_clips']} train / {data_info['test_clips']} test clips)")
+    return {**last, "steps": step, "total_steps": total_steps, "checkpoint": str(ck_path),
+            "amp": str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32", "device": str(device),
+            "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}
+
+
+def _check_compatible(ck: dict, data_info: dict, path: Path) -> None:
+    d = ck["data"]
+    for key, fix in (("clip_length", "preprocess.clip_length"), ("image_size", "preprocess.image_size")):
+        if list(np.atleast_1d(d[key])) != list(np.atleast_1d(data_info[key])):
+            raise AvoidError(f"{path}: checkpoint has {key} {d[key]} but the clips have {data_info[key]}; "
+                             f"preprocess with {fix}={d[key]} or train a new checkpoint")
+
+
+def weights_digest(model_state: dict) -> str:
+    """SHA-256 over a state dict's tensors: equal digests, equal weights."""
+    h = hashlib.sha256()
+    for k in sorted(model_state):
+        h.update(k.encode())
+        h.update(model_state[k].detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
