@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo test bench worlds example-keys clean
+.PHONY: setup demo stages test bench worlds example-keys clean
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -17,11 +17,19 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 
 setup: $(VENV)/.installed
 
-# The main job on the quick config: every stage, each reading and writing files under $(RUN_DIR).
+# The main job on the quick config: gen-world, then plain behaviour cloning and each remedy
+# (noise injection, DAgger rounds), every stage reading and writing files under $(RUN_DIR),
+# ending with the eval table. Progress bars go to stderr.
 demo: setup
+	$(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)
+
+# The same stages one at a time (plain behaviour cloning), as the README shows them.
+stages: setup
 	$(AVOID) gen-world  --config $(CONFIG) --set run_dir=$(RUN_DIR)
 	$(AVOID) record     --config $(CONFIG) --set run_dir=$(RUN_DIR)
 	$(AVOID) preprocess --config $(CONFIG) --set run_dir=$(RUN_DIR)
+	$(AVOID) train      --config $(CONFIG) --set run_dir=$(RUN_DIR)
+	$(AVOID) eval       --config $(CONFIG) --set run_dir=$(RUN_DIR)
 
 test: setup
 	$(BIN)/python -m pytest

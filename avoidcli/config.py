@@ -31,10 +31,10 @@ from .errors import AvoidError
 class ArenaConfig:
     """How one kind of world (train arena or test corridor) is generated."""
 
-    length_m: float = 40.0  # along x, from the back wall (x=0) to the end wall
-    width_m: float = 12.0  # along y, walls at y = +-width/2
+    length_m: float = 60.0  # along x, from the back wall (x=0) to the end wall
+    width_m: float = 10.0  # along y, walls at y = +-width/2
     wall_height_m: float = 3.0
-    obstacle_density: float = 3.0  # obstacles per 100 m^2 of the obstacle zone
+    obstacle_density: float = 2.0  # obstacles per 100 m^2 of the obstacle zone
     box_fraction: float = 0.3  # share of obstacles that are boxes (the rest cylinders)
     cylinder_radius_m: tuple[float, float] = (0.3, 0.6)  # uniform range
     box_side_m: tuple[float, float] = (0.6, 1.2)  # side lengths, uniform range
@@ -154,8 +154,8 @@ class RecordConfig:
     """`avoid record`: roll a pilot through worlds and save each episode."""
 
     seed: int = 0  # episode i uses rng seed [seed, i]
-    episodes: int = 24
-    workers: int = 1
+    episodes: int = 32
+    workers: int = 2  # parallel episodes (processes); the output does not depend on it
     pilot: Literal["scripted", "keys", "network"] = "scripted"  # 'network': a checkpoint flies, the scripted pilot labels
     checkpoint: str = ""  # the checkpoint that flies when pilot is 'network' (DAgger)
     beta: float = 0.0  # with pilot 'network': chance per tick that the scripted pilot's command is flown instead
@@ -205,10 +205,11 @@ class TrainConfig:
     weight_decay: float = 0.0
     class_weights: Literal["none", "balanced"] = "balanced"  # 'balanced': loss weights ~ 1 / class frequency
     flip_augment: bool = True  # mirror half the clips left-right and swap left/right labels
-    eval_every: int = 100  # steps between test-split evaluations (and metric lines)
+    eval_every: int = 0  # steps between test-split evaluations (metric lines); 0 = ten per run
+    eval_clips: int = 1000  # test clips per evaluation during training (0 = all); the last uses all
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:1', ...
     threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
-    precision: Literal["auto", "fp32", "bf16"] = "fp32"  # 'auto': bf16 autocast where the CPU has it natively, on CUDA
+    precision: Literal["auto", "fp32", "bf16"] = "auto"  # 'auto': bf16 autocast where the CPU has it natively, on CUDA
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
     init_from: str = ""  # warm start from this checkpoint's weights (DAgger rounds)
 
@@ -241,11 +242,11 @@ class EvalConfig:
 class DaggerConfig:
     """DAgger rounds: the network flies (mixed with the pilot), the scripted pilot labels."""
 
-    rounds: int = 2
+    rounds: int = 4
     episodes: int = 24  # new episodes per round
     beta: float = 0.5  # chance per tick that the pilot's command is flown in round 1 ...
     beta_decay: float = 0.5  # ... multiplied by this each further round
-    epochs: int = 4  # training epochs per round, warm-started from the previous round
+    epochs: int = 3  # training epochs per round, warm-started from the previous round
 
 
 # ---------------------------------------------------------------------- pipeline

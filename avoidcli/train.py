@@ -10,7 +10,8 @@ Writes into the output folder::
                                clips_dir, clips_meta_sha256, train_clips, test_clips
       metrics.jsonl    one JSON line every train.eval_every steps and at the end:
                          step, epoch, time_s, clips_per_s, train/loss, train/acc (running, over the
-                         steps since the last line), test/loss, test/acc (the whole test split)
+                         steps since the last line), test/loss, test/acc (a seeded subset of
+                         train.eval_clips test clips; the whole test split on the last line)
       curves.png       training and test loss and accuracy against step (like the paper's Figure 4)
       config.yaml      the resolved config
 
@@ -251,7 +252,13 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
     total_steps = tc.epochs * batches.steps_per_epoch
     stop = min(total_steps, max_steps) if max_steps is not None else total_steps
-    test_ends = data.clips("test")
+    eval_every = tc.eval_every or max(1, total_steps // 10)
+    # Evaluations during training use a fixed, seeded subset of the test split (the curves need
+    # a trend, not every clip); the last one, which goes into the checkpoint, uses all of it.
+    test_all = data.clips("test")
+    test_ends = test_all
+    if len(test_all) > tc.eval_clips > 0:
+        test_ends = np.sort(np.random.default_rng([tc.seed, 3]).choice(test_all, tc.eval_clips, replace=False))
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
 
@@ -280,12 +287,14 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         run_loss += loss.item() * len(y)
         run_correct += (logits.argmax(1) == y).sum().item()
         run_n += len(y)
-        if step % tc.eval_every == 0 or step == stop:
-            test = evaluate_clips(model, batches, test_ends, mean, std, device, amp_dtype, tc.channels_last)
+        if step % eval_every == 0 or step == stop:
+            t_eval = time.perf_counter()
+            ends = test_all if step == stop else test_ends
+            test = evaluate_clips(model, batches, ends, mean, std, device, amp_dtype, tc.channels_last)
             now = time.perf_counter()
             last = {"step": step, "epoch": round(step / batches.steps_per_epoch, 3),
                     "time_s": round(now - t_start, 2),
-                    "clips_per_s": round(run_n / max(now - t_last, 1e-9), 1),
+                    "clips_per_s": round(run_n / max(t_eval - t_last, 1e-9), 1),
                     "train/loss": run_loss / max(run_n, 1), "train/acc": run_correct / max(run_n, 1),
                     "test/loss": test["loss"], "test/acc": test["acc"]}
             metrics.append(last)

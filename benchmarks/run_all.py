@@ -8,10 +8,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import bench_eval  # noqa: E402
 import bench_record  # noqa: E402
 from common import print_table, write_results  # noqa: E402
 
-BENCHES = [bench_record]
+BENCHES = [bench_record, bench_eval]
 
 
 def main() -> int:

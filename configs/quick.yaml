@@ -1,5 +1,6 @@
-# The quick config: the whole pipeline in minutes on 2 CPU cores. These are the
-# built-in defaults (tests/test_config.py keeps them equal); print them with `avoid config`.
+# The quick config: the whole pipeline (avoid pipeline / make demo) in about 10 minutes on 2 CPU
+# cores. These are the built-in defaults (tests/test_config.py keeps them equal); print them with
+# `avoid config`. Every field is documented in avoidcli/config.py.
 run_dir: runs/quick
 gen_world:
   seed: 0
@@ -7,10 +8,10 @@ gen_world:
   test_count: 20
   max_attempts: 20
   train:
-    length_m: 40.0
-    width_m: 12.0
+    length_m: 60.0
+    width_m: 10.0
     wall_height_m: 3.0
-    obstacle_density: 3.0
+    obstacle_density: 2.0
     box_fraction: 0.3
     cylinder_radius_m:
     - 0.3
@@ -93,9 +94,11 @@ pilot:
   weight_switch: 0.15
 record:
   seed: 0
-  episodes: 24
-  workers: 1
+  episodes: 32
+  workers: 2
   pilot: scripted
+  checkpoint: ''
+  beta: 0.0
   world_kind: train
   start_jitter_y_m: 2.0
   start_jitter_heading_deg: 30.0
@@ -112,3 +115,53 @@ preprocess:
   - 32
   test_fraction: 0.3
   include_crashed: false
+model:
+  channels:
+  - 8
+  - 16
+  - 32
+  - 32
+  hidden: 128
+  dropout: 0.0
+  init_std: 0.0
+train:
+  seed: 0
+  epochs: 8
+  batch_size: 64
+  lr: 0.001
+  weight_decay: 0.0
+  class_weights: balanced
+  flip_augment: true
+  eval_every: 0
+  eval_clips: 1000
+  device: auto
+  threads: 0
+  precision: auto
+  channels_last: true
+  init_from: ''
+eval:
+  worlds:
+  - '{run_dir}/worlds'
+  world_kind: test
+  canonical: true
+  fresh_count: 0
+  fresh_seed: 1000
+  batch_size: 64
+  baselines: true
+  offline: true
+  device: auto
+  threads: 0
+  video_worlds: []
+dagger:
+  rounds: 4
+  episodes: 24
+  beta: 0.5
+  beta_decay: 0.5
+  epochs: 3
+pipeline:
+  noise:
+    burst_prob: 0.04
+    burst_ticks:
+    - 3
+    - 8
+  dagger: true

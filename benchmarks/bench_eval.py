@@ -1,0 +1,64 @@
+"""Closed-loop evaluation: 32 worlds in lockstep against the same 32 one at a time, and the
+latency of a single decision (one clip through the network on one CPU thread)."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from avoidcli import gen_world
+from avoidcli.evaluate import fly_network_lockstep
+from avoidcli.models import NetworkPolicy
+from avoidcli.world import load_worlds
+from common import make_row
+from fixtures import bench_config, checkpoint
+
+
+def run(quick: bool = False) -> list:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        ck = checkpoint(tmp)
+        n = 32
+        cfg = bench_config(tmp, "gen_world.test.length_m=30")
+        gen_world.run(cfg, tmp / "eval_worlds", kinds=("test",), count=n, seed=77, progress=False)
+        worlds = load_worlds(tmp / "eval_worlds")
+        torch.set_num_threads(1)  # both sides on one thread: the gain is from batching, not cores
+        policy = NetworkPolicy(ck)
+        t = time.perf_counter()
+        lock, stats = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False)
+        t_lock = time.perf_counter() - t
+        t = time.perf_counter()
+        single = []
+        for w in worlds:
+            recs, _ = fly_network_lockstep(policy, [w], [False], cfg, batch_size=1, progress=False)
+            single += recs
+        t_single = time.perf_counter() - t
+        same = all(a.outcome == b.outcome and a.xy == b.xy for a, b in zip(lock, single))
+        d = stats["decisions"]
+        rows.append(make_row(f"eval, {n} worlds in lockstep, decisions/s (same outcomes: {same})",
+                             d / t_lock, f"{n} worlds one at a time", d / t_single, "decisions/s", ">= 5.0"))
+        # ---- one decision, one thread
+        clip = np.random.default_rng(0).integers(0, 255, (1, policy.clip_length, *policy.image_size), dtype=np.uint8)
+        for _ in range(20):
+            policy.act(clip)
+        times = []
+        for _ in range(300 if quick else 1000):
+            t = time.perf_counter()
+            policy.act(clip)
+            times.append((time.perf_counter() - t) * 1e3)
+        med, p95 = float(np.median(times)), float(np.percentile(times, 95))
+        rows.append(make_row(f"single decision, 1 thread, median ms (p95 {p95:.2f} ms)", med,
+                             "15 Hz budget", 1000 / 15, "ms", "<= 0.25"))
+        torch.set_num_threads(torch.get_num_threads())
+    return rows
+
+
+if __name__ == "__main__":
+    from common import print_table
+
+    print_table(run())

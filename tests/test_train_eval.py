@@ -1,0 +1,154 @@
+"""train and eval on a tiny run: determinism, resume, checkpoints, lockstep, error paths."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from avoidcli import clips, evaluate, gen_world, record, train
+from avoidcli.cli import app
+from avoidcli.errors import AvoidError
+from avoidcli.models import NetworkPolicy, load_checkpoint
+from avoidcli.train import weights_digest
+from conftest import set_args, tiny_config
+
+TINY_TRAIN = ["train.epochs=1", "train.batch_size=32", "train.eval_every=5", "train.threads=1",
+              "eval.canonical=false", "eval.batch_size=4"]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("tiny")
+    cfg = tiny_config(tmp, *TINY_TRAIN)
+    gen_world.run(cfg, tmp / "worlds", progress=False)
+    record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
+    clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    train.run(cfg, tmp / "clips", tmp / "train", progress=False)
+    return cfg, tmp
+
+
+def test_checkpoint_describes_itself(data):
+    cfg, tmp = data
+    ck = load_checkpoint(tmp / "train" / "checkpoint.pt")
+    assert ck["data"]["clip_length"] == 4 and ck["data"]["image_size"] == [16, 16]
+    assert ck["data"]["class_names"] == ["left", "right", "straight"]
+    assert ck["config"]["train"]["lr"] == 0.001 and ck["model_config"]["channels"] == [8, 16, 32, 32]
+    assert ck["step"] > 0 and "test/acc" in ck["metrics"]
+    # a policy is rebuilt from the checkpoint alone
+    pol = NetworkPolicy(tmp / "train" / "checkpoint.pt")
+    assert pol.act(np.zeros((2, 4, 16, 16), np.uint8)).shape == (2,)
+    lines = [json.loads(l) for l in (tmp / "train" / "metrics.jsonl").read_text().splitlines()]
+    assert lines[-1]["step"] == ck["step"] and {"train/loss", "test/loss", "train/acc", "test/acc"} <= set(lines[-1])
+    assert (tmp / "train" / "curves.png").stat().st_size > 1000
+
+
+def test_same_seed_same_weights(data, tmp_path):
+    cfg, tmp = data
+    train.run(cfg, tmp / "clips", tmp_path / "again", progress=False)
+    a = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)["model_state"]
+    b = torch.load(tmp_path / "again" / "checkpoint.pt", weights_only=False)["model_state"]
+    assert weights_digest(a) == weights_digest(b)
+
+
+def test_resume_gives_the_uninterrupted_weights(data, tmp_path):
+    cfg, tmp = data
+    full = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)
+    train.run(cfg, tmp / "clips", tmp_path / "r", progress=False, max_steps=5)  # 'interrupted' at step 5
+    assert load_checkpoint(tmp_path / "r" / "checkpoint.pt")["step"] == 5
+    train.run(cfg, tmp / "clips", tmp_path / "r", resume=True, progress=False)
+    resumed = torch.load(tmp_path / "r" / "checkpoint.pt", weights_only=False)
+    assert resumed["step"] == full["step"]
+    assert weights_digest(resumed["model_state"]) == weights_digest(full["model_state"])
+
+
+def test_class_weights_option(data):
+    from avoidcli.train import class_weights
+
+    labels = np.array([0] * 10 + [1] * 10 + [2] * 80)
+    w = class_weights(labels, "balanced")
+    assert w[2] < w[0] and torch.isclose(w[0], w[1])
+    assert class_weights(labels, "none") is None
+
+
+def test_eval_lockstep_does_not_depend_on_batch_size(data, tmp_path):
+    cfg, tmp = data
+    ck = tmp / "train" / "checkpoint.pt"
+    outs = {}
+    for bs in (1, 3):
+        cfg.eval.batch_size = bs
+        s = evaluate.run(cfg, ck, tmp_path / f"b{bs}", clips_dir=tmp / "clips", world_sources=[str(tmp / "worlds")], progress=False)
+        outs[bs] = [json.loads(l) for l in (tmp_path / f"b{bs}" / "results.jsonl").read_text().splitlines()]
+    assert outs[1] == outs[3]
+    rows = outs[1]
+    assert {r["policy"] for r in rows} == {"network", "straight", "scripted"}
+    assert len(rows) == 3 * len(s["worlds"])
+    assert all(r["success"] for r in rows if r["policy"] == "scripted")  # the ceiling
+    pol = s["policies"]["network"]["all"]
+    assert 0 <= pol["ci95"][0] <= pol["success_rate"] <= pol["ci95"][1] <= 1
+    assert set(s["offline"]) >= {"train", "test"} and len(s["offline"]["test"]["confusion"]) == 3
+    assert (tmp_path / "b1" / "trajectories.png").stat().st_size > 1000
+    traj = np.load(tmp_path / "b1" / "trajectories.npz")
+    assert traj[f"network/{rows[0]['world']}"].shape[1] == 2
+
+
+def test_wilson_interval():
+    lo, hi = evaluate.wilson_interval(20, 20)
+    assert hi == 1.0 and 0.8 < lo < 0.85
+    lo, hi = evaluate.wilson_interval(0, 3)
+    assert lo == 0.0 and 0.5 < hi < 0.6
+
+
+def test_video(data, tmp_path):
+    cfg, tmp = data
+    evaluate.run(cfg, tmp / "train" / "checkpoint.pt", tmp_path / "v", world_sources=[str(tmp / "worlds")],
+                 video=True, progress=False)
+    vids = list((tmp_path / "v").glob("video_*.mp4"))
+    assert len(vids) == 1 and vids[0].stat().st_size > 10_000
+
+
+def test_dagger_record_labels_what_the_network_flies(data, tmp_path):
+    cfg, tmp = data
+    c = tiny_config(tmp_path, *TINY_TRAIN, "record.pilot=network", f"record.checkpoint={tmp / 'train' / 'checkpoint.pt'}",
+                    "record.beta=0.0", "record.episodes=2")
+    record.run(c, tmp / "worlds", tmp_path / "dg", progress=False)
+    ep = record.load_episode(tmp_path / "dg" / "episode_00000.npz")
+    # the network flew every tick; the labels are the scripted pilot's, so they differ somewhere
+    assert ep["meta"]["pilot"] == "network" and ep["meta"]["labeller"] == "scripted"
+
+
+runner = CliRunner()
+
+
+def test_cli_error_paths(data, tmp_path):
+    cfg, tmp = data
+    r = runner.invoke(app, ["eval", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "e")])
+    assert r.exit_code == 1 and "checkpoint not found" in r.output and "Traceback" not in r.output
+    # checkpoint / data mismatch in clip length
+    other = tiny_config(tmp_path, "preprocess.clip_length=6")
+    clips.run(other, [tmp / "demos"], tmp_path / "clips6", progress=False)
+    r = runner.invoke(app, ["eval", "--checkpoint", str(tmp / "train" / "checkpoint.pt"), "--clips", str(tmp_path / "clips6"),
+                            "--worlds", str(tmp / "worlds"), "--no-canonical", "--out", str(tmp_path / "e")])
+    assert r.exit_code == 1 and "clip_length 4 but the clips have 6" in r.output
+    other = tiny_config(tmp_path, "preprocess.image_size=[20,20]")
+    clips.run(other, [tmp / "demos"], tmp_path / "clips20", progress=False)
+    r = runner.invoke(app, ["train", "--clips", str(tmp_path / "clips20"), "--out", str(tmp_path / "t"),
+                            "--set", f"train.init_from={tmp / 'train' / 'checkpoint.pt'}"])
+    assert r.exit_code == 1 and "image_size [16, 16] but the clips have [20, 20]" in r.output
+    r = runner.invoke(app, ["train", "--clips", str(tmp_path / "nope"), "--out", str(tmp_path / "t")])
+    assert r.exit_code == 1 and "clips folder not found" in r.output
+
+
+def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
+    s = set_args([f"run_dir={tmp_path / 'run'}", "gen_world.train_count=1", "gen_world.test_count=2",
+                  "gen_world.train.length_m=20", "gen_world.test.length_m=30", "sim.camera.width=32",
+                  "sim.camera.height=32", "record.episodes=3", "preprocess.clip_length=4",
+                  "preprocess.image_size=[16,16]", *TINY_TRAIN])
+    for cmd in ("gen-world", "record", "preprocess", "train", "eval"):
+        r = runner.invoke(app, [cmd, *s, "--no-progress"])
+        assert r.exit_code == 0, (cmd, r.output)
+    assert "network" in r.output and "scripted" in r.output and "straight" in r.output
+    summary = json.loads((tmp_path / "run" / "eval" / "summary.json").read_text())
+    assert summary["format"] == "avoid.eval" and set(summary["policies"]) == {"network", "straight", "scripted"}
