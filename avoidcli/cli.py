@@ -68,6 +68,8 @@ def handle_errors(fn):
 
 @app.callback()
 def main(debug: bool = typer.Option(False, "--debug", help="Show tracebacks for errors.")) -> None:
+    if not sys.stderr.isatty():
+        os.environ.setdefault("TQDM_MININTERVAL", "10")  # progress in logs: a line every 10 s, not every tick
     _DEBUG["on"] = debug or bool(os.environ.get("AVOID_DEBUG"))
 
 

@@ -27,7 +27,7 @@ def run(quick: bool = False) -> list:
         cfg = bench_config(tmp, "gen_world.test.length_m=30")
         gen_world.run(cfg, tmp / "eval_worlds", kinds=("test",), count=n, seed=77, progress=False)
         worlds = load_worlds(tmp / "eval_worlds")
-        torch.set_num_threads(1)  # both sides on one thread: the gain is from batching, not cores
+        threads = torch.get_num_threads()  # both sides get all the cores
         policy = NetworkPolicy(ck)
         t = time.perf_counter()
         lock, stats = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False)
@@ -43,6 +43,7 @@ def run(quick: bool = False) -> list:
         rows.append(make_row(f"eval, {n} worlds in lockstep, decisions/s (same outcomes: {same})",
                              d / t_lock, f"{n} worlds one at a time", d / t_single, "decisions/s", ">= 5.0"))
         # ---- one decision, one thread
+        torch.set_num_threads(1)  # the 15 Hz budget is per drone: one thread
         clip = np.random.default_rng(0).integers(0, 255, (1, policy.clip_length, *policy.image_size), dtype=np.uint8)
         for _ in range(20):
             policy.act(clip)
@@ -54,7 +55,7 @@ def run(quick: bool = False) -> list:
         med, p95 = float(np.median(times)), float(np.percentile(times, 95))
         rows.append(make_row(f"single decision, 1 thread, median ms (p95 {p95:.2f} ms)", med,
                              "15 Hz budget", 1000 / 15, "ms", "<= 0.25"))
-        torch.set_num_threads(torch.get_num_threads())
+        torch.set_num_threads(threads)
     return rows
 
 

@@ -152,3 +152,24 @@ def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
     assert "network" in r.output and "scripted" in r.output and "straight" in r.output
     summary = json.loads((tmp_path / "run" / "eval" / "summary.json").read_text())
     assert summary["format"] == "avoid.eval" and set(summary["policies"]) == {"network", "straight", "scripted"}
+
+
+def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
+    # The whole quick pipeline (bc, noise, one DAgger round), shrunk to seconds.
+    from avoidcli import pipeline
+
+    cfg = tiny_config(tmp_path, *TINY_TRAIN, "record.episodes=3", "dagger.rounds=1", "dagger.episodes=2",
+                      "dagger.epochs=1", "gen_world.test_count=2")
+    report = pipeline.run(cfg, progress=False, log=lambda m: None)
+    names = [r["variant"] for r in report["rows"]]
+    assert names == ["bc", "noise", "dagger1", "baseline: straight", "baseline: scripted"]
+    for r in report["rows"][:3]:
+        assert r["unseen"]["worlds"] == 2 and 0 <= r["unseen"]["success_rate"] <= 1 and r["test_acc"] is not None
+    run = tmp_path / "run"
+    assert (run / "report.md").is_file() and (run / "dagger1" / "train" / "checkpoint.pt").is_file()
+    ep = record.load_episode(run / "dagger1" / "demos" / "episode_00000.npz")
+    assert ep["meta"]["pilot"] == "network"
+    meta = json.loads((run / "dagger1" / "clips" / "meta.json").read_text())
+    assert len(meta["sources"]) == 2  # the noise demos and the round's demos, aggregated
+    ck = load_checkpoint(run / "dagger1" / "train" / "checkpoint.pt")
+    assert ck["config"]["train"]["init_from"].endswith("noise/train/checkpoint.pt")  # warm-started
