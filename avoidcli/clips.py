@@ -55,12 +55,20 @@ CLIPS_VERSION = 1
 def to_model_frames(rgb: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
     """RGB frames (..., H, W, 3) uint8 -> grayscale (..., h, w) uint8 at ``image_size`` (h, w)."""
     h, w = image_size
-    flat = rgb.reshape(-1, *rgb.shape[-3:])
-    out = np.empty((len(flat), h, w), np.uint8)
-    same = flat.shape[1:3] == (h, w)
-    for i, f in enumerate(flat):
-        g = cv2.cvtColor(f, cv2.COLOR_RGB2GRAY)
-        out[i] = g if same else cv2.resize(g, (w, h), interpolation=cv2.INTER_AREA)
+    flat = np.ascontiguousarray(rgb.reshape(-1, *rgb.shape[-3:]))
+    n, H, W, _ = flat.shape
+    if n == 0:
+        return np.zeros((*rgb.shape[:-3], h, w), np.uint8)
+    # one cvtColor call for the whole stack: frames stacked as one tall image
+    grey = cv2.cvtColor(flat.reshape(n * H, W, 3), cv2.COLOR_RGB2GRAY).reshape(n, H, W)
+    if (H, W) == (h, w):
+        out = grey
+    elif H % h == 0 and W % w == 0:
+        # an integer factor: INTER_AREA averages whole blocks that never straddle two frames,
+        # so one resize of the tall stacked image equals a resize per frame (tested)
+        out = cv2.resize(grey.reshape(n * H, W), (w, n * h), interpolation=cv2.INTER_AREA).reshape(n, h, w)
+    else:
+        out = np.stack([cv2.resize(g, (w, h), interpolation=cv2.INTER_AREA) for g in grey])
     return out.reshape(*rgb.shape[:-3], h, w)
 
 
@@ -182,12 +190,23 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / CLIP_FRAMES) as tmp:
         frames = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8, shape=(total, h, w))
-        for e, s, n in tqdm(list(zip(kept, starts, lengths)), desc="preprocess", unit="episode", disable=not progress):
+
+        def convert(job) -> None:
+            e, s, n = job
             ep = load_episode(Path(e["source"]) / e["file"])
             if len(ep["labels"]) != n:
                 raise AvoidError(f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; record again")
             frames[s:s + n] = to_model_frames(ep["frames"], (h, w))
             labels[s:s + n] = ep["labels"]
+
+        # Threads overlap reading one episode with converting another (numpy and OpenCV
+        # release the GIL); each writes its own slice, so the result does not depend on order.
+        from concurrent.futures import ThreadPoolExecutor
+
+        jobs = list(zip(kept, starts, lengths))
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            for _ in tqdm(pool.map(convert, jobs), total=len(jobs), desc="preprocess", unit="episode", disable=not progress):
+                pass
         frames.flush()
         del frames
     frame_split = np.repeat(split, lengths)

@@ -1,0 +1,45 @@
+"""Preprocess against just reading the demonstration files from disk."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from avoidcli import clips, gen_world, record
+from avoidcli.paths import MANIFEST
+from avoidcli.record import read_manifest
+from common import make_row
+from fixtures import bench_config
+
+
+def drop_caches_not_possible() -> None:
+    """Both sides read from the page cache (warm): the comparison is CPU work against I/O."""
+
+
+def run(quick: bool = False) -> list:
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        cfg = bench_config(tmp, f"record.episodes={8 if quick else 16}")
+        gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=2, progress=False)
+        record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
+        m = read_manifest(tmp / "demos")
+        frames = sum(e["length"] for e in m["episodes"])
+        t = time.perf_counter()
+        for e in m["episodes"]:
+            with np.load(tmp / "demos" / e["file"]) as z:
+                z["frames"].sum(dtype=np.uint64)  # touch every byte
+        t_read = time.perf_counter() - t
+        t = time.perf_counter()
+        clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+        t_pre = time.perf_counter() - t
+    return [make_row(f"preprocess, frames/s ({frames} frames; 108,000 would take {108000 / (frames / t_pre):.0f} s)",
+                     frames / t_pre, "reading the episode files", frames / t_read, "frames/s", ">= 1.0")]
+
+
+if __name__ == "__main__":
+    from common import print_table
+
+    print_table(run())

@@ -1,0 +1,65 @@
+"""Render cost against map length, and recording with two workers against one."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from avoidcli import gen_world, record
+from avoidcli.sim import Pose, Renderer
+from avoidcli.world import load_world
+from common import make_row
+from fixtures import bench_config
+
+
+def frame_cost_ms(world, cfg, n: int = 600) -> float:
+    r = Renderer(world, cfg.sim)
+    poses = [Pose(5.0 + 0.13 * i, 0.5 * np.sin(i / 20), 0.2 * np.sin(i / 15)) for i in range(n)]
+    r.render(poses[0])
+    t = time.perf_counter()
+    for p in poses:
+        r.render(p)
+    dt = (time.perf_counter() - t) / n * 1e3
+    r.close()
+    return dt
+
+
+def run(quick: bool = False) -> list:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        # ---- a 50 m map and a 1 km map (20 times longer), the same obstacle density
+        cfg = bench_config(tmp, "gen_world.test.length_m=50", "gen_world.max_attempts=50")
+        gen_world.run(cfg, tmp / "short", kinds=("test",), count=1, seed=5, prefix="m", progress=False)
+        cfg_long = bench_config(tmp, "gen_world.test.length_m=1000", "gen_world.max_attempts=50")
+        gen_world.run(cfg_long, tmp / "long", kinds=("test",), count=1, seed=5, prefix="m", progress=False)
+        short, long_ = load_world(tmp / "short/m_000.yaml"), load_world(tmp / "long/m_000.yaml")
+        c_short, c_long = frame_cost_ms(short, cfg), frame_cost_ms(long_, cfg)
+        rows.append(make_row(f"frame cost on a 1 km map ({len(long_.obstacles)} obstacles), ms", c_long,
+                             f"50 m map ({len(short.obstacles)} obstacles)", c_short, "ms", "<= 1.2"))
+        cfg_nocull = bench_config(tmp, "sim.camera.cull=false")
+        c_long_all = frame_cost_ms(long_, cfg_nocull, 200)
+        rows.append(make_row("frame cost on the 1 km map with culling, ms", c_long,
+                             "the same without culling", c_long_all, "ms", ""))
+        # ---- workers
+        rc = bench_config(tmp, f"record.episodes={8 if quick else 12}")
+        gen_world.run(rc, tmp / "worlds", kinds=("train",), count=2, progress=False)
+        rc.record.workers = 1
+        one = record.run(rc, tmp / "worlds", tmp / "d1", progress=False)
+        rc.record.workers = 2
+        two = record.run(rc, tmp / "worlds", tmp / "d2", progress=False)
+        rows.append(make_row("record, 2 workers, frames/s", two["fps"], "1 worker", one["fps"], "frames/s", ">= 1.8"))
+        # gym-pybullet-drones' camera env: ~160 frames/s at 64x64 on this machine (the issue's
+        # figure, not measured here: that project is not installed)
+        rows.append(make_row("record, 1 worker, frames/s", one["fps"], "gym-pybullet-drones camera env (reference, not measured)",
+                             160.0, "frames/s", ""))
+    return rows
+
+
+if __name__ == "__main__":
+    from common import print_table
+
+    print_table(run())
