@@ -123,7 +123,9 @@ class Renderer:
     """
 
     def __init__(self, world: World, sim: SimConfig):
-        self.sim = sim
+        import copy
+
+        self.sim = sim = copy.deepcopy(sim)  # the scene is built for this config: later edits must not reach it
         cam = sim.camera
         self.client = pb.connect(pb.DIRECT)
         c = self.client
@@ -143,13 +145,30 @@ class Renderer:
         # Long walls and the ground are cut into panels: TinyRenderer does not clip
         # triangles at the near plane, so one 100 m box loses whole faces near the camera.
         n_panels = max(1, int(math.ceil(L / cam.panel_m)))
-        pl = L / n_panels
-        for i in range(n_panels):
-            xc = (i + 0.5) * pl
-            body(pb.GEOM_BOX, [xc, 0, -t / 2], world.ground_rgb, math.hypot(pl / 2, W / 2 + 1),
-                 halfExtents=[pl / 2, W / 2 + 1, t / 2])
-            for y in (-W / 2 - t / 2, W / 2 + t / 2):
-                body(pb.GEOM_BOX, [xc, y, H / 2], world.wall_rgb, pl / 2, halfExtents=[pl / 2, t / 2, H / 2])
+        self.panel_len = pl = L / n_panels
+        rows = [  # (centre y, centre z, half extents, colour, bounding radius) of each row of panels
+            (0.0, -t / 2, [pl / 2, W / 2 + 1, t / 2], world.ground_rgb, math.hypot(pl / 2, W / 2 + 1)),
+            (-W / 2 - t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2),
+            (W / 2 + t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2),
+        ]
+        # On a long map only a window of panels around the camera can be seen: a fixed pool
+        # of panels per row follows the camera (panel i lives in slot i mod pool), so a
+        # frame costs the same on a 1 km map as on a 50 m one. Panels are identical boxes,
+        # so the picture is exactly that of the full row.
+        # The frustum reaches far_m in depth, so along the map up to far_m / cos(half fov)
+        tan_h = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2)
+        reach = cam.far_m * math.sqrt(1 + tan_h ** 2) + W + 2 * pl
+        self.pool = min(n_panels, int(math.ceil(reach / pl)) + 2) if cam.cull else n_panels
+        self.n_panels = n_panels
+        self.panel_rows = rows
+        self.panel_bodies: list[list[int]] = []  # per row, per slot: index into self.bodies
+        for yc, zc, half, rgb, rad in rows:
+            slots = []
+            for i in range(self.pool):
+                slots.append(len(self.bodies))
+                body(pb.GEOM_BOX, [(i + 0.5) * pl, yc, zc], rgb, rad, halfExtents=half)
+            self.panel_bodies.append(slots)
+        self.slot_panel = np.arange(self.pool)  # which panel each slot shows now
         for x in (-t / 2, L + t / 2):
             body(pb.GEOM_BOX, [x, 0, H / 2], world.wall_rgb, W / 2 + t, halfExtents=[t / 2, W / 2 + t, H / 2])
         for o in world.obstacles:
@@ -159,6 +178,7 @@ class Renderer:
             else:
                 body(pb.GEOM_BOX, pos, o.rgb, o.bounding_radius_m,
                      halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2])
+        self.world_width = W
         self.circles = np.array(circles, dtype=np.float64)
         self.shown = np.ones(len(self.bodies), dtype=bool)
         self.projection = pb.computeProjectionMatrixFOV(cam.fov_deg, cam.width / cam.height, cam.near_m, cam.far_m,
@@ -180,7 +200,25 @@ class Renderer:
         in_fov = side - r <= np.maximum(ahead + r, 0) * self.tan_half_hfov + r
         return in_range & in_fov
 
+    def place_panels(self, pose: Pose) -> None:
+        """Move pooled wall and ground panels to the window of panels the camera can see."""
+        if self.pool >= self.n_panels:
+            return
+        first = int(math.floor((pose.x_m - self.world_width - self.panel_len) / self.panel_len))
+        first = min(max(first, 0), self.n_panels - self.pool)
+        for i in range(first, first + self.pool):
+            slot = i % self.pool
+            if self.slot_panel[slot] == i:
+                continue
+            self.slot_panel[slot] = i
+            xc = (i + 0.5) * self.panel_len
+            for (yc, zc, *_), slots in zip(self.panel_rows, self.panel_bodies):
+                b = slots[slot]
+                pb.resetBasePositionAndOrientation(self.bodies[b], [xc, yc, zc], [0, 0, 0, 1], physicsClientId=self.client)
+                self.circles[b, 0] = xc
+
     def cull(self, pose: Pose) -> None:
+        self.place_panels(pose)
         # A body with alpha 0 is skipped by TinyRenderer; toggling it costs ~1 us, far
         # less than drawing a body the camera cannot see (~10 us each).
         want = self.visible(pose)

@@ -127,3 +127,23 @@ def test_culling_draws_the_same_picture(world):
     assert culled.visible(Pose(3, 0, 0)).sum() < len(culled.bodies)
     culled.close()
     full.close()
+
+
+def test_a_long_map_renders_the_same_with_pooled_panels_and_culling(tmp_path):
+    # 400 m: the walls and ground are drawn by a pool of panels that follows the camera
+    from avoidcli import gen_world
+    from avoidcli.config import Config, apply_overrides, from_dict
+    from avoidcli.sim import Pose, Renderer
+    from avoidcli.world import load_world
+
+    cfg = from_dict(Config, apply_overrides({}, ["gen_world.test.length_m=400", "sim.camera.width=32", "sim.camera.height=32"]))
+    gen_world.run(cfg, tmp_path, kinds=("test",), count=1, seed=3, prefix="long", progress=False)
+    w = load_world(tmp_path / "long_000.yaml")
+    culled = Renderer(w, cfg.sim)
+    assert culled.pool < culled.n_panels
+    cfg.sim.camera.cull = False
+    full = Renderer(w, cfg.sim)
+    for x, y, h in [(3, 0, 0), (50, 1, 0.7), (210, -2, -0.78), (333, 0, 0.1), (396, 3, 0.5), (120, 0, 0)]:
+        assert np.array_equal(culled.render(Pose(x, y, h)), full.render(Pose(x, y, h))), (x, y, h)
+    culled.close()
+    full.close()
