@@ -148,6 +148,7 @@ def record_cmd(
     keys: Optional[List[Path]] = typer.Option(None, "--keys", help="Replay this human keystroke file (repeatable)."),
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Let this network fly while the scripted pilot labels (DAgger)."),
     beta: Optional[float] = typer.Option(None, "--beta", help="With --checkpoint: chance per tick that the pilot flies instead."),
+    shard: Optional[str] = typer.Option(None, "--shard", help="Record only shard K of N (episodes i with i mod N = K); join with 'avoid merge'."),
     progress: bool = ProgressOpt,
 ) -> None:
     """Fly a pilot (scripted, replayed human keystrokes, or a network labelled by the pilot) and save every episode."""
@@ -162,7 +163,8 @@ def record_cmd(
         cfg.record.beta = beta
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
     out = out or stage_dir(cfg.run_dir, DEMOS_DIR)
-    summary = record.run(cfg, worlds, out, [str(k) for k in keys] if keys else None, progress)
+    summary = record.run(cfg, worlds, out, [str(k) for k in keys] if keys else None, progress,
+                         shard=record.parse_shard(shard))
     eps = summary["manifest"]["episodes"]
     outcomes = {}
     for e in eps:
@@ -201,6 +203,21 @@ def keys_from_episode_cmd(
         note += f";\nthe episode started at x={p[0]:.3f} y={p[1]:.3f} heading={float(np.degrees(p[2])):.3f} deg."
     write_text(out, rec.to_text(note))
     console.print(f"wrote {out}: {len(rec.events)} key events, {rec.end_s:.3f} s, world {meta['world']}")
+
+
+@app.command("merge", epilog=(
+    "Example:\n\n"
+    "  avoid merge runs/shard0 runs/shard1 --out runs/quick/demos    # after 'avoid record --shard 0/2' and '--shard 1/2'"))
+@handle_errors
+def merge_cmd(
+    shards: List[Path] = typer.Argument(..., help="The output folders of 'avoid record --shard K/N', K = 0..N-1."),
+    out: Path = typer.Option(..., "--out", "-o", help="The merged demonstrations folder."),
+) -> None:
+    """Join sharded record runs into the exact output of one unsharded run."""
+    from . import record
+
+    m = record.merge(list(shards), out)
+    console.print(f"merged {len(shards)} shards: {len(m['episodes'])} episodes -> {out}")
 
 
 # ------------------------------------------------------------------ preprocess

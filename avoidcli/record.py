@@ -267,13 +267,32 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     return specs
 
 
+def parse_shard(text: str | None) -> tuple[int, int] | None:
+    """'K/N' (0 <= K < N) -> (K, N)."""
+    if not text:
+        return None
+    try:
+        k, n = (int(v) for v in text.split("/"))
+        if not 0 <= k < n:
+            raise ValueError
+    except ValueError:
+        raise AvoidError(f"--shard '{text}': expected K/N with 0 <= K < N, e.g. --shard 0/4") from None
+    return k, n
+
+
+def shard_manifest_name(k: int, n: int) -> str:
+    return f"manifest.shard-{k}-of-{n}.json"
+
+
 def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_files: list[str] | None = None,
-        progress: bool = True) -> dict:
-    """Record all episodes into ``out``; return a summary (also written as the manifest)."""
+        progress: bool = True, shard: tuple[int, int] | None = None) -> dict:
+    """Record all episodes into ``out`` (with ``shard=(k, n)``: only episodes i with i % n == k,
+    and a shard manifest for ``merge``); return a summary (also written as the manifest)."""
     from tqdm import tqdm
 
     out = Path(out)
-    specs = episode_specs(cfg, worlds_source, keys_files)
+    all_specs = episode_specs(cfg, worlds_source, keys_files)
+    specs = [s for s in all_specs if shard is None or s.index % shard[1] == shard[0]]
     out.mkdir(parents=True, exist_ok=True)
     rows: dict[int, dict] = {}
     todo = []
@@ -315,14 +334,17 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
     # them on disk but out of the manifest.
     ordered = [rows[s.index] for s in specs]
     worlds = {}
-    for s in specs:
+    for s in all_specs:
         worlds[Path(s.world_file).stem if s.pilot != "keys" else load_world(s.world_file).name] = s.world_sha256
     manifest = {
-        "format": DEMOS_FORMAT, "version": DEMOS_VERSION, "pilot": specs[0].pilot if specs else cfg.record.pilot,
-        "seed": cfg.record.seed, "config": specs[0].config if specs else {}, "worlds": worlds,
+        "format": DEMOS_FORMAT, "version": DEMOS_VERSION, "pilot": all_specs[0].pilot if all_specs else cfg.record.pilot,
+        "seed": cfg.record.seed, "config": all_specs[0].config if all_specs else {}, "worlds": worlds,
         "episodes": ordered,
     }
-    write_json(out / MANIFEST, manifest)
+    if shard is None:
+        write_json(out / MANIFEST, manifest)
+    else:
+        write_json(out / shard_manifest_name(*shard), {**manifest, "shard": list(shard), "episodes_total": len(all_specs)})
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
     frames_new = sum(rows[s.index]["length"] for s in todo)
     return {"manifest": manifest, "recorded": len(todo), "reused": reused, "workers": workers,
@@ -344,3 +366,48 @@ def read_manifest(demos_dir: str | Path) -> dict:
     if m.get("format") != DEMOS_FORMAT or m.get("version") != DEMOS_VERSION:
         raise AvoidError(f"{path}: format {m.get('format')} v{m.get('version')} is not {DEMOS_FORMAT} v{DEMOS_VERSION}; record again")
     return m
+
+
+def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
+    """Merge the folders of ``record --shard K/N`` (K = 0..N-1) into ``out``: the same files,
+    byte for byte, as one unsharded run."""
+    import shutil
+
+    shards = {}
+    for d in map(Path, shard_dirs):
+        found = sorted(d.glob("manifest.shard-*-of-*.json"))
+        if not found:
+            raise AvoidError(f"{d}: no shard manifest (manifest.shard-K-of-N.json); record it with --shard K/N")
+        for f in found:
+            m = json.loads(f.read_text())
+            k, n = m["shard"]
+            if k in shards:
+                raise AvoidError(f"{f}: shard {k}/{n} given twice; pass each shard folder once")
+            shards[k] = (d, m)
+    ns = {m["shard"][1] for _, m in shards.values()}
+    if len(ns) != 1 or set(shards) != set(range(next(iter(ns)))):
+        raise AvoidError(f"merge: shards {sorted(shards)} of {sorted(ns)} do not cover 0..N-1 exactly once; pass every shard folder")
+    first = shards[0][1]
+    for k, (d, m) in shards.items():
+        for key in ("config", "seed", "pilot", "worlds"):
+            if m[key] != first[key]:
+                raise AvoidError(f"{d}: shard {k} has another '{key}' than shard 0; shards must come from one run's config")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for k in sorted(shards):
+        d, m = shards[k]
+        for e in m["episodes"]:
+            if (d / e["file"]).resolve() != (out / e["file"]).resolve():
+                shutil.copyfile(d / e["file"], out / e["file"])
+            rows.append(e)
+    rows.sort(key=lambda e: e["index"])
+    if len(rows) != first["episodes_total"]:
+        raise AvoidError(f"merge: {len(rows)} episodes in the shards, the run has {first['episodes_total']}; a shard is incomplete (rerun it)")
+    manifest = {k: v for k, v in first.items() if k not in ("shard", "episodes_total")}
+    manifest["episodes"] = rows
+    write_json(out / MANIFEST, manifest)
+    cfg_file = shards[0][0] / RESOLVED_CONFIG
+    if cfg_file.is_file() and cfg_file.resolve() != (out / RESOLVED_CONFIG).resolve():
+        shutil.copyfile(cfg_file, out / RESOLVED_CONFIG)
+    return manifest

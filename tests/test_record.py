@@ -114,3 +114,23 @@ def test_keys_replay_reproduces_the_flight_it_was_made_from(tmp_path):
     record.run(cfg, REPO / "worlds", tmp_path / "r", keys_files=[str(kf)], progress=False)
     rep = record.load_episode(tmp_path / "r" / episode_file(0))
     assert np.array_equal(rep["frames"], src["frames"]) and np.array_equal(rep["poses"], src["poses"])
+
+
+def test_sharded_record_plus_merge_equals_one_run_byte_for_byte(tmp_path, worlds):
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    cfg = tiny_config(tmp_path, "record.episodes=5")
+    record.run(cfg, worlds, tmp_path / "whole", progress=False)
+    for k in range(3):
+        record.run(cfg, worlds, tmp_path / f"s{k}", progress=False, shard=(k, 3))
+    r = CliRunner().invoke(app, ["merge", str(tmp_path / "s0"), str(tmp_path / "s1"), str(tmp_path / "s2"),
+                                 "--out", str(tmp_path / "merged")])
+    assert r.exit_code == 0, r.output
+    whole = sorted(p.name for p in (tmp_path / "whole").iterdir())
+    assert whole == sorted(p.name for p in (tmp_path / "merged").iterdir())
+    for f in whole:
+        assert (tmp_path / "whole" / f).read_bytes() == (tmp_path / "merged" / f).read_bytes(), f
+    r = CliRunner().invoke(app, ["merge", str(tmp_path / "s0"), str(tmp_path / "s2"), "--out", str(tmp_path / "m2")])
+    assert r.exit_code == 1 and "do not cover 0..N-1" in r.output
