@@ -254,7 +254,8 @@ def preprocess_cmd(
     "Examples:\n\n"
     "  avoid train                                       # <run_dir>/clips -> <run_dir>/train\n\n"
     "  avoid train --set train.epochs=20 --set train.class_weights=none --device cpu\n\n"
-    "  avoid train --resume                              # continue from <out>/checkpoint.pt"))
+    "  avoid train --resume                              # continue from <out>/checkpoint.pt\n\n"
+    "  torchrun --nproc_per_node 2 --no-python avoid train   # data-parallel (DDP; gloo on CPU, NCCL on GPUs)"))
 @handle_errors
 def train_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
@@ -273,6 +274,8 @@ def train_cmd(
     clips = clips or stage_dir(cfg.run_dir, CLIPS_DIR)
     out = out or stage_dir(cfg.run_dir, TRAIN_DIR)
     r = train.run(cfg, clips, out, resume=resume, progress=progress)
+    if r.get("rank", 0) != 0:  # under torchrun, rank 0 reports
+        return
     console.print(f"[bold]train: {r['steps']} steps on {r['device']} ({r['amp']}), "
                   f"{r['train_clips']} train / {r['test_clips']} test clips -> {r['checkpoint']}[/]", highlight=False)
     _table_plain(["step", "epoch", "train loss", "train acc", "test loss", "test acc", "clips/s", "time (s)"],

@@ -203,10 +203,27 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
     tc = cfg.train
     out = Path(out)
+    # Data-parallel under torchrun (torch.distributed, DDP): every rank draws the same global
+    # batch and trains on its slice; gradients are averaged, so N ranks take the steps one
+    # process takes (up to float summation order). Rank 0 writes the files.
+    import os
+
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    distributed = world_size > 1
     data = ClipData(clips_dir)
     if len(data.clips("train")) == 0:
         raise AvoidError(f"{clips_dir}: the train split holds no clips; record more episodes")
     device = resolve_device(tc.device)
+    if distributed:
+        import torch.distributed as dist
+
+        if device.type == "cuda":
+            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")) % torch.cuda.device_count())
+        if not dist.is_initialized():
+            dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+        if not tc.threads:  # ranks on one machine share its cores
+            torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(os.environ.get("LOCAL_WORLD_SIZE", world_size))))
     if tc.threads:
         torch.set_num_threads(tc.threads)
     amp_dtype = autocast_dtype(tc.precision, device)
@@ -246,6 +263,12 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         model.load_state_dict(ck["model_state"])
     if tc.channels_last:
         model = model.to(memory_format=torch.channels_last_3d)
+    core = model  # the module whose weights are saved and evaluated
+    if distributed:
+        from torch.nn.parallel import DistributedDataParallel
+
+        model = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+    is_writer = rank == 0
     weights = class_weights(data.labels[data.clips("train")], tc.class_weights)
     if weights is not None:
         weights = weights.to(device)
@@ -259,18 +282,21 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     test_ends = test_all
     if len(test_all) > tc.eval_clips > 0:
         test_ends = np.sort(np.random.default_rng([tc.seed, 3]).choice(test_all, tc.eval_clips, replace=False))
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    if is_writer:
+        out.mkdir(parents=True, exist_ok=True)
+        write_text(out / RESOLVED_CONFIG, dump_config(cfg))
 
     # ---- the loop
     model.train()
     run_loss = run_correct = run_n = 0.0
     t_last, steps_since = time.perf_counter(), 0
     t_start = time.perf_counter()
-    bar = tqdm(total=stop, initial=step, desc="train", unit="step", disable=not progress)
+    bar = tqdm(total=stop, initial=step, desc="train", unit="step", disable=not progress or not is_writer)
     last = metrics[-1] if metrics else {}
     while step < stop:
         x, y = batches.batch(step)
+        if distributed:
+            x, y = x[rank::world_size], y[rank::world_size]
         x = normalise(x.to(device, non_blocking=True), mean, std)
         y = y.to(device, non_blocking=True)
         if tc.channels_last:
@@ -287,10 +313,10 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         run_loss += loss.item() * len(y)
         run_correct += (logits.argmax(1) == y).sum().item()
         run_n += len(y)
-        if step % eval_every == 0 or step == stop:
+        if (step % eval_every == 0 or step == stop) and is_writer:
             t_eval = time.perf_counter()
             ends = test_all if step == stop else test_ends
-            test = evaluate_clips(model, batches, ends, mean, std, device, amp_dtype, tc.channels_last)
+            test = evaluate_clips(core, batches, ends, mean, std, device, amp_dtype, tc.channels_last)
             now = time.perf_counter()
             last = {"step": step, "epoch": round(step / batches.steps_per_epoch, 3),
                     "time_s": round(now - t_start, 2),
@@ -301,10 +327,17 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
             with open(out / METRICS, "a" if (out / METRICS).is_file() and len(metrics) > 1 else "w") as f:
                 f.write(json.dumps(last) + "\n")
             bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
-            _save_checkpoint(ck_path, model, opt, cfg, data_info, step, step // batches.steps_per_epoch, last)
+            _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // batches.steps_per_epoch, last)
             run_loss = run_correct = run_n = 0.0
             t_last, steps_since = time.perf_counter(), 0
     bar.close()
+    if distributed:
+        import torch.distributed as dist
+
+        dist.barrier()
+        dist.destroy_process_group()
+        if not is_writer:
+            return {"steps": step, "rank": rank}
     # metrics.jsonl was appended line by line; rewrite it whole so it matches the checkpoint exactly
     write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
     if metrics:
