@@ -213,9 +213,14 @@ def merge_cmd(
     shards: List[Path] = typer.Argument(..., help="The output folders of 'avoid record --shard K/N', K = 0..N-1."),
     out: Path = typer.Option(..., "--out", "-o", help="The merged demonstrations folder."),
 ) -> None:
-    """Join sharded record runs into the exact output of one unsharded run."""
-    from . import record
+    """Join sharded record (or eval) runs into the exact output of one unsharded run."""
+    from . import evaluate, record
 
+    if any(list(Path(d).glob("eval.shard-*-of-*.json")) for d in shards):
+        summary = evaluate.merge(list(shards), out)
+        console.print(f"merged {len(shards)} eval shards -> {out}")
+        print_eval_summary(summary, out)
+        return
     m = record.merge(list(shards), out)
     console.print(f"merged {len(shards)} shards: {len(m['episodes'])} episodes -> {out}")
 
@@ -296,8 +301,10 @@ def print_eval_summary(summary: dict, out: Path) -> None:
     for p, groups in summary["policies"].items():
         rows.append([p, rate(groups.get("unseen")), rate(groups.get("canonical")),
                      f"{groups['all']['mean_progress_frac']:.2f}", f"{groups['all']['mean_min_clearance_m']:.2f}"])
+    timing = summary.get("_closed_loop")
+    speed = f", {timing['decisions'] / max(timing['elapsed_s'], 1e-9):.0f} network decisions/s" if timing else ""
     console.print(f"[bold]eval: closed loop on {len(summary['worlds'])} worlds "
-                  f"(success, 95% Wilson interval)[/]", highlight=False)
+                  f"(success, 95% Wilson interval{speed})[/]", highlight=False)
     _table_plain(["policy", "unseen worlds", "canonical maps", "mean progress", "mean min clearance (m)"], rows)
     off = summary.get("offline")
     if off:
@@ -312,7 +319,8 @@ def print_eval_summary(summary: dict, out: Path) -> None:
     "Examples:\n\n"
     "  avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + canonical maps\n\n"
     "  avoid eval --checkpoint ck.pt --fresh 100 --fresh-seed 7 --no-canonical\n\n"
-    "  avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]"))
+    "  avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]\n\n"
+    "  avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 runs/e1 --out runs/quick/eval"))
 @handle_errors
 def eval_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
@@ -324,6 +332,7 @@ def eval_cmd(
     canonical: Optional[bool] = typer.Option(None, "--canonical/--no-canonical", help="Also fly the three canonical maps."),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="Worlds per forward pass in lockstep."),
     video: bool = typer.Option(False, "--video", help="Film eval.video_worlds (default: the first canonical map)."),
+    shard: Optional[str] = typer.Option(None, "--shard", help="Fly only shard K of N of the worlds; join with 'avoid merge'."),
     device: Optional[str] = typer.Option(None, "--device", help="auto, cpu, cuda, cuda:N."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/eval)."),
     progress: bool = ProgressOpt,
@@ -348,8 +357,13 @@ def eval_cmd(
     if not clips.is_dir():
         clips = None
     out = out or stage_dir(cfg.run_dir, EVAL_DIR)
+    from .record import parse_shard
+
     summary = evaluate.run(cfg, checkpoint, out, clips_dir=clips, world_sources=[str(w) for w in worlds] if worlds else None,
-                           video=video, progress=progress)
+                           video=video, progress=progress, shard=parse_shard(shard))
+    if shard:
+        console.print(f"eval shard {shard}: {len(summary['rows'])} flights -> {out}; join the shards with 'avoid merge'")
+        return
     print_eval_summary(summary, out)
 
 

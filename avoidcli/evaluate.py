@@ -19,6 +19,10 @@ Writes into the output folder::
                           drone's position and the command it chose
       config.yaml         the resolved config
 
+With ``--shard K/N`` a run flies worlds i with i mod N = K and writes its share (per-world
+pictures, ``eval.shard-K-of-N.json``, ``trajectories.shard-K-of-N.npz``); ``avoid merge``
+joins the shards into exactly the files above.
+
 Closed loop: all worlds are flown together, in lockstep: each tick every flying drone's
 camera frame goes through ``ClipBuffer`` (the same grayscale, resize and clip assembly as
 training) and the clips go through the network as batches of ``eval.batch_size``. The
@@ -228,8 +232,15 @@ def summarise(rows: list[dict]) -> dict:
     return out
 
 
+def shard_file(k: int, n: int) -> str:
+    return f"eval.shard-{k}-of-{n}.json"
+
+
 def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | Path | None = None,
-        world_sources: list[str] | None = None, video: bool = False, progress: bool = True) -> dict:
+        world_sources: list[str] | None = None, video: bool = False, progress: bool = True,
+        shard: tuple[int, int] | None = None) -> dict:
+    """Evaluate ``checkpoint``; with ``shard=(k, n)`` fly only worlds i with i % n == k and
+    leave a shard file for ``merge`` (which writes what one unsharded run writes)."""
     from .models import NetworkPolicy
     from .plots import trajectories_figure, write_png
     from .train import resolve_device
@@ -242,54 +253,110 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
 
         torch.set_num_threads(ec.threads)
     policy = NetworkPolicy(checkpoint, device=str(resolve_device(ec.device)))
-    worlds, canonical = gather_worlds(cfg, out, world_sources)
+    all_worlds, all_canonical = gather_worlds(cfg, out, world_sources)
+    mine = [i for i in range(len(all_worlds)) if shard is None or i % shard[1] == shard[0]]
+    worlds, canonical = [all_worlds[i] for i in mine], [all_canonical[i] for i in mine]
     video_names = set()
     if video:
         video_names = set(ec.video_worlds) or {worlds[canonical.index(True)].name if any(canonical) else worlds[0].name}
-        unknown = video_names - {w.name for w in worlds}
+        unknown = video_names - {w.name for w in all_worlds}
         if unknown:
-            raise AvoidError(f"eval.video_worlds: {', '.join(sorted(unknown))} not among the worlds flown; pick from {', '.join(w.name for w in worlds[:5])}, ...")
+            raise AvoidError(f"eval.video_worlds: {', '.join(sorted(unknown))} not among the worlds flown; pick from {', '.join(w.name for w in all_worlds[:5])}, ...")
+        video_names &= {w.name for w in worlds}
 
-    records, stats = fly_network_lockstep(policy, worlds, canonical, cfg, ec.batch_size, video_names, progress)
+    records, stats = fly_network_lockstep(policy, worlds, canonical, cfg, ec.batch_size, video_names, progress) if worlds else ([], {"films": {}, "decisions": 0, "elapsed_s": 0.0})
     if ec.baselines:
         for name in ("straight", "scripted"):
             records += [fly_baseline(name, w, c, cfg) for w, c in zip(worlds, canonical)]
     dt = 1.0 / cfg.sim.control_hz
     rows = [r.row(dt) for r in records]
-
     offline = None
-    if ec.offline and clips_dir is not None:
+    if ec.offline and clips_dir is not None and (shard is None or shard[0] == 0):
         offline = offline_accuracy(checkpoint, clips_dir, ec.device)
 
-    # ---- files
-    write_text(out / "results.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
-    save_npz(out / "trajectories.npz", {f"{r.policy}/{r.world.name}": np.array(r.xy, np.float32) for r in records})
+    # ---- per-world files (a shard writes its own worlds' share)
     by_world: dict[str, list] = {}
     for r in records:
         by_world.setdefault(r.world.name, []).append((r.policy, np.array(r.xy), r.outcome == "crash"))
     (out / "trajectories").mkdir(exist_ok=True)
-    figs = {}
     for w in worlds:
-        img = trajectories_figure(w, by_world[w.name])
-        figs[w.name] = img
-        write_png(out / "trajectories" / f"{w.name}.png", img)
-    canon = [w.name for w, c in zip(worlds, canonical) if c] or [w.name for w in worlds[:3]]
-    write_png(out / "trajectories.png", _stack([figs[n] for n in canon]))
+        write_png(out / "trajectories" / f"{w.name}.png", trajectories_figure(w, by_world[w.name]))
     for name, frames in stats["films"].items():
         _write_video(out / f"video_{name}.mp4", next(w for w in worlds if w.name == name), frames, policy.image_size)
-    ck = policy.checkpoint
+    tracks = {f"{r.policy}/{r.world.name}": np.array(r.xy, np.float32) for r in records}
+    world_list = [{"name": w.name, "sha256": w.sha256, "canonical": c} for w, c in zip(all_worlds, all_canonical)]
+    ck = {"path": str(checkpoint), "sha256": sha256_file(checkpoint), "step": policy.checkpoint["step"]}
+    if shard is not None:
+        save_npz(out / f"trajectories.shard-{shard[0]}-of-{shard[1]}.npz", tracks)
+        write_json(out / shard_file(*shard), {"format": EVAL_FORMAT + ".shard", "version": EVAL_VERSION,
+                                              "shard": list(shard), "worlds": world_list, "checkpoint": ck,
+                                              "rows": rows, "offline": offline})
+        write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+        return {"shard": list(shard), "rows": rows, "closed_loop": stats}
+    summary = write_combined(out, world_list, rows, tracks, offline, ck)
+    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    summary["_closed_loop"] = {"decisions": stats["decisions"], "elapsed_s": stats["elapsed_s"]}
+    return summary
+
+
+def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: dict, offline, checkpoint: dict) -> dict:
+    """results.jsonl, trajectories.npz, trajectories.png and summary.json, in the run's world order."""
+    import cv2
+
+    from .plots import write_png
+
+    order = {w["name"]: i for i, w in enumerate(world_list)}
+    pol = {p: i for i, p in enumerate(POLICIES)}
+    rows = sorted(rows, key=lambda r: (pol[r["policy"]], order[r["world"]]))
+    write_text(out / "results.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
+    save_npz(out / "trajectories.npz", {f"{r['policy']}/{r['world']}": tracks[f"{r['policy']}/{r['world']}"] for r in rows})
+    canon = [w["name"] for w in world_list if w["canonical"]] or [w["name"] for w in world_list[:3]]
+    figs = [cv2.imread(str(out / "trajectories" / f"{n}.png")) for n in canon]
+    write_png(out / "trajectories.png", _stack(figs))
     summary = {
-        "format": EVAL_FORMAT, "version": EVAL_VERSION,
-        "checkpoint": {"path": str(checkpoint), "sha256": sha256_file(checkpoint), "step": ck["step"]},
-        "worlds": [{"name": w.name, "sha256": w.sha256, "canonical": c} for w, c in zip(worlds, canonical)],
+        "format": EVAL_FORMAT, "version": EVAL_VERSION, "checkpoint": checkpoint, "worlds": world_list,
         "policies": summarise(rows), "offline": offline,
-        "closed_loop": {"decisions": stats["decisions"], "elapsed_s": round(stats["elapsed_s"], 3),
-                        "batch_size": ec.batch_size},
         "paper": {"train_accuracy": 0.96, "test_accuracy": 0.81, "test_maps_crossed": "3/3"},
     }
     write_json(out / "summary.json", summary)
-    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
     return summary
+
+
+def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
+    """Join ``eval --shard K/N`` folders into what one unsharded eval writes."""
+    import shutil
+
+    shards = {}
+    for d in map(Path, shard_dirs):
+        found = sorted(d.glob("eval.shard-*-of-*.json"))
+        if not found:
+            raise AvoidError(f"{d}: no eval shard file (eval.shard-K-of-N.json); run 'avoid eval --shard K/N' into it")
+        for f in found:
+            m = json.loads(f.read_text())
+            shards[m["shard"][0]] = (d, m)
+    ns = {m["shard"][1] for _, m in shards.values()}
+    if len(ns) != 1 or set(shards) != set(range(next(iter(ns)))):
+        raise AvoidError(f"merge: eval shards {sorted(shards)} do not cover 0..N-1 exactly once; pass every shard folder")
+    first = shards[0][1]
+    for k, (d, m) in shards.items():
+        if m["worlds"] != first["worlds"] or m["checkpoint"]["sha256"] != first["checkpoint"]["sha256"]:
+            raise AvoidError(f"{d}: shard {k} flew other worlds or another checkpoint than shard 0")
+    out = Path(out)
+    (out / "trajectories").mkdir(parents=True, exist_ok=True)
+    rows, tracks = [], {}
+    for k, (d, m) in sorted(shards.items()):
+        rows += m["rows"]
+        with np.load(d / f"trajectories.shard-{k}-of-{m['shard'][1]}.npz") as z:
+            tracks.update({key: z[key] for key in z.files})
+        for png in (d / "trajectories").glob("*.png"):
+            if png.resolve() != (out / "trajectories" / png.name).resolve():
+                shutil.copyfile(png, out / "trajectories" / png.name)
+        for vid in d.glob("video_*.mp4"):
+            if vid.resolve() != (out / vid.name).resolve():
+                shutil.copyfile(vid, out / vid.name)
+    if (shards[0][0] / RESOLVED_CONFIG).is_file() and (shards[0][0] / RESOLVED_CONFIG).resolve() != (out / RESOLVED_CONFIG).resolve():
+        shutil.copyfile(shards[0][0] / RESOLVED_CONFIG, out / RESOLVED_CONFIG)
+    return write_combined(out, first["worlds"], rows, tracks, first["offline"], first["checkpoint"])
 
 
 def _stack(images: list[np.ndarray]) -> np.ndarray:

@@ -173,3 +173,18 @@ def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
     assert len(meta["sources"]) == 2  # the noise demos and the round's demos, aggregated
     ck = load_checkpoint(run / "dagger1" / "train" / "checkpoint.pt")
     assert ck["config"]["train"]["init_from"].endswith("noise/train/checkpoint.pt")  # warm-started
+
+
+def test_sharded_eval_plus_merge_equals_one_run(data, tmp_path):
+    cfg, tmp = data
+    ck = tmp / "train" / "checkpoint.pt"
+    src = [str(tmp / "worlds")]
+    evaluate.run(cfg, ck, tmp_path / "whole", clips_dir=tmp / "clips", world_sources=src, progress=False)
+    for k in range(2):
+        evaluate.run(cfg, ck, tmp_path / f"e{k}", clips_dir=tmp / "clips", world_sources=src, progress=False, shard=(k, 2))
+    r = runner.invoke(app, ["merge", str(tmp_path / "e0"), str(tmp_path / "e1"), "--out", str(tmp_path / "merged")])
+    assert r.exit_code == 0, r.output
+    for f in ("summary.json", "results.jsonl", "trajectories.npz", "trajectories.png", "config.yaml"):
+        assert (tmp_path / "whole" / f).read_bytes() == (tmp_path / "merged" / f).read_bytes(), f
+    for p in (tmp_path / "whole" / "trajectories").iterdir():
+        assert p.read_bytes() == (tmp_path / "merged" / "trajectories" / p.name).read_bytes()
