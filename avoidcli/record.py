@@ -316,8 +316,12 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
             rows[spec.index] = record_episode(spec, str(out))
             bar.update()
     else:
-        # spawn, not fork: each worker opens its own PyBullet client (and torch, for DAgger)
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        # forkserver, not fork: workers fork from a clean server process that has imported
+        # the simulator once (fast start), never from this process's torch threads or PyBullet
+        # clients; each worker opens its own PyBullet client (and torch, for DAgger).
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["avoidcli.record", "avoidcli.sim", "avoidcli.pilots", "avoidcli.clips"])
+        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             futures = [pool.submit(record_episode, s, str(out)) for s in todo]
             try:
                 for fut in as_completed(futures):

@@ -45,7 +45,7 @@ def run(quick: bool = False) -> list:
         rows.append(make_row("frame cost on the 1 km map with culling, ms", c_long,
                              "the same without culling", c_long_all, "ms", ""))
         # ---- workers
-        rc = bench_config(tmp, f"record.episodes={8 if quick else 12}")
+        rc = bench_config(tmp, f"record.episodes={12 if quick else 32}")
         gen_world.run(rc, tmp / "worlds", kinds=("train",), count=2, progress=False)
         rc.record.workers = 1
         one = record.run(rc, tmp / "worlds", tmp / "d1", progress=False)
