@@ -17,7 +17,9 @@ from fixtures import bench_config
 
 def frame_cost_ms(world, cfg, n: int = 600) -> float:
     r = Renderer(world, cfg.sim)
-    poses = [Pose(5.0 + 0.13 * i, 0.5 * np.sin(i / 20), 0.2 * np.sin(i / 15)) for i in range(n)]
+    # poses spread over the whole map (never past its end), weaving as a pilot does
+    span = world.goal_x_m - 5.0
+    poses = [Pose(5.0 + span * i / n, 0.5 * np.sin(i / 20), 0.2 * np.sin(i / 15)) for i in range(n)]
     r.render(poses[0])
     t = time.perf_counter()
     for p in poses:
