@@ -34,6 +34,9 @@ class StraightPilot:
         return STRAIGHT
 
 
+_OFFSET_CACHES: dict[tuple, object] = {}
+
+
 class ScriptedPilot:
     """Receding-horizon choice among smooth manoeuvres, scored against the true geometry.
 
@@ -62,7 +65,13 @@ class ScriptedPilot:
         self.first = self.plans[:, 0]
         self.step_rad = math.radians(sim.heading_step_deg)
         self.limit_rad = math.radians(sim.heading_limit_deg)
-        self.offsets = lru_cache(maxsize=4096)(self._offsets)
+        # Rollout shapes depend only on the heading and the dynamics: shared by every pilot
+        # with the same dynamics and manoeuvres (an episode reuses most of the last one's).
+        key = (sim.speed_mps, sim.control_hz, sim.heading_step_deg, sim.heading_limit_deg, self.plans.tobytes())
+        cache = _OFFSET_CACHES.get(key)
+        if cache is None:
+            cache = _OFFSET_CACHES[key] = lru_cache(maxsize=8192)(self._offsets)
+        self.offsets = cache
         self.last = STRAIGHT
 
     def reset(self) -> None:

@@ -288,14 +288,27 @@ class Geometry:
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         if walls:
-            d = np.minimum(np.minimum(y - self.y_lo, self.y_hi - y), np.minimum(x - self.x_lo, self.x_hi - x))
+            d = np.minimum(y - self.y_lo, self.y_hi - y)
+            d = np.minimum(d, x - self.x_lo)
+            if np.isfinite(self.x_hi):
+                d = np.minimum(d, self.x_hi - x)
         else:
             d = np.full(np.broadcast(x, y).shape, np.inf)
         if len(self.shapes):
             s = self.shapes
             r = s[:, 4]
-            qx = np.abs(x[..., None] - s[:, 0]) - (s[:, 2] - r)
-            qy = np.abs(y[..., None] - s[:, 1]) - (s[:, 3] - r)
-            dist = np.hypot(np.maximum(qx, 0), np.maximum(qy, 0)) + np.minimum(np.maximum(qx, qy), 0) - r
-            d = np.minimum(d, dist.min(axis=-1))
+            qx = np.abs(x[..., None] - s[:, 0])
+            qx -= s[:, 2] - r
+            qy = np.abs(y[..., None] - s[:, 1])
+            qy -= s[:, 3] - r
+            inside = np.minimum(np.maximum(qx, qy), 0.0)
+            np.maximum(qx, 0.0, out=qx)
+            np.maximum(qy, 0.0, out=qy)
+            qx *= qx
+            qy *= qy
+            qx += qy
+            np.sqrt(qx, out=qx)  # the distance outside the rectangle's rounded corners
+            qx += inside
+            qx -= r
+            d = np.minimum(d, qx.min(axis=-1))
         return d

@@ -39,18 +39,28 @@ def raw_render_fps(world, cfg: Config, poses: np.ndarray) -> float:
 
 
 def run(quick: bool = False) -> list:
+    """Rounds of (record a few episodes, render their frames raw), interleaved so that both
+    sides see the same machine state; the medians of the rounds are reported."""
     cfg = Config()
-    cfg.record.episodes = 4 if quick else 8
+    cfg.record.workers = 1
     world_file = REPO_WORLDS / "train_arena_000.yaml"
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "demos"
-        cfg.record.workers = 1
-        summary = record.run(cfg, world_file, out, progress=False)
-        rec_fps = summary["fps"]
-        poses = np.concatenate([np.load(out / episode_file(i))["poses"] for i in range(cfg.record.episodes)])
-    raw = raw_render_fps(load_world(world_file), cfg, poses)
+    world = load_world(world_file)
+    rec, raw = [], []
+    for r in range(3 if quick else 5):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "demos"
+            cfg.record.episodes = 3
+            cfg.record.seed = r
+            summary = record.run(cfg, world_file, out, progress=False)
+            poses = np.concatenate([np.load(out / episode_file(i))["poses"] for i in range(cfg.record.episodes)])
+        rec.append(summary["fps"])
+        raw.append(raw_render_fps(world, cfg, poses))
+    ratio = float(np.median(np.array(rec) / np.array(raw)))
     size = f"{cfg.sim.camera.width}x{cfg.sim.camera.height}"
-    return [make_row(f"record, 1 worker, frames/s ({size})", rec_fps, "raw TinyRenderer", raw, "frames/s", ">= 0.70")]
+    row = make_row(f"record, 1 worker, frames/s ({size}; median of {len(rec)} interleaved rounds)",
+                   float(np.median(rec)), "raw TinyRenderer", float(np.median(raw)), "frames/s", ">= 0.80")
+    row.passed = ratio >= 0.80
+    return [row]
 
 
 if __name__ == "__main__":
