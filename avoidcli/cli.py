@@ -20,6 +20,7 @@ from rich.table import Table
 
 from .config import Config, load_config
 from .errors import AvoidError
+from .shards import parse_shard
 from .paths import CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR, WORLDS_DIR, stage_dir
 
 app = typer.Typer(
@@ -164,7 +165,7 @@ def record_cmd(
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
     out = out or stage_dir(cfg.run_dir, DEMOS_DIR)
     summary = record.run(cfg, worlds, out, [str(k) for k in keys] if keys else None, progress,
-                         shard=record.parse_shard(shard))
+                         shard=parse_shard(shard))
     eps = summary["manifest"]["episodes"]
     outcomes = {}
     for e in eps:
@@ -290,13 +291,15 @@ def train_cmd(
 
 
 # ------------------------------------------------------------------------ eval
-def print_eval_summary(summary: dict, out: Path) -> None:
-    def rate(g):
-        if not g:
-            return "-"
-        lo, hi = g["ci95"]
-        return f"{g['successes']}/{g['worlds']}  {100 * g['success_rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
+def rate(g: dict | None) -> str:
+    """A success group as 'k/n  p% [lo, hi]' (95% Wilson interval)."""
+    if not g:
+        return "-"
+    lo, hi = g["ci95"]
+    return f"{g['successes']}/{g['worlds']}  {100 * g['success_rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
 
+
+def print_eval_summary(summary: dict, out: Path) -> None:
     rows = []
     for p, groups in summary["policies"].items():
         rows.append([p, rate(groups.get("unseen")), rate(groups.get("canonical")),
@@ -357,8 +360,6 @@ def eval_cmd(
     if not clips.is_dir():
         clips = None
     out = out or stage_dir(cfg.run_dir, EVAL_DIR)
-    from .record import parse_shard
-
     summary = evaluate.run(cfg, checkpoint, out, clips_dir=clips, world_sources=[str(w) for w in worlds] if worlds else None,
                            video=video, progress=progress, shard=parse_shard(shard))
     if shard:
@@ -413,13 +414,6 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
     cfg = _config(config, set_)
     t0 = time.perf_counter()
     report = pipeline.run(cfg, progress=progress, log=lambda m: console.print(m, highlight=False))
-
-    def rate(g):
-        if not g:
-            return "-"
-        lo, hi = g["ci95"]
-        return f"{g['successes']}/{g['worlds']}  {100 * g['success_rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
-
     pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
     console.print(f"[bold]pipeline: closed-loop success on the same unseen worlds (95% Wilson interval), "
                   f"{time.perf_counter() - t0:.0f} s[/]", highlight=False)

@@ -326,21 +326,13 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     """Join ``eval --shard K/N`` folders into what one unsharded eval writes."""
     import shutil
 
-    shards = {}
-    for d in map(Path, shard_dirs):
-        found = sorted(d.glob("eval.shard-*-of-*.json"))
-        if not found:
-            raise AvoidError(f"{d}: no eval shard file (eval.shard-K-of-N.json); run 'avoid eval --shard K/N' into it")
-        for f in found:
-            m = json.loads(f.read_text())
-            shards[m["shard"][0]] = (d, m)
-    ns = {m["shard"][1] for _, m in shards.values()}
-    if len(ns) != 1 or set(shards) != set(range(next(iter(ns)))):
-        raise AvoidError(f"merge: eval shards {sorted(shards)} do not cover 0..N-1 exactly once; pass every shard folder")
+    from .shards import collect
+
+    shards = collect(shard_dirs, "eval.shard-*-of-*.json", "eval", ("worlds",))
     first = shards[0][1]
-    for k, (d, m) in shards.items():
-        if m["worlds"] != first["worlds"] or m["checkpoint"]["sha256"] != first["checkpoint"]["sha256"]:
-            raise AvoidError(f"{d}: shard {k} flew other worlds or another checkpoint than shard 0")
+    for k, (d, m) in shards.items():  # paths may differ between machines; the weights may not
+        if m["checkpoint"]["sha256"] != first["checkpoint"]["sha256"]:
+            raise AvoidError(f"{d}: shard {k} flew another checkpoint than shard 0")
     out = Path(out)
     (out / "trajectories").mkdir(parents=True, exist_ok=True)
     rows, tracks = [], {}

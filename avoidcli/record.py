@@ -267,19 +267,6 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     return specs
 
 
-def parse_shard(text: str | None) -> tuple[int, int] | None:
-    """'K/N' (0 <= K < N) -> (K, N)."""
-    if not text:
-        return None
-    try:
-        k, n = (int(v) for v in text.split("/"))
-        if not 0 <= k < n:
-            raise ValueError
-    except ValueError:
-        raise AvoidError(f"--shard '{text}': expected K/N with 0 <= K < N, e.g. --shard 0/4") from None
-    return k, n
-
-
 def shard_manifest_name(k: int, n: int) -> str:
     return f"manifest.shard-{k}-of-{n}.json"
 
@@ -377,25 +364,10 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     byte for byte, as one unsharded run."""
     import shutil
 
-    shards = {}
-    for d in map(Path, shard_dirs):
-        found = sorted(d.glob("manifest.shard-*-of-*.json"))
-        if not found:
-            raise AvoidError(f"{d}: no shard manifest (manifest.shard-K-of-N.json); record it with --shard K/N")
-        for f in found:
-            m = json.loads(f.read_text())
-            k, n = m["shard"]
-            if k in shards:
-                raise AvoidError(f"{f}: shard {k}/{n} given twice; pass each shard folder once")
-            shards[k] = (d, m)
-    ns = {m["shard"][1] for _, m in shards.values()}
-    if len(ns) != 1 or set(shards) != set(range(next(iter(ns)))):
-        raise AvoidError(f"merge: shards {sorted(shards)} of {sorted(ns)} do not cover 0..N-1 exactly once; pass every shard folder")
+    from .shards import collect
+
+    shards = collect(shard_dirs, "manifest.shard-*-of-*.json", "record", ("config", "seed", "pilot", "worlds"))
     first = shards[0][1]
-    for k, (d, m) in shards.items():
-        for key in ("config", "seed", "pilot", "worlds"):
-            if m[key] != first[key]:
-                raise AvoidError(f"{d}: shard {k} has another '{key}' than shard 0; shards must come from one run's config")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
