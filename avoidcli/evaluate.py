@@ -93,50 +93,152 @@ class FlightRecord:
 
 
 # ------------------------------------------------------------------ closed loop
+class EnvGroup:
+    """Some worlds' environments and clip buffers, stepped together.
+
+    ``reset()`` and ``step({i: action})`` return, per world index ``i``, the new clip (exactly
+    as ``ClipBuffer`` builds it), the info dict, whether the flight ended, and the camera frame
+    when ``i`` is filmed.
+    """
+
+    def __init__(self, items: list[tuple[int, World]], sim, clip_length: int, image_size, filmed: set[int]):
+        self.envs = {i: AvoidEnv(w, sim) for i, w in items}
+        self.buffers = {i: ClipBuffer(clip_length, tuple(image_size)) for i, _ in items}
+        self.filmed = filmed
+
+    def _out(self, i, o, info, done):
+        return self.buffers[i].push(o), info, done, (o if i in self.filmed else None)
+
+    def reset(self) -> dict:
+        out = {}
+        for i, env in self.envs.items():
+            o, info = env.reset(seed=0)
+            out[i] = self._out(i, o, info, False)
+        return out
+
+    def step(self, actions: dict) -> dict:
+        out = {}
+        for i, a in actions.items():
+            o, _, term, trunc, info = self.envs[i].step(int(a))
+            out[i] = self._out(i, o, info, term or trunc)
+        return out
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
+
+
+def _group_worker(conn, items, sim, clip_length, image_size, filmed) -> None:
+    group = EnvGroup(items, sim, clip_length, image_size, filmed)
+    try:
+        while True:
+            cmd, arg = conn.recv()
+            if cmd == "close":
+                break
+            conn.send(group.reset() if cmd == "reset" else group.step(arg))
+    finally:
+        group.close()
+        conn.close()
+
+
+class ProcessGroups:
+    """``EnvGroup``s in worker processes: rendering, the bulk of a tick, runs in parallel."""
+
+    def __init__(self, items, sim, clip_length, image_size, filmed, workers: int):
+        import multiprocessing as mp
+
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["avoidcli.evaluate"])
+        self.conns, self.procs, self.owner = [], [], {}
+        for w in range(workers):
+            mine = items[w::workers]
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=_group_worker, args=(child, mine, sim, clip_length, image_size, filmed), daemon=True)
+            p.start()
+            child.close()
+            self.conns.append(parent)
+            self.procs.append(p)
+            for i, _ in mine:
+                self.owner[i] = w
+
+    def _gather(self, sent: list[int]) -> dict:
+        out = {}
+        for w in sent:
+            out.update(self.conns[w].recv())
+        return out
+
+    def reset(self) -> dict:
+        for c in self.conns:
+            c.send(("reset", None))
+        return self._gather(list(range(len(self.conns))))
+
+    def step(self, actions: dict) -> dict:
+        per: dict[int, dict] = {}
+        for i, a in actions.items():
+            per.setdefault(self.owner[i], {})[i] = a
+        for w, acts in per.items():
+            self.conns[w].send(("step", acts))
+        return self._gather(list(per))
+
+    def close(self) -> None:
+        for c in self.conns:
+            c.send(("close", None))
+        for p in self.procs:
+            p.join(timeout=10)
+
+
 def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg: Config, batch_size: int,
-                         video_names: set[str] | None = None, progress: bool = True) -> tuple[list[FlightRecord], dict]:
-    """Fly the network on every world at once; return the flights and any filmed frames."""
+                         video_names: set[str] | None = None, progress: bool = True,
+                         workers: int = 1) -> tuple[list[FlightRecord], dict]:
+    """Fly the network on every world at once; return the flights and any filmed frames.
+
+    With ``workers > 1`` the environments live in that many processes; the network, and so
+    every decision, stays here: results do not depend on ``workers`` or ``batch_size``.
+    """
     from tqdm import tqdm
 
-    envs = [AvoidEnv(w, cfg.sim) for w in worlds]
-    buffers = [ClipBuffer(policy.clip_length, policy.image_size) for _ in worlds]
+    items = list(enumerate(worlds))
+    filmed = {i for i, w in items if w.name in (video_names or ())}
+    workers = max(1, min(workers, len(worlds)))
+    group = (ProcessGroups(items, cfg.sim, policy.clip_length, policy.image_size, filmed, workers) if workers > 1
+             else EnvGroup(items, cfg.sim, policy.clip_length, policy.image_size, filmed))
     records = [FlightRecord(w, "network", c) for w, c in zip(worlds, canonical)]
     films: dict[str, list] = {n: [] for n in (video_names or ())}
-    obs = []
-    for env, rec in zip(envs, records):
-        o, info = env.reset(seed=0)
-        obs.append(o)
-        rec.xy.append((info["x_m"], info["y_m"]))
-        rec.min_clearance_m = info["clearance_m"]
-    active = list(range(len(worlds)))
-    max_steps = max(env.flight.max_steps for env in envs)
+    state = group.reset()
+    for i, (_, info, _, _) in state.items():
+        records[i].xy.append((info["x_m"], info["y_m"]))
+        records[i].min_clearance_m = info["clearance_m"]
+    active = sorted(state)
+    max_steps = max(Flight(w, cfg.sim).max_steps for w in worlds)
     bar = tqdm(total=max_steps, desc="eval (network, lockstep)", unit="tick", disable=not progress)
     decisions = 0
     t0 = time.perf_counter()
-    while active:
-        clips = np.stack([buffers[i].push(obs[i]) for i in active])
-        actions = np.concatenate([policy.act(clips[j:j + batch_size]) for j in range(0, len(active), batch_size)])
-        decisions += len(active)
-        still = []
-        for i, a in zip(active, actions):
-            rec = records[i]
-            if rec.world.name in films:
-                films[rec.world.name].append((obs[i], clips[active.index(i)][-1], int(a), rec.xy[-1]))
-            o, _, term, trunc, info = envs[i].step(int(a))
-            obs[i] = o
-            rec.actions.append(int(a))
-            rec.xy.append((info["x_m"], info["y_m"]))
-            rec.steps = info["step"]
-            rec.min_clearance_m = min(rec.min_clearance_m, info["clearance_m"])
-            if term or trunc:
-                rec.outcome = info["outcome"]
-            else:
-                still.append(i)
-        active = still
-        bar.update()
-    bar.close()
-    for env in envs:
-        env.close()
+    try:
+        while active:
+            clips = np.stack([state[i][0] for i in active])
+            actions = np.concatenate([policy.act(clips[j:j + batch_size]) for j in range(0, len(active), batch_size)])
+            decisions += len(active)
+            for i, a, clip in zip(active, actions, clips):
+                if i in filmed:
+                    films[worlds[i].name].append((state[i][3], clip[-1], int(a), records[i].xy[-1]))
+            state = group.step({i: int(a) for i, a in zip(active, actions)})
+            still = []
+            for i, a in zip(active, actions):
+                rec = records[i]
+                _, info, done, _ = state[i]
+                rec.actions.append(int(a))
+                rec.xy.append((info["x_m"], info["y_m"]))
+                rec.steps = info["step"]
+                rec.min_clearance_m = min(rec.min_clearance_m, info["clearance_m"])
+                if done:
+                    rec.outcome = info["outcome"]
+                else:
+                    still.append(i)
+            active = still
+            bar.update()
+    finally:
+        bar.close()
+        group.close()
     elapsed = time.perf_counter() - t0
     return records, {"films": films, "decisions": decisions, "elapsed_s": elapsed}
 
@@ -264,7 +366,8 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
             raise AvoidError(f"eval.video_worlds: {', '.join(sorted(unknown))} not among the worlds flown; pick from {', '.join(w.name for w in all_worlds[:5])}, ...")
         video_names &= {w.name for w in worlds}
 
-    records, stats = fly_network_lockstep(policy, worlds, canonical, cfg, ec.batch_size, video_names, progress) if worlds else ([], {"films": {}, "decisions": 0, "elapsed_s": 0.0})
+    records, stats = fly_network_lockstep(policy, worlds, canonical, cfg, ec.batch_size, video_names, progress,
+                                          ec.workers) if worlds else ([], {"films": {}, "decisions": 0, "elapsed_s": 0.0})
     if ec.baselines:
         for name in ("straight", "scripted"):
             records += [fly_baseline(name, w, c, cfg) for w, c in zip(worlds, canonical)]

@@ -30,7 +30,8 @@ def run(quick: bool = False) -> list:
         threads = torch.get_num_threads()  # both sides get all the cores
         policy = NetworkPolicy(ck)
         t = time.perf_counter()
-        lock, stats = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False)
+        lock, stats = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False,
+                                           workers=cfg.eval.workers)
         t_lock = time.perf_counter() - t
         t = time.perf_counter()
         single = []
@@ -40,7 +41,7 @@ def run(quick: bool = False) -> list:
         t_single = time.perf_counter() - t
         same = all(a.outcome == b.outcome and a.xy == b.xy for a, b in zip(lock, single))
         d = stats["decisions"]
-        rows.append(make_row(f"eval, {n} worlds in lockstep, decisions/s (same outcomes: {same})",
+        rows.append(make_row(f"eval, {n} worlds in lockstep, {cfg.eval.workers} env processes, decisions/s (same outcomes: {same})",
                              d / t_lock, f"{n} worlds one at a time", d / t_single, "decisions/s", ">= 5.0"))
         # ---- one decision, one thread
         torch.set_num_threads(1)  # the 15 Hz budget is per drone: one thread

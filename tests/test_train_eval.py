@@ -77,11 +77,11 @@ def test_eval_lockstep_does_not_depend_on_batch_size(data, tmp_path):
     cfg, tmp = data
     ck = tmp / "train" / "checkpoint.pt"
     outs = {}
-    for bs in (1, 3):
-        cfg.eval.batch_size = bs
+    for bs, workers in ((1, 1), (3, 2)):
+        cfg.eval.batch_size, cfg.eval.workers = bs, workers
         s = evaluate.run(cfg, ck, tmp_path / f"b{bs}", clips_dir=tmp / "clips", world_sources=[str(tmp / "worlds")], progress=False)
         outs[bs] = [json.loads(l) for l in (tmp_path / f"b{bs}" / "results.jsonl").read_text().splitlines()]
-    assert outs[1] == outs[3]
+    assert outs[1] == outs[3]  # neither the batch size nor the worker processes change a flight
     rows = outs[1]
     assert {r["policy"] for r in rows} == {"network", "straight", "scripted"}
     assert len(rows) == 3 * len(s["worlds"])
