@@ -230,7 +230,8 @@ class EvalConfig:
     fresh_count: int = 0  # also generate this many new test worlds ...
     fresh_seed: int = 1000  # ... from this gen-world seed
     batch_size: int = 64  # worlds flown in lockstep per forward pass (results do not depend on it)
-    workers: int = 2  # processes that step and render the environments (results do not depend on it)
+    workers: int = 1  # processes that step and render the environments (results do not depend on it;
+    # on 2 cores in-process is as fast, on bigger machines raise it)
     baselines: bool = True  # also fly always-straight and the scripted pilot on the same worlds
     offline: bool = True  # accuracy and confusion matrix on preprocess's splits
     device: str = "auto"

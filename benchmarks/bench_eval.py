@@ -29,20 +29,23 @@ def run(quick: bool = False) -> list:
         worlds = load_worlds(tmp / "eval_worlds")
         threads = torch.get_num_threads()  # both sides get all the cores
         policy = NetworkPolicy(ck)
-        t = time.perf_counter()
-        lock, stats = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False,
-                                           workers=cfg.eval.workers)
-        t_lock = time.perf_counter() - t
+        locks = {}
+        for workers in (1, 2):
+            t = time.perf_counter()
+            locks[workers] = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False,
+                                                  workers=workers) + (time.perf_counter() - t,)
         t = time.perf_counter()
         single = []
         for w in worlds:
             recs, _ = fly_network_lockstep(policy, [w], [False], cfg, batch_size=1, progress=False)
             single += recs
         t_single = time.perf_counter() - t
-        same = all(a.outcome == b.outcome and a.xy == b.xy for a, b in zip(lock, single))
-        d = stats["decisions"]
-        rows.append(make_row(f"eval, {n} worlds in lockstep, {cfg.eval.workers} env processes, decisions/s (same outcomes: {same})",
-                             d / t_lock, f"{n} worlds one at a time", d / t_single, "decisions/s", ">= 5.0"))
+        for workers, (lock, stats, t_lock) in locks.items():
+            same = all(a.outcome == b.outcome and a.xy == b.xy for a, b in zip(lock, single))
+            d = stats["decisions"]
+            where = "in-process" if workers == 1 else f"{workers} env processes"
+            rows.append(make_row(f"eval, {n} worlds in lockstep ({where}), decisions/s (same outcomes: {same})",
+                                 d / t_lock, f"{n} worlds one at a time", d / t_single, "decisions/s", ">= 5.0"))
         # ---- one decision, one thread
         torch.set_num_threads(1)  # the 15 Hz budget is per drone: one thread
         clip = np.random.default_rng(0).integers(0, 255, (1, policy.clip_length, *policy.image_size), dtype=np.uint8)

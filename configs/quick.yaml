@@ -147,7 +147,7 @@ eval:
   fresh_count: 0
   fresh_seed: 1000
   batch_size: 64
-  workers: 2
+  workers: 1
   baselines: true
   offline: true
   device: auto
