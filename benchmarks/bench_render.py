@@ -39,8 +39,13 @@ def run(quick: bool = False) -> list:
         cfg_long = bench_config(tmp, "gen_world.test.length_m=1000", "gen_world.max_attempts=50")
         gen_world.run(cfg_long, tmp / "long", kinds=("test",), count=1, seed=5, prefix="m", progress=False)
         short, long_ = load_world(tmp / "short/m_000.yaml"), load_world(tmp / "long/m_000.yaml")
-        c_short, c_long = frame_cost_ms(short, cfg), frame_cost_ms(long_, cfg)
-        rows.append(make_row(f"frame cost on a 1 km map ({len(long_.obstacles)} obstacles), ms", c_long,
+        # interleaved rounds, medians: this machine's speed drifts between seconds
+        shorts, longs = [], []
+        for _ in range(3):
+            shorts.append(frame_cost_ms(short, cfg, 300))
+            longs.append(frame_cost_ms(long_, cfg, 300))
+        c_short, c_long = float(np.median(shorts)), float(np.median(longs))
+        rows.append(make_row(f"frame cost on a 1 km map ({len(long_.obstacles)} obstacles), ms (median of 3 rounds)", c_long,
                              f"50 m map ({len(short.obstacles)} obstacles)", c_short, "ms", "<= 1.2"))
         cfg_nocull = bench_config(tmp, "sim.camera.cull=false")
         c_long_all = frame_cost_ms(long_, cfg_nocull, 200)
