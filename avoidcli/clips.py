@@ -208,7 +208,7 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
             for _ in tqdm(pool.map(convert, jobs), total=len(jobs), desc="preprocess", unit="episode", disable=not progress):
                 pass
         frames.flush()
-        del frames
+        frames = None  # release the memory map before the file is renamed
     frame_split = np.repeat(split, lengths)
     all_ends = np.arange(total, dtype=np.int64)
     save_npz(out / CLIP_INDEX, {

@@ -41,9 +41,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import CLASS_NAMES, STRAIGHT
+from . import CLASS_NAMES
 from .clips import ClipBuffer, ClipData
-from .config import Config, dump_config, to_dict
+from .config import Config, dump_config
 from .errors import AvoidError
 from .fileio import atomic_path, save_npz, sha256_file, write_json, write_text
 from .paths import REPO_WORLDS, RESOLVED_CONFIG
@@ -261,8 +261,6 @@ def fly_baseline(name: str, world: World, canonical: bool, cfg: Config) -> Fligh
 
 # ----------------------------------------------------------------------- offline
 def offline_accuracy(checkpoint_path, clips_dir, device: str) -> dict:
-    import torch
-
     from .models import load_checkpoint, model_from_checkpoint
     from .train import Batches, _check_compatible, evaluate_clips, resolve_device
 

@@ -21,7 +21,6 @@ EVAL_DIR = "eval"
 MANIFEST = "manifest.json"
 RESOLVED_CONFIG = "config.yaml"
 
-EPISODE_GLOB = "episode_*.npz"
 CLIP_FRAMES = "frames.npy"
 CLIP_INDEX = "index.npz"
 CLIP_META = "meta.json"

@@ -45,8 +45,8 @@ from . import STRAIGHT
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
 from .fileio import save_npz, sha256_bytes, sha256_file, write_json, write_text
-from .paths import EPISODE_GLOB, MANIFEST, RESOLVED_CONFIG, episode_file
-from .world import World, load_world, load_worlds
+from .paths import MANIFEST, RESOLVED_CONFIG, episode_file
+from .world import load_world, load_worlds
 
 EPISODE_FORMAT = "avoid.episode"
 EPISODE_VERSION = 1

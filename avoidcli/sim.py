@@ -18,9 +18,9 @@ from ._quiet import import_pybullet
 
 pb = import_pybullet()
 
-from . import LEFT, RIGHT, STRAIGHT
+from . import LEFT, RIGHT
 from .config import SimConfig
-from .world import Geometry, World
+from .world import World
 
 #: Episode outcomes, as stored in episode files and results.
 FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli import clips, gen_world, record
-from avoidcli.paths import MANIFEST
 from avoidcli.record import read_manifest
 from common import make_row
 from fixtures import bench_config

@@ -3,7 +3,6 @@ and data, and the test accuracy each reaches after the same epochs."""
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from pathlib import Path

@@ -1,10 +1,9 @@
-import shutil
 
 import pytest
 from typer.testing import CliRunner
 
 from avoidcli.cli import app
-from conftest import REPO, set_args, tiny_config
+from conftest import REPO, set_args
 
 runner = CliRunner()
 

@@ -3,7 +3,6 @@ import pytest
 
 from avoidcli import clips, gen_world, record
 from avoidcli.clips import ClipBuffer, ClipData, clip_windows, to_model_frames
-from avoidcli.paths import CLIP_FRAMES
 from conftest import tiny_config
 
 

@@ -1,7 +1,5 @@
-from pathlib import Path
 
 import pytest
-import yaml
 
 from avoidcli.config import Config, ConfigError, dump_config, load_config, to_dict
 from conftest import REPO

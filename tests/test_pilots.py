@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from avoidcli.config import Config
-from avoidcli.gen_world import place_world
 from avoidcli.pilots import ScriptedPilot, fly_without_camera
 from avoidcli.sim import Flight, Pose
 from avoidcli.world import load_world

@@ -1,7 +1,6 @@
 """train and eval on a tiny run: determinism, resume, checkpoints, lockstep, error paths."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -10,7 +9,6 @@ from typer.testing import CliRunner
 
 from avoidcli import clips, evaluate, gen_world, record, train
 from avoidcli.cli import app
-from avoidcli.errors import AvoidError
 from avoidcli.models import NetworkPolicy, load_checkpoint
 from avoidcli.train import weights_digest
 from conftest import set_args, tiny_config

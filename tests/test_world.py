@@ -5,7 +5,7 @@ import pytest
 import yaml
 
 from avoidcli import gen_world
-from avoidcli.sim import Renderer, pb
+from avoidcli.sim import pb
 from avoidcli.world import WorldError, load_world, load_worlds, world_from_dict
 from conftest import REPO, tiny_config
 
