@@ -269,7 +269,7 @@ def offline_accuracy(checkpoint_path, clips_dir, device: str) -> dict:
     _check_compatible(ck, {"clip_length": data.clip_length, "image_size": list(data.image_size)}, Path(checkpoint_path))
     dev = resolve_device(device)
     model = model_from_checkpoint(ck).to(dev)
-    batches = Batches(data, 0, 256, False, dev)
+    batches = Batches(data, 0, 256, False)
     out = {}
     for split in ("test", "train"):
         r = evaluate_clips(model, batches, data.clips(split), ck["data"]["norm_mean"], ck["data"]["norm_std"],

@@ -27,7 +27,7 @@ from .fileio import write_json, write_text
 from .paths import RESOLVED_CONFIG, WORLDS_DIR
 
 
-def variant_row(name: str, summary: dict, clips_meta: dict, train_result: dict, elapsed_s: float) -> dict:
+def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float) -> dict:
     pol = summary["policies"]["network"]
     off = summary.get("offline") or {}
     return {
@@ -64,12 +64,12 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
             record.run(vcfg, worlds, d / "demos", progress=progress)
             demos_dirs = [d / "demos"]
         meta = clips.run(vcfg, demos_dirs, d / "clips", progress=progress)
-        tr = train.run(vcfg, d / "clips", d / "train", progress=progress)
+        train.run(vcfg, d / "clips", d / "train", progress=progress)
         ck = d / "train" / train.CHECKPOINT
         s = evaluate.run(vcfg, ck, d / "eval", clips_dir=d / "clips", progress=progress)
         s["_dir"] = str(d / "eval")
         summaries[name] = s
-        rows.append(variant_row(name, s, meta, tr, time.perf_counter() - t0))
+        rows.append(variant_row(name, s, meta, time.perf_counter() - t0))
         log(_one_line(rows[-1]))
         return ck, d / "demos"
 
@@ -84,11 +84,14 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
     if cfg.pipeline.dagger and cfg.dagger.rounds > 0:
         log(f"[4/4] remedy: {cfg.dagger.rounds} DAgger rounds on top of the noise variant")
 
+        round_start = [time.perf_counter()]
+
         def on_round(res):
             name = f"dagger{res['round']}"
+            elapsed, round_start[0] = time.perf_counter() - round_start[0], time.perf_counter()
             res["eval"]["_dir"] = str(Path(res["dir"]) / "eval")
             summaries[name] = res["eval"]
-            rows.append(variant_row(name, res["eval"], res["clips"], res["train"], 0.0))
+            rows.append(variant_row(name, res["eval"], res["clips"], elapsed))
             log(_one_line(rows[-1]))
 
         dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round)

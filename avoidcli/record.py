@@ -101,7 +101,6 @@ def _config_from(spec: EpisodeSpec) -> Config:
     return from_dict(Config, spec.config, "episode spec")
 
 
-
 def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     """Fly one episode and write its file; return its manifest row."""
     from .clips import ClipBuffer
@@ -147,11 +146,12 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
             burst_left = int(rng.integers(noise.burst_ticks[0], noise.burst_ticks[1] + 1))
             burst_cmd = int(rng.integers(3))
         action = label
-        if network is not None and rng.random() >= cfg.record.beta:
-            # DAgger: the network flies (the pilot with chance beta), the pilot labels every frame
-            action = int(network.act(clip_buffer.push(obs)[None])[0])
-        elif network is not None:
-            clip_buffer.push(obs)
+        if network is not None:
+            # DAgger: the network flies (the pilot with chance beta), the pilot labels every frame;
+            # its clip buffer sees every frame either way
+            clip = clip_buffer.push(obs)
+            if rng.random() >= cfg.record.beta:
+                action = int(network.act(clip[None])[0])
         if burst_left > 0:
             action = burst_cmd
         burst_left = max(0, burst_left - 1)

@@ -82,17 +82,15 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
 class Batches:
     """Training batches, deterministic in (seed, step): see the module docstring."""
 
-    def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool, device: torch.device):
+    def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool):
         self.data = data
         self.seed = seed
         self.batch_size = batch_size
         self.flip = flip
-        self.device = device
         self.train_ends = data.clips("train")
         self.steps_per_epoch = max(1, math.ceil(len(self.train_ends) / batch_size))
         self.frames = torch.from_numpy(np.array(data.frames))  # (F, h, w) uint8, read into RAM
         self.labels = torch.from_numpy(data.labels.astype(np.int64))
-        self.frame_episode_start = data.frame_episode_start
         self._perm_epoch, self._perm = -1, None
 
     def clips(self, ends: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
@@ -231,7 +229,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     np.random.seed(tc.seed % 2**32)
 
     # ---- data and normalisation (training split only)
-    batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment, device)
+    batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment)
     train_frames = np.unique(data.windows(data.clips("train")))
     sample = np.asarray(data.frames[train_frames[:: max(1, len(train_frames) // 20000)]], dtype=np.float64)
     mean, std = float(sample.mean()), float(sample.std() + 1e-6)
@@ -289,7 +287,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     # ---- the loop
     model.train()
     run_loss = run_correct = run_n = 0.0
-    t_last, steps_since = time.perf_counter(), 0
+    t_last = time.perf_counter()
     t_start = time.perf_counter()
     bar = tqdm(total=stop, initial=step, desc="train", unit="step", disable=not progress or not is_writer)
     last = metrics[-1] if metrics else {}
@@ -308,7 +306,6 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         loss.backward()
         opt.step()
         step += 1
-        steps_since += 1
         bar.update()
         run_loss += loss.item() * len(y)
         run_correct += (logits.argmax(1) == y).sum().item()
@@ -329,7 +326,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
             bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
             _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // batches.steps_per_epoch, last)
             run_loss = run_correct = run_n = 0.0
-            t_last, steps_since = time.perf_counter(), 0
+            t_last = time.perf_counter()
     bar.close()
     if distributed:
         import torch.distributed as dist

@@ -23,7 +23,7 @@ def plain_loop(cfg, data: ClipData, epochs: int) -> tuple[float, float]:
     torch.manual_seed(cfg.train.seed)
     model = Paper3DCNN(cfg.model, data.clip_length, data.image_size)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.train.lr)
-    batches = train.Batches(data, cfg.train.seed, cfg.train.batch_size, cfg.train.flip_augment, torch.device("cpu"))
+    batches = train.Batches(data, cfg.train.seed, cfg.train.batch_size, cfg.train.flip_augment)
     weights = train.class_weights(data.labels[data.clips("train")], cfg.train.class_weights)
     sample = np.asarray(data.frames[:20000], dtype=np.float64)
     mean, std = float(sample.mean()), float(sample.std() + 1e-6)

@@ -84,22 +84,23 @@ def test_speed_and_rate(world):
     assert f.info()["t_s"] == pytest.approx(1.0)
 
 
-def test_obstacle_ahead_is_a_crash_and_goal_is_a_success(world):
-    world.obstacles = [Obstacle("cylinder", world.start_x_m + 3.0, world.start_y_m, 2.5, (0.1, 0.1, 0.1), radius_m=0.5)]
+def fly_straight_to_the_end(world):
+    """The last (reward, terminated, info) of an episode flown straight from the start."""
     env = AvoidEnv(world, small_sim())
     env.reset(seed=0)
     while True:
         _, reward, term, trunc, info = env.step(STRAIGHT)
         if term or trunc:
-            break
+            env.close()
+            return reward, term, info
+
+
+def test_obstacle_ahead_is_a_crash_and_goal_is_a_success(world):
+    world.obstacles = [Obstacle("cylinder", world.start_x_m + 3.0, world.start_y_m, 2.5, (0.1, 0.1, 0.1), radius_m=0.5)]
+    reward, term, info = fly_straight_to_the_end(world)
     assert term and info["outcome"] == CRASH and reward < 0
     world.obstacles = []
-    env = AvoidEnv(world, small_sim())
-    env.reset(seed=0)
-    while True:
-        _, _, term, trunc, info = env.step(STRAIGHT)
-        if term or trunc:
-            break
+    _, _, info = fly_straight_to_the_end(world)
     assert info["outcome"] == SUCCESS and info["x_m"] >= world.goal_x_m
 
 
