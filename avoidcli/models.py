@@ -104,14 +104,17 @@ class NetworkPolicy:
         self.path = str(checkpoint_path)
         ck = load_checkpoint(checkpoint_path)
         self.device = torch.device(device)
-        self.model = model_from_checkpoint(ck).to(self.device)
+        # Channels-last 3D: oneDNN's fastest convolution layout on CPU, about 1.8x at the
+        # batch sizes of lockstep evaluation and the same at batch 1 (benchmarks/bench_eval.py).
+        self.model = model_from_checkpoint(ck).to(self.device, memory_format=torch.channels_last_3d)
         data = ck["data"]
         self.clip_length = int(data["clip_length"])
         self.image_size = tuple(int(v) for v in data["image_size"])
         self.mean, self.std = float(data["norm_mean"]), float(data["norm_std"])
         self.checkpoint = ck
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, clips: np.ndarray) -> np.ndarray:
         x = normalise(torch.from_numpy(np.ascontiguousarray(clips)).to(self.device), self.mean, self.std)
+        x = x.contiguous(memory_format=torch.channels_last_3d)
         return self.model(x).argmax(dim=1).cpu().numpy().astype(np.int64)

@@ -72,6 +72,9 @@ class ScriptedPilot:
         if cache is None:
             cache = _OFFSET_CACHES[key] = lru_cache(maxsize=8192)(self._offsets)
         self.offsets = cache
+        self._heading_terms: dict[float, tuple] = {}
+        self._turn_term = self.cfg.weight_turn * (self.first != STRAIGHT)
+        self._switch_terms = {c: self.cfg.weight_switch * (self.first != c) for c in (LEFT, RIGHT, STRAIGHT)}
         self.last = STRAIGHT
 
     def reset(self) -> None:
@@ -91,31 +94,46 @@ class ScriptedPilot:
         # Score every other tick: a step is speed/control_hz (0.13 m by default), and the
         # hit margin below covers the gap between two scored points.
         keep = np.arange(self.horizon)[self.horizon - 1::-2][::-1]
-        return np.cumsum(dx, axis=1)[:, keep], np.cumsum(dy, axis=1)[:, keep], h
+        # C order: the indexing above leaves them column-major, which slows every query ~1.5x
+        return (np.ascontiguousarray(np.cumsum(dx, axis=1)[:, keep]), np.ascontiguousarray(np.cumsum(dy, axis=1)[:, keep]), h)
+
+    def _terms(self, heading_key: float) -> tuple:
+        """What the cost needs from the heading alone, cached per pilot: the rollouts'
+        offsets, their largest x offset, and the end-heading term."""
+        terms = self._heading_terms.get(heading_key)
+        if terms is None:
+            ox, oy, h_end = self.offsets(heading_key)
+            terms = (ox, oy, float(ox.max()), self.cfg.weight_heading * (h_end / self.limit_rad) ** 2)
+            self._heading_terms[heading_key] = terms
+        return terms
 
     def choose(self, x: float, y: float, heading_rad: float) -> int:
+        # Every array below is computed exactly as the plain formula would (same operations,
+        # same order): the constant terms are cached, never pre-summed, so the bits and the
+        # choices do not change with the caching.
         cfg = self.cfg
-        ox, oy, h_end = self.offsets(round(heading_rad, 9))
+        ox, oy, ox_max, heading_term = self._terms(round(heading_rad, 9))
         px, py = x + ox, y + oy
         reach = self.sim.speed_mps * cfg.horizon_s + 2.0
         local = self.geometry.window(x - 1.0, x + reach)
         local.x_hi = np.inf  # the goal line comes before the end wall: never plan against it
         clearance = local.signed_distance(px, py) - self.sim.drone_radius_m  # (C, H)
-        beyond_goal = px >= self.world.goal_x_m
-        clearance = np.where(beyond_goal, np.inf, clearance)
+        if x + ox_max >= self.world.goal_x_m:
+            clearance = np.where(px >= self.world.goal_x_m, np.inf, clearance)
         hit = clearance <= self.sim.speed_mps / self.sim.control_hz  # see _offsets
         any_hit = hit.any(axis=1)
         n_scored = hit.shape[1]
-        first_hit = np.where(any_hit, hit.argmax(axis=1), n_scored)
         deficit = np.maximum(cfg.safe_clearance_m - clearance, 0.0)
         half_w = self.world.width_m / 2
         off_axis = np.maximum(np.abs(py[:, -1]) / half_w - cfg.center_band, 0.0)
         cost = (cfg.weight_clearance * (deficit ** 2).mean(axis=1)
                 + cfg.weight_center * off_axis ** 2
-                + cfg.weight_heading * (h_end / self.limit_rad) ** 2
-                + cfg.weight_turn * (self.first != STRAIGHT)
-                + cfg.weight_switch * (self.first != self.last))
-        cost = np.where(any_hit, 100.0 + 100.0 * (n_scored - first_hit) / n_scored, cost)
+                + heading_term
+                + self._turn_term
+                + self._switch_terms[self.last])
+        if any_hit.any():
+            first_hit = np.where(any_hit, hit.argmax(axis=1), n_scored)
+            cost = np.where(any_hit, 100.0 + 100.0 * (n_scored - first_hit) / n_scored, cost)
         return int(self.first[int(np.argmin(cost))])
 
     def act(self, obs, info) -> int:

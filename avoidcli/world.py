@@ -287,6 +287,8 @@ class Geometry:
     def signed_distance(self, x: np.ndarray, y: np.ndarray, walls: bool = True) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
+        if x.ndim == 0 and y.ndim == 0:
+            return np.float64(self.point_distance(float(x), float(y), walls))
         if walls:
             d = np.minimum(y - self.y_lo, self.y_hi - y)
             d = np.minimum(d, x - self.x_lo)
@@ -295,12 +297,15 @@ class Geometry:
         else:
             d = np.full(np.broadcast(x, y).shape, np.inf)
         if len(self.shapes):
-            s = self.shapes
-            r = s[:, 4]
-            qx = np.abs(x[..., None] - s[:, 0])
-            qx -= s[:, 2] - r
-            qy = np.abs(y[..., None] - s[:, 1])
-            qy -= s[:, 3] - r
+            # Shapes run along the first axis: numpy reduces over a leading axis element-wise,
+            # many times faster than over a short trailing one (the pilot's queries are
+            # a few hundred points against a handful of shapes).
+            s = self.shapes.T.reshape(5, -1, *([1] * x.ndim))
+            cx, cy, hx, hy, r = s
+            qx = np.abs(x - cx)
+            qx -= hx - r
+            qy = np.abs(y - cy)
+            qy -= hy - r
             inside = np.minimum(np.maximum(qx, qy), 0.0)
             np.maximum(qx, 0.0, out=qx)
             np.maximum(qy, 0.0, out=qy)
@@ -310,5 +315,20 @@ class Geometry:
             np.sqrt(qx, out=qx)  # the distance outside the rectangle's rounded corners
             qx += inside
             qx -= r
-            d = np.minimum(d, qx.min(axis=-1))
+            d = np.minimum(d, qx.min(axis=0))
+        return d
+
+    def point_distance(self, x: float, y: float, walls: bool = True) -> float:
+        """``signed_distance`` of one point in plain floats: the same IEEE operations in the
+        same order, so the same bits, at a fraction of the cost (the simulator asks every tick)."""
+        d = min(y - self.y_lo, self.y_hi - y, x - self.x_lo) if walls else math.inf
+        if walls and math.isfinite(self.x_hi):
+            d = min(d, self.x_hi - x)
+        for cx, cy, hx, hy, r in self.shapes.tolist():
+            qx = abs(x - cx) - (hx - r)
+            qy = abs(y - cy) - (hy - r)
+            inside = min(max(qx, qy), 0.0)
+            qx = max(qx, 0.0)
+            qy = max(qy, 0.0)
+            d = min(d, math.sqrt(qx * qx + qy * qy) + inside - r)
         return d
