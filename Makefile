@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo stages test bench worlds example-keys clean
+.PHONY: setup demo paper stages test bench worlds example-keys clean
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -22,6 +22,12 @@ setup: $(VENV)/.installed
 # ending with the eval table. Progress bars go to stderr.
 demo: setup
 	$(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)
+
+# The paper's experiment at its own scale (108,000 frames; about an hour on 2 cores), then
+# docs/RESULTS.md from its outputs (see docs/RESULTS.md for each table's command).
+PAPER_DIR ?= runs/paper
+paper: setup
+	$(AVOID) pipeline --config configs/paper.yaml --set run_dir=$(PAPER_DIR)
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
 stages: setup

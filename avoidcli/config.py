@@ -212,6 +212,7 @@ class TrainConfig:
     precision: Literal["auto", "fp32", "bf16"] = "auto"  # 'auto': bf16 autocast where the CPU has it natively, on CUDA
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
     init_from: str = ""  # warm start from this checkpoint's weights (DAgger rounds)
+    keep_checkpoints: bool = False  # also keep every evaluation's checkpoint as checkpoints/step_NNNNNNN.pt
 
     def __post_init__(self) -> None:
         _check(self.epochs >= 1, "train.epochs", "must be >= 1")

@@ -15,6 +15,7 @@ Episode seeds of round ``r`` are ``[record.seed + 1000 r, i]``: new starts every
 from __future__ import annotations
 
 import copy
+import time
 from pathlib import Path
 
 from .config import Config
@@ -46,14 +47,20 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
     for r in range(1, cfg.dagger.rounds + 1):
         rc = round_config(cfg, r, str(checkpoint))
         d = out / f"dagger{r}"
+        stages, t = {}, time.perf_counter()
         rec = record.run(rc, worlds, d / "demos", progress=progress)
         demos.append(d / "demos")
+        stages["record"], t = time.perf_counter() - t, time.perf_counter()
         meta = clips.run(rc, demos, d / "clips", progress=progress)
+        stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
         tr = train.run(rc, d / "clips", d / "train", progress=progress)
+        stages["train"], t = time.perf_counter() - t, time.perf_counter()
         checkpoint = d / "train" / train.CHECKPOINT
         ev = evaluate.run(rc, checkpoint, d / "eval", clips_dir=d / "clips", progress=progress) if evaluate_rounds else None
+        if evaluate_rounds:
+            stages["eval"] = time.perf_counter() - t
         res = {"round": r, "beta": rc.record.beta, "record": rec, "clips": meta, "train": tr, "eval": ev,
-               "checkpoint": str(checkpoint), "dir": str(d)}
+               "checkpoint": str(checkpoint), "dir": str(d), "stages_s": stages}
         results.append(res)
         if on_round:
             on_round(res)

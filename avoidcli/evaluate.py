@@ -327,6 +327,9 @@ def summarise(rows: list[dict]) -> dict:
                 "worlds": len(rs), "successes": k, "success_rate": k / len(rs), "ci95": [lo, hi],
                 "crashes": sum(r["outcome"] == "crash" for r in rs),
                 "mean_progress_frac": float(np.mean([r["progress_frac"] for r in rs])),
+                # how far the crashed flights got along the map, in metres (None without crashes)
+                "mean_crash_progress_m": (float(np.mean([r["progress_m"] for r in rs if r["outcome"] == "crash"]))
+                                          if any(r["outcome"] == "crash" for r in rs) else None),
                 "mean_min_clearance_m": float(np.mean([r["min_clearance_m"] for r in rs])),
             }
     return out

@@ -27,7 +27,7 @@ from .fileio import write_json, write_text
 from .paths import RESOLVED_CONFIG, WORLDS_DIR
 
 
-def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float) -> dict:
+def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None) -> dict:
     pol = summary["policies"]["network"]
     off = summary.get("offline") or {}
     return {
@@ -35,7 +35,8 @@ def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float) ->
         "episodes": clips_meta["counts"]["train"]["episodes"] + clips_meta["counts"]["test"]["episodes"],
         "test_acc": off.get("test", {}).get("accuracy"), "train_acc": off.get("train", {}).get("accuracy"),
         "unseen": pol.get("unseen"), "canonical": pol.get("canonical"), "all": pol.get("all"),
-        "elapsed_s": round(elapsed_s, 1), "eval_dir": summary.get("_dir", ""),
+        "elapsed_s": round(elapsed_s, 1), "stages_s": {k: round(v, 1) for k, v in (stages_s or {}).items()},
+        "eval_dir": summary.get("_dir", ""),
     }
 
 
@@ -54,22 +55,30 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
     write_text(run_dir / RESOLVED_CONFIG, dump_config(cfg))
     worlds = run_dir / WORLDS_DIR
     log(f"[1/4] gen-world -> {worlds}")
+    t_gen = time.perf_counter()
     gen_world.run(cfg, worlds, progress=progress)
+    gen_world_s = time.perf_counter() - t_gen
     rows, summaries = [], {}
 
     def variant(name: str, vcfg: Config, demos_dirs: list[Path] | None = None) -> tuple[Path, Path]:
         t0 = time.perf_counter()
         d = run_dir / name
+        stages = {}
         if demos_dirs is None:
             record.run(vcfg, worlds, d / "demos", progress=progress)
             demos_dirs = [d / "demos"]
+            stages["record"] = time.perf_counter() - t0
+        t = time.perf_counter()
         meta = clips.run(vcfg, demos_dirs, d / "clips", progress=progress)
+        stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
         train.run(vcfg, d / "clips", d / "train", progress=progress)
+        stages["train"], t = time.perf_counter() - t, time.perf_counter()
         ck = d / "train" / train.CHECKPOINT
         s = evaluate.run(vcfg, ck, d / "eval", clips_dir=d / "clips", progress=progress)
+        stages["eval"] = time.perf_counter() - t
         s["_dir"] = str(d / "eval")
         summaries[name] = s
-        rows.append(variant_row(name, s, meta, time.perf_counter() - t0))
+        rows.append(variant_row(name, s, meta, time.perf_counter() - t0, stages))
         log(_one_line(rows[-1]))
         return ck, d / "demos"
 
@@ -91,7 +100,7 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
             elapsed, round_start[0] = time.perf_counter() - round_start[0], time.perf_counter()
             res["eval"]["_dir"] = str(Path(res["dir"]) / "eval")
             summaries[name] = res["eval"]
-            rows.append(variant_row(name, res["eval"], res["clips"], elapsed))
+            rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
             log(_one_line(rows[-1]))
 
         dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round)
@@ -99,6 +108,7 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
     rows += baseline_rows(first)
     report = {"format": "avoid.report", "version": 1, "run_dir": str(run_dir), "rows": rows,
               "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
+              "gen_world_s": round(gen_world_s, 1),
               "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}
     write_json(run_dir / "report.json", report)
     write_text(run_dir / "report.md", report_markdown(report))
@@ -124,4 +134,12 @@ def report_markdown(report: dict) -> str:
         pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
         lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
                      f"| {pct(r.get('train_acc'))} | {_rate(r['unseen'])} | {_rate(r['canonical'])} |")
+    lines += ["", f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
+              f"whole pipeline {report.get('elapsed_s', '-')} s):", "",
+              "| variant | record | preprocess | train | eval | total |", "|---|---|---|---|---|---|"]
+    for r in report["rows"]:
+        if "stages_s" in r:
+            st = r["stages_s"]
+            lines.append(f"| {r['variant']} | " + " | ".join(str(st.get(k, '-')) for k in ("record", "preprocess", "train", "eval"))
+                         + f" | {r['elapsed_s']} |")
     return "\n".join(lines) + "\n"

@@ -8,6 +8,8 @@ Writes into the output folder::
                          config (the whole resolved config), step, epoch, metrics (the last line),
                          data: clip_length, image_size [h, w], class_names, norm_mean, norm_std,
                                clips_dir, clips_meta_sha256, train_clips, test_clips
+      checkpoints/     with train.keep_checkpoints: step_NNNNNNN.pt, a copy of checkpoint.pt at
+                       every evaluation (same format)
       metrics.jsonl    one JSON line every train.eval_every steps and at the end:
                          step, epoch, time_s, clips_per_s, train/loss, train/acc (running, over the
                          steps since the last line), test/loss, test/acc (a seeded subset of
@@ -37,11 +39,12 @@ from . import CLASS_NAMES, LEFT, RIGHT
 from .clips import ClipData
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import atomic_path, sha256_file, write_text
+from .fileio import atomic_path, sha256_file, write_bytes, write_text
 from .models import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, Paper3DCNN, load_checkpoint, normalise
 from .paths import CLIP_META, RESOLVED_CONFIG
 
 CHECKPOINT = "checkpoint.pt"
+KEPT_DIR = "checkpoints"  # train.keep_checkpoints: a copy of each evaluation's checkpoint
 METRICS = "metrics.jsonl"
 CURVES = "curves.png"
 
@@ -242,7 +245,10 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
     # ---- model and optimiser
     model = Paper3DCNN(cfg.model, data.clip_length, data.image_size).to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    # The fused kernel updates all parameters in one pass: about 2.5x faster than the per-tensor
+    # loop on CPU (a few % of a step) and the same algorithm; CPU and CUDA both have it.
+    fused = device.type in ("cpu", "cuda")
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay, fused=fused or None)
     step = 0
     metrics: list[dict] = []
     ck_path = out / CHECKPOINT
@@ -325,6 +331,9 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
                 f.write(json.dumps(last) + "\n")
             bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
             _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // batches.steps_per_epoch, last)
+            if tc.keep_checkpoints:  # for studies of offline accuracy against closed-loop success
+                (out / KEPT_DIR).mkdir(exist_ok=True)
+                write_bytes(out / KEPT_DIR / f"step_{step:07d}.pt", ck_path.read_bytes())
             run_loss = run_correct = run_n = 0.0
             t_last = time.perf_counter()
     bar.close()

@@ -139,6 +139,7 @@ train:
   precision: auto
   channels_last: true
   init_from: ''
+  keep_checkpoints: false
 eval:
   worlds:
   - '{run_dir}/worlds'
