@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo paper stages test bench worlds example-keys clean
+.PHONY: setup demo paper paper-studies stages test bench worlds example-keys clean
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -28,6 +28,12 @@ demo: setup
 PAPER_DIR ?= runs/paper
 paper: setup
 	$(AVOID) pipeline --config configs/paper.yaml --set run_dir=$(PAPER_DIR)
+	$(MAKE) paper-studies
+
+paper-studies: setup
+	for s in density appearance checkpoints split; do \
+	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
+	$(AVOID) results --run $(PAPER_DIR) --out docs/RESULTS.md
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
 stages: setup

@@ -425,5 +425,43 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
                   f"curves: {Path(final['eval_dir']).parent / 'train' / 'curves.png'}; report: {Path(cfg.run_dir) / 'report.md'}")
 
 
+@app.command("study", epilog=(
+    "Examples (each reads a finished 'avoid pipeline' run):\n\n"
+    "  avoid study density --config configs/paper.yaml          # success against obstacle density\n\n"
+    "  avoid study appearance --config configs/paper.yaml       # unseen grey levels, sizes, shapes\n\n"
+    "  avoid study checkpoints --config configs/paper.yaml      # offline accuracy against closed loop\n\n"
+    "  avoid study split --config configs/paper.yaml            # split by episode against by clip"))
+@handle_errors
+def study_cmd(name: str = typer.Argument(..., help="density, appearance, checkpoints or split."),
+              config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+              run_dir: Optional[Path] = typer.Option(None, "--run", help="The pipeline run to study (default: run_dir)."),
+              progress: bool = ProgressOpt) -> None:
+    """A measurement of docs/RESULTS.md on a finished pipeline run; writes <run>/studies/NAME/."""
+    from . import studies
+
+    cfg = _config(config, set_)
+    run = run_dir or Path(cfg.run_dir)
+    result = studies.run(cfg, name, run, progress=progress, log=lambda m: console.print(m, highlight=False))
+    rows = result["rows"]
+    cols = [k for k in rows[0] if k not in ("ci95", "sha256", "overrides", "checkpoint")] if rows else []
+    fmt = lambda v: f"{v:.3f}" if isinstance(v, float) else str(v)  # noqa: E731
+    console.print(f"[bold]study {name}[/] ({run})", highlight=False)
+    _table_plain(cols, [[fmt(r[c]) for c in cols] for r in rows])
+    console.print(f"wrote {run / 'studies' / name}/study.json and study.png")
+
+
+@app.command("results", epilog=(
+    "Example:\n\n  avoid results --run runs/paper --out docs/RESULTS.md"))
+@handle_errors
+def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
+                out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
+                quick_run: Optional[Path] = typer.Option(None, "--quick-run", help="Also a quick run's report, for comparison.")) -> None:
+    """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies."""
+    from . import results
+
+    path = results.write(run_dir, out, quick_run)
+    console.print(f"wrote {path}")
+
+
 if __name__ == "__main__":  # pragma: no cover
     app()

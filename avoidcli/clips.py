@@ -21,7 +21,8 @@ Writes into the output folder::
     episode_start   int64 (E,)   index in frames.npy of each episode's first frame
     episode_length  int64 (E,)   frames per episode
     episode_split   uint8 (E,)   0 train, 1 test (whole episodes: no episode on both sides;
-                                 each demonstrations folder split 7:3 on its own)
+                                 each demonstrations folder split 7:3 on its own); 2 with
+                                 preprocess.split=clip, where clips are split one by one
     labels          uint8 (F,)   the command at each frame (0 left, 1 right, 2 straight)
     train_clips     int64 (Ct,)  the last frame of each training clip
     test_clips      int64 (Cv,)  the last frame of each test clip
@@ -209,7 +210,11 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
                 pass
         frames.flush()
         frames = None  # release the memory map before the file is renamed
-    frame_split = np.repeat(split, lengths)
+    if pp.split == "clip":  # every clip on its own: the leaky split, for comparison only
+        frame_split = (np.random.default_rng([pp.seed, 7]).random(total) < pp.test_fraction).astype(np.uint8)
+        split = np.full(len(kept), 2, np.uint8)  # 2: the episode's clips are on both sides
+    else:
+        frame_split = np.repeat(split, lengths)
     all_ends = np.arange(total, dtype=np.int64)
     save_npz(out / CLIP_INDEX, {
         "episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
@@ -218,14 +223,15 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     counts = {}
     for name, code in (("train", 0), ("test", 1)):
         lab = labels[frame_split == code]
-        counts[name] = {"episodes": int((split == code).sum()), "clips": int(len(lab)),
+        in_split = [(frame_split[s:s + n] == code).any() for s, n in zip(starts, lengths)]
+        counts[name] = {"episodes": int(np.sum(in_split)), "clips": int(len(lab)),
                         **{c: int((lab == i).sum()) for i, c in enumerate(CLASS_NAMES)}}
     meta = {
         "format": CLIPS_FORMAT, "version": CLIPS_VERSION, "clip_length": pp.clip_length,
         "image_size": [h, w], "class_names": list(CLASS_NAMES), "frames": total, "counts": counts,
-        "excluded_crashed": len(excluded), "sources": sources,
+        "excluded_crashed": len(excluded), "sources": sources, "split": pp.split,
         "episodes": [{"source": e["source"], "file": e["file"], "world": e["world"], "outcome": e["outcome"],
-                      "split": "test" if sp else "train", "start": int(s), "length": int(n)}
+                      "split": ("train", "test", "both")[sp], "start": int(s), "length": int(n)}
                      for e, sp, s, n in zip(kept, split, starts, lengths)],
         "config": to_dict(pp),
     }

@@ -173,7 +173,10 @@ class PreprocessConfig:
     seed: int = 0  # seeds the episode split
     clip_length: int = 8  # T frames per clip; the label is the command at the last frame
     image_size: tuple[int, int] = (32, 32)  # (height, width) the model sees
-    test_fraction: float = 0.3  # the paper's 7:3 split, by whole episode
+    test_fraction: float = 0.3  # the paper's 7:3 split
+    split: Literal["episode", "clip"] = "episode"  # 'episode': whole episodes to one side (honest);
+    # 'clip': each clip drawn at random, as a split that ignores episodes would be: neighbouring,
+    # overlapping clips land on both sides and leak (kept to measure that leak, docs/RESULTS.md)
     include_crashed: bool = False  # crashed demonstrations are excluded by default (not those a network or noise flew)
 
     def __post_init__(self) -> None:
@@ -261,6 +264,21 @@ class PipelineConfig:
     dagger: bool = True  # run DAgger rounds (dagger section) on top of the noise variant
 
 
+# ------------------------------------------------------------------------- study
+@dataclass
+class StudyConfig:
+    """`avoid study`: measurements on a finished pipeline run (avoidcli/studies.py)."""
+
+    worlds_per_point: int = 20  # fresh unseen test worlds flown per point of a study
+    seed: int = 5000  # gen-world seed of the first point's worlds (point i uses seed + i)
+    densities: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0)  # the density study's points (training: 2)
+    checkpoints_variant: str = "bc"  # whose kept checkpoints the checkpoints study flies
+
+    def __post_init__(self) -> None:
+        _check(self.worlds_per_point >= 1, "study.worlds_per_point", "must be >= 1")
+        _check(all(d > 0 for d in self.densities), "study.densities", "each must be > 0")
+
+
 # ---------------------------------------------------------------------------- whole
 @dataclass
 class Config:
@@ -277,6 +295,7 @@ class Config:
     eval: EvalConfig = field(default_factory=EvalConfig)
     dagger: DaggerConfig = field(default_factory=DaggerConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    study: StudyConfig = field(default_factory=StudyConfig)
 
 
 # ------------------------------------------------------------------------- loading

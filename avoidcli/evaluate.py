@@ -260,7 +260,7 @@ def fly_baseline(name: str, world: World, canonical: bool, cfg: Config) -> Fligh
 
 
 # ----------------------------------------------------------------------- offline
-def offline_accuracy(checkpoint_path, clips_dir, device: str) -> dict:
+def offline_accuracy(checkpoint_path, clips_dir, device: str, splits: tuple[str, ...] = ("test", "train")) -> dict:
     from .models import load_checkpoint, model_from_checkpoint
     from .train import Batches, _check_compatible, evaluate_clips, resolve_device
 
@@ -271,7 +271,7 @@ def offline_accuracy(checkpoint_path, clips_dir, device: str) -> dict:
     model = model_from_checkpoint(ck).to(dev)
     batches = Batches(data, 0, 256, False)
     out = {}
-    for split in ("test", "train"):
+    for split in splits:
         r = evaluate_clips(model, batches, data.clips(split), ck["data"]["norm_mean"], ck["data"]["norm_std"],
                            dev, None, False)
         out[split] = {"accuracy": r["acc"], "loss": r["loss"], "clips": r["n"], "confusion": r["confusion"],

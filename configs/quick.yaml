@@ -114,6 +114,7 @@ preprocess:
   - 32
   - 32
   test_fraction: 0.3
+  split: episode
   include_crashed: false
 model:
   channels:
@@ -167,3 +168,12 @@ pipeline:
     - 3
     - 8
   dagger: true
+study:
+  worlds_per_point: 20
+  seed: 5000
+  densities:
+  - 1.0
+  - 2.0
+  - 3.0
+  - 4.0
+  checkpoints_variant: bc

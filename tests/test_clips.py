@@ -30,6 +30,25 @@ def test_split_is_7_to_3_by_episode(run):
     assert meta["counts"]["train"]["clips"] == len(data.clips("train"))
 
 
+def test_clip_split_puts_episodes_on_both_sides(run):
+    # The leaky split kept for the split study: clips drawn one by one, so one episode's
+    # overlapping clips land on both sides; the same frames, the same clips in all.
+    cfg, tmp, meta = run
+    cfg.preprocess.split = "clip"
+    leaky = clips.run(cfg, [tmp / "demos"], tmp / "clips_by_clip", progress=False)
+    cfg.preprocess.split = "episode"
+    data = ClipData(tmp / "clips_by_clip")
+    assert leaky["split"] == "clip" and leaky["frames"] == meta["frames"]
+    assert set(data.index["episode_split"]) == {2}
+    starts, lengths = data.index["episode_start"], data.index["episode_length"]
+    ep_of_frame = np.repeat(np.arange(len(starts)), lengths)
+    both = set(ep_of_frame[data.clips("train")]) & set(ep_of_frame[data.clips("test")])
+    assert len(both) == len(starts)  # every episode has clips on both sides
+    n_test = len(data.clips("test"))
+    assert abs(n_test / meta["frames"] - cfg.preprocess.test_fraction) < 0.05
+    assert leaky["counts"]["train"]["clips"] + leaky["counts"]["test"]["clips"] == meta["frames"]
+
+
 def test_frames_are_stored_once(run):
     cfg, tmp, meta = run
     T = cfg.preprocess.clip_length

@@ -157,7 +157,7 @@ def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
     from avoidcli import pipeline
 
     cfg = tiny_config(tmp_path, *TINY_TRAIN, "record.episodes=3", "dagger.rounds=1", "dagger.episodes=2",
-                      "dagger.epochs=1", "gen_world.test_count=2")
+                      "dagger.epochs=1", "gen_world.test_count=2", "train.keep_checkpoints=true")
     report = pipeline.run(cfg, progress=False, log=lambda m: None)
     names = [r["variant"] for r in report["rows"]]
     assert names == ["bc", "noise", "dagger1", "baseline: straight", "baseline: scripted"]
@@ -171,6 +171,29 @@ def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
     assert len(meta["sources"]) == 2  # the noise demos and the round's demos, aggregated
     ck = load_checkpoint(run / "dagger1" / "train" / "checkpoint.pt")
     assert ck["config"]["train"]["init_from"].endswith("noise/train/checkpoint.pt")  # warm-started
+    assert report["rows"][0]["stages_s"].keys() == {"record", "preprocess", "train", "eval"}
+
+    # The studies of docs/RESULTS.md on this run, then the report itself
+    from avoidcli import results, studies
+
+    cfg.study.worlds_per_point, cfg.study.densities = 1, (1.0, 2.0)
+    dens = studies.run(cfg, "density", run, progress=False, log=lambda m: None)
+    assert {(r["density"], r["policy"]) for r in dens["rows"]} == {(d, p) for d in (1.0, 2.0) for p in ("network", "straight", "scripted")}
+    kept = sorted((run / "bc" / "train" / "checkpoints").glob("step_*.pt"))
+    assert kept and kept[-1].read_bytes() == (run / "bc" / "train" / "checkpoint.pt").read_bytes()
+    cks = studies.run(cfg, "checkpoints", run, progress=False, log=lambda m: None)
+    assert [r["checkpoint"] for r in cks["rows"]] == [p.name for p in kept]
+    split = studies.run(cfg, "split", run, progress=False, log=lambda m: None)
+    by = {r["split"]: r for r in split["rows"]}
+    assert by["episode"]["test_overlapping_train"] == 0.0 < by["clip"]["test_overlapping_train"]
+    for name in ("density", "checkpoints", "split"):
+        assert (run / "studies" / name / "study.png").stat().st_size > 1000
+    doc = results.write(run, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "shipped.pt")
+    text = doc.read_text()
+    assert "## 4. Harder than the paper: obstacle density" in text and "_Not run yet._" in text  # appearance was not run
+    assert (tmp_path / "docs" / "images" / "results" / "study_split.png").is_file()
+    shipped = load_checkpoint(tmp_path / "models" / "shipped.pt")
+    assert "optimizer_state" not in shipped and shipped["model_state"].keys() == ck["model_state"].keys()
 
 
 def test_sharded_eval_plus_merge_equals_one_run(data, tmp_path):

@@ -1,0 +1,242 @@
+"""`avoid results`: docs/RESULTS.md from a finished paper-scale pipeline run and its studies.
+
+Every number in the report is read from the run's files (report.json, each variant's
+eval/summary.json and clips/meta.json, studies/*/study.json); nothing is typed in. The
+pictures it shows are copied next to the report (``<out dir>/images/results/``), and the
+final network's checkpoint, without its optimiser state, to ``models/paper_3dcnn.pt`` so
+that ``avoid eval`` can fly it without training.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+from .errors import AvoidError
+from .fileio import atomic_path, sha256_file, write_text
+
+PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
+SHIPPED_CHECKPOINT = Path("models") / "paper_3dcnn.pt"
+
+
+def _load(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _pct(v, digits: int = 1) -> str:
+    return "-" if v is None else f"{100 * v:.{digits}f}%"
+
+
+def _rate(g: dict | None) -> str:
+    if not g:
+        return "-"
+    lo, hi = g["ci95"]
+    return f"{g['successes']}/{g['worlds']} ({100 * g['success_rate']:.0f}%, CI {100 * lo:.0f}-{100 * hi:.0f}%)"
+
+
+def _metres(v) -> str:
+    return "-" if v is None else f"{v:.1f}"
+
+
+def _copy(src: Path, images: Path, name: str, rel_to: Path) -> str:
+    images.mkdir(parents=True, exist_ok=True)
+    dst = images / name
+    shutil.copyfile(src, dst)
+    return str(dst.relative_to(rel_to))
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=Path(__file__).parent).stdout.strip()
+    except Exception:
+        return "unknown"
+
+
+def ship_checkpoint(src: Path, dst: Path) -> str:
+    """The checkpoint without its optimiser state (a third of the size; eval never needs it)."""
+    import torch
+
+    ck = torch.load(src, map_location="cpu", weights_only=False)
+    ck.pop("optimizer_state", None)
+    ck["shipped_from"] = {"path": str(src), "sha256": sha256_file(src)}
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(dst) as tmp:
+        torch.save(ck, tmp)
+    return sha256_file(dst)
+
+
+def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = None,
+          ship_to: str | Path = SHIPPED_CHECKPOINT) -> Path:
+    run_dir, out, ship_to = Path(run_dir), Path(out), Path(ship_to)
+    report = _load(run_dir / "report.json")
+    if report is None:
+        raise AvoidError(f"{run_dir / 'report.json'}: not found; run 'make paper' (avoid pipeline --config configs/paper.yaml) first")
+    docs = out.parent
+    images = docs / "images" / "results"
+    rows = {r["variant"]: r for r in report["rows"]}
+    bc = rows.get("bc")
+    final = report["final"]
+    bc_sum = _load(run_dir / "bc" / "eval" / "summary.json")
+    final_sum = _load(Path(final["eval_dir"]) / "summary.json")
+    meta = _load(run_dir / "bc" / "clips" / "meta.json")
+    L = []
+    add = L.append
+    add("# Results: the paper's experiment at its own scale, and beyond\n")
+    add(f"Everything below was produced by `make paper` (code {_commit()}), that is "
+        f"`avoid pipeline --config configs/paper.yaml`, then the `avoid study` commands named in each section, "
+        f"then `avoid results --run {run_dir} --out {out}`. Machine: 2 CPU cores, no GPU. "
+        f"Numbers are read from the run's files; see each section for the file.\n")
+
+    # ---- the paper's experiment
+    add("## 1. The paper's experiment: 3D-CNN, plain behaviour cloning, 7:3 split by episode\n")
+    if meta:
+        c = meta["counts"]
+        add(f"Data: {meta['frames']:,} frames ({meta['frames'] / 15 / 3600:.2f} h at 15 fps) from the scripted pilot in "
+            f"{len({e['world'] for e in meta['episodes']})} training arenas, {c['train']['episodes'] + c['test']['episodes']} episodes; "
+            f"train {c['train']['clips']:,} clips ({c['train']['episodes']} episodes), test {c['test']['clips']:,} clips "
+            f"({c['test']['episodes']} episodes). Clips of {meta['clip_length']} frames at "
+            f"{meta['image_size'][0]}x{meta['image_size'][1]}. File: `{run_dir}/bc/clips/meta.json`.\n")
+    if bc:
+        add("| | ours (bc) | paper |\n|---|---|---|")
+        add(f"| train accuracy | {_pct(bc['train_acc'])} | {_pct(PAPER['train_acc'], 0)} |")
+        add(f"| test accuracy | {_pct(bc['test_acc'])} | {_pct(PAPER['test_acc'], 0)} |")
+        add(f"| canonical maps crossed | {_rate(bc['canonical'])} | {PAPER['maps']} |\n")
+    if bc_sum and bc_sum.get("offline"):
+        conf = bc_sum["offline"]["test"]["confusion"]
+        names = bc_sum["offline"]["class_names"]
+        add("Confusion matrix on the test split (rows: the pilot's command, columns: the network's), "
+            f"from `{run_dir}/bc/eval/summary.json`:\n")
+        add("| | " + " | ".join(names) + " |\n|---|" + "---|" * len(names))
+        for n, row in zip(names, conf):
+            add(f"| **{n}** | " + " | ".join(str(v) for v in row) + " |")
+        add("")
+    curves = run_dir / "bc" / "train" / "curves.png"
+    if curves.is_file():
+        add(f"Loss and accuracy during training (like the paper's Figure 4), `{run_dir}/bc/train/curves.png`:\n")
+        add(f"![bc training curves]({_copy(curves, images, 'bc_curves.png', docs)})\n")
+
+    # ---- closed loop, every variant
+    n_unseen = (final_sum or {}).get("policies", {}).get("network", {}).get("unseen", {}).get("worlds", "?")
+    add(f"## 2. Closed loop: {n_unseen} unseen test maps and the 3 canonical maps\n")
+    add(f"Each network flew the same worlds (`{run_dir}/worlds`, never seen in training, and the canonical maps in "
+        "`worlds/`), beside always-straight (the floor) and the scripted pilot (the ceiling). Success rates carry "
+        "95% Wilson intervals. From `report.json` and each variant's `eval/summary.json`.\n")
+    add("| variant | train clips | offline test acc | unseen maps crossed | canonical | mean progress of crashed flights (m) | mean min clearance (m) |")
+    add("|---|---|---|---|---|---|---|")
+    for r in report["rows"]:
+        s = _load(Path(r["eval_dir"]) / "summary.json") if r.get("eval_dir") else bc_sum
+        pol = "network"
+        if r["variant"].startswith("baseline: "):
+            pol = r["variant"].split(": ")[1]
+        u = (s or {}).get("policies", {}).get(pol, {}).get("unseen") or {}
+        add(f"| {r['variant']} | {r.get('train_clips', '-')} | {_pct(r.get('test_acc'))} | {_rate(r['unseen'])} | "
+            f"{_rate(r['canonical'])} | {_metres(u.get('mean_crash_progress_m'))} | {_metres(u.get('mean_min_clearance_m'))} |")
+    add("")
+    traj = Path(final["eval_dir"]) / "trajectories.png"
+    if traj.is_file():
+        add(f"The final network ({final['variant']}) on the canonical maps (like the paper's Figures 5 and 6; blue: network, "
+            f"green: scripted pilot, red: always-straight; a cross marks a crash), `{final['eval_dir']}/trajectories.png`:\n")
+        add(f"![final trajectories]({_copy(traj, images, 'final_trajectories.png', docs)})\n")
+    bc_traj = run_dir / "bc" / "eval" / "trajectories.png"
+    if bc_traj.is_file():
+        add("Plain behaviour cloning on the same maps:\n")
+        add(f"![bc trajectories]({_copy(bc_traj, images, 'bc_trajectories.png', docs)})\n")
+
+    # ---- time
+    add("## 3. Time of each stage\n")
+    add(f"Wall time in seconds on 2 CPU cores, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
+        f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n")
+    add("| variant | record | preprocess | train | eval | total |\n|---|---|---|---|---|---|")
+    for r in report["rows"]:
+        if "stages_s" in r:
+            st = r["stages_s"]
+            add(f"| {r['variant']} | " + " | ".join(str(st.get(k, "-")) for k in ("record", "preprocess", "train", "eval"))
+                + f" | {r['elapsed_s']} |")
+    add("")
+
+    # ---- studies
+    studies = run_dir / "studies"
+    density = _load(studies / "density" / "study.json")
+    add("## 4. Harder than the paper: obstacle density\n")
+    add(f"Command: `avoid study density --config configs/paper.yaml` (file `{studies}/density/study.json`). Each point: "
+        "fresh unseen test maps at that density (training density: 2.0 per 100 m²), flown by the final network, "
+        "the scripted pilot and always-straight.\n")
+    if density:
+        add(_policy_table(density["rows"], "density"))
+        add(f"![density]({_copy(studies / 'density' / 'study.png', images, 'study_density.png', docs)})\n")
+    else:
+        add("_Not run yet._\n")
+    appearance = _load(studies / "appearance" / "study.json")
+    add("## 5. Harder than the paper: obstacles that look unlike training\n")
+    add(f"Command: `avoid study appearance --config configs/paper.yaml` (file `{studies}/appearance/study.json`).\n")
+    if appearance:
+        add(_policy_table(appearance["rows"], "variant"))
+        add(f"![appearance]({_copy(studies / 'appearance' / 'study.png', images, 'study_appearance.png', docs)})\n")
+    else:
+        add("_Not run yet._\n")
+    ckpts = _load(studies / "checkpoints" / "study.json")
+    add("## 6. Offline accuracy against closed loop\n")
+    add(f"Command: `avoid study checkpoints --config configs/paper.yaml` (file `{studies}/checkpoints/study.json`): "
+        "every checkpoint that the bc variant's training kept, its offline test accuracy, and the unseen maps it crossed.\n")
+    if ckpts:
+        add("| step | offline test acc | unseen maps crossed |\n|---|---|---|")
+        for r in ckpts["rows"]:
+            add(f"| {r['step']} | {_pct(r['test_acc'])} | {_rate(r)} |")
+        add("")
+        add(f"![checkpoints]({_copy(studies / 'checkpoints' / 'study.png', images, 'study_checkpoints.png', docs)})\n")
+    else:
+        add("_Not run yet._\n")
+    split = _load(studies / "split" / "study.json")
+    add("## 7. The split question: by episode against by clip\n")
+    add(f"Command: `avoid study split --config configs/paper.yaml` (file `{studies}/split/study.json`): the bc "
+        "variant's demonstrations, preprocessed with `preprocess.split=clip` and trained with the same config and budget.\n")
+    if split:
+        add("| split | train acc | test acc | test clips sharing all but one frame with a training clip |\n|---|---|---|---|")
+        for r in split["rows"]:
+            add(f"| by {r['split']} | {_pct(r['train_acc'])} | {_pct(r['test_acc'])} | {_pct(r['test_overlapping_train'])} |")
+        add("")
+        add("A clip of 8 frames shares 7 with the clips that end one frame before and after it. Split by clip, most test "
+            "clips have such a neighbour in the training split, so the test score measures recall of nearly seen "
+            "inputs; split by episode, no test frame was ever trained on.\n")
+        add(f"![split]({_copy(studies / 'split' / 'study.png', images, 'study_split.png', docs)})\n")
+    else:
+        add("_Not run yet._\n")
+
+    # ---- targets
+    add("## 8. Targets\n")
+    fin_u = final.get("unseen") or {}
+    best_acc = max((r.get("test_acc") or 0) for r in report["rows"])
+    add("| target | measured | met |\n|---|---|---|")
+    add(f"| test accuracy on the episode split >= 90% | bc {_pct(bc and bc['test_acc'])}, best variant {_pct(best_acc)} | "
+        f"{'yes' if best_acc >= 0.90 else 'no'} |")
+    rate = fin_u.get("success_rate")
+    add(f"| >= 95% of 100 unseen maps crossed | {_rate(fin_u)} | {'yes' if rate is not None and rate >= 0.95 and fin_u.get('worlds', 0) >= 100 else 'no'} |")
+    add(f"| paper-scale pipeline <= 60 min on 2 cores | {report['elapsed_s'] / 60:.1f} min | {'yes' if report['elapsed_s'] <= 3600 else 'no'} |\n")
+
+    # ---- shipped checkpoint
+    ck = Path(final["eval_dir"]).parent / "train" / "checkpoint.pt"
+    if ck.is_file():
+        sha = ship_checkpoint(ck, ship_to)
+        add("## 9. The shipped checkpoint\n")
+        add(f"`{ship_to}` is the final variant's ({final['variant']}) checkpoint from this run without its optimiser "
+            f"state (sha256 {sha[:16]}...). Fly it without training: `avoid eval --checkpoint {ship_to} "
+            "--no-offline --fresh 20 --no-canonical --out runs/shipped`.\n")
+    add("## 10. Not measured yet\n")
+    add("The comparison of model families (fully connected and 2D-CNN on single frames, 2D-CNN on stacked frames, "
+        "CNN with a recurrent layer) and the data-efficiency curve are not in this report yet: only the 3D-CNN exists in "
+        "`avoidcli/models.py`.\n")
+    text = "\n".join(L)
+    write_text(out, text)
+    return out
+
+
+def _policy_table(rows: list[dict], key: str) -> str:
+    keys = list(dict.fromkeys(r[key] for r in rows))
+    lines = [f"| {key} | network | scripted pilot | always straight |", "|---|---|---|---|"]
+    for k in keys:
+        by = {r["policy"]: r for r in rows if r[key] == k}
+        lines.append(f"| {k} | " + " | ".join(_rate(by.get(p)) for p in ("network", "scripted", "straight")) + " |")
+    return "\n".join(lines) + "\n"

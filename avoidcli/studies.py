@@ -1,0 +1,234 @@
+"""`avoid study`: the measurements of docs/RESULTS.md beyond the pipeline's report.
+
+Each study reads a finished ``avoid pipeline`` run folder and writes::
+
+    <run_dir>/studies/<name>/
+      study.json    format avoid.study v1: name, run_dir, checkpoint(s) and their sha256,
+                    the config section used, and one row per point measured (below)
+      study.png     the plot of those rows
+      ...           the eval / preprocess / train folders each point wrote, kept for inspection
+
+Studies (every closed-loop point flies freshly generated unseen test worlds, never a world
+of the pipeline's own folder):
+
+- ``density``     success against obstacle density, for the network, the scripted pilot and
+                  always-straight; rows: density, policy, worlds, successes, success_rate, ci95
+- ``appearance``  success on obstacles that look unlike training (other grey levels, sizes,
+                  boxes only, cylinders only); rows: variant, overrides, policy, ...
+- ``checkpoints`` for every checkpoint that train.keep_checkpoints kept in one variant's run,
+                  offline test accuracy against closed-loop success; rows: step, test_acc, ...
+- ``split``       the same demonstrations and training budget, split by episode (ours) and
+                  by clip (leaky); rows: split, train_acc, test_acc, and the share of test clips
+                  that overlap a training clip in all but one frame
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .config import Config, dump_config, to_dict
+from .errors import AvoidError
+from .fileio import sha256_file, write_json, write_text
+
+STUDY_FORMAT, STUDY_VERSION = "avoid.study", 1
+STUDIES = ("density", "appearance", "checkpoints", "split")
+
+#: Appearance variants: gen_world.test overrides that change what obstacles look like.
+APPEARANCE = {
+    "as in training": {},
+    "light obstacles (grey 0.55-0.75)": {"obstacle_grey": [0.55, 0.75]},
+    "large obstacles (x1.6)": {"cylinder_radius_m": [0.5, 1.0], "box_side_m": [1.0, 1.9]},
+    "boxes only": {"box_fraction": 1.0},
+    "cylinders only": {"box_fraction": 0.0},
+}
+
+
+def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
+    """The pipeline's final variant and its checkpoint, from report.json."""
+    report = run_dir / "report.json"
+    if not report.is_file():
+        raise AvoidError(f"{report}: not found; run 'avoid pipeline --set run_dir={run_dir}' first")
+    final = json.loads(report.read_text())["final"]
+    ck = Path(final["eval_dir"]).parent / "train" / "checkpoint.pt"
+    if not ck.is_file():
+        raise AvoidError(f"{ck}: the final variant's checkpoint is missing; rerun the pipeline")
+    return final["variant"], ck
+
+
+def _fresh_worlds(cfg: Config, out: Path, count: int, seed: int, test_overrides: dict | None = None) -> Path:
+    from . import gen_world
+
+    c = copy.deepcopy(cfg)
+    for k, v in (test_overrides or {}).items():
+        setattr(c.gen_world.test, k, tuple(v) if isinstance(v, list) else v)
+    gen_world.run(c, out, kinds=("test",), count=count, seed=seed, progress=False)
+    return out
+
+
+def _fly(cfg: Config, checkpoint: Path, worlds: Path, out: Path, baselines: bool, progress: bool) -> dict:
+    from . import evaluate
+
+    c = copy.deepcopy(cfg)
+    c.eval.canonical, c.eval.fresh_count, c.eval.offline, c.eval.baselines = False, 0, False, baselines
+    c.eval.world_kind = "test"
+    return evaluate.run(c, checkpoint, out, world_sources=[str(worlds)], progress=progress)
+
+
+def _rows(summary: dict, **key) -> list[dict]:
+    rows = []
+    for policy, groups in summary["policies"].items():
+        g = groups["all"]
+        rows.append({**key, "policy": policy, "worlds": g["worlds"], "successes": g["successes"],
+                     "success_rate": g["success_rate"], "ci95": g["ci95"],
+                     "mean_progress_frac": g["mean_progress_frac"], "mean_min_clearance_m": g["mean_min_clearance_m"]})
+    return rows
+
+
+def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=print) -> dict:
+    if name not in STUDIES:
+        raise AvoidError(f"unknown study '{name}'; choose one of: {', '.join(STUDIES)}")
+    run_dir = Path(run_dir)
+    out = run_dir / "studies" / name
+    out.mkdir(parents=True, exist_ok=True)
+    sc = cfg.study
+    result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir),
+              "study_config": to_dict(sc)}
+    if name in ("density", "appearance"):
+        variant, ck = final_checkpoint(run_dir)
+        result["checkpoint"] = {"variant": variant, "path": str(ck), "sha256": sha256_file(ck)}
+        rows = []
+        points = ([(f"{d:g}", {"obstacle_density": d}) for d in sc.densities] if name == "density"
+                  else list(APPEARANCE.items()))
+        for i, (label, overrides) in enumerate(points):
+            log(f"  {name}: {label}")
+            worlds = _fresh_worlds(cfg, out / f"point{i}" / "worlds", sc.worlds_per_point, sc.seed + i, overrides)
+            s = _fly(cfg, ck, worlds, out / f"point{i}" / "eval", True, progress)
+            key = {"density": overrides["obstacle_density"]} if name == "density" else {"variant": label, "overrides": overrides}
+            rows += _rows(s, **key)
+        result["rows"] = rows
+    elif name == "checkpoints":
+        result["rows"] = _checkpoints(cfg, run_dir, out, progress, log)
+    else:
+        result["rows"] = _split(cfg, run_dir, out, progress, log)
+    write_json(out / "study.json", result)
+    write_text(out / "config.yaml", dump_config(cfg))
+    plot_study(result, out / "study.png")
+    return result
+
+
+def _checkpoints(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
+    from .evaluate import offline_accuracy
+
+    variant = cfg.study.checkpoints_variant
+    kept = sorted((run_dir / variant / "train" / "checkpoints").glob("step_*.pt"))
+    if not kept:
+        raise AvoidError(f"{run_dir / variant / 'train' / 'checkpoints'}: no kept checkpoints; "
+                         f"run the pipeline with train.keep_checkpoints=true")
+    worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
+    rows = []
+    for ck in kept:
+        log(f"  checkpoints: {ck.name}")
+        off = offline_accuracy(ck, run_dir / variant / "clips", cfg.eval.device, splits=("test",))
+        s = _fly(cfg, ck, worlds, out / ck.stem, False, progress)
+        g = s["policies"]["network"]["all"]
+        rows.append({"checkpoint": ck.name, "step": int(ck.stem.split("_")[1]), "sha256": sha256_file(ck),
+                     "test_acc": off["test"]["accuracy"], "worlds": g["worlds"], "successes": g["successes"],
+                     "success_rate": g["success_rate"], "ci95": g["ci95"]})
+    return rows
+
+
+def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
+    """Train on the bc variant's demonstrations split by clip, with bc's own config and budget."""
+    from . import clips, train
+    from .clips import ClipData
+    from .evaluate import offline_accuracy
+
+    bc = run_dir / "bc"
+    if not (bc / "demos").is_dir():
+        raise AvoidError(f"{bc / 'demos'}: not found; the split study needs a pipeline run's bc variant")
+    rows = []
+    for split in ("episode", "clip"):
+        c = copy.deepcopy(cfg)
+        c.preprocess.split = split
+        if split == "episode":  # the pipeline already made it: reuse its clips and checkpoint
+            clips_dir, ck = bc / "clips", bc / "train" / "checkpoint.pt"
+        else:
+            log("  split: preprocess and train with the split by clip")
+            clips_dir, ck = out / "clips_by_clip", out / "train_by_clip" / "checkpoint.pt"
+            clips.run(c, [bc / "demos"], clips_dir, progress=progress)
+            train.run(c, clips_dir, ck.parent, progress=progress)
+        off = offline_accuracy(ck, clips_dir, cfg.eval.device)
+        data = ClipData(clips_dir)
+        rows.append({"split": split, "train_acc": off["train"]["accuracy"], "test_acc": off["test"]["accuracy"],
+                     "train_clips": off["train"]["clips"], "test_clips": off["test"]["clips"],
+                     "test_overlapping_train": overlap_share(data), "checkpoint": str(ck)})
+    return rows
+
+
+def overlap_share(data) -> float:
+    """Share of test clips whose neighbour clip (ending one frame earlier or later in the same
+    episode, so sharing all frames but one) is a training clip: what a split leaks."""
+    train = np.zeros(len(data.labels), bool)
+    train[data.clips("train")] = True
+    ends = data.clips("test")
+    if not len(ends):
+        return 0.0
+    starts = np.repeat(data.index["episode_start"], data.index["episode_length"])
+    last = starts + np.repeat(data.index["episode_length"], data.index["episode_length"]) - 1
+    before = (ends - 1 >= starts[ends]) & train[np.maximum(ends - 1, 0)]
+    after = (ends + 1 <= last[ends]) & train[np.minimum(ends + 1, len(train) - 1)]
+    return float(np.mean(before | after))
+
+
+def plot_study(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .fileio import atomic_path
+
+    rows = result["rows"]
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
+    colours = {"network": "tab:blue", "scripted": "tab:green", "straight": "tab:red"}
+    if result["name"] in ("density", "appearance"):
+        keys = sorted({r["density"] for r in rows}) if result["name"] == "density" else list(dict.fromkeys(r["variant"] for r in rows))
+        xs = np.arange(len(keys)) if result["name"] == "appearance" else np.array(keys)
+        for p in ("network", "scripted", "straight"):
+            pr = [next(r for r in rows if r["policy"] == p and r.get("density", r.get("variant")) == k) for k in keys]
+            y = np.array([r["success_rate"] for r in pr])
+            err = np.array([[y[i] - r["ci95"][0], r["ci95"][1] - y[i]] for i, r in enumerate(pr)]).T
+            ax.errorbar(xs, 100 * y, yerr=100 * err, marker="o", capsize=3, label=p, color=colours[p])
+        if result["name"] == "appearance":
+            ax.set_xticks(xs, keys, rotation=20, ha="right", fontsize=8)
+        else:
+            ax.set_xlabel("obstacle density (obstacles per 100 m² of the obstacle zone)")
+        ax.set_ylabel("unseen worlds crossed, % (95% CI)")
+        ax.legend()
+    elif result["name"] == "checkpoints":
+        x = [100 * r["test_acc"] for r in rows]
+        y = [100 * r["success_rate"] for r in rows]
+        ax.plot(x, y, "o-", color="tab:blue")
+        for r, xi, yi in zip(rows, x, y):
+            ax.annotate(str(r["step"]), (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        ax.set_xlabel("offline test accuracy, % (episode split)")
+        ax.set_ylabel("unseen worlds crossed, %")
+        ax.set_title("each checkpoint of one run (labels: training step)", fontsize=9)
+    else:
+        names = [r["split"] for r in rows]
+        w = 0.35
+        ax.bar(np.arange(2) - w / 2, [100 * r["train_acc"] for r in rows], w, label="train")
+        ax.bar(np.arange(2) + w / 2, [100 * r["test_acc"] for r in rows], w, label="test")
+        ax.set_xticks(range(2), [f"split by {n}" for n in names])
+        ax.set_ylabel("offline accuracy, %")
+        ax.set_ylim(0, 100)
+        ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
