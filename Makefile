@@ -31,7 +31,7 @@ paper: setup
 	$(MAKE) paper-studies
 
 paper-studies: setup
-	for s in density appearance checkpoints split; do \
+	for s in density appearance checkpoints split models data; do \
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
 	$(AVOID) results --run $(PAPER_DIR) --out docs/RESULTS.md
 

@@ -190,6 +190,9 @@ class PreprocessConfig:
 class ModelConfig:
     """The paper's 3D-CNN (avoidcli/models.py). Widths are ours; the layer pattern is the paper's."""
 
+    kind: Literal["cnn3d", "mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn_gru"] = "cnn3d"  # cnn3d: the
+    # paper's; the others, for comparison (avoidcli/models.py): fully connected or 2D-CNN on the last
+    # frame, 2D-CNN on the T frames stacked as channels, 2D-CNN per frame then a GRU over them
     channels: tuple[int, int, int, int] = (8, 16, 32, 32)  # filters of the four 3x3x3 convolutions
     hidden: int = 128  # units of the fully connected hidden layer
     dropout: float = 0.0  # dropout before the output layer (the paper uses none)
@@ -273,10 +276,17 @@ class StudyConfig:
     seed: int = 5000  # gen-world seed of the first point's worlds (point i uses seed + i)
     densities: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0)  # the density study's points (training: 2)
     checkpoints_variant: str = "bc"  # whose kept checkpoints the checkpoints study flies
+    model_kinds: tuple[str, ...] = ("mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn3d", "cnn_gru")  # the models study's
+    model_epochs: int = 2  # the models study's budget, the same for every kind
+    data_minutes: tuple[float, ...] = (5.0, 15.0, 30.0, 60.0)  # the data study's points (bc itself is ~120)
 
     def __post_init__(self) -> None:
         _check(self.worlds_per_point >= 1, "study.worlds_per_point", "must be >= 1")
         _check(all(d > 0 for d in self.densities), "study.densities", "each must be > 0")
+        known = ("cnn3d", "mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn_gru")
+        _check(all(k in known for k in self.model_kinds), "study.model_kinds", f"each one of {', '.join(known)}")
+        _check(self.model_epochs >= 1, "study.model_epochs", "must be >= 1")
+        _check(all(m > 0 for m in self.data_minutes), "study.data_minutes", "each must be > 0")
 
 
 # ---------------------------------------------------------------------------- whole

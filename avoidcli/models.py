@@ -1,4 +1,4 @@
-"""The paper's 3D-CNN, and the policy that flies a checkpoint.
+"""The paper's 3D-CNN, the model families it is compared with, and the policy that flies a checkpoint.
 
 ``Paper3DCNN`` follows Park & Oh: four 3x3x3 convolutions, two 2x2x2 max-pools, one
 fully connected hidden layer and a softmax over the three commands (0 left, 1 right,
@@ -6,6 +6,10 @@ fully connected hidden layer and a softmax over the three commands (0 left, 1 ri
 the input size or where the pools sit; ours (``ModelConfig``) are chosen for a 2-core
 CPU: each pool follows a convolution early (conv-pool-conv-pool-conv-conv), which keeps
 the full-resolution work to one thin layer, and the default input is 8 frames of 32x32.
+
+``model.kind`` picks the family (``MODEL_KINDS``): ``cnn3d`` (the paper's, the default),
+``mlp_frame`` and ``cnn2d_frame`` (the last frame only), ``cnn2d_stack`` (the T frames as
+channels) and ``cnn_gru`` (a 2D-CNN per frame, then a GRU); docs/RESULTS.md compares them.
 
 Input: uint8 clips (B, T, H, W) are normalised by the training split's mean and standard
 deviation (kept in the checkpoint) into float (B, 1, T, H, W).
@@ -47,9 +51,112 @@ class Paper3DCNN(nn.Module):
                 nn.init.trunc_normal_(m.weight, std=std, a=-2 * std, b=2 * std)
                 nn.init.zeros_(m.bias)
 
+    memory_format = torch.channels_last_3d  # its fastest layout on CPU (oneDNN)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Logits (B, 3) for normalised clips (B, 1, T, H, W); softmax gives the command probabilities."""
         return self.head(self.features(x))
+
+
+# --------------------------------------------------------------------- the other families
+# For the comparison the journal version of the paper made (docs/RESULTS.md): the same input
+# (B, 1, T, H, W), the same widths (ModelConfig.channels, hidden), the same initialisation and
+# head; only how time is seen differs. Selected by model.kind.
+def _init(module: nn.Module, cfg: ModelConfig) -> None:
+    for m in module.modules():
+        if isinstance(m, (nn.Conv2d, nn.Conv3d, nn.Linear)):
+            std = cfg.init_std or math.sqrt(2.0 / m.weight[0].numel())
+            nn.init.trunc_normal_(m.weight, std=std, a=-2 * std, b=2 * std)
+            nn.init.zeros_(m.bias)
+
+
+def _features_2d(in_channels: int, channels) -> nn.Sequential:
+    """The 3D-CNN's pattern in 2D: conv-pool-conv-pool-conv-conv, 3x3 kernels, 2x2 pools."""
+    c1, c2, c3, c4 = channels
+    return nn.Sequential(
+        nn.Conv2d(in_channels, c1, 3, padding=1), nn.ReLU(inplace=True), nn.MaxPool2d(2),
+        nn.Conv2d(c1, c2, 3, padding=1), nn.ReLU(inplace=True), nn.MaxPool2d(2),
+        nn.Conv2d(c2, c3, 3, padding=1), nn.ReLU(inplace=True),
+        nn.Conv2d(c3, c4, 3, padding=1), nn.ReLU(inplace=True), nn.Flatten(),
+    )
+
+
+def _head(n_in: int, cfg: ModelConfig, n_classes: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(n_in, cfg.hidden), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout),
+                         nn.Linear(cfg.hidden, n_classes))
+
+
+class FrameMLP(nn.Module):
+    """Fully connected on the last frame only: no convolution, no time."""
+
+    memory_format = torch.contiguous_format
+
+    def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3):
+        super().__init__()
+        h, w = image_size
+        self.body = nn.Sequential(nn.Flatten(), nn.Linear(h * w, cfg.hidden), nn.ReLU(inplace=True))
+        self.head = _head(cfg.hidden, cfg, n_classes)
+        _init(self, cfg)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.body(x[:, 0, -1]))
+
+
+class Frame2DCNN(nn.Module):
+    """A 2D-CNN on the last frame only (no time), or with ``stacked`` on all T frames as channels."""
+
+    memory_format = torch.channels_last
+
+    def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3,
+                 stacked: bool = False):
+        super().__init__()
+        self.stacked = stacked
+        h, w = image_size[0] // 4, image_size[1] // 4
+        self.features = _features_2d(clip_length if stacked else 1, cfg.channels)
+        self.head = _head(cfg.channels[3] * h * w, cfg, n_classes)
+        _init(self, cfg)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x[:, 0] if self.stacked else x[:, 0, -1:]  # (B, T, H, W) or (B, 1, H, W)
+        return self.head(self.features(x.contiguous(memory_format=torch.channels_last)))
+
+
+class FrameCNNGRU(nn.Module):
+    """A 2D-CNN encodes each frame, a GRU runs over the T encodings, the head reads its last state."""
+
+    memory_format = torch.channels_last
+
+    def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3):
+        super().__init__()
+        h, w = image_size[0] // 4, image_size[1] // 4
+        self.encoder = nn.Sequential(_features_2d(1, cfg.channels), nn.Linear(cfg.channels[3] * h * w, cfg.hidden),
+                                     nn.ReLU(inplace=True))
+        self.gru = nn.GRU(cfg.hidden, cfg.hidden, batch_first=True)
+        self.head = _head(cfg.hidden, cfg, n_classes)
+        _init(self, cfg)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, _, t, hh, ww = x.shape
+        frames = x.reshape(b * t, 1, hh, ww).contiguous(memory_format=torch.channels_last)
+        z = self.encoder(frames).reshape(b, t, -1)
+        out, _ = self.gru(z)
+        return self.head(out[:, -1])
+
+
+MODEL_KINDS = {
+    "cnn3d": Paper3DCNN,
+    "mlp_frame": FrameMLP,
+    "cnn2d_frame": Frame2DCNN,
+    "cnn2d_stack": lambda cfg, t, size, n=3: Frame2DCNN(cfg, t, size, n, stacked=True),
+    "cnn_gru": FrameCNNGRU,
+}
+
+
+def build_model(cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3) -> nn.Module:
+    """The model that ``cfg.kind`` names (default: the paper's 3D-CNN)."""
+    if cfg.kind != "cnn3d" and (image_size[0] < 4 or image_size[1] < 4):
+        raise AvoidError(f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size")
+    return MODEL_KINDS[cfg.kind](cfg, clip_length, tuple(image_size), n_classes)
 
 
 def normalise(clips_uint8: torch.Tensor, mean: float, std: float) -> torch.Tensor:
@@ -80,12 +187,12 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     return ck
 
 
-def model_from_checkpoint(ck: dict) -> Paper3DCNN:
+def model_from_checkpoint(ck: dict) -> nn.Module:
     from .config import from_dict
 
     mcfg = from_dict(ModelConfig, ck["model_config"], "checkpoint model_config")
     data = ck["data"]
-    model = Paper3DCNN(mcfg, data["clip_length"], tuple(data["image_size"]), len(data["class_names"]))
+    model = build_model(mcfg, data["clip_length"], tuple(data["image_size"]), len(data["class_names"]))
     model.load_state_dict(ck["model_state"])
     model.eval()
     return model
@@ -106,7 +213,9 @@ class NetworkPolicy:
         self.device = torch.device(device)
         # Channels-last 3D: oneDNN's fastest convolution layout on CPU, about 1.8x at the
         # batch sizes of lockstep evaluation and the same at batch 1 (benchmarks/bench_eval.py).
-        self.model = model_from_checkpoint(ck).to(self.device, memory_format=torch.channels_last_3d)
+        model = model_from_checkpoint(ck)
+        self.memory_format = model.memory_format
+        self.model = model.to(self.device, memory_format=self.memory_format)
         data = ck["data"]
         self.clip_length = int(data["clip_length"])
         self.image_size = tuple(int(v) for v in data["image_size"])
@@ -116,5 +225,6 @@ class NetworkPolicy:
     @torch.inference_mode()
     def act(self, clips: np.ndarray) -> np.ndarray:
         x = normalise(torch.from_numpy(np.ascontiguousarray(clips)).to(self.device), self.mean, self.std)
-        x = x.contiguous(memory_format=torch.channels_last_3d)
+        if self.memory_format is torch.channels_last_3d:
+            x = x.contiguous(memory_format=torch.channels_last_3d)
         return self.model(x).argmax(dim=1).cpu().numpy().astype(np.int64)

@@ -205,8 +205,37 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     else:
         add("_Not run yet._\n")
 
+    models = _load(studies / "models" / "study.json")
+    add("## 8. What the journal version compared: model families\n")
+    add(f"Command: `avoid study models --config configs/paper.yaml` (file `{studies}/models/study.json`): every "
+        "model.kind trained from scratch with the same data, split and budget "
+        f"({models['rows'][0]['epochs'] if models else '?'} epochs), once on plain behaviour cloning's clips and once on the "
+        "final variant's clips (the remedy's aggregated demonstrations; those were collected while the 3D-CNN flew, so "
+        "for the other kinds this is the remedy's data, not a DAgger run of their own). Closed loop on fresh unseen maps.\n")
+    if models:
+        add("| model | data | offline test acc | unseen maps crossed |\n|---|---|---|---|")
+        for r in models["rows"]:
+            add(f"| {r['kind']} | {r['data']} | {_pct(r['test_acc'])} | {_rate(r)} |")
+        add("")
+        add(f"![models]({_copy(studies / 'models' / 'study.png', images, 'study_models.png', docs)})\n")
+    else:
+        add("_Not run yet._\n")
+    data = _load(studies / "data" / "study.json")
+    add("## 9. Data efficiency\n")
+    add(f"Command: `avoid study data --config configs/paper.yaml` (file `{studies}/data/study.json`): the 3D-CNN, plain "
+        "behaviour cloning with bc's training config, on the first N minutes of demonstrations; the full two hours are the "
+        "bc row of section 2.\n")
+    if data:
+        add("| minutes | frames | offline test acc | unseen maps crossed |\n|---|---|---|---|")
+        for r in data["rows"]:
+            add(f"| {r['minutes']:g} | {r['frames']:,} | {_pct(r['test_acc'])} | {_rate(r)} |")
+        add("")
+        add(f"![data]({_copy(studies / 'data' / 'study.png', images, 'study_data.png', docs)})\n")
+    else:
+        add("_Not run yet._\n")
+
     # ---- targets
-    add("## 8. Targets\n")
+    add("## 10. Targets\n")
     fin_u = final.get("unseen") or {}
     best_acc = max((r.get("test_acc") or 0) for r in report["rows"])
     add("| target | measured | met |\n|---|---|---|")
@@ -220,14 +249,10 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     ck = Path(final["eval_dir"]).parent / "train" / "checkpoint.pt"
     if ck.is_file():
         sha = ship_checkpoint(ck, ship_to)
-        add("## 9. The shipped checkpoint\n")
+        add("## 11. The shipped checkpoint\n")
         add(f"`{ship_to}` is the final variant's ({final['variant']}) checkpoint from this run without its optimiser "
             f"state (sha256 {sha[:16]}...). Fly it without training: `avoid eval --checkpoint {ship_to} "
             "--no-offline --fresh 20 --no-canonical --out runs/shipped`.\n")
-    add("## 10. Not measured yet\n")
-    add("The comparison of model families (fully connected and 2D-CNN on single frames, 2D-CNN on stacked frames, "
-        "CNN with a recurrent layer) and the data-efficiency curve are not in this report yet: only the 3D-CNN exists in "
-        "`avoidcli/models.py`.\n")
     text = "\n".join(L)
     write_text(out, text)
     return out

@@ -20,6 +20,12 @@ of the pipeline's own folder):
 - ``split``       the same demonstrations and training budget, split by episode (ours) and
                   by clip (leaky); rows: split, train_acc, test_acc, and the share of test clips
                   that overlap a training clip in all but one frame
+- ``models``      every model.kind trained from scratch with the same budget (study.model_epochs)
+                  on the bc variant's clips and on the final variant's (aggregated remedy) clips;
+                  rows: kind, data, test_acc, closed-loop success
+- ``data``        the 3D-CNN trained on the first N minutes of demonstrations (re-recorded with
+                  the bc variant's config: the same first episodes), the training config of bc;
+                  rows: minutes, frames, test_acc, closed-loop success
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ from .errors import AvoidError
 from .fileio import sha256_file, write_json, write_text
 
 STUDY_FORMAT, STUDY_VERSION = "avoid.study", 1
-STUDIES = ("density", "appearance", "checkpoints", "split")
+STUDIES = ("density", "appearance", "checkpoints", "split", "models", "data")
 
 #: Appearance variants: gen_world.test overrides that change what obstacles look like.
 APPEARANCE = {
@@ -112,6 +118,10 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
         result["rows"] = rows
     elif name == "checkpoints":
         result["rows"] = _checkpoints(cfg, run_dir, out, progress, log)
+    elif name == "models":
+        result["rows"] = _models(cfg, run_dir, out, progress, log)
+    elif name == "data":
+        result["rows"] = _data(cfg, run_dir, out, progress, log)
     else:
         result["rows"] = _split(cfg, run_dir, out, progress, log)
     write_json(out / "study.json", result)
@@ -169,6 +179,54 @@ def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[d
     return rows
 
 
+def _train_and_fly(c: Config, clips_dir: Path, out: Path, worlds: Path, progress: bool) -> dict:
+    from . import train
+    from .evaluate import offline_accuracy
+
+    train.run(c, clips_dir, out / "train", progress=progress)
+    ck = out / "train" / train.CHECKPOINT
+    off = offline_accuracy(ck, clips_dir, c.eval.device, splits=("test",))
+    g = _fly(c, ck, worlds, out / "eval", False, progress)["policies"]["network"]["all"]
+    return {"test_acc": off["test"]["accuracy"], "worlds": g["worlds"], "successes": g["successes"],
+            "success_rate": g["success_rate"], "ci95": g["ci95"], "checkpoint": str(ck)}
+
+
+def _models(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
+    final, _ = final_checkpoint(run_dir)
+    worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
+    rows = []
+    for data_name, clips_dir in (("bc", run_dir / "bc" / "clips"), (final, run_dir / final / "clips")):
+        for kind in cfg.study.model_kinds:
+            log(f"  models: {kind} on {data_name}'s clips")
+            c = copy.deepcopy(cfg)
+            c.model.kind, c.train.epochs, c.train.init_from, c.train.keep_checkpoints = kind, cfg.study.model_epochs, "", False
+            rows.append({"kind": kind, "data": data_name, "epochs": c.train.epochs,
+                         **_train_and_fly(c, clips_dir, out / data_name / kind, worlds, progress)})
+    return rows
+
+
+def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
+    from . import clips, record
+    from .paths import WORLDS_DIR
+
+    worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
+    bc_meta = json.loads((run_dir / "bc" / "clips" / "meta.json").read_text())
+    per_episode = bc_meta["frames"] / len(bc_meta["episodes"])
+    rows = []
+    for minutes in cfg.study.data_minutes:
+        c = copy.deepcopy(cfg)
+        c.record.noise.burst_prob = 0.0  # the bc variant's recording
+        c.record.episodes = max(2, int(round(minutes * 60 * cfg.sim.control_hz / per_episode)))
+        c.train.keep_checkpoints = False
+        d = out / f"min{minutes:g}"
+        log(f"  data: {minutes:g} min ({c.record.episodes} episodes)")
+        record.run(c, run_dir / WORLDS_DIR, d / "demos", progress=progress)
+        meta = clips.run(c, [d / "demos"], d / "clips", progress=progress)
+        rows.append({"minutes": minutes, "episodes": c.record.episodes, "frames": meta["frames"],
+                     **_train_and_fly(c, d / "clips", d, worlds, progress)})
+    return rows
+
+
 def overlap_share(data) -> float:
     """Share of test clips whose neighbour clip (ending one frame earlier or later in the same
     episode, so sharing all frames but one) is a training clip: what a split leaks."""
@@ -218,6 +276,32 @@ def plot_study(result: dict, path: Path) -> None:
         ax.set_xlabel("offline test accuracy, % (episode split)")
         ax.set_ylabel("unseen worlds crossed, %")
         ax.set_title("each checkpoint of one run (labels: training step)", fontsize=9)
+    elif result["name"] == "models":
+        kinds = list(dict.fromkeys(r["kind"] for r in rows))
+        datas = list(dict.fromkeys(r["data"] for r in rows))
+        w = 0.8 / max(1, len(datas))
+        for j, dname in enumerate(datas):
+            ys = [100 * next(r["success_rate"] for r in rows if r["kind"] == k and r["data"] == dname) for k in kinds]
+            accs = [100 * next(r["test_acc"] for r in rows if r["kind"] == k and r["data"] == dname) for k in kinds]
+            bars = ax.bar(np.arange(len(kinds)) + (j - (len(datas) - 1) / 2) * w, ys, w, label=f"trained on {dname}'s data")
+            for b, a in zip(bars, accs):
+                ax.annotate(f"{a:.0f}%", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center", fontsize=7,
+                            xytext=(0, 2), textcoords="offset points")
+        ax.set_xticks(range(len(kinds)), kinds)
+        ax.set_ylabel("unseen worlds crossed, % (labels: offline test acc)")
+        ax.set_ylim(0, 110)
+        ax.legend(fontsize=8)
+    elif result["name"] == "data":
+        x = [r["minutes"] for r in rows]
+        ax.errorbar(x, [100 * r["success_rate"] for r in rows],
+                    yerr=100 * np.array([[r["success_rate"] - r["ci95"][0], r["ci95"][1] - r["success_rate"]] for r in rows]).T,
+                    marker="o", capsize=3, label="unseen worlds crossed")
+        ax.plot(x, [100 * r["test_acc"] for r in rows], "s--", label="offline test accuracy")
+        ax.set_xscale("log")
+        ax.set_xticks(x, [f"{v:g}" for v in x])
+        ax.set_xlabel("minutes of demonstrations (15 fps)")
+        ax.set_ylabel("%")
+        ax.legend(fontsize=8)
     else:
         names = [r["split"] for r in rows]
         w = 0.35

@@ -40,7 +40,7 @@ from .clips import ClipData
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
 from .fileio import atomic_path, sha256_file, write_bytes, write_text
-from .models import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, Paper3DCNN, load_checkpoint, normalise
+from .models import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, build_model, load_checkpoint, normalise
 from .paths import CLIP_META, RESOLVED_CONFIG
 
 CHECKPOINT = "checkpoint.pt"
@@ -244,7 +244,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     }
 
     # ---- model and optimiser
-    model = Paper3DCNN(cfg.model, data.clip_length, data.image_size).to(device)
+    model = build_model(cfg.model, data.clip_length, data.image_size).to(device)
     # The fused kernel updates all parameters in one pass: about 2.5x faster than the per-tensor
     # loop on CPU (a few % of a step) and the same algorithm; CPU and CUDA both have it.
     fused = device.type in ("cpu", "cuda")
@@ -266,7 +266,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         _check_compatible(ck, data_info, Path(tc.init_from))
         model.load_state_dict(ck["model_state"])
     if tc.channels_last:
-        model = model.to(memory_format=torch.channels_last_3d)
+        model = model.to(memory_format=model.memory_format)
     core = model  # the module whose weights are saved and evaluated
     if distributed:
         from torch.nn.parallel import DistributedDataParallel

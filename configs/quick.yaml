@@ -117,6 +117,7 @@ preprocess:
   split: episode
   include_crashed: false
 model:
+  kind: cnn3d
   channels:
   - 8
   - 16
@@ -176,4 +177,17 @@ study:
   - 2.0
   - 3.0
   - 4.0
+  - 5.0
   checkpoints_variant: bc
+  model_kinds:
+  - mlp_frame
+  - cnn2d_frame
+  - cnn2d_stack
+  - cnn3d
+  - cnn_gru
+  model_epochs: 2
+  data_minutes:
+  - 5.0
+  - 15.0
+  - 30.0
+  - 60.0

@@ -26,3 +26,23 @@ def test_truncated_normal_init():
             assert w.abs().max() <= 0.1 + 1e-6  # truncated at two standard deviations
             assert 0.02 < w.std() < 0.05
             assert torch.all(l.bias == 0)
+
+
+def test_every_model_kind_maps_clips_to_three_logits():
+    from avoidcli.models import MODEL_KINDS, build_model
+
+    x = torch.randn(3, 1, 8, 16, 16)
+    outs = {}
+    for kind in MODEL_KINDS:
+        m = build_model(ModelConfig(kind=kind), 8, (16, 16))
+        outs[kind] = m(x)
+        assert outs[kind].shape == (3, 3)
+    # single-frame models see only the last frame: changing earlier frames changes nothing
+    y = x.clone()
+    y[:, :, :-1] = 0
+    for kind in ("mlp_frame", "cnn2d_frame"):
+        m = build_model(ModelConfig(kind=kind), 8, (16, 16))
+        assert torch.equal(m(x), m(y))
+    for kind in ("cnn2d_stack", "cnn3d", "cnn_gru"):
+        m = build_model(ModelConfig(kind=kind), 8, (16, 16))
+        assert not torch.equal(m(x), m(y))

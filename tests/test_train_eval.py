@@ -186,7 +186,13 @@ def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
     split = studies.run(cfg, "split", run, progress=False, log=lambda m: None)
     by = {r["split"]: r for r in split["rows"]}
     assert by["episode"]["test_overlapping_train"] == 0.0 < by["clip"]["test_overlapping_train"]
-    for name in ("density", "checkpoints", "split"):
+    cfg.study.model_kinds, cfg.study.model_epochs, cfg.study.data_minutes = ("mlp_frame", "cnn_gru"), 1, (0.1,)
+    mods = studies.run(cfg, "models", run, progress=False, log=lambda m: None)
+    assert [(r["kind"], r["data"]) for r in mods["rows"]] == [(k, d) for d in ("bc", "dagger1") for k in ("mlp_frame", "cnn_gru")]
+    assert load_checkpoint(run / "studies" / "models" / "bc" / "cnn_gru" / "train" / "checkpoint.pt")["model_config"]["kind"] == "cnn_gru"
+    data = studies.run(cfg, "data", run, progress=False, log=lambda m: None)
+    assert data["rows"][0]["episodes"] == 2 and 0 <= data["rows"][0]["test_acc"] <= 1
+    for name in ("density", "checkpoints", "split", "models", "data"):
         assert (run / "studies" / name / "study.png").stat().st_size > 1000
     doc = results.write(run, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "shipped.pt")
     text = doc.read_text()
