@@ -106,7 +106,9 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
         dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round)
     first = summaries["bc"]
     rows += baseline_rows(first)
-    report = {"format": "avoid.report", "version": 1, "run_dir": str(run_dir), "rows": rows,
+    from .results import code_version
+
+    report = {"format": "avoid.report", "version": 1, "run_dir": str(run_dir), "code": code_version(), "rows": rows,
               "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
               "gen_world_s": round(gen_world_s, 1),
               "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}

@@ -47,10 +47,13 @@ def _copy(src: Path, images: Path, name: str, rel_to: Path) -> str:
     return str(dst.relative_to(rel_to))
 
 
-def _commit() -> str:
+def code_version() -> str:
+    """The git commit of this code (with '+changes' when the tree differs from it), or 'unknown'."""
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=Path(__file__).parent).stdout.strip()
+        def git(*args):
+            return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
+                                  cwd=Path(__file__).parent).stdout.strip()
+        return git("rev-parse", "--short", "HEAD") + ("+changes" if git("status", "--porcelain", "--untracked-files=no") else "")
     except Exception:
         return "unknown"
 
@@ -75,6 +78,13 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     if report is None:
         raise AvoidError(f"{run_dir / 'report.json'}: not found; run 'make paper' (avoid pipeline --config configs/paper.yaml) first")
     docs = out.parent
+    recorded = report.get("run_dir", str(run_dir))
+
+    def show(path) -> str:
+        """A path the run recorded, shown under the run folder as given here."""
+        p = str(path)
+        return str(run_dir) + p[len(recorded):] if p.startswith(recorded) else p
+
     images = docs / "images" / "results"
     rows = {r["variant"]: r for r in report["rows"]}
     bc = rows.get("bc")
@@ -85,10 +95,11 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     L = []
     add = L.append
     add("# Results: the paper's experiment at its own scale, and beyond\n")
-    add(f"Everything below was produced by `make paper` (code {_commit()}), that is "
-        f"`avoid pipeline --config configs/paper.yaml`, then the `avoid study` commands named in each section, "
-        f"then `avoid results --run {run_dir} --out {out}`. Machine: 2 CPU cores, no GPU. "
-        f"Numbers are read from the run's files; see each section for the file.\n")
+    study_codes = sorted({_load(p).get("code", "not recorded") for p in sorted((run_dir / "studies").glob("*/study.json"))})
+    add(f"Everything below was produced by `make paper`, that is `avoid pipeline --config configs/paper.yaml`, then the "
+        f"`avoid study` commands named in each section, then `avoid results --run {run_dir} --out {out}`. Machine: 2 CPU "
+        f"cores, no GPU. Numbers are read from the run's files; see each section for the file. Code: pipeline "
+        f"{report.get('code', 'not recorded')}, studies {', '.join(study_codes) or '-'}, this report {code_version()}.\n")
 
     # ---- the paper's experiment
     add("## 1. The paper's experiment: 3D-CNN, plain behaviour cloning, 7:3 split by episode\n")
@@ -138,7 +149,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     traj = Path(final["eval_dir"]) / "trajectories.png"
     if traj.is_file():
         add(f"The final network ({final['variant']}) on the canonical maps (like the paper's Figures 5 and 6; blue: network, "
-            f"green: scripted pilot, red: always-straight; a cross marks a crash), `{final['eval_dir']}/trajectories.png`:\n")
+            f"green: scripted pilot, red: always-straight; a cross marks a crash), `{show(final['eval_dir'])}/trajectories.png`:\n")
         add(f"![final trajectories]({_copy(traj, images, 'final_trajectories.png', docs)})\n")
     bc_traj = run_dir / "bc" / "eval" / "trajectories.png"
     if bc_traj.is_file():
@@ -163,7 +174,8 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add("## 4. Harder than the paper: obstacle density\n")
     add(f"Command: `avoid study density --config configs/paper.yaml` (file `{studies}/density/study.json`). Each point: "
         "fresh unseen test maps at that density (training density: 2.0 per 100 m²), flown by the final network, "
-        "the scripted pilot and always-straight.\n")
+        "the scripted pilot and always-straight. The scripted pilot's row is a ceiling by construction: gen-world keeps "
+        "only worlds that it crosses.\n")
     if density:
         add(_policy_table(density["rows"], "density"))
         add(f"![density]({_copy(studies / 'density' / 'study.png', images, 'study_density.png', docs)})\n")
@@ -198,9 +210,16 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         for r in split["rows"]:
             add(f"| by {r['split']} | {_pct(r['train_acc'])} | {_pct(r['test_acc'])} | {_pct(r['test_overlapping_train'])} |")
         add("")
-        add("A clip of 8 frames shares 7 with the clips that end one frame before and after it. Split by clip, most test "
-            "clips have such a neighbour in the training split, so the test score measures recall of nearly seen "
-            "inputs; split by episode, no test frame was ever trained on.\n")
+        by = {r["split"]: r for r in split["rows"]}
+        if "episode" in by and "clip" in by:
+            gap = 100 * (by["clip"]["test_acc"] - by["episode"]["test_acc"])
+            add(f"The split by clip reads {gap:+.1f} points against the split by episode. A clip of 8 frames shares 7 "
+                f"with the clips that end one frame before and after it; split by clip, "
+                f"{_pct(by['clip']['test_overlapping_train'], 0)} of the test clips have such a neighbour in the training "
+                "split, so their score is partly recall of inputs seen in training; split by episode, none do. The gap "
+                "stays small here because both splits draw their episodes from the same training arenas and one "
+                "deterministic pilot, so test episodes by episode already resemble training ones; an accuracy on "
+                "unseen maps is what section 2 measures in closed loop.\n")
         add(f"![split]({_copy(studies / 'split' / 'study.png', images, 'study_split.png', docs)})\n")
     else:
         add("_Not run yet._\n")

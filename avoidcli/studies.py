@@ -101,7 +101,9 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
     out = run_dir / "studies" / name
     out.mkdir(parents=True, exist_ok=True)
     sc = cfg.study
-    result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir),
+    from .results import code_version
+
+    result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir), "code": code_version(),
               "study_config": to_dict(sc)}
     if name in ("density", "appearance"):
         variant, ck = final_checkpoint(run_dir)
