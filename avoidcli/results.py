@@ -198,6 +198,15 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         for r in ckpts["rows"]:
             add(f"| {r['step']} | {_pct(r['test_acc'])} | {_rate(r)} |")
         add("")
+        accs = [r["test_acc"] for r in ckpts["rows"]]
+        wins = [r["successes"] for r in ckpts["rows"]]
+        n = ckpts["rows"][0]["worlds"]
+        most_accurate = max(range(len(accs)), key=lambda i: accs[i])
+        verdict = ("the most accurate checkpoint is not among those that fly best"
+                   if wins[most_accurate] < max(wins) else "the most accurate checkpoint is also among those that fly best")
+        add(f"Offline test accuracy stays within {_pct(min(accs))}-{_pct(max(accs))} while the same checkpoints cross "
+            f"{min(wins)} to {max(wins)} of {n} maps; {verdict} (step {ckpts['rows'][most_accurate]['step']}: "
+            f"{wins[most_accurate]}/{n}).\n")
         add(f"![checkpoints]({_copy(studies / 'checkpoints' / 'study.png', images, 'study_checkpoints.png', docs)})\n")
     else:
         add("_Not run yet._\n")
@@ -263,6 +272,10 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     rate = fin_u.get("success_rate")
     add(f"| >= 95% of 100 unseen maps crossed | {_rate(fin_u)} | {'yes' if rate is not None and rate >= 0.95 and fin_u.get('worlds', 0) >= 100 else 'no'} |")
     add(f"| paper-scale pipeline <= 60 min on 2 cores | {report['elapsed_s'] / 60:.1f} min | {'yes' if report['elapsed_s'] <= 3600 else 'no'} |\n")
+    if not (rate is not None and rate >= 0.95):
+        tried = ", ".join(f"{r['variant']} {r['unseen']['successes']}/{r['unseen']['worlds']}" for r in report["rows"]
+                          if not r["variant"].startswith("baseline") and r.get("unseen"))
+        add(f"The closed-loop target is not reached. Tried, on the same 100 unseen maps: {tried} (section 2).\n")
 
     # ---- shipped checkpoint
     ck = Path(final["eval_dir"]).parent / "train" / "checkpoint.pt"
@@ -271,7 +284,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add("## 11. The shipped checkpoint\n")
         add(f"`{ship_to}` is the final variant's ({final['variant']}) checkpoint from this run without its optimiser "
             f"state (sha256 {sha[:16]}...). Fly it without training: `avoid eval --checkpoint {ship_to} "
-            "--no-offline --fresh 20 --no-canonical --out runs/shipped`.\n")
+            "--worlds worlds --out runs/shipped` (the canonical maps).\n")
     text = "\n".join(L)
     write_text(out, text)
     return out
