@@ -239,7 +239,9 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         "model.kind trained from scratch with the same data, split and budget "
         f"({models['rows'][0]['epochs'] if models else '?'} epochs), once on plain behaviour cloning's clips and once on the "
         "final variant's clips (the remedy's aggregated demonstrations; those were collected while the 3D-CNN flew, so "
-        "for the other kinds this is the remedy's data, not a DAgger run of their own). Closed loop on fresh unseen maps.\n")
+        "for the other kinds this is the remedy's data, not a DAgger run of their own). Closed loop on fresh unseen maps"
+        + (" (the same ones as sections 6 and 9)" if _same_worlds(studies / "models" / "worlds", studies / "checkpoints" / "worlds") else "")
+        + ".\n")
     if models:
         add("| model | data | offline test acc | unseen maps crossed |\n|---|---|---|---|")
         for r in models["rows"]:
@@ -257,6 +259,12 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add("| minutes | frames | offline test acc | unseen maps crossed |\n|---|---|---|---|")
         for r in data["rows"]:
             add(f"| {r['minutes']:g} | {r['frames']:,} | {_pct(r['test_acc'])} | {_rate(r)} |")
+        # The whole bc data set on the same fresh worlds: the checkpoints study flew bc's final checkpoint
+        # on worlds of the same seed and count; shown only where the worlds are provably the same.
+        if ckpts and meta and _same_worlds(studies / "checkpoints" / "worlds", studies / "data" / "worlds"):
+            last = ckpts["rows"][-1]
+            add(f"| {meta['frames'] / 15 / 60:.0f} (all of bc; checkpoints study, same worlds) | {meta['frames']:,} | "
+                f"{_pct(last['test_acc'])} | {_rate(last)} |")
         add("")
         add(f"![data]({_copy(studies / 'data' / 'study.png', images, 'study_data.png', docs)})\n")
     else:
@@ -288,6 +296,12 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     text = "\n".join(L)
     write_text(out, text)
     return out
+
+
+def _same_worlds(a: Path, b: Path) -> bool:
+    files = sorted(p.name for p in a.glob("*.yaml"))
+    return bool(files) and files == sorted(p.name for p in b.glob("*.yaml")) and all(
+        sha256_file(a / f) == sha256_file(b / f) for f in files)
 
 
 def _policy_table(rows: list[dict], key: str) -> str:
