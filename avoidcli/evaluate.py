@@ -306,8 +306,11 @@ def gather_worlds(cfg: Config, out: Path, extra_sources: list[str] | None = None
         for w in load_worlds(fresh_dir, kind="test"):
             worlds.append(w)
             canonical.append(False)
+    # A world listed twice is flown once, and counts as canonical if either listing is (the
+    # repository's worlds/ folder holds the canonical maps too)
+    canon_sha = {w.sha256 for w, c in zip(worlds, canonical) if c}
     seen = set()
-    uniq = [(w, c) for w, c in zip(worlds, canonical) if not (w.sha256 in seen or seen.add(w.sha256))]
+    uniq = [(w, w.sha256 in canon_sha) for w in worlds if not (w.sha256 in seen or seen.add(w.sha256))]
     if not uniq:
         raise AvoidError("eval: no worlds to fly; pass --worlds DIR, or set eval.canonical / eval.fresh_count")
     return [w for w, _ in uniq], [c for _, c in uniq]

@@ -215,3 +215,15 @@ def test_sharded_eval_plus_merge_equals_one_run(data, tmp_path):
         assert (tmp_path / "whole" / f).read_bytes() == (tmp_path / "merged" / f).read_bytes(), f
     for p in (tmp_path / "whole" / "trajectories").iterdir():
         assert p.read_bytes() == (tmp_path / "merged" / "trajectories" / p.name).read_bytes()
+
+
+def test_a_canonical_map_listed_twice_is_flown_once_as_canonical(tmp_path):
+    # `avoid eval --worlds worlds` lists the repository's canonical maps a second time
+    from avoidcli.evaluate import gather_worlds
+    from avoidcli.paths import REPO_WORLDS
+
+    cfg = tiny_config(tmp_path)
+    worlds, canonical = gather_worlds(cfg, tmp_path, [str(REPO_WORLDS)])
+    names = [w.name for w in worlds]
+    assert len(names) == len(set(names)) == 3  # the test-kind worlds of worlds/ are the canonical maps
+    assert all(canonical)
