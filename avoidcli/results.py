@@ -19,6 +19,7 @@ from .fileio import atomic_path, sha256_file, write_text
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
 SHIPPED_CHECKPOINT = Path("models") / "paper_3dcnn.pt"
+PIPELINE_CMD = "Command: `avoid pipeline --config configs/paper.yaml` (the first step of `make paper`). "
 
 
 def _load(path: Path) -> dict | None:
@@ -62,9 +63,14 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     """The checkpoint without its optimiser state (a third of the size; eval never needs it)."""
     import torch
 
+    src_sha = sha256_file(src)
+    if dst.is_file():  # torch.save stamps each file with a random id: rewrite only what changed
+        old = torch.load(dst, map_location="cpu", weights_only=False)
+        if isinstance(old, dict) and old.get("shipped_from", {}).get("sha256") == src_sha:
+            return sha256_file(dst)
     ck = torch.load(src, map_location="cpu", weights_only=False)
     ck.pop("optimizer_state", None)
-    ck["shipped_from"] = {"path": str(src), "sha256": sha256_file(src)}
+    ck["shipped_from"] = {"path": str(src), "sha256": src_sha}
     dst.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(dst) as tmp:
         torch.save(ck, tmp)
@@ -105,7 +111,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add("## 1. The paper's experiment: 3D-CNN, plain behaviour cloning, 7:3 split by episode\n")
     if meta:
         c = meta["counts"]
-        add(f"Data: {meta['frames']:,} frames ({meta['frames'] / 15 / 3600:.2f} h at 15 fps) from the scripted pilot in "
+        add(f"{PIPELINE_CMD}Data: {meta['frames']:,} frames ({meta['frames'] / 15 / 3600:.2f} h at 15 fps) from the scripted pilot in "
             f"{len({e['world'] for e in meta['episodes']})} training arenas, {c['train']['episodes'] + c['test']['episodes']} episodes; "
             f"train {c['train']['clips']:,} clips ({c['train']['episodes']} episodes), test {c['test']['clips']:,} clips "
             f"({c['test']['episodes']} episodes). Clips of {meta['clip_length']} frames at "
@@ -132,7 +138,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     # ---- closed loop, every variant
     n_unseen = (final_sum or {}).get("policies", {}).get("network", {}).get("unseen", {}).get("worlds", "?")
     add(f"## 2. Closed loop: {n_unseen} unseen test maps and the 3 canonical maps\n")
-    add(f"Each network flew the same worlds (`{run_dir}/worlds`, never seen in training, and the canonical maps in "
+    add(f"{PIPELINE_CMD}Each network flew the same worlds (`{run_dir}/worlds`, never seen in training, and the canonical maps in "
         "`worlds/`), beside always-straight (the floor) and the scripted pilot (the ceiling). Success rates carry "
         "95% Wilson intervals. From `report.json` and each variant's `eval/summary.json`.\n")
     add("| variant | train clips | offline test acc | unseen maps crossed | canonical | mean progress of crashed flights (m) | mean min clearance (m) |")
@@ -158,7 +164,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
 
     # ---- time
     add("## 3. Time of each stage\n")
-    add(f"Wall time in seconds on 2 CPU cores, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
+    add(f"{PIPELINE_CMD}Wall time in seconds on 2 CPU cores, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
         f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n")
     add("| variant | record | preprocess | train | eval | total |\n|---|---|---|---|---|---|")
     for r in report["rows"]:
