@@ -202,8 +202,30 @@ def keys_from_episode_cmd(
             f"outcome {meta['outcome']}), as key presses. Replay starts at the world's start pose")
     if p is not None:
         note += f";\nthe episode started at x={p[0]:.3f} y={p[1]:.3f} heading={float(np.degrees(p[2])):.3f} deg."
+    # The flight's fingerprint, when a replay would fly the same flight: it starts at the
+    # world's start pose, so the episode must have too.
+    from .keys import sim_fingerprint, trajectory_fingerprint
+    from .paths import REPO_WORLDS
+    from .world import load_worlds
+
+    world = None
+    for src in ([worlds] if worlds else []) + [REPO_WORLDS]:
+        if src.is_dir():
+            world = next((w for w in load_worlds(src) if w.name == meta["world"] and w.sha256 == meta["world_sha256"]), None)
+            if world:
+                break
+    start = np.array([world.start_x_m, world.start_y_m, np.radians(world.start_heading_deg)], np.float32) if world else None
+    if p is not None and start is not None and np.array_equal(np.asarray(p, np.float32), start):
+        rec.fingerprint = trajectory_fingerprint(ep["poses"], meta["outcome"])
+        rec.fingerprint_ticks = len(ep["poses"])
+        rec.sim_sha256 = sim_fingerprint(cfg.sim)
+        note += "\nIts fingerprint is that flight's: 'avoid record' checks that the replay reproduces it."
+    else:
+        note += "\nNo fingerprint: " + ("the world was not found (pass --worlds)" if start is None
+                                          else "the episode did not start at the world's start pose, so a replay flies another flight")
     write_text(out, rec.to_text(note))
-    console.print(f"wrote {out}: {len(rec.events)} key events, {rec.end_s:.3f} s, world {meta['world']}")
+    console.print(f"wrote {out}: {len(rec.events)} key events, {rec.end_s:.3f} s, world {meta['world']}"
+                  + (", fingerprinted" if rec.fingerprint else ""))
 
 
 @app.command("merge", epilog=(

@@ -11,6 +11,18 @@ Format ``avoid-keys 1``::
     1.900 up right
     30.000 end                              # the recording ends here
 
+Format ``avoid-keys 2`` (what is written now; version 1 files still load) adds optional
+lines before the events::
+
+    pilot alice                             # who flew (goes into the manifest)
+    synthetic scripted human-like pilot ... # present when no person flew: what made the file
+    fingerprint sha256:9a1c... ticks 431 sim sha256:77e0...
+
+``fingerprint`` is ``trajectory_fingerprint`` of the flight as it was flown (its poses, as
+float32, and its outcome) and ``sim`` the hash of the simulator parameters it was flown with
+(``sim_fingerprint``, the camera aside): ``avoid record`` checks both on replay and stops, naming the file, if
+the world, the simulator or its parameters no longer reproduce the flight.
+
 Times are seconds since the start of the flight, non-decreasing. At control tick
 ``i`` (time ``i / control_hz``) the command is the most recently pressed key that is
 still held, or straight when none is; events at exactly the tick's time count as
@@ -29,7 +41,8 @@ import numpy as np
 from . import LEFT, RIGHT, STRAIGHT
 from .errors import AvoidError
 
-KEYS_HEADER = "avoid-keys 1"
+KEYS_HEADER = "avoid-keys 2"
+READABLE_HEADERS = ("avoid-keys 1", "avoid-keys 2")
 KEY_CODES = {"left": LEFT, "right": RIGHT}
 
 
@@ -44,6 +57,11 @@ class KeyRecording:
     events: list[tuple[float, str, str]]  # (time_s, 'down'|'up', 'left'|'right')
     end_s: float
     source: str = "<memory>"
+    pilot: str = ""  # who flew, if known
+    synthetic: str = ""  # what made the file, when no person flew it
+    fingerprint: str = ""  # trajectory_fingerprint of the flight as flown ('' = not recorded)
+    fingerprint_ticks: int = 0
+    sim_sha256: str = ""  # sim_fingerprint of the parameters it was flown with
 
     def commands(self, rate_hz: float) -> np.ndarray:
         """One command per control tick, from t=0 up to (not including) the end time."""
@@ -68,6 +86,12 @@ class KeyRecording:
         for c in comment.splitlines():
             lines.append(f"# {c}")
         lines.append(f"world {self.world_name} sha256:{self.world_sha256}")
+        if self.pilot:
+            lines.append(f"pilot {self.pilot}")
+        if self.synthetic:
+            lines.append(f"synthetic {self.synthetic}")
+        if self.fingerprint:
+            lines.append(f"fingerprint sha256:{self.fingerprint} ticks {self.fingerprint_ticks} sim sha256:{self.sim_sha256}")
         lines += [f"{t:.3f} {kind} {key}" for t, kind, key in self.events]
         lines.append(f"{self.end_s:.3f} end")
         return "\n".join(lines) + "\n"
@@ -77,10 +101,11 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
     lines = text.splitlines()
     body = [(n, ln.split("#", 1)[0].strip()) for n, ln in enumerate(lines, 1)]
     body = [(n, ln) for n, ln in body if ln]
-    if not body or body[0][1] != KEYS_HEADER:
+    if not body or body[0][1] not in READABLE_HEADERS:
         line = body[0][0] if body else 1
-        raise KeysError(f"{source}: line {line}: expected the header '{KEYS_HEADER}' as the first line")
+        raise KeysError(f"{source}: line {line}: expected the header '{KEYS_HEADER}' (or '{READABLE_HEADERS[0]}') as the first line")
     world_name = world_sha = None
+    extra: dict = {}
     events: list[tuple[float, str, str]] = []
     end_s = None
     last_t = 0.0
@@ -90,6 +115,17 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
             if len(parts) != 3 or not parts[2].startswith("sha256:"):
                 raise KeysError(f"{source}: line {n}: expected 'world <name> sha256:<hex>'")
             world_name, world_sha = parts[1], parts[2][len("sha256:"):]
+            continue
+        if parts[0] in ("pilot", "synthetic"):
+            if len(parts) < 2:
+                raise KeysError(f"{source}: line {n}: expected '{parts[0]} <text>'")
+            extra[parts[0]] = " ".join(parts[1:])
+            continue
+        if parts[0] == "fingerprint":
+            if (len(parts) != 6 or not parts[1].startswith("sha256:") or parts[2] != "ticks" or not parts[3].isdigit()
+                    or parts[4] != "sim" or not parts[5].startswith("sha256:")):
+                raise KeysError(f"{source}: line {n}: expected 'fingerprint sha256:<hex> ticks <n> sim sha256:<hex>'")
+            extra.update(fingerprint=parts[1][7:], fingerprint_ticks=int(parts[3]), sim_sha256=parts[5][7:])
             continue
         if end_s is not None:
             raise KeysError(f"{source}: line {n}: nothing may follow the 'end' line; remove it")
@@ -110,7 +146,44 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
         raise KeysError(f"{source}: no 'world <name> sha256:<hex>' line; add the world the keys were recorded in")
     if end_s is None:
         raise KeysError(f"{source}: line {len(lines)}: missing the final '<time_s> end' line; add it")
-    return KeyRecording(world_name, world_sha, events, end_s, source)
+    return KeyRecording(world_name, world_sha, events, end_s, source, **extra)
+
+
+def trajectory_fingerprint(poses: np.ndarray, outcome: str) -> str:
+    """SHA-256 over a flight's poses (N, 3: x_m, y_m, heading_rad; as float32, as episode files
+    store them) and its outcome: equal fingerprints, the same flight."""
+    import hashlib
+
+    h = hashlib.sha256(np.ascontiguousarray(np.asarray(poses, np.float32).reshape(-1, 3)).tobytes())
+    h.update(outcome.encode())
+    return h.hexdigest()
+
+
+def sim_fingerprint(sim) -> str:
+    """SHA-256 of the simulator parameters that shape a flight: the ``sim`` section without
+    its camera (the camera changes the pictures, never the trajectory)."""
+    import hashlib
+    import json
+
+    from .config import to_dict
+
+    params = {k: v for k, v in to_dict(sim).items() if k != "camera"}
+    return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()
+
+
+def expand_keys_sources(sources: list[str]) -> list[str]:
+    """Keystroke files, with every folder replaced by the ``*.keys`` files in it (sorted)."""
+    out = []
+    for src in sources:
+        p = Path(src)
+        if p.is_dir():
+            found = sorted(str(f) for f in p.glob("*.keys"))
+            if not found:
+                raise KeysError(f"{p}: holds no *.keys files; pass keystroke files or a folder of them to --keys")
+            out += found
+        else:
+            out.append(str(p))
+    return out
 
 
 def load_keys(path: str | Path) -> KeyRecording:

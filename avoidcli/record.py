@@ -104,7 +104,7 @@ def _config_from(spec: EpisodeSpec) -> Config:
 def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     """Fly one episode and write its file; return its manifest row."""
     from .clips import ClipBuffer
-    from .keys import load_keys
+    from .keys import load_keys, sim_fingerprint, trajectory_fingerprint
     from .pilots import KeysPilot, ScriptedPilot
     from .sim import AvoidEnv
 
@@ -120,8 +120,14 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     world = env.world
     rng = np.random.default_rng([cfg.record.seed, spec.index])
     network = None
+    keys = None
     if spec.pilot == "keys":
-        pilot = KeysPilot(load_keys(spec.keys_file), cfg.sim)
+        keys = load_keys(spec.keys_file)
+        if keys.sim_sha256 and keys.sim_sha256 != sim_fingerprint(cfg.sim):
+            raise AvoidError(f"{spec.keys_file}: flown with other simulator parameters (sim section sha256 "
+                             f"{keys.sim_sha256[:12]}...) than this config's ({sim_fingerprint(cfg.sim)[:12]}...); "
+                             "record with the sim settings it was flown with, or fly it again")
+        pilot = KeysPilot(keys, cfg.sim)
         options = {}
     else:
         pilot = ScriptedPilot(world, cfg.sim, cfg.pilot)
@@ -165,6 +171,12 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
         if terminated or truncated:
             outcome = info["outcome"]
             break
+    if keys is not None and keys.fingerprint:
+        got = trajectory_fingerprint(np.array(poses, np.float32), outcome)
+        if got != keys.fingerprint:
+            raise AvoidError(f"{spec.keys_file}: the replay does not reproduce the recorded flight ({len(poses)} ticks, "
+                             f"fingerprint {got[:12]}...; recorded: {keys.fingerprint_ticks} ticks, {keys.fingerprint[:12]}...); "
+                             "the world or the simulator changed since it was flown: fly it again")
     meta = {"format": EPISODE_FORMAT, "version": EPISODE_VERSION, "index": spec.index, "seed": spec.seed,
             "world": world.name, "world_sha256": spec.world_sha256, "pilot": spec.pilot,
             "labeller": "keys" if spec.pilot == "keys" else "scripted", "outcome": outcome,
@@ -173,6 +185,8 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
             "relabelled": bool(any(a != l for a, l in zip(actions, labels))),
             "length": len(frames), "min_clearance_m": float(min(clear + [info["clearance_m"]])),
             "spec_sha256": spec.sha256()}
+    if keys is not None:  # who flew, and whether a person did at all
+        meta.update(pilot_name=keys.pilot, synthetic=keys.synthetic)
     path = Path(out_dir) / episode_file(spec.index)
     cam = cfg.sim.camera
     save_npz(path, {
@@ -185,7 +199,8 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
 
 
 def _row(meta: dict, path: Path) -> dict:
-    return {"file": path.name, "index": meta["index"], "seed": meta["seed"], "world": meta["world"],
+    keys_fields = {k: meta[k] for k in ("pilot_name", "synthetic") if k in meta}
+    return {**keys_fields, "file": path.name, "index": meta["index"], "seed": meta["seed"], "world": meta["world"],
             "length": meta["length"], "outcome": meta["outcome"], "relabelled": meta["relabelled"],
             "min_clearance_m": round(meta["min_clearance_m"], 4), "sha256": sha256_file(path)}
 
@@ -235,7 +250,9 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
                 by_name[load_world(f).name] = f
             except AvoidError:
                 continue
-        for i, kf in enumerate(keys_files):
+        from .keys import expand_keys_sources
+
+        for i, kf in enumerate(expand_keys_sources(keys_files)):
             rec = load_keys(kf)
             if rec.world_name not in by_name:
                 raise AvoidError(f"{kf}: line 2: world '{rec.world_name}' is not in {worlds_source}; pass --worlds with the folder that holds it")

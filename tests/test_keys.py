@@ -5,6 +5,8 @@ from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.keys import KeysError, keys_from_commands, load_keys, parse_keys
 from conftest import REPO
 
+EXAMPLE = REPO / "examples" / "keys" / "train_arena_000.keys"
+
 GOOD = """avoid-keys 1
 world w sha256:abc
 0.000 down left
@@ -30,7 +32,9 @@ def test_commands_round_trip_through_keys():
 
 
 @pytest.mark.parametrize("text,match", [
-    ("avoid-keys 2\n", "line 1: expected the header 'avoid-keys 1'"),
+    ("avoid-keys 3\n", "line 1: expected the header 'avoid-keys 2'"),
+    ("avoid-keys 2\nworld w sha256:a\nfingerprint sha256:ab ticks x sim sha256:c\n1 end\n", "line 3: expected 'fingerprint sha256:<hex> ticks <n>"),
+    ("avoid-keys 2\nworld w sha256:a\npilot\n1 end\n", "line 3: expected 'pilot <text>'"),
     ("avoid-keys 1\nworld w sha256:a\n0.5 down up\n1 end\n", "line 3: expected '<time_s> down|up left|right'"),
     ("avoid-keys 1\nworld w sha256:a\n0.5 down left\n0.1 up left\n1 end\n", "line 4: time 0.1 goes backwards"),
     ("avoid-keys 1\nworld w sha256:a\n0.5 down left\n", "missing the final '<time_s> end' line"),
@@ -45,3 +49,15 @@ def test_malformed_keys_name_the_line(text, match):
 def test_example_file_parses():
     rec = load_keys(REPO / "examples" / "keys" / "train_arena_000.keys")
     assert rec.world_name == "train_arena_000" and rec.end_s > 5
+
+
+def test_fingerprint_and_pilot_lines_round_trip_and_version_1_still_loads():
+    from avoidcli.keys import KEYS_HEADER
+
+    rec = parse_keys(EXAMPLE.read_text(), "example")
+    assert rec.fingerprint and rec.fingerprint_ticks > 0 and rec.sim_sha256
+    rec.pilot, rec.synthetic = "alice", "scripted human-like pilot, reaction 300 ms"
+    again = parse_keys(rec.to_text(), "again")
+    assert (again.pilot, again.synthetic, again.fingerprint, again.sim_sha256) == (rec.pilot, rec.synthetic, rec.fingerprint, rec.sim_sha256)
+    v1 = "\n".join(ln for ln in EXAMPLE.read_text().splitlines() if not ln.startswith("fingerprint")).replace(KEYS_HEADER, "avoid-keys 1")
+    assert parse_keys(v1, "v1").fingerprint == ""

@@ -133,3 +133,51 @@ def test_sharded_record_plus_merge_equals_one_run_byte_for_byte(tmp_path, worlds
         assert (tmp_path / "whole" / f).read_bytes() == (tmp_path / "merged" / f).read_bytes(), f
     r = CliRunner().invoke(app, ["merge", str(tmp_path / "s0"), str(tmp_path / "s2"), "--out", str(tmp_path / "m2")])
     assert r.exit_code == 1 and "do not cover 0..N-1" in r.output
+
+
+def _example_keys(tmp_path, edit=lambda t: t, name="k.keys"):
+    text = (REPO / "examples" / "keys" / "train_arena_000.keys").read_text()
+    assert "fingerprint sha256:" in text  # the example is fingerprinted (make example-keys)
+    kf = tmp_path / name
+    kf.write_text(edit(text))
+    return kf
+
+
+def test_a_replay_with_other_simulator_parameters_is_refused(tmp_path):
+    kf = _example_keys(tmp_path)
+    cfg = tiny_config(tmp_path, "sim.heading_step_deg=4")
+    with pytest.raises(AvoidError, match=r"k.keys: flown with other simulator parameters"):
+        record.run(cfg, REPO / "worlds", tmp_path / "d", keys_files=[str(kf)], progress=False)
+    assert not (tmp_path / "d" / episode_file(0)).exists()  # no episode written
+
+
+def test_a_replay_that_does_not_reproduce_the_flight_is_refused(tmp_path):
+    # The same file with another recorded trajectory: what a changed simulator would give
+    import re
+
+    kf = _example_keys(tmp_path, lambda t: re.sub(r"fingerprint sha256:[0-9a-f]", "fingerprint sha256:x", t))
+    with pytest.raises(AvoidError, match=r"k.keys: the replay does not reproduce the recorded flight"):
+        record.run(tiny_config(tmp_path), REPO / "worlds", tmp_path / "d", keys_files=[str(kf)], progress=False)
+
+
+def test_the_cli_refuses_a_tampered_replay_in_one_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    kf = _example_keys(tmp_path)
+    r = CliRunner().invoke(app, ["record", "--keys", str(kf), "--worlds", str(REPO / "worlds"), "--out",
+                                 str(tmp_path / "d"), "--set", "sim.speed_mps=2.5", "--no-progress"])
+    assert r.exit_code == 1 and "Traceback" not in r.output
+    assert "flown with other simulator parameters" in r.output
+
+
+def test_a_folder_of_keystroke_files_records_every_pilot(tmp_path):
+    folder = tmp_path / "flights"
+    folder.mkdir()
+    for who in ("alice", "bob"):
+        _example_keys(folder, lambda t, who=who: t.replace("\nworld ", f"\npilot {who}\nworld ", 1), f"{who}.keys")
+    record.run(tiny_config(tmp_path), REPO / "worlds", tmp_path / "d", keys_files=[str(folder)], progress=False)
+    rows = json.loads((tmp_path / "d" / MANIFEST).read_text())["episodes"]
+    assert [r["pilot_name"] for r in rows] == ["alice", "bob"]
+    assert all(r["outcome"] == "success" for r in rows)
