@@ -228,6 +228,34 @@ def keys_from_episode_cmd(
                   + (", fingerprinted" if rec.fingerprint else ""))
 
 
+@app.command("fly", epilog=(
+    "Examples:\n\n"
+    "  avoid fly --world worlds/train_arena_000.yaml --out my_flight.keys --pilot alice      # you fly, in the terminal\n\n"
+    "  avoid fly --world worlds/train_arena_000.yaml --out slow.keys --slowmo 2              # at half speed\n\n"
+    "  avoid fly --world worlds/train_arena_001.yaml --out synth.keys --synthetic humanlike  # no person: synthetic\n\n"
+    "  avoid record --keys my_flight.keys --worlds worlds --out runs/human/demos             # then replay it"))
+@handle_errors
+def fly_cmd(
+    world: Path = typer.Option(..., "--world", "-w", help="The world file to fly."),
+    out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write (avoid-keys 2)."),
+    pilot: str = typer.Option("", "--pilot", help="Your name, kept in the file and the demos manifest."),
+    front_end: str = typer.Option("auto", "--front-end", help="terminal, none (synthetic pilots), or auto."),
+    synthetic: Optional[str] = typer.Option(None, "--synthetic", help="'humanlike': the scripted pilot with human reaction lag, not a person."),
+    slowmo: float = typer.Option(1.0, "--slowmo", help="Wall-clock slow motion for beginners (2 = half speed); the file keeps simulation time."),
+    countdown: int = typer.Option(3, "--countdown", help="Seconds of countdown before the flight."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the synthetic pilot's misses."),
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+) -> None:
+    """Fly one world with the keyboard (or the synthetic human-like pilot) and save a keystroke file."""
+    from . import fly
+
+    cfg = _config(config, set_)
+    r = fly.run(cfg, world, out, front_end=front_end, slowmo=slowmo, pilot_name=pilot, synthetic=synthetic,
+                seed=seed, countdown_s=countdown)
+    console.print(f"wrote {r['out']}: {r['events']} key events, {r['ticks']} ticks, outcome {r['outcome']}"
+                  + (f" ({r['synthetic']})" if r["synthetic"] else ""), highlight=False)
+
+
 @app.command("merge", epilog=(
     "Example:\n\n"
     "  avoid merge runs/shard0 runs/shard1 --out runs/quick/demos    # after 'avoid record --shard 0/2' and '--shard 1/2'"))

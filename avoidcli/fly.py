@@ -1,0 +1,240 @@
+"""`avoid fly`: a person (or the synthetic human-like pilot) flies one world; the flight is saved
+as a keystroke file (format ``avoid-keys 2``, avoidcli/keys.py) that ``avoid record`` replays.
+
+Front ends:
+
+- ``terminal``: the forward camera drawn in the terminal with half-block characters in 24
+  grey levels, a status line (distance, heading, command), keys read from the terminal in
+  raw mode; works over SSH and without a display. A terminal reports key presses, not
+  releases, so a press of left (a, h or the left arrow) or right (d, l or the right arrow)
+  holds that command for ``hold_ms`` after the last press or auto-repeat; no key is straight,
+  as in the paper. q quits (the flight so far is saved), r restarts after a crash.
+- ``none``: no person; ``--synthetic humanlike`` flies (see ``HumanlikePilot``).
+
+Time: each tick reads the keys that arrived since the last one, so every command is tied to
+a tick and the file's timestamps are simulation time (tick / control_hz): replay is exact
+whatever ``--slowmo`` paced the person. The file ends with the flight's fingerprint, which
+``avoid record`` checks on replay. After a crash and a restart, only the last attempt is saved.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import LEFT, RIGHT, STRAIGHT
+from .config import Config
+from .errors import AvoidError
+from .fileio import write_text
+
+COMMAND_NAMES = {LEFT: "left", RIGHT: "right", STRAIGHT: "straight"}
+KEYMAP = {b"a": LEFT, b"h": LEFT, b"\x1b[D": LEFT, b"d": RIGHT, b"l": RIGHT, b"\x1b[C": RIGHT}
+
+
+class HumanlikePilot:
+    """The scripted pilot as a person would fly it, for studying human data without a human:
+    it acts on what it saw ``reaction_ticks`` ago, and with chance ``miss_prob`` lets a new
+    correction pass for ``miss_ticks`` (late or missed). Seeded: the same seed, the same flight.
+    Files it writes say ``synthetic`` and are never a person's."""
+
+    def __init__(self, world, cfg: Config, seed: int = 0, reaction_ticks: int = 4, miss_prob: float = 0.05,
+                 miss_ticks: int = 6):
+        from .pilots import ScriptedPilot
+
+        self.inner = ScriptedPilot(world, cfg.sim, cfg.pilot)
+        self.rng = np.random.default_rng(seed)
+        self.reaction_ticks, self.miss_prob, self.miss_ticks = reaction_ticks, miss_prob, miss_ticks
+        self.planned: list[int] = []
+        self.current = STRAIGHT
+        self.ignore = 0
+
+    @property
+    def description(self) -> str:
+        return (f"humanlike pilot: scripted pilot with {self.reaction_ticks}-tick reaction, "
+                f"misses {self.miss_prob:g} of corrections for {self.miss_ticks} ticks")
+
+    def act(self, info: dict) -> int:
+        self.planned.append(self.inner.act(None, info))
+        wanted = self.planned[-1 - self.reaction_ticks] if len(self.planned) > self.reaction_ticks else STRAIGHT
+        if self.ignore > 0:
+            self.ignore -= 1
+        elif wanted != self.current:
+            if wanted != STRAIGHT and self.rng.random() < self.miss_prob:
+                self.ignore = self.miss_ticks  # a correction noticed late
+            else:
+                self.current = wanted
+        return self.current
+
+
+class TerminalFrontEnd:
+    """Camera view and status line in the terminal; keys from the terminal in raw mode."""
+
+    def __init__(self, hold_ms: float, cols: int = 64):
+        self.hold_s = hold_ms / 1000.0
+        self.cols = cols
+        self.fd_in, self.out = sys.stdin.fileno(), sys.stdout
+        self.saved = None
+        self.last_press = -1e9
+        self.command = STRAIGHT
+        self.buffer = b""
+
+    def __enter__(self):
+        import termios
+        import tty
+
+        if os.isatty(self.fd_in):
+            self.saved = termios.tcgetattr(self.fd_in)
+            tty.setcbreak(self.fd_in)
+        self.out.write("\x1b[2J\x1b[?25l")  # clear, hide the cursor
+        return self
+
+    def __exit__(self, *exc):
+        import termios
+
+        if self.saved is not None:
+            termios.tcsetattr(self.fd_in, termios.TCSADRAIN, self.saved)
+        self.out.write("\x1b[0m\x1b[?25h\n")
+        self.out.flush()
+
+    def read(self) -> list[bytes]:
+        """Key presses waiting on the terminal (arrow keys as their escape sequences)."""
+        import select
+
+        while select.select([self.fd_in], [], [], 0)[0]:
+            chunk = os.read(self.fd_in, 64)
+            if not chunk:
+                break
+            self.buffer += chunk
+        keys = []
+        while self.buffer:
+            if self.buffer.startswith(b"\x1b"):
+                if len(self.buffer) < 3:
+                    break
+                keys.append(self.buffer[:3])
+                self.buffer = self.buffer[3:]
+            else:
+                keys.append(self.buffer[:1])
+                self.buffer = self.buffer[1:]
+        return keys
+
+    def command_now(self, keys: list[bytes], now_s: float) -> int:
+        for k in keys:
+            if k in KEYMAP:
+                self.command, self.last_press = KEYMAP[k], now_s
+        if now_s - self.last_press > self.hold_s:
+            self.command = STRAIGHT
+        return self.command
+
+    def draw(self, frame_rgb: np.ndarray, status: str) -> None:
+        import cv2
+
+        grey = cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2GRAY)
+        rows = self.cols // 2 * 2 * frame_rgb.shape[0] // frame_rgb.shape[1] // 2 * 2
+        small = cv2.resize(grey, (self.cols, max(2, rows)), interpolation=cv2.INTER_AREA)
+        levels = 232 + (small.astype(np.int32) * 23 // 255)  # the 24 grey levels of the 256-colour palette
+        lines = []
+        for top, bottom in zip(levels[0::2], levels[1::2]):
+            lines.append("".join(f"\x1b[38;5;{t}m\x1b[48;5;{b}m\u2580" for t, b in zip(top, bottom)) + "\x1b[0m")
+        self.out.write("\x1b[H" + "\n".join(lines) + f"\n\x1b[K{status}\n")
+        self.out.flush()
+
+    def message(self, text: str) -> None:
+        self.out.write(f"\x1b[K{text}\n")
+        self.out.flush()
+
+    def wait_for(self, choices: bytes, poll_s: float = 0.02) -> bytes:
+        while True:
+            for k in self.read():
+                if k in [choices[i:i + 1] for i in range(len(choices))]:
+                    return k
+            time.sleep(poll_s)
+
+
+def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "auto", slowmo: float = 1.0,
+        pilot_name: str = "", synthetic: str | None = None, seed: int = 0, countdown_s: int = 3,
+        hold_ms: float = 150.0, log=print) -> dict:
+    """Fly ``world_path`` once (the last attempt, after restarts) and write ``out``."""
+    from .keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
+    from .record import ENDED
+    from .sim import AvoidEnv
+    from .world import load_world
+
+    world = load_world(world_path)
+    if synthetic not in (None, "humanlike"):
+        raise AvoidError(f"--synthetic {synthetic}: unknown; the one synthetic pilot is 'humanlike'")
+    if front_end == "auto":
+        front_end = "none" if synthetic else "terminal"
+    if front_end == "window":
+        raise AvoidError("--front-end window: not built yet; use --front-end terminal (works over SSH and headless)")
+    if front_end == "none" and not synthetic:
+        raise AvoidError("--front-end none needs a pilot that is not a person: add --synthetic humanlike")
+    if front_end == "terminal" and not (os.isatty(sys.stdin.fileno()) or os.environ.get("AVOID_FLY_ANY_STDIN")):
+        raise AvoidError("avoid fly: the terminal front end needs a terminal on stdin; run it in a terminal, "
+                         "or pass --synthetic humanlike --front-end none")
+    if slowmo <= 0:
+        raise AvoidError(f"--slowmo {slowmo}: must be > 0 (2 = half speed, 0.5 = double speed)")
+    dt = 1.0 / cfg.sim.control_hz
+    env = AvoidEnv(world, cfg.sim)
+    ui = TerminalFrontEnd(hold_ms) if front_end == "terminal" else None
+    try:
+        if ui:
+            ui.__enter__()
+        while True:  # one attempt per pass; a restart goes round again
+            obs, info = env.reset(seed=0)
+            pilot = HumanlikePilot(world, cfg, seed) if synthetic else None
+            commands, poses = [], []
+            outcome = "flying"
+            if ui:
+                for n in range(countdown_s, 0, -1):
+                    ui.draw(obs, f"{world.name}: starting in {n}   (left: a/h/<-, right: d/l/->, q: quit)")
+                    time.sleep(1.0)
+            t_wall = time.perf_counter()
+            quit_ = False
+            while True:
+                step = len(commands)
+                if ui:
+                    keys = ui.read()
+                    if b"q" in keys:
+                        quit_ = True
+                        break
+                    cmd = ui.command_now(keys, step * dt)
+                else:
+                    cmd = pilot.act(info)
+                commands.append(cmd)
+                poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
+                obs, _, terminated, truncated, info = env.step(cmd)
+                if ui:
+                    ui.draw(obs, f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
+                                 f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m")
+                    t_wall += dt * slowmo  # paced in wall time; the file keeps simulation time
+                    time.sleep(max(0.0, t_wall - time.perf_counter()))
+                if terminated or truncated:
+                    outcome = info["outcome"]
+                    break
+            if quit_:
+                outcome = ENDED
+            if ui and outcome == "crash":
+                ui.message("crashed: r to restart, q to save this flight and quit")
+                if ui.wait_for(b"rq") == b"r":
+                    continue
+            break
+    finally:
+        if ui:
+            ui.__exit__(None, None, None)
+        env.close()
+    rec = keys_from_commands(np.array(commands, np.uint8), cfg.sim.control_hz, world.name, world.sha256)
+    rec.pilot = pilot_name or (f"synthetic-{synthetic}" if synthetic else "")
+    rec.synthetic = pilot.description if synthetic else ""
+    rec.fingerprint = trajectory_fingerprint(np.array(poses, np.float32), outcome)
+    rec.fingerprint_ticks = len(poses)
+    rec.sim_sha256 = sim_fingerprint(cfg.sim)
+    note = (f"Flown with 'avoid fly' ({'synthetic: ' + rec.synthetic if synthetic else 'a person at the keyboard'}), "
+            f"outcome {outcome} after {len(poses)} ticks.")
+    write_text(out, rec.to_text(note))
+    return {"out": str(out), "world": world.name, "ticks": len(poses), "outcome": outcome, "events": len(rec.events),
+            "pilot": rec.pilot, "synthetic": rec.synthetic, "fingerprint": rec.fingerprint}
