@@ -138,6 +138,15 @@ class ClipData:
 
 
 # ------------------------------------------------------------------------- run
+def shift_labels(labels: np.ndarray, lag_ticks: int) -> np.ndarray:
+    """Frame t takes the label of frame t + lag_ticks (the command a person gave, late, for what
+    frame t showed); the last lag_ticks frames keep the episode's final command."""
+    if lag_ticks <= 0 or len(labels) == 0:
+        return labels
+    idx = np.minimum(np.arange(len(labels)) + lag_ticks, len(labels) - 1)
+    return labels[idx]
+
+
 def split_episodes(n: int, test_fraction: float, seed: int, source_index: int = 0) -> np.ndarray:
     """0 train / 1 test per episode of one demonstrations folder: a permutation seeded by
     ``[seed, source_index]``, ``round(n * test_fraction)`` to test (at least one on each side
@@ -187,6 +196,7 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     total = int(lengths.sum())
     h, w = pp.image_size
+    lag_ticks = int(round(pp.label_lag_ms / 1000.0 * cfg.sim.control_hz))
     labels = np.empty(total, np.uint8)
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / CLIP_FRAMES) as tmp:
@@ -198,7 +208,7 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
             if len(ep["labels"]) != n:
                 raise AvoidError(f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; record again")
             frames[s:s + n] = to_model_frames(ep["frames"], (h, w))
-            labels[s:s + n] = ep["labels"]
+            labels[s:s + n] = shift_labels(ep["labels"], lag_ticks)
 
         # Threads overlap reading one episode with converting another (numpy and OpenCV
         # release the GIL); each writes its own slice, so the result does not depend on order.
@@ -220,6 +230,16 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
         "episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
         "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1],
     })
+    # Class balance per pilot (keystroke files name theirs; the scripted pilot is 'scripted')
+    pilots: dict[str, dict] = {}
+    for e, s0, n in zip(kept, starts, lengths):
+        # manifest rows of keystroke replays carry pilot_name; the others were labelled by the scripted pilot
+        who = (e["pilot_name"] or "unnamed") if "pilot_name" in e else "scripted"
+        row = pilots.setdefault(who, {"episodes": 0, "frames": 0, **{c: 0 for c in CLASS_NAMES}})
+        row["episodes"] += 1
+        row["frames"] += int(n)
+        for i, c in enumerate(CLASS_NAMES):
+            row[c] += int((labels[s0:s0 + n] == i).sum())
     counts = {}
     for name, code in (("train", 0), ("test", 1)):
         lab = labels[frame_split == code]
@@ -230,6 +250,7 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
         "format": CLIPS_FORMAT, "version": CLIPS_VERSION, "clip_length": pp.clip_length,
         "image_size": [h, w], "class_names": list(CLASS_NAMES), "frames": total, "counts": counts,
         "excluded_crashed": len(excluded), "sources": sources, "split": pp.split,
+        "label_lag_ticks": lag_ticks, "pilots": pilots,
         "episodes": [{"source": e["source"], "file": e["file"], "world": e["world"], "outcome": e["outcome"],
                       "split": ("train", "test", "both")[sp], "start": int(s), "length": int(n)}
                      for e, sp, s, n in zip(kept, split, starts, lengths)],

@@ -174,6 +174,8 @@ class PreprocessConfig:
     clip_length: int = 8  # T frames per clip; the label is the command at the last frame
     image_size: tuple[int, int] = (32, 32)  # (height, width) the model sees
     test_fraction: float = 0.3  # the paper's 7:3 split
+    label_lag_ms: float = 0.0  # a person presses a key some hundreds of ms after seeing the need: frame t
+    # takes the command given label_lag_ms later (rounded to ticks; the last frames keep the final command)
     split: Literal["episode", "clip"] = "episode"  # 'episode': whole episodes to one side (honest);
     # 'clip': each clip drawn at random, as a split that ignores episodes would be: neighbouring,
     # overlapping clips land on both sides and leak (kept to measure that leak, docs/RESULTS.md)
@@ -182,6 +184,7 @@ class PreprocessConfig:
     def __post_init__(self) -> None:
         _check(self.clip_length >= 1, "clip_length", "must be >= 1")
         _check(0.0 <= self.test_fraction < 1.0, "test_fraction", "must lie in [0, 1)")
+        _check(self.label_lag_ms >= 0, "preprocess.label_lag_ms", "must be >= 0 (labels move earlier in time, never later)")
         _check(all(4 <= s <= 512 for s in self.image_size), "image_size", "each side in [4, 512]")
 
 

@@ -114,6 +114,7 @@ preprocess:
   - 32
   - 32
   test_fraction: 0.3
+  label_lag_ms: 0.0
   split: episode
   include_crashed: false
 model:

@@ -96,3 +96,24 @@ def test_clip_windows_clamp_at_episode_start():
     starts = np.array([0, 0, 0, 3, 3, 3, 3])
     w = clip_windows(np.array([1, 4, 6]), starts, 3)
     assert w.tolist() == [[0, 0, 1], [3, 3, 4], [4, 5, 6]]
+
+
+def test_label_lag_moves_labels_earlier_within_each_episode():
+    from avoidcli.clips import shift_labels
+
+    labels = np.array([2, 2, 0, 0, 2, 1, 1], np.uint8)
+    assert shift_labels(labels, 0).tolist() == labels.tolist()
+    assert shift_labels(labels, 2).tolist() == [0, 0, 2, 1, 1, 1, 1]  # the end keeps the final command
+
+
+def test_class_balance_per_pilot_and_lag_in_meta(run):
+    cfg, tmp, meta = run
+    assert set(meta["pilots"]) == {"scripted"} and meta["label_lag_ticks"] == 0
+    p = meta["pilots"]["scripted"]
+    assert p["frames"] == meta["frames"] == p["left"] + p["right"] + p["straight"]
+    cfg.preprocess.label_lag_ms = 300.0
+    lagged = clips.run(cfg, [tmp / "demos"], tmp / "clips_lag", progress=False)
+    cfg.preprocess.label_lag_ms = 0.0
+    assert lagged["label_lag_ticks"] == round(0.3 * cfg.sim.control_hz)
+    a, b = ClipData(tmp / "clips").labels, ClipData(tmp / "clips_lag").labels
+    assert len(a) == len(b) and not np.array_equal(a, b)

@@ -181,3 +181,7 @@ def test_a_folder_of_keystroke_files_records_every_pilot(tmp_path):
     rows = json.loads((tmp_path / "d" / MANIFEST).read_text())["episodes"]
     assert [r["pilot_name"] for r in rows] == ["alice", "bob"]
     assert all(r["outcome"] == "success" for r in rows)
+    from avoidcli import clips
+
+    meta = clips.run(tiny_config(tmp_path), [tmp_path / "d"], tmp_path / "c", progress=False)
+    assert set(meta["pilots"]) == {"alice", "bob"} and meta["pilots"]["alice"] == meta["pilots"]["bob"]
