@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo paper paper-studies stages test bench worlds example-keys clean
+.PHONY: setup demo paper paper-studies human stages test bench worlds example-keys clean
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -34,6 +34,22 @@ paper-studies: setup
 	for s in density appearance checkpoints split models data; do \
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
 	$(AVOID) results --run $(PAPER_DIR) --out docs/RESULTS.md
+
+# The pipeline on keystroke files alone: the synthetic human-like pilot (clearly labelled as
+# such in every file) flies each train arena 5 times, record replays the files (checking
+# each flight's fingerprint), preprocess shifts labels for the pilot's 4-tick (267 ms) lag,
+# then train and eval as usual. Results: docs/HUMAN.md.
+HUMAN_DIR ?= runs/human
+human: setup
+	$(AVOID) gen-world --set run_dir=$(HUMAN_DIR)
+	mkdir -p $(HUMAN_DIR)/keys
+	for w in $(HUMAN_DIR)/worlds/train_*.yaml; do for s in 0 1 2 3 4; do \
+	  $(AVOID) fly --world $$w --out $(HUMAN_DIR)/keys/$$(basename $$w .yaml)_s$$s.keys --synthetic humanlike --seed $$s || exit 1; \
+	done; done
+	$(AVOID) record --keys $(HUMAN_DIR)/keys --worlds $(HUMAN_DIR)/worlds --set run_dir=$(HUMAN_DIR)
+	$(AVOID) preprocess --set run_dir=$(HUMAN_DIR) --set preprocess.label_lag_ms=267
+	$(AVOID) train --set run_dir=$(HUMAN_DIR)
+	$(AVOID) eval --set run_dir=$(HUMAN_DIR)
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
 stages: setup
