@@ -239,7 +239,8 @@ def fly_cmd(
     world: Path = typer.Option(..., "--world", "-w", help="The world file to fly."),
     out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write (avoid-keys 2)."),
     pilot: str = typer.Option("", "--pilot", help="Your name, kept in the file and the demos manifest."),
-    front_end: str = typer.Option("auto", "--front-end", help="terminal, none (synthetic pilots), or auto."),
+    front_end: str = typer.Option("auto", "--front-end", help="window (needs a display), terminal, none (synthetic pilots), or auto: window where DISPLAY is set, else terminal."),
+    on_crash: str = typer.Option("ask", "--on-crash", help="ask (r restarts, q saves) or save (save the crashed flight at once)."),
     synthetic: Optional[str] = typer.Option(None, "--synthetic", help="'humanlike': the scripted pilot with human reaction lag, not a person."),
     slowmo: float = typer.Option(1.0, "--slowmo", help="Wall-clock slow motion for beginners (2 = half speed); the file keeps simulation time."),
     countdown: int = typer.Option(3, "--countdown", help="Seconds of countdown before the flight."),
@@ -251,7 +252,7 @@ def fly_cmd(
 
     cfg = _config(config, set_)
     r = fly.run(cfg, world, out, front_end=front_end, slowmo=slowmo, pilot_name=pilot, synthetic=synthetic,
-                seed=seed, countdown_s=countdown)
+                seed=seed, countdown_s=countdown, on_crash=on_crash)
     console.print(f"wrote {r['out']}: {r['events']} key events, {r['ticks']} ticks, outcome {r['outcome']}"
                   + (f" ({r['synthetic']})" if r["synthetic"] else ""), highlight=False)
 

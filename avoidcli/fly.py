@@ -9,6 +9,9 @@ Front ends:
   releases, so a press of left (a, h or the left arrow) or right (d, l or the right arrow)
   holds that command for ``hold_ms`` after the last press or auto-repeat; no key is straight,
   as in the paper. q quits (the flight so far is saved), r restarts after a crash.
+- ``window``: PyBullet's GUI where a display exists (the default there): the world from just
+  behind the drone, following it, with a status line; arrow keys or a / d, held (the GUI
+  reports presses and releases). No top-down map yet.
 - ``none``: no person; ``--synthetic humanlike`` flies (see ``HumanlikePilot``).
 
 Time: each tick reads the keys that arrived since the last one, so every command is tied to
@@ -155,9 +158,68 @@ class TerminalFrontEnd:
             time.sleep(poll_s)
 
 
+class WindowFrontEnd:
+    """PyBullet's GUI window (needs a display): the world seen from just behind the drone,
+    following it, a status line in the scene, and real key presses and releases (PyBullet
+    reports both): left / right arrow or a / d held is the command, none is straight."""
+
+    def __init__(self, world, sim):
+        self.world, self.sim = world, sim
+        self.renderer = None
+        self.text_id = -1
+
+    def __enter__(self):
+        from .sim import Renderer, pb
+
+        if not os.environ.get("DISPLAY"):
+            raise AvoidError("--front-end window needs a display (DISPLAY is not set); use --front-end terminal")
+        self.pb = pb
+        self.renderer = Renderer(self.world, self.sim, mode=pb.GUI)
+        c = self.renderer.client
+        for flag in (pb.COV_ENABLE_GUI, pb.COV_ENABLE_SHADOWS):
+            pb.configureDebugVisualizer(flag, 0, physicsClientId=c)
+        return self
+
+    def __exit__(self, *exc):
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+    def read(self) -> dict:
+        return self.pb.getKeyboardEvents(physicsClientId=self.renderer.client)
+
+    def command_now(self, events: dict, now_s: float) -> int:
+        pb = self.pb
+        down = {k for k, state in events.items() if state & pb.KEY_IS_DOWN}
+        if down & {pb.B3G_LEFT_ARROW, ord("a")}:
+            return LEFT
+        if down & {pb.B3G_RIGHT_ARROW, ord("d")}:
+            return RIGHT
+        return STRAIGHT
+
+    def pressed(self, events: dict, key: str) -> bool:
+        return any(k == ord(key) and state & self.pb.KEY_WAS_TRIGGERED for k, state in events.items())
+
+    def draw(self, pose, status: str) -> None:
+        pb, c = self.pb, self.renderer.client
+        self.renderer.place_panels(pose)
+        target = [pose.x_m + 2.0 * math.cos(pose.heading_rad), pose.y_m + 2.0 * math.sin(pose.heading_rad), self.sim.altitude_m]
+        pb.resetDebugVisualizerCamera(2.3, math.degrees(pose.heading_rad) - 90.0, -8.0, target, physicsClientId=c)
+        self.text_id = pb.addUserDebugText(status, [target[0], target[1], self.sim.altitude_m + 0.9], textSize=1.2,
+                                           replaceItemUniqueId=self.text_id, physicsClientId=c)
+
+    def wait_for(self, choices: bytes, poll_s: float = 0.02) -> bytes:
+        while True:
+            events = self.read()
+            for ch in choices.decode():
+                if self.pressed(events, ch):
+                    return ch.encode()
+            time.sleep(poll_s)
+
+
 def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "auto", slowmo: float = 1.0,
         pilot_name: str = "", synthetic: str | None = None, seed: int = 0, countdown_s: int = 3,
-        hold_ms: float = 150.0, log=print) -> dict:
+        hold_ms: float = 150.0, on_crash: str = "ask", log=print) -> dict:
     """Fly ``world_path`` once (the last attempt, after restarts) and write ``out``."""
     from .keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
     from .record import ENDED
@@ -167,20 +229,23 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
     world = load_world(world_path)
     if synthetic not in (None, "humanlike"):
         raise AvoidError(f"--synthetic {synthetic}: unknown; the one synthetic pilot is 'humanlike'")
-    if front_end == "auto":
-        front_end = "none" if synthetic else "terminal"
-    if front_end == "window":
-        raise AvoidError("--front-end window: not built yet; use --front-end terminal (works over SSH and headless)")
+    if front_end == "auto":  # a window where there is a display, else the terminal
+        front_end = "none" if synthetic else ("window" if os.environ.get("DISPLAY") else "terminal")
+    if front_end not in ("auto", "terminal", "window", "none"):
+        raise AvoidError(f"--front-end {front_end}: unknown; choose terminal, window, none or auto")
     if front_end == "none" and not synthetic:
         raise AvoidError("--front-end none needs a pilot that is not a person: add --synthetic humanlike")
     if front_end == "terminal" and not (os.isatty(sys.stdin.fileno()) or os.environ.get("AVOID_FLY_ANY_STDIN")):
         raise AvoidError("avoid fly: the terminal front end needs a terminal on stdin; run it in a terminal, "
                          "or pass --synthetic humanlike --front-end none")
+    if on_crash not in ("ask", "save"):
+        raise AvoidError(f"--on-crash {on_crash}: unknown; choose ask (r restarts, q saves) or save")
     if slowmo <= 0:
         raise AvoidError(f"--slowmo {slowmo}: must be > 0 (2 = half speed, 0.5 = double speed)")
     dt = 1.0 / cfg.sim.control_hz
     env = AvoidEnv(world, cfg.sim)
-    ui = TerminalFrontEnd(hold_ms) if front_end == "terminal" else None
+    ui = TerminalFrontEnd(hold_ms) if front_end == "terminal" else WindowFrontEnd(world, cfg.sim) if front_end == "window" else None
+    window = front_end == "window"
     try:
         if ui:
             ui.__enter__()
@@ -191,7 +256,7 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
             outcome = "flying"
             if ui:
                 for n in range(countdown_s, 0, -1):
-                    ui.draw(obs, f"{world.name}: starting in {n}   (left: a/h/<-, right: d/l/->, q: quit)")
+                    ui.draw(env.flight.pose if window else obs, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, q: quit)")
                     time.sleep(1.0)
             t_wall = time.perf_counter()
             quit_ = False
@@ -199,7 +264,7 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
                 step = len(commands)
                 if ui:
                     keys = ui.read()
-                    if b"q" in keys:
+                    if (ui.pressed(keys, "q") if window else b"q" in keys):
                         quit_ = True
                         break
                     cmd = ui.command_now(keys, step * dt)
@@ -209,8 +274,9 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
                 poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
                 obs, _, terminated, truncated, info = env.step(cmd)
                 if ui:
-                    ui.draw(obs, f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
-                                 f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m")
+                    ui.draw(env.flight.pose if window else obs,
+                            f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
+                            f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m")
                     t_wall += dt * slowmo  # paced in wall time; the file keeps simulation time
                     time.sleep(max(0.0, t_wall - time.perf_counter()))
                 if terminated or truncated:
@@ -218,8 +284,12 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
                     break
             if quit_:
                 outcome = ENDED
-            if ui and outcome == "crash":
-                ui.message("crashed: r to restart, q to save this flight and quit")
+            if ui and outcome == "crash" and on_crash == "ask":
+                prompt = "crashed: r to restart, q to save this flight and quit"
+                if window:
+                    ui.draw(env.flight.pose, prompt)
+                else:
+                    ui.message(prompt)
                 if ui.wait_for(b"rq") == b"r":
                     continue
             break

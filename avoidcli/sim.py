@@ -122,12 +122,13 @@ class Renderer:
     so PyBullet's job is the picture.
     """
 
-    def __init__(self, world: World, sim: SimConfig):
+    def __init__(self, world: World, sim: SimConfig, mode: int | None = None):
         import copy
 
         self.sim = sim = copy.deepcopy(sim)  # the scene is built for this config: later edits must not reach it
         cam = sim.camera
-        self.client = pb.connect(pb.DIRECT)
+        # DIRECT (headless TinyRenderer) for every frame a policy sees; GUI only for avoid fly's window
+        self.client = pb.connect(pb.DIRECT if mode is None else mode)
         c = self.client
         # Per body: id, colour, and a bounding circle (x, y, r) for view culling.
         self.bodies: list[int] = []

@@ -71,3 +71,29 @@ def test_the_synthetic_humanlike_pilot_writes_labelled_files_that_replay(tmp_pat
     assert ep["meta"]["outcome"] == a["outcome"] and ep["meta"]["synthetic"] == keys.synthetic
     assert len(ep["poses"]) == a["ticks"] == b["ticks"]
     assert np.isfinite(ep["poses"]).all()
+
+
+def test_the_window_front_end_starts_under_a_virtual_display(tmp_path):
+    import shutil
+
+    import pytest
+
+    if shutil.which("Xvfb") is None:
+        pytest.skip("Xvfb is not installed here (apt install xvfb): the window front end needs a display")
+    display = f":{100 + os.getpid() % 400}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        kf = tmp_path / "window.keys"
+        r = subprocess.run([sys.executable, "-m", "avoidcli.cli", "fly", "--world", str(WORLD), "--out", str(kf),
+                            "--front-end", "window", "--countdown", "0", "--slowmo", "0.05", "--on-crash", "save",
+                            "--pilot", "window"], env={**os.environ, "DISPLAY": display}, capture_output=True,
+                           text=True, timeout=120, cwd=tmp_path)
+        assert r.returncode == 0, r.stdout + r.stderr
+    finally:
+        xvfb.terminate()
+        xvfb.wait(timeout=10)
+    keys = load_keys(kf)
+    assert keys.pilot == "window" and keys.fingerprint  # no key pressed: it flew straight
+    ep = _replay(tmp_path, kf)
+    assert len(ep["poses"]) == keys.fingerprint_ticks
