@@ -11,7 +11,8 @@ Front ends:
   as in the paper. q quits (the flight so far is saved), r restarts after a crash.
 - ``window``: PyBullet's GUI where a display exists (the default there): the world from just
   behind the drone, following it, with a status line; arrow keys or a / d, held (the GUI
-  reports presses and releases). No top-down map yet.
+  reports presses and releases), and a small top-down map (the GUI's RGB preview pane, a
+  view from above with the drone as a red marker).
 - ``none``: no person; ``--synthetic humanlike`` flies (see ``HumanlikePilot``).
 
 Time: each tick reads the keys that arrived since the last one, so every command is tied to
@@ -176,8 +177,17 @@ class WindowFrontEnd:
         self.pb = pb
         self.renderer = Renderer(self.world, self.sim, mode=pb.GUI)
         c = self.renderer.client
-        for flag in (pb.COV_ENABLE_GUI, pb.COV_ENABLE_SHADOWS):
+        pb.configureDebugVisualizer(pb.COV_ENABLE_SHADOWS, 0, physicsClientId=c)
+        # The small top-down map: the GUI's RGB preview pane shows the last camera image
+        # rendered in this client, so a view from above is rendered into it every few ticks;
+        # the depth and segmentation panes stay off.
+        pb.configureDebugVisualizer(pb.COV_ENABLE_RGB_BUFFER_PREVIEW, 1, physicsClientId=c)
+        for flag in (pb.COV_ENABLE_DEPTH_BUFFER_PREVIEW, pb.COV_ENABLE_SEGMENTATION_MARK_PREVIEW):
             pb.configureDebugVisualizer(flag, 0, physicsClientId=c)
+        marker = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.6, rgbaColor=[0.9, 0.1, 0.1, 1], physicsClientId=c)
+        self.marker = pb.createMultiBody(0, -1, marker, basePosition=[0, 0, -5], physicsClientId=c)
+        self.map_projection = pb.computeProjectionMatrixFOV(60, 2.0, 1.0, 60.0, physicsClientId=c)
+        self.ticks = 0
         return self
 
     def __exit__(self, *exc):
@@ -207,6 +217,13 @@ class WindowFrontEnd:
         pb.resetDebugVisualizerCamera(2.3, math.degrees(pose.heading_rad) - 90.0, -8.0, target, physicsClientId=c)
         self.text_id = pb.addUserDebugText(status, [target[0], target[1], self.sim.altitude_m + 0.9], textSize=1.2,
                                            replaceItemUniqueId=self.text_id, physicsClientId=c)
+        # the drone on the map: a red marker high above it (the forward view never sees it)
+        pb.resetBasePositionAndOrientation(self.marker, [pose.x_m, pose.y_m, 8.0], [0, 0, 0, 1], physicsClientId=c)
+        if self.ticks % 3 == 0:
+            view = pb.computeViewMatrix([pose.x_m + 8.0, pose.y_m, 30.0], [pose.x_m + 8.0, pose.y_m, 0.0], [1, 0, 0],
+                                        physicsClientId=c)
+            pb.getCameraImage(160, 80, view, self.map_projection, renderer=pb.ER_BULLET_HARDWARE_OPENGL, physicsClientId=c)
+        self.ticks += 1
 
     def wait_for(self, choices: bytes, poll_s: float = 0.02) -> bytes:
         while True:
