@@ -44,7 +44,7 @@ import numpy as np
 from . import STRAIGHT
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import save_npz, sha256_bytes, sha256_file, write_json, write_text
+from .fileio import remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
 from .paths import MANIFEST, RESOLVED_CONFIG, episode_file
 from .world import load_world, load_worlds
 
@@ -298,6 +298,7 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
     all_specs = episode_specs(cfg, worlds_source, keys_files)
     specs = [s for s in all_specs if shard is None or s.index % shard[1] == shard[0]]
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(out)  # what a killed run was writing; its finished episodes are reused below
     rows: dict[int, dict] = {}
     todo = []
     for spec in specs:

@@ -39,7 +39,7 @@ from . import CLASS_NAMES, LEFT, RIGHT
 from .clips import ClipData
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import atomic_path, sha256_file, write_bytes, write_text
+from .fileio import atomic_path, remove_stale_temps, sha256_file, write_bytes, write_text
 from .models import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, build_model, load_checkpoint, normalise
 from .paths import CLIP_META, RESOLVED_CONFIG
 
@@ -288,6 +288,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         test_ends = np.sort(np.random.default_rng([tc.seed, 3]).choice(test_all, tc.eval_clips, replace=False))
     if is_writer:
         out.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(out)  # a checkpoint a killed run was writing; the last whole one stays
         write_text(out / RESOLVED_CONFIG, dump_config(cfg))
 
     # ---- the loop

@@ -1,0 +1,75 @@
+"""Killed mid-run with SIGKILL, then run again: record keeps every finished episode and ends
+byte-identical to an uninterrupted run; train resumes from its last checkpoint and ends with
+the weights of an uninterrupted run."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from avoidcli import gen_world
+from avoidcli.models import load_checkpoint
+from avoidcli.train import weights_digest
+from conftest import set_args, tiny_config
+
+TINY = ["gen_world.train_count=2", "gen_world.test_count=0", "gen_world.train.length_m=20", "gen_world.train.width_m=8",
+        "sim.camera.width=32", "sim.camera.height=32", "preprocess.clip_length=4", "preprocess.image_size=[16,16]"]
+
+
+def _avoid(*args) -> list[str]:
+    return [sys.executable, "-m", "avoidcli.cli", *args]
+
+
+def _kill_when(cmd: list[str], ready, timeout_s: float = 120) -> None:
+    """Start ``cmd``, SIGKILL it as soon as ``ready()`` holds (it must not have finished)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    while not ready():
+        assert proc.poll() is None, "finished before it could be killed; make the run longer"
+        assert time.monotonic() - t0 < timeout_s
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+
+
+def _files(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def test_record_killed_then_rerun_is_byte_identical(tmp_path):
+    sets = set_args([f"run_dir={tmp_path}", *TINY, "record.episodes=12", "record.workers=1"])
+    gen_world.run(tiny_config(tmp_path, *TINY), tmp_path / "worlds", progress=False)
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    subprocess.run(_avoid("record", "--worlds", str(tmp_path / "worlds"), "--out", str(whole), "--no-progress", *sets),
+                   check=True, capture_output=True)
+    cmd = _avoid("record", "--worlds", str(tmp_path / "worlds"), "--out", str(killed), "--no-progress", *sets)
+    _kill_when(cmd, lambda: len(list(killed.glob("episode_*.npz"))) >= 3)
+    kept = {p.name: p.read_bytes() for p in killed.glob("episode_*.npz")}
+    subprocess.run(cmd, check=True, capture_output=True)
+    assert _files(killed) == _files(whole)  # every file, no leftovers
+    assert all(_files(killed)[n] == b for n, b in kept.items())  # the finished episodes were kept
+
+
+def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
+    sets = set_args([f"run_dir={tmp_path}", *TINY, "record.episodes=6", "train.epochs=6", "train.eval_every=4",
+                     "train.threads=1", "train.batch_size=16"])
+    cfg = tiny_config(tmp_path, *TINY, "record.episodes=6")
+    gen_world.run(cfg, tmp_path / "worlds", progress=False)
+    subprocess.run(_avoid("record", "--no-progress", *sets), check=True, capture_output=True)
+    subprocess.run(_avoid("preprocess", "--no-progress", *sets), check=True, capture_output=True)
+    whole = tmp_path / "whole"
+    subprocess.run(_avoid("train", "--out", str(whole), "--no-progress", *sets), check=True, capture_output=True)
+    killed = tmp_path / "killed"
+    cmd = _avoid("train", "--out", str(killed), "--no-progress", *sets)
+
+    def has_checkpoint():
+        try:
+            return load_checkpoint(killed / "checkpoint.pt")["step"] >= 8
+        except Exception:
+            return False
+    _kill_when(cmd, has_checkpoint)
+    subprocess.run(cmd + ["--resume"], check=True, capture_output=True)
+    a, b = load_checkpoint(whole / "checkpoint.pt"), load_checkpoint(killed / "checkpoint.pt")
+    assert a["step"] == b["step"] and weights_digest(a["model_state"]) == weights_digest(b["model_state"])
+    assert not list(killed.glob(".*.tmp"))
