@@ -169,6 +169,30 @@ CHECKPOINT_FORMAT = "avoid.checkpoint"
 CHECKPOINT_VERSION = 1
 
 
+TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT = "manifest.json", "avoid.train"
+
+
+def _check_train_manifest(path) -> None:
+    """A checkpoint beside the manifest its training wrote must be the file it lists."""
+    import json
+
+    from .fileio import sha256_file
+
+    manifest = path.parent / TRAIN_MANIFEST
+    if not manifest.is_file():
+        return
+    try:
+        m = json.loads(manifest.read_text())
+    except ValueError:
+        raise AvoidError(f"{manifest}: not valid JSON; train again to rewrite it") from None
+    if not isinstance(m, dict) or m.get("format") != TRAIN_MANIFEST_FORMAT:
+        return  # another stage's manifest: not ours to check
+    want = (m.get("files") or {}).get(path.name)
+    if want and sha256_file(path) != want:
+        raise AvoidError(f"{path}: does not match {manifest} (sha256): the checkpoint was swapped or changed after "
+                         "training; use the file that run wrote, or train again")
+
+
 def load_checkpoint(path, map_location="cpu") -> dict:
     """A checkpoint written by ``avoid train`` (format in avoidcli/train.py), checked."""
     from pathlib import Path
@@ -176,6 +200,7 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     path = Path(path)
     if not path.is_file():
         raise AvoidError(f"{path}: checkpoint not found; train one with 'avoid train' or pass --checkpoint PATH")
+    _check_train_manifest(path)
     try:
         ck = torch.load(path, map_location=map_location, weights_only=False)
     except Exception:

@@ -16,6 +16,8 @@ Writes into the output folder::
                          train.eval_clips test clips; the whole test split on the last line)
       curves.png       training and test loss and accuracy against step (like the paper's Figure 4)
       config.yaml      the resolved config
+      manifest.json    format avoid.train v1, written when the run finishes: files {name: sha256}
+                       of the above; loading checkpoint.pt checks it (a swapped file is refused)
 
 Determinism: the batch of step ``s`` is drawn from a permutation seeded by
 ``[train.seed, epoch]`` and its flips from a generator seeded by ``[train.seed, s]``, so a
@@ -39,8 +41,9 @@ from . import CLASS_NAMES, LEFT, RIGHT
 from .clips import ClipData
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import atomic_path, remove_stale_temps, sha256_file, write_bytes, write_text
-from .models import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, build_model, load_checkpoint, normalise
+from .fileio import atomic_path, remove_stale_temps, sha256_file, write_bytes, write_json, write_text
+from .models import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, build_model,
+                     load_checkpoint, normalise)
 from .paths import CLIP_META, RESOLVED_CONFIG
 
 CHECKPOINT = "checkpoint.pt"
@@ -289,6 +292,8 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     if is_writer:
         out.mkdir(parents=True, exist_ok=True)
         remove_stale_temps(out)  # a checkpoint a killed run was writing; the last whole one stays
+        # the manifest describes a finished run: gone while this one writes, rewritten at its end
+        (out / TRAIN_MANIFEST).unlink(missing_ok=True)
         write_text(out / RESOLVED_CONFIG, dump_config(cfg))
 
     # ---- the loop
@@ -349,6 +354,8 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
     if metrics:
         plot_curves(metrics, out / CURVES, f"{out}  ({data_info['train_clips']} train / {data_info['test_clips']} test clips)")
+    write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": 1, "files": {
+        p.name: sha256_file(p) for p in (ck_path, out / METRICS, out / CURVES, out / RESOLVED_CONFIG) if p.is_file()}})
     return {**last, "steps": step, "total_steps": total_steps, "checkpoint": str(ck_path),
             "amp": str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32", "device": str(device),
             "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}

@@ -73,3 +73,28 @@ def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
     a, b = load_checkpoint(whole / "checkpoint.pt"), load_checkpoint(killed / "checkpoint.pt")
     assert a["step"] == b["step"] and weights_digest(a["model_state"]) == weights_digest(b["model_state"])
     assert not list(killed.glob(".*.tmp"))
+
+
+def test_a_truncated_episode_and_a_swapped_checkpoint_are_refused_by_name(tmp_path):
+    import pytest
+
+    from avoidcli import clips, record, train
+    from avoidcli.errors import AvoidError
+
+    cfg = tiny_config(tmp_path, *TINY, "record.episodes=3", "train.epochs=1", "train.threads=1")
+    gen_world.run(cfg, tmp_path / "worlds", progress=False)
+    record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
+    ep = tmp_path / "demos" / "episode_00001.npz"
+    data = ep.read_bytes()
+    ep.write_bytes(data[: len(data) // 2])  # truncated
+    with pytest.raises(AvoidError, match=r"episode_00001.npz: does not match its entry in .*manifest.json"):
+        clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+    ep.write_bytes(data)
+    clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+    for name in ("a", "b"):
+        cfg.train.seed = {"a": 0, "b": 1}[name]
+        train.run(cfg, tmp_path / "clips", tmp_path / name, progress=False)
+    load_checkpoint(tmp_path / "a" / "checkpoint.pt")  # its own: fine
+    (tmp_path / "a" / "checkpoint.pt").write_bytes((tmp_path / "b" / "checkpoint.pt").read_bytes())  # swapped
+    with pytest.raises(AvoidError, match=r"a/checkpoint.pt: does not match .*manifest.json \(sha256\): the checkpoint was swapped"):
+        load_checkpoint(tmp_path / "a" / "checkpoint.pt")
