@@ -72,8 +72,24 @@ class EpisodeSpec:
         if self.keys_file:
             d["keys_sha256"] = sha256_file(self.keys_file)
         if self.pilot == "network":
-            d["checkpoint_sha256"] = sha256_file(self.config["record"]["checkpoint"])
+            d["checkpoint_weights"] = _weights_of(self.config["record"]["checkpoint"])
         return sha256_bytes(json.dumps(d, sort_keys=True).encode())
+
+
+_WEIGHTS: dict[tuple, str] = {}
+
+
+def _weights_of(checkpoint: str) -> str:
+    """The digest of a checkpoint's weights: what the network pilot flies with. Not the file's
+    bytes, which torch.save stamps with a random id, so equal weights give equal episodes."""
+    st = Path(checkpoint).stat()
+    key = (str(checkpoint), st.st_mtime_ns, st.st_size)
+    if key not in _WEIGHTS:
+        from .models import load_checkpoint
+        from .train import weights_digest
+
+        _WEIGHTS[key] = weights_digest(load_checkpoint(checkpoint)["model_state"])
+    return _WEIGHTS[key]
 
 
 # --------------------------------------------------------------------- worker

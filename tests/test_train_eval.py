@@ -227,3 +227,24 @@ def test_a_canonical_map_listed_twice_is_flown_once_as_canonical(tmp_path):
     names = [w.name for w in worlds]
     assert len(names) == len(set(names)) == 3  # the test-kind worlds of worlds/ are the canonical maps
     assert all(canonical)
+
+
+def test_dagger_episodes_follow_the_checkpoints_weights_not_its_bytes(data, tmp_path):
+    # torch.save stamps every file with a random id: the same weights saved again must leave a
+    # DAgger episode's spec (and so its file and the reuse of finished episodes) unchanged
+    import copy
+
+    cfg, tmp = data
+    ck = tmp_path / "checkpoint.pt"
+    ck.write_bytes((tmp / "train" / "checkpoint.pt").read_bytes())
+    c = copy.deepcopy(cfg)
+    c.record.pilot, c.record.checkpoint = "network", str(ck)
+    before = record.episode_specs(c, tmp / "worlds", None)[0].sha256()
+    old_bytes = ck.read_bytes()
+    torch.save(torch.load(ck, weights_only=False), ck)
+    assert ck.read_bytes() != old_bytes
+    assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() == before
+    state = torch.load(ck, weights_only=False)
+    next(iter(state["model_state"].values())).add_(1.0)  # other weights: another spec
+    torch.save(state, ck)
+    assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() != before
