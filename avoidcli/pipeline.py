@@ -137,11 +137,16 @@ def report_markdown(report: dict) -> str:
         lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
                      f"| {pct(r.get('train_acc'))} | {_rate(r['unseen'])} | {_rate(r['canonical'])} |")
     lines += ["", f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
-              f"whole pipeline {report.get('elapsed_s', '-')} s):", "",
-              "| variant | record | preprocess | train | eval | total |", "|---|---|---|---|---|---|"]
+              f"whole pipeline {report.get('elapsed_s', '-')} s):", "", *stage_time_table(report)]
+    return "\n".join(lines) + "\n"
+
+
+def stage_time_table(report: dict) -> list[str]:
+    """Markdown rows of each variant's wall time per stage (report.md and docs/RESULTS.md)."""
+    lines = ["| variant | record | preprocess | train | eval | total |", "|---|---|---|---|---|---|"]
     for r in report["rows"]:
         if "stages_s" in r:
             st = r["stages_s"]
             lines.append(f"| {r['variant']} | " + " | ".join(str(st.get(k, '-')) for k in ("record", "preprocess", "train", "eval"))
                          + f" | {r['elapsed_s']} |")
-    return "\n".join(lines) + "\n"
+    return lines

@@ -166,66 +166,60 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add("## 3. Time of each stage\n")
     add(f"{PIPELINE_CMD}Wall time in seconds on 2 CPU cores, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
         f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n")
-    add("| variant | record | preprocess | train | eval | total |\n|---|---|---|---|---|---|")
-    for r in report["rows"]:
-        if "stages_s" in r:
-            st = r["stages_s"]
-            add(f"| {r['variant']} | " + " | ".join(str(st.get(k, "-")) for k in ("record", "preprocess", "train", "eval"))
-                + f" | {r['elapsed_s']} |")
+    from .pipeline import stage_time_table
+
+    L.extend(stage_time_table(report))
     add("")
 
-    # ---- studies
+    # ---- studies: each section names its command and file, then shows the study or says it has not run
     studies = run_dir / "studies"
-    density = _load(studies / "density" / "study.json")
-    add("## 4. Harder than the paper: obstacle density\n")
-    add(f"Command: `avoid study density --config configs/paper.yaml` (file `{studies}/density/study.json`). Each point: "
-        "fresh unseen test maps at that density (training density: 2.0 per 100 m²), flown by the final network, "
-        "the scripted pilot and always-straight. The scripted pilot's row is a ceiling by construction: gen-world keeps "
-        "only worlds that it crosses.\n")
-    if density:
-        add(_policy_table(density["rows"], "density"))
-        add(f"![density]({_copy(studies / 'density' / 'study.png', images, 'study_density.png', docs)})\n")
-    else:
-        add("_Not run yet._\n")
-    appearance = _load(studies / "appearance" / "study.json")
-    add("## 5. Harder than the paper: obstacles that look unlike training\n")
-    add(f"Command: `avoid study appearance --config configs/paper.yaml` (file `{studies}/appearance/study.json`).\n")
-    if appearance:
-        add(_policy_table(appearance["rows"], "variant"))
-        add(f"![appearance]({_copy(studies / 'appearance' / 'study.png', images, 'study_appearance.png', docs)})\n")
-    else:
-        add("_Not run yet._\n")
-    ckpts = _load(studies / "checkpoints" / "study.json")
-    add("## 6. Offline accuracy against closed loop\n")
-    add(f"Command: `avoid study checkpoints --config configs/paper.yaml` (file `{studies}/checkpoints/study.json`): "
-        "every checkpoint that the bc variant's training kept, its offline test accuracy, and the unseen maps it crossed.\n")
-    if ckpts:
+
+    def study_section(name: str, heading: str, about, body) -> dict | None:
+        study = _load(studies / name / "study.json")
+        add(heading)
+        about = about(study) if callable(about) else about
+        add(f"Command: `avoid study {name} --config configs/paper.yaml` (file `{studies}/{name}/study.json`){about}\n")
+        if study:
+            body(study)
+            add(f"![{name}]({_copy(studies / name / 'study.png', images, f'study_{name}.png', docs)})\n")
+        else:
+            add("_Not run yet._\n")
+        return study
+
+    study_section("density", "## 4. Harder than the paper: obstacle density\n",
+                  ". Each point: fresh unseen test maps at that density (training density: 2.0 per 100 m²), flown by the "
+                  "final network, the scripted pilot and always-straight. The scripted pilot's row is a ceiling by "
+                  "construction: gen-world keeps only worlds that it crosses.",
+                  lambda st: add(_policy_table(st["rows"], "density")))
+    study_section("appearance", "## 5. Harder than the paper: obstacles that look unlike training\n", ".",
+                  lambda st: add(_policy_table(st["rows"], "variant")))
+
+    def checkpoints_body(st: dict) -> None:
+        rows = st["rows"]
         add("| step | offline test acc | unseen maps crossed |\n|---|---|---|")
-        for r in ckpts["rows"]:
+        for r in rows:
             add(f"| {r['step']} | {_pct(r['test_acc'])} | {_rate(r)} |")
         add("")
-        accs = [r["test_acc"] for r in ckpts["rows"]]
-        wins = [r["successes"] for r in ckpts["rows"]]
-        n = ckpts["rows"][0]["worlds"]
+        accs = [r["test_acc"] for r in rows]
+        wins = [r["successes"] for r in rows]
+        n = rows[0]["worlds"]
         most_accurate = max(range(len(accs)), key=lambda i: accs[i])
         verdict = ("the most accurate checkpoint is not among those that fly best"
                    if wins[most_accurate] < max(wins) else "the most accurate checkpoint is also among those that fly best")
         add(f"Offline test accuracy stays within {_pct(min(accs))}-{_pct(max(accs))} while the same checkpoints cross "
-            f"{min(wins)} to {max(wins)} of {n} maps; {verdict} (step {ckpts['rows'][most_accurate]['step']}: "
+            f"{min(wins)} to {max(wins)} of {n} maps; {verdict} (step {rows[most_accurate]['step']}: "
             f"{wins[most_accurate]}/{n}).\n")
-        add(f"![checkpoints]({_copy(studies / 'checkpoints' / 'study.png', images, 'study_checkpoints.png', docs)})\n")
-    else:
-        add("_Not run yet._\n")
-    split = _load(studies / "split" / "study.json")
-    add("## 7. The split question: by episode against by clip\n")
-    add(f"Command: `avoid study split --config configs/paper.yaml` (file `{studies}/split/study.json`): the bc "
-        "variant's demonstrations, preprocessed with `preprocess.split=clip` and trained with the same config and budget.\n")
-    if split:
+
+    ckpts = study_section("checkpoints", "## 6. Offline accuracy against closed loop\n",
+                          ": every checkpoint that the bc variant's training kept, its offline test accuracy, and the "
+                          "unseen maps it crossed.", checkpoints_body)
+
+    def split_body(st: dict) -> None:
         add("| split | train acc | test acc | test clips sharing all but one frame with a training clip |\n|---|---|---|---|")
-        for r in split["rows"]:
+        for r in st["rows"]:
             add(f"| by {r['split']} | {_pct(r['train_acc'])} | {_pct(r['test_acc'])} | {_pct(r['test_overlapping_train'])} |")
         add("")
-        by = {r["split"]: r for r in split["rows"]}
+        by = {r["split"]: r for r in st["rows"]}
         if "episode" in by and "clip" in by:
             gap = 100 * (by["clip"]["test_acc"] - by["episode"]["test_acc"])
             add(f"The split by clip reads {gap:+.1f} points against the split by episode. A clip of 8 frames shares 7 "
@@ -235,35 +229,28 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
                 "stays small here because both splits draw their episodes from the same training arenas and one "
                 "deterministic pilot, so test episodes by episode already resemble training ones; an accuracy on "
                 "unseen maps is what section 2 measures in closed loop.\n")
-        add(f"![split]({_copy(studies / 'split' / 'study.png', images, 'study_split.png', docs)})\n")
-    else:
-        add("_Not run yet._\n")
 
-    models = _load(studies / "models" / "study.json")
-    add("## 8. What the journal version compared: model families\n")
-    add(f"Command: `avoid study models --config configs/paper.yaml` (file `{studies}/models/study.json`): every "
-        "model.kind trained from scratch with the same data, split and budget "
-        f"({models['rows'][0]['epochs'] if models else '?'} epochs), once on plain behaviour cloning's clips and once on the "
+    study_section("split", "## 7. The split question: by episode against by clip\n",
+                  ": the bc variant's demonstrations, preprocessed with `preprocess.split=clip` and trained with the same "
+                  "config and budget.", split_body)
+
+    def models_body(st: dict) -> None:
+        add("| model | data | offline test acc | unseen maps crossed |\n|---|---|---|---|")
+        for r in st["rows"]:
+            add(f"| {r['kind']} | {r['data']} | {_pct(r['test_acc'])} | {_rate(r)} |")
+        add("")
+
+    study_section("models", "## 8. What the journal version compared: model families\n", lambda st: (
+        ": every model.kind trained from scratch with the same data, split and budget "
+        f"({st['rows'][0]['epochs'] if st else '?'} epochs), once on plain behaviour cloning's clips and once on the "
         "final variant's clips (the remedy's aggregated demonstrations; those were collected while the 3D-CNN flew, so "
         "for the other kinds this is the remedy's data, not a DAgger run of their own). Closed loop on fresh unseen maps"
         + (" (the same ones as sections 6 and 9)" if _same_worlds(studies / "models" / "worlds", studies / "checkpoints" / "worlds") else "")
-        + ".\n")
-    if models:
-        add("| model | data | offline test acc | unseen maps crossed |\n|---|---|---|---|")
-        for r in models["rows"]:
-            add(f"| {r['kind']} | {r['data']} | {_pct(r['test_acc'])} | {_rate(r)} |")
-        add("")
-        add(f"![models]({_copy(studies / 'models' / 'study.png', images, 'study_models.png', docs)})\n")
-    else:
-        add("_Not run yet._\n")
-    data = _load(studies / "data" / "study.json")
-    add("## 9. Data efficiency\n")
-    add(f"Command: `avoid study data --config configs/paper.yaml` (file `{studies}/data/study.json`): the 3D-CNN, plain "
-        "behaviour cloning with bc's training config, on the first N minutes of demonstrations; the full two hours are the "
-        "bc row of section 2.\n")
-    if data:
+        + "."), models_body)
+
+    def data_body(st: dict) -> None:
         add("| minutes | frames | offline test acc | unseen maps crossed |\n|---|---|---|---|")
-        for r in data["rows"]:
+        for r in st["rows"]:
             add(f"| {r['minutes']:g} | {r['frames']:,} | {_pct(r['test_acc'])} | {_rate(r)} |")
         # The whole bc data set on the same fresh worlds: the checkpoints study flew bc's final checkpoint
         # on worlds of the same seed and count; shown only where the worlds are provably the same.
@@ -272,9 +259,10 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
             add(f"| {meta['frames'] / 15 / 60:.0f} (all of bc; checkpoints study, same worlds) | {meta['frames']:,} | "
                 f"{_pct(last['test_acc'])} | {_rate(last)} |")
         add("")
-        add(f"![data]({_copy(studies / 'data' / 'study.png', images, 'study_data.png', docs)})\n")
-    else:
-        add("_Not run yet._\n")
+
+    study_section("data", "## 9. Data efficiency\n",
+                  ": the 3D-CNN, plain behaviour cloning with bc's training config, on the first N minutes of "
+                  "demonstrations; the full two hours are the bc row of section 2.", data_body)
 
     # ---- targets
     add("## 10. Targets\n")
