@@ -133,8 +133,6 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
 
 
 def _checkpoints(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
-    from .evaluate import offline_accuracy
-
     variant = cfg.study.checkpoints_variant
     kept = sorted((run_dir / variant / "train" / "checkpoints").glob("step_*.pt"))
     if not kept:
@@ -144,12 +142,8 @@ def _checkpoints(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> 
     rows = []
     for ck in kept:
         log(f"  checkpoints: {ck.name}")
-        off = offline_accuracy(ck, run_dir / variant / "clips", cfg.eval.device, splits=("test",))
-        s = _fly(cfg, ck, worlds, out / ck.stem, False, progress)
-        g = s["policies"]["network"]["all"]
-        rows.append({"checkpoint": ck.name, "step": int(ck.stem.split("_")[1]), "sha256": sha256_file(ck),
-                     "test_acc": off["test"]["accuracy"], "worlds": g["worlds"], "successes": g["successes"],
-                     "success_rate": g["success_rate"], "ci95": g["ci95"]})
+        score = _score(cfg, ck, run_dir / variant / "clips", worlds, out / ck.stem, progress)
+        rows.append({"checkpoint": ck.name, "step": int(ck.stem.split("_")[1]), "sha256": sha256_file(ck), **score})
     return rows
 
 
@@ -181,16 +175,22 @@ def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[d
     return rows
 
 
+def _score(c: Config, ck: Path, clips_dir: Path, worlds: Path, out: Path, progress: bool) -> dict:
+    """A checkpoint's offline test accuracy and its closed-loop success on ``worlds`` (flown into ``out``)."""
+    from .evaluate import offline_accuracy
+
+    off = offline_accuracy(ck, clips_dir, c.eval.device, splits=("test",))
+    g = _fly(c, ck, worlds, out, False, progress)["policies"]["network"]["all"]
+    return {"test_acc": off["test"]["accuracy"], "worlds": g["worlds"], "successes": g["successes"],
+            "success_rate": g["success_rate"], "ci95": g["ci95"]}
+
+
 def _train_and_fly(c: Config, clips_dir: Path, out: Path, worlds: Path, progress: bool) -> dict:
     from . import train
-    from .evaluate import offline_accuracy
 
     train.run(c, clips_dir, out / "train", progress=progress)
     ck = out / "train" / train.CHECKPOINT
-    off = offline_accuracy(ck, clips_dir, c.eval.device, splits=("test",))
-    g = _fly(c, ck, worlds, out / "eval", False, progress)["policies"]["network"]["all"]
-    return {"test_acc": off["test"]["accuracy"], "worlds": g["worlds"], "successes": g["successes"],
-            "success_rate": g["success_rate"], "ci95": g["ci95"], "checkpoint": str(ck)}
+    return {**_score(c, ck, clips_dir, worlds, out / "eval", progress), "checkpoint": str(ck)}
 
 
 def _models(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
