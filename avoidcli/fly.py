@@ -75,7 +75,21 @@ class HumanlikePilot:
         return self.current
 
 
-class TerminalFrontEnd:
+class FrontEnd:
+    """What a front end offers ``run``: ``read()`` the keys since the last tick, ``pressed``,
+    ``command_now``, ``draw(frame, pose, status)`` and ``message``."""
+
+    def wait_for(self, choices: str, poll_s: float = 0.02) -> str:
+        """Block until one of the keys in ``choices`` is pressed; return it."""
+        while True:
+            keys = self.read()
+            for ch in choices:
+                if self.pressed(keys, ch):
+                    return ch
+            time.sleep(poll_s)
+
+
+class TerminalFrontEnd(FrontEnd):
     """Camera view and status line in the terminal; keys from the terminal in raw mode."""
 
     def __init__(self, hold_ms: float, cols: int = 64):
@@ -134,7 +148,10 @@ class TerminalFrontEnd:
             self.command = STRAIGHT
         return self.command
 
-    def draw(self, frame_rgb: np.ndarray, status: str) -> None:
+    def pressed(self, keys: list[bytes], key: str) -> bool:
+        return key.encode() in keys
+
+    def draw(self, frame_rgb: np.ndarray, pose, status: str) -> None:
         import cv2
 
         grey = cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2GRAY)
@@ -151,15 +168,8 @@ class TerminalFrontEnd:
         self.out.write(f"\x1b[K{text}\n")
         self.out.flush()
 
-    def wait_for(self, choices: bytes, poll_s: float = 0.02) -> bytes:
-        while True:
-            for k in self.read():
-                if k in [choices[i:i + 1] for i in range(len(choices))]:
-                    return k
-            time.sleep(poll_s)
 
-
-class WindowFrontEnd:
+class WindowFrontEnd(FrontEnd):
     """PyBullet's GUI window (needs a display): the world seen from just behind the drone,
     following it, a status line in the scene, and real key presses and releases (PyBullet
     reports both): left / right arrow or a / d held is the command, none is straight."""
@@ -210,7 +220,8 @@ class WindowFrontEnd:
     def pressed(self, events: dict, key: str) -> bool:
         return any(k == ord(key) and state & self.pb.KEY_WAS_TRIGGERED for k, state in events.items())
 
-    def draw(self, pose, status: str) -> None:
+    def draw(self, frame_rgb, pose, status: str) -> None:
+        self.pose = pose
         pb, c = self.pb, self.renderer.client
         self.renderer.place_panels(pose)
         target = [pose.x_m + 2.0 * math.cos(pose.heading_rad), pose.y_m + 2.0 * math.sin(pose.heading_rad), self.sim.altitude_m]
@@ -225,13 +236,8 @@ class WindowFrontEnd:
             pb.getCameraImage(160, 80, view, self.map_projection, renderer=pb.ER_BULLET_HARDWARE_OPENGL, physicsClientId=c)
         self.ticks += 1
 
-    def wait_for(self, choices: bytes, poll_s: float = 0.02) -> bytes:
-        while True:
-            events = self.read()
-            for ch in choices.decode():
-                if self.pressed(events, ch):
-                    return ch.encode()
-            time.sleep(poll_s)
+    def message(self, text: str) -> None:
+        self.draw(None, self.pose, text)
 
 
 def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "auto", slowmo: float = 1.0,
@@ -262,7 +268,6 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
     dt = 1.0 / cfg.sim.control_hz
     env = AvoidEnv(world, cfg.sim)
     ui = TerminalFrontEnd(hold_ms) if front_end == "terminal" else WindowFrontEnd(world, cfg.sim) if front_end == "window" else None
-    window = front_end == "window"
     try:
         if ui:
             ui.__enter__()
@@ -273,7 +278,7 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
             outcome = "flying"
             if ui:
                 for n in range(countdown_s, 0, -1):
-                    ui.draw(env.flight.pose if window else obs, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, q: quit)")
+                    ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, q: quit)")
                     time.sleep(1.0)
             t_wall = time.perf_counter()
             quit_ = False
@@ -281,7 +286,7 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
                 step = len(commands)
                 if ui:
                     keys = ui.read()
-                    if (ui.pressed(keys, "q") if window else b"q" in keys):
+                    if ui.pressed(keys, "q"):
                         quit_ = True
                         break
                     cmd = ui.command_now(keys, step * dt)
@@ -291,7 +296,7 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
                 poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
                 obs, _, terminated, truncated, info = env.step(cmd)
                 if ui:
-                    ui.draw(env.flight.pose if window else obs,
+                    ui.draw(obs, env.flight.pose,
                             f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
                             f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m")
                     t_wall += dt * slowmo  # paced in wall time; the file keeps simulation time
@@ -302,12 +307,8 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
             if quit_:
                 outcome = ENDED
             if ui and outcome == "crash" and on_crash == "ask":
-                prompt = "crashed: r to restart, q to save this flight and quit"
-                if window:
-                    ui.draw(env.flight.pose, prompt)
-                else:
-                    ui.message(prompt)
-                if ui.wait_for(b"rq") == b"r":
+                ui.message("crashed: r to restart, q to save this flight and quit")
+                if ui.wait_for("rq") == "r":
                     continue
             break
     finally:
