@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo paper paper-studies human stages test bench worlds example-keys clean
+.PHONY: setup demo paper paper-studies human stages test fuzz bench worlds example-keys clean
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -61,6 +61,12 @@ stages: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+# The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
+# random seed; prints per loader the inputs tried, loaded, refused and failures found.
+FUZZ_EXAMPLES ?= 3000
+fuzz: setup
+	AVOID_FUZZ_PROFILE=fuzz AVOID_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -m fuzz -q -p no:cacheprovider
 
 bench: setup
 	$(BIN)/python benchmarks/run_all.py

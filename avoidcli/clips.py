@@ -188,6 +188,10 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     if not kept:
         raise AvoidError(f"preprocess: no usable episodes in {', '.join(map(str, demo_dirs))} "
                          f"({len(excluded)} crashed); record more, or set preprocess.include_crashed=true")
+    longest = max(e["length"] for e in kept)
+    if pp.clip_length > longest:
+        raise AvoidError(f"preprocess.clip_length={pp.clip_length} frames is longer than every episode in "
+                         f"{', '.join(map(str, demo_dirs))} (the longest has {longest}); lower preprocess.clip_length")
     split = np.zeros(len(kept), np.uint8)
     for k in range(len(demo_dirs)):
         mine = [i for i, e in enumerate(kept) if e["source_index"] == k]

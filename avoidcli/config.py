@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -24,6 +25,7 @@ from typing import Any, Literal
 import yaml
 
 from .errors import AvoidError
+from .fileio import read_text
 
 
 # --------------------------------------------------------------------------- worlds
@@ -52,6 +54,7 @@ class ArenaConfig:
         _check(self.length_m > self.start_x_m + self.start_clear_m + self.goal_margin_m,
                "length_m", "must exceed start_x_m + start_clear_m + goal_margin_m")
         _check(self.width_m > 1.0, "width_m", "must be more than 1 m")
+        _check(self.start_x_m >= 0.5, "start_x_m", "must be >= 0.5 m (the start keeps 0.5 m from the back wall)")
         _check(self.obstacle_density >= 0, "obstacle_density", "must be >= 0")
         _check(0 <= self.box_fraction <= 1, "box_fraction", "must lie in [0, 1]")
         for name in ("cylinder_radius_m", "box_side_m", "obstacle_height_m", "obstacle_grey"):
@@ -74,6 +77,11 @@ class GenWorldConfig:
     train: ArenaConfig = field(default_factory=ArenaConfig)
     test: ArenaConfig = field(default_factory=_default_test_arena)
 
+    def __post_init__(self) -> None:
+        _check(self.seed >= 0, "gen_world.seed", "must be >= 0")
+        _check(self.train_count >= 0 and self.test_count >= 0, "gen_world.train_count/test_count", "must be >= 0")
+        _check(self.max_attempts >= 1, "gen_world.max_attempts", "must be >= 1")
+
 
 # ------------------------------------------------------------------------ simulator
 @dataclass
@@ -93,6 +101,9 @@ class CameraConfig:
         _check(8 <= self.width <= 1024 and 8 <= self.height <= 1024, "width/height",
                "must lie in [8, 1024] pixels")
         _check(10 <= self.fov_deg <= 170, "fov_deg", "must lie in [10, 170]")
+        _check(0 < self.near_m < self.far_m, "sim.camera.near_m/far_m", "need 0 < near_m < far_m")
+        _check(-90 < self.pitch_deg < 90, "sim.camera.pitch_deg", "must lie in (-90, 90)")
+        _check(self.panel_m > 0, "sim.camera.panel_m", "must be > 0")
 
 
 @dataclass
@@ -114,6 +125,8 @@ class SimConfig:
         _check(0 < self.heading_step_deg <= self.heading_limit_deg <= 90, "heading_step_deg",
                "need 0 < heading_step_deg <= heading_limit_deg <= 90")
         _check(self.drone_radius_m > 0, "drone_radius_m", "must be > 0")
+        _check(self.altitude_m > 0, "sim.altitude_m", "must be > 0 (the drone flies above the ground)")
+        _check(self.time_limit_factor > 0, "sim.time_limit_factor", "must be > 0")
 
 
 # --------------------------------------------------------------------------- pilots
@@ -136,6 +149,14 @@ class PilotConfig:
     weight_turn: float = 0.05  # cost of turning at all: straight wins ties
     weight_switch: float = 0.15  # cost of choosing a command other than the last one
 
+    def __post_init__(self) -> None:
+        _check(self.horizon_s > 0, "pilot.horizon_s", "must be > 0")
+        _check(len(self.hold_ticks) > 0 and all(k >= 1 for k in self.hold_ticks), "pilot.hold_ticks",
+               "must be a non-empty list of tick counts >= 1")
+        _check(self.safe_clearance_m >= 0, "pilot.safe_clearance_m", "must be >= 0")
+        _check(min(self.weight_clearance, self.weight_center, self.center_band, self.weight_heading,
+                   self.weight_turn, self.weight_switch) >= 0, "pilot.weight_*/center_band", "must each be >= 0")
+
 
 # --------------------------------------------------------------------------- record
 @dataclass
@@ -147,6 +168,10 @@ class NoiseConfig:
 
     burst_prob: float = 0.0  # chance per tick that a burst starts (0 disables noise)
     burst_ticks: tuple[int, int] = (3, 8)  # burst length range, in ticks
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.burst_prob <= 1, "noise.burst_prob", "must lie in [0, 1]")
+        _check(1 <= self.burst_ticks[0] <= self.burst_ticks[1], "noise.burst_ticks", "must be [low, high] with 1 <= low <= high")
 
 
 @dataclass
@@ -163,6 +188,14 @@ class RecordConfig:
     start_jitter_y_m: float = 2.0  # start y drawn uniformly in +-this (clipped to the free width)
     start_jitter_heading_deg: float = 30.0  # start heading drawn uniformly in +-this
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+
+    def __post_init__(self) -> None:
+        _check(self.seed >= 0, "record.seed", "must be >= 0")
+        _check(self.episodes >= 0, "record.episodes", "must be >= 0")
+        _check(self.workers >= 1, "record.workers", "must be >= 1")
+        _check(0 <= self.beta <= 1, "record.beta", "must lie in [0, 1]")
+        _check(self.start_jitter_y_m >= 0 and 0 <= self.start_jitter_heading_deg <= 90, "record.start_jitter_*",
+               "need start_jitter_y_m >= 0 and start_jitter_heading_deg in [0, 90]")
 
 
 # ----------------------------------------------------------------------- preprocess
@@ -182,7 +215,8 @@ class PreprocessConfig:
     include_crashed: bool = False  # crashed demonstrations are excluded by default (not those a network or noise flew)
 
     def __post_init__(self) -> None:
-        _check(self.clip_length >= 1, "clip_length", "must be >= 1")
+        _check(self.seed >= 0, "preprocess.seed", "must be >= 0")
+        _check(1 <= self.clip_length <= 1000, "clip_length", "must lie in [1, 1000] frames")
         _check(0.0 <= self.test_fraction < 1.0, "test_fraction", "must lie in [0, 1)")
         _check(self.label_lag_ms >= 0, "preprocess.label_lag_ms", "must be >= 0 (labels move earlier in time, never later)")
         _check(all(4 <= s <= 512 for s in self.image_size), "image_size", "each side in [4, 512]")
@@ -200,6 +234,11 @@ class ModelConfig:
     hidden: int = 128  # units of the fully connected hidden layer
     dropout: float = 0.0  # dropout before the output layer (the paper uses none)
     init_std: float = 0.0  # truncated-normal std of the weights; 0 = He scaling sqrt(2 / fan_in)
+
+    def __post_init__(self) -> None:
+        _check(all(c >= 1 for c in self.channels) and self.hidden >= 1, "model.channels/hidden", "must each be >= 1")
+        _check(0 <= self.dropout < 1, "model.dropout", "must lie in [0, 1)")
+        _check(self.init_std >= 0, "model.init_std", "must be >= 0 (0: He scaling)")
 
 
 # ------------------------------------------------------------------------- train
@@ -227,6 +266,10 @@ class TrainConfig:
         _check(self.epochs >= 1, "train.epochs", "must be >= 1")
         _check(self.batch_size >= 1, "train.batch_size", "must be >= 1")
         _check(self.lr > 0, "train.lr", "must be > 0")
+        _check(self.seed >= 0, "train.seed", "must be >= 0")
+        _check(self.weight_decay >= 0, "train.weight_decay", "must be >= 0")
+        _check(self.eval_every >= 0 and self.eval_clips >= 0 and self.threads >= 0, "train.eval_every/eval_clips/threads",
+               "must each be >= 0")
 
 
 # -------------------------------------------------------------------------- eval
@@ -248,6 +291,11 @@ class EvalConfig:
     threads: int = 0
     video_worlds: tuple[str, ...] = ()  # names of worlds to film with --video (default: the first)
 
+    def __post_init__(self) -> None:
+        _check(self.fresh_count >= 0 and self.fresh_seed >= 0, "eval.fresh_count/fresh_seed", "must be >= 0")
+        _check(self.batch_size >= 1 and self.workers >= 1, "eval.batch_size/workers", "must be >= 1")
+        _check(self.threads >= 0, "eval.threads", "must be >= 0")
+
 
 # ------------------------------------------------------------------------ dagger
 @dataclass
@@ -259,6 +307,11 @@ class DaggerConfig:
     beta: float = 0.5  # chance per tick that the pilot's command is flown in round 1 ...
     beta_decay: float = 0.5  # ... multiplied by this each further round
     epochs: int = 3  # training epochs per round, warm-started from the previous round
+
+    def __post_init__(self) -> None:
+        _check(self.rounds >= 0, "dagger.rounds", "must be >= 0")
+        _check(self.episodes >= 1 and self.epochs >= 1, "dagger.episodes/epochs", "must be >= 1")
+        _check(0 <= self.beta <= 1 and 0 <= self.beta_decay <= 1, "dagger.beta/beta_decay", "must lie in [0, 1]")
 
 
 # ---------------------------------------------------------------------- pipeline
@@ -285,6 +338,7 @@ class StudyConfig:
 
     def __post_init__(self) -> None:
         _check(self.worlds_per_point >= 1, "study.worlds_per_point", "must be >= 1")
+        _check(self.seed >= 0, "study.seed", "must be >= 0")
         _check(all(d > 0 for d in self.densities), "study.densities", "each must be > 0")
         known = ("cnn3d", "mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn_gru")
         _check(all(k in known for k in self.model_kinds), "study.model_kinds", f"each one of {', '.join(known)}")
@@ -309,6 +363,12 @@ class Config:
     dagger: DaggerConfig = field(default_factory=DaggerConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     study: StudyConfig = field(default_factory=StudyConfig)
+
+    def __post_init__(self) -> None:
+        # Across sections: what one stage writes, the next must be able to take
+        _check(self.model.kind != "cnn3d" or self.preprocess.clip_length >= 4, "preprocess.clip_length",
+               f"is {self.preprocess.clip_length}, but model.kind cnn3d pools time twice (2x2x2): use clips of >= 4 frames")
+        _check(self.run_dir.strip() != "", "run_dir", "must name a folder")
 
 
 # ------------------------------------------------------------------------- loading
@@ -368,10 +428,14 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise bad(f"must be an integer, got {value!r}")
+        if not -2**63 <= value < 2**63:  # seeds and counts go to numpy and torch as int64
+            raise bad(f"must fit in 64 bits, got {value!r}")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise bad(f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise bad(f"must be a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
@@ -397,7 +461,7 @@ def from_dict(cls: type, data: dict, source: str = "config", prefix: str = "", b
         if key not in names:
             close = difflib.get_close_matches(str(key), names, n=1)
             hint = f"did you mean '{prefix}{close[0]}'?" if close else f"valid keys: {', '.join(names)}"
-            raise ConfigError(f"{source}: unknown config key '{prefix}{key}'; {hint}")
+            raise ConfigError(f"{source}: unknown config key {prefix + str(key)!r}; {hint}")
     kwargs = {}
     for key in names:
         current = getattr(base, key)
@@ -421,7 +485,7 @@ def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> 
     """Apply ``a.b.c=value`` overrides to nested ``data`` (the value is parsed as YAML)."""
     for item in overrides:
         if "=" not in item:
-            raise ConfigError(f"{source} '{item}': expected KEY=VALUE, e.g. --set train.lr=0.0003")
+            raise ConfigError(f"{source} {item!r}: expected KEY=VALUE, e.g. --set train.lr=0.0003")
         key, raw = item.split("=", 1)
         try:
             value = yaml.safe_load(raw)
@@ -432,7 +496,7 @@ def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> 
         for p in parts[:-1]:
             node = node.setdefault(p, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"{source} '{item}': '{p}' is not a section")
+                raise ConfigError(f"{source} {item!r}: {p!r} is not a section")
         node[parts[-1]] = value
     return data
 
@@ -447,7 +511,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         if not path.is_file():
             raise ConfigError(f"{path}: config file not found; pass an existing file, e.g. --config configs/quick.yaml")
         try:
-            loaded = yaml.safe_load(path.read_text())
+            loaded = yaml.safe_load(read_text(path, "config file"))
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
             line = f" line {mark.line + 1}" if mark else ""

@@ -10,6 +10,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
+from .errors import AvoidError
+
+MAX_TEXT_BYTES = 64 * 2**20  # configs, worlds and keystroke files are small; a bigger file is a wrong path
+
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
@@ -31,6 +35,19 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+def read_text(path: str | Path, what: str) -> str:
+    """A small UTF-8 text file (config, world, keystroke file), or one line saying why not."""
+    path = Path(path)
+    try:
+        if path.stat().st_size > MAX_TEXT_BYTES:
+            raise AvoidError(f"{path}: {path.stat().st_size} bytes is too big for a {what}; pass the right file")
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise AvoidError(f"{path}: byte {e.start} is not UTF-8 text, so this is not a {what}; pass the right file") from None
+    except OSError as e:
+        raise AvoidError(f"{path}: cannot read this {what} ({e.strerror}); check the path and its permissions") from None
 
 
 def remove_stale_temps(folder: str | Path) -> int:

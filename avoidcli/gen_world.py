@@ -31,7 +31,7 @@ from .fileio import write_json, write_text
 from .paths import MANIFEST
 from .pilots import fly_without_camera
 from .plots import topdown, write_png
-from .world import KINDS, Obstacle, World, WorldError
+from .world import KINDS, Obstacle, World, WorldError, world_from_dict
 
 WORLDS_MANIFEST_FORMAT = "avoid.worlds"
 WORLDS_MANIFEST_VERSION = 1
@@ -94,6 +94,7 @@ def generate_world(cfg: Config, kind: str, name: str, seed: int, index: int) -> 
     arena = cfg.gen_world.train if kind == "train" else cfg.gen_world.test
     for attempt in range(cfg.gen_world.max_attempts):
         world = place_world(arena, kind, name, seed, index, attempt)
+        world_from_dict(world.to_dict(), f"gen-world: world '{name}'")  # never write a world the loader refuses
         flight = fly_without_camera(world, cfg.sim, cfg.pilot)
         if flight.outcome == "success":
             return GeneratedWorld(world, flight.steps, flight.min_clearance_m)
@@ -133,8 +134,9 @@ def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int
         gen = generate_world(cfg, kind, name, seed, i)
         world = gen.world
         write_text(out / f"{name}.yaml", world.to_yaml())
-        write_png(out / f"{name}.png", topdown(world)[0])
+        png = write_png(out / f"{name}.png", topdown(world)[0])
         row = {"name": name, "kind": kind, "file": f"{name}.yaml", "sha256": world.sha256, "seed": seed,
+               "png_sha256": png,
                "index": i, "attempt": world.attempt, "obstacles": len(world.obstacles),
                "length_m": world.length_m, "width_m": world.width_m,
                "check_steps": gen.check_steps, "check_min_clearance_m": round(gen.check_min_clearance_m, 3)}

@@ -40,10 +40,12 @@ import numpy as np
 
 from . import LEFT, RIGHT, STRAIGHT
 from .errors import AvoidError
+from .fileio import read_text
 
 KEYS_HEADER = "avoid-keys 2"
 READABLE_HEADERS = ("avoid-keys 1", "avoid-keys 2")
 KEY_CODES = {"left": LEFT, "right": RIGHT}
+MAX_FLIGHT_S = 24 * 3600.0  # a longer recording is a typo (and would be replayed tick by tick)
 
 
 class KeysError(AvoidError):
@@ -135,6 +137,8 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
             raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right' or '<time_s> end', got {ln!r}") from None
         if not math.isfinite(t) or t < last_t:
             raise KeysError(f"{source}: line {n}: time {parts[0]} goes backwards or is not finite; times must be non-decreasing")
+        if t > MAX_FLIGHT_S:
+            raise KeysError(f"{source}: line {n}: time {parts[0]} s is past {MAX_FLIGHT_S:.0f} s (a day); fix the time")
         last_t = t
         if parts[1:] == ["end"]:
             end_s = t
@@ -190,7 +194,7 @@ def load_keys(path: str | Path) -> KeyRecording:
     path = Path(path)
     if not path.is_file():
         raise KeysError(f"{path}: keystroke file not found; pass an existing file to --keys")
-    return parse_keys(path.read_text(), str(path))
+    return parse_keys(read_text(path, "keystroke file"), str(path))
 
 
 def keys_from_commands(commands: np.ndarray, rate_hz: float, world_name: str, world_sha256: str) -> KeyRecording:

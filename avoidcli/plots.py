@@ -81,10 +81,12 @@ def trajectories_figure(world: World, tracks: Sequence[tuple[str, np.ndarray, bo
     return np.concatenate([legend, img], axis=0)
 
 
-def write_png(path, img: np.ndarray) -> None:
-    from .fileio import write_bytes
+def write_png(path, img: np.ndarray) -> str:
+    """Write ``img`` as PNG (atomically); returns the file's sha256."""
+    from .fileio import sha256_bytes, write_bytes
 
     ok, buf = cv2.imencode(".png", img)
     if not ok:
         raise RuntimeError(f"could not encode {path}")
     write_bytes(path, buf.tobytes())
+    return sha256_bytes(buf.tobytes())

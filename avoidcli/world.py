@@ -39,12 +39,16 @@ import numpy as np
 import yaml
 
 from .errors import AvoidError
-from .fileio import sha256_bytes
+from .fileio import read_text, sha256_bytes
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 10x faster
 WORLD_FORMAT = "avoid.world"
 WORLD_VERSION = 1
 KINDS = ("train", "test")
+# Sanity bounds a file must keep (a world outside them is a typo, not an experiment)
+START_CLEARANCE_M = 0.5  # free space around the start pose: a drone placed closer crashes on its first tick
+MAX_LENGTH_M, MAX_WIDTH_M, MAX_HEIGHT_M = 10_000.0, 1_000.0, 100.0
+NAME_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")  # names become file names
 
 
 class WorldError(AvoidError):
@@ -150,9 +154,23 @@ def _rgb(d: dict, key: str, where: str, src: str) -> tuple[float, float, float]:
     if "grey" in d and key == "rgb" and v is None:  # a grey level is accepted as shorthand
         g = _num(d, "grey", where, src)
         v = [g, g, g]
-    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(c, (int, float)) and 0 <= c <= 1 for c in v)):
+    if not (isinstance(v, list) and len(v) == 3
+            and all(isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= 1 for c in v)):
         raise WorldError(f"{src}: field '{where}{key}' must be [r, g, b] with each in [0, 1] (or 'grey: g'), got {v!r}")
     return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _count(d: dict, key: str, src: str) -> int:
+    v = d.get(key, 0)
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**63:
+        raise WorldError(f"{src}: field '{key}' must be an integer >= 0, got {v!r}")
+    return v
+
+
+def _at_most(v: float, limit: float, where: str, src: str) -> float:
+    if v > limit:
+        raise WorldError(f"{src}: field '{where}' is {v:g} m, more than the {limit:g} m a world may span; fix it")
+    return v
 
 
 def _mapping(d: Any, where: str, src: str) -> dict:
@@ -170,12 +188,15 @@ def world_from_dict(data: Any, src: str) -> World:
     for key in ("name", "kind"):
         if not isinstance(data.get(key), str) or not data.get(key):
             raise WorldError(f"{src}: field '{key}' must be a non-empty string")
+    if len(data["name"]) > 100 or not set(data["name"]) <= NAME_CHARS:
+        raise WorldError(f"{src}: field 'name' {data['name'][:40]!r} may hold only letters, digits, '_', '.' and '-' "
+                         "(at most 100): it names files")
     if data["kind"] not in KINDS:
         raise WorldError(f"{src}: field 'kind' must be one of {KINDS}, got {data['kind']!r}")
     arena = _mapping(data.get("arena"), "arena", src)
     start = _mapping(data.get("start"), "start", src)
-    length = _num(arena, "length_m", "arena.", src, positive=True)
-    width = _num(arena, "width_m", "arena.", src, positive=True)
+    length = _at_most(_num(arena, "length_m", "arena.", src, positive=True), MAX_LENGTH_M, "arena.length_m", src)
+    width = _at_most(_num(arena, "width_m", "arena.", src, positive=True), MAX_WIDTH_M, "arena.width_m", src)
     obstacles = []
     raw_obs = data.get("obstacles", [])
     if not isinstance(raw_obs, list):
@@ -187,27 +208,47 @@ def world_from_dict(data: Any, src: str) -> World:
         if shape not in ("cylinder", "box"):
             raise WorldError(f"{src}: field '{w}shape' must be 'cylinder' or 'box', got {shape!r}")
         ob = Obstacle(shape=shape, x_m=_num(o, "x_m", w, src), y_m=_num(o, "y_m", w, src),
-                      height_m=_num(o, "height_m", w, src, positive=True), rgb=_rgb(o, "rgb", w, src))
+                      height_m=_at_most(_num(o, "height_m", w, src, positive=True), MAX_HEIGHT_M, w + "height_m", src),
+                      rgb=_rgb(o, "rgb", w, src))
         if shape == "cylinder":
-            ob.radius_m = _num(o, "radius_m", w, src, positive=True)
+            ob.radius_m = _at_most(_num(o, "radius_m", w, src, positive=True), width, w + "radius_m", src)
         else:
-            ob.size_x_m = _num(o, "size_x_m", w, src, positive=True)
-            ob.size_y_m = _num(o, "size_y_m", w, src, positive=True)
+            ob.size_x_m = _at_most(_num(o, "size_x_m", w, src, positive=True), length, w + "size_x_m", src)
+            ob.size_y_m = _at_most(_num(o, "size_y_m", w, src, positive=True), width, w + "size_y_m", src)
+        if not (0 <= ob.x_m <= length and abs(ob.y_m) <= width / 2):
+            raise WorldError(f"{src}: obstacles[{i}] stands at ({ob.x_m:g}, {ob.y_m:g}), outside the arena "
+                             f"(0 <= x_m <= {length:g}, |y_m| <= {width / 2:g}); move it inside or delete it")
         obstacles.append(ob)
+    if "generator" in data and not isinstance(data["generator"], (dict, type(None))):
+        raise WorldError(f"{src}: field 'generator' must be a mapping (or left out)")
     world = World(
         name=data["name"], kind=data["kind"], length_m=length, width_m=width,
-        wall_height_m=_num(arena, "wall_height_m", "arena.", src, positive=True),
+        wall_height_m=_at_most(_num(arena, "wall_height_m", "arena.", src, positive=True), MAX_HEIGHT_M,
+                               "arena.wall_height_m", src),
         ground_rgb=_rgb(arena, "ground_rgb", "arena.", src), wall_rgb=_rgb(arena, "wall_rgb", "arena.", src),
         start_x_m=_num(start, "x_m", "start.", src), start_y_m=_num(start, "y_m", "start.", src),
         start_heading_deg=_num(start, "heading_deg", "start.", src),
         goal_x_m=_num(data, "goal_x_m", "", src), obstacles=obstacles,
-        seed=int(data.get("seed", 0)), index=int(data.get("index", 0)), attempt=int(data.get("attempt", 0)),
+        seed=_count(data, "seed", src), index=_count(data, "index", src), attempt=_count(data, "attempt", src),
         generator=data.get("generator") or {},
     )
-    if not 0 < world.start_x_m < world.goal_x_m < world.length_m:
-        raise WorldError(f"{src}: need 0 < start.x_m < goal_x_m < arena.length_m; fix those fields")
-    if abs(world.start_y_m) >= world.width_m / 2:
-        raise WorldError(f"{src}: field 'start.y_m' lies outside the side walls (|y| must be < width_m/2)")
+    if not 0 < world.start_x_m < world.length_m:
+        raise WorldError(f"{src}: field 'start.x_m' ({world.start_x_m:g}) must lie inside the arena (0 < x < arena.length_m = {length:g})")
+    if not world.start_x_m < world.goal_x_m < world.length_m:
+        raise WorldError(f"{src}: field 'goal_x_m' ({world.goal_x_m:g}) must lie ahead of the start (start.x_m = "
+                         f"{world.start_x_m:g}) and before the end wall (arena.length_m = {length:g}); move the goal")
+    if not abs(world.start_heading_deg) < 90:
+        raise WorldError(f"{src}: field 'start.heading_deg' ({world.start_heading_deg:g}) must lie in (-90, 90): "
+                         "the drone starts facing the goal side")
+    start = (world.start_x_m, world.start_y_m)
+    clear = Geometry.from_world(world).point_distance(*start)
+    if clear < START_CLEARANCE_M:
+        near = [i for i, o in enumerate(obstacles) if Geometry.from_world(World(**{**world.__dict__, "obstacles": [o]}))
+                .point_distance(*start, walls=False) < START_CLEARANCE_M]
+        what = f"obstacles[{near[0]}]" if near else "a wall"
+        where = f"lies inside {what}" if clear < 0 else f"is {clear:.2f} m from {what}"
+        raise WorldError(f"{src}: the start pose ({start[0]:g}, {start[1]:g}) {where}; keep at "
+                         f"least {START_CLEARANCE_M} m clear around it (move the start or the obstacle)")
     return world
 
 
@@ -216,7 +257,7 @@ def load_world(path: str | Path) -> World:
     if not path.is_file():
         raise WorldError(f"{path}: world file not found; generate worlds with 'avoid gen-world --out {path.parent}'")
     try:
-        data = yaml.load(path.read_text(), Loader=_YAML_LOADER)
+        data = yaml.load(read_text(path, "world file"), Loader=_YAML_LOADER)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f" line {mark.line + 1}:" if mark else ""

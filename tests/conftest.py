@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from avoidcli.config import Config, apply_overrides, from_dict
 
@@ -35,3 +37,29 @@ def set_args(cfg_overrides: list[str]) -> list[str]:
 @pytest.fixture
 def tiny(tmp_path):
     return tiny_config(tmp_path)
+
+
+# ---------------------------------------------------------------- fuzzing (tests/test_fuzz.py)
+# 'ci' (make test): a bounded, derandomised run, the same inputs every time; 'fuzz' (make fuzz):
+# many more inputs from a fresh random seed. No example database: nothing is written to the repo.
+settings.register_profile("ci", max_examples=150, derandomize=True, deadline=None, database=None,
+                          print_blob=True)
+settings.register_profile("fuzz", max_examples=int(os.environ.get("AVOID_FUZZ_EXAMPLES", "3000")), deadline=None,
+                          database=None, print_blob=True)
+settings.load_profile(os.environ.get("AVOID_FUZZ_PROFILE", "ci"))
+FUZZ_STATS: dict[str, dict[str, int]] = {}  # loader -> tried, loaded, refused, failed
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not FUZZ_STATS:
+        return
+    tr = terminalreporter
+    profile = os.environ.get("AVOID_FUZZ_PROFILE", "ci")
+    tr.section(f"fuzzing (hypothesis profile '{profile}')")
+    tr.write_line(f"{'loader':<22}{'inputs tried':>14}{'loaded':>10}{'refused':>10}{'failures':>10}")
+    total = {"tried": 0, "loaded": 0, "refused": 0, "failed": 0}
+    for name, s in FUZZ_STATS.items():
+        tr.write_line(f"{name:<22}{s['tried']:>14}{s['loaded']:>10}{s['refused']:>10}{s['failed']:>10}")
+        total = {k: total[k] + s[k] for k in total}
+    tr.write_line(f"{'all':<22}{total['tried']:>14}{total['loaded']:>10}{total['refused']:>10}{total['failed']:>10}")
+    tr.write_line("failures count every failing input, hypothesis's shrinking steps included; 0 means none found")
