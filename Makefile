@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo paper paper-studies human stages test fuzz bench worlds example-keys clean
+.PHONY: setup demo paper paper-studies human stages test fuzz repro bench worlds example-keys clean
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -67,6 +67,12 @@ test: setup
 FUZZ_EXAMPLES ?= 3000
 fuzz: setup
 	AVOID_FUZZ_PROFILE=fuzz AVOID_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -m fuzz -q -p no:cacheprovider
+
+# Reproducibility: the tiny pipeline twice (1 and then 2 workers, two folders), compared artifact
+# by artifact with 'avoid manifest --compare'; then one flipped byte per artifact kind must be
+# caught and named (tests/repro.py). About a minute; .ci/run runs it after make test.
+repro: setup
+	$(BIN)/python tests/repro.py
 
 bench: setup
 	$(BIN)/python benchmarks/run_all.py

@@ -501,6 +501,41 @@ def study_cmd(name: str = typer.Argument(..., help="density, appearance, checkpo
     console.print(f"wrote {run / 'studies' / name}/study.json and study.png")
 
 
+@app.command("manifest", epilog=(
+    "Examples:\n\n"
+    "  avoid manifest runs/quick                          # write runs/quick/run-manifest.json\n\n"
+    "  avoid manifest runs/quick --check                  # has any file changed since it was written?\n\n"
+    "  avoid manifest runs/a --compare runs/b             # are two runs the same, artifact by artifact?"))
+@handle_errors
+def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, with --compare, a run-manifest.json)."),
+                 compare: Optional[Path] = typer.Option(None, "--compare", help="Another run folder or run-manifest.json."),
+                 check: bool = typer.Option(False, "--check", help="Compare the folder with the manifest it holds."),
+                 progress: bool = ProgressOpt) -> None:
+    """Content hashes of every artifact of a run (wall times and paths left out), and comparisons.
+
+    Exits 1 and names the first differing artifact when --compare or --check finds a difference."""
+    from . import repro
+
+    if compare is not None or check:
+        result = repro.compare(run_dir, compare) if compare is not None else repro.check(run_dir)
+        what = f"{run_dir} against {compare}" if compare is not None else f"{run_dir} against its {repro.RUN_MANIFEST}"
+        if result["same"]:
+            console.print(f"same: {result['compared']} artifacts, {what}", highlight=False)
+            return
+        for d in result["differences"][:10]:
+            err_console.print(f"  {d['artifact']}: {d['what']}", highlight=False, soft_wrap=True)
+        first = result["differences"][0]
+        _fail(f"{len(result['differences'])} of {result['compared']} artifacts differ ({what}); the first: "
+              f"{first['artifact']} ({first['what']})")
+    path, manifest = repro.write(run_dir, progress=progress)
+    kinds: dict[str, list[int]] = {}
+    for a in manifest["artifacts"].values():
+        row = kinds.setdefault(a["kind"], [0, 0])
+        row[0] += 1
+        row[1] += a["bytes"]
+    _table(f"wrote {path}", ["kind", "artifacts", "MB"], [[k, n, b / 1e6] for k, (n, b) in sorted(kinds.items())])
+
+
 @app.command("results", epilog=(
     "Example:\n\n  avoid results --run runs/paper --out docs/RESULTS.md"))
 @handle_errors

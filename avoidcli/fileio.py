@@ -67,6 +67,19 @@ def write_bytes(path: str | Path, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
+def torch_bytes(obj: Any) -> bytes:
+    """``torch.save`` of ``obj`` as bytes. Saving to a path would name the zip's inner folder after
+    the file (a random temporary name here), so equal checkpoints would differ in bytes; saved
+    to a buffer, equal contents give equal bytes."""
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()
+
+
 def write_text(path: str | Path, text: str) -> None:
     write_bytes(path, text.encode())
 

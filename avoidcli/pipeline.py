@@ -11,6 +11,7 @@ Writes into ``run_dir``::
     report.json           per variant: data sizes, offline accuracy, closed-loop success with
                           95% intervals on the unseen and canonical worlds; the baselines' rows
     report.md             the same as a table
+    run-manifest.json     content hashes of every file above (avoidcli/repro.py)
 
 The network of the last variant is the run's result; its eval folder holds the trajectory
 pictures, and its train folder the loss and accuracy curves.
@@ -114,6 +115,9 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
               "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}
     write_json(run_dir / "report.json", report)
     write_text(run_dir / "report.md", report_markdown(report))
+    from . import repro
+
+    repro.write(run_dir)  # content hashes of every artifact: compare two runs with 'avoid manifest A --compare B'
     return report
 
 
@@ -136,8 +140,9 @@ def report_markdown(report: dict) -> str:
         pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
         lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
                      f"| {pct(r.get('train_acc'))} | {_rate(r['unseen'])} | {_rate(r['canonical'])} |")
-    lines += ["", f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
-              f"whole pipeline {report.get('elapsed_s', '-')} s):", "", *stage_time_table(report)]
+    # wall times differ from run to run by nature: marked so that 'avoid manifest' leaves them out
+    lines += ["", "<!-- avoid:volatile -->", f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
+              f"whole pipeline {report.get('elapsed_s', '-')} s):", "", *stage_time_table(report), "<!-- /avoid:volatile -->"]
     return "\n".join(lines) + "\n"
 
 

@@ -69,6 +69,8 @@ class EpisodeSpec:
 
     def sha256(self) -> str:
         d = {k: v for k, v in self.__dict__.items() if k not in ("world_file", "keys_file")}
+        if self.pilot == "network":  # identified by its weights below, wherever the file lies
+            d["config"] = {**d["config"], "record": {**d["config"]["record"], "checkpoint": ""}}
         if self.keys_file:
             d["keys_sha256"] = sha256_file(self.keys_file)
         if self.pilot == "network":
@@ -81,7 +83,7 @@ _WEIGHTS: dict[tuple, str] = {}
 
 def _weights_of(checkpoint: str) -> str:
     """The digest of a checkpoint's weights: what the network pilot flies with. Not the file's
-    bytes, which torch.save stamps with a random id, so equal weights give equal episodes."""
+    bytes, which also hold wall-clock metrics and paths, so equal weights give equal episodes."""
     st = Path(checkpoint).stat()
     key = (str(checkpoint), st.st_mtime_ns, st.st_size)
     if key not in _WEIGHTS:

@@ -15,7 +15,7 @@ import subprocess
 from pathlib import Path
 
 from .errors import AvoidError
-from .fileio import atomic_path, sha256_file, write_text
+from .fileio import sha256_file, torch_bytes, write_bytes, write_text
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
 SHIPPED_CHECKPOINT = Path("models") / "paper_3dcnn.pt"
@@ -64,7 +64,7 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     import torch
 
     src_sha = sha256_file(src)
-    if dst.is_file():  # torch.save stamps each file with a random id: rewrite only what changed
+    if dst.is_file():  # rewrite only what changed
         old = torch.load(dst, map_location="cpu", weights_only=False)
         if isinstance(old, dict) and old.get("shipped_from", {}).get("sha256") == src_sha:
             return sha256_file(dst)
@@ -72,8 +72,7 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     ck.pop("optimizer_state", None)
     ck["shipped_from"] = {"path": str(src), "sha256": src_sha}
     dst.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(dst) as tmp:
-        torch.save(ck, tmp)
+    write_bytes(dst, torch_bytes(ck))
     return sha256_file(dst)
 
 

@@ -5,7 +5,7 @@ Writes into the output folder::
     <out>/
       checkpoint.pt    format avoid.checkpoint v1 (torch.save of a dict):
                          format, version, model_state, optimizer_state, model_config,
-                         config (the whole resolved config), step, epoch, metrics (the last line),
+                         config (the whole resolved config), step, epoch, metrics (the last line, without its timings),
                          data: clip_length, image_size [h, w], class_names, norm_mean, norm_std,
                                clips_dir, clips_meta_sha256, train_clips, test_clips
       checkpoints/     with train.keep_checkpoints: step_NNNNNNN.pt, a copy of checkpoint.pt at
@@ -41,7 +41,7 @@ from . import CLASS_NAMES, LEFT, RIGHT
 from .clips import ClipData
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import atomic_path, remove_stale_temps, sha256_file, write_bytes, write_json, write_text
+from .fileio import atomic_path, remove_stale_temps, sha256_file, torch_bytes, write_bytes, write_json, write_text
 from .models import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, build_model,
                      load_checkpoint, normalise)
 from .paths import CLIP_META, RESOLVED_CONFIG
@@ -193,8 +193,7 @@ def _save_checkpoint(path: Path, model, opt, cfg: Config, data_info: dict, step:
         "optimizer_state": opt.state_dict(), "model_config": to_dict(cfg.model), "config": to_dict(cfg),
         "data": data_info, "step": step, "epoch": epoch, "metrics": metrics,
     }
-    with atomic_path(path) as tmp:
-        torch.save(ck, tmp)
+    write_bytes(path, torch_bytes(ck))
 
 
 def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = False, progress: bool = True,
@@ -336,7 +335,9 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
             with open(out / METRICS, "a" if (out / METRICS).is_file() and len(metrics) > 1 else "w") as f:
                 f.write(json.dumps(last) + "\n")
             bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
-            _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // batches.steps_per_epoch, last)
+            # the checkpoint keeps what the seed reproduces; wall-clock timings stay in metrics.jsonl
+            timeless = {k: v for k, v in last.items() if k not in ("time_s", "clips_per_s")}
+            _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // batches.steps_per_epoch, timeless)
             if tc.keep_checkpoints:  # for studies of offline accuracy against closed-loop success
                 (out / KEPT_DIR).mkdir(exist_ok=True)
                 write_bytes(out / KEPT_DIR / f"step_{step:07d}.pt", ck_path.read_bytes())
@@ -353,7 +354,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     # metrics.jsonl was appended line by line; rewrite it whole so it matches the checkpoint exactly
     write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
     if metrics:
-        plot_curves(metrics, out / CURVES, f"{out}  ({data_info['train_clips']} train / {data_info['test_clips']} test clips)")
+        plot_curves(metrics, out / CURVES, f"{out.parent.name}/{out.name}  ({data_info['train_clips']} train / {data_info['test_clips']} test clips)")
     write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": 1, "files": {
         p.name: sha256_file(p) for p in (ck_path, out / METRICS, out / CURVES, out / RESOLVED_CONFIG) if p.is_file()}})
     return {**last, "steps": step, "total_steps": total_steps, "checkpoint": str(ck_path),

@@ -230,21 +230,26 @@ def test_a_canonical_map_listed_twice_is_flown_once_as_canonical(tmp_path):
 
 
 def test_dagger_episodes_follow_the_checkpoints_weights_not_its_bytes(data, tmp_path):
-    # torch.save stamps every file with a random id: the same weights saved again must leave a
-    # DAgger episode's spec (and so its file and the reuse of finished episodes) unchanged
+    # A checkpoint holds wall-clock metrics and paths besides its weights: the same weights in
+    # another file, at another path, must leave a DAgger episode's spec (and so its file and
+    # the reuse of finished episodes) unchanged
     import copy
 
+    from avoidcli.fileio import torch_bytes
+
     cfg, tmp = data
-    ck = tmp_path / "checkpoint.pt"
-    ck.write_bytes((tmp / "train" / "checkpoint.pt").read_bytes())
     c = copy.deepcopy(cfg)
-    c.record.pilot, c.record.checkpoint = "network", str(ck)
+    c.record.pilot, c.record.checkpoint = "network", str(tmp / "train" / "checkpoint.pt")
     before = record.episode_specs(c, tmp / "worlds", None)[0].sha256()
-    old_bytes = ck.read_bytes()
-    torch.save(torch.load(ck, weights_only=False), ck)
-    assert ck.read_bytes() != old_bytes
+    state = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)
+    assert torch_bytes(state) == (tmp / "train" / "checkpoint.pt").read_bytes()  # equal contents, equal bytes
+    state["metrics"]["test/acc"] += 0.5  # not the weights
+    ck = tmp_path / "elsewhere" / "checkpoint.pt"
+    ck.parent.mkdir()
+    ck.write_bytes(torch_bytes(state))
+    c.record.checkpoint = str(ck)
+    assert ck.read_bytes() != (tmp / "train" / "checkpoint.pt").read_bytes()
     assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() == before
-    state = torch.load(ck, weights_only=False)
     next(iter(state["model_state"].values())).add_(1.0)  # other weights: another spec
     torch.save(state, ck)
     assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() != before
