@@ -13,7 +13,9 @@ Writes into the output folder::
       index.npz     (format below)    clips are windows into frames.npy, never copies
       meta.json     format avoid.clips v1: clip_length, image_size [h, w], class_names,
                     counts per split and class, the episodes (source folder and file, world,
-                    outcome, split, first frame, length), the sources' manifest hashes, config
+                    outcome, split, first frame, length), the sources' manifest hashes, config,
+                    files {name: sha256} of frames.npy, index.npz and config.yaml (checked
+                    whenever the clips are opened); written last
       config.yaml   the resolved config
 
 ``index.npz``::
@@ -34,7 +36,6 @@ that has just started has seen nothing earlier), so every frame ends one clip.
 
 from __future__ import annotations
 
-import json
 from collections import deque
 from pathlib import Path
 
@@ -44,7 +45,7 @@ import numpy as np
 from . import CLASS_NAMES
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import atomic_path, save_npz, sha256_file, write_json, write_text
+from .fileio import atomic_path, check_file_hashes, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
 from .paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META, MANIFEST, RESOLVED_CONFIG
 from .record import load_episode, read_manifest
 
@@ -105,17 +106,17 @@ class ClipBuffer:
 class ClipData:
     """preprocess's output, opened for reading (frames memory-mapped)."""
 
-    def __init__(self, folder: str | Path):
+    def __init__(self, folder: str | Path, verify: bool = True):
         folder = Path(folder)
         meta_path = folder / CLIP_META
         if not folder.is_dir():
             raise AvoidError(f"{folder}: clips folder not found; run 'avoid preprocess --out {folder}' first")
         if not meta_path.is_file():
             raise AvoidError(f"{meta_path}: missing; {folder} is not a finished 'avoid preprocess' output")
-        self.meta = json.loads(meta_path.read_text())
-        if self.meta.get("format") != CLIPS_FORMAT or self.meta.get("version") != CLIPS_VERSION:
-            raise AvoidError(f"{meta_path}: format {self.meta.get('format')} v{self.meta.get('version')} is not "
-                             f"{CLIPS_FORMAT} v{CLIPS_VERSION}; run 'avoid preprocess' again")
+        fix = f"run 'avoid preprocess --out {folder}' again"
+        self.meta = read_json(meta_path, CLIPS_FORMAT, CLIPS_VERSION, fix)
+        if verify:  # one read of each file: cheap next to training on it
+            check_file_hashes(folder, self.meta.get("files"), meta_path, fix)
         self.folder = folder
         self.frames = np.load(folder / CLIP_FRAMES, mmap_mode="r")
         with np.load(folder / CLIP_INDEX) as z:
@@ -267,6 +268,7 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
                      for e, sp, s, n in zip(kept, split, starts, lengths)],
         "config": to_dict(pp),
     }
-    write_json(out / CLIP_META, meta)
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    meta["files"] = file_hashes(out, (CLIP_FRAMES, CLIP_INDEX, RESOLVED_CONFIG))
+    write_json(out / CLIP_META, meta)  # last: a folder with meta.json is a finished one
     return meta

@@ -45,7 +45,7 @@ from . import CLASS_NAMES
 from .clips import ClipBuffer, ClipData
 from .config import Config, dump_config
 from .errors import AvoidError
-from .fileio import atomic_path, save_npz, sha256_file, write_json, write_text
+from .fileio import atomic_path, check_file_hashes, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
 from .paths import REPO_WORLDS, RESOLVED_CONFIG
 from .pilots import ScriptedPilot, StraightPilot
 from .sim import SUCCESS, AvoidEnv, Flight
@@ -400,9 +400,18 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
                                               "rows": rows, "offline": offline})
         write_text(out / RESOLVED_CONFIG, dump_config(cfg))
         return {"shard": list(shard), "rows": rows, "closed_loop": stats}
-    summary = write_combined(out, world_list, rows, tracks, offline, ck)
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    summary = write_combined(out, world_list, rows, tracks, offline, ck)
     summary["_closed_loop"] = {"decisions": stats["decisions"], "elapsed_s": stats["elapsed_s"]}
+    return summary
+
+
+def load_summary(path: str | Path) -> dict:
+    """An eval folder's summary.json, checked for format, version and the files it lists."""
+    path = Path(path)
+    fix = f"run 'avoid eval --out {path.parent}' again"
+    summary = read_json(path, EVAL_FORMAT, EVAL_VERSION, fix)
+    check_file_hashes(path.parent, summary.get("files"), path, fix)
     return summary
 
 
@@ -420,12 +429,16 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
     canon = [w["name"] for w in world_list if w["canonical"]] or [w["name"] for w in world_list[:3]]
     figs = [cv2.imread(str(out / "trajectories" / f"{n}.png")) for n in canon]
     write_png(out / "trajectories.png", _stack(figs))
+    written = ["results.jsonl", "trajectories.npz", "trajectories.png", RESOLVED_CONFIG,
+               *sorted(str(p.relative_to(out)) for p in (out / "trajectories").glob("*.png")),
+               *sorted(p.name for p in out.glob("video_*.mp4"))]
     summary = {
         "format": EVAL_FORMAT, "version": EVAL_VERSION, "checkpoint": checkpoint, "worlds": world_list,
         "policies": summarise(rows), "offline": offline,
         "paper": {"train_accuracy": 0.96, "test_accuracy": 0.81, "test_maps_crossed": "3/3"},
+        "files": file_hashes(out, [f for f in written if (out / f).is_file()]),
     }
-    write_json(out / "summary.json", summary)
+    write_json(out / "summary.json", summary)  # last: an eval folder with summary.json is a finished one
     return summary
 
 

@@ -50,6 +50,39 @@ def read_text(path: str | Path, what: str) -> str:
         raise AvoidError(f"{path}: cannot read this {what} ({e.strerror}); check the path and its permissions") from None
 
 
+def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
+    """A JSON file avoid wrote, checked for its format and version; ``fix`` ends every error."""
+    path = Path(path)
+    if not path.is_file():
+        raise AvoidError(f"{path}: missing; {fix}")
+    try:
+        data = json.loads(read_text(path, f"{fmt} file"))
+    except json.JSONDecodeError as e:
+        raise AvoidError(f"{path}: line {e.lineno}: not valid JSON (truncated or edited?); {fix}") from None
+    found = data.get("format") if isinstance(data, dict) else None
+    if found != fmt:
+        raise AvoidError(f"{path}: not an {fmt} file (its format is {found!r}); {fix}")
+    if data.get("version") != version:
+        raise AvoidError(f"{path}: {fmt} version {data.get('version')!r} is not one this avoid reads ({version}); {fix}")
+    return data
+
+
+def file_hashes(folder: str | Path, names) -> dict[str, str]:
+    """{name: sha256} of the files ``names`` in ``folder`` (for a stage's manifest)."""
+    return {n: sha256_file(Path(folder) / n) for n in names}
+
+
+def check_file_hashes(folder: str | Path, files: dict, listed_in: str | Path, fix: str) -> None:
+    """Each file a manifest lists is there and has the content hash it lists (else one line naming it)."""
+    for name, want in (files or {}).items():
+        p = Path(folder) / name
+        if not p.is_file():
+            raise AvoidError(f"{p}: missing, though {listed_in} lists it; {fix}")
+        if sha256_file(p) != want:
+            raise AvoidError(f"{p}: does not match its sha256 in {listed_in}: the file is truncated, corrupted or "
+                             f"swapped; {fix}")
+
+
 def remove_stale_temps(folder: str | Path) -> int:
     """Delete the temporary files that ``atomic_path`` leaves behind when a process is killed
     mid-write (``.<name>.<random>.tmp``); a rerun starts clean. Returns how many it removed."""

@@ -125,6 +125,9 @@ def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int
     if manifest_path.is_file():
         try:
             old = json.loads(manifest_path.read_text())
+            if old.get("format") == WORLDS_MANIFEST_FORMAT and old.get("version") != WORLDS_MANIFEST_VERSION:
+                raise AvoidError(f"{manifest_path}: {WORLDS_MANIFEST_FORMAT} version {old.get('version')!r} is not one "
+                                 f"this avoid reads ({WORLDS_MANIFEST_VERSION}); delete it or write the worlds into another folder")
             if old.get("format") == WORLDS_MANIFEST_FORMAT:
                 entries = {e["name"]: e for e in old.get("worlds", [])}
         except (json.JSONDecodeError, KeyError, TypeError):

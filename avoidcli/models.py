@@ -176,17 +176,20 @@ def _check_train_manifest(path) -> None:
     """A checkpoint beside the manifest its training wrote must be the file it lists."""
     import json
 
-    from .fileio import sha256_file
+    from .fileio import read_text, sha256_file
 
     manifest = path.parent / TRAIN_MANIFEST
     if not manifest.is_file():
         return
     try:
-        m = json.loads(manifest.read_text())
+        m = json.loads(read_text(manifest, "training manifest"))
     except ValueError:
         raise AvoidError(f"{manifest}: not valid JSON; train again to rewrite it") from None
     if not isinstance(m, dict) or m.get("format") != TRAIN_MANIFEST_FORMAT:
         return  # another stage's manifest: not ours to check
+    if m.get("version") != 1:
+        raise AvoidError(f"{manifest}: {TRAIN_MANIFEST_FORMAT} version {m.get('version')!r} is not one this avoid reads (1); "
+                         "train again with this avoid")
     want = (m.get("files") or {}).get(path.name)
     if want and sha256_file(path) != want:
         raise AvoidError(f"{path}: does not match {manifest} (sha256): the checkpoint was swapped or changed after "

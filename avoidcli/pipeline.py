@@ -28,6 +28,9 @@ from .fileio import write_json, write_text
 from .paths import RESOLVED_CONFIG, WORLDS_DIR
 
 
+REPORT_FORMAT, REPORT_VERSION = "avoid.report", 1
+
+
 def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None) -> dict:
     pol = summary["policies"]["network"]
     off = summary.get("offline") or {}
@@ -109,7 +112,7 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
     rows += baseline_rows(first)
     from .results import code_version
 
-    report = {"format": "avoid.report", "version": 1, "run_dir": str(run_dir), "code": code_version(), "rows": rows,
+    report = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "run_dir": str(run_dir), "code": code_version(), "rows": rows,
               "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
               "gen_world_s": round(gen_world_s, 1),
               "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}

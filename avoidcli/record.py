@@ -44,7 +44,7 @@ import numpy as np
 from . import STRAIGHT
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
+from .fileio import read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
 from .paths import MANIFEST, RESOLVED_CONFIG, episode_file
 from .world import load_world, load_worlds
 
@@ -386,13 +386,7 @@ def read_manifest(demos_dir: str | Path) -> dict:
         raise AvoidError(f"{demos_dir}: demonstrations folder not found; run 'avoid record --out {demos_dir}' first")
     if not path.is_file():
         raise AvoidError(f"{path}: missing; {demos_dir} is not a finished 'avoid record' output (rerun record to finish it)")
-    try:
-        m = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise AvoidError(f"{path}: line {e.lineno}: not valid JSON; rerun 'avoid record' to rewrite it") from None
-    if m.get("format") != DEMOS_FORMAT or m.get("version") != DEMOS_VERSION:
-        raise AvoidError(f"{path}: format {m.get('format')} v{m.get('version')} is not {DEMOS_FORMAT} v{DEMOS_VERSION}; record again")
-    return m
+    return read_json(path, DEMOS_FORMAT, DEMOS_VERSION, f"rerun 'avoid record --out {demos_dir}' (finished episodes are reused)")
 
 
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:

@@ -9,13 +9,12 @@ that ``avoid eval`` can fly it without training.
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 from pathlib import Path
 
 from .errors import AvoidError
-from .fileio import sha256_file, torch_bytes, write_bytes, write_text
+from .fileio import read_json, sha256_file, torch_bytes, write_bytes, write_text
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
 SHIPPED_CHECKPOINT = Path("models") / "paper_3dcnn.pt"
@@ -23,7 +22,20 @@ PIPELINE_CMD = "Command: `avoid pipeline --config configs/paper.yaml` (the first
 
 
 def _load(path: Path) -> dict | None:
-    return json.loads(path.read_text()) if path.is_file() else None
+    """One of the run's JSON files, checked for its format and version (None when missing)."""
+    from .clips import CLIPS_FORMAT, CLIPS_VERSION
+    from .evaluate import load_summary
+    from .pipeline import REPORT_FORMAT, REPORT_VERSION
+    from .studies import STUDY_FORMAT, STUDY_VERSION
+
+    if not path.is_file():
+        return None
+    if path.name == "summary.json":
+        return load_summary(path)
+    fmt, version, fix = {"report.json": (REPORT_FORMAT, REPORT_VERSION, "run 'avoid pipeline' again"),
+                         "meta.json": (CLIPS_FORMAT, CLIPS_VERSION, "run 'avoid preprocess' again"),
+                         "study.json": (STUDY_FORMAT, STUDY_VERSION, "run 'avoid study' again")}[path.name]
+    return read_json(path, fmt, version, fix)
 
 
 def _pct(v, digits: int = 1) -> str:

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from .errors import AvoidError
+from .fileio import read_text
 
 
 def parse_shard(text: str | None) -> tuple[int, int] | None:
@@ -30,8 +31,12 @@ def collect(shard_dirs: list[str | Path], pattern: str, what: str, keys: tuple[s
         if not found:
             raise AvoidError(f"{d}: no {what} shard file ({pattern}); run it with --shard K/N into this folder")
         for f in found:
-            m = json.loads(f.read_text())
-            k, n = m["shard"]
+            try:
+                m = json.loads(read_text(f, f"{what} shard file"))
+                k, n = m["shard"]
+            except (ValueError, KeyError, TypeError):
+                raise AvoidError(f"{f}: not a readable {what} shard file (JSON with 'shard': [K, N]); "
+                                 f"rerun '{what} --shard' into {d}") from None
             if k in shards:
                 raise AvoidError(f"{f}: shard {k}/{n} given twice; pass each shard folder once")
             shards[k] = (d, m)

@@ -31,14 +31,13 @@ of the pipeline's own folder):
 from __future__ import annotations
 
 import copy
-import json
 from pathlib import Path
 
 import numpy as np
 
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import sha256_file, write_json, write_text
+from .fileio import read_json, sha256_file, write_json, write_text
 
 STUDY_FORMAT, STUDY_VERSION = "avoid.study", 1
 STUDIES = ("density", "appearance", "checkpoints", "split", "models", "data")
@@ -55,10 +54,10 @@ APPEARANCE = {
 
 def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
     """The pipeline's final variant and its checkpoint, from report.json."""
-    report = run_dir / "report.json"
-    if not report.is_file():
-        raise AvoidError(f"{report}: not found; run 'avoid pipeline --set run_dir={run_dir}' first")
-    final = json.loads(report.read_text())["final"]
+    from .pipeline import REPORT_FORMAT, REPORT_VERSION
+
+    final = read_json(run_dir / "report.json", REPORT_FORMAT, REPORT_VERSION,
+                      f"run 'avoid pipeline --set run_dir={run_dir}' first")["final"]
     ck = Path(final["eval_dir"]).parent / "train" / "checkpoint.pt"
     if not ck.is_file():
         raise AvoidError(f"{ck}: the final variant's checkpoint is missing; rerun the pipeline")
@@ -212,7 +211,9 @@ def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[di
     from .paths import WORLDS_DIR
 
     worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
-    bc_meta = json.loads((run_dir / "bc" / "clips" / "meta.json").read_text())
+    from .clips import ClipData
+
+    bc_meta = ClipData(run_dir / "bc" / "clips").meta
     per_episode = bc_meta["frames"] / len(bc_meta["episodes"])
     rows = []
     for minutes in cfg.study.data_minutes:

@@ -261,8 +261,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         opt.load_state_dict(ck["optimizer_state"])
         step = int(ck["step"])
         if (out / METRICS).is_file():
-            metrics = [json.loads(l) for l in (out / METRICS).read_text().splitlines() if l.strip()]
-            metrics = [m for m in metrics if m["step"] <= step]
+            metrics = read_metrics(out / METRICS, step)
     elif tc.init_from:
         ck = load_checkpoint(tc.init_from)
         _check_compatible(ck, data_info, Path(tc.init_from))
@@ -360,6 +359,22 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     return {**last, "steps": step, "total_steps": total_steps, "checkpoint": str(ck_path),
             "amp": str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32", "device": str(device),
             "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}
+
+
+def read_metrics(path: Path, up_to_step: int) -> list[dict]:
+    """metrics.jsonl's lines up to a checkpoint's step. The file is appended line by line, so a
+    run killed mid-write may leave its last line torn: that one line is dropped (its step is
+    redone), a torn line anywhere else is an error."""
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+    metrics = []
+    for i, ln in enumerate(lines):
+        try:
+            metrics.append(json.loads(ln))
+        except ValueError:
+            if i == len(lines) - 1:
+                break
+            raise AvoidError(f"{path}: line {i + 1} is not JSON; delete the file and train again without --resume") from None
+    return [m for m in metrics if isinstance(m, dict) and m.get("step", 0) <= up_to_step]
 
 
 def _check_compatible(ck: dict, data_info: dict, path: Path) -> None:

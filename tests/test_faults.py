@@ -98,3 +98,43 @@ def test_a_truncated_episode_and_a_swapped_checkpoint_are_refused_by_name(tmp_pa
     (tmp_path / "a" / "checkpoint.pt").write_bytes((tmp_path / "b" / "checkpoint.pt").read_bytes())  # swapped
     with pytest.raises(AvoidError, match=r"a/checkpoint.pt: does not match .*manifest.json \(sha256\): the checkpoint was swapped"):
         load_checkpoint(tmp_path / "a" / "checkpoint.pt")
+
+
+def test_inputs_of_an_unknown_format_version_are_refused(tmp_path):
+    import json
+
+    import pytest
+
+    from avoidcli import clips, record
+    from avoidcli.clips import ClipData
+    from avoidcli.errors import AvoidError
+
+    cfg = tiny_config(tmp_path, *TINY, "record.episodes=2")
+    gen_world.run(cfg, tmp_path / "worlds", progress=False)
+    record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
+    clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+    for path, fmt, load in ((tmp_path / "demos" / "manifest.json", "avoid.demos", lambda: record.read_manifest(tmp_path / "demos")),
+                            (tmp_path / "clips" / "meta.json", "avoid.clips", lambda: ClipData(tmp_path / "clips"))):
+        good = path.read_text()
+        path.write_text(json.dumps({**json.loads(good), "version": 7}))
+        with pytest.raises(AvoidError, match=rf"{path.name}: {fmt} version 7 is not one this avoid reads \(1\)"):
+            load()
+        path.write_text(good[: len(good) // 2])  # torn
+        with pytest.raises(AvoidError, match=rf"{path.name}: line \d+: not valid JSON \(truncated or edited\?\)"):
+            load()
+        path.write_text(good)
+
+
+def test_a_torn_last_metrics_line_is_redone_on_resume(tmp_path):
+    from avoidcli.train import read_metrics
+
+    path = tmp_path / "metrics.jsonl"
+    path.write_text('{"step": 4, "train/loss": 1.0}\n{"step": 8, "train/loss": 0.9}\n{"step": 12, "tra')
+    assert [m["step"] for m in read_metrics(path, 8)] == [4, 8]
+    path.write_text('{"step": 4, "tra\n{"step": 8, "train/loss": 0.9}\n')
+    import pytest
+
+    from avoidcli.errors import AvoidError
+
+    with pytest.raises(AvoidError, match="metrics.jsonl: line 1 is not JSON"):
+        read_metrics(path, 8)

@@ -8,6 +8,7 @@ import torch
 from typer.testing import CliRunner
 
 from avoidcli import clips, evaluate, gen_world, record, train
+from avoidcli.errors import AvoidError
 from avoidcli.cli import app
 from avoidcli.models import NetworkPolicy, load_checkpoint
 from avoidcli.train import weights_digest
@@ -150,6 +151,21 @@ def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
     assert "network" in r.output and "scripted" in r.output and "straight" in r.output
     summary = json.loads((tmp_path / "run" / "eval" / "summary.json").read_text())
     assert summary["format"] == "avoid.eval" and set(summary["policies"]) == {"network", "straight", "scripted"}
+    # Every stage's manifest lists the content hash of what it wrote; readers check them
+    from avoidcli.evaluate import load_summary
+
+    run = tmp_path / "run"
+    assert set(summary["files"]) >= {"results.jsonl", "trajectories.npz", "trajectories.png", "config.yaml"}
+    assert set(json.loads((run / "clips" / "meta.json").read_text())["files"]) == {"frames.npy", "index.npz", "config.yaml"}
+    load_summary(run / "eval" / "summary.json")
+    results = run / "eval" / "results.jsonl"
+    results.write_text(results.read_text().replace('"success"', '"crash"', 1))
+    with pytest.raises(AvoidError, match=r"eval/results.jsonl: does not match its sha256 in .*summary.json"):
+        load_summary(run / "eval" / "summary.json")
+    frames = run / "clips" / "frames.npy"
+    frames.write_bytes(frames.read_bytes()[:-100])  # truncated
+    r = runner.invoke(app, ["train", *s, "--no-progress"])
+    assert r.exit_code == 1 and "clips/frames.npy: does not match its sha256 in" in r.output and "Traceback" not in r.output
 
 
 def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
