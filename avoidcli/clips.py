@@ -45,7 +45,7 @@ import numpy as np
 from . import CLASS_NAMES
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import atomic_path, check_file_hashes, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
+from .fileio import atomic_path, check_file_hashes, check_free_disk, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
 from .paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META, MANIFEST, RESOLVED_CONFIG
 from .record import load_episode, read_manifest
 
@@ -203,6 +203,7 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     h, w = pp.image_size
     lag_ticks = int(round(pp.label_lag_ms / 1000.0 * cfg.sim.control_hz))
     labels = np.empty(total, np.uint8)
+    check_free_disk(out, total * (h * w + 17), f"preprocessing {total} frames at {h}x{w}")  # frames, labels, index
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / CLIP_FRAMES) as tmp:
         frames = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.uint8, shape=(total, h, w))

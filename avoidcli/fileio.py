@@ -83,6 +83,19 @@ def check_file_hashes(folder: str | Path, files: dict, listed_in: str | Path, fi
                              f"swapped; {fix}")
 
 
+def check_free_disk(folder: str | Path, need_bytes: float, what: str) -> None:
+    """Refuse, before any work, a job whose output would not fit the free disk under ``folder``."""
+    import shutil
+
+    p = Path(folder).absolute()
+    while not p.exists():
+        p = p.parent
+    free = shutil.disk_usage(p).free
+    if need_bytes > free:
+        raise AvoidError(f"{folder}: {what} needs about {need_bytes / 1e9:.2f} GB, but only {free / 1e9:.2f} GB is free "
+                         f"there; free some space, write elsewhere (--out or --set run_dir=...), or make the job smaller")
+
+
 def remove_stale_temps(folder: str | Path) -> int:
     """Delete the temporary files that ``atomic_path`` leaves behind when a process is killed
     mid-write (``.<name>.<random>.tmp``); a rerun starts clean. Returns how many it removed."""

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from .config import Config, dump_config
-from .fileio import write_json, write_text
+from .fileio import check_free_disk, write_json, write_text
 from .paths import RESOLVED_CONFIG, WORLDS_DIR
 
 
@@ -50,6 +50,24 @@ def baseline_rows(summary: dict) -> list[dict]:
             for p in ("straight", "scripted") if p in summary["policies"]]
 
 
+def estimate_bytes(cfg: Config, worlds: Path) -> float:
+    """About how much the whole run writes: every variant's episodes and clips (the rest is small)."""
+    from . import record
+
+    specs = record.episode_specs(cfg, worlds, None)
+    per_episode = record.estimate_bytes(cfg, specs) / max(len(specs), 1)
+    cam, (h, w) = cfg.sim.camera, cfg.preprocess.image_size
+    frames_per_episode = per_episode / (cam.width * cam.height * 3 + 64)
+    n, rounds, per_round = cfg.record.episodes, cfg.dagger.rounds if cfg.pipeline.dagger else 0, cfg.dagger.episodes
+    recorded = 2 * n + rounds * per_round  # bc, noise, then each DAgger round's new episodes
+    in_clips = 2 * n + sum(n + r * per_round for r in range(1, rounds + 1))  # DAgger aggregates
+    return recorded * per_episode + in_clips * frames_per_episode * (h * w + 17)
+
+
+def folder_bytes(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
+
+
 def run(cfg: Config, progress: bool = True, log=print) -> dict:
     from . import clips, dagger, evaluate, gen_world, record, train
 
@@ -62,6 +80,7 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
     t_gen = time.perf_counter()
     gen_world.run(cfg, worlds, progress=progress)
     gen_world_s = time.perf_counter() - t_gen
+    check_free_disk(run_dir, estimate_bytes(cfg, worlds) - folder_bytes(run_dir), "this pipeline run")
     rows, summaries = [], {}
 
     def variant(name: str, vcfg: Config, demos_dirs: list[Path] | None = None) -> tuple[Path, Path]:

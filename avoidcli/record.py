@@ -44,7 +44,7 @@ import numpy as np
 from . import STRAIGHT
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
+from .fileio import check_free_disk, read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
 from .paths import MANIFEST, RESOLVED_CONFIG, episode_file
 from .world import load_world, load_worlds
 
@@ -302,6 +302,27 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     return specs
 
 
+def estimate_bytes(cfg: Config, specs: list[EpisodeSpec]) -> float:
+    """About how many bytes the episode files of ``specs`` take: a straight crossing of each
+    one's world at sim.speed_mps (a keystroke replay: its recorded length), with a margin for
+    turns, in uncompressed RGB frames at the camera's size."""
+    cam, hz = cfg.sim.camera, cfg.sim.control_hz
+    per_tick = cam.width * cam.height * 3 + 64  # frame, plus label, action, pose, clearance, time
+    lengths: dict[str, float] = {}
+    total = 0.0
+    for s in specs:
+        if s.world_file not in lengths:
+            w = load_world(s.world_file)
+            lengths[s.world_file] = (w.goal_x_m - w.start_x_m) / cfg.sim.speed_mps
+        seconds = lengths[s.world_file] * 1.2
+        if s.keys_file:
+            from .keys import load_keys
+
+            seconds = load_keys(s.keys_file).end_s
+        total += seconds * hz * per_tick
+    return total
+
+
 def shard_manifest_name(k: int, n: int) -> str:
     return f"manifest.shard-{k}-of-{n}.json"
 
@@ -331,6 +352,7 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
                 pass
         todo.append(spec)
     reused = len(rows)
+    check_free_disk(out, estimate_bytes(cfg, todo), f"recording {len(todo)} episodes")
     workers = max(1, min(cfg.record.workers, len(todo) or 1))
     t0 = time.perf_counter()
     bar = tqdm(total=len(todo), desc="record", unit="episode", disable=not progress)

@@ -95,13 +95,15 @@ class Batches:
         self.flip = flip
         self.train_ends = data.clips("train")
         self.steps_per_epoch = max(1, math.ceil(len(self.train_ends) / batch_size))
-        self.frames = torch.from_numpy(np.array(data.frames))  # (F, h, w) uint8, read into RAM
-        self.labels = torch.from_numpy(data.labels.astype(np.int64))
+        # frames.npy stays memory-mapped: a batch gathers its clips from the map (as fast as from
+        # RAM, measured), so memory does not grow with the dataset; the OS caches what is read
+        self.frames = data.frames  # (F, h, w) uint8
+        self.labels = data.labels  # (F,) uint8
         self._perm_epoch, self._perm = -1, None
 
     def clips(self, ends: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        idx = torch.from_numpy(self.data.windows(ends))
-        return self.frames[idx], self.labels[torch.from_numpy(ends)]
+        x = np.asarray(self.frames[self.data.windows(ends)])  # (B, T, h, w): a copy, not a view of the map
+        return torch.from_numpy(x), torch.from_numpy(self.labels[ends].astype(np.int64))
 
     def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor]:
         epoch, i = divmod(step, self.steps_per_epoch)
@@ -125,6 +127,22 @@ def class_weights(labels: np.ndarray, mode: str) -> torch.Tensor | None:
     counts = np.bincount(labels, minlength=len(CLASS_NAMES)).astype(np.float64)
     w = np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / len(CLASS_NAMES), 0.0)
     return torch.tensor(w, dtype=torch.float32)
+
+
+def frame_statistics(frames: np.ndarray, indices: np.ndarray, chunk: int = 4096) -> tuple[float, float]:
+    """Mean and standard deviation (+1e-6) of the pixels of ``frames[indices]`` (uint8), exactly:
+    integer sums over chunks of the memory-mapped frames, so memory stays flat however many
+    frames there are, and the result does not depend on the chunking."""
+    counts = np.zeros(256, np.int64)  # a histogram of grey levels: the sums follow from it exactly
+    for i in range(0, len(indices), chunk):
+        counts += np.bincount(np.asarray(frames[indices[i:i + chunk]]).ravel(), minlength=256)
+    levels = np.arange(256, dtype=np.int64)
+    total, squares = int((counts * levels).sum()), int((counts * levels * levels).sum())
+    n = len(indices) * int(np.prod(frames.shape[1:]))
+    if n == 0:
+        raise AvoidError("train: the training split holds no frames; record more episodes or lower preprocess.test_fraction")
+    variance = (n * squares - total * total) / (n * n)  # exact in integers, then one rounding
+    return total / n, math.sqrt(variance) + 1e-6
 
 
 # --------------------------------------------------------------------- eval
@@ -235,9 +253,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
     # ---- data and normalisation (training split only)
     batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment)
-    train_frames = np.unique(data.windows(data.clips("train")))
-    sample = np.asarray(data.frames[train_frames[:: max(1, len(train_frames) // 20000)]], dtype=np.float64)
-    mean, std = float(sample.mean()), float(sample.std() + 1e-6)
+    mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
     data_info = {
         "clip_length": data.clip_length, "image_size": list(data.image_size), "class_names": list(CLASS_NAMES),
         "norm_mean": mean, "norm_std": std, "clips_dir": str(clips_dir),

@@ -9,13 +9,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_eval  # noqa: E402
+import bench_memory  # noqa: E402
 import bench_preprocess  # noqa: E402
 import bench_record  # noqa: E402
 import bench_render  # noqa: E402
 import bench_train  # noqa: E402
 from common import print_table, write_results  # noqa: E402
 
-BENCHES = [bench_record, bench_render, bench_preprocess, bench_train, bench_eval]
+BENCHES = [bench_record, bench_render, bench_preprocess, bench_train, bench_eval, bench_memory]
 
 
 def main() -> int:

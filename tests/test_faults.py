@@ -138,3 +138,32 @@ def test_a_torn_last_metrics_line_is_redone_on_resume(tmp_path):
 
     with pytest.raises(AvoidError, match="metrics.jsonl: line 1 is not JSON"):
         read_metrics(path, 8)
+
+
+def test_a_run_that_would_not_fit_the_free_disk_is_refused_before_it_starts(tmp_path, monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    import pytest
+
+    from avoidcli import clips, pipeline, record
+    from avoidcli.errors import AvoidError
+
+    cfg = tiny_config(tmp_path, *TINY, "record.episodes=2")
+    gen_world.run(cfg, tmp_path / "worlds", progress=False)
+    need = record.estimate_bytes(cfg, record.episode_specs(cfg, tmp_path / "worlds", None))
+    assert 0.5e6 < need < 20e6  # two ~15 s episodes of 32x32 RGB frames at 15 Hz
+    real = shutil.disk_usage
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 10**12 - 100_000, 100_000))
+    with pytest.raises(AvoidError, match=r"demos: recording 2 episodes needs about 0.0\d GB, but only 0.00 GB is free there"):
+        record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
+    assert not list((tmp_path / "demos").glob("episode_*"))
+    with pytest.raises(AvoidError, match=r"this pipeline run needs about"):
+        pipeline.run(cfg, progress=False, log=lambda m: None)
+    monkeypatch.setattr(shutil, "disk_usage", real)
+    record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
+    frames = sum(e["length"] for e in record.read_manifest(tmp_path / "demos")["episodes"])
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 10**12 - 1000, 1000))
+    with pytest.raises(AvoidError, match=rf"clips: preprocessing {frames} frames at 16x16 needs about"):
+        clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)

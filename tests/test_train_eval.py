@@ -269,3 +269,17 @@ def test_dagger_episodes_follow_the_checkpoints_weights_not_its_bytes(data, tmp_
     next(iter(state["model_state"].values())).add_(1.0)  # other weights: another spec
     torch.save(state, ck)
     assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() != before
+
+
+def test_training_reads_frames_through_the_memory_map_and_exact_statistics(data):
+    # paper-scale memory stays flat: frames are gathered from frames.npy's map per batch, never
+    # loaded whole, and the normalisation statistics are exact integer sums over chunks
+    cfg, tmp = data
+    d = clips.ClipData(tmp / "clips")
+    b = train.Batches(d, 0, 8, True)
+    assert isinstance(b.frames, np.memmap)
+    idx = np.unique(d.windows(d.clips("train")))
+    x = np.asarray(d.frames[idx], dtype=np.float64)
+    mean, std = train.frame_statistics(d.frames, idx)
+    assert abs(mean - x.mean()) < 1e-9 and abs(std - x.std() - 1e-6) < 1e-6
+    assert train.frame_statistics(d.frames, idx, chunk=7) == (mean, std)  # whatever the chunking
