@@ -87,14 +87,11 @@ def measure(demos: Path, tmp: Path, config: str | None = None) -> dict:
 
 
 def run(quick: bool = False) -> list:
-    from avoidcli import gen_world, record
-    from fixtures import bench_config
+    from fixtures import demos
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        cfg = bench_config(tmp, f"record.episodes={4 if quick else 8}")
-        gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=2, progress=False)
-        record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
+        demos(tmp, 4 if quick else 8)
         small_frames = replicate(tmp / "demos", tmp / "small", 1)
         big_frames = replicate(tmp / "demos", tmp / "big", 16)
         small, big = measure(tmp / "small", tmp), measure(tmp / "big", tmp)

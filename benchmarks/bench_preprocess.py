@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from avoidcli import clips, gen_world, record
+from avoidcli import clips
 from avoidcli.record import read_manifest
 from common import make_row
-from fixtures import bench_config
+from fixtures import demos
 
 
 def drop_caches_not_possible() -> None:
@@ -21,9 +21,7 @@ def drop_caches_not_possible() -> None:
 def run(quick: bool = False) -> list:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        cfg = bench_config(tmp, f"record.episodes={8 if quick else 16}")
-        gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=2, progress=False)
-        record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
+        cfg = demos(tmp, 8 if quick else 16)
         m = read_manifest(tmp / "demos")
         frames = sum(e["length"] for e in m["episodes"])
         t = time.perf_counter()

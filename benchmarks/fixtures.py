@@ -12,6 +12,14 @@ def bench_config(run_dir: Path, *overrides: str) -> Config:
     return from_dict(Config, apply_overrides({}, [f"run_dir={run_dir}", *overrides]), "bench config")
 
 
+def demos(tmp: Path, episodes: int) -> Config:
+    """``episodes`` scripted episodes of two default train arenas in ``tmp/demos``; returns the config."""
+    cfg = bench_config(tmp, f"record.episodes={episodes}")
+    gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=2, progress=False)
+    record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
+    return cfg
+
+
 def checkpoint(tmp: Path, steps: int = 20) -> Path:
     """A briefly trained default-size network (default clip length and image size)."""
     cfg = bench_config(tmp, "record.episodes=4", "gen_world.train_count=2", "gen_world.test_count=0",

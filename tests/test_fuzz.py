@@ -224,31 +224,30 @@ def sane_config(cfg) -> None:
 
 
 # ------------------------------------------------------------------ the tests
+def check_file_loader(target: str, filename: str, content, load, sane) -> None:
+    """``content`` written to ``filename`` in a fresh folder, then ``check_loader`` on ``load(path)``."""
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        path = write_input(folder, filename, content)
+        check_loader(target, lambda: load(path), str(path), sane, folder)
+
+
 @fuzz_settings
 @given(st.one_of(mutated_document(yaml.safe_load(WORLD_TEXT)).map(dump_yaml), mutated_text(WORLD_TEXT)))
 def test_world_files(content):
-    with tempfile.TemporaryDirectory() as d:
-        folder = Path(d)
-        path = write_input(folder, "world.yaml", content)
-        check_loader("world files", lambda: load_world(path), str(path), sane_world, folder)
+    check_file_loader("world files", "world.yaml", content, load_world, sane_world)
 
 
 @fuzz_settings
 @given(mutated_text(KEYS_TEXT))
 def test_keystroke_files(content):
-    with tempfile.TemporaryDirectory() as d:
-        folder = Path(d)
-        path = write_input(folder, "flight.keys", content)
-        check_loader("keystroke files", lambda: load_keys(path), str(path), sane_keys, folder)
+    check_file_loader("keystroke files", "flight.keys", content, load_keys, sane_keys)
 
 
 @fuzz_settings
 @given(st.one_of(mutated_document(yaml.safe_load(CONFIG_TEXT)).map(dump_yaml), mutated_text(CONFIG_TEXT)))
 def test_config_files(content):
-    with tempfile.TemporaryDirectory() as d:
-        folder = Path(d)
-        path = write_input(folder, "config.yaml", content)
-        check_loader("config files", lambda: load_config(path), str(path), sane_config, folder)
+    check_file_loader("config files", "config.yaml", content, load_config, sane_config)
 
 
 config_keys = [".".join(map(str, p)) for p in leaf_paths(yaml.safe_load(CONFIG_TEXT)) if all(isinstance(k, str) for k in p)]
