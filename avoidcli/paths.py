@@ -6,8 +6,9 @@ A run folder (``run_dir`` in the config) holds one sub-folder per stage::
       worlds/        gen-world: <name>.yaml + <name>.png, manifest.json
       demos/         record:    episode_00000.npz ..., manifest.json
       clips/         preprocess: frames.npy, index.npz, meta.json
-      train/         train:     checkpoint.pt, metrics.jsonl, curves.png
-      eval/          eval:      summary.json, results.jsonl, trajectories_*.png
+      train/         train:     checkpoint.pt, metrics.jsonl, curves.png, manifest.json
+      eval/          eval:      summary.json, results.jsonl, trajectories.npz, trajectories*.png
+      run-manifest.json         the content hash of every file above (avoid manifest)
 """
 
 from pathlib import Path
