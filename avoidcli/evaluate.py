@@ -353,7 +353,6 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
 
     ec = cfg.eval
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     if ec.threads:
         import torch
 
@@ -369,6 +368,7 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
         if unknown:
             raise AvoidError(f"eval.video_worlds: {', '.join(sorted(unknown))} not among the worlds flown; pick from {', '.join(w.name for w in all_worlds[:5])}, ...")
         video_names &= {w.name for w in worlds}
+    out.mkdir(parents=True, exist_ok=True)  # only once every input has been checked
 
     records, stats = fly_network_lockstep(policy, worlds, canonical, cfg, ec.batch_size, video_names, progress,
                                           ec.workers) if worlds else ([], {"films": {}, "decisions": 0, "elapsed_s": 0.0})

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import signal
 import tempfile
 from contextlib import contextmanager
@@ -293,3 +294,81 @@ def test_set_overrides_through_the_cli(items):
         stats["failed"] += 1
         raise
 
+
+
+STAGE_COMMANDS = (["gen-world"], ["record"], ["preprocess"], ["train"], ["eval"], ["pipeline"],
+                  ["fly", "--world", str(REPO / "worlds" / "canonical_000.yaml"), "--synthetic", "humanlike", "--out", "f.keys"])
+
+
+@settings(fuzz_settings, max_examples=max(10, settings.default.max_examples // 6))  # a stage per input
+@given(mutated_text(CONFIG_TEXT), st.sampled_from(STAGE_COMMANDS))
+def test_refused_configs_stop_every_stage_before_it_writes(content, command):
+    # A config the loader refuses, given to a stage: exit 1, one line, and not one file written
+    from hypothesis import assume
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    stats = FUZZ_STATS.setdefault("stages, bad --config", {"tried": 0, "loaded": 0, "refused": 0, "failed": 0})
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        path = write_input(folder, "config.yaml", content)
+        try:
+            load_config(path)
+            assume(False)  # a config that loads would run the stage: not what this test is for
+        except AvoidError:
+            pass
+        stats["tried"] += 1
+        try:
+            before = files_under(folder)
+            cwd = os.getcwd()
+            os.chdir(folder)  # anything a stage wrote by a relative path would land here
+            try:
+                result = CliRunner().invoke(app, [*command, "--config", str(path), "--set", f"run_dir={folder / 'run'}"])
+            finally:
+                os.chdir(cwd)
+            assert result.exit_code == 1 and "Traceback" not in result.output, result.output
+            assert len(result.stderr.strip().splitlines()) == 1 and str(path) in result.stderr, result.stderr
+            assert files_under(folder) == before, f"{command[0]} wrote {files_under(folder) - before}"
+            stats["refused"] += 1
+        except BaseException:
+            stats["failed"] += 1
+            raise
+
+
+@settings(fuzz_settings, max_examples=max(10, settings.default.max_examples // 6))  # a stage per input
+@given(st.sampled_from(["keys", "world"]), st.data())
+def test_refused_keys_and_worlds_stop_the_stages_before_they_write(kind, data):
+    # A keystroke file given to record, a world file given to record and eval: exit 1, one
+    # line naming the file, and not one file written
+    from hypothesis import assume
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    text, load, name = {"keys": (KEYS_TEXT, load_keys, "flight.keys"), "world": (WORLD_TEXT, load_world, "w.yaml")}[kind]
+    content = data.draw(mutated_text(text))
+    stats = FUZZ_STATS.setdefault("stages, bad keys/world", {"tried": 0, "loaded": 0, "refused": 0, "failed": 0})
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        path = write_input(folder, name, content)
+        try:
+            load(path)
+            assume(False)  # an input that loads would run the stage: not what this test is for
+        except AvoidError:
+            pass
+        command = (["record", "--keys", str(path), "--worlds", str(REPO / "worlds")] if kind == "keys" else
+                   data.draw(st.sampled_from([["record", "--worlds", str(path)],
+                                              ["eval", "--worlds", str(path), "--checkpoint",
+                                               str(REPO / "models" / "paper_3dcnn.pt"), "--no-canonical"]])))
+        stats["tried"] += 1
+        try:
+            before = files_under(folder)
+            result = CliRunner().invoke(app, [*command, "--out", str(folder / "out"), "--no-progress"])
+            assert result.exit_code == 1 and "Traceback" not in result.output, result.output
+            assert len(result.stderr.strip().splitlines()) == 1 and str(path) in result.stderr, result.stderr
+            assert files_under(folder) == before, f"{command[0]} wrote {files_under(folder) - before}"
+            stats["refused"] += 1
+        except BaseException:
+            stats["failed"] += 1
+            raise
