@@ -165,7 +165,11 @@ def digest(path: Path, run_dir: Path, hashes: dict[str, str]) -> str:
     kind = _kind(path)
     if kind == "bytes":
         return sha256_file(path)
-    return hashlib.sha256(json.dumps(canonical(path, run_dir, hashes), sort_keys=True).encode()).hexdigest()
+    try:
+        form = canonical(path, run_dir, hashes)
+    except AvoidError:  # damaged: it can only equal a file with the same damage
+        return "unreadable:" + sha256_file(path)
+    return hashlib.sha256(json.dumps(form, sort_keys=True).encode()).hexdigest()
 
 
 # ------------------------------------------------------------------- the manifest
@@ -266,7 +270,11 @@ def compare(source_a: str | Path, source_b: str | Path) -> dict:
             what = f"{aa[name]['kind']} digest differs"
             if dir_a and dir_b:
                 ha, hb = hashes_of(dir_a), hashes_of(dir_b)
-                what += ": first at " + first_inner_difference(canonical(dir_a / name, dir_a, ha), canonical(dir_b / name, dir_b, hb))
+                try:
+                    what += ": first at " + first_inner_difference(canonical(dir_a / name, dir_a, ha),
+                                                                    canonical(dir_b / name, dir_b, hb))
+                except AvoidError as e:
+                    what += f": {e}"
             diffs.append({"artifact": name, "what": what})
     return {"same": not diffs, "compared": len(set(aa) & set(ab)), "differences": diffs}
 

@@ -90,3 +90,14 @@ def test_an_unknown_manifest_version_is_refused(tmp_path):
     path.write_text(json.dumps({**manifest, "version": 99}))
     r = CliRunner().invoke(app, ["manifest", str(path), "--compare", str(a)])
     assert r.exit_code == 1 and "run manifest version 99 is not 1" in r.stderr
+
+
+def test_a_damaged_artifact_is_a_difference_not_a_crash(tmp_path):
+    a = make_run(tmp_path / "a")
+    b = make_run(tmp_path / "b")
+    ck = b / "bc" / "train" / "checkpoint.pt"
+    ck.write_bytes(ck.read_bytes()[:100])  # torn: not loadable any more
+    (b / "bc" / "summary.json").write_text('{"checkpoint": ')
+    diffs = {d["artifact"]: d["what"] for d in repro.compare(a, b)["differences"]}
+    assert "cannot be read as torch" in diffs["bc/train/checkpoint.pt"]
+    assert "cannot be read as json" in diffs["bc/summary.json"]
