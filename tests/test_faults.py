@@ -21,14 +21,16 @@ def _avoid(*args) -> list[str]:
     return [sys.executable, "-m", "avoidcli.cli", *args]
 
 
-def _kill_when(cmd: list[str], ready, timeout_s: float = 120) -> None:
-    """Start ``cmd``, SIGKILL it as soon as ``ready()`` holds (it must not have finished)."""
+def _kill_when(cmd: list[str], ready, timeout_s: float = 120, then_s: float = 0.0) -> None:
+    """Start ``cmd``, SIGKILL it ``then_s`` after ``ready()`` holds (it must not have finished)."""
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
     while not ready():
         assert proc.poll() is None, "finished before it could be killed; make the run longer"
         assert time.monotonic() - t0 < timeout_s
         time.sleep(0.01)
+    time.sleep(then_s)
+    assert proc.poll() is None, "finished before it could be killed; make the run longer"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
 
@@ -44,7 +46,10 @@ def test_record_killed_then_rerun_is_byte_identical(tmp_path):
     subprocess.run(_avoid("record", "--worlds", str(tmp_path / "worlds"), "--out", str(whole), "--no-progress", *sets),
                    check=True, capture_output=True)
     cmd = _avoid("record", "--worlds", str(tmp_path / "worlds"), "--out", str(killed), "--no-progress", *sets)
-    _kill_when(cmd, lambda: len(list(killed.glob("episode_*.npz"))) >= 3)
+    # at a random moment (seeded: the same delay every run) after the third episode is written
+    import random
+
+    _kill_when(cmd, lambda: len(list(killed.glob("episode_*.npz"))) >= 3, then_s=random.Random(7).uniform(0.0, 0.3))
     kept = {p.name: p.read_bytes() for p in killed.glob("episode_*.npz")}
     subprocess.run(cmd, check=True, capture_output=True)
     assert _files(killed) == _files(whole)  # every file, no leftovers
