@@ -123,11 +123,24 @@ def _kind(path: Path) -> str:
     return _KINDS.get(path.suffix, "bytes")
 
 
+_SHA: dict[tuple, str] = {}
+
+
+def _sha(path: Path) -> str:
+    """sha256 of a file's bytes, read once per version of the file (a run's files are hashed
+    for the hash references and again for their own digest)."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _SHA:
+        _SHA[key] = sha256_file(path)
+    return _SHA[key]
+
+
 def raw_hashes(run_dir: Path, files: list[Path]) -> dict[str, str]:
     """sha256 of each artifact's bytes -> its path (the first by name when two are equal)."""
     out: dict[str, str] = {}
     for p in sorted(files, key=lambda p: str(p.relative_to(run_dir)), reverse=True):
-        out[sha256_file(p)] = str(p.relative_to(run_dir))
+        out[_sha(p)] = str(p.relative_to(run_dir))
     return out
 
 
@@ -164,11 +177,11 @@ def canonical(path: Path, run_dir: Path, hashes: dict[str, str]) -> Any:
 def digest(path: Path, run_dir: Path, hashes: dict[str, str]) -> str:
     kind = _kind(path)
     if kind == "bytes":
-        return sha256_file(path)
+        return _sha(path)
     try:
         form = canonical(path, run_dir, hashes)
     except AvoidError:  # damaged: it can only equal a file with the same damage
-        return "unreadable:" + sha256_file(path)
+        return "unreadable:" + _sha(path)
     return hashlib.sha256(json.dumps(form, sort_keys=True).encode()).hexdigest()
 
 
