@@ -152,7 +152,11 @@ def record_cmd(
     shard: Optional[str] = typer.Option(None, "--shard", help="Record only shard K of N (episodes i with i mod N = K); join with 'avoid merge'."),
     progress: bool = ProgressOpt,
 ) -> None:
-    """Fly a pilot (scripted, replayed human keystrokes, or a network labelled by the pilot) and save every episode."""
+    """Fly a pilot (scripted, replayed human keystrokes, or a network labelled by the pilot) and save every episode.
+
+    Interrupted (Ctrl-C, a kill, a crash)? Run the same command again: every finished episode
+    whose inputs are unchanged is kept, the rest recorded, and the folder ends as an
+    uninterrupted run would have left it, byte for byte."""
     from . import record
 
     cfg = _config(config, set_)
