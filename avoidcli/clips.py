@@ -210,14 +210,9 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
 
         def convert(job) -> None:
             e, s, n = job
-            path = Path(e["source"]) / e["file"]
             # The manifest holds each episode's content hash: a truncated, corrupted or swapped
             # file is refused by name before a byte of it reaches the clips
-            if e.get("sha256") and sha256_file(path) != e["sha256"]:
-                raise AvoidError(f"{path}: does not match its entry in {Path(e['source']) / MANIFEST} (sha256); the file is "
-                                 f"truncated, corrupted or swapped: delete it and rerun 'avoid record --out {e['source']}' "
-                                 "(finished episodes are reused)")
-            ep = load_episode(path)
+            ep = load_episode(Path(e["source"]) / e["file"], e.get("sha256"), Path(e["source"]) / MANIFEST)
             if len(ep["labels"]) != n:
                 raise AvoidError(f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; record again")
             frames[s:s + n] = to_model_frames(ep["frames"], (h, w))

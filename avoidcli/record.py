@@ -32,6 +32,7 @@ atomically as they finish; a rerun into the same folder reuses every episode who
 
 from __future__ import annotations
 
+import io
 import json
 import multiprocessing as mp
 import time
@@ -223,24 +224,46 @@ def _row(meta: dict, path: Path) -> dict:
             "min_clearance_m": round(meta["min_clearance_m"], 4), "sha256": sha256_file(path)}
 
 
+def _checked_meta(z, path: Path) -> dict:
+    try:
+        meta = json.loads(str(z["meta"]))
+    except Exception:
+        raise AvoidError(f"{path}: not a readable episode file; delete it and record again") from None
+    if not isinstance(meta, dict) or meta.get("format") != EPISODE_FORMAT or meta.get("version") != EPISODE_VERSION:
+        found = meta if isinstance(meta, dict) else {}
+        raise AvoidError(f"{path}: episode format {found.get('format')} v{found.get('version')} is not "
+                         f"{EPISODE_FORMAT} v{EPISODE_VERSION}; record it again with this avoid")
+    return meta
+
+
 def read_episode_meta(path: str | Path) -> dict:
     """The meta of an episode file, checked for format and version."""
     path = Path(path)
     try:
         with np.load(path) as z:
-            meta = json.loads(str(z["meta"]))
-    except Exception:
+            return _checked_meta(z, path)
+    except AvoidError:
+        raise
+    except Exception:  # a torn or foreign file: numpy and zipfile raise many kinds
         raise AvoidError(f"{path}: not a readable episode file; delete it and record again") from None
-    if meta.get("format") != EPISODE_FORMAT or meta.get("version") != EPISODE_VERSION:
-        raise AvoidError(f"{path}: episode format {meta.get('format')} v{meta.get('version')} is not "
-                         f"{EPISODE_FORMAT} v{EPISODE_VERSION}; record it again with this avoid")
-    return meta
 
 
-def load_episode(path: str | Path) -> dict[str, np.ndarray]:
-    meta = read_episode_meta(path)
-    with np.load(path) as z:
-        out = {k: z[k] for k in ("frames", "labels", "actions", "poses", "clearance_m", "t_s")}
+def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: str | Path = "") -> dict[str, np.ndarray]:
+    """An episode file's arrays and meta. With ``expect_sha256`` (from the demos manifest
+    ``listed_in``), the bytes are checked first: one read serves the check and the arrays."""
+    path = Path(path)
+    data = path.read_bytes()
+    if expect_sha256 and sha256_bytes(data) != expect_sha256:
+        raise AvoidError(f"{path}: does not match its entry in {listed_in} (sha256); the file is truncated, corrupted "
+                         f"or swapped: delete it and rerun 'avoid record --out {path.parent}' (finished episodes are reused)")
+    try:
+        with np.load(io.BytesIO(data)) as z:
+            meta = _checked_meta(z, path)
+            out = {k: z[k] for k in ("frames", "labels", "actions", "poses", "clearance_m", "t_s")}
+    except AvoidError:
+        raise
+    except Exception:  # a torn or foreign file: numpy and zipfile raise many kinds
+        raise AvoidError(f"{path}: not a readable episode file; delete it and record again") from None
     out["meta"] = meta
     return out
 
