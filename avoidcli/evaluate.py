@@ -45,7 +45,7 @@ from . import CLASS_NAMES
 from .clips import ClipBuffer, ClipData
 from .config import Config, dump_config
 from .errors import AvoidError
-from .fileio import atomic_path, check_file_hashes, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
+from .fileio import atomic_path, check_file_hashes, copy_file, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
 from .paths import REPO_WORLDS, RESOLVED_CONFIG
 from .pilots import ScriptedPilot, StraightPilot
 from .sim import SUCCESS, AvoidEnv, Flight
@@ -444,8 +444,6 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
 
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     """Join ``eval --shard K/N`` folders into what one unsharded eval writes."""
-    import shutil
-
     from .shards import collect
 
     shards = collect(shard_dirs, "eval.shard-*-of-*.json", "eval", ("worlds",))
@@ -462,12 +460,12 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
             tracks.update({key: z[key] for key in z.files})
         for png in (d / "trajectories").glob("*.png"):
             if png.resolve() != (out / "trajectories" / png.name).resolve():
-                shutil.copyfile(png, out / "trajectories" / png.name)
+                copy_file(png, out / "trajectories" / png.name)
         for vid in d.glob("video_*.mp4"):
             if vid.resolve() != (out / vid.name).resolve():
-                shutil.copyfile(vid, out / vid.name)
+                copy_file(vid, out / vid.name)
     if (shards[0][0] / RESOLVED_CONFIG).is_file() and (shards[0][0] / RESOLVED_CONFIG).resolve() != (out / RESOLVED_CONFIG).resolve():
-        shutil.copyfile(shards[0][0] / RESOLVED_CONFIG, out / RESOLVED_CONFIG)
+        copy_file(shards[0][0] / RESOLVED_CONFIG, out / RESOLVED_CONFIG)
     return write_combined(out, first["worlds"], rows, tracks, first["offline"], first["checkpoint"])
 
 

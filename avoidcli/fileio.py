@@ -126,6 +126,14 @@ def torch_bytes(obj: Any) -> bytes:
     return buf.getvalue()
 
 
+def copy_file(src: str | Path, dst: str | Path) -> None:
+    """Copy ``src`` onto ``dst`` atomically (a killed copy leaves no torn ``dst``)."""
+    import shutil
+
+    with atomic_path(dst) as tmp:
+        shutil.copyfile(src, tmp)
+
+
 def write_text(path: str | Path, text: str) -> None:
     write_bytes(path, text.encode())
 

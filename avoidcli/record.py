@@ -45,7 +45,7 @@ import numpy as np
 from . import STRAIGHT
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import check_free_disk, read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
+from .fileio import check_free_disk, copy_file, read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
 from .paths import MANIFEST, RESOLVED_CONFIG, episode_file
 from .world import load_world, load_worlds
 
@@ -437,8 +437,6 @@ def read_manifest(demos_dir: str | Path) -> dict:
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     """Merge the folders of ``record --shard K/N`` (K = 0..N-1) into ``out``: the same files,
     byte for byte, as one unsharded run."""
-    import shutil
-
     from .shards import collect
 
     shards = collect(shard_dirs, "manifest.shard-*-of-*.json", "record", ("config", "seed", "pilot", "worlds"))
@@ -449,8 +447,12 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     for k in sorted(shards):
         d, m = shards[k]
         for e in m["episodes"]:
-            if (d / e["file"]).resolve() != (out / e["file"]).resolve():
-                shutil.copyfile(d / e["file"], out / e["file"])
+            src = d / e["file"]
+            if not src.is_file() or sha256_file(src) != e["sha256"]:
+                raise AvoidError(f"{src}: missing or not the file its shard manifest lists (sha256); rerun "
+                                 f"'avoid record --shard {k}/{m['shard'][1]} --out {d}' (finished episodes are reused)")
+            if src.resolve() != (out / e["file"]).resolve():
+                copy_file(src, out / e["file"])
             rows.append(e)
     rows.sort(key=lambda e: e["index"])
     if len(rows) != first["episodes_total"]:
@@ -460,5 +462,5 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     write_json(out / MANIFEST, manifest)
     cfg_file = shards[0][0] / RESOLVED_CONFIG
     if cfg_file.is_file() and cfg_file.resolve() != (out / RESOLVED_CONFIG).resolve():
-        shutil.copyfile(cfg_file, out / RESOLVED_CONFIG)
+        copy_file(cfg_file, out / RESOLVED_CONFIG)
     return manifest

@@ -133,6 +133,11 @@ def test_sharded_record_plus_merge_equals_one_run_byte_for_byte(tmp_path, worlds
         assert (tmp_path / "whole" / f).read_bytes() == (tmp_path / "merged" / f).read_bytes(), f
     r = CliRunner().invoke(app, ["merge", str(tmp_path / "s0"), str(tmp_path / "s2"), "--out", str(tmp_path / "m2")])
     assert r.exit_code == 1 and "do not cover 0..N-1" in r.output
+    ep = next((tmp_path / "s1").glob("episode_*.npz"))
+    ep.write_bytes(ep.read_bytes()[:-50])  # a shard's episode, truncated
+    r = CliRunner().invoke(app, ["merge", str(tmp_path / "s0"), str(tmp_path / "s1"), str(tmp_path / "s2"),
+                                 "--out", str(tmp_path / "m3")])
+    assert r.exit_code == 1 and f"{ep}: missing or not the file its shard manifest lists (sha256)" in r.output
 
 
 def _example_keys(tmp_path, edit=lambda t: t, name="k.keys"):
