@@ -54,7 +54,6 @@ RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1
 VOLATILE_KEYS = {
     "metrics.jsonl": ("time_s", "clips_per_s"),  # train: wall time and throughput per line
     "report.json": ("elapsed_s", "stages_s", "gen_world_s"),  # pipeline: wall time per stage
-    "study.json": ("elapsed_s",),
     "*.yaml": ("workers",),  # resolved configs: record.workers, eval.workers
     "*.pt": ("workers",),  # checkpoints embed the resolved config
 }
