@@ -334,14 +334,15 @@ def estimate_bytes(cfg: Config, specs: list[EpisodeSpec]) -> float:
     lengths: dict[str, float] = {}
     total = 0.0
     for s in specs:
-        if s.world_file not in lengths:
-            w = load_world(s.world_file)
-            lengths[s.world_file] = (w.goal_x_m - w.start_x_m) / cfg.sim.speed_mps
-        seconds = lengths[s.world_file] * 1.2
         if s.keys_file:
             from .keys import load_keys
 
             seconds = load_keys(s.keys_file).end_s
+        else:
+            if s.world_file not in lengths:
+                w = load_world(s.world_file)
+                lengths[s.world_file] = (w.goal_x_m - w.start_x_m) / cfg.sim.speed_mps
+            seconds = lengths[s.world_file] * 1.2
         total += seconds * hz * per_tick
     return total
 

@@ -31,7 +31,7 @@ is the SHA-256 of that canonical YAML.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -243,7 +243,7 @@ def world_from_dict(data: Any, src: str) -> World:
     start = (world.start_x_m, world.start_y_m)
     clear = Geometry.from_world(world).point_distance(*start)
     if clear < START_CLEARANCE_M:
-        near = [i for i, o in enumerate(obstacles) if Geometry.from_world(World(**{**world.__dict__, "obstacles": [o]}))
+        near = [i for i, o in enumerate(obstacles) if Geometry.from_world(replace(world, obstacles=[o]))
                 .point_distance(*start, walls=False) < START_CLEARANCE_M]
         what = f"obstacles[{near[0]}]" if near else "a wall"
         where = f"lies inside {what}" if clear < 0 else f"is {clear:.2f} m from {what}"

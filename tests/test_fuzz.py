@@ -60,13 +60,23 @@ def files_under(folder: Path) -> set[str]:
     return {str(p.relative_to(folder)) for p in folder.rglob("*")}
 
 
+@contextmanager
+def counted(target: str):
+    """One input to ``target``, counted in FUZZ_STATS: tried, and failed if the block raises."""
+    stats = FUZZ_STATS.setdefault(target, {"tried": 0, "loaded": 0, "refused": 0, "failed": 0})
+    stats["tried"] += 1
+    try:
+        yield stats
+    except BaseException:
+        stats["failed"] += 1
+        raise
+
+
 def check_loader(target: str, load, name_in_message: str, sane, folder: Path):
     """Run ``load()``: it must return something ``sane`` accepts or raise a one-line AvoidError
     naming ``name_in_message``; nothing else, nothing written under ``folder``."""
-    stats = FUZZ_STATS.setdefault(target, {"tried": 0, "loaded": 0, "refused": 0, "failed": 0})
-    stats["tried"] += 1
-    before = files_under(folder)
-    try:
+    with counted(target) as stats:
+        before = files_under(folder)
         with time_limit(TIME_LIMIT_S):
             try:
                 obj = load()
@@ -80,9 +90,6 @@ def check_loader(target: str, load, name_in_message: str, sane, folder: Path):
                 sane(obj)
                 stats["loaded"] += 1
         assert files_under(folder) == before, "loading wrote files"
-    except BaseException:
-        stats["failed"] += 1
-        raise
 
 
 # --------------------------------------------------------------- the mutations
@@ -277,9 +284,7 @@ def test_set_overrides_through_the_cli(items):
 
     from avoidcli.cli import app
 
-    stats = FUZZ_STATS.setdefault("avoid config --set", {"tried": 0, "loaded": 0, "refused": 0, "failed": 0})
-    stats["tried"] += 1
-    try:
+    with counted("avoid config --set") as stats:
         args = ["config"] + [a for item in items for a in ("--set", item)]
         result = CliRunner().invoke(app, args)
         assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
@@ -290,10 +295,37 @@ def test_set_overrides_through_the_cli(items):
             assert result.exit_code == 1, result.output
             assert len(result.stderr.strip().splitlines()) == 1, result.stderr
             stats["refused"] += 1
-    except BaseException:
-        stats["failed"] += 1
-        raise
 
+
+def assume_refused(load, path: Path) -> None:
+    """Go on only with inputs the loader refuses: one that loads would run the stage."""
+    from hypothesis import assume
+
+    try:
+        load(path)
+    except AvoidError:
+        return
+    assume(False)
+
+
+def check_stage_refuses(target: str, command: list[str], path: Path, folder: Path) -> None:
+    """``avoid <command>`` run in ``folder`` must exit 1 with one line naming ``path`` and write nothing."""
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    with counted(target) as stats:
+        before = files_under(folder)
+        cwd = os.getcwd()
+        os.chdir(folder)  # anything a stage wrote by a relative path would land here
+        try:
+            result = CliRunner().invoke(app, command)
+        finally:
+            os.chdir(cwd)
+        assert result.exit_code == 1 and "Traceback" not in result.output, result.output
+        assert len(result.stderr.strip().splitlines()) == 1 and str(path) in result.stderr, result.stderr
+        assert files_under(folder) == before, f"{command[0]} wrote {files_under(folder) - before}"
+        stats["refused"] += 1
 
 
 STAGE_COMMANDS = (["gen-world"], ["record"], ["preprocess"], ["train"], ["eval"], ["pipeline"],
@@ -304,36 +336,12 @@ STAGE_COMMANDS = (["gen-world"], ["record"], ["preprocess"], ["train"], ["eval"]
 @given(mutated_text(CONFIG_TEXT), st.sampled_from(STAGE_COMMANDS))
 def test_refused_configs_stop_every_stage_before_it_writes(content, command):
     # A config the loader refuses, given to a stage: exit 1, one line, and not one file written
-    from hypothesis import assume
-    from typer.testing import CliRunner
-
-    from avoidcli.cli import app
-
-    stats = FUZZ_STATS.setdefault("stages, bad --config", {"tried": 0, "loaded": 0, "refused": 0, "failed": 0})
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         path = write_input(folder, "config.yaml", content)
-        try:
-            load_config(path)
-            assume(False)  # a config that loads would run the stage: not what this test is for
-        except AvoidError:
-            pass
-        stats["tried"] += 1
-        try:
-            before = files_under(folder)
-            cwd = os.getcwd()
-            os.chdir(folder)  # anything a stage wrote by a relative path would land here
-            try:
-                result = CliRunner().invoke(app, [*command, "--config", str(path), "--set", f"run_dir={folder / 'run'}"])
-            finally:
-                os.chdir(cwd)
-            assert result.exit_code == 1 and "Traceback" not in result.output, result.output
-            assert len(result.stderr.strip().splitlines()) == 1 and str(path) in result.stderr, result.stderr
-            assert files_under(folder) == before, f"{command[0]} wrote {files_under(folder) - before}"
-            stats["refused"] += 1
-        except BaseException:
-            stats["failed"] += 1
-            raise
+        assume_refused(load_config, path)
+        check_stage_refuses("stages, bad --config", [*command, "--config", str(path), "--set", f"run_dir={folder / 'run'}"],
+                            path, folder)
 
 
 @settings(fuzz_settings, max_examples=max(10, settings.default.max_examples // 6))  # a stage per input
@@ -341,34 +349,15 @@ def test_refused_configs_stop_every_stage_before_it_writes(content, command):
 def test_refused_keys_and_worlds_stop_the_stages_before_they_write(kind, data):
     # A keystroke file given to record, a world file given to record and eval: exit 1, one
     # line naming the file, and not one file written
-    from hypothesis import assume
-    from typer.testing import CliRunner
-
-    from avoidcli.cli import app
-
     text, load, name = {"keys": (KEYS_TEXT, load_keys, "flight.keys"), "world": (WORLD_TEXT, load_world, "w.yaml")}[kind]
     content = data.draw(mutated_text(text))
-    stats = FUZZ_STATS.setdefault("stages, bad keys/world", {"tried": 0, "loaded": 0, "refused": 0, "failed": 0})
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         path = write_input(folder, name, content)
-        try:
-            load(path)
-            assume(False)  # an input that loads would run the stage: not what this test is for
-        except AvoidError:
-            pass
+        assume_refused(load, path)
         command = (["record", "--keys", str(path), "--worlds", str(REPO / "worlds")] if kind == "keys" else
                    data.draw(st.sampled_from([["record", "--worlds", str(path)],
                                               ["eval", "--worlds", str(path), "--checkpoint",
                                                str(REPO / "models" / "paper_3dcnn.pt"), "--no-canonical"]])))
-        stats["tried"] += 1
-        try:
-            before = files_under(folder)
-            result = CliRunner().invoke(app, [*command, "--out", str(folder / "out"), "--no-progress"])
-            assert result.exit_code == 1 and "Traceback" not in result.output, result.output
-            assert len(result.stderr.strip().splitlines()) == 1 and str(path) in result.stderr, result.stderr
-            assert files_under(folder) == before, f"{command[0]} wrote {files_under(folder) - before}"
-            stats["refused"] += 1
-        except BaseException:
-            stats["failed"] += 1
-            raise
+        check_stage_refuses("stages, bad keys/world", [*command, "--out", str(folder / "out"), "--no-progress"],
+                            path, folder)
