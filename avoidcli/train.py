@@ -129,6 +129,63 @@ def class_weights(labels: np.ndarray, mode: str) -> torch.Tensor | None:
     return torch.tensor(w, dtype=torch.float32)
 
 
+class GlobalBatchDropout(torch.nn.Module):
+    """Dropout for one rank of data-parallel training that draws the mask one process would.
+
+    One process draws a (B, ...) Bernoulli mask for its whole batch from the default
+    generator; a rank that drew a mask for its own slice alone would draw other numbers.
+    This module draws the mask for the global batch (``global_batch`` rows, set before each
+    step; every rank's generator is in the same state) and keeps this rank's rows
+    ``rank::world_size``, the rows its slice holds. On the CPU the values are those
+    ``nn.Dropout`` gives one process (the same ``bernoulli_`` on the same shape); CUDA's fused
+    dropout kernel draws differently, so there the masks match one process's in distribution.
+    """
+
+    def __init__(self, p: float, rank: int, world_size: int):
+        super().__init__()
+        self.p, self.rank, self.world_size = p, rank, world_size
+        self.global_batch = 0
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0 or self.global_batch == 0:
+            return x
+        if self.p == 1:
+            return x * torch.zeros_like(x)
+        noise = torch.empty((self.global_batch, *x.shape[1:]), dtype=x.dtype, device=x.device)
+        noise.bernoulli_(1 - self.p).div_(1 - self.p)
+        return x * noise[self.rank::self.world_size]
+
+
+def shard_dropout(model: torch.nn.Module, rank: int, world_size: int) -> list[GlobalBatchDropout]:
+    """Replace every ``nn.Dropout`` of ``model`` by a ``GlobalBatchDropout`` (no parameters: the
+    state dict is unchanged); returns them, so the loop can set each step's global batch size."""
+    swapped = []
+    for parent in list(model.modules()):
+        for name, child in list(parent.named_children()):
+            if type(child) is torch.nn.Dropout:
+                new = GlobalBatchDropout(child.p, rank, world_size)
+                setattr(parent, name, new)
+                swapped.append(new)
+    return swapped
+
+
+def rank_loss(logits: torch.Tensor, y: torch.Tensor, y_global: torch.Tensor, weights: torch.Tensor | None,
+              world_size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """This rank's loss, scaled so that DDP's mean of the ranks' gradients is the gradient of
+    the one-process loss on the global batch; and this rank's share of that loss.
+
+    The one-process loss is ``sum_i w[y_i] ce_i / sum_i w[y_i]`` over the global batch (``w``
+    = 1 without class weights). Each rank sums its own slice's terms and divides by the
+    *global* batch's weight sum, which every rank knows (all draw the same global batch),
+    so the shares add up to the one-process loss for every loss option and every split of
+    the batch, even or not; DDP divides the summed gradients by ``world_size``, which the
+    scale undoes. Normalising by the slice's own weight sum would weigh the ranks' clips
+    unequally whenever their class mixes differ."""
+    total = weights[y_global].sum() if weights is not None else torch.tensor(float(len(y_global)), device=logits.device)
+    share = F.cross_entropy(logits.float(), y, weight=weights, reduction="sum") / total
+    return share * world_size, share
+
+
 def frame_statistics(frames: np.ndarray, indices: np.ndarray, chunk: int = 4096) -> tuple[float, float]:
     """Mean and standard deviation (+1e-6) of the pixels of ``frames[indices]`` (uint8), exactly:
     integer sums over chunks of the memory-mapped frames, so memory stays flat however many
@@ -225,8 +282,11 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     tc = cfg.train
     out = Path(out)
     # Data-parallel under torchrun (torch.distributed, DDP): every rank draws the same global
-    # batch and trains on its slice; gradients are averaged, so N ranks take the steps one
-    # process takes (up to float summation order). Rank 0 writes the files.
+    # batch and trains on its slice rank::N. Each rank's loss is normalised by the global
+    # batch's weight sum (rank_loss) and its dropout masks are the global batch's rows
+    # (GlobalBatchDropout), so the averaged gradient is the one-process gradient for every
+    # loss option and any batch size >= N, and N ranks take the steps one process takes up to
+    # float summation order (tests/test_ddp.py states the tolerance). Rank 0 writes the files.
     import os
 
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
@@ -263,6 +323,11 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
     # ---- model and optimiser
     model = build_model(cfg.model, data.clip_length, data.image_size).to(device)
+    if distributed:
+        if tc.batch_size < world_size:
+            raise AvoidError(f"train.batch_size {tc.batch_size} is smaller than the {world_size} ranks: every rank needs "
+                             f"clips of each batch; set train.batch_size >= {world_size} or start fewer ranks")
+        dropouts = shard_dropout(model, rank, world_size)
     # The fused kernel updates all parameters in one pass: about 2.5x faster than the per-tensor
     # loop on CPU (a few % of a step) and the same algorithm; CPU and CUDA both have it.
     fused = device.type in ("cpu", "cuda")
@@ -319,7 +384,10 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     last = metrics[-1] if metrics else {}
     while step < stop:
         x, y = batches.batch(step)
-        if distributed:
+        if distributed:  # every rank drew the same global batch; each trains on its slice
+            y_global = y.to(device)
+            for d in dropouts:
+                d.global_batch = len(y)
             x, y = x[rank::world_size], y[rank::world_size]
         x = normalise(x.to(device, non_blocking=True), mean, std)
         y = y.to(device, non_blocking=True)
@@ -327,16 +395,22 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
             x = x.contiguous(memory_format=torch.channels_last_3d)
         with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
             logits = model(x)
-        loss = F.cross_entropy(logits.float(), y, weight=weights)
+        if distributed:
+            loss, share = rank_loss(logits, y, y_global, weights, world_size)
+        else:
+            loss = share = F.cross_entropy(logits.float(), y, weight=weights)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         step += 1
         bar.update()
-        run_loss += loss.item() * len(y)
+        run_loss += share.item() * (len(y_global) if distributed else len(y))
         run_correct += (logits.argmax(1) == y).sum().item()
         run_n += len(y)
-        if (step % eval_every == 0 or step == stop) and is_writer:
+        at_eval = step % eval_every == 0 or step == stop
+        if at_eval and distributed:  # the running train metrics of the global batches, as one process logs them
+            run_loss, run_correct, run_n = _sum_over_ranks(run_loss, run_correct, run_n)
+        if at_eval and is_writer:
             t_eval = time.perf_counter()
             ends = test_all if step == stop else test_ends
             test = evaluate_clips(core, batches, ends, mean, std, device, amp_dtype, tc.channels_last)
@@ -356,6 +430,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
             if tc.keep_checkpoints:  # for studies of offline accuracy against closed-loop success
                 (out / KEPT_DIR).mkdir(exist_ok=True)
                 write_bytes(out / KEPT_DIR / f"step_{step:07d}.pt", ck_path.read_bytes())
+        if at_eval:
             run_loss = run_correct = run_n = 0.0
             t_last = time.perf_counter()
     bar.close()
@@ -375,6 +450,16 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     return {**last, "steps": step, "total_steps": total_steps, "checkpoint": str(ck_path),
             "amp": str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32", "device": str(device),
             "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}
+
+
+def _sum_over_ranks(*values: float) -> list[float]:
+    import torch.distributed as dist
+
+    t = torch.tensor(values, dtype=torch.float64)
+    if dist.get_backend() == "nccl":
+        t = t.cuda()
+    dist.all_reduce(t)
+    return t.cpu().tolist()
 
 
 def read_metrics(path: Path, up_to_step: int) -> list[dict]:
