@@ -337,6 +337,9 @@ def train_cmd(
     r = train.run(cfg, clips, out, resume=resume, progress=progress)
     if r.get("rank", 0) != 0:  # under torchrun, rank 0 reports
         return
+    if resume:  # says which step the run went on from: 0 means the checkpoint was not there
+        console.print(f"resumed from step {r['resumed_from_step']} of {out / train.CHECKPOINT}: "
+                      f"{r['steps_run']} steps run now", highlight=False)
     console.print(f"[bold]train: {r['steps']} steps on {r['device']} ({r['amp']}), "
                   f"{r['train_clips']} train / {r['test_clips']} test clips -> {r['checkpoint']}[/]", highlight=False)
     _table_plain(["step", "epoch", "train loss", "train acc", "test loss", "test acc", "clips/s", "time (s)"],

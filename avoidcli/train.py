@@ -376,6 +376,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         write_text(out / RESOLVED_CONFIG, dump_config(cfg))
 
     # ---- the loop
+    resumed_from = step  # 0 for a fresh run; a resumed one takes only the steps after its checkpoint's
     model.train()
     run_loss = run_correct = run_n = 0.0
     t_last = time.perf_counter()
@@ -440,14 +441,15 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         dist.barrier()
         dist.destroy_process_group()
         if not is_writer:
-            return {"steps": step, "rank": rank}
+            return {"steps": step, "rank": rank, "resumed_from_step": resumed_from}
     # metrics.jsonl was appended line by line; rewrite it whole so it matches the checkpoint exactly
     write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
     if metrics:
         plot_curves(metrics, out / CURVES, f"{out.parent.name}/{out.name}  ({data_info['train_clips']} train / {data_info['test_clips']} test clips)")
     write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": 1, "files": {
         p.name: sha256_file(p) for p in (ck_path, out / METRICS, out / CURVES, out / RESOLVED_CONFIG) if p.is_file()}})
-    return {**last, "steps": step, "total_steps": total_steps, "checkpoint": str(ck_path),
+    return {**last, "steps": step, "total_steps": total_steps, "resumed_from_step": resumed_from,
+            "steps_run": step - resumed_from, "checkpoint": str(ck_path),
             "amp": str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32", "device": str(device),
             "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}
 

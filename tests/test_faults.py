@@ -50,10 +50,17 @@ def test_record_killed_then_rerun_is_byte_identical(tmp_path):
     import random
 
     _kill_when(cmd, lambda: len(list(killed.glob("episode_*.npz"))) >= 3, then_s=random.Random(7).uniform(0.0, 0.3))
-    kept = {p.name: p.read_bytes() for p in killed.glob("episode_*.npz")}
-    subprocess.run(cmd, check=True, capture_output=True)
+    kept = {p.name: (p.read_bytes(), p.stat().st_ino, p.stat().st_mtime_ns) for p in killed.glob("episode_*.npz")}
+    rerun = subprocess.run(cmd, check=True, capture_output=True, text=True)
     assert _files(killed) == _files(whole)  # every file, no leftovers
-    assert all(_files(killed)[n] == b for n, b in kept.items())  # the finished episodes were kept
+    # the finished episodes were reused, not recorded again: the same files (an episode written
+    # again goes to a new file, renamed over the old one: another inode), and record says so
+    for name, (data, inode, mtime) in kept.items():
+        st = (killed / name).stat()
+        assert (killed / name).read_bytes() == data and (st.st_ino, st.st_mtime_ns) == (inode, mtime), name
+    row = next(ln for ln in rerun.stdout.splitlines() if "scripted" in ln)
+    cells = [c.strip() for c in row.strip("│ ").split("│")]  # pilot, episodes, frames, recorded, reused, ...
+    assert int(cells[4]) == len(kept) and int(cells[3]) == 12 - len(kept), row
 
 
 def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
@@ -74,7 +81,10 @@ def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
         except Exception:
             return False
     _kill_when(cmd, has_checkpoint)
-    subprocess.run(cmd + ["--resume"], check=True, capture_output=True)
+    saved = load_checkpoint(killed / "checkpoint.pt")["step"]
+    out = subprocess.run(cmd + ["--resume"], check=True, capture_output=True, text=True).stdout
+    # it went on from the saved step: a resume that started from 0 ends with the same weights too
+    assert f"resumed from step {saved} of " in out, out
     a, b = load_checkpoint(whole / "checkpoint.pt"), load_checkpoint(killed / "checkpoint.pt")
     assert a["step"] == b["step"] and weights_digest(a["model_state"]) == weights_digest(b["model_state"])
     assert not list(killed.glob(".*.tmp"))

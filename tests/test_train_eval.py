@@ -57,9 +57,14 @@ def test_resume_gives_the_uninterrupted_weights(data, tmp_path):
     full = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)
     train.run(cfg, tmp / "clips", tmp_path / "r", progress=False, max_steps=5)  # 'interrupted' at step 5
     assert load_checkpoint(tmp_path / "r" / "checkpoint.pt")["step"] == 5
-    train.run(cfg, tmp / "clips", tmp_path / "r", resume=True, progress=False)
+    r = train.run(cfg, tmp / "clips", tmp_path / "r", resume=True, progress=False)
+    # it went on from the saved step (a resume that started again from 0 would end with the
+    # same weights, training being deterministic, and fail here)
+    assert r["resumed_from_step"] == 5 and r["steps_run"] == full["step"] - 5
     resumed = torch.load(tmp_path / "r" / "checkpoint.pt", weights_only=False)
     assert resumed["step"] == full["step"]
+    lines = [json.loads(l) for l in (tmp_path / "r" / "metrics.jsonl").read_text().splitlines()]
+    assert lines[0]["step"] == 5  # the interrupted run's line, kept
     assert weights_digest(resumed["model_state"]) == weights_digest(full["model_state"])
 
 
