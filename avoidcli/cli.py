@@ -132,6 +132,13 @@ def gen_world_cmd(
            ["name", "kind", "size (m)", "obstacles", "attempt", "pilot check (ticks)", "pilot min clearance (m)"],
            [[r["name"], r["kind"], f"{r['length_m']:g} x {r['width_m']:g}", r["obstacles"], r["attempt"],
              r["check_steps"], r["check_min_clearance_m"]] for r in rows])
+    st = gen_world.draw_stats(rows)
+    if rows:
+        lo, hi = st["raw_ci95"]
+        console.print(f"{st['draws']} draws for {st['worlds']} worlds: {st['refused']} refused as not crossed by the "
+                      f"scripted pilot ({100 * st['refused_share']:.1f}% of draws); the pilot crossed "
+                      f"{st['raw_crossed']} of {st['raw_draws']} raw first draws ({100 * st['raw_success_rate']:.1f}%, "
+                      f"95% CI {100 * lo:.1f}-{100 * hi:.1f}%)", highlight=False)
 
 
 # ---------------------------------------------------------------------- record

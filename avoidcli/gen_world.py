@@ -104,6 +104,25 @@ def generate_world(cfg: Config, kind: str, name: str, seed: int, index: int) -> 
         f"raise gen_world.{kind}.min_gap_m or gen_world.max_attempts")
 
 
+def draw_stats(rows: list[dict]) -> dict:
+    """How gen-world's crossability filter acted on ``rows`` (run's rows).
+
+    A world's accepted ``attempt`` counts the draws refused before it (the scripted pilot did
+    not cross them). Two numbers follow: the share of all draws refused, and the scripted
+    pilot's success on raw draws, the first draw of every index (the filter has not acted on
+    those: they are what the generator makes), with its 95% Wilson interval."""
+    from .evaluate import wilson_interval
+
+    refused = sum(r["attempt"] for r in rows)
+    draws = refused + len(rows)
+    first_crossed = sum(r["attempt"] == 0 for r in rows)
+    return {"worlds": len(rows), "draws": draws, "refused": refused,
+            "refused_share": refused / draws if draws else 0.0,
+            "raw_draws": len(rows), "raw_crossed": first_crossed,
+            "raw_success_rate": first_crossed / len(rows) if rows else 0.0,
+            "raw_ci95": list(wilson_interval(first_crossed, len(rows)))}
+
+
 def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int | None = None,
         seed: int | None = None, prefix: str | None = None, progress: bool = True) -> list[dict]:
     """Generate worlds into ``out``; return one summary row per world."""

@@ -10,18 +10,27 @@ from avoidcli.world import load_world
 from conftest import REPO
 
 
-def test_scripted_pilot_crosses_50_fresh_test_worlds(tmp_path):
-    # The bar: 100% of 50 freshly generated test worlds (quick config's test corridor),
-    # generated through gen-world itself, which checks each one before writing it.
+def test_scripted_pilot_crosses_50_raw_draws_of_the_test_generator(tmp_path):
+    # Raw draws: the generator's worlds before gen-world's crossability filter (which keeps only
+    # worlds this pilot crosses, so a test of gen-world's output would pass by construction).
     from avoidcli import gen_world
-    from avoidcli.world import load_worlds
 
     cfg = Config()
-    gen_world.run(cfg, tmp_path, kinds=("test",), count=50, seed=4242, progress=False)
-    worlds = load_worlds(tmp_path)
-    assert len(worlds) == 50
-    outcomes = [fly_without_camera(w, cfg.sim, cfg.pilot).outcome for w in worlds]
-    assert outcomes.count("success") == 50
+    raw = [gen_world.place_world(cfg.gen_world.test, "test", f"raw_{i:03d}", 4242, i, 0) for i in range(50)]
+    outcomes = [fly_without_camera(w, cfg.sim, cfg.pilot).outcome for w in raw]
+    assert outcomes.count("success") == 50, outcomes
+    # gen-world reports the same: every first draw kept, no draw refused
+    rows = gen_world.run(cfg, tmp_path, kinds=("test",), count=50, seed=4242, progress=False)
+    st = gen_world.draw_stats(rows)
+    assert (st["raw_crossed"], st["raw_draws"], st["refused"]) == (outcomes.count("success"), 50, 0)
+
+
+def test_draw_stats_count_refused_draws():
+    from avoidcli.gen_world import draw_stats
+
+    st = draw_stats([{"attempt": 0}, {"attempt": 2}, {"attempt": 0}, {"attempt": 1}])
+    assert (st["draws"], st["refused"], st["raw_crossed"], st["raw_draws"]) == (7, 3, 2, 4)
+    assert st["refused_share"] == pytest.approx(3 / 7) and st["raw_success_rate"] == 0.5
 
 
 def test_scripted_pilot_flies_smoothly():
