@@ -9,7 +9,8 @@ Writes into ``run_dir``::
       demos/ clips/ train/ eval/
     dagger1/ dagger2/ ... remedy 2: DAgger rounds on top of the noise variant (avoidcli/dagger.py)
     report.json           per variant: data sizes, offline accuracy, closed-loop success with
-                          95% intervals on the unseen and canonical worlds; the baselines' rows
+                          95% intervals on the unseen and canonical worlds; the baselines' rows;
+                          code (git commit) and machine (cpu, cores, gpu, torch, python)
     report.md             the same as a table
     run-manifest.json     content hashes of every file above (avoidcli/repro.py)
 
@@ -129,9 +130,10 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
         dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round)
     first = summaries["bc"]
     rows += baseline_rows(first)
-    from .results import code_version
+    from .results import code_version, machine_info
 
-    report = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "run_dir": str(run_dir), "code": code_version(), "rows": rows,
+    report = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "run_dir": str(run_dir), "code": code_version(),
+              "machine": machine_info(), "rows": rows,
               "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
               "gen_world_s": round(gen_world_s, 1),
               "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}

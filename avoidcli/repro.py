@@ -53,7 +53,7 @@ RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1
 # number of worker processes (the results never depend on it: the point of make repro)
 VOLATILE_KEYS = {
     "metrics.jsonl": ("time_s", "clips_per_s"),  # train: wall time and throughput per line
-    "report.json": ("elapsed_s", "stages_s", "gen_world_s"),  # pipeline: wall time per stage
+    "report.json": ("elapsed_s", "stages_s", "gen_world_s", "machine"),  # pipeline: wall time per stage, what ran it
     "*.yaml": ("workers",),  # resolved configs: record.workers, eval.workers
     "*.pt": ("workers",),  # checkpoints embed the resolved config
 }

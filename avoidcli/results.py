@@ -71,6 +71,68 @@ def code_version() -> str:
         return "unknown"
 
 
+def machine_info() -> dict:
+    """What ran this: CPU model, cores, GPU (None without one), torch and Python versions."""
+    import os
+    import platform
+
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    return {"cpu": cpu, "cores": os.cpu_count(), "gpu": gpu, "torch": torch.__version__,
+            "python": platform.python_version()}
+
+
+def describe_machine(m: dict | None) -> str:
+    if not m:
+        return "not recorded"
+    gpu = f"GPU {m['gpu']}" if m.get("gpu") else "no GPU"
+    return f"{m['cpu']}, {m['cores']} CPU cores, {gpu}, torch {m['torch']}"
+
+
+def _run_config(run_dir: Path):
+    """The run's resolved config (config.yaml), or None where it is missing."""
+    from .config import load_config
+    from .paths import RESOLVED_CONFIG
+
+    path = run_dir / RESOLVED_CONFIG
+    return load_config(path, []) if path.is_file() else None
+
+
+def split_verdict(by: dict, clip_length: int) -> str:
+    """What the split study's numbers say, computed from them: the gap between the split by
+    clip and by episode, against the spread that sampling the test clips alone gives (a lower
+    bound on the noise: neighbouring clips of one episode are not independent)."""
+    import math
+
+    ep, cl = by["episode"], by["clip"]
+    gap = cl["test_acc"] - ep["test_acc"]
+    spread = 1.96 * math.sqrt(sum(r["test_acc"] * (1 - r["test_acc"]) / max(r.get("test_clips") or 1, 1) for r in (ep, cl)))
+    text = (f"The split by clip reads {100 * gap:+.1f} points against the split by episode "
+            f"(sampling the test clips alone spreads the difference by ±{100 * spread:.1f} points). A clip of "
+            f"{clip_length} frames shares {clip_length - 1} with the clips that end one frame before and after it; "
+            f"split by clip, {_pct(cl['test_overlapping_train'], 0)} of the test clips have such a neighbour in the "
+            f"training split, split by episode {_pct(ep['test_overlapping_train'], 0)}. ")
+    if abs(gap) <= spread:
+        text += ("The gap is inside that spread: on these demonstrations the split by clip does not measurably inflate "
+                 "offline accuracy, though neither split tells how the network flies unseen maps")
+    elif gap > 0:
+        text += ("The gap is outside that spread: the split by clip scores recall of frames seen in training as "
+                 "generalisation and overstates offline accuracy")
+    else:
+        text += ("The split by clip reads lower, outside that spread: its test split holds clips of every episode, the "
+                 "hard stretches included, where the split by episode's test episodes happened to be easier")
+    return text + "; an accuracy on unseen maps is what section 2 measures in closed loop.\n"
+
+
 def ship_checkpoint(src: Path, dst: Path) -> str:
     """The checkpoint without its optimiser state (a third of the size; eval never needs it)."""
     import torch
@@ -113,16 +175,19 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add = L.append
     add("# Results: the paper's experiment at its own scale, and beyond\n")
     study_codes = sorted({_load(p).get("code", "not recorded") for p in sorted((run_dir / "studies").glob("*/study.json"))})
+    machine = describe_machine(report.get("machine"))
+    run_cfg = _run_config(run_dir)
+    fps = run_cfg.sim.control_hz if run_cfg else 15
     add(f"Everything below was produced by `make paper`, that is `avoid pipeline --config configs/paper.yaml`, then the "
-        f"`avoid study` commands named in each section, then `avoid results --run {run_dir} --out {out}`. Machine: 2 CPU "
-        f"cores, no GPU. Numbers are read from the run's files; see each section for the file. Code: pipeline "
+        f"`avoid study` commands named in each section, then `avoid results --run {run_dir} --out {out}`. Machine "
+        f"(from `report.json`): {machine}. Numbers are read from the run's files; see each section for the file. Code: pipeline "
         f"{report.get('code', 'not recorded')}, studies {', '.join(study_codes) or '-'}, this report {code_version()}.\n")
 
     # ---- the paper's experiment
     add("## 1. The paper's experiment: 3D-CNN, plain behaviour cloning, 7:3 split by episode\n")
     if meta:
         c = meta["counts"]
-        add(f"{PIPELINE_CMD}Data: {meta['frames']:,} frames ({meta['frames'] / 15 / 3600:.2f} h at 15 fps) from the scripted pilot in "
+        add(f"{PIPELINE_CMD}Data: {meta['frames']:,} frames ({meta['frames'] / fps / 3600:.2f} h at {fps:g} fps) from the scripted pilot in "
             f"{len({e['world'] for e in meta['episodes']})} training arenas, {c['train']['episodes'] + c['test']['episodes']} episodes; "
             f"train {c['train']['clips']:,} clips ({c['train']['episodes']} episodes), test {c['test']['clips']:,} clips "
             f"({c['test']['episodes']} episodes). Clips of {meta['clip_length']} frames at "
@@ -175,7 +240,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
 
     # ---- time
     add("## 3. Time of each stage\n")
-    add(f"{PIPELINE_CMD}Wall time in seconds on 2 CPU cores, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
+    add(f"{PIPELINE_CMD}Wall time in seconds on {machine}, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
         f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n")
     from .pipeline import stage_time_table
 
@@ -197,8 +262,9 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
             add("_Not run yet._\n")
         return study
 
+    density = f"{run_cfg.gen_world.train.obstacle_density:g} per 100 m², from the run's config.yaml" if run_cfg else "not recorded"
     study_section("density", "## 4. Harder than the paper: obstacle density\n",
-                  ". Each point: fresh unseen test maps at that density (training density: 2.0 per 100 m²), flown by the "
+                  f". Each point: fresh unseen test maps at that density (training density: {density}), flown by the "
                   "final network, the scripted pilot and always-straight. The scripted pilot's row is a ceiling by "
                   "construction: gen-world keeps only worlds that it crosses.",
                   lambda st: add(_policy_table(st["rows"], "density")))
@@ -232,14 +298,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add("")
         by = {r["split"]: r for r in st["rows"]}
         if "episode" in by and "clip" in by:
-            gap = 100 * (by["clip"]["test_acc"] - by["episode"]["test_acc"])
-            add(f"The split by clip reads {gap:+.1f} points against the split by episode. A clip of 8 frames shares 7 "
-                f"with the clips that end one frame before and after it; split by clip, "
-                f"{_pct(by['clip']['test_overlapping_train'], 0)} of the test clips have such a neighbour in the training "
-                "split, so their score is partly recall of inputs seen in training; split by episode, none do. The gap "
-                "stays small here because both splits draw their episodes from the same training arenas and one "
-                "deterministic pilot, so test episodes by episode already resemble training ones; an accuracy on "
-                "unseen maps is what section 2 measures in closed loop.\n")
+            add(split_verdict(by, meta["clip_length"] if meta else run_cfg.preprocess.clip_length))
 
     study_section("split", "## 7. The split question: by episode against by clip\n",
                   ": the bc variant's demonstrations, preprocessed with `preprocess.split=clip` and trained with the same "
@@ -284,7 +343,9 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         f"{'yes' if best_acc >= 0.90 else 'no'} |")
     rate = fin_u.get("success_rate")
     add(f"| >= 95% of 100 unseen maps crossed | {_rate(fin_u)} | {'yes' if rate is not None and rate >= 0.95 and fin_u.get('worlds', 0) >= 100 else 'no'} |")
-    add(f"| paper-scale pipeline <= 60 min on 2 cores | {report['elapsed_s'] / 60:.1f} min | {'yes' if report['elapsed_s'] <= 3600 else 'no'} |\n")
+    cores = (report.get("machine") or {}).get("cores")
+    add(f"| paper-scale pipeline <= 60 min on 2 cores | {report['elapsed_s'] / 60:.1f} min on {cores or '?'} cores | "
+        f"{'yes' if report['elapsed_s'] <= 3600 and cores == 2 else 'no' if cores == 2 else 'not on 2 cores'} |\n")
     if not (rate is not None and rate >= 0.95):
         tried = ", ".join(f"{r['variant']} {r['unseen']['successes']}/{r['unseen']['worlds']}" for r in report["rows"]
                           if not r["variant"].startswith("baseline") and r.get("unseen"))
