@@ -37,6 +37,30 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             tmp_path.unlink()
 
 
+def failure_kind(e: BaseException) -> str:
+    """The kind of failure behind an unreadable file, in a few words, for the one-line error.
+
+    Loaders that catch everything (numpy, zipfile and torch raise many kinds) name the kind
+    with this and chain the exception (``raise ... from e``), so ``--debug`` shows the cause."""
+    import pickle
+    import zipfile
+
+    detail = (str(e).strip().splitlines() or [""])[0][:160]
+    named = f"{type(e).__name__}: {detail}" if detail else type(e).__name__
+    if isinstance(e, PermissionError):
+        return "permission denied"
+    if isinstance(e, IsADirectoryError):
+        return "it is a folder, not a file"
+    if isinstance(e, OSError):
+        return f"cannot be read ({e.strerror or named})"
+    if isinstance(e, (ImportError, AttributeError)):
+        return f"written by another version of torch, numpy or avoid ({named})"
+    if isinstance(e, (zipfile.BadZipFile, EOFError, pickle.UnpicklingError)) or (
+            isinstance(e, RuntimeError) and ("zip archive" in detail or "PytorchStreamReader" in detail)):
+        return f"corrupt or truncated ({named})"
+    return named
+
+
 def read_text(path: str | Path, what: str) -> str:
     """A small UTF-8 text file (config, world, keystroke file), or one line saying why not."""
     path = Path(path)

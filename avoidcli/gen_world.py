@@ -27,7 +27,7 @@ import numpy as np
 
 from .config import ArenaConfig, Config, to_dict
 from .errors import AvoidError
-from .fileio import write_json, write_text
+from .fileio import failure_kind, write_json, write_text
 from .paths import MANIFEST
 from .pilots import fly_without_camera
 from .plots import topdown, write_png
@@ -149,8 +149,9 @@ def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int
                                  f"this avoid reads ({WORLDS_MANIFEST_VERSION}); delete it or write the worlds into another folder")
             if old.get("format") == WORLDS_MANIFEST_FORMAT:
                 entries = {e["name"]: e for e in old.get("worlds", [])}
-        except (json.JSONDecodeError, KeyError, TypeError):
-            raise AvoidError(f"{manifest_path}: not a readable worlds manifest; delete it and run gen-world again") from None
+        except (json.JSONDecodeError, KeyError, TypeError) as e:
+            raise AvoidError(f"{manifest_path}: not a readable worlds manifest ({failure_kind(e)}); delete it and run "
+                             "gen-world again") from e
     rows = []
     for kind, name, i in tqdm(jobs, desc="gen-world", unit="world", disable=not progress):
         gen = generate_world(cfg, kind, name, seed, i)

@@ -45,7 +45,7 @@ import numpy as np
 from . import STRAIGHT
 from .config import Config, dump_config, to_dict
 from .errors import AvoidError
-from .fileio import check_free_disk, copy_file, read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
+from .fileio import check_free_disk, copy_file, failure_kind, read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
 from .paths import MANIFEST, RESOLVED_CONFIG, episode_file
 from .world import load_world, load_worlds
 
@@ -89,7 +89,7 @@ def _weights_of(checkpoint: str) -> str:
     key = (str(checkpoint), st.st_mtime_ns, st.st_size)
     if key not in _WEIGHTS:
         from .models import load_checkpoint
-        from .train import weights_digest
+        from .models import weights_digest
 
         _WEIGHTS[key] = weights_digest(load_checkpoint(checkpoint)["model_state"])
     return _WEIGHTS[key]
@@ -227,8 +227,8 @@ def _row(meta: dict, path: Path) -> dict:
 def _checked_meta(z, path: Path) -> dict:
     try:
         meta = json.loads(str(z["meta"]))
-    except Exception:
-        raise AvoidError(f"{path}: not a readable episode file; delete it and record again") from None
+    except Exception as e:
+        raise AvoidError(f"{path}: not a readable episode file (its meta: {failure_kind(e)}); delete it and record again") from e
     if not isinstance(meta, dict) or meta.get("format") != EPISODE_FORMAT or meta.get("version") != EPISODE_VERSION:
         found = meta if isinstance(meta, dict) else {}
         raise AvoidError(f"{path}: episode format {found.get('format')} v{found.get('version')} is not "
@@ -244,15 +244,18 @@ def read_episode_meta(path: str | Path) -> dict:
             return _checked_meta(z, path)
     except AvoidError:
         raise
-    except Exception:  # a torn or foreign file: numpy and zipfile raise many kinds
-        raise AvoidError(f"{path}: not a readable episode file; delete it and record again") from None
+    except Exception as e:  # a torn or foreign file: numpy and zipfile raise many kinds; --debug shows which
+        raise AvoidError(f"{path}: not a readable episode file: {failure_kind(e)}; delete it and record again") from e
 
 
 def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: str | Path = "") -> dict[str, np.ndarray]:
     """An episode file's arrays and meta. With ``expect_sha256`` (from the demos manifest
     ``listed_in``), the bytes are checked first: one read serves the check and the arrays."""
     path = Path(path)
-    data = path.read_bytes()
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise AvoidError(f"{path}: episode file {failure_kind(e)}; check the path and its permissions") from e
     if expect_sha256 and sha256_bytes(data) != expect_sha256:
         raise AvoidError(f"{path}: does not match its entry in {listed_in} (sha256); the file is truncated, corrupted "
                          f"or swapped: delete it and rerun 'avoid record --out {path.parent}' (finished episodes are reused)")
@@ -262,8 +265,8 @@ def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: 
             out = {k: z[k] for k in ("frames", "labels", "actions", "poses", "clearance_m", "t_s")}
     except AvoidError:
         raise
-    except Exception:  # a torn or foreign file: numpy and zipfile raise many kinds
-        raise AvoidError(f"{path}: not a readable episode file; delete it and record again") from None
+    except Exception as e:  # a torn or foreign file: numpy and zipfile raise many kinds; --debug shows which
+        raise AvoidError(f"{path}: not a readable episode file: {failure_kind(e)}; delete it and record again") from e
     out["meta"] = meta
     return out
 

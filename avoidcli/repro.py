@@ -45,7 +45,7 @@ import numpy as np
 import yaml
 
 from .errors import AvoidError
-from .fileio import sha256_file, write_json
+from .fileio import failure_kind, sha256_file, write_json
 
 RUN_MANIFEST = "run-manifest.json"
 RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1
@@ -169,7 +169,7 @@ def canonical(path: Path, run_dir: Path, hashes: dict[str, str]) -> Any:
             return out
     except Exception as e:  # noqa: BLE001 - an unreadable artifact is itself a finding
         raise AvoidError(f"{path}: cannot be read as {kind} ({type(e).__name__}: {str(e)[:80]}); the file is damaged: "
-                         "rerun the stage that wrote it") from None
+                         "rerun the stage that wrote it") from e
     return path.read_bytes()
 
 
@@ -219,8 +219,8 @@ def read(path: str | Path) -> dict:
     path = Path(path)
     try:
         m = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        raise AvoidError(f"{path}: not a readable run manifest; write one with 'avoid manifest RUN'") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise AvoidError(f"{path}: not a readable run manifest ({failure_kind(e)}); write one with 'avoid manifest RUN'") from e
     if not isinstance(m, dict) or m.get("format") != RUN_MANIFEST_FORMAT:
         raise AvoidError(f"{path}: not a run manifest (format '{RUN_MANIFEST_FORMAT}'); write one with 'avoid manifest RUN'")
     if m.get("version") != RUN_MANIFEST_VERSION:

@@ -145,6 +145,10 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     ck = torch.load(src, map_location="cpu", weights_only=False)
     ck.pop("optimizer_state", None)
     ck["shipped_from"] = {"path": str(src), "sha256": src_sha}
+    # no training manifest travels with it: the embedded digest is what verifies it on load
+    from .models import weights_digest
+
+    ck["weights_sha256"] = weights_digest(ck["model_state"])
     dst.parent.mkdir(parents=True, exist_ok=True)
     write_bytes(dst, torch_bytes(ck))
     return sha256_file(dst)

@@ -4,7 +4,9 @@ Writes into the output folder::
 
     <out>/
       checkpoint.pt    format avoid.checkpoint v1 (torch.save of a dict):
-                         format, version, model_state, optimizer_state, model_config,
+                         format, version, model_state, weights_sha256 (weights_digest of
+                         model_state: checked on load where no training manifest is beside the
+                         file; older checkpoints lack it), optimizer_state, model_config,
                          config (the whole resolved config), step, epoch, metrics (the last line, without its timings),
                          data: clip_length, image_size [h, w], class_names, norm_mean, norm_std,
                                clips_dir, clips_meta_sha256, train_clips, test_clips
@@ -43,7 +45,7 @@ from .config import Config, dump_config, to_dict
 from .errors import AvoidError
 from .fileio import atomic_path, remove_stale_temps, sha256_file, torch_bytes, write_bytes, write_json, write_text
 from .models import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, build_model,
-                     load_checkpoint, normalise)
+                     load_checkpoint, normalise, weights_digest)
 from .paths import CLIP_META, RESOLVED_CONFIG
 
 CHECKPOINT = "checkpoint.pt"
@@ -262,9 +264,10 @@ def plot_curves(metrics: list[dict], path: Path, title: str = "") -> None:
 
 # ------------------------------------------------------------------------ run
 def _save_checkpoint(path: Path, model, opt, cfg: Config, data_info: dict, step: int, epoch: int, metrics: dict) -> None:
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     ck = {
         "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-        "model_state": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+        "model_state": state, "weights_sha256": weights_digest(state),
         "optimizer_state": opt.state_dict(), "model_config": to_dict(cfg.model), "config": to_dict(cfg),
         "data": data_info, "step": step, "epoch": epoch, "metrics": metrics,
     }
@@ -486,12 +489,3 @@ def _check_compatible(ck: dict, data_info: dict, path: Path) -> None:
         if list(np.atleast_1d(d[key])) != list(np.atleast_1d(data_info[key])):
             raise AvoidError(f"{path}: checkpoint has {key} {d[key]} but the clips have {data_info[key]}; "
                              f"preprocess with {fix}={d[key]} or train a new checkpoint")
-
-
-def weights_digest(model_state: dict) -> str:
-    """SHA-256 over a state dict's tensors: equal digests, equal weights."""
-    h = hashlib.sha256()
-    for k in sorted(model_state):
-        h.update(k.encode())
-        h.update(model_state[k].detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()
