@@ -118,7 +118,7 @@ def gen_world_cmd(
     kind: List[str] = typer.Option(["train", "test"], "--kind", "-k", help="'train' arenas, 'test' corridors (repeatable)."),
     count: Optional[int] = typer.Option(None, "--count", "-n", help="Worlds per kind (default: gen_world.train_count / test_count)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Generator seed (default: gen_world.seed)."),
-    prefix: Optional[str] = typer.Option(None, "--prefix", help="World names are <prefix>_<index> (default: <kind>_s<seed>)."),
+    prefix: Optional[str] = typer.Option(None, "--prefix", help="World names are `<prefix>_<index>` (default: `<kind>_s<seed>`)."),
     progress: bool = ProgressOpt,
 ) -> None:
     """Generate random worlds from a seed, each checked crossable, with a top-down PNG each."""
@@ -322,7 +322,7 @@ def preprocess_cmd(
     "Examples:\n\n"
     "  avoid train                                       # <run_dir>/clips -> <run_dir>/train\n\n"
     "  avoid train --set train.epochs=20 --set train.class_weights=none --device cpu\n\n"
-    "  avoid train --resume                              # continue from <out>/checkpoint.pt\n\n"
+    "  avoid train --resume                              # continue from `<out>/checkpoint.pt`\n\n"
     "  torchrun --nproc_per_node 2 --no-python avoid train   # data-parallel (DDP; gloo on CPU, NCCL on GPUs)"))
 @handle_errors
 def train_cmd(
@@ -444,7 +444,7 @@ def dagger_cmd(
     checkpoint: Path = typer.Option(..., "--checkpoint", help="The round-0 network."),
     demos: List[Path] = typer.Option(..., "--demos", "-d", help="Base demonstrations to aggregate with (repeatable)."),
     worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Worlds to fly (default: <run_dir>/worlds)."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for dagger<r>/ (default: <run_dir>)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for `dagger<r>/` (default: <run_dir>)."),
     evaluate_rounds: bool = typer.Option(True, "--eval/--no-eval", help="Evaluate every round."),
     progress: bool = ProgressOpt,
 ) -> None:
@@ -497,11 +497,11 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
     "  avoid study checkpoints --config configs/paper.yaml      # offline accuracy against closed loop\n\n"
     "  avoid study split --config configs/paper.yaml            # split by episode against by clip"))
 @handle_errors
-def study_cmd(name: str = typer.Argument(..., help="density, appearance, checkpoints or split."),
+def study_cmd(name: str = typer.Argument(..., help="density, appearance, checkpoints, split, models or data."),
               config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
               run_dir: Optional[Path] = typer.Option(None, "--run", help="The pipeline run to study (default: run_dir)."),
               progress: bool = ProgressOpt) -> None:
-    """A measurement of docs/RESULTS.md on a finished pipeline run; writes <run>/studies/NAME/."""
+    """A measurement of docs/RESULTS.md on a finished pipeline run; writes `<run>/studies/NAME/`."""
     from . import studies
 
     cfg = _config(config, set_)

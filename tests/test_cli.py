@@ -92,3 +92,29 @@ def test_a_failed_run_loses_nothing_already_written(tmp_path):
     one_line_error(invoke("record", *s, "--set", "record.pilot=robot"), "record.pilot")
     one_line_error(invoke("record", *s, "--keys", tmp_path / "missing.keys", "--worlds", REPO / "worlds"), "missing.keys")
     assert {p.name: p.read_bytes() for p in demos.iterdir()} == before
+
+
+def _commands():
+    import typer.main
+
+    group = typer.main.get_command(app)
+    return sorted(group.commands.items())
+
+
+@pytest.mark.parametrize("name, command", _commands(), ids=[n for n, _ in _commands()])
+def test_every_help_text_renders_whole(name, command):
+    """The help renderer (markdown) must not eat text: every word of each option's and argument's
+    help, placeholders in angle or square brackets included, and of the command's docstring and
+    examples, appears in the rendered --help."""
+    import re
+
+    r = runner.invoke(app, [name, "--help"], env={"COLUMNS": "400", "TERMINAL_WIDTH": "400"})
+    assert r.exit_code == 0, r.output
+    shown = " ".join(re.sub(r"[│╭╮╰╯─]", " ", r.output).split())
+    texts = [p.help for p in command.params if getattr(p, "help", None)]
+    texts += [command.help or "", command.epilog or ""]
+    for text in texts:
+        for word in text.split():
+            word = word.replace("`", "").strip("*")  # code spans render without their backticks
+            if word and re.search(r"[<>\[\]_]", word):
+                assert word in shown, f"avoid {name} --help lost {word!r} of: {text!r}"
