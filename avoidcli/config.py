@@ -25,7 +25,7 @@ from typing import Any, Literal
 import yaml
 
 from .errors import AvoidError
-from .fileio import read_text
+from .fileio import MAX_YAML_BYTES, check_yaml_limits, read_text
 
 
 # --------------------------------------------------------------------------- worlds
@@ -487,6 +487,7 @@ def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> 
         if "=" not in item:
             raise ConfigError(f"{source} {item!r}: expected KEY=VALUE, e.g. --set train.lr=0.0003")
         key, raw = item.split("=", 1)
+        check_yaml_limits(raw, f"{source} {key.strip()}", "config value")
         try:
             value = yaml.safe_load(raw)
         except yaml.YAMLError:
@@ -510,12 +511,16 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         source = str(path)
         if not path.is_file():
             raise ConfigError(f"{path}: config file not found; pass an existing file, e.g. --config configs/quick.yaml")
+        text = read_text(path, "config file", MAX_YAML_BYTES)
+        check_yaml_limits(text, str(path), "config file")
         try:
-            loaded = yaml.safe_load(read_text(path, "config file"))
+            loaded = yaml.safe_load(text)
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
             line = f" line {mark.line + 1}" if mark else ""
             raise ConfigError(f"{path}:{line} is not valid YAML; fix the syntax there") from None
+        except (ValueError, RecursionError) as e:  # past the limits above all the same: still one line
+            raise ConfigError(f"{path}: cannot be parsed ({type(e).__name__}: {str(e)[:100]}); fix the file") from e
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):

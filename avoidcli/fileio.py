@@ -13,6 +13,13 @@ from typing import Any, Iterator
 from .errors import AvoidError
 
 MAX_TEXT_BYTES = 64 * 2**20  # configs, worlds and keystroke files are small; a bigger file is a wrong path
+# Limits checked before YAML is parsed, where Python's own limits would end in a traceback: an
+# integer of more than 4300 digits stops int() with ValueError, and nesting of a few hundred
+# levels stops PyYAML's recursive constructor with RecursionError. No field of avoid's files
+# needs a number of more than a few dozen digits or more than a few levels.
+MAX_YAML_BYTES = 4 * 2**20  # a 500 m world with thousands of obstacles is a few hundred kB
+MAX_NUMBER_DIGITS = 100
+MAX_YAML_DEPTH = 32
 
 
 @contextmanager
@@ -61,17 +68,61 @@ def failure_kind(e: BaseException) -> str:
     return named
 
 
-def read_text(path: str | Path, what: str) -> str:
-    """A small UTF-8 text file (config, world, keystroke file), or one line saying why not."""
+def read_text(path: str | Path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """A small UTF-8 text file (config, world, keystroke file), or one line saying why not;
+    a file above ``max_bytes`` is refused before it is read."""
     path = Path(path)
     try:
-        if path.stat().st_size > MAX_TEXT_BYTES:
-            raise AvoidError(f"{path}: {path.stat().st_size} bytes is too big for a {what}; pass the right file")
+        if path.stat().st_size > max_bytes:
+            raise AvoidError(f"{path}: {path.stat().st_size:,} bytes is too big for a {what} (at most {max_bytes:,}); "
+                             "pass the right file")
         return path.read_text(encoding="utf-8")
     except UnicodeDecodeError as e:
         raise AvoidError(f"{path}: byte {e.start} is not UTF-8 text, so this is not a {what}; pass the right file") from None
     except OSError as e:
         raise AvoidError(f"{path}: cannot read this {what} ({e.strerror}); check the path and its permissions") from None
+
+
+def check_number_digits(text: str, source: str, what: str) -> None:
+    """Refuse a number of more than MAX_NUMBER_DIGITS digits, naming the line (int() would stop
+    with a traceback past 4300, and no field needs a fraction of that)."""
+    import re
+
+    m = re.search(r"\d{%d,}" % (MAX_NUMBER_DIGITS + 1), text)
+    if m:
+        run = re.match(r"\d+", text[m.start():]).group()
+        raise AvoidError(f"{source}: line {text.count(chr(10), 0, m.start()) + 1}: a number of {len(run):,} digits "
+                         f"(at most {MAX_NUMBER_DIGITS} in a {what}): fix the value")
+
+
+def check_yaml_limits(text: str, source: str, what: str) -> None:
+    """Refuse, naming ``source`` and the line, YAML text that Python could not parse without a
+    traceback: numbers of more than MAX_NUMBER_DIGITS digits, or flow or block nesting deeper
+    than MAX_YAML_DEPTH. Checked on the text, before parsing: a bound on the work parsing does."""
+    import re
+
+    check_number_digits(text, source, what)
+    depth, quote = 0, ""
+    for i, ch in enumerate(text):  # flow nesting: brackets and braces outside quotes and comments
+        if quote:
+            quote = "" if ch == quote or ch == "\n" else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise AvoidError(f"{source}: line {text.count(chr(10), 0, i) + 1}: nested more than {MAX_YAML_DEPTH} "
+                                 f"levels deep; a {what} needs a few: fix the brackets")
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+    for n, line in enumerate(text.splitlines(), 1):  # block nesting: indentation and '- ' items
+        stripped = line.lstrip(" ")
+        if not stripped or stripped.startswith("#"):
+            continue
+        level = (len(line) - len(stripped)) // 2 + len(re.match(r"(?:-\s+)*", stripped).group().split("-")) - 1
+        if level > MAX_YAML_DEPTH:
+            raise AvoidError(f"{source}: line {n}: nested more than {MAX_YAML_DEPTH} levels deep; a {what} needs a "
+                             "few: fix the indentation")
 
 
 def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
@@ -83,6 +134,8 @@ def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
         data = json.loads(read_text(path, f"{fmt} file"))
     except json.JSONDecodeError as e:
         raise AvoidError(f"{path}: line {e.lineno}: not valid JSON (truncated or edited?); {fix}") from None
+    except (ValueError, RecursionError) as e:  # a 5,000-digit integer, or nesting deeper than Python parses
+        raise AvoidError(f"{path}: cannot be parsed as JSON ({type(e).__name__}: {str(e)[:80]}); {fix}") from e
     found = data.get("format") if isinstance(data, dict) else None
     if found != fmt:
         raise AvoidError(f"{path}: not an {fmt} file (its format is {found!r}); {fix}")

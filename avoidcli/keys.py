@@ -33,6 +33,7 @@ success). Replay is a pure function of the file and the control rate.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +41,7 @@ import numpy as np
 
 from . import LEFT, RIGHT, STRAIGHT
 from .errors import AvoidError
-from .fileio import read_text
+from .fileio import MAX_NUMBER_DIGITS, read_text
 
 KEYS_HEADER = "avoid-keys 2"
 READABLE_HEADERS = ("avoid-keys 1", "avoid-keys 2")
@@ -99,6 +100,11 @@ class KeyRecording:
         return "\n".join(lines) + "\n"
 
 
+def _clip(text: str, n: int = 60) -> str:
+    """A file's text shown in a one-line error, cut to ``n`` characters."""
+    return text if len(text) <= n else text[:n] + "..."
+
+
 def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
     lines = text.splitlines()
     body = [(n, ln.split("#", 1)[0].strip()) for n, ln in enumerate(lines, 1)]
@@ -112,6 +118,10 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
     end_s = None
     last_t = 0.0
     for n, ln in body[1:]:
+        digits = max((len(d) for d in re.findall(r"\d+", ln)), default=0)
+        if digits > MAX_NUMBER_DIGITS:  # int() of such a run stops with a traceback past 4300 digits
+            raise KeysError(f"{source}: line {n}: a number of {digits:,} digits (at most {MAX_NUMBER_DIGITS} in a "
+                            "keystroke file): fix the value")
         parts = ln.split()
         if parts[0] == "world":
             if len(parts) != 3 or not parts[2].startswith("sha256:"):
@@ -134,17 +144,17 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
         try:
             t = float(parts[0])
         except ValueError:
-            raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right' or '<time_s> end', got {ln!r}") from None
+            raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right' or '<time_s> end', got {_clip(ln)!r}") from None
         if not math.isfinite(t) or t < last_t:
-            raise KeysError(f"{source}: line {n}: time {parts[0]} goes backwards or is not finite; times must be non-decreasing")
+            raise KeysError(f"{source}: line {n}: time {_clip(parts[0])} goes backwards or is not finite; times must be non-decreasing")
         if t > MAX_FLIGHT_S:
-            raise KeysError(f"{source}: line {n}: time {parts[0]} s is past {MAX_FLIGHT_S:.0f} s (a day); fix the time")
+            raise KeysError(f"{source}: line {n}: time {_clip(parts[0])} s is past {MAX_FLIGHT_S:.0f} s (a day); fix the time")
         last_t = t
         if parts[1:] == ["end"]:
             end_s = t
             continue
         if len(parts) != 3 or parts[1] not in ("down", "up") or parts[2] not in KEY_CODES:
-            raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right', got {ln!r}")
+            raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right', got {_clip(ln)!r}")
         events.append((t, parts[1], parts[2]))
     if world_name is None:
         raise KeysError(f"{source}: no 'world <name> sha256:<hex>' line; add the world the keys were recorded in")

@@ -141,6 +141,7 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     if dst.is_file():  # rewrite only what changed
         old = torch.load(dst, map_location="cpu", weights_only=False)
         if isinstance(old, dict) and old.get("shipped_from", {}).get("sha256") == src_sha:
+            write_shipped_manifest(dst)
             return sha256_file(dst)
     ck = torch.load(src, map_location="cpu", weights_only=False)
     ck.pop("optimizer_state", None)
@@ -151,7 +152,26 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     ck["weights_sha256"] = weights_digest(ck["model_state"])
     dst.parent.mkdir(parents=True, exist_ok=True)
     write_bytes(dst, torch_bytes(ck))
+    write_shipped_manifest(dst)
     return sha256_file(dst)
+
+
+def write_shipped_manifest(dst: Path) -> None:
+    """The training manifest's format beside a shipped checkpoint, listing it (merged with
+    what the folder already lists), so that loading it checks its bytes as for a trained one."""
+    import json
+
+    from .fileio import write_json
+    from .models import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT
+
+    path = dst.parent / TRAIN_MANIFEST
+    files = {}
+    if path.is_file():
+        old = json.loads(path.read_text())
+        if old.get("format") == TRAIN_MANIFEST_FORMAT:
+            files = old.get("files", {})
+    files[dst.name] = sha256_file(dst)
+    write_json(path, {"format": TRAIN_MANIFEST_FORMAT, "version": 1, "files": dict(sorted(files.items()))})
 
 
 def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = None,

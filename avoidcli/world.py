@@ -39,7 +39,7 @@ import numpy as np
 import yaml
 
 from .errors import AvoidError
-from .fileio import read_text, sha256_bytes
+from .fileio import MAX_YAML_BYTES, check_yaml_limits, read_text, sha256_bytes
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 10x faster
 WORLD_FORMAT = "avoid.world"
@@ -256,12 +256,17 @@ def load_world(path: str | Path) -> World:
     path = Path(path)
     if not path.is_file():
         raise WorldError(f"{path}: world file not found; generate worlds with 'avoid gen-world --out {path.parent}'")
+    text = read_text(path, "world file", MAX_YAML_BYTES)
+    check_yaml_limits(text, str(path), "world file")
     try:
-        data = yaml.load(read_text(path, "world file"), Loader=_YAML_LOADER)
+        data = yaml.load(text, Loader=_YAML_LOADER)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f" line {mark.line + 1}:" if mark else ""
         raise WorldError(f"{path}:{line} not valid YAML; fix the syntax or regenerate with 'avoid gen-world'") from None
+    except (ValueError, RecursionError) as e:  # past the limits above all the same: still one line
+        raise WorldError(f"{path}: cannot be parsed ({type(e).__name__}: {str(e)[:100]}); regenerate it with "
+                         "'avoid gen-world'") from e
     return world_from_dict(data, str(path))
 
 

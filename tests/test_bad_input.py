@@ -84,3 +84,66 @@ def test_unreadable_text_is_refused_by_name(tmp_path):
         load_keys(bad)
     with pytest.raises(AvoidError, match=r"w.yaml: byte 20 is not UTF-8 text, so this is not a config file"):
         load_config(bad)
+
+
+HUGE_INT = "7" * 5000
+DEEP_LIST = "[" * 5000 + "]" * 5000
+
+
+@pytest.mark.parametrize("what, edit", [
+    ("a 5,000-digit integer", lambda text: text.replace("speed_mps: 2.0", f"speed_mps: {HUGE_INT}")),
+    ("a list nested 5,000 deep", lambda text: text.replace("speed_mps: 2.0", f"speed_mps: {DEEP_LIST}")),
+    ("block items nested 5,000 deep", lambda text: text.replace("speed_mps: 2.0", "speed_mps:\n" + "- " * 5000 + "1")),
+])
+def test_python_limits_in_a_config_end_in_one_line_naming_the_file(tmp_path, what, edit):
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    text = (REPO / "configs" / "quick.yaml").read_text()
+    assert "speed_mps: 2.0" in text
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(edit(text))
+    for cmd in (["config"], ["gen-world", "--out", str(tmp_path / "w")], ["record", "--out", str(tmp_path / "d")]):
+        r = CliRunner().invoke(app, [*cmd, "--config", str(bad)])
+        assert r.exit_code == 1 and "Traceback" not in r.output, (what, cmd, r.output[-500:])
+        assert len(r.stderr.strip().splitlines()) == 1 and f"{bad}: line" in r.stderr, (what, cmd, r.stderr[:300])
+        assert not (tmp_path / "w").exists() and not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("edit", [
+    lambda text: text.replace("seed: ", f"seed: {HUGE_INT}", 1),
+    lambda text: text + f"notes: {DEEP_LIST}\n",
+])
+def test_python_limits_in_a_world_end_in_one_line_naming_the_file(tmp_path, edit):
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    bad = tmp_path / "w.yaml"
+    bad.write_text(edit((REPO / "worlds" / "canonical_000.yaml").read_text()))
+    r = CliRunner().invoke(app, ["record", "--worlds", str(bad), "--out", str(tmp_path / "d")])
+    assert r.exit_code == 1 and "Traceback" not in r.output
+    assert len(r.stderr.strip().splitlines()) == 1 and f"{bad}: line" in r.stderr, r.stderr[:300]
+    assert not (tmp_path / "d").exists()
+
+
+def test_json_manifests_and_keystroke_files_past_python_limits_are_refused_by_name(tmp_path):
+    from avoidcli.fileio import read_json
+    from avoidcli.keys import parse_keys
+
+    for body in ('{"format": "avoid.demos", "version": ' + HUGE_INT + "}", '{"format": ' + DEEP_LIST + "}"):
+        (tmp_path / "m.json").write_text(body)
+        with pytest.raises(AvoidError, match=r"m.json: cannot be parsed as JSON"):
+            read_json(tmp_path / "m.json", "avoid.demos", 7, "record again")
+    with pytest.raises(AvoidError, match=r"k.keys: line 3: a number of 5,000 digits"):
+        parse_keys(f"avoid-keys 2\nworld w sha256:a\nfingerprint sha256:a ticks {HUGE_INT} sim sha256:b\n", "k.keys")
+    with pytest.raises(AvoidError, match=r"k.keys: line 3: a number of 5,000 digits"):
+        parse_keys(f"avoid-keys 2\nworld w sha256:a\n{HUGE_INT} down left\n", "k.keys")
+
+
+def test_a_config_above_a_sane_size_is_refused_before_it_is_parsed(tmp_path):
+    bad = tmp_path / "big.yaml"
+    bad.write_text("# padding\n" * 500_000)  # 5 MB of comments
+    with pytest.raises(AvoidError, match=r"big.yaml: 5,000,000 bytes is too big for a config file \(at most 4,194,304\)"):
+        load_config(bad)

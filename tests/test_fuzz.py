@@ -155,9 +155,16 @@ def mutated_text(draw, text):
         return draw(st.binary(max_size=300))
     for _ in range(draw(st.integers(1, 3))):
         lines = text.splitlines(keepends=True) or [""]
-        op = draw(st.sampled_from(["truncate", "delete", "insert", "dup_line", "drop_line", "swap_lines", "replace_token"]))
+        op = draw(st.sampled_from(["truncate", "delete", "insert", "dup_line", "drop_line", "swap_lines", "replace_token",
+                                   "huge_number", "deep_nesting"]))
         i = draw(st.integers(0, max(len(text) - 1, 0)))
-        if op == "truncate":
+        if op == "huge_number":  # past Python's 4300-digit int() limit, or just past avoid's own 100
+            text = text[:i] + draw(st.sampled_from(["9", "1", "-1", "0."])) + "7" * draw(st.sampled_from([101, 4301, 5000])) + text[i:]
+        elif op == "deep_nesting":  # flow brackets, or block items, deeper than PyYAML's recursion
+            n = draw(st.sampled_from([33, 500, 5000]))
+            nest = draw(st.sampled_from(["[" * n + "]" * n, "{a: " * n + "1" + "}" * n, "\n" + "- " * n + "1\n"]))
+            text = text[:i] + nest + text[i:]
+        elif op == "truncate":
             text = text[:i]
         elif op == "delete":
             text = text[:i] + text[i + draw(st.integers(1, 20)):]
