@@ -468,17 +468,21 @@ def dagger_cmd(
 # -------------------------------------------------------------------- pipeline
 @app.command("pipeline", epilog=(
     "Examples:\n\n"
-    "  avoid pipeline                                    # the quick run: every stage and remedy, ~15 min on 2 cores\n\n"
+    "  avoid pipeline                                    # the quick run: every stage and remedy, ~10 min on 2 cores\n\n"
     "  avoid pipeline --config configs/paper.yaml"))
 @handle_errors
 def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+                 reuse_baselines: bool = typer.Option(True, "--reuse-baselines/--no-reuse-baselines", help=(
+                     "Fly the baselines (always-straight, scripted) once per world and reuse the flights in every "
+                     "variant's eval; --no-reuse-baselines flies them again each time (same results, slower).")),
                  progress: bool = ProgressOpt) -> None:
     """Everything: gen-world, then behaviour cloning and each remedy (record, preprocess, train, eval)."""
     from . import pipeline
 
     cfg = _config(config, set_)
     t0 = time.perf_counter()
-    report = pipeline.run(cfg, progress=progress, log=lambda m: console.print(m, highlight=False))
+    report = pipeline.run(cfg, progress=progress, log=lambda m: console.print(m, highlight=False),
+                          reuse_baselines=reuse_baselines)
     pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
     console.print(f"[bold]pipeline: closed-loop success on the same unseen worlds (95% Wilson interval), "
                   f"{time.perf_counter() - t0:.0f} s[/]", highlight=False)

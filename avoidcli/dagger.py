@@ -35,7 +35,7 @@ def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
 
 
 def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoint: str | Path, out: str | Path,
-        evaluate_rounds: bool = True, progress: bool = True, on_round=None) -> list[dict]:
+        evaluate_rounds: bool = True, progress: bool = True, on_round=None, baseline_cache: str | Path | None = None) -> list[dict]:
     """Run ``cfg.dagger.rounds`` rounds from ``checkpoint``; return one summary per round."""
     from . import clips, evaluate, record, train
 
@@ -56,7 +56,8 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         tr = train.run(rc, d / "clips", d / "train", progress=progress)
         stages["train"], t = time.perf_counter() - t, time.perf_counter()
         checkpoint = d / "train" / train.CHECKPOINT
-        ev = evaluate.run(rc, checkpoint, d / "eval", clips_dir=d / "clips", progress=progress) if evaluate_rounds else None
+        ev = (evaluate.run(rc, checkpoint, d / "eval", clips_dir=d / "clips", progress=progress, baseline_cache=baseline_cache)
+              if evaluate_rounds else None)
         if evaluate_rounds:
             stages["eval"] = time.perf_counter() - t
         res = {"round": r, "beta": rc.record.beta, "record": rec, "clips": meta, "train": tr, "eval": ev,

@@ -243,6 +243,49 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
     return records, {"films": films, "decisions": decisions, "elapsed_s": elapsed}
 
 
+BASELINE_FORMAT, BASELINE_VERSION = "avoid.baseline-flight", 1
+
+
+def baseline_key(name: str, world: World, cfg: Config) -> dict:
+    """What a baseline's flight depends on: the policy, the world's content, the simulator's
+    config and (for the scripted pilot) its config; not the network, the variant or eval's
+    options. Equal keys, equal flights: the flight is deterministic in these."""
+    from .config import to_dict
+    from .fileio import sha256_bytes
+
+    def digest(d) -> str:
+        return sha256_bytes(json.dumps(d, sort_keys=True).encode())
+    return {"policy": name, "world_sha256": world.sha256, "sim_sha256": digest(to_dict(cfg.sim)),
+            "pilot_sha256": digest(to_dict(cfg.pilot)) if name == "scripted" else None}
+
+
+def cached_baseline(name: str, world: World, canonical: bool, cfg: Config, cache: Path | None) -> FlightRecord:
+    """``fly_baseline``, reusing a flight stored in ``cache`` under the same key (baseline_key).
+
+    Each flight is one file ``<cache>/<policy>-<key sha256 first 16>.json``: format
+    avoid.baseline-flight v1, key (policy, world_sha256, sim_sha256, pilot_sha256), world
+    (name, for people), outcome, steps, min_clearance_m, actions, xy [[x_m, y_m] per tick].
+    JSON keeps Python floats exactly, so a reused flight gives the bytes a new one gives."""
+    from .fileio import sha256_bytes
+
+    if cache is None:
+        return fly_baseline(name, world, canonical, cfg)
+    key = baseline_key(name, world, cfg)
+    path = Path(cache) / f"{name}-{sha256_bytes(json.dumps(key, sort_keys=True).encode())[:16]}.json"
+    if path.is_file():
+        stored = read_json(path, BASELINE_FORMAT, BASELINE_VERSION, f"delete {path}; eval flies it again")
+        if stored.get("key") == key:
+            rec = FlightRecord(world, name, canonical, xy=[tuple(p) for p in stored["xy"]], actions=stored["actions"],
+                               outcome=stored["outcome"], steps=stored["steps"])
+            rec.min_clearance_m = stored["min_clearance_m"]
+            return rec
+    rec = fly_baseline(name, world, canonical, cfg)
+    write_json(path, {"format": BASELINE_FORMAT, "version": BASELINE_VERSION, "key": key, "world": world.name,
+                      "outcome": rec.outcome, "steps": rec.steps, "min_clearance_m": rec.min_clearance_m,
+                      "actions": [int(a) for a in rec.actions], "xy": [list(p) for p in rec.xy]})
+    return rec
+
+
 def fly_baseline(name: str, world: World, canonical: bool, cfg: Config) -> FlightRecord:
     """Always-straight or the scripted pilot, without a camera (they do not look)."""
     flight = Flight(world, cfg.sim)
@@ -344,9 +387,11 @@ def shard_file(k: int, n: int) -> str:
 
 def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | Path | None = None,
         world_sources: list[str] | None = None, video: bool = False, progress: bool = True,
-        shard: tuple[int, int] | None = None) -> dict:
+        shard: tuple[int, int] | None = None, baseline_cache: str | Path | None = None) -> dict:
     """Evaluate ``checkpoint``; with ``shard=(k, n)`` fly only worlds i with i % n == k and
-    leave a shard file for ``merge`` (which writes what one unsharded run writes)."""
+    leave a shard file for ``merge`` (which writes what one unsharded run writes). With
+    ``baseline_cache`` (a folder), the baselines' flights are reused from it where their
+    world, simulator and pilot configs are the same (``cached_baseline``), and stored there."""
     from .models import NetworkPolicy
     from .plots import trajectories_figure, write_png
     from .train import resolve_device
@@ -374,7 +419,7 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
                                           ec.workers) if worlds else ([], {"films": {}, "decisions": 0, "elapsed_s": 0.0})
     if ec.baselines:
         for name in ("straight", "scripted"):
-            records += [fly_baseline(name, w, c, cfg) for w, c in zip(worlds, canonical)]
+            records += [cached_baseline(name, w, c, cfg, baseline_cache) for w, c in zip(worlds, canonical)]
     dt = 1.0 / cfg.sim.control_hz
     rows = [r.row(dt) for r in records]
     offline = None

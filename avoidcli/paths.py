@@ -8,6 +8,7 @@ A run folder (``run_dir`` in the config) holds one sub-folder per stage::
       clips/         preprocess: frames.npy, index.npz, meta.json
       train/         train:     checkpoint.pt, metrics.jsonl, curves.png, manifest.json
       eval/          eval:      summary.json, results.jsonl, trajectories.npz, trajectories*.png
+      baselines/     pipeline:  the baselines' flights, one JSON each, reused by every eval
       run-manifest.json         the content hash of every file above (avoid manifest)
 """
 
@@ -18,6 +19,7 @@ DEMOS_DIR = "demos"
 CLIPS_DIR = "clips"
 TRAIN_DIR = "train"
 EVAL_DIR = "eval"
+BASELINES_DIR = "baselines"  # pipeline: the baselines' flights, reused by every variant's eval
 
 MANIFEST = "manifest.json"
 RESOLVED_CONFIG = "config.yaml"

@@ -12,6 +12,8 @@ Writes into ``run_dir``::
                           95% intervals on the unseen and canonical worlds; the baselines' rows;
                           code (git commit) and machine (cpu, cores, gpu, torch, python)
     report.md             the same as a table
+    baselines/            the baselines' flights (always-straight, the scripted pilot), flown once
+                          per world and reused by every variant's eval (evaluate.cached_baseline)
     run-manifest.json     content hashes of every file above (avoidcli/repro.py)
 
 The network of the last variant is the run's result; its eval folder holds the trajectory
@@ -26,7 +28,7 @@ from pathlib import Path
 
 from .config import Config, dump_config
 from .fileio import check_free_disk, write_json, write_text
-from .paths import RESOLVED_CONFIG, WORLDS_DIR
+from .paths import BASELINES_DIR, RESOLVED_CONFIG, WORLDS_DIR
 
 
 REPORT_FORMAT, REPORT_VERSION = "avoid.report", 1
@@ -69,7 +71,9 @@ def folder_bytes(folder: Path) -> int:
     return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
 
 
-def run(cfg: Config, progress: bool = True, log=print) -> dict:
+def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True) -> dict:
+    """The whole pipeline into ``cfg.run_dir``; ``reuse_baselines=False`` flies the baselines
+    again in every variant's eval (the same bytes, slower: for measuring the reuse)."""
     from . import clips, dagger, evaluate, gen_world, record, train
 
     t_all = time.perf_counter()
@@ -83,6 +87,8 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
     gen_world_s = time.perf_counter() - t_gen
     check_free_disk(run_dir, estimate_bytes(cfg, worlds) - folder_bytes(run_dir), "this pipeline run")
     rows, summaries = [], {}
+    # The baselines do not depend on the network: each variant's eval reuses their flights
+    baselines = run_dir / BASELINES_DIR if reuse_baselines else None
 
     def variant(name: str, vcfg: Config, demos_dirs: list[Path] | None = None) -> tuple[Path, Path]:
         t0 = time.perf_counter()
@@ -98,7 +104,7 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
         train.run(vcfg, d / "clips", d / "train", progress=progress)
         stages["train"], t = time.perf_counter() - t, time.perf_counter()
         ck = d / "train" / train.CHECKPOINT
-        s = evaluate.run(vcfg, ck, d / "eval", clips_dir=d / "clips", progress=progress)
+        s = evaluate.run(vcfg, ck, d / "eval", clips_dir=d / "clips", progress=progress, baseline_cache=baselines)
         stages["eval"] = time.perf_counter() - t
         s["_dir"] = str(d / "eval")
         summaries[name] = s
@@ -127,7 +133,7 @@ def run(cfg: Config, progress: bool = True, log=print) -> dict:
             rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
             log(_one_line(rows[-1]))
 
-        dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round)
+        dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines)
     first = summaries["bc"]
     rows += baseline_rows(first)
     from .results import code_version, machine_info

@@ -193,6 +193,8 @@ def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
     ck = load_checkpoint(run / "dagger1" / "train" / "checkpoint.pt")
     assert ck["config"]["train"]["init_from"].endswith("noise/train/checkpoint.pt")  # warm-started
     assert report["rows"][0]["stages_s"].keys() == {"record", "preprocess", "train", "eval"}
+    # each baseline flew each world once, for all three variants' evals
+    assert len(list((run / "baselines").glob("*.json"))) == 2 * len(report["worlds"])
 
     # The studies of docs/RESULTS.md on this run, then the report itself
     from avoidcli import results, studies
@@ -324,7 +326,8 @@ def test_dagger_episodes_follow_the_checkpoints_weights_not_its_bytes(data, tmp_
     c.record.checkpoint = str(ck)
     assert ck.read_bytes() != (tmp / "train" / "checkpoint.pt").read_bytes()
     assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() == before
-    next(iter(state["model_state"].values())).add_(1.0)  # other weights: another spec
+    next(iter(state["model_state"].values())).add_(1.0)  # other weights (with their digest): another spec
+    state["weights_sha256"] = weights_digest(state["model_state"])
     torch.save(state, ck)
     assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() != before
 
@@ -341,3 +344,29 @@ def test_training_reads_frames_through_the_memory_map_and_exact_statistics(data)
     mean, std = train.frame_statistics(d.frames, idx)
     assert abs(mean - x.mean()) < 1e-9 and abs(std - x.std() - 1e-6) < 1e-6
     assert train.frame_statistics(d.frames, idx, chunk=7) == (mean, std)  # whatever the chunking
+
+
+def test_reused_baseline_flights_give_the_same_bytes(data, tmp_path, monkeypatch):
+    cfg, tmp = data
+    ck, src = tmp / "train" / "checkpoint.pt", [str(tmp / "worlds")]
+    files = ("summary.json", "results.jsonl", "trajectories.npz", "trajectories.png")
+    evaluate.run(cfg, ck, tmp_path / "plain", clips_dir=tmp / "clips", world_sources=src, progress=False)
+    cache = tmp_path / "baselines"
+    evaluate.run(cfg, ck, tmp_path / "first", clips_dir=tmp / "clips", world_sources=src, progress=False,
+                 baseline_cache=cache)
+    n_worlds = len(json.loads((tmp_path / "plain" / "summary.json").read_text())["worlds"])
+    assert len(list(cache.glob("straight-*.json"))) == len(list(cache.glob("scripted-*.json"))) == n_worlds
+
+    def no_flying(*a, **k):
+        raise AssertionError("a baseline was flown again although its flight was stored")
+    monkeypatch.setattr(evaluate, "fly_baseline", no_flying)
+    evaluate.run(cfg, ck, tmp_path / "reused", clips_dir=tmp / "clips", world_sources=src, progress=False,
+                 baseline_cache=cache)
+    for f in files:
+        assert (tmp_path / "plain" / f).read_bytes() == (tmp_path / "reused" / f).read_bytes() \
+            == (tmp_path / "first" / f).read_bytes(), f
+    # another simulator config is another key: flown anew, not reused
+    other = tiny_config(tmp, *TINY_TRAIN, "sim.speed_mps=2.5")
+    with pytest.raises(AssertionError, match="flown again"):
+        evaluate.run(other, ck, tmp_path / "other", clips_dir=tmp / "clips", world_sources=src, progress=False,
+                     baseline_cache=cache)
