@@ -95,6 +95,26 @@ def check_number_digits(text: str, source: str, what: str) -> None:
                          f"(at most {MAX_NUMBER_DIGITS} in a {what}): fix the value")
 
 
+def check_json_depth(text: str, source: str) -> None:
+    """Refuse JSON nested deeper than MAX_YAML_DEPTH, before json.loads: past ~1000 levels it
+    raises RecursionError, and a RecursionError caught in Python 3.11 can leave the interpreter's
+    AST recursion counter wrong, so that a later, unrelated ``ast.literal_eval`` (numpy's .npy
+    header) fails with SystemError. Strings are blanked first; the rest is two cumulative sums."""
+    import re
+
+    import numpy as np
+
+    code = np.frombuffer(re.sub(r'"(?:[^"\\]|\\.)*"', '""', text).encode("utf-8", "replace"), np.uint8)
+    if len(code) == 0:
+        return
+    opens = (code == ord("[")) | (code == ord("{"))
+    closes = (code == ord("]")) | (code == ord("}"))
+    depth = np.cumsum(opens.astype(np.int32)) - np.cumsum(closes.astype(np.int32))
+    if depth.max() > MAX_YAML_DEPTH:
+        raise AvoidError(f"{source}: nested more than {MAX_YAML_DEPTH} levels deep; no avoid file is: it is damaged or "
+                         "not one of avoid's")
+
+
 def check_yaml_limits(text: str, source: str, what: str) -> None:
     """Refuse, naming ``source`` and the line, YAML text that Python could not parse without a
     traceback: numbers of more than MAX_NUMBER_DIGITS digits, or flow or block nesting deeper
@@ -130,8 +150,10 @@ def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
     path = Path(path)
     if not path.is_file():
         raise AvoidError(f"{path}: missing; {fix}")
+    text = read_text(path, f"{fmt} file")
+    check_json_depth(text, f"{path}")
     try:
-        data = json.loads(read_text(path, f"{fmt} file"))
+        data = json.loads(text)
     except json.JSONDecodeError as e:
         raise AvoidError(f"{path}: line {e.lineno}: not valid JSON (truncated or edited?); {fix}") from None
     except (ValueError, RecursionError) as e:  # a 5,000-digit integer, or nesting deeper than Python parses

@@ -27,7 +27,7 @@ import numpy as np
 
 from .config import ArenaConfig, Config, to_dict
 from .errors import AvoidError
-from .fileio import failure_kind, write_json, write_text
+from .fileio import check_json_depth, failure_kind, write_json, write_text
 from .paths import MANIFEST
 from .pilots import fly_without_camera
 from .plots import topdown, write_png
@@ -143,7 +143,9 @@ def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int
     entries: dict[str, dict] = {}
     if manifest_path.is_file():
         try:
-            old = json.loads(manifest_path.read_text())
+            text = manifest_path.read_text()
+            check_json_depth(text, str(manifest_path))
+            old = json.loads(text)
             if old.get("format") == WORLDS_MANIFEST_FORMAT and old.get("version") != WORLDS_MANIFEST_VERSION:
                 raise AvoidError(f"{manifest_path}: {WORLDS_MANIFEST_FORMAT} version {old.get('version')!r} is not one "
                                  f"this avoid reads ({WORLDS_MANIFEST_VERSION}); delete it or write the worlds into another folder")

@@ -178,13 +178,15 @@ def _check_train_manifest(path) -> bool:
     when it was checked against one."""
     import json
 
-    from .fileio import read_text, sha256_file
+    from .fileio import check_json_depth, read_text, sha256_file
 
     manifest = path.parent / TRAIN_MANIFEST
     if not manifest.is_file():
         return False
     try:
-        m = json.loads(read_text(manifest, "training manifest"))
+        text = read_text(manifest, "training manifest")
+        check_json_depth(text, str(manifest))
+        m = json.loads(text)
     except ValueError as e:
         raise AvoidError(f"{manifest}: not valid JSON ({e}); train again to rewrite it") from e
     if not isinstance(m, dict) or m.get("format") != TRAIN_MANIFEST_FORMAT:

@@ -45,7 +45,7 @@ import numpy as np
 import yaml
 
 from .errors import AvoidError
-from .fileio import failure_kind, sha256_file, write_json
+from .fileio import check_json_depth, failure_kind, sha256_file, write_json
 
 RUN_MANIFEST = "run-manifest.json"
 RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1
@@ -218,7 +218,9 @@ def write(run_dir: str | Path, progress: bool = False) -> tuple[Path, dict]:
 def read(path: str | Path) -> dict:
     path = Path(path)
     try:
-        m = json.loads(path.read_text())
+        text = path.read_text()
+        check_json_depth(text, str(path))
+        m = json.loads(text)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise AvoidError(f"{path}: not a readable run manifest ({failure_kind(e)}); write one with 'avoid manifest RUN'") from e
     if not isinstance(m, dict) or m.get("format") != RUN_MANIFEST_FORMAT:

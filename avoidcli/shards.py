@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from .errors import AvoidError
-from .fileio import read_text
+from .fileio import check_json_depth, read_text
 
 
 def parse_shard(text: str | None) -> tuple[int, int] | None:
@@ -32,7 +32,9 @@ def collect(shard_dirs: list[str | Path], pattern: str, what: str, keys: tuple[s
             raise AvoidError(f"{d}: no {what} shard file ({pattern}); run it with --shard K/N into this folder")
         for f in found:
             try:
-                m = json.loads(read_text(f, f"{what} shard file"))
+                text = read_text(f, f"{what} shard file")
+                check_json_depth(text, str(f))
+                m = json.loads(text)
                 k, n = m["shard"]
             except (ValueError, KeyError, TypeError):
                 raise AvoidError(f"{f}: not a readable {what} shard file (JSON with 'shard': [K, N]); "

@@ -8,6 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import bench_baselines  # noqa: E402
 import bench_eval  # noqa: E402
 import bench_memory  # noqa: E402
 import bench_preprocess  # noqa: E402
@@ -16,7 +17,7 @@ import bench_render  # noqa: E402
 import bench_train  # noqa: E402
 from common import print_table, write_results  # noqa: E402
 
-BENCHES = [bench_record, bench_render, bench_preprocess, bench_train, bench_eval, bench_memory]
+BENCHES = [bench_record, bench_render, bench_preprocess, bench_train, bench_eval, bench_baselines, bench_memory]
 
 
 def main() -> int:

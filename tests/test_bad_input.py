@@ -132,10 +132,18 @@ def test_json_manifests_and_keystroke_files_past_python_limits_are_refused_by_na
     from avoidcli.fileio import read_json
     from avoidcli.keys import parse_keys
 
-    for body in ('{"format": "avoid.demos", "version": ' + HUGE_INT + "}", '{"format": ' + DEEP_LIST + "}"):
-        (tmp_path / "m.json").write_text(body)
-        with pytest.raises(AvoidError, match=r"m.json: cannot be parsed as JSON"):
-            read_json(tmp_path / "m.json", "avoid.demos", 7, "record again")
+    (tmp_path / "m.json").write_text('{"format": "avoid.demos", "version": ' + HUGE_INT + "}")
+    with pytest.raises(AvoidError, match=r"m.json: cannot be parsed as JSON \(ValueError: Exceeds the limit"):
+        read_json(tmp_path / "m.json", "avoid.demos", 7, "record again")
+    # refused before json.loads: a RecursionError caught in Python 3.11 can break a later
+    # np.load (its header parse) with 'AST constructor recursion depth mismatch'
+    (tmp_path / "m.json").write_text('{"format": ' + DEEP_LIST + "}")
+    with pytest.raises(AvoidError, match=r"m.json: nested more than 32 levels deep"):
+        read_json(tmp_path / "m.json", "avoid.demos", 7, "record again")
+    import numpy as np
+
+    np.save(tmp_path / "a.npy", np.arange(3))
+    assert np.load(tmp_path / "a.npy").tolist() == [0, 1, 2]
     with pytest.raises(AvoidError, match=r"k.keys: line 3: a number of 5,000 digits"):
         parse_keys(f"avoid-keys 2\nworld w sha256:a\nfingerprint sha256:a ticks {HUGE_INT} sim sha256:b\n", "k.keys")
     with pytest.raises(AvoidError, match=r"k.keys: line 3: a number of 5,000 digits"):

@@ -79,8 +79,16 @@ def test_malformed_keystroke_file(tmp_path):
 
 
 def test_debug_flag_shows_the_traceback(tmp_path):
-    r = runner.invoke(app, ["--debug", "record", "--worlds", str(tmp_path / "nope")])
-    assert r.exit_code != 0 and r.exception is not None
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "avoidcli.cli", "record", "--worlds", str(tmp_path / "nope"), "--out", str(tmp_path / "d")]
+    plain = subprocess.run(cmd, capture_output=True, text=True)
+    assert plain.returncode == 1 and "Traceback" not in plain.stderr and len(plain.stderr.strip().splitlines()) == 1
+    debug = subprocess.run(cmd[:3] + ["--debug"] + cmd[3:], capture_output=True, text=True)
+    assert debug.returncode == 1
+    assert "Traceback (most recent call last)" in debug.stderr and "WorldError: " in debug.stderr
+    assert "avoidcli/world.py" in debug.stderr and "nope" in debug.stderr  # where it was raised, and its message
 
 
 def test_a_failed_run_loses_nothing_already_written(tmp_path):

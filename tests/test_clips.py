@@ -1,3 +1,5 @@
+import copy
+
 import numpy as np
 import pytest
 
@@ -34,9 +36,9 @@ def test_clip_split_puts_episodes_on_both_sides(run):
     # The leaky split kept for the split study: clips drawn one by one, so one episode's
     # overlapping clips land on both sides; the same frames, the same clips in all.
     cfg, tmp, meta = run
+    cfg = copy.deepcopy(cfg)  # the module's fixture stays as it was, whatever the test order
     cfg.preprocess.split = "clip"
     leaky = clips.run(cfg, [tmp / "demos"], tmp / "clips_by_clip", progress=False)
-    cfg.preprocess.split = "episode"
     data = ClipData(tmp / "clips_by_clip")
     assert leaky["split"] == "clip" and leaky["frames"] == meta["frames"]
     assert set(data.index["episode_split"]) == {2}
@@ -111,9 +113,9 @@ def test_class_balance_per_pilot_and_lag_in_meta(run):
     assert set(meta["pilots"]) == {"scripted"} and meta["label_lag_ticks"] == 0
     p = meta["pilots"]["scripted"]
     assert p["frames"] == meta["frames"] == p["left"] + p["right"] + p["straight"]
+    cfg = copy.deepcopy(cfg)
     cfg.preprocess.label_lag_ms = 300.0
     lagged = clips.run(cfg, [tmp / "demos"], tmp / "clips_lag", progress=False)
-    cfg.preprocess.label_lag_ms = 0.0
     assert lagged["label_lag_ticks"] == round(0.3 * cfg.sim.control_hz)
     a, b = ClipData(tmp / "clips").labels, ClipData(tmp / "clips_lag").labels
     assert len(a) == len(b) and not np.array_equal(a, b)

@@ -43,7 +43,11 @@ def test_episode_file_format(tmp_path, worlds):
     assert ep["poses"].shape == (n, 3) and ep["t_s"][1] == pytest.approx(1 / 15, abs=1e-6)
     m = json.loads((tmp_path / "d" / MANIFEST).read_text())
     assert m["format"] == "avoid.demos" and m["episodes"][0]["outcome"] == ep["meta"]["outcome"]
-    assert set(m["worlds"]) == {w for w in m["worlds"]} and all(len(v) == 64 for v in m["worlds"].values())
+    # the manifest names each world flown with its content hash
+    from avoidcli.world import load_world
+
+    flown = {e["world"] for e in m["episodes"]}
+    assert m["worlds"] == {w: load_world(worlds / f"{w}.yaml").sha256 for w in flown}
 
 
 def test_noise_injection_keeps_the_pilots_labels(tmp_path, worlds):

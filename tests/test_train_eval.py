@@ -1,5 +1,6 @@
 """train and eval on a tiny run: determinism, resume, checkpoints, lockstep, error paths."""
 
+import copy
 import json
 
 import numpy as np
@@ -79,6 +80,7 @@ def test_class_weights_option(data):
 
 def test_eval_lockstep_does_not_depend_on_batch_size(data, tmp_path):
     cfg, tmp = data
+    cfg = copy.deepcopy(cfg)  # the module's fixture stays as it was, whatever the test order
     ck = tmp / "train" / "checkpoint.pt"
     outs = {}
     for bs, workers in ((1, 1), (3, 2)):
@@ -118,9 +120,21 @@ def test_dagger_record_labels_what_the_network_flies(data, tmp_path):
     c = tiny_config(tmp_path, *TINY_TRAIN, "record.pilot=network", f"record.checkpoint={tmp / 'train' / 'checkpoint.pt'}",
                     "record.beta=0.0", "record.episodes=2")
     record.run(c, tmp / "worlds", tmp_path / "dg", progress=False)
-    ep = record.load_episode(tmp_path / "dg" / "episode_00000.npz")
-    # the network flew every tick; the labels are the scripted pilot's, so they differ somewhere
-    assert ep["meta"]["pilot"] == "network" and ep["meta"]["labeller"] == "scripted"
+    assert record.load_episode(tmp_path / "dg" / "episode_00000.npz")["meta"]["labeller"] == "scripted"
+    policy = NetworkPolicy(tmp / "train" / "checkpoint.pt")
+    differ = 0
+    for i in range(2):
+        ep = record.load_episode(tmp_path / "dg" / f"episode_{i:05d}.npz")
+        assert ep["meta"]["pilot"] == "network"
+        # the network flew every tick (beta 0): each flown command is the network's on the clip
+        # of the frames seen so far, assembled as in eval
+        buf = clips.ClipBuffer(policy.clip_length, policy.image_size)
+        flown = [int(policy.act(buf.push(f)[None])[0]) for f in ep["frames"]]
+        assert flown == ep["actions"].tolist(), i
+        differ += int((ep["labels"] != ep["actions"]).sum())
+        assert ep["meta"]["relabelled"] == bool((ep["labels"] != ep["actions"]).any())
+    # the labels are the scripted pilot's, not the network's: they differ somewhere
+    assert differ > 0
 
 
 runner = CliRunner()
