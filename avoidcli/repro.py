@@ -53,7 +53,10 @@ RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1
 # number of worker processes (the results never depend on it: the point of make repro)
 VOLATILE_KEYS = {
     "metrics.jsonl": ("time_s", "clips_per_s"),  # train: wall time and throughput per line
-    "report.json": ("elapsed_s", "stages_s", "gen_world_s", "machine"),  # pipeline: wall time per stage, what ran it
+    # pipeline: wall time per stage, and what ran it: the machine and the code's commit (the same
+    # bytes from another commit are what a refactoring must show)
+    "report.json": ("elapsed_s", "stages_s", "gen_world_s", "machine", "code"),
+    "study.json": ("code",),
     "*.yaml": ("workers",),  # resolved configs: record.workers, eval.workers
     "*.pt": ("workers",),  # checkpoints embed the resolved config
 }
