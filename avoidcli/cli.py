@@ -18,10 +18,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .config import Config, load_config
-from .errors import AvoidError
-from .shards import parse_shard
-from .paths import CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR, WORLDS_DIR, stage_dir
+from avoidcli.config import Config, load_config
+from avoidcli.errors import AvoidError
+from avoidcli.formats.shards import parse_shard
+from avoidcli.util.paths import CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR, WORLDS_DIR, stage_dir
 
 app = typer.Typer(
     name="avoid",
@@ -100,7 +100,7 @@ def _table_plain(columns: list[str], rows: list[list]) -> None:
 @handle_errors
 def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt) -> None:
     """Print the resolved config (after --config and --set) as YAML."""
-    from .config import dump_config
+    from avoidcli.config import dump_config
 
     typer.echo(dump_config(_config(config, set_)), nl=False)
 
@@ -122,7 +122,7 @@ def gen_world_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Generate random worlds from a seed, each checked crossable, with a top-down PNG each."""
-    from . import gen_world
+    from avoidcli.stages import gen_world
 
     cfg = _config(config, set_)
     out = out or stage_dir(cfg.run_dir, WORLDS_DIR)
@@ -164,7 +164,7 @@ def record_cmd(
     Interrupted (Ctrl-C, a kill, a crash)? Run the same command again: every finished episode
     whose inputs are unchanged is kept, the rest recorded, and the folder ends as an
     uninterrupted run would have left it, byte for byte."""
-    from . import record
+    from avoidcli.stages import record
 
     cfg = _config(config, set_)
     if workers is not None:
@@ -198,9 +198,9 @@ def keys_from_episode_cmd(
     worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Folder of the episode's world (default: from the demos manifest's config)."),
 ) -> None:
     """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/keys.py)."""
-    from .fileio import write_text
-    from .keys import keys_from_commands
-    from .record import load_episode
+    from avoidcli.util.fileio import write_text
+    from avoidcli.formats.keys import keys_from_commands
+    from avoidcli.stages.record import load_episode
 
     if not episode.is_file():
         raise AvoidError(f"{episode}: episode file not found; pass a file from an 'avoid record' output folder")
@@ -215,9 +215,9 @@ def keys_from_episode_cmd(
         note += f";\nthe episode started at x={p[0]:.3f} y={p[1]:.3f} heading={float(np.degrees(p[2])):.3f} deg."
     # The flight's fingerprint, when a replay would fly the same flight: it starts at the
     # world's start pose, so the episode must have too.
-    from .keys import sim_fingerprint, trajectory_fingerprint
-    from .paths import REPO_WORLDS
-    from .world import load_worlds
+    from avoidcli.formats.keys import sim_fingerprint, trajectory_fingerprint
+    from avoidcli.util.paths import REPO_WORLDS
+    from avoidcli.formats.world import load_worlds
 
     world = None
     for src in ([worlds] if worlds else []) + [REPO_WORLDS]:
@@ -259,7 +259,7 @@ def fly_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
 ) -> None:
     """Fly one world with the keyboard (or the synthetic human-like pilot) and save a keystroke file."""
-    from . import fly
+    from avoidcli.stages import fly
 
     cfg = _config(config, set_)
     r = fly.run(cfg, world, out, front_end=front_end, slowmo=slowmo, pilot_name=pilot, synthetic=synthetic,
@@ -277,7 +277,8 @@ def merge_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="The merged demonstrations folder."),
 ) -> None:
     """Join sharded record (or eval) runs into the exact output of one unsharded run."""
-    from . import evaluate, record
+    from avoidcli.stages import eval as evaluate
+    from avoidcli.stages import record
 
     if any(list(Path(d).glob("eval.shard-*-of-*.json")) for d in shards):
         summary = evaluate.merge(list(shards), out)
@@ -302,7 +303,7 @@ def preprocess_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Grayscale, resize, cut clips of T frames, and split 7:3 by episode."""
-    from . import clips
+    from avoidcli.stages import preprocess as clips
 
     cfg = _config(config, set_)
     demos = demos or [stage_dir(cfg.run_dir, DEMOS_DIR)]
@@ -334,7 +335,7 @@ def train_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Train the paper's 3D-CNN on the clips; log metrics, plot curves, write a self-describing checkpoint."""
-    from . import train
+    from avoidcli.stages import train
 
     cfg = _config(config, set_)
     if device:
@@ -406,7 +407,7 @@ def eval_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Offline accuracy and closed-loop flights of the network, beside always-straight and the scripted pilot."""
-    from . import evaluate
+    from avoidcli.stages import eval as evaluate
 
     cfg = _config(config, set_)
     ec = cfg.eval
@@ -449,7 +450,7 @@ def dagger_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """DAgger: rounds of record (network flies, pilot labels), preprocess (aggregated) and train."""
-    from . import dagger
+    from avoidcli.stages import dagger
 
     cfg = _config(config, set_)
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
@@ -477,7 +478,7 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
                      "variant's eval; --no-reuse-baselines flies them again each time (same results, slower).")),
                  progress: bool = ProgressOpt) -> None:
     """Everything: gen-world, then behaviour cloning and each remedy (record, preprocess, train, eval)."""
-    from . import pipeline
+    from avoidcli.experiments import pipeline
 
     cfg = _config(config, set_)
     t0 = time.perf_counter()
@@ -506,7 +507,7 @@ def study_cmd(name: str = typer.Argument(..., help="density, appearance, checkpo
               run_dir: Optional[Path] = typer.Option(None, "--run", help="The pipeline run to study (default: run_dir)."),
               progress: bool = ProgressOpt) -> None:
     """A measurement of docs/RESULTS.md on a finished pipeline run; writes `<run>/studies/NAME/`."""
-    from . import studies
+    from avoidcli.experiments import studies
 
     cfg = _config(config, set_)
     run = run_dir or Path(cfg.run_dir)
@@ -532,7 +533,7 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
     """Content hashes of every artifact of a run (wall times and paths left out), and comparisons.
 
     Exits 1 and names the first differing artifact when --compare or --check finds a difference."""
-    from . import repro
+    from avoidcli.stages import manifest as repro
 
     if compare is not None or check:
         result = repro.compare(run_dir, compare) if compare is not None else repro.check(run_dir)
@@ -561,7 +562,7 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
                 out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
                 quick_run: Optional[Path] = typer.Option(None, "--quick-run", help="Also a quick run's report, for comparison.")) -> None:
     """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies."""
-    from . import results
+    from avoidcli.experiments import results
 
     path = results.write(run_dir, out, quick_run)
     console.print(f"wrote {path}")

@@ -24,8 +24,8 @@ from typing import Any, Literal
 
 import yaml
 
-from .errors import AvoidError
-from .fileio import MAX_YAML_BYTES, check_yaml_limits, read_text
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import MAX_YAML_BYTES, check_yaml_limits, read_text
 
 
 # --------------------------------------------------------------------------- worlds

@@ -8,9 +8,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from avoidcli import evaluate, gen_world
+from avoidcli.stages import eval as evaluate
+
+from avoidcli.stages import gen_world
 from avoidcli.config import load_config
-from avoidcli.world import load_worlds
+from avoidcli.formats.world import load_worlds
 from common import make_row
 
 REPO = Path(__file__).resolve().parent.parent

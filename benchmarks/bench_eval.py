@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from avoidcli import gen_world
-from avoidcli.evaluate import fly_network_lockstep
-from avoidcli.models import NetworkPolicy
-from avoidcli.world import load_worlds
+from avoidcli.stages import gen_world
+from avoidcli.stages.eval import fly_network_lockstep
+from avoidcli.learn.models import NetworkPolicy
+from avoidcli.formats.world import load_worlds
 from common import make_row
 from fixtures import bench_config, checkpoint
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from avoidcli import clips
-from avoidcli.record import read_manifest
+from avoidcli.stages import preprocess as clips
+from avoidcli.stages.record import read_manifest
 from common import make_row
 from fixtures import demos
 

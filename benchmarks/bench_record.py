@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from avoidcli import record
+from avoidcli.stages import record
 from avoidcli.config import Config
-from avoidcli.paths import REPO_WORLDS, episode_file
-from avoidcli.sim import Renderer, Pose, pb
-from avoidcli.world import load_world
+from avoidcli.util.paths import REPO_WORLDS, episode_file
+from avoidcli.sim.env import Renderer, Pose, pb
+from avoidcli.formats.world import load_world
 from common import make_row, timer
 
 

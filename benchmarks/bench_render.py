@@ -8,9 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from avoidcli import gen_world, record
-from avoidcli.sim import Pose, Renderer
-from avoidcli.world import load_world
+from avoidcli.stages import gen_world
+
+from avoidcli.stages import record
+from avoidcli.sim.env import Pose, Renderer
+from avoidcli.formats.world import load_world
 from common import make_row
 from fixtures import bench_config
 

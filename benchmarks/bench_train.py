@@ -11,9 +11,15 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from avoidcli import clips, gen_world, record, train
-from avoidcli.clips import ClipData
-from avoidcli.models import Paper3DCNN, normalise
+from avoidcli.stages import preprocess as clips
+
+from avoidcli.stages import gen_world
+
+from avoidcli.stages import record
+
+from avoidcli.stages import train
+from avoidcli.stages.preprocess import ClipData
+from avoidcli.learn.models import Paper3DCNN, normalise
 from common import make_row
 from fixtures import bench_config
 

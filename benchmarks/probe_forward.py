@@ -12,7 +12,7 @@ import time
 import torch
 
 from avoidcli.config import Config
-from avoidcli.models import Paper3DCNN
+from avoidcli.learn.models import Paper3DCNN
 
 
 def ms_per_clip(model, batch: int, bf16: bool, channels_last: bool, steps: int = 200) -> float:

@@ -6,10 +6,14 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from avoidcli import clips, gen_world, record
+from avoidcli.stages import preprocess as clips
+
+from avoidcli.stages import gen_world
+
+from avoidcli.stages import record
 from avoidcli.config import ConfigError, load_config
 from avoidcli.errors import AvoidError
-from avoidcli.world import WorldError, world_from_dict
+from avoidcli.formats.world import WorldError, world_from_dict
 from conftest import REPO, tiny_config
 
 WORLD = yaml.safe_load((REPO / "worlds" / "canonical_000.yaml").read_text())
@@ -73,8 +77,8 @@ def test_a_clip_longer_than_every_episode_is_refused(tmp_path):
 
 
 def test_unreadable_text_is_refused_by_name(tmp_path):
-    from avoidcli.keys import load_keys
-    from avoidcli.world import load_world
+    from avoidcli.formats.keys import load_keys
+    from avoidcli.formats.world import load_world
 
     bad = tmp_path / "w.yaml"
     bad.write_bytes(b"format: avoid.world\n\xff\xfe")
@@ -129,8 +133,8 @@ def test_python_limits_in_a_world_end_in_one_line_naming_the_file(tmp_path, edit
 
 
 def test_json_manifests_and_keystroke_files_past_python_limits_are_refused_by_name(tmp_path):
-    from avoidcli.fileio import read_json
-    from avoidcli.keys import parse_keys
+    from avoidcli.util.fileio import read_json
+    from avoidcli.formats.keys import parse_keys
 
     (tmp_path / "m.json").write_text('{"format": "avoid.demos", "version": ' + HUGE_INT + "}")
     with pytest.raises(AvoidError, match=r"m.json: cannot be parsed as JSON \(ValueError: Exceeds the limit"):

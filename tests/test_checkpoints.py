@@ -7,10 +7,16 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from avoidcli import clips, gen_world, record, train
+from avoidcli.stages import preprocess as clips
+
+from avoidcli.stages import gen_world
+
+from avoidcli.stages import record
+
+from avoidcli.stages import train
 from avoidcli.cli import app
 from avoidcli.errors import AvoidError
-from avoidcli.models import load_checkpoint, weights_digest
+from avoidcli.learn.models import load_checkpoint, weights_digest
 from conftest import tiny_config
 
 runner = CliRunner()

@@ -88,7 +88,7 @@ def test_debug_flag_shows_the_traceback(tmp_path):
     debug = subprocess.run(cmd[:3] + ["--debug"] + cmd[3:], capture_output=True, text=True)
     assert debug.returncode == 1
     assert "Traceback (most recent call last)" in debug.stderr and "WorldError: " in debug.stderr
-    assert "avoidcli/world.py" in debug.stderr and "nope" in debug.stderr  # where it was raised, and its message
+    assert "formats/world.py" in debug.stderr and "nope" in debug.stderr  # where it was raised, and its message
 
 
 def test_a_failed_run_loses_nothing_already_written(tmp_path):

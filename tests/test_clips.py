@@ -3,8 +3,12 @@ import copy
 import numpy as np
 import pytest
 
-from avoidcli import clips, gen_world, record
-from avoidcli.clips import ClipBuffer, ClipData, clip_windows, to_model_frames
+from avoidcli.stages import preprocess as clips
+
+from avoidcli.stages import gen_world
+
+from avoidcli.stages import record
+from avoidcli.stages.preprocess import ClipBuffer, ClipData, clip_windows, to_model_frames
 from conftest import tiny_config
 
 
@@ -101,7 +105,7 @@ def test_clip_windows_clamp_at_episode_start():
 
 
 def test_label_lag_moves_labels_earlier_within_each_episode():
-    from avoidcli.clips import shift_labels
+    from avoidcli.stages.preprocess import shift_labels
 
     labels = np.array([2, 2, 0, 0, 2, 1, 1], np.uint8)
     assert shift_labels(labels, 0).tolist() == labels.tolist()

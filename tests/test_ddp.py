@@ -29,8 +29,14 @@ import pytest
 import torch
 import torch.multiprocessing as mp
 
-from avoidcli import clips, gen_world, record, train
-from avoidcli.models import build_model
+from avoidcli.stages import preprocess as clips
+
+from avoidcli.stages import gen_world
+
+from avoidcli.stages import record
+
+from avoidcli.stages import train
+from avoidcli.learn.models import build_model
 from conftest import set_args, tiny_config
 
 BIN = Path(sys.executable).parent

@@ -8,9 +8,9 @@ import subprocess
 import sys
 import time
 
-from avoidcli import gen_world
-from avoidcli.models import load_checkpoint
-from avoidcli.train import weights_digest
+from avoidcli.stages import gen_world
+from avoidcli.learn.models import load_checkpoint
+from avoidcli.stages.train import weights_digest
 from conftest import set_args, tiny_config
 
 TINY = ["gen_world.train_count=2", "gen_world.test_count=0", "gen_world.train.length_m=20", "gen_world.train.width_m=8",
@@ -93,7 +93,11 @@ def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
 def test_a_truncated_episode_and_a_swapped_checkpoint_are_refused_by_name(tmp_path):
     import pytest
 
-    from avoidcli import clips, record, train
+    from avoidcli.stages import preprocess as clips
+
+    from avoidcli.stages import record
+
+    from avoidcli.stages import train
     from avoidcli.errors import AvoidError
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=3", "train.epochs=1", "train.threads=1")
@@ -120,8 +124,10 @@ def test_inputs_of_an_unknown_format_version_are_refused(tmp_path):
 
     import pytest
 
-    from avoidcli import clips, record
-    from avoidcli.clips import ClipData
+    from avoidcli.stages import preprocess as clips
+
+    from avoidcli.stages import record
+    from avoidcli.stages.preprocess import ClipData
     from avoidcli.errors import AvoidError
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=2")
@@ -141,7 +147,7 @@ def test_inputs_of_an_unknown_format_version_are_refused(tmp_path):
 
 
 def test_a_torn_last_metrics_line_is_redone_on_resume(tmp_path):
-    from avoidcli.train import read_metrics
+    from avoidcli.stages.train import read_metrics
 
     path = tmp_path / "metrics.jsonl"
     path.write_text('{"step": 4, "train/loss": 1.0}\n{"step": 8, "train/loss": 0.9}\n{"step": 12, "tra')
@@ -161,7 +167,11 @@ def test_a_run_that_would_not_fit_the_free_disk_is_refused_before_it_starts(tmp_
 
     import pytest
 
-    from avoidcli import clips, pipeline, record
+    from avoidcli.stages import preprocess as clips
+
+    from avoidcli.experiments import pipeline
+
+    from avoidcli.stages import record
     from avoidcli.errors import AvoidError
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=2")

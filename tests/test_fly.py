@@ -9,9 +9,11 @@ import time
 
 import numpy as np
 
-from avoidcli import RIGHT, record
-from avoidcli.keys import load_keys
-from avoidcli.paths import episode_file
+from avoidcli import RIGHT
+
+from avoidcli.stages import record
+from avoidcli.formats.keys import load_keys
+from avoidcli.util.paths import episode_file
 from conftest import REPO, tiny_config
 
 WORLD = REPO / "worlds" / "train_arena_000.yaml"
@@ -59,7 +61,7 @@ def test_the_terminal_front_end_flies_and_its_file_replays_exactly(tmp_path):
 
 
 def test_the_synthetic_humanlike_pilot_writes_labelled_files_that_replay(tmp_path):
-    from avoidcli import fly
+    from avoidcli.stages import fly
     from avoidcli.config import Config
 
     a = fly.run(Config(), WORLD, tmp_path / "a.keys", synthetic="humanlike", seed=1, log=lambda m: None)

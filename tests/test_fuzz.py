@@ -28,8 +28,8 @@ from hypothesis import strategies as st
 
 from avoidcli.config import Config, dump_config, load_config
 from avoidcli.errors import AvoidError
-from avoidcli.keys import load_keys, parse_keys
-from avoidcli.world import START_CLEARANCE_M, Geometry, load_world
+from avoidcli.formats.keys import load_keys, parse_keys
+from avoidcli.formats.world import START_CLEARANCE_M, Geometry, load_world
 from conftest import FUZZ_STATS, REPO
 
 WORLD_TEXT = (REPO / "worlds" / "canonical_000.yaml").read_text()

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from avoidcli import LEFT, RIGHT, STRAIGHT
-from avoidcli.keys import KeysError, keys_from_commands, load_keys, parse_keys
+from avoidcli.formats.keys import KeysError, keys_from_commands, load_keys, parse_keys
 from conftest import REPO
 
 EXAMPLE = REPO / "examples" / "keys" / "train_arena_000.keys"
@@ -52,7 +52,7 @@ def test_example_file_parses():
 
 
 def test_fingerprint_and_pilot_lines_round_trip_and_version_1_still_loads():
-    from avoidcli.keys import KEYS_HEADER
+    from avoidcli.formats.keys import KEYS_HEADER
 
     rec = parse_keys(EXAMPLE.read_text(), "example")
     assert rec.fingerprint and rec.fingerprint_ticks > 0 and rec.sim_sha256

@@ -2,7 +2,7 @@ import torch
 import torch.nn as nn
 
 from avoidcli.config import ModelConfig
-from avoidcli.models import Paper3DCNN
+from avoidcli.learn.models import Paper3DCNN
 
 
 def test_the_papers_layer_pattern():
@@ -29,7 +29,7 @@ def test_truncated_normal_init():
 
 
 def test_every_model_kind_maps_clips_to_three_logits():
-    from avoidcli.models import MODEL_KINDS, build_model
+    from avoidcli.learn.models import MODEL_KINDS, build_model
 
     x = torch.randn(3, 1, 8, 16, 16)
     outs = {}

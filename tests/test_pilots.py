@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 
 from avoidcli.config import Config
-from avoidcli.pilots import ScriptedPilot, fly_without_camera
-from avoidcli.sim import Flight, Pose
-from avoidcli.world import load_world
+from avoidcli.sim.pilots import ScriptedPilot, fly_without_camera
+from avoidcli.sim.env import Flight, Pose
+from avoidcli.formats.world import load_world
 from conftest import REPO
 
 
 def test_scripted_pilot_crosses_50_raw_draws_of_the_test_generator(tmp_path):
     # Raw draws: the generator's worlds before gen-world's crossability filter (which keeps only
     # worlds this pilot crosses, so a test of gen-world's output would pass by construction).
-    from avoidcli import gen_world
+    from avoidcli.stages import gen_world
 
     cfg = Config()
     raw = [gen_world.place_world(cfg.gen_world.test, "test", f"raw_{i:03d}", 4242, i, 0) for i in range(50)]
@@ -26,7 +26,7 @@ def test_scripted_pilot_crosses_50_raw_draws_of_the_test_generator(tmp_path):
 
 
 def test_draw_stats_count_refused_draws():
-    from avoidcli.gen_world import draw_stats
+    from avoidcli.stages.gen_world import draw_stats
 
     st = draw_stats([{"attempt": 0}, {"attempt": 2}, {"attempt": 0}, {"attempt": 1}])
     assert (st["draws"], st["refused"], st["raw_crossed"], st["raw_draws"]) == (7, 3, 2, 4)

@@ -3,9 +3,11 @@ import json
 import numpy as np
 import pytest
 
-from avoidcli import gen_world, record
+from avoidcli.stages import gen_world
+
+from avoidcli.stages import record
 from avoidcli.errors import AvoidError
-from avoidcli.paths import MANIFEST, episode_file
+from avoidcli.util.paths import MANIFEST, episode_file
 from conftest import REPO, tiny_config
 
 ARRAYS = ("frames", "labels", "actions", "poses", "clearance_m", "t_s")
@@ -44,7 +46,7 @@ def test_episode_file_format(tmp_path, worlds):
     m = json.loads((tmp_path / "d" / MANIFEST).read_text())
     assert m["format"] == "avoid.demos" and m["episodes"][0]["outcome"] == ep["meta"]["outcome"]
     # the manifest names each world flown with its content hash
-    from avoidcli.world import load_world
+    from avoidcli.formats.world import load_world
 
     flown = {e["world"] for e in m["episodes"]}
     assert m["worlds"] == {w: load_world(worlds / f"{w}.yaml").sha256 for w in flown}
@@ -74,8 +76,8 @@ def test_interrupted_run_keeps_and_reuses_finished_episodes(tmp_path, worlds):
 
 def test_crashed_episodes_are_kept_and_flagged(tmp_path):
     # A keystroke file that flies hard left crashes into the side wall.
-    from avoidcli.keys import KeyRecording
-    from avoidcli.world import load_world
+    from avoidcli.formats.keys import KeyRecording
+    from avoidcli.formats.world import load_world
 
     w = load_world(REPO / "worlds" / "train_arena_000.yaml")
     kf = tmp_path / "crash.keys"
@@ -106,7 +108,7 @@ def test_keys_for_another_version_of_the_world_are_refused(tmp_path):
 
 
 def test_keys_replay_reproduces_the_flight_it_was_made_from(tmp_path):
-    from avoidcli.keys import keys_from_commands
+    from avoidcli.formats.keys import keys_from_commands
 
     cfg = tiny_config(tmp_path, "record.episodes=1", "record.start_jitter_y_m=0", "record.start_jitter_heading_deg=0")
     record.run(cfg, REPO / "worlds" / "train_arena_001.yaml", tmp_path / "s", progress=False)
@@ -190,7 +192,7 @@ def test_a_folder_of_keystroke_files_records_every_pilot(tmp_path):
     rows = json.loads((tmp_path / "d" / MANIFEST).read_text())["episodes"]
     assert [r["pilot_name"] for r in rows] == ["alice", "bob"]
     assert all(r["outcome"] == "success" for r in rows)
-    from avoidcli import clips
+    from avoidcli.stages import preprocess as clips
 
     meta = clips.run(tiny_config(tmp_path), [tmp_path / "d"], tmp_path / "c", progress=False)
     assert set(meta["pilots"]) == {"alice", "bob"} and meta["pilots"]["alice"] == meta["pilots"]["bob"]

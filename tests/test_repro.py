@@ -9,9 +9,9 @@ import numpy as np
 import torch
 from typer.testing import CliRunner
 
-from avoidcli import repro
+from avoidcli.stages import manifest as repro
 from avoidcli.cli import app
-from avoidcli.fileio import save_npz, sha256_file, torch_bytes
+from avoidcli.util.fileio import save_npz, sha256_file, torch_bytes
 
 
 def make_run(root, workers=1, time_s=1.0):

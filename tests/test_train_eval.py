@@ -8,11 +8,19 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from avoidcli import clips, evaluate, gen_world, record, train
+from avoidcli.stages import preprocess as clips
+
+from avoidcli.stages import eval as evaluate
+
+from avoidcli.stages import gen_world
+
+from avoidcli.stages import record
+
+from avoidcli.stages import train
 from avoidcli.errors import AvoidError
 from avoidcli.cli import app
-from avoidcli.models import NetworkPolicy, load_checkpoint
-from avoidcli.train import weights_digest
+from avoidcli.learn.models import NetworkPolicy, load_checkpoint
+from avoidcli.stages.train import weights_digest
 from conftest import set_args, tiny_config
 
 TINY_TRAIN = ["train.epochs=1", "train.batch_size=32", "train.eval_every=5", "train.threads=1",
@@ -70,7 +78,7 @@ def test_resume_gives_the_uninterrupted_weights(data, tmp_path):
 
 
 def test_class_weights_option(data):
-    from avoidcli.train import class_weights
+    from avoidcli.stages.train import class_weights
 
     labels = np.array([0] * 10 + [1] * 10 + [2] * 80)
     w = class_weights(labels, "balanced")
@@ -171,7 +179,7 @@ def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
     summary = json.loads((tmp_path / "run" / "eval" / "summary.json").read_text())
     assert summary["format"] == "avoid.eval" and set(summary["policies"]) == {"network", "straight", "scripted"}
     # Every stage's manifest lists the content hash of what it wrote; readers check them
-    from avoidcli.evaluate import load_summary
+    from avoidcli.stages.eval import load_summary
 
     run = tmp_path / "run"
     assert set(summary["files"]) >= {"results.jsonl", "trajectories.npz", "trajectories.png", "config.yaml"}
@@ -189,7 +197,7 @@ def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
 
 def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
     # The whole quick pipeline (bc, noise, one DAgger round), shrunk to seconds.
-    from avoidcli import pipeline
+    from avoidcli.experiments import pipeline
 
     cfg = tiny_config(tmp_path, *TINY_TRAIN, "record.episodes=3", "dagger.rounds=1", "dagger.episodes=2",
                       "dagger.epochs=1", "gen_world.test_count=2", "train.keep_checkpoints=true")
@@ -211,7 +219,8 @@ def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
     assert len(list((run / "baselines").glob("*.json"))) == 2 * len(report["worlds"])
 
     # The studies of docs/RESULTS.md on this run, then the report itself
-    from avoidcli import results, studies
+    from avoidcli.experiments import results
+    from avoidcli.experiments import studies
 
     cfg.study.worlds_per_point, cfg.study.densities = 1, (1.0, 2.0)
     dens = studies.run(cfg, "density", run, progress=False, log=lambda m: None)
@@ -246,8 +255,8 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
 
     import yaml
 
-    from avoidcli import results
-    from avoidcli.results import describe_machine, machine_info
+    from avoidcli.experiments import results
+    from avoidcli.experiments.results import describe_machine, machine_info
 
     assert f"Machine (from `report.json`): {describe_machine(machine_info())}." in text
     assert "training density: 2 per 100 m²" in text and "at 15 fps" in text
@@ -309,8 +318,8 @@ def test_sharded_eval_plus_merge_equals_one_run(data, tmp_path):
 
 def test_a_canonical_map_listed_twice_is_flown_once_as_canonical(tmp_path):
     # `avoid eval --worlds worlds` lists the repository's canonical maps a second time
-    from avoidcli.evaluate import gather_worlds
-    from avoidcli.paths import REPO_WORLDS
+    from avoidcli.stages.eval import gather_worlds
+    from avoidcli.util.paths import REPO_WORLDS
 
     cfg = tiny_config(tmp_path)
     worlds, canonical = gather_worlds(cfg, tmp_path, [str(REPO_WORLDS)])
@@ -325,7 +334,7 @@ def test_dagger_episodes_follow_the_checkpoints_weights_not_its_bytes(data, tmp_
     # the reuse of finished episodes) unchanged
     import copy
 
-    from avoidcli.fileio import torch_bytes
+    from avoidcli.util.fileio import torch_bytes
 
     cfg, tmp = data
     c = copy.deepcopy(cfg)

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import yaml
 
-from avoidcli import gen_world
-from avoidcli.sim import pb
-from avoidcli.world import WorldError, load_world, load_worlds, world_from_dict
+from avoidcli.stages import gen_world
+from avoidcli.sim.env import pb
+from avoidcli.formats.world import WorldError, load_world, load_worlds, world_from_dict
 from conftest import REPO, tiny_config
 
 

@@ -13,8 +13,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from .errors import AvoidError
-from .fileio import read_json, sha256_file, torch_bytes, write_bytes, write_text
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import read_json, sha256_file, torch_bytes, write_bytes, write_text
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
 SHIPPED_CHECKPOINT = Path("models") / "paper_3dcnn.pt"
@@ -23,10 +23,10 @@ PIPELINE_CMD = "Command: `avoid pipeline --config configs/paper.yaml` (the first
 
 def _load(path: Path) -> dict | None:
     """One of the run's JSON files, checked for its format and version (None when missing)."""
-    from .clips import CLIPS_FORMAT, CLIPS_VERSION
-    from .evaluate import load_summary
-    from .pipeline import REPORT_FORMAT, REPORT_VERSION
-    from .studies import STUDY_FORMAT, STUDY_VERSION
+    from avoidcli.stages.preprocess import CLIPS_FORMAT, CLIPS_VERSION
+    from avoidcli.stages.eval import load_summary
+    from avoidcli.experiments.pipeline import REPORT_FORMAT, REPORT_VERSION
+    from avoidcli.experiments.studies import STUDY_FORMAT, STUDY_VERSION
 
     if not path.is_file():
         return None
@@ -100,8 +100,8 @@ def describe_machine(m: dict | None) -> str:
 
 def _run_config(run_dir: Path):
     """The run's resolved config (config.yaml), or None where it is missing."""
-    from .config import load_config
-    from .paths import RESOLVED_CONFIG
+    from avoidcli.config import load_config
+    from avoidcli.util.paths import RESOLVED_CONFIG
 
     path = run_dir / RESOLVED_CONFIG
     return load_config(path, []) if path.is_file() else None
@@ -147,7 +147,7 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     ck.pop("optimizer_state", None)
     ck["shipped_from"] = {"path": str(src), "sha256": src_sha}
     # no training manifest travels with it: the embedded digest is what verifies it on load
-    from .models import weights_digest
+    from avoidcli.learn.models import weights_digest
 
     ck["weights_sha256"] = weights_digest(ck["model_state"])
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -161,8 +161,8 @@ def write_shipped_manifest(dst: Path) -> None:
     what the folder already lists), so that loading it checks its bytes as for a trained one."""
     import json
 
-    from .fileio import write_json
-    from .models import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT
+    from avoidcli.util.fileio import write_json
+    from avoidcli.learn.models import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT
 
     path = dst.parent / TRAIN_MANIFEST
     files = {}
@@ -266,7 +266,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add("## 3. Time of each stage\n")
     add(f"{PIPELINE_CMD}Wall time in seconds on {machine}, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
         f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n")
-    from .pipeline import stage_time_table
+    from avoidcli.experiments.pipeline import stage_time_table
 
     L.extend(stage_time_table(report))
     add("")

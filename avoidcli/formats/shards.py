@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .errors import AvoidError
-from .fileio import check_json_depth, read_text
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import check_json_depth, read_text
 
 
 def parse_shard(text: str | None) -> tuple[int, int] | None:

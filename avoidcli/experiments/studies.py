@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, dump_config, to_dict
-from .errors import AvoidError
-from .fileio import read_json, sha256_file, write_json, write_text
+from avoidcli.config import Config, dump_config, to_dict
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import read_json, sha256_file, write_json, write_text
 
 STUDY_FORMAT, STUDY_VERSION = "avoid.study", 1
 STUDIES = ("density", "appearance", "checkpoints", "split", "models", "data")
@@ -54,7 +54,7 @@ APPEARANCE = {
 
 def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
     """The pipeline's final variant and its checkpoint, from report.json."""
-    from .pipeline import REPORT_FORMAT, REPORT_VERSION
+    from avoidcli.experiments.pipeline import REPORT_FORMAT, REPORT_VERSION
 
     final = read_json(run_dir / "report.json", REPORT_FORMAT, REPORT_VERSION,
                       f"run 'avoid pipeline --set run_dir={run_dir}' first")["final"]
@@ -65,7 +65,7 @@ def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
 
 
 def _fresh_worlds(cfg: Config, out: Path, count: int, seed: int, test_overrides: dict | None = None) -> Path:
-    from . import gen_world
+    from avoidcli.stages import gen_world
 
     c = copy.deepcopy(cfg)
     for k, v in (test_overrides or {}).items():
@@ -75,7 +75,7 @@ def _fresh_worlds(cfg: Config, out: Path, count: int, seed: int, test_overrides:
 
 
 def _fly(cfg: Config, checkpoint: Path, worlds: Path, out: Path, baselines: bool, progress: bool) -> dict:
-    from . import evaluate
+    from avoidcli.stages import eval as evaluate
 
     c = copy.deepcopy(cfg)
     c.eval.canonical, c.eval.fresh_count, c.eval.offline, c.eval.baselines = False, 0, False, baselines
@@ -100,7 +100,7 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
     out = run_dir / "studies" / name
     out.mkdir(parents=True, exist_ok=True)
     sc = cfg.study
-    from .results import code_version
+    from avoidcli.experiments.results import code_version
 
     result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir), "code": code_version(),
               "study_config": to_dict(sc)}
@@ -148,9 +148,10 @@ def _checkpoints(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> 
 
 def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
     """Train on the bc variant's demonstrations split by clip, with bc's own config and budget."""
-    from . import clips, train
-    from .clips import ClipData
-    from .evaluate import offline_accuracy
+    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import train
+    from avoidcli.stages.preprocess import ClipData
+    from avoidcli.stages.eval import offline_accuracy
 
     bc = run_dir / "bc"
     if not (bc / "demos").is_dir():
@@ -176,7 +177,7 @@ def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[d
 
 def _score(c: Config, ck: Path, clips_dir: Path, worlds: Path, out: Path, progress: bool) -> dict:
     """A checkpoint's offline test accuracy and its closed-loop success on ``worlds`` (flown into ``out``)."""
-    from .evaluate import offline_accuracy
+    from avoidcli.stages.eval import offline_accuracy
 
     off = offline_accuracy(ck, clips_dir, c.eval.device, splits=("test",))
     g = _fly(c, ck, worlds, out, False, progress)["policies"]["network"]["all"]
@@ -185,7 +186,7 @@ def _score(c: Config, ck: Path, clips_dir: Path, worlds: Path, out: Path, progre
 
 
 def _train_and_fly(c: Config, clips_dir: Path, out: Path, worlds: Path, progress: bool) -> dict:
-    from . import train
+    from avoidcli.stages import train
 
     train.run(c, clips_dir, out / "train", progress=progress)
     ck = out / "train" / train.CHECKPOINT
@@ -207,11 +208,12 @@ def _models(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[
 
 
 def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
-    from . import clips, record
-    from .paths import WORLDS_DIR
+    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import record
+    from avoidcli.util.paths import WORLDS_DIR
 
     worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
-    from .clips import ClipData
+    from avoidcli.stages.preprocess import ClipData
 
     bc_meta = ClipData(run_dir / "bc" / "clips").meta
     per_episode = bc_meta["frames"] / len(bc_meta["episodes"])
@@ -251,7 +253,7 @@ def plot_study(result: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .fileio import atomic_path
+    from avoidcli.util.fileio import atomic_path
 
     rows = result["rows"]
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)

@@ -42,12 +42,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import STRAIGHT
-from .config import Config, dump_config, to_dict
-from .errors import AvoidError
-from .fileio import check_free_disk, copy_file, failure_kind, read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
-from .paths import MANIFEST, RESOLVED_CONFIG, episode_file
-from .world import load_world, load_worlds
+from avoidcli import STRAIGHT
+from avoidcli.config import Config, dump_config, to_dict
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import check_free_disk, copy_file, failure_kind, read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
+from avoidcli.util.paths import MANIFEST, RESOLVED_CONFIG, episode_file
+from avoidcli.formats.world import load_world, load_worlds
 
 EPISODE_FORMAT = "avoid.episode"
 EPISODE_VERSION = 1
@@ -88,8 +88,8 @@ def _weights_of(checkpoint: str) -> str:
     st = Path(checkpoint).stat()
     key = (str(checkpoint), st.st_mtime_ns, st.st_size)
     if key not in _WEIGHTS:
-        from .models import load_checkpoint
-        from .models import weights_digest
+        from avoidcli.learn.models import load_checkpoint
+        from avoidcli.learn.models import weights_digest
 
         _WEIGHTS[key] = weights_digest(load_checkpoint(checkpoint)["model_state"])
     return _WEIGHTS[key]
@@ -105,7 +105,7 @@ def _network(checkpoint: str):
     if checkpoint not in _NETWORKS:
         import torch
 
-        from .models import NetworkPolicy
+        from avoidcli.learn.models import NetworkPolicy
 
         if mp.current_process().name != "MainProcess":
             torch.set_num_threads(1)  # workers share the cores: one thread each
@@ -115,17 +115,17 @@ def _network(checkpoint: str):
 
 
 def _config_from(spec: EpisodeSpec) -> Config:
-    from .config import from_dict
+    from avoidcli.config import from_dict
 
     return from_dict(Config, spec.config, "episode spec")
 
 
 def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     """Fly one episode and write its file; return its manifest row."""
-    from .clips import ClipBuffer
-    from .keys import load_keys, sim_fingerprint, trajectory_fingerprint
-    from .pilots import KeysPilot, ScriptedPilot
-    from .sim import AvoidEnv
+    from avoidcli.stages.preprocess import ClipBuffer
+    from avoidcli.formats.keys import load_keys, sim_fingerprint, trajectory_fingerprint
+    from avoidcli.sim.pilots import KeysPilot, ScriptedPilot
+    from avoidcli.sim.env import AvoidEnv
 
     cfg = _config_from(spec)
     # A worker keeps the environment (and its PyBullet scene) of the world it flew last.
@@ -279,7 +279,7 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     conf = {"sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot), "record": rec}
     specs = []
     if cfg.record.pilot == "keys" or keys_files:
-        from .keys import load_keys
+        from avoidcli.formats.keys import load_keys
 
         if not keys_files:
             raise AvoidError("record: pilot 'keys' needs keystroke files; pass --keys FILE (repeatable)")
@@ -294,7 +294,7 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
                 by_name[load_world(f).name] = f
             except AvoidError:
                 continue
-        from .keys import expand_keys_sources
+        from avoidcli.formats.keys import expand_keys_sources
 
         for i, kf in enumerate(expand_keys_sources(keys_files)):
             rec = load_keys(kf)
@@ -317,7 +317,7 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
             raise AvoidError(f"{src}: world '{w.name}' is not in a file named {w.name}.yaml; rename the file")
     pilot = cfg.record.pilot
     if pilot == "network":
-        from .models import load_checkpoint
+        from avoidcli.learn.models import load_checkpoint
 
         if not cfg.record.checkpoint:
             raise AvoidError("record: pilot 'network' needs a checkpoint; pass --checkpoint PATH")
@@ -338,7 +338,7 @@ def estimate_bytes(cfg: Config, specs: list[EpisodeSpec]) -> float:
     total = 0.0
     for s in specs:
         if s.keys_file:
-            from .keys import load_keys
+            from avoidcli.formats.keys import load_keys
 
             seconds = load_keys(s.keys_file).end_s
         else:
@@ -441,7 +441,7 @@ def read_manifest(demos_dir: str | Path) -> dict:
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     """Merge the folders of ``record --shard K/N`` (K = 0..N-1) into ``out``: the same files,
     byte for byte, as one unsharded run."""
-    from .shards import collect
+    from avoidcli.formats.shards import collect
 
     shards = collect(shard_dirs, "manifest.shard-*-of-*.json", "record", ("config", "seed", "pilot", "worlds"))
     first = shards[0][1]

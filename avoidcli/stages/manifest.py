@@ -44,8 +44,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .errors import AvoidError
-from .fileio import check_json_depth, failure_kind, sha256_file, write_json
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import check_json_depth, failure_kind, sha256_file, write_json
 
 RUN_MANIFEST = "run-manifest.json"
 RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1

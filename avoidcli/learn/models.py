@@ -22,9 +22,9 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from .config import ModelConfig
-from .errors import AvoidError
-from .fileio import failure_kind
+from avoidcli.config import ModelConfig
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import failure_kind
 
 
 class Paper3DCNN(nn.Module):
@@ -178,7 +178,7 @@ def _check_train_manifest(path) -> bool:
     when it was checked against one."""
     import json
 
-    from .fileio import check_json_depth, read_text, sha256_file
+    from avoidcli.util.fileio import check_json_depth, read_text, sha256_file
 
     manifest = path.parent / TRAIN_MANIFEST
     if not manifest.is_file():
@@ -250,7 +250,7 @@ def load_checkpoint(path, map_location="cpu") -> dict:
 
 
 def model_from_checkpoint(ck: dict) -> nn.Module:
-    from .config import from_dict
+    from avoidcli.config import from_dict
 
     mcfg = from_dict(ModelConfig, ck["model_config"], "checkpoint model_config")
     data = ck["data"]

@@ -14,13 +14,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ._quiet import import_pybullet
+from avoidcli.util.quiet import import_pybullet
 
 pb = import_pybullet()
 
-from . import LEFT, RIGHT
-from .config import SimConfig
-from .world import World
+from avoidcli import LEFT, RIGHT
+from avoidcli.config import SimConfig
+from avoidcli.formats.world import World
 
 #: Episode outcomes, as stored in episode files and results.
 FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
@@ -288,7 +288,7 @@ class AvoidEnv(gym.Env):
 
     def __init__(self, world: World | str, sim: SimConfig | None = None, render_mode: str | None = None):
         if not isinstance(world, World):
-            from .world import load_world
+            from avoidcli.formats.world import load_world
 
             world = load_world(world)
         self.world = world
@@ -344,4 +344,4 @@ class AvoidEnv(gym.Env):
             self.renderer = None
 
 
-gym.register(id="avoid/Avoid-v0", entry_point="avoidcli.sim:AvoidEnv")
+gym.register(id="avoid/Avoid-v0", entry_point="avoidcli.sim.env:AvoidEnv")

@@ -10,7 +10,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
-from .errors import AvoidError
+from avoidcli.errors import AvoidError
 
 MAX_TEXT_BYTES = 64 * 2**20  # configs, worlds and keystroke files are small; a bigger file is a wrong path
 # Limits checked before YAML is parsed, where Python's own limits would end in a traceback: an

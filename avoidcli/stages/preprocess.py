@@ -42,12 +42,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import CLASS_NAMES
-from .config import Config, dump_config, to_dict
-from .errors import AvoidError
-from .fileio import atomic_path, check_file_hashes, check_free_disk, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
-from .paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META, MANIFEST, RESOLVED_CONFIG
-from .record import load_episode, read_manifest
+from avoidcli import CLASS_NAMES
+from avoidcli.config import Config, dump_config, to_dict
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import atomic_path, check_file_hashes, check_free_disk, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
+from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META, MANIFEST, RESOLVED_CONFIG
+from avoidcli.stages.record import load_episode, read_manifest
 
 CLIPS_FORMAT = "avoid.clips"
 CLIPS_VERSION = 1

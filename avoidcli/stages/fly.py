@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import LEFT, RIGHT, STRAIGHT
-from .config import Config
-from .errors import AvoidError
-from .fileio import write_text
+from avoidcli import LEFT, RIGHT, STRAIGHT
+from avoidcli.config import Config
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import write_text
 
 COMMAND_NAMES = {LEFT: "left", RIGHT: "right", STRAIGHT: "straight"}
 KEYMAP = {b"a": LEFT, b"h": LEFT, b"\x1b[D": LEFT, b"d": RIGHT, b"l": RIGHT, b"\x1b[C": RIGHT}
@@ -48,7 +48,7 @@ class HumanlikePilot:
 
     def __init__(self, world, cfg: Config, seed: int = 0, reaction_ticks: int = 4, miss_prob: float = 0.05,
                  miss_ticks: int = 6):
-        from .pilots import ScriptedPilot
+        from avoidcli.sim.pilots import ScriptedPilot
 
         self.inner = ScriptedPilot(world, cfg.sim, cfg.pilot)
         self.rng = np.random.default_rng(seed)
@@ -180,7 +180,7 @@ class WindowFrontEnd(FrontEnd):
         self.text_id = -1
 
     def __enter__(self):
-        from .sim import Renderer, pb
+        from avoidcli.sim.env import Renderer, pb
 
         if not os.environ.get("DISPLAY"):
             raise AvoidError("--front-end window needs a display (DISPLAY is not set); use --front-end terminal")
@@ -244,10 +244,10 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
         pilot_name: str = "", synthetic: str | None = None, seed: int = 0, countdown_s: int = 3,
         hold_ms: float = 150.0, on_crash: str = "ask", log=print) -> dict:
     """Fly ``world_path`` once (the last attempt, after restarts) and write ``out``."""
-    from .keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
-    from .record import ENDED
-    from .sim import AvoidEnv
-    from .world import load_world
+    from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
+    from avoidcli.stages.record import ENDED
+    from avoidcli.sim.env import AvoidEnv
+    from avoidcli.formats.world import load_world
 
     world = load_world(world_path)
     if synthetic not in (None, "humanlike"):

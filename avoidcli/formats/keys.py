@@ -39,9 +39,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import LEFT, RIGHT, STRAIGHT
-from .errors import AvoidError
-from .fileio import MAX_NUMBER_DIGITS, read_text
+from avoidcli import LEFT, RIGHT, STRAIGHT
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import MAX_NUMBER_DIGITS, read_text
 
 KEYS_HEADER = "avoid-keys 2"
 READABLE_HEADERS = ("avoid-keys 1", "avoid-keys 2")
@@ -179,7 +179,7 @@ def sim_fingerprint(sim) -> str:
     import hashlib
     import json
 
-    from .config import to_dict
+    from avoidcli.config import to_dict
 
     params = {k: v for k, v in to_dict(sim).items() if k != "camera"}
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()

@@ -18,8 +18,8 @@ import copy
 import time
 from pathlib import Path
 
-from .config import Config
-from .errors import AvoidError
+from avoidcli.config import Config
+from avoidcli.errors import AvoidError
 
 
 def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
@@ -37,7 +37,10 @@ def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
 def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoint: str | Path, out: str | Path,
         evaluate_rounds: bool = True, progress: bool = True, on_round=None, baseline_cache: str | Path | None = None) -> list[dict]:
     """Run ``cfg.dagger.rounds`` rounds from ``checkpoint``; return one summary per round."""
-    from . import clips, evaluate, record, train
+    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import eval as evaluate
+    from avoidcli.stages import record
+    from avoidcli.stages import train
 
     if cfg.dagger.rounds < 1:
         raise AvoidError("dagger.rounds must be >= 1")

@@ -29,7 +29,7 @@ CLIP_INDEX = "index.npz"
 CLIP_META = "meta.json"
 
 #: The worlds shipped in the repository (train arenas and the three canonical test maps).
-REPO_WORLDS = Path(__file__).resolve().parent.parent / "worlds"
+REPO_WORLDS = Path(__file__).resolve().parents[2] / "worlds"  # avoidcli/util/paths.py -> the repository
 
 
 def episode_file(index: int) -> str:

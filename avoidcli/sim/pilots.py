@@ -17,11 +17,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import LEFT, RIGHT, STRAIGHT
-from .config import PilotConfig, SimConfig
-from .keys import KeyRecording
-from .sim import Flight, Pose, step_heading
-from .world import World
+from avoidcli import LEFT, RIGHT, STRAIGHT
+from avoidcli.config import PilotConfig, SimConfig
+from avoidcli.formats.keys import KeyRecording
+from avoidcli.sim.env import Flight, Pose, step_heading
+from avoidcli.formats.world import World
 
 
 class StraightPilot:

@@ -39,14 +39,14 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from . import CLASS_NAMES, LEFT, RIGHT
-from .clips import ClipData
-from .config import Config, dump_config, to_dict
-from .errors import AvoidError
-from .fileio import atomic_path, remove_stale_temps, sha256_file, torch_bytes, write_bytes, write_json, write_text
-from .models import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, build_model,
+from avoidcli import CLASS_NAMES, LEFT, RIGHT
+from avoidcli.stages.preprocess import ClipData
+from avoidcli.config import Config, dump_config, to_dict
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import atomic_path, remove_stale_temps, sha256_file, torch_bytes, write_bytes, write_json, write_text
+from avoidcli.learn.models import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, build_model,
                      load_checkpoint, normalise, weights_digest)
-from .paths import CLIP_META, RESOLVED_CONFIG
+from avoidcli.util.paths import CLIP_META, RESOLVED_CONFIG
 
 CHECKPOINT = "checkpoint.pt"
 KEPT_DIR = "checkpoints"  # train.keep_checkpoints: a copy of each evaluation's checkpoint

@@ -41,15 +41,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import CLASS_NAMES
-from .clips import ClipBuffer, ClipData
-from .config import Config, dump_config
-from .errors import AvoidError
-from .fileio import atomic_path, check_file_hashes, copy_file, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
-from .paths import REPO_WORLDS, RESOLVED_CONFIG
-from .pilots import ScriptedPilot, StraightPilot
-from .sim import SUCCESS, AvoidEnv, Flight
-from .world import World, load_worlds
+from avoidcli import CLASS_NAMES
+from avoidcli.stages.preprocess import ClipBuffer, ClipData
+from avoidcli.config import Config, dump_config
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import atomic_path, check_file_hashes, copy_file, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
+from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG
+from avoidcli.sim.pilots import ScriptedPilot, StraightPilot
+from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
+from avoidcli.formats.world import World, load_worlds
 
 EVAL_FORMAT = "avoid.eval"
 EVAL_VERSION = 1
@@ -250,8 +250,8 @@ def baseline_key(name: str, world: World, cfg: Config) -> dict:
     """What a baseline's flight depends on: the policy, the world's content, the simulator's
     config and (for the scripted pilot) its config; not the network, the variant or eval's
     options. Equal keys, equal flights: the flight is deterministic in these."""
-    from .config import to_dict
-    from .fileio import sha256_bytes
+    from avoidcli.config import to_dict
+    from avoidcli.util.fileio import sha256_bytes
 
     def digest(d) -> str:
         return sha256_bytes(json.dumps(d, sort_keys=True).encode())
@@ -266,7 +266,7 @@ def cached_baseline(name: str, world: World, canonical: bool, cfg: Config, cache
     avoid.baseline-flight v1, key (policy, world_sha256, sim_sha256, pilot_sha256), world
     (name, for people), outcome, steps, min_clearance_m, actions, xy [[x_m, y_m] per tick].
     JSON keeps Python floats exactly, so a reused flight gives the bytes a new one gives."""
-    from .fileio import sha256_bytes
+    from avoidcli.util.fileio import sha256_bytes
 
     if cache is None:
         return fly_baseline(name, world, canonical, cfg)
@@ -304,8 +304,8 @@ def fly_baseline(name: str, world: World, canonical: bool, cfg: Config) -> Fligh
 
 # ----------------------------------------------------------------------- offline
 def offline_accuracy(checkpoint_path, clips_dir, device: str, splits: tuple[str, ...] = ("test", "train")) -> dict:
-    from .models import load_checkpoint, model_from_checkpoint
-    from .train import Batches, _check_compatible, evaluate_clips, resolve_device
+    from avoidcli.learn.models import load_checkpoint, model_from_checkpoint
+    from avoidcli.stages.train import Batches, _check_compatible, evaluate_clips, resolve_device
 
     ck = load_checkpoint(checkpoint_path)
     data = ClipData(clips_dir)
@@ -342,7 +342,7 @@ def gather_worlds(cfg: Config, out: Path, extra_sources: list[str] | None = None
                 worlds.append(w)
                 canonical.append(True)
     if ec.fresh_count:
-        from . import gen_world
+        from avoidcli.stages import gen_world
 
         fresh_dir = out / "fresh_worlds"
         gen_world.run(cfg, fresh_dir, kinds=("test",), count=ec.fresh_count, seed=ec.fresh_seed, progress=False)
@@ -392,9 +392,9 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
     leave a shard file for ``merge`` (which writes what one unsharded run writes). With
     ``baseline_cache`` (a folder), the baselines' flights are reused from it where their
     world, simulator and pilot configs are the same (``cached_baseline``), and stored there."""
-    from .models import NetworkPolicy
-    from .plots import trajectories_figure, write_png
-    from .train import resolve_device
+    from avoidcli.learn.models import NetworkPolicy
+    from avoidcli.util.plots import trajectories_figure, write_png
+    from avoidcli.stages.train import resolve_device
 
     ec = cfg.eval
     out = Path(out)
@@ -464,7 +464,7 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
     """results.jsonl, trajectories.npz, trajectories.png and summary.json, in the run's world order."""
     import cv2
 
-    from .plots import write_png
+    from avoidcli.util.plots import write_png
 
     order = {w["name"]: i for i, w in enumerate(world_list)}
     pol = {p: i for i, p in enumerate(POLICIES)}
@@ -489,7 +489,7 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
 
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     """Join ``eval --shard K/N`` folders into what one unsharded eval writes."""
-    from .shards import collect
+    from avoidcli.formats.shards import collect
 
     shards = collect(shard_dirs, "eval.shard-*-of-*.json", "eval", ("worlds",))
     first = shards[0][1]
@@ -524,7 +524,7 @@ def _write_video(path: Path, world: World, frames: list, image_size) -> None:
     """Camera view (as flown, and as the network saw it) beside the map with position and command."""
     import cv2
 
-    from .plots import topdown
+    from avoidcli.util.plots import topdown
 
     base, to_px = topdown(world, px_per_m=6.0)
     side = 192

@@ -1,0 +1,1 @@
+"""Compositions of stages, and reports read from their files only."""

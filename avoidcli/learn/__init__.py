@@ -1,0 +1,1 @@
+"""What the network sees and is: the frame transforms and the model families."""

@@ -1,0 +1,1 @@
+"""Helpers below everything else: atomic files, run paths, plots, provenance."""
