@@ -29,9 +29,9 @@ from pathlib import Path
 from avoidcli.config import Config, dump_config
 from avoidcli.util.fileio import check_free_disk, write_json, write_text
 from avoidcli.util.paths import BASELINES_DIR, RESOLVED_CONFIG, WORLDS_DIR
+from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION  # noqa: F401 (moved)
 
 
-REPORT_FORMAT, REPORT_VERSION = "avoid.report", 1
 
 
 def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None) -> dict:

@@ -38,8 +38,8 @@ import numpy as np
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import read_json, sha256_file, write_json, write_text
+from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION  # noqa: F401 (moved)
 
-STUDY_FORMAT, STUDY_VERSION = "avoid.study", 1
 STUDIES = ("density", "appearance", "checkpoints", "split", "models", "data")
 
 #: Appearance variants: gen_world.test overrides that change what obstacles look like.

@@ -24,7 +24,7 @@ import torch.nn as nn
 
 from avoidcli.config import ModelConfig
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import failure_kind
+from avoidcli.formats.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, _UNVERIFIED_NOTED, _check_train_manifest, load_checkpoint, weights_digest  # noqa: F401 (moved)
 
 
 class Paper3DCNN(nn.Module):
@@ -165,88 +165,16 @@ def normalise(clips_uint8: torch.Tensor, mean: float, std: float) -> torch.Tenso
     return ((clips_uint8.float() - mean) / std).unsqueeze(1)
 
 
-# --------------------------------------------------------------------- checkpoints
-CHECKPOINT_FORMAT = "avoid.checkpoint"
-CHECKPOINT_VERSION = 1
 
 
-TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT = "manifest.json", "avoid.train"
 
 
-def _check_train_manifest(path) -> bool:
-    """A checkpoint beside the manifest its training wrote must be the file it lists; True
-    when it was checked against one."""
-    import json
-
-    from avoidcli.util.fileio import check_json_depth, read_text, sha256_file
-
-    manifest = path.parent / TRAIN_MANIFEST
-    if not manifest.is_file():
-        return False
-    try:
-        text = read_text(manifest, "training manifest")
-        check_json_depth(text, str(manifest))
-        m = json.loads(text)
-    except ValueError as e:
-        raise AvoidError(f"{manifest}: not valid JSON ({e}); train again to rewrite it") from e
-    if not isinstance(m, dict) or m.get("format") != TRAIN_MANIFEST_FORMAT:
-        return False  # another stage's manifest: not ours to check
-    if m.get("version") != 1:
-        raise AvoidError(f"{manifest}: {TRAIN_MANIFEST_FORMAT} version {m.get('version')!r} is not one this avoid reads (1); "
-                         "train again with this avoid")
-    want = (m.get("files") or {}).get(path.name)
-    if want and sha256_file(path) != want:
-        raise AvoidError(f"{path}: does not match {manifest} (sha256): the checkpoint was swapped or changed after "
-                         "training; use the file that run wrote, or train again")
-    return bool(want)
 
 
-def weights_digest(model_state: dict) -> str:
-    """SHA-256 over a state dict's tensors: equal digests, equal weights."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for k in sorted(model_state):
-        h.update(k.encode())
-        h.update(model_state[k].detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()
 
 
-_UNVERIFIED_NOTED: set[str] = set()
 
 
-def load_checkpoint(path, map_location="cpu") -> dict:
-    """A checkpoint written by ``avoid train`` (format in avoidcli/train.py), checked.
-
-    Beside its training manifest, the file must be the one the manifest lists; elsewhere its
-    weights must match the digest embedded in it (``weights_sha256``). A checkpoint with
-    neither (written before the digest existed) loads with a one-line note on stderr that it
-    is unverified."""
-    import sys
-    from pathlib import Path
-
-    path = Path(path)
-    if not path.is_file():
-        raise AvoidError(f"{path}: checkpoint not found; train one with 'avoid train' or pass --checkpoint PATH")
-    verified = _check_train_manifest(path)
-    try:
-        ck = torch.load(path, map_location=map_location, weights_only=False)
-    except Exception as e:  # torch.load raises many kinds: name the kind, keep the cause for --debug
-        raise AvoidError(f"{path}: not a readable checkpoint: {failure_kind(e)}; train again with 'avoid train'") from e
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-        raise AvoidError(f"{path}: not an avoid checkpoint (no format '{CHECKPOINT_FORMAT}')")
-    if ck.get("version") != CHECKPOINT_VERSION:
-        raise AvoidError(f"{path}: checkpoint version {ck.get('version')} is not {CHECKPOINT_VERSION}; train again")
-    if not verified:
-        if "weights_sha256" in ck:
-            if not isinstance(ck.get("model_state"), dict) or weights_digest(ck["model_state"]) != ck["weights_sha256"]:
-                raise AvoidError(f"{path}: its weights do not match the digest stored in it (weights_sha256): the file "
-                                 "was changed after training; use the file that run wrote, or train again")
-        elif str(path.resolve()) not in _UNVERIFIED_NOTED:
-            _UNVERIFIED_NOTED.add(str(path.resolve()))
-            print(f"note: {path}: unverified: no training manifest beside it and no weight digest in it (written "
-                  "before avoid stored one); its weights are used as they are", file=sys.stderr)
-    return ck
 
 
 def model_from_checkpoint(ck: dict) -> nn.Module:

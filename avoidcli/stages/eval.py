@@ -34,7 +34,6 @@ need no camera: they fly the same dynamics and geometry without rendering.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,27 +44,18 @@ from avoidcli import CLASS_NAMES
 from avoidcli.stages.preprocess import ClipBuffer, ClipData
 from avoidcli.config import Config, dump_config
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import atomic_path, check_file_hashes, copy_file, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
+from avoidcli.util.fileio import atomic_path, copy_file, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
 from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG
 from avoidcli.sim.pilots import ScriptedPilot, StraightPilot
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
 from avoidcli.formats.world import World, load_worlds
+from avoidcli.util.stats import wilson_interval  # noqa: F401 (moved)
+from avoidcli.formats.summaries import BASELINE_FORMAT, BASELINE_VERSION, EVAL_FORMAT, EVAL_VERSION, load_summary  # noqa: F401 (moved)
 
-EVAL_FORMAT = "avoid.eval"
-EVAL_VERSION = 1
 PAPER_ACCURACY = {"train": 0.96, "test": 0.81}
 POLICIES = ("network", "straight", "scripted")
 
 
-def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval for k successes in n trials."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 @dataclass
@@ -243,7 +233,6 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
     return records, {"films": films, "decisions": decisions, "elapsed_s": elapsed}
 
 
-BASELINE_FORMAT, BASELINE_VERSION = "avoid.baseline-flight", 1
 
 
 def baseline_key(name: str, world: World, cfg: Config) -> dict:
@@ -451,13 +440,6 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
     return summary
 
 
-def load_summary(path: str | Path) -> dict:
-    """An eval folder's summary.json, checked for format, version and the files it lists."""
-    path = Path(path)
-    fix = f"run 'avoid eval --out {path.parent}' again"
-    summary = read_json(path, EVAL_FORMAT, EVAL_VERSION, fix)
-    check_file_hashes(path.parent, summary.get("files"), path, fix)
-    return summary
 
 
 def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: dict, offline, checkpoint: dict) -> dict:

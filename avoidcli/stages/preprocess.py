@@ -36,106 +36,27 @@ that has just started has seen nothing earlier), so every frame ends one clip.
 
 from __future__ import annotations
 
-from collections import deque
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from avoidcli import CLASS_NAMES
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import atomic_path, check_file_hashes, check_free_disk, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
+from avoidcli.util.fileio import atomic_path, check_free_disk, file_hashes, save_npz, sha256_file, write_json, write_text
 from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META, MANIFEST, RESOLVED_CONFIG
 from avoidcli.stages.record import load_episode, read_manifest
-
-CLIPS_FORMAT = "avoid.clips"
-CLIPS_VERSION = 1
-
-
-# ------------------------------------------------------------ shared transforms
-def to_model_frames(rgb: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
-    """RGB frames (..., H, W, 3) uint8 -> grayscale (..., h, w) uint8 at ``image_size`` (h, w)."""
-    h, w = image_size
-    flat = np.ascontiguousarray(rgb.reshape(-1, *rgb.shape[-3:]))
-    n, H, W, _ = flat.shape
-    if n == 0:
-        return np.zeros((*rgb.shape[:-3], h, w), np.uint8)
-    # one cvtColor call for the whole stack: frames stacked as one tall image
-    grey = cv2.cvtColor(flat.reshape(n * H, W, 3), cv2.COLOR_RGB2GRAY).reshape(n, H, W)
-    if (H, W) == (h, w):
-        out = grey
-    elif H % h == 0 and W % w == 0:
-        # an integer factor: INTER_AREA averages whole blocks that never straddle two frames,
-        # so one resize of the tall stacked image equals a resize per frame (tested)
-        out = cv2.resize(grey.reshape(n * H, W), (w, n * h), interpolation=cv2.INTER_AREA).reshape(n, h, w)
-    else:
-        out = np.stack([cv2.resize(g, (w, h), interpolation=cv2.INTER_AREA) for g in grey])
-    return out.reshape(*rgb.shape[:-3], h, w)
+from avoidcli.learn.transforms import ClipBuffer, clip_windows, to_model_frames  # noqa: F401 (moved)
+from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, ClipData  # noqa: F401 (moved)
 
 
-def clip_windows(ends: np.ndarray, frame_episode_start: np.ndarray, clip_length: int) -> np.ndarray:
-    """Frame indices (C, T) of the clips ending at ``ends``, clamped at each episode's start."""
-    ends = np.asarray(ends, dtype=np.int64)
-    offsets = np.arange(-clip_length + 1, 1, dtype=np.int64)
-    return np.maximum(ends[:, None] + offsets, frame_episode_start[ends][:, None])
 
 
-class ClipBuffer:
-    """The last T model frames of a live flight, assembled exactly as ``clip_windows`` does."""
-
-    def __init__(self, clip_length: int, image_size: tuple[int, int]):
-        self.clip_length = clip_length
-        self.image_size = image_size
-        self.frames: deque[np.ndarray] = deque(maxlen=clip_length)
-
-    def reset(self) -> None:
-        self.frames.clear()
-
-    def push(self, rgb: np.ndarray) -> np.ndarray:
-        """Add a camera frame; return the current clip (T, h, w) uint8."""
-        f = to_model_frames(rgb, self.image_size)
-        if not self.frames:
-            self.frames.extend([f] * self.clip_length)
-        else:
-            self.frames.append(f)
-        return np.stack(self.frames)
 
 
-# ----------------------------------------------------------------- the dataset
-class ClipData:
-    """preprocess's output, opened for reading (frames memory-mapped)."""
 
-    def __init__(self, folder: str | Path, verify: bool = True):
-        folder = Path(folder)
-        meta_path = folder / CLIP_META
-        if not folder.is_dir():
-            raise AvoidError(f"{folder}: clips folder not found; run 'avoid preprocess --out {folder}' first")
-        if not meta_path.is_file():
-            raise AvoidError(f"{meta_path}: missing; {folder} is not a finished 'avoid preprocess' output")
-        fix = f"run 'avoid preprocess --out {folder}' again"
-        self.meta = read_json(meta_path, CLIPS_FORMAT, CLIPS_VERSION, fix)
-        if verify:  # one read of each file: cheap next to training on it
-            check_file_hashes(folder, self.meta.get("files"), meta_path, fix)
-        self.folder = folder
-        self.frames = np.load(folder / CLIP_FRAMES, mmap_mode="r")
-        with np.load(folder / CLIP_INDEX) as z:
-            self.index = {k: z[k] for k in z.files}
-        self.clip_length = int(self.meta["clip_length"])
-        self.image_size = tuple(self.meta["image_size"])
-        self.labels = self.index["labels"]
-        starts, lengths = self.index["episode_start"], self.index["episode_length"]
-        self.frame_episode_start = np.repeat(starts, lengths)
 
-    def clips(self, split: str) -> np.ndarray:
-        return self.index[f"{split}_clips"]
 
-    def windows(self, ends: np.ndarray) -> np.ndarray:
-        return clip_windows(ends, self.frame_episode_start, self.clip_length)
-
-    def batch(self, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Clips (B, T, h, w) uint8 and labels (B,) for the clips ending at ``ends``."""
-        return np.asarray(self.frames[self.windows(ends)]), self.labels[ends]
 
 
 # ------------------------------------------------------------------------- run

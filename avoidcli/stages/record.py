@@ -32,7 +32,6 @@ atomically as they finish; a rerun into the same folder reuses every episode who
 
 from __future__ import annotations
 
-import io
 import json
 import multiprocessing as mp
 import time
@@ -45,15 +44,11 @@ import numpy as np
 from avoidcli import STRAIGHT
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import check_free_disk, copy_file, failure_kind, read_json, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
+from avoidcli.util.fileio import check_free_disk, copy_file, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
 from avoidcli.util.paths import MANIFEST, RESOLVED_CONFIG, episode_file
 from avoidcli.formats.world import load_world, load_worlds
+from avoidcli.formats.episode import DEMOS_FORMAT, DEMOS_VERSION, ENDED, EPISODE_FORMAT, EPISODE_VERSION, _checked_meta, load_episode, read_episode_meta, read_manifest  # noqa: F401 (moved)
 
-EPISODE_FORMAT = "avoid.episode"
-EPISODE_VERSION = 1
-DEMOS_FORMAT = "avoid.demos"
-DEMOS_VERSION = 1
-ENDED = "ended"  # a keystroke replay that reached the end of its recording
 
 
 @dataclass
@@ -224,51 +219,10 @@ def _row(meta: dict, path: Path) -> dict:
             "min_clearance_m": round(meta["min_clearance_m"], 4), "sha256": sha256_file(path)}
 
 
-def _checked_meta(z, path: Path) -> dict:
-    try:
-        meta = json.loads(str(z["meta"]))
-    except Exception as e:
-        raise AvoidError(f"{path}: not a readable episode file (its meta: {failure_kind(e)}); delete it and record again") from e
-    if not isinstance(meta, dict) or meta.get("format") != EPISODE_FORMAT or meta.get("version") != EPISODE_VERSION:
-        found = meta if isinstance(meta, dict) else {}
-        raise AvoidError(f"{path}: episode format {found.get('format')} v{found.get('version')} is not "
-                         f"{EPISODE_FORMAT} v{EPISODE_VERSION}; record it again with this avoid")
-    return meta
 
 
-def read_episode_meta(path: str | Path) -> dict:
-    """The meta of an episode file, checked for format and version."""
-    path = Path(path)
-    try:
-        with np.load(path) as z:
-            return _checked_meta(z, path)
-    except AvoidError:
-        raise
-    except Exception as e:  # a torn or foreign file: numpy and zipfile raise many kinds; --debug shows which
-        raise AvoidError(f"{path}: not a readable episode file: {failure_kind(e)}; delete it and record again") from e
 
 
-def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: str | Path = "") -> dict[str, np.ndarray]:
-    """An episode file's arrays and meta. With ``expect_sha256`` (from the demos manifest
-    ``listed_in``), the bytes are checked first: one read serves the check and the arrays."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise AvoidError(f"{path}: episode file {failure_kind(e)}; check the path and its permissions") from e
-    if expect_sha256 and sha256_bytes(data) != expect_sha256:
-        raise AvoidError(f"{path}: does not match its entry in {listed_in} (sha256); the file is truncated, corrupted "
-                         f"or swapped: delete it and rerun 'avoid record --out {path.parent}' (finished episodes are reused)")
-    try:
-        with np.load(io.BytesIO(data)) as z:
-            meta = _checked_meta(z, path)
-            out = {k: z[k] for k in ("frames", "labels", "actions", "poses", "clearance_m", "t_s")}
-    except AvoidError:
-        raise
-    except Exception as e:  # a torn or foreign file: numpy and zipfile raise many kinds; --debug shows which
-        raise AvoidError(f"{path}: not a readable episode file: {failure_kind(e)}; delete it and record again") from e
-    out["meta"] = meta
-    return out
 
 
 # ------------------------------------------------------------------------ run
@@ -428,14 +382,6 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
             "fps": frames_new / elapsed if elapsed > 0 and frames_new else 0.0}
 
 
-def read_manifest(demos_dir: str | Path) -> dict:
-    demos_dir = Path(demos_dir)
-    path = demos_dir / MANIFEST
-    if not demos_dir.is_dir():
-        raise AvoidError(f"{demos_dir}: demonstrations folder not found; run 'avoid record --out {demos_dir}' first")
-    if not path.is_file():
-        raise AvoidError(f"{path}: missing; {demos_dir} is not a finished 'avoid record' output (rerun record to finish it)")
-    return read_json(path, DEMOS_FORMAT, DEMOS_VERSION, f"rerun 'avoid record --out {demos_dir}' (finished episodes are reused)")
 
 
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:

@@ -29,7 +29,6 @@ the same data, seed and CPU thread count the weights are the same.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import time
@@ -39,7 +38,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from avoidcli import CLASS_NAMES, LEFT, RIGHT
+from avoidcli import CLASS_NAMES
 from avoidcli.stages.preprocess import ClipData
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
@@ -47,6 +46,8 @@ from avoidcli.util.fileio import atomic_path, remove_stale_temps, sha256_file, t
 from avoidcli.learn.models import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, build_model,
                      load_checkpoint, normalise, weights_digest)
 from avoidcli.util.paths import CLIP_META, RESOLVED_CONFIG
+from avoidcli.learn.hardware import autocast_dtype, cpu_has_native_bf16, resolve_device  # noqa: F401 (moved)
+from avoidcli.learn.batches import Batches, evaluate_clips  # noqa: F401 (moved)
 
 CHECKPOINT = "checkpoint.pt"
 KEPT_DIR = "checkpoints"  # train.keep_checkpoints: a copy of each evaluation's checkpoint
@@ -54,73 +55,12 @@ METRICS = "metrics.jsonl"
 CURVES = "curves.png"
 
 
-# ------------------------------------------------------------------- hardware
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise AvoidError(f"device '{name}': CUDA is not available here; use --device cpu or auto")
-    try:
-        return torch.device(name)
-    except RuntimeError:
-        raise AvoidError(f"device '{name}' is not a torch device; use auto, cpu or cuda[:N]") from None
 
 
-def cpu_has_native_bf16() -> bool:
-    """AVX-512 BF16 or AMX: bfloat16 matmuls and convolutions run natively (oneDNN)."""
-    try:
-        flags = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return any(f in flags for f in (" amx_bf16", " avx512_bf16"))
 
 
-def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
-    """The autocast dtype for ``precision`` on ``device``, or None for plain fp32."""
-    if precision == "fp32":
-        return None
-    if device.type == "cuda":
-        return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
-    if precision == "bf16" or cpu_has_native_bf16():
-        return torch.bfloat16
-    return None  # 'auto' on a CPU without native bf16: fp32 is faster there
 
 
-# ----------------------------------------------------------------------- data
-class Batches:
-    """Training batches, deterministic in (seed, step): see the module docstring."""
-
-    def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool):
-        self.data = data
-        self.seed = seed
-        self.batch_size = batch_size
-        self.flip = flip
-        self.train_ends = data.clips("train")
-        self.steps_per_epoch = max(1, math.ceil(len(self.train_ends) / batch_size))
-        # frames.npy stays memory-mapped: a batch gathers its clips from the map (as fast as from
-        # RAM, measured), so memory does not grow with the dataset; the OS caches what is read
-        self.frames = data.frames  # (F, h, w) uint8
-        self.labels = data.labels  # (F,) uint8
-        self._perm_epoch, self._perm = -1, None
-
-    def clips(self, ends: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        x = np.asarray(self.frames[self.data.windows(ends)])  # (B, T, h, w): a copy, not a view of the map
-        return torch.from_numpy(x), torch.from_numpy(self.labels[ends].astype(np.int64))
-
-    def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor]:
-        epoch, i = divmod(step, self.steps_per_epoch)
-        if epoch != self._perm_epoch:
-            rng = np.random.default_rng([self.seed, epoch])
-            self._perm, self._perm_epoch = rng.permutation(self.train_ends), epoch
-        ends = self._perm[i * self.batch_size:(i + 1) * self.batch_size]
-        x, y = self.clips(ends)
-        if self.flip:
-            g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 1]).integers(2**62)))
-            flip = torch.rand(len(y), generator=g) < 0.5
-            x = torch.where(flip[:, None, None, None], x.flip(-1), x)
-            swapped = torch.where(y == LEFT, RIGHT, torch.where(y == RIGHT, LEFT, y))
-            y = torch.where(flip, swapped, y)
-        return x, y
 
 
 def class_weights(labels: np.ndarray, mode: str) -> torch.Tensor | None:
@@ -204,30 +144,6 @@ def frame_statistics(frames: np.ndarray, indices: np.ndarray, chunk: int = 4096)
     return total / n, math.sqrt(variance) + 1e-6
 
 
-# --------------------------------------------------------------------- eval
-@torch.no_grad()
-def evaluate_clips(model, batches: Batches, ends: np.ndarray, mean: float, std: float, device, amp_dtype,
-                   channels_last: bool, batch_size: int = 512) -> dict:
-    """Loss, accuracy, predictions and confusion matrix over the clips ending at ``ends``."""
-    model.eval()
-    preds, losses = [], []
-    for i in range(0, len(ends), batch_size):
-        x, y = batches.clips(ends[i:i + batch_size])
-        x = normalise(x.to(device), mean, std)
-        if channels_last:
-            x = x.contiguous(memory_format=torch.channels_last_3d)
-        with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
-            logits = model(x).float()
-        losses.append(F.cross_entropy(logits, y.to(device), reduction="sum").item())
-        preds.append(logits.argmax(1).cpu())
-    model.train()
-    pred = torch.cat(preds).numpy() if preds else np.zeros(0, np.int64)
-    true = batches.data.labels[ends].astype(np.int64)
-    conf = np.zeros((3, 3), np.int64)
-    np.add.at(conf, (true, pred), 1)
-    n = max(len(ends), 1)
-    return {"loss": sum(losses) / n, "acc": float((pred == true).mean()) if len(ends) else float("nan"),
-            "confusion": conf.tolist(), "n": int(len(ends))}
 
 
 # ---------------------------------------------------------------------- plots

@@ -1,0 +1,52 @@
+"""Preprocess's output (avoid.clips): frames.npy, index.npz and meta.json, and the checked reader ClipData that train, eval and the studies open."""
+
+from __future__ import annotations
+
+from pathlib import Path
+import numpy as np
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import check_file_hashes, read_json
+from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META
+from avoidcli.learn.transforms import ClipBuffer, clip_windows, to_model_frames  # noqa: F401 (moved)
+
+
+CLIPS_FORMAT = "avoid.clips"
+
+
+CLIPS_VERSION = 1
+
+
+# ----------------------------------------------------------------- the dataset
+class ClipData:
+    """preprocess's output, opened for reading (frames memory-mapped)."""
+
+    def __init__(self, folder: str | Path, verify: bool = True):
+        folder = Path(folder)
+        meta_path = folder / CLIP_META
+        if not folder.is_dir():
+            raise AvoidError(f"{folder}: clips folder not found; run 'avoid preprocess --out {folder}' first")
+        if not meta_path.is_file():
+            raise AvoidError(f"{meta_path}: missing; {folder} is not a finished 'avoid preprocess' output")
+        fix = f"run 'avoid preprocess --out {folder}' again"
+        self.meta = read_json(meta_path, CLIPS_FORMAT, CLIPS_VERSION, fix)
+        if verify:  # one read of each file: cheap next to training on it
+            check_file_hashes(folder, self.meta.get("files"), meta_path, fix)
+        self.folder = folder
+        self.frames = np.load(folder / CLIP_FRAMES, mmap_mode="r")
+        with np.load(folder / CLIP_INDEX) as z:
+            self.index = {k: z[k] for k in z.files}
+        self.clip_length = int(self.meta["clip_length"])
+        self.image_size = tuple(self.meta["image_size"])
+        self.labels = self.index["labels"]
+        starts, lengths = self.index["episode_start"], self.index["episode_length"]
+        self.frame_episode_start = np.repeat(starts, lengths)
+
+    def clips(self, split: str) -> np.ndarray:
+        return self.index[f"{split}_clips"]
+
+    def windows(self, ends: np.ndarray) -> np.ndarray:
+        return clip_windows(ends, self.frame_episode_start, self.clip_length)
+
+    def batch(self, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Clips (B, T, h, w) uint8 and labels (B,) for the clips ending at ``ends``."""
+        return np.asarray(self.frames[self.windows(ends)]), self.labels[ends]

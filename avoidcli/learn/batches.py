@@ -1,0 +1,75 @@
+"""Clips as tensors: deterministic training batches from the memory-mapped frames, and scoring a model on clips."""
+
+from __future__ import annotations
+
+import math
+import numpy as np
+import torch
+import torch.nn.functional as F
+from avoidcli import LEFT, RIGHT
+from avoidcli.stages.preprocess import ClipData
+from avoidcli.learn.models import (normalise)
+from avoidcli.learn.hardware import autocast_dtype, cpu_has_native_bf16, resolve_device  # noqa: F401 (moved)
+
+
+# ----------------------------------------------------------------------- data
+class Batches:
+    """Training batches, deterministic in (seed, step): see the module docstring."""
+
+    def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool):
+        self.data = data
+        self.seed = seed
+        self.batch_size = batch_size
+        self.flip = flip
+        self.train_ends = data.clips("train")
+        self.steps_per_epoch = max(1, math.ceil(len(self.train_ends) / batch_size))
+        # frames.npy stays memory-mapped: a batch gathers its clips from the map (as fast as from
+        # RAM, measured), so memory does not grow with the dataset; the OS caches what is read
+        self.frames = data.frames  # (F, h, w) uint8
+        self.labels = data.labels  # (F,) uint8
+        self._perm_epoch, self._perm = -1, None
+
+    def clips(self, ends: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        x = np.asarray(self.frames[self.data.windows(ends)])  # (B, T, h, w): a copy, not a view of the map
+        return torch.from_numpy(x), torch.from_numpy(self.labels[ends].astype(np.int64))
+
+    def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor]:
+        epoch, i = divmod(step, self.steps_per_epoch)
+        if epoch != self._perm_epoch:
+            rng = np.random.default_rng([self.seed, epoch])
+            self._perm, self._perm_epoch = rng.permutation(self.train_ends), epoch
+        ends = self._perm[i * self.batch_size:(i + 1) * self.batch_size]
+        x, y = self.clips(ends)
+        if self.flip:
+            g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 1]).integers(2**62)))
+            flip = torch.rand(len(y), generator=g) < 0.5
+            x = torch.where(flip[:, None, None, None], x.flip(-1), x)
+            swapped = torch.where(y == LEFT, RIGHT, torch.where(y == RIGHT, LEFT, y))
+            y = torch.where(flip, swapped, y)
+        return x, y
+
+
+# --------------------------------------------------------------------- eval
+@torch.no_grad()
+def evaluate_clips(model, batches: Batches, ends: np.ndarray, mean: float, std: float, device, amp_dtype,
+                   channels_last: bool, batch_size: int = 512) -> dict:
+    """Loss, accuracy, predictions and confusion matrix over the clips ending at ``ends``."""
+    model.eval()
+    preds, losses = [], []
+    for i in range(0, len(ends), batch_size):
+        x, y = batches.clips(ends[i:i + batch_size])
+        x = normalise(x.to(device), mean, std)
+        if channels_last:
+            x = x.contiguous(memory_format=torch.channels_last_3d)
+        with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
+            logits = model(x).float()
+        losses.append(F.cross_entropy(logits, y.to(device), reduction="sum").item())
+        preds.append(logits.argmax(1).cpu())
+    model.train()
+    pred = torch.cat(preds).numpy() if preds else np.zeros(0, np.int64)
+    true = batches.data.labels[ends].astype(np.int64)
+    conf = np.zeros((3, 3), np.int64)
+    np.add.at(conf, (true, pred), 1)
+    n = max(len(ends), 1)
+    return {"loss": sum(losses) / n, "acc": float((pred == true).mean()) if len(ends) else float("nan"),
+            "confusion": conf.tolist(), "n": int(len(ends))}
