@@ -21,7 +21,14 @@ from rich.table import Table
 from avoidcli.config import Config, load_config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.shards import parse_shard
-from avoidcli.util.paths import CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR, WORLDS_DIR, stage_dir
+from avoidcli.util.paths import (
+    CLIPS_DIR,
+    DEMOS_DIR,
+    EVAL_DIR,
+    TRAIN_DIR,
+    WORLDS_DIR,
+    stage_dir,
+)
 
 app = typer.Typer(
     name="avoid",
@@ -198,9 +205,9 @@ def keys_from_episode_cmd(
     worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Folder of the episode's world (default: from the demos manifest's config)."),
 ) -> None:
     """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/keys.py)."""
-    from avoidcli.util.fileio import write_text
+    from avoidcli.formats.episode import load_episode
     from avoidcli.formats.keys import keys_from_commands
-    from avoidcli.stages.record import load_episode
+    from avoidcli.util.fileio import write_text
 
     if not episode.is_file():
         raise AvoidError(f"{episode}: episode file not found; pass a file from an 'avoid record' output folder")
@@ -216,8 +223,8 @@ def keys_from_episode_cmd(
     # The flight's fingerprint, when a replay would fly the same flight: it starts at the
     # world's start pose, so the episode must have too.
     from avoidcli.formats.keys import sim_fingerprint, trajectory_fingerprint
-    from avoidcli.util.paths import REPO_WORLDS
     from avoidcli.formats.world import load_worlds
+    from avoidcli.util.paths import REPO_WORLDS
 
     world = None
     for src in ([worlds] if worlds else []) + [REPO_WORLDS]:

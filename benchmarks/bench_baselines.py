@@ -8,12 +8,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from avoidcli.stages import eval as evaluate
+from common import make_row
 
-from avoidcli.stages import gen_world
 from avoidcli.config import load_config
 from avoidcli.formats.world import load_worlds
-from common import make_row
+from avoidcli.stages import eval as evaluate
+from avoidcli.stages import gen_world
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
-from avoidcli.stages import gen_world
-from avoidcli.stages.eval import fly_network_lockstep
-from avoidcli.learn.models import NetworkPolicy
-from avoidcli.formats.world import load_worlds
 from common import make_row
 from fixtures import bench_config, checkpoint
+
+from avoidcli.formats.world import load_worlds
+from avoidcli.learn.models import NetworkPolicy
+from avoidcli.stages import gen_world
+from avoidcli.stages.eval import fly_network_lockstep
 
 
 def run(quick: bool = False) -> list:

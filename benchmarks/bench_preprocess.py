@@ -7,11 +7,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from avoidcli.stages import preprocess as clips
-from avoidcli.stages.record import read_manifest
 from common import make_row
 from fixtures import demos
+
+from avoidcli.formats.episode import read_manifest
+from avoidcli.stages import preprocess as clips
 
 
 def drop_caches_not_possible() -> None:

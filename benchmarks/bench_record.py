@@ -13,13 +13,13 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-
-from avoidcli.stages import record
-from avoidcli.config import Config
-from avoidcli.util.paths import REPO_WORLDS, episode_file
-from avoidcli.sim.env import Renderer, Pose, pb
-from avoidcli.formats.world import load_world
 from common import make_row, timer
+
+from avoidcli.config import Config
+from avoidcli.formats.world import load_world
+from avoidcli.sim.env import Pose, Renderer, pb
+from avoidcli.stages import record
+from avoidcli.util.paths import REPO_WORLDS, episode_file
 
 
 def raw_render_fps(world, cfg: Config, poses: np.ndarray) -> float:

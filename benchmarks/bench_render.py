@@ -7,14 +7,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
-from avoidcli.sim.env import Pose, Renderer
-from avoidcli.formats.world import load_world
 from common import make_row
 from fixtures import bench_config
+
+from avoidcli.formats.world import load_world
+from avoidcli.sim.env import Pose, Renderer
+from avoidcli.stages import gen_world, record
 
 
 def frame_cost_ms(world, cfg, n: int = 600) -> float:

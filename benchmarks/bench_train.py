@@ -10,18 +10,14 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-
-from avoidcli.stages import preprocess as clips
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
-
-from avoidcli.stages import train
-from avoidcli.stages.preprocess import ClipData
-from avoidcli.learn.models import Paper3DCNN, normalise
 from common import make_row
 from fixtures import bench_config
+
+from avoidcli.formats.clips import ClipData
+from avoidcli.learn.batches import Batches, evaluate_clips
+from avoidcli.learn.models import Paper3DCNN, normalise
+from avoidcli.stages import gen_world, record, train
+from avoidcli.stages import preprocess as clips
 
 
 def plain_loop(cfg, data: ClipData, epochs: int) -> tuple[float, float]:
@@ -29,7 +25,7 @@ def plain_loop(cfg, data: ClipData, epochs: int) -> tuple[float, float]:
     torch.manual_seed(cfg.train.seed)
     model = Paper3DCNN(cfg.model, data.clip_length, data.image_size)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.train.lr)
-    batches = train.Batches(data, cfg.train.seed, cfg.train.batch_size, cfg.train.flip_augment)
+    batches = Batches(data, cfg.train.seed, cfg.train.batch_size, cfg.train.flip_augment)
     weights = train.class_weights(data.labels[data.clips("train")], cfg.train.class_weights)
     sample = np.asarray(data.frames[:20000], dtype=np.float64)
     mean, std = float(sample.mean()), float(sample.std() + 1e-6)
@@ -43,7 +39,7 @@ def plain_loop(cfg, data: ClipData, epochs: int) -> tuple[float, float]:
         opt.step()
         t += time.perf_counter() - t0
         n += len(y)
-    acc = train.evaluate_clips(model, batches, data.clips("test"), mean, std, torch.device("cpu"), None, False)["acc"]
+    acc = evaluate_clips(model, batches, data.clips("test"), mean, std, torch.device("cpu"), None, False)["acc"]
     return n / t, acc
 
 

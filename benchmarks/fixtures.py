@@ -4,14 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from avoidcli.stages import preprocess as clips
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
-
-from avoidcli.stages import train
 from avoidcli.config import Config, apply_overrides, from_dict
+from avoidcli.stages import gen_world, record, train
+from avoidcli.stages import preprocess as clips
 
 
 def bench_config(run_dir: Path, *overrides: str) -> Config:

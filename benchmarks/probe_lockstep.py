@@ -16,11 +16,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from avoidcli import gen_world  # noqa: E402
-from avoidcli.stages.eval import fly_network_lockstep  # noqa: E402
-from avoidcli.learn.models import NetworkPolicy  # noqa: E402
-from avoidcli.formats.world import load_worlds  # noqa: E402
 from fixtures import bench_config, checkpoint  # noqa: E402
+
+from avoidcli import gen_world  # noqa: E402
+from avoidcli.formats.world import load_worlds  # noqa: E402
+from avoidcli.learn.models import NetworkPolicy  # noqa: E402
+from avoidcli.stages.eval import fly_network_lockstep  # noqa: E402
 
 
 def profiled(label: str, fly) -> None:

@@ -5,16 +5,13 @@ from __future__ import annotations
 
 import pytest
 import yaml
+from conftest import REPO, tiny_config
 
-from avoidcli.stages import preprocess as clips
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
 from avoidcli.config import ConfigError, load_config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import WorldError, world_from_dict
-from conftest import REPO, tiny_config
+from avoidcli.stages import gen_world, record
+from avoidcli.stages import preprocess as clips
 
 WORLD = yaml.safe_load((REPO / "worlds" / "canonical_000.yaml").read_text())
 
@@ -133,8 +130,8 @@ def test_python_limits_in_a_world_end_in_one_line_naming_the_file(tmp_path, edit
 
 
 def test_json_manifests_and_keystroke_files_past_python_limits_are_refused_by_name(tmp_path):
-    from avoidcli.util.fileio import read_json
     from avoidcli.formats.keys import parse_keys
+    from avoidcli.util.fileio import read_json
 
     (tmp_path / "m.json").write_text('{"format": "avoid.demos", "version": ' + HUGE_INT + "}")
     with pytest.raises(AvoidError, match=r"m.json: cannot be parsed as JSON \(ValueError: Exceeds the limit"):

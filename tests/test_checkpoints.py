@@ -5,19 +5,15 @@ import shutil
 
 import pytest
 import torch
+from conftest import tiny_config
 from typer.testing import CliRunner
 
-from avoidcli.stages import preprocess as clips
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
-
-from avoidcli.stages import train
 from avoidcli.cli import app
 from avoidcli.errors import AvoidError
-from avoidcli.learn.models import load_checkpoint, weights_digest
-from conftest import tiny_config
+from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
+from avoidcli.formats.episode import load_episode
+from avoidcli.stages import gen_world, record, train
+from avoidcli.stages import preprocess as clips
 
 runner = CliRunner()
 
@@ -101,5 +97,5 @@ def test_a_truncated_checkpoint_and_episode_say_so_in_one_line_and_debug_shows_t
     ep.write_bytes((trained / "demos" / "episode_00000.npz").read_bytes()[:500])
     with pytest.raises(AvoidError, match=r"episode_00000.npz: not a readable episode file: corrupt or truncated "
                                          r"\(BadZipFile: ") as e:
-        record.load_episode(ep)
+        load_episode(ep)
     assert e.value.__cause__ is not None

@@ -1,9 +1,9 @@
 
 import pytest
+from conftest import REPO, set_args
 from typer.testing import CliRunner
 
 from avoidcli.cli import app
-from conftest import REPO, set_args
 
 runner = CliRunner()
 

@@ -2,14 +2,13 @@ import copy
 
 import numpy as np
 import pytest
-
-from avoidcli.stages import preprocess as clips
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
-from avoidcli.stages.preprocess import ClipBuffer, ClipData, clip_windows, to_model_frames
 from conftest import tiny_config
+
+from avoidcli.formats.clips import ClipData, clip_windows
+from avoidcli.formats.episode import load_episode
+from avoidcli.learn.transforms import ClipBuffer, to_model_frames
+from avoidcli.stages import gen_world, record
+from avoidcli.stages import preprocess as clips
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +67,7 @@ def test_frames_are_stored_once(run):
 def test_clips_are_grayscale_resized_windows_labelled_at_their_last_frame(run):
     cfg, tmp, meta = run
     data = ClipData(tmp / "clips")
-    ep = record.load_episode(tmp / "demos" / "episode_00000.npz")
+    ep = load_episode(tmp / "demos" / "episode_00000.npz")
     e0 = meta["episodes"][0]
     assert e0["file"] == "episode_00000.npz"
     ends = np.arange(e0["start"], e0["start"] + e0["length"])
@@ -83,7 +82,7 @@ def test_clips_are_grayscale_resized_windows_labelled_at_their_last_frame(run):
 def test_live_clip_buffer_matches_the_stored_clips(run):
     cfg, tmp, meta = run
     data = ClipData(tmp / "clips")
-    ep = record.load_episode(tmp / "demos" / "episode_00000.npz")
+    ep = load_episode(tmp / "demos" / "episode_00000.npz")
     buf = ClipBuffer(cfg.preprocess.clip_length, tuple(cfg.preprocess.image_size))
     x, _ = data.batch(np.arange(meta["episodes"][0]["length"]))
     for i, frame in enumerate(ep["frames"]):

@@ -1,8 +1,8 @@
 
 import pytest
+from conftest import REPO
 
 from avoidcli.config import Config, ConfigError, dump_config, load_config, to_dict
-from conftest import REPO
 
 
 def test_quick_yaml_is_the_builtin_default():

@@ -28,16 +28,11 @@ from pathlib import Path
 import pytest
 import torch
 import torch.multiprocessing as mp
-
-from avoidcli.stages import preprocess as clips
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
-
-from avoidcli.stages import train
-from avoidcli.learn.models import build_model
 from conftest import set_args, tiny_config
+
+from avoidcli.learn.models import build_model
+from avoidcli.stages import gen_world, record, train
+from avoidcli.stages import preprocess as clips
 
 BIN = Path(sys.executable).parent
 # only what keeps the run small; every training option stays at its default

@@ -8,10 +8,12 @@ import subprocess
 import sys
 import time
 
-from avoidcli.stages import gen_world
-from avoidcli.learn.models import load_checkpoint
-from avoidcli.stages.train import weights_digest
 from conftest import set_args, tiny_config
+
+from avoidcli.formats.checkpoint import load_checkpoint
+from avoidcli.formats.episode import read_manifest
+from avoidcli.stages import gen_world
+from avoidcli.stages.train import weights_digest
 
 TINY = ["gen_world.train_count=2", "gen_world.test_count=0", "gen_world.train.length_m=20", "gen_world.train.width_m=8",
         "sim.camera.width=32", "sim.camera.height=32", "preprocess.clip_length=4", "preprocess.image_size=[16,16]"]
@@ -93,12 +95,9 @@ def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
 def test_a_truncated_episode_and_a_swapped_checkpoint_are_refused_by_name(tmp_path):
     import pytest
 
-    from avoidcli.stages import preprocess as clips
-
-    from avoidcli.stages import record
-
-    from avoidcli.stages import train
     from avoidcli.errors import AvoidError
+    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import record, train
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=3", "train.epochs=1", "train.threads=1")
     gen_world.run(cfg, tmp_path / "worlds", progress=False)
@@ -124,17 +123,16 @@ def test_inputs_of_an_unknown_format_version_are_refused(tmp_path):
 
     import pytest
 
-    from avoidcli.stages import preprocess as clips
-
-    from avoidcli.stages import record
-    from avoidcli.stages.preprocess import ClipData
     from avoidcli.errors import AvoidError
+    from avoidcli.formats.clips import ClipData
+    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import record
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=2")
     gen_world.run(cfg, tmp_path / "worlds", progress=False)
     record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
     clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
-    for path, fmt, load in ((tmp_path / "demos" / "manifest.json", "avoid.demos", lambda: record.read_manifest(tmp_path / "demos")),
+    for path, fmt, load in ((tmp_path / "demos" / "manifest.json", "avoid.demos", lambda: read_manifest(tmp_path / "demos")),
                             (tmp_path / "clips" / "meta.json", "avoid.clips", lambda: ClipData(tmp_path / "clips"))):
         good = path.read_text()
         path.write_text(json.dumps({**json.loads(good), "version": 7}))
@@ -167,12 +165,10 @@ def test_a_run_that_would_not_fit_the_free_disk_is_refused_before_it_starts(tmp_
 
     import pytest
 
-    from avoidcli.stages import preprocess as clips
-
-    from avoidcli.experiments import pipeline
-
-    from avoidcli.stages import record
     from avoidcli.errors import AvoidError
+    from avoidcli.experiments import pipeline
+    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import record
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=2")
     gen_world.run(cfg, tmp_path / "worlds", progress=False)
@@ -188,7 +184,7 @@ def test_a_run_that_would_not_fit_the_free_disk_is_refused_before_it_starts(tmp_
         pipeline.run(cfg, progress=False, log=lambda m: None)
     monkeypatch.setattr(shutil, "disk_usage", real)
     record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
-    frames = sum(e["length"] for e in record.read_manifest(tmp_path / "demos")["episodes"])
+    frames = sum(e["length"] for e in read_manifest(tmp_path / "demos")["episodes"])
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 10**12 - 1000, 1000))
     with pytest.raises(AvoidError, match=rf"clips: preprocessing {frames} frames at 16x16 needs about"):
         clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)

@@ -8,20 +8,20 @@ import sys
 import time
 
 import numpy as np
+from conftest import REPO, tiny_config
 
 from avoidcli import RIGHT
-
-from avoidcli.stages import record
+from avoidcli.formats.episode import load_episode
 from avoidcli.formats.keys import load_keys
+from avoidcli.stages import record
 from avoidcli.util.paths import episode_file
-from conftest import REPO, tiny_config
 
 WORLD = REPO / "worlds" / "train_arena_000.yaml"
 
 
 def _replay(tmp_path, keys_file):
     record.run(tiny_config(tmp_path), REPO / "worlds", tmp_path / "replay", keys_files=[str(keys_file)], progress=False)
-    return record.load_episode(tmp_path / "replay" / episode_file(0))
+    return load_episode(tmp_path / "replay" / episode_file(0))
 
 
 def test_the_terminal_front_end_flies_and_its_file_replays_exactly(tmp_path):
@@ -61,8 +61,8 @@ def test_the_terminal_front_end_flies_and_its_file_replays_exactly(tmp_path):
 
 
 def test_the_synthetic_humanlike_pilot_writes_labelled_files_that_replay(tmp_path):
-    from avoidcli.stages import fly
     from avoidcli.config import Config
+    from avoidcli.stages import fly
 
     a = fly.run(Config(), WORLD, tmp_path / "a.keys", synthetic="humanlike", seed=1, log=lambda m: None)
     b = fly.run(Config(), WORLD, tmp_path / "b.keys", synthetic="humanlike", seed=1, log=lambda m: None)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import FUZZ_STATS, REPO
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -30,7 +31,6 @@ from avoidcli.config import Config, dump_config, load_config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.keys import load_keys, parse_keys
 from avoidcli.formats.world import START_CLEARANCE_M, Geometry, load_world
-from conftest import FUZZ_STATS, REPO
 
 WORLD_TEXT = (REPO / "worlds" / "canonical_000.yaml").read_text()
 KEYS_TEXT = (REPO / "examples" / "keys" / "train_arena_000.keys").read_text()

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
+from conftest import REPO
 
 from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.formats.keys import KeysError, keys_from_commands, load_keys, parse_keys
-from conftest import REPO
 
 EXAMPLE = REPO / "examples" / "keys" / "train_arena_000.keys"
 

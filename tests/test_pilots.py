@@ -2,12 +2,12 @@ import math
 
 import numpy as np
 import pytest
+from conftest import REPO
 
 from avoidcli.config import Config
-from avoidcli.sim.pilots import ScriptedPilot, fly_without_camera
-from avoidcli.sim.env import Flight, Pose
 from avoidcli.formats.world import load_world
-from conftest import REPO
+from avoidcli.sim.env import Flight, Pose
+from avoidcli.sim.pilots import ScriptedPilot, fly_without_camera
 
 
 def test_scripted_pilot_crosses_50_raw_draws_of_the_test_generator(tmp_path):

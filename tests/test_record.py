@@ -2,13 +2,12 @@ import json
 
 import numpy as np
 import pytest
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
-from avoidcli.errors import AvoidError
-from avoidcli.util.paths import MANIFEST, episode_file
 from conftest import REPO, tiny_config
+
+from avoidcli.errors import AvoidError
+from avoidcli.formats.episode import load_episode
+from avoidcli.stages import gen_world, record
+from avoidcli.util.paths import MANIFEST, episode_file
 
 ARRAYS = ("frames", "labels", "actions", "poses", "clearance_m", "t_s")
 
@@ -38,7 +37,7 @@ def test_workers_do_not_change_the_episodes(tmp_path, worlds):
 def test_episode_file_format(tmp_path, worlds):
     cfg = tiny_config(tmp_path, "record.episodes=1")
     record.run(cfg, worlds, tmp_path / "d", progress=False)
-    ep = record.load_episode(tmp_path / "d" / episode_file(0))
+    ep = load_episode(tmp_path / "d" / episode_file(0))
     n = ep["meta"]["length"]
     assert ep["frames"].shape == (n, 32, 32, 3) and ep["frames"].dtype == np.uint8
     assert ep["labels"].shape == (n,) and set(np.unique(ep["labels"])) <= {0, 1, 2}
@@ -55,7 +54,7 @@ def test_episode_file_format(tmp_path, worlds):
 def test_noise_injection_keeps_the_pilots_labels(tmp_path, worlds):
     cfg = tiny_config(tmp_path, "record.noise.burst_prob=0.2", "record.episodes=2")
     record.run(cfg, worlds, tmp_path / "d", progress=False)
-    ep = record.load_episode(tmp_path / "d" / episode_file(0))
+    ep = load_episode(tmp_path / "d" / episode_file(0))
     assert (ep["labels"] != ep["actions"]).any()
 
 
@@ -112,12 +111,12 @@ def test_keys_replay_reproduces_the_flight_it_was_made_from(tmp_path):
 
     cfg = tiny_config(tmp_path, "record.episodes=1", "record.start_jitter_y_m=0", "record.start_jitter_heading_deg=0")
     record.run(cfg, REPO / "worlds" / "train_arena_001.yaml", tmp_path / "s", progress=False)
-    src = record.load_episode(tmp_path / "s" / episode_file(0))
+    src = load_episode(tmp_path / "s" / episode_file(0))
     m = src["meta"]
     kf = tmp_path / "k.keys"
     kf.write_text(keys_from_commands(src["actions"], 15.0, m["world"], m["world_sha256"]).to_text())
     record.run(cfg, REPO / "worlds", tmp_path / "r", keys_files=[str(kf)], progress=False)
-    rep = record.load_episode(tmp_path / "r" / episode_file(0))
+    rep = load_episode(tmp_path / "r" / episode_file(0))
     assert np.array_equal(rep["frames"], src["frames"]) and np.array_equal(rep["poses"], src["poses"])
 
 

@@ -9,8 +9,8 @@ import numpy as np
 import torch
 from typer.testing import CliRunner
 
-from avoidcli.stages import manifest as repro
 from avoidcli.cli import app
+from avoidcli.stages import manifest as repro
 from avoidcli.util.fileio import save_npz, sha256_file, torch_bytes
 
 

@@ -2,13 +2,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import REPO
 from gymnasium.utils.env_checker import check_env
 
 from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import SimConfig
-from avoidcli.sim.env import CRASH, SUCCESS, TIMEOUT, AvoidEnv, Flight, step_heading
 from avoidcli.formats.world import Obstacle, load_world
-from conftest import REPO
+from avoidcli.sim.env import CRASH, SUCCESS, TIMEOUT, AvoidEnv, Flight, step_heading
 
 
 @pytest.fixture
@@ -132,10 +132,10 @@ def test_culling_draws_the_same_picture(world):
 
 def test_a_long_map_renders_the_same_with_pooled_panels_and_culling(tmp_path):
     # 400 m: the walls and ground are drawn by a pool of panels that follows the camera
-    from avoidcli.stages import gen_world
     from avoidcli.config import Config, apply_overrides, from_dict
-    from avoidcli.sim.env import Pose, Renderer
     from avoidcli.formats.world import load_world
+    from avoidcli.sim.env import Pose, Renderer
+    from avoidcli.stages import gen_world
 
     cfg = from_dict(Config, apply_overrides({}, ["gen_world.test.length_m=400", "sim.camera.width=32", "sim.camera.height=32"]))
     gen_world.run(cfg, tmp_path, kinds=("test",), count=1, seed=3, prefix="long", progress=False)

@@ -6,22 +6,22 @@ import json
 import numpy as np
 import pytest
 import torch
+from conftest import set_args, tiny_config
 from typer.testing import CliRunner
 
-from avoidcli.stages import preprocess as clips
-
-from avoidcli.stages import eval as evaluate
-
-from avoidcli.stages import gen_world
-
-from avoidcli.stages import record
-
-from avoidcli.stages import train
-from avoidcli.errors import AvoidError
 from avoidcli.cli import app
-from avoidcli.learn.models import NetworkPolicy, load_checkpoint
+from avoidcli.errors import AvoidError
+from avoidcli.formats.checkpoint import load_checkpoint
+from avoidcli.formats.clips import ClipData
+from avoidcli.formats.episode import load_episode
+from avoidcli.learn.batches import Batches
+from avoidcli.learn.models import NetworkPolicy
+from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.stages import eval as evaluate
+from avoidcli.stages import gen_world, record, train
+from avoidcli.stages import preprocess as clips
 from avoidcli.stages.train import weights_digest
-from conftest import set_args, tiny_config
+from avoidcli.util.stats import wilson_interval
 
 TINY_TRAIN = ["train.epochs=1", "train.batch_size=32", "train.eval_every=5", "train.threads=1",
               "eval.canonical=false", "eval.batch_size=4"]
@@ -109,9 +109,9 @@ def test_eval_lockstep_does_not_depend_on_batch_size(data, tmp_path):
 
 
 def test_wilson_interval():
-    lo, hi = evaluate.wilson_interval(20, 20)
+    lo, hi = wilson_interval(20, 20)
     assert hi == 1.0 and 0.8 < lo < 0.85
-    lo, hi = evaluate.wilson_interval(0, 3)
+    lo, hi = wilson_interval(0, 3)
     assert lo == 0.0 and 0.5 < hi < 0.6
 
 
@@ -128,15 +128,15 @@ def test_dagger_record_labels_what_the_network_flies(data, tmp_path):
     c = tiny_config(tmp_path, *TINY_TRAIN, "record.pilot=network", f"record.checkpoint={tmp / 'train' / 'checkpoint.pt'}",
                     "record.beta=0.0", "record.episodes=2")
     record.run(c, tmp / "worlds", tmp_path / "dg", progress=False)
-    assert record.load_episode(tmp_path / "dg" / "episode_00000.npz")["meta"]["labeller"] == "scripted"
+    assert load_episode(tmp_path / "dg" / "episode_00000.npz")["meta"]["labeller"] == "scripted"
     policy = NetworkPolicy(tmp / "train" / "checkpoint.pt")
     differ = 0
     for i in range(2):
-        ep = record.load_episode(tmp_path / "dg" / f"episode_{i:05d}.npz")
+        ep = load_episode(tmp_path / "dg" / f"episode_{i:05d}.npz")
         assert ep["meta"]["pilot"] == "network"
         # the network flew every tick (beta 0): each flown command is the network's on the clip
         # of the frames seen so far, assembled as in eval
-        buf = clips.ClipBuffer(policy.clip_length, policy.image_size)
+        buf = ClipBuffer(policy.clip_length, policy.image_size)
         flown = [int(policy.act(buf.push(f)[None])[0]) for f in ep["frames"]]
         assert flown == ep["actions"].tolist(), i
         differ += int((ep["labels"] != ep["actions"]).sum())
@@ -179,7 +179,7 @@ def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
     summary = json.loads((tmp_path / "run" / "eval" / "summary.json").read_text())
     assert summary["format"] == "avoid.eval" and set(summary["policies"]) == {"network", "straight", "scripted"}
     # Every stage's manifest lists the content hash of what it wrote; readers check them
-    from avoidcli.stages.eval import load_summary
+    from avoidcli.formats.summaries import load_summary
 
     run = tmp_path / "run"
     assert set(summary["files"]) >= {"results.jsonl", "trajectories.npz", "trajectories.png", "config.yaml"}
@@ -208,7 +208,7 @@ def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
         assert r["unseen"]["worlds"] == 2 and 0 <= r["unseen"]["success_rate"] <= 1 and r["test_acc"] is not None
     run = tmp_path / "run"
     assert (run / "report.md").is_file() and (run / "dagger1" / "train" / "checkpoint.pt").is_file()
-    ep = record.load_episode(run / "dagger1" / "demos" / "episode_00000.npz")
+    ep = load_episode(run / "dagger1" / "demos" / "episode_00000.npz")
     assert ep["meta"]["pilot"] == "network"
     meta = json.loads((run / "dagger1" / "clips" / "meta.json").read_text())
     assert len(meta["sources"]) == 2  # the noise demos and the round's demos, aggregated
@@ -219,8 +219,7 @@ def test_pipeline_and_dagger_on_a_tiny_config(tmp_path):
     assert len(list((run / "baselines").glob("*.json"))) == 2 * len(report["worlds"])
 
     # The studies of docs/RESULTS.md on this run, then the report itself
-    from avoidcli.experiments import results
-    from avoidcli.experiments import studies
+    from avoidcli.experiments import results, studies
 
     cfg.study.worlds_per_point, cfg.study.densities = 1, (1.0, 2.0)
     dens = studies.run(cfg, "density", run, progress=False, log=lambda m: None)
@@ -256,7 +255,7 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
     import yaml
 
     from avoidcli.experiments import results
-    from avoidcli.experiments.results import describe_machine, machine_info
+    from avoidcli.util.provenance import describe_machine, machine_info
 
     assert f"Machine (from `report.json`): {describe_machine(machine_info())}." in text
     assert "training density: 2 per 100 m²" in text and "at 15 fps" in text
@@ -359,8 +358,8 @@ def test_training_reads_frames_through_the_memory_map_and_exact_statistics(data)
     # paper-scale memory stays flat: frames are gathered from frames.npy's map per batch, never
     # loaded whole, and the normalisation statistics are exact integer sums over chunks
     cfg, tmp = data
-    d = clips.ClipData(tmp / "clips")
-    b = train.Batches(d, 0, 8, True)
+    d = ClipData(tmp / "clips")
+    b = Batches(d, 0, 8, True)
     assert isinstance(b.frames, np.memmap)
     idx = np.unique(d.windows(d.clips("train")))
     x = np.asarray(d.frames[idx], dtype=np.float64)

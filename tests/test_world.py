@@ -3,11 +3,11 @@ import math
 import numpy as np
 import pytest
 import yaml
-
-from avoidcli.stages import gen_world
-from avoidcli.sim.env import pb
-from avoidcli.formats.world import WorldError, load_world, load_worlds, world_from_dict
 from conftest import REPO, tiny_config
+
+from avoidcli.formats.world import WorldError, load_world, load_worlds, world_from_dict
+from avoidcli.sim.env import pb
+from avoidcli.stages import gen_world
 
 
 def test_gen_world_same_seed_same_bytes(tmp_path):

@@ -27,11 +27,9 @@ import time
 from pathlib import Path
 
 from avoidcli.config import Config, dump_config
+from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
 from avoidcli.util.fileio import check_free_disk, write_json, write_text
 from avoidcli.util.paths import BASELINES_DIR, RESOLVED_CONFIG, WORLDS_DIR
-from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION  # noqa: F401 (moved)
-
-
 
 
 def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None) -> dict:
@@ -74,12 +72,9 @@ def folder_bytes(folder: Path) -> int:
 def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True) -> dict:
     """The whole pipeline into ``cfg.run_dir``; ``reuse_baselines=False`` flies the baselines
     again in every variant's eval (the same bytes, slower: for measuring the reuse)."""
-    from avoidcli.stages import preprocess as clips
-    from avoidcli.stages import dagger
+    from avoidcli.stages import dagger, gen_world, record, train
     from avoidcli.stages import eval as evaluate
-    from avoidcli.stages import gen_world
-    from avoidcli.stages import record
-    from avoidcli.stages import train
+    from avoidcli.stages import preprocess as clips
 
     t_all = time.perf_counter()
     run_dir = Path(cfg.run_dir)
@@ -141,7 +136,7 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines)
     first = summaries["bc"]
     rows += baseline_rows(first)
-    from avoidcli.experiments.results import code_version, machine_info
+    from avoidcli.util.provenance import code_version, machine_info
 
     report = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "run_dir": str(run_dir), "code": code_version(),
               "machine": machine_info(), "rows": rows,

@@ -13,8 +13,14 @@ import shutil
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import read_json, sha256_file, torch_bytes, write_bytes, write_text
-from avoidcli.util.provenance import code_version, describe_machine, machine_info  # noqa: F401 (moved)
+from avoidcli.util.fileio import (
+    read_json,
+    sha256_file,
+    torch_bytes,
+    write_bytes,
+    write_text,
+)
+from avoidcli.util.provenance import code_version, describe_machine
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
 SHIPPED_CHECKPOINT = Path("models") / "paper_3dcnn.pt"
@@ -23,10 +29,14 @@ PIPELINE_CMD = "Command: `avoid pipeline --config configs/paper.yaml` (the first
 
 def _load(path: Path) -> dict | None:
     """One of the run's JSON files, checked for its format and version (None when missing)."""
-    from avoidcli.stages.preprocess import CLIPS_FORMAT, CLIPS_VERSION
-    from avoidcli.stages.eval import load_summary
-    from avoidcli.experiments.pipeline import REPORT_FORMAT, REPORT_VERSION
-    from avoidcli.experiments.studies import STUDY_FORMAT, STUDY_VERSION
+    from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
+    from avoidcli.formats.summaries import (
+        REPORT_FORMAT,
+        REPORT_VERSION,
+        STUDY_FORMAT,
+        STUDY_VERSION,
+        load_summary,
+    )
 
     if not path.is_file():
         return None
@@ -115,7 +125,7 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     ck.pop("optimizer_state", None)
     ck["shipped_from"] = {"path": str(src), "sha256": src_sha}
     # no training manifest travels with it: the embedded digest is what verifies it on load
-    from avoidcli.learn.models import weights_digest
+    from avoidcli.formats.checkpoint import weights_digest
 
     ck["weights_sha256"] = weights_digest(ck["model_state"])
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -129,8 +139,8 @@ def write_shipped_manifest(dst: Path) -> None:
     what the folder already lists), so that loading it checks its bytes as for a trained one."""
     import json
 
+    from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT
     from avoidcli.util.fileio import write_json
-    from avoidcli.learn.models import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT
 
     path = dst.parent / TRAIN_MANIFEST
     files = {}

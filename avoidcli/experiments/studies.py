@@ -37,8 +37,8 @@ import numpy as np
 
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION
 from avoidcli.util.fileio import read_json, sha256_file, write_json, write_text
-from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION  # noqa: F401 (moved)
 
 STUDIES = ("density", "appearance", "checkpoints", "split", "models", "data")
 
@@ -54,7 +54,7 @@ APPEARANCE = {
 
 def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
     """The pipeline's final variant and its checkpoint, from report.json."""
-    from avoidcli.experiments.pipeline import REPORT_FORMAT, REPORT_VERSION
+    from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
 
     final = read_json(run_dir / "report.json", REPORT_FORMAT, REPORT_VERSION,
                       f"run 'avoid pipeline --set run_dir={run_dir}' first")["final"]
@@ -100,7 +100,7 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
     out = run_dir / "studies" / name
     out.mkdir(parents=True, exist_ok=True)
     sc = cfg.study
-    from avoidcli.experiments.results import code_version
+    from avoidcli.util.provenance import code_version
 
     result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir), "code": code_version(),
               "study_config": to_dict(sc)}
@@ -148,9 +148,9 @@ def _checkpoints(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> 
 
 def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
     """Train on the bc variant's demonstrations split by clip, with bc's own config and budget."""
+    from avoidcli.formats.clips import ClipData
     from avoidcli.stages import preprocess as clips
     from avoidcli.stages import train
-    from avoidcli.stages.preprocess import ClipData
     from avoidcli.stages.eval import offline_accuracy
 
     bc = run_dir / "bc"
@@ -213,7 +213,7 @@ def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[di
     from avoidcli.util.paths import WORLDS_DIR
 
     worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
-    from avoidcli.stages.preprocess import ClipData
+    from avoidcli.formats.clips import ClipData
 
     bc_meta = ClipData(run_dir / "bc" / "clips").meta
     per_episode = bc_meta["frames"] / len(bc_meta["episodes"])

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-import torch
-from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import failure_kind
+import json
+from pathlib import Path
 
+import numpy as np
+import torch
+
+from avoidcli.errors import AvoidError
+from avoidcli.util.fileio import failure_kind, sha256_file
 
 # --------------------------------------------------------------------- checkpoints
 CHECKPOINT_FORMAT = "avoid.checkpoint"
@@ -20,9 +24,8 @@ TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT = "manifest.json", "avoid.train"
 def _check_train_manifest(path) -> bool:
     """A checkpoint beside the manifest its training wrote must be the file it lists; True
     when it was checked against one."""
-    import json
 
-    from avoidcli.util.fileio import check_json_depth, read_text, sha256_file
+    from avoidcli.util.fileio import check_json_depth, read_text
 
     manifest = path.parent / TRAIN_MANIFEST
     if not manifest.is_file():
@@ -91,3 +94,11 @@ def load_checkpoint(path, map_location="cpu") -> dict:
             print(f"note: {path}: unverified: no training manifest beside it and no weight digest in it (written "
                   "before avoid stored one); its weights are used as they are", file=sys.stderr)
     return ck
+
+
+def check_compatible(ck: dict, data_info: dict, path: Path) -> None:
+    d = ck["data"]
+    for key, fix in (("clip_length", "preprocess.clip_length"), ("image_size", "preprocess.image_size")):
+        if list(np.atleast_1d(d[key])) != list(np.atleast_1d(data_info[key])):
+            raise AvoidError(f"{path}: checkpoint has {key} {d[key]} but the clips have {data_info[key]}; "
+                             f"preprocess with {fix}={d[key]} or train a new checkpoint")

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+
 import numpy as np
+
 from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import check_file_hashes, read_json
 from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META
-from avoidcli.learn.transforms import ClipBuffer, clip_windows, to_model_frames  # noqa: F401 (moved)
-
 
 CLIPS_FORMAT = "avoid.clips"
 
@@ -50,3 +50,10 @@ class ClipData:
     def batch(self, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Clips (B, T, h, w) uint8 and labels (B,) for the clips ending at ``ends``."""
         return np.asarray(self.frames[self.windows(ends)]), self.labels[ends]
+
+
+def clip_windows(ends: np.ndarray, frame_episode_start: np.ndarray, clip_length: int) -> np.ndarray:
+    """Frame indices (C, T) of the clips ending at ``ends``, clamped at each episode's start."""
+    ends = np.asarray(ends, dtype=np.int64)
+    offsets = np.arange(-clip_length + 1, 1, dtype=np.int64)
+    return np.maximum(ends[:, None] + offsets, frame_episode_start[ends][:, None])

@@ -5,11 +5,12 @@ from __future__ import annotations
 import io
 import json
 from pathlib import Path
+
 import numpy as np
+
 from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import failure_kind, read_json, sha256_bytes
 from avoidcli.util.paths import MANIFEST
-
 
 EPISODE_FORMAT = "avoid.episode"
 

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from pathlib import Path
-from avoidcli.util.fileio import check_file_hashes, read_json
-from avoidcli.util.stats import wilson_interval  # noqa: F401 (moved)
 
+from avoidcli.util.fileio import check_file_hashes, read_json
 
 EVAL_FORMAT = "avoid.eval"
 

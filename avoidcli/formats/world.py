@@ -39,7 +39,12 @@ import numpy as np
 import yaml
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import MAX_YAML_BYTES, check_yaml_limits, read_text, sha256_bytes
+from avoidcli.util.fileio import (
+    MAX_YAML_BYTES,
+    check_yaml_limits,
+    read_text,
+    sha256_bytes,
+)
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 10x faster
 WORLD_FORMAT = "avoid.world"

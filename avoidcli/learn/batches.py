@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+
 import numpy as np
 import torch
 import torch.nn.functional as F
+
 from avoidcli import LEFT, RIGHT
-from avoidcli.stages.preprocess import ClipData
-from avoidcli.learn.models import (normalise)
-from avoidcli.learn.hardware import autocast_dtype, cpu_has_native_bf16, resolve_device  # noqa: F401 (moved)
+from avoidcli.formats.clips import ClipData
+from avoidcli.learn.models import normalise
 
 
 # ----------------------------------------------------------------------- data

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+
 import torch
+
 from avoidcli.errors import AvoidError
 
 

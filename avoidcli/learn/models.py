@@ -18,13 +18,14 @@ deviation (kept in the checkpoint) into float (B, 1, T, H, W).
 from __future__ import annotations
 
 import math
+
 import numpy as np
 import torch
 import torch.nn as nn
 
 from avoidcli.config import ModelConfig
 from avoidcli.errors import AvoidError
-from avoidcli.formats.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, _UNVERIFIED_NOTED, _check_train_manifest, load_checkpoint, weights_digest  # noqa: F401 (moved)
+from avoidcli.formats.checkpoint import load_checkpoint
 
 
 class Paper3DCNN(nn.Module):

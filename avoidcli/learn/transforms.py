@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
+
 import cv2
 import numpy as np
 
@@ -28,11 +29,6 @@ def to_model_frames(rgb: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
     return out.reshape(*rgb.shape[:-3], h, w)
 
 
-def clip_windows(ends: np.ndarray, frame_episode_start: np.ndarray, clip_length: int) -> np.ndarray:
-    """Frame indices (C, T) of the clips ending at ``ends``, clamped at each episode's start."""
-    ends = np.asarray(ends, dtype=np.int64)
-    offsets = np.arange(-clip_length + 1, 1, dtype=np.int64)
-    return np.maximum(ends[:, None] + offsets, frame_episode_start[ends][:, None])
 
 
 class ClipBuffer:

@@ -20,8 +20,8 @@ import numpy as np
 from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import PilotConfig, SimConfig
 from avoidcli.formats.keys import KeyRecording
-from avoidcli.sim.env import Flight, Pose, step_heading
 from avoidcli.formats.world import World
+from avoidcli.sim.env import Flight, Pose, step_heading
 
 
 class StraightPilot:

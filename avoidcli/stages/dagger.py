@@ -37,10 +37,9 @@ def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
 def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoint: str | Path, out: str | Path,
         evaluate_rounds: bool = True, progress: bool = True, on_round=None, baseline_cache: str | Path | None = None) -> list[dict]:
     """Run ``cfg.dagger.rounds`` rounds from ``checkpoint``; return one summary per round."""
-    from avoidcli.stages import preprocess as clips
     from avoidcli.stages import eval as evaluate
-    from avoidcli.stages import record
-    from avoidcli.stages import train
+    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import record, train
 
     if cfg.dagger.rounds < 1:
         raise AvoidError("dagger.rounds must be >= 1")

@@ -41,16 +41,31 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli import CLASS_NAMES
-from avoidcli.stages.preprocess import ClipBuffer, ClipData
 from avoidcli.config import Config, dump_config
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import atomic_path, copy_file, file_hashes, read_json, save_npz, sha256_file, write_json, write_text
-from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG
-from avoidcli.sim.pilots import ScriptedPilot, StraightPilot
-from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
+from avoidcli.formats.clips import ClipData
+from avoidcli.formats.summaries import (
+    BASELINE_FORMAT,
+    BASELINE_VERSION,
+    EVAL_FORMAT,
+    EVAL_VERSION,
+)
 from avoidcli.formats.world import World, load_worlds
-from avoidcli.util.stats import wilson_interval  # noqa: F401 (moved)
-from avoidcli.formats.summaries import BASELINE_FORMAT, BASELINE_VERSION, EVAL_FORMAT, EVAL_VERSION, load_summary  # noqa: F401 (moved)
+from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
+from avoidcli.sim.pilots import ScriptedPilot, StraightPilot
+from avoidcli.util.fileio import (
+    atomic_path,
+    copy_file,
+    file_hashes,
+    read_json,
+    save_npz,
+    sha256_file,
+    write_json,
+    write_text,
+)
+from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG
+from avoidcli.util.stats import wilson_interval
 
 PAPER_ACCURACY = {"train": 0.96, "test": 0.81}
 POLICIES = ("network", "straight", "scripted")
@@ -293,12 +308,14 @@ def fly_baseline(name: str, world: World, canonical: bool, cfg: Config) -> Fligh
 
 # ----------------------------------------------------------------------- offline
 def offline_accuracy(checkpoint_path, clips_dir, device: str, splits: tuple[str, ...] = ("test", "train")) -> dict:
-    from avoidcli.learn.models import load_checkpoint, model_from_checkpoint
-    from avoidcli.stages.train import Batches, _check_compatible, evaluate_clips, resolve_device
+    from avoidcli.formats.checkpoint import check_compatible, load_checkpoint
+    from avoidcli.learn.batches import Batches, evaluate_clips
+    from avoidcli.learn.hardware import resolve_device
+    from avoidcli.learn.models import model_from_checkpoint
 
     ck = load_checkpoint(checkpoint_path)
     data = ClipData(clips_dir)
-    _check_compatible(ck, {"clip_length": data.clip_length, "image_size": list(data.image_size)}, Path(checkpoint_path))
+    check_compatible(ck, {"clip_length": data.clip_length, "image_size": list(data.image_size)}, Path(checkpoint_path))
     dev = resolve_device(device)
     model = model_from_checkpoint(ck).to(dev)
     batches = Batches(data, 0, 256, False)
@@ -381,9 +398,9 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
     leave a shard file for ``merge`` (which writes what one unsharded run writes). With
     ``baseline_cache`` (a folder), the baselines' flights are reused from it where their
     world, simulator and pilot configs are the same (``cached_baseline``), and stored there."""
+    from avoidcli.learn.hardware import resolve_device
     from avoidcli.learn.models import NetworkPolicy
     from avoidcli.util.plots import trajectories_figure, write_png
-    from avoidcli.stages.train import resolve_device
 
     ec = cfg.eval
     out = Path(out)

@@ -244,10 +244,14 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
         pilot_name: str = "", synthetic: str | None = None, seed: int = 0, countdown_s: int = 3,
         hold_ms: float = 150.0, on_crash: str = "ask", log=print) -> dict:
     """Fly ``world_path`` once (the last attempt, after restarts) and write ``out``."""
-    from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
-    from avoidcli.stages.record import ENDED
-    from avoidcli.sim.env import AvoidEnv
+    from avoidcli.formats.episode import ENDED
+    from avoidcli.formats.keys import (
+        keys_from_commands,
+        sim_fingerprint,
+        trajectory_fingerprint,
+    )
     from avoidcli.formats.world import load_world
+    from avoidcli.sim.env import AvoidEnv
 
     world = load_world(world_path)
     if synthetic not in (None, "humanlike"):

@@ -27,11 +27,11 @@ import numpy as np
 
 from avoidcli.config import ArenaConfig, Config, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.formats.world import KINDS, Obstacle, World, WorldError, world_from_dict
+from avoidcli.sim.pilots import fly_without_camera
 from avoidcli.util.fileio import check_json_depth, failure_kind, write_json, write_text
 from avoidcli.util.paths import MANIFEST
-from avoidcli.sim.pilots import fly_without_camera
 from avoidcli.util.plots import topdown, write_png
-from avoidcli.formats.world import KINDS, Obstacle, World, WorldError, world_from_dict
 
 WORLDS_MANIFEST_FORMAT = "avoid.worlds"
 WORLDS_MANIFEST_VERSION = 1
@@ -111,7 +111,7 @@ def draw_stats(rows: list[dict]) -> dict:
     not cross them). Two numbers follow: the share of all draws refused, and the scripted
     pilot's success on raw draws, the first draw of every index (the filter has not acted on
     those: they are what the generator makes), with its 95% Wilson interval."""
-    from avoidcli.stages.eval import wilson_interval
+    from avoidcli.util.stats import wilson_interval
 
     refused = sum(r["attempt"] for r in rows)
     draws = refused + len(rows)

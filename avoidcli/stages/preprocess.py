@@ -43,20 +43,25 @@ import numpy as np
 from avoidcli import CLASS_NAMES
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import atomic_path, check_free_disk, file_hashes, save_npz, sha256_file, write_json, write_text
-from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META, MANIFEST, RESOLVED_CONFIG
-from avoidcli.stages.record import load_episode, read_manifest
-from avoidcli.learn.transforms import ClipBuffer, clip_windows, to_model_frames  # noqa: F401 (moved)
-from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, ClipData  # noqa: F401 (moved)
-
-
-
-
-
-
-
-
-
+from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
+from avoidcli.formats.episode import load_episode, read_manifest
+from avoidcli.learn.transforms import to_model_frames
+from avoidcli.util.fileio import (
+    atomic_path,
+    check_free_disk,
+    file_hashes,
+    save_npz,
+    sha256_file,
+    write_json,
+    write_text,
+)
+from avoidcli.util.paths import (
+    CLIP_FRAMES,
+    CLIP_INDEX,
+    CLIP_META,
+    MANIFEST,
+    RESOLVED_CONFIG,
+)
 
 
 # ------------------------------------------------------------------------- run

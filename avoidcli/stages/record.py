@@ -44,11 +44,26 @@ import numpy as np
 from avoidcli import STRAIGHT
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import check_free_disk, copy_file, remove_stale_temps, save_npz, sha256_bytes, sha256_file, write_json, write_text
-from avoidcli.util.paths import MANIFEST, RESOLVED_CONFIG, episode_file
+from avoidcli.formats.episode import (
+    DEMOS_FORMAT,
+    DEMOS_VERSION,
+    ENDED,
+    EPISODE_FORMAT,
+    EPISODE_VERSION,
+    read_episode_meta,
+)
 from avoidcli.formats.world import load_world, load_worlds
-from avoidcli.formats.episode import DEMOS_FORMAT, DEMOS_VERSION, ENDED, EPISODE_FORMAT, EPISODE_VERSION, _checked_meta, load_episode, read_episode_meta, read_manifest  # noqa: F401 (moved)
-
+from avoidcli.util.fileio import (
+    check_free_disk,
+    copy_file,
+    remove_stale_temps,
+    save_npz,
+    sha256_bytes,
+    sha256_file,
+    write_json,
+    write_text,
+)
+from avoidcli.util.paths import MANIFEST, RESOLVED_CONFIG, episode_file
 
 
 @dataclass
@@ -83,8 +98,7 @@ def _weights_of(checkpoint: str) -> str:
     st = Path(checkpoint).stat()
     key = (str(checkpoint), st.st_mtime_ns, st.st_size)
     if key not in _WEIGHTS:
-        from avoidcli.learn.models import load_checkpoint
-        from avoidcli.learn.models import weights_digest
+        from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 
         _WEIGHTS[key] = weights_digest(load_checkpoint(checkpoint)["model_state"])
     return _WEIGHTS[key]
@@ -117,10 +131,10 @@ def _config_from(spec: EpisodeSpec) -> Config:
 
 def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     """Fly one episode and write its file; return its manifest row."""
-    from avoidcli.stages.preprocess import ClipBuffer
     from avoidcli.formats.keys import load_keys, sim_fingerprint, trajectory_fingerprint
-    from avoidcli.sim.pilots import KeysPilot, ScriptedPilot
+    from avoidcli.learn.transforms import ClipBuffer
     from avoidcli.sim.env import AvoidEnv
+    from avoidcli.sim.pilots import KeysPilot, ScriptedPilot
 
     cfg = _config_from(spec)
     # A worker keeps the environment (and its PyBullet scene) of the world it flew last.
@@ -271,7 +285,7 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
             raise AvoidError(f"{src}: world '{w.name}' is not in a file named {w.name}.yaml; rename the file")
     pilot = cfg.record.pilot
     if pilot == "network":
-        from avoidcli.learn.models import load_checkpoint
+        from avoidcli.formats.checkpoint import load_checkpoint
 
         if not cfg.record.checkpoint:
             raise AvoidError("record: pilot 'network' needs a checkpoint; pass --checkpoint PATH")

@@ -39,15 +39,31 @@ import torch
 import torch.nn.functional as F
 
 from avoidcli import CLASS_NAMES
-from avoidcli.stages.preprocess import ClipData
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import atomic_path, remove_stale_temps, sha256_file, torch_bytes, write_bytes, write_json, write_text
-from avoidcli.learn.models import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, build_model,
-                     load_checkpoint, normalise, weights_digest)
+from avoidcli.formats.checkpoint import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    TRAIN_MANIFEST,
+    TRAIN_MANIFEST_FORMAT,
+    check_compatible,
+    load_checkpoint,
+    weights_digest,
+)
+from avoidcli.formats.clips import ClipData
+from avoidcli.learn.batches import Batches, evaluate_clips
+from avoidcli.learn.hardware import autocast_dtype, resolve_device
+from avoidcli.learn.models import build_model, normalise
+from avoidcli.util.fileio import (
+    atomic_path,
+    remove_stale_temps,
+    sha256_file,
+    torch_bytes,
+    write_bytes,
+    write_json,
+    write_text,
+)
 from avoidcli.util.paths import CLIP_META, RESOLVED_CONFIG
-from avoidcli.learn.hardware import autocast_dtype, cpu_has_native_bf16, resolve_device  # noqa: F401 (moved)
-from avoidcli.learn.batches import Batches, evaluate_clips  # noqa: F401 (moved)
 
 CHECKPOINT = "checkpoint.pt"
 KEPT_DIR = "checkpoints"  # train.keep_checkpoints: a copy of each evaluation's checkpoint
@@ -256,7 +272,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     ck_path = out / CHECKPOINT
     if resume and ck_path.is_file():
         ck = load_checkpoint(ck_path)
-        _check_compatible(ck, data_info, ck_path)
+        check_compatible(ck, data_info, ck_path)
         model.load_state_dict(ck["model_state"])
         opt.load_state_dict(ck["optimizer_state"])
         step = int(ck["step"])
@@ -264,7 +280,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
             metrics = read_metrics(out / METRICS, step)
     elif tc.init_from:
         ck = load_checkpoint(tc.init_from)
-        _check_compatible(ck, data_info, Path(tc.init_from))
+        check_compatible(ck, data_info, Path(tc.init_from))
         model.load_state_dict(ck["model_state"])
     if tc.channels_last:
         model = model.to(memory_format=model.memory_format)
@@ -399,9 +415,3 @@ def read_metrics(path: Path, up_to_step: int) -> list[dict]:
     return [m for m in metrics if isinstance(m, dict) and m.get("step", 0) <= up_to_step]
 
 
-def _check_compatible(ck: dict, data_info: dict, path: Path) -> None:
-    d = ck["data"]
-    for key, fix in (("clip_length", "preprocess.clip_length"), ("image_size", "preprocess.image_size")):
-        if list(np.atleast_1d(d[key])) != list(np.atleast_1d(data_info[key])):
-            raise AvoidError(f"{path}: checkpoint has {key} {d[key]} but the clips have {data_info[key]}; "
-                             f"preprocess with {fix}={d[key]} or train a new checkpoint")
