@@ -107,7 +107,9 @@ def _table_plain(columns: list[str], rows: list[list]) -> None:
 @handle_errors
 def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt) -> None:
     """Print the resolved config (after --config and --set) as YAML."""
-    from avoidcli.config import dump_config
+    from avoidcli.config import (
+        dump_config,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     typer.echo(dump_config(_config(config, set_)), nl=False)
 
@@ -129,7 +131,9 @@ def gen_world_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Generate random worlds from a seed, each checked crossable, with a top-down PNG each."""
-    from avoidcli.stages import gen_world
+    from avoidcli.stages import (
+        gen_world,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     out = out or stage_dir(cfg.run_dir, WORLDS_DIR)
@@ -171,7 +175,9 @@ def record_cmd(
     Interrupted (Ctrl-C, a kill, a crash)? Run the same command again: every finished episode
     whose inputs are unchanged is kept, the rest recorded, and the folder ends as an
     uninterrupted run would have left it, byte for byte."""
-    from avoidcli.stages import record
+    from avoidcli.stages import (
+        record,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     if workers is not None:
@@ -205,9 +211,15 @@ def keys_from_episode_cmd(
     worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Folder of the episode's world (default: from the demos manifest's config)."),
 ) -> None:
     """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/keys.py)."""
-    from avoidcli.formats.episode import load_episode
-    from avoidcli.formats.keys import keys_from_commands
-    from avoidcli.util.fileio import write_text
+    from avoidcli.formats.episode import (
+        load_episode,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
+    from avoidcli.formats.keys import (
+        keys_from_commands,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
+    from avoidcli.util.fileio import (
+        write_text,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     if not episode.is_file():
         raise AvoidError(f"{episode}: episode file not found; pass a file from an 'avoid record' output folder")
@@ -222,9 +234,16 @@ def keys_from_episode_cmd(
         note += f";\nthe episode started at x={p[0]:.3f} y={p[1]:.3f} heading={float(np.degrees(p[2])):.3f} deg."
     # The flight's fingerprint, when a replay would fly the same flight: it starts at the
     # world's start pose, so the episode must have too.
-    from avoidcli.formats.keys import sim_fingerprint, trajectory_fingerprint
-    from avoidcli.formats.world import load_worlds
-    from avoidcli.util.paths import REPO_WORLDS
+    from avoidcli.formats.keys import (  # the command's stage (and its torch, pybullet) loads only when it runs
+        sim_fingerprint,
+        trajectory_fingerprint,
+    )
+    from avoidcli.formats.world import (
+        load_worlds,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
+    from avoidcli.util.paths import (
+        REPO_WORLDS,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     world = None
     for src in ([worlds] if worlds else []) + [REPO_WORLDS]:
@@ -266,7 +285,9 @@ def fly_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
 ) -> None:
     """Fly one world with the keyboard (or the synthetic human-like pilot) and save a keystroke file."""
-    from avoidcli.stages import fly
+    from avoidcli.stages import (
+        fly,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     r = fly.run(cfg, world, out, front_end=front_end, slowmo=slowmo, pilot_name=pilot, synthetic=synthetic,
@@ -284,8 +305,12 @@ def merge_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="The merged demonstrations folder."),
 ) -> None:
     """Join sharded record (or eval) runs into the exact output of one unsharded run."""
-    from avoidcli.stages import eval as evaluate
-    from avoidcli.stages import record
+    from avoidcli.stages import (
+        eval as evaluate,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
+    from avoidcli.stages import (
+        record,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     if any(list(Path(d).glob("eval.shard-*-of-*.json")) for d in shards):
         summary = evaluate.merge(list(shards), out)
@@ -310,7 +335,9 @@ def preprocess_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Grayscale, resize, cut clips of T frames, and split 7:3 by episode."""
-    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import (
+        preprocess as clips,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     demos = demos or [stage_dir(cfg.run_dir, DEMOS_DIR)]
@@ -342,7 +369,9 @@ def train_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Train the paper's 3D-CNN on the clips; log metrics, plot curves, write a self-describing checkpoint."""
-    from avoidcli.stages import train
+    from avoidcli.stages import (
+        train,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     if device:
@@ -414,7 +443,9 @@ def eval_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Offline accuracy and closed-loop flights of the network, beside always-straight and the scripted pilot."""
-    from avoidcli.stages import eval as evaluate
+    from avoidcli.stages import (
+        eval as evaluate,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     ec = cfg.eval
@@ -457,7 +488,9 @@ def dagger_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """DAgger: rounds of record (network flies, pilot labels), preprocess (aggregated) and train."""
-    from avoidcli.stages import dagger
+    from avoidcli.stages import (
+        dagger,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
@@ -485,7 +518,9 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
                      "variant's eval; --no-reuse-baselines flies them again each time (same results, slower).")),
                  progress: bool = ProgressOpt) -> None:
     """Everything: gen-world, then behaviour cloning and each remedy (record, preprocess, train, eval)."""
-    from avoidcli.experiments import pipeline
+    from avoidcli.experiments import (
+        pipeline,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     t0 = time.perf_counter()
@@ -514,7 +549,9 @@ def study_cmd(name: str = typer.Argument(..., help="density, appearance, checkpo
               run_dir: Optional[Path] = typer.Option(None, "--run", help="The pipeline run to study (default: run_dir)."),
               progress: bool = ProgressOpt) -> None:
     """A measurement of docs/RESULTS.md on a finished pipeline run; writes `<run>/studies/NAME/`."""
-    from avoidcli.experiments import studies
+    from avoidcli.experiments import (
+        studies,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     cfg = _config(config, set_)
     run = run_dir or Path(cfg.run_dir)
@@ -540,7 +577,9 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
     """Content hashes of every artifact of a run (wall times and paths left out), and comparisons.
 
     Exits 1 and names the first differing artifact when --compare or --check finds a difference."""
-    from avoidcli.stages import manifest as repro
+    from avoidcli.stages import (
+        manifest as repro,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     if compare is not None or check:
         result = repro.compare(run_dir, compare) if compare is not None else repro.check(run_dir)
@@ -569,7 +608,9 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
                 out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
                 quick_run: Optional[Path] = typer.Option(None, "--quick-run", help="Also a quick run's report, for comparison.")) -> None:
     """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies."""
-    from avoidcli.experiments import results
+    from avoidcli.experiments import (
+        results,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
 
     path = results.write(run_dir, out, quick_run)
     console.print(f"wrote {path}")

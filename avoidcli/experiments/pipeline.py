@@ -28,8 +28,13 @@ from pathlib import Path
 
 from avoidcli.config import Config, dump_config
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.stages import dagger, gen_world, record, train
+from avoidcli.stages import eval as evaluate
+from avoidcli.stages import manifest as repro
+from avoidcli.stages import preprocess as clips
 from avoidcli.util.fileio import check_free_disk, write_json, write_text
 from avoidcli.util.paths import BASELINES_DIR, RESOLVED_CONFIG, WORLDS_DIR
+from avoidcli.util.provenance import code_version, machine_info
 
 
 def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None) -> dict:
@@ -53,7 +58,6 @@ def baseline_rows(summary: dict) -> list[dict]:
 
 def estimate_bytes(cfg: Config, worlds: Path) -> float:
     """About how much the whole run writes: every variant's episodes and clips (the rest is small)."""
-    from avoidcli.stages import record
 
     specs = record.episode_specs(cfg, worlds, None)
     per_episode = record.estimate_bytes(cfg, specs) / max(len(specs), 1)
@@ -72,9 +76,6 @@ def folder_bytes(folder: Path) -> int:
 def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True) -> dict:
     """The whole pipeline into ``cfg.run_dir``; ``reuse_baselines=False`` flies the baselines
     again in every variant's eval (the same bytes, slower: for measuring the reuse)."""
-    from avoidcli.stages import dagger, gen_world, record, train
-    from avoidcli.stages import eval as evaluate
-    from avoidcli.stages import preprocess as clips
 
     t_all = time.perf_counter()
     run_dir = Path(cfg.run_dir)
@@ -136,7 +137,6 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines)
     first = summaries["bc"]
     rows += baseline_rows(first)
-    from avoidcli.util.provenance import code_version, machine_info
 
     report = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "run_dir": str(run_dir), "code": code_version(),
               "machine": machine_info(), "rows": rows,
@@ -145,7 +145,6 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
               "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}
     write_json(run_dir / "report.json", report)
     write_text(run_dir / "report.md", report_markdown(report))
-    from avoidcli.stages import manifest as repro
 
     repro.write(run_dir)  # content hashes of every artifact: compare two runs with 'avoid manifest A --compare B'
     return report

@@ -9,17 +9,36 @@ that ``avoid eval`` can fly it without training.
 
 from __future__ import annotations
 
+import json
+import math
 import shutil
 from pathlib import Path
 
+from avoidcli.config import load_config
 from avoidcli.errors import AvoidError
+from avoidcli.experiments.pipeline import stage_time_table
+from avoidcli.formats.checkpoint import (
+    TRAIN_MANIFEST,
+    TRAIN_MANIFEST_FORMAT,
+    weights_digest,
+)
+from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
+from avoidcli.formats.summaries import (
+    REPORT_FORMAT,
+    REPORT_VERSION,
+    STUDY_FORMAT,
+    STUDY_VERSION,
+    load_summary,
+)
 from avoidcli.util.fileio import (
     read_json,
     sha256_file,
     torch_bytes,
     write_bytes,
+    write_json,
     write_text,
 )
+from avoidcli.util.paths import RESOLVED_CONFIG
 from avoidcli.util.provenance import code_version, describe_machine
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
@@ -29,14 +48,6 @@ PIPELINE_CMD = "Command: `avoid pipeline --config configs/paper.yaml` (the first
 
 def _load(path: Path) -> dict | None:
     """One of the run's JSON files, checked for its format and version (None when missing)."""
-    from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
-    from avoidcli.formats.summaries import (
-        REPORT_FORMAT,
-        REPORT_VERSION,
-        STUDY_FORMAT,
-        STUDY_VERSION,
-        load_summary,
-    )
 
     if not path.is_file():
         return None
@@ -78,8 +89,6 @@ def _copy(src: Path, images: Path, name: str, rel_to: Path) -> str:
 
 def _run_config(run_dir: Path):
     """The run's resolved config (config.yaml), or None where it is missing."""
-    from avoidcli.config import load_config
-    from avoidcli.util.paths import RESOLVED_CONFIG
 
     path = run_dir / RESOLVED_CONFIG
     return load_config(path, []) if path.is_file() else None
@@ -89,7 +98,6 @@ def split_verdict(by: dict, clip_length: int) -> str:
     """What the split study's numbers say, computed from them: the gap between the split by
     clip and by episode, against the spread that sampling the test clips alone gives (a lower
     bound on the noise: neighbouring clips of one episode are not independent)."""
-    import math
 
     ep, cl = by["episode"], by["clip"]
     gap = cl["test_acc"] - ep["test_acc"]
@@ -113,7 +121,7 @@ def split_verdict(by: dict, clip_length: int) -> str:
 
 def ship_checkpoint(src: Path, dst: Path) -> str:
     """The checkpoint without its optimiser state (a third of the size; eval never needs it)."""
-    import torch
+    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
     src_sha = sha256_file(src)
     if dst.is_file():  # rewrite only what changed
@@ -125,7 +133,6 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     ck.pop("optimizer_state", None)
     ck["shipped_from"] = {"path": str(src), "sha256": src_sha}
     # no training manifest travels with it: the embedded digest is what verifies it on load
-    from avoidcli.formats.checkpoint import weights_digest
 
     ck["weights_sha256"] = weights_digest(ck["model_state"])
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -137,10 +144,7 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
 def write_shipped_manifest(dst: Path) -> None:
     """The training manifest's format beside a shipped checkpoint, listing it (merged with
     what the folder already lists), so that loading it checks its bytes as for a trained one."""
-    import json
 
-    from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT
-    from avoidcli.util.fileio import write_json
 
     path = dst.parent / TRAIN_MANIFEST
     files = {}
@@ -244,7 +248,6 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add("## 3. Time of each stage\n")
     add(f"{PIPELINE_CMD}Wall time in seconds on {machine}, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
         f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n")
-    from avoidcli.experiments.pipeline import stage_time_table
 
     L.extend(stage_time_table(report))
     add("")

@@ -37,8 +37,26 @@ import numpy as np
 
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION
-from avoidcli.util.fileio import read_json, sha256_file, write_json, write_text
+from avoidcli.formats.clips import ClipData
+from avoidcli.formats.summaries import (
+    REPORT_FORMAT,
+    REPORT_VERSION,
+    STUDY_FORMAT,
+    STUDY_VERSION,
+)
+from avoidcli.stages import eval as evaluate
+from avoidcli.stages import gen_world, record, train
+from avoidcli.stages import preprocess as clips
+from avoidcli.stages.eval import offline_accuracy
+from avoidcli.util.fileio import (
+    atomic_path,
+    read_json,
+    sha256_file,
+    write_json,
+    write_text,
+)
+from avoidcli.util.paths import WORLDS_DIR
+from avoidcli.util.provenance import code_version
 
 STUDIES = ("density", "appearance", "checkpoints", "split", "models", "data")
 
@@ -54,7 +72,6 @@ APPEARANCE = {
 
 def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
     """The pipeline's final variant and its checkpoint, from report.json."""
-    from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
 
     final = read_json(run_dir / "report.json", REPORT_FORMAT, REPORT_VERSION,
                       f"run 'avoid pipeline --set run_dir={run_dir}' first")["final"]
@@ -65,7 +82,6 @@ def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
 
 
 def _fresh_worlds(cfg: Config, out: Path, count: int, seed: int, test_overrides: dict | None = None) -> Path:
-    from avoidcli.stages import gen_world
 
     c = copy.deepcopy(cfg)
     for k, v in (test_overrides or {}).items():
@@ -75,7 +91,6 @@ def _fresh_worlds(cfg: Config, out: Path, count: int, seed: int, test_overrides:
 
 
 def _fly(cfg: Config, checkpoint: Path, worlds: Path, out: Path, baselines: bool, progress: bool) -> dict:
-    from avoidcli.stages import eval as evaluate
 
     c = copy.deepcopy(cfg)
     c.eval.canonical, c.eval.fresh_count, c.eval.offline, c.eval.baselines = False, 0, False, baselines
@@ -100,7 +115,6 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
     out = run_dir / "studies" / name
     out.mkdir(parents=True, exist_ok=True)
     sc = cfg.study
-    from avoidcli.util.provenance import code_version
 
     result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir), "code": code_version(),
               "study_config": to_dict(sc)}
@@ -148,10 +162,6 @@ def _checkpoints(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> 
 
 def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
     """Train on the bc variant's demonstrations split by clip, with bc's own config and budget."""
-    from avoidcli.formats.clips import ClipData
-    from avoidcli.stages import preprocess as clips
-    from avoidcli.stages import train
-    from avoidcli.stages.eval import offline_accuracy
 
     bc = run_dir / "bc"
     if not (bc / "demos").is_dir():
@@ -177,7 +187,6 @@ def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[d
 
 def _score(c: Config, ck: Path, clips_dir: Path, worlds: Path, out: Path, progress: bool) -> dict:
     """A checkpoint's offline test accuracy and its closed-loop success on ``worlds`` (flown into ``out``)."""
-    from avoidcli.stages.eval import offline_accuracy
 
     off = offline_accuracy(ck, clips_dir, c.eval.device, splits=("test",))
     g = _fly(c, ck, worlds, out, False, progress)["policies"]["network"]["all"]
@@ -186,7 +195,6 @@ def _score(c: Config, ck: Path, clips_dir: Path, worlds: Path, out: Path, progre
 
 
 def _train_and_fly(c: Config, clips_dir: Path, out: Path, worlds: Path, progress: bool) -> dict:
-    from avoidcli.stages import train
 
     train.run(c, clips_dir, out / "train", progress=progress)
     ck = out / "train" / train.CHECKPOINT
@@ -208,12 +216,8 @@ def _models(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[
 
 
 def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
-    from avoidcli.stages import preprocess as clips
-    from avoidcli.stages import record
-    from avoidcli.util.paths import WORLDS_DIR
 
     worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
-    from avoidcli.formats.clips import ClipData
 
     bc_meta = ClipData(run_dir / "bc" / "clips").meta
     per_episode = bc_meta["frames"] / len(bc_meta["episodes"])
@@ -248,12 +252,11 @@ def overlap_share(data) -> float:
 
 
 def plot_study(result: dict, path: Path) -> None:
-    import matplotlib
+    import matplotlib  # matplotlib is slow to import, and only plotting needs it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib is slow to import, and only plotting needs it
 
-    from avoidcli.util.fileio import atomic_path
 
     rows = result["rows"]
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)

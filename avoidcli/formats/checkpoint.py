@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import failure_kind, sha256_file
+from avoidcli.util.fileio import check_json_depth, failure_kind, read_text, sha256_file
 
 # --------------------------------------------------------------------- checkpoints
 CHECKPOINT_FORMAT = "avoid.checkpoint"
@@ -25,7 +27,6 @@ def _check_train_manifest(path) -> bool:
     """A checkpoint beside the manifest its training wrote must be the file it lists; True
     when it was checked against one."""
 
-    from avoidcli.util.fileio import check_json_depth, read_text
 
     manifest = path.parent / TRAIN_MANIFEST
     if not manifest.is_file():
@@ -50,7 +51,6 @@ def _check_train_manifest(path) -> bool:
 
 def weights_digest(model_state: dict) -> str:
     """SHA-256 over a state dict's tensors: equal digests, equal weights."""
-    import hashlib
 
     h = hashlib.sha256()
     for k in sorted(model_state):
@@ -69,8 +69,6 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     weights must match the digest embedded in it (``weights_sha256``). A checkpoint with
     neither (written before the digest existed) loads with a one-line note on stderr that it
     is unverified."""
-    import sys
-    from pathlib import Path
 
     path = Path(path)
     if not path.is_file():

@@ -32,6 +32,8 @@ success). Replay is a pure function of the file and the control rate.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import re
 from dataclasses import dataclass
@@ -40,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli import LEFT, RIGHT, STRAIGHT
+from avoidcli.config import to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import MAX_NUMBER_DIGITS, read_text
 
@@ -166,7 +169,6 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
 def trajectory_fingerprint(poses: np.ndarray, outcome: str) -> str:
     """SHA-256 over a flight's poses (N, 3: x_m, y_m, heading_rad; as float32, as episode files
     store them) and its outcome: equal fingerprints, the same flight."""
-    import hashlib
 
     h = hashlib.sha256(np.ascontiguousarray(np.asarray(poses, np.float32).reshape(-1, 3)).tobytes())
     h.update(outcome.encode())
@@ -176,10 +178,7 @@ def trajectory_fingerprint(poses: np.ndarray, outcome: str) -> str:
 def sim_fingerprint(sim) -> str:
     """SHA-256 of the simulator parameters that shape a flight: the ``sim`` section without
     its camera (the camera changes the pictures, never the trajectory)."""
-    import hashlib
-    import json
 
-    from avoidcli.config import to_dict
 
     params = {k: v for k, v in to_dict(sim).items() if k != "camera"}
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from avoidcli.config import ModelConfig
+from avoidcli.config import ModelConfig, from_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint
 
@@ -179,7 +179,6 @@ def normalise(clips_uint8: torch.Tensor, mean: float, std: float) -> torch.Tenso
 
 
 def model_from_checkpoint(ck: dict) -> nn.Module:
-    from avoidcli.config import from_dict
 
     mcfg = from_dict(ModelConfig, ck["model_config"], "checkpoint model_config")
     data = ck["data"]

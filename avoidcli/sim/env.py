@@ -18,9 +18,11 @@ from avoidcli.util.quiet import import_pybullet
 
 pb = import_pybullet()
 
+import copy
+
 from avoidcli import LEFT, RIGHT
 from avoidcli.config import SimConfig
-from avoidcli.formats.world import World
+from avoidcli.formats.world import World, load_world
 
 #: Episode outcomes, as stored in episode files and results.
 FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
@@ -123,7 +125,6 @@ class Renderer:
     """
 
     def __init__(self, world: World, sim: SimConfig, mode: int | None = None):
-        import copy
 
         self.sim = sim = copy.deepcopy(sim)  # the scene is built for this config: later edits must not reach it
         cam = sim.camera
@@ -288,7 +289,6 @@ class AvoidEnv(gym.Env):
 
     def __init__(self, world: World | str, sim: SimConfig | None = None, render_mode: str | None = None):
         if not isinstance(world, World):
-            from avoidcli.formats.world import load_world
 
             world = load_world(world)
         self.world = world

@@ -20,6 +20,9 @@ from pathlib import Path
 
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
+from avoidcli.stages import eval as evaluate
+from avoidcli.stages import preprocess as clips
+from avoidcli.stages import record, train
 
 
 def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
@@ -37,9 +40,6 @@ def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
 def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoint: str | Path, out: str | Path,
         evaluate_rounds: bool = True, progress: bool = True, on_round=None, baseline_cache: str | Path | None = None) -> list[dict]:
     """Run ``cfg.dagger.rounds`` rounds from ``checkpoint``; return one summary per round."""
-    from avoidcli.stages import eval as evaluate
-    from avoidcli.stages import preprocess as clips
-    from avoidcli.stages import record, train
 
     if cfg.dagger.rounds < 1:
         raise AvoidError("dagger.rounds must be >= 1")

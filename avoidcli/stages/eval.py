@@ -34,6 +34,7 @@ need no camera: they fly the same dynamics and geometry without rendering.
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,9 +42,11 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli import CLASS_NAMES
-from avoidcli.config import Config, dump_config
+from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.formats.checkpoint import check_compatible, load_checkpoint
 from avoidcli.formats.clips import ClipData
+from avoidcli.formats.shards import collect
 from avoidcli.formats.summaries import (
     BASELINE_FORMAT,
     BASELINE_VERSION,
@@ -51,20 +54,26 @@ from avoidcli.formats.summaries import (
     EVAL_VERSION,
 )
 from avoidcli.formats.world import World, load_worlds
+from avoidcli.learn.batches import Batches, evaluate_clips
+from avoidcli.learn.hardware import resolve_device
+from avoidcli.learn.models import NetworkPolicy, model_from_checkpoint
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
 from avoidcli.sim.pilots import ScriptedPilot, StraightPilot
+from avoidcli.stages import gen_world
 from avoidcli.util.fileio import (
     atomic_path,
     copy_file,
     file_hashes,
     read_json,
     save_npz,
+    sha256_bytes,
     sha256_file,
     write_json,
     write_text,
 )
 from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG
+from avoidcli.util.plots import topdown, trajectories_figure, write_png
 from avoidcli.util.stats import wilson_interval
 
 PAPER_ACCURACY = {"train": 0.96, "test": 0.81}
@@ -150,7 +159,6 @@ class ProcessGroups:
     """``EnvGroup``s in worker processes: rendering, the bulk of a tick, runs in parallel."""
 
     def __init__(self, items, sim, clip_length, image_size, filmed, workers: int):
-        import multiprocessing as mp
 
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["avoidcli.evaluate"])
@@ -200,7 +208,7 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
     With ``workers > 1`` the environments live in that many processes; the network, and so
     every decision, stays here: results do not depend on ``workers`` or ``batch_size``.
     """
-    from tqdm import tqdm
+    from tqdm import tqdm  # only long loops show progress
 
     items = list(enumerate(worlds))
     filmed = {i for i, w in items if w.name in (video_names or ())}
@@ -254,8 +262,6 @@ def baseline_key(name: str, world: World, cfg: Config) -> dict:
     """What a baseline's flight depends on: the policy, the world's content, the simulator's
     config and (for the scripted pilot) its config; not the network, the variant or eval's
     options. Equal keys, equal flights: the flight is deterministic in these."""
-    from avoidcli.config import to_dict
-    from avoidcli.util.fileio import sha256_bytes
 
     def digest(d) -> str:
         return sha256_bytes(json.dumps(d, sort_keys=True).encode())
@@ -270,7 +276,6 @@ def cached_baseline(name: str, world: World, canonical: bool, cfg: Config, cache
     avoid.baseline-flight v1, key (policy, world_sha256, sim_sha256, pilot_sha256), world
     (name, for people), outcome, steps, min_clearance_m, actions, xy [[x_m, y_m] per tick].
     JSON keeps Python floats exactly, so a reused flight gives the bytes a new one gives."""
-    from avoidcli.util.fileio import sha256_bytes
 
     if cache is None:
         return fly_baseline(name, world, canonical, cfg)
@@ -308,10 +313,6 @@ def fly_baseline(name: str, world: World, canonical: bool, cfg: Config) -> Fligh
 
 # ----------------------------------------------------------------------- offline
 def offline_accuracy(checkpoint_path, clips_dir, device: str, splits: tuple[str, ...] = ("test", "train")) -> dict:
-    from avoidcli.formats.checkpoint import check_compatible, load_checkpoint
-    from avoidcli.learn.batches import Batches, evaluate_clips
-    from avoidcli.learn.hardware import resolve_device
-    from avoidcli.learn.models import model_from_checkpoint
 
     ck = load_checkpoint(checkpoint_path)
     data = ClipData(clips_dir)
@@ -348,7 +349,6 @@ def gather_worlds(cfg: Config, out: Path, extra_sources: list[str] | None = None
                 worlds.append(w)
                 canonical.append(True)
     if ec.fresh_count:
-        from avoidcli.stages import gen_world
 
         fresh_dir = out / "fresh_worlds"
         gen_world.run(cfg, fresh_dir, kinds=("test",), count=ec.fresh_count, seed=ec.fresh_seed, progress=False)
@@ -398,14 +398,11 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
     leave a shard file for ``merge`` (which writes what one unsharded run writes). With
     ``baseline_cache`` (a folder), the baselines' flights are reused from it where their
     world, simulator and pilot configs are the same (``cached_baseline``), and stored there."""
-    from avoidcli.learn.hardware import resolve_device
-    from avoidcli.learn.models import NetworkPolicy
-    from avoidcli.util.plots import trajectories_figure, write_png
 
     ec = cfg.eval
     out = Path(out)
     if ec.threads:
-        import torch
+        import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
         torch.set_num_threads(ec.threads)
     policy = NetworkPolicy(checkpoint, device=str(resolve_device(ec.device)))
@@ -461,9 +458,8 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
 
 def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: dict, offline, checkpoint: dict) -> dict:
     """results.jsonl, trajectories.npz, trajectories.png and summary.json, in the run's world order."""
-    import cv2
+    import cv2  # OpenCV loads only where pictures are made
 
-    from avoidcli.util.plots import write_png
 
     order = {w["name"]: i for i, w in enumerate(world_list)}
     pol = {p: i for i, p in enumerate(POLICIES)}
@@ -488,7 +484,6 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
 
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     """Join ``eval --shard K/N`` folders into what one unsharded eval writes."""
-    from avoidcli.formats.shards import collect
 
     shards = collect(shard_dirs, "eval.shard-*-of-*.json", "eval", ("worlds",))
     first = shards[0][1]
@@ -521,9 +516,8 @@ def _stack(images: list[np.ndarray]) -> np.ndarray:
 
 def _write_video(path: Path, world: World, frames: list, image_size) -> None:
     """Camera view (as flown, and as the network saw it) beside the map with position and command."""
-    import cv2
+    import cv2  # OpenCV loads only where pictures are made
 
-    from avoidcli.util.plots import topdown
 
     base, to_px = topdown(world, px_per_m=6.0)
     side = 192

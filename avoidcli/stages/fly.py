@@ -31,9 +31,25 @@ from pathlib import Path
 
 import numpy as np
 
+try:  # POSIX terminals only; the window front end works without them
+    import select
+    import termios
+    import tty
+except ImportError:  # pragma: no cover
+    select = termios = tty = None
+
 from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
+from avoidcli.formats.episode import ENDED
+from avoidcli.formats.keys import (
+    keys_from_commands,
+    sim_fingerprint,
+    trajectory_fingerprint,
+)
+from avoidcli.formats.world import load_world
+from avoidcli.sim.env import AvoidEnv, Renderer, pb
+from avoidcli.sim.pilots import ScriptedPilot
 from avoidcli.util.fileio import write_text
 
 COMMAND_NAMES = {LEFT: "left", RIGHT: "right", STRAIGHT: "straight"}
@@ -48,7 +64,6 @@ class HumanlikePilot:
 
     def __init__(self, world, cfg: Config, seed: int = 0, reaction_ticks: int = 4, miss_prob: float = 0.05,
                  miss_ticks: int = 6):
-        from avoidcli.sim.pilots import ScriptedPilot
 
         self.inner = ScriptedPilot(world, cfg.sim, cfg.pilot)
         self.rng = np.random.default_rng(seed)
@@ -102,8 +117,6 @@ class TerminalFrontEnd(FrontEnd):
         self.buffer = b""
 
     def __enter__(self):
-        import termios
-        import tty
 
         if os.isatty(self.fd_in):
             self.saved = termios.tcgetattr(self.fd_in)
@@ -112,7 +125,6 @@ class TerminalFrontEnd(FrontEnd):
         return self
 
     def __exit__(self, *exc):
-        import termios
 
         if self.saved is not None:
             termios.tcsetattr(self.fd_in, termios.TCSADRAIN, self.saved)
@@ -121,7 +133,6 @@ class TerminalFrontEnd(FrontEnd):
 
     def read(self) -> list[bytes]:
         """Key presses waiting on the terminal (arrow keys as their escape sequences)."""
-        import select
 
         while select.select([self.fd_in], [], [], 0)[0]:
             chunk = os.read(self.fd_in, 64)
@@ -152,7 +163,7 @@ class TerminalFrontEnd(FrontEnd):
         return key.encode() in keys
 
     def draw(self, frame_rgb: np.ndarray, pose, status: str) -> None:
-        import cv2
+        import cv2  # OpenCV loads only where pictures are made
 
         grey = cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2GRAY)
         rows = self.cols // 2 * 2 * frame_rgb.shape[0] // frame_rgb.shape[1] // 2 * 2
@@ -180,7 +191,6 @@ class WindowFrontEnd(FrontEnd):
         self.text_id = -1
 
     def __enter__(self):
-        from avoidcli.sim.env import Renderer, pb
 
         if not os.environ.get("DISPLAY"):
             raise AvoidError("--front-end window needs a display (DISPLAY is not set); use --front-end terminal")
@@ -244,14 +254,6 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "
         pilot_name: str = "", synthetic: str | None = None, seed: int = 0, countdown_s: int = 3,
         hold_ms: float = 150.0, on_crash: str = "ask", log=print) -> dict:
     """Fly ``world_path`` once (the last attempt, after restarts) and write ``out``."""
-    from avoidcli.formats.episode import ENDED
-    from avoidcli.formats.keys import (
-        keys_from_commands,
-        sim_fingerprint,
-        trajectory_fingerprint,
-    )
-    from avoidcli.formats.world import load_world
-    from avoidcli.sim.env import AvoidEnv
 
     world = load_world(world_path)
     if synthetic not in (None, "humanlike"):

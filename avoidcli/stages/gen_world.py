@@ -32,6 +32,7 @@ from avoidcli.sim.pilots import fly_without_camera
 from avoidcli.util.fileio import check_json_depth, failure_kind, write_json, write_text
 from avoidcli.util.paths import MANIFEST
 from avoidcli.util.plots import topdown, write_png
+from avoidcli.util.stats import wilson_interval
 
 WORLDS_MANIFEST_FORMAT = "avoid.worlds"
 WORLDS_MANIFEST_VERSION = 1
@@ -111,7 +112,6 @@ def draw_stats(rows: list[dict]) -> dict:
     not cross them). Two numbers follow: the share of all draws refused, and the scripted
     pilot's success on raw draws, the first draw of every index (the filter has not acted on
     those: they are what the generator makes), with its 95% Wilson interval."""
-    from avoidcli.util.stats import wilson_interval
 
     refused = sum(r["attempt"] for r in rows)
     draws = refused + len(rows)
@@ -126,7 +126,7 @@ def draw_stats(rows: list[dict]) -> dict:
 def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int | None = None,
         seed: int | None = None, prefix: str | None = None, progress: bool = True) -> list[dict]:
     """Generate worlds into ``out``; return one summary row per world."""
-    from tqdm import tqdm
+    from tqdm import tqdm  # only long loops show progress
 
     out = Path(out)
     seed = cfg.gen_world.seed if seed is None else seed

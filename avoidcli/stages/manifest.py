@@ -109,7 +109,7 @@ class _Canon:
 
     @staticmethod
     def tensor(t) -> Any:
-        import torch
+        import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
         if isinstance(t, torch.Tensor):
             t = t.detach().cpu().contiguous()
@@ -157,7 +157,7 @@ def canonical(path: Path, run_dir: Path, hashes: dict[str, str]) -> Any:
         if kind == "yaml":
             return c.data(yaml.safe_load(path.read_text()))
         if kind == "torch":
-            import torch
+            import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
             return c.data(torch.load(path, map_location="cpu", weights_only=True))
         if kind == "text":
@@ -196,7 +196,7 @@ def artifacts(run_dir: Path) -> list[Path]:
 
 
 def build(run_dir: str | Path, progress: bool = False) -> dict:
-    from tqdm import tqdm
+    from tqdm import tqdm  # only long loops show progress
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():

@@ -36,6 +36,7 @@ that has just started has seen nothing earlier), so every frame ends one clip.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -90,7 +91,7 @@ def split_episodes(n: int, test_fraction: float, seed: int, source_index: int = 
 
 def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: bool = True) -> dict:
     """Preprocess the episodes of ``demo_dirs`` (aggregated, in order) into ``out``."""
-    from tqdm import tqdm
+    from tqdm import tqdm  # only long loops show progress
 
     pp = cfg.preprocess
     out = Path(out)
@@ -146,7 +147,6 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
 
         # Threads overlap reading one episode with converting another (numpy and OpenCV
         # release the GIL); each writes its own slice, so the result does not depend on order.
-        from concurrent.futures import ThreadPoolExecutor
 
         jobs = list(zip(kept, starts, lengths))
         with ThreadPoolExecutor(max_workers=2) as pool:

@@ -42,8 +42,9 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli import STRAIGHT
-from avoidcli.config import Config, dump_config, to_dict
+from avoidcli.config import Config, dump_config, from_dict, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 from avoidcli.formats.episode import (
     DEMOS_FORMAT,
     DEMOS_VERSION,
@@ -52,7 +53,18 @@ from avoidcli.formats.episode import (
     EPISODE_VERSION,
     read_episode_meta,
 )
+from avoidcli.formats.keys import (
+    expand_keys_sources,
+    load_keys,
+    sim_fingerprint,
+    trajectory_fingerprint,
+)
+from avoidcli.formats.shards import collect
 from avoidcli.formats.world import load_world, load_worlds
+from avoidcli.learn.models import NetworkPolicy
+from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.sim.env import AvoidEnv
+from avoidcli.sim.pilots import KeysPilot, ScriptedPilot
 from avoidcli.util.fileio import (
     check_free_disk,
     copy_file,
@@ -98,7 +110,6 @@ def _weights_of(checkpoint: str) -> str:
     st = Path(checkpoint).stat()
     key = (str(checkpoint), st.st_mtime_ns, st.st_size)
     if key not in _WEIGHTS:
-        from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 
         _WEIGHTS[key] = weights_digest(load_checkpoint(checkpoint)["model_state"])
     return _WEIGHTS[key]
@@ -112,9 +123,8 @@ _NETWORKS: dict[str, object] = {}
 def _network(checkpoint: str):
     """The checkpoint's policy, loaded once per worker process."""
     if checkpoint not in _NETWORKS:
-        import torch
+        import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
-        from avoidcli.learn.models import NetworkPolicy
 
         if mp.current_process().name != "MainProcess":
             torch.set_num_threads(1)  # workers share the cores: one thread each
@@ -124,17 +134,12 @@ def _network(checkpoint: str):
 
 
 def _config_from(spec: EpisodeSpec) -> Config:
-    from avoidcli.config import from_dict
 
     return from_dict(Config, spec.config, "episode spec")
 
 
 def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     """Fly one episode and write its file; return its manifest row."""
-    from avoidcli.formats.keys import load_keys, sim_fingerprint, trajectory_fingerprint
-    from avoidcli.learn.transforms import ClipBuffer
-    from avoidcli.sim.env import AvoidEnv
-    from avoidcli.sim.pilots import KeysPilot, ScriptedPilot
 
     cfg = _config_from(spec)
     # A worker keeps the environment (and its PyBullet scene) of the world it flew last.
@@ -247,7 +252,6 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     conf = {"sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot), "record": rec}
     specs = []
     if cfg.record.pilot == "keys" or keys_files:
-        from avoidcli.formats.keys import load_keys
 
         if not keys_files:
             raise AvoidError("record: pilot 'keys' needs keystroke files; pass --keys FILE (repeatable)")
@@ -262,7 +266,6 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
                 by_name[load_world(f).name] = f
             except AvoidError:
                 continue
-        from avoidcli.formats.keys import expand_keys_sources
 
         for i, kf in enumerate(expand_keys_sources(keys_files)):
             rec = load_keys(kf)
@@ -285,7 +288,6 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
             raise AvoidError(f"{src}: world '{w.name}' is not in a file named {w.name}.yaml; rename the file")
     pilot = cfg.record.pilot
     if pilot == "network":
-        from avoidcli.formats.checkpoint import load_checkpoint
 
         if not cfg.record.checkpoint:
             raise AvoidError("record: pilot 'network' needs a checkpoint; pass --checkpoint PATH")
@@ -306,7 +308,6 @@ def estimate_bytes(cfg: Config, specs: list[EpisodeSpec]) -> float:
     total = 0.0
     for s in specs:
         if s.keys_file:
-            from avoidcli.formats.keys import load_keys
 
             seconds = load_keys(s.keys_file).end_s
         else:
@@ -326,7 +327,7 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
         progress: bool = True, shard: tuple[int, int] | None = None) -> dict:
     """Record all episodes into ``out`` (with ``shard=(k, n)``: only episodes i with i % n == k,
     and a shard manifest for ``merge``); return a summary (also written as the manifest)."""
-    from tqdm import tqdm
+    from tqdm import tqdm  # only long loops show progress
 
     out = Path(out)
     all_specs = episode_specs(cfg, worlds_source, keys_files)
@@ -401,7 +402,6 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     """Merge the folders of ``record --shard K/N`` (K = 0..N-1) into ``out``: the same files,
     byte for byte, as one unsharded run."""
-    from avoidcli.formats.shards import collect
 
     shards = collect(shard_dirs, "manifest.shard-*-of-*.json", "record", ("config", "seed", "pilot", "worlds"))
     first = shards[0][1]

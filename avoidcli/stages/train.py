@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -164,10 +165,10 @@ def frame_statistics(frames: np.ndarray, indices: np.ndarray, chunk: int = 4096)
 
 # ---------------------------------------------------------------------- plots
 def plot_curves(metrics: list[dict], path: Path, title: str = "") -> None:
-    import matplotlib
+    import matplotlib  # matplotlib is slow to import, and only plotting needs it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib is slow to import, and only plotting needs it
 
     steps = [m["step"] for m in metrics]
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -212,7 +213,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
     ``max_steps`` stops early (for tests of resuming); the schedule stays that of the full run.
     """
-    from tqdm import tqdm
+    from tqdm import tqdm  # only long loops show progress
 
     tc = cfg.train
     out = Path(out)
@@ -222,7 +223,6 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     # (GlobalBatchDropout), so the averaged gradient is the one-process gradient for every
     # loss option and any batch size >= N, and N ranks take the steps one process takes up to
     # float summation order (tests/test_ddp.py states the tolerance). Rank 0 writes the files.
-    import os
 
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
@@ -232,7 +232,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         raise AvoidError(f"{clips_dir}: the train split holds no clips; record more episodes")
     device = resolve_device(tc.device)
     if distributed:
-        import torch.distributed as dist
+        import torch.distributed as dist  # torch takes a second to import; modules that only sometimes need it keep it here
 
         if device.type == "cuda":
             device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")) % torch.cuda.device_count())
@@ -286,7 +286,9 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         model = model.to(memory_format=model.memory_format)
     core = model  # the module whose weights are saved and evaluated
     if distributed:
-        from torch.nn.parallel import DistributedDataParallel
+        from torch.nn.parallel import (
+            DistributedDataParallel,  # torch takes a second to import; modules that only sometimes need it keep it here
+        )
 
         model = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     is_writer = rank == 0
@@ -371,7 +373,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
             t_last = time.perf_counter()
     bar.close()
     if distributed:
-        import torch.distributed as dist
+        import torch.distributed as dist  # torch takes a second to import; modules that only sometimes need it keep it here
 
         dist.barrier()
         dist.destroy_process_group()
@@ -390,7 +392,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
 
 def _sum_over_ranks(*values: float) -> list[float]:
-    import torch.distributed as dist
+    import torch.distributed as dist  # torch takes a second to import; modules that only sometimes need it keep it here
 
     t = torch.tensor(values, dtype=torch.float64)
     if dist.get_backend() == "nccl":

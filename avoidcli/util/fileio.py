@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
+import pickle
+import re
+import shutil
 import tempfile
+import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
+
+import numpy as np
 
 from avoidcli.errors import AvoidError
 
@@ -49,8 +56,6 @@ def failure_kind(e: BaseException) -> str:
 
     Loaders that catch everything (numpy, zipfile and torch raise many kinds) name the kind
     with this and chain the exception (``raise ... from e``), so ``--debug`` shows the cause."""
-    import pickle
-    import zipfile
 
     detail = (str(e).strip().splitlines() or [""])[0][:160]
     named = f"{type(e).__name__}: {detail}" if detail else type(e).__name__
@@ -86,7 +91,6 @@ def read_text(path: str | Path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> s
 def check_number_digits(text: str, source: str, what: str) -> None:
     """Refuse a number of more than MAX_NUMBER_DIGITS digits, naming the line (int() would stop
     with a traceback past 4300, and no field needs a fraction of that)."""
-    import re
 
     m = re.search(r"\d{%d,}" % (MAX_NUMBER_DIGITS + 1), text)
     if m:
@@ -100,9 +104,7 @@ def check_json_depth(text: str, source: str) -> None:
     raises RecursionError, and a RecursionError caught in Python 3.11 can leave the interpreter's
     AST recursion counter wrong, so that a later, unrelated ``ast.literal_eval`` (numpy's .npy
     header) fails with SystemError. Strings are blanked first; the rest is two cumulative sums."""
-    import re
 
-    import numpy as np
 
     code = np.frombuffer(re.sub(r'"(?:[^"\\]|\\.)*"', '""', text).encode("utf-8", "replace"), np.uint8)
     if len(code) == 0:
@@ -119,7 +121,6 @@ def check_yaml_limits(text: str, source: str, what: str) -> None:
     """Refuse, naming ``source`` and the line, YAML text that Python could not parse without a
     traceback: numbers of more than MAX_NUMBER_DIGITS digits, or flow or block nesting deeper
     than MAX_YAML_DEPTH. Checked on the text, before parsing: a bound on the work parsing does."""
-    import re
 
     check_number_digits(text, source, what)
     depth, quote = 0, ""
@@ -184,7 +185,6 @@ def check_file_hashes(folder: str | Path, files: dict, listed_in: str | Path, fi
 
 def check_free_disk(folder: str | Path, need_bytes: float, what: str) -> None:
     """Refuse, before any work, a job whose output would not fit the free disk under ``folder``."""
-    import shutil
 
     p = Path(folder).absolute()
     while not p.exists():
@@ -216,9 +216,8 @@ def torch_bytes(obj: Any) -> bytes:
     """``torch.save`` of ``obj`` as bytes. Saving to a path would name the zip's inner folder after
     the file (a random temporary name here), so equal checkpoints would differ in bytes; saved
     to a buffer, equal contents give equal bytes."""
-    import io
 
-    import torch
+    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
     buf = io.BytesIO()
     torch.save(obj, buf)
@@ -227,7 +226,6 @@ def torch_bytes(obj: Any) -> bytes:
 
 def copy_file(src: str | Path, dst: str | Path) -> None:
     """Copy ``src`` onto ``dst`` atomically (a killed copy leaves no torn ``dst``)."""
-    import shutil
 
     with atomic_path(dst) as tmp:
         shutil.copyfile(src, tmp)
@@ -256,9 +254,7 @@ def sha256_file(path: str | Path) -> str:
 def save_npz(path: str | Path, arrays: dict[str, Any]) -> None:
     """Write arrays as an uncompressed ``.npz`` that ``numpy.load`` reads, atomically and
     byte-reproducibly (``numpy.savez`` stamps each member with the current time)."""
-    import zipfile
 
-    import numpy as np
 
     with atomic_path(path) as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 
 from avoidcli.formats.world import World
+from avoidcli.util.fileio import sha256_bytes, write_bytes
 
 #: Trajectory colours (BGR) by policy name; others cycle through the palette.
 POLICY_COLOURS = {"network": (200, 80, 20), "scripted": (40, 160, 40), "straight": (30, 30, 220)}
@@ -83,7 +84,6 @@ def trajectories_figure(world: World, tracks: Sequence[tuple[str, np.ndarray, bo
 
 def write_png(path, img: np.ndarray) -> str:
     """Write ``img`` as PNG (atomically); returns the file's sha256."""
-    from avoidcli.util.fileio import sha256_bytes, write_bytes
 
     ok, buf = cv2.imencode(".png", img)
     if not ok:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import platform
 import subprocess
 from pathlib import Path
 
@@ -19,10 +21,8 @@ def code_version() -> str:
 
 def machine_info() -> dict:
     """What ran this: CPU model, cores, GPU (None without one), torch and Python versions."""
-    import os
-    import platform
 
-    import torch
+    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
     cpu = platform.processor() or platform.machine()
     try:

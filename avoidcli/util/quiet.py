@@ -1,4 +1,4 @@
-"""Import PyBullet without its 'pybullet build time' banner on stdout."""
+"""Import PyBullet without its 'pybullet build time' banner, which its C code prints on stderr."""
 
 import os
 import sys
@@ -8,12 +8,15 @@ def import_pybullet():
     if "pybullet" in sys.modules:
         return sys.modules["pybullet"]
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
     try:
         with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            import pybullet
+            for fd in saved:
+                os.dup2(null.fileno(), fd)
+            import pybullet  # pybullet prints a banner and is slow to import
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
     return pybullet
