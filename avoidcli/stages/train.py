@@ -286,9 +286,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         model = model.to(memory_format=model.memory_format)
     core = model  # the module whose weights are saved and evaluated
     if distributed:
-        from torch.nn.parallel import (
-            DistributedDataParallel,  # torch takes a second to import; modules that only sometimes need it keep it here
-        )
+        from torch.nn.parallel import DistributedDataParallel  # only data-parallel runs need it
 
         model = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     is_writer = rank == 0

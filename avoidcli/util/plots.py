@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import cv2
 import numpy as np
 
-from avoidcli.formats.world import World
 from avoidcli.util.fileio import sha256_bytes, write_bytes
+
+if TYPE_CHECKING:  # pictures of worlds need only their fields; util stays below formats
+    from avoidcli.formats.world import World
 
 #: Trajectory colours (BGR) by policy name; others cycle through the palette.
 POLICY_COLOURS = {"network": (200, 80, 20), "scripted": (40, 160, 40), "straight": (30, 30, 220)}

@@ -1,0 +1,144 @@
+"""The package's architecture, checked from its source: the import graph of avoidcli has no
+cycle, arrows point down the layers, no module takes another module's private name, and the
+imports left inside functions are third-party ones that say why."""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / "avoidcli"
+# Lower layers never import higher ones: util < formats < sim, learn < stages < experiments < cli
+LAYER = {"util": 0, "errors": 0, "config": 1, "formats": 1, "sim": 2, "learn": 2, "stages": 3, "experiments": 4, "cli": 5}
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for p in sorted(PACKAGE.rglob("*.py")):
+        parts = p.with_suffix("").relative_to(PACKAGE.parent).parts
+        out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = p
+    return out
+
+
+def imports(name: str, path: Path):
+    """(imported module, imported names, line, inside a function, the line's text) for each import."""
+    tree = ast.parse(path.read_text())
+    lines = path.read_text().splitlines()
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    in_function = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                   for n in ast.walk(f)}
+    type_only = {id(n) for i in ast.walk(tree) if isinstance(i, ast.If) and "TYPE_CHECKING" in ast.unparse(i.test)
+                 for n in ast.walk(i)}
+    for node in ast.walk(tree):
+        if id(node) in type_only:  # for annotations only: never imported at run time
+            continue
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            yield target, [a.name for a in node.names], node.lineno, id(node) in in_function, lines[node.lineno - 1]
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name, [], node.lineno, id(node) in in_function, lines[node.lineno - 1]
+
+
+def graph() -> dict[str, set[str]]:
+    mods = modules()
+    edges: dict[str, set[str]] = {m: set() for m in mods}
+    for m, p in mods.items():
+        for target, names, *_ in imports(m, p):
+            for n in names:
+                if f"{target}.{n}" in mods:
+                    edges[m].add(f"{target}.{n}")
+            if target in mods and not all(f"{target}.{n}" in mods for n in names or ["?"]):
+                edges[m].add(target)
+        edges[m].discard(m)
+    return edges
+
+
+def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(v: str) -> list[str] | None:
+        state[v] = 1
+        stack.append(v)
+        for w in sorted(edges[v]):
+            if state.get(w) == 1:
+                return stack[stack.index(w):] + [w]
+            if w not in state and (c := visit(w)):
+                return c
+        stack.pop()
+        state[v] = 2
+        return None
+    for v in sorted(edges):
+        if v not in state and (c := visit(v)):
+            return c
+    return None
+
+
+def layer(module: str) -> int:
+    parts = module.split(".")
+    return LAYER.get(parts[1], 0) if len(parts) > 1 else 0
+
+
+def test_the_import_graph_has_no_cycle():
+    cycle = find_cycle(graph())
+    assert cycle is None, " -> ".join(cycle)
+
+
+def test_the_cycle_finder_finds_one():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+def test_imports_point_down_the_layers():
+    bad = [f"{m} imports {t}" for m, ts in graph().items() for t in ts if layer(t) > layer(m)]
+    assert not bad, bad
+
+
+def test_no_module_takes_another_modules_private_name():
+    bad = []
+    for m, p in modules().items():
+        for target, names, line, *_ in imports(m, p):
+            if target.startswith("avoidcli") and target != m:
+                bad += [f"{p.name}:{line}: {target}.{n}" for n in names if n.startswith("_") and n != "__version__"]
+        for node in ast.walk(ast.parse(p.read_text())):  # module._name through an imported module
+            if (isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")
+                    and isinstance(node.value, ast.Name) and node.value.id in _imported_modules(m, p)):
+                bad.append(f"{p.name}:{node.lineno}: {node.value.id}.{node.attr}")
+    assert not bad, bad
+
+
+def _imported_modules(name: str, path: Path) -> set[str]:
+    mods = modules()
+    out = set()
+    for target, names, *_ in imports(name, path):
+        out |= {n for n in names if f"{target}.{n}" in mods}
+    return out
+
+
+def test_imports_inside_functions_are_third_party_and_say_why():
+    stdlib = set(sys.stdlib_module_names)
+    bad = []
+    for m, p in modules().items():
+        for target, _, line, inside, text in imports(m, p):
+            if not inside:
+                continue
+            first = target.split(".")[0]
+            if first == "avoidcli" and m != "avoidcli.cli" or first in stdlib:
+                bad.append(f"{p.name}:{line}: {text.strip()} (belongs at the top)")
+            elif "#" not in text and first != "avoidcli":
+                bad.append(f"{p.name}:{line}: {text.strip()} (say why it is here)")
+    assert not bad, bad
+
+
+@pytest.mark.parametrize("folder", ["formats", "sim", "learn", "stages", "experiments", "util"])
+def test_each_folder_says_what_it_holds(folder):
+    doc = ast.get_docstring(ast.parse((PACKAGE / folder / "__init__.py").read_text()))
+    assert doc and len(doc) > 20
