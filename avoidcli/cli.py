@@ -29,6 +29,7 @@ from avoidcli.util.paths import (
     WORLDS_DIR,
     stage_dir,
 )
+from avoidcli.util.stats import format_group, format_rate
 
 app = typer.Typer(
     name="avoid",
@@ -145,11 +146,9 @@ def gen_world_cmd(
              r["check_steps"], r["check_min_clearance_m"]] for r in rows])
     st = gen_world.draw_stats(rows)
     if rows:
-        lo, hi = st["raw_ci95"]
         console.print(f"{st['draws']} draws for {st['worlds']} worlds: {st['refused']} refused as not crossed by the "
-                      f"scripted pilot ({100 * st['refused_share']:.1f}% of draws); the pilot crossed "
-                      f"{st['raw_crossed']} of {st['raw_draws']} raw first draws ({100 * st['raw_success_rate']:.1f}%, "
-                      f"95% CI {100 * lo:.1f}-{100 * hi:.1f}%)", highlight=False)
+                      f"scripted pilot ({100 * st['refused_share']:.1f}% of draws); the pilot crossed raw first draws "
+                      f"{format_rate(st['raw_crossed'], st['raw_draws'], 1)}", highlight=False)
 
 
 # ---------------------------------------------------------------------- record
@@ -393,18 +392,10 @@ def train_cmd(
 
 
 # ------------------------------------------------------------------------ eval
-def rate(g: dict | None) -> str:
-    """A success group as 'k/n  p% [lo, hi]' (95% Wilson interval)."""
-    if not g:
-        return "-"
-    lo, hi = g["ci95"]
-    return f"{g['successes']}/{g['worlds']}  {100 * g['success_rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
-
-
 def print_eval_summary(summary: dict, out: Path) -> None:
     rows = []
     for p, groups in summary["policies"].items():
-        rows.append([p, rate(groups.get("unseen")), rate(groups.get("canonical")),
+        rows.append([p, format_group(groups.get("unseen")), format_group(groups.get("canonical")),
                      f"{groups['all']['mean_progress_frac']:.2f}", f"{groups['all']['mean_min_clearance_m']:.2f}"])
     timing = summary.get("_closed_loop")
     speed = f", {timing['decisions'] / max(timing['elapsed_s'], 1e-9):.0f} network decisions/s" if timing else ""
@@ -531,7 +522,7 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
                   f"{time.perf_counter() - t0:.0f} s[/]", highlight=False)
     _table_plain(["variant", "train clips", "test acc (paper 81%)", "train acc (paper 96%)", "unseen worlds", "canonical maps"],
                  [[r["variant"], r.get("train_clips", "-"), pct(r.get("test_acc")), pct(r.get("train_acc")),
-                   rate(r["unseen"]), rate(r["canonical"])] for r in report["rows"]])
+                   format_group(r["unseen"]), format_group(r["canonical"])] for r in report["rows"]])
     final = report["final"]
     console.print(f"final network: {final['variant']}; trajectories: {final['eval_dir']}/trajectories.png; "
                   f"curves: {Path(final['eval_dir']).parent / 'train' / 'curves.png'}; report: {Path(cfg.run_dir) / 'report.md'}")

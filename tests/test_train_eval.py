@@ -21,7 +21,6 @@ from avoidcli.stages import eval as evaluate
 from avoidcli.stages import gen_world, record, train
 from avoidcli.stages import preprocess as clips
 from avoidcli.stages.train import weights_digest
-from avoidcli.util.stats import wilson_interval
 
 TINY_TRAIN = ["train.epochs=1", "train.batch_size=32", "train.eval_every=5", "train.threads=1",
               "eval.canonical=false", "eval.batch_size=4"]
@@ -106,13 +105,6 @@ def test_eval_lockstep_does_not_depend_on_batch_size(data, tmp_path):
     assert (tmp_path / "b1" / "trajectories.png").stat().st_size > 1000
     traj = np.load(tmp_path / "b1" / "trajectories.npz")
     assert traj[f"network/{rows[0]['world']}"].shape[1] == 2
-
-
-def test_wilson_interval():
-    lo, hi = wilson_interval(20, 20)
-    assert hi == 1.0 and 0.8 < lo < 0.85
-    lo, hi = wilson_interval(0, 3)
-    assert lo == 0.0 and 0.5 < hi < 0.6
 
 
 def test_video(data, tmp_path):

@@ -35,6 +35,7 @@ from avoidcli.stages import preprocess as clips
 from avoidcli.util.fileio import check_free_disk, write_json, write_text
 from avoidcli.util.paths import BASELINES_DIR, RESOLVED_CONFIG, WORLDS_DIR
 from avoidcli.util.provenance import code_version, machine_info
+from avoidcli.util.stats import format_group
 
 
 def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None) -> dict:
@@ -150,16 +151,9 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
     return report
 
 
-def _rate(g: dict | None) -> str:
-    if not g:
-        return "-"
-    lo, hi = g["ci95"]
-    return f"{g['successes']}/{g['worlds']} ({100 * g['success_rate']:.0f}%, 95% CI {100 * lo:.0f}-{100 * hi:.0f}%)"
-
-
 def _one_line(r: dict) -> str:
     acc = f"test acc {100 * r['test_acc']:.1f}%" if r.get("test_acc") is not None else ""
-    return f"  {r['variant']}: unseen {_rate(r['unseen'])}, canonical {_rate(r['canonical'])} {acc}"
+    return f"  {r['variant']}: unseen {format_group(r['unseen'])}, canonical {format_group(r['canonical'])} {acc}"
 
 
 def report_markdown(report: dict) -> str:
@@ -168,7 +162,7 @@ def report_markdown(report: dict) -> str:
     for r in report["rows"]:
         pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
         lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
-                     f"| {pct(r.get('train_acc'))} | {_rate(r['unseen'])} | {_rate(r['canonical'])} |")
+                     f"| {pct(r.get('train_acc'))} | {format_group(r['unseen'])} | {format_group(r['canonical'])} |")
     # wall times differ from run to run by nature: marked so that 'avoid manifest' leaves them out
     lines += ["", "<!-- avoid:volatile -->", f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
               f"whole pipeline {report.get('elapsed_s', '-')} s):", "", *stage_time_table(report), "<!-- /avoid:volatile -->"]

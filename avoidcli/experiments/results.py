@@ -40,6 +40,7 @@ from avoidcli.util.fileio import (
 )
 from avoidcli.util.paths import RESOLVED_CONFIG
 from avoidcli.util.provenance import code_version, describe_machine
+from avoidcli.util.stats import format_group
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
 SHIPPED_CHECKPOINT = Path("models") / "paper_3dcnn.pt"
@@ -61,13 +62,6 @@ def _load(path: Path) -> dict | None:
 
 def _pct(v, digits: int = 1) -> str:
     return "-" if v is None else f"{100 * v:.{digits}f}%"
-
-
-def _rate(g: dict | None) -> str:
-    if not g:
-        return "-"
-    lo, hi = g["ci95"]
-    return f"{g['successes']}/{g['worlds']} ({100 * g['success_rate']:.0f}%, CI {100 * lo:.0f}-{100 * hi:.0f}%)"
 
 
 def _metres(v) -> str:
@@ -202,7 +196,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add("| | ours (bc) | paper |\n|---|---|---|")
         add(f"| train accuracy | {_pct(bc['train_acc'])} | {_pct(PAPER['train_acc'], 0)} |")
         add(f"| test accuracy | {_pct(bc['test_acc'])} | {_pct(PAPER['test_acc'], 0)} |")
-        add(f"| canonical maps crossed | {_rate(bc['canonical'])} | {PAPER['maps']} |\n")
+        add(f"| canonical maps crossed | {format_group(bc['canonical'])} | {PAPER['maps']} |\n")
     if bc_sum and bc_sum.get("offline"):
         conf = bc_sum["offline"]["test"]["confusion"]
         names = bc_sum["offline"]["class_names"]
@@ -231,8 +225,8 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         if r["variant"].startswith("baseline: "):
             pol = r["variant"].split(": ")[1]
         u = (s or {}).get("policies", {}).get(pol, {}).get("unseen") or {}
-        add(f"| {r['variant']} | {r.get('train_clips', '-')} | {_pct(r.get('test_acc'))} | {_rate(r['unseen'])} | "
-            f"{_rate(r['canonical'])} | {_metres(u.get('mean_crash_progress_m'))} | {_metres(u.get('mean_min_clearance_m'))} |")
+        add(f"| {r['variant']} | {r.get('train_clips', '-')} | {_pct(r.get('test_acc'))} | {format_group(r['unseen'])} | "
+            f"{format_group(r['canonical'])} | {_metres(u.get('mean_crash_progress_m'))} | {_metres(u.get('mean_min_clearance_m'))} |")
     add("")
     traj = Path(final["eval_dir"]) / "trajectories.png"
     if traj.is_file():
@@ -280,7 +274,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         rows = st["rows"]
         add("| step | offline test acc | unseen maps crossed |\n|---|---|---|")
         for r in rows:
-            add(f"| {r['step']} | {_pct(r['test_acc'])} | {_rate(r)} |")
+            add(f"| {r['step']} | {_pct(r['test_acc'])} | {format_group(r)} |")
         add("")
         accs = [r["test_acc"] for r in rows]
         wins = [r["successes"] for r in rows]
@@ -312,7 +306,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     def models_body(st: dict) -> None:
         add("| model | data | offline test acc | unseen maps crossed |\n|---|---|---|---|")
         for r in st["rows"]:
-            add(f"| {r['kind']} | {r['data']} | {_pct(r['test_acc'])} | {_rate(r)} |")
+            add(f"| {r['kind']} | {r['data']} | {_pct(r['test_acc'])} | {format_group(r)} |")
         add("")
 
     study_section("models", "## 8. What the journal version compared: model families\n", lambda st: (
@@ -326,13 +320,13 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     def data_body(st: dict) -> None:
         add("| minutes | frames | offline test acc | unseen maps crossed |\n|---|---|---|---|")
         for r in st["rows"]:
-            add(f"| {r['minutes']:g} | {r['frames']:,} | {_pct(r['test_acc'])} | {_rate(r)} |")
+            add(f"| {r['minutes']:g} | {r['frames']:,} | {_pct(r['test_acc'])} | {format_group(r)} |")
         # The whole bc data set on the same fresh worlds: the checkpoints study flew bc's final checkpoint
         # on worlds of the same seed and count; shown only where the worlds are provably the same.
         if ckpts and meta and _same_worlds(studies / "checkpoints" / "worlds", studies / "data" / "worlds"):
             last = ckpts["rows"][-1]
             add(f"| {meta['frames'] / 15 / 60:.0f} (all of bc; checkpoints study, same worlds) | {meta['frames']:,} | "
-                f"{_pct(last['test_acc'])} | {_rate(last)} |")
+                f"{_pct(last['test_acc'])} | {format_group(last)} |")
         add("")
 
     study_section("data", "## 9. Data efficiency\n",
@@ -347,7 +341,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add(f"| test accuracy on the episode split >= 90% | bc {_pct(bc and bc['test_acc'])}, best variant {_pct(best_acc)} | "
         f"{'yes' if best_acc >= 0.90 else 'no'} |")
     rate = fin_u.get("success_rate")
-    add(f"| >= 95% of 100 unseen maps crossed | {_rate(fin_u)} | {'yes' if rate is not None and rate >= 0.95 and fin_u.get('worlds', 0) >= 100 else 'no'} |")
+    add(f"| >= 95% of 100 unseen maps crossed | {format_group(fin_u)} | {'yes' if rate is not None and rate >= 0.95 and fin_u.get('worlds', 0) >= 100 else 'no'} |")
     cores = (report.get("machine") or {}).get("cores")
     add(f"| paper-scale pipeline <= 60 min on 2 cores | {report['elapsed_s'] / 60:.1f} min on {cores or '?'} cores | "
         f"{'yes' if report['elapsed_s'] <= 3600 and cores == 2 else 'no' if cores == 2 else 'not on 2 cores'} |\n")
@@ -380,5 +374,5 @@ def _policy_table(rows: list[dict], key: str) -> str:
     lines = [f"| {key} | network | scripted pilot | always straight |", "|---|---|---|---|"]
     for k in keys:
         by = {r["policy"]: r for r in rows if r[key] == k}
-        lines.append(f"| {k} | " + " | ".join(_rate(by.get(p)) for p in ("network", "scripted", "straight")) + " |")
+        lines.append(f"| {k} | " + " | ".join(format_group(by.get(p)) for p in ("network", "scripted", "straight")) + " |")
     return "\n".join(lines) + "\n"

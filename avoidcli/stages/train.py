@@ -286,7 +286,9 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         model = model.to(memory_format=model.memory_format)
     core = model  # the module whose weights are saved and evaluated
     if distributed:
-        from torch.nn.parallel import DistributedDataParallel  # only data-parallel runs need it
+        from torch.nn.parallel import (
+            DistributedDataParallel,  # only data-parallel runs need it
+        )
 
         model = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     is_writer = rank == 0

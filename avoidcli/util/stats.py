@@ -14,3 +14,15 @@ def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
     return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def format_rate(successes: int, trials: int, digits: int = 0) -> str:
+    """'k/n (p%, 95% CI lo-hi%)': how every table and report of avoid writes a success rate."""
+    lo, hi = wilson_interval(successes, trials)
+    p = successes / trials if trials else 0.0
+    return f"{successes}/{trials} ({100 * p:.{digits}f}%, 95% CI {100 * lo:.{digits}f}-{100 * hi:.{digits}f}%)"
+
+
+def format_group(group: dict | None, digits: int = 0) -> str:
+    """A success group of eval's summary ({successes, worlds, ...}) as ``format_rate`` writes it; '-' for none."""
+    return format_rate(group["successes"], group["worlds"], digits) if group else "-"
