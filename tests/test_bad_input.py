@@ -130,8 +130,8 @@ def test_python_limits_in_a_world_end_in_one_line_naming_the_file(tmp_path, edit
 
 
 def test_json_manifests_and_keystroke_files_past_python_limits_are_refused_by_name(tmp_path):
+    from avoidcli.formats.header import read_json
     from avoidcli.formats.keys import parse_keys
-    from avoidcli.util.fileio import read_json
 
     (tmp_path / "m.json").write_text('{"format": "avoid.demos", "version": ' + HUGE_INT + "}")
     with pytest.raises(AvoidError, match=r"m.json: cannot be parsed as JSON \(ValueError: Exceeds the limit"):

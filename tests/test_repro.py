@@ -89,7 +89,7 @@ def test_an_unknown_manifest_version_is_refused(tmp_path):
     path, manifest = repro.write(a)
     path.write_text(json.dumps({**manifest, "version": 99}))
     r = CliRunner().invoke(app, ["manifest", str(path), "--compare", str(a)])
-    assert r.exit_code == 1 and "run manifest version 99 is not 1" in r.stderr
+    assert r.exit_code == 1 and "avoid.run-manifest version 99 is not one this avoid reads (1)" in r.stderr
 
 
 def test_a_damaged_artifact_is_a_difference_not_a_crash(tmp_path):

@@ -20,9 +20,11 @@ from avoidcli.experiments.pipeline import stage_time_table
 from avoidcli.formats.checkpoint import (
     TRAIN_MANIFEST,
     TRAIN_MANIFEST_FORMAT,
+    TRAIN_MANIFEST_VERSION,
     weights_digest,
 )
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
+from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import (
     REPORT_FORMAT,
     REPORT_VERSION,
@@ -31,7 +33,6 @@ from avoidcli.formats.summaries import (
     load_summary,
 )
 from avoidcli.util.fileio import (
-    read_json,
     sha256_file,
     torch_bytes,
     write_bytes,
@@ -147,7 +148,7 @@ def write_shipped_manifest(dst: Path) -> None:
         if old.get("format") == TRAIN_MANIFEST_FORMAT:
             files = old.get("files", {})
     files[dst.name] = sha256_file(dst)
-    write_json(path, {"format": TRAIN_MANIFEST_FORMAT, "version": 1, "files": dict(sorted(files.items()))})
+    write_json(path, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION, "files": dict(sorted(files.items()))})
 
 
 def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = None,

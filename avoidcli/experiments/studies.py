@@ -38,6 +38,7 @@ import numpy as np
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.clips import ClipData
+from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import (
     REPORT_FORMAT,
     REPORT_VERSION,
@@ -50,7 +51,6 @@ from avoidcli.stages import preprocess as clips
 from avoidcli.stages.eval import offline_accuracy
 from avoidcli.util.fileio import (
     atomic_path,
-    read_json,
     sha256_file,
     write_json,
     write_text,

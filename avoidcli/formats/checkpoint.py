@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from avoidcli.errors import AvoidError
+from avoidcli.formats.header import check_header
 from avoidcli.util.fileio import check_json_depth, failure_kind, read_text, sha256_file
 
 # --------------------------------------------------------------------- checkpoints
@@ -20,7 +21,7 @@ CHECKPOINT_FORMAT = "avoid.checkpoint"
 CHECKPOINT_VERSION = 1
 
 
-TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT = "manifest.json", "avoid.train"
+TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION = "manifest.json", "avoid.train", 1
 
 
 def _check_train_manifest(path) -> bool:
@@ -39,9 +40,7 @@ def _check_train_manifest(path) -> bool:
         raise AvoidError(f"{manifest}: not valid JSON ({e}); train again to rewrite it") from e
     if not isinstance(m, dict) or m.get("format") != TRAIN_MANIFEST_FORMAT:
         return False  # another stage's manifest: not ours to check
-    if m.get("version") != 1:
-        raise AvoidError(f"{manifest}: {TRAIN_MANIFEST_FORMAT} version {m.get('version')!r} is not one this avoid reads (1); "
-                         "train again with this avoid")
+    check_header(m, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, manifest, "train again with this avoid")
     want = (m.get("files") or {}).get(path.name)
     if want and sha256_file(path) != want:
         raise AvoidError(f"{path}: does not match {manifest} (sha256): the checkpoint was swapped or changed after "
@@ -78,10 +77,7 @@ def load_checkpoint(path, map_location="cpu") -> dict:
         ck = torch.load(path, map_location=map_location, weights_only=False)
     except Exception as e:  # torch.load raises many kinds: name the kind, keep the cause for --debug
         raise AvoidError(f"{path}: not a readable checkpoint: {failure_kind(e)}; train again with 'avoid train'") from e
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-        raise AvoidError(f"{path}: not an avoid checkpoint (no format '{CHECKPOINT_FORMAT}')")
-    if ck.get("version") != CHECKPOINT_VERSION:
-        raise AvoidError(f"{path}: checkpoint version {ck.get('version')} is not {CHECKPOINT_VERSION}; train again")
+    check_header(ck, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, path, "train again with 'avoid train'")
     if not verified:
         if "weights_sha256" in ck:
             if not isinstance(ck.get("model_state"), dict) or weights_digest(ck["model_state"]) != ck["weights_sha256"]:

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import check_file_hashes, read_json
+from avoidcli.formats.header import read_json
+from avoidcli.util.fileio import check_file_hashes
 from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META
 
 CLIPS_FORMAT = "avoid.clips"

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import failure_kind, read_json, sha256_bytes
+from avoidcli.formats.header import check_header, read_json
+from avoidcli.util.fileio import failure_kind, sha256_bytes
 from avoidcli.util.paths import MANIFEST
 
 EPISODE_FORMAT = "avoid.episode"
@@ -32,11 +33,7 @@ def _checked_meta(z, path: Path) -> dict:
         meta = json.loads(str(z["meta"]))
     except Exception as e:
         raise AvoidError(f"{path}: not a readable episode file (its meta: {failure_kind(e)}); delete it and record again") from e
-    if not isinstance(meta, dict) or meta.get("format") != EPISODE_FORMAT or meta.get("version") != EPISODE_VERSION:
-        found = meta if isinstance(meta, dict) else {}
-        raise AvoidError(f"{path}: episode format {found.get('format')} v{found.get('version')} is not "
-                         f"{EPISODE_FORMAT} v{EPISODE_VERSION}; record it again with this avoid")
-    return meta
+    return check_header(meta, EPISODE_FORMAT, EPISODE_VERSION, path, "record it again with this avoid")
 
 
 def read_episode_meta(path: str | Path) -> dict:

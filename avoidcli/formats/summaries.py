@@ -4,12 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from avoidcli.util.fileio import check_file_hashes, read_json
+from avoidcli.formats.header import read_json
+from avoidcli.util.fileio import check_file_hashes
 
-EVAL_FORMAT = "avoid.eval"
-
-
-EVAL_VERSION = 1
+EVAL_FORMAT, EVAL_VERSION = "avoid.eval", 1
 
 
 BASELINE_FORMAT, BASELINE_VERSION = "avoid.baseline-flight", 1

@@ -39,6 +39,7 @@ import numpy as np
 import yaml
 
 from avoidcli.errors import AvoidError
+from avoidcli.formats.header import check_header
 from avoidcli.util.fileio import (
     MAX_YAML_BYTES,
     check_yaml_limits,
@@ -186,10 +187,7 @@ def _mapping(d: Any, where: str, src: str) -> dict:
 
 def world_from_dict(data: Any, src: str) -> World:
     data = _mapping(data, "<top>", src)
-    if data.get("format") != WORLD_FORMAT:
-        raise WorldError(f"{src}: not a world file (field 'format' must be '{WORLD_FORMAT}'); regenerate it with 'avoid gen-world'")
-    if data.get("version") != WORLD_VERSION:
-        raise WorldError(f"{src}: world format version {data.get('version')!r} is not supported (this avoid reads version {WORLD_VERSION}); regenerate it with 'avoid gen-world'")
+    check_header(data, WORLD_FORMAT, WORLD_VERSION, src, "regenerate it with 'avoid gen-world'", WorldError)
     for key in ("name", "kind"):
         if not isinstance(data.get(key), str) or not data.get(key):
             raise WorldError(f"{src}: field '{key}' must be a non-empty string")

@@ -46,6 +46,7 @@ from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import check_compatible, load_checkpoint
 from avoidcli.formats.clips import ClipData
+from avoidcli.formats.header import read_json
 from avoidcli.formats.shards import collect
 from avoidcli.formats.summaries import (
     BASELINE_FORMAT,
@@ -65,7 +66,6 @@ from avoidcli.util.fileio import (
     atomic_path,
     copy_file,
     file_hashes,
-    read_json,
     save_npz,
     sha256_bytes,
     sha256_file,

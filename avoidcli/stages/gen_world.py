@@ -27,6 +27,7 @@ import numpy as np
 
 from avoidcli.config import ArenaConfig, Config, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.formats.header import check_header
 from avoidcli.formats.world import KINDS, Obstacle, World, WorldError, world_from_dict
 from avoidcli.sim.pilots import fly_without_camera
 from avoidcli.util.fileio import check_json_depth, failure_kind, write_json, write_text
@@ -146,10 +147,9 @@ def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int
             text = manifest_path.read_text()
             check_json_depth(text, str(manifest_path))
             old = json.loads(text)
-            if old.get("format") == WORLDS_MANIFEST_FORMAT and old.get("version") != WORLDS_MANIFEST_VERSION:
-                raise AvoidError(f"{manifest_path}: {WORLDS_MANIFEST_FORMAT} version {old.get('version')!r} is not one "
-                                 f"this avoid reads ({WORLDS_MANIFEST_VERSION}); delete it or write the worlds into another folder")
-            if old.get("format") == WORLDS_MANIFEST_FORMAT:
+            if isinstance(old, dict) and old.get("format") == WORLDS_MANIFEST_FORMAT:
+                check_header(old, WORLDS_MANIFEST_FORMAT, WORLDS_MANIFEST_VERSION, manifest_path,
+                             "delete it or write the worlds into another folder")
                 entries = {e["name"]: e for e in old.get("worlds", [])}
         except (json.JSONDecodeError, KeyError, TypeError) as e:
             raise AvoidError(f"{manifest_path}: not a readable worlds manifest ({failure_kind(e)}); delete it and run "

@@ -45,6 +45,7 @@ import numpy as np
 import yaml
 
 from avoidcli.errors import AvoidError
+from avoidcli.formats.header import check_header
 from avoidcli.util.fileio import check_json_depth, failure_kind, sha256_file, write_json
 
 RUN_MANIFEST = "run-manifest.json"
@@ -226,12 +227,7 @@ def read(path: str | Path) -> dict:
         m = json.loads(text)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise AvoidError(f"{path}: not a readable run manifest ({failure_kind(e)}); write one with 'avoid manifest RUN'") from e
-    if not isinstance(m, dict) or m.get("format") != RUN_MANIFEST_FORMAT:
-        raise AvoidError(f"{path}: not a run manifest (format '{RUN_MANIFEST_FORMAT}'); write one with 'avoid manifest RUN'")
-    if m.get("version") != RUN_MANIFEST_VERSION:
-        raise AvoidError(f"{path}: run manifest version {m.get('version')!r} is not {RUN_MANIFEST_VERSION}; "
-                         "write it again with this avoid ('avoid manifest RUN')")
-    return m
+    return check_header(m, RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION, path, "write it again with this avoid ('avoid manifest RUN')")
 
 
 def _load(source: str | Path) -> tuple[dict, Path | None]:

@@ -47,6 +47,7 @@ from avoidcli.formats.checkpoint import (
     CHECKPOINT_VERSION,
     TRAIN_MANIFEST,
     TRAIN_MANIFEST_FORMAT,
+    TRAIN_MANIFEST_VERSION,
     check_compatible,
     load_checkpoint,
     weights_digest,
@@ -286,9 +287,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         model = model.to(memory_format=model.memory_format)
     core = model  # the module whose weights are saved and evaluated
     if distributed:
-        from torch.nn.parallel import (
-            DistributedDataParallel,  # only data-parallel runs need it
-        )
+        from torch.nn.parallel import DistributedDataParallel  # DDP runs only
 
         model = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     is_writer = rank == 0
@@ -383,7 +382,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
     if metrics:
         plot_curves(metrics, out / CURVES, f"{out.parent.name}/{out.name}  ({data_info['train_clips']} train / {data_info['test_clips']} test clips)")
-    write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": 1, "files": {
+    write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION, "files": {
         p.name: sha256_file(p) for p in (ck_path, out / METRICS, out / CURVES, out / RESOLVED_CONFIG) if p.is_file()}})
     return {**last, "steps": step, "total_steps": total_steps, "resumed_from_step": resumed_from,
             "steps_run": step - resumed_from, "checkpoint": str(ck_path),

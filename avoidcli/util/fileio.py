@@ -146,25 +146,6 @@ def check_yaml_limits(text: str, source: str, what: str) -> None:
                              "few: fix the indentation")
 
 
-def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
-    """A JSON file avoid wrote, checked for its format and version; ``fix`` ends every error."""
-    path = Path(path)
-    if not path.is_file():
-        raise AvoidError(f"{path}: missing; {fix}")
-    text = read_text(path, f"{fmt} file")
-    check_json_depth(text, f"{path}")
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise AvoidError(f"{path}: line {e.lineno}: not valid JSON (truncated or edited?); {fix}") from None
-    except (ValueError, RecursionError) as e:  # a 5,000-digit integer, or nesting deeper than Python parses
-        raise AvoidError(f"{path}: cannot be parsed as JSON ({type(e).__name__}: {str(e)[:80]}); {fix}") from e
-    found = data.get("format") if isinstance(data, dict) else None
-    if found != fmt:
-        raise AvoidError(f"{path}: not an {fmt} file (its format is {found!r}); {fix}")
-    if data.get("version") != version:
-        raise AvoidError(f"{path}: {fmt} version {data.get('version')!r} is not one this avoid reads ({version}); {fix}")
-    return data
 
 
 def file_hashes(folder: str | Path, names) -> dict[str, str]:
