@@ -66,7 +66,7 @@ def test_generated_worlds_respect_gaps(tmp_path):
 
 @pytest.mark.parametrize("edit,match", [
     (lambda d: d.pop("goal_x_m"), "missing field 'goal_x_m'"),
-    (lambda d: d.update(version=9), "version 9 is not supported"),
+    (lambda d: d.update(version=9), "version 9 is not one this avoid reads"),
     (lambda d: d["obstacles"][0].update(radius_m=-1), r"'obstacles\[0\].radius_m' must be > 0"),
     (lambda d: d["obstacles"][0].update(shape="cone"), r"'obstacles\[0\].shape' must be 'cylinder' or 'box'"),
     (lambda d: d["arena"].update(ground_rgb=[2, 0, 0]), "'arena.ground_rgb' must be"),
