@@ -18,7 +18,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from avoidcli.config import Config, load_config
+from avoidcli.config import Config, config_markdown, dump_config, load_config
+from avoidcli.config import explain as explain_fields
 from avoidcli.errors import AvoidError
 from avoidcli.formats.shards import parse_shard
 from avoidcli.util.paths import (
@@ -104,15 +105,33 @@ def _table_plain(columns: list[str], rows: list[list]) -> None:
 @app.command("config", epilog=(
     "Examples:\n\n"
     "  avoid config                                      # the built-in defaults (= configs/quick.yaml)\n\n"
-    "  avoid config -c configs/paper.yaml --set sim.speed_mps=3"))
+    "  avoid config -c configs/paper.yaml --set sim.speed_mps=3\n\n"
+    "  avoid config --explain train                       # every train field: type, default, value, meaning\n\n"
+    "  avoid config --explain --markdown > docs/config.md"))
 @handle_errors
-def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt) -> None:
-    """Print the resolved config (after --config and --set) as YAML."""
-    from avoidcli.config import (
-        dump_config,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
-
-    typer.echo(dump_config(_config(config, set_)), nl=False)
+def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+               explain: bool = typer.Option(False, "--explain", help="Every field with its type, default, value and meaning."),
+               section: Optional[str] = typer.Argument(None, help="With --explain: one section or field, e.g. train or sim.camera."),
+               markdown: bool = typer.Option(False, "--markdown", help="With --explain: docs/config.md, every section.")) -> None:
+    """Print the resolved config (after --config and --set) as YAML, or explain its fields."""
+    if markdown:
+        typer.echo(config_markdown(), nl=False)
+        return
+    cfg = _config(config, set_)
+    if not explain:
+        if section:
+            _fail(f"'{section}': a section is shown with --explain, e.g. 'avoid config --explain {section}'")
+        typer.echo(dump_config(cfg), nl=False)
+        return
+    rows = explain_fields(cfg, section)
+    t = Table(title=f"config: {section or 'every section'}", title_justify="left")
+    for c in ("field", "type", "default", "value", "meaning"):
+        t.add_column(c, overflow="fold")
+    for r in rows:
+        changed = r["value"] != r["default"]
+        t.add_row(r["field"], r["type"], r["default"], f"[bold]{r['value']}[/]" if changed else r["value"], r["doc"],
+                  )
+    console.print(t)
 
 
 # ------------------------------------------------------------------- gen-world

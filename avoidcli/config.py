@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import inspect
+import json
 import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -35,7 +38,7 @@ class ArenaConfig:
 
     length_m: float = 60.0  # along x, from the back wall (x=0) to the end wall
     width_m: float = 10.0  # along y, walls at y = +-width/2
-    wall_height_m: float = 3.0
+    wall_height_m: float = 3.0  # height of the walls around the arena
     obstacle_density: float = 2.0  # obstacles per 100 m^2 of the obstacle zone
     box_fraction: float = 0.3  # share of obstacles that are boxes (the rest cylinders)
     cylinder_radius_m: tuple[float, float] = (0.3, 0.6)  # uniform range
@@ -47,8 +50,8 @@ class ArenaConfig:
     start_x_m: float = 2.0  # start pose x; the start heading is 0 (down the corridor)
     start_clear_m: float = 6.0  # no obstacle closer than this ahead of the start
     goal_margin_m: float = 3.0  # the goal line lies this far before the end wall
-    ground_grey: float = 0.55
-    wall_grey: float = 0.8
+    ground_grey: float = 0.55  # grey level of the ground (0 black, 1 white)
+    wall_grey: float = 0.8  # grey level of the walls
 
     def __post_init__(self) -> None:
         _check(self.length_m > self.start_x_m + self.start_clear_m + self.goal_margin_m,
@@ -71,8 +74,8 @@ class GenWorldConfig:
     """`avoid gen-world`: how many worlds of each kind, from which seed."""
 
     seed: int = 0  # world i of kind K has rng seed [seed, kind id, i, attempt]
-    train_count: int = 6
-    test_count: int = 20
+    train_count: int = 6  # training arenas to generate
+    test_count: int = 20  # unseen test corridors to generate
     max_attempts: int = 20  # regenerate an uncrossable world at most this often, then refuse
     train: ArenaConfig = field(default_factory=ArenaConfig)
     test: ArenaConfig = field(default_factory=_default_test_arena)
@@ -91,7 +94,7 @@ class CameraConfig:
     width: int = 64  # pixels
     height: int = 64  # pixels
     fov_deg: float = 90.0  # vertical field of view (square image: horizontal too)
-    near_m: float = 0.05
+    near_m: float = 0.05  # near clipping plane
     far_m: float = 40.0  # far clipping plane; also the range beyond which nothing is drawn
     pitch_deg: float = 0.0  # positive looks down
     panel_m: float = 4.0  # walls and ground are drawn as panels this long
@@ -179,7 +182,7 @@ class RecordConfig:
     """`avoid record`: roll a pilot through worlds and save each episode."""
 
     seed: int = 0  # episode i uses rng seed [seed, i]
-    episodes: int = 32
+    episodes: int = 32  # episodes to record
     workers: int = 2  # parallel episodes (processes); the output does not depend on it
     pilot: Literal["scripted", "keys", "network"] = "scripted"  # 'network': a checkpoint flies, the scripted pilot labels
     checkpoint: str = ""  # the checkpoint that flies when pilot is 'network' (DAgger)
@@ -248,9 +251,9 @@ class TrainConfig:
 
     seed: int = 0  # weights, batch order and augmentation all follow from it
     epochs: int = 8  # passes over the training clips
-    batch_size: int = 64
+    batch_size: int = 64  # clips per training step
     lr: float = 0.001  # Adam, as in the paper
-    weight_decay: float = 0.0
+    weight_decay: float = 0.0  # Adam's L2 weight decay (the paper uses none)
     class_weights: Literal["none", "balanced"] = "balanced"  # 'balanced': loss weights ~ 1 / class frequency
     flip_augment: bool = True  # mirror half the clips left-right and swap left/right labels
     eval_every: int = 0  # steps between test-split evaluations (metric lines); 0 = ten per run
@@ -287,8 +290,8 @@ class EvalConfig:
     # on 2 cores in-process is as fast, on bigger machines raise it)
     baselines: bool = True  # also fly always-straight and the scripted pilot on the same worlds
     offline: bool = True  # accuracy and confusion matrix on preprocess's splits
-    device: str = "auto"
-    threads: int = 0
+    device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:N'
+    threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
     video_worlds: tuple[str, ...] = ()  # names of worlds to film with --video (default: the first)
 
     def __post_init__(self) -> None:
@@ -302,7 +305,7 @@ class EvalConfig:
 class DaggerConfig:
     """DAgger rounds: the network flies (mixed with the pilot), the scripted pilot labels."""
 
-    rounds: int = 4
+    rounds: int = 4  # DAgger rounds on top of the noise variant
     episodes: int = 24  # new episodes per round
     beta: float = 0.5  # chance per tick that the pilot's command is flown in round 1 ...
     beta_decay: float = 0.5  # ... multiplied by this each further round
@@ -534,3 +537,79 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
 
 def dump_config(cfg: Any) -> str:
     return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+
+
+# ------------------------------------------------------------------------- explaining
+def field_comments(cls: type) -> dict[str, str]:
+    """Each field's comment in the dataclass's source (``name: type = default  # comment``,
+    continued on the comment-only lines below it): the one place fields are documented."""
+    comments: dict[str, str] = {}
+    last = None
+    for line in inspect.getsource(cls).splitlines():
+        m = re.match(r"\s+(\w+): [^#]+?(?:#\s?(.*))?$", line)
+        if m and not line.strip().startswith(("def ", "#", "@")) and m.group(1) in {f.name for f in dataclasses.fields(cls)}:
+            last = m.group(1)
+            comments[last] = (m.group(2) or "").strip()
+        elif last and re.match(r"\s+#", line):
+            comments[last] = (comments[last] + " " + line.strip().lstrip("#").strip()).strip()
+        else:
+            last = None
+    return comments
+
+
+def explain(cfg: Config, section: str | None = None) -> list[dict]:
+    """Every field (of ``section``, or of all sections) with its type, default, current value
+    and its comment: rows for `avoid config --explain` and docs/config.md."""
+    rows: list[dict] = []
+    default = Config()
+
+    def walk(cls, current, base, prefix):
+        hints = typing.get_type_hints(cls)
+        notes = field_comments(cls)
+        for f in dataclasses.fields(cls):
+            value, dflt = getattr(current, f.name), getattr(base, f.name)
+            if dataclasses.is_dataclass(hints[f.name]):
+                walk(hints[f.name], value, dflt, f"{prefix}{f.name}.")
+                continue
+            rows.append({"field": prefix + f.name, "type": _type_name(hints[f.name]), "default": _show(dflt),
+                         "value": _show(value), "doc": notes.get(f.name, ""), "section": cls.__doc__ or ""})
+    names = [f.name for f in dataclasses.fields(Config)]
+    if section is None:
+        walk(Config, cfg, default, "")
+        return rows
+    head = section.split(".")[0]
+    if head not in names:
+        close = difflib.get_close_matches(section, names, n=1)
+        raise ConfigError(f"--explain {section!r}: no such config section; "
+                          + (f"did you mean '{close[0]}'?" if close else f"sections: {', '.join(names)}"))
+    walk(Config, cfg, default, "")
+    return [r for r in rows if r["field"] == section or r["field"].startswith(section + ".")]
+
+
+def _type_name(tp) -> str:
+    text = getattr(tp, "__name__", None) if not typing.get_args(tp) else None
+    return text or str(tp).replace("typing.", "")
+
+
+def _show(value) -> str:
+    if isinstance(value, tuple):
+        value = list(value)
+    return json.dumps(value) if not isinstance(value, str) else value
+
+
+def config_markdown() -> str:
+    """docs/config.md: every section and field, from the dataclasses (tests keep it current)."""
+    lines = ["# Configuration", "",
+             "Generated from `avoidcli/config.py` by `avoid config --explain --markdown > docs/config.md`; "
+             "`tests/test_config.py` fails when it is not current. Every field can be set in a YAML file "
+             "(`--config`) or on the command line (`--set section.field=value`).", ""]
+    section = None
+    for r in explain(Config()):
+        top = r["field"].split(".")[0] if "." in r["field"] else "(top level)"
+        if top != section:
+            section = top
+            lines += ["", "## Top level" if top == "(top level)" else f"## `{top}`", "", r["section"].strip().splitlines()[0] if r["section"] else "", "",
+                      "| field | type | default | meaning |", "|---|---|---|---|"]
+        doc = r["doc"].replace("|", "\\|")
+        lines.append(f"| `{r['field']}` | {r['type'].replace('|', '/')} | `{r['default']}` | {doc} |")
+    return "\n".join(lines).replace("\n\n\n", "\n\n") + "\n"

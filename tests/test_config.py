@@ -48,3 +48,30 @@ def test_dump_round_trips(tmp_path):
     p = tmp_path / "c.yaml"
     p.write_text(dump_config(cfg))
     assert to_dict(load_config(p)) == to_dict(cfg)
+
+
+def test_every_field_is_explained_and_docs_config_md_is_current():
+    import dataclasses
+
+    from avoidcli.config import config_markdown, explain
+
+    rows = explain(Config())
+    assert rows and all(r["doc"] for r in rows), [r["field"] for r in rows if not r["doc"]]
+    assert (REPO / "docs" / "config.md").read_text() == config_markdown(), \
+        "docs/config.md is stale: avoid config --explain --markdown > docs/config.md"
+    n_train = len(dataclasses.fields(Config().train))
+    assert len(explain(Config(), "train")) == n_train
+
+
+def test_config_explain_prints_the_documented_fields(monkeypatch):
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    r = CliRunner().invoke(app, ["config", "--explain", "train", "--set", "train.lr=0.01"], env={"COLUMNS": "300"})
+    assert r.exit_code == 0, r.output
+    for text in ("train.lr", "Adam, as in the paper", "0.001", "0.01", "train.class_weights", "clips per training step"):
+        assert text in r.output, text
+    assert "sim.speed_mps" not in r.output
+    bad = CliRunner().invoke(app, ["config", "--explain", "trian"])
+    assert bad.exit_code == 1 and "no such config section; did you mean 'train'?" in bad.stderr
