@@ -56,6 +56,16 @@ SetOpt = typer.Option(None, "--set", "-s", help="Override a config field, e.g. -
 ProgressOpt = typer.Option(True, "--progress/--no-progress", help="Show progress bars.")
 
 
+def examples(*lines: str) -> str:
+    """A command's epilog: its examples, one paragraph each (the help renderer is markdown)."""
+    return "Examples:\n\n" + "\n\n".join("  " + line for line in lines)
+
+
+def out_option(stage_folder: str):
+    """--out for a stage whose output goes to <run_dir>/<stage_folder> by default."""
+    return typer.Option(None, "--out", "-o", help=f"Output folder (default: <run_dir>/{stage_folder}).")
+
+
 def _fail(message: str) -> None:
     err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(1)
@@ -102,12 +112,11 @@ def _table_plain(columns: list[str], rows: list[list]) -> None:
 
 
 # ---------------------------------------------------------------------- config
-@app.command("config", epilog=(
-    "Examples:\n\n"
-    "  avoid config                                      # the built-in defaults (= configs/quick.yaml)\n\n"
-    "  avoid config -c configs/paper.yaml --set sim.speed_mps=3\n\n"
-    "  avoid config --explain train                       # every train field: type, default, value, meaning\n\n"
-    "  avoid config --explain --markdown > docs/config.md"))
+@app.command("config", epilog=examples(
+    "avoid config                                      # the built-in defaults (= configs/quick.yaml)",
+    "avoid config -c configs/paper.yaml --set sim.speed_mps=3",
+    "avoid config --explain train                       # every train field: type, default, value, meaning",
+    "avoid config --explain --markdown > docs/config.md"))
 @handle_errors
 def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
                explain: bool = typer.Option(False, "--explain", help="Every field with its type, default, value and meaning."),
@@ -135,15 +144,14 @@ def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = S
 
 
 # ------------------------------------------------------------------- gen-world
-@app.command("gen-world", epilog=(
-    "Examples:\n\n"
-    "  avoid gen-world                                     # the quick config's train and test worlds into runs/quick/worlds\n\n"
-    "  avoid gen-world --kind test --count 50 --seed 7 --out /tmp/worlds\n\n"
-    "  avoid gen-world --kind test --count 3 --seed 1000 --prefix canonical --out worlds"))
+@app.command("gen-world", epilog=examples(
+    "avoid gen-world                                     # the quick config's train and test worlds into runs/quick/worlds",
+    "avoid gen-world --kind test --count 50 --seed 7 --out /tmp/worlds",
+    "avoid gen-world --kind test --count 3 --seed 1000 --prefix canonical --out worlds"))
 @handle_errors
 def gen_world_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/worlds)."),
+    out: Optional[Path] = out_option("worlds"),
     kind: List[str] = typer.Option(["train", "test"], "--kind", "-k", help="'train' arenas, 'test' corridors (repeatable)."),
     count: Optional[int] = typer.Option(None, "--count", "-n", help="Worlds per kind (default: gen_world.train_count / test_count)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Generator seed (default: gen_world.seed)."),
@@ -171,16 +179,15 @@ def gen_world_cmd(
 
 
 # ---------------------------------------------------------------------- record
-@app.command("record", epilog=(
-    "Examples:\n\n"
-    "  avoid record --workers 2                          # scripted pilot over <run_dir>/worlds\n\n"
-    "  avoid record --set record.episodes=100 --set record.noise.burst_prob=0.03\n\n"
-    "  avoid record --keys examples/keys/train_demo.keys --worlds worlds --out runs/human/demos"))
+@app.command("record", epilog=examples(
+    "avoid record --workers 2                          # scripted pilot over <run_dir>/worlds",
+    "avoid record --set record.episodes=100 --set record.noise.burst_prob=0.03",
+    "avoid record --keys examples/keys/train_demo.keys --worlds worlds --out runs/human/demos"))
 @handle_errors
 def record_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
     worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="World file or folder (default: <run_dir>/worlds)."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/demos)."),
+    out: Optional[Path] = out_option("demos"),
     workers: Optional[int] = typer.Option(None, "--workers", "-j", help="Parallel episodes (default: record.workers)."),
     keys: Optional[List[Path]] = typer.Option(None, "--keys", help="Replay this human keystroke file (repeatable)."),
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Let this network fly while the scripted pilot labels (DAgger)."),
@@ -283,12 +290,11 @@ def keys_from_episode_cmd(
                   + (", fingerprinted" if rec.fingerprint else ""))
 
 
-@app.command("fly", epilog=(
-    "Examples:\n\n"
-    "  avoid fly --world worlds/train_arena_000.yaml --out my_flight.keys --pilot alice      # you fly, in the terminal\n\n"
-    "  avoid fly --world worlds/train_arena_000.yaml --out slow.keys --slowmo 2              # at half speed\n\n"
-    "  avoid fly --world worlds/train_arena_001.yaml --out synth.keys --synthetic humanlike  # no person: synthetic\n\n"
-    "  avoid record --keys my_flight.keys --worlds worlds --out runs/human/demos             # then replay it"))
+@app.command("fly", epilog=examples(
+    "avoid fly --world worlds/train_arena_000.yaml --out my_flight.keys --pilot alice      # you fly, in the terminal",
+    "avoid fly --world worlds/train_arena_000.yaml --out slow.keys --slowmo 2              # at half speed",
+    "avoid fly --world worlds/train_arena_001.yaml --out synth.keys --synthetic humanlike  # no person: synthetic",
+    "avoid record --keys my_flight.keys --worlds worlds --out runs/human/demos             # then replay it"))
 @handle_errors
 def fly_cmd(
     world: Path = typer.Option(..., "--world", "-w", help="The world file to fly."),
@@ -340,16 +346,15 @@ def merge_cmd(
 
 
 # ------------------------------------------------------------------ preprocess
-@app.command("preprocess", epilog=(
-    "Examples:\n\n"
-    "  avoid preprocess                                  # <run_dir>/demos -> <run_dir>/clips\n\n"
-    "  avoid preprocess --demos runs/a/demos --demos runs/a/dagger1 --out runs/a/clips\n\n"
-    "  avoid preprocess --set preprocess.clip_length=4 --set preprocess.image_size=[48,48]"))
+@app.command("preprocess", epilog=examples(
+    "avoid preprocess                                  # <run_dir>/demos -> <run_dir>/clips",
+    "avoid preprocess --demos runs/a/demos --demos runs/a/dagger1 --out runs/a/clips",
+    "avoid preprocess --set preprocess.clip_length=4 --set preprocess.image_size=[48,48]"))
 @handle_errors
 def preprocess_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
     demos: Optional[List[Path]] = typer.Option(None, "--demos", "-d", help="Demonstrations folder (repeatable; aggregated in order)."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/clips)."),
+    out: Optional[Path] = out_option("clips"),
     progress: bool = ProgressOpt,
 ) -> None:
     """Grayscale, resize, cut clips of T frames, and split 7:3 by episode."""
@@ -371,17 +376,16 @@ def preprocess_cmd(
 
 
 # ----------------------------------------------------------------------- train
-@app.command("train", epilog=(
-    "Examples:\n\n"
-    "  avoid train                                       # <run_dir>/clips -> <run_dir>/train\n\n"
-    "  avoid train --set train.epochs=20 --set train.class_weights=none --device cpu\n\n"
-    "  avoid train --resume                              # continue from `<out>/checkpoint.pt`\n\n"
-    "  torchrun --nproc_per_node 2 --no-python avoid train   # data-parallel (DDP; gloo on CPU, NCCL on GPUs)"))
+@app.command("train", epilog=examples(
+    "avoid train                                       # <run_dir>/clips -> <run_dir>/train",
+    "avoid train --set train.epochs=20 --set train.class_weights=none --device cpu",
+    "avoid train --resume                              # continue from `<out>/checkpoint.pt`",
+    "torchrun --nproc_per_node 2 --no-python avoid train   # data-parallel (DDP; gloo on CPU, NCCL on GPUs)"))
 @handle_errors
 def train_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
     clips: Optional[Path] = typer.Option(None, "--clips", help="preprocess's output folder (default: <run_dir>/clips)."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/train)."),
+    out: Optional[Path] = out_option("train"),
     device: Optional[str] = typer.Option(None, "--device", help="auto (CUDA if present), cpu, cuda, cuda:N."),
     resume: bool = typer.Option(False, "--resume", help="Continue from the checkpoint in --out."),
     progress: bool = ProgressOpt,
@@ -430,16 +434,16 @@ def print_eval_summary(summary: dict, out: Path) -> None:
                   f"results: {out / 'summary.json'}, {out / 'results.jsonl'}")
 
 
-@app.command("eval", epilog=(
-    "Examples:\n\n"
-    "  avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + canonical maps\n\n"
-    "  avoid eval --checkpoint ck.pt --fresh 100 --fresh-seed 7 --no-canonical\n\n"
-    "  avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]\n\n"
-    "  avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 runs/e1 --out runs/quick/eval"))
+@app.command("eval", epilog=examples(
+    "avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + canonical maps",
+    "avoid eval --checkpoint ck.pt --fresh 100 --fresh-seed 7 --no-canonical",
+    # one flight per world, whatever the batch and the processes: sharding and workers give the same results
+    "avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]",
+    "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 runs/e1 --out runs/quick/eval"))
 @handle_errors
 def eval_cmd(
-    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint to fly (default: <run_dir>/train/checkpoint.pt)."),
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
     clips: Optional[Path] = typer.Option(None, "--clips", help="preprocess output for offline accuracy (default: <run_dir>/clips; skipped if absent)."),
     worlds: Optional[List[Path]] = typer.Option(None, "--worlds", "-w", help="World file or folder to fly (repeatable; default: eval.worlds)."),
     fresh: Optional[int] = typer.Option(None, "--fresh", help="Also fly N freshly generated test worlds."),
@@ -449,7 +453,7 @@ def eval_cmd(
     video: bool = typer.Option(False, "--video", help="Film eval.video_worlds (default: the first canonical map)."),
     shard: Optional[str] = typer.Option(None, "--shard", help="Fly only shard K of N of the worlds; join with 'avoid merge'."),
     device: Optional[str] = typer.Option(None, "--device", help="auto, cpu, cuda, cuda:N."),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default: <run_dir>/eval)."),
+    out: Optional[Path] = out_option("eval"),
     progress: bool = ProgressOpt,
 ) -> None:
     """Offline accuracy and closed-loop flights of the network, beside always-straight and the scripted pilot."""
@@ -483,10 +487,9 @@ def eval_cmd(
 
 
 # ---------------------------------------------------------------------- dagger
-@app.command("dagger", epilog=(
-    "Examples:\n\n"
-    "  avoid dagger --checkpoint runs/quick/train/checkpoint.pt --demos runs/quick/demos\n\n"
-    "  avoid dagger --checkpoint ck.pt --demos d1 --set dagger.rounds=4 --set dagger.beta=0.3 --out runs/dagger"))
+@app.command("dagger", epilog=examples(
+    "avoid dagger --checkpoint runs/quick/train/checkpoint.pt --demos runs/quick/demos",
+    "avoid dagger --checkpoint ck.pt --demos d1 --set dagger.rounds=4 --set dagger.beta=0.3 --out runs/dagger"))
 @handle_errors
 def dagger_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
@@ -517,10 +520,9 @@ def dagger_cmd(
 
 
 # -------------------------------------------------------------------- pipeline
-@app.command("pipeline", epilog=(
-    "Examples:\n\n"
-    "  avoid pipeline                                    # the quick run: every stage and remedy, ~10 min on 2 cores\n\n"
-    "  avoid pipeline --config configs/paper.yaml"))
+@app.command("pipeline", epilog=examples(
+    "avoid pipeline                                    # the quick run: every stage and remedy, ~10 min on 2 cores",
+    "avoid pipeline --config configs/paper.yaml"))
 @handle_errors
 def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
                  reuse_baselines: bool = typer.Option(True, "--reuse-baselines/--no-reuse-baselines", help=(
@@ -574,11 +576,10 @@ def study_cmd(name: str = typer.Argument(..., help="density, appearance, checkpo
     console.print(f"wrote {run / 'studies' / name}/study.json and study.png")
 
 
-@app.command("manifest", epilog=(
-    "Examples:\n\n"
-    "  avoid manifest runs/quick                          # write runs/quick/run-manifest.json\n\n"
-    "  avoid manifest runs/quick --check                  # has any file changed since it was written?\n\n"
-    "  avoid manifest runs/a --compare runs/b             # are two runs the same, artifact by artifact?"))
+@app.command("manifest", epilog=examples(
+    "avoid manifest runs/quick                          # write runs/quick/run-manifest.json",
+    "avoid manifest runs/quick --check                  # has any file changed since it was written?",
+    "avoid manifest runs/a --compare runs/b             # are two runs the same, artifact by artifact?"))
 @handle_errors
 def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, with --compare, a run-manifest.json)."),
                  compare: Optional[Path] = typer.Option(None, "--compare", help="Another run folder or run-manifest.json."),

@@ -28,7 +28,7 @@ from typing import Any, Literal
 import yaml
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import MAX_YAML_BYTES, check_yaml_limits, read_text
+from avoidcli.util.fileio import check_yaml_limits, read_yaml
 
 
 # --------------------------------------------------------------------------- worlds
@@ -514,16 +514,8 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         source = str(path)
         if not path.is_file():
             raise ConfigError(f"{path}: config file not found; pass an existing file, e.g. --config configs/quick.yaml")
-        text = read_text(path, "config file", MAX_YAML_BYTES)
-        check_yaml_limits(text, str(path), "config file")
-        try:
-            loaded = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            line = f" line {mark.line + 1}" if mark else ""
-            raise ConfigError(f"{path}:{line} is not valid YAML; fix the syntax there") from None
-        except (ValueError, RecursionError) as e:  # past the limits above all the same: still one line
-            raise ConfigError(f"{path}: cannot be parsed ({type(e).__name__}: {str(e)[:100]}); fix the file") from e
+        # the pure-Python loader, as before: PyYAML's C loader reads some odd scalars differently
+        loaded = read_yaml(path, "config file", "fix the syntax there", ConfigError, yaml.SafeLoader)
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):

@@ -273,10 +273,8 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
 
     def checkpoints_body(st: dict) -> None:
         rows = st["rows"]
-        add("| step | offline test acc | unseen maps crossed |\n|---|---|---|")
-        for r in rows:
-            add(f"| {r['step']} | {_pct(r['test_acc'])} | {format_group(r)} |")
-        add("")
+        add(md_table(["step", "offline test acc", "unseen maps crossed"],
+                     [[r["step"], _pct(r["test_acc"]), format_group(r)] for r in rows]))
         accs = [r["test_acc"] for r in rows]
         wins = [r["successes"] for r in rows]
         n = rows[0]["worlds"]
@@ -292,10 +290,9 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
                           "unseen maps it crossed.", checkpoints_body)
 
     def split_body(st: dict) -> None:
-        add("| split | train acc | test acc | test clips sharing all but one frame with a training clip |\n|---|---|---|---|")
-        for r in st["rows"]:
-            add(f"| by {r['split']} | {_pct(r['train_acc'])} | {_pct(r['test_acc'])} | {_pct(r['test_overlapping_train'])} |")
-        add("")
+        add(md_table(["split", "train acc", "test acc", "test clips sharing all but one frame with a training clip"],
+                     [[f"by {r['split']}", _pct(r["train_acc"]), _pct(r["test_acc"]), _pct(r["test_overlapping_train"])]
+                      for r in st["rows"]]))
         by = {r["split"]: r for r in st["rows"]}
         if "episode" in by and "clip" in by:
             add(split_verdict(by, meta["clip_length"] if meta else run_cfg.preprocess.clip_length))
@@ -305,10 +302,8 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
                   "config and budget.", split_body)
 
     def models_body(st: dict) -> None:
-        add("| model | data | offline test acc | unseen maps crossed |\n|---|---|---|---|")
-        for r in st["rows"]:
-            add(f"| {r['kind']} | {r['data']} | {_pct(r['test_acc'])} | {format_group(r)} |")
-        add("")
+        add(md_table(["model", "data", "offline test acc", "unseen maps crossed"],
+                     [[r["kind"], r["data"], _pct(r["test_acc"]), format_group(r)] for r in st["rows"]]))
 
     study_section("models", "## 8. What the journal version compared: model families\n", lambda st: (
         ": every model.kind trained from scratch with the same data, split and budget "
@@ -319,16 +314,14 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         + "."), models_body)
 
     def data_body(st: dict) -> None:
-        add("| minutes | frames | offline test acc | unseen maps crossed |\n|---|---|---|---|")
-        for r in st["rows"]:
-            add(f"| {r['minutes']:g} | {r['frames']:,} | {_pct(r['test_acc'])} | {format_group(r)} |")
+        cells = [[f"{r['minutes']:g}", f"{r['frames']:,}", _pct(r["test_acc"]), format_group(r)] for r in st["rows"]]
         # The whole bc data set on the same fresh worlds: the checkpoints study flew bc's final checkpoint
         # on worlds of the same seed and count; shown only where the worlds are provably the same.
         if ckpts and meta and _same_worlds(studies / "checkpoints" / "worlds", studies / "data" / "worlds"):
             last = ckpts["rows"][-1]
-            add(f"| {meta['frames'] / 15 / 60:.0f} (all of bc; checkpoints study, same worlds) | {meta['frames']:,} | "
-                f"{_pct(last['test_acc'])} | {format_group(last)} |")
-        add("")
+            cells.append([f"{meta['frames'] / fps / 60:.0f} (all of bc; checkpoints study, same worlds)",
+                          f"{meta['frames']:,}", _pct(last["test_acc"]), format_group(last)])
+        add(md_table(["minutes", "frames", "offline test acc", "unseen maps crossed"], cells))
 
     study_section("data", "## 9. Data efficiency\n",
                   ": the 3D-CNN, plain behaviour cloning with bc's training config, on the first N minutes of "
@@ -362,6 +355,12 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     text = "\n".join(L)
     write_text(out, text)
     return out
+
+
+def md_table(columns: list[str], rows: list[list]) -> str:
+    """A markdown table, and the blank line after it."""
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    return "\n".join(lines + ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]) + "\n"
 
 
 def _same_worlds(a: Path, b: Path) -> bool:

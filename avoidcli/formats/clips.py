@@ -6,8 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avoidcli.errors import AvoidError
-from avoidcli.formats.header import read_json
+from avoidcli.formats.header import read_stage_output
 from avoidcli.util.fileio import check_file_hashes
 from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META
 
@@ -24,12 +23,8 @@ class ClipData:
     def __init__(self, folder: str | Path, verify: bool = True):
         folder = Path(folder)
         meta_path = folder / CLIP_META
-        if not folder.is_dir():
-            raise AvoidError(f"{folder}: clips folder not found; run 'avoid preprocess --out {folder}' first")
-        if not meta_path.is_file():
-            raise AvoidError(f"{meta_path}: missing; {folder} is not a finished 'avoid preprocess' output")
         fix = f"run 'avoid preprocess --out {folder}' again"
-        self.meta = read_json(meta_path, CLIPS_FORMAT, CLIPS_VERSION, fix)
+        self.meta = read_stage_output(folder, CLIP_META, CLIPS_FORMAT, CLIPS_VERSION, "clips", "avoid preprocess", fix)
         if verify:  # one read of each file: cheap next to training on it
             check_file_hashes(folder, self.meta.get("files"), meta_path, fix)
         self.folder = folder

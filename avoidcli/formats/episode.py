@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli.errors import AvoidError
-from avoidcli.formats.header import check_header, read_json
+from avoidcli.formats.header import check_header, read_stage_output
 from avoidcli.util.fileio import failure_kind, sha256_bytes
 from avoidcli.util.paths import MANIFEST
 
@@ -72,10 +72,6 @@ def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: 
 
 
 def read_manifest(demos_dir: str | Path) -> dict:
-    demos_dir = Path(demos_dir)
-    path = demos_dir / MANIFEST
-    if not demos_dir.is_dir():
-        raise AvoidError(f"{demos_dir}: demonstrations folder not found; run 'avoid record --out {demos_dir}' first")
-    if not path.is_file():
-        raise AvoidError(f"{path}: missing; {demos_dir} is not a finished 'avoid record' output (rerun record to finish it)")
-    return read_json(path, DEMOS_FORMAT, DEMOS_VERSION, f"rerun 'avoid record --out {demos_dir}' (finished episodes are reused)")
+    """A finished demonstrations folder's manifest (avoid.demos), checked."""
+    return read_stage_output(demos_dir, MANIFEST, DEMOS_FORMAT, DEMOS_VERSION, "demonstrations", "avoid record",
+                             f"rerun 'avoid record --out {demos_dir}' (finished episodes are reused)")

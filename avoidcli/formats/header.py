@@ -39,3 +39,16 @@ def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
     except (ValueError, RecursionError) as e:  # a 5,000-digit integer, or nesting deeper than Python parses
         raise AvoidError(f"{path}: cannot be parsed as JSON ({type(e).__name__}: {str(e)[:80]}); {fix}") from e
     return check_header(data, fmt, version, path, fix)
+
+
+def read_stage_output(folder: str | Path, name: str, fmt: str, version: int, what: str, command: str,
+                      fix: str) -> dict:
+    """The manifest ``name`` of a stage's output ``folder`` (``what``: the folder's kind, for the
+    message; ``command``: the stage that writes it), checked; one line naming what is missing."""
+    folder = Path(folder)
+    path = folder / name
+    if not folder.is_dir():
+        raise AvoidError(f"{folder}: {what} folder not found; run '{command} --out {folder}' first")
+    if not path.is_file():
+        raise AvoidError(f"{path}: missing; {folder} is not a finished '{command}' output ({fix})")
+    return read_json(path, fmt, version, fix)

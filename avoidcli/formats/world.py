@@ -41,9 +41,7 @@ import yaml
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.util.fileio import (
-    MAX_YAML_BYTES,
-    check_yaml_limits,
-    read_text,
+    read_yaml,
     sha256_bytes,
 )
 
@@ -259,17 +257,7 @@ def load_world(path: str | Path) -> World:
     path = Path(path)
     if not path.is_file():
         raise WorldError(f"{path}: world file not found; generate worlds with 'avoid gen-world --out {path.parent}'")
-    text = read_text(path, "world file", MAX_YAML_BYTES)
-    check_yaml_limits(text, str(path), "world file")
-    try:
-        data = yaml.load(text, Loader=_YAML_LOADER)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        line = f" line {mark.line + 1}:" if mark else ""
-        raise WorldError(f"{path}:{line} not valid YAML; fix the syntax or regenerate with 'avoid gen-world'") from None
-    except (ValueError, RecursionError) as e:  # past the limits above all the same: still one line
-        raise WorldError(f"{path}: cannot be parsed ({type(e).__name__}: {str(e)[:100]}); regenerate it with "
-                         "'avoid gen-world'") from e
+    data = read_yaml(path, "world file", "fix the syntax or regenerate it with 'avoid gen-world'", WorldError, _YAML_LOADER)
     return world_from_dict(data, str(path))
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
+import yaml
 
 from avoidcli.errors import AvoidError
 
@@ -243,3 +244,18 @@ def save_npz(path: str | Path, arrays: dict[str, Any]) -> None:
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
                 with zf.open(info, "w", force_zip64=True) as f:
                     np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
+
+
+def read_yaml(path: Path, what: str, fix: str, error=AvoidError, loader=None):
+    """A YAML file a user wrote (config, world), parsed, or one line naming the file and line:
+    refused above MAX_YAML_BYTES before it is read, and past Python's limits before it is parsed."""
+    text = read_text(path, what, MAX_YAML_BYTES)
+    check_yaml_limits(text, str(path), what)
+    try:
+        return yaml.load(text, Loader=loader or getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        line = f" line {mark.line + 1}:" if mark else ""
+        raise error(f"{path}:{line} not valid YAML; {fix}") from None
+    except (ValueError, RecursionError) as e:  # past the limits above all the same: still one line
+        raise error(f"{path}: cannot be parsed ({type(e).__name__}: {str(e)[:100]}); {fix}") from e
