@@ -23,9 +23,12 @@ from avoidcli.config import explain as explain_fields
 from avoidcli.errors import AvoidError
 from avoidcli.formats.shards import parse_shard
 from avoidcli.util.paths import (
+    CHECKPOINT,
     CLIPS_DIR,
+    CURVES,
     DEMOS_DIR,
     EVAL_DIR,
+    METRICS,
     TRAIN_DIR,
     WORLDS_DIR,
     stage_dir,
@@ -404,14 +407,14 @@ def train_cmd(
     if r.get("rank", 0) != 0:  # under torchrun, rank 0 reports
         return
     if resume:  # says which step the run went on from: 0 means the checkpoint was not there
-        console.print(f"resumed from step {r['resumed_from_step']} of {out / train.CHECKPOINT}: "
+        console.print(f"resumed from step {r['resumed_from_step']} of {out / CHECKPOINT}: "
                       f"{r['steps_run']} steps run now", highlight=False)
     console.print(f"[bold]train: {r['steps']} steps on {r['device']} ({r['amp']}), "
                   f"{r['train_clips']} train / {r['test_clips']} test clips -> {r['checkpoint']}[/]", highlight=False)
     _table_plain(["step", "epoch", "train loss", "train acc", "test loss", "test acc", "clips/s", "time (s)"],
                  [[r["step"], r["epoch"], r["train/loss"], r["train/acc"], r["test/loss"], r["test/acc"],
                    r["clips_per_s"], r["time_s"]]])
-    console.print(f"curves: {out / train.CURVES}; metrics: {out / train.METRICS}")
+    console.print(f"curves: {out / CURVES}; metrics: {out / METRICS}")
 
 
 # ------------------------------------------------------------------------ eval
@@ -473,7 +476,7 @@ def eval_cmd(
         ec.batch_size = batch_size
     if device:
         ec.device = device
-    checkpoint = checkpoint or stage_dir(cfg.run_dir, TRAIN_DIR) / "checkpoint.pt"
+    checkpoint = checkpoint or stage_dir(cfg.run_dir, TRAIN_DIR) / CHECKPOINT
     clips = clips or stage_dir(cfg.run_dir, CLIPS_DIR)
     if not clips.is_dir():
         clips = None
@@ -514,7 +517,7 @@ def dagger_cmd(
                       f"{res['train']['train_clips']} train clips, test acc {100 * res['train']['test/acc']:.1f}% "
                       f"-> {res['checkpoint']}", highlight=False)
         if res["eval"]:
-            print_eval_summary(res["eval"], Path(res["dir"]) / "eval")
+            print_eval_summary(res["eval"], Path(res["dir"]) / EVAL_DIR)
 
     dagger.run(cfg, worlds, list(demos), checkpoint, out, evaluate_rounds, progress, on_round)
 

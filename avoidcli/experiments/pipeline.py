@@ -33,7 +33,18 @@ from avoidcli.stages import eval as evaluate
 from avoidcli.stages import manifest as repro
 from avoidcli.stages import preprocess as clips
 from avoidcli.util.fileio import check_free_disk, write_json, write_text
-from avoidcli.util.paths import BASELINES_DIR, RESOLVED_CONFIG, WORLDS_DIR
+from avoidcli.util.paths import (
+    BASELINES_DIR,
+    CHECKPOINT,
+    CLIPS_DIR,
+    DEMOS_DIR,
+    EVAL_DIR,
+    REPORT_JSON,
+    REPORT_MD,
+    RESOLVED_CONFIG,
+    TRAIN_DIR,
+    WORLDS_DIR,
+)
 from avoidcli.util.provenance import code_version, machine_info
 from avoidcli.util.stats import format_group
 
@@ -97,22 +108,22 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         d = run_dir / name
         stages = {}
         if demos_dirs is None:
-            record.run(vcfg, worlds, d / "demos", progress=progress)
-            demos_dirs = [d / "demos"]
+            record.run(vcfg, worlds, d / DEMOS_DIR, progress=progress)
+            demos_dirs = [d / DEMOS_DIR]
             stages["record"] = time.perf_counter() - t0
         t = time.perf_counter()
-        meta = clips.run(vcfg, demos_dirs, d / "clips", progress=progress)
+        meta = clips.run(vcfg, demos_dirs, d / CLIPS_DIR, progress=progress)
         stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
-        train.run(vcfg, d / "clips", d / "train", progress=progress)
+        train.run(vcfg, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
         stages["train"], t = time.perf_counter() - t, time.perf_counter()
-        ck = d / "train" / train.CHECKPOINT
-        s = evaluate.run(vcfg, ck, d / "eval", clips_dir=d / "clips", progress=progress, baseline_cache=baselines)
+        ck = d / TRAIN_DIR / CHECKPOINT
+        s = evaluate.run(vcfg, ck, d / EVAL_DIR, clips_dir=d / CLIPS_DIR, progress=progress, baseline_cache=baselines)
         stages["eval"] = time.perf_counter() - t
-        s["_dir"] = str(d / "eval")
+        s["_dir"] = str(d / EVAL_DIR)
         summaries[name] = s
         rows.append(variant_row(name, s, meta, time.perf_counter() - t0, stages))
         log(_one_line(rows[-1]))
-        return ck, d / "demos"
+        return ck, d / DEMOS_DIR
 
     log("[2/4] plain behaviour cloning (bc)")
     bc = copy.deepcopy(cfg)
@@ -130,7 +141,7 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         def on_round(res):
             name = f"dagger{res['round']}"
             elapsed, round_start[0] = time.perf_counter() - round_start[0], time.perf_counter()
-            res["eval"]["_dir"] = str(Path(res["dir"]) / "eval")
+            res["eval"]["_dir"] = str(Path(res["dir"]) / EVAL_DIR)
             summaries[name] = res["eval"]
             rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
             log(_one_line(rows[-1]))
@@ -144,8 +155,8 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
               "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
               "gen_world_s": round(gen_world_s, 1),
               "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}
-    write_json(run_dir / "report.json", report)
-    write_text(run_dir / "report.md", report_markdown(report))
+    write_json(run_dir / REPORT_JSON, report)
+    write_text(run_dir / REPORT_MD, report_markdown(report))
 
     repro.write(run_dir)  # content hashes of every artifact: compare two runs with 'avoid manifest A --compare B'
     return report

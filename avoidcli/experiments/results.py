@@ -39,7 +39,21 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import RESOLVED_CONFIG
+from avoidcli.util.paths import (
+    CHECKPOINT,
+    CLIP_META,
+    CLIPS_DIR,
+    CURVES,
+    EVAL_DIR,
+    REPORT_JSON,
+    RESOLVED_CONFIG,
+    STUDIES_DIR,
+    STUDY_JSON,
+    SUMMARY,
+    TRAIN_DIR,
+    TRAJECTORIES_PNG,
+    WORLDS_DIR,
+)
 from avoidcli.util.provenance import code_version, describe_machine
 from avoidcli.util.stats import format_group
 
@@ -53,9 +67,9 @@ def _load(path: Path) -> dict | None:
 
     if not path.is_file():
         return None
-    if path.name == "summary.json":
+    if path.name == SUMMARY:
         return load_summary(path)
-    fmt, version, fix = {"report.json": (REPORT_FORMAT, REPORT_VERSION, "run 'avoid pipeline' again"),
+    fmt, version, fix = {REPORT_JSON: (REPORT_FORMAT, REPORT_VERSION, "run 'avoid pipeline' again"),
                          "meta.json": (CLIPS_FORMAT, CLIPS_VERSION, "run 'avoid preprocess' again"),
                          "study.json": (STUDY_FORMAT, STUDY_VERSION, "run 'avoid study' again")}[path.name]
     return read_json(path, fmt, version, fix)
@@ -154,7 +168,7 @@ def write_shipped_manifest(dst: Path) -> None:
 def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = None,
           ship_to: str | Path = SHIPPED_CHECKPOINT) -> Path:
     run_dir, out, ship_to = Path(run_dir), Path(out), Path(ship_to)
-    report = _load(run_dir / "report.json")
+    report = _load(run_dir / REPORT_JSON)
     if report is None:
         raise AvoidError(f"{run_dir / 'report.json'}: not found; run 'make paper' (avoid pipeline --config configs/paper.yaml) first")
     docs = out.parent
@@ -169,13 +183,13 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     rows = {r["variant"]: r for r in report["rows"]}
     bc = rows.get("bc")
     final = report["final"]
-    bc_sum = _load(run_dir / "bc" / "eval" / "summary.json")
-    final_sum = _load(Path(final["eval_dir"]) / "summary.json")
-    meta = _load(run_dir / "bc" / "clips" / "meta.json")
+    bc_sum = _load(run_dir / "bc" / EVAL_DIR / SUMMARY)
+    final_sum = _load(Path(final["eval_dir"]) / SUMMARY)
+    meta = _load(run_dir / "bc" / CLIPS_DIR / CLIP_META)
     L = []
     add = L.append
     add("# Results: the paper's experiment at its own scale, and beyond\n")
-    study_codes = sorted({_load(p).get("code", "not recorded") for p in sorted((run_dir / "studies").glob("*/study.json"))})
+    study_codes = sorted({_load(p).get("code", "not recorded") for p in sorted((run_dir / STUDIES_DIR).glob("*/study.json"))})
     machine = describe_machine(report.get("machine"))
     run_cfg = _run_config(run_dir)
     fps = run_cfg.sim.control_hz if run_cfg else 15
@@ -207,7 +221,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         for n, row in zip(names, conf):
             add(f"| **{n}** | " + " | ".join(str(v) for v in row) + " |")
         add("")
-    curves = run_dir / "bc" / "train" / "curves.png"
+    curves = run_dir / "bc" / TRAIN_DIR / CURVES
     if curves.is_file():
         add(f"Loss and accuracy during training (like the paper's Figure 4), `{run_dir}/bc/train/curves.png`:\n")
         add(f"![bc training curves]({_copy(curves, images, 'bc_curves.png', docs)})\n")
@@ -221,7 +235,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add("| variant | train clips | offline test acc | unseen maps crossed | canonical | mean progress of crashed flights (m) | mean min clearance (m) |")
     add("|---|---|---|---|---|---|---|")
     for r in report["rows"]:
-        s = _load(Path(r["eval_dir"]) / "summary.json") if r.get("eval_dir") else bc_sum
+        s = _load(Path(r["eval_dir"]) / SUMMARY) if r.get("eval_dir") else bc_sum
         pol = "network"
         if r["variant"].startswith("baseline: "):
             pol = r["variant"].split(": ")[1]
@@ -229,12 +243,12 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add(f"| {r['variant']} | {r.get('train_clips', '-')} | {_pct(r.get('test_acc'))} | {format_group(r['unseen'])} | "
             f"{format_group(r['canonical'])} | {_metres(u.get('mean_crash_progress_m'))} | {_metres(u.get('mean_min_clearance_m'))} |")
     add("")
-    traj = Path(final["eval_dir"]) / "trajectories.png"
+    traj = Path(final["eval_dir"]) / TRAJECTORIES_PNG
     if traj.is_file():
         add(f"The final network ({final['variant']}) on the canonical maps (like the paper's Figures 5 and 6; blue: network, "
             f"green: scripted pilot, red: always-straight; a cross marks a crash), `{show(final['eval_dir'])}/trajectories.png`:\n")
         add(f"![final trajectories]({_copy(traj, images, 'final_trajectories.png', docs)})\n")
-    bc_traj = run_dir / "bc" / "eval" / "trajectories.png"
+    bc_traj = run_dir / "bc" / EVAL_DIR / TRAJECTORIES_PNG
     if bc_traj.is_file():
         add("Plain behaviour cloning on the same maps:\n")
         add(f"![bc trajectories]({_copy(bc_traj, images, 'bc_trajectories.png', docs)})\n")
@@ -248,10 +262,10 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     add("")
 
     # ---- studies: each section names its command and file, then shows the study or says it has not run
-    studies = run_dir / "studies"
+    studies = run_dir / STUDIES_DIR
 
     def study_section(name: str, heading: str, about, body) -> dict | None:
-        study = _load(studies / name / "study.json")
+        study = _load(studies / name / STUDY_JSON)
         add(heading)
         about = about(study) if callable(about) else about
         add(f"Command: `avoid study {name} --config configs/paper.yaml` (file `{studies}/{name}/study.json`){about}\n")
@@ -310,14 +324,14 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         f"({st['rows'][0]['epochs'] if st else '?'} epochs), once on plain behaviour cloning's clips and once on the "
         "final variant's clips (the remedy's aggregated demonstrations; those were collected while the 3D-CNN flew, so "
         "for the other kinds this is the remedy's data, not a DAgger run of their own). Closed loop on fresh unseen maps"
-        + (" (the same ones as sections 6 and 9)" if _same_worlds(studies / "models" / "worlds", studies / "checkpoints" / "worlds") else "")
+        + (" (the same ones as sections 6 and 9)" if _same_worlds(studies / "models" / WORLDS_DIR, studies / "checkpoints" / WORLDS_DIR) else "")
         + "."), models_body)
 
     def data_body(st: dict) -> None:
         cells = [[f"{r['minutes']:g}", f"{r['frames']:,}", _pct(r["test_acc"]), format_group(r)] for r in st["rows"]]
         # The whole bc data set on the same fresh worlds: the checkpoints study flew bc's final checkpoint
         # on worlds of the same seed and count; shown only where the worlds are provably the same.
-        if ckpts and meta and _same_worlds(studies / "checkpoints" / "worlds", studies / "data" / "worlds"):
+        if ckpts and meta and _same_worlds(studies / "checkpoints" / WORLDS_DIR, studies / "data" / WORLDS_DIR):
             last = ckpts["rows"][-1]
             cells.append([f"{meta['frames'] / fps / 60:.0f} (all of bc; checkpoints study, same worlds)",
                           f"{meta['frames']:,}", _pct(last["test_acc"]), format_group(last)])
@@ -345,7 +359,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add(f"The closed-loop target is not reached. Tried, on the same 100 unseen maps: {tried} (section 2).\n")
 
     # ---- shipped checkpoint
-    ck = Path(final["eval_dir"]).parent / "train" / "checkpoint.pt"
+    ck = Path(final["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
     if ck.is_file():
         sha = ship_checkpoint(ck, ship_to)
         add("## 11. The shipped checkpoint\n")

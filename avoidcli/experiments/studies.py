@@ -55,7 +55,18 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import WORLDS_DIR
+from avoidcli.util.paths import (
+    CHECKPOINT,
+    CLIPS_DIR,
+    DEMOS_DIR,
+    EVAL_DIR,
+    REPORT_JSON,
+    STUDIES_DIR,
+    STUDY_JSON,
+    STUDY_PNG,
+    TRAIN_DIR,
+    WORLDS_DIR,
+)
 from avoidcli.util.provenance import code_version
 
 STUDIES = ("density", "appearance", "checkpoints", "split", "models", "data")
@@ -73,9 +84,9 @@ APPEARANCE = {
 def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
     """The pipeline's final variant and its checkpoint, from report.json."""
 
-    final = read_json(run_dir / "report.json", REPORT_FORMAT, REPORT_VERSION,
+    final = read_json(run_dir / REPORT_JSON, REPORT_FORMAT, REPORT_VERSION,
                       f"run 'avoid pipeline --set run_dir={run_dir}' first")["final"]
-    ck = Path(final["eval_dir"]).parent / "train" / "checkpoint.pt"
+    ck = Path(final["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
     if not ck.is_file():
         raise AvoidError(f"{ck}: the final variant's checkpoint is missing; rerun the pipeline")
     return final["variant"], ck
@@ -112,7 +123,7 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
     if name not in STUDIES:
         raise AvoidError(f"unknown study '{name}'; choose one of: {', '.join(STUDIES)}")
     run_dir = Path(run_dir)
-    out = run_dir / "studies" / name
+    out = run_dir / STUDIES_DIR / name
     out.mkdir(parents=True, exist_ok=True)
     sc = cfg.study
 
@@ -126,8 +137,8 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
                   else list(APPEARANCE.items()))
         for i, (label, overrides) in enumerate(points):
             log(f"  {name}: {label}")
-            worlds = _fresh_worlds(cfg, out / f"point{i}" / "worlds", sc.worlds_per_point, sc.seed + i, overrides)
-            s = _fly(cfg, ck, worlds, out / f"point{i}" / "eval", True, progress)
+            worlds = _fresh_worlds(cfg, out / f"point{i}" / WORLDS_DIR, sc.worlds_per_point, sc.seed + i, overrides)
+            s = _fly(cfg, ck, worlds, out / f"point{i}" / EVAL_DIR, True, progress)
             key = {"density": overrides["obstacle_density"]} if name == "density" else {"variant": label, "overrides": overrides}
             rows += _rows(s, **key)
         result["rows"] = rows
@@ -139,23 +150,23 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
         result["rows"] = _data(cfg, run_dir, out, progress, log)
     else:
         result["rows"] = _split(cfg, run_dir, out, progress, log)
-    write_json(out / "study.json", result)
+    write_json(out / STUDY_JSON, result)
     write_text(out / "config.yaml", dump_config(cfg))
-    plot_study(result, out / "study.png")
+    plot_study(result, out / STUDY_PNG)
     return result
 
 
 def _checkpoints(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
     variant = cfg.study.checkpoints_variant
-    kept = sorted((run_dir / variant / "train" / "checkpoints").glob("step_*.pt"))
+    kept = sorted((run_dir / variant / TRAIN_DIR / "checkpoints").glob("step_*.pt"))
     if not kept:
         raise AvoidError(f"{run_dir / variant / 'train' / 'checkpoints'}: no kept checkpoints; "
                          f"run the pipeline with train.keep_checkpoints=true")
-    worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
+    worlds = _fresh_worlds(cfg, out / WORLDS_DIR, cfg.study.worlds_per_point, cfg.study.seed)
     rows = []
     for ck in kept:
         log(f"  checkpoints: {ck.name}")
-        score = _score(cfg, ck, run_dir / variant / "clips", worlds, out / ck.stem, progress)
+        score = _score(cfg, ck, run_dir / variant / CLIPS_DIR, worlds, out / ck.stem, progress)
         rows.append({"checkpoint": ck.name, "step": int(ck.stem.split("_")[1]), "sha256": sha256_file(ck), **score})
     return rows
 
@@ -164,18 +175,18 @@ def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[d
     """Train on the bc variant's demonstrations split by clip, with bc's own config and budget."""
 
     bc = run_dir / "bc"
-    if not (bc / "demos").is_dir():
+    if not (bc / DEMOS_DIR).is_dir():
         raise AvoidError(f"{bc / 'demos'}: not found; the split study needs a pipeline run's bc variant")
     rows = []
     for split in ("episode", "clip"):
         c = copy.deepcopy(cfg)
         c.preprocess.split = split
         if split == "episode":  # the pipeline already made it: reuse its clips and checkpoint
-            clips_dir, ck = bc / "clips", bc / "train" / "checkpoint.pt"
+            clips_dir, ck = bc / CLIPS_DIR, bc / TRAIN_DIR / CHECKPOINT
         else:
             log("  split: preprocess and train with the split by clip")
-            clips_dir, ck = out / "clips_by_clip", out / "train_by_clip" / "checkpoint.pt"
-            clips.run(c, [bc / "demos"], clips_dir, progress=progress)
+            clips_dir, ck = out / "clips_by_clip", out / "train_by_clip" / CHECKPOINT
+            clips.run(c, [bc / DEMOS_DIR], clips_dir, progress=progress)
             train.run(c, clips_dir, ck.parent, progress=progress)
         off = offline_accuracy(ck, clips_dir, cfg.eval.device)
         data = ClipData(clips_dir)
@@ -196,16 +207,16 @@ def _score(c: Config, ck: Path, clips_dir: Path, worlds: Path, out: Path, progre
 
 def _train_and_fly(c: Config, clips_dir: Path, out: Path, worlds: Path, progress: bool) -> dict:
 
-    train.run(c, clips_dir, out / "train", progress=progress)
-    ck = out / "train" / train.CHECKPOINT
-    return {**_score(c, ck, clips_dir, worlds, out / "eval", progress), "checkpoint": str(ck)}
+    train.run(c, clips_dir, out / TRAIN_DIR, progress=progress)
+    ck = out / TRAIN_DIR / CHECKPOINT
+    return {**_score(c, ck, clips_dir, worlds, out / EVAL_DIR, progress), "checkpoint": str(ck)}
 
 
 def _models(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
     final, _ = final_checkpoint(run_dir)
-    worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
+    worlds = _fresh_worlds(cfg, out / WORLDS_DIR, cfg.study.worlds_per_point, cfg.study.seed)
     rows = []
-    for data_name, clips_dir in (("bc", run_dir / "bc" / "clips"), (final, run_dir / final / "clips")):
+    for data_name, clips_dir in (("bc", run_dir / "bc" / CLIPS_DIR), (final, run_dir / final / CLIPS_DIR)):
         for kind in cfg.study.model_kinds:
             log(f"  models: {kind} on {data_name}'s clips")
             c = copy.deepcopy(cfg)
@@ -217,9 +228,9 @@ def _models(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[
 
 def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[dict]:
 
-    worlds = _fresh_worlds(cfg, out / "worlds", cfg.study.worlds_per_point, cfg.study.seed)
+    worlds = _fresh_worlds(cfg, out / WORLDS_DIR, cfg.study.worlds_per_point, cfg.study.seed)
 
-    bc_meta = ClipData(run_dir / "bc" / "clips").meta
+    bc_meta = ClipData(run_dir / "bc" / CLIPS_DIR).meta
     per_episode = bc_meta["frames"] / len(bc_meta["episodes"])
     rows = []
     for minutes in cfg.study.data_minutes:
@@ -229,10 +240,10 @@ def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[di
         c.train.keep_checkpoints = False
         d = out / f"min{minutes:g}"
         log(f"  data: {minutes:g} min ({c.record.episodes} episodes)")
-        record.run(c, run_dir / WORLDS_DIR, d / "demos", progress=progress)
-        meta = clips.run(c, [d / "demos"], d / "clips", progress=progress)
+        record.run(c, run_dir / WORLDS_DIR, d / DEMOS_DIR, progress=progress)
+        meta = clips.run(c, [d / DEMOS_DIR], d / CLIPS_DIR, progress=progress)
         rows.append({"minutes": minutes, "episodes": c.record.episodes, "frames": meta["frames"],
-                     **_train_and_fly(c, d / "clips", d, worlds, progress)})
+                     **_train_and_fly(c, d / CLIPS_DIR, d, worlds, progress)})
     return rows
 
 

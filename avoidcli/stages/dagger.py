@@ -23,6 +23,7 @@ from avoidcli.errors import AvoidError
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import preprocess as clips
 from avoidcli.stages import record, train
+from avoidcli.util.paths import CHECKPOINT, CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR
 
 
 def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
@@ -50,15 +51,15 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         rc = round_config(cfg, r, str(checkpoint))
         d = out / f"dagger{r}"
         stages, t = {}, time.perf_counter()
-        rec = record.run(rc, worlds, d / "demos", progress=progress)
-        demos.append(d / "demos")
+        rec = record.run(rc, worlds, d / DEMOS_DIR, progress=progress)
+        demos.append(d / DEMOS_DIR)
         stages["record"], t = time.perf_counter() - t, time.perf_counter()
-        meta = clips.run(rc, demos, d / "clips", progress=progress)
+        meta = clips.run(rc, demos, d / CLIPS_DIR, progress=progress)
         stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
-        tr = train.run(rc, d / "clips", d / "train", progress=progress)
+        tr = train.run(rc, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
         stages["train"], t = time.perf_counter() - t, time.perf_counter()
-        checkpoint = d / "train" / train.CHECKPOINT
-        ev = (evaluate.run(rc, checkpoint, d / "eval", clips_dir=d / "clips", progress=progress, baseline_cache=baseline_cache)
+        checkpoint = d / TRAIN_DIR / CHECKPOINT
+        ev = (evaluate.run(rc, checkpoint, d / EVAL_DIR, clips_dir=d / CLIPS_DIR, progress=progress, baseline_cache=baseline_cache)
               if evaluate_rounds else None)
         if evaluate_rounds:
             stages["eval"] = time.perf_counter() - t

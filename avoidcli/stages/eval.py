@@ -72,7 +72,14 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG
+from avoidcli.util.paths import (
+    REPO_WORLDS,
+    RESOLVED_CONFIG,
+    RESULTS,
+    SUMMARY,
+    TRAJECTORIES,
+    TRAJECTORIES_PNG,
+)
 from avoidcli.util.plots import topdown, trajectories_figure, write_png
 from avoidcli.util.stats import wilson_interval
 
@@ -464,12 +471,12 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
     order = {w["name"]: i for i, w in enumerate(world_list)}
     pol = {p: i for i, p in enumerate(POLICIES)}
     rows = sorted(rows, key=lambda r: (pol[r["policy"]], order[r["world"]]))
-    write_text(out / "results.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
+    write_text(out / RESULTS, "".join(json.dumps(r) + "\n" for r in rows))
     save_npz(out / "trajectories.npz", {f"{r['policy']}/{r['world']}": tracks[f"{r['policy']}/{r['world']}"] for r in rows})
     canon = [w["name"] for w in world_list if w["canonical"]] or [w["name"] for w in world_list[:3]]
     figs = [cv2.imread(str(out / "trajectories" / f"{n}.png")) for n in canon]
-    write_png(out / "trajectories.png", _stack(figs))
-    written = ["results.jsonl", "trajectories.npz", "trajectories.png", RESOLVED_CONFIG,
+    write_png(out / TRAJECTORIES_PNG, _stack(figs))
+    written = [RESULTS, TRAJECTORIES, TRAJECTORIES_PNG, RESOLVED_CONFIG,
                *sorted(str(p.relative_to(out)) for p in (out / "trajectories").glob("*.png")),
                *sorted(p.name for p in out.glob("video_*.mp4"))]
     summary = {
@@ -478,7 +485,7 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
         "paper": {"train_accuracy": 0.96, "test_accuracy": 0.81, "test_maps_crossed": "3/3"},
         "files": file_hashes(out, [f for f in written if (out / f).is_file()]),
     }
-    write_json(out / "summary.json", summary)  # last: an eval folder with summary.json is a finished one
+    write_json(out / SUMMARY, summary)  # last: an eval folder with summary.json is a finished one
     return summary
 
 

@@ -65,20 +65,7 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import CLIP_META, RESOLVED_CONFIG
-
-CHECKPOINT = "checkpoint.pt"
-KEPT_DIR = "checkpoints"  # train.keep_checkpoints: a copy of each evaluation's checkpoint
-METRICS = "metrics.jsonl"
-CURVES = "curves.png"
-
-
-
-
-
-
-
-
+from avoidcli.util.paths import CHECKPOINT, CLIP_META, CURVES, KEPT_DIR, METRICS, RESOLVED_CONFIG
 
 
 def class_weights(labels: np.ndarray, mode: str) -> torch.Tensor | None:

@@ -21,7 +21,21 @@ TRAIN_DIR = "train"
 EVAL_DIR = "eval"
 BASELINES_DIR = "baselines"  # pipeline: the baselines' flights, reused by every variant's eval
 
+STUDIES_DIR = "studies"  # avoid study: <run_dir>/studies/<name>/
+KEPT_DIR = "checkpoints"  # train.keep_checkpoints: a copy of each evaluation's checkpoint
+
 MANIFEST = "manifest.json"
+CHECKPOINT = "checkpoint.pt"  # train
+METRICS = "metrics.jsonl"
+CURVES = "curves.png"
+SUMMARY = "summary.json"  # eval
+RESULTS = "results.jsonl"
+TRAJECTORIES = "trajectories.npz"
+TRAJECTORIES_PNG = "trajectories.png"
+REPORT_JSON = "report.json"  # pipeline
+REPORT_MD = "report.md"
+STUDY_JSON = "study.json"  # avoid study
+STUDY_PNG = "study.png"
 RESOLVED_CONFIG = "config.yaml"
 
 CLIP_FRAMES = "frames.npy"
