@@ -238,7 +238,7 @@ def keys_from_episode_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write."),
     worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Folder of the episode's world (default: from the demos manifest's config)."),
 ) -> None:
-    """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/keys.py)."""
+    """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/formats/keys.py)."""
     from avoidcli.formats.episode import (
         load_episode,  # the command's stage (and its torch, pybullet) loads only when it runs
     )

@@ -228,10 +228,10 @@ class PreprocessConfig:
 # ------------------------------------------------------------------------- model
 @dataclass
 class ModelConfig:
-    """The paper's 3D-CNN (avoidcli/models.py). Widths are ours; the layer pattern is the paper's."""
+    """The paper's 3D-CNN (avoidcli/learn/models.py). Widths are ours; the layer pattern is the paper's."""
 
     kind: Literal["cnn3d", "mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn_gru"] = "cnn3d"  # cnn3d: the
-    # paper's; the others, for comparison (avoidcli/models.py): fully connected or 2D-CNN on the last
+    # paper's; the others, for comparison (avoidcli/learn/models.py): fully connected or 2D-CNN on the last
     # frame, 2D-CNN on the T frames stacked as channels, 2D-CNN per frame then a GRU over them
     channels: tuple[int, int, int, int] = (8, 16, 32, 32)  # filters of the four 3x3x3 convolutions
     hidden: int = 128  # units of the fully connected hidden layer
@@ -329,7 +329,7 @@ class PipelineConfig:
 # ------------------------------------------------------------------------- study
 @dataclass
 class StudyConfig:
-    """`avoid study`: measurements on a finished pipeline run (avoidcli/studies.py)."""
+    """`avoid study`: measurements on a finished pipeline run (avoidcli/experiments/studies.py)."""
 
     worlds_per_point: int = 20  # fresh unseen test worlds flown per point of a study
     seed: int = 5000  # gen-world seed of the first point's worlds (point i uses seed + i)

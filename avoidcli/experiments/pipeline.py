@@ -7,14 +7,14 @@ Writes into ``run_dir``::
       demos/ clips/ train/ eval/
     noise/                remedy 1: the same episodes recorded with noise injection (DART)
       demos/ clips/ train/ eval/
-    dagger1/ dagger2/ ... remedy 2: DAgger rounds on top of the noise variant (avoidcli/dagger.py)
+    dagger1/ dagger2/ ... remedy 2: DAgger rounds on top of the noise variant (avoidcli/stages/dagger.py)
     report.json           per variant: data sizes, offline accuracy, closed-loop success with
                           95% intervals on the unseen and canonical worlds; the baselines' rows;
                           code (git commit) and machine (cpu, cores, gpu, torch, python)
     report.md             the same as a table
     baselines/            the baselines' flights (always-straight, the scripted pilot), flown once
                           per world and reused by every variant's eval (evaluate.cached_baseline)
-    run-manifest.json     content hashes of every file above (avoidcli/repro.py)
+    run-manifest.json     content hashes of every file above (avoidcli/stages/manifest.py)
 
 The network of the last variant is the run's result; its eval folder holds the trajectory
 pictures, and its train folder the loss and accuracy curves.

@@ -13,6 +13,7 @@ import json
 import math
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 from avoidcli.config import load_config
 from avoidcli.errors import AvoidError
@@ -167,6 +168,8 @@ def write_shipped_manifest(dst: Path) -> None:
 
 def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = None,
           ship_to: str | Path = SHIPPED_CHECKPOINT) -> Path:
+    """docs/RESULTS.md from a finished paper-scale run and its studies, section by section; every
+    number and sentence from the run's files."""
     run_dir, out, ship_to = Path(run_dir), Path(out), Path(ship_to)
     report = _load(run_dir / REPORT_JSON)
     if report is None:
@@ -188,17 +191,38 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     meta = _load(run_dir / "bc" / CLIPS_DIR / CLIP_META)
     L = []
     add = L.append
-    add("# Results: the paper's experiment at its own scale, and beyond\n")
-    study_codes = sorted({_load(p).get("code", "not recorded") for p in sorted((run_dir / STUDIES_DIR).glob("*/study.json"))})
     machine = describe_machine(report.get("machine"))
     run_cfg = _run_config(run_dir)
     fps = run_cfg.sim.control_hz if run_cfg else 15
+    d = SimpleNamespace(run_dir=run_dir, out=out, ship_to=ship_to, report=report, docs=docs, show=show, images=images,
+                        bc=bc, final=final, bc_sum=bc_sum, final_sum=final_sum, meta=meta, L=L, add=add,
+                        machine=machine, run_cfg=run_cfg, fps=fps)
+    _section_header(d)
+    _section_paper(d)
+    _section_closed_loop(d)
+    _section_time(d)
+    _section_studies(d)
+    _section_targets(d)
+    _section_shipped(d)
+    text = "\n".join(L)
+    write_text(out, text)
+    return out
+
+
+def _section_header(d: SimpleNamespace) -> None:
+    """The title, and what made the report: commands, machine, code versions."""
+    run_dir, out, report, add, machine = d.run_dir, d.out, d.report, d.add, d.machine
+    add("# Results: the paper's experiment at its own scale, and beyond\n")
+    study_codes = sorted({_load(p).get("code", "not recorded") for p in sorted((run_dir / STUDIES_DIR).glob("*/study.json"))})
     add(f"Everything below was produced by `make paper`, that is `avoid pipeline --config configs/paper.yaml`, then the "
         f"`avoid study` commands named in each section, then `avoid results --run {run_dir} --out {out}`. Machine "
         f"(from `report.json`): {machine}. Numbers are read from the run's files; see each section for the file. Code: pipeline "
         f"{report.get('code', 'not recorded')}, studies {', '.join(study_codes) or '-'}, this report {code_version()}.\n")
 
-    # ---- the paper's experiment
+
+def _section_paper(d: SimpleNamespace) -> None:
+    """Section 1: the paper's experiment, plain behaviour cloning, against the paper's figures."""
+    run_dir, docs, images, bc, bc_sum, meta, add, fps = d.run_dir, d.docs, d.images, d.bc, d.bc_sum, d.meta, d.add, d.fps
     add("## 1. The paper's experiment: 3D-CNN, plain behaviour cloning, 7:3 split by episode\n")
     if meta:
         c = meta["counts"]
@@ -226,7 +250,11 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add(f"Loss and accuracy during training (like the paper's Figure 4), `{run_dir}/bc/train/curves.png`:\n")
         add(f"![bc training curves]({_copy(curves, images, 'bc_curves.png', docs)})\n")
 
-    # ---- closed loop, every variant
+
+def _section_closed_loop(d: SimpleNamespace) -> None:
+    """Section 2: every variant in closed loop beside the baselines, with their pictures."""
+    run_dir, report, docs, show, images, final, bc_sum, final_sum, add = (d.run_dir, d.report, d.docs, d.show, d.images,
+                                                                        d.final, d.bc_sum, d.final_sum, d.add)
     n_unseen = (final_sum or {}).get("policies", {}).get("network", {}).get("unseen", {}).get("worlds", "?")
     add(f"## 2. Closed loop: {n_unseen} unseen test maps and the 3 canonical maps\n")
     add(f"{PIPELINE_CMD}Each network flew the same worlds (`{run_dir}/worlds`, never seen in training, and the canonical maps in "
@@ -253,7 +281,10 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add("Plain behaviour cloning on the same maps:\n")
         add(f"![bc trajectories]({_copy(bc_traj, images, 'bc_trajectories.png', docs)})\n")
 
-    # ---- time
+
+def _section_time(d: SimpleNamespace) -> None:
+    """Section 3: each stage's wall time."""
+    run_dir, report, L, add, machine = d.run_dir, d.report, d.L, d.add, d.machine
     add("## 3. Time of each stage\n")
     add(f"{PIPELINE_CMD}Wall time in seconds on {machine}, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
         f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n")
@@ -261,7 +292,11 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     L.extend(stage_time_table(report))
     add("")
 
-    # ---- studies: each section names its command and file, then shows the study or says it has not run
+
+def _section_studies(d: SimpleNamespace) -> None:
+    """Sections 4-9: each study, or a line saying it has not run."""
+    run_dir, docs, images, meta, add, run_cfg, fps = d.run_dir, d.docs, d.images, d.meta, d.add, d.run_cfg, d.fps
+    # each study section names its command and file, then shows the study or says it has not run
     studies = run_dir / STUDIES_DIR
 
     def study_section(name: str, heading: str, about, body) -> dict | None:
@@ -341,7 +376,10 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
                   ": the 3D-CNN, plain behaviour cloning with bc's training config, on the first N minutes of "
                   "demonstrations; the full two hours are the bc row of section 2.", data_body)
 
-    # ---- targets
+
+def _section_targets(d: SimpleNamespace) -> None:
+    """Section 10: the targets, met or not, from the numbers above."""
+    report, bc, final, add = d.report, d.bc, d.final, d.add
     add("## 10. Targets\n")
     fin_u = final.get("unseen") or {}
     best_acc = max((r.get("test_acc") or 0) for r in report["rows"])
@@ -358,7 +396,10 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
                           if not r["variant"].startswith("baseline") and r.get("unseen"))
         add(f"The closed-loop target is not reached. Tried, on the same 100 unseen maps: {tried} (section 2).\n")
 
-    # ---- shipped checkpoint
+
+def _section_shipped(d: SimpleNamespace) -> None:
+    """Section 11: the final checkpoint, shipped without its optimiser state."""
+    ship_to, final, add = d.ship_to, d.final, d.add
     ck = Path(final["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
     if ck.is_file():
         sha = ship_checkpoint(ck, ship_to)
@@ -366,9 +407,6 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
         add(f"`{ship_to}` is the final variant's ({final['variant']}) checkpoint from this run without its optimiser "
             f"state (sha256 {sha[:16]}...). Fly it without training: `avoid eval --checkpoint {ship_to} "
             "--worlds worlds --out runs/shipped` (the canonical maps).\n")
-    text = "\n".join(L)
-    write_text(out, text)
-    return out
 
 
 def md_table(columns: list[str], rows: list[list]) -> str:

@@ -62,7 +62,7 @@ _UNVERIFIED_NOTED: set[str] = set()
 
 
 def load_checkpoint(path, map_location="cpu") -> dict:
-    """A checkpoint written by ``avoid train`` (format in avoidcli/train.py), checked.
+    """A checkpoint written by ``avoid train`` (format in avoidcli/formats/checkpoint.py), checked.
 
     Beside its training manifest, the file must be the one the manifest lists; elsewhere its
     weights must match the digest embedded in it (``weights_sha256``). A checkpoint with

@@ -144,7 +144,7 @@ class World:
 # ---------------------------------------------------------------------- reading
 def _num(d: dict, key: str, where: str, src: str, positive: bool = False) -> float:
     if key not in d:
-        raise WorldError(f"{src}: missing field '{where}{key}'; add it (see the format in avoidcli/world.py)")
+        raise WorldError(f"{src}: missing field '{where}{key}'; add it (see the format in avoidcli/formats/world.py)")
     v = d[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise WorldError(f"{src}: field '{where}{key}' must be a number, got {v!r}")

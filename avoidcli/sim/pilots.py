@@ -6,7 +6,7 @@ Every pilot has ``reset()`` and ``act(obs, info) -> int`` (0 left, 1 right, 2 st
   human: it plans over smooth manoeuvres and keeps its command unless another is
   clearly better. It works from any pose, so it can also label the states a trained
   network visits (DAgger).
-- ``KeysPilot`` replays a recorded human keystroke file (see ``avoidcli/keys.py``).
+- ``KeysPilot`` replays a recorded human keystroke file (see ``avoidcli/formats/keys.py``).
 - ``StraightPilot`` always commands straight: the floor every policy is read against.
 """
 

@@ -168,7 +168,7 @@ class ProcessGroups:
     def __init__(self, items, sim, clip_length, image_size, filmed, workers: int):
 
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["avoidcli.evaluate"])
+        ctx.set_forkserver_preload(["avoidcli.stages.eval"])
         self.conns, self.procs, self.owner = [], [], {}
         for w in range(workers):
             mine = items[w::workers]

@@ -1,5 +1,5 @@
 """`avoid fly`: a person (or the synthetic human-like pilot) flies one world; the flight is saved
-as a keystroke file (format ``avoid-keys 2``, avoidcli/keys.py) that ``avoid record`` replays.
+as a keystroke file (format ``avoid-keys 2``, avoidcli/formats/keys.py) that ``avoid record`` replays.
 
 Front ends:
 

@@ -3,7 +3,7 @@
 Writes into the output folder::
 
     <out>/
-      <name>.yaml      one world file per world (format: avoidcli/world.py)
+      <name>.yaml      one world file per world (format: avoidcli/formats/world.py)
       <name>.png       its top-down picture (x to the right, goal line red, start arrow orange)
       manifest.json    format avoid.worlds v1: an index of the worlds in the folder, merged
                        across runs: name, kind, file, sha256, seed, index, attempt, number of

@@ -361,7 +361,7 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
         # the simulator once (fast start), never from this process's torch threads or PyBullet
         # clients; each worker opens its own PyBullet client (and torch, for DAgger).
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["avoidcli.record", "avoidcli.sim", "avoidcli.pilots", "avoidcli.clips"])
+        ctx.set_forkserver_preload(["avoidcli.stages.record", "avoidcli.sim.env", "avoidcli.sim.pilots", "avoidcli.learn.transforms"])
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             futures = [pool.submit(record_episode, s, str(out)) for s in todo]
             try:
