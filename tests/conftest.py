@@ -34,6 +34,26 @@ def set_args(cfg_overrides: list[str]) -> list[str]:
     return out
 
 
+TINY_TRAIN = ["train.epochs=1", "train.batch_size=32", "train.eval_every=5", "train.threads=1",
+              "eval.canonical=false", "eval.batch_size=4"]
+
+
+@pytest.fixture(scope="session")
+def data(tmp_path_factory):
+    """A tiny trained run, shared by the train, eval and dagger tests (none of them changes it):
+    worlds, demos, clips and a checkpoint under one folder."""
+    from avoidcli.stages import gen_world, record, train
+    from avoidcli.stages import preprocess as clips
+
+    tmp = tmp_path_factory.mktemp("tiny")
+    cfg = tiny_config(tmp, *TINY_TRAIN)
+    gen_world.run(cfg, tmp / "worlds", progress=False)
+    record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
+    clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    train.run(cfg, tmp / "clips", tmp / "train", progress=False)
+    return cfg, tmp
+
+
 @pytest.fixture
 def tiny(tmp_path):
     return tiny_config(tmp_path)

@@ -1,0 +1,60 @@
+"""DAgger: the network flies, the scripted pilot labels; episode specs follow the checkpoint's weights."""
+
+import copy
+
+import torch
+from conftest import TINY_TRAIN, tiny_config
+
+from avoidcli.formats.episode import load_episode
+from avoidcli.learn.models import NetworkPolicy
+from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.stages import record
+from avoidcli.stages.train import weights_digest
+
+
+def test_dagger_record_labels_what_the_network_flies(data, tmp_path):
+    cfg, tmp = data
+    c = tiny_config(tmp_path, *TINY_TRAIN, "record.pilot=network", f"record.checkpoint={tmp / 'train' / 'checkpoint.pt'}",
+                    "record.beta=0.0", "record.episodes=2")
+    record.run(c, tmp / "worlds", tmp_path / "dg", progress=False)
+    assert load_episode(tmp_path / "dg" / "episode_00000.npz")["meta"]["labeller"] == "scripted"
+    policy = NetworkPolicy(tmp / "train" / "checkpoint.pt")
+    differ = 0
+    for i in range(2):
+        ep = load_episode(tmp_path / "dg" / f"episode_{i:05d}.npz")
+        assert ep["meta"]["pilot"] == "network"
+        # the network flew every tick (beta 0): each flown command is the network's on the clip
+        # of the frames seen so far, assembled as in eval
+        buf = ClipBuffer(policy.clip_length, policy.image_size)
+        flown = [int(policy.act(buf.push(f)[None])[0]) for f in ep["frames"]]
+        assert flown == ep["actions"].tolist(), i
+        differ += int((ep["labels"] != ep["actions"]).sum())
+        assert ep["meta"]["relabelled"] == bool((ep["labels"] != ep["actions"]).any())
+    # the labels are the scripted pilot's, not the network's: they differ somewhere
+    assert differ > 0
+
+
+def test_dagger_episodes_follow_the_checkpoints_weights_not_its_bytes(data, tmp_path):
+    # A checkpoint holds wall-clock metrics and paths besides its weights: the same weights in
+    # another file, at another path, must leave a DAgger episode's spec (and so its file and
+    # the reuse of finished episodes) unchanged
+
+    from avoidcli.util.fileio import torch_bytes
+
+    cfg, tmp = data
+    c = copy.deepcopy(cfg)
+    c.record.pilot, c.record.checkpoint = "network", str(tmp / "train" / "checkpoint.pt")
+    before = record.episode_specs(c, tmp / "worlds", None)[0].sha256()
+    state = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)
+    assert torch_bytes(state) == (tmp / "train" / "checkpoint.pt").read_bytes()  # equal contents, equal bytes
+    state["metrics"]["test/acc"] += 0.5  # not the weights
+    ck = tmp_path / "elsewhere" / "checkpoint.pt"
+    ck.parent.mkdir()
+    ck.write_bytes(torch_bytes(state))
+    c.record.checkpoint = str(ck)
+    assert ck.read_bytes() != (tmp / "train" / "checkpoint.pt").read_bytes()
+    assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() == before
+    next(iter(state["model_state"].values())).add_(1.0)  # other weights (with their digest): another spec
+    state["weights_sha256"] = weights_digest(state["model_state"])
+    torch.save(state, ck)
+    assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() != before

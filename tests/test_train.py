@@ -1,0 +1,75 @@
+"""avoid train on a tiny run: self-describing checkpoints, determinism, resume, class weights, memory-mapped batches."""
+
+import json
+
+import numpy as np
+import torch
+
+from avoidcli.formats.checkpoint import load_checkpoint
+from avoidcli.formats.clips import ClipData
+from avoidcli.learn.batches import Batches
+from avoidcli.learn.models import NetworkPolicy
+from avoidcli.stages import train
+from avoidcli.stages.train import weights_digest
+
+
+def test_checkpoint_describes_itself(data):
+    cfg, tmp = data
+    ck = load_checkpoint(tmp / "train" / "checkpoint.pt")
+    assert ck["data"]["clip_length"] == 4 and ck["data"]["image_size"] == [16, 16]
+    assert ck["data"]["class_names"] == ["left", "right", "straight"]
+    assert ck["config"]["train"]["lr"] == 0.001 and ck["model_config"]["channels"] == [8, 16, 32, 32]
+    assert ck["step"] > 0 and "test/acc" in ck["metrics"]
+    # a policy is rebuilt from the checkpoint alone
+    pol = NetworkPolicy(tmp / "train" / "checkpoint.pt")
+    assert pol.act(np.zeros((2, 4, 16, 16), np.uint8)).shape == (2,)
+    lines = [json.loads(l) for l in (tmp / "train" / "metrics.jsonl").read_text().splitlines()]
+    assert lines[-1]["step"] == ck["step"] and {"train/loss", "test/loss", "train/acc", "test/acc"} <= set(lines[-1])
+    assert (tmp / "train" / "curves.png").stat().st_size > 1000
+
+
+def test_same_seed_same_weights(data, tmp_path):
+    cfg, tmp = data
+    train.run(cfg, tmp / "clips", tmp_path / "again", progress=False)
+    a = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)["model_state"]
+    b = torch.load(tmp_path / "again" / "checkpoint.pt", weights_only=False)["model_state"]
+    assert weights_digest(a) == weights_digest(b)
+
+
+def test_resume_gives_the_uninterrupted_weights(data, tmp_path):
+    cfg, tmp = data
+    full = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)
+    train.run(cfg, tmp / "clips", tmp_path / "r", progress=False, max_steps=5)  # 'interrupted' at step 5
+    assert load_checkpoint(tmp_path / "r" / "checkpoint.pt")["step"] == 5
+    r = train.run(cfg, tmp / "clips", tmp_path / "r", resume=True, progress=False)
+    # it went on from the saved step (a resume that started again from 0 would end with the
+    # same weights, training being deterministic, and fail here)
+    assert r["resumed_from_step"] == 5 and r["steps_run"] == full["step"] - 5
+    resumed = torch.load(tmp_path / "r" / "checkpoint.pt", weights_only=False)
+    assert resumed["step"] == full["step"]
+    lines = [json.loads(l) for l in (tmp_path / "r" / "metrics.jsonl").read_text().splitlines()]
+    assert lines[0]["step"] == 5  # the interrupted run's line, kept
+    assert weights_digest(resumed["model_state"]) == weights_digest(full["model_state"])
+
+
+def test_class_weights_option(data):
+    from avoidcli.stages.train import class_weights
+
+    labels = np.array([0] * 10 + [1] * 10 + [2] * 80)
+    w = class_weights(labels, "balanced")
+    assert w[2] < w[0] and torch.isclose(w[0], w[1])
+    assert class_weights(labels, "none") is None
+
+
+def test_training_reads_frames_through_the_memory_map_and_exact_statistics(data):
+    # paper-scale memory stays flat: frames are gathered from frames.npy's map per batch, never
+    # loaded whole, and the normalisation statistics are exact integer sums over chunks
+    cfg, tmp = data
+    d = ClipData(tmp / "clips")
+    b = Batches(d, 0, 8, True)
+    assert isinstance(b.frames, np.memmap)
+    idx = np.unique(d.windows(d.clips("train")))
+    x = np.asarray(d.frames[idx], dtype=np.float64)
+    mean, std = train.frame_statistics(d.frames, idx)
+    assert abs(mean - x.mean()) < 1e-9 and abs(std - x.std() - 1e-6) < 1e-6
+    assert train.frame_statistics(d.frames, idx, chunk=7) == (mean, std)  # whatever the chunking
