@@ -33,6 +33,7 @@ import json
 import math
 import os
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +66,14 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import CHECKPOINT, CLIP_META, CURVES, KEPT_DIR, METRICS, RESOLVED_CONFIG
+from avoidcli.util.paths import (
+    CHECKPOINT,
+    CLIP_META,
+    CURVES,
+    KEPT_DIR,
+    METRICS,
+    RESOLVED_CONFIG,
+)
 
 
 def class_weights(labels: np.ndarray, mode: str) -> torch.Tensor | None:
@@ -200,181 +208,264 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     """Train on ``clips_dir`` into ``out``; return the final metrics line.
 
     ``max_steps`` stops early (for tests of resuming); the schedule stays that of the full run.
+    The steps read top to bottom; their order is what makes a run reproducible (the seeds are
+    set before the weights are drawn, the batch order follows from the step alone).
     """
-    from tqdm import tqdm  # only long loops show progress
-
     tc = cfg.train
     out = Path(out)
-    # Data-parallel under torchrun (torch.distributed, DDP): every rank draws the same global
-    # batch and trains on its slice rank::N. Each rank's loss is normalised by the global
-    # batch's weight sum (rank_loss) and its dropout masks are the global batch's rows
-    # (GlobalBatchDropout), so the averaged gradient is the one-process gradient for every
-    # loss option and any batch size >= N, and N ranks take the steps one process takes up to
-    # float summation order (tests/test_ddp.py states the tolerance). Rank 0 writes the files.
-
-    world_size = int(os.environ.get("WORLD_SIZE", "1"))
-    rank = int(os.environ.get("RANK", "0"))
-    distributed = world_size > 1
     data = ClipData(clips_dir)
     if len(data.clips("train")) == 0:
         raise AvoidError(f"{clips_dir}: the train split holds no clips; record more episodes")
-    device = resolve_device(tc.device)
-    if distributed:
-        import torch.distributed as dist  # torch takes a second to import; modules that only sometimes need it keep it here
+    ranks = _start_ranks(tc)
+    amp_dtype = autocast_dtype(tc.precision, ranks.device)
+    torch.manual_seed(tc.seed)
+    np.random.seed(tc.seed % 2**32)
 
-        if device.type == "cuda":
-            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")) % torch.cuda.device_count())
+    # data and normalisation statistics, from the training split only
+    batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment)
+    mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
+    data_info = _data_info(data, clips_dir, mean, std)
+
+    # the model (its weights drawn from the seed), the optimiser, and where a resumed run stood
+    core, opt, dropouts = _model_and_optimiser(cfg, data, ranks)
+    ck_path = out / CHECKPOINT
+    step, metrics = _restore(core, opt, tc, resume, ck_path, out, data_info)
+    if tc.channels_last:
+        core = core.to(memory_format=core.memory_format)
+    model = core  # what the step runs; ``core`` is the module whose weights are saved and evaluated
+    if ranks.distributed:
+        from torch.nn.parallel import DistributedDataParallel  # DDP runs only
+
+        model = DistributedDataParallel(core, device_ids=[ranks.device.index] if ranks.device.type == "cuda" else None)
+    weights = class_weights(data.labels[data.clips("train")], tc.class_weights)
+    weights = weights.to(ranks.device) if weights is not None else None
+
+    total_steps = tc.epochs * batches.steps_per_epoch
+    stop = min(total_steps, max_steps) if max_steps is not None else total_steps
+    eval_every = tc.eval_every or max(1, total_steps // 10)
+    test_all, test_ends = _test_clips(data, tc)
+    if ranks.is_writer:
+        _prepare_output(out, cfg)
+
+    # the loop: a step, and every eval_every steps a metrics line and a checkpoint
+    resumed_from = step  # 0 for a fresh run; a resumed one takes only the steps after its checkpoint's
+    loop = _Loop(model=model, core=core, opt=opt, batches=batches, ranks=ranks, dropouts=dropouts, weights=weights,
+                 mean=mean, std=std, amp_dtype=amp_dtype, channels_last=tc.channels_last)
+    last = metrics[-1] if metrics else {}
+    from tqdm import tqdm  # only long loops show progress
+
+    bar = tqdm(total=stop, initial=step, desc="train", unit="step", disable=not progress or not ranks.is_writer)
+    while step < stop:
+        loop.step(step)
+        step += 1
+        bar.update()
+        if step % eval_every == 0 or step == stop:
+            if ranks.distributed:  # the running train metrics of the global batches, as one process logs them
+                loop.run_loss, loop.run_correct, loop.run_n = _sum_over_ranks(loop.run_loss, loop.run_correct, loop.run_n)
+            if ranks.is_writer:
+                last = loop.evaluate(step, test_all if step == stop else test_ends)
+                metrics.append(last)
+                _log_and_save(out, ck_path, core, opt, cfg, data_info, metrics, step, batches.steps_per_epoch)
+                bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
+            loop.reset_running()
+    bar.close()
+    if ranks.distributed:
+        import torch.distributed as dist  # only data-parallel runs need it
+
+        dist.barrier()
+        dist.destroy_process_group()
+        if not ranks.is_writer:
+            return {"steps": step, "rank": ranks.rank, "resumed_from_step": resumed_from}
+    _finish_output(out, ck_path, metrics, data_info)
+    return {**last, "steps": step, "total_steps": total_steps, "resumed_from_step": resumed_from,
+            "steps_run": step - resumed_from, "checkpoint": str(ck_path),
+            "amp": str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32", "device": str(ranks.device),
+            "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}
+
+
+@dataclass
+class _Ranks:
+    world_size: int
+    rank: int
+    device: torch.device
+
+    @property
+    def distributed(self) -> bool:
+        return self.world_size > 1
+
+    @property
+    def is_writer(self) -> bool:  # rank 0 writes the files
+        return self.rank == 0
+
+
+def _start_ranks(tc) -> _Ranks:
+    """This process's rank and device; under torchrun, the process group.
+
+    Data-parallel under torchrun (torch.distributed, DDP): every rank draws the same global
+    batch and trains on its slice rank::N. Each rank's loss is normalised by the global
+    batch's weight sum (rank_loss) and its dropout masks are the global batch's rows
+    (GlobalBatchDropout), so the averaged gradient is the one-process gradient for every
+    loss option and any batch size >= N, and N ranks take the steps one process takes up to
+    float summation order (tests/test_ddp.py states the tolerance)."""
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    ranks = _Ranks(world_size, int(os.environ.get("RANK", "0")), resolve_device(tc.device))
+    if ranks.distributed:
+        import torch.distributed as dist  # only data-parallel runs need it
+
+        if ranks.device.type == "cuda":
+            ranks.device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")) % torch.cuda.device_count())
         if not dist.is_initialized():
-            dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+            dist.init_process_group("nccl" if ranks.device.type == "cuda" else "gloo")
         if not tc.threads:  # ranks on one machine share its cores
             torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(os.environ.get("LOCAL_WORLD_SIZE", world_size))))
     if tc.threads:
         torch.set_num_threads(tc.threads)
-    amp_dtype = autocast_dtype(tc.precision, device)
-    torch.manual_seed(tc.seed)
-    np.random.seed(tc.seed % 2**32)
+    return ranks
 
-    # ---- data and normalisation (training split only)
-    batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment)
-    mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
-    data_info = {
+
+def _data_info(data: ClipData, clips_dir, mean: float, std: float) -> dict:
+    """What the checkpoint records of its data: enough to rebuild the policy's input exactly."""
+    return {
         "clip_length": data.clip_length, "image_size": list(data.image_size), "class_names": list(CLASS_NAMES),
         "norm_mean": mean, "norm_std": std, "clips_dir": str(clips_dir),
         "clips_meta_sha256": sha256_file(Path(clips_dir) / CLIP_META),
         "train_clips": int(len(data.clips("train"))), "test_clips": int(len(data.clips("test"))),
     }
 
-    # ---- model and optimiser
-    model = build_model(cfg.model, data.clip_length, data.image_size).to(device)
-    if distributed:
-        if tc.batch_size < world_size:
-            raise AvoidError(f"train.batch_size {tc.batch_size} is smaller than the {world_size} ranks: every rank needs "
-                             f"clips of each batch; set train.batch_size >= {world_size} or start fewer ranks")
-        dropouts = shard_dropout(model, rank, world_size)
+
+def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks):
+    tc = cfg.train
+    model = build_model(cfg.model, data.clip_length, data.image_size).to(ranks.device)
+    dropouts = []
+    if ranks.distributed:
+        if tc.batch_size < ranks.world_size:
+            raise AvoidError(f"train.batch_size {tc.batch_size} is smaller than the {ranks.world_size} ranks: every rank "
+                             f"needs clips of each batch; set train.batch_size >= {ranks.world_size} or start fewer ranks")
+        dropouts = shard_dropout(model, ranks.rank, ranks.world_size)
     # The fused kernel updates all parameters in one pass: about 2.5x faster than the per-tensor
     # loop on CPU (a few % of a step) and the same algorithm; CPU and CUDA both have it.
-    fused = device.type in ("cpu", "cuda")
+    fused = ranks.device.type in ("cpu", "cuda")
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay, fused=fused or None)
-    step = 0
-    metrics: list[dict] = []
-    ck_path = out / CHECKPOINT
+    return model, opt, dropouts
+
+
+def _restore(model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: dict) -> tuple[int, list[dict]]:
+    """The step and metrics a resumed run goes on from (its checkpoint's), or a warm start's weights."""
     if resume and ck_path.is_file():
         ck = load_checkpoint(ck_path)
         check_compatible(ck, data_info, ck_path)
         model.load_state_dict(ck["model_state"])
         opt.load_state_dict(ck["optimizer_state"])
         step = int(ck["step"])
-        if (out / METRICS).is_file():
-            metrics = read_metrics(out / METRICS, step)
-    elif tc.init_from:
+        return step, read_metrics(out / METRICS, step) if (out / METRICS).is_file() else []
+    if tc.init_from:
         ck = load_checkpoint(tc.init_from)
         check_compatible(ck, data_info, Path(tc.init_from))
         model.load_state_dict(ck["model_state"])
-    if tc.channels_last:
-        model = model.to(memory_format=model.memory_format)
-    core = model  # the module whose weights are saved and evaluated
-    if distributed:
-        from torch.nn.parallel import DistributedDataParallel  # DDP runs only
+    return 0, []
 
-        model = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
-    is_writer = rank == 0
-    weights = class_weights(data.labels[data.clips("train")], tc.class_weights)
-    if weights is not None:
-        weights = weights.to(device)
 
-    total_steps = tc.epochs * batches.steps_per_epoch
-    stop = min(total_steps, max_steps) if max_steps is not None else total_steps
-    eval_every = tc.eval_every or max(1, total_steps // 10)
-    # Evaluations during training use a fixed, seeded subset of the test split (the curves need
-    # a trend, not every clip); the last one, which goes into the checkpoint, uses all of it.
+def _test_clips(data: ClipData, tc) -> tuple[np.ndarray, np.ndarray]:
+    """The whole test split, and the seeded subset evaluations during training use (the curves
+    need a trend, not every clip; the last evaluation, which goes into the checkpoint, uses all)."""
     test_all = data.clips("test")
-    test_ends = test_all
     if len(test_all) > tc.eval_clips > 0:
-        test_ends = np.sort(np.random.default_rng([tc.seed, 3]).choice(test_all, tc.eval_clips, replace=False))
-    if is_writer:
-        out.mkdir(parents=True, exist_ok=True)
-        remove_stale_temps(out)  # a checkpoint a killed run was writing; the last whole one stays
-        # the manifest describes a finished run: gone while this one writes, rewritten at its end
-        (out / TRAIN_MANIFEST).unlink(missing_ok=True)
-        write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+        return test_all, np.sort(np.random.default_rng([tc.seed, 3]).choice(test_all, tc.eval_clips, replace=False))
+    return test_all, test_all
 
-    # ---- the loop
-    resumed_from = step  # 0 for a fresh run; a resumed one takes only the steps after its checkpoint's
-    model.train()
-    run_loss = run_correct = run_n = 0.0
-    t_last = time.perf_counter()
-    t_start = time.perf_counter()
-    bar = tqdm(total=stop, initial=step, desc="train", unit="step", disable=not progress or not is_writer)
-    last = metrics[-1] if metrics else {}
-    while step < stop:
-        x, y = batches.batch(step)
-        if distributed:  # every rank drew the same global batch; each trains on its slice
+
+def _prepare_output(out: Path, cfg: Config) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(out)  # a checkpoint a killed run was writing; the last whole one stays
+    # the manifest describes a finished run: gone while this one writes, rewritten at its end
+    (out / TRAIN_MANIFEST).unlink(missing_ok=True)
+    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+
+
+@dataclass
+class _Loop:
+    """One training step at a time, with the running train loss and accuracy since the last line."""
+
+    model: torch.nn.Module
+    core: torch.nn.Module
+    opt: torch.optim.Optimizer
+    batches: Batches
+    ranks: _Ranks
+    dropouts: list
+    weights: torch.Tensor | None
+    mean: float
+    std: float
+    amp_dtype: torch.dtype | None
+    channels_last: bool
+    run_loss: float = 0.0
+    run_correct: float = 0.0
+    run_n: float = 0.0
+    t_start: float = field(default_factory=time.perf_counter)
+    t_last: float = field(default_factory=time.perf_counter)
+
+    def step(self, step: int) -> None:
+        ranks, device = self.ranks, self.ranks.device
+        x, y = self.batches.batch(step)
+        if ranks.distributed:  # every rank drew the same global batch; each trains on its slice
             y_global = y.to(device)
-            for d in dropouts:
+            for d in self.dropouts:
                 d.global_batch = len(y)
-            x, y = x[rank::world_size], y[rank::world_size]
-        x = normalise(x.to(device, non_blocking=True), mean, std)
+            x, y = x[ranks.rank::ranks.world_size], y[ranks.rank::ranks.world_size]
+        x = normalise(x.to(device, non_blocking=True), self.mean, self.std)
         y = y.to(device, non_blocking=True)
-        if tc.channels_last:
+        if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last_3d)
-        with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
-            logits = model(x)
-        if distributed:
-            loss, share = rank_loss(logits, y, y_global, weights, world_size)
+        with torch.autocast(device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
+            logits = self.model(x)
+        if ranks.distributed:
+            loss, share = rank_loss(logits, y, y_global, self.weights, ranks.world_size)
         else:
-            loss = share = F.cross_entropy(logits.float(), y, weight=weights)
-        opt.zero_grad(set_to_none=True)
+            loss = share = F.cross_entropy(logits.float(), y, weight=self.weights)
+        self.opt.zero_grad(set_to_none=True)
         loss.backward()
-        opt.step()
-        step += 1
-        bar.update()
-        run_loss += share.item() * (len(y_global) if distributed else len(y))
-        run_correct += (logits.argmax(1) == y).sum().item()
-        run_n += len(y)
-        at_eval = step % eval_every == 0 or step == stop
-        if at_eval and distributed:  # the running train metrics of the global batches, as one process logs them
-            run_loss, run_correct, run_n = _sum_over_ranks(run_loss, run_correct, run_n)
-        if at_eval and is_writer:
-            t_eval = time.perf_counter()
-            ends = test_all if step == stop else test_ends
-            test = evaluate_clips(core, batches, ends, mean, std, device, amp_dtype, tc.channels_last)
-            now = time.perf_counter()
-            last = {"step": step, "epoch": round(step / batches.steps_per_epoch, 3),
-                    "time_s": round(now - t_start, 2),
-                    "clips_per_s": round(run_n / max(t_eval - t_last, 1e-9), 1),
-                    "train/loss": run_loss / max(run_n, 1), "train/acc": run_correct / max(run_n, 1),
-                    "test/loss": test["loss"], "test/acc": test["acc"]}
-            metrics.append(last)
-            with open(out / METRICS, "a" if (out / METRICS).is_file() and len(metrics) > 1 else "w") as f:
-                f.write(json.dumps(last) + "\n")
-            bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
-            # the checkpoint keeps what the seed reproduces; wall-clock timings stay in metrics.jsonl
-            timeless = {k: v for k, v in last.items() if k not in ("time_s", "clips_per_s")}
-            _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // batches.steps_per_epoch, timeless)
-            if tc.keep_checkpoints:  # for studies of offline accuracy against closed-loop success
-                (out / KEPT_DIR).mkdir(exist_ok=True)
-                write_bytes(out / KEPT_DIR / f"step_{step:07d}.pt", ck_path.read_bytes())
-        if at_eval:
-            run_loss = run_correct = run_n = 0.0
-            t_last = time.perf_counter()
-    bar.close()
-    if distributed:
-        import torch.distributed as dist  # torch takes a second to import; modules that only sometimes need it keep it here
+        self.opt.step()
+        self.run_loss += share.item() * (len(y_global) if ranks.distributed else len(y))
+        self.run_correct += (logits.argmax(1) == y).sum().item()
+        self.run_n += len(y)
 
-        dist.barrier()
-        dist.destroy_process_group()
-        if not is_writer:
-            return {"steps": step, "rank": rank, "resumed_from_step": resumed_from}
-    # metrics.jsonl was appended line by line; rewrite it whole so it matches the checkpoint exactly
+    def evaluate(self, step: int, ends: np.ndarray) -> dict:
+        """The metrics line at ``step``: the running train figures and the test clips ``ends``."""
+        t_eval = time.perf_counter()
+        test = evaluate_clips(self.core, self.batches, ends, self.mean, self.std, self.ranks.device, self.amp_dtype,
+                              self.channels_last)
+        return {"step": step, "epoch": round(step / self.batches.steps_per_epoch, 3),
+                "time_s": round(time.perf_counter() - self.t_start, 2),
+                "clips_per_s": round(self.run_n / max(t_eval - self.t_last, 1e-9), 1),
+                "train/loss": self.run_loss / max(self.run_n, 1), "train/acc": self.run_correct / max(self.run_n, 1),
+                "test/loss": test["loss"], "test/acc": test["acc"]}
+
+    def reset_running(self) -> None:
+        self.run_loss = self.run_correct = self.run_n = 0.0
+        self.t_last = time.perf_counter()
+
+
+def _log_and_save(out: Path, ck_path: Path, core, opt, cfg: Config, data_info: dict, metrics: list[dict], step: int,
+                  steps_per_epoch: int) -> None:
+    """Append the metrics line, then save the checkpoint (and keep a copy with train.keep_checkpoints)."""
+    last = metrics[-1]
+    with open(out / METRICS, "a" if (out / METRICS).is_file() and len(metrics) > 1 else "w") as f:
+        f.write(json.dumps(last) + "\n")
+    # the checkpoint keeps what the seed reproduces; wall-clock timings stay in metrics.jsonl
+    timeless = {k: v for k, v in last.items() if k not in ("time_s", "clips_per_s")}
+    _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // steps_per_epoch, timeless)
+    if cfg.train.keep_checkpoints:  # for studies of offline accuracy against closed-loop success
+        (out / KEPT_DIR).mkdir(exist_ok=True)
+        write_bytes(out / KEPT_DIR / f"step_{step:07d}.pt", ck_path.read_bytes())
+
+
+def _finish_output(out: Path, ck_path: Path, metrics: list[dict], data_info: dict) -> None:
+    """metrics.jsonl whole (it was appended line by line), the curves, and the manifest last."""
     write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
     if metrics:
-        plot_curves(metrics, out / CURVES, f"{out.parent.name}/{out.name}  ({data_info['train_clips']} train / {data_info['test_clips']} test clips)")
+        plot_curves(metrics, out / CURVES, f"{out.parent.name}/{out.name}  ({data_info['train_clips']} train / "
+                    f"{data_info['test_clips']} test clips)")
     write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION, "files": {
         p.name: sha256_file(p) for p in (ck_path, out / METRICS, out / CURVES, out / RESOLVED_CONFIG) if p.is_file()}})
-    return {**last, "steps": step, "total_steps": total_steps, "resumed_from_step": resumed_from,
-            "steps_run": step - resumed_from, "checkpoint": str(ck_path),
-            "amp": str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32", "device": str(device),
-            "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}
 
 
 def _sum_over_ranks(*values: float) -> list[float]:
