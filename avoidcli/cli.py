@@ -162,9 +162,7 @@ def gen_world_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Generate random worlds from a seed, each checked crossable, with a top-down PNG each."""
-    from avoidcli.stages import (
-        gen_world,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.stages import gen_world  # the command's stage (and its torch, pybullet) loads only when it runs
 
     cfg = _config(config, set_)
     out = out or stage_dir(cfg.run_dir, WORLDS_DIR)
@@ -203,9 +201,7 @@ def record_cmd(
     Interrupted (Ctrl-C, a kill, a crash)? Run the same command again: every finished episode
     whose inputs are unchanged is kept, the rest recorded, and the folder ends as an
     uninterrupted run would have left it, byte for byte."""
-    from avoidcli.stages import (
-        record,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.stages import record  # the command's stage (and its torch, pybullet) loads only when it runs
 
     cfg = _config(config, set_)
     if workers is not None:
@@ -245,9 +241,7 @@ def keys_from_episode_cmd(
     from avoidcli.formats.keys import (
         keys_from_commands,  # the command's stage (and its torch, pybullet) loads only when it runs
     )
-    from avoidcli.util.fileio import (
-        write_text,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.util.fileio import write_text  # the command's stage (and its torch, pybullet) loads only when it runs
 
     if not episode.is_file():
         raise AvoidError(f"{episode}: episode file not found; pass a file from an 'avoid record' output folder")
@@ -269,9 +263,7 @@ def keys_from_episode_cmd(
     from avoidcli.formats.world import (
         load_worlds,  # the command's stage (and its torch, pybullet) loads only when it runs
     )
-    from avoidcli.util.paths import (
-        REPO_WORLDS,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.util.paths import REPO_WORLDS  # the command's stage (and its torch, pybullet) loads only when it runs
 
     world = None
     for src in ([worlds] if worlds else []) + [REPO_WORLDS]:
@@ -312,9 +304,7 @@ def fly_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
 ) -> None:
     """Fly one world with the keyboard (or the synthetic human-like pilot) and save a keystroke file."""
-    from avoidcli.stages import (
-        fly,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.stages import fly  # the command's stage (and its torch, pybullet) loads only when it runs
 
     cfg = _config(config, set_)
     r = fly.run(cfg, world, out, front_end=front_end, slowmo=slowmo, pilot_name=pilot, synthetic=synthetic,
@@ -335,9 +325,7 @@ def merge_cmd(
     from avoidcli.stages import (
         eval as evaluate,  # the command's stage (and its torch, pybullet) loads only when it runs
     )
-    from avoidcli.stages import (
-        record,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.stages import record  # the command's stage (and its torch, pybullet) loads only when it runs
 
     if any(list(Path(d).glob("eval.shard-*-of-*.json")) for d in shards):
         summary = evaluate.merge(list(shards), out)
@@ -394,9 +382,7 @@ def train_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Train the paper's 3D-CNN on the clips; log metrics, plot curves, write a self-describing checkpoint."""
-    from avoidcli.stages import (
-        train,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.stages import train  # the command's stage (and its torch, pybullet) loads only when it runs
 
     cfg = _config(config, set_)
     if device:
@@ -504,9 +490,7 @@ def dagger_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """DAgger: rounds of record (network flies, pilot labels), preprocess (aggregated) and train."""
-    from avoidcli.stages import (
-        dagger,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.stages import dagger  # the command's stage (and its torch, pybullet) loads only when it runs
 
     cfg = _config(config, set_)
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
@@ -533,9 +517,7 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
                      "variant's eval; --no-reuse-baselines flies them again each time (same results, slower).")),
                  progress: bool = ProgressOpt) -> None:
     """Everything: gen-world, then behaviour cloning and each remedy (record, preprocess, train, eval)."""
-    from avoidcli.experiments import (
-        pipeline,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.experiments import pipeline  # the command's stage (and its torch, pybullet) loads only when it runs
 
     cfg = _config(config, set_)
     t0 = time.perf_counter()
@@ -564,9 +546,7 @@ def study_cmd(name: str = typer.Argument(..., help="density, appearance, checkpo
               run_dir: Optional[Path] = typer.Option(None, "--run", help="The pipeline run to study (default: run_dir)."),
               progress: bool = ProgressOpt) -> None:
     """A measurement of docs/RESULTS.md on a finished pipeline run; writes `<run>/studies/NAME/`."""
-    from avoidcli.experiments import (
-        studies,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.experiments import studies  # the command's stage (and its torch, pybullet) loads only when it runs
 
     cfg = _config(config, set_)
     run = run_dir or Path(cfg.run_dir)
@@ -622,9 +602,7 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
                 out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
                 quick_run: Optional[Path] = typer.Option(None, "--quick-run", help="Also a quick run's report, for comparison.")) -> None:
     """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies."""
-    from avoidcli.experiments import (
-        results,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.experiments import results  # the command's stage (and its torch, pybullet) loads only when it runs
 
     path = results.write(run_dir, out, quick_run)
     console.print(f"wrote {path}")

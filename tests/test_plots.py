@@ -2,11 +2,11 @@
 
 import cv2
 import numpy as np
+from conftest import REPO
 
 from avoidcli.formats.world import load_world
 from avoidcli.util.fileio import sha256_file
 from avoidcli.util.plots import topdown, trajectories_figure, write_png
-from conftest import REPO
 
 
 def test_a_world_from_above_and_the_paths_flown_over_it(tmp_path):

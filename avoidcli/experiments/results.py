@@ -18,28 +18,11 @@ from types import SimpleNamespace
 from avoidcli.config import load_config
 from avoidcli.errors import AvoidError
 from avoidcli.experiments.pipeline import stage_time_table
-from avoidcli.formats.checkpoint import (
-    TRAIN_MANIFEST,
-    TRAIN_MANIFEST_FORMAT,
-    TRAIN_MANIFEST_VERSION,
-    weights_digest,
-)
+from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
 from avoidcli.formats.header import read_json
-from avoidcli.formats.summaries import (
-    REPORT_FORMAT,
-    REPORT_VERSION,
-    STUDY_FORMAT,
-    STUDY_VERSION,
-    load_summary,
-)
-from avoidcli.util.fileio import (
-    sha256_file,
-    torch_bytes,
-    write_bytes,
-    write_json,
-    write_text,
-)
+from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
+from avoidcli.util.fileio import sha256_file, torch_bytes, write_bytes, write_json, write_text
 from avoidcli.util.paths import (
     CHECKPOINT,
     CLIP_META,

@@ -39,22 +39,12 @@ from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.clips import ClipData
 from avoidcli.formats.header import read_json
-from avoidcli.formats.summaries import (
-    REPORT_FORMAT,
-    REPORT_VERSION,
-    STUDY_FORMAT,
-    STUDY_VERSION,
-)
+from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import gen_world, record, train
 from avoidcli.stages import preprocess as clips
 from avoidcli.stages.eval import offline_accuracy
-from avoidcli.util.fileio import (
-    atomic_path,
-    sha256_file,
-    write_json,
-    write_text,
-)
+from avoidcli.util.fileio import atomic_path, sha256_file, write_json, write_text
 from avoidcli.util.paths import (
     CHECKPOINT,
     CLIPS_DIR,

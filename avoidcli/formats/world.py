@@ -40,10 +40,7 @@ import yaml
 
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
-from avoidcli.util.fileio import (
-    read_yaml,
-    sha256_bytes,
-)
+from avoidcli.util.fileio import read_yaml, sha256_bytes
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 10x faster
 WORLD_FORMAT = "avoid.world"

@@ -48,12 +48,7 @@ from avoidcli.formats.checkpoint import check_compatible, load_checkpoint
 from avoidcli.formats.clips import ClipData
 from avoidcli.formats.header import read_json
 from avoidcli.formats.shards import collect
-from avoidcli.formats.summaries import (
-    BASELINE_FORMAT,
-    BASELINE_VERSION,
-    EVAL_FORMAT,
-    EVAL_VERSION,
-)
+from avoidcli.formats.summaries import BASELINE_FORMAT, BASELINE_VERSION, EVAL_FORMAT, EVAL_VERSION
 from avoidcli.formats.world import World, load_worlds
 from avoidcli.learn.batches import Batches, evaluate_clips
 from avoidcli.learn.hardware import resolve_device
@@ -72,14 +67,7 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import (
-    REPO_WORLDS,
-    RESOLVED_CONFIG,
-    RESULTS,
-    SUMMARY,
-    TRAJECTORIES,
-    TRAJECTORIES_PNG,
-)
+from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG, RESULTS, SUMMARY, TRAJECTORIES, TRAJECTORIES_PNG
 from avoidcli.util.plots import topdown, trajectories_figure, write_png
 from avoidcli.util.stats import wilson_interval
 

@@ -42,11 +42,7 @@ from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import ENDED
-from avoidcli.formats.keys import (
-    keys_from_commands,
-    sim_fingerprint,
-    trajectory_fingerprint,
-)
+from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.world import load_world
 from avoidcli.sim.env import AvoidEnv, Renderer, pb
 from avoidcli.sim.pilots import ScriptedPilot

@@ -56,13 +56,7 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import (
-    CLIP_FRAMES,
-    CLIP_INDEX,
-    CLIP_META,
-    MANIFEST,
-    RESOLVED_CONFIG,
-)
+from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META, MANIFEST, RESOLVED_CONFIG
 
 
 # ------------------------------------------------------------------------- run

@@ -53,12 +53,7 @@ from avoidcli.formats.episode import (
     EPISODE_VERSION,
     read_episode_meta,
 )
-from avoidcli.formats.keys import (
-    expand_keys_sources,
-    load_keys,
-    sim_fingerprint,
-    trajectory_fingerprint,
-)
+from avoidcli.formats.keys import expand_keys_sources, load_keys, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.shards import collect
 from avoidcli.formats.world import load_world, load_worlds
 from avoidcli.learn.models import NetworkPolicy

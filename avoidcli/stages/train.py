@@ -66,14 +66,7 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import (
-    CHECKPOINT,
-    CLIP_META,
-    CURVES,
-    KEPT_DIR,
-    METRICS,
-    RESOLVED_CONFIG,
-)
+from avoidcli.util.paths import CHECKPOINT, CLIP_META, CURVES, KEPT_DIR, METRICS, RESOLVED_CONFIG
 
 
 def class_weights(labels: np.ndarray, mode: str) -> torch.Tensor | None:
