@@ -593,6 +593,7 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
         row[0] += 1
         row[1] += a["bytes"]
     _table(f"wrote {path}", ["kind", "artifacts", "MB"], [[k, n, b / 1e6] for k, (n, b) in sorted(kinds.items())])
+    console.print(f"run digest {repro.run_digest(manifest)} (sha256 over every artifact's canonical digest)", highlight=False)
 
 
 @app.command("results", epilog=(

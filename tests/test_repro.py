@@ -101,3 +101,13 @@ def test_a_damaged_artifact_is_a_difference_not_a_crash(tmp_path):
     diffs = {d["artifact"]: d["what"] for d in repro.compare(a, b)["differences"]}
     assert "cannot be read as torch" in diffs["bc/train/checkpoint.pt"]
     assert "cannot be read as json" in diffs["bc/summary.json"]
+
+
+def test_the_run_digest_follows_the_artifacts():
+    from avoidcli.stages.manifest import run_digest
+
+    a = {"artifacts": {"x.json": {"sha256": "1" * 64}, "y.npz": {"sha256": "2" * 64}}}
+    b = {"artifacts": dict(reversed(list(a["artifacts"].items())))}  # order does not matter
+    assert run_digest(a) == run_digest(b)
+    b["artifacts"]["y.npz"] = {"sha256": "3" * 64}
+    assert run_digest(a) != run_digest(b)

@@ -88,7 +88,7 @@ def folder_bytes(folder: Path) -> int:
 def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True) -> dict:
     """The whole pipeline into ``cfg.run_dir``; ``reuse_baselines=False`` flies the baselines
     again in every variant's eval (the same bytes, slower: for measuring the reuse)."""
-
+    code = code_version()  # the code that runs: read now, not after a run during which the tree may change
     t_all = time.perf_counter()
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -150,7 +150,7 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
     first = summaries["bc"]
     rows += baseline_rows(first)
 
-    report = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "run_dir": str(run_dir), "code": code_version(),
+    report = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "run_dir": str(run_dir), "code": code,
               "machine": machine_info(), "rows": rows,
               "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
               "gen_world_s": round(gen_world_s, 1),

@@ -212,6 +212,13 @@ def build(run_dir: str | Path, progress: bool = False) -> dict:
             "volatile_keys": {k: list(v) for k, v in VOLATILE_KEYS.items()}, "artifacts": dict(sorted(entries.items()))}
 
 
+def run_digest(manifest: dict) -> str:
+    """One sha256 for a whole run: over each artifact's name and canonical digest, sorted. Two
+    runs that compare equal artifact by artifact have the same run digest."""
+    lines = "".join(f"{name} {a['sha256']}\n" for name, a in sorted(manifest["artifacts"].items()))
+    return hashlib.sha256(lines.encode()).hexdigest()
+
+
 def write(run_dir: str | Path, progress: bool = False) -> tuple[Path, dict]:
     manifest = build(run_dir, progress)
     path = Path(run_dir) / RUN_MANIFEST
