@@ -307,8 +307,9 @@ def fly_cmd(
     from avoidcli.stages import fly  # the command's stage (and its torch, pybullet) loads only when it runs
 
     cfg = _config(config, set_)
-    r = fly.run(cfg, world, out, front_end=front_end, slowmo=slowmo, pilot_name=pilot, synthetic=synthetic,
-                seed=seed, countdown_s=countdown, on_crash=on_crash)
+    options = fly.FlyOptions(front_end=front_end, slowmo=slowmo, pilot_name=pilot, synthetic=synthetic, seed=seed,
+                             countdown_s=countdown, on_crash=on_crash)  # refuses a bad option before anything flies
+    r = fly.run(cfg, world, out, options)
     console.print(f"wrote {r['out']}: {r['events']} key events, {r['ticks']} ticks, outcome {r['outcome']}"
                   + (f" ({r['synthetic']})" if r["synthetic"] else ""), highlight=False)
 

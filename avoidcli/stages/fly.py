@@ -27,6 +27,7 @@ import math
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -246,79 +247,107 @@ class WindowFrontEnd(FrontEnd):
         self.draw(None, self.pose, text)
 
 
-def run(cfg: Config, world_path: str | Path, out: str | Path, front_end: str = "auto", slowmo: float = 1.0,
-        pilot_name: str = "", synthetic: str | None = None, seed: int = 0, countdown_s: int = 3,
-        hold_ms: float = 150.0, on_crash: str = "ask", log=print) -> dict:
-    """Fly ``world_path`` once (the last attempt, after restarts) and write ``out``."""
+@dataclass
+class FlyOptions:
+    """How `avoid fly` flies, checked when made (the CLI makes one from its options), so that
+    ``run`` only flies. ``front_end`` 'auto' resolves here: a window where there is a display,
+    else the terminal; 'none' for a synthetic pilot."""
 
+    front_end: str = "auto"  # window, terminal, none (synthetic pilots only) or auto
+    slowmo: float = 1.0  # wall-clock slow motion (2 = half speed); the file keeps simulation time
+    pilot_name: str = ""  # who flew, kept in the file
+    synthetic: str | None = None  # 'humanlike': the scripted pilot with a person's reaction lag
+    seed: int = 0  # the synthetic pilot's misses
+    countdown_s: int = 3
+    hold_ms: float = 150.0  # the terminal front end: a key counts as held this long after its last repeat
+    on_crash: str = "ask"  # ask (r restarts, q saves) or save
+
+    def __post_init__(self) -> None:
+        if self.synthetic not in (None, "humanlike"):
+            raise AvoidError(f"--synthetic {self.synthetic}: unknown; the one synthetic pilot is 'humanlike'")
+        if self.front_end not in ("auto", "terminal", "window", "none"):
+            raise AvoidError(f"--front-end {self.front_end}: unknown; choose terminal, window, none or auto")
+        if self.front_end == "auto":
+            self.front_end = "none" if self.synthetic else ("window" if os.environ.get("DISPLAY") else "terminal")
+        if self.front_end == "none" and not self.synthetic:
+            raise AvoidError("--front-end none needs a pilot that is not a person: add --synthetic humanlike")
+        if self.front_end == "terminal" and not (os.isatty(sys.stdin.fileno()) or os.environ.get("AVOID_FLY_ANY_STDIN")):
+            raise AvoidError("avoid fly: the terminal front end needs a terminal on stdin; run it in a terminal, "
+                             "or pass --synthetic humanlike --front-end none")
+        if self.on_crash not in ("ask", "save"):
+            raise AvoidError(f"--on-crash {self.on_crash}: unknown; choose ask (r restarts, q saves) or save")
+        if self.slowmo <= 0:
+            raise AvoidError(f"--slowmo {self.slowmo}: must be > 0 (2 = half speed, 0.5 = double speed)")
+
+
+def run(cfg: Config, world_path: str | Path, out: str | Path, options: FlyOptions | None = None, log=print,
+        **option_fields) -> dict:
+    """Fly ``world_path`` once (the last attempt, after restarts) and write the keystroke file ``out``;
+    ``options`` (or FlyOptions fields given by name) say how."""
+    opts = options or FlyOptions(**option_fields)
     world = load_world(world_path)
-    if synthetic not in (None, "humanlike"):
-        raise AvoidError(f"--synthetic {synthetic}: unknown; the one synthetic pilot is 'humanlike'")
-    if front_end == "auto":  # a window where there is a display, else the terminal
-        front_end = "none" if synthetic else ("window" if os.environ.get("DISPLAY") else "terminal")
-    if front_end not in ("auto", "terminal", "window", "none"):
-        raise AvoidError(f"--front-end {front_end}: unknown; choose terminal, window, none or auto")
-    if front_end == "none" and not synthetic:
-        raise AvoidError("--front-end none needs a pilot that is not a person: add --synthetic humanlike")
-    if front_end == "terminal" and not (os.isatty(sys.stdin.fileno()) or os.environ.get("AVOID_FLY_ANY_STDIN")):
-        raise AvoidError("avoid fly: the terminal front end needs a terminal on stdin; run it in a terminal, "
-                         "or pass --synthetic humanlike --front-end none")
-    if on_crash not in ("ask", "save"):
-        raise AvoidError(f"--on-crash {on_crash}: unknown; choose ask (r restarts, q saves) or save")
-    if slowmo <= 0:
-        raise AvoidError(f"--slowmo {slowmo}: must be > 0 (2 = half speed, 0.5 = double speed)")
-    dt = 1.0 / cfg.sim.control_hz
     env = AvoidEnv(world, cfg.sim)
-    ui = TerminalFrontEnd(hold_ms) if front_end == "terminal" else WindowFrontEnd(world, cfg.sim) if front_end == "window" else None
+    front = opts.front_end
+    ui = TerminalFrontEnd(opts.hold_ms) if front == "terminal" else WindowFrontEnd(world, cfg.sim) if front == "window" else None
     try:
         if ui:
             ui.__enter__()
-        while True:  # one attempt per pass; a restart goes round again
-            obs, info = env.reset(seed=0)
-            pilot = HumanlikePilot(world, cfg, seed) if synthetic else None
-            commands, poses = [], []
-            outcome = "flying"
-            if ui:
-                for n in range(countdown_s, 0, -1):
-                    ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, q: quit)")
-                    time.sleep(1.0)
-            t_wall = time.perf_counter()
-            quit_ = False
-            while True:
-                step = len(commands)
-                if ui:
-                    keys = ui.read()
-                    if ui.pressed(keys, "q"):
-                        quit_ = True
-                        break
-                    cmd = ui.command_now(keys, step * dt)
-                else:
-                    cmd = pilot.act(info)
-                commands.append(cmd)
-                poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
-                obs, _, terminated, truncated, info = env.step(cmd)
-                if ui:
-                    ui.draw(obs, env.flight.pose,
-                            f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
-                            f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m")
-                    t_wall += dt * slowmo  # paced in wall time; the file keeps simulation time
-                    time.sleep(max(0.0, t_wall - time.perf_counter()))
-                if terminated or truncated:
-                    outcome = info["outcome"]
-                    break
-            if quit_:
-                outcome = ENDED
-            if ui and outcome == "crash" and on_crash == "ask":
-                ui.message("crashed: r to restart, q to save this flight and quit")
-                if ui.wait_for("rq") == "r":
-                    continue
-            break
+        commands, poses, outcome, pilot = _fly_attempts(env, world, cfg, opts, ui)
     finally:
         if ui:
             ui.__exit__(None, None, None)
         env.close()
+    return _write_keys(out, cfg, world, opts, commands, poses, outcome, pilot)
+
+
+def _fly_attempts(env, world, cfg: Config, opts: FlyOptions, ui):
+    """Attempts until one is kept (a crash with on_crash 'ask' offers a restart): its commands,
+    poses and outcome, and the synthetic pilot that flew it (None for a person)."""
+    while True:
+        commands, poses, outcome, pilot = _fly_once(env, world, cfg, opts, ui)
+        if ui and outcome == "crash" and opts.on_crash == "ask":
+            ui.message("crashed: r to restart, q to save this flight and quit")
+            if ui.wait_for("rq") == "r":
+                continue
+        return commands, poses, outcome, pilot
+
+
+def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui):
+    dt = 1.0 / cfg.sim.control_hz
+    obs, info = env.reset(seed=0)
+    pilot = HumanlikePilot(world, cfg, opts.seed) if opts.synthetic else None
+    commands, poses = [], []
+    if ui:
+        for n in range(opts.countdown_s, 0, -1):
+            ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, q: quit)")
+            time.sleep(1.0)
+    t_wall = time.perf_counter()
+    while True:
+        if ui:
+            keys = ui.read()
+            if ui.pressed(keys, "q"):
+                return commands, poses, ENDED, pilot
+            cmd = ui.command_now(keys, len(commands) * dt)
+        else:
+            cmd = pilot.act(info)
+        commands.append(cmd)
+        poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
+        obs, _, terminated, truncated, info = env.step(cmd)
+        if ui:
+            ui.draw(obs, env.flight.pose,
+                    f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
+                    f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m")
+            t_wall += dt * opts.slowmo  # paced in wall time; the file keeps simulation time
+            time.sleep(max(0.0, t_wall - time.perf_counter()))
+        if terminated or truncated:
+            return commands, poses, info["outcome"], pilot
+
+
+def _write_keys(out, cfg: Config, world, opts: FlyOptions, commands, poses, outcome, pilot) -> dict:
+    """The flight as a keystroke file, with who flew it and the fingerprint replay checks."""
+    synthetic = opts.synthetic
     rec = keys_from_commands(np.array(commands, np.uint8), cfg.sim.control_hz, world.name, world.sha256)
-    rec.pilot = pilot_name or (f"synthetic-{synthetic}" if synthetic else "")
+    rec.pilot = opts.pilot_name or (f"synthetic-{synthetic}" if synthetic else "")
     rec.synthetic = pilot.description if synthetic else ""
     rec.fingerprint = trajectory_fingerprint(np.array(poses, np.float32), outcome)
     rec.fingerprint_ticks = len(poses)
