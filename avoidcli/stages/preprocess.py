@@ -85,12 +85,51 @@ def split_episodes(n: int, test_fraction: float, seed: int, source_index: int = 
 
 def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: bool = True) -> dict:
     """Preprocess the episodes of ``demo_dirs`` (aggregated, in order) into ``out``."""
-    from tqdm import tqdm  # only long loops show progress
-
     pp = cfg.preprocess
     out = Path(out)
     if not demo_dirs:
         raise AvoidError("preprocess: no demonstrations given; pass --demos DIR (repeatable)")
+    episodes, sources = _gather_episodes(demo_dirs)
+    kept, excluded = _usable_episodes(episodes, pp, demo_dirs)
+    # the 7:3 split by episode, drawn per source folder (aggregating more folders keeps each one's split)
+    split = np.zeros(len(kept), np.uint8)
+    for k in range(len(demo_dirs)):
+        mine = [i for i, e in enumerate(kept) if e["source_index"] == k]
+        split[mine] = split_episodes(len(mine), pp.test_fraction, pp.seed, k)
+    lengths = np.array([e["length"] for e in kept], np.int64)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    total = int(lengths.sum())
+    lag_ticks = int(round(pp.label_lag_ms / 1000.0 * cfg.sim.control_hz))
+    labels = _write_frames(out, kept, starts, lengths, pp.image_size, lag_ticks, progress)
+    if pp.split == "clip":  # every clip on its own: the leaky split, for comparison only
+        frame_split = (np.random.default_rng([pp.seed, 7]).random(total) < pp.test_fraction).astype(np.uint8)
+        split = np.full(len(kept), 2, np.uint8)  # 2: the episode's clips are on both sides
+    else:
+        frame_split = np.repeat(split, lengths)
+    all_ends = np.arange(total, dtype=np.int64)
+    save_npz(out / CLIP_INDEX, {
+        "episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
+        "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1],
+    })
+    meta = {
+        "format": CLIPS_FORMAT, "version": CLIPS_VERSION, "clip_length": pp.clip_length,
+        "image_size": list(pp.image_size), "class_names": list(CLASS_NAMES), "frames": total,
+        "counts": _split_counts(labels, frame_split, starts, lengths),
+        "excluded_crashed": len(excluded), "sources": sources, "split": pp.split,
+        "label_lag_ticks": lag_ticks, "pilots": _pilot_balance(kept, starts, lengths, labels),
+        "episodes": [{"source": e["source"], "file": e["file"], "world": e["world"], "outcome": e["outcome"],
+                      "split": ("train", "test", "both")[sp], "start": int(s), "length": int(n)}
+                     for e, sp, s, n in zip(kept, split, starts, lengths)],
+        "config": to_dict(pp),
+    }
+    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    meta["files"] = file_hashes(out, (CLIP_FRAMES, CLIP_INDEX, RESOLVED_CONFIG))
+    write_json(out / CLIP_META, meta)  # last: a folder with meta.json is a finished one
+    return meta
+
+
+def _gather_episodes(demo_dirs) -> tuple[list[dict], list[dict]]:
+    """Every episode the demonstrations manifests list, in order, and one row per source folder."""
     episodes, sources = [], []
     for k, d in enumerate(demo_dirs):
         d = Path(d)
@@ -100,8 +139,14 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
             if not (d / e["file"]).is_file():
                 raise AvoidError(f"{d / MANIFEST}: lists {e['file']}, which is missing; rerun 'avoid record --out {d}'")
             episodes.append({"source": str(d), "source_index": k, **e})
-    # A crashed demonstration is the labeller's own failure: left out by default. When noise
-    # or a network flew (relabelled), the crash is theirs and the labels are the corrections we want.
+    return episodes, sources
+
+
+def _usable_episodes(episodes: list[dict], pp, demo_dirs) -> tuple[list[dict], list[dict]]:
+    """The episodes kept, and the crashed demonstrations left out.
+
+    A crashed demonstration is the labeller's own failure: left out by default. When noise or
+    a network flew (relabelled), the crash is theirs and the labels are the corrections we want."""
     def crashed_demo(e: dict) -> bool:
         return e["outcome"] == "crash" and not e.get("relabelled", False) and not pp.include_crashed
 
@@ -114,15 +159,15 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     if pp.clip_length > longest:
         raise AvoidError(f"preprocess.clip_length={pp.clip_length} frames is longer than every episode in "
                          f"{', '.join(map(str, demo_dirs))} (the longest has {longest}); lower preprocess.clip_length")
-    split = np.zeros(len(kept), np.uint8)
-    for k in range(len(demo_dirs)):
-        mine = [i for i, e in enumerate(kept) if e["source_index"] == k]
-        split[mine] = split_episodes(len(mine), pp.test_fraction, pp.seed, k)
-    lengths = np.array([e["length"] for e in kept], np.int64)
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    return kept, excluded
+
+
+def _write_frames(out: Path, kept: list[dict], starts, lengths, image_size, lag_ticks: int, progress: bool) -> np.ndarray:
+    """frames.npy, every kept frame once as the network sees it, written through a memory map; the labels."""
+    from tqdm import tqdm  # only long loops show progress
+
     total = int(lengths.sum())
-    h, w = pp.image_size
-    lag_ticks = int(round(pp.label_lag_ms / 1000.0 * cfg.sim.control_hz))
+    h, w = image_size
     labels = np.empty(total, np.uint8)
     check_free_disk(out, total * (h * w + 17), f"preprocessing {total} frames at {h}x{w}")  # frames, labels, index
     out.mkdir(parents=True, exist_ok=True)
@@ -141,24 +186,17 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
 
         # Threads overlap reading one episode with converting another (numpy and OpenCV
         # release the GIL); each writes its own slice, so the result does not depend on order.
-
         jobs = list(zip(kept, starts, lengths))
         with ThreadPoolExecutor(max_workers=2) as pool:
             for _ in tqdm(pool.map(convert, jobs), total=len(jobs), desc="preprocess", unit="episode", disable=not progress):
                 pass
         frames.flush()
         frames = None  # release the memory map before the file is renamed
-    if pp.split == "clip":  # every clip on its own: the leaky split, for comparison only
-        frame_split = (np.random.default_rng([pp.seed, 7]).random(total) < pp.test_fraction).astype(np.uint8)
-        split = np.full(len(kept), 2, np.uint8)  # 2: the episode's clips are on both sides
-    else:
-        frame_split = np.repeat(split, lengths)
-    all_ends = np.arange(total, dtype=np.int64)
-    save_npz(out / CLIP_INDEX, {
-        "episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
-        "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1],
-    })
-    # Class balance per pilot (keystroke files name theirs; the scripted pilot is 'scripted')
+    return labels
+
+
+def _pilot_balance(kept: list[dict], starts, lengths, labels: np.ndarray) -> dict[str, dict]:
+    """Class balance per pilot (keystroke files name theirs; the scripted pilot is 'scripted')."""
     pilots: dict[str, dict] = {}
     for e, s0, n in zip(kept, starts, lengths):
         # manifest rows of keystroke replays carry pilot_name; the others were labelled by the scripted pilot
@@ -168,23 +206,14 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
         row["frames"] += int(n)
         for i, c in enumerate(CLASS_NAMES):
             row[c] += int((labels[s0:s0 + n] == i).sum())
+    return pilots
+
+
+def _split_counts(labels: np.ndarray, frame_split: np.ndarray, starts, lengths) -> dict[str, dict]:
     counts = {}
     for name, code in (("train", 0), ("test", 1)):
         lab = labels[frame_split == code]
         in_split = [(frame_split[s:s + n] == code).any() for s, n in zip(starts, lengths)]
         counts[name] = {"episodes": int(np.sum(in_split)), "clips": int(len(lab)),
                         **{c: int((lab == i).sum()) for i, c in enumerate(CLASS_NAMES)}}
-    meta = {
-        "format": CLIPS_FORMAT, "version": CLIPS_VERSION, "clip_length": pp.clip_length,
-        "image_size": [h, w], "class_names": list(CLASS_NAMES), "frames": total, "counts": counts,
-        "excluded_crashed": len(excluded), "sources": sources, "split": pp.split,
-        "label_lag_ticks": lag_ticks, "pilots": pilots,
-        "episodes": [{"source": e["source"], "file": e["file"], "world": e["world"], "outcome": e["outcome"],
-                      "split": ("train", "test", "both")[sp], "start": int(s), "length": int(n)}
-                     for e, sp, s, n in zip(kept, split, starts, lengths)],
-        "config": to_dict(pp),
-    }
-    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
-    meta["files"] = file_hashes(out, (CLIP_FRAMES, CLIP_INDEX, RESOLVED_CONFIG))
-    write_json(out / CLIP_META, meta)  # last: a folder with meta.json is a finished one
-    return meta
+    return counts
