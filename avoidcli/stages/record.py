@@ -135,9 +135,24 @@ def _config_from(spec: EpisodeSpec) -> Config:
 
 def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     """Fly one episode and write its file; return its manifest row."""
-
     cfg = _config_from(spec)
-    # A worker keeps the environment (and its PyBullet scene) of the world it flew last.
+    env = _env_for(spec, cfg)
+    rng = np.random.default_rng([cfg.record.seed, spec.index])
+    pilot, options, keys, network = _pilot_for(spec, cfg, env.world)
+    pilot.reset()
+    obs, info = env.reset(seed=int(rng.integers(2**31)), options=options)
+    trace, outcome, info = _fly(env, obs, info, pilot, network, cfg.record, rng)
+    if keys is not None and keys.fingerprint:
+        got = trajectory_fingerprint(np.array(trace["poses"], np.float32), outcome)
+        if got != keys.fingerprint:
+            raise AvoidError(f"{spec.keys_file}: the replay does not reproduce the recorded flight ({len(trace['poses'])} "
+                             f"ticks, fingerprint {got[:12]}...; recorded: {keys.fingerprint_ticks} ticks, "
+                             f"{keys.fingerprint[:12]}...); the world or the simulator changed since it was flown: fly it again")
+    return _write_episode(spec, cfg, env.world, trace, outcome, info, keys, out_dir)
+
+
+def _env_for(spec: EpisodeSpec, cfg: Config) -> AvoidEnv:
+    """The episode's environment: a worker keeps the one (and its PyBullet scene) of the world it flew last."""
     key = spec.world_file + spec.world_sha256 + json.dumps(spec.config["sim"], sort_keys=True)
     env = _ENV_CACHE.get(key)
     if env is None:
@@ -145,73 +160,66 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
             old.close()
         _ENV_CACHE.clear()
         env = _ENV_CACHE[key] = AvoidEnv(load_world(spec.world_file), cfg.sim)
-    world = env.world
-    rng = np.random.default_rng([cfg.record.seed, spec.index])
-    network = None
-    keys = None
+    return env
+
+
+def _pilot_for(spec: EpisodeSpec, cfg: Config, world):
+    """Who labels (and flies, unless noise or a network does): the pilot, its reset options,
+    the keystroke recording it replays (or None) and the network that flies (or None)."""
     if spec.pilot == "keys":
         keys = load_keys(spec.keys_file)
         if keys.sim_sha256 and keys.sim_sha256 != sim_fingerprint(cfg.sim):
             raise AvoidError(f"{spec.keys_file}: flown with other simulator parameters (sim section sha256 "
                              f"{keys.sim_sha256[:12]}...) than this config's ({sim_fingerprint(cfg.sim)[:12]}...); "
                              "record with the sim settings it was flown with, or fly it again")
-        pilot = KeysPilot(keys, cfg.sim)
-        options = {}
-    else:
-        pilot = ScriptedPilot(world, cfg.sim, cfg.pilot)
-        options = {"jitter": (cfg.record.start_jitter_y_m, cfg.record.start_jitter_heading_deg)}
-        if spec.pilot == "network":
-            network = _network(cfg.record.checkpoint)
-            clip_buffer = ClipBuffer(network.clip_length, network.image_size)
-    pilot.reset()
-    obs, info = env.reset(seed=int(rng.integers(2**31)), options=options)
-    noise = cfg.record.noise
+        return KeysPilot(keys, cfg.sim), {}, keys, None
+    network = _network(cfg.record.checkpoint) if spec.pilot == "network" else None
+    options = {"jitter": (cfg.record.start_jitter_y_m, cfg.record.start_jitter_heading_deg)}
+    return ScriptedPilot(world, cfg.sim, cfg.pilot), options, None, network
+
+
+def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
+    """The flight, tick by tick: each frame with the pilot's label and the command flown."""
+    clip_buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
     burst_left, burst_cmd = 0, STRAIGHT
-    frames, labels, actions, poses, clear, times = [], [], [], [], [], []
-    outcome = "flying"
+    trace = {k: [] for k in ("frames", "labels", "actions", "poses", "clear", "times")}
     while True:
         label = pilot.act(obs, info)
         if label is None:  # a keystroke recording ended
-            outcome = ENDED
-            break
+            return trace, ENDED, info
         # DART-style noise: the executed command is perturbed for a short burst,
         # the label stays the pilot's correction.
-        if burst_left == 0 and noise.burst_prob > 0 and rng.random() < noise.burst_prob:
-            burst_left = int(rng.integers(noise.burst_ticks[0], noise.burst_ticks[1] + 1))
+        if burst_left == 0 and rc.noise.burst_prob > 0 and rng.random() < rc.noise.burst_prob:
+            burst_left = int(rng.integers(rc.noise.burst_ticks[0], rc.noise.burst_ticks[1] + 1))
             burst_cmd = int(rng.integers(3))
         action = label
         if network is not None:
             # DAgger: the network flies (the pilot with chance beta), the pilot labels every frame;
             # its clip buffer sees every frame either way
             clip = clip_buffer.push(obs)
-            if rng.random() >= cfg.record.beta:
+            if rng.random() >= rc.beta:
                 action = int(network.act(clip[None])[0])
         if burst_left > 0:
             action = burst_cmd
         burst_left = max(0, burst_left - 1)
-        frames.append(obs)
-        labels.append(label)
-        actions.append(action)
-        poses.append((info["x_m"], info["y_m"], np.radians(info["heading_deg"])))
-        clear.append(info["clearance_m"])
-        times.append(info["t_s"])
+        for k, v in (("frames", obs), ("labels", label), ("actions", action), ("clear", info["clearance_m"]),
+                     ("poses", (info["x_m"], info["y_m"], np.radians(info["heading_deg"]))), ("times", info["t_s"])):
+            trace[k].append(v)
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
-            outcome = info["outcome"]
-            break
-    if keys is not None and keys.fingerprint:
-        got = trajectory_fingerprint(np.array(poses, np.float32), outcome)
-        if got != keys.fingerprint:
-            raise AvoidError(f"{spec.keys_file}: the replay does not reproduce the recorded flight ({len(poses)} ticks, "
-                             f"fingerprint {got[:12]}...; recorded: {keys.fingerprint_ticks} ticks, {keys.fingerprint[:12]}...); "
-                             "the world or the simulator changed since it was flown: fly it again")
+            return trace, info["outcome"], info
+
+
+def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: str, info: dict, keys, out_dir) -> dict:
+    """The episode file (format in this module's docstring) and its manifest row."""
+    frames, labels, actions = trace["frames"], trace["labels"], trace["actions"]
     meta = {"format": EPISODE_FORMAT, "version": EPISODE_VERSION, "index": spec.index, "seed": spec.seed,
             "world": world.name, "world_sha256": spec.world_sha256, "pilot": spec.pilot,
             "labeller": "keys" if spec.pilot == "keys" else "scripted", "outcome": outcome,
             # True when the flown commands were not all the labeller's (noise or a network flew):
             # a crash is then not the labeller's, and its labels are kept by preprocess
             "relabelled": bool(any(a != l for a, l in zip(actions, labels))),
-            "length": len(frames), "min_clearance_m": float(min(clear + [info["clearance_m"]])),
+            "length": len(frames), "min_clearance_m": float(min(trace["clear"] + [info["clearance_m"]])),
             "spec_sha256": spec.sha256()}
     if keys is not None:  # who flew, and whether a person did at all
         meta.update(pilot_name=keys.pilot, synthetic=keys.synthetic)
@@ -220,8 +228,8 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     save_npz(path, {
         "frames": np.stack(frames) if frames else np.zeros((0, cam.height, cam.width, 3), np.uint8),
         "labels": np.array(labels, np.uint8), "actions": np.array(actions, np.uint8),
-        "poses": np.array(poses, np.float32).reshape(-1, 3), "clearance_m": np.array(clear, np.float32),
-        "t_s": np.array(times, np.float32), "meta": np.array(json.dumps(meta)),
+        "poses": np.array(trace["poses"], np.float32).reshape(-1, 3), "clearance_m": np.array(trace["clear"], np.float32),
+        "t_s": np.array(trace["times"], np.float32), "meta": np.array(json.dumps(meta)),
     })
     return _row(meta, path)
 
