@@ -54,6 +54,19 @@ def data(tmp_path_factory):
     return cfg, tmp
 
 
+@pytest.fixture(scope="session")
+def tiny_pipeline(tmp_path_factory):
+    """The whole quick pipeline (bc, noise, one DAgger round) on a tiny config, shared by the
+    pipeline, studies and results tests: (config, run folder, report)."""
+    from avoidcli.experiments import pipeline
+
+    tmp = tmp_path_factory.mktemp("pipeline")
+    cfg = tiny_config(tmp, *TINY_TRAIN, "record.episodes=3", "dagger.rounds=1", "dagger.episodes=2",
+                      "dagger.epochs=1", "gen_world.test_count=2", "train.keep_checkpoints=true")
+    report = pipeline.run(cfg, progress=False, log=lambda m: None)
+    return cfg, tmp / "run", report
+
+
 @pytest.fixture
 def tiny(tmp_path):
     return tiny_config(tmp_path)
