@@ -252,76 +252,94 @@ def overlap_share(data) -> float:
     return float(np.mean(before | after))
 
 
+COLOURS = {"network": "tab:blue", "scripted": "tab:green", "straight": "tab:red"}
+
+
 def plot_study(result: dict, path: Path) -> None:
+    """study.png: each study drawn by its own function (PLOTS), on one figure."""
     import matplotlib  # matplotlib is slow to import, and only plotting needs it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # matplotlib is slow to import, and only plotting needs it
 
-
-    rows = result["rows"]
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
-    colours = {"network": "tab:blue", "scripted": "tab:green", "straight": "tab:red"}
-    if result["name"] in ("density", "appearance"):
-        keys = sorted({r["density"] for r in rows}) if result["name"] == "density" else list(dict.fromkeys(r["variant"] for r in rows))
-        xs = np.arange(len(keys)) if result["name"] == "appearance" else np.array(keys)
-        for p in ("network", "scripted", "straight"):
-            pr = [next(r for r in rows if r["policy"] == p and r.get("density", r.get("variant")) == k) for k in keys]
-            y = np.array([r["success_rate"] for r in pr])
-            err = np.array([[y[i] - r["ci95"][0], r["ci95"][1] - y[i]] for i, r in enumerate(pr)]).T
-            ax.errorbar(xs, 100 * y, yerr=100 * err, marker="o", capsize=3, label=p, color=colours[p])
-        if result["name"] == "appearance":
-            ax.set_xticks(xs, keys, rotation=20, ha="right", fontsize=8)
-        else:
-            ax.set_xlabel("obstacle density (obstacles per 100 m² of the obstacle zone)")
-        ax.set_ylabel("unseen worlds crossed, % (95% CI)")
-        ax.legend()
-    elif result["name"] == "checkpoints":
-        x = [100 * r["test_acc"] for r in rows]
-        y = [100 * r["success_rate"] for r in rows]
-        ax.plot(x, y, "o-", color="tab:blue")
-        for r, xi, yi in zip(rows, x, y):
-            ax.annotate(str(r["step"]), (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
-        ax.set_xlabel("offline test accuracy, % (episode split)")
-        ax.set_ylabel("unseen worlds crossed, %")
-        ax.set_title("each checkpoint of one run (labels: training step)", fontsize=9)
-    elif result["name"] == "models":
-        kinds = list(dict.fromkeys(r["kind"] for r in rows))
-        datas = list(dict.fromkeys(r["data"] for r in rows))
-        w = 0.8 / max(1, len(datas))
-        for j, dname in enumerate(datas):
-            ys = [100 * next(r["success_rate"] for r in rows if r["kind"] == k and r["data"] == dname) for k in kinds]
-            accs = [100 * next(r["test_acc"] for r in rows if r["kind"] == k and r["data"] == dname) for k in kinds]
-            bars = ax.bar(np.arange(len(kinds)) + (j - (len(datas) - 1) / 2) * w, ys, w, label=f"trained on {dname}'s data")
-            for b, a in zip(bars, accs):
-                ax.annotate(f"{a:.0f}%", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center", fontsize=7,
-                            xytext=(0, 2), textcoords="offset points")
-        ax.set_xticks(range(len(kinds)), kinds)
-        ax.set_ylabel("unseen worlds crossed, % (labels: offline test acc)")
-        ax.set_ylim(0, 110)
-        ax.legend(fontsize=8)
-    elif result["name"] == "data":
-        x = [r["minutes"] for r in rows]
-        ax.errorbar(x, [100 * r["success_rate"] for r in rows],
-                    yerr=100 * np.array([[r["success_rate"] - r["ci95"][0], r["ci95"][1] - r["success_rate"]] for r in rows]).T,
-                    marker="o", capsize=3, label="unseen worlds crossed")
-        ax.plot(x, [100 * r["test_acc"] for r in rows], "s--", label="offline test accuracy")
-        ax.set_xscale("log")
-        ax.set_xticks(x, [f"{v:g}" for v in x])
-        ax.set_xlabel("minutes of demonstrations (15 fps)")
-        ax.set_ylabel("%")
-        ax.legend(fontsize=8)
-    else:
-        names = [r["split"] for r in rows]
-        w = 0.35
-        ax.bar(np.arange(2) - w / 2, [100 * r["train_acc"] for r in rows], w, label="train")
-        ax.bar(np.arange(2) + w / 2, [100 * r["test_acc"] for r in rows], w, label="test")
-        ax.set_xticks(range(2), [f"split by {n}" for n in names])
-        ax.set_ylabel("offline accuracy, %")
-        ax.set_ylim(0, 100)
-        ax.legend()
+    PLOTS[result["name"]](ax, result["rows"])
     ax.grid(alpha=0.3)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)
+
+
+def _plot_policies(ax, rows: list[dict], key: str) -> None:
+    """Success with its interval per point (a density, or an appearance variant), one line per policy."""
+    keys = sorted({r[key] for r in rows}) if key == "density" else list(dict.fromkeys(r[key] for r in rows))
+    xs = np.array(keys) if key == "density" else np.arange(len(keys))
+    for p in ("network", "scripted", "straight"):
+        pr = [next(r for r in rows if r["policy"] == p and r[key] == k) for k in keys]
+        y = np.array([r["success_rate"] for r in pr])
+        err = np.array([[y[i] - r["ci95"][0], r["ci95"][1] - y[i]] for i, r in enumerate(pr)]).T
+        ax.errorbar(xs, 100 * y, yerr=100 * err, marker="o", capsize=3, label=p, color=COLOURS[p])
+    if key == "density":
+        ax.set_xlabel("obstacle density (obstacles per 100 m² of the obstacle zone)")
+    else:
+        ax.set_xticks(xs, keys, rotation=20, ha="right", fontsize=8)
+    ax.set_ylabel("unseen worlds crossed, % (95% CI)")
+    ax.legend()
+
+
+def _plot_checkpoints(ax, rows: list[dict]) -> None:
+    x = [100 * r["test_acc"] for r in rows]
+    y = [100 * r["success_rate"] for r in rows]
+    ax.plot(x, y, "o-", color="tab:blue")
+    for r, xi, yi in zip(rows, x, y):
+        ax.annotate(str(r["step"]), (xi, yi), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.set_xlabel("offline test accuracy, % (episode split)")
+    ax.set_ylabel("unseen worlds crossed, %")
+    ax.set_title("each checkpoint of one run (labels: training step)", fontsize=9)
+
+
+def _plot_models(ax, rows: list[dict]) -> None:
+    kinds = list(dict.fromkeys(r["kind"] for r in rows))
+    datas = list(dict.fromkeys(r["data"] for r in rows))
+    w = 0.8 / max(1, len(datas))
+    for j, dname in enumerate(datas):
+        ys = [100 * next(r["success_rate"] for r in rows if r["kind"] == k and r["data"] == dname) for k in kinds]
+        accs = [100 * next(r["test_acc"] for r in rows if r["kind"] == k and r["data"] == dname) for k in kinds]
+        bars = ax.bar(np.arange(len(kinds)) + (j - (len(datas) - 1) / 2) * w, ys, w, label=f"trained on {dname}'s data")
+        for b, a in zip(bars, accs):
+            ax.annotate(f"{a:.0f}%", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center", fontsize=7,
+                        xytext=(0, 2), textcoords="offset points")
+    ax.set_xticks(range(len(kinds)), kinds)
+    ax.set_ylabel("unseen worlds crossed, % (labels: offline test acc)")
+    ax.set_ylim(0, 110)
+    ax.legend(fontsize=8)
+
+
+def _plot_data(ax, rows: list[dict]) -> None:
+    x = [r["minutes"] for r in rows]
+    ax.errorbar(x, [100 * r["success_rate"] for r in rows],
+                yerr=100 * np.array([[r["success_rate"] - r["ci95"][0], r["ci95"][1] - r["success_rate"]] for r in rows]).T,
+                marker="o", capsize=3, label="unseen worlds crossed")
+    ax.plot(x, [100 * r["test_acc"] for r in rows], "s--", label="offline test accuracy")
+    ax.set_xscale("log")
+    ax.set_xticks(x, [f"{v:g}" for v in x])
+    ax.set_xlabel("minutes of demonstrations")
+    ax.set_ylabel("%")
+    ax.legend(fontsize=8)
+
+
+def _plot_split(ax, rows: list[dict]) -> None:
+    names = [r["split"] for r in rows]
+    w = 0.35
+    ax.bar(np.arange(2) - w / 2, [100 * r["train_acc"] for r in rows], w, label="train")
+    ax.bar(np.arange(2) + w / 2, [100 * r["test_acc"] for r in rows], w, label="test")
+    ax.set_xticks(range(2), [f"split by {n}" for n in names])
+    ax.set_ylabel("offline accuracy, %")
+    ax.set_ylim(0, 100)
+    ax.legend()
+
+
+PLOTS = {"density": lambda ax, rows: _plot_policies(ax, rows, "density"),
+         "appearance": lambda ax, rows: _plot_policies(ax, rows, "variant"),
+         "checkpoints": _plot_checkpoints, "models": _plot_models, "data": _plot_data, "split": _plot_split}
