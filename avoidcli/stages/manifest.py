@@ -47,17 +47,18 @@ import yaml
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.util.fileio import check_json_depth, failure_kind, sha256_file, write_json
+from avoidcli.util.paths import METRICS, REPORT_JSON, STUDY_JSON
 
 RUN_MANIFEST = "run-manifest.json"
 RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1
 # What a faithful second run cannot repeat, by file name: wall-clock measurements, and the
 # number of worker processes (the results never depend on it: the point of make repro)
 VOLATILE_KEYS = {
-    "metrics.jsonl": ("time_s", "clips_per_s"),  # train: wall time and throughput per line
+    METRICS: ("time_s", "clips_per_s"),  # train: wall time and throughput per line
     # pipeline: wall time per stage, and what ran it: the machine and the code's commit (the same
     # bytes from another commit are what a refactoring must show)
-    "report.json": ("elapsed_s", "stages_s", "gen_world_s", "machine", "code"),
-    "study.json": ("code",),
+    REPORT_JSON: ("elapsed_s", "stages_s", "gen_world_s", "machine", "code"),
+    STUDY_JSON: ("code",),
     "*.yaml": ("workers",),  # resolved configs: record.workers, eval.workers
     "*.pt": ("workers",),  # checkpoints embed the resolved config
 }
