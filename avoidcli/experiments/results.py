@@ -9,7 +9,6 @@ that ``avoid eval`` can fly it without training.
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 from pathlib import Path
@@ -22,7 +21,7 @@ from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, T
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
-from avoidcli.util.fileio import sha256_file, torch_bytes, write_bytes, write_json, write_text
+from avoidcli.util.fileio import loads_json, sha256_file, torch_bytes, write_bytes, write_json, write_text
 from avoidcli.util.paths import (
     CHECKPOINT,
     CLIP_META,
@@ -142,7 +141,7 @@ def write_shipped_manifest(dst: Path) -> None:
     path = dst.parent / TRAIN_MANIFEST
     files = {}
     if path.is_file():
-        old = json.loads(path.read_text())
+        old = loads_json(path.read_text(), path)
         if old.get("format") == TRAIN_MANIFEST_FORMAT:
             files = old.get("files", {})
     files[dst.name] = sha256_file(dst)

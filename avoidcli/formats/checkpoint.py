@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import json
 import sys
 from pathlib import Path
 
@@ -12,7 +11,7 @@ import torch
 
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
-from avoidcli.util.fileio import check_json_depth, failure_kind, read_text, sha256_file
+from avoidcli.util.fileio import failure_kind, loads_json, read_text, sha256_file
 
 # --------------------------------------------------------------------- checkpoints
 CHECKPOINT_FORMAT = "avoid.checkpoint"
@@ -34,8 +33,7 @@ def _check_train_manifest(path) -> bool:
         return False
     try:
         text = read_text(manifest, "training manifest")
-        check_json_depth(text, str(manifest))
-        m = json.loads(text)
+        m = loads_json(text, manifest)
     except ValueError as e:
         raise AvoidError(f"{manifest}: not valid JSON ({e}); train again to rewrite it") from e
     if not isinstance(m, dict) or m.get("format") != TRAIN_MANIFEST_FORMAT:

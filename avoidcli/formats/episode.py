@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header, read_stage_output
-from avoidcli.util.fileio import failure_kind, sha256_bytes
+from avoidcli.util.fileio import failure_kind, loads_json, sha256_bytes
 from avoidcli.util.paths import MANIFEST
 
 EPISODE_FORMAT = "avoid.episode"
@@ -30,7 +29,7 @@ ENDED = "ended"  # a keystroke replay that reached the end of its recording
 
 def _checked_meta(z, path: Path) -> dict:
     try:
-        meta = json.loads(str(z["meta"]))
+        meta = loads_json(str(z["meta"]), path)
     except Exception as e:
         raise AvoidError(f"{path}: not a readable episode file (its meta: {failure_kind(e)}); delete it and record again") from e
     return check_header(meta, EPISODE_FORMAT, EPISODE_VERSION, path, "record it again with this avoid")

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import check_json_depth, read_text
+from avoidcli.util.fileio import loads_json, read_text
 
 
 def check_header(data, fmt: str, version: int, source, fix: str, error=AvoidError) -> dict:
@@ -31,9 +31,8 @@ def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
     if not path.is_file():
         raise AvoidError(f"{path}: missing; {fix}")
     text = read_text(path, f"{fmt} file")
-    check_json_depth(text, f"{path}")
     try:
-        data = json.loads(text)
+        data = loads_json(text, path)
     except json.JSONDecodeError as e:
         raise AvoidError(f"{path}: line {e.lineno}: not valid JSON (truncated or edited?); {fix}") from None
     except (ValueError, RecursionError) as e:  # a 5,000-digit integer, or nesting deeper than Python parses

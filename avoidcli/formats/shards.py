@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import check_json_depth, read_text
+from avoidcli.util.fileio import loads_json, read_text
 
 
 def parse_shard(text: str | None) -> tuple[int, int] | None:
@@ -33,8 +32,7 @@ def collect(shard_dirs: list[str | Path], pattern: str, what: str, keys: tuple[s
         for f in found:
             try:
                 text = read_text(f, f"{what} shard file")
-                check_json_depth(text, str(f))
-                m = json.loads(text)
+                m = loads_json(text, f)
                 k, n = m["shard"]
             except (ValueError, KeyError, TypeError):
                 raise AvoidError(f"{f}: not a readable {what} shard file (JSON with 'shard': [K, N]); "

@@ -30,7 +30,7 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.formats.world import KINDS, Obstacle, World, WorldError, world_from_dict
 from avoidcli.sim.pilots import fly_without_camera
-from avoidcli.util.fileio import check_json_depth, failure_kind, write_json, write_text
+from avoidcli.util.fileio import failure_kind, loads_json, write_json, write_text
 from avoidcli.util.paths import MANIFEST
 from avoidcli.util.plots import topdown, write_png
 from avoidcli.util.stats import wilson_interval
@@ -145,8 +145,7 @@ def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int
     if manifest_path.is_file():
         try:
             text = manifest_path.read_text()
-            check_json_depth(text, str(manifest_path))
-            old = json.loads(text)
+            old = loads_json(text, manifest_path)
             if isinstance(old, dict) and old.get("format") == WORLDS_MANIFEST_FORMAT:
                 check_header(old, WORLDS_MANIFEST_FORMAT, WORLDS_MANIFEST_VERSION, manifest_path,
                              "delete it or write the worlds into another folder")

@@ -46,7 +46,7 @@ import yaml
 
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
-from avoidcli.util.fileio import check_json_depth, failure_kind, sha256_file, write_json
+from avoidcli.util.fileio import failure_kind, loads_json, sha256_file, write_json
 from avoidcli.util.paths import METRICS, REPORT_JSON, STUDY_JSON
 
 RUN_MANIFEST = "run-manifest.json"
@@ -153,9 +153,9 @@ def canonical(path: Path, run_dir: Path, hashes: dict[str, str]) -> Any:
     c, kind = _Canon(run_dir, path.name, hashes), _kind(path)
     try:
         if kind == "json":
-            return c.data(json.loads(path.read_text()))
+            return c.data(loads_json(path.read_text(), path))
         if kind == "jsonl":
-            return [c.data(json.loads(line)) for line in path.read_text().splitlines() if line.strip()]
+            return [c.data(loads_json(line, path)) for line in path.read_text().splitlines() if line.strip()]
         if kind == "yaml":
             return c.data(yaml.safe_load(path.read_text()))
         if kind == "torch":
@@ -231,8 +231,7 @@ def read(path: str | Path) -> dict:
     path = Path(path)
     try:
         text = path.read_text()
-        check_json_depth(text, str(path))
-        m = json.loads(text)
+        m = loads_json(text, path)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise AvoidError(f"{path}: not a readable run manifest ({failure_kind(e)}); write one with 'avoid manifest RUN'") from e
     return check_header(m, RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION, path, "write it again with this avoid ('avoid manifest RUN')")

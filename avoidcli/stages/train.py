@@ -59,6 +59,7 @@ from avoidcli.learn.hardware import autocast_dtype, resolve_device
 from avoidcli.learn.models import build_model, normalise
 from avoidcli.util.fileio import (
     atomic_path,
+    loads_json,
     remove_stale_temps,
     sha256_file,
     torch_bytes,
@@ -479,7 +480,7 @@ def read_metrics(path: Path, up_to_step: int) -> list[dict]:
     metrics = []
     for i, ln in enumerate(lines):
         try:
-            metrics.append(json.loads(ln))
+            metrics.append(loads_json(ln, path))
         except ValueError:
             if i == len(lines) - 1:
                 break

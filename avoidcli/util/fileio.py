@@ -118,6 +118,13 @@ def check_json_depth(text: str, source: str) -> None:
                          "not one of avoid's")
 
 
+def loads_json(text: str, source) -> Any:
+    """``json.loads`` behind the nesting check (check_json_depth), for every JSON file avoid reads:
+    the check sits with the parse so no reader can skip it. json's own errors pass through."""
+    check_json_depth(text, str(source))
+    return json.loads(text)
+
+
 def check_yaml_limits(text: str, source: str, what: str) -> None:
     """Refuse, naming ``source`` and the line, YAML text that Python could not parse without a
     traceback: numbers of more than MAX_NUMBER_DIGITS digits, or flow or block nesting deeper
@@ -145,8 +152,6 @@ def check_yaml_limits(text: str, source: str, what: str) -> None:
         if level > MAX_YAML_DEPTH:
             raise AvoidError(f"{source}: line {n}: nested more than {MAX_YAML_DEPTH} levels deep; a {what} needs a "
                              "few: fix the indentation")
-
-
 
 
 def file_hashes(folder: str | Path, names) -> dict[str, str]:
