@@ -141,8 +141,7 @@ def config_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = S
         t.add_column(c, overflow="fold")
     for r in rows:
         changed = r["value"] != r["default"]
-        t.add_row(r["field"], r["type"], r["default"], f"[bold]{r['value']}[/]" if changed else r["value"], r["doc"],
-                  )
+        t.add_row(r["field"], r["type"], r["default"], f"[bold]{r['value']}[/]" if changed else r["value"], r["doc"])
     console.print(t)
 
 

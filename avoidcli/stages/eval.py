@@ -257,11 +257,13 @@ def baseline_key(name: str, world: World, cfg: Config) -> dict:
     """What a baseline's flight depends on: the policy, the world's content, the simulator's
     config and (for the scripted pilot) its config; not the network, the variant or eval's
     options. Equal keys, equal flights: the flight is deterministic in these."""
+    return {"policy": name, "world_sha256": world.sha256, "sim_sha256": _json_digest(to_dict(cfg.sim)),
+            "pilot_sha256": _json_digest(to_dict(cfg.pilot)) if name == "scripted" else None}
 
-    def digest(d) -> str:
-        return sha256_bytes(json.dumps(d, sort_keys=True).encode())
-    return {"policy": name, "world_sha256": world.sha256, "sim_sha256": digest(to_dict(cfg.sim)),
-            "pilot_sha256": digest(to_dict(cfg.pilot)) if name == "scripted" else None}
+
+def _json_digest(data) -> str:
+    """sha256 of the canonical JSON of ``data`` (sorted keys)."""
+    return sha256_bytes(json.dumps(data, sort_keys=True).encode())
 
 
 def cached_baseline(name: str, world: World, canonical: bool, cfg: Config, cache: Path | None) -> FlightRecord:
@@ -275,7 +277,7 @@ def cached_baseline(name: str, world: World, canonical: bool, cfg: Config, cache
     if cache is None:
         return fly_baseline(name, world, canonical, cfg)
     key = baseline_key(name, world, cfg)
-    path = Path(cache) / f"{name}-{sha256_bytes(json.dumps(key, sort_keys=True).encode())[:16]}.json"
+    path = Path(cache) / f"{name}-{_json_digest(key)[:16]}.json"
     if path.is_file():
         stored = read_json(path, BASELINE_FORMAT, BASELINE_VERSION, f"delete {path}; eval flies it again")
         if stored.get("key") == key:
