@@ -419,8 +419,20 @@ def print_eval_summary(summary: dict, out: Path) -> None:
         _table_plain(["split", "clips", "accuracy", "paper"],
                      [[s, off[s]["clips"], f"{100 * off[s]['accuracy']:.1f}%", f"{100 * off[s]['paper_accuracy']:.0f}%"]
                       for s in ("train", "test")])
+    fx = summary.get("forensics")
+    if fx and fx["crashes"]:
+        console.print(f"crash forensics ({fx['crashes']} crashes of the network, {out / 'crashes'}/): "
+                      f"{format_forensics(fx)}", highlight=False)
     console.print(f"pictures: {out / 'trajectories.png'} and {out / 'trajectories'}/; "
                   f"results: {out / 'summary.json'}, {out / 'results.jsonl'}")
+
+
+def format_forensics(fx: dict) -> str:
+    pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
+    avoidable = ", ".join(f"k={k} {pct(v)}" for k, v in fx["avoidable_share"].items())
+    return (f"the teacher put at the drone's state k ticks before still crosses: {avoidable}; "
+            f"obstacle never in view {pct(fx['out_of_view_share'])}; the teacher disagreed on "
+            f"{pct(fx['mean_disagreement_share'])} of the last frames")
 
 
 @app.command("eval", epilog=examples(

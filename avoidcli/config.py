@@ -50,8 +50,15 @@ class ArenaConfig:
     start_x_m: float = 2.0  # start pose x; the start heading is 0 (down the corridor)
     start_clear_m: float = 6.0  # no obstacle closer than this ahead of the start
     goal_margin_m: float = 3.0  # the goal line lies this far before the end wall
-    ground_grey: float = 0.55  # grey level of the ground (0 black, 1 white)
-    wall_grey: float = 0.8  # grey level of the walls
+    ground_grey: float | tuple[float, float] = 0.55  # grey level of the ground (0 black, 1 white); [low, high]:
+    # drawn per world (appearance randomisation)
+    wall_grey: float | tuple[float, float] = 0.8  # grey level of the walls; [low, high]: drawn per world
+    obstacle_density_max: float = 0.0  # above obstacle_density: each world's density is drawn uniformly in
+    # [obstacle_density, obstacle_density_max] (density randomisation); 0 = every world at obstacle_density
+    texture_prob: float = 0.0  # chance that an obstacle carries a texture (checker, stripes or noise)
+    wall_texture_prob: float = 0.0  # chance, per world, that the walls carry a texture; the same for the ground
+    light_direction: tuple[float, float, float] | None = None  # towards the light; null = PyBullet's default
+    light_random: bool = False  # draw each world's light direction (azimuth any, elevation 20-80 degrees)
 
     def __post_init__(self) -> None:
         _check(self.length_m > self.start_x_m + self.start_clear_m + self.goal_margin_m,
@@ -63,6 +70,26 @@ class ArenaConfig:
         for name in ("cylinder_radius_m", "box_side_m", "obstacle_height_m", "obstacle_grey"):
             lo, hi = getattr(self, name)
             _check(0 <= lo <= hi, name, "must be [low, high] with 0 <= low <= high")
+        for name in ("ground_grey", "wall_grey"):
+            lo, hi = grey_range(getattr(self, name))
+            _check(0 <= lo <= hi <= 1, name, "must be a grey level in [0, 1], or [low, high] with 0 <= low <= high <= 1")
+        _check(self.obstacle_density_max == 0 or self.obstacle_density_max >= self.obstacle_density,
+               "obstacle_density_max", "must be 0 (off) or >= obstacle_density")
+        _check(0 <= self.texture_prob <= 1 and 0 <= self.wall_texture_prob <= 1, "texture_prob/wall_texture_prob",
+               "must each lie in [0, 1]")
+        _check(self.light_direction is None or any(self.light_direction), "light_direction",
+               "must be [x, y, z], not all 0, or null")
+
+    @property
+    def randomises_appearance(self) -> bool:
+        """Whether worlds draw anything beyond the obstacles (then from a stream of their own)."""
+        return (isinstance(self.ground_grey, tuple) or isinstance(self.wall_grey, tuple) or self.texture_prob > 0
+                or self.wall_texture_prob > 0 or self.light_random or self.obstacle_density_max > 0)
+
+
+def grey_range(value: float | tuple[float, float]) -> tuple[float, float]:
+    """A grey config value as [low, high] (a fixed level is low == high)."""
+    return (value, value) if isinstance(value, (int, float)) else (value[0], value[1])
 
 
 def _default_test_arena() -> ArenaConfig:

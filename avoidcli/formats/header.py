@@ -14,14 +14,18 @@ from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import loads_json, read_text
 
 
-def check_header(data, fmt: str, version: int, source, fix: str, error=AvoidError) -> dict:
-    """``data`` (a file's parsed header: a dict) if it names ``fmt`` at ``version``; else
-    ``error`` with one line naming ``source`` and ending with ``fix``."""
+def check_header(data, fmt: str, version: int | tuple[int, ...], source, fix: str, error=AvoidError) -> dict:
+    """``data`` (a file's parsed header: a dict) if it names ``fmt`` at ``version`` (or one of
+    several versions a reader still takes); else ``error`` with one line naming ``source``
+    and ending with ``fix``."""
     found = data.get("format") if isinstance(data, dict) else None
     if found != fmt:
         raise error(f"{source}: not an {fmt} file (its format is {found!r}); {fix}")
-    if data.get("version") != version:
-        raise error(f"{source}: {fmt} version {data.get('version')!r} is not one this avoid reads ({version}); {fix}")
+    versions = version if isinstance(version, tuple) else (version,)
+    found_version = data.get("version")
+    if isinstance(found_version, bool) or found_version not in versions:
+        readable = ", ".join(map(str, versions))
+        raise error(f"{source}: {fmt} version {found_version!r} is not one this avoid reads ({readable}); {fix}")
     return data
 
 

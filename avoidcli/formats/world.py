@@ -1,9 +1,9 @@
 """The world format (load, validate, save) and the geometry the simulator and pilots share.
 
-World file, format ``avoid.world`` version 1 (YAML, written by ``World.to_yaml``)::
+World file, format ``avoid.world`` version 2 (YAML, written by ``World.to_yaml``)::
 
     format: avoid.world
-    version: 1
+    version: 2                 # 1 when the world uses none of version 2's appearance fields
     name: test_s0_000          # unique name; keystroke files refer to it
     kind: test                 # 'train' (arena for demonstrations) or 'test' (corridor to cross)
     seed: 0                    # generator seed, index and attempt it came from
@@ -15,17 +15,26 @@ World file, format ``avoid.world`` version 1 (YAML, written by ``World.to_yaml``
       wall_height_m: 3.0
       ground_rgb: [0.55, 0.55, 0.55]   # colours are RGB in [0, 1]
       wall_rgb: [0.8, 0.8, 0.8]
+      wall_texture: stripes    # v2, optional: 'checker', 'stripes' or 'noise' over the colour
+      ground_texture: checker  # v2, optional
+      light_direction: [1.0, -0.5, 0.8]   # v2, optional: towards the light; absent = PyBullet's default
     start: {x_m: 2.0, y_m: 0.0, heading_deg: 0.0}   # heading 0 looks down +x; positive turns left
     goal_x_m: 97.0             # crossing x = goal_x_m ends the episode as a success
     obstacles:                 # vertical prisms standing on the ground
     - {shape: cylinder, x_m: 9.1, y_m: -2.3, radius_m: 0.41, height_m: 2.6, rgb: [0.2, 0.2, 0.2]}
     - {shape: box, x_m: 14.0, y_m: 1.2, size_x_m: 0.8, size_y_m: 1.1, height_m: 2.4, rgb: [0.1, 0.1, 0.1]}
+    - {shape: cylinder, ..., texture: checker}   # v2, optional: the pattern darkens the colour
     generator: {...}           # the ArenaConfig it was generated with (informational)
 
 Lengths are metres, angles degrees. Numbers are rounded to millimetres before the
 world is checked and written, so the file is exactly the world that was checked, and
 the same seed and config give the same bytes. A world's content hash (``World.sha256``)
 is the SHA-256 of that canonical YAML.
+
+Version 2 adds the optional appearance fields (textures, light direction) for the
+robustness suite and appearance randomisation. A world that uses none of them is written
+as version 1, byte for byte what earlier versions wrote, so old worlds keep their hashes;
+this avoid reads both.
 """
 
 from __future__ import annotations
@@ -44,11 +53,13 @@ from avoidcli.util.fileio import read_yaml, sha256_bytes
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 10x faster
 WORLD_FORMAT = "avoid.world"
-WORLD_VERSION = 1
+WORLD_VERSION = 2
+READABLE_WORLD_VERSIONS = (1, 2)
 KINDS = ("train", "test")
 # Sanity bounds a file must keep (a world outside them is a typo, not an experiment)
 START_CLEARANCE_M = 0.5  # free space around the start pose: a drone placed closer crashes on its first tick
 MAX_LENGTH_M, MAX_WIDTH_M, MAX_HEIGHT_M = 10_000.0, 1_000.0, 100.0
+TEXTURES = ("checker", "stripes", "noise")  # patterns the renderer draws over a colour (sim/env.py)
 NAME_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")  # names become file names
 
 
@@ -66,6 +77,7 @@ class Obstacle:
     radius_m: float = 0.0  # cylinders
     size_x_m: float = 0.0  # boxes (axis-aligned)
     size_y_m: float = 0.0
+    texture: str | None = None  # one of TEXTURES, or plain colour
 
     @property
     def bounding_radius_m(self) -> float:
@@ -82,6 +94,8 @@ class Obstacle:
             d["size_y_m"] = self.size_y_m
         d["height_m"] = self.height_m
         d["rgb"] = list(self.rgb)
+        if self.texture is not None:
+            d["texture"] = self.texture
         return d
 
 
@@ -99,28 +113,43 @@ class World:
     wall_height_m: float = 3.0
     ground_rgb: tuple[float, float, float] = (0.55, 0.55, 0.55)
     wall_rgb: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    wall_texture: str | None = None
+    ground_texture: str | None = None
+    light_direction: tuple[float, float, float] | None = None
     seed: int = 0
     index: int = 0
     attempt: int = 0
     generator: dict = field(default_factory=dict)
 
     # ------------------------------------------------------------------ format
+    @property
+    def uses_appearance_fields(self) -> bool:
+        """Whether the world needs format version 2 (textures or a light direction)."""
+        return (self.wall_texture is not None or self.ground_texture is not None or self.light_direction is not None
+                or any(o.texture is not None for o in self.obstacles))
+
     def to_dict(self) -> dict:
+        arena: dict[str, Any] = {
+            "length_m": self.length_m,
+            "width_m": self.width_m,
+            "wall_height_m": self.wall_height_m,
+            "ground_rgb": list(self.ground_rgb),
+            "wall_rgb": list(self.wall_rgb),
+        }
+        for key in ("wall_texture", "ground_texture"):
+            if getattr(self, key) is not None:
+                arena[key] = getattr(self, key)
+        if self.light_direction is not None:
+            arena["light_direction"] = list(self.light_direction)
         return {
             "format": WORLD_FORMAT,
-            "version": WORLD_VERSION,
+            "version": WORLD_VERSION if self.uses_appearance_fields else 1,
             "name": self.name,
             "kind": self.kind,
             "seed": self.seed,
             "index": self.index,
             "attempt": self.attempt,
-            "arena": {
-                "length_m": self.length_m,
-                "width_m": self.width_m,
-                "wall_height_m": self.wall_height_m,
-                "ground_rgb": list(self.ground_rgb),
-                "wall_rgb": list(self.wall_rgb),
-            },
+            "arena": arena,
             "start": {"x_m": self.start_x_m, "y_m": self.start_y_m, "heading_deg": self.start_heading_deg},
             "goal_x_m": self.goal_x_m,
             "obstacles": [o.to_dict() for o in self.obstacles],
@@ -161,6 +190,23 @@ def _rgb(d: dict, key: str, where: str, src: str) -> tuple[float, float, float]:
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
+def _texture(d: dict, key: str, where: str, src: str) -> str | None:
+    v = d.get(key)
+    if v is not None and v not in TEXTURES:
+        raise WorldError(f"{src}: field '{where}{key}' must be one of {', '.join(TEXTURES)} (or left out), got {v!r}")
+    return v
+
+
+def _light(arena: dict, src: str) -> tuple[float, float, float] | None:
+    v = arena.get("light_direction")
+    if v is None:
+        return None
+    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                                                       and math.isfinite(c) for c in v) and any(v)):
+        raise WorldError(f"{src}: field 'arena.light_direction' must be [x, y, z], not all 0 (or left out), got {v!r}")
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 def _count(d: dict, key: str, src: str) -> int:
     v = d.get(key, 0)
     if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**63:
@@ -182,7 +228,7 @@ def _mapping(d: Any, where: str, src: str) -> dict:
 
 def world_from_dict(data: Any, src: str) -> World:
     data = _mapping(data, "<top>", src)
-    check_header(data, WORLD_FORMAT, WORLD_VERSION, src, "regenerate it with 'avoid gen-world'", WorldError)
+    check_header(data, WORLD_FORMAT, READABLE_WORLD_VERSIONS, src, "regenerate it with 'avoid gen-world'", WorldError)
     for key in ("name", "kind"):
         if not isinstance(data.get(key), str) or not data.get(key):
             raise WorldError(f"{src}: field '{key}' must be a non-empty string")
@@ -207,7 +253,7 @@ def world_from_dict(data: Any, src: str) -> World:
             raise WorldError(f"{src}: field '{w}shape' must be 'cylinder' or 'box', got {shape!r}")
         ob = Obstacle(shape=shape, x_m=_num(o, "x_m", w, src), y_m=_num(o, "y_m", w, src),
                       height_m=_at_most(_num(o, "height_m", w, src, positive=True), MAX_HEIGHT_M, w + "height_m", src),
-                      rgb=_rgb(o, "rgb", w, src))
+                      rgb=_rgb(o, "rgb", w, src), texture=_texture(o, "texture", w, src))
         if shape == "cylinder":
             ob.radius_m = _at_most(_num(o, "radius_m", w, src, positive=True), width, w + "radius_m", src)
         else:
@@ -224,6 +270,9 @@ def world_from_dict(data: Any, src: str) -> World:
         wall_height_m=_at_most(_num(arena, "wall_height_m", "arena.", src, positive=True), MAX_HEIGHT_M,
                                "arena.wall_height_m", src),
         ground_rgb=_rgb(arena, "ground_rgb", "arena.", src), wall_rgb=_rgb(arena, "wall_rgb", "arena.", src),
+        wall_texture=_texture(arena, "wall_texture", "arena.", src),
+        ground_texture=_texture(arena, "ground_texture", "arena.", src),
+        light_direction=_light(arena, src),
         start_x_m=_num(start, "x_m", "start.", src), start_y_m=_num(start, "y_m", "start.", src),
         start_heading_deg=_num(start, "heading_deg", "start.", src),
         goal_x_m=_num(data, "goal_x_m", "", src), obstacles=obstacles,

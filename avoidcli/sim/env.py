@@ -7,8 +7,12 @@ PyBullet camera and is what record and eval fly.
 
 from __future__ import annotations
 
+import atexit
 import math
+import shutil
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -117,6 +121,43 @@ class Flight:
 
 
 # --------------------------------------------------------------------- renderer
+TEXTURE_PIXELS = 64  # side of a texture image; PyBullet stretches it over each face
+
+
+def texture_image(name: str) -> np.ndarray:
+    """The pattern of texture ``name`` as a (64, 64) uint8 image. The renderer multiplies it
+    with the surface's colour, so 255 keeps the colour and 128 halves it. Fixed patterns (no
+    randomness): a world's look is its file."""
+    n = TEXTURE_PIXELS
+    yy, xx = np.indices((n, n))
+    if name == "checker":
+        on = ((yy // 8) + (xx // 8)) % 2 == 0
+    elif name == "stripes":
+        on = (xx // 6) % 2 == 0
+    elif name == "noise":
+        on = np.random.default_rng(12345).random((n // 4, n // 4)).repeat(4, 0).repeat(4, 1) < 0.5
+    else:
+        raise ValueError(f"unknown texture {name!r}")
+    return np.where(on, 255, 128).astype(np.uint8)
+
+
+_TEXTURE_DIR: list[Path] = []
+
+
+def texture_file(name: str) -> Path:
+    """A PNG of ``texture_image(name)`` (PyBullet loads textures only from files), written
+    once per process into a temporary folder that is removed at exit."""
+    if not _TEXTURE_DIR:
+        _TEXTURE_DIR.append(Path(tempfile.mkdtemp(prefix="avoid-textures-")))
+        atexit.register(shutil.rmtree, _TEXTURE_DIR[0], True)
+    path = _TEXTURE_DIR[0] / f"{name}.png"
+    if not path.is_file():
+        import cv2  # OpenCV loads only where pictures are written
+
+        cv2.imwrite(str(path), np.repeat(texture_image(name)[:, :, None], 3, axis=2))
+    return path
+
+
 class Renderer:
     """The world as a PyBullet scene (DIRECT mode, TinyRenderer) and the forward camera.
 
@@ -135,12 +176,17 @@ class Renderer:
         self.bodies: list[int] = []
         self.colours: list[list[float]] = []
         circles: list[tuple[float, float, float]] = []
+        textures: dict[str, int] = {}
 
-        def body(shape: int, pos, rgb, radius_2d: float, **kw) -> None:
+        def body(shape: int, pos, rgb, radius_2d: float, texture: str | None = None, **kw) -> None:
             vis = pb.createVisualShape(shape, rgbaColor=[*rgb, 1.0], physicsClientId=c, **kw)
             self.bodies.append(pb.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=c))
             self.colours.append([*rgb, 1.0])
             circles.append((pos[0], pos[1], radius_2d))
+            if texture is not None:
+                if texture not in textures:
+                    textures[texture] = pb.loadTexture(str(texture_file(texture)), physicsClientId=c)
+                pb.changeVisualShape(self.bodies[-1], -1, textureUniqueId=textures[texture], physicsClientId=c)
 
         L, W, H = world.length_m, world.width_m, world.wall_height_m
         t = 0.1  # wall and ground thickness, m
@@ -148,10 +194,11 @@ class Renderer:
         # triangles at the near plane, so one 100 m box loses whole faces near the camera.
         n_panels = max(1, int(math.ceil(L / cam.panel_m)))
         self.panel_len = pl = L / n_panels
-        rows = [  # (centre y, centre z, half extents, colour, bounding radius) of each row of panels
-            (0.0, -t / 2, [pl / 2, W / 2 + 1, t / 2], world.ground_rgb, math.hypot(pl / 2, W / 2 + 1)),
-            (-W / 2 - t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2),
-            (W / 2 + t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2),
+        rows = [  # (centre y, centre z, half extents, colour, bounding radius, texture) of each row of panels
+            (0.0, -t / 2, [pl / 2, W / 2 + 1, t / 2], world.ground_rgb, math.hypot(pl / 2, W / 2 + 1),
+             world.ground_texture),
+            (-W / 2 - t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2, world.wall_texture),
+            (W / 2 + t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2, world.wall_texture),
         ]
         # On a long map only a window of panels around the camera can be seen: a fixed pool
         # of panels per row follows the camera (panel i lives in slot i mod pool), so a
@@ -164,22 +211,25 @@ class Renderer:
         self.n_panels = n_panels
         self.panel_rows = rows
         self.panel_bodies: list[list[int]] = []  # per row, per slot: index into self.bodies
-        for yc, zc, half, rgb, rad in rows:
+        for yc, zc, half, rgb, rad, tex in rows:
             slots = []
             for i in range(self.pool):
                 slots.append(len(self.bodies))
-                body(pb.GEOM_BOX, [(i + 0.5) * pl, yc, zc], rgb, rad, halfExtents=half)
+                body(pb.GEOM_BOX, [(i + 0.5) * pl, yc, zc], rgb, rad, tex, halfExtents=half)
             self.panel_bodies.append(slots)
         self.slot_panel = np.arange(self.pool)  # which panel each slot shows now
         for x in (-t / 2, L + t / 2):
-            body(pb.GEOM_BOX, [x, 0, H / 2], world.wall_rgb, W / 2 + t, halfExtents=[t / 2, W / 2 + t, H / 2])
+            body(pb.GEOM_BOX, [x, 0, H / 2], world.wall_rgb, W / 2 + t, world.wall_texture,
+                 halfExtents=[t / 2, W / 2 + t, H / 2])
         for o in world.obstacles:
             pos = [o.x_m, o.y_m, o.height_m / 2]
             if o.shape == "cylinder":
-                body(pb.GEOM_CYLINDER, pos, o.rgb, o.radius_m, radius=o.radius_m, length=o.height_m)
+                body(pb.GEOM_CYLINDER, pos, o.rgb, o.radius_m, o.texture, radius=o.radius_m, length=o.height_m)
             else:
-                body(pb.GEOM_BOX, pos, o.rgb, o.bounding_radius_m,
+                body(pb.GEOM_BOX, pos, o.rgb, o.bounding_radius_m, o.texture,
                      halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2])
+        # Only a world that names a light direction passes one: the default picture stays PyBullet's own
+        self.light = {"lightDirection": list(world.light_direction)} if world.light_direction is not None else {}
         self.world_width = W
         self.circles = np.array(circles, dtype=np.float64)
         self.shown = np.ones(len(self.bodies), dtype=bool)
@@ -243,7 +293,7 @@ class Renderer:
             self.cull(pose)
         _, _, rgba, _, _ = pb.getCameraImage(cam.width, cam.height, self.view_matrix(pose), self.projection,
                                              renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
-                                             physicsClientId=self.client)
+                                             physicsClientId=self.client, **self.light)
         return np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
 
     def close(self) -> None:

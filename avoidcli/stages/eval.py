@@ -17,6 +17,9 @@ Writes into the output folder::
       trajectories/<world>.png   the same for each world
       video_<world>.mp4   with --video: the camera view the network saw beside the map, the
                           drone's position and the command it chose
+      crashes/            crash forensics of every network crash (avoidcli/stages/forensics.py):
+                          crashes.json, and <world>.png per crash; summary.json's 'forensics'
+                          gives the shares (avoidable at k = 5, 10, 20 ticks before, out of view)
       config.yaml         the resolved config
 
 With ``--shard K/N`` a run flies worlds i with i mod N = K and writes its share (per-world
@@ -36,6 +39,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,7 +60,7 @@ from avoidcli.learn.models import NetworkPolicy, model_from_checkpoint
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
 from avoidcli.sim.pilots import ScriptedPilot, StraightPilot
-from avoidcli.stages import gen_world
+from avoidcli.stages import forensics, gen_world
 from avoidcli.util.fileio import (
     atomic_path,
     copy_file,
@@ -67,7 +71,7 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG, RESULTS, SUMMARY, TRAJECTORIES, TRAJECTORIES_PNG
+from avoidcli.util.paths import CRASHES, REPO_WORLDS, RESOLVED_CONFIG, RESULTS, SUMMARY, TRAJECTORIES, TRAJECTORIES_PNG
 from avoidcli.util.plots import topdown, trajectories_figure, write_png
 from avoidcli.util.stats import wilson_interval
 
@@ -87,6 +91,8 @@ class FlightRecord:
     outcome: str = "flying"
     steps: int = 0
     min_clearance_m: float = float("inf")
+    poses: list = field(default_factory=list)  # (x_m, y_m, heading_deg) per tick, network flights (forensics)
+    views: deque = field(default_factory=lambda: deque(maxlen=forensics.FRAMES))  # the network's last frames
 
     def row(self, sim_dt: float) -> dict:
         w = self.world
@@ -215,6 +221,7 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
     state = group.reset()
     for i, (_, info, _, _) in state.items():
         records[i].xy.append((info["x_m"], info["y_m"]))
+        records[i].poses.append((info["x_m"], info["y_m"], info["heading_deg"]))
         records[i].min_clearance_m = info["clearance_m"]
     active = sorted(state)
     max_steps = max(Flight(w, cfg.sim).max_steps for w in worlds)
@@ -227,6 +234,7 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
             actions = np.concatenate([policy.act(clips[j:j + batch_size]) for j in range(0, len(active), batch_size)])
             decisions += len(active)
             for i, a, clip in zip(active, actions, clips):
+                records[i].views.append(clip[-1].copy())
                 if i in filmed:
                     films[worlds[i].name].append((state[i][3], clip[-1], int(a), records[i].xy[-1]))
             state = group.step({i: int(a) for i, a in zip(active, actions)})
@@ -236,6 +244,7 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
                 _, info, done, _ = state[i]
                 rec.actions.append(int(a))
                 rec.xy.append((info["x_m"], info["y_m"]))
+                rec.poses.append((info["x_m"], info["y_m"], info["heading_deg"]))
                 rec.steps = info["step"]
                 rec.min_clearance_m = min(rec.min_clearance_m, info["clearance_m"])
                 if done:
@@ -422,6 +431,7 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
             records += [cached_baseline(name, w, c, cfg, baseline_cache) for w, c in zip(worlds, canonical)]
     dt = 1.0 / cfg.sim.control_hz
     rows = [r.row(dt) for r in records]
+    crashes = write_forensics(out, [r for r in records if r.policy == "network" and r.outcome == "crash"], cfg)
     offline = None
     if ec.offline and clips_dir is not None and (shard is None or shard[0] == 0):
         offline = offline_accuracy(checkpoint, clips_dir, ec.device)
@@ -442,19 +452,32 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
         save_npz(out / f"trajectories.shard-{shard[0]}-of-{shard[1]}.npz", tracks)
         write_json(out / shard_file(*shard), {"format": EVAL_FORMAT + ".shard", "version": EVAL_VERSION,
                                               "shard": list(shard), "worlds": world_list, "checkpoint": ck,
-                                              "rows": rows, "offline": offline})
+                                              "rows": rows, "offline": offline, "crashes": crashes})
         write_text(out / RESOLVED_CONFIG, dump_config(cfg))
         return {"shard": list(shard), "rows": rows, "closed_loop": stats}
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
-    summary = write_combined(out, world_list, rows, tracks, offline, ck)
+    summary = write_combined(out, world_list, rows, tracks, offline, ck, crashes)
     summary["_closed_loop"] = {"decisions": stats["decisions"], "elapsed_s": stats["elapsed_s"]}
     return summary
 
 
 
 
-def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: dict, offline, checkpoint: dict) -> dict:
-    """results.jsonl, trajectories.npz, trajectories.png and summary.json, in the run's world order."""
+def write_forensics(out: Path, crashed: list[FlightRecord], cfg: Config) -> list[dict]:
+    """Each crash's forensics entry (``forensics.analyse``) and picture ``crashes/<world>.png``."""
+    (out / "crashes").mkdir(parents=True, exist_ok=True)
+    entries = []
+    for rec in crashed:
+        entry, rescues = forensics.analyse(rec, cfg)
+        write_png(out / "crashes" / f"{rec.world.name}.png", forensics.picture(rec, entry, rescues))
+        entries.append(entry)
+    return entries
+
+
+def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: dict, offline, checkpoint: dict,
+                   crashes: list[dict]) -> dict:
+    """results.jsonl, trajectories.npz, trajectories.png, crashes/crashes.json and summary.json,
+    in the run's world order."""
     import cv2  # OpenCV loads only where pictures are made
 
 
@@ -466,12 +489,19 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
     canon = [w["name"] for w in world_list if w["canonical"]] or [w["name"] for w in world_list[:3]]
     figs = [cv2.imread(str(out / "trajectories" / f"{n}.png")) for n in canon]
     write_png(out / TRAJECTORIES_PNG, _stack(figs))
-    written = [RESULTS, TRAJECTORIES, TRAJECTORIES_PNG, RESOLVED_CONFIG,
+    crashes = sorted(crashes, key=lambda e: order[e["world"]])
+    shares = forensics.share_summary(crashes)
+    (out / "crashes").mkdir(exist_ok=True)
+    write_json(out / CRASHES, {"format": forensics.CRASHES_FORMAT, "version": forensics.CRASHES_VERSION,
+                               "ks": list(forensics.KS), "frames": forensics.FRAMES, "shares": shares,
+                               "crashes": crashes})
+    written = [RESULTS, TRAJECTORIES, TRAJECTORIES_PNG, RESOLVED_CONFIG, CRASHES,
                *sorted(str(p.relative_to(out)) for p in (out / "trajectories").glob("*.png")),
+               *sorted(str(p.relative_to(out)) for p in (out / "crashes").glob("*.png")),
                *sorted(p.name for p in out.glob("video_*.mp4"))]
     summary = {
         "format": EVAL_FORMAT, "version": EVAL_VERSION, "checkpoint": checkpoint, "worlds": world_list,
-        "policies": summarise(rows), "offline": offline,
+        "policies": summarise(rows), "offline": offline, "forensics": shares,
         "paper": {"train_accuracy": 0.96, "test_accuracy": 0.81, "test_maps_crossed": "3/3"},
         "files": file_hashes(out, [f for f in written if (out / f).is_file()]),
     }
@@ -489,20 +519,23 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
             raise AvoidError(f"{d}: shard {k} flew another checkpoint than shard 0")
     out = Path(out)
     (out / "trajectories").mkdir(parents=True, exist_ok=True)
-    rows, tracks = [], {}
+    rows, tracks, crashes = [], {}, []
     for k, (d, m) in sorted(shards.items()):
         rows += m["rows"]
+        crashes += m.get("crashes", [])
         with np.load(d / f"trajectories.shard-{k}-of-{m['shard'][1]}.npz") as z:
             tracks.update({key: z[key] for key in z.files})
-        for png in (d / "trajectories").glob("*.png"):
-            if png.resolve() != (out / "trajectories" / png.name).resolve():
-                copy_file(png, out / "trajectories" / png.name)
+        for sub in ("trajectories", "crashes"):
+            (out / sub).mkdir(exist_ok=True)
+            for png in (d / sub).glob("*.png"):
+                if png.resolve() != (out / sub / png.name).resolve():
+                    copy_file(png, out / sub / png.name)
         for vid in d.glob("video_*.mp4"):
             if vid.resolve() != (out / vid.name).resolve():
                 copy_file(vid, out / vid.name)
     if (shards[0][0] / RESOLVED_CONFIG).is_file() and (shards[0][0] / RESOLVED_CONFIG).resolve() != (out / RESOLVED_CONFIG).resolve():
         copy_file(shards[0][0] / RESOLVED_CONFIG, out / RESOLVED_CONFIG)
-    return write_combined(out, first["worlds"], rows, tracks, first["offline"], first["checkpoint"])
+    return write_combined(out, first["worlds"], rows, tracks, first["offline"], first["checkpoint"], crashes)
 
 
 def _stack(images: list[np.ndarray]) -> np.ndarray:

@@ -15,6 +15,11 @@ drawn uniformly from the ranges in the config, rejecting any candidate that woul
 less than ``min_gap_m`` between obstacles or ``wall_gap_m`` to a wall. The finished world
 is flown by the scripted pilot without a camera; if it does not reach the goal line, the
 world is drawn again with the next attempt number, up to ``max_attempts``.
+
+Randomised appearance and density (``ArenaConfig.randomises_appearance``: grey ranges for
+walls and ground, textures, light direction, a density range) are drawn from a second
+stream, rng seed [seed, kind, index, attempt, 1], so a config without them gives exactly
+the worlds it always gave.
 """
 
 from __future__ import annotations
@@ -25,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from avoidcli.config import ArenaConfig, Config, to_dict
+from avoidcli.config import ArenaConfig, Config, grey_range, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
-from avoidcli.formats.world import KINDS, Obstacle, World, WorldError, world_from_dict
+from avoidcli.formats.world import KINDS, TEXTURES, Obstacle, World, WorldError, world_from_dict
 from avoidcli.sim.pilots import fly_without_camera
 from avoidcli.util.fileio import failure_kind, loads_json, write_json, write_text
 from avoidcli.util.paths import MANIFEST
@@ -47,11 +52,16 @@ def _mm(v: float) -> float:
 def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int, attempt: int) -> World:
     """Draw one world (not yet checked crossable) from rng seed [seed, kind, index, attempt]."""
     rng = np.random.default_rng([seed, KIND_IDS[kind], index, attempt])
+    # Everything a plain config does not draw comes from its own stream (see the module docstring)
+    look = np.random.default_rng([seed, KIND_IDS[kind], index, attempt, 1]) if arena.randomises_appearance else None
     goal_x = arena.length_m - arena.goal_margin_m
     x_lo = arena.start_x_m + arena.start_clear_m
     x_hi = goal_x - 0.5
     half_w = arena.width_m / 2
-    n_target = int(round(arena.obstacle_density * (x_hi - x_lo) * arena.width_m / 100.0))
+    density = arena.obstacle_density
+    if look is not None and arena.obstacle_density_max > arena.obstacle_density:
+        density = float(look.uniform(arena.obstacle_density, arena.obstacle_density_max))
+    n_target = int(round(density * (x_hi - x_lo) * arena.width_m / 100.0))
     placed: list[Obstacle] = []
     for _ in range(200 * max(n_target, 1)):
         if len(placed) >= n_target:
@@ -76,12 +86,38 @@ def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int,
             placed.append(ob)
     placed.sort(key=lambda o: (o.x_m, o.y_m))
     g = lambda v: (_mm(v), _mm(v), _mm(v))  # noqa: E731
-    return World(
+    world = World(
         name=name, kind=kind, length_m=_mm(arena.length_m), width_m=_mm(arena.width_m),
-        wall_height_m=_mm(arena.wall_height_m), ground_rgb=g(arena.ground_grey), wall_rgb=g(arena.wall_grey),
+        wall_height_m=_mm(arena.wall_height_m), ground_rgb=g(grey_range(arena.ground_grey)[0]),
+        wall_rgb=g(grey_range(arena.wall_grey)[0]),
         start_x_m=_mm(arena.start_x_m), start_y_m=0.0, start_heading_deg=0.0, goal_x_m=_mm(goal_x),
         obstacles=placed, seed=seed, index=index, attempt=attempt, generator=to_dict(arena),
+        light_direction=tuple(_mm(c) for c in arena.light_direction) if arena.light_direction else None,
     )
+    if look is not None:
+        draw_appearance(world, arena, look)
+    return world
+
+
+def draw_appearance(world: World, arena: ArenaConfig, look: np.random.Generator) -> None:
+    """Greys of walls and ground, textures and light direction drawn from ``look`` (in place).
+    The draws are made in a fixed order whatever the config, so that changing one range does
+    not reshuffle the others."""
+    g = lambda v: (_mm(v), _mm(v), _mm(v))  # noqa: E731
+    world.ground_rgb = g(look.uniform(*grey_range(arena.ground_grey)))
+    world.wall_rgb = g(look.uniform(*grey_range(arena.wall_grey)))
+    surface_textured = look.random(2) < arena.wall_texture_prob  # walls, ground
+    surface_kinds = look.integers(len(TEXTURES), size=2)
+    world.wall_texture = TEXTURES[surface_kinds[0]] if surface_textured[0] else None
+    world.ground_texture = TEXTURES[surface_kinds[1]] if surface_textured[1] else None
+    azimuth, elevation = look.uniform(0, 2 * np.pi), np.radians(look.uniform(20, 80))
+    if arena.light_random:
+        world.light_direction = (_mm(np.cos(azimuth) * np.cos(elevation)), _mm(np.sin(azimuth) * np.cos(elevation)),
+                                 _mm(np.sin(elevation)))
+    textured = look.random(len(world.obstacles)) < arena.texture_prob
+    kinds = look.integers(len(TEXTURES), size=len(world.obstacles))
+    for o, t, k in zip(world.obstacles, textured, kinds):
+        o.texture = TEXTURES[k] if t else None
 
 
 @dataclass

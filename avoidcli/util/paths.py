@@ -37,6 +37,10 @@ REPORT_MD = "report.md"
 STUDY_JSON = "study.json"  # avoid study
 STUDY_PNG = "study.png"
 RESOLVED_CONFIG = "config.yaml"
+CRASHES = "crashes/crashes.json"  # eval: crash forensics (avoidcli/stages/forensics.py)
+SUITE_JSON = "suite.json"  # avoid suite: the leaderboard
+SUITE_MD = "suite.md"
+SUITE_WORLDS_CACHE = "runs/suite-worlds"  # avoid suite: generated families, by recipe hash, and their baselines
 
 CLIP_FRAMES = "frames.npy"
 CLIP_INDEX = "index.npz"
