@@ -29,6 +29,7 @@ from avoidcli.util.paths import (
     DEMOS_DIR,
     EVAL_DIR,
     METRICS,
+    SUITE_WORLDS_CACHE,
     TRAIN_DIR,
     WORLDS_DIR,
     stage_dir,
@@ -544,6 +545,51 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
     final = report["final"]
     console.print(f"final network: {final['variant']}; trajectories: {final['eval_dir']}/trajectories.png; "
                   f"curves: {Path(final['eval_dir']).parent / 'train' / 'curves.png'}; report: {Path(cfg.run_dir) / 'report.md'}")
+
+
+@app.command("suite", epilog=examples(
+    "avoid suite --checkpoint models/paper_3dcnn.pt                  # the leaderboard on the test seeds",
+    "avoid suite --checkpoint a.pt --label a --checkpoint b.pt --label b --split validation   # choose between them",
+    "avoid suite --checkpoint ck.pt --families denser_2x,textured --set eval.batch_size=128"))
+@handle_errors
+def suite_cmd(
+    checkpoint: List[Path] = typer.Option(..., "--checkpoint", help="Checkpoint to fly (repeatable: one column each)."),
+    label: Optional[List[str]] = typer.Option(None, "--label", help="Column name per --checkpoint (default: file stem)."),
+    suite_file: Path = typer.Option(Path("suites/standard.yaml"), "--suite", help="The suite file (avoid.suite v1)."),
+    split: str = typer.Option("test", "--split", help="test (reporting) or validation (choosing; other seeds)."),
+    families: Optional[str] = typer.Option(None, "--families", help="Comma-separated families to run (default: all)."),
+    worlds_cache: Path = typer.Option(Path(SUITE_WORLDS_CACHE), "--worlds-cache",
+                                      help="Where families' worlds and baseline flights are cached, by recipe hash."),
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Report folder (default: runs/suite/<suite>-<split>)."),
+    progress: bool = ProgressOpt,
+) -> None:
+    """The robustness benchmark: success per world family beside the scripted pilot and always-straight."""
+    from avoidcli.stages import suite  # the command's stage (and its torch, pybullet) loads only when it runs
+
+    cfg = _config(config, set_)
+    labels = list(label or [])
+    if labels and len(labels) != len(checkpoint):
+        _fail(f"suite: {len(labels)} --label for {len(checkpoint)} --checkpoint; give one label per checkpoint")
+    labels = labels or [c.stem if [x.stem for x in checkpoint].count(c.stem) == 1 else str(c).replace("/", "_")
+                        for c in checkpoint]
+    out = out or Path("runs/suite") / f"{suite_file.stem}-{split}"
+    report = suite.run(cfg, list(zip(labels, checkpoint)), suite_file, out, split,
+                       [f.strip() for f in families.split(",")] if families else None, worlds_cache, progress,
+                       log=lambda m: console.print(m, highlight=False))
+    cols = [*labels, "scripted", "straight"]
+    console.print(f"[bold]suite {report['suite']['name']} ({split} seeds): worlds crossed, 95% Wilson interval[/]",
+                  highlight=False)
+    _table_plain(["family", "worlds", *cols, "scripted ceiling (raw draws)"],
+                 [[f["name"], f["worlds"], *[format_group(f["policies"][c]) for c in cols],
+                   f"{100 * f['ceiling']['raw_success_rate']:.0f}%"] for f in report["families"]])
+    for f in report["families"]:
+        if f["name"] == "all":
+            for lb in labels:
+                if f["forensics"][lb]["crashes"]:
+                    console.print(f"{lb}: {f['forensics'][lb]['crashes']} crashes; {format_forensics(f['forensics'][lb])}",
+                                  highlight=False)
+    console.print(f"leaderboard: {out / 'suite.md'}, {out / 'suite.json'}; each checkpoint's flights: {out}/<label>/")
 
 
 @app.command("study", epilog=(

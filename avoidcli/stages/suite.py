@@ -1,0 +1,306 @@
+"""`avoid suite`: a closed-loop robustness benchmark, families of worlds unlike and like training.
+
+Suite file, format ``avoid.suite`` version 1 (YAML; ``suites/standard.yaml``)::
+
+    format: avoid.suite
+    version: 1
+    name: standard
+    description: ...
+    base:                        # ArenaConfig fields over the built-in test corridor (config.py)
+      length_m: 100.0
+    max_attempts: 50             # gen-world's crossability filter, per world
+    families:
+    - name: denser_2x            # letters, digits, '_' and '-'; names the world files
+      description: twice the training density
+      arena: {obstacle_density: 4.0}   # ArenaConfig fields over base
+      test: {seed: 70200, count: 20}   # the reported worlds: never used to choose anything
+      validation: {seed: 80200, count: 10}   # other seeds, for choosing levers and checkpoints
+
+A family's worlds are ``gen-world`` test corridors from its recipe (the arena, seed, count,
+max_attempts, and the simulator and pilot configs the filter flies with). They are generated
+once and cached under ``<worlds_cache>/<family>-<split>-<recipe sha256 first 16>/`` (a folder
+is complete when its ``recipe.json`` is there, written last); the baselines' flights are
+cached beside them in ``<worlds_cache>/baselines/``, so every checkpoint reads the same.
+
+Every checkpoint flies all chosen families' worlds in one ``avoid eval`` (results do not
+depend on the batch size or the number of workers), into ``<out>/<label>/``. The report::
+
+    <out>/suite.json   format avoid.suite-report v1: suite (name, file sha256), split, per
+                       checkpoint (label, path, sha256, step) and per family: worlds, and per
+                       policy (each checkpoint's label, 'scripted', 'straight'): successes,
+                       success_rate, ci95 (Wilson), mean_progress_frac, mean_min_clearance_m,
+                       min_clearance_m; the scripted pilot's raw-draw ceiling (gen-world's
+                       draws before the filter, ``gen_world.draw_stats``); the crash forensics
+                       shares of each checkpoint (``forensics.share_summary``)
+    <out>/suite.md     the leaderboard as markdown tables
+    <out>/<label>/     each checkpoint's eval folder (summary.json, crashes/, ...)
+
+The scripted pilot crosses every suite world by construction (the filter keeps only worlds it
+crosses); its true ceiling on a family is its success on raw draws, the ``ceiling`` column.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+from avoidcli.config import ArenaConfig, Config, ConfigError, from_dict, to_dict
+from avoidcli.errors import AvoidError
+from avoidcli.formats.header import check_header
+from avoidcli.formats.world import NAME_CHARS
+from avoidcli.stages import eval as evaluate
+from avoidcli.stages import forensics, gen_world
+from avoidcli.util.paths import SUITE_WORLDS_CACHE
+from avoidcli.util.fileio import loads_json, read_yaml, sha256_bytes, sha256_file, write_json, write_text
+from avoidcli.util.stats import format_rate, wilson_interval
+
+SUITE_FORMAT = "avoid.suite"
+SUITE_VERSION = 1
+SUITE_REPORT_FORMAT = "avoid.suite-report"
+SUITE_REPORT_VERSION = 1
+SPLITS = ("test", "validation")
+FIX = "see the format in avoidcli/stages/suite.py and suites/standard.yaml"
+
+
+@dataclass
+class Family:
+    name: str
+    description: str
+    arena: ArenaConfig
+    seeds: dict  # split -> (seed, count)
+
+
+@dataclass
+class Suite:
+    name: str
+    description: str
+    path: Path
+    sha256: str
+    max_attempts: int
+    families: list[Family]
+
+
+def _field(d: dict, key: str, kind, src: str, where: str):
+    v = d.get(key)
+    if isinstance(v, bool) or not isinstance(v, kind):
+        raise AvoidError(f"{src}: field '{where}{key}' must be {'an integer' if kind is int else 'a string'}, got {v!r}; {FIX}")
+    return v
+
+
+def load_suite(path: str | Path) -> Suite:
+    """A suite file, checked: header, known keys, every family's arena a valid ArenaConfig."""
+    path = Path(path)
+    if not path.is_file():
+        raise AvoidError(f"{path}: suite file not found; pass --suite suites/standard.yaml")
+    data = read_yaml(path, "suite file", f"fix the syntax ({FIX})")
+    src = str(path)
+    if not isinstance(data, dict):
+        raise AvoidError(f"{src}: a suite file is a mapping; {FIX}")
+    check_header(data, SUITE_FORMAT, SUITE_VERSION, src, FIX)
+    unknown = set(data) - {"format", "version", "name", "description", "base", "max_attempts", "families"}
+    if unknown:
+        raise AvoidError(f"{src}: unknown field '{sorted(unknown)[0]}'; {FIX}")
+    base_raw = data.get("base") or {}
+    if not isinstance(base_raw, dict):
+        raise AvoidError(f"{src}: field 'base' must be a mapping of ArenaConfig fields; {FIX}")
+    try:
+        base = from_dict(ArenaConfig, base_raw, src, "base.", ArenaConfig(length_m=100.0))
+    except ConfigError as e:
+        raise AvoidError(str(e)) from None
+    max_attempts = data.get("max_attempts", 50)
+    if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
+        raise AvoidError(f"{src}: field 'max_attempts' must be an integer >= 1, got {max_attempts!r}")
+    raw = data.get("families")
+    if not isinstance(raw, list) or not raw:
+        raise AvoidError(f"{src}: field 'families' must be a non-empty list; {FIX}")
+    families, names = [], set()
+    for i, f in enumerate(raw):
+        w = f"families[{i}]."
+        if not isinstance(f, dict):
+            raise AvoidError(f"{src}: field 'families[{i}]' must be a mapping; {FIX}")
+        extra = set(f) - {"name", "description", "arena", *SPLITS}
+        if extra:
+            raise AvoidError(f"{src}: unknown field '{w}{sorted(extra)[0]}'; {FIX}")
+        name = _field(f, "name", str, src, w)
+        if not name or not set(name) <= NAME_CHARS or len(name) > 60 or name in names:
+            raise AvoidError(f"{src}: field '{w}name' {name!r} must be unique, at most 60 letters, digits, '_', '.' or '-'")
+        names.add(name)
+        arena_raw = f.get("arena") or {}
+        if not isinstance(arena_raw, dict):
+            raise AvoidError(f"{src}: field '{w}arena' must be a mapping of ArenaConfig fields; {FIX}")
+        try:
+            arena = from_dict(ArenaConfig, arena_raw, src, w + "arena.", copy.deepcopy(base))
+        except ConfigError as e:
+            raise AvoidError(str(e)) from None
+        seeds = {}
+        for split in SPLITS:
+            s = f.get(split)
+            if not isinstance(s, dict) or set(s) - {"seed", "count"}:
+                raise AvoidError(f"{src}: field '{w}{split}' must be a mapping {{seed: S, count: N}}; {FIX}")
+            seed, count = _field(s, "seed", int, src, f"{w}{split}."), _field(s, "count", int, src, f"{w}{split}.")
+            if seed < 0 or count < 1:
+                raise AvoidError(f"{src}: field '{w}{split}' needs seed >= 0 and count >= 1")
+            seeds[split] = (seed, count)
+        families.append(Family(name, str(f.get("description", "")), arena, seeds))
+    test_seeds = {f.seeds["test"][0] for f in families}
+    for f in families:
+        if f.seeds["validation"][0] in test_seeds:
+            raise AvoidError(f"{src}: family '{f.name}': its validation seed {f.seeds['validation'][0]} is a test "
+                             "seed; validation worlds must never be test worlds")
+    return Suite(str(data.get("name", path.stem)), str(data.get("description", "")), path, sha256_file(path),
+                 max_attempts, families)
+
+
+# ---------------------------------------------------------------------- worlds
+def recipe(family: Family, split: str, suite: Suite, cfg: Config) -> dict:
+    """Everything a family's worlds depend on: equal recipes, equal worlds."""
+    seed, count = family.seeds[split]
+    return {"family": family.name, "split": split, "kind": "test", "arena": to_dict(family.arena), "seed": seed,
+            "count": count, "max_attempts": suite.max_attempts, "sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot)}
+
+
+def family_worlds(family: Family, split: str, suite: Suite, cfg: Config, cache: Path) -> tuple[Path, dict]:
+    """The family's world folder (generated unless cached) and its recipe.json content."""
+    rec = recipe(family, split, suite, cfg)
+    digest = sha256_bytes(json.dumps(rec, sort_keys=True).encode())
+    folder = cache / f"{family.name}-{split}-{digest[:16]}"
+    done = folder / "recipe.json"
+    if done.is_file():
+        stored = loads_json(done.read_text(), done)
+        if stored.get("recipe") == rec:
+            return folder, stored
+    tmp = folder.with_name(folder.name + f".tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    gcfg = copy.deepcopy(cfg)
+    gcfg.gen_world.test = family.arena
+    gcfg.gen_world.max_attempts = suite.max_attempts
+    seed, count = family.seeds[split]
+    rows = gen_world.run(gcfg, tmp, kinds=("test",), count=count, seed=seed, prefix=f"{family.name}_{split}",
+                         progress=False)
+    stored = {"format": "avoid.suite-worlds", "version": 1, "recipe": rec, "recipe_sha256": digest,
+              "draws": gen_world.draw_stats(rows)}
+    write_json(tmp / "recipe.json", stored)
+    shutil.rmtree(folder, ignore_errors=True)
+    tmp.replace(folder)  # a family folder appears whole or not at all
+    return folder, stored
+
+
+# ------------------------------------------------------------------------- run
+def _policy_stats(rows: list[dict]) -> dict:
+    k = sum(r["success"] for r in rows)
+    lo, hi = wilson_interval(k, len(rows))
+    return {"worlds": len(rows), "successes": k, "success_rate": k / len(rows) if rows else 0.0, "ci95": [lo, hi],
+            "crashes": sum(r["outcome"] == "crash" for r in rows),
+            "timeouts": sum(r["outcome"] == "timeout" for r in rows),
+            "mean_progress_frac": sum(r["progress_frac"] for r in rows) / max(len(rows), 1),
+            "mean_min_clearance_m": sum(r["min_clearance_m"] for r in rows) / max(len(rows), 1),
+            "min_clearance_m": min((r["min_clearance_m"] for r in rows), default=None)}
+
+
+def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path, out: str | Path,
+        split: str = "test", families: list[str] | None = None, worlds_cache: str | Path = SUITE_WORLDS_CACHE,
+        progress: bool = True, log=print) -> dict:
+    """Fly each (label, checkpoint) on the suite's families; write suite.json and suite.md."""
+    if split not in SPLITS:
+        raise AvoidError(f"suite: unknown split '{split}'; use one of {', '.join(SPLITS)}")
+    suite = load_suite(suite_path)
+    chosen = suite.families
+    if families:
+        known = {f.name for f in suite.families}
+        unknown = [f for f in families if f not in known]
+        if unknown:
+            raise AvoidError(f"suite --families: no family '{unknown[0]}' in {suite.path}; pick from {', '.join(sorted(known))}")
+        chosen = [f for f in suite.families if f.name in families]
+    labels = [label for label, _ in checkpoints]
+    if len(set(labels)) != len(labels) or any(lb in ("scripted", "straight") for lb in labels):
+        raise AvoidError("suite: checkpoint labels must be unique and not 'scripted' or 'straight'; pass --label")
+    for _, ck in checkpoints:
+        if not Path(ck).is_file():
+            raise AvoidError(f"{ck}: checkpoint not found; pass --checkpoint models/<name>.pt")
+    out, cache = Path(out), Path(worlds_cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    folders, draws = {}, {}
+    for f in chosen:
+        log(f"suite: worlds of family {f.name} ({split}, {f.seeds[split][1]} worlds)")
+        folders[f.name], stored = family_worlds(f, split, suite, cfg, cache)
+        draws[f.name] = stored["draws"]
+    ecfg = copy.deepcopy(cfg)
+    ecfg.eval.canonical, ecfg.eval.offline, ecfg.eval.fresh_count, ecfg.eval.baselines = False, False, 0, True
+    ecfg.eval.world_kind = "test"
+    family_of = {}
+    for f in chosen:
+        for p in sorted(folders[f.name].glob("*.yaml")):
+            family_of[p.stem] = f.name
+    entries = []
+    for i, (label, ck) in enumerate(checkpoints):
+        log(f"suite: flying {label} ({ck})")
+        summary = evaluate.run(ecfg, ck, out / label, world_sources=[str(folders[f.name]) for f in chosen],
+                               progress=progress, baseline_cache=cache / "baselines")
+        rows = [json.loads(line) for line in (out / label / "results.jsonl").read_text().splitlines()]
+        crashes = loads_json((out / label / "crashes" / "crashes.json").read_text(), out / label)["crashes"]
+        entries.append({"label": label, "checkpoint": summary["checkpoint"], "rows": rows, "crashes": crashes})
+    report = {"format": SUITE_REPORT_FORMAT, "version": SUITE_REPORT_VERSION,
+              "suite": {"name": suite.name, "file": str(suite.path), "sha256": suite.sha256}, "split": split,
+              "checkpoints": [{"label": e["label"], **e["checkpoint"]} for e in entries], "families": []}
+    groups = [(f.name, f.description, {f.name}) for f in chosen]
+    if len(chosen) > 1:
+        groups.append(("all", "every family above, pooled", {f.name for f in chosen}))
+    for name, description, members in groups:
+        fam = {"name": name, "description": description, "policies": {}, "forensics": {}}
+        for e in entries:
+            rows = [r for r in e["rows"] if family_of[r["world"]] in members]
+            fam["policies"][e["label"]] = _policy_stats([r for r in rows if r["policy"] == "network"])
+            fam["forensics"][e["label"]] = forensics.share_summary(
+                [c for c in e["crashes"] if family_of[c["world"]] in members])
+        base_rows = [r for r in entries[0]["rows"] if family_of[r["world"]] in members]
+        for p in ("scripted", "straight"):
+            fam["policies"][p] = _policy_stats([r for r in base_rows if r["policy"] == p])
+        d = [draws[m] for m in members]
+        crossed, n = sum(x["raw_crossed"] for x in d), sum(x["raw_draws"] for x in d)
+        fam["ceiling"] = {"raw_draws": n, "raw_crossed": crossed, "raw_success_rate": crossed / n if n else 0.0,
+                          "ci95": list(wilson_interval(crossed, n)),
+                          "refused_share": sum(x["refused"] for x in d) / max(sum(x["draws"] for x in d), 1)}
+        fam["worlds"] = fam["policies"]["scripted"]["worlds"]
+        report["families"].append(fam)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "suite.json", report)
+    write_text(out / "suite.md", markdown(report))
+    return report
+
+
+def markdown(report: dict) -> str:
+    """The leaderboard: one row per family, one column per checkpoint and per baseline."""
+    labels = [c["label"] for c in report["checkpoints"]]
+    cols = [*labels, "scripted", "straight"]
+    lines = [f"Suite `{report['suite']['name']}` ({report['split']} seeds; suite file sha256 "
+             f"{report['suite']['sha256'][:12]}): worlds crossed, 95% Wilson interval.", "",
+             "| family | worlds | " + " | ".join(cols) + " | scripted ceiling (raw draws) |",
+             "|---|---|" + "---|" * len(cols) + "---|"]
+    for f in report["families"]:
+        cells = [format_rate(f["policies"][c]["successes"], f["policies"][c]["worlds"]) for c in cols]
+        ceil = f["ceiling"]
+        lines.append(f"| {f['name']} | {f['worlds']} | " + " | ".join(cells)
+                     + f" | {format_rate(ceil['raw_crossed'], ceil['raw_draws'])} |")
+    lines += ["", "Mean progress (share of the map) and mean minimum clearance (m):", "",
+              "| family | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for f in report["families"]:
+        lines.append(f"| {f['name']} | " + " | ".join(
+            f"{f['policies'][c]['mean_progress_frac']:.2f} / {f['policies'][c]['mean_min_clearance_m']:.2f}"
+            for c in cols) + " |")
+    pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
+    lines += ["", "Crash forensics per checkpoint (share of its crashes): the teacher put at the drone's state "
+              "k ticks before the crash still crosses; the obstacle hit was never in the camera's view:", "",
+              "| family | checkpoint | crashes | avoidable k=5 | k=10 | k=20 | never in view | teacher disagreed |",
+              "|---|---|---|---|---|---|---|---|"]
+    for f in report["families"]:
+        for lb in labels:
+            fx = f["forensics"][lb]
+            if fx["crashes"]:
+                a = fx["avoidable_share"]
+                lines.append(f"| {f['name']} | {lb} | {fx['crashes']} | {pct(a['5'])} | {pct(a['10'])} | {pct(a['20'])} "
+                             f"| {pct(fx['out_of_view_share'])} | {pct(fx['mean_disagreement_share'])} |")
+    return "\n".join(lines) + "\n"
