@@ -273,6 +273,26 @@ class ModelConfig:
 
 # ------------------------------------------------------------------------- train
 @dataclass
+class PhotometricConfig:
+    """Photometric augmentation of training clips: one draw per clip, the same for all its frames
+    (a clip is a moment of one flight: its lighting does not flicker), in this order."""
+
+    prob: float = 0.0  # chance per clip of being augmented (0 disables the augmentation)
+    brightness: float = 0.25  # add a level drawn in +-this (1 = full range)
+    contrast: tuple[float, float] = (0.6, 1.4)  # scale about the clip's mean by a factor in this range
+    gamma: tuple[float, float] = (0.7, 1.4)  # then raise to a power in this range
+    noise_std: float = 6.0  # then add Gaussian noise of std up to this, in grey levels (0..255)
+    blur_prob: float = 0.3  # then, with this chance, a 3x3 box blur
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.prob <= 1 and 0 <= self.blur_prob <= 1, "train.photometric.prob/blur_prob", "must lie in [0, 1]")
+        _check(0 <= self.brightness <= 1 and self.noise_std >= 0, "train.photometric.brightness/noise_std",
+               "need brightness in [0, 1] and noise_std >= 0")
+        _check(0 < self.contrast[0] <= self.contrast[1] and 0 < self.gamma[0] <= self.gamma[1],
+               "train.photometric.contrast/gamma", "must be [low, high] with 0 < low <= high")
+
+
+@dataclass
 class TrainConfig:
     """`avoid train`: imitation by cross-entropy on the clips of preprocess's train split."""
 
@@ -283,6 +303,7 @@ class TrainConfig:
     weight_decay: float = 0.0  # Adam's L2 weight decay (the paper uses none)
     class_weights: Literal["none", "balanced"] = "balanced"  # 'balanced': loss weights ~ 1 / class frequency
     flip_augment: bool = True  # mirror half the clips left-right and swap left/right labels
+    photometric: PhotometricConfig = field(default_factory=PhotometricConfig)  # brightness, contrast, gamma, noise, blur
     eval_every: int = 0  # steps between test-split evaluations (metric lines); 0 = ten per run
     eval_clips: int = 1000  # test clips per evaluation during training (0 = all); the last uses all
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:1', ...

@@ -17,11 +17,12 @@ from avoidcli.learn.models import normalise
 class Batches:
     """Training batches, deterministic in (seed, step): see the module docstring."""
 
-    def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool):
+    def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool, photometric=None):
         self.data = data
         self.seed = seed
         self.batch_size = batch_size
         self.flip = flip
+        self.photometric = photometric if photometric is not None and photometric.prob > 0 else None
         self.train_ends = data.clips("train")
         self.steps_per_epoch = max(1, math.ceil(len(self.train_ends) / batch_size))
         # frames.npy stays memory-mapped: a batch gathers its clips from the map (as fast as from
@@ -47,7 +48,33 @@ class Batches:
             x = torch.where(flip[:, None, None, None], x.flip(-1), x)
             swapped = torch.where(y == LEFT, RIGHT, torch.where(y == RIGHT, LEFT, y))
             y = torch.where(flip, swapped, y)
+        if self.photometric is not None:
+            g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 2]).integers(2**62)))
+            x = photometric_augment(x, self.photometric, g)
         return x, y
+
+
+def photometric_augment(x: torch.Tensor, cfg, g: torch.Generator) -> torch.Tensor:
+    """``x`` (B, T, h, w) uint8 clips with brightness, contrast, gamma, noise and blur drawn per
+    clip (``PhotometricConfig``), back as uint8: the model's normalisation stays the data's."""
+    b = x.shape[0]
+    u = lambda lo, hi: lo + (hi - lo) * torch.rand(b, 1, 1, 1, generator=g)  # noqa: E731
+    on = torch.rand(b, 1, 1, 1, generator=g) < cfg.prob
+    bright, contrast, gamma = u(-cfg.brightness, cfg.brightness), u(*cfg.contrast), u(*cfg.gamma)
+    noise_std, blur = u(0.0, cfg.noise_std), torch.rand(b, generator=g) < cfg.blur_prob
+    noise = torch.randn(x.shape, generator=g)
+    v = x.float() / 255.0
+    v = v + bright
+    mean = v.mean(dim=(1, 2, 3), keepdim=True)
+    v = ((v - mean) * contrast + mean).clamp(0.0, 1.0)
+    v = v ** gamma
+    v = v * 255.0 + noise * noise_std
+    if blur.any():
+        h, w = x.shape[-2:]
+        blurred = F.avg_pool2d(v[blur].reshape(-1, 1, h, w), 3, 1, 1, count_include_pad=False).reshape(v[blur].shape)
+        v[blur] = blurred
+    v = torch.where(on, v, x.float())
+    return v.round().clamp(0, 255).to(torch.uint8)
 
 
 # --------------------------------------------------------------------- eval

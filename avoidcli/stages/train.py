@@ -216,7 +216,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     np.random.seed(tc.seed % 2**32)
 
     # data and normalisation statistics, from the training split only
-    batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment)
+    batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment, tc.photometric)
     mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
     data_info = _data_info(data, clips_dir, mean, std)
 
