@@ -561,7 +561,7 @@ def suite_cmd(
     worlds_cache: Path = typer.Option(Path(SUITE_WORLDS_CACHE), "--worlds-cache",
                                       help="Where families' worlds and baseline flights are cached, by recipe hash."),
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Report folder (default: runs/suite/<suite>-<split>)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Report folder (default: runs/suite/NAME-SPLIT, NAME the suite file's stem)."),
     progress: bool = ProgressOpt,
 ) -> None:
     """The robustness benchmark: success per world family beside the scripted pilot and always-straight."""

@@ -59,8 +59,11 @@ def test_every_field_is_explained_and_docs_config_md_is_current():
     assert rows and all(r["doc"] for r in rows), [r["field"] for r in rows if not r["doc"]]
     assert (REPO / "docs" / "config.md").read_text() == config_markdown(), \
         "docs/config.md is stale: avoid config --explain --markdown > docs/config.md"
-    n_train = len(dataclasses.fields(Config().train))
-    assert len(explain(Config(), "train")) == n_train
+    def leaves(obj) -> int:  # nested sections (train.photometric) count by their own fields
+        return sum(leaves(getattr(obj, f.name)) if dataclasses.is_dataclass(getattr(obj, f.name)) else 1
+                   for f in dataclasses.fields(obj))
+
+    assert len(explain(Config(), "train")) == leaves(Config().train)
 
 
 def test_config_explain_prints_the_documented_fields(monkeypatch):

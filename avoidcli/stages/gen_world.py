@@ -91,12 +91,23 @@ def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int,
         wall_height_m=_mm(arena.wall_height_m), ground_rgb=g(grey_range(arena.ground_grey)[0]),
         wall_rgb=g(grey_range(arena.wall_grey)[0]),
         start_x_m=_mm(arena.start_x_m), start_y_m=0.0, start_heading_deg=0.0, goal_x_m=_mm(goal_x),
-        obstacles=placed, seed=seed, index=index, attempt=attempt, generator=to_dict(arena),
+        obstacles=placed, seed=seed, index=index, attempt=attempt, generator=generator_record(arena),
         light_direction=tuple(_mm(c) for c in arena.light_direction) if arena.light_direction else None,
     )
     if look is not None:
         draw_appearance(world, arena, look)
     return world
+
+
+# ArenaConfig fields added with the appearance and density draws: a world records them only when
+# they are set, so the worlds of a config without them keep their bytes (and hashes)
+_LATER_FIELDS = {"obstacle_density_max": 0.0, "texture_prob": 0.0, "wall_texture_prob": 0.0,
+                 "light_direction": None, "light_random": False}
+
+
+def generator_record(arena: ArenaConfig) -> dict:
+    """The ArenaConfig a world was drawn from, as its file's ``generator`` field."""
+    return {k: v for k, v in to_dict(arena).items() if k not in _LATER_FIELDS or v != _LATER_FIELDS[k]}
 
 
 def draw_appearance(world: World, arena: ArenaConfig, look: np.random.Generator) -> None:

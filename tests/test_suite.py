@@ -1,0 +1,219 @@
+"""The robustness suite (stages/suite.py), crash forensics (stages/forensics.py), and the
+appearance and density draws behind them (world format v2, gen-world, photometric augmentation)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+from conftest import REPO, tiny_config
+
+from avoidcli import STRAIGHT
+from avoidcli.config import ArenaConfig, Config, PhotometricConfig, SimConfig
+from avoidcli.errors import AvoidError
+from avoidcli.formats.world import Obstacle, World, load_world, world_from_dict
+from avoidcli.learn.batches import photometric_augment
+from avoidcli.sim.env import Flight, Renderer
+from avoidcli.sim.env import Pose as SimPose
+from avoidcli.stages import forensics, gen_world, suite
+from avoidcli.stages.eval import FlightRecord
+
+
+# ------------------------------------------------------------------ world format v2
+def test_textures_and_light_make_a_version_2_world_that_reads_back_and_renders_differently():
+    plain = load_world(REPO / "worlds" / "canonical_000.yaml")
+    assert plain.to_dict()["version"] == 1  # no v2 field: the bytes earlier versions wrote
+    styled = dataclasses.replace(plain, wall_texture="stripes", ground_texture="checker", light_direction=(1.0, -0.5, 0.8),
+                                 obstacles=[dataclasses.replace(o, texture="noise") for o in plain.obstacles])
+    d = styled.to_dict()
+    assert d["version"] == 2 and d["arena"]["wall_texture"] == "stripes" and d["obstacles"][0]["texture"] == "noise"
+    back = world_from_dict(d, "styled")
+    assert back.to_yaml() == styled.to_yaml() and back.sha256 != plain.sha256
+    pose = SimPose(4.0, 0.0, 0.0)
+    frames = []
+    for w in (plain, dataclasses.replace(plain, light_direction=(1.0, -0.5, 0.8)), styled):
+        r = Renderer(w, SimConfig())
+        frames.append(r.render(pose))
+        r.close()
+    assert not np.array_equal(frames[0], frames[1]) and not np.array_equal(frames[1], frames[2])
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("texture", "tartan", "must be one of checker, stripes, noise"),
+    ("light_direction", [0, 0, 0], "must be \\[x, y, z\\], not all 0"),
+])
+def test_a_bad_appearance_field_is_one_line_naming_it(field, value, message):
+    d = load_world(REPO / "worlds" / "canonical_000.yaml").to_dict()
+    if field == "texture":
+        d["obstacles"][0]["texture"] = value
+    else:
+        d["arena"]["light_direction"] = value
+    with pytest.raises(AvoidError, match=message):
+        world_from_dict(d, "w.yaml")
+
+
+# ---------------------------------------------------------------------- gen-world
+def test_appearance_draws_keep_the_obstacles_and_stay_in_their_ranges():
+    plain = ArenaConfig(length_m=40.0)
+    styled = ArenaConfig(length_m=40.0, wall_grey=(0.3, 0.5), ground_grey=(0.6, 0.9), texture_prob=1.0,
+                         wall_texture_prob=1.0, light_random=True)
+    for i in range(5):
+        a = gen_world.place_world(plain, "test", "w", 3, i, 0)
+        b = gen_world.place_world(styled, "test", "w", 3, i, 0)
+        assert [(o.x_m, o.y_m, o.shape) for o in a.obstacles] == [(o.x_m, o.y_m, o.shape) for o in b.obstacles]
+        assert 0.3 <= b.wall_rgb[0] <= 0.5 and 0.6 <= b.ground_rgb[0] <= 0.9
+        assert b.wall_texture and b.ground_texture and all(o.texture for o in b.obstacles)
+        assert b.light_direction is not None and b.light_direction[2] > 0
+        assert b.to_yaml() == gen_world.place_world(styled, "test", "w", 3, i, 0).to_yaml()  # same seed, same bytes
+        assert "texture_prob" not in a.generator and b.generator["texture_prob"] == 1.0
+
+
+def test_density_randomisation_draws_each_worlds_density_in_its_range():
+    arena = ArenaConfig(length_m=60.0, obstacle_density=0.5, obstacle_density_max=4.0)
+    counts = {len(gen_world.place_world(arena, "train", "w", 0, i, 0).obstacles) for i in range(8)}
+    zone = (60.0 - 3.0 - 0.5 - 8.0) * 10.0 / 100.0
+    assert len(counts) > 3 and min(counts) >= int(0.5 * zone) and max(counts) <= round(4.0 * zone)
+
+
+# -------------------------------------------------------------------- photometric
+def test_photometric_augmentation_is_one_draw_per_clip_and_deterministic():
+    x = torch.full((6, 4, 8, 8), 100, dtype=torch.uint8)
+    only_brightness = PhotometricConfig(prob=1.0, brightness=0.3, contrast=(1.0, 1.0), gamma=(1.0, 1.0),
+                                        noise_std=0.0, blur_prob=0.0)
+    y = photometric_augment(x, only_brightness, torch.Generator().manual_seed(0))
+    assert all(len(torch.unique(y[i])) == 1 for i in range(6))  # every frame of a clip shifted alike
+    assert len(torch.unique(y[:, 0, 0, 0])) > 1  # clips drawn apart
+    again = photometric_augment(x, only_brightness, torch.Generator().manual_seed(0))
+    assert torch.equal(y, again)
+    off = photometric_augment(x, PhotometricConfig(prob=0.0), torch.Generator().manual_seed(0))
+    assert torch.equal(off, x)
+
+
+# ---------------------------------------------------------------------- forensics
+def _straight_flight(world: World, sim: SimConfig) -> FlightRecord:
+    """A 'network' that only flies straight, recorded the way eval records the network."""
+    flight, rec = Flight(world, sim), FlightRecord(world, "network", False)
+    rec.xy.append((flight.pose.x_m, flight.pose.y_m))
+    rec.poses.append((flight.pose.x_m, flight.pose.y_m, 0.0))
+    while flight.outcome == "flying":
+        flight.step(STRAIGHT)
+        rec.actions.append(STRAIGHT)
+        i = flight.info()
+        rec.xy.append((i["x_m"], i["y_m"]))
+        rec.poses.append((i["x_m"], i["y_m"], i["heading_deg"]))
+        rec.views.append(np.zeros((16, 16), np.uint8))
+    rec.outcome = flight.outcome
+    return rec
+
+
+def test_forensics_of_a_late_crash_into_a_visible_obstacle():
+    cfg = Config()
+    world = World("one_post", "test", 40.0, 10.0, 2.0, 0.0, 0.0, 37.0,
+                  [Obstacle("cylinder", 14.0, 0.0, 2.5, (0.2, 0.2, 0.2), radius_m=0.5)])
+    rec = _straight_flight(world, cfg.sim)
+    assert rec.outcome == "crash"
+    entry, rescues = forensics.analyse(rec, cfg)
+    assert entry["hit"] == {"kind": "obstacle", "index": 0} and all(entry["in_view"]) and not entry["out_of_view"]
+    assert len(entry["commands"]) == forensics.FRAMES == len(entry["teacher"])
+    # far enough ahead the teacher swerves round it; two thirds of a metre before, nothing can
+    assert entry["avoidable"]["20"] is True and entry["avoidable"]["5"] is False
+    assert entry["disagreements"] > 0 and set(rescues) == set(forensics.KS)
+    shares = forensics.share_summary([entry])
+    assert shares["avoidable_share"] == {"5": 0.0, "10": shares["avoidable_share"]["10"], "20": 1.0}
+    assert shares["out_of_view_share"] == 0.0
+    img = forensics.picture(rec, entry, rescues)
+    assert img.ndim == 3 and img.shape[1] > 400
+
+
+def test_the_view_test_sees_ahead_and_not_behind_or_beside():
+    cfg = Config()
+    world = World("w", "test", 40.0, 10.0, 2.0, 0.0, 0.0, 37.0,
+                  [Obstacle("cylinder", 10.0, 0.0, 2.5, (0.2, 0.2, 0.2), radius_m=0.3)])
+    assert forensics.in_camera_view(world, 0, (5.0, 0.0, 0.0), cfg)
+    assert not forensics.in_camera_view(world, 0, (15.0, 0.0, 0.0), cfg)  # behind
+    assert not forensics.in_camera_view(world, 0, (9.5, -3.0, 0.0), cfg)  # beside, outside the 90 degree view
+    assert forensics.in_camera_view(world, 0, (9.5, -3.0, 80.0), cfg)  # turned towards it
+    assert math.isclose(forensics.hit_object(world, 9.6, 0.0)[1], 0)
+    assert forensics.hit_object(world, 5.0, 4.9) == ("wall", None)
+
+
+def test_eval_writes_forensics_for_every_network_crash(tiny_pipeline):
+    _, run, _ = tiny_pipeline
+    ev = run / "bc" / "eval"
+    summary = json.loads((ev / "summary.json").read_text())
+    rows = [json.loads(line) for line in (ev / "results.jsonl").read_text().splitlines()]
+    crashed = sorted(r["world"] for r in rows if r["policy"] == "network" and r["outcome"] == "crash")
+    doc = json.loads((ev / "crashes" / "crashes.json").read_text())
+    assert doc["format"] == "avoid.crashes" and sorted(c["world"] for c in doc["crashes"]) == crashed
+    assert summary["forensics"]["crashes"] == len(crashed)
+    assert all((ev / "crashes" / f"{w}.png").is_file() for w in crashed)
+
+
+# -------------------------------------------------------------------------- suite
+SUITE = """format: avoid.suite
+version: 1
+name: tiny
+base: {length_m: 30.0, width_m: 8.0}
+families:
+- name: plain
+  test: {seed: 11, count: 2}
+  validation: {seed: 21, count: 1}
+- name: light
+  arena: {obstacle_grey: [0.5, 0.7], light_random: true}
+  test: {seed: 12, count: 2}
+  validation: {seed: 22, count: 1}
+"""
+
+
+def test_the_suite_gives_the_same_leaderboard_for_any_batch_or_worker_count_and_caches_worlds(data, tmp_path):
+    _, trained = data
+    (tmp_path / "tiny.yaml").write_text(SUITE)
+    cfg = tiny_config(tmp_path, "eval.batch_size=1", "eval.threads=1")
+    ck = trained / "train" / "checkpoint.pt"
+    cache = tmp_path / "cache"
+    a = suite.run(cfg, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "a", worlds_cache=cache, progress=False,
+                  log=lambda m: None)
+    made = {p.parent.name: p.stat().st_mtime_ns for p in cache.glob("*/recipe.json")}
+    assert len(made) == 2
+    cfg2 = tiny_config(tmp_path, "eval.batch_size=8", "eval.workers=2", "eval.threads=1")
+    b = suite.run(cfg2, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "b", worlds_cache=cache, progress=False,
+                  log=lambda m: None)
+    assert {p.parent.name: p.stat().st_mtime_ns for p in cache.glob("*/recipe.json")} == made  # reused, not regenerated
+    assert a["families"] == b["families"]
+    names = [f["name"] for f in a["families"]]
+    assert names == ["plain", "light", "all"] and a["families"][2]["worlds"] == 4
+    assert all(f["policies"]["scripted"]["successes"] == f["worlds"] for f in a["families"])
+    assert "| plain | 2 |" in (tmp_path / "a" / "suite.md").read_text()
+    one = suite.run(cfg, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "c", families=["light"],
+                    worlds_cache=cache, progress=False, log=lambda m: None)
+    assert [f["name"] for f in one["families"]] == ["light"] and one["families"][0] == a["families"][1]
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s.replace("seed: 21", "seed: 12"), "validation seed 12 is a test seed"),
+    (lambda s: s.replace("name: light", "name: plain"), "must be unique"),
+    (lambda s: s.replace("obstacle_grey", "obstacle_gray"), "did you mean 'families\\[1\\].arena.obstacle_grey'"),
+    (lambda s: s.replace("count: 2}\n  validation: {seed: 21", "count: -1}\n  validation: {seed: 21"), "count >= 1"),
+    (lambda s: s.replace("version: 1", "version: 7"), "avoid.suite version 7 is not one this avoid reads"),
+])
+def test_a_bad_suite_file_is_one_line_naming_the_field(tmp_path, edit, message):
+    p = tmp_path / "bad.yaml"
+    p.write_text(edit(SUITE))
+    with pytest.raises(AvoidError, match=message) as e:
+        suite.load_suite(p)
+    assert "\n" not in str(e.value) and str(p) in str(e.value)
+
+
+def test_the_shipped_suite_loads_and_keeps_validation_apart_from_test():
+    s = suite.load_suite(REPO / "suites" / "standard.yaml")
+    names = [f.name for f in s.families]
+    assert names[0] == "in_distribution" and s.families[0].seeds["test"][1] == 100
+    for need in ("denser_1.5x", "denser_2x", "lighter_obstacles", "other_shades", "textured", "other_light",
+                 "cylinders_only", "boxes_only", "larger_obstacles", "narrower_corridor", "long_500m"):
+        assert need in names
+    test_seeds = [f.seeds["test"][0] for f in s.families]
+    assert not set(test_seeds) & {f.seeds["validation"][0] for f in s.families}
