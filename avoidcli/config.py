@@ -358,9 +358,15 @@ class DaggerConfig:
     beta: float = 0.5  # chance per tick that the pilot's command is flown in round 1 ...
     beta_decay: float = 0.5  # ... multiplied by this each further round
     epochs: int = 3  # training epochs per round, warm-started from the previous round
+    validation_worlds: int = 0  # > 0: every round is also flown on this many validation corridors (gen-world
+    # test kind, from validation_seed: never the test worlds), and the best round by validation success is kept
+    validation_seed: int = 9000  # gen-world seed of the validation corridors (the test worlds' seeds differ)
+    patience: int = 0  # with validation_worlds: stop after this many rounds without a better validation score (0 = never)
 
     def __post_init__(self) -> None:
         _check(self.rounds >= 0, "dagger.rounds", "must be >= 0")
+        _check(self.validation_worlds >= 0 and self.validation_seed >= 0 and self.patience >= 0,
+               "dagger.validation_worlds/validation_seed/patience", "must each be >= 0")
         _check(self.episodes >= 1 and self.epochs >= 1, "dagger.episodes/epochs", "must be >= 1")
         _check(0 <= self.beta <= 1 and 0 <= self.beta_decay <= 1, "dagger.beta/beta_decay", "must lie in [0, 1]")
 

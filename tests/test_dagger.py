@@ -58,3 +58,23 @@ def test_dagger_episodes_follow_the_checkpoints_weights_not_its_bytes(data, tmp_
     state["weights_sha256"] = weights_digest(state["model_state"])
     torch.save(state, ck)
     assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() != before
+
+
+def test_dagger_keeps_the_best_round_on_validation_worlds_and_stops_on_patience(data, tmp_path, monkeypatch):
+    from avoidcli.stages import dagger
+
+    cfg, tmp = data
+    c = tiny_config(tmp_path, *TINY_TRAIN, "dagger.rounds=3", "dagger.episodes=1", "dagger.epochs=1",
+                    "dagger.validation_worlds=2", "dagger.validation_seed=77", "dagger.patience=1")
+    # validation scores by round, as if measured: round 1 improves on the start, round 2 does not
+    scores = iter([(0.0, 0.3), (0.5, 0.6), (0.5, 0.5), (1.0, 1.0)])
+    monkeypatch.setattr(dagger, "validation_score", lambda summary: next(scores))
+    res = dagger.run(c, tmp / "worlds", [tmp / "demos"], tmp / "train" / "checkpoint.pt", tmp_path / "out",
+                     evaluate_rounds=False, progress=False)
+    assert [r["round"] for r in res] == [1, 2]  # round 2 was no better: patience 1 ends the rounds
+    assert [r["best_round"] for r in res] == [1, 1]
+    names = sorted(p.name for p in (tmp_path / "out" / "validation_worlds").glob("*.yaml"))
+    assert names == ["validation_000.yaml", "validation_001.yaml"]
+    for r in (0, 1, 2):  # the start and each round flew the validation worlds, never the test worlds
+        summary = (tmp_path / "out" / f"dagger{r}" / "validation" / "summary.json").read_text()
+        assert "validation_000" in summary and "test_s0" not in summary

@@ -100,6 +100,7 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
     gen_world_s = time.perf_counter() - t_gen
     check_free_disk(run_dir, estimate_bytes(cfg, worlds) - folder_bytes(run_dir), "this pipeline run")
     rows, summaries = [], {}
+    chosen = [None]  # the variant chosen on the validation worlds (dagger.validation_worlds), else the last
     # The baselines do not depend on the network: each variant's eval reuses their flights
     baselines = run_dir / BASELINES_DIR if reuse_baselines else None
 
@@ -144,6 +145,9 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
             res["eval"]["_dir"] = str(Path(res["dir"]) / EVAL_DIR)
             summaries[name] = res["eval"]
             rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
+            if "validation" in res:
+                rows[-1]["validation"] = res["validation"]["group"]
+                chosen[0] = f"dagger{res['best_round']}" if res["best_round"] else "noise"
             log(_one_line(rows[-1]))
 
         dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines)
@@ -154,7 +158,8 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
               "machine": machine_info(), "rows": rows,
               "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
               "gen_world_s": round(gen_world_s, 1),
-              "final": rows[[r["variant"] for r in rows].index(list(summaries)[-1])]}
+              "final": rows[[r["variant"] for r in rows].index(chosen[0] or list(summaries)[-1])],
+              "final_chosen_by": "validation" if chosen[0] else "last"}
     write_json(run_dir / REPORT_JSON, report)
     write_text(run_dir / REPORT_MD, report_markdown(report))
 
@@ -168,12 +173,18 @@ def _one_line(r: dict) -> str:
 
 
 def report_markdown(report: dict) -> str:
+    validation = any("validation" in r for r in report["rows"])
+    extra = " validation worlds crossed |" if validation else ""
     lines = ["| variant | episodes | train clips | offline test acc (paper 81%) | offline train acc (paper 96%) "
-             "| unseen worlds crossed | canonical maps crossed |", "|---|---|---|---|---|---|---|"]
+             "| unseen worlds crossed | canonical maps crossed |" + extra, "|---|---|---|---|---|---|---|" + "---|" * validation]
     for r in report["rows"]:
         pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
         lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
-                     f"| {pct(r.get('train_acc'))} | {format_group(r['unseen'])} | {format_group(r['canonical'])} |")
+                     f"| {pct(r.get('train_acc'))} | {format_group(r['unseen'])} | {format_group(r['canonical'])} |"
+                     + (f" {format_group(r.get('validation'))} |" if validation else ""))
+    if report.get("final_chosen_by") == "validation":
+        lines += ["", f"Final network: {report['final']['variant']}, the best on the validation worlds "
+                  "(dagger.validation_worlds; the test worlds choose nothing)."]
     # wall times differ from run to run by nature: marked so that 'avoid manifest' leaves them out
     lines += ["", "<!-- avoid:volatile -->", f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
               f"whole pipeline {report.get('elapsed_s', '-')} s):", "", *stage_time_table(report), "<!-- /avoid:volatile -->"]

@@ -10,6 +10,13 @@ Round ``r`` (1-based) writes::
       eval/     eval (unless --no-eval): the same unseen worlds as every other variant
 
 Episode seeds of round ``r`` are ``[record.seed + 1000 r, i]``: new starts every round.
+
+With ``dagger.validation_worlds`` > 0, gen-world makes that many validation corridors from
+``dagger.validation_seed`` into ``<out>/validation_worlds/``, the starting network and every
+round fly them (``<out>/dagger<r>/validation/``, an eval folder without baselines), and the
+best by validation success (then mean progress, then the later round) is the result:
+choosing never looks at the test worlds. ``dagger.patience`` rounds without a better
+validation score end the rounds early.
 """
 
 from __future__ import annotations
@@ -22,8 +29,24 @@ from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import preprocess as clips
-from avoidcli.stages import record, train
+from avoidcli.stages import gen_world, record, train
 from avoidcli.util.paths import CHECKPOINT, CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR
+
+VALIDATION_DIR = "validation"  # dagger<r>/validation/: the round's flights on the validation worlds
+VALIDATION_WORLDS_DIR = "validation_worlds"
+
+
+def validation_score(summary: dict) -> tuple[float, float]:
+    """What rounds are ranked by: validation success rate, then mean progress."""
+    net = summary["policies"]["network"]["all"]
+    return (net["success_rate"], net["mean_progress_frac"])
+
+
+def fly_validation(cfg: Config, checkpoint, worlds: Path, out: Path, progress: bool) -> dict:
+    vcfg = copy.deepcopy(cfg)
+    vcfg.eval.canonical, vcfg.eval.offline, vcfg.eval.baselines, vcfg.eval.fresh_count = False, False, False, 0
+    vcfg.eval.world_kind = "test"
+    return evaluate.run(vcfg, checkpoint, out, world_sources=[str(worlds)], progress=progress)
 
 
 def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
@@ -47,6 +70,14 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
     out = Path(out)
     demos = [Path(d) for d in base_demos]
     results = []
+    dc = cfg.dagger
+    best = None  # (score, round) of the best network so far by validation; round 0 = the starting network
+    if dc.validation_worlds:
+        val_worlds = out / VALIDATION_WORLDS_DIR
+        gen_world.run(cfg, val_worlds, kinds=("test",), count=dc.validation_worlds, seed=dc.validation_seed,
+                      prefix="validation", progress=False)
+        start = fly_validation(cfg, checkpoint, val_worlds, out / "dagger0" / VALIDATION_DIR, progress)
+        best = (validation_score(start), 0)
     for r in range(1, cfg.dagger.rounds + 1):
         rc = round_config(cfg, r, str(checkpoint))
         d = out / f"dagger{r}"
@@ -65,7 +96,19 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
             stages["eval"] = time.perf_counter() - t
         res = {"round": r, "beta": rc.record.beta, "record": rec, "clips": meta, "train": tr, "eval": ev,
                "checkpoint": str(checkpoint), "dir": str(d), "stages_s": stages}
+        if best is not None:
+            t = time.perf_counter()
+            val = fly_validation(rc, checkpoint, val_worlds, d / VALIDATION_DIR, progress)
+            stages["validation"] = time.perf_counter() - t
+            score = validation_score(val)
+            res["validation"] = {"success_rate": score[0], "mean_progress_frac": score[1],
+                                 "group": val["policies"]["network"]["all"]}
+            if score >= best[0]:  # ties go to the later round: more data, the same validation score
+                best = (score, r)
+            res["best_round"] = best[1]
         results.append(res)
         if on_round:
             on_round(res)
+        if best is not None and dc.patience and r - best[1] >= dc.patience:
+            break
     return results
