@@ -592,6 +592,30 @@ def suite_cmd(
     console.print(f"leaderboard: {out / 'suite.md'}, {out / 'suite.json'}; each checkpoint's flights: {out}/<label>/")
 
 
+@app.command("ablation", epilog=examples(
+    "avoid ablation ablations/quick.yaml --out docs/ABLATION.md      # run what is missing, then the table",
+    "avoid ablation ablations/quick.yaml --only photometric          # one lever's pipeline and suite",
+    "avoid ablation ablations/quick.yaml --no-run --out docs/ABLATION.md   # the table from the runs there"))
+@handle_errors
+def ablation_cmd(
+    ablation_file: Path = typer.Argument(..., help="The ablation file (avoid.ablation v1), e.g. ablations/quick.yaml."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the markdown table here (e.g. docs/ABLATION.md)."),
+    only: Optional[str] = typer.Option(None, "--only", help="Comma-separated levers to run (the table lists every finished one)."),
+    run_missing: bool = typer.Option(True, "--run/--no-run", help="Run missing pipelines and suites (--no-run: only the table)."),
+    worlds_cache: Path = typer.Option(Path(SUITE_WORLDS_CACHE), "--worlds-cache", help="The suite's world cache."),
+    progress: bool = ProgressOpt,
+) -> None:
+    """Every training lever as a whole pipeline, scored on the suite's validation seeds, as one table."""
+    from avoidcli.experiments import ablation  # the command's stage (and its torch, pybullet) loads only when it runs
+
+    result = ablation.run(ablation_file, out, [o.strip() for o in only.split(",")] if only else None, run_missing,
+                          worlds_cache, progress, log=lambda m: console.print(m, highlight=False))
+    _table_plain(["lever", "final", "validation suite (all)", "in distribution"],
+                 [[r["name"], r["final"], format_group(r["families"].get("all")),
+                   format_group(r["families"].get("in_distribution"))] for r in result["rows"]])
+    console.print(f"ablation: {Path(result['rows'][0]['run']).parent if result['rows'] else '-'}/ablation.json; table: {out or '(not written)'}")
+
+
 @app.command("study", epilog=(
     "Examples (each reads a finished 'avoid pipeline' run):\n\n"
     "  avoid study density --config configs/paper.yaml          # success against obstacle density\n\n"

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -217,3 +218,50 @@ def test_the_shipped_suite_loads_and_keeps_validation_apart_from_test():
         assert need in names
     test_seeds = [f.seeds["test"][0] for f in s.families]
     assert not set(test_seeds) & {f.seeds["validation"][0] for f in s.families}
+
+
+# ----------------------------------------------------------------------- ablation
+def _ablation_file(tmp_path, runs_dir, levers: str, baseline: str = "base"):
+    (tmp_path / "tiny_suite.yaml").write_text(SUITE)
+    p = tmp_path / "ablation.yaml"
+    p.write_text(f"format: avoid.ablation\nversion: 1\nconfig: {REPO / 'configs' / 'tiny.yaml'}\n"
+                 f"suite: {tmp_path / 'tiny_suite.yaml'}\nsplit: validation\nruns_dir: {runs_dir}\n"
+                 f"baseline: {baseline}\nlevers:\n{levers}")
+    return p
+
+
+def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(tiny_pipeline, tmp_path):
+    from avoidcli.experiments import ablation
+
+    _, run, _ = tiny_pipeline
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    # a finished run (a copy: the shared fixture stays as it is): its pipeline is not run again
+    shutil.copytree(run, runs / "base")
+    p = _ablation_file(tmp_path, runs, "- {name: base, description: the tiny recipe, set: []}\n"
+                                       "- {name: other, description: never run here, set: [train.epochs=2]}\n")
+    result = ablation.run(p, tmp_path / "ABLATION.md", only=["base"], worlds_cache=tmp_path / "cache",
+                          progress=False, log=lambda m: None)
+    assert [r["name"] for r in result["rows"]] == ["base"]  # 'other' has no run: left out, not invented
+    row = result["rows"][0]
+    suite_json = json.loads((runs / "base" / "suite-validation" / "suite.json").read_text())
+    assert suite_json["split"] == "validation" and row["families"]["all"] == suite_json["families"][-1]["policies"]["base"]
+    text = (tmp_path / "ABLATION.md").read_text()
+    assert "| **base**: the tiny recipe |" in text and "baseline" in text
+
+
+@pytest.mark.parametrize("levers, baseline, message", [
+    ("- {name: a, set: []}\n", "b", "field 'baseline' 'b' names no lever"),
+    ("- {name: a, set: []}\n- {name: a, set: []}\n", "a", "'a' is used twice"),
+    ("- {name: a, set: [train.epoch=2]}\n", "a", "did you mean 'train.epochs'"),
+])
+def test_a_bad_ablation_file_is_one_line(tmp_path, levers, baseline, message):
+    from avoidcli.experiments import ablation
+
+    p = _ablation_file(tmp_path, tmp_path / "runs", levers, baseline)
+    with pytest.raises(AvoidError, match=message):
+        ab = ablation.load_ablation(p)
+        ablation.lever_config(ab, ab.levers[0])
+    p.write_text(p.read_text().replace("split: validation", "split: test"))
+    with pytest.raises(AvoidError, match="chosen on validation seeds only"):
+        ablation.load_ablation(p)

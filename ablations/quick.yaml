@@ -1,0 +1,34 @@
+# The training levers of the robustness issue, each a whole quick pipeline, each final network
+# scored on the validation seeds of the standard suite. Format avoid.ablation v1
+# (avoidcli/experiments/ablation.py). Run: make ablation (or avoid ablation ablations/quick.yaml).
+format: avoid.ablation
+version: 1
+config: configs/quick.yaml
+suite: suites/standard.yaml
+split: validation
+runs_dir: runs/ablation
+baseline: today
+levers:
+- name: today
+  description: the quick recipe before the levers (6 arenas, fixed looks, density 2)
+  set: []
+- name: arenas
+  description: 24 training arenas instead of 6, nothing else
+  set: [gen_world.train_count=24]
+- name: appearance
+  description: 24 arenas, each with its own greys (obstacles 0-0.85, walls 0.3-1, ground 0.2-0.85), textures (30%) and light direction
+  set: [gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]", "gen_world.train.wall_grey=[0.3,1.0]",
+        "gen_world.train.ground_grey=[0.2,0.85]", gen_world.train.texture_prob=0.3,
+        gen_world.train.wall_texture_prob=0.3, gen_world.train.light_random=true]
+- name: density
+  description: 24 arenas, each with its own density, 1.5-3.5 obstacles per 100 m^2
+  set: [gen_world.train_count=24, gen_world.train.obstacle_density=1.5, gen_world.train.obstacle_density_max=3.5]
+- name: photometric
+  description: photometric augmentation of half the training clips
+  set: [train.photometric.prob=0.5]
+- name: all
+  description: appearance, density and photometric together
+  set: [gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]", "gen_world.train.wall_grey=[0.3,1.0]",
+        "gen_world.train.ground_grey=[0.2,0.85]", gen_world.train.texture_prob=0.3,
+        gen_world.train.wall_texture_prob=0.3, gen_world.train.light_random=true,
+        gen_world.train.obstacle_density=1.5, gen_world.train.obstacle_density_max=3.5, train.photometric.prob=0.5]
