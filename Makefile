@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo paper paper-studies human stages test fuzz repro bench worlds example-keys clean
+.PHONY: setup demo paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -61,6 +61,20 @@ stages: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+# The robustness benchmark (suites/standard.yaml) on the shipped checkpoint, beside the scripted
+# pilot and always-straight: the leaderboard in runs/suite/standard-test/suite.md. Test seeds:
+# reporting only. SPLIT=validation for choosing anything.
+SUITE_CHECKPOINT ?= models/quick_dagger.pt
+SPLIT ?= test
+suite: setup
+	$(AVOID) suite --checkpoint $(SUITE_CHECKPOINT) --split $(SPLIT)
+
+# Every training lever of ablations/quick.yaml as a whole quick pipeline (about 12 minutes
+# each on 2 cores; finished runs are kept and not run again), each scored on the suite's
+# validation seeds; then docs/ABLATION.md from those runs' files.
+ablation: setup
+	$(AVOID) ablation ablations/quick.yaml --out docs/ABLATION.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
 # random seed; prints per loader the inputs tried, loaded, refused and failures found.
