@@ -32,3 +32,6 @@ levers:
         "gen_world.train.ground_grey=[0.2,0.85]", gen_world.train.texture_prob=0.3,
         gen_world.train.wall_texture_prob=0.3, gen_world.train.light_random=true,
         gen_world.train.obstacle_density=1.5, gen_world.train.obstacle_density_max=3.5, train.photometric.prob=0.5]
+- name: dagger_validation
+  description: 6 DAgger rounds, each flown on 20 validation corridors; the best round is kept, 2 rounds without gain stop
+  set: [dagger.rounds=6, dagger.validation_worlds=20, dagger.patience=2]
