@@ -33,6 +33,7 @@ paper: setup
 paper-studies: setup
 	for s in density appearance checkpoints split models data; do \
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
+	$(AVOID) suite --from-run $(PAPER_DIR) --checkpoint $(SUITE_CHECKPOINT) --label quick_dagger --out $(PAPER_DIR)/suite-test --no-progress
 	$(AVOID) results --run $(PAPER_DIR) --out docs/RESULTS.md
 
 # The pipeline on keystroke files alone: the synthetic human-like pilot (clearly labelled as

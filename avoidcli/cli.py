@@ -553,7 +553,7 @@ def pipeline_cmd(config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] =
     "avoid suite --checkpoint ck.pt --families denser_2x,textured --set eval.batch_size=128"))
 @handle_errors
 def suite_cmd(
-    checkpoint: List[Path] = typer.Option(..., "--checkpoint", help="Checkpoint to fly (repeatable: one column each)."),
+    checkpoint: Optional[List[Path]] = typer.Option(None, "--checkpoint", help="Checkpoint to fly (repeatable: one column each)."),
     label: Optional[List[str]] = typer.Option(None, "--label", help="Column name per --checkpoint (default: file stem)."),
     suite_file: Path = typer.Option(Path("suites/standard.yaml"), "--suite", help="The suite file (avoid.suite v1)."),
     split: str = typer.Option("test", "--split", help="test (reporting) or validation (choosing; other seeds)."),
@@ -562,17 +562,27 @@ def suite_cmd(
                                       help="Where families' worlds and baseline flights are cached, by recipe hash."),
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Report folder (default: runs/suite/NAME-SPLIT, NAME the suite file's stem)."),
+    from_run: Optional[Path] = typer.Option(None, "--from-run", help=(
+        "Also fly a finished pipeline run's bc and final checkpoints (labels bc and final), before --checkpoint's.")),
     progress: bool = ProgressOpt,
 ) -> None:
     """The robustness benchmark: success per world family beside the scripted pilot and always-straight."""
-    from avoidcli.stages import suite  # the command's stage (and its torch, pybullet) loads only when it runs
+    from avoidcli.experiments import ablation  # the command's stage (and its torch, pybullet) loads only when it runs
+    from avoidcli.stages import suite  # likewise
 
     cfg = _config(config, set_)
+    checkpoint = list(checkpoint or [])
     labels = list(label or [])
     if labels and len(labels) != len(checkpoint):
         _fail(f"suite: {len(labels)} --label for {len(checkpoint)} --checkpoint; give one label per checkpoint")
     labels = labels or [c.stem if [x.stem for x in checkpoint].count(c.stem) == 1 else str(c).replace("/", "_")
                         for c in checkpoint]
+    if from_run is not None:
+        _, final = ablation.final_checkpoint(from_run)
+        checkpoint = [from_run / "bc" / TRAIN_DIR / CHECKPOINT, final, *checkpoint]
+        labels = ["bc", "final", *labels]
+    if not checkpoint:
+        _fail("suite: nothing to fly; pass --checkpoint CK (repeatable) or --from-run RUN")
     out = out or Path("runs/suite") / f"{suite_file.stem}-{split}"
     report = suite.run(cfg, list(zip(labels, checkpoint)), suite_file, out, split,
                        [f.strip() for f in families.split(",")] if families else None, worlds_cache, progress,
@@ -590,6 +600,20 @@ def suite_cmd(
                     console.print(f"{lb}: {f['forensics'][lb]['crashes']} crashes; {format_forensics(f['forensics'][lb])}",
                                   highlight=False)
     console.print(f"leaderboard: {out / 'suite.md'}, {out / 'suite.json'}; each checkpoint's flights: {out}/<label>/")
+
+
+@app.command("ship", epilog=examples(
+    "avoid ship runs/quick/dagger4/train/checkpoint.pt --to models/quick_dagger.pt"))
+@handle_errors
+def ship_cmd(checkpoint: Path = typer.Argument(..., help="A trained checkpoint."),
+             to: Path = typer.Option(..., "--to", help="Where to ship it (models/NAME.pt); models/manifest.json lists it.")) -> None:
+    """Ship a checkpoint without its optimiser state, with its weights digest, listed in its folder's manifest."""
+    from avoidcli.experiments import results  # the command's stage (and its torch) loads only when it runs
+
+    if not checkpoint.is_file():
+        _fail(f"{checkpoint}: checkpoint not found; pass the train/checkpoint.pt of a finished run")
+    sha = results.ship_checkpoint(checkpoint, to)
+    console.print(f"shipped {checkpoint} -> {to} (sha256 {sha[:16]}...), listed in {to.parent / 'manifest.json'}")
 
 
 @app.command("ablation", epilog=examples(

@@ -33,6 +33,8 @@ from avoidcli.util.paths import (
     STUDIES_DIR,
     STUDY_JSON,
     SUMMARY,
+    SUITE_JSON,
+    SUITE_MD,
     TRAIN_DIR,
     TRAJECTORIES_PNG,
     WORLDS_DIR,
@@ -184,6 +186,7 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
     _section_closed_loop(d)
     _section_time(d)
     _section_studies(d)
+    _section_robustness(d)
     _section_targets(d)
     _section_shipped(d)
     text = "\n".join(L)
@@ -357,6 +360,26 @@ def _section_studies(d: SimpleNamespace) -> None:
     study_section("data", "## 9. Data efficiency\n",
                   ": the 3D-CNN, plain behaviour cloning with bc's training config, on the first N minutes of "
                   "demonstrations; the full two hours are the bc row of section 2.", data_body)
+
+
+def _section_robustness(d: SimpleNamespace) -> None:
+    """Section 9b: the robustness suite's leaderboard (make paper-studies runs it) and the ablation table."""
+    run_dir, add, show = d.run_dir, d.add, d.show
+    suite_md = run_dir / "suite-test" / SUITE_MD
+    ablation_md = d.docs / "ABLATION.md"
+    if not suite_md.is_file() and not ablation_md.is_file():
+        return
+    add("## Robustness: the suite, and the levers\n")
+    if suite_md.is_file():
+        report = _load(run_dir / "suite-test" / SUITE_JSON) or {}
+        labels = ", ".join(f"{c['label']} (`{show(c['path'])}`)" for c in report.get("checkpoints", []))
+        add(f"`avoid suite --from-run {run_dir} --checkpoint models/quick_dagger.pt --label quick_dagger --out "
+            f"{run_dir}/suite-test` (test seeds of `suites/standard.yaml`; checkpoints: {labels}):\n")
+        add(suite_md.read_text())
+    if ablation_md.is_file():
+        add("Every lever, each a whole quick pipeline scored on the suite's validation seeds "
+            "(`make ablation`, the table is [docs/ABLATION.md](ABLATION.md)):\n")
+        add(ablation_md.read_text())
 
 
 def _section_targets(d: SimpleNamespace) -> None:
