@@ -616,6 +616,26 @@ def ship_cmd(checkpoint: Path = typer.Argument(..., help="A trained checkpoint."
     console.print(f"shipped {checkpoint} -> {to} (sha256 {sha[:16]}...), listed in {to.parent / 'manifest.json'}")
 
 
+@app.command("ensemble", epilog=examples(
+    "avoid ensemble runs/a/dagger4/train/checkpoint.pt runs/b/dagger4/train/checkpoint.pt --out models/ensemble.json",
+    "avoid eval --checkpoint models/ensemble.json --worlds worlds"))
+@handle_errors
+def ensemble_cmd(members: List[Path] = typer.Argument(..., help="Two or more checkpoints that see the same clips."),
+                 out: Path = typer.Option(..., "--out", "-o", help="The ensemble file to write (avoid.ensemble v1, .json).")) -> None:
+    """An ensemble file: eval and suite fly its members as one policy (softmax averaged each tick)."""
+    from avoidcli.learn import models  # the command's stage (and its torch) loads only when it runs
+
+    if out.suffix != ".json":
+        _fail(f"{out}: an ensemble file ends in .json (eval and suite tell it from a checkpoint by that)")
+    missing = [m for m in members if not m.is_file()]
+    if missing:
+        _fail(f"{missing[0]}: checkpoint not found; pass two or more trained checkpoints")
+    models.write_ensemble(members, out)
+    policy = models.EnsemblePolicy(out)  # checked as eval will check it
+    console.print(f"ensemble of {len(policy.members)} checkpoints ({policy.clip_length} frames of "
+                  f"{policy.image_size[0]}x{policy.image_size[1]}) -> {out}")
+
+
 @app.command("ablation", epilog=examples(
     "avoid ablation ablations/quick.yaml --out docs/ABLATION.md      # run what is missing, then the table",
     "avoid ablation ablations/quick.yaml --only photometric          # one lever's pipeline and suite",

@@ -265,3 +265,20 @@ def test_a_bad_ablation_file_is_one_line(tmp_path, levers, baseline, message):
     p.write_text(p.read_text().replace("split: validation", "split: test"))
     with pytest.raises(AvoidError, match="chosen on validation seeds only"):
         ablation.load_ablation(p)
+
+
+# ---------------------------------------------------------------------- ensembles
+def test_an_ensemble_averages_its_members_and_refuses_a_swapped_member(data, tmp_path):
+    from avoidcli.learn.models import EnsemblePolicy, NetworkPolicy, write_ensemble
+
+    _, trained = data
+    ck = trained / "train" / "checkpoint.pt"
+    other = tmp_path / "copy.pt"
+    shutil.copy(ck, other)
+    write_ensemble([ck, other], tmp_path / "ens.json")
+    ens, single = EnsemblePolicy(tmp_path / "ens.json"), NetworkPolicy(ck)
+    clips = np.random.default_rng(0).integers(0, 255, (16, single.clip_length, *single.image_size)).astype(np.uint8)
+    assert np.array_equal(ens.act(clips), single.act(clips))  # two identical members vote as one
+    other.write_bytes(other.read_bytes()[:-10])
+    with pytest.raises(AvoidError, match=r"members\[1\].*not the file listed"):
+        EnsemblePolicy(tmp_path / "ens.json")

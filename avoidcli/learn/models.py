@@ -18,6 +18,8 @@ deviation (kept in the checkpoint) into float (B, 1, T, H, W).
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,6 +28,8 @@ import torch.nn as nn
 from avoidcli.config import ModelConfig, from_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint
+from avoidcli.formats.header import read_json
+from avoidcli.util.fileio import sha256_file, write_json
 
 
 class Paper3DCNN(nn.Module):
@@ -218,3 +222,69 @@ class NetworkPolicy:
         if self.memory_format is torch.channels_last_3d:
             x = x.contiguous(memory_format=torch.channels_last_3d)
         return self.model(x).argmax(dim=1).cpu().numpy().astype(np.int64)
+
+
+# -------------------------------------------------------------------- ensembles
+ENSEMBLE_FORMAT = "avoid.ensemble"
+ENSEMBLE_VERSION = 1
+
+
+class EnsemblePolicy:
+    """Several checkpoints flying as one: each tick every member scores the clip, the softmax
+    probabilities are averaged, and the command is their argmax (a vote weighted by confidence).
+
+    Ensemble file, format ``avoid.ensemble`` version 1 (JSON, written by ``write_ensemble``)::
+
+        {"format": "avoid.ensemble", "version": 1,
+         "members": [{"path": "a.pt", "sha256": "..."}, ...]}   # paths relative to the file
+
+    Every member must see the same clips (clip length and image size); each member's bytes are
+    checked against the sha256 listed."""
+
+    def __init__(self, ensemble_path, device: str = "cpu", threads: int | None = None):
+        path = Path(ensemble_path)
+        spec = read_json(path, ENSEMBLE_FORMAT, ENSEMBLE_VERSION, "write it again with 'avoid ensemble'")
+        members = spec.get("members")
+        if not isinstance(members, list) or len(members) < 2:
+            raise AvoidError(f"{path}: field 'members' must list at least two checkpoints; write it with 'avoid ensemble'")
+        self.members = []
+        for i, m in enumerate(members):
+            ck = path.parent / m["path"]
+            if not ck.is_file() or sha256_file(ck) != m.get("sha256"):
+                raise AvoidError(f"{path}: members[{i}] ({ck}) is missing or not the file listed (sha256); "
+                                 "write the ensemble again with 'avoid ensemble'")
+            self.members.append(NetworkPolicy(ck, device, threads))
+        first = self.members[0]
+        for i, m in enumerate(self.members[1:], 1):
+            if (m.clip_length, m.image_size) != (first.clip_length, first.image_size):
+                raise AvoidError(f"{path}: members[{i}] sees clips of {m.clip_length} x {m.image_size}, members[0] "
+                                 f"{first.clip_length} x {first.image_size}; an ensemble's members must see the same clips")
+        self.path, self.clip_length, self.image_size = str(path), first.clip_length, first.image_size
+        self.checkpoint = {"step": [m.checkpoint["step"] for m in self.members],
+                           "members": [m.path for m in self.members]}
+
+    @torch.inference_mode()
+    def act(self, clips: np.ndarray) -> np.ndarray:
+        probs = None
+        for m in self.members:
+            x = normalise(torch.from_numpy(np.ascontiguousarray(clips)).to(m.device), m.mean, m.std)
+            if m.memory_format is torch.channels_last_3d:
+                x = x.contiguous(memory_format=torch.channels_last_3d)
+            p = torch.softmax(m.model(x).float(), dim=1)
+            probs = p if probs is None else probs + p
+        return probs.argmax(dim=1).cpu().numpy().astype(np.int64)
+
+
+def write_ensemble(members: list, out) -> dict:
+    """An ensemble file listing ``members`` (checkpoint paths) relative to ``out``'s folder."""
+    out = Path(out)
+    spec = {"format": ENSEMBLE_FORMAT, "version": ENSEMBLE_VERSION,
+            "members": [{"path": os.path.relpath(Path(m).resolve(), out.parent.resolve()), "sha256": sha256_file(m)}
+                        for m in members]}
+    write_json(out, spec)
+    return spec
+
+
+def load_policy(path, device: str = "cpu", threads: int | None = None):
+    """A checkpoint (``.pt``) as a ``NetworkPolicy``, or an ensemble file (``.json``) as an ``EnsemblePolicy``."""
+    return EnsemblePolicy(path, device, threads) if str(path).endswith(".json") else NetworkPolicy(path, device, threads)

@@ -56,7 +56,7 @@ from avoidcli.formats.summaries import BASELINE_FORMAT, BASELINE_VERSION, EVAL_F
 from avoidcli.formats.world import World, load_worlds
 from avoidcli.learn.batches import Batches, evaluate_clips
 from avoidcli.learn.hardware import resolve_device
-from avoidcli.learn.models import NetworkPolicy, model_from_checkpoint
+from avoidcli.learn.models import load_policy, model_from_checkpoint
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
 from avoidcli.sim.pilots import ScriptedPilot, StraightPilot
@@ -411,7 +411,7 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
         import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
         torch.set_num_threads(ec.threads)
-    policy = NetworkPolicy(checkpoint, device=str(resolve_device(ec.device)))
+    policy = load_policy(checkpoint, device=str(resolve_device(ec.device)))
     all_worlds, all_canonical = gather_worlds(cfg, out, world_sources)
     mine = [i for i in range(len(all_worlds)) if shard is None or i % shard[1] == shard[0]]
     worlds, canonical = [all_worlds[i] for i in mine], [all_canonical[i] for i in mine]
