@@ -115,3 +115,16 @@ def test_cli_error_paths(data, tmp_path):
     assert r.exit_code == 1 and "image_size [16, 16] but the clips have [20, 20]" in r.output
     r = runner.invoke(app, ["train", "--clips", str(tmp_path / "nope"), "--out", str(tmp_path / "t")])
     assert r.exit_code == 1 and "clips folder not found" in r.output
+
+
+def test_eval_flies_in_chunks_with_the_same_results(data, tmp_path, monkeypatch):
+    # Worlds fly LIVE_WORLDS at a time (memory); a world's flight must not depend on the chunking
+    from avoidcli.stages import eval as evaluate
+
+    cfg, tmp = data
+    ck = tmp / "train" / "checkpoint.pt"
+    whole = evaluate.run(cfg, ck, tmp_path / "whole", world_sources=[str(tmp / "worlds")], progress=False)
+    monkeypatch.setattr(evaluate, "LIVE_WORLDS", 1)
+    chunked = evaluate.run(cfg, ck, tmp_path / "chunked", world_sources=[str(tmp / "worlds")], progress=False)
+    assert (tmp_path / "whole" / "results.jsonl").read_bytes() == (tmp_path / "chunked" / "results.jsonl").read_bytes()
+    assert whole["policies"] == chunked["policies"] and whole["forensics"] == chunked["forensics"]

@@ -77,6 +77,7 @@ from avoidcli.util.stats import wilson_interval
 
 PAPER_ACCURACY = {"train": 0.96, "test": 0.81}
 POLICIES = ("network", "straight", "scripted")
+LIVE_WORLDS = 128  # worlds flown at once in closed loop (see run)
 
 
 
@@ -424,8 +425,17 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
         video_names &= {w.name for w in worlds}
     out.mkdir(parents=True, exist_ok=True)  # only once every input has been checked
 
-    records, stats = fly_network_lockstep(policy, worlds, canonical, cfg, ec.batch_size, video_names, progress,
-                                          ec.workers) if worlds else ([], {"films": {}, "decisions": 0, "elapsed_s": 0.0})
+    # Worlds fly in chunks: each live world holds a PyBullet scene (~25 MB), so a suite of
+    # hundreds of worlds at once would need gigabytes; a world's flight does not depend on
+    # which others fly beside it, so the chunking changes no result
+    records, stats = [], {"films": {}, "decisions": 0, "elapsed_s": 0.0}
+    for c in range(0, len(worlds), LIVE_WORLDS):
+        recs, st = fly_network_lockstep(policy, worlds[c:c + LIVE_WORLDS], canonical[c:c + LIVE_WORLDS], cfg,
+                                        ec.batch_size, video_names, progress, ec.workers)
+        records += recs
+        stats["films"].update({name: frames for name, frames in st["films"].items() if frames})
+        stats["decisions"] += st["decisions"]
+        stats["elapsed_s"] += st["elapsed_s"]
     if ec.baselines:
         for name in ("straight", "scripted"):
             records += [cached_baseline(name, w, c, cfg, baseline_cache) for w, c in zip(worlds, canonical)]
