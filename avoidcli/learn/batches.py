@@ -56,25 +56,29 @@ class Batches:
 
 def photometric_augment(x: torch.Tensor, cfg, g: torch.Generator) -> torch.Tensor:
     """``x`` (B, T, h, w) uint8 clips with brightness, contrast, gamma, noise and blur drawn per
-    clip (``PhotometricConfig``), back as uint8: the model's normalisation stays the data's."""
+    clip (``PhotometricConfig``), back as uint8: the model's normalisation stays the data's.
+    The per-clip draws are made for the whole batch, the noise for the chosen clips only (it is
+    most of the cost); either way the result is fixed by the generator's seed."""
     b = x.shape[0]
     u = lambda lo, hi: lo + (hi - lo) * torch.rand(b, 1, 1, 1, generator=g)  # noqa: E731
-    on = torch.rand(b, 1, 1, 1, generator=g) < cfg.prob
+    on = torch.rand(b, generator=g) < cfg.prob
     bright, contrast, gamma = u(-cfg.brightness, cfg.brightness), u(*cfg.contrast), u(*cfg.gamma)
     noise_std, blur = u(0.0, cfg.noise_std), torch.rand(b, generator=g) < cfg.blur_prob
-    noise = torch.randn(x.shape, generator=g)
-    v = x.float() / 255.0
-    v = v + bright
+    if not on.any():
+        return x
+    noise = torch.randn((int(on.sum()), *x.shape[1:]), generator=g)
+    v = x[on].float() / 255.0 + bright[on]
     mean = v.mean(dim=(1, 2, 3), keepdim=True)
-    v = ((v - mean) * contrast + mean).clamp(0.0, 1.0)
-    v = v ** gamma
-    v = v * 255.0 + noise * noise_std
-    if blur.any():
+    v = ((v - mean) * contrast[on] + mean).clamp(0.0, 1.0)
+    v = v ** gamma[on]
+    v = v * 255.0 + noise * noise_std[on]
+    blurred = blur[on]
+    if blurred.any():
         h, w = x.shape[-2:]
-        blurred = F.avg_pool2d(v[blur].reshape(-1, 1, h, w), 3, 1, 1, count_include_pad=False).reshape(v[blur].shape)
-        v[blur] = blurred
-    v = torch.where(on, v, x.float())
-    return v.round().clamp(0, 255).to(torch.uint8)
+        v[blurred] = F.avg_pool2d(v[blurred].reshape(-1, 1, h, w), 3, 1, 1, count_include_pad=False).reshape(v[blurred].shape)
+    out = x.clone()
+    out[on] = v.round().clamp(0, 255).to(torch.uint8)
+    return out
 
 
 # --------------------------------------------------------------------- eval
