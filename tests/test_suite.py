@@ -242,12 +242,13 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
                                        "- {name: other, description: never run here, set: [train.epochs=2]}\n")
     result = ablation.run(p, tmp_path / "ABLATION.md", only=["base"], worlds_cache=tmp_path / "cache",
                           progress=False, log=lambda m: None)
-    assert [r["name"] for r in result["rows"]] == ["base"]  # 'other' has no run: left out, not invented
+    assert [r["name"] for r in result["rows"]] == ["base"]  # "other" has no run: listed as such, never invented
+    assert [r["name"] for r in result["not_run"]] == ["other"]
     row = result["rows"][0]
     suite_json = json.loads((runs / "base" / "suite-validation" / "suite.json").read_text())
     assert suite_json["split"] == "validation" and row["families"]["all"] == suite_json["families"][-1]["policies"]["base"]
     text = (tmp_path / "ABLATION.md").read_text()
-    assert "| **base**: the tiny recipe |" in text and "baseline" in text
+    assert "| **base**: the tiny recipe |" in text and "baseline" in text and "| **other**: never run here |" in text
 
 
 @pytest.mark.parametrize("levers, baseline, message", [

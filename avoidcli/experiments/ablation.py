@@ -128,7 +128,7 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
         unknown = set(only) - {lv.name for lv in ab.levers}
         if unknown:
             raise AvoidError(f"ablation --only: no lever '{sorted(unknown)[0]}' in {ab.path}")
-    rows = []
+    rows, not_run = [], []
     for lever in ab.levers:
         cfg = lever_config(ab, lever)
         run_dir = Path(cfg.run_dir)
@@ -137,7 +137,8 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
             log(f"ablation: lever {lever.name}: pipeline into {run_dir}")
             pipeline.run(cfg, progress=progress, log=log)
         if not (run_dir / REPORT_JSON).is_file():
-            log(f"ablation: lever {lever.name}: no finished run in {run_dir}; left out of the table")
+            log(f"ablation: lever {lever.name}: no finished run in {run_dir}; listed as not run")
+            not_run.append({"name": lever.name, "description": lever.description, "set": lever.overrides})
             continue
         report, ck = final_checkpoint(run_dir)
         suite_dir = run_dir / f"suite-{ab.split}"
@@ -148,7 +149,8 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
             have = robustness.run(copy.deepcopy(cfg), [(lever.name, ck)], ab.suite, suite_dir, ab.split,
                                   worlds_cache=worlds_cache, progress=progress, log=log)
         if have is None:
-            log(f"ablation: lever {lever.name}: no suite report in {suite_dir}; left out of the table")
+            log(f"ablation: lever {lever.name}: no suite report in {suite_dir}; listed as not run")
+            not_run.append({"name": lever.name, "description": lever.description, "set": lever.overrides})
             continue
         fams = {f["name"]: f for f in have["families"]}
         rows.append({"name": lever.name, "description": lever.description, "set": lever.overrides, "run": str(run_dir),
@@ -157,7 +159,7 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
                      "suite": {"file": have["suite"]["file"], "sha256": have["suite"]["sha256"], "dir": str(suite_dir)},
                      "families": {n: f["policies"][lever.name] for n, f in fams.items()}})
     result = {"format": "avoid.ablation-report", "version": 1, "file": str(ab.path), "sha256": sha256_file(ab.path),
-              "baseline": ab.baseline, "split": ab.split, "rows": rows}
+              "baseline": ab.baseline, "split": ab.split, "rows": rows, "not_run": not_run}
     ab.runs_dir.mkdir(parents=True, exist_ok=True)
     write_json(ab.runs_dir / "ablation.json", result)
     if out:
@@ -196,6 +198,10 @@ def markdown(result: dict) -> str:
         lines.append(f"| **{r['name']}**: {r['description']} | {sets} | `{r['run']}` | {r['final']} | "
                      f"{format_group(r['unseen'])} | {format_group(r['canonical'])} | {format_group(allg)} | "
                      f"{format_group(ind)} | {format_group(oodg)} | {verdict} |")
+    for r in result.get("not_run", []):
+        sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
+        lines.append(f"| **{r['name']}**: {r['description']} | {sets} | not run yet (`avoid ablation {result['file']} "
+                     f"--only {r['name']}`) | - | - | - | - | - | - | - |")
     lines += ["", "Per family (validation seeds):", "", "| lever | " + " | ".join(families) + " |",
               "|---|" + "---|" * len(families)]
     for r in rows:
