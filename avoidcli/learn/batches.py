@@ -57,21 +57,21 @@ class Batches:
 def photometric_augment(x: torch.Tensor, cfg, g: torch.Generator) -> torch.Tensor:
     """``x`` (B, T, h, w) uint8 clips with brightness, contrast, gamma, noise and blur drawn per
     clip (``PhotometricConfig``), back as uint8: the model's normalisation stays the data's.
-    The per-clip draws are made for the whole batch, the noise for the chosen clips only (it is
-    most of the cost); either way the result is fixed by the generator's seed."""
+    Every draw is made for the whole batch, so the random stream does not depend on which clips
+    are chosen; the arithmetic runs on the chosen clips only (the same values)."""
     b = x.shape[0]
     u = lambda lo, hi: lo + (hi - lo) * torch.rand(b, 1, 1, 1, generator=g)  # noqa: E731
     on = torch.rand(b, generator=g) < cfg.prob
     bright, contrast, gamma = u(-cfg.brightness, cfg.brightness), u(*cfg.contrast), u(*cfg.gamma)
     noise_std, blur = u(0.0, cfg.noise_std), torch.rand(b, generator=g) < cfg.blur_prob
+    noise = torch.randn(x.shape, generator=g)
     if not on.any():
         return x
-    noise = torch.randn((int(on.sum()), *x.shape[1:]), generator=g)
     v = x[on].float() / 255.0 + bright[on]
     mean = v.mean(dim=(1, 2, 3), keepdim=True)
     v = ((v - mean) * contrast[on] + mean).clamp(0.0, 1.0)
     v = v ** gamma[on]
-    v = v * 255.0 + noise * noise_std[on]
+    v = v * 255.0 + noise[on] * noise_std[on]
     blurred = blur[on]
     if blurred.any():
         h, w = x.shape[-2:]
