@@ -283,3 +283,20 @@ def test_an_ensemble_averages_its_members_and_refuses_a_swapped_member(data, tmp
     other.write_bytes(other.read_bytes()[:-10])
     with pytest.raises(AvoidError, match=r"members\[1\].*not the file listed"):
         EnsemblePolicy(tmp_path / "ens.json")
+
+
+def test_a_suite_run_reuses_the_flights_of_a_checkpoint_it_has_flown(data, tmp_path):
+    _, trained = data
+    (tmp_path / "tiny.yaml").write_text(SUITE)
+    cfg = tiny_config(tmp_path, "eval.threads=1")
+    ck = trained / "train" / "checkpoint.pt"
+    logs: list[str] = []
+    kw = dict(worlds_cache=tmp_path / "cache", progress=False, log=logs.append)
+    first = suite.run(cfg, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", **kw)
+    mtime = (tmp_path / "out" / "net" / "summary.json").stat().st_mtime_ns
+    again = suite.run(cfg, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", **kw)
+    assert any("reusing its flights" in m for m in logs) and again["families"] == first["families"]
+    assert (tmp_path / "out" / "net" / "summary.json").stat().st_mtime_ns == mtime
+    # another family set means other worlds: flown again
+    suite.run(cfg, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", families=["plain"], **kw)
+    assert (tmp_path / "out" / "net" / "summary.json").stat().st_mtime_ns != mtime

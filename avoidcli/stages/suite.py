@@ -51,7 +51,7 @@ from pathlib import Path
 from avoidcli.config import ArenaConfig, Config, ConfigError, from_dict, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
-from avoidcli.formats.world import NAME_CHARS
+from avoidcli.formats.world import NAME_CHARS, load_worlds
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import forensics, gen_world
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
@@ -201,6 +201,24 @@ def _policy_stats(rows: list[dict]) -> dict:
             "min_clearance_m": min((r["min_clearance_m"] for r in rows), default=None)}
 
 
+def _finished_eval(folder: Path, checkpoint: Path, sources: list[str]) -> dict | None:
+    """A finished eval in ``folder`` of this checkpoint (by sha256) over exactly these worlds (by
+    name and sha256, in order), or None: a suite run interrupted, or extended by a checkpoint,
+    flies only what it has not flown (flights are deterministic in checkpoint and world)."""
+    path = folder / "summary.json"
+    if not path.is_file():
+        return None
+    try:
+        summary = loads_json(path.read_text(), path)
+    except (ValueError, OSError):
+        return None
+    worlds = [{"name": w.name, "sha256": w.sha256, "canonical": False}
+              for src in sources for w in load_worlds(src, kind="test")]
+    if summary.get("checkpoint", {}).get("sha256") != sha256_file(checkpoint) or summary.get("worlds") != worlds:
+        return None
+    return summary
+
+
 def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path, out: str | Path,
         split: str = "test", families: list[str] | None = None, worlds_cache: str | Path = SUITE_WORLDS_CACHE,
         progress: bool = True, log=print) -> dict:
@@ -236,10 +254,15 @@ def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path
         for p in sorted(folders[f.name].glob("*.yaml")):
             family_of[p.stem] = f.name
     entries = []
+    sources = [str(folders[f.name]) for f in chosen]
     for i, (label, ck) in enumerate(checkpoints):
-        log(f"suite: flying {label} ({ck})")
-        summary = evaluate.run(ecfg, ck, out / label, world_sources=[str(folders[f.name]) for f in chosen],
-                               progress=progress, baseline_cache=cache / "baselines")
+        summary = _finished_eval(out / label, ck, sources)
+        if summary is not None:
+            log(f"suite: {label} ({ck}) has flown these worlds already ({out / label}); reusing its flights")
+        else:
+            log(f"suite: flying {label} ({ck})")
+            summary = evaluate.run(ecfg, ck, out / label, world_sources=sources, progress=progress,
+                                   baseline_cache=cache / "baselines")
         rows = [json.loads(line) for line in (out / label / "results.jsonl").read_text().splitlines()]
         crashes = loads_json((out / label / "crashes" / "crashes.json").read_text(), out / label)["crashes"]
         entries.append({"label": label, "checkpoint": summary["checkpoint"], "rows": rows, "crashes": crashes})
