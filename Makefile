@@ -93,8 +93,13 @@ bench: setup
 	$(BIN)/python benchmarks/run_all.py
 
 # The worlds shipped in worlds/: three training arenas and the three canonical test maps.
+# The shipped arenas keep the plain recipe of the paper (fixed greys, density 2; the keystroke
+# examples were flown in them), not the randomised arenas the pipeline now trains in.
+PLAIN_ARENA := --set gen_world.train.obstacle_grey=[0.05,0.35] --set gen_world.train.wall_grey=0.8 \
+  --set gen_world.train.ground_grey=0.55 --set gen_world.train.texture_prob=0 --set gen_world.train.wall_texture_prob=0 \
+  --set gen_world.train.light_random=false --set gen_world.train.obstacle_density=2 --set gen_world.train.obstacle_density_max=0
 worlds: setup
-	$(AVOID) gen-world --kind train --count 3 --seed 100 --prefix train_arena --out worlds --no-progress
+	$(AVOID) gen-world --kind train --count 3 --seed 100 --prefix train_arena --out worlds --no-progress $(PLAIN_ARENA)
 	$(AVOID) gen-world --kind test  --count 3 --seed 200 --prefix canonical   --out worlds --no-progress
 
 # The example keystroke file: a scripted flight (no start jitter) of worlds/train_arena_000,

@@ -110,3 +110,20 @@ def test_clearance_matches_pybullet_closest_points():
                 assert abs(d_pb - d_ours) < 0.02, (x, y, d_pb, d_ours)
     finally:
         pb.disconnect(c)
+
+
+def test_committed_train_arenas_are_what_make_worlds_makes(tmp_path):
+    # `make worlds` draws the shipped arenas with the plain recipe its PLAIN_ARENA overrides name
+    # (the pipeline's default arenas are randomised): the committed files must be its output
+    import re
+
+    from avoidcli.config import Config, apply_overrides, from_dict
+
+    make = (REPO / "Makefile").read_text()
+    plain = make[make.index("PLAIN_ARENA :="):make.index("worlds: setup")].replace("\\\n", " ")
+    overrides = re.findall(r"--set (\S+)", plain)
+    assert len(overrides) == 8
+    cfg = from_dict(Config, apply_overrides({}, overrides), "make worlds")
+    gen_world.run(cfg, tmp_path, kinds=("train",), count=3, seed=100, prefix="train_arena", progress=False)
+    for i in range(3):
+        assert (tmp_path / f"train_arena_{i:03d}.yaml").read_bytes() == (REPO / "worlds" / f"train_arena_{i:03d}.yaml").read_bytes()
