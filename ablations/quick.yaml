@@ -35,3 +35,6 @@ levers:
 - name: dagger_validation
   description: 6 DAgger rounds, each flown on 20 validation corridors; the best round is kept, 2 rounds without gain stop
   set: [dagger.rounds=6, dagger.validation_worlds=20, dagger.patience=2]
+- name: vote_today_all
+  description: today's and the 'all' lever's final networks flying as one (softmax averaged each tick)
+  ensemble: [today, all]

@@ -238,12 +238,19 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     runs.mkdir()
     # a finished run (a copy: the shared fixture stays as it is): its pipeline is not run again
     shutil.copytree(run, runs / "base")
+    shutil.copytree(run, runs / "twin")
     p = _ablation_file(tmp_path, runs, "- {name: base, description: the tiny recipe, set: []}\n"
-                                       "- {name: other, description: never run here, set: [train.epochs=2]}\n")
-    result = ablation.run(p, tmp_path / "ABLATION.md", only=["base"], worlds_cache=tmp_path / "cache",
+                                       "- {name: twin, description: the same run again, set: []}\n"
+                                       "- {name: other, description: never run here, set: [train.epochs=2]}\n"
+                                       "- {name: vote, description: base and twin as one, ensemble: [base, twin]}\n")
+    result = ablation.run(p, tmp_path / "ABLATION.md", only=["base", "twin", "vote"], worlds_cache=tmp_path / "cache",
                           progress=False, log=lambda m: None)
-    assert [r["name"] for r in result["rows"]] == ["base"]  # "other" has no run: listed as such, never invented
+    # "other" has no run: listed as such, never invented
+    assert [r["name"] for r in result["rows"]] == ["base", "twin", "vote"]
     assert [r["name"] for r in result["not_run"]] == ["other"]
+    # two copies of one network vote as that network
+    assert result["rows"][2]["families"] == result["rows"][0]["families"] == result["rows"][1]["families"]
+    assert json.loads((runs / "vote" / "ensemble.json").read_text())["format"] == "avoid.ensemble"
     row = result["rows"][0]
     suite_json = json.loads((runs / "base" / "suite-validation" / "suite.json").read_text())
     assert suite_json["split"] == "validation" and row["families"]["all"] == suite_json["families"][-1]["policies"]["base"]

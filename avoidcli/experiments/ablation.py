@@ -16,6 +16,9 @@ Ablation file, format ``avoid.ablation`` version 1 (YAML; ``ablations/quick.yaml
     - name: photometric
       description: brightness, contrast, gamma, noise and blur per clip
       set: [train.photometric.prob=0.5]
+    - name: vote
+      description: the final networks of two levers flying as one (softmax averaged each tick)
+      ensemble: [today, photometric]    # no pipeline of its own: <runs_dir>/vote/ensemble.json
 
 For each lever, in order: ``avoid pipeline`` (skipped when ``<run>/report.json`` is there: a
 run interrupted part-way is run again), then ``avoid suite`` on the run's final checkpoint
@@ -41,6 +44,7 @@ from avoidcli.config import Config, ConfigError, apply_overrides, from_dict, loa
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header, read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.learn.models import write_ensemble
 from avoidcli.stages import suite as robustness
 from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
 from avoidcli.util.paths import CHECKPOINT, REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE, TRAIN_DIR
@@ -58,6 +62,7 @@ class Lever:
     name: str
     description: str
     overrides: list[str]
+    ensemble: list[str]  # other levers whose final networks fly together (no pipeline of its own)
 
 
 @dataclass
@@ -90,15 +95,19 @@ def load_ablation(path: str | Path) -> Ablation:
         raise AvoidError(f"{path}: field 'split' is {split!r}: levers are chosen on validation seeds only")
     levers, names = [], set()
     for i, lv in enumerate(data.get("levers") or []):
-        if not isinstance(lv, dict) or set(lv) - {"name", "description", "set"} or not isinstance(lv.get("name"), str):
-            raise AvoidError(f"{path}: field 'levers[{i}]' must be a mapping of name, description, set; {FIX}")
+        if (not isinstance(lv, dict) or set(lv) - {"name", "description", "set", "ensemble"}
+                or not isinstance(lv.get("name"), str)):
+            raise AvoidError(f"{path}: field 'levers[{i}]' must be a mapping of name, description, set or ensemble; {FIX}")
+        members = lv.get("ensemble") or []
+        if not isinstance(members, list) or any(m not in names for m in members) or len(members) == 1:
+            raise AvoidError(f"{path}: field 'levers[{i}].ensemble' must list two or more levers named above it")
         sets = lv.get("set") or []
         if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
             raise AvoidError(f"{path}: field 'levers[{i}].set' must be a list of KEY=VALUE strings")
         if lv["name"] in names:
             raise AvoidError(f"{path}: field 'levers[{i}].name' {lv['name']!r} is used twice")
         names.add(lv["name"])
-        levers.append(Lever(lv["name"], str(lv.get("description", "")), sets))
+        levers.append(Lever(lv["name"], str(lv.get("description", "")), sets, members))
     if data["baseline"] not in names:
         raise AvoidError(f"{path}: field 'baseline' {data['baseline']!r} names no lever; pick one of {', '.join(names)}")
     return Ablation(path, Path(data["config"]), Path(data["suite"]), split, Path(data["runs_dir"]), data["baseline"],
@@ -129,10 +138,18 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
         if unknown:
             raise AvoidError(f"ablation --only: no lever '{sorted(unknown)[0]}' in {ab.path}")
     rows, not_run = [], []
+    finals: dict[str, Path] = {}
     for lever in ab.levers:
         cfg = lever_config(ab, lever)
         run_dir = Path(cfg.run_dir)
         wanted = not only or lever.name in only
+        if lever.ensemble:
+            row = _ensemble_row(ab, lever, cfg, finals, wanted and run_missing, worlds_cache, progress, log)
+            if row is None:
+                not_run.append({"name": lever.name, "description": lever.description, "set": []})
+            else:
+                rows.append(row)
+            continue
         if wanted and run_missing and not (run_dir / REPORT_JSON).is_file():
             log(f"ablation: lever {lever.name}: pipeline into {run_dir}")
             pipeline.run(cfg, progress=progress, log=log)
@@ -141,6 +158,7 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
             not_run.append({"name": lever.name, "description": lever.description, "set": lever.overrides})
             continue
         report, ck = final_checkpoint(run_dir)
+        finals[lever.name] = ck
         suite_dir = run_dir / f"suite-{ab.split}"
         done = suite_dir / SUITE_JSON
         have = loads_json(done.read_text(), done) if done.is_file() else None
@@ -165,6 +183,34 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
     if out:
         write_text(Path(out), markdown(result))
     return result
+
+
+def _ensemble_row(ab: Ablation, lever: Lever, cfg: Config, finals: dict, run: bool, worlds_cache, progress,
+                  log) -> dict | None:
+    """An ensemble lever: its members' final networks as one policy on the validation suite."""
+    if any(m not in finals for m in lever.ensemble):
+        log(f"ablation: lever {lever.name}: a member has no finished run; listed as not run")
+        return None
+    folder = Path(cfg.run_dir)
+    suite_dir = folder / f"suite-{ab.split}"
+    spec = folder / "ensemble.json"
+    done = suite_dir / SUITE_JSON
+    if run:
+        folder.mkdir(parents=True, exist_ok=True)
+        write_ensemble([finals[m] for m in lever.ensemble], spec)
+        if not done.is_file() or loads_json(done.read_text(), done)["checkpoints"][0]["sha256"] != sha256_file(spec):
+            log(f"ablation: lever {lever.name}: suite ({ab.split}) on the ensemble {spec}")
+            robustness.run(copy.deepcopy(cfg), [(lever.name, spec)], ab.suite, suite_dir, ab.split,
+                           worlds_cache=worlds_cache, progress=progress, log=log)
+    if not done.is_file():
+        return None
+    have = loads_json(done.read_text(), done)
+    fams = {f["name"]: f for f in have["families"]}
+    return {"name": lever.name, "description": lever.description, "set": [f"ensemble of {', '.join(lever.ensemble)}"],
+            "run": str(folder), "final": "vote", "unseen": None, "canonical": None,
+            "checkpoint_sha256": have["checkpoints"][0]["sha256"],
+            "suite": {"file": have["suite"]["file"], "sha256": have["suite"]["sha256"], "dir": str(suite_dir)},
+            "families": {n: f["policies"][lever.name] for n, f in fams.items()}}
 
 
 def _overlap(a: dict, b: dict) -> bool:
