@@ -603,7 +603,7 @@ def suite_cmd(
 
 
 @app.command("ship", epilog=examples(
-    "avoid ship runs/quick/dagger4/train/checkpoint.pt --to models/quick_dagger.pt"))
+    "avoid ship runs/quick/dagger4/train/checkpoint.pt --to models/quick_today_dagger4.pt"))
 @handle_errors
 def ship_cmd(checkpoint: Path = typer.Argument(..., help="A trained checkpoint."),
              to: Path = typer.Option(..., "--to", help="Where to ship it (models/NAME.pt); models/manifest.json lists it.")) -> None:

@@ -373,7 +373,7 @@ def _section_robustness(d: SimpleNamespace) -> None:
     if suite_md.is_file():
         report = _load(run_dir / "suite-test" / SUITE_JSON) or {}
         labels = ", ".join(f"{c['label']} (`{show(c['path'])}`)" for c in report.get("checkpoints", []))
-        add(f"`avoid suite --from-run {run_dir} --checkpoint models/quick_dagger.pt --label quick_dagger --out "
+        add(f"`avoid suite --from-run {run_dir} --checkpoint models/quick_vote.json --label quick_vote --out "
             f"{run_dir}/suite-test` (test seeds of `suites/standard.yaml`; checkpoints: {labels}):\n")
         add(suite_md.read_text())
     if ablation_md.is_file():
