@@ -31,7 +31,7 @@ Files, written by eval into ``<out>/crashes/``::
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -43,8 +43,16 @@ from avoidcli.sim.env import SUCCESS, Flight, Pose
 from avoidcli.sim.pilots import ScriptedPilot
 from avoidcli.util.plots import draw_trajectory, topdown
 
-if TYPE_CHECKING:  # the flight records are eval's; forensics only reads their fields
-    from avoidcli.stages.eval import FlightRecord
+
+class FlightRecord(Protocol):
+    """What forensics reads of a flight (eval's FlightRecord has it): eval imports this module,
+    so the type is described here rather than imported back."""
+
+    world: World
+    poses: list  # (x_m, y_m, heading_deg) per tick, poses[0] the start
+    actions: list  # the command of each tick
+    views: object  # the network's last frames, oldest first (a deque of (h, w) uint8)
+    xy: list  # (x_m, y_m) per tick
 
 CRASHES_FORMAT = "avoid.crashes"
 CRASHES_VERSION = 1
