@@ -28,8 +28,8 @@ from pathlib import Path
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import preprocess as clips
 from avoidcli.stages import gen_world, record, train
+from avoidcli.stages import preprocess as clips
 from avoidcli.util.paths import CHECKPOINT, CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR
 
 VALIDATION_DIR = "validation"  # dagger<r>/validation/: the round's flights on the validation worlds

@@ -54,8 +54,8 @@ from avoidcli.formats.header import check_header
 from avoidcli.formats.world import NAME_CHARS, load_worlds
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import forensics, gen_world
-from avoidcli.util.paths import SUITE_WORLDS_CACHE
 from avoidcli.util.fileio import loads_json, read_yaml, sha256_bytes, sha256_file, write_json, write_text
+from avoidcli.util.paths import SUITE_WORLDS_CACHE
 from avoidcli.util.stats import format_rate, wilson_interval
 
 SUITE_FORMAT = "avoid.suite"
