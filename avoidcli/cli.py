@@ -567,7 +567,7 @@ def suite_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """The robustness benchmark: success per world family beside the scripted pilot and always-straight."""
-    from avoidcli.experiments import ablation  # the command's stage (and its torch, pybullet) loads only when it runs
+    from avoidcli.experiments import studies  # the command's stage (and its torch, pybullet) loads only when it runs
     from avoidcli.stages import suite  # likewise
 
     cfg = _config(config, set_)
@@ -578,7 +578,7 @@ def suite_cmd(
     labels = labels or [c.stem if [x.stem for x in checkpoint].count(c.stem) == 1 else str(c).replace("/", "_")
                         for c in checkpoint]
     if from_run is not None:
-        _, final = ablation.final_checkpoint(from_run)
+        _, final = studies.final_checkpoint(from_run)
         checkpoint = [from_run / "bc" / TRAIN_DIR / CHECKPOINT, final, *checkpoint]
         labels = ["bc", "final", *labels]
     if not checkpoint:

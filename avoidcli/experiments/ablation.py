@@ -42,15 +42,15 @@ from pathlib import Path
 
 from avoidcli.config import Config, ConfigError, apply_overrides, from_dict, load_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.formats.header import check_header, read_json
-from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.formats.header import check_header
 from avoidcli.learn.models import write_ensemble
 from avoidcli.stages import suite as robustness
 from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
-from avoidcli.util.paths import CHECKPOINT, REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE, TRAIN_DIR
+from avoidcli.util.paths import REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE
 from avoidcli.util.stats import format_group
 
 from . import pipeline
+from .studies import pipeline_final
 
 ABLATION_FORMAT = "avoid.ablation"
 ABLATION_VERSION = 1
@@ -124,12 +124,6 @@ def lever_config(ab: Ablation, lever: Lever) -> Config:
         raise AvoidError(str(e)) from None
 
 
-def final_checkpoint(run: Path) -> tuple[dict, Path]:
-    report = read_json(run / REPORT_JSON, REPORT_FORMAT, REPORT_VERSION, f"run the lever's pipeline into {run}")
-    final = report["final"]
-    return report, Path(final["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
-
-
 def run(path: str | Path, out: str | Path | None = None, only: list[str] | None = None, run_missing: bool = True,
         worlds_cache: str | Path = SUITE_WORLDS_CACHE, progress: bool = True, log=print) -> dict:
     ab = load_ablation(path)
@@ -157,7 +151,7 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
             log(f"ablation: lever {lever.name}: no finished run in {run_dir}; listed as not run")
             not_run.append({"name": lever.name, "description": lever.description, "set": lever.overrides})
             continue
-        report, ck = final_checkpoint(run_dir)
+        report, ck = pipeline_final(run_dir)
         finals[lever.name] = ck
         suite_dir = run_dir / f"suite-{ab.split}"
         done = suite_dir / SUITE_JSON

@@ -71,15 +71,21 @@ APPEARANCE = {
 }
 
 
-def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
-    """The pipeline's final variant and its checkpoint, from report.json."""
+def pipeline_final(run_dir: Path) -> tuple[dict, Path]:
+    """A finished pipeline run's report.json and its final variant's checkpoint."""
 
-    final = read_json(run_dir / REPORT_JSON, REPORT_FORMAT, REPORT_VERSION,
-                      f"run 'avoid pipeline --set run_dir={run_dir}' first")["final"]
-    ck = Path(final["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
+    report = read_json(run_dir / REPORT_JSON, REPORT_FORMAT, REPORT_VERSION,
+                       f"run 'avoid pipeline --set run_dir={run_dir}' first")
+    ck = Path(report["final"]["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
     if not ck.is_file():
         raise AvoidError(f"{ck}: the final variant's checkpoint is missing; rerun the pipeline")
-    return final["variant"], ck
+    return report, ck
+
+
+def final_checkpoint(run_dir: Path) -> tuple[str, Path]:
+    """The pipeline's final variant and its checkpoint, from report.json."""
+    report, ck = pipeline_final(run_dir)
+    return report["final"]["variant"], ck
 
 
 def _fresh_worlds(cfg: Config, out: Path, count: int, seed: int, test_overrides: dict | None = None) -> Path:

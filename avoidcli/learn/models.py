@@ -217,11 +217,14 @@ class NetworkPolicy:
         self.checkpoint = ck
 
     @torch.inference_mode()
-    def act(self, clips: np.ndarray) -> np.ndarray:
+    def logits(self, clips: np.ndarray) -> torch.Tensor:
         x = normalise(torch.from_numpy(np.ascontiguousarray(clips)).to(self.device), self.mean, self.std)
         if self.memory_format is torch.channels_last_3d:
             x = x.contiguous(memory_format=torch.channels_last_3d)
-        return self.model(x).argmax(dim=1).cpu().numpy().astype(np.int64)
+        return self.model(x)
+
+    def act(self, clips: np.ndarray) -> np.ndarray:
+        return self.logits(clips).argmax(dim=1).cpu().numpy().astype(np.int64)
 
 
 # -------------------------------------------------------------------- ensembles
@@ -267,10 +270,7 @@ class EnsemblePolicy:
     def act(self, clips: np.ndarray) -> np.ndarray:
         probs = None
         for m in self.members:
-            x = normalise(torch.from_numpy(np.ascontiguousarray(clips)).to(m.device), m.mean, m.std)
-            if m.memory_format is torch.channels_last_3d:
-                x = x.contiguous(memory_format=torch.channels_last_3d)
-            p = torch.softmax(m.model(x).float(), dim=1)
+            p = torch.softmax(m.logits(clips).float(), dim=1)
             probs = p if probs is None else probs + p
         return probs.argmax(dim=1).cpu().numpy().astype(np.int64)
 

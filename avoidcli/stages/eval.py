@@ -378,20 +378,24 @@ def summarise(rows: list[dict]) -> dict:
         for group, keep in (("all", lambda r: True), ("canonical", lambda r: r["canonical"]),
                             ("unseen", lambda r: not r["canonical"])):
             rs = [r for r in rows if r["policy"] == policy and keep(r)]
-            if not rs:
-                continue
-            k = sum(r["success"] for r in rs)
-            lo, hi = wilson_interval(k, len(rs))
-            out.setdefault(policy, {})[group] = {
-                "worlds": len(rs), "successes": k, "success_rate": k / len(rs), "ci95": [lo, hi],
-                "crashes": sum(r["outcome"] == "crash" for r in rs),
-                "mean_progress_frac": float(np.mean([r["progress_frac"] for r in rs])),
-                # how far the crashed flights got along the map, in metres (None without crashes)
-                "mean_crash_progress_m": (float(np.mean([r["progress_m"] for r in rs if r["outcome"] == "crash"]))
-                                          if any(r["outcome"] == "crash" for r in rs) else None),
-                "mean_min_clearance_m": float(np.mean([r["min_clearance_m"] for r in rs])),
-            }
+            if rs:
+                out.setdefault(policy, {})[group] = group_stats(rs)
     return out
+
+
+def group_stats(rs: list[dict]) -> dict:
+    """Success with its Wilson interval, crashes, mean progress and clearance over results rows ``rs`` (not empty)."""
+    k = sum(r["success"] for r in rs)
+    lo, hi = wilson_interval(k, len(rs))
+    return {
+        "worlds": len(rs), "successes": k, "success_rate": k / len(rs), "ci95": [lo, hi],
+        "crashes": sum(r["outcome"] == "crash" for r in rs),
+        "mean_progress_frac": float(np.mean([r["progress_frac"] for r in rs])),
+        # how far the crashed flights got along the map, in metres (None without crashes)
+        "mean_crash_progress_m": (float(np.mean([r["progress_m"] for r in rs if r["outcome"] == "crash"]))
+                                  if any(r["outcome"] == "crash" for r in rs) else None),
+        "mean_min_clearance_m": float(np.mean([r["min_clearance_m"] for r in rs])),
+    }
 
 
 def shard_file(k: int, n: int) -> str:

@@ -28,7 +28,8 @@ depend on the batch size or the number of workers), into ``<out>/<label>/``. The
     <out>/suite.json   format avoid.suite-report v1: suite (name, file sha256), split, per
                        checkpoint (label, path, sha256, step) and per family: worlds, and per
                        policy (each checkpoint's label, 'scripted', 'straight'): successes,
-                       success_rate, ci95 (Wilson), mean_progress_frac, mean_min_clearance_m,
+                       success_rate, ci95 (Wilson), crashes, mean_crash_progress_m, timeouts,
+                       mean_progress_frac, mean_min_clearance_m,
                        min_clearance_m; the scripted pilot's raw-draw ceiling (gen-world's
                        draws before the filter, ``gen_world.draw_stats``); the crash forensics
                        shares of each checkpoint (``forensics.share_summary``)
@@ -191,14 +192,9 @@ def family_worlds(family: Family, split: str, suite: Suite, cfg: Config, cache: 
 
 # ------------------------------------------------------------------------- run
 def _policy_stats(rows: list[dict]) -> dict:
-    k = sum(r["success"] for r in rows)
-    lo, hi = wilson_interval(k, len(rows))
-    return {"worlds": len(rows), "successes": k, "success_rate": k / len(rows) if rows else 0.0, "ci95": [lo, hi],
-            "crashes": sum(r["outcome"] == "crash" for r in rows),
-            "timeouts": sum(r["outcome"] == "timeout" for r in rows),
-            "mean_progress_frac": sum(r["progress_frac"] for r in rows) / max(len(rows), 1),
-            "mean_min_clearance_m": sum(r["min_clearance_m"] for r in rows) / max(len(rows), 1),
-            "min_clearance_m": min((r["min_clearance_m"] for r in rows), default=None)}
+    """eval's group statistics, and what a leaderboard adds: timeouts and the closest pass."""
+    return {**evaluate.group_stats(rows), "timeouts": sum(r["outcome"] == "timeout" for r in rows),
+            "min_clearance_m": min(r["min_clearance_m"] for r in rows)}
 
 
 def _finished_eval(folder: Path, checkpoint: Path, sources: list[str]) -> dict | None:
