@@ -38,3 +38,11 @@ levers:
 - name: vote_today_all
   description: today's and the 'all' lever's final networks flying as one (softmax averaged each tick)
   ensemble: [today, all]
+- name: depth
+  description: an auxiliary head predicts the renderer's depth scan (16 bins) of each clip's last frame (loss weight 1); flies from frames alone
+  set: [preprocess.depth_bins=16, train.depth_weight=1.0]
+- name: depth_appearance
+  description: the depth head on the appearance lever's 24 randomised arenas (geometry as the target where the looks vary)
+  set: [preprocess.depth_bins=16, train.depth_weight=1.0, gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]",
+        "gen_world.train.wall_grey=[0.3,1.0]", "gen_world.train.ground_grey=[0.2,0.85]", gen_world.train.texture_prob=0.3,
+        gen_world.train.wall_texture_prob=0.3, gen_world.train.light_random=true]

@@ -243,6 +243,8 @@ class PreprocessConfig:
     # 'clip': each clip drawn at random, as a split that ignores episodes would be: neighbouring,
     # overlapping clips land on both sides and leak (kept to measure that leak, docs/RESULTS.md)
     include_crashed: bool = False  # crashed demonstrations are excluded by default (not those a network or noise flew)
+    depth_bins: int = 0  # > 0: keep each frame's depth scan (the renderer's distances per image column), min-pooled
+    # into this many bins, as a privileged target for train.depth_weight; 0: none (the clips of before)
 
     def __post_init__(self) -> None:
         _check(self.seed >= 0, "preprocess.seed", "must be >= 0")
@@ -250,6 +252,7 @@ class PreprocessConfig:
         _check(0.0 <= self.test_fraction < 1.0, "test_fraction", "must lie in [0, 1)")
         _check(self.label_lag_ms >= 0, "preprocess.label_lag_ms", "must be >= 0 (labels move earlier in time, never later)")
         _check(all(4 <= s <= 512 for s in self.image_size), "image_size", "each side in [4, 512]")
+        _check(0 <= self.depth_bins <= 512, "preprocess.depth_bins", "must lie in [0, 512] (0: no depth targets)")
 
 
 # ------------------------------------------------------------------------- model
@@ -312,9 +315,13 @@ class TrainConfig:
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
     init_from: str = ""  # warm start from this checkpoint's weights (DAgger rounds)
     keep_checkpoints: bool = False  # also keep every evaluation's checkpoint as checkpoints/step_NNNNNNN.pt
+    depth_weight: float = 0.0  # > 0: an auxiliary head on the hidden layer predicts the depth scan of the clip's
+    # last frame (needs clips made with preprocess.depth_bins), its loss (smooth L1 on log metres) weighted by
+    # this; the network still flies from grayscale frames alone (DoShiCo's auxiliary depth)
 
     def __post_init__(self) -> None:
         _check(self.epochs >= 1, "train.epochs", "must be >= 1")
+        _check(self.depth_weight >= 0, "train.depth_weight", "must be >= 0 (0: no depth head)")
         _check(self.batch_size >= 1, "train.batch_size", "must be >= 1")
         _check(self.lr > 0, "train.lr", "must be > 0")
         _check(self.seed >= 0, "train.seed", "must be >= 0")

@@ -132,11 +132,12 @@ def test_inputs_of_an_unknown_format_version_are_refused(tmp_path):
     gen_world.run(cfg, tmp_path / "worlds", progress=False)
     record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
     clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
-    for path, fmt, load in ((tmp_path / "demos" / "manifest.json", "avoid.demos", lambda: read_manifest(tmp_path / "demos")),
-                            (tmp_path / "clips" / "meta.json", "avoid.clips", lambda: ClipData(tmp_path / "clips"))):
+    for path, fmt, load, reads in (
+            (tmp_path / "demos" / "manifest.json", "avoid.demos", lambda: read_manifest(tmp_path / "demos"), "1"),
+            (tmp_path / "clips" / "meta.json", "avoid.clips", lambda: ClipData(tmp_path / "clips"), "1, 2")):
         good = path.read_text()
         path.write_text(json.dumps({**json.loads(good), "version": 7}))
-        with pytest.raises(AvoidError, match=rf"{path.name}: {fmt} version 7 is not one this avoid reads \(1\)"):
+        with pytest.raises(AvoidError, match=rf"{path.name}: {fmt} version 7 is not one this avoid reads \({reads}\)"):
             load()
         path.write_text(good[: len(good) // 2])  # torn
         with pytest.raises(AvoidError, match=rf"{path.name}: line \d+: not valid JSON \(truncated or edited\?\)"):

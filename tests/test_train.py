@@ -3,8 +3,11 @@
 import json
 
 import numpy as np
+import pytest
 import torch
+from conftest import TINY_TRAIN, tiny_config
 
+from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.batches import Batches
@@ -73,3 +76,37 @@ def test_training_reads_frames_through_the_memory_map_and_exact_statistics(data)
     mean, std = train.frame_statistics(d.frames, idx)
     assert abs(mean - x.mean()) < 1e-9 and abs(std - x.std() - 1e-6) < 1e-6
     assert train.frame_statistics(d.frames, idx, chunk=7) == (mean, std)  # whatever the chunking
+
+
+def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alone(data, tmp_path):
+    # episodes carry the renderer's depth scan; preprocess.depth_bins pools it into the clips
+    # (format v2); train.depth_weight adds the auxiliary head; the checkpoint flies from frames alone
+    from avoidcli.formats.episode import load_episode
+    from avoidcli.learn.models import NetworkPolicy
+    from avoidcli.stages import preprocess as clips
+
+    cfg, tmp = data
+    ep = load_episode(sorted((tmp / "demos").glob("episode_*.npz"))[0])
+    scan = ep["depth_scan_m"]
+    assert scan.shape == (len(ep["labels"]), cfg.sim.camera.width)
+    assert (scan > 0).all() and (scan <= cfg.sim.camera.far_m * 1.001).all()
+    assert ClipData(tmp / "clips").depth is None  # default: the clips of before, no depth
+    dcfg = tiny_config(tmp_path, *TINY_TRAIN, "preprocess.depth_bins=8", "train.depth_weight=1.0")
+    meta = clips.run(dcfg, [tmp / "demos"], tmp_path / "clips", progress=False)
+    assert meta["version"] == 2 and meta["depth_bins"] == 8
+    d = ClipData(tmp_path / "clips")
+    assert d.depth.shape == (meta["frames"], 8)
+    np.testing.assert_allclose(d.depth[:len(scan), 0], scan[:, :4].min(axis=1), rtol=1e-3)  # leftmost bin
+    b = Batches(d, 0, 8, True)
+    x, y = b.batch(0)
+    assert b.last_depth.shape == (len(y), 8)
+    out = train.run(dcfg, tmp_path / "clips", tmp_path / "train", progress=False)
+    lines = [json.loads(s) for s in (tmp_path / "train" / "metrics.jsonl").read_text().splitlines()]
+    assert all("train/depth_loss" in m for m in lines)
+    assert lines[-1]["train/depth_loss"] < lines[0]["train/depth_loss"]  # the head learns
+    policy = NetworkPolicy(out["checkpoint"])
+    assert policy.model.depth_head is not None
+    assert policy.act(np.zeros((2, 4, 16, 16), np.uint8)).shape == (2,)
+    # without depth targets the head cannot be trained: one line naming the folder and the fix
+    with pytest.raises(AvoidError, match="preprocess.depth_bins"):
+        train.run(dcfg, tmp / "clips", tmp_path / "train2", progress=False)

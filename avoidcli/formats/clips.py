@@ -13,7 +13,8 @@ from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META
 CLIPS_FORMAT = "avoid.clips"
 
 
-CLIPS_VERSION = 1
+CLIPS_VERSION = 1  # written when the clips carry no depth targets (the bytes of before)
+CLIPS_VERSION_DEPTH = 2  # adds index.npz depth_scan and meta depth_bins (preprocess.depth_bins)
 
 
 # ----------------------------------------------------------------- the dataset
@@ -24,7 +25,8 @@ class ClipData:
         folder = Path(folder)
         meta_path = folder / CLIP_META
         fix = f"run 'avoid preprocess --out {folder}' again"
-        self.meta = read_stage_output(folder, CLIP_META, CLIPS_FORMAT, CLIPS_VERSION, "clips", "avoid preprocess", fix)
+        self.meta = read_stage_output(folder, CLIP_META, CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_DEPTH), "clips",
+                                      "avoid preprocess", fix)
         if verify:  # one read of each file: cheap next to training on it
             check_file_hashes(folder, self.meta.get("files"), meta_path, fix)
         self.folder = folder
@@ -34,6 +36,9 @@ class ClipData:
         self.clip_length = int(self.meta["clip_length"])
         self.image_size = tuple(self.meta["image_size"])
         self.labels = self.index["labels"]
+        # (F, depth_bins) float16 metres, the depth scan at each frame; None without preprocess.depth_bins
+        self.depth = self.index.get("depth_scan")
+        self.depth_bins = int(self.meta.get("depth_bins", 0))
         starts, lengths = self.index["episode_start"], self.index["episode_length"]
         self.frame_episode_start = np.repeat(starts, lengths)
 

@@ -15,7 +15,8 @@ from avoidcli.util.paths import MANIFEST
 EPISODE_FORMAT = "avoid.episode"
 
 
-EPISODE_VERSION = 1
+EPISODE_VERSION = 2  # 2 adds depth_scan_m; version 1 files (without it) still load
+EPISODE_READS = (1, 2)
 
 
 DEMOS_FORMAT = "avoid.demos"
@@ -32,7 +33,7 @@ def _checked_meta(z, path: Path) -> dict:
         meta = loads_json(str(z["meta"]), path)
     except Exception as e:
         raise AvoidError(f"{path}: not a readable episode file (its meta: {failure_kind(e)}); delete it and record again") from e
-    return check_header(meta, EPISODE_FORMAT, EPISODE_VERSION, path, "record it again with this avoid")
+    return check_header(meta, EPISODE_FORMAT, EPISODE_READS, path, "record it again with this avoid")
 
 
 def read_episode_meta(path: str | Path) -> dict:
@@ -62,6 +63,8 @@ def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: 
         with np.load(io.BytesIO(data)) as z:
             meta = _checked_meta(z, path)
             out = {k: z[k] for k in ("frames", "labels", "actions", "poses", "clearance_m", "t_s")}
+            if "depth_scan_m" in z.files:  # version 2
+                out["depth_scan_m"] = z["depth_scan_m"]
     except AvoidError:
         raise
     except Exception as e:  # a torn or foreign file: numpy and zipfile raise many kinds; --debug shows which

@@ -29,7 +29,7 @@ def check_header(data, fmt: str, version: int | tuple[int, ...], source, fix: st
     return data
 
 
-def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
+def read_json(path: str | Path, fmt: str, version: int | tuple[int, ...], fix: str) -> dict:
     """A JSON file avoid wrote, checked for its format and version; ``fix`` ends every error."""
     path = Path(path)
     if not path.is_file():
@@ -44,7 +44,7 @@ def read_json(path: str | Path, fmt: str, version: int, fix: str) -> dict:
     return check_header(data, fmt, version, path, fix)
 
 
-def read_stage_output(folder: str | Path, name: str, fmt: str, version: int, what: str, command: str,
+def read_stage_output(folder: str | Path, name: str, fmt: str, version: int | tuple[int, ...], what: str, command: str,
                       fix: str) -> dict:
     """The manifest ``name`` of a stage's output ``folder`` (``what``: the folder's kind, for the
     message; ``command``: the stage that writes it), checked; one line naming what is missing."""

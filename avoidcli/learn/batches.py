@@ -12,13 +12,16 @@ from avoidcli import LEFT, RIGHT
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.models import normalise
 
-
 # ----------------------------------------------------------------------- data
+DEPTH_MIN_M = 0.05  # depth targets are log metres; nothing is seen nearer than the camera's near plane
+
+
 class Batches:
     """Training batches, deterministic in (seed, step): see the module docstring."""
 
     def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool, photometric=None):
         self.data = data
+        self.last_depth: torch.Tensor | None = None  # the depth targets of the last batch (clips with depth scans)
         self.seed = seed
         self.batch_size = batch_size
         self.flip = flip
@@ -42,12 +45,18 @@ class Batches:
             self._perm, self._perm_epoch = rng.permutation(self.train_ends), epoch
         ends = self._perm[i * self.batch_size:(i + 1) * self.batch_size]
         x, y = self.clips(ends)
+        # the depth scan of each clip's last frame, as log metres: the auxiliary head's target
+        depth = (torch.from_numpy(np.log(np.maximum(self.data.depth[ends].astype(np.float32), DEPTH_MIN_M)))
+                 if self.data.depth is not None else None)
         if self.flip:
             g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 1]).integers(2**62)))
             flip = torch.rand(len(y), generator=g) < 0.5
             x = torch.where(flip[:, None, None, None], x.flip(-1), x)
             swapped = torch.where(y == LEFT, RIGHT, torch.where(y == RIGHT, LEFT, y))
             y = torch.where(flip, swapped, y)
+            if depth is not None:  # a mirrored picture has its scan mirrored: bins right to left
+                depth = torch.where(flip[:, None], depth.flip(-1), depth)
+        self.last_depth = depth
         if self.photometric is not None:
             g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 2]).integers(2**62)))
             x = photometric_augment(x, self.photometric, g)

@@ -33,7 +33,13 @@ from avoidcli.util.fileio import sha256_file, write_json
 
 
 class Paper3DCNN(nn.Module):
-    def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3):
+    """With ``depth_bins`` > 0 an auxiliary linear head reads the hidden layer and predicts the
+    depth scan of the clip's last frame (log metres per bin; train.depth_weight): the features
+    the commands are read from must then carry the geometry, not only the shades. Flying uses
+    the commands alone; ``forward(x, with_depth=True)`` also returns the prediction."""
+
+    def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3,
+                 depth_bins: int = 0):
         super().__init__()
         if clip_length < 4 or image_size[0] < 4 or image_size[1] < 4:
             raise AvoidError(f"model: two 2x2x2 pools need clips of >= 4 frames of >= 4x4 pixels, got "
@@ -56,12 +62,21 @@ class Paper3DCNN(nn.Module):
                 std = cfg.init_std or math.sqrt(2.0 / fan_in)
                 nn.init.trunc_normal_(m.weight, std=std, a=-2 * std, b=2 * std)
                 nn.init.zeros_(m.bias)
+        # made (and drawn) last, so that the rest draws the same weights from the same seed as without it
+        self.depth_head = None
+        if depth_bins:
+            self.depth_head = nn.Linear(cfg.hidden, depth_bins)
+            _init(self.depth_head, cfg)
 
     memory_format = torch.channels_last_3d  # its fastest layout on CPU (oneDNN)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Logits (B, 3) for normalised clips (B, 1, T, H, W); softmax gives the command probabilities."""
-        return self.head(self.features(x))
+    def forward(self, x: torch.Tensor, with_depth: bool = False):
+        """Logits (B, 3) for normalised clips (B, 1, T, H, W); softmax gives the command probabilities.
+        ``with_depth``: (logits, predicted log-depth scan (B, depth_bins))."""
+        if not with_depth:
+            return self.head(self.features(x))
+        hidden = self.head[:4](self.features(x))  # flatten, linear, ReLU, dropout: the layer both heads read
+        return self.head[4](hidden), self.depth_head(hidden)
 
 
 # --------------------------------------------------------------------- the other families
@@ -158,10 +173,17 @@ MODEL_KINDS = {
 }
 
 
-def build_model(cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3) -> nn.Module:
-    """The model that ``cfg.kind`` names (default: the paper's 3D-CNN)."""
+def build_model(cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3,
+                depth_bins: int = 0) -> nn.Module:
+    """The model that ``cfg.kind`` names (default: the paper's 3D-CNN), with a depth head of
+    ``depth_bins`` outputs where that is > 0 (the 3D-CNN only)."""
     if cfg.kind != "cnn3d" and (image_size[0] < 4 or image_size[1] < 4):
         raise AvoidError(f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size")
+    if depth_bins:
+        if cfg.kind != "cnn3d":
+            raise AvoidError(f"train.depth_weight: the depth head is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
+                             "set model.kind=cnn3d or train.depth_weight=0")
+        return Paper3DCNN(cfg, clip_length, tuple(image_size), n_classes, depth_bins)
     return MODEL_KINDS[cfg.kind](cfg, clip_length, tuple(image_size), n_classes)
 
 
@@ -170,23 +192,12 @@ def normalise(clips_uint8: torch.Tensor, mean: float, std: float) -> torch.Tenso
     return ((clips_uint8.float() - mean) / std).unsqueeze(1)
 
 
-
-
-
-
-
-
-
-
-
-
-
-
 def model_from_checkpoint(ck: dict) -> nn.Module:
-
+    """The checkpoint's network with its weights, in eval mode (a depth head, where trained, comes back too)."""
     mcfg = from_dict(ModelConfig, ck["model_config"], "checkpoint model_config")
     data = ck["data"]
-    model = build_model(mcfg, data["clip_length"], tuple(data["image_size"]), len(data["class_names"]))
+    model = build_model(mcfg, data["clip_length"], tuple(data["image_size"]), len(data["class_names"]),
+                        int(data.get("depth_bins", 0)))
     model.load_state_dict(ck["model_state"])
     model.eval()
     return model

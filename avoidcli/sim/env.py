@@ -291,10 +291,27 @@ class Renderer:
         cam = self.sim.camera
         if cam.cull:
             self.cull(pose)
-        _, _, rgba, _, _ = pb.getCameraImage(cam.width, cam.height, self.view_matrix(pose), self.projection,
-                                             renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
-                                             physicsClientId=self.client, **self.light)
+        _, _, rgba, depth, _ = pb.getCameraImage(cam.width, cam.height, self.view_matrix(pose), self.projection,
+                                                 renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
+                                                 physicsClientId=self.client, **self.light)
+        self.last_depth_buffer = depth  # the same draw's z-buffer: depth_scan reads it (a privileged target)
         return np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
+
+    def depth_scan(self) -> np.ndarray:
+        """Per image column, the distance (m, along the camera's axis) to the nearest surface in the
+        two middle rows (the horizon, with the camera level), from the z-buffer of the last ``render``: a laser scan's worth of
+        geometry, (width,) float32. Privileged: training targets may use it, a policy never sees it."""
+        cam = self.sim.camera
+        z = np.asarray(self.last_depth_buffer, dtype=np.float64).reshape(cam.height, cam.width)
+        mid = cam.height // 2
+        band = z[max(0, mid - 1):mid + 1]  # at the camera's height: the ground there lies >= 60 m away
+        # PyBullet's z-buffer holds non-linear depth in [0, 1]; this is its inverse projection
+        with np.errstate(divide="ignore", invalid="ignore"):
+            metres = cam.far_m * cam.near_m / (cam.far_m - (cam.far_m - cam.near_m) * band)
+        # TinyRenderer leaves a hole (no depth, black pixels) where a panel's edge lies exactly in the
+        # camera's plane (a straight flight crossing a panel boundary): read as nothing within range
+        metres = np.where(np.isfinite(metres) & (metres > 0), np.minimum(metres, cam.far_m), cam.far_m)
+        return metres.min(axis=0).astype(np.float32)
 
     def close(self) -> None:
         if self.client is not None and pb.isConnected(self.client):
@@ -357,6 +374,10 @@ class AvoidEnv(gym.Env):
             self.renderer = Renderer(self.world, self.sim)
         self._frame = self.renderer.render(self.flight.pose)
         return self._frame
+
+    def depth_scan(self) -> np.ndarray:
+        """The depth scan (``Renderer.depth_scan``) of the last observation: (width,) float32 metres."""
+        return self.renderer.depth_scan()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

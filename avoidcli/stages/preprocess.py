@@ -11,7 +11,7 @@ Writes into the output folder::
       frames.npy    uint8 (F, h, w)   every frame of every kept episode, grayscale and resized,
                                       episodes one after another; stored once
       index.npz     (format below)    clips are windows into frames.npy, never copies
-      meta.json     format avoid.clips v1: clip_length, image_size [h, w], class_names,
+      meta.json     format avoid.clips v1 (v2 with depth targets): clip_length, image_size [h, w], class_names,
                     counts per split and class, the episodes (source folder and file, world,
                     outcome, split, first frame, length), the sources' manifest hashes, config,
                     files {name: sha256} of frames.npy, index.npz and config.yaml (checked
@@ -28,6 +28,9 @@ Writes into the output folder::
     labels          uint8 (F,)   the command at each frame (0 left, 1 right, 2 straight)
     train_clips     int64 (Ct,)  the last frame of each training clip
     test_clips      int64 (Cv,)  the last frame of each test clip
+    depth_scan      float16 (F, D)  with preprocess.depth_bins = D only (then meta.json is version 2
+                                 and holds depth_bins): each frame's depth scan in metres (the
+                                 episode's depth_scan_m, columns min-pooled into D bins, left to right)
 
 Clip ``e`` is frames ``e-T+1 .. e`` of its episode, labelled with ``labels[e]``; where
 that reaches before the episode's first frame, the first frame is repeated (a drone
@@ -44,7 +47,7 @@ import numpy as np
 from avoidcli import CLASS_NAMES
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
+from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_DEPTH
 from avoidcli.formats.episode import load_episode, read_manifest
 from avoidcli.learn.transforms import to_model_frames
 from avoidcli.util.fileio import (
@@ -100,19 +103,21 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     total = int(lengths.sum())
     lag_ticks = int(round(pp.label_lag_ms / 1000.0 * cfg.sim.control_hz))
-    labels = _write_frames(out, kept, starts, lengths, pp.image_size, lag_ticks, progress)
+    labels, depth = _write_frames(out, kept, starts, lengths, pp, lag_ticks, progress)
     if pp.split == "clip":  # every clip on its own: the leaky split, for comparison only
         frame_split = (np.random.default_rng([pp.seed, 7]).random(total) < pp.test_fraction).astype(np.uint8)
         split = np.full(len(kept), 2, np.uint8)  # 2: the episode's clips are on both sides
     else:
         frame_split = np.repeat(split, lengths)
     all_ends = np.arange(total, dtype=np.int64)
-    save_npz(out / CLIP_INDEX, {
-        "episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
-        "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1],
-    })
+    index = {"episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
+             "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1]}
+    if depth is not None:
+        index["depth_scan"] = depth
+    save_npz(out / CLIP_INDEX, index)
     meta = {
-        "format": CLIPS_FORMAT, "version": CLIPS_VERSION, "clip_length": pp.clip_length,
+        "format": CLIPS_FORMAT, "version": CLIPS_VERSION if depth is None else CLIPS_VERSION_DEPTH,
+        **({"depth_bins": pp.depth_bins} if depth is not None else {}), "clip_length": pp.clip_length,
         "image_size": list(pp.image_size), "class_names": list(CLASS_NAMES), "frames": total,
         "counts": _split_counts(labels, frame_split, starts, lengths),
         "excluded_crashed": len(excluded), "sources": sources, "split": pp.split,
@@ -162,13 +167,23 @@ def _usable_episodes(episodes: list[dict], pp, demo_dirs) -> tuple[list[dict], l
     return kept, excluded
 
 
-def _write_frames(out: Path, kept: list[dict], starts, lengths, image_size, lag_ticks: int, progress: bool) -> np.ndarray:
-    """frames.npy, every kept frame once as the network sees it, written through a memory map; the labels."""
+def pool_depth_scan(scan_m: np.ndarray, bins: int) -> np.ndarray:
+    """(N, W) depth scans min-pooled into (N, bins) float16: the nearest surface in each bin of columns."""
+    if scan_m.shape[1] < bins:
+        raise ValueError(f"a depth scan of {scan_m.shape[1]} columns cannot fill {bins} bins")
+    return np.stack([part.min(axis=1) for part in np.array_split(scan_m, bins, axis=1)], axis=1).astype(np.float16)
+
+
+def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: int,
+                  progress: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """frames.npy, every kept frame once as the network sees it, written through a memory map; the
+    labels; and the depth scans (preprocess.depth_bins), or None."""
     from tqdm import tqdm  # only long loops show progress
 
     total = int(lengths.sum())
-    h, w = image_size
+    h, w = pp.image_size
     labels = np.empty(total, np.uint8)
+    depth = np.empty((total, pp.depth_bins), np.float16) if pp.depth_bins else None
     check_free_disk(out, total * (h * w + 17), f"preprocessing {total} frames at {h}x{w}")  # frames, labels, index
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / CLIP_FRAMES) as tmp:
@@ -183,6 +198,14 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, image_size, lag_
                 raise AvoidError(f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; record again")
             frames[s:s + n] = to_model_frames(ep["frames"], (h, w))
             labels[s:s + n] = shift_labels(ep["labels"], lag_ticks)
+            if depth is not None:
+                if "depth_scan_m" not in ep:
+                    raise AvoidError(f"{Path(e['source']) / e['file']}: has no depth scan (an avoid.episode v1 file); "
+                                     "record it again with this avoid, or set preprocess.depth_bins=0")
+                if ep["depth_scan_m"].shape[1] < pp.depth_bins:
+                    raise AvoidError(f"{Path(e['source']) / e['file']}: its depth scan has {ep['depth_scan_m'].shape[1]} "
+                                     f"columns, fewer than preprocess.depth_bins={pp.depth_bins}; lower depth_bins")
+                depth[s:s + n] = pool_depth_scan(ep["depth_scan_m"], pp.depth_bins)
 
         # Threads overlap reading one episode with converting another (numpy and OpenCV
         # release the GIL); each writes its own slice, so the result does not depend on order.
@@ -192,7 +215,7 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, image_size, lag_
                 pass
         frames.flush()
         frames = None  # release the memory map before the file is renamed
-    return labels
+    return labels, depth
 
 
 def _pilot_balance(kept: list[dict], starts, lengths, labels: np.ndarray) -> dict[str, dict]:

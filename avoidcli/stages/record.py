@@ -11,7 +11,7 @@ Writes into the output folder::
                           index, seed, world, length, outcome, min clearance, sha256 of the file
       config.yaml         the resolved config of this run
 
-Episode file, format ``avoid.episode`` version 1 (uncompressed ``.npz``; N ticks)::
+Episode file, format ``avoid.episode`` version 2 (uncompressed ``.npz``; N ticks)::
 
     frames       uint8   (N, H, W, 3)  RGB camera frame seen at each tick, before its command
     labels       uint8   (N,)          the labeller's command at that frame (0 left, 1 right, 2 straight)
@@ -20,6 +20,11 @@ Episode file, format ``avoid.episode`` version 1 (uncompressed ``.npz``; N ticks
     poses        float32 (N, 3)        x_m, y_m, heading_rad at the frame
     clearance_m  float32 (N,)          distance to the nearest surface minus the drone's radius
     t_s          float32 (N,)          time since the start of the episode
+    depth_scan_m float32 (N, W)        per image column, the distance along the camera's axis to the
+                                       nearest surface in the two middle rows, from the renderer's
+                                       z-buffer (``Renderer.depth_scan``): a privileged training
+                                       target (train.depth_weight), never a policy's input. New in
+                                       version 2; version 1 files (without it) still load
     meta         str     ()            JSON: format, version, index, seed, world, world_sha256,
                                        pilot, labeller, outcome, length, spec_sha256
 
@@ -182,7 +187,7 @@ def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
     """The flight, tick by tick: each frame with the pilot's label and the command flown."""
     clip_buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
     burst_left, burst_cmd = 0, STRAIGHT
-    trace = {k: [] for k in ("frames", "labels", "actions", "poses", "clear", "times")}
+    trace = {k: [] for k in ("frames", "labels", "actions", "poses", "clear", "times", "depth")}
     while True:
         label = pilot.act(obs, info)
         if label is None:  # a keystroke recording ended
@@ -203,7 +208,8 @@ def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
             action = burst_cmd
         burst_left = max(0, burst_left - 1)
         for k, v in (("frames", obs), ("labels", label), ("actions", action), ("clear", info["clearance_m"]),
-                     ("poses", (info["x_m"], info["y_m"], np.radians(info["heading_deg"]))), ("times", info["t_s"])):
+                     ("poses", (info["x_m"], info["y_m"], np.radians(info["heading_deg"]))), ("times", info["t_s"]),
+                     ("depth", env.depth_scan())):
             trace[k].append(v)
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
@@ -229,7 +235,8 @@ def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: 
         "frames": np.stack(frames) if frames else np.zeros((0, cam.height, cam.width, 3), np.uint8),
         "labels": np.array(labels, np.uint8), "actions": np.array(actions, np.uint8),
         "poses": np.array(trace["poses"], np.float32).reshape(-1, 3), "clearance_m": np.array(trace["clear"], np.float32),
-        "t_s": np.array(trace["times"], np.float32), "meta": np.array(json.dumps(meta)),
+        "t_s": np.array(trace["times"], np.float32),
+        "depth_scan_m": np.array(trace["depth"], np.float32).reshape(-1, cam.width), "meta": np.array(json.dumps(meta)),
     })
     return _row(meta, path)
 

@@ -9,12 +9,14 @@ Writes into the output folder::
                          file; older checkpoints lack it), optimizer_state, model_config,
                          config (the whole resolved config), step, epoch, metrics (the last line, without its timings),
                          data: clip_length, image_size [h, w], class_names, norm_mean, norm_std,
-                               clips_dir, clips_meta_sha256, train_clips, test_clips
+                               clips_dir, clips_meta_sha256, train_clips, test_clips, and depth_bins
+                               where the network has a depth head (train.depth_weight)
       checkpoints/     with train.keep_checkpoints: step_NNNNNNN.pt, a copy of checkpoint.pt at
                        every evaluation (same format)
       metrics.jsonl    one JSON line every train.eval_every steps and at the end:
                          step, epoch, time_s, clips_per_s, train/loss, train/acc (running, over the
-                         steps since the last line), test/loss, test/acc (a seeded subset of
+                         steps since the last line; train/depth_loss with a depth head),
+                         test/loss, test/acc (a seeded subset of
                          train.eval_clips test clips; the whole test split on the last line)
       curves.png       training and test loss and accuracy against step (like the paper's Figure 4)
       config.yaml      the resolved config
@@ -218,7 +220,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     # data and normalisation statistics, from the training split only
     batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment, tc.photometric)
     mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
-    data_info = _data_info(data, clips_dir, mean, std)
+    data_info = _data_info(data, clips_dir, mean, std, data.depth_bins if tc.depth_weight > 0 else 0)
 
     # the model (its weights drawn from the seed), the optimiser, and where a resumed run stood
     core, opt, dropouts = _model_and_optimiser(cfg, data, ranks)
@@ -244,7 +246,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     # the loop: a step, and every eval_every steps a metrics line and a checkpoint
     resumed_from = step  # 0 for a fresh run; a resumed one takes only the steps after its checkpoint's
     loop = _Loop(model=model, core=core, opt=opt, batches=batches, ranks=ranks, dropouts=dropouts, weights=weights,
-                 mean=mean, std=std, amp_dtype=amp_dtype, channels_last=tc.channels_last)
+                 mean=mean, std=std, amp_dtype=amp_dtype, channels_last=tc.channels_last, depth_weight=tc.depth_weight)
     last = metrics[-1] if metrics else {}
     from tqdm import tqdm  # only long loops show progress
 
@@ -317,19 +319,25 @@ def _start_ranks(tc) -> _Ranks:
     return ranks
 
 
-def _data_info(data: ClipData, clips_dir, mean: float, std: float) -> dict:
+def _data_info(data: ClipData, clips_dir, mean: float, std: float, depth_bins: int = 0) -> dict:
     """What the checkpoint records of its data: enough to rebuild the policy's input exactly."""
     return {
         "clip_length": data.clip_length, "image_size": list(data.image_size), "class_names": list(CLASS_NAMES),
         "norm_mean": mean, "norm_std": std, "clips_dir": str(clips_dir),
         "clips_meta_sha256": sha256_file(Path(clips_dir) / CLIP_META),
         "train_clips": int(len(data.clips("train"))), "test_clips": int(len(data.clips("test"))),
+        # the depth head's outputs (train.depth_weight); absent where there is none, as in checkpoints of before
+        **({"depth_bins": data.depth_bins} if depth_bins else {}),
     }
 
 
 def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks):
     tc = cfg.train
-    model = build_model(cfg.model, data.clip_length, data.image_size).to(ranks.device)
+    if tc.depth_weight > 0 and data.depth is None:
+        raise AvoidError(f"train.depth_weight={tc.depth_weight} needs depth targets, and {data.folder} has none; "
+                         "preprocess with preprocess.depth_bins=16 (say), or set train.depth_weight=0")
+    depth_bins = data.depth_bins if tc.depth_weight > 0 else 0
+    model = build_model(cfg.model, data.clip_length, data.image_size, depth_bins=depth_bins).to(ranks.device)
     dropouts = []
     if ranks.distributed:
         if tc.batch_size < ranks.world_size:
@@ -391,7 +399,9 @@ class _Loop:
     std: float
     amp_dtype: torch.dtype | None
     channels_last: bool
+    depth_weight: float = 0.0
     run_loss: float = 0.0
+    run_depth_loss: float = 0.0
     run_correct: float = 0.0
     run_n: float = 0.0
     t_start: float = field(default_factory=time.perf_counter)
@@ -400,21 +410,30 @@ class _Loop:
     def step(self, step: int) -> None:
         ranks, device = self.ranks, self.ranks.device
         x, y = self.batches.batch(step)
+        depth = self.batches.last_depth if self.depth_weight > 0 else None
         if ranks.distributed:  # every rank drew the same global batch; each trains on its slice
             y_global = y.to(device)
             for d in self.dropouts:
                 d.global_batch = len(y)
             x, y = x[ranks.rank::ranks.world_size], y[ranks.rank::ranks.world_size]
+            if depth is not None:
+                depth = depth[ranks.rank::ranks.world_size]
         x = normalise(x.to(device, non_blocking=True), self.mean, self.std)
         y = y.to(device, non_blocking=True)
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last_3d)
         with torch.autocast(device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
-            logits = self.model(x)
+            logits, depth_pred = self.model(x, with_depth=True) if depth is not None else (self.model(x), None)
         if ranks.distributed:
             loss, share = rank_loss(logits, y, y_global, self.weights, ranks.world_size)
         else:
             loss = share = F.cross_entropy(logits.float(), y, weight=self.weights)
+        if depth_pred is not None:
+            # the auxiliary target: smooth L1 on log metres, a mean over this process's clips and bins
+            # (under DDP each rank's slice mean; DDP averages the ranks' gradients)
+            depth_loss = F.smooth_l1_loss(depth_pred.float(), depth.to(device, non_blocking=True))
+            loss = loss + self.depth_weight * depth_loss
+            self.run_depth_loss += depth_loss.item() * len(y)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
@@ -431,10 +450,11 @@ class _Loop:
                 "time_s": round(time.perf_counter() - self.t_start, 2),
                 "clips_per_s": round(self.run_n / max(t_eval - self.t_last, 1e-9), 1),
                 "train/loss": self.run_loss / max(self.run_n, 1), "train/acc": self.run_correct / max(self.run_n, 1),
+                **({"train/depth_loss": self.run_depth_loss / max(self.run_n, 1)} if self.depth_weight > 0 else {}),
                 "test/loss": test["loss"], "test/acc": test["acc"]}
 
     def reset_running(self) -> None:
-        self.run_loss = self.run_correct = self.run_n = 0.0
+        self.run_loss = self.run_correct = self.run_n = self.run_depth_loss = 0.0
         self.t_last = time.perf_counter()
 
 
