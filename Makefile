@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation
+.PHONY: setup demo paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -76,6 +76,12 @@ suite: setup
 # validation seeds; then docs/ABLATION.md from those runs' files.
 ablation: setup
 	$(AVOID) ablation ablations/quick.yaml --out docs/ABLATION.md
+
+# The robustness block of README.md and docs/RESULTS.md (between their markers), from the test
+# suite's report in runs/suite/standard-test (the README names the command that made it) and
+# docs/ABLATION.md; nothing in it is typed by hand.
+robustness-docs: setup
+	$(AVOID) results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
 # random seed; prints per loader the inputs tried, loaded, refused and failures found.

@@ -723,14 +723,27 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
 
 
 @app.command("results", epilog=(
-    "Example:\n\n  avoid results --run runs/paper --out docs/RESULTS.md"))
+    "Examples:\n\n  avoid results --run runs/paper --out docs/RESULTS.md\n\n"
+    "  avoid results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md"))
 @handle_errors
 def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
                 out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
-                quick_run: Optional[Path] = typer.Option(None, "--quick-run", help="Also a quick run's report, for comparison.")) -> None:
-    """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies."""
+                quick_run: Optional[Path] = typer.Option(None, "--quick-run", help="Also a quick run's report, for comparison."),
+                robustness: Optional[Path] = typer.Option(
+                    None, "--robustness", help="Only rewrite the robustness block (between its markers) of each --into "
+                    "file, from this suite folder's report and docs/ABLATION.md."),
+                into: list[Path] = typer.Option([], "--into", help="With --robustness: a markdown file holding the block.")) -> None:
+    """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies; or, with
+    --robustness, the robustness block of the README and RESULTS.md from a suite report."""
     from avoidcli.experiments import results  # the command's stage (and its torch, pybullet) loads only when it runs
 
+    if robustness is not None:
+        if not into:
+            raise AvoidError("results --robustness: name the files that hold the block with --into FILE (repeatable)")
+        for target in into:
+            results.write_block(target, results.robustness_block(robustness, Path("docs") / results.ABLATION_MD, target))
+            console.print(f"wrote the robustness block of {target}")
+        return
     path = results.write(run_dir, out, quick_run)
     console.print(f"wrote {path}")
 

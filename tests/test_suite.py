@@ -257,6 +257,25 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     text = (tmp_path / "ABLATION.md").read_text()
     assert "| **base**: the tiny recipe |" in text and "baseline" in text and "| **other**: never run here |" in text
 
+    # the README's robustness block: the suite report and the ablation table, between their markers
+    from avoidcli.errors import AvoidError
+    from avoidcli.experiments import results
+
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n\nbefore\n<!-- robustness:begin -->\nstale\n<!-- robustness:end -->\nafter\n")
+    block = results.robustness_block(runs / "base" / "suite-validation", tmp_path / "ABLATION.md", readme)
+    results.write_block(readme, block)
+    out = readme.read_text()
+    assert out.startswith("# x\n\nbefore\n<!-- robustness:begin -->") and out.endswith("<!-- robustness:end -->\nafter\n")
+    assert "stale" not in out and text in out and (runs / "base" / "suite-validation" / "suite.md").read_text() in out
+    assert f"--label base --split validation --out {runs / 'base' / 'suite-validation'}" in out
+    crashes = suite_json["families"][-1]["forensics"]["base"]["crashes"]
+    assert (f"`base`'s {crashes} crashes" in out) if crashes else ("`base` did not crash" in out)
+    assert results.write_block(readme, block).read_text() == out  # the same files, the same block
+    readme.write_text("no markers\n")
+    with pytest.raises(AvoidError, match="README.md: needs exactly one"):
+        results.write_block(readme, block)
+
 
 @pytest.mark.parametrize("levers, baseline, message", [
     ("- {name: a, set: []}\n", "b", "field 'baseline' 'b' names no lever"),

@@ -10,6 +10,7 @@ that ``avoid eval`` can fly it without training.
 from __future__ import annotations
 
 import math
+import os
 import shutil
 from pathlib import Path
 from types import SimpleNamespace
@@ -18,9 +19,10 @@ from avoidcli.config import load_config
 from avoidcli.errors import AvoidError
 from avoidcli.experiments.pipeline import stage_time_table
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
-from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION
+from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_DEPTH
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
+from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.util.fileio import loads_json, sha256_file, torch_bytes, write_bytes, write_json, write_text
 from avoidcli.util.paths import (
     CHECKPOINT,
@@ -49,13 +51,12 @@ PIPELINE_CMD = "Command: `avoid pipeline --config configs/paper.yaml` (the first
 
 def _load(path: Path) -> dict | None:
     """One of the run's JSON files, checked for its format and version (None when missing)."""
-
     if not path.is_file():
         return None
     if path.name == SUMMARY:
         return load_summary(path)
     fmt, version, fix = {REPORT_JSON: (REPORT_FORMAT, REPORT_VERSION, "run 'avoid pipeline' again"),
-                         "meta.json": (CLIPS_FORMAT, CLIPS_VERSION, "run 'avoid preprocess' again"),
+                         "meta.json": (CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_DEPTH), "run 'avoid preprocess' again"),
                          "study.json": (STUDY_FORMAT, STUDY_VERSION, "run 'avoid study' again")}[path.name]
     return read_json(path, fmt, version, fix)
 
@@ -75,15 +76,8 @@ def _copy(src: Path, images: Path, name: str, rel_to: Path) -> str:
     return str(dst.relative_to(rel_to))
 
 
-
-
-
-
-
-
 def _run_config(run_dir: Path):
     """The run's resolved config (config.yaml), or None where it is missing."""
-
     path = run_dir / RESOLVED_CONFIG
     return load_config(path, []) if path.is_file() else None
 
@@ -92,7 +86,6 @@ def split_verdict(by: dict, clip_length: int) -> str:
     """What the split study's numbers say, computed from them: the gap between the split by
     clip and by episode, against the spread that sampling the test clips alone gives (a lower
     bound on the noise: neighbouring clips of one episode are not independent)."""
-
     ep, cl = by["episode"], by["clip"]
     gap = cl["test_acc"] - ep["test_acc"]
     spread = 1.96 * math.sqrt(sum(r["test_acc"] * (1 - r["test_acc"]) / max(r.get("test_clips") or 1, 1) for r in (ep, cl)))
@@ -127,7 +120,6 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
     ck.pop("optimizer_state", None)
     ck["shipped_from"] = {"path": str(src), "sha256": src_sha}
     # no training manifest travels with it: the embedded digest is what verifies it on load
-
     ck["weights_sha256"] = weights_digest(ck["model_state"])
     dst.parent.mkdir(parents=True, exist_ok=True)
     write_bytes(dst, torch_bytes(ck))
@@ -138,8 +130,6 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
 def write_shipped_manifest(dst: Path) -> None:
     """The training manifest's format beside a shipped checkpoint, listing it (merged with
     what the folder already lists), so that loading it checks its bytes as for a trained one."""
-
-
     path = dst.parent / TRAIN_MANIFEST
     files = {}
     if path.is_file():
@@ -363,23 +353,91 @@ def _section_studies(d: SimpleNamespace) -> None:
 
 
 def _section_robustness(d: SimpleNamespace) -> None:
-    """Section 9b: the robustness suite's leaderboard (make paper-studies runs it) and the ablation table."""
-    run_dir, add, show = d.run_dir, d.add, d.show
-    suite_md = run_dir / "suite-test" / SUITE_MD
-    ablation_md = d.docs / "ABLATION.md"
-    if not suite_md.is_file() and not ablation_md.is_file():
-        return
-    add("## Robustness: the suite, and the levers\n")
-    if suite_md.is_file():
-        report = _load(run_dir / "suite-test" / SUITE_JSON) or {}
-        labels = ", ".join(f"{c['label']} (`{show(c['path'])}`)" for c in report.get("checkpoints", []))
-        add(f"`avoid suite --from-run {run_dir} --checkpoint models/quick_vote.json --label quick_vote --out "
-            f"{run_dir}/suite-test` (test seeds of `suites/standard.yaml`; checkpoints: {labels}):\n")
-        add(suite_md.read_text())
-    if ablation_md.is_file():
-        add("Every lever, each a whole quick pipeline scored on the suite's validation seeds "
-            "(`make ablation`, the table is [docs/ABLATION.md](ABLATION.md)):\n")
-        add(ablation_md.read_text())
+    """The robustness suite's leaderboard (make paper-studies runs it) and the ablation table, as the
+    block ``avoid results --robustness`` also writes into the README."""
+    suite_dir = d.run_dir / "suite-test"
+    if (suite_dir / SUITE_JSON).is_file() or (d.docs / ABLATION_MD).is_file():
+        d.add(robustness_block(suite_dir, d.docs / ABLATION_MD, d.out))
+
+
+# ----------------------------------------------------------- the robustness block
+BLOCK_BEGIN, BLOCK_END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
+ABLATION_MD = "ABLATION.md"
+
+SUITE_PROSE = """`avoid suite` flies checkpoints on named world families (`suites/standard.yaml`, format in
+[{formats}]({formats})): the test corridors of training, denser ones, obstacles
+lighter than any in training, walls and ground of other shades, textures, another light,
+cylinders or boxes only, larger obstacles, a narrower corridor and 500 m corridors. Every family
+has fixed test seeds (reported, never used to choose anything) and validation seeds (other
+worlds, fewer: for choosing levers and checkpoints); worlds are generated once and cached by
+their recipe's hash, and the results are the same for any batch size or worker count (a test).
+Beside each checkpoint fly the scripted pilot and always-straight on the same worlds; the
+scripted pilot crosses every suite world by construction (gen-world keeps only crossable
+draws), so its ceiling is its success on gen-world's raw draws, the last column.
+"""
+
+
+def suite_command(report: dict, suite_dir: Path) -> str:
+    """The command line that made a suite report (its checkpoints, labels, split and folder)."""
+    parts = ["avoid suite"]
+    for c in report["checkpoints"]:
+        parts += [f"--checkpoint {c['path']}", f"--label {c['label']}"]
+    if report["split"] != "test":
+        parts.append(f"--split {report['split']}")
+    return " ".join([*parts, f"--out {suite_dir}"])
+
+
+def forensics_sentence(report: dict, label: str, control_hz: float = 15.0) -> str:
+    """What ``label``'s crash forensics over all families (the suite's pooled 'all' row) say, computed from them."""
+    pooled = next(f for f in report["families"] if f["name"] == "all")["forensics"][label]
+    fx = {"crashes": pooled["crashes"], "out_of_view": pooled["out_of_view_share"],
+          "disagreed": pooled["mean_disagreement_share"], **{f"k{k}": pooled["avoidable_share"][str(k)] for k in (5, 10, 20)}}
+    if not fx["crashes"]:
+        return f"`{label}` did not crash on these worlds: no forensics to read.\n"
+    pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
+    text = (f"Over all families, the obstacle was never in the camera's view in {pct(fx['out_of_view'])} of `{label}`'s "
+            f"{fx['crashes']} crashes; the scripted pilot put at the drone's state 20 ticks ({20 / control_hz:.1f} s) "
+            f"before a crash still crosses in {pct(fx['k20'])} of them, 10 ticks before in {pct(fx['k10'])}, 5 ticks "
+            f"before in {pct(fx['k5'])}, and it disagreed with the network on {pct(fx['disagreed'])} of the last 20 frames")
+    late = (fx["out_of_view"] or 0) < 0.2 and (fx["k20"] or 0) >= 0.5
+    return text + (": the crashes are decisions made too late on obstacles the camera showed, not what the camera "
+                   "cannot see.\n" if late else ".\n")
+
+
+def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
+    """The README's (and RESULTS.md's) robustness block, between its markers: the suite report of
+    ``suite_dir`` (prose, command, leaderboard, forensics) and the ablation table ``ablation_md``,
+    every number read from those files; links relative to ``target``'s folder."""
+    rel = lambda p: os.path.relpath(p, Path(target).resolve().parent)  # noqa: E731
+    docs = ablation_md.resolve().parent
+    L = [BLOCK_BEGIN, "## Robustness: `avoid suite`", "", SUITE_PROSE.format(formats=rel(docs / "formats.md"))]
+    report = read_json(suite_dir / SUITE_JSON, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION,
+                       f"run the suite again into {suite_dir}") if (suite_dir / SUITE_JSON).is_file() else None
+    if report is not None:
+        labels = [c["label"] for c in report["checkpoints"]]
+        L += [f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; `{suite_dir / SUITE_MD}`), "
+              f"checkpoints {', '.join(f'`{lb}`' for lb in labels)}:", "", (suite_dir / SUITE_MD).read_text(),
+              forensics_sentence(report, labels[0])]
+    else:
+        L += [f"No suite report in `{suite_dir}` yet: `make suite` writes one.", ""]
+    L += ["### The levers", "",
+          "Every lever is a whole quick pipeline, its final network scored on the suite's validation seeds "
+          f"(`make ablation`, that is `avoid ablation ablations/quick.yaml --out docs/{ABLATION_MD}`; the table is "
+          f"[{rel(ablation_md)}]({rel(ablation_md)}), generated from the runs named in it):", ""]
+    L += [ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n",
+          BLOCK_END]
+    return "\n".join(L) + "\n"
+
+
+def write_block(target: Path, block: str) -> Path:
+    """``target`` with its robustness block (between the markers) replaced by ``block``."""
+    text = target.read_text()
+    if text.count(BLOCK_BEGIN) != 1 or text.count(BLOCK_END) != 1 or text.index(BLOCK_BEGIN) > text.index(BLOCK_END):
+        raise AvoidError(f"{target}: needs exactly one '{BLOCK_BEGIN}' ... '{BLOCK_END}' pair where the robustness "
+                         "block goes; add the two lines there")
+    head, rest = text.split(BLOCK_BEGIN)
+    write_text(target, head + block.rstrip("\n") + rest.split(BLOCK_END, 1)[1])
+    return target
 
 
 def _section_targets(d: SimpleNamespace) -> None:
