@@ -46,3 +46,6 @@ levers:
   set: [preprocess.depth_bins=16, train.depth_weight=1.0, gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]",
         "gen_world.train.wall_grey=[0.3,1.0]", "gen_world.train.ground_grey=[0.2,0.85]", gen_world.train.texture_prob=0.3,
         gen_world.train.wall_texture_prob=0.3, gen_world.train.light_random=true]
+- name: heading
+  description: the network also reads the drone's heading (a real drone knows its yaw; the paper's network did not)
+  set: [preprocess.heading=true, model.heading_input=true]

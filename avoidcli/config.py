@@ -245,6 +245,7 @@ class PreprocessConfig:
     include_crashed: bool = False  # crashed demonstrations are excluded by default (not those a network or noise flew)
     depth_bins: int = 0  # > 0: keep each frame's depth scan (the renderer's distances per image column), min-pooled
     # into this many bins, as a privileged target for train.depth_weight; 0: none (the clips of before)
+    heading: bool = False  # keep each frame's heading (from the episode's poses), the input of model.heading_input
 
     def __post_init__(self) -> None:
         _check(self.seed >= 0, "preprocess.seed", "must be >= 0")
@@ -267,6 +268,8 @@ class ModelConfig:
     hidden: int = 128  # units of the fully connected hidden layer
     dropout: float = 0.0  # dropout before the output layer (the paper uses none)
     init_std: float = 0.0  # truncated-normal std of the weights; 0 = He scaling sqrt(2 / fan_in)
+    heading_input: bool = False  # the 3D-CNN also reads the drone's heading (radians) beside the clip's features,
+    # as a real drone knows its yaw; the paper's network did not (false). Needs clips made with preprocess.heading
 
     def __post_init__(self) -> None:
         _check(all(c >= 1 for c in self.channels) and self.hidden >= 1, "model.channels/hidden", "must each be >= 1")

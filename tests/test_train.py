@@ -110,3 +110,37 @@ def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alo
     # without depth targets the head cannot be trained: one line naming the folder and the fix
     with pytest.raises(AvoidError, match="preprocess.depth_bins"):
         train.run(dcfg, tmp / "clips", tmp_path / "train2", progress=False)
+
+
+def test_heading_input_is_read_beside_the_clip_and_mirrored_with_it(data, tmp_path):
+    # preprocess.heading keeps each frame's heading; model.heading_input feeds it to the hidden
+    # layer; a flipped clip has its heading negated; the policy needs it and eval passes it
+    from avoidcli.stages import eval as evaluate
+    from avoidcli.stages import preprocess as clips
+
+    cfg, tmp = data
+    hcfg = tiny_config(tmp_path, *TINY_TRAIN, "preprocess.heading=true", "model.heading_input=true")
+    meta = clips.run(hcfg, [tmp / "demos"], tmp_path / "clips", progress=False)
+    assert meta["version"] == 2 and meta["heading"] is True and "depth_bins" not in meta
+    d = ClipData(tmp_path / "clips")
+    first = sorted((tmp / "demos").glob("episode_*.npz"))[0]
+    np.testing.assert_array_equal(d.heading[:5], np.load(first)["poses"][:5, 2])
+    b = Batches(d, 0, 64, True)
+    x, y = b.batch(0)
+    ends = np.random.default_rng([0, 0]).permutation(d.clips("train"))[:64]  # step 0's clips (Batches' order)
+    raw = torch.from_numpy(d.heading[ends])
+    flipped = (x != torch.from_numpy(np.asarray(d.frames[d.windows(ends)]))).flatten(1).any(1)
+    assert torch.equal(b.last_heading[flipped], -raw[flipped]) and torch.equal(b.last_heading[~flipped], raw[~flipped])
+    out = train.run(hcfg, tmp_path / "clips", tmp_path / "train", progress=False)
+    policy = NetworkPolicy(out["checkpoint"])
+    assert policy.heading_input
+    clip = np.zeros((2, 4, 16, 16), np.uint8)
+    with pytest.raises(AvoidError, match="reads the drone's heading"):
+        policy.act(clip)
+    assert policy.act(clip, np.array([0.5, -0.5], np.float32)).shape == (2,)
+    summary = evaluate.run(hcfg, out["checkpoint"], tmp_path / "eval", clips_dir=tmp_path / "clips",
+                           world_sources=[str(tmp / "worlds")], progress=False)
+    assert summary["policies"]["network"]["all"]["worlds"] == len(summary["worlds"]) >= 1
+    # clips without headings cannot train it: one line with the fix
+    with pytest.raises(AvoidError, match="preprocess.heading=true"):
+        train.run(hcfg, tmp / "clips", tmp_path / "train2", progress=False)

@@ -19,7 +19,7 @@ from avoidcli.config import load_config
 from avoidcli.errors import AvoidError
 from avoidcli.experiments.pipeline import stage_time_table
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
-from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_DEPTH
+from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
@@ -56,7 +56,7 @@ def _load(path: Path) -> dict | None:
     if path.name == SUMMARY:
         return load_summary(path)
     fmt, version, fix = {REPORT_JSON: (REPORT_FORMAT, REPORT_VERSION, "run 'avoid pipeline' again"),
-                         "meta.json": (CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_DEPTH), "run 'avoid preprocess' again"),
+                         "meta.json": (CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_EXTRA), "run 'avoid preprocess' again"),
                          "study.json": (STUDY_FORMAT, STUDY_VERSION, "run 'avoid study' again")}[path.name]
     return read_json(path, fmt, version, fix)
 

@@ -13,8 +13,8 @@ from avoidcli.util.paths import CLIP_FRAMES, CLIP_INDEX, CLIP_META
 CLIPS_FORMAT = "avoid.clips"
 
 
-CLIPS_VERSION = 1  # written when the clips carry no depth targets (the bytes of before)
-CLIPS_VERSION_DEPTH = 2  # adds index.npz depth_scan and meta depth_bins (preprocess.depth_bins)
+CLIPS_VERSION = 1  # written when the clips carry no extra per-frame arrays (the bytes of before)
+CLIPS_VERSION_EXTRA = 2  # adds index.npz depth_scan (meta depth_bins) and/or heading_rad (meta heading)
 
 
 # ----------------------------------------------------------------- the dataset
@@ -25,7 +25,7 @@ class ClipData:
         folder = Path(folder)
         meta_path = folder / CLIP_META
         fix = f"run 'avoid preprocess --out {folder}' again"
-        self.meta = read_stage_output(folder, CLIP_META, CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_DEPTH), "clips",
+        self.meta = read_stage_output(folder, CLIP_META, CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_EXTRA), "clips",
                                       "avoid preprocess", fix)
         if verify:  # one read of each file: cheap next to training on it
             check_file_hashes(folder, self.meta.get("files"), meta_path, fix)
@@ -39,6 +39,9 @@ class ClipData:
         # (F, depth_bins) float16 metres, the depth scan at each frame; None without preprocess.depth_bins
         self.depth = self.index.get("depth_scan")
         self.depth_bins = int(self.meta.get("depth_bins", 0))
+        # (F,) float32, the drone's heading at each frame (radians, 0 along the corridor, left positive);
+        # None without preprocess.heading
+        self.heading = self.index.get("heading_rad")
         starts, lengths = self.index["episode_start"], self.index["episode_length"]
         self.frame_episode_start = np.repeat(starts, lengths)
 

@@ -22,6 +22,7 @@ class Batches:
     def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool, photometric=None):
         self.data = data
         self.last_depth: torch.Tensor | None = None  # the depth targets of the last batch (clips with depth scans)
+        self.last_heading: torch.Tensor | None = None  # the headings of the last batch (clips with headings)
         self.seed = seed
         self.batch_size = batch_size
         self.flip = flip
@@ -38,6 +39,10 @@ class Batches:
         x = np.asarray(self.frames[self.data.windows(ends)])  # (B, T, h, w): a copy, not a view of the map
         return torch.from_numpy(x), torch.from_numpy(self.labels[ends].astype(np.int64))
 
+    def heading(self, ends: np.ndarray) -> torch.Tensor | None:
+        """The heading (B,) radians of each clip's last frame, or None for clips without headings."""
+        return torch.from_numpy(self.data.heading[ends].astype(np.float32)) if self.data.heading is not None else None
+
     def batch(self, step: int) -> tuple[torch.Tensor, torch.Tensor]:
         epoch, i = divmod(step, self.steps_per_epoch)
         if epoch != self._perm_epoch:
@@ -48,6 +53,7 @@ class Batches:
         # the depth scan of each clip's last frame, as log metres: the auxiliary head's target
         depth = (torch.from_numpy(np.log(np.maximum(self.data.depth[ends].astype(np.float32), DEPTH_MIN_M)))
                  if self.data.depth is not None else None)
+        heading = self.heading(ends)
         if self.flip:
             g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 1]).integers(2**62)))
             flip = torch.rand(len(y), generator=g) < 0.5
@@ -56,7 +62,9 @@ class Batches:
             y = torch.where(flip, swapped, y)
             if depth is not None:  # a mirrored picture has its scan mirrored: bins right to left
                 depth = torch.where(flip[:, None], depth.flip(-1), depth)
-        self.last_depth = depth
+            if heading is not None:  # and its heading mirrored: left is right
+                heading = torch.where(flip, -heading, heading)
+        self.last_depth, self.last_heading = depth, heading
         if self.photometric is not None:
             g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 2]).integers(2**62)))
             x = photometric_augment(x, self.photometric, g)
@@ -102,8 +110,9 @@ def evaluate_clips(model, batches: Batches, ends: np.ndarray, mean: float, std: 
         x = normalise(x.to(device), mean, std)
         if channels_last:
             x = x.contiguous(memory_format=torch.channels_last_3d)
+        heading = batches.heading(ends[i:i + batch_size]) if getattr(model, "heading_input", False) else None
         with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
-            logits = model(x).float()
+            logits = (model(x, heading.to(device)) if heading is not None else model(x)).float()
         losses.append(F.cross_entropy(logits, y.to(device), reduction="sum").item())
         preds.append(logits.argmax(1).cpu())
     model.train()

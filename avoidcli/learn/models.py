@@ -36,7 +36,10 @@ class Paper3DCNN(nn.Module):
     """With ``depth_bins`` > 0 an auxiliary linear head reads the hidden layer and predicts the
     depth scan of the clip's last frame (log metres per bin; train.depth_weight): the features
     the commands are read from must then carry the geometry, not only the shades. Flying uses
-    the commands alone; ``forward(x, with_depth=True)`` also returns the prediction."""
+    the commands alone; ``forward(x, with_depth=True)`` also returns the prediction.
+
+    With ``cfg.heading_input`` the hidden layer also reads the drone's heading (radians, one
+    number per clip, that of its last frame) beside the flattened features: ``forward(x, heading)``."""
 
     def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3,
                  depth_bins: int = 0):
@@ -52,8 +55,9 @@ class Paper3DCNN(nn.Module):
             nn.Conv3d(c3, c4, 3, padding=1), nn.ReLU(inplace=True),
         )
         t, h, w = clip_length // 4, image_size[0] // 4, image_size[1] // 4
+        self.heading_input = cfg.heading_input
         self.head = nn.Sequential(
-            nn.Flatten(), nn.Linear(c4 * t * h * w, cfg.hidden), nn.ReLU(inplace=True),
+            nn.Flatten(), nn.Linear(c4 * t * h * w + int(cfg.heading_input), cfg.hidden), nn.ReLU(inplace=True),
             nn.Dropout(cfg.dropout), nn.Linear(cfg.hidden, n_classes),
         )
         for m in self.modules():
@@ -70,13 +74,18 @@ class Paper3DCNN(nn.Module):
 
     memory_format = torch.channels_last_3d  # its fastest layout on CPU (oneDNN)
 
-    def forward(self, x: torch.Tensor, with_depth: bool = False):
+    def forward(self, x: torch.Tensor, heading: torch.Tensor | None = None, with_depth: bool = False):
         """Logits (B, 3) for normalised clips (B, 1, T, H, W); softmax gives the command probabilities.
-        ``with_depth``: (logits, predicted log-depth scan (B, depth_bins))."""
-        if not with_depth:
-            return self.head(self.features(x))
-        hidden = self.head[:4](self.features(x))  # flatten, linear, ReLU, dropout: the layer both heads read
-        return self.head[4](hidden), self.depth_head(hidden)
+        ``heading`` (B,) radians, for a network with heading_input; ``with_depth``: (logits, predicted
+        log-depth scan (B, depth_bins))."""
+        flat = self.head[0](self.features(x))
+        if self.heading_input:
+            if heading is None:
+                raise AvoidError("this network reads the drone's heading (model.heading_input): pass it with the clips")
+            flat = torch.cat([flat, heading.to(flat.dtype).reshape(-1, 1)], dim=1)
+        hidden = self.head[1:4](flat)  # linear, ReLU, dropout: the layer both heads read
+        logits = self.head[4](hidden)
+        return (logits, self.depth_head(hidden)) if with_depth else logits
 
 
 # --------------------------------------------------------------------- the other families
@@ -179,6 +188,9 @@ def build_model(cfg: ModelConfig, clip_length: int, image_size: tuple[int, int],
     ``depth_bins`` outputs where that is > 0 (the 3D-CNN only)."""
     if cfg.kind != "cnn3d" and (image_size[0] < 4 or image_size[1] < 4):
         raise AvoidError(f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size")
+    if cfg.heading_input and cfg.kind != "cnn3d":
+        raise AvoidError(f"model.heading_input: the heading input is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
+                         "set model.kind=cnn3d or model.heading_input=false")
     if depth_bins:
         if cfg.kind != "cnn3d":
             raise AvoidError(f"train.depth_weight: the depth head is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
@@ -225,17 +237,26 @@ class NetworkPolicy:
         self.clip_length = int(data["clip_length"])
         self.image_size = tuple(int(v) for v in data["image_size"])
         self.mean, self.std = float(data["norm_mean"]), float(data["norm_std"])
+        # whether the network also reads the drone's heading (model.heading_input); callers pass it always
+        self.heading_input = bool(getattr(model, "heading_input", False))
         self.checkpoint = ck
 
     @torch.inference_mode()
-    def logits(self, clips: np.ndarray) -> torch.Tensor:
+    def logits(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> torch.Tensor:
         x = normalise(torch.from_numpy(np.ascontiguousarray(clips)).to(self.device), self.mean, self.std)
         if self.memory_format is torch.channels_last_3d:
             x = x.contiguous(memory_format=torch.channels_last_3d)
-        return self.model(x)
+        if not self.heading_input:
+            return self.model(x)
+        if heading_rad is None:
+            raise AvoidError(f"{self.path}: this network reads the drone's heading (model.heading_input); "
+                             "this caller gives clips alone")
+        return self.model(x, torch.as_tensor(np.asarray(heading_rad, np.float32), device=self.device))
 
-    def act(self, clips: np.ndarray) -> np.ndarray:
-        return self.logits(clips).argmax(dim=1).cpu().numpy().astype(np.int64)
+    def act(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> np.ndarray:
+        """The command (B,) for uint8 clips (B, T, H, W), and each clip's heading (B,) radians where
+        the network reads it (callers pass it always; a network without the input ignores it)."""
+        return self.logits(clips, heading_rad).argmax(dim=1).cpu().numpy().astype(np.int64)
 
 
 # -------------------------------------------------------------------- ensembles
@@ -278,10 +299,10 @@ class EnsemblePolicy:
                            "members": [m.path for m in self.members]}
 
     @torch.inference_mode()
-    def act(self, clips: np.ndarray) -> np.ndarray:
+    def act(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> np.ndarray:
         probs = None
         for m in self.members:
-            p = torch.softmax(m.logits(clips).float(), dim=1)
+            p = torch.softmax(m.logits(clips, heading_rad).float(), dim=1)
             probs = p if probs is None else probs + p
         return probs.argmax(dim=1).cpu().numpy().astype(np.int64)
 

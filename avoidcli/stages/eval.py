@@ -232,7 +232,9 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
     try:
         while active:
             clips = np.stack([state[i][0] for i in active])
-            actions = np.concatenate([policy.act(clips[j:j + batch_size]) for j in range(0, len(active), batch_size)])
+            heading = np.radians([state[i][1]["heading_deg"] for i in active]).astype(np.float32)
+            actions = np.concatenate([policy.act(clips[j:j + batch_size], heading[j:j + batch_size])
+                                      for j in range(0, len(active), batch_size)])
             decisions += len(active)
             for i, a, clip in zip(active, actions, clips):
                 records[i].views.append(clip[-1].copy())

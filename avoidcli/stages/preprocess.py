@@ -11,7 +11,7 @@ Writes into the output folder::
       frames.npy    uint8 (F, h, w)   every frame of every kept episode, grayscale and resized,
                                       episodes one after another; stored once
       index.npz     (format below)    clips are windows into frames.npy, never copies
-      meta.json     format avoid.clips v1 (v2 with depth targets): clip_length, image_size [h, w], class_names,
+      meta.json     format avoid.clips v1 (v2 with depth or heading arrays): clip_length, image_size [h, w], class_names,
                     counts per split and class, the episodes (source folder and file, world,
                     outcome, split, first frame, length), the sources' manifest hashes, config,
                     files {name: sha256} of frames.npy, index.npz and config.yaml (checked
@@ -31,6 +31,8 @@ Writes into the output folder::
     depth_scan      float16 (F, D)  with preprocess.depth_bins = D only (then meta.json is version 2
                                  and holds depth_bins): each frame's depth scan in metres (the
                                  episode's depth_scan_m, columns min-pooled into D bins, left to right)
+    heading_rad     float32 (F,)    with preprocess.heading only (meta.json version 2, heading: true):
+                                 the drone's heading at each frame, from the episode's poses
 
 Clip ``e`` is frames ``e-T+1 .. e`` of its episode, labelled with ``labels[e]``; where
 that reaches before the episode's first frame, the first frame is repeated (a drone
@@ -47,7 +49,7 @@ import numpy as np
 from avoidcli import CLASS_NAMES
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_DEPTH
+from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
 from avoidcli.formats.episode import load_episode, read_manifest
 from avoidcli.learn.transforms import to_model_frames
 from avoidcli.util.fileio import (
@@ -103,7 +105,7 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     total = int(lengths.sum())
     lag_ticks = int(round(pp.label_lag_ms / 1000.0 * cfg.sim.control_hz))
-    labels, depth = _write_frames(out, kept, starts, lengths, pp, lag_ticks, progress)
+    labels, depth, heading = _write_frames(out, kept, starts, lengths, pp, lag_ticks, progress)
     if pp.split == "clip":  # every clip on its own: the leaky split, for comparison only
         frame_split = (np.random.default_rng([pp.seed, 7]).random(total) < pp.test_fraction).astype(np.uint8)
         split = np.full(len(kept), 2, np.uint8)  # 2: the episode's clips are on both sides
@@ -112,12 +114,15 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     all_ends = np.arange(total, dtype=np.int64)
     index = {"episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
              "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1]}
+    extra = {}  # the optional per-frame arrays of version 2, named in meta.json
     if depth is not None:
-        index["depth_scan"] = depth
+        index["depth_scan"], extra["depth_bins"] = depth, pp.depth_bins
+    if heading is not None:
+        index["heading_rad"], extra["heading"] = heading, True
     save_npz(out / CLIP_INDEX, index)
     meta = {
-        "format": CLIPS_FORMAT, "version": CLIPS_VERSION if depth is None else CLIPS_VERSION_DEPTH,
-        **({"depth_bins": pp.depth_bins} if depth is not None else {}), "clip_length": pp.clip_length,
+        "format": CLIPS_FORMAT, "version": CLIPS_VERSION_EXTRA if extra else CLIPS_VERSION, **extra,
+        "clip_length": pp.clip_length,
         "image_size": list(pp.image_size), "class_names": list(CLASS_NAMES), "frames": total,
         "counts": _split_counts(labels, frame_split, starts, lengths),
         "excluded_crashed": len(excluded), "sources": sources, "split": pp.split,
@@ -175,15 +180,16 @@ def pool_depth_scan(scan_m: np.ndarray, bins: int) -> np.ndarray:
 
 
 def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: int,
-                  progress: bool) -> tuple[np.ndarray, np.ndarray | None]:
+                  progress: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """frames.npy, every kept frame once as the network sees it, written through a memory map; the
-    labels; and the depth scans (preprocess.depth_bins), or None."""
+    labels; the depth scans (preprocess.depth_bins) and the headings (preprocess.heading), or None."""
     from tqdm import tqdm  # only long loops show progress
 
     total = int(lengths.sum())
     h, w = pp.image_size
     labels = np.empty(total, np.uint8)
     depth = np.empty((total, pp.depth_bins), np.float16) if pp.depth_bins else None
+    heading = np.empty(total, np.float32) if pp.heading else None
     check_free_disk(out, total * (h * w + 17), f"preprocessing {total} frames at {h}x{w}")  # frames, labels, index
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / CLIP_FRAMES) as tmp:
@@ -206,6 +212,8 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: i
                     raise AvoidError(f"{Path(e['source']) / e['file']}: its depth scan has {ep['depth_scan_m'].shape[1]} "
                                      f"columns, fewer than preprocess.depth_bins={pp.depth_bins}; lower depth_bins")
                 depth[s:s + n] = pool_depth_scan(ep["depth_scan_m"], pp.depth_bins)
+            if heading is not None:
+                heading[s:s + n] = ep["poses"][:, 2]
 
         # Threads overlap reading one episode with converting another (numpy and OpenCV
         # release the GIL); each writes its own slice, so the result does not depend on order.
@@ -215,7 +223,7 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: i
                 pass
         frames.flush()
         frames = None  # release the memory map before the file is renamed
-    return labels, depth
+    return labels, depth, heading
 
 
 def _pilot_balance(kept: list[dict], starts, lengths, labels: np.ndarray) -> dict[str, dict]:

@@ -203,7 +203,7 @@ def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
             # its clip buffer sees every frame either way
             clip = clip_buffer.push(obs)
             if rng.random() >= rc.beta:
-                action = int(network.act(clip[None])[0])
+                action = int(network.act(clip[None], np.radians([info["heading_deg"]]))[0])
         if burst_left > 0:
             action = burst_cmd
         burst_left = max(0, burst_left - 1)

@@ -43,7 +43,7 @@ import torch
 import torch.nn.functional as F
 
 from avoidcli import CLASS_NAMES
-from avoidcli.config import Config, dump_config, to_dict
+from avoidcli.config import Config, ModelConfig, dump_config, from_dict, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import (
     CHECKPOINT_FORMAT,
@@ -225,7 +225,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     # the model (its weights drawn from the seed), the optimiser, and where a resumed run stood
     core, opt, dropouts = _model_and_optimiser(cfg, data, ranks)
     ck_path = out / CHECKPOINT
-    step, metrics = _restore(core, opt, tc, resume, ck_path, out, data_info)
+    step, metrics = _restore(core, opt, tc, resume, ck_path, out, data_info, cfg.model)
     if tc.channels_last:
         core = core.to(memory_format=core.memory_format)
     model = core  # what the step runs; ``core`` is the module whose weights are saved and evaluated
@@ -336,6 +336,9 @@ def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks):
     if tc.depth_weight > 0 and data.depth is None:
         raise AvoidError(f"train.depth_weight={tc.depth_weight} needs depth targets, and {data.folder} has none; "
                          "preprocess with preprocess.depth_bins=16 (say), or set train.depth_weight=0")
+    if cfg.model.heading_input and data.heading is None:
+        raise AvoidError(f"model.heading_input needs each frame's heading, and {data.folder} has none; "
+                         "preprocess with preprocess.heading=true, or set model.heading_input=false")
     depth_bins = data.depth_bins if tc.depth_weight > 0 else 0
     model = build_model(cfg.model, data.clip_length, data.image_size, depth_bins=depth_bins).to(ranks.device)
     dropouts = []
@@ -351,7 +354,8 @@ def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks):
     return model, opt, dropouts
 
 
-def _restore(model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: dict) -> tuple[int, list[dict]]:
+def _restore(model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: dict,
+             model_cfg: ModelConfig) -> tuple[int, list[dict]]:
     """The step and metrics a resumed run goes on from (its checkpoint's), or a warm start's weights."""
     if resume and ck_path.is_file():
         ck = load_checkpoint(ck_path)
@@ -363,6 +367,10 @@ def _restore(model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: 
     if tc.init_from:
         ck = load_checkpoint(tc.init_from)
         check_compatible(ck, data_info, Path(tc.init_from))
+        theirs = from_dict(ModelConfig, ck["model_config"], f"{tc.init_from}: model_config")
+        if theirs != model_cfg:  # other widths, family or inputs: its weights do not fit this network
+            raise AvoidError(f"{tc.init_from}: a network of another shape ({to_dict(theirs)}) than model ({to_dict(model_cfg)}); "
+                             "warm-start from a checkpoint of the same model section, or set train.init_from=''")
         model.load_state_dict(ck["model_state"])
     return 0, []
 
@@ -411,6 +419,7 @@ class _Loop:
         ranks, device = self.ranks, self.ranks.device
         x, y = self.batches.batch(step)
         depth = self.batches.last_depth if self.depth_weight > 0 else None
+        heading = self.batches.last_heading if getattr(self.core, "heading_input", False) else None
         if ranks.distributed:  # every rank drew the same global batch; each trains on its slice
             y_global = y.to(device)
             for d in self.dropouts:
@@ -418,12 +427,15 @@ class _Loop:
             x, y = x[ranks.rank::ranks.world_size], y[ranks.rank::ranks.world_size]
             if depth is not None:
                 depth = depth[ranks.rank::ranks.world_size]
+            if heading is not None:
+                heading = heading[ranks.rank::ranks.world_size]
         x = normalise(x.to(device, non_blocking=True), self.mean, self.std)
         y = y.to(device, non_blocking=True)
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last_3d)
         with torch.autocast(device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
-            logits, depth_pred = self.model(x, with_depth=True) if depth is not None else (self.model(x), None)
+            inputs = (x,) if heading is None else (x, heading.to(device, non_blocking=True))
+            logits, depth_pred = self.model(*inputs, with_depth=True) if depth is not None else (self.model(*inputs), None)
         if ranks.distributed:
             loss, share = rank_loss(logits, y, y_global, self.weights, ranks.world_size)
         else:
