@@ -246,6 +246,8 @@ class PreprocessConfig:
     depth_bins: int = 0  # > 0: keep each frame's depth scan (the renderer's distances per image column), min-pooled
     # into this many bins, as a privileged target for train.depth_weight; 0: none (the clips of before)
     heading: bool = False  # keep each frame's heading (from the episode's poses), the input of model.heading_input
+    passed_weight: float = 0.0  # the weight in the loss of a takeover file's network ticks (labelled with the
+    # network's own command, which the person let pass); 0: they are no clip's label, only its history (HG-DAgger)
 
     def __post_init__(self) -> None:
         _check(self.seed >= 0, "preprocess.seed", "must be >= 0")
@@ -254,6 +256,7 @@ class PreprocessConfig:
         _check(self.label_lag_ms >= 0, "preprocess.label_lag_ms", "must be >= 0 (labels move earlier in time, never later)")
         _check(all(4 <= s <= 512 for s in self.image_size), "image_size", "each side in [4, 512]")
         _check(0 <= self.depth_bins <= 512, "preprocess.depth_bins", "must lie in [0, 512] (0: no depth targets)")
+        _check(0 <= self.passed_weight <= 1, "preprocess.passed_weight", "must lie in [0, 1] (0: labels from the person only)")
 
 
 # ------------------------------------------------------------------------- model

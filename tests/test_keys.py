@@ -32,7 +32,12 @@ def test_commands_round_trip_through_keys():
 
 
 @pytest.mark.parametrize("text,match", [
-    ("avoid-keys 3\n", "line 1: expected the header 'avoid-keys 2'"),
+    ("avoid-keys 4\n", "line 1: expected the header 'avoid-keys 2'"),
+    ("avoid-keys 2\nworld w sha256:a\n0.5 takeover\n1 end\n", "line 3: 'takeover' events need the header 'avoid-keys 3'"),
+    ("avoid-keys 3\nworld w sha256:a\n0.5 takeover\n1 end\n", "takeover and handback events need a 'checkpoint"),
+    ("avoid-keys 3\nworld w sha256:a\ncheckpoint sha256:ab\n1 end\n", "line 3: expected 'checkpoint sha256:<64 hex>"),
+    ("avoid-keys 3\nworld w sha256:a\n0.5 noise up 3\n1 end\n", "line 3: expected '<time_s> noise left|right|straight"),
+    ("avoid-keys 3\nworld w sha256:a\n0.5 noise left 0\n1 end\n", "line 3: expected '<time_s> noise"),
     ("avoid-keys 2\nworld w sha256:a\nfingerprint sha256:ab ticks x sim sha256:c\n1 end\n", "line 3: expected 'fingerprint sha256:<hex> ticks <n>"),
     ("avoid-keys 2\nworld w sha256:a\npilot\n1 end\n", "line 3: expected 'pilot <text>'"),
     ("avoid-keys 1\nworld w sha256:a\n0.5 down up\n1 end\n", "line 3: expected '<time_s> down|up left|right'"),
@@ -44,6 +49,19 @@ def test_commands_round_trip_through_keys():
 def test_malformed_keys_name_the_line(text, match):
     with pytest.raises(KeysError, match=match):
         parse_keys(text, "bad.keys")
+
+
+def test_a_takeover_file_round_trips_and_schedules_control_and_noise_by_tick():
+    text = ("avoid-keys 3\nworld w sha256:abc\ncheckpoint sha256:" + "a" * 64 + " models/x.pt\n"
+            "0.000 down left\n0.200 takeover\n0.266 up left\n0.400 handback\n0.466 noise right 3\n1.000 end\n")
+    rec = parse_keys(text, "t.keys")
+    assert rec.version == 3 and rec.to_text() == text
+    commands, person, injected = rec.schedule(15.0)
+    assert commands.tolist()[:5] == [0, 0, 0, 0, 2]  # left held until 0.266 s (tick 4)
+    assert np.flatnonzero(person).tolist() == [3, 4, 5]  # from the takeover's tick to the hand-back's
+    assert np.flatnonzero(injected >= 0).tolist() == [7, 8, 9] and (injected[7:10] == 1).all()
+    plain = keys_from_commands(np.array([0, 0, 2], np.uint8), 15.0, "w", "abc")
+    assert plain.version == 2 and plain.schedule(15.0)[1].all()  # no network: the person flies throughout
 
 
 def test_example_file_parses():

@@ -42,6 +42,8 @@ class ClipData:
         # (F,) float32, the drone's heading at each frame (radians, 0 along the corridor, left positive);
         # None without preprocess.heading
         self.heading = self.index.get("heading_rad")
+        # (F,) float32 loss weight of each frame's label (takeover files); None: every label weighs 1
+        self.label_weight = self.index.get("label_weight")
         starts, lengths = self.index["episode_start"], self.index["episode_length"]
         self.frame_episode_start = np.repeat(starts, lengths)
 

@@ -15,7 +15,7 @@ from avoidcli.util.paths import MANIFEST
 EPISODE_FORMAT = "avoid.episode"
 
 
-EPISODE_VERSION = 2  # 2 adds depth_scan_m; version 1 files (without it) still load
+EPISODE_VERSION = 2  # 2 adds depth_scan_m, controller, is_intervention, labelled; version 1 files still load
 EPISODE_READS = (1, 2)
 
 
@@ -63,8 +63,9 @@ def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: 
         with np.load(io.BytesIO(data)) as z:
             meta = _checked_meta(z, path)
             out = {k: z[k] for k in ("frames", "labels", "actions", "poses", "clearance_m", "t_s")}
-            if "depth_scan_m" in z.files:  # version 2
-                out["depth_scan_m"] = z["depth_scan_m"]
+            for k in ("depth_scan_m", "controller", "is_intervention", "labelled"):  # version 2
+                if k in z.files:
+                    out[k] = z[k]
     except AvoidError:
         raise
     except Exception as e:  # a torn or foreign file: numpy and zipfile raise many kinds; --debug shows which

@@ -18,9 +18,23 @@ lines before the events::
     synthetic scripted human-like pilot ... # present when no person flew: what made the file
     fingerprint sha256:9a1c... ticks 431 sim sha256:77e0...
 
+Format ``avoid-keys 3`` (written for flights where a network flew too; 1 and 2 still load) adds
+a ``checkpoint`` line and three events::
+
+    checkpoint sha256:4be1... models/quick_vote.pt  # weights digest of the network that flew, its path then
+    3.133 takeover                          # the person takes control (HG-DAgger): keys fly from here
+    5.400 handback                          # control goes back to the network (a key, or idle time)
+    7.000 noise left 5                      # DART: left is flown for 5 ticks from here, whatever the
+                                            # person holds; the person's keys stay the labels
+
+Without a ``checkpoint`` line the person flies throughout, as in versions 1 and 2. With one, the
+network flies at the start and between a ``handback`` and the next ``takeover``; ``avoid record``
+recomputes its commands from the checkpoint (whose weights digest must match) and the
+fingerprint proves the replay is the flight.
+
 ``fingerprint`` is ``trajectory_fingerprint`` of the flight as it was flown (its poses, as
-float32, and its outcome) and ``sim`` the hash of the simulator parameters it was flown with
-(``sim_fingerprint``, the camera aside): ``avoid record`` checks both on replay and stops, naming the file, if
+float32, and its outcome; in version 3 with a network, also who flew each tick) and ``sim`` the hash of the simulator parameters it was flown with
+(``sim_fingerprint``, the camera aside, except where a network flew): ``avoid record`` checks both on replay and stops, naming the file, if
 the world, the simulator or its parameters no longer reproduce the flight.
 
 Times are seconds since the start of the flight, non-decreasing. At control tick
@@ -46,8 +60,11 @@ from avoidcli.config import to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import MAX_NUMBER_DIGITS, read_text
 
-KEYS_HEADER = "avoid-keys 2"
-READABLE_HEADERS = ("avoid-keys 1", "avoid-keys 2")
+KEYS_HEADER = "avoid-keys 2"  # what a person's own flight is written as (no network flew)
+KEYS_HEADER_NETWORK = "avoid-keys 3"  # a flight a network flew too (takeovers, hand-backs, injected noise)
+READABLE_HEADERS = ("avoid-keys 1", "avoid-keys 2", "avoid-keys 3")
+COMMAND_CODES = {"left": LEFT, "right": RIGHT, "straight": STRAIGHT}
+COMMAND_WORDS = {v: k for k, v in COMMAND_CODES.items()}
 KEY_CODES = {"left": LEFT, "right": RIGHT}
 MAX_FLIGHT_S = 24 * 3600.0  # a longer recording is a typo (and would be replayed tick by tick)
 
@@ -68,6 +85,28 @@ class KeyRecording:
     fingerprint: str = ""  # trajectory_fingerprint of the flight as flown ('' = not recorded)
     fingerprint_ticks: int = 0
     sim_sha256: str = ""  # sim_fingerprint of the parameters it was flown with
+    checkpoint_sha256: str = ""  # weights digest of the network that flew when the person did not ('' = none)
+    checkpoint_path: str = ""  # where that checkpoint was, as flown (a hint for replay; the digest decides)
+    control: tuple = ()  # (time_s, 'takeover'|'handback') events, in time order
+    noise: tuple = ()  # (time_s, command, ticks) injected bursts, in time order
+
+    @property
+    def version(self) -> int:
+        return 3 if (self.checkpoint_sha256 or self.control or self.noise) else 2
+
+    def schedule(self, rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per control tick: the person's command (``commands``), whether the person is in control
+        (with no checkpoint, always), and the injected command (-1 where none)."""
+        commands = self.commands(rate_hz)
+        n = len(commands)
+        person = np.full(n, not self.checkpoint_sha256, dtype=bool)
+        injected = np.full(n, -1, dtype=np.int64)
+        for t, kind in self.control:  # an event acts from the first tick at or after its time
+            person[event_tick(t, rate_hz):] = kind == "takeover"
+        for t, command, length in self.noise:
+            start = event_tick(t, rate_hz)
+            injected[start:start + length] = command
+        return commands, person, injected
 
     def commands(self, rate_hz: float) -> np.ndarray:
         """One command per control tick, from t=0 up to (not including) the end time."""
@@ -96,11 +135,23 @@ class KeyRecording:
             lines.append(f"pilot {self.pilot}")
         if self.synthetic:
             lines.append(f"synthetic {self.synthetic}")
+        if self.checkpoint_sha256:
+            lines.append(f"checkpoint sha256:{self.checkpoint_sha256} {self.checkpoint_path}".rstrip())
         if self.fingerprint:
             lines.append(f"fingerprint sha256:{self.fingerprint} ticks {self.fingerprint_ticks} sim sha256:{self.sim_sha256}")
-        lines += [f"{t:.3f} {kind} {key}" for t, kind, key in self.events]
+        if self.version == 3:
+            lines[0] = KEYS_HEADER_NETWORK
+        timed = ([(t, 0, f"{kind} {key}") for t, kind, key in self.events] + [(t, 1, kind) for t, kind in self.control]
+                 + [(t, 2, f"noise {COMMAND_WORDS[c]} {n}") for t, c, n in self.noise])
+        lines += [f"{t:.3f} {text}" for t, _, text in sorted(timed, key=lambda e: (e[0], e[1]))]
         lines.append(f"{self.end_s:.3f} end")
         return "\n".join(lines) + "\n"
+
+
+def event_tick(t: float, rate_hz: float) -> int:
+    """The first control tick at or after time ``t`` (writers floor times to the millisecond, at or
+    just before their tick; ``commands`` counts an event at ``i / rate_hz + 1e-9`` as happened)."""
+    return max(0, int(math.ceil(t * rate_hz - 1e-6)))
 
 
 def _clip(text: str, n: int = 60) -> str:
@@ -118,6 +169,9 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
     world_name = world_sha = None
     extra: dict = {}
     events: list[tuple[float, str, str]] = []
+    control: list[tuple[float, str]] = []
+    noise: list[tuple[float, int, int]] = []
+    version = READABLE_HEADERS.index(body[0][1]) + 1
     end_s = None
     last_t = 0.0
     for n, ln in body[1:]:
@@ -142,6 +196,12 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
                 raise KeysError(f"{source}: line {n}: expected 'fingerprint sha256:<hex> ticks <n> sim sha256:<hex>'")
             extra.update(fingerprint=parts[1][7:], fingerprint_ticks=int(parts[3]), sim_sha256=parts[5][7:])
             continue
+        if parts[0] == "checkpoint":
+            if version < 3 or len(parts) not in (2, 3) or not parts[1].startswith("sha256:") or len(parts[1]) != 71:
+                raise KeysError(f"{source}: line {n}: expected 'checkpoint sha256:<64 hex> [path]' in an "
+                                f"'{KEYS_HEADER_NETWORK}' file")
+            extra.update(checkpoint_sha256=parts[1][7:], checkpoint_path=parts[2] if len(parts) == 3 else "")
+            continue
         if end_s is not None:
             raise KeysError(f"{source}: line {n}: nothing may follow the 'end' line; remove it")
         try:
@@ -156,6 +216,19 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
         if parts[1:] == ["end"]:
             end_s = t
             continue
+        if parts[1] in ("takeover", "handback", "noise"):
+            if version < 3:
+                raise KeysError(f"{source}: line {n}: '{parts[1]}' events need the header '{KEYS_HEADER_NETWORK}'")
+            if parts[1] == "noise":
+                if len(parts) != 4 or parts[2] not in COMMAND_CODES or not parts[3].isdigit() or int(parts[3]) < 1:
+                    raise KeysError(f"{source}: line {n}: expected '<time_s> noise left|right|straight <ticks >= 1>', "
+                                    f"got {_clip(ln)!r}")
+                noise.append((t, COMMAND_CODES[parts[2]], int(parts[3])))
+            elif len(parts) != 2:
+                raise KeysError(f"{source}: line {n}: expected '<time_s> {parts[1]}', got {_clip(ln)!r}")
+            else:
+                control.append((t, parts[1]))
+            continue
         if len(parts) != 3 or parts[1] not in ("down", "up") or parts[2] not in KEY_CODES:
             raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right', got {_clip(ln)!r}")
         events.append((t, parts[1], parts[2]))
@@ -163,24 +236,30 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
         raise KeysError(f"{source}: no 'world <name> sha256:<hex>' line; add the world the keys were recorded in")
     if end_s is None:
         raise KeysError(f"{source}: line {len(lines)}: missing the final '<time_s> end' line; add it")
-    return KeyRecording(world_name, world_sha, events, end_s, source, **extra)
+    if control and "checkpoint_sha256" not in extra:
+        raise KeysError(f"{source}: takeover and handback events need a 'checkpoint sha256:<hex>' line (the network "
+                        "that flew); add it, or remove the events")
+    return KeyRecording(world_name, world_sha, events, end_s, source, control=tuple(control), noise=tuple(noise), **extra)
 
 
-def trajectory_fingerprint(poses: np.ndarray, outcome: str) -> str:
+def trajectory_fingerprint(poses: np.ndarray, outcome: str, controller: np.ndarray | None = None) -> str:
     """SHA-256 over a flight's poses (N, 3: x_m, y_m, heading_rad; as float32, as episode files
-    store them) and its outcome: equal fingerprints, the same flight."""
-
+    store them) and its outcome: equal fingerprints, the same flight. Where a network flew too
+    (version 3), also over who flew each tick (``controller``, uint8: 0 the person, 1 the network),
+    so that an edited takeover or hand-back is caught even where it left the path unchanged."""
     h = hashlib.sha256(np.ascontiguousarray(np.asarray(poses, np.float32).reshape(-1, 3)).tobytes())
     h.update(outcome.encode())
+    if controller is not None:
+        h.update(b"controller")
+        h.update(np.ascontiguousarray(np.asarray(controller, np.uint8)).tobytes())
     return h.hexdigest()
 
 
-def sim_fingerprint(sim) -> str:
+def sim_fingerprint(sim, with_camera: bool = False) -> str:
     """SHA-256 of the simulator parameters that shape a flight: the ``sim`` section without
-    its camera (the camera changes the pictures, never the trajectory)."""
-
-
-    params = {k: v for k, v in to_dict(sim).items() if k != "camera"}
+    its camera (the camera changes the pictures, never a person's trajectory); ``with_camera``
+    for flights a network flew too, whose commands depend on the pictures."""
+    params = {k: v for k, v in to_dict(sim).items() if with_camera or k != "camera"}
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()
 
 

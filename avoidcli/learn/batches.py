@@ -23,6 +23,7 @@ class Batches:
         self.data = data
         self.last_depth: torch.Tensor | None = None  # the depth targets of the last batch (clips with depth scans)
         self.last_heading: torch.Tensor | None = None  # the headings of the last batch (clips with headings)
+        self.last_weight: torch.Tensor | None = None  # the label weights of the last batch (None: all 1)
         self.seed = seed
         self.batch_size = batch_size
         self.flip = flip
@@ -65,6 +66,8 @@ class Batches:
             if heading is not None:  # and its heading mirrored: left is right
                 heading = torch.where(flip, -heading, heading)
         self.last_depth, self.last_heading = depth, heading
+        lw = self.data.label_weight
+        self.last_weight = torch.from_numpy(lw[ends].astype(np.float32)) if lw is not None else None
         if self.photometric is not None:
             g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 2]).integers(2**62)))
             x = photometric_augment(x, self.photometric, g)

@@ -17,6 +17,7 @@ deviation (kept in the checkpoint) into float (B, 1, T, H, W).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from pathlib import Path
@@ -27,7 +28,7 @@ import torch.nn as nn
 
 from avoidcli.config import ModelConfig, from_dict
 from avoidcli.errors import AvoidError
-from avoidcli.formats.checkpoint import load_checkpoint
+from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 from avoidcli.formats.header import read_json
 from avoidcli.util.fileio import sha256_file, write_json
 
@@ -240,6 +241,8 @@ class NetworkPolicy:
         # whether the network also reads the drone's heading (model.heading_input); callers pass it always
         self.heading_input = bool(getattr(model, "heading_input", False))
         self.checkpoint = ck
+        # what identifies the network that flies (not the file's bytes, which also hold metrics and paths)
+        self.weights_sha256 = ck.get("weights_sha256") or weights_digest(ck["model_state"])
 
     @torch.inference_mode()
     def logits(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> torch.Tensor:
@@ -297,6 +300,8 @@ class EnsemblePolicy:
         self.path, self.clip_length, self.image_size = str(path), first.clip_length, first.image_size
         self.checkpoint = {"step": [m.checkpoint["step"] for m in self.members],
                            "members": [m.path for m in self.members]}
+        # the vote is its members' weights, in order
+        self.weights_sha256 = hashlib.sha256("".join(m.weights_sha256 for m in self.members).encode()).hexdigest()
 
     @torch.inference_mode()
     def act(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> np.ndarray:

@@ -108,6 +108,11 @@ class ScriptedPilot:
         return terms
 
     def choose(self, x: float, y: float, heading_rad: float) -> int:
+        return int(self.first[int(np.argmin(self.costs(x, y, heading_rad)))])
+
+    def costs(self, x: float, y: float, heading_rad: float) -> np.ndarray:
+        """The cost of every candidate manoeuvre from this state (``self.first[k]`` is candidate k's
+        first command); a candidate that hits something costs >= 100."""
         # Every array below is computed exactly as the plain formula would (same operations,
         # same order): the constant terms are cached, never pre-summed, so the bits and the
         # choices do not change with the caching.
@@ -134,7 +139,7 @@ class ScriptedPilot:
         if any_hit.any():
             first_hit = np.where(any_hit, hit.argmax(axis=1), n_scored)
             cost = np.where(any_hit, 100.0 + 100.0 * (n_scored - first_hit) / n_scored, cost)
-        return int(self.first[int(np.argmin(cost))])
+        return cost
 
     def act(self, obs, info) -> int:
         self.last = self.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))

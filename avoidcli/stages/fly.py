@@ -27,7 +27,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +45,8 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import ENDED
 from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.world import load_world
+from avoidcli.learn.models import load_policy
+from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import AvoidEnv, Renderer, pb
 from avoidcli.sim.pilots import ScriptedPilot
 from avoidcli.util.fileio import write_text
@@ -85,6 +87,44 @@ class HumanlikePilot:
             else:
                 self.current = wanted
         return self.current
+
+
+class GatedHumanlikePilot:
+    """The human-like pilot watching a network fly, gated the way a person is (HG-DAgger's expert):
+    it takes over once it notices danger, ``reaction_ticks`` after it arose, and hands back after
+    ``clear_ticks`` ticks without danger with its keys released. Danger: the network's command is
+    clearly worse than the best manoeuvre by the scripted pilot's cost (by ``margin``: a hit costs
+    >= 100), or the clearance is below ``clearance_m``. In control it flies as ``HumanlikePilot``
+    (late, sometimes missed corrections). Seeded; its files say ``synthetic``."""
+
+    def __init__(self, world, cfg: Config, seed: int = 0, reaction_ticks: int = 4, margin: float = 50.0,
+                 clearance_m: float = 0.3, clear_ticks: int = 15):
+        self.hand = HumanlikePilot(world, cfg, seed, reaction_ticks)
+        self.judge = ScriptedPilot(world, cfg.sim, cfg.pilot)
+        self.reaction_ticks, self.margin, self.clearance_m, self.clear_ticks = reaction_ticks, margin, clearance_m, clear_ticks
+        self.danger: list[bool] = []
+        self.in_control, self.clear = False, 0
+
+    @property
+    def description(self) -> str:
+        return (f"humanlike pilot gating a network: takes over {self.reaction_ticks} ticks after the network's command "
+                f"costs {self.margin:g} more than the best (scripted cost) or clearance < {self.clearance_m:g} m, "
+                f"hands back after {self.clear_ticks} clear ticks; in control: {self.hand.description}")
+
+    def act(self, info: dict, network_command: int) -> tuple[bool, int]:
+        """Whether it is in control after this tick's look, and the key it holds (straight when not in control)."""
+        key = self.hand.act(info)  # what it would steer now (its lag included), watched or not
+        costs = self.judge.costs(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
+        worse = costs[self.judge.first == network_command].min() - costs.min()
+        self.danger.append(bool(worse > self.margin or info["clearance_m"] < self.clearance_m))
+        noticed = len(self.danger) > self.reaction_ticks and self.danger[-1 - self.reaction_ticks]
+        if not self.in_control:
+            self.in_control, self.clear = noticed, 0
+        else:
+            self.clear = 0 if self.danger[-1] else self.clear + 1
+            if self.clear >= self.clear_ticks and key == STRAIGHT:
+                self.in_control = False
+        return self.in_control, key if self.in_control else STRAIGHT
 
 
 class FrontEnd:
@@ -261,6 +301,10 @@ class FlyOptions:
     countdown_s: int = 3
     hold_ms: float = 150.0  # the terminal front end: a key counts as held this long after its last repeat
     on_crash: str = "ask"  # ask (r restarts, q saves) or save
+    checkpoint: str = ""  # a network flies; the person takes over by steering, hands back with n or by idling
+    handback_idle_s: float = 1.5  # with a checkpoint: control goes back to the network after this long without a key
+    noise_prob: float = 0.0  # DART: chance per tick, while the person flies, that a burst of a random command starts
+    noise_ticks: tuple = (3, 8)  # a burst's length in ticks, drawn in this range
 
     def __post_init__(self) -> None:
         if self.synthetic not in (None, "humanlike"):
@@ -276,6 +320,12 @@ class FlyOptions:
                              "or pass --synthetic humanlike --front-end none")
         if self.on_crash not in ("ask", "save"):
             raise AvoidError(f"--on-crash {self.on_crash}: unknown; choose ask (r restarts, q saves) or save")
+        if self.checkpoint and not Path(self.checkpoint).is_file():
+            raise AvoidError(f"--checkpoint {self.checkpoint}: not found; pass a trained checkpoint (.pt) or ensemble (.json)")
+        if not 0 <= self.noise_prob < 1 or not 1 <= self.noise_ticks[0] <= self.noise_ticks[1]:
+            raise AvoidError(f"--noise {self.noise_prob}: must lie in [0, 1), with burst lengths 1 <= lo <= hi")
+        if self.handback_idle_s <= 0:
+            raise AvoidError(f"--handback-idle {self.handback_idle_s}: must be > 0 seconds")
         if self.slowmo <= 0:
             raise AvoidError(f"--slowmo {self.slowmo}: must be > 0 (2 = half speed, 0.5 = double speed)")
 
@@ -289,71 +339,150 @@ def run(cfg: Config, world_path: str | Path, out: str | Path, options: FlyOption
     env = AvoidEnv(world, cfg.sim)
     front = opts.front_end
     ui = TerminalFrontEnd(opts.hold_ms) if front == "terminal" else WindowFrontEnd(world, cfg.sim) if front == "window" else None
+    network = load_policy(opts.checkpoint, threads=1) if opts.checkpoint else None  # one thread: replay's arithmetic
     try:
         if ui:
             ui.__enter__()
-        commands, poses, outcome, pilot = _fly_attempts(env, world, cfg, opts, ui)
+        trace, pilot = _fly_attempts(env, world, cfg, opts, ui, network)
     finally:
         if ui:
             ui.__exit__(None, None, None)
         env.close()
-    return _write_keys(out, cfg, world, opts, commands, poses, outcome, pilot)
+    return _write_keys(out, cfg, world, opts, trace, pilot, network)
 
 
-def _fly_attempts(env, world, cfg: Config, opts: FlyOptions, ui):
-    """Attempts until one is kept (a crash with on_crash 'ask' offers a restart): its commands,
-    poses and outcome, and the synthetic pilot that flew it (None for a person)."""
+@dataclass
+class FlightTrace:
+    """One attempt, tick by tick: the keys held, what flew, the poses, and the control and noise events."""
+
+    keys: list = field(default_factory=list)  # the key the person (or stand-in) held: their command
+    flown: list = field(default_factory=list)
+    poses: list = field(default_factory=list)
+    control: list = field(default_factory=list)  # (tick, 'takeover'|'handback')
+    noise: list = field(default_factory=list)  # (tick, command, ticks)
+    outcome: str = "flying"
+    person: list = field(default_factory=list)  # whether the person (or stand-in) was in control, per tick
+
+    @property
+    def person_ticks(self) -> int:
+        return int(sum(self.person))
+
+
+def _fly_attempts(env, world, cfg: Config, opts: FlyOptions, ui, network):
+    """Attempts until one is kept (a crash with on_crash 'ask' offers a restart): its trace and
+    the synthetic pilot that flew it (None for a person)."""
     while True:
-        commands, poses, outcome, pilot = _fly_once(env, world, cfg, opts, ui)
-        if ui and outcome == "crash" and opts.on_crash == "ask":
+        trace, pilot = _fly_once(env, world, cfg, opts, ui, network)
+        if ui and trace.outcome == "crash" and opts.on_crash == "ask":
             ui.message("crashed: r to restart, q to save this flight and quit")
             if ui.wait_for("rq") == "r":
                 continue
-        return commands, poses, outcome, pilot
+        return trace, pilot
 
 
-def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui):
+def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
+    """One attempt. Without a network the person (or the synthetic pilot) flies throughout. With
+    one, the network flies until the person steers (a takeover), and again after the hand-back key
+    (n) or ``handback_idle_s`` without a steering key; the stand-in decides both itself. With
+    ``noise_prob``, bursts of a random command are flown while the person is in control (DART):
+    the person's keys, reacting to them, stay the labels."""
     dt = 1.0 / cfg.sim.control_hz
     obs, info = env.reset(seed=0)
-    pilot = HumanlikePilot(world, cfg, opts.seed) if opts.synthetic else None
-    commands, poses = [], []
+    if opts.synthetic:
+        pilot = GatedHumanlikePilot(world, cfg, opts.seed) if network is not None else HumanlikePilot(world, cfg, opts.seed)
+    else:
+        pilot = None
+    buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
+    noise_rng = np.random.default_rng([opts.seed, 1])
+    burst_left, burst_cmd = 0, STRAIGHT
+    person = network is None
+    last_key_tick = -1
+    trace = FlightTrace()
     if ui:
         for n in range(opts.countdown_s, 0, -1):
-            ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, q: quit)")
+            ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, "
+                    f"{'n: hand back, ' if network is not None else ''}q: quit)")
             time.sleep(1.0)
     t_wall = time.perf_counter()
     while True:
+        tick = len(trace.flown)
+        net_cmd = None
+        if network is not None:  # the network sees every frame, flying or not
+            net_cmd = int(network.act(buffer.push(obs)[None], np.radians([info["heading_deg"]]))[0])
         if ui:
             keys = ui.read()
             if ui.pressed(keys, "q"):
-                return commands, poses, ENDED, pilot
-            cmd = ui.command_now(keys, len(commands) * dt)
+                trace.outcome = ENDED
+                return trace, pilot
+            key = ui.command_now(keys, tick * dt)
+            if key != STRAIGHT:
+                last_key_tick = tick
+            if network is not None:
+                if not person and key != STRAIGHT:
+                    person = True
+                    trace.control.append((tick, "takeover"))
+                elif person and (ui.pressed(keys, "n") or (tick - last_key_tick) * dt >= opts.handback_idle_s):
+                    person = False
+                    trace.control.append((tick, "handback"))
+        elif network is not None:
+            in_control, key = pilot.act(info, net_cmd)
+            if in_control != person:
+                person = in_control
+                trace.control.append((tick, "takeover" if person else "handback"))
         else:
-            cmd = pilot.act(info)
-        commands.append(cmd)
-        poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
+            key = pilot.act(info)
+        if person and burst_left == 0 and opts.noise_prob > 0 and noise_rng.random() < opts.noise_prob:
+            burst_left = int(noise_rng.integers(opts.noise_ticks[0], opts.noise_ticks[1] + 1))
+            burst_cmd = int(noise_rng.integers(3))
+            trace.noise.append((tick, burst_cmd, burst_left))
+        cmd = burst_cmd if burst_left > 0 else (key if person else net_cmd)
+        burst_left = max(0, burst_left - 1)
+        trace.keys.append(key)
+        trace.flown.append(cmd)
+        trace.person.append(person)
+        trace.poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
         obs, _, terminated, truncated, info = env.step(cmd)
         if ui:
+            who = "" if network is None else f"  [{'YOU' if person else 'network'} flying; network says {COMMAND_NAMES[net_cmd]}]"
             ui.draw(obs, env.flight.pose,
                     f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
-                    f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m")
+                    f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m{who}")
             t_wall += dt * opts.slowmo  # paced in wall time; the file keeps simulation time
             time.sleep(max(0.0, t_wall - time.perf_counter()))
         if terminated or truncated:
-            return commands, poses, info["outcome"], pilot
+            trace.outcome = info["outcome"]
+            return trace, pilot
 
 
-def _write_keys(out, cfg: Config, world, opts: FlyOptions, commands, poses, outcome, pilot) -> dict:
-    """The flight as a keystroke file, with who flew it and the fingerprint replay checks."""
+def _tick_time(tick: int, rate_hz: float) -> float:
+    """A tick's event time in the file: at or just before the tick, never after (as keys_from_commands)."""
+    return math.floor(tick / rate_hz * 1000) / 1000
+
+
+def _write_keys(out, cfg: Config, world, opts: FlyOptions, trace: FlightTrace, pilot, network) -> dict:
+    """The flight as a keystroke file, with who flew it, the network that flew beside them, and
+    the fingerprint replay checks."""
     synthetic = opts.synthetic
-    rec = keys_from_commands(np.array(commands, np.uint8), cfg.sim.control_hz, world.name, world.sha256)
+    rate = cfg.sim.control_hz
+    rec = keys_from_commands(np.array(trace.keys, np.uint8), rate, world.name, world.sha256)
     rec.pilot = opts.pilot_name or (f"synthetic-{synthetic}" if synthetic else "")
     rec.synthetic = pilot.description if synthetic else ""
-    rec.fingerprint = trajectory_fingerprint(np.array(poses, np.float32), outcome)
-    rec.fingerprint_ticks = len(poses)
-    rec.sim_sha256 = sim_fingerprint(cfg.sim)
+    controller = (~np.array(trace.person, bool)).astype(np.uint8) if network is not None else None
+    rec.fingerprint = trajectory_fingerprint(np.array(trace.poses, np.float32), trace.outcome, controller)
+    rec.fingerprint_ticks = len(trace.poses)
+    rec.sim_sha256 = sim_fingerprint(cfg.sim, with_camera=network is not None)
+    if network is not None:
+        rec.checkpoint_sha256 = network.weights_sha256
+        rec.checkpoint_path = str(opts.checkpoint)
+    rec.control = tuple((_tick_time(t, rate), kind) for t, kind in trace.control)
+    rec.noise = tuple((_tick_time(t, rate), c, n) for t, c, n in trace.noise)
+    takeovers = sum(kind == "takeover" for _, kind in trace.control)
     note = (f"Flown with 'avoid fly' ({'synthetic: ' + rec.synthetic if synthetic else 'a person at the keyboard'}), "
-            f"outcome {outcome} after {len(poses)} ticks.")
+            f"outcome {trace.outcome} after {len(trace.poses)} ticks"
+            + (f"; the network flew, {takeovers} takeovers, {trace.person_ticks} ticks in the person's hands"
+               if network is not None else "") + (f"; {len(trace.noise)} noise bursts" if trace.noise else "") + ".")
     write_text(out, rec.to_text(note))
-    return {"out": str(out), "world": world.name, "ticks": len(poses), "outcome": outcome, "events": len(rec.events),
-            "pilot": rec.pilot, "synthetic": rec.synthetic, "fingerprint": rec.fingerprint}
+    return {"out": str(out), "world": world.name, "ticks": len(trace.poses), "outcome": trace.outcome,
+            "events": len(rec.events), "pilot": rec.pilot, "synthetic": rec.synthetic, "fingerprint": rec.fingerprint,
+            "takeovers": takeovers, "person_ticks": trace.person_ticks, "key_ticks": int(np.count_nonzero(
+                np.array(trace.keys) != STRAIGHT)), "noise_bursts": len(trace.noise)}

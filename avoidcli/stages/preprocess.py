@@ -33,6 +33,10 @@ Writes into the output folder::
                                  episode's depth_scan_m, columns min-pooled into D bins, left to right)
     heading_rad     float32 (F,)    with preprocess.heading only (meta.json version 2, heading: true):
                                  the drone's heading at each frame, from the episode's poses
+    label_weight    float32 (F,)    where some frame's label is not the labeller's (takeover files'
+                                 network ticks; meta.json version 2, label_weights: true): 1, or
+                                 preprocess.passed_weight for those frames; a frame of weight 0 ends
+                                 no clip (it is only history), the others weigh their clip's loss
 
 Clip ``e`` is frames ``e-T+1 .. e`` of its episode, labelled with ``labels[e]``; where
 that reaches before the episode's first frame, the first frame is repeated (a drone
@@ -105,13 +109,17 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     total = int(lengths.sum())
     lag_ticks = int(round(pp.label_lag_ms / 1000.0 * cfg.sim.control_hz))
-    labels, depth, heading = _write_frames(out, kept, starts, lengths, pp, lag_ticks, progress)
+    labels, depth, heading, labelled = _write_frames(out, kept, starts, lengths, pp, lag_ticks, progress)
     if pp.split == "clip":  # every clip on its own: the leaky split, for comparison only
         frame_split = (np.random.default_rng([pp.seed, 7]).random(total) < pp.test_fraction).astype(np.uint8)
         split = np.full(len(kept), 2, np.uint8)  # 2: the episode's clips are on both sides
     else:
         frame_split = np.repeat(split, lengths)
     all_ends = np.arange(total, dtype=np.int64)
+    label_weight = None
+    if not labelled.all():  # takeover files: the person's ticks are the labels, the network's weigh passed_weight
+        label_weight = np.where(labelled, 1.0, pp.passed_weight).astype(np.float32)
+        frame_split = np.where(label_weight > 0, frame_split, 255)  # weight 0: history only, no clip ends there
     index = {"episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
              "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1]}
     extra = {}  # the optional per-frame arrays of version 2, named in meta.json
@@ -119,6 +127,8 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
         index["depth_scan"], extra["depth_bins"] = depth, pp.depth_bins
     if heading is not None:
         index["heading_rad"], extra["heading"] = heading, True
+    if label_weight is not None:
+        index["label_weight"], extra["label_weights"] = label_weight, True
     save_npz(out / CLIP_INDEX, index)
     meta = {
         "format": CLIPS_FORMAT, "version": CLIPS_VERSION_EXTRA if extra else CLIPS_VERSION, **extra,
@@ -190,6 +200,7 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: i
     labels = np.empty(total, np.uint8)
     depth = np.empty((total, pp.depth_bins), np.float16) if pp.depth_bins else None
     heading = np.empty(total, np.float32) if pp.heading else None
+    labelled = np.ones(total, bool)  # whether each frame's label is the labeller's (episode v2's labelled)
     check_free_disk(out, total * (h * w + 17), f"preprocessing {total} frames at {h}x{w}")  # frames, labels, index
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / CLIP_FRAMES) as tmp:
@@ -214,6 +225,8 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: i
                 depth[s:s + n] = pool_depth_scan(ep["depth_scan_m"], pp.depth_bins)
             if heading is not None:
                 heading[s:s + n] = ep["poses"][:, 2]
+            if "labelled" in ep:
+                labelled[s:s + n] = ep["labelled"]
 
         # Threads overlap reading one episode with converting another (numpy and OpenCV
         # release the GIL); each writes its own slice, so the result does not depend on order.
@@ -223,7 +236,7 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: i
                 pass
         frames.flush()
         frames = None  # release the memory map before the file is renamed
-    return labels, depth, heading
+    return labels, depth, heading, labelled
 
 
 def _pilot_balance(kept: list[dict], starts, lengths, labels: np.ndarray) -> dict[str, dict]:

@@ -23,8 +23,14 @@ Episode file, format ``avoid.episode`` version 2 (uncompressed ``.npz``; N ticks
     depth_scan_m float32 (N, W)        per image column, the distance along the camera's axis to the
                                        nearest surface in the two middle rows, from the renderer's
                                        z-buffer (``Renderer.depth_scan``): a privileged training
-                                       target (train.depth_weight), never a policy's input. New in
-                                       version 2; version 1 files (without it) still load
+                                       target (train.depth_weight), never a policy's input
+    controller   uint8   (N,)          who flew the tick: 0 the pilot (scripted, keys: a person or the
+                                       stand-in), 1 the network (DAgger, or a takeover file's network)
+    is_intervention bool (N,)          the person had taken over from the network (HG-DAgger ticks)
+    labelled     bool    (N,)          the label is the labeller's; false on a takeover file's network
+                                       ticks, whose label is the network's own command the person let
+                                       pass (preprocess.passed_weight decides what they count)
+    The last four are new in version 2; version 1 files (without them) still load.
     meta         str     ()            JSON: format, version, index, seed, world, world_sha256,
                                        pilot, labeller, outcome, length, spec_sha256
 
@@ -61,7 +67,7 @@ from avoidcli.formats.episode import (
 from avoidcli.formats.keys import expand_keys_sources, load_keys, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.shards import collect
 from avoidcli.formats.world import load_world, load_worlds
-from avoidcli.learn.models import NetworkPolicy
+from avoidcli.learn.models import load_policy
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import AvoidEnv
 from avoidcli.sim.pilots import KeysPilot, ScriptedPilot
@@ -129,7 +135,7 @@ def _network(checkpoint: str):
         if mp.current_process().name != "MainProcess":
             torch.set_num_threads(1)  # workers share the cores: one thread each
         _NETWORKS.clear()
-        _NETWORKS[checkpoint] = NetworkPolicy(checkpoint)
+        _NETWORKS[checkpoint] = load_policy(checkpoint)
     return _NETWORKS[checkpoint]
 
 
@@ -146,13 +152,18 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     pilot, options, keys, network = _pilot_for(spec, cfg, env.world)
     pilot.reset()
     obs, info = env.reset(seed=int(rng.integers(2**31)), options=options)
-    trace, outcome, info = _fly(env, obs, info, pilot, network, cfg.record, rng)
+    if keys is not None and keys.version == 3:  # a network flew too, or noise was injected: replayed as flown
+        trace, outcome, info = _fly_takeovers(env, obs, info, keys, network)
+    else:
+        trace, outcome, info = _fly(env, obs, info, pilot, network, cfg.record, rng)
     if keys is not None and keys.fingerprint:
-        got = trajectory_fingerprint(np.array(trace["poses"], np.float32), outcome)
+        got = trajectory_fingerprint(np.array(trace["poses"], np.float32), outcome,
+                                     np.array(trace["controller"], np.uint8) if keys.checkpoint_sha256 else None)
         if got != keys.fingerprint:
             raise AvoidError(f"{spec.keys_file}: the replay does not reproduce the recorded flight ({len(trace['poses'])} "
                              f"ticks, fingerprint {got[:12]}...; recorded: {keys.fingerprint_ticks} ticks, "
-                             f"{keys.fingerprint[:12]}...); the world or the simulator changed since it was flown: fly it again")
+                             f"{keys.fingerprint[:12]}...); the file was edited, or the world, the simulator or the "
+                             "network changed since it was flown: fly it again")
     return _write_episode(spec, cfg, env.world, trace, outcome, info, keys, out_dir)
 
 
@@ -168,16 +179,33 @@ def _env_for(spec: EpisodeSpec, cfg: Config) -> AvoidEnv:
     return env
 
 
+def _takeover_network(keys, cfg: Config, keys_file: str):
+    """The network a version-3 keystroke file was flown with (record.checkpoint, else the path the
+    file names), refused unless its weights are the ones the file names; None where none flew."""
+    if not keys.checkpoint_sha256:
+        return None
+    path = cfg.record.checkpoint or keys.checkpoint_path
+    if not path or not Path(path).is_file():
+        raise AvoidError(f"{keys_file}: was flown with a network ({keys.checkpoint_path or 'path not recorded'}, weights "
+                         f"sha256 {keys.checkpoint_sha256[:12]}...) that is not here; pass it with --set record.checkpoint=PATH")
+    network = _network(path)
+    if network.weights_sha256 != keys.checkpoint_sha256:
+        raise AvoidError(f"{keys_file}: was flown with the network of weights sha256 {keys.checkpoint_sha256[:12]}..., "
+                         f"{path} holds {network.weights_sha256[:12]}...; replay it with the checkpoint it was flown with")
+    return network
+
+
 def _pilot_for(spec: EpisodeSpec, cfg: Config, world):
     """Who labels (and flies, unless noise or a network does): the pilot, its reset options,
     the keystroke recording it replays (or None) and the network that flies (or None)."""
     if spec.pilot == "keys":
         keys = load_keys(spec.keys_file)
-        if keys.sim_sha256 and keys.sim_sha256 != sim_fingerprint(cfg.sim):
+        ours = sim_fingerprint(cfg.sim, with_camera=bool(keys.checkpoint_sha256))  # a network's commands need its camera
+        if keys.sim_sha256 and keys.sim_sha256 != ours:
             raise AvoidError(f"{spec.keys_file}: flown with other simulator parameters (sim section sha256 "
-                             f"{keys.sim_sha256[:12]}...) than this config's ({sim_fingerprint(cfg.sim)[:12]}...); "
-                             "record with the sim settings it was flown with, or fly it again")
-        return KeysPilot(keys, cfg.sim), {}, keys, None
+                             f"{keys.sim_sha256[:12]}...{', camera included' if keys.checkpoint_sha256 else ''}) than "
+                             f"this config's ({ours[:12]}...); record with the sim settings it was flown with, or fly it again")
+        return KeysPilot(keys, cfg.sim), {}, keys, _takeover_network(keys, cfg, spec.keys_file)
     network = _network(cfg.record.checkpoint) if spec.pilot == "network" else None
     options = {"jitter": (cfg.record.start_jitter_y_m, cfg.record.start_jitter_heading_deg)}
     return ScriptedPilot(world, cfg.sim, cfg.pilot), options, None, network
@@ -187,7 +215,7 @@ def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
     """The flight, tick by tick: each frame with the pilot's label and the command flown."""
     clip_buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
     burst_left, burst_cmd = 0, STRAIGHT
-    trace = {k: [] for k in ("frames", "labels", "actions", "poses", "clear", "times", "depth")}
+    trace = {k: [] for k in TRACE_KEYS}
     while True:
         label = pilot.act(obs, info)
         if label is None:  # a keystroke recording ended
@@ -197,23 +225,62 @@ def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
         if burst_left == 0 and rc.noise.burst_prob > 0 and rng.random() < rc.noise.burst_prob:
             burst_left = int(rng.integers(rc.noise.burst_ticks[0], rc.noise.burst_ticks[1] + 1))
             burst_cmd = int(rng.integers(3))
-        action = label
+        action, controller = label, PILOT
         if network is not None:
             # DAgger: the network flies (the pilot with chance beta), the pilot labels every frame;
             # its clip buffer sees every frame either way
             clip = clip_buffer.push(obs)
             if rng.random() >= rc.beta:
-                action = int(network.act(clip[None], np.radians([info["heading_deg"]]))[0])
+                action, controller = int(network.act(clip[None], np.radians([info["heading_deg"]]))[0]), NETWORK
         if burst_left > 0:
             action = burst_cmd
         burst_left = max(0, burst_left - 1)
-        for k, v in (("frames", obs), ("labels", label), ("actions", action), ("clear", info["clearance_m"]),
-                     ("poses", (info["x_m"], info["y_m"], np.radians(info["heading_deg"]))), ("times", info["t_s"]),
-                     ("depth", env.depth_scan())):
-            trace[k].append(v)
+        _append(trace, env, obs, info, label, action, controller, intervention=False, labelled=True)
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             return trace, info["outcome"], info
+
+
+def _fly_takeovers(env, obs, info, keys, network) -> tuple[dict, str, dict]:
+    """A keystroke file of version 3 replayed: where the person was in control their keys fly and
+    label; elsewhere the network flies (its commands recomputed from the checkpoint, on one thread
+    as when flown) and its command is the frame's label, marked as not the labeller's; injected
+    noise flies over either, the controller's command staying the label (DART)."""
+    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
+
+    commands, person, injected = keys.schedule(env.sim.control_hz)
+    buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
+    trace = {k: [] for k in TRACE_KEYS}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as `avoid fly` flew it: the same arithmetic, the same commands
+    try:
+        while True:
+            i = len(trace["labels"])
+            if i >= len(commands):
+                return trace, ENDED, info
+            net = int(network.act(buffer.push(obs)[None], np.radians([info["heading_deg"]]))[0]) if network else None
+            label = int(commands[i]) if person[i] else net
+            action = int(injected[i]) if injected[i] >= 0 else label
+            _append(trace, env, obs, info, label, action, PILOT if person[i] else NETWORK,
+                    intervention=bool(person[i] and network is not None), labelled=bool(person[i]))
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                return trace, info["outcome"], info
+    finally:
+        torch.set_num_threads(threads)
+
+
+TRACE_KEYS = ("frames", "labels", "actions", "poses", "clear", "times", "depth", "controller", "intervention", "labelled")
+PILOT, NETWORK = 0, 1  # who flew a tick (the episode's controller array)
+
+
+def _append(trace: dict, env, obs, info, label: int, action: int, controller: int, intervention: bool,
+            labelled: bool) -> None:
+    for k, v in (("frames", obs), ("labels", label), ("actions", action), ("clear", info["clearance_m"]),
+                 ("poses", (info["x_m"], info["y_m"], np.radians(info["heading_deg"]))), ("times", info["t_s"]),
+                 ("depth", env.depth_scan()), ("controller", controller), ("intervention", intervention),
+                 ("labelled", labelled)):
+        trace[k].append(v)
 
 
 def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: str, info: dict, keys, out_dir) -> dict:
@@ -236,7 +303,9 @@ def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: 
         "labels": np.array(labels, np.uint8), "actions": np.array(actions, np.uint8),
         "poses": np.array(trace["poses"], np.float32).reshape(-1, 3), "clearance_m": np.array(trace["clear"], np.float32),
         "t_s": np.array(trace["times"], np.float32),
-        "depth_scan_m": np.array(trace["depth"], np.float32).reshape(-1, cam.width), "meta": np.array(json.dumps(meta)),
+        "depth_scan_m": np.array(trace["depth"], np.float32).reshape(-1, cam.width),
+        "controller": np.array(trace["controller"], np.uint8), "is_intervention": np.array(trace["intervention"], bool),
+        "labelled": np.array(trace["labelled"], bool), "meta": np.array(json.dumps(meta)),
     })
     return _row(meta, path)
 

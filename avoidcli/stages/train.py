@@ -120,8 +120,20 @@ def shard_dropout(model: torch.nn.Module, rank: int, world_size: int) -> list[Gl
     return swapped
 
 
+def weighted_loss(logits: torch.Tensor, y: torch.Tensor, weights: torch.Tensor | None,
+                  label_weight: torch.Tensor | None) -> torch.Tensor:
+    """Cross-entropy with class ``weights`` and each clip's ``label_weight`` (takeover files' network
+    ticks weigh preprocess.passed_weight): ``sum_i s_i w[y_i] ce_i / sum_i s_i w[y_i]``."""
+    if label_weight is None:
+        return F.cross_entropy(logits.float(), y, weight=weights)
+    terms = F.cross_entropy(logits.float(), y, weight=weights, reduction="none")  # w[y_i] ce_i
+    norm = (weights[y] if weights is not None else torch.ones_like(label_weight)) * label_weight
+    return (terms * label_weight).sum() / norm.sum().clamp_min(1e-12)
+
+
 def rank_loss(logits: torch.Tensor, y: torch.Tensor, y_global: torch.Tensor, weights: torch.Tensor | None,
-              world_size: int) -> tuple[torch.Tensor, torch.Tensor]:
+              world_size: int, label_weight: torch.Tensor | None = None,
+              label_weight_global: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """This rank's loss, scaled so that DDP's mean of the ranks' gradients is the gradient of
     the one-process loss on the global batch; and this rank's share of that loss.
 
@@ -131,7 +143,14 @@ def rank_loss(logits: torch.Tensor, y: torch.Tensor, y_global: torch.Tensor, wei
     so the shares add up to the one-process loss for every loss option and every split of
     the batch, even or not; DDP divides the summed gradients by ``world_size``, which the
     scale undoes. Normalising by the slice's own weight sum would weigh the ranks' clips
-    unequally whenever their class mixes differ."""
+    unequally whenever their class mixes differ. Label weights (``label_weight``, and the global
+    batch's) multiply each clip's terms, in the sum and in the normaliser alike."""
+    if label_weight is not None:
+        cw = weights[y_global] if weights is not None else torch.ones_like(label_weight_global)
+        total = (cw * label_weight_global).sum()
+        terms = F.cross_entropy(logits.float(), y, weight=weights, reduction="none") * label_weight
+        share = terms.sum() / total
+        return share * world_size, share
     total = weights[y_global].sum() if weights is not None else torch.tensor(float(len(y_global)), device=logits.device)
     share = F.cross_entropy(logits.float(), y, weight=weights, reduction="sum") / total
     return share * world_size, share
@@ -420,6 +439,8 @@ class _Loop:
         x, y = self.batches.batch(step)
         depth = self.batches.last_depth if self.depth_weight > 0 else None
         heading = self.batches.last_heading if getattr(self.core, "heading_input", False) else None
+        label_weight = self.batches.last_weight
+        lw_global = label_weight.to(device) if label_weight is not None else None
         if ranks.distributed:  # every rank drew the same global batch; each trains on its slice
             y_global = y.to(device)
             for d in self.dropouts:
@@ -429,6 +450,8 @@ class _Loop:
                 depth = depth[ranks.rank::ranks.world_size]
             if heading is not None:
                 heading = heading[ranks.rank::ranks.world_size]
+            if label_weight is not None:
+                label_weight = label_weight[ranks.rank::ranks.world_size]
         x = normalise(x.to(device, non_blocking=True), self.mean, self.std)
         y = y.to(device, non_blocking=True)
         if self.channels_last:
@@ -437,9 +460,10 @@ class _Loop:
             inputs = (x,) if heading is None else (x, heading.to(device, non_blocking=True))
             logits, depth_pred = self.model(*inputs, with_depth=True) if depth is not None else (self.model(*inputs), None)
         if ranks.distributed:
-            loss, share = rank_loss(logits, y, y_global, self.weights, ranks.world_size)
+            loss, share = rank_loss(logits, y, y_global, self.weights, ranks.world_size,
+                                    label_weight.to(device) if label_weight is not None else None, lw_global)
         else:
-            loss = share = F.cross_entropy(logits.float(), y, weight=self.weights)
+            loss = share = weighted_loss(logits, y, self.weights, lw_global)
         if depth_pred is not None:
             # the auxiliary target: smooth L1 on log metres, a mean over this process's clips and bins
             # (under DDP each rank's slice mean; DDP averages the ranks' gradients)
