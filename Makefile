@@ -36,21 +36,14 @@ paper-studies: setup
 	$(AVOID) suite --from-run $(PAPER_DIR) --checkpoint $(SUITE_CHECKPOINT) --label quick_vote --out $(PAPER_DIR)/suite-test --no-progress
 	$(AVOID) results --run $(PAPER_DIR) --out docs/RESULTS.md
 
-# The pipeline on keystroke files alone: the synthetic human-like pilot (clearly labelled as
-# such in every file) flies each train arena 5 times, record replays the files (checking
-# each flight's fingerprint), preprocess shifts labels for the pilot's 4-tick (267 ms) lag,
-# then train and eval as usual. Results: docs/HUMAN.md.
+# The human path (configs/human.yaml): the person's stand-in, the gated human-like pilot, flies
+# every demonstration in real time as keystroke files that record replays (each file marked
+# synthetic): plain behaviour cloning from its flights, then DART noise while it flies, then
+# HG-DAgger rounds where the network flies and it takes over. report.md gives each round's
+# success beside what it cost the person (minutes watched, ticks at the keys, takeovers).
 HUMAN_DIR ?= runs/human
 human: setup
-	$(AVOID) gen-world --set run_dir=$(HUMAN_DIR)
-	mkdir -p $(HUMAN_DIR)/keys
-	for w in $(HUMAN_DIR)/worlds/train_*.yaml; do for s in 0 1 2 3 4; do \
-	  $(AVOID) fly --world $$w --out $(HUMAN_DIR)/keys/$$(basename $$w .yaml)_s$$s.keys --synthetic humanlike --seed $$s || exit 1; \
-	done; done
-	$(AVOID) record --keys $(HUMAN_DIR)/keys --worlds $(HUMAN_DIR)/worlds --set run_dir=$(HUMAN_DIR)
-	$(AVOID) preprocess --set run_dir=$(HUMAN_DIR) --set preprocess.label_lag_ms=267
-	$(AVOID) train --set run_dir=$(HUMAN_DIR)
-	$(AVOID) eval --set run_dir=$(HUMAN_DIR)
+	$(AVOID) pipeline --config configs/human.yaml --set run_dir=$(HUMAN_DIR)
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
 stages: setup

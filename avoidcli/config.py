@@ -375,6 +375,9 @@ class DaggerConfig:
     # test kind, from validation_seed: never the test worlds), and the best round by validation success is kept
     validation_seed: int = 9000  # gen-world seed of the validation corridors (the test worlds' seeds differ)
     patience: int = 0  # with validation_worlds: stop after this many rounds without a better validation score (0 = never)
+    labeller: Literal["scripted", "human"] = "scripted"  # 'human': each round the person's stand-in (the gated
+    # human-like pilot, avoidcli/stages/fly.py) watches the network fly and takes over when a crash is near
+    # (HG-DAgger); the takeover ticks are the labels, written as keystroke files and replayed by record
 
     def __post_init__(self) -> None:
         _check(self.rounds >= 0, "dagger.rounds", "must be >= 0")
@@ -391,6 +394,11 @@ class PipelineConfig:
 
     noise: NoiseConfig = field(default_factory=lambda: NoiseConfig(burst_prob=0.04))  # the noise-injection variant's bursts
     dagger: bool = True  # run DAgger rounds (dagger section) on top of the noise variant
+    labeller: Literal["scripted", "human"] = "scripted"  # 'human': every demonstration comes from the person's
+    # stand-in flying in real time (bc: its flights; noise: with DART bursts; DAgger: its takeovers), as keystroke
+    # files replayed by record; nothing is labelled after the fact by the scripted pilot
+    start_jitter_y_m: float = 2.0  # with labeller human: the stand-in's flights start this far off the world's start
+    start_jitter_heading_deg: float = 30.0  # ... and turned this much (drawn per flight, written into its file)
 
 
 # ------------------------------------------------------------------------- study

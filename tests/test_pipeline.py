@@ -59,3 +59,30 @@ def test_pipeline_and_dagger_on_a_tiny_config(tiny_pipeline):
     assert report["rows"][0]["stages_s"].keys() == {"record", "preprocess", "train", "eval"}
     # each baseline flew each world once, for all three variants' evals
     assert len(list((run / "baselines").glob("*.json"))) == 2 * len(report["worlds"])
+
+
+def test_the_human_pipeline_learns_only_from_what_the_stand_in_flew_in_real_time(tmp_path):
+    # pipeline.labeller=human: bc, noise and the HG-DAgger rounds all come from keystroke files
+    # the stand-in flew (marked synthetic), replayed by record; the report gives their attention cost
+    from conftest import tiny_config
+
+    from avoidcli.experiments import pipeline
+    from avoidcli.formats.episode import read_manifest
+    from avoidcli.formats.keys import load_keys
+
+    cfg = tiny_config(tmp_path, *TINY_TRAIN, "record.episodes=3", "dagger.rounds=1", "dagger.episodes=2",
+                      "dagger.epochs=1", "pipeline.labeller=human", "preprocess.label_lag_ms=267")
+    report = pipeline.run(cfg, progress=False, log=lambda m: None)
+    run = tmp_path / "run"
+    for variant in ("bc", "noise", "dagger1"):
+        demos = read_manifest(run / variant / "demos")
+        assert demos["pilot"] == "keys" and all(e["synthetic"] for e in demos["episodes"])
+        keys = [load_keys(f) for f in sorted((run / variant / "keys").glob("*.keys"))]
+        assert len(keys) == len(demos["episodes"]) and all(k.start is not None for k in keys)
+    assert all(load_keys(f).checkpoint_sha256 for f in (run / "dagger1" / "keys").glob("*.keys"))
+    assert any(load_keys(f).noise for f in (run / "noise" / "keys").glob("*.keys"))
+    rows = {r["variant"]: r for r in report["rows"]}
+    assert {"bc", "noise", "dagger1"} <= {v for v, r in rows.items() if "attention" in r}
+    att = rows["dagger1"]["attention"]
+    assert att["flights"] == 2 and 0 <= att["person_ticks"] <= att["ticks"] and att["minutes_watched"] > 0
+    assert "| dagger1 | 2 |" in (run / "report.md").read_text()

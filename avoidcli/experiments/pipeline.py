@@ -18,6 +18,12 @@ Writes into ``run_dir``::
 
 The network of the last variant is the run's result; its eval folder holds the trajectory
 pictures, and its train folder the loss and accuracy curves.
+
+With ``pipeline.labeller`` 'human' no demonstration is labelled after the fact: every variant's
+demos come from the person's stand-in flying in real time, as keystroke files in ``<variant>/keys/``
+that record replays (bc: its own flights; noise: the same with DART bursts while it flies; DAgger
+rounds: it watches the network and takes over, HG-DAgger). Each such row carries ``attention``:
+flights, minutes watched, ticks at the keys and in control, takeovers.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from pathlib import Path
 
 from avoidcli.config import Config, dump_config
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
-from avoidcli.stages import dagger, gen_world, record, train
+from avoidcli.stages import dagger, fly, gen_world, record, train
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import manifest as repro
 from avoidcli.stages import preprocess as clips
@@ -104,11 +110,24 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
     # The baselines do not depend on the network: each variant's eval reuses their flights
     baselines = run_dir / BASELINES_DIR if reuse_baselines else None
 
+    human = cfg.pipeline.labeller == "human"
+
     def variant(name: str, vcfg: Config, demos_dirs: list[Path] | None = None) -> tuple[Path, Path]:
         t0 = time.perf_counter()
         d = run_dir / name
-        stages = {}
-        if demos_dirs is None:
+        stages, attention = {}, None
+        if demos_dirs is None and human:  # the stand-in flies in real time; record replays its files
+            flown = fly.fly_stand_in(vcfg, dagger.train_worlds(worlds, vcfg), d / dagger.KEYS_DIR, vcfg.record.episodes,
+                                     vcfg.record.seed, noise_prob=vcfg.record.noise.burst_prob,
+                                     start_jitter=(cfg.pipeline.start_jitter_y_m, cfg.pipeline.start_jitter_heading_deg),
+                                     progress=progress)
+            attention = flown["attention"]
+            replay = copy.deepcopy(vcfg)
+            replay.record.noise.burst_prob = 0.0  # the bursts are in the files, flown as they were
+            record.run(replay, worlds, d / DEMOS_DIR, keys_files=flown["files"], progress=progress)
+            demos_dirs = [d / DEMOS_DIR]
+            stages["record"] = time.perf_counter() - t0
+        elif demos_dirs is None:
             record.run(vcfg, worlds, d / DEMOS_DIR, progress=progress)
             demos_dirs = [d / DEMOS_DIR]
             stages["record"] = time.perf_counter() - t0
@@ -123,6 +142,8 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         s["_dir"] = str(d / EVAL_DIR)
         summaries[name] = s
         rows.append(variant_row(name, s, meta, time.perf_counter() - t0, stages))
+        if attention is not None:
+            rows[-1]["attention"] = attention
         log(_one_line(rows[-1]))
         return ck, d / DEMOS_DIR
 
@@ -145,12 +166,17 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
             res["eval"]["_dir"] = str(Path(res["dir"]) / EVAL_DIR)
             summaries[name] = res["eval"]
             rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
+            if "attention" in res:
+                rows[-1]["attention"] = res["attention"]
             if "validation" in res:
                 rows[-1]["validation"] = res["validation"]["group"]
                 chosen[0] = f"dagger{res['best_round']}" if res["best_round"] else "noise"
             log(_one_line(rows[-1]))
 
-        dagger.run(nz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines)
+        dz = copy.deepcopy(nz)
+        dz.record.noise.burst_prob = 0.0 if human else dz.record.noise.burst_prob
+        dz.dagger.labeller = "human" if human else cfg.dagger.labeller
+        dagger.run(dz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines)
     first = summaries["bc"]
     rows += baseline_rows(first)
 
@@ -182,6 +208,16 @@ def report_markdown(report: dict) -> str:
         lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
                      f"| {pct(r.get('train_acc'))} | {format_group(r['unseen'])} | {format_group(r['canonical'])} |"
                      + (f" {format_group(r.get('validation'))} |" if validation else ""))
+    if any("attention" in r for r in report["rows"]):
+        lines += ["", "What each variant cost the person (here the stand-in, flying in real time): flights, minutes of "
+                  "flight watched, ticks at the keys, ticks in control, takeovers:", "",
+                  "| variant | flights | minutes watched | ticks at the keys | ticks in control | takeovers |",
+                  "|---|---|---|---|---|---|"]
+        for r in report["rows"]:
+            if "attention" in r:
+                a = r["attention"]
+                lines.append(f"| {r['variant']} | {a['flights']} | {a['minutes_watched']} | {a['key_ticks']} "
+                             f"| {a['person_ticks']} | {a['takeovers']} |")
     if report.get("final_chosen_by") == "validation":
         lines += ["", f"Final network: {report['final']['variant']}, the best on the validation worlds "
                   "(dagger.validation_worlds; the test worlds choose nothing)."]

@@ -22,6 +22,7 @@ Format ``avoid-keys 3`` (written for flights where a network flew too; 1 and 2 s
 a ``checkpoint`` line and three events::
 
     checkpoint sha256:4be1... models/quick_vote.pt  # weights digest of the network that flew, its path then
+    start 2.0 -1.25 12.5                    # where the flight started (x_m, y_m, heading_deg), if not the world's start
     3.133 takeover                          # the person takes control (HG-DAgger): keys fly from here
     5.400 handback                          # control goes back to the network (a key, or idle time)
     7.000 noise left 5                      # DART: left is flown for 5 ticks from here, whatever the
@@ -89,10 +90,11 @@ class KeyRecording:
     checkpoint_path: str = ""  # where that checkpoint was, as flown (a hint for replay; the digest decides)
     control: tuple = ()  # (time_s, 'takeover'|'handback') events, in time order
     noise: tuple = ()  # (time_s, command, ticks) injected bursts, in time order
+    start: tuple | None = None  # (x_m, y_m, heading_deg) the flight started from, where not the world's start
 
     @property
     def version(self) -> int:
-        return 3 if (self.checkpoint_sha256 or self.control or self.noise) else 2
+        return 3 if (self.checkpoint_sha256 or self.control or self.noise or self.start) else 2
 
     def schedule(self, rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per control tick: the person's command (``commands``), whether the person is in control
@@ -137,6 +139,8 @@ class KeyRecording:
             lines.append(f"synthetic {self.synthetic}")
         if self.checkpoint_sha256:
             lines.append(f"checkpoint sha256:{self.checkpoint_sha256} {self.checkpoint_path}".rstrip())
+        if self.start is not None:
+            lines.append("start " + " ".join(repr(float(v)) for v in self.start))
         if self.fingerprint:
             lines.append(f"fingerprint sha256:{self.fingerprint} ticks {self.fingerprint_ticks} sim sha256:{self.sim_sha256}")
         if self.version == 3:
@@ -195,6 +199,16 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
                     or parts[4] != "sim" or not parts[5].startswith("sha256:")):
                 raise KeysError(f"{source}: line {n}: expected 'fingerprint sha256:<hex> ticks <n> sim sha256:<hex>'")
             extra.update(fingerprint=parts[1][7:], fingerprint_ticks=int(parts[3]), sim_sha256=parts[5][7:])
+            continue
+        if parts[0] == "start":
+            try:
+                start = tuple(float(v) for v in parts[1:])
+            except ValueError:
+                start = ()
+            if version < 3 or len(start) != 3 or not all(math.isfinite(v) for v in start):
+                raise KeysError(f"{source}: line {n}: expected 'start <x_m> <y_m> <heading_deg>' in an "
+                                f"'{KEYS_HEADER_NETWORK}' file")
+            extra["start"] = start
             continue
         if parts[0] == "checkpoint":
             if version < 3 or len(parts) not in (2, 3) or not parts[1].startswith("sha256:") or len(parts[1]) != 71:

@@ -11,6 +11,13 @@ Round ``r`` (1-based) writes::
 
 Episode seeds of round ``r`` are ``[record.seed + 1000 r, i]``: new starts every round.
 
+With ``dagger.labeller`` 'human' (HG-DAgger, Kelly et al. 2019) the round's demos come from the
+person's stand-in instead: it watches the round's network fly ``dagger.episodes`` flights of the
+train worlds and takes over when a crash is near; ``<out>/dagger<r>/keys/`` holds its keystroke
+files (avoid-keys 3), which record replays into ``demos/``. Only the takeover ticks are labels
+(preprocess.passed_weight can add the ticks it let pass). The round's summary gains
+``attention``: flights, minutes watched, ticks at the keys and in control, takeovers.
+
 With ``dagger.validation_worlds`` > 0, gen-world makes that many validation corridors from
 ``dagger.validation_seed`` into ``<out>/validation_worlds/``, the starting network and every
 round fly them (``<out>/dagger<r>/validation/``, an eval folder without baselines), and the
@@ -27,8 +34,9 @@ from pathlib import Path
 
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
+from avoidcli.formats.world import load_worlds
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import gen_world, record, train
+from avoidcli.stages import fly, gen_world, record, train
 from avoidcli.stages import preprocess as clips
 from avoidcli.util.paths import CHECKPOINT, CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR
 
@@ -47,6 +55,19 @@ def fly_validation(cfg: Config, checkpoint, worlds: Path, out: Path, progress: b
     vcfg.eval.canonical, vcfg.eval.offline, vcfg.eval.baselines, vcfg.eval.fresh_count = False, False, False, 0
     vcfg.eval.world_kind = "test"
     return evaluate.run(vcfg, checkpoint, out, world_sources=[str(worlds)], progress=progress)
+
+
+KEYS_DIR = "keys"  # dagger<r>/keys/: the stand-in's keystroke files (labeller human)
+
+
+def train_worlds(worlds, cfg: Config) -> list[Path]:
+    """The world files a round's stand-in flies: those of record.world_kind in ``worlds``, by name."""
+    kind = None if cfg.record.world_kind == "any" else cfg.record.world_kind
+    return [Path(worlds) / f"{w.name}.yaml" for w in load_worlds(worlds, kind=kind)]
+
+
+def _jitter(cfg: Config) -> tuple[float, float]:
+    return (cfg.pipeline.start_jitter_y_m, cfg.pipeline.start_jitter_heading_deg)
 
 
 def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
@@ -82,7 +103,14 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         rc = round_config(cfg, r, str(checkpoint))
         d = out / f"dagger{r}"
         stages, t = {}, time.perf_counter()
-        rec = record.run(rc, worlds, d / DEMOS_DIR, progress=progress)
+        attention = None
+        if dc.labeller == "human":  # the stand-in flies with the network, its takeovers the labels
+            flown = fly.fly_stand_in(rc, train_worlds(worlds, rc), d / KEYS_DIR, dc.episodes, rc.record.seed,
+                                     checkpoint=str(checkpoint), start_jitter=_jitter(cfg), progress=progress)
+            attention = flown["attention"]
+            rec = record.run(rc, worlds, d / DEMOS_DIR, keys_files=flown["files"], progress=progress)
+        else:
+            rec = record.run(rc, worlds, d / DEMOS_DIR, progress=progress)
         demos.append(d / DEMOS_DIR)
         stages["record"], t = time.perf_counter() - t, time.perf_counter()
         meta = clips.run(rc, demos, d / CLIPS_DIR, progress=progress)
@@ -95,7 +123,8 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         if evaluate_rounds:
             stages["eval"] = time.perf_counter() - t
         res = {"round": r, "beta": rc.record.beta, "record": rec, "clips": meta, "train": tr, "eval": ev,
-               "checkpoint": str(checkpoint), "dir": str(d), "stages_s": stages}
+               "checkpoint": str(checkpoint), "dir": str(d), "stages_s": stages,
+               **({"attention": attention} if attention is not None else {})}
         if best is not None:
             t = time.perf_counter()
             val = fly_validation(rc, checkpoint, val_worlds, d / VALIDATION_DIR, progress)

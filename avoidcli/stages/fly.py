@@ -305,6 +305,7 @@ class FlyOptions:
     handback_idle_s: float = 1.5  # with a checkpoint: control goes back to the network after this long without a key
     noise_prob: float = 0.0  # DART: chance per tick, while the person flies, that a burst of a random command starts
     noise_ticks: tuple = (3, 8)  # a burst's length in ticks, drawn in this range
+    start_jitter: tuple = (0.0, 0.0)  # (y_m, heading_deg): the start drawn this far off the world's, seeded (stand-in rounds)
 
     def __post_init__(self) -> None:
         if self.synthetic not in (None, "humanlike"):
@@ -361,6 +362,7 @@ class FlightTrace:
     control: list = field(default_factory=list)  # (tick, 'takeover'|'handback')
     noise: list = field(default_factory=list)  # (tick, command, ticks)
     outcome: str = "flying"
+    start: tuple | None = None  # where the flight started, where not the world's start
     person: list = field(default_factory=list)  # whether the person (or stand-in) was in control, per tick
 
     @property
@@ -387,7 +389,14 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
     ``noise_prob``, bursts of a random command are flown while the person is in control (DART):
     the person's keys, reacting to them, stay the labels."""
     dt = 1.0 / cfg.sim.control_hz
-    obs, info = env.reset(seed=0)
+    start = None
+    if any(opts.start_jitter):  # drawn here and written to the file, so that replay starts where this did
+        rng = np.random.default_rng([opts.seed, 2])
+        free = world.width_m / 2 - cfg.sim.drone_radius_m - 0.5
+        jy, jh = opts.start_jitter
+        start = (float(world.start_x_m), float(np.clip(world.start_y_m + rng.uniform(-jy, jy), -free, free)),
+                 float(world.start_heading_deg + rng.uniform(-jh, jh)))
+    obs, info = env.reset(seed=0, options={"start": start} if start else None)
     if opts.synthetic:
         pilot = GatedHumanlikePilot(world, cfg, opts.seed) if network is not None else HumanlikePilot(world, cfg, opts.seed)
     else:
@@ -397,7 +406,7 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
     burst_left, burst_cmd = 0, STRAIGHT
     person = network is None
     last_key_tick = -1
-    trace = FlightTrace()
+    trace = FlightTrace(start=start)
     if ui:
         for n in range(opts.countdown_s, 0, -1):
             ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, "
@@ -454,6 +463,32 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
             return trace, pilot
 
 
+def fly_stand_in(cfg: Config, worlds: list, out: Path, episodes: int, seed: int, checkpoint: str = "",
+                 noise_prob: float = 0.0, start_jitter: tuple = (0.0, 0.0), progress: bool = True) -> dict:
+    """A round of the person's stand-in: ``episodes`` flights, flight ``i`` of world ``i mod
+    len(worlds)`` seeded ``[seed, i]``, each written as a keystroke file in ``out``; with
+    ``checkpoint`` the network flies and the stand-in takes over (HG-DAgger), with ``noise_prob``
+    DART bursts fly while the stand-in does. Returns the files and what the round cost the
+    person's attention: flights, minutes of flight watched, ticks at the keys and in control, takeovers."""
+    from tqdm import tqdm  # only long loops show progress
+
+    out.mkdir(parents=True, exist_ok=True)
+    files, cost = [], {"flights": 0, "ticks": 0, "key_ticks": 0, "person_ticks": 0, "takeovers": 0, "noise_bursts": 0}
+    for i in tqdm(range(episodes), desc="stand-in flights", unit="flight", disable=not progress):
+        world = Path(worlds[i % len(worlds)])
+        path = out / f"flight_{i:05d}_{world.stem}.keys"
+        opts = FlyOptions(front_end="none", synthetic="humanlike", seed=int(np.random.default_rng([seed, i]).integers(2**31)),
+                          checkpoint=str(checkpoint), noise_prob=noise_prob, start_jitter=tuple(start_jitter),
+                          pilot_name="synthetic-humanlike")
+        r = run(cfg, world, path, opts)
+        files.append(str(path))
+        cost["flights"] += 1
+        for k in ("ticks", "key_ticks", "person_ticks", "takeovers", "noise_bursts"):
+            cost[k] += r[k]
+    cost["minutes_watched"] = round(cost["ticks"] / cfg.sim.control_hz / 60.0, 2)
+    return {"files": files, "attention": cost}
+
+
 def _tick_time(tick: int, rate_hz: float) -> float:
     """A tick's event time in the file: at or just before the tick, never after (as keys_from_commands)."""
     return math.floor(tick / rate_hz * 1000) / 1000
@@ -474,6 +509,7 @@ def _write_keys(out, cfg: Config, world, opts: FlyOptions, trace: FlightTrace, p
     if network is not None:
         rec.checkpoint_sha256 = network.weights_sha256
         rec.checkpoint_path = str(opts.checkpoint)
+    rec.start = trace.start
     rec.control = tuple((_tick_time(t, rate), kind) for t, kind in trace.control)
     rec.noise = tuple((_tick_time(t, rate), c, n) for t, c, n in trace.noise)
     takeovers = sum(kind == "takeover" for _, kind in trace.control)

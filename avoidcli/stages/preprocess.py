@@ -225,8 +225,8 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: i
                 depth[s:s + n] = pool_depth_scan(ep["depth_scan_m"], pp.depth_bins)
             if heading is not None:
                 heading[s:s + n] = ep["poses"][:, 2]
-            if "labelled" in ep:
-                labelled[s:s + n] = ep["labelled"]
+            if "labelled" in ep:  # shifted with the labels: frame t is labelled where tick t + lag was
+                labelled[s:s + n] = shift_labels(ep["labelled"], lag_ticks)
 
         # Threads overlap reading one episode with converting another (numpy and OpenCV
         # release the GIL); each writes its own slice, so the result does not depend on order.

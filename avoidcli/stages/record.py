@@ -205,7 +205,8 @@ def _pilot_for(spec: EpisodeSpec, cfg: Config, world):
             raise AvoidError(f"{spec.keys_file}: flown with other simulator parameters (sim section sha256 "
                              f"{keys.sim_sha256[:12]}...{', camera included' if keys.checkpoint_sha256 else ''}) than "
                              f"this config's ({ours[:12]}...); record with the sim settings it was flown with, or fly it again")
-        return KeysPilot(keys, cfg.sim), {}, keys, _takeover_network(keys, cfg, spec.keys_file)
+        options = {"start": keys.start} if keys.start is not None else {}
+        return KeysPilot(keys, cfg.sim), options, keys, _takeover_network(keys, cfg, spec.keys_file)
     network = _network(cfg.record.checkpoint) if spec.pilot == "network" else None
     options = {"jitter": (cfg.record.start_jitter_y_m, cfg.record.start_jitter_heading_deg)}
     return ScriptedPilot(world, cfg.sim, cfg.pilot), options, None, network

@@ -1,0 +1,14 @@
+# The human path at the quick config's scale, with the person's stand-in (the gated human-like
+# pilot, avoidcli/stages/fly.py) in the person's place: every demonstration is flown in real
+# time and saved as a keystroke file that record replays; nothing is labelled after the fact.
+#   bc:      its own flights of the train arenas (reaction lag, late corrections)
+#   noise:   the same with DART bursts of a random command while it flies; its keys stay the labels
+#   dagger*: HG-DAgger: the round's network flies, the stand-in takes over when a crash is near,
+#            its takeover ticks are the labels
+# Fields not set here keep the built-in defaults (configs/quick.yaml). Run: make human
+# (or avoid pipeline --config configs/human.yaml); docs/HUMAN.md shows how a person does it.
+run_dir: runs/human
+preprocess:
+  label_lag_ms: 267      # the stand-in's 4-tick reaction: frame t takes the key pressed at t + 4
+pipeline:
+  labeller: human
