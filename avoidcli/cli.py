@@ -733,7 +733,8 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
 
 @app.command("results", epilog=(
     "Examples:\n\n  avoid results --run runs/paper --out docs/RESULTS.md\n\n"
-    "  avoid results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md"))
+    "  avoid results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md\n\n"
+    "  avoid results --report runs/human --block human --into docs/HUMAN.md"))
 @handle_errors
 def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
                 out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
@@ -741,11 +742,22 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
                 robustness: Optional[Path] = typer.Option(
                     None, "--robustness", help="Only rewrite the robustness block (between its markers) of each --into "
                     "file, from this suite folder's report and docs/ABLATION.md."),
-                into: list[Path] = typer.Option([], "--into", help="With --robustness: a markdown file holding the block.")) -> None:
+                report_run: Optional[Path] = typer.Option(
+                    None, "--report", help="Only rewrite the block --block (between its markers) of each --into file "
+                    "with this pipeline run's report.md."),
+                block: str = typer.Option("report", "--block", help="With --report: the block's name (<!-- NAME:begin -->)."),
+                into: list[Path] = typer.Option([], "--into", help="With --robustness or --report: a markdown file holding the block.")) -> None:
     """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies; or, with
     --robustness, the robustness block of the README and RESULTS.md from a suite report."""
     from avoidcli.experiments import results  # the command's stage (and its torch, pybullet) loads only when it runs
 
+    if report_run is not None:
+        if not into:
+            raise AvoidError("results --report: name the files that hold the block with --into FILE (repeatable)")
+        for target in into:
+            results.write_block(target, results.report_block(report_run, block), block)
+            console.print(f"wrote the {block} block of {target}")
+        return
     if robustness is not None:
         if not into:
             raise AvoidError("results --robustness: name the files that hold the block with --into FILE (repeatable)")

@@ -378,6 +378,8 @@ class DaggerConfig:
     labeller: Literal["scripted", "human"] = "scripted"  # 'human': each round the person's stand-in (the gated
     # human-like pilot, avoidcli/stages/fly.py) watches the network fly and takes over when a crash is near
     # (HG-DAgger); the takeover ticks are the labels, written as keystroke files and replayed by record
+    person: str = ""  # with labeller human: a person's name, who flies each round's flights at the keyboard
+    # (avoid fly's front end: the network flies, steering takes over, n hands back); empty: the stand-in
 
     def __post_init__(self) -> None:
         _check(self.rounds >= 0, "dagger.rounds", "must be >= 0")

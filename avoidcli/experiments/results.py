@@ -31,6 +31,7 @@ from avoidcli.util.paths import (
     CURVES,
     EVAL_DIR,
     REPORT_JSON,
+    REPORT_MD,
     RESOLVED_CONFIG,
     STUDIES_DIR,
     STUDY_JSON,
@@ -429,14 +430,27 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
     return "\n".join(L) + "\n"
 
 
-def write_block(target: Path, block: str) -> Path:
-    """``target`` with its robustness block (between the markers) replaced by ``block``."""
+def report_block(run_dir: Path, name: str) -> str:
+    """A pipeline run's report.md as the block ``name``, with the command that made it."""
+    report = _load(run_dir / REPORT_JSON)
+    if report is None:
+        raise AvoidError(f"{run_dir / REPORT_JSON}: not found; run the pipeline into {run_dir} first")
+    config = run_dir / RESOLVED_CONFIG
+    return "\n".join([f"<!-- {name}:begin -->",
+                      f"From `{run_dir / REPORT_MD}` (`avoid pipeline --config {config}`, the run's resolved config; "
+                      f"code {report.get('code') or 'not recorded'}):", "",
+                      (run_dir / REPORT_MD).read_text().rstrip("\n"), f"<!-- {name}:end -->"]) + "\n"
+
+
+def write_block(target: Path, block: str, name: str = "robustness") -> Path:
+    """``target`` with its block ``name`` (between its markers) replaced by ``block``."""
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     text = target.read_text()
-    if text.count(BLOCK_BEGIN) != 1 or text.count(BLOCK_END) != 1 or text.index(BLOCK_BEGIN) > text.index(BLOCK_END):
-        raise AvoidError(f"{target}: needs exactly one '{BLOCK_BEGIN}' ... '{BLOCK_END}' pair where the robustness "
+    if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
+        raise AvoidError(f"{target}: needs exactly one '{begin}' ... '{end}' pair where the {name} "
                          "block goes; add the two lines there")
-    head, rest = text.split(BLOCK_BEGIN)
-    write_text(target, head + block.rstrip("\n") + rest.split(BLOCK_END, 1)[1])
+    head, rest = text.split(begin)
+    write_text(target, head + block.rstrip("\n") + rest.split(end, 1)[1])
     return target
 
 

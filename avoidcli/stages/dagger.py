@@ -15,7 +15,8 @@ With ``dagger.labeller`` 'human' (HG-DAgger, Kelly et al. 2019) the round's demo
 person's stand-in instead: it watches the round's network fly ``dagger.episodes`` flights of the
 train worlds and takes over when a crash is near; ``<out>/dagger<r>/keys/`` holds its keystroke
 files (avoid-keys 3), which record replays into ``demos/``. Only the takeover ticks are labels
-(preprocess.passed_weight can add the ticks it let pass). The round's summary gains
+(preprocess.passed_weight can add the ticks it let pass). With ``dagger.person`` a person flies
+the round's flights at the keyboard instead, in ``avoid fly``'s front end. The round's summary gains
 ``attention``: flights, minutes watched, ticks at the keys and in control, takeovers.
 
 With ``dagger.validation_worlds`` > 0, gen-world makes that many validation corridors from
@@ -106,7 +107,8 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         attention = None
         if dc.labeller == "human":  # the stand-in flies with the network, its takeovers the labels
             flown = fly.fly_stand_in(rc, train_worlds(worlds, rc), d / KEYS_DIR, dc.episodes, rc.record.seed,
-                                     checkpoint=str(checkpoint), start_jitter=_jitter(cfg), progress=progress)
+                                     checkpoint=str(checkpoint), start_jitter=_jitter(cfg), progress=progress,
+                                     person=dc.person)
             attention = flown["attention"]
             rec = record.run(rc, worlds, d / DEMOS_DIR, keys_files=flown["files"], progress=progress)
         else:

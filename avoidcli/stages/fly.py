@@ -464,8 +464,10 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
 
 
 def fly_stand_in(cfg: Config, worlds: list, out: Path, episodes: int, seed: int, checkpoint: str = "",
-                 noise_prob: float = 0.0, start_jitter: tuple = (0.0, 0.0), progress: bool = True) -> dict:
-    """A round of the person's stand-in: ``episodes`` flights, flight ``i`` of world ``i mod
+                 noise_prob: float = 0.0, start_jitter: tuple = (0.0, 0.0), progress: bool = True,
+                 person: str = "") -> dict:
+    """A round of the person's stand-in (or, with ``person``, of that person at the keyboard, in
+    the front end ``avoid fly`` opens): ``episodes`` flights, flight ``i`` of world ``i mod
     len(worlds)`` seeded ``[seed, i]``, each written as a keystroke file in ``out``; with
     ``checkpoint`` the network flies and the stand-in takes over (HG-DAgger), with ``noise_prob``
     DART bursts fly while the stand-in does. Returns the files and what the round cost the
@@ -474,12 +476,13 @@ def fly_stand_in(cfg: Config, worlds: list, out: Path, episodes: int, seed: int,
 
     out.mkdir(parents=True, exist_ok=True)
     files, cost = [], {"flights": 0, "ticks": 0, "key_ticks": 0, "person_ticks": 0, "takeovers": 0, "noise_bursts": 0}
-    for i in tqdm(range(episodes), desc="stand-in flights", unit="flight", disable=not progress):
+    for i in tqdm(range(episodes), desc="stand-in flights", unit="flight", disable=not progress or bool(person)):
         world = Path(worlds[i % len(worlds)])
         path = out / f"flight_{i:05d}_{world.stem}.keys"
-        opts = FlyOptions(front_end="none", synthetic="humanlike", seed=int(np.random.default_rng([seed, i]).integers(2**31)),
-                          checkpoint=str(checkpoint), noise_prob=noise_prob, start_jitter=tuple(start_jitter),
-                          pilot_name="synthetic-humanlike")
+        opts = FlyOptions(front_end="auto" if person else "none", synthetic=None if person else "humanlike",
+                          seed=int(np.random.default_rng([seed, i]).integers(2**31)), checkpoint=str(checkpoint),
+                          noise_prob=noise_prob, start_jitter=tuple(start_jitter),
+                          pilot_name=person or "synthetic-humanlike", on_crash="save")
         r = run(cfg, world, path, opts)
         files.append(str(path))
         cost["flights"] += 1
