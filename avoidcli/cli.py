@@ -745,7 +745,7 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
                 report_run: Optional[Path] = typer.Option(
                     None, "--report", help="Only rewrite the block --block (between its markers) of each --into file "
                     "with this pipeline run's report.md."),
-                block: str = typer.Option("report", "--block", help="With --report: the block's name (<!-- NAME:begin -->)."),
+                block: str = typer.Option("report", "--block", help="With --report: the name of the block, marked NAME:begin and NAME:end in the file."),
                 into: list[Path] = typer.Option([], "--into", help="With --robustness or --report: a markdown file holding the block.")) -> None:
     """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies; or, with
     --robustness, the robustness block of the README and RESULTS.md from a suite report."""
