@@ -44,6 +44,7 @@ paper-studies: setup
 HUMAN_DIR ?= runs/human
 human: setup
 	$(AVOID) pipeline --config configs/human.yaml --set run_dir=$(HUMAN_DIR)
+	$(AVOID) results --report $(HUMAN_DIR) --block human --into docs/HUMAN.md
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
 stages: setup
