@@ -50,5 +50,5 @@ levers:
   description: the network also reads the drone's heading (a real drone knows its yaw; the paper's network did not)
   set: [preprocess.heading=true, model.heading_input=true]
 - name: wide
-  description: twice the widths (convolutions 16-32-64-64, hidden layer 256): capacity as a lever
+  description: "twice the widths (convolutions 16-32-64-64, hidden layer 256), capacity as a lever"
   set: ["model.channels=[16,32,64,64]", model.hidden=256]
