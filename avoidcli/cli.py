@@ -500,7 +500,9 @@ def eval_cmd(
 # ---------------------------------------------------------------------- dagger
 @app.command("dagger", epilog=examples(
     "avoid dagger --checkpoint runs/quick/train/checkpoint.pt --demos runs/quick/demos",
-    "avoid dagger --checkpoint ck.pt --demos d1 --set dagger.rounds=4 --set dagger.beta=0.3 --out runs/dagger"))
+    "avoid dagger --checkpoint ck.pt --demos d1 --set dagger.rounds=4 --set dagger.beta=0.3 --out runs/dagger",
+    "avoid dagger --checkpoint ck.pt --demos d1 --labeller human                 # HG-DAgger with the stand-in",
+    "avoid dagger --checkpoint ck.pt --demos d1 --labeller human --person alice  # you take over, at the keyboard"))
 @handle_errors
 def dagger_cmd(
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
@@ -509,12 +511,15 @@ def dagger_cmd(
     worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Worlds to fly (default: <run_dir>/worlds)."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder for `dagger<r>/` (default: <run_dir>)."),
     evaluate_rounds: bool = typer.Option(True, "--eval/--no-eval", help="Evaluate every round."),
+    labeller: Optional[str] = typer.Option(None, "--labeller", help="scripted (labels every state) or human (HG-DAgger: takeovers are the labels); default dagger.labeller."),
+    person: Optional[str] = typer.Option(None, "--person", help="With --labeller human: your name; you fly each round's maps at the keyboard (default: the stand-in)."),
     progress: bool = ProgressOpt,
 ) -> None:
-    """DAgger: rounds of record (network flies, pilot labels), preprocess (aggregated) and train."""
+    """DAgger: rounds of record (network flies, pilot labels; or a person takes over), preprocess (aggregated) and train."""
     from avoidcli.stages import dagger  # the command's stage (and its torch, pybullet) loads only when it runs
 
-    cfg = _config(config, set_)
+    cfg = _config(config, [*(set_ or []), *([f"dagger.labeller={labeller}"] if labeller else []),
+                           *([f"dagger.person={person}"] if person else [])])
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
     out = out or Path(cfg.run_dir)
 
@@ -522,6 +527,10 @@ def dagger_cmd(
         console.print(f"[bold]dagger round {res['round']}[/] (beta {res['beta']:.3f}): "
                       f"{res['train']['train_clips']} train clips, test acc {100 * res['train']['test/acc']:.1f}% "
                       f"-> {res['checkpoint']}", highlight=False)
+        if "attention" in res:
+            a = res["attention"]
+            console.print(f"  the person's round: {a['flights']} flights, {a['minutes_watched']} min watched, "
+                          f"{a['person_ticks']} ticks in control, {a['takeovers']} takeovers", highlight=False)
         if res["eval"]:
             print_eval_summary(res["eval"], Path(res["dir"]) / EVAL_DIR)
 
