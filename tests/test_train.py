@@ -106,6 +106,13 @@ def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alo
     assert lines[-1]["train/depth_loss"] < lines[0]["train/depth_loss"]  # the head learns
     policy = NetworkPolicy(out["checkpoint"])
     assert policy.model.depth_head is not None
+    from avoidcli.stages import eval as evaluate
+
+    off = evaluate.offline_accuracy(out["checkpoint"], tmp_path / "clips", "cpu")  # scoring never reads the head
+    assert 0 <= off["test"]["accuracy"] <= 1
+    dagger_like = tiny_config(tmp_path, *TINY_TRAIN, "preprocess.depth_bins=8", f"train.init_from={out['checkpoint']}")
+    with pytest.raises(AvoidError, match="checkpoint has a depth head of 8 bins, this training 0"):
+        train.run(dagger_like, tmp_path / "clips", tmp_path / "train3", progress=False)
     assert policy.act(np.zeros((2, 4, 16, 16), np.uint8)).shape == (2,)
     # without depth targets the head cannot be trained: one line naming the folder and the fix
     with pytest.raises(AvoidError, match="preprocess.depth_bins"):

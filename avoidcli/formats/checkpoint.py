@@ -94,7 +94,4 @@ def check_compatible(ck: dict, data_info: dict, path: Path) -> None:
         if list(np.atleast_1d(d[key])) != list(np.atleast_1d(data_info[key])):
             raise AvoidError(f"{path}: checkpoint has {key} {d[key]} but the clips have {data_info[key]}; "
                              f"preprocess with {fix}={d[key]} or train a new checkpoint")
-    if d.get("depth_bins", 0) != data_info.get("depth_bins", 0):  # a depth head of another size, or none
-        raise AvoidError(f"{path}: checkpoint has a depth head of {d.get('depth_bins', 0)} bins, this training "
-                         f"{data_info.get('depth_bins', 0)} (0: none); match train.depth_weight and preprocess.depth_bins "
-                         "to the checkpoint's, or train a new one")
+

@@ -379,6 +379,7 @@ def _restore(model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: 
     if resume and ck_path.is_file():
         ck = load_checkpoint(ck_path)
         check_compatible(ck, data_info, ck_path)
+        _check_depth_head(ck, data_info, ck_path)
         model.load_state_dict(ck["model_state"])
         opt.load_state_dict(ck["optimizer_state"])
         step = int(ck["step"])
@@ -386,12 +387,22 @@ def _restore(model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: 
     if tc.init_from:
         ck = load_checkpoint(tc.init_from)
         check_compatible(ck, data_info, Path(tc.init_from))
+        _check_depth_head(ck, data_info, Path(tc.init_from))
         theirs = from_dict(ModelConfig, ck["model_config"], f"{tc.init_from}: model_config")
         if theirs != model_cfg:  # other widths, family or inputs: its weights do not fit this network
             raise AvoidError(f"{tc.init_from}: a network of another shape ({to_dict(theirs)}) than model ({to_dict(model_cfg)}); "
                              "warm-start from a checkpoint of the same model section, or set train.init_from=''")
         model.load_state_dict(ck["model_state"])
     return 0, []
+
+
+def _check_depth_head(ck: dict, data_info: dict, path: Path) -> None:
+    """Training on from a checkpoint needs its depth head (or its lack) to be this training's:
+    the weights must fit. Flying and scoring never read the head, so only training checks it."""
+    theirs, ours = ck["data"].get("depth_bins", 0), data_info.get("depth_bins", 0)
+    if theirs != ours:
+        raise AvoidError(f"{path}: checkpoint has a depth head of {theirs} bins, this training {ours} (0: none); "
+                         "match train.depth_weight and preprocess.depth_bins to the checkpoint's, or train a new one")
 
 
 def _test_clips(data: ClipData, tc) -> tuple[np.ndarray, np.ndarray]:
