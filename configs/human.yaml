@@ -12,3 +12,6 @@ preprocess:
   label_lag_ms: 267      # the stand-in's 4-tick reaction: frame t takes the key pressed at t + 4
 pipeline:
   labeller: human
+dagger:
+  validation_worlds: 20  # each round also flies 20 validation corridors (their own seed, never the test worlds);
+                         # the best round there is the final network: rounds of corrections are noisy
