@@ -52,3 +52,6 @@ levers:
 - name: wide
   description: "twice the widths (convolutions 16-32-64-64, hidden layer 256), capacity as a lever"
   set: ["model.channels=[16,32,64,64]", model.hidden=256]
+- name: vote_today_all_depth
+  description: today's, the 'all' lever's and the depth lever's final networks flying as one
+  ensemble: [today, all, depth]
