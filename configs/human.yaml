@@ -10,6 +10,8 @@
 run_dir: runs/human
 preprocess:
   label_lag_ms: 267      # the stand-in's 4-tick reaction: frame t takes the key pressed at t + 4
+  passed_weight: 0.5     # the network ticks the stand-in let pass count at half weight: chosen on the validation
+                         # corridors (best round 19/20 against 18/20 with takeover ticks alone; inside the noise)
 pipeline:
   labeller: human
 dagger:
