@@ -34,7 +34,7 @@ from pathlib import Path
 
 from avoidcli.config import Config, dump_config
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
-from avoidcli.stages import dagger, fly, gen_world, record, train
+from avoidcli.stages import dagger, gen_world, record, train
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import manifest as repro
 from avoidcli.stages import preprocess as clips
@@ -116,19 +116,12 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         t0 = time.perf_counter()
         d = run_dir / name
         stages, attention = {}, None
-        if demos_dirs is None and human:  # the stand-in flies in real time; record replays its files
-            flown = fly.fly_stand_in(vcfg, dagger.train_worlds(worlds, vcfg), d / dagger.KEYS_DIR, vcfg.record.episodes,
-                                     vcfg.record.seed, noise_prob=vcfg.record.noise.burst_prob,
-                                     start_jitter=(cfg.pipeline.start_jitter_y_m, cfg.pipeline.start_jitter_heading_deg),
-                                     progress=progress)
-            attention = flown["attention"]
-            replay = copy.deepcopy(vcfg)
-            replay.record.noise.burst_prob = 0.0  # the bursts are in the files, flown as they were
-            record.run(replay, worlds, d / DEMOS_DIR, keys_files=flown["files"], progress=progress)
-            demos_dirs = [d / DEMOS_DIR]
-            stages["record"] = time.perf_counter() - t0
-        elif demos_dirs is None:
-            record.run(vcfg, worlds, d / DEMOS_DIR, progress=progress)
+        if demos_dirs is None:
+            if human:  # the stand-in flies in real time (bursts included); record replays its files
+                _, attention = dagger.human_demos(vcfg, worlds, d, vcfg.record.episodes,
+                                                  noise_prob=vcfg.record.noise.burst_prob, progress=progress)
+            else:
+                record.run(vcfg, worlds, d / DEMOS_DIR, progress=progress)
             demos_dirs = [d / DEMOS_DIR]
             stages["record"] = time.perf_counter() - t0
         t = time.perf_counter()
@@ -174,7 +167,6 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
             log(_one_line(rows[-1]))
 
         dz = copy.deepcopy(nz)
-        dz.record.noise.burst_prob = 0.0 if human else dz.record.noise.burst_prob
         dz.dagger.labeller = "human" if human else cfg.dagger.labeller
         dagger.run(dz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines)
     first = summaries["bc"]

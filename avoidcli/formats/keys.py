@@ -129,7 +129,7 @@ class KeyRecording:
         return out
 
     def to_text(self, comment: str = "") -> str:
-        lines = [KEYS_HEADER]
+        lines = [KEYS_HEADER_NETWORK if self.version == 3 else KEYS_HEADER]
         for c in comment.splitlines():
             lines.append(f"# {c}")
         lines.append(f"world {self.world_name} sha256:{self.world_sha256}")
@@ -143,8 +143,6 @@ class KeyRecording:
             lines.append("start " + " ".join(repr(float(v)) for v in self.start))
         if self.fingerprint:
             lines.append(f"fingerprint sha256:{self.fingerprint} ticks {self.fingerprint_ticks} sim sha256:{self.sim_sha256}")
-        if self.version == 3:
-            lines[0] = KEYS_HEADER_NETWORK
         timed = ([(t, 0, f"{kind} {key}") for t, kind, key in self.events] + [(t, 1, kind) for t, kind in self.control]
                  + [(t, 2, f"noise {COMMAND_WORDS[c]} {n}") for t, c, n in self.noise])
         lines += [f"{t:.3f} {text}" for t, _, text in sorted(timed, key=lambda e: (e[0], e[1]))]

@@ -320,6 +320,16 @@ class Renderer:
 
 
 # -------------------------------------------------------------------------- env
+def jittered_start(world: World, sim: SimConfig, rng, start: tuple, jitter: tuple) -> tuple[float, float, float]:
+    """``start`` (x_m, y_m, heading_deg) moved sideways by up to ``jitter[0]`` m (kept 0.5 m clear of
+    the walls) and turned by up to ``jitter[1]`` degrees, drawn from ``rng`` in that order."""
+    x, y, hdeg = start
+    jy, jh = jitter
+    free = world.width_m / 2 - sim.drone_radius_m - 0.5
+    y = float(np.clip(y + rng.uniform(-jy, jy), -free, free))
+    return x, y, hdeg + float(rng.uniform(-jh, jh))
+
+
 class AvoidEnv(gym.Env):
     """Fly a drone through a world of obstacles with one forward camera.
 
@@ -387,10 +397,7 @@ class AvoidEnv(gym.Env):
         if "start" in options:
             x, y, hdeg = options["start"]
         if "jitter" in options:
-            jy, jh = options["jitter"]
-            free = w.width_m / 2 - self.sim.drone_radius_m - 0.5
-            y = float(np.clip(y + self.np_random.uniform(-jy, jy), -free, free))
-            hdeg = hdeg + float(self.np_random.uniform(-jh, jh))
+            x, y, hdeg = jittered_start(w, self.sim, self.np_random, (x, y, hdeg), options["jitter"])
         self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)))
         return self._observe(), self.flight.info()
 

@@ -6,7 +6,8 @@ Every pilot has ``reset()`` and ``act(obs, info) -> int`` (0 left, 1 right, 2 st
   human: it plans over smooth manoeuvres and keeps its command unless another is
   clearly better. It works from any pose, so it can also label the states a trained
   network visits (DAgger).
-- ``KeysPilot`` replays a recorded human keystroke file (see ``avoidcli/formats/keys.py``).
+- A recorded keystroke file is replayed by ``avoid record`` from its schedule
+  (``KeyRecording.schedule``, ``avoidcli/formats/keys.py``), not by a pilot object.
 - ``StraightPilot`` always commands straight: the floor every policy is read against.
 """
 
@@ -19,7 +20,6 @@ import numpy as np
 
 from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import PilotConfig, SimConfig
-from avoidcli.formats.keys import KeyRecording
 from avoidcli.formats.world import World
 from avoidcli.sim.env import Flight, Pose, step_heading
 
@@ -144,24 +144,6 @@ class ScriptedPilot:
     def act(self, obs, info) -> int:
         self.last = self.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
         return self.last
-
-
-class KeysPilot:
-    """Replays a keystroke recording: the command of tick i is the key state at i / rate."""
-
-    name = "keys"
-
-    def __init__(self, recording: KeyRecording, sim: SimConfig):
-        self.recording = recording
-        self.commands = recording.commands(sim.control_hz)
-
-    def reset(self) -> None:
-        pass
-
-    def act(self, obs, info) -> int | None:
-        """The command for this tick, or None once the recording has ended."""
-        step = info["step"]
-        return int(self.commands[step]) if step < len(self.commands) else None
 
 
 def fly_without_camera(world: World, sim: SimConfig, pilot_cfg: PilotConfig | None = None,

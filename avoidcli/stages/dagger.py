@@ -67,8 +67,16 @@ def train_worlds(worlds, cfg: Config) -> list[Path]:
     return [Path(worlds) / f"{w.name}.yaml" for w in load_worlds(worlds, kind=kind)]
 
 
-def _jitter(cfg: Config) -> tuple[float, float]:
-    return (cfg.pipeline.start_jitter_y_m, cfg.pipeline.start_jitter_heading_deg)
+def human_demos(cfg: Config, worlds, out: Path, episodes: int, checkpoint: str = "", noise_prob: float = 0.0,
+                person: str = "", progress: bool = True) -> tuple[dict, dict]:
+    """Demonstrations flown in real time: the stand-in (or ``person``) flies ``episodes`` flights
+    of the train worlds, seeded by record.seed, each saved in ``out/keys/`` (with ``checkpoint`` the
+    network flies and they take over; with ``noise_prob`` DART bursts), then record replays the
+    files into ``out/demos/``. Returns record's summary and the flights' attention cost."""
+    flown = fly.fly_stand_in(cfg, train_worlds(worlds, cfg), out / KEYS_DIR, episodes, cfg.record.seed,
+                             checkpoint=checkpoint, noise_prob=noise_prob, person=person, progress=progress,
+                             start_jitter=(cfg.pipeline.start_jitter_y_m, cfg.pipeline.start_jitter_heading_deg))
+    return record.run(cfg, worlds, out / DEMOS_DIR, keys_files=flown["files"], progress=progress), flown["attention"]
 
 
 def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
@@ -106,11 +114,8 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         stages, t = {}, time.perf_counter()
         attention = None
         if dc.labeller == "human":  # the stand-in flies with the network, its takeovers the labels
-            flown = fly.fly_stand_in(rc, train_worlds(worlds, rc), d / KEYS_DIR, dc.episodes, rc.record.seed,
-                                     checkpoint=str(checkpoint), start_jitter=_jitter(cfg), progress=progress,
-                                     person=dc.person)
-            attention = flown["attention"]
-            rec = record.run(rc, worlds, d / DEMOS_DIR, keys_files=flown["files"], progress=progress)
+            rec, attention = human_demos(rc, worlds, d, dc.episodes, checkpoint=str(checkpoint), person=dc.person,
+                                         progress=progress)
         else:
             rec = record.run(rc, worlds, d / DEMOS_DIR, progress=progress)
         demos.append(d / DEMOS_DIR)

@@ -47,7 +47,7 @@ from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajector
 from avoidcli.formats.world import load_world
 from avoidcli.learn.models import load_policy
 from avoidcli.learn.transforms import ClipBuffer
-from avoidcli.sim.env import AvoidEnv, Renderer, pb
+from avoidcli.sim.env import AvoidEnv, Renderer, jittered_start, pb
 from avoidcli.sim.pilots import ScriptedPilot
 from avoidcli.util.fileio import write_text
 
@@ -391,11 +391,8 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
     dt = 1.0 / cfg.sim.control_hz
     start = None
     if any(opts.start_jitter):  # drawn here and written to the file, so that replay starts where this did
-        rng = np.random.default_rng([opts.seed, 2])
-        free = world.width_m / 2 - cfg.sim.drone_radius_m - 0.5
-        jy, jh = opts.start_jitter
-        start = (float(world.start_x_m), float(np.clip(world.start_y_m + rng.uniform(-jy, jy), -free, free)),
-                 float(world.start_heading_deg + rng.uniform(-jh, jh)))
+        start = jittered_start(world, cfg.sim, np.random.default_rng([opts.seed, 2]),
+                               (float(world.start_x_m), world.start_y_m, world.start_heading_deg), opts.start_jitter)
     obs, info = env.reset(seed=0, options={"start": start} if start else None)
     if opts.synthetic:
         pilot = GatedHumanlikePilot(world, cfg, opts.seed) if network is not None else HumanlikePilot(world, cfg, opts.seed)

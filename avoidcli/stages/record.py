@@ -70,7 +70,7 @@ from avoidcli.formats.world import load_world, load_worlds
 from avoidcli.learn.models import load_policy
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import AvoidEnv
-from avoidcli.sim.pilots import KeysPilot, ScriptedPilot
+from avoidcli.sim.pilots import ScriptedPilot
 from avoidcli.util.fileio import (
     check_free_disk,
     copy_file,
@@ -150,11 +150,11 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     env = _env_for(spec, cfg)
     rng = np.random.default_rng([cfg.record.seed, spec.index])
     pilot, options, keys, network = _pilot_for(spec, cfg, env.world)
-    pilot.reset()
     obs, info = env.reset(seed=int(rng.integers(2**31)), options=options)
-    if keys is not None and keys.version == 3:  # a network flew too, or noise was injected: replayed as flown
-        trace, outcome, info = _fly_takeovers(env, obs, info, keys, network)
+    if keys is not None:  # flown as the file says: its keys, takeovers and bursts; record's own noise never
+        trace, outcome, info = _fly_keys(env, obs, info, keys, network)
     else:
+        pilot.reset()
         trace, outcome, info = _fly(env, obs, info, pilot, network, cfg.record, rng)
     if keys is not None and keys.fingerprint:
         got = trajectory_fingerprint(np.array(trace["poses"], np.float32), outcome,
@@ -196,8 +196,9 @@ def _takeover_network(keys, cfg: Config, keys_file: str):
 
 
 def _pilot_for(spec: EpisodeSpec, cfg: Config, world):
-    """Who labels (and flies, unless noise or a network does): the pilot, its reset options,
-    the keystroke recording it replays (or None) and the network that flies (or None)."""
+    """Who labels (and flies, unless noise or a network does): the scripted pilot (None for a
+    keystroke replay), its reset options, the keystroke recording it replays (or None) and the
+    network that flies (or None)."""
     if spec.pilot == "keys":
         keys = load_keys(spec.keys_file)
         ours = sim_fingerprint(cfg.sim, with_camera=bool(keys.checkpoint_sha256))  # a network's commands need its camera
@@ -206,21 +207,20 @@ def _pilot_for(spec: EpisodeSpec, cfg: Config, world):
                              f"{keys.sim_sha256[:12]}...{', camera included' if keys.checkpoint_sha256 else ''}) than "
                              f"this config's ({ours[:12]}...); record with the sim settings it was flown with, or fly it again")
         options = {"start": keys.start} if keys.start is not None else {}
-        return KeysPilot(keys, cfg.sim), options, keys, _takeover_network(keys, cfg, spec.keys_file)
+        return None, options, keys, _takeover_network(keys, cfg, spec.keys_file)
     network = _network(cfg.record.checkpoint) if spec.pilot == "network" else None
     options = {"jitter": (cfg.record.start_jitter_y_m, cfg.record.start_jitter_heading_deg)}
     return ScriptedPilot(world, cfg.sim, cfg.pilot), options, None, network
 
 
 def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
-    """The flight, tick by tick: each frame with the pilot's label and the command flown."""
+    """The scripted pilot's flight, tick by tick: each frame with the pilot's label and the command
+    flown (the pilot's, a network's under DAgger, or a noise burst's)."""
     clip_buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
     burst_left, burst_cmd = 0, STRAIGHT
     trace = {k: [] for k in TRACE_KEYS}
     while True:
         label = pilot.act(obs, info)
-        if label is None:  # a keystroke recording ended
-            return trace, ENDED, info
         # DART-style noise: the executed command is perturbed for a short burst,
         # the label stays the pilot's correction.
         if burst_left == 0 and rc.noise.burst_prob > 0 and rng.random() < rc.noise.burst_prob:
@@ -242,18 +242,20 @@ def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
             return trace, info["outcome"], info
 
 
-def _fly_takeovers(env, obs, info, keys, network) -> tuple[dict, str, dict]:
-    """A keystroke file of version 3 replayed: where the person was in control their keys fly and
-    label; elsewhere the network flies (its commands recomputed from the checkpoint, on one thread
-    as when flown) and its command is the frame's label, marked as not the labeller's; injected
-    noise flies over either, the controller's command staying the label (DART)."""
+def _fly_keys(env, obs, info, keys, network) -> tuple[dict, str, dict]:
+    """A keystroke file replayed, tick by tick, until it ends (``ENDED``) or the flight does. Where
+    the person is in control (throughout, in a file without a checkpoint) their keys fly and label;
+    elsewhere the network flies (its commands recomputed from the checkpoint, on one thread as when
+    flown) and its command is the frame's label, marked as not the labeller's; injected noise flies
+    over either, the controller's command staying the label (DART)."""
     import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
     commands, person, injected = keys.schedule(env.sim.control_hz)
     buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
     trace = {k: [] for k in TRACE_KEYS}
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # as `avoid fly` flew it: the same arithmetic, the same commands
+    threads = torch.get_num_threads() if network is not None else None
+    if threads:
+        torch.set_num_threads(1)  # as `avoid fly` flew it: the same arithmetic, the same commands
     try:
         while True:
             i = len(trace["labels"])
@@ -268,7 +270,8 @@ def _fly_takeovers(env, obs, info, keys, network) -> tuple[dict, str, dict]:
             if terminated or truncated:
                 return trace, info["outcome"], info
     finally:
-        torch.set_num_threads(threads)
+        if threads:
+            torch.set_num_threads(threads)
 
 
 TRACE_KEYS = ("frames", "labels", "actions", "poses", "clear", "times", "depth", "controller", "intervention", "labelled")

@@ -120,17 +120,6 @@ def shard_dropout(model: torch.nn.Module, rank: int, world_size: int) -> list[Gl
     return swapped
 
 
-def weighted_loss(logits: torch.Tensor, y: torch.Tensor, weights: torch.Tensor | None,
-                  label_weight: torch.Tensor | None) -> torch.Tensor:
-    """Cross-entropy with class ``weights`` and each clip's ``label_weight`` (takeover files' network
-    ticks weigh preprocess.passed_weight): ``sum_i s_i w[y_i] ce_i / sum_i s_i w[y_i]``."""
-    if label_weight is None:
-        return F.cross_entropy(logits.float(), y, weight=weights)
-    terms = F.cross_entropy(logits.float(), y, weight=weights, reduction="none")  # w[y_i] ce_i
-    norm = (weights[y] if weights is not None else torch.ones_like(label_weight)) * label_weight
-    return (terms * label_weight).sum() / norm.sum().clamp_min(1e-12)
-
-
 def rank_loss(logits: torch.Tensor, y: torch.Tensor, y_global: torch.Tensor, weights: torch.Tensor | None,
               world_size: int, label_weight: torch.Tensor | None = None,
               label_weight_global: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -242,7 +231,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     data_info = _data_info(data, clips_dir, mean, std, data.depth_bins if tc.depth_weight > 0 else 0)
 
     # the model (its weights drawn from the seed), the optimiser, and where a resumed run stood
-    core, opt, dropouts = _model_and_optimiser(cfg, data, ranks)
+    core, opt, dropouts = _model_and_optimiser(cfg, data, ranks, data_info.get("depth_bins", 0))
     ck_path = out / CHECKPOINT
     step, metrics = _restore(core, opt, tc, resume, ck_path, out, data_info, cfg.model)
     if tc.channels_last:
@@ -350,7 +339,7 @@ def _data_info(data: ClipData, clips_dir, mean: float, std: float, depth_bins: i
     }
 
 
-def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks):
+def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks, depth_bins: int):
     tc = cfg.train
     if tc.depth_weight > 0 and data.depth is None:
         raise AvoidError(f"train.depth_weight={tc.depth_weight} needs depth targets, and {data.folder} has none; "
@@ -358,7 +347,6 @@ def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks):
     if cfg.model.heading_input and data.heading is None:
         raise AvoidError(f"model.heading_input needs each frame's heading, and {data.folder} has none; "
                          "preprocess with preprocess.heading=true, or set model.heading_input=false")
-    depth_bins = data.depth_bins if tc.depth_weight > 0 else 0
     model = build_model(cfg.model, data.clip_length, data.image_size, depth_bins=depth_bins).to(ranks.device)
     dropouts = []
     if ranks.distributed:
@@ -474,7 +462,9 @@ class _Loop:
             loss, share = rank_loss(logits, y, y_global, self.weights, ranks.world_size,
                                     label_weight.to(device) if label_weight is not None else None, lw_global)
         else:
-            loss = share = weighted_loss(logits, y, self.weights, lw_global)
+            # one process: the global batch is the batch (label weights: takeover files' passed ticks)
+            loss = share = (F.cross_entropy(logits.float(), y, weight=self.weights) if lw_global is None
+                            else rank_loss(logits, y, y, self.weights, 1, lw_global, lw_global)[1])
         if depth_pred is not None:
             # the auxiliary target: smooth L1 on log metres, a mean over this process's clips and bins
             # (under DDP each rank's slice mean; DDP averages the ranks' gradients)
