@@ -55,3 +55,6 @@ levers:
 - name: vote_today_all_depth
   description: today's, the 'all' lever's and the depth lever's final networks flying as one
   ensemble: [today, all, depth]
+- name: teacher_margin
+  description: "a teacher that keeps wider margins (pilot.safe_clearance_m 1.5, weight_clearance 8: mean closest approach 0.56 m against 0.41 m, 19% of ticks at the heading limit against 27%, on 80 validation corridors), so a student a few ticks late still clears"
+  set: [pilot.safe_clearance_m=1.5, pilot.weight_clearance=8.0]
