@@ -58,3 +58,12 @@ levers:
 - name: teacher_margin
   description: "a teacher that keeps wider margins (pilot.safe_clearance_m 1.5, weight_clearance 8: mean closest approach 0.56 m against 0.41 m, 19% of ticks at the heading limit against 27%, on 80 validation corridors), so a student a few ticks late still clears"
   set: [pilot.safe_clearance_m=1.5, pilot.weight_clearance=8.0]
+- name: seed1
+  description: "today's recipe with other seeds for recording, splitting and training (the same arenas and test maps): how far one run's luck moves the result"
+  set: [record.seed=1, preprocess.seed=1, train.seed=1]
+- name: vote_today_seed1
+  description: today's recipe and its seed1 run flying as one (a vote of seeds)
+  ensemble: [today, seed1]
+- name: vote_today_seed1_all
+  description: today's, its seed1 run's and the 'all' lever's final networks flying as one
+  ensemble: [today, seed1, all]
