@@ -67,3 +67,9 @@ levers:
 - name: vote_today_seed1_all
   description: today's, its seed1 run's and the 'all' lever's final networks flying as one
   ensemble: [today, seed1, all]
+- name: dropout
+  description: "dropout 0.3 on the hidden layer: the final DAgger network fits its training clips to 95% and held-out episodes to 79%"
+  set: [model.dropout=0.3]
+- name: split_90
+  description: "train on 90% of the episodes instead of the paper's 70% (preprocess.test_fraction 0.1): the held-out 30% is data the flying network never learns from"
+  set: [preprocess.test_fraction=0.1]
