@@ -58,6 +58,9 @@ levers:
 - name: teacher_margin
   description: "a teacher that keeps wider margins (pilot.safe_clearance_m 1.5, weight_clearance 8: mean closest approach 0.56 m against 0.41 m, 19% of ticks at the heading limit against 27%, on 80 validation corridors), so a student a few ticks late still clears"
   set: [pilot.safe_clearance_m=1.5, pilot.weight_clearance=8.0]
+- name: switch_flown
+  description: "the teacher's hysteresis reckoned from the command flown, not its own last label (pilot.switch_from=flown): on the baseline's last DAgger data 28% of labels change, labels the network could not read off its clips"
+  set: [pilot.switch_from=flown]
 - name: seed1
   description: "today's recipe with other seeds for recording, splitting and training (the same arenas and test maps): how far one run's luck moves the result"
   set: [record.seed=1, preprocess.seed=1, train.seed=1]

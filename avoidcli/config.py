@@ -178,6 +178,10 @@ class PilotConfig:
     weight_heading: float = 0.3  # squared end heading, in units of the heading limit
     weight_turn: float = 0.05  # cost of turning at all: straight wins ties
     weight_switch: float = 0.15  # cost of choosing a command other than the last one
+    # Where someone else flies (DAgger, noise bursts) the pilot's own last label is not what the
+    # clip's motion shows; "flown" reckons the switch cost from the command flown instead, so the
+    # label is a function of what the network sees.
+    switch_from: str = "own"  # what 'the last one' is when labelling others' flights: own (its label) or flown
 
     def __post_init__(self) -> None:
         _check(self.horizon_s > 0, "pilot.horizon_s", "must be > 0")
@@ -186,6 +190,7 @@ class PilotConfig:
         _check(self.safe_clearance_m >= 0, "pilot.safe_clearance_m", "must be >= 0")
         _check(min(self.weight_clearance, self.weight_center, self.center_band, self.weight_heading,
                    self.weight_turn, self.weight_switch) >= 0, "pilot.weight_*/center_band", "must each be >= 0")
+        _check(self.switch_from in ("own", "flown"), "pilot.switch_from", "must be 'own' or 'flown'")
 
 
 # --------------------------------------------------------------------------- record

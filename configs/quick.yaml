@@ -92,6 +92,7 @@ pilot:
   weight_heading: 0.3
   weight_turn: 0.05
   weight_switch: 0.15
+  switch_from: own
 record:
   seed: 0
   episodes: 32

@@ -195,3 +195,33 @@ def test_a_folder_of_keystroke_files_records_every_pilot(tmp_path):
 
     meta = clips.run(tiny_config(tmp_path), [tmp_path / "d"], tmp_path / "c", progress=False)
     assert set(meta["pilots"]) == {"alice", "bob"} and meta["pilots"]["alice"] == meta["pilots"]["bob"]
+
+
+def test_switch_from_flown_reckons_the_pilots_hysteresis_from_the_command_flown(tmp_path, worlds):
+    # Alone the pilot flies its own labels: both settings give the same bytes. Under noise bursts
+    # the labels differ: with 'flown' the switch cost starts from the burst's command.
+    out = {}
+    for switch_from in ("own", "flown"):
+        for noise in ("0.0", "0.3"):
+            cfg = tiny_config(tmp_path, f"pilot.switch_from={switch_from}", f"record.noise.burst_prob={noise}",
+                              "record.episodes=2")
+            d = tmp_path / f"{switch_from}-{noise}"
+            record.run(cfg, worlds, d, progress=False)
+            out[switch_from, noise] = [load_episode(d / episode_file(i)) for i in range(2)]
+    for a, b in zip(out["own", "0.0"], out["flown", "0.0"]):
+        assert all(np.array_equal(a[k], b[k]) for k in ARRAYS)
+    assert any(not np.array_equal(a["labels"], b["labels"]) for a, b in zip(out["own", "0.3"], out["flown", "0.3"]))
+
+
+def test_scripted_pilot_told_the_command_flown():
+    from avoidcli.config import PilotConfig, SimConfig
+    from avoidcli.formats.world import load_world
+    from avoidcli.sim.pilots import ScriptedPilot
+
+    world = load_world(REPO / "worlds" / "canonical_000.yaml")
+    own = ScriptedPilot(world, SimConfig(), PilotConfig())
+    flown = ScriptedPilot(world, SimConfig(), PilotConfig(switch_from="flown"))
+    for p in (own, flown):
+        p.last = 2
+        p.flown(0)
+    assert own.last == 2 and flown.last == 0

@@ -145,6 +145,12 @@ class ScriptedPilot:
         self.last = self.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
         return self.last
 
+    def flown(self, command: int) -> None:
+        """Told the command flown this tick where someone else flies (a network under DAgger, a
+        noise burst): with ``switch_from: flown`` the next switch cost is reckoned from it."""
+        if self.cfg.switch_from == "flown":
+            self.last = int(command)
+
 
 def fly_without_camera(world: World, sim: SimConfig, pilot_cfg: PilotConfig | None = None,
                        pose: Pose | None = None) -> Flight:

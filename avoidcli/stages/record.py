@@ -236,6 +236,7 @@ def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
         if burst_left > 0:
             action = burst_cmd
         burst_left = max(0, burst_left - 1)
+        pilot.flown(action)
         _append(trace, env, obs, info, label, action, controller, intervention=False, labelled=True)
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
