@@ -61,6 +61,9 @@ levers:
 - name: switch_flown
   description: "the teacher's hysteresis reckoned from the command flown, not its own last label (pilot.switch_from=flown): on the baseline's last DAgger data 28% of labels change, labels the network could not read off its clips"
   set: [pilot.switch_from=flown]
+- name: no_switch
+  description: "a teacher without the switch cost (pilot.weight_switch 0): its label is a function of the state alone, and it flies nearer the axis (3% of ticks at the heading limit against 27%, mean closest approach 0.58 m against 0.41 m, on the validation corridors)"
+  set: [pilot.weight_switch=0.0]
 - name: seed1
   description: "today's recipe with other seeds for recording, splitting and training (the same arenas and test maps): how far one run's luck moves the result"
   set: [record.seed=1, preprocess.seed=1, train.seed=1]
