@@ -33,7 +33,7 @@ paper: setup
 paper-studies: setup
 	for s in density appearance checkpoints split models data; do \
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
-	$(AVOID) suite --from-run $(PAPER_DIR) --checkpoint $(SUITE_CHECKPOINT) --label quick_vote --out $(PAPER_DIR)/suite-test --no-progress
+	$(AVOID) suite --from-run $(PAPER_DIR) --checkpoint $(SUITE_CHECKPOINT) --label quick_noswitch --out $(PAPER_DIR)/suite-test --no-progress
 	$(AVOID) results --run $(PAPER_DIR) --out docs/RESULTS.md
 
 # The human path (configs/human.yaml): the person's stand-in, the gated human-like pilot, flies
@@ -60,7 +60,7 @@ test: setup
 # The robustness benchmark (suites/standard.yaml) on the shipped checkpoint, beside the scripted
 # pilot and always-straight: the leaderboard in runs/suite/standard-test/suite.md. Test seeds:
 # reporting only. SPLIT=validation for choosing anything.
-SUITE_CHECKPOINT ?= models/quick_vote.json
+SUITE_CHECKPOINT ?= models/quick_noswitch_dagger4.pt
 SPLIT ?= test
 suite: setup
 	$(AVOID) suite --checkpoint $(SUITE_CHECKPOINT) --split $(SPLIT)

@@ -91,7 +91,7 @@ pilot:
   center_band: 0.3
   weight_heading: 0.3
   weight_turn: 0.05
-  weight_switch: 0.15
+  weight_switch: 0.0
   switch_from: own
 record:
   seed: 0

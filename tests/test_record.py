@@ -203,7 +203,8 @@ def test_switch_from_flown_reckons_the_pilots_hysteresis_from_the_command_flown(
     out = {}
     for switch_from in ("own", "flown"):
         for noise in ("0.0", "0.3"):
-            cfg = tiny_config(tmp_path, f"pilot.switch_from={switch_from}", f"record.noise.burst_prob={noise}",
+            cfg = tiny_config(tmp_path, "pilot.weight_switch=0.15", f"pilot.switch_from={switch_from}",
+                              f"record.noise.burst_prob={noise}",
                               "record.episodes=2")
             d = tmp_path / f"{switch_from}-{noise}"
             record.run(cfg, worlds, d, progress=False)
