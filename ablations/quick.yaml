@@ -1,6 +1,8 @@
 # The training levers of the robustness issue, each a whole quick pipeline, each final network
 # scored on the validation seeds of the standard suite. Format avoid.ablation v1
 # (avoidcli/experiments/ablation.py). Run: make ablation (or avoid ablation ablations/quick.yaml).
+# The levers before no_switch were run with the teacher's hysteresis of then (pilot.weight_switch
+# 0.15, the default until no_switch was chosen): each names it, so each row reruns as it was run.
 format: avoid.ablation
 version: 1
 config: configs/quick.yaml
@@ -11,62 +13,62 @@ baseline: today
 levers:
 - name: today
   description: the quick recipe before the levers (6 arenas, fixed looks, density 2)
-  set: []
+  set: [pilot.weight_switch=0.15]
 - name: arenas
   description: 24 training arenas instead of 6, nothing else
-  set: [gen_world.train_count=24]
+  set: [pilot.weight_switch=0.15, gen_world.train_count=24]
 - name: appearance
   description: 24 arenas, each with its own greys (obstacles 0-0.85, walls 0.3-1, ground 0.2-0.85), textures (30%) and light direction
-  set: [gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]", "gen_world.train.wall_grey=[0.3,1.0]",
+  set: [pilot.weight_switch=0.15, gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]", "gen_world.train.wall_grey=[0.3,1.0]",
         "gen_world.train.ground_grey=[0.2,0.85]", gen_world.train.texture_prob=0.3,
         gen_world.train.wall_texture_prob=0.3, gen_world.train.light_random=true]
 - name: density
   description: 24 arenas, each with its own density, 1.5-3.5 obstacles per 100 m^2
-  set: [gen_world.train_count=24, gen_world.train.obstacle_density=1.5, gen_world.train.obstacle_density_max=3.5]
+  set: [pilot.weight_switch=0.15, gen_world.train_count=24, gen_world.train.obstacle_density=1.5, gen_world.train.obstacle_density_max=3.5]
 - name: photometric
   description: photometric augmentation of half the training clips
-  set: [train.photometric.prob=0.5]
+  set: [pilot.weight_switch=0.15, train.photometric.prob=0.5]
 - name: all
   description: appearance, density and photometric together
-  set: [gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]", "gen_world.train.wall_grey=[0.3,1.0]",
+  set: [pilot.weight_switch=0.15, gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]", "gen_world.train.wall_grey=[0.3,1.0]",
         "gen_world.train.ground_grey=[0.2,0.85]", gen_world.train.texture_prob=0.3,
         gen_world.train.wall_texture_prob=0.3, gen_world.train.light_random=true,
         gen_world.train.obstacle_density=1.5, gen_world.train.obstacle_density_max=3.5, train.photometric.prob=0.5]
 - name: dagger_validation
   description: 6 DAgger rounds, each flown on 20 validation corridors; the best round is kept, 2 rounds without gain stop
-  set: [dagger.rounds=6, dagger.validation_worlds=20, dagger.patience=2]
+  set: [pilot.weight_switch=0.15, dagger.rounds=6, dagger.validation_worlds=20, dagger.patience=2]
 - name: vote_today_all
   description: today's and the 'all' lever's final networks flying as one (softmax averaged each tick)
   ensemble: [today, all]
 - name: depth
   description: an auxiliary head predicts the renderer's depth scan (16 bins) of each clip's last frame (loss weight 1); flies from frames alone
-  set: [preprocess.depth_bins=16, train.depth_weight=1.0]
+  set: [pilot.weight_switch=0.15, preprocess.depth_bins=16, train.depth_weight=1.0]
 - name: depth_appearance
   description: the depth head on the appearance lever's 24 randomised arenas (geometry as the target where the looks vary)
-  set: [preprocess.depth_bins=16, train.depth_weight=1.0, gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]",
+  set: [pilot.weight_switch=0.15, preprocess.depth_bins=16, train.depth_weight=1.0, gen_world.train_count=24, "gen_world.train.obstacle_grey=[0.0,0.85]",
         "gen_world.train.wall_grey=[0.3,1.0]", "gen_world.train.ground_grey=[0.2,0.85]", gen_world.train.texture_prob=0.3,
         gen_world.train.wall_texture_prob=0.3, gen_world.train.light_random=true]
 - name: heading
   description: the network also reads the drone's heading (a real drone knows its yaw; the paper's network did not)
-  set: [preprocess.heading=true, model.heading_input=true]
+  set: [pilot.weight_switch=0.15, preprocess.heading=true, model.heading_input=true]
 - name: wide
   description: "twice the widths (convolutions 16-32-64-64, hidden layer 256), capacity as a lever"
-  set: ["model.channels=[16,32,64,64]", model.hidden=256]
+  set: [pilot.weight_switch=0.15, "model.channels=[16,32,64,64]", model.hidden=256]
 - name: vote_today_all_depth
   description: today's, the 'all' lever's and the depth lever's final networks flying as one
   ensemble: [today, all, depth]
 - name: teacher_margin
   description: "a teacher that keeps wider margins (pilot.safe_clearance_m 1.5, weight_clearance 8: mean closest approach 0.56 m against 0.41 m, 19% of ticks at the heading limit against 27%, on 80 validation corridors), so a student a few ticks late still clears"
-  set: [pilot.safe_clearance_m=1.5, pilot.weight_clearance=8.0]
+  set: [pilot.weight_switch=0.15, pilot.safe_clearance_m=1.5, pilot.weight_clearance=8.0]
 - name: switch_flown
   description: "the teacher's hysteresis reckoned from the command flown, not its own last label (pilot.switch_from=flown): on the baseline's last DAgger data 28% of labels change, labels the network could not read off its clips"
-  set: [pilot.switch_from=flown]
+  set: [pilot.weight_switch=0.15, pilot.switch_from=flown]
 - name: no_switch
   description: "a teacher without the switch cost (pilot.weight_switch 0): its label is a function of the state alone, and it flies nearer the axis (3% of ticks at the heading limit against 27%, mean closest approach 0.58 m against 0.41 m, on the validation corridors)"
   set: [pilot.weight_switch=0.0]
 - name: seed1
   description: "today's recipe with other seeds for recording, splitting and training (the same arenas and test maps): how far one run's luck moves the result"
-  set: [record.seed=1, preprocess.seed=1, train.seed=1]
+  set: [pilot.weight_switch=0.15, record.seed=1, preprocess.seed=1, train.seed=1]
 - name: vote_today_seed1
   description: today's recipe and its seed1 run flying as one (a vote of seeds)
   ensemble: [today, seed1]
@@ -75,7 +77,7 @@ levers:
   ensemble: [today, seed1, all]
 - name: dropout
   description: "dropout 0.3 on the hidden layer: the final DAgger network fits its training clips to 95% and held-out episodes to 79%"
-  set: [model.dropout=0.3]
+  set: [pilot.weight_switch=0.15, model.dropout=0.3]
 - name: split_90
   description: "train on 90% of the episodes instead of the paper's 70% (preprocess.test_fraction 0.1): the held-out 30% is data the flying network never learns from"
-  set: [preprocess.test_fraction=0.1]
+  set: [pilot.weight_switch=0.15, preprocess.test_fraction=0.1]
