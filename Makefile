@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
+.PHONY: setup demo demo-docs paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -22,6 +22,10 @@ setup: $(VENV)/.installed
 # ending with the eval table. Progress bars go to stderr.
 demo: setup
 	$(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)
+
+# The README's demo block (between its markers) from the run's report: nothing typed by hand.
+demo-docs: setup
+	$(AVOID) results --report $(RUN_DIR) --block demo --into README.md
 
 # The paper's experiment at its own scale (108,000 frames; about an hour on 2 cores), then
 # docs/RESULTS.md from its outputs (see docs/RESULTS.md for each table's command).

@@ -177,14 +177,11 @@ class PilotConfig:
     center_band: float = 0.3  # no centring cost within this fraction of the half width of the axis
     weight_heading: float = 0.3  # squared end heading, in units of the heading limit
     weight_turn: float = 0.05  # cost of turning at all: straight wins ties
-    # 0 since the no_switch lever (ablations/quick.yaml): without it the pilot's label is a function of
-    # the state alone and it flies nearer the axis; its students crossed 142 of 155 validation maps
-    # against 125 with 0.15 (docs/ABLATION.md). 0.15 was the recipe before.
     weight_switch: float = 0.0  # cost of choosing a command other than the last one (hysteresis)
-    # Where someone else flies (DAgger, noise bursts) the pilot's own last label is not what the
-    # clip's motion shows; "flown" reckons the switch cost from the command flown instead, so the
-    # label is a function of what the network sees.
+    # 0 since the no_switch lever won on the validation suite (docs/ABLATION.md): without it the
+    # label is a function of the state alone; 0.15 was the recipe before.
     switch_from: str = "own"  # what 'the last one' is when labelling others' flights: own (its label) or flown
+    # (the command flown: under DAgger or noise bursts, what the clip's motion shows)
 
     def __post_init__(self) -> None:
         _check(self.horizon_s > 0, "pilot.horizon_s", "must be > 0")

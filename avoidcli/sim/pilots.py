@@ -3,8 +3,8 @@
 Every pilot has ``reset()`` and ``act(obs, info) -> int`` (0 left, 1 right, 2 straight).
 
 - ``ScriptedPilot`` knows the world's geometry (privileged) and flies like a careful
-  human: it plans over smooth manoeuvres and keeps its command unless another is
-  clearly better. It works from any pose, so it can also label the states a trained
+  human: it plans over smooth manoeuvres (with a cost for switching command only where
+  ``pilot.weight_switch`` asks for one). It works from any pose, so it can also label the states a trained
   network visits (DAgger).
 - A recorded keystroke file is replayed by ``avoid record`` from its schedule
   (``KeyRecording.schedule``, ``avoidcli/formats/keys.py``), not by a pilot object.
@@ -44,7 +44,8 @@ class ScriptedPilot:
     (``k`` in ``hold_ticks``) and then straight. Each is rolled out with the real
     dynamics; a rollout that hits something costs more the sooner it hits; otherwise
     it pays for clearance below ``safe_clearance_m``, for ending far from the
-    corridor's axis or turned away from it, and for switching command. The first
+    corridor's axis or turned away from it, and (``weight_switch``, 0 by default) for
+    switching command: without it the choice is a function of the state alone. The first
     command of the cheapest candidate is flown, and planning starts again next tick.
     """
 
