@@ -81,3 +81,9 @@ levers:
 - name: split_90
   description: "train on 90% of the episodes instead of the paper's 70% (preprocess.test_fraction 0.1): the held-out 30% is data the flying network never learns from"
   set: [pilot.weight_switch=0.15, preprocess.test_fraction=0.1]
+- name: no_switch_seed1
+  description: "the no_switch recipe with other seeds for recording, splitting and training (the same arenas and test maps)"
+  set: [pilot.weight_switch=0.0, record.seed=1, preprocess.seed=1, train.seed=1]
+- name: vote_no_switch_seeds
+  description: the no_switch recipe's two seeds flying as one (a vote of seeds)
+  ensemble: [no_switch, no_switch_seed1]
