@@ -87,3 +87,9 @@ levers:
 - name: vote_no_switch_seeds
   description: the no_switch recipe's two seeds flying as one (a vote of seeds)
   ensemble: [no_switch, no_switch_seed1]
+- name: no_switch_dagger_validation
+  description: "the no_switch recipe with up to 6 DAgger rounds, each flown on 20 validation corridors; the best round is kept, 2 rounds without gain stop (the forensics: the teacher put 20 ticks before a crash crosses every time, 5 ticks before a quarter of the time: late decisions)"
+  set: [pilot.weight_switch=0.0, dagger.rounds=6, dagger.validation_worlds=20, dagger.patience=2]
+- name: vote_no_switch_three
+  description: the no_switch recipe's two seeds and its longer DAgger flying as one
+  ensemble: [no_switch, no_switch_seed1, no_switch_dagger_validation]
