@@ -9,6 +9,7 @@ config: configs/quick.yaml
 suite: suites/standard.yaml
 split: validation
 runs_dir: runs/ablation
+record: ablations/quick.record.json
 baseline: today
 levers:
 - name: today

@@ -277,6 +277,41 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
         results.write_block(readme, block)
 
 
+def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_path):
+    from avoidcli.experiments import ablation
+    from avoidcli.util.fileio import sha256_file
+    from avoidcli.util.stats import wilson_interval
+
+    p = _ablation_file(tmp_path, tmp_path / "runs",
+                       "- {name: base, description: the tiny recipe, set: []}\n"
+                       "- {name: moved, description: its overrides changed since it was scored, set: [train.epochs=2]}\n"
+                       "- {name: vote, description: both as one, ensemble: [base, moved]}\n")
+    p.write_text(p.read_text().replace("baseline:", f"record: {tmp_path / 'record.json'}\nbaseline:"))
+    suite_sha = sha256_file(tmp_path / "tiny_suite.yaml")
+
+    def row(name, sets, k, sha=suite_sha):
+        g = {"successes": k, "worlds": 4, "success_rate": k / 4, "ci95": list(wilson_interval(k, 4))}
+        return {"name": name, "description": "then", "set": sets, "split": "validation", "run": f"runs/{name}",
+                "final": "bc", "unseen": g, "canonical": g, "checkpoint_sha256": None,
+                "suite": {"file": "s", "sha256": sha, "dir": "d"}, "families": {"in_distribution": g, "all": g}}
+
+    record = {"format": "avoid.ablation-report", "version": 1, "rows": [
+        row("base", [], 3), row("moved", [], 4), row("vote", ["ensemble of base, moved"], 2, sha="0" * 64)]}
+    (tmp_path / "record.json").write_text(json.dumps(record))
+    result = ablation.run(p, tmp_path / "ABLATION.md", run_missing=False, progress=False, log=lambda m: None)
+    # only a row scored the way the file says now is kept: same overrides, same suite bytes
+    assert [r["name"] for r in result["rows"]] == ["base"] and result["rows"][0]["recorded"]
+    assert result["rows"][0]["families"]["all"]["successes"] == 3
+    assert [r["name"] for r in result["not_run"]] == ["moved", "vote"]
+    text = (tmp_path / "ABLATION.md").read_text()
+    assert "`runs/base` (*recorded*)" in text and "Rows marked *recorded*" in text
+    # the record is written again from this run's result, and a broken record is one line naming it
+    assert [r["name"] for r in json.loads((tmp_path / "record.json").read_text())["rows"]] == ["base"]
+    (tmp_path / "record.json").write_text('{"format": "avoid.ablation-report", "version": 1, "rows": 3}')
+    with pytest.raises(AvoidError, match="record.json: field 'rows'"):
+        ablation.run(p, None, run_missing=False, progress=False, log=lambda m: None)
+
+
 @pytest.mark.parametrize("levers, baseline, message", [
     ("- {name: a, set: []}\n", "b", "field 'baseline' 'b' names no lever"),
     ("- {name: a, set: []}\n- {name: a, set: []}\n", "a", "'a' is used twice"),
