@@ -73,6 +73,9 @@ def test_dagger_keeps_the_best_round_on_validation_worlds_and_stops_on_patience(
                      evaluate_rounds=False, progress=False)
     assert [r["round"] for r in res] == [1, 2]  # round 2 was no better: patience 1 ends the rounds
     assert [r["best_round"] for r in res] == [1, 1]
+    # the starting network's score comes with round 1 (the pipeline's noise row shows it), and only there
+    assert res[0]["start_validation"]["success_rate"] == 0.0 and "start_validation" not in res[1]
+    assert res[0]["start_validation"]["group"]["worlds"] == 2
     names = sorted(p.name for p in (tmp_path / "out" / "validation_worlds").glob("*.yaml"))
     assert names == ["validation_000.yaml", "validation_001.yaml"]
     for r in (0, 1, 2):  # the start and each round flew the validation worlds, never the test worlds

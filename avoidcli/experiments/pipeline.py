@@ -38,7 +38,7 @@ from avoidcli.stages import dagger, gen_world, record, train
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import manifest as repro
 from avoidcli.stages import preprocess as clips
-from avoidcli.util.fileio import check_free_disk, write_json, write_text
+from avoidcli.util.fileio import check_free_disk, loads_json, write_json, write_text
 from avoidcli.util.paths import (
     BASELINES_DIR,
     CHECKPOINT,
@@ -48,6 +48,7 @@ from avoidcli.util.paths import (
     REPORT_JSON,
     REPORT_MD,
     RESOLVED_CONFIG,
+    SUMMARY,
     TRAIN_DIR,
     WORLDS_DIR,
 )
@@ -161,6 +162,8 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
             rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
             if "attention" in res:
                 rows[-1]["attention"] = res["attention"]
+            if "start_validation" in res:  # the noise variant is the rounds' starting network (dagger0)
+                next(r for r in rows if r["variant"] == "noise")["validation"] = res["start_validation"]["group"]
             if "validation" in res:
                 rows[-1]["validation"] = res["validation"]["group"]
                 chosen[0] = f"dagger{res['best_round']}" if res["best_round"] else "noise"
@@ -190,7 +193,22 @@ def _one_line(r: dict) -> str:
     return f"  {r['variant']}: unseen {format_group(r['unseen'])}, canonical {format_group(r['canonical'])} {acc}"
 
 
+def _start_validation(report: dict) -> dict | None:
+    """The DAgger rounds' starting network's validation group, from its flights (dagger0/validation/summary.json),
+    for reports written before the pipeline put it into the noise variant's row."""
+    summary = Path(report["run_dir"]) / "dagger0" / dagger.VALIDATION_DIR / SUMMARY
+    if not summary.is_file():
+        return None
+    return loads_json(summary.read_text(), summary)["policies"]["network"]["all"]
+
+
 def report_markdown(report: dict) -> str:
+    if any("validation" in r for r in report["rows"]):
+        rows = [dict(r) for r in report["rows"]]
+        start = next((r for r in rows if r["variant"] == "noise" and "validation" not in r), None)
+        if start is not None and (group := _start_validation(report)) is not None:
+            start["validation"] = group
+        report = {**report, "rows": rows}
     validation = any("validation" in r for r in report["rows"])
     extra = " validation worlds crossed |" if validation else ""
     lines = ["| variant | episodes | train clips | offline test acc (paper 81%) | offline train acc (paper 96%) "

@@ -31,7 +31,6 @@ from avoidcli.util.paths import (
     CURVES,
     EVAL_DIR,
     REPORT_JSON,
-    REPORT_MD,
     RESOLVED_CONFIG,
     STUDIES_DIR,
     STUDY_JSON,
@@ -431,15 +430,21 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
 
 
 def report_block(run_dir: Path, name: str) -> str:
-    """A pipeline run's report.md as the block ``name``, with the command that made it."""
+    """A pipeline run's report (its report.json, rendered as the pipeline renders report.md) as the block
+    ``name``, with the command that made it. Rendered afresh, not copied from report.md, so that a run made
+    before the rendering learnt something (the noise variant's validation score, read from dagger0's flights)
+    shows it; the run's own files are left as they are."""
+    from .pipeline import report_markdown
+
     report = _load(run_dir / REPORT_JSON)
     if report is None:
         raise AvoidError(f"{run_dir / REPORT_JSON}: not found; run the pipeline into {run_dir} first")
     config = run_dir / RESOLVED_CONFIG
+    text = report_markdown(report)
     return "\n".join([f"<!-- {name}:begin -->",
-                      f"From `{run_dir / REPORT_MD}` (`avoid pipeline --config {config}`, the run's resolved config; "
+                      f"From `{run_dir / REPORT_JSON}` (`avoid pipeline --config {config}`, the run's resolved config; "
                       f"code {report.get('code') or 'not recorded'}):", "",
-                      (run_dir / REPORT_MD).read_text().rstrip("\n"), f"<!-- {name}:end -->"]) + "\n"
+                      text.rstrip("\n"), f"<!-- {name}:end -->"]) + "\n"
 
 
 def write_block(target: Path, block: str, name: str = "robustness") -> Path:

@@ -132,6 +132,9 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         res = {"round": r, "beta": rc.record.beta, "record": rec, "clips": meta, "train": tr, "eval": ev,
                "checkpoint": str(checkpoint), "dir": str(d), "stages_s": stages,
                **({"attention": attention} if attention is not None else {})}
+        if best is not None and r == 1:  # the starting network's score, for the report's row of it
+            res["start_validation"] = {"success_rate": best[0][0], "mean_progress_frac": best[0][1],
+                                       "group": start["policies"]["network"]["all"]}
         if best is not None:
             t = time.perf_counter()
             val = fly_validation(rc, checkpoint, val_worlds, d / VALIDATION_DIR, progress)
