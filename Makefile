@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: setup demo demo-docs paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
+.PHONY: compat-gym029 setup demo demo-docs paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -60,6 +60,14 @@ stages: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+# The environment on the gymnasium that imitation 1.0 pins (0.29.1), beside the 1.x that CI installs:
+# that gymnasium goes into its own folder, put first on the path; then the environment's tests.
+GYM_COMPAT ?= 0.29.1
+compat-gym029: setup
+	$(BIN)/pip install --quiet --no-deps --target $(VENV)/gymnasium-$(GYM_COMPAT) gymnasium==$(GYM_COMPAT)
+	PYTHONPATH=$(VENV)/gymnasium-$(GYM_COMPAT) $(BIN)/python -c "import gymnasium as g; assert g.__version__ == '$(GYM_COMPAT)', g.__version__"
+	PYTHONPATH=$(VENV)/gymnasium-$(GYM_COMPAT) $(BIN)/python -m pytest -q -rs tests/test_sim.py
 
 # The robustness benchmark (suites/standard.yaml) on the shipped checkpoint, beside the scripted
 # pilot and always-straight: the leaderboard in runs/suite/standard-test/suite.md. Test seeds:

@@ -148,3 +148,94 @@ def test_a_long_map_renders_the_same_with_pooled_panels_and_culling(tmp_path):
         assert np.array_equal(culled.render(Pose(x, y, h)), full.render(Pose(x, y, h))), (x, y, h)
     culled.close()
     full.close()
+
+
+# ------------------------------------------------------------ env without a world file
+def _gen_world_file(tmp_path, kind: str, index: int):
+    from avoidcli.config import Config
+    from avoidcli.stages import gen_world
+
+    cfg = Config()
+    gen_world.run(cfg, tmp_path, kinds=(kind,), count=index + 1, progress=False)
+    return load_world(tmp_path / f"{kind}_s{cfg.gen_world.seed}_{index:03d}.yaml")
+
+
+def test_with_no_world_file_each_reset_flies_gen_worlds_world_of_that_index(tmp_path):
+    import gymnasium as gym
+
+    import avoidcli  # noqa: F401  (registers avoid/Avoid-v0)
+
+    env = gym.make("avoid/Avoid-v0", overrides=["sim.camera.width=32", "sim.camera.height=32"])
+    check_env(env.unwrapped)
+    obs, info = env.reset(seed=1)
+    # the world of reset(seed=1) is gen-world's test corridor of index 1, byte for byte
+    assert info["world_sha256"] == _gen_world_file(tmp_path, "test", 1).sha256
+    again, info2 = env.reset(seed=1)
+    assert np.array_equal(obs, again) and info2 == info
+    assert env.reset(seed=2)[1]["world_sha256"] != info["world_sha256"]
+    # a reset without a seed draws the next world from the env's rng: the same sequence after the same seed
+    env.reset(seed=5)
+    seq = [env.reset()[1]["world_sha256"] for _ in range(2)]
+    env.reset(seed=5)
+    assert [env.reset()[1]["world_sha256"] for _ in range(2)] == seq and len(set(seq)) == 2
+    _, r, term, trunc, info = env.step(STRAIGHT)
+    assert info["is_success"] is False and info["is_crash"] is (info["outcome"] == CRASH)
+    env.close()
+    arena = gym.make("avoid/Avoid-v0", kind="train", overrides=["sim.camera.width=32", "sim.camera.height=32"])
+    assert arena.reset(seed=0)[1]["world_sha256"] == _gen_world_file(tmp_path, "train", 0).sha256
+    arena.close()
+    with pytest.raises(ValueError, match="kind must be one of"):
+        AvoidEnv(kind="tests")
+
+
+def test_start_jitter_comes_from_the_envs_own_rng_so_automatic_resets_keep_it(world):
+    env = AvoidEnv(world, small_sim(), "rgb_array", start_jitter=(2.0, 30.0), channels_first=True)
+    assert env.observation_space.shape == (3, 32, 32)
+    obs, a = env.reset(seed=3)
+    assert obs.shape == (3, 32, 32) and env.render().shape == (32, 32, 3)
+    assert np.array_equal(obs, env.render().transpose(2, 0, 1))
+    b = env.reset()[1]  # as a vector env's automatic reset calls it: no options
+    assert (a["y_m"], a["heading_deg"]) != (b["y_m"], b["heading_deg"])
+    assert env.reset(seed=3)[1] == a  # the same seed, the same start
+    assert abs(a["y_m"] - world.start_y_m) <= 2.0 and abs(a["heading_deg"] - world.start_heading_deg) <= 30.0
+    env.close()
+
+
+def test_vector_envs_find_the_env_in_their_worker_processes():
+    import gymnasium as gym
+
+    import avoidcli  # noqa: F401
+
+    if not hasattr(gym, "make_vec") or int(gym.__version__.split(".")[0]) < 1:
+        pytest.skip(f"gym.make_vec's vectorization_mode needs gymnasium 1.x (here {gym.__version__})")
+    small = ["sim.camera.width=32", "sim.camera.height=32"]
+    runs = []
+    for mode in ("async", "sync"):
+        envs = gym.make_vec("avoid/Avoid-v0", num_envs=4, vectorization_mode=mode, overrides=small)
+        obs, infos = envs.reset(seed=0)
+        assert obs.shape == (4, 32, 32, 3) and len(set(infos["world_sha256"])) == 4
+        for _ in range(3):
+            obs, rew, term, trunc, infos = envs.step(np.full(4, STRAIGHT))
+        runs.append(obs)
+        envs.close()
+    assert np.array_equal(runs[0], runs[1])  # worker processes fly what the main process flies
+
+
+def test_the_network_view_is_the_clip_eval_assembles(world):
+    from avoidcli.learn.transforms import ClipBuffer
+    from avoidcli.sim.wrappers import NetworkView
+
+    env = NetworkView(AvoidEnv(world, small_sim()), clip_length=4, image_size=(16, 16))
+    raw = AvoidEnv(world, small_sim())
+    buf = ClipBuffer(4, (16, 16))
+    clip, _ = env.reset(seed=0)
+    want = buf.push(raw.reset(seed=0)[0])
+    assert clip.shape == (4, 16, 16) and env.observation_space.contains(clip) and np.array_equal(clip, want)
+    for a in (LEFT, LEFT, RIGHT, STRAIGHT, STRAIGHT):
+        clip = env.step(a)[0]
+        want = buf.push(raw.step(a)[0])
+        assert np.array_equal(clip, want)
+    assert not np.array_equal(clip[0], clip[-1])
+    with pytest.raises(ValueError, match="channels-last"):
+        NetworkView(AvoidEnv(world, small_sim(), channels_first=True))
+    env.close(), raw.close()

@@ -117,6 +117,8 @@ class Flight:
             "clearance_m": self.clearance_m, "min_clearance_m": self.min_clearance_m,
             "progress_m": p.x_m - self.world.start_x_m, "step": self.steps,
             "t_s": self.steps * self.dt, "outcome": self.outcome,
+            # the field's convention (SB3, imitation, Minari): booleans beside the outcome string
+            "is_success": self.outcome == SUCCESS, "is_crash": self.outcome == CRASH,
         }
 
 
@@ -333,6 +335,15 @@ def jittered_start(world: World, sim: SimConfig, rng, start: tuple, jitter: tupl
 class AvoidEnv(gym.Env):
     """Fly a drone through a world of obstacles with one forward camera.
 
+    ## Worlds
+    ``AvoidEnv(world)`` flies one world (a ``World`` or a world file). ``AvoidEnv()`` with no
+    world draws a fresh one from gen-world's recipe on each reset: ``reset(seed=s)`` flies the
+    world that ``avoid gen-world`` writes as index ``s`` of its ``kind`` (``"test"`` corridors
+    or ``"train"`` arenas), byte for byte; a reset without a seed draws the index from the
+    env's seeded rng, so vector envs' automatic resets keep drawing new worlds
+    deterministically. ``config`` (a ``Config`` or a config file) and ``overrides``
+    (``KEY=VALUE`` as ``--set`` takes them) choose the recipe and the simulator.
+
     ## Action space
     ``Discrete(3)``: 0 left (heading += step, up to the limit), 1 right (heading -= step),
     2 straight (heading returns towards 0 by one step). One action per control tick
@@ -340,12 +351,15 @@ class AvoidEnv(gym.Env):
 
     ## Observation space
     ``Box(0, 255, (camera.height, camera.width, 3), uint8)``: the RGB frame of the
-    forward camera at the drone's pose, rendered headlessly by PyBullet's TinyRenderer.
+    forward camera at the drone's pose, rendered headlessly by PyBullet's TinyRenderer;
+    ``(3, height, width)`` with ``channels_first=True`` (what Stable-Baselines3's CNN
+    policies take). ``avoidcli.sim.wrappers.NetworkView`` gives what avoid's network sees.
 
     ## Starting state
-    The world's start pose. ``reset(options={"start": (x_m, y_m, heading_deg)})`` sets
-    another; ``options={"jitter": (y_m, heading_deg)}`` draws the start y and heading
-    uniformly within those bounds around the world's start, from the env's seeded rng.
+    The world's start pose. ``start_jitter=(y_m, heading_deg)`` draws the start y and
+    heading uniformly within those bounds around it on every reset, from the env's seeded
+    rng (automatic resets included). ``reset(options={"start": (x_m, y_m, heading_deg)})``
+    sets another start; ``options={"jitter": (y_m, heading_deg)}`` jitters one reset.
 
     ## Reward
     Metres of progress along the map per tick; -10 on a crash. (Imitation does not
@@ -359,49 +373,94 @@ class AvoidEnv(gym.Env):
     ## Info
     ``x_m, y_m, heading_deg`` (pose), ``clearance_m`` (distance to the nearest surface
     minus the drone's radius), ``min_clearance_m``, ``progress_m``, ``step``, ``t_s``,
-    ``outcome`` ('flying', 'crash', 'success' or 'timeout').
+    ``outcome`` ('flying', 'crash', 'success' or 'timeout'), ``is_success`` and
+    ``is_crash`` (booleans), ``world`` (its name) and ``world_sha256``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 
-    def __init__(self, world: World | str, sim: SimConfig | None = None, render_mode: str | None = None):
-        if not isinstance(world, World):
+    def __init__(self, world: World | str | Path | None = None, sim: SimConfig | None = None,
+                 render_mode: str | None = None, *, config=None, overrides: list[str] | tuple[str, ...] = (),
+                 kind: str = "test", start_jitter: tuple[float, float] | None = None, channels_first: bool = False):
+        self.recipe = None  # the Config whose gen-world recipe draws a world per reset (no world given)
+        if world is None:
+            from avoidcli.config import Config, load_config
+            from avoidcli.formats.world import KINDS
 
+            if kind not in KINDS:
+                raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+            if isinstance(config, Config):  # overrides over it are checked as --set checks them
+                from avoidcli.config import apply_overrides, from_dict, to_dict
+
+                src = "AvoidEnv(overrides=...)"
+                self.recipe = from_dict(Config, apply_overrides(to_dict(config), list(overrides), src), src)
+            else:
+                self.recipe = load_config(config, list(overrides) or None)
+            sim = sim or self.recipe.sim
+        elif not isinstance(world, World):
             world = load_world(world)
+        self.kind = kind
         self.world = world
         self.sim = sim or SimConfig()
         self.render_mode = render_mode
+        self.start_jitter = tuple(start_jitter) if start_jitter else None
+        self.channels_first = channels_first
         self.metadata = {**self.metadata, "render_fps": self.sim.control_hz}
         cam = self.sim.camera
-        self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), dtype=np.uint8)
+        shape = (3, cam.height, cam.width) if channels_first else (cam.height, cam.width, 3)
+        self.observation_space = gym.spaces.Box(0, 255, shape, dtype=np.uint8)
         self.action_space = gym.spaces.Discrete(3)
-        self.flight = Flight(world, self.sim)
+        self.flight = Flight(world, self.sim) if world is not None else None
         self.renderer: Renderer | None = None
         self._frame: np.ndarray | None = None
+        self._world_id: tuple = (None, None)
 
     def _observe(self) -> np.ndarray:
         if self.renderer is None:
             self.renderer = Renderer(self.world, self.sim)
         self._frame = self.renderer.render(self.flight.pose)
-        return self._frame
+        return np.ascontiguousarray(self._frame.transpose(2, 0, 1)) if self.channels_first else self._frame
+
+    def _info(self) -> dict[str, Any]:
+        if self._world_id[0] is not self.world:  # the content hash once per world, not per tick
+            self._world_id = (self.world, self.world.sha256)
+        return {**self.flight.info(), "world": self.world.name, "world_sha256": self._world_id[1]}
 
     def depth_scan(self) -> np.ndarray:
         """The depth scan (``Renderer.depth_scan``) of the last observation: (width,) float32 metres."""
         return self.renderer.depth_scan()
 
+    def _draw_world(self, seed: int | None) -> None:
+        """The world of gen-world's index ``seed`` (or one drawn from the env's rng), its scene built anew."""
+        from avoidcli.stages.gen_world import generate_world
+
+        index = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+        gw = self.recipe.gen_world
+        self.world = generate_world(self.recipe, self.kind, f"{self.kind}_s{gw.seed}_{index:03d}", gw.seed,
+                                    index).world
+        self.flight = Flight(self.world, self.sim)
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
+        if self.recipe is not None:
+            self._draw_world(seed)
         w = self.world
         x, y, hdeg = w.start_x_m, w.start_y_m, w.start_heading_deg
         if "start" in options:
             x, y, hdeg = options["start"]
-        if "jitter" in options:
-            x, y, hdeg = jittered_start(w, self.sim, self.np_random, (x, y, hdeg), options["jitter"])
+        jitter = options.get("jitter", self.start_jitter)
+        if jitter:
+            x, y, hdeg = jittered_start(w, self.sim, self.np_random, (x, y, hdeg), jitter)
         self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)))
-        return self._observe(), self.flight.info()
+        return self._observe(), self._info()
 
     def step(self, action):
+        if self.flight is None:
+            raise RuntimeError("step() before reset(): this env draws its world on reset")
         if not (isinstance(action, (int, np.integer)) and 0 <= action <= 2) and not self.action_space.contains(action):
             raise ValueError(f"action must be 0 (left), 1 (right) or 2 (straight), got {action!r}")
         x0 = self.flight.pose.x_m
@@ -409,11 +468,13 @@ class AvoidEnv(gym.Env):
         reward = self.flight.pose.x_m - x0 - (10.0 if outcome == CRASH else 0.0)
         terminated = outcome in (CRASH, SUCCESS)
         truncated = outcome == TIMEOUT
-        return self._observe(), float(reward), terminated, truncated, self.flight.info()
+        return self._observe(), float(reward), terminated, truncated, self._info()
 
     def render(self):
         if self.render_mode == "rgb_array":
-            return self._frame if self._frame is not None else self._observe()
+            if self._frame is None:
+                self._observe()
+            return self._frame
         return None
 
     def close(self):
@@ -421,5 +482,3 @@ class AvoidEnv(gym.Env):
             self.renderer.close()
             self.renderer = None
 
-
-gym.register(id="avoid/Avoid-v0", entry_point="avoidcli.sim.env:AvoidEnv")
