@@ -13,10 +13,10 @@ ENV_ID = "avoid/Avoid-v0"
 def _register_env() -> None:
     """``import avoidcli`` registers ``avoid/Avoid-v0`` with Gymnasium, by a lazy entry point (nothing of the
     simulator loads until an env is made), so ``gym.make`` and vector envs' worker processes find it."""
-    import gymnasium
+    import gymnasium  # a dependency; imported here so that importing avoidcli is what registers the env
 
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="avoidcli.sim.env:AvoidEnv")
+        gymnasium.register(id=ENV_ID, entry_point="avoidcli.sim.worldgen:make_env")
 
 
 _register_env()

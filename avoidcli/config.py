@@ -265,13 +265,19 @@ class PreprocessConfig:
 
 
 # ------------------------------------------------------------------------- model
+#: The built-in model families (avoidcli/learn/models.py's MODEL_KINDS); model.kind may also name a class
+MODEL_KIND_NAMES = ("cnn3d", "mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn_gru")
+_IMPORT_PATH = re.compile(r"(?:[A-Za-z_][\w]*(?:\.[A-Za-z_][\w]*)*|[^:]+\.py):[A-Za-z_]\w*")
+
+
 @dataclass
 class ModelConfig:
     """The paper's 3D-CNN (avoidcli/learn/models.py). Widths are ours; the layer pattern is the paper's."""
 
-    kind: Literal["cnn3d", "mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn_gru"] = "cnn3d"  # cnn3d: the
-    # paper's; the others, for comparison (avoidcli/learn/models.py): fully connected or 2D-CNN on the last
-    # frame, 2D-CNN on the T frames stacked as channels, 2D-CNN per frame then a GRU over them
+    kind: str = "cnn3d"  # cnn3d: the paper's; mlp_frame, cnn2d_frame, cnn2d_stack, cnn_gru for comparison
+    # (avoidcli/learn/models.py): fully connected or 2D-CNN on the last frame, 2D-CNN on the T frames stacked
+    # as channels, 2D-CNN per frame then a GRU over them. Or your own torch.nn.Module by import path,
+    # 'package.module:Class' or 'path/to/file.py:Class' (the interface: docs/custom-models.md)
     channels: tuple[int, int, int, int] = (8, 16, 32, 32)  # filters of the four 3x3x3 convolutions
     hidden: int = 128  # units of the fully connected hidden layer
     dropout: float = 0.0  # dropout before the output layer (the paper uses none)
@@ -280,6 +286,9 @@ class ModelConfig:
     # as a real drone knows its yaw; the paper's network did not (false). Needs clips made with preprocess.heading
 
     def __post_init__(self) -> None:
+        _check(self.kind in MODEL_KIND_NAMES or bool(_IMPORT_PATH.fullmatch(self.kind)), "model.kind",
+               f"is {self.kind!r}: one of {', '.join(MODEL_KIND_NAMES)}, or a model class by import path, "
+               "'package.module:Class' or 'path/to/file.py:Class'")
         _check(all(c >= 1 for c in self.channels) and self.hidden >= 1, "model.channels/hidden", "must each be >= 1")
         _check(0 <= self.dropout < 1, "model.dropout", "must lie in [0, 1)")
         _check(self.init_std >= 0, "model.init_std", "must be >= 0 (0: He scaling)")
@@ -425,8 +434,8 @@ class StudyConfig:
         _check(self.worlds_per_point >= 1, "study.worlds_per_point", "must be >= 1")
         _check(self.seed >= 0, "study.seed", "must be >= 0")
         _check(all(d > 0 for d in self.densities), "study.densities", "each must be > 0")
-        known = ("cnn3d", "mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn_gru")
-        _check(all(k in known for k in self.model_kinds), "study.model_kinds", f"each one of {', '.join(known)}")
+        _check(all(k in MODEL_KIND_NAMES for k in self.model_kinds), "study.model_kinds",
+               f"each one of {', '.join(MODEL_KIND_NAMES)}")
         _check(self.model_epochs >= 1, "study.model_epochs", "must be >= 1")
         _check(all(m > 0 for m in self.data_minutes), "study.data_minutes", "each must be > 0")
 

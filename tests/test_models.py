@@ -46,3 +46,45 @@ def test_every_model_kind_maps_clips_to_three_logits():
     for kind in ("cnn2d_stack", "cnn3d", "cnn_gru"):
         m = build_model(ModelConfig(kind=kind), 8, (16, 16))
         assert not torch.equal(m(x), m(y))
+
+
+# ------------------------------------------------------------- a model named by import path
+def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, tmp_path, monkeypatch):
+    import pytest
+    from conftest import REPO
+
+    from avoidcli.config import ConfigError, load_config
+    from avoidcli.errors import AvoidError
+    from avoidcli.formats.checkpoint import load_checkpoint
+    from avoidcli.learn.models import build_model, load_policy
+    from avoidcli.stages import eval as evaluate
+    from avoidcli.stages import train
+    from avoidcli.util.fileio import sha256_file
+
+    cfg, tmp = data
+    monkeypatch.chdir(REPO)  # a file path is read from the working directory, as on the command line
+    kind = "examples/custom_model.py:TinyClipNet"
+    c = load_config(None, [f"model.kind={kind}", "train.epochs=1", "train.batch_size=32", "train.eval_every=5",
+                           "train.threads=1", "eval.canonical=false", "eval.batch_size=4",
+                           *[f"sim.camera.{k}=32" for k in ("width", "height")]])
+    assert build_model(c.model, 8, (32, 32))(torch.randn(2, 1, 8, 32, 32)).shape == (2, 3)
+    train.run(c, tmp / "clips", tmp_path / "train", progress=False)
+    ck = load_checkpoint(tmp_path / "train" / "checkpoint.pt")
+    assert ck["model_config"]["kind"] == kind
+    assert ck["model_source"]["sha256"] == sha256_file(REPO / "examples" / "custom_model.py")
+    # eval rebuilds it from the checkpoint and flies it in closed loop
+    policy = load_policy(tmp_path / "train" / "checkpoint.pt")
+    assert type(policy.model).__name__ == "TinyClipNet"
+    s = evaluate.run(c, tmp_path / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")],
+                     progress=False)
+    assert s["policies"]["network"]["all"]["worlds"] >= 1
+    # a package path works too, and the bad ones are one line each
+    monkeypatch.syspath_prepend(str(REPO / "examples"))
+    assert type(build_model(ModelConfig(kind="custom_model:TinyClipNet"), 8, (32, 32))).__name__ == "TinyClipNet"
+    for bad, message in (("nowhere/model.py:Net", "no file nowhere/model.py"),
+                         ("no_such_module_here:Net", "importing no_such_module_here failed"),
+                         ("custom_model:Missing", "has no torch.nn.Module subclass Missing")):
+        with pytest.raises(AvoidError, match=message):
+            build_model(ModelConfig(kind=bad), 8, (32, 32))
+    with pytest.raises(ConfigError, match="model.kind"):
+        ModelConfig(kind="not a kind")

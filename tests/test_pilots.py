@@ -13,10 +13,11 @@ from avoidcli.sim.pilots import ScriptedPilot, fly_without_camera
 def test_scripted_pilot_crosses_50_raw_draws_of_the_test_generator(tmp_path):
     # Raw draws: the generator's worlds before gen-world's crossability filter (which keeps only
     # worlds this pilot crosses, so a test of gen-world's output would pass by construction).
+    from avoidcli.sim import worldgen
     from avoidcli.stages import gen_world
 
     cfg = Config()
-    raw = [gen_world.place_world(cfg.gen_world.test, "test", f"raw_{i:03d}", 4242, i, 0) for i in range(50)]
+    raw = [worldgen.place_world(cfg.gen_world.test, "test", f"raw_{i:03d}", 4242, i, 0) for i in range(50)]
     outcomes = [fly_without_camera(w, cfg.sim, cfg.pilot).outcome for w in raw]
     assert outcomes.count("success") == 50, outcomes
     # gen-world reports the same: every first draw kept, no draw refused

@@ -9,6 +9,7 @@ from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import SimConfig
 from avoidcli.formats.world import Obstacle, load_world
 from avoidcli.sim.env import CRASH, SUCCESS, TIMEOUT, AvoidEnv, Flight, step_heading
+from avoidcli.sim.worldgen import make_env
 
 
 @pytest.fixture
@@ -185,7 +186,7 @@ def test_with_no_world_file_each_reset_flies_gen_worlds_world_of_that_index(tmp_
     assert arena.reset(seed=0)[1]["world_sha256"] == _gen_world_file(tmp_path, "train", 0).sha256
     arena.close()
     with pytest.raises(ValueError, match="kind must be one of"):
-        AvoidEnv(kind="tests")
+        make_env(kind="tests")
 
 
 def test_start_jitter_comes_from_the_envs_own_rng_so_automatic_resets_keep_it(world):
@@ -239,3 +240,13 @@ def test_the_network_view_is_the_clip_eval_assembles(world):
     with pytest.raises(ValueError, match="channels-last"):
         NetworkView(AvoidEnv(world, small_sim(), channels_first=True))
     env.close(), raw.close()
+
+
+def test_the_env_flies_a_world_or_draws_them_never_both():
+    from avoidcli.formats.world import load_world as lw
+
+    w = lw(REPO / "worlds" / "canonical_000.yaml")
+    with pytest.raises(ValueError, match="not both or neither"):
+        AvoidEnv()
+    with pytest.raises(ValueError, match="not both or neither"):
+        AvoidEnv(w, world_source=lambda i: w)

@@ -18,9 +18,10 @@ from avoidcli.config import ArenaConfig, Config, PhotometricConfig, SimConfig
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import Obstacle, World, load_world, world_from_dict
 from avoidcli.learn.batches import photometric_augment
+from avoidcli.sim import worldgen
 from avoidcli.sim.env import Flight, Renderer
 from avoidcli.sim.env import Pose as SimPose
-from avoidcli.stages import forensics, gen_world, suite
+from avoidcli.stages import forensics, suite
 from avoidcli.stages.eval import FlightRecord
 
 
@@ -63,19 +64,19 @@ def test_appearance_draws_keep_the_obstacles_and_stay_in_their_ranges():
     styled = ArenaConfig(length_m=40.0, wall_grey=(0.3, 0.5), ground_grey=(0.6, 0.9), texture_prob=1.0,
                          wall_texture_prob=1.0, light_random=True)
     for i in range(5):
-        a = gen_world.place_world(plain, "test", "w", 3, i, 0)
-        b = gen_world.place_world(styled, "test", "w", 3, i, 0)
+        a = worldgen.place_world(plain, "test", "w", 3, i, 0)
+        b = worldgen.place_world(styled, "test", "w", 3, i, 0)
         assert [(o.x_m, o.y_m, o.shape) for o in a.obstacles] == [(o.x_m, o.y_m, o.shape) for o in b.obstacles]
         assert 0.3 <= b.wall_rgb[0] <= 0.5 and 0.6 <= b.ground_rgb[0] <= 0.9
         assert b.wall_texture and b.ground_texture and all(o.texture for o in b.obstacles)
         assert b.light_direction is not None and b.light_direction[2] > 0
-        assert b.to_yaml() == gen_world.place_world(styled, "test", "w", 3, i, 0).to_yaml()  # same seed, same bytes
+        assert b.to_yaml() == worldgen.place_world(styled, "test", "w", 3, i, 0).to_yaml()  # same seed, same bytes
         assert "texture_prob" not in a.generator and b.generator["texture_prob"] == 1.0
 
 
 def test_density_randomisation_draws_each_worlds_density_in_its_range():
     arena = ArenaConfig(length_m=60.0, obstacle_density=0.5, obstacle_density_max=4.0)
-    counts = {len(gen_world.place_world(arena, "train", "w", 0, i, 0).obstacles) for i in range(8)}
+    counts = {len(worldgen.place_world(arena, "train", "w", 0, i, 0).obstacles) for i in range(8)}
     zone = (60.0 - 3.0 - 0.5 - 8.0) * 10.0 / 100.0
     assert len(counts) > 3 and min(counts) >= int(0.5 * zone) and max(counts) <= round(4.0 * zone)
 

@@ -17,7 +17,7 @@ from types import SimpleNamespace
 
 from avoidcli.config import load_config
 from avoidcli.errors import AvoidError
-from avoidcli.experiments.pipeline import stage_time_table
+from avoidcli.experiments.pipeline import report_markdown, stage_time_table
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
 from avoidcli.formats.header import read_json
@@ -434,8 +434,6 @@ def report_block(run_dir: Path, name: str) -> str:
     ``name``, with the command that made it. Rendered afresh, not copied from report.md, so that a run made
     before the rendering learnt something (the noise variant's validation score, read from dagger0's flights)
     shows it; the run's own files are left as they are."""
-    from .pipeline import report_markdown
-
     report = _load(run_dir / REPORT_JSON)
     if report is None:
         raise AvoidError(f"{run_dir / REPORT_JSON}: not found; run the pipeline into {run_dir} first")

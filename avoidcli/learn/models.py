@@ -17,9 +17,14 @@ deviation (kept in the checkpoint) into float (B, 1, T, H, W).
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib
+import importlib.util
+import inspect
 import math
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -183,10 +188,61 @@ MODEL_KINDS = {
 }
 
 
+@functools.lru_cache(maxsize=None)  # one import per kind and process (a file is executed once)
+def custom_model_class(kind: str) -> type:
+    """The ``torch.nn.Module`` subclass that ``model.kind`` names by import path: ``package.module:Class``
+    (importable where avoid runs: installed, or on PYTHONPATH) or ``path/to/file.py:Class`` (relative to
+    the working directory). The interface is in docs/custom-models.md."""
+    where, name = kind.rsplit(":", 1)
+    fix = ("name an importable module ('package.module:Class', on PYTHONPATH) or a file "
+           "('path/to/file.py:Class', from the working directory)")
+    try:
+        if where.endswith(".py"):
+            path = Path(where)
+            if not path.is_file():
+                raise AvoidError(f"model.kind {kind!r}: no file {path}; {fix}")
+            module_name = "avoid_user_model_" + hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]
+            spec = importlib.util.spec_from_file_location(module_name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[module_name] = module  # as an import would: inspect and pickle find the class's module
+            spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(where)
+    except AvoidError:
+        raise
+    except Exception as e:  # the user's module failed to import: say which, and how
+        raise AvoidError(f"model.kind {kind!r}: importing {where} failed ({type(e).__name__}: {e}); {fix}") from e
+    cls = getattr(module, name, None)
+    if not (isinstance(cls, type) and issubclass(cls, nn.Module)):
+        raise AvoidError(f"model.kind {kind!r}: {where} has no torch.nn.Module subclass {name}; "
+                         "see docs/custom-models.md for the interface")
+    return cls
+
+
+def model_source(kind: str) -> dict | None:
+    """What a checkpoint records of a model named by import path: the kind, the file and its sha256."""
+    if ":" not in kind:
+        return None
+    cls = custom_model_class(kind)
+    try:
+        file = Path(inspect.getfile(cls))
+    except (TypeError, OSError):
+        return {"kind": kind, "file": None, "sha256": None}
+    return {"kind": kind, "file": str(file), "sha256": sha256_file(file)}
+
+
 def build_model(cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3,
                 depth_bins: int = 0) -> nn.Module:
     """The model that ``cfg.kind`` names (default: the paper's 3D-CNN), with a depth head of
     ``depth_bins`` outputs where that is > 0 (the 3D-CNN only)."""
+    if ":" in cfg.kind:  # a user's class, by import path
+        if cfg.heading_input or depth_bins:
+            raise AvoidError(f"model.kind {cfg.kind!r}: the heading input and the depth head are built on the "
+                             "3D-CNN only; set model.heading_input=false and train.depth_weight=0")
+        model = custom_model_class(cfg.kind)(cfg, clip_length, tuple(image_size), n_classes)
+        if not hasattr(model, "memory_format"):  # the layout its input comes in; the built-ins choose theirs
+            model.memory_format = torch.contiguous_format
+        return model
     if cfg.kind != "cnn3d" and (image_size[0] < 4 or image_size[1] < 4):
         raise AvoidError(f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size")
     if cfg.heading_input and cfg.kind != "cnn3d":

@@ -13,7 +13,7 @@ import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -336,13 +336,13 @@ class AvoidEnv(gym.Env):
     """Fly a drone through a world of obstacles with one forward camera.
 
     ## Worlds
-    ``AvoidEnv(world)`` flies one world (a ``World`` or a world file). ``AvoidEnv()`` with no
-    world draws a fresh one from gen-world's recipe on each reset: ``reset(seed=s)`` flies the
-    world that ``avoid gen-world`` writes as index ``s`` of its ``kind`` (``"test"`` corridors
-    or ``"train"`` arenas), byte for byte; a reset without a seed draws the index from the
-    env's seeded rng, so vector envs' automatic resets keep drawing new worlds
-    deterministically. ``config`` (a ``Config`` or a config file) and ``overrides``
-    (``KEY=VALUE`` as ``--set`` takes them) choose the recipe and the simulator.
+    ``AvoidEnv(world)`` flies one world (a ``World`` or a world file). With ``world_source``
+    instead, each reset draws one: ``reset(seed=s)`` flies ``world_source(s)``, and a reset
+    without a seed draws the index from the env's seeded rng, so vector envs' automatic resets
+    keep drawing new worlds deterministically. ``gym.make("avoid/Avoid-v0")`` with no world
+    (``avoidcli.sim.worldgen.make_env``) draws gen-world's: index ``s`` of ``kind`` (``"test"``
+    corridors or ``"train"`` arenas), byte for byte what ``avoid gen-world`` writes, from a
+    ``config`` and ``overrides`` (``KEY=VALUE`` as ``--set`` takes them).
 
     ## Action space
     ``Discrete(3)``: 0 left (heading += step, up to the limit), 1 right (heading -= step),
@@ -380,26 +380,16 @@ class AvoidEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 
     def __init__(self, world: World | str | Path | None = None, sim: SimConfig | None = None,
-                 render_mode: str | None = None, *, config=None, overrides: list[str] | tuple[str, ...] = (),
-                 kind: str = "test", start_jitter: tuple[float, float] | None = None, channels_first: bool = False):
-        self.recipe = None  # the Config whose gen-world recipe draws a world per reset (no world given)
-        if world is None:
-            from avoidcli.config import Config, load_config
-            from avoidcli.formats.world import KINDS
-
-            if kind not in KINDS:
-                raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
-            if isinstance(config, Config):  # overrides over it are checked as --set checks them
-                from avoidcli.config import apply_overrides, from_dict, to_dict
-
-                src = "AvoidEnv(overrides=...)"
-                self.recipe = from_dict(Config, apply_overrides(to_dict(config), list(overrides), src), src)
-            else:
-                self.recipe = load_config(config, list(overrides) or None)
-            sim = sim or self.recipe.sim
-        elif not isinstance(world, World):
+                 render_mode: str | None = None, *, world_source: Callable[[int], World] | None = None,
+                 start_jitter: tuple[float, float] | None = None, channels_first: bool = False):
+        # world_source(index) -> World: a world per reset (avoidcli.sim.worldgen.make_env gives gen-world's)
+        if (world is None) == (world_source is None):
+            raise ValueError("AvoidEnv flies a world (a World or a world file) or draws one per reset from "
+                             "world_source, not both or neither; gym.make('avoid/Avoid-v0') with no world draws "
+                             "gen-world's")
+        if world is not None and not isinstance(world, World):
             world = load_world(world)
-        self.kind = kind
+        self.world_source = world_source
         self.world = world
         self.sim = sim or SimConfig()
         self.render_mode = render_mode
@@ -431,13 +421,9 @@ class AvoidEnv(gym.Env):
         return self.renderer.depth_scan()
 
     def _draw_world(self, seed: int | None) -> None:
-        """The world of gen-world's index ``seed`` (or one drawn from the env's rng), its scene built anew."""
-        from avoidcli.stages.gen_world import generate_world
-
+        """The source's world of index ``seed`` (or of one drawn from the env's rng), its scene built anew."""
         index = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
-        gw = self.recipe.gen_world
-        self.world = generate_world(self.recipe, self.kind, f"{self.kind}_s{gw.seed}_{index:03d}", gw.seed,
-                                    index).world
+        self.world = self.world_source(index)
         self.flight = Flight(self.world, self.sim)
         if self.renderer is not None:
             self.renderer.close()
@@ -446,7 +432,7 @@ class AvoidEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
-        if self.recipe is not None:
+        if self.world_source is not None:
             self._draw_world(seed)
         w = self.world
         x, y, hdeg = w.start_x_m, w.start_y_m, w.start_heading_deg

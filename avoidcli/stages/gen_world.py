@@ -9,32 +9,20 @@ Writes into the output folder::
                        across runs: name, kind, file, sha256, seed, index, attempt, number of
                        obstacles, and the scripted pilot's check flight (steps, min clearance)
 
-Obstacle placement: the count is ``obstacle_density`` per 100 m^2 of the obstacle zone
-(from ``start_clear_m`` ahead of the start to the goal line); positions and sizes are
-drawn uniformly from the ranges in the config, rejecting any candidate that would leave
-less than ``min_gap_m`` between obstacles or ``wall_gap_m`` to a wall. The finished world
-is flown by the scripted pilot without a camera; if it does not reach the goal line, the
-world is drawn again with the next attempt number, up to ``max_attempts``.
-
-Randomised appearance and density (``ArenaConfig.randomises_appearance``: grey ranges for
-walls and ground, textures, light direction, a density range) are drawn from a second
-stream, rng seed [seed, kind, index, attempt, 1], so a config without them gives exactly
-the worlds it always gave.
+How a world is drawn (placement, the crossability check, the appearance stream) is in
+avoidcli/sim/worldgen.py, which the environment also draws from.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from avoidcli.config import ArenaConfig, Config, grey_range, to_dict
+from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
-from avoidcli.formats.world import KINDS, TEXTURES, Obstacle, World, WorldError, world_from_dict
-from avoidcli.sim.pilots import fly_without_camera
+from avoidcli.formats.world import KINDS
+from avoidcli.sim.worldgen import generate_world
 from avoidcli.util.fileio import failure_kind, loads_json, write_json, write_text
 from avoidcli.util.paths import MANIFEST
 from avoidcli.util.plots import topdown, write_png
@@ -42,115 +30,6 @@ from avoidcli.util.stats import wilson_interval
 
 WORLDS_MANIFEST_FORMAT = "avoid.worlds"
 WORLDS_MANIFEST_VERSION = 1
-KIND_IDS = {"train": 1, "test": 2}
-
-
-def _mm(v: float) -> float:
-    return round(float(v), 3)
-
-
-def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int, attempt: int) -> World:
-    """Draw one world (not yet checked crossable) from rng seed [seed, kind, index, attempt]."""
-    rng = np.random.default_rng([seed, KIND_IDS[kind], index, attempt])
-    # Everything a plain config does not draw comes from its own stream (see the module docstring)
-    look = np.random.default_rng([seed, KIND_IDS[kind], index, attempt, 1]) if arena.randomises_appearance else None
-    goal_x = arena.length_m - arena.goal_margin_m
-    x_lo = arena.start_x_m + arena.start_clear_m
-    x_hi = goal_x - 0.5
-    half_w = arena.width_m / 2
-    density = arena.obstacle_density
-    if look is not None and arena.obstacle_density_max > arena.obstacle_density:
-        density = float(look.uniform(arena.obstacle_density, arena.obstacle_density_max))
-    n_target = int(round(density * (x_hi - x_lo) * arena.width_m / 100.0))
-    placed: list[Obstacle] = []
-    for _ in range(200 * max(n_target, 1)):
-        if len(placed) >= n_target:
-            break
-        is_box = rng.random() < arena.box_fraction
-        height = _mm(rng.uniform(*arena.obstacle_height_m))
-        g = _mm(rng.uniform(*arena.obstacle_grey))
-        if is_box:
-            sx, sy = _mm(rng.uniform(*arena.box_side_m)), _mm(rng.uniform(*arena.box_side_m))
-            ob = Obstacle("box", 0.0, 0.0, height, (g, g, g), size_x_m=sx, size_y_m=sy)
-            y_room = half_w - arena.wall_gap_m - sy / 2
-        else:
-            r = _mm(rng.uniform(*arena.cylinder_radius_m))
-            ob = Obstacle("cylinder", 0.0, 0.0, height, (g, g, g), radius_m=r)
-            y_room = half_w - arena.wall_gap_m - r
-        if y_room <= 0:
-            continue
-        ob.x_m = _mm(rng.uniform(x_lo, x_hi))
-        ob.y_m = _mm(rng.uniform(-y_room, y_room))
-        R = ob.bounding_radius_m
-        if all(np.hypot(ob.x_m - o.x_m, ob.y_m - o.y_m) - R - o.bounding_radius_m >= arena.min_gap_m for o in placed):
-            placed.append(ob)
-    placed.sort(key=lambda o: (o.x_m, o.y_m))
-    g = lambda v: (_mm(v), _mm(v), _mm(v))  # noqa: E731
-    world = World(
-        name=name, kind=kind, length_m=_mm(arena.length_m), width_m=_mm(arena.width_m),
-        wall_height_m=_mm(arena.wall_height_m), ground_rgb=g(grey_range(arena.ground_grey)[0]),
-        wall_rgb=g(grey_range(arena.wall_grey)[0]),
-        start_x_m=_mm(arena.start_x_m), start_y_m=0.0, start_heading_deg=0.0, goal_x_m=_mm(goal_x),
-        obstacles=placed, seed=seed, index=index, attempt=attempt, generator=generator_record(arena),
-        light_direction=tuple(_mm(c) for c in arena.light_direction) if arena.light_direction else None,
-    )
-    if look is not None:
-        draw_appearance(world, arena, look)
-    return world
-
-
-# ArenaConfig fields added with the appearance and density draws: a world records them only when
-# they are set, so the worlds of a config without them keep their bytes (and hashes)
-_LATER_FIELDS = {"obstacle_density_max": 0.0, "texture_prob": 0.0, "wall_texture_prob": 0.0,
-                 "light_direction": None, "light_random": False}
-
-
-def generator_record(arena: ArenaConfig) -> dict:
-    """The ArenaConfig a world was drawn from, as its file's ``generator`` field."""
-    return {k: v for k, v in to_dict(arena).items() if k not in _LATER_FIELDS or v != _LATER_FIELDS[k]}
-
-
-def draw_appearance(world: World, arena: ArenaConfig, look: np.random.Generator) -> None:
-    """Greys of walls and ground, textures and light direction drawn from ``look`` (in place).
-    The draws are made in a fixed order whatever the config, so that changing one range does
-    not reshuffle the others."""
-    g = lambda v: (_mm(v), _mm(v), _mm(v))  # noqa: E731
-    world.ground_rgb = g(look.uniform(*grey_range(arena.ground_grey)))
-    world.wall_rgb = g(look.uniform(*grey_range(arena.wall_grey)))
-    surface_textured = look.random(2) < arena.wall_texture_prob  # walls, ground
-    surface_kinds = look.integers(len(TEXTURES), size=2)
-    world.wall_texture = TEXTURES[surface_kinds[0]] if surface_textured[0] else None
-    world.ground_texture = TEXTURES[surface_kinds[1]] if surface_textured[1] else None
-    azimuth, elevation = look.uniform(0, 2 * np.pi), np.radians(look.uniform(20, 80))
-    if arena.light_random:
-        world.light_direction = (_mm(np.cos(azimuth) * np.cos(elevation)), _mm(np.sin(azimuth) * np.cos(elevation)),
-                                 _mm(np.sin(elevation)))
-    textured = look.random(len(world.obstacles)) < arena.texture_prob
-    kinds = look.integers(len(TEXTURES), size=len(world.obstacles))
-    for o, t, k in zip(world.obstacles, textured, kinds):
-        o.texture = TEXTURES[k] if t else None
-
-
-@dataclass
-class GeneratedWorld:
-    world: World
-    check_steps: int
-    check_min_clearance_m: float
-
-
-def generate_world(cfg: Config, kind: str, name: str, seed: int, index: int) -> GeneratedWorld:
-    """A crossable world, or a WorldError after ``max_attempts`` uncrossable draws."""
-    arena = cfg.gen_world.train if kind == "train" else cfg.gen_world.test
-    for attempt in range(cfg.gen_world.max_attempts):
-        world = place_world(arena, kind, name, seed, index, attempt)
-        world_from_dict(world.to_dict(), f"gen-world: world '{name}'")  # never write a world the loader refuses
-        flight = fly_without_camera(world, cfg.sim, cfg.pilot)
-        if flight.outcome == "success":
-            return GeneratedWorld(world, flight.steps, flight.min_clearance_m)
-    raise WorldError(
-        f"gen-world: world '{name}' (seed {seed}, index {index}) was not crossable in "
-        f"{cfg.gen_world.max_attempts} attempts; lower gen_world.{kind}.obstacle_density or "
-        f"raise gen_world.{kind}.min_gap_m or gen_world.max_attempts")
 
 
 def draw_stats(rows: list[dict]) -> dict:

@@ -58,7 +58,7 @@ from avoidcli.formats.checkpoint import (
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.batches import Batches, evaluate_clips
 from avoidcli.learn.hardware import autocast_dtype, resolve_device
-from avoidcli.learn.models import build_model, normalise
+from avoidcli.learn.models import build_model, model_source, normalise
 from avoidcli.util.fileio import (
     atomic_path,
     loads_json,
@@ -202,6 +202,8 @@ def _save_checkpoint(path: Path, model, opt, cfg: Config, data_info: dict, step:
         "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
         "model_state": state, "weights_sha256": weights_digest(state),
         "optimizer_state": opt.state_dict(), "model_config": to_dict(cfg.model), "config": to_dict(cfg),
+        # a model named by import path: its file and sha256, so the checkpoint says what code it needs
+        **({"model_source": src} if (src := model_source(cfg.model.kind)) else {}),
         "data": data_info, "step": step, "epoch": epoch, "metrics": metrics,
     }
     write_bytes(path, torch_bytes(ck))
