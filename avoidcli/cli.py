@@ -654,6 +654,31 @@ def ensemble_cmd(members: List[Path] = typer.Argument(..., help="Two or more che
                   f"{policy.image_size[0]}x{policy.image_size[1]}) -> {out}")
 
 
+@app.command("export-policy", epilog=examples(
+    "avoid export-policy models/quick_noswitch_dagger4.pt --out quick.onnx                  # ONNX, for onnxruntime",
+    "avoid export-policy models/quick_noswitch_dagger4.pt --format torchscript --out quick.ts",
+    "avoid eval --checkpoint quick.onnx --worlds worlds                                        # fly the exported file"))
+@handle_errors
+def export_policy_cmd(
+    checkpoint: Path = typer.Argument(..., help="The checkpoint to export (a .pt of avoid train)."),
+    out: Path = typer.Option(..., "--out", "-o", help="The policy file: .onnx or .ts."),
+    fmt: str = typer.Option("onnx", "--format", "-f", help="onnx (needs avoidcli[onnx]) or torchscript."),
+) -> None:
+    """A checkpoint as a file that flies without avoid: uint8 clips in, logits out, its layout,
+    normalisation and class names in its metadata (format in avoidcli/learn/export.py)."""
+    from avoidcli.learn import export  # the command's stage (and its torch) loads only when it runs
+
+    if not checkpoint.is_file():
+        _fail(f"{checkpoint}: checkpoint not found; pass a .pt written by avoid train")
+    meta = export.export_policy(checkpoint, out, fmt)
+    inp = meta["input"]
+    console.print(f"{fmt} policy -> {out}: input {inp['name']} {inp['dtype']} {tuple(inp['shape'])}, output logits "
+                  f"over {', '.join(meta['output']['class_names'])}; normalisation inside the graph "
+                  f"(mean {meta['normalisation']['mean']:.2f}, std {meta['normalisation']['std']:.2f})")
+    if fmt == "torchscript":
+        console.print("note: PyTorch deprecates TorchScript; ONNX (--format onnx) is the format that lasts")
+
+
 @app.command("ablation", epilog=examples(
     "avoid ablation ablations/quick.yaml --out docs/ABLATION.md      # run what is missing, then the table",
     "avoid ablation ablations/quick.yaml --only photometric          # one lever's pipeline and suite",

@@ -22,6 +22,7 @@ import hashlib
 import importlib
 import importlib.util
 import inspect
+import json
 import math
 import os
 import sys
@@ -378,6 +379,61 @@ def write_ensemble(members: list, out) -> dict:
     return spec
 
 
+POLICY_FORMAT, POLICY_VERSION = "avoid.policy", 1  # an exported policy's metadata (avoidcli/learn/export.py)
+EXPORTED_SUFFIXES = (".onnx", ".ts")
+
+
+class ExportedPolicy:
+    """A policy file of ``avoid export-policy`` (ONNX through onnxruntime, or TorchScript), flown as a checkpoint
+    is: its metadata (format ``avoid.policy`` v1, avoidcli/learn/export.py) gives the clip it needs."""
+
+    heading_input = False
+
+    def __init__(self, path, device: str = "cpu", threads: int | None = None):
+        self.path = str(path)
+        fix = "export it again with 'avoid export-policy'"
+        try:
+            if self.path.endswith(".onnx"):
+                import onnxruntime as ort  # the optional extra avoid[onnx]: only ONNX flights need it
+
+                opts = ort.SessionOptions()
+                opts.intra_op_num_threads = threads or torch.get_num_threads()
+                self.session = ort.InferenceSession(self.path, opts, providers=["CPUExecutionProvider"])
+                raw = self.session.get_modelmeta().custom_metadata_map.get(POLICY_FORMAT)
+            else:
+                extra = {"avoid.policy.json": ""}
+                self.module = torch.jit.load(self.path, map_location=device, _extra_files=extra)
+                self.device = torch.device(device)
+                raw = extra["avoid.policy.json"] or None
+        except ImportError as e:
+            raise AvoidError(f"{path}: flying an ONNX policy needs onnxruntime ({e}); pip install 'avoidcli[onnx]'") from e
+        except Exception as e:  # a file the runtime cannot read: name it
+            raise AvoidError(f"{path}: not a readable policy file ({type(e).__name__}); {fix}") from e
+        if not raw:
+            raise AvoidError(f"{path}: no avoid.policy metadata; {fix}")
+        meta = json.loads(raw)
+        if meta.get("format") != POLICY_FORMAT or meta.get("version") != POLICY_VERSION:
+            raise AvoidError(f"{path}: metadata is {meta.get('format')} v{meta.get('version')}, this avoid reads "
+                             f"{POLICY_FORMAT} v{POLICY_VERSION}; {fix}")
+        self.meta = meta
+        self.clip_length, self.image_size = int(meta["clip_length"]), tuple(int(v) for v in meta["image_size"])
+        self.checkpoint = {"step": meta["checkpoint"]["step"], "exported_from": meta["checkpoint"]["sha256"]}
+        self.weights_sha256 = meta["checkpoint"]["weights_sha256"]
+
+    def logits(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> np.ndarray:
+        clips = np.ascontiguousarray(clips, dtype=np.uint8)
+        if hasattr(self, "session"):
+            return self.session.run(None, {"clips": clips})[0]
+        with torch.inference_mode():
+            return self.module(torch.from_numpy(clips).to(self.device)).float().cpu().numpy()
+
+    def act(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> np.ndarray:
+        return self.logits(clips).argmax(axis=1).astype(np.int64)
+
+
 def load_policy(path, device: str = "cpu", threads: int | None = None):
-    """A checkpoint (``.pt``) as a ``NetworkPolicy``, or an ensemble file (``.json``) as an ``EnsemblePolicy``."""
+    """A checkpoint (``.pt``) as a ``NetworkPolicy``, an ensemble file (``.json``) as an ``EnsemblePolicy``, or an
+    exported policy (``.onnx``, ``.ts``) as an ``ExportedPolicy``."""
+    if str(path).endswith(EXPORTED_SUFFIXES):
+        return ExportedPolicy(path, device, threads)
     return EnsemblePolicy(path, device, threads) if str(path).endswith(".json") else NetworkPolicy(path, device, threads)

@@ -56,7 +56,7 @@ from avoidcli.formats.summaries import BASELINE_FORMAT, BASELINE_VERSION, EVAL_F
 from avoidcli.formats.world import World, load_worlds
 from avoidcli.learn.batches import Batches, evaluate_clips
 from avoidcli.learn.hardware import resolve_device
-from avoidcli.learn.models import load_policy, model_from_checkpoint
+from avoidcli.learn.models import NetworkPolicy, load_policy, model_from_checkpoint
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
 from avoidcli.sim.pilots import ScriptedPilot, StraightPilot
@@ -449,7 +449,7 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
     rows = [r.row(dt) for r in records]
     crashes = write_forensics(out, [r for r in records if r.policy == "network" and r.outcome == "crash"], cfg)
     offline = None
-    if ec.offline and clips_dir is not None and (shard is None or shard[0] == 0):
+    if ec.offline and clips_dir is not None and (shard is None or shard[0] == 0) and isinstance(policy, NetworkPolicy):
         offline = offline_accuracy(checkpoint, clips_dir, ec.device)
 
     # ---- per-world files (a shard writes its own worlds' share)
