@@ -335,6 +335,8 @@ class TrainConfig:
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
     init_from: str = ""  # warm start from this checkpoint's weights (DAgger rounds)
     keep_checkpoints: bool = False  # also keep every evaluation's checkpoint as checkpoints/step_NNNNNNN.pt
+    tensorboard: bool = False  # also log every metrics line as TensorBoard scalars in <out>/tensorboard/ (loss/train,
+    # acc/test, perf/clips_per_s, ...; needs the tensorboard package: pip install 'avoidcli[tensorboard]')
     depth_weight: float = 0.0  # > 0: an auxiliary head on the hidden layer predicts the depth scan of the clip's
     # last frame (needs clips made with preprocess.depth_bins), its loss (smooth L1 on log metres) weighted by
     # this; the network still flies from grayscale frames alone (DoShiCo's auxiliary depth)

@@ -151,3 +151,30 @@ def test_heading_input_is_read_beside_the_clip_and_mirrored_with_it(data, tmp_pa
     # clips without headings cannot train it: one line with the fix
     with pytest.raises(AvoidError, match="preprocess.heading=true"):
         train.run(hcfg, tmp / "clips", tmp_path / "train2", progress=False)
+
+
+def test_tensorboard_logs_every_metrics_line_under_namespaced_tags_and_changes_no_weight(data, tmp_path):
+    import copy
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    cfg, tmp = data
+    c = copy.deepcopy(cfg)
+    c.train.tensorboard = True
+    train.run(c, tmp / "clips", tmp_path / "tb", progress=False)
+    a = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)["model_state"]
+    b = torch.load(tmp_path / "tb" / "checkpoint.pt", weights_only=False)["model_state"]
+    assert weights_digest(a) == weights_digest(b)
+    lines = [json.loads(l) for l in (tmp_path / "tb" / "metrics.jsonl").read_text().splitlines()]
+    events = EventAccumulator(str(tmp_path / "tb" / "tensorboard"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"loss/train", "loss/test", "acc/train", "acc/test", "perf/clips_per_s", "progress/epoch"} <= tags
+    for tag, key in (("acc/test", "test/acc"), ("loss/train", "train/loss")):
+        logged = [(e.step, e.value) for e in events.Scalars(tag)]
+        assert [s for s, _ in logged] == [m["step"] for m in lines]
+        np.testing.assert_allclose([v for _, v in logged], [m[key] for m in lines], rtol=1e-6)
+    # its wall-clock event files are not among the run's reproducible artifacts
+    from avoidcli.stages.manifest import artifacts
+
+    assert not [p for p in artifacts(tmp_path / "tb") if "tensorboard" in p.parts]

@@ -24,7 +24,9 @@ pipeline`` at its end and by ``avoid manifest RUN``)::
     volatile_keys        {file name pattern: [keys]} left out of canonical digests (VOLATILE_KEYS)
     artifacts            {relative path: {"kind": "bytes" | "json" | "jsonl" | "yaml" | "torch" | "text",
                                           "sha256": canonical digest, "bytes": size}}
-                         every file under the run folder but this one and temporary files
+                         every file under the run folder but this one, temporary files, and
+                         TensorBoard's event files (tensorboard/, train.tensorboard: logs with
+                         wall-clock times by nature; metrics.jsonl holds the same numbers)
 
 ``avoid manifest A --compare B`` compares two runs (folders or manifest files) artifact by
 artifact, in the order run A wrote them, and names the first difference; with both folders
@@ -47,7 +49,7 @@ import yaml
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.util.fileio import failure_kind, loads_json, sha256_file, write_json
-from avoidcli.util.paths import METRICS, REPORT_JSON, STUDY_JSON
+from avoidcli.util.paths import METRICS, REPORT_JSON, STUDY_JSON, TENSORBOARD_DIR
 
 RUN_MANIFEST = "run-manifest.json"
 RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1
@@ -193,7 +195,7 @@ def digest(path: Path, run_dir: Path, hashes: dict[str, str]) -> str:
 def artifacts(run_dir: Path) -> list[Path]:
     """Every artifact of the run, in the order it was written (modification time, then name)."""
     files = [p for p in run_dir.rglob("*") if p.is_file() and p.name != RUN_MANIFEST
-             and not p.name.endswith(".tmp") and "__pycache__" not in p.parts]
+             and not p.name.endswith(".tmp") and "__pycache__" not in p.parts and TENSORBOARD_DIR not in p.parts]
     return sorted(files, key=lambda p: (p.stat().st_mtime_ns, str(p)))
 
 

@@ -19,6 +19,9 @@ Writes into the output folder::
                          test/loss, test/acc (a seeded subset of
                          train.eval_clips test clips; the whole test split on the last line)
       curves.png       training and test loss and accuracy against step (like the paper's Figure 4)
+      tensorboard/     with train.tensorboard: the same lines as TensorBoard scalars (loss/train,
+                       loss/test, acc/train, acc/test, perf/clips_per_s, perf/time_s, progress/epoch);
+                       ``tensorboard --logdir runs/`` shows every run's
       config.yaml      the resolved config
       manifest.json    format avoid.train v1, written when the run finishes: files {name: sha256}
                        of the above; loading checkpoint.pt checks it (a swapped file is refused)
@@ -69,7 +72,7 @@ from avoidcli.util.fileio import (
     write_json,
     write_text,
 )
-from avoidcli.util.paths import CHECKPOINT, CLIP_META, CURVES, KEPT_DIR, METRICS, RESOLVED_CONFIG
+from avoidcli.util.paths import CHECKPOINT, CLIP_META, CURVES, KEPT_DIR, METRICS, RESOLVED_CONFIG, TENSORBOARD_DIR
 
 
 def class_weights(labels: np.ndarray, mode: str) -> torch.Tensor | None:
@@ -261,6 +264,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     from tqdm import tqdm  # only long loops show progress
 
     bar = tqdm(total=stop, initial=step, desc="train", unit="step", disable=not progress or not ranks.is_writer)
+    board = TensorBoard(out / TENSORBOARD_DIR) if tc.tensorboard and ranks.is_writer else None
     while step < stop:
         loop.step(step)
         step += 1
@@ -272,9 +276,13 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
                 last = loop.evaluate(step, test_all if step == stop else test_ends)
                 metrics.append(last)
                 _log_and_save(out, ck_path, core, opt, cfg, data_info, metrics, step, batches.steps_per_epoch)
+                if board is not None:
+                    board.log(last)
                 bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
             loop.reset_running()
     bar.close()
+    if board is not None:
+        board.close()
     if ranks.distributed:
         import torch.distributed as dist  # only data-parallel runs need it
 
@@ -509,6 +517,35 @@ def _log_and_save(out: Path, ck_path: Path, core, opt, cfg: Config, data_info: d
     if cfg.train.keep_checkpoints:  # for studies of offline accuracy against closed-loop success
         (out / KEPT_DIR).mkdir(exist_ok=True)
         write_bytes(out / KEPT_DIR / f"step_{step:07d}.pt", ck_path.read_bytes())
+
+
+# metrics.jsonl's keys as TensorBoard tags, namespaced as the field's tools (SB3, LeRobot) namespace theirs
+TENSORBOARD_TAGS = {"train/loss": "loss/train", "test/loss": "loss/test", "train/depth_loss": "loss/depth_train",
+                    "train/acc": "acc/train", "test/acc": "acc/test", "clips_per_s": "perf/clips_per_s",
+                    "time_s": "perf/time_s", "epoch": "progress/epoch"}
+
+
+class TensorBoard:
+    """train.tensorboard: every metrics line also as TensorBoard scalars at its step, in ``<out>/tensorboard/``.
+    The event files carry wall-clock times, so they are not part of the run's reproducible bytes (the
+    manifest leaves them out); metrics.jsonl stays the record."""
+
+    def __init__(self, folder: Path):
+        try:
+            from torch.utils.tensorboard import SummaryWriter  # the optional extra avoidcli[tensorboard]
+        except ImportError as e:
+            raise AvoidError(f"train.tensorboard: needs the tensorboard package ({e}); pip install "
+                             "'avoidcli[tensorboard]' or set train.tensorboard=false") from None
+        self.writer = SummaryWriter(log_dir=str(folder))
+
+    def log(self, line: dict) -> None:
+        for key, tag in TENSORBOARD_TAGS.items():
+            if line.get(key) is not None:
+                self.writer.add_scalar(tag, float(line[key]), int(line["step"]))
+        self.writer.flush()
+
+    def close(self) -> None:
+        self.writer.close()
 
 
 def _finish_output(out: Path, ck_path: Path, metrics: list[dict], data_info: dict) -> None:

@@ -28,6 +28,7 @@ MANIFEST = "manifest.json"
 CHECKPOINT = "checkpoint.pt"  # train
 METRICS = "metrics.jsonl"
 CURVES = "curves.png"
+TENSORBOARD_DIR = "tensorboard"  # train.tensorboard: the metrics lines as TensorBoard event files
 SUMMARY = "summary.json"  # eval
 RESULTS = "results.jsonl"
 TRAJECTORIES = "trajectories.npz"
