@@ -12,7 +12,8 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "avoidcli"
 # Lower layers never import higher ones: util < formats < sim, learn < stages < experiments < cli
-LAYER = {"util": 0, "errors": 0, "config": 1, "formats": 1, "sim": 2, "learn": 2, "stages": 3, "experiments": 4, "cli": 5}
+LAYER = {"util": 0, "errors": 0, "config": 1, "formats": 1, "sim": 2, "learn": 2, "stages": 3, "experiments": 4,
+         "integrations": 4, "cli": 5}
 
 
 def modules() -> dict[str, Path]:

@@ -375,13 +375,20 @@ class AvoidEnv(gym.Env):
     minus the drone's radius), ``min_clearance_m``, ``progress_m``, ``step``, ``t_s``,
     ``outcome`` ('flying', 'crash', 'success' or 'timeout'), ``is_success`` and
     ``is_crash`` (booleans), ``world`` (its name) and ``world_sha256``.
+
+    ## Expert
+    ``expert_command()`` gives the scripted pilot's command at the current state (with the env
+    that ``gym.make`` builds), the labeller of DAgger and of avoid's demonstrations.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 
     def __init__(self, world: World | str | Path | None = None, sim: SimConfig | None = None,
                  render_mode: str | None = None, *, world_source: Callable[[int], World] | None = None,
-                 start_jitter: tuple[float, float] | None = None, channels_first: bool = False):
+                 start_jitter: tuple[float, float] | None = None, channels_first: bool = False,
+                 expert: Callable[[World, SimConfig], Any] | None = None):
+        # expert(world, sim) -> a pilot with act(obs, info) and flown(command): the labeller that
+        # expert_command() asks (make_env gives the scripted pilot), built once per world
         # world_source(index) -> World: a world per reset (avoidcli.sim.worldgen.make_env gives gen-world's)
         if (world is None) == (world_source is None):
             raise ValueError("AvoidEnv flies a world (a World or a world file) or draws one per reset from "
@@ -390,6 +397,7 @@ class AvoidEnv(gym.Env):
         if world is not None and not isinstance(world, World):
             world = load_world(world)
         self.world_source = world_source
+        self.expert_factory, self._expert, self._last_info = expert, None, None
         self.world = world
         self.sim = sim or SimConfig()
         self.render_mode = render_mode
@@ -442,7 +450,13 @@ class AvoidEnv(gym.Env):
         if jitter:
             x, y, hdeg = jittered_start(w, self.sim, self.np_random, (x, y, hdeg), jitter)
         self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)))
-        return self._observe(), self._info()
+        if self._expert is not None:
+            if self._expert.world is self.world:
+                self._expert.reset()
+            else:
+                self._expert = None  # another world: built again when asked
+        self._last_info = self._info()
+        return self._observe(), self._last_info
 
     def step(self, action):
         if self.flight is None:
@@ -454,7 +468,24 @@ class AvoidEnv(gym.Env):
         reward = self.flight.pose.x_m - x0 - (10.0 if outcome == CRASH else 0.0)
         terminated = outcome in (CRASH, SUCCESS)
         truncated = outcome == TIMEOUT
-        return self._observe(), float(reward), terminated, truncated, self._info()
+        if self._expert is not None:
+            self._expert.flown(int(action))
+        self._last_info = self._info()
+        return self._observe(), float(reward), terminated, truncated, self._last_info
+
+    def expert_command(self) -> int:
+        """The expert's command (0 left, 1 right, 2 straight) at the drone's current state: what it would fly
+        now. A method of the env, so that vector envs in other processes answer it (``env_method`` in
+        Stable-Baselines3, ``call`` in Gymnasium) and DAgger's expert needs no reach into a sub-env."""
+        if self.expert_factory is None:
+            raise RuntimeError("this env has no expert: make it with gym.make('avoid/Avoid-v0'), which gives the "
+                               "scripted pilot, or pass expert=")
+        if self._last_info is None:
+            raise RuntimeError("expert_command() before reset()")
+        if self._expert is None:
+            self._expert = self.expert_factory(self.world, self.sim)
+            self._expert.reset()
+        return int(self._expert.act(None, self._last_info))
 
     def render(self):
         if self.render_mode == "rgb_array":

@@ -26,7 +26,7 @@ import numpy as np
 from avoidcli.config import ArenaConfig, Config, SimConfig, apply_overrides, from_dict, grey_range, load_config, to_dict
 from avoidcli.formats.world import KINDS, TEXTURES, Obstacle, World, WorldError, world_from_dict
 from avoidcli.sim.env import AvoidEnv
-from avoidcli.sim.pilots import fly_without_camera
+from avoidcli.sim.pilots import ScriptedPilot, fly_without_camera
 
 KIND_IDS = {"train": 1, "test": 2}
 
@@ -144,9 +144,8 @@ def make_env(world: World | str | None = None, sim: SimConfig | None = None, ren
              start_jitter: tuple[float, float] | None = None, channels_first: bool = False) -> AvoidEnv:
     """``avoid/Avoid-v0``'s entry point: the env of ``world``, or with none, one that draws gen-world's
     world of index ``s`` of ``kind`` on ``reset(seed=s)``, from ``config`` (a Config or a config file;
-    the defaults without one) with ``overrides`` over it. The simulator is ``sim`` or the config's."""
-    if world is not None:
-        return AvoidEnv(world, sim, render_mode, start_jitter=start_jitter, channels_first=channels_first)
+    the defaults without one) with ``overrides`` over it. The simulator is ``sim`` or the config's, and
+    ``expert_command()`` asks the config's scripted pilot."""
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     source = "avoid/Avoid-v0 overrides"
@@ -155,9 +154,16 @@ def make_env(world: World | str | None = None, sim: SimConfig | None = None, ren
     else:
         recipe = load_config(config, list(overrides) or None)
 
+    def expert(w: World, s: SimConfig) -> ScriptedPilot:  # the config's scripted pilot, on the world flown
+        return ScriptedPilot(w, s, recipe.pilot)
+
+    if world is not None:
+        return AvoidEnv(world, sim or recipe.sim, render_mode, start_jitter=start_jitter,
+                        channels_first=channels_first, expert=expert)
+
     def world_of(index: int) -> World:
         seed = recipe.gen_world.seed
         return generate_world(recipe, kind, f"{kind}_s{seed}_{index:03d}", seed, index).world
 
     return AvoidEnv(None, sim or recipe.sim, render_mode, world_source=world_of, start_jitter=start_jitter,
-                    channels_first=channels_first)
+                    channels_first=channels_first, expert=expert)

@@ -1,0 +1,1 @@
+"""Adapters to the field's tools (optional extras): Stable-Baselines3 and imitation (``sb3``)."""
