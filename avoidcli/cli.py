@@ -654,6 +654,36 @@ def ensemble_cmd(members: List[Path] = typer.Argument(..., help="Two or more che
                   f"{policy.image_size[0]}x{policy.image_size[1]}) -> {out}")
 
 
+@app.command("export", epilog=examples(
+    "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0        # into ~/.minari/datasets",
+    "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0 --root datasets --observation clips",
+    "python -c \"import minari; print(minari.load_dataset('avoid/quick-bc-v0'))\""))
+@handle_errors
+def export_cmd(
+    demos: Path = typer.Argument(..., help="A demonstrations folder of avoid record."),
+    worlds: Path = typer.Option(..., "--worlds", "-w", help="The worlds it was recorded in."),
+    out: str = typer.Option(..., "--out", "-o", help="The dataset id, namespace/name-vN (e.g. avoid/quick-bc-v0)."),
+    fmt: str = typer.Option("minari", "--format", "-f", help="minari (needs avoidcli[minari])."),
+    root: Optional[Path] = typer.Option(None, "--root", help="Minari's datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."),
+    observation: str = typer.Option("frames", "--observation", help="frames (the camera's RGB) or clips (what the network sees)."),
+    config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
+    progress: bool = ProgressOpt,
+) -> None:
+    """Demonstrations as a dataset of the field's format: N+1 observations for N commands, rewards,
+    terminations and truncations, the teacher's command and intervention flags in infos."""
+    from avoidcli.integrations import (
+        minari_export,  # the command's stage (and its torch, pybullet) loads only when it runs
+    )
+
+    if fmt != "minari":
+        _fail(f"export --format {fmt!r}: this avoid writes minari (LeRobot is not built yet)")
+    if not demos.is_dir():
+        _fail(f"{demos}: demonstrations folder not found; pass a folder avoid record wrote")
+    cfg = _config(config, set_)
+    r = minari_export.run(demos, worlds, out, root, observation, cfg, progress)
+    console.print(f"minari dataset {r['dataset_id']}: {r['episodes']} episodes, {r['steps']} steps -> {r['path']}")
+
+
 @app.command("export-policy", epilog=examples(
     "avoid export-policy models/quick_noswitch_dagger4.pt --out quick.onnx                  # ONNX, for onnxruntime",
     "avoid export-policy models/quick_noswitch_dagger4.pt --format torchscript --out quick.ts",
