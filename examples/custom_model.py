@@ -21,16 +21,16 @@ import torch.nn as nn
 
 
 class TinyClipNet(nn.Module):
-    """One 3D convolution over the clip, a global average over time and space, then a linear layer."""
+    """Two 3D convolutions over the clip, a global average over time and space, then a linear layer."""
 
     def __init__(self, cfg, clip_length: int, image_size: tuple[int, int], n_classes: int = 3):
         super().__init__()
         width = cfg.channels[0]
         self.features = nn.Sequential(
             nn.Conv3d(1, width, kernel_size=3, padding=1), nn.ReLU(inplace=True),
-            nn.MaxPool3d(2), nn.Conv3d(width, 2 * width, kernel_size=3, padding=1), nn.ReLU(inplace=True),
-            nn.AdaptiveAvgPool3d((1, 4, 4)), nn.Flatten())
-        self.head = nn.Linear(2 * width * 16, n_classes)
+            nn.MaxPool3d(2), nn.Conv3d(width, 2 * width, kernel_size=3, padding=1), nn.ReLU(inplace=True))
+        self.head = nn.Linear(2 * width, n_classes)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.head(self.features(x))
+        # a plain mean over time and space (ONNX exports it; adaptive 3D pooling it does not)
+        return self.head(self.features(x).mean(dim=(2, 3, 4)))

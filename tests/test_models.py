@@ -78,6 +78,16 @@ def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, t
     s = evaluate.run(c, tmp_path / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")],
                      progress=False)
     assert s["policies"]["network"]["all"]["worlds"] >= 1
+    # and exports: the ONNX file gives the checkpoint's commands
+    import numpy as np
+
+    from avoidcli.learn.export import export_policy
+    from avoidcli.learn.models import ExportedPolicy
+
+    meta = export_policy(tmp_path / "train" / "checkpoint.pt", tmp_path / "custom.onnx", "onnx")
+    assert meta["model_kind"] == kind
+    clips = np.random.default_rng(0).integers(0, 256, (64, policy.clip_length, *policy.image_size), dtype=np.uint8)
+    assert np.array_equal(ExportedPolicy(tmp_path / "custom.onnx").act(clips), policy.act(clips))
     # a package path works too, and the bad ones are one line each
     monkeypatch.syspath_prepend(str(REPO / "examples"))
     assert type(build_model(ModelConfig(kind="custom_model:TinyClipNet"), 8, (32, 32))).__name__ == "TinyClipNet"

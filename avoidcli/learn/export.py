@@ -91,8 +91,14 @@ def _onnx_bytes(graph: nn.Module, example: torch.Tensor, meta: dict) -> bytes:
         logging.getLogger(name).setLevel(logging.ERROR)
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)  # torch's own exporter internals, nothing the user can change
-        program = torch.onnx.export(graph, (example,), dynamo=True, verbose=False, input_names=["clips"],
-                                    output_names=["logits"], dynamic_shapes={"clips": {0: torch.export.Dim("batch")}})
+        try:
+            program = torch.onnx.export(graph, (example,), dynamo=True, verbose=False, input_names=["clips"],
+                                        output_names=["logits"],
+                                        dynamic_shapes={"clips": {0: torch.export.Dim("batch")}})
+        except Exception as e:  # an op ONNX has no translation for (a user's model.kind, say): say which, briefly
+            first = str(e).strip().splitlines()[0][:200]
+            raise AvoidError(f"export-policy: torch's ONNX exporter cannot translate this network ({type(e).__name__}: "
+                             f"{first}); use operations ONNX supports, or --format torchscript") from e
     model = program.model_proto
     for key, value in (("avoid.policy", json.dumps(meta, sort_keys=True)), ("class_names", ",".join(CLASS_NAMES)),
                        ("input_layout", LAYOUT), ("normalisation", f"(clips - {meta['normalisation']['mean']}) / "
