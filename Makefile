@@ -82,6 +82,7 @@ suite: setup
 # validation seeds; then docs/ABLATION.md from those runs' files.
 ablation: setup
 	$(AVOID) ablation ablations/quick.yaml --out docs/ABLATION.md
+	$(AVOID) results --ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md
 
 # The robustness block of README.md and docs/RESULTS.md (between their markers), from the test
 # suite's report in runs/suite/standard-test (the README names the command that made it) and

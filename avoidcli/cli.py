@@ -798,7 +798,8 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
 @app.command("results", epilog=(
     "Examples:\n\n  avoid results --run runs/paper --out docs/RESULTS.md\n\n"
     "  avoid results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md\n\n"
-    "  avoid results --report runs/human --block human --into docs/HUMAN.md"))
+    "  avoid results --report runs/human --block human --into docs/HUMAN.md\n\n"
+    "  avoid results --ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md"))
 @handle_errors
 def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
                 out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
@@ -809,6 +810,9 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
                 report_run: Optional[Path] = typer.Option(
                     None, "--report", help="Only rewrite the block --block (between its markers) of each --into file "
                     "with this pipeline run's report.md."),
+                ablation: Optional[Path] = typer.Option(
+                    None, "--ablation", help="Only rewrite the ablation block (between its markers, inside the "
+                    "robustness block) of each --into file from this table (docs/ABLATION.md)."),
                 block: str = typer.Option("report", "--block", help="With --report: the name of the block, marked NAME:begin and NAME:end in the file."),
                 into: list[Path] = typer.Option([], "--into", help="With --robustness or --report: a markdown file holding the block.")) -> None:
     """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies; or, with
@@ -821,6 +825,15 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
         for target in into:
             results.write_block(target, results.report_block(report_run, block), block)
             console.print(f"wrote the {block} block of {target}")
+        return
+    if ablation is not None:
+        if not into:
+            raise AvoidError("results --ablation: name the files that hold the block with --into FILE (repeatable)")
+        if not ablation.is_file():
+            raise AvoidError(f"{ablation}: not found; write it with 'make ablation'")
+        for target in into:
+            results.write_block(target, results.ablation_block(ablation), "ablation")
+            console.print(f"wrote the ablation block of {target}")
         return
     if robustness is not None:
         if not into:

@@ -74,3 +74,19 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
     text = regenerate(split=set_split(0.90, 0.60))
     assert "The split by clip reads -30.0 points" in text and "reads lower, outside that spread" in text
     assert "stays small here because" not in text
+
+
+def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(tmp_path):
+    from avoidcli.experiments import results
+
+    table = tmp_path / "ABLATION.md"
+    table.write_text("| lever | x |\n|---|---|\n| a | 1/2 |\n")
+    readme = tmp_path / "README.md"
+    readme.write_text("<!-- robustness:begin -->\nsuite\n<!-- ablation:begin -->\nold\n<!-- ablation:end -->\n"
+                      "<!-- robustness:end -->\nafter\n")
+    results.write_block(readme, results.ablation_block(table), "ablation")
+    out = readme.read_text()
+    assert "old" not in out and "| a | 1/2 |" in out and out.startswith("<!-- robustness:begin -->\nsuite\n")
+    assert out.endswith("<!-- ablation:end -->\n<!-- robustness:end -->\nafter\n")
+    results.write_block(readme, results.ablation_block(table), "ablation")
+    assert readme.read_text() == out  # the same table, the same file

@@ -424,9 +424,15 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
           "Every lever is a whole quick pipeline, its final network scored on the suite's validation seeds "
           f"(`make ablation`, that is `avoid ablation ablations/quick.yaml --out docs/{ABLATION_MD}`; the table is "
           f"[{rel(ablation_md)}]({rel(ablation_md)}), generated from the runs named in it):", ""]
-    L += [ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n",
-          BLOCK_END]
+    L += [ablation_block(ablation_md).rstrip("\n"), BLOCK_END]
     return "\n".join(L) + "\n"
+
+
+def ablation_block(ablation_md: Path) -> str:
+    """The ablation table (docs/ABLATION.md) as the block ``ablation``: inside the robustness block, and
+    rewritten on its own (``avoid results --ablation``) when only the levers changed."""
+    table = ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n"
+    return f"<!-- ablation:begin -->\n{table.rstrip()}\n<!-- ablation:end -->\n"
 
 
 def report_block(run_dir: Path, name: str) -> str:
