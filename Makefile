@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: compat-gym029 setup demo demo-docs paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
+.PHONY: compat-gym029 compat-imitation setup demo demo-docs paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -68,6 +68,22 @@ compat-gym029: setup
 	$(BIN)/pip install --quiet --no-deps --target $(VENV)/gymnasium-$(GYM_COMPAT) gymnasium==$(GYM_COMPAT)
 	PYTHONPATH=$(VENV)/gymnasium-$(GYM_COMPAT) $(BIN)/python -c "import gymnasium as g; assert g.__version__ == '$(GYM_COMPAT)', g.__version__"
 	PYTHONPATH=$(VENV)/gymnasium-$(GYM_COMPAT) $(BIN)/python -m pytest -q -rs tests/test_sim.py
+
+# imitation 1.0.1 (BC and DAgger) on avoid's environment, with the scripted pilot as the expert, in the
+# environment imitation needs (gymnasium 0.29.1, Stable-Baselines3 2.2.1: examples/imitation-constraints.txt),
+# beside avoid's own; then examples/imitation_bc_dagger.py flies both networks on the quick run's unseen maps.
+IMITATION_VENV ?= .venv-imitation
+IMITATION_ARGS ?= --arenas 16 --dagger-steps 6000 --maps 20
+$(IMITATION_VENV)/.installed: pyproject.toml examples/imitation-constraints.txt
+	$(PY) -m venv $(IMITATION_VENV)
+	$(IMITATION_VENV)/bin/pip install --quiet --upgrade "pip>=24"
+	$(IMITATION_VENV)/bin/pip install --quiet -c examples/imitation-constraints.txt torch gymnasium imitation \
+	  stable-baselines3 typer pybullet opencv-python-headless pyyaml rich tqdm matplotlib
+	$(IMITATION_VENV)/bin/pip install --quiet --no-deps -e .
+	touch $@
+
+compat-imitation: $(IMITATION_VENV)/.installed
+	$(IMITATION_VENV)/bin/python examples/imitation_bc_dagger.py $(IMITATION_ARGS)
 
 # The robustness benchmark (suites/standard.yaml) on the shipped checkpoint, beside the scripted
 # pilot and always-straight: the leaderboard in runs/suite/standard-test/suite.md. Test seeds:
