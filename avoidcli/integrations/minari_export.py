@@ -21,7 +21,6 @@ episode (Minari's ``options``) the avoid episode's file, world, world sha256 and
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
 from pathlib import Path
@@ -39,15 +38,16 @@ from avoidcli.sim.env import CRASH, SUCCESS, Flight, Pose, Renderer
 OBSERVATIONS = ("frames", "clips")
 
 
-def final_frame(world: World, sim: SimConfig, pose: np.ndarray, action: int) -> np.ndarray:
-    """The camera's frame after ``action`` from ``pose`` (x_m, y_m, heading_rad): the (N+1)-th observation."""
+def final_frame(world: World, sim: SimConfig, pose: np.ndarray, action: int) -> tuple[np.ndarray, Pose]:
+    """The camera's frame after ``action`` from ``pose`` (x_m, y_m, heading_rad), the (N+1)-th observation,
+    and the pose it was taken at."""
     flight = Flight(world, sim)
     flight.reset(Pose(float(pose[0]), float(pose[1]), float(pose[2])))
     flight.outcome = "flying"  # a pose on the crash line still moves one tick, as it did when flown
     flight.step(int(action))
     renderer = Renderer(world, sim)
     try:
-        return renderer.render(flight.pose)
+        return renderer.render(flight.pose), flight.pose
     finally:
         renderer.close()
 
@@ -59,13 +59,15 @@ def episode_buffer(ep: dict, world: World, sim: SimConfig, index: int, observati
     n = len(actions)
     if n == 0:
         return None
-    frames = np.concatenate([frames, final_frame(world, sim, poses[-1], actions[-1])[None]])
+    last_frame, last_pose = final_frame(world, sim, poses[-1], actions[-1])
+    frames = np.concatenate([frames, last_frame[None]])
     if observation == "clips":
         buf = ClipBuffer(clip_cfg.clip_length, tuple(clip_cfg.image_size))
         obs = np.stack([buf.push(f) for f in frames])
     else:
         obs = frames
-    x = np.append(poses[:, 0].astype(np.float64), poses[-1, 0] + sim.speed_mps / sim.control_hz * math.cos(poses[-1, 2]))
+    # progress per tick, the last from the pose the last command led to (its heading turned before the move)
+    x = np.append(poses[:, 0].astype(np.float64), last_pose.x_m)
     outcome = ep["meta"]["outcome"]
     rewards = np.diff(x).astype(np.float32)
     terminations, truncations = np.zeros(n, bool), np.zeros(n, bool)

@@ -411,7 +411,7 @@ class AvoidEnv(gym.Env):
         self.flight = Flight(world, self.sim) if world is not None else None
         self.renderer: Renderer | None = None
         self._frame: np.ndarray | None = None
-        self._world_id: tuple = (None, None)
+        self._world_sha256 = world.sha256 if world is not None else None  # once per world, not per tick
 
     def _observe(self) -> np.ndarray:
         if self.renderer is None:
@@ -420,9 +420,7 @@ class AvoidEnv(gym.Env):
         return np.ascontiguousarray(self._frame.transpose(2, 0, 1)) if self.channels_first else self._frame
 
     def _info(self) -> dict[str, Any]:
-        if self._world_id[0] is not self.world:  # the content hash once per world, not per tick
-            self._world_id = (self.world, self.world.sha256)
-        return {**self.flight.info(), "world": self.world.name, "world_sha256": self._world_id[1]}
+        return {**self.flight.info(), "world": self.world.name, "world_sha256": self._world_sha256}
 
     def depth_scan(self) -> np.ndarray:
         """The depth scan (``Renderer.depth_scan``) of the last observation: (width,) float32 metres."""
@@ -432,6 +430,7 @@ class AvoidEnv(gym.Env):
         """The source's world of index ``seed`` (or of one drawn from the env's rng), its scene built anew."""
         index = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
         self.world = self.world_source(index)
+        self._world_sha256 = self.world.sha256
         self.flight = Flight(self.world, self.sim)
         if self.renderer is not None:
             self.renderer.close()
