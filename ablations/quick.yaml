@@ -94,3 +94,12 @@ levers:
 - name: vote_no_switch_three
   description: the no_switch recipe's two seeds and its longer DAgger flying as one
   ensemble: [no_switch, no_switch_seed1, no_switch_dagger_validation]
+- name: no_switch_density
+  description: "the no_switch recipe on 24 arenas, each with its own density, 2-4 obstacles per 100 m^2 (never sparser than the test maps, up to the denser_2x family): DAgger rounds fly those arenas too, so the student is corrected where obstacles crowd"
+  set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0]
+- name: no_switch_more_data
+  description: "the no_switch recipe with twice the demonstrations (record.episodes 64) and twice the DAgger flights per round (dagger.episodes 48): whether the student's late decisions are a matter of data"
+  set: [pilot.weight_switch=0.0, record.episodes=64, dagger.episodes=48]
+- name: no_switch_heading
+  description: "the no_switch recipe with the drone's heading as an input (the heading lever was run with the old teacher, whose hysteresis the heading could not explain)"
+  set: [pilot.weight_switch=0.0, preprocess.heading=true, model.heading_input=true]
