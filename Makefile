@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: compat-gym029 compat-imitation setup demo demo-docs paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
+.PHONY: compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -84,6 +84,21 @@ $(IMITATION_VENV)/.installed: pyproject.toml examples/imitation-constraints.txt
 
 compat-imitation: $(IMITATION_VENV)/.installed
 	$(IMITATION_VENV)/bin/python examples/imitation_bc_dagger.py $(IMITATION_ARGS)
+
+# LeRobot's dataset writer and reader (avoid export --format lerobot) in the environment LeRobot needs:
+# lerobot 0.4.4, the last release for Python 3.11, pins torch < 2.11, whose only Linux build on PyPI
+# is CUDA's (about 4 GB of downloads with its nvidia libraries; it runs on CPU). Then the export's test.
+LEROBOT_VENV ?= .venv-lerobot
+$(LEROBOT_VENV)/.installed: pyproject.toml examples/lerobot-constraints.txt
+	$(PY) -m venv $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/pip install --quiet --upgrade "pip>=24"
+	$(LEROBOT_VENV)/bin/pip install --quiet -c examples/lerobot-constraints.txt lerobot torch torchvision \
+	  gymnasium typer pybullet opencv-python-headless pyyaml rich tqdm matplotlib pytest hypothesis
+	$(LEROBOT_VENV)/bin/pip install --quiet --no-deps -e .
+	touch $@
+
+compat-lerobot: $(LEROBOT_VENV)/.installed
+	$(LEROBOT_VENV)/bin/python -m pytest -q -rs tests/test_lerobot.py
 
 # The robustness benchmark (suites/standard.yaml) on the shipped checkpoint, beside the scripted
 # pilot and always-straight: the leaderboard in runs/suite/standard-test/suite.md. Test seeds:

@@ -657,28 +657,41 @@ def ensemble_cmd(members: List[Path] = typer.Argument(..., help="Two or more che
 @app.command("export", epilog=examples(
     "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0        # into ~/.minari/datasets",
     "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0 --root datasets --observation clips",
-    "python -c \"import minari; print(minari.load_dataset('avoid/quick-bc-v0'))\""))
+    "python -c \"import minari; print(minari.load_dataset('avoid/quick-bc-v0'))\"",
+    "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --format lerobot --out avoid/quick-bc --root datasets"))
 @handle_errors
 def export_cmd(
     demos: Path = typer.Argument(..., help="A demonstrations folder of avoid record."),
     worlds: Path = typer.Option(..., "--worlds", "-w", help="The worlds it was recorded in."),
-    out: str = typer.Option(..., "--out", "-o", help="The dataset id, namespace/name-vN (e.g. avoid/quick-bc-v0)."),
-    fmt: str = typer.Option("minari", "--format", "-f", help="minari (needs avoidcli[minari])."),
-    root: Optional[Path] = typer.Option(None, "--root", help="Minari's datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."),
-    observation: str = typer.Option("frames", "--observation", help="frames (the camera's RGB) or clips (what the network sees)."),
+    out: str = typer.Option(..., "--out", "-o", help="The dataset id: minari namespace/name-vN (e.g. avoid/quick-bc-v0), "
+                            "lerobot user/name (e.g. avoid/quick-bc)."),
+    fmt: str = typer.Option("minari", "--format", "-f", help="minari (needs avoidcli[minari]) or lerobot (needs the "
+                            "environment of make compat-lerobot)."),
+    root: Optional[Path] = typer.Option(None, "--root", help="The datasets folder (default: MINARI_DATASETS_PATH or "
+                                        "~/.minari/datasets; LeRobot's HF_LEROBOT_HOME)."),
+    observation: str = typer.Option("frames", "--observation", help="minari: frames (the camera's RGB) or clips (what "
+                                    "the network sees); lerobot writes frames."),
     config: Optional[Path] = ConfigOpt, set_: Optional[List[str]] = SetOpt,
     progress: bool = ProgressOpt,
 ) -> None:
-    """Demonstrations as a dataset of the field's format: N+1 observations for N commands, rewards,
-    terminations and truncations, the teacher's command and intervention flags in infos."""
-    from avoidcli.integrations import (
-        minari_export,  # the command's stage (and its torch, pybullet) loads only when it runs
+    """Demonstrations as a dataset of the field's format. Minari: N+1 observations for N commands, rewards,
+    terminations and truncations, the teacher's command and intervention flags in infos. LeRobot: a
+    LeRobotDataset v3 of N frames, each with its action, reward, done and success flags."""
+    from avoidcli.integrations import (  # the command's stage (and its torch, pybullet) loads only when it runs
+        lerobot_export,
+        minari_export,
     )
 
-    if fmt != "minari":
-        _fail(f"export --format {fmt!r}: this avoid writes minari (LeRobot is not built yet)")
+    if fmt not in ("minari", "lerobot"):
+        _fail(f"export --format {fmt!r}: use minari or lerobot")
     if not demos.is_dir():
         _fail(f"{demos}: demonstrations folder not found; pass a folder avoid record wrote")
+    if fmt == "lerobot":
+        if observation != "frames":
+            _fail(f"export --observation {observation!r}: the lerobot export writes frames (LeRobot stacks its own)")
+        r = lerobot_export.run(demos, worlds, out, root, progress)
+        console.print(f"lerobot dataset {r['repo_id']}: {r['episodes']} episodes, {r['frames']} frames -> {r['path']}")
+        return
     cfg = _config(config, set_)
     r = minari_export.run(demos, worlds, out, root, observation, cfg, progress)
     console.print(f"minari dataset {r['dataset_id']}: {r['episodes']} episodes, {r['steps']} steps -> {r['path']}")

@@ -52,6 +52,30 @@ def final_frame(world: World, sim: SimConfig, pose: np.ndarray, action: int) -> 
         renderer.close()
 
 
+def progress_rewards(ep: dict, last_pose: Pose) -> np.ndarray:
+    """The env's reward of each of an episode's N commands: metres of progress, -10 on a crash's last tick;
+    the last from the pose the last command led to (its heading turned before the move)."""
+    x = np.append(ep["poses"][:, 0].astype(np.float64), last_pose.x_m)
+    rewards = np.diff(x).astype(np.float32)
+    if ep["meta"]["outcome"] == CRASH:
+        rewards[-1] -= 10.0
+    return rewards
+
+
+def demo_episodes(demos: Path, worlds: str | Path, manifest: dict, progress: bool):
+    """(manifest row, episode, its world) of each episode of a demonstrations folder, checked as read."""
+    from tqdm import tqdm  # only long loops show progress
+
+    by_sha = {w.sha256: w for w in load_worlds(worlds)}
+    for row in tqdm(manifest["episodes"], desc="export", unit="episode", disable=not progress):
+        ep = load_episode(demos / row["file"], row["sha256"], demos / "manifest.json")
+        world = by_sha.get(ep["meta"]["world_sha256"])
+        if world is None:
+            raise AvoidError(f"{demos / row['file']}: its world {ep['meta']['world']} (sha256 "
+                             f"{ep['meta']['world_sha256'][:12]}) is not in {worlds}; pass the worlds it was recorded in")
+        yield row, ep, world
+
+
 def episode_buffer(ep: dict, world: World, sim: SimConfig, index: int, observation: str, clip_cfg=None):
     from minari.data_collector import EpisodeBuffer  # the optional extra avoidcli[minari]
 
@@ -66,17 +90,13 @@ def episode_buffer(ep: dict, world: World, sim: SimConfig, index: int, observati
         obs = np.stack([buf.push(f) for f in frames])
     else:
         obs = frames
-    # progress per tick, the last from the pose the last command led to (its heading turned before the move)
-    x = np.append(poses[:, 0].astype(np.float64), last_pose.x_m)
     outcome = ep["meta"]["outcome"]
-    rewards = np.diff(x).astype(np.float32)
+    rewards = progress_rewards(ep, last_pose)
     terminations, truncations = np.zeros(n, bool), np.zeros(n, bool)
     if outcome in (CRASH, SUCCESS):
         terminations[-1] = True
     else:
         truncations[-1] = True
-    if outcome == CRASH:
-        rewards[-1] -= 10.0
     infos = {"teacher_command": np.append(labels.astype(np.int64), -1)}
     for key in ("controller", "is_intervention"):
         if key in ep:
@@ -95,8 +115,6 @@ def run(demos: str | Path, worlds: str | Path, dataset_id: str, root: str | Path
         import minari  # the optional extra avoidcli[minari]
     except ImportError as e:
         raise AvoidError(f"export --format minari: needs minari with hdf5 ({e}); pip install 'avoidcli[minari]'") from None
-    from tqdm import tqdm  # only long loops show progress
-
     demos = Path(demos)
     if observation not in OBSERVATIONS:
         raise AvoidError(f"export --observation {observation!r}: use one of {', '.join(OBSERVATIONS)}")
@@ -104,16 +122,10 @@ def run(demos: str | Path, worlds: str | Path, dataset_id: str, root: str | Path
         raise AvoidError(f"export --out {dataset_id!r}: a Minari dataset id is namespace/name-vN, e.g. avoid/quick-bc-v0")
     manifest = read_manifest(demos)
     sim = from_dict(SimConfig, manifest["config"]["sim"], f"{demos}: manifest config.sim")
-    by_sha = {w.sha256: w for w in load_worlds(worlds)}
     if root is not None:
         os.environ["MINARI_DATASETS_PATH"] = str(Path(root).resolve())
     buffers = []
-    for i, row in enumerate(tqdm(manifest["episodes"], desc="export", unit="episode", disable=not progress)):
-        ep = load_episode(demos / row["file"], row["sha256"], demos / "manifest.json")
-        world = by_sha.get(ep["meta"]["world_sha256"])
-        if world is None:
-            raise AvoidError(f"{demos / row['file']}: its world {ep['meta']['world']} (sha256 "
-                             f"{ep['meta']['world_sha256'][:12]}) is not in {worlds}; pass the worlds it was recorded in")
+    for _row, ep, world in demo_episodes(demos, worlds, manifest, progress):
         b = episode_buffer(ep, world, sim, len(buffers), observation, (cfg or Config()).preprocess)
         if b is not None:
             buffers.append(b)
