@@ -103,3 +103,6 @@ levers:
 - name: no_switch_heading
   description: "the no_switch recipe with the drone's heading as an input (the heading lever was run with the old teacher, whose hysteresis the heading could not explain)"
   set: [pilot.weight_switch=0.0, preprocess.heading=true, model.heading_input=true]
+- name: no_switch_image48_clip4
+  description: "the no_switch recipe on 48x48 frames in clips of 4 (about the same compute as 32x32 in clips of 8): a 0.3 m cylinder 6 m ahead is 2 pixels wide at 32x32 and 3 at 48x48, so the student may see it sooner (the forensics: late decisions)"
+  set: [pilot.weight_switch=0.0, "preprocess.image_size=[48,48]", preprocess.clip_length=4]
