@@ -98,7 +98,7 @@ $(LEROBOT_VENV)/.installed: pyproject.toml examples/lerobot-constraints.txt
 	touch $@
 
 compat-lerobot: $(LEROBOT_VENV)/.installed
-	$(LEROBOT_VENV)/bin/python -m pytest -q -rs tests/test_lerobot.py
+	$(LEROBOT_VENV)/bin/python -m pytest -q -rs -W "ignore:Conversion of an array with ndim:DeprecationWarning" tests/test_lerobot.py
 
 # The robustness benchmark (suites/standard.yaml) on the shipped checkpoint, beside the scripted
 # pilot and always-straight: the leaderboard in runs/suite/standard-test/suite.md. Test seeds:
