@@ -103,7 +103,7 @@ compat-lerobot: $(LEROBOT_VENV)/.installed
 # The robustness benchmark (suites/standard.yaml) on the shipped checkpoint, beside the scripted
 # pilot and always-straight: the leaderboard in runs/suite/standard-test/suite.md. Test seeds:
 # reporting only. SPLIT=validation for choosing anything.
-SUITE_CHECKPOINT ?= models/quick_noswitch_dagger4.pt
+SUITE_CHECKPOINT ?= models/quick_density_dagger4.pt
 SPLIT ?= test
 suite: setup
 	$(AVOID) suite --checkpoint $(SUITE_CHECKPOINT) --split $(SPLIT)

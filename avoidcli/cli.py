@@ -698,8 +698,8 @@ def export_cmd(
 
 
 @app.command("export-policy", epilog=examples(
-    "avoid export-policy models/quick_noswitch_dagger4.pt --out quick.onnx                  # ONNX, for onnxruntime",
-    "avoid export-policy models/quick_noswitch_dagger4.pt --format torchscript --out quick.ts",
+    "avoid export-policy models/quick_density_dagger4.pt --out quick.onnx                  # ONNX, for onnxruntime",
+    "avoid export-policy models/quick_density_dagger4.pt --format torchscript --out quick.ts",
     "avoid eval --checkpoint quick.onnx --worlds worlds                                        # fly the exported file"))
 @handle_errors
 def export_policy_cmd(
