@@ -5,7 +5,7 @@
 # 0.15, the default until no_switch was chosen): each names it, so each row reruns as it was run.
 format: avoid.ablation
 version: 1
-config: configs/quick.yaml
+config: ablations/quick-base.yaml   # the quick config the levers were run on (before no_switch_density became the default)
 suite: suites/standard.yaml
 split: validation
 runs_dir: runs/ablation

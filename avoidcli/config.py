@@ -92,6 +92,13 @@ def grey_range(value: float | tuple[float, float]) -> tuple[float, float]:
     return (value, value) if isinstance(value, (int, float)) else (value[0], value[1])
 
 
+def _default_train_arena() -> ArenaConfig:
+    # density randomisation, 2-4 obstacles per 100 m^2 (never sparser than the test corridors, up
+    # to the suite's denser_2x): the ablation's no_switch_density lever, chosen on the suite's
+    # validation seeds (docs/ABLATION.md)
+    return ArenaConfig(obstacle_density=2.0, obstacle_density_max=4.0)
+
+
 def _default_test_arena() -> ArenaConfig:
     return ArenaConfig(length_m=100.0, width_m=10.0, obstacle_density=2.0)
 
@@ -101,10 +108,10 @@ class GenWorldConfig:
     """`avoid gen-world`: how many worlds of each kind, from which seed."""
 
     seed: int = 0  # world i of kind K has rng seed [seed, kind id, i, attempt]
-    train_count: int = 6  # training arenas to generate
+    train_count: int = 24  # training arenas to generate (24: the density lever's, one density each)
     test_count: int = 20  # unseen test corridors to generate
     max_attempts: int = 20  # regenerate an uncrossable world at most this often, then refuse
-    train: ArenaConfig = field(default_factory=ArenaConfig)
+    train: ArenaConfig = field(default_factory=_default_train_arena)
     test: ArenaConfig = field(default_factory=_default_test_arena)
 
     def __post_init__(self) -> None:

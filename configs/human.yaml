@@ -8,6 +8,10 @@
 # Fields not set here keep the built-in defaults (configs/quick.yaml). Run: make human
 # (or avoid pipeline --config configs/human.yaml); docs/HUMAN.md shows how a person does it.
 run_dir: runs/human
+gen_world:                 # the arenas docs/HUMAN.md's run flew (the quick defaults before the density lever):
+  train_count: 6           # not yet flown by the stand-in on the quick config's 24 arenas of densities 2-4
+  train:
+    obstacle_density_max: 0.0
 preprocess:
   label_lag_ms: 267      # the stand-in's 4-tick reaction: frame t takes the key pressed at t + 4
   passed_weight: 0.5     # the network ticks the stand-in let pass count at half weight: chosen on the validation

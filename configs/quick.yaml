@@ -4,7 +4,7 @@
 run_dir: runs/quick
 gen_world:
   seed: 0
-  train_count: 6
+  train_count: 24
   test_count: 20
   max_attempts: 20
   train:
@@ -32,6 +32,7 @@ gen_world:
     goal_margin_m: 3.0
     ground_grey: 0.55
     wall_grey: 0.8
+    obstacle_density_max: 4.0
   test:
     length_m: 100.0
     width_m: 10.0
