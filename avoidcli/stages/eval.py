@@ -158,13 +158,15 @@ def _group_worker(conn, items, sim, clip_length, image_size, filmed) -> None:
 
 
 class ProcessGroups:
-    """``EnvGroup``s in worker processes: rendering, the bulk of a tick, runs in parallel."""
+    """``EnvGroup``s in worker processes: rendering, the bulk of a tick, runs in parallel, and
+    each group's reply is asked for apart (``send``, ``recv``), so that this process decides for
+    one group while the others render (``fly_network_lockstep``)."""
 
     def __init__(self, items, sim, clip_length, image_size, filmed, workers: int):
 
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["avoidcli.stages.eval"])
-        self.conns, self.procs, self.owner = [], [], {}
+        self.conns, self.procs, self.owned = [], [], []
         for w in range(workers):
             mine = items[w::workers]
             parent, child = ctx.Pipe()
@@ -173,27 +175,13 @@ class ProcessGroups:
             child.close()
             self.conns.append(parent)
             self.procs.append(p)
-            for i, _ in mine:
-                self.owner[i] = w
+            self.owned.append([i for i, _ in mine])
 
-    def _gather(self, sent: list[int]) -> dict:
-        out = {}
-        for w in sent:
-            out.update(self.conns[w].recv())
-        return out
+    def send(self, w: int, cmd: str, arg=None) -> None:
+        self.conns[w].send((cmd, arg))
 
-    def reset(self) -> dict:
-        for c in self.conns:
-            c.send(("reset", None))
-        return self._gather(list(range(len(self.conns))))
-
-    def step(self, actions: dict) -> dict:
-        per: dict[int, dict] = {}
-        for i, a in actions.items():
-            per.setdefault(self.owner[i], {})[i] = a
-        for w, acts in per.items():
-            self.conns[w].send(("step", acts))
-        return self._gather(list(per))
+    def recv(self, w: int) -> dict:
+        return self.conns[w].recv()
 
     def close(self) -> None:
         for c in self.conns:
@@ -202,67 +190,120 @@ class ProcessGroups:
             p.join(timeout=10)
 
 
+@dataclass
+class _Lockstep:
+    """The bookkeeping of a lockstep flight: what each tick's clips and replies add to the records."""
+
+    policy: object
+    worlds: list
+    records: list
+    filmed: set
+    films: dict
+    batch_size: int
+    decisions: int = 0
+
+    def start(self, state: dict) -> list[int]:
+        """Record the start poses of ``state``'s worlds; return their indices (all flying)."""
+        for i, (_, info, _, _) in state.items():
+            self.records[i].xy.append((info["x_m"], info["y_m"]))
+            self.records[i].poses.append((info["x_m"], info["y_m"], info["heading_deg"]))
+            self.records[i].min_clearance_m = info["clearance_m"]
+        return sorted(state)
+
+    def decide(self, state: dict, active: list[int]) -> dict[int, int]:
+        """The network's command for each world in ``active`` from its clip in ``state``."""
+        clips = np.stack([state[i][0] for i in active])
+        heading = np.radians([state[i][1]["heading_deg"] for i in active]).astype(np.float32)
+        actions = np.concatenate([self.policy.act(clips[j:j + self.batch_size], heading[j:j + self.batch_size])
+                                  for j in range(0, len(active), self.batch_size)])
+        self.decisions += len(active)
+        for i, a, clip in zip(active, actions, clips):
+            self.records[i].views.append(clip[-1].copy())
+            if i in self.filmed:
+                self.films[self.worlds[i].name].append((state[i][3], clip[-1], int(a), self.records[i].xy[-1]))
+        return {i: int(a) for i, a in zip(active, actions)}
+
+    def absorb(self, actions: dict[int, int], state: dict) -> list[int]:
+        """Record the tick ``actions`` led to (``state``); return the worlds still flying."""
+        still = []
+        for i, a in actions.items():
+            rec = self.records[i]
+            _, info, done, _ = state[i]
+            rec.actions.append(a)
+            rec.xy.append((info["x_m"], info["y_m"]))
+            rec.poses.append((info["x_m"], info["y_m"], info["heading_deg"]))
+            rec.steps = info["step"]
+            rec.min_clearance_m = min(rec.min_clearance_m, info["clearance_m"])
+            if done:
+                rec.outcome = info["outcome"]
+            else:
+                still.append(i)
+        return still
+
+
 def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg: Config, batch_size: int,
                          video_names: set[str] | None = None, progress: bool = True,
                          workers: int = 1) -> tuple[list[FlightRecord], dict]:
     """Fly the network on every world at once; return the flights and any filmed frames.
 
-    With ``workers > 1`` the environments live in that many processes; the network, and so
-    every decision, stays here: results do not depend on ``workers`` or ``batch_size``.
+    With ``workers > 1`` the environments live in that many processes, and the ticks are
+    pipelined: this process takes one group's reply, decides for its worlds and sends their
+    commands, then takes the next group's, so the network's forward pass for one group runs
+    while the others render (the renderer is the bulk of a tick). The network, and so every
+    decision, stays here, and a world's clip depends on that world alone: results do not
+    depend on ``workers`` or ``batch_size``.
     """
     from tqdm import tqdm  # only long loops show progress
 
     items = list(enumerate(worlds))
     filmed = {i for i, w in items if w.name in (video_names or ())}
     workers = max(1, min(workers, len(worlds)))
-    group = (ProcessGroups(items, cfg.sim, policy.clip_length, policy.image_size, filmed, workers) if workers > 1
-             else EnvGroup(items, cfg.sim, policy.clip_length, policy.image_size, filmed))
     records = [FlightRecord(w, "network", c) for w, c in zip(worlds, canonical)]
     films: dict[str, list] = {n: [] for n in (video_names or ())}
-    state = group.reset()
-    for i, (_, info, _, _) in state.items():
-        records[i].xy.append((info["x_m"], info["y_m"]))
-        records[i].poses.append((info["x_m"], info["y_m"], info["heading_deg"]))
-        records[i].min_clearance_m = info["clearance_m"]
-    active = sorted(state)
+    book = _Lockstep(policy, worlds, records, filmed, films, batch_size)
     max_steps = max(Flight(w, cfg.sim).max_steps for w in worlds)
     bar = tqdm(total=max_steps, desc="eval (network, lockstep)", unit="tick", disable=not progress)
-    decisions = 0
     t0 = time.perf_counter()
-    try:
-        while active:
-            clips = np.stack([state[i][0] for i in active])
-            heading = np.radians([state[i][1]["heading_deg"] for i in active]).astype(np.float32)
-            actions = np.concatenate([policy.act(clips[j:j + batch_size], heading[j:j + batch_size])
-                                      for j in range(0, len(active), batch_size)])
-            decisions += len(active)
-            for i, a, clip in zip(active, actions, clips):
-                records[i].views.append(clip[-1].copy())
-                if i in filmed:
-                    films[worlds[i].name].append((state[i][3], clip[-1], int(a), records[i].xy[-1]))
-            state = group.step({i: int(a) for i, a in zip(active, actions)})
-            still = []
-            for i, a in zip(active, actions):
-                rec = records[i]
-                _, info, done, _ = state[i]
-                rec.actions.append(int(a))
-                rec.xy.append((info["x_m"], info["y_m"]))
-                rec.poses.append((info["x_m"], info["y_m"], info["heading_deg"]))
-                rec.steps = info["step"]
-                rec.min_clearance_m = min(rec.min_clearance_m, info["clearance_m"])
-                if done:
-                    rec.outcome = info["outcome"]
-                else:
-                    still.append(i)
-            active = still
-            bar.update()
-    finally:
-        bar.close()
-        group.close()
+    if workers == 1:
+        group = EnvGroup(items, cfg.sim, policy.clip_length, policy.image_size, filmed)
+        try:
+            state = group.reset()
+            active = book.start(state)
+            while active:
+                actions = book.decide(state, active)
+                state = group.step(actions)
+                active = book.absorb(actions, state)
+                bar.update()
+        finally:
+            bar.close()
+            group.close()
+    else:
+        procs = ProcessGroups(items, cfg.sim, policy.clip_length, policy.image_size, filmed, workers)
+        try:
+            for w in range(workers):
+                procs.send(w, "reset")
+            state: dict = {}
+            sent: dict[int, dict[int, int] | None] = dict.fromkeys(range(workers))  # each group's commands in flight
+            ticks = [0] * workers
+            while sent:
+                for w in list(sent):
+                    reply = procs.recv(w)
+                    state.update(reply)
+                    active = book.start(reply) if sent[w] is None else book.absorb(sent[w], reply)
+                    for i in set(reply) - set(active):
+                        del state[i]  # a world that ended holds no clip any more
+                    if not active:
+                        del sent[w]
+                        continue
+                    sent[w] = book.decide(state, active)
+                    procs.send(w, "step", sent[w])
+                    ticks[w] += 1
+                bar.update(max(ticks) - bar.n)
+        finally:
+            bar.close()
+            procs.close()
     elapsed = time.perf_counter() - t0
-    return records, {"films": films, "decisions": decisions, "elapsed_s": elapsed}
-
-
+    return records, {"films": films, "decisions": book.decisions, "elapsed_s": elapsed}
 
 
 def baseline_key(name: str, world: World, cfg: Config) -> dict:
