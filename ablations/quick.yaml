@@ -106,3 +106,6 @@ levers:
 - name: no_switch_image48_clip4
   description: "the no_switch recipe on 48x48 frames in clips of 4 (about the same compute as 32x32 in clips of 8): a 0.3 m cylinder 6 m ahead is 2 pixels wide at 32x32 and 3 at 48x48, so the student may see it sooner (the forensics: late decisions)"
   set: [pilot.weight_switch=0.0, "preprocess.image_size=[48,48]", preprocess.clip_length=4]
+- name: density_obstacle_grey
+  description: "the no_switch_density recipe with obstacle greys drawn over 0-0.6 instead of 0.05-0.35 (its weakest family on the validation seeds: lighter_obstacles, greys 0.45-0.7, 7/10; this range covers 0.45-0.6 of that family's), so that an obstacle is told by its shape and edges, not by being dark"
+  set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, "gen_world.train.obstacle_grey=[0.0,0.6]"]

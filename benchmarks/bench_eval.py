@@ -1,5 +1,8 @@
-"""Closed-loop evaluation: 32 worlds in lockstep against the same 32 one at a time, and the
-latency of a single decision (one clip through the network on one CPU thread)."""
+"""Closed-loop evaluation: 32 worlds in lockstep (in-process, and pipelined over two
+environment processes) against the same 32 one at a time, and against the render-only rate of
+the same flights (each world's environment stepped through the commands the network chose,
+one process, no network: what the renderer and the physics allow); and the latency of a single
+decision (one clip through the network on one CPU thread)."""
 
 from __future__ import annotations
 
@@ -14,8 +17,22 @@ from fixtures import bench_config, checkpoint
 
 from avoidcli.formats.world import load_worlds
 from avoidcli.learn.models import NetworkPolicy
+from avoidcli.sim.env import AvoidEnv
 from avoidcli.stages import gen_world
 from avoidcli.stages.eval import fly_network_lockstep
+
+
+def render_only(worlds, records, cfg) -> tuple[int, float]:
+    """Ticks and seconds to step each world's environment through its network flight's commands."""
+    ticks, t = 0, time.perf_counter()
+    for w, rec in zip(worlds, records):
+        env = AvoidEnv(w, cfg.sim)
+        env.reset(seed=0)
+        for a in rec.actions:
+            env.step(a)
+        ticks += len(rec.actions)
+        env.close()
+    return ticks, time.perf_counter() - t
 
 
 def run(quick: bool = False) -> list:
@@ -40,6 +57,12 @@ def run(quick: bool = False) -> list:
             recs, _ = fly_network_lockstep(policy, [w], [False], cfg, batch_size=1, progress=False)
             single += recs
         t_single = time.perf_counter() - t
+        ticks, t_render = render_only(worlds, locks[1][0], cfg)
+        for workers, (lock, stats, t_lock) in locks.items():
+            where = "in-process" if workers == 1 else f"pipelined over {workers} env processes"
+            rows.append(make_row(f"eval, {n} worlds in lockstep ({where}), decisions/s against the render-only rate",
+                                 stats["decisions"] / t_lock, "the same flights, environment only", ticks / t_render,
+                                 "ticks/s", ">= 0.8"))
         for workers, (lock, stats, t_lock) in locks.items():
             same = all(a.outcome == b.outcome and a.xy == b.xy for a, b in zip(lock, single))
             d = stats["decisions"]
