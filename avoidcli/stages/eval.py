@@ -243,7 +243,7 @@ class _Lockstep:
 
 def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg: Config, batch_size: int,
                          video_names: set[str] | None = None, progress: bool = True,
-                         workers: int = 1) -> tuple[list[FlightRecord], dict]:
+                         workers: int = 1, threads: int = 0) -> tuple[list[FlightRecord], dict]:
     """Fly the network on every world at once; return the flights and any filmed frames.
 
     With ``workers > 1`` the environments live in that many processes, and the ticks are
@@ -251,7 +251,9 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
     commands, then takes the next group's, so the network's forward pass for one group runs
     while the others render (the renderer is the bulk of a tick). The network, and so every
     decision, stays here, and a world's clip depends on that world alone: results do not
-    depend on ``workers`` or ``batch_size``.
+    depend on ``workers`` or ``batch_size``. The network runs on ``threads`` CPU threads while
+    the worker processes render (0: one, as the renderers take the other cores; a thread that
+    waits for the others spins and takes their core).
     """
     from tqdm import tqdm  # only long loops show progress
 
@@ -278,7 +280,11 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
             bar.close()
             group.close()
     else:
+        import torch  # torch takes a second to import; modules that only sometimes need it keep it here
+
         procs = ProcessGroups(items, cfg.sim, policy.clip_length, policy.image_size, filmed, workers)
+        before = torch.get_num_threads()
+        torch.set_num_threads(threads or 1)
         try:
             for w in range(workers):
                 procs.send(w, "reset")
@@ -300,6 +306,7 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
                     ticks[w] += 1
                 bar.update(max(ticks) - bar.n)
         finally:
+            torch.set_num_threads(before)
             bar.close()
             procs.close()
     elapsed = time.perf_counter() - t0
@@ -478,7 +485,7 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
     records, stats = [], {"films": {}, "decisions": 0, "elapsed_s": 0.0}
     for c in range(0, len(worlds), LIVE_WORLDS):
         recs, st = fly_network_lockstep(policy, worlds[c:c + LIVE_WORLDS], canonical[c:c + LIVE_WORLDS], cfg,
-                                        ec.batch_size, video_names, progress, ec.workers)
+                                        ec.batch_size, video_names, progress, ec.workers, ec.threads)
         records += recs
         stats["films"].update({name: frames for name, frames in st["films"].items() if frames})
         stats["decisions"] += st["decisions"]
