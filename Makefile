@@ -108,7 +108,7 @@ SPLIT ?= test
 suite: setup
 	$(AVOID) suite --checkpoint $(SUITE_CHECKPOINT) --split $(SPLIT)
 
-# Every training lever of ablations/quick.yaml as a whole quick pipeline (about 12 minutes
+# Every training lever of ablations/quick.yaml as a whole quick pipeline (about 9 minutes
 # each on 2 cores; finished runs are kept and not run again), each scored on the suite's
 # validation seeds; then docs/ABLATION.md from those runs' files.
 ablation: setup
