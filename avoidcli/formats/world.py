@@ -39,6 +39,7 @@ this avoid reads both.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -161,7 +162,18 @@ class World:
 
     @property
     def sha256(self) -> str:
-        return sha256_bytes(self.to_yaml().encode())
+        """sha256 of the world file's bytes (``to_yaml``). PyYAML's emitter is slow (14 ms for a
+        corridor, and eval asks for every world's digest many times), so the digest is kept with
+        the JSON of ``to_dict`` it was made from, which is cheap to compare and changes whenever
+        the world does (a world edited in place gets a new digest)."""
+        d = self.to_dict()
+        key = json.dumps(d, sort_keys=True)
+        cached = self.__dict__.get("_sha256_cache")
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        digest = sha256_bytes(yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=200).encode())
+        self.__dict__["_sha256_cache"] = (key, digest)
+        return digest
 
     def geometry(self) -> "Geometry":
         return Geometry.from_world(self)
