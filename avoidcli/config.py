@@ -370,8 +370,9 @@ class EvalConfig:
     fresh_count: int = 0  # also generate this many new test worlds ...
     fresh_seed: int = 1000  # ... from this gen-world seed
     batch_size: int = 64  # worlds flown in lockstep per forward pass (results do not depend on it)
-    workers: int = 1  # processes that step and render the environments (results do not depend on it;
-    # on 2 cores in-process is as fast, on bigger machines raise it)
+    workers: int = 3  # processes that step and render the environments while this one runs the network,
+    # pipelined (results do not depend on it; 1 = in-process). On 2 cores, the quick run's final
+    # eval: 26.4 s in-process, 23.8 s with 2, 21.9 s with 3, 22.5 s with 4
     baselines: bool = True  # also fly always-straight and the scripted pilot on the same worlds
     offline: bool = True  # accuracy and confusion matrix on preprocess's splits
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:N'

@@ -153,7 +153,7 @@ eval:
   fresh_count: 0
   fresh_seed: 1000
   batch_size: 64
-  workers: 1
+  workers: 3
   baselines: true
   offline: true
   device: auto

@@ -23,6 +23,7 @@ def tiny_config(tmp_path: Path, *overrides: str) -> Config:
         "sim.camera.width=32", "sim.camera.height=32",
         "record.episodes=4",
         "preprocess.clip_length=4", "preprocess.image_size=[16,16]",
+        "eval.workers=1",  # in-process: two tiny worlds gain nothing from env processes (tests name workers where they test them)
     ]
     return from_dict(Config, apply_overrides({}, base + list(overrides)), "tiny test config")
 
