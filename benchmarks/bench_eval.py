@@ -47,7 +47,7 @@ def run(quick: bool = False) -> list:
         threads = torch.get_num_threads()  # both sides get all the cores
         policy = NetworkPolicy(ck)
         locks = {}
-        for workers in (1, 2):
+        for workers in (1, 3):  # in-process, and the default pipelined eval.workers
             t = time.perf_counter()
             locks[workers] = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False,
                                                   workers=workers) + (time.perf_counter() - t,)
