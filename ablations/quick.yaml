@@ -109,3 +109,6 @@ levers:
 - name: density_obstacle_grey
   description: "the no_switch_density recipe with obstacle greys drawn over 0-0.6 instead of 0.05-0.35 (its weakest family on the validation seeds: lighter_obstacles, greys 0.45-0.7, 7/10; this range covers 0.45-0.6 of that family's), so that an obstacle is told by its shape and edges, not by being dark"
   set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, "gen_world.train.obstacle_grey=[0.0,0.6]"]
+- name: density_dagger_epochs2
+  description: "the no_switch_density recipe (the quick default) with 2 training epochs per warm-started DAgger round instead of 3: a third less of the DAgger rounds' training (issue 17's time budget), if the closed loop holds"
+  set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, dagger.epochs=2]

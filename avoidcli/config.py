@@ -394,7 +394,8 @@ class DaggerConfig:
     episodes: int = 24  # new episodes per round
     beta: float = 0.5  # chance per tick that the pilot's command is flown in round 1 ...
     beta_decay: float = 0.5  # ... multiplied by this each further round
-    epochs: int = 3  # training epochs per round, warm-started from the previous round
+    epochs: int = 2  # training epochs per round, warm-started from the previous round (2, not 3: the
+    # same validation suite score, 148/155, with a third less training; docs/ABLATION.md, density_dagger_epochs2)
     validation_worlds: int = 0  # > 0: every round is also flown on this many validation corridors (gen-world
     # test kind, from validation_seed: never the test worlds), and the best round by validation success is kept
     validation_seed: int = 9000  # gen-world seed of the validation corridors (the test worlds' seeds differ)

@@ -19,5 +19,6 @@ preprocess:
 pipeline:
   labeller: human
 dagger:
+  epochs: 3              # as docs/HUMAN.md's run trained (the quick default before it became 2)
   validation_worlds: 20  # each round also flies 20 validation corridors (their own seed, never the test worlds);
                          # the best round there is the final network: rounds of corrections are noisy

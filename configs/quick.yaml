@@ -1,4 +1,4 @@
-# The quick config: the whole pipeline (avoid pipeline / make demo) in about 7 minutes on 2 CPU
+# The quick config: the whole pipeline (avoid pipeline / make demo) in about 6 minutes on 2 CPU
 # cores. These are the built-in defaults (tests/test_config.py keeps them equal); print them with
 # `avoid config`. Every field is documented in avoidcli/config.py.
 run_dir: runs/quick
@@ -164,7 +164,7 @@ dagger:
   episodes: 24
   beta: 0.5
   beta_decay: 0.5
-  epochs: 3
+  epochs: 2
 pipeline:
   noise:
     burst_prob: 0.04
