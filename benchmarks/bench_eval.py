@@ -1,5 +1,5 @@
-"""Closed-loop evaluation: 32 worlds in lockstep (in-process, and pipelined over two
-environment processes) against the same 32 one at a time, and against the render-only rate of
+"""Closed-loop evaluation: 32 worlds in lockstep (in-process, and pipelined over three
+environment processes, eval.workers' default) against the same 32 one at a time, and against the render-only rate of
 the same flights (each world's environment stepped through the commands the network chose,
 one process, no network: what the renderer and the physics allow); and the latency of a single
 decision (one clip through the network on one CPU thread)."""

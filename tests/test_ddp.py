@@ -36,11 +36,11 @@ from avoidcli.stages import preprocess as clips
 
 BIN = Path(sys.executable).parent
 # only what keeps the run small; every training option stays at its default
-# The arenas at one density (the default before density randomisation): on the randomised
-# default arenas the fp32 run's gap was 3.3e-4 (the dropout run's 3.3e-6), where these give
-# 1.8e-6. Most likely a parameter whose gradient is exactly 0 in one process and a rounding away from 0
-# in the other gets a full Adam step in one of them only (Adam normalises the gradient away),
-# (not verified further), so the gap there says which data the run saw more than how the ranks sum.
+# and arenas at one density (the default before density randomisation): on the randomised
+# default arenas the fp32 run's gap was 3.3e-4 (the dropout run's 3.3e-6), on these 1.8e-6.
+# Most likely (not verified further) a parameter whose gradient is exactly 0 in one process and
+# a rounding away from 0 in the other takes a full Adam step in one of them only, so the gap
+# there tells which data the run saw more than how the ranks sum the batch.
 SMALL = ["train.epochs=2", "train.threads=1", "train.eval_every=1000", "gen_world.train.obstacle_density_max=0"]
 TOLERANCE = {"fp32": 1e-4, "bfloat16": 6e-2}  # by the autocast dtype train reports
 

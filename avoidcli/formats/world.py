@@ -100,6 +100,11 @@ class Obstacle:
         return d
 
 
+def _world_yaml(data: dict) -> str:
+    """A world file's text from its ``to_dict`` (the bytes its sha256 is taken of)."""
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=200)
+
+
 @dataclass
 class World:
     name: str
@@ -158,7 +163,7 @@ class World:
         }
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None, width=200)
+        return _world_yaml(self.to_dict())
 
     @property
     def sha256(self) -> str:
@@ -171,7 +176,7 @@ class World:
         cached = self.__dict__.get("_sha256_cache")
         if cached is not None and cached[0] == key:
             return cached[1]
-        digest = sha256_bytes(yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=200).encode())
+        digest = sha256_bytes(_world_yaml(d).encode())
         self.__dict__["_sha256_cache"] = (key, digest)
         return digest
 

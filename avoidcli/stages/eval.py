@@ -166,7 +166,7 @@ class ProcessGroups:
 
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["avoidcli.stages.eval"])
-        self.conns, self.procs, self.owned = [], [], []
+        self.conns, self.procs = [], []
         for w in range(workers):
             mine = items[w::workers]
             parent, child = ctx.Pipe()
@@ -175,7 +175,6 @@ class ProcessGroups:
             child.close()
             self.conns.append(parent)
             self.procs.append(p)
-            self.owned.append([i for i, _ in mine])
 
     def send(self, w: int, cmd: str, arg=None) -> None:
         self.conns[w].send((cmd, arg))
@@ -380,7 +379,7 @@ def offline_accuracy(checkpoint_path, clips_dir, device: str, splits: tuple[str,
     model = model_from_checkpoint(ck)
     # in the network's own layout (channels-last 3D for the 3D-CNN): oneDNN's fast convolutions,
     # 1.9x the clips per second of the default layout, in fp32 as the network flies
-    channels_last = getattr(model, "memory_format", None) is torch.channels_last_3d
+    channels_last = model.memory_format is torch.channels_last_3d  # every model names its layout
     model = model.to(dev, memory_format=torch.channels_last_3d) if channels_last else model.to(dev)
     batches = Batches(data, 0, 256, False)
     out = {}
