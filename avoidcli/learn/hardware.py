@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import sys
 from pathlib import Path
 
 import torch
@@ -19,6 +21,30 @@ def resolve_device(name: str) -> torch.device:
         return torch.device(name)
     except RuntimeError:
         raise AvoidError(f"device '{name}' is not a torch device; use auto, cpu or cuda[:N]") from None
+
+
+_BUFFERS_KEPT = False
+
+
+def keep_freed_buffers() -> bool:
+    """Have glibc's malloc keep freed large buffers in the process instead of handing their pages
+    back to the kernel. A CPU training step allocates and frees the same activation buffers (8-17 MB
+    at batch 64) every step; by default each comes back from mmap as fresh pages that fault in one
+    by one when they are first written, which was about a quarter of the step (benchmarks/bench_train.py).
+    Values are unchanged; only the process's resident memory stays at its peak. A no-op on other C
+    libraries (macOS, musl), and once per process. Returns whether glibc took the settings."""
+    global _BUFFERS_KEPT
+    if _BUFFERS_KEPT or not sys.platform.startswith("linux"):
+        return _BUFFERS_KEPT
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc
+        return False
+    m_trim_threshold, m_top_pad, m_mmap_threshold = -1, -2, -3  # from glibc's malloc.h
+    _BUFFERS_KEPT = bool(mallopt(m_mmap_threshold, 1 << 30) and mallopt(m_trim_threshold, 2**31 - 1)
+                         and mallopt(m_top_pad, 64 << 20))
+    return _BUFFERS_KEPT
 
 
 def cpu_has_native_bf16() -> bool:

@@ -36,7 +36,25 @@ from avoidcli.config import ModelConfig, from_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 from avoidcli.formats.header import read_json
+from avoidcli.learn.hardware import keep_freed_buffers
 from avoidcli.util.fileio import sha256_file, write_json
+
+
+class Conv3d(nn.Conv3d):
+    """``nn.Conv3d`` (the same parameters, the same state_dict) whose forward pass on one clip runs
+    oneDNN's kernel as every larger batch does. For an fp32 batch of one with 3x3x3 kernels PyTorch
+    picks its reference im2col convolution instead (``ConvParams::use_mkldnn``): a single-clip
+    decision, as `avoid fly` and DAgger's recording take them, then cost 1.5 ms against 0.7 ms
+    (benchmarks/probe_forward.py). The sums agree with the reference path to ~1e-7, the same as
+    between two batch sizes of oneDNN's."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if (x.shape[0] == 1 and x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_grad_enabled()
+                and not torch.is_autocast_enabled("cpu") and self.padding_mode == "zeros"
+                and torch.backends.mkldnn.is_available()):
+            return torch.mkldnn_convolution(x, self.weight, self.bias, self.padding, self.stride, self.dilation,
+                                            self.groups)
+        return super().forward(x)
 
 
 class Paper3DCNN(nn.Module):
@@ -55,11 +73,14 @@ class Paper3DCNN(nn.Module):
             raise AvoidError(f"model: two 2x2x2 pools need clips of >= 4 frames of >= 4x4 pixels, got "
                              f"{clip_length} x {image_size}; raise preprocess.clip_length or image_size")
         c1, c2, c3, c4 = cfg.channels
+        # Each pool comes before its ReLU: max and ReLU commute, values and gradients alike (ties
+        # included), so the network is the paper's conv-ReLU-pool, but the ReLU and its backward pass
+        # touch an eighth of the activations (a tenth off a CPU training step, benchmarks/bench_train.py).
         self.features = nn.Sequential(
-            nn.Conv3d(1, c1, 3, padding=1), nn.ReLU(inplace=True), nn.MaxPool3d(2),
-            nn.Conv3d(c1, c2, 3, padding=1), nn.ReLU(inplace=True), nn.MaxPool3d(2),
-            nn.Conv3d(c2, c3, 3, padding=1), nn.ReLU(inplace=True),
-            nn.Conv3d(c3, c4, 3, padding=1), nn.ReLU(inplace=True),
+            Conv3d(1, c1, 3, padding=1), nn.MaxPool3d(2), nn.ReLU(inplace=True),
+            Conv3d(c1, c2, 3, padding=1), nn.MaxPool3d(2), nn.ReLU(inplace=True),
+            Conv3d(c2, c3, 3, padding=1), nn.ReLU(inplace=True),
+            Conv3d(c3, c4, 3, padding=1), nn.ReLU(inplace=True),
         )
         t, h, w = clip_length // 4, image_size[0] // 4, image_size[1] // 4
         self.heading_input = cfg.heading_input
@@ -111,8 +132,8 @@ def _features_2d(in_channels: int, channels) -> nn.Sequential:
     """The 3D-CNN's pattern in 2D: conv-pool-conv-pool-conv-conv, 3x3 kernels, 2x2 pools."""
     c1, c2, c3, c4 = channels
     return nn.Sequential(
-        nn.Conv2d(in_channels, c1, 3, padding=1), nn.ReLU(inplace=True), nn.MaxPool2d(2),
-        nn.Conv2d(c1, c2, 3, padding=1), nn.ReLU(inplace=True), nn.MaxPool2d(2),
+        nn.Conv2d(in_channels, c1, 3, padding=1), nn.MaxPool2d(2), nn.ReLU(inplace=True),  # pool first, as Paper3DCNN
+        nn.Conv2d(c1, c2, 3, padding=1), nn.MaxPool2d(2), nn.ReLU(inplace=True),
         nn.Conv2d(c2, c3, 3, padding=1), nn.ReLU(inplace=True),
         nn.Conv2d(c3, c4, 3, padding=1), nn.ReLU(inplace=True), nn.Flatten(),
     )
@@ -286,6 +307,8 @@ class NetworkPolicy:
         self.path = str(checkpoint_path)
         ck = load_checkpoint(checkpoint_path)
         self.device = torch.device(device)
+        if self.device.type == "cpu":
+            keep_freed_buffers()  # each decision's activations reuse the last one's pages
         # Channels-last 3D: oneDNN's fastest convolution layout on CPU, about 1.8x at the
         # batch sizes of lockstep evaluation and the same at batch 1 (benchmarks/bench_eval.py).
         model = model_from_checkpoint(ck)

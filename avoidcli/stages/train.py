@@ -60,7 +60,7 @@ from avoidcli.formats.checkpoint import (
 )
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.batches import Batches, evaluate_clips
-from avoidcli.learn.hardware import autocast_dtype, resolve_device
+from avoidcli.learn.hardware import autocast_dtype, keep_freed_buffers, resolve_device
 from avoidcli.learn.models import build_model, model_source, normalise
 from avoidcli.util.fileio import (
     atomic_path,
@@ -323,6 +323,8 @@ def _start_ranks(tc) -> _Ranks:
     float summation order (tests/test_ddp.py states the tolerance)."""
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
     ranks = _Ranks(world_size, int(os.environ.get("RANK", "0")), resolve_device(tc.device))
+    if ranks.device.type == "cpu":
+        keep_freed_buffers()
     if ranks.distributed:
         import torch.distributed as dist  # only data-parallel runs need it
 
