@@ -245,14 +245,16 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
                          workers: int = 1, threads: int = 0) -> tuple[list[FlightRecord], dict]:
     """Fly the network on every world at once; return the flights and any filmed frames.
 
-    With ``workers > 1`` the environments live in that many processes, and the ticks are
-    pipelined: this process takes one group's reply, decides for its worlds and sends their
-    commands, then takes the next group's, so the network's forward pass for one group runs
-    while the others render (the renderer is the bulk of a tick). The network, and so every
-    decision, stays here, and a world's clip depends on that world alone: results do not
-    depend on ``workers`` or ``batch_size``. The network runs on ``threads`` CPU threads while
-    the worker processes render (0: one, as the renderers take the other cores; a thread that
-    waits for the others spins and takes their core).
+    With ``workers > 1`` the worlds are shared out among that many processes. A network on the
+    CPU that its file rebuilds (``policy.path``) goes with them: each process steps its worlds
+    together and decides for them with its own copy on one thread, so rendering and the
+    network's forward passes fill both cores with nothing waiting on one process ("shares").
+    Otherwise (a GPU, or a policy object without a file) the network stays here and the ticks
+    are pipelined: this process takes one group's reply, decides for its worlds and sends their
+    commands, then takes the next group's, so the forward pass for one group runs while the
+    others render; it runs on ``threads`` CPU threads (0: one, as the renderers take the other
+    cores; a thread that waits for the others spins and takes their core). A world's clip
+    depends on that world alone: results do not depend on ``workers`` or ``batch_size``.
     """
     from tqdm import tqdm  # only long loops show progress
 
@@ -265,51 +267,144 @@ def fly_network_lockstep(policy, worlds: list[World], canonical: list[bool], cfg
     max_steps = max(Flight(w, cfg.sim).max_steps for w in worlds)
     bar = tqdm(total=max_steps, desc="eval (network, lockstep)", unit="tick", disable=not progress)
     t0 = time.perf_counter()
-    if workers == 1:
-        group = EnvGroup(items, cfg.sim, policy.clip_length, policy.image_size, filmed)
-        try:
-            state = group.reset()
-            active = book.start(state)
-            while active:
-                actions = book.decide(state, active)
-                state = group.step(actions)
-                active = book.absorb(actions, state)
-                bar.update()
-        finally:
-            bar.close()
-            group.close()
-    else:
-        import torch  # torch takes a second to import; modules that only sometimes need it keep it here
-
-        procs = ProcessGroups(items, cfg.sim, policy.clip_length, policy.image_size, filmed, workers)
-        before = torch.get_num_threads()
-        torch.set_num_threads(threads or 1)
-        try:
-            for w in range(workers):
-                procs.send(w, "reset")
-            state: dict = {}
-            sent: dict[int, dict[int, int] | None] = dict.fromkeys(range(workers))  # each group's commands in flight
-            ticks = [0] * workers
-            while sent:
-                for w in list(sent):
-                    reply = procs.recv(w)
-                    state.update(reply)
-                    active = book.start(reply) if sent[w] is None else book.absorb(sent[w], reply)
-                    for i in set(reply) - set(active):
-                        del state[i]  # a world that ended holds no clip any more
-                    if not active:
-                        del sent[w]
-                        continue
-                    sent[w] = book.decide(state, active)
-                    procs.send(w, "step", sent[w])
-                    ticks[w] += 1
-                bar.update(max(ticks) - bar.n)
-        finally:
-            torch.set_num_threads(before)
-            bar.close()
-            procs.close()
+    try:
+        if workers == 1:
+            _fly_together(book, items, cfg.sim, policy, filmed, bar.update)
+        elif _rebuilt_in_workers(policy):
+            _fly_shares(book, items, canonical, cfg, filmed, workers, bar)
+        else:
+            _fly_pipelined(book, items, cfg.sim, policy, filmed, workers, threads, bar)
+    finally:
+        bar.close()
     elapsed = time.perf_counter() - t0
     return records, {"films": films, "decisions": book.decisions, "elapsed_s": elapsed}
+
+
+def _fly_together(book: _Lockstep, items, sim, policy, filmed: set, on_tick) -> None:
+    """``items``' worlds in one ``EnvGroup`` here, decided together tick by tick."""
+    group = EnvGroup(items, sim, policy.clip_length, policy.image_size, filmed)
+    try:
+        state = group.reset()
+        active = book.start(state)
+        while active:
+            actions = book.decide(state, active)
+            state = group.step(actions)
+            active = book.absorb(actions, state)
+            on_tick(1)
+    finally:
+        group.close()
+
+
+def _rebuilt_in_workers(policy) -> bool:
+    """Whether worker processes can load their own copy of ``policy`` and fly it as it flies here."""
+    return bool(getattr(policy, "path", "")) and str(getattr(policy, "device", "cpu")).startswith("cpu")
+
+
+def _share_worker(conn, policy_path: str, items, canonical, cfg: Config, batch_size: int, filmed: set) -> None:
+    """One process's share of a lockstep flight (``_fly_shares``): its worlds flown together with its
+    own copy of the network on one thread; sends ('tick', n) as it goes, then ('done', flights)."""
+    import traceback
+
+    import torch  # the worker's own network
+
+    try:
+        torch.set_num_threads(1)  # the share's processes split the cores between them
+        policy = load_policy(policy_path, device="cpu")
+        records = {i: FlightRecord(w, "network", c) for (i, w), c in zip(items, canonical)}
+        films: dict[str, list] = {w.name: [] for i, w in items if i in filmed}
+        book = _Lockstep(policy, dict(items), records, filmed, films, batch_size)
+        ticks = [0]
+
+        def on_tick(n: int) -> None:
+            ticks[0] += n
+            if ticks[0] % 25 == 0:
+                conn.send(("tick", ticks[0]))
+
+        _fly_together(book, items, cfg.sim, policy, filmed, on_tick)
+        conn.send(("done", (records, films, book.decisions, ticks[0])))
+    except BaseException:  # the parent raises it; a worker's traceback alone would be lost
+        conn.send(("error", traceback.format_exc()))
+    finally:
+        conn.close()
+
+
+def _fly_shares(book: _Lockstep, items, canonical, cfg: Config, filmed: set, workers: int, bar) -> None:
+    """Each of ``workers`` processes flies every ``workers``-th world with its own network (see
+    fly_network_lockstep); their flights land in ``book``'s records as if flown here."""
+    from multiprocessing.connection import wait
+
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["avoidcli.stages.eval"])
+    conns, procs, ticks = {}, [], [0] * workers
+    for w in range(workers):
+        parent, child = ctx.Pipe()
+        share = items[w::workers]
+        p = ctx.Process(target=_share_worker, daemon=True,
+                        args=(child, book.policy.path, share, [canonical[i] for i, _ in share], cfg, book.batch_size, filmed))
+        p.start()
+        child.close()
+        conns[parent] = w
+        procs.append(p)
+    try:
+        while conns:
+            for conn in wait(list(conns)):
+                w = conns[conn]
+                try:
+                    kind, payload = conn.recv()
+                except EOFError:
+                    raise AvoidError(f"eval: worker {w} of {workers} died without a word (out of memory?); "
+                                     "rerun with --set eval.workers=1") from None
+                if kind == "error":
+                    raise RuntimeError(f"eval worker {w} failed:\n{payload}")
+                if kind == "tick":
+                    ticks[w] = payload
+                else:
+                    records, films, decisions, ticks[w] = payload
+                    for i, rec in records.items():
+                        rec.world = book.worlds[i]  # the caller's World objects, not the worker's copies
+                        book.records[i] = rec
+                    for name, frames in films.items():
+                        book.films[name] = frames
+                    book.decisions += decisions
+                    del conns[conn]
+                bar.update(max(ticks) - bar.n)
+    finally:
+        for p in procs:
+            p.join(timeout=10)
+            if p.is_alive():
+                p.kill()
+
+
+def _fly_pipelined(book: _Lockstep, items, sim, policy, filmed: set, workers: int, threads: int, bar) -> None:
+    """The worlds' environments in ``workers`` processes, the network here (see fly_network_lockstep)."""
+    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
+
+    procs = ProcessGroups(items, sim, policy.clip_length, policy.image_size, filmed, workers)
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads or 1)
+    try:
+        for w in range(workers):
+            procs.send(w, "reset")
+        state: dict = {}
+        sent: dict[int, dict[int, int] | None] = dict.fromkeys(range(workers))  # each group's commands in flight
+        ticks = [0] * workers
+        while sent:
+            for w in list(sent):
+                reply = procs.recv(w)
+                state.update(reply)
+                active = book.start(reply) if sent[w] is None else book.absorb(sent[w], reply)
+                for i in set(reply) - set(active):
+                    del state[i]  # a world that ended holds no clip any more
+                if not active:
+                    del sent[w]
+                    continue
+                sent[w] = book.decide(state, active)
+                procs.send(w, "step", sent[w])
+                ticks[w] += 1
+            bar.update(max(ticks) - bar.n)
+    finally:
+        torch.set_num_threads(before)
+        procs.close()
 
 
 def baseline_key(name: str, world: World, cfg: Config) -> dict:
