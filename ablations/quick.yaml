@@ -112,3 +112,6 @@ levers:
 - name: density_dagger_epochs2
   description: "the no_switch_density recipe (the quick default) with 2 training epochs per warm-started DAgger round instead of 3: a third less of the DAgger rounds' training (issue 17's time budget), if the closed loop holds"
   set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, dagger.epochs=2]
+- name: density_dagger_epochs1
+  description: "the quick default (the no_switch_density recipe with 2 epochs per DAgger round) with 1 training epoch per warm-started DAgger round: half the rounds' training again (issue 17's five minutes), if the closed loop holds; run on the code of issue 17's faster training step and eval"
+  set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, dagger.epochs=1]

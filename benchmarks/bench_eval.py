@@ -1,6 +1,6 @@
-"""Closed-loop evaluation: 32 worlds in lockstep (in-process, and pipelined over three
-environment processes, eval.workers' default) against the same 32 one at a time, and against the render-only rate of
-the same flights (each world's environment stepped through the commands the network chose,
+"""Closed-loop evaluation: 32 worlds in lockstep (in-process, and shared out over three
+processes, eval.workers' default, each flying its worlds with its own copy of the network) against the same 32 one
+at a time, and against the render-only rate of the same flights (each world's environment stepped through the commands the network chose,
 one process, no network: what the renderer and the physics allow); and the latency of a single
 decision (one clip through the network on one CPU thread)."""
 
@@ -47,7 +47,7 @@ def run(quick: bool = False) -> list:
         threads = torch.get_num_threads()  # both sides get all the cores
         policy = NetworkPolicy(ck)
         locks = {}
-        for workers in (1, 3):  # in-process, and the default pipelined eval.workers
+        for workers in (1, 3):  # in-process, and eval.workers' default
             t = time.perf_counter()
             locks[workers] = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False,
                                                   workers=workers) + (time.perf_counter() - t,)
@@ -59,14 +59,14 @@ def run(quick: bool = False) -> list:
         t_single = time.perf_counter() - t
         ticks, t_render = render_only(worlds, locks[1][0], cfg)
         for workers, (lock, stats, t_lock) in locks.items():
-            where = "in-process" if workers == 1 else f"pipelined over {workers} env processes"
+            where = "in-process" if workers == 1 else f"shared out over {workers} processes"
             rows.append(make_row(f"eval, {n} worlds in lockstep ({where}), decisions/s against the render-only rate",
                                  stats["decisions"] / t_lock, "the same flights, environment only", ticks / t_render,
                                  "ticks/s", ">= 0.8"))
         for workers, (lock, stats, t_lock) in locks.items():
             same = all(a.outcome == b.outcome and a.xy == b.xy for a, b in zip(lock, single))
             d = stats["decisions"]
-            where = "in-process" if workers == 1 else f"{workers} env processes"
+            where = "in-process" if workers == 1 else f"{workers} processes"
             rows.append(make_row(f"eval, {n} worlds in lockstep ({where}), decisions/s (same outcomes: {same})",
                                  d / t_lock, f"{n} worlds one at a time", d / t_single, "decisions/s", ">= 5.0"))
         # ---- one decision, one thread
