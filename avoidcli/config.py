@@ -370,9 +370,10 @@ class EvalConfig:
     fresh_count: int = 0  # also generate this many new test worlds ...
     fresh_seed: int = 1000  # ... from this gen-world seed
     batch_size: int = 64  # worlds flown in lockstep per forward pass (results do not depend on it)
-    workers: int = 3  # processes that step and render the environments while this one runs the network,
-    # pipelined (results do not depend on it; 1 = in-process). On 2 cores, the quick run's final
-    # eval: 26.4 s in-process, 23.8 s with 2, 21.9 s with 3, 22.5 s with 4
+    workers: int = 3  # processes that fly the worlds in lockstep, each its share with its own copy of a
+    # CPU network (a GPU network stays in this process, the workers step and render, pipelined);
+    # results do not depend on it; 1 = in-process. On 2 cores, the quick run's final network on its
+    # 23 worlds (benchmarks/probe_eval_workers.py): 20.9 s in-process, 13.3 s with 2, 12.3 s with 3, 12.5 s with 4
     baselines: bool = True  # also fly always-straight and the scripted pilot on the same worlds
     offline: bool = True  # accuracy and confusion matrix on preprocess's splits
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:N'
