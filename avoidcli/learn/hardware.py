@@ -31,8 +31,9 @@ def keep_freed_buffers() -> bool:
     back to the kernel. A CPU training step allocates and frees the same activation buffers (8-17 MB
     at batch 64) every step; by default each comes back from mmap as fresh pages that fault in one
     by one when they are first written, which was about a quarter of the step (benchmarks/bench_train.py).
-    Values are unchanged; only the process's resident memory stays at its peak. A no-op on other C
-    libraries (macOS, musl), and once per process. Returns whether glibc took the settings."""
+    Values are unchanged; the process keeps up to 256 MB of freed heap (bench_memory's training row
+    stays within its bar). A no-op on other C libraries (macOS, musl), and once per process.
+    Returns whether glibc took the settings."""
     global _BUFFERS_KEPT
     if _BUFFERS_KEPT or not sys.platform.startswith("linux"):
         return _BUFFERS_KEPT
@@ -41,9 +42,10 @@ def keep_freed_buffers() -> bool:
         mallopt = libc.mallopt
     except (OSError, AttributeError):  # not glibc
         return False
-    m_trim_threshold, m_top_pad, m_mmap_threshold = -1, -2, -3  # from glibc's malloc.h
-    _BUFFERS_KEPT = bool(mallopt(m_mmap_threshold, 1 << 30) and mallopt(m_trim_threshold, 2**31 - 1)
-                         and mallopt(m_top_pad, 64 << 20))
+    m_trim_threshold, m_mmap_threshold = -1, -3  # from glibc's malloc.h
+    # buffers up to 64 MB come from the heap and stay there; larger ones (whole datasets) are still
+    # mapped and given back when freed, so the process's peak memory does not grow with the data
+    _BUFFERS_KEPT = bool(mallopt(m_mmap_threshold, 64 << 20) and mallopt(m_trim_threshold, 256 << 20))
     return _BUFFERS_KEPT
 
 
