@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench worlds example-keys clean suite ablation robustness-docs
+.PHONY: compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench bench-docs worlds example-keys clean suite ablation robustness-docs
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -135,6 +135,10 @@ repro: setup
 
 bench: setup
 	$(BIN)/python benchmarks/run_all.py
+
+# The README's benchmark table (between its bench markers) from the last make bench's JSON file.
+bench-docs: setup
+	$(BIN)/python benchmarks/bench_docs.py bench-results/bench.json README.md
 
 # The worlds shipped in worlds/: three training arenas and the three canonical test maps.
 # The shipped arenas keep the plain recipe of the paper (fixed greys, density 2; the keystroke

@@ -144,6 +144,7 @@ train:
   threads: 0
   precision: auto
   channels_last: true
+  first_conv_fp32: false
   init_from: ''
   keep_checkpoints: false
 eval:

@@ -115,3 +115,12 @@ levers:
 - name: density_dagger_epochs1
   description: "the quick default (the no_switch_density recipe with 2 epochs per DAgger round) with 1 training epoch per warm-started DAgger round: half the rounds' training again (issue 17's five minutes), if the closed loop holds; run on the code of issue 17's faster training step and eval"
   set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, dagger.epochs=1]
+- name: density_first_conv_fp32
+  description: "the quick default (the no_switch_density recipe with 2 epochs per DAgger round) with the first convolution trained in fp32 under bf16 autocast (train.first_conv_fp32): a faster CPU step (issue 17), if the closed loop holds; eval.workers 3 only flies faster"
+  set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, dagger.epochs=2, train.first_conv_fp32=true, eval.workers=3]
+- name: density_dagger_epochs2_rerun
+  description: "the quick default (density_dagger_epochs2) run again on the code of issue 17's faster step and eval, the baseline of density_first_conv_fp32 on the same code (its one-clip DAgger decisions run oneDNN's kernel, so its DAgger data are not byte for byte the earlier run's)"
+  set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, dagger.epochs=2, eval.workers=3]
+- name: density_first_conv_fp32_rounds3
+  description: "density_first_conv_fp32 with 3 DAgger rounds instead of 4 (its network is that run's dagger3, round for round the same: each round's seeds follow from its number): on the validation seeds its dagger3 scored 149/155 and the default's dagger3 139/155 (runs/suite/validation-dagger3), so the faster recipe is run here as a lever of its own"
+  set: [pilot.weight_switch=0.0, gen_world.train_count=24, gen_world.train.obstacle_density=2.0, gen_world.train.obstacle_density_max=4.0, dagger.epochs=2, train.first_conv_fp32=true, dagger.rounds=3, eval.workers=3]

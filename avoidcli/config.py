@@ -340,6 +340,10 @@ class TrainConfig:
     threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
     precision: Literal["auto", "fp32", "bf16"] = "auto"  # 'auto': bf16 autocast where the CPU has it natively, on CUDA
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
+    first_conv_fp32: bool = True  # under bf16/fp16 autocast, the 3D-CNN's first convolution (one input channel)
+    # runs in fp32: low precision gains nothing there, and on CPU its backward pays a reorder of the largest
+    # activation; a quarter off a CPU step (benchmarks/bench_train_step.py); chosen on the validation seeds with
+    # 3 DAgger rounds (docs/ABLATION.md, density_first_conv_fp32_rounds3). Eval always runs fp32
     init_from: str = ""  # warm start from this checkpoint's weights (DAgger rounds)
     keep_checkpoints: bool = False  # also keep every evaluation's checkpoint as checkpoints/step_NNNNNNN.pt
     tensorboard: bool = False  # also log every metrics line as TensorBoard scalars in <out>/tensorboard/ (loss/train,
@@ -391,7 +395,7 @@ class EvalConfig:
 class DaggerConfig:
     """DAgger rounds: the network flies (mixed with the pilot), the scripted pilot labels."""
 
-    rounds: int = 4  # DAgger rounds on top of the noise variant
+    rounds: int = 3  # DAgger rounds on top of the noise variant (4 until density_first_conv_fp32_rounds3)
     episodes: int = 24  # new episodes per round
     beta: float = 0.5  # chance per tick that the pilot's command is flown in round 1 ...
     beta_decay: float = 0.5  # ... multiplied by this each further round

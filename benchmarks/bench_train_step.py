@@ -1,7 +1,8 @@
 """The training step of `avoid train` against the step of issue 17's day, on the same clips.
 
 Both run the default 3D-CNN at the quick config's batch (64) in bf16 autocast, channels-last,
-on every core, the batches gathered from the memory-mapped clips as train.run gathers them.
+on every core, the batches gathered from the memory-mapped clips as train.run gathers them;
+ours with the built-in train config's first_conv_fp32.
 The step of issue 17's day is rebuilt here: each ReLU before its 2x2x2 pool (the paper's
 order, which the network has since swapped for the equal pool-then-ReLU) and glibc's default
 allocator (before ``keep_freed_buffers``). An allocator setting lasts for a process's life, so
@@ -46,7 +47,7 @@ def time_steps(clips_dir: str, side: str, steps: int) -> float:
     from avoidcli.formats.clips import ClipData
     from avoidcli.learn.batches import Batches
     from avoidcli.learn.hardware import keep_freed_buffers
-    from avoidcli.learn.models import Paper3DCNN, normalise
+    from avoidcli.learn.models import Conv3d, Paper3DCNN, normalise
 
     if side == "ours":
         keep_freed_buffers()  # as train.run does on a CPU
@@ -55,6 +56,8 @@ def time_steps(clips_dir: str, side: str, steps: int) -> float:
     model = Paper3DCNN(Config().model, data.clip_length, data.image_size)
     if side == "day":
         model = relu_before_pool(model)
+    elif Config().train.first_conv_fp32:  # as train.run sets it from the config's default
+        next(m for m in model.modules() if isinstance(m, Conv3d)).fp32_under_autocast = True
     model = model.to(memory_format=torch.channels_last_3d)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     batches = Batches(data, 0, 64, True)

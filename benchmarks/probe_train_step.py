@@ -23,6 +23,7 @@ from fixtures import bench_config  # noqa: E402
 
 from avoidcli.formats.clips import ClipData  # noqa: E402
 from avoidcli.learn.batches import Batches  # noqa: E402
+from avoidcli.learn.hardware import keep_freed_buffers  # noqa: E402
 from avoidcli.learn.models import Paper3DCNN, normalise  # noqa: E402
 from avoidcli.stages import gen_world, record  # noqa: E402
 from avoidcli.stages import preprocess as clips  # noqa: E402
@@ -74,6 +75,7 @@ def main() -> int:
                     help="the CPU's bf16 peak for these threads (0: not stated, no share printed)")
     ap.add_argument("--compile", action="store_true", help="also under torch.compile (inductor)")
     args = ap.parse_args()
+    keep_freed_buffers()  # as train.run does on a CPU
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         cfg = bench_config(tmp, "record.episodes=8")
@@ -81,16 +83,18 @@ def main() -> int:
         record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
         clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
         data = ClipData(tmp / "clips")
-        variants = [("fp32 eager", False, False), ("bf16 eager", True, False)]
+        variants = [("fp32 eager", False, False, False), ("bf16 eager", True, False, False),
+                    ("bf16, conv1 fp32", True, False, True)]  # train.first_conv_fp32
         if args.compile:
-            variants += [("fp32 compiled", False, True), ("bf16 compiled", True, True)]
+            variants += [("fp32 compiled", False, True, False), ("bf16 compiled", True, True, False)]
         base = Paper3DCNN(cfg.model, data.clip_length, data.image_size)
         macs = conv_macs(base, data.clip_length, *data.image_size)
         print(f"threads {torch.get_num_threads()}, batch {args.batch}; forward {macs / 1e6:.1f} M MACs per clip "
               f"({2 * macs / 1e6:.1f} MFLOP), a training step about 3x that: {6 * macs * args.batch / 1e9:.2f} GFLOP")
-        for name, bf16, compiled in variants:
+        for name, bf16, compiled, first_fp32 in variants:
             torch.manual_seed(0)
             model = Paper3DCNN(cfg.model, data.clip_length, data.image_size).to(memory_format=torch.channels_last_3d)
+            model.features[0].fp32_under_autocast = first_fp32
             opt = torch.optim.Adam(model.parameters(), lr=1e-3)
             run_model = torch.compile(model) if compiled else model
             batches = Batches(data, 0, args.batch, True)
@@ -99,7 +103,7 @@ def main() -> int:
             total = sum(ph.values())
             gflops = 6 * macs * args.batch / (total / 1e3) / 1e9
             share = f", {100 * gflops / args.peak_gflops:.2f}% of peak" if args.peak_gflops else ""
-            print(f"{name:14s} step {total:6.2f} ms ({args.batch / total * 1e3:7.0f} clips/s, {gflops:5.1f} GFLOP/s{share}; "
+            print(f"{name:16s} step {total:6.2f} ms ({args.batch / total * 1e3:7.0f} clips/s, {gflops:5.1f} GFLOP/s{share}; "
                   f"wall incl. warm-up {time.perf_counter() - t:5.1f} s): "
                   + ", ".join(f"{k} {v:.2f}" for k, v in ph.items()))
     return 0

@@ -18,7 +18,10 @@ preprocess:
                          # corridors (best round 19/20 against 18/20 with takeover ticks alone; inside the noise)
 pipeline:
   labeller: human
+train:
+  first_conv_fp32: false # as docs/HUMAN.md's run trained (the quick default before it became true)
 dagger:
+  rounds: 4              # as docs/HUMAN.md's run (the quick default before it became 3)
   epochs: 3              # as docs/HUMAN.md's run trained (the quick default before it became 2)
   validation_worlds: 20  # each round also flies 20 validation corridors (their own seed, never the test worlds);
                          # the best round there is the final network: rounds of corrections are noisy

@@ -143,6 +143,7 @@ train:
   threads: 0
   precision: auto
   channels_last: true
+  first_conv_fp32: true
   init_from: ''
   keep_checkpoints: false
 eval:
@@ -160,7 +161,7 @@ eval:
   threads: 0
   video_worlds: []
 dagger:
-  rounds: 4
+  rounds: 3
   episodes: 24
   beta: 0.5
   beta_decay: 0.5

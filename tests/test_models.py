@@ -18,6 +18,55 @@ def test_the_papers_layer_pattern():
     assert torch.allclose(out.softmax(1).sum(1), torch.ones(5))
 
 
+def test_pool_before_relu_is_the_papers_relu_before_pool_values_and_gradients():
+    # the network pools before each ReLU (an eighth of the activations to rectify); max and ReLU
+    # commute, so a network built in the paper's order with the same weights agrees exactly
+    torch.manual_seed(0)
+    ours = Paper3DCNN(ModelConfig(), clip_length=8, image_size=(32, 32))
+    papers = Paper3DCNN(ModelConfig(), clip_length=8, image_size=(32, 32))
+    papers.load_state_dict(ours.state_dict())
+    layers = list(papers.features)
+    for i in (1, 4):  # conv, pool, relu -> conv, relu, pool
+        assert isinstance(layers[i], nn.MaxPool3d) and isinstance(layers[i + 1], nn.ReLU)
+        layers[i], layers[i + 1] = layers[i + 1], layers[i]
+    papers.features = nn.Sequential(*layers)
+    x = torch.randn(6, 1, 8, 32, 32)
+    x[0] = x[0].round()  # ties inside pooling windows, zeros included
+    for m in (ours, papers):
+        m.zero_grad()
+        m(x).square().sum().backward()
+    assert torch.equal(ours(x), papers(x))
+    for (name, a), (_, b) in zip(ours.named_parameters(), papers.named_parameters()):
+        assert torch.equal(a.grad, b.grad), name
+
+
+def test_a_single_clip_runs_the_batched_kernel_and_agrees_with_the_reference_convolution():
+    from avoidcli.learn.models import Conv3d
+
+    torch.manual_seed(0)
+    conv = Conv3d(1, 8, 3, padding=1)
+    ref = nn.Conv3d(1, 8, 3, padding=1)
+    ref.load_state_dict(conv.state_dict())  # the same parameters under the same names
+    x = torch.randn(1, 1, 8, 32, 32)
+    with torch.no_grad():
+        assert torch.allclose(conv(x), ref(x), atol=1e-5)
+        # a batch of one and the same clip inside a batch of four: the same kernel, sums to ~1e-7
+        assert torch.allclose(conv(x)[0], conv(torch.cat([x, torch.randn(3, 1, 8, 32, 32)]))[0], atol=1e-5)
+    assert conv(x).requires_grad  # with autograd on, nn.Conv3d's own path
+
+
+def test_first_conv_fp32_under_autocast():
+    from avoidcli.learn.models import Conv3d
+
+    conv = Conv3d(1, 4, 3, padding=1)
+    x = torch.randn(2, 1, 4, 8, 8)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert conv(x).dtype == torch.bfloat16
+        conv.fp32_under_autocast = True
+        assert conv(x).dtype == torch.float32
+    assert conv(x).dtype == torch.float32
+
+
 def test_truncated_normal_init():
     m = Paper3DCNN(ModelConfig(init_std=0.05), clip_length=4, image_size=(16, 16))
     for l in m.modules():

@@ -48,7 +48,12 @@ class Conv3d(nn.Conv3d):
     (benchmarks/probe_forward.py). The sums agree with the reference path to ~1e-7, the same as
     between two batch sizes of oneDNN's."""
 
+    fp32_under_autocast = False  # train.first_conv_fp32 sets it on the first convolution
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.fp32_under_autocast and torch.is_autocast_enabled(x.device.type):
+            with torch.autocast(x.device.type, enabled=False):
+                return super().forward(x.float())
         if (x.shape[0] == 1 and x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_grad_enabled()
                 and not torch.is_autocast_enabled("cpu") and self.padding_mode == "zeros"
                 and torch.backends.mkldnn.is_available()):

@@ -39,8 +39,10 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass, field
+from multiprocessing.connection import wait
 from pathlib import Path
 
 import numpy as np
@@ -303,8 +305,6 @@ def _rebuilt_in_workers(policy) -> bool:
 def _share_worker(conn, policy_path: str, items, canonical, cfg: Config, batch_size: int, filmed: set) -> None:
     """One process's share of a lockstep flight (``_fly_shares``): its worlds flown together with its
     own copy of the network on one thread; sends ('tick', n) as it goes, then ('done', flights)."""
-    import traceback
-
     import torch  # the worker's own network
 
     try:
@@ -331,8 +331,6 @@ def _share_worker(conn, policy_path: str, items, canonical, cfg: Config, batch_s
 def _fly_shares(book: _Lockstep, items, canonical, cfg: Config, filmed: set, workers: int, bar) -> None:
     """Each of ``workers`` processes flies every ``workers``-th world with its own network (see
     fly_network_lockstep); their flights land in ``book``'s records as if flown here."""
-    from multiprocessing.connection import wait
-
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(["avoidcli.stages.eval"])
     conns, procs, ticks = {}, [], [0] * workers

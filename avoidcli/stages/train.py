@@ -61,7 +61,7 @@ from avoidcli.formats.checkpoint import (
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.batches import Batches, evaluate_clips
 from avoidcli.learn.hardware import autocast_dtype, keep_freed_buffers, resolve_device
-from avoidcli.learn.models import build_model, model_source, normalise
+from avoidcli.learn.models import Conv3d, build_model, model_source, normalise
 from avoidcli.util.fileio import (
     atomic_path,
     loads_json,
@@ -241,6 +241,10 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     step, metrics = _restore(core, opt, tc, resume, ck_path, out, data_info, cfg.model)
     if tc.channels_last:
         core = core.to(memory_format=core.memory_format)
+    if tc.first_conv_fp32:
+        first = next((m for m in core.modules() if isinstance(m, Conv3d)), None)
+        if first is not None:  # the 3D-CNN's; the other model kinds train as they are
+            first.fp32_under_autocast = True
     model = core  # what the step runs; ``core`` is the module whose weights are saved and evaluated
     if ranks.distributed:
         from torch.nn.parallel import DistributedDataParallel  # DDP runs only

@@ -1,0 +1,36 @@
+"""`make bench-docs`: the README's benchmark table (between its bench markers) from the JSON file
+`make bench` wrote, nothing typed by hand.
+
+Run: .venv/bin/python benchmarks/bench_docs.py [bench-results/bench.json] [README.md]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from avoidcli.experiments.results import write_block
+
+
+def table(data: dict) -> str:
+    m = data["machine"]
+    lines = [f"One run of `make bench` (code {m.get('commit', 'unknown')}; {m['cpus']} CPUs, {m['processor'] or m['platform']}):",
+             "", "| figure | value | baseline (same run) | ratio | target |", "|---|---|---|---|---|"]
+    for r in data["rows"]:
+        met = {True: "", False: " (not met)", None: ""}[r["passed"]]
+        lines.append(f"| {r['figure']} | {r['value']:,.1f} {r['unit']} | {r['baseline_name']}: {r['baseline']:,.1f} | "
+                     f"{r['ratio']:.2f} | {(r['target'] or '') + met} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    src = Path(sys.argv[1] if len(sys.argv) > 1 else "bench-results/bench.json")
+    target = Path(sys.argv[2] if len(sys.argv) > 2 else "README.md")
+    write_block(target, "\n" + table(json.loads(src.read_text())), "bench")
+    print(f"wrote the bench block of {target} from {src}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
