@@ -30,8 +30,8 @@ def keep_freed_buffers() -> bool:
     """Have glibc's malloc keep freed large buffers in the process instead of handing their pages
     back to the kernel. A CPU training step allocates and frees the same activation buffers (8-17 MB
     at batch 64) every step; by default each comes back from mmap as fresh pages that fault in one
-    by one when they are first written, which was about a quarter of the step (benchmarks/bench_train.py).
-    Values are unchanged; the process keeps up to 256 MB of freed heap (bench_memory's training row
+    by one when they are first written, which was about a quarter of the step (benchmarks/bench_train_step.py).
+    Values are unchanged; the process keeps up to 128 MB of freed heap (bench_memory's training row
     stays within its bar). A no-op on other C libraries (macOS, musl), and once per process.
     Returns whether glibc took the settings."""
     global _BUFFERS_KEPT
@@ -43,9 +43,9 @@ def keep_freed_buffers() -> bool:
     except (OSError, AttributeError):  # not glibc
         return False
     m_trim_threshold, m_mmap_threshold = -1, -3  # from glibc's malloc.h
-    # buffers up to 64 MB come from the heap and stay there; larger ones (whole datasets) are still
+    # buffers up to 32 MB come from the heap and stay there; larger ones (whole datasets) are still
     # mapped and given back when freed, so the process's peak memory does not grow with the data
-    _BUFFERS_KEPT = bool(mallopt(m_mmap_threshold, 64 << 20) and mallopt(m_trim_threshold, 256 << 20))
+    _BUFFERS_KEPT = bool(mallopt(m_mmap_threshold, 32 << 20) and mallopt(m_trim_threshold, 128 << 20))
     return _BUFFERS_KEPT
 
 
