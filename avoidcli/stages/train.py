@@ -262,6 +262,8 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
     # the loop: a step, and every eval_every steps a metrics line and a checkpoint
     resumed_from = step  # 0 for a fresh run; a resumed one takes only the steps after its checkpoint's
+    if ranks.device.type == "cpu":  # from here on, each step's buffers reuse the last step's pages; the
+        keep_freed_buffers()        # data's one-off arrays above were given back as they were freed
     loop = _Loop(model=model, core=core, opt=opt, batches=batches, ranks=ranks, dropouts=dropouts, weights=weights,
                  mean=mean, std=std, amp_dtype=amp_dtype, channels_last=tc.channels_last, depth_weight=tc.depth_weight)
     last = metrics[-1] if metrics else {}
@@ -327,8 +329,6 @@ def _start_ranks(tc) -> _Ranks:
     float summation order (tests/test_ddp.py states the tolerance)."""
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
     ranks = _Ranks(world_size, int(os.environ.get("RANK", "0")), resolve_device(tc.device))
-    if ranks.device.type == "cpu":
-        keep_freed_buffers()
     if ranks.distributed:
         import torch.distributed as dist  # only data-parallel runs need it
 
