@@ -27,7 +27,7 @@ def table(data: dict) -> str:
 def main() -> int:
     src = Path(sys.argv[1] if len(sys.argv) > 1 else "bench-results/bench.json")
     target = Path(sys.argv[2] if len(sys.argv) > 2 else "README.md")
-    write_block(target, "\n" + table(json.loads(src.read_text())), "bench")
+    write_block(target, "<!-- bench:begin -->\n" + table(json.loads(src.read_text())) + "<!-- bench:end -->\n", "bench")
     print(f"wrote the bench block of {target} from {src}")
     return 0
 
