@@ -383,6 +383,7 @@ class EnsemblePolicy:
                 raise AvoidError(f"{path}: members[{i}] sees clips of {m.clip_length} x {m.image_size}, members[0] "
                                  f"{first.clip_length} x {first.image_size}; an ensemble's members must see the same clips")
         self.path, self.clip_length, self.image_size = str(path), first.clip_length, first.image_size
+        self.device = first.device  # where its members run (eval shares CPU ensembles out to workers)
         self.checkpoint = {"step": [m.checkpoint["step"] for m in self.members],
                            "members": [m.path for m in self.members]}
         # the vote is its members' weights, in order
