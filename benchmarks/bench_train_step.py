@@ -76,22 +76,15 @@ def time_steps(clips_dir: str, side: str, steps: int) -> float:
 
 
 def run(quick: bool = False) -> list:
-    from fixtures import bench_config
-
-    from avoidcli.stages import gen_world, record
-    from avoidcli.stages import preprocess as clips
+    from fixtures import clip_data
 
     steps = 100 if quick else 250
     with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        cfg = bench_config(tmp, "record.episodes=8")
-        gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=2, progress=False)
-        record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
-        clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+        _, clips_dir = clip_data(Path(tmp), 8)
         ms: dict[str, list[float]] = {"day": [], "ours": []}
         for _ in range(2):
             for side in ("day", "ours"):
-                out = subprocess.run([sys.executable, __file__, "--side", side, "--clips", str(tmp / "clips"),
+                out = subprocess.run([sys.executable, __file__, "--side", side, "--clips", str(clips_dir),
                                       "--steps", str(steps)], check=True, capture_output=True, text=True).stdout
                 ms[side].append(json.loads(out.strip().splitlines()[-1])["ms"])
     day, ours = min(ms["day"]), min(ms["ours"])

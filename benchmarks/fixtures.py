@@ -21,6 +21,13 @@ def demos(tmp: Path, episodes: int) -> Config:
     return cfg
 
 
+def clip_data(tmp: Path, episodes: int) -> tuple[Config, Path]:
+    """``demos`` preprocessed into ``tmp/clips``; returns the config and the clips folder."""
+    cfg = demos(tmp, episodes)
+    clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    return cfg, tmp / "clips"
+
+
 def checkpoint(tmp: Path, steps: int = 20) -> Path:
     """A briefly trained default-size network (default clip length and image size)."""
     cfg = bench_config(tmp, "record.episodes=4", "gen_world.train_count=2", "gen_world.test_count=0",

@@ -19,14 +19,12 @@ import torch.nn.functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from fixtures import bench_config  # noqa: E402
+from fixtures import clip_data  # noqa: E402
 
 from avoidcli.formats.clips import ClipData  # noqa: E402
 from avoidcli.learn.batches import Batches  # noqa: E402
 from avoidcli.learn.hardware import keep_freed_buffers  # noqa: E402
 from avoidcli.learn.models import Paper3DCNN, normalise  # noqa: E402
-from avoidcli.stages import gen_world, record  # noqa: E402
-from avoidcli.stages import preprocess as clips  # noqa: E402
 
 
 def conv_macs(model: Paper3DCNN, t: int, h: int, w: int) -> int:
@@ -77,12 +75,8 @@ def main() -> int:
     args = ap.parse_args()
     keep_freed_buffers()  # as train.run does on a CPU
     with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        cfg = bench_config(tmp, "record.episodes=8")
-        gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=2, progress=False)
-        record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
-        clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
-        data = ClipData(tmp / "clips")
+        cfg, clips_dir = clip_data(Path(tmp), 8)
+        data = ClipData(clips_dir)
         variants = [("fp32 eager", False, False, False), ("bf16 eager", True, False, False),
                     ("bf16, conv1 fp32", True, False, True)]  # train.first_conv_fp32
         if args.compile:

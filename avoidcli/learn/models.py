@@ -80,7 +80,7 @@ class Paper3DCNN(nn.Module):
         c1, c2, c3, c4 = cfg.channels
         # Each pool comes before its ReLU: max and ReLU commute, values and gradients alike (ties
         # included), so the network is the paper's conv-ReLU-pool, but the ReLU and its backward pass
-        # touch an eighth of the activations (a tenth off a CPU training step, benchmarks/bench_train.py).
+        # touch an eighth of the activations (a tenth off a CPU training step; benchmarks/bench_train_step.py).
         self.features = nn.Sequential(
             Conv3d(1, c1, 3, padding=1), nn.MaxPool3d(2), nn.ReLU(inplace=True),
             Conv3d(c1, c2, 3, padding=1), nn.MaxPool3d(2), nn.ReLU(inplace=True),

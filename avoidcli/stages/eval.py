@@ -159,15 +159,21 @@ def _group_worker(conn, items, sim, clip_length, image_size, filmed) -> None:
         conn.close()
 
 
+def _worker_context():
+    """Eval's worker processes fork from a server that has imported this module (and so the
+    simulator and torch) once; never from this process's threads or PyBullet clients."""
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["avoidcli.stages.eval"])
+    return ctx
+
+
 class ProcessGroups:
     """``EnvGroup``s in worker processes: rendering, the bulk of a tick, runs in parallel, and
     each group's reply is asked for apart (``send``, ``recv``), so that this process decides for
     one group while the others render (``fly_network_lockstep``)."""
 
     def __init__(self, items, sim, clip_length, image_size, filmed, workers: int):
-
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["avoidcli.stages.eval"])
+        ctx = _worker_context()
         self.conns, self.procs = [], []
         for w in range(workers):
             mine = items[w::workers]
@@ -331,8 +337,7 @@ def _share_worker(conn, policy_path: str, items, canonical, cfg: Config, batch_s
 def _fly_shares(book: _Lockstep, items, canonical, cfg: Config, filmed: set, workers: int, bar) -> None:
     """Each of ``workers`` processes flies every ``workers``-th world with its own network (see
     fly_network_lockstep); their flights land in ``book``'s records as if flown here."""
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["avoidcli.stages.eval"])
+    ctx = _worker_context()
     conns, procs, ticks = {}, [], [0] * workers
     for w in range(workers):
         parent, child = ctx.Pipe()
