@@ -816,7 +816,6 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
 @handle_errors
 def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
                 out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
-                quick_run: Optional[Path] = typer.Option(None, "--quick-run", help="Also a quick run's report, for comparison."),
                 robustness: Optional[Path] = typer.Option(
                     None, "--robustness", help="Only rewrite the robustness block (between its markers) of each --into "
                     "file, from this suite folder's report and docs/ABLATION.md."),
@@ -827,7 +826,10 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
                     None, "--ablation", help="Only rewrite the ablation block (between its markers, inside the "
                     "robustness block) of each --into file from this table (docs/ABLATION.md)."),
                 block: str = typer.Option("report", "--block", help="With --report: the name of the block, marked NAME:begin and NAME:end in the file."),
-                into: list[Path] = typer.Option([], "--into", help="With --robustness or --report: a markdown file holding the block.")) -> None:
+                into: list[Path] = typer.Option([], "--into", help="With --robustness or --report: a markdown file holding the block."),
+                allow_dirty: bool = typer.Option(
+                    False, "--allow-dirty", help="Write into a git work tree with uncommitted changes (also ALLOW_DIRTY=1); "
+                    "the block says it was written from a modified tree.")) -> None:
     """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies; or, with
     --robustness, the robustness block of the README and RESULTS.md from a suite report."""
     from avoidcli.experiments import results  # the command's stage (and its torch, pybullet) loads only when it runs
@@ -836,7 +838,7 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
         if not into:
             raise AvoidError("results --report: name the files that hold the block with --into FILE (repeatable)")
         for target in into:
-            results.write_block(target, results.report_block(report_run, block), block)
+            results.write_block(target, results.report_block(report_run, block), block, allow_dirty)
             console.print(f"wrote the {block} block of {target}")
         return
     if ablation is not None:
@@ -845,18 +847,44 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
         if not ablation.is_file():
             raise AvoidError(f"{ablation}: not found; write it with 'make ablation'")
         for target in into:
-            results.write_block(target, results.ablation_block(ablation), "ablation")
+            results.write_block(target, results.ablation_block(ablation), "ablation", allow_dirty)
             console.print(f"wrote the ablation block of {target}")
         return
     if robustness is not None:
         if not into:
             raise AvoidError("results --robustness: name the files that hold the block with --into FILE (repeatable)")
         for target in into:
-            results.write_block(target, results.robustness_block(robustness, Path("docs") / results.ABLATION_MD, target))
+            results.write_block(target, results.robustness_block(robustness, Path("docs") / results.ABLATION_MD, target),
+                                allow_dirty=allow_dirty)
             console.print(f"wrote the robustness block of {target}")
         return
-    path = results.write(run_dir, out, quick_run)
+    path = results.write(run_dir, out, allow_dirty=allow_dirty)
     console.print(f"wrote {path}")
+
+
+@app.command("docs-check", epilog=examples(
+    "avoid docs-check README.md docs/*.md          # list every generated block: current, or from an older commit",
+    "avoid docs-check README.md docs/*.md --mark   # mark the stale blocks as such (and unmark current ones)"))
+@handle_errors
+def docs_check_cmd(files: List[Path] = typer.Argument(..., help="Markdown files with generated blocks."),
+                   mark: bool = typer.Option(False, "--mark", help="Write the stale mark into each stale block, and "
+                                             "take it off blocks that are current again.")) -> None:
+    """Which generated docs blocks come from a run older than the code their numbers depend on.
+
+    Exits 1 when a block names no run commit, or a stale block is not marked as such (or a
+    current one is), so that CI catches a docs block that says less than git does."""
+    from avoidcli.experiments import docs_check  # the command's stage loads only when it runs
+
+    findings = docs_check.run(files, mark)
+    _table_plain(["file", "block", "run", "status", "marked", "detail"],
+                 [[str(f.file), f.block, f.run[:7], f.status, "yes" if f.marked else "no", f.detail] for f in findings])
+    bad = [f for f in findings if not f.ok]
+    if bad:
+        _fail(f"docs-check: {len(bad)} block(s) say less than git does, the first {bad[0].file}: {bad[0].block} "
+              f"({bad[0].status}, {'marked' if bad[0].marked else 'not marked'}); run 'avoid docs-check "
+              f"{' '.join(map(str, files))} --mark' (or regenerate the block)")
+    stale = sum(f.status in ("stale", "unrecorded") for f in findings)
+    console.print(f"docs-check: {len(findings)} blocks, {stale} from an older commit (each marked as such)")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,16 +7,22 @@ Run: .venv/bin/python benchmarks/bench_docs.py [bench-results/bench.json] [READM
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
 from avoidcli.experiments.results import write_block
+from avoidcli.formats.docblocks import dirty_note, provenance_line
+from avoidcli.util.provenance import describe_code, dirty_docs_refusal
 
 
 def table(data: dict) -> str:
     m = data["machine"]
-    lines = [f"One run of `make bench` (code {m.get('commit', 'unknown')}; {m['cpus']} CPUs, {m['processor'] or m['platform']}):",
-             "", "| figure | value | baseline (same run) | ratio | target |", "|---|---|---|---|---|"]
+    code = m.get("code", m.get("commit"))  # bench.json before provenance kept a string 'commit'
+    note = dirty_note(code)
+    lines = [provenance_line(code),
+             f"One run of `make bench` ({describe_code(code)}; {m['cpus']} CPUs, {m['processor'] or m['platform']}):",
+             *([note] if note else []), "", "| figure | value | baseline (same run) | ratio | target |", "|---|---|---|---|---|"]
     for r in data["rows"]:
         met = {True: "", False: " (not met)", None: ""}[r["passed"]]
         lines.append(f"| {r['figure']} | {r['value']:,.1f} {r['unit']} | {r['baseline_name']}: {r['baseline']:,.1f} | "
@@ -27,6 +33,10 @@ def table(data: dict) -> str:
 def main() -> int:
     src = Path(sys.argv[1] if len(sys.argv) > 1 else "bench-results/bench.json")
     target = Path(sys.argv[2] if len(sys.argv) > 2 else "README.md")
+    refusal = dirty_docs_refusal(target, bool(os.environ.get("ALLOW_DIRTY")))
+    if refusal:
+        print(f"bench-docs: {refusal}", file=sys.stderr)
+        return 1
     write_block(target, "<!-- bench:begin -->\n" + table(json.loads(src.read_text())) + "<!-- bench:end -->\n", "bench")
     print(f"wrote the bench block of {target} from {src}")
     return 0

@@ -41,23 +41,11 @@ def timer() -> float:
 
 
 def machine() -> dict:
-    return {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
-            "python": platform.python_version(), "commit": commit()}
+    from avoidcli.util.provenance import code_provenance, machine_info
 
-
-def commit() -> str:
-    """The code measured: the checkout's commit, '+changes' where the tree differs from it."""
-    import subprocess
-
-    here = Path(__file__).resolve().parent
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True,
-                              check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here, capture_output=True,
-                               text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("+changes" if dirty else "")
+    m = machine_info()
+    return {"platform": platform.platform(), "processor": m["cpu"], "cpus": os.cpu_count(),
+            "python": platform.python_version(), "torch": m["torch"], "code": code_provenance()}
 
 
 def write_results(rows: list[Row], path: Path) -> None:

@@ -244,6 +244,9 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
                                        "- {name: twin, description: the same run again, set: []}\n"
                                        "- {name: other, description: never run here, set: [train.epochs=2]}\n"
                                        "- {name: vote, description: base and twin as one, ensemble: [base, twin]}\n")
+    ab = ablation.load_ablation(p)
+    for lever in ab.levers[:2]:  # as the ablation leaves a run it made: with the key it ran under
+        (runs / lever.name / ablation.LEVER_KEY).write_text(json.dumps(ablation.lever_key(ablation.lever_config(ab, lever))))
     result = ablation.run(p, tmp_path / "ABLATION.md", only=["base", "twin", "vote"], worlds_cache=tmp_path / "cache",
                           progress=False, log=lambda m: None)
     # "other" has no run: listed as such, never invented
@@ -263,12 +266,12 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     from avoidcli.experiments import results
 
     readme = tmp_path / "README.md"
-    readme.write_text("# x\n\nbefore\n<!-- robustness:begin -->\nstale\n<!-- robustness:end -->\nafter\n")
+    readme.write_text("# x\n\nbefore\n<!-- robustness:begin -->\nold words\n<!-- robustness:end -->\nafter\n")
     block = results.robustness_block(runs / "base" / "suite-validation", tmp_path / "ABLATION.md", readme)
     results.write_block(readme, block)
     out = readme.read_text()
     assert out.startswith("# x\n\nbefore\n<!-- robustness:begin -->") and out.endswith("<!-- robustness:end -->\nafter\n")
-    assert "stale" not in out and text in out and (runs / "base" / "suite-validation" / "suite.md").read_text() in out
+    assert "old words" not in out and text in out and (runs / "base" / "suite-validation" / "suite.md").read_text() in out
     assert f"--label base --split validation --out {runs / 'base' / 'suite-validation'}" in out
     crashes = suite_json["families"][-1]["forensics"]["base"]["crashes"]
     assert (f"`base`'s {crashes} crashes" in out) if crashes else ("`base` did not crash" in out)
@@ -286,31 +289,85 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
     p = _ablation_file(tmp_path, tmp_path / "runs",
                        "- {name: base, description: the tiny recipe, set: []}\n"
                        "- {name: moved, description: its overrides changed since it was scored, set: [train.epochs=2]}\n"
+                       "- {name: old, description: scored before rows kept their provenance, set: []}\n"
                        "- {name: vote, description: both as one, ensemble: [base, moved]}\n")
     p.write_text(p.read_text().replace("baseline:", f"record: {tmp_path / 'record.json'}\nbaseline:"))
     suite_sha = sha256_file(tmp_path / "tiny_suite.yaml")
+    ab = ablation.load_ablation(p)
+    config_of = {lv.name: ablation.result_config(ablation.lever_config(ab, lv)) for lv in ab.levers}
 
-    def row(name, sets, k, sha=suite_sha):
+    def row(name, k, config, sha=suite_sha, provenance=True):
         g = {"successes": k, "worlds": 4, "success_rate": k / 4, "ci95": list(wilson_interval(k, 4))}
-        return {"name": name, "description": "then", "set": sets, "split": "validation", "run": f"runs/{name}",
-                "final": "bc", "unseen": g, "canonical": g, "checkpoint_sha256": None,
-                "suite": {"file": "s", "sha256": sha, "dir": "d"}, "families": {"in_distribution": g, "all": g}}
+        r = {"name": name, "description": "then", "set": [], "split": "validation", "run": f"runs/{name}",
+             "final": "bc", "unseen": g, "canonical": g, "checkpoint_sha256": None,
+             "suite": {"file": "s", "sha256": sha, "dir": "d"}, "families": {"in_distribution": g, "all": g}}
+        if provenance:
+            r.update(ablation._provenance(config))
+        else:
+            r["source"] = "imported from an old table"
+        return r
 
-    record = {"format": "avoid.ablation-report", "version": 1, "rows": [
-        row("base", [], 3), row("moved", [], 4), row("vote", ["ensemble of base, moved"], 2, sha="0" * 64)]}
+    record = {"format": "avoid.ablation-report", "version": 1, "file": str(p), "rows": [
+        row("base", 3, config_of["base"]), row("moved", 4, config_of["base"]),  # scored with epochs 1, not 2
+        row("old", 1, config_of["old"], provenance=False),
+        row("vote", 2, {"ensemble": ["base", "moved"]}, sha="0" * 64), row("dropped", 2, config_of["base"])]}
     (tmp_path / "record.json").write_text(json.dumps(record))
+    before = (tmp_path / "record.json").read_bytes()
     result = ablation.run(p, tmp_path / "ABLATION.md", run_missing=False, progress=False, log=lambda m: None)
-    # only a row scored the way the file says now is kept: same overrides, same suite bytes
-    assert [r["name"] for r in result["rows"]] == ["base"] and result["rows"][0]["recorded"]
-    assert result["rows"][0]["families"]["all"]["successes"] == 3
-    assert [r["name"] for r in result["not_run"]] == ["moved", "vote"]
+    status = {r["name"]: (r["status"], r["stale_reason"]) for r in result["rows"]}
+    # every row is still there: current ones recorded, the others stale with the reason, none dropped
+    assert status["base"] == ("recorded", None)
+    assert status["moved"][0] == "stale" and "config.lever.train.epochs: 1 -> 2" in status["moved"][1]
+    assert status["old"] == ("stale", "scored before rows kept their config and code (imported from an old table)")
+    assert status["vote"][0] == "stale" and status["vote"][1].startswith("inputs.suite:")
+    assert status["dropped"] == ("stale", f"no lever 'dropped' in {p}")
+    assert result["not_run"] == []
     text = (tmp_path / "ABLATION.md").read_text()
-    assert "`runs/base` (*recorded*)" in text and "Rows marked *recorded*" in text
-    # the record is written again from this run's result, and a broken record is one line naming it
-    assert [r["name"] for r in json.loads((tmp_path / "record.json").read_text())["rows"]] == ["base"]
+    assert "`runs/base` (commit " in text and "(*recorded*)" in text and "(*stale*: config.lever.train.epochs: 1 -> 2)" in text
+    assert "1 from `" in text and "4 *stale*" in text
+    # a table from what is there never rewrites the record
+    assert (tmp_path / "record.json").read_bytes() == before
+    # other code on the pipeline's path: the recorded row goes stale too, and says why
+    import avoidcli.util.reuse as reuse_module
+
+    real = reuse_module.code_digest
+    try:
+        reuse_module.code_digest = lambda *m: "0" * 64
+        again = ablation.run(p, None, run_missing=False, progress=False, log=lambda m: None)
+    finally:
+        reuse_module.code_digest = real
+    assert next(r for r in again["rows"] if r["name"] == "base")["stale_reason"].startswith("the code changed since")
     (tmp_path / "record.json").write_text('{"format": "avoid.ablation-report", "version": 1, "rows": 3}')
     with pytest.raises(AvoidError, match="record.json: field 'rows'"):
         ablation.run(p, None, run_missing=False, progress=False, log=lambda m: None)
+
+
+def test_an_edited_lever_runs_again_and_the_record_keeps_every_other_row(tiny_pipeline, tmp_path):
+    from avoidcli.experiments import ablation
+
+    cfg, run, _ = tiny_pipeline
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    shutil.copytree(run, runs / "base")  # a finished run with no key: made outside the ablation
+    p = _ablation_file(tmp_path, runs, "- {name: base, description: the tiny recipe, set: []}\n")
+    p.write_text(p.read_text().replace("baseline:", f"record: {tmp_path / 'record.json'}\nbaseline:"))
+    keep = {"name": "elsewhere", "description": "a lever of another day", "set": [], "families": {}}
+    (tmp_path / "record.json").write_text(json.dumps({"format": "avoid.ablation-report", "version": 1, "file": str(p),
+                                                      "rows": [keep]}))
+    logs: list[str] = []
+    kw = dict(worlds_cache=tmp_path / "cache", progress=False, log=logs.append)
+    # --no-run: the run has no key, so it cannot stand for the lever; nothing is run or written to the record
+    result = ablation.run(p, None, run_missing=False, **kw)
+    assert [r["name"] for r in result["not_run"]] == ["base"] and any("cannot be used (no key stored" in m for m in logs)
+    result = ablation.run(p, None, **kw)  # runs it again (the old run moved aside), then scores it
+    assert (runs / "base.replaced" / "report.json").is_file() and (runs / "base" / ablation.LEVER_KEY).is_file()
+    row = next(r for r in result["rows"] if r["name"] == "base")
+    assert row["status"] == "live" and row["code"]["commit"] and row["config_sha256"]
+    rec = json.loads((tmp_path / "record.json").read_text())
+    assert [r["name"] for r in rec["rows"]] == ["base", "elsewhere"] and rec["rows"][1] == keep and rec["file"] == str(p)
+    logs.clear()
+    ablation.run(p, None, **kw)  # nothing changed: neither the pipeline nor the flights again
+    assert not any("pipeline into" in m for m in logs) and any("reusing its flights" in m for m in logs)
 
 
 @pytest.mark.parametrize("levers, baseline, message", [
@@ -362,3 +419,34 @@ def test_a_suite_run_reuses_the_flights_of_a_checkpoint_it_has_flown(data, tmp_p
     # another family set means other worlds: flown again
     suite.run(cfg, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", families=["plain"], **kw)
     assert (tmp_path / "out" / "net" / "summary.json").stat().st_mtime_ns != mtime
+
+
+def test_a_suite_run_flies_again_when_the_settings_or_the_code_change_and_says_why(data, tmp_path, monkeypatch):
+    from avoidcli.util import reuse
+
+    _, trained = data
+    (tmp_path / "tiny.yaml").write_text(SUITE)
+    ck = trained / "train" / "checkpoint.pt"
+    logs: list[str] = []
+    kw = dict(families=["plain"], worlds_cache=tmp_path / "cache", progress=False, log=logs.append)
+    first = suite.run(tiny_config(tmp_path), [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", **kw)
+    assert first["checkpoints"][0]["flights"] == "flown" and first["code"]["commit"]
+    # the worlds of a faster drone can be the same files: the key, not the worlds, must catch it
+    fast = tiny_config(tmp_path, "sim.speed_mps=3.0")
+    logs.clear()
+    second = suite.run(fast, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", **kw)
+    assert second["checkpoints"][0]["flights"] == "flown"
+    assert any("do not match (config.sim.speed_mps: 2.0 -> 3.0)" in m for m in logs), logs
+    rows = lambda: (tmp_path / "out" / "net" / "results.jsonl").read_text()  # noqa: E731
+    flown_fast = rows()
+    assert '"time_s"' in flown_fast and second["families"] != first["families"]
+    logs.clear()
+    third = suite.run(fast, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", **kw)
+    assert third["checkpoints"][0]["flights"] == "reused" and any("under the same key" in m for m in logs)
+    assert rows() == flown_fast
+    # other code on eval's path: flown again, and the reason says so
+    real = reuse.code_key
+    monkeypatch.setattr(reuse, "code_key", lambda *m: {**real(*m), "sha256": "0" * 64})
+    logs.clear()
+    suite.run(fast, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", **kw)
+    assert any("the code changed since it was made (avoidcli.stages.eval" in m for m in logs), logs

@@ -52,7 +52,7 @@ from avoidcli.util.paths import (
     TRAIN_DIR,
     WORLDS_DIR,
 )
-from avoidcli.util.provenance import code_version, machine_info
+from avoidcli.util.provenance import code_provenance, machine_info
 from avoidcli.util.stats import format_group
 
 
@@ -95,7 +95,7 @@ def folder_bytes(folder: Path) -> int:
 def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True) -> dict:
     """The whole pipeline into ``cfg.run_dir``; ``reuse_baselines=False`` flies the baselines
     again in every variant's eval (the same bytes, slower: for measuring the reuse)."""
-    code = code_version()  # the code that runs: read now, not after a run during which the tree may change
+    code = code_provenance()  # the code that runs: read now, not after a run during which the tree may change
     t_all = time.perf_counter()
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

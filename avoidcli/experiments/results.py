@@ -2,9 +2,10 @@
 
 Every number in the report is read from the run's files (report.json, each variant's
 eval/summary.json and clips/meta.json, studies/*/study.json); nothing is typed in. The
-pictures it shows are copied next to the report (``<out dir>/images/results/``), and the
-final network's checkpoint, without its optimiser state, to ``models/paper_3dcnn.pt`` so
-that ``avoid eval`` can fly it without training.
+pictures it shows are copied next to the report (``<out dir>/images/results/``); nothing else
+is written (shipping the final network to ``models/`` is ``avoid ship``'s alone: section 11
+names the command). Writing into a file of a git work tree with uncommitted changes is refused
+unless asked for (``allow_dirty``; ``provenance.dirty_docs_refusal``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from types import SimpleNamespace
 from avoidcli.config import load_config
 from avoidcli.errors import AvoidError
 from avoidcli.experiments.pipeline import report_markdown, stage_time_table
+from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
 from avoidcli.formats.header import read_json
@@ -41,7 +43,7 @@ from avoidcli.util.paths import (
     TRAJECTORIES_PNG,
     WORLDS_DIR,
 )
-from avoidcli.util.provenance import code_version, describe_machine
+from avoidcli.util.provenance import code_provenance, describe_code, describe_machine, dirty_docs_refusal
 from avoidcli.util.stats import format_group
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
@@ -140,11 +142,13 @@ def write_shipped_manifest(dst: Path) -> None:
     write_json(path, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION, "files": dict(sorted(files.items()))})
 
 
-def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = None,
-          ship_to: str | Path = SHIPPED_CHECKPOINT) -> Path:
+def write(run_dir: str | Path, out: str | Path, ship_to: str | Path = SHIPPED_CHECKPOINT,
+          allow_dirty: bool = False) -> Path:
     """docs/RESULTS.md from a finished paper-scale run and its studies, section by section; every
-    number and sentence from the run's files."""
+    number and sentence from the run's files. ``ship_to`` is where section 11 says to ship the
+    final network (with ``avoid ship``); nothing is written there."""
     run_dir, out, ship_to = Path(run_dir), Path(out), Path(ship_to)
+    refuse_dirty(out, allow_dirty)
     report = _load(run_dir / REPORT_JSON)
     if report is None:
         raise AvoidError(f"{run_dir / 'report.json'}: not found; run 'make paper' (avoid pipeline --config configs/paper.yaml) first")
@@ -187,12 +191,15 @@ def write(run_dir: str | Path, out: str | Path, quick_run: str | Path | None = N
 def _section_header(d: SimpleNamespace) -> None:
     """The title, and what made the report: commands, machine, code versions."""
     run_dir, out, report, add, machine = d.run_dir, d.out, d.report, d.add, d.machine
+    add(provenance_line(report.get("code")))
     add("# Results: the paper's experiment at its own scale, and beyond\n")
-    study_codes = sorted({_load(p).get("code", "not recorded") for p in sorted((run_dir / STUDIES_DIR).glob("*/study.json"))})
+    study_codes = sorted({describe_code(_load(p).get("code")) for p in sorted((run_dir / STUDIES_DIR).glob("*/study.json"))})
+    note = dirty_note(report.get("code"))
     add(f"Everything below was produced by `make paper`, that is `avoid pipeline --config configs/paper.yaml`, then the "
         f"`avoid study` commands named in each section, then `avoid results --run {run_dir} --out {out}`. Machine "
-        f"(from `report.json`): {machine}. Numbers are read from the run's files; see each section for the file. Code: pipeline "
-        f"{report.get('code', 'not recorded')}, studies {', '.join(study_codes) or '-'}, this report {code_version()}.\n")
+        f"(from `report.json`): {machine}. Numbers are read from the run's files; see each section for the file. Code: the "
+        f"pipeline ran at {describe_code(report.get('code'))}, the studies at {', '.join(study_codes) or '-'}; this "
+        f"report was written at {describe_code(code_provenance())}." + (f" {note}" if note else "") + "\n")
 
 
 def _section_paper(d: SimpleNamespace) -> None:
@@ -410,13 +417,17 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
     every number read from those files; links relative to ``target``'s folder."""
     rel = lambda p: os.path.relpath(p, Path(target).resolve().parent)  # noqa: E731
     docs = ablation_md.resolve().parent
-    L = [BLOCK_BEGIN, "## Robustness: `avoid suite`", "", SUITE_PROSE.format(formats=rel(docs / "formats.md"))]
     report = read_json(suite_dir / SUITE_JSON, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION,
                        f"run the suite again into {suite_dir}") if (suite_dir / SUITE_JSON).is_file() else None
+    code = (report or {}).get("code")
+    note = dirty_note(code)
+    L = [BLOCK_BEGIN, provenance_line(code), "## Robustness: `avoid suite`", "",
+         SUITE_PROSE.format(formats=rel(docs / "formats.md"))]
     if report is not None:
         labels = [c["label"] for c in report["checkpoints"]]
-        L += [f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; `{suite_dir / SUITE_MD}`), "
-              f"checkpoints {', '.join(f'`{lb}`' for lb in labels)}:", "", (suite_dir / SUITE_MD).read_text(),
+        L += [f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; `{suite_dir / SUITE_MD}`; "
+              f"flown at {describe_code(code)}), checkpoints {', '.join(f'`{lb}`' for lb in labels)}:"
+              + (f" {note}" if note else ""), "", (suite_dir / SUITE_MD).read_text(),
               forensics_sentence(report, labels[0])]
     else:
         L += [f"No suite report in `{suite_dir}` yet: `make suite` writes one.", ""]
@@ -445,14 +456,17 @@ def report_block(run_dir: Path, name: str) -> str:
         raise AvoidError(f"{run_dir / REPORT_JSON}: not found; run the pipeline into {run_dir} first")
     config = run_dir / RESOLVED_CONFIG
     text = report_markdown(report)
-    return "\n".join([f"<!-- {name}:begin -->",
+    note = dirty_note(report.get("code"))
+    return "\n".join([f"<!-- {name}:begin -->", provenance_line(report.get("code")),
                       f"From `{run_dir / REPORT_JSON}` (`avoid pipeline --config {config}`, the run's resolved config; "
-                      f"code {report.get('code') or 'not recorded'}):", "",
+                      f"{describe_code(report.get('code'))}; machine: {describe_machine(report.get('machine'))}):"
+                      + (f" {note}" if note else ""), "",
                       text.rstrip("\n"), f"<!-- {name}:end -->"]) + "\n"
 
 
-def write_block(target: Path, block: str, name: str = "robustness") -> Path:
+def write_block(target: Path, block: str, name: str = "robustness", allow_dirty: bool = False) -> Path:
     """``target`` with its block ``name`` (between its markers) replaced by ``block``."""
+    refuse_dirty(target, allow_dirty)
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     text = target.read_text()
     if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
@@ -484,15 +498,31 @@ def _section_targets(d: SimpleNamespace) -> None:
 
 
 def _section_shipped(d: SimpleNamespace) -> None:
-    """Section 11: the final checkpoint, shipped without its optimiser state."""
+    """Section 11: the final checkpoint, and the command that ships it without its optimiser state."""
     ship_to, final, add = d.ship_to, d.final, d.add
     ck = Path(final["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
     if ck.is_file():
-        sha = ship_checkpoint(ck, ship_to)
         add("## 11. The shipped checkpoint\n")
-        add(f"`{ship_to}` is the final variant's ({final['variant']}) checkpoint from this run without its optimiser "
-            f"state (sha256 {sha[:16]}...). Fly it without training: `avoid eval --checkpoint {ship_to} "
-            "--worlds worlds --out runs/shipped` (the canonical maps).\n")
+        shipped = (f" `{ship_to}` is it (sha256 {sha256_file(ship_to)[:16]}...)." if ship_to.is_file()
+                   and _shipped_from(ship_to) == sha256_file(ck) else f" `{ship_to}` does not hold it yet.")
+        add(f"The final variant's ({final['variant']}) checkpoint is `{ck}` (sha256 {sha256_file(ck)[:16]}...); `avoid ship "
+            f"{ck} --to {ship_to}` ships it without its optimiser state.{shipped} Fly it without training: `avoid eval "
+            f"--checkpoint {ship_to} --worlds worlds --out runs/shipped` (the canonical maps).\n")
+
+
+def _shipped_from(path: Path) -> str | None:
+    """The sha256 of the checkpoint that ``path`` (a shipped one) was shipped from."""
+    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
+
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    return ck.get("shipped_from", {}).get("sha256") if isinstance(ck, dict) else None
+
+
+def refuse_dirty(target: Path, allow_dirty: bool) -> None:
+    """Stop before writing a generated block into ``target`` from a modified tree (unless allowed)."""
+    refusal = dirty_docs_refusal(target, allow_dirty or bool(os.environ.get("ALLOW_DIRTY")))
+    if refusal:
+        raise AvoidError(refusal)
 
 
 def md_table(columns: list[str], rows: list[list]) -> str:

@@ -57,7 +57,7 @@ from avoidcli.util.paths import (
     TRAIN_DIR,
     WORLDS_DIR,
 )
-from avoidcli.util.provenance import code_version
+from avoidcli.util.provenance import code_provenance
 
 STUDIES = ("density", "appearance", "checkpoints", "split", "models", "data")
 
@@ -123,7 +123,7 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
     out.mkdir(parents=True, exist_ok=True)
     sc = cfg.study
 
-    result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir), "code": code_version(),
+    result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir), "code": code_provenance(),
               "study_config": to_dict(sc)}
     if name in ("density", "appearance"):
         variant, ck = final_checkpoint(run_dir)

@@ -68,13 +68,13 @@ from avoidcli.util.fileio import (
     copy_file,
     file_hashes,
     save_npz,
-    sha256_bytes,
     sha256_file,
     write_json,
     write_text,
 )
 from avoidcli.util.paths import CRASHES, REPO_WORLDS, RESOLVED_CONFIG, RESULTS, SUMMARY, TRAJECTORIES, TRAJECTORIES_PNG
 from avoidcli.util.plots import topdown, trajectories_figure, write_png
+from avoidcli.util.reuse import code_digest, json_digest, mismatch
 from avoidcli.util.stats import wilson_interval
 
 PAPER_ACCURACY = {"train": 0.96, "test": 0.81}
@@ -410,34 +410,41 @@ def _fly_pipelined(book: _Lockstep, items, sim, policy, filmed: set, workers: in
         procs.close()
 
 
+BASELINE_CODE = ("avoidcli.sim.env", "avoidcli.sim.pilots")  # what flies a baseline, besides fly_baseline
+
+
 def baseline_key(name: str, world: World, cfg: Config) -> dict:
     """What a baseline's flight depends on: the policy, the world's content, the simulator's
-    config and (for the scripted pilot) its config; not the network, the variant or eval's
-    options. Equal keys, equal flights: the flight is deterministic in these."""
-    return {"policy": name, "world_sha256": world.sha256, "sim_sha256": _json_digest(to_dict(cfg.sim)),
-            "pilot_sha256": _json_digest(to_dict(cfg.pilot)) if name == "scripted" else None}
+    config, (for the scripted pilot) its config, and the code that flies it (``fly_baseline``
+    and the simulator and pilot modules, ``reuse.code_digest``); not the network, the variant
+    or eval's options. Equal keys, equal flights: the flight is deterministic in these."""
+    return {"policy": name, "world_sha256": world.sha256, "sim_sha256": json_digest(to_dict(cfg.sim)),
+            "pilot_sha256": json_digest(to_dict(cfg.pilot)) if name == "scripted" else None,
+            "code_sha256": _baseline_code()}
 
 
-def _json_digest(data) -> str:
-    """sha256 of the canonical JSON of ``data`` (sorted keys)."""
-    return sha256_bytes(json.dumps(data, sort_keys=True).encode())
+def _baseline_code() -> str:
+    import inspect
+
+    return json_digest([code_digest(*BASELINE_CODE), inspect.getsource(fly_baseline)])
 
 
 def cached_baseline(name: str, world: World, canonical: bool, cfg: Config, cache: Path | None) -> FlightRecord:
     """``fly_baseline``, reusing a flight stored in ``cache`` under the same key (baseline_key).
 
-    Each flight is one file ``<cache>/<policy>-<key sha256 first 16>.json``: format
-    avoid.baseline-flight v1, key (policy, world_sha256, sim_sha256, pilot_sha256), world
-    (name, for people), outcome, steps, min_clearance_m, actions, xy [[x_m, y_m] per tick].
-    JSON keeps Python floats exactly, so a reused flight gives the bytes a new one gives."""
+    Each flight is one file ``<cache>/<policy>-<sha256 first 16 of the key without its code>.json``:
+    format avoid.baseline-flight v1, key (policy, world_sha256, sim_sha256, pilot_sha256,
+    code_sha256), world (name, for people), outcome, steps, min_clearance_m, actions,
+    xy [[x_m, y_m] per tick]. A file whose key differs (other code, say) is flown again and
+    overwritten. JSON keeps Python floats exactly, so a reused flight gives the bytes a new one gives."""
 
     if cache is None:
         return fly_baseline(name, world, canonical, cfg)
     key = baseline_key(name, world, cfg)
-    path = Path(cache) / f"{name}-{_json_digest(key)[:16]}.json"
+    path = Path(cache) / f"{name}-{json_digest({k: v for k, v in key.items() if k != 'code_sha256'})[:16]}.json"
     if path.is_file():
         stored = read_json(path, BASELINE_FORMAT, BASELINE_VERSION, f"delete {path}; eval flies it again")
-        if stored.get("key") == key:
+        if mismatch(stored.get("key"), key) is None:
             rec = FlightRecord(world, name, canonical, xy=[tuple(p) for p in stored["xy"]], actions=stored["actions"],
                                outcome=stored["outcome"], steps=stored["steps"])
             rec.min_clearance_m = stored["min_clearance_m"]

@@ -61,6 +61,9 @@ VOLATILE_KEYS = {
     # bytes from another commit are what a refactoring must show)
     REPORT_JSON: ("elapsed_s", "stages_s", "gen_world_s", "machine", "code"),
     STUDY_JSON: ("code",),
+    # the baselines' stored flights: the digest of the code that flew them (reuse.code_digest)
+    "straight-*.json": ("code_sha256",),
+    "scripted-*.json": ("code_sha256",),
     "*.yaml": ("workers",),  # resolved configs: record.workers, eval.workers
     "*.pt": ("workers",),  # checkpoints embed the resolved config
 }

@@ -56,7 +56,10 @@ from avoidcli.formats.world import NAME_CHARS, load_worlds
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import forensics, gen_world
 from avoidcli.util.fileio import loads_json, read_yaml, sha256_bytes, sha256_file, write_json, write_text
+from avoidcli.learn.hardware import resolve_device
+from avoidcli.util import reuse
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
+from avoidcli.util.provenance import code_provenance
 from avoidcli.util.stats import format_rate, wilson_interval
 
 SUITE_FORMAT = "avoid.suite"
@@ -197,22 +200,35 @@ def _policy_stats(rows: list[dict]) -> dict:
             "min_clearance_m": min(r["min_clearance_m"] for r in rows)}
 
 
-def _finished_eval(folder: Path, checkpoint: Path, sources: list[str]) -> dict | None:
-    """A finished eval in ``folder`` of this checkpoint (by sha256) over exactly these worlds (by
-    name and sha256, in order), or None: a suite run interrupted, or extended by a checkpoint,
-    flies only what it has not flown (flights are deterministic in checkpoint and world)."""
+FLIGHTS_KEY = "flights-key.json"  # in each checkpoint's eval folder: the key its flights were made under
+# eval's options that change no flight (make repro and the tests show it): not in the key
+NOT_IN_KEY = ("workers", "threads", "batch_size", "device")
+
+
+def flights_key(ecfg: Config, checkpoint: Path, sources: list[str]) -> dict:
+    """Everything a checkpoint's suite flights depend on (``reuse.make_key``): the checkpoint and the
+    worlds by content, the simulator, pilot and eval settings eval reads, eval's code, and the
+    processor the network runs on."""
+    worlds = [{"name": w.name, "sha256": w.sha256} for src in sources for w in load_worlds(src, kind="test")]
+    evalcfg = {k: v for k, v in to_dict(ecfg.eval).items() if k not in NOT_IN_KEY}
+    return reuse.make_key("suite flights", {"checkpoint": sha256_file(checkpoint), "worlds": reuse.json_digest(worlds)},
+                          {"sim": to_dict(ecfg.sim), "pilot": to_dict(ecfg.pilot), "eval": evalcfg},
+                          reuse.code_key("avoidcli.stages.eval"), reuse.machine_key(str(resolve_device(ecfg.eval.device))))
+
+
+def _finished_eval(folder: Path, key: dict) -> tuple[dict | None, str]:
+    """A finished eval in ``folder`` made under exactly ``key`` (flights_key), and why not
+    otherwise: a suite run interrupted, or extended by a checkpoint, flies only what it has not
+    flown; one whose settings, code or inputs changed flies again."""
     path = folder / "summary.json"
     if not path.is_file():
-        return None
+        return None, "not flown yet"
     try:
         summary = loads_json(path.read_text(), path)
     except (ValueError, OSError):
-        return None
-    worlds = [{"name": w.name, "sha256": w.sha256, "canonical": False}
-              for src in sources for w in load_worlds(src, kind="test")]
-    if summary.get("checkpoint", {}).get("sha256") != sha256_file(checkpoint) or summary.get("worlds") != worlds:
-        return None
-    return summary
+        return None, "its summary.json is unreadable"
+    why = reuse.mismatch(reuse.read_key(folder / FLIGHTS_KEY), key)
+    return (summary, "") if why is None else (None, why)
 
 
 def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path, out: str | Path,
@@ -249,20 +265,28 @@ def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path
     for f in chosen:
         for p in sorted(folders[f.name].glob("*.yaml")):
             family_of[p.stem] = f.name
-    entries = []
+    entries, reused = [], {}
     sources = [str(folders[f.name]) for f in chosen]
     for i, (label, ck) in enumerate(checkpoints):
-        summary = _finished_eval(out / label, ck, sources)
+        key = flights_key(ecfg, Path(ck), sources)
+        summary, why = _finished_eval(out / label, key)
         if summary is not None:
-            log(f"suite: {label} ({ck}) has flown these worlds already ({out / label}); reusing its flights")
+            log(f"suite: {label} ({ck}) has flown these worlds under the same key already ({out / label / FLIGHTS_KEY}: "
+                "checkpoint, worlds, settings, code, processor); reusing its flights")
         else:
-            log(f"suite: flying {label} ({ck})")
+            log(f"suite: flying {label} ({ck})" + ("" if why == "not flown yet" else f": its stored flights do not "
+                                                   f"match ({why})"))
+            (out / label / FLIGHTS_KEY).unlink(missing_ok=True)  # a half-made folder never carries a key
             summary = evaluate.run(ecfg, ck, out / label, world_sources=sources, progress=progress,
                                    baseline_cache=cache / "baselines")
+            write_json(out / label / FLIGHTS_KEY, key)
+        reused[label] = why == ""
         rows = [json.loads(line) for line in (out / label / "results.jsonl").read_text().splitlines()]
         crashes = loads_json((out / label / "crashes" / "crashes.json").read_text(), out / label)["crashes"]
-        entries.append({"label": label, "checkpoint": summary["checkpoint"], "rows": rows, "crashes": crashes})
-    report = {"format": SUITE_REPORT_FORMAT, "version": SUITE_REPORT_VERSION,
+        entries.append({"label": label, "checkpoint": {**summary["checkpoint"], "flights": "reused" if reused[label]
+                                                       else "flown", "key_sha256": reuse.json_digest(key)},
+                        "rows": rows, "crashes": crashes})
+    report = {"format": SUITE_REPORT_FORMAT, "version": SUITE_REPORT_VERSION, "code": code_provenance(),
               "suite": {"name": suite.name, "file": str(suite.path), "sha256": suite.sha256}, "split": split,
               "checkpoints": [{"label": e["label"], **e["checkpoint"]} for e in entries], "families": []}
     groups = [(f.name, f.description, {f.name}) for f in chosen]

@@ -8,15 +8,55 @@ import subprocess
 from pathlib import Path
 
 
-def code_version() -> str:
-    """The git commit of this code (with '+changes' when the tree differs from it), or 'unknown'."""
+def _git(*args, cwd: Path | None = None) -> str:
+    return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
+                          cwd=cwd or Path(__file__).parent).stdout.strip()
+
+
+def code_provenance() -> dict:
+    """The git commit of this code and whether the tree differs from it (tracked files):
+    ``{"commit": full sha or "unknown", "dirty": bool or None}``."""
     try:
-        def git(*args):
-            return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
-                                  cwd=Path(__file__).parent).stdout.strip()
-        return git("rev-parse", "--short", "HEAD") + ("+changes" if git("status", "--porcelain", "--untracked-files=no") else "")
+        return {"commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--untracked-files=no"))}
     except Exception:
-        return "unknown"
+        return {"commit": "unknown", "dirty": None}
+
+
+def code_version() -> str:
+    """The short commit of this code, for one-line messages (``describe_code`` says more)."""
+    p = code_provenance()
+    return p["commit"][:7] if p["commit"] != "unknown" else "unknown"
+
+
+def describe_code(code) -> str:
+    """What made a result, in words: 'commit 9a0caf4', 'commit 9a0caf4 with uncommitted changes',
+    or 'an unrecorded commit'. Takes the dict of ``code_provenance`` and the strings older
+    reports stored ('9a0caf4', '9a0caf4+changes')."""
+    if isinstance(code, str) and code not in ("", "unknown"):
+        commit, dirty = code.split("+")[0], code.endswith("+changes")
+    elif isinstance(code, dict) and code.get("commit") not in (None, "", "unknown"):
+        commit, dirty = code["commit"], bool(code.get("dirty"))
+    else:
+        return "an unrecorded commit"
+    return f"commit {commit[:7]}" + (" with uncommitted changes" if dirty else "")
+
+
+def dirty_docs_refusal(target: Path, allowed: bool) -> str | None:
+    """Why writing a generated docs block into ``target`` is refused, or None: a file inside a
+    git work tree with uncommitted changes to tracked files would get a block the commit it
+    names did not make. ``allowed`` (ALLOW_DIRTY=1, --allow-dirty) lets it through; the block
+    then says so."""
+    if allowed:
+        return None
+    try:
+        status = _git("status", "--porcelain", "--untracked-files=no", cwd=Path(target).resolve().parent)
+    except Exception:
+        return None  # not in a git work tree (a scratch copy): nothing a commit could name
+    if status:
+        return (f"{target}: the tree has uncommitted changes (git status), so the block would name a commit that "
+                "did not make it; commit first, or pass ALLOW_DIRTY=1 (--allow-dirty) to write a block marked as "
+                "written from a modified tree")
+    return None
 
 
 def machine_info() -> dict:
@@ -33,12 +73,14 @@ def machine_info() -> dict:
     except OSError:
         pass
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    # the instruction set torch's CPU kernels use (AVX2, AVX512, AMX ...): results on the CPU depend on it
     return {"cpu": cpu, "cores": os.cpu_count(), "gpu": gpu, "torch": torch.__version__,
-            "python": platform.python_version()}
+            "python": platform.python_version(), "cpu_capability": torch.backends.cpu.get_cpu_capability()}
 
 
 def describe_machine(m: dict | None) -> str:
     if not m:
         return "not recorded"
     gpu = f"GPU {m['gpu']}" if m.get("gpu") else "no GPU"
-    return f"{m['cpu']}, {m['cores']} CPU cores, {gpu}, torch {m['torch']}"
+    isa = f" ({m['cpu_capability']})" if m.get("cpu_capability") else ""
+    return f"{m['cpu']}{isa}, {m['cores']} CPU cores, {gpu}, torch {m['torch']}"

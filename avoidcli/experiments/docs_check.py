@@ -1,0 +1,125 @@
+"""`avoid docs-check`: which generated docs blocks come from a run older than the code they depend on.
+
+Every generated block names the commit of its run (its provenance line,
+avoidcli/formats/docblocks.py). A block is **stale** when a commit after its run changed a path
+its numbers depend on (``DEPENDS``: training, recording, the simulator, the pilots, eval, and the
+block's own config, suite or benchmark files), as ``git log RUN..HEAD -- PATHS`` tells in the
+repository that holds the file. Such a block must carry the stale mark (``--mark`` writes it and
+takes it off blocks that are current again); ``docs-check`` fails when a block has no
+provenance, or its mark does not say what git says.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+from avoidcli.errors import AvoidError
+from avoidcli.formats import docblocks
+from avoidcli.util.fileio import write_text
+
+# The code every result's numbers depend on: what records, preprocesses, trains, flies and scores.
+RESULT_CODE = ("avoidcli/sim", "avoidcli/learn", "avoidcli/config.py", "avoidcli/formats/world.py",
+               "avoidcli/formats/episode.py", "avoidcli/formats/clips.py", "avoidcli/formats/checkpoint.py",
+               *(f"avoidcli/stages/{s}.py" for s in ("gen_world", "record", "preprocess", "train", "eval", "dagger",
+                                                     "forensics", "fly", "suite")),
+               "avoidcli/experiments/pipeline.py")
+# block name -> (what else it depends on, the command that writes it anew)
+DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
+    "demo": (("configs/quick.yaml",), "make demo && make demo-docs"),
+    "paper-now": (("configs/paper.yaml",), "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
+                                           "then avoid results --report runs/paper-new --block paper-now --into README.md"),
+    "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human"),
+    "robustness": (("suites", "models"), "make suite && make robustness-docs"),
+    "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation"),
+    "bench": (("benchmarks",), "make bench && make bench-docs"),
+    None: (("configs/paper.yaml", "avoidcli/experiments/studies.py", "avoidcli/experiments/results.py"), "make paper"),
+}
+
+
+@dataclass
+class Finding:
+    file: Path
+    block: str  # the block's name, or '(whole file)'
+    run: str
+    status: str  # 'current', 'stale', 'no provenance', 'unrecorded' (its run named no commit), 'not in history'
+    detail: str
+    marked: bool
+    ok: bool
+
+
+def _git(repo: Path, *args) -> str:
+    return subprocess.run(["git", *args], capture_output=True, text=True, check=True, cwd=repo).stdout.strip()
+
+
+def changes_since(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str] | None:
+    """The commits after ``commit`` (to HEAD) that touch ``paths``, newest first ('sha subject'
+    lines), or None when ``commit`` is not in this repository's history."""
+    try:
+        full = _git(repo, "rev-parse", "--verify", "--quiet", f"{commit}^{{commit}}")
+    except subprocess.CalledProcessError:
+        return None
+    existing = [p for p in paths if (repo / p).exists() or _git(repo, "log", "-1", "--format=%h", "--", p)]
+    if not existing:
+        return []
+    out = _git(repo, "log", "--format=%h %s", f"{full}..HEAD", "--", *existing)
+    return [line for line in out.splitlines() if line]
+
+
+def _mark_text(commit: str, changes: list[str], regenerate: str) -> str:
+    last = changes[0].split(" ", 1)
+    return (f"> **From an older commit.** This block's run is at {commit[:7]}; {len(changes)} later commit"
+            f"{'s' if len(changes) != 1 else ''} changed the code its numbers depend on (the last: {last[0]}, "
+            f"\"{last[1][:80]}\"). Regenerate with `{regenerate}`.")
+
+
+def check_file(path: Path, mark: bool) -> list[Finding]:
+    path = Path(path)
+    if not path.is_file():
+        raise AvoidError(f"{path}: not found; pass README.md or a file under docs/")
+    try:
+        repo = Path(_git(path.resolve().parent, "rev-parse", "--show-toplevel"))
+    except (subprocess.CalledProcessError, FileNotFoundError):
+        raise AvoidError(f"{path}: not inside a git work tree; docs-check compares commits, run it in a clone") from None
+    text = path.read_text()
+    findings = []
+    # from the last block to the first, so that a mark written below leaves the lines above in place
+    for b in reversed(docblocks.blocks(text)):
+        extra, regenerate = DEPENDS.get(b.name, DEPENDS[None] if b.name is None else ((), "its generating command"))
+        name = b.name or "(whole file)"
+        run = b.provenance.get("run")
+        marked = b.stale_span is not None
+        if not run:
+            findings.append(Finding(path, name, "-", "no provenance", "the block names no run commit; write it "
+                                    "again with its command", marked, False))
+            continue
+        if run == "unknown":
+            findings.append(Finding(path, name, run, "unrecorded", "its run recorded no commit: it cannot be "
+                                    "checked, and is marked as from an older commit", marked, marked))
+            want = "> **From an older commit.** This block's run recorded no commit, so no commit is known to " \
+                   f"reproduce it. Regenerate with `{regenerate}`."
+            if mark:
+                text = docblocks.set_mark(text, b, want)
+            continue
+        changes = changes_since(repo, run, (*RESULT_CODE, *extra))
+        if changes is None:
+            findings.append(Finding(path, name, run, "not in history", f"{run} is not in this clone's history "
+                                    "(a shallow clone?)", marked, True))
+            continue
+        stale = bool(changes)
+        detail = (f"{len(changes)} later commits touch its code, the last {changes[0]}" if stale
+                  else "no commit since its run touches its code")
+        findings.append(Finding(path, name, run, "stale" if stale else "current", detail[:160], marked,
+                                marked == stale))
+        if mark:
+            text = docblocks.set_mark(text, b, _mark_text(run, changes, regenerate) if stale else None)
+    if mark and text != path.read_text():
+        write_text(path, text)
+        findings = [Finding(f.file, f.block, f.run, f.status, f.detail, f.marked if f.status == "not in history" else f.status in ("stale", "unrecorded"), True)
+                    for f in findings]
+    return list(reversed(findings))
+
+
+def run(paths: list[Path], mark: bool = False) -> list[Finding]:
+    return [f for p in paths for f in check_file(p, mark)]

@@ -1,0 +1,116 @@
+"""Generated blocks in markdown files: their markers, the provenance line each carries, and the
+mark of a block whose run is older than the code its numbers depend on.
+
+A generated block (README.md, docs/*.md) sits between ``<!-- NAME:begin -->`` and
+``<!-- NAME:end -->`` (blocks nest: the ablation block inside the robustness block). Its first
+line inside is its provenance, written by the command that writes the block::
+
+    <!-- avoid:provenance run=<commit> run_dirty=<true|false|unknown> written=<commit> written_dirty=<true|false> -->
+
+``run`` is the commit of the code that made the numbers (the run's report.json, suite.json or
+bench.json says which; 'unknown' where the run recorded none), ``written`` the commit of the
+code that wrote the block. A provenance line outside any block applies to the whole file (a
+file that a command writes whole, docs/RESULTS.md). ``avoid docs-check`` (make docs-check) reads
+these lines; with ``--mark`` it puts, right after the provenance line of each block whose run
+predates a change to the code it depends on::
+
+    <!-- avoid:stale -->
+    > **From an older commit.** ... (why, and the command that regenerates it)
+    <!-- /avoid:stale -->
+
+and takes the mark away again once the block is current. Writing the block anew drops it.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+from avoidcli.util.provenance import code_provenance
+
+BEGIN = re.compile(r"<!--\s*([\w.-]+):begin\s*-->")
+END = re.compile(r"<!--\s*([\w.-]+):end\s*-->")
+PROVENANCE = re.compile(r"<!--\s*avoid:provenance\s+(.*?)\s*-->")
+STALE_BEGIN, STALE_END = "<!-- avoid:stale -->", "<!-- /avoid:stale -->"
+
+
+def _flag(v) -> str:
+    return "unknown" if v is None else str(bool(v)).lower()
+
+
+def provenance_line(run_code) -> str:
+    """The provenance line of a block made from a run whose code was ``run_code`` (a
+    ``code_provenance`` dict, an older report's string, or None), written by this code."""
+    if isinstance(run_code, dict):
+        run, run_dirty = run_code.get("commit") or "unknown", run_code.get("dirty")
+    elif isinstance(run_code, str) and run_code not in ("", "unknown"):
+        run, run_dirty = run_code.split("+")[0], run_code.endswith("+changes")
+    else:
+        run, run_dirty = "unknown", None
+    here = code_provenance()
+    return (f"<!-- avoid:provenance run={run[:12]} run_dirty={_flag(run_dirty)} written={here['commit'][:12]} "
+            f"written_dirty={_flag(here['dirty'])} -->")
+
+
+def dirty_note(run_code) -> str:
+    """A sentence for the block's text when its run or its writing was not a clean commit, else ''."""
+    line = provenance_line(run_code)
+    fields = parse_provenance(line)
+    notes = []
+    if fields.get("run_dirty") == "true":
+        notes.append("its run's code had uncommitted changes")
+    if fields.get("written_dirty") == "true":
+        notes.append("it was written from a tree with uncommitted changes (ALLOW_DIRTY)")
+    return f"Note: {' and '.join(notes)}; no commit reproduces it exactly." if notes else ""
+
+
+def parse_provenance(line: str) -> dict:
+    m = PROVENANCE.search(line)
+    return dict(kv.split("=", 1) for kv in m.group(1).split() if "=" in kv) if m else {}
+
+
+@dataclass
+class Block:
+    """One generated block of a file (or the file itself, name ``None``), by line numbers (0-based)."""
+
+    name: str | None
+    begin: int  # the marker line (-1 for the file)
+    end: int  # the end marker line (len(lines) for the file)
+    provenance: dict = field(default_factory=dict)
+    provenance_at: int | None = None
+    stale_span: tuple[int, int] | None = None  # the mark's first and last line
+
+
+def blocks(text: str) -> list[Block]:
+    """Every block of ``text``, and the file itself where it carries a provenance line of its own."""
+    lines = text.splitlines()
+    stack, found = [Block(None, -1, len(lines))], []
+    for n, line in enumerate(lines):
+        if m := BEGIN.search(line):
+            stack.append(Block(m.group(1), n, -1))
+            continue
+        if (m := END.search(line)) and len(stack) > 1 and stack[-1].name == m.group(1):
+            b = stack.pop()
+            b.end = n
+            found.append(b)
+            continue
+        top = stack[-1]
+        if PROVENANCE.search(line) and top.provenance_at is None:
+            top.provenance, top.provenance_at = parse_provenance(line), n
+        elif line.strip() == STALE_BEGIN and top.stale_span is None:
+            close = next((k for k in range(n, len(lines)) if lines[k].strip() == STALE_END), n)
+            top.stale_span = (n, close)
+    if stack[0].provenance_at is not None:
+        found.append(stack[0])
+    return sorted(found, key=lambda b: b.begin)
+
+
+def set_mark(text: str, block: Block, mark: str | None) -> str:
+    """``text`` with ``block``'s stale mark replaced by ``mark`` (lines), or removed (None)."""
+    lines = text.splitlines()
+    if block.stale_span is not None:
+        del lines[block.stale_span[0]:block.stale_span[1] + 1]
+    if mark is not None:
+        at = (block.provenance_at if block.provenance_at is not None else block.begin) + 1
+        lines[at:at] = [STALE_BEGIN, mark, STALE_END]
+    return "\n".join(lines) + ("\n" if text.endswith("\n") else "")
