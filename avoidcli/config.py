@@ -337,7 +337,9 @@ class TrainConfig:
     eval_every: int = 0  # steps between test-split evaluations (metric lines); 0 = ten per run
     eval_clips: int = 1000  # test clips per evaluation during training (0 = all); the last uses all
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:1', ...
-    threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
+    threads: int = 0  # intra-op CPU threads of a network flown in this process: 0 = torch's default (all
+    # cores) with workers = 1, one thread beside worker processes (they render on the other cores);
+    # a worker process that flies its own copy of a CPU network always uses one thread
     precision: Literal["auto", "fp32", "bf16"] = "auto"  # 'auto': bf16 autocast where the CPU has it natively, on CUDA
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
     first_conv_fp32: bool = True  # under bf16/fp16 autocast, the 3D-CNN's first convolution (one input channel)
@@ -381,7 +383,9 @@ class EvalConfig:
     baselines: bool = True  # also fly always-straight and the scripted pilot on the same worlds
     offline: bool = True  # accuracy and confusion matrix on preprocess's splits
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:N'
-    threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
+    threads: int = 0  # intra-op CPU threads of a network flown in this process: 0 = torch's default (all
+    # cores) with workers = 1, one thread beside worker processes (they render on the other cores);
+    # a worker process that flies its own copy of a CPU network always uses one thread
     video_worlds: tuple[str, ...] = ()  # names of worlds to film with --video (default: the first)
 
     def __post_init__(self) -> None:

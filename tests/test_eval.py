@@ -30,9 +30,26 @@ def test_eval_lockstep_does_not_depend_on_batch_size(data, tmp_path):
     assert len(rows) == 3 * len(s["worlds"])
     assert all(r["success"] for r in rows if r["policy"] == "scripted")  # the ceiling
     pol = s["policies"]["network"]["all"]
-    assert 0 <= pol["ci95"][0] <= pol["success_rate"] <= pol["ci95"][1] <= 1
+    from avoidcli.util.stats import wilson_interval
+
+    network = [r for r in rows if r["policy"] == "network"]
+    k = sum(r["outcome"] == "success" for r in network)
+    assert (pol["successes"], pol["worlds"], pol["success_rate"]) == (k, len(network), k / len(network))
+    assert pol["ci95"] == list(wilson_interval(k, len(network)))
+    assert pol["crashes"] == sum(r["outcome"] == "crash" for r in network)
     assert set(s["offline"]) >= {"train", "test"} and len(s["offline"]["test"]["confusion"]) == 3
-    assert (tmp_path / "b1" / "trajectories.png").stat().st_size > 1000
+    import cv2
+
+    # the canonical maps' pictures stacked (here, without canonical maps, the first worlds'), each its paths drawn
+    pics = [cv2.imread(str(tmp_path / "b1" / "trajectories" / f"{w['name']}.png")) for w in s["worlds"][:3]]
+    whole = cv2.imread(str(tmp_path / "b1" / "trajectories.png"))
+    assert whole.shape[0] == sum(p.shape[0] + 6 for p in pics) and whole.shape[1] == max(p.shape[1] for p in pics)
+    assert np.array_equal(whole[:pics[0].shape[0], :pics[0].shape[1]], pics[0])
+    from avoidcli.formats.world import load_world
+    from avoidcli.util.plots import trajectories_figure
+
+    bare = trajectories_figure(load_world(tmp / "worlds" / f"{s['worlds'][0]['name']}.yaml"), [])
+    assert bare.shape == pics[0].shape and (bare != pics[0]).any()  # the flown paths are on it
     traj = np.load(tmp_path / "b1" / "trajectories.npz")
     assert traj[f"network/{rows[0]['world']}"].shape[1] == 2
 
@@ -42,22 +59,40 @@ def test_video(data, tmp_path):
     evaluate.run(cfg, tmp / "train" / "checkpoint.pt", tmp_path / "v", world_sources=[str(tmp / "worlds")],
                  video=True, progress=False)
     vids = list((tmp_path / "v").glob("video_*.mp4"))
-    assert len(vids) == 1 and vids[0].stat().st_size > 10_000
+    assert len(vids) == 1
+    import cv2
+
+    name = vids[0].stem[len("video_"):]
+    rows = [json.loads(l) for l in (tmp_path / "v" / "results.jsonl").read_text().splitlines()]
+    assert name == rows[0]["world"]  # the default film: the run's first world
+    ticks = next(r["steps"] for r in rows if r["world"] == name and r["policy"] == "network")
+    cap = cv2.VideoCapture(str(vids[0]))
+    frames = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        frames.append(frame)
+    assert len(frames) == ticks and frames[0].std() > 10  # one frame per decision, and not a blank one
+    assert not np.array_equal(frames[0], frames[-1])  # the view and the map move
 
 
 def test_sharded_eval_plus_merge_equals_one_run(data, tmp_path):
     cfg, tmp = data
     ck = tmp / "train" / "checkpoint.pt"
     src = [str(tmp / "worlds")]
-    evaluate.run(cfg, ck, tmp_path / "whole", clips_dir=tmp / "clips", world_sources=src, progress=False)
+    # with --video: every shard films the world one run films (the run's first), not its own first
+    evaluate.run(cfg, ck, tmp_path / "whole", clips_dir=tmp / "clips", world_sources=src, progress=False, video=True)
     for k in range(2):
-        evaluate.run(cfg, ck, tmp_path / f"e{k}", clips_dir=tmp / "clips", world_sources=src, progress=False, shard=(k, 2))
+        evaluate.run(cfg, ck, tmp_path / f"e{k}", clips_dir=tmp / "clips", world_sources=src, progress=False, shard=(k, 2),
+                     video=True)
     r = runner.invoke(app, ["merge", str(tmp_path / "e0"), str(tmp_path / "e1"), "--out", str(tmp_path / "merged")])
     assert r.exit_code == 0, r.output
-    for f in ("summary.json", "results.jsonl", "trajectories.npz", "trajectories.png", "config.yaml"):
+    whole = sorted(str(p.relative_to(tmp_path / "whole")) for p in (tmp_path / "whole").rglob("*") if p.is_file())
+    merged = sorted(str(p.relative_to(tmp_path / "merged")) for p in (tmp_path / "merged").rglob("*") if p.is_file())
+    assert whole == merged and len([f for f in whole if f.startswith("video_")]) == 1  # diff -r: the same files ...
+    for f in whole:  # ... with the same bytes
         assert (tmp_path / "whole" / f).read_bytes() == (tmp_path / "merged" / f).read_bytes(), f
-    for p in (tmp_path / "whole" / "trajectories").iterdir():
-        assert p.read_bytes() == (tmp_path / "merged" / "trajectories" / p.name).read_bytes()
 
 
 def test_a_canonical_map_listed_twice_is_flown_once_as_canonical(tmp_path):
@@ -128,3 +163,32 @@ def test_eval_flies_in_chunks_with_the_same_results(data, tmp_path, monkeypatch)
     chunked = evaluate.run(cfg, ck, tmp_path / "chunked", world_sources=[str(tmp / "worlds")], progress=False)
     assert (tmp_path / "whole" / "results.jsonl").read_bytes() == (tmp_path / "chunked" / "results.jsonl").read_bytes()
     assert whole["policies"] == chunked["policies"] and whole["forensics"] == chunked["forensics"]
+
+
+def test_the_pipelined_flight_gives_the_flights_of_one_process(data):
+    """A policy object without a file stays in this process while worker processes (ProcessGroups)
+    step and render the worlds, pipelined (_fly_pipelined): the same flights as in-process."""
+    from avoidcli.formats.world import load_worlds
+    from avoidcli.learn.models import NetworkPolicy
+
+    cfg, tmp = data
+    net = NetworkPolicy(tmp / "train" / "checkpoint.pt")
+
+    class InMemory:  # what a caller's own policy object looks like: no file a worker could load
+        clip_length, image_size = net.clip_length, net.image_size
+        heading_input = getattr(net, "heading_input", False)
+        calls = 0
+
+        def act(self, clips, heading=None):
+            InMemory.calls += 1  # decided here, in the main process
+            return net.act(clips, heading)
+
+    worlds = load_worlds(tmp / "worlds", kind="test") + load_worlds(tmp / "worlds", kind="train")
+    canonical = [False] * len(worlds)
+    assert not evaluate._rebuilt_in_workers(InMemory()) and evaluate._rebuilt_in_workers(net)
+    alone, _ = evaluate.fly_network_lockstep(net, worlds, canonical, cfg, 4, progress=False, workers=1)
+    piped, stats = evaluate.fly_network_lockstep(InMemory(), worlds, canonical, cfg, 4, progress=False, workers=2)
+    dt = 1.0 / cfg.sim.control_hz
+    assert [r.row(dt) for r in piped] == [r.row(dt) for r in alone]
+    assert [r.xy for r in piped] == [r.xy for r in alone] and [r.actions for r in piped] == [r.actions for r in alone]
+    assert InMemory.calls > 0 and stats["decisions"] == sum(len(r.actions) for r in alone)

@@ -48,7 +48,15 @@ def test_pipeline_and_dagger_on_a_tiny_config(tiny_pipeline):
     names = [r["variant"] for r in report["rows"]]
     assert names == ["bc", "noise", "dagger1", "baseline: straight", "baseline: scripted"]
     for r in report["rows"][:3]:
-        assert r["unseen"]["worlds"] == 2 and 0 <= r["unseen"]["success_rate"] <= 1 and r["test_acc"] is not None
+        # each row is its variant's own eval: the unseen worlds' flights and the offline accuracy of its files
+        flights = [json.loads(line) for line in (run / r["variant"] / "eval" / "results.jsonl").read_text().splitlines()]
+        unseen = [f for f in flights if f["policy"] == "network" and not f["canonical"]]
+        assert r["unseen"]["worlds"] == len(unseen) == 2
+        assert r["unseen"]["successes"] == sum(f["success"] for f in unseen)
+        assert r["unseen"]["success_rate"] == r["unseen"]["successes"] / 2
+        summary = json.loads((run / r["variant"] / "eval" / "summary.json").read_text())
+        assert r["test_acc"] == summary["offline"]["test"]["accuracy"] and r["test_acc"] is not None
+    assert report["code"]["commit"] and isinstance(report["code"]["dirty"], bool)  # what made it
     assert (run / "report.md").is_file() and (run / "dagger1" / "train" / "checkpoint.pt").is_file()
     ep = load_episode(run / "dagger1" / "demos" / "episode_00000.npz")
     assert ep["meta"]["pilot"] == "network"

@@ -56,6 +56,19 @@ def test_noise_injection_keeps_the_pilots_labels(tmp_path, worlds):
     record.run(cfg, worlds, tmp_path / "d", progress=False)
     ep = load_episode(tmp_path / "d" / episode_file(0))
     assert (ep["labels"] != ep["actions"]).any()
+    # every label is the scripted pilot's command at the state of its frame, whatever was flown
+    from avoidcli.formats.world import load_world
+    from avoidcli.sim.pilots import ScriptedPilot
+
+    world = load_world(tmp_path / "d" / "worlds" / f"{ep['meta']['world']}.yaml") if (tmp_path / "d" / "worlds").is_dir() \
+        else next(load_world(p) for p in sorted(worlds.glob("*.yaml")) if load_world(p).name == ep["meta"]["world"])
+    pilot = ScriptedPilot(world, cfg.sim, cfg.pilot)
+    agree = 0
+    for (x, y, h), label, flown in zip(ep["poses"], ep["labels"], ep["actions"]):
+        agree += pilot.act(None, {"x_m": float(x), "y_m": float(y), "heading_deg": float(np.degrees(h))}) == label
+        pilot.flown(int(flown))
+    # the poses are stored as float32: a state on a tie between two manoeuvres may round to the other side
+    assert agree >= 0.97 * len(ep["labels"]), (agree, len(ep["labels"]))
 
 
 def test_interrupted_run_keeps_and_reuses_finished_episodes(tmp_path, worlds):

@@ -582,7 +582,9 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
     worlds, canonical = [all_worlds[i] for i in mine], [all_canonical[i] for i in mine]
     video_names = set()
     if video:
-        video_names = set(ec.video_worlds) or {worlds[canonical.index(True)].name if any(canonical) else worlds[0].name}
+        # the default film is chosen among every world of the run, not the shard's: N shards film what one run films
+        video_names = set(ec.video_worlds) or {all_worlds[all_canonical.index(True)].name if any(all_canonical)
+                                               else all_worlds[0].name}
         unknown = video_names - {w.name for w in all_worlds}
         if unknown:
             raise AvoidError(f"eval.video_worlds: {', '.join(sorted(unknown))} not among the worlds flown; pick from {', '.join(w.name for w in all_worlds[:5])}, ...")

@@ -93,7 +93,8 @@ def in_camera_view(world: World, index: int, pose: tuple[float, float, float], c
     return side * math.cos(math.atan(tan_half)) - max(ahead, 0.0) * math.sin(math.atan(tan_half)) <= r
 
 
-def teacher_from(world: World, cfg: Config, pose: tuple[float, float, float], last: int) -> ScriptedPilot:
+def teacher_from(world: World, cfg: Config, last: int) -> ScriptedPilot:
+    """The scripted pilot as it would be mid-flight, its last command ``last`` (the switch cost's reference)."""
     pilot = ScriptedPilot(world, cfg.sim, cfg.pilot)
     pilot.last = last
     return pilot
@@ -103,7 +104,7 @@ def rescue_flight(world: World, cfg: Config, pose: tuple[float, float, float], l
     """The scripted pilot flying on from ``pose`` (its last command ``last``): crossed?, path."""
     flight = Flight(world, cfg.sim)
     flight.reset(Pose(pose[0], pose[1], math.radians(pose[2])))
-    pilot = teacher_from(world, cfg, pose, last)
+    pilot = teacher_from(world, cfg, last)
     xy = [(flight.pose.x_m, flight.pose.y_m)]
     while flight.outcome == "flying":
         flight.step(pilot.act(None, flight.info()))
@@ -119,7 +120,7 @@ def analyse(rec: FlightRecord, cfg: Config) -> tuple[dict, dict]:
     teacher = []
     for t in range(first, crash_t):
         last = actions[t - 1] if t > 0 else STRAIGHT
-        pilot = teacher_from(world, cfg, poses[t], last)
+        pilot = teacher_from(world, cfg, last)
         teacher.append(pilot.choose(poses[t][0], poses[t][1], math.radians(poses[t][2])))
     kind, index = hit_object(world, *poses[crash_t][:2])
     in_view = [True if kind == "wall" else in_camera_view(world, index, poses[t], cfg) for t in range(first, crash_t)]
