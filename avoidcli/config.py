@@ -337,9 +337,7 @@ class TrainConfig:
     eval_every: int = 0  # steps between test-split evaluations (metric lines); 0 = ten per run
     eval_clips: int = 1000  # test clips per evaluation during training (0 = all); the last uses all
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:1', ...
-    threads: int = 0  # intra-op CPU threads of a network flown in this process: 0 = torch's default (all
-    # cores) with workers = 1, one thread beside worker processes (they render on the other cores);
-    # a worker process that flies its own copy of a CPU network always uses one thread
+    threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
     precision: Literal["auto", "fp32", "bf16"] = "auto"  # 'auto': bf16 autocast where the CPU has it natively, on CUDA
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
     first_conv_fp32: bool = True  # under bf16/fp16 autocast, the 3D-CNN's first convolution (one input channel)
