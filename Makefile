@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench bench-docs worlds example-keys clean suite ablation robustness-docs
+.PHONY: docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench bench-docs worlds example-keys clean suite ablation robustness-docs
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -23,9 +23,21 @@ setup: $(VENV)/.installed
 demo: setup
 	$(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)
 
+# Targets that write generated docs refuse a tree with uncommitted changes: a block names the commit of
+# the code that wrote it. ALLOW_DIRTY=1 make ... writes anyway, and the block says it came from a modified tree.
+CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- || { echo "make $@: the tree has uncommitted \
+changes (git status); commit them first, or ALLOW_DIRTY=1 make $@ to write blocks marked as from a modified tree" >&2; exit 1; }
+
 # The README's demo block (between its markers) from the run's report: nothing typed by hand.
 demo-docs: setup
+	$(CLEAN_TREE)
 	$(AVOID) results --report $(RUN_DIR) --block demo --into README.md
+
+# Every generated block of the docs against git: a block whose run predates a change to the code its
+# numbers depend on must carry the mark 'From an older commit' (avoid docs-check --mark writes it).
+DOCS := README.md $(wildcard docs/*.md)
+docs-check: setup
+	$(AVOID) docs-check $(DOCS)
 
 # The paper's experiment at its own scale (108,000 frames; about an hour on 2 cores), then
 # docs/RESULTS.md from its outputs (see docs/RESULTS.md for each table's command).
@@ -35,6 +47,7 @@ paper: setup
 	$(MAKE) paper-studies
 
 paper-studies: setup
+	$(CLEAN_TREE)
 	for s in density appearance checkpoints split models data; do \
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
 	$(AVOID) suite --from-run $(PAPER_DIR) --checkpoint $(SUITE_CHECKPOINT) --label quick_noswitch --out $(PAPER_DIR)/suite-test --no-progress
@@ -47,6 +60,7 @@ paper-studies: setup
 # success beside what it cost the person (minutes watched, ticks at the keys, takeovers).
 HUMAN_DIR ?= runs/human
 human: setup
+	$(CLEAN_TREE)
 	$(AVOID) pipeline --config configs/human.yaml --set run_dir=$(HUMAN_DIR)
 	$(AVOID) results --report $(HUMAN_DIR) --block human --into docs/HUMAN.md
 
@@ -112,6 +126,7 @@ suite: setup
 # each on 2 cores; finished runs are kept and not run again), each scored on the suite's
 # validation seeds; then docs/ABLATION.md from those runs' files.
 ablation: setup
+	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --out docs/ABLATION.md
 	$(AVOID) results --ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md
 
@@ -119,6 +134,7 @@ ablation: setup
 # suite's report in runs/suite/standard-test (the README names the command that made it) and
 # docs/ABLATION.md; nothing in it is typed by hand.
 robustness-docs: setup
+	$(CLEAN_TREE)
 	$(AVOID) results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
@@ -138,6 +154,7 @@ bench: setup
 
 # The README's benchmark table (between its bench markers) from the last make bench's JSON file.
 bench-docs: setup
+	$(CLEAN_TREE)
 	$(BIN)/python benchmarks/bench_docs.py bench-results/bench.json README.md
 
 # The worlds shipped in worlds/: three training arenas and the three canonical test maps.

@@ -1,0 +1,111 @@
+"""avoid docs-check (experiments/docs_check.py) and the generated blocks' provenance (formats/docblocks.py),
+in a scratch git repository: a block whose run predates a change to the code it depends on is found and marked."""
+
+import subprocess
+
+import pytest
+from typer.testing import CliRunner
+
+from avoidcli.cli import app
+from avoidcli.experiments import docs_check
+from avoidcli.formats import docblocks
+
+runner = CliRunner()
+
+
+def git(repo, *args) -> str:
+    return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True, check=True).stdout.strip()
+
+
+def block(name: str, run: str, body: str) -> str:
+    return (f"<!-- {name}:begin -->\n<!-- avoid:provenance run={run} run_dirty=false written={run} written_dirty=false -->\n"
+            f"{body}\n<!-- {name}:end -->\n")
+
+
+@pytest.fixture
+def repo(tmp_path):
+    r = tmp_path / "scratch"
+    (r / "avoidcli" / "sim").mkdir(parents=True)
+    git(r.parent, "init", "-q", str(r))
+    git(r, "config", "user.email", "t@example.com")
+    git(r, "config", "user.name", "t")
+    (r / "avoidcli" / "sim" / "env.py").write_text("SPEED = 2.0\n")
+    (r / "NOTES.md").write_text("notes\n")
+    git(r, "add", "-A")
+    git(r, "commit", "-qm", "first")
+    return r
+
+
+def test_a_block_older_than_its_code_is_listed_marked_and_unmarked_when_regenerated(repo):
+    first = git(repo, "rev-parse", "HEAD")
+    readme = repo / "README.md"
+    readme.write_text("# x\n\n" + block("demo", first[:7], "| bc | 13/20 |") + "\n" + block("bench", first[:7], "fast")
+                      + "\nafter\n")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the blocks")
+    (repo / "NOTES.md").write_text("other notes\n")  # a change the numbers do not depend on
+    git(repo, "commit", "-qam", "notes")
+    assert [f.status for f in docs_check.run([readme])] == ["current", "current"]
+    (repo / "avoidcli" / "sim" / "env.py").write_text("SPEED = 3.0\n")  # the simulator changes
+    git(repo, "commit", "-qam", "faster drone")
+    found = {f.block: f for f in docs_check.run([readme])}
+    assert found["demo"].status == "stale" and not found["demo"].marked and not found["demo"].ok
+    assert "faster drone" in found["demo"].detail and found["bench"].status == "stale"
+    r = runner.invoke(app, ["docs-check", str(readme)])
+    assert r.exit_code == 1 and "say less than git does" in r.output and "Traceback" not in r.output
+    r = runner.invoke(app, ["docs-check", str(readme), "--mark"])
+    assert r.exit_code == 0, r.output
+    text = readme.read_text()
+    assert text.count(docblocks.STALE_BEGIN) == 2 and "Regenerate with `make demo && make demo-docs`" in text
+    assert "**From an older commit.** This block's run is at " + first[:7] in text and text.endswith("after\n")
+    assert runner.invoke(app, ["docs-check", str(readme)]).exit_code == 0  # marked: what git says
+    # the demo block written anew from a run of this commit: current; its leftover mark would be wrong
+    now = git(repo, "rev-parse", "HEAD")
+    stale_demo = text[text.index("<!-- demo:begin -->"):text.index("<!-- demo:end -->") + len("<!-- demo:end -->\n")]
+    readme.write_text(text.replace(stale_demo, block("demo", now[:7], "| bc | 15/20 |")))
+    found = {f.block: f for f in docs_check.run([readme])}
+    assert found["demo"].status == "current" and found["demo"].ok and found["bench"].marked
+    marked_current = readme.read_text().replace(f"run={now[:7]} run_dirty=false written={now[:7]} written_dirty=false -->\n",
+                                                f"run={now[:7]} run_dirty=false written={now[:7]} written_dirty=false -->\n"
+                                                f"{docblocks.STALE_BEGIN}\n> old\n{docblocks.STALE_END}\n")
+    readme.write_text(marked_current)
+    assert not {f.block: f for f in docs_check.run([readme])}["demo"].ok
+    docs_check.run([readme], mark=True)
+    assert "> old" not in readme.read_text()
+
+
+def test_a_block_without_provenance_or_with_an_unrecorded_run_is_named(repo):
+    readme = repo / "README.md"
+    readme.write_text("<!-- demo:begin -->\nno provenance\n<!-- demo:end -->\n" + block("bench", "unknown", "x"))
+    found = {f.block: f for f in docs_check.run([readme])}
+    assert found["demo"].status == "no provenance" and not found["demo"].ok
+    assert found["bench"].status == "unrecorded" and not found["bench"].ok  # until marked
+    docs_check.run([readme], mark=True)
+    assert {f.block: f for f in docs_check.run([readme])}["bench"].ok
+    assert "recorded no commit" in readme.read_text()
+
+
+def test_the_provenance_line_names_the_run_and_says_when_a_tree_was_dirty():
+    line = docblocks.provenance_line({"commit": "a" * 40, "dirty": True})
+    fields = docblocks.parse_provenance(line)
+    assert fields["run"] == "a" * 12 and fields["run_dirty"] == "true"
+    assert "uncommitted changes" in docblocks.dirty_note({"commit": "a" * 40, "dirty": True})
+    assert docblocks.parse_provenance(docblocks.provenance_line("abc1234+changes"))["run"] == "abc1234"
+    assert docblocks.parse_provenance(docblocks.provenance_line(None))["run"] == "unknown"
+
+
+def test_writing_a_block_into_a_dirty_tree_is_refused_unless_asked(repo, monkeypatch):
+    from avoidcli.errors import AvoidError
+    from avoidcli.experiments import results
+
+    monkeypatch.delenv("ALLOW_DIRTY", raising=False)
+    readme = repo / "README.md"
+    readme.write_text(block("demo", "unknown", "old"))
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "readme")
+    (repo / "avoidcli" / "sim" / "env.py").write_text("SPEED = 4.0\n")  # uncommitted
+    with pytest.raises(AvoidError, match="README.md: the tree has uncommitted changes"):
+        results.write_block(readme, "<!-- demo:begin -->\nnew\n<!-- demo:end -->\n", "demo")
+    assert "old" in readme.read_text()
+    results.write_block(readme, "<!-- demo:begin -->\nnew\n<!-- demo:end -->\n", "demo", allow_dirty=True)
+    assert "new" in readme.read_text()
