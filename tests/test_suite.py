@@ -318,12 +318,12 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
     # every row is still there: current ones recorded, the others stale with the reason, none dropped
     assert status["base"] == ("recorded", None)
     assert status["moved"][0] == "stale" and "config.lever.train.epochs: 1 -> 2" in status["moved"][1]
-    assert status["old"] == ("stale", "scored before rows kept their config and code (imported from an old table)")
+    assert status["old"] == ("stale", "scored before rows kept their config and code")
     assert status["vote"][0] == "stale" and status["vote"][1].startswith("inputs.suite:")
     assert status["dropped"] == ("stale", f"no lever 'dropped' in {p}")
     assert result["not_run"] == []
     text = (tmp_path / "ABLATION.md").read_text()
-    assert "`runs/base` (commit " in text and "(*recorded*)" in text and "(*stale*: config.lever.train.epochs: 1 -> 2)" in text
+    assert "`runs/base` (commit " in text and "(*recorded*)" in text and "imported from an old table" in text and "(*stale*: config.lever.train.epochs: 1 -> 2)" in text
     assert "1 from `" in text and "4 *stale*" in text
     # a table from what is there never rewrites the record
     assert (tmp_path / "record.json").read_bytes() == before

@@ -182,9 +182,8 @@ def wanted_row_key(config: dict, suite_sha: str) -> dict:
 def _stale_reason(row: dict, config: dict, suite_sha: str) -> str | None:
     """Why a recorded row no longer stands for its lever as the file and the code say now, or None."""
     stored = row_key(row)
-    if stored is None:
-        where = row.get("source") or "an older avoid"
-        return f"scored before rows kept their config and code ({where})"
+    if stored is None:  # where it came from is the row's 'source', shown beside it
+        return "scored before rows kept their config and code"
     return reuse.mismatch(stored, wanted_row_key(config, suite_sha))
 
 
