@@ -25,7 +25,7 @@ demo: setup
 
 # Targets that write generated docs refuse a tree with uncommitted changes: a block names the commit of
 # the code that wrote it. ALLOW_DIRTY=1 make ... writes anyway, and the block says it came from a modified tree.
-CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- || { echo "make $@: the tree has uncommitted \
+CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- . ':(exclude)*.md' || { echo "make $@: the tree has uncommitted \
 changes (git status); commit them first, or ALLOW_DIRTY=1 make $@ to write blocks marked as from a modified tree" >&2; exit 1; }
 
 # The README's demo block (between its markers) from the run's report: nothing typed by hand.

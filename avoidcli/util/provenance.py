@@ -8,16 +8,22 @@ import subprocess
 from pathlib import Path
 
 
+# tracked files that differ from the commit, the markdown docs aside (a block written into README.md
+# does not change the code that writes the next one)
+DIRTY_STATUS = ("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)*.md")
+
+
 def _git(*args, cwd: Path | None = None) -> str:
     return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
                           cwd=cwd or Path(__file__).parent).stdout.strip()
 
 
 def code_provenance() -> dict:
-    """The git commit of this code and whether the tree differs from it (tracked files):
-    ``{"commit": full sha or "unknown", "dirty": bool or None}``."""
+    """The git commit of this code and whether the tree differs from it (tracked files but the
+    markdown docs, which generated blocks are written into): ``{"commit": full sha or "unknown",
+    "dirty": bool or None}``."""
     try:
-        return {"commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--untracked-files=no"))}
+        return {"commit": _git("rev-parse", "HEAD"), "dirty": bool(_git(*DIRTY_STATUS))}
     except Exception:
         return {"commit": "unknown", "dirty": None}
 
@@ -49,7 +55,8 @@ def dirty_docs_refusal(target: Path, allowed: bool) -> str | None:
     if allowed:
         return None
     try:
-        status = _git("status", "--porcelain", "--untracked-files=no", cwd=Path(target).resolve().parent)
+        top = _git("rev-parse", "--show-toplevel", cwd=Path(target).resolve().parent)
+        status = _git(*DIRTY_STATUS, cwd=Path(top))
     except Exception:
         return None  # not in a git work tree (a scratch copy): nothing a commit could name
     if status:
