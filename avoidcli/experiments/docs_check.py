@@ -67,11 +67,10 @@ def changes_since(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str] 
     return [line for line in out.splitlines() if line]
 
 
-def _mark_text(commit: str, changes: list[str], regenerate: str) -> str:
-    last = changes[0].split(" ", 1)
-    return (f"> **From an older commit.** This block's run is at {commit[:7]}; {len(changes)} later commit"
-            f"{'s' if len(changes) != 1 else ''} changed the code its numbers depend on (the last: {last[0]}, "
-            f"\"{last[1][:80]}\"). Regenerate with `{regenerate}`.")
+def _mark_text(commit: str, regenerate: str) -> str:
+    # no count and no 'last commit' here: the mark stays true while more commits come (docs-check lists them)
+    return (f"> **From an older commit.** This block's run is at {commit[:7]}; the code its numbers depend on has "
+            f"changed since (`avoid docs-check` lists the commits). Regenerate with `{regenerate}`.")
 
 
 def check_file(path: Path, mark: bool) -> list[Finding]:
@@ -113,7 +112,7 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
         findings.append(Finding(path, name, run, "stale" if stale else "current", detail[:160], marked,
                                 marked == stale))
         if mark:
-            text = docblocks.set_mark(text, b, _mark_text(run, changes, regenerate) if stale else None)
+            text = docblocks.set_mark(text, b, _mark_text(run, regenerate) if stale else None)
     if mark and text != path.read_text():
         write_text(path, text)
         findings = [Finding(f.file, f.block, f.run, f.status, f.detail, f.marked if f.status == "not in history" else f.status in ("stale", "unrecorded"), True)
