@@ -39,8 +39,9 @@ DOCS := README.md $(wildcard docs/*.md)
 docs-check: setup
 	$(AVOID) docs-check $(DOCS)
 
-# The paper's experiment at its own scale (108,000 frames; about an hour on 2 cores), then
-# docs/RESULTS.md from its outputs (see docs/RESULTS.md for each table's command).
+# The paper's experiment at its own scale (108,000 frames; about an hour on 2 cores), then its final
+# network shipped to models/ (avoid ship) and docs/RESULTS.md from its outputs (see docs/RESULTS.md for
+# each table's command).
 PAPER_DIR ?= runs/paper
 paper: setup
 	$(AVOID) pipeline --config configs/paper.yaml --set run_dir=$(PAPER_DIR)
@@ -51,6 +52,7 @@ paper-studies: setup
 	for s in density appearance checkpoints split models data; do \
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
 	$(AVOID) suite --from-run $(PAPER_DIR) --checkpoint $(SUITE_CHECKPOINT) --label quick_noswitch --out $(PAPER_DIR)/suite-test --no-progress
+	$(AVOID) ship $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(PAPER_DIR)'))[1])") --to models/paper_3dcnn.pt
 	$(AVOID) results --run $(PAPER_DIR) --out docs/RESULTS.md
 
 # The human path (configs/human.yaml): the person's stand-in, the gated human-like pilot, flies

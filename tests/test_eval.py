@@ -131,6 +131,11 @@ def test_reused_baseline_flights_give_the_same_bytes(data, tmp_path, monkeypatch
     with pytest.raises(AssertionError, match="flown again"):
         evaluate.run(other, ck, tmp_path / "other", clips_dir=tmp / "clips", world_sources=src, progress=False,
                      baseline_cache=cache)
+    # other code on the baselines' path (the simulator, the pilot, fly_baseline): flown anew too
+    monkeypatch.setattr(evaluate, "_baseline_code", lambda: "0" * 64)
+    with pytest.raises(AssertionError, match="flown again"):
+        evaluate.run(cfg, ck, tmp_path / "newcode", clips_dir=tmp / "clips", world_sources=src, progress=False,
+                     baseline_cache=cache)
 
 
 def test_cli_error_paths(data, tmp_path):

@@ -17,6 +17,14 @@ def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path):
     text = doc.read_text()
     assert "## 4. Harder than the paper: obstacle density" in text and "_Not run yet._" in text  # appearance was not run
     assert (tmp_path / "docs" / "images" / "results" / "study_split.png").is_file()
+    # the report writes nothing but itself and its pictures: shipping is avoid ship's alone
+    assert not (tmp_path / "models").exists() and "does not hold it yet" in text
+    final_ck = run / "dagger1" / "train" / "checkpoint.pt"
+    assert f"`avoid ship {final_ck} --to {tmp_path / 'models' / 'shipped.pt'}`" in text
+    results.ship_checkpoint(final_ck, tmp_path / "models" / "shipped.pt")
+    text = results.write(run, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "shipped.pt").read_text()
+    assert f"`{tmp_path / 'models' / 'shipped.pt'}` is it (sha256 " in text
+    assert "<!-- avoid:provenance run=" in text.splitlines()[0] and "this report was written at commit " in text
     shipped = load_checkpoint(tmp_path / "models" / "shipped.pt")  # checked against models/manifest.json beside it
     ck = load_checkpoint(run / "dagger1" / "train" / "checkpoint.pt")
     assert "optimizer_state" not in shipped and shipped["model_state"].keys() == ck["model_state"].keys()

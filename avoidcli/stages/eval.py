@@ -36,6 +36,7 @@ need no camera: they fly the same dynamics and geometry without rendering.
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing as mp
 import time
@@ -423,10 +424,11 @@ def baseline_key(name: str, world: World, cfg: Config) -> dict:
             "code_sha256": _baseline_code()}
 
 
+@functools.lru_cache(maxsize=1)
 def _baseline_code() -> str:
     import inspect
 
-    return json_digest([code_digest(*BASELINE_CODE), inspect.getsource(fly_baseline)])
+    return json_digest([code_digest(*BASELINE_CODE), inspect.getsource(_FLOWN_BY)])
 
 
 def cached_baseline(name: str, world: World, canonical: bool, cfg: Config, cache: Path | None) -> FlightRecord:
@@ -470,6 +472,9 @@ def fly_baseline(name: str, world: World, canonical: bool, cfg: Config) -> Fligh
         rec.xy.append((flight.pose.x_m, flight.pose.y_m))
     rec.outcome, rec.steps, rec.min_clearance_m = flight.outcome, flight.steps, flight.min_clearance_m
     return rec
+
+
+_FLOWN_BY = fly_baseline  # the function whose source is in the baselines' key (whatever the name is bound to later)
 
 
 # ----------------------------------------------------------------------- offline
