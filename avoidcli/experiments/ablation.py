@@ -52,18 +52,21 @@ reason, never dropped. Rows of the record whose lever the file no longer names a
 from __future__ import annotations
 
 import copy
+import datetime
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 from avoidcli.config import Config, ConfigError, apply_overrides, from_dict, load_config, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.formats.docblocks import provenance_line
 from avoidcli.formats.header import check_header
 from avoidcli.learn.models import write_ensemble
 from avoidcli.stages import suite as robustness
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
 from avoidcli.util.paths import REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE
-from avoidcli.util.provenance import code_provenance, describe_code
+from avoidcli.util.provenance import code_provenance, describe_code, refuse_dirty_docs
 from avoidcli.util.stats import format_group
 
 from . import pipeline
@@ -188,8 +191,6 @@ def _stale_reason(row: dict, config: dict, suite_sha: str) -> str | None:
 
 
 def _provenance(config: dict) -> dict:
-    import datetime
-
     return {"config": config, "config_sha256": reuse.json_digest(config), "code": code_provenance(),
             "code_sha256": reuse.code_digest(*PIPELINE_CODE),
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")}
@@ -214,9 +215,7 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
         if unknown:
             raise AvoidError(f"ablation --only: no lever '{sorted(unknown)[0]}' in {ab.path}")
     if out:
-        from .results import refuse_dirty
-
-        refuse_dirty(Path(out), allow_dirty)
+        refuse_dirty_docs(Path(out), allow_dirty)
     rows, not_run, scored = [], [], []
     finals: dict[str, Path] = {}
     recorded = load_record(ab)
@@ -256,8 +255,6 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
                 aside = run_dir.with_name(run_dir.name + ".replaced")
                 log(f"ablation: lever {lever.name}: its run in {run_dir} does not match the lever now ({why}); "
                     f"moved to {aside}, running it again")
-                import shutil
-
                 shutil.rmtree(aside, ignore_errors=True)
                 run_dir.rename(aside)
             log(f"ablation: lever {lever.name}: pipeline into {run_dir}")
@@ -371,8 +368,6 @@ def _row_commit(r: dict):
 
 
 def markdown(result: dict) -> str:
-    from avoidcli.formats.docblocks import provenance_line
-
     rows = result["rows"]
     base = next((r for r in rows if r["name"] == result["baseline"]), None)
     families = [f for f in (rows[0]["families"] if rows else {}) if f != "all"]

@@ -43,7 +43,7 @@ from avoidcli.util.paths import (
     TRAJECTORIES_PNG,
     WORLDS_DIR,
 )
-from avoidcli.util.provenance import code_provenance, describe_code, describe_machine, dirty_docs_refusal
+from avoidcli.util.provenance import code_provenance, describe_code, describe_machine, refuse_dirty_docs
 from avoidcli.util.stats import format_group
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
@@ -148,7 +148,7 @@ def write(run_dir: str | Path, out: str | Path, ship_to: str | Path = SHIPPED_CH
     number and sentence from the run's files. ``ship_to`` is where section 11 says to ship the
     final network (with ``avoid ship``); nothing is written there."""
     run_dir, out, ship_to = Path(run_dir), Path(out), Path(ship_to)
-    refuse_dirty(out, allow_dirty)
+    refuse_dirty_docs(out, allow_dirty)
     report = _load(run_dir / REPORT_JSON)
     if report is None:
         raise AvoidError(f"{run_dir / 'report.json'}: not found; run 'make paper' (avoid pipeline --config configs/paper.yaml) first")
@@ -466,7 +466,7 @@ def report_block(run_dir: Path, name: str) -> str:
 
 def write_block(target: Path, block: str, name: str = "robustness", allow_dirty: bool = False) -> Path:
     """``target`` with its block ``name`` (between its markers) replaced by ``block``."""
-    refuse_dirty(target, allow_dirty)
+    refuse_dirty_docs(target, allow_dirty)
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     text = target.read_text()
     if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
@@ -516,13 +516,6 @@ def _shipped_from(path: Path) -> str | None:
 
     ck = torch.load(path, map_location="cpu", weights_only=False)
     return ck.get("shipped_from", {}).get("sha256") if isinstance(ck, dict) else None
-
-
-def refuse_dirty(target: Path, allow_dirty: bool) -> None:
-    """Stop before writing a generated block into ``target`` from a modified tree (unless allowed)."""
-    refusal = dirty_docs_refusal(target, allow_dirty or bool(os.environ.get("ALLOW_DIRTY")))
-    if refusal:
-        raise AvoidError(refusal)
 
 
 def md_table(columns: list[str], rows: list[list]) -> str:

@@ -37,6 +37,7 @@ need no camera: they fly the same dynamics and geometry without rendering.
 from __future__ import annotations
 
 import functools
+import inspect
 import json
 import multiprocessing as mp
 import time
@@ -426,8 +427,6 @@ def baseline_key(name: str, world: World, cfg: Config) -> dict:
 
 @functools.lru_cache(maxsize=1)
 def _baseline_code() -> str:
-    import inspect
-
     return json_digest([code_digest(*BASELINE_CODE), inspect.getsource(_FLOWN_BY)])
 
 

@@ -7,6 +7,8 @@ import platform
 import subprocess
 from pathlib import Path
 
+from avoidcli.errors import AvoidError
+
 
 # tracked files that differ from the commit, the markdown docs aside (a block written into README.md
 # does not change the code that writes the next one)
@@ -91,3 +93,11 @@ def describe_machine(m: dict | None) -> str:
     gpu = f"GPU {m['gpu']}" if m.get("gpu") else "no GPU"
     isa = f" ({m['cpu_capability']})" if m.get("cpu_capability") else ""
     return f"{m['cpu']}{isa}, {m['cores']} CPU cores, {gpu}, torch {m['torch']}"
+
+
+def refuse_dirty_docs(target: Path, allow_dirty: bool = False) -> None:
+    """Stop before a generated block is written into ``target`` from a modified tree, unless
+    allowed (``allow_dirty``, or ALLOW_DIRTY=1 in the environment)."""
+    refusal = dirty_docs_refusal(target, allow_dirty or bool(os.environ.get("ALLOW_DIRTY")))
+    if refusal:
+        raise AvoidError(refusal)
