@@ -500,7 +500,7 @@ def _section_targets(d: SimpleNamespace) -> None:
 def _section_shipped(d: SimpleNamespace) -> None:
     """Section 11: the final checkpoint, and the command that ships it without its optimiser state."""
     ship_to, final, add = d.ship_to, d.final, d.add
-    ck = Path(final["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
+    ck = Path(d.show(final["eval_dir"])).parent / TRAIN_DIR / CHECKPOINT  # under the run folder as given here
     if ck.is_file():
         add("## 11. The shipped checkpoint\n")
         shipped = (f" `{ship_to}` is it (sha256 {sha256_file(ship_to)[:16]}...)." if ship_to.is_file()
