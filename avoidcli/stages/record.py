@@ -76,12 +76,12 @@ from avoidcli.util.fileio import (
     copy_file,
     remove_stale_temps,
     save_npz,
-    sha256_bytes,
     sha256_file,
     write_json,
     write_text,
 )
 from avoidcli.util.paths import MANIFEST, RESOLVED_CONFIG, episode_file
+from avoidcli.util.reuse import json_digest
 
 
 @dataclass
@@ -104,7 +104,7 @@ class EpisodeSpec:
             d["keys_sha256"] = sha256_file(self.keys_file)
         if self.pilot == "network":
             d["checkpoint_weights"] = _weights_of(self.config["record"]["checkpoint"])
-        return sha256_bytes(json.dumps(d, sort_keys=True).encode())
+        return json_digest(d)
 
 
 _WEIGHTS: dict[tuple, str] = {}

@@ -55,7 +55,7 @@ from avoidcli.formats.header import check_header
 from avoidcli.formats.world import NAME_CHARS, load_worlds
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import forensics, gen_world
-from avoidcli.util.fileio import loads_json, read_yaml, sha256_bytes, sha256_file, write_json, write_text
+from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
 from avoidcli.learn.hardware import resolve_device
 from avoidcli.util import reuse
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
@@ -170,7 +170,7 @@ def recipe(family: Family, split: str, suite: Suite, cfg: Config) -> dict:
 def family_worlds(family: Family, split: str, suite: Suite, cfg: Config, cache: Path) -> tuple[Path, dict]:
     """The family's world folder (generated unless cached) and its recipe.json content."""
     rec = recipe(family, split, suite, cfg)
-    digest = sha256_bytes(json.dumps(rec, sort_keys=True).encode())
+    digest = reuse.json_digest(rec)
     folder = cache / f"{family.name}-{split}-{digest[:16]}"
     done = folder / "recipe.json"
     if done.is_file():

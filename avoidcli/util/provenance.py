@@ -30,12 +30,6 @@ def code_provenance() -> dict:
         return {"commit": "unknown", "dirty": None}
 
 
-def code_version() -> str:
-    """The short commit of this code, for one-line messages (``describe_code`` says more)."""
-    p = code_provenance()
-    return p["commit"][:7] if p["commit"] != "unknown" else "unknown"
-
-
 def describe_code(code) -> str:
     """What made a result, in words: 'commit 9a0caf4', 'commit 9a0caf4 with uncommitted changes',
     or 'an unrecorded commit'. Takes the dict of ``code_provenance`` and the strings older
