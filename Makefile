@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench bench-docs worlds example-keys clean suite ablation robustness-docs
+.PHONY: docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench bench-docs worlds example-keys clean suite ablation robustness-docs machines
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -28,10 +28,12 @@ demo: setup
 CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- . ':(exclude)*.md' || { echo "make $@: the tree has uncommitted \
 changes (git status); commit them first, or ALLOW_DIRTY=1 make $@ to write blocks marked as from a modified tree" >&2; exit 1; }
 
-# The README's demo block (between its markers) from the run's report: nothing typed by hand.
+# The README's demo block (between its markers) from the run's report, and its picture of the final
+# network's flights: nothing typed by hand.
 demo-docs: setup
 	$(CLEAN_TREE)
 	$(AVOID) results --report $(RUN_DIR) --block demo --into README.md
+	cp "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval/trajectories.png" docs/images/quick_trajectories.png
 
 # Every generated block of the docs against git: a block whose run predates a change to the code its
 # numbers depend on must carry the mark 'From an older commit' (avoid docs-check --mark writes it).
@@ -65,6 +67,27 @@ human: setup
 	$(CLEAN_TREE)
 	$(AVOID) pipeline --config configs/human.yaml --set run_dir=$(HUMAN_DIR)
 	$(AVOID) results --report $(HUMAN_DIR) --block human --into docs/HUMAN.md
+
+# How much a run moves with the kernels: make demo's run (A) beside the same config run with the
+# kernels limited to another instruction set (B: SSE4.1, as another processor gives other kernels),
+# compared stage by stage (avoid manifest), and both final networks flown on the same MAPS fresh maps
+# (gen-world seed MAPS_SEED: reporting seeds, never chosen on); then the README's machines block.
+# Run make demo first. About 15 minutes on 2 cores.
+OTHER_KERNELS ?= ONEDNN_MAX_CPU_ISA=SSE41 ATEN_CPU_CAPABILITY=default
+MAPS ?= 100
+MAPS_SEED ?= 7000
+FINAL = $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(1)'))[1])")
+machines: setup
+	$(CLEAN_TREE)
+	env $(OTHER_KERNELS) $(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)-kernels --no-progress
+	$(AVOID) gen-world --kind test --count $(MAPS) --seed $(MAPS_SEED) --prefix maps --out $(RUN_DIR)-maps/worlds --no-progress
+	$(AVOID) eval --checkpoint $(call FINAL,$(RUN_DIR)) --worlds $(RUN_DIR)-maps/worlds --no-canonical --set eval.world_kind=any \
+	  --set eval.baselines=false --set eval.offline=false --set run_dir=$(RUN_DIR)-maps/a --no-progress
+	env $(OTHER_KERNELS) $(AVOID) eval --checkpoint $(call FINAL,$(RUN_DIR)-kernels) --worlds $(RUN_DIR)-maps/worlds --no-canonical \
+	  --set eval.world_kind=any --set eval.baselines=false --set eval.offline=false \
+	  --set run_dir=$(RUN_DIR)-maps/b --no-progress
+	$(AVOID) results --machines $(RUN_DIR) --machines $(RUN_DIR)-kernels --flights $(RUN_DIR)-maps/a/eval \
+	  --flights $(RUN_DIR)-maps/b/eval --into README.md
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
 stages: setup

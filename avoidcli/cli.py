@@ -812,7 +812,8 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
     "Examples:\n\n  avoid results --run runs/paper --out docs/RESULTS.md\n\n"
     "  avoid results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md\n\n"
     "  avoid results --report runs/human --block human --into docs/HUMAN.md\n\n"
-    "  avoid results --ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md"))
+    "  avoid results --ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md\n\n"
+    "  avoid results --machines runs/quick --machines runs/quick-sse41 --into README.md"))
 @handle_errors
 def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
                 out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
@@ -825,7 +826,13 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
                 ablation: Optional[Path] = typer.Option(
                     None, "--ablation", help="Only rewrite the ablation block (between its markers, inside the "
                     "robustness block) of each --into file from this table (docs/ABLATION.md)."),
-                block: str = typer.Option("report", "--block", help="With --report: the name of the block, marked NAME:begin and NAME:end in the file."),
+                machines: list[Path] = typer.Option(
+                    [], "--machines", help="Two pipeline runs of one config (twice: A, then B) made on two machines or "
+                    "instruction sets: rewrite the block --block (default machines) with their stage-by-stage comparison."),
+                flights: list[Path] = typer.Option(
+                    [], "--flights", help="With --machines: the eval folder of each run's final network on the same "
+                    "worlds (twice, A then B)."),
+                block: str = typer.Option("report", "--block", help="With --report or --machines: the name of the block, marked NAME:begin and NAME:end in the file."),
                 into: list[Path] = typer.Option([], "--into", help="With --robustness or --report: a markdown file holding the block."),
                 allow_dirty: bool = typer.Option(
                     False, "--allow-dirty", help="Write into a git work tree with uncommitted changes (also ALLOW_DIRTY=1); "
@@ -834,6 +841,16 @@ def results_cmd(run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="
     --robustness, the robustness block of the README and RESULTS.md from a suite report."""
     from avoidcli.experiments import results  # the command's stage (and its torch, pybullet) loads only when it runs
 
+    if machines:
+        if len(machines) != 2 or len(flights) not in (0, 2) or not into:
+            raise AvoidError("results --machines: give two runs (--machines A --machines B), optionally two eval folders "
+                             "(--flights EA --flights EB), and the files that hold the block (--into FILE)")
+        name = "machines" if block == "report" else block
+        for target in into:
+            results.write_block(target, results.machines_block(*machines, *(flights or (None, None)), name=name), name,
+                                allow_dirty)
+            console.print(f"wrote the {name} block of {target}")
+        return
     if report_run is not None:
         if not into:
             raise AvoidError("results --report: name the files that hold the block with --into FILE (repeatable)")

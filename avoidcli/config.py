@@ -327,18 +327,23 @@ class TrainConfig:
     """`avoid train`: imitation by cross-entropy on the clips of preprocess's train split."""
 
     seed: int = 0  # weights, batch order and augmentation all follow from it
-    epochs: int = 8  # passes over the training clips
+    epochs: int = 4  # passes over the training clips (4 with the cosine schedule: the 8 of constant lr took twice
+    # the time for no better final network on the validation worlds; README, 'Choosing the quick schedule')
     batch_size: int = 64  # clips per training step
     lr: float = 0.001  # Adam, as in the paper
+    lr_schedule: Literal["constant", "cosine"] = "cosine"  # 'cosine': from lr down to 0 over each training run (each
+    # DAgger round its own); 'constant': lr throughout, as the paper (configs/paper.yaml keeps it)
     weight_decay: float = 0.0  # Adam's L2 weight decay (the paper uses none)
     class_weights: Literal["none", "balanced"] = "balanced"  # 'balanced': loss weights ~ 1 / class frequency
     flip_augment: bool = True  # mirror half the clips left-right and swap left/right labels
     photometric: PhotometricConfig = field(default_factory=PhotometricConfig)  # brightness, contrast, gamma, noise, blur
-    eval_every: int = 0  # steps between test-split evaluations (metric lines); 0 = ten per run
+    eval_every: int = 0  # steps between test-split evaluations (metric lines); 0 = five per run
     eval_clips: int = 1000  # test clips per evaluation during training (0 = all); the last uses all
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:1', ...
     threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
-    precision: Literal["auto", "fp32", "bf16"] = "auto"  # 'auto': bf16 autocast where the CPU has it natively, on CUDA
+    precision: Literal["auto", "fp32", "bf16"] = "fp32"  # 'fp32' on every machine, so that two processors train
+    # the same precision (bf16 where AMX has it gave other networks than fp32 elsewhere: issue 26); 'auto': bf16
+    # autocast where the CPU has it natively (AMX, AVX512-BF16) and on CUDA, fp32 elsewhere; 'bf16': always
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
     first_conv_fp32: bool = True  # under bf16/fp16 autocast, the 3D-CNN's first convolution (one input channel)
     # runs in fp32: low precision gains nothing there, and on CPU its backward pays a reorder of the largest
@@ -380,6 +385,8 @@ class EvalConfig:
     # 23 worlds (benchmarks/probe_eval_workers.py): 20.9 s in-process, 13.3 s with 2, 12.3 s with 3, 12.5 s with 4
     baselines: bool = True  # also fly always-straight and the scripted pilot on the same worlds
     offline: bool = True  # accuracy and confusion matrix on preprocess's splits
+    offline_train_clips: int = 4096  # the train split's accuracy from a seeded sample of this many clips (0 = all;
+    # the test split is always whole): DAgger's aggregated train splits reach 20,000+ clips, a fifth of an eval
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:N'
     threads: int = 0  # intra-op CPU threads of a network flown in this process: 0 = torch's default (all
     # cores) with workers = 1, one thread beside worker processes (they render on the other cores);
@@ -388,6 +395,7 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         _check(self.fresh_count >= 0 and self.fresh_seed >= 0, "eval.fresh_count/fresh_seed", "must be >= 0")
+        _check(self.offline_train_clips >= 0, "eval.offline_train_clips", "must be >= 0 (0: the whole train split)")
         _check(self.batch_size >= 1 and self.workers >= 1, "eval.batch_size/workers", "must be >= 1")
         _check(self.threads >= 0, "eval.threads", "must be >= 0")
 
@@ -397,12 +405,13 @@ class EvalConfig:
 class DaggerConfig:
     """DAgger rounds: the network flies (mixed with the pilot), the scripted pilot labels."""
 
-    rounds: int = 3  # DAgger rounds on top of the noise variant (4 until density_first_conv_fp32_rounds3)
+    rounds: int = 2  # DAgger rounds on top of the noise variant (3 before the cosine schedule; 4 before
+    # density_first_conv_fp32_rounds3)
     episodes: int = 24  # new episodes per round
     beta: float = 0.5  # chance per tick that the pilot's command is flown in round 1 ...
     beta_decay: float = 0.5  # ... multiplied by this each further round
-    epochs: int = 2  # training epochs per round, warm-started from the previous round (2, not 3: the
-    # same validation suite score, 148/155, with a third less training; docs/ABLATION.md, density_dagger_epochs2)
+    epochs: int = 1  # training epochs per round, warm-started from the previous round (1 with the cosine schedule;
+    # 2, not 3, before it: the same validation suite score, 148/155; docs/ABLATION.md, density_dagger_epochs2)
     validation_worlds: int = 0  # > 0: every round is also flown on this many validation corridors (gen-world
     # test kind, from validation_seed: never the test worlds), and the best round by validation success is kept
     validation_seed: int = 9000  # gen-world seed of the validation corridors (the test worlds' seeds differ)

@@ -11,17 +11,23 @@ import os
 import sys
 from pathlib import Path
 
-from avoidcli.experiments.results import write_block
-from avoidcli.formats.docblocks import dirty_note, provenance_line
-from avoidcli.util.provenance import describe_code, dirty_docs_refusal
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import describe  # noqa: E402
+
+from avoidcli.experiments.results import write_block  # noqa: E402
+from avoidcli.formats.docblocks import dirty_note, provenance_line  # noqa: E402
+from avoidcli.util.provenance import describe_code, dirty_docs_refusal  # noqa: E402
 
 
 def table(data: dict) -> str:
     m = data["machine"]
     code = m.get("code", m.get("commit"))  # bench.json before provenance kept a string 'commit'
     note = dirty_note(code)
+    # bench.json files before the instruction sets were recorded name the processor only
+    where = describe(m) if m.get("onednn_isa") else f"{m['cpus']} CPUs, {m['processor'] or m['platform']}"
     lines = [provenance_line(code),
-             f"One run of `make bench` ({describe_code(code)}; {m['cpus']} CPUs, {m['processor'] or m['platform']}):",
+             f"One run of `make bench` ({describe_code(code)}; on {where}):",
              *([note] if note else []), "", "| figure | value | baseline (same run) | ratio | target |", "|---|---|---|---|---|"]
     for r in data["rows"]:
         met = {True: "", False: " (not met)", None: ""}[r["passed"]]

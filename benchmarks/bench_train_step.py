@@ -1,19 +1,25 @@
 """The training step of `avoid train` against the step of issue 17's day, on the same clips.
 
-Both run the default 3D-CNN at the quick config's batch (64) in bf16 autocast, channels-last,
-on every core, the batches gathered from the memory-mapped clips as train.run gathers them;
-ours with the built-in train config's first_conv_fp32.
+Both run the default 3D-CNN at the quick config's batch (64), channels-last, on every core, the
+batches gathered from the memory-mapped clips as train.run gathers them, in the precision the
+built-in train.precision resolves to on this machine (fp32; bf16 autocast only where it is asked
+for and the CPU has it natively: bfloat16 emulated on AVX2 is 10-15x slower), with its first_conv_fp32.
 The step of issue 17's day is rebuilt here: each ReLU before its 2x2x2 pool (the paper's
 order, which the network has since swapped for the equal pool-then-ReLU) and glibc's default
 allocator (before ``keep_freed_buffers``). An allocator setting lasts for a process's life, so
 each side is timed in a fresh interpreter, twice, alternately; a side's figure is its faster run.
 
-Run alone: .venv/bin/python benchmarks/bench_train_step.py
+Two rows: the processor's own instruction set, and the instruction set limited to AVX2
+(ONEDNN_MAX_CPU_ISA=AVX2, ATEN_CPU_CAPABILITY=avx2: the kernels an AVX2-only processor such as
+AMD Zen 3 gets, at this processor's clock). On an AVX2-only machine the two are the same kernels.
+
+Run alone: .venv/bin/python benchmarks/bench_train_step.py [--quick]
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -38,15 +44,16 @@ def relu_before_pool(model):
     return model
 
 
-def time_steps(clips_dir: str, side: str, steps: int) -> float:
-    """Milliseconds per training step (data gather to optimiser step) of ``side``: 'ours' or 'day'."""
+def time_steps(clips_dir: str, side: str, steps: int) -> dict:
+    """Milliseconds per training step (data gather to optimiser step) of ``side`` ('ours' or 'day'),
+    with the precision it ran in and the instruction set oneDNN used."""
     import torch
     import torch.nn.functional as F
 
     from avoidcli.config import Config
     from avoidcli.formats.clips import ClipData
     from avoidcli.learn.batches import Batches
-    from avoidcli.learn.hardware import keep_freed_buffers
+    from avoidcli.learn.hardware import autocast_dtype, keep_freed_buffers
     from avoidcli.learn.models import Conv3d, Paper3DCNN, normalise
 
     if side == "ours":
@@ -61,44 +68,59 @@ def time_steps(clips_dir: str, side: str, steps: int) -> float:
     model = model.to(memory_format=torch.channels_last_3d)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     batches = Batches(data, 0, 64, True)
+    amp = autocast_dtype(Config().train.precision, torch.device("cpu"))
     warm = 15  # oneDNN picks and caches its kernels in the first steps
     for step in range(warm + steps):
         if step == warm:
             t = time.perf_counter()
         x, y = batches.batch(step)
         x = normalise(x, 128.0, 50.0).contiguous(memory_format=torch.channels_last_3d)
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with torch.autocast("cpu", dtype=amp or torch.float32, enabled=amp is not None):
             loss = F.cross_entropy(model(x).float(), y)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-    return (time.perf_counter() - t) / steps * 1e3
+    from avoidcli.learn.hardware import numerics, precision_name
+
+    n = numerics("cpu", precision_name(amp))
+    return {"ms": (time.perf_counter() - t) / steps * 1e3, "precision": n["precision"], "isa": n["onednn_isa"]}
+
+
+# the environment that limits the kernels to AVX2 (oneDNN's convolutions, ATen's vectorised loops)
+AVX2_ONLY = {"ONEDNN_MAX_CPU_ISA": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}
 
 
 def run(quick: bool = False) -> list:
     from fixtures import clip_data
 
-    steps = 100 if quick else 250
+    steps = 60 if quick else 150
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         _, clips_dir = clip_data(Path(tmp), 8)
-        ms: dict[str, list[float]] = {"day": [], "ours": []}
-        for _ in range(2):
-            for side in ("day", "ours"):
-                out = subprocess.run([sys.executable, __file__, "--side", side, "--clips", str(clips_dir),
-                                      "--steps", str(steps)], check=True, capture_output=True, text=True).stdout
-                ms[side].append(json.loads(out.strip().splitlines()[-1])["ms"])
-    day, ours = min(ms["day"]), min(ms["ours"])
-    return [make_row("train step, steps/s (bf16, batch 64, channels-last; runs in ms: "
-                     f"ours {', '.join(f'{m:.1f}' for m in ms['ours'])}, day {', '.join(f'{m:.1f}' for m in ms['day'])})",
-                     1e3 / ours, "the step of issue 17's day (ReLU before pool, default allocator)", 1e3 / day,
-                     "steps/s", ">= 2.0")]
+        for label, env in (("native instruction set", {}), ("instruction set limited to AVX2", AVX2_ONLY)):
+            ms: dict[str, list[float]] = {"day": [], "ours": []}
+            for _ in range(2):
+                for side in ("day", "ours"):
+                    out = subprocess.run([sys.executable, __file__, "--side", side, "--clips", str(clips_dir),
+                                          "--steps", str(steps)], check=True, capture_output=True, text=True,
+                                         env={**os.environ, **env}).stdout
+                    got = json.loads(out.strip().splitlines()[-1])
+                    ms[side].append(got["ms"])
+            day, ours = min(ms["day"]), min(ms["ours"])
+            # the bar: 2x was set for bf16 on AMX (issue 17); an fp32 step keeps the pool-order and allocator gains only
+            rows.append(make_row(f"train step, steps/s ({got['precision']}, batch 64, channels-last; {label}: oneDNN "
+                                 f"{got['isa']}; runs in ms: ours {', '.join(f'{m:.1f}' for m in ms['ours'])}, "
+                                 f"day {', '.join(f'{m:.1f}' for m in ms['day'])})",
+                                 1e3 / ours, "the step of issue 17's day (ReLU before pool, default allocator)", 1e3 / day,
+                                 "steps/s", ">= 2.0" if got["precision"] != "fp32" else ">= 1.1"))
+    return rows
 
 
 if __name__ == "__main__":
     if "--side" in sys.argv:
         args = dict(zip(sys.argv[1::2], sys.argv[2::2]))
-        print(json.dumps({"ms": time_steps(args["--clips"], args["--side"], int(args["--steps"]))}))
+        print(json.dumps(time_steps(args["--clips"], args["--side"], int(args["--steps"]))))
     else:
         from common import print_table
 
-        print_table(run())
+        print_table(run(quick="--quick" in sys.argv))

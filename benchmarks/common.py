@@ -41,11 +41,27 @@ def timer() -> float:
 
 
 def machine() -> dict:
-    from avoidcli.util.provenance import code_provenance, machine_info
+    from avoidcli.learn.hardware import machine_info
+    from avoidcli.util.provenance import code_provenance
 
     m = machine_info()
-    return {"platform": platform.platform(), "processor": m["cpu"], "cpus": os.cpu_count(),
+    return {"platform": platform.platform(), "processor": m["cpu"], "cpu_id": m["cpu_id"], "cpu_isa": m["cpu_isa"],
+            "aten_isa": m["cpu_capability"], "onednn_isa": m["onednn_isa"], "threads": m["threads"],
+            **({"pins": m["pins"]} if m.get("pins") else {}), "cpus": os.cpu_count(),
             "python": platform.python_version(), "torch": m["torch"], "code": code_provenance()}
+
+
+def describe(m: dict) -> str:
+    """The benchmark machine in one line: processor, its numbers, and the kernels' instruction sets."""
+    return (f"{m['processor']} ({m.get('cpu_id') or '?'}), {m['cpus']} cores; kernels: ATen {m.get('aten_isa')}, "
+            f"oneDNN {m.get('onednn_isa')}, {m.get('threads')} threads; torch {m['torch']}")
+
+
+def row_line(r: Row) -> str:
+    """One finished row, printed as it comes (the table follows at the end)."""
+    ok = {True: "ok", False: "NOT MET", None: "-"}[r.passed]
+    return (f"  {r.figure}: {r.value:,.1f} {r.unit} against {r.baseline_name} {r.baseline:,.1f} {r.unit}: "
+            f"ratio {r.ratio:.2f} (target {r.target or '-'}: {ok})")
 
 
 def write_results(rows: list[Row], path: Path) -> None:
@@ -56,11 +72,12 @@ def write_results(rows: list[Row], path: Path) -> None:
     os.replace(tmp, path)
 
 
-def print_table(rows: list[Row]) -> None:
+def print_table(rows: list[Row], machine_line: str | None = None) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title="avoid benchmarks (ratios against baselines measured in the same run)", title_justify="left")
+    title = "avoid benchmarks (ratios against baselines measured in the same run)"
+    t = Table(title=title + (f"\non {machine_line}" if machine_line else ""), title_justify="left")
     for c in ("figure", "value", "baseline", "ratio", "target", "ok"):
         t.add_column(c, justify="left" if c in ("figure", "baseline") else "right")
     for r in rows:

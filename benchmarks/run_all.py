@@ -16,7 +16,7 @@ import bench_record  # noqa: E402
 import bench_render  # noqa: E402
 import bench_train  # noqa: E402
 import bench_train_step  # noqa: E402
-from common import print_table, write_results  # noqa: E402
+from common import describe, machine, print_table, row_line, write_results  # noqa: E402
 
 BENCHES = [bench_record, bench_render, bench_preprocess, bench_train, bench_train_step, bench_eval, bench_baselines, bench_memory]
 
@@ -25,9 +25,16 @@ def main() -> int:
     quick = "--quick" in sys.argv
     rows = []
     t0 = time.perf_counter()
+    where = describe(machine())
+    print(f"benchmarks on {where}{' (--quick sizes)' if quick else ''}; each row as it finishes:", flush=True)
     for b in BENCHES:
-        rows += b.run(quick=quick)
-    print_table(rows)
+        t = time.perf_counter()
+        got = b.run(quick=quick)
+        print(f"{b.__name__} ({time.perf_counter() - t:.0f} s):", flush=True)
+        for r in got:
+            print(row_line(r), flush=True)
+        rows += got
+    print_table(rows, where)
     out = Path("bench-results") / "bench.json"
     write_results(rows, out)
     print(f"benchmarks took {time.perf_counter() - t0:.0f} s")

@@ -19,6 +19,8 @@ preprocess:
 pipeline:
   labeller: human
 train:
+  epochs: 8             # as docs/HUMAN.md's run trained (the quick default before it became 4)
+  lr_schedule: constant  # as docs/HUMAN.md's run trained (before the quick default became cosine)
   first_conv_fp32: false # as docs/HUMAN.md's run trained (the quick default before it became true)
 dagger:
   rounds: 4              # as docs/HUMAN.md's run (the quick default before it became 3)

@@ -15,6 +15,7 @@ preprocess:
   test_fraction: 0.3     # the paper's 7:3
 train:
   epochs: 8
+  lr_schedule: constant # the paper's Adam at a fixed lr (the quick default became cosine)
   batch_size: 128
   keep_checkpoints: true # offline accuracy against closed-loop success, per checkpoint (docs/RESULTS.md)
 dagger:

@@ -1,4 +1,4 @@
-# The quick config: the whole pipeline (avoid pipeline / make demo) in about 6 minutes on 2 CPU
+# The quick config: the whole pipeline (avoid pipeline / make demo) in about 5 minutes on 2 CPU
 # cores. These are the built-in defaults (tests/test_config.py keeps them equal); print them with
 # `avoid config`. Every field is documented in avoidcli/config.py.
 run_dir: runs/quick
@@ -131,9 +131,10 @@ model:
   init_std: 0.0
 train:
   seed: 0
-  epochs: 8
+  epochs: 4
   batch_size: 64
   lr: 0.001
+  lr_schedule: cosine
   weight_decay: 0.0
   class_weights: balanced
   flip_augment: true
@@ -141,7 +142,7 @@ train:
   eval_clips: 1000
   device: auto
   threads: 0
-  precision: auto
+  precision: fp32
   channels_last: true
   first_conv_fp32: true
   init_from: ''
@@ -157,15 +158,16 @@ eval:
   workers: 3
   baselines: true
   offline: true
+  offline_train_clips: 4096
   device: auto
   threads: 0
   video_worlds: []
 dagger:
-  rounds: 3
+  rounds: 2
   episodes: 24
   beta: 0.5
   beta_decay: 0.5
-  epochs: 2
+  epochs: 1
 pipeline:
   noise:
     burst_prob: 0.04

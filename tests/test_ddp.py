@@ -86,7 +86,7 @@ def _free_port() -> int:
 
 def test_two_ranks_take_the_one_process_step_with_the_default_config(clips_dir, tmp_path):
     cfg = tiny_config(tmp_path, *SMALL)
-    assert cfg.train.class_weights == "balanced" and cfg.train.flip_augment and cfg.train.precision == "auto"
+    assert cfg.train.class_weights == "balanced" and cfg.train.flip_augment and cfg.train.precision == "fp32"
     r = train.run(cfg, clips_dir, tmp_path / "one", progress=False, max_steps=1)
     mp.spawn(_rank, (_free_port(), clips_dir, tmp_path, (), 1), nprocs=2)
     gap, one, two = _gap(tmp_path / "one", tmp_path / "two", cfg)

@@ -39,7 +39,8 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
     import yaml
 
     from avoidcli.experiments import results
-    from avoidcli.util.provenance import describe_machine, machine_info
+    from avoidcli.learn.hardware import machine_info
+    from avoidcli.util.provenance import describe_machine
 
     assert f"Machine (from `report.json`): {describe_machine(machine_info())}." in text
     assert "training density: 2 per 100 m²" in text and "at 15 fps" in text
@@ -75,7 +76,7 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
         d["preprocess"]["clip_length"] = 8
     text = regenerate(split=set_split(0.50, 0.90), report=machine, config=config)
     assert "The split by clip reads +40.0 points" in text and "outside that spread" in text and "overstates" in text
-    assert "Test CPU 9000, 64 CPU cores, GPU Test GPU, torch 9.9" in text and "on 64 cores | not on 2 cores" in text
+    assert "Test CPU 9000, 64 CPU cores; GPU Test GPU; torch 9.9" in text and "on 64 cores | not on 2 cores" in text
     assert "training density: 3.5 per 100 m²" in text and "at 30 fps" in text
     text = regenerate(split=set_split(0.80, 0.81))
     assert "The split by clip reads +1.0 points" in text and "The gap is inside that spread" in text
@@ -98,3 +99,31 @@ def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(
     assert out.endswith("<!-- ablation:end -->\n<!-- robustness:end -->\nafter\n")
     results.write_block(readme, results.ablation_block(table), "ablation")
     assert readme.read_text() == out  # the same table, the same file
+
+
+def test_the_machines_block_compares_two_runs_stage_by_stage(tiny_pipeline, tmp_path):
+    """Issue 26: a run beside another made elsewhere (here a copy whose machine differs and whose first
+    checkpoint was trained otherwise): each stage's artifacts, how many differ and the first difference,
+    and the final networks' flights; the block written between its markers."""
+    _, shared, _ = tiny_pipeline
+    a, b = tmp_path / "a", tmp_path / "b"
+    shutil.copytree(shared, a)
+    shutil.copytree(shared, b)
+    report = json.loads((b / "report.json").read_text())
+    report["machine"] = {**report["machine"], "cpu": "Other CPU", "pins": {"ONEDNN_MAX_CPU_ISA": "SSE41"}}
+    (b / "report.json").write_text(json.dumps(report))
+    metrics = b / "bc" / "train" / "metrics.jsonl"
+    metrics.write_text(metrics.read_text().replace('"train/loss": ', '"train/loss": 1', 1))
+    doc = tmp_path / "README.md"
+    doc.write_text("intro\n<!-- machines:begin -->\nold\n<!-- machines:end -->\nafter\n")
+    block = results.machines_block(a, b, a / "dagger1" / "eval", b / "dagger1" / "eval")
+    results.write_block(doc, block, "machines", allow_dirty=True)
+    text = doc.read_text()
+    assert text.startswith("intro\n<!-- machines:begin -->\n<!-- avoid:provenance run=") and text.endswith("<!-- machines:end -->\nafter\n")
+    assert "Other CPU" in text and "ONEDNN_MAX_CPU_ISA=SSE41" in text
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    # the metrics file, and the train manifest that holds its hash
+    assert rows["bc/train"].split(" | ")[2] == "2" and "`metrics.jsonl`" in rows["bc/train"]
+    assert rows["bc/demos"].split(" | ")[2] == "0" and rows["worlds"].split(" | ")[2] == "0"
+    final = report["final"]
+    assert f"| A | {final['variant']} |" in text and f"| B | {final['variant']} |" in text

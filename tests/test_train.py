@@ -178,3 +178,50 @@ def test_tensorboard_logs_every_metrics_line_under_namespaced_tags_and_changes_n
     from avoidcli.stages.manifest import artifacts
 
     assert not [p for p in artifacts(tmp_path / "tb") if "tensorboard" in p.parts]
+
+
+def test_checkpoint_manifest_and_eval_say_where_and_in_what_precision_they_ran(data, tmp_path):
+    """Issue 26: the resolved precision (train.precision), the CPU and the instruction sets the kernels
+    used are recorded beside the weights, the train manifest and eval's summary."""
+    from avoidcli.learn.hardware import cpu_identity, onednn_isa
+    from avoidcli.stages import eval as evaluate
+
+    cfg, tmp = data
+    ck = load_checkpoint(tmp / "train" / "checkpoint.pt")
+    compute = ck["compute"]
+    assert compute["device"] == "cpu" and compute["precision"] == "fp32"  # the built-in train.precision
+    assert compute["aten_isa"] == torch.backends.cpu.get_cpu_capability()
+    assert compute["onednn_isa"] == onednn_isa() and compute["onednn_isa"] not in ("", "unknown")
+    assert compute["cpu_model"] == cpu_identity()["model"] and compute["threads"] == 1  # TINY_TRAIN's train.threads
+    manifest = json.loads((tmp / "train" / "manifest.json").read_text())
+    assert manifest["compute"] == compute
+    summary = evaluate.run(cfg, tmp / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")],
+                           progress=False)
+    assert summary["compute"]["precision"] == "fp32" and summary["compute"]["onednn_isa"] == compute["onednn_isa"]
+
+
+def test_cosine_schedule_runs_from_lr_to_zero_and_trains_other_weights_than_constant_lr(data, tmp_path):
+    cfg, tmp = data
+    at = train.lr_schedule(0.001, "cosine", 100)
+    assert at(0) == pytest.approx(0.001) and at(50) == pytest.approx(0.0005) and at(100) == pytest.approx(0.0, abs=1e-12)
+    assert all(at(k) > at(k + 1) for k in range(100))
+    assert train.lr_schedule(0.001, "constant", 100) is None
+    # the built-in default (the data fixture trained with it) against the paper's constant lr: other weights
+    assert cfg.train.lr_schedule == "cosine"
+    constant = cfg.__class__(**{**cfg.__dict__, "train": cfg.train.__class__(**{**cfg.train.__dict__, "lr_schedule": "constant"})})
+    train.run(constant, tmp / "clips", tmp_path / "constant", progress=False)
+    a = load_checkpoint(tmp / "train" / "checkpoint.pt")["weights_sha256"]
+    assert load_checkpoint(tmp_path / "constant" / "checkpoint.pt")["weights_sha256"] != a
+
+
+def test_offline_train_accuracy_from_a_seeded_sample_names_the_split_it_came_from(data):
+    from avoidcli.stages import eval as evaluate
+
+    _, tmp = data
+    whole = evaluate.offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu")
+    n = whole["train"]["clips"]
+    sampled = evaluate.offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu", train_sample=n // 2)
+    assert "sampled_from" not in whole["train"] and sampled["train"]["clips"] == n // 2
+    assert sampled["train"]["sampled_from"] == n and sampled["test"] == whole["test"]  # the test split stays whole
+    again = evaluate.offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu", train_sample=n // 2)
+    assert again == sampled

@@ -28,6 +28,7 @@ RESULT_CODE = ("avoidcli/sim", "avoidcli/learn", "avoidcli/config.py", "avoidcli
 # block name -> (what else it depends on, the command that writes it anew)
 DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "demo": (("configs/quick.yaml",), "make demo && make demo-docs"),
+    "machines": (("configs/quick.yaml", "Makefile"), "make demo && make machines"),
     "paper-now": (("configs/paper.yaml",), "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
                                            "then avoid results --report runs/paper-new --block paper-now --into README.md"),
     "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human"),

@@ -33,7 +33,9 @@ import time
 from pathlib import Path
 
 from avoidcli.config import Config, dump_config
+from avoidcli.formats.checkpoint import TRAIN_MANIFEST
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.learn.hardware import machine_info
 from avoidcli.stages import dagger, gen_world, record, train
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import manifest as repro
@@ -52,20 +54,24 @@ from avoidcli.util.paths import (
     TRAIN_DIR,
     WORLDS_DIR,
 )
-from avoidcli.util.provenance import code_provenance, machine_info
+from avoidcli.util.provenance import code_provenance
 from avoidcli.util.stats import format_group
 
 
 def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None) -> dict:
     pol = summary["policies"]["network"]
     off = summary.get("offline") or {}
+    # the precision the variant's network trained in (train.precision 'auto' resolved), from its train manifest
+    manifest = Path(summary.get("_dir", "")).parent / TRAIN_DIR / TRAIN_MANIFEST
+    compute = loads_json(manifest.read_text(), manifest).get("compute") or {} if manifest.is_file() else {}
     return {
         "variant": name, "train_clips": clips_meta["counts"]["train"]["clips"],
         "episodes": clips_meta["counts"]["train"]["episodes"] + clips_meta["counts"]["test"]["episodes"],
         "test_acc": off.get("test", {}).get("accuracy"), "train_acc": off.get("train", {}).get("accuracy"),
+        **({"train_acc_sample": off["train"]["clips"]} if "sampled_from" in off.get("train", {}) else {}),
         "unseen": pol.get("unseen"), "canonical": pol.get("canonical"), "all": pol.get("all"),
         "elapsed_s": round(elapsed_s, 1), "stages_s": {k: round(v, 1) for k, v in (stages_s or {}).items()},
-        "eval_dir": summary.get("_dir", ""),
+        "eval_dir": summary.get("_dir", ""), "precision": compute.get("precision"),
     }
 
 
@@ -218,6 +224,10 @@ def report_markdown(report: dict) -> str:
         lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
                      f"| {pct(r.get('train_acc'))} | {format_group(r['unseen'])} | {format_group(r['canonical'])} |"
                      + (f" {format_group(r.get('validation'))} |" if validation else ""))
+    samples = sorted({r["train_acc_sample"] for r in report["rows"] if r.get("train_acc_sample")})
+    if samples:
+        lines += ["", f"Offline train accuracy: on a seeded sample of {', '.join(map(str, samples))} of each larger "
+                  "train split (eval.offline_train_clips); the test accuracy on the whole test split."]
     if any("attention" in r for r in report["rows"]):
         lines += ["", "What each variant cost the person (here the stand-in, flying in real time): flights, minutes of "
                   "flight watched, ticks at the keys, ticks in control, takeovers:", "",

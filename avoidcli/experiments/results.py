@@ -24,6 +24,7 @@ from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, T
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
+from avoidcli.stages import manifest as repro
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.util.fileio import loads_json, sha256_file, torch_bytes, write_bytes, write_json, write_text
 from avoidcli.util.paths import (
@@ -457,11 +458,67 @@ def report_block(run_dir: Path, name: str) -> str:
     config = run_dir / RESOLVED_CONFIG
     text = report_markdown(report)
     note = dirty_note(report.get("code"))
+    precisions = sorted({r["precision"] for r in report["rows"] if r.get("precision")})
+    trained = f"; trained in {', '.join(precisions)}" if precisions else ""
     return "\n".join([f"<!-- {name}:begin -->", provenance_line(report.get("code")),
                       f"From `{run_dir / REPORT_JSON}` (`avoid pipeline --config {config}`, the run's resolved config; "
-                      f"{describe_code(report.get('code'))}; machine: {describe_machine(report.get('machine'))}):"
+                      f"{describe_code(report.get('code'))}; machine: {describe_machine(report.get('machine'))}{trained}):"
                       + (f" {note}" if note else ""), "",
                       text.rstrip("\n"), f"<!-- {name}:end -->"]) + "\n"
+
+
+def _artifact_group(name: str) -> str:
+    """The stage an artifact of a run folder belongs to: 'worlds', 'bc/demos', 'dagger2/train', 'baselines',
+    or '(run)' for the run's own report and config."""
+    parts = name.split("/")
+    if len(parts) == 1:
+        return "(run)"
+    return parts[0] if parts[0] in ("worlds", "baselines") or len(parts) == 2 else f"{parts[0]}/{parts[1]}"
+
+
+def machines_block(run_a: Path, run_b: Path, flights_a: Path | None = None, flights_b: Path | None = None,
+                   name: str = "machines") -> str:
+    """Two runs of one config on two machines (or two instruction sets), compared stage by stage with
+    ``avoid manifest A --compare B``; with ``flights_a`` and ``flights_b`` (eval folders of each run's
+    final network on the same worlds), their success beside each other. The block ``name``."""
+    reports = []
+    for run in (run_a, run_b):
+        report = _load(run / REPORT_JSON)
+        if report is None:
+            raise AvoidError(f"{run / REPORT_JSON}: not found; run the pipeline into {run} first")
+        reports.append(report)
+    compared = repro.compare(run_a, run_b)
+    groups: dict[str, list] = {}  # stage -> [artifacts, differing, the first difference in the order A wrote them]
+    for artifact in repro.artifacts(run_a):
+        groups.setdefault(_artifact_group(str(artifact.relative_to(run_a))), [0, 0, None])[0] += 1
+    for d in compared["differences"]:
+        row = groups.setdefault(_artifact_group(d["artifact"]), [0, 0, None])
+        row[1] += 1
+        row[2] = row[2] or f"`{d['artifact'].split('/')[-1]}`: {d['what']}"
+    lines = [f"<!-- {name}:begin -->", provenance_line(reports[0].get("code")),
+             f"The same config run twice (`{run_a}`, `{run_b}`), then `avoid manifest {run_a} --compare {run_b}`, "
+             "stage by stage:", "",
+             f"- A: {describe_machine(reports[0].get('machine'))} ({describe_code(reports[0].get('code'))})",
+             f"- B: {describe_machine(reports[1].get('machine'))} ({describe_code(reports[1].get('code'))})", "",
+             "| stage | artifacts | differ | first difference |", "|---|---|---|---|"]
+    lines += [f"| {g} | {n} | {d} | {first or '-'} |" for g, (n, d, first) in groups.items()]
+    finals = [r["final"] for r in reports]
+    lines += ["", "| run | final network | unseen worlds | canonical maps |" + (" many-world flights |" if flights_a else ""),
+              "|---|---|---|---|" + ("---|" if flights_a else "")]
+    for label, report, final, flights in (("A", reports[0], finals[0], flights_a), ("B", reports[1], finals[1], flights_b)):
+        extra = ""
+        if flights is not None:
+            summary = _load(flights / SUMMARY)
+            if summary is None:
+                raise AvoidError(f"{flights / SUMMARY}: not found; fly the final network there with 'avoid eval'")
+            group = summary["policies"]["network"]["all"]
+            extra = f" {format_group(group)} |"
+        lines.append(f"| {label} | {final['variant']} | {format_group(final.get('unseen'))} | "
+                     f"{format_group(final.get('canonical'))} |{extra}")
+    if flights_a is not None:
+        lines += ["", f"Many-world flights: each final network in `{flights_a}` and `{flights_b}` (`avoid eval`), "
+                  "the same worlds for both."]
+    return "\n".join(lines) + f"\n<!-- {name}:end -->\n"
 
 
 def write_block(target: Path, block: str, name: str = "robustness", allow_dirty: bool = False) -> Path:

@@ -1,12 +1,19 @@
-"""Where and in what precision the network runs: device choice and autocast."""
+"""Where and in what precision the network runs: device choice and autocast; and what decides a
+network's bits on this machine (``numerics``, ``machine_info``), recorded beside every result."""
 
 from __future__ import annotations
 
 import ctypes
+import functools
+import os
+import platform
+import re
 import sys
+import tempfile
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 
 from avoidcli.errors import AvoidError
 
@@ -67,3 +74,112 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
     if precision == "bf16" or cpu_has_native_bf16():
         return torch.bfloat16
     return None  # 'auto' on a CPU without native bf16: fp32 is faster there
+
+
+# ------------------------------------------------------------- what decided the bits
+# The environment variables that cap the instruction set the CPU kernels use (oneDNN's convolutions,
+# ATen's vectorised kernels) or pin MKL's code path: recorded when set, because they change results.
+ISA_PINS = ("ONEDNN_MAX_CPU_ISA", "ATEN_CPU_CAPABILITY", "MKL_CBWR")
+# the highest of these the CPU reports, in this order (from /proc/cpuinfo's flags)
+_CPU_ISAS = (("amx_bf16", "AMX"), ("avx512_bf16", "AVX512-BF16"), ("avx512f", "AVX512"), ("avx2", "AVX2"),
+             ("sse4_1", "SSE4.1"))
+
+
+@functools.lru_cache(maxsize=1)
+def cpu_identity() -> dict:
+    """The CPU by name and number: model name, vendor, family and model (a virtual machine may show
+    only 'AMD EPYC'; the numbers still tell Zen 3 from Zen 4, Sapphire Rapids from Ice Lake), and
+    the highest vector instruction set its flags report."""
+    fields: dict[str, str] = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            key = key.strip()
+            if not key and fields:
+                break  # the first processor's block is enough
+            fields.setdefault(key, value.strip())
+    except OSError:
+        pass
+    flags = set(fields.get("flags", "").split())
+    isa = next((name for flag, name in _CPU_ISAS if flag in flags), platform.machine() or "unknown")
+    ident = " ".join(f"{k} {fields[f]}" for k, f in (("family", "cpu family"), ("model", "model")) if f in fields)
+    return {"model": fields.get("model name") or platform.processor() or platform.machine(),
+            "id": f"{fields['vendor_id']} {ident}".strip() if "vendor_id" in fields else ident or None,
+            "isa": isa}
+
+
+@functools.lru_cache(maxsize=1)
+def onednn_isa() -> str:
+    """The instruction set oneDNN's CPU kernels use in this process, as oneDNN itself reports it
+    ('Intel AVX2', 'Intel AVX-512 with Intel AMX ...'): its verbose mode prints it, on the C side
+    of standard output, which is caught here for one tiny convolution. 'unavailable' without oneDNN."""
+    if not torch.backends.mkldnn.is_available():
+        return "unavailable"
+    fd = 1  # C's stdout, whatever Python's sys.stdout is now (pytest swaps it)
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with tempfile.TemporaryFile() as caught:
+            os.dup2(caught.fileno(), fd)
+            try:
+                with torch.backends.mkldnn.verbose(torch.backends.mkldnn.VERBOSE_ON):
+                    F.conv3d(torch.zeros(2, 1, 4, 4, 4), torch.zeros(2, 1, 3, 3, 3))
+            finally:
+                os.dup2(saved, fd)
+            caught.seek(0)
+            text = caught.read().decode(errors="replace")
+    finally:
+        os.close(saved)
+    found = re.search(r"isa:([^\n]+)", text)
+    # oneDNN prints its header once per process: after an earlier verbose run (ONEDNN_VERBOSE set) it is gone
+    return found.group(1).strip() if found else "not reported (oneDNN's verbose header was printed earlier)"
+
+
+def numerics(device: str | torch.device = "cpu", precision: str | None = None) -> dict:
+    """What a network's numbers depend on besides its weights and inputs, for the record: the
+    device, the precision it ran in, and on a CPU the processor, the instruction sets ATen and
+    oneDNN chose for it, the intra-op thread count and any environment variable that pins them.
+    Two machines with the same fields here gave the same bytes in our measurements; where any
+    differs, the bytes may (README, 'Same seed, same bytes')."""
+    kind = str(device).split(":")[0]
+    out: dict = {"device": kind}
+    if precision is not None:
+        out["precision"] = precision
+    if kind == "cuda":
+        out["gpu"] = torch.cuda.get_device_name(torch.device(device).index or 0)
+        return out
+    cpu = cpu_identity()
+    # 'cpu_model', not 'cpu': torch's pickler names each tensor's storage location with the interned string
+    # 'cpu', and a key that is that same object is written as a back-reference, which a loaded copy is not
+    # (re-saving a loaded checkpoint must give its bytes again)
+    out.update({"cpu_model": cpu["model"], "cpu_id": cpu["id"], "cpu_isa": cpu["isa"],
+                "aten_isa": torch.backends.cpu.get_cpu_capability(), "onednn_isa": onednn_isa(),
+                "threads": torch.get_num_threads()})
+    pins = {k: os.environ[k] for k in ISA_PINS if os.environ.get(k)}
+    if pins:
+        out["pins"] = pins
+    return out
+
+
+def precision_name(amp_dtype: torch.dtype | None) -> str:
+    """'fp32', 'bfloat16' or 'float16': the precision a network trained in (``autocast_dtype``'s choice)."""
+    return str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32"
+
+
+def machine_info() -> dict:
+    """What ran this, for a run's report: the CPU (``numerics``), its cores, the GPU (None without
+    one), torch and Python."""
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    cpu = numerics("cpu")
+    return {"cpu": cpu["cpu_model"], "cpu_id": cpu["cpu_id"], "cpu_isa": cpu["cpu_isa"], "cpu_capability": cpu["aten_isa"],
+            "onednn_isa": cpu["onednn_isa"], "threads": cpu["threads"], **({"pins": cpu["pins"]} if "pins" in cpu else {}),
+            "cores": os.cpu_count(), "gpu": gpu, "torch": torch.__version__, "python": platform.python_version()}
+
+
+def kernel_key(device: str) -> dict:
+    """What a network's forward pass depends on besides its weights, for a reuse key: the device
+    kind, and on a CPU the instruction sets ATen and oneDNN use (AVX2, AVX512, AMX ...)."""
+    kind = str(device).split(":")[0]
+    if kind != "cpu":
+        return {"device": kind, "cpu_capability": None}
+    return {"device": kind, "cpu_capability": torch.backends.cpu.get_cpu_capability(), "onednn_isa": onednn_isa()}

@@ -59,7 +59,7 @@ from avoidcli.formats.shards import collect
 from avoidcli.formats.summaries import BASELINE_FORMAT, BASELINE_VERSION, EVAL_FORMAT, EVAL_VERSION
 from avoidcli.formats.world import World, load_worlds
 from avoidcli.learn.batches import Batches, evaluate_clips
-from avoidcli.learn.hardware import resolve_device
+from avoidcli.learn.hardware import numerics, resolve_device
 from avoidcli.learn.models import NetworkPolicy, load_policy, model_from_checkpoint
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
@@ -477,7 +477,12 @@ _FLOWN_BY = fly_baseline  # the function whose source is in the baselines' key (
 
 
 # ----------------------------------------------------------------------- offline
-def offline_accuracy(checkpoint_path, clips_dir, device: str, splits: tuple[str, ...] = ("test", "train")) -> dict:
+def offline_accuracy(checkpoint_path, clips_dir, device: str, splits: tuple[str, ...] = ("test", "train"),
+                     train_sample: int = 0) -> dict:
+    """Accuracy, loss and confusion on preprocess's splits. ``train_sample`` > 0: the train split's figures
+    from a seeded sample of that many of its clips (all when it holds fewer): the train split of DAgger's
+    aggregated data grows to tens of thousands of clips, and its accuracy is a diagnostic; the test split
+    is always whole."""
 
     import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
@@ -493,10 +498,14 @@ def offline_accuracy(checkpoint_path, clips_dir, device: str, splits: tuple[str,
     batches = Batches(data, 0, 256, False)
     out = {}
     for split in splits:
-        r = evaluate_clips(model, batches, data.clips(split), ck["data"]["norm_mean"], ck["data"]["norm_std"],
+        clips = data.clips(split)
+        of = len(clips)
+        if split == "train" and 0 < train_sample < of:  # a fixed seed: the same sample for the same clips
+            clips = np.sort(np.random.default_rng([0, 26]).choice(clips, train_sample, replace=False))
+        r = evaluate_clips(model, batches, clips, ck["data"]["norm_mean"], ck["data"]["norm_std"],
                            dev, None, channels_last, batch_size=64)  # 64: the fastest on CPU (cache-sized), measured
         out[split] = {"accuracy": r["acc"], "loss": r["loss"], "clips": r["n"], "confusion": r["confusion"],
-                      "paper_accuracy": PAPER_ACCURACY[split]}
+                      "paper_accuracy": PAPER_ACCURACY[split], **({"sampled_from": of} if r["n"] < of else {})}
     out["clips_dir"] = str(clips_dir)
     out["class_names"] = list(CLASS_NAMES)
     return out
@@ -581,6 +590,7 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
 
         torch.set_num_threads(ec.threads)
     policy = load_policy(checkpoint, device=str(resolve_device(ec.device)))
+    compute = numerics(resolve_device(ec.device), "fp32")  # the network flies in fp32 (NetworkPolicy)
     all_worlds, all_canonical = gather_worlds(cfg, out, world_sources)
     mine = [i for i in range(len(all_worlds)) if shard is None or i % shard[1] == shard[0]]
     worlds, canonical = [all_worlds[i] for i in mine], [all_canonical[i] for i in mine]
@@ -614,7 +624,7 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
     crashes = write_forensics(out, [r for r in records if r.policy == "network" and r.outcome == "crash"], cfg)
     offline = None
     if ec.offline and clips_dir is not None and (shard is None or shard[0] == 0) and isinstance(policy, NetworkPolicy):
-        offline = offline_accuracy(checkpoint, clips_dir, ec.device)
+        offline = offline_accuracy(checkpoint, clips_dir, ec.device, train_sample=ec.offline_train_clips)
 
     # ---- per-world files (a shard writes its own worlds' share)
     by_world: dict[str, list] = {}
@@ -632,11 +642,12 @@ def run(cfg: Config, checkpoint: str | Path, out: str | Path, clips_dir: str | P
         save_npz(out / f"trajectories.shard-{shard[0]}-of-{shard[1]}.npz", tracks)
         write_json(out / shard_file(*shard), {"format": EVAL_FORMAT + ".shard", "version": EVAL_VERSION,
                                               "shard": list(shard), "worlds": world_list, "checkpoint": ck,
-                                              "rows": rows, "offline": offline, "crashes": crashes})
+                                              "rows": rows, "offline": offline, "crashes": crashes,
+                                              "compute": compute})
         write_text(out / RESOLVED_CONFIG, dump_config(cfg))
         return {"shard": list(shard), "rows": rows, "closed_loop": stats}
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
-    summary = write_combined(out, world_list, rows, tracks, offline, ck, crashes)
+    summary = write_combined(out, world_list, rows, tracks, offline, ck, crashes, compute)
     summary["_closed_loop"] = {"decisions": stats["decisions"], "elapsed_s": stats["elapsed_s"]}
     return summary
 
@@ -655,7 +666,7 @@ def write_forensics(out: Path, crashed: list[FlightRecord], cfg: Config) -> list
 
 
 def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: dict, offline, checkpoint: dict,
-                   crashes: list[dict]) -> dict:
+                   crashes: list[dict], compute: dict | list | None) -> dict:
     """results.jsonl, trajectories.npz, trajectories.png, crashes/crashes.json and summary.json,
     in the run's world order."""
     import cv2  # OpenCV loads only where pictures are made
@@ -683,6 +694,7 @@ def write_combined(out: Path, world_list: list[dict], rows: list[dict], tracks: 
         "format": EVAL_FORMAT, "version": EVAL_VERSION, "checkpoint": checkpoint, "worlds": world_list,
         "policies": summarise(rows), "offline": offline, "forensics": shares,
         "paper": {"train_accuracy": 0.96, "test_accuracy": 0.81, "test_maps_crossed": "3/3"},
+        "compute": compute,  # where the network flew (hardware.numerics); a merge lists each shard's that differs
         "files": file_hashes(out, [f for f in written if (out / f).is_file()]),
     }
     write_json(out / SUMMARY, summary)  # last: an eval folder with summary.json is a finished one
@@ -715,7 +727,10 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
                 copy_file(vid, out / vid.name)
     if (shards[0][0] / RESOLVED_CONFIG).is_file() and (shards[0][0] / RESOLVED_CONFIG).resolve() != (out / RESOLVED_CONFIG).resolve():
         copy_file(shards[0][0] / RESOLVED_CONFIG, out / RESOLVED_CONFIG)
-    return write_combined(out, first["worlds"], rows, tracks, first["offline"], first["checkpoint"], crashes)
+    computes = [m.get("compute") for _, (_, m) in sorted(shards.items())]
+    distinct = [c for i, c in enumerate(computes) if c not in computes[:i]]
+    return write_combined(out, first["worlds"], rows, tracks, first["offline"], first["checkpoint"], crashes,
+                          distinct[0] if len(distinct) == 1 else distinct)
 
 
 def _stack(images: list[np.ndarray]) -> np.ndarray:

@@ -65,7 +65,12 @@ VOLATILE_KEYS = {
     "straight-*.json": ("code_sha256",),
     "scripted-*.json": ("code_sha256",),
     "*.yaml": ("workers",),  # resolved configs: record.workers, eval.workers
-    "*.pt": ("workers",),  # checkpoints embed the resolved config
+    # checkpoints embed the resolved config; they, the train manifest and the eval summary also say
+    # where the network ran (hardware.numerics: CPU, instruction sets, threads), which is what a
+    # run on another machine must be compared across, not a difference in itself
+    "*.pt": ("workers", "compute"),
+    "manifest.json": ("compute",),
+    "summary.json": ("compute",),
 }
 VOLATILE_BEGIN, VOLATILE_END = "<!-- avoid:volatile -->", "<!-- /avoid:volatile -->"
 _KINDS = {".json": "json", ".jsonl": "jsonl", ".yaml": "yaml", ".pt": "torch", ".md": "text"}

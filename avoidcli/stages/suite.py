@@ -56,7 +56,7 @@ from avoidcli.formats.world import NAME_CHARS, load_worlds
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import forensics, gen_world
 from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
-from avoidcli.learn.hardware import resolve_device
+from avoidcli.learn.hardware import kernel_key, resolve_device
 from avoidcli.util import reuse
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance
@@ -213,7 +213,7 @@ def flights_key(ecfg: Config, checkpoint: Path, sources: list[str]) -> dict:
     evalcfg = {k: v for k, v in to_dict(ecfg.eval).items() if k not in NOT_IN_KEY}
     return reuse.make_key("suite flights", {"checkpoint": sha256_file(checkpoint), "worlds": reuse.json_digest(worlds)},
                           {"sim": to_dict(ecfg.sim), "pilot": to_dict(ecfg.pilot), "eval": evalcfg},
-                          reuse.code_key("avoidcli.stages.eval"), reuse.machine_key(str(resolve_device(ecfg.eval.device))))
+                          reuse.code_key("avoidcli.stages.eval"), kernel_key(str(resolve_device(ecfg.eval.device))))
 
 
 def _finished_eval(folder: Path, key: dict) -> tuple[dict | None, str]:

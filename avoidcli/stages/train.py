@@ -40,6 +40,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -60,7 +61,7 @@ from avoidcli.formats.checkpoint import (
 )
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.batches import Batches, evaluate_clips
-from avoidcli.learn.hardware import autocast_dtype, keep_freed_buffers, resolve_device
+from avoidcli.learn.hardware import autocast_dtype, keep_freed_buffers, numerics, precision_name, resolve_device
 from avoidcli.learn.models import Conv3d, build_model, model_source, normalise
 from avoidcli.util.fileio import (
     atomic_path,
@@ -199,7 +200,8 @@ def plot_curves(metrics: list[dict], path: Path, title: str = "") -> None:
 
 
 # ------------------------------------------------------------------------ run
-def _save_checkpoint(path: Path, model, opt, cfg: Config, data_info: dict, step: int, epoch: int, metrics: dict) -> None:
+def _save_checkpoint(path: Path, model, opt, cfg: Config, data_info: dict, step: int, epoch: int, metrics: dict,
+                     compute: dict) -> None:
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     ck = {
         "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
@@ -208,6 +210,8 @@ def _save_checkpoint(path: Path, model, opt, cfg: Config, data_info: dict, step:
         # a model named by import path: its file and sha256, so the checkpoint says what code it needs
         **({"model_source": src} if (src := model_source(cfg.model.kind)) else {}),
         "data": data_info, "step": step, "epoch": epoch, "metrics": metrics,
+        # where and in what precision it trained (hardware.numerics): the weights' bits depend on it
+        "compute": compute,
     }
     write_bytes(path, torch_bytes(ck))
 
@@ -227,6 +231,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         raise AvoidError(f"{clips_dir}: the train split holds no clips; record more episodes")
     ranks = _start_ranks(tc)
     amp_dtype = autocast_dtype(tc.precision, ranks.device)
+    compute = numerics(ranks.device, precision_name(amp_dtype))  # train.precision 'auto' resolved, for the record
     torch.manual_seed(tc.seed)
     np.random.seed(tc.seed % 2**32)
 
@@ -255,7 +260,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
 
     total_steps = tc.epochs * batches.steps_per_epoch
     stop = min(total_steps, max_steps) if max_steps is not None else total_steps
-    eval_every = tc.eval_every or max(1, total_steps // 10)
+    eval_every = tc.eval_every or max(1, total_steps // 5)
     test_all, test_ends = _test_clips(data, tc)
     if ranks.is_writer:
         _prepare_output(out, cfg)
@@ -265,7 +270,8 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     if ranks.device.type == "cpu":  # from here on, each step's buffers reuse the last step's pages; the
         keep_freed_buffers()        # data's one-off arrays above were given back as they were freed
     loop = _Loop(model=model, core=core, opt=opt, batches=batches, ranks=ranks, dropouts=dropouts, weights=weights,
-                 mean=mean, std=std, amp_dtype=amp_dtype, channels_last=tc.channels_last, depth_weight=tc.depth_weight)
+                 mean=mean, std=std, amp_dtype=amp_dtype, channels_last=tc.channels_last, depth_weight=tc.depth_weight,
+                 lr_at=lr_schedule(tc.lr, tc.lr_schedule, total_steps))
     last = metrics[-1] if metrics else {}
     from tqdm import tqdm  # only long loops show progress
 
@@ -281,7 +287,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
             if ranks.is_writer:
                 last = loop.evaluate(step, test_all if step == stop else test_ends)
                 metrics.append(last)
-                _log_and_save(out, ck_path, core, opt, cfg, data_info, metrics, step, batches.steps_per_epoch)
+                _log_and_save(out, ck_path, core, opt, cfg, data_info, metrics, step, batches.steps_per_epoch, compute)
                 if board is not None:
                     board.log(last)
                 bar.set_postfix(loss=f"{last['train/loss']:.3f}", test_acc=f"{last['test/acc']:.3f}")
@@ -296,10 +302,10 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         dist.destroy_process_group()
         if not ranks.is_writer:
             return {"steps": step, "rank": ranks.rank, "resumed_from_step": resumed_from}
-    _finish_output(out, ck_path, metrics, data_info)
+    _finish_output(out, ck_path, metrics, data_info, compute)
     return {**last, "steps": step, "total_steps": total_steps, "resumed_from_step": resumed_from,
             "steps_run": step - resumed_from, "checkpoint": str(ck_path),
-            "amp": str(amp_dtype).replace("torch.", "") if amp_dtype else "fp32", "device": str(ranks.device),
+            "amp": precision_name(amp_dtype), "device": str(ranks.device), "compute": compute,
             "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}
 
 
@@ -426,6 +432,15 @@ def _prepare_output(out: Path, cfg: Config) -> None:
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
 
 
+def lr_schedule(lr: float, kind: str, total_steps: int) -> Callable[[int], float] | None:
+    """The learning rate of step ``k`` (0-based) of a run of ``total_steps``: None for 'constant' (Adam keeps
+    train.lr), and for 'cosine' half a cosine from lr down to zero at the last step. A function of the step
+    alone, so a resumed run and a DAgger round (each its own run) follow it exactly."""
+    if kind == "constant":
+        return None
+    return lambda k: lr * 0.5 * (1.0 + math.cos(math.pi * k / max(total_steps, 1)))
+
+
 @dataclass
 class _Loop:
     """One training step at a time, with the running train loss and accuracy since the last line."""
@@ -442,6 +457,7 @@ class _Loop:
     amp_dtype: torch.dtype | None
     channels_last: bool
     depth_weight: float = 0.0
+    lr_at: Callable[[int], float] | None = None  # the learning rate of each step (train.lr_schedule); None: Adam's own
     run_loss: float = 0.0
     run_depth_loss: float = 0.0
     run_correct: float = 0.0
@@ -489,6 +505,9 @@ class _Loop:
             self.run_depth_loss += depth_loss.item() * len(y)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
+        if self.lr_at is not None:
+            for group in self.opt.param_groups:
+                group["lr"] = self.lr_at(step)
         self.opt.step()
         self.run_loss += share.item() * (len(y_global) if ranks.distributed else len(y))
         self.run_correct += (logits.argmax(1) == y).sum().item()
@@ -512,14 +531,14 @@ class _Loop:
 
 
 def _log_and_save(out: Path, ck_path: Path, core, opt, cfg: Config, data_info: dict, metrics: list[dict], step: int,
-                  steps_per_epoch: int) -> None:
+                  steps_per_epoch: int, compute: dict) -> None:
     """Append the metrics line, then save the checkpoint (and keep a copy with train.keep_checkpoints)."""
     last = metrics[-1]
     with open(out / METRICS, "a" if (out / METRICS).is_file() and len(metrics) > 1 else "w") as f:
         f.write(json.dumps(last) + "\n")
     # the checkpoint keeps what the seed reproduces; wall-clock timings stay in metrics.jsonl
     timeless = {k: v for k, v in last.items() if k not in ("time_s", "clips_per_s")}
-    _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // steps_per_epoch, timeless)
+    _save_checkpoint(ck_path, core, opt, cfg, data_info, step, step // steps_per_epoch, timeless, compute)
     if cfg.train.keep_checkpoints:  # for studies of offline accuracy against closed-loop success
         (out / KEPT_DIR).mkdir(exist_ok=True)
         write_bytes(out / KEPT_DIR / f"step_{step:07d}.pt", ck_path.read_bytes())
@@ -554,13 +573,14 @@ class TensorBoard:
         self.writer.close()
 
 
-def _finish_output(out: Path, ck_path: Path, metrics: list[dict], data_info: dict) -> None:
+def _finish_output(out: Path, ck_path: Path, metrics: list[dict], data_info: dict, compute: dict) -> None:
     """metrics.jsonl whole (it was appended line by line), the curves, and the manifest last."""
     write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
     if metrics:
         plot_curves(metrics, out / CURVES, f"{out.parent.name}/{out.name}  ({data_info['train_clips']} train / "
                     f"{data_info['test_clips']} test clips)")
-    write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION, "files": {
+    write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION,
+                                      "compute": compute, "files": {
         p.name: sha256_file(p) for p in (ck_path, out / METRICS, out / CURVES, out / RESOLVED_CONFIG) if p.is_file()}})
 
 

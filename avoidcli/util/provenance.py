@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import platform
 import subprocess
 from pathlib import Path
 
@@ -62,31 +61,20 @@ def dirty_docs_refusal(target: Path, allowed: bool) -> str | None:
     return None
 
 
-def machine_info() -> dict:
-    """What ran this: CPU model, cores, GPU (None without one), torch and Python versions."""
-
-    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
-    # the instruction set torch's CPU kernels use (AVX2, AVX512, AMX ...): results on the CPU depend on it
-    return {"cpu": cpu, "cores": os.cpu_count(), "gpu": gpu, "torch": torch.__version__,
-            "python": platform.python_version(), "cpu_capability": torch.backends.cpu.get_cpu_capability()}
-
-
 def describe_machine(m: dict | None) -> str:
+    """A report's machine (``learn.hardware.machine_info``) in words: 'AMD EPYC (AuthenticAMD family 25
+    model 1), 2 CPU cores; kernels: ATen AVX2, oneDNN Intel AVX2, 2 threads; no GPU; torch 2.13.0+cpu'.
+    Reports written before the instruction sets were recorded say less."""
     if not m:
         return "not recorded"
     gpu = f"GPU {m['gpu']}" if m.get("gpu") else "no GPU"
-    isa = f" ({m['cpu_capability']})" if m.get("cpu_capability") else ""
-    return f"{m['cpu']}{isa}, {m['cores']} CPU cores, {gpu}, torch {m['torch']}"
+    ident = f" ({m['cpu_id']})" if m.get("cpu_id") else ""
+    if m.get("onednn_isa"):
+        pins = "".join(f", {k}={v}" for k, v in (m.get("pins") or {}).items())
+        kernels = f"; kernels: ATen {m['cpu_capability']}, oneDNN {m['onednn_isa']}, {m.get('threads')} threads{pins}"
+    else:
+        kernels = f" ({m['cpu_capability']})" if m.get("cpu_capability") else ""
+    return f"{m['cpu']}{ident}, {m['cores']} CPU cores{kernels}; {gpu}; torch {m['torch']}"
 
 
 def refuse_dirty_docs(target: Path, allow_dirty: bool = False) -> None:

@@ -12,7 +12,7 @@ fresh run would write now. A key, format ``avoid.result-key`` version 1 (JSON)::
     code        {"modules": [avoidcli module names], "sha256": code_digest(modules)}: the source
                 of those modules and of every avoidcli module they import, transitively
     machine     where a result depends on the processor (a network's forward pass): the torch
-                device kind and the CPU's kernel capability (torch.backends.cpu)
+                device kind and the instruction sets ATen and oneDNN use (learn.hardware.kernel_key)
 
 ``mismatch(stored, wanted)`` gives None for equal keys and otherwise the first field that
 differs, as a reason a person can act on ("config.sim.speed_mps: 2.0 -> 3.0"). Whoever keeps
@@ -98,15 +98,6 @@ def code_digest(*modules: str) -> str:
 
 def code_key(*modules: str) -> dict:
     return {"modules": sorted(modules), "sha256": code_digest(*modules)}
-
-
-def machine_key(device: str) -> dict:
-    """What a network's forward pass depends on besides its weights: the device kind, and on a
-    CPU the kernels oneDNN and ATen pick for its instruction set (AVX2, AVX512, AMX ...)."""
-    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
-
-    kind = str(device).split(":")[0]
-    return {"device": kind, "cpu_capability": torch.backends.cpu.get_cpu_capability() if kind == "cpu" else None}
 
 
 def make_key(what: str, inputs: dict, config: dict, code: dict, machine: dict | None = None) -> dict:
