@@ -36,6 +36,7 @@ at hand it also says where inside the artifact the two first differ.
 from __future__ import annotations
 
 import fnmatch
+import functools
 import hashlib
 import json
 import os
@@ -84,9 +85,23 @@ def volatile_keys(name: str) -> frozenset:
 def run_roots(run_dir: Path) -> list[str]:
     """The run folder as artifacts may spell it: as given, resolved, and as the run's own
     config.yaml recorded it (a folder moved or copied after its run still compares)."""
+    config = run_dir / "config.yaml"
+    try:
+        stamp = config.stat()
+        stamp = (stamp.st_mtime_ns, stamp.st_size)
+    except OSError:
+        stamp = None
+    return _run_roots(str(run_dir), stamp)
+
+
+@functools.lru_cache(maxsize=8)
+def _run_roots(run_dir_name: str, config_stamp) -> list[str]:
+    # once per run folder and state of its config.yaml, not once per artifact (it was half of a manifest's time)
+    run_dir = Path(run_dir_name)
     roots = {str(run_dir), str(run_dir.resolve()), os.path.abspath(run_dir)}
     try:
-        recorded = yaml.safe_load((run_dir / "config.yaml").read_text()).get("run_dir")
+        recorded = yaml.load((run_dir / "config.yaml").read_text(),
+                             Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)).get("run_dir")
         if isinstance(recorded, str) and recorded:
             roots |= {recorded, os.path.abspath(recorded)}
     except (OSError, yaml.YAMLError, AttributeError):
@@ -167,7 +182,8 @@ def canonical(path: Path, run_dir: Path, hashes: dict[str, str]) -> Any:
         if kind == "jsonl":
             return [c.data(loads_json(line, path)) for line in path.read_text().splitlines() if line.strip()]
         if kind == "yaml":
-            return c.data(yaml.safe_load(path.read_text()))
+            # libyaml's parser where present (the same constructors, so the same data): the worlds' files are most of a run
+            return c.data(yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)))
         if kind == "torch":
             import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
