@@ -488,9 +488,12 @@ def machines_block(run_a: Path, run_b: Path, flights_a: Path | None = None, flig
             raise AvoidError(f"{run / REPORT_JSON}: not found; run the pipeline into {run} first")
         reports.append(report)
     compared = repro.compare(run_a, run_b)
-    groups: dict[str, list] = {}  # stage -> [artifacts, differing, the first difference in the order A wrote them]
-    for artifact in repro.artifacts(run_a):
-        groups.setdefault(_artifact_group(str(artifact.relative_to(run_a))), [0, 0, None])[0] += 1
+    groups: dict[str, list] = {}  # stage -> [artifacts of either run, differing, the first difference in A's order]
+    either = {str(p.relative_to(run_a)) for p in repro.artifacts(run_a)} | {str(p.relative_to(run_b)) for p in repro.artifacts(run_b)}
+    for artifact in sorted(either):
+        groups.setdefault(_artifact_group(artifact), [0, 0, None])[0] += 1
+    groups = {g: groups[g] for g in [_artifact_group(str(p.relative_to(run_a))) for p in repro.artifacts(run_a)] + list(groups)
+              if g in groups}  # the stages in the order run A wrote them
     for d in compared["differences"]:
         row = groups.setdefault(_artifact_group(d["artifact"]), [0, 0, None])
         row[1] += 1
