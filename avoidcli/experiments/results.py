@@ -488,12 +488,13 @@ def machines_block(run_a: Path, run_b: Path, flights_a: Path | None = None, flig
             raise AvoidError(f"{run / REPORT_JSON}: not found; run the pipeline into {run} first")
         reports.append(report)
     compared = repro.compare(run_a, run_b)
-    groups: dict[str, list] = {}  # stage -> [artifacts of either run, differing, the first difference in A's order]
-    either = {str(p.relative_to(run_a)) for p in repro.artifacts(run_a)} | {str(p.relative_to(run_b)) for p in repro.artifacts(run_b)}
-    for artifact in sorted(either):
-        groups.setdefault(_artifact_group(artifact), [0, 0, None])[0] += 1
-    groups = {g: groups[g] for g in [_artifact_group(str(p.relative_to(run_a))) for p in repro.artifacts(run_a)] + list(groups)
-              if g in groups}  # the stages in the order run A wrote them
+    # stage -> [artifacts of either run, differing, the first difference]: the stages in the order run A wrote
+    # them (dict order), then any only B has; the differences come in that order too (manifest.compare)
+    groups: dict[str, list] = {}
+    for run in (run_a, run_b):
+        for p in repro.artifacts(run):
+            groups.setdefault(_artifact_group(str(p.relative_to(run))), [set(), 0, None])[0].add(str(p.relative_to(run)))
+    groups = {g: [len(names), d, first] for g, (names, d, first) in groups.items()}
     for d in compared["differences"]:
         row = groups.setdefault(_artifact_group(d["artifact"]), [0, 0, None])
         row[1] += 1
