@@ -14,9 +14,10 @@ import math
 import os
 import shutil
 from pathlib import Path
-from types import SimpleNamespace
+from dataclasses import dataclass
+from typing import Callable
 
-from avoidcli.config import load_config
+from avoidcli.config import Config, load_config
 from avoidcli.errors import AvoidError
 from avoidcli.experiments.pipeline import report_markdown, stage_time_table
 from avoidcli.formats.docblocks import dirty_note, provenance_line
@@ -143,6 +144,30 @@ def write_shipped_manifest(dst: Path) -> None:
     write_json(path, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION, "files": dict(sorted(files.items()))})
 
 
+@dataclass(frozen=True)
+class RunView:
+    """What every section of docs/RESULTS.md reads: the run's files, loaded once, and the page being written
+    (``lines``, appended to through ``add``)."""
+
+    run_dir: Path  # the paper-scale run, as given
+    out: Path  # the report being written (docs/RESULTS.md)
+    ship_to: Path  # where section 11 says to ship the final network
+    report: dict  # report.json
+    docs: Path  # the folder of ``out``
+    show: Callable[[str | Path], str]  # a path the run recorded, shown under run_dir as given here
+    images: Path  # where the report's pictures go
+    bc: dict | None  # report.json's bc row
+    final: dict  # report.json's final row
+    bc_sum: dict | None  # the bc variant's eval summary.json
+    final_sum: dict | None  # the final variant's eval summary.json
+    meta: dict | None  # the bc clips' meta.json
+    lines: list[str]  # the page so far
+    add: Callable[[str], None]  # appends one line (or block) to ``lines``
+    machine: str  # report.json's machine, in words
+    run_cfg: Config | None  # the run's resolved config.yaml
+    fps: float  # the run's control rate
+
+
 def write(run_dir: str | Path, out: str | Path, ship_to: str | Path = SHIPPED_CHECKPOINT,
           allow_dirty: bool = False) -> Path:
     """docs/RESULTS.md from a finished paper-scale run and its studies, section by section; every
@@ -173,9 +198,9 @@ def write(run_dir: str | Path, out: str | Path, ship_to: str | Path = SHIPPED_CH
     machine = describe_machine(report.get("machine"))
     run_cfg = _run_config(run_dir)
     fps = run_cfg.sim.control_hz if run_cfg else 15
-    d = SimpleNamespace(run_dir=run_dir, out=out, ship_to=ship_to, report=report, docs=docs, show=show, images=images,
-                        bc=bc, final=final, bc_sum=bc_sum, final_sum=final_sum, meta=meta, L=L, add=add,
-                        machine=machine, run_cfg=run_cfg, fps=fps)
+    d = RunView(run_dir=run_dir, out=out, ship_to=ship_to, report=report, docs=docs, show=show, images=images,
+                bc=bc, final=final, bc_sum=bc_sum, final_sum=final_sum, meta=meta, lines=L, add=add,
+                machine=machine, run_cfg=run_cfg, fps=fps)
     _section_header(d)
     _section_paper(d)
     _section_closed_loop(d)
@@ -189,7 +214,7 @@ def write(run_dir: str | Path, out: str | Path, ship_to: str | Path = SHIPPED_CH
     return out
 
 
-def _section_header(d: SimpleNamespace) -> None:
+def _section_header(d: RunView) -> None:
     """The title, and what made the report: commands, machine, code versions."""
     run_dir, out, report, add, machine = d.run_dir, d.out, d.report, d.add, d.machine
     add(provenance_line(report.get("code")))
@@ -203,7 +228,7 @@ def _section_header(d: SimpleNamespace) -> None:
         f"report was written at {describe_code(code_provenance())}." + (f" {note}" if note else "") + "\n")
 
 
-def _section_paper(d: SimpleNamespace) -> None:
+def _section_paper(d: RunView) -> None:
     """Section 1: the paper's experiment, plain behaviour cloning, against the paper's figures."""
     run_dir, docs, images, bc, bc_sum, meta, add, fps = d.run_dir, d.docs, d.images, d.bc, d.bc_sum, d.meta, d.add, d.fps
     add("## 1. The paper's experiment: 3D-CNN, plain behaviour cloning, 7:3 split by episode\n")
@@ -234,7 +259,7 @@ def _section_paper(d: SimpleNamespace) -> None:
         add(f"![bc training curves]({_copy(curves, images, 'bc_curves.png', docs)})\n")
 
 
-def _section_closed_loop(d: SimpleNamespace) -> None:
+def _section_closed_loop(d: RunView) -> None:
     """Section 2: every variant in closed loop beside the baselines, with their pictures."""
     run_dir, report, docs, show, images, final, bc_sum, final_sum, add = (d.run_dir, d.report, d.docs, d.show, d.images,
                                                                         d.final, d.bc_sum, d.final_sum, d.add)
@@ -265,9 +290,9 @@ def _section_closed_loop(d: SimpleNamespace) -> None:
         add(f"![bc trajectories]({_copy(bc_traj, images, 'bc_trajectories.png', docs)})\n")
 
 
-def _section_time(d: SimpleNamespace) -> None:
+def _section_time(d: RunView) -> None:
     """Section 3: each stage's wall time."""
-    run_dir, report, L, add, machine = d.run_dir, d.report, d.L, d.add, d.machine
+    run_dir, report, L, add, machine = d.run_dir, d.report, d.lines, d.add, d.machine
     add("## 3. Time of each stage\n")
     add(f"{PIPELINE_CMD}Wall time in seconds on {machine}, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
         f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n")
@@ -276,7 +301,7 @@ def _section_time(d: SimpleNamespace) -> None:
     add("")
 
 
-def _section_studies(d: SimpleNamespace) -> None:
+def _section_studies(d: RunView) -> None:
     """Sections 4-9: each study, or a line saying it has not run."""
     run_dir, docs, images, meta, add, run_cfg, fps = d.run_dir, d.docs, d.images, d.meta, d.add, d.run_cfg, d.fps
     # each study section names its command and file, then shows the study or says it has not run
@@ -360,7 +385,7 @@ def _section_studies(d: SimpleNamespace) -> None:
                   "demonstrations; the full two hours are the bc row of section 2.", data_body)
 
 
-def _section_robustness(d: SimpleNamespace) -> None:
+def _section_robustness(d: RunView) -> None:
     """The robustness suite's leaderboard (make paper-studies runs it) and the ablation table, as the
     block ``avoid results --robustness`` also writes into the README."""
     suite_dir = d.run_dir / "suite-test"
@@ -538,7 +563,7 @@ def write_block(target: Path, block: str, name: str = "robustness", allow_dirty:
     return target
 
 
-def _section_targets(d: SimpleNamespace) -> None:
+def _section_targets(d: RunView) -> None:
     """Section 10: the targets, met or not, from the numbers above."""
     report, bc, final, add = d.report, d.bc, d.final, d.add
     add("## 10. Targets\n")
@@ -558,7 +583,7 @@ def _section_targets(d: SimpleNamespace) -> None:
         add(f"The closed-loop target is not reached. Tried, on the same 100 unseen maps: {tried} (section 2).\n")
 
 
-def _section_shipped(d: SimpleNamespace) -> None:
+def _section_shipped(d: RunView) -> None:
     """Section 11: the final checkpoint, and the command that ships it without its optimiser state."""
     ship_to, final, add = d.ship_to, d.final, d.add
     ck = Path(d.show(final["eval_dir"])).parent / TRAIN_DIR / CHECKPOINT  # under the run folder as given here
