@@ -235,53 +235,12 @@ def keys_from_episode_cmd(
     worlds: Optional[Path] = typer.Option(None, "--worlds", "-w", help="Folder of the episode's world (default: from the demos manifest's config)."),
 ) -> None:
     """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/formats/keys.py)."""
-    from avoidcli.formats.episode import (
-        load_episode,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
-    from avoidcli.formats.keys import (
-        keys_from_commands,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
+    from avoidcli.formats.keys import keys_from_episode  # the command's stage (and its torch, pybullet) loads only when it runs
     from avoidcli.util.fileio import write_text  # the command's stage (and its torch, pybullet) loads only when it runs
 
-    if not episode.is_file():
-        raise AvoidError(f"{episode}: episode file not found; pass a file from an 'avoid record' output folder")
-    ep = load_episode(episode)
-    meta = ep["meta"]
-    cfg = load_config(episode.parent / "config.yaml") if (episode.parent / "config.yaml").is_file() else Config()
-    rec = keys_from_commands(ep["actions"], cfg.sim.control_hz, meta["world"], meta["world_sha256"])
-    p = ep["poses"][0] if len(ep["poses"]) else None
-    note = (f"Made by 'avoid keys-from-episode {episode}': the commands flown in that episode ({meta['pilot']} pilot,\n"
-            f"outcome {meta['outcome']}), as key presses. Replay starts at the world's start pose")
-    if p is not None:
-        note += f";\nthe episode started at x={p[0]:.3f} y={p[1]:.3f} heading={float(np.degrees(p[2])):.3f} deg."
-    # The flight's fingerprint, when a replay would fly the same flight: it starts at the
-    # world's start pose, so the episode must have too.
-    from avoidcli.formats.keys import (  # the command's stage (and its torch, pybullet) loads only when it runs
-        sim_fingerprint,
-        trajectory_fingerprint,
-    )
-    from avoidcli.formats.world import (
-        load_worlds,  # the command's stage (and its torch, pybullet) loads only when it runs
-    )
-    from avoidcli.util.paths import REPO_WORLDS  # the command's stage (and its torch, pybullet) loads only when it runs
-
-    world = None
-    for src in ([worlds] if worlds else []) + [REPO_WORLDS]:
-        if src.is_dir():
-            world = next((w for w in load_worlds(src) if w.name == meta["world"] and w.sha256 == meta["world_sha256"]), None)
-            if world:
-                break
-    start = np.array([world.start_x_m, world.start_y_m, np.radians(world.start_heading_deg)], np.float32) if world else None
-    if p is not None and start is not None and np.array_equal(np.asarray(p, np.float32), start):
-        rec.fingerprint = trajectory_fingerprint(ep["poses"], meta["outcome"])
-        rec.fingerprint_ticks = len(ep["poses"])
-        rec.sim_sha256 = sim_fingerprint(cfg.sim)
-        note += "\nIts fingerprint is that flight's: 'avoid record' checks that the replay reproduces it."
-    else:
-        note += "\nNo fingerprint: " + ("the world was not found (pass --worlds)" if start is None
-                                          else "the episode did not start at the world's start pose, so a replay flies another flight")
+    rec, note = keys_from_episode(episode, worlds)
     write_text(out, rec.to_text(note))
-    console.print(f"wrote {out}: {len(rec.events)} key events, {rec.end_s:.3f} s, world {meta['world']}"
+    console.print(f"wrote {out}: {len(rec.events)} key events, {rec.end_s:.3f} s, world {rec.world_name}"
                   + (", fingerprinted" if rec.fingerprint else ""))
 
 

@@ -79,3 +79,27 @@ def test_fingerprint_and_pilot_lines_round_trip_and_version_1_still_loads():
     assert (again.pilot, again.synthetic, again.fingerprint, again.sim_sha256) == (rec.pilot, rec.synthetic, rec.fingerprint, rec.sim_sha256)
     v1 = "\n".join(ln for ln in EXAMPLE.read_text().splitlines() if not ln.startswith("fingerprint")).replace(KEYS_HEADER, "avoid-keys 1")
     assert parse_keys(v1, "v1").fingerprint == ""
+
+
+def test_keys_from_episode_writes_the_flown_commands_and_says_why_there_is_no_fingerprint(data, tmp_path):
+    """`avoid keys-from-episode` (its logic in formats/keys.keys_from_episode): the episode's commands as key
+    presses that replay tick for tick; a recorded episode starts off the world's start pose (record's start
+    jitter), so its file carries no fingerprint and says why; a missing episode is one line, exit 1."""
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+    from avoidcli.formats.episode import load_episode
+
+    _, tmp = data
+    episode = sorted((tmp / "demos").glob("episode_*.npz"))[0]
+    out = tmp_path / "flown.keys"
+    r = CliRunner().invoke(app, ["keys-from-episode", str(episode), "--out", str(out), "--worlds", str(tmp / "worlds")])
+    assert r.exit_code == 0, r.output
+    rec = load_keys(out)
+    ep = load_episode(episode)
+    assert rec.world_name == ep["meta"]["world"] and rec.world_sha256 == ep["meta"]["world_sha256"]
+    assert np.array_equal(rec.commands(15.0)[:len(ep["actions"])], ep["actions"])
+    text = out.read_text()
+    assert "No fingerprint: the episode did not start at the world's start pose" in text and not rec.fingerprint
+    r = CliRunner().invoke(app, ["keys-from-episode", str(tmp_path / "none.npz"), "--out", str(out)])
+    assert r.exit_code == 1 and "episode file not found" in r.output and "Traceback" not in r.output

@@ -57,9 +57,12 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli import LEFT, RIGHT, STRAIGHT
-from avoidcli.config import to_dict
+from avoidcli.config import Config, load_config, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.formats.episode import load_episode
+from avoidcli.formats.world import load_worlds
 from avoidcli.util.fileio import MAX_NUMBER_DIGITS, read_text
+from avoidcli.util.paths import REPO_WORLDS
 
 KEYS_HEADER = "avoid-keys 2"  # what a person's own flight is written as (no network flew)
 KEYS_HEADER_NETWORK = "avoid-keys 3"  # a flight a network flew too (takeovers, hand-backs, injected noise)
@@ -314,3 +317,39 @@ def keys_from_commands(commands: np.ndarray, rate_hz: float, world_name: str, wo
             held = want
     end = math.ceil(len(commands) / rate_hz * 1000) / 1000
     return KeyRecording(world_name, world_sha256, events, end)
+
+
+def keys_from_episode(episode: Path, worlds: Path | None = None) -> tuple[KeyRecording, str]:
+    """A recorded flight's commands as an editable keystroke recording, and the note its file starts with
+    (`avoid keys-from-episode`). The recording carries the flight's fingerprint when a replay would fly the
+    same flight: the episode started at its world's start pose (the world is looked up by name and content
+    hash in ``worlds``, then in the repository's worlds/)."""
+    episode = Path(episode)
+    if not episode.is_file():
+        raise AvoidError(f"{episode}: episode file not found; pass a file from an 'avoid record' output folder")
+    ep = load_episode(episode)
+    meta = ep["meta"]
+    cfg = load_config(episode.parent / "config.yaml") if (episode.parent / "config.yaml").is_file() else Config()
+    rec = keys_from_commands(ep["actions"], cfg.sim.control_hz, meta["world"], meta["world_sha256"])
+    p = ep["poses"][0] if len(ep["poses"]) else None
+    note = (f"Made by 'avoid keys-from-episode {episode}': the commands flown in that episode ({meta['pilot']} pilot,\n"
+            f"outcome {meta['outcome']}), as key presses. Replay starts at the world's start pose")
+    if p is not None:
+        note += f";\nthe episode started at x={p[0]:.3f} y={p[1]:.3f} heading={float(np.degrees(p[2])):.3f} deg."
+    world = None
+    for src in ([Path(worlds)] if worlds else []) + [REPO_WORLDS]:
+        if src.is_dir():
+            world = next((w for w in load_worlds(src) if w.name == meta["world"] and w.sha256 == meta["world_sha256"]), None)
+            if world:
+                break
+    start = np.array([world.start_x_m, world.start_y_m, np.radians(world.start_heading_deg)], np.float32) if world else None
+    # the fingerprint only when a replay flies the same flight: from the world's start pose, as the episode did
+    if p is not None and start is not None and np.array_equal(np.asarray(p, np.float32), start):
+        rec.fingerprint = trajectory_fingerprint(ep["poses"], meta["outcome"])
+        rec.fingerprint_ticks = len(ep["poses"])
+        rec.sim_sha256 = sim_fingerprint(cfg.sim)
+        note += "\nIts fingerprint is that flight's: 'avoid record' checks that the replay reproduces it."
+    else:
+        note += "\nNo fingerprint: " + ("the world was not found (pass --worlds)" if start is None
+                                          else "the episode did not start at the world's start pose, so a replay flies another flight")
+    return rec, note
