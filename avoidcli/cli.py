@@ -743,12 +743,12 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
 
     Exits 1 and names the first differing artifact when --compare or --check finds a difference."""
     from avoidcli.stages import (
-        manifest as repro,  # the command's stage (and its torch, pybullet) loads only when it runs
+        manifest,  # the command's stage (and its torch, pybullet) loads only when it runs
     )
 
     if compare is not None or check:
-        result = repro.compare(run_dir, compare) if compare is not None else repro.check(run_dir)
-        what = f"{run_dir} against {compare}" if compare is not None else f"{run_dir} against its {repro.RUN_MANIFEST}"
+        result = manifest.compare(run_dir, compare) if compare is not None else manifest.check(run_dir)
+        what = f"{run_dir} against {compare}" if compare is not None else f"{run_dir} against its {manifest.RUN_MANIFEST}"
         if result["same"]:
             console.print(f"same: {result['compared']} artifacts, {what}", highlight=False)
             return
@@ -757,14 +757,14 @@ def manifest_cmd(run_dir: Path = typer.Argument(..., help="A run folder (or, wit
         first = result["differences"][0]
         _fail(f"{len(result['differences'])} of {result['compared']} artifacts differ ({what}); the first: "
               f"{first['artifact']} ({first['what']})")
-    path, manifest = repro.write(run_dir, progress=progress)
+    path, written = manifest.write(run_dir, progress=progress)
     kinds: dict[str, list[int]] = {}
-    for a in manifest["artifacts"].values():
+    for a in written["artifacts"].values():
         row = kinds.setdefault(a["kind"], [0, 0])
         row[0] += 1
         row[1] += a["bytes"]
     _table(f"wrote {path}", ["kind", "artifacts", "MB"], [[k, n, b / 1e6] for k, (n, b) in sorted(kinds.items())])
-    console.print(f"run digest {repro.run_digest(manifest)} (sha256 over every artifact's canonical digest)", highlight=False)
+    console.print(f"run digest {manifest.run_digest(written)} (sha256 over every artifact's canonical digest)", highlight=False)
 
 
 @app.command("results", epilog=(

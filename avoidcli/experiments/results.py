@@ -25,7 +25,7 @@ from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, T
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
-from avoidcli.stages import manifest as repro
+from avoidcli.stages import manifest
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.util.fileio import loads_json, sha256_file, torch_bytes, write_bytes, write_json, write_text
 from avoidcli.util.paths import (
@@ -512,12 +512,12 @@ def machines_block(run_a: Path, run_b: Path, flights_a: Path | None = None, flig
         if report is None:
             raise AvoidError(f"{run / REPORT_JSON}: not found; run the pipeline into {run} first")
         reports.append(report)
-    compared = repro.compare(run_a, run_b)
+    compared = manifest.compare(run_a, run_b)
     # stage -> [artifacts of either run, differing, the first difference]: the stages in the order run A wrote
     # them (dict order), then any only B has; the differences come in that order too (manifest.compare)
     groups: dict[str, list] = {}
     for run in (run_a, run_b):
-        for p in repro.artifacts(run):
+        for p in manifest.artifacts(run):
             groups.setdefault(_artifact_group(str(p.relative_to(run))), [set(), 0, None])[0].add(str(p.relative_to(run)))
     groups = {g: [len(names), d, first] for g, (names, d, first) in groups.items()}
     for d in compared["differences"]:
