@@ -49,7 +49,7 @@ import yaml
 
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
-from avoidcli.util.fileio import failure_kind, loads_json, sha256_file, write_json
+from avoidcli.util.fileio import YAML_LOADER, failure_kind, loads_json, sha256_file, write_json
 from avoidcli.util.paths import METRICS, REPORT_JSON, STUDY_JSON, TENSORBOARD_DIR
 
 RUN_MANIFEST = "run-manifest.json"
@@ -100,8 +100,7 @@ def _run_roots(run_dir_name: str, config_stamp) -> list[str]:
     run_dir = Path(run_dir_name)
     roots = {str(run_dir), str(run_dir.resolve()), os.path.abspath(run_dir)}
     try:
-        recorded = yaml.load((run_dir / "config.yaml").read_text(),
-                             Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)).get("run_dir")
+        recorded = yaml.load((run_dir / "config.yaml").read_text(), Loader=YAML_LOADER).get("run_dir")
         if isinstance(recorded, str) and recorded:
             roots |= {recorded, os.path.abspath(recorded)}
     except (OSError, yaml.YAMLError, AttributeError):
@@ -182,8 +181,7 @@ def canonical(path: Path, run_dir: Path, hashes: dict[str, str]) -> Any:
         if kind == "jsonl":
             return [c.data(loads_json(line, path)) for line in path.read_text().splitlines() if line.strip()]
         if kind == "yaml":
-            # libyaml's parser where present (the same constructors, so the same data): the worlds' files are most of a run
-            return c.data(yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)))
+            return c.data(yaml.load(path.read_text(), Loader=YAML_LOADER))  # the worlds' files are most of a run
         if kind == "torch":
             import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 

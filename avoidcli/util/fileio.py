@@ -251,13 +251,18 @@ def save_npz(path: str | Path, arrays: dict[str, Any]) -> None:
                     np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
 
 
+# libyaml's parser where PyYAML was built with it (about 10x faster), else the pure-Python one: the same
+# constructors behind both, so the same data
+YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def read_yaml(path: Path, what: str, fix: str, error=AvoidError, loader=None):
     """A YAML file a user wrote (config, world), parsed, or one line naming the file and line:
     refused above MAX_YAML_BYTES before it is read, and past Python's limits before it is parsed."""
     text = read_text(path, what, MAX_YAML_BYTES)
     check_yaml_limits(text, str(path), what)
     try:
-        return yaml.load(text, Loader=loader or getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+        return yaml.load(text, Loader=loader or YAML_LOADER)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f" line {mark.line + 1}:" if mark else ""
