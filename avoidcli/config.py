@@ -61,8 +61,11 @@ class ArenaConfig:
     light_random: bool = False  # draw each world's light direction (azimuth any, elevation 20-80 degrees)
 
     def __post_init__(self) -> None:
-        _check(self.length_m > self.start_x_m + self.start_clear_m + self.goal_margin_m,
-               "length_m", "must exceed start_x_m + start_clear_m + goal_margin_m")
+        _check(
+            self.length_m > self.start_x_m + self.start_clear_m + self.goal_margin_m,
+            "length_m",
+            "must exceed start_x_m + start_clear_m + goal_margin_m",
+        )
         _check(self.width_m > 1.0, "width_m", "must be more than 1 m")
         _check(self.start_x_m >= 0.5, "start_x_m", "must be >= 0.5 m (the start keeps 0.5 m from the back wall)")
         _check(self.obstacle_density >= 0, "obstacle_density", "must be >= 0")
@@ -72,19 +75,36 @@ class ArenaConfig:
             _check(0 <= lo <= hi, name, "must be [low, high] with 0 <= low <= high")
         for name in ("ground_grey", "wall_grey"):
             lo, hi = grey_range(getattr(self, name))
-            _check(0 <= lo <= hi <= 1, name, "must be a grey level in [0, 1], or [low, high] with 0 <= low <= high <= 1")
-        _check(self.obstacle_density_max == 0 or self.obstacle_density_max >= self.obstacle_density,
-               "obstacle_density_max", "must be 0 (off) or >= obstacle_density")
-        _check(0 <= self.texture_prob <= 1 and 0 <= self.wall_texture_prob <= 1, "texture_prob/wall_texture_prob",
-               "must each lie in [0, 1]")
-        _check(self.light_direction is None or any(self.light_direction), "light_direction",
-               "must be [x, y, z], not all 0, or null")
+            _check(
+                0 <= lo <= hi <= 1, name, "must be a grey level in [0, 1], or [low, high] with 0 <= low <= high <= 1"
+            )
+        _check(
+            self.obstacle_density_max == 0 or self.obstacle_density_max >= self.obstacle_density,
+            "obstacle_density_max",
+            "must be 0 (off) or >= obstacle_density",
+        )
+        _check(
+            0 <= self.texture_prob <= 1 and 0 <= self.wall_texture_prob <= 1,
+            "texture_prob/wall_texture_prob",
+            "must each lie in [0, 1]",
+        )
+        _check(
+            self.light_direction is None or any(self.light_direction),
+            "light_direction",
+            "must be [x, y, z], not all 0, or null",
+        )
 
     @property
     def randomises_appearance(self) -> bool:
         """Whether worlds draw anything beyond the obstacles (then from a stream of their own)."""
-        return (isinstance(self.ground_grey, tuple) or isinstance(self.wall_grey, tuple) or self.texture_prob > 0
-                or self.wall_texture_prob > 0 or self.light_random or self.obstacle_density_max > 0)
+        return (
+            isinstance(self.ground_grey, tuple)
+            or isinstance(self.wall_grey, tuple)
+            or self.texture_prob > 0
+            or self.wall_texture_prob > 0
+            or self.light_random
+            or self.obstacle_density_max > 0
+        )
 
 
 def grey_range(value: float | tuple[float, float]) -> tuple[float, float]:
@@ -135,8 +155,7 @@ class CameraConfig:
     cull: bool = True  # leave out of the renderer what the camera cannot see (same picture, faster)
 
     def __post_init__(self) -> None:
-        _check(8 <= self.width <= 1024 and 8 <= self.height <= 1024, "width/height",
-               "must lie in [8, 1024] pixels")
+        _check(8 <= self.width <= 1024 and 8 <= self.height <= 1024, "width/height", "must lie in [8, 1024] pixels")
         _check(10 <= self.fov_deg <= 170, "fov_deg", "must lie in [10, 170]")
         _check(0 < self.near_m < self.far_m, "sim.camera.near_m/far_m", "need 0 < near_m < far_m")
         _check(-90 < self.pitch_deg < 90, "sim.camera.pitch_deg", "must lie in (-90, 90)")
@@ -159,8 +178,11 @@ class SimConfig:
     def __post_init__(self) -> None:
         _check(self.speed_mps > 0, "speed_mps", "must be > 0")
         _check(self.control_hz > 0, "control_hz", "must be > 0")
-        _check(0 < self.heading_step_deg <= self.heading_limit_deg <= 90, "heading_step_deg",
-               "need 0 < heading_step_deg <= heading_limit_deg <= 90")
+        _check(
+            0 < self.heading_step_deg <= self.heading_limit_deg <= 90,
+            "heading_step_deg",
+            "need 0 < heading_step_deg <= heading_limit_deg <= 90",
+        )
         _check(self.drone_radius_m > 0, "drone_radius_m", "must be > 0")
         _check(self.altitude_m > 0, "sim.altitude_m", "must be > 0 (the drone flies above the ground)")
         _check(self.time_limit_factor > 0, "sim.time_limit_factor", "must be > 0")
@@ -192,11 +214,25 @@ class PilotConfig:
 
     def __post_init__(self) -> None:
         _check(self.horizon_s > 0, "pilot.horizon_s", "must be > 0")
-        _check(len(self.hold_ticks) > 0 and all(k >= 1 for k in self.hold_ticks), "pilot.hold_ticks",
-               "must be a non-empty list of tick counts >= 1")
+        _check(
+            len(self.hold_ticks) > 0 and all(k >= 1 for k in self.hold_ticks),
+            "pilot.hold_ticks",
+            "must be a non-empty list of tick counts >= 1",
+        )
         _check(self.safe_clearance_m >= 0, "pilot.safe_clearance_m", "must be >= 0")
-        _check(min(self.weight_clearance, self.weight_center, self.center_band, self.weight_heading,
-                   self.weight_turn, self.weight_switch) >= 0, "pilot.weight_*/center_band", "must each be >= 0")
+        _check(
+            min(
+                self.weight_clearance,
+                self.weight_center,
+                self.center_band,
+                self.weight_heading,
+                self.weight_turn,
+                self.weight_switch,
+            )
+            >= 0,
+            "pilot.weight_*/center_band",
+            "must each be >= 0",
+        )
         _check(self.switch_from in ("own", "flown"), "pilot.switch_from", "must be 'own' or 'flown'")
 
 
@@ -213,7 +249,11 @@ class NoiseConfig:
 
     def __post_init__(self) -> None:
         _check(0 <= self.burst_prob <= 1, "noise.burst_prob", "must lie in [0, 1]")
-        _check(1 <= self.burst_ticks[0] <= self.burst_ticks[1], "noise.burst_ticks", "must be [low, high] with 1 <= low <= high")
+        _check(
+            1 <= self.burst_ticks[0] <= self.burst_ticks[1],
+            "noise.burst_ticks",
+            "must be [low, high] with 1 <= low <= high",
+        )
 
 
 @dataclass
@@ -223,7 +263,9 @@ class RecordConfig:
     seed: int = 0  # episode i uses rng seed [seed, i]
     episodes: int = 32  # episodes to record
     workers: int = 2  # parallel episodes (processes); the output does not depend on it
-    pilot: Literal["scripted", "keys", "network"] = "scripted"  # 'network': a checkpoint flies, the scripted pilot labels
+    pilot: Literal["scripted", "keys", "network"] = (
+        "scripted"  # 'network': a checkpoint flies, the scripted pilot labels
+    )
     checkpoint: str = ""  # the checkpoint that flies when pilot is 'network' (DAgger)
     beta: float = 0.0  # with pilot 'network': chance per tick that the scripted pilot's command is flown instead
     world_kind: Literal["train", "test", "any"] = "train"  # which worlds of a folder to fly
@@ -236,8 +278,11 @@ class RecordConfig:
         _check(self.episodes >= 0, "record.episodes", "must be >= 0")
         _check(self.workers >= 1, "record.workers", "must be >= 1")
         _check(0 <= self.beta <= 1, "record.beta", "must lie in [0, 1]")
-        _check(self.start_jitter_y_m >= 0 and 0 <= self.start_jitter_heading_deg <= 90, "record.start_jitter_*",
-               "need start_jitter_y_m >= 0 and start_jitter_heading_deg in [0, 90]")
+        _check(
+            self.start_jitter_y_m >= 0 and 0 <= self.start_jitter_heading_deg <= 90,
+            "record.start_jitter_*",
+            "need start_jitter_y_m >= 0 and start_jitter_heading_deg in [0, 90]",
+        )
 
 
 # ----------------------------------------------------------------------- preprocess
@@ -265,10 +310,16 @@ class PreprocessConfig:
         _check(self.seed >= 0, "preprocess.seed", "must be >= 0")
         _check(1 <= self.clip_length <= 1000, "clip_length", "must lie in [1, 1000] frames")
         _check(0.0 <= self.test_fraction < 1.0, "test_fraction", "must lie in [0, 1)")
-        _check(self.label_lag_ms >= 0, "preprocess.label_lag_ms", "must be >= 0 (labels move earlier in time, never later)")
+        _check(
+            self.label_lag_ms >= 0, "preprocess.label_lag_ms", "must be >= 0 (labels move earlier in time, never later)"
+        )
         _check(all(4 <= s <= 512 for s in self.image_size), "image_size", "each side in [4, 512]")
         _check(0 <= self.depth_bins <= 512, "preprocess.depth_bins", "must lie in [0, 512] (0: no depth targets)")
-        _check(0 <= self.passed_weight <= 1, "preprocess.passed_weight", "must lie in [0, 1] (0: labels from the person only)")
+        _check(
+            0 <= self.passed_weight <= 1,
+            "preprocess.passed_weight",
+            "must lie in [0, 1] (0: labels from the person only)",
+        )
 
 
 # ------------------------------------------------------------------------- model
@@ -293,9 +344,12 @@ class ModelConfig:
     # as a real drone knows its yaw; the paper's network did not (false). Needs clips made with preprocess.heading
 
     def __post_init__(self) -> None:
-        _check(self.kind in MODEL_KIND_NAMES or bool(_IMPORT_PATH.fullmatch(self.kind)), "model.kind",
-               f"is {self.kind!r}: one of {', '.join(MODEL_KIND_NAMES)}, or a model class by import path, "
-               "'package.module:Class' or 'path/to/file.py:Class'")
+        _check(
+            self.kind in MODEL_KIND_NAMES or bool(_IMPORT_PATH.fullmatch(self.kind)),
+            "model.kind",
+            f"is {self.kind!r}: one of {', '.join(MODEL_KIND_NAMES)}, or a model class by import path, "
+            "'package.module:Class' or 'path/to/file.py:Class'",
+        )
         _check(all(c >= 1 for c in self.channels) and self.hidden >= 1, "model.channels/hidden", "must each be >= 1")
         _check(0 <= self.dropout < 1, "model.dropout", "must lie in [0, 1)")
         _check(self.init_std >= 0, "model.init_std", "must be >= 0 (0: He scaling)")
@@ -315,11 +369,19 @@ class PhotometricConfig:
     blur_prob: float = 0.3  # then, with this chance, a 3x3 box blur
 
     def __post_init__(self) -> None:
-        _check(0 <= self.prob <= 1 and 0 <= self.blur_prob <= 1, "train.photometric.prob/blur_prob", "must lie in [0, 1]")
-        _check(0 <= self.brightness <= 1 and self.noise_std >= 0, "train.photometric.brightness/noise_std",
-               "need brightness in [0, 1] and noise_std >= 0")
-        _check(0 < self.contrast[0] <= self.contrast[1] and 0 < self.gamma[0] <= self.gamma[1],
-               "train.photometric.contrast/gamma", "must be [low, high] with 0 < low <= high")
+        _check(
+            0 <= self.prob <= 1 and 0 <= self.blur_prob <= 1, "train.photometric.prob/blur_prob", "must lie in [0, 1]"
+        )
+        _check(
+            0 <= self.brightness <= 1 and self.noise_std >= 0,
+            "train.photometric.brightness/noise_std",
+            "need brightness in [0, 1] and noise_std >= 0",
+        )
+        _check(
+            0 < self.contrast[0] <= self.contrast[1] and 0 < self.gamma[0] <= self.gamma[1],
+            "train.photometric.contrast/gamma",
+            "must be [low, high] with 0 < low <= high",
+        )
 
 
 @dataclass
@@ -336,7 +398,9 @@ class TrainConfig:
     weight_decay: float = 0.0  # Adam's L2 weight decay (the paper uses none)
     class_weights: Literal["none", "balanced"] = "balanced"  # 'balanced': loss weights ~ 1 / class frequency
     flip_augment: bool = True  # mirror half the clips left-right and swap left/right labels
-    photometric: PhotometricConfig = field(default_factory=PhotometricConfig)  # brightness, contrast, gamma, noise, blur
+    photometric: PhotometricConfig = field(
+        default_factory=PhotometricConfig
+    )  # brightness, contrast, gamma, noise, blur
     eval_every: int = 0  # steps between test-split evaluations (metric lines); 0 = five per run
     eval_clips: int = 1000  # test clips per evaluation during training (0 = all); the last uses all
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:1', ...
@@ -364,8 +428,11 @@ class TrainConfig:
         _check(self.lr > 0, "train.lr", "must be > 0")
         _check(self.seed >= 0, "train.seed", "must be >= 0")
         _check(self.weight_decay >= 0, "train.weight_decay", "must be >= 0")
-        _check(self.eval_every >= 0 and self.eval_clips >= 0 and self.threads >= 0, "train.eval_every/eval_clips/threads",
-               "must each be >= 0")
+        _check(
+            self.eval_every >= 0 and self.eval_clips >= 0 and self.threads >= 0,
+            "train.eval_every/eval_clips/threads",
+            "must each be >= 0",
+        )
 
 
 # -------------------------------------------------------------------------- eval
@@ -415,7 +482,9 @@ class DaggerConfig:
     validation_worlds: int = 0  # > 0: every round is also flown on this many validation corridors (gen-world
     # test kind, from validation_seed: never the test worlds), and the best round by validation success is kept
     validation_seed: int = 9000  # gen-world seed of the validation corridors (the test worlds' seeds differ)
-    patience: int = 0  # with validation_worlds: stop after this many rounds without a better validation score (0 = never)
+    patience: int = (
+        0  # with validation_worlds: stop after this many rounds without a better validation score (0 = never)
+    )
     labeller: Literal["scripted", "human"] = "scripted"  # 'human': each round the person's stand-in (the gated
     # human-like pilot, avoidcli/stages/fly.py) watches the network fly and takes over when a crash is near
     # (HG-DAgger); the takeover ticks are the labels, written as keystroke files and replayed by record
@@ -424,8 +493,11 @@ class DaggerConfig:
 
     def __post_init__(self) -> None:
         _check(self.rounds >= 0, "dagger.rounds", "must be >= 0")
-        _check(self.validation_worlds >= 0 and self.validation_seed >= 0 and self.patience >= 0,
-               "dagger.validation_worlds/validation_seed/patience", "must each be >= 0")
+        _check(
+            self.validation_worlds >= 0 and self.validation_seed >= 0 and self.patience >= 0,
+            "dagger.validation_worlds/validation_seed/patience",
+            "must each be >= 0",
+        )
         _check(self.episodes >= 1 and self.epochs >= 1, "dagger.episodes/epochs", "must be >= 1")
         _check(0 <= self.beta <= 1 and 0 <= self.beta_decay <= 1, "dagger.beta/beta_decay", "must lie in [0, 1]")
 
@@ -435,7 +507,9 @@ class DaggerConfig:
 class PipelineConfig:
     """`avoid pipeline`: plain behaviour cloning, then each remedy, all on the same unseen worlds."""
 
-    noise: NoiseConfig = field(default_factory=lambda: NoiseConfig(burst_prob=0.04))  # the noise-injection variant's bursts
+    noise: NoiseConfig = field(
+        default_factory=lambda: NoiseConfig(burst_prob=0.04)
+    )  # the noise-injection variant's bursts
     dagger: bool = True  # run DAgger rounds (dagger section) on top of the noise variant
     labeller: Literal["scripted", "human"] = "scripted"  # 'human': every demonstration comes from the person's
     # stand-in flying in real time (bc: its flights; noise: with DART bursts; DAgger: its takeovers), as keystroke
@@ -461,8 +535,11 @@ class StudyConfig:
         _check(self.worlds_per_point >= 1, "study.worlds_per_point", "must be >= 1")
         _check(self.seed >= 0, "study.seed", "must be >= 0")
         _check(all(d > 0 for d in self.densities), "study.densities", "each must be > 0")
-        _check(all(k in MODEL_KIND_NAMES for k in self.model_kinds), "study.model_kinds",
-               f"each one of {', '.join(MODEL_KIND_NAMES)}")
+        _check(
+            all(k in MODEL_KIND_NAMES for k in self.model_kinds),
+            "study.model_kinds",
+            f"each one of {', '.join(MODEL_KIND_NAMES)}",
+        )
         _check(self.model_epochs >= 1, "study.model_epochs", "must be >= 1")
         _check(all(m > 0 for m in self.data_minutes), "study.data_minutes", "each must be > 0")
 
@@ -487,8 +564,11 @@ class Config:
 
     def __post_init__(self) -> None:
         # Across sections: what one stage writes, the next must be able to take
-        _check(self.model.kind != "cnn3d" or self.preprocess.clip_length >= 4, "preprocess.clip_length",
-               f"is {self.preprocess.clip_length}, but model.kind cnn3d pools time twice (2x2x2): use clips of >= 4 frames")
+        _check(
+            self.model.kind != "cnn3d" or self.preprocess.clip_length >= 4,
+            "preprocess.clip_length",
+            f"is {self.preprocess.clip_length}, but model.kind cnn3d pools time twice (2x2x2): use clips of >= 4 frames",
+        )
         _check(self.run_dir.strip() != "", "run_dir", "must name a folder")
 
 
@@ -549,7 +629,7 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise bad(f"must be an integer, got {value!r}")
-        if not -2**63 <= value < 2**63:  # seeds and counts go to numpy and torch as int64
+        if not -(2**63) <= value < 2**63:  # seeds and counts go to numpy and torch as int64
             raise bad(f"must fit in 64 bits, got {value!r}")
         return value
     if tp is float:
@@ -591,8 +671,10 @@ def from_dict(cls: type, data: dict, source: str = "config", prefix: str = "", b
         elif dataclasses.is_dataclass(hints[key]):
             value = data[key]
             if not isinstance(value, dict):
-                raise ConfigError(f"{source}: field '{prefix}{key}' must be a mapping of "
-                                  f"{hints[key].__name__} fields, got {type(value).__name__}")
+                raise ConfigError(
+                    f"{source}: field '{prefix}{key}' must be a mapping of "
+                    f"{hints[key].__name__} fields, got {type(value).__name__}"
+                )
             kwargs[key] = from_dict(hints[key], value, source, prefix + key + ".", current)
         else:
             kwargs[key] = _coerce(data[key], hints[key], prefix + key, source)
@@ -657,7 +739,11 @@ def field_comments(cls: type) -> dict[str, str]:
     last = None
     for line in inspect.getsource(cls).splitlines():
         m = re.match(r"\s+(\w+): [^#]+?(?:#\s?(.*))?$", line)
-        if m and not line.strip().startswith(("def ", "#", "@")) and m.group(1) in {f.name for f in dataclasses.fields(cls)}:
+        if (
+            m
+            and not line.strip().startswith(("def ", "#", "@"))
+            and m.group(1) in {f.name for f in dataclasses.fields(cls)}
+        ):
             last = m.group(1)
             comments[last] = (m.group(2) or "").strip()
         elif last and re.match(r"\s+#", line):
@@ -681,8 +767,17 @@ def explain(cfg: Config, section: str | None = None) -> list[dict]:
             if dataclasses.is_dataclass(hints[f.name]):
                 walk(hints[f.name], value, dflt, f"{prefix}{f.name}.")
                 continue
-            rows.append({"field": prefix + f.name, "type": _type_name(hints[f.name]), "default": _show(dflt),
-                         "value": _show(value), "doc": notes.get(f.name, ""), "section": cls.__doc__ or ""})
+            rows.append(
+                {
+                    "field": prefix + f.name,
+                    "type": _type_name(hints[f.name]),
+                    "default": _show(dflt),
+                    "value": _show(value),
+                    "doc": notes.get(f.name, ""),
+                    "section": cls.__doc__ or "",
+                }
+            )
+
     names = [f.name for f in dataclasses.fields(Config)]
     if section is None:
         walk(Config, cfg, default, "")
@@ -690,8 +785,10 @@ def explain(cfg: Config, section: str | None = None) -> list[dict]:
     head = section.split(".")[0]
     if head not in names:
         close = difflib.get_close_matches(section, names, n=1)
-        raise ConfigError(f"--explain {section!r}: no such config section; "
-                          + (f"did you mean '{close[0]}'?" if close else f"sections: {', '.join(names)}"))
+        raise ConfigError(
+            f"--explain {section!r}: no such config section; "
+            + (f"did you mean '{close[0]}'?" if close else f"sections: {', '.join(names)}")
+        )
     walk(Config, cfg, default, "")
     return [r for r in rows if r["field"] == section or r["field"].startswith(section + ".")]
 
@@ -709,17 +806,28 @@ def _show(value) -> str:
 
 def config_markdown() -> str:
     """docs/config.md: every section and field, from the dataclasses (tests keep it current)."""
-    lines = ["# Configuration", "",
-             "Generated from `avoidcli/config.py` by `avoid config --explain --markdown > docs/config.md`; "
-             "`tests/test_config.py` fails when it is not current. Every field can be set in a YAML file "
-             "(`--config`) or on the command line (`--set section.field=value`).", ""]
+    lines = [
+        "# Configuration",
+        "",
+        "Generated from `avoidcli/config.py` by `avoid config --explain --markdown > docs/config.md`; "
+        "`tests/test_config.py` fails when it is not current. Every field can be set in a YAML file "
+        "(`--config`) or on the command line (`--set section.field=value`).",
+        "",
+    ]
     section = None
     for r in explain(Config()):
         top = r["field"].split(".")[0] if "." in r["field"] else "(top level)"
         if top != section:
             section = top
-            lines += ["", "## Top level" if top == "(top level)" else f"## `{top}`", "", r["section"].strip().splitlines()[0] if r["section"] else "", "",
-                      "| field | type | default | meaning |", "|---|---|---|---|"]
+            lines += [
+                "",
+                "## Top level" if top == "(top level)" else f"## `{top}`",
+                "",
+                r["section"].strip().splitlines()[0] if r["section"] else "",
+                "",
+                "| field | type | default | meaning |",
+                "|---|---|---|---|",
+            ]
         doc = r["doc"].replace("|", "\\|")
         lines.append(f"| `{r['field']}` | {r['type'].replace('|', '/')} | `{r['default']}` | {doc} |")
     return "\n".join(lines).replace("\n\n\n", "\n\n") + "\n"

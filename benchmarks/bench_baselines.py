@@ -12,8 +12,7 @@ from common import make_row
 
 from avoidcli.config import load_config
 from avoidcli.formats.world import load_worlds
-from avoidcli.stages import eval as evaluate
-from avoidcli.stages import gen_world
+from avoidcli.stages import baselines, gen_world
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -23,20 +22,29 @@ def run(quick: bool = False) -> list:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         gen_world.run(cfg, tmp / "worlds", kinds=("test",), progress=False)
-        worlds = load_worlds(tmp / "worlds") + [w for w in load_worlds(REPO / "worlds", kind="test")
-                                                 if w.name.startswith("canonical")]
+        worlds = load_worlds(tmp / "worlds") + [
+            w for w in load_worlds(REPO / "worlds", kind="test") if w.name.startswith("canonical")
+        ]
         jobs = [(name, w) for name in ("straight", "scripted") for w in worlds]
         cache = tmp / "baselines"
         for name, w in jobs:  # the first eval flies and stores them
-            evaluate.cached_baseline(name, w, False, cfg, cache)
+            baselines.cached_baseline(name, w, False, cfg, cache)
         flown, reused = [], []
         for _ in range(1 if quick else 3):  # alternated, best of each
             t = time.perf_counter()
-            a = [evaluate.fly_baseline(name, w, False, cfg) for name, w in jobs]
+            a = [baselines.fly_baseline(name, w, False, cfg) for name, w in jobs]
             flown.append(time.perf_counter() - t)
             t = time.perf_counter()
-            b = [evaluate.cached_baseline(name, w, False, cfg, cache) for name, w in jobs]
+            b = [baselines.cached_baseline(name, w, False, cfg, cache) for name, w in jobs]
             reused.append(time.perf_counter() - t)
             assert [r.row(0.1) for r in a] == [r.row(0.1) for r in b]
-    return [make_row(f"eval: the baselines' flights on {len(worlds)} worlds, reused", 1000 * min(reused),
-                     "flown again", 1000 * min(flown), "ms", "<= 0.5")]
+    return [
+        make_row(
+            f"eval: the baselines' flights on {len(worlds)} worlds, reused",
+            1000 * min(reused),
+            "flown again",
+            1000 * min(flown),
+            "ms",
+            "<= 0.5",
+        )
+    ]

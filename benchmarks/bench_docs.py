@@ -26,13 +26,20 @@ def table(data: dict) -> str:
     note = dirty_note(code)
     # bench.json files before the instruction sets were recorded name the processor only
     where = describe(m) if m.get("onednn_isa") else f"{m['cpus']} CPUs, {m['processor'] or m['platform']}"
-    lines = [provenance_line(code),
-             f"One run of `make bench` ({describe_code(code)}; on {where}):",
-             *([note] if note else []), "", "| figure | value | baseline (same run) | ratio | target |", "|---|---|---|---|---|"]
+    lines = [
+        provenance_line(code),
+        f"One run of `make bench` ({describe_code(code)}; on {where}):",
+        *([note] if note else []),
+        "",
+        "| figure | value | baseline (same run) | ratio | target |",
+        "|---|---|---|---|---|",
+    ]
     for r in data["rows"]:
         met = {True: "", False: " (not met)", None: ""}[r["passed"]]
-        lines.append(f"| {r['figure']} | {r['value']:,.1f} {r['unit']} | {r['baseline_name']}: {r['baseline']:,.1f} | "
-                     f"{r['ratio']:.2f} | {(r['target'] or '') + met} |")
+        lines.append(
+            f"| {r['figure']} | {r['value']:,.1f} {r['unit']} | {r['baseline_name']}: {r['baseline']:,.1f} | "
+            f"{r['ratio']:.2f} | {(r['target'] or '') + met} |"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -18,8 +18,8 @@ from fixtures import bench_config, checkpoint
 from avoidcli.formats.world import load_worlds
 from avoidcli.learn.models import NetworkPolicy
 from avoidcli.sim.env import AvoidEnv
+from avoidcli.sim.lockstep import fly_lockstep
 from avoidcli.stages import gen_world
-from avoidcli.stages.eval import fly_network_lockstep
 
 
 def render_only(worlds, records, cfg) -> tuple[int, float]:
@@ -49,26 +49,58 @@ def run(quick: bool = False) -> list:
         locks = {}
         for workers in (1, 3):  # in-process, and eval.workers' default
             t = time.perf_counter()
-            locks[workers] = fly_network_lockstep(policy, worlds, [False] * n, cfg, batch_size=64, progress=False,
-                                                  workers=workers) + (time.perf_counter() - t,)
+            locks[workers] = fly_lockstep(policy, worlds, cfg.sim, batch_size=64, progress=False, workers=workers) + (
+                time.perf_counter() - t,
+            )
+        # the backend for a network that workers cannot rebuild (a GPU's, a policy object without a
+        # file): environments in 3 processes, the network here; set against the shared-out backend
+        t = time.perf_counter()
+        piped = fly_lockstep(policy, worlds, cfg.sim, batch_size=64, progress=False, workers=3, backend="pipelined")
+        t_piped = time.perf_counter() - t
         t = time.perf_counter()
         single = []
         for w in worlds:
-            recs, _ = fly_network_lockstep(policy, [w], [False], cfg, batch_size=1, progress=False)
+            recs, _ = fly_lockstep(policy, [w], cfg.sim, batch_size=1, progress=False)
             single += recs
         t_single = time.perf_counter() - t
         ticks, t_render = render_only(worlds, locks[1][0], cfg)
-        for workers, (lock, stats, t_lock) in locks.items():
+        for workers, (_lock, stats, t_lock) in locks.items():
             where = "in-process" if workers == 1 else f"shared out over {workers} processes"
-            rows.append(make_row(f"eval, {n} worlds in lockstep ({where}), decisions/s against the render-only rate",
-                                 stats["decisions"] / t_lock, "the same flights, environment only", ticks / t_render,
-                                 "ticks/s", ">= 0.8"))
+            rows.append(
+                make_row(
+                    f"eval, {n} worlds in lockstep ({where}), decisions/s against the render-only rate",
+                    stats["decisions"] / t_lock,
+                    "the same flights, environment only",
+                    ticks / t_render,
+                    "ticks/s",
+                    ">= 0.8",
+                )
+            )
         for workers, (lock, stats, t_lock) in locks.items():
             same = all(a.outcome == b.outcome and a.xy == b.xy for a, b in zip(lock, single))
             d = stats["decisions"]
             where = "in-process" if workers == 1 else f"{workers} processes"
-            rows.append(make_row(f"eval, {n} worlds in lockstep ({where}), decisions/s (same outcomes: {same})",
-                                 d / t_lock, f"{n} worlds one at a time", d / t_single, "decisions/s", ">= 5.0"))
+            rows.append(
+                make_row(
+                    f"eval, {n} worlds in lockstep ({where}), decisions/s (same outcomes: {same})",
+                    d / t_lock,
+                    f"{n} worlds one at a time",
+                    d / t_single,
+                    "decisions/s",
+                    ">= 5.0",
+                )
+            )
+        same = all(a.xy == b.xy for a, b in zip(piped[0], locks[3][0]))
+        rows.append(
+            make_row(
+                f"eval, {n} worlds, 3 processes pipelined (the network here), decisions/s (same flights: {same})",
+                piped[1]["decisions"] / t_piped,
+                "shared out over 3 processes",
+                locks[3][1]["decisions"] / locks[3][2],
+                "decisions/s",
+                ">= 0.5",
+            )
+        )
         # ---- one decision, one thread
         torch.set_num_threads(1)  # the 15 Hz budget is per drone: one thread
         clip = np.random.default_rng(0).integers(0, 255, (1, policy.clip_length, *policy.image_size), dtype=np.uint8)
@@ -80,8 +112,16 @@ def run(quick: bool = False) -> list:
             policy.act(clip)
             times.append((time.perf_counter() - t) * 1e3)
         med, p95 = float(np.median(times)), float(np.percentile(times, 95))
-        rows.append(make_row(f"single decision, 1 thread, median ms (p95 {p95:.2f} ms)", med,
-                             "15 Hz budget", 1000 / 15, "ms", "<= 0.25"))
+        rows.append(
+            make_row(
+                f"single decision, 1 thread, median ms (p95 {p95:.2f} ms)",
+                med,
+                "15 Hz budget",
+                1000 / 15,
+                "ms",
+                "<= 0.25",
+            )
+        )
         torch.set_num_threads(threads)
     return rows
 

@@ -40,8 +40,10 @@ def _status_kb(pid: int, field: str) -> int:
 
 def peak_memory_mb(script: str, config: str | None, *args: str) -> tuple[float, float]:
     """Peak RssAnon and RssFile (MB) of ``script`` run with ``args`` in a fresh Python process."""
-    code = (f"import sys; from avoidcli.config import load_config; cfg = load_config({config!r}, "
-            "['train.threads=2', 'train.eval_every=100000', 'train.epochs=1']); " + script)
+    code = (
+        f"import sys; from avoidcli.config import load_config; cfg = load_config({config!r}, "
+        "['train.threads=2', 'train.eval_every=100000', 'train.epochs=1']); " + script
+    )
     proc = subprocess.Popen([sys.executable, "-c", code, *args])
     peaks = [0, 0]
 
@@ -68,7 +70,7 @@ def replicate(demos: Path, out: Path, times: int) -> int:
     m = json.loads((demos / "manifest.json").read_text())
     out.mkdir(parents=True)
     rows = []
-    for k in range(times):
+    for _ in range(times):
         for e in m["episodes"]:
             name = f"episode_{len(rows):05d}.npz"
             (out / name).symlink_to((demos / e["file"]).resolve())
@@ -95,8 +97,17 @@ def run(quick: bool = False) -> list:
         small_frames = replicate(tmp / "demos", tmp / "small", 1)
         big_frames = replicate(tmp / "demos", tmp / "big", 16)
         small, big = measure(tmp / "small", tmp), measure(tmp / "big", tmp)
-    return [make_row(f"{stage}: peak own memory, {big_frames} frames against {small_frames} (MB)", big[stage][0],
-                     f"{small_frames} frames", small[stage][0], "MB", "<= 1.2") for stage in ("preprocess", "train")]
+    return [
+        make_row(
+            f"{stage}: peak own memory, {big_frames} frames against {small_frames} (MB)",
+            big[stage][0],
+            f"{small_frames} frames",
+            small[stage][0],
+            "MB",
+            "<= 1.2",
+        )
+        for stage in ("preprocess", "train")
+    ]
 
 
 if __name__ == "__main__":
@@ -108,8 +119,10 @@ if __name__ == "__main__":
         with tempfile.TemporaryDirectory() as tmp:
             peaks = measure(demos, Path(tmp), config)
         for stage, (anon, file) in peaks.items():
-            print(f"{stage} ({config or 'built-in defaults'}): {frames} frames, peak own memory (RssAnon) {anon:.0f} MB, "
-                  f"peak mapped file pages (RssFile) {file:.0f} MB")
+            print(
+                f"{stage} ({config or 'built-in defaults'}): {frames} frames, peak own memory (RssAnon) {anon:.0f} MB, "
+                f"peak mapped file pages (RssFile) {file:.0f} MB"
+            )
     else:
         from common import print_table
 

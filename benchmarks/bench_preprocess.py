@@ -32,8 +32,16 @@ def run(quick: bool = False) -> list:
         t = time.perf_counter()
         clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
         t_pre = time.perf_counter() - t
-    return [make_row(f"preprocess, frames/s ({frames} frames; 108,000 would take {108000 / (frames / t_pre):.0f} s)",
-                     frames / t_pre, "reading the episode files", frames / t_read, "frames/s", ">= 1.0")]
+    return [
+        make_row(
+            f"preprocess, frames/s ({frames} frames; 108,000 would take {108000 / (frames / t_pre):.0f} s)",
+            frames / t_pre,
+            "reading the episode files",
+            frames / t_read,
+            "frames/s",
+            ">= 1.0",
+        )
+    ]
 
 
 if __name__ == "__main__":

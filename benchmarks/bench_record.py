@@ -31,8 +31,15 @@ def raw_render_fps(world, cfg: Config, poses: np.ndarray) -> float:
         r.cull(pose)  # the same visible bodies as the recorder draws (not timed)
         t = timer()
         view = r.view_matrix(pose)
-        pb.getCameraImage(cam.width, cam.height, view, r.projection, renderer=pb.ER_TINY_RENDERER,
-                          flags=pb.ER_NO_SEGMENTATION_MASK, physicsClientId=r.client)
+        pb.getCameraImage(
+            cam.width,
+            cam.height,
+            view,
+            r.projection,
+            renderer=pb.ER_TINY_RENDERER,
+            flags=pb.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=r.client,
+        )
         total += timer() - t
     r.close()
     return len(poses) / total
@@ -57,8 +64,14 @@ def run(quick: bool = False) -> list:
         raw.append(raw_render_fps(world, cfg, poses))
     ratio = float(np.median(np.array(rec) / np.array(raw)))
     size = f"{cfg.sim.camera.width}x{cfg.sim.camera.height}"
-    row = make_row(f"record, 1 worker, frames/s ({size}; median of {len(rec)} interleaved rounds)",
-                   float(np.median(rec)), "raw TinyRenderer", float(np.median(raw)), "frames/s", ">= 0.80")
+    row = make_row(
+        f"record, 1 worker, frames/s ({size}; median of {len(rec)} interleaved rounds)",
+        float(np.median(rec)),
+        "raw TinyRenderer",
+        float(np.median(raw)),
+        "frames/s",
+        ">= 0.80",
+    )
     row.passed = ratio >= 0.80
     return [row]
 

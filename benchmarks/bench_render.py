@@ -45,12 +45,23 @@ def run(quick: bool = False) -> list:
             shorts.append(frame_cost_ms(short, cfg, 300))
             longs.append(frame_cost_ms(long_, cfg, 300))
         c_short, c_long = float(np.median(shorts)), float(np.median(longs))
-        rows.append(make_row(f"frame cost on a 1 km map ({len(long_.obstacles)} obstacles), ms (median of 3 rounds)", c_long,
-                             f"50 m map ({len(short.obstacles)} obstacles)", c_short, "ms", "<= 1.2"))
+        rows.append(
+            make_row(
+                f"frame cost on a 1 km map ({len(long_.obstacles)} obstacles), ms (median of 3 rounds)",
+                c_long,
+                f"50 m map ({len(short.obstacles)} obstacles)",
+                c_short,
+                "ms",
+                "<= 1.2",
+            )
+        )
         cfg_nocull = bench_config(tmp, "sim.camera.cull=false")
         c_long_all = frame_cost_ms(long_, cfg_nocull, 200)
-        rows.append(make_row("frame cost on the 1 km map with culling, ms", c_long,
-                             "the same without culling", c_long_all, "ms", ""))
+        rows.append(
+            make_row(
+                "frame cost on the 1 km map with culling, ms", c_long, "the same without culling", c_long_all, "ms", ""
+            )
+        )
         # ---- workers
         rc = bench_config(tmp, f"record.episodes={12 if quick else 32}")
         gen_world.run(rc, tmp / "worlds", kinds=("train",), count=2, progress=False)
@@ -61,8 +72,16 @@ def run(quick: bool = False) -> list:
         rows.append(make_row("record, 2 workers, frames/s", two["fps"], "1 worker", one["fps"], "frames/s", ">= 1.8"))
         # gym-pybullet-drones' camera env: ~160 frames/s at 64x64 on this machine (the issue's
         # figure, not measured here: that project is not installed)
-        rows.append(make_row("record, 1 worker, frames/s", one["fps"], "gym-pybullet-drones camera env (reference, not measured)",
-                             160.0, "frames/s", ""))
+        rows.append(
+            make_row(
+                "record, 1 worker, frames/s",
+                one["fps"],
+                "gym-pybullet-drones camera env (reference, not measured)",
+                160.0,
+                "frames/s",
+                "",
+            )
+        )
     return rows
 
 

@@ -25,7 +25,7 @@ def plain_loop(cfg, data: ClipData, epochs: int) -> tuple[float, float]:
     torch.manual_seed(cfg.train.seed)
     model = Paper3DCNN(cfg.model, data.clip_length, data.image_size)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.train.lr)
-    batches = Batches(data, cfg.train.seed, cfg.train.batch_size, cfg.train.flip_augment)
+    batches = Batches(data, seed=cfg.train.seed, batch_size=cfg.train.batch_size, flip=cfg.train.flip_augment)
     weights = train.class_weights(data.labels[data.clips("train")], cfg.train.class_weights)
     sample = np.asarray(data.frames[:20000], dtype=np.float64)
     mean, std = float(sample.mean()), float(sample.std() + 1e-6)
@@ -47,7 +47,9 @@ def run(quick: bool = False) -> list:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         epochs = 2 if quick else 3
-        cfg = bench_config(tmp, f"record.episodes={12 if quick else 20}", f"train.epochs={epochs}", "train.eval_every=100000")
+        cfg = bench_config(
+            tmp, f"record.episodes={12 if quick else 20}", f"train.epochs={epochs}", "train.eval_every=100000"
+        )
         gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=3, progress=False)
         record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
         clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
@@ -58,10 +60,22 @@ def run(quick: bool = False) -> list:
     return [
         # the 2.5x bar was bf16 autocast against fp32 (issue 17, on AMX); in fp32 on both sides what is left is the
         # layout, the allocator, the pool order and the fused optimiser
-        make_row(f"train, clips/s ({r['amp']}, channels-last; plain loop: fp32 NCDHW)", ours_cps,
-                 "plain fp32 PyTorch loop", plain_cps, "clips/s", ">= 2.5" if r["amp"] != "fp32" else ">= 1.2"),
-        make_row(f"train, test accuracy after {epochs} epochs, %", 100 * ours_acc, "plain fp32 loop", 100 * plain_acc,
-                 "%", ">= 0.99"),
+        make_row(
+            f"train, clips/s ({r['amp']}, channels-last; plain loop: fp32 NCDHW)",
+            ours_cps,
+            "plain fp32 PyTorch loop",
+            plain_cps,
+            "clips/s",
+            ">= 2.5" if r["amp"] != "fp32" else ">= 1.2",
+        ),
+        make_row(
+            f"train, test accuracy after {epochs} epochs, %",
+            100 * ours_acc,
+            "plain fp32 loop",
+            100 * plain_acc,
+            "%",
+            ">= 0.99",
+        ),
     ]
 
 

@@ -67,7 +67,7 @@ def time_steps(clips_dir: str, side: str, steps: int) -> dict:
         next(m for m in model.modules() if isinstance(m, Conv3d)).fp32_under_autocast = True
     model = model.to(memory_format=torch.channels_last_3d)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    batches = Batches(data, 0, 64, True)
+    batches = Batches(data, seed=0, batch_size=64, flip=True)
     amp = autocast_dtype(Config().train.precision, torch.device("cpu"))
     warm = 15  # oneDNN picks and caches its kernels in the first steps
     for step in range(warm + steps):
@@ -101,18 +101,29 @@ def run(quick: bool = False) -> list:
             ms: dict[str, list[float]] = {"day": [], "ours": []}
             for _ in range(2):
                 for side in ("day", "ours"):
-                    out = subprocess.run([sys.executable, __file__, "--side", side, "--clips", str(clips_dir),
-                                          "--steps", str(steps)], check=True, capture_output=True, text=True,
-                                         env={**os.environ, **env}).stdout
+                    out = subprocess.run(
+                        [sys.executable, __file__, "--side", side, "--clips", str(clips_dir), "--steps", str(steps)],
+                        check=True,
+                        capture_output=True,
+                        text=True,
+                        env={**os.environ, **env},
+                    ).stdout
                     got = json.loads(out.strip().splitlines()[-1])
                     ms[side].append(got["ms"])
             day, ours = min(ms["day"]), min(ms["ours"])
             # the bar: 2x was set for bf16 on AMX (issue 17); an fp32 step keeps the pool-order and allocator gains only
-            rows.append(make_row(f"train step, steps/s ({got['precision']}, batch 64, channels-last; {label}: oneDNN "
-                                 f"{got['isa']}; runs in ms: ours {', '.join(f'{m:.1f}' for m in ms['ours'])}, "
-                                 f"day {', '.join(f'{m:.1f}' for m in ms['day'])})",
-                                 1e3 / ours, "the step of issue 17's day (ReLU before pool, default allocator)", 1e3 / day,
-                                 "steps/s", ">= 2.0" if got["precision"] != "fp32" else ">= 1.1"))
+            rows.append(
+                make_row(
+                    f"train step, steps/s ({got['precision']}, batch 64, channels-last; {label}: oneDNN "
+                    f"{got['isa']}; runs in ms: ours {', '.join(f'{m:.1f}' for m in ms['ours'])}, "
+                    f"day {', '.join(f'{m:.1f}' for m in ms['day'])})",
+                    1e3 / ours,
+                    "the step of issue 17's day (ReLU before pool, default allocator)",
+                    1e3 / day,
+                    "steps/s",
+                    ">= 2.0" if got["precision"] != "fp32" else ">= 1.1",
+                )
+            )
     return rows
 
 

@@ -45,23 +45,37 @@ def machine() -> dict:
     from avoidcli.util.provenance import code_provenance
 
     m = machine_info()
-    return {"platform": platform.platform(), "processor": m["cpu"], "cpu_id": m["cpu_id"], "cpu_isa": m["cpu_isa"],
-            "aten_isa": m["cpu_capability"], "onednn_isa": m["onednn_isa"], "threads": m["threads"],
-            **({"pins": m["pins"]} if m.get("pins") else {}), "cpus": os.cpu_count(),
-            "python": platform.python_version(), "torch": m["torch"], "code": code_provenance()}
+    return {
+        "platform": platform.platform(),
+        "processor": m["cpu"],
+        "cpu_id": m["cpu_id"],
+        "cpu_isa": m["cpu_isa"],
+        "aten_isa": m["cpu_capability"],
+        "onednn_isa": m["onednn_isa"],
+        "threads": m["threads"],
+        **({"pins": m["pins"]} if m.get("pins") else {}),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "torch": m["torch"],
+        "code": code_provenance(),
+    }
 
 
 def describe(m: dict) -> str:
     """The benchmark machine in one line: processor, its numbers, and the kernels' instruction sets."""
-    return (f"{m['processor']} ({m.get('cpu_id') or '?'}), {m['cpus']} cores; kernels: ATen {m.get('aten_isa')}, "
-            f"oneDNN {m.get('onednn_isa')}, {m.get('threads')} threads; torch {m['torch']}")
+    return (
+        f"{m['processor']} ({m.get('cpu_id') or '?'}), {m['cpus']} cores; kernels: ATen {m.get('aten_isa')}, "
+        f"oneDNN {m.get('onednn_isa')}, {m.get('threads')} threads; torch {m['torch']}"
+    )
 
 
 def row_line(r: Row) -> str:
     """One finished row, printed as it comes (the table follows at the end)."""
     ok = {True: "ok", False: "NOT MET", None: "-"}[r.passed]
-    return (f"  {r.figure}: {r.value:,.1f} {r.unit} against {r.baseline_name} {r.baseline:,.1f} {r.unit}: "
-            f"ratio {r.ratio:.2f} (target {r.target or '-'}: {ok})")
+    return (
+        f"  {r.figure}: {r.value:,.1f} {r.unit} against {r.baseline_name} {r.baseline:,.1f} {r.unit}: "
+        f"ratio {r.ratio:.2f} (target {r.target or '-'}: {ok})"
+    )
 
 
 def write_results(rows: list[Row], path: Path) -> None:
@@ -81,6 +95,12 @@ def print_table(rows: list[Row], machine_line: str | None = None) -> None:
     for c in ("figure", "value", "baseline", "ratio", "target", "ok"):
         t.add_column(c, justify="left" if c in ("figure", "baseline") else "right")
     for r in rows:
-        t.add_row(r.figure, f"{r.value:,.1f} {r.unit}", f"{r.baseline_name}: {r.baseline:,.1f} {r.unit}",
-                  f"{r.ratio:.2f}", r.target or "-", {True: "yes", False: "NO", None: "-"}[r.passed])
+        t.add_row(
+            r.figure,
+            f"{r.value:,.1f} {r.unit}",
+            f"{r.baseline_name}: {r.baseline:,.1f} {r.unit}",
+            f"{r.ratio:.2f}",
+            r.target or "-",
+            {True: "yes", False: "NO", None: "-"}[r.passed],
+        )
     Console(width=160).print(t)

@@ -30,8 +30,14 @@ def clip_data(tmp: Path, episodes: int) -> tuple[Config, Path]:
 
 def checkpoint(tmp: Path, steps: int = 20) -> Path:
     """A briefly trained default-size network (default clip length and image size)."""
-    cfg = bench_config(tmp, "record.episodes=4", "gen_world.train_count=2", "gen_world.test_count=0",
-                       "train.epochs=1", "train.eval_every=1000")
+    cfg = bench_config(
+        tmp,
+        "record.episodes=4",
+        "gen_world.train_count=2",
+        "gen_world.test_count=0",
+        "train.epochs=1",
+        "train.eval_every=1000",
+    )
     gen_world.run(cfg, tmp / "worlds", kinds=("train",), progress=False)
     record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
     clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)

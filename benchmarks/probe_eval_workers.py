@@ -14,6 +14,7 @@ from pathlib import Path
 
 from avoidcli.config import load_config
 from avoidcli.learn.models import load_policy
+from avoidcli.sim.lockstep import fly_lockstep
 from avoidcli.stages import eval as evaluate
 
 
@@ -24,16 +25,23 @@ def main() -> int:
     policy = load_policy(final[-1])
     worlds, canonical = evaluate.gather_worlds(cfg, run)
     print(f"{final[-1]}: {len(worlds)} worlds")
-    shared = evaluate._rebuilt_in_workers
-    for mode, workers in (("in-process", 1), ("shared", 2), ("shared", 3), ("shared", 4), ("pipelined", 3)):
-        evaluate._rebuilt_in_workers = shared if mode != "pipelined" else (lambda p: False)
+    for mode, workers in (("together", 1), ("shares", 2), ("shares", 3), ("shares", 4), ("pipelined", 3)):
         t = time.perf_counter()
-        recs, st = evaluate.fly_network_lockstep(policy, worlds, canonical, cfg, cfg.eval.batch_size, progress=False,
-                                                 workers=workers)
+        recs, st = fly_lockstep(
+            policy,
+            worlds,
+            cfg.sim,
+            canonical=canonical,
+            batch_size=cfg.eval.batch_size,
+            progress=False,
+            workers=workers,
+            backend=mode,
+        )
         dt = time.perf_counter() - t
-        print(f"{mode:10s} workers {workers}: {dt:5.1f} s, {st['decisions'] / dt:6.0f} decisions/s, "
-              f"{sum(r.outcome == 'success' for r in recs)}/{len(recs)} crossed")
-    evaluate._rebuilt_in_workers = shared
+        print(
+            f"{mode:10s} workers {workers}: {dt:5.1f} s, {st['decisions'] / dt:6.0f} decisions/s, "
+            f"{sum(r.outcome == 'success' for r in recs)}/{len(recs)} crossed"
+        )
     return 0
 
 

@@ -34,7 +34,13 @@ if __name__ == "__main__":
     for threads in (1, 2):
         torch.set_num_threads(threads)
         for batch in (1, 32):
-            cells = [f"{name} {ms_per_clip(model, batch, bf16, cl):.3f}"
-                     for name, bf16, cl in (("fp32", False, False), ("fp32 cl", False, True),
-                                            ("bf16", True, False), ("bf16 cl", True, True))]
+            cells = [
+                f"{name} {ms_per_clip(model, batch, bf16, cl):.3f}"
+                for name, bf16, cl in (
+                    ("fp32", False, False),
+                    ("fp32 cl", False, True),
+                    ("bf16", True, False),
+                    ("bf16 cl", True, True),
+                )
+            ]
             print(f"threads {threads}, batch {batch:2d}: " + ", ".join(cells) + " ms/clip")

@@ -20,8 +20,8 @@ from fixtures import bench_config, checkpoint  # noqa: E402
 
 from avoidcli.formats.world import load_worlds  # noqa: E402
 from avoidcli.learn.models import NetworkPolicy  # noqa: E402
+from avoidcli.sim.lockstep import fly_lockstep  # noqa: E402
 from avoidcli.stages import gen_world  # noqa: E402
-from avoidcli.stages.eval import fly_network_lockstep  # noqa: E402
 
 
 def profiled(label: str, fly) -> None:
@@ -42,7 +42,13 @@ if __name__ == "__main__":  # a main guard: record's worker processes re-import 
         gen_world.run(cfg, tmp / "eval_worlds", kinds=("test",), count=32, seed=77, progress=False)
         worlds = load_worlds(tmp / "eval_worlds")
         policy = NetworkPolicy(ck)
-        profiled("32 worlds in lockstep", lambda: fly_network_lockstep(
-            policy, worlds, [False] * len(worlds), cfg, batch_size=64, progress=False)[1]["decisions"])
-        profiled("the same 32, one at a time", lambda: sum(
-            fly_network_lockstep(policy, [w], [False], cfg, batch_size=1, progress=False)[1]["decisions"] for w in worlds))
+        profiled(
+            "32 worlds in lockstep",
+            lambda: fly_lockstep(policy, worlds, cfg.sim, batch_size=64, progress=False)[1]["decisions"],
+        )
+        profiled(
+            "the same 32, one at a time",
+            lambda: sum(
+                fly_lockstep(policy, [w], cfg.sim, batch_size=1, progress=False)[1]["decisions"] for w in worlds
+            ),
+        )

@@ -18,7 +18,16 @@ import bench_train  # noqa: E402
 import bench_train_step  # noqa: E402
 from common import describe, machine, print_table, row_line, write_results  # noqa: E402
 
-BENCHES = [bench_record, bench_render, bench_preprocess, bench_train, bench_train_step, bench_eval, bench_baselines, bench_memory]
+BENCHES = [
+    bench_record,
+    bench_render,
+    bench_preprocess,
+    bench_train,
+    bench_train_step,
+    bench_eval,
+    bench_baselines,
+    bench_memory,
+]
 
 
 def main() -> int:

@@ -27,8 +27,12 @@ class TinyClipNet(nn.Module):
         super().__init__()
         width = cfg.channels[0]
         self.features = nn.Sequential(
-            nn.Conv3d(1, width, kernel_size=3, padding=1), nn.ReLU(inplace=True),
-            nn.MaxPool3d(2), nn.Conv3d(width, 2 * width, kernel_size=3, padding=1), nn.ReLU(inplace=True))
+            nn.Conv3d(1, width, kernel_size=3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.MaxPool3d(2),
+            nn.Conv3d(width, 2 * width, kernel_size=3, padding=1),
+            nn.ReLU(inplace=True),
+        )
         self.head = nn.Linear(2 * width, n_classes)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -19,9 +19,9 @@ fails or the expert does not cross its own training arenas. What it does, in imi
 from __future__ import annotations
 
 import argparse
-import warnings
 import json
 import tempfile
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -68,30 +68,47 @@ def main() -> int:
     warnings.filterwarnings("ignore", message=".*to get variables from other wrappers is deprecated.*")
     rng = np.random.default_rng(args.seed)
 
-    venv = make_vec_env(ENV_ID, n_envs=2, seed=args.seed, wrapper_class=NetworkView, wrapper_kwargs=VIEW,
-                        env_kwargs={"kind": "train", "start_jitter": (2.0, 30.0)})
+    venv = make_vec_env(
+        ENV_ID,
+        n_envs=2,
+        seed=args.seed,
+        wrapper_class=NetworkView,
+        wrapper_kwargs=VIEW,
+        env_kwargs={"kind": "train", "start_jitter": (2.0, 30.0)},
+    )
     expert = ScriptedExpertPolicy(venv)
-    trajectories = rollout.rollout(expert, venv, rollout.make_sample_until(min_episodes=args.arenas), rng=rng,
-                                   unwrap=False, exclude_infos=False)
+    trajectories = rollout.rollout(
+        expert, venv, rollout.make_sample_until(min_episodes=args.arenas), rng=rng, unwrap=False, exclude_infos=False
+    )
     stats = rollout.rollout_stats(trajectories)
     crossed = sum(bool(t.infos[-1]["is_success"]) for t in trajectories)
-    print(f"expert demonstrations: {len(trajectories)} episodes, {sum(len(t) for t in trajectories)} transitions, "
-          f"{crossed} crossed, mean return {stats['return_mean']:.1f}")
+    print(
+        f"expert demonstrations: {len(trajectories)} episodes, {sum(len(t) for t in trajectories)} transitions, "
+        f"{crossed} crossed, mean return {stats['return_mean']:.1f}"
+    )
     if crossed < len(trajectories):
         print("the scripted pilot failed its own arenas: something is wrong with the environment")
         return 1
 
-    trainer = bc.BC(observation_space=venv.observation_space, action_space=venv.action_space,
-                    demonstrations=rollout.flatten_trajectories(trajectories), rng=rng)
+    trainer = bc.BC(
+        observation_space=venv.observation_space,
+        action_space=venv.action_space,
+        demonstrations=rollout.flatten_trajectories(trajectories),
+        rng=rng,
+    )
     trainer.train(n_epochs=args.bc_epochs)
     bc_result = fly(trainer.policy, args.maps)
     print(f"imitation BC: {format_rate(*bc_result)} of the unseen maps")
 
     with tempfile.TemporaryDirectory() as scratch:
-        dagger = SimpleDAggerTrainer(venv=venv, scratch_dir=scratch, expert_policy=expert, bc_trainer=trainer, rng=rng,
-                                     expert_trajs=trajectories)
-        dagger.train(total_timesteps=args.dagger_steps, rollout_round_min_episodes=2,
-                     bc_train_kwargs={"n_epochs": args.bc_epochs})
+        dagger = SimpleDAggerTrainer(
+            venv=venv, scratch_dir=scratch, expert_policy=expert, bc_trainer=trainer, rng=rng, expert_trajs=trajectories
+        )
+        dagger.train(
+            total_timesteps=args.dagger_steps,
+            rollout_round_min_episodes=2,
+            bc_train_kwargs={"n_epochs": args.bc_epochs},
+        )
     dagger_result = fly(dagger.policy, args.maps)
     print(f"imitation DAgger ({dagger.round_num} rounds): {format_rate(*dagger_result)} of the unseen maps")
     venv.close()

@@ -17,12 +17,17 @@ def tiny_config(tmp_path: Path, *overrides: str) -> Config:
     """A config sized for tests: short worlds, small camera, few episodes."""
     base = [
         f"run_dir={tmp_path / 'run'}",
-        "gen_world.train_count=2", "gen_world.test_count=2",
-        "gen_world.train.length_m=20", "gen_world.train.width_m=8",
-        "gen_world.test.length_m=30", "gen_world.test.width_m=8",
-        "sim.camera.width=32", "sim.camera.height=32",
+        "gen_world.train_count=2",
+        "gen_world.test_count=2",
+        "gen_world.train.length_m=20",
+        "gen_world.train.width_m=8",
+        "gen_world.test.length_m=30",
+        "gen_world.test.width_m=8",
+        "sim.camera.width=32",
+        "sim.camera.height=32",
         "record.episodes=4",
-        "preprocess.clip_length=4", "preprocess.image_size=[16,16]",
+        "preprocess.clip_length=4",
+        "preprocess.image_size=[16,16]",
         "eval.workers=1",  # in-process: two tiny worlds gain nothing from env processes (tests name workers where they test them)
     ]
     return from_dict(Config, apply_overrides({}, base + list(overrides)), "tiny test config")
@@ -35,8 +40,14 @@ def set_args(cfg_overrides: list[str]) -> list[str]:
     return out
 
 
-TINY_TRAIN = ["train.epochs=1", "train.batch_size=32", "train.eval_every=5", "train.threads=1",
-              "eval.canonical=false", "eval.batch_size=4"]
+TINY_TRAIN = [
+    "train.epochs=1",
+    "train.batch_size=32",
+    "train.eval_every=5",
+    "train.threads=1",
+    "eval.canonical=false",
+    "eval.batch_size=4",
+]
 
 
 @pytest.fixture(scope="session")
@@ -62,8 +73,16 @@ def tiny_pipeline(tmp_path_factory):
     from avoidcli.experiments import pipeline
 
     tmp = tmp_path_factory.mktemp("pipeline")
-    cfg = tiny_config(tmp, *TINY_TRAIN, "record.episodes=3", "dagger.rounds=1", "dagger.episodes=2",
-                      "dagger.epochs=1", "gen_world.test_count=2", "train.keep_checkpoints=true")
+    cfg = tiny_config(
+        tmp,
+        *TINY_TRAIN,
+        "record.episodes=3",
+        "dagger.rounds=1",
+        "dagger.episodes=2",
+        "dagger.epochs=1",
+        "gen_world.test_count=2",
+        "train.keep_checkpoints=true",
+    )
     report = pipeline.run(cfg, progress=False, log=lambda m: None)
     return cfg, tmp / "run", report
 
@@ -76,10 +95,14 @@ def tiny(tmp_path):
 # ---------------------------------------------------------------- fuzzing (tests/test_fuzz.py)
 # 'ci' (make test): a bounded, derandomised run, the same inputs every time; 'fuzz' (make fuzz):
 # many more inputs from a fresh random seed. No example database: nothing is written to the repo.
-settings.register_profile("ci", max_examples=150, derandomize=True, deadline=None, database=None,
-                          print_blob=True)
-settings.register_profile("fuzz", max_examples=int(os.environ.get("AVOID_FUZZ_EXAMPLES", "3000")), deadline=None,
-                          database=None, print_blob=True)
+settings.register_profile("ci", max_examples=150, derandomize=True, deadline=None, database=None, print_blob=True)
+settings.register_profile(
+    "fuzz",
+    max_examples=int(os.environ.get("AVOID_FUZZ_EXAMPLES", "3000")),
+    deadline=None,
+    database=None,
+    print_blob=True,
+)
 settings.load_profile(os.environ.get("AVOID_FUZZ_PROFILE", "ci"))
 FUZZ_STATS: dict[str, dict[str, int]] = {}  # loader -> tried, loaded, refused, failed
 

@@ -20,7 +20,12 @@ from pathlib import Path
 
 ROOT = Path("runs/repro")
 AVOID = [sys.executable, "-m", "avoidcli.cli"]
-FLIPPED = ["bc/demos/episode_00001.npz", "noise/clips/frames.npy", "dagger1/train/checkpoint.pt", "bc/eval/trajectories.npz"]
+FLIPPED = [
+    "bc/demos/episode_00001.npz",
+    "noise/clips/frames.npy",
+    "dagger1/train/checkpoint.pt",
+    "bc/eval/trajectories.npz",
+]
 
 
 def avoid(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -35,8 +40,18 @@ def main() -> None:
     rows = []
     for name, workers in (("a", 1), ("b", 2)):
         t0 = time.perf_counter()
-        avoid("pipeline", "--config", "configs/tiny.yaml", "--no-progress", "--set", f"run_dir={ROOT / name}",
-              "--set", f"record.workers={workers}", "--set", f"eval.workers={workers}")
+        avoid(
+            "pipeline",
+            "--config",
+            "configs/tiny.yaml",
+            "--no-progress",
+            "--set",
+            f"run_dir={ROOT / name}",
+            "--set",
+            f"record.workers={workers}",
+            "--set",
+            f"eval.workers={workers}",
+        )
         rows.append((name, workers, time.perf_counter() - t0))
         print(f"run {name}: tiny pipeline, {workers} record/eval worker(s), {rows[-1][2]:.0f} s", flush=True)
     same = avoid("manifest", str(ROOT / "a"), "--compare", str(ROOT / "b"), check=False)

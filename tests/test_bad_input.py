@@ -45,8 +45,10 @@ def test_negative_sizes_are_refused_by_field():
 
 def test_an_obstacle_on_the_start_pose_is_refused_naming_it():
     o = WORLD["obstacles"][2]
-    refused(edited(start__x_m=o["x_m"], start__y_m=o["y_m"]),
-            r"the start pose .* lies inside obstacles\[2\]; keep at least 0.5 m clear around it \(move the start or the obstacle\)")
+    refused(
+        edited(start__x_m=o["x_m"], start__y_m=o["y_m"]),
+        r"the start pose .* lies inside obstacles\[2\]; keep at least 0.5 m clear around it \(move the start or the obstacle\)",
+    )
     refused(edited(start__y_m=4.8), r"is 0.20 m from a wall")
 
 
@@ -67,8 +69,11 @@ def test_a_clip_longer_than_every_episode_is_refused(tmp_path):
     cfg = tiny_config(tmp_path, "record.episodes=2", "preprocess.clip_length=1000")
     gen_world.run(cfg, tmp_path / "worlds", kinds=("train",), count=1, progress=False)
     record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
-    with pytest.raises(AvoidError, match=r"preprocess.clip_length=1000 frames is longer than every episode in .*demos "
-                                         r"\(the longest has \d+\); lower preprocess.clip_length"):
+    with pytest.raises(
+        AvoidError,
+        match=r"preprocess.clip_length=1000 frames is longer than every episode in .*demos "
+        r"\(the longest has \d+\); lower preprocess.clip_length",
+    ):
         clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
     assert not (tmp_path / "clips").exists()  # refused before anything is written
 
@@ -91,11 +96,17 @@ HUGE_INT = "7" * 5000
 DEEP_LIST = "[" * 5000 + "]" * 5000
 
 
-@pytest.mark.parametrize("what, edit", [
-    ("a 5,000-digit integer", lambda text: text.replace("speed_mps: 2.0", f"speed_mps: {HUGE_INT}")),
-    ("a list nested 5,000 deep", lambda text: text.replace("speed_mps: 2.0", f"speed_mps: {DEEP_LIST}")),
-    ("block items nested 5,000 deep", lambda text: text.replace("speed_mps: 2.0", "speed_mps:\n" + "- " * 5000 + "1")),
-])
+@pytest.mark.parametrize(
+    "what, edit",
+    [
+        ("a 5,000-digit integer", lambda text: text.replace("speed_mps: 2.0", f"speed_mps: {HUGE_INT}")),
+        ("a list nested 5,000 deep", lambda text: text.replace("speed_mps: 2.0", f"speed_mps: {DEEP_LIST}")),
+        (
+            "block items nested 5,000 deep",
+            lambda text: text.replace("speed_mps: 2.0", "speed_mps:\n" + "- " * 5000 + "1"),
+        ),
+    ],
+)
 def test_python_limits_in_a_config_end_in_one_line_naming_the_file(tmp_path, what, edit):
     from typer.testing import CliRunner
 
@@ -112,10 +123,13 @@ def test_python_limits_in_a_config_end_in_one_line_naming_the_file(tmp_path, wha
         assert not (tmp_path / "w").exists() and not (tmp_path / "d").exists()
 
 
-@pytest.mark.parametrize("edit", [
-    lambda text: text.replace("seed: ", f"seed: {HUGE_INT}", 1),
-    lambda text: text + f"notes: {DEEP_LIST}\n",
-])
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda text: text.replace("seed: ", f"seed: {HUGE_INT}", 1),
+        lambda text: text + f"notes: {DEEP_LIST}\n",
+    ],
+)
 def test_python_limits_in_a_world_end_in_one_line_naming_the_file(tmp_path, edit):
     from typer.testing import CliRunner
 
@@ -154,5 +168,7 @@ def test_json_manifests_and_keystroke_files_past_python_limits_are_refused_by_na
 def test_a_config_above_a_sane_size_is_refused_before_it_is_parsed(tmp_path):
     bad = tmp_path / "big.yaml"
     bad.write_text("# padding\n" * 500_000)  # 5 MB of comments
-    with pytest.raises(AvoidError, match=r"big.yaml: 5,000,000 bytes is too big for a config file \(at most 4,194,304\)"):
+    with pytest.raises(
+        AvoidError, match=r"big.yaml: 5,000,000 bytes is too big for a config file \(at most 4,194,304\)"
+    ):
         load_config(bad)

@@ -64,20 +64,30 @@ def test_a_checkpoint_with_neither_manifest_nor_digest_loads_saying_so_once(trai
     assert err.count("old.pt: unverified: no training manifest beside it and no weight digest in it") == 1
 
 
-@pytest.mark.parametrize("raised, kind", [
-    (PermissionError(13, "Permission denied"), "permission denied"),
-    (ModuleNotFoundError("No module named 'torch._six'"), "written by another version of torch, numpy or avoid "
-                                                          "(ModuleNotFoundError: No module named 'torch._six')"),
-    (RuntimeError("PytorchStreamReader failed reading zip archive: failed finding central directory"),
-     "corrupt or truncated (RuntimeError: PytorchStreamReader failed"),
-])
+@pytest.mark.parametrize(
+    "raised, kind",
+    [
+        (PermissionError(13, "Permission denied"), "permission denied"),
+        (
+            ModuleNotFoundError("No module named 'torch._six'"),
+            "written by another version of torch, numpy or avoid (ModuleNotFoundError: No module named 'torch._six')",
+        ),
+        (
+            RuntimeError("PytorchStreamReader failed reading zip archive: failed finding central directory"),
+            "corrupt or truncated (RuntimeError: PytorchStreamReader failed",
+        ),
+    ],
+)
 def test_an_unreadable_checkpoint_names_the_kind_of_failure(trained, tmp_path, monkeypatch, raised, kind):
     alone = _alone(trained, tmp_path)
 
     def failing_load(*a, **k):
         raise raised
+
     monkeypatch.setattr(torch, "load", failing_load)
-    with pytest.raises(AvoidError, match="not a readable checkpoint: " + kind.replace("(", r"\(").replace(")", r"\)")) as e:
+    with pytest.raises(
+        AvoidError, match="not a readable checkpoint: " + kind.replace("(", r"\(").replace(")", r"\)")
+    ) as e:
         load_checkpoint(alone)
     assert e.value.__cause__ is raised  # kept for --debug
 
@@ -85,17 +95,43 @@ def test_an_unreadable_checkpoint_names_the_kind_of_failure(trained, tmp_path, m
 def test_a_truncated_checkpoint_and_episode_say_so_in_one_line_and_debug_shows_the_cause(trained, tmp_path):
     alone = _alone(trained, tmp_path)
     alone.write_bytes(alone.read_bytes()[:1000])
-    r = runner.invoke(app, ["eval", "--checkpoint", str(alone), "--worlds", str(trained / "worlds"),
-                            "--out", str(tmp_path / "e"), "--no-progress"])
+    r = runner.invoke(
+        app,
+        [
+            "eval",
+            "--checkpoint",
+            str(alone),
+            "--worlds",
+            str(trained / "worlds"),
+            "--out",
+            str(tmp_path / "e"),
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 1 and "alone.pt: not a readable checkpoint: corrupt or truncated (" in r.output
     assert "Traceback" not in r.output
-    r = runner.invoke(app, ["--debug", "eval", "--checkpoint", str(alone), "--worlds", str(trained / "worlds"),
-                            "--out", str(tmp_path / "e"), "--no-progress"])
+    r = runner.invoke(
+        app,
+        [
+            "--debug",
+            "eval",
+            "--checkpoint",
+            str(alone),
+            "--worlds",
+            str(trained / "worlds"),
+            "--out",
+            str(tmp_path / "e"),
+            "--no-progress",
+        ],
+    )
     assert isinstance(r.exception, AvoidError) and r.exception.__cause__ is not None
 
     ep = tmp_path / "episode_00000.npz"
     ep.write_bytes((trained / "demos" / "episode_00000.npz").read_bytes()[:500])
-    with pytest.raises(AvoidError, match=r"episode_00000.npz: not a readable episode file: corrupt or truncated "
-                                         r"\(BadZipFile: ") as e:
+    with pytest.raises(
+        AvoidError,
+        match=r"episode_00000.npz: not a readable episode file: corrupt or truncated "
+        r"\(BadZipFile: ",
+    ) as e:
         load_episode(ep)
     assert e.value.__cause__ is not None

@@ -1,4 +1,3 @@
-
 import pytest
 from conftest import REPO, set_args
 from typer.testing import CliRunner
@@ -35,8 +34,16 @@ def test_each_command_help_shows_examples(cmd):
     assert r.exit_code == 0 and "Example" in r.output and "avoid " + cmd in r.output
 
 
-TINY = ["run_dir={run}", "gen_world.train_count=1", "gen_world.test_count=1", "gen_world.train.length_m=20",
-        "gen_world.test.length_m=30", "sim.camera.width=32", "sim.camera.height=32", "record.episodes=2"]
+TINY = [
+    "run_dir={run}",
+    "gen_world.train_count=1",
+    "gen_world.test_count=1",
+    "gen_world.train.length_m=20",
+    "gen_world.test.length_m=30",
+    "sim.camera.width=32",
+    "sim.camera.height=32",
+    "record.episodes=2",
+]
 
 
 def test_stages_chain_through_files(tmp_path):
@@ -57,8 +64,16 @@ def test_unknown_config_key(tmp_path):
 
 
 def test_missing_input_folder(tmp_path):
-    one_line_error(invoke("record", "--worlds", tmp_path / "nope", "--out", tmp_path / "d"), str(tmp_path / "nope"), "avoid gen-world")
-    one_line_error(invoke("preprocess", "--demos", tmp_path / "nope", "--out", tmp_path / "c"), str(tmp_path / "nope"), "avoid record")
+    one_line_error(
+        invoke("record", "--worlds", tmp_path / "nope", "--out", tmp_path / "d"),
+        str(tmp_path / "nope"),
+        "avoid gen-world",
+    )
+    one_line_error(
+        invoke("preprocess", "--demos", tmp_path / "nope", "--out", tmp_path / "c"),
+        str(tmp_path / "nope"),
+        "avoid record",
+    )
 
 
 def test_malformed_world_file(tmp_path):
@@ -75,14 +90,25 @@ def test_malformed_world_file(tmp_path):
 def test_malformed_keystroke_file(tmp_path):
     kf = tmp_path / "k.keys"
     kf.write_text("avoid-keys 1\nworld train_arena_000 sha256:ab\n0.5 press left\n1 end\n")
-    one_line_error(invoke("record", "--keys", kf, "--worlds", REPO / "worlds", "--out", tmp_path / "d"), "k.keys", "line 3")
+    one_line_error(
+        invoke("record", "--keys", kf, "--worlds", REPO / "worlds", "--out", tmp_path / "d"), "k.keys", "line 3"
+    )
 
 
 def test_debug_flag_shows_the_traceback(tmp_path):
     import subprocess
     import sys
 
-    cmd = [sys.executable, "-m", "avoidcli.cli", "record", "--worlds", str(tmp_path / "nope"), "--out", str(tmp_path / "d")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "avoidcli.cli",
+        "record",
+        "--worlds",
+        str(tmp_path / "nope"),
+        "--out",
+        str(tmp_path / "d"),
+    ]
     plain = subprocess.run(cmd, capture_output=True, text=True)
     assert plain.returncode == 1 and "Traceback" not in plain.stderr and len(plain.stderr.strip().splitlines()) == 1
     debug = subprocess.run(cmd[:3] + ["--debug"] + cmd[3:], capture_output=True, text=True)
@@ -98,7 +124,9 @@ def test_a_failed_run_loses_nothing_already_written(tmp_path):
     demos = tmp_path / "run" / "demos"
     before = {p.name: p.read_bytes() for p in demos.iterdir()}
     one_line_error(invoke("record", *s, "--set", "record.pilot=robot"), "record.pilot")
-    one_line_error(invoke("record", *s, "--keys", tmp_path / "missing.keys", "--worlds", REPO / "worlds"), "missing.keys")
+    one_line_error(
+        invoke("record", *s, "--keys", tmp_path / "missing.keys", "--worlds", REPO / "worlds"), "missing.keys"
+    )
     assert {p.name: p.read_bytes() for p in demos.iterdir()} == before
 
 

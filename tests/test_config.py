@@ -1,4 +1,3 @@
-
 import pytest
 from conftest import REPO
 
@@ -57,11 +56,15 @@ def test_every_field_is_explained_and_docs_config_md_is_current():
 
     rows = explain(Config())
     assert rows and all(r["doc"] for r in rows), [r["field"] for r in rows if not r["doc"]]
-    assert (REPO / "docs" / "config.md").read_text() == config_markdown(), \
+    assert (REPO / "docs" / "config.md").read_text() == config_markdown(), (
         "docs/config.md is stale: avoid config --explain --markdown > docs/config.md"
+    )
+
     def leaves(obj) -> int:  # nested sections (train.photometric) count by their own fields
-        return sum(leaves(getattr(obj, f.name)) if dataclasses.is_dataclass(getattr(obj, f.name)) else 1
-                   for f in dataclasses.fields(obj))
+        return sum(
+            leaves(getattr(obj, f.name)) if dataclasses.is_dataclass(getattr(obj, f.name)) else 1
+            for f in dataclasses.fields(obj)
+        )
 
     assert len(explain(Config(), "train")) == leaves(Config().train)
 
@@ -73,7 +76,14 @@ def test_config_explain_prints_the_documented_fields(monkeypatch):
 
     r = CliRunner().invoke(app, ["config", "--explain", "train", "--set", "train.lr=0.01"], env={"COLUMNS": "300"})
     assert r.exit_code == 0, r.output
-    for text in ("train.lr", "Adam, as in the paper", "0.001", "0.01", "train.class_weights", "clips per training step"):
+    for text in (
+        "train.lr",
+        "Adam, as in the paper",
+        "0.001",
+        "0.01",
+        "train.class_weights",
+        "clips per training step",
+    ):
         assert text in r.output, text
     assert "sim.speed_mps" not in r.output
     bad = CliRunner().invoke(app, ["config", "--explain", "trian"])

@@ -14,8 +14,14 @@ from avoidcli.stages.train import weights_digest
 
 def test_dagger_record_labels_what_the_network_flies(data, tmp_path):
     cfg, tmp = data
-    c = tiny_config(tmp_path, *TINY_TRAIN, "record.pilot=network", f"record.checkpoint={tmp / 'train' / 'checkpoint.pt'}",
-                    "record.beta=0.0", "record.episodes=2")
+    c = tiny_config(
+        tmp_path,
+        *TINY_TRAIN,
+        "record.pilot=network",
+        f"record.checkpoint={tmp / 'train' / 'checkpoint.pt'}",
+        "record.beta=0.0",
+        "record.episodes=2",
+    )
     record.run(c, tmp / "worlds", tmp_path / "dg", progress=False)
     assert load_episode(tmp_path / "dg" / "episode_00000.npz")["meta"]["labeller"] == "scripted"
     policy = NetworkPolicy(tmp / "train" / "checkpoint.pt")
@@ -64,13 +70,28 @@ def test_dagger_keeps_the_best_round_on_validation_worlds_and_stops_on_patience(
     from avoidcli.stages import dagger
 
     cfg, tmp = data
-    c = tiny_config(tmp_path, *TINY_TRAIN, "dagger.rounds=3", "dagger.episodes=1", "dagger.epochs=1",
-                    "dagger.validation_worlds=2", "dagger.validation_seed=77", "dagger.patience=1")
+    c = tiny_config(
+        tmp_path,
+        *TINY_TRAIN,
+        "dagger.rounds=3",
+        "dagger.episodes=1",
+        "dagger.epochs=1",
+        "dagger.validation_worlds=2",
+        "dagger.validation_seed=77",
+        "dagger.patience=1",
+    )
     # validation scores by round, as if measured: round 1 improves on the start, round 2 does not
     scores = iter([(0.0, 0.3), (0.5, 0.6), (0.5, 0.5), (1.0, 1.0)])
     monkeypatch.setattr(dagger, "validation_score", lambda summary: next(scores))
-    res = dagger.run(c, tmp / "worlds", [tmp / "demos"], tmp / "train" / "checkpoint.pt", tmp_path / "out",
-                     evaluate_rounds=False, progress=False)
+    res = dagger.run(
+        c,
+        tmp / "worlds",
+        [tmp / "demos"],
+        tmp / "train" / "checkpoint.pt",
+        tmp_path / "out",
+        evaluate_rounds=False,
+        progress=False,
+    )
     assert [r["round"] for r in res] == [1, 2]  # round 2 was no better: patience 1 ends the rounds
     assert [r["best_round"] for r in res] == [1, 1]
     # the starting network's score comes with round 1 (the pipeline's noise row shows it), and only there

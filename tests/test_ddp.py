@@ -73,8 +73,14 @@ def _gap(one_dir: Path, two_dir: Path, cfg) -> tuple[float, dict, dict]:
 
 def _rank(rank: int, port: int, clips_dir: Path, out: Path, sets: tuple, max_steps: int) -> None:
     """One of two ranks, started by torch.multiprocessing as torchrun would start it."""
-    os.environ.update(WORLD_SIZE="2", RANK=str(rank), LOCAL_RANK=str(rank), LOCAL_WORLD_SIZE="2",
-                      MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+    os.environ.update(
+        WORLD_SIZE="2",
+        RANK=str(rank),
+        LOCAL_RANK=str(rank),
+        LOCAL_WORLD_SIZE="2",
+        MASTER_ADDR="127.0.0.1",
+        MASTER_PORT=str(port),
+    )
     train.run(tiny_config(out, *SMALL, *sets), clips_dir, out / "two", progress=False, max_steps=max_steps)
 
 
@@ -101,9 +107,23 @@ def train_both(clips_dir: Path, out: Path, *sets: str) -> tuple[float, dict, dic
     cfg = tiny_config(out, *SMALL, *sets)
     r = train.run(cfg, clips_dir, out / "one", progress=False)
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [str(BIN / "torchrun"), "--standalone", "--nproc_per_node", "2", "--no-python", str(BIN / "avoid"),
-           "train", "--clips", str(clips_dir), "--out", str(out / "two"), "--no-progress",
-           *set_args([f"run_dir={out / 'run'}", "preprocess.clip_length=4", "preprocess.image_size=[16,16]", *SMALL, *sets])]
+    cmd = [
+        str(BIN / "torchrun"),
+        "--standalone",
+        "--nproc_per_node",
+        "2",
+        "--no-python",
+        str(BIN / "avoid"),
+        "train",
+        "--clips",
+        str(clips_dir),
+        "--out",
+        str(out / "two"),
+        "--no-progress",
+        *set_args(
+            [f"run_dir={out / 'run'}", "preprocess.clip_length=4", "preprocess.image_size=[16,16]", *SMALL, *sets]
+        ),
+    ]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     gap, one, two = _gap(out / "one", out / "two", cfg)
@@ -154,9 +174,21 @@ def test_global_batch_dropout_draws_one_process_mask():
 @needs_torchrun
 def test_a_batch_smaller_than_the_ranks_is_refused(clips_dir, tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [str(BIN / "torchrun"), "--standalone", "--nproc_per_node", "2", "--no-python", str(BIN / "avoid"),
-           "train", "--clips", str(clips_dir), "--out", str(tmp_path / "two"), "--no-progress",
-           *set_args(["train.batch_size=1", *SMALL])]
+    cmd = [
+        str(BIN / "torchrun"),
+        "--standalone",
+        "--nproc_per_node",
+        "2",
+        "--no-python",
+        str(BIN / "avoid"),
+        "train",
+        "--clips",
+        str(clips_dir),
+        "--out",
+        str(tmp_path / "two"),
+        "--no-progress",
+        *set_args(["train.batch_size=1", *SMALL]),
+    ]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode != 0
     assert "train.batch_size 1 is smaller than the 2 ranks" in p.stderr + p.stdout

@@ -18,8 +18,10 @@ def git(repo, *args) -> str:
 
 
 def block(name: str, run: str, body: str) -> str:
-    return (f"<!-- {name}:begin -->\n<!-- avoid:provenance run={run} run_dirty=false written={run} written_dirty=false -->\n"
-            f"{body}\n<!-- {name}:end -->\n")
+    return (
+        f"<!-- {name}:begin -->\n<!-- avoid:provenance run={run} run_dirty=false written={run} written_dirty=false -->\n"
+        f"{body}\n<!-- {name}:end -->\n"
+    )
 
 
 @pytest.fixture
@@ -39,8 +41,9 @@ def repo(tmp_path):
 def test_a_block_older_than_its_code_is_listed_marked_and_unmarked_when_regenerated(repo):
     first = git(repo, "rev-parse", "HEAD")
     readme = repo / "README.md"
-    readme.write_text("# x\n\n" + block("demo", first[:7], "| bc | 13/20 |") + "\n" + block("bench", first[:7], "fast")
-                      + "\nafter\n")
+    readme.write_text(
+        "# x\n\n" + block("demo", first[:7], "| bc | 13/20 |") + "\n" + block("bench", first[:7], "fast") + "\nafter\n"
+    )
     git(repo, "add", "-A")
     git(repo, "commit", "-qm", "the blocks")
     (repo / "NOTES.md").write_text("other notes\n")  # a change the numbers do not depend on
@@ -61,13 +64,15 @@ def test_a_block_older_than_its_code_is_listed_marked_and_unmarked_when_regenera
     assert runner.invoke(app, ["docs-check", str(readme)]).exit_code == 0  # marked: what git says
     # the demo block written anew from a run of this commit: current; its leftover mark would be wrong
     now = git(repo, "rev-parse", "HEAD")
-    stale_demo = text[text.index("<!-- demo:begin -->"):text.index("<!-- demo:end -->") + len("<!-- demo:end -->\n")]
+    stale_demo = text[text.index("<!-- demo:begin -->") : text.index("<!-- demo:end -->") + len("<!-- demo:end -->\n")]
     readme.write_text(text.replace(stale_demo, block("demo", now[:7], "| bc | 15/20 |")))
     found = {f.block: f for f in docs_check.run([readme])}
     assert found["demo"].status == "current" and found["demo"].ok and found["bench"].marked
-    marked_current = readme.read_text().replace(f"run={now[:7]} run_dirty=false written={now[:7]} written_dirty=false -->\n",
-                                                f"run={now[:7]} run_dirty=false written={now[:7]} written_dirty=false -->\n"
-                                                f"{docblocks.STALE_BEGIN}\n> old\n{docblocks.STALE_END}\n")
+    marked_current = readme.read_text().replace(
+        f"run={now[:7]} run_dirty=false written={now[:7]} written_dirty=false -->\n",
+        f"run={now[:7]} run_dirty=false written={now[:7]} written_dirty=false -->\n"
+        f"{docblocks.STALE_BEGIN}\n> old\n{docblocks.STALE_END}\n",
+    )
     readme.write_text(marked_current)
     assert not {f.block: f for f in docs_check.run([readme])}["demo"].ok
     docs_check.run([readme], mark=True)

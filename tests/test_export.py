@@ -34,7 +34,11 @@ def test_an_exported_policy_gives_avoids_commands_and_eval_flies_it(data, tmp_pa
     meta = export_policy(ck, out, fmt)
     ours, theirs = NetworkPolicy(ck), ExportedPolicy(out)
     t, (h, w) = ours.clip_length, ours.image_size
-    assert meta["input"]["shape"] == ["batch", t, h, w] and meta["output"]["class_names"] == ["left", "right", "straight"]
+    assert meta["input"]["shape"] == ["batch", t, h, w] and meta["output"]["class_names"] == [
+        "left",
+        "right",
+        "straight",
+    ]
     clips = _clips(tmp / "clips")
     assert clips.shape == (1000, t, h, w) and clips.dtype == np.uint8
     assert (theirs.clip_length, theirs.image_size) == (t, (h, w))

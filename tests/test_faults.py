@@ -15,8 +15,16 @@ from avoidcli.formats.episode import read_manifest
 from avoidcli.stages import gen_world
 from avoidcli.stages.train import weights_digest
 
-TINY = ["gen_world.train_count=2", "gen_world.test_count=0", "gen_world.train.length_m=20", "gen_world.train.width_m=8",
-        "sim.camera.width=32", "sim.camera.height=32", "preprocess.clip_length=4", "preprocess.image_size=[16,16]"]
+TINY = [
+    "gen_world.train_count=2",
+    "gen_world.test_count=0",
+    "gen_world.train.length_m=20",
+    "gen_world.train.width_m=8",
+    "sim.camera.width=32",
+    "sim.camera.height=32",
+    "preprocess.clip_length=4",
+    "preprocess.image_size=[16,16]",
+]
 
 
 def _avoid(*args) -> list[str]:
@@ -45,8 +53,11 @@ def test_record_killed_then_rerun_is_byte_identical(tmp_path):
     sets = set_args([f"run_dir={tmp_path}", *TINY, "record.episodes=12", "record.workers=1"])
     gen_world.run(tiny_config(tmp_path, *TINY), tmp_path / "worlds", progress=False)
     whole, killed = tmp_path / "whole", tmp_path / "killed"
-    subprocess.run(_avoid("record", "--worlds", str(tmp_path / "worlds"), "--out", str(whole), "--no-progress", *sets),
-                   check=True, capture_output=True)
+    subprocess.run(
+        _avoid("record", "--worlds", str(tmp_path / "worlds"), "--out", str(whole), "--no-progress", *sets),
+        check=True,
+        capture_output=True,
+    )
     cmd = _avoid("record", "--worlds", str(tmp_path / "worlds"), "--out", str(killed), "--no-progress", *sets)
     # at a random moment (seeded: the same delay every run) after the third episode is written
     import random
@@ -66,8 +77,17 @@ def test_record_killed_then_rerun_is_byte_identical(tmp_path):
 
 
 def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
-    sets = set_args([f"run_dir={tmp_path}", *TINY, "record.episodes=6", "train.epochs=6", "train.eval_every=4",
-                     "train.threads=1", "train.batch_size=16"])
+    sets = set_args(
+        [
+            f"run_dir={tmp_path}",
+            *TINY,
+            "record.episodes=6",
+            "train.epochs=6",
+            "train.eval_every=4",
+            "train.threads=1",
+            "train.batch_size=16",
+        ]
+    )
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=6")
     gen_world.run(cfg, tmp_path / "worlds", progress=False)
     subprocess.run(_avoid("record", "--no-progress", *sets), check=True, capture_output=True)
@@ -82,6 +102,7 @@ def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
             return load_checkpoint(killed / "checkpoint.pt")["step"] >= 8
         except Exception:
             return False
+
     _kill_when(cmd, has_checkpoint)
     saved = load_checkpoint(killed / "checkpoint.pt")["step"]
     out = subprocess.run(cmd + ["--resume"], check=True, capture_output=True, text=True).stdout
@@ -114,7 +135,9 @@ def test_a_truncated_episode_and_a_swapped_checkpoint_are_refused_by_name(tmp_pa
         train.run(cfg, tmp_path / "clips", tmp_path / name, progress=False)
     load_checkpoint(tmp_path / "a" / "checkpoint.pt")  # its own: fine
     (tmp_path / "a" / "checkpoint.pt").write_bytes((tmp_path / "b" / "checkpoint.pt").read_bytes())  # swapped
-    with pytest.raises(AvoidError, match=r"a/checkpoint.pt: does not match .*manifest.json \(sha256\): the checkpoint was swapped"):
+    with pytest.raises(
+        AvoidError, match=r"a/checkpoint.pt: does not match .*manifest.json \(sha256\): the checkpoint was swapped"
+    ):
         load_checkpoint(tmp_path / "a" / "checkpoint.pt")
 
 
@@ -133,8 +156,9 @@ def test_inputs_of_an_unknown_format_version_are_refused(tmp_path):
     record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
     clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
     for path, fmt, load, reads in (
-            (tmp_path / "demos" / "manifest.json", "avoid.demos", lambda: read_manifest(tmp_path / "demos"), "1"),
-            (tmp_path / "clips" / "meta.json", "avoid.clips", lambda: ClipData(tmp_path / "clips"), "1, 2")):
+        (tmp_path / "demos" / "manifest.json", "avoid.demos", lambda: read_manifest(tmp_path / "demos"), "1"),
+        (tmp_path / "clips" / "meta.json", "avoid.clips", lambda: ClipData(tmp_path / "clips"), "1, 2"),
+    ):
         good = path.read_text()
         path.write_text(json.dumps({**json.loads(good), "version": 7}))
         with pytest.raises(AvoidError, match=rf"{path.name}: {fmt} version 7 is not one this avoid reads \({reads}\)"):
@@ -178,7 +202,9 @@ def test_a_run_that_would_not_fit_the_free_disk_is_refused_before_it_starts(tmp_
     real = shutil.disk_usage
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 10**12 - 100_000, 100_000))
-    with pytest.raises(AvoidError, match=r"demos: recording 2 episodes needs about 0.0\d GB, but only 0.00 GB is free there"):
+    with pytest.raises(
+        AvoidError, match=r"demos: recording 2 episodes needs about 0.0\d GB, but only 0.00 GB is free there"
+    ):
         record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
     assert not list((tmp_path / "demos").glob("episode_*"))
     with pytest.raises(AvoidError, match=r"this pipeline run needs about"):

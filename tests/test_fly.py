@@ -28,9 +28,29 @@ def _replay(tmp_path, keys_file):
 def test_the_terminal_front_end_flies_and_its_file_replays_exactly(tmp_path):
     kf = tmp_path / "flight.keys"
     master, slave = os.openpty()
-    proc = subprocess.Popen([sys.executable, "-m", "avoidcli.cli", "fly", "--world", str(WORLD), "--out", str(kf),
-                             "--slowmo", "0.1", "--countdown", "0", "--pilot", "tester"],
-                            stdin=slave, stdout=slave, stderr=slave, close_fds=True, cwd=tmp_path)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "avoidcli.cli",
+            "fly",
+            "--world",
+            str(WORLD),
+            "--out",
+            str(kf),
+            "--slowmo",
+            "0.1",
+            "--countdown",
+            "0",
+            "--pilot",
+            "tester",
+        ],
+        stdin=slave,
+        stdout=slave,
+        stderr=slave,
+        close_fds=True,
+        cwd=tmp_path,
+    )
     os.close(slave)
     screen, presses, t0, drew_grey = b"", 0, time.monotonic(), False
     try:
@@ -84,14 +104,39 @@ def test_the_window_front_end_starts_under_a_virtual_display(tmp_path):
     if shutil.which("Xvfb") is None:
         pytest.skip("Xvfb is not installed here (apt install xvfb): the window front end needs a display")
     display = f":{100 + os.getpid() % 400}"
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    xvfb = subprocess.Popen(
+        ["Xvfb", display, "-screen", "0", "800x600x24"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     try:
         time.sleep(1.0)
         kf = tmp_path / "window.keys"
-        r = subprocess.run([sys.executable, "-m", "avoidcli.cli", "fly", "--world", str(WORLD), "--out", str(kf),
-                            "--front-end", "window", "--countdown", "0", "--slowmo", "0.05", "--on-crash", "save",
-                            "--pilot", "window"], env={**os.environ, "DISPLAY": display}, capture_output=True,
-                           text=True, timeout=120, cwd=tmp_path)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "avoidcli.cli",
+                "fly",
+                "--world",
+                str(WORLD),
+                "--out",
+                str(kf),
+                "--front-end",
+                "window",
+                "--countdown",
+                "0",
+                "--slowmo",
+                "0.05",
+                "--on-crash",
+                "save",
+                "--pilot",
+                "window",
+            ],
+            env={**os.environ, "DISPLAY": display},
+            capture_output=True,
+            text=True,
+            timeout=120,
+            cwd=tmp_path,
+        )
         assert r.returncode == 0, r.stdout + r.stderr
     finally:
         xvfb.terminate()
@@ -114,10 +159,35 @@ def test_a_takeover_through_the_terminal_front_end_replays_exactly(tmp_path):
     # the network flies; steering keys take over (HG-DAgger); idling hands back; the file replays
     kf = tmp_path / "takeover.keys"
     master, slave = os.openpty()
-    proc = subprocess.Popen([sys.executable, "-m", "avoidcli.cli", "fly", "--world", str(WORLD), "--out", str(kf),
-                             "--slowmo", "0.1", "--countdown", "0", "--pilot", "tester", "--checkpoint", str(CHECKPOINT),
-                             "--handback-idle", "0.5", "--on-crash", "save"],
-                            stdin=slave, stdout=slave, stderr=slave, close_fds=True, cwd=tmp_path)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "avoidcli.cli",
+            "fly",
+            "--world",
+            str(WORLD),
+            "--out",
+            str(kf),
+            "--slowmo",
+            "0.1",
+            "--countdown",
+            "0",
+            "--pilot",
+            "tester",
+            "--checkpoint",
+            str(CHECKPOINT),
+            "--handback-idle",
+            "0.5",
+            "--on-crash",
+            "save",
+        ],
+        stdin=slave,
+        stdout=slave,
+        stderr=slave,
+        close_fds=True,
+        cwd=tmp_path,
+    )
     os.close(slave)
     screen, presses, t0, saw_network, saw_you = b"", 0, time.monotonic(), False, False
     try:
@@ -142,8 +212,7 @@ def test_a_takeover_through_the_terminal_front_end_replays_exactly(tmp_path):
     assert keys.version == 3 and keys.checkpoint_sha256 and keys.fingerprint
     kinds = [kind for _, kind in keys.control]
     assert kinds[:2] == ["takeover", "handback"]  # pressed, then idle for 0.5 s
-    rec = record.run(_full_camera(tmp_path), REPO / "worlds", tmp_path / "replay", keys_files=[str(kf)],
-                     progress=False)
+    rec = record.run(_full_camera(tmp_path), REPO / "worlds", tmp_path / "replay", keys_files=[str(kf)], progress=False)
     ep = load_episode(tmp_path / "replay" / episode_file(0))  # record checked the fingerprint: the same flight
     assert len(ep["poses"]) == keys.fingerprint_ticks and rec["frames_recorded"] == len(ep["poses"])
     assert ep["is_intervention"].any() and (ep["controller"][ep["is_intervention"]] == 0).all()
@@ -158,10 +227,26 @@ def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_
     from avoidcli.util.fileio import sha256_file
 
     world = REPO / "worlds" / "canonical_001.yaml"
-    a = fly.run(Config(), world, tmp_path / "a.keys", synthetic="humanlike", checkpoint=str(CHECKPOINT), seed=3,
-                noise_prob=0.02, log=lambda m: None)
-    fly.run(Config(), world, tmp_path / "b.keys", synthetic="humanlike", checkpoint=str(CHECKPOINT), seed=3,
-            noise_prob=0.02, log=lambda m: None)
+    a = fly.run(
+        Config(),
+        world,
+        tmp_path / "a.keys",
+        synthetic="humanlike",
+        checkpoint=str(CHECKPOINT),
+        seed=3,
+        noise_prob=0.02,
+        log=lambda m: None,
+    )
+    fly.run(
+        Config(),
+        world,
+        tmp_path / "b.keys",
+        synthetic="humanlike",
+        checkpoint=str(CHECKPOINT),
+        seed=3,
+        noise_prob=0.02,
+        log=lambda m: None,
+    )
     assert (tmp_path / "a.keys").read_text() == (tmp_path / "b.keys").read_text()  # seeded
     keys = load_keys(tmp_path / "a.keys")
     assert keys.synthetic.startswith("humanlike pilot gating a network") and a["takeovers"] >= 1
@@ -170,18 +255,29 @@ def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_
     record.run(cfg, REPO / "worlds", tmp_path / "r2", keys_files=[str(tmp_path / "b.keys")], progress=False)
     assert sha256_file(tmp_path / "r1" / episode_file(0)) == sha256_file(tmp_path / "r2" / episode_file(0))
     ep = load_episode(tmp_path / "r1" / episode_file(0))
-    assert ep["is_intervention"].sum() == a["person_ticks"] and (ep["actions"] != ep["labels"]).any() == bool(keys.noise)
+    assert ep["is_intervention"].sum() == a["person_ticks"] and (ep["actions"] != ep["labels"]).any() == bool(
+        keys.noise
+    )
     # labels from the person's ticks only by default; passed_weight keeps the network's, weighted
     only = clips.run(cfg, [tmp_path / "r1"], tmp_path / "c1", progress=False)
     assert only["counts"]["train"]["clips"] + only["counts"]["test"]["clips"] == a["person_ticks"]
-    both = clips.run(tiny_config(tmp_path, "sim.camera.width=64", "sim.camera.height=64", "preprocess.passed_weight=0.25"),
-                     [tmp_path / "r1"], tmp_path / "c2", progress=False)
+    both = clips.run(
+        tiny_config(tmp_path, "sim.camera.width=64", "sim.camera.height=64", "preprocess.passed_weight=0.25"),
+        [tmp_path / "r1"],
+        tmp_path / "c2",
+        progress=False,
+    )
     assert both["counts"]["train"]["clips"] + both["counts"]["test"]["clips"] == a["ticks"] and both["label_weights"]
     # another checkpoint, or an edited file, is refused with one line naming the file
     other = REPO / "models" / "quick_all_dagger4.pt"
     with pytest.raises(AvoidError, match=r"a.keys: was flown with the network of weights sha256"):
-        record.run(tiny_config(tmp_path, "sim.camera.width=64", "sim.camera.height=64", f"record.checkpoint={other}"),
-                   REPO / "worlds", tmp_path / "r3", keys_files=[str(tmp_path / "a.keys")], progress=False)
+        record.run(
+            tiny_config(tmp_path, "sim.camera.width=64", "sim.camera.height=64", f"record.checkpoint={other}"),
+            REPO / "worlds",
+            tmp_path / "r3",
+            keys_files=[str(tmp_path / "a.keys")],
+            progress=False,
+        )
     text = (tmp_path / "a.keys").read_text().replace(" takeover\n", " takeover\n", 1)
     t, _ = next((line.split()[0], line) for line in text.splitlines() if line.endswith(" handback"))
     (tmp_path / "c.keys").write_text(text.replace(f"{t} handback\n", "", 1))  # one hand-back less

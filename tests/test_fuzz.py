@@ -94,8 +94,12 @@ def check_loader(target: str, load, name_in_message: str, sane, folder: Path):
 
 # --------------------------------------------------------------- the mutations
 weird_values = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**6, 10**6), st.integers(-2**80, 2**80),
-    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12),
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.integers(-(2**80), 2**80),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=12),
     st.lists(st.one_of(st.integers(-3, 3), st.floats(-2, 2)), max_size=4),
     st.dictionaries(st.text(max_size=6), st.integers(-3, 3), max_size=2),
     st.sampled_from(["", "-1", "1e400", "nan", "[", "~", "yes", "cylinder", "box", "train", "test", "../x"]),
@@ -155,11 +159,29 @@ def mutated_text(draw, text):
         return draw(st.binary(max_size=300))
     for _ in range(draw(st.integers(1, 3))):
         lines = text.splitlines(keepends=True) or [""]
-        op = draw(st.sampled_from(["truncate", "delete", "insert", "dup_line", "drop_line", "swap_lines", "replace_token",
-                                   "huge_number", "deep_nesting"]))
+        op = draw(
+            st.sampled_from(
+                [
+                    "truncate",
+                    "delete",
+                    "insert",
+                    "dup_line",
+                    "drop_line",
+                    "swap_lines",
+                    "replace_token",
+                    "huge_number",
+                    "deep_nesting",
+                ]
+            )
+        )
         i = draw(st.integers(0, max(len(text) - 1, 0)))
         if op == "huge_number":  # past Python's 4300-digit int() limit, or just past avoid's own 100
-            text = text[:i] + draw(st.sampled_from(["9", "1", "-1", "0."])) + "7" * draw(st.sampled_from([101, 4301, 5000])) + text[i:]
+            text = (
+                text[:i]
+                + draw(st.sampled_from(["9", "1", "-1", "0."]))
+                + "7" * draw(st.sampled_from([101, 4301, 5000]))
+                + text[i:]
+            )
         elif op == "deep_nesting":  # flow brackets, or block items, deeper than PyYAML's recursion
             n = draw(st.sampled_from([33, 500, 5000]))
             nest = draw(st.sampled_from(["[" * n + "]" * n, "{a: " * n + "1" + "}" * n, "\n" + "- " * n + "1\n"]))
@@ -167,7 +189,7 @@ def mutated_text(draw, text):
         elif op == "truncate":
             text = text[:i]
         elif op == "delete":
-            text = text[:i] + text[i + draw(st.integers(1, 20)):]
+            text = text[:i] + text[i + draw(st.integers(1, 20)) :]
         elif op == "insert":
             text = text[:i] + draw(st.text(max_size=10)) + text[i:]
         else:
@@ -180,8 +202,26 @@ def mutated_text(draw, text):
                 lines[j], lines[k] = lines[k], lines[j]
             else:  # a token of a line replaced by a weird one
                 parts = lines[j].split(" ")
-                parts[draw(st.integers(0, len(parts) - 1))] = draw(st.sampled_from(
-                    ["-1", "0", "nan", "inf", "1e308", "-0.001", "down", "up", "end", "left", "right", "world", "x", ""]))
+                parts[draw(st.integers(0, len(parts) - 1))] = draw(
+                    st.sampled_from(
+                        [
+                            "-1",
+                            "0",
+                            "nan",
+                            "inf",
+                            "1e308",
+                            "-0.001",
+                            "down",
+                            "up",
+                            "end",
+                            "left",
+                            "right",
+                            "world",
+                            "x",
+                            "",
+                        ]
+                    )
+                )
                 lines[j] = " ".join(parts)
             text = "".join(lines)
     return text
@@ -223,7 +263,9 @@ def sane_keys(rec) -> None:
     commands = rec.commands(15.0)
     assert len(commands) == math.floor(rec.end_s * 15.0 + 1e-9)
     assert set(commands.tolist()) <= {0, 1, 2}
-    assert all(a[0] <= b[0] for a, b in zip(rec.events, rec.events[1:])) and all(t <= rec.end_s for t, _, _ in rec.events)
+    assert all(a[0] <= b[0] for a, b in zip(rec.events, rec.events[1:])) and all(
+        t <= rec.end_s for t, _, _ in rec.events
+    )
     assert (parse_keys(rec.to_text()).commands(15.0) == commands).all()  # what it writes, it reads back
 
 
@@ -265,19 +307,47 @@ def test_config_files(content):
     check_file_loader("config files", "config.yaml", content, load_config, sane_config)
 
 
-config_keys = [".".join(map(str, p)) for p in leaf_paths(yaml.safe_load(CONFIG_TEXT)) if all(isinstance(k, str) for k in p)]
+config_keys = [
+    ".".join(map(str, p)) for p in leaf_paths(yaml.safe_load(CONFIG_TEXT)) if all(isinstance(k, str) for k in p)
+]
 override_values = st.one_of(
     st.sampled_from(["1", "2", "0.5", "3.0", "true", "false", "8", "[32, 32]", "[0.3, 0.6]", "cnn3d", "episode"]),
-    st.sampled_from(["-1", "0", "1e400", ".nan", "-.inf", "[", "[1, 2]", "{a: 1}", "true", "null", "''", "x", "1e-12",
-                     "99999999999999999999999", "[-1, 2]", "cylinder", "2020-01-01"]),
-    st.text(max_size=12), st.integers(-10**9, 10**9).map(str), st.floats(-1e6, 1e6).map(str))
-override_keys = st.one_of(st.sampled_from(config_keys), st.sampled_from(config_keys).map(lambda k: k + ".x"),
-                          st.text(max_size=15))
+    st.sampled_from(
+        [
+            "-1",
+            "0",
+            "1e400",
+            ".nan",
+            "-.inf",
+            "[",
+            "[1, 2]",
+            "{a: 1}",
+            "true",
+            "null",
+            "''",
+            "x",
+            "1e-12",
+            "99999999999999999999999",
+            "[-1, 2]",
+            "cylinder",
+            "2020-01-01",
+        ]
+    ),
+    st.text(max_size=12),
+    st.integers(-(10**9), 10**9).map(str),
+    st.floats(-1e6, 1e6).map(str),
+)
+override_keys = st.one_of(
+    st.sampled_from(config_keys), st.sampled_from(config_keys).map(lambda k: k + ".x"), st.text(max_size=15)
+)
 
 
 @fuzz_settings
-@given(st.lists(st.one_of(st.tuples(override_keys, override_values).map("=".join), st.text(max_size=15)),
-                min_size=1, max_size=4))
+@given(
+    st.lists(
+        st.one_of(st.tuples(override_keys, override_values).map("=".join), st.text(max_size=15)), min_size=1, max_size=4
+    )
+)
 def test_set_overrides(items):
     with tempfile.TemporaryDirectory() as d:
         check_loader("--set overrides", lambda: load_config(None, items), "--set", sane_config, Path(d))
@@ -335,8 +405,15 @@ def check_stage_refuses(target: str, command: list[str], path: Path, folder: Pat
         stats["refused"] += 1
 
 
-STAGE_COMMANDS = (["gen-world"], ["record"], ["preprocess"], ["train"], ["eval"], ["pipeline"],
-                  ["fly", "--world", str(REPO / "worlds" / "canonical_000.yaml"), "--synthetic", "humanlike", "--out", "f.keys"])
+STAGE_COMMANDS = (
+    ["gen-world"],
+    ["record"],
+    ["preprocess"],
+    ["train"],
+    ["eval"],
+    ["pipeline"],
+    ["fly", "--world", str(REPO / "worlds" / "canonical_000.yaml"), "--synthetic", "humanlike", "--out", "f.keys"],
+)
 
 
 @settings(fuzz_settings, max_examples=max(10, settings.default.max_examples // 6))  # a stage per input
@@ -347,8 +424,12 @@ def test_refused_configs_stop_every_stage_before_it_writes(content, command):
         folder = Path(d)
         path = write_input(folder, "config.yaml", content)
         assume_refused(load_config, path)
-        check_stage_refuses("stages, bad --config", [*command, "--config", str(path), "--set", f"run_dir={folder / 'run'}"],
-                            path, folder)
+        check_stage_refuses(
+            "stages, bad --config",
+            [*command, "--config", str(path), "--set", f"run_dir={folder / 'run'}"],
+            path,
+            folder,
+        )
 
 
 @settings(fuzz_settings, max_examples=max(10, settings.default.max_examples // 6))  # a stage per input
@@ -356,15 +437,33 @@ def test_refused_configs_stop_every_stage_before_it_writes(content, command):
 def test_refused_keys_and_worlds_stop_the_stages_before_they_write(kind, data):
     # A keystroke file given to record, a world file given to record and eval: exit 1, one
     # line naming the file, and not one file written
-    text, load, name = {"keys": (KEYS_TEXT, load_keys, "flight.keys"), "world": (WORLD_TEXT, load_world, "w.yaml")}[kind]
+    text, load, name = {"keys": (KEYS_TEXT, load_keys, "flight.keys"), "world": (WORLD_TEXT, load_world, "w.yaml")}[
+        kind
+    ]
     content = data.draw(mutated_text(text))
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         path = write_input(folder, name, content)
         assume_refused(load, path)
-        command = (["record", "--keys", str(path), "--worlds", str(REPO / "worlds")] if kind == "keys" else
-                   data.draw(st.sampled_from([["record", "--worlds", str(path)],
-                                              ["eval", "--worlds", str(path), "--checkpoint",
-                                               str(REPO / "models" / "paper_3dcnn.pt"), "--no-canonical"]])))
-        check_stage_refuses("stages, bad keys/world", [*command, "--out", str(folder / "out"), "--no-progress"],
-                            path, folder)
+        command = (
+            ["record", "--keys", str(path), "--worlds", str(REPO / "worlds")]
+            if kind == "keys"
+            else data.draw(
+                st.sampled_from(
+                    [
+                        ["record", "--worlds", str(path)],
+                        [
+                            "eval",
+                            "--worlds",
+                            str(path),
+                            "--checkpoint",
+                            str(REPO / "models" / "paper_3dcnn.pt"),
+                            "--no-canonical",
+                        ],
+                    ]
+                )
+            )
+        )
+        check_stage_refuses(
+            "stages, bad keys/world", [*command, "--out", str(folder / "out"), "--no-progress"], path, folder
+        )

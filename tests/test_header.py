@@ -16,7 +16,10 @@ def test_another_format_or_an_unknown_version_reads_the_same_everywhere(tmp_path
         check_header({"format": "avoid.y", "version": 1}, "avoid.x", 1, tmp_path / "f.json", "fix it")
     with pytest.raises(AvoidError, match=r"avoid.x version 2 is not one this avoid reads \(1\); fix it"):
         check_header({"format": "avoid.x", "version": 2}, "avoid.x", 1, "f", "fix it")
-    assert check_header({"format": "avoid.x", "version": 1}, "avoid.x", 1, "f", "") == {"format": "avoid.x", "version": 1}
+    assert check_header({"format": "avoid.x", "version": 1}, "avoid.x", 1, "f", "") == {
+        "format": "avoid.x",
+        "version": 1,
+    }
     (tmp_path / "m.json").write_text(json.dumps({"format": "avoid.demos", "version": 9}))
     with pytest.raises(AvoidError, match=r"m.json: avoid.demos version 9 is not one this avoid reads \(1\)"):
         read_json(tmp_path / "m.json", "avoid.demos", 1, "record again")

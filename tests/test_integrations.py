@@ -8,7 +8,7 @@ from conftest import REPO
 import avoidcli  # noqa: F401  (registers avoid/Avoid-v0)
 from avoidcli.config import Config
 from avoidcli.formats.world import load_world
-from avoidcli.sim.pilots import fly_without_camera
+from avoidcli.sim.pilots import ScriptedPilot, fly_scripted
 
 SMALL = ["sim.camera.width=32", "sim.camera.height=32"]
 SHORT = [*SMALL, "gen_world.test.length_m=30"]  # 30 m corridors: a quick episode
@@ -23,7 +23,7 @@ def test_the_envs_expert_command_is_the_scripted_pilot_flying(tmp_path):
         _, _, term, trunc, info = env.step(env.unwrapped.expert_command())
         steps, done = steps + 1, term or trunc
     cfg = Config()
-    flight = fly_without_camera(load_world(world), cfg.sim, cfg.pilot)
+    flight = fly_scripted(load_world(world), cfg.sim, ScriptedPilot(load_world(world), cfg.sim, cfg.pilot)).flight
     assert info["is_success"] and (steps, info["outcome"]) == (flight.steps, flight.outcome)
     env.close()
     # in worker processes too: Gymnasium's vector envs ask each sub-env with call()
@@ -60,9 +60,15 @@ def test_the_scripted_pilot_and_a_checkpoint_fly_as_sb3_policies(vec):
     if vec == "subproc":
         return  # the checkpoint flies in the main process either way
     ck = REPO / "models" / "quick_noswitch_dagger4.pt"
-    venv = make_vec_env("avoidcli:avoid/Avoid-v0", n_envs=2, seed=0, vec_env_cls=cls, wrapper_class=NetworkView,
-                        wrapper_kwargs={"clip_length": 8, "image_size": (32, 32)},
-                        env_kwargs={"overrides": ["gen_world.test.length_m=30"]})
+    venv = make_vec_env(
+        "avoidcli:avoid/Avoid-v0",
+        n_envs=2,
+        seed=0,
+        vec_env_cls=cls,
+        wrapper_class=NetworkView,
+        wrapper_kwargs={"clip_length": 8, "image_size": (32, 32)},
+        env_kwargs={"overrides": ["gen_world.test.length_m=30"]},
+    )
     policy = CheckpointPolicy(ck, venv.observation_space)
     clip = venv.reset()
     assert np.array_equal(policy.predict(clip, deterministic=True)[0], policy.network.act(clip))

@@ -31,29 +31,46 @@ def test_commands_round_trip_through_keys():
     assert np.array_equal(again, cmds)
 
 
-@pytest.mark.parametrize("text,match", [
-    ("avoid-keys 4\n", "line 1: expected the header 'avoid-keys 2'"),
-    ("avoid-keys 2\nworld w sha256:a\n0.5 takeover\n1 end\n", "line 3: 'takeover' events need the header 'avoid-keys 3'"),
-    ("avoid-keys 3\nworld w sha256:a\n0.5 takeover\n1 end\n", "takeover and handback events need a 'checkpoint"),
-    ("avoid-keys 3\nworld w sha256:a\ncheckpoint sha256:ab\n1 end\n", "line 3: expected 'checkpoint sha256:<64 hex>"),
-    ("avoid-keys 3\nworld w sha256:a\n0.5 noise up 3\n1 end\n", "line 3: expected '<time_s> noise left|right|straight"),
-    ("avoid-keys 3\nworld w sha256:a\n0.5 noise left 0\n1 end\n", "line 3: expected '<time_s> noise"),
-    ("avoid-keys 2\nworld w sha256:a\nfingerprint sha256:ab ticks x sim sha256:c\n1 end\n", "line 3: expected 'fingerprint sha256:<hex> ticks <n>"),
-    ("avoid-keys 2\nworld w sha256:a\npilot\n1 end\n", "line 3: expected 'pilot <text>'"),
-    ("avoid-keys 1\nworld w sha256:a\n0.5 down up\n1 end\n", "line 3: expected '<time_s> down|up left|right'"),
-    ("avoid-keys 1\nworld w sha256:a\n0.5 down left\n0.1 up left\n1 end\n", "line 4: time 0.1 goes backwards"),
-    ("avoid-keys 1\nworld w sha256:a\n0.5 down left\n", "missing the final '<time_s> end' line"),
-    ("avoid-keys 1\n0.5 down left\n1 end\n", "no 'world <name> sha256:<hex>' line"),
-    ("avoid-keys 1\nworld w\n1 end\n", "line 2: expected 'world <name> sha256:<hex>'"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("avoid-keys 4\n", "line 1: expected the header 'avoid-keys 2'"),
+        (
+            "avoid-keys 2\nworld w sha256:a\n0.5 takeover\n1 end\n",
+            "line 3: 'takeover' events need the header 'avoid-keys 3'",
+        ),
+        ("avoid-keys 3\nworld w sha256:a\n0.5 takeover\n1 end\n", "takeover and handback events need a 'checkpoint"),
+        (
+            "avoid-keys 3\nworld w sha256:a\ncheckpoint sha256:ab\n1 end\n",
+            "line 3: expected 'checkpoint sha256:<64 hex>",
+        ),
+        (
+            "avoid-keys 3\nworld w sha256:a\n0.5 noise up 3\n1 end\n",
+            "line 3: expected '<time_s> noise left|right|straight",
+        ),
+        ("avoid-keys 3\nworld w sha256:a\n0.5 noise left 0\n1 end\n", "line 3: expected '<time_s> noise"),
+        (
+            "avoid-keys 2\nworld w sha256:a\nfingerprint sha256:ab ticks x sim sha256:c\n1 end\n",
+            "line 3: expected 'fingerprint sha256:<hex> ticks <n>",
+        ),
+        ("avoid-keys 2\nworld w sha256:a\npilot\n1 end\n", "line 3: expected 'pilot <text>'"),
+        ("avoid-keys 1\nworld w sha256:a\n0.5 down up\n1 end\n", "line 3: expected '<time_s> down|up left|right'"),
+        ("avoid-keys 1\nworld w sha256:a\n0.5 down left\n0.1 up left\n1 end\n", "line 4: time 0.1 goes backwards"),
+        ("avoid-keys 1\nworld w sha256:a\n0.5 down left\n", "missing the final '<time_s> end' line"),
+        ("avoid-keys 1\n0.5 down left\n1 end\n", "no 'world <name> sha256:<hex>' line"),
+        ("avoid-keys 1\nworld w\n1 end\n", "line 2: expected 'world <name> sha256:<hex>'"),
+    ],
+)
 def test_malformed_keys_name_the_line(text, match):
     with pytest.raises(KeysError, match=match):
         parse_keys(text, "bad.keys")
 
 
 def test_a_takeover_file_round_trips_and_schedules_control_and_noise_by_tick():
-    text = ("avoid-keys 3\nworld w sha256:abc\ncheckpoint sha256:" + "a" * 64 + " models/x.pt\n"
-            "0.000 down left\n0.200 takeover\n0.266 up left\n0.400 handback\n0.466 noise right 3\n1.000 end\n")
+    text = (
+        "avoid-keys 3\nworld w sha256:abc\ncheckpoint sha256:" + "a" * 64 + " models/x.pt\n"
+        "0.000 down left\n0.200 takeover\n0.266 up left\n0.400 handback\n0.466 noise right 3\n1.000 end\n"
+    )
     rec = parse_keys(text, "t.keys")
     assert rec.version == 3 and rec.to_text() == text
     commands, person, injected = rec.schedule(15.0)
@@ -76,8 +93,15 @@ def test_fingerprint_and_pilot_lines_round_trip_and_version_1_still_loads():
     assert rec.fingerprint and rec.fingerprint_ticks > 0 and rec.sim_sha256
     rec.pilot, rec.synthetic = "alice", "scripted human-like pilot, reaction 300 ms"
     again = parse_keys(rec.to_text(), "again")
-    assert (again.pilot, again.synthetic, again.fingerprint, again.sim_sha256) == (rec.pilot, rec.synthetic, rec.fingerprint, rec.sim_sha256)
-    v1 = "\n".join(ln for ln in EXAMPLE.read_text().splitlines() if not ln.startswith("fingerprint")).replace(KEYS_HEADER, "avoid-keys 1")
+    assert (again.pilot, again.synthetic, again.fingerprint, again.sim_sha256) == (
+        rec.pilot,
+        rec.synthetic,
+        rec.fingerprint,
+        rec.sim_sha256,
+    )
+    v1 = "\n".join(ln for ln in EXAMPLE.read_text().splitlines() if not ln.startswith("fingerprint")).replace(
+        KEYS_HEADER, "avoid-keys 1"
+    )
     assert parse_keys(v1, "v1").fingerprint == ""
 
 
@@ -98,7 +122,7 @@ def test_keys_from_episode_writes_the_flown_commands_and_says_why_there_is_no_fi
     rec = load_keys(out)
     ep = load_episode(episode)
     assert rec.world_name == ep["meta"]["world"] and rec.world_sha256 == ep["meta"]["world_sha256"]
-    assert np.array_equal(rec.commands(15.0)[:len(ep["actions"])], ep["actions"])
+    assert np.array_equal(rec.commands(15.0)[: len(ep["actions"])], ep["actions"])
     text = out.read_text()
     assert "No fingerprint: the episode did not start at the world's start pose" in text and not rec.fingerprint
     r = CliRunner().invoke(app, ["keys-from-episode", str(tmp_path / "none.npz"), "--out", str(out)])

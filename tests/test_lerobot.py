@@ -64,9 +64,23 @@ def test_without_lerobot_the_export_says_where_it_lives(data, tmp_path, monkeypa
     monkeypatch.setitem(sys.modules, "lerobot", None)  # as if not installed, in either environment
     monkeypatch.setitem(sys.modules, "lerobot.datasets.lerobot_dataset", None)
     _, tmp = data
-    r = CliRunner().invoke(app, ["export", str(tmp / "demos"), "--worlds", str(tmp / "worlds"), "--format", "lerobot",
-                                 "--out", "avoid/tiny", "--root", str(tmp_path)])
+    r = CliRunner().invoke(
+        app,
+        [
+            "export",
+            str(tmp / "demos"),
+            "--worlds",
+            str(tmp / "worlds"),
+            "--format",
+            "lerobot",
+            "--out",
+            "avoid/tiny",
+            "--root",
+            str(tmp_path),
+        ],
+    )
     assert r.exit_code != 0 and "make compat-lerobot" in r.output and "Traceback" not in r.output
-    r = CliRunner().invoke(app, ["export", str(tmp / "demos"), "--worlds", str(tmp / "worlds"), "--format", "rlds",
-                                 "--out", "avoid/tiny"])
+    r = CliRunner().invoke(
+        app, ["export", str(tmp / "demos"), "--worlds", str(tmp / "worlds"), "--format", "rlds", "--out", "avoid/tiny"]
+    )
     assert r.exit_code != 0 and "use minari or lerobot" in r.output

@@ -28,7 +28,9 @@ def test_a_minari_export_loads_back_and_matches_the_demos(data, tmp_path, monkey
         # N commands, N+1 observations: the first N are the recorded frames, byte for byte
         assert ep.actions.shape == (n,) and ep.observations.shape == (n + 1, *demo["frames"].shape[1:])
         assert np.array_equal(ep.observations[:-1], demo["frames"]) and np.array_equal(ep.actions, demo["actions"])
-        assert np.array_equal(ep.infos["teacher_command"][:-1], demo["labels"]) and ep.infos["teacher_command"][-1] == -1
+        assert (
+            np.array_equal(ep.infos["teacher_command"][:-1], demo["labels"]) and ep.infos["teacher_command"][-1] == -1
+        )
         # the episode's boundary: only its last step ends it, as its outcome says
         assert not ep.terminations[:-1].any() and not ep.truncations[:-1].any()
         assert ep.terminations[-1] == (demo["meta"]["outcome"] in ("crash", "success"))
@@ -42,4 +44,6 @@ def test_a_minari_export_loads_back_and_matches_the_demos(data, tmp_path, monkey
             obs = env.step(int(a))[0]
         env.close()
         assert np.mean(obs == ep.observations[-1]) > 0.99
-        assert abs(float(np.sum(ep.rewards)) - (float(demo["poses"][-1][0]) - float(x))) < 0.2 + 10 * ep.terminations[-1]
+        assert (
+            abs(float(np.sum(ep.rewards)) - (float(demo["poses"][-1][0]) - float(x))) < 0.2 + 10 * ep.terminations[-1]
+        )

@@ -7,9 +7,9 @@ from avoidcli.learn.models import Paper3DCNN
 
 def test_the_papers_layer_pattern():
     m = Paper3DCNN(ModelConfig(), clip_length=8, image_size=(32, 32))
-    convs = [l for l in m.modules() if isinstance(l, nn.Conv3d)]
-    pools = [l for l in m.modules() if isinstance(l, nn.MaxPool3d)]
-    linears = [l for l in m.modules() if isinstance(l, nn.Linear)]
+    convs = [layer for layer in m.modules() if isinstance(layer, nn.Conv3d)]
+    pools = [layer for layer in m.modules() if isinstance(layer, nn.MaxPool3d)]
+    linears = [layer for layer in m.modules() if isinstance(layer, nn.Linear)]
     assert len(convs) == 4 and all(c.kernel_size == (3, 3, 3) for c in convs)
     assert len(pools) == 2 and all(p.kernel_size == 2 for p in pools)
     assert len(linears) == 2 and linears[-1].out_features == 3  # one hidden layer, then the 3 commands
@@ -69,12 +69,12 @@ def test_first_conv_fp32_under_autocast():
 
 def test_truncated_normal_init():
     m = Paper3DCNN(ModelConfig(init_std=0.05), clip_length=4, image_size=(16, 16))
-    for l in m.modules():
-        if isinstance(l, (nn.Conv3d, nn.Linear)):
-            w = l.weight.detach()
+    for layer in m.modules():
+        if isinstance(layer, (nn.Conv3d, nn.Linear)):
+            w = layer.weight.detach()
             assert w.abs().max() <= 0.1 + 1e-6  # truncated at two standard deviations
             assert 0.02 < w.std() < 0.05
-            assert torch.all(l.bias == 0)
+            assert torch.all(layer.bias == 0)
 
 
 def test_every_model_kind_maps_clips_to_three_logits():
@@ -113,9 +113,19 @@ def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, t
     cfg, tmp = data
     monkeypatch.chdir(REPO)  # a file path is read from the working directory, as on the command line
     kind = "examples/custom_model.py:TinyClipNet"
-    c = load_config(None, [f"model.kind={kind}", "train.epochs=1", "train.batch_size=32", "train.eval_every=5",
-                           "train.threads=1", "eval.canonical=false", "eval.batch_size=4",
-                           *[f"sim.camera.{k}=32" for k in ("width", "height")]])
+    c = load_config(
+        None,
+        [
+            f"model.kind={kind}",
+            "train.epochs=1",
+            "train.batch_size=32",
+            "train.eval_every=5",
+            "train.threads=1",
+            "eval.canonical=false",
+            "eval.batch_size=4",
+            *[f"sim.camera.{k}=32" for k in ("width", "height")],
+        ],
+    )
     assert build_model(c.model, 8, (32, 32))(torch.randn(2, 1, 8, 32, 32)).shape == (2, 3)
     train.run(c, tmp / "clips", tmp_path / "train", progress=False)
     ck = load_checkpoint(tmp_path / "train" / "checkpoint.pt")
@@ -124,8 +134,9 @@ def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, t
     # eval rebuilds it from the checkpoint and flies it in closed loop
     policy = load_policy(tmp_path / "train" / "checkpoint.pt")
     assert type(policy.model).__name__ == "TinyClipNet"
-    s = evaluate.run(c, tmp_path / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")],
-                     progress=False)
+    s = evaluate.run(
+        c, tmp_path / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")], progress=False
+    )
     assert s["policies"]["network"]["all"]["worlds"] >= 1
     # and exports: the ONNX file gives the checkpoint's commands
     import numpy as np
@@ -140,9 +151,11 @@ def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, t
     # a package path works too, and the bad ones are one line each
     monkeypatch.syspath_prepend(str(REPO / "examples"))
     assert type(build_model(ModelConfig(kind="custom_model:TinyClipNet"), 8, (32, 32))).__name__ == "TinyClipNet"
-    for bad, message in (("nowhere/model.py:Net", "no file nowhere/model.py"),
-                         ("no_such_module_here:Net", "importing no_such_module_here failed"),
-                         ("custom_model:Missing", "has no torch.nn.Module subclass Missing")):
+    for bad, message in (
+        ("nowhere/model.py:Net", "no file nowhere/model.py"),
+        ("no_such_module_here:Net", "importing no_such_module_here failed"),
+        ("custom_model:Missing", "has no torch.nn.Module subclass Missing"),
+    ):
         with pytest.raises(AvoidError, match=message):
             build_model(ModelConfig(kind=bad), 8, (32, 32))
     with pytest.raises(ConfigError, match="model.kind"):

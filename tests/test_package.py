@@ -12,8 +12,18 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "avoidcli"
 # Lower layers never import higher ones: util < formats < sim, learn < stages < experiments < cli
-LAYER = {"util": 0, "errors": 0, "config": 1, "formats": 1, "sim": 2, "learn": 2, "stages": 3, "experiments": 4,
-         "integrations": 4, "cli": 5}
+LAYER = {
+    "util": 0,
+    "errors": 0,
+    "config": 1,
+    "formats": 1,
+    "sim": 2,
+    "learn": 2,
+    "stages": 3,
+    "experiments": 4,
+    "integrations": 4,
+    "cli": 5,
+}
 
 
 def modules() -> dict[str, Path]:
@@ -29,10 +39,15 @@ def imports(name: str, path: Path):
     tree = ast.parse(path.read_text())
     lines = path.read_text().splitlines()
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-    in_function = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
-                   for n in ast.walk(f)}
-    type_only = {id(n) for i in ast.walk(tree) if isinstance(i, ast.If) and "TYPE_CHECKING" in ast.unparse(i.test)
-                 for n in ast.walk(i)}
+    in_function = {
+        id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef)) for n in ast.walk(f)
+    }
+    type_only = {
+        id(n)
+        for i in ast.walk(tree)
+        if isinstance(i, ast.If) and "TYPE_CHECKING" in ast.unparse(i.test)
+        for n in ast.walk(i)
+    }
     for node in ast.walk(tree):
         if id(node) in type_only:  # for annotations only: never imported at run time
             continue
@@ -71,12 +86,13 @@ def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:
         stack.append(v)
         for w in sorted(edges[v]):
             if state.get(w) == 1:
-                return stack[stack.index(w):] + [w]
+                return stack[stack.index(w) :] + [w]
             if w not in state and (c := visit(w)):
                 return c
         stack.pop()
         state[v] = 2
         return None
+
     for v in sorted(edges):
         if v not in state and (c := visit(v)):
             return c
@@ -110,8 +126,13 @@ def test_no_module_takes_another_modules_private_name():
             if target.startswith("avoidcli") and target != m:
                 bad += [f"{p.name}:{line}: {target}.{n}" for n in names if n.startswith("_") and n != "__version__"]
         for node in ast.walk(ast.parse(p.read_text())):  # module._name through an imported module
-            if (isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")
-                    and isinstance(node.value, ast.Name) and node.value.id in _imported_modules(m, p)):
+            if (
+                isinstance(node, ast.Attribute)
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+                and isinstance(node.value, ast.Name)
+                and node.value.id in _imported_modules(m, p)
+            ):
                 bad.append(f"{p.name}:{node.lineno}: {node.value.id}.{node.attr}")
     assert not bad, bad
 

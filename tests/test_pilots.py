@@ -7,7 +7,7 @@ from conftest import REPO
 from avoidcli.config import Config
 from avoidcli.formats.world import load_world
 from avoidcli.sim.env import Flight, Pose
-from avoidcli.sim.pilots import ScriptedPilot, fly_without_camera
+from avoidcli.sim.pilots import ScriptedPilot, fly_scripted
 
 
 def test_scripted_pilot_crosses_50_raw_draws_of_the_test_generator(tmp_path):
@@ -18,7 +18,7 @@ def test_scripted_pilot_crosses_50_raw_draws_of_the_test_generator(tmp_path):
 
     cfg = Config()
     raw = [worldgen.place_world(cfg.gen_world.test, "test", f"raw_{i:03d}", 4242, i, 0) for i in range(50)]
-    outcomes = [fly_without_camera(w, cfg.sim, cfg.pilot).outcome for w in raw]
+    outcomes = [fly_scripted(w, cfg.sim, ScriptedPilot(w, cfg.sim, cfg.pilot)).flight.outcome for w in raw]
     assert outcomes.count("success") == 50, outcomes
     # gen-world reports the same: every first draw kept, no draw refused
     rows = gen_world.run(cfg, tmp_path, kinds=("test",), count=50, seed=4242, progress=False)
@@ -55,7 +55,9 @@ def test_scripted_pilot_recovers_from_odd_states(y_frac, heading_deg):
     cfg = Config()
     w = load_world(REPO / "worlds" / "canonical_002.yaml")
     y = y_frac * (w.width_m / 2 - cfg.sim.drone_radius_m - 0.3)
-    f = fly_without_camera(w, cfg.sim, cfg.pilot, Pose(w.start_x_m, y, math.radians(heading_deg)))
+    f = fly_scripted(
+        w, cfg.sim, ScriptedPilot(w, cfg.sim, cfg.pilot), Pose(w.start_x_m, y, math.radians(heading_deg))
+    ).flight
     assert f.outcome == "success", (y, heading_deg, f.info())
 
 
@@ -71,5 +73,5 @@ def test_scripted_pilot_recovers_mid_map_off_its_path():
         if g.signed_distance(np.array(x), np.array(y)) < 1.5:  # a state the drone can be in and still have a chance
             continue
         tries += 1
-        ok += fly_without_camera(w, cfg.sim, cfg.pilot, Pose(x, y, h)).outcome == "success"
+        ok += fly_scripted(w, cfg.sim, ScriptedPilot(w, cfg.sim, cfg.pilot), Pose(x, y, h)).flight.outcome == "success"
     assert ok >= 11

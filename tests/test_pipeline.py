@@ -15,10 +15,21 @@ runner = CliRunner()
 
 
 def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
-    s = set_args([f"run_dir={tmp_path / 'run'}", "gen_world.train_count=1", "gen_world.test_count=2",
-                  "gen_world.train.length_m=20", "gen_world.test.length_m=30", "sim.camera.width=32",
-                  "sim.camera.height=32", "record.episodes=3", "preprocess.clip_length=4",
-                  "preprocess.image_size=[16,16]", *TINY_TRAIN])
+    s = set_args(
+        [
+            f"run_dir={tmp_path / 'run'}",
+            "gen_world.train_count=1",
+            "gen_world.test_count=2",
+            "gen_world.train.length_m=20",
+            "gen_world.test.length_m=30",
+            "sim.camera.width=32",
+            "sim.camera.height=32",
+            "record.episodes=3",
+            "preprocess.clip_length=4",
+            "preprocess.image_size=[16,16]",
+            *TINY_TRAIN,
+        ]
+    )
     for cmd in ("gen-world", "record", "preprocess", "train", "eval"):
         r = runner.invoke(app, [cmd, *s, "--no-progress"])
         assert r.exit_code == 0, (cmd, r.output)
@@ -30,7 +41,11 @@ def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
 
     run = tmp_path / "run"
     assert set(summary["files"]) >= {"results.jsonl", "trajectories.npz", "trajectories.png", "config.yaml"}
-    assert set(json.loads((run / "clips" / "meta.json").read_text())["files"]) == {"frames.npy", "index.npz", "config.yaml"}
+    assert set(json.loads((run / "clips" / "meta.json").read_text())["files"]) == {
+        "frames.npy",
+        "index.npz",
+        "config.yaml",
+    }
     load_summary(run / "eval" / "summary.json")
     results = run / "eval" / "results.jsonl"
     results.write_text(results.read_text().replace('"success"', '"crash"', 1))
@@ -39,7 +54,11 @@ def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
     frames = run / "clips" / "frames.npy"
     frames.write_bytes(frames.read_bytes()[:-100])  # truncated
     r = runner.invoke(app, ["train", *s, "--no-progress"])
-    assert r.exit_code == 1 and "clips/frames.npy: does not match its sha256 in" in r.output and "Traceback" not in r.output
+    assert (
+        r.exit_code == 1
+        and "clips/frames.npy: does not match its sha256 in" in r.output
+        and "Traceback" not in r.output
+    )
 
 
 def test_pipeline_and_dagger_on_a_tiny_config(tiny_pipeline):
@@ -49,7 +68,9 @@ def test_pipeline_and_dagger_on_a_tiny_config(tiny_pipeline):
     assert names == ["bc", "noise", "dagger1", "baseline: straight", "baseline: scripted"]
     for r in report["rows"][:3]:
         # each row is its variant's own eval: the unseen worlds' flights and the offline accuracy of its files
-        flights = [json.loads(line) for line in (run / r["variant"] / "eval" / "results.jsonl").read_text().splitlines()]
+        flights = [
+            json.loads(line) for line in (run / r["variant"] / "eval" / "results.jsonl").read_text().splitlines()
+        ]
         unseen = [f for f in flights if f["policy"] == "network" and not f["canonical"]]
         assert r["unseen"]["worlds"] == len(unseen) == 2
         assert r["unseen"]["successes"] == sum(f["success"] for f in unseen)
@@ -78,8 +99,16 @@ def test_the_human_pipeline_learns_only_from_what_the_stand_in_flew_in_real_time
     from avoidcli.formats.episode import read_manifest
     from avoidcli.formats.keys import load_keys
 
-    cfg = tiny_config(tmp_path, *TINY_TRAIN, "record.episodes=3", "dagger.rounds=1", "dagger.episodes=2",
-                      "dagger.epochs=1", "pipeline.labeller=human", "preprocess.label_lag_ms=267")
+    cfg = tiny_config(
+        tmp_path,
+        *TINY_TRAIN,
+        "record.episodes=3",
+        "dagger.rounds=1",
+        "dagger.episodes=2",
+        "dagger.epochs=1",
+        "pipeline.labeller=human",
+        "preprocess.label_lag_ms=267",
+    )
     report = pipeline.run(cfg, progress=False, log=lambda m: None)
     run = tmp_path / "run"
     for variant in ("bc", "noise", "dagger1"):

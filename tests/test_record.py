@@ -60,8 +60,11 @@ def test_noise_injection_keeps_the_pilots_labels(tmp_path, worlds):
     from avoidcli.formats.world import load_world
     from avoidcli.sim.pilots import ScriptedPilot
 
-    world = load_world(tmp_path / "d" / "worlds" / f"{ep['meta']['world']}.yaml") if (tmp_path / "d" / "worlds").is_dir() \
+    world = (
+        load_world(tmp_path / "d" / "worlds" / f"{ep['meta']['world']}.yaml")
+        if (tmp_path / "d" / "worlds").is_dir()
         else next(load_world(p) for p in sorted(worlds.glob("*.yaml")) if load_world(p).name == ep["meta"]["world"])
+    )
     pilot = ScriptedPilot(world, cfg.sim, cfg.pilot)
     agree = 0
     for (x, y, h), label, flown in zip(ep["poses"], ep["labels"], ep["actions"]):
@@ -142,8 +145,10 @@ def test_sharded_record_plus_merge_equals_one_run_byte_for_byte(tmp_path, worlds
     record.run(cfg, worlds, tmp_path / "whole", progress=False)
     for k in range(3):
         record.run(cfg, worlds, tmp_path / f"s{k}", progress=False, shard=(k, 3))
-    r = CliRunner().invoke(app, ["merge", str(tmp_path / "s0"), str(tmp_path / "s1"), str(tmp_path / "s2"),
-                                 "--out", str(tmp_path / "merged")])
+    r = CliRunner().invoke(
+        app,
+        ["merge", str(tmp_path / "s0"), str(tmp_path / "s1"), str(tmp_path / "s2"), "--out", str(tmp_path / "merged")],
+    )
     assert r.exit_code == 0, r.output
     whole = sorted(p.name for p in (tmp_path / "whole").iterdir())
     assert whole == sorted(p.name for p in (tmp_path / "merged").iterdir())
@@ -153,8 +158,9 @@ def test_sharded_record_plus_merge_equals_one_run_byte_for_byte(tmp_path, worlds
     assert r.exit_code == 1 and "do not cover 0..N-1" in r.output
     ep = next((tmp_path / "s1").glob("episode_*.npz"))
     ep.write_bytes(ep.read_bytes()[:-50])  # a shard's episode, truncated
-    r = CliRunner().invoke(app, ["merge", str(tmp_path / "s0"), str(tmp_path / "s1"), str(tmp_path / "s2"),
-                                 "--out", str(tmp_path / "m3")])
+    r = CliRunner().invoke(
+        app, ["merge", str(tmp_path / "s0"), str(tmp_path / "s1"), str(tmp_path / "s2"), "--out", str(tmp_path / "m3")]
+    )
     assert r.exit_code == 1 and f"{ep}: missing or not the file its shard manifest lists (sha256)" in r.output
 
 
@@ -189,8 +195,21 @@ def test_the_cli_refuses_a_tampered_replay_in_one_line(tmp_path):
     from avoidcli.cli import app
 
     kf = _example_keys(tmp_path)
-    r = CliRunner().invoke(app, ["record", "--keys", str(kf), "--worlds", str(REPO / "worlds"), "--out",
-                                 str(tmp_path / "d"), "--set", "sim.speed_mps=2.5", "--no-progress"])
+    r = CliRunner().invoke(
+        app,
+        [
+            "record",
+            "--keys",
+            str(kf),
+            "--worlds",
+            str(REPO / "worlds"),
+            "--out",
+            str(tmp_path / "d"),
+            "--set",
+            "sim.speed_mps=2.5",
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 1 and "Traceback" not in r.output
     assert "flown with other simulator parameters" in r.output
 
@@ -216,9 +235,13 @@ def test_switch_from_flown_reckons_the_pilots_hysteresis_from_the_command_flown(
     out = {}
     for switch_from in ("own", "flown"):
         for noise in ("0.0", "0.3"):
-            cfg = tiny_config(tmp_path, "pilot.weight_switch=0.15", f"pilot.switch_from={switch_from}",
-                              f"record.noise.burst_prob={noise}",
-                              "record.episodes=2")
+            cfg = tiny_config(
+                tmp_path,
+                "pilot.weight_switch=0.15",
+                f"pilot.switch_from={switch_from}",
+                f"record.noise.burst_prob={noise}",
+                "record.episodes=2",
+            )
             d = tmp_path / f"{switch_from}-{noise}"
             record.run(cfg, worlds, d, progress=False)
             out[switch_from, noise] = [load_episode(d / episode_file(i)) for i in range(2)]

@@ -17,18 +17,38 @@ from avoidcli.util.fileio import save_npz, sha256_file, torch_bytes
 def make_run(root, workers=1, time_s=1.0, compute=None):
     """A small run folder with one artifact of each kind, as the stages write them (``compute``: where
     the network ran, as the checkpoint and the eval summary record it)."""
-    compute = compute or {"device": "cpu", "precision": "fp32", "cpu_model": "AMD EPYC", "aten_isa": "AVX2",
-                          "onednn_isa": "Intel AVX2", "threads": 2}
+    compute = compute or {
+        "device": "cpu",
+        "precision": "fp32",
+        "cpu_model": "AMD EPYC",
+        "aten_isa": "AVX2",
+        "onednn_isa": "Intel AVX2",
+        "threads": 2,
+    }
     (root / "bc" / "train").mkdir(parents=True)
     (root / "config.yaml").write_text(f"run_dir: {root}\nrecord:\n  workers: {workers}\n  seed: 0\n")
     save_npz(root / "bc" / "episode_00000.npz", {"frames": np.arange(1000, dtype=np.uint8)})
-    ck = {"config": {"run_dir": str(root), "record": {"workers": workers}}, "model_state": {"w": torch.ones(3)},
-          "data": {"clips_dir": str(root / "bc" / "clips")}, "compute": compute}
+    ck = {
+        "config": {"run_dir": str(root), "record": {"workers": workers}},
+        "model_state": {"w": torch.ones(3)},
+        "data": {"clips_dir": str(root / "bc" / "clips")},
+        "compute": compute,
+    }
     (root / "bc" / "train" / "checkpoint.pt").write_bytes(torch_bytes(ck))
-    (root / "bc" / "train" / "metrics.jsonl").write_text(json.dumps({"step": 5, "time_s": time_s, "train/loss": 0.5}) + "\n")
-    (root / "bc" / "summary.json").write_text(json.dumps(
-        {"checkpoint": {"path": str(root / "bc" / "train" / "checkpoint.pt"),
-                        "sha256": sha256_file(root / "bc" / "train" / "checkpoint.pt")}, "compute": compute}))
+    (root / "bc" / "train" / "metrics.jsonl").write_text(
+        json.dumps({"step": 5, "time_s": time_s, "train/loss": 0.5}) + "\n"
+    )
+    (root / "bc" / "summary.json").write_text(
+        json.dumps(
+            {
+                "checkpoint": {
+                    "path": str(root / "bc" / "train" / "checkpoint.pt"),
+                    "sha256": sha256_file(root / "bc" / "train" / "checkpoint.pt"),
+                },
+                "compute": compute,
+            }
+        )
+    )
     (root / "report.md").write_text(f"| bc | 1 |\n{repro.VOLATILE_BEGIN}\nwall {time_s} s\n{repro.VOLATILE_END}\n")
     return root
 
@@ -45,8 +65,17 @@ def test_runs_from_two_machines_compare_by_what_they_made_not_where(tmp_path):
     """The machine a network trained and flew on (the checkpoint's and the summary's ``compute``) is left
     out: the same bytes made on an AMX and on an AVX2 processor compare equal, and a real difference still shows."""
     a = make_run(tmp_path / "a")
-    b = make_run(tmp_path / "b", compute={"device": "cpu", "precision": "fp32", "cpu_model": "Intel Xeon Platinum 8480+",
-                                          "aten_isa": "AVX512", "onednn_isa": "Intel AVX-512 with AMX", "threads": 16})
+    b = make_run(
+        tmp_path / "b",
+        compute={
+            "device": "cpu",
+            "precision": "fp32",
+            "cpu_model": "Intel Xeon Platinum 8480+",
+            "aten_isa": "AVX512",
+            "onednn_isa": "Intel AVX-512 with AMX",
+            "threads": 16,
+        },
+    )
     assert repro.compare(a, b)["same"]
     (b / "bc" / "train" / "metrics.jsonl").write_text(json.dumps({"step": 5, "time_s": 1.0, "train/loss": 0.6}) + "\n")
     assert not repro.compare(a, b)["same"]

@@ -15,7 +15,9 @@ def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path):
         studies.run(cfg, "split", run, progress=False, log=lambda m: None)
     doc = results.write(run, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "shipped.pt")
     text = doc.read_text()
-    assert "## 4. Harder than the paper: obstacle density" in text and "_Not run yet._" in text  # appearance was not run
+    assert (
+        "## 4. Harder than the paper: obstacle density" in text and "_Not run yet._" in text
+    )  # appearance was not run
     assert (tmp_path / "docs" / "images" / "results" / "study_split.png").is_file()
     # the report writes nothing but itself and its pictures: shipping is avoid ship's alone
     assert not (tmp_path / "models").exists() and "does not hold it yet" in text
@@ -60,12 +62,15 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
                 d = yaml.safe_load((run / "config.yaml").read_text())
                 edit(d)
                 (run / "config.yaml").write_text(yaml.safe_dump(d))
-        return results.write(run, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "shipped.pt").read_text()
+        return results.write(
+            run, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "shipped.pt"
+        ).read_text()
 
     def set_split(episode_acc, clip_acc, n=1000):
         def edit(d):
             for r in d["rows"]:
                 r["test_acc"], r["test_clips"] = (episode_acc if r["split"] == "episode" else clip_acc), n
+
         return edit
 
     def machine(d):
@@ -74,6 +79,7 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
     def config(d):
         d["gen_world"]["train"]["obstacle_density"], d["sim"]["control_hz"] = 3.5, 30
         d["preprocess"]["clip_length"] = 8
+
     text = regenerate(split=set_split(0.50, 0.90), report=machine, config=config)
     assert "The split by clip reads +40.0 points" in text and "outside that spread" in text and "overstates" in text
     assert "Test CPU 9000, 64 CPU cores; GPU Test GPU; torch 9.9" in text and "on 64 cores | not on 2 cores" in text
@@ -91,8 +97,10 @@ def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(
     table = tmp_path / "ABLATION.md"
     table.write_text("| lever | x |\n|---|---|\n| a | 1/2 |\n")
     readme = tmp_path / "README.md"
-    readme.write_text("<!-- robustness:begin -->\nsuite\n<!-- ablation:begin -->\nold\n<!-- ablation:end -->\n"
-                      "<!-- robustness:end -->\nafter\n")
+    readme.write_text(
+        "<!-- robustness:begin -->\nsuite\n<!-- ablation:begin -->\nold\n<!-- ablation:end -->\n"
+        "<!-- robustness:end -->\nafter\n"
+    )
     results.write_block(readme, results.ablation_block(table), "ablation")
     out = readme.read_text()
     assert "old" not in out and "| a | 1/2 |" in out and out.startswith("<!-- robustness:begin -->\nsuite\n")
@@ -119,7 +127,9 @@ def test_the_machines_block_compares_two_runs_stage_by_stage(tiny_pipeline, tmp_
     block = results.machines_block(a, b, a / "dagger1" / "eval", b / "dagger1" / "eval")
     results.write_block(doc, block, "machines", allow_dirty=True)
     text = doc.read_text()
-    assert text.startswith("intro\n<!-- machines:begin -->\n<!-- avoid:provenance run=") and text.endswith("<!-- machines:end -->\nafter\n")
+    assert text.startswith("intro\n<!-- machines:begin -->\n<!-- avoid:provenance run=") and text.endswith(
+        "<!-- machines:end -->\nafter\n"
+    )
     assert "Other CPU" in text and "ONEDNN_MAX_CPU_ISA=SSE41" in text
     rows = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines() if line.startswith("| ")}
     # the metrics file, and the train manifest that holds its hash

@@ -138,7 +138,9 @@ def test_a_long_map_renders_the_same_with_pooled_panels_and_culling(tmp_path):
     from avoidcli.sim.env import Pose, Renderer
     from avoidcli.stages import gen_world
 
-    cfg = from_dict(Config, apply_overrides({}, ["gen_world.test.length_m=400", "sim.camera.width=32", "sim.camera.height=32"]))
+    cfg = from_dict(
+        Config, apply_overrides({}, ["gen_world.test.length_m=400", "sim.camera.width=32", "sim.camera.height=32"])
+    )
     gen_world.run(cfg, tmp_path, kinds=("test",), count=1, seed=3, prefix="long", progress=False)
     w = load_world(tmp_path / "long_000.yaml")
     culled = Renderer(w, cfg.sim)

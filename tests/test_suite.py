@@ -21,16 +21,21 @@ from avoidcli.learn.batches import photometric_augment
 from avoidcli.sim import worldgen
 from avoidcli.sim.env import Flight, Renderer
 from avoidcli.sim.env import Pose as SimPose
+from avoidcli.sim.lockstep import FlightRecord
 from avoidcli.stages import forensics, suite
-from avoidcli.stages.eval import FlightRecord
 
 
 # ------------------------------------------------------------------ world format v2
 def test_textures_and_light_make_a_version_2_world_that_reads_back_and_renders_differently():
     plain = load_world(REPO / "worlds" / "canonical_000.yaml")
     assert plain.to_dict()["version"] == 1  # no v2 field: the bytes earlier versions wrote
-    styled = dataclasses.replace(plain, wall_texture="stripes", ground_texture="checker", light_direction=(1.0, -0.5, 0.8),
-                                 obstacles=[dataclasses.replace(o, texture="noise") for o in plain.obstacles])
+    styled = dataclasses.replace(
+        plain,
+        wall_texture="stripes",
+        ground_texture="checker",
+        light_direction=(1.0, -0.5, 0.8),
+        obstacles=[dataclasses.replace(o, texture="noise") for o in plain.obstacles],
+    )
     d = styled.to_dict()
     assert d["version"] == 2 and d["arena"]["wall_texture"] == "stripes" and d["obstacles"][0]["texture"] == "noise"
     back = world_from_dict(d, "styled")
@@ -44,10 +49,13 @@ def test_textures_and_light_make_a_version_2_world_that_reads_back_and_renders_d
     assert not np.array_equal(frames[0], frames[1]) and not np.array_equal(frames[1], frames[2])
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("texture", "tartan", "must be one of checker, stripes, noise"),
-    ("light_direction", [0, 0, 0], "must be \\[x, y, z\\], not all 0"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("texture", "tartan", "must be one of checker, stripes, noise"),
+        ("light_direction", [0, 0, 0], "must be \\[x, y, z\\], not all 0"),
+    ],
+)
 def test_a_bad_appearance_field_is_one_line_naming_it(field, value, message):
     d = load_world(REPO / "worlds" / "canonical_000.yaml").to_dict()
     if field == "texture":
@@ -61,8 +69,14 @@ def test_a_bad_appearance_field_is_one_line_naming_it(field, value, message):
 # ---------------------------------------------------------------------- gen-world
 def test_appearance_draws_keep_the_obstacles_and_stay_in_their_ranges():
     plain = ArenaConfig(length_m=40.0)
-    styled = ArenaConfig(length_m=40.0, wall_grey=(0.3, 0.5), ground_grey=(0.6, 0.9), texture_prob=1.0,
-                         wall_texture_prob=1.0, light_random=True)
+    styled = ArenaConfig(
+        length_m=40.0,
+        wall_grey=(0.3, 0.5),
+        ground_grey=(0.6, 0.9),
+        texture_prob=1.0,
+        wall_texture_prob=1.0,
+        light_random=True,
+    )
     for i in range(5):
         a = worldgen.place_world(plain, "test", "w", 3, i, 0)
         b = worldgen.place_world(styled, "test", "w", 3, i, 0)
@@ -84,8 +98,9 @@ def test_density_randomisation_draws_each_worlds_density_in_its_range():
 # -------------------------------------------------------------------- photometric
 def test_photometric_augmentation_is_one_draw_per_clip_and_deterministic():
     x = torch.full((6, 4, 8, 8), 100, dtype=torch.uint8)
-    only_brightness = PhotometricConfig(prob=1.0, brightness=0.3, contrast=(1.0, 1.0), gamma=(1.0, 1.0),
-                                        noise_std=0.0, blur_prob=0.0)
+    only_brightness = PhotometricConfig(
+        prob=1.0, brightness=0.3, contrast=(1.0, 1.0), gamma=(1.0, 1.0), noise_std=0.0, blur_prob=0.0
+    )
     y = photometric_augment(x, only_brightness, torch.Generator().manual_seed(0))
     assert all(len(torch.unique(y[i])) == 1 for i in range(6))  # every frame of a clip shifted alike
     assert len(torch.unique(y[:, 0, 0, 0])) > 1  # clips drawn apart
@@ -114,8 +129,17 @@ def _straight_flight(world: World, sim: SimConfig) -> FlightRecord:
 
 def test_forensics_of_a_late_crash_into_a_visible_obstacle():
     cfg = Config()
-    world = World("one_post", "test", 40.0, 10.0, 2.0, 0.0, 0.0, 37.0,
-                  [Obstacle("cylinder", 14.0, 0.0, 2.5, (0.2, 0.2, 0.2), radius_m=0.5)])
+    world = World(
+        "one_post",
+        "test",
+        40.0,
+        10.0,
+        2.0,
+        0.0,
+        0.0,
+        37.0,
+        [Obstacle("cylinder", 14.0, 0.0, 2.5, (0.2, 0.2, 0.2), radius_m=0.5)],
+    )
     rec = _straight_flight(world, cfg.sim)
     assert rec.outcome == "crash"
     entry, rescues = forensics.analyse(rec, cfg)
@@ -133,8 +157,17 @@ def test_forensics_of_a_late_crash_into_a_visible_obstacle():
 
 def test_the_view_test_sees_ahead_and_not_behind_or_beside():
     cfg = Config()
-    world = World("w", "test", 40.0, 10.0, 2.0, 0.0, 0.0, 37.0,
-                  [Obstacle("cylinder", 10.0, 0.0, 2.5, (0.2, 0.2, 0.2), radius_m=0.3)])
+    world = World(
+        "w",
+        "test",
+        40.0,
+        10.0,
+        2.0,
+        0.0,
+        0.0,
+        37.0,
+        [Obstacle("cylinder", 10.0, 0.0, 2.5, (0.2, 0.2, 0.2), radius_m=0.3)],
+    )
     assert forensics.in_camera_view(world, 0, (5.0, 0.0, 0.0), cfg)
     assert not forensics.in_camera_view(world, 0, (15.0, 0.0, 0.0), cfg)  # behind
     assert not forensics.in_camera_view(world, 0, (9.5, -3.0, 0.0), cfg)  # beside, outside the 90 degree view
@@ -177,31 +210,59 @@ def test_the_suite_gives_the_same_leaderboard_for_any_batch_or_worker_count_and_
     cfg = tiny_config(tmp_path, "eval.batch_size=1", "eval.threads=1")
     ck = trained / "train" / "checkpoint.pt"
     cache = tmp_path / "cache"
-    a = suite.run(cfg, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "a", worlds_cache=cache, progress=False,
-                  log=lambda m: None)
+    a = suite.run(
+        cfg,
+        [("net", ck)],
+        tmp_path / "tiny.yaml",
+        tmp_path / "a",
+        worlds_cache=cache,
+        progress=False,
+        log=lambda m: None,
+    )
     made = {p.parent.name: p.stat().st_mtime_ns for p in cache.glob("*/recipe.json")}
     assert len(made) == 2
     cfg2 = tiny_config(tmp_path, "eval.batch_size=8", "eval.workers=2", "eval.threads=1")
-    b = suite.run(cfg2, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "b", worlds_cache=cache, progress=False,
-                  log=lambda m: None)
+    b = suite.run(
+        cfg2,
+        [("net", ck)],
+        tmp_path / "tiny.yaml",
+        tmp_path / "b",
+        worlds_cache=cache,
+        progress=False,
+        log=lambda m: None,
+    )
     assert {p.parent.name: p.stat().st_mtime_ns for p in cache.glob("*/recipe.json")} == made  # reused, not regenerated
     assert a["families"] == b["families"]
     names = [f["name"] for f in a["families"]]
     assert names == ["plain", "light", "all"] and a["families"][2]["worlds"] == 4
     assert all(f["policies"]["scripted"]["successes"] == f["worlds"] for f in a["families"])
     assert "| plain | 2 |" in (tmp_path / "a" / "suite.md").read_text()
-    one = suite.run(cfg, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "c", families=["light"],
-                    worlds_cache=cache, progress=False, log=lambda m: None)
+    one = suite.run(
+        cfg,
+        [("net", ck)],
+        tmp_path / "tiny.yaml",
+        tmp_path / "c",
+        families=["light"],
+        worlds_cache=cache,
+        progress=False,
+        log=lambda m: None,
+    )
     assert [f["name"] for f in one["families"]] == ["light"] and one["families"][0] == a["families"][1]
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda s: s.replace("seed: 21", "seed: 12"), "validation seed 12 is a test seed"),
-    (lambda s: s.replace("name: light", "name: plain"), "must be unique"),
-    (lambda s: s.replace("obstacle_grey", "obstacle_gray"), "did you mean 'families\\[1\\].arena.obstacle_grey'"),
-    (lambda s: s.replace("count: 2}\n  validation: {seed: 21", "count: -1}\n  validation: {seed: 21"), "count >= 1"),
-    (lambda s: s.replace("version: 1", "version: 7"), "avoid.suite version 7 is not one this avoid reads"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda s: s.replace("seed: 21", "seed: 12"), "validation seed 12 is a test seed"),
+        (lambda s: s.replace("name: light", "name: plain"), "must be unique"),
+        (lambda s: s.replace("obstacle_grey", "obstacle_gray"), "did you mean 'families\\[1\\].arena.obstacle_grey'"),
+        (
+            lambda s: s.replace("count: 2}\n  validation: {seed: 21", "count: -1}\n  validation: {seed: 21"),
+            "count >= 1",
+        ),
+        (lambda s: s.replace("version: 1", "version: 7"), "avoid.suite version 7 is not one this avoid reads"),
+    ],
+)
 def test_a_bad_suite_file_is_one_line_naming_the_field(tmp_path, edit, message):
     p = tmp_path / "bad.yaml"
     p.write_text(edit(SUITE))
@@ -214,8 +275,19 @@ def test_the_shipped_suite_loads_and_keeps_validation_apart_from_test():
     s = suite.load_suite(REPO / "suites" / "standard.yaml")
     names = [f.name for f in s.families]
     assert names[0] == "in_distribution" and s.families[0].seeds["test"][1] == 100
-    for need in ("denser_1.5x", "denser_2x", "lighter_obstacles", "other_shades", "textured", "other_light",
-                 "cylinders_only", "boxes_only", "larger_obstacles", "narrower_corridor", "long_500m"):
+    for need in (
+        "denser_1.5x",
+        "denser_2x",
+        "lighter_obstacles",
+        "other_shades",
+        "textured",
+        "other_light",
+        "cylinders_only",
+        "boxes_only",
+        "larger_obstacles",
+        "narrower_corridor",
+        "long_500m",
+    ):
         assert need in names
     test_seeds = [f.seeds["test"][0] for f in s.families]
     assert not set(test_seeds) & {f.seeds["validation"][0] for f in s.families}
@@ -225,9 +297,11 @@ def test_the_shipped_suite_loads_and_keeps_validation_apart_from_test():
 def _ablation_file(tmp_path, runs_dir, levers: str, baseline: str = "base"):
     (tmp_path / "tiny_suite.yaml").write_text(SUITE)
     p = tmp_path / "ablation.yaml"
-    p.write_text(f"format: avoid.ablation\nversion: 1\nconfig: {REPO / 'configs' / 'tiny.yaml'}\n"
-                 f"suite: {tmp_path / 'tiny_suite.yaml'}\nsplit: validation\nruns_dir: {runs_dir}\n"
-                 f"baseline: {baseline}\nlevers:\n{levers}")
+    p.write_text(
+        f"format: avoid.ablation\nversion: 1\nconfig: {REPO / 'configs' / 'tiny.yaml'}\n"
+        f"suite: {tmp_path / 'tiny_suite.yaml'}\nsplit: validation\nruns_dir: {runs_dir}\n"
+        f"baseline: {baseline}\nlevers:\n{levers}"
+    )
     return p
 
 
@@ -240,15 +314,27 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     # a finished run (a copy: the shared fixture stays as it is): its pipeline is not run again
     shutil.copytree(run, runs / "base")
     shutil.copytree(run, runs / "twin")
-    p = _ablation_file(tmp_path, runs, "- {name: base, description: the tiny recipe, set: []}\n"
-                                       "- {name: twin, description: the same run again, set: []}\n"
-                                       "- {name: other, description: never run here, set: [train.epochs=2]}\n"
-                                       "- {name: vote, description: base and twin as one, ensemble: [base, twin]}\n")
+    p = _ablation_file(
+        tmp_path,
+        runs,
+        "- {name: base, description: the tiny recipe, set: []}\n"
+        "- {name: twin, description: the same run again, set: []}\n"
+        "- {name: other, description: never run here, set: [train.epochs=2]}\n"
+        "- {name: vote, description: base and twin as one, ensemble: [base, twin]}\n",
+    )
     ab = ablation.load_ablation(p)
     for lever in ab.levers[:2]:  # as the ablation leaves a run it made: with the key it ran under
-        (runs / lever.name / ablation.LEVER_KEY).write_text(json.dumps(ablation.lever_key(ablation.lever_config(ab, lever))))
-    result = ablation.run(p, tmp_path / "ABLATION.md", only=["base", "twin", "vote"], worlds_cache=tmp_path / "cache",
-                          progress=False, log=lambda m: None)
+        (runs / lever.name / ablation.LEVER_KEY).write_text(
+            json.dumps(ablation.lever_key(ablation.lever_config(ab, lever)))
+        )
+    result = ablation.run(
+        p,
+        tmp_path / "ABLATION.md",
+        only=["base", "twin", "vote"],
+        worlds_cache=tmp_path / "cache",
+        progress=False,
+        log=lambda m: None,
+    )
     # "other" has no run: listed as such, never invented
     assert [r["name"] for r in result["rows"]] == ["base", "twin", "vote"]
     assert [r["name"] for r in result["not_run"]] == ["other"]
@@ -257,7 +343,9 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     assert json.loads((runs / "vote" / "ensemble.json").read_text())["format"] == "avoid.ensemble"
     row = result["rows"][0]
     suite_json = json.loads((runs / "base" / "suite-validation" / "suite.json").read_text())
-    assert suite_json["split"] == "validation" and row["families"]["all"] == suite_json["families"][-1]["policies"]["base"]
+    assert (
+        suite_json["split"] == "validation" and row["families"]["all"] == suite_json["families"][-1]["policies"]["base"]
+    )
     text = (tmp_path / "ABLATION.md").read_text()
     assert "| **base**: the tiny recipe |" in text and "baseline" in text and "| **other**: never run here |" in text
 
@@ -270,8 +358,12 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     block = results.robustness_block(runs / "base" / "suite-validation", tmp_path / "ABLATION.md", readme)
     results.write_block(readme, block)
     out = readme.read_text()
-    assert out.startswith("# x\n\nbefore\n<!-- robustness:begin -->") and out.endswith("<!-- robustness:end -->\nafter\n")
-    assert "old words" not in out and text in out and (runs / "base" / "suite-validation" / "suite.md").read_text() in out
+    assert out.startswith("# x\n\nbefore\n<!-- robustness:begin -->") and out.endswith(
+        "<!-- robustness:end -->\nafter\n"
+    )
+    assert (
+        "old words" not in out and text in out and (runs / "base" / "suite-validation" / "suite.md").read_text() in out
+    )
     assert f"--label base --split validation --out {runs / 'base' / 'suite-validation'}" in out
     crashes = suite_json["families"][-1]["forensics"]["base"]["crashes"]
     assert (f"`base`'s {crashes} crashes" in out) if crashes else ("`base` did not crash" in out)
@@ -286,11 +378,14 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
     from avoidcli.util.fileio import sha256_file
     from avoidcli.util.stats import wilson_interval
 
-    p = _ablation_file(tmp_path, tmp_path / "runs",
-                       "- {name: base, description: the tiny recipe, set: []}\n"
-                       "- {name: moved, description: its overrides changed since it was scored, set: [train.epochs=2]}\n"
-                       "- {name: old, description: scored before rows kept their provenance, set: []}\n"
-                       "- {name: vote, description: both as one, ensemble: [base, moved]}\n")
+    p = _ablation_file(
+        tmp_path,
+        tmp_path / "runs",
+        "- {name: base, description: the tiny recipe, set: []}\n"
+        "- {name: moved, description: its overrides changed since it was scored, set: [train.epochs=2]}\n"
+        "- {name: old, description: scored before rows kept their provenance, set: []}\n"
+        "- {name: vote, description: both as one, ensemble: [base, moved]}\n",
+    )
     p.write_text(p.read_text().replace("baseline:", f"record: {tmp_path / 'record.json'}\nbaseline:"))
     suite_sha = sha256_file(tmp_path / "tiny_suite.yaml")
     ab = ablation.load_ablation(p)
@@ -298,19 +393,37 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
 
     def row(name, k, config, sha=suite_sha, provenance=True):
         g = {"successes": k, "worlds": 4, "success_rate": k / 4, "ci95": list(wilson_interval(k, 4))}
-        r = {"name": name, "description": "then", "set": [], "split": "validation", "run": f"runs/{name}",
-             "final": "bc", "unseen": g, "canonical": g, "checkpoint_sha256": None,
-             "suite": {"file": "s", "sha256": sha, "dir": "d"}, "families": {"in_distribution": g, "all": g}}
+        r = {
+            "name": name,
+            "description": "then",
+            "set": [],
+            "split": "validation",
+            "run": f"runs/{name}",
+            "final": "bc",
+            "unseen": g,
+            "canonical": g,
+            "checkpoint_sha256": None,
+            "suite": {"file": "s", "sha256": sha, "dir": "d"},
+            "families": {"in_distribution": g, "all": g},
+        }
         if provenance:
             r.update(ablation._provenance(config))
         else:
             r["source"] = "imported from an old table"
         return r
 
-    record = {"format": "avoid.ablation-report", "version": 1, "file": str(p), "rows": [
-        row("base", 3, config_of["base"]), row("moved", 4, config_of["base"]),  # scored with epochs 1, not 2
-        row("old", 1, config_of["old"], provenance=False),
-        row("vote", 2, {"ensemble": ["base", "moved"]}, sha="0" * 64), row("dropped", 2, config_of["base"])]}
+    record = {
+        "format": "avoid.ablation-report",
+        "version": 1,
+        "file": str(p),
+        "rows": [
+            row("base", 3, config_of["base"]),
+            row("moved", 4, config_of["base"]),  # scored with epochs 1, not 2
+            row("old", 1, config_of["old"], provenance=False),
+            row("vote", 2, {"ensemble": ["base", "moved"]}, sha="0" * 64),
+            row("dropped", 2, config_of["base"]),
+        ],
+    }
     (tmp_path / "record.json").write_text(json.dumps(record))
     before = (tmp_path / "record.json").read_bytes()
     result = ablation.run(p, tmp_path / "ABLATION.md", run_missing=False, progress=False, log=lambda m: None)
@@ -323,7 +436,12 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
     assert status["dropped"] == ("stale", f"no lever 'dropped' in {p}")
     assert result["not_run"] == []
     text = (tmp_path / "ABLATION.md").read_text()
-    assert "`runs/base` (commit " in text and "(*recorded*)" in text and "imported from an old table" in text and "(*stale*: config.lever.train.epochs: 1 -> 2)" in text
+    assert (
+        "`runs/base` (commit " in text
+        and "(*recorded*)" in text
+        and "imported from an old table" in text
+        and "(*stale*: config.lever.train.epochs: 1 -> 2)" in text
+    )
     assert "1 from `" in text and "4 *stale*" in text
     # a table from what is there never rewrites the record
     assert (tmp_path / "record.json").read_bytes() == before
@@ -352,29 +470,37 @@ def test_an_edited_lever_runs_again_and_the_record_keeps_every_other_row(tiny_pi
     p = _ablation_file(tmp_path, runs, "- {name: base, description: the tiny recipe, set: []}\n")
     p.write_text(p.read_text().replace("baseline:", f"record: {tmp_path / 'record.json'}\nbaseline:"))
     keep = {"name": "elsewhere", "description": "a lever of another day", "set": [], "families": {}}
-    (tmp_path / "record.json").write_text(json.dumps({"format": "avoid.ablation-report", "version": 1, "file": str(p),
-                                                      "rows": [keep]}))
+    (tmp_path / "record.json").write_text(
+        json.dumps({"format": "avoid.ablation-report", "version": 1, "file": str(p), "rows": [keep]})
+    )
     logs: list[str] = []
     kw = dict(worlds_cache=tmp_path / "cache", progress=False, log=logs.append)
     # --no-run: the run has no key, so it cannot stand for the lever; nothing is run or written to the record
     result = ablation.run(p, None, run_missing=False, **kw)
-    assert [r["name"] for r in result["not_run"]] == ["base"] and any("cannot be used (no key stored" in m for m in logs)
+    assert [r["name"] for r in result["not_run"]] == ["base"] and any(
+        "cannot be used (no key stored" in m for m in logs
+    )
     result = ablation.run(p, None, **kw)  # runs it again (the old run moved aside), then scores it
     assert (runs / "base.replaced" / "report.json").is_file() and (runs / "base" / ablation.LEVER_KEY).is_file()
     row = next(r for r in result["rows"] if r["name"] == "base")
     assert row["status"] == "live" and row["code"]["commit"] and row["config_sha256"]
     rec = json.loads((tmp_path / "record.json").read_text())
-    assert [r["name"] for r in rec["rows"]] == ["base", "elsewhere"] and rec["rows"][1] == keep and rec["file"] == str(p)
+    assert (
+        [r["name"] for r in rec["rows"]] == ["base", "elsewhere"] and rec["rows"][1] == keep and rec["file"] == str(p)
+    )
     logs.clear()
     ablation.run(p, None, **kw)  # nothing changed: neither the pipeline nor the flights again
     assert not any("pipeline into" in m for m in logs) and any("reusing its flights" in m for m in logs)
 
 
-@pytest.mark.parametrize("levers, baseline, message", [
-    ("- {name: a, set: []}\n", "b", "field 'baseline' 'b' names no lever"),
-    ("- {name: a, set: []}\n- {name: a, set: []}\n", "a", "'a' is used twice"),
-    ("- {name: a, set: [train.epoch=2]}\n", "a", "did you mean 'train.epochs'"),
-])
+@pytest.mark.parametrize(
+    "levers, baseline, message",
+    [
+        ("- {name: a, set: []}\n", "b", "field 'baseline' 'b' names no lever"),
+        ("- {name: a, set: []}\n- {name: a, set: []}\n", "a", "'a' is used twice"),
+        ("- {name: a, set: [train.epoch=2]}\n", "a", "did you mean 'train.epochs'"),
+    ],
+)
 def test_a_bad_ablation_file_is_one_line(tmp_path, levers, baseline, message):
     from avoidcli.experiments import ablation
 

@@ -12,6 +12,7 @@ from avoidcli.formats.checkpoint import load_checkpoint
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.batches import Batches
 from avoidcli.learn.models import NetworkPolicy
+from avoidcli.learn.offline import offline_accuracy
 from avoidcli.stages import train
 from avoidcli.stages.train import weights_digest
 
@@ -26,7 +27,7 @@ def test_checkpoint_describes_itself(data):
     # a policy is rebuilt from the checkpoint alone
     pol = NetworkPolicy(tmp / "train" / "checkpoint.pt")
     assert pol.act(np.zeros((2, 4, 16, 16), np.uint8)).shape == (2,)
-    lines = [json.loads(l) for l in (tmp / "train" / "metrics.jsonl").read_text().splitlines()]
+    lines = [json.loads(line) for line in (tmp / "train" / "metrics.jsonl").read_text().splitlines()]
     assert lines[-1]["step"] == ck["step"] and {"train/loss", "test/loss", "train/acc", "test/acc"} <= set(lines[-1])
     assert (tmp / "train" / "curves.png").stat().st_size > 1000
 
@@ -50,7 +51,7 @@ def test_resume_gives_the_uninterrupted_weights(data, tmp_path):
     assert r["resumed_from_step"] == 5 and r["steps_run"] == full["step"] - 5
     resumed = torch.load(tmp_path / "r" / "checkpoint.pt", weights_only=False)
     assert resumed["step"] == full["step"]
-    lines = [json.loads(l) for l in (tmp_path / "r" / "metrics.jsonl").read_text().splitlines()]
+    lines = [json.loads(line) for line in (tmp_path / "r" / "metrics.jsonl").read_text().splitlines()]
     assert lines[0]["step"] == 5  # the interrupted run's line, kept
     assert weights_digest(resumed["model_state"]) == weights_digest(full["model_state"])
 
@@ -69,7 +70,7 @@ def test_training_reads_frames_through_the_memory_map_and_exact_statistics(data)
     # loaded whole, and the normalisation statistics are exact integer sums over chunks
     cfg, tmp = data
     d = ClipData(tmp / "clips")
-    b = Batches(d, 0, 8, True)
+    b = Batches(d, seed=0, batch_size=8, flip=True)
     assert isinstance(b.frames, np.memmap)
     idx = np.unique(d.windows(d.clips("train")))
     x = np.asarray(d.frames[idx], dtype=np.float64)
@@ -96,8 +97,8 @@ def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alo
     assert meta["version"] == 2 and meta["depth_bins"] == 8
     d = ClipData(tmp_path / "clips")
     assert d.depth.shape == (meta["frames"], 8)
-    np.testing.assert_allclose(d.depth[:len(scan), 0], scan[:, :4].min(axis=1), rtol=1e-3)  # leftmost bin
-    b = Batches(d, 0, 8, True)
+    np.testing.assert_allclose(d.depth[: len(scan), 0], scan[:, :4].min(axis=1), rtol=1e-3)  # leftmost bin
+    b = Batches(d, seed=0, batch_size=8, flip=True)
     x, y = b.batch(0)
     assert b.last_depth.shape == (len(y), 8)
     out = train.run(dcfg, tmp_path / "clips", tmp_path / "train", progress=False)
@@ -106,9 +107,8 @@ def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alo
     assert lines[-1]["train/depth_loss"] < lines[0]["train/depth_loss"]  # the head learns
     policy = NetworkPolicy(out["checkpoint"])
     assert policy.model.depth_head is not None
-    from avoidcli.stages import eval as evaluate
 
-    off = evaluate.offline_accuracy(out["checkpoint"], tmp_path / "clips", "cpu")  # scoring never reads the head
+    off = offline_accuracy(out["checkpoint"], tmp_path / "clips", "cpu")  # scoring never reads the head
     assert 0 <= off["test"]["accuracy"] <= 1
     dagger_like = tiny_config(tmp_path, *TINY_TRAIN, "preprocess.depth_bins=8", f"train.init_from={out['checkpoint']}")
     with pytest.raises(AvoidError, match="checkpoint has a depth head of 8 bins, this training 0"):
@@ -132,7 +132,7 @@ def test_heading_input_is_read_beside_the_clip_and_mirrored_with_it(data, tmp_pa
     d = ClipData(tmp_path / "clips")
     first = sorted((tmp / "demos").glob("episode_*.npz"))[0]
     np.testing.assert_array_equal(d.heading[:5], np.load(first)["poses"][:5, 2])
-    b = Batches(d, 0, 64, True)
+    b = Batches(d, seed=0, batch_size=64, flip=True)
     x, y = b.batch(0)
     ends = np.random.default_rng([0, 0]).permutation(d.clips("train"))[:64]  # step 0's clips (Batches' order)
     raw = torch.from_numpy(d.heading[ends])
@@ -145,8 +145,14 @@ def test_heading_input_is_read_beside_the_clip_and_mirrored_with_it(data, tmp_pa
     with pytest.raises(AvoidError, match="reads the drone's heading"):
         policy.act(clip)
     assert policy.act(clip, np.array([0.5, -0.5], np.float32)).shape == (2,)
-    summary = evaluate.run(hcfg, out["checkpoint"], tmp_path / "eval", clips_dir=tmp_path / "clips",
-                           world_sources=[str(tmp / "worlds")], progress=False)
+    summary = evaluate.run(
+        hcfg,
+        out["checkpoint"],
+        tmp_path / "eval",
+        clips_dir=tmp_path / "clips",
+        world_sources=[str(tmp / "worlds")],
+        progress=False,
+    )
     assert summary["policies"]["network"]["all"]["worlds"] == len(summary["worlds"]) >= 1
     # clips without headings cannot train it: one line with the fix
     with pytest.raises(AvoidError, match="preprocess.heading=true"):
@@ -165,7 +171,7 @@ def test_tensorboard_logs_every_metrics_line_under_namespaced_tags_and_changes_n
     a = torch.load(tmp / "train" / "checkpoint.pt", weights_only=False)["model_state"]
     b = torch.load(tmp_path / "tb" / "checkpoint.pt", weights_only=False)["model_state"]
     assert weights_digest(a) == weights_digest(b)
-    lines = [json.loads(l) for l in (tmp_path / "tb" / "metrics.jsonl").read_text().splitlines()]
+    lines = [json.loads(line) for line in (tmp_path / "tb" / "metrics.jsonl").read_text().splitlines()]
     events = EventAccumulator(str(tmp_path / "tb" / "tensorboard"))
     events.Reload()
     tags = set(events.Tags()["scalars"])
@@ -195,33 +201,37 @@ def test_checkpoint_manifest_and_eval_say_where_and_in_what_precision_they_ran(d
     assert compute["cpu_model"] == cpu_identity()["model"] and compute["threads"] == 1  # TINY_TRAIN's train.threads
     manifest = json.loads((tmp / "train" / "manifest.json").read_text())
     assert manifest["compute"] == compute
-    summary = evaluate.run(cfg, tmp / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")],
-                           progress=False)
+    summary = evaluate.run(
+        cfg, tmp / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")], progress=False
+    )
     assert summary["compute"]["precision"] == "fp32" and summary["compute"]["onednn_isa"] == compute["onednn_isa"]
 
 
 def test_cosine_schedule_runs_from_lr_to_zero_and_trains_other_weights_than_constant_lr(data, tmp_path):
     cfg, tmp = data
     at = train.lr_schedule(0.001, "cosine", 100)
-    assert at(0) == pytest.approx(0.001) and at(50) == pytest.approx(0.0005) and at(100) == pytest.approx(0.0, abs=1e-12)
+    assert (
+        at(0) == pytest.approx(0.001) and at(50) == pytest.approx(0.0005) and at(100) == pytest.approx(0.0, abs=1e-12)
+    )
     assert all(at(k) > at(k + 1) for k in range(100))
     assert train.lr_schedule(0.001, "constant", 100) is None
     # the built-in default (the data fixture trained with it) against the paper's constant lr: other weights
     assert cfg.train.lr_schedule == "cosine"
-    constant = cfg.__class__(**{**cfg.__dict__, "train": cfg.train.__class__(**{**cfg.train.__dict__, "lr_schedule": "constant"})})
+    constant = cfg.__class__(
+        **{**cfg.__dict__, "train": cfg.train.__class__(**{**cfg.train.__dict__, "lr_schedule": "constant"})}
+    )
     train.run(constant, tmp / "clips", tmp_path / "constant", progress=False)
     a = load_checkpoint(tmp / "train" / "checkpoint.pt")["weights_sha256"]
     assert load_checkpoint(tmp_path / "constant" / "checkpoint.pt")["weights_sha256"] != a
 
 
 def test_offline_train_accuracy_from_a_seeded_sample_names_the_split_it_came_from(data):
-    from avoidcli.stages import eval as evaluate
 
     _, tmp = data
-    whole = evaluate.offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu")
+    whole = offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu")
     n = whole["train"]["clips"]
-    sampled = evaluate.offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu", train_sample=n // 2)
+    sampled = offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu", train_sample=n // 2)
     assert "sampled_from" not in whole["train"] and sampled["train"]["clips"] == n // 2
     assert sampled["train"]["sampled_from"] == n and sampled["test"] == whole["test"]  # the test split stays whole
-    again = evaluate.offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu", train_sample=n // 2)
+    again = offline_accuracy(tmp / "train" / "checkpoint.pt", tmp / "clips", "cpu", train_sample=n // 2)
     assert again == sampled

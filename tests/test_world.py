@@ -43,12 +43,15 @@ def test_committed_worlds_are_what_gen_world_makes(tmp_path):
 
     gen_world.run(Config(), tmp_path, kinds=("test",), count=3, seed=200, prefix="canonical", progress=False)
     for i in range(3):
-        assert (tmp_path / f"canonical_{i:03d}.yaml").read_bytes() == (REPO / "worlds" / f"canonical_{i:03d}.yaml").read_bytes()
+        assert (tmp_path / f"canonical_{i:03d}.yaml").read_bytes() == (
+            REPO / "worlds" / f"canonical_{i:03d}.yaml"
+        ).read_bytes()
 
 
 def test_uncrossable_world_is_refused_with_a_fix(tmp_path):
-    cfg = tiny_config(tmp_path, "gen_world.test.obstacle_density=60", "gen_world.test.min_gap_m=0.0",
-                      "gen_world.max_attempts=2")
+    cfg = tiny_config(
+        tmp_path, "gen_world.test.obstacle_density=60", "gen_world.test.min_gap_m=0.0", "gen_world.max_attempts=2"
+    )
     with pytest.raises(WorldError, match="not crossable in 2 attempts; lower gen_world.test.obstacle_density"):
         gen_world.run(cfg, tmp_path / "w", kinds=("test",), count=1, progress=False)
 
@@ -64,13 +67,16 @@ def test_generated_worlds_respect_gaps(tmp_path):
                 assert d - obs[i].bounding_radius_m - obs[j].bounding_radius_m >= cfg.gen_world.test.min_gap_m - 1e-9
 
 
-@pytest.mark.parametrize("edit,match", [
-    (lambda d: d.pop("goal_x_m"), "missing field 'goal_x_m'"),
-    (lambda d: d.update(version=9), "version 9 is not one this avoid reads"),
-    (lambda d: d["obstacles"][0].update(radius_m=-1), r"'obstacles\[0\].radius_m' must be > 0"),
-    (lambda d: d["obstacles"][0].update(shape="cone"), r"'obstacles\[0\].shape' must be 'cylinder' or 'box'"),
-    (lambda d: d["arena"].update(ground_rgb=[2, 0, 0]), "'arena.ground_rgb' must be"),
-])
+@pytest.mark.parametrize(
+    "edit,match",
+    [
+        (lambda d: d.pop("goal_x_m"), "missing field 'goal_x_m'"),
+        (lambda d: d.update(version=9), "version 9 is not one this avoid reads"),
+        (lambda d: d["obstacles"][0].update(radius_m=-1), r"'obstacles\[0\].radius_m' must be > 0"),
+        (lambda d: d["obstacles"][0].update(shape="cone"), r"'obstacles\[0\].shape' must be 'cylinder' or 'box'"),
+        (lambda d: d["arena"].update(ground_rgb=[2, 0, 0]), "'arena.ground_rgb' must be"),
+    ],
+)
 def test_malformed_world_names_the_field(edit, match):
     d = yaml.safe_load((REPO / "worlds" / "canonical_000.yaml").read_text())
     edit(d)
@@ -98,13 +104,21 @@ def test_clearance_matches_pybullet_closest_points():
             if o.shape == "cylinder":
                 col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=o.radius_m, height=o.height_m, physicsClientId=c)
             else:
-                col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2], physicsClientId=c)
+                col = pb.createCollisionShape(
+                    pb.GEOM_BOX, halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2], physicsClientId=c
+                )
             bodies.append(pb.createMultiBody(0, col, basePosition=[o.x_m, o.y_m, o.height_m / 2], physicsClientId=c))
         rng = np.random.default_rng(0)
         for _ in range(40):
             x, y = rng.uniform(5, 95), rng.uniform(-4.5, 4.5)
             pb.resetBasePositionAndOrientation(probe, [x, y, 1.0], [0, 0, 0, 1], physicsClientId=c)
-            d_pb = min(min([p[8] for p in pb.getClosestPoints(probe, b, 50.0, physicsClientId=c)] or [np.inf]) for b in bodies) + 0.01
+            d_pb = (
+                min(
+                    min([p[8] for p in pb.getClosestPoints(probe, b, 50.0, physicsClientId=c)] or [np.inf])
+                    for b in bodies
+                )
+                + 0.01
+            )
             d_ours = float(g.signed_distance(np.array(x), np.array(y), walls=False))
             if d_ours > 0:
                 assert abs(d_pb - d_ours) < 0.02, (x, y, d_pb, d_ours)
@@ -120,10 +134,12 @@ def test_committed_train_arenas_are_what_make_worlds_makes(tmp_path):
     from avoidcli.config import Config, apply_overrides, from_dict
 
     make = (REPO / "Makefile").read_text()
-    plain = make[make.index("PLAIN_ARENA :="):make.index("worlds: setup")].replace("\\\n", " ")
+    plain = make[make.index("PLAIN_ARENA :=") : make.index("worlds: setup")].replace("\\\n", " ")
     overrides = re.findall(r"--set (\S+)", plain)
     assert len(overrides) == 8
     cfg = from_dict(Config, apply_overrides({}, overrides), "make worlds")
     gen_world.run(cfg, tmp_path, kinds=("train",), count=3, seed=100, prefix="train_arena", progress=False)
     for i in range(3):
-        assert (tmp_path / f"train_arena_{i:03d}.yaml").read_bytes() == (REPO / "worlds" / f"train_arena_{i:03d}.yaml").read_bytes()
+        assert (tmp_path / f"train_arena_{i:03d}.yaml").read_bytes() == (
+            REPO / "worlds" / f"train_arena_{i:03d}.yaml"
+        ).read_bytes()

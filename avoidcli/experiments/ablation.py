@@ -118,9 +118,14 @@ def load_ablation(path: str | Path) -> Ablation:
         raise AvoidError(f"{path}: field 'split' is {split!r}: levers are chosen on validation seeds only")
     levers, names = [], set()
     for i, lv in enumerate(data.get("levers") or []):
-        if (not isinstance(lv, dict) or set(lv) - {"name", "description", "set", "ensemble"}
-                or not isinstance(lv.get("name"), str)):
-            raise AvoidError(f"{path}: field 'levers[{i}]' must be a mapping of name, description, set or ensemble; {FIX}")
+        if (
+            not isinstance(lv, dict)
+            or set(lv) - {"name", "description", "set", "ensemble"}
+            or not isinstance(lv.get("name"), str)
+        ):
+            raise AvoidError(
+                f"{path}: field 'levers[{i}]' must be a mapping of name, description, set or ensemble; {FIX}"
+            )
         members = lv.get("ensemble") or []
         if not isinstance(members, list) or any(m not in names for m in members) or len(members) == 1:
             raise AvoidError(f"{path}: field 'levers[{i}].ensemble' must list two or more levers named above it")
@@ -132,9 +137,19 @@ def load_ablation(path: str | Path) -> Ablation:
         names.add(lv["name"])
         levers.append(Lever(lv["name"], str(lv.get("description", "")), sets, members))
     if data["baseline"] not in names:
-        raise AvoidError(f"{path}: field 'baseline' {data['baseline']!r} names no lever; pick one of {', '.join(names)}")
-    return Ablation(path, Path(data["config"]), Path(data["suite"]), split, Path(data["runs_dir"]), data["baseline"],
-                    levers, Path(data["record"]) if data.get("record") else None)
+        raise AvoidError(
+            f"{path}: field 'baseline' {data['baseline']!r} names no lever; pick one of {', '.join(names)}"
+        )
+    return Ablation(
+        path,
+        Path(data["config"]),
+        Path(data["suite"]),
+        split,
+        Path(data["runs_dir"]),
+        data["baseline"],
+        levers,
+        Path(data["record"]) if data.get("record") else None,
+    )
 
 
 REPORT_FORMAT = "avoid.ablation-report"
@@ -149,8 +164,9 @@ def load_record(ab: Ablation) -> dict[str, dict]:
     check_header(data, REPORT_FORMAT, REPORT_VERSION, ab.record, f"write it again with 'avoid ablation {ab.path}'")
     rows = data.get("rows")
     if not isinstance(rows, list) or not all(isinstance(r, dict) and isinstance(r.get("name"), str) for r in rows):
-        raise AvoidError(f"{ab.record}: field 'rows' must be a list of lever rows; write it again with "
-                         f"'avoid ablation {ab.path}'")
+        raise AvoidError(
+            f"{ab.record}: field 'rows' must be a list of lever rows; write it again with 'avoid ablation {ab.path}'"
+        )
     return {r["name"]: r for r in rows}
 
 
@@ -161,8 +177,10 @@ PIPELINE_CODE = ("avoidcli.experiments.pipeline", "avoidcli.stages.suite")  # wh
 def result_config(cfg: Config) -> dict:
     """The settings a lever's results depend on: its resolved config without the run folder and
     the worker counts (results never depend on them: make repro)."""
+
     def strip(d):
         return {k: strip(v) if isinstance(v, dict) else v for k, v in d.items() if k not in ("run_dir", "workers")}
+
     return strip(to_dict(cfg))
 
 
@@ -174,8 +192,12 @@ def row_key(row: dict) -> dict | None:
     """The key a row was scored under (None for rows from before rows carried one)."""
     if "config" not in row or "code_sha256" not in row:
         return None
-    return reuse.make_key("ablation row", {"suite": row.get("suite", {}).get("sha256")}, {"lever": row["config"]},
-                          {"modules": sorted(PIPELINE_CODE), "sha256": row["code_sha256"]})
+    return reuse.make_key(
+        "ablation row",
+        {"suite": row.get("suite", {}).get("sha256")},
+        {"lever": row["config"]},
+        {"modules": sorted(PIPELINE_CODE), "sha256": row["code_sha256"]},
+    )
 
 
 def wanted_row_key(config: dict, suite_sha: str) -> dict:
@@ -191,24 +213,36 @@ def _stale_reason(row: dict, config: dict, suite_sha: str) -> str | None:
 
 
 def _provenance(config: dict) -> dict:
-    return {"config": config, "config_sha256": reuse.json_digest(config), "code": code_provenance(),
-            "code_sha256": reuse.code_digest(*PIPELINE_CODE),
-            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")}
+    return {
+        "config": config,
+        "config_sha256": reuse.json_digest(config),
+        "code": code_provenance(),
+        "code_sha256": reuse.code_digest(*PIPELINE_CODE),
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d"),
+    }
 
 
 def lever_config(ab: Ablation, lever: Lever) -> Config:
     base = load_config(ab.config)
     try:
-        raw = apply_overrides(to_dict(base), [*lever.overrides, f"run_dir={ab.runs_dir / lever.name}"],
-                              f"{ab.path}: lever {lever.name}")
+        raw = apply_overrides(
+            to_dict(base), [*lever.overrides, f"run_dir={ab.runs_dir / lever.name}"], f"{ab.path}: lever {lever.name}"
+        )
         return from_dict(Config, raw, f"{ab.path}: lever {lever.name}")
     except ConfigError as e:
         raise AvoidError(str(e)) from None
 
 
-def run(path: str | Path, out: str | Path | None = None, only: list[str] | None = None, run_missing: bool = True,
-        worlds_cache: str | Path = SUITE_WORLDS_CACHE, progress: bool = True, log=print,
-        allow_dirty: bool = False) -> dict:
+def run(
+    path: str | Path,
+    out: str | Path | None = None,
+    only: list[str] | None = None,
+    run_missing: bool = True,
+    worlds_cache: str | Path = SUITE_WORLDS_CACHE,
+    progress: bool = True,
+    log=print,
+    allow_dirty: bool = False,
+) -> dict:
     ab = load_ablation(path)
     if only:
         unknown = set(only) - {lv.name for lv in ab.levers}
@@ -229,8 +263,10 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
             not_run.append({"name": lever.name, "description": lever.description, "set": lever.overrides})
             return
         why = _stale_reason(row, config, suite_sha)
-        log(f"ablation: lever {lever.name}: {why_here}; its row comes from {ab.record}"
-            + (f", stale: {why}" if why else ""))
+        log(
+            f"ablation: lever {lever.name}: {why_here}; its row comes from {ab.record}"
+            + (f", stale: {why}" if why else "")
+        )
         rows.append({**row, "status": "stale" if why else "recorded", "stale_reason": why})
 
     for lever in ab.levers:
@@ -253,8 +289,10 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
         if why and go:
             if finished:
                 aside = run_dir.with_name(run_dir.name + ".replaced")
-                log(f"ablation: lever {lever.name}: its run in {run_dir} does not match the lever now ({why}); "
-                    f"moved to {aside}, running it again")
+                log(
+                    f"ablation: lever {lever.name}: its run in {run_dir} does not match the lever now ({why}); "
+                    f"moved to {aside}, running it again"
+                )
                 shutil.rmtree(aside, ignore_errors=True)
                 run_dir.rename(aside)
             log(f"ablation: lever {lever.name}: pipeline into {run_dir}")
@@ -270,33 +308,63 @@ def run(path: str | Path, out: str | Path | None = None, only: list[str] | None 
         done = suite_dir / SUITE_JSON
         if go:
             log(f"ablation: lever {lever.name}: suite ({ab.split}) on {ck}")
-            have = robustness.run(copy.deepcopy(cfg), [(lever.name, ck)], ab.suite, suite_dir, ab.split,
-                                  worlds_cache=worlds_cache, progress=progress, log=log)
+            have = robustness.run(
+                copy.deepcopy(cfg),
+                [(lever.name, ck)],
+                ab.suite,
+                suite_dir,
+                ab.split,
+                worlds_cache=worlds_cache,
+                progress=progress,
+                log=log,
+            )
             scored.append(lever.name)
         else:
             have = loads_json(done.read_text(), done) if done.is_file() else None
-            if have is not None and (have["checkpoints"][0]["sha256"] != sha256_file(ck)
-                                     or have["suite"]["sha256"] != suite_sha):
+            if have is not None and (
+                have["checkpoints"][0]["sha256"] != sha256_file(ck) or have["suite"]["sha256"] != suite_sha
+            ):
                 from_record(lever, config, f"its suite report in {suite_dir} is of another checkpoint or suite file")
                 continue
         if have is None:
             from_record(lever, config, f"no suite report in {suite_dir}")
             continue
         fams = {f["name"]: f for f in have["families"]}
-        rows.append({"name": lever.name, "description": lever.description, "set": lever.overrides, "split": ab.split,
-                     "run": str(run_dir),
-                     "final": report["final"]["variant"], "unseen": report["final"]["unseen"],
-                     "canonical": report["final"]["canonical"], "checkpoint_sha256": have["checkpoints"][0]["sha256"],
-                     "suite": {"file": have["suite"]["file"], "sha256": have["suite"]["sha256"], "dir": str(suite_dir)},
-                     "families": {n: f["policies"][lever.name] for n, f in fams.items()},
-                     **_provenance(config), "code": report.get("code"), "status": "live", "stale_reason": None})
+        rows.append(
+            {
+                "name": lever.name,
+                "description": lever.description,
+                "set": lever.overrides,
+                "split": ab.split,
+                "run": str(run_dir),
+                "final": report["final"]["variant"],
+                "unseen": report["final"]["unseen"],
+                "canonical": report["final"]["canonical"],
+                "checkpoint_sha256": have["checkpoints"][0]["sha256"],
+                "suite": {"file": have["suite"]["file"], "sha256": have["suite"]["sha256"], "dir": str(suite_dir)},
+                "families": {n: f["policies"][lever.name] for n, f in fams.items()},
+                **_provenance(config),
+                "code": report.get("code"),
+                "status": "live",
+                "stale_reason": None,
+            }
+        )
     names = {lv.name for lv in ab.levers}
     for name, row in recorded.items():  # rows of levers this file no longer names: kept, and shown as such
         if name not in names:
             rows.append({**row, "status": "stale", "stale_reason": f"no lever '{name}' in {ab.path}"})
-    result = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "file": str(ab.path), "sha256": sha256_file(ab.path),
-              "code": code_provenance(), "baseline": ab.baseline, "split": ab.split,
-              "record": str(ab.record) if ab.record else None, "rows": rows, "not_run": not_run}
+    result = {
+        "format": REPORT_FORMAT,
+        "version": REPORT_VERSION,
+        "file": str(ab.path),
+        "sha256": sha256_file(ab.path),
+        "code": code_provenance(),
+        "baseline": ab.baseline,
+        "split": ab.split,
+        "record": str(ab.record) if ab.record else None,
+        "rows": rows,
+        "not_run": not_run,
+    }
     ab.runs_dir.mkdir(parents=True, exist_ok=True)
     write_json(ab.runs_dir / "ablation.json", result)
     if ab.record is not None:
@@ -315,16 +383,27 @@ def _update_record(ab: Ablation, result: dict, scored: list[str], log) -> None:
         log(f"ablation: {ab.record} is the record of {old['file']}, not of {ab.path}: left as it is")
         return
     kept = {r["name"]: r for r in (old or {}).get("rows", [])}
-    fresh = {r["name"]: {k: v for k, v in r.items() if k not in ("status", "stale_reason")}
-             for r in result["rows"] if r["name"] in scored}
+    fresh = {
+        r["name"]: {k: v for k, v in r.items() if k not in ("status", "stale_reason")}
+        for r in result["rows"]
+        if r["name"] in scored
+    }
     order = [lv.name for lv in ab.levers] + [n for n in kept if n not in {lv.name for lv in ab.levers}]
     merged = [fresh.get(n) or kept[n] for n in order if n in fresh or n in kept]
-    write_json(ab.record, {**result, "file": str(ab.path), "rows": merged,
-                           "not_run": [r for r in result["not_run"] if r["name"] not in kept]})
+    write_json(
+        ab.record,
+        {
+            **result,
+            "file": str(ab.path),
+            "rows": merged,
+            "not_run": [r for r in result["not_run"] if r["name"] not in kept],
+        },
+    )
 
 
-def _ensemble_row(ab: Ablation, lever: Lever, cfg: Config, finals: dict, run: bool, worlds_cache, progress,
-                  log) -> dict | None:
+def _ensemble_row(
+    ab: Ablation, lever: Lever, cfg: Config, finals: dict, run: bool, worlds_cache, progress, log
+) -> dict | None:
     """An ensemble lever: its members' final networks as one policy on the validation suite."""
     if any(m not in finals for m in lever.ensemble):
         log(f"ablation: lever {lever.name}: a member has no finished run here")
@@ -337,22 +416,41 @@ def _ensemble_row(ab: Ablation, lever: Lever, cfg: Config, finals: dict, run: bo
         folder.mkdir(parents=True, exist_ok=True)
         write_ensemble([finals[m] for m in lever.ensemble], spec)
         log(f"ablation: lever {lever.name}: suite ({ab.split}) on the ensemble {spec}")
-        robustness.run(copy.deepcopy(cfg), [(lever.name, spec)], ab.suite, suite_dir, ab.split,
-                       worlds_cache=worlds_cache, progress=progress, log=log)
+        robustness.run(
+            copy.deepcopy(cfg),
+            [(lever.name, spec)],
+            ab.suite,
+            suite_dir,
+            ab.split,
+            worlds_cache=worlds_cache,
+            progress=progress,
+            log=log,
+        )
     if not done.is_file() or not spec.is_file():
         return None
     have = loads_json(done.read_text(), done)
     members = [m["sha256"] for m in loads_json(spec.read_text(), spec)["members"]]
-    if (have["checkpoints"][0]["sha256"] != sha256_file(spec) or members != [sha256_file(finals[m]) for m in lever.ensemble]
-            or have["suite"]["sha256"] != sha256_file(ab.suite)):
+    if (
+        have["checkpoints"][0]["sha256"] != sha256_file(spec)
+        or members != [sha256_file(finals[m]) for m in lever.ensemble]
+        or have["suite"]["sha256"] != sha256_file(ab.suite)
+    ):
         log(f"ablation: lever {lever.name}: its suite in {suite_dir} flew other members or another suite file")
         return None
     fams = {f["name"]: f for f in have["families"]}
-    return {"name": lever.name, "description": lever.description, "set": [_ensemble_set(lever)], "split": ab.split,
-            "run": str(folder), "final": "vote", "unseen": None, "canonical": None,
-            "checkpoint_sha256": have["checkpoints"][0]["sha256"],
-            "suite": {"file": have["suite"]["file"], "sha256": have["suite"]["sha256"], "dir": str(suite_dir)},
-            "families": {n: f["policies"][lever.name] for n, f in fams.items()}}
+    return {
+        "name": lever.name,
+        "description": lever.description,
+        "set": [_ensemble_set(lever)],
+        "split": ab.split,
+        "run": str(folder),
+        "final": "vote",
+        "unseen": None,
+        "canonical": None,
+        "checkpoint_sha256": have["checkpoints"][0]["sha256"],
+        "suite": {"file": have["suite"]["file"], "sha256": have["suite"]["sha256"], "dir": str(suite_dir)},
+        "families": {n: f["policies"][lever.name] for n, f in fams.items()},
+    }
 
 
 def _ensemble_set(lever: Lever) -> str:
@@ -373,22 +471,28 @@ def markdown(result: dict) -> str:
     families = [f for f in (rows[0]["families"] if rows else {}) if f != "all"]
     commits = {_row_commit(r) for r in rows}
     one = next(iter(commits)) if len(commits) == 1 and None not in commits else None
-    status = {s: sum(r.get("status", "recorded" if r.get("recorded") else "live") == s for r in rows)
-              for s in ("live", "recorded", "stale")}
-    where = (f"{status['live']} from this disk's runs, {status['recorded']} from `{result['record']}` (scored under "
-             f"the same config, suite file and code as the file and the code say now), {status['stale']} *stale*: "
-             "scored under other settings or code than now, or before rows kept their provenance (the reason is in "
-             "the row); stale rows are kept, not dropped, until their lever is run again")
+    status = {
+        s: sum(r.get("status", "recorded" if r.get("recorded") else "live") == s for r in rows)
+        for s in ("live", "recorded", "stale")
+    }
+    where = (
+        f"{status['live']} from this disk's runs, {status['recorded']} from `{result['record']}` (scored under "
+        f"the same config, suite file and code as the file and the code say now), {status['stale']} *stale*: "
+        "scored under other settings or code than now, or before rows kept their provenance (the reason is in "
+        "the row); stale rows are kept, not dropped, until their lever is run again"
+    )
     lines = [
         "<!-- generated by `avoid ablation` from the runs named in each row; do not edit by hand -->",
         provenance_line(one),
         f"Each lever is a whole quick pipeline (`{result['file']}`), its final network flown on the "
         f"{result['split']} seeds of the suite (never the test seeds). Success with 95% Wilson intervals; "
         "'inside the noise' where the pooled interval overlaps the baseline's, 'outside the noise' where not. "
-        f"Rows: {where}. Each row names the commit of the code that scored it.", "",
+        f"Rows: {where}. Each row names the commit of the code that scored it.",
+        "",
         "| lever | overrides | run | final | run's 20 unseen | run's canonical | validation suite, all families "
         "| in distribution | out of distribution | against the baseline |",
-        "|---|---|---|---|---|---|---|---|---|---|"]
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         allg, ind = r["families"].get("all"), r["families"].get("in_distribution")
         ood = [r["families"][f] for f in families if f != "in_distribution"]
@@ -399,23 +503,40 @@ def markdown(result: dict) -> str:
         else:
             b = base["families"]["all"]
             diff = allg["success_rate"] - b["success_rate"]
-            verdict = f"{100 * diff:+.0f} points" + (" (inside the noise)" if _overlap(allg, b)
-                                                     else f" ({'better' if diff > 0 else 'worse'}, outside the noise)")
+            verdict = f"{100 * diff:+.0f} points" + (
+                " (inside the noise)"
+                if _overlap(allg, b)
+                else f" ({'better' if diff > 0 else 'worse'}, outside the noise)"
+            )
         sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
         state = r.get("status", "recorded" if r.get("recorded") else "live")
         made = describe_code(r.get("code")) + (f", {r['source']}" if r.get("source") else "")
-        where = f"`{r['run']}` ({made})" + {"live": "", "recorded": " (*recorded*)",
-                                            "stale": f" (*stale*: {r.get('stale_reason')})"}[state]
-        lines.append(f"| **{r['name']}**: {r['description']} | {sets} | {where} | {r['final']} | "
-                     f"{format_group(r['unseen'])} | {format_group(r['canonical'])} | {format_group(allg)} | "
-                     f"{format_group(ind)} | {format_group(oodg)} | {verdict} |")
+        where = (
+            f"`{r['run']}` ({made})"
+            + {"live": "", "recorded": " (*recorded*)", "stale": f" (*stale*: {r.get('stale_reason')})"}[state]
+        )
+        lines.append(
+            f"| **{r['name']}**: {r['description']} | {sets} | {where} | {r['final']} | "
+            f"{format_group(r['unseen'])} | {format_group(r['canonical'])} | {format_group(allg)} | "
+            f"{format_group(ind)} | {format_group(oodg)} | {verdict} |"
+        )
     for r in result.get("not_run", []):
         sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
-        lines.append(f"| **{r['name']}**: {r['description']} | {sets} | not run yet (`avoid ablation {result['file']} "
-                     f"--only {r['name']}`) | - | - | - | - | - | - | - |")
-    lines += ["", "Per family (validation seeds):", "", "| lever | " + " | ".join(families) + " |",
-              "|---|" + "---|" * len(families)]
+        lines.append(
+            f"| **{r['name']}**: {r['description']} | {sets} | not run yet (`avoid ablation {result['file']} "
+            f"--only {r['name']}`) | - | - | - | - | - | - | - |"
+        )
+    lines += [
+        "",
+        "Per family (validation seeds):",
+        "",
+        "| lever | " + " | ".join(families) + " |",
+        "|---|" + "---|" * len(families),
+    ]
     for r in rows:
-        lines.append(f"| {r['name']} | " + " | ".join(
-            f"{r['families'][f]['successes']}/{r['families'][f]['worlds']}" for f in families) + " |")
+        lines.append(
+            f"| {r['name']} | "
+            + " | ".join(f"{r['families'][f]['successes']}/{r['families'][f]['worlds']}" for f in families)
+            + " |"
+        )
     return "\n".join(lines) + "\n"

@@ -20,17 +20,29 @@ from avoidcli.formats import docblocks
 from avoidcli.util.fileio import write_text
 
 # The code every result's numbers depend on: what records, preprocesses, trains, flies and scores.
-RESULT_CODE = ("avoidcli/sim", "avoidcli/learn", "avoidcli/config.py", "avoidcli/formats/world.py",
-               "avoidcli/formats/episode.py", "avoidcli/formats/clips.py", "avoidcli/formats/checkpoint.py",
-               *(f"avoidcli/stages/{s}.py" for s in ("gen_world", "record", "preprocess", "train", "eval", "dagger",
-                                                     "forensics", "fly", "suite")),
-               "avoidcli/experiments/pipeline.py")
+RESULT_CODE = (
+    "avoidcli/sim",
+    "avoidcli/learn",
+    "avoidcli/config.py",
+    "avoidcli/formats/world.py",
+    "avoidcli/formats/episode.py",
+    "avoidcli/formats/clips.py",
+    "avoidcli/formats/checkpoint.py",
+    *(
+        f"avoidcli/stages/{s}.py"
+        for s in ("gen_world", "record", "preprocess", "train", "eval", "dagger", "forensics", "fly", "suite")
+    ),
+    "avoidcli/experiments/pipeline.py",
+)
 # block name -> (what else it depends on, the command that writes it anew)
 DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "demo": (("configs/quick.yaml",), "make demo && make demo-docs"),
     "machines": (("configs/quick.yaml", "Makefile"), "make demo && make machines"),
-    "paper-now": (("configs/paper.yaml",), "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
-                                           "then avoid results --report runs/paper-new --block paper-now --into README.md"),
+    "paper-now": (
+        ("configs/paper.yaml",),
+        "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
+        "then avoid results --report runs/paper-new --block paper-now --into README.md",
+    ),
     "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human"),
     "robustness": (("suites", "models"), "make suite && make robustness-docs"),
     "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation"),
@@ -70,8 +82,10 @@ def changes_since(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str] 
 
 def _mark_text(commit: str, regenerate: str) -> str:
     # no count and no 'last commit' here: the mark stays true while more commits come (docs-check lists them)
-    return (f"> **From an older commit.** This block's run is at {commit[:7]}; the code its numbers depend on has "
-            f"changed since (`avoid docs-check` lists the commits). Regenerate with `{regenerate}`.")
+    return (
+        f"> **From an older commit.** This block's run is at {commit[:7]}; the code its numbers depend on has "
+        f"changed since (`avoid docs-check` lists the commits). Regenerate with `{regenerate}`."
+    )
 
 
 def check_file(path: Path, mark: bool) -> list[Finding]:
@@ -81,7 +95,9 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
     try:
         repo = Path(_git(path.resolve().parent, "rev-parse", "--show-toplevel"))
     except (subprocess.CalledProcessError, FileNotFoundError):
-        raise AvoidError(f"{path}: not inside a git work tree; docs-check compares commits, run it in a clone") from None
+        raise AvoidError(
+            f"{path}: not inside a git work tree; docs-check compares commits, run it in a clone"
+        ) from None
     text = path.read_text()
     findings = []
     # from the last block to the first, so that a mark written below leaves the lines above in place
@@ -91,33 +107,76 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
         run = b.provenance.get("run")
         marked = b.stale_span is not None
         if not run:
-            findings.append(Finding(path, name, "-", "no provenance", "the block names no run commit; write it "
-                                    "again with its command", marked, False))
+            findings.append(
+                Finding(
+                    path,
+                    name,
+                    "-",
+                    "no provenance",
+                    "the block names no run commit; write it again with its command",
+                    marked,
+                    False,
+                )
+            )
             continue
         if run == "unknown":
-            findings.append(Finding(path, name, run, "unrecorded", "its run recorded no commit: it cannot be "
-                                    "checked, and is marked as from an older commit", marked, marked))
-            want = "> **From an older commit.** This block's run recorded no commit, so no commit is known to " \
-                   f"reproduce it. Regenerate with `{regenerate}`."
+            findings.append(
+                Finding(
+                    path,
+                    name,
+                    run,
+                    "unrecorded",
+                    "its run recorded no commit: it cannot be checked, and is marked as from an older commit",
+                    marked,
+                    marked,
+                )
+            )
+            want = (
+                "> **From an older commit.** This block's run recorded no commit, so no commit is known to "
+                f"reproduce it. Regenerate with `{regenerate}`."
+            )
             if mark:
                 text = docblocks.set_mark(text, b, want)
             continue
         changes = changes_since(repo, run, (*RESULT_CODE, *extra))
         if changes is None:
-            findings.append(Finding(path, name, run, "not in history", f"{run} is not in this clone's history "
-                                    "(a shallow clone?)", marked, True))
+            findings.append(
+                Finding(
+                    path,
+                    name,
+                    run,
+                    "not in history",
+                    f"{run} is not in this clone's history (a shallow clone?)",
+                    marked,
+                    True,
+                )
+            )
             continue
         stale = bool(changes)
-        detail = (f"{len(changes)} later commits touch its code, the last {changes[0]}" if stale
-                  else "no commit since its run touches its code")
-        findings.append(Finding(path, name, run, "stale" if stale else "current", detail[:160], marked,
-                                marked == stale))
+        detail = (
+            f"{len(changes)} later commits touch its code, the last {changes[0]}"
+            if stale
+            else "no commit since its run touches its code"
+        )
+        findings.append(
+            Finding(path, name, run, "stale" if stale else "current", detail[:160], marked, marked == stale)
+        )
         if mark:
             text = docblocks.set_mark(text, b, _mark_text(run, regenerate) if stale else None)
     if mark and text != path.read_text():
         write_text(path, text)
-        findings = [Finding(f.file, f.block, f.run, f.status, f.detail, f.marked if f.status == "not in history" else f.status in ("stale", "unrecorded"), True)
-                    for f in findings]
+        findings = [
+            Finding(
+                f.file,
+                f.block,
+                f.run,
+                f.status,
+                f.detail,
+                f.marked if f.status == "not in history" else f.status in ("stale", "unrecorded"),
+                True,
+            )
+            for f in findings
+        ]
     return list(reversed(findings))
 
 

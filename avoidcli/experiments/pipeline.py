@@ -13,7 +13,7 @@ Writes into ``run_dir``::
                           code (git commit) and machine (cpu, cores, gpu, torch, python)
     report.md             the same as a table
     baselines/            the baselines' flights (always-straight, the scripted pilot), flown once
-                          per world and reused by every variant's eval (evaluate.cached_baseline)
+                          per world and reused by every variant's eval (baselines.cached_baseline)
     run-manifest.json     content hashes of every file above (avoidcli/stages/manifest.py)
 
 The network of the last variant is the run's result; its eval folder holds the trajectory
@@ -65,20 +65,33 @@ def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, st
     manifest = Path(summary.get("_dir", "")).parent / TRAIN_DIR / TRAIN_MANIFEST
     compute = loads_json(manifest.read_text(), manifest).get("compute") or {} if manifest.is_file() else {}
     return {
-        "variant": name, "train_clips": clips_meta["counts"]["train"]["clips"],
+        "variant": name,
+        "train_clips": clips_meta["counts"]["train"]["clips"],
         "episodes": clips_meta["counts"]["train"]["episodes"] + clips_meta["counts"]["test"]["episodes"],
-        "test_acc": off.get("test", {}).get("accuracy"), "train_acc": off.get("train", {}).get("accuracy"),
+        "test_acc": off.get("test", {}).get("accuracy"),
+        "train_acc": off.get("train", {}).get("accuracy"),
         **({"train_acc_sample": off["train"]["clips"]} if "sampled_from" in off.get("train", {}) else {}),
-        "unseen": pol.get("unseen"), "canonical": pol.get("canonical"), "all": pol.get("all"),
-        "elapsed_s": round(elapsed_s, 1), "stages_s": {k: round(v, 1) for k, v in (stages_s or {}).items()},
-        "eval_dir": summary.get("_dir", ""), "precision": compute.get("precision"),
+        "unseen": pol.get("unseen"),
+        "canonical": pol.get("canonical"),
+        "all": pol.get("all"),
+        "elapsed_s": round(elapsed_s, 1),
+        "stages_s": {k: round(v, 1) for k, v in (stages_s or {}).items()},
+        "eval_dir": summary.get("_dir", ""),
+        "precision": compute.get("precision"),
     }
 
 
 def baseline_rows(summary: dict) -> list[dict]:
-    return [{"variant": f"baseline: {p}", "unseen": summary["policies"][p].get("unseen"),
-             "canonical": summary["policies"][p].get("canonical"), "all": summary["policies"][p].get("all")}
-            for p in ("straight", "scripted") if p in summary["policies"]]
+    return [
+        {
+            "variant": f"baseline: {p}",
+            "unseen": summary["policies"][p].get("unseen"),
+            "canonical": summary["policies"][p].get("canonical"),
+            "all": summary["policies"][p].get("all"),
+        }
+        for p in ("straight", "scripted")
+        if p in summary["policies"]
+    ]
 
 
 def estimate_bytes(cfg: Config, worlds: Path) -> float:
@@ -125,8 +138,9 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         stages, attention = {}, None
         if demos_dirs is None:
             if human:  # the stand-in flies in real time (bursts included); record replays its files
-                _, attention = dagger.human_demos(vcfg, worlds, d, vcfg.record.episodes,
-                                                  noise_prob=vcfg.record.noise.burst_prob, progress=progress)
+                _, attention = dagger.human_demos(
+                    vcfg, worlds, d, vcfg.record.episodes, noise_prob=vcfg.record.noise.burst_prob, progress=progress
+                )
             else:
                 record.run(vcfg, worlds, d / DEMOS_DIR, progress=progress)
             demos_dirs = [d / DEMOS_DIR]
@@ -177,16 +191,25 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
 
         dz = copy.deepcopy(nz)
         dz.dagger.labeller = "human" if human else cfg.dagger.labeller
-        dagger.run(dz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines)
+        dagger.run(
+            dz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines
+        )
     first = summaries["bc"]
     rows += baseline_rows(first)
 
-    report = {"format": REPORT_FORMAT, "version": REPORT_VERSION, "run_dir": str(run_dir), "code": code,
-              "machine": machine_info(), "rows": rows,
-              "worlds": first["worlds"], "elapsed_s": round(time.perf_counter() - t_all, 1),
-              "gen_world_s": round(gen_world_s, 1),
-              "final": rows[[r["variant"] for r in rows].index(chosen[0] or list(summaries)[-1])],
-              "final_chosen_by": "validation" if chosen[0] else "last"}
+    report = {
+        "format": REPORT_FORMAT,
+        "version": REPORT_VERSION,
+        "run_dir": str(run_dir),
+        "code": code,
+        "machine": machine_info(),
+        "rows": rows,
+        "worlds": first["worlds"],
+        "elapsed_s": round(time.perf_counter() - t_all, 1),
+        "gen_world_s": round(gen_world_s, 1),
+        "final": rows[[r["variant"] for r in rows].index(chosen[0] or list(summaries)[-1])],
+        "final_chosen_by": "validation" if chosen[0] else "last",
+    }
     write_json(run_dir / REPORT_JSON, report)
     write_text(run_dir / REPORT_MD, report_markdown(report))
 
@@ -217,33 +240,57 @@ def report_markdown(report: dict) -> str:
         report = {**report, "rows": rows}
     validation = any("validation" in r for r in report["rows"])
     extra = " validation worlds crossed |" if validation else ""
-    lines = ["| variant | episodes | train clips | offline test acc (paper 81%) | offline train acc (paper 96%) "
-             "| unseen worlds crossed | canonical maps crossed |" + extra, "|---|---|---|---|---|---|---|" + "---|" * validation]
+    lines = [
+        "| variant | episodes | train clips | offline test acc (paper 81%) | offline train acc (paper 96%) "
+        "| unseen worlds crossed | canonical maps crossed |" + extra,
+        "|---|---|---|---|---|---|---|" + "---|" * validation,
+    ]
     for r in report["rows"]:
         pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
-        lines.append(f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
-                     f"| {pct(r.get('train_acc'))} | {format_group(r['unseen'])} | {format_group(r['canonical'])} |"
-                     + (f" {format_group(r.get('validation'))} |" if validation else ""))
+        lines.append(
+            f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
+            f"| {pct(r.get('train_acc'))} | {format_group(r['unseen'])} | {format_group(r['canonical'])} |"
+            + (f" {format_group(r.get('validation'))} |" if validation else "")
+        )
     samples = sorted({r["train_acc_sample"] for r in report["rows"] if r.get("train_acc_sample")})
     if samples:
-        lines += ["", f"Offline train accuracy: on a seeded sample of {', '.join(map(str, samples))} of each larger "
-                  "train split (eval.offline_train_clips); the test accuracy on the whole test split."]
+        lines += [
+            "",
+            f"Offline train accuracy: on a seeded sample of {', '.join(map(str, samples))} of each larger "
+            "train split (eval.offline_train_clips); the test accuracy on the whole test split.",
+        ]
     if any("attention" in r for r in report["rows"]):
-        lines += ["", "What each variant cost the person (here the stand-in, flying in real time): flights, minutes of "
-                  "flight watched, ticks at the keys, ticks in control, takeovers:", "",
-                  "| variant | flights | minutes watched | ticks at the keys | ticks in control | takeovers |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "What each variant cost the person (here the stand-in, flying in real time): flights, minutes of "
+            "flight watched, ticks at the keys, ticks in control, takeovers:",
+            "",
+            "| variant | flights | minutes watched | ticks at the keys | ticks in control | takeovers |",
+            "|---|---|---|---|---|---|",
+        ]
         for r in report["rows"]:
             if "attention" in r:
                 a = r["attention"]
-                lines.append(f"| {r['variant']} | {a['flights']} | {a['minutes_watched']} | {a['key_ticks']} "
-                             f"| {a['person_ticks']} | {a['takeovers']} |")
+                lines.append(
+                    f"| {r['variant']} | {a['flights']} | {a['minutes_watched']} | {a['key_ticks']} "
+                    f"| {a['person_ticks']} | {a['takeovers']} |"
+                )
     if report.get("final_chosen_by") == "validation":
-        lines += ["", f"Final network: {report['final']['variant']}, the best on the validation worlds "
-                  "(dagger.validation_worlds; the test worlds choose nothing)."]
+        lines += [
+            "",
+            f"Final network: {report['final']['variant']}, the best on the validation worlds "
+            "(dagger.validation_worlds; the test worlds choose nothing).",
+        ]
     # wall times differ from run to run by nature: marked so that 'avoid manifest' leaves them out
-    lines += ["", "<!-- avoid:volatile -->", f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
-              f"whole pipeline {report.get('elapsed_s', '-')} s):", "", *stage_time_table(report), "<!-- /avoid:volatile -->"]
+    lines += [
+        "",
+        "<!-- avoid:volatile -->",
+        f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
+        f"whole pipeline {report.get('elapsed_s', '-')} s):",
+        "",
+        *stage_time_table(report),
+        "<!-- /avoid:volatile -->",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -253,6 +300,9 @@ def stage_time_table(report: dict) -> list[str]:
     for r in report["rows"]:
         if "stages_s" in r:
             st = r["stages_s"]
-            lines.append(f"| {r['variant']} | " + " | ".join(str(st.get(k, '-')) for k in ("record", "preprocess", "train", "eval"))
-                         + f" | {r['elapsed_s']} |")
+            lines.append(
+                f"| {r['variant']} | "
+                + " | ".join(str(st.get(k, "-")) for k in ("record", "preprocess", "train", "eval"))
+                + f" | {r['elapsed_s']} |"
+            )
     return lines

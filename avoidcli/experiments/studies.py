@@ -40,10 +40,10 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.clips import ClipData
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION
+from avoidcli.learn.offline import offline_accuracy
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import gen_world, record, train
 from avoidcli.stages import preprocess as clips
-from avoidcli.stages.eval import offline_accuracy
 from avoidcli.util.fileio import atomic_path, sha256_file, write_json, write_text
 from avoidcli.util.paths import (
     CHECKPOINT,
@@ -74,8 +74,9 @@ APPEARANCE = {
 def pipeline_final(run_dir: Path) -> tuple[dict, Path]:
     """A finished pipeline run's report.json and its final variant's checkpoint."""
 
-    report = read_json(run_dir / REPORT_JSON, REPORT_FORMAT, REPORT_VERSION,
-                       f"run 'avoid pipeline --set run_dir={run_dir}' first")
+    report = read_json(
+        run_dir / REPORT_JSON, REPORT_FORMAT, REPORT_VERSION, f"run 'avoid pipeline --set run_dir={run_dir}' first"
+    )
     ck = Path(report["final"]["eval_dir"]).parent / TRAIN_DIR / CHECKPOINT
     if not ck.is_file():
         raise AvoidError(f"{ck}: the final variant's checkpoint is missing; rerun the pipeline")
@@ -109,9 +110,18 @@ def _rows(summary: dict, **key) -> list[dict]:
     rows = []
     for policy, groups in summary["policies"].items():
         g = groups["all"]
-        rows.append({**key, "policy": policy, "worlds": g["worlds"], "successes": g["successes"],
-                     "success_rate": g["success_rate"], "ci95": g["ci95"],
-                     "mean_progress_frac": g["mean_progress_frac"], "mean_min_clearance_m": g["mean_min_clearance_m"]})
+        rows.append(
+            {
+                **key,
+                "policy": policy,
+                "worlds": g["worlds"],
+                "successes": g["successes"],
+                "success_rate": g["success_rate"],
+                "ci95": g["ci95"],
+                "mean_progress_frac": g["mean_progress_frac"],
+                "mean_min_clearance_m": g["mean_min_clearance_m"],
+            }
+        )
     return rows
 
 
@@ -123,19 +133,32 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
     out.mkdir(parents=True, exist_ok=True)
     sc = cfg.study
 
-    result = {"format": STUDY_FORMAT, "version": STUDY_VERSION, "name": name, "run_dir": str(run_dir), "code": code_provenance(),
-              "study_config": to_dict(sc)}
+    result = {
+        "format": STUDY_FORMAT,
+        "version": STUDY_VERSION,
+        "name": name,
+        "run_dir": str(run_dir),
+        "code": code_provenance(),
+        "study_config": to_dict(sc),
+    }
     if name in ("density", "appearance"):
         variant, ck = final_checkpoint(run_dir)
         result["checkpoint"] = {"variant": variant, "path": str(ck), "sha256": sha256_file(ck)}
         rows = []
-        points = ([(f"{d:g}", {"obstacle_density": d}) for d in sc.densities] if name == "density"
-                  else list(APPEARANCE.items()))
+        points = (
+            [(f"{d:g}", {"obstacle_density": d}) for d in sc.densities]
+            if name == "density"
+            else list(APPEARANCE.items())
+        )
         for i, (label, overrides) in enumerate(points):
             log(f"  {name}: {label}")
             worlds = _fresh_worlds(cfg, out / f"point{i}" / WORLDS_DIR, sc.worlds_per_point, sc.seed + i, overrides)
             s = _fly(cfg, ck, worlds, out / f"point{i}" / EVAL_DIR, True, progress)
-            key = {"density": overrides["obstacle_density"]} if name == "density" else {"variant": label, "overrides": overrides}
+            key = (
+                {"density": overrides["obstacle_density"]}
+                if name == "density"
+                else {"variant": label, "overrides": overrides}
+            )
             rows += _rows(s, **key)
         result["rows"] = rows
     elif name == "checkpoints":
@@ -156,8 +179,10 @@ def _checkpoints(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> 
     variant = cfg.study.checkpoints_variant
     kept = sorted((run_dir / variant / TRAIN_DIR / "checkpoints").glob("step_*.pt"))
     if not kept:
-        raise AvoidError(f"{run_dir / variant / 'train' / 'checkpoints'}: no kept checkpoints; "
-                         f"run the pipeline with train.keep_checkpoints=true")
+        raise AvoidError(
+            f"{run_dir / variant / 'train' / 'checkpoints'}: no kept checkpoints; "
+            f"run the pipeline with train.keep_checkpoints=true"
+        )
     worlds = _fresh_worlds(cfg, out / WORLDS_DIR, cfg.study.worlds_per_point, cfg.study.seed)
     rows = []
     for ck in kept:
@@ -186,9 +211,17 @@ def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[d
             train.run(c, clips_dir, ck.parent, progress=progress)
         off = offline_accuracy(ck, clips_dir, cfg.eval.device)
         data = ClipData(clips_dir)
-        rows.append({"split": split, "train_acc": off["train"]["accuracy"], "test_acc": off["test"]["accuracy"],
-                     "train_clips": off["train"]["clips"], "test_clips": off["test"]["clips"],
-                     "test_overlapping_train": overlap_share(data), "checkpoint": str(ck)})
+        rows.append(
+            {
+                "split": split,
+                "train_acc": off["train"]["accuracy"],
+                "test_acc": off["test"]["accuracy"],
+                "train_clips": off["train"]["clips"],
+                "test_clips": off["test"]["clips"],
+                "test_overlapping_train": overlap_share(data),
+                "checkpoint": str(ck),
+            }
+        )
     return rows
 
 
@@ -197,8 +230,13 @@ def _score(c: Config, ck: Path, clips_dir: Path, worlds: Path, out: Path, progre
 
     off = offline_accuracy(ck, clips_dir, c.eval.device, splits=("test",))
     g = _fly(c, ck, worlds, out, False, progress)["policies"]["network"]["all"]
-    return {"test_acc": off["test"]["accuracy"], "worlds": g["worlds"], "successes": g["successes"],
-            "success_rate": g["success_rate"], "ci95": g["ci95"]}
+    return {
+        "test_acc": off["test"]["accuracy"],
+        "worlds": g["worlds"],
+        "successes": g["successes"],
+        "success_rate": g["success_rate"],
+        "ci95": g["ci95"],
+    }
 
 
 def _train_and_fly(c: Config, clips_dir: Path, out: Path, worlds: Path, progress: bool) -> dict:
@@ -216,9 +254,20 @@ def _models(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[
         for kind in cfg.study.model_kinds:
             log(f"  models: {kind} on {data_name}'s clips")
             c = copy.deepcopy(cfg)
-            c.model.kind, c.train.epochs, c.train.init_from, c.train.keep_checkpoints = kind, cfg.study.model_epochs, "", False
-            rows.append({"kind": kind, "data": data_name, "epochs": c.train.epochs,
-                         **_train_and_fly(c, clips_dir, out / data_name / kind, worlds, progress)})
+            c.model.kind, c.train.epochs, c.train.init_from, c.train.keep_checkpoints = (
+                kind,
+                cfg.study.model_epochs,
+                "",
+                False,
+            )
+            rows.append(
+                {
+                    "kind": kind,
+                    "data": data_name,
+                    "epochs": c.train.epochs,
+                    **_train_and_fly(c, clips_dir, out / data_name / kind, worlds, progress),
+                }
+            )
     return rows
 
 
@@ -238,8 +287,14 @@ def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[di
         log(f"  data: {minutes:g} min ({c.record.episodes} episodes)")
         record.run(c, run_dir / WORLDS_DIR, d / DEMOS_DIR, progress=progress)
         meta = clips.run(c, [d / DEMOS_DIR], d / CLIPS_DIR, progress=progress)
-        rows.append({"minutes": minutes, "episodes": c.record.episodes, "frames": meta["frames"],
-                     **_train_and_fly(c, d / CLIPS_DIR, d, worlds, progress)})
+        rows.append(
+            {
+                "minutes": minutes,
+                "episodes": c.record.episodes,
+                "frames": meta["frames"],
+                **_train_and_fly(c, d / CLIPS_DIR, d, worlds, progress),
+            }
+        )
     return rows
 
 
@@ -314,8 +369,14 @@ def _plot_models(ax, rows: list[dict]) -> None:
         accs = [100 * next(r["test_acc"] for r in rows if r["kind"] == k and r["data"] == dname) for k in kinds]
         bars = ax.bar(np.arange(len(kinds)) + (j - (len(datas) - 1) / 2) * w, ys, w, label=f"trained on {dname}'s data")
         for b, a in zip(bars, accs):
-            ax.annotate(f"{a:.0f}%", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center", fontsize=7,
-                        xytext=(0, 2), textcoords="offset points")
+            ax.annotate(
+                f"{a:.0f}%",
+                (b.get_x() + b.get_width() / 2, b.get_height()),
+                ha="center",
+                fontsize=7,
+                xytext=(0, 2),
+                textcoords="offset points",
+            )
     ax.set_xticks(range(len(kinds)), kinds)
     ax.set_ylabel("unseen worlds crossed, % (labels: offline test acc)")
     ax.set_ylim(0, 110)
@@ -324,9 +385,14 @@ def _plot_models(ax, rows: list[dict]) -> None:
 
 def _plot_data(ax, rows: list[dict]) -> None:
     x = [r["minutes"] for r in rows]
-    ax.errorbar(x, [100 * r["success_rate"] for r in rows],
-                yerr=100 * np.array([[r["success_rate"] - r["ci95"][0], r["ci95"][1] - r["success_rate"]] for r in rows]).T,
-                marker="o", capsize=3, label="unseen worlds crossed")
+    ax.errorbar(
+        x,
+        [100 * r["success_rate"] for r in rows],
+        yerr=100 * np.array([[r["success_rate"] - r["ci95"][0], r["ci95"][1] - r["success_rate"]] for r in rows]).T,
+        marker="o",
+        capsize=3,
+        label="unseen worlds crossed",
+    )
     ax.plot(x, [100 * r["test_acc"] for r in rows], "s--", label="offline test accuracy")
     ax.set_xscale("log")
     ax.set_xticks(x, [f"{v:g}" for v in x])
@@ -346,6 +412,11 @@ def _plot_split(ax, rows: list[dict]) -> None:
     ax.legend()
 
 
-PLOTS = {"density": lambda ax, rows: _plot_policies(ax, rows, "density"),
-         "appearance": lambda ax, rows: _plot_policies(ax, rows, "variant"),
-         "checkpoints": _plot_checkpoints, "models": _plot_models, "data": _plot_data, "split": _plot_split}
+PLOTS = {
+    "density": lambda ax, rows: _plot_policies(ax, rows, "density"),
+    "appearance": lambda ax, rows: _plot_policies(ax, rows, "variant"),
+    "checkpoints": _plot_checkpoints,
+    "models": _plot_models,
+    "data": _plot_data,
+    "split": _plot_split,
+}

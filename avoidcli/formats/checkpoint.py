@@ -27,7 +27,6 @@ def _check_train_manifest(path) -> bool:
     """A checkpoint beside the manifest its training wrote must be the file it lists; True
     when it was checked against one."""
 
-
     manifest = path.parent / TRAIN_MANIFEST
     if not manifest.is_file():
         return False
@@ -41,8 +40,10 @@ def _check_train_manifest(path) -> bool:
     check_header(m, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, manifest, "train again with this avoid")
     want = (m.get("files") or {}).get(path.name)
     if want and sha256_file(path) != want:
-        raise AvoidError(f"{path}: does not match {manifest} (sha256): the checkpoint was swapped or changed after "
-                         "training; use the file that run wrote, or train again")
+        raise AvoidError(
+            f"{path}: does not match {manifest} (sha256): the checkpoint was swapped or changed after "
+            "training; use the file that run wrote, or train again"
+        )
     return bool(want)
 
 
@@ -79,12 +80,17 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     if not verified:
         if "weights_sha256" in ck:
             if not isinstance(ck.get("model_state"), dict) or weights_digest(ck["model_state"]) != ck["weights_sha256"]:
-                raise AvoidError(f"{path}: its weights do not match the digest stored in it (weights_sha256): the file "
-                                 "was changed after training; use the file that run wrote, or train again")
+                raise AvoidError(
+                    f"{path}: its weights do not match the digest stored in it (weights_sha256): the file "
+                    "was changed after training; use the file that run wrote, or train again"
+                )
         elif str(path.resolve()) not in _UNVERIFIED_NOTED:
             _UNVERIFIED_NOTED.add(str(path.resolve()))
-            print(f"note: {path}: unverified: no training manifest beside it and no weight digest in it (written "
-                  "before avoid stored one); its weights are used as they are", file=sys.stderr)
+            print(
+                f"note: {path}: unverified: no training manifest beside it and no weight digest in it (written "
+                "before avoid stored one); its weights are used as they are",
+                file=sys.stderr,
+            )
     return ck
 
 
@@ -92,6 +98,7 @@ def check_compatible(ck: dict, data_info: dict, path: Path) -> None:
     d = ck["data"]
     for key, fix in (("clip_length", "preprocess.clip_length"), ("image_size", "preprocess.image_size")):
         if list(np.atleast_1d(d[key])) != list(np.atleast_1d(data_info[key])):
-            raise AvoidError(f"{path}: checkpoint has {key} {d[key]} but the clips have {data_info[key]}; "
-                             f"preprocess with {fix}={d[key]} or train a new checkpoint")
-
+            raise AvoidError(
+                f"{path}: checkpoint has {key} {d[key]} but the clips have {data_info[key]}; "
+                f"preprocess with {fix}={d[key]} or train a new checkpoint"
+            )

@@ -25,8 +25,9 @@ class ClipData:
         folder = Path(folder)
         meta_path = folder / CLIP_META
         fix = f"run 'avoid preprocess --out {folder}' again"
-        self.meta = read_stage_output(folder, CLIP_META, CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_EXTRA), "clips",
-                                      "avoid preprocess", fix)
+        self.meta = read_stage_output(
+            folder, CLIP_META, CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_EXTRA), "clips", "avoid preprocess", fix
+        )
         if verify:  # one read of each file: cheap next to training on it
             check_file_hashes(folder, self.meta.get("files"), meta_path, fix)
         self.folder = folder

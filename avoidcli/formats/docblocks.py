@@ -48,8 +48,10 @@ def provenance_line(run_code) -> str:
     else:
         run, run_dirty = "unknown", None
     here = code_provenance()
-    return (f"<!-- avoid:provenance run={run[:12]} run_dirty={_flag(run_dirty)} written={here['commit'][:12]} "
-            f"written_dirty={_flag(here['dirty'])} -->")
+    return (
+        f"<!-- avoid:provenance run={run[:12]} run_dirty={_flag(run_dirty)} written={here['commit'][:12]} "
+        f"written_dirty={_flag(here['dirty'])} -->"
+    )
 
 
 def dirty_note(run_code) -> str:
@@ -109,7 +111,7 @@ def set_mark(text: str, block: Block, mark: str | None) -> str:
     """``text`` with ``block``'s stale mark replaced by ``mark`` (lines), or removed (None)."""
     lines = text.splitlines()
     if block.stale_span is not None:
-        del lines[block.stale_span[0]:block.stale_span[1] + 1]
+        del lines[block.stale_span[0] : block.stale_span[1] + 1]
     if mark is not None:
         at = (block.provenance_at if block.provenance_at is not None else block.begin) + 1
         lines[at:at] = [STALE_BEGIN, mark, STALE_END]

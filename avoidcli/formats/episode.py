@@ -32,7 +32,9 @@ def _checked_meta(z, path: Path) -> dict:
     try:
         meta = loads_json(str(z["meta"]), path)
     except Exception as e:
-        raise AvoidError(f"{path}: not a readable episode file (its meta: {failure_kind(e)}); delete it and record again") from e
+        raise AvoidError(
+            f"{path}: not a readable episode file (its meta: {failure_kind(e)}); delete it and record again"
+        ) from e
     return check_header(meta, EPISODE_FORMAT, EPISODE_READS, path, "record it again with this avoid")
 
 
@@ -48,7 +50,9 @@ def read_episode_meta(path: str | Path) -> dict:
         raise AvoidError(f"{path}: not a readable episode file: {failure_kind(e)}; delete it and record again") from e
 
 
-def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: str | Path = "") -> dict[str, np.ndarray]:
+def load_episode(
+    path: str | Path, expect_sha256: str | None = None, listed_in: str | Path = ""
+) -> dict[str, np.ndarray]:
     """An episode file's arrays and meta. With ``expect_sha256`` (from the demos manifest
     ``listed_in``), the bytes are checked first: one read serves the check and the arrays."""
     path = Path(path)
@@ -57,8 +61,10 @@ def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: 
     except OSError as e:
         raise AvoidError(f"{path}: episode file {failure_kind(e)}; check the path and its permissions") from e
     if expect_sha256 and sha256_bytes(data) != expect_sha256:
-        raise AvoidError(f"{path}: does not match its entry in {listed_in} (sha256); the file is truncated, corrupted "
-                         f"or swapped: delete it and rerun 'avoid record --out {path.parent}' (finished episodes are reused)")
+        raise AvoidError(
+            f"{path}: does not match its entry in {listed_in} (sha256); the file is truncated, corrupted "
+            f"or swapped: delete it and rerun 'avoid record --out {path.parent}' (finished episodes are reused)"
+        )
     try:
         with np.load(io.BytesIO(data)) as z:
             meta = _checked_meta(z, path)
@@ -76,5 +82,12 @@ def load_episode(path: str | Path, expect_sha256: str | None = None, listed_in: 
 
 def read_manifest(demos_dir: str | Path) -> dict:
     """A finished demonstrations folder's manifest (avoid.demos), checked."""
-    return read_stage_output(demos_dir, MANIFEST, DEMOS_FORMAT, DEMOS_VERSION, "demonstrations", "avoid record",
-                             f"rerun 'avoid record --out {demos_dir}' (finished episodes are reused)")
+    return read_stage_output(
+        demos_dir,
+        MANIFEST,
+        DEMOS_FORMAT,
+        DEMOS_VERSION,
+        "demonstrations",
+        "avoid record",
+        f"rerun 'avoid record --out {demos_dir}' (finished episodes are reused)",
+    )

@@ -44,8 +44,9 @@ def read_json(path: str | Path, fmt: str, version: int | tuple[int, ...], fix: s
     return check_header(data, fmt, version, path, fix)
 
 
-def read_stage_output(folder: str | Path, name: str, fmt: str, version: int | tuple[int, ...], what: str, command: str,
-                      fix: str) -> dict:
+def read_stage_output(
+    folder: str | Path, name: str, fmt: str, version: int | tuple[int, ...], what: str, command: str, fix: str
+) -> dict:
     """The manifest ``name`` of a stage's output ``folder`` (``what``: the folder's kind, for the
     message; ``command``: the stage that writes it), checked; one line naming what is missing."""
     folder = Path(folder)

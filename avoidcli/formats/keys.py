@@ -107,10 +107,10 @@ class KeyRecording:
         person = np.full(n, not self.checkpoint_sha256, dtype=bool)
         injected = np.full(n, -1, dtype=np.int64)
         for t, kind in self.control:  # an event acts from the first tick at or after its time
-            person[event_tick(t, rate_hz):] = kind == "takeover"
+            person[event_tick(t, rate_hz) :] = kind == "takeover"
         for t, command, length in self.noise:
             start = event_tick(t, rate_hz)
-            injected[start:start + length] = command
+            injected[start : start + length] = command
         return commands, person, injected
 
     def commands(self, rate_hz: float) -> np.ndarray:
@@ -145,9 +145,14 @@ class KeyRecording:
         if self.start is not None:
             lines.append("start " + " ".join(repr(float(v)) for v in self.start))
         if self.fingerprint:
-            lines.append(f"fingerprint sha256:{self.fingerprint} ticks {self.fingerprint_ticks} sim sha256:{self.sim_sha256}")
-        timed = ([(t, 0, f"{kind} {key}") for t, kind, key in self.events] + [(t, 1, kind) for t, kind in self.control]
-                 + [(t, 2, f"noise {COMMAND_WORDS[c]} {n}") for t, c, n in self.noise])
+            lines.append(
+                f"fingerprint sha256:{self.fingerprint} ticks {self.fingerprint_ticks} sim sha256:{self.sim_sha256}"
+            )
+        timed = (
+            [(t, 0, f"{kind} {key}") for t, kind, key in self.events]
+            + [(t, 1, kind) for t, kind in self.control]
+            + [(t, 2, f"noise {COMMAND_WORDS[c]} {n}") for t, c, n in self.noise]
+        )
         lines += [f"{t:.3f} {text}" for t, _, text in sorted(timed, key=lambda e: (e[0], e[1]))]
         lines.append(f"{self.end_s:.3f} end")
         return "\n".join(lines) + "\n"
@@ -170,7 +175,9 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
     body = [(n, ln) for n, ln in body if ln]
     if not body or body[0][1] not in READABLE_HEADERS:
         line = body[0][0] if body else 1
-        raise KeysError(f"{source}: line {line}: expected the header '{KEYS_HEADER}' (or '{READABLE_HEADERS[0]}') as the first line")
+        raise KeysError(
+            f"{source}: line {line}: expected the header '{KEYS_HEADER}' (or '{READABLE_HEADERS[0]}') as the first line"
+        )
     world_name = world_sha = None
     extra: dict = {}
     events: list[tuple[float, str, str]] = []
@@ -182,13 +189,15 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
     for n, ln in body[1:]:
         digits = max((len(d) for d in re.findall(r"\d+", ln)), default=0)
         if digits > MAX_NUMBER_DIGITS:  # int() of such a run stops with a traceback past 4300 digits
-            raise KeysError(f"{source}: line {n}: a number of {digits:,} digits (at most {MAX_NUMBER_DIGITS} in a "
-                            "keystroke file): fix the value")
+            raise KeysError(
+                f"{source}: line {n}: a number of {digits:,} digits (at most {MAX_NUMBER_DIGITS} in a "
+                "keystroke file): fix the value"
+            )
         parts = ln.split()
         if parts[0] == "world":
             if len(parts) != 3 or not parts[2].startswith("sha256:"):
                 raise KeysError(f"{source}: line {n}: expected 'world <name> sha256:<hex>'")
-            world_name, world_sha = parts[1], parts[2][len("sha256:"):]
+            world_name, world_sha = parts[1], parts[2][len("sha256:") :]
             continue
         if parts[0] in ("pilot", "synthetic"):
             if len(parts) < 2:
@@ -196,8 +205,14 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
             extra[parts[0]] = " ".join(parts[1:])
             continue
         if parts[0] == "fingerprint":
-            if (len(parts) != 6 or not parts[1].startswith("sha256:") or parts[2] != "ticks" or not parts[3].isdigit()
-                    or parts[4] != "sim" or not parts[5].startswith("sha256:")):
+            if (
+                len(parts) != 6
+                or not parts[1].startswith("sha256:")
+                or parts[2] != "ticks"
+                or not parts[3].isdigit()
+                or parts[4] != "sim"
+                or not parts[5].startswith("sha256:")
+            ):
                 raise KeysError(f"{source}: line {n}: expected 'fingerprint sha256:<hex> ticks <n> sim sha256:<hex>'")
             extra.update(fingerprint=parts[1][7:], fingerprint_ticks=int(parts[3]), sim_sha256=parts[5][7:])
             continue
@@ -207,14 +222,17 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
             except ValueError:
                 start = ()
             if version < 3 or len(start) != 3 or not all(math.isfinite(v) for v in start):
-                raise KeysError(f"{source}: line {n}: expected 'start <x_m> <y_m> <heading_deg>' in an "
-                                f"'{KEYS_HEADER_NETWORK}' file")
+                raise KeysError(
+                    f"{source}: line {n}: expected 'start <x_m> <y_m> <heading_deg>' in an '{KEYS_HEADER_NETWORK}' file"
+                )
             extra["start"] = start
             continue
         if parts[0] == "checkpoint":
             if version < 3 or len(parts) not in (2, 3) or not parts[1].startswith("sha256:") or len(parts[1]) != 71:
-                raise KeysError(f"{source}: line {n}: expected 'checkpoint sha256:<64 hex> [path]' in an "
-                                f"'{KEYS_HEADER_NETWORK}' file")
+                raise KeysError(
+                    f"{source}: line {n}: expected 'checkpoint sha256:<64 hex> [path]' in an "
+                    f"'{KEYS_HEADER_NETWORK}' file"
+                )
             extra.update(checkpoint_sha256=parts[1][7:], checkpoint_path=parts[2] if len(parts) == 3 else "")
             continue
         if end_s is not None:
@@ -222,11 +240,17 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
         try:
             t = float(parts[0])
         except ValueError:
-            raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right' or '<time_s> end', got {_clip(ln)!r}") from None
+            raise KeysError(
+                f"{source}: line {n}: expected '<time_s> down|up left|right' or '<time_s> end', got {_clip(ln)!r}"
+            ) from None
         if not math.isfinite(t) or t < last_t:
-            raise KeysError(f"{source}: line {n}: time {_clip(parts[0])} goes backwards or is not finite; times must be non-decreasing")
+            raise KeysError(
+                f"{source}: line {n}: time {_clip(parts[0])} goes backwards or is not finite; times must be non-decreasing"
+            )
         if t > MAX_FLIGHT_S:
-            raise KeysError(f"{source}: line {n}: time {_clip(parts[0])} s is past {MAX_FLIGHT_S:.0f} s (a day); fix the time")
+            raise KeysError(
+                f"{source}: line {n}: time {_clip(parts[0])} s is past {MAX_FLIGHT_S:.0f} s (a day); fix the time"
+            )
         last_t = t
         if parts[1:] == ["end"]:
             end_s = t
@@ -236,8 +260,10 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
                 raise KeysError(f"{source}: line {n}: '{parts[1]}' events need the header '{KEYS_HEADER_NETWORK}'")
             if parts[1] == "noise":
                 if len(parts) != 4 or parts[2] not in COMMAND_CODES or not parts[3].isdigit() or int(parts[3]) < 1:
-                    raise KeysError(f"{source}: line {n}: expected '<time_s> noise left|right|straight <ticks >= 1>', "
-                                    f"got {_clip(ln)!r}")
+                    raise KeysError(
+                        f"{source}: line {n}: expected '<time_s> noise left|right|straight <ticks >= 1>', "
+                        f"got {_clip(ln)!r}"
+                    )
                 noise.append((t, COMMAND_CODES[parts[2]], int(parts[3])))
             elif len(parts) != 2:
                 raise KeysError(f"{source}: line {n}: expected '<time_s> {parts[1]}', got {_clip(ln)!r}")
@@ -252,9 +278,13 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
     if end_s is None:
         raise KeysError(f"{source}: line {len(lines)}: missing the final '<time_s> end' line; add it")
     if control and "checkpoint_sha256" not in extra:
-        raise KeysError(f"{source}: takeover and handback events need a 'checkpoint sha256:<hex>' line (the network "
-                        "that flew); add it, or remove the events")
-    return KeyRecording(world_name, world_sha, events, end_s, source, control=tuple(control), noise=tuple(noise), **extra)
+        raise KeysError(
+            f"{source}: takeover and handback events need a 'checkpoint sha256:<hex>' line (the network "
+            "that flew); add it, or remove the events"
+        )
+    return KeyRecording(
+        world_name, world_sha, events, end_s, source, control=tuple(control), noise=tuple(noise), **extra
+    )
 
 
 def trajectory_fingerprint(poses: np.ndarray, outcome: str, controller: np.ndarray | None = None) -> str:
@@ -332,17 +362,23 @@ def keys_from_episode(episode: Path, worlds: Path | None = None) -> tuple[KeyRec
     cfg = load_config(episode.parent / "config.yaml") if (episode.parent / "config.yaml").is_file() else Config()
     rec = keys_from_commands(ep["actions"], cfg.sim.control_hz, meta["world"], meta["world_sha256"])
     p = ep["poses"][0] if len(ep["poses"]) else None
-    note = (f"Made by 'avoid keys-from-episode {episode}': the commands flown in that episode ({meta['pilot']} pilot,\n"
-            f"outcome {meta['outcome']}), as key presses. Replay starts at the world's start pose")
+    note = (
+        f"Made by 'avoid keys-from-episode {episode}': the commands flown in that episode ({meta['pilot']} pilot,\n"
+        f"outcome {meta['outcome']}), as key presses. Replay starts at the world's start pose"
+    )
     if p is not None:
         note += f";\nthe episode started at x={p[0]:.3f} y={p[1]:.3f} heading={float(np.degrees(p[2])):.3f} deg."
     world = None
     for src in ([Path(worlds)] if worlds else []) + [REPO_WORLDS]:
         if src.is_dir():
-            world = next((w for w in load_worlds(src) if w.name == meta["world"] and w.sha256 == meta["world_sha256"]), None)
+            world = next(
+                (w for w in load_worlds(src) if w.name == meta["world"] and w.sha256 == meta["world_sha256"]), None
+            )
             if world:
                 break
-    start = np.array([world.start_x_m, world.start_y_m, np.radians(world.start_heading_deg)], np.float32) if world else None
+    start = (
+        np.array([world.start_x_m, world.start_y_m, np.radians(world.start_heading_deg)], np.float32) if world else None
+    )
     # the fingerprint only when a replay flies the same flight: from the world's start pose, as the episode did
     if p is not None and start is not None and np.array_equal(np.asarray(p, np.float32), start):
         rec.fingerprint = trajectory_fingerprint(ep["poses"], meta["outcome"])
@@ -350,6 +386,9 @@ def keys_from_episode(episode: Path, worlds: Path | None = None) -> tuple[KeyRec
         rec.sim_sha256 = sim_fingerprint(cfg.sim)
         note += "\nIts fingerprint is that flight's: 'avoid record' checks that the replay reproduces it."
     else:
-        note += "\nNo fingerprint: " + ("the world was not found (pass --worlds)" if start is None
-                                          else "the episode did not start at the world's start pose, so a replay flies another flight")
+        note += "\nNo fingerprint: " + (
+            "the world was not found (pass --worlds)"
+            if start is None
+            else "the episode did not start at the world's start pose, so a replay flies another flight"
+        )
     return rec, note

@@ -21,7 +21,9 @@ def parse_shard(text: str | None) -> tuple[int, int] | None:
     return k, n
 
 
-def collect(shard_dirs: list[str | Path], pattern: str, what: str, keys: tuple[str, ...]) -> dict[int, tuple[Path, dict]]:
+def collect(
+    shard_dirs: list[str | Path], pattern: str, what: str, keys: tuple[str, ...]
+) -> dict[int, tuple[Path, dict]]:
     """The shard files matching ``pattern`` in ``shard_dirs``, by shard index: every shard of one
     run exactly once, all agreeing with shard 0 on ``keys`` (else a one-line error)."""
     shards: dict[int, tuple[Path, dict]] = {}
@@ -35,15 +37,19 @@ def collect(shard_dirs: list[str | Path], pattern: str, what: str, keys: tuple[s
                 m = loads_json(text, f)
                 k, n = m["shard"]
             except (ValueError, KeyError, TypeError):
-                raise AvoidError(f"{f}: not a readable {what} shard file (JSON with 'shard': [K, N]); "
-                                 f"rerun '{what} --shard' into {d}") from None
+                raise AvoidError(
+                    f"{f}: not a readable {what} shard file (JSON with 'shard': [K, N]); "
+                    f"rerun '{what} --shard' into {d}"
+                ) from None
             if k in shards:
                 raise AvoidError(f"{f}: shard {k}/{n} given twice; pass each shard folder once")
             shards[k] = (d, m)
     ns = {m["shard"][1] for _, m in shards.values()}
     if len(ns) != 1 or set(shards) != set(range(next(iter(ns)))):
-        raise AvoidError(f"merge: {what} shards {sorted(shards)} of {sorted(ns)} do not cover 0..N-1 exactly once; "
-                         f"pass every shard folder")
+        raise AvoidError(
+            f"merge: {what} shards {sorted(shards)} of {sorted(ns)} do not cover 0..N-1 exactly once; "
+            f"pass every shard folder"
+        )
     first = shards[0][1]
     for k, (d, m) in shards.items():
         for key in keys:

@@ -131,8 +131,12 @@ class World:
     @property
     def uses_appearance_fields(self) -> bool:
         """Whether the world needs format version 2 (textures or a light direction)."""
-        return (self.wall_texture is not None or self.ground_texture is not None or self.light_direction is not None
-                or any(o.texture is not None for o in self.obstacles))
+        return (
+            self.wall_texture is not None
+            or self.ground_texture is not None
+            or self.light_direction is not None
+            or any(o.texture is not None for o in self.obstacles)
+        )
 
     def to_dict(self) -> dict:
         arena: dict[str, Any] = {
@@ -201,8 +205,11 @@ def _rgb(d: dict, key: str, where: str, src: str) -> tuple[float, float, float]:
     if "grey" in d and key == "rgb" and v is None:  # a grey level is accepted as shorthand
         g = _num(d, "grey", where, src)
         v = [g, g, g]
-    if not (isinstance(v, list) and len(v) == 3
-            and all(isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= 1 for c in v)):
+    if not (
+        isinstance(v, list)
+        and len(v) == 3
+        and all(isinstance(c, (int, float)) and not isinstance(c, bool) and 0 <= c <= 1 for c in v)
+    ):
         raise WorldError(f"{src}: field '{where}{key}' must be [r, g, b] with each in [0, 1] (or 'grey: g'), got {v!r}")
     return (float(v[0]), float(v[1]), float(v[2]))
 
@@ -218,8 +225,12 @@ def _light(arena: dict, src: str) -> tuple[float, float, float] | None:
     v = arena.get("light_direction")
     if v is None:
         return None
-    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(c, (int, float)) and not isinstance(c, bool)
-                                                       and math.isfinite(c) for c in v) and any(v)):
+    if not (
+        isinstance(v, list)
+        and len(v) == 3
+        and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in v)
+        and any(v)
+    ):
         raise WorldError(f"{src}: field 'arena.light_direction' must be [x, y, z], not all 0 (or left out), got {v!r}")
     return (float(v[0]), float(v[1]), float(v[2]))
 
@@ -250,8 +261,10 @@ def world_from_dict(data: Any, src: str) -> World:
         if not isinstance(data.get(key), str) or not data.get(key):
             raise WorldError(f"{src}: field '{key}' must be a non-empty string")
     if len(data["name"]) > 100 or not set(data["name"]) <= NAME_CHARS:
-        raise WorldError(f"{src}: field 'name' {data['name'][:40]!r} may hold only letters, digits, '_', '.' and '-' "
-                         "(at most 100): it names files")
+        raise WorldError(
+            f"{src}: field 'name' {data['name'][:40]!r} may hold only letters, digits, '_', '.' and '-' "
+            "(at most 100): it names files"
+        )
     if data["kind"] not in KINDS:
         raise WorldError(f"{src}: field 'kind' must be one of {KINDS}, got {data['kind']!r}")
     arena = _mapping(data.get("arena"), "arena", src)
@@ -268,51 +281,79 @@ def world_from_dict(data: Any, src: str) -> World:
         shape = o.get("shape")
         if shape not in ("cylinder", "box"):
             raise WorldError(f"{src}: field '{w}shape' must be 'cylinder' or 'box', got {shape!r}")
-        ob = Obstacle(shape=shape, x_m=_num(o, "x_m", w, src), y_m=_num(o, "y_m", w, src),
-                      height_m=_at_most(_num(o, "height_m", w, src, positive=True), MAX_HEIGHT_M, w + "height_m", src),
-                      rgb=_rgb(o, "rgb", w, src), texture=_texture(o, "texture", w, src))
+        ob = Obstacle(
+            shape=shape,
+            x_m=_num(o, "x_m", w, src),
+            y_m=_num(o, "y_m", w, src),
+            height_m=_at_most(_num(o, "height_m", w, src, positive=True), MAX_HEIGHT_M, w + "height_m", src),
+            rgb=_rgb(o, "rgb", w, src),
+            texture=_texture(o, "texture", w, src),
+        )
         if shape == "cylinder":
             ob.radius_m = _at_most(_num(o, "radius_m", w, src, positive=True), width, w + "radius_m", src)
         else:
             ob.size_x_m = _at_most(_num(o, "size_x_m", w, src, positive=True), length, w + "size_x_m", src)
             ob.size_y_m = _at_most(_num(o, "size_y_m", w, src, positive=True), width, w + "size_y_m", src)
         if not (0 <= ob.x_m <= length and abs(ob.y_m) <= width / 2):
-            raise WorldError(f"{src}: obstacles[{i}] stands at ({ob.x_m:g}, {ob.y_m:g}), outside the arena "
-                             f"(0 <= x_m <= {length:g}, |y_m| <= {width / 2:g}); move it inside or delete it")
+            raise WorldError(
+                f"{src}: obstacles[{i}] stands at ({ob.x_m:g}, {ob.y_m:g}), outside the arena "
+                f"(0 <= x_m <= {length:g}, |y_m| <= {width / 2:g}); move it inside or delete it"
+            )
         obstacles.append(ob)
     if "generator" in data and not isinstance(data["generator"], (dict, type(None))):
         raise WorldError(f"{src}: field 'generator' must be a mapping (or left out)")
     world = World(
-        name=data["name"], kind=data["kind"], length_m=length, width_m=width,
-        wall_height_m=_at_most(_num(arena, "wall_height_m", "arena.", src, positive=True), MAX_HEIGHT_M,
-                               "arena.wall_height_m", src),
-        ground_rgb=_rgb(arena, "ground_rgb", "arena.", src), wall_rgb=_rgb(arena, "wall_rgb", "arena.", src),
+        name=data["name"],
+        kind=data["kind"],
+        length_m=length,
+        width_m=width,
+        wall_height_m=_at_most(
+            _num(arena, "wall_height_m", "arena.", src, positive=True), MAX_HEIGHT_M, "arena.wall_height_m", src
+        ),
+        ground_rgb=_rgb(arena, "ground_rgb", "arena.", src),
+        wall_rgb=_rgb(arena, "wall_rgb", "arena.", src),
         wall_texture=_texture(arena, "wall_texture", "arena.", src),
         ground_texture=_texture(arena, "ground_texture", "arena.", src),
         light_direction=_light(arena, src),
-        start_x_m=_num(start, "x_m", "start.", src), start_y_m=_num(start, "y_m", "start.", src),
+        start_x_m=_num(start, "x_m", "start.", src),
+        start_y_m=_num(start, "y_m", "start.", src),
         start_heading_deg=_num(start, "heading_deg", "start.", src),
-        goal_x_m=_num(data, "goal_x_m", "", src), obstacles=obstacles,
-        seed=_count(data, "seed", src), index=_count(data, "index", src), attempt=_count(data, "attempt", src),
+        goal_x_m=_num(data, "goal_x_m", "", src),
+        obstacles=obstacles,
+        seed=_count(data, "seed", src),
+        index=_count(data, "index", src),
+        attempt=_count(data, "attempt", src),
         generator=data.get("generator") or {},
     )
     if not 0 < world.start_x_m < world.length_m:
-        raise WorldError(f"{src}: field 'start.x_m' ({world.start_x_m:g}) must lie inside the arena (0 < x < arena.length_m = {length:g})")
+        raise WorldError(
+            f"{src}: field 'start.x_m' ({world.start_x_m:g}) must lie inside the arena (0 < x < arena.length_m = {length:g})"
+        )
     if not world.start_x_m < world.goal_x_m < world.length_m:
-        raise WorldError(f"{src}: field 'goal_x_m' ({world.goal_x_m:g}) must lie ahead of the start (start.x_m = "
-                         f"{world.start_x_m:g}) and before the end wall (arena.length_m = {length:g}); move the goal")
+        raise WorldError(
+            f"{src}: field 'goal_x_m' ({world.goal_x_m:g}) must lie ahead of the start (start.x_m = "
+            f"{world.start_x_m:g}) and before the end wall (arena.length_m = {length:g}); move the goal"
+        )
     if not abs(world.start_heading_deg) < 90:
-        raise WorldError(f"{src}: field 'start.heading_deg' ({world.start_heading_deg:g}) must lie in (-90, 90): "
-                         "the drone starts facing the goal side")
+        raise WorldError(
+            f"{src}: field 'start.heading_deg' ({world.start_heading_deg:g}) must lie in (-90, 90): "
+            "the drone starts facing the goal side"
+        )
     start = (world.start_x_m, world.start_y_m)
     clear = Geometry.from_world(world).point_distance(*start)
     if clear < START_CLEARANCE_M:
-        near = [i for i, o in enumerate(obstacles) if Geometry.from_world(replace(world, obstacles=[o]))
-                .point_distance(*start, walls=False) < START_CLEARANCE_M]
+        near = [
+            i
+            for i, o in enumerate(obstacles)
+            if Geometry.from_world(replace(world, obstacles=[o])).point_distance(*start, walls=False)
+            < START_CLEARANCE_M
+        ]
         what = f"obstacles[{near[0]}]" if near else "a wall"
         where = f"lies inside {what}" if clear < 0 else f"is {clear:.2f} m from {what}"
-        raise WorldError(f"{src}: the start pose ({start[0]:g}, {start[1]:g}) {where}; keep at "
-                         f"least {START_CLEARANCE_M} m clear around it (move the start or the obstacle)")
+        raise WorldError(
+            f"{src}: the start pose ({start[0]:g}, {start[1]:g}) {where}; keep at "
+            f"least {START_CLEARANCE_M} m clear around it (move the start or the obstacle)"
+        )
     return world
 
 
@@ -320,7 +361,9 @@ def load_world(path: str | Path) -> World:
     path = Path(path)
     if not path.is_file():
         raise WorldError(f"{path}: world file not found; generate worlds with 'avoid gen-world --out {path.parent}'")
-    data = read_yaml(path, "world file", "fix the syntax or regenerate it with 'avoid gen-world'", WorldError, _YAML_LOADER)
+    data = read_yaml(
+        path, "world file", "fix the syntax or regenerate it with 'avoid gen-world'", WorldError, _YAML_LOADER
+    )
     return world_from_dict(data, str(path))
 
 
@@ -337,7 +380,9 @@ def load_worlds(source: str | Path, kind: str | None = None) -> list[World]:
     if kind is not None:
         worlds = [w for w in worlds if w.kind == kind]
     if not worlds:
-        raise WorldError(f"{source}: holds no {kind + ' ' if kind else ''}world files; run 'avoid gen-world --out {source}'")
+        raise WorldError(
+            f"{source}: holds no {kind + ' ' if kind else ''}world files; run 'avoid gen-world --out {source}'"
+        )
     names = [w.name for w in worlds]
     if len(set(names)) != len(names):
         raise WorldError(f"{source}: two world files share a name; world names must be unique")
@@ -366,8 +411,12 @@ class Geometry:
 
     @classmethod
     def from_world(cls, world: World) -> "Geometry":
-        rows = [(o.x_m, o.y_m, o.radius_m, o.radius_m, o.radius_m) if o.shape == "cylinder"
-                else (o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2, 0.0) for o in world.obstacles]
+        rows = [
+            (o.x_m, o.y_m, o.radius_m, o.radius_m, o.radius_m)
+            if o.shape == "cylinder"
+            else (o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2, 0.0)
+            for o in world.obstacles
+        ]
         shapes = np.array(sorted(rows), dtype=np.float64).reshape(-1, 5)
         return cls(shapes, -world.width_m / 2, world.width_m / 2, 0.0, world.length_m)
 

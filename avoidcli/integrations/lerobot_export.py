@@ -51,19 +51,24 @@ def features(frame_shape: tuple[int, ...]) -> dict:
         "action": {"dtype": "int64", "shape": (1,), "names": ["command"]},
         "teacher_command": {"dtype": "int64", "shape": (1,), "names": ["command"]},
         "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
-        "next.done": flag, "next.success": flag, "complementary_info.is_intervention": flag,
+        "next.done": flag,
+        "next.success": flag,
+        "complementary_info.is_intervention": flag,
     }
 
 
-def run(demos: str | Path, worlds: str | Path, repo_id: str, root: str | Path | None = None,
-        progress: bool = True) -> dict:
+def run(
+    demos: str | Path, worlds: str | Path, repo_id: str, root: str | Path | None = None, progress: bool = True
+) -> dict:
     """Write the demonstrations ``demos`` (worlds in ``worlds``) as the LeRobotDataset ``repo_id``
     under ``root`` (default: LeRobot's home, HF_LEROBOT_HOME/repo_id)."""
     try:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset  # the optional compat environment
     except ImportError as e:
-        raise AvoidError(f"export --format lerobot: needs lerobot ({e}); run `make compat-lerobot`, "
-                         "whose environment has it (examples/lerobot-constraints.txt)") from None
+        raise AvoidError(
+            f"export --format lerobot: needs lerobot ({e}); run `make compat-lerobot`, "
+            "whose environment has it (examples/lerobot-constraints.txt)"
+        ) from None
     if repo_id.count("/") != 1:
         raise AvoidError(f"export --out {repo_id!r}: a LeRobot repo id is user/name, e.g. avoid/quick-bc")
     demos = Path(demos)
@@ -79,37 +84,65 @@ def run(demos: str | Path, worlds: str | Path, repo_id: str, root: str | Path | 
         if n == 0:
             continue
         if dataset is None:
-            dataset = LeRobotDataset.create(repo_id, fps=int(round(sim.control_hz)), root=target,
-                                            features=features(ep["frames"].shape[1:]), robot_type="avoid_drone",
-                                            use_videos=False)  # lossless frames, no video codec to install
+            dataset = LeRobotDataset.create(
+                repo_id,
+                fps=int(round(sim.control_hz)),
+                root=target,
+                features=features(ep["frames"].shape[1:]),
+                robot_type="avoid_drone",
+                use_videos=False,
+            )  # lossless frames, no video codec to install
         _, last_pose = final_frame(world, sim, ep["poses"][-1], ep["actions"][-1])
         rewards = progress_rewards(ep, last_pose)
         outcome = ep["meta"]["outcome"]
         intervention = ep.get("is_intervention", np.zeros(n, bool))
         for t in range(n):
             last = t == n - 1
-            dataset.add_frame({
-                "observation.image": ep["frames"][t],
-                "observation.state": ep["poses"][t].astype(np.float32),
-                "action": np.array([ep["actions"][t]], np.int64),
-                "teacher_command": np.array([ep["labels"][t]], np.int64),
-                "next.reward": np.array([rewards[t]], np.float32),
-                "next.done": np.array([last and outcome in (CRASH, SUCCESS)]),
-                "next.success": np.array([last and outcome == SUCCESS]),
-                "complementary_info.is_intervention": np.array([bool(intervention[t])]),
-                "task": TASK,
-            })
+            dataset.add_frame(
+                {
+                    "observation.image": ep["frames"][t],
+                    "observation.state": ep["poses"][t].astype(np.float32),
+                    "action": np.array([ep["actions"][t]], np.int64),
+                    "teacher_command": np.array([ep["labels"][t]], np.int64),
+                    "next.reward": np.array([rewards[t]], np.float32),
+                    "next.done": np.array([last and outcome in (CRASH, SUCCESS)]),
+                    "next.success": np.array([last and outcome == SUCCESS]),
+                    "complementary_info.is_intervention": np.array([bool(intervention[t])]),
+                    "task": TASK,
+                }
+            )
         dataset.save_episode()
         meta = ep["meta"]
-        side.append({"episode_index": len(side), "avoid_episode": row["file"], "world": meta["world"],
-                     "world_sha256": meta["world_sha256"], "outcome": outcome})
+        side.append(
+            {
+                "episode_index": len(side),
+                "avoid_episode": row["file"],
+                "world": meta["world"],
+                "world_sha256": meta["world_sha256"],
+                "outcome": outcome,
+            }
+        )
     if dataset is None:
         raise AvoidError(f"{demos}: no episode with a command to export")
     dataset.finalize()
     side_path = Path(dataset.root) / SIDE_FILE
     tmp = side_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({"format": "avoid.lerobot-episodes", "version": 1, "demos": str(demos),
-                               "pilot": manifest["pilot"], "episodes": side}, indent=1))
+    tmp.write_text(
+        json.dumps(
+            {
+                "format": "avoid.lerobot-episodes",
+                "version": 1,
+                "demos": str(demos),
+                "pilot": manifest["pilot"],
+                "episodes": side,
+            },
+            indent=1,
+        )
+    )
     os.replace(tmp, side_path)
-    return {"repo_id": repo_id, "episodes": dataset.meta.total_episodes, "frames": dataset.meta.total_frames,
-            "path": str(dataset.root)}
+    return {
+        "repo_id": repo_id,
+        "episodes": dataset.meta.total_episodes,
+        "frames": dataset.meta.total_frames,
+        "path": str(dataset.root),
+    }

@@ -71,8 +71,10 @@ def demo_episodes(demos: Path, worlds: str | Path, manifest: dict, progress: boo
         ep = load_episode(demos / row["file"], row["sha256"], demos / "manifest.json")
         world = by_sha.get(ep["meta"]["world_sha256"])
         if world is None:
-            raise AvoidError(f"{demos / row['file']}: its world {ep['meta']['world']} (sha256 "
-                             f"{ep['meta']['world_sha256'][:12]}) is not in {worlds}; pass the worlds it was recorded in")
+            raise AvoidError(
+                f"{demos / row['file']}: its world {ep['meta']['world']} (sha256 "
+                f"{ep['meta']['world_sha256'][:12]}) is not in {worlds}; pass the worlds it was recorded in"
+            )
         yield row, ep, world
 
 
@@ -102,24 +104,46 @@ def episode_buffer(ep: dict, world: World, sim: SimConfig, index: int, observati
         if key in ep:
             infos[key] = np.append(ep[key], ep[key][-1])
     meta = ep["meta"]
-    return EpisodeBuffer(id=index, observations=obs, actions=actions, rewards=list(rewards),
-                         terminations=list(terminations), truncations=list(truncations), infos=infos,
-                         options={"avoid_episode": f"episode_{meta['index']:05d}.npz", "world": meta["world"],
-                                  "world_sha256": meta["world_sha256"], "outcome": outcome})
+    return EpisodeBuffer(
+        id=index,
+        observations=obs,
+        actions=actions,
+        rewards=list(rewards),
+        terminations=list(terminations),
+        truncations=list(truncations),
+        infos=infos,
+        options={
+            "avoid_episode": f"episode_{meta['index']:05d}.npz",
+            "world": meta["world"],
+            "world_sha256": meta["world_sha256"],
+            "outcome": outcome,
+        },
+    )
 
 
-def run(demos: str | Path, worlds: str | Path, dataset_id: str, root: str | Path | None = None,
-        observation: str = "frames", cfg: Config | None = None, progress: bool = True) -> dict:
+def run(
+    demos: str | Path,
+    worlds: str | Path,
+    dataset_id: str,
+    root: str | Path | None = None,
+    observation: str = "frames",
+    cfg: Config | None = None,
+    progress: bool = True,
+) -> dict:
     """Write the demonstrations ``demos`` (worlds in ``worlds``) as the Minari dataset ``dataset_id``."""
     try:
         import minari  # the optional extra avoidcli[minari]
     except ImportError as e:
-        raise AvoidError(f"export --format minari: needs minari with hdf5 ({e}); pip install 'avoidcli[minari]'") from None
+        raise AvoidError(
+            f"export --format minari: needs minari with hdf5 ({e}); pip install 'avoidcli[minari]'"
+        ) from None
     demos = Path(demos)
     if observation not in OBSERVATIONS:
         raise AvoidError(f"export --observation {observation!r}: use one of {', '.join(OBSERVATIONS)}")
     if "/" not in dataset_id or not dataset_id.rsplit("-v", 1)[-1].isdigit():
-        raise AvoidError(f"export --out {dataset_id!r}: a Minari dataset id is namespace/name-vN, e.g. avoid/quick-bc-v0")
+        raise AvoidError(
+            f"export --out {dataset_id!r}: a Minari dataset id is namespace/name-vN, e.g. avoid/quick-bc-v0"
+        )
     manifest = read_manifest(demos)
     sim = from_dict(SimConfig, manifest["config"]["sim"], f"{demos}: manifest config.sim")
     if root is not None:
@@ -129,19 +153,31 @@ def run(demos: str | Path, worlds: str | Path, dataset_id: str, root: str | Path
         b = episode_buffer(ep, world, sim, len(buffers), observation, (cfg or Config()).preprocess)
         if b is not None:
             buffers.append(b)
-    obs_space = (gym.spaces.Box(0, 255, buffers[0].observations.shape[1:], np.uint8) if buffers else None)
+    obs_space = gym.spaces.Box(0, 255, buffers[0].observations.shape[1:], np.uint8) if buffers else None
     with warnings.catch_warnings():  # Minari notes that no env spec is given: the description names the env
         warnings.filterwarnings("ignore", message=".*env_spec is None.*")
         warnings.filterwarnings("ignore", message=".*eval_env.*")
         dataset = _create(minari, dataset_id, buffers, obs_space, manifest, demos, observation)
-    return {"dataset_id": dataset_id, "episodes": dataset.total_episodes, "steps": dataset.total_steps,
-            "path": str(minari.storage.get_dataset_path(dataset_id))}
+    return {
+        "dataset_id": dataset_id,
+        "episodes": dataset.total_episodes,
+        "steps": dataset.total_steps,
+        "path": str(minari.storage.get_dataset_path(dataset_id)),
+    }
 
 
 def _create(minari, dataset_id, buffers, obs_space, manifest, demos, observation):
     return minari.create_dataset_from_buffers(
-        dataset_id, buffers, env=None, observation_space=obs_space, action_space=gym.spaces.Discrete(3),
-        algorithm_name=f"avoid record ({manifest['pilot']} pilot)", description=(
+        dataset_id,
+        buffers,
+        env=None,
+        observation_space=obs_space,
+        action_space=gym.spaces.Discrete(3),
+        algorithm_name=f"avoid record ({manifest['pilot']} pilot)",
+        description=(
             f"avoid demonstrations from {demos} ({len(buffers)} episodes; observations: {observation}); "
-            "env avoid/Avoid-v0 (import avoidcli)"),
-        data_format="hdf5", jpeg_encoding=False)  # frames exactly as recorded, not JPEG-compressed
+            "env avoid/Avoid-v0 (import avoidcli)"
+        ),
+        data_format="hdf5",
+        jpeg_encoding=False,
+    )  # frames exactly as recorded, not JPEG-compressed

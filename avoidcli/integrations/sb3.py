@@ -45,8 +45,10 @@ class ScriptedExpertPolicy(BasePolicy):
     def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
         n = len(observation) if not isinstance(observation, dict) else len(next(iter(observation.values())))
         if n != self.venv.num_envs:
-            raise ValueError(f"ScriptedExpertPolicy answers for its vector env's {self.venv.num_envs} sub-envs at "
-                             f"once, got {n} observations")
+            raise ValueError(
+                f"ScriptedExpertPolicy answers for its vector env's {self.venv.num_envs} sub-envs at "
+                f"once, got {n} observations"
+            )
         return torch.as_tensor(np.array(self.venv.env_method("expert_command"), dtype=np.int64))
 
 
@@ -58,8 +60,10 @@ class CheckpointPolicy(BasePolicy):
         self.network = load_policy(checkpoint, device)
         want = (self.network.clip_length, *self.network.image_size)
         if tuple(observation_space.shape) != want:
-            raise ValueError(f"{checkpoint} sees clips of shape {want}, the env gives {tuple(observation_space.shape)}: "
-                             "wrap it with NetworkView(env, clip_length, image_size) from the checkpoint")
+            raise ValueError(
+                f"{checkpoint} sees clips of shape {want}, the env gives {tuple(observation_space.shape)}: "
+                "wrap it with NetworkView(env, clip_length, image_size) from the checkpoint"
+            )
 
     def obs_to_tensor(self, observation):
         # clips stay uint8 as the network's own normalisation wants them (SB3 would scale images by 1/255)

@@ -19,7 +19,7 @@ DEPTH_MIN_M = 0.05  # depth targets are log metres; nothing is seen nearer than 
 class Batches:
     """Training batches, deterministic in (seed, step): see the module docstring."""
 
-    def __init__(self, data: ClipData, seed: int, batch_size: int, flip: bool, photometric=None):
+    def __init__(self, data: ClipData, *, seed: int, batch_size: int, flip: bool, photometric=None):
         self.data = data
         self.last_depth: torch.Tensor | None = None  # the depth targets of the last batch (clips with depth scans)
         self.last_heading: torch.Tensor | None = None  # the headings of the last batch (clips with headings)
@@ -49,11 +49,14 @@ class Batches:
         if epoch != self._perm_epoch:
             rng = np.random.default_rng([self.seed, epoch])
             self._perm, self._perm_epoch = rng.permutation(self.train_ends), epoch
-        ends = self._perm[i * self.batch_size:(i + 1) * self.batch_size]
+        ends = self._perm[i * self.batch_size : (i + 1) * self.batch_size]
         x, y = self.clips(ends)
         # the depth scan of each clip's last frame, as log metres: the auxiliary head's target
-        depth = (torch.from_numpy(np.log(np.maximum(self.data.depth[ends].astype(np.float32), DEPTH_MIN_M)))
-                 if self.data.depth is not None else None)
+        depth = (
+            torch.from_numpy(np.log(np.maximum(self.data.depth[ends].astype(np.float32), DEPTH_MIN_M)))
+            if self.data.depth is not None
+            else None
+        )
         heading = self.heading(ends)
         if self.flip:
             g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 1]).integers(2**62)))
@@ -95,7 +98,9 @@ def photometric_augment(x: torch.Tensor, cfg, g: torch.Generator) -> torch.Tenso
     blurred = blur[on]
     if blurred.any():
         h, w = x.shape[-2:]
-        v[blurred] = F.avg_pool2d(v[blurred].reshape(-1, 1, h, w), 3, 1, 1, count_include_pad=False).reshape(v[blurred].shape)
+        v[blurred] = F.avg_pool2d(v[blurred].reshape(-1, 1, h, w), 3, 1, 1, count_include_pad=False).reshape(
+            v[blurred].shape
+        )
     out = x.clone()
     out[on] = v.round().clamp(0, 255).to(torch.uint8)
     return out
@@ -103,17 +108,26 @@ def photometric_augment(x: torch.Tensor, cfg, g: torch.Generator) -> torch.Tenso
 
 # --------------------------------------------------------------------- eval
 @torch.no_grad()
-def evaluate_clips(model, batches: Batches, ends: np.ndarray, mean: float, std: float, device, amp_dtype,
-                   channels_last: bool, batch_size: int = 512) -> dict:
+def evaluate_clips(
+    model,
+    batches: Batches,
+    ends: np.ndarray,
+    mean: float,
+    std: float,
+    device,
+    amp_dtype,
+    channels_last: bool,
+    batch_size: int = 512,
+) -> dict:
     """Loss, accuracy, predictions and confusion matrix over the clips ending at ``ends``."""
     model.eval()
     preds, losses = [], []
     for i in range(0, len(ends), batch_size):
-        x, y = batches.clips(ends[i:i + batch_size])
+        x, y = batches.clips(ends[i : i + batch_size])
         x = normalise(x.to(device), mean, std)
         if channels_last:
             x = x.contiguous(memory_format=torch.channels_last_3d)
-        heading = batches.heading(ends[i:i + batch_size]) if getattr(model, "heading_input", False) else None
+        heading = batches.heading(ends[i : i + batch_size]) if getattr(model, "heading_input", False) else None
         with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
             logits = (model(x, heading.to(device)) if heading is not None else model(x)).float()
         losses.append(F.cross_entropy(logits, y.to(device), reduction="sum").item())
@@ -124,5 +138,9 @@ def evaluate_clips(model, batches: Batches, ends: np.ndarray, mean: float, std: 
     conf = np.zeros((3, 3), np.int64)
     np.add.at(conf, (true, pred), 1)
     n = max(len(ends), 1)
-    return {"loss": sum(losses) / n, "acc": float((pred == true).mean()) if len(ends) else float("nan"),
-            "confusion": conf.tolist(), "n": int(len(ends))}
+    return {
+        "loss": sum(losses) / n,
+        "acc": float((pred == true).mean()) if len(ends) else float("nan"),
+        "confusion": conf.tolist(),
+        "n": int(len(ends)),
+    }

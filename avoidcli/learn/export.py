@@ -55,14 +55,21 @@ class ExportGraph(nn.Module):
 
 def policy_metadata(policy: NetworkPolicy, checkpoint: Path) -> dict:
     t, (h, w) = policy.clip_length, policy.image_size
-    return {"format": POLICY_FORMAT, "version": POLICY_VERSION,
-            "input": {"name": "clips", "dtype": "uint8", "shape": ["batch", t, h, w], "layout": LAYOUT},
-            "output": {"name": "logits", "dtype": "float32", "class_names": list(CLASS_NAMES)},
-            "normalisation": {"mean": policy.mean, "std": policy.std,
-                              "where": "inside the graph: (clips - mean) / std"},
-            "clip_length": t, "image_size": [h, w], "model_kind": policy.checkpoint["model_config"]["kind"],
-            "checkpoint": {"sha256": sha256_file(checkpoint), "weights_sha256": policy.weights_sha256,
-                           "step": policy.checkpoint["step"]}}
+    return {
+        "format": POLICY_FORMAT,
+        "version": POLICY_VERSION,
+        "input": {"name": "clips", "dtype": "uint8", "shape": ["batch", t, h, w], "layout": LAYOUT},
+        "output": {"name": "logits", "dtype": "float32", "class_names": list(CLASS_NAMES)},
+        "normalisation": {"mean": policy.mean, "std": policy.std, "where": "inside the graph: (clips - mean) / std"},
+        "clip_length": t,
+        "image_size": [h, w],
+        "model_kind": policy.checkpoint["model_config"]["kind"],
+        "checkpoint": {
+            "sha256": sha256_file(checkpoint),
+            "weights_sha256": policy.weights_sha256,
+            "step": policy.checkpoint["step"],
+        },
+    }
 
 
 def export_policy(checkpoint: str | Path, out: str | Path, fmt: str) -> dict:
@@ -71,12 +78,16 @@ def export_policy(checkpoint: str | Path, out: str | Path, fmt: str) -> dict:
     if fmt not in FORMATS:
         raise AvoidError(f"export-policy --format {fmt!r}: use one of {', '.join(FORMATS)}")
     if out.suffix != FORMATS[fmt]:
-        raise AvoidError(f"{out}: a {fmt} policy file ends in {FORMATS[fmt]} (that is how avoid eval knows it); "
-                         f"name it {out.with_suffix(FORMATS[fmt]).name}")
+        raise AvoidError(
+            f"{out}: a {fmt} policy file ends in {FORMATS[fmt]} (that is how avoid eval knows it); "
+            f"name it {out.with_suffix(FORMATS[fmt]).name}"
+        )
     policy = NetworkPolicy(checkpoint)
     if policy.heading_input:
-        raise AvoidError(f"{checkpoint}: this network also reads the drone's heading (model.heading_input); "
-                         "export takes networks that fly from clips alone")
+        raise AvoidError(
+            f"{checkpoint}: this network also reads the drone's heading (model.heading_input); "
+            "export takes networks that fly from clips alone"
+        )
     meta = policy_metadata(policy, checkpoint)
     graph = ExportGraph(policy.model.to(memory_format=torch.contiguous_format), policy.mean, policy.std).eval()
     example = torch.zeros(2, policy.clip_length, *policy.image_size, dtype=torch.uint8)
@@ -92,17 +103,31 @@ def _onnx_bytes(graph: nn.Module, example: torch.Tensor, meta: dict) -> bytes:
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)  # torch's own exporter internals, nothing the user can change
         try:
-            program = torch.onnx.export(graph, (example,), dynamo=True, verbose=False, input_names=["clips"],
-                                        output_names=["logits"],
-                                        dynamic_shapes={"clips": {0: torch.export.Dim("batch")}})
+            program = torch.onnx.export(
+                graph,
+                (example,),
+                dynamo=True,
+                verbose=False,
+                input_names=["clips"],
+                output_names=["logits"],
+                dynamic_shapes={"clips": {0: torch.export.Dim("batch")}},
+            )
         except Exception as e:  # an op ONNX has no translation for (a user's model.kind, say): say which, briefly
             first = str(e).strip().splitlines()[0][:200]
-            raise AvoidError(f"export-policy: torch's ONNX exporter cannot translate this network ({type(e).__name__}: "
-                             f"{first}); use operations ONNX supports, or --format torchscript") from e
+            raise AvoidError(
+                f"export-policy: torch's ONNX exporter cannot translate this network ({type(e).__name__}: "
+                f"{first}); use operations ONNX supports, or --format torchscript"
+            ) from e
     model = program.model_proto
-    for key, value in (("avoid.policy", json.dumps(meta, sort_keys=True)), ("class_names", ",".join(CLASS_NAMES)),
-                       ("input_layout", LAYOUT), ("normalisation", f"(clips - {meta['normalisation']['mean']}) / "
-                                                                   f"{meta['normalisation']['std']}, inside the graph")):
+    for key, value in (
+        ("avoid.policy", json.dumps(meta, sort_keys=True)),
+        ("class_names", ",".join(CLASS_NAMES)),
+        ("input_layout", LAYOUT),
+        (
+            "normalisation",
+            f"(clips - {meta['normalisation']['mean']}) / {meta['normalisation']['std']}, inside the graph",
+        ),
+    ):
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
     onnx.checker.check_model(model)

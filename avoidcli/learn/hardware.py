@@ -3,6 +3,7 @@ network's bits on this machine (``numerics``, ``machine_info``), recorded beside
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import os
@@ -31,6 +32,21 @@ def resolve_device(name: str) -> torch.device:
 
 
 _BUFFERS_KEPT = False
+
+
+@contextlib.contextmanager
+def torch_threads(threads: int | None):
+    """Run the block on ``threads`` torch CPU threads (None or 0: as it is), and put the process's
+    count back after it: a stage that needs one thread for its arithmetic (a replay must compute
+    what the flight computed) sets it for its own work, never for whoever called it."""
+    before = torch.get_num_threads()
+    if threads:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        if threads:
+            torch.set_num_threads(before)
 
 
 def keep_freed_buffers() -> bool:
@@ -81,8 +97,13 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
 # ATen's vectorised kernels) or pin MKL's code path: recorded when set, because they change results.
 ISA_PINS = ("ONEDNN_MAX_CPU_ISA", "ATEN_CPU_CAPABILITY", "MKL_CBWR")
 # the highest of these the CPU reports, in this order (from /proc/cpuinfo's flags)
-_CPU_ISAS = (("amx_bf16", "AMX"), ("avx512_bf16", "AVX512-BF16"), ("avx512f", "AVX512"), ("avx2", "AVX2"),
-             ("sse4_1", "SSE4.1"))
+_CPU_ISAS = (
+    ("amx_bf16", "AMX"),
+    ("avx512_bf16", "AVX512-BF16"),
+    ("avx512f", "AVX512"),
+    ("avx2", "AVX2"),
+    ("sse4_1", "SSE4.1"),
+)
 
 
 @functools.lru_cache(maxsize=1)
@@ -103,9 +124,11 @@ def cpu_identity() -> dict:
     flags = set(fields.get("flags", "").split())
     isa = next((name for flag, name in _CPU_ISAS if flag in flags), platform.machine() or "unknown")
     ident = " ".join(f"{k} {fields[f]}" for k, f in (("family", "cpu family"), ("model", "model")) if f in fields)
-    return {"model": fields.get("model name") or platform.processor() or platform.machine(),
-            "id": f"{fields['vendor_id']} {ident}".strip() if "vendor_id" in fields else ident or None,
-            "isa": isa}
+    return {
+        "model": fields.get("model name") or platform.processor() or platform.machine(),
+        "id": f"{fields['vendor_id']} {ident}".strip() if "vendor_id" in fields else ident or None,
+        "isa": isa,
+    }
 
 
 @functools.lru_cache(maxsize=1)
@@ -152,9 +175,16 @@ def numerics(device: str | torch.device = "cpu", precision: str | None = None) -
     # 'cpu_model', not 'cpu': torch's pickler names each tensor's storage location with the interned string
     # 'cpu', and a key that is that same object is written as a back-reference, which a loaded copy is not
     # (re-saving a loaded checkpoint must give its bytes again)
-    out.update({"cpu_model": cpu["model"], "cpu_id": cpu["id"], "cpu_isa": cpu["isa"],
-                "aten_isa": torch.backends.cpu.get_cpu_capability(), "onednn_isa": onednn_isa(),
-                "threads": torch.get_num_threads()})
+    out.update(
+        {
+            "cpu_model": cpu["model"],
+            "cpu_id": cpu["id"],
+            "cpu_isa": cpu["isa"],
+            "aten_isa": torch.backends.cpu.get_cpu_capability(),
+            "onednn_isa": onednn_isa(),
+            "threads": torch.get_num_threads(),
+        }
+    )
     pins = {k: os.environ[k] for k in ISA_PINS if os.environ.get(k)}
     if pins:
         out["pins"] = pins
@@ -171,9 +201,19 @@ def machine_info() -> dict:
     one), torch and Python."""
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
     cpu = numerics("cpu")
-    return {"cpu": cpu["cpu_model"], "cpu_id": cpu["cpu_id"], "cpu_isa": cpu["cpu_isa"], "cpu_capability": cpu["aten_isa"],
-            "onednn_isa": cpu["onednn_isa"], "threads": cpu["threads"], **({"pins": cpu["pins"]} if "pins" in cpu else {}),
-            "cores": os.cpu_count(), "gpu": gpu, "torch": torch.__version__, "python": platform.python_version()}
+    return {
+        "cpu": cpu["cpu_model"],
+        "cpu_id": cpu["cpu_id"],
+        "cpu_isa": cpu["cpu_isa"],
+        "cpu_capability": cpu["aten_isa"],
+        "onednn_isa": cpu["onednn_isa"],
+        "threads": cpu["threads"],
+        **({"pins": cpu["pins"]} if "pins" in cpu else {}),
+        "cores": os.cpu_count(),
+        "gpu": gpu,
+        "torch": torch.__version__,
+        "python": platform.python_version(),
+    }
 
 
 def kernel_key(device: str) -> dict:

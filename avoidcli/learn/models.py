@@ -36,7 +36,6 @@ from avoidcli.config import ModelConfig, from_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 from avoidcli.formats.header import read_json
-from avoidcli.learn.hardware import keep_freed_buffers
 from avoidcli.util.fileio import sha256_file, write_json
 
 
@@ -54,11 +53,18 @@ class Conv3d(nn.Conv3d):
         if self.fp32_under_autocast and torch.is_autocast_enabled(x.device.type):
             with torch.autocast(x.device.type, enabled=False):
                 return super().forward(x.float())
-        if (x.shape[0] == 1 and x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_grad_enabled()
-                and not torch.is_autocast_enabled("cpu") and self.padding_mode == "zeros"
-                and torch.backends.mkldnn.is_available()):
-            return torch.mkldnn_convolution(x, self.weight, self.bias, self.padding, self.stride, self.dilation,
-                                            self.groups)
+        if (
+            x.shape[0] == 1
+            and x.device.type == "cpu"
+            and x.dtype == torch.float32
+            and not torch.is_grad_enabled()
+            and not torch.is_autocast_enabled("cpu")
+            and self.padding_mode == "zeros"
+            and torch.backends.mkldnn.is_available()
+        ):
+            return torch.mkldnn_convolution(
+                x, self.weight, self.bias, self.padding, self.stride, self.dilation, self.groups
+            )
         return super().forward(x)
 
 
@@ -71,27 +77,39 @@ class Paper3DCNN(nn.Module):
     With ``cfg.heading_input`` the hidden layer also reads the drone's heading (radians, one
     number per clip, that of its last frame) beside the flattened features: ``forward(x, heading)``."""
 
-    def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3,
-                 depth_bins: int = 0):
+    def __init__(
+        self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3, depth_bins: int = 0
+    ):
         super().__init__()
         if clip_length < 4 or image_size[0] < 4 or image_size[1] < 4:
-            raise AvoidError(f"model: two 2x2x2 pools need clips of >= 4 frames of >= 4x4 pixels, got "
-                             f"{clip_length} x {image_size}; raise preprocess.clip_length or image_size")
+            raise AvoidError(
+                f"model: two 2x2x2 pools need clips of >= 4 frames of >= 4x4 pixels, got "
+                f"{clip_length} x {image_size}; raise preprocess.clip_length or image_size"
+            )
         c1, c2, c3, c4 = cfg.channels
         # Each pool comes before its ReLU: max and ReLU commute, values and gradients alike (ties
         # included), so the network is the paper's conv-ReLU-pool, but the ReLU and its backward pass
         # touch an eighth of the activations (a tenth off a CPU training step; benchmarks/bench_train_step.py).
         self.features = nn.Sequential(
-            Conv3d(1, c1, 3, padding=1), nn.MaxPool3d(2), nn.ReLU(inplace=True),
-            Conv3d(c1, c2, 3, padding=1), nn.MaxPool3d(2), nn.ReLU(inplace=True),
-            Conv3d(c2, c3, 3, padding=1), nn.ReLU(inplace=True),
-            Conv3d(c3, c4, 3, padding=1), nn.ReLU(inplace=True),
+            Conv3d(1, c1, 3, padding=1),
+            nn.MaxPool3d(2),
+            nn.ReLU(inplace=True),
+            Conv3d(c1, c2, 3, padding=1),
+            nn.MaxPool3d(2),
+            nn.ReLU(inplace=True),
+            Conv3d(c2, c3, 3, padding=1),
+            nn.ReLU(inplace=True),
+            Conv3d(c3, c4, 3, padding=1),
+            nn.ReLU(inplace=True),
         )
         t, h, w = clip_length // 4, image_size[0] // 4, image_size[1] // 4
         self.heading_input = cfg.heading_input
         self.head = nn.Sequential(
-            nn.Flatten(), nn.Linear(c4 * t * h * w + int(cfg.heading_input), cfg.hidden), nn.ReLU(inplace=True),
-            nn.Dropout(cfg.dropout), nn.Linear(cfg.hidden, n_classes),
+            nn.Flatten(),
+            nn.Linear(c4 * t * h * w + int(cfg.heading_input), cfg.hidden),
+            nn.ReLU(inplace=True),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(cfg.hidden, n_classes),
         )
         for m in self.modules():
             if isinstance(m, (nn.Conv3d, nn.Linear)):
@@ -137,16 +155,24 @@ def _features_2d(in_channels: int, channels) -> nn.Sequential:
     """The 3D-CNN's pattern in 2D: conv-pool-conv-pool-conv-conv, 3x3 kernels, 2x2 pools."""
     c1, c2, c3, c4 = channels
     return nn.Sequential(
-        nn.Conv2d(in_channels, c1, 3, padding=1), nn.MaxPool2d(2), nn.ReLU(inplace=True),  # pool first, as Paper3DCNN
-        nn.Conv2d(c1, c2, 3, padding=1), nn.MaxPool2d(2), nn.ReLU(inplace=True),
-        nn.Conv2d(c2, c3, 3, padding=1), nn.ReLU(inplace=True),
-        nn.Conv2d(c3, c4, 3, padding=1), nn.ReLU(inplace=True), nn.Flatten(),
+        nn.Conv2d(in_channels, c1, 3, padding=1),
+        nn.MaxPool2d(2),
+        nn.ReLU(inplace=True),  # pool first, as Paper3DCNN
+        nn.Conv2d(c1, c2, 3, padding=1),
+        nn.MaxPool2d(2),
+        nn.ReLU(inplace=True),
+        nn.Conv2d(c2, c3, 3, padding=1),
+        nn.ReLU(inplace=True),
+        nn.Conv2d(c3, c4, 3, padding=1),
+        nn.ReLU(inplace=True),
+        nn.Flatten(),
     )
 
 
 def _head(n_in: int, cfg: ModelConfig, n_classes: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(n_in, cfg.hidden), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout),
-                         nn.Linear(cfg.hidden, n_classes))
+    return nn.Sequential(
+        nn.Linear(n_in, cfg.hidden), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout), nn.Linear(cfg.hidden, n_classes)
+    )
 
 
 class FrameMLP(nn.Module):
@@ -170,8 +196,9 @@ class Frame2DCNN(nn.Module):
 
     memory_format = torch.channels_last
 
-    def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3,
-                 stacked: bool = False):
+    def __init__(
+        self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3, stacked: bool = False
+    ):
         super().__init__()
         self.stacked = stacked
         h, w = image_size[0] // 4, image_size[1] // 4
@@ -192,8 +219,9 @@ class FrameCNNGRU(nn.Module):
     def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3):
         super().__init__()
         h, w = image_size[0] // 4, image_size[1] // 4
-        self.encoder = nn.Sequential(_features_2d(1, cfg.channels), nn.Linear(cfg.channels[3] * h * w, cfg.hidden),
-                                     nn.ReLU(inplace=True))
+        self.encoder = nn.Sequential(
+            _features_2d(1, cfg.channels), nn.Linear(cfg.channels[3] * h * w, cfg.hidden), nn.ReLU(inplace=True)
+        )
         self.gru = nn.GRU(cfg.hidden, cfg.hidden, batch_first=True)
         self.head = _head(cfg.hidden, cfg, n_classes)
         _init(self, cfg)
@@ -221,8 +249,10 @@ def custom_model_class(kind: str) -> type:
     (importable where avoid runs: installed, or on PYTHONPATH) or ``path/to/file.py:Class`` (relative to
     the working directory). The interface is in docs/custom-models.md."""
     where, name = kind.rsplit(":", 1)
-    fix = ("name an importable module ('package.module:Class', on PYTHONPATH) or a file "
-           "('path/to/file.py:Class', from the working directory)")
+    fix = (
+        "name an importable module ('package.module:Class', on PYTHONPATH) or a file "
+        "('path/to/file.py:Class', from the working directory)"
+    )
     try:
         if where.endswith(".py"):
             path = Path(where)
@@ -241,8 +271,10 @@ def custom_model_class(kind: str) -> type:
         raise AvoidError(f"model.kind {kind!r}: importing {where} failed ({type(e).__name__}: {e}); {fix}") from e
     cls = getattr(module, name, None)
     if not (isinstance(cls, type) and issubclass(cls, nn.Module)):
-        raise AvoidError(f"model.kind {kind!r}: {where} has no torch.nn.Module subclass {name}; "
-                         "see docs/custom-models.md for the interface")
+        raise AvoidError(
+            f"model.kind {kind!r}: {where} has no torch.nn.Module subclass {name}; "
+            "see docs/custom-models.md for the interface"
+        )
     return cls
 
 
@@ -258,27 +290,36 @@ def model_source(kind: str) -> dict | None:
     return {"kind": kind, "file": str(file), "sha256": sha256_file(file)}
 
 
-def build_model(cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3,
-                depth_bins: int = 0) -> nn.Module:
+def build_model(
+    cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3, depth_bins: int = 0
+) -> nn.Module:
     """The model that ``cfg.kind`` names (default: the paper's 3D-CNN), with a depth head of
     ``depth_bins`` outputs where that is > 0 (the 3D-CNN only)."""
     if ":" in cfg.kind:  # a user's class, by import path
         if cfg.heading_input or depth_bins:
-            raise AvoidError(f"model.kind {cfg.kind!r}: the heading input and the depth head are built on the "
-                             "3D-CNN only; set model.heading_input=false and train.depth_weight=0")
+            raise AvoidError(
+                f"model.kind {cfg.kind!r}: the heading input and the depth head are built on the "
+                "3D-CNN only; set model.heading_input=false and train.depth_weight=0"
+            )
         model = custom_model_class(cfg.kind)(cfg, clip_length, tuple(image_size), n_classes)
         if not hasattr(model, "memory_format"):  # the layout its input comes in; the built-ins choose theirs
             model.memory_format = torch.contiguous_format
         return model
     if cfg.kind != "cnn3d" and (image_size[0] < 4 or image_size[1] < 4):
-        raise AvoidError(f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size")
+        raise AvoidError(
+            f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size"
+        )
     if cfg.heading_input and cfg.kind != "cnn3d":
-        raise AvoidError(f"model.heading_input: the heading input is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
-                         "set model.kind=cnn3d or model.heading_input=false")
+        raise AvoidError(
+            f"model.heading_input: the heading input is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
+            "set model.kind=cnn3d or model.heading_input=false"
+        )
     if depth_bins:
         if cfg.kind != "cnn3d":
-            raise AvoidError(f"train.depth_weight: the depth head is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
-                             "set model.kind=cnn3d or train.depth_weight=0")
+            raise AvoidError(
+                f"train.depth_weight: the depth head is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
+                "set model.kind=cnn3d or train.depth_weight=0"
+            )
         return Paper3DCNN(cfg, clip_length, tuple(image_size), n_classes, depth_bins)
     return MODEL_KINDS[cfg.kind](cfg, clip_length, tuple(image_size), n_classes)
 
@@ -292,8 +333,9 @@ def model_from_checkpoint(ck: dict) -> nn.Module:
     """The checkpoint's network with its weights, in eval mode (a depth head, where trained, comes back too)."""
     mcfg = from_dict(ModelConfig, ck["model_config"], "checkpoint model_config")
     data = ck["data"]
-    model = build_model(mcfg, data["clip_length"], tuple(data["image_size"]), len(data["class_names"]),
-                        int(data.get("depth_bins", 0)))
+    model = build_model(
+        mcfg, data["clip_length"], tuple(data["image_size"]), len(data["class_names"]), int(data.get("depth_bins", 0))
+    )
     model.load_state_dict(ck["model_state"])
     model.eval()
     return model
@@ -306,14 +348,12 @@ class NetworkPolicy:
     as in training, and returns the argmax command of each (B,).
     """
 
-    def __init__(self, checkpoint_path, device: str = "cpu", threads: int | None = None):
-        if threads:
-            torch.set_num_threads(threads)
+    def __init__(self, checkpoint_path, device: str = "cpu"):
+        # Nothing process-wide is set here (torch's threads, malloc): a library user keeps their
+        # settings; avoid's stages choose theirs (hardware.torch_threads, keep_freed_buffers).
         self.path = str(checkpoint_path)
         ck = load_checkpoint(checkpoint_path)
         self.device = torch.device(device)
-        if self.device.type == "cpu":
-            keep_freed_buffers()  # each decision's activations reuse the last one's pages
         # Channels-last 3D: oneDNN's fastest convolution layout on CPU, about 1.8x at the
         # batch sizes of lockstep evaluation and the same at batch 1 (benchmarks/bench_eval.py).
         model = model_from_checkpoint(ck)
@@ -337,8 +377,10 @@ class NetworkPolicy:
         if not self.heading_input:
             return self.model(x)
         if heading_rad is None:
-            raise AvoidError(f"{self.path}: this network reads the drone's heading (model.heading_input); "
-                             "this caller gives clips alone")
+            raise AvoidError(
+                f"{self.path}: this network reads the drone's heading (model.heading_input); "
+                "this caller gives clips alone"
+            )
         return self.model(x, torch.as_tensor(np.asarray(heading_rad, np.float32), device=self.device))
 
     def act(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> np.ndarray:
@@ -364,28 +406,36 @@ class EnsemblePolicy:
     Every member must see the same clips (clip length and image size); each member's bytes are
     checked against the sha256 listed."""
 
-    def __init__(self, ensemble_path, device: str = "cpu", threads: int | None = None):
+    def __init__(self, ensemble_path, device: str = "cpu"):
         path = Path(ensemble_path)
         spec = read_json(path, ENSEMBLE_FORMAT, ENSEMBLE_VERSION, "write it again with 'avoid ensemble'")
         members = spec.get("members")
         if not isinstance(members, list) or len(members) < 2:
-            raise AvoidError(f"{path}: field 'members' must list at least two checkpoints; write it with 'avoid ensemble'")
+            raise AvoidError(
+                f"{path}: field 'members' must list at least two checkpoints; write it with 'avoid ensemble'"
+            )
         self.members = []
         for i, m in enumerate(members):
             ck = path.parent / m["path"]
             if not ck.is_file() or sha256_file(ck) != m.get("sha256"):
-                raise AvoidError(f"{path}: members[{i}] ({ck}) is missing or not the file listed (sha256); "
-                                 "write the ensemble again with 'avoid ensemble'")
-            self.members.append(NetworkPolicy(ck, device, threads))
+                raise AvoidError(
+                    f"{path}: members[{i}] ({ck}) is missing or not the file listed (sha256); "
+                    "write the ensemble again with 'avoid ensemble'"
+                )
+            self.members.append(NetworkPolicy(ck, device))
         first = self.members[0]
         for i, m in enumerate(self.members[1:], 1):
             if (m.clip_length, m.image_size) != (first.clip_length, first.image_size):
-                raise AvoidError(f"{path}: members[{i}] sees clips of {m.clip_length} x {m.image_size}, members[0] "
-                                 f"{first.clip_length} x {first.image_size}; an ensemble's members must see the same clips")
+                raise AvoidError(
+                    f"{path}: members[{i}] sees clips of {m.clip_length} x {m.image_size}, members[0] "
+                    f"{first.clip_length} x {first.image_size}; an ensemble's members must see the same clips"
+                )
         self.path, self.clip_length, self.image_size = str(path), first.clip_length, first.image_size
         self.device = first.device  # where its members run (eval shares CPU ensembles out to workers)
-        self.checkpoint = {"step": [m.checkpoint["step"] for m in self.members],
-                           "members": [m.path for m in self.members]}
+        self.checkpoint = {
+            "step": [m.checkpoint["step"] for m in self.members],
+            "members": [m.path for m in self.members],
+        }
         # the vote is its members' weights, in order
         self.weights_sha256 = hashlib.sha256("".join(m.weights_sha256 for m in self.members).encode()).hexdigest()
 
@@ -401,9 +451,14 @@ class EnsemblePolicy:
 def write_ensemble(members: list, out) -> dict:
     """An ensemble file listing ``members`` (checkpoint paths) relative to ``out``'s folder."""
     out = Path(out)
-    spec = {"format": ENSEMBLE_FORMAT, "version": ENSEMBLE_VERSION,
-            "members": [{"path": os.path.relpath(Path(m).resolve(), out.parent.resolve()), "sha256": sha256_file(m)}
-                        for m in members]}
+    spec = {
+        "format": ENSEMBLE_FORMAT,
+        "version": ENSEMBLE_VERSION,
+        "members": [
+            {"path": os.path.relpath(Path(m).resolve(), out.parent.resolve()), "sha256": sha256_file(m)}
+            for m in members
+        ],
+    }
     write_json(out, spec)
     return spec
 
@@ -435,15 +490,19 @@ class ExportedPolicy:
                 self.device = torch.device(device)
                 raw = extra["avoid.policy.json"] or None
         except ImportError as e:
-            raise AvoidError(f"{path}: flying an ONNX policy needs onnxruntime ({e}); pip install 'avoidcli[onnx]'") from e
+            raise AvoidError(
+                f"{path}: flying an ONNX policy needs onnxruntime ({e}); pip install 'avoidcli[onnx]'"
+            ) from e
         except Exception as e:  # a file the runtime cannot read: name it
             raise AvoidError(f"{path}: not a readable policy file ({type(e).__name__}); {fix}") from e
         if not raw:
             raise AvoidError(f"{path}: no avoid.policy metadata; {fix}")
         meta = json.loads(raw)
         if meta.get("format") != POLICY_FORMAT or meta.get("version") != POLICY_VERSION:
-            raise AvoidError(f"{path}: metadata is {meta.get('format')} v{meta.get('version')}, this avoid reads "
-                             f"{POLICY_FORMAT} v{POLICY_VERSION}; {fix}")
+            raise AvoidError(
+                f"{path}: metadata is {meta.get('format')} v{meta.get('version')}, this avoid reads "
+                f"{POLICY_FORMAT} v{POLICY_VERSION}; {fix}"
+            )
         self.meta = meta
         self.clip_length, self.image_size = int(meta["clip_length"]), tuple(int(v) for v in meta["image_size"])
         self.checkpoint = {"step": meta["checkpoint"]["step"], "exported_from": meta["checkpoint"]["sha256"]}
@@ -462,7 +521,8 @@ class ExportedPolicy:
 
 def load_policy(path, device: str = "cpu", threads: int | None = None):
     """A checkpoint (``.pt``) as a ``NetworkPolicy``, an ensemble file (``.json``) as an ``EnsemblePolicy``, or an
-    exported policy (``.onnx``, ``.ts``) as an ``ExportedPolicy``."""
+    exported policy (``.onnx``, ``.ts``) as an ``ExportedPolicy`` (``threads``: its own session's threads;
+    a torch network runs on the process's torch threads, which its caller sets)."""
     if str(path).endswith(EXPORTED_SUFFIXES):
         return ExportedPolicy(path, device, threads)
-    return EnsemblePolicy(path, device, threads) if str(path).endswith(".json") else NetworkPolicy(path, device, threads)
+    return EnsemblePolicy(path, device) if str(path).endswith(".json") else NetworkPolicy(path, device)

@@ -29,8 +29,6 @@ def to_model_frames(rgb: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
     return out.reshape(*rgb.shape[:-3], h, w)
 
 
-
-
 class ClipBuffer:
     """The last T model frames of a live flight, assembled exactly as ``clip_windows`` does."""
 

@@ -8,6 +8,7 @@ PyBullet camera and is what record and eval fly.
 from __future__ import annotations
 
 import atexit
+import copy
 import math
 import shutil
 import tempfile
@@ -18,15 +19,12 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from avoidcli.util.quiet import import_pybullet
-
-pb = import_pybullet()
-
-import copy
-
 from avoidcli import LEFT, RIGHT
 from avoidcli.config import SimConfig
 from avoidcli.formats.world import World, load_world
+from avoidcli.util.quiet import import_pybullet
+
+pb = import_pybullet()
 
 #: Episode outcomes, as stored in episode files and results.
 FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
@@ -113,12 +111,18 @@ class Flight:
     def info(self) -> dict[str, Any]:
         p = self.pose
         return {
-            "x_m": p.x_m, "y_m": p.y_m, "heading_deg": math.degrees(p.heading_rad),
-            "clearance_m": self.clearance_m, "min_clearance_m": self.min_clearance_m,
-            "progress_m": p.x_m - self.world.start_x_m, "step": self.steps,
-            "t_s": self.steps * self.dt, "outcome": self.outcome,
+            "x_m": p.x_m,
+            "y_m": p.y_m,
+            "heading_deg": math.degrees(p.heading_rad),
+            "clearance_m": self.clearance_m,
+            "min_clearance_m": self.min_clearance_m,
+            "progress_m": p.x_m - self.world.start_x_m,
+            "step": self.steps,
+            "t_s": self.steps * self.dt,
+            "outcome": self.outcome,
             # the field's convention (SB3, imitation, Minari): booleans beside the outcome string
-            "is_success": self.outcome == SUCCESS, "is_crash": self.outcome == CRASH,
+            "is_success": self.outcome == SUCCESS,
+            "is_crash": self.outcome == CRASH,
         }
 
 
@@ -197,8 +201,14 @@ class Renderer:
         n_panels = max(1, int(math.ceil(L / cam.panel_m)))
         self.panel_len = pl = L / n_panels
         rows = [  # (centre y, centre z, half extents, colour, bounding radius, texture) of each row of panels
-            (0.0, -t / 2, [pl / 2, W / 2 + 1, t / 2], world.ground_rgb, math.hypot(pl / 2, W / 2 + 1),
-             world.ground_texture),
+            (
+                0.0,
+                -t / 2,
+                [pl / 2, W / 2 + 1, t / 2],
+                world.ground_rgb,
+                math.hypot(pl / 2, W / 2 + 1),
+                world.ground_texture,
+            ),
             (-W / 2 - t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2, world.wall_texture),
             (W / 2 + t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2, world.wall_texture),
         ]
@@ -208,7 +218,7 @@ class Renderer:
         # so the picture is exactly that of the full row.
         # The frustum reaches far_m in depth, so along the map up to far_m / cos(half fov)
         tan_h = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2)
-        reach = cam.far_m * math.sqrt(1 + tan_h ** 2) + W + 2 * pl
+        reach = cam.far_m * math.sqrt(1 + tan_h**2) + W + 2 * pl
         self.pool = min(n_panels, int(math.ceil(reach / pl)) + 2) if cam.cull else n_panels
         self.n_panels = n_panels
         self.panel_rows = rows
@@ -221,22 +231,35 @@ class Renderer:
             self.panel_bodies.append(slots)
         self.slot_panel = np.arange(self.pool)  # which panel each slot shows now
         for x in (-t / 2, L + t / 2):
-            body(pb.GEOM_BOX, [x, 0, H / 2], world.wall_rgb, W / 2 + t, world.wall_texture,
-                 halfExtents=[t / 2, W / 2 + t, H / 2])
+            body(
+                pb.GEOM_BOX,
+                [x, 0, H / 2],
+                world.wall_rgb,
+                W / 2 + t,
+                world.wall_texture,
+                halfExtents=[t / 2, W / 2 + t, H / 2],
+            )
         for o in world.obstacles:
             pos = [o.x_m, o.y_m, o.height_m / 2]
             if o.shape == "cylinder":
                 body(pb.GEOM_CYLINDER, pos, o.rgb, o.radius_m, o.texture, radius=o.radius_m, length=o.height_m)
             else:
-                body(pb.GEOM_BOX, pos, o.rgb, o.bounding_radius_m, o.texture,
-                     halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2])
+                body(
+                    pb.GEOM_BOX,
+                    pos,
+                    o.rgb,
+                    o.bounding_radius_m,
+                    o.texture,
+                    halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2],
+                )
         # Only a world that names a light direction passes one: the default picture stays PyBullet's own
         self.light = {"lightDirection": list(world.light_direction)} if world.light_direction is not None else {}
         self.world_width = W
         self.circles = np.array(circles, dtype=np.float64)
         self.shown = np.ones(len(self.bodies), dtype=bool)
-        self.projection = pb.computeProjectionMatrixFOV(cam.fov_deg, cam.width / cam.height, cam.near_m, cam.far_m,
-                                                        physicsClientId=c)
+        self.projection = pb.computeProjectionMatrixFOV(
+            cam.fov_deg, cam.width / cam.height, cam.near_m, cam.far_m, physicsClientId=c
+        )
         self.pitch = math.radians(cam.pitch_deg)
         # tan of half the horizontal field of view, widened a little so nothing pops at the edges
         self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
@@ -268,7 +291,9 @@ class Renderer:
             xc = (i + 0.5) * self.panel_len
             for (yc, zc, *_), slots in zip(self.panel_rows, self.panel_bodies):
                 b = slots[slot]
-                pb.resetBasePositionAndOrientation(self.bodies[b], [xc, yc, zc], [0, 0, 0, 1], physicsClientId=self.client)
+                pb.resetBasePositionAndOrientation(
+                    self.bodies[b], [xc, yc, zc], [0, 0, 0, 1], physicsClientId=self.client
+                )
                 self.circles[b, 0] = xc
 
     def cull(self, pose: Pose) -> None:
@@ -284,8 +309,11 @@ class Renderer:
     def view_matrix(self, pose: Pose):
         eye = [pose.x_m, pose.y_m, self.sim.altitude_m]
         cp = math.cos(self.pitch)
-        target = [eye[0] + math.cos(pose.heading_rad) * cp, eye[1] + math.sin(pose.heading_rad) * cp,
-                  eye[2] - math.sin(self.pitch)]
+        target = [
+            eye[0] + math.cos(pose.heading_rad) * cp,
+            eye[1] + math.sin(pose.heading_rad) * cp,
+            eye[2] - math.sin(self.pitch),
+        ]
         return pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=self.client)
 
     def render(self, pose: Pose) -> np.ndarray:
@@ -293,9 +321,16 @@ class Renderer:
         cam = self.sim.camera
         if cam.cull:
             self.cull(pose)
-        _, _, rgba, depth, _ = pb.getCameraImage(cam.width, cam.height, self.view_matrix(pose), self.projection,
-                                                 renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
-                                                 physicsClientId=self.client, **self.light)
+        _, _, rgba, depth, _ = pb.getCameraImage(
+            cam.width,
+            cam.height,
+            self.view_matrix(pose),
+            self.projection,
+            renderer=pb.ER_TINY_RENDERER,
+            flags=pb.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.client,
+            **self.light,
+        )
         self.last_depth_buffer = depth  # the same draw's z-buffer: depth_scan reads it (a privileged target)
         return np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
 
@@ -306,7 +341,7 @@ class Renderer:
         cam = self.sim.camera
         z = np.asarray(self.last_depth_buffer, dtype=np.float64).reshape(cam.height, cam.width)
         mid = cam.height // 2
-        band = z[max(0, mid - 1):mid + 1]  # at the camera's height: the ground there lies >= 60 m away
+        band = z[max(0, mid - 1) : mid + 1]  # at the camera's height: the ground there lies >= 60 m away
         # PyBullet's z-buffer holds non-linear depth in [0, 1]; this is its inverse projection
         with np.errstate(divide="ignore", invalid="ignore"):
             metres = cam.far_m * cam.near_m / (cam.far_m - (cam.far_m - cam.near_m) * band)
@@ -383,17 +418,26 @@ class AvoidEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 
-    def __init__(self, world: World | str | Path | None = None, sim: SimConfig | None = None,
-                 render_mode: str | None = None, *, world_source: Callable[[int], World] | None = None,
-                 start_jitter: tuple[float, float] | None = None, channels_first: bool = False,
-                 expert: Callable[[World, SimConfig], Any] | None = None):
+    def __init__(
+        self,
+        world: World | str | Path | None = None,
+        sim: SimConfig | None = None,
+        render_mode: str | None = None,
+        *,
+        world_source: Callable[[int], World] | None = None,
+        start_jitter: tuple[float, float] | None = None,
+        channels_first: bool = False,
+        expert: Callable[[World, SimConfig], Any] | None = None,
+    ):
         # expert(world, sim) -> a pilot with act(obs, info) and flown(command): the labeller that
         # expert_command() asks (make_env gives the scripted pilot), built once per world
         # world_source(index) -> World: a world per reset (avoidcli.sim.worldgen.make_env gives gen-world's)
         if (world is None) == (world_source is None):
-            raise ValueError("AvoidEnv flies a world (a World or a world file) or draws one per reset from "
-                             "world_source, not both or neither; gym.make('avoid/Avoid-v0') with no world draws "
-                             "gen-world's")
+            raise ValueError(
+                "AvoidEnv flies a world (a World or a world file) or draws one per reset from "
+                "world_source, not both or neither; gym.make('avoid/Avoid-v0') with no world draws "
+                "gen-world's"
+            )
         if world is not None and not isinstance(world, World):
             world = load_world(world)
         self.world_source = world_source
@@ -477,8 +521,10 @@ class AvoidEnv(gym.Env):
         now. A method of the env, so that vector envs in other processes answer it (``env_method`` in
         Stable-Baselines3, ``call`` in Gymnasium) and DAgger's expert needs no reach into a sub-env."""
         if self.expert_factory is None:
-            raise RuntimeError("this env has no expert: make it with gym.make('avoid/Avoid-v0'), which gives the "
-                               "scripted pilot, or pass expert=")
+            raise RuntimeError(
+                "this env has no expert: make it with gym.make('avoid/Avoid-v0'), which gives the "
+                "scripted pilot, or pass expert="
+            )
         if self._last_info is None:
             raise RuntimeError("expert_command() before reset()")
         if self._expert is None:
@@ -497,4 +543,3 @@ class AvoidEnv(gym.Env):
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
-

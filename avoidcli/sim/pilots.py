@@ -9,11 +9,17 @@ Every pilot has ``reset()`` and ``act(obs, info) -> int`` (0 left, 1 right, 2 st
 - A recorded keystroke file is replayed by ``avoid record`` from its schedule
   (``KeyRecording.schedule``, ``avoidcli/formats/keys.py``), not by a pilot object.
 - ``StraightPilot`` always commands straight: the floor every policy is read against.
+- ``HumanlikePilot`` and ``GatedHumanlikePilot``: the scripted pilot flown as a person would
+  (late and missed corrections; taking over from a network and handing back), the stand-in
+  for a person in ``avoid fly --synthetic humanlike``.
+
+``fly_scripted`` flies a pilot that needs no camera through a world, without rendering.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -94,9 +100,13 @@ class ScriptedPilot:
             dy[:, t] = dist * np.sin(h)
         # Score every other tick: a step is speed/control_hz (0.13 m by default), and the
         # hit margin below covers the gap between two scored points.
-        keep = np.arange(self.horizon)[self.horizon - 1::-2][::-1]
+        keep = np.arange(self.horizon)[self.horizon - 1 :: -2][::-1]
         # C order: the indexing above leaves them column-major, which slows every query ~1.5x
-        return (np.ascontiguousarray(np.cumsum(dx, axis=1)[:, keep]), np.ascontiguousarray(np.cumsum(dy, axis=1)[:, keep]), h)
+        return (
+            np.ascontiguousarray(np.cumsum(dx, axis=1)[:, keep]),
+            np.ascontiguousarray(np.cumsum(dy, axis=1)[:, keep]),
+            h,
+        )
 
     def _terms(self, heading_key: float) -> tuple:
         """What the cost needs from the heading alone, cached per pilot: the rollouts'
@@ -132,11 +142,13 @@ class ScriptedPilot:
         deficit = np.maximum(cfg.safe_clearance_m - clearance, 0.0)
         half_w = self.world.width_m / 2
         off_axis = np.maximum(np.abs(py[:, -1]) / half_w - cfg.center_band, 0.0)
-        cost = (cfg.weight_clearance * (deficit ** 2).mean(axis=1)
-                + cfg.weight_center * off_axis ** 2
-                + heading_term
-                + self._turn_term
-                + self._switch_terms[self.last])
+        cost = (
+            cfg.weight_clearance * (deficit**2).mean(axis=1)
+            + cfg.weight_center * off_axis**2
+            + heading_term
+            + self._turn_term
+            + self._switch_terms[self.last]
+        )
         if any_hit.any():
             first_hit = np.where(any_hit, hit.argmax(axis=1), n_scored)
             cost = np.where(any_hit, 100.0 + 100.0 * (n_scored - first_hit) / n_scored, cost)
@@ -153,12 +165,124 @@ class ScriptedPilot:
             self.last = int(command)
 
 
-def fly_without_camera(world: World, sim: SimConfig, pilot_cfg: PilotConfig | None = None,
-                       pose: Pose | None = None) -> Flight:
-    """Fly the scripted pilot through ``world`` with no rendering; return the finished flight."""
+class HumanlikePilot:
+    """The scripted pilot as a person would fly it, for studying human data without a human:
+    it acts on what it saw ``reaction_ticks`` ago, and with chance ``miss_prob`` lets a new
+    correction pass for ``miss_ticks`` (late or missed). Seeded: the same seed, the same flight.
+    Files it writes say ``synthetic`` and are never a person's."""
+
+    def __init__(
+        self,
+        world: World,
+        sim: SimConfig,
+        pilot: PilotConfig,
+        seed: int = 0,
+        reaction_ticks: int = 4,
+        miss_prob: float = 0.05,
+        miss_ticks: int = 6,
+    ):
+        self.inner = ScriptedPilot(world, sim, pilot)
+        self.rng = np.random.default_rng(seed)
+        self.reaction_ticks, self.miss_prob, self.miss_ticks = reaction_ticks, miss_prob, miss_ticks
+        self.planned: list[int] = []
+        self.current = STRAIGHT
+        self.ignore = 0
+
+    @property
+    def description(self) -> str:
+        return (
+            f"humanlike pilot: scripted pilot with {self.reaction_ticks}-tick reaction, "
+            f"misses {self.miss_prob:g} of corrections for {self.miss_ticks} ticks"
+        )
+
+    def act(self, info: dict) -> int:
+        self.planned.append(self.inner.act(None, info))
+        wanted = self.planned[-1 - self.reaction_ticks] if len(self.planned) > self.reaction_ticks else STRAIGHT
+        if self.ignore > 0:
+            self.ignore -= 1
+        elif wanted != self.current:
+            if wanted != STRAIGHT and self.rng.random() < self.miss_prob:
+                self.ignore = self.miss_ticks  # a correction noticed late
+            else:
+                self.current = wanted
+        return self.current
+
+
+class GatedHumanlikePilot:
+    """The human-like pilot watching a network fly, gated the way a person is (HG-DAgger's expert):
+    it takes over once it notices danger, ``reaction_ticks`` after it arose, and hands back after
+    ``clear_ticks`` ticks without danger with its keys released. Danger: the network's command is
+    clearly worse than the best manoeuvre by the scripted pilot's cost (by ``margin``: a hit costs
+    >= 100), or the clearance is below ``clearance_m``. In control it flies as ``HumanlikePilot``
+    (late, sometimes missed corrections). Seeded; its files say ``synthetic``."""
+
+    def __init__(
+        self,
+        world: World,
+        sim: SimConfig,
+        pilot: PilotConfig,
+        seed: int = 0,
+        reaction_ticks: int = 4,
+        margin: float = 50.0,
+        clearance_m: float = 0.3,
+        clear_ticks: int = 15,
+    ):
+        self.hand = HumanlikePilot(world, sim, pilot, seed, reaction_ticks)
+        self.judge = ScriptedPilot(world, sim, pilot)
+        self.reaction_ticks, self.margin = reaction_ticks, margin
+        self.clearance_m, self.clear_ticks = clearance_m, clear_ticks
+        self.danger: list[bool] = []
+        self.in_control, self.clear = False, 0
+
+    @property
+    def description(self) -> str:
+        return (
+            f"humanlike pilot gating a network: takes over {self.reaction_ticks} ticks after the network's command "
+            f"costs {self.margin:g} more than the best (scripted cost) or clearance < {self.clearance_m:g} m, "
+            f"hands back after {self.clear_ticks} clear ticks; in control: {self.hand.description}"
+        )
+
+    def act(self, info: dict, network_command: int) -> tuple[bool, int]:
+        """Whether it is in control after this tick's look, and the key it holds (straight when not in control)."""
+        key = self.hand.act(info)  # what it would steer now (its lag included), watched or not
+        costs = self.judge.costs(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
+        worse = costs[self.judge.first == network_command].min() - costs.min()
+        self.danger.append(bool(worse > self.margin or info["clearance_m"] < self.clearance_m))
+        noticed = len(self.danger) > self.reaction_ticks and self.danger[-1 - self.reaction_ticks]
+        if not self.in_control:
+            self.in_control, self.clear = noticed, 0
+        else:
+            self.clear = 0 if self.danger[-1] else self.clear + 1
+            if self.clear >= self.clear_ticks and key == STRAIGHT:
+                self.in_control = False
+        return self.in_control, key if self.in_control else STRAIGHT
+
+
+@dataclass
+class ScriptedFlight:
+    """A flight without a camera, finished: the simulator's ``Flight`` (outcome, steps, clearance),
+    the command flown at each tick, and the path, the start first."""
+
+    flight: Flight
+    actions: list[int]
+    xy: list[tuple[float, float]]
+
+    @property
+    def outcome(self) -> str:
+        return self.flight.outcome
+
+
+def fly_scripted(world: World, sim: SimConfig, pilot, pose: Pose | None = None) -> ScriptedFlight:
+    """Fly ``pilot`` (any pilot that needs no camera: scripted, straight) through ``world`` from
+    ``pose`` (default: the world's start) until the flight ends; nothing is rendered. The one
+    camera-less flight: eval's baselines, crash forensics' rescues and gen-world's crossability check."""
     flight = Flight(world, sim)
-    flight.reset(pose)
-    pilot = ScriptedPilot(world, sim, pilot_cfg)
+    if pose is not None:
+        flight.reset(pose)
+    actions, xy = [], [(flight.pose.x_m, flight.pose.y_m)]
     while flight.outcome == "flying":
-        flight.step(pilot.act(None, flight.info()))
-    return flight
+        command = pilot.act(None, flight.info())
+        flight.step(command)
+        actions.append(command)
+        xy.append((flight.pose.x_m, flight.pose.y_m))
+    return ScriptedFlight(flight, actions, xy)

@@ -26,7 +26,7 @@ import numpy as np
 from avoidcli.config import ArenaConfig, Config, SimConfig, apply_overrides, from_dict, grey_range, load_config, to_dict
 from avoidcli.formats.world import KINDS, TEXTURES, Obstacle, World, WorldError, world_from_dict
 from avoidcli.sim.env import AvoidEnv
-from avoidcli.sim.pilots import ScriptedPilot, fly_without_camera
+from avoidcli.sim.pilots import ScriptedPilot, fly_scripted
 
 KIND_IDS = {"train": 1, "test": 2}
 
@@ -73,11 +73,22 @@ def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int,
     placed.sort(key=lambda o: (o.x_m, o.y_m))
     g = lambda v: (_mm(v), _mm(v), _mm(v))  # noqa: E731
     world = World(
-        name=name, kind=kind, length_m=_mm(arena.length_m), width_m=_mm(arena.width_m),
-        wall_height_m=_mm(arena.wall_height_m), ground_rgb=g(grey_range(arena.ground_grey)[0]),
+        name=name,
+        kind=kind,
+        length_m=_mm(arena.length_m),
+        width_m=_mm(arena.width_m),
+        wall_height_m=_mm(arena.wall_height_m),
+        ground_rgb=g(grey_range(arena.ground_grey)[0]),
         wall_rgb=g(grey_range(arena.wall_grey)[0]),
-        start_x_m=_mm(arena.start_x_m), start_y_m=0.0, start_heading_deg=0.0, goal_x_m=_mm(goal_x),
-        obstacles=placed, seed=seed, index=index, attempt=attempt, generator=generator_record(arena),
+        start_x_m=_mm(arena.start_x_m),
+        start_y_m=0.0,
+        start_heading_deg=0.0,
+        goal_x_m=_mm(goal_x),
+        obstacles=placed,
+        seed=seed,
+        index=index,
+        attempt=attempt,
+        generator=generator_record(arena),
         light_direction=tuple(_mm(c) for c in arena.light_direction) if arena.light_direction else None,
     )
     if look is not None:
@@ -87,8 +98,13 @@ def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int,
 
 # ArenaConfig fields added with the appearance and density draws: a world records them only when
 # they are set, so the worlds of a config without them keep their bytes (and hashes)
-_LATER_FIELDS = {"obstacle_density_max": 0.0, "texture_prob": 0.0, "wall_texture_prob": 0.0,
-                 "light_direction": None, "light_random": False}
+_LATER_FIELDS = {
+    "obstacle_density_max": 0.0,
+    "texture_prob": 0.0,
+    "wall_texture_prob": 0.0,
+    "light_direction": None,
+    "light_random": False,
+}
 
 
 def generator_record(arena: ArenaConfig) -> dict:
@@ -109,8 +125,11 @@ def draw_appearance(world: World, arena: ArenaConfig, look: np.random.Generator)
     world.ground_texture = TEXTURES[surface_kinds[1]] if surface_textured[1] else None
     azimuth, elevation = look.uniform(0, 2 * np.pi), np.radians(look.uniform(20, 80))
     if arena.light_random:
-        world.light_direction = (_mm(np.cos(azimuth) * np.cos(elevation)), _mm(np.sin(azimuth) * np.cos(elevation)),
-                                 _mm(np.sin(elevation)))
+        world.light_direction = (
+            _mm(np.cos(azimuth) * np.cos(elevation)),
+            _mm(np.sin(azimuth) * np.cos(elevation)),
+            _mm(np.sin(elevation)),
+        )
     textured = look.random(len(world.obstacles)) < arena.texture_prob
     kinds = look.integers(len(TEXTURES), size=len(world.obstacles))
     for o, t, k in zip(world.obstacles, textured, kinds):
@@ -130,18 +149,27 @@ def generate_world(cfg: Config, kind: str, name: str, seed: int, index: int) -> 
     for attempt in range(cfg.gen_world.max_attempts):
         world = place_world(arena, kind, name, seed, index, attempt)
         world_from_dict(world.to_dict(), f"gen-world: world '{name}'")  # never write a world the loader refuses
-        flight = fly_without_camera(world, cfg.sim, cfg.pilot)
+        flight = fly_scripted(world, cfg.sim, ScriptedPilot(world, cfg.sim, cfg.pilot)).flight
         if flight.outcome == "success":
             return GeneratedWorld(world, flight.steps, flight.min_clearance_m)
     raise WorldError(
         f"gen-world: world '{name}' (seed {seed}, index {index}) was not crossable in "
         f"{cfg.gen_world.max_attempts} attempts; lower gen_world.{kind}.obstacle_density or "
-        f"raise gen_world.{kind}.min_gap_m or gen_world.max_attempts")
+        f"raise gen_world.{kind}.min_gap_m or gen_world.max_attempts"
+    )
 
 
-def make_env(world: World | str | None = None, sim: SimConfig | None = None, render_mode: str | None = None, *,
-             config: Config | str | None = None, overrides: list[str] | tuple[str, ...] = (), kind: str = "test",
-             start_jitter: tuple[float, float] | None = None, channels_first: bool = False) -> AvoidEnv:
+def make_env(
+    world: World | str | None = None,
+    sim: SimConfig | None = None,
+    render_mode: str | None = None,
+    *,
+    config: Config | str | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+    kind: str = "test",
+    start_jitter: tuple[float, float] | None = None,
+    channels_first: bool = False,
+) -> AvoidEnv:
     """``avoid/Avoid-v0``'s entry point: the env of ``world``, or with none, one that draws gen-world's
     world of index ``s`` of ``kind`` on ``reset(seed=s)``, from ``config`` (a Config or a config file;
     the defaults without one) with ``overrides`` over it. The simulator is ``sim`` or the config's, and
@@ -158,12 +186,25 @@ def make_env(world: World | str | None = None, sim: SimConfig | None = None, ren
         return ScriptedPilot(w, s, recipe.pilot)
 
     if world is not None:
-        return AvoidEnv(world, sim or recipe.sim, render_mode, start_jitter=start_jitter,
-                        channels_first=channels_first, expert=expert)
+        return AvoidEnv(
+            world,
+            sim or recipe.sim,
+            render_mode,
+            start_jitter=start_jitter,
+            channels_first=channels_first,
+            expert=expert,
+        )
 
     def world_of(index: int) -> World:
         seed = recipe.gen_world.seed
         return generate_world(recipe, kind, f"{kind}_s{seed}_{index:03d}", seed, index).world
 
-    return AvoidEnv(None, sim or recipe.sim, render_mode, world_source=world_of, start_jitter=start_jitter,
-                    channels_first=channels_first, expert=expert)
+    return AvoidEnv(
+        None,
+        sim or recipe.sim,
+        render_mode,
+        world_source=world_of,
+        start_jitter=start_jitter,
+        channels_first=channels_first,
+        expert=expert,
+    )

@@ -67,15 +67,32 @@ def train_worlds(worlds, cfg: Config) -> list[Path]:
     return [Path(worlds) / f"{w.name}.yaml" for w in load_worlds(worlds, kind=kind)]
 
 
-def human_demos(cfg: Config, worlds, out: Path, episodes: int, checkpoint: str = "", noise_prob: float = 0.0,
-                person: str = "", progress: bool = True) -> tuple[dict, dict]:
+def human_demos(
+    cfg: Config,
+    worlds,
+    out: Path,
+    episodes: int,
+    checkpoint: str = "",
+    noise_prob: float = 0.0,
+    person: str = "",
+    progress: bool = True,
+) -> tuple[dict, dict]:
     """Demonstrations flown in real time: the stand-in (or ``person``) flies ``episodes`` flights
     of the train worlds, seeded by record.seed, each saved in ``out/keys/`` (with ``checkpoint`` the
     network flies and they take over; with ``noise_prob`` DART bursts), then record replays the
     files into ``out/demos/``. Returns record's summary and the flights' attention cost."""
-    flown = fly.fly_stand_in(cfg, train_worlds(worlds, cfg), out / KEYS_DIR, episodes, cfg.record.seed,
-                             checkpoint=checkpoint, noise_prob=noise_prob, person=person, progress=progress,
-                             start_jitter=(cfg.pipeline.start_jitter_y_m, cfg.pipeline.start_jitter_heading_deg))
+    flown = fly.fly_stand_in(
+        cfg,
+        train_worlds(worlds, cfg),
+        out / KEYS_DIR,
+        episodes,
+        cfg.record.seed,
+        checkpoint=checkpoint,
+        noise_prob=noise_prob,
+        person=person,
+        progress=progress,
+        start_jitter=(cfg.pipeline.start_jitter_y_m, cfg.pipeline.start_jitter_heading_deg),
+    )
     return record.run(cfg, worlds, out / DEMOS_DIR, keys_files=flown["files"], progress=progress), flown["attention"]
 
 
@@ -91,8 +108,17 @@ def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
     return c
 
 
-def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoint: str | Path, out: str | Path,
-        evaluate_rounds: bool = True, progress: bool = True, on_round=None, baseline_cache: str | Path | None = None) -> list[dict]:
+def run(
+    cfg: Config,
+    worlds: str | Path,
+    base_demos: list[str | Path],
+    checkpoint: str | Path,
+    out: str | Path,
+    evaluate_rounds: bool = True,
+    progress: bool = True,
+    on_round=None,
+    baseline_cache: str | Path | None = None,
+) -> list[dict]:
     """Run ``cfg.dagger.rounds`` rounds from ``checkpoint``; return one summary per round."""
 
     if cfg.dagger.rounds < 1:
@@ -104,8 +130,15 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
     best = None  # (score, round) of the best network so far by validation; round 0 = the starting network
     if dc.validation_worlds:
         val_worlds = out / VALIDATION_WORLDS_DIR
-        gen_world.run(cfg, val_worlds, kinds=("test",), count=dc.validation_worlds, seed=dc.validation_seed,
-                      prefix="validation", progress=False)
+        gen_world.run(
+            cfg,
+            val_worlds,
+            kinds=("test",),
+            count=dc.validation_worlds,
+            seed=dc.validation_seed,
+            prefix="validation",
+            progress=False,
+        )
         start = fly_validation(cfg, checkpoint, val_worlds, out / "dagger0" / VALIDATION_DIR, progress)
         best = (validation_score(start), 0)
     for r in range(1, cfg.dagger.rounds + 1):
@@ -114,8 +147,9 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         stages, t = {}, time.perf_counter()
         attention = None
         if dc.labeller == "human":  # the stand-in flies with the network, its takeovers the labels
-            rec, attention = human_demos(rc, worlds, d, dc.episodes, checkpoint=str(checkpoint), person=dc.person,
-                                         progress=progress)
+            rec, attention = human_demos(
+                rc, worlds, d, dc.episodes, checkpoint=str(checkpoint), person=dc.person, progress=progress
+            )
         else:
             rec = record.run(rc, worlds, d / DEMOS_DIR, progress=progress)
         demos.append(d / DEMOS_DIR)
@@ -125,23 +159,43 @@ def run(cfg: Config, worlds: str | Path, base_demos: list[str | Path], checkpoin
         tr = train.run(rc, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
         stages["train"], t = time.perf_counter() - t, time.perf_counter()
         checkpoint = d / TRAIN_DIR / CHECKPOINT
-        ev = (evaluate.run(rc, checkpoint, d / EVAL_DIR, clips_dir=d / CLIPS_DIR, progress=progress, baseline_cache=baseline_cache)
-              if evaluate_rounds else None)
+        ev = (
+            evaluate.run(
+                rc, checkpoint, d / EVAL_DIR, clips_dir=d / CLIPS_DIR, progress=progress, baseline_cache=baseline_cache
+            )
+            if evaluate_rounds
+            else None
+        )
         if evaluate_rounds:
             stages["eval"] = time.perf_counter() - t
-        res = {"round": r, "beta": rc.record.beta, "record": rec, "clips": meta, "train": tr, "eval": ev,
-               "checkpoint": str(checkpoint), "dir": str(d), "stages_s": stages,
-               **({"attention": attention} if attention is not None else {})}
+        res = {
+            "round": r,
+            "beta": rc.record.beta,
+            "record": rec,
+            "clips": meta,
+            "train": tr,
+            "eval": ev,
+            "checkpoint": str(checkpoint),
+            "dir": str(d),
+            "stages_s": stages,
+            **({"attention": attention} if attention is not None else {}),
+        }
         if best is not None and r == 1:  # the starting network's score, for the report's row of it
-            res["start_validation"] = {"success_rate": best[0][0], "mean_progress_frac": best[0][1],
-                                       "group": start["policies"]["network"]["all"]}
+            res["start_validation"] = {
+                "success_rate": best[0][0],
+                "mean_progress_frac": best[0][1],
+                "group": start["policies"]["network"]["all"],
+            }
         if best is not None:
             t = time.perf_counter()
             val = fly_validation(rc, checkpoint, val_worlds, d / VALIDATION_DIR, progress)
             stages["validation"] = time.perf_counter() - t
             score = validation_score(val)
-            res["validation"] = {"success_rate": score[0], "mean_progress_frac": score[1],
-                                 "group": val["policies"]["network"]["all"]}
+            res["validation"] = {
+                "success_rate": score[0],
+                "mean_progress_frac": score[1],
+                "group": val["policies"]["network"]["all"],
+            }
             if score >= best[0]:  # ties go to the later round: more data, the same validation score
                 best = (score, r)
             res["best_round"] = best[1]

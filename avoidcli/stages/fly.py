@@ -45,86 +45,15 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import ENDED
 from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.world import load_world
+from avoidcli.learn.hardware import torch_threads
 from avoidcli.learn.models import load_policy
-from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.sim.control import NetworkCommander, NoiseBurst
 from avoidcli.sim.env import AvoidEnv, Renderer, jittered_start, pb
-from avoidcli.sim.pilots import ScriptedPilot
+from avoidcli.sim.pilots import GatedHumanlikePilot, HumanlikePilot
 from avoidcli.util.fileio import write_text
 
 COMMAND_NAMES = {LEFT: "left", RIGHT: "right", STRAIGHT: "straight"}
 KEYMAP = {b"a": LEFT, b"h": LEFT, b"\x1b[D": LEFT, b"d": RIGHT, b"l": RIGHT, b"\x1b[C": RIGHT}
-
-
-class HumanlikePilot:
-    """The scripted pilot as a person would fly it, for studying human data without a human:
-    it acts on what it saw ``reaction_ticks`` ago, and with chance ``miss_prob`` lets a new
-    correction pass for ``miss_ticks`` (late or missed). Seeded: the same seed, the same flight.
-    Files it writes say ``synthetic`` and are never a person's."""
-
-    def __init__(self, world, cfg: Config, seed: int = 0, reaction_ticks: int = 4, miss_prob: float = 0.05,
-                 miss_ticks: int = 6):
-
-        self.inner = ScriptedPilot(world, cfg.sim, cfg.pilot)
-        self.rng = np.random.default_rng(seed)
-        self.reaction_ticks, self.miss_prob, self.miss_ticks = reaction_ticks, miss_prob, miss_ticks
-        self.planned: list[int] = []
-        self.current = STRAIGHT
-        self.ignore = 0
-
-    @property
-    def description(self) -> str:
-        return (f"humanlike pilot: scripted pilot with {self.reaction_ticks}-tick reaction, "
-                f"misses {self.miss_prob:g} of corrections for {self.miss_ticks} ticks")
-
-    def act(self, info: dict) -> int:
-        self.planned.append(self.inner.act(None, info))
-        wanted = self.planned[-1 - self.reaction_ticks] if len(self.planned) > self.reaction_ticks else STRAIGHT
-        if self.ignore > 0:
-            self.ignore -= 1
-        elif wanted != self.current:
-            if wanted != STRAIGHT and self.rng.random() < self.miss_prob:
-                self.ignore = self.miss_ticks  # a correction noticed late
-            else:
-                self.current = wanted
-        return self.current
-
-
-class GatedHumanlikePilot:
-    """The human-like pilot watching a network fly, gated the way a person is (HG-DAgger's expert):
-    it takes over once it notices danger, ``reaction_ticks`` after it arose, and hands back after
-    ``clear_ticks`` ticks without danger with its keys released. Danger: the network's command is
-    clearly worse than the best manoeuvre by the scripted pilot's cost (by ``margin``: a hit costs
-    >= 100), or the clearance is below ``clearance_m``. In control it flies as ``HumanlikePilot``
-    (late, sometimes missed corrections). Seeded; its files say ``synthetic``."""
-
-    def __init__(self, world, cfg: Config, seed: int = 0, reaction_ticks: int = 4, margin: float = 50.0,
-                 clearance_m: float = 0.3, clear_ticks: int = 15):
-        self.hand = HumanlikePilot(world, cfg, seed, reaction_ticks)
-        self.judge = ScriptedPilot(world, cfg.sim, cfg.pilot)
-        self.reaction_ticks, self.margin, self.clearance_m, self.clear_ticks = reaction_ticks, margin, clearance_m, clear_ticks
-        self.danger: list[bool] = []
-        self.in_control, self.clear = False, 0
-
-    @property
-    def description(self) -> str:
-        return (f"humanlike pilot gating a network: takes over {self.reaction_ticks} ticks after the network's command "
-                f"costs {self.margin:g} more than the best (scripted cost) or clearance < {self.clearance_m:g} m, "
-                f"hands back after {self.clear_ticks} clear ticks; in control: {self.hand.description}")
-
-    def act(self, info: dict, network_command: int) -> tuple[bool, int]:
-        """Whether it is in control after this tick's look, and the key it holds (straight when not in control)."""
-        key = self.hand.act(info)  # what it would steer now (its lag included), watched or not
-        costs = self.judge.costs(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
-        worse = costs[self.judge.first == network_command].min() - costs.min()
-        self.danger.append(bool(worse > self.margin or info["clearance_m"] < self.clearance_m))
-        noticed = len(self.danger) > self.reaction_ticks and self.danger[-1 - self.reaction_ticks]
-        if not self.in_control:
-            self.in_control, self.clear = noticed, 0
-        else:
-            self.clear = 0 if self.danger[-1] else self.clear + 1
-            if self.clear >= self.clear_ticks and key == STRAIGHT:
-                self.in_control = False
-        return self.in_control, key if self.in_control else STRAIGHT
 
 
 class FrontEnd:
@@ -271,16 +200,28 @@ class WindowFrontEnd(FrontEnd):
         self.pose = pose
         pb, c = self.pb, self.renderer.client
         self.renderer.place_panels(pose)
-        target = [pose.x_m + 2.0 * math.cos(pose.heading_rad), pose.y_m + 2.0 * math.sin(pose.heading_rad), self.sim.altitude_m]
+        target = [
+            pose.x_m + 2.0 * math.cos(pose.heading_rad),
+            pose.y_m + 2.0 * math.sin(pose.heading_rad),
+            self.sim.altitude_m,
+        ]
         pb.resetDebugVisualizerCamera(2.3, math.degrees(pose.heading_rad) - 90.0, -8.0, target, physicsClientId=c)
-        self.text_id = pb.addUserDebugText(status, [target[0], target[1], self.sim.altitude_m + 0.9], textSize=1.2,
-                                           replaceItemUniqueId=self.text_id, physicsClientId=c)
+        self.text_id = pb.addUserDebugText(
+            status,
+            [target[0], target[1], self.sim.altitude_m + 0.9],
+            textSize=1.2,
+            replaceItemUniqueId=self.text_id,
+            physicsClientId=c,
+        )
         # the drone on the map: a red marker high above it (the forward view never sees it)
         pb.resetBasePositionAndOrientation(self.marker, [pose.x_m, pose.y_m, 8.0], [0, 0, 0, 1], physicsClientId=c)
         if self.ticks % 3 == 0:
-            view = pb.computeViewMatrix([pose.x_m + 8.0, pose.y_m, 30.0], [pose.x_m + 8.0, pose.y_m, 0.0], [1, 0, 0],
-                                        physicsClientId=c)
-            pb.getCameraImage(160, 80, view, self.map_projection, renderer=pb.ER_BULLET_HARDWARE_OPENGL, physicsClientId=c)
+            view = pb.computeViewMatrix(
+                [pose.x_m + 8.0, pose.y_m, 30.0], [pose.x_m + 8.0, pose.y_m, 0.0], [1, 0, 0], physicsClientId=c
+            )
+            pb.getCameraImage(
+                160, 80, view, self.map_projection, renderer=pb.ER_BULLET_HARDWARE_OPENGL, physicsClientId=c
+            )
         self.ticks += 1
 
     def message(self, text: str) -> None:
@@ -305,7 +246,10 @@ class FlyOptions:
     handback_idle_s: float = 1.5  # with a checkpoint: control goes back to the network after this long without a key
     noise_prob: float = 0.0  # DART: chance per tick, while the person flies, that a burst of a random command starts
     noise_ticks: tuple = (3, 8)  # a burst's length in ticks, drawn in this range
-    start_jitter: tuple = (0.0, 0.0)  # (y_m, heading_deg): the start drawn this far off the world's, seeded (stand-in rounds)
+    start_jitter: tuple = (
+        0.0,
+        0.0,
+    )  # (y_m, heading_deg): the start drawn this far off the world's, seeded (stand-in rounds)
 
     def __post_init__(self) -> None:
         if self.synthetic not in (None, "humanlike"):
@@ -316,13 +260,19 @@ class FlyOptions:
             self.front_end = "none" if self.synthetic else ("window" if os.environ.get("DISPLAY") else "terminal")
         if self.front_end == "none" and not self.synthetic:
             raise AvoidError("--front-end none needs a pilot that is not a person: add --synthetic humanlike")
-        if self.front_end == "terminal" and not (os.isatty(sys.stdin.fileno()) or os.environ.get("AVOID_FLY_ANY_STDIN")):
-            raise AvoidError("avoid fly: the terminal front end needs a terminal on stdin; run it in a terminal, "
-                             "or pass --synthetic humanlike --front-end none")
+        if self.front_end == "terminal" and not (
+            os.isatty(sys.stdin.fileno()) or os.environ.get("AVOID_FLY_ANY_STDIN")
+        ):
+            raise AvoidError(
+                "avoid fly: the terminal front end needs a terminal on stdin; run it in a terminal, "
+                "or pass --synthetic humanlike --front-end none"
+            )
         if self.on_crash not in ("ask", "save"):
             raise AvoidError(f"--on-crash {self.on_crash}: unknown; choose ask (r restarts, q saves) or save")
         if self.checkpoint and not Path(self.checkpoint).is_file():
-            raise AvoidError(f"--checkpoint {self.checkpoint}: not found; pass a trained checkpoint (.pt) or ensemble (.json)")
+            raise AvoidError(
+                f"--checkpoint {self.checkpoint}: not found; pass a trained checkpoint (.pt) or ensemble (.json)"
+            )
         if not 0 <= self.noise_prob < 1 or not 1 <= self.noise_ticks[0] <= self.noise_ticks[1]:
             raise AvoidError(f"--noise {self.noise_prob}: must lie in [0, 1), with burst lengths 1 <= lo <= hi")
         if self.handback_idle_s <= 0:
@@ -331,20 +281,28 @@ class FlyOptions:
             raise AvoidError(f"--slowmo {self.slowmo}: must be > 0 (2 = half speed, 0.5 = double speed)")
 
 
-def run(cfg: Config, world_path: str | Path, out: str | Path, options: FlyOptions | None = None, log=print,
-        **option_fields) -> dict:
+def run(
+    cfg: Config, world_path: str | Path, out: str | Path, options: FlyOptions | None = None, log=print, **option_fields
+) -> dict:
     """Fly ``world_path`` once (the last attempt, after restarts) and write the keystroke file ``out``;
     ``options`` (or FlyOptions fields given by name) say how."""
     opts = options or FlyOptions(**option_fields)
     world = load_world(world_path)
     env = AvoidEnv(world, cfg.sim)
     front = opts.front_end
-    ui = TerminalFrontEnd(opts.hold_ms) if front == "terminal" else WindowFrontEnd(world, cfg.sim) if front == "window" else None
-    network = load_policy(opts.checkpoint, threads=1) if opts.checkpoint else None  # one thread: replay's arithmetic
+    ui = (
+        TerminalFrontEnd(opts.hold_ms)
+        if front == "terminal"
+        else WindowFrontEnd(world, cfg.sim)
+        if front == "window"
+        else None
+    )
+    network = load_policy(opts.checkpoint, threads=1) if opts.checkpoint else None
     try:
         if ui:
             ui.__enter__()
-        trace, pilot = _fly_attempts(env, world, cfg, opts, ui, network)
+        with torch_threads(1 if network is not None else None):  # one thread: the arithmetic replay repeats
+            trace, pilot = _fly_attempts(env, world, cfg, opts, ui, network)
     finally:
         if ui:
             ui.__exit__(None, None, None)
@@ -389,70 +347,41 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
     ``noise_prob``, bursts of a random command are flown while the person is in control (DART):
     the person's keys, reacting to them, stay the labels."""
     dt = 1.0 / cfg.sim.control_hz
-    start = None
-    if any(opts.start_jitter):  # drawn here and written to the file, so that replay starts where this did
-        start = jittered_start(world, cfg.sim, np.random.default_rng([opts.seed, 2]),
-                               (float(world.start_x_m), world.start_y_m, world.start_heading_deg), opts.start_jitter)
+    start = _jittered_start(world, cfg, opts)
     obs, info = env.reset(seed=0, options={"start": start} if start else None)
+    pilot = None
     if opts.synthetic:
-        pilot = GatedHumanlikePilot(world, cfg, opts.seed) if network is not None else HumanlikePilot(world, cfg, opts.seed)
-    else:
-        pilot = None
-    buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
-    noise_rng = np.random.default_rng([opts.seed, 1])
-    burst_left, burst_cmd = 0, STRAIGHT
-    person = network is None
-    last_key_tick = -1
+        pilot = (GatedHumanlikePilot if network is not None else HumanlikePilot)(world, cfg.sim, cfg.pilot, opts.seed)
+    commander = NetworkCommander(network) if network is not None else None
     trace = FlightTrace(start=start)
+    noise = NoiseBurst(
+        opts.noise_prob, tuple(opts.noise_ticks), np.random.default_rng([opts.seed, 1]), events=trace.noise
+    )
+    hands = Hands(person=network is None)
     if ui:
-        for n in range(opts.countdown_s, 0, -1):
-            ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   (left: a/<-, right: d/->, "
-                    f"{'n: hand back, ' if network is not None else ''}q: quit)")
-            time.sleep(1.0)
+        _countdown(ui, obs, env, world, opts, network is not None)
     t_wall = time.perf_counter()
     while True:
         tick = len(trace.flown)
-        net_cmd = None
-        if network is not None:  # the network sees every frame, flying or not
-            net_cmd = int(network.act(buffer.push(obs)[None], np.radians([info["heading_deg"]]))[0])
+        net_cmd = commander(obs, info["heading_deg"]) if commander is not None else None  # it sees every frame
         if ui:
             keys = ui.read()
             if ui.pressed(keys, "q"):
                 trace.outcome = ENDED
                 return trace, pilot
-            key = ui.command_now(keys, tick * dt)
-            if key != STRAIGHT:
-                last_key_tick = tick
-            if network is not None:
-                if not person and key != STRAIGHT:
-                    person = True
-                    trace.control.append((tick, "takeover"))
-                elif person and (ui.pressed(keys, "n") or (tick - last_key_tick) * dt >= opts.handback_idle_s):
-                    person = False
-                    trace.control.append((tick, "handback"))
-        elif network is not None:
-            in_control, key = pilot.act(info, net_cmd)
-            if in_control != person:
-                person = in_control
-                trace.control.append((tick, "takeover" if person else "handback"))
+            key = hands.person_keys(ui, keys, tick, dt, opts.handback_idle_s, network is not None, trace.control)
         else:
-            key = pilot.act(info)
-        if person and burst_left == 0 and opts.noise_prob > 0 and noise_rng.random() < opts.noise_prob:
-            burst_left = int(noise_rng.integers(opts.noise_ticks[0], opts.noise_ticks[1] + 1))
-            burst_cmd = int(noise_rng.integers(3))
-            trace.noise.append((tick, burst_cmd, burst_left))
-        cmd = burst_cmd if burst_left > 0 else (key if person else net_cmd)
-        burst_left = max(0, burst_left - 1)
+            key = hands.stand_in_keys(pilot, info, net_cmd, tick, trace.control)
+        if hands.person:
+            noise.maybe_start(tick)
+        cmd = noise.fly(key if hands.person else net_cmd)
         trace.keys.append(key)
         trace.flown.append(cmd)
-        trace.person.append(person)
+        trace.person.append(hands.person)
         trace.poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
         obs, _, terminated, truncated, info = env.step(cmd)
         if ui:
-            who = "" if network is None else f"  [{'YOU' if person else 'network'} flying; network says {COMMAND_NAMES[net_cmd]}]"
-            ui.draw(obs, env.flight.pose,
-                    f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
-                    f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m{who}")
+            _show(ui, obs, env, world, info, cmd, net_cmd, hands.person)
             t_wall += dt * opts.slowmo  # paced in wall time; the file keeps simulation time
             time.sleep(max(0.0, t_wall - time.perf_counter()))
         if terminated or truncated:
@@ -460,9 +389,79 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
             return trace, pilot
 
 
-def fly_stand_in(cfg: Config, worlds: list, out: Path, episodes: int, seed: int, checkpoint: str = "",
-                 noise_prob: float = 0.0, start_jitter: tuple = (0.0, 0.0), progress: bool = True,
-                 person: str = "") -> dict:
+@dataclass
+class Hands:
+    """Who has the sticks during a flight with a network: the person (or stand-in) or the network;
+    each change is logged as (tick, 'takeover' | 'handback')."""
+
+    person: bool
+    last_key_tick: int = -1
+
+    def person_keys(self, ui, keys, tick: int, dt: float, handback_idle_s: float, with_network: bool, log) -> int:
+        """The key a person holds this tick; steering takes over from the network, the hand-back key
+        (n) or ``handback_idle_s`` without steering gives control back."""
+        key = ui.command_now(keys, tick * dt)
+        if key != STRAIGHT:
+            self.last_key_tick = tick
+        if with_network:
+            if not self.person and key != STRAIGHT:
+                self.person = True
+                log.append((tick, "takeover"))
+            elif self.person and (ui.pressed(keys, "n") or (tick - self.last_key_tick) * dt >= handback_idle_s):
+                self.person = False
+                log.append((tick, "handback"))
+        return key
+
+    def stand_in_keys(self, pilot, info: dict, net_cmd: int | None, tick: int, log) -> int:
+        """The stand-in's key this tick; watching a network, it decides itself when to take over."""
+        if net_cmd is None:
+            return pilot.act(info)
+        in_control, key = pilot.act(info, net_cmd)
+        if in_control != self.person:
+            self.person = in_control
+            log.append((tick, "takeover" if in_control else "handback"))
+        return key
+
+
+def _jittered_start(world, cfg: Config, opts: FlyOptions):
+    """The start drawn off the world's (``start_jitter``), or None: drawn here and written to the file,
+    so that replay starts where this flight did."""
+    if not any(opts.start_jitter):
+        return None
+    start = (float(world.start_x_m), world.start_y_m, world.start_heading_deg)
+    return jittered_start(world, cfg.sim, np.random.default_rng([opts.seed, 2]), start, opts.start_jitter)
+
+
+def _countdown(ui, obs, env, world, opts: FlyOptions, with_network: bool) -> None:
+    keys = f"(left: a/<-, right: d/->, {'n: hand back, ' if with_network else ''}q: quit)"
+    for n in range(opts.countdown_s, 0, -1):
+        ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   {keys}")
+        time.sleep(1.0)
+
+
+def _show(ui, obs, env, world, info: dict, cmd: int, net_cmd: int | None, person: bool) -> None:
+    who = (
+        "" if net_cmd is None else f"  [{'YOU' if person else 'network'} flying; network says {COMMAND_NAMES[net_cmd]}]"
+    )
+    status = (
+        f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
+        f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m{who}"
+    )
+    ui.draw(obs, env.flight.pose, status)
+
+
+def fly_stand_in(
+    cfg: Config,
+    worlds: list,
+    out: Path,
+    episodes: int,
+    seed: int,
+    checkpoint: str = "",
+    noise_prob: float = 0.0,
+    start_jitter: tuple = (0.0, 0.0),
+    progress: bool = True,
+    person: str = "",
+) -> dict:
     """A round of the person's stand-in (or, with ``person``, of that person at the keyboard, in
     the front end ``avoid fly`` opens): ``episodes`` flights, flight ``i`` of world ``i mod
     len(worlds)`` seeded ``[seed, i]``, each written as a keystroke file in ``out``; with
@@ -476,10 +475,16 @@ def fly_stand_in(cfg: Config, worlds: list, out: Path, episodes: int, seed: int,
     for i in tqdm(range(episodes), desc="stand-in flights", unit="flight", disable=not progress or bool(person)):
         world = Path(worlds[i % len(worlds)])
         path = out / f"flight_{i:05d}_{world.stem}.keys"
-        opts = FlyOptions(front_end="auto" if person else "none", synthetic=None if person else "humanlike",
-                          seed=int(np.random.default_rng([seed, i]).integers(2**31)), checkpoint=str(checkpoint),
-                          noise_prob=noise_prob, start_jitter=tuple(start_jitter),
-                          pilot_name=person or "synthetic-humanlike", on_crash="save")
+        opts = FlyOptions(
+            front_end="auto" if person else "none",
+            synthetic=None if person else "humanlike",
+            seed=int(np.random.default_rng([seed, i]).integers(2**31)),
+            checkpoint=str(checkpoint),
+            noise_prob=noise_prob,
+            start_jitter=tuple(start_jitter),
+            pilot_name=person or "synthetic-humanlike",
+            on_crash="save",
+        )
         r = run(cfg, world, path, opts)
         files.append(str(path))
         cost["flights"] += 1
@@ -513,12 +518,29 @@ def _write_keys(out, cfg: Config, world, opts: FlyOptions, trace: FlightTrace, p
     rec.control = tuple((_tick_time(t, rate), kind) for t, kind in trace.control)
     rec.noise = tuple((_tick_time(t, rate), c, n) for t, c, n in trace.noise)
     takeovers = sum(kind == "takeover" for _, kind in trace.control)
-    note = (f"Flown with 'avoid fly' ({'synthetic: ' + rec.synthetic if synthetic else 'a person at the keyboard'}), "
-            f"outcome {trace.outcome} after {len(trace.poses)} ticks"
-            + (f"; the network flew, {takeovers} takeovers, {trace.person_ticks} ticks in the person's hands"
-               if network is not None else "") + (f"; {len(trace.noise)} noise bursts" if trace.noise else "") + ".")
+    note = (
+        f"Flown with 'avoid fly' ({'synthetic: ' + rec.synthetic if synthetic else 'a person at the keyboard'}), "
+        f"outcome {trace.outcome} after {len(trace.poses)} ticks"
+        + (
+            f"; the network flew, {takeovers} takeovers, {trace.person_ticks} ticks in the person's hands"
+            if network is not None
+            else ""
+        )
+        + (f"; {len(trace.noise)} noise bursts" if trace.noise else "")
+        + "."
+    )
     write_text(out, rec.to_text(note))
-    return {"out": str(out), "world": world.name, "ticks": len(trace.poses), "outcome": trace.outcome,
-            "events": len(rec.events), "pilot": rec.pilot, "synthetic": rec.synthetic, "fingerprint": rec.fingerprint,
-            "takeovers": takeovers, "person_ticks": trace.person_ticks, "key_ticks": int(np.count_nonzero(
-                np.array(trace.keys) != STRAIGHT)), "noise_bursts": len(trace.noise)}
+    return {
+        "out": str(out),
+        "world": world.name,
+        "ticks": len(trace.poses),
+        "outcome": trace.outcome,
+        "events": len(rec.events),
+        "pilot": rec.pilot,
+        "synthetic": rec.synthetic,
+        "fingerprint": rec.fingerprint,
+        "takeovers": takeovers,
+        "person_ticks": trace.person_ticks,
+        "key_ticks": int(np.count_nonzero(np.array(trace.keys) != STRAIGHT)),
+        "noise_bursts": len(trace.noise),
+    }

@@ -31,7 +31,6 @@ Files, written by eval into ``<out>/crashes/``::
 from __future__ import annotations
 
 import math
-from typing import Protocol
 
 import cv2
 import numpy as np
@@ -39,25 +38,15 @@ import numpy as np
 from avoidcli import STRAIGHT
 from avoidcli.config import Config
 from avoidcli.formats.world import World
-from avoidcli.sim.env import SUCCESS, Flight, Pose
-from avoidcli.sim.pilots import ScriptedPilot
+from avoidcli.sim.env import SUCCESS, Pose
+from avoidcli.sim.lockstep import FRAMES_KEPT, FlightRecord
+from avoidcli.sim.pilots import ScriptedPilot, fly_scripted
 from avoidcli.util.plots import draw_trajectory, topdown
-
-
-class FlightRecord(Protocol):
-    """What forensics reads of a flight (eval's FlightRecord has it): eval imports this module,
-    so the type is described here rather than imported back."""
-
-    world: World
-    poses: list  # (x_m, y_m, heading_deg) per tick, poses[0] the start
-    actions: list  # the command of each tick
-    views: object  # the network's last frames, oldest first (a deque of (h, w) uint8)
-    xy: list  # (x_m, y_m) per tick
 
 CRASHES_FORMAT = "avoid.crashes"
 CRASHES_VERSION = 1
 KS = (5, 10, 20)  # ticks before the crash the teacher is put in charge
-FRAMES = 20  # frames kept before each crash
+FRAMES = FRAMES_KEPT  # frames kept before each crash (the lockstep flight keeps them)
 LETTERS = {0: "L", 1: "R", 2: "S"}
 
 
@@ -102,14 +91,9 @@ def teacher_from(world: World, cfg: Config, last: int) -> ScriptedPilot:
 
 def rescue_flight(world: World, cfg: Config, pose: tuple[float, float, float], last: int) -> tuple[bool, np.ndarray]:
     """The scripted pilot flying on from ``pose`` (its last command ``last``): crossed?, path."""
-    flight = Flight(world, cfg.sim)
-    flight.reset(Pose(pose[0], pose[1], math.radians(pose[2])))
-    pilot = teacher_from(world, cfg, last)
-    xy = [(flight.pose.x_m, flight.pose.y_m)]
-    while flight.outcome == "flying":
-        flight.step(pilot.act(None, flight.info()))
-        xy.append((flight.pose.x_m, flight.pose.y_m))
-    return flight.outcome == SUCCESS, np.array(xy)
+    start = Pose(pose[0], pose[1], math.radians(pose[2]))
+    flown = fly_scripted(world, cfg.sim, teacher_from(world, cfg, last), start)
+    return flown.outcome == SUCCESS, np.array(flown.xy)
 
 
 def analyse(rec: FlightRecord, cfg: Config) -> tuple[dict, dict]:
@@ -134,27 +118,41 @@ def analyse(rec: FlightRecord, cfg: Config) -> tuple[dict, dict]:
         avoidable[str(k)] = ok
         rescues[k] = xy
     commands = [int(a) for a in actions[first:crash_t]]
-    entry = {"world": world.name, "world_sha256": world.sha256, "steps": crash_t,
-             "crash_xy": [round(poses[crash_t][0], 3), round(poses[crash_t][1], 3)],
-             "hit": {"kind": kind, "index": index}, "out_of_view": not any(in_view), "in_view": in_view,
-             "avoidable": avoidable, "commands": commands, "teacher": teacher,
-             "disagreements": int(sum(a != b for a, b in zip(commands, teacher)))}
+    entry = {
+        "world": world.name,
+        "world_sha256": world.sha256,
+        "steps": crash_t,
+        "crash_xy": [round(poses[crash_t][0], 3), round(poses[crash_t][1], 3)],
+        "hit": {"kind": kind, "index": index},
+        "out_of_view": not any(in_view),
+        "in_view": in_view,
+        "avoidable": avoidable,
+        "commands": commands,
+        "teacher": teacher,
+        "disagreements": int(sum(a != b for a, b in zip(commands, teacher))),
+    }
     return entry, rescues
 
 
 def share_summary(entries: list[dict]) -> dict:
     """Over crashes: how many, the share avoidable at each k (over crashes with k ticks of
     history), the share with the obstacle out of view, and the mean teacher disagreement."""
-    out = {"crashes": len(entries), "avoidable_share": {}, "out_of_view_share": None,
-           "wall_share": None, "mean_disagreement_share": None}
+    out = {
+        "crashes": len(entries),
+        "avoidable_share": {},
+        "out_of_view_share": None,
+        "wall_share": None,
+        "mean_disagreement_share": None,
+    }
     for k in KS:
         known = [e["avoidable"][str(k)] for e in entries if e["avoidable"][str(k)] is not None]
         out["avoidable_share"][str(k)] = sum(known) / len(known) if known else None
     if entries:
         out["out_of_view_share"] = sum(e["out_of_view"] for e in entries) / len(entries)
         out["wall_share"] = sum(e["hit"]["kind"] == "wall" for e in entries) / len(entries)
-        out["mean_disagreement_share"] = float(np.mean([e["disagreements"] / max(len(e["commands"]), 1)
-                                                        for e in entries]))
+        out["mean_disagreement_share"] = float(
+            np.mean([e["disagreements"] / max(len(e["commands"]), 1) for e in entries])
+        )
     return out
 
 
@@ -165,19 +163,28 @@ def picture(rec: FlightRecord, entry: dict, rescues: dict, shown: int = 8) -> np
     scale = 3
     tiles = []
     for view, a, b, v in zip(views, cmds, teach, seen):
-        tile = cv2.cvtColor(cv2.resize(view, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST),
-                            cv2.COLOR_GRAY2BGR)
+        tile = cv2.cvtColor(
+            cv2.resize(view, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST), cv2.COLOR_GRAY2BGR
+        )
         pad = np.full((tile.shape[0] + 40, tile.shape[1] + 4, 3), 255, np.uint8)
-        pad[20:20 + tile.shape[0], 2:2 + tile.shape[1]] = tile
+        pad[20 : 20 + tile.shape[0], 2 : 2 + tile.shape[1]] = tile
         colour = (0, 0, 0) if a == b else (0, 0, 230)
         cv2.putText(pad, f"net {LETTERS[a]}", (4, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1, cv2.LINE_AA)
-        cv2.putText(pad, f"tch {LETTERS[b]}{'' if v else ' (unseen)'}", (4, pad.shape[0] - 6),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.35, colour, 1, cv2.LINE_AA)
+        cv2.putText(
+            pad,
+            f"tch {LETTERS[b]}{'' if v else ' (unseen)'}",
+            (4, pad.shape[0] - 6),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.35,
+            colour,
+            1,
+            cv2.LINE_AA,
+        )
         tiles.append(pad)
     strip = np.concatenate(tiles, axis=1) if tiles else np.full((60, 60, 3), 255, np.uint8)
     world = rec.world
     full, to_px = topdown(world, px_per_m=12.0)
-    for k, xy in sorted(rescues.items()):
+    for _k, xy in sorted(rescues.items()):
         draw_trajectory(full, to_px, xy, (40, 160, 40))
     draw_trajectory(full, to_px, np.array(rec.xy), (200, 80, 20), crashed=True)
     cx, _ = to_px(entry["crash_xy"][0], 0.0)
@@ -185,11 +192,19 @@ def picture(rec: FlightRecord, entry: dict, rescues: dict, shown: int = 8) -> np
     crop = full[:, lo:hi]
     h = max(strip.shape[0], crop.shape[0]) + 22
     canvas = np.full((h, strip.shape[1] + crop.shape[1] + 10, 3), 255, np.uint8)
-    canvas[22:22 + strip.shape[0], :strip.shape[1]] = strip
-    canvas[22:22 + crop.shape[0], strip.shape[1] + 10:] = crop
+    canvas[22 : 22 + strip.shape[0], : strip.shape[1]] = strip
+    canvas[22 : 22 + crop.shape[0], strip.shape[1] + 10 :] = crop
     avoid = ", ".join(f"k={k}: {'yes' if v else 'no' if v is not None else '-'}" for k, v in entry["avoidable"].items())
     hit = "wall" if entry["hit"]["kind"] == "wall" else f"obstacle {entry['hit']['index']}"
-    cv2.putText(canvas, f"{world.name}: crash at tick {entry['steps']} into {hit}"
-                f"{' (never in view)' if entry['out_of_view'] else ''}; teacher from k ticks before crosses: {avoid}",
-                (4, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(
+        canvas,
+        f"{world.name}: crash at tick {entry['steps']} into {hit}"
+        f"{' (never in view)' if entry['out_of_view'] else ''}; teacher from k ticks before crosses: {avoid}",
+        (4, 15),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.42,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
     return canvas

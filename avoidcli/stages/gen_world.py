@@ -43,15 +43,27 @@ def draw_stats(rows: list[dict]) -> dict:
     refused = sum(r["attempt"] for r in rows)
     draws = refused + len(rows)
     first_crossed = sum(r["attempt"] == 0 for r in rows)
-    return {"worlds": len(rows), "draws": draws, "refused": refused,
-            "refused_share": refused / draws if draws else 0.0,
-            "raw_draws": len(rows), "raw_crossed": first_crossed,
-            "raw_success_rate": first_crossed / len(rows) if rows else 0.0,
-            "raw_ci95": list(wilson_interval(first_crossed, len(rows)))}
+    return {
+        "worlds": len(rows),
+        "draws": draws,
+        "refused": refused,
+        "refused_share": refused / draws if draws else 0.0,
+        "raw_draws": len(rows),
+        "raw_crossed": first_crossed,
+        "raw_success_rate": first_crossed / len(rows) if rows else 0.0,
+        "raw_ci95": list(wilson_interval(first_crossed, len(rows))),
+    }
 
 
-def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int | None = None,
-        seed: int | None = None, prefix: str | None = None, progress: bool = True) -> list[dict]:
+def run(
+    cfg: Config,
+    out: str | Path,
+    kinds: tuple[str, ...] = KINDS,
+    count: int | None = None,
+    seed: int | None = None,
+    prefix: str | None = None,
+    progress: bool = True,
+) -> list[dict]:
     """Generate worlds into ``out``; return one summary row per world."""
     from tqdm import tqdm  # only long loops show progress
 
@@ -73,25 +85,48 @@ def run(cfg: Config, out: str | Path, kinds: tuple[str, ...] = KINDS, count: int
             text = manifest_path.read_text()
             old = loads_json(text, manifest_path)
             if isinstance(old, dict) and old.get("format") == WORLDS_MANIFEST_FORMAT:
-                check_header(old, WORLDS_MANIFEST_FORMAT, WORLDS_MANIFEST_VERSION, manifest_path,
-                             "delete it or write the worlds into another folder")
+                check_header(
+                    old,
+                    WORLDS_MANIFEST_FORMAT,
+                    WORLDS_MANIFEST_VERSION,
+                    manifest_path,
+                    "delete it or write the worlds into another folder",
+                )
                 entries = {e["name"]: e for e in old.get("worlds", [])}
         except (json.JSONDecodeError, KeyError, TypeError) as e:
-            raise AvoidError(f"{manifest_path}: not a readable worlds manifest ({failure_kind(e)}); delete it and run "
-                             "gen-world again") from e
+            raise AvoidError(
+                f"{manifest_path}: not a readable worlds manifest ({failure_kind(e)}); delete it and run "
+                "gen-world again"
+            ) from e
     rows = []
     for kind, name, i in tqdm(jobs, desc="gen-world", unit="world", disable=not progress):
         gen = generate_world(cfg, kind, name, seed, i)
         world = gen.world
         write_text(out / f"{name}.yaml", world.to_yaml())
         png = write_png(out / f"{name}.png", topdown(world)[0])
-        row = {"name": name, "kind": kind, "file": f"{name}.yaml", "sha256": world.sha256, "seed": seed,
-               "png_sha256": png,
-               "index": i, "attempt": world.attempt, "obstacles": len(world.obstacles),
-               "length_m": world.length_m, "width_m": world.width_m,
-               "check_steps": gen.check_steps, "check_min_clearance_m": round(gen.check_min_clearance_m, 3)}
+        row = {
+            "name": name,
+            "kind": kind,
+            "file": f"{name}.yaml",
+            "sha256": world.sha256,
+            "seed": seed,
+            "png_sha256": png,
+            "index": i,
+            "attempt": world.attempt,
+            "obstacles": len(world.obstacles),
+            "length_m": world.length_m,
+            "width_m": world.width_m,
+            "check_steps": gen.check_steps,
+            "check_min_clearance_m": round(gen.check_min_clearance_m, 3),
+        }
         entries[name] = row
         rows.append(row)
-    write_json(manifest_path, {"format": WORLDS_MANIFEST_FORMAT, "version": WORLDS_MANIFEST_VERSION,
-                               "worlds": [entries[k] for k in sorted(entries)]})
+    write_json(
+        manifest_path,
+        {
+            "format": WORLDS_MANIFEST_FORMAT,
+            "version": WORLDS_MANIFEST_VERSION,
+            "worlds": [entries[k] for k in sorted(entries)],
+        },
+    )
     return rows

@@ -142,8 +142,11 @@ class _Canon:
             raw = t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b""
             return {"tensor": str(t.dtype), "shape": list(t.shape), "sha256": hashlib.sha256(raw).hexdigest()}
         if isinstance(t, np.ndarray):
-            return {"array": str(t.dtype), "shape": list(t.shape),
-                    "sha256": hashlib.sha256(np.ascontiguousarray(t).tobytes()).hexdigest()}
+            return {
+                "array": str(t.dtype),
+                "shape": list(t.shape),
+                "sha256": hashlib.sha256(np.ascontiguousarray(t).tobytes()).hexdigest(),
+            }
         return repr(t)
 
 
@@ -197,8 +200,10 @@ def canonical(path: Path, run_dir: Path, hashes: dict[str, str]) -> Any:
                     out.append(c.text(line))
             return out
     except Exception as e:  # noqa: BLE001 - an unreadable artifact is itself a finding
-        raise AvoidError(f"{path}: cannot be read as {kind} ({type(e).__name__}: {str(e)[:80]}); the file is damaged: "
-                         "rerun the stage that wrote it") from e
+        raise AvoidError(
+            f"{path}: cannot be read as {kind} ({type(e).__name__}: {str(e)[:80]}); the file is damaged: "
+            "rerun the stage that wrote it"
+        ) from e
     return path.read_bytes()
 
 
@@ -216,8 +221,15 @@ def digest(path: Path, run_dir: Path, hashes: dict[str, str]) -> str:
 # ------------------------------------------------------------------- the manifest
 def artifacts(run_dir: Path) -> list[Path]:
     """Every artifact of the run, in the order it was written (modification time, then name)."""
-    files = [p for p in run_dir.rglob("*") if p.is_file() and p.name != RUN_MANIFEST
-             and not p.name.endswith(".tmp") and "__pycache__" not in p.parts and TENSORBOARD_DIR not in p.parts]
+    files = [
+        p
+        for p in run_dir.rglob("*")
+        if p.is_file()
+        and p.name != RUN_MANIFEST
+        and not p.name.endswith(".tmp")
+        and "__pycache__" not in p.parts
+        and TENSORBOARD_DIR not in p.parts
+    ]
     return sorted(files, key=lambda p: (p.stat().st_mtime_ns, str(p)))
 
 
@@ -231,10 +243,17 @@ def build(run_dir: str | Path, progress: bool = False) -> dict:
     hashes = raw_hashes(run_dir, files)
     entries = {}
     for p in tqdm(files, desc="manifest", unit="file", disable=not progress):
-        entries[str(p.relative_to(run_dir))] = {"kind": _kind(p), "sha256": digest(p, run_dir, hashes),
-                                                "bytes": p.stat().st_size}
-    return {"format": RUN_MANIFEST_FORMAT, "version": RUN_MANIFEST_VERSION,
-            "volatile_keys": {k: list(v) for k, v in VOLATILE_KEYS.items()}, "artifacts": dict(sorted(entries.items()))}
+        entries[str(p.relative_to(run_dir))] = {
+            "kind": _kind(p),
+            "sha256": digest(p, run_dir, hashes),
+            "bytes": p.stat().st_size,
+        }
+    return {
+        "format": RUN_MANIFEST_FORMAT,
+        "version": RUN_MANIFEST_VERSION,
+        "volatile_keys": {k: list(v) for k, v in VOLATILE_KEYS.items()},
+        "artifacts": dict(sorted(entries.items())),
+    }
 
 
 def run_digest(manifest: dict) -> str:
@@ -257,8 +276,12 @@ def read(path: str | Path) -> dict:
         text = path.read_text()
         m = loads_json(text, path)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise AvoidError(f"{path}: not a readable run manifest ({failure_kind(e)}); write one with 'avoid manifest RUN'") from e
-    return check_header(m, RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION, path, "write it again with this avoid ('avoid manifest RUN')")
+        raise AvoidError(
+            f"{path}: not a readable run manifest ({failure_kind(e)}); write one with 'avoid manifest RUN'"
+        ) from e
+    return check_header(
+        m, RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION, path, "write it again with this avoid ('avoid manifest RUN')"
+    )
 
 
 def _load(source: str | Path) -> tuple[dict, Path | None]:
@@ -315,8 +338,9 @@ def compare(source_a: str | Path, source_b: str | Path) -> dict:
             if dir_a and dir_b:
                 ha, hb = hashes_of(dir_a), hashes_of(dir_b)
                 try:
-                    what += ": first at " + first_inner_difference(canonical(dir_a / name, dir_a, ha),
-                                                                    canonical(dir_b / name, dir_b, hb))
+                    what += ": first at " + first_inner_difference(
+                        canonical(dir_a / name, dir_a, ha), canonical(dir_b / name, dir_b, hb)
+                    )
                 except AvoidError as e:
                     what += f": {e}"
             diffs.append({"artifact": name, "what": what})
@@ -330,7 +354,16 @@ def check(run_dir: str | Path) -> dict:
     if not path.is_file():
         raise AvoidError(f"{path}: missing; write it with 'avoid manifest {run_dir}'")
     stored, now = read(path)["artifacts"], build(run_dir)["artifacts"]
-    diffs = [{"artifact": n, "what": "missing" if n not in now else "added" if n not in stored else
-              f"{stored[n]['kind']} digest differs from the manifest"}
-             for n in sorted(set(stored) | set(now)) if stored.get(n, {}).get("sha256") != now.get(n, {}).get("sha256")]
+    diffs = [
+        {
+            "artifact": n,
+            "what": "missing"
+            if n not in now
+            else "added"
+            if n not in stored
+            else f"{stored[n]['kind']} digest differs from the manifest",
+        }
+        for n in sorted(set(stored) | set(now))
+        if stored.get(n, {}).get("sha256") != now.get(n, {}).get("sha256")
+    ]
     return {"same": not diffs, "compared": len(set(stored) & set(now)), "differences": diffs}

@@ -120,8 +120,14 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     if not labelled.all():  # takeover files: the person's ticks are the labels, the network's weigh passed_weight
         label_weight = np.where(labelled, 1.0, pp.passed_weight).astype(np.float32)
         frame_split = np.where(label_weight > 0, frame_split, 255)  # weight 0: history only, no clip ends there
-    index = {"episode_start": starts, "episode_length": lengths, "episode_split": split, "labels": labels,
-             "train_clips": all_ends[frame_split == 0], "test_clips": all_ends[frame_split == 1]}
+    index = {
+        "episode_start": starts,
+        "episode_length": lengths,
+        "episode_split": split,
+        "labels": labels,
+        "train_clips": all_ends[frame_split == 0],
+        "test_clips": all_ends[frame_split == 1],
+    }
     extra = {}  # the optional per-frame arrays of version 2, named in meta.json
     if depth is not None:
         index["depth_scan"], extra["depth_bins"] = depth, pp.depth_bins
@@ -131,15 +137,31 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
         index["label_weight"], extra["label_weights"] = label_weight, True
     save_npz(out / CLIP_INDEX, index)
     meta = {
-        "format": CLIPS_FORMAT, "version": CLIPS_VERSION_EXTRA if extra else CLIPS_VERSION, **extra,
+        "format": CLIPS_FORMAT,
+        "version": CLIPS_VERSION_EXTRA if extra else CLIPS_VERSION,
+        **extra,
         "clip_length": pp.clip_length,
-        "image_size": list(pp.image_size), "class_names": list(CLASS_NAMES), "frames": total,
+        "image_size": list(pp.image_size),
+        "class_names": list(CLASS_NAMES),
+        "frames": total,
         "counts": _split_counts(labels, frame_split, starts, lengths),
-        "excluded_crashed": len(excluded), "sources": sources, "split": pp.split,
-        "label_lag_ticks": lag_ticks, "pilots": _pilot_balance(kept, starts, lengths, labels),
-        "episodes": [{"source": e["source"], "file": e["file"], "world": e["world"], "outcome": e["outcome"],
-                      "split": ("train", "test", "both")[sp], "start": int(s), "length": int(n)}
-                     for e, sp, s, n in zip(kept, split, starts, lengths)],
+        "excluded_crashed": len(excluded),
+        "sources": sources,
+        "split": pp.split,
+        "label_lag_ticks": lag_ticks,
+        "pilots": _pilot_balance(kept, starts, lengths, labels),
+        "episodes": [
+            {
+                "source": e["source"],
+                "file": e["file"],
+                "world": e["world"],
+                "outcome": e["outcome"],
+                "split": ("train", "test", "both")[sp],
+                "start": int(s),
+                "length": int(n),
+            }
+            for e, sp, s, n in zip(kept, split, starts, lengths)
+        ],
         "config": to_dict(pp),
     }
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
@@ -167,18 +189,23 @@ def _usable_episodes(episodes: list[dict], pp, demo_dirs) -> tuple[list[dict], l
 
     A crashed demonstration is the labeller's own failure: left out by default. When noise or
     a network flew (relabelled), the crash is theirs and the labels are the corrections we want."""
+
     def crashed_demo(e: dict) -> bool:
         return e["outcome"] == "crash" and not e.get("relabelled", False) and not pp.include_crashed
 
     excluded = [e for e in episodes if crashed_demo(e)]
     kept = [e for e in episodes if not crashed_demo(e) and e["length"] > 0]
     if not kept:
-        raise AvoidError(f"preprocess: no usable episodes in {', '.join(map(str, demo_dirs))} "
-                         f"({len(excluded)} crashed); record more, or set preprocess.include_crashed=true")
+        raise AvoidError(
+            f"preprocess: no usable episodes in {', '.join(map(str, demo_dirs))} "
+            f"({len(excluded)} crashed); record more, or set preprocess.include_crashed=true"
+        )
     longest = max(e["length"] for e in kept)
     if pp.clip_length > longest:
-        raise AvoidError(f"preprocess.clip_length={pp.clip_length} frames is longer than every episode in "
-                         f"{', '.join(map(str, demo_dirs))} (the longest has {longest}); lower preprocess.clip_length")
+        raise AvoidError(
+            f"preprocess.clip_length={pp.clip_length} frames is longer than every episode in "
+            f"{', '.join(map(str, demo_dirs))} (the longest has {longest}); lower preprocess.clip_length"
+        )
     return kept, excluded
 
 
@@ -189,8 +216,9 @@ def pool_depth_scan(scan_m: np.ndarray, bins: int) -> np.ndarray:
     return np.stack([part.min(axis=1) for part in np.array_split(scan_m, bins, axis=1)], axis=1).astype(np.float16)
 
 
-def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: int,
-                  progress: bool) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+def _write_frames(
+    out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: int, progress: bool
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """frames.npy, every kept frame once as the network sees it, written through a memory map; the
     labels; the depth scans (preprocess.depth_bins) and the headings (preprocess.heading), or None."""
     from tqdm import tqdm  # only long loops show progress
@@ -212,27 +240,35 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: i
             # file is refused by name before a byte of it reaches the clips
             ep = load_episode(Path(e["source"]) / e["file"], e.get("sha256"), Path(e["source"]) / MANIFEST)
             if len(ep["labels"]) != n:
-                raise AvoidError(f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; record again")
-            frames[s:s + n] = to_model_frames(ep["frames"], (h, w))
-            labels[s:s + n] = shift_labels(ep["labels"], lag_ticks)
+                raise AvoidError(
+                    f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; record again"
+                )
+            frames[s : s + n] = to_model_frames(ep["frames"], (h, w))
+            labels[s : s + n] = shift_labels(ep["labels"], lag_ticks)
             if depth is not None:
                 if "depth_scan_m" not in ep:
-                    raise AvoidError(f"{Path(e['source']) / e['file']}: has no depth scan (an avoid.episode v1 file); "
-                                     "record it again with this avoid, or set preprocess.depth_bins=0")
+                    raise AvoidError(
+                        f"{Path(e['source']) / e['file']}: has no depth scan (an avoid.episode v1 file); "
+                        "record it again with this avoid, or set preprocess.depth_bins=0"
+                    )
                 if ep["depth_scan_m"].shape[1] < pp.depth_bins:
-                    raise AvoidError(f"{Path(e['source']) / e['file']}: its depth scan has {ep['depth_scan_m'].shape[1]} "
-                                     f"columns, fewer than preprocess.depth_bins={pp.depth_bins}; lower depth_bins")
-                depth[s:s + n] = pool_depth_scan(ep["depth_scan_m"], pp.depth_bins)
+                    raise AvoidError(
+                        f"{Path(e['source']) / e['file']}: its depth scan has {ep['depth_scan_m'].shape[1]} "
+                        f"columns, fewer than preprocess.depth_bins={pp.depth_bins}; lower depth_bins"
+                    )
+                depth[s : s + n] = pool_depth_scan(ep["depth_scan_m"], pp.depth_bins)
             if heading is not None:
-                heading[s:s + n] = ep["poses"][:, 2]
+                heading[s : s + n] = ep["poses"][:, 2]
             if "labelled" in ep:  # shifted with the labels: frame t is labelled where tick t + lag was
-                labelled[s:s + n] = shift_labels(ep["labelled"], lag_ticks)
+                labelled[s : s + n] = shift_labels(ep["labelled"], lag_ticks)
 
         # Threads overlap reading one episode with converting another (numpy and OpenCV
         # release the GIL); each writes its own slice, so the result does not depend on order.
         jobs = list(zip(kept, starts, lengths))
         with ThreadPoolExecutor(max_workers=2) as pool:
-            for _ in tqdm(pool.map(convert, jobs), total=len(jobs), desc="preprocess", unit="episode", disable=not progress):
+            for _ in tqdm(
+                pool.map(convert, jobs), total=len(jobs), desc="preprocess", unit="episode", disable=not progress
+            ):
                 pass
         frames.flush()
         frames = None  # release the memory map before the file is renamed
@@ -249,7 +285,7 @@ def _pilot_balance(kept: list[dict], starts, lengths, labels: np.ndarray) -> dic
         row["episodes"] += 1
         row["frames"] += int(n)
         for i, c in enumerate(CLASS_NAMES):
-            row[c] += int((labels[s0:s0 + n] == i).sum())
+            row[c] += int((labels[s0 : s0 + n] == i).sum())
     return pilots
 
 
@@ -257,7 +293,10 @@ def _split_counts(labels: np.ndarray, frame_split: np.ndarray, starts, lengths) 
     counts = {}
     for name, code in (("train", 0), ("test", 1)):
         lab = labels[frame_split == code]
-        in_split = [(frame_split[s:s + n] == code).any() for s, n in zip(starts, lengths)]
-        counts[name] = {"episodes": int(np.sum(in_split)), "clips": int(len(lab)),
-                        **{c: int((lab == i).sum()) for i, c in enumerate(CLASS_NAMES)}}
+        in_split = [(frame_split[s : s + n] == code).any() for s, n in zip(starts, lengths)]
+        counts[name] = {
+            "episodes": int(np.sum(in_split)),
+            "clips": int(len(lab)),
+            **{c: int((lab == i).sum()) for i, c in enumerate(CLASS_NAMES)},
+        }
     return counts

@@ -52,7 +52,6 @@ from pathlib import Path
 
 import numpy as np
 
-from avoidcli import STRAIGHT
 from avoidcli.config import Config, dump_config, from_dict, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
@@ -67,8 +66,9 @@ from avoidcli.formats.episode import (
 from avoidcli.formats.keys import expand_keys_sources, load_keys, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.shards import collect
 from avoidcli.formats.world import load_world, load_worlds
+from avoidcli.learn.hardware import keep_freed_buffers, torch_threads
 from avoidcli.learn.models import load_policy
-from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.sim.control import NetworkCommander, NoiseBurst
 from avoidcli.sim.env import AvoidEnv
 from avoidcli.sim.pilots import ScriptedPilot
 from avoidcli.util.fileio import (
@@ -116,7 +116,6 @@ def _weights_of(checkpoint: str) -> str:
     st = Path(checkpoint).stat()
     key = (str(checkpoint), st.st_mtime_ns, st.st_size)
     if key not in _WEIGHTS:
-
         _WEIGHTS[key] = weights_digest(load_checkpoint(checkpoint)["model_state"])
     return _WEIGHTS[key]
 
@@ -131,9 +130,9 @@ def _network(checkpoint: str):
     if checkpoint not in _NETWORKS:
         import torch  # torch takes a second to import; modules that only sometimes need it keep it here
 
-
         if mp.current_process().name != "MainProcess":
-            torch.set_num_threads(1)  # workers share the cores: one thread each
+            torch.set_num_threads(1)  # workers share the cores: one thread each (a worker process is ours)
+        keep_freed_buffers()  # each decision's activations reuse the last one's pages
         _NETWORKS.clear()
         _NETWORKS[checkpoint] = load_policy(checkpoint)
     return _NETWORKS[checkpoint]
@@ -157,13 +156,18 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
         pilot.reset()
         trace, outcome, info = _fly(env, obs, info, pilot, network, cfg.record, rng)
     if keys is not None and keys.fingerprint:
-        got = trajectory_fingerprint(np.array(trace["poses"], np.float32), outcome,
-                                     np.array(trace["controller"], np.uint8) if keys.checkpoint_sha256 else None)
+        got = trajectory_fingerprint(
+            np.array(trace["poses"], np.float32),
+            outcome,
+            np.array(trace["controller"], np.uint8) if keys.checkpoint_sha256 else None,
+        )
         if got != keys.fingerprint:
-            raise AvoidError(f"{spec.keys_file}: the replay does not reproduce the recorded flight ({len(trace['poses'])} "
-                             f"ticks, fingerprint {got[:12]}...; recorded: {keys.fingerprint_ticks} ticks, "
-                             f"{keys.fingerprint[:12]}...); the file was edited, or the world, the simulator or the "
-                             "network changed since it was flown: fly it again")
+            raise AvoidError(
+                f"{spec.keys_file}: the replay does not reproduce the recorded flight ({len(trace['poses'])} "
+                f"ticks, fingerprint {got[:12]}...; recorded: {keys.fingerprint_ticks} ticks, "
+                f"{keys.fingerprint[:12]}...); the file was edited, or the world, the simulator or the "
+                "network changed since it was flown: fly it again"
+            )
     return _write_episode(spec, cfg, env.world, trace, outcome, info, keys, out_dir)
 
 
@@ -186,12 +190,16 @@ def _takeover_network(keys, cfg: Config, keys_file: str):
         return None
     path = cfg.record.checkpoint or keys.checkpoint_path
     if not path or not Path(path).is_file():
-        raise AvoidError(f"{keys_file}: was flown with a network ({keys.checkpoint_path or 'path not recorded'}, weights "
-                         f"sha256 {keys.checkpoint_sha256[:12]}...) that is not here; pass it with --set record.checkpoint=PATH")
+        raise AvoidError(
+            f"{keys_file}: was flown with a network ({keys.checkpoint_path or 'path not recorded'}, weights "
+            f"sha256 {keys.checkpoint_sha256[:12]}...) that is not here; pass it with --set record.checkpoint=PATH"
+        )
     network = _network(path)
     if network.weights_sha256 != keys.checkpoint_sha256:
-        raise AvoidError(f"{keys_file}: was flown with the network of weights sha256 {keys.checkpoint_sha256[:12]}..., "
-                         f"{path} holds {network.weights_sha256[:12]}...; replay it with the checkpoint it was flown with")
+        raise AvoidError(
+            f"{keys_file}: was flown with the network of weights sha256 {keys.checkpoint_sha256[:12]}..., "
+            f"{path} holds {network.weights_sha256[:12]}...; replay it with the checkpoint it was flown with"
+        )
     return network
 
 
@@ -201,11 +209,15 @@ def _pilot_for(spec: EpisodeSpec, cfg: Config, world):
     network that flies (or None)."""
     if spec.pilot == "keys":
         keys = load_keys(spec.keys_file)
-        ours = sim_fingerprint(cfg.sim, with_camera=bool(keys.checkpoint_sha256))  # a network's commands need its camera
+        ours = sim_fingerprint(
+            cfg.sim, with_camera=bool(keys.checkpoint_sha256)
+        )  # a network's commands need its camera
         if keys.sim_sha256 and keys.sim_sha256 != ours:
-            raise AvoidError(f"{spec.keys_file}: flown with other simulator parameters (sim section sha256 "
-                             f"{keys.sim_sha256[:12]}...{', camera included' if keys.checkpoint_sha256 else ''}) than "
-                             f"this config's ({ours[:12]}...); record with the sim settings it was flown with, or fly it again")
+            raise AvoidError(
+                f"{spec.keys_file}: flown with other simulator parameters (sim section sha256 "
+                f"{keys.sim_sha256[:12]}...{', camera included' if keys.checkpoint_sha256 else ''}) than "
+                f"this config's ({ours[:12]}...); record with the sim settings it was flown with, or fly it again"
+            )
         options = {"start": keys.start} if keys.start is not None else {}
         return None, options, keys, _takeover_network(keys, cfg, spec.keys_file)
     network = _network(cfg.record.checkpoint) if spec.pilot == "network" else None
@@ -216,26 +228,20 @@ def _pilot_for(spec: EpisodeSpec, cfg: Config, world):
 def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
     """The scripted pilot's flight, tick by tick: each frame with the pilot's label and the command
     flown (the pilot's, a network's under DAgger, or a noise burst's)."""
-    clip_buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
-    burst_left, burst_cmd = 0, STRAIGHT
+    commander = NetworkCommander(network) if network is not None else None
+    noise = NoiseBurst(rc.noise.burst_prob, tuple(rc.noise.burst_ticks), rng)
     trace = {k: [] for k in TRACE_KEYS}
     while True:
         label = pilot.act(obs, info)
-        # DART-style noise: the executed command is perturbed for a short burst,
-        # the label stays the pilot's correction.
-        if burst_left == 0 and rc.noise.burst_prob > 0 and rng.random() < rc.noise.burst_prob:
-            burst_left = int(rng.integers(rc.noise.burst_ticks[0], rc.noise.burst_ticks[1] + 1))
-            burst_cmd = int(rng.integers(3))
+        noise.maybe_start(len(trace["labels"]))  # DART: the label stays the pilot's correction
         action, controller = label, PILOT
-        if network is not None:
+        if commander is not None:
             # DAgger: the network flies (the pilot with chance beta), the pilot labels every frame;
             # its clip buffer sees every frame either way
-            clip = clip_buffer.push(obs)
+            commander.see(obs)
             if rng.random() >= rc.beta:
-                action, controller = int(network.act(clip[None], np.radians([info["heading_deg"]]))[0]), NETWORK
-        if burst_left > 0:
-            action = burst_cmd
-        burst_left = max(0, burst_left - 1)
+                action, controller = commander.command(info["heading_deg"]), NETWORK
+        action = noise.fly(action)
         pilot.flown(action)
         _append(trace, env, obs, info, label, action, controller, intervention=False, labelled=True)
         obs, _, terminated, truncated, info = env.step(action)
@@ -249,83 +255,125 @@ def _fly_keys(env, obs, info, keys, network) -> tuple[dict, str, dict]:
     elsewhere the network flies (its commands recomputed from the checkpoint, on one thread as when
     flown) and its command is the frame's label, marked as not the labeller's; injected noise flies
     over either, the controller's command staying the label (DART)."""
-    import torch  # torch takes a second to import; modules that only sometimes need it keep it here
-
     commands, person, injected = keys.schedule(env.sim.control_hz)
-    buffer = ClipBuffer(network.clip_length, network.image_size) if network is not None else None
+    commander = NetworkCommander(network) if network is not None else None
     trace = {k: [] for k in TRACE_KEYS}
-    threads = torch.get_num_threads() if network is not None else None
-    if threads:
-        torch.set_num_threads(1)  # as `avoid fly` flew it: the same arithmetic, the same commands
-    try:
+    # one thread, as `avoid fly` flew it: the same arithmetic, the same commands
+    with torch_threads(1 if network is not None else None):
         while True:
             i = len(trace["labels"])
             if i >= len(commands):
                 return trace, ENDED, info
-            net = int(network.act(buffer.push(obs)[None], np.radians([info["heading_deg"]]))[0]) if network else None
+            net = commander(obs, info["heading_deg"]) if commander is not None else None
             label = int(commands[i]) if person[i] else net
             action = int(injected[i]) if injected[i] >= 0 else label
-            _append(trace, env, obs, info, label, action, PILOT if person[i] else NETWORK,
-                    intervention=bool(person[i] and network is not None), labelled=bool(person[i]))
+            controller = PILOT if person[i] else NETWORK
+            _append(
+                trace,
+                env,
+                obs,
+                info,
+                label,
+                action,
+                controller,
+                bool(person[i]) and network is not None,
+                bool(person[i]),
+            )
             obs, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
                 return trace, info["outcome"], info
-    finally:
-        if threads:
-            torch.set_num_threads(threads)
 
 
-TRACE_KEYS = ("frames", "labels", "actions", "poses", "clear", "times", "depth", "controller", "intervention", "labelled")
+TRACE_KEYS = (
+    "frames",
+    "labels",
+    "actions",
+    "poses",
+    "clear",
+    "times",
+    "depth",
+    "controller",
+    "intervention",
+    "labelled",
+)
 PILOT, NETWORK = 0, 1  # who flew a tick (the episode's controller array)
 
 
-def _append(trace: dict, env, obs, info, label: int, action: int, controller: int, intervention: bool,
-            labelled: bool) -> None:
-    for k, v in (("frames", obs), ("labels", label), ("actions", action), ("clear", info["clearance_m"]),
-                 ("poses", (info["x_m"], info["y_m"], np.radians(info["heading_deg"]))), ("times", info["t_s"]),
-                 ("depth", env.depth_scan()), ("controller", controller), ("intervention", intervention),
-                 ("labelled", labelled)):
+def _append(
+    trace: dict, env, obs, info, label: int, action: int, controller: int, intervention: bool, labelled: bool
+) -> None:
+    for k, v in (
+        ("frames", obs),
+        ("labels", label),
+        ("actions", action),
+        ("clear", info["clearance_m"]),
+        ("poses", (info["x_m"], info["y_m"], np.radians(info["heading_deg"]))),
+        ("times", info["t_s"]),
+        ("depth", env.depth_scan()),
+        ("controller", controller),
+        ("intervention", intervention),
+        ("labelled", labelled),
+    ):
         trace[k].append(v)
 
 
 def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: str, info: dict, keys, out_dir) -> dict:
     """The episode file (format in this module's docstring) and its manifest row."""
     frames, labels, actions = trace["frames"], trace["labels"], trace["actions"]
-    meta = {"format": EPISODE_FORMAT, "version": EPISODE_VERSION, "index": spec.index, "seed": spec.seed,
-            "world": world.name, "world_sha256": spec.world_sha256, "pilot": spec.pilot,
-            "labeller": "keys" if spec.pilot == "keys" else "scripted", "outcome": outcome,
-            # True when the flown commands were not all the labeller's (noise or a network flew):
-            # a crash is then not the labeller's, and its labels are kept by preprocess
-            "relabelled": bool(any(a != l for a, l in zip(actions, labels))),
-            "length": len(frames), "min_clearance_m": float(min(trace["clear"] + [info["clearance_m"]])),
-            "spec_sha256": spec.sha256()}
+    meta = {
+        "format": EPISODE_FORMAT,
+        "version": EPISODE_VERSION,
+        "index": spec.index,
+        "seed": spec.seed,
+        "world": world.name,
+        "world_sha256": spec.world_sha256,
+        "pilot": spec.pilot,
+        "labeller": "keys" if spec.pilot == "keys" else "scripted",
+        "outcome": outcome,
+        # True when the flown commands were not all the labeller's (noise or a network flew):
+        # a crash is then not the labeller's, and its labels are kept by preprocess
+        "relabelled": bool(any(flown != label for flown, label in zip(actions, labels))),
+        "length": len(frames),
+        "min_clearance_m": float(min(trace["clear"] + [info["clearance_m"]])),
+        "spec_sha256": spec.sha256(),
+    }
     if keys is not None:  # who flew, and whether a person did at all
         meta.update(pilot_name=keys.pilot, synthetic=keys.synthetic)
     path = Path(out_dir) / episode_file(spec.index)
     cam = cfg.sim.camera
-    save_npz(path, {
-        "frames": np.stack(frames) if frames else np.zeros((0, cam.height, cam.width, 3), np.uint8),
-        "labels": np.array(labels, np.uint8), "actions": np.array(actions, np.uint8),
-        "poses": np.array(trace["poses"], np.float32).reshape(-1, 3), "clearance_m": np.array(trace["clear"], np.float32),
-        "t_s": np.array(trace["times"], np.float32),
-        "depth_scan_m": np.array(trace["depth"], np.float32).reshape(-1, cam.width),
-        "controller": np.array(trace["controller"], np.uint8), "is_intervention": np.array(trace["intervention"], bool),
-        "labelled": np.array(trace["labelled"], bool), "meta": np.array(json.dumps(meta)),
-    })
+    save_npz(
+        path,
+        {
+            "frames": np.stack(frames) if frames else np.zeros((0, cam.height, cam.width, 3), np.uint8),
+            "labels": np.array(labels, np.uint8),
+            "actions": np.array(actions, np.uint8),
+            "poses": np.array(trace["poses"], np.float32).reshape(-1, 3),
+            "clearance_m": np.array(trace["clear"], np.float32),
+            "t_s": np.array(trace["times"], np.float32),
+            "depth_scan_m": np.array(trace["depth"], np.float32).reshape(-1, cam.width),
+            "controller": np.array(trace["controller"], np.uint8),
+            "is_intervention": np.array(trace["intervention"], bool),
+            "labelled": np.array(trace["labelled"], bool),
+            "meta": np.array(json.dumps(meta)),
+        },
+    )
     return _row(meta, path)
 
 
 def _row(meta: dict, path: Path) -> dict:
     keys_fields = {k: meta[k] for k in ("pilot_name", "synthetic") if k in meta}
-    return {**keys_fields, "file": path.name, "index": meta["index"], "seed": meta["seed"], "world": meta["world"],
-            "length": meta["length"], "outcome": meta["outcome"], "relabelled": meta["relabelled"],
-            "min_clearance_m": round(meta["min_clearance_m"], 4), "sha256": sha256_file(path)}
-
-
-
-
-
-
+    return {
+        **keys_fields,
+        "file": path.name,
+        "index": meta["index"],
+        "seed": meta["seed"],
+        "world": meta["world"],
+        "length": meta["length"],
+        "outcome": meta["outcome"],
+        "relabelled": meta["relabelled"],
+        "min_clearance_m": round(meta["min_clearance_m"], 4),
+        "sha256": sha256_file(path),
+    }
 
 
 # ------------------------------------------------------------------------ run
@@ -336,7 +384,6 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     conf = {"sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot), "record": rec}
     specs = []
     if cfg.record.pilot == "keys" or keys_files:
-
         if not keys_files:
             raise AvoidError("record: pilot 'keys' needs keystroke files; pass --keys FILE (repeatable)")
         conf["record"]["pilot"] = "keys"
@@ -354,12 +401,18 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
         for i, kf in enumerate(expand_keys_sources(keys_files)):
             rec = load_keys(kf)
             if rec.world_name not in by_name:
-                raise AvoidError(f"{kf}: line 2: world '{rec.world_name}' is not in {worlds_source}; pass --worlds with the folder that holds it")
+                raise AvoidError(
+                    f"{kf}: line 2: world '{rec.world_name}' is not in {worlds_source}; pass --worlds with the folder that holds it"
+                )
             world = load_world(by_name[rec.world_name])
             if world.sha256 != rec.world_sha256:
-                raise AvoidError(f"{kf}: line 2: world '{rec.world_name}' has sha256 {world.sha256[:12]}..., not "
-                                 f"{rec.world_sha256[:12]}...; the keys were recorded in another version of that world")
-            specs.append(EpisodeSpec(i, cfg.record.seed, str(by_name[rec.world_name]), world.sha256, "keys", conf, str(kf)))
+                raise AvoidError(
+                    f"{kf}: line 2: world '{rec.world_name}' has sha256 {world.sha256[:12]}..., not "
+                    f"{rec.world_sha256[:12]}...; the keys were recorded in another version of that world"
+                )
+            specs.append(
+                EpisodeSpec(i, cfg.record.seed, str(by_name[rec.world_name]), world.sha256, "keys", conf, str(kf))
+            )
         return specs
     if worlds_source is None:
         raise AvoidError("record: no worlds given; pass --worlds DIR (e.g. the output of 'avoid gen-world')")
@@ -372,7 +425,6 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
             raise AvoidError(f"{src}: world '{w.name}' is not in a file named {w.name}.yaml; rename the file")
     pilot = cfg.record.pilot
     if pilot == "network":
-
         if not cfg.record.checkpoint:
             raise AvoidError("record: pilot 'network' needs a checkpoint; pass --checkpoint PATH")
         load_checkpoint(cfg.record.checkpoint)  # fail now, with its message, not in a worker
@@ -392,7 +444,6 @@ def estimate_bytes(cfg: Config, specs: list[EpisodeSpec]) -> float:
     total = 0.0
     for s in specs:
         if s.keys_file:
-
             seconds = load_keys(s.keys_file).end_s
         else:
             if s.world_file not in lengths:
@@ -407,8 +458,14 @@ def shard_manifest_name(k: int, n: int) -> str:
     return f"manifest.shard-{k}-of-{n}.json"
 
 
-def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_files: list[str] | None = None,
-        progress: bool = True, shard: tuple[int, int] | None = None) -> dict:
+def run(
+    cfg: Config,
+    worlds_source: str | Path | None,
+    out: str | Path,
+    keys_files: list[str] | None = None,
+    progress: bool = True,
+    shard: tuple[int, int] | None = None,
+) -> dict:
     """Record all episodes into ``out`` (with ``shard=(k, n)``: only episodes i with i % n == k,
     and a shard manifest for ``merge``); return a summary (also written as the manifest)."""
     from tqdm import tqdm  # only long loops show progress
@@ -445,7 +502,9 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
         # the simulator once (fast start), never from this process's torch threads or PyBullet
         # clients; each worker opens its own PyBullet client (and torch, for DAgger).
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["avoidcli.stages.record", "avoidcli.sim.env", "avoidcli.sim.pilots", "avoidcli.learn.transforms"])
+        ctx.set_forkserver_preload(
+            ["avoidcli.stages.record", "avoidcli.sim.env", "avoidcli.sim.pilots", "avoidcli.learn.transforms"]
+        )
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             futures = [pool.submit(record_episode, s, str(out)) for s in todo]
             try:
@@ -466,21 +525,31 @@ def run(cfg: Config, worlds_source: str | Path | None, out: str | Path, keys_fil
     for s in all_specs:
         worlds[Path(s.world_file).stem if s.pilot != "keys" else load_world(s.world_file).name] = s.world_sha256
     manifest = {
-        "format": DEMOS_FORMAT, "version": DEMOS_VERSION, "pilot": all_specs[0].pilot if all_specs else cfg.record.pilot,
-        "seed": cfg.record.seed, "config": all_specs[0].config if all_specs else {}, "worlds": worlds,
+        "format": DEMOS_FORMAT,
+        "version": DEMOS_VERSION,
+        "pilot": all_specs[0].pilot if all_specs else cfg.record.pilot,
+        "seed": cfg.record.seed,
+        "config": all_specs[0].config if all_specs else {},
+        "worlds": worlds,
         "episodes": ordered,
     }
     if shard is None:
         write_json(out / MANIFEST, manifest)
     else:
-        write_json(out / shard_manifest_name(*shard), {**manifest, "shard": list(shard), "episodes_total": len(all_specs)})
+        write_json(
+            out / shard_manifest_name(*shard), {**manifest, "shard": list(shard), "episodes_total": len(all_specs)}
+        )
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
     frames_new = sum(rows[s.index]["length"] for s in todo)
-    return {"manifest": manifest, "recorded": len(todo), "reused": reused, "workers": workers,
-            "elapsed_s": elapsed, "frames_recorded": frames_new,
-            "fps": frames_new / elapsed if elapsed > 0 and frames_new else 0.0}
-
-
+    return {
+        "manifest": manifest,
+        "recorded": len(todo),
+        "reused": reused,
+        "workers": workers,
+        "elapsed_s": elapsed,
+        "frames_recorded": frames_new,
+        "fps": frames_new / elapsed if elapsed > 0 and frames_new else 0.0,
+    }
 
 
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
@@ -497,14 +566,18 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
         for e in m["episodes"]:
             src = d / e["file"]
             if not src.is_file() or sha256_file(src) != e["sha256"]:
-                raise AvoidError(f"{src}: missing or not the file its shard manifest lists (sha256); rerun "
-                                 f"'avoid record --shard {k}/{m['shard'][1]} --out {d}' (finished episodes are reused)")
+                raise AvoidError(
+                    f"{src}: missing or not the file its shard manifest lists (sha256); rerun "
+                    f"'avoid record --shard {k}/{m['shard'][1]} --out {d}' (finished episodes are reused)"
+                )
             if src.resolve() != (out / e["file"]).resolve():
                 copy_file(src, out / e["file"])
             rows.append(e)
     rows.sort(key=lambda e: e["index"])
     if len(rows) != first["episodes_total"]:
-        raise AvoidError(f"merge: {len(rows)} episodes in the shards, the run has {first['episodes_total']}; a shard is incomplete (rerun it)")
+        raise AvoidError(
+            f"merge: {len(rows)} episodes in the shards, the run has {first['episodes_total']}; a shard is incomplete (rerun it)"
+        )
     manifest = {k: v for k, v in first.items() if k not in ("shard", "episodes_total")}
     manifest["episodes"] = rows
     write_json(out / MANIFEST, manifest)

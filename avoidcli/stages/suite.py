@@ -53,11 +53,11 @@ from avoidcli.config import ArenaConfig, Config, ConfigError, from_dict, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.formats.world import NAME_CHARS, load_worlds
+from avoidcli.learn.hardware import kernel_key, resolve_device
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import forensics, gen_world
-from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
-from avoidcli.learn.hardware import kernel_key, resolve_device
 from avoidcli.util import reuse
+from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance
 from avoidcli.util.stats import format_rate, wilson_interval
@@ -91,7 +91,9 @@ class Suite:
 def _field(d: dict, key: str, kind, src: str, where: str):
     v = d.get(key)
     if isinstance(v, bool) or not isinstance(v, kind):
-        raise AvoidError(f"{src}: field '{where}{key}' must be {'an integer' if kind is int else 'a string'}, got {v!r}; {FIX}")
+        raise AvoidError(
+            f"{src}: field '{where}{key}' must be {'an integer' if kind is int else 'a string'}, got {v!r}; {FIX}"
+        )
     return v
 
 
@@ -131,7 +133,9 @@ def load_suite(path: str | Path) -> Suite:
             raise AvoidError(f"{src}: unknown field '{w}{sorted(extra)[0]}'; {FIX}")
         name = _field(f, "name", str, src, w)
         if not name or not set(name) <= NAME_CHARS or len(name) > 60 or name in names:
-            raise AvoidError(f"{src}: field '{w}name' {name!r} must be unique, at most 60 letters, digits, '_', '.' or '-'")
+            raise AvoidError(
+                f"{src}: field '{w}name' {name!r} must be unique, at most 60 letters, digits, '_', '.' or '-'"
+            )
         names.add(name)
         arena_raw = f.get("arena") or {}
         if not isinstance(arena_raw, dict):
@@ -153,18 +157,35 @@ def load_suite(path: str | Path) -> Suite:
     test_seeds = {f.seeds["test"][0] for f in families}
     for f in families:
         if f.seeds["validation"][0] in test_seeds:
-            raise AvoidError(f"{src}: family '{f.name}': its validation seed {f.seeds['validation'][0]} is a test "
-                             "seed; validation worlds must never be test worlds")
-    return Suite(str(data.get("name", path.stem)), str(data.get("description", "")), path, sha256_file(path),
-                 max_attempts, families)
+            raise AvoidError(
+                f"{src}: family '{f.name}': its validation seed {f.seeds['validation'][0]} is a test "
+                "seed; validation worlds must never be test worlds"
+            )
+    return Suite(
+        str(data.get("name", path.stem)),
+        str(data.get("description", "")),
+        path,
+        sha256_file(path),
+        max_attempts,
+        families,
+    )
 
 
 # ---------------------------------------------------------------------- worlds
 def recipe(family: Family, split: str, suite: Suite, cfg: Config) -> dict:
     """Everything a family's worlds depend on: equal recipes, equal worlds."""
     seed, count = family.seeds[split]
-    return {"family": family.name, "split": split, "kind": "test", "arena": to_dict(family.arena), "seed": seed,
-            "count": count, "max_attempts": suite.max_attempts, "sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot)}
+    return {
+        "family": family.name,
+        "split": split,
+        "kind": "test",
+        "arena": to_dict(family.arena),
+        "seed": seed,
+        "count": count,
+        "max_attempts": suite.max_attempts,
+        "sim": to_dict(cfg.sim),
+        "pilot": to_dict(cfg.pilot),
+    }
 
 
 def family_worlds(family: Family, split: str, suite: Suite, cfg: Config, cache: Path) -> tuple[Path, dict]:
@@ -183,10 +204,16 @@ def family_worlds(family: Family, split: str, suite: Suite, cfg: Config, cache: 
     gcfg.gen_world.test = family.arena
     gcfg.gen_world.max_attempts = suite.max_attempts
     seed, count = family.seeds[split]
-    rows = gen_world.run(gcfg, tmp, kinds=("test",), count=count, seed=seed, prefix=f"{family.name}_{split}",
-                         progress=False)
-    stored = {"format": "avoid.suite-worlds", "version": 1, "recipe": rec, "recipe_sha256": digest,
-              "draws": gen_world.draw_stats(rows)}
+    rows = gen_world.run(
+        gcfg, tmp, kinds=("test",), count=count, seed=seed, prefix=f"{family.name}_{split}", progress=False
+    )
+    stored = {
+        "format": "avoid.suite-worlds",
+        "version": 1,
+        "recipe": rec,
+        "recipe_sha256": digest,
+        "draws": gen_world.draw_stats(rows),
+    }
     write_json(tmp / "recipe.json", stored)
     shutil.rmtree(folder, ignore_errors=True)
     tmp.replace(folder)  # a family folder appears whole or not at all
@@ -196,8 +223,11 @@ def family_worlds(family: Family, split: str, suite: Suite, cfg: Config, cache: 
 # ------------------------------------------------------------------------- run
 def _policy_stats(rows: list[dict]) -> dict:
     """eval's group statistics, and what a leaderboard adds: timeouts and the closest pass."""
-    return {**evaluate.group_stats(rows), "timeouts": sum(r["outcome"] == "timeout" for r in rows),
-            "min_clearance_m": min(r["min_clearance_m"] for r in rows)}
+    return {
+        **evaluate.group_stats(rows),
+        "timeouts": sum(r["outcome"] == "timeout" for r in rows),
+        "min_clearance_m": min(r["min_clearance_m"] for r in rows),
+    }
 
 
 FLIGHTS_KEY = "flights-key.json"  # in each checkpoint's eval folder: the key its flights were made under
@@ -211,9 +241,13 @@ def flights_key(ecfg: Config, checkpoint: Path, sources: list[str]) -> dict:
     processor the network runs on."""
     worlds = [{"name": w.name, "sha256": w.sha256} for src in sources for w in load_worlds(src, kind="test")]
     evalcfg = {k: v for k, v in to_dict(ecfg.eval).items() if k not in NOT_IN_KEY}
-    return reuse.make_key("suite flights", {"checkpoint": sha256_file(checkpoint), "worlds": reuse.json_digest(worlds)},
-                          {"sim": to_dict(ecfg.sim), "pilot": to_dict(ecfg.pilot), "eval": evalcfg},
-                          reuse.code_key("avoidcli.stages.eval"), kernel_key(str(resolve_device(ecfg.eval.device))))
+    return reuse.make_key(
+        "suite flights",
+        {"checkpoint": sha256_file(checkpoint), "worlds": reuse.json_digest(worlds)},
+        {"sim": to_dict(ecfg.sim), "pilot": to_dict(ecfg.pilot), "eval": evalcfg},
+        reuse.code_key("avoidcli.stages.eval"),
+        kernel_key(str(resolve_device(ecfg.eval.device))),
+    )
 
 
 def _finished_eval(folder: Path, key: dict) -> tuple[dict | None, str]:
@@ -231,9 +265,17 @@ def _finished_eval(folder: Path, key: dict) -> tuple[dict | None, str]:
     return (summary, "") if why is None else (None, why)
 
 
-def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path, out: str | Path,
-        split: str = "test", families: list[str] | None = None, worlds_cache: str | Path = SUITE_WORLDS_CACHE,
-        progress: bool = True, log=print) -> dict:
+def run(
+    cfg: Config,
+    checkpoints: list[tuple[str, Path]],
+    suite_path: str | Path,
+    out: str | Path,
+    split: str = "test",
+    families: list[str] | None = None,
+    worlds_cache: str | Path = SUITE_WORLDS_CACHE,
+    progress: bool = True,
+    log=print,
+) -> dict:
     """Fly each (label, checkpoint) on the suite's families; write suite.json and suite.md."""
     if split not in SPLITS:
         raise AvoidError(f"suite: unknown split '{split}'; use one of {', '.join(SPLITS)}")
@@ -243,7 +285,9 @@ def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path
         known = {f.name for f in suite.families}
         unknown = [f for f in families if f not in known]
         if unknown:
-            raise AvoidError(f"suite --families: no family '{unknown[0]}' in {suite.path}; pick from {', '.join(sorted(known))}")
+            raise AvoidError(
+                f"suite --families: no family '{unknown[0]}' in {suite.path}; pick from {', '.join(sorted(known))}"
+            )
         chosen = [f for f in suite.families if f.name in families]
     labels = [label for label, _ in checkpoints]
     if len(set(labels)) != len(labels) or any(lb in ("scripted", "straight") for lb in labels):
@@ -267,28 +311,48 @@ def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path
             family_of[p.stem] = f.name
     entries, reused = [], {}
     sources = [str(folders[f.name]) for f in chosen]
-    for i, (label, ck) in enumerate(checkpoints):
+    for label, ck in checkpoints:
         key = flights_key(ecfg, Path(ck), sources)
         summary, why = _finished_eval(out / label, key)
         if summary is not None:
-            log(f"suite: {label} ({ck}) has flown these worlds under the same key already ({out / label / FLIGHTS_KEY}: "
-                "checkpoint, worlds, settings, code, processor); reusing its flights")
+            log(
+                f"suite: {label} ({ck}) has flown these worlds under the same key already ({out / label / FLIGHTS_KEY}: "
+                "checkpoint, worlds, settings, code, processor); reusing its flights"
+            )
         else:
-            log(f"suite: flying {label} ({ck})" + ("" if why == "not flown yet" else f": its stored flights do not "
-                                                   f"match ({why})"))
+            log(
+                f"suite: flying {label} ({ck})"
+                + ("" if why == "not flown yet" else f": its stored flights do not match ({why})")
+            )
             (out / label / FLIGHTS_KEY).unlink(missing_ok=True)  # a half-made folder never carries a key
-            summary = evaluate.run(ecfg, ck, out / label, world_sources=sources, progress=progress,
-                                   baseline_cache=cache / "baselines")
+            summary = evaluate.run(
+                ecfg, ck, out / label, world_sources=sources, progress=progress, baseline_cache=cache / "baselines"
+            )
             write_json(out / label / FLIGHTS_KEY, key)
         reused[label] = why == ""
         rows = [json.loads(line) for line in (out / label / "results.jsonl").read_text().splitlines()]
         crashes = loads_json((out / label / "crashes" / "crashes.json").read_text(), out / label)["crashes"]
-        entries.append({"label": label, "checkpoint": {**summary["checkpoint"], "flights": "reused" if reused[label]
-                                                       else "flown", "key_sha256": reuse.json_digest(key)},
-                        "rows": rows, "crashes": crashes})
-    report = {"format": SUITE_REPORT_FORMAT, "version": SUITE_REPORT_VERSION, "code": code_provenance(),
-              "suite": {"name": suite.name, "file": str(suite.path), "sha256": suite.sha256}, "split": split,
-              "checkpoints": [{"label": e["label"], **e["checkpoint"]} for e in entries], "families": []}
+        entries.append(
+            {
+                "label": label,
+                "checkpoint": {
+                    **summary["checkpoint"],
+                    "flights": "reused" if reused[label] else "flown",
+                    "key_sha256": reuse.json_digest(key),
+                },
+                "rows": rows,
+                "crashes": crashes,
+            }
+        )
+    report = {
+        "format": SUITE_REPORT_FORMAT,
+        "version": SUITE_REPORT_VERSION,
+        "code": code_provenance(),
+        "suite": {"name": suite.name, "file": str(suite.path), "sha256": suite.sha256},
+        "split": split,
+        "checkpoints": [{"label": e["label"], **e["checkpoint"]} for e in entries],
+        "families": [],
+    }
     groups = [(f.name, f.description, {f.name}) for f in chosen]
     if len(chosen) > 1:
         groups.append(("all", "every family above, pooled", {f.name for f in chosen}))
@@ -298,15 +362,20 @@ def run(cfg: Config, checkpoints: list[tuple[str, Path]], suite_path: str | Path
             rows = [r for r in e["rows"] if family_of[r["world"]] in members]
             fam["policies"][e["label"]] = _policy_stats([r for r in rows if r["policy"] == "network"])
             fam["forensics"][e["label"]] = forensics.share_summary(
-                [c for c in e["crashes"] if family_of[c["world"]] in members])
+                [c for c in e["crashes"] if family_of[c["world"]] in members]
+            )
         base_rows = [r for r in entries[0]["rows"] if family_of[r["world"]] in members]
         for p in ("scripted", "straight"):
             fam["policies"][p] = _policy_stats([r for r in base_rows if r["policy"] == p])
         d = [draws[m] for m in members]
         crossed, n = sum(x["raw_crossed"] for x in d), sum(x["raw_draws"] for x in d)
-        fam["ceiling"] = {"raw_draws": n, "raw_crossed": crossed, "raw_success_rate": crossed / n if n else 0.0,
-                          "ci95": list(wilson_interval(crossed, n)),
-                          "refused_share": sum(x["refused"] for x in d) / max(sum(x["draws"] for x in d), 1)}
+        fam["ceiling"] = {
+            "raw_draws": n,
+            "raw_crossed": crossed,
+            "raw_success_rate": crossed / n if n else 0.0,
+            "ci95": list(wilson_interval(crossed, n)),
+            "refused_share": sum(x["refused"] for x in d) / max(sum(x["draws"] for x in d), 1),
+        }
         fam["worlds"] = fam["policies"]["scripted"]["worlds"]
         report["families"].append(fam)
     out.mkdir(parents=True, exist_ok=True)
@@ -319,31 +388,53 @@ def markdown(report: dict) -> str:
     """The leaderboard: one row per family, one column per checkpoint and per baseline."""
     labels = [c["label"] for c in report["checkpoints"]]
     cols = [*labels, "scripted", "straight"]
-    lines = [f"Suite `{report['suite']['name']}` ({report['split']} seeds; suite file sha256 "
-             f"{report['suite']['sha256'][:12]}): worlds crossed, 95% Wilson interval.", "",
-             "| family | worlds | " + " | ".join(cols) + " | scripted ceiling (raw draws) |",
-             "|---|---|" + "---|" * len(cols) + "---|"]
+    lines = [
+        f"Suite `{report['suite']['name']}` ({report['split']} seeds; suite file sha256 "
+        f"{report['suite']['sha256'][:12]}): worlds crossed, 95% Wilson interval.",
+        "",
+        "| family | worlds | " + " | ".join(cols) + " | scripted ceiling (raw draws) |",
+        "|---|---|" + "---|" * len(cols) + "---|",
+    ]
     for f in report["families"]:
         cells = [format_rate(f["policies"][c]["successes"], f["policies"][c]["worlds"]) for c in cols]
         ceil = f["ceiling"]
-        lines.append(f"| {f['name']} | {f['worlds']} | " + " | ".join(cells)
-                     + f" | {format_rate(ceil['raw_crossed'], ceil['raw_draws'])} |")
-    lines += ["", "Mean progress (share of the map) and mean minimum clearance (m):", "",
-              "| family | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+        lines.append(
+            f"| {f['name']} | {f['worlds']} | "
+            + " | ".join(cells)
+            + f" | {format_rate(ceil['raw_crossed'], ceil['raw_draws'])} |"
+        )
+    lines += [
+        "",
+        "Mean progress (share of the map) and mean minimum clearance (m):",
+        "",
+        "| family | " + " | ".join(cols) + " |",
+        "|---|" + "---|" * len(cols),
+    ]
     for f in report["families"]:
-        lines.append(f"| {f['name']} | " + " | ".join(
-            f"{f['policies'][c]['mean_progress_frac']:.2f} / {f['policies'][c]['mean_min_clearance_m']:.2f}"
-            for c in cols) + " |")
+        lines.append(
+            f"| {f['name']} | "
+            + " | ".join(
+                f"{f['policies'][c]['mean_progress_frac']:.2f} / {f['policies'][c]['mean_min_clearance_m']:.2f}"
+                for c in cols
+            )
+            + " |"
+        )
     pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
-    lines += ["", "Crash forensics per checkpoint (share of its crashes): the teacher put at the drone's state "
-              "k ticks before the crash still crosses; the obstacle hit was never in the camera's view:", "",
-              "| family | checkpoint | crashes | avoidable k=5 | k=10 | k=20 | never in view | teacher disagreed |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "Crash forensics per checkpoint (share of its crashes): the teacher put at the drone's state "
+        "k ticks before the crash still crosses; the obstacle hit was never in the camera's view:",
+        "",
+        "| family | checkpoint | crashes | avoidable k=5 | k=10 | k=20 | never in view | teacher disagreed |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for f in report["families"]:
         for lb in labels:
             fx = f["forensics"][lb]
             if fx["crashes"]:
                 a = fx["avoidable_share"]
-                lines.append(f"| {f['name']} | {lb} | {fx['crashes']} | {pct(a['5'])} | {pct(a['10'])} | {pct(a['20'])} "
-                             f"| {pct(fx['out_of_view_share'])} | {pct(fx['mean_disagreement_share'])} |")
+                lines.append(
+                    f"| {f['name']} | {lb} | {fx['crashes']} | {pct(a['5'])} | {pct(a['10'])} | {pct(a['20'])} "
+                    f"| {pct(fx['out_of_view_share'])} | {pct(fx['mean_disagreement_share'])} |"
+                )
     return "\n".join(lines) + "\n"

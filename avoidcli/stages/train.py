@@ -108,7 +108,7 @@ class GlobalBatchDropout(torch.nn.Module):
             return x * torch.zeros_like(x)
         noise = torch.empty((self.global_batch, *x.shape[1:]), dtype=x.dtype, device=x.device)
         noise.bernoulli_(1 - self.p).div_(1 - self.p)
-        return x * noise[self.rank::self.world_size]
+        return x * noise[self.rank :: self.world_size]
 
 
 def shard_dropout(model: torch.nn.Module, rank: int, world_size: int) -> list[GlobalBatchDropout]:
@@ -124,9 +124,15 @@ def shard_dropout(model: torch.nn.Module, rank: int, world_size: int) -> list[Gl
     return swapped
 
 
-def rank_loss(logits: torch.Tensor, y: torch.Tensor, y_global: torch.Tensor, weights: torch.Tensor | None,
-              world_size: int, label_weight: torch.Tensor | None = None,
-              label_weight_global: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def rank_loss(
+    logits: torch.Tensor,
+    y: torch.Tensor,
+    y_global: torch.Tensor,
+    weights: torch.Tensor | None,
+    world_size: int,
+    label_weight: torch.Tensor | None = None,
+    label_weight_global: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """This rank's loss, scaled so that DDP's mean of the ranks' gradients is the gradient of
     the one-process loss on the global batch; and this rank's share of that loss.
 
@@ -155,16 +161,16 @@ def frame_statistics(frames: np.ndarray, indices: np.ndarray, chunk: int = 4096)
     frames there are, and the result does not depend on the chunking."""
     counts = np.zeros(256, np.int64)  # a histogram of grey levels: the sums follow from it exactly
     for i in range(0, len(indices), chunk):
-        counts += np.bincount(np.asarray(frames[indices[i:i + chunk]]).ravel(), minlength=256)
+        counts += np.bincount(np.asarray(frames[indices[i : i + chunk]]).ravel(), minlength=256)
     levels = np.arange(256, dtype=np.int64)
     total, squares = int((counts * levels).sum()), int((counts * levels * levels).sum())
     n = len(indices) * int(np.prod(frames.shape[1:]))
     if n == 0:
-        raise AvoidError("train: the training split holds no frames; record more episodes or lower preprocess.test_fraction")
+        raise AvoidError(
+            "train: the training split holds no frames; record more episodes or lower preprocess.test_fraction"
+        )
     variance = (n * squares - total * total) / (n * n)  # exact in integers, then one rounding
     return total / n, math.sqrt(variance) + 1e-6
-
-
 
 
 # ---------------------------------------------------------------------- plots
@@ -200,24 +206,38 @@ def plot_curves(metrics: list[dict], path: Path, title: str = "") -> None:
 
 
 # ------------------------------------------------------------------------ run
-def _save_checkpoint(path: Path, model, opt, cfg: Config, data_info: dict, step: int, epoch: int, metrics: dict,
-                     compute: dict) -> None:
+def _save_checkpoint(
+    path: Path, model, opt, cfg: Config, data_info: dict, step: int, epoch: int, metrics: dict, compute: dict
+) -> None:
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     ck = {
-        "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-        "model_state": state, "weights_sha256": weights_digest(state),
-        "optimizer_state": opt.state_dict(), "model_config": to_dict(cfg.model), "config": to_dict(cfg),
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "model_state": state,
+        "weights_sha256": weights_digest(state),
+        "optimizer_state": opt.state_dict(),
+        "model_config": to_dict(cfg.model),
+        "config": to_dict(cfg),
         # a model named by import path: its file and sha256, so the checkpoint says what code it needs
         **({"model_source": src} if (src := model_source(cfg.model.kind)) else {}),
-        "data": data_info, "step": step, "epoch": epoch, "metrics": metrics,
+        "data": data_info,
+        "step": step,
+        "epoch": epoch,
+        "metrics": metrics,
         # where and in what precision it trained (hardware.numerics): the weights' bits depend on it
         "compute": compute,
     }
     write_bytes(path, torch_bytes(ck))
 
 
-def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = False, progress: bool = True,
-        max_steps: int | None = None) -> dict:
+def run(
+    cfg: Config,
+    clips_dir: str | Path,
+    out: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    max_steps: int | None = None,
+) -> dict:
     """Train on ``clips_dir`` into ``out``; return the final metrics line.
 
     ``max_steps`` stops early (for tests of resuming); the schedule stays that of the full run.
@@ -236,7 +256,7 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     np.random.seed(tc.seed % 2**32)
 
     # data and normalisation statistics, from the training split only
-    batches = Batches(data, tc.seed, tc.batch_size, tc.flip_augment, tc.photometric)
+    batches = Batches(data, seed=tc.seed, batch_size=tc.batch_size, flip=tc.flip_augment, photometric=tc.photometric)
     mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
     data_info = _data_info(data, clips_dir, mean, std, data.depth_bins if tc.depth_weight > 0 else 0)
 
@@ -268,10 +288,22 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
     # the loop: a step, and every eval_every steps a metrics line and a checkpoint
     resumed_from = step  # 0 for a fresh run; a resumed one takes only the steps after its checkpoint's
     if ranks.device.type == "cpu":  # from here on, each step's buffers reuse the last step's pages; the
-        keep_freed_buffers()        # data's one-off arrays above were given back as they were freed
-    loop = _Loop(model=model, core=core, opt=opt, batches=batches, ranks=ranks, dropouts=dropouts, weights=weights,
-                 mean=mean, std=std, amp_dtype=amp_dtype, channels_last=tc.channels_last, depth_weight=tc.depth_weight,
-                 lr_at=lr_schedule(tc.lr, tc.lr_schedule, total_steps))
+        keep_freed_buffers()  # data's one-off arrays above were given back as they were freed
+    loop = _Loop(
+        model=model,
+        core=core,
+        opt=opt,
+        batches=batches,
+        ranks=ranks,
+        dropouts=dropouts,
+        weights=weights,
+        mean=mean,
+        std=std,
+        amp_dtype=amp_dtype,
+        channels_last=tc.channels_last,
+        depth_weight=tc.depth_weight,
+        lr_at=lr_schedule(tc.lr, tc.lr_schedule, total_steps),
+    )
     last = metrics[-1] if metrics else {}
     from tqdm import tqdm  # only long loops show progress
 
@@ -283,7 +315,9 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         bar.update()
         if step % eval_every == 0 or step == stop:
             if ranks.distributed:  # the running train metrics of the global batches, as one process logs them
-                loop.run_loss, loop.run_correct, loop.run_n = _sum_over_ranks(loop.run_loss, loop.run_correct, loop.run_n)
+                loop.run_loss, loop.run_correct, loop.run_n = _sum_over_ranks(
+                    loop.run_loss, loop.run_correct, loop.run_n
+                )
             if ranks.is_writer:
                 last = loop.evaluate(step, test_all if step == stop else test_ends)
                 metrics.append(last)
@@ -303,10 +337,19 @@ def run(cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = Fals
         if not ranks.is_writer:
             return {"steps": step, "rank": ranks.rank, "resumed_from_step": resumed_from}
     _finish_output(out, ck_path, metrics, data_info, compute)
-    return {**last, "steps": step, "total_steps": total_steps, "resumed_from_step": resumed_from,
-            "steps_run": step - resumed_from, "checkpoint": str(ck_path),
-            "amp": precision_name(amp_dtype), "device": str(ranks.device), "compute": compute,
-            "train_clips": data_info["train_clips"], "test_clips": data_info["test_clips"]}
+    return {
+        **last,
+        "steps": step,
+        "total_steps": total_steps,
+        "resumed_from_step": resumed_from,
+        "steps_run": step - resumed_from,
+        "checkpoint": str(ck_path),
+        "amp": precision_name(amp_dtype),
+        "device": str(ranks.device),
+        "compute": compute,
+        "train_clips": data_info["train_clips"],
+        "test_clips": data_info["test_clips"],
+    }
 
 
 @dataclass
@@ -352,10 +395,15 @@ def _start_ranks(tc) -> _Ranks:
 def _data_info(data: ClipData, clips_dir, mean: float, std: float, depth_bins: int = 0) -> dict:
     """What the checkpoint records of its data: enough to rebuild the policy's input exactly."""
     return {
-        "clip_length": data.clip_length, "image_size": list(data.image_size), "class_names": list(CLASS_NAMES),
-        "norm_mean": mean, "norm_std": std, "clips_dir": str(clips_dir),
+        "clip_length": data.clip_length,
+        "image_size": list(data.image_size),
+        "class_names": list(CLASS_NAMES),
+        "norm_mean": mean,
+        "norm_std": std,
+        "clips_dir": str(clips_dir),
         "clips_meta_sha256": sha256_file(Path(clips_dir) / CLIP_META),
-        "train_clips": int(len(data.clips("train"))), "test_clips": int(len(data.clips("test"))),
+        "train_clips": int(len(data.clips("train"))),
+        "test_clips": int(len(data.clips("test"))),
         # the depth head's outputs (train.depth_weight); absent where there is none, as in checkpoints of before
         **({"depth_bins": data.depth_bins} if depth_bins else {}),
     }
@@ -364,17 +412,23 @@ def _data_info(data: ClipData, clips_dir, mean: float, std: float, depth_bins: i
 def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks, depth_bins: int):
     tc = cfg.train
     if tc.depth_weight > 0 and data.depth is None:
-        raise AvoidError(f"train.depth_weight={tc.depth_weight} needs depth targets, and {data.folder} has none; "
-                         "preprocess with preprocess.depth_bins=16 (say), or set train.depth_weight=0")
+        raise AvoidError(
+            f"train.depth_weight={tc.depth_weight} needs depth targets, and {data.folder} has none; "
+            "preprocess with preprocess.depth_bins=16 (say), or set train.depth_weight=0"
+        )
     if cfg.model.heading_input and data.heading is None:
-        raise AvoidError(f"model.heading_input needs each frame's heading, and {data.folder} has none; "
-                         "preprocess with preprocess.heading=true, or set model.heading_input=false")
+        raise AvoidError(
+            f"model.heading_input needs each frame's heading, and {data.folder} has none; "
+            "preprocess with preprocess.heading=true, or set model.heading_input=false"
+        )
     model = build_model(cfg.model, data.clip_length, data.image_size, depth_bins=depth_bins).to(ranks.device)
     dropouts = []
     if ranks.distributed:
         if tc.batch_size < ranks.world_size:
-            raise AvoidError(f"train.batch_size {tc.batch_size} is smaller than the {ranks.world_size} ranks: every rank "
-                             f"needs clips of each batch; set train.batch_size >= {ranks.world_size} or start fewer ranks")
+            raise AvoidError(
+                f"train.batch_size {tc.batch_size} is smaller than the {ranks.world_size} ranks: every rank "
+                f"needs clips of each batch; set train.batch_size >= {ranks.world_size} or start fewer ranks"
+            )
         dropouts = shard_dropout(model, ranks.rank, ranks.world_size)
     # The fused kernel updates all parameters in one pass: about 2.5x faster than the per-tensor
     # loop on CPU (a few % of a step) and the same algorithm; CPU and CUDA both have it.
@@ -383,8 +437,9 @@ def _model_and_optimiser(cfg: Config, data: ClipData, ranks: _Ranks, depth_bins:
     return model, opt, dropouts
 
 
-def _restore(model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: dict,
-             model_cfg: ModelConfig) -> tuple[int, list[dict]]:
+def _restore(
+    model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: dict, model_cfg: ModelConfig
+) -> tuple[int, list[dict]]:
     """The step and metrics a resumed run goes on from (its checkpoint's), or a warm start's weights."""
     if resume and ck_path.is_file():
         ck = load_checkpoint(ck_path)
@@ -400,8 +455,10 @@ def _restore(model, opt, tc, resume: bool, ck_path: Path, out: Path, data_info: 
         _check_depth_head(ck, data_info, Path(tc.init_from))
         theirs = from_dict(ModelConfig, ck["model_config"], f"{tc.init_from}: model_config")
         if theirs != model_cfg:  # other widths, family or inputs: its weights do not fit this network
-            raise AvoidError(f"{tc.init_from}: a network of another shape ({to_dict(theirs)}) than model ({to_dict(model_cfg)}); "
-                             "warm-start from a checkpoint of the same model section, or set train.init_from=''")
+            raise AvoidError(
+                f"{tc.init_from}: a network of another shape ({to_dict(theirs)}) than model ({to_dict(model_cfg)}); "
+                "warm-start from a checkpoint of the same model section, or set train.init_from=''"
+            )
         model.load_state_dict(ck["model_state"])
     return 0, []
 
@@ -411,8 +468,10 @@ def _check_depth_head(ck: dict, data_info: dict, path: Path) -> None:
     the weights must fit. Flying and scoring never read the head, so only training checks it."""
     theirs, ours = ck["data"].get("depth_bins", 0), data_info.get("depth_bins", 0)
     if theirs != ours:
-        raise AvoidError(f"{path}: checkpoint has a depth head of {theirs} bins, this training {ours} (0: none); "
-                         "match train.depth_weight and preprocess.depth_bins to the checkpoint's, or train a new one")
+        raise AvoidError(
+            f"{path}: checkpoint has a depth head of {theirs} bins, this training {ours} (0: none); "
+            "match train.depth_weight and preprocess.depth_bins to the checkpoint's, or train a new one"
+        )
 
 
 def _test_clips(data: ClipData, tc) -> tuple[np.ndarray, np.ndarray]:
@@ -476,27 +535,39 @@ class _Loop:
             y_global = y.to(device)
             for d in self.dropouts:
                 d.global_batch = len(y)
-            x, y = x[ranks.rank::ranks.world_size], y[ranks.rank::ranks.world_size]
+            x, y = x[ranks.rank :: ranks.world_size], y[ranks.rank :: ranks.world_size]
             if depth is not None:
-                depth = depth[ranks.rank::ranks.world_size]
+                depth = depth[ranks.rank :: ranks.world_size]
             if heading is not None:
-                heading = heading[ranks.rank::ranks.world_size]
+                heading = heading[ranks.rank :: ranks.world_size]
             if label_weight is not None:
-                label_weight = label_weight[ranks.rank::ranks.world_size]
+                label_weight = label_weight[ranks.rank :: ranks.world_size]
         x = normalise(x.to(device, non_blocking=True), self.mean, self.std)
         y = y.to(device, non_blocking=True)
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last_3d)
         with torch.autocast(device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
             inputs = (x,) if heading is None else (x, heading.to(device, non_blocking=True))
-            logits, depth_pred = self.model(*inputs, with_depth=True) if depth is not None else (self.model(*inputs), None)
+            logits, depth_pred = (
+                self.model(*inputs, with_depth=True) if depth is not None else (self.model(*inputs), None)
+            )
         if ranks.distributed:
-            loss, share = rank_loss(logits, y, y_global, self.weights, ranks.world_size,
-                                    label_weight.to(device) if label_weight is not None else None, lw_global)
+            loss, share = rank_loss(
+                logits,
+                y,
+                y_global,
+                self.weights,
+                ranks.world_size,
+                label_weight.to(device) if label_weight is not None else None,
+                lw_global,
+            )
         else:
             # one process: the global batch is the batch (label weights: takeover files' passed ticks)
-            loss = share = (F.cross_entropy(logits.float(), y, weight=self.weights) if lw_global is None
-                            else rank_loss(logits, y, y, self.weights, 1, lw_global, lw_global)[1])
+            loss = share = (
+                F.cross_entropy(logits.float(), y, weight=self.weights)
+                if lw_global is None
+                else rank_loss(logits, y, y, self.weights, 1, lw_global, lw_global)[1]
+            )
         if depth_pred is not None:
             # the auxiliary target: smooth L1 on log metres, a mean over this process's clips and bins
             # (under DDP each rank's slice mean; DDP averages the ranks' gradients)
@@ -518,22 +589,46 @@ class _Loop:
         t_eval = time.perf_counter()
         # batches of 64 on a CPU, as eval's offline accuracy: the activations stay in cache, 1.7x the clips per
         # second of 512 (measured on the quick config's 3D-CNN); larger ones where a GPU has the memory
-        test = evaluate_clips(self.core, self.batches, ends, self.mean, self.std, self.ranks.device, self.amp_dtype,
-                              self.channels_last, batch_size=64 if self.ranks.device.type == "cpu" else 512)
-        return {"step": step, "epoch": round(step / self.batches.steps_per_epoch, 3),
-                "time_s": round(time.perf_counter() - self.t_start, 2),
-                "clips_per_s": round(self.run_n / max(t_eval - self.t_last, 1e-9), 1),
-                "train/loss": self.run_loss / max(self.run_n, 1), "train/acc": self.run_correct / max(self.run_n, 1),
-                **({"train/depth_loss": self.run_depth_loss / max(self.run_n, 1)} if self.depth_weight > 0 else {}),
-                "test/loss": test["loss"], "test/acc": test["acc"]}
+        test = evaluate_clips(
+            self.core,
+            self.batches,
+            ends,
+            self.mean,
+            self.std,
+            self.ranks.device,
+            self.amp_dtype,
+            self.channels_last,
+            batch_size=64 if self.ranks.device.type == "cpu" else 512,
+        )
+        return {
+            "step": step,
+            "epoch": round(step / self.batches.steps_per_epoch, 3),
+            "time_s": round(time.perf_counter() - self.t_start, 2),
+            "clips_per_s": round(self.run_n / max(t_eval - self.t_last, 1e-9), 1),
+            "train/loss": self.run_loss / max(self.run_n, 1),
+            "train/acc": self.run_correct / max(self.run_n, 1),
+            **({"train/depth_loss": self.run_depth_loss / max(self.run_n, 1)} if self.depth_weight > 0 else {}),
+            "test/loss": test["loss"],
+            "test/acc": test["acc"],
+        }
 
     def reset_running(self) -> None:
         self.run_loss = self.run_correct = self.run_n = self.run_depth_loss = 0.0
         self.t_last = time.perf_counter()
 
 
-def _log_and_save(out: Path, ck_path: Path, core, opt, cfg: Config, data_info: dict, metrics: list[dict], step: int,
-                  steps_per_epoch: int, compute: dict) -> None:
+def _log_and_save(
+    out: Path,
+    ck_path: Path,
+    core,
+    opt,
+    cfg: Config,
+    data_info: dict,
+    metrics: list[dict],
+    step: int,
+    steps_per_epoch: int,
+    compute: dict,
+) -> None:
     """Append the metrics line, then save the checkpoint (and keep a copy with train.keep_checkpoints)."""
     last = metrics[-1]
     with open(out / METRICS, "a" if (out / METRICS).is_file() and len(metrics) > 1 else "w") as f:
@@ -547,9 +642,16 @@ def _log_and_save(out: Path, ck_path: Path, core, opt, cfg: Config, data_info: d
 
 
 # metrics.jsonl's keys as TensorBoard tags, namespaced as the field's tools (SB3, LeRobot) namespace theirs
-TENSORBOARD_TAGS = {"train/loss": "loss/train", "test/loss": "loss/test", "train/depth_loss": "loss/depth_train",
-                    "train/acc": "acc/train", "test/acc": "acc/test", "clips_per_s": "perf/clips_per_s",
-                    "time_s": "perf/time_s", "epoch": "progress/epoch"}
+TENSORBOARD_TAGS = {
+    "train/loss": "loss/train",
+    "test/loss": "loss/test",
+    "train/depth_loss": "loss/depth_train",
+    "train/acc": "acc/train",
+    "test/acc": "acc/test",
+    "clips_per_s": "perf/clips_per_s",
+    "time_s": "perf/time_s",
+    "epoch": "progress/epoch",
+}
 
 
 class TensorBoard:
@@ -561,8 +663,10 @@ class TensorBoard:
         try:
             from torch.utils.tensorboard import SummaryWriter  # the optional extra avoidcli[tensorboard]
         except ImportError as e:
-            raise AvoidError(f"train.tensorboard: needs the tensorboard package ({e}); pip install "
-                             "'avoidcli[tensorboard]' or set train.tensorboard=false") from None
+            raise AvoidError(
+                f"train.tensorboard: needs the tensorboard package ({e}); pip install "
+                "'avoidcli[tensorboard]' or set train.tensorboard=false"
+            ) from None
         self.writer = SummaryWriter(log_dir=str(folder))
 
     def log(self, line: dict) -> None:
@@ -579,11 +683,24 @@ def _finish_output(out: Path, ck_path: Path, metrics: list[dict], data_info: dic
     """metrics.jsonl whole (it was appended line by line), the curves, and the manifest last."""
     write_text(out / METRICS, "".join(json.dumps(m) + "\n" for m in metrics))
     if metrics:
-        plot_curves(metrics, out / CURVES, f"{out.parent.name}/{out.name}  ({data_info['train_clips']} train / "
-                    f"{data_info['test_clips']} test clips)")
-    write_json(out / TRAIN_MANIFEST, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION,
-                                      "compute": compute, "files": {
-        p.name: sha256_file(p) for p in (ck_path, out / METRICS, out / CURVES, out / RESOLVED_CONFIG) if p.is_file()}})
+        plot_curves(
+            metrics,
+            out / CURVES,
+            f"{out.parent.name}/{out.name}  ({data_info['train_clips']} train / {data_info['test_clips']} test clips)",
+        )
+    write_json(
+        out / TRAIN_MANIFEST,
+        {
+            "format": TRAIN_MANIFEST_FORMAT,
+            "version": TRAIN_MANIFEST_VERSION,
+            "compute": compute,
+            "files": {
+                p.name: sha256_file(p)
+                for p in (ck_path, out / METRICS, out / CURVES, out / RESOLVED_CONFIG)
+                if p.is_file()
+            },
+        },
+    )
 
 
 def _sum_over_ranks(*values: float) -> list[float]:
@@ -608,7 +725,7 @@ def read_metrics(path: Path, up_to_step: int) -> list[dict]:
         except ValueError:
             if i == len(lines) - 1:
                 break
-            raise AvoidError(f"{path}: line {i + 1} is not JSON; delete the file and train again without --resume") from None
+            raise AvoidError(
+                f"{path}: line {i + 1} is not JSON; delete the file and train again without --resume"
+            ) from None
     return [m for m in metrics if isinstance(m, dict) and m.get("step", 0) <= up_to_step]
-
-

@@ -69,7 +69,8 @@ def failure_kind(e: BaseException) -> str:
     if isinstance(e, (ImportError, AttributeError)):
         return f"written by another version of torch, numpy or avoid ({named})"
     if isinstance(e, (zipfile.BadZipFile, EOFError, pickle.UnpicklingError)) or (
-            isinstance(e, RuntimeError) and ("zip archive" in detail or "PytorchStreamReader" in detail)):
+        isinstance(e, RuntimeError) and ("zip archive" in detail or "PytorchStreamReader" in detail)
+    ):
         return f"corrupt or truncated ({named})"
     return named
 
@@ -80,13 +81,19 @@ def read_text(path: str | Path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> s
     path = Path(path)
     try:
         if path.stat().st_size > max_bytes:
-            raise AvoidError(f"{path}: {path.stat().st_size:,} bytes is too big for a {what} (at most {max_bytes:,}); "
-                             "pass the right file")
+            raise AvoidError(
+                f"{path}: {path.stat().st_size:,} bytes is too big for a {what} (at most {max_bytes:,}); "
+                "pass the right file"
+            )
         return path.read_text(encoding="utf-8")
     except UnicodeDecodeError as e:
-        raise AvoidError(f"{path}: byte {e.start} is not UTF-8 text, so this is not a {what}; pass the right file") from None
+        raise AvoidError(
+            f"{path}: byte {e.start} is not UTF-8 text, so this is not a {what}; pass the right file"
+        ) from None
     except OSError as e:
-        raise AvoidError(f"{path}: cannot read this {what} ({e.strerror}); check the path and its permissions") from None
+        raise AvoidError(
+            f"{path}: cannot read this {what} ({e.strerror}); check the path and its permissions"
+        ) from None
 
 
 def check_number_digits(text: str, source: str, what: str) -> None:
@@ -95,9 +102,11 @@ def check_number_digits(text: str, source: str, what: str) -> None:
 
     m = re.search(r"\d{%d,}" % (MAX_NUMBER_DIGITS + 1), text)
     if m:
-        run = re.match(r"\d+", text[m.start():]).group()
-        raise AvoidError(f"{source}: line {text.count(chr(10), 0, m.start()) + 1}: a number of {len(run):,} digits "
-                         f"(at most {MAX_NUMBER_DIGITS} in a {what}): fix the value")
+        run = re.match(r"\d+", text[m.start() :]).group()
+        raise AvoidError(
+            f"{source}: line {text.count(chr(10), 0, m.start()) + 1}: a number of {len(run):,} digits "
+            f"(at most {MAX_NUMBER_DIGITS} in a {what}): fix the value"
+        )
 
 
 def check_json_depth(text: str, source: str) -> None:
@@ -106,7 +115,6 @@ def check_json_depth(text: str, source: str) -> None:
     AST recursion counter wrong, so that a later, unrelated ``ast.literal_eval`` (numpy's .npy
     header) fails with SystemError. Strings are blanked first; the rest is two cumulative sums."""
 
-
     code = np.frombuffer(re.sub(r'"(?:[^"\\]|\\.)*"', '""', text).encode("utf-8", "replace"), np.uint8)
     if len(code) == 0:
         return
@@ -114,8 +122,10 @@ def check_json_depth(text: str, source: str) -> None:
     closes = (code == ord("]")) | (code == ord("}"))
     depth = np.cumsum(opens.astype(np.int32)) - np.cumsum(closes.astype(np.int32))
     if depth.max() > MAX_YAML_DEPTH:
-        raise AvoidError(f"{source}: nested more than {MAX_YAML_DEPTH} levels deep; no avoid file is: it is damaged or "
-                         "not one of avoid's")
+        raise AvoidError(
+            f"{source}: nested more than {MAX_YAML_DEPTH} levels deep; no avoid file is: it is damaged or "
+            "not one of avoid's"
+        )
 
 
 def loads_json(text: str, source) -> Any:
@@ -140,8 +150,10 @@ def check_yaml_limits(text: str, source: str, what: str) -> None:
         elif ch in "[{":
             depth += 1
             if depth > MAX_YAML_DEPTH:
-                raise AvoidError(f"{source}: line {text.count(chr(10), 0, i) + 1}: nested more than {MAX_YAML_DEPTH} "
-                                 f"levels deep; a {what} needs a few: fix the brackets")
+                raise AvoidError(
+                    f"{source}: line {text.count(chr(10), 0, i) + 1}: nested more than {MAX_YAML_DEPTH} "
+                    f"levels deep; a {what} needs a few: fix the brackets"
+                )
         elif ch in "]}":
             depth = max(0, depth - 1)
     for n, line in enumerate(text.splitlines(), 1):  # block nesting: indentation and '- ' items
@@ -150,8 +162,10 @@ def check_yaml_limits(text: str, source: str, what: str) -> None:
             continue
         level = (len(line) - len(stripped)) // 2 + len(re.match(r"(?:-\s+)*", stripped).group().split("-")) - 1
         if level > MAX_YAML_DEPTH:
-            raise AvoidError(f"{source}: line {n}: nested more than {MAX_YAML_DEPTH} levels deep; a {what} needs a "
-                             "few: fix the indentation")
+            raise AvoidError(
+                f"{source}: line {n}: nested more than {MAX_YAML_DEPTH} levels deep; a {what} needs a "
+                "few: fix the indentation"
+            )
 
 
 def file_hashes(folder: str | Path, names) -> dict[str, str]:
@@ -166,8 +180,9 @@ def check_file_hashes(folder: str | Path, files: dict, listed_in: str | Path, fi
         if not p.is_file():
             raise AvoidError(f"{p}: missing, though {listed_in} lists it; {fix}")
         if sha256_file(p) != want:
-            raise AvoidError(f"{p}: does not match its sha256 in {listed_in}: the file is truncated, corrupted or "
-                             f"swapped; {fix}")
+            raise AvoidError(
+                f"{p}: does not match its sha256 in {listed_in}: the file is truncated, corrupted or swapped; {fix}"
+            )
 
 
 def check_free_disk(folder: str | Path, need_bytes: float, what: str) -> None:
@@ -178,8 +193,10 @@ def check_free_disk(folder: str | Path, need_bytes: float, what: str) -> None:
         p = p.parent
     free = shutil.disk_usage(p).free
     if need_bytes > free:
-        raise AvoidError(f"{folder}: {what} needs about {need_bytes / 1e9:.2f} GB, but only {free / 1e9:.2f} GB is free "
-                         f"there; free some space, write elsewhere (--out or --set run_dir=...), or make the job smaller")
+        raise AvoidError(
+            f"{folder}: {what} needs about {need_bytes / 1e9:.2f} GB, but only {free / 1e9:.2f} GB is free "
+            f"there; free some space, write elsewhere (--out or --set run_dir=...), or make the job smaller"
+        )
 
 
 def remove_stale_temps(folder: str | Path) -> int:
@@ -241,7 +258,6 @@ def sha256_file(path: str | Path) -> str:
 def save_npz(path: str | Path, arrays: dict[str, Any]) -> None:
     """Write arrays as an uncompressed ``.npz`` that ``numpy.load`` reads, atomically and
     byte-reproducibly (``numpy.savez`` stamps each member with the current time)."""
-
 
     with atomic_path(path) as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 import cv2
 import numpy as np
 
-from avoidcli.util.fileio import sha256_bytes, write_bytes
+from avoidcli.util.fileio import atomic_path, sha256_bytes, write_bytes
 
 if TYPE_CHECKING:  # pictures of worlds need only their fields; util stays below formats
     from avoidcli.formats.world import World
@@ -31,8 +32,10 @@ def topdown(world: World, px_per_m: float = 10.0, margin_px: int = 12) -> tuple[
     def to_px(x, y):
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
-        return (np.round(margin_px + x * px_per_m).astype(np.int32),
-                np.round(margin_px + (world.width_m / 2 - y) * px_per_m).astype(np.int32))
+        return (
+            np.round(margin_px + x * px_per_m).astype(np.int32),
+            np.round(margin_px + (world.width_m / 2 - y) * px_per_m).astype(np.int32),
+        )
 
     x0, y0 = to_px(0, world.width_m / 2)
     x1, y1 = to_px(world.length_m, -world.width_m / 2)
@@ -41,7 +44,9 @@ def topdown(world: World, px_per_m: float = 10.0, margin_px: int = 12) -> tuple[
     for o in world.obstacles:
         cx, cy = to_px(o.x_m, o.y_m)
         if o.shape == "cylinder":
-            cv2.circle(img, (int(cx), int(cy)), max(1, int(round(o.radius_m * px_per_m))), _grey(o.rgb), -1, cv2.LINE_AA)
+            cv2.circle(
+                img, (int(cx), int(cy)), max(1, int(round(o.radius_m * px_per_m))), _grey(o.rgb), -1, cv2.LINE_AA
+            )
         else:
             ax, ay = to_px(o.x_m - o.size_x_m / 2, o.y_m + o.size_y_m / 2)
             bx, by = to_px(o.x_m + o.size_x_m / 2, o.y_m - o.size_y_m / 2)
@@ -66,7 +71,9 @@ def draw_trajectory(img: np.ndarray, to_px, xy: np.ndarray, colour, crashed: boo
         cv2.drawMarker(img, (int(px[-1]), int(py[-1])), (0, 0, 255), cv2.MARKER_TILTED_CROSS, 14, 3)
 
 
-def trajectories_figure(world: World, tracks: Sequence[tuple[str, np.ndarray, bool]], px_per_m: float = 10.0) -> np.ndarray:
+def trajectories_figure(
+    world: World, tracks: Sequence[tuple[str, np.ndarray, bool]], px_per_m: float = 10.0
+) -> np.ndarray:
     """``world`` from above with one trajectory per (label, xy array, crashed), and a legend."""
     img, to_px = topdown(world, px_per_m)
     labels = []
@@ -92,3 +99,46 @@ def write_png(path, img: np.ndarray) -> str:
         raise RuntimeError(f"could not encode {path}")
     write_bytes(path, buf.tobytes())
     return sha256_bytes(buf.tobytes())
+
+
+def stack_pictures(images: list[np.ndarray]) -> np.ndarray:
+    w = max(i.shape[1] for i in images)
+    pad = [np.pad(i, ((0, 6), (0, w - i.shape[1]), (0, 0)), constant_values=255) for i in images]
+    return np.concatenate(pad, axis=0)
+
+
+def write_flight_video(path: Path, world: World, frames: list) -> None:
+    """Camera view (as flown, and as the network saw it) beside the map with position and command."""
+    base, to_px = topdown(world, px_per_m=6.0)
+    side = 192
+    names = {0: "LEFT", 1: "RIGHT", 2: "STRAIGHT"}
+    h = max(side, base.shape[0] + 40)
+    width = 2 * side + base.shape[1] + 20
+    with atomic_path(path) as tmp:
+        vw = cv2.VideoWriter(str(tmp) + ".mp4", cv2.VideoWriter_fourcc(*"mp4v"), 15, (width, h))
+        trail = []
+        for rgb, seen, action, (x, y) in frames:
+            canvas = np.full((h, width, 3), 255, np.uint8)
+            canvas[:side, :side] = cv2.resize(rgb[:, :, ::-1], (side, side), interpolation=cv2.INTER_NEAREST)
+            canvas[:side, side : 2 * side] = cv2.cvtColor(
+                cv2.resize(seen, (side, side), interpolation=cv2.INTER_NEAREST), cv2.COLOR_GRAY2BGR
+            )
+            m = base.copy()
+            trail.append((x, y))
+            px, py = to_px(np.array(trail)[:, 0], np.array(trail)[:, 1])
+            cv2.polylines(m, [np.stack([px, py], 1).reshape(-1, 1, 2)], False, (200, 80, 20), 2)
+            cv2.circle(m, (int(px[-1]), int(py[-1])), 4, (0, 0, 255), -1)
+            canvas[40 : 40 + m.shape[0], 2 * side + 20 : 2 * side + 20 + m.shape[1]] = m
+            cv2.putText(
+                canvas,
+                f"command: {names[action]}",
+                (2 * side + 20, 28),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.7,
+                (0, 0, 0),
+                2,
+                cv2.LINE_AA,
+            )
+            vw.write(canvas)
+        vw.release()
+        Path(str(tmp) + ".mp4").replace(tmp)

@@ -8,15 +8,15 @@ from pathlib import Path
 
 from avoidcli.errors import AvoidError
 
-
 # tracked files that differ from the commit, the markdown docs aside (a block written into README.md
 # does not change the code that writes the next one)
 DIRTY_STATUS = ("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)*.md")
 
 
 def _git(*args, cwd: Path | None = None) -> str:
-    return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
-                          cwd=cwd or Path(__file__).parent).stdout.strip()
+    return subprocess.run(
+        ["git", *args], capture_output=True, text=True, check=True, cwd=cwd or Path(__file__).parent
+    ).stdout.strip()
 
 
 def code_provenance() -> dict:
@@ -55,9 +55,11 @@ def dirty_docs_refusal(target: Path, allowed: bool) -> str | None:
     except Exception:
         return None  # not in a git work tree (a scratch copy): nothing a commit could name
     if status:
-        return (f"{target}: the tree has uncommitted changes (git status), so the block would name a commit that "
-                "did not make it; commit first, or pass ALLOW_DIRTY=1 (--allow-dirty) to write a block marked as "
-                "written from a modified tree")
+        return (
+            f"{target}: the tree has uncommitted changes (git status), so the block would name a commit that "
+            "did not make it; commit first, or pass ALLOW_DIRTY=1 (--allow-dirty) to write a block marked as "
+            "written from a modified tree"
+        )
     return None
 
 

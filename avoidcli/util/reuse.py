@@ -101,8 +101,7 @@ def code_key(*modules: str) -> dict:
 
 
 def make_key(what: str, inputs: dict, config: dict, code: dict, machine: dict | None = None) -> dict:
-    key = {"format": KEY_FORMAT, "version": KEY_VERSION, "what": what, "inputs": inputs, "config": config,
-           "code": code}
+    key = {"format": KEY_FORMAT, "version": KEY_VERSION, "what": what, "inputs": inputs, "config": config, "code": code}
     if machine is not None:
         key["machine"] = machine
     # through JSON once: tuples become lists and floats their repr, as a stored key reads back
@@ -137,8 +136,11 @@ def mismatch(stored: dict | None, wanted: dict) -> str | None:
     """None when ``stored`` is ``wanted``; else why not, naming the first field that differs."""
     if not isinstance(stored, dict):
         return "no key stored with it (made before results carried one)"
-    if stored.get("code") != wanted.get("code") and stored.get("config") == wanted.get("config") \
-            and stored.get("inputs") == wanted.get("inputs"):
+    if (
+        stored.get("code") != wanted.get("code")
+        and stored.get("config") == wanted.get("config")
+        and stored.get("inputs") == wanted.get("inputs")
+    ):
         mods = ", ".join((wanted.get("code") or {}).get("modules", []))
         return f"the code changed since it was made ({mods} and what they import)"
     return first_difference(stored, wanted)
