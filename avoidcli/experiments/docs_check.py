@@ -23,14 +23,25 @@ from avoidcli.util.fileio import write_text
 RESULT_CODE = (
     "avoidcli/sim",
     "avoidcli/learn",
-    "avoidcli/config.py",
+    "avoidcli/config",
     "avoidcli/formats/world.py",
     "avoidcli/formats/episode.py",
     "avoidcli/formats/clips.py",
     "avoidcli/formats/checkpoint.py",
     *(
         f"avoidcli/stages/{s}.py"
-        for s in ("gen_world", "record", "preprocess", "train", "eval", "dagger", "forensics", "fly", "suite")
+        for s in (
+            "gen_world",
+            "record",
+            "preprocess",
+            "train",
+            "eval",
+            "baselines",
+            "dagger",
+            "forensics",
+            "fly",
+            "suite",
+        )
     ),
     "avoidcli/experiments/pipeline.py",
 )

@@ -99,11 +99,7 @@ def _fresh_worlds(cfg: Config, out: Path, count: int, seed: int, test_overrides:
 
 
 def _fly(cfg: Config, checkpoint: Path, worlds: Path, out: Path, baselines: bool, progress: bool) -> dict:
-
-    c = copy.deepcopy(cfg)
-    c.eval.canonical, c.eval.fresh_count, c.eval.offline, c.eval.baselines = False, 0, False, baselines
-    c.eval.world_kind = "test"
-    return evaluate.run(c, checkpoint, out, world_sources=[str(worlds)], progress=progress)
+    return evaluate.fly_worlds(cfg, checkpoint, worlds, out, baselines=baselines, progress=progress)
 
 
 def _rows(summary: dict, **key) -> list[dict]:

@@ -52,10 +52,7 @@ def validation_score(summary: dict) -> tuple[float, float]:
 
 
 def fly_validation(cfg: Config, checkpoint, worlds: Path, out: Path, progress: bool) -> dict:
-    vcfg = copy.deepcopy(cfg)
-    vcfg.eval.canonical, vcfg.eval.offline, vcfg.eval.baselines, vcfg.eval.fresh_count = False, False, False, 0
-    vcfg.eval.world_kind = "test"
-    return evaluate.run(vcfg, checkpoint, out, world_sources=[str(worlds)], progress=progress)
+    return evaluate.fly_worlds(cfg, checkpoint, worlds, out, progress=progress)
 
 
 KEYS_DIR = "keys"  # dagger<r>/keys/: the stand-in's keystroke files (labeller human)

@@ -36,6 +36,7 @@ need no camera: they fly the same dynamics and geometry without rendering.
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -131,6 +132,23 @@ def group_stats(rs: list[dict]) -> dict:
 
 def shard_file(k: int, n: int) -> str:
     return f"eval.shard-{k}-of-{n}.json"
+
+
+def only_these_worlds(cfg: Config, baselines: bool) -> Config:
+    """A copy of ``cfg`` whose eval flies only the worlds it is given, as test worlds: no canonical
+    maps, no fresh worlds, no offline accuracy; the baselines as asked. What DAgger's validation,
+    the suite and the studies fly."""
+    c = copy.deepcopy(cfg)
+    c.eval.canonical, c.eval.fresh_count, c.eval.offline, c.eval.baselines = False, 0, False, baselines
+    c.eval.world_kind = "test"
+    return c
+
+
+def fly_worlds(
+    cfg: Config, checkpoint, worlds: str | Path, out: str | Path, baselines: bool = False, progress: bool = True
+) -> dict:
+    """``checkpoint`` on exactly the worlds in ``worlds`` (``only_these_worlds``): eval's summary."""
+    return run(only_these_worlds(cfg, baselines), checkpoint, out, world_sources=[str(worlds)], progress=progress)
 
 
 def run(

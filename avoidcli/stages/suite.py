@@ -6,7 +6,7 @@ Suite file, format ``avoid.suite`` version 1 (YAML; ``suites/standard.yaml``)::
     version: 1
     name: standard
     description: ...
-    base:                        # ArenaConfig fields over the built-in test corridor (config.py)
+    base:                        # ArenaConfig fields over the built-in test corridor (avoidcli/config/sim.py)
       length_m: 100.0
     max_attempts: 50             # gen-world's crossability filter, per world
     families:
@@ -302,9 +302,7 @@ def run(
         log(f"suite: worlds of family {f.name} ({split}, {f.seeds[split][1]} worlds)")
         folders[f.name], stored = family_worlds(f, split, suite, cfg, cache)
         draws[f.name] = stored["draws"]
-    ecfg = copy.deepcopy(cfg)
-    ecfg.eval.canonical, ecfg.eval.offline, ecfg.eval.fresh_count, ecfg.eval.baselines = False, False, 0, True
-    ecfg.eval.world_kind = "test"
+    ecfg = evaluate.only_these_worlds(cfg, baselines=True)
     family_of = {}
     for f in chosen:
         for p in sorted(folders[f.name].glob("*.yaml")):
