@@ -124,11 +124,7 @@ def test_python_limits_in_a_config_end_in_one_line_naming_the_file(tmp_path, wha
 
 
 @pytest.mark.parametrize(
-    "edit",
-    [
-        lambda text: text.replace("seed: ", f"seed: {HUGE_INT}", 1),
-        lambda text: text + f"notes: {DEEP_LIST}\n",
-    ],
+    "edit", [lambda text: text.replace("seed: ", f"seed: {HUGE_INT}", 1), lambda text: text + f"notes: {DEEP_LIST}\n"]
 )
 def test_python_limits_in_a_world_end_in_one_line_naming_the_file(tmp_path, edit):
     from typer.testing import CliRunner

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "avoidcli"
-# Lower layers never import higher ones: util < formats < sim, learn < stages < experiments < cli
+# Lower layers never import higher ones: util < formats < sim, learn < stages < experiments < cli, commands
 LAYER = {
     "util": 0,
     "errors": 0,
@@ -23,6 +23,7 @@ LAYER = {
     "experiments": 4,
     "integrations": 4,
     "cli": 5,
+    "commands": 5,
 }
 
 
@@ -153,7 +154,7 @@ def test_imports_inside_functions_are_third_party_and_say_why():
             if not inside:
                 continue
             first = target.split(".")[0]
-            if first == "avoidcli" and m != "avoidcli.cli" or first in stdlib:
+            if first == "avoidcli" and not m.startswith("avoidcli.commands") or first in stdlib:
                 bad.append(f"{p.name}:{line}: {text.strip()} (belongs at the top)")
             elif "#" not in text and first != "avoidcli":
                 bad.append(f"{p.name}:{line}: {text.strip()} (say why it is here)")

@@ -1,0 +1,125 @@
+"""Human flight: a person (or the stand-in) flies a world and leaves a keystroke file; an episode back to keystrokes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from avoidcli.commands.common import (
+    ConfigOpt,
+    SetOpt,
+    app,
+    config_from,
+    console,
+    examples,
+    handle_errors,
+)
+
+PANEL = "Human flight"
+
+
+@app.command(
+    "fly",
+    rich_help_panel=PANEL,
+    epilog=examples(
+        "avoid fly --world worlds/train_arena_000.yaml --out my_flight.keys --pilot alice      # you fly, in the terminal",
+        "avoid fly --world worlds/train_arena_000.yaml --out slow.keys --slowmo 2              # at half speed",
+        "avoid fly --world worlds/train_arena_001.yaml --out synth.keys --synthetic humanlike  # no person: synthetic",
+        "avoid fly --world worlds/train_arena_000.yaml --out fix.keys --checkpoint models/quick_today_dagger4.pt\n"
+        "                                    # the network flies; steer to take over, n (or 1.5 s idle) hands back",
+        "avoid fly --world worlds/train_arena_000.yaml --out dart.keys --noise 0.04            # DART: random bursts to correct",
+        "avoid record --keys my_flight.keys --worlds worlds --out runs/human/demos             # then replay it",
+    ),
+)
+@handle_errors
+def fly_cmd(
+    world: Path = typer.Option(..., "--world", "-w", help="The world file to fly."),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="Keystroke file to write (avoid-keys 2; 3 with --checkpoint or --noise)."
+    ),
+    pilot: str = typer.Option("", "--pilot", help="Your name, kept in the file and the demos manifest."),
+    front_end: str = typer.Option(
+        "auto",
+        "--front-end",
+        help="window (needs a display), terminal, none (synthetic pilots), or auto: window where DISPLAY is set, else terminal.",
+    ),
+    on_crash: str = typer.Option(
+        "ask", "--on-crash", help="ask (r restarts, q saves) or save (save the crashed flight at once)."
+    ),
+    synthetic: Optional[str] = typer.Option(
+        None, "--synthetic", help="'humanlike': the scripted pilot with human reaction lag, not a person."
+    ),
+    slowmo: float = typer.Option(
+        1.0, "--slowmo", help="Wall-clock slow motion for beginners (2 = half speed); the file keeps simulation time."
+    ),
+    countdown: int = typer.Option(3, "--countdown", help="Seconds of countdown before the flight."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the synthetic pilot's misses and of the noise bursts."),
+    checkpoint: str = typer.Option(
+        "",
+        "--checkpoint",
+        help="A network flies; steering takes over (HG-DAgger), n or --handback-idle hands back. With --synthetic humanlike the stand-in decides when.",
+    ),
+    handback_idle: float = typer.Option(
+        1.5, "--handback-idle", help="With --checkpoint: seconds without a steering key that hand control back."
+    ),
+    noise: float = typer.Option(
+        0.0,
+        "--noise",
+        help="DART: chance per tick that a burst of a random command (3-8 ticks) flies while you do; your keys stay the labels.",
+    ),
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+) -> None:
+    """Fly one world with the keyboard (or the synthetic human-like pilot) and save a keystroke file."""
+    from avoidcli.stages import fly
+
+    cfg = config_from(config, set_)
+    options = fly.FlyOptions(
+        front_end=front_end,
+        slowmo=slowmo,
+        pilot_name=pilot,
+        synthetic=synthetic,
+        seed=seed,
+        countdown_s=countdown,
+        on_crash=on_crash,
+        checkpoint=checkpoint,
+        handback_idle_s=handback_idle,
+        noise_prob=noise,
+    )  # refuses a bad option before anything flies
+    r = fly.run(cfg, world, out, options)
+    console.print(
+        f"wrote {r['out']}: {r['events']} key events, {r['ticks']} ticks, outcome {r['outcome']}"
+        + (f", {r['takeovers']} takeovers, {r['person_ticks']} ticks in your hands" if checkpoint else "")
+        + (f", {r['noise_bursts']} noise bursts" if noise else "")
+        + (f" ({r['synthetic']})" if r["synthetic"] else ""),
+        highlight=False,
+    )
+
+
+@app.command(
+    "keys-from-episode",
+    rich_help_panel=PANEL,
+    epilog=("Example:\n\n  avoid keys-from-episode runs/quick/demos/episode_00000.npz --out my_flight.keys"),
+)
+@handle_errors
+def keys_from_episode_cmd(
+    episode: Path = typer.Argument(..., help="An episode file written by 'avoid record'."),
+    out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write."),
+    worlds: Optional[Path] = typer.Option(
+        None, "--worlds", "-w", help="Folder of the episode's world (default: from the demos manifest's config)."
+    ),
+) -> None:
+    """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/formats/keys.py)."""
+    from avoidcli.formats.keys import (
+        keys_from_episode,
+    )
+    from avoidcli.util.fileio import write_text
+
+    rec, note = keys_from_episode(episode, worlds)
+    write_text(out, rec.to_text(note))
+    console.print(
+        f"wrote {out}: {len(rec.events)} key events, {rec.end_s:.3f} s, world {rec.world_name}"
+        + (", fingerprinted" if rec.fingerprint else "")
+    )
