@@ -16,7 +16,7 @@ from common import make_row
 from fixtures import bench_config, checkpoint
 
 from avoidcli.formats.world import load_worlds
-from avoidcli.learn.models import NetworkPolicy
+from avoidcli.learn.policies import NetworkPolicy
 from avoidcli.sim.env import AvoidEnv
 from avoidcli.sim.lockstep import fly_lockstep
 from avoidcli.stages import gen_world

@@ -17,7 +17,8 @@ from common import make_row, timer
 
 from avoidcli.config import Config
 from avoidcli.formats.world import load_world
-from avoidcli.sim.env import Pose, Renderer, pb
+from avoidcli.sim.env import Pose
+from avoidcli.sim.render import Renderer, pb
 from avoidcli.stages import record
 from avoidcli.util.paths import REPO_WORLDS, episode_file
 

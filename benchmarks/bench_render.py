@@ -11,7 +11,8 @@ from common import make_row
 from fixtures import bench_config
 
 from avoidcli.formats.world import load_world
-from avoidcli.sim.env import Pose, Renderer
+from avoidcli.sim.env import Pose
+from avoidcli.sim.render import Renderer
 from avoidcli.stages import gen_world, record
 
 

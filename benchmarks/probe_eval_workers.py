@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from avoidcli.config import load_config
-from avoidcli.learn.models import load_policy
+from avoidcli.learn.policies import load_policy
 from avoidcli.sim.lockstep import fly_lockstep
 from avoidcli.stages import eval as evaluate
 

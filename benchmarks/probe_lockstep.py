@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fixtures import bench_config, checkpoint  # noqa: E402
 
 from avoidcli.formats.world import load_worlds  # noqa: E402
-from avoidcli.learn.models import NetworkPolicy  # noqa: E402
+from avoidcli.learn.policies import NetworkPolicy  # noqa: E402
 from avoidcli.sim.lockstep import fly_lockstep  # noqa: E402
 from avoidcli.stages import gen_world  # noqa: E402
 

@@ -6,7 +6,7 @@ import torch
 from conftest import TINY_TRAIN, tiny_config
 
 from avoidcli.formats.episode import load_episode
-from avoidcli.learn.models import NetworkPolicy
+from avoidcli.learn.policies import NetworkPolicy
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.stages import record
 from avoidcli.stages.train import weights_digest

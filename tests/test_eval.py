@@ -235,7 +235,7 @@ def test_each_lockstep_backend_flies_the_worlds_as_one_process_does(data, backen
     the environments in workers with the network here, pipelined) flies exactly what ``together``
     flies in one process: the same rows, paths, commands and kept views."""
     from avoidcli.formats.world import load_worlds
-    from avoidcli.learn.models import NetworkPolicy
+    from avoidcli.learn.policies import NetworkPolicy
     from avoidcli.sim import lockstep
 
     cfg, tmp = data

@@ -8,7 +8,7 @@ from conftest import REPO
 
 from avoidcli.errors import AvoidError
 from avoidcli.formats.clips import ClipData
-from avoidcli.learn.models import ExportedPolicy, NetworkPolicy
+from avoidcli.learn.policies import ExportedPolicy, NetworkPolicy
 
 SHIPPED = REPO / "models" / "quick_noswitch_dagger4.pt"
 

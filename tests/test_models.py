@@ -105,7 +105,8 @@ def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, t
     from avoidcli.config import ConfigError, load_config
     from avoidcli.errors import AvoidError
     from avoidcli.formats.checkpoint import load_checkpoint
-    from avoidcli.learn.models import build_model, load_policy
+    from avoidcli.learn.models import build_model
+    from avoidcli.learn.policies import load_policy
     from avoidcli.stages import eval as evaluate
     from avoidcli.stages import train
     from avoidcli.util.fileio import sha256_file
@@ -142,7 +143,7 @@ def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, t
     import numpy as np
 
     from avoidcli.learn.export import export_policy
-    from avoidcli.learn.models import ExportedPolicy
+    from avoidcli.learn.policies import ExportedPolicy
 
     meta = export_policy(tmp_path / "train" / "checkpoint.pt", tmp_path / "custom.onnx", "onnx")
     assert meta["model_kind"] == kind

@@ -118,7 +118,8 @@ def test_wall_is_a_crash_and_time_limit_truncates(world):
 
 
 def test_culling_draws_the_same_picture(world):
-    from avoidcli.sim.env import Pose, Renderer
+    from avoidcli.sim.env import Pose
+    from avoidcli.sim.render import Renderer
 
     sim = small_sim()
     sim2 = small_sim()
@@ -135,7 +136,8 @@ def test_a_long_map_renders_the_same_with_pooled_panels_and_culling(tmp_path):
     # 400 m: the walls and ground are drawn by a pool of panels that follows the camera
     from avoidcli.config import Config, apply_overrides, from_dict
     from avoidcli.formats.world import load_world
-    from avoidcli.sim.env import Pose, Renderer
+    from avoidcli.sim.env import Pose
+    from avoidcli.sim.render import Renderer
     from avoidcli.stages import gen_world
 
     cfg = from_dict(

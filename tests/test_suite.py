@@ -19,9 +19,10 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.world import Obstacle, World, load_world, world_from_dict
 from avoidcli.learn.batches import photometric_augment
 from avoidcli.sim import worldgen
-from avoidcli.sim.env import Flight, Renderer
+from avoidcli.sim.env import Flight
 from avoidcli.sim.env import Pose as SimPose
 from avoidcli.sim.lockstep import FlightRecord
+from avoidcli.sim.render import Renderer
 from avoidcli.stages import forensics, suite
 
 
@@ -515,7 +516,7 @@ def test_a_bad_ablation_file_is_one_line(tmp_path, levers, baseline, message):
 
 # ---------------------------------------------------------------------- ensembles
 def test_an_ensemble_averages_its_members_and_refuses_a_swapped_member(data, tmp_path):
-    from avoidcli.learn.models import EnsemblePolicy, NetworkPolicy, write_ensemble
+    from avoidcli.learn.policies import EnsemblePolicy, NetworkPolicy, write_ensemble
 
     _, trained = data
     ck = trained / "train" / "checkpoint.pt"

@@ -11,8 +11,8 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.batches import Batches
-from avoidcli.learn.models import NetworkPolicy
 from avoidcli.learn.offline import offline_accuracy
+from avoidcli.learn.policies import NetworkPolicy
 from avoidcli.stages import train
 from avoidcli.stages.train import weights_digest
 
@@ -83,7 +83,7 @@ def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alo
     # episodes carry the renderer's depth scan; preprocess.depth_bins pools it into the clips
     # (format v2); train.depth_weight adds the auxiliary head; the checkpoint flies from frames alone
     from avoidcli.formats.episode import load_episode
-    from avoidcli.learn.models import NetworkPolicy
+    from avoidcli.learn.policies import NetworkPolicy
     from avoidcli.stages import preprocess as clips
 
     cfg, tmp = data

@@ -6,7 +6,7 @@ import yaml
 from conftest import REPO, tiny_config
 
 from avoidcli.formats.world import WorldError, load_world, load_worlds, world_from_dict
-from avoidcli.sim.env import pb
+from avoidcli.sim.render import pb
 from avoidcli.stages import gen_world
 
 

@@ -61,7 +61,7 @@ from avoidcli.config import Config, ConfigError, apply_overrides, from_dict, loa
 from avoidcli.errors import AvoidError
 from avoidcli.formats.docblocks import provenance_line
 from avoidcli.formats.header import check_header
-from avoidcli.learn.models import write_ensemble
+from avoidcli.learn.policies import write_ensemble
 from avoidcli.stages import suite as robustness
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text

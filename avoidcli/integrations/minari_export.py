@@ -33,7 +33,8 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import load_episode, read_manifest
 from avoidcli.formats.world import World, load_worlds
 from avoidcli.learn.transforms import ClipBuffer
-from avoidcli.sim.env import CRASH, SUCCESS, Flight, Pose, Renderer
+from avoidcli.sim.env import CRASH, SUCCESS, Flight, Pose
+from avoidcli.sim.render import Renderer
 
 OBSERVATIONS = ("frames", "clips")
 

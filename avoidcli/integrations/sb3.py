@@ -30,7 +30,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv
 
-from avoidcli.learn.models import load_policy
+from avoidcli.learn.policies import load_policy
 
 
 class ScriptedExpertPolicy(BasePolicy):

@@ -35,7 +35,8 @@ import torch.nn as nn
 
 from avoidcli import CLASS_NAMES
 from avoidcli.errors import AvoidError
-from avoidcli.learn.models import POLICY_FORMAT, POLICY_VERSION, NetworkPolicy
+from avoidcli.learn.models import POLICY_FORMAT, POLICY_VERSION
+from avoidcli.learn.policies import NetworkPolicy
 from avoidcli.util.fileio import sha256_file, write_bytes
 
 FORMATS = {"onnx": ".onnx", "torchscript": ".ts"}

@@ -33,7 +33,7 @@ from avoidcli.config import SimConfig
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import World
 from avoidcli.learn.hardware import torch_threads
-from avoidcli.learn.models import load_policy
+from avoidcli.learn.policies import load_policy
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
 

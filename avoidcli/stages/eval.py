@@ -48,8 +48,8 @@ from avoidcli.formats.shards import collect
 from avoidcli.formats.summaries import EVAL_FORMAT, EVAL_VERSION
 from avoidcli.formats.world import World, load_worlds
 from avoidcli.learn.hardware import keep_freed_buffers, numerics, resolve_device, torch_threads
-from avoidcli.learn.models import NetworkPolicy, load_policy
 from avoidcli.learn.offline import offline_accuracy
+from avoidcli.learn.policies import NetworkPolicy, load_policy
 from avoidcli.sim.lockstep import FlightRecord, fly_lockstep
 from avoidcli.stages import forensics, gen_world
 from avoidcli.stages.baselines import cached_baseline

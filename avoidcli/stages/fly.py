@@ -46,10 +46,11 @@ from avoidcli.formats.episode import ENDED
 from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.world import load_world
 from avoidcli.learn.hardware import torch_threads
-from avoidcli.learn.models import load_policy
+from avoidcli.learn.policies import load_policy
 from avoidcli.sim.control import NetworkCommander, NoiseBurst
-from avoidcli.sim.env import AvoidEnv, Renderer, jittered_start, pb
+from avoidcli.sim.env import AvoidEnv, jittered_start
 from avoidcli.sim.pilots import GatedHumanlikePilot, HumanlikePilot
+from avoidcli.sim.render import Renderer, pb
 from avoidcli.util.fileio import write_text
 
 COMMAND_NAMES = {LEFT: "left", RIGHT: "right", STRAIGHT: "straight"}

@@ -67,7 +67,7 @@ from avoidcli.formats.keys import expand_keys_sources, load_keys, sim_fingerprin
 from avoidcli.formats.shards import collect
 from avoidcli.formats.world import load_world, load_worlds
 from avoidcli.learn.hardware import keep_freed_buffers, torch_threads
-from avoidcli.learn.models import load_policy
+from avoidcli.learn.policies import load_policy
 from avoidcli.sim.control import NetworkCommander, NoiseBurst
 from avoidcli.sim.env import AvoidEnv
 from avoidcli.sim.pilots import ScriptedPilot

@@ -1,0 +1,249 @@
+"""The headless PyBullet camera: the world's scene (walls, ground, obstacles, their greys and
+textures) rendered from the drone's pose, and the depth scan from its z-buffer."""
+
+from __future__ import annotations
+
+import atexit
+import copy
+import math
+import shutil
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from avoidcli.config import SimConfig
+from avoidcli.formats.world import World
+from avoidcli.util.quiet import import_pybullet
+
+if TYPE_CHECKING:
+    from avoidcli.sim.env import Pose
+
+pb = import_pybullet()
+_texture_dir: Path | None = None  # where this process's texture PNGs are (texture_file)
+TEXTURE_PIXELS = 64  # side of a texture image; PyBullet stretches it over each face
+
+
+def texture_image(name: str) -> np.ndarray:
+    """The pattern of texture ``name`` as a (64, 64) uint8 image. The renderer multiplies it
+    with the surface's colour, so 255 keeps the colour and 128 halves it. Fixed patterns (no
+    randomness): a world's look is its file."""
+    n = TEXTURE_PIXELS
+    yy, xx = np.indices((n, n))
+    if name == "checker":
+        on = ((yy // 8) + (xx // 8)) % 2 == 0
+    elif name == "stripes":
+        on = (xx // 6) % 2 == 0
+    elif name == "noise":
+        on = np.random.default_rng(12345).random((n // 4, n // 4)).repeat(4, 0).repeat(4, 1) < 0.5
+    else:
+        raise ValueError(f"unknown texture {name!r}")
+    return np.where(on, 255, 128).astype(np.uint8)
+
+
+def texture_file(name: str) -> Path:
+    """A PNG of ``texture_image(name)`` (PyBullet loads textures only from files), written
+    once per process into a temporary folder that is removed at exit."""
+    global _texture_dir
+    if _texture_dir is None:
+        _texture_dir = Path(tempfile.mkdtemp(prefix="avoid-textures-"))
+        atexit.register(shutil.rmtree, _texture_dir, True)
+    path = _texture_dir / f"{name}.png"
+    if not path.is_file():
+        import cv2  # OpenCV loads only where pictures are written
+
+        cv2.imwrite(str(path), np.repeat(texture_image(name)[:, :, None], 3, axis=2))
+    return path
+
+
+class Renderer:
+    """The world as a PyBullet scene (DIRECT mode, TinyRenderer) and the forward camera.
+
+    Bodies have visual shapes only: collision is computed exactly by ``Geometry``,
+    so PyBullet's job is the picture.
+    """
+
+    def __init__(self, world: World, sim: SimConfig, mode: int | None = None):
+
+        self.sim = sim = copy.deepcopy(sim)  # the scene is built for this config: later edits must not reach it
+        cam = sim.camera
+        # DIRECT (headless TinyRenderer) for every frame a policy sees; GUI only for avoid fly's window
+        self.client = pb.connect(pb.DIRECT if mode is None else mode)
+        c = self.client
+        # Per body: id, colour, and a bounding circle (x, y, r) for view culling.
+        self.bodies: list[int] = []
+        self.colours: list[list[float]] = []
+        circles: list[tuple[float, float, float]] = []
+        textures: dict[str, int] = {}
+
+        def body(shape: int, pos, rgb, radius_2d: float, texture: str | None = None, **kw) -> None:
+            vis = pb.createVisualShape(shape, rgbaColor=[*rgb, 1.0], physicsClientId=c, **kw)
+            self.bodies.append(pb.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=c))
+            self.colours.append([*rgb, 1.0])
+            circles.append((pos[0], pos[1], radius_2d))
+            if texture is not None:
+                if texture not in textures:
+                    textures[texture] = pb.loadTexture(str(texture_file(texture)), physicsClientId=c)
+                pb.changeVisualShape(self.bodies[-1], -1, textureUniqueId=textures[texture], physicsClientId=c)
+
+        L, W, H = world.length_m, world.width_m, world.wall_height_m
+        t = 0.1  # wall and ground thickness, m
+        # Long walls and the ground are cut into panels: TinyRenderer does not clip
+        # triangles at the near plane, so one 100 m box loses whole faces near the camera.
+        n_panels = max(1, int(math.ceil(L / cam.panel_m)))
+        self.panel_len = pl = L / n_panels
+        rows = [  # (centre y, centre z, half extents, colour, bounding radius, texture) of each row of panels
+            (
+                0.0,
+                -t / 2,
+                [pl / 2, W / 2 + 1, t / 2],
+                world.ground_rgb,
+                math.hypot(pl / 2, W / 2 + 1),
+                world.ground_texture,
+            ),
+            (-W / 2 - t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2, world.wall_texture),
+            (W / 2 + t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2, world.wall_texture),
+        ]
+        # On a long map only a window of panels around the camera can be seen: a fixed pool
+        # of panels per row follows the camera (panel i lives in slot i mod pool), so a
+        # frame costs the same on a 1 km map as on a 50 m one. Panels are identical boxes,
+        # so the picture is exactly that of the full row.
+        # The frustum reaches far_m in depth, so along the map up to far_m / cos(half fov)
+        tan_h = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2)
+        reach = cam.far_m * math.sqrt(1 + tan_h**2) + W + 2 * pl
+        self.pool = min(n_panels, int(math.ceil(reach / pl)) + 2) if cam.cull else n_panels
+        self.n_panels = n_panels
+        self.panel_rows = rows
+        self.panel_bodies: list[list[int]] = []  # per row, per slot: index into self.bodies
+        for yc, zc, half, rgb, rad, tex in rows:
+            slots = []
+            for i in range(self.pool):
+                slots.append(len(self.bodies))
+                body(pb.GEOM_BOX, [(i + 0.5) * pl, yc, zc], rgb, rad, tex, halfExtents=half)
+            self.panel_bodies.append(slots)
+        self.slot_panel = np.arange(self.pool)  # which panel each slot shows now
+        for x in (-t / 2, L + t / 2):
+            body(
+                pb.GEOM_BOX,
+                [x, 0, H / 2],
+                world.wall_rgb,
+                W / 2 + t,
+                world.wall_texture,
+                halfExtents=[t / 2, W / 2 + t, H / 2],
+            )
+        for o in world.obstacles:
+            pos = [o.x_m, o.y_m, o.height_m / 2]
+            if o.shape == "cylinder":
+                body(pb.GEOM_CYLINDER, pos, o.rgb, o.radius_m, o.texture, radius=o.radius_m, length=o.height_m)
+            else:
+                body(
+                    pb.GEOM_BOX,
+                    pos,
+                    o.rgb,
+                    o.bounding_radius_m,
+                    o.texture,
+                    halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2],
+                )
+        # Only a world that names a light direction passes one: the default picture stays PyBullet's own
+        self.light = {"lightDirection": list(world.light_direction)} if world.light_direction is not None else {}
+        self.world_width = W
+        self.circles = np.array(circles, dtype=np.float64)
+        self.shown = np.ones(len(self.bodies), dtype=bool)
+        self.projection = pb.computeProjectionMatrixFOV(
+            cam.fov_deg, cam.width / cam.height, cam.near_m, cam.far_m, physicsClientId=c
+        )
+        self.pitch = math.radians(cam.pitch_deg)
+        # tan of half the horizontal field of view, widened a little so nothing pops at the edges
+        self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
+
+    def visible(self, pose: Pose) -> np.ndarray:
+        """Which bodies can appear in the frame at ``pose``: bounding circle within the
+        camera's range and horizontal field of view (conservative)."""
+        c = self.circles
+        dx, dy = c[:, 0] - pose.x_m, c[:, 1] - pose.y_m
+        ch, sh = math.cos(pose.heading_rad), math.sin(pose.heading_rad)
+        ahead = dx * ch + dy * sh
+        side = np.abs(-dx * sh + dy * ch)
+        r = c[:, 2]
+        in_range = (ahead + r > 0) & (ahead - r < self.sim.camera.far_m)
+        in_fov = side - r <= np.maximum(ahead + r, 0) * self.tan_half_hfov + r
+        return in_range & in_fov
+
+    def place_panels(self, pose: Pose) -> None:
+        """Move pooled wall and ground panels to the window of panels the camera can see."""
+        if self.pool >= self.n_panels:
+            return
+        first = int(math.floor((pose.x_m - self.world_width - self.panel_len) / self.panel_len))
+        first = min(max(first, 0), self.n_panels - self.pool)
+        for i in range(first, first + self.pool):
+            slot = i % self.pool
+            if self.slot_panel[slot] == i:
+                continue
+            self.slot_panel[slot] = i
+            xc = (i + 0.5) * self.panel_len
+            for (yc, zc, *_), slots in zip(self.panel_rows, self.panel_bodies):
+                b = slots[slot]
+                pb.resetBasePositionAndOrientation(
+                    self.bodies[b], [xc, yc, zc], [0, 0, 0, 1], physicsClientId=self.client
+                )
+                self.circles[b, 0] = xc
+
+    def cull(self, pose: Pose) -> None:
+        self.place_panels(pose)
+        # A body with alpha 0 is skipped by TinyRenderer; toggling it costs ~1 us, far
+        # less than drawing a body the camera cannot see (~10 us each).
+        want = self.visible(pose)
+        for i in np.flatnonzero(want != self.shown):
+            rgba = self.colours[i] if want[i] else self.colours[i][:3] + [0.0]
+            pb.changeVisualShape(self.bodies[i], -1, rgbaColor=rgba, physicsClientId=self.client)
+        self.shown = want
+
+    def view_matrix(self, pose: Pose):
+        eye = [pose.x_m, pose.y_m, self.sim.altitude_m]
+        cp = math.cos(self.pitch)
+        target = [
+            eye[0] + math.cos(pose.heading_rad) * cp,
+            eye[1] + math.sin(pose.heading_rad) * cp,
+            eye[2] - math.sin(self.pitch),
+        ]
+        return pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=self.client)
+
+    def render(self, pose: Pose) -> np.ndarray:
+        """The camera frame at ``pose``: (height, width, 3) uint8 RGB."""
+        cam = self.sim.camera
+        if cam.cull:
+            self.cull(pose)
+        _, _, rgba, depth, _ = pb.getCameraImage(
+            cam.width,
+            cam.height,
+            self.view_matrix(pose),
+            self.projection,
+            renderer=pb.ER_TINY_RENDERER,
+            flags=pb.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.client,
+            **self.light,
+        )
+        self.last_depth_buffer = depth  # the same draw's z-buffer: depth_scan reads it (a privileged target)
+        return np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
+
+    def depth_scan(self) -> np.ndarray:
+        """Per image column, the distance (m, along the camera's axis) to the nearest surface in the
+        two middle rows (the horizon, with the camera level), from the z-buffer of the last ``render``: a laser scan's worth of
+        geometry, (width,) float32. Privileged: training targets may use it, a policy never sees it."""
+        cam = self.sim.camera
+        z = np.asarray(self.last_depth_buffer, dtype=np.float64).reshape(cam.height, cam.width)
+        mid = cam.height // 2
+        band = z[max(0, mid - 1) : mid + 1]  # at the camera's height: the ground there lies >= 60 m away
+        # PyBullet's z-buffer holds non-linear depth in [0, 1]; this is its inverse projection
+        with np.errstate(divide="ignore", invalid="ignore"):
+            metres = cam.far_m * cam.near_m / (cam.far_m - (cam.far_m - cam.near_m) * band)
+        # TinyRenderer leaves a hole (no depth, black pixels) where a panel's edge lies exactly in the
+        # camera's plane (a straight flight crossing a panel boundary): read as nothing within range
+        metres = np.where(np.isfinite(metres) & (metres > 0), np.minimum(metres, cam.far_m), cam.far_m)
+        return metres.min(axis=0).astype(np.float32)
+
+    def close(self) -> None:
+        if self.client is not None and pb.isConnected(self.client):
+            pb.disconnect(self.client)
+        self.client = None
