@@ -30,6 +30,7 @@ import torch
 import torch.multiprocessing as mp
 from conftest import set_args, tiny_config
 
+from avoidcli.learn import objective
 from avoidcli.learn.models import build_model
 from avoidcli.stages import gen_world, record, train
 from avoidcli.stages import preprocess as clips
@@ -155,7 +156,7 @@ def test_the_rank_losses_add_up_to_the_one_process_loss():
     for weights in (None, torch.tensor([0.5, 2.0, 0.25])):
         whole = torch.nn.functional.cross_entropy(logits, y, weight=weights)
         for n in (2, 3, 7):
-            shares = [train.rank_loss(logits[r::n], y[r::n], y, weights, n)[1] for r in range(n)]
+            shares = [objective.rank_loss(logits[r::n], y[r::n], y, weights, n)[1] for r in range(n)]
             assert float(sum(shares)) == pytest.approx(float(whole), rel=1e-6)
 
 
@@ -166,7 +167,7 @@ def test_global_batch_dropout_draws_one_process_mask():
     whole = torch.nn.Dropout(0.5).train()(x)
     for rank in (0, 1):
         torch.manual_seed(3)
-        d = train.GlobalBatchDropout(0.5, rank, 2).train()
+        d = objective.GlobalBatchDropout(0.5, rank, 2).train()
         d.global_batch = 9
         assert torch.equal(d(x[rank::2]), whole[rank::2])
 

@@ -10,6 +10,7 @@ from conftest import TINY_TRAIN, tiny_config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint
 from avoidcli.formats.clips import ClipData
+from avoidcli.learn import objective
 from avoidcli.learn.batches import Batches
 from avoidcli.learn.offline import offline_accuracy
 from avoidcli.learn.policies import NetworkPolicy
@@ -74,9 +75,9 @@ def test_training_reads_frames_through_the_memory_map_and_exact_statistics(data)
     assert isinstance(b.frames, np.memmap)
     idx = np.unique(d.windows(d.clips("train")))
     x = np.asarray(d.frames[idx], dtype=np.float64)
-    mean, std = train.frame_statistics(d.frames, idx)
+    mean, std = objective.frame_statistics(d.frames, idx)
     assert abs(mean - x.mean()) < 1e-9 and abs(std - x.std() - 1e-6) < 1e-6
-    assert train.frame_statistics(d.frames, idx, chunk=7) == (mean, std)  # whatever the chunking
+    assert objective.frame_statistics(d.frames, idx, chunk=7) == (mean, std)  # whatever the chunking
 
 
 def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alone(data, tmp_path):
@@ -209,12 +210,12 @@ def test_checkpoint_manifest_and_eval_say_where_and_in_what_precision_they_ran(d
 
 def test_cosine_schedule_runs_from_lr_to_zero_and_trains_other_weights_than_constant_lr(data, tmp_path):
     cfg, tmp = data
-    at = train.lr_schedule(0.001, "cosine", 100)
+    at = objective.lr_schedule(0.001, "cosine", 100)
     assert (
         at(0) == pytest.approx(0.001) and at(50) == pytest.approx(0.0005) and at(100) == pytest.approx(0.0, abs=1e-12)
     )
     assert all(at(k) > at(k + 1) for k in range(100))
-    assert train.lr_schedule(0.001, "constant", 100) is None
+    assert objective.lr_schedule(0.001, "constant", 100) is None
     # the built-in default (the data fixture trained with it) against the paper's constant lr: other weights
     assert cfg.train.lr_schedule == "cosine"
     constant = cfg.__class__(

@@ -1,0 +1,134 @@
+"""One training step on a global batch (autocast, the loss of this rank's share, the optimiser step
+at the step's learning rate) and the evaluation of a metrics line: the loop ``avoid train`` runs."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from avoidcli.learn.batches import Batches, evaluate_clips
+from avoidcli.learn.models import normalise
+from avoidcli.learn.objective import rank_loss
+from avoidcli.learn.ranks import Ranks
+
+
+@dataclass
+class TrainLoop:
+    """One training step at a time, with the running train loss and accuracy since the last line."""
+
+    model: torch.nn.Module
+    core: torch.nn.Module
+    opt: torch.optim.Optimizer
+    batches: Batches
+    ranks: Ranks
+    dropouts: list
+    weights: torch.Tensor | None
+    mean: float
+    std: float
+    amp_dtype: torch.dtype | None
+    channels_last: bool
+    depth_weight: float = 0.0
+    lr_at: Callable[[int], float] | None = None  # the learning rate of each step (train.lr_schedule); None: Adam's own
+    run_loss: float = 0.0
+    run_depth_loss: float = 0.0
+    run_correct: float = 0.0
+    run_n: float = 0.0
+    t_start: float = field(default_factory=time.perf_counter)
+    t_last: float = field(default_factory=time.perf_counter)
+
+    def step(self, step: int) -> None:
+        ranks, device = self.ranks, self.ranks.device
+        x, y = self.batches.batch(step)
+        depth = self.batches.last_depth if self.depth_weight > 0 else None
+        heading = self.batches.last_heading if getattr(self.core, "heading_input", False) else None
+        label_weight = self.batches.last_weight
+        lw_global = label_weight.to(device) if label_weight is not None else None
+        if ranks.distributed:  # every rank drew the same global batch; each trains on its slice
+            y_global = y.to(device)
+            for d in self.dropouts:
+                d.global_batch = len(y)
+            x, y = x[ranks.rank :: ranks.world_size], y[ranks.rank :: ranks.world_size]
+            if depth is not None:
+                depth = depth[ranks.rank :: ranks.world_size]
+            if heading is not None:
+                heading = heading[ranks.rank :: ranks.world_size]
+            if label_weight is not None:
+                label_weight = label_weight[ranks.rank :: ranks.world_size]
+        x = normalise(x.to(device, non_blocking=True), self.mean, self.std)
+        y = y.to(device, non_blocking=True)
+        if self.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last_3d)
+        with torch.autocast(device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
+            inputs = (x,) if heading is None else (x, heading.to(device, non_blocking=True))
+            logits, depth_pred = (
+                self.model(*inputs, with_depth=True) if depth is not None else (self.model(*inputs), None)
+            )
+        if ranks.distributed:
+            loss, share = rank_loss(
+                logits,
+                y,
+                y_global,
+                self.weights,
+                ranks.world_size,
+                label_weight.to(device) if label_weight is not None else None,
+                lw_global,
+            )
+        else:
+            # one process: the global batch is the batch (label weights: takeover files' passed ticks)
+            loss = share = (
+                F.cross_entropy(logits.float(), y, weight=self.weights)
+                if lw_global is None
+                else rank_loss(logits, y, y, self.weights, 1, lw_global, lw_global)[1]
+            )
+        if depth_pred is not None:
+            # the auxiliary target: smooth L1 on log metres, a mean over this process's clips and bins
+            # (under DDP each rank's slice mean; DDP averages the ranks' gradients)
+            depth_loss = F.smooth_l1_loss(depth_pred.float(), depth.to(device, non_blocking=True))
+            loss = loss + self.depth_weight * depth_loss
+            self.run_depth_loss += depth_loss.item() * len(y)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.lr_at is not None:
+            for group in self.opt.param_groups:
+                group["lr"] = self.lr_at(step)
+        self.opt.step()
+        self.run_loss += share.item() * (len(y_global) if ranks.distributed else len(y))
+        self.run_correct += (logits.argmax(1) == y).sum().item()
+        self.run_n += len(y)
+
+    def evaluate(self, step: int, ends: np.ndarray) -> dict:
+        """The metrics line at ``step``: the running train figures and the test clips ``ends``."""
+        t_eval = time.perf_counter()
+        # batches of 64 on a CPU, as eval's offline accuracy: the activations stay in cache, 1.7x the clips per
+        # second of 512 (measured on the quick config's 3D-CNN); larger ones where a GPU has the memory
+        test = evaluate_clips(
+            self.core,
+            self.batches,
+            ends,
+            self.mean,
+            self.std,
+            self.ranks.device,
+            self.amp_dtype,
+            self.channels_last,
+            batch_size=64 if self.ranks.device.type == "cpu" else 512,
+        )
+        return {
+            "step": step,
+            "epoch": round(step / self.batches.steps_per_epoch, 3),
+            "time_s": round(time.perf_counter() - self.t_start, 2),
+            "clips_per_s": round(self.run_n / max(t_eval - self.t_last, 1e-9), 1),
+            "train/loss": self.run_loss / max(self.run_n, 1),
+            "train/acc": self.run_correct / max(self.run_n, 1),
+            **({"train/depth_loss": self.run_depth_loss / max(self.run_n, 1)} if self.depth_weight > 0 else {}),
+            "test/loss": test["loss"],
+            "test/acc": test["acc"],
+        }
+
+    def reset_running(self) -> None:
+        self.run_loss = self.run_correct = self.run_n = self.run_depth_loss = 0.0
+        self.t_last = time.perf_counter()
