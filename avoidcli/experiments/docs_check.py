@@ -33,13 +33,16 @@ RESULT_CODE = (
         for s in (
             "gen_world",
             "record",
+            "episode_specs",
             "preprocess",
             "train",
+            "train_log",
             "eval",
             "baselines",
             "dagger",
             "forensics",
             "fly",
+            "front_ends",
             "suite",
         )
     ),
