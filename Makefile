@@ -32,7 +32,7 @@ changes (git status); commit them first, or ALLOW_DIRTY=1 make $@ to write block
 # network's flights: nothing typed by hand.
 demo-docs: setup
 	$(CLEAN_TREE)
-	$(AVOID) results --report $(RUN_DIR) --block demo --into README.md
+	$(AVOID) results report $(RUN_DIR) --block demo --into README.md
 	cp "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval/trajectories.png" docs/images/quick_trajectories.png
 
 # Every generated block of the docs against git: a block whose run predates a change to the code its
@@ -55,7 +55,7 @@ paper-studies: setup
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
 	$(AVOID) suite --from-run $(PAPER_DIR) --checkpoint $(SUITE_CHECKPOINT) --label quick_noswitch --out $(PAPER_DIR)/suite-test --no-progress
 	$(AVOID) ship $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(PAPER_DIR)'))[1])") --to models/paper_3dcnn.pt
-	$(AVOID) results --run $(PAPER_DIR) --out docs/RESULTS.md
+	$(AVOID) results page --run $(PAPER_DIR) --out docs/RESULTS.md
 
 # The human path (configs/human.yaml): the person's stand-in, the gated human-like pilot, flies
 # every demonstration in real time as keystroke files that record replays (each file marked
@@ -66,7 +66,7 @@ HUMAN_DIR ?= runs/human
 human: setup
 	$(CLEAN_TREE)
 	$(AVOID) pipeline --config configs/human.yaml --set run_dir=$(HUMAN_DIR)
-	$(AVOID) results --report $(HUMAN_DIR) --block human --into docs/HUMAN.md
+	$(AVOID) results report $(HUMAN_DIR) --block human --into docs/HUMAN.md
 
 # How much a run moves with the kernels: make demo's run (A) beside the same config run with the
 # kernels limited to another instruction set (B: SSE4.1, as another processor gives other kernels),
@@ -86,7 +86,7 @@ machines: setup
 	env $(OTHER_KERNELS) $(AVOID) eval --checkpoint $(call FINAL,$(RUN_DIR)-kernels) --worlds $(RUN_DIR)-maps/worlds --no-canonical \
 	  --set eval.world_kind=any --set eval.baselines=false --set eval.offline=false \
 	  --set run_dir=$(RUN_DIR)-maps/b --no-progress
-	$(AVOID) results --machines $(RUN_DIR) --machines $(RUN_DIR)-kernels --flights $(RUN_DIR)-maps/a/eval \
+	$(AVOID) results machines $(RUN_DIR) $(RUN_DIR)-kernels --flights $(RUN_DIR)-maps/a/eval \
 	  --flights $(RUN_DIR)-maps/b/eval --into README.md
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
@@ -153,14 +153,14 @@ suite: setup
 ablation: setup
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --out docs/ABLATION.md
-	$(AVOID) results --ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md
+	$(AVOID) results ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md
 
 # The robustness block of README.md and docs/RESULTS.md (between their markers), from the test
 # suite's report in runs/suite/standard-test (the README names the command that made it) and
 # docs/ABLATION.md; nothing in it is typed by hand.
 robustness-docs: setup
 	$(CLEAN_TREE)
-	$(AVOID) results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md
+	$(AVOID) results robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
 # random seed; prints per loader the inputs tried, loaded, refused and failures found.

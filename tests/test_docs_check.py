@@ -101,7 +101,7 @@ def test_the_provenance_line_names_the_run_and_says_when_a_tree_was_dirty():
 
 def test_writing_a_block_into_a_dirty_tree_is_refused_unless_asked(repo, monkeypatch):
     from avoidcli.errors import AvoidError
-    from avoidcli.experiments import results
+    from avoidcli.experiments import blocks
 
     monkeypatch.delenv("ALLOW_DIRTY", raising=False)
     readme = repo / "README.md"
@@ -110,7 +110,7 @@ def test_writing_a_block_into_a_dirty_tree_is_refused_unless_asked(repo, monkeyp
     git(repo, "commit", "-qm", "readme")
     (repo / "avoidcli" / "sim" / "env.py").write_text("SPEED = 4.0\n")  # uncommitted
     with pytest.raises(AvoidError, match="README.md: the tree has uncommitted changes"):
-        results.write_block(readme, "<!-- demo:begin -->\nnew\n<!-- demo:end -->\n", "demo")
+        blocks.write_block(readme, "<!-- demo:begin -->\nnew\n<!-- demo:end -->\n", "demo")
     assert "old" in readme.read_text()
-    results.write_block(readme, "<!-- demo:begin -->\nnew\n<!-- demo:end -->\n", "demo", allow_dirty=True)
+    blocks.write_block(readme, "<!-- demo:begin -->\nnew\n<!-- demo:end -->\n", "demo", allow_dirty=True)
     assert "new" in readme.read_text()

@@ -3,7 +3,7 @@
 import json
 import shutil
 
-from avoidcli.experiments import results, studies
+from avoidcli.experiments import blocks, results, studies
 from avoidcli.formats.checkpoint import load_checkpoint
 
 
@@ -92,7 +92,7 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
 
 
 def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(tmp_path):
-    from avoidcli.experiments import results
+    from avoidcli.experiments import blocks
 
     table = tmp_path / "ABLATION.md"
     table.write_text("| lever | x |\n|---|---|\n| a | 1/2 |\n")
@@ -101,11 +101,11 @@ def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(
         "<!-- robustness:begin -->\nsuite\n<!-- ablation:begin -->\nold\n<!-- ablation:end -->\n"
         "<!-- robustness:end -->\nafter\n"
     )
-    results.write_block(readme, results.ablation_block(table), "ablation")
+    blocks.write_block(readme, blocks.ablation_block(table), "ablation")
     out = readme.read_text()
     assert "old" not in out and "| a | 1/2 |" in out and out.startswith("<!-- robustness:begin -->\nsuite\n")
     assert out.endswith("<!-- ablation:end -->\n<!-- robustness:end -->\nafter\n")
-    results.write_block(readme, results.ablation_block(table), "ablation")
+    blocks.write_block(readme, blocks.ablation_block(table), "ablation")
     assert readme.read_text() == out  # the same table, the same file
 
 
@@ -124,8 +124,8 @@ def test_the_machines_block_compares_two_runs_stage_by_stage(tiny_pipeline, tmp_
     metrics.write_text(metrics.read_text().replace('"train/loss": ', '"train/loss": 1', 1))
     doc = tmp_path / "README.md"
     doc.write_text("intro\n<!-- machines:begin -->\nold\n<!-- machines:end -->\nafter\n")
-    block = results.machines_block(a, b, a / "dagger1" / "eval", b / "dagger1" / "eval")
-    results.write_block(doc, block, "machines", allow_dirty=True)
+    block = blocks.machines_block(a, b, a / "dagger1" / "eval", b / "dagger1" / "eval")
+    blocks.write_block(doc, block, "machines", allow_dirty=True)
     text = doc.read_text()
     assert text.startswith("intro\n<!-- machines:begin -->\n<!-- avoid:provenance run=") and text.endswith(
         "<!-- machines:end -->\nafter\n"

@@ -352,12 +352,12 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
 
     # the README's robustness block: the suite report and the ablation table, between their markers
     from avoidcli.errors import AvoidError
-    from avoidcli.experiments import results
+    from avoidcli.experiments import blocks
 
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\nbefore\n<!-- robustness:begin -->\nold words\n<!-- robustness:end -->\nafter\n")
-    block = results.robustness_block(runs / "base" / "suite-validation", tmp_path / "ABLATION.md", readme)
-    results.write_block(readme, block)
+    block = blocks.robustness_block(runs / "base" / "suite-validation", tmp_path / "ABLATION.md", readme)
+    blocks.write_block(readme, block)
     out = readme.read_text()
     assert out.startswith("# x\n\nbefore\n<!-- robustness:begin -->") and out.endswith(
         "<!-- robustness:end -->\nafter\n"
@@ -368,10 +368,10 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     assert f"--label base --split validation --out {runs / 'base' / 'suite-validation'}" in out
     crashes = suite_json["families"][-1]["forensics"]["base"]["crashes"]
     assert (f"`base`'s {crashes} crashes" in out) if crashes else ("`base` did not crash" in out)
-    assert results.write_block(readme, block).read_text() == out  # the same files, the same block
+    assert blocks.write_block(readme, block).read_text() == out  # the same files, the same block
     readme.write_text("no markers\n")
     with pytest.raises(AvoidError, match="README.md: needs exactly one"):
-        results.write_block(readme, block)
+        blocks.write_block(readme, block)
 
 
 def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_path):

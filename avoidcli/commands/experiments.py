@@ -273,108 +273,112 @@ def study_cmd(
     console.print(f"wrote {run / 'studies' / name}/study.json and study.png")
 
 
-@app.command(
-    "results",
-    rich_help_panel=PANEL,
-    epilog=(
-        "Examples:\n\n  avoid results --run runs/paper --out docs/RESULTS.md\n\n"
-        "  avoid results --robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md\n\n"
-        "  avoid results --report runs/human --block human --into docs/HUMAN.md\n\n"
-        "  avoid results --ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md\n\n"
-        "  avoid results --machines runs/quick --machines runs/quick-sse41 --into README.md"
+results_app = typer.Typer(
+    help="Write the results pages and the docs' generated blocks from a run's own files (one subcommand each).",
+    no_args_is_help=True,
+    rich_markup_mode="markdown",
+)
+app.add_typer(results_app, name="results", rich_help_panel=PANEL)
+IntoOpt = typer.Option(..., "--into", help="A markdown file holding the block between its markers (repeatable).")
+AllowDirtyOpt = typer.Option(
+    False,
+    "--allow-dirty",
+    help="Write into a git work tree with uncommitted changes (also ALLOW_DIRTY=1); "
+    "the block says it was written from a modified tree.",
+)
+
+
+def _write_blocks(into: list[Path], name: str, make_block, allow_dirty: bool) -> None:
+    from avoidcli.experiments import blocks
+
+    for target in into:
+        blocks.write_block(target, make_block(target), name, allow_dirty)
+        console.print(f"wrote the {name} block of {target}")
+
+
+@results_app.command("page", epilog=examples("avoid results page --run runs/paper --out docs/RESULTS.md"))
+@handle_errors
+def results_page_cmd(
+    run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
+    out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
+    allow_dirty: bool = AllowDirtyOpt,
+) -> None:
+    """docs/RESULTS.md (and its pictures) from a paper-scale pipeline run and its studies."""
+    from avoidcli.experiments import results
+
+    console.print(f"wrote {results.write(run_dir, out, allow_dirty=allow_dirty)}")
+
+
+@results_app.command("report", epilog=examples("avoid results report runs/human --block human --into docs/HUMAN.md"))
+@handle_errors
+def results_report_cmd(
+    run: Path = typer.Argument(..., help="A pipeline run folder (its report.md)."),
+    block: str = typer.Option("report", "--block", help="The block's name, marked NAME:begin and NAME:end."),
+    into: list[Path] = IntoOpt,
+    allow_dirty: bool = AllowDirtyOpt,
+) -> None:
+    """A block with a pipeline run's report."""
+    from avoidcli.experiments import blocks
+
+    _write_blocks(into, block, lambda target: blocks.report_block(run, block), allow_dirty)
+
+
+@results_app.command(
+    "robustness",
+    epilog=examples("avoid results robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md"),
+)
+@handle_errors
+def results_robustness_cmd(
+    suite_dir: Path = typer.Argument(..., help="A suite folder (its report) to show with docs/ABLATION.md."),
+    into: list[Path] = IntoOpt,
+    allow_dirty: bool = AllowDirtyOpt,
+) -> None:
+    """The robustness block: the suite's leaderboard and the ablation table."""
+    from avoidcli.experiments import blocks
+
+    table = Path("docs") / blocks.ABLATION_MD
+    _write_blocks(into, "robustness", lambda target: blocks.robustness_block(suite_dir, table, target), allow_dirty)
+
+
+@results_app.command(
+    "ablation", epilog=examples("avoid results ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md")
+)
+@handle_errors
+def results_ablation_cmd(
+    table: Path = typer.Argument(..., help="The ablation table (docs/ABLATION.md, written by avoid ablation)."),
+    into: list[Path] = IntoOpt,
+    allow_dirty: bool = AllowDirtyOpt,
+) -> None:
+    """The ablation block (inside the robustness block), when only the levers changed."""
+    from avoidcli.experiments import blocks
+
+    if not table.is_file():
+        raise AvoidError(f"{table}: not found; write it with 'make ablation'")
+    _write_blocks(into, "ablation", lambda target: blocks.ablation_block(table), allow_dirty)
+
+
+@results_app.command(
+    "machines",
+    epilog=examples(
+        "avoid results machines runs/quick runs/quick-kernels --flights runs/quick-maps/a/eval "
+        "--flights runs/quick-maps/b/eval --into README.md"
     ),
 )
 @handle_errors
-def results_cmd(
-    run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
-    out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
-    robustness: Optional[Path] = typer.Option(
-        None,
-        "--robustness",
-        help="Only rewrite the robustness block (between its markers) of each --into "
-        "file, from this suite folder's report and docs/ABLATION.md.",
-    ),
-    report_run: Optional[Path] = typer.Option(
-        None,
-        "--report",
-        help="Only rewrite the block --block (between its markers) of each --into file "
-        "with this pipeline run's report.md.",
-    ),
-    ablation: Optional[Path] = typer.Option(
-        None,
-        "--ablation",
-        help="Only rewrite the ablation block (between its markers, inside the "
-        "robustness block) of each --into file from this table (docs/ABLATION.md).",
-    ),
-    machines: list[Path] = typer.Option(
-        [],
-        "--machines",
-        help="Two pipeline runs of one config (twice: A, then B) made on two machines or "
-        "instruction sets: rewrite the block --block (default machines) with their stage-by-stage comparison.",
-    ),
+def results_machines_cmd(
+    run_a: Path = typer.Argument(..., help="A pipeline run made on one machine (or instruction set)."),
+    run_b: Path = typer.Argument(..., help="The same config's run on the other."),
     flights: list[Path] = typer.Option(
-        [],
-        "--flights",
-        help="With --machines: the eval folder of each run's final network on the same worlds (twice, A then B).",
+        [], "--flights", help="The eval folder of each run's final network on the same worlds (twice: A, then B)."
     ),
-    block: str = typer.Option(
-        "report",
-        "--block",
-        help="With --report or --machines: the name of the block, marked NAME:begin and NAME:end in the file.",
-    ),
-    into: list[Path] = typer.Option(
-        [], "--into", help="With --robustness or --report: a markdown file holding the block."
-    ),
-    allow_dirty: bool = typer.Option(
-        False,
-        "--allow-dirty",
-        help="Write into a git work tree with uncommitted changes (also ALLOW_DIRTY=1); "
-        "the block says it was written from a modified tree.",
-    ),
+    block: str = typer.Option("machines", "--block", help="The block's name, marked NAME:begin and NAME:end."),
+    into: list[Path] = IntoOpt,
+    allow_dirty: bool = AllowDirtyOpt,
 ) -> None:
-    """Write docs/RESULTS.md (and its pictures) from a pipeline run and its studies; or, with
-    --robustness, the robustness block of the README and RESULTS.md from a suite report."""
-    from avoidcli.experiments import results
+    """The machines block: one config's runs on two machines, stage by stage."""
+    from avoidcli.experiments import blocks
 
-    if machines:
-        if len(machines) != 2 or len(flights) not in (0, 2) or not into:
-            raise AvoidError(
-                "results --machines: give two runs (--machines A --machines B), optionally two eval folders "
-                "(--flights EA --flights EB), and the files that hold the block (--into FILE)"
-            )
-        name = "machines" if block == "report" else block
-        for target in into:
-            results.write_block(
-                target, results.machines_block(*machines, *(flights or (None, None)), name=name), name, allow_dirty
-            )
-            console.print(f"wrote the {name} block of {target}")
-        return
-    if report_run is not None:
-        if not into:
-            raise AvoidError("results --report: name the files that hold the block with --into FILE (repeatable)")
-        for target in into:
-            results.write_block(target, results.report_block(report_run, block), block, allow_dirty)
-            console.print(f"wrote the {block} block of {target}")
-        return
-    if ablation is not None:
-        if not into:
-            raise AvoidError("results --ablation: name the files that hold the block with --into FILE (repeatable)")
-        if not ablation.is_file():
-            raise AvoidError(f"{ablation}: not found; write it with 'make ablation'")
-        for target in into:
-            results.write_block(target, results.ablation_block(ablation), "ablation", allow_dirty)
-            console.print(f"wrote the ablation block of {target}")
-        return
-    if robustness is not None:
-        if not into:
-            raise AvoidError("results --robustness: name the files that hold the block with --into FILE (repeatable)")
-        for target in into:
-            results.write_block(
-                target,
-                results.robustness_block(robustness, Path("docs") / results.ABLATION_MD, target),
-                allow_dirty=allow_dirty,
-            )
-            console.print(f"wrote the robustness block of {target}")
-        return
-    path = results.write(run_dir, out, allow_dirty=allow_dirty)
-    console.print(f"wrote {path}")
+    if len(flights) not in (0, 2):
+        raise AvoidError("results machines: give no eval folders or two (--flights EA --flights EB)")
+    ends = flights or (None, None)
+    _write_blocks(into, block, lambda target: blocks.machines_block(run_a, run_b, *ends, name=block), allow_dirty)

@@ -55,7 +55,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "paper-now": (
         ("configs/paper.yaml",),
         "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
-        "then avoid results --report runs/paper-new --block paper-now --into README.md",
+        "then avoid results report runs/paper-new --block paper-now --into README.md",
     ),
     "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human"),
     "robustness": (("suites", "models"), "make suite && make robustness-docs"),

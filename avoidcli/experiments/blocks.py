@@ -1,0 +1,256 @@
+"""The README's and docs' generated blocks written from a run's own files: the robustness block
+(suite report and ablation table), a pipeline report's block, the machines block (one config on
+two processors), and ``write_block``, which puts a block between its markers."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from avoidcli.errors import AvoidError
+from avoidcli.experiments.markdown import load_run_file
+from avoidcli.experiments.pipeline import report_markdown
+from avoidcli.formats.docblocks import dirty_note, provenance_line
+from avoidcli.formats.header import read_json
+from avoidcli.stages import manifest
+from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
+from avoidcli.util.fileio import write_text
+from avoidcli.util.paths import (
+    REPORT_JSON,
+    RESOLVED_CONFIG,
+    SUITE_JSON,
+    SUITE_MD,
+    SUMMARY,
+)
+from avoidcli.util.provenance import describe_code, describe_machine, refuse_dirty_docs
+from avoidcli.util.stats import format_group
+
+BLOCK_BEGIN, BLOCK_END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
+
+
+ABLATION_MD = "ABLATION.md"
+
+
+SUITE_PROSE = """`avoid suite` flies checkpoints on named world families (`suites/standard.yaml`, format in
+[{formats}]({formats})): the test corridors of training, denser ones, obstacles
+lighter than any in training, walls and ground of other shades, textures, another light,
+cylinders or boxes only, larger obstacles, a narrower corridor and 500 m corridors. Every family
+has fixed test seeds (reported, never used to choose anything) and validation seeds (other
+worlds, fewer: for choosing levers and checkpoints); worlds are generated once and cached by
+their recipe's hash, and the results are the same for any batch size or worker count (a test).
+Beside each checkpoint fly the scripted pilot and always-straight on the same worlds; the
+scripted pilot crosses every suite world by construction (gen-world keeps only crossable
+draws), so its ceiling is its success on gen-world's raw draws, the last column.
+"""
+
+
+def suite_command(report: dict, suite_dir: Path) -> str:
+    """The command line that made a suite report (its checkpoints, labels, split and folder)."""
+    parts = ["avoid suite"]
+    for c in report["checkpoints"]:
+        parts += [f"--checkpoint {c['path']}", f"--label {c['label']}"]
+    if report["split"] != "test":
+        parts.append(f"--split {report['split']}")
+    return " ".join([*parts, f"--out {suite_dir}"])
+
+
+def forensics_sentence(report: dict, label: str, control_hz: float = 15.0) -> str:
+    """What ``label``'s crash forensics over all families (the suite's pooled 'all' row) say, computed from them."""
+    pooled = next(f for f in report["families"] if f["name"] == "all")["forensics"][label]
+    fx = {
+        "crashes": pooled["crashes"],
+        "out_of_view": pooled["out_of_view_share"],
+        "disagreed": pooled["mean_disagreement_share"],
+        **{f"k{k}": pooled["avoidable_share"][str(k)] for k in (5, 10, 20)},
+    }
+    if not fx["crashes"]:
+        return f"`{label}` did not crash on these worlds: no forensics to read.\n"
+    pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
+    text = (
+        f"Over all families, the obstacle was never in the camera's view in {pct(fx['out_of_view'])} of `{label}`'s "
+        f"{fx['crashes']} crashes; the scripted pilot put at the drone's state 20 ticks ({20 / control_hz:.1f} s) "
+        f"before a crash still crosses in {pct(fx['k20'])} of them, 10 ticks before in {pct(fx['k10'])}, 5 ticks "
+        f"before in {pct(fx['k5'])}, and it disagreed with the network on {pct(fx['disagreed'])} of the last 20 frames"
+    )
+    late = (fx["out_of_view"] or 0) < 0.2 and (fx["k20"] or 0) >= 0.5
+    return text + (
+        ": the crashes are decisions made too late on obstacles the camera showed, not what the camera cannot see.\n"
+        if late
+        else ".\n"
+    )
+
+
+def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
+    """The README's (and RESULTS.md's) robustness block, between its markers: the suite report of
+    ``suite_dir`` (prose, command, leaderboard, forensics) and the ablation table ``ablation_md``,
+    every number read from those files; links relative to ``target``'s folder."""
+    rel = lambda p: os.path.relpath(p, Path(target).resolve().parent)  # noqa: E731
+    docs = ablation_md.resolve().parent
+    report = (
+        read_json(
+            suite_dir / SUITE_JSON, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, f"run the suite again into {suite_dir}"
+        )
+        if (suite_dir / SUITE_JSON).is_file()
+        else None
+    )
+    code = (report or {}).get("code")
+    note = dirty_note(code)
+    L = [
+        BLOCK_BEGIN,
+        provenance_line(code),
+        "## Robustness: `avoid suite`",
+        "",
+        SUITE_PROSE.format(formats=rel(docs / "formats.md")),
+    ]
+    if report is not None:
+        labels = [c["label"] for c in report["checkpoints"]]
+        L += [
+            f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; `{suite_dir / SUITE_MD}`; "
+            f"flown at {describe_code(code)}), checkpoints {', '.join(f'`{lb}`' for lb in labels)}:"
+            + (f" {note}" if note else ""),
+            "",
+            (suite_dir / SUITE_MD).read_text(),
+            forensics_sentence(report, labels[0]),
+        ]
+    else:
+        L += [f"No suite report in `{suite_dir}` yet: `make suite` writes one.", ""]
+    L += [
+        "### The levers",
+        "",
+        "Every lever is a whole quick pipeline, its final network scored on the suite's validation seeds "
+        f"(`make ablation`, that is `avoid ablation ablations/quick.yaml --out docs/{ABLATION_MD}`; the table is "
+        f"[{rel(ablation_md)}]({rel(ablation_md)}), generated from the runs named in it):",
+        "",
+    ]
+    L += [ablation_block(ablation_md).rstrip("\n"), BLOCK_END]
+    return "\n".join(L) + "\n"
+
+
+def ablation_block(ablation_md: Path) -> str:
+    """The ablation table (docs/ABLATION.md) as the block ``ablation``: inside the robustness block, and
+    rewritten on its own (``avoid results ablation``) when only the levers changed."""
+    table = ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n"
+    return f"<!-- ablation:begin -->\n{table.rstrip()}\n<!-- ablation:end -->\n"
+
+
+def report_block(run_dir: Path, name: str) -> str:
+    """A pipeline run's report (its report.json, rendered as the pipeline renders report.md) as the block
+    ``name``, with the command that made it. Rendered afresh, not copied from report.md, so that a run made
+    before the rendering learnt something (the noise variant's validation score, read from dagger0's flights)
+    shows it; the run's own files are left as they are."""
+    report = load_run_file(run_dir / REPORT_JSON)
+    if report is None:
+        raise AvoidError(f"{run_dir / REPORT_JSON}: not found; run the pipeline into {run_dir} first")
+    config = run_dir / RESOLVED_CONFIG
+    text = report_markdown(report)
+    note = dirty_note(report.get("code"))
+    precisions = sorted({r["precision"] for r in report["rows"] if r.get("precision")})
+    trained = f"; trained in {', '.join(precisions)}" if precisions else ""
+    return (
+        "\n".join(
+            [
+                f"<!-- {name}:begin -->",
+                provenance_line(report.get("code")),
+                f"From `{run_dir / REPORT_JSON}` (`avoid pipeline --config {config}`, the run's resolved config; "
+                f"{describe_code(report.get('code'))}; machine: {describe_machine(report.get('machine'))}{trained}):"
+                + (f" {note}" if note else ""),
+                "",
+                text.rstrip("\n"),
+                f"<!-- {name}:end -->",
+            ]
+        )
+        + "\n"
+    )
+
+
+def _artifact_group(name: str) -> str:
+    """The stage an artifact of a run folder belongs to: 'worlds', 'bc/demos', 'dagger2/train', 'baselines',
+    or '(run)' for the run's own report and config."""
+    parts = name.split("/")
+    if len(parts) == 1:
+        return "(run)"
+    return parts[0] if parts[0] in ("worlds", "baselines") or len(parts) == 2 else f"{parts[0]}/{parts[1]}"
+
+
+def machines_block(
+    run_a: Path, run_b: Path, flights_a: Path | None = None, flights_b: Path | None = None, name: str = "machines"
+) -> str:
+    """Two runs of one config on two machines (or two instruction sets), compared stage by stage with
+    ``avoid manifest A --compare B``; with ``flights_a`` and ``flights_b`` (eval folders of each run's
+    final network on the same worlds), their success beside each other. The block ``name``."""
+    reports = []
+    for run in (run_a, run_b):
+        report = load_run_file(run / REPORT_JSON)
+        if report is None:
+            raise AvoidError(f"{run / REPORT_JSON}: not found; run the pipeline into {run} first")
+        reports.append(report)
+    compared = manifest.compare(run_a, run_b)
+    # stage -> [artifacts of either run, differing, the first difference]: the stages in the order run A wrote
+    # them (dict order), then any only B has; the differences come in that order too (manifest.compare)
+    groups: dict[str, list] = {}
+    for run in (run_a, run_b):
+        for p in manifest.artifacts(run):
+            groups.setdefault(_artifact_group(str(p.relative_to(run))), [set(), 0, None])[0].add(
+                str(p.relative_to(run))
+            )
+    groups = {g: [len(names), d, first] for g, (names, d, first) in groups.items()}
+    for d in compared["differences"]:
+        row = groups.setdefault(_artifact_group(d["artifact"]), [0, 0, None])
+        row[1] += 1
+        row[2] = row[2] or f"`{d['artifact'].split('/')[-1]}`: {d['what']}"
+    lines = [
+        f"<!-- {name}:begin -->",
+        provenance_line(reports[0].get("code")),
+        f"The same config run twice (`{run_a}`, `{run_b}`), then `avoid manifest {run_a} --compare {run_b}`, "
+        "stage by stage:",
+        "",
+        f"- A: {describe_machine(reports[0].get('machine'))} ({describe_code(reports[0].get('code'))})",
+        f"- B: {describe_machine(reports[1].get('machine'))} ({describe_code(reports[1].get('code'))})",
+        "",
+        "| stage | artifacts | differ | first difference |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {g} | {n} | {d} | {first or '-'} |" for g, (n, d, first) in groups.items()]
+    finals = [r["final"] for r in reports]
+    lines += [
+        "",
+        "| run | final network | unseen worlds | canonical maps |" + (" many-world flights |" if flights_a else ""),
+        "|---|---|---|---|" + ("---|" if flights_a else ""),
+    ]
+    for label, _report, final, flights in (
+        ("A", reports[0], finals[0], flights_a),
+        ("B", reports[1], finals[1], flights_b),
+    ):
+        extra = ""
+        if flights is not None:
+            summary = load_run_file(flights / SUMMARY)
+            if summary is None:
+                raise AvoidError(f"{flights / SUMMARY}: not found; fly the final network there with 'avoid eval'")
+            group = summary["policies"]["network"]["all"]
+            extra = f" {format_group(group)} |"
+        lines.append(
+            f"| {label} | {final['variant']} | {format_group(final.get('unseen'))} | "
+            f"{format_group(final.get('canonical'))} |{extra}"
+        )
+    if flights_a is not None:
+        lines += [
+            "",
+            f"Many-world flights: each final network in `{flights_a}` and `{flights_b}` (`avoid eval`), "
+            "the same worlds for both.",
+        ]
+    return "\n".join(lines) + f"\n<!-- {name}:end -->\n"
+
+
+def write_block(target: Path, block: str, name: str = "robustness", allow_dirty: bool = False) -> Path:
+    """``target`` with its block ``name`` (between its markers) replaced by ``block``."""
+    refuse_dirty_docs(target, allow_dirty)
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    text = target.read_text()
+    if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
+        raise AvoidError(
+            f"{target}: needs exactly one '{begin}' ... '{end}' pair where the {name} "
+            "block goes; add the two lines there"
+        )
+    head, rest = text.split(begin)
+    write_text(target, head + block.rstrip("\n") + rest.split(end, 1)[1])
+    return target
