@@ -37,7 +37,7 @@ def edited(**changes):
 def test_negative_sizes_are_refused_by_field():
     refused(edited(obstacles__0__radius_m=-0.4), r"bad.yaml: field 'obstacles\[0\].radius_m' must be > 0")
     refused(edited(arena__width_m=-10), r"field 'arena.width_m' must be > 0")
-    with pytest.raises(ConfigError, match=r"'cylinder_radius_m' must be \[low, high\] with 0 <= low <= high"):
+    with pytest.raises(ConfigError, match=r"'gen_world\.train\.cylinder_radius_m' must be \[low, high\] with 0 <= low <= high"):
         load_config(None, ["gen_world.train.cylinder_radius_m=[-0.3, 0.6]"])
     with pytest.raises(ConfigError, match=r"'sim.altitude_m' must be > 0"):
         load_config(None, ["sim.altitude_m=-1"])

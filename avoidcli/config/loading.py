@@ -44,8 +44,9 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
         for a in args:
             try:
                 return _coerce(value, a, where, source)
-            except ConfigError:
-                pass
+            except ConfigError as e:
+                if isinstance(value, dict) and dataclasses.is_dataclass(a):
+                    raise e from None  # a mapping meant for that section: its own error names the field
         raise bad(f"has the wrong type: {value!r}")
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
@@ -78,6 +79,10 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
     if tp is str:
         if not isinstance(value, str):
             raise bad(f"must be a string, got {value!r}")
+        return value
+    if tp is dict:
+        if not isinstance(value, dict):
+            raise bad(f"must be a mapping, got {type(value).__name__}")
         return value
     if tp is type(None):
         if value is not None:
@@ -118,7 +123,11 @@ def from_dict(cls: type, data: dict, source: str = "config", prefix: str = "", b
     try:
         return cls(**kwargs)
     except ConfigError as e:
-        raise ConfigError(f"{source}: {e}") from None
+        # a check of a nested section names its field without the section's path: put it in
+        message, field_at = str(e), "config field '"
+        if prefix and message.startswith(field_at) and not message.startswith(field_at + prefix):
+            message = field_at + prefix + message[len(field_at) :]
+        raise ConfigError(f"{source}: {message}") from None
 
 
 def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> dict:

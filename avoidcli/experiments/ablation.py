@@ -54,7 +54,7 @@ from __future__ import annotations
 import copy
 import datetime
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from avoidcli.config import Config, ConfigError, apply_overrides, from_dict, load_config, to_dict
@@ -97,6 +97,31 @@ class Ablation:
     record: Path | None = None  # the committed copy of the report (rows of runs not on this disk)
 
 
+@dataclass
+class LeverFile:
+    """A lever as the ablation file writes it."""
+
+    name: str = ""  # the lever's name: its run folder under runs_dir and its row in the table
+    description: str = ""
+    set: list[str] = field(default_factory=list)  # KEY=VALUE overrides of the config
+    ensemble: list[str] = field(default_factory=list)  # levers above it whose final networks fly together
+
+
+@dataclass
+class AblationFile:
+    """An ablation file, read by the config's typed loader (unknown keys and wrong types name the field)."""
+
+    format: str = ABLATION_FORMAT
+    version: int = ABLATION_VERSION
+    config: str = ""  # the pipeline config every lever starts from
+    suite: str = ""  # the suite whose validation seeds score each lever
+    split: str = "validation"  # always validation: levers are chosen on validation seeds only
+    runs_dir: str = ""  # where each lever's pipeline runs
+    record: str = ""  # the committed copy of the report (rows of runs not on this disk)
+    baseline: str = ""  # the lever the others are read against
+    levers: list[LeverFile] = field(default_factory=list)
+
+
 def load_ablation(path: str | Path) -> Ablation:
     path = Path(path)
     if not path.is_file():
@@ -105,50 +130,33 @@ def load_ablation(path: str | Path) -> Ablation:
     if not isinstance(data, dict):
         raise AvoidError(f"{path}: an ablation file is a mapping; {FIX}")
     check_header(data, ABLATION_FORMAT, ABLATION_VERSION, path, FIX)
-    known = {"format", "version", "config", "suite", "split", "runs_dir", "record", "baseline", "levers"}
-    if set(data) - known:
-        raise AvoidError(f"{path}: unknown field '{sorted(set(data) - known)[0]}'; {FIX}")
+    raw = from_dict(AblationFile, data, str(path))
     for key in ("config", "suite", "runs_dir", "baseline"):
-        if not isinstance(data.get(key), str) or not data[key]:
+        if not getattr(raw, key):
             raise AvoidError(f"{path}: field '{key}' must be a non-empty string; {FIX}")
-    if "record" in data and (not isinstance(data["record"], str) or not data["record"]):
-        raise AvoidError(f"{path}: field 'record' must be a non-empty path; {FIX}")
-    split = data.get("split", "validation")
-    if split != "validation":
-        raise AvoidError(f"{path}: field 'split' is {split!r}: levers are chosen on validation seeds only")
+    if raw.split != "validation":
+        raise AvoidError(f"{path}: field 'split' is {raw.split!r}: levers are chosen on validation seeds only")
     levers, names = [], set()
-    for i, lv in enumerate(data.get("levers") or []):
-        if (
-            not isinstance(lv, dict)
-            or set(lv) - {"name", "description", "set", "ensemble"}
-            or not isinstance(lv.get("name"), str)
-        ):
-            raise AvoidError(
-                f"{path}: field 'levers[{i}]' must be a mapping of name, description, set or ensemble; {FIX}"
-            )
-        members = lv.get("ensemble") or []
-        if not isinstance(members, list) or any(m not in names for m in members) or len(members) == 1:
+    for i, lv in enumerate(raw.levers):
+        if not lv.name:
+            raise AvoidError(f"{path}: field 'levers[{i}].name' must be a non-empty string; {FIX}")
+        if any(m not in names for m in lv.ensemble) or len(lv.ensemble) == 1:
             raise AvoidError(f"{path}: field 'levers[{i}].ensemble' must list two or more levers named above it")
-        sets = lv.get("set") or []
-        if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
-            raise AvoidError(f"{path}: field 'levers[{i}].set' must be a list of KEY=VALUE strings")
-        if lv["name"] in names:
-            raise AvoidError(f"{path}: field 'levers[{i}].name' {lv['name']!r} is used twice")
-        names.add(lv["name"])
-        levers.append(Lever(lv["name"], str(lv.get("description", "")), sets, members))
-    if data["baseline"] not in names:
-        raise AvoidError(
-            f"{path}: field 'baseline' {data['baseline']!r} names no lever; pick one of {', '.join(names)}"
-        )
+        if lv.name in names:
+            raise AvoidError(f"{path}: field 'levers[{i}].name' {lv.name!r} is used twice")
+        names.add(lv.name)
+        levers.append(Lever(lv.name, lv.description, lv.set, lv.ensemble))
+    if raw.baseline not in names:
+        raise AvoidError(f"{path}: field 'baseline' {raw.baseline!r} names no lever; pick one of {', '.join(names)}")
     return Ablation(
         path,
-        Path(data["config"]),
-        Path(data["suite"]),
-        split,
-        Path(data["runs_dir"]),
-        data["baseline"],
+        Path(raw.config),
+        Path(raw.suite),
+        raw.split,
+        Path(raw.runs_dir),
+        raw.baseline,
         levers,
-        Path(data["record"]) if data.get("record") else None,
+        Path(raw.record) if raw.record else None,
     )
 
 

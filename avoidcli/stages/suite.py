@@ -46,10 +46,11 @@ import copy
 import json
 import os
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from avoidcli.config import ArenaConfig, Config, ConfigError, from_dict, to_dict
+from avoidcli.config import ArenaConfig, Config, from_dict, to_dict
+from avoidcli.config.checks import require
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.formats.world import NAME_CHARS, load_worlds
@@ -88,17 +89,47 @@ class Suite:
     families: list[Family]
 
 
-def _field(d: dict, key: str, kind, src: str, where: str):
-    v = d.get(key)
-    if isinstance(v, bool) or not isinstance(v, kind):
-        raise AvoidError(
-            f"{src}: field '{where}{key}' must be {'an integer' if kind is int else 'a string'}, got {v!r}; {FIX}"
-        )
-    return v
+@dataclass
+class SplitSeeds:
+    """One split's worlds of a family: from this gen-world seed, this many."""
+
+    seed: int = 0  # gen-world seed of the split's worlds
+    count: int = 1  # how many worlds
+
+    def __post_init__(self) -> None:
+        require(self.seed >= 0 and self.count >= 1, "seed/count", "needs seed >= 0 and count >= 1")
+
+
+@dataclass
+class FamilyFile:
+    """A family as the suite file writes it (the format in this module's docstring)."""
+
+    name: str = ""  # letters, digits, '_', '.' and '-' (at most 60); names the world files
+    description: str = ""
+    arena: dict = field(default_factory=dict)  # ArenaConfig fields over the suite's base
+    test: SplitSeeds | None = None  # the reported worlds: never used to choose anything
+    validation: SplitSeeds | None = None  # other seeds, for choosing levers and checkpoints
+
+
+@dataclass
+class SuiteFile:
+    """A suite file, read by the config's typed loader (unknown keys and wrong types name the field)."""
+
+    format: str = SUITE_FORMAT
+    version: int = SUITE_VERSION
+    name: str = ""
+    description: str = ""
+    base: dict = field(default_factory=dict)  # ArenaConfig fields over the built-in test corridor
+    max_attempts: int = 50  # gen-world's crossability filter, per world
+    families: list[FamilyFile] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        require(self.max_attempts >= 1, "max_attempts", "must be an integer >= 1")
 
 
 def load_suite(path: str | Path) -> Suite:
-    """A suite file, checked: header, known keys, every family's arena a valid ArenaConfig."""
+    """A suite file, checked: header, known keys and types (the typed loader), every family's arena
+    a valid ArenaConfig over the base, unique names, both splits, validation seeds apart from test seeds."""
     path = Path(path)
     if not path.is_file():
         raise AvoidError(f"{path}: suite file not found; pass --suite suites/standard.yaml")
@@ -107,53 +138,24 @@ def load_suite(path: str | Path) -> Suite:
     if not isinstance(data, dict):
         raise AvoidError(f"{src}: a suite file is a mapping; {FIX}")
     check_header(data, SUITE_FORMAT, SUITE_VERSION, src, FIX)
-    unknown = set(data) - {"format", "version", "name", "description", "base", "max_attempts", "families"}
-    if unknown:
-        raise AvoidError(f"{src}: unknown field '{sorted(unknown)[0]}'; {FIX}")
-    base_raw = data.get("base") or {}
-    if not isinstance(base_raw, dict):
-        raise AvoidError(f"{src}: field 'base' must be a mapping of ArenaConfig fields; {FIX}")
-    try:
-        base = from_dict(ArenaConfig, base_raw, src, "base.", ArenaConfig(length_m=100.0))
-    except ConfigError as e:
-        raise AvoidError(str(e)) from None
-    max_attempts = data.get("max_attempts", 50)
-    if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
-        raise AvoidError(f"{src}: field 'max_attempts' must be an integer >= 1, got {max_attempts!r}")
-    raw = data.get("families")
-    if not isinstance(raw, list) or not raw:
+    raw = from_dict(SuiteFile, data, src)
+    if not raw.families:
         raise AvoidError(f"{src}: field 'families' must be a non-empty list; {FIX}")
+    base = from_dict(ArenaConfig, raw.base, src, "base.", ArenaConfig(length_m=100.0))
     families, names = [], set()
-    for i, f in enumerate(raw):
+    for i, f in enumerate(raw.families):
         w = f"families[{i}]."
-        if not isinstance(f, dict):
-            raise AvoidError(f"{src}: field 'families[{i}]' must be a mapping; {FIX}")
-        extra = set(f) - {"name", "description", "arena", *SPLITS}
-        if extra:
-            raise AvoidError(f"{src}: unknown field '{w}{sorted(extra)[0]}'; {FIX}")
-        name = _field(f, "name", str, src, w)
-        if not name or not set(name) <= NAME_CHARS or len(name) > 60 or name in names:
+        if not f.name or not set(f.name) <= NAME_CHARS or len(f.name) > 60 or f.name in names:
             raise AvoidError(
-                f"{src}: field '{w}name' {name!r} must be unique, at most 60 letters, digits, '_', '.' or '-'"
+                f"{src}: field '{w}name' {f.name!r} must be unique, at most 60 letters, digits, '_', '.' or '-'"
             )
-        names.add(name)
-        arena_raw = f.get("arena") or {}
-        if not isinstance(arena_raw, dict):
-            raise AvoidError(f"{src}: field '{w}arena' must be a mapping of ArenaConfig fields; {FIX}")
-        try:
-            arena = from_dict(ArenaConfig, arena_raw, src, w + "arena.", copy.deepcopy(base))
-        except ConfigError as e:
-            raise AvoidError(str(e)) from None
-        seeds = {}
+        names.add(f.name)
+        arena = from_dict(ArenaConfig, f.arena, src, w + "arena.", copy.deepcopy(base))
         for split in SPLITS:
-            s = f.get(split)
-            if not isinstance(s, dict) or set(s) - {"seed", "count"}:
+            if getattr(f, split) is None:
                 raise AvoidError(f"{src}: field '{w}{split}' must be a mapping {{seed: S, count: N}}; {FIX}")
-            seed, count = _field(s, "seed", int, src, f"{w}{split}."), _field(s, "count", int, src, f"{w}{split}.")
-            if seed < 0 or count < 1:
-                raise AvoidError(f"{src}: field '{w}{split}' needs seed >= 0 and count >= 1")
-            seeds[split] = (seed, count)
-        families.append(Family(name, str(f.get("description", "")), arena, seeds))
+        seeds = {split: (getattr(f, split).seed, getattr(f, split).count) for split in SPLITS}
+        families.append(Family(f.name, f.description, arena, seeds))
     test_seeds = {f.seeds["test"][0] for f in families}
     for f in families:
         if f.seeds["validation"][0] in test_seeds:
@@ -161,14 +163,7 @@ def load_suite(path: str | Path) -> Suite:
                 f"{src}: family '{f.name}': its validation seed {f.seeds['validation'][0]} is a test "
                 "seed; validation worlds must never be test worlds"
             )
-    return Suite(
-        str(data.get("name", path.stem)),
-        str(data.get("description", "")),
-        path,
-        sha256_file(path),
-        max_attempts,
-        families,
-    )
+    return Suite(raw.name or path.stem, raw.description, path, sha256_file(path), raw.max_attempts, families)
 
 
 # ---------------------------------------------------------------------- worlds
