@@ -408,7 +408,7 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
             "families": {"in_distribution": g, "all": g},
         }
         if provenance:
-            r.update(ablation._provenance(config))
+            r.update(ablation.provenance(config))
         else:
             r["source"] = "imported from an old table"
         return r

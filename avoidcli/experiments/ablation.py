@@ -56,109 +56,22 @@ import datetime
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
-from avoidcli.config import Config, ConfigError, apply_overrides, from_dict, load_config, to_dict
+from avoidcli.config import Config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.formats.docblocks import provenance_line
 from avoidcli.formats.header import check_header
 from avoidcli.learn.policies import write_ensemble
-from avoidcli.stages import suite as robustness
+from avoidcli.stages import suite
 from avoidcli.util import reuse
-from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
+from avoidcli.util.fileio import loads_json, sha256_file, write_json, write_text
 from avoidcli.util.paths import REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE
-from avoidcli.util.provenance import code_provenance, describe_code, refuse_dirty_docs
-from avoidcli.util.stats import format_group
+from avoidcli.util.provenance import code_provenance, refuse_dirty_docs
 
 from . import pipeline
+from .ablation_file import Ablation, Lever, lever_config, load_ablation
+from .ablation_table import markdown
 from .studies import pipeline_final
-
-ABLATION_FORMAT = "avoid.ablation"
-ABLATION_VERSION = 1
-FIX = "see the format in avoidcli/experiments/ablation.py and ablations/quick.yaml"
-
-
-@dataclass
-class Lever:
-    name: str
-    description: str
-    overrides: list[str]
-    ensemble: list[str]  # other levers whose final networks fly together (no pipeline of its own)
-
-
-@dataclass
-class Ablation:
-    path: Path
-    config: Path
-    suite: Path
-    split: str
-    runs_dir: Path
-    baseline: str
-    levers: list[Lever]
-    record: Path | None = None  # the committed copy of the report (rows of runs not on this disk)
-
-
-@dataclass
-class LeverFile:
-    """A lever as the ablation file writes it."""
-
-    name: str = ""  # the lever's name: its run folder under runs_dir and its row in the table
-    description: str = ""
-    set: list[str] = field(default_factory=list)  # KEY=VALUE overrides of the config
-    ensemble: list[str] = field(default_factory=list)  # levers above it whose final networks fly together
-
-
-@dataclass
-class AblationFile:
-    """An ablation file, read by the config's typed loader (unknown keys and wrong types name the field)."""
-
-    format: str = ABLATION_FORMAT
-    version: int = ABLATION_VERSION
-    config: str = ""  # the pipeline config every lever starts from
-    suite: str = ""  # the suite whose validation seeds score each lever
-    split: str = "validation"  # always validation: levers are chosen on validation seeds only
-    runs_dir: str = ""  # where each lever's pipeline runs
-    record: str = ""  # the committed copy of the report (rows of runs not on this disk)
-    baseline: str = ""  # the lever the others are read against
-    levers: list[LeverFile] = field(default_factory=list)
-
-
-def load_ablation(path: str | Path) -> Ablation:
-    path = Path(path)
-    if not path.is_file():
-        raise AvoidError(f"{path}: ablation file not found; pass ablations/quick.yaml")
-    data = read_yaml(path, "ablation file", f"fix the syntax ({FIX})")
-    if not isinstance(data, dict):
-        raise AvoidError(f"{path}: an ablation file is a mapping; {FIX}")
-    check_header(data, ABLATION_FORMAT, ABLATION_VERSION, path, FIX)
-    raw = from_dict(AblationFile, data, str(path))
-    for key in ("config", "suite", "runs_dir", "baseline"):
-        if not getattr(raw, key):
-            raise AvoidError(f"{path}: field '{key}' must be a non-empty string; {FIX}")
-    if raw.split != "validation":
-        raise AvoidError(f"{path}: field 'split' is {raw.split!r}: levers are chosen on validation seeds only")
-    levers, names = [], set()
-    for i, lv in enumerate(raw.levers):
-        if not lv.name:
-            raise AvoidError(f"{path}: field 'levers[{i}].name' must be a non-empty string; {FIX}")
-        if any(m not in names for m in lv.ensemble) or len(lv.ensemble) == 1:
-            raise AvoidError(f"{path}: field 'levers[{i}].ensemble' must list two or more levers named above it")
-        if lv.name in names:
-            raise AvoidError(f"{path}: field 'levers[{i}].name' {lv.name!r} is used twice")
-        names.add(lv.name)
-        levers.append(Lever(lv.name, lv.description, lv.set, lv.ensemble))
-    if raw.baseline not in names:
-        raise AvoidError(f"{path}: field 'baseline' {raw.baseline!r} names no lever; pick one of {', '.join(names)}")
-    return Ablation(
-        path,
-        Path(raw.config),
-        Path(raw.suite),
-        raw.split,
-        Path(raw.runs_dir),
-        raw.baseline,
-        levers,
-        Path(raw.record) if raw.record else None,
-    )
-
 
 REPORT_FORMAT = "avoid.ablation-report"
 REPORT_VERSION = 1
@@ -220,7 +133,7 @@ def _stale_reason(row: dict, config: dict, suite_sha: str) -> str | None:
     return reuse.mismatch(stored, wanted_row_key(config, suite_sha))
 
 
-def _provenance(config: dict) -> dict:
+def provenance(config: dict) -> dict:
     return {
         "config": config,
         "config_sha256": reuse.json_digest(config),
@@ -228,17 +141,6 @@ def _provenance(config: dict) -> dict:
         "code_sha256": reuse.code_digest(*PIPELINE_CODE),
         "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d"),
     }
-
-
-def lever_config(ab: Ablation, lever: Lever) -> Config:
-    base = load_config(ab.config)
-    try:
-        raw = apply_overrides(
-            to_dict(base), [*lever.overrides, f"run_dir={ab.runs_dir / lever.name}"], f"{ab.path}: lever {lever.name}"
-        )
-        return from_dict(Config, raw, f"{ab.path}: lever {lever.name}")
-    except ConfigError as e:
-        raise AvoidError(str(e)) from None
 
 
 def run(
@@ -258,109 +160,17 @@ def run(
             raise AvoidError(f"ablation --only: no lever '{sorted(unknown)[0]}' in {ab.path}")
     if out:
         refuse_dirty_docs(Path(out), allow_dirty)
-    rows, not_run, scored = [], [], []
-    finals: dict[str, Path] = {}
-    recorded = load_record(ab)
-    suite_sha = sha256_file(ab.suite)
-
-    def from_record(lever: Lever, config: dict, why_here: str) -> None:
-        """The record's row for a lever not scored from this disk: recorded, or stale with the reason."""
-        row = recorded.get(lever.name)
-        if row is None:
-            log(f"ablation: lever {lever.name}: {why_here}; listed as not run")
-            not_run.append({"name": lever.name, "description": lever.description, "set": lever.overrides})
-            return
-        why = _stale_reason(row, config, suite_sha)
-        log(
-            f"ablation: lever {lever.name}: {why_here}; its row comes from {ab.record}"
-            + (f", stale: {why}" if why else "")
-        )
-        rows.append({**row, "status": "stale" if why else "recorded", "stale_reason": why})
-
+    table = _Table(ab, load_record(ab), sha256_file(ab.suite), worlds_cache, progress, log)
     for lever in ab.levers:
-        cfg = lever_config(ab, lever)
-        run_dir = Path(cfg.run_dir)
-        wanted = not only or lever.name in only
-        go = wanted and run_missing
+        go = (not only or lever.name in only) and run_missing
         if lever.ensemble:
-            config = {"ensemble": list(lever.ensemble)}
-            row = _ensemble_row(ab, lever, cfg, finals, go, worlds_cache, progress, log)
-            if row is None:
-                from_record(lever, config, "no finished ensemble suite here")
-            else:
-                rows.append({**row, **_provenance(config), "status": "live", "stale_reason": None})
-                scored.append(lever.name) if go else None
-            continue
-        config, key = result_config(cfg), lever_key(cfg)
-        finished = (run_dir / REPORT_JSON).is_file()
-        why = reuse.mismatch(reuse.read_key(run_dir / LEVER_KEY), key) if finished else "no finished run here"
-        if why and go:
-            if finished:
-                aside = run_dir.with_name(run_dir.name + ".replaced")
-                log(
-                    f"ablation: lever {lever.name}: its run in {run_dir} does not match the lever now ({why}); "
-                    f"moved to {aside}, running it again"
-                )
-                shutil.rmtree(aside, ignore_errors=True)
-                run_dir.rename(aside)
-            log(f"ablation: lever {lever.name}: pipeline into {run_dir}")
-            pipeline.run(cfg, progress=progress, log=log)
-            write_json(run_dir / LEVER_KEY, key)
-            why = None
-        if why:
-            from_record(lever, config, f"its run in {run_dir} cannot be used ({why})")
-            continue
-        report, ck = pipeline_final(run_dir)
-        finals[lever.name] = ck
-        suite_dir = run_dir / f"suite-{ab.split}"
-        done = suite_dir / SUITE_JSON
-        if go:
-            log(f"ablation: lever {lever.name}: suite ({ab.split}) on {ck}")
-            have = robustness.run(
-                copy.deepcopy(cfg),
-                [(lever.name, ck)],
-                ab.suite,
-                suite_dir,
-                ab.split,
-                worlds_cache=worlds_cache,
-                progress=progress,
-                log=log,
-            )
-            scored.append(lever.name)
+            table.ensemble_lever(lever, go)
         else:
-            have = loads_json(done.read_text(), done) if done.is_file() else None
-            if have is not None and (
-                have["checkpoints"][0]["sha256"] != sha256_file(ck) or have["suite"]["sha256"] != suite_sha
-            ):
-                from_record(lever, config, f"its suite report in {suite_dir} is of another checkpoint or suite file")
-                continue
-        if have is None:
-            from_record(lever, config, f"no suite report in {suite_dir}")
-            continue
-        fams = {f["name"]: f for f in have["families"]}
-        rows.append(
-            {
-                "name": lever.name,
-                "description": lever.description,
-                "set": lever.overrides,
-                "split": ab.split,
-                "run": str(run_dir),
-                "final": report["final"]["variant"],
-                "unseen": report["final"]["unseen"],
-                "canonical": report["final"]["canonical"],
-                "checkpoint_sha256": have["checkpoints"][0]["sha256"],
-                "suite": {"file": have["suite"]["file"], "sha256": have["suite"]["sha256"], "dir": str(suite_dir)},
-                "families": {n: f["policies"][lever.name] for n, f in fams.items()},
-                **_provenance(config),
-                "code": report.get("code"),
-                "status": "live",
-                "stale_reason": None,
-            }
-        )
+            table.pipeline_lever(lever, go)
     names = {lv.name for lv in ab.levers}
-    for name, row in recorded.items():  # rows of levers this file no longer names: kept, and shown as such
+    for name, row in table.recorded.items():  # rows of levers this file no longer names: kept, shown as such
         if name not in names:
-            rows.append({**row, "status": "stale", "stale_reason": f"no lever '{name}' in {ab.path}"})
+            table.rows.append({**row, "status": "stale", "stale_reason": f"no lever '{name}' in {ab.path}"})
     result = {
         "format": REPORT_FORMAT,
         "version": REPORT_VERSION,
@@ -370,16 +180,137 @@ def run(
         "baseline": ab.baseline,
         "split": ab.split,
         "record": str(ab.record) if ab.record else None,
-        "rows": rows,
-        "not_run": not_run,
+        "rows": table.rows,
+        "not_run": table.not_run,
     }
     ab.runs_dir.mkdir(parents=True, exist_ok=True)
     write_json(ab.runs_dir / "ablation.json", result)
     if ab.record is not None:
-        _update_record(ab, result, scored, log)
+        _update_record(ab, result, table.scored, log)
     if out:
         write_text(Path(out), markdown(result))
     return result
+
+
+@dataclass
+class _Table:
+    """The ablation table as it is filled, lever by lever: each row scored here (its pipeline and its
+    validation suite, run where asked and missing), or taken from the committed record (and marked
+    stale where its key no longer matches), or listed as not run."""
+
+    ab: Ablation
+    recorded: dict[str, dict]
+    suite_sha: str
+    worlds_cache: str | Path
+    progress: bool
+    log: Callable[[str], None]
+    rows: list[dict] = field(default_factory=list)
+    not_run: list[dict] = field(default_factory=list)
+    scored: list[str] = field(default_factory=list)
+    finals: dict[str, Path] = field(default_factory=dict)
+
+    def from_record(self, lever: Lever, config: dict, why_here: str) -> None:
+        """The record's row for a lever not scored from this disk: recorded, or stale with the reason."""
+        row = self.recorded.get(lever.name)
+        if row is None:
+            self.log(f"ablation: lever {lever.name}: {why_here}; listed as not run")
+            self.not_run.append({"name": lever.name, "description": lever.description, "set": lever.overrides})
+            return
+        why = _stale_reason(row, config, self.suite_sha)
+        stale = f", stale: {why}" if why else ""
+        self.log(f"ablation: lever {lever.name}: {why_here}; its row comes from {self.ab.record}{stale}")
+        self.rows.append({**row, "status": "stale" if why else "recorded", "stale_reason": why})
+
+    def ensemble_lever(self, lever: Lever, go: bool) -> None:
+        cfg, config = lever_config(self.ab, lever), {"ensemble": list(lever.ensemble)}
+        row = _ensemble_row(self.ab, lever, cfg, self.finals, go, self.worlds_cache, self.progress, self.log)
+        if row is None:
+            self.from_record(lever, config, "no finished ensemble suite here")
+            return
+        self.rows.append({**row, **provenance(config), "status": "live", "stale_reason": None})
+        if go:
+            self.scored.append(lever.name)
+
+    def pipeline_lever(self, lever: Lever, go: bool) -> None:
+        """A lever's row from its pipeline run (made again where its key changed, when ``go``) and its suite."""
+        cfg = lever_config(self.ab, lever)
+        run_dir, config, key = Path(cfg.run_dir), result_config(cfg), lever_key(cfg)
+        finished = (run_dir / REPORT_JSON).is_file()
+        why = reuse.mismatch(reuse.read_key(run_dir / LEVER_KEY), key) if finished else "no finished run here"
+        if why and go:
+            if finished:
+                aside = run_dir.with_name(run_dir.name + ".replaced")
+                self.log(
+                    f"ablation: lever {lever.name}: its run in {run_dir} does not match the lever now ({why}); "
+                    f"moved to {aside}, running it again"
+                )
+                shutil.rmtree(aside, ignore_errors=True)
+                run_dir.rename(aside)
+            self.log(f"ablation: lever {lever.name}: pipeline into {run_dir}")
+            pipeline.run(cfg, progress=self.progress, log=self.log)
+            write_json(run_dir / LEVER_KEY, key)
+            why = None
+        if why:
+            self.from_record(lever, config, f"its run in {run_dir} cannot be used ({why})")
+            return
+        report, ck = pipeline_final(run_dir)
+        self.finals[lever.name] = ck
+        have, why_not = self.suite_report(lever, cfg, run_dir, ck, go)
+        if have is None:
+            self.from_record(lever, config, why_not)
+            return
+        self.rows.append(_lever_row(self.ab, lever, run_dir, report, have, config))
+
+    def suite_report(self, lever: Lever, cfg: Config, run_dir: Path, ck: Path, go: bool):
+        """The lever's validation suite report (flown now when ``go``), or None and why it cannot be used."""
+        suite_dir = run_dir / f"suite-{self.ab.split}"
+        done = suite_dir / SUITE_JSON
+        if go:
+            self.log(f"ablation: lever {lever.name}: suite ({self.ab.split}) on {ck}")
+            have = suite.run(
+                copy.deepcopy(cfg),
+                [(lever.name, ck)],
+                self.ab.suite,
+                suite_dir,
+                self.ab.split,
+                worlds_cache=self.worlds_cache,
+                progress=self.progress,
+                log=self.log,
+            )
+            self.scored.append(lever.name)
+            return have, None
+        have = loads_json(done.read_text(), done) if done.is_file() else None
+        if have is None:
+            return None, f"no suite report in {suite_dir}"
+        if have["checkpoints"][0]["sha256"] != sha256_file(ck) or have["suite"]["sha256"] != self.suite_sha:
+            return None, f"its suite report in {suite_dir} is of another checkpoint or suite file"
+        return have, None
+
+
+def _lever_row(ab: Ablation, lever: Lever, run_dir: Path, report: dict, have: dict, config: dict) -> dict:
+    """A lever's live row: its pipeline's final variant and its suite's success per family."""
+    fams = {f["name"]: f for f in have["families"]}
+    return {
+        "name": lever.name,
+        "description": lever.description,
+        "set": lever.overrides,
+        "split": ab.split,
+        "run": str(run_dir),
+        "final": report["final"]["variant"],
+        "unseen": report["final"]["unseen"],
+        "canonical": report["final"]["canonical"],
+        "checkpoint_sha256": have["checkpoints"][0]["sha256"],
+        "suite": {
+            "file": have["suite"]["file"],
+            "sha256": have["suite"]["sha256"],
+            "dir": str(run_dir / f"suite-{ab.split}"),
+        },
+        "families": {n: f["policies"][lever.name] for n, f in fams.items()},
+        **provenance(config),
+        "code": report.get("code"),
+        "status": "live",
+        "stale_reason": None,
+    }
 
 
 def _update_record(ab: Ablation, result: dict, scored: list[str], log) -> None:
@@ -424,7 +355,7 @@ def _ensemble_row(
         folder.mkdir(parents=True, exist_ok=True)
         write_ensemble([finals[m] for m in lever.ensemble], spec)
         log(f"ablation: lever {lever.name}: suite ({ab.split}) on the ensemble {spec}")
-        robustness.run(
+        suite.run(
             copy.deepcopy(cfg),
             [(lever.name, spec)],
             ab.suite,
@@ -463,88 +394,3 @@ def _ensemble_row(
 
 def _ensemble_set(lever: Lever) -> str:
     return f"ensemble of {', '.join(lever.ensemble)}"
-
-
-def _overlap(a: dict, b: dict) -> bool:
-    return a["ci95"][0] <= b["ci95"][1] and b["ci95"][0] <= a["ci95"][1]
-
-
-def _row_commit(r: dict):
-    return (r.get("code") or {}).get("commit") if isinstance(r.get("code"), dict) else r.get("code")
-
-
-def markdown(result: dict) -> str:
-    rows = result["rows"]
-    base = next((r for r in rows if r["name"] == result["baseline"]), None)
-    families = [f for f in (rows[0]["families"] if rows else {}) if f != "all"]
-    commits = {_row_commit(r) for r in rows}
-    one = next(iter(commits)) if len(commits) == 1 and None not in commits else None
-    status = {
-        s: sum(r.get("status", "recorded" if r.get("recorded") else "live") == s for r in rows)
-        for s in ("live", "recorded", "stale")
-    }
-    where = (
-        f"{status['live']} from this disk's runs, {status['recorded']} from `{result['record']}` (scored under "
-        f"the same config, suite file and code as the file and the code say now), {status['stale']} *stale*: "
-        "scored under other settings or code than now, or before rows kept their provenance (the reason is in "
-        "the row); stale rows are kept, not dropped, until their lever is run again"
-    )
-    lines = [
-        "<!-- generated by `avoid ablation` from the runs named in each row; do not edit by hand -->",
-        provenance_line(one),
-        f"Each lever is a whole quick pipeline (`{result['file']}`), its final network flown on the "
-        f"{result['split']} seeds of the suite (never the test seeds). Success with 95% Wilson intervals; "
-        "'inside the noise' where the pooled interval overlaps the baseline's, 'outside the noise' where not. "
-        f"Rows: {where}. Each row names the commit of the code that scored it.",
-        "",
-        "| lever | overrides | run | final | run's 20 unseen | run's canonical | validation suite, all families "
-        "| in distribution | out of distribution | against the baseline |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        allg, ind = r["families"].get("all"), r["families"].get("in_distribution")
-        ood = [r["families"][f] for f in families if f != "in_distribution"]
-        k, n = sum(g["successes"] for g in ood), sum(g["worlds"] for g in ood)
-        oodg = {"successes": k, "worlds": n} if n else None
-        if base is None or r is base:
-            verdict = "baseline" if r is base else "-"
-        else:
-            b = base["families"]["all"]
-            diff = allg["success_rate"] - b["success_rate"]
-            verdict = f"{100 * diff:+.0f} points" + (
-                " (inside the noise)"
-                if _overlap(allg, b)
-                else f" ({'better' if diff > 0 else 'worse'}, outside the noise)"
-            )
-        sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
-        state = r.get("status", "recorded" if r.get("recorded") else "live")
-        made = describe_code(r.get("code")) + (f", {r['source']}" if r.get("source") else "")
-        where = (
-            f"`{r['run']}` ({made})"
-            + {"live": "", "recorded": " (*recorded*)", "stale": f" (*stale*: {r.get('stale_reason')})"}[state]
-        )
-        lines.append(
-            f"| **{r['name']}**: {r['description']} | {sets} | {where} | {r['final']} | "
-            f"{format_group(r['unseen'])} | {format_group(r['canonical'])} | {format_group(allg)} | "
-            f"{format_group(ind)} | {format_group(oodg)} | {verdict} |"
-        )
-    for r in result.get("not_run", []):
-        sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
-        lines.append(
-            f"| **{r['name']}**: {r['description']} | {sets} | not run yet (`avoid ablation {result['file']} "
-            f"--only {r['name']}`) | - | - | - | - | - | - | - |"
-        )
-    lines += [
-        "",
-        "Per family (validation seeds):",
-        "",
-        "| lever | " + " | ".join(families) + " |",
-        "|---|" + "---|" * len(families),
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['name']} | "
-            + " | ".join(f"{r['families'][f]['successes']}/{r['families'][f]['worlds']}" for f in families)
-            + " |"
-        )
-    return "\n".join(lines) + "\n"
