@@ -25,6 +25,7 @@ RESULT_CODE = (
     "avoidcli/learn",
     "avoidcli/config",
     "avoidcli/formats/world.py",
+    "avoidcli/formats/geometry.py",
     "avoidcli/formats/episode.py",
     "avoidcli/formats/clips.py",
     "avoidcli/formats/checkpoint.py",

@@ -51,8 +51,9 @@ import hashlib
 import json
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -170,6 +171,7 @@ def _clip(text: str, n: int = 60) -> str:
 
 
 def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
+    """A keystroke file's text as a ``KeyRecording``; every line checked (an error names the line)."""
     lines = text.splitlines()
     body = [(n, ln.split("#", 1)[0].strip()) for n, ln in enumerate(lines, 1)]
     body = [(n, ln) for n, ln in body if ln]
@@ -178,14 +180,7 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
         raise KeysError(
             f"{source}: line {line}: expected the header '{KEYS_HEADER}' (or '{READABLE_HEADERS[0]}') as the first line"
         )
-    world_name = world_sha = None
-    extra: dict = {}
-    events: list[tuple[float, str, str]] = []
-    control: list[tuple[float, str]] = []
-    noise: list[tuple[float, int, int]] = []
-    version = READABLE_HEADERS.index(body[0][1]) + 1
-    end_s = None
-    last_t = 0.0
+    parser = _KeysParser(source, READABLE_HEADERS.index(body[0][1]) + 1)
     for n, ln in body[1:]:
         digits = max((len(d) for d in re.findall(r"\d+", ln)), default=0)
         if digits > MAX_NUMBER_DIGITS:  # int() of such a run stops with a traceback past 4300 digits
@@ -194,97 +189,107 @@ def parse_keys(text: str, source: str = "<text>") -> KeyRecording:
                 "keystroke file): fix the value"
             )
         parts = ln.split()
-        if parts[0] == "world":
-            if len(parts) != 3 or not parts[2].startswith("sha256:"):
-                raise KeysError(f"{source}: line {n}: expected 'world <name> sha256:<hex>'")
-            world_name, world_sha = parts[1], parts[2][len("sha256:") :]
-            continue
-        if parts[0] in ("pilot", "synthetic"):
-            if len(parts) < 2:
-                raise KeysError(f"{source}: line {n}: expected '{parts[0]} <text>'")
-            extra[parts[0]] = " ".join(parts[1:])
-            continue
-        if parts[0] == "fingerprint":
-            if (
-                len(parts) != 6
-                or not parts[1].startswith("sha256:")
-                or parts[2] != "ticks"
-                or not parts[3].isdigit()
-                or parts[4] != "sim"
-                or not parts[5].startswith("sha256:")
-            ):
-                raise KeysError(f"{source}: line {n}: expected 'fingerprint sha256:<hex> ticks <n> sim sha256:<hex>'")
-            extra.update(fingerprint=parts[1][7:], fingerprint_ticks=int(parts[3]), sim_sha256=parts[5][7:])
-            continue
-        if parts[0] == "start":
-            try:
-                start = tuple(float(v) for v in parts[1:])
-            except ValueError:
-                start = ()
-            if version < 3 or len(start) != 3 or not all(math.isfinite(v) for v in start):
-                raise KeysError(
-                    f"{source}: line {n}: expected 'start <x_m> <y_m> <heading_deg>' in an '{KEYS_HEADER_NETWORK}' file"
-                )
-            extra["start"] = start
-            continue
-        if parts[0] == "checkpoint":
-            if version < 3 or len(parts) not in (2, 3) or not parts[1].startswith("sha256:") or len(parts[1]) != 71:
-                raise KeysError(
-                    f"{source}: line {n}: expected 'checkpoint sha256:<64 hex> [path]' in an "
-                    f"'{KEYS_HEADER_NETWORK}' file"
-                )
-            extra.update(checkpoint_sha256=parts[1][7:], checkpoint_path=parts[2] if len(parts) == 3 else "")
-            continue
-        if end_s is not None:
-            raise KeysError(f"{source}: line {n}: nothing may follow the 'end' line; remove it")
-        try:
-            t = float(parts[0])
-        except ValueError:
-            raise KeysError(
-                f"{source}: line {n}: expected '<time_s> down|up left|right' or '<time_s> end', got {_clip(ln)!r}"
-            ) from None
-        if not math.isfinite(t) or t < last_t:
-            raise KeysError(
-                f"{source}: line {n}: time {_clip(parts[0])} goes backwards or is not finite; times must be non-decreasing"
-            )
-        if t > MAX_FLIGHT_S:
-            raise KeysError(
-                f"{source}: line {n}: time {_clip(parts[0])} s is past {MAX_FLIGHT_S:.0f} s (a day); fix the time"
-            )
-        last_t = t
-        if parts[1:] == ["end"]:
-            end_s = t
-            continue
-        if parts[1] in ("takeover", "handback", "noise"):
-            if version < 3:
-                raise KeysError(f"{source}: line {n}: '{parts[1]}' events need the header '{KEYS_HEADER_NETWORK}'")
-            if parts[1] == "noise":
-                if len(parts) != 4 or parts[2] not in COMMAND_CODES or not parts[3].isdigit() or int(parts[3]) < 1:
-                    raise KeysError(
-                        f"{source}: line {n}: expected '<time_s> noise left|right|straight <ticks >= 1>', "
-                        f"got {_clip(ln)!r}"
-                    )
-                noise.append((t, COMMAND_CODES[parts[2]], int(parts[3])))
-            elif len(parts) != 2:
-                raise KeysError(f"{source}: line {n}: expected '<time_s> {parts[1]}', got {_clip(ln)!r}")
-            else:
-                control.append((t, parts[1]))
-            continue
-        if len(parts) != 3 or parts[1] not in ("down", "up") or parts[2] not in KEY_CODES:
-            raise KeysError(f"{source}: line {n}: expected '<time_s> down|up left|right', got {_clip(ln)!r}")
-        events.append((t, parts[1], parts[2]))
-    if world_name is None:
+        if not parser.named_line(n, parts):
+            parser.timed_line(n, parts, ln)
+    p, extra = parser, parser.extra
+    if p.world_name is None:
         raise KeysError(f"{source}: no 'world <name> sha256:<hex>' line; add the world the keys were recorded in")
-    if end_s is None:
+    if p.end_s is None:
         raise KeysError(f"{source}: line {len(lines)}: missing the final '<time_s> end' line; add it")
-    if control and "checkpoint_sha256" not in extra:
+    if p.control and "checkpoint_sha256" not in extra:
         raise KeysError(
             f"{source}: takeover and handback events need a 'checkpoint sha256:<hex>' line (the network "
             "that flew); add it, or remove the events"
         )
     return KeyRecording(
-        world_name, world_sha, events, end_s, source, control=tuple(control), noise=tuple(noise), **extra
+        p.world_name, p.world_sha, p.events, p.end_s, source, control=tuple(p.control), noise=tuple(p.noise), **extra
     )
+
+
+@dataclass
+class _KeysParser:
+    """What the lines of a keystroke file have said so far (``parse_keys`` feeds it line by line)."""
+
+    source: str
+    version: int
+    world_name: str | None = None
+    world_sha: str | None = None
+    extra: dict = field(default_factory=dict)
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    control: list[tuple[float, str]] = field(default_factory=list)
+    noise: list[tuple[float, int, int]] = field(default_factory=list)
+    end_s: float | None = None
+    last_t: float = 0.0
+
+    def fail(self, n: int, what: str) -> NoReturn:
+        raise KeysError(f"{self.source}: line {n}: {what}")
+
+    def named_line(self, n: int, parts: list[str]) -> bool:
+        """A line that starts with its name (world, pilot, synthetic, fingerprint, start, checkpoint)."""
+        head, network = parts[0], f"in an '{KEYS_HEADER_NETWORK}' file"
+        if head == "world":
+            if len(parts) != 3 or not parts[2].startswith("sha256:"):
+                self.fail(n, "expected 'world <name> sha256:<hex>'")
+            self.world_name, self.world_sha = parts[1], parts[2][len("sha256:") :]
+        elif head in ("pilot", "synthetic"):
+            if len(parts) < 2:
+                self.fail(n, f"expected '{head} <text>'")
+            self.extra[head] = " ".join(parts[1:])
+        elif head == "fingerprint":
+            ok = len(parts) == 6 and parts[1].startswith("sha256:") and parts[2] == "ticks" and parts[3].isdigit()
+            if not ok or parts[4] != "sim" or not parts[5].startswith("sha256:"):
+                self.fail(n, "expected 'fingerprint sha256:<hex> ticks <n> sim sha256:<hex>'")
+            self.extra.update(fingerprint=parts[1][7:], fingerprint_ticks=int(parts[3]), sim_sha256=parts[5][7:])
+        elif head == "start":
+            try:
+                start = tuple(float(v) for v in parts[1:])
+            except ValueError:
+                start = ()
+            if self.version < 3 or len(start) != 3 or not all(math.isfinite(v) for v in start):
+                self.fail(n, f"expected 'start <x_m> <y_m> <heading_deg>' {network}")
+            self.extra["start"] = start
+        elif head == "checkpoint":
+            ok = len(parts) in (2, 3) and parts[1].startswith("sha256:") and len(parts[1]) == 71
+            if self.version < 3 or not ok:
+                self.fail(n, f"expected 'checkpoint sha256:<64 hex> [path]' {network}")
+            self.extra.update(checkpoint_sha256=parts[1][7:], checkpoint_path=parts[2] if len(parts) == 3 else "")
+        else:
+            return False
+        return True
+
+    def timed_line(self, n: int, parts: list[str], ln: str) -> None:
+        """A line that starts with its time: a key down or up, an event (takeover, handback, noise), the end."""
+        if self.end_s is not None:
+            self.fail(n, "nothing may follow the 'end' line; remove it")
+        try:
+            t = float(parts[0])
+        except ValueError:
+            self.fail(n, f"expected '<time_s> down|up left|right' or '<time_s> end', got {_clip(ln)!r}")
+        if not math.isfinite(t) or t < self.last_t:
+            self.fail(n, f"time {_clip(parts[0])} goes backwards or is not finite; times must be non-decreasing")
+        if t > MAX_FLIGHT_S:
+            self.fail(n, f"time {_clip(parts[0])} s is past {MAX_FLIGHT_S:.0f} s (a day); fix the time")
+        self.last_t = t
+        if parts[1:] == ["end"]:
+            self.end_s = t
+        elif parts[1] in ("takeover", "handback", "noise"):
+            self.event(n, t, parts, ln)
+        elif len(parts) != 3 or parts[1] not in ("down", "up") or parts[2] not in KEY_CODES:
+            self.fail(n, f"expected '<time_s> down|up left|right', got {_clip(ln)!r}")
+        else:
+            self.events.append((t, parts[1], parts[2]))
+
+    def event(self, n: int, t: float, parts: list[str], ln: str) -> None:
+        if self.version < 3:
+            self.fail(n, f"'{parts[1]}' events need the header '{KEYS_HEADER_NETWORK}'")
+        if parts[1] == "noise":
+            if len(parts) != 4 or parts[2] not in COMMAND_CODES or not parts[3].isdigit() or int(parts[3]) < 1:
+                self.fail(n, f"expected '<time_s> noise left|right|straight <ticks >= 1>', got {_clip(ln)!r}")
+            self.noise.append((t, COMMAND_CODES[parts[2]], int(parts[3])))
+        elif len(parts) != 2:
+            self.fail(n, f"expected '<time_s> {parts[1]}', got {_clip(ln)!r}")
+        else:
+            self.control.append((t, parts[1]))
 
 
 def trajectory_fingerprint(poses: np.ndarray, outcome: str, controller: np.ndarray | None = None) -> str:

@@ -45,10 +45,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 from avoidcli.errors import AvoidError
+from avoidcli.formats.geometry import Geometry
 from avoidcli.formats.header import check_header
 from avoidcli.util.fileio import read_yaml, sha256_bytes
 
@@ -255,6 +255,7 @@ def _mapping(d: Any, where: str, src: str) -> dict:
 
 
 def world_from_dict(data: Any, src: str) -> World:
+    """A world file's data as a ``World``, every field checked (each error names the file and field)."""
     data = _mapping(data, "<top>", src)
     check_header(data, WORLD_FORMAT, READABLE_WORLD_VERSIONS, src, "regenerate it with 'avoid gen-world'", WorldError)
     for key in ("name", "kind"):
@@ -271,45 +272,19 @@ def world_from_dict(data: Any, src: str) -> World:
     start = _mapping(data.get("start"), "start", src)
     length = _at_most(_num(arena, "length_m", "arena.", src, positive=True), MAX_LENGTH_M, "arena.length_m", src)
     width = _at_most(_num(arena, "width_m", "arena.", src, positive=True), MAX_WIDTH_M, "arena.width_m", src)
-    obstacles = []
     raw_obs = data.get("obstacles", [])
     if not isinstance(raw_obs, list):
         raise WorldError(f"{src}: field 'obstacles' must be a list")
-    for i, o in enumerate(raw_obs):
-        w = f"obstacles[{i}]."
-        o = _mapping(o, w[:-1], src)
-        shape = o.get("shape")
-        if shape not in ("cylinder", "box"):
-            raise WorldError(f"{src}: field '{w}shape' must be 'cylinder' or 'box', got {shape!r}")
-        ob = Obstacle(
-            shape=shape,
-            x_m=_num(o, "x_m", w, src),
-            y_m=_num(o, "y_m", w, src),
-            height_m=_at_most(_num(o, "height_m", w, src, positive=True), MAX_HEIGHT_M, w + "height_m", src),
-            rgb=_rgb(o, "rgb", w, src),
-            texture=_texture(o, "texture", w, src),
-        )
-        if shape == "cylinder":
-            ob.radius_m = _at_most(_num(o, "radius_m", w, src, positive=True), width, w + "radius_m", src)
-        else:
-            ob.size_x_m = _at_most(_num(o, "size_x_m", w, src, positive=True), length, w + "size_x_m", src)
-            ob.size_y_m = _at_most(_num(o, "size_y_m", w, src, positive=True), width, w + "size_y_m", src)
-        if not (0 <= ob.x_m <= length and abs(ob.y_m) <= width / 2):
-            raise WorldError(
-                f"{src}: obstacles[{i}] stands at ({ob.x_m:g}, {ob.y_m:g}), outside the arena "
-                f"(0 <= x_m <= {length:g}, |y_m| <= {width / 2:g}); move it inside or delete it"
-            )
-        obstacles.append(ob)
+    obstacles = [_obstacle(o, i, length, width, src) for i, o in enumerate(raw_obs)]
     if "generator" in data and not isinstance(data["generator"], (dict, type(None))):
         raise WorldError(f"{src}: field 'generator' must be a mapping (or left out)")
+    wall_height = _num(arena, "wall_height_m", "arena.", src, positive=True)
     world = World(
         name=data["name"],
         kind=data["kind"],
         length_m=length,
         width_m=width,
-        wall_height_m=_at_most(
-            _num(arena, "wall_height_m", "arena.", src, positive=True), MAX_HEIGHT_M, "arena.wall_height_m", src
-        ),
+        wall_height_m=_at_most(wall_height, MAX_HEIGHT_M, "arena.wall_height_m", src),
         ground_rgb=_rgb(arena, "ground_rgb", "arena.", src),
         wall_rgb=_rgb(arena, "wall_rgb", "arena.", src),
         wall_texture=_texture(arena, "wall_texture", "arena.", src),
@@ -325,11 +300,47 @@ def world_from_dict(data: Any, src: str) -> World:
         attempt=_count(data, "attempt", src),
         generator=data.get("generator") or {},
     )
-    if not 0 < world.start_x_m < world.length_m:
+    _check_start_and_goal(world, src)
+    return world
+
+
+def _obstacle(o: Any, i: int, length: float, width: float, src: str) -> Obstacle:
+    """``obstacles[i]`` of a world file, checked: its shape, its sizes (within the arena), inside the arena."""
+    w = f"obstacles[{i}]."
+    o = _mapping(o, w[:-1], src)
+    shape = o.get("shape")
+    if shape not in ("cylinder", "box"):
+        raise WorldError(f"{src}: field '{w}shape' must be 'cylinder' or 'box', got {shape!r}")
+    ob = Obstacle(
+        shape=shape,
+        x_m=_num(o, "x_m", w, src),
+        y_m=_num(o, "y_m", w, src),
+        height_m=_at_most(_num(o, "height_m", w, src, positive=True), MAX_HEIGHT_M, w + "height_m", src),
+        rgb=_rgb(o, "rgb", w, src),
+        texture=_texture(o, "texture", w, src),
+    )
+    if shape == "cylinder":
+        ob.radius_m = _at_most(_num(o, "radius_m", w, src, positive=True), width, w + "radius_m", src)
+    else:
+        ob.size_x_m = _at_most(_num(o, "size_x_m", w, src, positive=True), length, w + "size_x_m", src)
+        ob.size_y_m = _at_most(_num(o, "size_y_m", w, src, positive=True), width, w + "size_y_m", src)
+    if not (0 <= ob.x_m <= length and abs(ob.y_m) <= width / 2):
         raise WorldError(
-            f"{src}: field 'start.x_m' ({world.start_x_m:g}) must lie inside the arena (0 < x < arena.length_m = {length:g})"
+            f"{src}: obstacles[{i}] stands at ({ob.x_m:g}, {ob.y_m:g}), outside the arena "
+            f"(0 <= x_m <= {length:g}, |y_m| <= {width / 2:g}); move it inside or delete it"
         )
-    if not world.start_x_m < world.goal_x_m < world.length_m:
+    return ob
+
+
+def _check_start_and_goal(world: World, src: str) -> None:
+    """The start inside the arena, facing the goal side, clear of every surface; the goal ahead of it."""
+    length = world.length_m
+    if not 0 < world.start_x_m < length:
+        raise WorldError(
+            f"{src}: field 'start.x_m' ({world.start_x_m:g}) must lie inside the arena "
+            f"(0 < x < arena.length_m = {length:g})"
+        )
+    if not world.start_x_m < world.goal_x_m < length:
         raise WorldError(
             f"{src}: field 'goal_x_m' ({world.goal_x_m:g}) must lie ahead of the start (start.x_m = "
             f"{world.start_x_m:g}) and before the end wall (arena.length_m = {length:g}); move the goal"
@@ -342,19 +353,14 @@ def world_from_dict(data: Any, src: str) -> World:
     start = (world.start_x_m, world.start_y_m)
     clear = Geometry.from_world(world).point_distance(*start)
     if clear < START_CLEARANCE_M:
-        near = [
-            i
-            for i, o in enumerate(obstacles)
-            if Geometry.from_world(replace(world, obstacles=[o])).point_distance(*start, walls=False)
-            < START_CLEARANCE_M
-        ]
+        alone = [Geometry.from_world(replace(world, obstacles=[o])) for o in world.obstacles]
+        near = [i for i, g in enumerate(alone) if g.point_distance(*start, walls=False) < START_CLEARANCE_M]
         what = f"obstacles[{near[0]}]" if near else "a wall"
         where = f"lies inside {what}" if clear < 0 else f"is {clear:.2f} m from {what}"
         raise WorldError(
             f"{src}: the start pose ({start[0]:g}, {start[1]:g}) {where}; keep at "
             f"least {START_CLEARANCE_M} m clear around it (move the start or the obstacle)"
         )
-    return world
 
 
 def load_world(path: str | Path) -> World:
@@ -387,97 +393,3 @@ def load_worlds(source: str | Path, kind: str | None = None) -> list[World]:
     if len(set(names)) != len(names):
         raise WorldError(f"{source}: two world files share a name; world names must be unique")
     return worlds
-
-
-# --------------------------------------------------------------------- geometry
-@dataclass
-class Geometry:
-    """The world as arrays, for exact vectorised distance queries.
-
-    ``signed_distance(x, y)`` is the distance in metres from points to the nearest
-    surface (obstacle or wall), negative inside an obstacle. The simulator's
-    collision test, ``info['clearance_m']`` and the scripted pilot all use it.
-
-    Every obstacle is a rounded rectangle (centre x, centre y, half size x, half size y,
-    corner radius): a box has radius 0, a cylinder of radius r is a 'box' of half size r
-    rounded by r. One formula then serves both, sorted by x for window queries.
-    """
-
-    shapes: np.ndarray  # (N, 5): cx, cy, hx, hy, r
-    y_lo: float
-    y_hi: float
-    x_lo: float
-    x_hi: float
-
-    @classmethod
-    def from_world(cls, world: World) -> "Geometry":
-        rows = [
-            (o.x_m, o.y_m, o.radius_m, o.radius_m, o.radius_m)
-            if o.shape == "cylinder"
-            else (o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2, 0.0)
-            for o in world.obstacles
-        ]
-        shapes = np.array(sorted(rows), dtype=np.float64).reshape(-1, 5)
-        return cls(shapes, -world.width_m / 2, world.width_m / 2, 0.0, world.length_m)
-
-    def __post_init__(self) -> None:
-        # The largest x half-extent, so a window query is a binary search on the sorted x.
-        self._reach = float(self.shapes[:, 2].max()) if len(self.shapes) else 0.0
-
-    def window(self, x0: float, x1: float) -> "Geometry":
-        """Only the obstacles that reach into x in [x0, x1]: O(log n) in the map's obstacles,
-        so queries cost the same on a 1 km map as on a 50 m one."""
-        i0, i1 = np.searchsorted(self.shapes[:, 0], [x0 - self._reach, x1 + self._reach])
-        g = Geometry.__new__(Geometry)
-        g.shapes = self.shapes[i0:i1]
-        g.y_lo, g.y_hi, g.x_lo, g.x_hi, g._reach = self.y_lo, self.y_hi, self.x_lo, self.x_hi, self._reach
-        return g
-
-    def signed_distance(self, x: np.ndarray, y: np.ndarray, walls: bool = True) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        if x.ndim == 0 and y.ndim == 0:
-            return np.float64(self.point_distance(float(x), float(y), walls))
-        if walls:
-            d = np.minimum(y - self.y_lo, self.y_hi - y)
-            d = np.minimum(d, x - self.x_lo)
-            if np.isfinite(self.x_hi):
-                d = np.minimum(d, self.x_hi - x)
-        else:
-            d = np.full(np.broadcast(x, y).shape, np.inf)
-        if len(self.shapes):
-            # Shapes run along the first axis: numpy reduces over a leading axis element-wise,
-            # many times faster than over a short trailing one (the pilot's queries are
-            # a few hundred points against a handful of shapes).
-            s = self.shapes.T.reshape(5, -1, *([1] * x.ndim))
-            cx, cy, hx, hy, r = s
-            qx = np.abs(x - cx)
-            qx -= hx - r
-            qy = np.abs(y - cy)
-            qy -= hy - r
-            inside = np.minimum(np.maximum(qx, qy), 0.0)
-            np.maximum(qx, 0.0, out=qx)
-            np.maximum(qy, 0.0, out=qy)
-            qx *= qx
-            qy *= qy
-            qx += qy
-            np.sqrt(qx, out=qx)  # the distance outside the rectangle's rounded corners
-            qx += inside
-            qx -= r
-            d = np.minimum(d, qx.min(axis=0))
-        return d
-
-    def point_distance(self, x: float, y: float, walls: bool = True) -> float:
-        """``signed_distance`` of one point in plain floats: the same IEEE operations in the
-        same order, so the same bits, at a fraction of the cost (the simulator asks every tick)."""
-        d = min(y - self.y_lo, self.y_hi - y, x - self.x_lo) if walls else math.inf
-        if walls and math.isfinite(self.x_hi):
-            d = min(d, self.x_hi - x)
-        for cx, cy, hx, hy, r in self.shapes.tolist():
-            qx = abs(x - cx) - (hx - r)
-            qy = abs(y - cy) - (hy - r)
-            inside = min(max(qx, qy), 0.0)
-            qx = max(qx, 0.0)
-            qy = max(qy, 0.0)
-            d = min(d, math.sqrt(qx * qx + qy * qy) + inside - r)
-        return d
