@@ -11,7 +11,7 @@ from common import make_row
 from fixtures import demos
 
 from avoidcli.formats.episode import read_manifest
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import preprocess
 
 
 def drop_caches_not_possible() -> None:
@@ -30,7 +30,7 @@ def run(quick: bool = False) -> list:
                 z["frames"].sum(dtype=np.uint64)  # touch every byte
         t_read = time.perf_counter() - t
         t = time.perf_counter()
-        clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+        preprocess.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
         t_pre = time.perf_counter() - t
     return [
         make_row(

@@ -16,8 +16,7 @@ from fixtures import bench_config
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.batches import Batches, evaluate_clips
 from avoidcli.learn.models import Paper3DCNN, normalise
-from avoidcli.stages import gen_world, record, train
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import gen_world, preprocess, record, train
 
 
 def plain_loop(cfg, data: ClipData, epochs: int) -> tuple[float, float]:
@@ -52,7 +51,7 @@ def run(quick: bool = False) -> list:
         )
         gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=3, progress=False)
         record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
-        clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+        preprocess.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
         data = ClipData(tmp / "clips")
         plain_cps, plain_acc = plain_loop(cfg, data, epochs)
         r = train.run(cfg, tmp / "clips", tmp / "train", progress=False)

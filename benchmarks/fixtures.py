@@ -5,8 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from avoidcli.config import Config, apply_overrides, from_dict
-from avoidcli.stages import gen_world, record, train
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import gen_world, preprocess, record, train
 
 
 def bench_config(run_dir: Path, *overrides: str) -> Config:
@@ -24,7 +23,7 @@ def demos(tmp: Path, episodes: int) -> Config:
 def clip_data(tmp: Path, episodes: int) -> tuple[Config, Path]:
     """``demos`` preprocessed into ``tmp/clips``; returns the config and the clips folder."""
     cfg = demos(tmp, episodes)
-    clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    preprocess.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
     return cfg, tmp / "clips"
 
 
@@ -40,6 +39,6 @@ def checkpoint(tmp: Path, steps: int = 20) -> Path:
     )
     gen_world.run(cfg, tmp / "worlds", kinds=("train",), progress=False)
     record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
-    clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    preprocess.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
     train.run(cfg, tmp / "clips", tmp / "train", progress=False, max_steps=steps)
     return tmp / "train" / "checkpoint.pt"

@@ -54,14 +54,13 @@ TINY_TRAIN = [
 def data(tmp_path_factory):
     """A tiny trained run, shared by the train, eval and dagger tests (none of them changes it):
     worlds, demos, clips and a checkpoint under one folder."""
-    from avoidcli.stages import gen_world, record, train
-    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import gen_world, preprocess, record, train
 
     tmp = tmp_path_factory.mktemp("tiny")
     cfg = tiny_config(tmp, *TINY_TRAIN)
     gen_world.run(cfg, tmp / "worlds", progress=False)
     record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
-    clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    preprocess.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
     train.run(cfg, tmp / "clips", tmp / "train", progress=False)
     return cfg, tmp
 

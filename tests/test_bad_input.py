@@ -10,8 +10,7 @@ from conftest import REPO, tiny_config
 from avoidcli.config import ConfigError, load_config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import WorldError, world_from_dict
-from avoidcli.stages import gen_world, record
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import gen_world, preprocess, record
 
 WORLD = yaml.safe_load((REPO / "worlds" / "canonical_000.yaml").read_text())
 
@@ -37,7 +36,9 @@ def edited(**changes):
 def test_negative_sizes_are_refused_by_field():
     refused(edited(obstacles__0__radius_m=-0.4), r"bad.yaml: field 'obstacles\[0\].radius_m' must be > 0")
     refused(edited(arena__width_m=-10), r"field 'arena.width_m' must be > 0")
-    with pytest.raises(ConfigError, match=r"'gen_world\.train\.cylinder_radius_m' must be \[low, high\] with 0 <= low <= high"):
+    with pytest.raises(
+        ConfigError, match=r"'gen_world\.train\.cylinder_radius_m' must be \[low, high\] with 0 <= low <= high"
+    ):
         load_config(None, ["gen_world.train.cylinder_radius_m=[-0.3, 0.6]"])
     with pytest.raises(ConfigError, match=r"'sim.altitude_m' must be > 0"):
         load_config(None, ["sim.altitude_m=-1"])
@@ -74,7 +75,7 @@ def test_a_clip_longer_than_every_episode_is_refused(tmp_path):
         match=r"preprocess.clip_length=1000 frames is longer than every episode in .*demos "
         r"\(the longest has \d+\); lower preprocess.clip_length",
     ):
-        clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+        preprocess.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
     assert not (tmp_path / "clips").exists()  # refused before anything is written
 
 

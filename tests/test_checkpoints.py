@@ -12,8 +12,7 @@ from avoidcli.cli import app
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 from avoidcli.formats.episode import load_episode
-from avoidcli.stages import gen_world, record, train
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import gen_world, preprocess, record, train
 
 runner = CliRunner()
 
@@ -24,7 +23,7 @@ def trained(tmp_path_factory):
     cfg = tiny_config(tmp, "record.episodes=2", "train.epochs=1", "train.threads=1")
     gen_world.run(cfg, tmp / "worlds", kinds=("train",), count=1, progress=False)
     record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
-    clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    preprocess.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
     train.run(cfg, tmp / "clips", tmp / "train", progress=False)
     return tmp
 

@@ -7,8 +7,7 @@ from conftest import tiny_config
 from avoidcli.formats.clips import ClipData, clip_windows
 from avoidcli.formats.episode import load_episode
 from avoidcli.learn.transforms import ClipBuffer, to_model_frames
-from avoidcli.stages import gen_world, record
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import gen_world, preprocess, record
 
 
 @pytest.fixture(scope="module")
@@ -17,7 +16,7 @@ def run(tmp_path_factory):
     cfg = tiny_config(tmp, "record.episodes=10")
     gen_world.run(cfg, tmp / "worlds", progress=False)
     record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
-    meta = clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    meta = preprocess.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
     return cfg, tmp, meta
 
 
@@ -41,7 +40,7 @@ def test_clip_split_puts_episodes_on_both_sides(run):
     cfg, tmp, meta = run
     cfg = copy.deepcopy(cfg)  # the module's fixture stays as it was, whatever the test order
     cfg.preprocess.split = "clip"
-    leaky = clips.run(cfg, [tmp / "demos"], tmp / "clips_by_clip", progress=False)
+    leaky = preprocess.run(cfg, [tmp / "demos"], tmp / "clips_by_clip", progress=False)
     data = ClipData(tmp / "clips_by_clip")
     assert leaky["split"] == "clip" and leaky["frames"] == meta["frames"]
     assert set(data.index["episode_split"]) == {2}
@@ -92,7 +91,7 @@ def test_live_clip_buffer_matches_the_stored_clips(run):
 def test_crashed_excluded_by_default_and_aggregation(run, tmp_path):
     cfg, tmp, meta = run
     # aggregate the same folder twice: twice the episodes, still a clean split
-    m2 = clips.run(cfg, [tmp / "demos", tmp / "demos"], tmp_path / "agg", progress=False)
+    m2 = preprocess.run(cfg, [tmp / "demos", tmp / "demos"], tmp_path / "agg", progress=False)
     assert m2["frames"] == 2 * meta["frames"]
     assert sum(e["outcome"] == "crash" for e in m2["episodes"]) == 0
 
@@ -118,7 +117,7 @@ def test_class_balance_per_pilot_and_lag_in_meta(run):
     assert p["frames"] == meta["frames"] == p["left"] + p["right"] + p["straight"]
     cfg = copy.deepcopy(cfg)
     cfg.preprocess.label_lag_ms = 300.0
-    lagged = clips.run(cfg, [tmp / "demos"], tmp / "clips_lag", progress=False)
+    lagged = preprocess.run(cfg, [tmp / "demos"], tmp / "clips_lag", progress=False)
     assert lagged["label_lag_ticks"] == round(0.3 * cfg.sim.control_hz)
     a, b = ClipData(tmp / "clips").labels, ClipData(tmp / "clips_lag").labels
     assert len(a) == len(b) and not np.array_equal(a, b)

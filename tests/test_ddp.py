@@ -32,8 +32,7 @@ from conftest import set_args, tiny_config
 
 from avoidcli.learn import objective
 from avoidcli.learn.models import build_model
-from avoidcli.stages import gen_world, record, train
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import gen_world, preprocess, record, train
 
 BIN = Path(sys.executable).parent
 # only what keeps the run small; every training option stays at its default
@@ -54,7 +53,7 @@ def clips_dir(tmp_path_factory):
     cfg = tiny_config(tmp, *SMALL)
     gen_world.run(cfg, tmp / "worlds", kinds=("train",), progress=False)
     record.run(cfg, tmp / "worlds", tmp / "demos", progress=False)
-    clips.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
+    preprocess.run(cfg, [tmp / "demos"], tmp / "clips", progress=False)
     return tmp / "clips"
 
 

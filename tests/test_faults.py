@@ -117,8 +117,7 @@ def test_a_truncated_episode_and_a_swapped_checkpoint_are_refused_by_name(tmp_pa
     import pytest
 
     from avoidcli.errors import AvoidError
-    from avoidcli.stages import preprocess as clips
-    from avoidcli.stages import record, train
+    from avoidcli.stages import preprocess, record, train
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=3", "train.epochs=1", "train.threads=1")
     gen_world.run(cfg, tmp_path / "worlds", progress=False)
@@ -127,9 +126,9 @@ def test_a_truncated_episode_and_a_swapped_checkpoint_are_refused_by_name(tmp_pa
     data = ep.read_bytes()
     ep.write_bytes(data[: len(data) // 2])  # truncated
     with pytest.raises(AvoidError, match=r"episode_00001.npz: does not match its entry in .*manifest.json"):
-        clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+        preprocess.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
     ep.write_bytes(data)
-    clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+    preprocess.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
     for name in ("a", "b"):
         cfg.train.seed = {"a": 0, "b": 1}[name]
         train.run(cfg, tmp_path / "clips", tmp_path / name, progress=False)
@@ -148,13 +147,12 @@ def test_inputs_of_an_unknown_format_version_are_refused(tmp_path):
 
     from avoidcli.errors import AvoidError
     from avoidcli.formats.clips import ClipData
-    from avoidcli.stages import preprocess as clips
-    from avoidcli.stages import record
+    from avoidcli.stages import preprocess, record
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=2")
     gen_world.run(cfg, tmp_path / "worlds", progress=False)
     record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
-    clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+    preprocess.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
     for path, fmt, load, reads in (
         (tmp_path / "demos" / "manifest.json", "avoid.demos", lambda: read_manifest(tmp_path / "demos"), "1"),
         (tmp_path / "clips" / "meta.json", "avoid.clips", lambda: ClipData(tmp_path / "clips"), "1, 2"),
@@ -192,8 +190,7 @@ def test_a_run_that_would_not_fit_the_free_disk_is_refused_before_it_starts(tmp_
 
     from avoidcli.errors import AvoidError
     from avoidcli.experiments import pipeline
-    from avoidcli.stages import preprocess as clips
-    from avoidcli.stages import record
+    from avoidcli.stages import preprocess, record
 
     cfg = tiny_config(tmp_path, *TINY, "record.episodes=2")
     gen_world.run(cfg, tmp_path / "worlds", progress=False)
@@ -214,4 +211,4 @@ def test_a_run_that_would_not_fit_the_free_disk_is_refused_before_it_starts(tmp_
     frames = sum(e["length"] for e in read_manifest(tmp_path / "demos")["episodes"])
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 10**12 - 1000, 1000))
     with pytest.raises(AvoidError, match=rf"clips: preprocessing {frames} frames at 16x16 needs about"):
-        clips.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+        preprocess.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)

@@ -222,8 +222,7 @@ def test_a_takeover_through_the_terminal_front_end_replays_exactly(tmp_path):
 def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_refused(tmp_path):
     from avoidcli.config import Config
     from avoidcli.errors import AvoidError
-    from avoidcli.stages import fly
-    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import fly, preprocess
     from avoidcli.util.fileio import sha256_file
 
     world = REPO / "worlds" / "canonical_001.yaml"
@@ -259,9 +258,9 @@ def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_
         keys.noise
     )
     # labels from the person's ticks only by default; passed_weight keeps the network's, weighted
-    only = clips.run(cfg, [tmp_path / "r1"], tmp_path / "c1", progress=False)
+    only = preprocess.run(cfg, [tmp_path / "r1"], tmp_path / "c1", progress=False)
     assert only["counts"]["train"]["clips"] + only["counts"]["test"]["clips"] == a["person_ticks"]
-    both = clips.run(
+    both = preprocess.run(
         tiny_config(tmp_path, "sim.camera.width=64", "sim.camera.height=64", "preprocess.passed_weight=0.25"),
         [tmp_path / "r1"],
         tmp_path / "c2",

@@ -223,9 +223,9 @@ def test_a_folder_of_keystroke_files_records_every_pilot(tmp_path):
     rows = json.loads((tmp_path / "d" / MANIFEST).read_text())["episodes"]
     assert [r["pilot_name"] for r in rows] == ["alice", "bob"]
     assert all(r["outcome"] == "success" for r in rows)
-    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import preprocess
 
-    meta = clips.run(tiny_config(tmp_path), [tmp_path / "d"], tmp_path / "c", progress=False)
+    meta = preprocess.run(tiny_config(tmp_path), [tmp_path / "d"], tmp_path / "c", progress=False)
     assert set(meta["pilots"]) == {"alice", "bob"} and meta["pilots"]["alice"] == meta["pilots"]["bob"]
 
 

@@ -10,7 +10,7 @@ import torch
 from typer.testing import CliRunner
 
 from avoidcli.cli import app
-from avoidcli.stages import manifest as repro
+from avoidcli.stages import manifest
 from avoidcli.util.fileio import save_npz, sha256_file, torch_bytes
 
 
@@ -49,7 +49,9 @@ def make_run(root, workers=1, time_s=1.0, compute=None):
             }
         )
     )
-    (root / "report.md").write_text(f"| bc | 1 |\n{repro.VOLATILE_BEGIN}\nwall {time_s} s\n{repro.VOLATILE_END}\n")
+    (root / "report.md").write_text(
+        f"| bc | 1 |\n{manifest.VOLATILE_BEGIN}\nwall {time_s} s\n{manifest.VOLATILE_END}\n"
+    )
     return root
 
 
@@ -57,7 +59,7 @@ def test_runs_that_differ_only_in_folder_workers_and_wall_time_compare_equal(tmp
     a = make_run(tmp_path / "a", workers=1, time_s=1.0)
     b = make_run(tmp_path / "b", workers=2, time_s=7.5)
     assert (a / "bc" / "train" / "checkpoint.pt").read_bytes() != (b / "bc" / "train" / "checkpoint.pt").read_bytes()
-    result = repro.compare(a, b)
+    result = manifest.compare(a, b)
     assert result["same"] and result["compared"] == 6, result
 
 
@@ -76,16 +78,16 @@ def test_runs_from_two_machines_compare_by_what_they_made_not_where(tmp_path):
             "threads": 16,
         },
     )
-    assert repro.compare(a, b)["same"]
+    assert manifest.compare(a, b)["same"]
     (b / "bc" / "train" / "metrics.jsonl").write_text(json.dumps({"step": 5, "time_s": 1.0, "train/loss": 0.6}) + "\n")
-    assert not repro.compare(a, b)["same"]
+    assert not manifest.compare(a, b)["same"]
 
 
 def test_a_real_difference_is_named_with_where_it_is(tmp_path):
     a = make_run(tmp_path / "a")
     b = make_run(tmp_path / "b")
     (b / "bc" / "train" / "metrics.jsonl").write_text(json.dumps({"step": 5, "time_s": 1.0, "train/loss": 0.6}) + "\n")
-    result = repro.compare(a, b)
+    result = manifest.compare(a, b)
     assert [d["artifact"] for d in result["differences"]] == ["bc/train/metrics.jsonl"]
     assert "first at [0].train/loss: '0.5' against '0.6'" in result["differences"][0]["what"]
 
@@ -93,7 +95,7 @@ def test_a_real_difference_is_named_with_where_it_is(tmp_path):
     ck = torch.load(c / "bc" / "train" / "checkpoint.pt", weights_only=True)
     ck["model_state"]["w"][1] = 2.0
     (c / "bc" / "train" / "checkpoint.pt").write_bytes(torch_bytes(ck))
-    diffs = repro.compare(a, c)["differences"]
+    diffs = manifest.compare(a, c)["differences"]
     # the checkpoint first; the summary that holds its (now other) hash after it
     assert diffs[0]["artifact"] == "bc/train/checkpoint.pt" and "model_state.w.sha256" in diffs[0]["what"]
     assert [d["artifact"] for d in diffs] == ["bc/train/checkpoint.pt", "bc/summary.json"]
@@ -116,12 +118,12 @@ def test_a_flipped_byte_fails_the_cli_naming_the_artifact(tmp_path):
 
 def test_check_finds_a_changed_lost_or_added_file(tmp_path):
     a = make_run(tmp_path / "a")
-    path, manifest = repro.write(a)
-    assert path.name == "run-manifest.json" and len(manifest["artifacts"]) == 6
-    assert repro.check(a)["same"]
+    path, written = manifest.write(a)
+    assert path.name == "run-manifest.json" and len(written["artifacts"]) == 6
+    assert manifest.check(a)["same"]
     (a / "bc" / "episode_00000.npz").unlink()
     (a / "extra.txt").write_text("x")
-    diffs = {d["artifact"]: d["what"] for d in repro.check(a)["differences"]}
+    diffs = {d["artifact"]: d["what"] for d in manifest.check(a)["differences"]}
     assert diffs == {"bc/episode_00000.npz": "missing", "extra.txt": "added"}
     r = CliRunner().invoke(app, ["manifest", str(a), "--check"])
     assert r.exit_code == 1 and "2 of 5 artifacts differ" in r.stderr
@@ -129,8 +131,8 @@ def test_check_finds_a_changed_lost_or_added_file(tmp_path):
 
 def test_an_unknown_manifest_version_is_refused(tmp_path):
     a = make_run(tmp_path / "a")
-    path, manifest = repro.write(a)
-    path.write_text(json.dumps({**manifest, "version": 99}))
+    path, written = manifest.write(a)
+    path.write_text(json.dumps({**written, "version": 99}))
     r = CliRunner().invoke(app, ["manifest", str(path), "--compare", str(a)])
     assert r.exit_code == 1 and "avoid.run-manifest version 99 is not one this avoid reads (1)" in r.stderr
 
@@ -141,7 +143,7 @@ def test_a_damaged_artifact_is_a_difference_not_a_crash(tmp_path):
     ck = b / "bc" / "train" / "checkpoint.pt"
     ck.write_bytes(ck.read_bytes()[:100])  # torn: not loadable any more
     (b / "bc" / "summary.json").write_text('{"checkpoint": ')
-    diffs = {d["artifact"]: d["what"] for d in repro.compare(a, b)["differences"]}
+    diffs = {d["artifact"]: d["what"] for d in manifest.compare(a, b)["differences"]}
     assert "cannot be read as torch" in diffs["bc/train/checkpoint.pt"]
     assert "cannot be read as json" in diffs["bc/summary.json"]
 

@@ -85,7 +85,7 @@ def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alo
     # (format v2); train.depth_weight adds the auxiliary head; the checkpoint flies from frames alone
     from avoidcli.formats.episode import load_episode
     from avoidcli.learn.policies import NetworkPolicy
-    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import preprocess
 
     cfg, tmp = data
     ep = load_episode(sorted((tmp / "demos").glob("episode_*.npz"))[0])
@@ -94,7 +94,7 @@ def test_depth_head_trains_on_the_renderers_depth_scan_and_flies_from_frames_alo
     assert (scan > 0).all() and (scan <= cfg.sim.camera.far_m * 1.001).all()
     assert ClipData(tmp / "clips").depth is None  # default: the clips of before, no depth
     dcfg = tiny_config(tmp_path, *TINY_TRAIN, "preprocess.depth_bins=8", "train.depth_weight=1.0")
-    meta = clips.run(dcfg, [tmp / "demos"], tmp_path / "clips", progress=False)
+    meta = preprocess.run(dcfg, [tmp / "demos"], tmp_path / "clips", progress=False)
     assert meta["version"] == 2 and meta["depth_bins"] == 8
     d = ClipData(tmp_path / "clips")
     assert d.depth.shape == (meta["frames"], 8)
@@ -124,11 +124,11 @@ def test_heading_input_is_read_beside_the_clip_and_mirrored_with_it(data, tmp_pa
     # preprocess.heading keeps each frame's heading; model.heading_input feeds it to the hidden
     # layer; a flipped clip has its heading negated; the policy needs it and eval passes it
     from avoidcli.stages import eval as evaluate
-    from avoidcli.stages import preprocess as clips
+    from avoidcli.stages import preprocess
 
     cfg, tmp = data
     hcfg = tiny_config(tmp_path, *TINY_TRAIN, "preprocess.heading=true", "model.heading_input=true")
-    meta = clips.run(hcfg, [tmp / "demos"], tmp_path / "clips", progress=False)
+    meta = preprocess.run(hcfg, [tmp / "demos"], tmp_path / "clips", progress=False)
     assert meta["version"] == 2 and meta["heading"] is True and "depth_bins" not in meta
     d = ClipData(tmp_path / "clips")
     first = sorted((tmp / "demos").glob("episode_*.npz"))[0]

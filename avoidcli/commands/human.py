@@ -112,9 +112,7 @@ def keys_from_episode_cmd(
     ),
 ) -> None:
     """Turn a recorded flight's commands into an editable keystroke file (format: avoidcli/formats/keys.py)."""
-    from avoidcli.formats.keys import (
-        keys_from_episode,
-    )
+    from avoidcli.formats.keys import keys_from_episode
     from avoidcli.util.fileio import write_text
 
     rec, note = keys_from_episode(episode, worlds)

@@ -183,9 +183,7 @@ def merge_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="The merged demonstrations folder."),
 ) -> None:
     """Join sharded record (or eval) runs into the exact output of one unsharded run."""
-    from avoidcli.stages import (
-        eval as evaluate,
-    )
+    from avoidcli.stages import eval as evaluate
     from avoidcli.stages import record
 
     if any(list(Path(d).glob("eval.shard-*-of-*.json")) for d in shards):
@@ -217,15 +215,13 @@ def preprocess_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Grayscale, resize, cut clips of T frames, and split 7:3 by episode."""
-    from avoidcli.stages import (
-        preprocess as clips,
-    )
+    from avoidcli.stages import preprocess
 
     cfg = config_from(config, set_)
     demos = demos or [stage_dir(cfg.run_dir, DEMOS_DIR)]
     out = out or stage_dir(cfg.run_dir, CLIPS_DIR)
     t0 = time.perf_counter()
-    meta = clips.run(cfg, list(demos), out, progress)
+    meta = preprocess.run(cfg, list(demos), out, progress)
     c = meta["counts"]
     table(
         f"preprocess: {meta['frames']} frames, clips of {meta['clip_length']} at "
@@ -339,9 +335,7 @@ def eval_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Offline accuracy and closed-loop flights of the network, beside always-straight and the scripted pilot."""
-    from avoidcli.stages import (
-        eval as evaluate,
-    )
+    from avoidcli.stages import eval as evaluate
 
     cfg = config_from(config, set_)
     ec = cfg.eval

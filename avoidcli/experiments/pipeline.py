@@ -30,16 +30,16 @@ from __future__ import annotations
 
 import copy
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from avoidcli.config import Config, dump_config
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
 from avoidcli.learn.hardware import machine_info
-from avoidcli.stages import dagger, gen_world, record, train
+from avoidcli.stages import dagger, gen_world, manifest, preprocess, record, train
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import manifest as repro
-from avoidcli.stages import preprocess as clips
 from avoidcli.util.fileio import check_free_disk, loads_json, write_json, write_text
 from avoidcli.util.paths import (
     BASELINES_DIR,
@@ -125,78 +125,27 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
     gen_world.run(cfg, worlds, progress=progress)
     gen_world_s = time.perf_counter() - t_gen
     check_free_disk(run_dir, estimate_bytes(cfg, worlds) - folder_bytes(run_dir), "this pipeline run")
-    rows, summaries = [], {}
-    chosen = [None]  # the variant chosen on the validation worlds (dagger.validation_worlds), else the last
     # The baselines do not depend on the network: each variant's eval reuses their flights
-    baselines = run_dir / BASELINES_DIR if reuse_baselines else None
-
-    human = cfg.pipeline.labeller == "human"
-
-    def variant(name: str, vcfg: Config, demos_dirs: list[Path] | None = None) -> tuple[Path, Path]:
-        t0 = time.perf_counter()
-        d = run_dir / name
-        stages, attention = {}, None
-        if demos_dirs is None:
-            if human:  # the stand-in flies in real time (bursts included); record replays its files
-                _, attention = dagger.human_demos(
-                    vcfg, worlds, d, vcfg.record.episodes, noise_prob=vcfg.record.noise.burst_prob, progress=progress
-                )
-            else:
-                record.run(vcfg, worlds, d / DEMOS_DIR, progress=progress)
-            demos_dirs = [d / DEMOS_DIR]
-            stages["record"] = time.perf_counter() - t0
-        t = time.perf_counter()
-        meta = clips.run(vcfg, demos_dirs, d / CLIPS_DIR, progress=progress)
-        stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
-        train.run(vcfg, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
-        stages["train"], t = time.perf_counter() - t, time.perf_counter()
-        ck = d / TRAIN_DIR / CHECKPOINT
-        s = evaluate.run(vcfg, ck, d / EVAL_DIR, clips_dir=d / CLIPS_DIR, progress=progress, baseline_cache=baselines)
-        stages["eval"] = time.perf_counter() - t
-        s["_dir"] = str(d / EVAL_DIR)
-        summaries[name] = s
-        rows.append(variant_row(name, s, meta, time.perf_counter() - t0, stages))
-        if attention is not None:
-            rows[-1]["attention"] = attention
-        log(_one_line(rows[-1]))
-        return ck, d / DEMOS_DIR
-
+    p = _PipelineRun(run_dir, worlds, run_dir / BASELINES_DIR if reuse_baselines else None, progress, log)
+    p.human = cfg.pipeline.labeller == "human"
     log("[2/4] plain behaviour cloning (bc)")
     bc = copy.deepcopy(cfg)
     bc.record.noise.burst_prob = 0.0
-    ck, _ = variant("bc", bc)
+    ck, _ = p.variant("bc", bc)
     log("[3/4] remedy: noise injection while recording (noise)")
     nz = copy.deepcopy(cfg)
     nz.record.noise = copy.deepcopy(cfg.pipeline.noise)
-    ck, noise_demos = variant("noise", nz)
+    ck, noise_demos = p.variant("noise", nz)
     if cfg.pipeline.dagger and cfg.dagger.rounds > 0:
         log(f"[4/4] remedy: {cfg.dagger.rounds} DAgger rounds on top of the noise variant")
-
-        round_start = [time.perf_counter()]
-
-        def on_round(res):
-            name = f"dagger{res['round']}"
-            elapsed, round_start[0] = time.perf_counter() - round_start[0], time.perf_counter()
-            res["eval"]["_dir"] = str(Path(res["dir"]) / EVAL_DIR)
-            summaries[name] = res["eval"]
-            rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
-            if "attention" in res:
-                rows[-1]["attention"] = res["attention"]
-            if "start_validation" in res:  # the noise variant is the rounds' starting network (dagger0)
-                next(r for r in rows if r["variant"] == "noise")["validation"] = res["start_validation"]["group"]
-            if "validation" in res:
-                rows[-1]["validation"] = res["validation"]["group"]
-                chosen[0] = f"dagger{res['best_round']}" if res["best_round"] else "noise"
-            log(_one_line(rows[-1]))
-
+        p.round_start = time.perf_counter()
         dz = copy.deepcopy(nz)
-        dz.dagger.labeller = "human" if human else cfg.dagger.labeller
+        dz.dagger.labeller = "human" if p.human else cfg.dagger.labeller
         dagger.run(
-            dz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=on_round, baseline_cache=baselines
+            dz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=p.on_round, baseline_cache=p.baselines
         )
-    first = summaries["bc"]
-    rows += baseline_rows(first)
-
+    first = p.summaries["bc"]
+    rows = p.rows + baseline_rows(first)
     report = {
         "format": REPORT_FORMAT,
         "version": REPORT_VERSION,
@@ -207,14 +156,77 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         "worlds": first["worlds"],
         "elapsed_s": round(time.perf_counter() - t_all, 1),
         "gen_world_s": round(gen_world_s, 1),
-        "final": rows[[r["variant"] for r in rows].index(chosen[0] or list(summaries)[-1])],
-        "final_chosen_by": "validation" if chosen[0] else "last",
+        "final": rows[[r["variant"] for r in rows].index(p.chosen or list(p.summaries)[-1])],
+        "final_chosen_by": "validation" if p.chosen else "last",
     }
     write_json(run_dir / REPORT_JSON, report)
     write_text(run_dir / REPORT_MD, report_markdown(report))
-
-    repro.write(run_dir)  # content hashes of every artifact: compare two runs with 'avoid manifest A --compare B'
+    manifest.write(run_dir)  # content hashes of every artifact: compare two runs with 'avoid manifest A --compare B'
     return report
+
+
+@dataclass
+class _PipelineRun:
+    """A pipeline run as its variants finish: their report rows and eval summaries, and the variant
+    chosen on the validation worlds (dagger.validation_worlds; None: the last one is final)."""
+
+    run_dir: Path
+    worlds: Path
+    baselines: Path | None
+    progress: bool
+    log: Callable[[str], None]
+    human: bool = False
+    rows: list[dict] = field(default_factory=list)
+    summaries: dict[str, dict] = field(default_factory=dict)
+    chosen: str | None = None
+    round_start: float = 0.0
+
+    def variant(self, name: str, vcfg: Config, demos_dirs: list[Path] | None = None) -> tuple[Path, Path]:
+        """Record (unless given demonstrations), preprocess, train and eval one variant; its checkpoint and demos."""
+        t0, progress = time.perf_counter(), self.progress
+        d = self.run_dir / name
+        stages, attention = {}, None
+        if demos_dirs is None:
+            if self.human:  # the stand-in flies in real time (bursts included); record replays its files
+                episodes, bursts = vcfg.record.episodes, vcfg.record.noise.burst_prob
+                _, attention = dagger.human_demos(vcfg, self.worlds, d, episodes, noise_prob=bursts, progress=progress)
+            else:
+                record.run(vcfg, self.worlds, d / DEMOS_DIR, progress=progress)
+            demos_dirs = [d / DEMOS_DIR]
+            stages["record"] = time.perf_counter() - t0
+        t = time.perf_counter()
+        meta = preprocess.run(vcfg, demos_dirs, d / CLIPS_DIR, progress=progress)
+        stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
+        train.run(vcfg, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
+        stages["train"], t = time.perf_counter() - t, time.perf_counter()
+        ck = d / TRAIN_DIR / CHECKPOINT
+        s = evaluate.run(
+            vcfg, ck, d / EVAL_DIR, clips_dir=d / CLIPS_DIR, progress=progress, baseline_cache=self.baselines
+        )
+        stages["eval"] = time.perf_counter() - t
+        s["_dir"] = str(d / EVAL_DIR)
+        self.summaries[name] = s
+        self.rows.append(variant_row(name, s, meta, time.perf_counter() - t0, stages))
+        if attention is not None:
+            self.rows[-1]["attention"] = attention
+        self.log(_one_line(self.rows[-1]))
+        return ck, d / DEMOS_DIR
+
+    def on_round(self, res: dict) -> None:
+        """A DAgger round finished: its row (and the validation scores that choose the final variant)."""
+        name = f"dagger{res['round']}"
+        elapsed, self.round_start = time.perf_counter() - self.round_start, time.perf_counter()
+        res["eval"]["_dir"] = str(Path(res["dir"]) / EVAL_DIR)
+        self.summaries[name] = res["eval"]
+        self.rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
+        if "attention" in res:
+            self.rows[-1]["attention"] = res["attention"]
+        if "start_validation" in res:  # the noise variant is the rounds' starting network (dagger0)
+            next(r for r in self.rows if r["variant"] == "noise")["validation"] = res["start_validation"]["group"]
+        if "validation" in res:
+            self.rows[-1]["validation"] = res["validation"]["group"]
+            self.chosen = f"dagger{res['best_round']}" if res["best_round"] else "noise"
+        self.log(_one_line(self.rows[-1]))
 
 
 def _one_line(r: dict) -> str:

@@ -42,8 +42,7 @@ from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION
 from avoidcli.learn.offline import offline_accuracy
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import gen_world, record, train
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import gen_world, preprocess, record, train
 from avoidcli.util.fileio import atomic_path, sha256_file, write_json, write_text
 from avoidcli.util.paths import (
     CHECKPOINT,
@@ -203,7 +202,7 @@ def _split(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[d
         else:
             log("  split: preprocess and train with the split by clip")
             clips_dir, ck = out / "clips_by_clip", out / "train_by_clip" / CHECKPOINT
-            clips.run(c, [bc / DEMOS_DIR], clips_dir, progress=progress)
+            preprocess.run(c, [bc / DEMOS_DIR], clips_dir, progress=progress)
             train.run(c, clips_dir, ck.parent, progress=progress)
         off = offline_accuracy(ck, clips_dir, cfg.eval.device)
         data = ClipData(clips_dir)
@@ -282,7 +281,7 @@ def _data(cfg: Config, run_dir: Path, out: Path, progress: bool, log) -> list[di
         d = out / f"min{minutes:g}"
         log(f"  data: {minutes:g} min ({c.record.episodes} episodes)")
         record.run(c, run_dir / WORLDS_DIR, d / DEMOS_DIR, progress=progress)
-        meta = clips.run(c, [d / DEMOS_DIR], d / CLIPS_DIR, progress=progress)
+        meta = preprocess.run(c, [d / DEMOS_DIR], d / CLIPS_DIR, progress=progress)
         rows.append(
             {
                 "minutes": minutes,

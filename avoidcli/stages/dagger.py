@@ -37,8 +37,7 @@ from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import load_worlds
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import fly, gen_world, record, train
-from avoidcli.stages import preprocess as clips
+from avoidcli.stages import fly, gen_world, preprocess, record, train
 from avoidcli.util.paths import CHECKPOINT, CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR
 
 VALIDATION_DIR = "validation"  # dagger<r>/validation/: the round's flights on the validation worlds
@@ -151,7 +150,7 @@ def run(
             rec = record.run(rc, worlds, d / DEMOS_DIR, progress=progress)
         demos.append(d / DEMOS_DIR)
         stages["record"], t = time.perf_counter() - t, time.perf_counter()
-        meta = clips.run(rc, demos, d / CLIPS_DIR, progress=progress)
+        meta = preprocess.run(rc, demos, d / CLIPS_DIR, progress=progress)
         stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
         tr = train.run(rc, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
         stages["train"], t = time.perf_counter() - t, time.perf_counter()

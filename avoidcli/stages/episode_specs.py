@@ -17,9 +17,7 @@ from avoidcli.formats.world import load_world, load_worlds
 from avoidcli.learn.hardware import keep_freed_buffers
 from avoidcli.learn.policies import load_policy
 from avoidcli.sim.pilots import ScriptedPilot
-from avoidcli.util.fileio import (
-    sha256_file,
-)
+from avoidcli.util.fileio import sha256_file
 from avoidcli.util.reuse import json_digest
 
 

@@ -275,15 +275,7 @@ def run(
     if split not in SPLITS:
         raise AvoidError(f"suite: unknown split '{split}'; use one of {', '.join(SPLITS)}")
     suite = load_suite(suite_path)
-    chosen = suite.families
-    if families:
-        known = {f.name for f in suite.families}
-        unknown = [f for f in families if f not in known]
-        if unknown:
-            raise AvoidError(
-                f"suite --families: no family '{unknown[0]}' in {suite.path}; pick from {', '.join(sorted(known))}"
-            )
-        chosen = [f for f in suite.families if f.name in families]
+    chosen = _chosen_families(suite, families)
     labels = [label for label, _ in checkpoints]
     if len(set(labels)) != len(labels) or any(lb in ("scripted", "straight") for lb in labels):
         raise AvoidError("suite: checkpoint labels must be unique and not 'scripted' or 'straight'; pass --label")
@@ -297,46 +289,10 @@ def run(
         log(f"suite: worlds of family {f.name} ({split}, {f.seeds[split][1]} worlds)")
         folders[f.name], stored = family_worlds(f, split, suite, cfg, cache)
         draws[f.name] = stored["draws"]
-    ecfg = evaluate.only_these_worlds(cfg, baselines=True)
-    family_of = {}
-    for f in chosen:
-        for p in sorted(folders[f.name].glob("*.yaml")):
-            family_of[p.stem] = f.name
-    entries, reused = [], {}
+    family_of = {p.stem: f.name for f in chosen for p in sorted(folders[f.name].glob("*.yaml"))}
     sources = [str(folders[f.name]) for f in chosen]
-    for label, ck in checkpoints:
-        key = flights_key(ecfg, Path(ck), sources)
-        summary, why = _finished_eval(out / label, key)
-        if summary is not None:
-            log(
-                f"suite: {label} ({ck}) has flown these worlds under the same key already ({out / label / FLIGHTS_KEY}: "
-                "checkpoint, worlds, settings, code, processor); reusing its flights"
-            )
-        else:
-            log(
-                f"suite: flying {label} ({ck})"
-                + ("" if why == "not flown yet" else f": its stored flights do not match ({why})")
-            )
-            (out / label / FLIGHTS_KEY).unlink(missing_ok=True)  # a half-made folder never carries a key
-            summary = evaluate.run(
-                ecfg, ck, out / label, world_sources=sources, progress=progress, baseline_cache=cache / "baselines"
-            )
-            write_json(out / label / FLIGHTS_KEY, key)
-        reused[label] = why == ""
-        rows = [json.loads(line) for line in (out / label / "results.jsonl").read_text().splitlines()]
-        crashes = loads_json((out / label / "crashes" / "crashes.json").read_text(), out / label)["crashes"]
-        entries.append(
-            {
-                "label": label,
-                "checkpoint": {
-                    **summary["checkpoint"],
-                    "flights": "reused" if reused[label] else "flown",
-                    "key_sha256": reuse.json_digest(key),
-                },
-                "rows": rows,
-                "crashes": crashes,
-            }
-        )
+    ecfg = evaluate.only_these_worlds(cfg, baselines=True)
+    entries = [_flights(ecfg, label, ck, sources, out, cache, progress, log) for label, ck in checkpoints]
     report = {
         "format": SUITE_REPORT_FORMAT,
         "version": SUITE_REPORT_VERSION,
@@ -350,31 +306,73 @@ def run(
     if len(chosen) > 1:
         groups.append(("all", "every family above, pooled", {f.name for f in chosen}))
     for name, description, members in groups:
-        fam = {"name": name, "description": description, "policies": {}, "forensics": {}}
-        for e in entries:
-            rows = [r for r in e["rows"] if family_of[r["world"]] in members]
-            fam["policies"][e["label"]] = _policy_stats([r for r in rows if r["policy"] == "network"])
-            fam["forensics"][e["label"]] = forensics.share_summary(
-                [c for c in e["crashes"] if family_of[c["world"]] in members]
-            )
-        base_rows = [r for r in entries[0]["rows"] if family_of[r["world"]] in members]
-        for p in ("scripted", "straight"):
-            fam["policies"][p] = _policy_stats([r for r in base_rows if r["policy"] == p])
-        d = [draws[m] for m in members]
-        crossed, n = sum(x["raw_crossed"] for x in d), sum(x["raw_draws"] for x in d)
-        fam["ceiling"] = {
-            "raw_draws": n,
-            "raw_crossed": crossed,
-            "raw_success_rate": crossed / n if n else 0.0,
-            "ci95": list(wilson_interval(crossed, n)),
-            "refused_share": sum(x["refused"] for x in d) / max(sum(x["draws"] for x in d), 1),
-        }
-        fam["worlds"] = fam["policies"]["scripted"]["worlds"]
-        report["families"].append(fam)
+        report["families"].append(_family_row(name, description, members, entries, family_of, draws))
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "suite.json", report)
     write_text(out / "suite.md", markdown(report))
     return report
+
+
+def _chosen_families(suite: Suite, families: list[str] | None) -> list[Family]:
+    if not families:
+        return suite.families
+    known = {f.name for f in suite.families}
+    unknown = [f for f in families if f not in known]
+    if unknown:
+        raise AvoidError(
+            f"suite --families: no family '{unknown[0]}' in {suite.path}; pick from {', '.join(sorted(known))}"
+        )
+    return [f for f in suite.families if f.name in families]
+
+
+def _flights(ecfg: Config, label: str, ck, sources: list[str], out: Path, cache: Path, progress: bool, log) -> dict:
+    """One checkpoint's flights on every chosen world: reused from ``out/label`` where its key is the
+    same (checkpoint, worlds, settings, code, processor), else flown now; its rows and crashes."""
+    key = flights_key(ecfg, Path(ck), sources)
+    summary, why = _finished_eval(out / label, key)
+    if summary is not None:
+        log(
+            f"suite: {label} ({ck}) has flown these worlds under the same key already ({out / label / FLIGHTS_KEY}: "
+            "checkpoint, worlds, settings, code, processor); reusing its flights"
+        )
+    else:
+        mismatch = "" if why == "not flown yet" else f": its stored flights do not match ({why})"
+        log(f"suite: flying {label} ({ck}){mismatch}")
+        (out / label / FLIGHTS_KEY).unlink(missing_ok=True)  # a half-made folder never carries a key
+        summary = evaluate.run(
+            ecfg, ck, out / label, world_sources=sources, progress=progress, baseline_cache=cache / "baselines"
+        )
+        write_json(out / label / FLIGHTS_KEY, key)
+    rows = [json.loads(line) for line in (out / label / "results.jsonl").read_text().splitlines()]
+    crashes = loads_json((out / label / "crashes" / "crashes.json").read_text(), out / label)["crashes"]
+    flights = "reused" if why == "" else "flown"
+    checkpoint = {**summary["checkpoint"], "flights": flights, "key_sha256": reuse.json_digest(key)}
+    return {"label": label, "checkpoint": checkpoint, "rows": rows, "crashes": crashes}
+
+
+def _family_row(name: str, description: str, members: set, entries: list, family_of: dict, draws: dict) -> dict:
+    """A family's (or the pooled families') row: each checkpoint's and baseline's success, each
+    checkpoint's crash forensics, and the scripted pilot's ceiling on raw draws."""
+    fam = {"name": name, "description": description, "policies": {}, "forensics": {}}
+    for e in entries:
+        rows = [r for r in e["rows"] if family_of[r["world"]] in members]
+        fam["policies"][e["label"]] = _policy_stats([r for r in rows if r["policy"] == "network"])
+        crashes = [c for c in e["crashes"] if family_of[c["world"]] in members]
+        fam["forensics"][e["label"]] = forensics.share_summary(crashes)
+    base_rows = [r for r in entries[0]["rows"] if family_of[r["world"]] in members]
+    for p in ("scripted", "straight"):
+        fam["policies"][p] = _policy_stats([r for r in base_rows if r["policy"] == p])
+    d = [draws[m] for m in members]
+    crossed, n = sum(x["raw_crossed"] for x in d), sum(x["raw_draws"] for x in d)
+    fam["ceiling"] = {
+        "raw_draws": n,
+        "raw_crossed": crossed,
+        "raw_success_rate": crossed / n if n else 0.0,
+        "ci95": list(wilson_interval(crossed, n)),
+        "refused_share": sum(x["refused"] for x in d) / max(sum(x["draws"] for x in d), 1),
+    }
+    fam["worlds"] = fam["policies"]["scripted"]["worlds"]
+    return fam
 
 
 def markdown(report: dict) -> str:
