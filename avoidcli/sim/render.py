@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
 pb = import_pybullet()
 _texture_dir: Path | None = None  # where this process's texture PNGs are (texture_file)
+WALL_THICKNESS_M = 0.1  # of the walls and the ground
 TEXTURE_PIXELS = 64  # side of a texture image; PyBullet stretches it over each face
 
 
@@ -65,50 +66,56 @@ class Renderer:
     """
 
     def __init__(self, world: World, sim: SimConfig, mode: int | None = None):
-
         self.sim = sim = copy.deepcopy(sim)  # the scene is built for this config: later edits must not reach it
         cam = sim.camera
         # DIRECT (headless TinyRenderer) for every frame a policy sees; GUI only for avoid fly's window
         self.client = pb.connect(pb.DIRECT if mode is None else mode)
-        c = self.client
         # Per body: id, colour, and a bounding circle (x, y, r) for view culling.
         self.bodies: list[int] = []
         self.colours: list[list[float]] = []
-        circles: list[tuple[float, float, float]] = []
-        textures: dict[str, int] = {}
+        self._circles: list[tuple[float, float, float]] = []
+        self._textures: dict[str, int] = {}
+        self._add_panels(world)
+        self._add_end_walls_and_obstacles(world)
+        # Only a world that names a light direction passes one: the default picture stays PyBullet's own
+        self.light = {"lightDirection": list(world.light_direction)} if world.light_direction is not None else {}
+        self.world_width = world.width_m
+        self.circles = np.array(self._circles, dtype=np.float64)
+        self.shown = np.ones(len(self.bodies), dtype=bool)
+        self.projection = pb.computeProjectionMatrixFOV(
+            cam.fov_deg, cam.width / cam.height, cam.near_m, cam.far_m, physicsClientId=self.client
+        )
+        self.pitch = math.radians(cam.pitch_deg)
+        # tan of half the horizontal field of view, widened a little so nothing pops at the edges
+        self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
 
-        def body(shape: int, pos, rgb, radius_2d: float, texture: str | None = None, **kw) -> None:
-            vis = pb.createVisualShape(shape, rgbaColor=[*rgb, 1.0], physicsClientId=c, **kw)
-            self.bodies.append(pb.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=c))
-            self.colours.append([*rgb, 1.0])
-            circles.append((pos[0], pos[1], radius_2d))
-            if texture is not None:
-                if texture not in textures:
-                    textures[texture] = pb.loadTexture(str(texture_file(texture)), physicsClientId=c)
-                pb.changeVisualShape(self.bodies[-1], -1, textureUniqueId=textures[texture], physicsClientId=c)
+    def _add_body(self, shape: int, pos, rgb, radius_2d: float, texture: str | None = None, **kw) -> None:
+        c = self.client
+        vis = pb.createVisualShape(shape, rgbaColor=[*rgb, 1.0], physicsClientId=c, **kw)
+        self.bodies.append(pb.createMultiBody(0, -1, vis, basePosition=pos, physicsClientId=c))
+        self.colours.append([*rgb, 1.0])
+        self._circles.append((pos[0], pos[1], radius_2d))
+        if texture is not None:
+            if texture not in self._textures:
+                self._textures[texture] = pb.loadTexture(str(texture_file(texture)), physicsClientId=c)
+            pb.changeVisualShape(self.bodies[-1], -1, textureUniqueId=self._textures[texture], physicsClientId=c)
 
-        L, W, H = world.length_m, world.width_m, world.wall_height_m
-        t = 0.1  # wall and ground thickness, m
-        # Long walls and the ground are cut into panels: TinyRenderer does not clip
-        # triangles at the near plane, so one 100 m box loses whole faces near the camera.
+    def _add_panels(self, world: World) -> None:
+        """The ground and the long walls, cut into panels: TinyRenderer does not clip triangles at the
+        near plane, so one 100 m box loses whole faces near the camera. On a long map only a window of
+        panels around the camera can be seen: a fixed pool of panels per row follows the camera (panel i
+        lives in slot i mod pool), so a frame costs the same on a 1 km map as on a 50 m one. Panels are
+        identical boxes, so the picture is exactly that of the full row."""
+        cam = self.sim.camera
+        L, W, H, t = world.length_m, world.width_m, world.wall_height_m, WALL_THICKNESS_M
         n_panels = max(1, int(math.ceil(L / cam.panel_m)))
         self.panel_len = pl = L / n_panels
+        ground = (0.0, -t / 2, [pl / 2, W / 2 + 1, t / 2], world.ground_rgb, math.hypot(pl / 2, W / 2 + 1))
         rows = [  # (centre y, centre z, half extents, colour, bounding radius, texture) of each row of panels
-            (
-                0.0,
-                -t / 2,
-                [pl / 2, W / 2 + 1, t / 2],
-                world.ground_rgb,
-                math.hypot(pl / 2, W / 2 + 1),
-                world.ground_texture,
-            ),
+            (*ground, world.ground_texture),
             (-W / 2 - t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2, world.wall_texture),
             (W / 2 + t / 2, H / 2, [pl / 2, t / 2, H / 2], world.wall_rgb, pl / 2, world.wall_texture),
         ]
-        # On a long map only a window of panels around the camera can be seen: a fixed pool
-        # of panels per row follows the camera (panel i lives in slot i mod pool), so a
-        # frame costs the same on a 1 km map as on a 50 m one. Panels are identical boxes,
-        # so the picture is exactly that of the full row.
         # The frustum reaches far_m in depth, so along the map up to far_m / cos(half fov)
         tan_h = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2)
         reach = cam.far_m * math.sqrt(1 + tan_h**2) + W + 2 * pl
@@ -120,42 +127,24 @@ class Renderer:
             slots = []
             for i in range(self.pool):
                 slots.append(len(self.bodies))
-                body(pb.GEOM_BOX, [(i + 0.5) * pl, yc, zc], rgb, rad, tex, halfExtents=half)
+                self._add_body(pb.GEOM_BOX, [(i + 0.5) * pl, yc, zc], rgb, rad, tex, halfExtents=half)
             self.panel_bodies.append(slots)
         self.slot_panel = np.arange(self.pool)  # which panel each slot shows now
+
+    def _add_end_walls_and_obstacles(self, world: World) -> None:
+        L, W, H, t = world.length_m, world.width_m, world.wall_height_m, WALL_THICKNESS_M
         for x in (-t / 2, L + t / 2):
-            body(
-                pb.GEOM_BOX,
-                [x, 0, H / 2],
-                world.wall_rgb,
-                W / 2 + t,
-                world.wall_texture,
-                halfExtents=[t / 2, W / 2 + t, H / 2],
-            )
+            half = [t / 2, W / 2 + t, H / 2]
+            self._add_body(pb.GEOM_BOX, [x, 0, H / 2], world.wall_rgb, W / 2 + t, world.wall_texture, halfExtents=half)
         for o in world.obstacles:
             pos = [o.x_m, o.y_m, o.height_m / 2]
             if o.shape == "cylinder":
-                body(pb.GEOM_CYLINDER, pos, o.rgb, o.radius_m, o.texture, radius=o.radius_m, length=o.height_m)
-            else:
-                body(
-                    pb.GEOM_BOX,
-                    pos,
-                    o.rgb,
-                    o.bounding_radius_m,
-                    o.texture,
-                    halfExtents=[o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2],
+                self._add_body(
+                    pb.GEOM_CYLINDER, pos, o.rgb, o.radius_m, o.texture, radius=o.radius_m, length=o.height_m
                 )
-        # Only a world that names a light direction passes one: the default picture stays PyBullet's own
-        self.light = {"lightDirection": list(world.light_direction)} if world.light_direction is not None else {}
-        self.world_width = W
-        self.circles = np.array(circles, dtype=np.float64)
-        self.shown = np.ones(len(self.bodies), dtype=bool)
-        self.projection = pb.computeProjectionMatrixFOV(
-            cam.fov_deg, cam.width / cam.height, cam.near_m, cam.far_m, physicsClientId=c
-        )
-        self.pitch = math.radians(cam.pitch_deg)
-        # tan of half the horizontal field of view, widened a little so nothing pops at the edges
-        self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
+            else:
+                half = [o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2]
+                self._add_body(pb.GEOM_BOX, pos, o.rgb, o.bounding_radius_m, o.texture, halfExtents=half)
 
     def visible(self, pose: Pose) -> np.ndarray:
         """Which bodies can appear in the frame at ``pose``: bounding circle within the

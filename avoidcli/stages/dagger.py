@@ -116,7 +116,6 @@ def run(
     baseline_cache: str | Path | None = None,
 ) -> list[dict]:
     """Run ``cfg.dagger.rounds`` rounds from ``checkpoint``; return one summary per round."""
-
     if cfg.dagger.rounds < 1:
         raise AvoidError("dagger.rounds must be >= 1")
     out = Path(out)
@@ -138,60 +137,18 @@ def run(
         start = fly_validation(cfg, checkpoint, val_worlds, out / "dagger0" / VALIDATION_DIR, progress)
         best = (validation_score(start), 0)
     for r in range(1, cfg.dagger.rounds + 1):
-        rc = round_config(cfg, r, str(checkpoint))
+        round_cfg = round_config(cfg, r, str(checkpoint))
         d = out / f"dagger{r}"
-        stages, t = {}, time.perf_counter()
-        attention = None
-        if dc.labeller == "human":  # the stand-in flies with the network, its takeovers the labels
-            rec, attention = human_demos(
-                rc, worlds, d, dc.episodes, checkpoint=str(checkpoint), person=dc.person, progress=progress
-            )
-        else:
-            rec = record.run(rc, worlds, d / DEMOS_DIR, progress=progress)
-        demos.append(d / DEMOS_DIR)
-        stages["record"], t = time.perf_counter() - t, time.perf_counter()
-        meta = preprocess.run(rc, demos, d / CLIPS_DIR, progress=progress)
-        stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
-        tr = train.run(rc, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
-        stages["train"], t = time.perf_counter() - t, time.perf_counter()
+        res = _round(round_cfg, r, worlds, demos, checkpoint, d, evaluate_rounds, progress, baseline_cache)
         checkpoint = d / TRAIN_DIR / CHECKPOINT
-        ev = (
-            evaluate.run(
-                rc, checkpoint, d / EVAL_DIR, clips_dir=d / CLIPS_DIR, progress=progress, baseline_cache=baseline_cache
-            )
-            if evaluate_rounds
-            else None
-        )
-        if evaluate_rounds:
-            stages["eval"] = time.perf_counter() - t
-        res = {
-            "round": r,
-            "beta": rc.record.beta,
-            "record": rec,
-            "clips": meta,
-            "train": tr,
-            "eval": ev,
-            "checkpoint": str(checkpoint),
-            "dir": str(d),
-            "stages_s": stages,
-            **({"attention": attention} if attention is not None else {}),
-        }
         if best is not None and r == 1:  # the starting network's score, for the report's row of it
-            res["start_validation"] = {
-                "success_rate": best[0][0],
-                "mean_progress_frac": best[0][1],
-                "group": start["policies"]["network"]["all"],
-            }
+            res["start_validation"] = _validation_entry(best[0], start)
         if best is not None:
             t = time.perf_counter()
-            val = fly_validation(rc, checkpoint, val_worlds, d / VALIDATION_DIR, progress)
-            stages["validation"] = time.perf_counter() - t
+            val = fly_validation(round_cfg, checkpoint, val_worlds, d / VALIDATION_DIR, progress)
+            res["stages_s"]["validation"] = time.perf_counter() - t
             score = validation_score(val)
-            res["validation"] = {
-                "success_rate": score[0],
-                "mean_progress_frac": score[1],
-                "group": val["policies"]["network"]["all"],
-            }
+            res["validation"] = _validation_entry(score, val)
             if score >= best[0]:  # ties go to the later round: more data, the same validation score
                 best = (score, r)
             res["best_round"] = best[1]
@@ -201,3 +158,61 @@ def run(
         if best is not None and dc.patience and r - best[1] >= dc.patience:
             break
     return results
+
+
+def _round(
+    round_cfg: Config,
+    r: int,
+    worlds,
+    demos: list[Path],
+    checkpoint,
+    d: Path,
+    evaluate_rounds: bool,
+    progress: bool,
+    baseline_cache,
+) -> dict:
+    """Round ``r``: record with the network flying (or the person's stand-in taking over), preprocess
+    every demonstration so far (``demos`` grows by this round's), train warm-started, and eval."""
+    dc = round_cfg.dagger
+    stages, t = {}, time.perf_counter()
+    attention = None
+    if dc.labeller == "human":  # the stand-in flies with the network, its takeovers the labels
+        rec, attention = human_demos(
+            round_cfg, worlds, d, dc.episodes, checkpoint=str(checkpoint), person=dc.person, progress=progress
+        )
+    else:
+        rec = record.run(round_cfg, worlds, d / DEMOS_DIR, progress=progress)
+    demos.append(d / DEMOS_DIR)
+    stages["record"], t = time.perf_counter() - t, time.perf_counter()
+    meta = preprocess.run(round_cfg, demos, d / CLIPS_DIR, progress=progress)
+    stages["preprocess"], t = time.perf_counter() - t, time.perf_counter()
+    tr = train.run(round_cfg, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
+    stages["train"], t = time.perf_counter() - t, time.perf_counter()
+    checkpoint = d / TRAIN_DIR / CHECKPOINT
+    ev = None
+    if evaluate_rounds:
+        ev = evaluate.run(
+            round_cfg,
+            checkpoint,
+            d / EVAL_DIR,
+            clips_dir=d / CLIPS_DIR,
+            progress=progress,
+            baseline_cache=baseline_cache,
+        )
+        stages["eval"] = time.perf_counter() - t
+    return {
+        "round": r,
+        "beta": round_cfg.record.beta,
+        "record": rec,
+        "clips": meta,
+        "train": tr,
+        "eval": ev,
+        "checkpoint": str(checkpoint),
+        "dir": str(d),
+        "stages_s": stages,
+        **({"attention": attention} if attention is not None else {}),
+    }
+
+
+def _validation_entry(score: tuple[float, float], summary: dict) -> dict:
+    return {"success_rate": score[0], "mean_progress_frac": score[1], "group": summary["policies"]["network"]["all"]}

@@ -128,11 +128,11 @@ def _env_for(spec: EpisodeSpec, cfg: Config) -> AvoidEnv:
     return env
 
 
-def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
+def _fly(env, obs, info, pilot, network, record_cfg, rng) -> tuple[dict, str, dict]:
     """The scripted pilot's flight, tick by tick: each frame with the pilot's label and the command
     flown (the pilot's, a network's under DAgger, or a noise burst's)."""
     commander = NetworkCommander(network) if network is not None else None
-    noise = NoiseBurst(rc.noise.burst_prob, tuple(rc.noise.burst_ticks), rng)
+    noise = NoiseBurst(record_cfg.noise.burst_prob, tuple(record_cfg.noise.burst_ticks), rng)
     trace = {k: [] for k in TRACE_KEYS}
     while True:
         label = pilot.act(obs, info)
@@ -142,7 +142,7 @@ def _fly(env, obs, info, pilot, network, rc, rng) -> tuple[dict, str, dict]:
             # DAgger: the network flies (the pilot with chance beta), the pilot labels every frame;
             # its clip buffer sees every frame either way
             commander.see(obs)
-            if rng.random() >= rc.beta:
+            if rng.random() >= record_cfg.beta:
                 action, controller = commander.command(info["heading_deg"]), NETWORK
         action = noise.fly(action)
         pilot.flown(action)
