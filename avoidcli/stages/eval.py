@@ -296,20 +296,7 @@ def write_combined(
     canon = [w["name"] for w in world_list if w["canonical"]] or [w["name"] for w in world_list[:3]]
     figs = [cv2.imread(str(out / "trajectories" / f"{n}.png")) for n in canon]
     write_png(out / TRAJECTORIES_PNG, stack_pictures(figs))
-    crashes = sorted(crashes, key=lambda e: order[e["world"]])
-    shares = forensics.share_summary(crashes)
-    (out / "crashes").mkdir(exist_ok=True)
-    write_json(
-        out / CRASHES,
-        {
-            "format": forensics.CRASHES_FORMAT,
-            "version": forensics.CRASHES_VERSION,
-            "ks": list(forensics.KS),
-            "frames": forensics.FRAMES,
-            "shares": shares,
-            "crashes": crashes,
-        },
-    )
+    shares = _write_crashes(out, sorted(crashes, key=lambda e: order[e["world"]]))
     written = [
         RESULTS,
         TRAJECTORIES,
@@ -334,6 +321,18 @@ def write_combined(
     }
     write_json(out / SUMMARY, summary)  # last: an eval folder with summary.json is a finished one
     return summary
+
+
+def _write_crashes(out: Path, crashes: list[dict]) -> dict:
+    """crashes/crashes.json (format in forensics.py) in the run's world order; its shares."""
+    shares = forensics.share_summary(crashes)
+    (out / "crashes").mkdir(exist_ok=True)
+    header = {"format": forensics.CRASHES_FORMAT, "version": forensics.CRASHES_VERSION}
+    write_json(
+        out / CRASHES,
+        {**header, "ks": list(forensics.KS), "frames": forensics.FRAMES, "shares": shares, "crashes": crashes},
+    )
+    return shares
 
 
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:

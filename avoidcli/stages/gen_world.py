@@ -55,6 +55,42 @@ def draw_stats(rows: list[dict]) -> dict:
     }
 
 
+def _manifest_entries(manifest_path: Path) -> dict[str, dict]:
+    """The worlds an earlier run wrote into this folder (its manifest), by name: a folder holds them all."""
+    if not manifest_path.is_file():
+        return {}
+    try:
+        old = loads_json(manifest_path.read_text(), manifest_path)
+        if isinstance(old, dict) and old.get("format") == WORLDS_MANIFEST_FORMAT:
+            fix = "delete it or write the worlds into another folder"
+            check_header(old, WORLDS_MANIFEST_FORMAT, WORLDS_MANIFEST_VERSION, manifest_path, fix)
+            return {e["name"]: e for e in old.get("worlds", [])}
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise AvoidError(
+            f"{manifest_path}: not a readable worlds manifest ({failure_kind(e)}); delete it and run gen-world again"
+        ) from e
+    return {}
+
+
+def _manifest_row(gen, kind: str, name: str, seed: int, i: int, png_sha256: str) -> dict:
+    world = gen.world
+    return {
+        "name": name,
+        "kind": kind,
+        "file": f"{name}.yaml",
+        "sha256": world.sha256,
+        "seed": seed,
+        "png_sha256": png_sha256,
+        "index": i,
+        "attempt": world.attempt,
+        "obstacles": len(world.obstacles),
+        "length_m": world.length_m,
+        "width_m": world.width_m,
+        "check_steps": gen.check_steps,
+        "check_min_clearance_m": round(gen.check_min_clearance_m, 3),
+    }
+
+
 def run(
     cfg: Config,
     out: str | Path,
@@ -79,46 +115,14 @@ def run(
         jobs += [(kind, f"{pre}_{i:03d}", i) for i in range(n)]
     out.mkdir(parents=True, exist_ok=True)
     manifest_path = out / MANIFEST
-    entries: dict[str, dict] = {}
-    if manifest_path.is_file():
-        try:
-            text = manifest_path.read_text()
-            old = loads_json(text, manifest_path)
-            if isinstance(old, dict) and old.get("format") == WORLDS_MANIFEST_FORMAT:
-                check_header(
-                    old,
-                    WORLDS_MANIFEST_FORMAT,
-                    WORLDS_MANIFEST_VERSION,
-                    manifest_path,
-                    "delete it or write the worlds into another folder",
-                )
-                entries = {e["name"]: e for e in old.get("worlds", [])}
-        except (json.JSONDecodeError, KeyError, TypeError) as e:
-            raise AvoidError(
-                f"{manifest_path}: not a readable worlds manifest ({failure_kind(e)}); delete it and run "
-                "gen-world again"
-            ) from e
+    entries = _manifest_entries(manifest_path)
     rows = []
     for kind, name, i in tqdm(jobs, desc="gen-world", unit="world", disable=not progress):
         gen = generate_world(cfg, kind, name, seed, i)
         world = gen.world
         write_text(out / f"{name}.yaml", world.to_yaml())
         png = write_png(out / f"{name}.png", topdown(world)[0])
-        row = {
-            "name": name,
-            "kind": kind,
-            "file": f"{name}.yaml",
-            "sha256": world.sha256,
-            "seed": seed,
-            "png_sha256": png,
-            "index": i,
-            "attempt": world.attempt,
-            "obstacles": len(world.obstacles),
-            "length_m": world.length_m,
-            "width_m": world.width_m,
-            "check_steps": gen.check_steps,
-            "check_min_clearance_m": round(gen.check_min_clearance_m, 3),
-        }
+        row = _manifest_row(gen, kind, name, seed, i, png)
         entries[name] = row
         rows.append(row)
     write_json(

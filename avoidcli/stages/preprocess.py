@@ -115,6 +115,35 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
         split = np.full(len(kept), 2, np.uint8)  # 2: the episode's clips are on both sides
     else:
         frame_split = np.repeat(split, lengths)
+    index, extra = _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth, heading)
+    save_npz(out / CLIP_INDEX, {k: v for k, v in index.items() if k != "frame_split"})
+    meta = {
+        "format": CLIPS_FORMAT,
+        "version": CLIPS_VERSION_EXTRA if extra else CLIPS_VERSION,
+        **extra,
+        "clip_length": pp.clip_length,
+        "image_size": list(pp.image_size),
+        "class_names": list(CLASS_NAMES),
+        "frames": total,
+        "counts": _split_counts(labels, index["frame_split"], starts, lengths),
+        "excluded_crashed": len(excluded),
+        "sources": sources,
+        "split": pp.split,
+        "label_lag_ticks": lag_ticks,
+        "pilots": _pilot_balance(kept, starts, lengths, labels),
+        "episodes": [_episode_entry(e, sp, s, n) for e, sp, s, n in zip(kept, split, starts, lengths)],
+        "config": to_dict(pp),
+    }
+    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    meta["files"] = file_hashes(out, (CLIP_FRAMES, CLIP_INDEX, RESOLVED_CONFIG))
+    write_json(out / CLIP_META, meta)  # last: a folder with meta.json is a finished one
+    return meta
+
+
+def _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth, heading) -> tuple[dict, dict]:
+    """index.npz's arrays (and, under 'frame_split', each frame's side: 0 train, 1 test, 255 no clip
+    ends there), and meta.json's fields for the optional arrays of version 2."""
+    total = int(lengths.sum())
     all_ends = np.arange(total, dtype=np.int64)
     label_weight = None
     if not labelled.all():  # takeover files: the person's ticks are the labels, the network's weigh passed_weight
@@ -135,39 +164,21 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
         index["heading_rad"], extra["heading"] = heading, True
     if label_weight is not None:
         index["label_weight"], extra["label_weights"] = label_weight, True
-    save_npz(out / CLIP_INDEX, index)
-    meta = {
-        "format": CLIPS_FORMAT,
-        "version": CLIPS_VERSION_EXTRA if extra else CLIPS_VERSION,
-        **extra,
-        "clip_length": pp.clip_length,
-        "image_size": list(pp.image_size),
-        "class_names": list(CLASS_NAMES),
-        "frames": total,
-        "counts": _split_counts(labels, frame_split, starts, lengths),
-        "excluded_crashed": len(excluded),
-        "sources": sources,
-        "split": pp.split,
-        "label_lag_ticks": lag_ticks,
-        "pilots": _pilot_balance(kept, starts, lengths, labels),
-        "episodes": [
-            {
-                "source": e["source"],
-                "file": e["file"],
-                "world": e["world"],
-                "outcome": e["outcome"],
-                "split": ("train", "test", "both")[sp],
-                "start": int(s),
-                "length": int(n),
-            }
-            for e, sp, s, n in zip(kept, split, starts, lengths)
-        ],
-        "config": to_dict(pp),
+    index["frame_split"] = frame_split
+    return index, extra
+
+
+def _episode_entry(e: dict, side: int, start: int, length: int) -> dict:
+    """meta.json's entry of one episode: where it came from, its side of the split, where its frames are."""
+    return {
+        "source": e["source"],
+        "file": e["file"],
+        "world": e["world"],
+        "outcome": e["outcome"],
+        "split": ("train", "test", "both")[side],
+        "start": int(start),
+        "length": int(length),
     }
-    write_text(out / RESOLVED_CONFIG, dump_config(cfg))
-    meta["files"] = file_hashes(out, (CLIP_FRAMES, CLIP_INDEX, RESOLVED_CONFIG))
-    write_json(out / CLIP_META, meta)  # last: a folder with meta.json is a finished one
-    return meta
 
 
 def _gather_episodes(demo_dirs) -> tuple[list[dict], list[dict]]:

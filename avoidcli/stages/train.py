@@ -125,15 +125,10 @@ def run(
     torch.manual_seed(tc.seed)
     np.random.seed(tc.seed % 2**32)
 
-    # data and normalisation statistics, from the training split only
-    batches = Batches(data, seed=tc.seed, batch_size=tc.batch_size, flip=tc.flip_augment, photometric=tc.photometric)
-    mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
-    data_info = _data_info(data, clips_dir, mean, std, data.depth_bins if tc.depth_weight > 0 else 0)
+    batches, mean, std, data_info, weights = _training_data(data, clips_dir, tc, ranks)
 
     # the model (its weights drawn from the seed), the optimiser, and where a resumed run stood
     core, model, opt, dropouts, step, metrics = _prepare_model(cfg, data, ranks, data_info, resume, out)
-    weights = class_weights(data.labels[data.clips("train")], tc.class_weights)
-    weights = weights.to(ranks.device) if weights is not None else None
     total_steps = tc.epochs * batches.steps_per_epoch
     stop = min(total_steps, max_steps) if max_steps is not None else total_steps
     if ranks.is_writer:
@@ -168,6 +163,21 @@ def run(
         if not ranks.is_writer:
             return {"steps": step, "rank": ranks.rank, "resumed_from_step": resumed_from}
     _finish_output(out, out / CHECKPOINT, metrics, data_info, compute)
+    return _final_line(metrics, step, total_steps, resumed_from, out, amp_dtype, ranks, compute, data_info)
+
+
+def _training_data(data: ClipData, clips_dir, tc, ranks: Ranks):
+    """The batches, the normalisation statistics and the class weights, from the training split only
+    (none of them draws from torch's generator: the weights drawn next are the seed's)."""
+    batches = Batches(data, seed=tc.seed, batch_size=tc.batch_size, flip=tc.flip_augment, photometric=tc.photometric)
+    mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
+    data_info = _data_info(data, clips_dir, mean, std, data.depth_bins if tc.depth_weight > 0 else 0)
+    weights = class_weights(data.labels[data.clips("train")], tc.class_weights)
+    return batches, mean, std, data_info, weights.to(ranks.device) if weights is not None else None
+
+
+def _final_line(metrics, step, total_steps, resumed_from, out: Path, amp_dtype, ranks, compute, data_info) -> dict:
+    """What ``run`` returns: the last metrics line, the steps taken, and where and how it trained."""
     return {
         **(metrics[-1] if metrics else {}),
         "steps": step,
