@@ -89,6 +89,13 @@ def config_from(config: Optional[Path], overrides: Optional[List[str]]) -> Confi
     return load_config(config, overrides or [])
 
 
+def set_given(section, **flags) -> None:
+    """Set each of a config section's fields that a command-line flag gave (None: the flag was not given)."""
+    for name, value in flags.items():
+        if value is not None:
+            setattr(section, name, value)
+
+
 def table(title: str, columns: list[str], rows: list[list]) -> None:
     console.print(f"[bold]{title}[/]", highlight=False)
     table_plain(columns, rows)

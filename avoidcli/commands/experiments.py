@@ -138,9 +138,8 @@ def suite_cmd(
     labels = list(label or [])
     if labels and len(labels) != len(checkpoint):
         fail(f"suite: {len(labels)} --label for {len(checkpoint)} --checkpoint; give one label per checkpoint")
-    labels = labels or [
-        c.stem if [x.stem for x in checkpoint].count(c.stem) == 1 else str(c).replace("/", "_") for c in checkpoint
-    ]
+    stems = [c.stem for c in checkpoint]
+    labels = labels or [c.stem if stems.count(c.stem) == 1 else str(c).replace("/", "_") for c in checkpoint]
     if from_run is not None:
         _, final = studies.final_checkpoint(from_run)
         checkpoint = [from_run / "bc" / TRAIN_DIR / CHECKPOINT, final, *checkpoint]
@@ -159,32 +158,32 @@ def suite_cmd(
         progress,
         log=lambda m: console.print(m, highlight=False),
     )
-    cols = [*labels, "scripted", "straight"]
-    console.print(
-        f"[bold]suite {report['suite']['name']} ({split} seeds): worlds crossed, 95% Wilson interval[/]",
-        highlight=False,
-    )
-    table_plain(
-        ["family", "worlds", *cols, "scripted ceiling (raw draws)"],
-        [
-            [
-                f["name"],
-                f["worlds"],
-                *[format_group(f["policies"][c]) for c in cols],
-                f"{100 * f['ceiling']['raw_success_rate']:.0f}%",
-            ]
-            for f in report["families"]
-        ],
-    )
-    for f in report["families"]:
-        if f["name"] == "all":
-            for lb in labels:
-                if f["forensics"][lb]["crashes"]:
-                    console.print(
-                        f"{lb}: {f['forensics'][lb]['crashes']} crashes; {format_forensics(f['forensics'][lb])}",
-                        highlight=False,
-                    )
+    _print_leaderboard(report, labels, split)
     console.print(f"leaderboard: {out / 'suite.md'}, {out / 'suite.json'}; each checkpoint's flights: {out}/<label>/")
+
+
+def _print_leaderboard(report: dict, labels: list[str], split: str) -> None:
+    """The suite's table (worlds crossed per family and policy) and each checkpoint's crash forensics."""
+    cols = [*labels, "scripted", "straight"]
+    title = f"suite {report['suite']['name']} ({split} seeds): worlds crossed, 95% Wilson interval"
+    console.print(f"[bold]{title}[/]", highlight=False)
+    rows = [
+        [
+            f["name"],
+            f["worlds"],
+            *[format_group(f["policies"][c]) for c in cols],
+            f"{100 * f['ceiling']['raw_success_rate']:.0f}%",
+        ]
+        for f in report["families"]
+    ]
+    table_plain(["family", "worlds", *cols, "scripted ceiling (raw draws)"], rows)
+    for f in report["families"]:
+        if f["name"] != "all":
+            continue
+        for lb in labels:
+            fx = f["forensics"][lb]
+            if fx["crashes"]:
+                console.print(f"{lb}: {fx['crashes']} crashes; {format_forensics(fx)}", highlight=False)
 
 
 @app.command(

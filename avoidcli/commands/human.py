@@ -89,13 +89,13 @@ def fly_cmd(
         noise_prob=noise,
     )  # refuses a bad option before anything flies
     r = fly.run(cfg, world, out, options)
-    console.print(
-        f"wrote {r['out']}: {r['events']} key events, {r['ticks']} ticks, outcome {r['outcome']}"
-        + (f", {r['takeovers']} takeovers, {r['person_ticks']} ticks in your hands" if checkpoint else "")
-        + (f", {r['noise_bursts']} noise bursts" if noise else "")
-        + (f" ({r['synthetic']})" if r["synthetic"] else ""),
-        highlight=False,
+    line = f"wrote {r['out']}: {r['events']} key events, {r['ticks']} ticks, outcome {r['outcome']}"
+    if checkpoint:
+        line += f", {r['takeovers']} takeovers, {r['person_ticks']} ticks in your hands"
+    line += (f", {r['noise_bursts']} noise bursts" if noise else "") + (
+        f" ({r['synthetic']})" if r["synthetic"] else ""
     )
+    console.print(line, highlight=False)
 
 
 @app.command(

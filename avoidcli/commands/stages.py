@@ -20,6 +20,7 @@ from avoidcli.commands.common import (
     handle_errors,
     out_option,
     print_eval_summary,
+    set_given,
     table,
     table_plain,
 )
@@ -137,12 +138,9 @@ def record_cmd(
     from avoidcli.stages import record
 
     cfg = config_from(config, set_)
-    if workers is not None:
-        cfg.record.workers = workers
+    set_given(cfg.record, workers=workers, beta=beta)
     if checkpoint is not None:
         cfg.record.pilot, cfg.record.checkpoint = "network", str(checkpoint)
-    if beta is not None:
-        cfg.record.beta = beta
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
     out = out or stage_dir(cfg.run_dir, DEMOS_DIR)
     summary = record.run(cfg, worlds, out, [str(k) for k in keys] if keys else None, progress, shard=parse_shard(shard))
@@ -338,17 +336,14 @@ def eval_cmd(
     from avoidcli.stages import eval as evaluate
 
     cfg = config_from(config, set_)
-    ec = cfg.eval
-    if fresh is not None:
-        ec.fresh_count = fresh
-    if fresh_seed is not None:
-        ec.fresh_seed = fresh_seed
-    if canonical is not None:
-        ec.canonical = canonical
-    if batch_size is not None:
-        ec.batch_size = batch_size
-    if device:
-        ec.device = device
+    set_given(
+        cfg.eval,
+        fresh_count=fresh,
+        fresh_seed=fresh_seed,
+        canonical=canonical,
+        batch_size=batch_size,
+        device=device or None,
+    )
     checkpoint = checkpoint or stage_dir(cfg.run_dir, TRAIN_DIR) / CHECKPOINT
     clips = clips or stage_dir(cfg.run_dir, CLIPS_DIR)
     if not clips.is_dir():

@@ -117,82 +117,50 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
     findings = []
     # from the last block to the first, so that a mark written below leaves the lines above in place
     for b in reversed(docblocks.blocks(text)):
-        extra, regenerate = DEPENDS.get(b.name, DEPENDS[None] if b.name is None else ((), "its generating command"))
-        name = b.name or "(whole file)"
-        run = b.provenance.get("run")
-        marked = b.stale_span is not None
-        if not run:
-            findings.append(
-                Finding(
-                    path,
-                    name,
-                    "-",
-                    "no provenance",
-                    "the block names no run commit; write it again with its command",
-                    marked,
-                    False,
-                )
-            )
-            continue
-        if run == "unknown":
-            findings.append(
-                Finding(
-                    path,
-                    name,
-                    run,
-                    "unrecorded",
-                    "its run recorded no commit: it cannot be checked, and is marked as from an older commit",
-                    marked,
-                    marked,
-                )
-            )
-            want = (
-                "> **From an older commit.** This block's run recorded no commit, so no commit is known to "
-                f"reproduce it. Regenerate with `{regenerate}`."
-            )
-            if mark:
-                text = docblocks.set_mark(text, b, want)
-            continue
-        changes = changes_since(repo, run, (*RESULT_CODE, *extra))
-        if changes is None:
-            findings.append(
-                Finding(
-                    path,
-                    name,
-                    run,
-                    "not in history",
-                    f"{run} is not in this clone's history (a shallow clone?)",
-                    marked,
-                    True,
-                )
-            )
-            continue
-        stale = bool(changes)
-        detail = (
-            f"{len(changes)} later commits touch its code, the last {changes[0]}"
-            if stale
-            else "no commit since its run touches its code"
-        )
-        findings.append(
-            Finding(path, name, run, "stale" if stale else "current", detail[:160], marked, marked == stale)
-        )
-        if mark:
-            text = docblocks.set_mark(text, b, _mark_text(run, regenerate) if stale else None)
+        finding, want = _check_block(path, repo, b)
+        findings.append(finding)
+        if mark and want is not False:
+            text = docblocks.set_mark(text, b, want)
     if mark and text != path.read_text():
         write_text(path, text)
-        findings = [
-            Finding(
-                f.file,
-                f.block,
-                f.run,
-                f.status,
-                f.detail,
-                f.marked if f.status == "not in history" else f.status in ("stale", "unrecorded"),
-                True,
-            )
-            for f in findings
-        ]
+        findings = [_as_marked(f) for f in findings]
     return list(reversed(findings))
+
+
+def _check_block(path: Path, repo: Path, b) -> tuple[Finding, str | None | bool]:
+    """The block's finding, and the mark it should carry (text, None for none, False: leave it as it is)."""
+    extra, regenerate = DEPENDS.get(b.name, DEPENDS[None] if b.name is None else ((), "its generating command"))
+    name = b.name or "(whole file)"
+    run = b.provenance.get("run")
+    marked = b.stale_span is not None
+    if not run:
+        detail = "the block names no run commit; write it again with its command"
+        return Finding(path, name, "-", "no provenance", detail, marked, False), False
+    if run == "unknown":
+        detail = "its run recorded no commit: it cannot be checked, and is marked as from an older commit"
+        want = (
+            "> **From an older commit.** This block's run recorded no commit, so no commit is known to "
+            f"reproduce it. Regenerate with `{regenerate}`."
+        )
+        return Finding(path, name, run, "unrecorded", detail, marked, marked), want
+    changes = changes_since(repo, run, (*RESULT_CODE, *extra))
+    if changes is None:
+        detail = f"{run} is not in this clone's history (a shallow clone?)"
+        return Finding(path, name, run, "not in history", detail, marked, True), False
+    stale = bool(changes)
+    detail = (
+        f"{len(changes)} later commits touch its code, the last {changes[0]}"
+        if stale
+        else "no commit since its run touches its code"
+    )
+    finding = Finding(path, name, run, "stale" if stale else "current", detail[:160], marked, marked == stale)
+    return finding, _mark_text(run, regenerate) if stale else None
+
+
+def _as_marked(f: Finding) -> Finding:
+    """A finding once the file carries the marks it should."""
+    marked = f.marked if f.status == "not in history" else f.status in ("stale", "unrecorded")
+    return Finding(f.file, f.block, f.run, f.status, f.detail, marked, True)
 
 
 def run(paths: list[Path], mark: bool = False) -> list[Finding]:
