@@ -36,38 +36,26 @@ PANEL = "Human flight"
 @handle_errors
 def fly_cmd(
     world: Path = typer.Option(..., "--world", "-w", help="The world file to fly."),
-    out: Path = typer.Option(
-        ..., "--out", "-o", help="Keystroke file to write (avoid-keys 2; 3 with --checkpoint or --noise)."
-    ),
+    out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write (avoid-keys 2; 3 with a network)."),
     pilot: str = typer.Option("", "--pilot", help="Your name, kept in the file and the demos manifest."),
     front_end: str = typer.Option(
-        "auto",
-        "--front-end",
-        help="window (needs a display), terminal, none (synthetic pilots), or auto: window where DISPLAY is set, else terminal.",
+        "auto", "--front-end", help="window (needs a display), terminal, none (synthetic pilots), or auto."
     ),
-    on_crash: str = typer.Option(
-        "ask", "--on-crash", help="ask (r restarts, q saves) or save (save the crashed flight at once)."
-    ),
+    on_crash: str = typer.Option("ask", "--on-crash", help="ask (r restarts, q saves) or save (at once)."),
     synthetic: Optional[str] = typer.Option(
         None, "--synthetic", help="'humanlike': the scripted pilot with human reaction lag, not a person."
     ),
-    slowmo: float = typer.Option(
-        1.0, "--slowmo", help="Wall-clock slow motion for beginners (2 = half speed); the file keeps simulation time."
-    ),
+    slowmo: float = typer.Option(1.0, "--slowmo", help="Slow motion (2 = half speed); the file keeps sim time."),
     countdown: int = typer.Option(3, "--countdown", help="Seconds of countdown before the flight."),
     seed: int = typer.Option(0, "--seed", help="Seed of the synthetic pilot's misses and of the noise bursts."),
     checkpoint: str = typer.Option(
-        "",
-        "--checkpoint",
-        help="A network flies; steering takes over (HG-DAgger), n or --handback-idle hands back. With --synthetic humanlike the stand-in decides when.",
+        "", "--checkpoint", help="A network flies; steering takes over (HG-DAgger), n or idling hands back."
     ),
     handback_idle: float = typer.Option(
         1.5, "--handback-idle", help="With --checkpoint: seconds without a steering key that hand control back."
     ),
     noise: float = typer.Option(
-        0.0,
-        "--noise",
-        help="DART: chance per tick that a burst of a random command (3-8 ticks) flies while you do; your keys stay the labels.",
+        0.0, "--noise", help="DART: chance per tick that a burst of a random command flies; your keys stay labels."
     ),
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,

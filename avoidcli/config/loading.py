@@ -60,6 +60,11 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
         if not isinstance(value, (list, tuple)):
             raise bad(f"must be a list, got {value!r}")
         return [_coerce(v, args[0], f"{where}[{i}]", source) for i, v in enumerate(value)]
+    return _coerce_scalar(value, tp, bad)
+
+
+def _coerce_scalar(value: Any, tp: Any, bad) -> Any:
+    """A leaf value checked against its type (bool, int, float, str, dict, None); any other type passes."""
     if tp is bool:
         if not isinstance(value, bool):
             raise bad(f"must be true or false, got {value!r}")

@@ -45,33 +45,7 @@ def markdown(result: dict) -> str:
         "| in distribution | out of distribution | against the baseline |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        allg, ind = r["families"].get("all"), r["families"].get("in_distribution")
-        ood = [r["families"][f] for f in families if f != "in_distribution"]
-        k, n = sum(g["successes"] for g in ood), sum(g["worlds"] for g in ood)
-        oodg = {"successes": k, "worlds": n} if n else None
-        if base is None or r is base:
-            verdict = "baseline" if r is base else "-"
-        else:
-            b = base["families"]["all"]
-            diff = allg["success_rate"] - b["success_rate"]
-            verdict = f"{100 * diff:+.0f} points" + (
-                " (inside the noise)"
-                if overlap(allg, b)
-                else f" ({'better' if diff > 0 else 'worse'}, outside the noise)"
-            )
-        sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
-        state = r.get("status", "recorded" if r.get("recorded") else "live")
-        made = describe_code(r.get("code")) + (f", {r['source']}" if r.get("source") else "")
-        where = (
-            f"`{r['run']}` ({made})"
-            + {"live": "", "recorded": " (*recorded*)", "stale": f" (*stale*: {r.get('stale_reason')})"}[state]
-        )
-        lines.append(
-            f"| **{r['name']}**: {r['description']} | {sets} | {where} | {r['final']} | "
-            f"{format_group(r['unseen'])} | {format_group(r['canonical'])} | {format_group(allg)} | "
-            f"{format_group(ind)} | {format_group(oodg)} | {verdict} |"
-        )
+    lines += [_lever_line(r, base, families) for r in rows]
     for r in result.get("not_run", []):
         sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
         lines.append(
@@ -92,3 +66,30 @@ def markdown(result: dict) -> str:
             + " |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _lever_line(r: dict, base: dict | None, families: list[str]) -> str:
+    """A lever's row: its overrides, its run and where it was scored, its success pooled, in and out of
+    distribution, and its difference to the baseline (inside the noise or not)."""
+    allg, ind = r["families"].get("all"), r["families"].get("in_distribution")
+    ood = [r["families"][f] for f in families if f != "in_distribution"]
+    k, n = sum(g["successes"] for g in ood), sum(g["worlds"] for g in ood)
+    oodg = {"successes": k, "worlds": n} if n else None
+    if base is None or r is base:
+        verdict = "baseline" if r is base else "-"
+    else:
+        b = base["families"]["all"]
+        diff = allg["success_rate"] - b["success_rate"]
+        noise = (
+            " (inside the noise)" if overlap(allg, b) else f" ({'better' if diff > 0 else 'worse'}, outside the noise)"
+        )
+        verdict = f"{100 * diff:+.0f} points" + noise
+    sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
+    state = r.get("status", "recorded" if r.get("recorded") else "live")
+    made = describe_code(r.get("code")) + (f", {r['source']}" if r.get("source") else "")
+    stale = {"live": "", "recorded": " (*recorded*)", "stale": f" (*stale*: {r.get('stale_reason')})"}[state]
+    return (
+        f"| **{r['name']}**: {r['description']} | {sets} | `{r['run']}` ({made}){stale} | {r['final']} | "
+        f"{format_group(r['unseen'])} | {format_group(r['canonical'])} | {format_group(allg)} | "
+        f"{format_group(ind)} | {format_group(oodg)} | {verdict} |"
+    )

@@ -184,20 +184,7 @@ def machines_block(
         if report is None:
             raise AvoidError(f"{run / REPORT_JSON}: not found; run the pipeline into {run} first")
         reports.append(report)
-    compared = manifest.compare(run_a, run_b)
-    # stage -> [artifacts of either run, differing, the first difference]: the stages in the order run A wrote
-    # them (dict order), then any only B has; the differences come in that order too (manifest.compare)
-    groups: dict[str, list] = {}
-    for run in (run_a, run_b):
-        for p in manifest.artifacts(run):
-            groups.setdefault(_artifact_group(str(p.relative_to(run))), [set(), 0, None])[0].add(
-                str(p.relative_to(run))
-            )
-    groups = {g: [len(names), d, first] for g, (names, d, first) in groups.items()}
-    for d in compared["differences"]:
-        row = groups.setdefault(_artifact_group(d["artifact"]), [0, 0, None])
-        row[1] += 1
-        row[2] = row[2] or f"`{d['artifact'].split('/')[-1]}`: {d['what']}"
+    groups = _stage_differences(run_a, run_b)
     lines = [
         f"<!-- {name}:begin -->",
         provenance_line(reports[0].get("code")),
@@ -217,21 +204,8 @@ def machines_block(
         "| run | final network | unseen worlds | canonical maps |" + (" many-world flights |" if flights_a else ""),
         "|---|---|---|---|" + ("---|" if flights_a else ""),
     ]
-    for label, _report, final, flights in (
-        ("A", reports[0], finals[0], flights_a),
-        ("B", reports[1], finals[1], flights_b),
-    ):
-        extra = ""
-        if flights is not None:
-            summary = load_run_file(flights / SUMMARY)
-            if summary is None:
-                raise AvoidError(f"{flights / SUMMARY}: not found; fly the final network there with 'avoid eval'")
-            group = summary["policies"]["network"]["all"]
-            extra = f" {format_group(group)} |"
-        lines.append(
-            f"| {label} | {final['variant']} | {format_group(final.get('unseen'))} | "
-            f"{format_group(final.get('canonical'))} |{extra}"
-        )
+    for label, final, flights in (("A", finals[0], flights_a), ("B", finals[1], flights_b)):
+        lines.append(_final_line(label, final, flights))
     if flights_a is not None:
         lines += [
             "",
@@ -239,6 +213,37 @@ def machines_block(
             "the same worlds for both.",
         ]
     return "\n".join(lines) + f"\n<!-- {name}:end -->\n"
+
+
+def _stage_differences(run_a: Path, run_b: Path) -> dict[str, list]:
+    """stage -> [artifacts of either run, differing, the first difference]: the stages in the order run A
+    wrote them (dict order), then any only B has; the differences come in that order too (manifest.compare)."""
+    compared = manifest.compare(run_a, run_b)
+    names: dict[str, set] = {}
+    for run in (run_a, run_b):
+        for p in manifest.artifacts(run):
+            rel = str(p.relative_to(run))
+            names.setdefault(_artifact_group(rel), set()).add(rel)
+    groups = {g: [len(n), 0, None] for g, n in names.items()}
+    for d in compared["differences"]:
+        row = groups.setdefault(_artifact_group(d["artifact"]), [0, 0, None])
+        row[1] += 1
+        row[2] = row[2] or f"`{d['artifact'].split('/')[-1]}`: {d['what']}"
+    return groups
+
+
+def _final_line(label: str, final: dict, flights: Path | None) -> str:
+    """A run's final network in the machines block, with its many-world flights where given."""
+    extra = ""
+    if flights is not None:
+        summary = load_run_file(flights / SUMMARY)
+        if summary is None:
+            raise AvoidError(f"{flights / SUMMARY}: not found; fly the final network there with 'avoid eval'")
+        extra = f" {format_group(summary['policies']['network']['all'])} |"
+    return (
+        f"| {label} | {final['variant']} | {format_group(final.get('unseen'))} | "
+        f"{format_group(final.get('canonical'))} |{extra}"
+    )
 
 
 def write_block(target: Path, block: str, name: str = "robustness", allow_dirty: bool = False) -> Path:

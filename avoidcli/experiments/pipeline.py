@@ -243,6 +243,28 @@ def _start_validation(report: dict) -> dict | None:
     return loads_json(summary.read_text(), summary)["policies"]["network"]["all"]
 
 
+def _attention_lines(rows: list[dict]) -> list[str]:
+    """What each variant cost the person (or the stand-in), for the variants that record it."""
+    if not any("attention" in r for r in rows):
+        return []
+    lines = [
+        "",
+        "What each variant cost the person (here the stand-in, flying in real time): flights, minutes of "
+        "flight watched, ticks at the keys, ticks in control, takeovers:",
+        "",
+        "| variant | flights | minutes watched | ticks at the keys | ticks in control | takeovers |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if "attention" in r:
+            a = r["attention"]
+            lines.append(
+                f"| {r['variant']} | {a['flights']} | {a['minutes_watched']} | {a['key_ticks']} "
+                f"| {a['person_ticks']} | {a['takeovers']} |"
+            )
+    return lines
+
+
 def report_markdown(report: dict) -> str:
     if any("validation" in r for r in report["rows"]):
         rows = [dict(r) for r in report["rows"]]
@@ -271,22 +293,7 @@ def report_markdown(report: dict) -> str:
             f"Offline train accuracy: on a seeded sample of {', '.join(map(str, samples))} of each larger "
             "train split (eval.offline_train_clips); the test accuracy on the whole test split.",
         ]
-    if any("attention" in r for r in report["rows"]):
-        lines += [
-            "",
-            "What each variant cost the person (here the stand-in, flying in real time): flights, minutes of "
-            "flight watched, ticks at the keys, ticks in control, takeovers:",
-            "",
-            "| variant | flights | minutes watched | ticks at the keys | ticks in control | takeovers |",
-            "|---|---|---|---|---|---|",
-        ]
-        for r in report["rows"]:
-            if "attention" in r:
-                a = r["attention"]
-                lines.append(
-                    f"| {r['variant']} | {a['flights']} | {a['minutes_watched']} | {a['key_ticks']} "
-                    f"| {a['person_ticks']} | {a['takeovers']} |"
-                )
+    lines += _attention_lines(report["rows"])
     if report.get("final_chosen_by") == "validation":
         lines += [
             "",

@@ -117,45 +117,7 @@ def write(
         raise AvoidError(
             f"{run_dir / 'report.json'}: not found; run 'make paper' (avoid pipeline --config configs/paper.yaml) first"
         )
-    docs = out.parent
-    recorded = report.get("run_dir", str(run_dir))
-
-    def show(path) -> str:
-        """A path the run recorded, shown under the run folder as given here."""
-        p = str(path)
-        return str(run_dir) + p[len(recorded) :] if p.startswith(recorded) else p
-
-    images = docs / "images" / "results"
-    rows = {r["variant"]: r for r in report["rows"]}
-    bc = rows.get("bc")
-    final = report["final"]
-    bc_sum = load_run_file(run_dir / "bc" / EVAL_DIR / SUMMARY)
-    final_sum = load_run_file(Path(final["eval_dir"]) / SUMMARY)
-    meta = load_run_file(run_dir / "bc" / CLIPS_DIR / CLIP_META)
-    L = []
-    add = L.append
-    machine = describe_machine(report.get("machine"))
-    run_cfg = run_config(run_dir)
-    fps = run_cfg.sim.control_hz if run_cfg else 15
-    d = RunView(
-        run_dir=run_dir,
-        out=out,
-        ship_to=ship_to,
-        report=report,
-        docs=docs,
-        show=show,
-        images=images,
-        bc=bc,
-        final=final,
-        bc_sum=bc_sum,
-        final_sum=final_sum,
-        meta=meta,
-        lines=L,
-        add=add,
-        machine=machine,
-        run_cfg=run_cfg,
-        fps=fps,
-    )
+    d = _view(run_dir, out, ship_to, report)
     _section_header(d)
     _section_paper(d)
     _section_closed_loop(d)
@@ -164,9 +126,42 @@ def write(
     _section_robustness(d)
     _section_targets(d)
     _section_shipped(d)
-    text = "\n".join(L)
-    write_text(out, text)
+    write_text(out, "\n".join(d.lines))
     return out
+
+
+def _view(run_dir: Path, out: Path, ship_to: Path, report: dict) -> RunView:
+    """The run's files the sections read, loaded once, and an empty page."""
+    recorded = report.get("run_dir", str(run_dir))
+
+    def show(path) -> str:
+        """A path the run recorded, shown under the run folder as given here."""
+        p = str(path)
+        return str(run_dir) + p[len(recorded) :] if p.startswith(recorded) else p
+
+    rows = {r["variant"]: r for r in report["rows"]}
+    final = report["final"]
+    run_cfg = run_config(run_dir)
+    lines: list[str] = []
+    return RunView(
+        run_dir=run_dir,
+        out=out,
+        ship_to=ship_to,
+        report=report,
+        docs=out.parent,
+        show=show,
+        images=out.parent / "images" / "results",
+        bc=rows.get("bc"),
+        final=final,
+        bc_sum=load_run_file(run_dir / "bc" / EVAL_DIR / SUMMARY),
+        final_sum=load_run_file(Path(final["eval_dir"]) / SUMMARY),
+        meta=load_run_file(run_dir / "bc" / CLIPS_DIR / CLIP_META),
+        lines=lines,
+        add=lines.append,
+        machine=describe_machine(report.get("machine")),
+        run_cfg=run_cfg,
+        fps=run_cfg.sim.control_hz if run_cfg else 15,
+    )
 
 
 def _section_header(d: RunView) -> None:

@@ -92,25 +92,7 @@ def run(
                 robot_type="avoid_drone",
                 use_videos=False,
             )  # lossless frames, no video codec to install
-        _, last_pose = final_frame(world, sim, ep["poses"][-1], ep["actions"][-1])
-        rewards = progress_rewards(ep, last_pose)
-        outcome = ep["meta"]["outcome"]
-        intervention = ep.get("is_intervention", np.zeros(n, bool))
-        for t in range(n):
-            last = t == n - 1
-            dataset.add_frame(
-                {
-                    "observation.image": ep["frames"][t],
-                    "observation.state": ep["poses"][t].astype(np.float32),
-                    "action": np.array([ep["actions"][t]], np.int64),
-                    "teacher_command": np.array([ep["labels"][t]], np.int64),
-                    "next.reward": np.array([rewards[t]], np.float32),
-                    "next.done": np.array([last and outcome in (CRASH, SUCCESS)]),
-                    "next.success": np.array([last and outcome == SUCCESS]),
-                    "complementary_info.is_intervention": np.array([bool(intervention[t])]),
-                    "task": TASK,
-                }
-            )
+        _add_frames(dataset, ep, world, sim)
         dataset.save_episode()
         meta = ep["meta"]
         side.append(
@@ -119,30 +101,49 @@ def run(
                 "avoid_episode": row["file"],
                 "world": meta["world"],
                 "world_sha256": meta["world_sha256"],
-                "outcome": outcome,
+                "outcome": meta["outcome"],
             }
         )
     if dataset is None:
         raise AvoidError(f"{demos}: no episode with a command to export")
     dataset.finalize()
-    side_path = Path(dataset.root) / SIDE_FILE
-    tmp = side_path.with_suffix(".json.tmp")
-    tmp.write_text(
-        json.dumps(
-            {
-                "format": "avoid.lerobot-episodes",
-                "version": 1,
-                "demos": str(demos),
-                "pilot": manifest["pilot"],
-                "episodes": side,
-            },
-            indent=1,
-        )
-    )
-    os.replace(tmp, side_path)
+    _write_side_file(Path(dataset.root) / SIDE_FILE, demos, manifest["pilot"], side)
     return {
         "repo_id": repo_id,
         "episodes": dataset.meta.total_episodes,
         "frames": dataset.meta.total_frames,
         "path": str(dataset.root),
     }
+
+
+def _add_frames(dataset, ep: dict, world, sim: SimConfig) -> None:
+    """One episode's frames into the dataset: each with its action, the teacher's command, the progress
+    reward, and the done, success and intervention flags."""
+    n = len(ep["actions"])
+    _, last_pose = final_frame(world, sim, ep["poses"][-1], ep["actions"][-1])
+    rewards = progress_rewards(ep, last_pose)
+    outcome = ep["meta"]["outcome"]
+    intervention = ep.get("is_intervention", np.zeros(n, bool))
+    for t in range(n):
+        last = t == n - 1
+        dataset.add_frame(
+            {
+                "observation.image": ep["frames"][t],
+                "observation.state": ep["poses"][t].astype(np.float32),
+                "action": np.array([ep["actions"][t]], np.int64),
+                "teacher_command": np.array([ep["labels"][t]], np.int64),
+                "next.reward": np.array([rewards[t]], np.float32),
+                "next.done": np.array([last and outcome in (CRASH, SUCCESS)]),
+                "next.success": np.array([last and outcome == SUCCESS]),
+                "complementary_info.is_intervention": np.array([bool(intervention[t])]),
+                "task": TASK,
+            }
+        )
+
+
+def _write_side_file(side_path: Path, demos: Path, pilot: str, side: list[dict]) -> None:
+    """Which avoid episode each dataset episode is (LeRobot keeps no such field), written atomically."""
+    tmp = side_path.with_suffix(".json.tmp")
+    body = {"format": "avoid.lerobot-episodes", "version": 1, "demos": str(demos), "pilot": pilot, "episodes": side}
+    tmp.write_text(json.dumps(body, indent=1))
+    os.replace(tmp, side_path)

@@ -59,3 +59,11 @@ def sum_over_ranks(*values: float) -> list[float]:
         t = t.cuda()
     dist.all_reduce(t)
     return t.cpu().tolist()
+
+
+def end_ranks() -> None:
+    """Every rank waits for the others, then leaves the process group."""
+    import torch.distributed as dist  # only data-parallel runs need it
+
+    dist.barrier()
+    dist.destroy_process_group()

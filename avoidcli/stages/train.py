@@ -59,7 +59,7 @@ from avoidcli.learn.batches import Batches
 from avoidcli.learn.hardware import autocast_dtype, keep_freed_buffers, numerics, precision_name
 from avoidcli.learn.models import Conv3d, build_model, model_source
 from avoidcli.learn.objective import class_weights, frame_statistics, lr_schedule, shard_dropout
-from avoidcli.learn.ranks import Ranks, start_ranks, sum_over_ranks
+from avoidcli.learn.ranks import Ranks, end_ranks, start_ranks, sum_over_ranks
 from avoidcli.learn.train_loop import TrainLoop
 from avoidcli.stages.train_log import TensorBoard, plot_curves, read_metrics
 from avoidcli.util.fileio import (
@@ -101,12 +101,7 @@ def _save_checkpoint(
 
 
 def run(
-    cfg: Config,
-    clips_dir: str | Path,
-    out: str | Path,
-    resume: bool = False,
-    progress: bool = True,
-    max_steps: int | None = None,
+    cfg: Config, clips_dir: str | Path, out: str | Path, resume: bool = False, progress: bool = True, max_steps=None
 ) -> dict:
     """Train on ``clips_dir`` into ``out``; return the final metrics line.
 
@@ -156,10 +151,7 @@ def run(
     record = _Record(out, cfg, data_info, compute, metrics)
     step = _run_steps(loop, record, data, step, stop, total_steps, progress)
     if ranks.distributed:
-        import torch.distributed as dist  # only data-parallel runs need it
-
-        dist.barrier()
-        dist.destroy_process_group()
+        end_ranks()
         if not ranks.is_writer:
             return {"steps": step, "rank": ranks.rank, "resumed_from_step": resumed_from}
     _finish_output(out, out / CHECKPOINT, metrics, data_info, compute)
