@@ -1,6 +1,7 @@
 """Closed-loop evaluation: 32 worlds in lockstep (in-process, and shared out over three
 processes, eval.workers' default, each flying its worlds with its own copy of the network) against the same 32 one
-at a time, and against the render-only rate of the same flights (each world's environment stepped through the commands the network chose,
+at a time, and against the render-only rate of the same flights (each world's environment stepped
+through the commands the network chose,
 one process, no network: what the renderer and the physics allow); and the latency of a single
 decision (one clip through the network on one CPU thread)."""
 

@@ -25,9 +25,11 @@ from pathlib import Path
 from common import make_row
 
 STAGE = {
-    "preprocess": "from avoidcli.stages import preprocess; preprocess.run(cfg, [sys.argv[1]], sys.argv[2], progress=False)",
+    "preprocess": "from avoidcli.stages import preprocess; "
+    "preprocess.run(cfg, [sys.argv[1]], sys.argv[2], progress=False)",
     # one epoch's worth of steps at most: the data is all mapped, and memory would show its growth at once
-    "train": "from avoidcli.stages import train; train.run(cfg, sys.argv[2], sys.argv[3], progress=False, max_steps=300)",
+    "train": "from avoidcli.stages import train; "
+    "train.run(cfg, sys.argv[2], sys.argv[3], progress=False, max_steps=300)",
 }
 
 

@@ -112,7 +112,8 @@ def main() -> int:
             gflops = 6 * macs * args.batch / (total / 1e3) / 1e9
             share = f", {100 * gflops / args.peak_gflops:.2f}% of peak" if args.peak_gflops else ""
             print(
-                f"{name:16s} step {total:6.2f} ms ({args.batch / total * 1e3:7.0f} clips/s, {gflops:5.1f} GFLOP/s{share}; "
+                f"{name:16s} step {total:6.2f} ms ({args.batch / total * 1e3:7.0f} clips/s, {gflops:5.1f} "
+                f"GFLOP/s{share}; "
                 f"wall incl. warm-up {time.perf_counter() - t:5.1f} s): "
                 + ", ".join(f"{k} {v:.2f}" for k, v in ph.items())
             )

@@ -28,7 +28,8 @@ def tiny_config(tmp_path: Path, *overrides: str) -> Config:
         "record.episodes=4",
         "preprocess.clip_length=4",
         "preprocess.image_size=[16,16]",
-        "eval.workers=1",  # in-process: two tiny worlds gain nothing from env processes (tests name workers where they test them)
+        # in-process: two tiny worlds gain nothing from env processes (tests name workers where they test them)
+        "eval.workers=1",
     ]
     return from_dict(Config, apply_overrides({}, base + list(overrides)), "tiny test config")
 

@@ -48,7 +48,8 @@ def test_an_obstacle_on_the_start_pose_is_refused_naming_it():
     o = WORLD["obstacles"][2]
     refused(
         edited(start__x_m=o["x_m"], start__y_m=o["y_m"]),
-        r"the start pose .* lies inside obstacles\[2\]; keep at least 0.5 m clear around it \(move the start or the obstacle\)",
+        r"the start pose .* lies inside obstacles\[2\]; keep at least 0.5 m clear around it \(move the start or the "
+        r"obstacle\)",
     )
     refused(edited(start__y_m=4.8), r"is 0.20 m from a wall")
 

@@ -19,7 +19,8 @@ def git(repo, *args) -> str:
 
 def block(name: str, run: str, body: str) -> str:
     return (
-        f"<!-- {name}:begin -->\n<!-- avoid:provenance run={run} run_dirty=false written={run} written_dirty=false -->\n"
+        f"<!-- {name}:begin -->\n<!-- avoid:provenance run={run} run_dirty=false written={run} written_dirty=false "
+        "-->\n"
         f"{body}\n<!-- {name}:end -->\n"
     )
 

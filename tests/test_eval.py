@@ -1,4 +1,5 @@
-"""avoid eval on a tiny run: lockstep flights, video, shards and merge, canonical maps, reused baselines, error paths."""
+"""avoid eval on a tiny run: lockstep flights, video, shards and merge, canonical maps, reused
+baselines, error paths."""
 
 import copy
 import json

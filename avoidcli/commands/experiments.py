@@ -95,7 +95,8 @@ def pipeline_cmd(
     rich_help_panel=PANEL,
     epilog=examples(
         "avoid suite --checkpoint models/paper_3dcnn.pt                  # the leaderboard on the test seeds",
-        "avoid suite --checkpoint a.pt --label a --checkpoint b.pt --label b --split validation   # choose between them",
+        "avoid suite --checkpoint a.pt --label a --checkpoint b.pt --label b --split validation   # choose between "
+        "them",
         "avoid suite --checkpoint ck.pt --families denser_2x,textured --set eval.batch_size=128",
     ),
 )
@@ -235,7 +236,8 @@ def ablation_cmd(
         ],
     )
     console.print(
-        f"ablation: {Path(result['rows'][0]['run']).parent if result['rows'] else '-'}/ablation.json; table: {out or '(not written)'}"
+        f"ablation: {Path(result['rows'][0]['run']).parent if result['rows'] else '-'}/ablation.json; table: "
+        f"{out or '(not written)'}"
     )
 
 

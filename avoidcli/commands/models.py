@@ -47,7 +47,8 @@ def ship_cmd(
     "ensemble",
     rich_help_panel=PANEL,
     epilog=examples(
-        "avoid ensemble runs/a/dagger4/train/checkpoint.pt runs/b/dagger4/train/checkpoint.pt --out models/ensemble.json",
+        "avoid ensemble runs/a/dagger4/train/checkpoint.pt runs/b/dagger4/train/checkpoint.pt --out "
+        "models/ensemble.json",
         "avoid eval --checkpoint models/ensemble.json --worlds worlds",
     ),
 )
@@ -76,10 +77,13 @@ def ensemble_cmd(
     "export",
     rich_help_panel=PANEL,
     epilog=examples(
-        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0        # into ~/.minari/datasets",
-        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0 --root datasets --observation clips",
+        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0        # into "
+        "~/.minari/datasets",
+        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0 --root datasets "
+        "--observation clips",
         "python -c \"import minari; print(minari.load_dataset('avoid/quick-bc-v0'))\"",
-        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --format lerobot --out avoid/quick-bc --root datasets",
+        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --format lerobot --out avoid/quick-bc --root "
+        "datasets",
     ),
 )
 @handle_errors
@@ -142,7 +146,8 @@ def export_cmd(
     epilog=examples(
         "avoid export-policy models/quick_density_dagger4.pt --out quick.onnx                  # ONNX, for onnxruntime",
         "avoid export-policy models/quick_density_dagger4.pt --format torchscript --out quick.ts",
-        "avoid eval --checkpoint quick.onnx --worlds worlds                                        # fly the exported file",
+        "avoid eval --checkpoint quick.onnx --worlds worlds                                        # fly the "
+        "exported file",
     ),
 )
 @handle_errors

@@ -45,7 +45,8 @@ PANEL = "Stages"
     "gen-world",
     rich_help_panel=PANEL,
     epilog=examples(
-        "avoid gen-world                                     # the quick config's train and test worlds into runs/quick/worlds",
+        "avoid gen-world                                     # the quick config's train and test worlds into "
+        "runs/quick/worlds",
         "avoid gen-world --kind test --count 50 --seed 7 --out /tmp/worlds",
         "avoid gen-world --kind test --count 3 --seed 1000 --prefix canonical --out worlds",
     ),
@@ -172,7 +173,8 @@ def record_cmd(
     rich_help_panel=PANEL,
     epilog=(
         "Example:\n\n"
-        "  avoid merge runs/shard0 runs/shard1 --out runs/quick/demos    # after 'avoid record --shard 0/2' and '--shard 1/2'"
+        "  avoid merge runs/shard0 runs/shard1 --out runs/quick/demos    # after 'avoid record --shard 0/2' and "
+        "'--shard 1/2'"
     ),
 )
 @handle_errors
@@ -298,11 +300,13 @@ def train_cmd(
     "eval",
     rich_help_panel=PANEL,
     epilog=examples(
-        "avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + canonical maps",
+        "avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + "
+        "canonical maps",
         "avoid eval --checkpoint ck.pt --fresh 100 --fresh-seed 7 --no-canonical",
         # one flight per world, whatever the batch and the processes: sharding and workers give the same results
         "avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]",
-        "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 runs/e1 --out runs/quick/eval",
+        "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 "
+        "runs/e1 --out runs/quick/eval",
     ),
 )
 @handle_errors
@@ -394,11 +398,12 @@ def dagger_cmd(
     person: Optional[str] = typer.Option(
         None,
         "--person",
-        help="With --labeller human: your name; you fly each round's maps at the keyboard (default: the stand-in).",
+        help="With --labeller human: your name; you fly each round's maps (default: the stand-in).",
     ),
     progress: bool = ProgressOpt,
 ) -> None:
-    """DAgger: rounds of record (network flies, pilot labels; or a person takes over), preprocess (aggregated) and train."""
+    """DAgger: rounds of record (the network flies, the pilot labels; or a person takes over),
+    preprocess (aggregated) and train."""
     from avoidcli.stages import dagger
 
     cfg = config_from(

@@ -174,9 +174,11 @@ def _section_header(d: RunView) -> None:
     )
     note = dirty_note(report.get("code"))
     add(
-        f"Everything below was produced by `make paper`, that is `avoid pipeline --config configs/paper.yaml`, then the "
+        "Everything below was produced by `make paper`, that is `avoid pipeline --config configs/paper.yaml`, then "
+        "the "
         f"`avoid study` commands named in each section, then `avoid results page --run {run_dir} --out {out}`. Machine "
-        f"(from `report.json`): {machine}. Numbers are read from the run's files; see each section for the file. Code: the "
+        f"(from `report.json`): {machine}. Numbers are read from the run's files; see each section for the file. "
+        "Code: the "
         f"pipeline ran at {describe_code(report.get('code'))}, the studies at {', '.join(study_codes) or '-'}; this "
         f"report was written at {describe_code(code_provenance())}." + (f" {note}" if note else "") + "\n"
     )
@@ -198,9 +200,12 @@ def _section_paper(d: RunView) -> None:
     if meta:
         c = meta["counts"]
         add(
-            f"{PIPELINE_CMD}Data: {meta['frames']:,} frames ({meta['frames'] / fps / 3600:.2f} h at {fps:g} fps) from the scripted pilot in "
-            f"{len({e['world'] for e in meta['episodes']})} training arenas, {c['train']['episodes'] + c['test']['episodes']} episodes; "
-            f"train {c['train']['clips']:,} clips ({c['train']['episodes']} episodes), test {c['test']['clips']:,} clips "
+            f"{PIPELINE_CMD}Data: {meta['frames']:,} frames ({meta['frames'] / fps / 3600:.2f} h at {fps:g} fps) "
+            "from the scripted pilot in "
+            f"{len({e['world'] for e in meta['episodes']})} training arenas, "
+            f"{c['train']['episodes'] + c['test']['episodes']} episodes; "
+            f"train {c['train']['clips']:,} clips ({c['train']['episodes']} episodes), test {c['test']['clips']:,} "
+            "clips "
             f"({c['test']['episodes']} episodes). Clips of {meta['clip_length']} frames at "
             f"{meta['image_size'][0]}x{meta['image_size'][1]}. File: `{run_dir}/bc/clips/meta.json`.\n"
         )
@@ -242,12 +247,14 @@ def _section_closed_loop(d: RunView) -> None:
     n_unseen = (final_sum or {}).get("policies", {}).get("network", {}).get("unseen", {}).get("worlds", "?")
     add(f"## 2. Closed loop: {n_unseen} unseen test maps and the 3 canonical maps\n")
     add(
-        f"{PIPELINE_CMD}Each network flew the same worlds (`{run_dir}/worlds`, never seen in training, and the canonical maps in "
+        f"{PIPELINE_CMD}Each network flew the same worlds (`{run_dir}/worlds`, never seen in training, and the "
+        "canonical maps in "
         "`worlds/`), beside always-straight (the floor) and the scripted pilot (the ceiling). Success rates carry "
         "95% Wilson intervals. From `report.json` and each variant's `eval/summary.json`.\n"
     )
     add(
-        "| variant | train clips | offline test acc | unseen maps crossed | canonical | mean progress of crashed flights (m) | mean min clearance (m) |"
+        "| variant | train clips | offline test acc | unseen maps crossed | canonical | mean progress of crashed "
+        "flights (m) | mean min clearance (m) |"
     )
     add("|---|---|---|---|---|---|---|")
     for r in report["rows"]:
@@ -257,15 +264,19 @@ def _section_closed_loop(d: RunView) -> None:
             pol = r["variant"].split(": ")[1]
         u = (s or {}).get("policies", {}).get(pol, {}).get("unseen") or {}
         add(
-            f"| {r['variant']} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} | {format_group(r['unseen'])} | "
-            f"{format_group(r['canonical'])} | {metres(u.get('mean_crash_progress_m'))} | {metres(u.get('mean_min_clearance_m'))} |"
+            f"| {r['variant']} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} | "
+            f"{format_group(r['unseen'])} | "
+            f"{format_group(r['canonical'])} | {metres(u.get('mean_crash_progress_m'))} | "
+            f"{metres(u.get('mean_min_clearance_m'))} |"
         )
     add("")
     traj = Path(final["eval_dir"]) / TRAJECTORIES_PNG
     if traj.is_file():
         add(
-            f"The final network ({final['variant']}) on the canonical maps (like the paper's Figures 5 and 6; blue: network, "
-            f"green: scripted pilot, red: always-straight; a cross marks a crash), `{show(final['eval_dir'])}/trajectories.png`:\n"
+            f"The final network ({final['variant']}) on the canonical maps (like the paper's Figures 5 and 6; blue: "
+            "network, "
+            "green: scripted pilot, red: always-straight; a cross marks a crash), "
+            f"`{show(final['eval_dir'])}/trajectories.png`:\n"
         )
         add(f"![final trajectories]({copy_picture(traj, images, 'final_trajectories.png', docs)})\n")
     bc_traj = run_dir / "bc" / EVAL_DIR / TRAJECTORIES_PNG
@@ -279,8 +290,10 @@ def _section_time(d: RunView) -> None:
     run_dir, report, L, add, machine = d.run_dir, d.report, d.lines, d.add, d.machine
     add("## 3. Time of each stage\n")
     add(
-        f"{PIPELINE_CMD}Wall time in seconds on {machine}, from `{run_dir}/report.json`: gen-world {report.get('gen_world_s', '-')} s; "
-        f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; target: 60 min).\n"
+        f"{PIPELINE_CMD}Wall time in seconds on {machine}, from `{run_dir}/report.json`: gen-world "
+        f"{report.get('gen_world_s', '-')} s; "
+        f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; "
+        "target: 60 min).\n"
     )
 
     L.extend(stage_time_table(report))
@@ -303,12 +316,14 @@ def _section_targets(d: RunView) -> None:
     best_acc = max((r.get("test_acc") or 0) for r in report["rows"])
     add("| target | measured | met |\n|---|---|---|")
     add(
-        f"| test accuracy on the episode split >= 90% | bc {pct(bc and bc['test_acc'])}, best variant {pct(best_acc)} | "
+        f"| test accuracy on the episode split >= 90% | bc {pct(bc and bc['test_acc'])}, best variant "
+        f"{pct(best_acc)} | "
         f"{'yes' if best_acc >= 0.90 else 'no'} |"
     )
     rate = fin_u.get("success_rate")
     add(
-        f"| >= 95% of 100 unseen maps crossed | {format_group(fin_u)} | {'yes' if rate is not None and rate >= 0.95 and fin_u.get('worlds', 0) >= 100 else 'no'} |"
+        f"| >= 95% of 100 unseen maps crossed | {format_group(fin_u)} | "
+        f"{'yes' if rate is not None and rate >= 0.95 and fin_u.get('worlds', 0) >= 100 else 'no'} |"
     )
     cores = (report.get("machine") or {}).get("cores")
     add(
@@ -336,7 +351,8 @@ def _section_shipped(d: RunView) -> None:
             else f" `{ship_to}` does not hold it yet."
         )
         add(
-            f"The final variant's ({final['variant']}) checkpoint is `{ck}` (sha256 {sha256_file(ck)[:16]}...); `avoid ship "
+            f"The final variant's ({final['variant']}) checkpoint is `{ck}` (sha256 {sha256_file(ck)[:16]}...); "
+            "`avoid ship "
             f"{ck} --to {ship_to}` ships it without its optimiser state.{shipped} Fly it without training: `avoid eval "
             f"--checkpoint {ship_to} --worlds worlds --out runs/shipped` (the canonical maps).\n"
         )

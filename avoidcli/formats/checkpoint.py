@@ -1,4 +1,5 @@
-"""Checkpoints (avoid.checkpoint) and the training manifest (avoid.train): formats, weight digest, and the checked loader."""
+"""Checkpoints (avoid.checkpoint) and the training manifest (avoid.train): formats, weight digest, and
+the checked loader."""
 
 from __future__ import annotations
 

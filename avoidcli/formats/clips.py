@@ -1,4 +1,5 @@
-"""Preprocess's output (avoid.clips): frames.npy, index.npz and meta.json, and the checked reader ClipData that train, eval and the studies open."""
+"""Preprocess's output (avoid.clips): frames.npy, index.npz and meta.json, and the checked reader
+ClipData that train, eval and the studies open."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Episode files (avoid.episode) and the demonstrations manifest (avoid.demos): their formats, and their checked readers. Written by `avoid record` (avoidcli/stages/record.py)."""
+"""Episode files (avoid.episode) and the demonstrations manifest (avoid.demos): their formats, and
+their checked readers. Written by `avoid record` (avoidcli/stages/record.py)."""
 
 from __future__ import annotations
 

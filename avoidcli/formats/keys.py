@@ -34,8 +34,9 @@ recomputes its commands from the checkpoint (whose weights digest must match) an
 fingerprint proves the replay is the flight.
 
 ``fingerprint`` is ``trajectory_fingerprint`` of the flight as it was flown (its poses, as
-float32, and its outcome; in version 3 with a network, also who flew each tick) and ``sim`` the hash of the simulator parameters it was flown with
-(``sim_fingerprint``, the camera aside, except where a network flew): ``avoid record`` checks both on replay and stops, naming the file, if
+float32, and its outcome; in version 3 with a network, also who flew each tick) and ``sim`` the
+hash of the simulator parameters it was flown with (``sim_fingerprint``, the camera aside, except
+where a network flew): ``avoid record`` checks both on replay and stops, naming the file, if
 the world, the simulator or its parameters no longer reproduce the flight.
 
 Times are seconds since the start of the flight, non-decreasing. At control tick

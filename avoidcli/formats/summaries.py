@@ -1,4 +1,5 @@
-"""Eval's summary (avoid.eval), the baselines' stored flights (avoid.baseline-flight), the pipeline report (avoid.report) and study results (avoid.study): formats and checked readers."""
+"""Eval's summary (avoid.eval), the baselines' stored flights (avoid.baseline-flight), the pipeline
+report (avoid.report) and study results (avoid.study): formats and checked readers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The one copy of what the network sees: grayscale, resize and clip assembly, used by preprocess, record (a network flying) and eval alike."""
+"""The one copy of what the network sees: grayscale, resize and clip assembly, used by preprocess,
+record (a network flying) and eval alike."""
 
 from __future__ import annotations
 

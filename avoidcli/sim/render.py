@@ -218,7 +218,8 @@ class Renderer:
 
     def depth_scan(self) -> np.ndarray:
         """Per image column, the distance (m, along the camera's axis) to the nearest surface in the
-        two middle rows (the horizon, with the camera level), from the z-buffer of the last ``render``: a laser scan's worth of
+        two middle rows (the horizon, with the camera level), from the z-buffer of the last ``render``:
+        a laser scan's worth of
         geometry, (width,) float32. Privileged: training targets may use it, a policy never sees it."""
         cam = self.sim.camera
         z = np.asarray(self.last_depth_buffer, dtype=np.float64).reshape(cam.height, cam.width)

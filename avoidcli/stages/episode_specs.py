@@ -82,7 +82,8 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
             rec = load_keys(kf)
             if rec.world_name not in by_name:
                 raise AvoidError(
-                    f"{kf}: line 2: world '{rec.world_name}' is not in {worlds_source}; pass --worlds with the folder that holds it"
+                    f"{kf}: line 2: world '{rec.world_name}' is not in {worlds_source}; pass --worlds with the "
+                    "folder that holds it"
                 )
             world = load_world(by_name[rec.world_name])
             if world.sha256 != rec.world_sha256:

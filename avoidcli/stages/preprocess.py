@@ -11,7 +11,8 @@ Writes into the output folder::
       frames.npy    uint8 (F, h, w)   every frame of every kept episode, grayscale and resized,
                                       episodes one after another; stored once
       index.npz     (format below)    clips are windows into frames.npy, never copies
-      meta.json     format avoid.clips v1 (v2 with depth or heading arrays): clip_length, image_size [h, w], class_names,
+      meta.json     format avoid.clips v1 (v2 with depth or heading arrays): clip_length,
+                    image_size [h, w], class_names,
                     counts per split and class, the episodes (source folder and file, world,
                     outcome, split, first frame, length), the sources' manifest hashes, config,
                     files {name: sha256} of frames.npy, index.npz and config.yaml (checked
@@ -252,7 +253,8 @@ def _write_frames(
             ep = load_episode(Path(e["source"]) / e["file"], e.get("sha256"), Path(e["source"]) / MANIFEST)
             if len(ep["labels"]) != n:
                 raise AvoidError(
-                    f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; record again"
+                    f"{Path(e['source']) / e['file']}: holds {len(ep['labels'])} frames, its manifest says {n}; "
+                    "record again"
                 )
             frames[s : s + n] = to_model_frames(ep["frames"], (h, w))
             labels[s : s + n] = shift_labels(ep["labels"], lag_ticks)

@@ -414,7 +414,8 @@ def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
     rows.sort(key=lambda e: e["index"])
     if len(rows) != first["episodes_total"]:
         raise AvoidError(
-            f"merge: {len(rows)} episodes in the shards, the run has {first['episodes_total']}; a shard is incomplete (rerun it)"
+            f"merge: {len(rows)} episodes in the shards, the run has {first['episodes_total']}; a shard is "
+            "incomplete (rerun it)"
         )
     manifest = {k: v for k, v in first.items() if k not in ("shard", "episodes_total")}
     manifest["episodes"] = rows
