@@ -6,7 +6,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 
-.PHONY: docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench bench-docs worlds example-keys clean suite ablation robustness-docs machines
+.PHONY: lint docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench bench-docs worlds example-keys clean suite ablation robustness-docs machines
 
 # Everything from nothing: a virtual environment with the exact versions CI uses.
 $(VENV)/.installed: pyproject.toml constraints.txt
@@ -97,7 +97,12 @@ stages: setup
 	$(AVOID) train      --config $(CONFIG) --set run_dir=$(RUN_DIR)
 	$(AVOID) eval       --config $(CONFIG) --set run_dir=$(RUN_DIR)
 
-test: setup
+# The habits of a maintained project: lint and format checked (ruff, configured in pyproject.toml), then the tests.
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+test: lint
 	$(BIN)/python -m pytest
 
 # The environment on the gymnasium that imitation 1.0 pins (0.29.1), beside the 1.x that CI installs:

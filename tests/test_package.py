@@ -165,3 +165,34 @@ def test_imports_inside_functions_are_third_party_and_say_why():
 def test_each_folder_says_what_it_holds(folder):
     doc = ast.get_docstring(ast.parse((PACKAGE / folder / "__init__.py").read_text()))
     assert doc and len(doc) > 20
+
+
+# A newcomer holds a module in their head: its size and its functions' are kept small.
+MAX_MODULE_LINES, MAX_CLI_LINES, MAX_FUNCTION_LINES = 450, 550, 60
+
+
+def test_modules_and_functions_stay_small():
+    too_long = []
+    for m, p in modules().items():
+        lines = len(p.read_text().splitlines())
+        if lines > (MAX_CLI_LINES if m == "avoidcli.cli" else MAX_MODULE_LINES):
+            too_long.append(f"{p.relative_to(PACKAGE.parent)}: {lines} lines")
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    too_long.append(f"{p.relative_to(PACKAGE.parent)}:{node.lineno}: {node.name}, {n} lines")
+    assert not too_long, too_long
+
+
+def test_importing_avoid_and_building_a_policy_change_nothing_process_wide(tmp_path):
+    """``import avoidcli`` registers the env and nothing else global; a NetworkPolicy leaves torch's
+    thread count and malloc's settings to whoever built it (the stages set their own)."""
+    import subprocess
+
+    probe = (
+        "import torch; torch.set_num_threads(3); import avoidcli, avoidcli.sim, avoidcli.learn.policies; "
+        "from avoidcli.learn import hardware; print(torch.get_num_threads(), hardware.buffers_kept())"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["3", "False"]

@@ -18,6 +18,22 @@ from avoidcli.stages import train
 from avoidcli.stages.train import weights_digest
 
 
+def test_a_network_policy_leaves_the_process_as_it_was(data):
+    """Building a NetworkPolicy (an SB3 script, a notebook) sets neither torch's threads nor malloc's
+    settings: the stages set theirs (hardware.torch_threads, keep_freed_buffers) for their own work."""
+    import subprocess
+    import sys
+
+    ck = data[1] / "train" / "checkpoint.pt"
+    probe = (
+        "import torch; torch.set_num_threads(3); from avoidcli.learn.policies import NetworkPolicy; "
+        f"from avoidcli.learn import hardware; p = NetworkPolicy({str(ck)!r}); "
+        "print(torch.get_num_threads(), hardware.buffers_kept())"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["3", "False"]
+
+
 def test_checkpoint_describes_itself(data):
     cfg, tmp = data
     ck = load_checkpoint(tmp / "train" / "checkpoint.pt")

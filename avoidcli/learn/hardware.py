@@ -49,6 +49,11 @@ def torch_threads(threads: int | None):
             torch.set_num_threads(before)
 
 
+def buffers_kept() -> bool:
+    """Whether this process has asked glibc to keep freed buffers (``keep_freed_buffers``)."""
+    return _BUFFERS_KEPT
+
+
 def keep_freed_buffers() -> bool:
     """Have glibc's malloc keep freed large buffers in the process instead of handing their pages
     back to the kernel. A CPU training step allocates and frees the same activation buffers (8-17 MB
