@@ -77,6 +77,21 @@ def handle_errors(fn):
     return wrapper
 
 
+def command_in(panel: str):
+    """The decorator of a help panel's commands: ``@command(name, *examples)`` registers the function
+    as ``avoid <name>`` in ``panel``, its examples (one per line) as its epilog, and its ``AvoidError``
+    as one line (``handle_errors``)."""
+
+    def command(name: str, *example_lines: str):
+        def register(fn):
+            epilog = examples(*example_lines) if example_lines else None
+            return app.command(name, rich_help_panel=panel, epilog=epilog)(handle_errors(fn))
+
+        return register
+
+    return command
+
+
 @app.callback()
 def main(debug: bool = typer.Option(False, "--debug", help="Show tracebacks for errors.")) -> None:
     if not sys.stderr.isatty():

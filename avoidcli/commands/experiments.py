@@ -14,6 +14,7 @@ from avoidcli.commands.common import (
     ProgressOpt,
     SetOpt,
     app,
+    command_in,
     config_from,
     console,
     examples,
@@ -31,17 +32,14 @@ from avoidcli.util.paths import (
 from avoidcli.util.stats import format_group
 
 PANEL = "Pipeline and experiments"
+command = command_in(PANEL)
 
 
-@app.command(
+@command(
     "pipeline",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid pipeline                                    # the quick run: every stage and remedy, ~10 min on 2 cores",
-        "avoid pipeline --config configs/paper.yaml",
-    ),
+    "avoid pipeline                                    # the quick run: every stage and remedy, ~10 min on 2 cores",
+    "avoid pipeline --config configs/paper.yaml",
 )
-@handle_errors
 def pipeline_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
@@ -90,17 +88,12 @@ def pipeline_cmd(
     )
 
 
-@app.command(
+@command(
     "suite",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid suite --checkpoint models/paper_3dcnn.pt                  # the leaderboard on the test seeds",
-        "avoid suite --checkpoint a.pt --label a --checkpoint b.pt --label b --split validation   # choose between "
-        "them",
-        "avoid suite --checkpoint ck.pt --families denser_2x,textured --set eval.batch_size=128",
-    ),
+    "avoid suite --checkpoint models/paper_3dcnn.pt                  # the leaderboard on the test seeds",
+    "avoid suite --checkpoint a.pt --label a --checkpoint b.pt --label b --split validation   # choose between them",
+    "avoid suite --checkpoint ck.pt --families denser_2x,textured --set eval.batch_size=128",
 )
-@handle_errors
 def suite_cmd(
     checkpoint: Optional[List[Path]] = typer.Option(
         None, "--checkpoint", help="Checkpoint to fly (repeatable: one column each)."
@@ -187,16 +180,12 @@ def _print_leaderboard(report: dict, labels: list[str], split: str) -> None:
                 console.print(f"{lb}: {fx['crashes']} crashes; {format_forensics(fx)}", highlight=False)
 
 
-@app.command(
+@command(
     "ablation",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid ablation ablations/quick.yaml --out docs/ABLATION.md      # run what is missing, then the table",
-        "avoid ablation ablations/quick.yaml --only photometric          # one lever's pipeline and suite",
-        "avoid ablation ablations/quick.yaml --no-run --out docs/ABLATION.md   # the table from the runs there",
-    ),
+    "avoid ablation ablations/quick.yaml --out docs/ABLATION.md      # run what is missing, then the table",
+    "avoid ablation ablations/quick.yaml --only photometric          # one lever's pipeline and suite",
+    "avoid ablation ablations/quick.yaml --no-run --out docs/ABLATION.md   # the table from the runs there",
 )
-@handle_errors
 def ablation_cmd(
     ablation_file: Path = typer.Argument(..., help="The ablation file (avoid.ablation v1), e.g. ablations/quick.yaml."),
     out: Optional[Path] = typer.Option(
@@ -241,18 +230,14 @@ def ablation_cmd(
     )
 
 
-@app.command(
+@command(
     "study",
-    rich_help_panel=PANEL,
-    epilog=(
-        "Examples (each reads a finished 'avoid pipeline' run):\n\n"
-        "  avoid study density --config configs/paper.yaml          # success against obstacle density\n\n"
-        "  avoid study appearance --config configs/paper.yaml       # unseen grey levels, sizes, shapes\n\n"
-        "  avoid study checkpoints --config configs/paper.yaml      # offline accuracy against closed loop\n\n"
-        "  avoid study split --config configs/paper.yaml            # split by episode against by clip"
-    ),
+    "avoid study density --config configs/paper.yaml          # success against obstacle density",
+    "avoid study appearance --config configs/paper.yaml       # unseen grey levels, sizes, shapes",
+    "avoid study checkpoints --config configs/paper.yaml      # offline accuracy against closed loop",
+    "avoid study split --config configs/paper.yaml            # split by episode against by clip",
+    "(each reads a finished 'avoid pipeline' run)",
 )
-@handle_errors
 def study_cmd(
     name: str = typer.Argument(..., help="density, appearance, checkpoints, split, models or data."),
     config: Optional[Path] = ConfigOpt,

@@ -10,32 +10,26 @@ import typer
 from avoidcli.commands.common import (
     ConfigOpt,
     SetOpt,
-    app,
+    command_in,
     config_from,
     console,
-    examples,
-    handle_errors,
 )
 
 PANEL = "Human flight"
+command = command_in(PANEL)
 
 
-@app.command(
+@command(
     "fly",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid fly --world worlds/train_arena_000.yaml --out my_flight.keys --pilot alice      # you fly, in the "
-        "terminal",
-        "avoid fly --world worlds/train_arena_000.yaml --out slow.keys --slowmo 2              # at half speed",
-        "avoid fly --world worlds/train_arena_001.yaml --out synth.keys --synthetic humanlike  # no person: synthetic",
-        "avoid fly --world worlds/train_arena_000.yaml --out fix.keys --checkpoint models/quick_today_dagger4.pt\n"
-        "                                    # the network flies; steer to take over, n (or 1.5 s idle) hands back",
-        "avoid fly --world worlds/train_arena_000.yaml --out dart.keys --noise 0.04            # DART: random "
-        "bursts to correct",
-        "avoid record --keys my_flight.keys --worlds worlds --out runs/human/demos             # then replay it",
-    ),
+    "avoid fly --world worlds/train_arena_000.yaml --out my_flight.keys --pilot alice      # you fly, in the terminal",
+    "avoid fly --world worlds/train_arena_000.yaml --out slow.keys --slowmo 2              # at half speed",
+    "avoid fly --world worlds/train_arena_001.yaml --out synth.keys --synthetic humanlike  # no person: synthetic",
+    "avoid fly --world worlds/train_arena_000.yaml --out fix.keys --checkpoint models/quick_today_dagger4.pt\n"
+    "                                    # the network flies; steer to take over, n (or 1.5 s idle) hands back",
+    "avoid fly --world worlds/train_arena_000.yaml --out dart.keys --noise 0.04            # DART: random "
+    "bursts to correct",
+    "avoid record --keys my_flight.keys --worlds worlds --out runs/human/demos             # then replay it",
 )
-@handle_errors
 def fly_cmd(
     world: Path = typer.Option(..., "--world", "-w", help="The world file to fly."),
     out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write (avoid-keys 2; 3 with a network)."),
@@ -88,12 +82,10 @@ def fly_cmd(
     console.print(line, highlight=False)
 
 
-@app.command(
+@command(
     "keys-from-episode",
-    rich_help_panel=PANEL,
-    epilog=("Example:\n\n  avoid keys-from-episode runs/quick/demos/episode_00000.npz --out my_flight.keys"),
+    "avoid keys-from-episode runs/quick/demos/episode_00000.npz --out my_flight.keys",
 )
-@handle_errors
 def keys_from_episode_cmd(
     episode: Path = typer.Argument(..., help="An episode file written by 'avoid record'."),
     out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write."),

@@ -11,25 +11,22 @@ from avoidcli.commands.common import (
     ConfigOpt,
     ProgressOpt,
     SetOpt,
-    app,
+    command_in,
     config_from,
     console,
     err_console,
-    examples,
     fail,
-    handle_errors,
     table,
 )
 
 PANEL = "Data and models"
+command = command_in(PANEL)
 
 
-@app.command(
+@command(
     "ship",
-    rich_help_panel=PANEL,
-    epilog=examples("avoid ship runs/quick/dagger4/train/checkpoint.pt --to models/quick_today_dagger4.pt"),
+    "avoid ship runs/quick/dagger4/train/checkpoint.pt --to models/quick_today_dagger4.pt",
 )
-@handle_errors
 def ship_cmd(
     checkpoint: Path = typer.Argument(..., help="A trained checkpoint."),
     to: Path = typer.Option(..., "--to", help="Where to ship it (models/NAME.pt); models/manifest.json lists it."),
@@ -43,16 +40,11 @@ def ship_cmd(
     console.print(f"shipped {checkpoint} -> {to} (sha256 {sha[:16]}...), listed in {to.parent / 'manifest.json'}")
 
 
-@app.command(
+@command(
     "ensemble",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid ensemble runs/a/dagger4/train/checkpoint.pt runs/b/dagger4/train/checkpoint.pt --out "
-        "models/ensemble.json",
-        "avoid eval --checkpoint models/ensemble.json --worlds worlds",
-    ),
+    "avoid ensemble runs/a/dagger4/train/checkpoint.pt runs/b/dagger4/train/checkpoint.pt --out models/ensemble.json",
+    "avoid eval --checkpoint models/ensemble.json --worlds worlds",
 )
-@handle_errors
 def ensemble_cmd(
     members: List[Path] = typer.Argument(..., help="Two or more checkpoints that see the same clips."),
     out: Path = typer.Option(..., "--out", "-o", help="The ensemble file to write (avoid.ensemble v1, .json)."),
@@ -73,20 +65,15 @@ def ensemble_cmd(
     )
 
 
-@app.command(
+@command(
     "export",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0        # into "
-        "~/.minari/datasets",
-        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0 --root datasets "
-        "--observation clips",
-        "python -c \"import minari; print(minari.load_dataset('avoid/quick-bc-v0'))\"",
-        "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --format lerobot --out avoid/quick-bc --root "
-        "datasets",
-    ),
+    "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0        # into "
+    "~/.minari/datasets",
+    "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --out avoid/quick-bc-v0 --root datasets "
+    "--observation clips",
+    "python -c \"import minari; print(minari.load_dataset('avoid/quick-bc-v0'))\"",
+    "avoid export runs/quick/bc/demos --worlds runs/quick/worlds --format lerobot --out avoid/quick-bc --root datasets",
 )
-@handle_errors
 def export_cmd(
     demos: Path = typer.Argument(..., help="A demonstrations folder of avoid record."),
     worlds: Path = typer.Option(..., "--worlds", "-w", help="The worlds it was recorded in."),
@@ -140,17 +127,12 @@ def export_cmd(
     console.print(f"minari dataset {r['dataset_id']}: {r['episodes']} episodes, {r['steps']} steps -> {r['path']}")
 
 
-@app.command(
+@command(
     "export-policy",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid export-policy models/quick_density_dagger4.pt --out quick.onnx                  # ONNX, for onnxruntime",
-        "avoid export-policy models/quick_density_dagger4.pt --format torchscript --out quick.ts",
-        "avoid eval --checkpoint quick.onnx --worlds worlds                                        # fly the "
-        "exported file",
-    ),
+    "avoid export-policy models/quick_density_dagger4.pt --out quick.onnx                  # ONNX, for onnxruntime",
+    "avoid export-policy models/quick_density_dagger4.pt --format torchscript --out quick.ts",
+    "avoid eval --checkpoint quick.onnx --worlds worlds                                        # fly the exported file",
 )
-@handle_errors
 def export_policy_cmd(
     checkpoint: Path = typer.Argument(..., help="The checkpoint to export (a .pt of avoid train)."),
     out: Path = typer.Option(..., "--out", "-o", help="The policy file: .onnx or .ts."),
@@ -173,16 +155,12 @@ def export_policy_cmd(
         console.print("note: PyTorch deprecates TorchScript; ONNX (--format onnx) is the format that lasts")
 
 
-@app.command(
+@command(
     "manifest",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid manifest runs/quick                          # write runs/quick/run-manifest.json",
-        "avoid manifest runs/quick --check                  # has any file changed since it was written?",
-        "avoid manifest runs/a --compare runs/b             # are two runs the same, artifact by artifact?",
-    ),
+    "avoid manifest runs/quick                          # write runs/quick/run-manifest.json",
+    "avoid manifest runs/quick --check                  # has any file changed since it was written?",
+    "avoid manifest runs/a --compare runs/b             # are two runs the same, artifact by artifact?",
 )
-@handle_errors
 def manifest_cmd(
     run_dir: Path = typer.Argument(..., help="A run folder (or, with --compare, a run-manifest.json)."),
     compare: Optional[Path] = typer.Option(None, "--compare", help="Another run folder or run-manifest.json."),

@@ -13,11 +13,9 @@ from avoidcli.commands.common import (
     ConfigOpt,
     ProgressOpt,
     SetOpt,
-    app,
+    command_in,
     config_from,
     console,
-    examples,
-    handle_errors,
     out_option,
     print_eval_summary,
     set_given,
@@ -39,19 +37,16 @@ from avoidcli.util.paths import (
 from avoidcli.util.stats import format_rate
 
 PANEL = "Stages"
+command = command_in(PANEL)
 
 
-@app.command(
+@command(
     "gen-world",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid gen-world                                     # the quick config's train and test worlds into "
-        "runs/quick/worlds",
-        "avoid gen-world --kind test --count 50 --seed 7 --out /tmp/worlds",
-        "avoid gen-world --kind test --count 3 --seed 1000 --prefix canonical --out worlds",
-    ),
+    "avoid gen-world                                     # the quick config's train and test worlds into "
+    "runs/quick/worlds",
+    "avoid gen-world --kind test --count 50 --seed 7 --out /tmp/worlds",
+    "avoid gen-world --kind test --count 3 --seed 1000 --prefix canonical --out worlds",
 )
-@handle_errors
 def gen_world_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
@@ -101,16 +96,12 @@ def gen_world_cmd(
         )
 
 
-@app.command(
+@command(
     "record",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid record --workers 2                          # scripted pilot over <run_dir>/worlds",
-        "avoid record --set record.episodes=100 --set record.noise.burst_prob=0.03",
-        "avoid record --keys examples/keys/train_demo.keys --worlds worlds --out runs/human/demos",
-    ),
+    "avoid record --workers 2                          # scripted pilot over <run_dir>/worlds",
+    "avoid record --set record.episodes=100 --set record.noise.burst_prob=0.03",
+    "avoid record --keys examples/keys/train_demo.keys --worlds worlds --out runs/human/demos",
 )
-@handle_errors
 def record_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
@@ -168,16 +159,10 @@ def record_cmd(
     )
 
 
-@app.command(
+@command(
     "merge",
-    rich_help_panel=PANEL,
-    epilog=(
-        "Example:\n\n"
-        "  avoid merge runs/shard0 runs/shard1 --out runs/quick/demos    # after 'avoid record --shard 0/2' and "
-        "'--shard 1/2'"
-    ),
+    "avoid merge runs/shard0 runs/shard1 --out runs/quick/demos  # after 'avoid record --shard 0/2' and '--shard 1/2'",
 )
-@handle_errors
 def merge_cmd(
     shards: List[Path] = typer.Argument(..., help="The output folders of 'avoid record --shard K/N', K = 0..N-1."),
     out: Path = typer.Option(..., "--out", "-o", help="The merged demonstrations folder."),
@@ -195,16 +180,12 @@ def merge_cmd(
     console.print(f"merged {len(shards)} shards: {len(m['episodes'])} episodes -> {out}")
 
 
-@app.command(
+@command(
     "preprocess",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid preprocess                                  # <run_dir>/demos -> <run_dir>/clips",
-        "avoid preprocess --demos runs/a/demos --demos runs/a/dagger1 --out runs/a/clips",
-        "avoid preprocess --set preprocess.clip_length=4 --set preprocess.image_size=[48,48]",
-    ),
+    "avoid preprocess                                  # <run_dir>/demos -> <run_dir>/clips",
+    "avoid preprocess --demos runs/a/demos --demos runs/a/dagger1 --out runs/a/clips",
+    "avoid preprocess --set preprocess.clip_length=4 --set preprocess.image_size=[48,48]",
 )
-@handle_errors
 def preprocess_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
@@ -235,17 +216,13 @@ def preprocess_cmd(
     )
 
 
-@app.command(
+@command(
     "train",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid train                                       # <run_dir>/clips -> <run_dir>/train",
-        "avoid train --set train.epochs=20 --set train.class_weights=none --device cpu",
-        "avoid train --resume                              # continue from `<out>/checkpoint.pt`",
-        "torchrun --nproc_per_node 2 --no-python avoid train   # data-parallel (DDP; gloo on CPU, NCCL on GPUs)",
-    ),
+    "avoid train                                       # <run_dir>/clips -> <run_dir>/train",
+    "avoid train --set train.epochs=20 --set train.class_weights=none --device cpu",
+    "avoid train --resume                              # continue from `<out>/checkpoint.pt`",
+    "torchrun --nproc_per_node 2 --no-python avoid train   # data-parallel (DDP; gloo on CPU, NCCL on GPUs)",
 )
-@handle_errors
 def train_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
@@ -296,20 +273,16 @@ def train_cmd(
     console.print(f"curves: {out / CURVES}; metrics: {out / METRICS}")
 
 
-@app.command(
+@command(
     "eval",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + "
-        "canonical maps",
-        "avoid eval --checkpoint ck.pt --fresh 100 --fresh-seed 7 --no-canonical",
-        # one flight per world, whatever the batch and the processes: sharding and workers give the same results
-        "avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]",
-        "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 "
-        "runs/e1 --out runs/quick/eval",
-    ),
+    "avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + "
+    "canonical maps",
+    "avoid eval --checkpoint ck.pt --fresh 100 --fresh-seed 7 --no-canonical",
+    # one flight per world, whatever the batch and the processes: sharding and workers give the same results
+    "avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]",
+    "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 "
+    "runs/e1 --out runs/quick/eval",
 )
-@handle_errors
 def eval_cmd(
     checkpoint: Optional[Path] = typer.Option(
         None, "--checkpoint", help="Checkpoint to fly (default: <run_dir>/train/checkpoint.pt)."
@@ -371,17 +344,13 @@ def eval_cmd(
     print_eval_summary(summary, out)
 
 
-@app.command(
+@command(
     "dagger",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid dagger --checkpoint runs/quick/train/checkpoint.pt --demos runs/quick/demos",
-        "avoid dagger --checkpoint ck.pt --demos d1 --set dagger.rounds=4 --set dagger.beta=0.3 --out runs/dagger",
-        "avoid dagger --checkpoint ck.pt --demos d1 --labeller human                 # HG-DAgger with the stand-in",
-        "avoid dagger --checkpoint ck.pt --demos d1 --labeller human --person alice  # you take over, at the keyboard",
-    ),
+    "avoid dagger --checkpoint runs/quick/train/checkpoint.pt --demos runs/quick/demos",
+    "avoid dagger --checkpoint ck.pt --demos d1 --set dagger.rounds=4 --set dagger.beta=0.3 --out runs/dagger",
+    "avoid dagger --checkpoint ck.pt --demos d1 --labeller human                 # HG-DAgger with the stand-in",
+    "avoid dagger --checkpoint ck.pt --demos d1 --labeller human --person alice  # you take over, at the keyboard",
 )
-@handle_errors
 def dagger_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,

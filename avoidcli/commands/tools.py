@@ -11,31 +11,26 @@ from rich.table import Table
 from avoidcli.commands.common import (
     ConfigOpt,
     SetOpt,
-    app,
+    command_in,
     config_from,
     console,
-    examples,
     fail,
-    handle_errors,
     table_plain,
 )
 from avoidcli.config import config_markdown, dump_config
 from avoidcli.config import explain as explain_fields
 
 PANEL = "Tools"
+command = command_in(PANEL)
 
 
-@app.command(
+@command(
     "config",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid config                                      # the built-in defaults (= configs/quick.yaml)",
-        "avoid config -c configs/paper.yaml --set sim.speed_mps=3",
-        "avoid config --explain train                       # every train field: type, default, value, meaning",
-        "avoid config --explain --markdown > docs/config.md",
-    ),
+    "avoid config                                      # the built-in defaults (= configs/quick.yaml)",
+    "avoid config -c configs/paper.yaml --set sim.speed_mps=3",
+    "avoid config --explain train                       # every train field: type, default, value, meaning",
+    "avoid config --explain --markdown > docs/config.md",
 )
-@handle_errors
 def config_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
@@ -65,15 +60,11 @@ def config_cmd(
     console.print(t)
 
 
-@app.command(
+@command(
     "docs-check",
-    rich_help_panel=PANEL,
-    epilog=examples(
-        "avoid docs-check README.md docs/*.md          # list every generated block: current, or from an older commit",
-        "avoid docs-check README.md docs/*.md --mark   # mark the stale blocks as such (and unmark current ones)",
-    ),
+    "avoid docs-check README.md docs/*.md          # list every generated block: current, or from an older commit",
+    "avoid docs-check README.md docs/*.md --mark   # mark the stale blocks as such (and unmark current ones)",
 )
-@handle_errors
 def docs_check_cmd(
     files: List[Path] = typer.Argument(..., help="Markdown files with generated blocks."),
     mark: bool = typer.Option(

@@ -5,6 +5,7 @@ the rows' status (live, recorded, stale) and the commits they were made at."""
 from __future__ import annotations
 
 from avoidcli.formats.docblocks import provenance_line
+from avoidcli.util.markdown import md_table
 from avoidcli.util.provenance import describe_code
 from avoidcli.util.stats import format_group
 
@@ -52,19 +53,10 @@ def markdown(result: dict) -> str:
             f"| **{r['name']}**: {r['description']} | {sets} | not run yet (`avoid ablation {result['file']} "
             f"--only {r['name']}`) | - | - | - | - | - | - | - |"
         )
-    lines += [
-        "",
-        "Per family (validation seeds):",
-        "",
-        "| lever | " + " | ".join(families) + " |",
-        "|---|" + "---|" * len(families),
+    per_family = [
+        [r["name"], *(f"{r['families'][f]['successes']}/{r['families'][f]['worlds']}" for f in families)] for r in rows
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['name']} | "
-            + " | ".join(f"{r['families'][f]['successes']}/{r['families'][f]['worlds']}" for f in families)
-            + " |"
-        )
+    lines += ["", "Per family (validation seeds):", "", md_table(["lever", *families], per_family).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 

@@ -54,12 +54,6 @@ def run_config(run_dir: Path):
     return load_config(path, []) if path.is_file() else None
 
 
-def md_table(columns: list[str], rows: list[list]) -> str:
-    """A markdown table, and the blank line after it."""
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    return "\n".join(lines + ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]) + "\n"
-
-
 def same_worlds(a: Path, b: Path) -> bool:
     files = sorted(p.name for p in a.glob("*.yaml"))
     return (

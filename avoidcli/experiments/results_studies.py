@@ -6,7 +6,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Callable
 
-from avoidcli.experiments.markdown import copy_picture, load_run_file, md_table, pct, policy_table, same_worlds
+from avoidcli.experiments.markdown import copy_picture, load_run_file, pct, policy_table, same_worlds
+from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import STUDIES_DIR, STUDY_JSON, WORLDS_DIR
 from avoidcli.util.stats import format_group
 

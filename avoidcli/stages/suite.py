@@ -59,6 +59,7 @@ from avoidcli.stages import eval as evaluate
 from avoidcli.stages import forensics, gen_world
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
+from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance
 from avoidcli.util.stats import format_rate, wilson_interval
@@ -394,22 +395,18 @@ def markdown(report: dict) -> str:
             + " | ".join(cells)
             + f" | {format_rate(ceil['raw_crossed'], ceil['raw_draws'])} |"
         )
-    lines += [
-        "",
-        "Mean progress (share of the map) and mean minimum clearance (m):",
-        "",
-        "| family | " + " | ".join(cols) + " |",
-        "|---|" + "---|" * len(cols),
-    ]
-    for f in report["families"]:
-        lines.append(
-            f"| {f['name']} | "
-            + " | ".join(
+    progress = [
+        [
+            f["name"],
+            *(
                 f"{f['policies'][c]['mean_progress_frac']:.2f} / {f['policies'][c]['mean_min_clearance_m']:.2f}"
                 for c in cols
-            )
-            + " |"
-        )
+            ),
+        ]
+        for f in report["families"]
+    ]
+    title = "Mean progress (share of the map) and mean minimum clearance (m):"
+    lines += ["", title, "", md_table(["family", *cols], progress).rstrip("\n")]
     pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
     lines += [
         "",
