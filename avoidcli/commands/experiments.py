@@ -24,11 +24,7 @@ from avoidcli.commands.common import (
     table_plain,
 )
 from avoidcli.errors import AvoidError
-from avoidcli.util.paths import (
-    CHECKPOINT,
-    SUITE_WORLDS_CACHE,
-    TRAIN_DIR,
-)
+from avoidcli.util.paths import CHECKPOINT, SUITE_WORLDS_CACHE, TRAIN_DIR
 from avoidcli.util.stats import format_group
 
 PANEL = "Pipeline and experiments"

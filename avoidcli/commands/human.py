@@ -7,13 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from avoidcli.commands.common import (
-    ConfigOpt,
-    SetOpt,
-    command_in,
-    config_from,
-    console,
-)
+from avoidcli.commands.common import ConfigOpt, SetOpt, command_in, config_from, console
 
 PANEL = "Human flight"
 command = command_in(PANEL)

@@ -8,15 +8,7 @@ from typing import List, Optional
 import typer
 from rich.table import Table
 
-from avoidcli.commands.common import (
-    ConfigOpt,
-    SetOpt,
-    command_in,
-    config_from,
-    console,
-    fail,
-    table_plain,
-)
+from avoidcli.commands.common import ConfigOpt, SetOpt, command_in, config_from, console, fail, table_plain
 from avoidcli.config import config_markdown, dump_config
 from avoidcli.config import explain as explain_fields
 

@@ -15,13 +15,7 @@ from avoidcli.formats.header import read_json
 from avoidcli.stages import manifest
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.util.fileio import write_text
-from avoidcli.util.paths import (
-    REPORT_JSON,
-    RESOLVED_CONFIG,
-    SUITE_JSON,
-    SUITE_MD,
-    SUMMARY,
-)
+from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUITE_JSON, SUITE_MD, SUMMARY
 from avoidcli.util.provenance import describe_code, describe_machine, refuse_dirty_docs
 from avoidcli.util.stats import format_group
 

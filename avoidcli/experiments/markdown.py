@@ -11,11 +11,7 @@ from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EX
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
 from avoidcli.util.fileio import sha256_file
-from avoidcli.util.paths import (
-    REPORT_JSON,
-    RESOLVED_CONFIG,
-    SUMMARY,
-)
+from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUMMARY
 from avoidcli.util.stats import format_group
 
 

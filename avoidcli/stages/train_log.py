@@ -6,10 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
-from avoidcli.util.fileio import (
-    atomic_path,
-    loads_json,
-)
+from avoidcli.util.fileio import atomic_path, loads_json
 
 
 def plot_curves(metrics: list[dict], path: Path, title: str = "") -> None:
