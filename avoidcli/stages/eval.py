@@ -56,7 +56,7 @@ from avoidcli.stages.baselines import cached_baseline
 from avoidcli.util.fileio import copy_file, file_hashes, save_npz, sha256_file, write_json, write_text
 from avoidcli.util.paths import CRASHES, REPO_WORLDS, RESOLVED_CONFIG, RESULTS, SUMMARY, TRAJECTORIES, TRAJECTORIES_PNG
 from avoidcli.util.plots import stack_pictures, trajectories_figure, write_flight_video, write_png
-from avoidcli.util.stats import wilson_interval
+from avoidcli.util.stats import summarise
 
 POLICIES = ("network", "straight", "scripted")
 LIVE_WORLDS = 128  # worlds flown at once in closed loop (see run)
@@ -93,41 +93,6 @@ def gather_worlds(cfg: Config, out: Path, extra_sources: list[str] | None = None
     if not uniq:
         raise AvoidError("eval: no worlds to fly; pass --worlds DIR, or set eval.canonical / eval.fresh_count")
     return [w for w, _ in uniq], [c for _, c in uniq]
-
-
-def summarise(rows: list[dict]) -> dict:
-    out = {}
-    for policy in POLICIES:
-        for group, keep in (
-            ("all", lambda r: True),
-            ("canonical", lambda r: r["canonical"]),
-            ("unseen", lambda r: not r["canonical"]),
-        ):
-            rs = [r for r in rows if r["policy"] == policy and keep(r)]
-            if rs:
-                out.setdefault(policy, {})[group] = group_stats(rs)
-    return out
-
-
-def group_stats(rs: list[dict]) -> dict:
-    """Success with its Wilson interval, crashes, mean progress and clearance over results rows ``rs`` (not empty)."""
-    k = sum(r["success"] for r in rs)
-    lo, hi = wilson_interval(k, len(rs))
-    return {
-        "worlds": len(rs),
-        "successes": k,
-        "success_rate": k / len(rs),
-        "ci95": [lo, hi],
-        "crashes": sum(r["outcome"] == "crash" for r in rs),
-        "mean_progress_frac": float(np.mean([r["progress_frac"] for r in rs])),
-        # how far the crashed flights got along the map, in metres (None without crashes)
-        "mean_crash_progress_m": (
-            float(np.mean([r["progress_m"] for r in rs if r["outcome"] == "crash"]))
-            if any(r["outcome"] == "crash" for r in rs)
-            else None
-        ),
-        "mean_min_clearance_m": float(np.mean([r["min_clearance_m"] for r in rs])),
-    }
 
 
 def shard_file(k: int, n: int) -> str:
@@ -183,7 +148,9 @@ def run(
             for name in ("straight", "scripted"):
                 records += [cached_baseline(name, w, c, cfg, baseline_cache) for w, c in zip(worlds, canonical)]
         rows = [r.row(1.0 / cfg.sim.control_hz) for r in records]
-        crashes = write_forensics(out, [r for r in records if r.policy == "network" and r.outcome == "crash"], cfg)
+        crashes = forensics.write_forensics(
+            out, [r for r in records if r.policy == "network" and r.outcome == "crash"], cfg
+        )
         offline = None
         if (
             ec.offline
@@ -261,17 +228,6 @@ def _write_world_files(out: Path, worlds: list[World], records: list[FlightRecor
         write_flight_video(out / f"video_{name}.mp4", next(w for w in worlds if w.name == name), frames)
 
 
-def write_forensics(out: Path, crashed: list[FlightRecord], cfg: Config) -> list[dict]:
-    """Each crash's forensics entry (``forensics.analyse``) and picture ``crashes/<world>.png``."""
-    (out / "crashes").mkdir(parents=True, exist_ok=True)
-    entries = []
-    for rec in crashed:
-        entry, rescues = forensics.analyse(rec, cfg)
-        write_png(out / "crashes" / f"{rec.world.name}.png", forensics.picture(rec, entry, rescues))
-        entries.append(entry)
-    return entries
-
-
 def write_combined(
     out: Path,
     world_list: list[dict],
@@ -296,7 +252,7 @@ def write_combined(
     canon = [w["name"] for w in world_list if w["canonical"]] or [w["name"] for w in world_list[:3]]
     figs = [cv2.imread(str(out / "trajectories" / f"{n}.png")) for n in canon]
     write_png(out / TRAJECTORIES_PNG, stack_pictures(figs))
-    shares = _write_crashes(out, sorted(crashes, key=lambda e: order[e["world"]]))
+    shares = forensics.write_crashes(out, sorted(crashes, key=lambda e: order[e["world"]]))
     written = [
         RESULTS,
         TRAJECTORIES,
@@ -312,7 +268,7 @@ def write_combined(
         "version": EVAL_VERSION,
         "checkpoint": checkpoint,
         "worlds": world_list,
-        "policies": summarise(rows),
+        "policies": summarise(rows, POLICIES),
         "offline": offline,
         "forensics": shares,
         "paper": {"train_accuracy": 0.96, "test_accuracy": 0.81, "test_maps_crossed": "3/3"},
@@ -321,18 +277,6 @@ def write_combined(
     }
     write_json(out / SUMMARY, summary)  # last: an eval folder with summary.json is a finished one
     return summary
-
-
-def _write_crashes(out: Path, crashes: list[dict]) -> dict:
-    """crashes/crashes.json (format in forensics.py) in the run's world order; its shares."""
-    shares = forensics.share_summary(crashes)
-    (out / "crashes").mkdir(exist_ok=True)
-    header = {"format": forensics.CRASHES_FORMAT, "version": forensics.CRASHES_VERSION}
-    write_json(
-        out / CRASHES,
-        {**header, "ks": list(forensics.KS), "frames": forensics.FRAMES, "shares": shares, "crashes": crashes},
-    )
-    return shares
 
 
 def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:

@@ -31,6 +31,7 @@ Files, written by eval into ``<out>/crashes/``::
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -41,7 +42,9 @@ from avoidcli.formats.world import World
 from avoidcli.sim.env import SUCCESS, Pose
 from avoidcli.sim.lockstep import FRAMES_KEPT, FlightRecord
 from avoidcli.sim.pilots import ScriptedPilot, fly_scripted
-from avoidcli.util.plots import draw_trajectory, topdown
+from avoidcli.util.fileio import write_json
+from avoidcli.util.paths import CRASHES
+from avoidcli.util.plots import draw_trajectory, topdown, write_png
 
 CRASHES_FORMAT = "avoid.crashes"
 CRASHES_VERSION = 1
@@ -208,3 +211,26 @@ def picture(rec: FlightRecord, entry: dict, rescues: dict, shown: int = 8) -> np
         cv2.LINE_AA,
     )
     return canvas
+
+
+def write_forensics(out: Path, crashed: list[FlightRecord], cfg: Config) -> list[dict]:
+    """Each crash's forensics entry (``analyse``) and picture ``crashes/<world>.png``."""
+    (out / "crashes").mkdir(parents=True, exist_ok=True)
+    entries = []
+    for rec in crashed:
+        entry, rescues = analyse(rec, cfg)
+        write_png(out / "crashes" / f"{rec.world.name}.png", picture(rec, entry, rescues))
+        entries.append(entry)
+    return entries
+
+
+def write_crashes(out: Path, crashes: list[dict]) -> dict:
+    """crashes/crashes.json (format in this module's docstring), in the run's world order; its shares."""
+    shares = share_summary(crashes)
+    (out / "crashes").mkdir(exist_ok=True)
+    header = {"format": CRASHES_FORMAT, "version": CRASHES_VERSION}
+    write_json(
+        out / CRASHES,
+        {**header, "ks": list(KS), "frames": FRAMES, "shares": shares, "crashes": crashes},
+    )
+    return shares

@@ -62,7 +62,7 @@ from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json,
 from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance
-from avoidcli.util.stats import format_rate, wilson_interval
+from avoidcli.util.stats import format_rate, group_stats, wilson_interval
 
 SUITE_FORMAT = "avoid.suite"
 SUITE_VERSION = 1
@@ -220,7 +220,7 @@ def family_worlds(family: Family, split: str, suite: Suite, cfg: Config, cache: 
 def _policy_stats(rows: list[dict]) -> dict:
     """eval's group statistics, and what a leaderboard adds: timeouts and the closest pass."""
     return {
-        **evaluate.group_stats(rows),
+        **group_stats(rows),
         "timeouts": sum(r["outcome"] == "timeout" for r in rows),
         "min_clearance_m": min(r["min_clearance_m"] for r in rows),
     }

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 
 def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95% Wilson score interval for k successes in n trials."""
@@ -26,3 +28,39 @@ def format_rate(successes: int, trials: int, digits: int = 0) -> str:
 def format_group(group: dict | None, digits: int = 0) -> str:
     """A success group of eval's summary ({successes, worlds, ...}) as ``format_rate`` writes it; '-' for none."""
     return format_rate(group["successes"], group["worlds"], digits) if group else "-"
+
+
+def summarise(rows: list[dict], policies: tuple[str, ...]) -> dict:
+    """Per policy, the group stats of all rows, the canonical maps' and the unseen worlds' (where any)."""
+    out = {}
+    for policy in policies:
+        for group, keep in (
+            ("all", lambda r: True),
+            ("canonical", lambda r: r["canonical"]),
+            ("unseen", lambda r: not r["canonical"]),
+        ):
+            rs = [r for r in rows if r["policy"] == policy and keep(r)]
+            if rs:
+                out.setdefault(policy, {})[group] = group_stats(rs)
+    return out
+
+
+def group_stats(rs: list[dict]) -> dict:
+    """Success with its Wilson interval, crashes, mean progress and clearance over results rows ``rs`` (not empty)."""
+    k = sum(r["success"] for r in rs)
+    lo, hi = wilson_interval(k, len(rs))
+    return {
+        "worlds": len(rs),
+        "successes": k,
+        "success_rate": k / len(rs),
+        "ci95": [lo, hi],
+        "crashes": sum(r["outcome"] == "crash" for r in rs),
+        "mean_progress_frac": float(np.mean([r["progress_frac"] for r in rs])),
+        # how far the crashed flights got along the map, in metres (None without crashes)
+        "mean_crash_progress_m": (
+            float(np.mean([r["progress_m"] for r in rs if r["outcome"] == "crash"]))
+            if any(r["outcome"] == "crash" for r in rs)
+            else None
+        ),
+        "mean_min_clearance_m": float(np.mean([r["min_clearance_m"] for r in rs])),
+    }
