@@ -1,6 +1,6 @@
 # The quick config: the whole pipeline (avoid pipeline / make demo) in about 5 minutes on 2 CPU
 # cores. These are the built-in defaults (tests/test_config.py keeps them equal); print them with
-# `avoid config`. Every field is documented in avoidcli/config.py.
+# `avoid config`. Every field is documented in avoidcli/config/ (`avoid config --explain`, docs/config.md).
 run_dir: runs/quick
 gen_world:
   seed: 0

@@ -161,7 +161,7 @@ def test_imports_inside_functions_are_third_party_and_say_why():
     assert not bad, bad
 
 
-@pytest.mark.parametrize("folder", ["formats", "sim", "learn", "stages", "experiments", "util"])
+@pytest.mark.parametrize("folder", ["formats", "sim", "learn", "stages", "experiments", "util", "commands", "config"])
 def test_each_folder_says_what_it_holds(folder):
     doc = ast.get_docstring(ast.parse((PACKAGE / folder / "__init__.py").read_text()))
     assert doc and len(doc) > 20
