@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 from avoidcli.config import Config, dump_config, load_config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.keys import load_keys, parse_keys
-from avoidcli.formats.world import START_CLEARANCE_M, Geometry, load_world
+from avoidcli.formats.world import START_CLEARANCE_M, load_world
 
 WORLD_TEXT = (REPO / "worlds" / "canonical_000.yaml").read_text()
 KEYS_TEXT = (REPO / "examples" / "keys" / "train_arena_000.keys").read_text()
@@ -252,7 +252,7 @@ def sane_world(world) -> None:
     assert 0 < world.start_x_m < world.goal_x_m < world.length_m
     for o in world.obstacles:
         assert o.height_m > 0 and (o.radius_m > 0 if o.shape == "cylinder" else min(o.size_x_m, o.size_y_m) > 0)
-    assert Geometry.from_world(world).point_distance(world.start_x_m, world.start_y_m) >= START_CLEARANCE_M
+    assert world.geometry().point_distance(world.start_x_m, world.start_y_m) >= START_CLEARANCE_M
     with tempfile.TemporaryDirectory() as d:
         again = Path(d) / f"{world.name}.yaml"
         again.write_text(world.to_yaml())

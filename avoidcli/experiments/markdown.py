@@ -4,9 +4,11 @@ metres as the pages print them, markdown tables, and pictures copied beside the 
 from __future__ import annotations
 
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
-from avoidcli.config import load_config
+from avoidcli.config import Config, load_config
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
@@ -68,3 +70,27 @@ def policy_table(rows: list[dict], key: str) -> str:
             f"| {k} | " + " | ".join(format_group(by.get(p)) for p in ("network", "scripted", "straight")) + " |"
         )
     return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class RunView:
+    """What every section of docs/RESULTS.md reads: the run's files, loaded once, and the page being written
+    (``lines``, appended to through ``add``)."""
+
+    run_dir: Path  # the paper-scale run, as given
+    out: Path  # the report being written (docs/RESULTS.md)
+    ship_to: Path  # where section 11 says to ship the final network
+    report: dict  # report.json
+    docs: Path  # the folder of ``out``
+    show: Callable[[str | Path], str]  # a path the run recorded, shown under run_dir as given here
+    images: Path  # where the report's pictures go
+    bc: dict | None  # report.json's bc row
+    final: dict  # report.json's final row
+    bc_sum: dict | None  # the bc variant's eval summary.json
+    final_sum: dict | None  # the final variant's eval summary.json
+    meta: dict | None  # the bc clips' meta.json
+    lines: list[str]  # the page so far
+    add: Callable[[str], None]  # appends one line (or block) to ``lines``
+    machine: str  # report.json's machine, in words
+    run_cfg: Config | None  # the run's resolved config.yaml
+    fps: float  # the run's control rate

@@ -10,14 +10,11 @@ unless asked for (``allow_dirty``; ``provenance.dirty_docs_refusal``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
-from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.experiments.blocks import ABLATION_MD, robustness_block
-from avoidcli.experiments.markdown import copy_picture, load_run_file, metres, pct, run_config
+from avoidcli.experiments.markdown import RunView, copy_picture, load_run_file, metres, pct, run_config
 from avoidcli.experiments.pipeline import stage_time_table
 from avoidcli.experiments.results_studies import section_studies
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
@@ -78,30 +75,6 @@ def write_shipped_manifest(dst: Path) -> None:
     write_json(
         path, {"format": TRAIN_MANIFEST_FORMAT, "version": TRAIN_MANIFEST_VERSION, "files": dict(sorted(files.items()))}
     )
-
-
-@dataclass(frozen=True)
-class RunView:
-    """What every section of docs/RESULTS.md reads: the run's files, loaded once, and the page being written
-    (``lines``, appended to through ``add``)."""
-
-    run_dir: Path  # the paper-scale run, as given
-    out: Path  # the report being written (docs/RESULTS.md)
-    ship_to: Path  # where section 11 says to ship the final network
-    report: dict  # report.json
-    docs: Path  # the folder of ``out``
-    show: Callable[[str | Path], str]  # a path the run recorded, shown under run_dir as given here
-    images: Path  # where the report's pictures go
-    bc: dict | None  # report.json's bc row
-    final: dict  # report.json's final row
-    bc_sum: dict | None  # the bc variant's eval summary.json
-    final_sum: dict | None  # the final variant's eval summary.json
-    meta: dict | None  # the bc clips' meta.json
-    lines: list[str]  # the page so far
-    add: Callable[[str], None]  # appends one line (or block) to ``lines``
-    machine: str  # report.json's machine, in words
-    run_cfg: Config | None  # the run's resolved config.yaml
-    fps: float  # the run's control rate
 
 
 def write(

@@ -4,15 +4,12 @@ command and file, then its table and picture, or a line saying it has not run.""
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Callable
+from typing import Callable
 
-from avoidcli.experiments.markdown import copy_picture, load_run_file, pct, policy_table, same_worlds
+from avoidcli.experiments.markdown import RunView, copy_picture, load_run_file, pct, policy_table, same_worlds
 from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import STUDIES_DIR, STUDY_JSON, WORLDS_DIR
 from avoidcli.util.stats import format_group
-
-if TYPE_CHECKING:
-    from avoidcli.experiments.results import RunView
 
 
 def section_studies(d: RunView) -> None:

@@ -6,12 +6,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from avoidcli.formats.world import World
 
 
 @dataclass
@@ -32,17 +28,6 @@ class Geometry:
     y_hi: float
     x_lo: float
     x_hi: float
-
-    @classmethod
-    def from_world(cls, world: World) -> "Geometry":
-        rows = [
-            (o.x_m, o.y_m, o.radius_m, o.radius_m, o.radius_m)
-            if o.shape == "cylinder"
-            else (o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2, 0.0)
-            for o in world.obstacles
-        ]
-        shapes = np.array(sorted(rows), dtype=np.float64).reshape(-1, 5)
-        return cls(shapes, -world.width_m / 2, world.width_m / 2, 0.0, world.length_m)
 
     def __post_init__(self) -> None:
         # The largest x half-extent, so a window query is a binary search on the sorted x.

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from avoidcli.errors import AvoidError
@@ -185,7 +186,7 @@ class World:
         return digest
 
     def geometry(self) -> "Geometry":
-        return Geometry.from_world(self)
+        return geometry_of(self)
 
 
 # ---------------------------------------------------------------------- reading
@@ -351,9 +352,9 @@ def _check_start_and_goal(world: World, src: str) -> None:
             "the drone starts facing the goal side"
         )
     start = (world.start_x_m, world.start_y_m)
-    clear = Geometry.from_world(world).point_distance(*start)
+    clear = geometry_of(world).point_distance(*start)
     if clear < START_CLEARANCE_M:
-        alone = [Geometry.from_world(replace(world, obstacles=[o])) for o in world.obstacles]
+        alone = [geometry_of(replace(world, obstacles=[o])) for o in world.obstacles]
         near = [i for i, g in enumerate(alone) if g.point_distance(*start, walls=False) < START_CLEARANCE_M]
         what = f"obstacles[{near[0]}]" if near else "a wall"
         where = f"lies inside {what}" if clear < 0 else f"is {clear:.2f} m from {what}"
@@ -361,6 +362,18 @@ def _check_start_and_goal(world: World, src: str) -> None:
             f"{src}: the start pose ({start[0]:g}, {start[1]:g}) {where}; keep at "
             f"least {START_CLEARANCE_M} m clear around it (move the start or the obstacle)"
         )
+
+
+def geometry_of(world: World) -> Geometry:
+    """The world's exact geometry: its obstacles sorted by x (cylinders and boxes) inside its walls."""
+    rows = [
+        (o.x_m, o.y_m, o.radius_m, o.radius_m, o.radius_m)
+        if o.shape == "cylinder"
+        else (o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2, 0.0)
+        for o in world.obstacles
+    ]
+    shapes = np.array(sorted(rows), dtype=np.float64).reshape(-1, 5)
+    return Geometry(shapes, -world.width_m / 2, world.width_m / 2, 0.0, world.length_m)
 
 
 def load_world(path: str | Path) -> World:

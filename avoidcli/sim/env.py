@@ -8,7 +8,6 @@ PyBullet camera and is what record and eval fly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -18,6 +17,7 @@ import numpy as np
 from avoidcli import LEFT, RIGHT
 from avoidcli.config import SimConfig
 from avoidcli.formats.world import World, load_world
+from avoidcli.sim.pose import Pose
 from avoidcli.sim.render import Renderer
 
 #: Episode outcomes, as stored in episode files and results.
@@ -40,13 +40,6 @@ def step_heading(heading: np.ndarray | float, action: np.ndarray | int, step: fl
     right = np.maximum(h - step, -limit)
     straight = h - np.sign(h) * np.minimum(np.abs(h), step)
     return np.where(a == LEFT, left, np.where(a == RIGHT, right, straight))
-
-
-@dataclass
-class Pose:
-    x_m: float
-    y_m: float
-    heading_rad: float
 
 
 class Flight:

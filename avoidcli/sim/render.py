@@ -9,16 +9,13 @@ import math
 import shutil
 import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from avoidcli.config import SimConfig
 from avoidcli.formats.world import World
+from avoidcli.sim.pose import Pose
 from avoidcli.util.quiet import import_pybullet
-
-if TYPE_CHECKING:
-    from avoidcli.sim.env import Pose
 
 pb = import_pybullet()
 _texture_dir: Path | None = None  # where this process's texture PNGs are (texture_file)
