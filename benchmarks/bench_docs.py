@@ -15,7 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import describe  # noqa: E402
 
-from avoidcli.experiments.results import write_block  # noqa: E402
+from avoidcli.experiments.blocks import write_block  # noqa: E402
 from avoidcli.formats.docblocks import dirty_note, provenance_line  # noqa: E402
 from avoidcli.util.provenance import describe_code, dirty_docs_refusal  # noqa: E402
 
