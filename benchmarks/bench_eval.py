@@ -17,6 +17,7 @@ from common import make_row
 from fixtures import bench_config, checkpoint
 
 from avoidcli.formats.world import load_worlds
+from avoidcli.learn.hardware import keep_freed_buffers
 from avoidcli.learn.policies import NetworkPolicy
 from avoidcli.sim.env import AvoidEnv
 from avoidcli.sim.lockstep import fly_lockstep
@@ -46,6 +47,7 @@ def run(quick: bool = False) -> list:
         gen_world.run(cfg, tmp / "eval_worlds", kinds=("test",), count=n, seed=77, progress=False)
         worlds = load_worlds(tmp / "eval_worlds")
         threads = torch.get_num_threads()  # both sides get all the cores
+        keep_freed_buffers()  # as avoid eval sets it (a NetworkPolicy leaves the process as it is)
         policy = NetworkPolicy(ck)
         locks = {}
         for workers in (1, 3):  # in-process, and eval.workers' default

@@ -32,7 +32,7 @@ import numpy as np
 from avoidcli.config import SimConfig
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import World
-from avoidcli.learn.hardware import torch_threads
+from avoidcli.learn.hardware import keep_freed_buffers, torch_threads
 from avoidcli.learn.policies import load_policy
 from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
@@ -307,6 +307,7 @@ def _share_worker(conn, policy_path: str, items, canonical, sim: SimConfig, batc
 
     try:
         torch.set_num_threads(1)  # the share's processes split the cores between them (this process is ours)
+        keep_freed_buffers()  # each decision's activations reuse the last one's pages
         policy = load_policy(policy_path, device="cpu")
         records = {i: FlightRecord(w, "network", c) for (i, w), c in zip(items, canonical)}
         films: dict[str, list] = {w.name: [] for i, w in items if i in filmed}

@@ -38,7 +38,7 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import ENDED
 from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.world import load_world
-from avoidcli.learn.hardware import torch_threads
+from avoidcli.learn.hardware import keep_freed_buffers, torch_threads
 from avoidcli.learn.policies import load_policy
 from avoidcli.sim.control import NetworkCommander, NoiseBurst
 from avoidcli.sim.env import AvoidEnv, jittered_start
@@ -118,7 +118,10 @@ def run(
         if front == "window"
         else None
     )
-    network = load_policy(opts.checkpoint, threads=1) if opts.checkpoint else None
+    network = None
+    if opts.checkpoint:
+        keep_freed_buffers()  # each decision's activations reuse the last one's pages
+        network = load_policy(opts.checkpoint, threads=1)
     try:
         if ui:
             ui.__enter__()
