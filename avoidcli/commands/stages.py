@@ -238,8 +238,7 @@ def train_cmd(
     from avoidcli.stages import train
 
     cfg = config_from(config, set_)
-    if device:
-        cfg.train.device = device
+    set_given(cfg.train, device=device or None)
     clips = clips or stage_dir(cfg.run_dir, CLIPS_DIR)
     out = out or stage_dir(cfg.run_dir, TRAIN_DIR)
     r = train.run(cfg, clips, out, resume=resume, progress=progress)
