@@ -147,7 +147,7 @@ def test_the_window_front_end_starts_under_a_virtual_display(tmp_path):
     assert len(ep["poses"]) == keys.fingerprint_ticks
 
 
-CHECKPOINT = REPO / "models" / "quick_today_dagger4.pt"  # a shipped network, so the takeover has something to correct
+CHECKPOINT = REPO / "models" / "quick_base_dagger4.pt"  # a shipped network, so the takeover has something to correct
 
 
 def _full_camera(tmp_path):

@@ -25,7 +25,7 @@ command = command_in(PANEL)
 
 @command(
     "ship",
-    "avoid ship runs/quick/dagger4/train/checkpoint.pt --to models/quick_today_dagger4.pt",
+    "avoid ship runs/quick/dagger2/train/checkpoint.pt --to models/quick_cosine_dagger2.pt",
 )
 def ship_cmd(
     checkpoint: Path = typer.Argument(..., help="A trained checkpoint."),
