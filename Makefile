@@ -1,60 +1,87 @@
-# avoid: the README's two commands are `make demo` and `make test`.
+# avoid's make targets. `make` (or `make help`) lists them; the README's two commands are
+# `make demo` and `make test`. Long runs write under runs/ only and print the command that puts
+# their numbers into the docs: the `*-docs` targets, and only they, rewrite tracked files.
 PY      ?= python3
 VENV    ?= .venv
 BIN     := $(VENV)/bin
 AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
+# The default checkpoint: the quick config's final network (models/README.md has its card).
+DEFAULT_CHECKPOINT ?= models/quick_cosine_dagger2.pt
 
-.PHONY: lint docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-studies human stages test fuzz repro bench bench-docs worlds example-keys clean suite ablation robustness-docs machines
+.DEFAULT_GOAL := help
+.PHONY: help lint docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
+  human human-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation \
+  ablation-docs robustness-docs machines machines-docs models-docs timings-docs
 
-# Everything from nothing: a virtual environment with the exact versions CI uses.
+help: ## this list
+	@echo "avoid: make TARGET (the README's two commands: make demo, make test)"
+	@awk 'BEGIN {FS = ":.*## "} /^[a-z0-9-]+:.*## / {printf "  %-16s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
+
+# Everything from nothing: a virtual environment with the exact versions CI uses. Each step prints
+# one line and appends its wall time to $(VENV)/setup-times.jsonl (avoid results timings reads it).
+SETUP_TIMES := $(VENV)/setup-times.jsonl
+# milliseconds from the system python (date +%N is GNU's only)
+now_ms = $$($(PY) -c 'import time; print(int(time.time() * 1000))')
+log_step = printf '{"step": "%s", "seconds": %s, "finished": "%s", "commit": "%s"}\n' $(1) "$$(( $(now_ms) - t ))e-3" \
+  "$$(date -u +%Y-%m-%dT%H:%M:%SZ)" "$$(git rev-parse HEAD 2>/dev/null || echo unknown)" >> $(SETUP_TIMES)
 $(VENV)/.installed: pyproject.toml constraints.txt
-	$(PY) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade "pip>=24"
-	$(BIN)/pip install --quiet -c constraints.txt -e ".[test]"
-	touch $@
+	@echo "setup 1/3: a virtual environment in $(VENV) (a few seconds)"
+	@t=$(now_ms); $(PY) -m venv $(VENV) && : > $(SETUP_TIMES) && $(call log_step,venv)
+	@echo "setup 2/3: pip itself, pinned (a few seconds)"
+	@t=$(now_ms); $(BIN)/pip install --quiet --upgrade "pip>=24" && $(call log_step,pip)
+	@echo "setup 3/3: avoid and its pinned dependencies (constraints.txt: torch's CPU build, PyBullet, OpenCV," \
+	  "gymnasium, the test tools and the integrations' extras): the longest step, minutes on 2 cores;" \
+	  "docs/getting-started.md has the last measured time"
+	@t=$(now_ms); $(BIN)/pip install --quiet -c constraints.txt -e ".[test,all]" && $(call log_step,install)
+	@touch $@
+	@echo "setup: done; run avoid as $(AVOID), or 'source $(BIN)/activate' once per shell"
 
-setup: $(VENV)/.installed
+setup: $(VENV)/.installed ## create .venv with the pinned versions (make demo and make test do it first)
 
 # The main job on the quick config: gen-world, then plain behaviour cloning and each remedy
 # (noise injection, DAgger rounds), every stage reading and writing files under $(RUN_DIR),
 # ending with the eval table. Progress bars go to stderr.
-demo: setup
+demo: setup ## the whole quick pipeline into runs/quick, ending with its eval table
 	$(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)
+	@echo "demo: the docs' demo blocks from this run: make demo-docs"
 
 # Targets that write generated docs refuse a tree with uncommitted changes: a block names the commit of
 # the code that wrote it. ALLOW_DIRTY=1 make ... writes anyway, and the block says it came from a modified tree.
 CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- . ':(exclude)*.md' || { echo "make $@: the tree has uncommitted \
 changes (git status); commit them first, or ALLOW_DIRTY=1 make $@ to write blocks marked as from a modified tree" >&2; exit 1; }
+FINAL = $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(1)'))[1])")
 
-# The README's demo block (between its markers) from the run's report, and its picture of the final
-# network's flights: nothing typed by hand.
-demo-docs: setup
+# The README's table of the paper against avoid and docs/results.md's demo block (between their
+# markers) from the run's report, and the picture of the final network's flights: nothing typed by hand.
+demo-docs: setup ## README's paper-vs-avoid table and docs/results.md's demo block from runs/quick
 	$(CLEAN_TREE)
-	$(AVOID) results report $(RUN_DIR) --block demo --into README.md
+	$(AVOID) results report $(RUN_DIR) --block paper-table --into README.md
+	$(AVOID) results report $(RUN_DIR) --block demo --into docs/results.md
 	cp "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval/trajectories.png" docs/images/quick_trajectories.png
 
 # Every generated block of the docs against git: a block whose run predates a change to the code its
-# numbers depend on must carry the mark 'From an older commit' (avoid docs-check --mark writes it).
-DOCS := README.md $(wildcard docs/*.md)
-docs-check: setup
+# numbers depend on must carry the mark 'From an older commit' (avoid docs-check --mark writes it);
+# and no measured figure may stand in the prose outside the blocks.
+DOCS := README.md $(wildcard docs/*.md) models/README.md
+docs-check: setup ## every generated docs block against git, and no measured figure outside them
 	$(AVOID) docs-check $(DOCS)
 
-# The paper's experiment at its own scale (108,000 frames; about an hour on 2 cores), then its final
-# network shipped to models/ (avoid ship) and docs/RESULTS.md from its outputs (see docs/RESULTS.md for
-# each table's command).
+# The paper's experiment at its own scale (108,000 frames; docs/getting-started.md has the time it
+# took), its studies and its final network on the suite's test seeds, all under $(PAPER_DIR); then
+# make paper-docs ships the network to models/ (avoid ship) and writes docs/RESULTS.md.
 PAPER_DIR ?= runs/paper
-paper: setup
+paper: setup ## the paper's experiment at its scale, its studies and suite, under runs/paper
 	$(AVOID) pipeline --config configs/paper.yaml --set run_dir=$(PAPER_DIR)
-	$(MAKE) paper-studies
-
-paper-studies: setup
-	$(CLEAN_TREE)
 	for s in density appearance checkpoints split models data; do \
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
-	$(AVOID) suite --from-run $(PAPER_DIR) --checkpoint $(SUITE_CHECKPOINT) --label quick_noswitch --out $(PAPER_DIR)/suite-test --no-progress
-	$(AVOID) ship $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(PAPER_DIR)'))[1])") --to models/paper_3dcnn.pt
+	$(AVOID) suite --from-run $(PAPER_DIR) --out $(PAPER_DIR)/suite-test --no-progress
+	@echo "paper: ship its network and write docs/RESULTS.md with: make paper-docs"
+
+paper-docs: setup ## ship the paper run's final network to models/ and write docs/RESULTS.md
+	$(CLEAN_TREE)
+	$(AVOID) ship $(call FINAL,$(PAPER_DIR)) --to models/paper_3dcnn.pt
 	$(AVOID) results page --run $(PAPER_DIR) --out docs/RESULTS.md
 
 # The human path (configs/human.yaml): the person's stand-in, the gated human-like pilot, flies
@@ -63,22 +90,22 @@ paper-studies: setup
 # HG-DAgger rounds where the network flies and it takes over. report.md gives each round's
 # success beside what it cost the person (minutes watched, ticks at the keys, takeovers).
 HUMAN_DIR ?= runs/human
-human: setup
-	$(CLEAN_TREE)
+human: setup ## the human path with the human-like stand-in, under runs/human
 	$(AVOID) pipeline --config configs/human.yaml --set run_dir=$(HUMAN_DIR)
+	@echo "human: its block in docs/HUMAN.md with: make human-docs"
+
+human-docs: setup ## docs/HUMAN.md's block from runs/human
+	$(CLEAN_TREE)
 	$(AVOID) results report $(HUMAN_DIR) --block human --into docs/HUMAN.md
 
 # How much a run moves with the kernels: make demo's run (A) beside the same config run with the
 # kernels limited to another instruction set (B: SSE4.1, as another processor gives other kernels),
 # compared stage by stage (avoid manifest), and both final networks flown on the same MAPS fresh maps
-# (gen-world seed MAPS_SEED: reporting seeds, never chosen on); then the README's machines block.
-# Run make demo first. About 15 minutes on 2 cores.
+# (gen-world seed MAPS_SEED: reporting seeds, never chosen on). Run make demo first.
 OTHER_KERNELS ?= ONEDNN_MAX_CPU_ISA=SSE41 ATEN_CPU_CAPABILITY=default
 MAPS ?= 100
 MAPS_SEED ?= 7000
-FINAL = $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(1)'))[1])")
-machines: setup
-	$(CLEAN_TREE)
+machines: setup ## make demo's config again on other kernels, and both finals on fresh maps
 	env $(OTHER_KERNELS) $(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)-kernels --no-progress
 	$(AVOID) gen-world --kind test --count $(MAPS) --seed $(MAPS_SEED) --prefix maps --out $(RUN_DIR)-maps/worlds --no-progress
 	$(AVOID) eval --checkpoint $(call FINAL,$(RUN_DIR)) --worlds $(RUN_DIR)-maps/worlds --no-canonical --set eval.world_kind=any \
@@ -86,11 +113,15 @@ machines: setup
 	env $(OTHER_KERNELS) $(AVOID) eval --checkpoint $(call FINAL,$(RUN_DIR)-kernels) --worlds $(RUN_DIR)-maps/worlds --no-canonical \
 	  --set eval.world_kind=any --set eval.baselines=false --set eval.offline=false \
 	  --set run_dir=$(RUN_DIR)-maps/b --no-progress
+	@echo "machines: its block in docs/reproducibility.md with: make machines-docs"
+
+machines-docs: setup ## docs/reproducibility.md's machines block from make demo's and make machines' runs
+	$(CLEAN_TREE)
 	$(AVOID) results machines $(RUN_DIR) $(RUN_DIR)-kernels --flights $(RUN_DIR)-maps/a/eval \
-	  --flights $(RUN_DIR)-maps/b/eval --into README.md
+	  --flights $(RUN_DIR)-maps/b/eval --into docs/reproducibility.md
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
-stages: setup
+stages: setup ## the same stages one at a time (plain behaviour cloning), as docs/pipeline.md shows
 	$(AVOID) gen-world  --config $(CONFIG) --set run_dir=$(RUN_DIR)
 	$(AVOID) record     --config $(CONFIG) --set run_dir=$(RUN_DIR)
 	$(AVOID) preprocess --config $(CONFIG) --set run_dir=$(RUN_DIR)
@@ -98,17 +129,17 @@ stages: setup
 	$(AVOID) eval       --config $(CONFIG) --set run_dir=$(RUN_DIR)
 
 # The habits of a maintained project: lint and format checked (ruff, configured in pyproject.toml), then the tests.
-lint: setup
+lint: setup ## ruff check and format check
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint
+test: lint ## lint, then the test suite (what CI runs first)
 	$(BIN)/python -m pytest
 
 # The environment on the gymnasium that imitation 1.0 pins (0.29.1), beside the 1.x that CI installs:
 # that gymnasium goes into its own folder, put first on the path; then the environment's tests.
 GYM_COMPAT ?= 0.29.1
-compat-gym029: setup
+compat-gym029: setup ## the environment's tests on gymnasium 0.29.1 (the one imitation pins)
 	$(BIN)/pip install --quiet --no-deps --target $(VENV)/gymnasium-$(GYM_COMPAT) gymnasium==$(GYM_COMPAT)
 	PYTHONPATH=$(VENV)/gymnasium-$(GYM_COMPAT) $(BIN)/python -c "import gymnasium as g; assert g.__version__ == '$(GYM_COMPAT)', g.__version__"
 	PYTHONPATH=$(VENV)/gymnasium-$(GYM_COMPAT) $(BIN)/python -m pytest -q -rs tests/test_sim.py
@@ -126,7 +157,7 @@ $(IMITATION_VENV)/.installed: pyproject.toml examples/imitation-constraints.txt
 	$(IMITATION_VENV)/bin/pip install --quiet --no-deps -e .
 	touch $@
 
-compat-imitation: $(IMITATION_VENV)/.installed
+compat-imitation: $(IMITATION_VENV)/.installed ## imitation's BC and DAgger on avoid's environment, in .venv-imitation
 	$(IMITATION_VENV)/bin/python examples/imitation_bc_dagger.py $(IMITATION_ARGS)
 
 # LeRobot's dataset writer and reader (avoid export --format lerobot) in the environment LeRobot needs:
@@ -141,68 +172,96 @@ $(LEROBOT_VENV)/.installed: pyproject.toml examples/lerobot-constraints.txt
 	$(LEROBOT_VENV)/bin/pip install --quiet --no-deps -e .
 	touch $@
 
-compat-lerobot: $(LEROBOT_VENV)/.installed
+compat-lerobot: $(LEROBOT_VENV)/.installed ## the LeRobot export's test, in .venv-lerobot
 	$(LEROBOT_VENV)/bin/python -m pytest -q -rs -W "ignore:Conversion of an array with ndim:DeprecationWarning" tests/test_lerobot.py
 
-# The robustness benchmark (suites/standard.yaml) on the shipped checkpoint, beside the scripted
+# The robustness benchmark (suites/standard.yaml) on the default checkpoint, beside the scripted
 # pilot and always-straight: the leaderboard in runs/suite/standard-test/suite.md. Test seeds:
 # reporting only. SPLIT=validation for choosing anything.
-SUITE_CHECKPOINT ?= models/quick_density_dagger4.pt
+SUITE_CHECKPOINT ?= $(DEFAULT_CHECKPOINT)
 SPLIT ?= test
-suite: setup
+suite: setup ## the robustness suite's test seeds on the default checkpoint (runs/suite/standard-test)
 	$(AVOID) suite --checkpoint $(SUITE_CHECKPOINT) --split $(SPLIT)
 
-# Every training lever of ablations/quick.yaml as a whole quick pipeline (about 9 minutes
-# each on 2 cores; finished runs are kept and not run again), each scored on the suite's
-# validation seeds; then docs/ABLATION.md from those runs' files.
-ablation: setup
+# Every shipped checkpoint on the suite's test seeds (their flights are cached, so make suite after
+# this one reuses the default's): the rows of models/README.md's cards and of the robustness block.
+SHIPPED := $(sort $(wildcard models/*.pt)) models/quick_vote.json
+MODELS_SUITE ?= runs/suite/models-test
+suite-models: setup ## every checkpoint in models/ on the suite's test seeds (runs/suite/models-test)
+	$(AVOID) suite $(foreach m,$(SHIPPED),--checkpoint $(m)) --split test --out $(MODELS_SUITE) --no-progress
+	@echo "suite-models: the cards and the robustness block with: make models-docs robustness-docs"
+
+models-docs: setup ## models/README.md, a card per shipped checkpoint, from make suite-models
+	$(CLEAN_TREE)
+	$(AVOID) results models models --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) --into models/README.md
+
+# Every training lever of ablations/quick.yaml as a whole quick pipeline (finished runs are kept and
+# not run again), each scored on the suite's validation seeds: the table in runs/ablation/ABLATION.md.
+# make ablation-docs then merges the rows into the committed record and writes the docs' tables.
+ablation: setup ## every lever of ablations/quick.yaml, scored on validation seeds (runs/ablation)
+	$(AVOID) ablation ablations/quick.yaml --out runs/ablation/ABLATION.md --no-record
+	@echo "ablation: the record and the docs' tables with: make ablation-docs"
+
+ablation-docs: setup ## docs/ABLATION.md, the record and the ablation blocks from the finished lever runs
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --out docs/ABLATION.md
-	$(AVOID) results ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md
+	$(AVOID) results ablation docs/ABLATION.md --into docs/evaluation.md --into docs/RESULTS.md
 
-# The robustness block of README.md and docs/RESULTS.md (between their markers), from the test
-# suite's report in runs/suite/standard-test (the README names the command that made it) and
-# docs/ABLATION.md; nothing in it is typed by hand.
-robustness-docs: setup
+# The robustness block of docs/evaluation.md and docs/RESULTS.md (between their markers), from the
+# shipped checkpoints' suite report and docs/ABLATION.md; nothing in it is typed by hand.
+robustness-docs: setup ## the robustness block from make suite-models' report and docs/ABLATION.md
 	$(CLEAN_TREE)
-	$(AVOID) results robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md
+	$(AVOID) results robustness $(MODELS_SUITE) --into docs/evaluation.md --into docs/RESULTS.md
+
+# How long things take, from the latest runs' own files (set-up, make demo, make test, make repro,
+# make paper, a lever run, a suite run, make bench): the README's and docs/getting-started.md's block.
+timings-docs: setup ## the 'how long things take' table from the latest runs' files
+	$(CLEAN_TREE)
+	$(AVOID) results timings --suite runs/suite/standard-test --into README.md --into docs/getting-started.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
 # random seed; prints per loader the inputs tried, loaded, refused and failures found.
 FUZZ_EXAMPLES ?= 3000
-fuzz: setup
+fuzz: setup ## the loaders' fuzz tests with many more inputs
 	AVOID_FUZZ_PROFILE=fuzz AVOID_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -m fuzz -q -p no:cacheprovider
 
 # Reproducibility: the tiny pipeline twice (1 and then 2 workers, two folders), compared artifact
 # by artifact with 'avoid manifest --compare'; then one flipped byte per artifact kind must be
-# caught and named (tests/repro.py). About a minute; .ci/run runs it after make test.
-repro: setup
+# caught and named (tests/repro.py). .ci/run runs it after make test.
+repro: setup ## the tiny pipeline twice (1 and 2 workers), compared artifact by artifact
 	$(BIN)/python tests/repro.py
 
-bench: setup
+bench: setup ## every benchmark in benchmarks/, each against a baseline of the same run
 	$(BIN)/python benchmarks/run_all.py
 
-# The README's benchmark table (between its bench markers) from the last make bench's JSON file.
-bench-docs: setup
+# docs/benchmarks.md's table (between its bench markers) from the last make bench's JSON file.
+bench-docs: setup ## docs/benchmarks.md's block from the last make bench
 	$(CLEAN_TREE)
-	$(BIN)/python benchmarks/bench_docs.py bench-results/bench.json README.md
+	$(BIN)/python benchmarks/bench_docs.py bench-results/bench.json docs/benchmarks.md
 
-# The worlds shipped in worlds/: three training arenas and the three canonical test maps.
-# The shipped arenas keep the plain recipe of the paper (fixed greys, density 2; the keystroke
-# examples were flown in them), not the randomised arenas the pipeline now trains in.
+# The worlds shipped in worlds/, made again under runs/worlds and compared with them: three training
+# arenas and the three canonical test maps. The shipped arenas keep the plain recipe of the paper
+# (fixed greys, density 2; the keystroke examples were flown in them), not the randomised arenas the
+# pipeline now trains in.
 PLAIN_ARENA := --set gen_world.train.obstacle_grey=[0.05,0.35] --set gen_world.train.wall_grey=0.8 \
   --set gen_world.train.ground_grey=0.55 --set gen_world.train.texture_prob=0 --set gen_world.train.wall_texture_prob=0 \
   --set gen_world.train.light_random=false --set gen_world.train.obstacle_density=2 --set gen_world.train.obstacle_density_max=0
-worlds: setup
-	$(AVOID) gen-world --kind train --count 3 --seed 100 --prefix train_arena --out worlds --no-progress $(PLAIN_ARENA)
-	$(AVOID) gen-world --kind test  --count 3 --seed 200 --prefix canonical   --out worlds --no-progress
+worlds: setup ## the shipped worlds/ made again under runs/worlds, and compared with them
+	$(AVOID) gen-world --kind train --count 3 --seed 100 --prefix train_arena --out runs/worlds --no-progress $(PLAIN_ARENA)
+	$(AVOID) gen-world --kind test  --count 3 --seed 200 --prefix canonical   --out runs/worlds --no-progress
+	@for f in runs/worlds/*.yaml runs/worlds/*.png; do cmp -s $$f worlds/$$(basename $$f) || \
+	  { echo "worlds: $$f differs from worlds/; to ship it: cp runs/worlds/* worlds/"; exit 1; }; done
+	@echo "worlds: runs/worlds is worlds/ byte for byte"
 
-# The example keystroke file: a scripted flight (no start jitter) of worlds/train_arena_000,
-# turned into key presses and releases.
-example-keys: setup
+# The example keystroke file made again under runs/example-keys (a scripted flight of
+# worlds/train_arena_000 with no start jitter, turned into key presses and releases), and compared.
+example-keys: setup ## examples/keys/train_arena_000.keys made again under runs/, and compared
 	$(AVOID) record --worlds worlds/train_arena_000.yaml --out runs/example-keys --no-progress \
 	  --set record.episodes=1 --set record.start_jitter_y_m=0 --set record.start_jitter_heading_deg=0
-	$(AVOID) keys-from-episode runs/example-keys/episode_00000.npz --out examples/keys/train_arena_000.keys
+	$(AVOID) keys-from-episode runs/example-keys/episode_00000.npz --out runs/example-keys/train_arena_000.keys
+	@cmp -s runs/example-keys/train_arena_000.keys examples/keys/train_arena_000.keys && \
+	  echo "example-keys: the same bytes as examples/keys/train_arena_000.keys" || \
+	  { echo "example-keys: differs; to ship it: cp runs/example-keys/train_arena_000.keys examples/keys/"; exit 1; }
 
-clean:
+clean: ## remove runs/ and bench-results/
 	rm -rf runs bench-results

@@ -1,7 +1,7 @@
 # The paper's scale (Park & Oh): two hours of demonstrations at 15 fps, i.e. 108,000
 # frames, split 7:3 into train and test by episode, the paper's 3D-CNN, then closed loop on
-# the three canonical maps and 100 freshly generated unseen test maps. Sized to run gen-world
-# to eval, every variant, in about an hour on 2 CPU cores (report.md states each stage's time).
+# the three canonical maps and 100 freshly generated unseen test maps (report.md states each
+# stage's time; docs/getting-started.md has the last run's).
 # Fields not set here keep the built-in defaults (see configs/quick.yaml or `avoid config`).
 # Run: make paper   (or: avoid pipeline --config configs/paper.yaml; --set train.device=cuda on a GPU)
 run_dir: runs/paper

@@ -1,5 +1,5 @@
-# The quick config: the whole pipeline (avoid pipeline / make demo) in about 5 minutes on 2 CPU
-# cores. These are the built-in defaults (tests/test_config.py keeps them equal); print them with
+# The quick config: the whole pipeline (avoid pipeline / make demo), sized for 2 CPU cores (how long
+# it takes: docs/getting-started.md, "How long things take"). These are the built-in defaults (tests/test_config.py keeps them equal); print them with
 # `avoid config`. Every field is documented in avoidcli/config/ (`avoid config --explain`, docs/config.md).
 run_dir: runs/quick
 gen_world:

@@ -1,5 +1,5 @@
-# The tiny config: the whole pipeline (bc, noise, one DAgger round) in about a minute on 2 CPU
-# cores, for reproducibility runs (make repro runs it twice and compares the run manifests) and
+# The tiny config: the whole pipeline (bc, noise, one DAgger round) at the smallest useful size,
+# for reproducibility runs (make repro runs it twice and compares the run manifests) and
 # smoke tests. The numbers it gives mean nothing; only that two runs give the same bytes.
 # Fields not set here keep the built-in defaults (see configs/quick.yaml or `avoid config`).
 run_dir: runs/tiny

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -120,3 +122,61 @@ def pytest_terminal_summary(terminalreporter):
         total = {k: total[k] + s[k] for k in total}
     tr.write_line(f"{'all':<22}{total['tried']:>14}{total['loaded']:>10}{total['refused']:>10}{total['failed']:>10}")
     tr.write_line("failures count every failing input, hypothesis's shrinking steps included; 0 means none found")
+
+
+# ---------------------------------------------------------------- the test run's time (avoid results timings)
+# A whole default run (make test: the test paths, nothing selected, run to the end) leaves its wall
+# time, counts, commit and machine in runs/timings/test.json (format avoid.test-timing, documented in
+# avoidcli/experiments/timings.py). A run that selects tests writes nothing: a targeted run never
+# replaces the whole run's record. AVOID_TEST_TIMING=PATH writes it there instead; set empty, nowhere.
+# Writing it never fails the run: a problem is one line of warning.
+SELECTING_OPTIONS = ("keyword", "markexpr", "deselect", "ignore", "ignore_glob", "lf", "stepwise", "collectonly")
+_SESSION_START: list[float] = []
+
+
+def pytest_sessionstart(session):
+    _SESSION_START[:] = [time.perf_counter()]
+
+
+def whole_default_run(session, exitstatus) -> bool:
+    """Whether this session ran the whole default selection to its end (pytest's exit 0 or 1)."""
+    config = session.config
+    if hasattr(config, "workerinput"):  # a pytest-xdist worker: its controller writes the record
+        return False
+    if config.args_source != pytest.Config.ArgsSource.TESTPATHS:  # files, folders or node ids named
+        return False
+    if any(config.getoption(name, None) for name in SELECTING_OPTIONS):
+        return False
+    if os.environ.get("AVOID_FUZZ_PROFILE", "ci") != "ci":  # make fuzz's input counts take other times
+        return False
+    return int(exitstatus) in (0, 1) and not session.shouldstop and not session.shouldfail
+
+
+def _test_counts(reporter) -> dict | None:
+    """passed, failed, ... as pytest's summary line counts them (None without the terminal reporter)."""
+    if reporter is None:
+        return None
+    kinds = {"passed": "passed", "failed": "failed", "skipped": "skipped", "errors": "error"}
+    kinds |= {"deselected": "deselected", "xfailed": "xfailed", "xpassed": "xpassed"}
+    return {
+        k: sum(1 for r in reporter.stats.get(v, []) if getattr(r, "count_towards_summary", True))
+        for k, v in kinds.items()
+    }
+
+
+def pytest_sessionfinish(session, exitstatus):
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    say = reporter.write_line if reporter is not None else lambda line: print(line, file=sys.stderr)
+    try:
+        dest = os.environ.get("AVOID_TEST_TIMING")
+        if dest == "" or not _SESSION_START or not whole_default_run(session, exitstatus):
+            return
+        from avoidcli.experiments import timings  # imports torch: only at the end of a whole run
+
+        seconds = time.perf_counter() - _SESSION_START[0]
+        command = " ".join(["python -m pytest", *session.config.invocation_params.args])
+        record = timings.tests_record(seconds, _test_counts(reporter), command, exitstatus)
+        path = timings.write_record(Path(dest) if dest else REPO / timings.TEST_TIMING, record)
+        say(f"test timing: {seconds:.0f} s, written to {path} (avoid results timings reads it)")
+    except Exception as e:  # a read-only checkout, a full disk: the tests' result stands as it is
+        say(f"warning: the test timing was not written ({type(e).__name__}: {e})")

@@ -7,7 +7,9 @@
 3. one byte flipped in a copy of run b, in one artifact of each kind in turn (an episode, the
    clip frames, a checkpoint, the eval summary): the comparison must fail and name it.
 
-Exits 1 on any failure, with the command's own message. Run from the repository root.
+Exits 1 on any failure, with the command's own message. Run from the repository root. Once it
+passed, its wall time and the two pipelines' are in runs/repro/timing.json (format avoid.repro-timing,
+avoidcli/experiments/timings.py), which ``avoid results timings`` reads.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+from avoidcli.experiments import timings
 
 ROOT = Path("runs/repro")
 AVOID = [sys.executable, "-m", "avoidcli.cli"]
@@ -36,6 +40,7 @@ def avoid(*args: str, check: bool = True) -> subprocess.CompletedProcess:
 
 
 def main() -> None:
+    start = time.perf_counter()
     shutil.rmtree(ROOT, ignore_errors=True)
     rows = []
     for name, workers in (("a", 1), ("b", 2)):
@@ -78,6 +83,9 @@ def main() -> None:
         path.write_bytes(bytes(data))
     shutil.rmtree(flipped_run)
     print(f"repro: passed ({same.stdout.strip()}; {len(FLIPPED)} flipped bytes caught and named)")
+    pipelines = [{"name": name, "workers": workers, "seconds": s} for name, workers, s in rows]
+    timings.write_record(timings.REPRO_TIMING, timings.repro_record(time.perf_counter() - start, pipelines))
+    print(f"repro: {time.perf_counter() - start:.0f} s in all; {timings.REPRO_TIMING}")
 
 
 if __name__ == "__main__":

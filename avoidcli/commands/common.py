@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -17,10 +18,41 @@ from typing import List, Optional
 import typer
 from rich.console import Console
 from rich.table import Table
+from typer.core import TyperArgument, TyperOption
 
 from avoidcli.config import Config, load_config
 from avoidcli.errors import AvoidError
 from avoidcli.util.stats import format_group
+
+# typer 0.29's help shows a value placeholder after every option, flags included (`--check <bool>`,
+# `--help <bool>`), the list type of a repeatable one (`<list[Path]>`), and a required argument in
+# braces on the usage line (`{checkpoint}`). Every command's help reads as click's instead: a flag
+# shows no placeholder, a repeatable option or variadic argument one value's (`<path>`), and the usage
+# line names arguments in capitals, optional ones in brackets (`CHECKPOINT`, `[WORLD]`, `RUNS...`).
+_typer_option_placeholder = TyperOption.display_type_rich
+_typer_argument_placeholder = TyperArgument.display_type_rich
+
+
+def _one_value(shown: str | None) -> str | None:
+    element = re.fullmatch(r"<list\[(\w+)\]>", shown or "")
+    return f"<{element[1].lower()}>" if element else shown
+
+
+def _option_placeholder(self: TyperOption, ctx) -> str | None:
+    if self.is_flag or self.count:
+        return None  # a flag takes no value
+    return _one_value(_typer_option_placeholder(self, ctx))
+
+
+def _argument_usage(self: TyperArgument, ctx) -> list[str]:
+    name = self.metavar or (self.name or "").upper()
+    name = name if self.required else f"[{name}]"
+    return [name + ("..." if self.nargs != 1 else "")]
+
+
+TyperOption.display_type_rich = _option_placeholder
+TyperArgument.display_type_rich = lambda self, ctx: _one_value(_typer_argument_placeholder(self, ctx))
+TyperArgument.get_usage_pieces = _argument_usage
 
 app = typer.Typer(
     name="avoid",

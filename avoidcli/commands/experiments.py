@@ -33,7 +33,7 @@ command = command_in(PANEL)
 
 @command(
     "pipeline",
-    "avoid pipeline                                    # the quick run: every stage and remedy, ~10 min on 2 cores",
+    "avoid pipeline                                    # the quick run: every stage and remedy (make demo)",
     "avoid pipeline --config configs/paper.yaml",
 )
 def pipeline_cmd(
@@ -87,15 +87,16 @@ def pipeline_cmd(
 @command(
     "suite",
     "avoid suite --checkpoint models/paper_3dcnn.pt                  # the leaderboard on the test seeds",
-    "avoid suite --checkpoint a.pt --label a --checkpoint b.pt --label b --split validation   # choose between them",
-    "avoid suite --checkpoint ck.pt --families denser_2x,textured --set eval.batch_size=128",
+    "avoid suite --checkpoint models/quick_cosine_dagger2.pt --label cosine --checkpoint models/quick_base_dagger4.pt "
+    "--label base --split validation   # choose between them",
+    "avoid suite --checkpoint models/quick_cosine_dagger2.pt --families denser_2x,textured --set eval.batch_size=128",
 )
 def suite_cmd(
     checkpoint: Optional[List[Path]] = typer.Option(
         None, "--checkpoint", help="Checkpoint to fly (repeatable: one column each)."
     ),
     label: Optional[List[str]] = typer.Option(
-        None, "--label", help="Column name per --checkpoint (default: file stem)."
+        None, "--label", help="Column name per --checkpoint (repeatable; default: file stem)."
     ),
     suite_file: Path = typer.Option(Path("suites/standard.yaml"), "--suite", help="The suite file (avoid.suite v1)."),
     split: str = typer.Option("test", "--split", help="test (reporting) or validation (choosing; other seeds)."),
@@ -194,6 +195,9 @@ def ablation_cmd(
         True, "--run/--no-run", help="Run missing pipelines and suites (--no-run: only the table)."
     ),
     worlds_cache: Path = typer.Option(Path(SUITE_WORLDS_CACHE), "--worlds-cache", help="The suite's world cache."),
+    update_record: bool = typer.Option(
+        True, "--record/--no-record", help="Merge the rows scored now into the file's committed record."
+    ),
     progress: bool = ProgressOpt,
 ) -> None:
     """Every training lever as a whole pipeline, scored on the suite's validation seeds, as one table."""
@@ -207,6 +211,7 @@ def ablation_cmd(
         worlds_cache,
         progress,
         log=lambda m: console.print(m, highlight=False),
+        update_record=update_record,
     )
     table_plain(
         ["lever", "final", "validation suite (all)", "in distribution"],
@@ -232,7 +237,8 @@ def ablation_cmd(
     "avoid study appearance --config configs/paper.yaml       # unseen grey levels, sizes, shapes",
     "avoid study checkpoints --config configs/paper.yaml      # offline accuracy against closed loop",
     "avoid study split --config configs/paper.yaml            # split by episode against by clip",
-    "(each reads a finished 'avoid pipeline' run)",
+    "(each reads the config's finished 'avoid pipeline' run: runs/paper after make paper; without --config, "
+    "make demo's runs/quick)",
 )
 def study_cmd(
     name: str = typer.Argument(..., help="density, appearance, checkpoints, split, models or data."),
@@ -278,7 +284,9 @@ def _write_blocks(into: list[Path], name: str, make_block, allow_dirty: bool) ->
         console.print(f"wrote the {name} block of {target}")
 
 
-@results_app.command("page", epilog=examples("avoid results page --run runs/paper --out docs/RESULTS.md"))
+@results_app.command(
+    "page", epilog=examples("avoid results page --run runs/paper --out docs/RESULTS.md   # after make paper")
+)
 @handle_errors
 def results_page_cmd(
     run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
@@ -291,23 +299,38 @@ def results_page_cmd(
     console.print(f"wrote {results.write(run_dir, out, allow_dirty=allow_dirty)}")
 
 
-@results_app.command("report", epilog=examples("avoid results report runs/human --block human --into docs/HUMAN.md"))
+@results_app.command(
+    "report",
+    epilog=examples(
+        "avoid results report runs/quick --block demo --into docs/results.md       # make demo-docs",
+        "avoid results report runs/quick --block paper-table --into README.md     # make demo-docs",
+        "avoid results report runs/human --block human --into docs/HUMAN.md   # after make human",
+    ),
+)
 @handle_errors
 def results_report_cmd(
     run: Path = typer.Argument(..., help="A pipeline run folder (its report.md)."),
-    block: str = typer.Option("report", "--block", help="The block's name, marked NAME:begin and NAME:end."),
+    block: str = typer.Option(
+        "report",
+        "--block",
+        help="The block's name, marked NAME:begin and NAME:end; 'paper-table': the paper against the run.",
+    ),
     into: list[Path] = IntoOpt,
     allow_dirty: bool = AllowDirtyOpt,
 ) -> None:
     """A block with a pipeline run's report."""
     from avoidcli.experiments import blocks
 
-    _write_blocks(into, block, lambda target: blocks.report_block(run, block), allow_dirty)
+    make = blocks.paper_table_block if block == "paper-table" else blocks.report_block
+    _write_blocks(into, block, lambda target: make(run, block), allow_dirty)
 
 
 @results_app.command(
     "robustness",
-    epilog=examples("avoid results robustness runs/suite/standard-test --into README.md --into docs/RESULTS.md"),
+    epilog=examples(
+        "avoid suite --checkpoint models/quick_cosine_dagger2.pt --out runs/suite/standard-test",
+        "avoid results robustness runs/suite/standard-test --into docs/evaluation.md --into docs/RESULTS.md",
+    ),
 )
 @handle_errors
 def results_robustness_cmd(
@@ -323,7 +346,8 @@ def results_robustness_cmd(
 
 
 @results_app.command(
-    "ablation", epilog=examples("avoid results ablation docs/ABLATION.md --into README.md --into docs/RESULTS.md")
+    "ablation",
+    epilog=examples("avoid results ablation docs/ABLATION.md --into docs/evaluation.md --into docs/RESULTS.md"),
 )
 @handle_errors
 def results_ablation_cmd(
@@ -340,10 +364,35 @@ def results_ablation_cmd(
 
 
 @results_app.command(
+    "models",
+    epilog=examples(
+        "avoid results models models --suite runs/suite/models-test --default models/quick_cosine_dagger2.pt "
+        "--into models/README.md   # after make suite-models (make models-docs)"
+    ),
+)
+@handle_errors
+def results_models_cmd(
+    models_dir: Path = typer.Argument(Path("models"), help="The folder of shipped checkpoints and ensembles."),
+    suite_dir: Path = typer.Option(
+        Path("runs/suite/standard-test"), "--suite", help="A suite folder whose suite.json gives each card's test row."
+    ),
+    default: Path = typer.Option(..., "--default", help="The default checkpoint (MODELS_DIR/NAME.pt): its card first."),
+    into: Optional[Path] = typer.Option(
+        None, "--into", help="The page to write (default MODELS_DIR/README.md; made with its title if missing)."
+    ),
+    allow_dirty: bool = AllowDirtyOpt,
+) -> None:
+    """The model cards page: a card per shipped checkpoint and ensemble, each with its suite row."""
+    from avoidcli.experiments import model_cards
+
+    console.print(f"wrote the models block of {model_cards.write(models_dir, suite_dir, default, into, allow_dirty)}")
+
+
+@results_app.command(
     "machines",
     epilog=examples(
         "avoid results machines runs/quick runs/quick-kernels --flights runs/quick-maps/a/eval "
-        "--flights runs/quick-maps/b/eval --into README.md"
+        "--flights runs/quick-maps/b/eval --into docs/reproducibility.md   # after make machines"
     ),
 )
 @handle_errors
@@ -364,3 +413,25 @@ def results_machines_cmd(
         raise AvoidError("results machines: give no eval folders or two (--flights EA --flights EB)")
     ends = flights or (None, None)
     _write_blocks(into, block, lambda target: blocks.machines_block(run_a, run_b, *ends, name=block), allow_dirty)
+
+
+@results_app.command(
+    "timings",
+    epilog=examples(
+        "avoid results timings --into README.md --into docs/getting-started.md   # make timings-docs",
+        "avoid results timings --suite runs/suite/standard-test --into /tmp/timings.md   # after make suite",
+    ),
+)
+@handle_errors
+def results_timings_cmd(
+    suite_dir: Path = typer.Option(
+        Path("runs/suite/standard-test"), "--suite", help="The suite folder whose suite.json gives the suite row."
+    ),
+    into: list[Path] = IntoOpt,
+    allow_dirty: bool = AllowDirtyOpt,
+) -> None:
+    """The timings block: how long set-up, make demo, make test, make repro, make paper, a lever, a suite
+    and make bench took, each read from its own latest file (a missing one names its command)."""
+    from avoidcli.experiments import timings
+
+    _write_blocks(into, timings.BLOCK, lambda target: timings.timings_block(Path("."), suite_dir), allow_dirty)

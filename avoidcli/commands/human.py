@@ -18,7 +18,7 @@ command = command_in(PANEL)
     "avoid fly --world worlds/train_arena_000.yaml --out my_flight.keys --pilot alice      # you fly, in the terminal",
     "avoid fly --world worlds/train_arena_000.yaml --out slow.keys --slowmo 2              # at half speed",
     "avoid fly --world worlds/train_arena_001.yaml --out synth.keys --synthetic humanlike  # no person: synthetic",
-    "avoid fly --world worlds/train_arena_000.yaml --out fix.keys --checkpoint models/quick_base_dagger4.pt\n"
+    "avoid fly --world worlds/train_arena_000.yaml --out fix.keys --checkpoint models/quick_cosine_dagger2.pt\n"
     "                                    # the network flies; steer to take over, n (or 1.5 s idle) hands back",
     "avoid fly --world worlds/train_arena_000.yaml --out dart.keys --noise 0.04            # DART: random "
     "bursts to correct",
@@ -78,7 +78,7 @@ def fly_cmd(
 
 @command(
     "keys-from-episode",
-    "avoid keys-from-episode runs/quick/demos/episode_00000.npz --out my_flight.keys",
+    "avoid keys-from-episode runs/quick/bc/demos/episode_00000.npz --out my_flight.keys",
 )
 def keys_from_episode_cmd(
     episode: Path = typer.Argument(..., help="An episode file written by 'avoid record'."),

@@ -42,7 +42,7 @@ def ship_cmd(
 
 @command(
     "ensemble",
-    "avoid ensemble runs/a/dagger4/train/checkpoint.pt runs/b/dagger4/train/checkpoint.pt --out models/ensemble.json",
+    "avoid ensemble models/quick_base_dagger4.pt models/quick_all_dagger4.pt --out models/ensemble.json",
     "avoid eval --checkpoint models/ensemble.json --worlds worlds",
 )
 def ensemble_cmd(
@@ -129,8 +129,8 @@ def export_cmd(
 
 @command(
     "export-policy",
-    "avoid export-policy models/quick_density_dagger4.pt --out quick.onnx                  # ONNX, for onnxruntime",
-    "avoid export-policy models/quick_density_dagger4.pt --format torchscript --out quick.ts",
+    "avoid export-policy models/quick_cosine_dagger2.pt --out quick.onnx                   # ONNX, for onnxruntime",
+    "avoid export-policy models/quick_cosine_dagger2.pt --format torchscript --out quick.ts",
     "avoid eval --checkpoint quick.onnx --worlds worlds                                        # fly the exported file",
 )
 def export_policy_cmd(
@@ -159,7 +159,7 @@ def export_policy_cmd(
     "manifest",
     "avoid manifest runs/quick                          # write runs/quick/run-manifest.json",
     "avoid manifest runs/quick --check                  # has any file changed since it was written?",
-    "avoid manifest runs/a --compare runs/b             # are two runs the same, artifact by artifact?",
+    "avoid manifest runs/quick --compare runs/quick-kernels  # after make machines: the same run, other kernels?",
 )
 def manifest_cmd(
     run_dir: Path = typer.Argument(..., help="A run folder (or, with --compare, a run-manifest.json)."),

@@ -100,7 +100,7 @@ def gen_world_cmd(
     "record",
     "avoid record --workers 2                          # scripted pilot over <run_dir>/worlds",
     "avoid record --set record.episodes=100 --set record.noise.burst_prob=0.03",
-    "avoid record --keys examples/keys/train_demo.keys --worlds worlds --out runs/human/demos",
+    "avoid record --keys examples/keys/train_arena_000.keys --worlds worlds --out runs/human/demos",
 )
 def record_cmd(
     config: Optional[Path] = ConfigOpt,
@@ -161,7 +161,8 @@ def record_cmd(
 
 @command(
     "merge",
-    "avoid merge runs/shard0 runs/shard1 --out runs/quick/demos  # after 'avoid record --shard 0/2' and '--shard 1/2'",
+    "avoid record --shard 0/2 --out runs/shard0 && avoid record --shard 1/2 --out runs/shard1",
+    "avoid merge runs/shard0 runs/shard1 --out runs/quick/demos  # the episodes of one unsharded record",
 )
 def merge_cmd(
     shards: List[Path] = typer.Argument(..., help="The output folders of 'avoid record --shard K/N', K = 0..N-1."),
@@ -183,7 +184,7 @@ def merge_cmd(
 @command(
     "preprocess",
     "avoid preprocess                                  # <run_dir>/demos -> <run_dir>/clips",
-    "avoid preprocess --demos runs/a/demos --demos runs/a/dagger1 --out runs/a/clips",
+    "avoid preprocess --demos runs/quick/noise/demos --demos runs/quick/dagger1/demos --out runs/clips",
     "avoid preprocess --set preprocess.clip_length=4 --set preprocess.image_size=[48,48]",
 )
 def preprocess_cmd(
@@ -276,9 +277,10 @@ def train_cmd(
     "eval",
     "avoid eval                                        # <run_dir>/train/checkpoint.pt on <run_dir>/worlds + "
     "canonical maps",
-    "avoid eval --checkpoint ck.pt --fresh 100 --fresh-seed 7 --no-canonical",
+    "avoid eval --checkpoint models/quick_cosine_dagger2.pt --fresh 100 --fresh-seed 7 --no-canonical",
     # one flight per world, whatever the batch and the processes: sharding and workers give the same results
-    "avoid eval --checkpoint ck.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]",
+    "avoid eval --checkpoint models/quick_cosine_dagger2.pt --worlds worlds --video "
+    "--set eval.video_worlds=[canonical_001]",
     "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 "
     "runs/e1 --out runs/quick/eval",
 )
@@ -345,10 +347,13 @@ def eval_cmd(
 
 @command(
     "dagger",
-    "avoid dagger --checkpoint runs/quick/train/checkpoint.pt --demos runs/quick/demos",
-    "avoid dagger --checkpoint ck.pt --demos d1 --set dagger.rounds=4 --set dagger.beta=0.3 --out runs/dagger",
-    "avoid dagger --checkpoint ck.pt --demos d1 --labeller human                 # HG-DAgger with the stand-in",
-    "avoid dagger --checkpoint ck.pt --demos d1 --labeller human --person alice  # you take over, at the keyboard",
+    "avoid dagger --checkpoint runs/quick/noise/train/checkpoint.pt --demos runs/quick/noise/demos --out runs/dagger",
+    "avoid dagger --checkpoint runs/quick/bc/train/checkpoint.pt --demos runs/quick/bc/demos --set dagger.rounds=4 "
+    "--set dagger.beta=0.3 --out runs/dagger-bc",
+    "avoid dagger --checkpoint runs/quick/bc/train/checkpoint.pt --demos runs/quick/bc/demos --labeller human "
+    "--out runs/hg-dagger                 # HG-DAgger with the stand-in",
+    "avoid dagger --checkpoint runs/quick/bc/train/checkpoint.pt --demos runs/quick/bc/demos --labeller human "
+    "--person alice --out runs/alice      # you take over, at the keyboard",
 )
 def dagger_cmd(
     config: Optional[Path] = ConfigOpt,

@@ -152,7 +152,10 @@ def run(
     progress: bool = True,
     log=print,
     allow_dirty: bool = False,
+    update_record: bool = True,
 ) -> dict:
+    """``update_record`` False leaves the committed record as it is (``make ablation`` writes only
+    under runs/; ``make ablation-docs`` updates the record and the docs)."""
     ab = load_ablation(path)
     if only:
         unknown = set(only) - {lv.name for lv in ab.levers}
@@ -185,8 +188,10 @@ def run(
     }
     ab.runs_dir.mkdir(parents=True, exist_ok=True)
     write_json(ab.runs_dir / "ablation.json", result)
-    if ab.record is not None:
+    if ab.record is not None and update_record:
         _update_record(ab, result, table.scored, log)
+    elif ab.record is not None and table.scored:
+        log(f"ablation: {ab.record} left as it is; 'make ablation-docs' adds the rows scored now")
     if out:
         write_text(Path(out), markdown(result))
     return result

@@ -157,6 +157,52 @@ def report_block(run_dir: Path, name: str) -> str:
     )
 
 
+# The paper's reported figures (Park & Oh, section IV): constants of the comparison, not results of ours.
+PAPER_REPORTED = {"train_acc": "96%", "test_acc": "81%", "maps": "3 of 3 test maps", "data": "human flight in Gazebo"}
+
+
+def paper_table_block(run_dir: Path, name: str = "paper-table") -> str:
+    """The paper against ``avoid`` on one pipeline run: the paper's recipe (bc) and the run's final
+    network, by offline accuracy and by maps flown, from the run's report.json."""
+    report = load_run_file(run_dir / REPORT_JSON)
+    if report is None:
+        raise AvoidError(f"{run_dir / REPORT_JSON}: not found; run the pipeline into {run_dir} first")
+    rows = {r["variant"]: r for r in report["rows"]}
+    if "bc" not in rows:
+        raise AvoidError(f"{run_dir / REPORT_JSON}: no bc variant; the paper-table block compares the paper's recipe")
+    bc, final = rows["bc"], report["final"]
+
+    def data(r: dict) -> str:
+        return f"{r['episodes']} episodes labelled by the scripted pilot, {r['train_clips']} train clips"
+
+    lines = [
+        f"| | the paper (Park & Oh) | avoid: the paper's recipe (bc) | avoid: final network ({final['variant']}) |",
+        "|---|---|---|---|",
+        f"| data | {PAPER_REPORTED['data']} | {data(bc)} | {data(final)} |",
+        *(
+            f"| offline {split} accuracy | {PAPER_REPORTED[key]} | {bc[key]:.1%} | {final[key]:.1%} |"
+            for split, key in (("train", "train_acc"), ("test", "test_acc"))
+        ),
+        f"| long maps crossed | {PAPER_REPORTED['maps']} | {format_group(bc['canonical'])} canonical | "
+        f"{format_group(final['canonical'])} canonical |",
+        f"| unseen corridors crossed | - | {format_group(bc['unseen'])} | {format_group(final['unseen'])} |",
+    ]
+    return (
+        "\n".join(
+            [
+                f"<!-- {name}:begin -->",
+                provenance_line(report.get("code")),
+                f"From `{run_dir / REPORT_JSON}` ({describe_code(report.get('code'))}; "
+                f"{describe_machine(report.get('machine'))}); 95% Wilson intervals:",
+                "",
+                *lines,
+                f"<!-- {name}:end -->",
+            ]
+        )
+        + "\n"
+    )
+
+
 def _artifact_group(name: str) -> str:
     """The stage an artifact of a run folder belongs to: 'worlds', 'bc/demos', 'dagger2/train', 'baselines',
     or '(run)' for the run's own report and config."""

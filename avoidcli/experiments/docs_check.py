@@ -52,17 +52,28 @@ RESULT_CODE = (
 # block name -> (what else it depends on, the command that writes it anew)
 DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "demo": (("configs/quick.yaml",), "make demo && make demo-docs"),
-    "machines": (("configs/quick.yaml", "Makefile"), "make demo && make machines"),
+    "paper-table": (("configs/quick.yaml",), "make demo && make demo-docs"),
+    "machines": (("configs/quick.yaml", "Makefile"), "make demo && make machines && make machines-docs"),
     "paper-now": (
         ("configs/paper.yaml",),
         "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
-        "then avoid results report runs/paper-new --block paper-now --into README.md",
+        "then avoid results report runs/paper-new --block paper-now --into docs/results.md",
     ),
-    "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human"),
-    "robustness": (("suites", "models"), "make suite && make robustness-docs"),
-    "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation"),
+    "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human && make human-docs"),
+    # the cards (models/README.md) are written from the suite's report, not an input to it
+    "robustness": (("suites", "models", ":(exclude)models/README.md"), "make suite-models && make robustness-docs"),
+    # models/README.md is the block's own file: the commit that writes it leaves the block current
+    "models": (("models", "suites", ":(exclude)models/README.md"), "make models-docs"),
+    "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation && make ablation-docs"),
     "bench": (("benchmarks",), "make bench && make bench-docs"),
-    None: (("configs/paper.yaml", "avoidcli/experiments/studies.py", "avoidcli/experiments/results.py"), "make paper"),
+    # wall times: the code every block depends on, the versions installed, the configs and suites the runs
+    # use. Not tests/, Makefile or pyproject.toml: they change with nearly every commit, and a block always
+    # marked old says nothing; each row names its own run's commit, the test suite's included.
+    "timings": (("constraints.txt", "configs", "suites"), "make timings-docs"),
+    None: (
+        ("configs/paper.yaml", "avoidcli/experiments/studies.py", "avoidcli/experiments/results.py"),
+        "make paper && make paper-docs",
+    ),
 }
 
 

@@ -24,7 +24,9 @@ def code_provenance() -> dict:
     markdown docs, which generated blocks are written into): ``{"commit": full sha or "unknown",
     "dirty": bool or None}``."""
     try:
-        return {"commit": _git("rev-parse", "HEAD"), "dirty": bool(_git(*DIRTY_STATUS))}
+        # status from the top of the work tree: its pathspec '.' is the folder it runs in
+        top = Path(_git("rev-parse", "--show-toplevel"))
+        return {"commit": _git("rev-parse", "HEAD"), "dirty": bool(_git(*DIRTY_STATUS, cwd=top))}
     except Exception:
         return {"commit": "unknown", "dirty": None}
 

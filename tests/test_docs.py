@@ -1,0 +1,96 @@
+"""The front door and the docs: the README's size and what it must say, links that resolve, an index
+that names every page, and no measured figure typed outside the generated blocks."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from avoidcli.experiments import prose_figures
+
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / "README.md"
+DOCS = sorted((REPO / "docs").glob("*.md"))
+PAGES = [README, *DOCS, REPO / "models" / "README.md"]
+LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s#]+)(?:#[^)]*)?\)")
+
+
+def test_the_readme_is_a_front_door():
+    text = README.read_text(encoding="utf-8")
+    assert len(text) <= 12_000, f"README.md has {len(text)} characters; move sections into docs/ (at most 12,000)"
+    assert "doi.org/" in text, "the README links the paper"
+    pictures = [m.group(1) for m in re.finditer(r"!\[[^\]]*\]\(([^)\s]+)\)", text)]
+    assert pictures and all((REPO / p).is_file() for p in pictures), pictures
+    assert ".venv/bin/avoid" in text and "source .venv/bin/activate" in text, "how to run avoid after set-up"
+    assert "(LICENSE)" in text and (REPO / "LICENSE").is_file()
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(REPO)))
+def test_every_relative_link_resolves(page):
+    if not page.is_file():
+        pytest.fail(f"{page.relative_to(REPO)} is missing")
+    broken = [
+        url
+        for url in LINK.findall(page.read_text(encoding="utf-8"))
+        if not url.startswith(("http://", "https://", "mailto:")) and not (page.parent / url).exists()
+    ]
+    assert not broken, f"{page.relative_to(REPO)} links to what does not exist: {broken}"
+
+
+def test_the_docs_index_names_every_page():
+    index = (REPO / "docs" / "README.md").read_text(encoding="utf-8")
+    linked = {Path(u).name for u in LINK.findall(index)}
+    missing = [p.name for p in DOCS if p.name != "README.md" and p.name not in linked]
+    assert not missing, f"docs/README.md does not link {missing}"
+
+
+def test_no_measured_figure_stands_outside_the_generated_blocks():
+    figures = prose_figures.find([p for p in PAGES if p.is_file()])
+    assert not figures, "measured figures typed into prose (put them in a generated block):\n" + "\n".join(
+        map(str, figures[:20])
+    )
+
+
+def test_the_scan_catches_a_typed_figure_and_nothing_else(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text(
+        "\n".join(
+            [
+                "# A page",
+                "The quick pipeline took 252.9 s here, about 5 minutes.",  # two times
+                "It crossed 19/20 unseen maps, 95% of them, 1.7x faster, and 305 of 320 in the suite.",
+                "Each interval is a 95% Wilson interval; the paper reports 96% and 81% and 3 of 3 maps.",
+                "Clips of 8 frames at 32x32, a 3x3x3 kernel, a 7:3 split, 15 Hz; run `avoid eval --fresh 100`.",
+                "<!-- demo:begin -->",
+                "<!-- avoid:provenance run=abc run_dirty=false written=abc written_dirty=false -->",
+                "| bc | 6/20 (30%, 95% CI 15-52%) | 68.3 s |",
+                "<!-- demo:end -->",
+                "```",
+                "took 12 s",
+                "```",
+            ]
+        )
+        + "\n"
+    )
+    found = [(f.line, f.figure) for f in prose_figures.find([page])]
+    assert found == [
+        (2, "252.9 s"),
+        (2, "5 minutes"),
+        (3, "19/20"),
+        (3, "95%"),
+        (3, "1.7x"),
+        (3, "305 of 320"),
+    ]
+
+
+def test_a_page_a_command_writes_whole_is_not_prose(tmp_path):
+    page = tmp_path / "RESULTS.md"
+    page.write_text(
+        "<!-- avoid:provenance run=abc run_dirty=false written=abc written_dirty=false -->\n"
+        "# Results\nThe pipeline took 1462.3 s.\n"
+    )
+    assert prose_figures.find([page]) == []
+    page.write_text("# Results\nThe pipeline took 1462.3 s.\n")
+    assert [f.figure for f in prose_figures.find([page])] == ["1462.3 s"]
