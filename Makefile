@@ -217,7 +217,7 @@ robustness-docs: setup ## the robustness block from make suite-models' report an
 # make paper, a lever run, a suite run, make bench): the README's and docs/getting-started.md's block.
 timings-docs: setup ## the 'how long things take' table from the latest runs' files
 	$(CLEAN_TREE)
-	$(AVOID) results timings --suite runs/suite/standard-test --into README.md --into docs/getting-started.md
+	$(AVOID) results timings --suite $(MODELS_SUITE) --into README.md --into docs/getting-started.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
 # random seed; prints per loader the inputs tried, loaded, refused and failures found.

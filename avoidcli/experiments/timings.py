@@ -147,8 +147,9 @@ def _mtime(path: Path) -> str:
 
 
 def _machine(m: dict | None) -> str:
-    """A file's machine in words ('' where it recorded none: the row says 'not recorded')."""
-    return describe_machine(m) if m else ""
+    """A file's machine in words ('' where it recorded none: the row says 'not recorded'), without the
+    thread count: the test suite runs torch on one thread, the pipeline on two, on the same machine."""
+    return describe_machine(m, threads=False) if m else ""
 
 
 def _not_run(row: Row, command: str, root: Path, again: str | None = None) -> Row:
