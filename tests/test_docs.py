@@ -85,12 +85,14 @@ def test_the_scan_catches_a_typed_figure_and_nothing_else(tmp_path):
     ]
 
 
-def test_a_page_a_command_writes_whole_is_not_prose(tmp_path):
+def test_a_page_a_command_writes_whole_is_one_block(tmp_path):
+    """A provenance line alone does not make a page generated: the page is one block, markers and all
+    (avoid results page, avoid ablation --out write them)."""
     page = tmp_path / "RESULTS.md"
     page.write_text(
         "<!-- avoid:provenance run=abc run_dirty=false written=abc written_dirty=false -->\n"
         "# Results\nThe pipeline took 1462.3 s.\n"
     )
-    assert prose_figures.find([page]) == []
-    page.write_text("# Results\nThe pipeline took 1462.3 s.\n")
     assert [f.figure for f in prose_figures.find([page])] == ["1462.3 s"]
+    page.write_text("<!-- results-page:begin -->\n" + page.read_text() + "<!-- results-page:end -->\n")
+    assert prose_figures.find([page]) == []

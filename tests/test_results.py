@@ -26,7 +26,9 @@ def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path):
     results.ship_checkpoint(final_ck, tmp_path / "models" / "shipped.pt")
     text = results.write(run, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "shipped.pt").read_text()
     assert f"`{tmp_path / 'models' / 'shipped.pt'}` is it (sha256 " in text
-    assert "<!-- avoid:provenance run=" in text.splitlines()[0] and "this report was written at commit " in text
+    # the page is one generated block, its provenance first inside it
+    assert text.splitlines()[0] == "<!-- results-page:begin -->" and text.rstrip().endswith("<!-- results-page:end -->")
+    assert "<!-- avoid:provenance run=" in text.splitlines()[1] and "this report was written at commit " in text
     shipped = load_checkpoint(tmp_path / "models" / "shipped.pt")  # checked against models/manifest.json beside it
     ck = load_checkpoint(run / "dagger1" / "train" / "checkpoint.pt")
     assert "optimizer_state" not in shipped and shipped["model_state"].keys() == ck["model_state"].keys()

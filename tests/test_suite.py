@@ -362,8 +362,12 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     assert out.startswith("# x\n\nbefore\n<!-- robustness:begin -->") and out.endswith(
         "<!-- robustness:end -->\nafter\n"
     )
+    # the page is one block of its own; inside the robustness block it sits without its page markers
+    assert text.startswith("<!-- ablation-page:begin -->\n") and text.endswith("<!-- ablation-page:end -->\n")
+    table = text.removeprefix("<!-- ablation-page:begin -->\n").removesuffix("<!-- ablation-page:end -->\n")
+    assert "ablation-page" not in out
     assert (
-        "old words" not in out and text in out and (runs / "base" / "suite-validation" / "suite.md").read_text() in out
+        "old words" not in out and table in out and (runs / "base" / "suite-validation" / "suite.md").read_text() in out
     )
     assert f"--label base --split validation --out {runs / 'base' / 'suite-validation'}" in out
     crashes = suite_json["families"][-1]["forensics"]["base"]["crashes"]

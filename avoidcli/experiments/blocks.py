@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
+from avoidcli.experiments.ablation_table import PAGE_BEGIN, PAGE_END
 from avoidcli.experiments.markdown import load_run_file
 from avoidcli.experiments.pipeline import report_markdown
 from avoidcli.formats.docblocks import dirty_note, provenance_line
@@ -124,6 +125,8 @@ def ablation_block(ablation_md: Path) -> str:
     """The ablation table (docs/ABLATION.md) as the block ``ablation``: inside the robustness block, and
     rewritten on its own (``avoid results ablation``) when only the levers changed."""
     table = ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n"
+    # the page's own markers stay in the page: inside this block, its provenance is the block's
+    table = "\n".join(line for line in table.splitlines() if line not in (PAGE_BEGIN, PAGE_END))
     return f"<!-- ablation:begin -->\n{table.rstrip()}\n<!-- ablation:end -->\n"
 
 

@@ -75,6 +75,9 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
         "make paper && make paper-docs",
     ),
 }
+# the pages a command writes whole, each one block: docs/RESULTS.md and docs/ABLATION.md
+DEPENDS["results-page"] = DEPENDS[None]
+DEPENDS["ablation-page"] = DEPENDS["ablation"]
 
 
 @dataclass

@@ -7,10 +7,10 @@ A figure typed into the prose around the blocks goes stale silently and then con
 ``find`` lists each such figure, and ``avoid docs-check`` fails on any (tests/test_docs.py too).
 
 What is not prose: the lines inside a block (between ``<!-- NAME:begin -->`` and
-``<!-- NAME:end -->``), a whole file that a command writes (its provenance line stands outside
-every block: docs/RESULTS.md, docs/ABLATION.md), fenced code, and inline code that is a command
-or a config setting (``avoid eval --fresh 100``, ``train.epochs=4``). What is allowed in prose:
-the constants of the method and of the paper (``CONSTANTS``), each named there with why.
+``<!-- NAME:end -->``; a page a command writes whole is one block: docs/RESULTS.md,
+docs/ABLATION.md), fenced code, and inline code that is a command or a config setting
+(``avoid eval --fresh 100``, ``train.epochs=4``). What is allowed in prose: the constants of the
+method and of the paper (``CONSTANTS``), each named there with why.
 """
 
 from __future__ import annotations
@@ -84,9 +84,6 @@ def prose_lines(text: str):
 
 
 def find_in_text(text: str, file: Path) -> list[Figure]:
-    # A provenance line outside every block: a command wrote the whole file.
-    if any(docblocks.PROVENANCE.search(line) for _, line in _outside_blocks(text)):
-        return []
     found = []
     for n, line in prose_lines(text):
         scan = CONSTANTS.sub(" ", _without_code(line))
@@ -96,19 +93,6 @@ def find_in_text(text: str, file: Path) -> list[Figure]:
                 continue
             found.append(Figure(file, n, figure, line))
     return found
-
-
-def _outside_blocks(text: str):
-    depth = 0
-    for n, line in enumerate(text.splitlines(), 1):
-        if docblocks.BEGIN.search(line):
-            depth += 1
-            continue
-        if docblocks.END.search(line):
-            depth = max(0, depth - 1)
-            continue
-        if depth == 0:
-            yield n, line
 
 
 def find(paths: list[Path]) -> list[Figure]:

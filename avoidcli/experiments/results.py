@@ -77,6 +77,9 @@ def write_shipped_manifest(dst: Path) -> None:
     )
 
 
+PAGE = "results-page"
+
+
 def write(
     run_dir: str | Path, out: str | Path, ship_to: str | Path = SHIPPED_CHECKPOINT, allow_dirty: bool = False
 ) -> Path:
@@ -99,7 +102,8 @@ def write(
     _section_robustness(d)
     _section_targets(d)
     _section_shipped(d)
-    write_text(out, "\n".join(d.lines))
+    # one generated block, so that every line of the page is known for generated (docs-check, the prose scan)
+    write_text(out, "\n".join([f"<!-- {PAGE}:begin -->", *d.lines, f"<!-- {PAGE}:end -->"]) + "\n")
     return out
 
 
