@@ -229,15 +229,25 @@ def lever_row(root: Path) -> Row:
     return row
 
 
-def tests_row(root: Path) -> Row:
-    row = Row("tests", "`make test` (its pytest)", TEST_TIMING)
-    path = root / TEST_TIMING
+def _timing_record(root: Path, row: Row, fmt: str, version: int, command: str) -> dict | None:
+    """A timing record (test or repro) read into ``row``'s time, code and machine; None where it is missing
+    (``row`` then says so)."""
+    path = root / row.source
     if not path.is_file():
-        return _not_run(row, "make test", root)
-    rec = read_json(path, TEST_TIMING_FORMAT, TEST_TIMING_VERSION, "run 'make test' again")
-    counts = rec.get("counts") or {}
+        _not_run(row, command, root)
+        return None
+    rec = read_json(path, fmt, version, f"run '{command}' again")
     row.seconds, row.finished, row.code = rec["seconds"], rec.get("finished", ""), rec.get("code")
     row.machine = _machine(rec.get("machine"))
+    return rec
+
+
+def tests_row(root: Path) -> Row:
+    row = Row("tests", "`make test` (its pytest)", TEST_TIMING)
+    rec = _timing_record(root, row, TEST_TIMING_FORMAT, TEST_TIMING_VERSION, "make test")
+    if rec is None:
+        return row
+    counts = rec.get("counts") or {}
     row.detail = ", ".join(f"{counts[k]} {k}" for k in COUNTS if counts.get(k)) or "counts not recorded"
     if rec.get("command") not in (None, "python -m pytest"):
         row.detail += f"; as `{rec['command']}`"
@@ -246,12 +256,9 @@ def tests_row(root: Path) -> Row:
 
 def repro_row(root: Path) -> Row:
     row = Row("reproducibility", "`make repro`", REPRO_TIMING)
-    path = root / REPRO_TIMING
-    if not path.is_file():
-        return _not_run(row, "make repro", root)
-    rec = read_json(path, REPRO_TIMING_FORMAT, REPRO_TIMING_VERSION, "run 'make repro' again")
-    row.seconds, row.finished, row.code = rec["seconds"], rec.get("finished", ""), rec.get("code")
-    row.machine = _machine(rec.get("machine"))
+    rec = _timing_record(root, row, REPRO_TIMING_FORMAT, REPRO_TIMING_VERSION, "make repro")
+    if rec is None:
+        return row
     runs = [
         f"run {r['name']} ({r['workers']} worker{'s' * (r['workers'] != 1)}) {duration(r['seconds'])}"
         for r in rec.get("runs", [])
