@@ -24,7 +24,15 @@ from avoidcli.config.schema import (
     StudyConfig,
     TrainConfig,
 )
-from avoidcli.config.sim import ArenaConfig, CameraConfig, GenWorldConfig, PilotConfig, SimConfig, grey_range
+from avoidcli.config.sim import (
+    ArenaConfig,
+    CameraConfig,
+    GenWorldConfig,
+    PilotConfig,
+    SensorConfig,
+    SimConfig,
+    grey_range,
+)
 
 __all__ = [
     "MODEL_KIND_NAMES",
@@ -42,6 +50,7 @@ __all__ = [
     "PipelineConfig",
     "PreprocessConfig",
     "RecordConfig",
+    "SensorConfig",
     "SimConfig",
     "StudyConfig",
     "TrainConfig",

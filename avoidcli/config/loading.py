@@ -14,15 +14,20 @@ from typing import Any, Literal
 
 import yaml
 
-from avoidcli.config.checks import ConfigError
+from avoidcli.config.checks import WRITTEN_WHEN_SET, ConfigError, at_default
 from avoidcli.config.schema import Config
 from avoidcli.util.fileio import check_yaml_limits, read_yaml
 
 
 def to_dict(obj: Any) -> Any:
-    """A dataclass as plain YAML-ready data (tuples become lists)."""
+    """A dataclass as plain YAML-ready data (tuples become lists), without the fields marked
+    ``written_when_set`` that hold their default (``from_dict`` gives them back)."""
     if dataclasses.is_dataclass(obj):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {
+            f.name: to_dict(getattr(obj, f.name))
+            for f in dataclasses.fields(obj)
+            if not (f.metadata.get(WRITTEN_WHEN_SET) and at_default(f, getattr(obj, f.name)))
+        }
     if isinstance(obj, (list, tuple)):
         return [to_dict(v) for v in obj]
     return obj

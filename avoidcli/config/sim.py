@@ -5,13 +5,17 @@ is in CHANGELOG.md and docs/ABLATION.md.
 
 Units are in the field names or comments: ``_m`` metres, ``_s`` seconds, ``_deg`` degrees,
 ``_hz`` hertz, ``_mps`` metres per second.
+
+The simulator's harder settings (``sim.sensor``, fog, latency) are off by default, so the paper's
+setting stays the default; they are written into a run's config only when set (``written_when_set``),
+so the runs made before them keep their bytes.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from avoidcli.config.checks import require
+from avoidcli.config.checks import require, written_when_set
 
 
 # --------------------------------------------------------------------------- worlds
@@ -145,6 +149,59 @@ class CameraConfig:
 
 
 @dataclass
+class SensorConfig:
+    """The camera as a sensor, after the renderer: motion blur, exposure, noise, tone curve, dropped frames.
+
+    All off by default (the paper's perfect greys). Applied in this order to each frame
+    (avoidcli/sim/sensor.py): the sub-frames of the motion blur averaged, times the episode's gain,
+    shot noise, read noise, rounded to grey levels 0-255, through the episode's tone curve; then,
+    with chance drop_prob, the frame is dropped and the last one returned instead. Every draw comes
+    from the episode's seed (and the tick): the same seed, the same frames.
+    """
+
+    read_noise_std: float = 0.0  # Gaussian read noise: std in grey levels (0-255), drawn per pixel and channel
+    # every frame, independent of the signal; 0 = off
+    shot_noise: float = 0.0  # shot noise, grey levels per photo-electron: a pixel of signal L grey levels reads
+    # shot_noise * Poisson(L / shot_noise), mean L, variance shot_noise * L (grey levels^2); 0 = off
+    motion_blur_samples: int = 0  # renders averaged per frame along the tick's motion (the pose moved linearly
+    # from the last frame's pose to this one's over the shutter time); 0 = off, else at least 2
+    motion_blur_exposure: float = 1.0  # shutter time as a fraction of the tick (1 / control_hz), ending at the
+    # frame's pose; with motion_blur_samples only
+    gain_range: tuple[float, float] = (1.0, 1.0)  # exposure gain multiplying the signal, drawn uniformly in
+    # [low, high] once per episode; [1, 1] = off
+    gamma_range: tuple[float, float] = (1.0, 1.0)  # tone-curve exponent, drawn uniformly in [low, high] once per
+    # episode: a grey level g becomes 255 * (g / 255)^gamma (above 1 darker mid-greys); [1, 1] = off
+    drop_prob: float = 0.0  # chance per tick that the camera delivers no new frame and the last frame is
+    # returned again, byte for byte (never the episode's first frame); 0 = off
+
+    def __post_init__(self) -> None:
+        require(0 <= self.read_noise_std <= 255, "sim.sensor.read_noise_std", "must lie in [0, 255] grey levels")
+        require(0 <= self.shot_noise <= 255, "sim.sensor.shot_noise", "must lie in [0, 255] grey levels per electron")
+        require(
+            self.motion_blur_samples == 0 or 2 <= self.motion_blur_samples <= 32,
+            "sim.sensor.motion_blur_samples",
+            "must be 0 (off) or a number of renders in [2, 32]",
+        )
+        require(0 < self.motion_blur_exposure <= 1, "sim.sensor.motion_blur_exposure", "must lie in (0, 1]")
+        for name, top in (("gain_range", 10.0), ("gamma_range", 5.0)):
+            lo, hi = getattr(self, name)
+            require(0 < lo <= hi <= top, f"sim.sensor.{name}", f"must be [low, high] with 0 < low <= high <= {top:g}")
+        require(0 <= self.drop_prob < 1, "sim.sensor.drop_prob", "must lie in [0, 1)")
+
+    @property
+    def active(self) -> bool:
+        """Whether any effect is on (off: the renderer's frame, untouched)."""
+        return (
+            self.read_noise_std > 0
+            or self.shot_noise > 0
+            or self.motion_blur_samples > 0
+            or tuple(self.gain_range) != (1.0, 1.0)
+            or tuple(self.gamma_range) != (1.0, 1.0)
+            or self.drop_prob > 0
+        )
+
+
+@dataclass
 class SimConfig:
     """The drone and its world: the paper's dynamics at a fixed altitude."""
 
@@ -156,6 +213,14 @@ class SimConfig:
     drone_radius_m: float = 0.25  # collision radius of the drone
     time_limit_factor: float = 2.5  # truncate after this many times the straight-line crossing time
     camera: CameraConfig = field(default_factory=CameraConfig)
+    latency_ticks: int = written_when_set(0)  # ticks between a frame and its command taking effect: the command
+    # decided on frame t steers at tick t + latency_ticks (the first ticks fly straight, the start command),
+    # for every flier alike; 0 = the paper's drone, which turns the tick it is told
+    fog_visibility_m: float = written_when_set(0.0)  # fog's visibility range (Koschmieder): a surface d metres
+    # away keeps exp(-3 d / visibility) of its contrast (e^-3, about a twentieth, at the visibility range) and
+    # takes the rest from fog_grey; what lies beyond the camera's far_m is all fog; 0 = clear air
+    fog_grey: float = written_when_set(0.7)  # grey level of the fog (0 black .. 1 white); with fog_visibility_m
+    sensor: SensorConfig = written_when_set(default_factory=SensorConfig)  # the camera's sensor model (off)
 
     def __post_init__(self) -> None:
         require(self.speed_mps > 0, "speed_mps", "must be > 0")
@@ -168,6 +233,9 @@ class SimConfig:
         require(self.drone_radius_m > 0, "drone_radius_m", "must be > 0")
         require(self.altitude_m > 0, "sim.altitude_m", "must be > 0 (the drone flies above the ground)")
         require(self.time_limit_factor > 0, "sim.time_limit_factor", "must be > 0")
+        require(self.latency_ticks in (0, 1, 2, 3), "sim.latency_ticks", "must be 0 (off), 1, 2 or 3 control ticks")
+        require(self.fog_visibility_m >= 0, "sim.fog_visibility_m", "must be >= 0 metres (0 = no fog)")
+        require(0 <= self.fog_grey <= 1, "sim.fog_grey", "must be a grey level in [0, 1]")
 
 
 # --------------------------------------------------------------------------- pilots
