@@ -42,6 +42,12 @@ OBSERVATIONS = ("frames", "clips")
 def final_frame(world: World, sim: SimConfig, pose: np.ndarray, action: int) -> tuple[np.ndarray, Pose]:
     """The camera's frame after ``action`` from ``pose`` (x_m, y_m, heading_rad), the (N+1)-th observation,
     and the pose it was taken at."""
+    if sim.latency_ticks or sim.fog_visibility_m or sim.sensor.active:
+        # that frame would need the flight's queued commands, its sensor seed and its last frame
+        raise AvoidError(
+            "export: episodes recorded with latency, fog or the sensor model (sim.latency_ticks, "
+            "sim.fog_visibility_m, sim.sensor) cannot be exported yet; export episodes recorded without them"
+        )
     flight = Flight(world, sim)
     flight.reset(Pose(float(pose[0]), float(pose[1]), float(pose[2])))
     flight.outcome = "flying"  # a pose on the crash line still moves one tick, as it did when flown

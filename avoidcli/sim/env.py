@@ -19,6 +19,7 @@ from avoidcli.config import SimConfig
 from avoidcli.formats.world import World, load_world
 from avoidcli.sim.pose import Pose
 from avoidcli.sim.render import Renderer
+from avoidcli.sim.sensor import Sensor
 
 #: Episode outcomes, as stored in episode files and results.
 FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
@@ -143,7 +144,9 @@ class AvoidEnv(gym.Env):
 
     ## Observation space
     ``Box(0, 255, (camera.height, camera.width, 3), uint8)``: the RGB frame of the
-    forward camera at the drone's pose, rendered headlessly by PyBullet's TinyRenderer;
+    forward camera at the drone's pose, rendered headlessly by PyBullet's TinyRenderer
+    (through fog and the sensor model where ``sim`` sets them: ``avoidcli.sim.sensor``, its
+    draws seeded by the world and the reset's seed);
     ``(3, height, width)`` with ``channels_first=True`` (what Stable-Baselines3's CNN
     policies take). ``avoidcli.sim.wrappers.NetworkView`` gives what avoid's network sees.
 
@@ -211,13 +214,16 @@ class AvoidEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(3)
         self.flight = Flight(world, self.sim) if world is not None else None
         self.renderer: Renderer | None = None
+        self.sensor = Sensor(self.sim)  # every frame comes through it: the one place the camera's effects live
         self._frame: np.ndarray | None = None
         self._world_sha256 = world.sha256 if world is not None else None  # once per world, not per tick
 
     def _observe(self) -> np.ndarray:
         if self.renderer is None:
             self.renderer = Renderer(self.world, self.sim)
-        self._frame = self.renderer.render(self.flight.pose)
+        if not self.sensor.started:  # a frame before the first reset
+            self.sensor.start(self._world_sha256, 0, self.flight.pose)
+        self._frame = self.sensor.capture(self.renderer, self.flight.pose)
         return np.ascontiguousarray(self._frame.transpose(2, 0, 1)) if self.channels_first else self._frame
 
     def _info(self) -> dict[str, Any]:
@@ -250,6 +256,9 @@ class AvoidEnv(gym.Env):
         if jitter:
             x, y, hdeg = jittered_start(w, self.sim, self.np_random, (x, y, hdeg), jitter)
         self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)))
+        if self.sensor.active:  # the episode's draws: from the reset's seed, else one from the env's rng
+            episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**63 - 1))
+            self.sensor.start(self._world_sha256, episode_seed, self.flight.pose)
         if self._expert is not None:
             if self._expert.world is self.world:
                 self._expert.reset()

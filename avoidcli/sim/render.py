@@ -1,5 +1,5 @@
 """The headless PyBullet camera: the world's scene (walls, ground, obstacles, their greys and
-textures) rendered from the drone's pose, and the depth scan from its z-buffer."""
+textures) rendered from the drone's pose, and the depth scan and per-pixel distances from its z-buffer."""
 
 from __future__ import annotations
 
@@ -85,6 +85,7 @@ class Renderer:
         self.pitch = math.radians(cam.pitch_deg)
         # tan of half the horizontal field of view, widened a little so nothing pops at the edges
         self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
+        self._ray_lengths: np.ndarray | None = None  # per pixel, its ray's length per metre of depth (distance_m)
 
     def _add_body(self, shape: int, pos, rgb, radius_2d: float, texture: str | None = None, **kw) -> None:
         c = self.client
@@ -222,13 +223,34 @@ class Renderer:
         z = np.asarray(self.last_depth_buffer, dtype=np.float64).reshape(cam.height, cam.width)
         mid = cam.height // 2
         band = z[max(0, mid - 1) : mid + 1]  # at the camera's height: the ground there lies >= 60 m away
-        # PyBullet's z-buffer holds non-linear depth in [0, 1]; this is its inverse projection
-        with np.errstate(divide="ignore", invalid="ignore"):
-            metres = cam.far_m * cam.near_m / (cam.far_m - (cam.far_m - cam.near_m) * band)
+        metres = self._linear_depth(band)
         # TinyRenderer leaves a hole (no depth, black pixels) where a panel's edge lies exactly in the
         # camera's plane (a straight flight crossing a panel boundary): read as nothing within range
         metres = np.where(np.isfinite(metres) & (metres > 0), np.minimum(metres, cam.far_m), cam.far_m)
         return metres.min(axis=0).astype(np.float32)
+
+    def _linear_depth(self, z: np.ndarray) -> np.ndarray:
+        """Metres along the camera's axis of z-buffer values ``z``: PyBullet's z-buffer holds
+        non-linear depth in [0, 1]; this is its inverse projection (the renderer's near and far planes)."""
+        cam = self.sim.camera
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return cam.far_m * cam.near_m / (cam.far_m - (cam.far_m - cam.near_m) * z)
+
+    def distance_m(self) -> np.ndarray:
+        """Per pixel, the distance (m, along the pixel's ray from the camera) to the surface it shows, from
+        the z-buffer of the last ``render``: (height, width) float64, ``inf`` where nothing lies within
+        the far plane (the z-buffer's clear value, 1). What fog thins a pixel's contrast by."""
+        cam = self.sim.camera
+        z = np.asarray(self.last_depth_buffer, dtype=np.float64).reshape(cam.height, cam.width)
+        if self._ray_lengths is None:
+            # a pixel's ray is longer than its depth along the axis by |(u tan(hfov/2), v tan(vfov/2), 1)|,
+            # (u, v) its centre in [-1, 1]
+            tan_v = math.tan(math.radians(cam.fov_deg) / 2)
+            u = ((np.arange(cam.width) + 0.5) / cam.width * 2 - 1) * tan_v * cam.width / cam.height
+            v = ((np.arange(cam.height) + 0.5) / cam.height * 2 - 1) * tan_v
+            self._ray_lengths = np.sqrt(1 + u[None, :] ** 2 + v[:, None] ** 2)
+        metres = self._linear_depth(z) * self._ray_lengths
+        return np.where(z < 1.0, metres, np.inf)
 
     def close(self) -> None:
         if self.client is not None and pb.isConnected(self.client):
