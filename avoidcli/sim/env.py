@@ -8,13 +8,14 @@ PyBullet camera and is what record and eval fly.
 from __future__ import annotations
 
 import math
+from collections import deque
 from pathlib import Path
 from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
 
-from avoidcli import LEFT, RIGHT
+from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import SimConfig
 from avoidcli.formats.world import World, load_world
 from avoidcli.sim.pose import Pose
@@ -50,6 +51,11 @@ class Flight:
     is updated by the paper's rule, then the drone moves ``speed * dt`` along it.
     The outcome is checked after the move: clearance <= 0 is a crash, x >= goal_x
     is a success, and more than ``max_steps`` ticks is a timeout.
+
+    With ``sim.latency_ticks`` k, the command given at tick t steers at tick t + k: the
+    commands wait in a queue that starts each flight holding k straights (the start command).
+    The one place the dynamics are stepped, so every flier (a network in eval, the scripted
+    pilot in record, a person in avoid fly) flies with the same delay.
     """
 
     def __init__(self, world: World, sim: SimConfig):
@@ -68,6 +74,7 @@ class Flight:
         self.pose = pose or Pose(w.start_x_m, w.start_y_m, math.radians(w.start_heading_deg))
         self.pose.heading_rad = float(np.clip(self.pose.heading_rad, -self.limit_rad, self.limit_rad))
         self.steps = 0
+        self.pending = deque([STRAIGHT] * self.sim.latency_ticks)  # commands given, not yet steering
         self.clearance_m = self._clearance()
         self.min_clearance_m = self.clearance_m
         self.outcome = CRASH if self.clearance_m <= 0 else FLYING
@@ -82,6 +89,9 @@ class Flight:
         if self.outcome != FLYING:
             raise RuntimeError("step() after the flight ended; call reset()")
         p = self.pose
+        if self.pending:  # latency: the command given k ticks ago steers now
+            self.pending.append(int(action))
+            action = self.pending.popleft()
         h = step_heading(float(p.heading_rad), int(action), self.step_rad, self.limit_rad)
         dist = self.sim.speed_mps * self.dt
         self.pose = Pose(p.x_m + dist * math.cos(h), p.y_m + dist * math.sin(h), h)

@@ -19,7 +19,7 @@ the worlds it always gave.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -146,10 +146,14 @@ class GeneratedWorld:
 def generate_world(cfg: Config, kind: str, name: str, seed: int, index: int) -> GeneratedWorld:
     """A crossable world, or a WorldError after ``max_attempts`` uncrossable draws."""
     arena = cfg.gen_world.train if kind == "train" else cfg.gen_world.test
+    # Crossable with the drone turning the tick it is told: a world is its geometry, the same file
+    # whatever latency is flown in it (the scripted pilot does not plan for a delay; eval's
+    # scripted baseline measures what latency costs it)
+    sim = replace(cfg.sim, latency_ticks=0)
     for attempt in range(cfg.gen_world.max_attempts):
         world = place_world(arena, kind, name, seed, index, attempt)
         world_from_dict(world.to_dict(), f"gen-world: world '{name}'")  # never write a world the loader refuses
-        flight = fly_scripted(world, cfg.sim, ScriptedPilot(world, cfg.sim, cfg.pilot)).flight
+        flight = fly_scripted(world, sim, ScriptedPilot(world, sim, cfg.pilot)).flight
         if flight.outcome == "success":
             return GeneratedWorld(world, flight.steps, flight.min_clearance_m)
     raise WorldError(
