@@ -306,11 +306,16 @@ def trajectory_fingerprint(poses: np.ndarray, outcome: str, controller: np.ndarr
     return h.hexdigest()
 
 
+# The sim fields that change the pictures only: the camera, its sensor model and the fog
+PICTURE_FIELDS = ("camera", "sensor", "fog_visibility_m", "fog_grey")
+
+
 def sim_fingerprint(sim, with_camera: bool = False) -> str:
     """SHA-256 of the simulator parameters that shape a flight: the ``sim`` section without
-    its camera (the camera changes the pictures, never a person's trajectory); ``with_camera``
-    for flights a network flew too, whose commands depend on the pictures."""
-    params = {k: v for k, v in to_dict(sim).items() if with_camera or k != "camera"}
+    what changes the pictures only (``PICTURE_FIELDS``: never a person's trajectory, which the
+    replay flies from the keys; latency does shape it); ``with_camera`` for flights a network
+    flew too, whose commands depend on the pictures."""
+    params = {k: v for k, v in to_dict(sim).items() if with_camera or k not in PICTURE_FIELDS}
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()
 
 
