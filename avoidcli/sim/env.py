@@ -8,17 +8,19 @@ PyBullet camera and is what record and eval fly.
 from __future__ import annotations
 
 import math
+from collections import deque
 from pathlib import Path
 from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
 
-from avoidcli import LEFT, RIGHT
+from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import SimConfig
 from avoidcli.formats.world import World, load_world
 from avoidcli.sim.pose import Pose
 from avoidcli.sim.render import Renderer
+from avoidcli.sim.sensor import Sensor
 
 #: Episode outcomes, as stored in episode files and results.
 FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
@@ -49,6 +51,11 @@ class Flight:
     is updated by the paper's rule, then the drone moves ``speed * dt`` along it.
     The outcome is checked after the move: clearance <= 0 is a crash, x >= goal_x
     is a success, and more than ``max_steps`` ticks is a timeout.
+
+    With ``sim.latency_ticks`` k, the command given at tick t steers at tick t + k: the
+    commands wait in a queue that starts each flight holding k straights (the start command).
+    The one place the dynamics are stepped, so every flier (a network in eval, the scripted
+    pilot in record, a person in avoid fly) flies with the same delay.
     """
 
     def __init__(self, world: World, sim: SimConfig):
@@ -67,6 +74,7 @@ class Flight:
         self.pose = pose or Pose(w.start_x_m, w.start_y_m, math.radians(w.start_heading_deg))
         self.pose.heading_rad = float(np.clip(self.pose.heading_rad, -self.limit_rad, self.limit_rad))
         self.steps = 0
+        self.pending = deque([STRAIGHT] * self.sim.latency_ticks)  # commands given, not yet steering
         self.clearance_m = self._clearance()
         self.min_clearance_m = self.clearance_m
         self.outcome = CRASH if self.clearance_m <= 0 else FLYING
@@ -81,6 +89,9 @@ class Flight:
         if self.outcome != FLYING:
             raise RuntimeError("step() after the flight ended; call reset()")
         p = self.pose
+        if self.pending:  # latency: the command given k ticks ago steers now
+            self.pending.append(int(action))
+            action = self.pending.popleft()
         h = step_heading(float(p.heading_rad), int(action), self.step_rad, self.limit_rad)
         dist = self.sim.speed_mps * self.dt
         self.pose = Pose(p.x_m + dist * math.cos(h), p.y_m + dist * math.sin(h), h)
@@ -143,7 +154,9 @@ class AvoidEnv(gym.Env):
 
     ## Observation space
     ``Box(0, 255, (camera.height, camera.width, 3), uint8)``: the RGB frame of the
-    forward camera at the drone's pose, rendered headlessly by PyBullet's TinyRenderer;
+    forward camera at the drone's pose, rendered headlessly by PyBullet's TinyRenderer
+    (through fog and the sensor model where ``sim`` sets them: ``avoidcli.sim.sensor``, its
+    draws seeded by the world and the reset's seed);
     ``(3, height, width)`` with ``channels_first=True`` (what Stable-Baselines3's CNN
     policies take). ``avoidcli.sim.wrappers.NetworkView`` gives what avoid's network sees.
 
@@ -211,13 +224,16 @@ class AvoidEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(3)
         self.flight = Flight(world, self.sim) if world is not None else None
         self.renderer: Renderer | None = None
+        self.sensor = Sensor(self.sim)  # every frame comes through it: the one place the camera's effects live
         self._frame: np.ndarray | None = None
         self._world_sha256 = world.sha256 if world is not None else None  # once per world, not per tick
 
     def _observe(self) -> np.ndarray:
         if self.renderer is None:
             self.renderer = Renderer(self.world, self.sim)
-        self._frame = self.renderer.render(self.flight.pose)
+        if not self.sensor.started:  # a frame before the first reset
+            self.sensor.start(self._world_sha256, 0, self.flight.pose)
+        self._frame = self.sensor.capture(self.renderer, self.flight.pose)
         return np.ascontiguousarray(self._frame.transpose(2, 0, 1)) if self.channels_first else self._frame
 
     def _info(self) -> dict[str, Any]:
@@ -250,6 +266,9 @@ class AvoidEnv(gym.Env):
         if jitter:
             x, y, hdeg = jittered_start(w, self.sim, self.np_random, (x, y, hdeg), jitter)
         self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)))
+        if self.sensor.active:  # the episode's draws: from the reset's seed, else one from the env's rng
+            episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**63 - 1))
+            self.sensor.start(self._world_sha256, episode_seed, self.flight.pose)
         if self._expert is not None:
             if self._expert.world is self.world:
                 self._expert.reset()
