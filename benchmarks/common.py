@@ -78,9 +78,12 @@ def row_line(r: Row) -> str:
     )
 
 
-def write_results(rows: list[Row], path: Path) -> None:
+def write_results(rows: list[Row], path: Path, elapsed_s: float | None = None) -> None:
+    """bench.json: the machine, every row, and the whole run's wall time (the timings table reads it)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     data = {"machine": machine(), "rows": [{**asdict(r), "ratio": r.ratio} for r in rows]}
+    if elapsed_s is not None:
+        data["elapsed_s"] = round(elapsed_s, 1)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(data, indent=2) + "\n")
     os.replace(tmp, path)

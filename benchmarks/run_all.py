@@ -45,8 +45,9 @@ def main() -> int:
         rows += got
     print_table(rows, where)
     out = Path("bench-results") / "bench.json"
-    write_results(rows, out)
-    print(f"benchmarks took {time.perf_counter() - t0:.0f} s")
+    elapsed = time.perf_counter() - t0
+    write_results(rows, out, elapsed)
+    print(f"benchmarks took {elapsed:.0f} s")
     print(out.resolve())
     return 0
 
