@@ -1,6 +1,7 @@
 """A world's exact geometry: signed distances from points to its walls and obstacles (cylinders and
 boxes), for the simulator's collision check, the scripted pilot's planning and the start's clearance;
-``window`` restricts it to the obstacles near a stretch of the corridor."""
+``window`` restricts it to the obstacles near a stretch of the corridor, ``at`` gives the moving
+obstacles' positions at a time (``path_y``: each goes back and forth along y at a set speed)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+
+def path_y(u0, lo, span, speed, t):
+    """The y of an obstacle going back and forth between ``lo`` and ``lo + span`` at ``speed`` m/s,
+    ``t`` seconds after it stood at ``u0`` metres along its round trip (0 at ``lo`` heading up,
+    ``span`` at the top, back down to ``2 span``): a triangle wave, a pure function of time, so every
+    flier, the renderer and the planner see an obstacle at the same place at the same tick."""
+    u = np.mod(u0 + speed * t, 2.0 * span)
+    return lo + np.where(u <= span, u, 2.0 * span - u)
 
 
 @dataclass
@@ -28,9 +38,14 @@ class Geometry:
     y_hi: float
     x_lo: float
     x_hi: float
+    # (N, 4) per shape u0, lo, span, speed of its path (path_y; a static shape: lo = cy, span 1, speed 0,
+    # which path_y maps to cy exactly), or None when nothing moves. cy is each shape's y at time 0: the
+    # queries without a time (and point_distance) measure then
+    motion: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        # The largest x half-extent, so a window query is a binary search on the sorted x.
+        # The largest x half-extent, so a window query is a binary search on the sorted x (obstacles move
+        # along y only, so the x order holds at every time).
         self._reach = float(self.shapes[:, 2].max()) if len(self.shapes) else 0.0
 
     def window(self, x0: float, x1: float) -> "Geometry":
@@ -40,11 +55,33 @@ class Geometry:
         g = Geometry.__new__(Geometry)
         g.shapes = self.shapes[i0:i1]
         g.y_lo, g.y_hi, g.x_lo, g.x_hi, g._reach = self.y_lo, self.y_hi, self.x_lo, self.x_hi, self._reach
+        g.motion = self.motion[i0:i1] if self.motion is not None else None
         return g
 
-    def signed_distance(self, x: np.ndarray, y: np.ndarray, walls: bool = True) -> np.ndarray:
+    def _cy(self, t) -> np.ndarray:
+        """The shapes' centre y at time(s) ``t`` (s): (N, *shape of t)."""
+        m = self.motion.T.reshape(4, -1, *([1] * np.ndim(t)))
+        return path_y(m[0], m[1], m[2], m[3], np.asarray(t, dtype=np.float64))
+
+    def at(self, t: float) -> "Geometry":
+        """The geometry at time ``t`` (s): every moving shape where its path has it then, nothing moving.
+        A geometry without motion is itself."""
+        if self.motion is None:
+            return self
+        g = Geometry.__new__(Geometry)
+        g.shapes = self.shapes.copy()
+        g.shapes[:, 1] = self._cy(float(t))
+        g.y_lo, g.y_hi, g.x_lo, g.x_hi, g._reach = self.y_lo, self.y_hi, self.x_lo, self.x_hi, self._reach
+        g.motion = None
+        return g
+
+    def signed_distance(self, x: np.ndarray, y: np.ndarray, walls: bool = True, t=None) -> np.ndarray:
+        """With ``t`` (seconds, broadcastable against ``x``: one time per point, a planner's rollout
+        ticks), each point is measured against the moving shapes where they are at its own time."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
+        if t is not None and self.motion is not None and np.ndim(t) == 0:
+            return self.at(float(t)).signed_distance(x, y, walls)
         if x.ndim == 0 and y.ndim == 0:
             return np.float64(self.point_distance(float(x), float(y), walls))
         if walls:
@@ -60,6 +97,9 @@ class Geometry:
             # a few hundred points against a handful of shapes).
             s = self.shapes.T.reshape(5, -1, *([1] * x.ndim))
             cx, cy, hx, hy, r = s
+            if t is not None and self.motion is not None:
+                t = np.asarray(t, dtype=np.float64)
+                cy = self._cy(t.reshape((1,) * (x.ndim - t.ndim) + t.shape))  # (N, ...) against x's axes
             qx = np.abs(x - cx)
             qx -= hx - r
             qy = np.abs(y - cy)

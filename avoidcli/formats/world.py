@@ -1,9 +1,9 @@
 """The world format (load, validate, save) and the geometry the simulator and pilots share.
 
-World file, format ``avoid.world`` version 2 (YAML, written by ``World.to_yaml``)::
+World file, format ``avoid.world`` version 3 (YAML, written by ``World.to_yaml``)::
 
     format: avoid.world
-    version: 2                 # 1 when the world uses none of version 2's appearance fields
+    version: 3                 # 3 with a moving obstacle, else 2 with an appearance field, else 1
     name: test_s0_000          # unique name; keystroke files refer to it
     kind: test                 # 'train' (arena for demonstrations) or 'test' (corridor to cross)
     seed: 0                    # generator seed, index and attempt it came from
@@ -24,6 +24,9 @@ World file, format ``avoid.world`` version 2 (YAML, written by ``World.to_yaml``
     - {shape: cylinder, x_m: 9.1, y_m: -2.3, radius_m: 0.41, height_m: 2.6, rgb: [0.2, 0.2, 0.2]}
     - {shape: box, x_m: 14.0, y_m: 1.2, size_x_m: 0.8, size_y_m: 1.1, height_m: 2.4, rgb: [0.1, 0.1, 0.1]}
     - {shape: cylinder, ..., texture: checker}   # v2, optional: the pattern darkens the colour
+    - {shape: cylinder, x_m: 30.0, y_m: -1.2, ..., motion: {y_lo_m: -3.5, y_hi_m: 3.5, speed_mps: 0.8, direction: 1}}
+                               # v3, optional: back and forth along y (avoidcli/formats/motion.py);
+                               # y_m is where it stands at time 0, direction (+1 up, -1 down) its way then
     generator: {...}           # the ArenaConfig it was generated with (informational)
 
 Lengths are metres, angles degrees. Numbers are rounded to millimetres before the
@@ -34,7 +37,9 @@ is the SHA-256 of that canonical YAML.
 Version 2 adds the optional appearance fields (textures, light direction) for the
 robustness suite and appearance randomisation. A world that uses none of them is written
 as version 1, byte for byte what earlier versions wrote, so old worlds keep their hashes;
-this avoid reads both.
+this avoid reads both. Version 3 adds moving obstacles in the same way: a world with none is
+written as before. A moving obstacle is where its path has it ``tick / control_hz`` seconds into
+a flight; its file's ``x_m``, ``y_m`` (and so the start's clearance) are its place at time 0.
 """
 
 from __future__ import annotations
@@ -51,12 +56,13 @@ import yaml
 from avoidcli.errors import AvoidError
 from avoidcli.formats.geometry import Geometry
 from avoidcli.formats.header import check_header
+from avoidcli.formats.motion import Motion, motion_from_dict
 from avoidcli.util.fileio import read_yaml, sha256_bytes
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when present: 10x faster
 WORLD_FORMAT = "avoid.world"
-WORLD_VERSION = 2
-READABLE_WORLD_VERSIONS = (1, 2)
+WORLD_VERSION = 3
+READABLE_WORLD_VERSIONS = (1, 2, 3)
 KINDS = ("train", "test")
 # Sanity bounds a file must keep (a world outside them is a typo, not an experiment)
 START_CLEARANCE_M = 0.5  # free space around the start pose: a drone placed closer crashes on its first tick
@@ -80,6 +86,11 @@ class Obstacle:
     size_x_m: float = 0.0  # boxes (axis-aligned)
     size_y_m: float = 0.0
     texture: str | None = None  # one of TEXTURES, or plain colour
+    motion: Motion | None = None  # its path when it moves (version 3); y_m is then its y at time 0
+
+    def y_at(self, t_s: float) -> float:
+        """Its centre's y ``t_s`` seconds into a flight."""
+        return self.y_m if self.motion is None else self.motion.y_at(self.y_m, t_s)
 
     @property
     def bounding_radius_m(self) -> float:
@@ -98,6 +109,8 @@ class Obstacle:
         d["rgb"] = list(self.rgb)
         if self.texture is not None:
             d["texture"] = self.texture
+        if self.motion is not None:
+            d["motion"] = self.motion.to_dict()
         return d
 
 
@@ -139,6 +152,11 @@ class World:
             or any(o.texture is not None for o in self.obstacles)
         )
 
+    @property
+    def moving(self) -> bool:
+        """Whether an obstacle moves (format version 3)."""
+        return any(o.motion is not None for o in self.obstacles)
+
     def to_dict(self) -> dict:
         arena: dict[str, Any] = {
             "length_m": self.length_m,
@@ -154,7 +172,7 @@ class World:
             arena["light_direction"] = list(self.light_direction)
         return {
             "format": WORLD_FORMAT,
-            "version": WORLD_VERSION if self.uses_appearance_fields else 1,
+            "version": 3 if self.moving else 2 if self.uses_appearance_fields else 1,
             "name": self.name,
             "kind": self.kind,
             "seed": self.seed,
@@ -320,6 +338,8 @@ def _obstacle(o: Any, i: int, length: float, width: float, src: str) -> Obstacle
         rgb=_rgb(o, "rgb", w, src),
         texture=_texture(o, "texture", w, src),
     )
+    if o.get("motion") is not None:
+        ob.motion = motion_from_dict(o["motion"], ob.y_m, width / 2, w + "motion", src, WorldError)
     if shape == "cylinder":
         ob.radius_m = _at_most(_num(o, "radius_m", w, src, positive=True), width, w + "radius_m", src)
     else:
@@ -365,15 +385,19 @@ def _check_start_and_goal(world: World, src: str) -> None:
 
 
 def geometry_of(world: World) -> Geometry:
-    """The world's exact geometry: its obstacles sorted by x (cylinders and boxes) inside its walls."""
+    """The world's exact geometry: its obstacles sorted by x (cylinders and boxes) inside its walls,
+    with their paths where any moves."""
     rows = [
         (o.x_m, o.y_m, o.radius_m, o.radius_m, o.radius_m)
         if o.shape == "cylinder"
         else (o.x_m, o.y_m, o.size_x_m / 2, o.size_y_m / 2, 0.0)
         for o in world.obstacles
     ]
-    shapes = np.array(sorted(rows), dtype=np.float64).reshape(-1, 5)
-    return Geometry(shapes, -world.width_m / 2, world.width_m / 2, 0.0, world.length_m)
+    paths = [o.motion.row(o.y_m) if o.motion is not None else (0.0, o.y_m, 1.0, 0.0) for o in world.obstacles]
+    order = sorted(range(len(rows)), key=lambda i: (rows[i], paths[i]))  # a static world: sorted(rows)
+    shapes = np.array([rows[i] for i in order], dtype=np.float64).reshape(-1, 5)
+    motion = np.array([paths[i] for i in order], dtype=np.float64).reshape(-1, 4) if world.moving else None
+    return Geometry(shapes, -world.width_m / 2, world.width_m / 2, 0.0, world.length_m, motion)
 
 
 def load_world(path: str | Path) -> World:
