@@ -50,7 +50,8 @@ class Flight:
     Each ``step(action)`` is one control tick (1 / control_hz seconds): the heading
     is updated by the paper's rule, then the drone moves ``speed * dt`` along it.
     The outcome is checked after the move: clearance <= 0 is a crash, x >= goal_x
-    is a success, and more than ``max_steps`` ticks is a timeout.
+    is a success, and more than ``max_steps`` ticks is a timeout. The clearance is taken
+    against every moving obstacle where it is at that tick (``t_s``, ``steps / control_hz``).
 
     With ``sim.latency_ticks`` k, the command given at tick t steers at tick t + k: the
     commands wait in a queue that starts each flight holding k straights (the start command).
@@ -79,10 +80,17 @@ class Flight:
         self.min_clearance_m = self.clearance_m
         self.outcome = CRASH if self.clearance_m <= 0 else FLYING
 
+    @property
+    def t_s(self) -> float:
+        """Seconds into the flight: where the moving obstacles are (``Geometry.at``, the renderer)."""
+        return self.steps * self.dt
+
     def _clearance(self) -> float:
         # No obstacle farther along x than the side walls' distance can be the nearest surface.
         x, reach = self.pose.x_m, self.world.width_m / 2
-        d = self.geometry.window(x - reach, x + reach).signed_distance(np.array(x), np.array(self.pose.y_m))
+        # at this tick's time: a moving obstacle is checked where it is now, not where it started
+        local = self.geometry.window(x - reach, x + reach).at(self.t_s)
+        d = local.signed_distance(np.array(x), np.array(self.pose.y_m))
         return float(d) - self.sim.drone_radius_m
 
     def step(self, action: int) -> str:
@@ -116,7 +124,7 @@ class Flight:
             "min_clearance_m": self.min_clearance_m,
             "progress_m": p.x_m - self.world.start_x_m,
             "step": self.steps,
-            "t_s": self.steps * self.dt,
+            "t_s": self.t_s,
             "outcome": self.outcome,
             # the field's convention (SB3, imitation, Minari): booleans beside the outcome string
             "is_success": self.outcome == SUCCESS,
@@ -233,6 +241,7 @@ class AvoidEnv(gym.Env):
             self.renderer = Renderer(self.world, self.sim)
         if not self.sensor.started:  # a frame before the first reset
             self.sensor.start(self._world_sha256, 0, self.flight.pose)
+        self.renderer.move_obstacles(self.flight.t_s)  # the camera sees a moving obstacle where it is now
         self._frame = self.sensor.capture(self.renderer, self.flight.pose)
         return np.ascontiguousarray(self._frame.transpose(2, 0, 1)) if self.channels_first else self._frame
 

@@ -43,6 +43,12 @@ class StraightPilot:
 _OFFSET_CACHES: dict[tuple, object] = {}
 
 
+def _scored(horizon: int) -> np.ndarray:
+    """Which rollout ticks are scored: every other one, ending at the last. A step is speed/control_hz
+    (0.13 m by default), and the pilot's hit margin covers the gap between two scored points."""
+    return np.arange(horizon)[horizon - 1 :: -2][::-1]
+
+
 class ScriptedPilot:
     """Receding-horizon choice among smooth manoeuvres, scored against the true geometry.
 
@@ -53,6 +59,9 @@ class ScriptedPilot:
     corridor's axis or turned away from it, and (``weight_switch``, 0 by default) for
     switching command: without it the choice is a function of the state alone. The first
     command of the cheapest candidate is flown, and planning starts again next tick.
+
+    Moving obstacles are known too: each rollout point is scored against them where they will
+    be at its tick (the state's ``step`` plus the ticks rolled out), their true future positions.
     """
 
     name = "scripted"
@@ -62,6 +71,7 @@ class ScriptedPilot:
         self.sim = sim
         self.cfg = cfg or PilotConfig()
         self.geometry = world.geometry()
+        self.dt = 1.0 / sim.control_hz  # as the Flight's: a rollout tick's time is the simulator's
         self.horizon = max(1, int(round(self.cfg.horizon_s * sim.control_hz)))
         plans = [[STRAIGHT] * self.horizon]
         for command in (LEFT, RIGHT):
@@ -70,6 +80,7 @@ class ScriptedPilot:
                 plans.append([command] * k + [STRAIGHT] * (self.horizon - k))
         self.plans = np.array(plans, dtype=np.int64)  # (C, H)
         self.first = self.plans[:, 0]
+        self.scored_ticks = _scored(self.horizon) + 1  # ticks from now to each scored rollout point
         self.step_rad = math.radians(sim.heading_step_deg)
         self.limit_rad = math.radians(sim.heading_limit_deg)
         # Rollout shapes depend only on the heading and the dynamics: shared by every pilot
@@ -98,9 +109,7 @@ class ScriptedPilot:
             h = step_heading(h, self.plans[:, t], self.step_rad, self.limit_rad)
             dx[:, t] = dist * np.cos(h)
             dy[:, t] = dist * np.sin(h)
-        # Score every other tick: a step is speed/control_hz (0.13 m by default), and the
-        # hit margin below covers the gap between two scored points.
-        keep = np.arange(self.horizon)[self.horizon - 1 :: -2][::-1]
+        keep = _scored(self.horizon)
         # C order: the indexing above leaves them column-major, which slows every query ~1.5x
         return (
             np.ascontiguousarray(np.cumsum(dx, axis=1)[:, keep]),
@@ -118,12 +127,13 @@ class ScriptedPilot:
             self._heading_terms[heading_key] = terms
         return terms
 
-    def choose(self, x: float, y: float, heading_rad: float) -> int:
-        return int(self.first[int(np.argmin(self.costs(x, y, heading_rad)))])
+    def choose(self, x: float, y: float, heading_rad: float, step: int = 0) -> int:
+        return int(self.first[int(np.argmin(self.costs(x, y, heading_rad, step)))])
 
-    def costs(self, x: float, y: float, heading_rad: float) -> np.ndarray:
-        """The cost of every candidate manoeuvre from this state (``self.first[k]`` is candidate k's
-        first command); a candidate that hits something costs >= 100."""
+    def costs(self, x: float, y: float, heading_rad: float, step: int = 0) -> np.ndarray:
+        """The cost of every candidate manoeuvre from this state, ``step`` ticks into the flight (where
+        the moving obstacles are; ``self.first[k]`` is candidate k's first command); a candidate that
+        hits something costs >= 100."""
         # Every array below is computed exactly as the plain formula would (same operations,
         # same order): the constant terms are cached, never pre-summed, so the bits and the
         # choices do not change with the caching.
@@ -133,7 +143,11 @@ class ScriptedPilot:
         reach = self.sim.speed_mps * cfg.horizon_s + 2.0
         local = self.geometry.window(x - 1.0, x + reach)
         local.x_hi = np.inf  # the goal line comes before the end wall: never plan against it
-        clearance = local.signed_distance(px, py) - self.sim.drone_radius_m  # (C, H)
+        if local.motion is None:
+            clearance = local.signed_distance(px, py) - self.sim.drone_radius_m  # (C, H)
+        else:  # each rollout point against the moving obstacles at its own future tick
+            t = (step + self.scored_ticks) * self.dt
+            clearance = local.signed_distance(px, py, t=t) - self.sim.drone_radius_m
         if x + ox_max >= self.world.goal_x_m:
             clearance = np.where(px >= self.world.goal_x_m, np.inf, clearance)
         hit = clearance <= self.sim.speed_mps / self.sim.control_hz  # see _offsets
@@ -155,7 +169,8 @@ class ScriptedPilot:
         return cost
 
     def act(self, obs, info) -> int:
-        self.last = self.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
+        # a state without a tick count is taken at time 0 (a static world's plan does not depend on it)
+        self.last = self.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]), info.get("step", 0))
         return self.last
 
     def flown(self, command: int) -> None:
@@ -245,7 +260,7 @@ class GatedHumanlikePilot:
     def act(self, info: dict, network_command: int) -> tuple[bool, int]:
         """Whether it is in control after this tick's look, and the key it holds (straight when not in control)."""
         key = self.hand.act(info)  # what it would steer now (its lag included), watched or not
-        costs = self.judge.costs(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
+        costs = self.judge.costs(info["x_m"], info["y_m"], math.radians(info["heading_deg"]), info["step"])
         worse = costs[self.judge.first == network_command].min() - costs.min()
         self.danger.append(bool(worse > self.margin or info["clearance_m"] < self.clearance_m))
         noticed = len(self.danger) > self.reaction_ticks and self.danger[-1 - self.reaction_ticks]

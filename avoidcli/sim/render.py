@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from avoidcli.config import SimConfig
-from avoidcli.formats.world import World
+from avoidcli.formats.world import Obstacle, World
 from avoidcli.sim.pose import Pose
 from avoidcli.util.quiet import import_pybullet
 
@@ -134,7 +134,10 @@ class Renderer:
         for x in (-t / 2, L + t / 2):
             half = [t / 2, W / 2 + t, H / 2]
             self._add_body(pb.GEOM_BOX, [x, 0, H / 2], world.wall_rgb, W / 2 + t, world.wall_texture, halfExtents=half)
+        self.movers: list[tuple[int, Obstacle]] = []  # (index into self.bodies, obstacle) of each moving one
         for o in world.obstacles:
+            if o.motion is not None:
+                self.movers.append((len(self.bodies), o))
             pos = [o.x_m, o.y_m, o.height_m / 2]
             if o.shape == "cylinder":
                 self._add_body(
@@ -143,6 +146,16 @@ class Renderer:
             else:
                 half = [o.size_x_m / 2, o.size_y_m / 2, o.height_m / 2]
                 self._add_body(pb.GEOM_BOX, pos, o.rgb, o.bounding_radius_m, o.texture, halfExtents=half)
+
+    def move_obstacles(self, t_s: float) -> None:
+        """Put every moving obstacle where its path has it ``t_s`` seconds into the flight (its bounding
+        circle too, for the view culling); a world without any is left as it was built."""
+        for b, o in self.movers:
+            y = o.y_at(t_s)
+            if y != self.circles[b, 1]:
+                pos = [o.x_m, y, o.height_m / 2]
+                pb.resetBasePositionAndOrientation(self.bodies[b], pos, [0, 0, 0, 1], physicsClientId=self.client)
+                self.circles[b, 1] = y
 
     def visible(self, pose: Pose) -> np.ndarray:
         """Which bodies can appear in the frame at ``pose``: bounding circle within the

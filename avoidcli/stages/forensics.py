@@ -108,7 +108,7 @@ def analyse(rec: FlightRecord, cfg: Config) -> tuple[dict, dict]:
     for t in range(first, crash_t):
         last = actions[t - 1] if t > 0 else STRAIGHT
         pilot = teacher_from(world, cfg, last)
-        teacher.append(pilot.choose(poses[t][0], poses[t][1], math.radians(poses[t][2])))
+        teacher.append(pilot.choose(poses[t][0], poses[t][1], math.radians(poses[t][2]), t))
     kind, index = hit_object(world, *poses[crash_t][:2])
     in_view = [True if kind == "wall" else in_camera_view(world, index, poses[t], cfg) for t in range(first, crash_t)]
     avoidable, rescues = {}, {}
