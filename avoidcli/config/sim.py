@@ -46,6 +46,11 @@ class ArenaConfig:
     wall_texture_prob: float = 0.0  # chance, per world, that the walls carry a texture; the same for the ground
     light_direction: tuple[float, float, float] | None = None  # towards the light; null = PyBullet's default
     light_random: bool = False  # draw each world's light direction (azimuth any, elevation 20-80 degrees)
+    moving_share: float = written_when_set(0.0)  # share of a world's obstacles that move back and forth across
+    # the corridor (rounded to a count; one whose path would be shorter than 1 m stands still), each path
+    # running between the walls or the nearest obstacles beside it; 0 = every obstacle stands still
+    moving_speed_mps: tuple[float, float] = written_when_set((0.5, 1.0))  # a moving obstacle's speed, drawn
+    # uniformly in [low, high] per obstacle; with moving_share
 
     def __post_init__(self) -> None:
         require(
@@ -75,6 +80,9 @@ class ArenaConfig:
             "texture_prob/wall_texture_prob",
             "must each lie in [0, 1]",
         )
+        require(0 <= self.moving_share <= 1, "moving_share", "must lie in [0, 1] (0 = no obstacle moves)")
+        lo, hi = self.moving_speed_mps
+        require(0 < lo <= hi <= 20, "moving_speed_mps", "must be [low, high] m/s with 0 < low <= high <= 20")
         require(
             self.light_direction is None or any(self.light_direction),
             "light_direction",

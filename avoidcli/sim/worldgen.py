@@ -14,7 +14,9 @@ world is drawn again with the next attempt number, up to ``max_attempts``.
 Randomised appearance and density (``ArenaConfig.randomises_appearance``: grey ranges for
 walls and ground, textures, light direction, a density range) are drawn from a second
 stream, rng seed [seed, kind, index, attempt, 1], so a config without them gives exactly
-the worlds it always gave.
+the worlds it always gave. Moving obstacles (``moving_share``, ``moving_speed_mps``: which move,
+how fast, which way at time 0; ``draw_motion``) come from a third, [seed, kind, index, attempt, 2],
+for the same reason; the crossability check then flies the scripted pilot against them as they move.
 """
 
 from __future__ import annotations
@@ -24,11 +26,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from avoidcli.config import ArenaConfig, Config, SimConfig, apply_overrides, from_dict, grey_range, load_config, to_dict
+from avoidcli.formats.motion import Motion
 from avoidcli.formats.world import KINDS, TEXTURES, Obstacle, World, WorldError, world_from_dict
 from avoidcli.sim.env import AvoidEnv
 from avoidcli.sim.pilots import ScriptedPilot, fly_scripted
 
 KIND_IDS = {"train": 1, "test": 2}
+MIN_PATH_M = 1.0  # a moving obstacle's shortest path: one hemmed in more closely stands still
 
 
 def _mm(v: float) -> float:
@@ -52,17 +56,8 @@ def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int,
     for _ in range(200 * max(n_target, 1)):
         if len(placed) >= n_target:
             break
-        is_box = rng.random() < arena.box_fraction
-        height = _mm(rng.uniform(*arena.obstacle_height_m))
-        g = _mm(rng.uniform(*arena.obstacle_grey))
-        if is_box:
-            sx, sy = _mm(rng.uniform(*arena.box_side_m)), _mm(rng.uniform(*arena.box_side_m))
-            ob = Obstacle("box", 0.0, 0.0, height, (g, g, g), size_x_m=sx, size_y_m=sy)
-            y_room = half_w - arena.wall_gap_m - sy / 2
-        else:
-            r = _mm(rng.uniform(*arena.cylinder_radius_m))
-            ob = Obstacle("cylinder", 0.0, 0.0, height, (g, g, g), radius_m=r)
-            y_room = half_w - arena.wall_gap_m - r
+        ob = _candidate(arena, rng)
+        y_room = half_w - arena.wall_gap_m - _half_y(ob)
         if y_room <= 0:
             continue
         ob.x_m = _mm(rng.uniform(x_lo, x_hi))
@@ -93,7 +88,67 @@ def place_world(arena: ArenaConfig, kind: str, name: str, seed: int, index: int,
     )
     if look is not None:
         draw_appearance(world, arena, look)
+    if arena.moving_share > 0:  # a third stream of its own, so that worlds without motion keep their bytes
+        draw_motion(world, arena, np.random.default_rng([seed, KIND_IDS[kind], index, attempt, 2]))
     return world
+
+
+def _candidate(arena: ArenaConfig, rng: np.random.Generator) -> Obstacle:
+    """One obstacle's shape, size and grey drawn from ``rng`` (placed at the origin)."""
+    is_box = rng.random() < arena.box_fraction
+    height = _mm(rng.uniform(*arena.obstacle_height_m))
+    g = _mm(rng.uniform(*arena.obstacle_grey))
+    if is_box:
+        sx, sy = _mm(rng.uniform(*arena.box_side_m)), _mm(rng.uniform(*arena.box_side_m))
+        return Obstacle("box", 0.0, 0.0, height, (g, g, g), size_x_m=sx, size_y_m=sy)
+    return Obstacle("cylinder", 0.0, 0.0, height, (g, g, g), radius_m=_mm(rng.uniform(*arena.cylinder_radius_m)))
+
+
+def _half_y(o: Obstacle) -> float:
+    return o.radius_m if o.shape == "cylinder" else o.size_y_m / 2
+
+
+def _half_x(o: Obstacle) -> float:
+    return o.radius_m if o.shape == "cylinder" else o.size_x_m / 2
+
+
+def draw_motion(world: World, arena: ArenaConfig, rng: np.random.Generator) -> None:
+    """Set ``moving_share`` of the world's obstacles moving (in place), drawn from ``rng``: which, their
+    speeds and their directions at time 0, always in that order and for every obstacle, so that changing
+    the share does not reshuffle the speeds. Each path runs along y through the obstacle's placed
+    position, as far as the walls (``wall_gap_m``) and the obstacles beside it allow: any obstacle whose
+    x extent comes within ``min_gap_m`` of its own bounds it, by its whole path where that one moves too,
+    so no two obstacles ever come closer than the placement allowed. Obstacles stay at their x, so
+    the zone ahead of the start stays clear."""
+    obs = world.obstacles
+    order = rng.permutation(len(obs))
+    speeds = rng.uniform(*arena.moving_speed_mps, size=len(obs))
+    directions = np.where(rng.random(len(obs)) < 0.5, 1, -1)
+    count = int(round(arena.moving_share * len(obs)))
+    for i in sorted(order[:count].tolist()):
+        o = obs[i]
+        lo, hi = _free_path(world, i, arena)
+        if hi - lo >= MIN_PATH_M:
+            o.motion = Motion(_mm(lo), _mm(hi), _mm(speeds[i]), int(directions[i]))
+
+
+def _free_path(world: World, i: int, arena: ArenaConfig) -> tuple[float, float]:
+    """The y interval obstacle ``i``'s centre may sweep (see ``draw_motion``)."""
+    o = world.obstacles[i]
+    reach = world.width_m / 2 - arena.wall_gap_m - _half_y(o)
+    lo, hi = -reach, reach
+    for j, p in enumerate(world.obstacles):
+        if j == i or abs(p.x_m - o.x_m) >= _half_x(o) + _half_x(p) + arena.min_gap_m:
+            continue  # apart along x by more than the gap: they never come close, whatever y they have
+        p_lo, p_hi = (p.motion.y_lo_m, p.motion.y_hi_m) if p.motion is not None else (p.y_m, p.y_m)
+        keep = _half_y(o) + _half_y(p) + arena.min_gap_m
+        if p_hi + keep <= o.y_m:
+            lo = max(lo, p_hi + keep)
+        elif p_lo - keep >= o.y_m:
+            hi = min(hi, p_lo - keep)
+        else:  # o starts within another's sweep: it stands still
+            return o.y_m, o.y_m
+    return lo, hi
 
 
 # ArenaConfig fields added with the appearance and density draws: a world records them only when

@@ -23,8 +23,13 @@ def _grey(rgb) -> tuple[int, int, int]:
     return (b, g, r)
 
 
+def _half_x(o) -> float:
+    return o.radius_m if o.shape == "cylinder" else o.size_x_m / 2
+
+
 def topdown(world: World, px_per_m: float = 10.0, margin_px: int = 12) -> tuple[np.ndarray, callable]:
-    """A top-down BGR image of ``world`` (x to the right, y up) and its metre-to-pixel map."""
+    """A top-down BGR image of ``world`` (x to the right, y up) and its metre-to-pixel map. A moving
+    obstacle is drawn where it stands at time 0, over the band its path sweeps (a line down its middle)."""
     w_px = int(round(world.length_m * px_per_m)) + 2 * margin_px
     h_px = int(round(world.width_m * px_per_m)) + 2 * margin_px
     img = np.full((h_px, w_px, 3), 255, np.uint8)
@@ -41,6 +46,14 @@ def topdown(world: World, px_per_m: float = 10.0, margin_px: int = 12) -> tuple[
     x1, y1 = to_px(world.length_m, -world.width_m / 2)
     cv2.rectangle(img, (int(x0), int(y0)), (int(x1), int(y1)), _grey(world.ground_rgb), -1)
     cv2.rectangle(img, (int(x0), int(y0)), (int(x1), int(y1)), _grey([c * 0.6 for c in world.wall_rgb]), 2)
+    for o in world.obstacles:
+        if o.motion is not None:  # its path under it: a band as wide as it, lighter than the obstacle
+            ax, ay = to_px(o.x_m - _half_x(o), o.motion.y_hi_m)
+            bx, by = to_px(o.x_m + _half_x(o), o.motion.y_lo_m)
+            band = _grey([0.25 * c + 0.75 * g for c, g in zip(o.rgb, world.ground_rgb)])
+            mid = int(to_px(o.x_m, 0.0)[0])
+            cv2.rectangle(img, (int(ax), int(ay)), (int(bx), int(by)), band, -1)
+            cv2.line(img, (mid, int(ay)), (mid, int(by)), _grey(o.rgb), 1)
     for o in world.obstacles:
         cx, cy = to_px(o.x_m, o.y_m)
         if o.shape == "cylinder":
