@@ -175,6 +175,15 @@ def test_the_picture_draws_a_moving_obstacles_path():
     assert not np.array_equal(img[int(y), int(x)], topdown(still(w))[0][int(y), int(x)])
 
 
+def test_the_exporters_refuse_episodes_among_moving_obstacles():
+    from avoidcli.errors import AvoidError
+    from avoidcli.integrations.minari_export import final_frame
+
+    sim = load_config(None, []).sim
+    with pytest.raises(AvoidError, match="moving obstacles"):
+        final_frame(crossing(), sim, np.array([2.0, 0.0, 0.0]), STRAIGHT)
+
+
 # ------------------------------------------------------------------------------- scripted pilot
 def test_the_scripted_pilot_plans_against_where_the_obstacle_will_be():
     sim, w = load_config(None, []).sim, crossing()

@@ -48,6 +48,11 @@ def final_frame(world: World, sim: SimConfig, pose: np.ndarray, action: int) -> 
             "export: episodes recorded with latency, fog or the sensor model (sim.latency_ticks, "
             "sim.fog_visibility_m, sim.sensor) cannot be exported yet; export episodes recorded without them"
         )
+    if world.moving:  # that frame would need the tick, to put the moving obstacles where they were
+        raise AvoidError(
+            f"export: episodes flown among moving obstacles (world '{world.name}') cannot be exported yet; "
+            "export episodes of worlds without them"
+        )
     flight = Flight(world, sim)
     flight.reset(Pose(float(pose[0]), float(pose[1]), float(pose[2])))
     flight.outcome = "flying"  # a pose on the crash line still moves one tick, as it did when flown
