@@ -259,7 +259,7 @@ def _jittered_start(world, cfg: Config, opts: FlyOptions):
 def _countdown(ui, obs, env, world, opts: FlyOptions, with_network: bool) -> None:
     keys = f"(left: a/<-, right: d/->, {'n: hand back, ' if with_network else ''}q: quit)"
     for n in range(opts.countdown_s, 0, -1):
-        ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   {keys}")
+        ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   {keys}", env.flight.t_s)
         time.sleep(1.0)
 
 
@@ -271,7 +271,7 @@ def _show(ui, obs, env, world, info: dict, cmd: int, net_cmd: int | None, person
         f"{world.name}  {info['progress_m']:6.1f} m  heading {info['heading_deg']:+5.1f} deg  "
         f"{COMMAND_NAMES[cmd]:>8}  clearance {info['clearance_m']:4.2f} m{who}"
     )
-    ui.draw(obs, env.flight.pose, status)
+    ui.draw(obs, env.flight.pose, status, env.flight.t_s)
 
 
 def fly_stand_in(

@@ -98,7 +98,7 @@ class TerminalFrontEnd(FrontEnd):
     def pressed(self, keys: list[bytes], key: str) -> bool:
         return key.encode() in keys
 
-    def draw(self, frame_rgb: np.ndarray, pose, status: str) -> None:
+    def draw(self, frame_rgb: np.ndarray, pose, status: str, t_s: float = 0.0) -> None:
         import cv2  # OpenCV loads only where pictures are made
 
         grey = cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2GRAY)
@@ -125,6 +125,7 @@ class WindowFrontEnd(FrontEnd):
         self.world, self.sim = world, sim
         self.renderer = None
         self.text_id = -1
+        self.t_s = 0.0  # the flight clock of the last draw (message() redraws at it)
 
     def __enter__(self):
 
@@ -166,10 +167,11 @@ class WindowFrontEnd(FrontEnd):
     def pressed(self, events: dict, key: str) -> bool:
         return any(k == ord(key) and state & self.pb.KEY_WAS_TRIGGERED for k, state in events.items())
 
-    def draw(self, frame_rgb, pose, status: str) -> None:
-        self.pose = pose
+    def draw(self, frame_rgb, pose, status: str, t_s: float = 0.0) -> None:
+        self.pose, self.t_s = pose, t_s
         pb, c = self.pb, self.renderer.client
         self.renderer.place_panels(pose)
+        self.renderer.move_obstacles(t_s)  # the window's scene is its own: it follows the clock too
         target = [
             pose.x_m + 2.0 * math.cos(pose.heading_rad),
             pose.y_m + 2.0 * math.sin(pose.heading_rad),
@@ -195,4 +197,4 @@ class WindowFrontEnd(FrontEnd):
         self.ticks += 1
 
     def message(self, text: str) -> None:
-        self.draw(None, self.pose, text)
+        self.draw(None, self.pose, text, self.t_s)
