@@ -136,7 +136,14 @@ def from_dict(cls: type, data: dict, source: str = "config", prefix: str = "", b
         # a check of a nested section names its field without the section's path: put it in
         message, field_at = str(e), "config field '"
         if prefix and message.startswith(field_at) and not message.startswith(field_at + prefix):
-            message = field_at + prefix + message[len(field_at) :]
+            name, parts = message[len(field_at) :], prefix.rstrip(".").split(".")
+            # a check that names its field from its own section down ('sim.latency_ticks') under a longer
+            # path (a suite family's 'families[1].sim.') keeps that section once
+            head = next(
+                (".".join(parts[:i]) + "." for i in range(1, len(parts)) if name.startswith(".".join(parts[i:]) + ".")),
+                prefix,
+            )
+            message = field_at + head + name
         raise ConfigError(f"{source}: {message}") from None
 
 

@@ -50,7 +50,7 @@ import yaml
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.util.fileio import YAML_LOADER, failure_kind, loads_json, sha256_file, write_json
-from avoidcli.util.paths import METRICS, REPORT_JSON, STUDY_JSON, TENSORBOARD_DIR
+from avoidcli.util.paths import METRICS, REPORT_JSON, STUDY_JSON, SUITE_JSON, TENSORBOARD_DIR
 
 RUN_MANIFEST = "run-manifest.json"
 RUN_MANIFEST_FORMAT, RUN_MANIFEST_VERSION = "avoid.run-manifest", 1
@@ -62,6 +62,7 @@ VOLATILE_KEYS = {
     # bytes from another commit are what a refactoring must show)
     REPORT_JSON: ("elapsed_s", "stages_s", "gen_world_s", "machine", "code"),
     STUDY_JSON: ("code",),
+    SUITE_JSON: ("elapsed_s",),  # avoid suite (a lever's validation suite in its run): its wall time
     # the baselines' stored flights: the digest of the code that flew them (reuse.code_digest)
     "straight-*.json": ("code_sha256",),
     "scripted-*.json": ("code_sha256",),

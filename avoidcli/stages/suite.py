@@ -1,32 +1,25 @@
 """`avoid suite`: a closed-loop robustness benchmark, families of worlds unlike and like training.
 
-Suite file, format ``avoid.suite`` version 1 (YAML; ``suites/standard.yaml``)::
-
-    format: avoid.suite
-    version: 1
-    name: standard
-    description: ...
-    base:                        # ArenaConfig fields over the built-in test corridor (avoidcli/config/sim.py)
-      length_m: 100.0
-    max_attempts: 50             # gen-world's crossability filter, per world
-    families:
-    - name: denser_2x            # letters, digits, '_' and '-'; names the world files
-      description: twice the training density
-      arena: {obstacle_density: 4.0}   # ArenaConfig fields over base
-      test: {seed: 70200, count: 20}   # the reported worlds: never used to choose anything
-      validation: {seed: 80200, count: 10}   # other seeds, for choosing levers and checkpoints
+The suite file (``suites/standard.yaml``, ``suites/realism.yaml``) is read by ``suite_file.load_suite``;
+its format is in that module's docstring: per family an arena over the suite's base, optionally
+simulator settings over the run's (``sim:``), and test and validation seeds.
 
 A family's worlds are ``gen-world`` test corridors from its recipe (the arena, seed, count,
-max_attempts, and the simulator and pilot configs the filter flies with). They are generated
+max_attempts, and the simulator (the family's ``sim:`` over the run's) and pilot configs the
+filter flies with). They are generated
 once and cached under ``<worlds_cache>/<family>-<split>-<recipe sha256 first 16>/`` (a folder
 is complete when its ``recipe.json`` is there, written last); the baselines' flights are
 cached beside them in ``<worlds_cache>/baselines/``, so every checkpoint reads the same.
 
-Every checkpoint flies all chosen families' worlds in one ``avoid eval`` (results do not
-depend on the batch size or the number of workers), into ``<out>/<label>/``. The report::
+Every checkpoint flies the chosen families that set no simulator field in one ``avoid eval``
+(results do not depend on the batch size or the number of workers), into ``<out>/<label>/``,
+and each family that sets some in an eval of its own under its settings, into
+``<out>/<label>/sim-<family>/``; the baselines fly beside them under the same settings. The report::
 
-    <out>/suite.json   format avoid.suite-report v1: suite (name, file sha256), split, per
-                       checkpoint (label, path, sha256, step) and per family: worlds, and per
+    <out>/suite.json   format avoid.suite-report v1: suite (name, file sha256), split,
+                       elapsed_s (the run's wall time: volatile for avoid manifest), per
+                       checkpoint (label, path, sha256, step) and per family: its sim
+                       overrides (where it has some), worlds, and per
                        policy (each checkpoint's label, 'scripted', 'straight'): successes,
                        success_rate, ci95 (Wilson), crashes, mean_crash_progress_m, timeouts,
                        mean_progress_frac, mean_min_clearance_m,
@@ -35,6 +28,7 @@ depend on the batch size or the number of workers), into ``<out>/<label>/``. The
                        shares of each checkpoint (``forensics.share_summary``)
     <out>/suite.md     the leaderboard as markdown tables
     <out>/<label>/     each checkpoint's eval folder (summary.json, crashes/, ...)
+    <out>/<label>/sim-<family>/   the same for a family with its own simulator settings
 
 The scripted pilot crosses every suite world by construction (the filter keeps only worlds it
 crosses); its true ceiling on a family is its success on raw draws, the ``ceiling`` column.
@@ -46,125 +40,26 @@ import copy
 import json
 import os
 import shutil
-from dataclasses import dataclass, field
+import time
 from pathlib import Path
 
-from avoidcli.config import ArenaConfig, Config, from_dict, to_dict
-from avoidcli.config.checks import require
+from avoidcli.config import Config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.formats.header import check_header
-from avoidcli.formats.world import NAME_CHARS, load_worlds
+from avoidcli.formats.world import load_worlds
 from avoidcli.learn.hardware import kernel_key, resolve_device
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import forensics, gen_world
+from avoidcli.stages.suite_file import SPLITS, Family, Suite, load_suite
 from avoidcli.util import reuse
-from avoidcli.util.fileio import loads_json, read_yaml, sha256_file, write_json, write_text
+from avoidcli.util.fileio import loads_json, sha256_file, write_json, write_text
 from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance
 from avoidcli.util.stats import format_rate, group_stats, wilson_interval
 
-SUITE_FORMAT = "avoid.suite"
-SUITE_VERSION = 1
 SUITE_REPORT_FORMAT = "avoid.suite-report"
 SUITE_REPORT_VERSION = 1
-SPLITS = ("test", "validation")
-FIX = "see the format in avoidcli/stages/suite.py and suites/standard.yaml"
-
-
-@dataclass
-class Family:
-    name: str
-    description: str
-    arena: ArenaConfig
-    seeds: dict  # split -> (seed, count)
-
-
-@dataclass
-class Suite:
-    name: str
-    description: str
-    path: Path
-    sha256: str
-    max_attempts: int
-    families: list[Family]
-
-
-@dataclass
-class SplitSeeds:
-    """One split's worlds of a family: from this gen-world seed, this many."""
-
-    seed: int = 0  # gen-world seed of the split's worlds
-    count: int = 1  # how many worlds
-
-    def __post_init__(self) -> None:
-        require(self.seed >= 0 and self.count >= 1, "seed/count", "needs seed >= 0 and count >= 1")
-
-
-@dataclass
-class FamilyFile:
-    """A family as the suite file writes it (the format in this module's docstring)."""
-
-    name: str = ""  # letters, digits, '_', '.' and '-' (at most 60); names the world files
-    description: str = ""
-    arena: dict = field(default_factory=dict)  # ArenaConfig fields over the suite's base
-    test: SplitSeeds | None = None  # the reported worlds: never used to choose anything
-    validation: SplitSeeds | None = None  # other seeds, for choosing levers and checkpoints
-
-
-@dataclass
-class SuiteFile:
-    """A suite file, read by the config's typed loader (unknown keys and wrong types name the field)."""
-
-    format: str = SUITE_FORMAT
-    version: int = SUITE_VERSION
-    name: str = ""
-    description: str = ""
-    base: dict = field(default_factory=dict)  # ArenaConfig fields over the built-in test corridor
-    max_attempts: int = 50  # gen-world's crossability filter, per world
-    families: list[FamilyFile] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        require(self.max_attempts >= 1, "max_attempts", "must be an integer >= 1")
-
-
-def load_suite(path: str | Path) -> Suite:
-    """A suite file, checked: header, known keys and types (the typed loader), every family's arena
-    a valid ArenaConfig over the base, unique names, both splits, validation seeds apart from test seeds."""
-    path = Path(path)
-    if not path.is_file():
-        raise AvoidError(f"{path}: suite file not found; pass --suite suites/standard.yaml")
-    data = read_yaml(path, "suite file", f"fix the syntax ({FIX})")
-    src = str(path)
-    if not isinstance(data, dict):
-        raise AvoidError(f"{src}: a suite file is a mapping; {FIX}")
-    check_header(data, SUITE_FORMAT, SUITE_VERSION, src, FIX)
-    raw = from_dict(SuiteFile, data, src)
-    if not raw.families:
-        raise AvoidError(f"{src}: field 'families' must be a non-empty list; {FIX}")
-    base = from_dict(ArenaConfig, raw.base, src, "base.", ArenaConfig(length_m=100.0))
-    families, names = [], set()
-    for i, f in enumerate(raw.families):
-        w = f"families[{i}]."
-        if not f.name or not set(f.name) <= NAME_CHARS or len(f.name) > 60 or f.name in names:
-            raise AvoidError(
-                f"{src}: field '{w}name' {f.name!r} must be unique, at most 60 letters, digits, '_', '.' or '-'"
-            )
-        names.add(f.name)
-        arena = from_dict(ArenaConfig, f.arena, src, w + "arena.", copy.deepcopy(base))
-        for split in SPLITS:
-            if getattr(f, split) is None:
-                raise AvoidError(f"{src}: field '{w}{split}' must be a mapping {{seed: S, count: N}}; {FIX}")
-        seeds = {split: (getattr(f, split).seed, getattr(f, split).count) for split in SPLITS}
-        families.append(Family(f.name, f.description, arena, seeds))
-    test_seeds = {f.seeds["test"][0] for f in families}
-    for f in families:
-        if f.seeds["validation"][0] in test_seeds:
-            raise AvoidError(
-                f"{src}: family '{f.name}': its validation seed {f.seeds['validation'][0]} is a test "
-                "seed; validation worlds must never be test worlds"
-            )
-    return Suite(raw.name or path.stem, raw.description, path, sha256_file(path), raw.max_attempts, families)
+__all__ = ["SPLITS", "Family", "Suite", "load_suite", "run", "markdown"]  # the suite file's reader, re-exported
 
 
 # ---------------------------------------------------------------------- worlds
@@ -273,6 +168,7 @@ def run(
     log=print,
 ) -> dict:
     """Fly each (label, checkpoint) on the suite's families; write suite.json and suite.md."""
+    started = time.monotonic()
     if split not in SPLITS:
         raise AvoidError(f"suite: unknown split '{split}'; use one of {', '.join(SPLITS)}")
     suite = load_suite(suite_path)
@@ -288,12 +184,11 @@ def run(
     folders, draws = {}, {}
     for f in chosen:
         log(f"suite: worlds of family {f.name} ({split}, {f.seeds[split][1]} worlds)")
-        folders[f.name], stored = family_worlds(f, split, suite, cfg, cache)
+        folders[f.name], stored = family_worlds(f, split, suite, family_config(cfg, f), cache)
         draws[f.name] = stored["draws"]
     family_of = {p.stem: f.name for f in chosen for p in sorted(folders[f.name].glob("*.yaml"))}
-    sources = [str(folders[f.name]) for f in chosen]
-    ecfg = evaluate.only_these_worlds(cfg, baselines=True)
-    entries = [_flights(ecfg, label, ck, sources, out, cache, progress, log) for label, ck in checkpoints]
+    groups = flight_groups(cfg, chosen, folders)
+    entries = [_all_flights(groups, label, ck, out, cache, progress, log) for label, ck in checkpoints]
     report = {
         "format": SUITE_REPORT_FORMAT,
         "version": SUITE_REPORT_VERSION,
@@ -303,11 +198,15 @@ def run(
         "checkpoints": [{"label": e["label"], **e["checkpoint"]} for e in entries],
         "families": [],
     }
-    groups = [(f.name, f.description, {f.name}) for f in chosen]
+    rows = [(f.name, f.description, {f.name}) for f in chosen]
     if len(chosen) > 1:
-        groups.append(("all", "every family above, pooled", {f.name for f in chosen}))
-    for name, description, members in groups:
+        rows.append(("all", "every family above, pooled", {f.name for f in chosen}))
+    for name, description, members in rows:
         report["families"].append(_family_row(name, description, members, entries, family_of, draws))
+    for row, f in zip(report["families"], chosen):
+        if f.sim:  # only where set: a suite without sim overrides keeps the report it wrote before
+            row["sim"] = f.sim
+    report["elapsed_s"] = round(time.monotonic() - started, 1)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "suite.json", report)
     write_text(out / "suite.md", markdown(report))
@@ -326,29 +225,71 @@ def _chosen_families(suite: Suite, families: list[str] | None) -> list[Family]:
     return [f for f in suite.families if f.name in families]
 
 
-def _flights(ecfg: Config, label: str, ck, sources: list[str], out: Path, cache: Path, progress: bool, log) -> dict:
-    """One checkpoint's flights on every chosen world: reused from ``out/label`` where its key is the
+def family_config(cfg: Config, family: Family) -> Config:
+    """The run's config with the family's simulator settings (``cfg`` itself where it sets none)."""
+    if not family.sim:
+        return cfg
+    fcfg = copy.deepcopy(cfg)
+    fcfg.sim = family.sim_over(cfg.sim)
+    return fcfg
+
+
+def flight_groups(cfg: Config, chosen: list[Family], folders: dict) -> list[tuple[str, Config, list[str]]]:
+    """The evals each checkpoint flies, as (folder under its label folder, config, world folders):
+    the families that set no simulator field together under the run's settings, in the label folder
+    itself (as before families could set any); each family that sets some alone, under its settings,
+    in ``sim-<family>`` (a folder of its own, so that its flights are reused whatever other families
+    a later run chooses)."""
+    plain = [str(folders[f.name]) for f in chosen if not f.sim]
+    groups = [("", evaluate.only_these_worlds(cfg, baselines=True), plain)] if plain else []
+    for f in chosen:
+        if f.sim:
+            groups.append(
+                (f"sim-{f.name}", evaluate.only_these_worlds(family_config(cfg, f), True), [str(folders[f.name])])
+            )
+    return groups
+
+
+def _all_flights(groups: list, label: str, ck, out: Path, cache: Path, progress: bool, log) -> dict:
+    """One checkpoint's flights in every group (``flight_groups``): its rows and crashes, and its
+    checkpoint entry (``flights`` is 'reused' only where every group's were; ``key_sha256`` is the
+    digest of the one key, or of the list of the groups' keys)."""
+    done = [
+        _flights(ecfg, label, ck, sources, out / label / sub, cache, progress, log) for sub, ecfg, sources in groups
+    ]
+    keys = [d["key"] for d in done]
+    checkpoint = {
+        **done[0]["summary"]["checkpoint"],
+        "flights": "reused" if all(d["reused"] for d in done) else "flown",
+        "key_sha256": reuse.json_digest(keys[0] if len(keys) == 1 else keys),
+    }
+    rows = [r for d in done for r in d["rows"]]
+    crashes = [c for d in done for c in d["crashes"]]
+    return {"label": label, "checkpoint": checkpoint, "rows": rows, "crashes": crashes}
+
+
+def _flights(ecfg: Config, label: str, ck, sources: list[str], folder: Path, cache: Path, progress: bool, log) -> dict:
+    """One checkpoint's flights on one group's worlds: reused from ``folder`` where its key is the
     same (checkpoint, worlds, settings, code, processor), else flown now; its rows and crashes."""
     key = flights_key(ecfg, Path(ck), sources)
-    summary, why = _finished_eval(out / label, key)
+    summary, why = _finished_eval(folder, key)
     if summary is not None:
         log(
-            f"suite: {label} ({ck}) has flown these worlds under the same key already ({out / label / FLIGHTS_KEY}: "
+            f"suite: {label} ({ck}) has flown these worlds under the same key already ({folder / FLIGHTS_KEY}: "
             "checkpoint, worlds, settings, code, processor); reusing its flights"
         )
     else:
         mismatch = "" if why == "not flown yet" else f": its stored flights do not match ({why})"
-        log(f"suite: flying {label} ({ck}){mismatch}")
-        (out / label / FLIGHTS_KEY).unlink(missing_ok=True)  # a half-made folder never carries a key
+        where = "" if folder.name == label else f" into {folder}"
+        log(f"suite: flying {label} ({ck}){where}{mismatch}")
+        (folder / FLIGHTS_KEY).unlink(missing_ok=True)  # a half-made folder never carries a key
         summary = evaluate.run(
-            ecfg, ck, out / label, world_sources=sources, progress=progress, baseline_cache=cache / "baselines"
+            ecfg, ck, folder, world_sources=sources, progress=progress, baseline_cache=cache / "baselines"
         )
-        write_json(out / label / FLIGHTS_KEY, key)
-    rows = [json.loads(line) for line in (out / label / "results.jsonl").read_text().splitlines()]
-    crashes = loads_json((out / label / "crashes" / "crashes.json").read_text(), out / label)["crashes"]
-    flights = "reused" if why == "" else "flown"
-    checkpoint = {**summary["checkpoint"], "flights": flights, "key_sha256": reuse.json_digest(key)}
-    return {"label": label, "checkpoint": checkpoint, "rows": rows, "crashes": crashes}
+        write_json(folder / FLIGHTS_KEY, key)
+    rows = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
+    crashes = loads_json((folder / "crashes" / "crashes.json").read_text(), folder)["crashes"]
+    return {"key": key, "summary": summary, "reused": why == "", "rows": rows, "crashes": crashes}
 
 
 def _family_row(name: str, description: str, members: set, entries: list, family_of: dict, draws: dict) -> dict:
@@ -395,6 +336,10 @@ def markdown(report: dict) -> str:
             + " | ".join(cells)
             + f" | {format_rate(ceil['raw_crossed'], ceil['raw_draws'])} |"
         )
+    settings = [[f["name"], f"`{json.dumps(f['sim'], sort_keys=True)}`"] for f in report["families"] if f.get("sim")]
+    if settings:
+        title = "Simulator settings a family sets over the run's config (`sim:` in the suite file):"
+        lines += ["", title, "", md_table(["family", "sim"], settings).rstrip("\n")]
     progress = [
         [
             f["name"],

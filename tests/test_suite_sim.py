@@ -1,0 +1,109 @@
+"""Suite families that set the simulator (``sim:`` in a suite file, avoidcli/stages/suite_file.py),
+and the shipped realism suite."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import tiny_config
+
+from avoidcli.errors import AvoidError
+from avoidcli.stages import manifest, suite
+
+SUITE = """\
+format: avoid.suite
+version: 1
+name: tiny-sim
+base: {length_m: 30.0, width_m: 8.0}
+families:
+- name: plain
+  test: {seed: 11, count: 2}
+  validation: {seed: 21, count: 1}
+- name: late
+  sim: {latency_ticks: 2}
+  test: {seed: 11, count: 2}
+  validation: {seed: 31, count: 1}
+- name: noisy
+  sim: {sensor: {read_noise_std: 6.0}, fog_visibility_m: 25.0}
+  test: {seed: 13, count: 1}
+  validation: {seed: 33, count: 1}
+"""
+
+
+def _run(cfg, ck, tmp_path, out="out", text=SUITE, logs=None, **kw):
+    (tmp_path / "sim.yaml").write_text(text)
+    log = (lambda m: None) if logs is None else logs.append
+    return suite.run(
+        cfg, [("net", ck)], tmp_path / "sim.yaml", tmp_path / out, worlds_cache=tmp_path / "cache",
+        progress=False, log=log, **kw,
+    )  # fmt: skip
+
+
+def test_a_family_with_sim_settings_flies_every_policy_under_them_in_a_folder_of_its_own(data, tmp_path):
+    _, trained = data
+    ck = trained / "train" / "checkpoint.pt"
+    cfg = tiny_config(tmp_path, "eval.threads=1")
+    report = _run(cfg, ck, tmp_path)
+    rows = {f["name"]: f for f in report["families"]}
+    assert "sim" not in rows["plain"] and rows["late"]["sim"] == {"latency_ticks": 2}
+    assert rows["noisy"]["sim"] == {"sensor": {"read_noise_std": 6.0}, "fog_visibility_m": 25.0}
+    assert isinstance(report["elapsed_s"], float) and "elapsed_s" in manifest.VOLATILE_KEYS["suite.json"]
+    out = tmp_path / "out" / "net"
+    # the plain family in the label folder as before; each family with settings in its own eval
+    plain_worlds = [w["name"] for w in json.loads((out / "summary.json").read_text())["worlds"]]
+    assert plain_worlds and all(n.startswith("plain_") for n in plain_worlds)
+    for name, field, value in (("late", "latency_ticks", 2), ("noisy", "fog_visibility_m", 25.0)):
+        key = json.loads((out / f"sim-{name}" / suite.FLIGHTS_KEY).read_text())
+        assert key["config"]["sim"][field] == value
+        assert "sim:\n" in (out / f"sim-{name}" / "config.yaml").read_text()
+    # the worlds' recipes, and so their cache folders, differ with the settings even for the same seeds
+    folders = sorted(p.parent.name for p in (tmp_path / "cache").glob("*-test-*/recipe.json"))
+    assert len(folders) == 3 and len({f.rsplit("-", 1)[1] for f in folders}) == 3
+    late = json.loads(next((tmp_path / "cache").glob("late-test-*/recipe.json")).read_text())
+    assert late["recipe"]["sim"]["latency_ticks"] == 2
+    # the baselines' cache keeps one flight per world and setting: none made under other settings is read
+    keys = [json.loads(p.read_text())["key"] for p in (tmp_path / "cache" / "baselines").glob("scripted-*.json")]
+    assert len(keys) == 5 and len({k["sim_sha256"] for k in keys}) == 3
+    md = (tmp_path / "out" / "suite.md").read_text()
+    assert '| late | `{"latency_ticks": 2}` |' in md
+
+
+def test_changing_a_familys_sim_settings_flies_it_again_and_keeps_the_others(data, tmp_path):
+    _, trained = data
+    ck = trained / "train" / "checkpoint.pt"
+    cfg = tiny_config(tmp_path, "eval.threads=1")
+    logs: list[str] = []
+    _run(cfg, ck, tmp_path, families=["plain", "late"])
+    second = _run(cfg, ck, tmp_path, text=SUITE.replace("latency_ticks: 2", "latency_ticks: 1"), logs=logs,
+                  families=["plain", "late"])  # fmt: skip
+    assert second["checkpoints"][0]["flights"] == "flown"
+    assert any("reusing its flights" in m and "sim-late" not in m for m in logs), logs
+    assert any("sim-late" in m and "latency_ticks: 2 -> 1" in m for m in logs), logs
+    logs.clear()
+    third = _run(cfg, ck, tmp_path, text=SUITE.replace("latency_ticks: 2", "latency_ticks: 1"), logs=logs,
+                 families=["plain", "late"])  # fmt: skip
+    assert third["checkpoints"][0]["flights"] == "reused" and third["families"] == second["families"]
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (
+            lambda s: s.replace("latency_ticks: 2", "latency_tick: 2"),
+            "did you mean 'families\\[1\\].sim.latency_ticks'",
+        ),
+        (
+            lambda s: s.replace("read_noise_std", "read_noise"),
+            "did you mean 'families\\[2\\].sim.sensor.read_noise_std'",
+        ),
+        (lambda s: s.replace("latency_ticks: 2", "latency_ticks: 5"), "families\\[1\\].sim.latency_ticks' must be 0"),
+        (lambda s: s.replace("sim: {latency_ticks: 2}", "sim: 2"), "field 'families\\[1\\].sim' must be a mapping"),
+    ],
+)
+def test_a_bad_sim_field_of_a_family_is_one_line_naming_it(tmp_path, edit, message):
+    p = tmp_path / "bad.yaml"
+    p.write_text(edit(SUITE))
+    with pytest.raises(AvoidError, match=message) as e:
+        suite.load_suite(p)
+    assert "\n" not in str(e.value) and str(p) in str(e.value)
