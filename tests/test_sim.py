@@ -254,3 +254,39 @@ def test_the_env_flies_a_world_or_draws_them_never_both():
         AvoidEnv()
     with pytest.raises(ValueError, match="not both or neither"):
         AvoidEnv(w, world_source=lambda i: w)
+
+
+# ------------------------------------------------------------------- turn rate
+def _held_left(world, sim: SimConfig, seconds: float) -> Flight:
+    f = Flight(world, sim)
+    for _ in range(int(round(seconds * sim.control_hz))):
+        f.step(LEFT)
+    return f
+
+
+def test_the_turn_rate_is_a_physical_rate_whatever_the_control_rate(world):
+    from avoidcli.config import load_config, to_dict
+
+    unset = load_config(None, [])
+    assert "turn_rate_dps" not in to_dict(unset)["sim"] and unset.sim.turn_step_deg == unset.sim.heading_step_deg
+    # the paper's rate stated as a rate: 3 degrees per tick at 15 Hz is 45 degrees per second, the same flight
+    stated = load_config(None, ["sim.turn_rate_dps=45"])
+    assert to_dict(stated)["sim"]["turn_rate_dps"] == 45.0 and stated.sim.turn_step_deg == 3.0
+    a, b = _held_left(world, unset.sim, 0.4), _held_left(world, stated.sim, 0.4)
+    assert (a.pose.x_m, a.pose.y_m, a.pose.heading_rad) == (b.pose.x_m, b.pose.y_m, b.pose.heading_rad)
+    # a third of a second of left turns 15 degrees at 15 Hz and at 30 Hz, at 2 m/s and at 4 m/s
+    for hz, speed in ((15.0, 2.0), (30.0, 2.0), (30.0, 4.0)):
+        f = _held_left(world, small_sim(turn_rate_dps=45.0, control_hz=hz, speed_mps=speed), 1 / 3)
+        assert math.degrees(f.pose.heading_rad) == pytest.approx(15.0)
+    # without a rate the step is per tick: twice the control rate, twice the rate
+    f = _held_left(world, small_sim(control_hz=30.0), 1 / 3)
+    assert math.degrees(f.pose.heading_rad) == pytest.approx(30.0)
+
+
+def test_a_turn_rate_beyond_the_heading_limit_per_tick_is_refused():
+    from avoidcli.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="sim.turn_rate_dps"):
+        load_config(None, ["sim.turn_rate_dps=1000"])
+    with pytest.raises(ConfigError, match="sim.turn_rate_dps"):
+        load_config(None, ["sim.turn_rate_dps=-5"])

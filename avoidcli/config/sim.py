@@ -208,7 +208,8 @@ class SimConfig:
     speed_mps: float = 2.0  # constant forward speed
     altitude_m: float = 1.0  # fixed flight (and camera) height
     control_hz: float = 15.0  # control and camera rate, as in the paper
-    heading_step_deg: float = 3.0  # heading change per tick for left/right (and back to 0 for straight)
+    heading_step_deg: float = 3.0  # heading change per tick for left/right (and back to 0 for straight), where
+    # turn_rate_dps is 0: the paper's turn rate is heading_step_deg * control_hz = 45 degrees per second
     heading_limit_deg: float = 45.0  # |heading| never exceeds this
     drone_radius_m: float = 0.25  # collision radius of the drone
     time_limit_factor: float = 2.5  # truncate after this many times the straight-line crossing time
@@ -221,6 +222,9 @@ class SimConfig:
     # takes the rest from fog_grey; what lies beyond the camera's far_m is all fog; 0 = clear air
     fog_grey: float = written_when_set(0.7)  # grey level of the fog (0 black .. 1 white); with fog_visibility_m
     sensor: SensorConfig = written_when_set(default_factory=SensorConfig)  # the camera's sensor model (off)
+    turn_rate_dps: float = written_when_set(0.0)  # the turn rate as a physical quantity, degrees per second:
+    # the heading changes by turn_rate_dps / control_hz per tick (so a faster drone or another control rate
+    # keeps the rate, and a faster drone turns on a wider circle); 0 = heading_step_deg per tick
 
     def __post_init__(self) -> None:
         require(self.speed_mps > 0, "speed_mps", "must be > 0")
@@ -230,12 +234,23 @@ class SimConfig:
             "heading_step_deg",
             "need 0 < heading_step_deg <= heading_limit_deg <= 90",
         )
+        require(
+            self.turn_rate_dps == 0 or 0 < self.turn_rate_dps / self.control_hz <= self.heading_limit_deg,
+            "sim.turn_rate_dps",
+            "must be 0 (heading_step_deg per tick) or > 0 with turn_rate_dps / control_hz <= heading_limit_deg",
+        )
         require(self.drone_radius_m > 0, "drone_radius_m", "must be > 0")
         require(self.altitude_m > 0, "sim.altitude_m", "must be > 0 (the drone flies above the ground)")
         require(self.time_limit_factor > 0, "sim.time_limit_factor", "must be > 0")
         require(self.latency_ticks in (0, 1, 2, 3), "sim.latency_ticks", "must be 0 (off), 1, 2 or 3 control ticks")
         require(self.fog_visibility_m >= 0, "sim.fog_visibility_m", "must be >= 0 metres (0 = no fog)")
         require(0 <= self.fog_grey <= 1, "sim.fog_grey", "must be a grey level in [0, 1]")
+
+    @property
+    def turn_step_deg(self) -> float:
+        """The heading's change per tick that the dynamics and the scripted pilot use: turn_rate_dps /
+        control_hz where a turn rate is set, else heading_step_deg (the same float: unchanged flights)."""
+        return self.turn_rate_dps / self.control_hz if self.turn_rate_dps else self.heading_step_deg
 
 
 # --------------------------------------------------------------------------- pilots

@@ -63,7 +63,7 @@ class Flight:
         self.sim = sim
         self.geometry = world.geometry()
         self.dt = 1.0 / sim.control_hz
-        self.step_rad = math.radians(sim.heading_step_deg)
+        self.step_rad = math.radians(sim.turn_step_deg)
         self.limit_rad = math.radians(sim.heading_limit_deg)
         crossing_s = (world.goal_x_m - world.start_x_m) / sim.speed_mps
         self.max_steps = int(math.ceil(sim.time_limit_factor * crossing_s * sim.control_hz))

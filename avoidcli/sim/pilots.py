@@ -70,11 +70,11 @@ class ScriptedPilot:
                 plans.append([command] * k + [STRAIGHT] * (self.horizon - k))
         self.plans = np.array(plans, dtype=np.int64)  # (C, H)
         self.first = self.plans[:, 0]
-        self.step_rad = math.radians(sim.heading_step_deg)
+        self.step_rad = math.radians(sim.turn_step_deg)
         self.limit_rad = math.radians(sim.heading_limit_deg)
         # Rollout shapes depend only on the heading and the dynamics: shared by every pilot
         # with the same dynamics and manoeuvres (an episode reuses most of the last one's).
-        key = (sim.speed_mps, sim.control_hz, sim.heading_step_deg, sim.heading_limit_deg, self.plans.tobytes())
+        key = (sim.speed_mps, sim.control_hz, sim.turn_step_deg, sim.heading_limit_deg, self.plans.tobytes())
         cache = _OFFSET_CACHES.get(key)
         if cache is None:
             cache = _OFFSET_CACHES[key] = lru_cache(maxsize=8192)(self._offsets)
