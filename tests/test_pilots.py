@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -75,3 +76,62 @@ def test_scripted_pilot_recovers_mid_map_off_its_path():
         tries += 1
         ok += fly_scripted(w, cfg.sim, ScriptedPilot(w, cfg.sim, cfg.pilot), Pose(x, y, h)).flight.outcome == "success"
     assert ok >= 11
+
+
+# ------------------------------------------------------------------------ latency
+class LatencyBlind:
+    """The scripted pilot told nothing of the latency queue: it plans as if its command steered now."""
+
+    def __init__(self, pilot: ScriptedPilot):
+        self.pilot = pilot
+
+    def act(self, obs, info) -> int:
+        return self.pilot.act(obs, {k: v for k, v in info.items() if k != "pending"})
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_the_scripted_pilot_planning_through_the_latency_queue_crosses_more_raw_corridors(k):
+    # at 4 m/s (suites/realism.yaml's speed_4mps) k ticks of latency are 0.5-0.8 m flown on old commands;
+    # among the standard suite's denser_1.5x corridors that is where planning without the queue crashes
+    from avoidcli.sim import worldgen
+
+    cfg = Config()
+    sim = dataclasses.replace(cfg.sim, speed_mps=4.0, latency_ticks=k)
+    arena = dataclasses.replace(cfg.gen_world.test, obstacle_density=3.0)
+    raw = [worldgen.place_world(arena, "test", f"raw_{i:03d}", 4242, i, 0) for i in range(12)]
+    aware = [fly_scripted(w, sim, ScriptedPilot(w, sim, cfg.pilot)).outcome for w in raw]
+    blind = [fly_scripted(w, sim, LatencyBlind(ScriptedPilot(w, sim, cfg.pilot))).outcome for w in raw]
+    assert aware.count("success") > blind.count("success"), (aware, blind)
+    assert aware.count("success") >= 11
+
+
+def test_the_pilot_plans_from_the_pose_the_queue_will_fly_the_drone_to():
+    cfg = Config()
+    w = load_world(REPO / "worlds" / "canonical_001.yaml")
+    sim = dataclasses.replace(cfg.sim, latency_ticks=3)
+    f, p = Flight(w, sim), ScriptedPilot(w, sim, cfg.pilot)
+    planned, poses = [], []
+    while f.outcome == "flying" and f.steps < 120:
+        assert len(f.info()["pending"]) == 3
+        planned.append(p.planning_state(f.info()))
+        f.step(p.act(None, f.info()))
+        poses.append((f.pose.x_m, f.pose.y_m, f.pose.heading_rad))
+    # the state planned from at tick t is the pose after tick t + 2, when the queue of tick t has been flown
+    assert len(planned) == 120
+    for t in range(len(planned) - 3):
+        assert planned[t] == pytest.approx(poses[t + 2], abs=1e-9)
+
+
+def test_without_latency_the_pilot_commands_exactly_as_before():
+    # before the latency queue the pilot chose from the drone's own pose, read from info as below
+    cfg = Config()
+    w = load_world(REPO / "worlds" / "canonical_002.yaml")
+    f, p = Flight(w, cfg.sim), ScriptedPilot(w, cfg.sim, cfg.pilot)
+    while f.outcome == "flying":
+        info = f.info()
+        assert "pending" not in info
+        before = p.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
+        command = p.act(None, info)
+        assert command == before
+        f.step(command)
+    assert f.outcome == "success"

@@ -108,7 +108,7 @@ class Flight:
 
     def info(self) -> dict[str, Any]:
         p = self.pose
-        return {
+        info = {
             "x_m": p.x_m,
             "y_m": p.y_m,
             "heading_deg": math.degrees(p.heading_rad),
@@ -122,6 +122,9 @@ class Flight:
             "is_success": self.outcome == SUCCESS,
             "is_crash": self.outcome == CRASH,
         }
+        if self.pending:  # latency: what will steer before a command given now does (the scripted pilot plans
+            info["pending"] = tuple(self.pending)  # from there); absent without latency, as before
+        return info
 
 
 # -------------------------------------------------------------------------- env
@@ -179,7 +182,8 @@ class AvoidEnv(gym.Env):
     ``x_m, y_m, heading_deg`` (pose), ``clearance_m`` (distance to the nearest surface
     minus the drone's radius), ``min_clearance_m``, ``progress_m``, ``step``, ``t_s``,
     ``outcome`` ('flying', 'crash', 'success' or 'timeout'), ``is_success`` and
-    ``is_crash`` (booleans), ``world`` (its name) and ``world_sha256``.
+    ``is_crash`` (booleans), ``world`` (its name) and ``world_sha256``. With ``sim.latency_ticks``
+    k > 0 also ``pending``: the k commands given and not yet steering, the next to steer first.
 
     ## Expert
     ``expert_command()`` gives the scripted pilot's command at the current state (with the env

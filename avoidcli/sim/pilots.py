@@ -155,8 +155,20 @@ class ScriptedPilot:
         return cost
 
     def act(self, obs, info) -> int:
-        self.last = self.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
+        self.last = self.choose(*self.planning_state(info))
         return self.last
+
+    def planning_state(self, info: dict) -> tuple[float, float, float]:
+        """The state a command chosen now starts from: the drone's pose (x_m, y_m, heading in radians),
+        or, under latency, the pose after the commands queued before it (``info['pending']``) are
+        flown, by the dynamics of ``Flight.step``. The queued ticks are the same for every candidate,
+        so each rollout is the queue, then the candidate's horizon, scored from the queue's end."""
+        x, y, heading = info["x_m"], info["y_m"], math.radians(info["heading_deg"])
+        dist = self.sim.speed_mps * (1.0 / self.sim.control_hz)
+        for command in info.get("pending", ()):
+            heading = step_heading(float(heading), int(command), self.step_rad, self.limit_rad)
+            x, y = x + dist * math.cos(heading), y + dist * math.sin(heading)
+        return x, y, heading
 
     def flown(self, command: int) -> None:
         """Told the command flown this tick where someone else flies (a network under DAgger, a
@@ -245,7 +257,7 @@ class GatedHumanlikePilot:
     def act(self, info: dict, network_command: int) -> tuple[bool, int]:
         """Whether it is in control after this tick's look, and the key it holds (straight when not in control)."""
         key = self.hand.act(info)  # what it would steer now (its lag included), watched or not
-        costs = self.judge.costs(info["x_m"], info["y_m"], math.radians(info["heading_deg"]))
+        costs = self.judge.costs(*self.judge.planning_state(info))
         worse = costs[self.judge.first == network_command].min() - costs.min()
         self.danger.append(bool(worse > self.margin or info["clearance_m"] < self.clearance_m))
         noticed = len(self.danger) > self.reaction_ticks and self.danger[-1 - self.reaction_ticks]

@@ -147,8 +147,8 @@ def generate_world(cfg: Config, kind: str, name: str, seed: int, index: int) -> 
     """A crossable world, or a WorldError after ``max_attempts`` uncrossable draws."""
     arena = cfg.gen_world.train if kind == "train" else cfg.gen_world.test
     # Crossable with the drone turning the tick it is told: a world is its geometry, the same file
-    # whatever latency is flown in it (the scripted pilot does not plan for a delay; eval's
-    # scripted baseline measures what latency costs it)
+    # whatever latency is flown in it (eval's scripted baseline, which plans through the delay,
+    # measures what latency costs it)
     sim = replace(cfg.sim, latency_ticks=0)
     for attempt in range(cfg.gen_world.max_attempts):
         world = place_world(arena, kind, name, seed, index, attempt)
