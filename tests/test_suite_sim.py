@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import tiny_config
+from conftest import REPO, tiny_config
 
 from avoidcli.errors import AvoidError
 from avoidcli.stages import manifest, suite
@@ -107,3 +107,15 @@ def test_a_bad_sim_field_of_a_family_is_one_line_naming_it(tmp_path, edit, messa
     with pytest.raises(AvoidError, match=message) as e:
         suite.load_suite(p)
     assert "\n" not in str(e.value) and str(p) in str(e.value)
+
+
+def test_the_realism_suite_loads_with_seeds_of_its_own():
+    real = suite.load_suite(REPO / "suites" / "realism.yaml")
+    standard = suite.load_suite(REPO / "suites" / "standard.yaml")
+    names = [f.name for f in real.families]
+    for need in ("noise", "blur", "drops", "latency_1", "latency_2", "latency_3", "speed_3mps", "speed_4mps", "fog"):
+        assert need in names
+    assert all(f.sim for f in real.families)  # every family changes the simulator, not the world
+    assert all(f.seeds["test"][1] == 20 and f.seeds["validation"][1] == 10 for f in real.families)
+    seeds = lambda s: {f.seeds[split][0] for f in s.families for split in suite.SPLITS}  # noqa: E731
+    assert len(seeds(real)) == 2 * len(real.families) and not seeds(real) & seeds(standard)

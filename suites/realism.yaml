@@ -1,0 +1,64 @@
+# The realism suite of avoid: the test corridors of training flown under a harder simulator, one
+# change per family (a camera that is not perfect, a drone that reacts late or flies faster, fog).
+# Format avoid.suite v1 (avoidcli/stages/suite_file.py, docs/formats.md); each family's sim:
+# mapping sets SimConfig fields (docs/config.md) over the run's config, for every checkpoint and
+# both baselines alike.
+# Run it: avoid suite --suite suites/realism.yaml --checkpoint models/<name>.pt   (--split validation
+# for choosing anything). Seeds: test 75100 + 100 i, validation 85100 + 100 i for family i, apart
+# from suites/standard.yaml's 70100.. and 80100..
+format: avoid.suite
+version: 1
+name: realism
+description: >-
+  The quick and paper configs' test corridors (100 m, 10 m wide, 2 obstacles per 100 m^2), each
+  family flown under one harder simulator setting: sensor noise, motion blur, dropped frames,
+  1-3 ticks of latency, 3 and 4 m/s at the paper's turn rate, fog.
+base:
+  length_m: 100.0
+max_attempts: 50
+families:
+- name: noise
+  description: read noise of std 6 grey levels and shot noise of 0.25 grey levels per electron (std 5.7 at mid-grey)
+  sim: {sensor: {read_noise_std: 6.0, shot_noise: 0.25}}
+  test: {seed: 75100, count: 20}
+  validation: {seed: 85100, count: 10}
+- name: blur
+  description: motion blur, 3 renders along the tick's motion over a shutter of the whole tick
+  sim: {sensor: {motion_blur_samples: 3, motion_blur_exposure: 1.0}}
+  test: {seed: 75200, count: 20}
+  validation: {seed: 85200, count: 10}
+- name: drops
+  description: a tenth of the frames dropped (the last frame delivered again)
+  sim: {sensor: {drop_prob: 0.1}}
+  test: {seed: 75300, count: 20}
+  validation: {seed: 85300, count: 10}
+- name: latency_1
+  description: the command decided on a frame steers one tick (1/15 s) later
+  sim: {latency_ticks: 1}
+  test: {seed: 75400, count: 20}
+  validation: {seed: 85400, count: 10}
+- name: latency_2
+  description: the command decided on a frame steers two ticks later
+  sim: {latency_ticks: 2}
+  test: {seed: 75500, count: 20}
+  validation: {seed: 85500, count: 10}
+- name: latency_3
+  description: the command decided on a frame steers three ticks (0.2 s) later
+  sim: {latency_ticks: 3}
+  test: {seed: 75600, count: 20}
+  validation: {seed: 85600, count: 10}
+- name: speed_3mps
+  description: 3 m/s (training 2 m/s) at the paper's turn rate of 45 degrees per second
+  sim: {speed_mps: 3.0, turn_rate_dps: 45.0}
+  test: {seed: 75700, count: 20}
+  validation: {seed: 85700, count: 10}
+- name: speed_4mps
+  description: 4 m/s (training 2 m/s) at the paper's turn rate of 45 degrees per second
+  sim: {speed_mps: 4.0, turn_rate_dps: 45.0}
+  test: {seed: 75800, count: 20}
+  validation: {seed: 85800, count: 10}
+- name: fog
+  description: fog of visibility 25 m (contrast e^-3 of clear air at 25 m), grey 0.7
+  sim: {fog_visibility_m: 25.0, fog_grey: 0.7}
+  test: {seed: 75900, count: 20}
+  validation: {seed: 85900, count: 10}
