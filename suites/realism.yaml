@@ -33,7 +33,7 @@ families:
   test: {seed: 75300, count: 20}
   validation: {seed: 85300, count: 10}
 - name: latency_1
-  description: the command decided on a frame steers one tick (1/15 s) later
+  description: the command decided on a frame steers one tick later
   sim: {latency_ticks: 1}
   test: {seed: 75400, count: 20}
   validation: {seed: 85400, count: 10}
@@ -43,7 +43,7 @@ families:
   test: {seed: 75500, count: 20}
   validation: {seed: 85500, count: 10}
 - name: latency_3
-  description: the command decided on a frame steers three ticks (0.2 s) later
+  description: the command decided on a frame steers three ticks later
   sim: {latency_ticks: 3}
   test: {seed: 75600, count: 20}
   validation: {seed: 85600, count: 10}
