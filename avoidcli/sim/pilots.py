@@ -81,11 +81,11 @@ class ScriptedPilot:
         self.plans = np.array(plans, dtype=np.int64)  # (C, H)
         self.first = self.plans[:, 0]
         self.scored_ticks = _scored(self.horizon) + 1  # ticks from now to each scored rollout point
-        self.step_rad = math.radians(sim.heading_step_deg)
+        self.step_rad = math.radians(sim.turn_step_deg)
         self.limit_rad = math.radians(sim.heading_limit_deg)
         # Rollout shapes depend only on the heading and the dynamics: shared by every pilot
         # with the same dynamics and manoeuvres (an episode reuses most of the last one's).
-        key = (sim.speed_mps, sim.control_hz, sim.heading_step_deg, sim.heading_limit_deg, self.plans.tobytes())
+        key = (sim.speed_mps, sim.control_hz, sim.turn_step_deg, sim.heading_limit_deg, self.plans.tobytes())
         cache = _OFFSET_CACHES.get(key)
         if cache is None:
             cache = _OFFSET_CACHES[key] = lru_cache(maxsize=8192)(self._offsets)
@@ -169,9 +169,23 @@ class ScriptedPilot:
         return cost
 
     def act(self, obs, info) -> int:
-        # a state without a tick count is taken at time 0 (a static world's plan does not depend on it)
-        self.last = self.choose(info["x_m"], info["y_m"], math.radians(info["heading_deg"]), info.get("step", 0))
+        self.last = self.choose(*self.planning_state(info))
         return self.last
+
+    def planning_state(self, info: dict) -> tuple[float, float, float, int]:
+        """The state a command chosen now starts from: the drone's pose (x_m, y_m, heading in radians)
+        and tick, or, under latency, the pose and tick after the commands queued before it
+        (``info['pending']``) are flown, by the dynamics of ``Flight.step``. The queued ticks are the
+        same for every candidate, so each rollout is the queue, then the candidate's horizon, scored
+        from the queue's end (moving obstacles where they will be then). A state without a tick count
+        is taken at time 0 (a static world's plan does not depend on it)."""
+        x, y, heading = info["x_m"], info["y_m"], math.radians(info["heading_deg"])
+        dist = self.sim.speed_mps * (1.0 / self.sim.control_hz)
+        pending = info.get("pending", ())
+        for command in pending:
+            heading = step_heading(float(heading), int(command), self.step_rad, self.limit_rad)
+            x, y = x + dist * math.cos(heading), y + dist * math.sin(heading)
+        return x, y, heading, info.get("step", 0) + len(pending)
 
     def flown(self, command: int) -> None:
         """Told the command flown this tick where someone else flies (a network under DAgger, a
@@ -260,7 +274,7 @@ class GatedHumanlikePilot:
     def act(self, info: dict, network_command: int) -> tuple[bool, int]:
         """Whether it is in control after this tick's look, and the key it holds (straight when not in control)."""
         key = self.hand.act(info)  # what it would steer now (its lag included), watched or not
-        costs = self.judge.costs(info["x_m"], info["y_m"], math.radians(info["heading_deg"]), info["step"])
+        costs = self.judge.costs(*self.judge.planning_state(info))
         worse = costs[self.judge.first == network_command].min() - costs.min()
         self.danger.append(bool(worse > self.margin or info["clearance_m"] < self.clearance_m))
         noticed = len(self.danger) > self.reaction_ticks and self.danger[-1 - self.reaction_ticks]
