@@ -119,7 +119,8 @@ def test_the_pilot_plans_from_the_pose_the_queue_will_fly_the_drone_to():
     # the state planned from at tick t is the pose after tick t + 2, when the queue of tick t has been flown
     assert len(planned) == 120
     for t in range(len(planned) - 3):
-        assert planned[t] == pytest.approx(poses[t + 2], abs=1e-9)
+        assert planned[t][:3] == pytest.approx(poses[t + 2], abs=1e-9)
+        assert planned[t][3] == t + 3  # and the tick it will be then (moving obstacles are scored there)
 
 
 def test_without_latency_the_pilot_commands_exactly_as_before():
