@@ -1,5 +1,6 @@
 # The realism suite of avoid: the test corridors of training flown under a harder simulator, one
-# change per family (a camera that is not perfect, a drone that reacts late or flies faster, fog).
+# change per family (a camera that is not perfect, a drone that reacts late or flies faster, fog,
+# obstacles that move).
 # Format avoid.suite v1 (avoidcli/stages/suite_file.py, docs/formats.md); each family's sim:
 # mapping sets SimConfig fields (docs/config.md) over the run's config, for every checkpoint and
 # both baselines alike.
@@ -12,7 +13,7 @@ name: realism
 description: >-
   The quick and paper configs' test corridors (100 m, 10 m wide, 2 obstacles per 100 m^2), each
   family flown under one harder simulator setting: sensor noise, motion blur, dropped frames,
-  1-3 ticks of latency, 3 and 4 m/s at the paper's turn rate, fog.
+  1-3 ticks of latency, 3 and 4 m/s at the paper's turn rate, fog, obstacles moving slow and fast.
 base:
   length_m: 100.0
 max_attempts: 50
@@ -62,3 +63,13 @@ families:
   sim: {fog_visibility_m: 25.0, fog_grey: 0.7}
   test: {seed: 75900, count: 20}
   validation: {seed: 85900, count: 10}
+- name: moving_slow
+  description: three tenths of the obstacles moving across the corridor, back and forth, at 0.3-0.6 m/s
+  arena: {moving_share: 0.3, moving_speed_mps: [0.3, 0.6]}
+  test: {seed: 76000, count: 20}
+  validation: {seed: 86000, count: 10}
+- name: moving_fast
+  description: three tenths of the obstacles moving across the corridor, back and forth, at 1.0-1.5 m/s
+  arena: {moving_share: 0.3, moving_speed_mps: [1.0, 1.5]}
+  test: {seed: 76100, count: 20}
+  validation: {seed: 86100, count: 10}
