@@ -13,7 +13,7 @@ DEFAULT_CHECKPOINT ?= models/quick_cosine_dagger2.pt
 .DEFAULT_GOAL := help
 .PHONY: help lint docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   human human-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation \
-  ablation-docs robustness-docs machines machines-docs models-docs timings-docs
+  ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs
 
 help: ## this list
 	@echo "avoid: make TARGET (the README's two commands: make demo, make test)"
@@ -194,6 +194,17 @@ suite-models: setup ## every checkpoint in models/ on the suite's test seeds (ru
 models-docs: setup ## models/README.md, a card per shipped checkpoint, from make suite-models
 	$(CLEAN_TREE)
 	$(AVOID) results models models --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) --into models/README.md
+
+# The realism suite (suites/realism.yaml: sensor noise, blur, drops, latency, speed, fog, moving
+# obstacles) on make demo's run: the paper's recipe (bc) and the final network, on the test seeds.
+REALISM_SUITE ?= runs/suite/realism-test
+realism: setup ## the realism suite's test seeds on make demo's bc and final networks (runs/suite/realism-test)
+	$(AVOID) suite --suite suites/realism.yaml --from-run $(RUN_DIR) --split test --out $(REALISM_SUITE) --no-progress
+	@echo "realism: its block in docs/evaluation.md with: make realism-docs"
+
+realism-docs: setup ## docs/evaluation.md's realism block from make realism's report
+	$(CLEAN_TREE)
+	$(AVOID) results robustness $(REALISM_SUITE) --block realism --into docs/evaluation.md
 
 # Every training lever of ablations/quick.yaml as a whole quick pipeline (finished runs are kept and
 # not run again), each scored on the suite's validation seeds: the table in runs/ablation/ABLATION.md.

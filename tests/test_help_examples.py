@@ -32,6 +32,7 @@ OTHER_RUNS = {
     "runs/human": "make human",
     "runs/quick-kernels": "make machines",
     "runs/quick-maps": "make machines",
+    "runs/suite/realism-test": "make realism",
     "runs/suite": "make suite",  # and make suite-models
 }
 

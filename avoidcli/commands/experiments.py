@@ -330,18 +330,25 @@ def results_report_cmd(
     epilog=examples(
         "avoid suite --checkpoint models/quick_cosine_dagger2.pt --out runs/suite/standard-test",
         "avoid results robustness runs/suite/standard-test --into docs/evaluation.md --into docs/RESULTS.md",
+        "avoid results robustness runs/suite/realism-test --block realism --into docs/evaluation.md  # make realism",
     ),
 )
 @handle_errors
 def results_robustness_cmd(
     suite_dir: Path = typer.Argument(..., help="A suite folder (its report) to show with docs/ABLATION.md."),
+    block: str = typer.Option(
+        "robustness", "--block", help="'robustness' (with the ablation table), or another name: the suite alone."
+    ),
     into: list[Path] = IntoOpt,
     allow_dirty: bool = AllowDirtyOpt,
 ) -> None:
-    """The robustness block: the suite's leaderboard and the ablation table."""
+    """The robustness block: the suite's leaderboard and the ablation table (or, --block NAME, the suite alone)."""
     from avoidcli.experiments import blocks
 
     table = Path("docs") / blocks.ABLATION_MD
+    if block != "robustness":
+        _write_blocks(into, block, lambda target: blocks.suite_block(suite_dir, block), allow_dirty)
+        return
     _write_blocks(into, "robustness", lambda target: blocks.robustness_block(suite_dir, table, target), allow_dirty)
 
 

@@ -42,6 +42,9 @@ draws), so its ceiling is its success on gen-world's raw draws, the last column.
 def suite_command(report: dict, suite_dir: Path) -> str:
     """The command line that made a suite report (its checkpoints, labels, split and folder)."""
     parts = ["avoid suite"]
+    file = report.get("suite", {}).get("file")
+    if file and Path(file).name != "standard.yaml":  # the default suite file goes without saying
+        parts.append(f"--suite {file}")
     for c in report["checkpoints"]:
         parts += [f"--checkpoint {c['path']}", f"--label {c['label']}"]
     if report["split"] != "test":
@@ -119,6 +122,31 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
     ]
     L += [ablation_block(ablation_md).rstrip("\n"), BLOCK_END]
     return "\n".join(L) + "\n"
+
+
+def suite_block(suite_dir: Path, name: str) -> str:
+    """A suite report as the block ``name``: the command that made it, its leaderboard (suite.md) and each
+    checkpoint's crash forensics, every number read from ``suite_dir``'s files (the realism suite's block)."""
+    if not (suite_dir / SUITE_JSON).is_file():
+        raise AvoidError(f"{suite_dir / SUITE_JSON}: not found; run avoid suite --out {suite_dir} first")
+    report = read_json(
+        suite_dir / SUITE_JSON, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, f"run the suite again into {suite_dir}"
+    )
+    code, labels = report.get("code"), [c["label"] for c in report["checkpoints"]]
+    note = dirty_note(code)
+    lines = [
+        f"<!-- {name}:begin -->",
+        provenance_line(code),
+        f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; `{suite_dir / SUITE_MD}`; "
+        f"flown at {describe_code(code)}), checkpoints {', '.join(f'`{lb}`' for lb in labels)}:"
+        + (f" {note}" if note else ""),
+        "",
+        (suite_dir / SUITE_MD).read_text().rstrip("\n"),
+        "",
+        *(forensics_sentence(report, lb) for lb in labels),
+        f"<!-- {name}:end -->",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def ablation_block(ablation_md: Path) -> str:

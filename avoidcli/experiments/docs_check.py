@@ -66,6 +66,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "models": (("models", "suites", ":(exclude)models/README.md"), "make models-docs"),
     "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation && make ablation-docs"),
     "bench": (("benchmarks",), "make bench && make bench-docs"),
+    "realism": (("suites", "configs/quick.yaml"), "make demo && make realism && make realism-docs"),
     # wall times: the code every block depends on, the versions installed, the configs and suites the runs
     # use. Not tests/, Makefile or pyproject.toml: they change with nearly every commit, and a block always
     # marked old says nothing; each row names its own run's commit, the test suite's included.
