@@ -26,5 +26,5 @@ def test_another_format_or_an_unknown_version_reads_the_same_everywhere(tmp_path
     torch.save({"format": "avoid.checkpoint", "version": 9}, tmp_path / "c.pt")
     with pytest.raises(AvoidError, match=r"c.pt: avoid.checkpoint version 9 is not one this avoid reads \(1\)"):
         load_checkpoint(tmp_path / "c.pt")
-    with pytest.raises(WorldError, match=r"w.yaml: avoid.world version 3 is not one this avoid reads \(1, 2\)"):
-        world_from_dict({"format": "avoid.world", "version": 3}, "w.yaml")
+    with pytest.raises(WorldError, match=r"w.yaml: avoid.world version 9 is not one this avoid reads \(1, 2, 3\)"):
+        world_from_dict({"format": "avoid.world", "version": 9}, "w.yaml")

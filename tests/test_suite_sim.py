@@ -115,7 +115,11 @@ def test_the_realism_suite_loads_with_seeds_of_its_own():
     names = [f.name for f in real.families]
     for need in ("noise", "blur", "drops", "latency_1", "latency_2", "latency_3", "speed_3mps", "speed_4mps", "fog"):
         assert need in names
-    assert all(f.sim for f in real.families)  # every family changes the simulator, not the world
+    moving = {"moving_slow", "moving_fast"} & set(names)
+    assert moving == {"moving_slow", "moving_fast"}
+    # every family changes the simulator, but the moving ones, which change the world
+    assert all(f.sim and f.arena.moving_share == 0 for f in real.families if f.name not in moving)
+    assert all(f.arena.moving_share > 0 and not f.sim for f in real.families if f.name in moving)
     assert all(f.seeds["test"][1] == 20 and f.seeds["validation"][1] == 10 for f in real.families)
     seeds = lambda s: {f.seeds[split][0] for f in s.families for split in suite.SPLITS}  # noqa: E731
     assert len(seeds(real)) == 2 * len(real.families) and not seeds(real) & seeds(standard)
