@@ -67,20 +67,18 @@ def _without_code(line: str) -> str:
 
 def prose_lines(text: str):
     """(line number, line) for each line of a markdown text that is prose: outside generated
-    blocks and fenced code."""
-    depth, fence = 0, False
-    for n, line in enumerate(text.splitlines(), 1):
-        if docblocks.BEGIN.search(line):
-            depth += 1
-        if docblocks.END.search(line):
-            depth = max(0, depth - 1)
+    blocks (as ``docblocks.blocks`` finds them, markers included) and fenced code."""
+    inside = {n for b in docblocks.blocks(text) if b.name is not None for n in range(b.begin, b.end + 1)}
+    fence = False
+    for n, line in enumerate(text.splitlines()):
+        if n in inside:
             continue
         if line.lstrip().startswith("```"):
             fence = not fence
             continue
-        if depth or fence or line.lstrip().startswith("<!--"):
+        if fence or line.lstrip().startswith("<!--"):
             continue
-        yield n, line
+        yield n + 1, line
 
 
 def find_in_text(text: str, file: Path) -> list[Figure]:
