@@ -12,7 +12,7 @@ DEFAULT_CHECKPOINT ?= models/quick_cosine_dagger2.pt
 
 .DEFAULT_GOAL := help
 .PHONY: help lint docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
-  human human-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation \
+  human human-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs
 
 help: ## this list
@@ -212,6 +212,12 @@ realism-docs: setup ## docs/evaluation.md's realism block from make realism's re
 ablation: setup ## every lever of ablations/quick.yaml, scored on validation seeds (runs/ablation)
 	$(AVOID) ablation ablations/quick.yaml --out runs/ablation/ABLATION.md --no-record
 	@echo "ablation: the record and the docs' tables with: make ablation-docs"
+
+# The realism issue's levers (ablations/realism.yaml), each scored on the validation seeds of both
+# suites at once (suites/harder.yaml); make ablation-docs writes their page too.
+ablation-realism: setup ## every lever of ablations/realism.yaml, scored on both suites' validation seeds
+	$(AVOID) ablation ablations/realism.yaml --out runs/ablation-realism/ABLATION.md --no-record
+	@echo "ablation-realism: the record and the docs' tables with: make ablation-docs"
 
 ablation-docs: setup ## docs/ABLATION.md, the record and the ablation blocks from the finished lever runs
 	$(CLEAN_TREE)

@@ -262,3 +262,38 @@ def test_scripted_pilot_told_the_command_flown():
         p.last = 2
         p.flown(0)
     assert own.last == 2 and flown.last == 0
+
+
+def test_sim_mix_flies_a_share_of_the_episodes_under_a_harder_simulator_named_in_each_file(tmp_path, worlds):
+    suite_file = tmp_path / "mix.yaml"
+    suite_file.write_text(
+        "format: avoid.suite\nversion: 1\nfamilies:\n"
+        "- {name: still, test: {seed: 1, count: 1}, validation: {seed: 2, count: 1}}\n"
+        "- {name: late, sim: {latency_ticks: 2}, test: {seed: 3, count: 1}, validation: {seed: 4, count: 1}}\n"
+        "- {name: noisy, sim: {sensor: {read_noise_std: 8.0}}, test: {seed: 5, count: 1},"
+        " validation: {seed: 6, count: 1}}\n"
+    )
+    plain = tiny_config(tmp_path, "record.episodes=6")
+    record.run(plain, worlds, tmp_path / "plain", progress=False)
+    mixed = tiny_config(tmp_path, "record.episodes=6", f"record.sim_mix={suite_file}", "record.sim_mix_share=0.6")
+    out = record.run(mixed, worlds, tmp_path / "mixed", progress=False)["manifest"]
+    families = [row.get("sim_family") for row in out["episodes"]]
+    assert set(families) - {None} <= {"late", "noisy"} and any(families) and None in families  # 'still' sets no sim
+    assert out["config"]["sim"] == json.loads((tmp_path / "plain" / MANIFEST).read_text())["config"]["sim"]
+    for i, family in enumerate(families):
+        a, b = (np.load(tmp_path / d / episode_file(i)) for d in ("plain", "mixed"))
+        meta = json.loads(str(b["meta"]))
+        assert meta.get("sim_family") == family
+        # the same start (the jitter's stream is its own), other frames only under a harder simulator
+        assert np.array_equal(a["poses"][0], b["poses"][0])
+        if family is None:  # the plain simulator's episode (its spec names the record section's sim_mix)
+            assert all(np.array_equal(a[k], b[k]) for k in ARRAYS)
+        else:  # another simulator in its spec (a late drone on a straight course may fly the same frames)
+            assert meta["spec_sha256"] != json.loads(str(a["meta"]))["spec_sha256"]
+            assert family == "late" or not np.array_equal(a["frames"], b["frames"])
+    # the same seed, the same draw: again into a fresh folder, byte for byte
+    again = record.run(mixed, worlds, tmp_path / "again", progress=False)["manifest"]
+    assert [r["sha256"] for r in again["episodes"]] == [r["sha256"] for r in out["episodes"]]
+    bad = tiny_config(tmp_path, "record.episodes=2", f"record.sim_mix={tmp_path / 'missing.yaml'}")
+    with pytest.raises(AvoidError, match="suite file not found"):
+        record.run(bad, worlds, tmp_path / "bad", progress=False)

@@ -123,3 +123,26 @@ def test_the_realism_suite_loads_with_seeds_of_its_own():
     assert all(f.seeds["test"][1] == 20 and f.seeds["validation"][1] == 10 for f in real.families)
     seeds = lambda s: {f.seeds[split][0] for f in s.families for split in suite.SPLITS}  # noqa: E731
     assert len(seeds(real)) == 2 * len(real.families) and not seeds(real) & seeds(standard)
+
+
+def test_a_suite_that_includes_others_flies_their_families_and_is_keyed_by_all_their_bytes(tmp_path):
+    (tmp_path / "sim.yaml").write_text(SUITE)
+    top = tmp_path / "top.yaml"
+    top.write_text("format: avoid.suite\nversion: 1\nname: top\nmax_attempts: 50\ninclude: [sim.yaml]\n")
+    inner = suite.load_suite(tmp_path / "sim.yaml")
+    both = suite.load_suite(top)
+    assert [f.name for f in both.families] == [f.name for f in inner.families]
+    assert both.families[1].seeds == inner.families[1].seeds and both.families[1].sim == {"latency_ticks": 2}
+    before = both.sha256
+    (tmp_path / "sim.yaml").write_text(SUITE.replace("count: 2", "count: 3", 1))
+    assert suite.load_suite(top).sha256 != before  # a change in an included file changes the key
+    top.write_text(top.read_text().replace("max_attempts: 50", "max_attempts: 20"))
+    with pytest.raises(AvoidError, match="max_attempts"):
+        suite.load_suite(top)
+    (tmp_path / "sim.yaml").write_text(SUITE + "include: [top.yaml]\n")
+    with pytest.raises(AvoidError, match="cycle"):
+        suite.load_suite(tmp_path / "sim.yaml")
+    shipped = suite.load_suite(REPO / "suites" / "harder.yaml")
+    parts = [suite.load_suite(REPO / "suites" / n) for n in ("standard.yaml", "realism.yaml")]
+    assert [f.name for f in shipped.families] == [f.name for p in parts for f in p.families]
+    assert [f.seeds for f in shipped.families] == [f.seeds for p in parts for f in p.families]

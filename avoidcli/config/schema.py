@@ -9,7 +9,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Literal
 
-from avoidcli.config.checks import require
+from avoidcli.config.checks import require, written_when_set
 from avoidcli.config.sim import GenWorldConfig, PilotConfig, SimConfig
 
 
@@ -47,9 +47,15 @@ class RecordConfig:
     start_jitter_y_m: float = 2.0  # start y drawn uniformly in +-this (clipped to the free width)
     start_jitter_heading_deg: float = 30.0  # start heading drawn uniformly in +-this
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    sim_mix: str = written_when_set("")  # a suite file (suites/realism.yaml): a share of the episodes is flown
+    # under one of its families' sim settings (noise, blur, latency, speed, fog), drawn per episode from rng
+    # [seed, i, 1]: demonstrations and DAgger rounds under the harder simulator. Families without a sim
+    # mapping (moving obstacles live in the worlds: gen_world.train.moving_share) are not drawn; '' = off
+    sim_mix_share: float = written_when_set(0.5)  # with sim_mix: the chance per episode of a harder sim
 
     def __post_init__(self) -> None:
         require(self.seed >= 0, "record.seed", "must be >= 0")
+        require(0 <= self.sim_mix_share <= 1, "record.sim_mix_share", "must lie in [0, 1]")
         require(self.episodes >= 0, "record.episodes", "must be >= 0")
         require(self.workers >= 1, "record.workers", "must be >= 1")
         require(0 <= self.beta <= 1, "record.beta", "must lie in [0, 1]")

@@ -163,7 +163,7 @@ def run(
             raise AvoidError(f"ablation --only: no lever '{sorted(unknown)[0]}' in {ab.path}")
     if out:
         refuse_dirty_docs(Path(out), allow_dirty)
-    table = _Table(ab, load_record(ab), sha256_file(ab.suite), worlds_cache, progress, log)
+    table = _Table(ab, load_record(ab), suite.load_suite(ab.suite).sha256, worlds_cache, progress, log)
     for lever in ab.levers:
         go = (not only or lever.name in only) and run_missing
         if lever.ensemble:
@@ -377,7 +377,7 @@ def _ensemble_row(
     if (
         have["checkpoints"][0]["sha256"] != sha256_file(spec)
         or members != [sha256_file(finals[m]) for m in lever.ensemble]
-        or have["suite"]["sha256"] != sha256_file(ab.suite)
+        or have["suite"]["sha256"] != suite.load_suite(ab.suite).sha256
     ):
         log(f"ablation: lever {lever.name}: its suite in {suite_dir} flew other members or another suite file")
         return None

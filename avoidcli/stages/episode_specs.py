@@ -9,6 +9,8 @@ import multiprocessing as mp
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from avoidcli.config import Config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
@@ -32,9 +34,10 @@ class EpisodeSpec:
     pilot: str  # 'scripted' or 'keys'
     config: dict  # sim, pilot, record sections
     keys_file: str | None = None
+    sim_family: str | None = None  # the record.sim_mix family whose sim this episode flies (its config holds it)
 
     def sha256(self) -> str:
-        d = {k: v for k, v in self.__dict__.items() if k not in ("world_file", "keys_file")}
+        d = {k: v for k, v in self.__dict__.items() if k not in ("world_file", "keys_file", "sim_family")}
         if self.pilot == "network":  # identified by its weights below, wherever the file lies
             d["config"] = {**d["config"], "record": {**d["config"]["record"], "checkpoint": ""}}
         if self.keys_file:
@@ -109,10 +112,34 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
         if not cfg.record.checkpoint:
             raise AvoidError("record: pilot 'network' needs a checkpoint; pass --checkpoint PATH")
         load_checkpoint(cfg.record.checkpoint)  # fail now, with its message, not in a worker
+    variants = sim_variants(cfg)
     for i in range(cfg.record.episodes):
         w = worlds[i % len(worlds)]
-        specs.append(EpisodeSpec(i, cfg.record.seed, str(files[w.name]), w.sha256, pilot, conf))
+        family, conf_i = None, conf
+        if variants:  # its own stream: the start jitter and noise of episode i draw from [seed, i] as before
+            rng = np.random.default_rng([cfg.record.seed, i, 1])
+            if rng.random() < cfg.record.sim_mix_share:
+                family, sim = variants[int(rng.integers(len(variants)))]
+                conf_i = {**conf, "sim": to_dict(sim)}
+        specs.append(EpisodeSpec(i, cfg.record.seed, str(files[w.name]), w.sha256, pilot, conf_i, sim_family=family))
     return specs
+
+
+def sim_variants(cfg: Config) -> list[tuple[str, object]]:
+    """The harder simulators of ``record.sim_mix`` (name, SimConfig): each family of that suite
+    file with a ``sim`` mapping, over the config's own sim section; [] when off."""
+    if not cfg.record.sim_mix:
+        return []
+    from avoidcli.stages.suite_file import load_suite  # only where the option is set
+
+    suite = load_suite(cfg.record.sim_mix)
+    variants = [(f.name, f.sim_over(cfg.sim)) for f in suite.families if f.sim]
+    if not variants:
+        raise AvoidError(
+            f"{cfg.record.sim_mix}: config field 'record.sim_mix' names a suite without a family that sets "
+            "'sim:'; name one that does (suites/realism.yaml)"
+        )
+    return variants
 
 
 def estimate_bytes(cfg: Config, specs: list[EpisodeSpec]) -> float:

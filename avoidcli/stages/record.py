@@ -32,7 +32,8 @@ Episode file, format ``avoid.episode`` version 2 (uncompressed ``.npz``; N ticks
                                        pass (preprocess.passed_weight decides what they count)
     The last four are new in version 2; version 1 files (without them) still load.
     meta         str     ()            JSON: format, version, index, seed, world, world_sha256,
-                                       pilot, labeller, outcome, length, spec_sha256
+                                       pilot, labeller, outcome, length, spec_sha256; sim_family
+                                       where record.sim_mix flew it under that family's simulator
 
 Episode ``i`` flies world ``i mod len(worlds)`` (keystroke replays: the world each file
 names) with rng seed ``[record.seed, i]`` for its start jitter and noise; nothing depends
@@ -51,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avoidcli.config import Config, dump_config, from_dict
+from avoidcli.config import Config, dump_config, from_dict, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import (
     DEMOS_FORMAT,
@@ -242,6 +243,8 @@ def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: 
     }
     if keys is not None:  # who flew, and whether a person did at all
         meta.update(pilot_name=keys.pilot, synthetic=keys.synthetic)
+    if spec.sim_family:  # flown under a record.sim_mix family's simulator (its settings: the spec's config)
+        meta["sim_family"] = spec.sim_family
     path = Path(out_dir) / episode_file(spec.index)
     cam = cfg.sim.camera
     save_npz(
@@ -264,7 +267,7 @@ def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: 
 
 
 def _row(meta: dict, path: Path) -> dict:
-    keys_fields = {k: meta[k] for k in ("pilot_name", "synthetic") if k in meta}
+    keys_fields = {k: meta[k] for k in ("pilot_name", "synthetic", "sim_family") if k in meta}
     return {
         **keys_fields,
         "file": path.name,
@@ -319,7 +322,7 @@ def run(
         "version": DEMOS_VERSION,
         "pilot": all_specs[0].pilot if all_specs else cfg.record.pilot,
         "seed": cfg.record.seed,
-        "config": all_specs[0].config if all_specs else {},
+        "config": _run_config(all_specs, cfg),
         "worlds": worlds,
         "episodes": [rows[s.index] for s in specs],
     }
@@ -339,6 +342,14 @@ def run(
         "frames_recorded": frames_new,
         "fps": frames_new / elapsed if elapsed > 0 and frames_new else 0.0,
     }
+
+
+def _run_config(specs: list[EpisodeSpec], cfg: Config) -> dict:
+    """The manifest's config: the episodes' own, with the run's sim section where record.sim_mix
+    flew some under another (each of those names its family in its file's meta and manifest row)."""
+    if not specs:
+        return {}
+    return {**specs[0].config, "sim": to_dict(cfg.sim)} if specs[0].sim_family else specs[0].config
 
 
 def _finished_episodes(specs: list[EpisodeSpec], out: Path) -> dict[int, dict]:

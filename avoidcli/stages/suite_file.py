@@ -15,12 +15,19 @@
       sim: {latency_ticks: 2}          # optional: SimConfig fields over the run's sim section
       test: {seed: 70200, count: 20}   # the reported worlds: never used to choose anything
       validation: {seed: 80200, count: 10}   # other seeds, for choosing levers and checkpoints
+    include: [realism.yaml]      # optional: other suite files (beside this one) whose families
+                                 # follow this file's, each with its own base (suites/harder.yaml)
 
 Every key is checked by the config's typed loader: an unknown key names the closest valid one,
 a value of the wrong type or out of range names its field. A family's ``sim`` mapping sets the
 simulator its worlds are generated, flown and judged under (every checkpoint and both baselines
 alike), over whatever the run's config says; nested sections merge field by field
 (``sensor: {read_noise_std: 6}`` changes only that field).
+
+A suite that includes others is one leaderboard over all their families (an ablation scored on
+both suites at once); its sha256 covers its own bytes and every included suite's, so a result
+keyed by it goes stale when any of them changes. Included suites keep their own seeds and must
+share the including file's ``max_attempts``; family names stay unique across all of them.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.formats.world import NAME_CHARS
 from avoidcli.util.fileio import read_yaml, sha256_file
+from avoidcli.util.reuse import json_digest
 
 SUITE_FORMAT = "avoid.suite"
 SUITE_VERSION = 1
@@ -103,12 +111,13 @@ class SuiteFile:
     base: dict = field(default_factory=dict)  # ArenaConfig fields over the built-in test corridor
     max_attempts: int = 50  # gen-world's crossability filter, per world
     families: list[FamilyFile] = field(default_factory=list)
+    include: list[str] = field(default_factory=list)  # other suite files, relative to this one's folder
 
     def __post_init__(self) -> None:
         require(self.max_attempts >= 1, "max_attempts", "must be an integer >= 1")
 
 
-def load_suite(path: str | Path) -> Suite:
+def load_suite(path: str | Path, _within: tuple[Path, ...] = ()) -> Suite:
     """A suite file, checked: header, known keys and types (the typed loader), every family's arena
     a valid ArenaConfig over the base and its sim a valid SimConfig over the defaults, unique names,
     both splits, validation seeds apart from test seeds."""
@@ -121,7 +130,7 @@ def load_suite(path: str | Path) -> Suite:
         raise AvoidError(f"{src}: a suite file is a mapping; {FIX}")
     check_header(data, SUITE_FORMAT, SUITE_VERSION, src, FIX)
     raw = from_dict(SuiteFile, data, src)
-    if not raw.families:
+    if not raw.families and not raw.include:
         raise AvoidError(f"{src}: field 'families' must be a non-empty list; {FIX}")
     base = from_dict(ArenaConfig, raw.base, src, "base.", ArenaConfig(length_m=100.0))
     families, names = [], set()
@@ -139,6 +148,13 @@ def load_suite(path: str | Path) -> Suite:
                 raise AvoidError(f"{src}: field '{w}{split}' must be a mapping {{seed: S, count: N}}; {FIX}")
         seeds = {split: (getattr(f, split).seed, getattr(f, split).count) for split in SPLITS}
         families.append(Family(f.name, f.description, arena, seeds, f.sim, src))
+    included = _included(path, raw, _within)
+    for sub in included:
+        for f in sub.families:
+            if f.name in names:
+                raise AvoidError(f"{src}: family '{f.name}' of the included {sub.path} is also named here; rename one")
+            names.add(f.name)
+            families.append(f)
     test_seeds = {f.seeds["test"][0] for f in families}
     for f in families:
         if f.seeds["validation"][0] in test_seeds:
@@ -146,4 +162,24 @@ def load_suite(path: str | Path) -> Suite:
                 f"{src}: family '{f.name}': its validation seed {f.seeds['validation'][0]} is a test "
                 "seed; validation worlds must never be test worlds"
             )
-    return Suite(raw.name or path.stem, raw.description, path, sha256_file(path), raw.max_attempts, families)
+    sha = sha256_file(path)
+    if included:  # the file alone would not name what is flown: its included suites' contents too
+        sha = json_digest({"file": sha, "include": [sub.sha256 for sub in included]})
+    return Suite(raw.name or path.stem, raw.description, path, sha, raw.max_attempts, families)
+
+
+def _included(path: Path, raw: SuiteFile, within: tuple[Path, ...]) -> list[Suite]:
+    """The suites ``path`` includes, each loaded and checked, in the order it names them."""
+    subs = []
+    for i, name in enumerate(raw.include):
+        sub_path = (path.parent / name).resolve()
+        if sub_path in (*within, path.resolve()):
+            raise AvoidError(f"{path}: field 'include[{i}]' {name!r} includes this suite again; remove the cycle")
+        sub = load_suite(sub_path, (*within, path.resolve()))
+        if sub.max_attempts != raw.max_attempts:
+            raise AvoidError(
+                f"{path}: field 'include[{i}]' {name!r} has max_attempts {sub.max_attempts}, this file "
+                f"{raw.max_attempts}; set the same in both (gen-world's filter is the suite's)"
+            )
+        subs.append(sub)
+    return subs
