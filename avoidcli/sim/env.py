@@ -44,6 +44,14 @@ def step_heading(heading: np.ndarray | float, action: np.ndarray | int, step: fl
     return np.where(a == LEFT, left, np.where(a == RIGHT, right, straight))
 
 
+def advance(x_m: float, y_m: float, heading_rad: float, action: int, step_rad: float, limit_rad: float, dist_m: float):
+    """One tick of the drone's dynamics: the heading rule, then ``dist_m`` along the new heading.
+    The one copy of it: the flight steps with it, the scripted pilot plans through a latency queue
+    with it (``ScriptedPilot.planning_state``)."""
+    h = step_heading(float(heading_rad), int(action), step_rad, limit_rad)
+    return x_m + dist_m * math.cos(h), y_m + dist_m * math.sin(h), h
+
+
 class Flight:
     """One drone flying one world at constant speed and altitude, without a camera.
 
@@ -100,9 +108,9 @@ class Flight:
         if self.pending:  # latency: the command given k ticks ago steers now
             self.pending.append(int(action))
             action = self.pending.popleft()
-        h = step_heading(float(p.heading_rad), int(action), self.step_rad, self.limit_rad)
-        dist = self.sim.speed_mps * self.dt
-        self.pose = Pose(p.x_m + dist * math.cos(h), p.y_m + dist * math.sin(h), h)
+        self.pose = Pose(
+            *advance(p.x_m, p.y_m, p.heading_rad, action, self.step_rad, self.limit_rad, self.sim.speed_mps * self.dt)
+        )
         self.steps += 1
         self.clearance_m = self._clearance()
         self.min_clearance_m = min(self.min_clearance_m, self.clearance_m)

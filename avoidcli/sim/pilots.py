@@ -27,7 +27,7 @@ import numpy as np
 from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import PilotConfig, SimConfig
 from avoidcli.formats.world import World
-from avoidcli.sim.env import Flight, Pose, step_heading
+from avoidcli.sim.env import Flight, Pose, advance, step_heading
 
 
 class StraightPilot:
@@ -183,8 +183,7 @@ class ScriptedPilot:
         dist = self.sim.speed_mps * (1.0 / self.sim.control_hz)
         pending = info.get("pending", ())
         for command in pending:
-            heading = step_heading(float(heading), int(command), self.step_rad, self.limit_rad)
-            x, y = x + dist * math.cos(heading), y + dist * math.sin(heading)
+            x, y, heading = advance(x, y, heading, command, self.step_rad, self.limit_rad, dist)
         return x, y, heading, info.get("step", 0) + len(pending)
 
     def flown(self, command: int) -> None:
