@@ -2,9 +2,11 @@
 
 import copy
 
+import pytest
 import torch
 from conftest import TINY_TRAIN, tiny_config
 
+from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import load_episode
 from avoidcli.learn.policies import NetworkPolicy
 from avoidcli.learn.transforms import ClipBuffer
@@ -102,3 +104,44 @@ def test_dagger_keeps_the_best_round_on_validation_worlds_and_stops_on_patience(
     for r in (0, 1, 2):  # the start and each round flew the validation worlds, never the test worlds
         summary = (tmp_path / "out" / f"dagger{r}" / "validation" / "summary.json").read_text()
         assert "validation_000" in summary and "test_s0" not in summary
+
+
+def test_ensemble_dagger_trains_members_and_gives_the_teacher_the_ticks_they_disagree_on(data, tmp_path):
+    import json
+
+    import numpy as np
+
+    from avoidcli.learn.policies import EnsemblePolicy
+    from avoidcli.stages import dagger
+
+    cfg, tmp = data
+    args = (*TINY_TRAIN, "dagger.rounds=2", "dagger.episodes=2", "dagger.epochs=1", "dagger.beta=0.0")
+    c = tiny_config(tmp_path, *args, "dagger.members=2", "dagger.gate_std=0.01")
+    start = tmp / "train" / "checkpoint.pt"
+    res = dagger.run(c, tmp / "worlds", [tmp / "demos"], start, tmp_path / "out", evaluate_rounds=False, progress=False)
+    d1, d2 = tmp_path / "out" / "dagger1", tmp_path / "out" / "dagger2"
+    assert res[0]["ensemble"] == str(d1 / "ensemble.json") and (d1 / "train-m1" / "checkpoint.pt").is_file()
+    ensemble = EnsemblePolicy(d1 / "ensemble.json")
+    assert [m.path for m in ensemble.members] == [
+        str(d1 / "train" / "checkpoint.pt"),
+        str(d1 / "train-m1" / "checkpoint.pt"),
+    ]
+    assert ensemble.members[0].weights_sha256 != ensemble.members[1].weights_sha256  # another seed, other weights
+    # round 1 flew the start's one network (beta 0: the network every tick); round 2 the ensemble, gated
+    manifest2 = json.loads((d2 / "demos" / "manifest.json").read_text())
+    assert manifest2["config"]["record"]["gate_std"] == 0.01
+    assert manifest2["config"]["record"]["checkpoint"].endswith("ensemble.json")
+    gated = 0
+    for i in range(2):
+        ep1, ep2 = (load_episode(d / "demos" / f"episode_{i:05d}.npz") for d in (d1, d2))
+        assert ep1["controller"].all()  # the network flew every tick of round 1
+        clips, buf = [], ClipBuffer(ensemble.clip_length, ensemble.image_size)
+        clips = np.stack([buf.push(f) for f in ep2["frames"]])
+        teacher = ensemble.disagreement(clips) > 0.01  # the ticks the gate hands the scripted pilot
+        assert (ep2["controller"] == 0).tolist() == teacher.tolist()
+        gated += int(teacher.sum())
+    assert gated > 0
+    # the gate needs an ensemble's disagreement: one network is refused in a line that says so
+    one = tiny_config(tmp_path, "record.pilot=network", f"record.checkpoint={start}", "record.gate_std=0.1")
+    with pytest.raises(AvoidError, match="record.gate_std"):
+        record.run(one, tmp / "worlds", tmp_path / "one", progress=False)

@@ -52,10 +52,14 @@ class RecordConfig:
     # [seed, i, 1]: demonstrations and DAgger rounds under the harder simulator. Families without a sim
     # mapping (moving obstacles live in the worlds: gen_world.train.moving_share) are not drawn; '' = off
     sim_mix_share: float = written_when_set(0.5)  # with sim_mix: the chance per episode of a harder sim
+    gate_std: float = written_when_set(0.0)  # with pilot 'network' and an ensemble checkpoint (avoid ensemble):
+    # the scripted pilot also flies each tick where the members disagree by more than this (the largest std of
+    # their softmax probabilities over the commands; EnsembleDAgger, Menda et al. 2019); 0 = off
 
     def __post_init__(self) -> None:
         require(self.seed >= 0, "record.seed", "must be >= 0")
         require(0 <= self.sim_mix_share <= 1, "record.sim_mix_share", "must lie in [0, 1]")
+        require(0 <= self.gate_std <= 0.5, "record.gate_std", "must lie in [0, 0.5] (0 = off)")
         require(self.episodes >= 0, "record.episodes", "must be >= 0")
         require(self.workers >= 1, "record.workers", "must be >= 1")
         require(0 <= self.beta <= 1, "record.beta", "must lie in [0, 1]")
@@ -262,6 +266,11 @@ class DaggerConfig:
     # (HG-DAgger); the takeover ticks are the labels, written as keystroke files and replayed by record
     person: str = ""  # with labeller human: a person's name, who flies each round's flights at the keyboard
     # (avoid fly's front end: the network flies, steering takes over, n hands back); empty: the stand-in
+    members: int = written_when_set(1)  # >= 2: EnsembleDAgger. Each round also trains members - 1 more networks
+    # (train.seed + k, each warm-started from its own member of the round before) into dagger<r>/train-m<k>/,
+    # and the next round flies their ensemble (dagger<r>/ensemble.json) with record.gate_std as its gate:
+    # the teacher flies where they disagree. The round's result stays member 0 (dagger<r>/train/)
+    gate_std: float = written_when_set(0.2)  # with members >= 2: the gate's threshold (record.gate_std)
 
     def __post_init__(self) -> None:
         require(self.rounds >= 0, "dagger.rounds", "must be >= 0")
@@ -271,6 +280,11 @@ class DaggerConfig:
             "must each be >= 0",
         )
         require(self.episodes >= 1 and self.epochs >= 1, "dagger.episodes/epochs", "must be >= 1")
+        require(
+            1 <= self.members <= 8 and 0 < self.gate_std <= 0.5,
+            "dagger.members/gate_std",
+            "need members in [1, 8] and gate_std in (0, 0.5]",
+        )
         require(0 <= self.beta <= 1 and 0 <= self.beta_decay <= 1, "dagger.beta/beta_decay", "must lie in [0, 1]")
 
 

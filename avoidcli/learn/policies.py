@@ -87,21 +87,7 @@ class EnsemblePolicy:
 
     def __init__(self, ensemble_path, device: str = "cpu"):
         path = Path(ensemble_path)
-        spec = read_json(path, ENSEMBLE_FORMAT, ENSEMBLE_VERSION, "write it again with 'avoid ensemble'")
-        members = spec.get("members")
-        if not isinstance(members, list) or len(members) < 2:
-            raise AvoidError(
-                f"{path}: field 'members' must list at least two checkpoints; write it with 'avoid ensemble'"
-            )
-        self.members = []
-        for i, m in enumerate(members):
-            ck = path.parent / m["path"]
-            if not ck.is_file() or sha256_file(ck) != m.get("sha256"):
-                raise AvoidError(
-                    f"{path}: members[{i}] ({ck}) is missing or not the file listed (sha256); "
-                    "write the ensemble again with 'avoid ensemble'"
-                )
-            self.members.append(NetworkPolicy(ck, device))
+        self.members = [NetworkPolicy(ck, device) for ck in ensemble_members(path)]
         first = self.members[0]
         for i, m in enumerate(self.members[1:], 1):
             if (m.clip_length, m.image_size) != (first.clip_length, first.image_size):
@@ -125,6 +111,33 @@ class EnsemblePolicy:
             p = torch.softmax(m.logits(clips, heading_rad).float(), dim=1)
             probs = p if probs is None else probs + p
         return probs.argmax(dim=1).cpu().numpy().astype(np.int64)
+
+    @torch.inference_mode()
+    def disagreement(self, clips: np.ndarray, heading_rad: np.ndarray | None = None) -> np.ndarray:
+        """How far the members disagree on each clip (B,): the largest, over the three commands, of
+        the standard deviation of their softmax probabilities (0: all alike; two members sure of
+        different commands: 0.5). EnsembleDAgger's gate (record.gate_std) reads it."""
+        probs = torch.stack([torch.softmax(m.logits(clips, heading_rad).float(), dim=1) for m in self.members])
+        return probs.std(dim=0, unbiased=False).amax(dim=1).cpu().numpy()
+
+
+def ensemble_members(ensemble_path) -> list[Path]:
+    """The member checkpoints an ensemble file lists, each checked against its sha256."""
+    path = Path(ensemble_path)
+    spec = read_json(path, ENSEMBLE_FORMAT, ENSEMBLE_VERSION, "write it again with 'avoid ensemble'")
+    members = spec.get("members")
+    if not isinstance(members, list) or len(members) < 2:
+        raise AvoidError(f"{path}: field 'members' must list at least two checkpoints; write it with 'avoid ensemble'")
+    paths = []
+    for i, m in enumerate(members):
+        ck = path.parent / m["path"]
+        if not ck.is_file() or sha256_file(ck) != m.get("sha256"):
+            raise AvoidError(
+                f"{path}: members[{i}] ({ck}) is missing or not the file listed (sha256); "
+                "write the ensemble again with 'avoid ensemble'"
+            )
+        paths.append(ck)
+    return paths
 
 
 def write_ensemble(members: list, out) -> dict:

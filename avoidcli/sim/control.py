@@ -32,6 +32,10 @@ class NetworkCommander:
         """The network's command on the last clip seen, the drone's heading beside it."""
         return int(self.network.act(self.clip[None], np.radians([heading_deg]))[0])
 
+    def disagreement(self, heading_deg: float) -> float:
+        """An ensemble's members' disagreement on the last clip seen (``EnsemblePolicy.disagreement``)."""
+        return float(self.network.disagreement(self.clip[None], np.radians([heading_deg]))[0])
+
     def __call__(self, frame_rgb: np.ndarray, heading_deg: float) -> int:
         """See the frame and command on it: a network that decides every tick."""
         self.see(frame_rgb)

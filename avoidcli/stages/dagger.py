@@ -25,6 +25,13 @@ round fly them (``<out>/dagger<r>/validation/``, an eval folder without baseline
 best by validation success (then mean progress, then the later round) is the result:
 choosing never looks at the test worlds. ``dagger.patience`` rounds without a better
 validation score end the rounds early.
+
+With ``dagger.members`` M >= 2 (EnsembleDAgger, Menda, Driggs-Campbell & Kochenderfer 2019), each
+round also trains M - 1 more networks on its clips (``train.seed + k``, each warm-started from its
+own member of the round before) into ``dagger<r>/train-m<k>/`` and writes ``dagger<r>/ensemble.json``
+(avoid.ensemble v1, member 0 the round's own network); round r + 1 flies that ensemble, and the
+scripted pilot flies each tick where the members disagree by more than ``dagger.gate_std``
+(record.gate_std) as well as with chance beta. Round 1 flies the start's single network.
 """
 
 from __future__ import annotations
@@ -36,12 +43,14 @@ from pathlib import Path
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import load_worlds
+from avoidcli.learn.policies import write_ensemble
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import fly, gen_world, preprocess, record, train
 from avoidcli.util.paths import CHECKPOINT, CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR
 
 VALIDATION_DIR = "validation"  # dagger<r>/validation/: the round's flights on the validation worlds
 VALIDATION_WORLDS_DIR = "validation_worlds"
+ENSEMBLE = "ensemble.json"  # dagger<r>/ensemble.json: the round's members as one (dagger.members >= 2)
 
 
 def validation_score(summary: dict) -> tuple[float, float]:
@@ -136,11 +145,17 @@ def run(
         )
         start = fly_validation(cfg, checkpoint, val_worlds, out / "dagger0" / VALIDATION_DIR, progress)
         best = (validation_score(start), 0)
+    members = [checkpoint] * dc.members  # EnsembleDAgger: each member's last checkpoint (round 0: the start's)
     for r in range(1, cfg.dagger.rounds + 1):
         round_cfg = round_config(cfg, r, str(checkpoint))
         d = out / f"dagger{r}"
+        if r > 1 and dc.members > 1:  # the round before's members fly as one, the teacher where they disagree
+            round_cfg.record.checkpoint, round_cfg.record.gate_std = str(out / f"dagger{r - 1}" / ENSEMBLE), dc.gate_std
         res = _round(round_cfg, r, worlds, demos, checkpoint, d, evaluate_rounds, progress, baseline_cache)
         checkpoint = d / TRAIN_DIR / CHECKPOINT
+        if dc.members > 1:
+            members = _train_members(round_cfg, members, d, progress)
+            res["ensemble"] = str(d / ENSEMBLE)
         if best is not None and r == 1:  # the starting network's score, for the report's row of it
             res["start_validation"] = _validation_entry(best[0], start)
         if best is not None:
@@ -212,6 +227,20 @@ def _round(
         "stages_s": stages,
         **({"attention": attention} if attention is not None else {}),
     }
+
+
+def _train_members(round_cfg: Config, members: list, d: Path, progress: bool) -> list[Path]:
+    """EnsembleDAgger's other members of round ``d``: member k trained on the round's clips with
+    train.seed + k, warm-started from its own checkpoint of the round before, into train-m<k>/;
+    then the round's ensemble file of all of them (member 0: the round's own network)."""
+    trained = [d / TRAIN_DIR / CHECKPOINT]
+    for k in range(1, len(members)):
+        mcfg = copy.deepcopy(round_cfg)
+        mcfg.train.seed, mcfg.train.init_from = round_cfg.train.seed + k, str(members[k])
+        train.run(mcfg, d / CLIPS_DIR, d / f"{TRAIN_DIR}-m{k}", progress=progress)
+        trained.append(d / f"{TRAIN_DIR}-m{k}" / CHECKPOINT)
+    write_ensemble(trained, d / ENSEMBLE)
+    return trained
 
 
 def _validation_entry(score: tuple[float, float], summary: dict) -> dict:

@@ -17,7 +17,7 @@ from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 from avoidcli.formats.keys import expand_keys_sources, load_keys, sim_fingerprint
 from avoidcli.formats.world import load_world, load_worlds
 from avoidcli.learn.hardware import keep_freed_buffers
-from avoidcli.learn.policies import load_policy
+from avoidcli.learn.policies import ensemble_members, load_policy
 from avoidcli.sim.pilots import ScriptedPilot
 from avoidcli.util.fileio import sha256_file
 from avoidcli.util.reuse import json_digest
@@ -56,7 +56,10 @@ def _weights_of(checkpoint: str) -> str:
     st = Path(checkpoint).stat()
     key = (str(checkpoint), st.st_mtime_ns, st.st_size)
     if key not in _WEIGHTS:
-        _WEIGHTS[key] = weights_digest(load_checkpoint(checkpoint)["model_state"])
+        if str(checkpoint).endswith(".json"):  # an ensemble (EnsembleDAgger's gate): its members' weights, in order
+            _WEIGHTS[key] = json_digest([_weights_of(m) for m in ensemble_members(checkpoint)])
+        else:
+            _WEIGHTS[key] = weights_digest(load_checkpoint(checkpoint)["model_state"])
     return _WEIGHTS[key]
 
 
@@ -111,7 +114,17 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     if pilot == "network":
         if not cfg.record.checkpoint:
             raise AvoidError("record: pilot 'network' needs a checkpoint; pass --checkpoint PATH")
-        load_checkpoint(cfg.record.checkpoint)  # fail now, with its message, not in a worker
+        for ck in (
+            ensemble_members(cfg.record.checkpoint)
+            if cfg.record.checkpoint.endswith(".json")
+            else [cfg.record.checkpoint]
+        ):
+            load_checkpoint(ck)  # fail now, with its message, not in a worker
+        if cfg.record.gate_std and not cfg.record.checkpoint.endswith(".json"):
+            raise AvoidError(
+                f"config field 'record.gate_std' gates on an ensemble's disagreement, and {cfg.record.checkpoint} "
+                "is one network; pass an ensemble file (avoid ensemble) or set record.gate_std=0"
+            )
     variants = sim_variants(cfg)
     for i in range(cfg.record.episodes):
         w = worlds[i % len(worlds)]

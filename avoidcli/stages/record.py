@@ -143,7 +143,10 @@ def _fly(env, obs, info, pilot, network, record_cfg, rng) -> tuple[dict, str, di
             # DAgger: the network flies (the pilot with chance beta), the pilot labels every frame;
             # its clip buffer sees every frame either way
             commander.see(obs)
-            if rng.random() >= record_cfg.beta:
+            # EnsembleDAgger's gate: the teacher also flies where the ensemble's members disagree
+            if rng.random() >= record_cfg.beta and not (
+                record_cfg.gate_std and commander.disagreement(info["heading_deg"]) > record_cfg.gate_std
+            ):
                 action, controller = commander.command(info["heading_deg"]), NETWORK
         action = noise.fly(action)
         pilot.flown(action)
