@@ -581,3 +581,23 @@ def test_a_suite_run_flies_again_when_the_settings_or_the_code_change_and_says_w
     logs.clear()
     suite.run(fast, [("net", ck)], tmp_path / "tiny.yaml", tmp_path / "out", **kw)
     assert any("the code changed since it was made (avoidcli.stages.eval" in m for m in logs), logs
+
+
+def test_forensics_meets_a_moving_obstacle_where_it_was_and_a_late_drone_with_its_queue():
+    from avoidcli.formats.motion import Motion
+
+    # a cylinder crossing the corridor, on the axis when a straight flight reaches it (x 10 m, 4 s in)
+    mover = Obstacle("cylinder", 10.0, -3.5, 2.5, (0.2, 0.2, 0.2), radius_m=0.5, motion=Motion(-4.0, 4.0, 1.0, 1))
+    world = World("crossing", "test", 30.0, 10.0, 2.0, 0.0, 0.0, 27.0, [mover])
+    for latency in (0, 2):
+        cfg = Config()
+        cfg.sim.latency_ticks = latency
+        rec = _straight_flight(world, cfg.sim)
+        assert rec.outcome == "crash"
+        entry, _ = forensics.analyse(rec, cfg)
+        # hit where it was at the crash (its y at time 0 is 3.5 m off the drone's path)
+        assert entry["hit"] == {"kind": "obstacle", "index": 0} and entry["in_view"][-1]
+        # five ticks before, at that tick's positions, nothing saves it; restarting the obstacle's clock
+        # (as rescues did) would have let a straight flight pass long before it came by
+        assert entry["avoidable"]["5"] is False and entry["avoidable"]["20"] is True
+    assert forensics.pending_at([0, 1, 2], 1, 2) == (STRAIGHT, 0) and forensics.pending_at([0, 1], 2, 0) is None

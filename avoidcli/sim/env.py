@@ -78,12 +78,18 @@ class Flight:
         self.max_steps = int(math.ceil(sim.time_limit_factor * crossing_s * sim.control_hz))
         self.reset()
 
-    def reset(self, pose: Pose | None = None) -> None:
+    def reset(self, pose: Pose | None = None, step: int = 0, pending: tuple[int, ...] | None = None) -> None:
+        """Start at ``pose`` (default: the world's start) at tick ``step`` (where the moving obstacles
+        are, and the time limit counts from), with ``pending`` commands queued under latency (default:
+        k straights): crash forensics puts the teacher in the drone's place mid-flight this way."""
         w = self.world
         self.pose = pose or Pose(w.start_x_m, w.start_y_m, math.radians(w.start_heading_deg))
         self.pose.heading_rad = float(np.clip(self.pose.heading_rad, -self.limit_rad, self.limit_rad))
-        self.steps = 0
-        self.pending = deque([STRAIGHT] * self.sim.latency_ticks)  # commands given, not yet steering
+        self.steps = step
+        if pending is not None and len(pending) != self.sim.latency_ticks:
+            raise ValueError(f"{len(pending)} commands pending under a latency of {self.sim.latency_ticks} ticks")
+        # commands given, not yet steering
+        self.pending = deque([STRAIGHT] * self.sim.latency_ticks if pending is None else pending)
         self.clearance_m = self._clearance()
         self.min_clearance_m = self.clearance_m
         self.outcome = CRASH if self.clearance_m <= 0 else FLYING

@@ -300,13 +300,16 @@ class ScriptedFlight:
         return self.flight.outcome
 
 
-def fly_scripted(world: World, sim: SimConfig, pilot, pose: Pose | None = None) -> ScriptedFlight:
+def fly_scripted(
+    world: World, sim: SimConfig, pilot, pose: Pose | None = None, step: int = 0, pending: tuple | None = None
+) -> ScriptedFlight:
     """Fly ``pilot`` (any pilot that needs no camera: scripted, straight) through ``world`` from
-    ``pose`` (default: the world's start) until the flight ends; nothing is rendered. The one
-    camera-less flight: eval's baselines, crash forensics' rescues and gen-world's crossability check."""
+    ``pose`` (default: the world's start; at tick ``step`` with ``pending`` commands queued, see
+    ``Flight.reset``) until the flight ends; nothing is rendered. The one camera-less flight:
+    eval's baselines, crash forensics' rescues and gen-world's crossability check."""
     flight = Flight(world, sim)
-    if pose is not None:
-        flight.reset(pose)
+    if pose is not None or step or pending is not None:
+        flight.reset(pose, step, pending)
     actions, xy = [], [(flight.pose.x_m, flight.pose.y_m)]
     while flight.outcome == "flying":
         command = pilot.act(None, flight.info())

@@ -11,8 +11,10 @@ For a crash after ``T`` commands (poses 0..T, the crash at pose T):
   view and range; ``out_of_view`` is true when it was in none of them (the camera could not
   have shown it: walls are always in view);
 - ``avoidable``: for each k in ``KS``, whether the scripted pilot, put at the drone's state k
-  ticks before the crash (pose and last command), still crosses the map (null when the flight
-  was shorter than k ticks).
+  ticks before the crash (pose, last command, the tick and, under latency, the commands still
+  queued; moving obstacles where they were then), still crosses the map (null when the flight
+  was shorter than k ticks). Under latency the teacher's commands are planned, as it flies,
+  from the state after the queued commands; moving obstacles are hit and seen where they were.
 
 A crash avoidable at k = 20 but not at k = 5 was a late decision; one with a teacher that
 disagreed on the last frames while the obstacle was in view is a perception error; one out
@@ -53,28 +55,30 @@ FRAMES = FRAMES_KEPT  # frames kept before each crash (the lockstep flight keeps
 LETTERS = {0: "L", 1: "R", 2: "S"}
 
 
-def hit_object(world: World, x: float, y: float) -> tuple[str, int | None]:
-    """The nearest surface at (x, y): ('obstacle', index) or ('wall', None)."""
+def hit_object(world: World, x: float, y: float, t_s: float = 0.0) -> tuple[str, int | None]:
+    """The nearest surface at (x, y) at time ``t_s`` (moving obstacles where they are then):
+    ('obstacle', index) or ('wall', None)."""
     walls = min(y + world.width_m / 2, world.width_m / 2 - y, x, world.length_m - x)
     best, which = walls, None
     for i, o in enumerate(world.obstacles):
+        oy = o.y_at(t_s)
         if o.shape == "cylinder":
-            d = math.hypot(x - o.x_m, y - o.y_m) - o.radius_m
+            d = math.hypot(x - o.x_m, y - oy) - o.radius_m
         else:
-            qx, qy = abs(x - o.x_m) - o.size_x_m / 2, abs(y - o.y_m) - o.size_y_m / 2
+            qx, qy = abs(x - o.x_m) - o.size_x_m / 2, abs(y - oy) - o.size_y_m / 2
             d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
         if d < best:
             best, which = d, i
     return ("wall", None) if which is None else ("obstacle", which)
 
 
-def in_camera_view(world: World, index: int, pose: tuple[float, float, float], cfg: Config) -> bool:
+def in_camera_view(world: World, index: int, pose: tuple[float, float, float], cfg: Config, t_s: float = 0.0) -> bool:
     """Whether obstacle ``index``'s bounding circle lies (partly) inside the camera's horizontal
-    field of view and range at ``pose`` (x_m, y_m, heading_deg)."""
+    field of view and range at ``pose`` (x_m, y_m, heading_deg) at time ``t_s`` (where it is then)."""
     o = world.obstacles[index]
     cam = cfg.sim.camera
     x, y, h = pose[0], pose[1], math.radians(pose[2])
-    dx, dy = o.x_m - x, o.y_m - y
+    dx, dy = o.x_m - x, o.y_at(t_s) - y
     ahead = dx * math.cos(h) + dy * math.sin(h)
     side = abs(-dx * math.sin(h) + dy * math.cos(h))
     r = o.bounding_radius_m
@@ -92,32 +96,49 @@ def teacher_from(world: World, cfg: Config, last: int) -> ScriptedPilot:
     return pilot
 
 
-def rescue_flight(world: World, cfg: Config, pose: tuple[float, float, float], last: int) -> tuple[bool, np.ndarray]:
-    """The scripted pilot flying on from ``pose`` (its last command ``last``): crossed?, path."""
+def pending_at(actions: list, t: int, latency: int) -> tuple[int, ...] | None:
+    """The commands queued at tick ``t`` of a flight under ``latency`` ticks (given at t - k .. t - 1,
+    straights before the first), as ``Flight`` held them; None without latency."""
+    if not latency:
+        return None
+    return tuple(int(actions[j]) if j >= 0 else STRAIGHT for j in range(t - latency, t))
+
+
+def rescue_flight(
+    world: World, cfg: Config, pose: tuple[float, float, float], last: int, step: int = 0, pending=None
+) -> tuple[bool, np.ndarray]:
+    """The scripted pilot flying on from ``pose`` at tick ``step`` (its last command ``last``, the
+    drone's queued commands ``pending`` under latency; moving obstacles where they are then): crossed?, path."""
     start = Pose(pose[0], pose[1], math.radians(pose[2]))
-    flown = fly_scripted(world, cfg.sim, teacher_from(world, cfg, last), start)
+    flown = fly_scripted(world, cfg.sim, teacher_from(world, cfg, last), start, step, pending)
     return flown.outcome == SUCCESS, np.array(flown.xy)
 
 
 def analyse(rec: FlightRecord, cfg: Config) -> tuple[dict, dict]:
     """The forensics entry of one crashed flight, and the rescue paths (k -> xy) for its picture."""
     world, poses, actions = rec.world, rec.poses, rec.actions
-    crash_t = len(actions)
+    crash_t, dt, latency = len(actions), 1.0 / cfg.sim.control_hz, cfg.sim.latency_ticks
     first = max(0, crash_t - FRAMES)
     teacher = []
     for t in range(first, crash_t):
         last = actions[t - 1] if t > 0 else STRAIGHT
         pilot = teacher_from(world, cfg, last)
-        teacher.append(pilot.choose(poses[t][0], poses[t][1], math.radians(poses[t][2]), t))
-    kind, index = hit_object(world, *poses[crash_t][:2])
-    in_view = [True if kind == "wall" else in_camera_view(world, index, poses[t], cfg) for t in range(first, crash_t)]
+        state = {"x_m": poses[t][0], "y_m": poses[t][1], "heading_deg": poses[t][2], "step": t}
+        if latency:  # planned as the teacher flying the drone would: after the commands still queued
+            state["pending"] = pending_at(actions, t, latency)
+        teacher.append(pilot.act(None, state))
+    kind, index = hit_object(world, *poses[crash_t][:2], crash_t * dt)
+    in_view = [
+        True if kind == "wall" else in_camera_view(world, index, poses[t], cfg, t * dt) for t in range(first, crash_t)
+    ]
     avoidable, rescues = {}, {}
     for k in KS:
         if crash_t - k < 0:
             avoidable[str(k)] = None
             continue
         t = crash_t - k
-        ok, xy = rescue_flight(world, cfg, poses[t], actions[t - 1] if t > 0 else STRAIGHT)
+        last = actions[t - 1] if t > 0 else STRAIGHT
+        ok, xy = rescue_flight(world, cfg, poses[t], last, t, pending_at(actions, t, latency))
         avoidable[str(k)] = ok
         rescues[k] = xy
     commands = [int(a) for a in actions[first:crash_t]]
