@@ -111,6 +111,27 @@ def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(
     assert readme.read_text() == out  # the same table, the same file
 
 
+def test_two_ablations_share_one_page_each_in_its_block_and_the_robustness_block_quotes_the_quick_one(tmp_path):
+    from avoidcli.experiments import ablation_table, blocks
+
+    page = tmp_path / "ABLATION.md"
+    quick, realism = (
+        ablation_table.page_name("ablations/quick.yaml"),
+        ablation_table.page_name("ablations/realism.yaml"),
+    )
+    assert (quick, realism) == ("ablation-page", "ablation-realism-page")
+    wrap = lambda name, body: f"<!-- {name}:begin -->\n{body}\n<!-- {name}:end -->\n"  # noqa: E731
+    ablation_table.write_page(page, wrap(quick, "| q | 1 |"), quick)
+    ablation_table.write_page(page, wrap(realism, "| r | 1 |"), realism)
+    ablation_table.write_page(page, wrap(quick, "| q | 2 |"), quick)  # in place, the other kept
+    text = page.read_text()
+    assert text.index("| q | 2 |") < text.index("| r | 1 |") and "| q | 1 |" not in text
+    ablation_table.write_page(page, wrap(realism, "| r | 2 |"), realism)
+    assert page.read_text() == text.replace("| r | 1 |", "| r | 2 |")
+    quoted = blocks.ablation_block(page)
+    assert "| q | 2 |" in quoted and "| r |" not in quoted and "ablation-page" not in quoted
+
+
 def test_the_machines_block_compares_two_runs_stage_by_stage(tiny_pipeline, tmp_path):
     """Issue 26: a run beside another made elsewhere (here a copy whose machine differs and whose first
     checkpoint was trained otherwise): each stage's artifacts, how many differ and the first difference,

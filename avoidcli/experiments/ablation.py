@@ -30,7 +30,9 @@ checkpoint, worlds, settings, code). Then the table, from those files only::
 
     <runs_dir>/ablation.json   format avoid.ablation-report v1: the file's sha256, the code that
                                wrote it (commit, dirty), and per lever a row (below)
-    <out> (--out)              the markdown table (docs/ABLATION.md)
+    <out> (--out)              the markdown table (docs/ABLATION.md): the block ablation-page for
+                               ablations/quick.yaml, ablation-<stem>-page for another, put in
+                               place of its block in the file, or after the file's other blocks
 
     <record>                   the committed copy of the rows (runs/ is never committed; a machine
                                that is lost takes its runs with it). Rows are merged into it by
@@ -64,13 +66,13 @@ from avoidcli.formats.header import check_header
 from avoidcli.learn.policies import write_ensemble
 from avoidcli.stages import suite
 from avoidcli.util import reuse
-from avoidcli.util.fileio import loads_json, sha256_file, write_json, write_text
+from avoidcli.util.fileio import loads_json, sha256_file, write_json
 from avoidcli.util.paths import REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance, refuse_dirty_docs
 
 from . import pipeline
 from .ablation_file import Ablation, Lever, lever_config, load_ablation
-from .ablation_table import markdown
+from .ablation_table import markdown, page_name, write_page
 from .studies import pipeline_final
 
 REPORT_FORMAT = "avoid.ablation-report"
@@ -193,7 +195,7 @@ def run(
     elif ab.record is not None and table.scored:
         log(f"ablation: {ab.record} left as it is; 'make ablation-docs' adds the rows scored now")
     if out:
-        write_text(Path(out), markdown(result))
+        write_page(Path(out), markdown(result), page_name(ab.path))
     return result
 
 

@@ -153,8 +153,10 @@ def ablation_block(ablation_md: Path) -> str:
     """The ablation table (docs/ABLATION.md) as the block ``ablation``: inside the robustness block, and
     rewritten on its own (``avoid results ablation``) when only the levers changed."""
     table = ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n"
-    # the page's own markers stay in the page: inside this block, its provenance is the block's
-    table = "\n".join(line for line in table.splitlines() if line not in (PAGE_BEGIN, PAGE_END))
+    # the quick ablation's page alone (the file may hold others' after it); its own markers stay in the
+    # page: inside this block, its provenance is the block's
+    if PAGE_BEGIN in table and PAGE_END in table:
+        table = table[table.index(PAGE_BEGIN) + len(PAGE_BEGIN) : table.index(PAGE_END)].strip("\n")
     return f"<!-- ablation:begin -->\n{table.rstrip()}\n<!-- ablation:end -->\n"
 
 

@@ -78,7 +78,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
 }
 # the pages a command writes whole, each one block: docs/RESULTS.md and docs/ABLATION.md
 DEPENDS["results-page"] = DEPENDS[None]
-DEPENDS["ablation-page"] = DEPENDS["ablation"]
+DEPENDS["ablation-page"] = DEPENDS["ablation-realism-page"] = DEPENDS["ablation"]
 
 
 @dataclass
