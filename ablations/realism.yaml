@@ -18,12 +18,9 @@ levers:
 - name: sim_mix_moving
   description: "training and DAgger under the harder simulator: half the episodes (record.sim_mix_share 0.5) each flown under one of the realism suite's sim families (noise, blur, drops, latency 1-3, 3 and 4 m/s, fog), and three tenths of the training arenas' obstacles moving at 0.3-1.5 m/s"
   set: [record.sim_mix=suites/realism.yaml, record.sim_mix_share=0.5, gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
-- name: sim_mix
-  description: "half the episodes, demonstrations and DAgger rounds alike, each flown under one of the realism suite's sim families (noise, blur, drops, latency 1-3, 3 and 4 m/s, fog); the arenas as today's"
-  set: [record.sim_mix=suites/realism.yaml, record.sim_mix_share=0.5]
-- name: moving
-  description: "three tenths of the training arenas' obstacles moving across the corridor at 0.3-1.5 m/s (the teacher plans against their future positions); the simulator as today's"
-  set: [gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
+- name: ensemble_dagger
+  description: "EnsembleDAgger: each DAgger round also trains a second network (another seed, warm-started from its own), and round 2 flies the pair with a gate: the teacher flies every tick where they disagree by more than 0.15 (the largest std of their softmax probabilities), besides DAgger's beta"
+  set: [dagger.members=2, dagger.gate_std=0.15]
 - name: label_shift
   description: "a latency-aware label: frame t takes the teacher's command of two ticks later (preprocess.label_lag_ms 133), so the student decides early by the latency it may meet"
   set: [preprocess.label_lag_ms=133.3]
