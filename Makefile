@@ -195,16 +195,19 @@ models-docs: setup ## models/README.md, a card per shipped checkpoint, from make
 	$(CLEAN_TREE)
 	$(AVOID) results models models --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) --into models/README.md
 
-# The realism suite (suites/realism.yaml: sensor noise, blur, drops, latency, speed, fog, moving
-# obstacles) on make demo's run: the paper's recipe (bc) and the final network, on the test seeds.
-REALISM_SUITE ?= runs/suite/realism-test
-realism: setup ## the realism suite's test seeds on make demo's bc and final networks (runs/suite/realism-test)
-	$(AVOID) suite --suite suites/realism.yaml --from-run $(RUN_DIR) --split test --out $(REALISM_SUITE) --no-progress
+# Both suites at once (suites/harder.yaml: the standard families and the realism ones, sensor noise,
+# blur, drops, latency, speed, fog, moving obstacles) on the test seeds: make demo's run (the paper's
+# recipe, bc, and today's final network) beside the default checkpoint.
+REALISM_SUITE ?= runs/suite/harder-test
+realism: setup ## both suites' test seeds: make demo's bc and final, and the default checkpoint (runs/suite/harder-test)
+	$(AVOID) suite --suite suites/harder.yaml --from-run $(RUN_DIR) --checkpoint $(DEFAULT_CHECKPOINT) \
+	  --split test --out $(REALISM_SUITE) --no-progress
 	@echo "realism: its block in docs/evaluation.md with: make realism-docs"
 
-realism-docs: setup ## docs/evaluation.md's realism block from make realism's report
+realism-docs: setup ## docs/evaluation.md's realism block and the README's suites block from make realism's report
 	$(CLEAN_TREE)
 	$(AVOID) results robustness $(REALISM_SUITE) --block realism --into docs/evaluation.md
+	$(AVOID) results robustness $(REALISM_SUITE) --block suites --into README.md
 
 # Every training lever of ablations/quick.yaml as a whole quick pipeline (finished runs are kept and
 # not run again), each scored on the suite's validation seeds: the table in runs/ablation/ABLATION.md.

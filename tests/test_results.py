@@ -160,3 +160,42 @@ def test_the_machines_block_compares_two_runs_stage_by_stage(tiny_pipeline, tmp_
     assert rows["bc/demos"].split(" | ")[2] == "0" and rows["worlds"].split(" | ")[2] == "0"
     final = report["final"]
     assert f"| A | {final['variant']} |" in text and f"| B | {final['variant']} |" in text
+
+
+def test_the_suites_summary_pools_each_included_suite_and_names_the_families_below_the_bar(tmp_path):
+    from avoidcli.experiments import blocks
+    from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
+
+    fam = "- {{name: {}, test: {{seed: {}, count: 2}}, validation: {{seed: {}, count: 1}}}}\n"
+    (tmp_path / "a.yaml").write_text(
+        "format: avoid.suite\nversion: 1\nname: a\nfamilies:\n" + fam.format("in_distribution", 1, 2)
+    )
+    (tmp_path / "b.yaml").write_text(
+        "format: avoid.suite\nversion: 1\nname: b\nfamilies:\n" + fam.format("late", 3, 4) + fam.format("fast", 5, 6)
+    )
+    (tmp_path / "top.yaml").write_text("format: avoid.suite\nversion: 1\nname: top\ninclude: [a.yaml, b.yaml]\n")
+
+    def group(k, n=20):
+        return {"successes": k, "worlds": n, "success_rate": k / n}
+
+    rows = {"in_distribution": (20, 20), "late": (17, 20), "fast": (16, 17)}  # net, scripted crossed of 20
+    report = {
+        "format": SUITE_REPORT_FORMAT,
+        "version": SUITE_REPORT_VERSION,
+        "suite": {"name": "top", "file": str(tmp_path / "top.yaml"), "sha256": "x"},
+        "split": "test",
+        "checkpoints": [{"label": "net", "path": "net.pt", "sha256": "y"}],
+        "families": [
+            {"name": n, "policies": {"net": group(k), "scripted": group(c), "straight": group(0)}}
+            for n, (k, c) in rows.items()
+        ],
+    }
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "suite.json").write_text(json.dumps(report))
+    block = blocks.suite_block(tmp_path / "out", "suites")
+    net = next(line for line in block.splitlines() if line.startswith("| `net`"))
+    # a: 20/20, at the bar; b: 33/40, 'fast' within 5 points of a teacher below 95% (80% against 85%),
+    # 'late' 85% under a teacher at 100%: below it
+    assert "| 20/20 (100%" in net and "| 1/1 |" in net and "33/40 (82%" in net and "1/2 (not: late)" in net
+    assert blocks.meets_bar(group(18), group(20)) and not blocks.meets_bar(group(17), group(20))
+    assert blocks.meets_bar(group(14), group(15)) and not blocks.meets_bar(group(13), group(15))

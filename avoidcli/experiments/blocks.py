@@ -124,9 +124,15 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
     return "\n".join(L) + "\n"
 
 
+SUMMARY_BLOCK = "suites"  # the README's block: suites_summary alone
+
+
 def suite_block(suite_dir: Path, name: str) -> str:
     """A suite report as the block ``name``: the command that made it, its leaderboard (suite.md) and each
-    checkpoint's crash forensics, every number read from ``suite_dir``'s files (the realism suite's block)."""
+    checkpoint's crash forensics, every number read from ``suite_dir``'s files (the realism suite's block);
+    the block ``suites`` is the summary per included suite alone (``suites_summary``)."""
+    if name == SUMMARY_BLOCK:
+        return suites_summary(suite_dir, name)
     if not (suite_dir / SUITE_JSON).is_file():
         raise AvoidError(f"{suite_dir / SUITE_JSON}: not found; run avoid suite --out {suite_dir} first")
     report = read_json(
@@ -147,6 +153,79 @@ def suite_block(suite_dir: Path, name: str) -> str:
         f"<!-- {name}:end -->",
     ]
     return "\n".join(lines) + "\n"
+
+
+# The realism issue's bar on a family: 90% or more, or, where the scripted pilot itself crosses less
+# than 95% of it, within 5 points of the scripted pilot.
+BAR_RATE, BAR_TEACHER_BELOW, BAR_WITHIN = 0.90, 0.95, 0.05
+
+
+def meets_bar(student: dict, scripted: dict) -> bool:
+    """Whether a checkpoint's group on a family meets the bar (BAR_RATE, or near a teacher that fails)."""
+    rate, ceiling = student["successes"] / student["worlds"], scripted["successes"] / scripted["worlds"]
+    return rate >= BAR_RATE or (ceiling < BAR_TEACHER_BELOW and rate >= ceiling - BAR_WITHIN - 1e-9)
+
+
+def _pooled(families: list[dict], policy: str) -> dict:
+    return {
+        "successes": sum(f["policies"][policy]["successes"] for f in families),
+        "worlds": sum(f["policies"][policy]["worlds"] for f in families),
+    }
+
+
+def suites_summary(suite_dir: Path, name: str) -> str:
+    """A report of ``suites/harder.yaml`` (or any suite that includes others) as the block ``name``: per
+    checkpoint and per included suite, the worlds crossed, the in-distribution family, and how many
+    families meet the bar (``meets_bar``) with those that do not, beside the scripted pilot; every
+    number read from ``suite_dir``'s report (the README's view of both suites)."""
+    from avoidcli.stages.suite_file import load_suite
+
+    if not (suite_dir / SUITE_JSON).is_file():
+        raise AvoidError(f"{suite_dir / SUITE_JSON}: not found; run avoid suite --out {suite_dir} first")
+    report = read_json(
+        suite_dir / SUITE_JSON, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, f"run the suite again into {suite_dir}"
+    )
+    top = Path(report["suite"]["file"])
+    data = load_suite(top)  # checks the file; its includes name the parts
+    parts = [load_suite(top.parent / inc) for inc in _includes(top)] or [data]
+    by_name = {f["name"]: f for f in report["families"]}
+    labels = [c["label"] for c in report["checkpoints"]]
+    head = "| checkpoint | in distribution | " + " | ".join(
+        f"`{p.name}`: worlds crossed | `{p.name}`: families at the bar" for p in parts
+    )
+    lines = [
+        f"<!-- {name}:begin -->",
+        provenance_line(report.get("code")),
+        f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; flown at "
+        f"{describe_code(report.get('code'))}). A family is at the bar where the checkpoint crosses "
+        f"{BAR_RATE:.0%} of its worlds or more, or, where the scripted pilot crosses less than "
+        f"{BAR_TEACHER_BELOW:.0%}, no more than {BAR_WITHIN * 100:.0f} points below it; those not at it are named.",
+        "",
+        head + " |",
+        "|---" * (2 + 2 * len(parts)) + "|",
+    ]
+    for policy in [*labels, "scripted"]:
+        cells = [f"`{policy}`" if policy in labels else "scripted pilot (the teacher)"]
+        in_dist = by_name.get("in_distribution")
+        cells.append(format_group(in_dist["policies"][policy]) if in_dist else "-")
+        for p in parts:
+            fams = [by_name[f.name] for f in p.families if f.name in by_name]
+            cells.append(format_group(_pooled(fams, policy)))
+            if policy == "scripted":
+                cells.append("-")
+                continue
+            short = [f["name"] for f in fams if not meets_bar(f["policies"][policy], f["policies"]["scripted"])]
+            cells.append(f"{len(fams) - len(short)}/{len(fams)}" + (f" (not: {', '.join(short)})" if short else ""))
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append(f"<!-- {name}:end -->")
+    return "\n".join(lines) + "\n"
+
+
+def _includes(suite_file: Path) -> list[str]:
+    from avoidcli.util.fileio import read_yaml
+
+    data = read_yaml(suite_file, "suite file", "see avoidcli/stages/suite_file.py")
+    return list(data.get("include") or []) if isinstance(data, dict) else []
 
 
 def ablation_block(ablation_md: Path) -> str:

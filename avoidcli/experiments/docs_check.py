@@ -66,7 +66,10 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "models": (("models", "suites", ":(exclude)models/README.md"), "make models-docs"),
     "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation && make ablation-docs"),
     "bench": (("benchmarks",), "make bench && make bench-docs"),
-    "realism": (("suites", "configs/quick.yaml"), "make demo && make realism && make realism-docs"),
+    "realism": (
+        ("suites", "configs/quick.yaml", "models", ":(exclude)models/README.md"),
+        "make demo && make realism && make realism-docs",
+    ),
     # wall times: the code every block depends on, the versions installed, the configs and suites the runs
     # use. Not tests/, Makefile or pyproject.toml: they change with nearly every commit, and a block always
     # marked old says nothing; each row names its own run's commit, the test suite's included.
@@ -79,6 +82,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
 # the pages a command writes whole, each one block: docs/RESULTS.md and docs/ABLATION.md
 DEPENDS["results-page"] = DEPENDS[None]
 DEPENDS["ablation-page"] = DEPENDS["ablation-realism-page"] = DEPENDS["ablation"]
+DEPENDS["suites"] = DEPENDS["realism"]  # the README's summary of make realism's report
 
 
 @dataclass
