@@ -191,9 +191,10 @@ suite-models: setup ## every checkpoint in models/ on the suite's test seeds (ru
 	$(AVOID) suite $(foreach m,$(SHIPPED),--checkpoint $(m)) --split test --out $(MODELS_SUITE) --no-progress
 	@echo "suite-models: the cards and the robustness block with: make models-docs robustness-docs"
 
-models-docs: setup ## models/README.md, a card per shipped checkpoint, from make suite-models
+models-docs: setup ## models/README.md, a card per shipped checkpoint, from make realism and make suite-models
 	$(CLEAN_TREE)
-	$(AVOID) results models models --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) --into models/README.md
+	$(AVOID) results models models --suite $(REALISM_SUITE) --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) \
+	  --into models/README.md
 
 # Both suites at once (suites/harder.yaml: the standard families and the realism ones, sensor noise,
 # blur, drops, latency, speed, fog, moving obstacles) on the test seeds: make demo's run (the paper's

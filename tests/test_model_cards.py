@@ -104,6 +104,21 @@ def test_a_card_per_file_the_default_first_and_the_suite_row_by_sha(shipped):
     assert "run_dir=" not in text and "init_from" not in text  # paths left out
 
 
+def test_several_reports_give_each_card_the_first_that_flew_its_file(shipped):
+    newer = suite_report(Path("newer"), "test", {"b": (shipped / "b.pt", (4, 2, 6))}, commit="cd" * 20)
+    older = suite_report(
+        Path("older"), "test", {"a": (shipped / "a.pt", (3, 1, 4)), "b": (shipped / "b.pt", (0, 0, 0))}
+    )
+    text = model_cards.models_block(shipped, [newer, older], shipped / "b.pt")
+    found = cards(text)
+    assert f"| all | 6 | {format_rate(6, 6)} |" in found["b.pt (default)"]  # the newer report's row, not the older's
+    assert "`newer/suite.json`" in found["b.pt (default)"] and "`older/suite.json`" in found["a.pt"]
+    assert f"| all | 6 | {format_rate(4, 6)} |" in found["a.pt"] and model_cards.NOT_FLOWN in found["vote.json"]
+    assert "--suite newer --suite older" in text
+    # neither commit is in this repository's history: the first is the block's provenance
+    assert text.splitlines()[1].startswith(f"<!-- avoid:provenance run={'cd' * 6} ")
+
+
 def test_a_validation_report_gives_no_test_row(shipped):
     suite = suite_report(Path("suite"), "validation", {"a": (shipped / "a.pt", (3, 1, 4))})
     found = cards(model_cards.models_block(shipped, suite, shipped / "a.pt"))

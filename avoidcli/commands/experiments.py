@@ -380,8 +380,8 @@ def results_ablation_cmd(
 @handle_errors
 def results_models_cmd(
     models_dir: Path = typer.Argument(Path("models"), help="The folder of shipped checkpoints and ensembles."),
-    suite_dir: Path = typer.Option(
-        Path("runs/suite/standard-test"), "--suite", help="A suite folder whose suite.json gives each card's test row."
+    suite_dir: list[Path] = typer.Option(
+        [Path("runs/suite/standard-test")], "--suite", help="A suite folder giving test rows (repeatable: first wins)."
     ),
     default: Path = typer.Option(..., "--default", help="The default checkpoint (MODELS_DIR/NAME.pt): its card first."),
     into: Optional[Path] = typer.Option(

@@ -281,13 +281,39 @@ def _load(path: Path) -> dict:
     return ck
 
 
-def models_block(models_dir: Path, suite_dir: Path, default: Path, into: Path | None = None) -> str:
+def _oldest(codes: list):
+    """Of the reports' code provenances, the one whose commit is an ancestor of every other's (an
+    unrecorded one wins: then nothing younger can be claimed); the first where none is."""
+    import subprocess
+
+    known = [c for c in codes if isinstance(c, dict) and c.get("commit") not in (None, "", "unknown")]
+    if len(known) < len(codes):
+        return next(c for c in codes if c not in known)
+
+    def ancestor(a: str, b: str) -> bool:
+        return subprocess.run(["git", "merge-base", "--is-ancestor", a, b], capture_output=True).returncode == 0
+
+    return next((c for c in known if all(ancestor(c["commit"], o["commit"]) for o in known)), known[0])
+
+
+def _flown_by(reports: list[tuple[Path, dict]], file_sha: str) -> tuple[Path, dict]:
+    """The first suite report (folder, report) that flew the file of ``file_sha`` on its test seeds, else the first."""
+    for suite_dir, report in reports:
+        if report.get("split") == "test" and any(c.get("sha256") == file_sha for c in report["checkpoints"]):
+            return suite_dir, report
+    return reports[0]
+
+
+def models_block(models_dir: Path, suite_dirs, default: Path, into: Path | None = None) -> str:
     """The page's block: a card for every checkpoint and ensemble of ``models_dir``, ``default``'s
-    first and marked, each with its row of the suite report in ``suite_dir``."""
-    models_dir, suite_dir, default = Path(models_dir), Path(suite_dir), Path(default)
+    first and marked, each with its rows of the first suite report of ``suite_dirs`` (one folder or
+    several) that flew it."""
+    suite_dirs = [Path(d) for d in ([suite_dirs] if isinstance(suite_dirs, (str, Path)) else suite_dirs)]
+    models_dir, default = Path(models_dir), Path(default)
     if not models_dir.is_dir():
         raise AvoidError(f"{models_dir}: not a folder; pass the models folder (models)")
-    report = read_suite(suite_dir)
+    reports = [(d, read_suite(d)) for d in suite_dirs]
+    code = _oldest([r.get("code") for _, r in reports])  # the block is as old as its oldest report
     checkpoints, ensembles = _files(models_dir.resolve(), into)
     names = [p.name for p in checkpoints]
     if default.resolve().parent != models_dir.resolve() or default.name not in names:
@@ -299,6 +325,7 @@ def models_block(models_dir: Path, suite_dir: Path, default: Path, into: Path | 
     for p in checkpoints:
         ck = _load(models_dir / p.name)
         sha = sha256_file(p)
+        suite_dir, report = _flown_by(reports, sha)
         cards += [
             f"## {headings[p.name]}",
             "",
@@ -307,21 +334,27 @@ def models_block(models_dir: Path, suite_dir: Path, default: Path, into: Path | 
         ]
     for p in ensembles:
         spec = read_json(p, ENSEMBLE_FORMAT, ENSEMBLE_VERSION, "write it again with 'avoid ensemble'")
+        suite_dir, report = _flown_by(reports, sha256_file(p))
         card = ensemble_card(models_dir / p.name, spec, sha256_file(p), headings, report, suite_dir)
         cards += [f"## {headings[p.name]}", "", *card, ""]
-    command = f"avoid results models {models_dir} --suite {suite_dir} --default {default}"
-    note = dirty_note(report.get("code"))
+    command = f"avoid results models {models_dir} {' '.join(f'--suite {d}' for d in suite_dirs)} --default {default}"
+    note = dirty_note(code)
+    sources = ", ".join(
+        f"`{d / SUITE_JSON}` (suite `{r['suite']['name']}`, {r['split']} seeds, flown at "
+        f"{describe_code(r.get('code'))})"
+        for d, r in reports
+    )
     head = [
         f"<!-- {BLOCK}:begin -->",
-        provenance_line(report.get("code")),
+        provenance_line(code),
         f"Every file of `{models_dir}`, one card each, computed from the file itself and a suite report by "
         f"`{command}{f' --into {into}' if into else ''}`; nothing here is typed by hand. `{TRAIN_MANIFEST}` has "
         "no card: it is the folder's digest list (format avoid.train), each checkpoint's file sha256, which avoid "
         "checks whenever it loads one." + (f" {note}" if note else ""),
         "",
         f"**The default checkpoint is `{default}`**: its card comes first. The suite rows are from "
-        f"`{suite_dir / SUITE_JSON}` (suite `{report['suite']['name']}`, {report['split']} seeds, flown at "
-        f"{describe_code(report.get('code'))}), matched to each file by its sha256. A recipe lists the fields of "
+        f"{sources}: each card's from the first that flew the file, matched by its sha256. A recipe lists the "
+        "fields of "
         "the checkpoint's stored config (its training stage's, as the pipeline set them) that differ from the "
         "built-in quick config (`avoid config`), paths left out.",
         "",
@@ -331,13 +364,11 @@ def models_block(models_dir: Path, suite_dir: Path, default: Path, into: Path | 
     return "\n".join([*head, *cards]).rstrip("\n") + f"\n<!-- {BLOCK}:end -->\n"
 
 
-def write(
-    models_dir: Path, suite_dir: Path, default: Path, into: Path | None = None, allow_dirty: bool = False
-) -> Path:
+def write(models_dir: Path, suite_dirs, default: Path, into: Path | None = None, allow_dirty: bool = False) -> Path:
     """``into`` (default ``<models_dir>/README.md``) with its models block written anew; a file that
     does not exist yet is made: the title, then the block."""
     into = Path(into) if into is not None else Path(models_dir) / README
-    block = models_block(models_dir, suite_dir, default, into)
+    block = models_block(models_dir, suite_dirs, default, into)
     into.parent.mkdir(parents=True, exist_ok=True)
     refuse_dirty_docs(into, allow_dirty)
     if not into.is_file():
