@@ -58,7 +58,7 @@ FINAL = $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; 
 demo-docs: setup ## README's paper-vs-avoid table and docs/results.md's demo block from runs/quick
 	$(CLEAN_TREE)
 	$(AVOID) results report $(RUN_DIR) --block paper-table --into README.md
-	$(AVOID) results report $(RUN_DIR) --block demo --into docs/results.md
+	$(AVOID) results report $(RUN_DIR) --block demo --budget-min 5 --into docs/results.md
 	cp "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval/trajectories.png" docs/images/quick_trajectories.png
 
 # Every generated block of the docs against git: a block whose run predates a change to the code its

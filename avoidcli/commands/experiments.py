@@ -302,7 +302,7 @@ def results_page_cmd(
 @results_app.command(
     "report",
     epilog=examples(
-        "avoid results report runs/quick --block demo --into docs/results.md       # make demo-docs",
+        "avoid results report runs/quick --block demo --budget-min 5 --into docs/results.md   # make demo-docs",
         "avoid results report runs/quick --block paper-table --into README.md     # make demo-docs",
         "avoid results report runs/human --block human --into docs/HUMAN.md   # after make human",
     ),
@@ -316,13 +316,16 @@ def results_report_cmd(
         help="The block's name, marked NAME:begin and NAME:end; 'paper-table': the paper against the run.",
     ),
     into: list[Path] = IntoOpt,
+    budget_min: Optional[float] = typer.Option(None, "--budget-min", help="The pipeline's time budget (minutes)."),
     allow_dirty: bool = AllowDirtyOpt,
 ) -> None:
-    """A block with a pipeline run's report."""
+    """A block with a pipeline run's report (with --budget-min: its wall time against that budget)."""
     from avoidcli.experiments import blocks
 
-    make = blocks.paper_table_block if block == "paper-table" else blocks.report_block
-    _write_blocks(into, block, lambda target: make(run, block), allow_dirty)
+    if block == "paper-table":
+        _write_blocks(into, block, lambda target: blocks.paper_table_block(run, block), allow_dirty)
+    else:
+        _write_blocks(into, block, lambda target: blocks.report_block(run, block, budget_min), allow_dirty)
 
 
 @results_app.command(

@@ -239,7 +239,7 @@ def ablation_block(ablation_md: Path) -> str:
     return f"<!-- ablation:begin -->\n{table.rstrip()}\n<!-- ablation:end -->\n"
 
 
-def report_block(run_dir: Path, name: str) -> str:
+def report_block(run_dir: Path, name: str, budget_min: float | None = None) -> str:
     """A pipeline run's report (its report.json, rendered as the pipeline renders report.md) as the block
     ``name``, with the command that made it. Rendered afresh, not copied from report.md, so that a run made
     before the rendering learnt something (the noise variant's validation score, read from dagger0's flights)
@@ -262,11 +262,22 @@ def report_block(run_dir: Path, name: str) -> str:
                 + (f" {note}" if note else ""),
                 "",
                 text.rstrip("\n"),
+                *budget_lines(report, budget_min),
                 f"<!-- {name}:end -->",
             ]
         )
         + "\n"
     )
+
+
+def budget_lines(report: dict, budget_min: float | None) -> list[str]:
+    """The whole pipeline's wall time against its budget (``--budget-min``: 5 for make demo, 25 for the
+    paper config), as the report block's last line; nothing without a budget."""
+    if budget_min is None:
+        return []
+    took = report["elapsed_s"] / 60
+    verdict = "within it" if took <= budget_min else "over it"
+    return ["", f"The whole pipeline took {took:.1f} min here; its budget is {budget_min:g} min: {verdict}."]
 
 
 # The paper's reported figures (Park & Oh, section IV): constants of the comparison, not results of ours.

@@ -57,7 +57,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "paper-now": (
         ("configs/paper.yaml",),
         "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
-        "then avoid results report runs/paper-new --block paper-now --into docs/results.md",
+        "then avoid results report runs/paper-new --block paper-now --budget-min 25 --into docs/results.md",
     ),
     "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human && make human-docs"),
     # the cards (models/README.md) are written from the suite's report, not an input to it

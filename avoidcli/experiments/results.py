@@ -262,6 +262,9 @@ def _section_closed_loop(d: RunView) -> None:
         add(f"![bc trajectories]({copy_picture(bc_traj, images, 'bc_trajectories.png', docs)})\n")
 
 
+PAPER_BUDGET_MIN = 25  # the paper config's pipeline on 2 CPU cores (the realism issue's bar; 60 before it)
+
+
 def _section_time(d: RunView) -> None:
     """Section 3: each stage's wall time."""
     run_dir, report, L, add, machine = d.run_dir, d.report, d.lines, d.add, d.machine
@@ -270,7 +273,7 @@ def _section_time(d: RunView) -> None:
         f"{PIPELINE_CMD}Wall time in seconds on {machine}, from `{run_dir}/report.json`: gen-world "
         f"{report.get('gen_world_s', '-')} s; "
         f"the whole pipeline, every variant, {report['elapsed_s']:.0f} s ({report['elapsed_s'] / 60:.1f} min; "
-        "target: 60 min).\n"
+        f"budget: {PAPER_BUDGET_MIN} min, {'within' if report['elapsed_s'] <= 60 * PAPER_BUDGET_MIN else 'over'} it).\n"
     )
 
     L.extend(stage_time_table(report))
