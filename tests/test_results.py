@@ -199,3 +199,11 @@ def test_the_suites_summary_pools_each_included_suite_and_names_the_families_bel
     assert "| 20/20 (100%" in net and "| 1/1 |" in net and "33/40 (82%" in net and "1/2 (not: late)" in net
     assert blocks.meets_bar(group(18), group(20)) and not blocks.meets_bar(group(17), group(20))
     assert blocks.meets_bar(group(14), group(15)) and not blocks.meets_bar(group(13), group(15))
+
+
+def test_a_report_block_names_the_pipelines_budget_and_whether_it_kept_within_it():
+    from avoidcli.experiments import blocks
+
+    assert blocks.budget_lines({"elapsed_s": 290.0}, None) == []
+    assert blocks.budget_lines({"elapsed_s": 290.0}, 5)[-1].endswith("4.8 min here; its budget is 5 min: within it.")
+    assert blocks.budget_lines({"elapsed_s": 1560.0}, 25)[-1].endswith("26.0 min here; its budget is 25 min: over it.")
