@@ -15,6 +15,9 @@ levers:
 - name: today
   description: "today's recipe, the quick config as it stands (its final network: models/quick_cosine_dagger2.pt's recipe)"
   set: []
+- name: harder_dagger4
+  description: "the candidate for a new default: sim_mix_moving's training under the harder simulator and moving obstacles, with obstacle greys drawn over 0-0.6 (density_obstacle_grey's range, its lighter_obstacles 9/10 on the quick ablation's validation seeds) and 4 DAgger rounds of 2 epochs (models/quick_density_dagger4.pt's schedule) instead of today's 2 of 1"
+  set: [record.sim_mix=suites/realism.yaml, record.sim_mix_share=0.5, gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]", "gen_world.train.obstacle_grey=[0.0,0.6]", dagger.rounds=4, dagger.epochs=2]
 - name: sim_mix_moving
   description: "training and DAgger under the harder simulator: half the episodes (record.sim_mix_share 0.5) each flown under one of the realism suite's sim families (noise, blur, drops, latency 1-3, 3 and 4 m/s, fog), and three tenths of the training arenas' obstacles moving at 0.3-1.5 m/s"
   set: [record.sim_mix=suites/realism.yaml, record.sim_mix_share=0.5, gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
