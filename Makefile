@@ -197,12 +197,13 @@ models-docs: setup ## models/README.md, a card per shipped checkpoint, from make
 	  --into models/README.md
 
 # Both suites at once (suites/harder.yaml: the standard families and the realism ones, sensor noise,
-# blur, drops, latency, speed, fog, moving obstacles) on the test seeds: make demo's run (the paper's
-# recipe, bc, and today's final network) beside the default checkpoint.
+# blur, drops, latency, speed, fog, moving obstacles) on the test seeds: the paper's recipe (make demo's
+# bc), the quick config's final network as shipped before the realism issue, and the default checkpoint.
 REALISM_SUITE ?= runs/suite/harder-test
-realism: setup ## both suites' test seeds: make demo's bc and final, and the default checkpoint (runs/suite/harder-test)
-	$(AVOID) suite --suite suites/harder.yaml --from-run $(RUN_DIR) --checkpoint $(DEFAULT_CHECKPOINT) \
-	  --split test --out $(REALISM_SUITE) --no-progress
+TODAY_CHECKPOINT ?= models/quick_cosine_dagger2.pt
+realism: setup ## both suites' test seeds: make demo's bc, the quick recipe's final and the default (runs/suite/harder-test)
+	$(AVOID) suite --suite suites/harder.yaml --checkpoint $(RUN_DIR)/bc/train/checkpoint.pt --label bc \
+	  --checkpoint $(TODAY_CHECKPOINT) --checkpoint $(DEFAULT_CHECKPOINT) --split test --out $(REALISM_SUITE) --no-progress
 	@echo "realism: its block in docs/evaluation.md with: make realism-docs"
 
 realism-docs: setup ## docs/evaluation.md's realism block and the README's suites block from make realism's report
