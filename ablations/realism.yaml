@@ -36,3 +36,6 @@ levers:
 - name: photometric_sensor
   description: "photometric augmentation of half the training clips matched to the realism suite's sensor: noise up to 8 grey levels, gain and tone within the sensor's drift, a 3x3 blur on 3 clips in 10"
   set: [train.photometric.prob=0.5, train.photometric.noise_std=8.0, train.photometric.brightness=0.1, "train.photometric.contrast=[0.8,1.25]", "train.photometric.gamma=[0.8,1.25]", train.photometric.blur_prob=0.3]
+- name: margin
+  description: "what the forensics point to: today's crashes on the validation seeds were in view and avoidable 20 ticks before, mostly not 5 (late decisions), so a teacher that keeps wider margins (pilot.safe_clearance_m 1.5, weight_clearance 8), that a student a few ticks late still clears"
+  set: [pilot.safe_clearance_m=1.5, pilot.weight_clearance=8.0]
