@@ -16,16 +16,16 @@ levers:
   description: "today's recipe, the quick config as it stands (its final network: models/quick_cosine_dagger2.pt's recipe)"
   set: []
 - name: harder_dagger4
-  description: "the candidate for a new default: sim_mix_moving's training under the harder simulator and moving obstacles, with obstacle greys drawn over 0-0.6 (density_obstacle_grey's range, its lighter_obstacles 9/10 on the quick ablation's validation seeds) and 4 DAgger rounds of 2 epochs (models/quick_density_dagger4.pt's schedule) instead of today's 2 of 1"
+  description: "training and DAgger under the harder simulator: half the episodes (record.sim_mix_share 0.5) each flown under one of the realism suite's sim families (noise, blur, drops, latency 1-3, 3 and 4 m/s, fog), three tenths of the training arenas' obstacles moving at 0.3-1.5 m/s, with obstacle greys drawn over 0-0.6 (density_obstacle_grey's range, its lighter_obstacles 9/10 on the quick ablation's validation seeds) and 4 DAgger rounds of 2 epochs (models/quick_density_dagger4.pt's schedule) instead of today's 2 of 1"
   set: [record.sim_mix=suites/realism.yaml, record.sim_mix_share=0.5, gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]", "gen_world.train.obstacle_grey=[0.0,0.6]", dagger.rounds=4, dagger.epochs=2]
-- name: sim_mix_moving
-  description: "training and DAgger under the harder simulator: half the episodes (record.sim_mix_share 0.5) each flown under one of the realism suite's sim families (noise, blur, drops, latency 1-3, 3 and 4 m/s, fog), and three tenths of the training arenas' obstacles moving at 0.3-1.5 m/s"
-  set: [record.sim_mix=suites/realism.yaml, record.sim_mix_share=0.5, gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
+- name: dagger4
+  description: "today's recipe with 4 DAgger rounds of 2 epochs (models/quick_density_dagger4.pt's schedule) instead of 2 of 1: the reference harder_dagger4 is read against"
+  set: [dagger.rounds=4, dagger.epochs=2]
 - name: ensemble_dagger
   description: "EnsembleDAgger: each DAgger round also trains a second network (another seed, warm-started from its own), and round 2 flies the pair with a gate: the teacher flies every tick where they disagree by more than 0.15 (the largest std of their softmax probabilities), besides DAgger's beta"
   set: [dagger.members=2, dagger.gate_std=0.15]
 - name: label_shift
-  description: "a latency-aware label: frame t takes the teacher's command of two ticks later (preprocess.label_lag_ms 133), so the student decides early by the latency it may meet"
+  description: "what the forensics point to, and a latency-aware label: today's crashes on the validation seeds were in view and avoidable 20 ticks before, mostly not 5 (late decisions); frame t takes the teacher's command of two ticks later (preprocess.label_lag_ms 133), so the student decides early by the latency it may meet"
   set: [preprocess.label_lag_ms=133.3]
 - name: grey_wide
   description: "obstacle greys drawn over 0-0.75 instead of 0.05-0.35, each obstacle its own (the lighter_obstacles family's greys 0.45-0.7 inside the range): an obstacle told by its shape and edges, not by being dark"
@@ -36,6 +36,3 @@ levers:
 - name: photometric_sensor
   description: "photometric augmentation of half the training clips matched to the realism suite's sensor: noise up to 8 grey levels, gain and tone within the sensor's drift, a 3x3 blur on 3 clips in 10"
   set: [train.photometric.prob=0.5, train.photometric.noise_std=8.0, train.photometric.brightness=0.1, "train.photometric.contrast=[0.8,1.25]", "train.photometric.gamma=[0.8,1.25]", train.photometric.blur_prob=0.3]
-- name: margin
-  description: "what the forensics point to: today's crashes on the validation seeds were in view and avoidable 20 ticks before, mostly not 5 (late decisions), so a teacher that keeps wider margins (pilot.safe_clearance_m 1.5, weight_clearance 8), that a student a few ticks late still clears"
-  set: [pilot.safe_clearance_m=1.5, pilot.weight_clearance=8.0]
