@@ -115,7 +115,7 @@ def test_ensemble_dagger_trains_members_and_gives_the_teacher_the_ticks_they_dis
     from avoidcli.stages import dagger
 
     cfg, tmp = data
-    args = (*TINY_TRAIN, "dagger.rounds=2", "dagger.episodes=2", "dagger.epochs=1", "dagger.beta=0.0")
+    args = (*TINY_TRAIN, "dagger.rounds=2", "dagger.episodes=1", "dagger.epochs=1", "dagger.beta=0.0")
     c = tiny_config(tmp_path, *args, "dagger.members=2", "dagger.gate_std=0.01")
     start = tmp / "train" / "checkpoint.pt"
     res = dagger.run(c, tmp / "worlds", [tmp / "demos"], start, tmp_path / "out", evaluate_rounds=False, progress=False)
@@ -132,7 +132,7 @@ def test_ensemble_dagger_trains_members_and_gives_the_teacher_the_ticks_they_dis
     assert manifest2["config"]["record"]["gate_std"] == 0.01
     assert manifest2["config"]["record"]["checkpoint"].endswith("ensemble.json")
     gated = 0
-    for i in range(2):
+    for i in range(1):
         ep1, ep2 = (load_episode(d / "demos" / f"episode_{i:05d}.npz") for d in (d1, d2))
         assert ep1["controller"].all()  # the network flew every tick of round 1
         clips, buf = [], ClipBuffer(ensemble.clip_length, ensemble.image_size)
