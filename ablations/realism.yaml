@@ -21,6 +21,9 @@ levers:
 - name: dagger4
   description: "today's recipe with 4 DAgger rounds of 2 epochs (models/quick_density_dagger4.pt's schedule) instead of 2 of 1: the reference harder_dagger4 is read against"
   set: [dagger.rounds=4, dagger.epochs=2]
+- name: dagger4_moving
+  description: "dagger4 with three tenths of the training arenas' obstacles moving across the corridor at 0.3-1.5 m/s (the teacher plans against their future positions), the simulator as today's: dagger4 crossed none of the moving_fast validation worlds, its crashes in view and avoidable 20 ticks before"
+  set: [dagger.rounds=4, dagger.epochs=2, gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
 - name: ensemble_dagger
   description: "EnsembleDAgger: each DAgger round also trains a second network (another seed, warm-started from its own), and round 2 flies the pair with a gate: the teacher flies every tick where they disagree by more than 0.15 (the largest std of their softmax probabilities), besides DAgger's beta"
   set: [dagger.members=2, dagger.gate_std=0.15]
