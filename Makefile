@@ -8,7 +8,7 @@ AVOID   := $(BIN)/avoid
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 # The default checkpoint: the quick config's final network (models/README.md has its card).
-DEFAULT_CHECKPOINT ?= models/quick_cosine_dagger2.pt
+DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
 .PHONY: help lint docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
