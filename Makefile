@@ -203,7 +203,9 @@ REALISM_SUITE ?= runs/suite/harder-test
 TODAY_CHECKPOINT ?= models/quick_cosine_dagger2.pt
 realism: setup ## both suites' test seeds: make demo's bc, the quick recipe's final and the default (runs/suite/harder-test)
 	$(AVOID) suite --suite suites/harder.yaml --checkpoint $(RUN_DIR)/bc/train/checkpoint.pt --label bc \
-	  --checkpoint $(TODAY_CHECKPOINT) --checkpoint $(DEFAULT_CHECKPOINT) --split test --out $(REALISM_SUITE) --no-progress
+	  --checkpoint $(TODAY_CHECKPOINT) --label $(basename $(notdir $(TODAY_CHECKPOINT))) \
+	  --checkpoint $(DEFAULT_CHECKPOINT) --label $(basename $(notdir $(DEFAULT_CHECKPOINT))) \
+	  --split test --out $(REALISM_SUITE) --no-progress
 	@echo "realism: its block in docs/evaluation.md with: make realism-docs"
 
 realism-docs: setup ## docs/evaluation.md's realism block and the README's suites block from make realism's report
