@@ -228,7 +228,7 @@ ablation-realism: setup ## every lever of ablations/realism.yaml, scored on both
 
 ablation-docs: setup ## docs/ABLATION.md, the record and the ablation blocks from the finished lever runs
 	$(CLEAN_TREE)
-	$(AVOID) ablation ablations/quick.yaml --out docs/ABLATION.md
+	$(AVOID) ablation ablations/quick.yaml --no-run --out docs/ABLATION.md
 	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ABLATION.md
 	$(AVOID) results ablation docs/ABLATION.md --into docs/evaluation.md --into docs/RESULTS.md
 
