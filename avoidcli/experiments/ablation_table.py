@@ -28,10 +28,14 @@ PAGE_BEGIN, PAGE_END = f"<!-- {PAGE}:begin -->", f"<!-- {PAGE}:end -->"
 
 
 def page_name(ablation_file) -> str:
-    """The block an ablation file's table is: ``ablation-page`` for ablations/quick.yaml (the robustness
-    block quotes it), ``ablation-<stem>-page`` for another, so that one page holds several."""
+    """The block an ablation file's table is: ``ablation-<stem>-page`` for those of OWN_PAGES
+    (ablations/realism.yaml), ``ablation-page`` for any other (ablations/quick.yaml: the robustness
+    block quotes it), so that one page holds several."""
     stem = Path(str(ablation_file)).stem
-    return PAGE if stem == "quick" else f"ablation-{stem}-page"
+    return f"ablation-{stem}-page" if stem in OWN_PAGES else PAGE
+
+
+OWN_PAGES = {"realism"}  # ablation files whose table is a block of its own beside the quick one's
 
 
 def write_page(out: Path, page: str, name: str) -> None:

@@ -15,7 +15,8 @@ from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.header import read_json
 from avoidcli.stages import manifest
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
-from avoidcli.util.fileio import write_text
+from avoidcli.stages.suite_file import load_suite
+from avoidcli.util.fileio import read_yaml, write_text
 from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUITE_JSON, SUITE_MD, SUMMARY
 from avoidcli.util.provenance import describe_code, describe_machine, refuse_dirty_docs
 from avoidcli.util.stats import format_group
@@ -178,8 +179,6 @@ def suites_summary(suite_dir: Path, name: str) -> str:
     checkpoint and per included suite, the worlds crossed, the in-distribution family, and how many
     families meet the bar (``meets_bar``) with those that do not, beside the scripted pilot; every
     number read from ``suite_dir``'s report (the README's view of both suites)."""
-    from avoidcli.stages.suite_file import load_suite
-
     if not (suite_dir / SUITE_JSON).is_file():
         raise AvoidError(f"{suite_dir / SUITE_JSON}: not found; run avoid suite --out {suite_dir} first")
     report = read_json(
@@ -222,8 +221,6 @@ def suites_summary(suite_dir: Path, name: str) -> str:
 
 
 def _includes(suite_file: Path) -> list[str]:
-    from avoidcli.util.fileio import read_yaml
-
     data = read_yaml(suite_file, "suite file", "see avoidcli/stages/suite_file.py")
     return list(data.get("include") or []) if isinstance(data, dict) else []
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
 from pathlib import Path
 
 from avoidcli.config import Config, ModelConfig, to_dict
@@ -284,8 +285,6 @@ def _load(path: Path) -> dict:
 def _oldest(codes: list):
     """Of the reports' code provenances, the one whose commit is an ancestor of every other's (an
     unrecorded one wins: then nothing younger can be claimed); the first where none is."""
-    import subprocess
-
     known = [c for c in codes if isinstance(c, dict) and c.get("commit") not in (None, "", "unknown")]
     if len(known) < len(codes):
         return next(c for c in codes if c not in known)

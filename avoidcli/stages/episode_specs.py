@@ -19,6 +19,7 @@ from avoidcli.formats.world import load_world, load_worlds
 from avoidcli.learn.hardware import keep_freed_buffers
 from avoidcli.learn.policies import ensemble_members, load_policy
 from avoidcli.sim.pilots import ScriptedPilot
+from avoidcli.stages.suite_file import load_suite
 from avoidcli.util.fileio import sha256_file
 from avoidcli.util.reuse import json_digest
 
@@ -70,37 +71,7 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     conf = {"sim": to_dict(cfg.sim), "pilot": to_dict(cfg.pilot), "record": rec}
     specs = []
     if cfg.record.pilot == "keys" or keys_files:
-        if not keys_files:
-            raise AvoidError("record: pilot 'keys' needs keystroke files; pass --keys FILE (repeatable)")
-        conf["record"]["pilot"] = "keys"
-        if worlds_source is None:
-            raise AvoidError("record: keystroke replay needs the worlds they were recorded in; pass --worlds DIR")
-        by_name = {}
-        src = Path(worlds_source)
-        files = [src] if src.is_file() else sorted(src.glob("*.yaml"))
-        for f in files:
-            try:
-                by_name[load_world(f).name] = f
-            except AvoidError:
-                continue
-
-        for i, kf in enumerate(expand_keys_sources(keys_files)):
-            rec = load_keys(kf)
-            if rec.world_name not in by_name:
-                raise AvoidError(
-                    f"{kf}: line 2: world '{rec.world_name}' is not in {worlds_source}; pass --worlds with the "
-                    "folder that holds it"
-                )
-            world = load_world(by_name[rec.world_name])
-            if world.sha256 != rec.world_sha256:
-                raise AvoidError(
-                    f"{kf}: line 2: world '{rec.world_name}' has sha256 {world.sha256[:12]}..., not "
-                    f"{rec.world_sha256[:12]}...; the keys were recorded in another version of that world"
-                )
-            specs.append(
-                EpisodeSpec(i, cfg.record.seed, str(by_name[rec.world_name]), world.sha256, "keys", conf, str(kf))
-            )
-        return specs
+        return _keys_specs(cfg, conf, worlds_source, keys_files)
     if worlds_source is None:
         raise AvoidError("record: no worlds given; pass --worlds DIR (e.g. the output of 'avoid gen-world')")
     kind = None if cfg.record.world_kind == "any" else cfg.record.world_kind
@@ -138,13 +109,44 @@ def episode_specs(cfg: Config, worlds_source: str | Path | None, keys_files: lis
     return specs
 
 
+def _keys_specs(cfg: Config, conf: dict, worlds_source, keys_files) -> list[EpisodeSpec]:
+    """The specs of keystroke replays: each file's world, found by name in ``worlds_source`` and checked by sha256."""
+    if not keys_files:
+        raise AvoidError("record: pilot 'keys' needs keystroke files; pass --keys FILE (repeatable)")
+    conf["record"]["pilot"] = "keys"
+    if worlds_source is None:
+        raise AvoidError("record: keystroke replay needs the worlds they were recorded in; pass --worlds DIR")
+    by_name, specs = {}, []
+    src = Path(worlds_source)
+    files = [src] if src.is_file() else sorted(src.glob("*.yaml"))
+    for f in files:
+        try:
+            by_name[load_world(f).name] = f
+        except AvoidError:
+            continue
+
+    for i, kf in enumerate(expand_keys_sources(keys_files)):
+        rec = load_keys(kf)
+        if rec.world_name not in by_name:
+            raise AvoidError(
+                f"{kf}: line 2: world '{rec.world_name}' is not in {worlds_source}; pass --worlds with the "
+                "folder that holds it"
+            )
+        world = load_world(by_name[rec.world_name])
+        if world.sha256 != rec.world_sha256:
+            raise AvoidError(
+                f"{kf}: line 2: world '{rec.world_name}' has sha256 {world.sha256[:12]}..., not "
+                f"{rec.world_sha256[:12]}...; the keys were recorded in another version of that world"
+            )
+        specs.append(EpisodeSpec(i, cfg.record.seed, str(by_name[rec.world_name]), world.sha256, "keys", conf, str(kf)))
+    return specs
+
+
 def sim_variants(cfg: Config) -> list[tuple[str, object]]:
     """The harder simulators of ``record.sim_mix`` (name, SimConfig): each family of that suite
     file with a ``sim`` mapping, over the config's own sim section; [] when off."""
     if not cfg.record.sim_mix:
         return []
-    from avoidcli.stages.suite_file import load_suite  # only where the option is set
-
     suite = load_suite(cfg.record.sim_mix)
     variants = [(f.name, f.sim_over(cfg.sim)) for f in suite.families if f.sim]
     if not variants:
