@@ -11,7 +11,7 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help lint docs-check compat-gym029 compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
+.PHONY: help lint docs-check compat-gym029 compat-ray compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   human human-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs
 
@@ -143,6 +143,12 @@ compat-gym029: setup ## the environment's tests on gymnasium 0.29.1 (the one imi
 	$(BIN)/pip install --quiet --no-deps --target $(VENV)/gymnasium-$(GYM_COMPAT) gymnasium==$(GYM_COMPAT)
 	PYTHONPATH=$(VENV)/gymnasium-$(GYM_COMPAT) $(BIN)/python -c "import gymnasium as g; assert g.__version__ == '$(GYM_COMPAT)', g.__version__"
 	PYTHONPATH=$(VENV)/gymnasium-$(GYM_COMPAT) $(BIN)/python -m pytest -q -rs tests/test_sim.py
+
+# The Ray backend (--ray) on local clusters of two nodes: record, eval and the suite byte for byte
+# against local runs, a node removed mid-run, a driver restarted, the one-line errors. Minutes on
+# 2 cores (each test starts Ray), so not in make test; .ci/run calls it.
+compat-ray: setup ## the Ray backend's tests (tests/test_ray.py) on local two-node clusters
+	$(BIN)/python -m pytest -q -rs -m ray tests/test_ray.py
 
 # imitation 1.0.1 (BC and DAgger) on avoid's environment, with the scripted pilot as the expert, in the
 # environment imitation needs (gymnasium 0.29.1, Stable-Baselines3 2.2.1: examples/imitation-constraints.txt),

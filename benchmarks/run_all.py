@@ -12,6 +12,7 @@ import bench_baselines  # noqa: E402
 import bench_eval  # noqa: E402
 import bench_memory  # noqa: E402
 import bench_preprocess  # noqa: E402
+import bench_ray  # noqa: E402
 import bench_record  # noqa: E402
 import bench_render  # noqa: E402
 import bench_train  # noqa: E402
@@ -27,6 +28,7 @@ BENCHES = [
     bench_eval,
     bench_baselines,
     bench_memory,
+    bench_ray,
 ]
 
 

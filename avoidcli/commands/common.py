@@ -17,6 +17,7 @@ from typing import List, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 from typer.core import TyperArgument, TyperOption
 
@@ -76,6 +77,14 @@ DEBUG = bool(os.environ.get("AVOID_DEBUG"))  # set by --debug (main)
 ConfigOpt = typer.Option(None, "--config", "-c", help="Pipeline config YAML (default: the built-in quick config).")
 SetOpt = typer.Option(None, "--set", "-s", help="Override a config field, e.g. --set sim.speed_mps=3 (repeatable).")
 ProgressOpt = typer.Option(True, "--progress/--no-progress", help="Show progress bars.")
+RayOpt = typer.Option(
+    None,
+    "--ray",
+    metavar="ADDRESS",
+    help="Run the tasks on a Ray cluster, the same files as without: local (a Ray here), auto (the cluster "
+    "'ray start' made here) or HOST:PORT (its head). Needs avoidcli[ray]; docs/scaling.md.",
+)
+RayCpusOpt = typer.Option(1.0, "--ray-cpus", help="With --ray: CPUs each task asks of a node.")
 
 
 def examples(*lines: str) -> str:
@@ -89,7 +98,8 @@ def out_option(stage_folder: str):
 
 
 def fail(message: str) -> None:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    # escaped: a message's own brackets (pip install 'avoidcli[ray]', a list) are text, not markup
+    err_console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(1)
 
 
@@ -205,3 +215,27 @@ def format_forensics(fx: dict) -> str:
         f"obstacle never in view {pct(fx['out_of_view_share'])}; the teacher disagreed on "
         f"{pct(fx['mean_disagreement_share'])} of the last frames"
     )
+
+
+def print_leaderboard(report: dict, labels: list[str], split: str) -> None:
+    """The suite's table (worlds crossed per family and policy) and each checkpoint's crash forensics."""
+    cols = [*labels, "scripted", "straight"]
+    title = f"suite {report['suite']['name']} ({split} seeds): worlds crossed, 95% Wilson interval"
+    console.print(f"[bold]{title}[/]", highlight=False)
+    rows = [
+        [
+            f["name"],
+            f["worlds"],
+            *[format_group(f["policies"][c]) for c in cols],
+            f"{100 * f['ceiling']['raw_success_rate']:.0f}%",
+        ]
+        for f in report["families"]
+    ]
+    table_plain(["family", "worlds", *cols, "scripted ceiling (raw draws)"], rows)
+    for f in report["families"]:
+        if f["name"] != "all":
+            continue
+        for lb in labels:
+            fx = f["forensics"][lb]
+            if fx["crashes"]:
+                console.print(f"{lb}: {fx['crashes']} crashes; {format_forensics(fx)}", highlight=False)

@@ -12,6 +12,8 @@ import typer
 from avoidcli.commands.common import (
     ConfigOpt,
     ProgressOpt,
+    RayCpusOpt,
+    RayOpt,
     SetOpt,
     app,
     command_in,
@@ -19,11 +21,12 @@ from avoidcli.commands.common import (
     console,
     examples,
     fail,
-    format_forensics,
     handle_errors,
+    print_leaderboard,
     table_plain,
 )
 from avoidcli.errors import AvoidError
+from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.paths import CHECKPOINT, SUITE_WORLDS_CACHE, TRAIN_DIR
 from avoidcli.util.stats import format_group
 
@@ -90,6 +93,7 @@ def pipeline_cmd(
     "avoid suite --checkpoint models/quick_cosine_dagger2.pt --label cosine --checkpoint models/quick_base_dagger4.pt "
     "--label base --split validation   # choose between them",
     "avoid suite --checkpoint models/quick_cosine_dagger2.pt --families denser_2x,textured --set eval.batch_size=128",
+    "avoid suite --checkpoint models/quick_dagger4.pt --ray local   # every eval's shares as Ray tasks",
 )
 def suite_cmd(
     checkpoint: Optional[List[Path]] = typer.Option(
@@ -118,13 +122,36 @@ def suite_cmd(
             "Also fly a finished pipeline run's bc and final checkpoints (labels bc and final), before --checkpoint's."
         ),
     ),
+    ray: Optional[str] = RayOpt,
+    ray_cpus: float = RayCpusOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """The robustness benchmark: success per world family beside the scripted pilot and always-straight."""
-    from avoidcli.experiments import studies
     from avoidcli.stages import suite
 
     cfg = config_from(config, set_)
+    labels, checkpoint = _suite_columns(checkpoint, label, from_run)
+    out = out or Path("runs/suite") / f"{suite_file.stem}-{split}"
+    report = suite.run(
+        cfg,
+        list(zip(labels, checkpoint)),
+        suite_file,
+        out,
+        split,
+        [f.strip() for f in families.split(",")] if families else None,
+        worlds_cache,
+        progress,
+        log=lambda m: console.print(m, highlight=False),
+        cluster=ray_cluster.from_option(ray, ray_cpus),
+    )
+    print_leaderboard(report, labels, split)
+    console.print(f"leaderboard: {out / 'suite.md'}, {out / 'suite.json'}; each checkpoint's flights: {out}/<label>/")
+
+
+def _suite_columns(checkpoint, label, from_run) -> tuple[list[str], list[Path]]:
+    """The suite's checkpoints and their column labels, from --checkpoint, --label and --from-run."""
+    from avoidcli.experiments import studies
+
     checkpoint = list(checkpoint or [])
     labels = list(label or [])
     if labels and len(labels) != len(checkpoint):
@@ -137,44 +164,7 @@ def suite_cmd(
         labels = ["bc", "final", *labels]
     if not checkpoint:
         fail("suite: nothing to fly; pass --checkpoint CK (repeatable) or --from-run RUN")
-    out = out or Path("runs/suite") / f"{suite_file.stem}-{split}"
-    report = suite.run(
-        cfg,
-        list(zip(labels, checkpoint)),
-        suite_file,
-        out,
-        split,
-        [f.strip() for f in families.split(",")] if families else None,
-        worlds_cache,
-        progress,
-        log=lambda m: console.print(m, highlight=False),
-    )
-    _print_leaderboard(report, labels, split)
-    console.print(f"leaderboard: {out / 'suite.md'}, {out / 'suite.json'}; each checkpoint's flights: {out}/<label>/")
-
-
-def _print_leaderboard(report: dict, labels: list[str], split: str) -> None:
-    """The suite's table (worlds crossed per family and policy) and each checkpoint's crash forensics."""
-    cols = [*labels, "scripted", "straight"]
-    title = f"suite {report['suite']['name']} ({split} seeds): worlds crossed, 95% Wilson interval"
-    console.print(f"[bold]{title}[/]", highlight=False)
-    rows = [
-        [
-            f["name"],
-            f["worlds"],
-            *[format_group(f["policies"][c]) for c in cols],
-            f"{100 * f['ceiling']['raw_success_rate']:.0f}%",
-        ]
-        for f in report["families"]
-    ]
-    table_plain(["family", "worlds", *cols, "scripted ceiling (raw draws)"], rows)
-    for f in report["families"]:
-        if f["name"] != "all":
-            continue
-        for lb in labels:
-            fx = f["forensics"][lb]
-            if fx["crashes"]:
-                console.print(f"{lb}: {fx['crashes']} crashes; {format_forensics(fx)}", highlight=False)
+    return labels, checkpoint
 
 
 @command(

@@ -12,10 +12,13 @@ import typer
 from avoidcli.commands.common import (
     ConfigOpt,
     ProgressOpt,
+    RayCpusOpt,
+    RayOpt,
     SetOpt,
     command_in,
     config_from,
     console,
+    fail,
     out_option,
     print_eval_summary,
     set_given,
@@ -23,6 +26,7 @@ from avoidcli.commands.common import (
     table_plain,
 )
 from avoidcli.formats.shards import parse_shard
+from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.paths import (
     CHECKPOINT,
     CLIPS_DIR,
@@ -101,6 +105,7 @@ def gen_world_cmd(
     "avoid record --workers 2                          # scripted pilot over <run_dir>/worlds",
     "avoid record --set record.episodes=100 --set record.noise.burst_prob=0.03",
     "avoid record --keys examples/keys/train_arena_000.keys --worlds worlds --out runs/human/demos",
+    "avoid record --ray local --out runs/quick/demos-ray       # each episode a Ray task: the same files",
 )
 def record_cmd(
     config: Optional[Path] = ConfigOpt,
@@ -120,6 +125,8 @@ def record_cmd(
     shard: Optional[str] = typer.Option(
         None, "--shard", help="Record only shard K of N (episodes i with i mod N = K); join with 'avoid merge'."
     ),
+    ray: Optional[str] = RayOpt,
+    ray_cpus: float = RayCpusOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """Fly a pilot (scripted, replayed human keystrokes, or a network labelled by the pilot) and save every episode.
@@ -135,7 +142,8 @@ def record_cmd(
         cfg.record.pilot, cfg.record.checkpoint = "network", str(checkpoint)
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
     out = out or stage_dir(cfg.run_dir, DEMOS_DIR)
-    summary = record.run(cfg, worlds, out, [str(k) for k in keys] if keys else None, progress, shard=parse_shard(shard))
+    keys_files, cluster = [str(k) for k in keys] if keys else None, ray_cluster.from_option(ray, ray_cpus)
+    summary = record.run(cfg, worlds, out, keys_files, progress, shard=parse_shard(shard), cluster=cluster)
     eps = summary["manifest"]["episodes"]
     outcomes = {}
     for e in eps:
@@ -283,6 +291,7 @@ def train_cmd(
     "--set eval.video_worlds=[canonical_001]",
     "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 "
     "runs/e1 --out runs/quick/eval",
+    "avoid eval --checkpoint models/quick_dagger4.pt --ray auto  # shares of the worlds on the Ray cluster here",
 )
 def eval_cmd(
     checkpoint: Optional[Path] = typer.Option(
@@ -308,39 +317,34 @@ def eval_cmd(
     ),
     device: Optional[str] = typer.Option(None, "--device", help="auto, cpu, cuda, cuda:N."),
     out: Optional[Path] = out_option("eval"),
+    ray: Optional[str] = RayOpt,
+    ray_cpus: float = RayCpusOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """Offline accuracy and closed-loop flights of the network, beside always-straight and the scripted pilot."""
-    from avoidcli.stages import eval as evaluate
+    from avoidcli.stages import eval_cluster
 
     cfg = config_from(config, set_)
-    set_given(
-        cfg.eval,
-        fresh_count=fresh,
-        fresh_seed=fresh_seed,
-        canonical=canonical,
-        batch_size=batch_size,
-        device=device or None,
-    )
+    set_given(cfg.eval, fresh_count=fresh, fresh_seed=fresh_seed, canonical=canonical, batch_size=batch_size)
+    set_given(cfg.eval, device=device or None)
     checkpoint = checkpoint or stage_dir(cfg.run_dir, TRAIN_DIR) / CHECKPOINT
     clips = clips or stage_dir(cfg.run_dir, CLIPS_DIR)
-    if not clips.is_dir():
-        clips = None
     out = out or stage_dir(cfg.run_dir, EVAL_DIR)
-    summary = evaluate.run(
+    if ray is not None and shard:
+        fail("eval: --ray and --shard both split the worlds; pass one of them")
+    summary = eval_cluster.run_eval(
         cfg,
         checkpoint,
         out,
-        clips_dir=clips,
+        ray_cluster.from_option(ray, ray_cpus),
+        clips_dir=clips if clips.is_dir() else None,
         world_sources=[str(w) for w in worlds] if worlds else None,
         video=video,
         progress=progress,
         shard=parse_shard(shard),
     )
     if shard:
-        console.print(
-            f"eval shard {shard}: {len(summary['rows'])} flights -> {out}; join the shards with 'avoid merge'"
-        )
+        console.print(f"eval shard {shard}: {len(summary['rows'])} flights -> {out}; join them with 'avoid merge'")
         return
     print_eval_summary(summary, out)
 

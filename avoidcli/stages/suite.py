@@ -48,8 +48,9 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.world import load_worlds
 from avoidcli.learn.hardware import kernel_key, resolve_device
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import forensics, gen_world
+from avoidcli.stages import eval_cluster, forensics, gen_world
 from avoidcli.stages.suite_file import SPLITS, Family, Suite, load_suite
+from avoidcli.util import cluster as ray_cluster
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, sha256_file, write_json, write_text
 from avoidcli.util.markdown import md_table
@@ -166,8 +167,10 @@ def run(
     worlds_cache: str | Path = SUITE_WORLDS_CACHE,
     progress: bool = True,
     log=print,
+    cluster: ray_cluster.Cluster | None = None,
 ) -> dict:
-    """Fly each (label, checkpoint) on the suite's families; write suite.json and suite.md."""
+    """Fly each (label, checkpoint) on the suite's families; write suite.json and suite.md (with
+    ``cluster``: each eval's shares as tasks on that Ray cluster, the same files)."""
     started = time.monotonic()
     if split not in SPLITS:
         raise AvoidError(f"suite: unknown split '{split}'; use one of {', '.join(SPLITS)}")
@@ -188,7 +191,7 @@ def run(
         draws[f.name] = stored["draws"]
     family_of = {p.stem: f.name for f in chosen for p in sorted(folders[f.name].glob("*.yaml"))}
     groups = flight_groups(cfg, chosen, folders)
-    entries = [_all_flights(groups, label, ck, out, cache, progress, log) for label, ck in checkpoints]
+    entries = [_all_flights(groups, label, ck, out, cache, progress, log, cluster) for label, ck in checkpoints]
     report = {
         "format": SUITE_REPORT_FORMAT,
         "version": SUITE_REPORT_VERSION,
@@ -250,12 +253,13 @@ def flight_groups(cfg: Config, chosen: list[Family], folders: dict) -> list[tupl
     return groups
 
 
-def _all_flights(groups: list, label: str, ck, out: Path, cache: Path, progress: bool, log) -> dict:
+def _all_flights(groups: list, label: str, ck, out: Path, cache: Path, progress: bool, log, cluster=None) -> dict:
     """One checkpoint's flights in every group (``flight_groups``): its rows and crashes, and its
     checkpoint entry (``flights`` is 'reused' only where every group's were; ``key_sha256`` is the
     digest of the one key, or of the list of the groups' keys)."""
     done = [
-        _flights(ecfg, label, ck, sources, out / label / sub, cache, progress, log) for sub, ecfg, sources in groups
+        _flights(ecfg, label, ck, sources, out / label / sub, cache, progress, log, cluster)
+        for sub, ecfg, sources in groups
     ]
     keys = [d["key"] for d in done]
     checkpoint = {
@@ -268,7 +272,9 @@ def _all_flights(groups: list, label: str, ck, out: Path, cache: Path, progress:
     return {"label": label, "checkpoint": checkpoint, "rows": rows, "crashes": crashes}
 
 
-def _flights(ecfg: Config, label: str, ck, sources: list[str], folder: Path, cache: Path, progress: bool, log) -> dict:
+def _flights(
+    ecfg: Config, label: str, ck, sources: list[str], folder: Path, cache: Path, progress: bool, log, cluster=None
+) -> dict:
     """One checkpoint's flights on one group's worlds: reused from ``folder`` where its key is the
     same (checkpoint, worlds, settings, code, processor), else flown now; its rows and crashes."""
     key = flights_key(ecfg, Path(ck), sources)
@@ -283,8 +289,8 @@ def _flights(ecfg: Config, label: str, ck, sources: list[str], folder: Path, cac
         where = "" if folder.name == label else f" into {folder}"
         log(f"suite: flying {label} ({ck}){where}{mismatch}")
         (folder / FLIGHTS_KEY).unlink(missing_ok=True)  # a half-made folder never carries a key
-        summary = evaluate.run(
-            ecfg, ck, folder, world_sources=sources, progress=progress, baseline_cache=cache / "baselines"
+        summary = eval_cluster.run_eval(
+            ecfg, ck, folder, cluster, world_sources=sources, progress=progress, baseline_cache=cache / "baselines"
         )
         write_json(folder / FLIGHTS_KEY, key)
     rows = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]

@@ -1,0 +1,134 @@
+"""`avoid eval --ray`: eval's worlds flown as shares on a Ray cluster, written as one local eval writes them.
+
+The driver gathers the worlds as ``eval.run`` does (so bad input fails here, before any task), cuts
+them into ``n`` shares (world i in share i mod n, ``eval --shard``'s rule: a world's flight depends on
+that world alone), and sends each share as a task with the checkpoint and the world files by content
+(``cluster.Bundle``). A task runs ``eval.run(..., shard=(k, n))`` into a folder of its own, on one
+process and one thread (results do not depend on either), and sends the folder back; the driver
+writes the shares into the output folder, computes the offline accuracy itself (from the clips it
+has), and joins the shares with ``eval.merge``: the files of one unsharded local run.
+
+A share that came back is kept in ``<out>/.ray-shares/`` under the key of everything it was flown
+from (checkpoint and worlds by content, the config, the code), so a driver killed mid-run and
+started again flies only the shares it had not received; the folder goes once the eval is written.
+"""
+
+from __future__ import annotations
+
+import copy
+import shutil
+from pathlib import Path
+
+from avoidcli.config import Config, dump_config, to_dict
+from avoidcli.learn.models import EXPORTED_SUFFIXES
+from avoidcli.learn.offline import offline_accuracy
+from avoidcli.learn.policies import ensemble_members
+from avoidcli.stages import eval as evaluate
+from avoidcli.util import cluster as ray_cluster
+from avoidcli.util import reuse
+from avoidcli.util.fileio import loads_json, sha256_file, write_json, write_text
+from avoidcli.util.paths import RESOLVED_CONFIG
+
+WORLDS_PER_TASK = 8  # a share's size: big enough that a task's start-up is small beside its flights
+SHARES_DIR = ".ray-shares"
+NOT_NETWORKS = (".json", *EXPORTED_SUFFIXES)  # eval.run's offline accuracy is a NetworkPolicy's only
+
+
+def run_eval(cfg: Config, checkpoint, out, cluster: ray_cluster.Cluster | None = None, **kwargs) -> dict:
+    """``eval.run``, or with ``cluster`` its shares on that cluster (the same files)."""
+    if cluster is None:
+        return evaluate.run(cfg, checkpoint, out, **kwargs)
+    kwargs.pop("baseline_cache", None)  # each task flies its baselines (a cached flight is the same bytes)
+    return run(cfg, checkpoint, out, cluster=cluster, **kwargs)
+
+
+def _sources(cfg: Config, world_sources: list[str] | None) -> list[str]:
+    if world_sources:
+        return [str(s) for s in world_sources]
+    return [s.replace("{run_dir}", cfg.run_dir) for s in cfg.eval.worlds]
+
+
+def fly_share(cfg: Config, checkpoint: str, sources: list[str], shard: tuple[int, int], video: bool, bundle):
+    """One share on a cluster node: its inputs written from ``bundle``, eval's share into a folder of
+    the task's own, on one process and one thread; that folder's files."""
+    here = bundle.materialize()
+    task_cfg = copy.deepcopy(cfg)
+    task_cfg.eval.workers, task_cfg.eval.threads = 1, 1
+    with ray_cluster.task_tmpdir("eval") as tmp:  # the canonical maps: avoid's own worlds/ on every node
+        local_sources = [here(s) for s in sources]
+        evaluate.run(
+            task_cfg, here(checkpoint), tmp, world_sources=local_sources, video=video, progress=False, shard=shard
+        )
+        return ray_cluster.read_folder(Path(tmp))
+
+
+def share_key(cfg: Config, checkpoint: Path, sources: list[str], n: int, video: bool) -> dict:
+    """Everything a share's files depend on (``reuse.make_key``)."""
+    worlds = ray_cluster.Bundle.of(sources).digest
+    evalcfg = {k: v for k, v in to_dict(cfg.eval).items() if k not in ("workers", "threads", "batch_size")}
+    return reuse.make_key(
+        "eval share",
+        {"checkpoint": sha256_file(checkpoint), "worlds": worlds},
+        {"config": {**to_dict(cfg), "eval": evalcfg}, "shares": n, "video": video},
+        reuse.code_key("avoidcli.stages.eval"),
+    )
+
+
+def run(
+    cfg: Config,
+    checkpoint,
+    out,
+    clips_dir=None,
+    world_sources=None,
+    video=False,
+    progress=True,
+    cluster=None,
+    worlds_per_task: int = WORLDS_PER_TASK,
+) -> dict:
+    """Eval on ``cluster``: what ``eval.run(cfg, checkpoint, out, ...)`` writes, flown as shares of
+    ``worlds_per_task`` worlds (any size gives the same files)."""
+    out = Path(out)
+    sources = [ray_cluster.absolute(s) for s in _sources(cfg, world_sources)]
+    worlds, _ = evaluate.gather_worlds(cfg, out, sources)  # every input checked before a task starts
+    n = max(1, -(-len(worlds) // worlds_per_task))
+    ck = ray_cluster.absolute(str(checkpoint))
+    key = share_key(cfg, Path(ck), sources, n, video)
+    stash = out / SHARES_DIR
+    todo = [k for k in range(n) if reuse.mismatch(reuse.read_key(stash / f"{k}.key.json"), key) is not None]
+    inputs = [ck, *(map(str, ensemble_members(ck)) if ck.endswith(".json") else []), *sources]
+
+    def keep(k: int, files: dict) -> None:
+        ray_cluster.write_folder(files, stash / str(k))
+        write_json(stash / f"{k}.key.json", key)  # last: a share with its key is a whole one
+
+    if todo:
+        ray_cluster.run_tasks(
+            cluster,
+            fly_share,
+            [(cfg, ck, sources, (k, n), video, ("shared", "bundle")) for k in todo],
+            "eval",
+            lambda i, files: keep(todo[i], files),
+            lambda i: f"share {todo[i]} of {n} (worlds {', '.join(w.name for w in worlds[todo[i] :: n][:3])}, ...)",
+            progress,
+            shared={"bundle": ray_cluster.Bundle.of(inputs)},
+        )
+    return _join(cfg, checkpoint, out, stash, n, clips_dir)
+
+
+def _join(cfg: Config, checkpoint, out: Path, stash: Path, n: int, clips_dir) -> dict:
+    """The shares into ``out`` as one local eval writes it: the checkpoint named as the caller named
+    it, the offline accuracy computed here, the run's own config."""
+    offline = None
+    if cfg.eval.offline and clips_dir is not None and not str(checkpoint).endswith(NOT_NETWORKS):
+        offline = offline_accuracy(checkpoint, clips_dir, cfg.eval.device, train_sample=cfg.eval.offline_train_clips)
+    for k in range(n):
+        shard_json = stash / str(k) / evaluate.shard_file(k, n)
+        m = loads_json(shard_json.read_text(), shard_json)
+        m["checkpoint"]["path"] = str(checkpoint)
+        m["offline"] = offline if k == 0 else None
+        write_json(shard_json, m)
+    write_text(stash / "0" / RESOLVED_CONFIG, dump_config(cfg))
+    summary = evaluate.merge([stash / str(k) for k in range(n)], out)
+    shutil.rmtree(stash)
+    summary["_closed_loop"] = {"shares": n}
+    return summary

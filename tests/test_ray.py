@@ -1,0 +1,183 @@
+"""The Ray backend (util/cluster.py, --ray): record, eval and the suite on a local cluster of two
+nodes write the bytes of one local run; a worker node removed mid-run loses nothing; a driver
+stopped after its tasks came back flies none of them again; and the one-line errors."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from conftest import REPO, tiny_config
+
+from avoidcli.errors import AvoidError
+from avoidcli.stages import eval as evaluate
+from avoidcli.stages import eval_cluster, record, suite
+from avoidcli.util import cluster as ray_cluster
+
+pytestmark = pytest.mark.ray  # make compat-ray (make test leaves them out: each starts Ray)
+ray = pytest.importorskip("ray", reason="the Ray backend's extra: pip install -e '.[ray]'")
+from ray.cluster_utils import Cluster as LocalCluster  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def two_nodes():
+    """A head and one more node, one CPU each, as two machines would be (separate raylets and
+    object stores; one filesystem, which the backend does not use)."""
+    c = LocalCluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    node = c.add_node(num_cpus=1)
+    ray.init(address=c.address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield c, node
+    ray.shutdown()
+    c.shutdown()
+
+
+def files_of(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def same_files(a: Path, b: Path) -> None:
+    fa, fb = files_of(a), files_of(b)
+    assert sorted(fa) == sorted(fb)
+    assert [n for n in fa if fa[n] != fb[n]] == []
+
+
+def test_record_and_eval_on_two_nodes_are_the_bytes_of_a_local_run(data, two_nodes, tmp_path):
+    cfg, trained = data
+    where = ray_cluster.Cluster(two_nodes[0].address)
+    record.run(cfg, trained / "worlds", tmp_path / "demos", progress=False, cluster=where)
+    same_files(trained / "demos", tmp_path / "demos")
+    ck, worlds = trained / "train" / "checkpoint.pt", [str(trained / "worlds")]
+    cfg.eval.canonical = True  # 2 test worlds and the 3 canonical maps: three shares of two
+    try:
+        evaluate.run(cfg, ck, tmp_path / "local", clips_dir=trained / "clips", world_sources=worlds, progress=False)
+        eval_cluster.run(
+            cfg, ck, tmp_path / "ray", trained / "clips", worlds, progress=False, cluster=where, worlds_per_task=2
+        )
+    finally:
+        cfg.eval.canonical = False
+    same_files(tmp_path / "local", tmp_path / "ray")
+
+
+SUITE = """format: avoid.suite
+version: 1
+name: tiny
+base: {length_m: 30.0, width_m: 8.0}
+families:
+- name: plain
+  test: {seed: 11, count: 2}
+  validation: {seed: 21, count: 1}
+- name: late
+  sim: {latency_ticks: 2}
+  test: {seed: 13, count: 2}
+  validation: {seed: 23, count: 1}
+"""
+
+
+def test_the_suite_on_two_nodes_writes_the_local_leaderboard(data, two_nodes, tmp_path):
+    _, trained = data
+    (tmp_path / "tiny.yaml").write_text(SUITE)
+    cfg = tiny_config(tmp_path, "eval.threads=1")
+    ck = [("net", trained / "train" / "checkpoint.pt")]
+    common = dict(worlds_cache=tmp_path / "cache", progress=False, log=lambda m: None)
+    suite.run(cfg, ck, tmp_path / "tiny.yaml", tmp_path / "local", **common)
+    suite.run(cfg, ck, tmp_path / "tiny.yaml", tmp_path / "ray", cluster=ray_cluster.Cluster("auto"), **common)
+    a, b = files_of(tmp_path / "local"), files_of(tmp_path / "ray")
+    assert sorted(a) == sorted(b) and "net/sim-late/summary.json" in a
+    differ = [n for n in a if a[n] != b[n]]
+    assert differ == ["suite.json"]  # its elapsed_s, the run's wall time, and nothing else
+    ja, jb = json.loads(a["suite.json"]), json.loads(b["suite.json"])
+    assert ja.pop("elapsed_s") >= 0 and jb.pop("elapsed_s") >= 0 and ja == jb
+
+
+def test_a_node_lost_mid_run_is_retried_elsewhere_with_the_same_bytes(data, two_nodes, tmp_path):
+    """The second node goes while its episodes fly: Ray runs them again on the head; the folder ends
+    as the local run's, and nothing half-written is left."""
+    cfg, trained = data
+    c, node = two_nodes
+    out = tmp_path / "demos"
+
+    def remove_when_started() -> None:
+        deadline = time.monotonic() + 120
+        while not list(out.glob("episode_*.npz")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        c.remove_node(node)
+
+    killer = threading.Thread(target=remove_when_started)
+    killer.start()
+    try:
+        record.run(cfg, trained / "worlds", out, progress=False, cluster=ray_cluster.Cluster(c.address))
+    finally:
+        killer.join()
+        two_nodes_back(c)
+    same_files(trained / "demos", out)
+    assert not list(out.glob(".*.tmp"))
+
+
+def two_nodes_back(c) -> None:
+    """The fixture's second node again, for the tests after this one."""
+    if len([n for n in ray.nodes() if n["Alive"]]) < 2:
+        c.add_node(num_cpus=1)
+
+
+def test_a_driver_stopped_after_its_shares_came_back_flies_none_again(data, two_nodes, tmp_path, monkeypatch):
+    cfg, trained = data
+    ck, where = trained / "train" / "checkpoint.pt", ray_cluster.Cluster("auto")
+    worlds = [str(trained / "worlds")]
+    evaluate.run(cfg, ck, tmp_path / "local", world_sources=worlds, progress=False)
+
+    def stopped(*args, **kwargs):
+        raise KeyboardInterrupt  # the driver killed once every share came back, before writing the eval
+
+    monkeypatch.setattr(eval_cluster, "_join", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        eval_cluster.run(
+            cfg, ck, tmp_path / "ray", world_sources=worlds, progress=False, cluster=where, worlds_per_task=1
+        )
+    monkeypatch.undo()
+    assert len(list((tmp_path / "ray" / eval_cluster.SHARES_DIR).glob("*.key.json"))) == 2
+
+    def no_tasks(*args, **kwargs):
+        raise AssertionError("a share flown again")
+
+    monkeypatch.setattr(ray_cluster, "run_tasks", no_tasks)
+    eval_cluster.run(cfg, ck, tmp_path / "ray", world_sources=worlds, progress=False, cluster=where, worlds_per_task=1)
+    same_files(tmp_path / "local", tmp_path / "ray")
+
+
+def test_a_tasks_error_comes_back_as_one_line_naming_its_episode(data, two_nodes, tmp_path):
+    cfg, trained = data
+    worlds = tmp_path / "worlds"
+    shutil.copytree(trained / "worlds", worlds)
+    specs = record.episode_specs(cfg, worlds, None)
+    bundle = ray_cluster.Bundle.of([])  # the worlds not shipped: the task cannot find its world file
+    with pytest.raises(AvoidError, match=r"^record on the cluster, episode 0 \(world .*\): .*"):
+        ray_cluster.run_tasks(
+            ray_cluster.Cluster("auto"),
+            record.record_episode_shipped,
+            [(record._named_absolutely(specs[0]), bundle)],
+            "record",
+            lambda i, v: None,
+            lambda i: f"episode 0 (world {Path(specs[0].world_file).stem})",
+            progress=False,
+        )
+
+
+def avoid_cli(*args: str, env_code: str = "pass") -> subprocess.CompletedProcess:
+    code = f"import sys; {env_code}; from avoidcli.cli import app; sys.argv = ['avoid', *sys.argv[1:]]; app()"
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, cwd=REPO, timeout=120)
+
+
+def test_ray_missing_or_unreachable_is_one_line():
+    args = ("suite", "--checkpoint", "models/quick_dagger4.pt", "--families", "in_distribution")
+    missing = avoid_cli(*args, "--ray", "local", env_code="sys.modules['ray'] = None")
+    assert missing.returncode == 1 and "pip install 'avoidcli[ray]'" in missing.stderr
+    assert len(missing.stderr.strip().splitlines()) == 1 and "Traceback" not in missing.stderr
+    gone = avoid_cli(*args, "--ray", "127.0.0.1:9")
+    assert gone.returncode == 1 and "nothing answers there" in gone.stderr
+    assert len(gone.stderr.strip().splitlines()) == 1
