@@ -4,6 +4,7 @@ stopped after its tasks came back flies none of them again; and the one-line err
 
 from __future__ import annotations
 
+import copy
 import json
 import shutil
 import subprocess
@@ -16,8 +17,9 @@ import pytest
 from conftest import REPO, tiny_config
 
 from avoidcli.errors import AvoidError
+from avoidcli.experiments import pipeline
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import eval_cluster, record, suite
+from avoidcli.stages import eval_cluster, manifest, record, suite
 from avoidcli.util import cluster as ray_cluster
 
 pytestmark = pytest.mark.ray  # make compat-ray (make test leaves them out: each starts Ray)
@@ -93,6 +95,17 @@ def test_the_suite_on_two_nodes_writes_the_local_leaderboard(data, two_nodes, tm
     assert differ == ["suite.json"]  # its elapsed_s, the run's wall time, and nothing else
     ja, jb = json.loads(a["suite.json"]), json.loads(b["suite.json"])
     assert ja.pop("elapsed_s") >= 0 and jb.pop("elapsed_s") >= 0 and ja == jb
+
+
+def test_the_pipeline_on_two_nodes_is_the_local_pipeline(tiny_pipeline, two_nodes, tmp_path):
+    """bc, noise and a DAgger round with every recording and eval as tasks (training on the driver):
+    artifact by artifact the tiny pipeline of the local backend (avoid manifest --compare)."""
+    cfg, run_dir, _ = tiny_pipeline
+    rcfg = copy.deepcopy(cfg)
+    rcfg.run_dir = str(tmp_path / "run")
+    pipeline.run(rcfg, progress=False, log=lambda m: None, cluster=ray_cluster.Cluster("auto"))
+    got = manifest.compare(run_dir, rcfg.run_dir)
+    assert got["same"] and got["compared"] > 50, got["differences"][:3]
 
 
 def test_a_node_lost_mid_run_is_retried_elsewhere_with_the_same_bytes(data, two_nodes, tmp_path):

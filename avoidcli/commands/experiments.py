@@ -38,6 +38,7 @@ command = command_in(PANEL)
     "pipeline",
     "avoid pipeline                                    # the quick run: every stage and remedy (make demo)",
     "avoid pipeline --config configs/paper.yaml",
+    "avoid pipeline --ray local --set run_dir=runs/quick-ray   # recordings and evals as Ray tasks: the same files",
 )
 def pipeline_cmd(
     config: Optional[Path] = ConfigOpt,
@@ -50,6 +51,8 @@ def pipeline_cmd(
             "variant's eval; --no-reuse-baselines flies them again each time (same results, slower)."
         ),
     ),
+    ray: Optional[str] = RayOpt,
+    ray_cpus: float = RayCpusOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """Everything: gen-world, then behaviour cloning and each remedy (record, preprocess, train, eval)."""
@@ -57,9 +60,8 @@ def pipeline_cmd(
 
     cfg = config_from(config, set_)
     t0 = time.perf_counter()
-    report = pipeline.run(
-        cfg, progress=progress, log=lambda m: console.print(m, highlight=False), reuse_baselines=reuse_baselines
-    )
+    log, cluster = lambda m: console.print(m, highlight=False), ray_cluster.from_option(ray, ray_cpus)
+    report = pipeline.run(cfg, progress=progress, log=log, reuse_baselines=reuse_baselines, cluster=cluster)
     pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
     console.print(
         f"[bold]pipeline: closed-loop success on the same unseen worlds (95% Wilson interval), "

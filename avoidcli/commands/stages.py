@@ -377,6 +377,8 @@ def dagger_cmd(
         "--person",
         help="With --labeller human: your name; you fly each round's maps (default: the stand-in).",
     ),
+    ray: Optional[str] = RayOpt,
+    ray_cpus: float = RayCpusOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """DAgger: rounds of record (the network flies, the pilot labels; or a person takes over),
@@ -411,4 +413,5 @@ def dagger_cmd(
         if res["eval"]:
             print_eval_summary(res["eval"], Path(res["dir"]) / EVAL_DIR)
 
-    dagger.run(cfg, worlds, list(demos), checkpoint, out, evaluate_rounds, progress, on_round)
+    cluster = ray_cluster.from_option(ray, ray_cpus)
+    dagger.run(cfg, worlds, list(demos), checkpoint, out, evaluate_rounds, progress, on_round, cluster=cluster)

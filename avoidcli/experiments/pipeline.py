@@ -38,8 +38,7 @@ from avoidcli.config import Config, dump_config
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
 from avoidcli.learn.hardware import machine_info
-from avoidcli.stages import dagger, gen_world, manifest, preprocess, record, train
-from avoidcli.stages import eval as evaluate
+from avoidcli.stages import dagger, eval_cluster, gen_world, manifest, preprocess, record, train
 from avoidcli.util.fileio import check_free_disk, loads_json, write_json, write_text
 from avoidcli.util.paths import (
     BASELINES_DIR,
@@ -111,9 +110,10 @@ def folder_bytes(folder: Path) -> int:
     return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
 
 
-def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True) -> dict:
+def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True, cluster=None) -> dict:
     """The whole pipeline into ``cfg.run_dir``; ``reuse_baselines=False`` flies the baselines
-    again in every variant's eval (the same bytes, slower: for measuring the reuse)."""
+    again in every variant's eval (the same bytes, slower: for measuring the reuse); with ``cluster``
+    (a Ray cluster) every recording and eval as its tasks (the same files; training stays here)."""
     code = code_provenance()  # the code that runs: read now, not after a run during which the tree may change
     t_all = time.perf_counter()
     run_dir = Path(cfg.run_dir)
@@ -126,7 +126,7 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
     gen_world_s = time.perf_counter() - t_gen
     check_free_disk(run_dir, estimate_bytes(cfg, worlds) - folder_bytes(run_dir), "this pipeline run")
     # The baselines do not depend on the network: each variant's eval reuses their flights
-    p = _PipelineRun(run_dir, worlds, run_dir / BASELINES_DIR if reuse_baselines else None, progress, log)
+    p = _PipelineRun(run_dir, worlds, run_dir / BASELINES_DIR if reuse_baselines else None, progress, log, cluster)
     p.human = cfg.pipeline.labeller == "human"
     log("[2/4] plain behaviour cloning (bc)")
     bc = copy.deepcopy(cfg)
@@ -141,9 +141,7 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         p.round_start = time.perf_counter()
         dz = copy.deepcopy(nz)
         dz.dagger.labeller = "human" if p.human else cfg.dagger.labeller
-        dagger.run(
-            dz, worlds, [noise_demos], ck, run_dir, progress=progress, on_round=p.on_round, baseline_cache=p.baselines
-        )
+        dagger.run(dz, worlds, [noise_demos], ck, run_dir, True, progress, p.on_round, p.baselines, cluster)
     first = p.summaries["bc"]
     rows = p.rows + baseline_rows(first)
     report = {
@@ -175,6 +173,7 @@ class _PipelineRun:
     baselines: Path | None
     progress: bool
     log: Callable[[str], None]
+    cluster: object = None  # a Ray cluster (util/cluster.py) for the recordings and evals, or None
     human: bool = False
     rows: list[dict] = field(default_factory=list)
     summaries: dict[str, dict] = field(default_factory=dict)
@@ -191,7 +190,7 @@ class _PipelineRun:
                 episodes, bursts = vcfg.record.episodes, vcfg.record.noise.burst_prob
                 _, attention = dagger.human_demos(vcfg, self.worlds, d, episodes, noise_prob=bursts, progress=progress)
             else:
-                record.run(vcfg, self.worlds, d / DEMOS_DIR, progress=progress)
+                record.run(vcfg, self.worlds, d / DEMOS_DIR, progress=progress, cluster=self.cluster)
             demos_dirs = [d / DEMOS_DIR]
             stages["record"] = time.perf_counter() - t0
         t = time.perf_counter()
@@ -200,8 +199,9 @@ class _PipelineRun:
         train.run(vcfg, d / CLIPS_DIR, d / TRAIN_DIR, progress=progress)
         stages["train"], t = time.perf_counter() - t, time.perf_counter()
         ck = d / TRAIN_DIR / CHECKPOINT
-        s = evaluate.run(
-            vcfg, ck, d / EVAL_DIR, clips_dir=d / CLIPS_DIR, progress=progress, baseline_cache=self.baselines
+        clips, cache = d / CLIPS_DIR, self.baselines
+        s = eval_cluster.run_eval(
+            vcfg, ck, d / EVAL_DIR, self.cluster, clips_dir=clips, progress=progress, baseline_cache=cache
         )
         stages["eval"] = time.perf_counter() - t
         s["_dir"] = str(d / EVAL_DIR)

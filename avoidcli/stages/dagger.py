@@ -45,7 +45,7 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.world import load_worlds
 from avoidcli.learn.policies import write_ensemble
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import fly, gen_world, preprocess, record, train
+from avoidcli.stages import eval_cluster, fly, gen_world, preprocess, record, train
 from avoidcli.util.paths import CHECKPOINT, CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR
 
 VALIDATION_DIR = "validation"  # dagger<r>/validation/: the round's flights on the validation worlds
@@ -59,8 +59,10 @@ def validation_score(summary: dict) -> tuple[float, float]:
     return (net["success_rate"], net["mean_progress_frac"])
 
 
-def fly_validation(cfg: Config, checkpoint, worlds: Path, out: Path, progress: bool) -> dict:
-    return evaluate.fly_worlds(cfg, checkpoint, worlds, out, progress=progress)
+def fly_validation(cfg: Config, checkpoint, worlds: Path, out: Path, progress: bool, cluster=None) -> dict:
+    """``checkpoint`` on the validation worlds alone (``eval.fly_worlds``; on ``cluster``, as its tasks)."""
+    vcfg = evaluate.only_these_worlds(cfg, baselines=False)
+    return eval_cluster.run_eval(vcfg, checkpoint, out, cluster, world_sources=[str(worlds)], progress=progress)
 
 
 KEYS_DIR = "keys"  # dagger<r>/keys/: the stand-in's keystroke files (labeller human)
@@ -123,14 +125,13 @@ def run(
     progress: bool = True,
     on_round=None,
     baseline_cache: str | Path | None = None,
+    cluster=None,
 ) -> list[dict]:
-    """Run ``cfg.dagger.rounds`` rounds from ``checkpoint``; return one summary per round."""
+    """Run ``cfg.dagger.rounds`` rounds from ``checkpoint`` (each round's recording and evals as tasks
+    on ``cluster``, a Ray cluster, where given: the same files); return one summary per round."""
     if cfg.dagger.rounds < 1:
         raise AvoidError("dagger.rounds must be >= 1")
-    out = Path(out)
-    demos = [Path(d) for d in base_demos]
-    results = []
-    dc = cfg.dagger
+    out, demos, results, dc = Path(out), [Path(d) for d in base_demos], [], cfg.dagger
     best = None  # (score, round) of the best network so far by validation; round 0 = the starting network
     if dc.validation_worlds:
         val_worlds = out / VALIDATION_WORLDS_DIR
@@ -143,7 +144,7 @@ def run(
             prefix="validation",
             progress=False,
         )
-        start = fly_validation(cfg, checkpoint, val_worlds, out / "dagger0" / VALIDATION_DIR, progress)
+        start = fly_validation(cfg, checkpoint, val_worlds, out / "dagger0" / VALIDATION_DIR, progress, cluster)
         best = (validation_score(start), 0)
     members = [checkpoint] * dc.members  # EnsembleDAgger: each member's last checkpoint (round 0: the start's)
     for r in range(1, cfg.dagger.rounds + 1):
@@ -151,7 +152,7 @@ def run(
         d = out / f"dagger{r}"
         if r > 1 and dc.members > 1:  # the round before's members fly as one, the teacher where they disagree
             round_cfg.record.checkpoint, round_cfg.record.gate_std = str(out / f"dagger{r - 1}" / ENSEMBLE), dc.gate_std
-        res = _round(round_cfg, r, worlds, demos, checkpoint, d, evaluate_rounds, progress, baseline_cache)
+        res = _round(round_cfg, r, worlds, demos, checkpoint, d, evaluate_rounds, progress, baseline_cache, cluster)
         checkpoint = d / TRAIN_DIR / CHECKPOINT
         if dc.members > 1:
             members = _train_members(round_cfg, members, d, progress)
@@ -160,7 +161,7 @@ def run(
             res["start_validation"] = _validation_entry(best[0], start)
         if best is not None:
             t = time.perf_counter()
-            val = fly_validation(round_cfg, checkpoint, val_worlds, d / VALIDATION_DIR, progress)
+            val = fly_validation(round_cfg, checkpoint, val_worlds, d / VALIDATION_DIR, progress, cluster)
             res["stages_s"]["validation"] = time.perf_counter() - t
             score = validation_score(val)
             res["validation"] = _validation_entry(score, val)
@@ -185,6 +186,7 @@ def _round(
     evaluate_rounds: bool,
     progress: bool,
     baseline_cache,
+    cluster=None,
 ) -> dict:
     """Round ``r``: record with the network flying (or the person's stand-in taking over), preprocess
     every demonstration so far (``demos`` grows by this round's), train warm-started, and eval."""
@@ -196,7 +198,7 @@ def _round(
             round_cfg, worlds, d, dc.episodes, checkpoint=str(checkpoint), person=dc.person, progress=progress
         )
     else:
-        rec = record.run(round_cfg, worlds, d / DEMOS_DIR, progress=progress)
+        rec = record.run(round_cfg, worlds, d / DEMOS_DIR, progress=progress, cluster=cluster)
     demos.append(d / DEMOS_DIR)
     stages["record"], t = time.perf_counter() - t, time.perf_counter()
     meta = preprocess.run(round_cfg, demos, d / CLIPS_DIR, progress=progress)
@@ -206,10 +208,11 @@ def _round(
     checkpoint = d / TRAIN_DIR / CHECKPOINT
     ev = None
     if evaluate_rounds:
-        ev = evaluate.run(
+        ev = eval_cluster.run_eval(
             round_cfg,
             checkpoint,
             d / EVAL_DIR,
+            cluster,
             clips_dir=d / CLIPS_DIR,
             progress=progress,
             baseline_cache=baseline_cache,

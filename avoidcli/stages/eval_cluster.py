@@ -38,7 +38,6 @@ def run_eval(cfg: Config, checkpoint, out, cluster: ray_cluster.Cluster | None =
     """``eval.run``, or with ``cluster`` its shares on that cluster (the same files)."""
     if cluster is None:
         return evaluate.run(cfg, checkpoint, out, **kwargs)
-    kwargs.pop("baseline_cache", None)  # each task flies its baselines (a cached flight is the same bytes)
     return run(cfg, checkpoint, out, cluster=cluster, **kwargs)
 
 
@@ -50,16 +49,25 @@ def _sources(cfg: Config, world_sources: list[str] | None) -> list[str]:
 
 def fly_share(cfg: Config, checkpoint: str, sources: list[str], shard: tuple[int, int], video: bool, bundle):
     """One share on a cluster node: its inputs written from ``bundle``, eval's share into a folder of
-    the task's own, on one process and one thread; that folder's files."""
+    the task's own, on one process and one thread; that folder's files, and the baselines' flights
+    as eval's baseline cache stores them (the driver keeps them where a local run would)."""
     here = bundle.materialize()
     task_cfg = copy.deepcopy(cfg)
     task_cfg.eval.workers, task_cfg.eval.threads = 1, 1
     with ray_cluster.task_tmpdir("eval") as tmp:  # the canonical maps: avoid's own worlds/ on every node
-        local_sources = [here(s) for s in sources]
+        local_sources, ck, tmp = [here(s) for s in sources], here(checkpoint), Path(tmp)
+        cache = tmp / "baselines"
         evaluate.run(
-            task_cfg, here(checkpoint), tmp, world_sources=local_sources, video=video, progress=False, shard=shard
+            task_cfg,
+            ck,
+            tmp / "eval",
+            world_sources=local_sources,
+            video=video,
+            progress=False,
+            shard=shard,
+            baseline_cache=cache,
         )
-        return ray_cluster.read_folder(Path(tmp))
+        return ray_cluster.read_folder(tmp / "eval"), ray_cluster.read_folder(cache) if cache.is_dir() else {}
 
 
 def share_key(cfg: Config, checkpoint: Path, sources: list[str], n: int, video: bool) -> dict:
@@ -84,6 +92,7 @@ def run(
     progress=True,
     cluster=None,
     worlds_per_task: int = WORLDS_PER_TASK,
+    baseline_cache=None,
 ) -> dict:
     """Eval on ``cluster``: what ``eval.run(cfg, checkpoint, out, ...)`` writes, flown as shares of
     ``worlds_per_task`` worlds (any size gives the same files)."""
@@ -97,8 +106,10 @@ def run(
     todo = [k for k in range(n) if reuse.mismatch(reuse.read_key(stash / f"{k}.key.json"), key) is not None]
     inputs = [ck, *(map(str, ensemble_members(ck)) if ck.endswith(".json") else []), *sources]
 
-    def keep(k: int, files: dict) -> None:
-        ray_cluster.write_folder(files, stash / str(k))
+    def keep(k: int, files: tuple[dict, dict]) -> None:
+        if baseline_cache is not None:  # content-addressed flights: the files a local eval stores
+            ray_cluster.write_folder(files[1], Path(baseline_cache))
+        ray_cluster.write_folder(files[0], stash / str(k))
         write_json(stash / f"{k}.key.json", key)  # last: a share with its key is a whole one
 
     if todo:
