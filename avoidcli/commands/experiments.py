@@ -173,6 +173,7 @@ def _suite_columns(checkpoint, label, from_run) -> tuple[list[str], list[Path]]:
     "ablation",
     "avoid ablation ablations/quick.yaml --out docs/ABLATION.md      # run what is missing, then the table",
     "avoid ablation ablations/quick.yaml --only photometric          # one lever's pipeline and suite",
+    "avoid ablation ablations/quick.yaml --only photometric --ray auto   # its flights as tasks on the Ray cluster",
     "avoid ablation ablations/quick.yaml --no-run --out docs/ABLATION.md   # the table from the runs there",
 )
 def ablation_cmd(
@@ -190,6 +191,8 @@ def ablation_cmd(
     update_record: bool = typer.Option(
         True, "--record/--no-record", help="Merge the rows scored now into the file's committed record."
     ),
+    ray: Optional[str] = RayOpt,
+    ray_cpus: float = RayCpusOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """Every training lever as a whole pipeline, scored on the suite's validation seeds, as one table."""
@@ -204,6 +207,7 @@ def ablation_cmd(
         progress,
         log=lambda m: console.print(m, highlight=False),
         update_record=update_record,
+        cluster=ray_cluster.from_option(ray, ray_cpus),
     )
     table_plain(
         ["lever", "final", "validation suite (all)", "in distribution"],

@@ -155,9 +155,11 @@ def run(
     log=print,
     allow_dirty: bool = False,
     update_record: bool = True,
+    cluster=None,
 ) -> dict:
     """``update_record`` False leaves the committed record as it is (``make ablation`` writes only
-    under runs/; ``make ablation-docs`` updates the record and the docs)."""
+    under runs/; ``make ablation-docs`` updates the record and the docs). With ``cluster`` (a Ray
+    cluster), each lever's recordings, evals and suite flights run as its tasks (the same rows)."""
     ab = load_ablation(path)
     if only:
         unknown = set(only) - {lv.name for lv in ab.levers}
@@ -165,7 +167,7 @@ def run(
             raise AvoidError(f"ablation --only: no lever '{sorted(unknown)[0]}' in {ab.path}")
     if out:
         refuse_dirty_docs(Path(out), allow_dirty)
-    table = _Table(ab, load_record(ab), suite.load_suite(ab.suite).sha256, worlds_cache, progress, log)
+    table = _Table(ab, load_record(ab), suite.load_suite(ab.suite).sha256, worlds_cache, progress, log, cluster)
     for lever in ab.levers:
         go = (not only or lever.name in only) and run_missing
         if lever.ensemble:
@@ -211,6 +213,7 @@ class _Table:
     worlds_cache: str | Path
     progress: bool
     log: Callable[[str], None]
+    cluster: object = None  # a Ray cluster (util/cluster.py) for every recording, eval and suite flight
     rows: list[dict] = field(default_factory=list)
     not_run: list[dict] = field(default_factory=list)
     scored: list[str] = field(default_factory=list)
@@ -230,7 +233,8 @@ class _Table:
 
     def ensemble_lever(self, lever: Lever, go: bool) -> None:
         cfg, config = lever_config(self.ab, lever), {"ensemble": list(lever.ensemble)}
-        row = _ensemble_row(self.ab, lever, cfg, self.finals, go, self.worlds_cache, self.progress, self.log)
+        where = (self.worlds_cache, self.progress, self.log, self.cluster)
+        row = _ensemble_row(self.ab, lever, cfg, self.finals, go, *where)
         if row is None:
             self.from_record(lever, config, "no finished ensemble suite here")
             return
@@ -254,7 +258,7 @@ class _Table:
                 shutil.rmtree(aside, ignore_errors=True)
                 run_dir.rename(aside)
             self.log(f"ablation: lever {lever.name}: pipeline into {run_dir}")
-            pipeline.run(cfg, progress=self.progress, log=self.log)
+            pipeline.run(cfg, progress=self.progress, log=self.log, cluster=self.cluster)
             write_json(run_dir / LEVER_KEY, key)
             why = None
         if why:
@@ -283,6 +287,7 @@ class _Table:
                 worlds_cache=self.worlds_cache,
                 progress=self.progress,
                 log=self.log,
+                cluster=self.cluster,
             )
             self.scored.append(lever.name)
             return have, None
@@ -348,7 +353,7 @@ def _update_record(ab: Ablation, result: dict, scored: list[str], log) -> None:
 
 
 def _ensemble_row(
-    ab: Ablation, lever: Lever, cfg: Config, finals: dict, run: bool, worlds_cache, progress, log
+    ab: Ablation, lever: Lever, cfg: Config, finals: dict, run: bool, worlds_cache, progress, log, cluster=None
 ) -> dict | None:
     """An ensemble lever: its members' final networks as one policy on the validation suite."""
     if any(m not in finals for m in lever.ensemble):
@@ -371,6 +376,7 @@ def _ensemble_row(
             worlds_cache=worlds_cache,
             progress=progress,
             log=log,
+            cluster=cluster,
         )
     if not done.is_file() or not spec.is_file():
         return None
