@@ -194,3 +194,32 @@ def test_ray_missing_or_unreachable_is_one_line():
     gone = avoid_cli(*args, "--ray", "127.0.0.1:9")
     assert gone.returncode == 1 and "nothing answers there" in gone.stderr
     assert len(gone.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.ray_search  # about a quarter of an hour on 2 cores: make compat-ray-search, not CI
+def test_a_search_draws_the_same_trials_and_writes_its_best_as_a_row(two_nodes, tmp_path):
+    """Two Tune trials of train.lr (Optuna's TPE, seeded), each a tiny pipeline scored on the validation
+    seeds: search.json lists them, the table has the best as its row, no test world is ever made, and
+    the same file searches the same trials again (found on disk, not flown)."""
+    from avoidcli.experiments import ablation, search
+
+    (tmp_path / "tiny_suite.yaml").write_text(SUITE)
+    p = tmp_path / "ablation.yaml"
+    p.write_text(
+        f"format: avoid.ablation\nversion: 1\nconfig: {REPO / 'configs' / 'tiny.yaml'}\n"
+        f"suite: {tmp_path / 'tiny_suite.yaml'}\nsplit: validation\nruns_dir: {tmp_path / 'runs'}\nbaseline: base\n"
+        "levers:\n- {name: base, description: the tiny recipe, set: []}\n"
+        "search:\n  name: lr_search\n  description: Adam's step size\n  trials: 2\n  seed: 3\n  cpus_per_trial: 1\n"
+        "  params:\n  - {key: train.lr, low: 0.0003, high: 0.003, log: true}\n"
+    )
+    ab, cache = ablation.load_ablation(p), tmp_path / "cache"
+    search.run(ab, cache, ray_cluster.Cluster("auto"), lambda m: None)
+    first = ablation.run(p, run_missing=False, worlds_cache=cache, progress=False, log=lambda m: None)  # the table
+    found = json.loads((tmp_path / "runs" / "search" / "search.json").read_text())
+    assert found["format"] == "avoid.search" and found["split"] == "validation" and len(found["trials"]) == 2
+    assert all(t["set"][0].startswith("train.lr=") and 0 <= t["validation"] <= 1 for t in found["trials"])
+    row = next(r for r in first["rows"] if r["name"] == "lr_search")
+    assert row["set"] == found["trials"][found["best"]]["set"] and row["search"]["trials"] == 2
+    assert not [d.name for d in (tmp_path / "cache").iterdir() if "-test-" in d.name]  # the test split never made
+    again = search.run(ab, cache, ray_cluster.Cluster("auto"), lambda m: None)
+    assert [t["set"] for t in again["trials"]] == [t["set"] for t in found["trials"]]

@@ -191,6 +191,7 @@ def ablation_cmd(
     update_record: bool = typer.Option(
         True, "--record/--no-record", help="Merge the rows scored now into the file's committed record."
     ),
+    search: bool = typer.Option(False, "--search", help="Run the file's search: section (Ray Tune, Optuna)."),
     ray: Optional[str] = RayOpt,
     ray_cpus: float = RayCpusOpt,
     progress: bool = ProgressOpt,
@@ -208,6 +209,7 @@ def ablation_cmd(
         log=lambda m: console.print(m, highlight=False),
         update_record=update_record,
         cluster=ray_cluster.from_option(ray, ray_cpus),
+        run_search=search,
     )
     table_plain(
         ["lever", "final", "validation suite (all)", "in distribution"],

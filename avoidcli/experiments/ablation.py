@@ -20,6 +20,16 @@ Ablation file, format ``avoid.ablation`` version 1 (YAML; ``ablations/quick.yaml
     - name: vote
       description: the final networks of two levers flying as one (softmax averaged each tick)
       ensemble: [today, photometric]    # no pipeline of its own: <runs_dir>/vote/ensemble.json
+    search:                           # optional, run by --search (avoidcli/experiments/search.py)
+      name: lr_search                 # the best trial's row in the table (no lever's name)
+      description: Adam's step size and the DAgger rounds
+      trials: 8                       # Ray Tune trials in all, drawn by Optuna's TPE sampler ...
+      seed: 0                         # ... seeded
+      concurrent: 1                   # trials at once (1: the same trials in the same order each run)
+      cpus_per_trial: 2               # what a trial asks of a Ray node
+      params:                         # low/high (log, integer) or choices (values as --set takes them)
+      - {key: train.lr, low: 0.0003, high: 0.003, log: true}
+      - {key: dagger.rounds, choices: ["2", "3", "4"]}
 
 For each lever, in order: ``avoid pipeline`` into ``<runs_dir>/NAME`` unless a finished run is
 there whose key (``lever-key.json``, ``reuse.make_key``: the lever's resolved config, the
@@ -60,7 +70,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from avoidcli.config import Config, to_dict
+from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.learn.policies import write_ensemble
@@ -70,8 +80,17 @@ from avoidcli.util.fileio import loads_json, sha256_file, write_json
 from avoidcli.util.paths import REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance, refuse_dirty_docs
 
-from . import pipeline
-from .ablation_file import Ablation, Lever, lever_config, load_ablation
+from . import pipeline, search
+from .ablation_file import (
+    LEVER_KEY,
+    PIPELINE_CODE,
+    Ablation,
+    Lever,
+    lever_config,
+    lever_key,
+    load_ablation,
+    result_config,
+)
 from .ablation_table import markdown, page_name, write_page
 from .studies import pipeline_final
 
@@ -91,24 +110,6 @@ def load_record(ab: Ablation) -> dict[str, dict]:
             f"{ab.record}: field 'rows' must be a list of lever rows; write it again with 'avoid ablation {ab.path}'"
         )
     return {r["name"]: r for r in rows}
-
-
-LEVER_KEY = "lever-key.json"  # in a lever's run folder: the key its pipeline ran under
-PIPELINE_CODE = ("avoidcli.experiments.pipeline", "avoidcli.stages.suite")  # what makes a row's numbers
-
-
-def result_config(cfg: Config) -> dict:
-    """The settings a lever's results depend on: its resolved config without the run folder and
-    the worker counts (results never depend on them: make repro)."""
-
-    def strip(d):
-        return {k: strip(v) if isinstance(v, dict) else v for k, v in d.items() if k not in ("run_dir", "workers")}
-
-    return strip(to_dict(cfg))
-
-
-def lever_key(cfg: Config) -> dict:
-    return reuse.make_key("lever run", {}, {"lever": result_config(cfg)}, reuse.code_key(*PIPELINE_CODE))
 
 
 def row_key(row: dict) -> dict | None:
@@ -156,10 +157,12 @@ def run(
     allow_dirty: bool = False,
     update_record: bool = True,
     cluster=None,
+    run_search: bool = False,
 ) -> dict:
     """``update_record`` False leaves the committed record as it is (``make ablation`` writes only
     under runs/; ``make ablation-docs`` updates the record and the docs). With ``cluster`` (a Ray
-    cluster), each lever's recordings, evals and suite flights run as its tasks (the same rows)."""
+    cluster), each lever's recordings, evals and suite flights run as its tasks (the same rows).
+    ``run_search``: the file's ``search:`` section as Ray Tune trials (``search.py``), its best a row."""
     ab = load_ablation(path)
     if only:
         unknown = set(only) - {lv.name for lv in ab.levers}
@@ -174,7 +177,9 @@ def run(
             table.ensemble_lever(lever, go)
         else:
             table.pipeline_lever(lever, go)
-    names = {lv.name for lv in ab.levers}
+    if ab.search is not None:
+        table.search_lever(run_search and run_missing)
+    names = {lv.name for lv in ab.levers} | ({ab.search.name} if ab.search else set())
     for name, row in table.recorded.items():  # rows of levers this file no longer names: kept, shown as such
         if name not in names:
             table.rows.append({**row, "status": "stale", "stale_reason": f"no lever '{name}' in {ab.path}"})
@@ -271,6 +276,26 @@ class _Table:
             self.from_record(lever, config, why_not)
             return
         self.rows.append(_lever_row(self.ab, lever, run_dir, report, have, config))
+
+    def search_lever(self, go: bool) -> None:
+        """The search's row: its best trial's run and validation suite (searched now when ``go``)."""
+        s = self.ab.search
+        found = search.run(self.ab, self.worlds_cache, self.cluster, self.log) if go else search.finished(self.ab)
+        if found is None:
+            recorded = self.recorded.get(s.name, {}).get("config", {})
+            self.from_record(Lever(s.name, s.description, [], []), recorded, "no search of these fields here")
+            return
+        best = found["trials"][found["best"]]
+        lever, trial = Lever(s.name, s.description, best["set"], []), search.trial_lever(self.ab, best["set"])
+        run_dir = Path(lever_config(self.ab, trial).run_dir)
+        report, ck = pipeline_final(run_dir)
+        done = run_dir / f"suite-{self.ab.split}" / SUITE_JSON
+        have = loads_json(done.read_text(), done)
+        row = _lever_row(self.ab, lever, run_dir, report, have, result_config(lever_config(self.ab, trial)))
+        row["search"] = {"trials": len(found["trials"]), "file": str(self.ab.runs_dir / search.SEARCH_DIR)}
+        self.rows.append(row)
+        if go:
+            self.scored.append(s.name)
 
     def suite_report(self, lever: Lever, cfg: Config, run_dir: Path, ck: Path, go: bool):
         """The lever's validation suite report (flown now when ``go``), or None and why it cannot be used."""

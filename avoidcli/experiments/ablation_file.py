@@ -10,6 +10,7 @@ from pathlib import Path
 from avoidcli.config import Config, ConfigError, apply_overrides, from_dict, load_config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
+from avoidcli.util import reuse
 from avoidcli.util.fileio import read_yaml
 
 ABLATION_FORMAT = "avoid.ablation"
@@ -30,6 +31,34 @@ class Lever:
 
 
 @dataclass
+class SearchParam:
+    """One config field (``key``) a search draws: between ``low`` and ``high`` (on a log scale where ``log``;
+    whole numbers where ``integer``), or one of ``choices`` (values as ``--set`` takes them)."""
+
+    key: str = ""  # the config field, as --set names it (train.lr)
+    low: float = 0.0
+    high: float = 0.0
+    log: bool = False
+    integer: bool = False
+    choices: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Search:
+    """The ablation file's ``search:`` section: config fields searched with Ray Tune and Optuna's TPE
+    sampler, each trial a whole pipeline scored on the validation suite; the best trial is the row
+    ``name`` of the table."""
+
+    name: str = ""
+    description: str = ""
+    trials: int = 0
+    seed: int = 0
+    concurrent: int = 1  # trials at once; 1: the sampler sees every result before the next draw (same trials each run)
+    cpus_per_trial: float = 2.0
+    params: list[SearchParam] = field(default_factory=list)
+
+
+@dataclass
 class Ablation:
     path: Path
     config: Path
@@ -39,6 +68,7 @@ class Ablation:
     baseline: str
     levers: list[Lever]
     record: Path | None = None  # the committed copy of the report (rows of runs not on this disk)
+    search: Search | None = None
 
 
 @dataclass
@@ -64,6 +94,7 @@ class AblationFile:
     record: str = ""  # the committed copy of the report (rows of runs not on this disk)
     baseline: str = ""  # the lever the others are read against
     levers: list[LeverFile] = field(default_factory=list)
+    search: Search = field(default_factory=Search)  # optional: no params, no search
 
 
 def load_ablation(path: str | Path) -> Ablation:
@@ -92,6 +123,7 @@ def load_ablation(path: str | Path) -> Ablation:
         levers.append(Lever(lv.name, lv.description, lv.set, lv.ensemble))
     if raw.baseline not in names:
         raise AvoidError(f"{path}: field 'baseline' {raw.baseline!r} names no lever; pick one of {', '.join(names)}")
+    search = _checked_search(path, raw.search, names) if raw.search.params else None
     return Ablation(
         path,
         Path(raw.config),
@@ -101,7 +133,23 @@ def load_ablation(path: str | Path) -> Ablation:
         raw.baseline,
         levers,
         Path(raw.record) if raw.record else None,
+        search,
     )
+
+
+def _checked_search(path: Path, s: Search, names: set[str]) -> Search:
+    if not s.name or s.name in names:
+        raise AvoidError(f"{path}: field 'search.name' must be a name no lever has (the best trial's row)")
+    if s.trials < 1 or s.concurrent < 1 or s.cpus_per_trial <= 0:
+        raise AvoidError(f"{path}: fields 'search.trials' and 'search.concurrent' must be >= 1, 'cpus_per_trial' > 0")
+    for i, p in enumerate(s.params):
+        ranged = p.high > p.low and (p.low > 0 or not p.log)
+        if not p.key or (not p.choices and not ranged):
+            raise AvoidError(
+                f"{path}: field 'search.params[{i}]' needs a 'key' and 'choices', or 'low' < 'high' "
+                "(low > 0 on a log scale)"
+            )
+    return s
 
 
 def lever_config(ab: Ablation, lever: Lever) -> Config:
@@ -113,3 +161,21 @@ def lever_config(ab: Ablation, lever: Lever) -> Config:
         return from_dict(Config, raw, f"{ab.path}: lever {lever.name}")
     except ConfigError as e:
         raise AvoidError(str(e)) from None
+
+
+LEVER_KEY = "lever-key.json"  # in a lever's run folder: the key its pipeline ran under
+PIPELINE_CODE = ("avoidcli.experiments.pipeline", "avoidcli.stages.suite")  # what makes a row's numbers
+
+
+def result_config(cfg: Config) -> dict:
+    """The settings a lever's results depend on: its resolved config without the run folder and
+    the worker counts (results never depend on them: make repro)."""
+
+    def strip(d):
+        return {k: strip(v) if isinstance(v, dict) else v for k, v in d.items() if k not in ("run_dir", "workers")}
+
+    return strip(to_dict(cfg))
+
+
+def lever_key(cfg: Config) -> dict:
+    return reuse.make_key("lever run", {}, {"lever": result_config(cfg)}, reuse.code_key(*PIPELINE_CODE))
