@@ -223,3 +223,36 @@ def test_a_search_draws_the_same_trials_and_writes_its_best_as_a_row(two_nodes, 
     assert not [d.name for d in (tmp_path / "cache").iterdir() if "-test-" in d.name]  # the test split never made
     again = search.run(ab, cache, ray_cluster.Cluster("auto"), lambda m: None)
     assert [t["set"] for t in again["trials"]] == [t["set"] for t in found["trials"]]
+
+
+def test_two_levers_side_by_side_write_the_rows_of_two_local_runs(two_nodes, tmp_path):
+    """avoid ablation --ray --only a,b: each lever's pipeline and validation suite one task, one per node;
+    the rows are those of the same levers run here one after the other."""
+    from avoidcli.experiments import ablation, ablation_cluster
+
+    (tmp_path / "tiny_suite.yaml").write_text(SUITE)
+    rows = {}
+    for where in ("local", "ray"):
+        p = tmp_path / f"{where}.yaml"
+        p.write_text(
+            f"format: avoid.ablation\nversion: 1\nconfig: {REPO / 'configs' / 'tiny.yaml'}\n"
+            f"suite: {tmp_path / 'tiny_suite.yaml'}\nsplit: validation\nruns_dir: {tmp_path / where}\nbaseline: a\n"
+            "levers:\n- {name: a, description: the tiny recipe, set: []}\n"
+            "- {name: b, description: two epochs, set: [train.epochs=2]}\n"
+        )
+        kwargs = dict(worlds_cache=tmp_path / "cache", progress=False, log=lambda m: None)
+        if where == "ray":
+            nodes = ablation_cluster.levers_side_by_side(p, ["a", "b"], cluster=ray_cluster.Cluster("auto"), **kwargs)
+            assert sorted(nodes.values()) == [1, 1]  # one lever on each node, at once
+        got = ablation.run(p, None, ["a", "b"], **kwargs)
+        keep = (
+            "name",
+            "set",
+            "final",
+            "unseen",
+            "canonical",
+            "families",
+            "config_sha256",
+        )  # not the checkpoint file: it names its folder
+        rows[where] = [{k: r[k] for k in keep} for r in got["rows"]]
+    assert rows["ray"] == rows["local"] and len(rows["local"]) == 2

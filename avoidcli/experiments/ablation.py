@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import copy
 import datetime
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -204,6 +205,18 @@ def run(
     if out:
         write_page(Path(out), markdown(result), page_name(ab.path))
     return result
+
+
+def run_lever(path: str | Path, name: str, worlds_cache: str | Path, cwd: str | None = None) -> dict:
+    """One pipeline lever's run and validation suite, as ``run`` makes them (a Ray task of
+    ``ablation_cluster``: levers side by side); its row."""
+    if cwd:
+        os.chdir(cwd)  # a Ray worker starts elsewhere; the ablation file's paths are the checkout's
+    ab = load_ablation(path)
+    lever = next(lv for lv in ab.levers if lv.name == name)
+    table = _Table(ab, load_record(ab), suite.load_suite(ab.suite).sha256, worlds_cache, False, lambda m: None)
+    table.pipeline_lever(lever, True)
+    return table.rows[-1]
 
 
 @dataclass
