@@ -14,16 +14,12 @@ from common import make_row
 
 from avoidcli.config import load_config
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import eval_cluster, gen_world
+from avoidcli.stages import eval_cluster, gen_world, manifest
 from avoidcli.util import cluster as ray_cluster
 
 REPO = Path(__file__).resolve().parent.parent
 CHECKPOINT = REPO / "models" / "quick_dagger4.pt"
 WORLDS_PER_TASK = 4
-
-
-def _files(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def run(quick: bool = False) -> list:
@@ -64,7 +60,8 @@ def run(quick: bool = False) -> list:
                     worlds_per_task=WORLDS_PER_TASK,
                 )
                 took[nodes] = time.perf_counter() - t
-                assert _files(out) == _files(tmp / "local"), f"{out}: not the local run's bytes"
+                same = manifest.compare(tmp / "local", out)  # the bytes, but where the network ran
+                assert same["same"], f"{out}: not the local run's files: {same['differences'][:3]}"
         finally:
             ray.shutdown()
             c.shutdown()

@@ -44,9 +44,14 @@ def files_of(folder: Path) -> dict[str, bytes]:
 
 
 def same_files(a: Path, b: Path) -> None:
+    """The same files, each the same bytes but for what ``avoid manifest --compare`` holds volatile
+    (where the network ran: an eval summary's compute names the threads a task flew on)."""
     fa, fb = files_of(a), files_of(b)
     assert sorted(fa) == sorted(fb)
-    assert [n for n in fa if fa[n] != fb[n]] == []
+    raw = [n for n in fa if fa[n] != fb[n]]
+    assert [n for n in raw if Path(n).name != "summary.json"] == []
+    got = manifest.compare(a, b)
+    assert got["same"], got["differences"][:3]
 
 
 def test_record_and_eval_on_two_nodes_are_the_bytes_of_a_local_run(data, two_nodes, tmp_path):
