@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO, tiny_config
+from test_suite_sim import SUITE  # a plain family and two with simulator settings
 
 from avoidcli.errors import AvoidError
 from avoidcli.experiments import pipeline
@@ -69,21 +70,6 @@ def test_record_and_eval_on_two_nodes_are_the_bytes_of_a_local_run(data, two_nod
     finally:
         cfg.eval.canonical = False
     same_files(tmp_path / "local", tmp_path / "ray")
-
-
-SUITE = """format: avoid.suite
-version: 1
-name: tiny
-base: {length_m: 30.0, width_m: 8.0}
-families:
-- name: plain
-  test: {seed: 11, count: 2}
-  validation: {seed: 21, count: 1}
-- name: late
-  sim: {latency_ticks: 2}
-  test: {seed: 13, count: 2}
-  validation: {seed: 23, count: 1}
-"""
 
 
 def test_the_suite_on_two_nodes_writes_the_local_leaderboard(data, two_nodes, tmp_path):

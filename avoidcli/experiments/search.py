@@ -75,9 +75,8 @@ def search_space(params: list[SearchParam]) -> dict:
     return space
 
 
-def fly_trial(ab_path: str, overrides: list[str], worlds_cache: str) -> dict:
+def fly_trial(ab: Ablation, overrides: list[str], worlds_cache: str) -> dict:
     """One trial: its pipeline (unless on disk under its key) and its validation suite; its score."""
-    ab = load_ablation(ab_path)
     lever = trial_lever(ab, overrides)
     cfg = lever_config(ab, lever)
     run_dir, key = Path(cfg.run_dir), lever_key(cfg)
@@ -110,7 +109,7 @@ def _trainable(config: dict, ab_path: str, cwd: str, worlds_cache: str) -> None:
 
     os.chdir(cwd)  # Tune starts a trial in a folder of its own; the ablation file's paths are the checkout's
     ab = load_ablation(ab_path)
-    tune.report(fly_trial(ab_path, trial_overrides(ab.search.params, config), worlds_cache))
+    tune.report(fly_trial(ab, trial_overrides(ab.search.params, config), worlds_cache))
 
 
 def run(ab: Ablation, worlds_cache, cluster=None, log=print) -> dict:

@@ -121,6 +121,11 @@ class EnsemblePolicy:
         return probs.std(dim=0, unbiased=False).amax(dim=1).cpu().numpy()
 
 
+def policy_files(path: str) -> list[str]:
+    """The files a policy reads: the file itself and, for an ensemble (``.json``), its members."""
+    return [path, *map(str, ensemble_members(path))] if str(path).endswith(".json") else [path]
+
+
 def ensemble_members(ensemble_path) -> list[Path]:
     """The member checkpoints an ensemble file lists, each checked against its sha256."""
     path = Path(ensemble_path)

@@ -63,14 +63,22 @@ LIVE_WORLDS = 128  # worlds flown at once in closed loop (see run)
 
 
 # --------------------------------------------------------------------------- run
+def world_sources(cfg: Config, extra_sources: list[str] | None = None) -> list[str]:
+    """The world files and folders eval flies: the given ones, else eval.worlds with {run_dir} filled in."""
+    return (
+        [str(s) for s in extra_sources]
+        if extra_sources
+        else [s.replace("{run_dir}", cfg.run_dir) for s in cfg.eval.worlds]
+    )
+
+
 def gather_worlds(cfg: Config, out: Path, extra_sources: list[str] | None = None) -> tuple[list[World], list[bool]]:
     """The worlds to fly: eval.worlds (and extra sources), the canonical maps, fresh ones."""
     ec = cfg.eval
     kind = None if ec.world_kind == "any" else ec.world_kind
     worlds: list[World] = []
     canonical: list[bool] = []
-    sources = list(extra_sources) if extra_sources else [s.replace("{run_dir}", cfg.run_dir) for s in ec.worlds]
-    for src in sources:
+    for src in world_sources(cfg, extra_sources):
         for w in load_worlds(src, kind=kind):
             worlds.append(w)
             canonical.append(False)

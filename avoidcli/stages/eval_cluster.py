@@ -22,11 +22,11 @@ from pathlib import Path
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.learn.models import EXPORTED_SUFFIXES
 from avoidcli.learn.offline import offline_accuracy
-from avoidcli.learn.policies import ensemble_members
+from avoidcli.learn.policies import policy_files
 from avoidcli.stages import eval as evaluate
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util import reuse
-from avoidcli.util.fileio import loads_json, sha256_file, write_json, write_text
+from avoidcli.util.fileio import loads_json, write_json, write_text
 from avoidcli.util.paths import RESOLVED_CONFIG
 
 WORLDS_PER_TASK = 8  # a share's size: big enough that a task's start-up is small beside its flights
@@ -39,12 +39,6 @@ def run_eval(cfg: Config, checkpoint, out, cluster: ray_cluster.Cluster | None =
     if cluster is None:
         return evaluate.run(cfg, checkpoint, out, **kwargs)
     return run(cfg, checkpoint, out, cluster=cluster, **kwargs)
-
-
-def _sources(cfg: Config, world_sources: list[str] | None) -> list[str]:
-    if world_sources:
-        return [str(s) for s in world_sources]
-    return [s.replace("{run_dir}", cfg.run_dir) for s in cfg.eval.worlds]
 
 
 def fly_share(cfg: Config, checkpoint: str, sources: list[str], shard: tuple[int, int], video: bool, bundle):
@@ -70,13 +64,13 @@ def fly_share(cfg: Config, checkpoint: str, sources: list[str], shard: tuple[int
         return ray_cluster.read_folder(tmp / "eval"), ray_cluster.read_folder(cache) if cache.is_dir() else {}
 
 
-def share_key(cfg: Config, checkpoint: Path, sources: list[str], n: int, video: bool) -> dict:
-    """Everything a share's files depend on (``reuse.make_key``)."""
-    worlds = ray_cluster.Bundle.of(sources).digest
+def share_key(cfg: Config, bundle: ray_cluster.Bundle, n: int, video: bool) -> dict:
+    """Everything a share's files depend on (``reuse.make_key``): the inputs shipped (the checkpoint
+    and the worlds, by content), the config, the share count, the code."""
     evalcfg = {k: v for k, v in to_dict(cfg.eval).items() if k not in ("workers", "threads", "batch_size")}
     return reuse.make_key(
         "eval share",
-        {"checkpoint": sha256_file(checkpoint), "worlds": worlds},
+        {"inputs": bundle.digest},
         {"config": {**to_dict(cfg), "eval": evalcfg}, "shares": n, "video": video},
         reuse.code_key("avoidcli.stages.eval"),
     )
@@ -97,14 +91,14 @@ def run(
     """Eval on ``cluster``: what ``eval.run(cfg, checkpoint, out, ...)`` writes, flown as shares of
     ``worlds_per_task`` worlds (any size gives the same files)."""
     out = Path(out)
-    sources = [ray_cluster.absolute(s) for s in _sources(cfg, world_sources)]
+    sources = [ray_cluster.absolute(s) for s in evaluate.world_sources(cfg, world_sources)]
     worlds, _ = evaluate.gather_worlds(cfg, out, sources)  # every input checked before a task starts
     n = max(1, -(-len(worlds) // worlds_per_task))
     ck = ray_cluster.absolute(str(checkpoint))
-    key = share_key(cfg, Path(ck), sources, n, video)
+    bundle = ray_cluster.Bundle.of([*policy_files(ck), *sources])
+    key = share_key(cfg, bundle, n, video)
     stash = out / SHARES_DIR
     todo = [k for k in range(n) if reuse.mismatch(reuse.read_key(stash / f"{k}.key.json"), key) is not None]
-    inputs = [ck, *(map(str, ensemble_members(ck)) if ck.endswith(".json") else []), *sources]
 
     def keep(k: int, files: tuple[dict, dict]) -> None:
         if baseline_cache is not None:  # content-addressed flights: the files a local eval stores
@@ -121,7 +115,7 @@ def run(
             lambda i, files: keep(todo[i], files),
             lambda i: f"share {todo[i]} of {n} (worlds {', '.join(w.name for w in worlds[todo[i] :: n][:3])}, ...)",
             progress,
-            shared={"bundle": ray_cluster.Bundle.of(inputs)},
+            shared={"bundle": bundle},
         )
     return _join(cfg, checkpoint, out, stash, n, clips_dir)
 

@@ -37,7 +37,7 @@ from avoidcli.formats.episode import (
 )
 from avoidcli.formats.shards import collect
 from avoidcli.formats.world import load_world
-from avoidcli.learn.policies import ensemble_members
+from avoidcli.learn.policies import policy_files
 from avoidcli.stages.episode_flight import manifest_row, record_episode
 from avoidcli.stages.episode_specs import EpisodeSpec, episode_specs, estimate_bytes
 from avoidcli.util import cluster as ray_cluster
@@ -219,7 +219,7 @@ def _inputs_of(specs: list[EpisodeSpec]) -> list[str]:
     ensemble's file and its members)."""
     paths = {s.world_file for s in specs} | {s.keys_file for s in specs if s.keys_file}
     for ck in {s.config["record"].get("checkpoint") for s in specs if s.pilot == "network"}:
-        paths |= {ck, *map(str, ensemble_members(ck))} if ck.endswith(".json") else {ck}
+        paths |= set(policy_files(ck))
     return sorted(paths)
 
 

@@ -162,11 +162,10 @@ def read_folder(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def write_folder(files: dict[str, bytes], folder: Path, skip: Callable[[str], bool] = lambda name: False) -> None:
+def write_folder(files: dict[str, bytes], folder: Path) -> None:
     """A task's files written under ``folder``, each atomically."""
     for name, data in files.items():
-        if not skip(name):
-            write_bytes(folder / name, data)
+        write_bytes(folder / name, data)
 
 
 # ---------------------------------------------------------------- tasks
