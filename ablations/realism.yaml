@@ -39,3 +39,6 @@ levers:
 - name: photometric_sensor
   description: "photometric augmentation of half the training clips matched to the realism suite's sensor: noise up to 8 grey levels, gain and tone within the sensor's drift, a 3x3 blur on 3 clips in 10"
   set: [train.photometric.prob=0.5, train.photometric.noise_std=8.0, train.photometric.brightness=0.1, "train.photometric.contrast=[0.8,1.25]", "train.photometric.gamma=[0.8,1.25]", train.photometric.blur_prob=0.3]
+- name: dagger4_photometric
+  description: "the two best single levers together: dagger4's 4 DAgger rounds of 2 epochs with photometric_sensor's augmentation of half the training clips (noise up to 8 grey levels, gain and tone within the sensor's drift, a 3x3 blur on 3 clips in 10)"
+  set: [dagger.rounds=4, dagger.epochs=2, train.photometric.prob=0.5, train.photometric.noise_std=8.0, train.photometric.brightness=0.1, "train.photometric.contrast=[0.8,1.25]", "train.photometric.gamma=[0.8,1.25]", train.photometric.blur_prob=0.3]
