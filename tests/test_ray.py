@@ -65,7 +65,14 @@ def test_record_and_eval_on_two_nodes_are_the_bytes_of_a_local_run(data, two_nod
     try:
         evaluate.run(cfg, ck, tmp_path / "local", clips_dir=trained / "clips", world_sources=worlds, progress=False)
         eval_cluster.run(
-            cfg, ck, tmp_path / "ray", trained / "clips", worlds, progress=False, cluster=where, worlds_per_task=2
+            cfg,
+            ck,
+            tmp_path / "ray",
+            clips_dir=trained / "clips",
+            world_sources=worlds,
+            progress=False,
+            cluster=where,
+            worlds_per_task=2,
         )
     finally:
         cfg.eval.canonical = False

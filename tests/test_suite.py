@@ -307,7 +307,7 @@ def _ablation_file(tmp_path, runs_dir, levers: str, baseline: str = "base"):
 
 
 def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(tiny_pipeline, tmp_path):
-    from avoidcli.experiments import ablation
+    from avoidcli.experiments import ablation, ablation_file
 
     _, run, _ = tiny_pipeline
     runs = tmp_path / "runs"
@@ -325,8 +325,8 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     )
     ab = ablation.load_ablation(p)
     for lever in ab.levers[:2]:  # as the ablation leaves a run it made: with the key it ran under
-        (runs / lever.name / ablation.LEVER_KEY).write_text(
-            json.dumps(ablation.lever_key(ablation.lever_config(ab, lever)))
+        (runs / lever.name / ablation_file.LEVER_KEY).write_text(
+            json.dumps(ablation_file.lever_key(ablation.lever_config(ab, lever)))
         )
     result = ablation.run(
         p,
@@ -466,7 +466,7 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
 
 
 def test_an_edited_lever_runs_again_and_the_record_keeps_every_other_row(tiny_pipeline, tmp_path):
-    from avoidcli.experiments import ablation
+    from avoidcli.experiments import ablation, ablation_file
 
     cfg, run, _ = tiny_pipeline
     runs = tmp_path / "runs"
@@ -486,7 +486,7 @@ def test_an_edited_lever_runs_again_and_the_record_keeps_every_other_row(tiny_pi
         "cannot be used (no key stored" in m for m in logs
     )
     result = ablation.run(p, None, **kw)  # runs it again (the old run moved aside), then scores it
-    assert (runs / "base.replaced" / "report.json").is_file() and (runs / "base" / ablation.LEVER_KEY).is_file()
+    assert (runs / "base.replaced" / "report.json").is_file() and (runs / "base" / ablation_file.LEVER_KEY).is_file()
     row = next(r for r in result["rows"] if r["name"] == "base")
     assert row["status"] == "live" and row["code"]["commit"] and row["config_sha256"]
     rec = json.loads((tmp_path / "record.json").read_text())

@@ -66,7 +66,6 @@ from __future__ import annotations
 import copy
 import datetime
 import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -78,17 +77,15 @@ from avoidcli.learn.policies import write_ensemble
 from avoidcli.stages import suite
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, sha256_file, write_json
-from avoidcli.util.paths import REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE
+from avoidcli.util.paths import SUITE_JSON, SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance, refuse_dirty_docs
 
-from . import pipeline, search
+from . import lever_runs, search
 from .ablation_file import (
-    LEVER_KEY,
     PIPELINE_CODE,
     Ablation,
     Lever,
     lever_config,
-    lever_key,
     load_ablation,
     result_config,
 )
@@ -263,22 +260,10 @@ class _Table:
     def pipeline_lever(self, lever: Lever, go: bool) -> None:
         """A lever's row from its pipeline run (made again where its key changed, when ``go``) and its suite."""
         cfg = lever_config(self.ab, lever)
-        run_dir, config, key = Path(cfg.run_dir), result_config(cfg), lever_key(cfg)
-        finished = (run_dir / REPORT_JSON).is_file()
-        why = reuse.mismatch(reuse.read_key(run_dir / LEVER_KEY), key) if finished else "no finished run here"
-        if why and go:
-            if finished:
-                aside = run_dir.with_name(run_dir.name + ".replaced")
-                self.log(
-                    f"ablation: lever {lever.name}: its run in {run_dir} does not match the lever now ({why}); "
-                    f"moved to {aside}, running it again"
-                )
-                shutil.rmtree(aside, ignore_errors=True)
-                run_dir.rename(aside)
-            self.log(f"ablation: lever {lever.name}: pipeline into {run_dir}")
-            pipeline.run(cfg, progress=self.progress, log=self.log, cluster=self.cluster)
-            write_json(run_dir / LEVER_KEY, key)
-            why = None
+        run_dir, config = Path(cfg.run_dir), result_config(cfg)
+        if go:
+            lever_runs.ensure_run(cfg, lever.name, self.log, self.progress, self.cluster)
+        why = lever_runs.why_not_usable(cfg)
         if why:
             self.from_record(lever, config, f"its run in {run_dir} cannot be used ({why})")
             return

@@ -33,11 +33,10 @@ from avoidcli.errors import AvoidError
 from avoidcli.stages import suite
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.fileio import loads_json, write_json
-from avoidcli.util.paths import REPORT_JSON
-from avoidcli.util.reuse import json_digest, mismatch, read_key
+from avoidcli.util.reuse import json_digest
 
-from . import pipeline
-from .ablation_file import LEVER_KEY, Ablation, Lever, SearchParam, lever_config, lever_key, load_ablation
+from . import lever_runs
+from .ablation_file import Ablation, Lever, SearchParam, lever_config, load_ablation
 from .studies import pipeline_final
 
 SEARCH_DIR = "search"
@@ -79,10 +78,8 @@ def fly_trial(ab: Ablation, overrides: list[str], worlds_cache: str) -> dict:
     """One trial: its pipeline (unless on disk under its key) and its validation suite; its score."""
     lever = trial_lever(ab, overrides)
     cfg = lever_config(ab, lever)
-    run_dir, key = Path(cfg.run_dir), lever_key(cfg)
-    if not (run_dir / REPORT_JSON).is_file() or mismatch(read_key(run_dir / LEVER_KEY), key) is not None:
-        pipeline.run(cfg, progress=False, log=lambda m: None)
-        write_json(run_dir / LEVER_KEY, key)
+    run_dir = Path(cfg.run_dir)
+    lever_runs.ensure_run(cfg, f"{ab.search.name} trial", log=lambda m: None, progress=False)
     _, ck = pipeline_final(run_dir)
     have = suite.run(
         copy.deepcopy(cfg),

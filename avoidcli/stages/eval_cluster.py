@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 
 from avoidcli.config import Config, dump_config, to_dict
@@ -76,20 +77,54 @@ def share_key(cfg: Config, bundle: ray_cluster.Bundle, n: int, video: bool) -> d
     )
 
 
-def run(
+@dataclass
+class EvalPlan:
+    """One eval's shares: those still to fly (``calls``, for ``run_plans``), where each comes back
+    (``keep``) and how they are joined into the eval's files (``join``)."""
+
+    cfg: Config
+    checkpoint: object
+    out: Path
+    n: int
+    key: dict
+    bundle: ray_cluster.Bundle
+    todo: list[int]
+    calls: list[tuple]
+    clips_dir: object = None
+    baseline_cache: object = None
+
+    @property
+    def stash(self) -> Path:
+        return self.out / SHARES_DIR
+
+    def keep(self, i: int, files: tuple[dict, dict]) -> None:
+        """The ``i``-th call's share came back: its files into the stash, the baselines' into their cache."""
+        k = self.todo[i]
+        if self.baseline_cache is not None:  # content-addressed flights: the files a local eval stores
+            ray_cluster.write_folder(files[1], Path(self.baseline_cache))
+        ray_cluster.write_folder(files[0], self.stash / str(k))
+        write_json(self.stash / f"{k}.key.json", self.key)  # last: a share with its key is a whole one
+
+    def describe(self, i: int, worlds: list) -> str:
+        k = self.todo[i]
+        return f"share {k} of {self.n} (worlds {', '.join(w.name for w in worlds[k :: self.n][:3])}, ...)"
+
+    def join(self) -> dict:
+        return _join(self.cfg, self.checkpoint, self.out, self.stash, self.n, self.clips_dir)
+
+
+def plan(
     cfg: Config,
     checkpoint,
     out,
     clips_dir=None,
     world_sources=None,
     video=False,
-    progress=True,
-    cluster=None,
     worlds_per_task: int = WORLDS_PER_TASK,
     baseline_cache=None,
-) -> dict:
-    """Eval on ``cluster``: what ``eval.run(cfg, checkpoint, out, ...)`` writes, flown as shares of
-    ``worlds_per_task`` worlds (any size gives the same files)."""
+) -> tuple[EvalPlan, list]:
+    """The shares of ``eval.run(cfg, checkpoint, out, ...)`` as tasks (any share size gives the same
+    files), the ones kept in the stash under their key left out; and the eval's worlds."""
     out = Path(out)
     sources = [ray_cluster.absolute(s) for s in evaluate.world_sources(cfg, world_sources)]
     worlds, _ = evaluate.gather_worlds(cfg, out, sources)  # every input checked before a task starts
@@ -99,25 +134,34 @@ def run(
     key = share_key(cfg, bundle, n, video)
     stash = out / SHARES_DIR
     todo = [k for k in range(n) if reuse.mismatch(reuse.read_key(stash / f"{k}.key.json"), key) is not None]
+    calls = [(cfg, ck, sources, (k, n), video) for k in todo]
+    return EvalPlan(cfg, checkpoint, out, n, key, bundle, todo, calls, clips_dir, baseline_cache), worlds
 
-    def keep(k: int, files: tuple[dict, dict]) -> None:
-        if baseline_cache is not None:  # content-addressed flights: the files a local eval stores
-            ray_cluster.write_folder(files[1], Path(baseline_cache))
-        ray_cluster.write_folder(files[0], stash / str(k))
-        write_json(stash / f"{k}.key.json", key)  # last: a share with its key is a whole one
 
-    if todo:
-        ray_cluster.run_tasks(
-            cluster,
-            fly_share,
-            [(cfg, ck, sources, (k, n), video, ("shared", "bundle")) for k in todo],
-            "eval",
-            lambda i, files: keep(todo[i], files),
-            lambda i: f"share {todo[i]} of {n} (worlds {', '.join(w.name for w in worlds[todo[i] :: n][:3])}, ...)",
-            progress,
-            shared={"bundle": bundle},
-        )
-    return _join(cfg, checkpoint, out, stash, n, clips_dir)
+def run_plans(cluster, planned: list[tuple[EvalPlan, list]], progress=True) -> None:
+    """Every share of every planned eval as one wave of tasks on ``cluster`` (a suite's checkpoints
+    and families at once, not one eval after another), each kept as it comes back."""
+    index = [(j, i) for j, (p, _) in enumerate(planned) for i in range(len(p.calls))]
+    if not index:
+        return
+    ray_cluster.run_tasks(
+        cluster,
+        fly_share,
+        [(*planned[j][0].calls[i], ("shared", f"bundle{j}")) for j, i in index],
+        "eval",
+        lambda t, files: planned[index[t][0]][0].keep(index[t][1], files),
+        lambda t: planned[index[t][0]][0].describe(index[t][1], planned[index[t][0]][1]),
+        progress,
+        shared={f"bundle{j}": p.bundle for j, (p, _) in enumerate(planned) if p.calls},
+    )
+
+
+def run(cfg: Config, checkpoint, out, progress=True, cluster=None, **kwargs) -> dict:
+    """Eval on ``cluster``: what ``eval.run(cfg, checkpoint, out, ...)`` writes, flown as shares
+    (``plan``'s keyword arguments)."""
+    planned = plan(cfg, checkpoint, out, **kwargs)
+    run_plans(cluster, [planned], progress)
+    return planned[0].join()
 
 
 def _join(cfg: Config, checkpoint, out: Path, stash: Path, n: int, clips_dir) -> dict:

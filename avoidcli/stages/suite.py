@@ -191,7 +191,9 @@ def run(
         draws[f.name] = stored["draws"]
     family_of = {p.stem: f.name for f in chosen for p in sorted(folders[f.name].glob("*.yaml"))}
     groups = flight_groups(cfg, chosen, folders)
-    entries = [_all_flights(groups, label, ck, out, cache, progress, log, cluster) for label, ck in checkpoints]
+    jobs = [(ecfg, label, ck, sources, out / label / sub) for label, ck in checkpoints for sub, ecfg, sources in groups]
+    done = _fly(jobs, cache, progress, log, cluster)
+    entries = [_entry(label, done[i * len(groups) : (i + 1) * len(groups)]) for i, (label, _) in enumerate(checkpoints)]
     report = {
         "format": SUITE_REPORT_FORMAT,
         "version": SUITE_REPORT_VERSION,
@@ -253,14 +255,10 @@ def flight_groups(cfg: Config, chosen: list[Family], folders: dict) -> list[tupl
     return groups
 
 
-def _all_flights(groups: list, label: str, ck, out: Path, cache: Path, progress: bool, log, cluster=None) -> dict:
+def _entry(label: str, done: list[dict]) -> dict:
     """One checkpoint's flights in every group (``flight_groups``): its rows and crashes, and its
     checkpoint entry (``flights`` is 'reused' only where every group's were; ``key_sha256`` is the
     digest of the one key, or of the list of the groups' keys)."""
-    done = [
-        _flights(ecfg, label, ck, sources, out / label / sub, cache, progress, log, cluster)
-        for sub, ecfg, sources in groups
-    ]
     keys = [d["key"] for d in done]
     checkpoint = {
         **done[0]["summary"]["checkpoint"],
@@ -272,30 +270,46 @@ def _all_flights(groups: list, label: str, ck, out: Path, cache: Path, progress:
     return {"label": label, "checkpoint": checkpoint, "rows": rows, "crashes": crashes}
 
 
-def _flights(
-    ecfg: Config, label: str, ck, sources: list[str], folder: Path, cache: Path, progress: bool, log, cluster=None
-) -> dict:
-    """One checkpoint's flights on one group's worlds: reused from ``folder`` where its key is the
-    same (checkpoint, worlds, settings, code, processor), else flown now; its rows and crashes."""
-    key = flights_key(ecfg, Path(ck), sources)
-    summary, why = _finished_eval(folder, key)
-    if summary is not None:
-        log(
-            f"suite: {label} ({ck}) has flown these worlds under the same key already ({folder / FLIGHTS_KEY}: "
-            "checkpoint, worlds, settings, code, processor); reusing its flights"
-        )
-    else:
+def _fly(jobs: list[tuple], cache: Path, progress: bool, log, cluster=None) -> list[dict]:
+    """Each job's flights (a checkpoint on one group's worlds: config, label, checkpoint, world folders,
+    folder): reused from its folder where its key is the same (checkpoint, worlds, settings, code,
+    processor), else flown now (on ``cluster``: every job's shares in one wave of tasks); each job's
+    key, summary, rows and crashes."""
+    keys, summaries, flying = [], [], []
+    for j, (ecfg, label, ck, sources, folder) in enumerate(jobs):
+        keys.append(flights_key(ecfg, Path(ck), sources))
+        summary, why = _finished_eval(folder, keys[-1])
+        summaries.append(summary)
+        if summary is not None:
+            log(
+                f"suite: {label} ({ck}) has flown these worlds under the same key already ({folder / FLIGHTS_KEY}: "
+                "checkpoint, worlds, settings, code, processor); reusing its flights"
+            )
+            continue
         mismatch = "" if why == "not flown yet" else f": its stored flights do not match ({why})"
         where = "" if folder.name == label else f" into {folder}"
         log(f"suite: flying {label} ({ck}){where}{mismatch}")
         (folder / FLIGHTS_KEY).unlink(missing_ok=True)  # a half-made folder never carries a key
-        summary = eval_cluster.run_eval(
-            ecfg, ck, folder, cluster, world_sources=sources, progress=progress, baseline_cache=cache / "baselines"
+        flying.append(j)
+    kwargs = lambda j: {"world_sources": jobs[j][3], "baseline_cache": cache / "baselines"}  # noqa: E731
+    if cluster is not None and flying:
+        planned = [eval_cluster.plan(jobs[j][0], jobs[j][2], jobs[j][4], **kwargs(j)) for j in flying]
+        eval_cluster.run_plans(cluster, planned, progress)
+    for n, j in enumerate(flying):
+        ecfg, _, ck, _, folder = jobs[j]
+        if cluster is not None:
+            summaries[j] = planned[n][0].join()
+        else:
+            summaries[j] = eval_cluster.run_eval(ecfg, ck, folder, None, progress=progress, **kwargs(j))
+        write_json(folder / FLIGHTS_KEY, keys[j])
+    done = []
+    for j, (_, _, _, _, folder) in enumerate(jobs):
+        rows = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
+        crashes = loads_json((folder / "crashes" / "crashes.json").read_text(), folder)["crashes"]
+        done.append(
+            {"key": keys[j], "summary": summaries[j], "reused": j not in flying, "rows": rows, "crashes": crashes}
         )
-        write_json(folder / FLIGHTS_KEY, key)
-    rows = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
-    crashes = loads_json((folder / "crashes" / "crashes.json").read_text(), folder)["crashes"]
-    return {"key": key, "summary": summary, "reused": why == "", "rows": rows, "crashes": crashes}
+    return done
 
 
 def _family_row(name: str, description: str, members: set, entries: list, family_of: dict, draws: dict) -> dict:
