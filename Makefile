@@ -11,7 +11,7 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help lint docs-check compat-gym029 compat-ray compat-ray-search compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
+.PHONY: help lint docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   human human-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs
 
@@ -148,12 +148,15 @@ compat-gym029: setup ## the environment's tests on gymnasium 0.29.1 (the one imi
 # against local runs, a node removed mid-run, a driver restarted, the one-line errors. Minutes on
 # 2 cores (each test starts Ray), so not in make test; .ci/run calls it.
 compat-ray: setup ## the Ray backend's tests (tests/test_ray.py) on local two-node clusters
-	$(BIN)/python -m pytest -q -rs -m "ray and not ray_search" tests/test_ray.py
+	$(BIN)/python -m pytest -q -rs -m "ray and not ray_search and not ray_ablation" tests/test_ray.py
 
 # The ablation's search (Ray Tune trials, Optuna's sampler) on a local cluster: two tiny pipelines
 # and their validation suites, then the same search again from disk (a quarter of an hour here).
 compat-ray-search: setup ## the ablation's Ray Tune search test on a local two-node cluster
 	$(BIN)/python -m pytest -q -rs -m ray_search tests/test_ray.py
+
+compat-ray-ablation: setup ## ablations/quick.yaml's today and seed1 side by side on a local two-node cluster against one after the other (about an hour)
+	$(BIN)/python -m pytest -q -rs -m ray_ablation tests/test_ray.py
 
 # imitation 1.0.1 (BC and DAgger) on avoid's environment, with the scripted pilot as the expert, in the
 # environment imitation needs (gymnasium 0.29.1, Stable-Baselines3 2.2.1: examples/imitation-constraints.txt),

@@ -254,3 +254,29 @@ def test_two_levers_side_by_side_write_the_rows_of_two_local_runs(two_nodes, tmp
         )  # not the checkpoint file: it names its folder
         rows[where] = [{k: r[k] for k in keep} for r in got["rows"]]
     assert rows["ray"] == rows["local"] and len(rows["local"]) == 2
+
+
+QUICK_LEVERS = ("today", "seed1")  # two whole quick pipelines and their validation suites
+
+
+@pytest.mark.ray_ablation  # about an hour on 2 cores: make compat-ray-ablation, not CI
+def test_two_quick_levers_side_by_side_write_the_rows_of_the_two_run_one_after_the_other(two_nodes, tmp_path):
+    """The issue's check with the shipped file: `avoid ablation ablations/quick.yaml --ray ADDRESS
+    --only today,seed1` (one lever on each node, at once) writes the rows the same command without
+    --ray writes, lever after lever; each in a runs folder of its own, so nothing is reused between them."""
+    text = (REPO / "ablations" / "quick.yaml").read_text()
+    rows = {}
+    for where in ("local", "ray"):
+        p = tmp_path / f"{where}.yaml"
+        p.write_text(text.replace("runs_dir: runs/ablation\n", f"runs_dir: {tmp_path / where}\n"))
+        cmd = [str(Path(sys.executable).parent / "avoid"), "ablation", str(p), "--only", ",".join(QUICK_LEVERS)]
+        cmd += ["--no-record", "--no-progress", "--worlds-cache", str(tmp_path / "cache")]
+        cmd += ["--ray", two_nodes[0].address] if where == "ray" else []
+        done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr[-2000:]
+        if where == "ray":
+            assert "side by side on the cluster" in done.stdout
+        got = json.loads((tmp_path / where / "ablation.json").read_text())
+        keep = ("name", "set", "final", "unseen", "canonical", "families", "config_sha256")
+        rows[where] = [{k: r[k] for k in keep} for r in got["rows"] if r["status"] == "live"]
+    assert rows["ray"] == rows["local"] and [r["name"] for r in rows["local"]] == list(QUICK_LEVERS)
