@@ -14,6 +14,7 @@ from avoidcli.commands import stages  # noqa: F401, E402
 from avoidcli.commands import human  # noqa: F401, E402
 from avoidcli.commands import models  # noqa: F401, E402
 from avoidcli.commands import tools  # noqa: F401, E402
+from avoidcli.commands import viz  # noqa: F401, E402
 # isort: on
 
 __all__ = ["app"]

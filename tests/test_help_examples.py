@@ -22,7 +22,7 @@ from avoidcli.util import paths
 
 runner = CliRunner()
 
-OUTPUT_OPTIONS = {"--out", "-o", "--to", "--into", ">"}  # what an example writes need not exist yet
+OUTPUT_OPTIONS = {"--out", "-o", "--to", "--into", "--save", ">"}  # what an example writes need not exist yet
 NOT_FILES = {"--shard"}  # K/N: a slash, but no path
 FILE_SUFFIXES = (".pt", ".yaml", ".yml", ".json", ".jsonl", ".keys", ".npz", ".onnx", ".md")
 # The allow-list: runs that another make target writes, not make demo (the commands that read them

@@ -22,6 +22,7 @@ LAYER = {
     "stages": 3,
     "experiments": 4,
     "integrations": 4,
+    "viz": 4,
     "cli": 5,
     "commands": 5,
 }

@@ -1,0 +1,53 @@
+"""`avoid view`: a file the stages wrote as a Rerun recording (the optional extra avoidcli[viz])."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from avoidcli.commands.common import command_in, console, fail
+
+PANEL = "Tools"
+command = command_in(PANEL)
+VIZ_EXTRA = "pip install -c constraints.txt -e '.[viz]' (rerun-sdk; make setup installs it)"
+
+
+@command(
+    "view",
+    "avoid view runs/quick/bc/demos/episode_00000.npz --save runs/view/episode.rrd   # open: rerun FILE",
+    "avoid view runs/quick/dagger2/eval --save runs/view/eval.rrd    # every world flown, on a world timeline",
+    "avoid view runs/quick/dagger2/eval --serve --port 9090           # over SSH: ssh -L 9090:localhost:9090 ...",
+    "avoid view runs/quick/bc/demos/episode_00000.npz --spawn         # the native viewer, on this machine",
+)
+def view_cmd(
+    path: Path = typer.Argument(..., help="An episode file (.npz) or an eval folder."),
+    save: Optional[Path] = typer.Option(None, "--save", help="Write the recording to this .rrd file."),
+    spawn: bool = typer.Option(False, "--spawn", help="Open Rerun's native viewer with the recording."),
+    serve: bool = typer.Option(False, "--serve", help="Serve Rerun's web viewer (for a machine reached over SSH)."),
+    port: int = typer.Option(9090, "--port", help="With --serve: the web viewer's port."),
+    worlds: Optional[List[Path]] = typer.Option(
+        None, "--worlds", help="A folder of world files to find the flights' worlds in (repeatable)."
+    ),
+) -> None:
+    """Show what the drone saw and did: its camera, the network's input, the map and path, the series, the events."""
+    try:
+        import rerun  # noqa: F401  # the optional extra: checked before any work
+    except ImportError:
+        fail(f"avoid view needs Rerun, which is not installed: {VIZ_EXTRA}")
+    from avoidcli.viz import view  # the command's module loads only when it runs
+
+    summary = view.run(path, save, spawn, serve, port, list(worlds or []))
+    what = f"{summary['ticks']} ticks" if summary["kind"] == "episode" else f"{summary['worlds']} worlds"
+    if save is not None:
+        console.print(f"view: {path} ({summary['kind']}, {what}) -> {save}; open it with: rerun {save}")
+    elif serve:
+        console.print(f"view: serving {path}: open http://localhost:{port} (over SSH: ssh -L {port}:localhost:{port})")
+        typer.echo("press Ctrl-C to stop")
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            pass

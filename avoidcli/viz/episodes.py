@@ -1,0 +1,97 @@
+"""An episode file (avoid.episode, as record and DAgger write it) as a recording on the ``tick`` timeline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from avoidcli import STRAIGHT
+from avoidcli.formats.episode import load_episode
+from avoidcli.formats.world import World
+from avoidcli.learn.transforms import to_model_frames
+
+from . import rrd
+
+SERIES = ["heading_deg", "clearance_m", "command", "label", "controller"]
+
+
+def series_names(arrays: dict) -> list[str]:
+    return SERIES + (["depth_m"] if "depth_scan_m" in arrays else [])
+
+
+def log_episode(
+    rec: rr.RecordingStream,
+    arrays: dict,
+    world: World | None,
+    image_size: tuple[int, int],
+    clip_length: int,
+    prefix: str = "",
+) -> int:
+    """Every tick of an episode (``load_episode``'s arrays): its frames, the network's input at
+    ``image_size``, the map and path, the series and events; the number of ticks logged."""
+    meta, n = arrays["meta"], len(arrays["actions"])
+    if world is not None:
+        rrd.log_world(rec, world, f"{prefix}map")
+    model_frames = to_model_frames(arrays["frames"], image_size) if n else np.zeros((0, *image_size), np.uint8)
+    xy, heading = arrays["poses"][:, :2], arrays["poses"][:, 2]
+    controller = arrays.get("controller", np.zeros(n, np.uint8))
+    # the whole path once (static), coloured by the command flown; the drone's point moves along it per tick
+    rrd.log_trajectory(rec, f"{prefix}map/trajectory", xy, arrays["actions"], static=True)
+    for i in range(n):
+        rec.set_time("tick", sequence=i)
+        rec.set_time("time", duration=float(arrays["t_s"][i]))
+        rec.log(f"{prefix}camera", rr.Image(arrays["frames"][i]))
+        # the clip the network decides on at this tick: its last frames, the first repeated before there are enough
+        clip = model_frames[np.maximum(np.arange(i - clip_length + 1, i + 1), 0)]
+        rec.log(f"{prefix}network_input", rr.Image(np.concatenate(list(clip), axis=1)))
+        rec.log(f"{prefix}series/heading_deg", rr.Scalars(float(np.degrees(heading[i]))))
+        rec.log(f"{prefix}series/clearance_m", rr.Scalars(float(arrays["clearance_m"][i])))
+        rec.log(f"{prefix}series/command", rr.Scalars(float(arrays["actions"][i])))
+        rec.log(f"{prefix}series/label", rr.Scalars(float(arrays["labels"][i])))
+        rec.log(f"{prefix}series/controller", rr.Scalars(float(controller[i])))
+        if "depth_scan_m" in arrays:
+            rec.log(f"{prefix}series/depth_m", rr.Scalars(arrays["depth_scan_m"][i].astype(np.float64)))
+        rec.log(f"{prefix}map/drone", rr.Points2D(rrd.to_map(xy[i]), radii=0.25, colors=[(0, 0, 0)]))
+        _events(rec, prefix, i, arrays, controller)
+    _ending(rec, prefix, n, meta, xy, arrays)
+    return n
+
+
+def _events(rec: rr.RecordingStream, prefix: str, i: int, arrays: dict, controller: np.ndarray) -> None:
+    """The tick's events: a takeover or hand-back (controller changes), a burst of the command flown
+    differing from the label (noise injection, or the network flying), its start only."""
+    actions, labels = arrays["actions"], arrays["labels"]
+    if i and controller[i] != controller[i - 1]:
+        who = "the network takes over" if controller[i] == 1 else "the pilot takes over (hand-back to the pilot)"
+        rec.log(f"{prefix}events", rr.TextLog(f"tick {i}: {who}", level="INFO"))
+    differs = actions[i] != labels[i]
+    if differs and (i == 0 or actions[i - 1] == labels[i - 1]):
+        rec.log(
+            f"{prefix}events",
+            rr.TextLog(
+                f"tick {i}: flown {rrd.COMMAND_NAMES[int(actions[i])]}, labelled {rrd.COMMAND_NAMES[int(labels[i])]}",
+                level="WARN",
+            ),
+        )
+
+
+def _ending(rec: rr.RecordingStream, prefix: str, n: int, meta: dict, xy: np.ndarray, arrays: dict) -> None:
+    """The disagreement points over the whole flight, and the outcome (a crash: its point)."""
+    differs = np.flatnonzero(arrays["actions"] != arrays["labels"])
+    if len(differs):
+        rec.log(f"{prefix}map/disagreement", rr.Points2D(rrd.to_map(xy[differs]), radii=0.08, colors=[(230, 0, 160)]))
+    outcome = meta.get("outcome", "?")
+    rec.set_time("tick", sequence=max(n - 1, 0))
+    if outcome == "crash" and n:
+        rec.log(f"{prefix}map/crash", rr.Points2D(rrd.to_map(xy[-1]), radii=0.3, colors=[rrd.CRASH_RGB]))
+    level = "ERROR" if outcome in ("crash", "timeout") else "INFO"
+    rec.log(f"{prefix}events", rr.TextLog(f"tick {n - 1}: outcome {outcome} ({meta.get('world', '?')})", level=level))
+
+
+def episode_arrays(path: Path) -> dict:
+    """The episode file's arrays, checked (format, version) by the episode reader."""
+    arrays = load_episode(path)
+    arrays.setdefault("labels", np.full(len(arrays["actions"]), STRAIGHT, np.uint8))
+    return arrays

@@ -1,0 +1,72 @@
+"""An eval folder (results.jsonl, trajectories.npz, crashes/crashes.json, as `avoid eval` writes them)
+as one recording on the ``world`` timeline: world i of results.jsonl at i, every policy's path on its map."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from avoidcli.errors import AvoidError
+from avoidcli.formats.world import World
+from avoidcli.util.fileio import loads_json
+
+from . import rrd
+
+SERIES = ["progress_frac", "min_clearance_m", "success"]
+
+
+def read_eval(folder: Path) -> tuple[list[dict], dict, dict]:
+    """The eval's rows, trajectories (``policy/world`` -> (N, 2) metres) and crashes by world."""
+    results = folder / "results.jsonl"
+    rows = []
+    for n, line in enumerate(results.read_text().splitlines(), 1):
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError as e:
+            raise AvoidError(f"{results}: line {n} is not JSON ({e.msg}); run avoid eval again") from e
+    with np.load(folder / "trajectories.npz") as z:
+        paths = {k: z[k] for k in z.files}
+    crashes_json = folder / "crashes" / "crashes.json"
+    crashes = {}
+    if crashes_json.is_file():
+        crashes = {c["world"]: c for c in loads_json(crashes_json.read_text(), crashes_json)["crashes"]}
+    return rows, paths, crashes
+
+
+def log_eval(rec: rr.RecordingStream, folder: Path, worlds: dict[str, World]) -> dict:
+    """Every world of the eval at its index on the ``world`` timeline: its map (where its file was
+    found), each policy's path, the network's crash point and the obstacle it hit, and per policy
+    its progress, clearance and outcome; how many worlds and flights were logged."""
+    rows, paths, crashes = read_eval(folder)
+    names = list(dict.fromkeys(r["world"] for r in rows))
+    for i, name in enumerate(names):
+        rec.set_time("world", sequence=i)
+        world = worlds.get(name)
+        if world is not None:
+            rrd.log_world(rec, world, "map", static=False)
+        else:
+            rec.log("events", rr.TextLog(f"world {name}: its world file was not found; pass --worlds", level="WARN"))
+        for r in (r for r in rows if r["world"] == name):
+            p = r["policy"]
+            xy = paths.get(f"{p}/{name}")
+            if xy is not None:
+                rrd.log_trajectory(rec, f"map/{p}/trajectory", xy, None, rrd.POLICY_RGB.get(p))
+            rec.log(f"series/progress_frac/{p}", rr.Scalars(float(r["progress_frac"])))
+            rec.log(f"series/min_clearance_m/{p}", rr.Scalars(float(r["min_clearance_m"])))
+            rec.log(f"series/success/{p}", rr.Scalars(float(r["success"])))
+            level = "INFO" if r["success"] else "ERROR"
+            rec.log("events", rr.TextLog(f"{name}: {p} {r['outcome']} at {r['progress_m']} m", level=level))
+        crash = crashes.get(name)
+        if crash is not None:
+            rec.log("map/crash", rr.Points2D(rrd.to_map(crash["crash_xy"]), radii=0.3, colors=[rrd.CRASH_RGB]))
+            hit = crash.get("hit") or {}
+            if hit.get("kind") == "obstacle" and world is not None:
+                o = world.obstacles[hit["index"]]
+                rec.log("map/hit", rr.Points2D(rrd.to_map([o.x_m, o.y_m]), radii=0.15, labels=[f"hit {hit['index']}"]))
+        else:
+            rec.log("map/crash", rr.Clear(recursive=False))
+            rec.log("map/hit", rr.Clear(recursive=False))
+    return {"worlds": len(names), "flights": len(rows)}

@@ -1,0 +1,101 @@
+"""avoid view: the recordings it writes, read back with Rerun's own reader (rerun.chunk.RrdReader),
+against the files they were made from; and its one-line errors."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from avoidcli.cli import app
+from avoidcli.formats.episode import load_episode
+
+rerun_chunk = pytest.importorskip("rerun.chunk", reason="the viz extra: pip install -e '.[viz]'")
+
+
+def read_rrd(path) -> dict[str, dict[str, list]]:
+    """Every entity of the recording: its columns (timelines and components) as Python lists."""
+    out: dict[str, dict[str, list]] = {}
+    for chunk in rerun_chunk.RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        cols = out.setdefault(chunk.entity_path, {})
+        for name in batch.schema.names:
+            cols.setdefault(name, []).extend(batch.column(name).to_pylist())
+    return out
+
+
+def by_time(cols: dict, timeline: str, component: str) -> list:
+    """A component's values in the order of the timeline (chunks may come in any order)."""
+    return [v for _, v in sorted(zip(cols[timeline], cols[component]))]
+
+
+def test_an_episode_recording_has_every_tick_its_commands_labels_and_map(tiny_pipeline, tmp_path):
+    _, run, _ = tiny_pipeline
+    episode = run / "noise" / "demos" / "episode_00000.npz"  # noise bursts: commands that are not the labels
+    out = tmp_path / "episode.rrd"
+    got = CliRunner().invoke(app, ["view", str(episode), "--save", str(out)])
+    assert got.exit_code == 0, got.output
+    arrays, rec = load_episode(episode), read_rrd(out)
+    n = len(arrays["actions"])
+    assert {"/camera", "/network_input", "/map/walls", "/map/obstacles", "/map/trajectory", "/events"} <= set(rec)
+    assert sorted(rec["/camera"]["tick"]) == list(range(n))
+    commands = by_time(rec["/series/command"], "tick", "Scalars:scalars")
+    labels = by_time(rec["/series/label"], "tick", "Scalars:scalars")
+    assert [c[0] for c in commands] == arrays["actions"].astype(float).tolist()
+    assert [c[0] for c in labels] == arrays["labels"].astype(float).tolist()
+    assert len(rec["/map/trajectory"]["LineStrips2D:strips"][0]) == n - 1  # one segment per tick flown
+    texts = [t[0] for t in rec["/events"]["TextLog:text"]]
+    assert f"tick {n - 1}: outcome {arrays['meta']['outcome']}" in "\n".join(texts)
+    bursts = np.flatnonzero(np.diff(np.r_[0, (arrays["actions"] != arrays["labels"]).astype(int)]) == 1)
+    assert [t.split(":")[0] for t in texts if "labelled" in t] == [f"tick {i}" for i in bursts]
+
+
+def test_an_eval_recording_has_every_world_its_paths_and_the_crash_points(tiny_pipeline, tmp_path):
+    _, run, _ = tiny_pipeline
+    folder = run / "bc" / "eval"
+    out = tmp_path / "eval.rrd"
+    got = CliRunner().invoke(app, ["view", str(folder), "--save", str(out)])
+    assert got.exit_code == 0, got.output
+    rows = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
+    worlds = list(dict.fromkeys(r["world"] for r in rows))
+    rec = read_rrd(out)
+    assert sorted(set(rec["/map/walls"]["world"])) == list(range(len(worlds)))  # every world's map was found
+    strips = by_time(rec["/map/network/trajectory"], "world", "LineStrips2D:strips")
+    with np.load(folder / "trajectories.npz") as z:
+        for i, name in enumerate(worlds):
+            xy = z[f"network/{name}"]
+            ends = np.array([s[-1] for s in strips[i]])  # each segment's end: the path from its second point
+            assert np.allclose(ends[:, 0], xy[1:, 0], atol=1e-4) and np.allclose(ends[:, 1], -xy[1:, 1], atol=1e-4)
+    crashes = json.loads((folder / "crashes" / "crashes.json").read_text())["crashes"]
+    points = [p for p in rec.get("/map/crash", {}).get("Points2D:positions", []) if p]
+    assert [[round(c, 3) for c in p[0]] for p in points] == [[c["crash_xy"][0], -c["crash_xy"][1]] for c in crashes]
+
+
+def test_view_refuses_a_file_it_does_not_show_in_one_line(tmp_path):
+    other = tmp_path / "notes.txt"
+    other.write_text("hello")
+    got = CliRunner().invoke(app, ["view", str(other), "--save", str(tmp_path / "x.rrd")])
+    assert got.exit_code == 1 and "not a file avoid view shows" in got.output
+    assert len(got.output.strip().splitlines()) == 1 and "Traceback" not in got.output
+
+
+def test_view_without_the_extra_says_what_to_install_in_one_line(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun now raises ImportError
+    got = CliRunner().invoke(app, ["view", str(tmp_path), "--save", str(tmp_path / "x.rrd")])
+    assert got.exit_code == 1 and "avoidcli[viz]" in got.output.replace("'.[viz]'", "avoidcli[viz]")
+    assert len(got.output.strip().splitlines()) == 1
+
+
+def test_nothing_outside_the_viewer_imports_rerun():
+    """The stages run without the extra: only avoidcli/viz/ (and avoid view's command, inside it) import Rerun."""
+    from conftest import REPO
+
+    found = [
+        str(p.relative_to(REPO))
+        for p in sorted((REPO / "avoidcli").rglob("*.py"))
+        if "viz" not in p.relative_to(REPO / "avoidcli").with_suffix("").parts and "import rerun" in p.read_text()
+    ]
+    assert found == []
