@@ -99,3 +99,27 @@ def test_nothing_outside_the_viewer_imports_rerun():
         if "viz" not in p.relative_to(REPO / "avoidcli").with_suffix("").parts and "import rerun" in p.read_text()
     ]
     assert found == []
+
+
+def test_a_suite_recording_has_every_family_and_checkpoint_with_its_flights(data, tmp_path):
+    from conftest import tiny_config
+    from test_suite_sim import _run
+
+    _, trained = data
+    cfg = tiny_config(tmp_path, "eval.threads=1")
+    report = _run(cfg, trained / "train" / "checkpoint.pt", tmp_path)
+    out = tmp_path / "suite.rrd"
+    got = CliRunner().invoke(
+        app, ["view", str(tmp_path / "out" / "suite.json"), "--save", str(out), "--worlds", str(tmp_path / "cache")]
+    )
+    assert got.exit_code == 0, got.output
+    rec = read_rrd(out)
+    families = [f for f in report["families"] if f["name"] != "all"]
+    for label in ("net", "scripted", "straight"):
+        rates = [r[0] for r in by_time(rec[f"/leaderboard/{label}"], "family", "Scalars:scalars")]
+        assert rates == [f["policies"][label]["success_rate"] for f in families]
+    # the checkpoint's flights, each folder of the suite's output under its own entity, every world on its map
+    worlds = sum(f["worlds"] for f in families)
+    flown = {e.split("/")[3] for e in rec if e.startswith("/flights/net/") and e.endswith("/map/walls")}
+    assert flown == {"plain", "sim-late", "sim-noisy"}
+    assert sum(len(set(rec[f"/flights/net/{f}/map/walls"]["world"])) for f in flown) == worlds

@@ -21,9 +21,10 @@ VIZ_EXTRA = "pip install -c constraints.txt -e '.[viz]' (rerun-sdk; make setup i
     "avoid view runs/quick/dagger2/eval --save runs/view/eval.rrd    # every world flown, on a world timeline",
     "avoid view runs/quick/dagger2/eval --serve --port 9090           # over SSH: ssh -L 9090:localhost:9090 ...",
     "avoid view runs/quick/bc/demos/episode_00000.npz --spawn         # the native viewer, on this machine",
+    "avoid view runs/suite/models-test/suite.json --save runs/view/suite.rrd   # after make suite: every family",
 )
 def view_cmd(
-    path: Path = typer.Argument(..., help="An episode file (.npz) or an eval folder."),
+    path: Path = typer.Argument(..., help="An episode file (.npz), an eval folder or a suite report (suite.json)."),
     save: Optional[Path] = typer.Option(None, "--save", help="Write the recording to this .rrd file."),
     spawn: bool = typer.Option(False, "--spawn", help="Open Rerun's native viewer with the recording."),
     serve: bool = typer.Option(False, "--serve", help="Serve Rerun's web viewer (for a machine reached over SSH)."),
@@ -40,7 +41,8 @@ def view_cmd(
     from avoidcli.viz import view  # the command's module loads only when it runs
 
     summary = view.run(path, save, spawn, serve, port, list(worlds or []))
-    what = f"{summary['ticks']} ticks" if summary["kind"] == "episode" else f"{summary['worlds']} worlds"
+    what = {"episode": "{ticks} ticks", "eval": "{worlds} worlds", "suite": "{families} families, {flights} flights"}
+    what = what[summary["kind"]].format(**summary)
     if save is not None:
         console.print(f"view: {path} ({summary['kind']}, {what}) -> {save}; open it with: rerun {save}")
     elif serve:

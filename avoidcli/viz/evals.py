@@ -36,37 +36,46 @@ def read_eval(folder: Path) -> tuple[list[dict], dict, dict]:
     return rows, paths, crashes
 
 
-def log_eval(rec: rr.RecordingStream, folder: Path, worlds: dict[str, World]) -> dict:
-    """Every world of the eval at its index on the ``world`` timeline: its map (where its file was
-    found), each policy's path, the network's crash point and the obstacle it hit, and per policy
-    its progress, clearance and outcome; how many worlds and flights were logged."""
+def log_eval(rec: rr.RecordingStream, folder: Path, worlds: dict[str, World], prefix: str = "", start: int = 0) -> dict:
+    """Every world of the eval at its index (from ``start``) on the ``world`` timeline, its entities
+    under ``prefix``: its map (where its file was found), each policy's path, the network's crash
+    point and the obstacle it hit, and per policy its progress, clearance and outcome; how many
+    worlds and flights were logged."""
     rows, paths, crashes = read_eval(folder)
     names = list(dict.fromkeys(r["world"] for r in rows))
     for i, name in enumerate(names):
-        rec.set_time("world", sequence=i)
-        world = worlds.get(name)
-        if world is not None:
-            rrd.log_world(rec, world, "map", static=False)
-        else:
-            rec.log("events", rr.TextLog(f"world {name}: its world file was not found; pass --worlds", level="WARN"))
-        for r in (r for r in rows if r["world"] == name):
-            p = r["policy"]
-            xy = paths.get(f"{p}/{name}")
-            if xy is not None:
-                rrd.log_trajectory(rec, f"map/{p}/trajectory", xy, None, rrd.POLICY_RGB.get(p))
-            rec.log(f"series/progress_frac/{p}", rr.Scalars(float(r["progress_frac"])))
-            rec.log(f"series/min_clearance_m/{p}", rr.Scalars(float(r["min_clearance_m"])))
-            rec.log(f"series/success/{p}", rr.Scalars(float(r["success"])))
-            level = "INFO" if r["success"] else "ERROR"
-            rec.log("events", rr.TextLog(f"{name}: {p} {r['outcome']} at {r['progress_m']} m", level=level))
-        crash = crashes.get(name)
-        if crash is not None:
-            rec.log("map/crash", rr.Points2D(rrd.to_map(crash["crash_xy"]), radii=0.3, colors=[rrd.CRASH_RGB]))
-            hit = crash.get("hit") or {}
-            if hit.get("kind") == "obstacle" and world is not None:
-                o = world.obstacles[hit["index"]]
-                rec.log("map/hit", rr.Points2D(rrd.to_map([o.x_m, o.y_m]), radii=0.15, labels=[f"hit {hit['index']}"]))
-        else:
-            rec.log("map/crash", rr.Clear(recursive=False))
-            rec.log("map/hit", rr.Clear(recursive=False))
+        rec.set_time("world", sequence=start + i)
+        _world_flights(rec, name, worlds.get(name), [r for r in rows if r["world"] == name], paths, crashes, prefix)
     return {"worlds": len(names), "flights": len(rows)}
+
+
+def _world_flights(rec, name: str, world, rows: list[dict], paths: dict, crashes: dict, prefix: str) -> None:
+    """One world's entities at the current time: see ``log_eval``."""
+    if world is not None:
+        rrd.log_world(rec, world, f"{prefix}map", static=False)
+    else:
+        rec.log(
+            f"{prefix}events", rr.TextLog(f"world {name}: its world file was not found; pass --worlds", level="WARN")
+        )
+    for r in rows:
+        p = r["policy"]
+        xy = paths.get(f"{p}/{name}")
+        if xy is not None:
+            rrd.log_trajectory(rec, f"{prefix}map/{p}/trajectory", xy, None, rrd.POLICY_RGB.get(p))
+        rec.log(f"{prefix}series/progress_frac/{p}", rr.Scalars(float(r["progress_frac"])))
+        rec.log(f"{prefix}series/min_clearance_m/{p}", rr.Scalars(float(r["min_clearance_m"])))
+        rec.log(f"{prefix}series/success/{p}", rr.Scalars(float(r["success"])))
+        level = "INFO" if r["success"] else "ERROR"
+        rec.log(f"{prefix}events", rr.TextLog(f"{name}: {p} {r['outcome']} at {r['progress_m']} m", level=level))
+    crash = crashes.get(name)
+    if crash is not None:
+        rec.log(f"{prefix}map/crash", rr.Points2D(rrd.to_map(crash["crash_xy"]), radii=0.3, colors=[rrd.CRASH_RGB]))
+        hit = crash.get("hit") or {}
+        if hit.get("kind") == "obstacle" and world is not None:
+            o = world.obstacles[hit["index"]]
+            rec.log(
+                f"{prefix}map/hit", rr.Points2D(rrd.to_map([o.x_m, o.y_m]), radii=0.15, labels=[f"hit {hit['index']}"])
+            )
+    else:
+        rec.log(f"{prefix}map/crash", rr.Clear(recursive=False))
+        rec.log(f"{prefix}map/hit", rr.Clear(recursive=False))
