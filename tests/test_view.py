@@ -123,3 +123,25 @@ def test_a_suite_recording_has_every_family_and_checkpoint_with_its_flights(data
     flown = {e.split("/")[3] for e in rec if e.startswith("/flights/net/") and e.endswith("/map/walls")}
     assert flown == {"plain", "sim-late", "sim-noisy"}
     assert sum(len(set(rec[f"/flights/net/{f}/map/walls"]["world"])) for f in flown) == worlds
+
+
+def test_eval_with_rerun_streams_a_recording_and_writes_the_same_bytes(data, tmp_path):
+    """avoid eval --rerun --save live.rrd: a recording of every flight as it finished, while results.jsonl
+    and summary.json are the bytes of the same eval without it."""
+    cfg, trained = data
+    args = ["eval", "--checkpoint", str(trained / "train" / "checkpoint.pt"), "--worlds", str(trained / "worlds")]
+    args += ["--set", f"run_dir={trained}", "--no-canonical", "--no-progress"]
+    plain = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "plain")])
+    live = CliRunner().invoke(
+        app, [*args, "--out", str(tmp_path / "live"), "--rerun", "--save", str(tmp_path / "l.rrd")]
+    )
+    assert plain.exit_code == 0 and live.exit_code == 0, live.output
+    for name in ("results.jsonl", "summary.json"):
+        assert (tmp_path / "plain" / name).read_bytes() == (tmp_path / "live" / name).read_bytes()
+    rows = [json.loads(line) for line in (tmp_path / "live" / "results.jsonl").read_text().splitlines()]
+    rec = read_rrd(tmp_path / "l.rrd")
+    for policy in ("network", "straight", "scripted"):
+        got = by_time(rec[f"/series/success/{policy}"], "world", "Scalars:scalars")
+        assert [g[0] for g in got] == [float(r["success"]) for r in rows if r["policy"] == policy]
+    texts = [t[0] for t in rec["/events"]["TextLog:text"]]
+    assert len(texts) == len(rows)

@@ -25,6 +25,7 @@ from avoidcli.commands.common import (
     table,
     table_plain,
 )
+from avoidcli.commands.viz import live_eval
 from avoidcli.formats.shards import parse_shard
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.paths import (
@@ -42,6 +43,12 @@ from avoidcli.util.stats import format_rate
 
 PANEL = "Stages"
 command = command_in(PANEL)
+
+
+# avoid eval --rerun: the flights streamed to Rerun as they finish (avoidcli/commands/viz.py: live_eval)
+RerunOpt = typer.Option(False, "--rerun", help="Stream the flights to Rerun as they finish (avoidcli[viz]).")
+RerunSaveOpt = typer.Option(None, "--save", help="With --rerun: write the recording to this .rrd file.")
+RerunSpawnOpt = typer.Option(False, "--spawn", help="With --rerun: open Rerun's native viewer.")
 
 
 @command(
@@ -292,6 +299,7 @@ def train_cmd(
     "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 "
     "runs/e1 --out runs/quick/eval",
     "avoid eval --checkpoint models/quick_dagger4.pt --ray auto  # shares of the worlds on the Ray cluster here",
+    "avoid eval --checkpoint models/quick_dagger4.pt --rerun --save runs/view/live.rrd  # a Rerun recording, live",
 )
 def eval_cmd(
     checkpoint: Optional[Path] = typer.Option(
@@ -319,6 +327,9 @@ def eval_cmd(
     out: Optional[Path] = out_option("eval"),
     ray: Optional[str] = RayOpt,
     ray_cpus: float = RayCpusOpt,
+    rerun: bool = RerunOpt,
+    save: Optional[Path] = RerunSaveOpt,
+    spawn: bool = RerunSpawnOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """Offline accuracy and closed-loop flights of the network, beside always-straight and the scripted pilot."""
@@ -328,10 +339,10 @@ def eval_cmd(
     set_given(cfg.eval, fresh_count=fresh, fresh_seed=fresh_seed, canonical=canonical, batch_size=batch_size)
     set_given(cfg.eval, device=device or None)
     checkpoint = checkpoint or stage_dir(cfg.run_dir, TRAIN_DIR) / CHECKPOINT
-    clips = clips or stage_dir(cfg.run_dir, CLIPS_DIR)
-    out = out or stage_dir(cfg.run_dir, EVAL_DIR)
+    clips, out = clips or stage_dir(cfg.run_dir, CLIPS_DIR), out or stage_dir(cfg.run_dir, EVAL_DIR)
     if ray is not None and shard:
         fail("eval: --ray and --shard both split the worlds; pass one of them")
+    live = live_eval(rerun, save, spawn, ray, out.name, 1.0 / cfg.sim.control_hz)
     summary = eval_cluster.run_eval(
         cfg,
         checkpoint,
@@ -342,7 +353,10 @@ def eval_cmd(
         video=video,
         progress=progress,
         shard=parse_shard(shard),
+        **live,
     )
+    for stream in live.values():  # the recording's footer, once every flight is in
+        stream.close()
     if shard:
         console.print(f"eval shard {shard}: {len(summary['rows'])} flights -> {out}; join them with 'avoid merge'")
         return

@@ -53,3 +53,26 @@ def view_cmd(
                 time.sleep(3600)
         except KeyboardInterrupt:
             pass
+
+
+def live_eval(rerun: bool, save: Optional[Path], spawn: bool, ray: Optional[str], name: str, sim_dt: float) -> dict:
+    """``--rerun`` on avoid eval: eval's ``on_flights``, the recording the flights stream into as eval
+    finishes them (``{}`` without --rerun); the options that do not go together, one line each."""
+    if (save is not None or spawn) and not rerun:
+        fail("eval: --save and --spawn are where --rerun's recording goes; add --rerun")
+    if not rerun:
+        return {}
+    if ray is not None:
+        fail(
+            "eval: --rerun streams the flights flown here; with --ray they fly on the cluster (view the eval after it)"
+        )
+    try:
+        import rerun  # noqa: F401  # the optional extra: checked before any flight
+    except ImportError:
+        fail(f"--rerun needs Rerun, which is not installed: {VIZ_EXTRA}")
+    from avoidcli.viz import live, rrd  # the viewer's modules load only when asked for
+
+    stream = live.LiveEval(rrd.open_recording(name, save, spawn, False, 0), sim_dt)
+    if save is not None:
+        console.print(f"eval: streaming the flights to Rerun as they finish -> {save} (open it with: rerun {save})")
+    return {"on_flights": stream}

@@ -39,6 +39,7 @@ from __future__ import annotations
 import copy
 import json
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -134,11 +135,14 @@ def run(
     progress: bool = True,
     shard: tuple[int, int] | None = None,
     baseline_cache: str | Path | None = None,
+    on_flights: Callable[[list[FlightRecord]], None] | None = None,
 ) -> dict:
     """Evaluate ``checkpoint``; with ``shard=(k, n)`` fly only worlds i with i % n == k and
     leave a shard file for ``merge`` (which writes what one unsharded run writes). With
     ``baseline_cache`` (a folder), the baselines' flights are reused from it where their
-    world, simulator and pilot configs are the same (``cached_baseline``), and stored there."""
+    world, simulator and pilot configs are the same (``cached_baseline``), and stored there.
+    ``on_flights`` is given each batch of finished flights as they come (the network's, a chunk of
+    worlds at a time, then the baselines'): it only reads them (avoid eval --rerun streams them)."""
     ec = cfg.eval
     out = Path(out)
     device = resolve_device(ec.device)
@@ -151,10 +155,9 @@ def run(
         worlds, canonical = [all_worlds[i] for i in mine], [all_canonical[i] for i in mine]
         video_names = _filmed_worlds(cfg, all_worlds, all_canonical, worlds) if video else set()
         out.mkdir(parents=True, exist_ok=True)  # only once every input has been checked
-        records, stats = _fly_network(policy, worlds, canonical, cfg, video_names, progress)
+        records, stats = _fly_network(policy, worlds, canonical, cfg, video_names, progress, on_flights)
         if ec.baselines:
-            for name in ("straight", "scripted"):
-                records += [cached_baseline(name, w, c, cfg, baseline_cache) for w, c in zip(worlds, canonical)]
+            records += _baselines(worlds, canonical, cfg, baseline_cache, on_flights)
         rows = [r.row(1.0 / cfg.sim.control_hz) for r in records]
         crashes = forensics.write_forensics(
             out, [r for r in records if r.policy == "network" and r.outcome == "crash"], cfg
@@ -184,6 +187,17 @@ def run(
     return summary
 
 
+def _baselines(worlds, canonical, cfg: Config, baseline_cache, on_flights) -> list[FlightRecord]:
+    """Always-straight's and the scripted pilot's flights of ``worlds`` (from the cache where there)."""
+    records = []
+    for name in ("straight", "scripted"):
+        flown = [cached_baseline(name, w, c, cfg, baseline_cache) for w, c in zip(worlds, canonical)]
+        records += flown
+        if on_flights is not None:
+            on_flights(flown)
+    return records
+
+
 def _filmed_worlds(cfg: Config, all_worlds: list[World], all_canonical: list[bool], worlds: list[World]) -> set[str]:
     """The worlds eval films (``eval.video_worlds``, else the first canonical world, else the first),
     chosen among every world of the run, not the shard's: N shards film what one run films."""
@@ -199,7 +213,7 @@ def _filmed_worlds(cfg: Config, all_worlds: list[World], all_canonical: list[boo
     return names & {w.name for w in worlds}
 
 
-def _fly_network(policy, worlds, canonical, cfg: Config, video_names: set[str], progress: bool):
+def _fly_network(policy, worlds, canonical, cfg: Config, video_names: set[str], progress: bool, on_flights=None):
     """The network on ``worlds`` in lockstep, ``LIVE_WORLDS`` at a time: each live world holds a
     PyBullet scene (~25 MB), so a suite of hundreds of worlds at once would need gigabytes; a
     world's flight does not depend on which others fly beside it, so the chunking changes no result."""
@@ -218,6 +232,8 @@ def _fly_network(policy, worlds, canonical, cfg: Config, video_names: set[str], 
             threads=ec.threads,
         )
         records += recs
+        if on_flights is not None:
+            on_flights(recs)
         stats["films"].update({name: frames for name, frames in st["films"].items() if frames})
         stats["decisions"] += st["decisions"]
         stats["elapsed_s"] += st["elapsed_s"]

@@ -45,11 +45,11 @@ def log_eval(rec: rr.RecordingStream, folder: Path, worlds: dict[str, World], pr
     names = list(dict.fromkeys(r["world"] for r in rows))
     for i, name in enumerate(names):
         rec.set_time("world", sequence=start + i)
-        _world_flights(rec, name, worlds.get(name), [r for r in rows if r["world"] == name], paths, crashes, prefix)
+        world_flights(rec, name, worlds.get(name), [r for r in rows if r["world"] == name], paths, crashes, prefix)
     return {"worlds": len(names), "flights": len(rows)}
 
 
-def _world_flights(rec, name: str, world, rows: list[dict], paths: dict, crashes: dict, prefix: str) -> None:
+def world_flights(rec, name: str, world, rows: list[dict], paths: dict, crashes: dict, prefix: str) -> None:
     """One world's entities at the current time: see ``log_eval``."""
     if world is not None:
         rrd.log_world(rec, world, f"{prefix}map", static=False)
@@ -58,24 +58,32 @@ def _world_flights(rec, name: str, world, rows: list[dict], paths: dict, crashes
             f"{prefix}events", rr.TextLog(f"world {name}: its world file was not found; pass --worlds", level="WARN")
         )
     for r in rows:
-        p = r["policy"]
-        xy = paths.get(f"{p}/{name}")
-        if xy is not None:
-            rrd.log_trajectory(rec, f"{prefix}map/{p}/trajectory", xy, None, rrd.POLICY_RGB.get(p))
-        rec.log(f"{prefix}series/progress_frac/{p}", rr.Scalars(float(r["progress_frac"])))
-        rec.log(f"{prefix}series/min_clearance_m/{p}", rr.Scalars(float(r["min_clearance_m"])))
-        rec.log(f"{prefix}series/success/{p}", rr.Scalars(float(r["success"])))
-        level = "INFO" if r["success"] else "ERROR"
-        rec.log(f"{prefix}events", rr.TextLog(f"{name}: {p} {r['outcome']} at {r['progress_m']} m", level=level))
-    crash = crashes.get(name)
-    if crash is not None:
-        rec.log(f"{prefix}map/crash", rr.Points2D(rrd.to_map(crash["crash_xy"]), radii=0.3, colors=[rrd.CRASH_RGB]))
-        hit = crash.get("hit") or {}
-        if hit.get("kind") == "obstacle" and world is not None:
-            o = world.obstacles[hit["index"]]
-            rec.log(
-                f"{prefix}map/hit", rr.Points2D(rrd.to_map([o.x_m, o.y_m]), radii=0.15, labels=[f"hit {hit['index']}"])
-            )
-    else:
+        policy_flight(rec, r, paths.get(f"{r['policy']}/{name}"), prefix)
+    crash_point(rec, crashes.get(name), world, prefix)
+
+
+def policy_flight(rec, row: dict, xy, prefix: str) -> None:
+    """One policy's flight of a world (its results.jsonl row, its path): path, series and outcome."""
+    p = row["policy"]
+    if xy is not None:
+        rrd.log_trajectory(rec, f"{prefix}map/{p}/trajectory", xy, None, rrd.POLICY_RGB.get(p))
+    rec.log(f"{prefix}series/progress_frac/{p}", rr.Scalars(float(row["progress_frac"])))
+    rec.log(f"{prefix}series/min_clearance_m/{p}", rr.Scalars(float(row["min_clearance_m"])))
+    rec.log(f"{prefix}series/success/{p}", rr.Scalars(float(row["success"])))
+    level = "INFO" if row["success"] else "ERROR"
+    rec.log(
+        f"{prefix}events", rr.TextLog(f"{row['world']}: {p} {row['outcome']} at {row['progress_m']} m", level=level)
+    )
+
+
+def crash_point(rec, crash: dict | None, world, prefix: str) -> None:
+    """The network's crash point and the obstacle it hit (crashes.json's entry), or both cleared."""
+    if crash is None:
         rec.log(f"{prefix}map/crash", rr.Clear(recursive=False))
         rec.log(f"{prefix}map/hit", rr.Clear(recursive=False))
+        return
+    rec.log(f"{prefix}map/crash", rr.Points2D(rrd.to_map(crash["crash_xy"]), radii=0.3, colors=[rrd.CRASH_RGB]))
+    hit = crash.get("hit") or {}
+    if hit.get("kind") == "obstacle" and world is not None:
+        o = world.obstacles[hit["index"]]
+        rec.log(f"{prefix}map/hit", rr.Points2D(rrd.to_map([o.x_m, o.y_m]), radii=0.15, labels=[f"hit {hit['index']}"]))
