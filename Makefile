@@ -155,7 +155,7 @@ compat-ray: setup ## the Ray backend's tests (tests/test_ray.py) on local two-no
 compat-ray-search: setup ## the ablation's Ray Tune search test on a local two-node cluster
 	$(BIN)/python -m pytest -q -rs -m ray_search tests/test_ray.py
 
-compat-ray-ablation: setup ## ablations/quick.yaml's today and seed1 side by side on a local two-node cluster against one after the other (about an hour)
+compat-ray-ablation: setup ## ablations/quick.yaml's today and seed1 side by side on a local two-node cluster against one after the other (hours on 2 cores)
 	$(BIN)/python -m pytest -q -rs -m ray_ablation tests/test_ray.py
 
 # imitation 1.0.1 (BC and DAgger) on avoid's environment, with the scripted pilot as the expert, in the

@@ -259,7 +259,7 @@ def test_two_levers_side_by_side_write_the_rows_of_two_local_runs(two_nodes, tmp
 QUICK_LEVERS = ("today", "seed1")  # two whole quick pipelines and their validation suites
 
 
-@pytest.mark.ray_ablation  # about an hour on 2 cores: make compat-ray-ablation, not CI
+@pytest.mark.ray_ablation  # hours on 2 cores (four quick pipelines and suites): make compat-ray-ablation, not CI
 def test_two_quick_levers_side_by_side_write_the_rows_of_the_two_run_one_after_the_other(two_nodes, tmp_path):
     """The issue's check with the shipped file: `avoid ablation ablations/quick.yaml --ray ADDRESS
     --only today,seed1` (one lever on each node, at once) writes the rows the same command without
