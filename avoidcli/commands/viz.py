@@ -15,6 +15,14 @@ command = command_in(PANEL)
 VIZ_EXTRA = "pip install -c constraints.txt -e '.[viz]' (rerun-sdk; make setup installs it)"
 
 
+def need_rerun(who: str) -> None:
+    """One line, exit 1, where the optional extra is missing: checked before any work or flight."""
+    try:
+        import rerun  # noqa: F401  # the optional extra avoidcli[viz]
+    except ImportError:
+        fail(f"{who} needs Rerun, which is not installed: {VIZ_EXTRA}")
+
+
 @command(
     "view",
     "avoid view runs/quick/bc/demos/episode_00000.npz --save runs/view/episode.rrd   # open: rerun FILE",
@@ -34,10 +42,7 @@ def view_cmd(
     ),
 ) -> None:
     """Show what the drone saw and did: its camera, the network's input, the map and path, the series, the events."""
-    try:
-        import rerun  # noqa: F401  # the optional extra: checked before any work
-    except ImportError:
-        fail(f"avoid view needs Rerun, which is not installed: {VIZ_EXTRA}")
+    need_rerun("avoid view")
     from avoidcli.viz import view  # the command's module loads only when it runs
 
     summary = view.run(path, save, spawn, serve, port, list(worlds or []))
@@ -66,10 +71,7 @@ def live_eval(rerun: bool, save: Optional[Path], spawn: bool, ray: Optional[str]
         fail(
             "eval: --rerun streams the flights flown here; with --ray they fly on the cluster (view the eval after it)"
         )
-    try:
-        import rerun  # noqa: F401  # the optional extra: checked before any flight
-    except ImportError:
-        fail(f"--rerun needs Rerun, which is not installed: {VIZ_EXTRA}")
+    need_rerun("--rerun")
     from avoidcli.viz import live, rrd  # the viewer's modules load only when asked for
 
     stream = live.LiveEval(rrd.open_recording(name, save, spawn, False, 0), sim_dt)

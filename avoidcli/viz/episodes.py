@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import rerun as rr
 
-from avoidcli import STRAIGHT
-from avoidcli.formats.episode import load_episode
 from avoidcli.formats.world import World
 from avoidcli.learn.transforms import to_model_frames
 
@@ -88,10 +84,3 @@ def _ending(rec: rr.RecordingStream, prefix: str, n: int, meta: dict, xy: np.nda
         rec.log(f"{prefix}map/crash", rr.Points2D(rrd.to_map(xy[-1]), radii=0.3, colors=[rrd.CRASH_RGB]))
     level = "ERROR" if outcome in ("crash", "timeout") else "INFO"
     rec.log(f"{prefix}events", rr.TextLog(f"tick {n - 1}: outcome {outcome} ({meta.get('world', '?')})", level=level))
-
-
-def episode_arrays(path: Path) -> dict:
-    """The episode file's arrays, checked (format, version) by the episode reader."""
-    arrays = load_episode(path)
-    arrays.setdefault("labels", np.full(len(arrays["actions"]), STRAIGHT, np.uint8))
-    return arrays

@@ -18,8 +18,8 @@ from . import rrd
 SERIES = ["progress_frac", "min_clearance_m", "success"]
 
 
-def read_eval(folder: Path) -> tuple[list[dict], dict, dict]:
-    """The eval's rows, trajectories (``policy/world`` -> (N, 2) metres) and crashes by world."""
+def result_rows(folder: Path) -> list[dict]:
+    """The eval's results.jsonl rows (one per world and policy)."""
     results = folder / "results.jsonl"
     rows = []
     for n, line in enumerate(results.read_text().splitlines(), 1):
@@ -27,6 +27,12 @@ def read_eval(folder: Path) -> tuple[list[dict], dict, dict]:
             rows.append(json.loads(line))
         except json.JSONDecodeError as e:
             raise AvoidError(f"{results}: line {n} is not JSON ({e.msg}); run avoid eval again") from e
+    return rows
+
+
+def read_eval(folder: Path) -> tuple[list[dict], dict, dict]:
+    """The eval's rows, trajectories (``policy/world`` -> (N, 2) metres) and crashes by world."""
+    rows = result_rows(folder)
     with np.load(folder / "trajectories.npz") as z:
         paths = {k: z[k] for k in z.files}
     crashes_json = folder / "crashes" / "crashes.json"

@@ -28,10 +28,10 @@ class LiveEval:
             if first:
                 rrd.log_world(self.rec, r.world, "map", static=False)
             xy = np.array(r.xy, np.float32).reshape(-1, 2)
-            crashes = {name: {"crash_xy": xy[-1].tolist()}} if r.policy == "network" and r.outcome == "crash" else {}
             evals.policy_flight(self.rec, r.row(self.sim_dt), xy, "")
-            if r.policy == "network":
-                evals.crash_point(self.rec, crashes.get(name), r.world, "")
+            if r.policy == "network":  # where it crashed (forensics names the obstacle hit only at the end)
+                crash = {"crash_xy": xy[-1].tolist()} if r.outcome == "crash" else None
+                evals.crash_point(self.rec, crash, r.world, "")
             self.flights += 1
         self.rec.flush()
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from avoidcli.config import Config, load_config
 from avoidcli.errors import AvoidError
+from avoidcli.formats.episode import load_episode
 from avoidcli.formats.world import World, WorldError, load_worlds
 from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG, SUITE_WORLDS_CACHE
 
@@ -70,22 +71,21 @@ def run(path: Path, save: Path | None, spawn: bool, serve: bool, port: int, worl
         port,
     )
     if kind == "episode":
-        arrays = episodes.episode_arrays(path)
+        arrays = load_episode(path)
         name = arrays["meta"].get("world", "")
         world = worlds_by_name(world_folders(path, worlds), {name}).get(name)
         rec.send_blueprint(rrd.blueprint(episodes.series_names(arrays)))
         ticks = episodes.log_episode(rec, arrays, world, cfg.preprocess.image_size, cfg.preprocess.clip_length)
         summary = {"kind": kind, "ticks": ticks, "world_found": world is not None}
     elif kind == "eval":
-        rows, _, _ = evals.read_eval(path)
-        found = worlds_by_name(world_folders(path, worlds), {r["world"] for r in rows})
+        found = worlds_by_name(world_folders(path, worlds), {r["world"] for r in evals.result_rows(path)})
         rec.send_blueprint(rrd.blueprint(evals.SERIES, eval_folder=True))
         summary = {"kind": kind, **evals.log_eval(rec, path, found), "worlds_found": len(found)}
     else:
         report_path = path if path.is_file() else path / "suite.json"
         labels = [c["label"] for c in suites.read_report(report_path)["checkpoints"]]
         names = {
-            r["world"] for lb in labels for f in suites.flight_folders(report_path, lb) for r in evals.read_eval(f)[0]
+            r["world"] for lb in labels for f in suites.flight_folders(report_path, lb) for r in evals.result_rows(f)
         }
         found = worlds_by_name(world_folders(report_path, worlds), names)
         rec.send_blueprint(suites.blueprint(labels))
