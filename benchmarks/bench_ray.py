@@ -1,11 +1,15 @@
 """The Ray backend (avoid eval/suite --ray): 32 of the quick config's test corridors (16 with --quick)
 flown by the shipped default network on a local Ray cluster of two nodes of one CPU each against
 one node of one CPU (the scaling a second machine gives), and one node against the local backend
-on one process and one thread (the cost of the tasks: start-up, shipping the inputs, sending the
-share folders back and joining them). Each run's files are checked to be the same bytes."""
+on one process and one thread. The last comparison is split in two: the local backend flying its
+worlds in lockstep batches of a share's size (what a task flies) against all at once (the batching a
+share gives up), and one node against that (the cost of the tasks themselves: start-up, shipping
+the inputs, sending the share folders back and joining them). Each run's files are checked to be
+the same bytes."""
 
 from __future__ import annotations
 
+import copy
 import tempfile
 import time
 from pathlib import Path
@@ -19,7 +23,7 @@ from avoidcli.util import cluster as ray_cluster
 
 REPO = Path(__file__).resolve().parent.parent
 CHECKPOINT = REPO / "models" / "quick_dagger4.pt"
-WORLDS_PER_TASK = 4
+WORLDS_PER_TASK = eval_cluster.WORLDS_PER_TASK  # eval --ray's own share size, so the rows say what a user gets
 
 
 def run(quick: bool = False) -> list:
@@ -40,6 +44,11 @@ def run(quick: bool = False) -> list:
         t = time.perf_counter()
         evaluate.run(cfg, CHECKPOINT, tmp / "local", world_sources=sources, progress=False)
         local_s = time.perf_counter() - t
+        share_cfg = copy.deepcopy(cfg)
+        share_cfg.eval.batch_size = WORLDS_PER_TASK  # lockstep batches of a share's size, as a task flies them
+        t = time.perf_counter()
+        evaluate.run(share_cfg, CHECKPOINT, tmp / "local_share", world_sources=sources, progress=False)
+        share_s = time.perf_counter() - t
         c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
         ray.init(address=c.address, include_dashboard=False, log_to_driver=False, configure_logging=False)
         try:
@@ -71,11 +80,19 @@ def run(quick: bool = False) -> list:
             f"eval --ray: {n} worlds on 2 nodes of 1 CPU (speed-up)", took[1], "1 node of 1 CPU", took[2], "s", ">= 1.7"
         ),
         make_row(
-            f"eval --ray on 1 node: {tasks} tasks of {WORLDS_PER_TASK} worlds",
+            f"eval --ray on 1 node: {tasks} tasks of {WORLDS_PER_TASK} worlds (the tasks' own cost)",
             took[1],
-            "the local backend, 1 process",
-            local_s,
+            f"the local backend, 1 process, lockstep batches of {WORLDS_PER_TASK}",
+            share_s,
             "s",
             "<= 1.25",
+        ),
+        make_row(
+            f"eval, 1 process: {n} worlds in lockstep batches of {WORLDS_PER_TASK} (what a share gives up)",
+            share_s,
+            f"all {n} in one batch",
+            local_s,
+            "s",
+            "<= 1.5",
         ),
     ]
