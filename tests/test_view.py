@@ -145,3 +145,111 @@ def test_eval_with_rerun_streams_a_recording_and_writes_the_same_bytes(data, tmp
         assert [g[0] for g in got] == [float(r["success"]) for r in rows if r["policy"] == policy]
     texts = [t[0] for t in rec["/events"]["TextLog:text"]]
     assert len(texts) == len(rows)
+
+
+def test_a_keystroke_file_is_replayed_into_the_episode_record_makes_of_it(tmp_path):
+    """avoid view FILE.keys: the flight `avoid record --keys` replays from it, tick for tick."""
+    from conftest import REPO
+
+    from avoidcli.config import Config
+    from avoidcli.stages import record
+
+    keys = REPO / "examples" / "keys" / "train_arena_000.keys"
+    out = tmp_path / "keys.rrd"
+    got = CliRunner().invoke(app, ["view", str(keys), "--save", str(out)])
+    assert got.exit_code == 0, got.output
+    record.run(Config(), REPO / "worlds", tmp_path / "demos", keys_files=[str(keys)], progress=False)
+    arrays, rec = load_episode(tmp_path / "demos" / "episode_00000.npz"), read_rrd(out)
+    assert sorted(rec["/camera"]["tick"]) == list(range(len(arrays["actions"])))
+    commands = by_time(rec["/series/command"], "tick", "Scalars:scalars")
+    assert [c[0] for c in commands] == arrays["actions"].astype(float).tolist()
+    assert {"/map/walls", "/map/obstacles"} <= set(rec)  # its world found among avoid's worlds/
+
+
+def test_a_demos_folder_recording_has_every_episode_under_its_name(tiny_pipeline, tmp_path):
+    _, run, _ = tiny_pipeline
+    demos = run / "bc" / "demos"
+    out = tmp_path / "demos.rrd"
+    got = CliRunner().invoke(app, ["view", str(demos), "--save", str(out)])
+    assert got.exit_code == 0, got.output
+    rec = read_rrd(out)
+    files = sorted(demos.glob("episode_*.npz"))
+    assert len(files) == 3
+    for f in files:
+        arrays = load_episode(f)
+        assert sorted(rec[f"/{f.stem}/camera"]["tick"]) == list(range(len(arrays["actions"])))
+        labels = by_time(rec[f"/{f.stem}/series/label"], "tick", "Scalars:scalars")
+        assert [v[0] for v in labels] == arrays["labels"].astype(float).tolist()
+
+
+def test_a_crashes_folder_recording_has_every_crash_its_point_and_finding(tiny_pipeline, tmp_path):
+    _, run, _ = tiny_pipeline
+    folders = [f for f in sorted(run.glob("*/eval/crashes")) if json.loads((f / "crashes.json").read_text())["crashes"]]
+    assert folders, "the tiny pipeline's evals crashed nowhere: nothing to show"
+    crashes = json.loads((folders[0] / "crashes.json").read_text())["crashes"]
+    out = tmp_path / "crashes.rrd"
+    got = CliRunner().invoke(app, ["view", str(folders[0]), "--save", str(out)])
+    assert got.exit_code == 0, got.output
+    rec = read_rrd(out)
+    points = by_time(rec["/map/crash"], "crash", "Points2D:positions")
+    assert [[round(c, 3) for c in p[0]] for p in points] == [[c["crash_xy"][0], -c["crash_xy"][1]] for c in crashes]
+    texts = [t[0] for t in rec["/events"]["TextLog:text"]]
+    assert [t.split(":")[0] for t in texts] == [c["world"] for c in crashes]
+    assert len(rec["/series/command"]["frame"]) == sum(len(c["commands"]) for c in crashes)
+    assert sorted(set(rec["/picture"]["crash"])) == list(range(len(crashes)))  # each crash's forensics picture
+
+
+def test_record_and_fly_with_rerun_stream_a_recording_and_write_the_same_bytes(data, tmp_path):
+    """avoid record --rerun and avoid fly --rerun: every episode (every tick of the flight) in the
+    recording, while the demos folder and the keystroke file are the bytes of the same run without it."""
+    _, trained = data
+    sets = ["--set", f"run_dir={trained}", "--set", "sim.camera.width=32", "--set", "sim.camera.height=32"]
+    args = ["record", "--worlds", str(trained / "worlds"), "--no-progress", "--set", "record.episodes=2", *sets]
+    plain = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "plain")])
+    live = CliRunner().invoke(
+        app, [*args, "--out", str(tmp_path / "live"), "--rerun", "--save", str(tmp_path / "r.rrd")]
+    )
+    assert plain.exit_code == 0 and live.exit_code == 0, live.output
+    files = sorted(p.name for p in (tmp_path / "plain").iterdir())
+    assert files == sorted(p.name for p in (tmp_path / "live").iterdir())
+    for name in files:
+        assert (tmp_path / "plain" / name).read_bytes() == (tmp_path / "live" / name).read_bytes(), name
+    rec = read_rrd(tmp_path / "r.rrd")
+    for f in sorted((tmp_path / "live").glob("episode_*.npz")):
+        assert sorted(rec[f"/{f.stem}/camera"]["tick"]) == list(range(len(load_episode(f)["actions"])))
+    world = sorted((trained / "worlds").glob("train*.yaml"))[0]
+    fly = ["fly", "--world", str(world), "--synthetic", "humanlike", "--front-end", "none", *sets]
+    plain = CliRunner().invoke(app, [*fly, "--out", str(tmp_path / "plain.keys")])
+    live = CliRunner().invoke(
+        app, [*fly, "--out", str(tmp_path / "live.keys"), "--rerun", "--save", str(tmp_path / "f.rrd")]
+    )
+    assert plain.exit_code == 0 and live.exit_code == 0, live.output
+    assert (tmp_path / "plain.keys").read_bytes() == (tmp_path / "live.keys").read_bytes()
+    rec = read_rrd(tmp_path / "f.rrd")
+    ticks = int(live.output.split(" ticks")[0].split()[-1])
+    assert sorted(rec["/camera"]["tick"]) == list(range(ticks))
+    texts = [t[0] for t in rec["/events"]["TextLog:text"]]
+    assert any(t.startswith(f"tick {ticks - 1}: outcome ") for t in texts), texts
+
+
+def test_an_episode_with_a_checkpoint_has_the_network_probabilities_it_flew_by(tiny_pipeline, tmp_path):
+    """avoid view EPISODE --checkpoint: the class probabilities at every tick; where the network flew
+    the episode (a DAgger round's recording), its most probable class is the command it flew."""
+    _, run, _ = tiny_pipeline
+    episode = sorted((run / "dagger1" / "demos").glob("episode_*.npz"))[0]
+    flew = run / "bc" / "train" / "checkpoint.pt"  # round 1 is flown by the network the rounds start from
+    out = tmp_path / "p.rrd"
+    got = CliRunner().invoke(app, ["view", str(episode), "--checkpoint", str(flew), "--save", str(out)])
+    assert got.exit_code == 0, got.output
+    arrays, rec = load_episode(episode), read_rrd(out)
+    probs = np.array(
+        [
+            [v[0] for v in by_time(rec[f"/series/probability/{c}"], "tick", "Scalars:scalars")]
+            for c in ("left", "right", "straight")
+        ]
+    ).T
+    assert probs.shape == (len(arrays["actions"]), 3) and np.allclose(probs.sum(axis=1), 1, atol=1e-5)
+    network_ticks = np.flatnonzero(arrays["controller"] == 1)
+    assert len(network_ticks) > 10
+    agree = probs.argmax(axis=1)[network_ticks] == arrays["actions"][network_ticks]
+    assert agree.mean() >= 0.98, f"{agree.mean():.3f} of the network's ticks"

@@ -8,6 +8,7 @@ from typing import List, Optional
 import typer
 
 from avoidcli.commands.common import ConfigOpt, SetOpt, command_in, config_from, console
+from avoidcli.commands.viz import RerunOpt, RerunSaveOpt, RerunSpawnOpt, live_flight, live_recording
 
 PANEL = "Human flight"
 command = command_in(PANEL)
@@ -47,6 +48,9 @@ def fly_cmd(
     noise: float = typer.Option(
         0.0, "--noise", help="DART: chance per tick that a burst of a random command flies; your keys stay labels."
     ),
+    rerun: bool = RerunOpt,
+    save: Optional[Path] = RerunSaveOpt,
+    spawn: bool = RerunSpawnOpt,
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
@@ -54,6 +58,7 @@ def fly_cmd(
     from avoidcli.stages import fly
 
     cfg = config_from(config, set_)
+    live = live_recording("fly", rerun, save, spawn, None, Path(out).stem)
     options = fly.FlyOptions(
         front_end=front_end,
         slowmo=slowmo,
@@ -65,8 +70,11 @@ def fly_cmd(
         checkpoint=checkpoint,
         handback_idle_s=handback_idle,
         noise_prob=noise,
+        live=live_flight(live),
     )  # refuses a bad option before anything flies
     r = fly.run(cfg, world, out, options)
+    if live is not None:
+        options.live.close()
     line = f"wrote {r['out']}: {r['events']} key events, {r['ticks']} ticks, outcome {r['outcome']}"
     if checkpoint:
         line += f", {r['takeovers']} takeovers, {r['person_ticks']} ticks in your hands"

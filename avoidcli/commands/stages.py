@@ -4,6 +4,7 @@ preprocess, train, eval, dagger."""
 from __future__ import annotations
 
 import time
+from collections import Counter
 from pathlib import Path
 from typing import List, Optional
 
@@ -25,7 +26,7 @@ from avoidcli.commands.common import (
     table,
     table_plain,
 )
-from avoidcli.commands.viz import live_eval
+from avoidcli.commands.viz import RerunOpt, RerunSaveOpt, RerunSpawnOpt, close_live, live_episodes, live_eval
 from avoidcli.formats.shards import parse_shard
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.paths import (
@@ -43,12 +44,6 @@ from avoidcli.util.stats import format_rate
 
 PANEL = "Stages"
 command = command_in(PANEL)
-
-
-# avoid eval --rerun: the flights streamed to Rerun as they finish (avoidcli/commands/viz.py: live_eval)
-RerunOpt = typer.Option(False, "--rerun", help="Stream the flights to Rerun as they finish (avoidcli[viz]).")
-RerunSaveOpt = typer.Option(None, "--save", help="With --rerun: write the recording to this .rrd file.")
-RerunSpawnOpt = typer.Option(False, "--spawn", help="With --rerun: open Rerun's native viewer.")
 
 
 @command(
@@ -113,6 +108,7 @@ def gen_world_cmd(
     "avoid record --set record.episodes=100 --set record.noise.burst_prob=0.03",
     "avoid record --keys examples/keys/train_arena_000.keys --worlds worlds --out runs/human/demos",
     "avoid record --ray local --out runs/quick/demos-ray       # each episode a Ray task: the same files",
+    "avoid record --rerun --spawn                      # each episode in Rerun's viewer as it is written",
 )
 def record_cmd(
     config: Optional[Path] = ConfigOpt,
@@ -134,6 +130,9 @@ def record_cmd(
     ),
     ray: Optional[str] = RayOpt,
     ray_cpus: float = RayCpusOpt,
+    rerun: bool = RerunOpt,
+    save: Optional[Path] = RerunSaveOpt,
+    spawn: bool = RerunSpawnOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """Fly a pilot (scripted, replayed human keystrokes, or a network labelled by the pilot) and save every episode.
@@ -150,12 +149,16 @@ def record_cmd(
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
     out = out or stage_dir(cfg.run_dir, DEMOS_DIR)
     keys_files, cluster = [str(k) for k in keys] if keys else None, ray_cluster.from_option(ray, ray_cpus)
-    summary = record.run(cfg, worlds, out, keys_files, progress, shard=parse_shard(shard), cluster=cluster)
+    live = live_episodes("record", rerun, save, spawn, ray, out, cfg, [Path(worlds)])
+    summary = record.run(cfg, worlds, out, keys_files, progress, shard=parse_shard(shard), cluster=cluster, **live)
+    close_live(live)
+    record_table(summary, out)
+
+
+def record_table(summary: dict, out: Path) -> None:
+    """record's summary table: the run's episodes, frames, what was flown and reused, and the outcomes."""
     eps = summary["manifest"]["episodes"]
-    outcomes = {}
-    for e in eps:
-        outcomes[e["outcome"]] = outcomes.get(e["outcome"], 0) + 1
-    frames = sum(e["length"] for e in eps)
+    outcomes = Counter(e["outcome"] for e in eps)
     table(
         f"record: {len(eps)} episodes in {out}",
         ["pilot", "episodes", "frames", "recorded", "reused", "workers", "frames/s", "outcomes"],
@@ -163,7 +166,7 @@ def record_cmd(
             [
                 summary["manifest"]["pilot"],
                 len(eps),
-                frames,
+                sum(e["length"] for e in eps),
                 summary["recorded"],
                 summary["reused"],
                 summary["workers"],
@@ -355,8 +358,7 @@ def eval_cmd(
         shard=parse_shard(shard),
         **live,
     )
-    for stream in live.values():  # the recording's footer, once every flight is in
-        stream.close()
+    close_live(live)
     if shard:
         console.print(f"eval shard {shard}: {len(summary['rows'])} flights -> {out}; join them with 'avoid merge'")
         return
@@ -393,6 +395,9 @@ def dagger_cmd(
     ),
     ray: Optional[str] = RayOpt,
     ray_cpus: float = RayCpusOpt,
+    rerun: bool = RerunOpt,
+    save: Optional[Path] = RerunSaveOpt,
+    spawn: bool = RerunSpawnOpt,
     progress: bool = ProgressOpt,
 ) -> None:
     """DAgger: rounds of record (the network flies, the pilot labels; or a person takes over),
@@ -410,22 +415,28 @@ def dagger_cmd(
     worlds = worlds or stage_dir(cfg.run_dir, WORLDS_DIR)
     out = out or Path(cfg.run_dir)
 
-    def on_round(res):
+    cluster = ray_cluster.from_option(ray, ray_cpus)
+    live = live_episodes("dagger", rerun, save, spawn, ray, out, cfg, [Path(worlds)])
+    dagger.run(
+        cfg, worlds, list(demos), checkpoint, out, evaluate_rounds, progress, print_round, cluster=cluster, **live
+    )
+    close_live(live)
+
+
+def print_round(res: dict) -> None:
+    """A DAgger round's line as it ends: its data, accuracy and checkpoint, the person's cost, its eval."""
+    console.print(
+        f"[bold]dagger round {res['round']}[/] (beta {res['beta']:.3f}): "
+        f"{res['train']['train_clips']} train clips, test acc {100 * res['train']['test/acc']:.1f}% "
+        f"-> {res['checkpoint']}",
+        highlight=False,
+    )
+    if "attention" in res:
+        a = res["attention"]
         console.print(
-            f"[bold]dagger round {res['round']}[/] (beta {res['beta']:.3f}): "
-            f"{res['train']['train_clips']} train clips, test acc {100 * res['train']['test/acc']:.1f}% "
-            f"-> {res['checkpoint']}",
+            f"  the person's round: {a['flights']} flights, {a['minutes_watched']} min watched, "
+            f"{a['person_ticks']} ticks in control, {a['takeovers']} takeovers",
             highlight=False,
         )
-        if "attention" in res:
-            a = res["attention"]
-            console.print(
-                f"  the person's round: {a['flights']} flights, {a['minutes_watched']} min watched, "
-                f"{a['person_ticks']} ticks in control, {a['takeovers']} takeovers",
-                highlight=False,
-            )
-        if res["eval"]:
-            print_eval_summary(res["eval"], Path(res["dir"]) / EVAL_DIR)
-
-    cluster = ray_cluster.from_option(ray, ray_cpus)
-    dagger.run(cfg, worlds, list(demos), checkpoint, out, evaluate_rounds, progress, on_round, cluster=cluster)
+    if res["eval"]:
+        print_eval_summary(res["eval"], Path(res["dir"]) / EVAL_DIR)

@@ -83,6 +83,7 @@ def human_demos(
     noise_prob: float = 0.0,
     person: str = "",
     progress: bool = True,
+    on_episode=None,
 ) -> tuple[dict, dict]:
     """Demonstrations flown in real time: the stand-in (or ``person``) flies ``episodes`` flights
     of the train worlds, seeded by record.seed, each saved in ``out/keys/`` (with ``checkpoint`` the
@@ -100,7 +101,10 @@ def human_demos(
         progress=progress,
         start_jitter=(cfg.pipeline.start_jitter_y_m, cfg.pipeline.start_jitter_heading_deg),
     )
-    return record.run(cfg, worlds, out / DEMOS_DIR, keys_files=flown["files"], progress=progress), flown["attention"]
+    demos = record.run(
+        cfg, worlds, out / DEMOS_DIR, keys_files=flown["files"], progress=progress, on_episode=on_episode
+    )
+    return demos, flown["attention"]
 
 
 def round_config(cfg: Config, r: int, checkpoint: str) -> Config:
@@ -126,24 +130,17 @@ def run(
     on_round=None,
     baseline_cache: str | Path | None = None,
     cluster=None,
+    on_episode=None,
 ) -> list[dict]:
     """Run ``cfg.dagger.rounds`` rounds from ``checkpoint`` (each round's recording and evals as tasks
-    on ``cluster``, a Ray cluster, where given: the same files); return one summary per round."""
+    on ``cluster``, a Ray cluster, where given: the same files; each episode file to ``on_episode``
+    once written, as record hands them); return one summary per round."""
     if cfg.dagger.rounds < 1:
         raise AvoidError("dagger.rounds must be >= 1")
     out, demos, results, dc = Path(out), [Path(d) for d in base_demos], [], cfg.dagger
     best = None  # (score, round) of the best network so far by validation; round 0 = the starting network
     if dc.validation_worlds:
-        val_worlds = out / VALIDATION_WORLDS_DIR
-        gen_world.run(
-            cfg,
-            val_worlds,
-            kinds=("test",),
-            count=dc.validation_worlds,
-            seed=dc.validation_seed,
-            prefix="validation",
-            progress=False,
-        )
+        val_worlds = validation_worlds(cfg, out / VALIDATION_WORLDS_DIR)
         start = fly_validation(cfg, checkpoint, val_worlds, out / "dagger0" / VALIDATION_DIR, progress, cluster)
         best = (validation_score(start), 0)
     members = [checkpoint] * dc.members  # EnsembleDAgger: each member's last checkpoint (round 0: the start's)
@@ -152,7 +149,9 @@ def run(
         d = out / f"dagger{r}"
         if r > 1 and dc.members > 1:  # the round before's members fly as one, the teacher where they disagree
             round_cfg.record.checkpoint, round_cfg.record.gate_std = str(out / f"dagger{r - 1}" / ENSEMBLE), dc.gate_std
-        res = _round(round_cfg, r, worlds, demos, checkpoint, d, evaluate_rounds, progress, baseline_cache, cluster)
+        res = _round(
+            round_cfg, r, worlds, demos, checkpoint, d, evaluate_rounds, progress, baseline_cache, cluster, on_episode
+        )
         checkpoint = d / TRAIN_DIR / CHECKPOINT
         if dc.members > 1:
             members = _train_members(round_cfg, members, d, progress)
@@ -176,6 +175,21 @@ def run(
     return results
 
 
+def validation_worlds(cfg: Config, folder: Path) -> Path:
+    """The rounds' validation corridors (``dagger.validation_worlds`` of them, their own seed), made in ``folder``."""
+    dc = cfg.dagger
+    gen_world.run(
+        cfg,
+        folder,
+        kinds=("test",),
+        count=dc.validation_worlds,
+        seed=dc.validation_seed,
+        prefix="validation",
+        progress=False,
+    )
+    return folder
+
+
 def _round(
     round_cfg: Config,
     r: int,
@@ -187,6 +201,7 @@ def _round(
     progress: bool,
     baseline_cache,
     cluster=None,
+    on_episode=None,
 ) -> dict:
     """Round ``r``: record with the network flying (or the person's stand-in taking over), preprocess
     every demonstration so far (``demos`` grows by this round's), train warm-started, and eval."""
@@ -195,10 +210,10 @@ def _round(
     attention = None
     if dc.labeller == "human":  # the stand-in flies with the network, its takeovers the labels
         rec, attention = human_demos(
-            round_cfg, worlds, d, dc.episodes, checkpoint=str(checkpoint), person=dc.person, progress=progress
+            round_cfg, worlds, d, dc.episodes, str(checkpoint), 0.0, dc.person, progress, on_episode
         )
     else:
-        rec = record.run(round_cfg, worlds, d / DEMOS_DIR, progress=progress, cluster=cluster)
+        rec = record.run(round_cfg, worlds, d / DEMOS_DIR, progress=progress, cluster=cluster, on_episode=on_episode)
     demos.append(d / DEMOS_DIR)
     stages["record"], t = time.perf_counter() - t, time.perf_counter()
     meta = preprocess.run(round_cfg, demos, d / CLIPS_DIR, progress=progress)

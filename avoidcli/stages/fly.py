@@ -71,6 +71,7 @@ class FlyOptions:
         0.0,
         0.0,
     )  # (y_m, heading_deg): the start drawn this far off the world's, seeded (stand-in rounds)
+    live: object = None  # --rerun: a viz.live.LiveFlight handed each attempt, tick and outcome (it only reads them)
 
     def __post_init__(self) -> None:
         if self.synthetic not in (None, "humanlike"):
@@ -182,6 +183,8 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
         opts.noise_prob, tuple(opts.noise_ticks), np.random.default_rng([opts.seed, 1]), events=trace.noise
     )
     hands = Hands(person=network is None)
+    if opts.live:
+        opts.live.start(world)
     if ui:
         _countdown(ui, obs, env, world, opts, network is not None)
     t_wall = time.perf_counter()
@@ -192,6 +195,8 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
             keys = ui.read()
             if ui.pressed(keys, "q"):
                 trace.outcome = ENDED
+                if opts.live:
+                    opts.live.end(ENDED)
                 return trace, pilot
             key = hands.person_keys(ui, keys, tick, dt, opts.handback_idle_s, network is not None, trace.control)
         else:
@@ -203,6 +208,8 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
         trace.flown.append(cmd)
         trace.person.append(hands.person)
         trace.poses.append((info["x_m"], info["y_m"], math.radians(info["heading_deg"])))
+        if opts.live:
+            opts.live.tick(obs, info, cmd, key, net_cmd, hands.person)
         obs, _, terminated, truncated, info = env.step(cmd)
         if ui:
             _show(ui, obs, env, world, info, cmd, net_cmd, hands.person)
@@ -210,6 +217,8 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
             time.sleep(max(0.0, t_wall - time.perf_counter()))
         if terminated or truncated:
             trace.outcome = info["outcome"]
+            if opts.live:
+                opts.live.end(trace.outcome)
             return trace, pilot
 
 

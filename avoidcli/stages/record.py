@@ -27,6 +27,7 @@ import multiprocessing as mp
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Callable
 
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
@@ -68,10 +69,12 @@ def run(
     progress: bool = True,
     shard: tuple[int, int] | None = None,
     cluster: ray_cluster.Cluster | None = None,
+    on_episode: Callable[[Path], None] | None = None,
 ) -> dict:
     """Record all episodes into ``out`` (with ``shard=(k, n)``: only episodes i with i % n == k,
     and a shard manifest for ``merge``; with ``cluster``: each episode a task on that Ray cluster,
-    the same files); return a summary (also written as the manifest)."""
+    the same files); return a summary (also written as the manifest). ``on_episode`` is handed each
+    episode file this run flies once it is written (``avoid record --rerun``); it only reads it."""
     out = Path(out)
     all_specs = episode_specs(cfg, worlds_source, keys_files)
     specs = [s for s in all_specs if shard is None or s.index % shard[1] == shard[0]]
@@ -86,7 +89,7 @@ def run(
     if cluster is not None:
         rows.update(_record_on_cluster(todo, out, cluster, progress))
     else:
-        rows.update(_record_all(todo, out, workers, progress))
+        rows.update(_record_all(todo, out, workers, progress, on_episode))
     elapsed = time.perf_counter() - t0
     # Episodes of an earlier, longer run that this run does not define are not ours: leave
     # them on disk but out of the manifest.
@@ -143,15 +146,17 @@ def _finished_episodes(specs: list[EpisodeSpec], out: Path) -> dict[int, dict]:
     return rows
 
 
-def _record_all(todo: list[EpisodeSpec], out: Path, workers: int, progress: bool) -> dict[int, dict]:
+def _record_all(todo: list[EpisodeSpec], out: Path, workers: int, progress: bool, on_episode=None) -> dict[int, dict]:
     """Fly and write every episode of ``todo`` (in ``workers`` processes); their manifest rows by index."""
     from tqdm import tqdm  # only long loops show progress
 
     rows = {}
     bar = tqdm(total=len(todo), desc="record", unit="episode", disable=not progress)
+    done = on_episode or (lambda path: None)
     if workers == 1:
         for spec in todo:
             rows[spec.index] = record_episode(spec, str(out))
+            done(out / episode_file(spec.index))
             bar.update()
         bar.close()
         return rows
@@ -168,6 +173,7 @@ def _record_all(todo: list[EpisodeSpec], out: Path, workers: int, progress: bool
             for fut in as_completed(futures):
                 row = fut.result()
                 rows[row["index"]] = row
+                done(out / episode_file(row["index"]))
                 bar.update()
         except BaseException:
             for f in futures:

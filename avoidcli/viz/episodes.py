@@ -4,17 +4,58 @@ from __future__ import annotations
 
 import numpy as np
 import rerun as rr
+import torch
 
+from avoidcli.formats.clips import clip_windows
 from avoidcli.formats.world import World
 from avoidcli.learn.transforms import to_model_frames
 
 from . import rrd
 
 SERIES = ["heading_deg", "clearance_m", "command", "label", "controller"]
+CLASS_NAMES = ["left", "right", "straight"]  # the network's outputs in order (avoidcli LEFT, RIGHT, STRAIGHT)
 
 
-def series_names(arrays: dict) -> list[str]:
-    return SERIES + (["depth_m"] if "depth_scan_m" in arrays else [])
+def series_names(arrays: dict, with_network: bool = False) -> list[str]:
+    return (
+        SERIES
+        + (["depth_m"] if "depth_scan_m" in arrays else [])
+        + (["probability", "network"] if with_network else [])
+    )
+
+
+def tick_clips(model_frames: np.ndarray, clip_length: int) -> np.ndarray:
+    """The clip the network decides on at each tick (N, T, H, W), as training's clips are cut
+    (``clip_windows``: the last frames, the first repeated before there are enough)."""
+    n = len(model_frames)
+    return model_frames[clip_windows(np.arange(n), np.zeros(n, np.int64), clip_length)]
+
+
+def log_probabilities(rec: rr.RecordingStream, policy, arrays: dict, prefix: str = "", batch: int = 256) -> int:
+    """A network's class probabilities at every tick of an episode (``series/probability/<class>``)
+    and its command (``series/network``), from the clips it would have seen there, at its own
+    input size and clip length; the number of ticks where its command differs from the label."""
+    frames = to_model_frames(arrays["frames"], policy.image_size)
+    clips = tick_clips(frames, policy.clip_length)
+    heading = arrays["poses"][:, 2].astype(np.float32)
+    probs = (
+        np.concatenate(
+            [
+                torch.softmax(
+                    torch.as_tensor(policy.logits(clips[i : i + batch], heading[i : i + batch])), dim=1
+                ).numpy()
+                for i in range(0, len(clips), batch)
+            ]
+        )
+        if len(clips)
+        else np.zeros((0, len(CLASS_NAMES)), np.float32)
+    )
+    for i, p in enumerate(probs):
+        rec.set_time("tick", sequence=i)
+        for c, name in enumerate(CLASS_NAMES):
+            rec.log(f"{prefix}series/probability/{name}", rr.Scalars(float(p[c])))
+        rec.log(f"{prefix}series/network", rr.Scalars(float(p.argmax())))
+    return int(np.count_nonzero(probs.argmax(axis=1) != arrays["labels"])) if len(probs) else 0
 
 
 def log_episode(
@@ -31,6 +72,7 @@ def log_episode(
     if world is not None:
         rrd.log_world(rec, world, f"{prefix}map")
     model_frames = to_model_frames(arrays["frames"], image_size) if n else np.zeros((0, *image_size), np.uint8)
+    clips = tick_clips(model_frames, clip_length)
     xy, heading = arrays["poses"][:, :2], arrays["poses"][:, 2]
     controller = arrays.get("controller", np.zeros(n, np.uint8))
     # the whole path once (static), coloured by the command flown; the drone's point moves along it per tick
@@ -39,9 +81,7 @@ def log_episode(
         rec.set_time("tick", sequence=i)
         rec.set_time("time", duration=float(arrays["t_s"][i]))
         rec.log(f"{prefix}camera", rr.Image(arrays["frames"][i]))
-        # the clip the network decides on at this tick: its last frames, the first repeated before there are enough
-        clip = model_frames[np.maximum(np.arange(i - clip_length + 1, i + 1), 0)]
-        rec.log(f"{prefix}network_input", rr.Image(np.concatenate(list(clip), axis=1)))
+        rec.log(f"{prefix}network_input", rr.Image(np.concatenate(list(clips[i]), axis=1)))  # oldest frame left
         rec.log(f"{prefix}series/heading_deg", rr.Scalars(float(np.degrees(heading[i]))))
         rec.log(f"{prefix}series/clearance_m", rr.Scalars(float(arrays["clearance_m"][i])))
         rec.log(f"{prefix}series/command", rr.Scalars(float(arrays["actions"][i])))

@@ -42,20 +42,28 @@ def open_recording(name: str, save: Path | None, spawn: bool, serve: bool, port:
 def blueprint(series: list[str], eval_folder: bool = False) -> rrb.Blueprint:
     """What a recording shows, laid out: the camera and the network's input beside the map, the time
     series under them, the events last (an eval folder: the map, the per-world series and the events)."""
-    plots = rrb.Vertical(*[rrb.TimeSeriesView(origin=f"series/{s}", name=s) for s in series])
-    top = [rrb.Spatial2DView(origin="map", name="map (top-down, metres)")]
+    return rrb.Blueprint(layout(series, eval_folder), collapse_panels=True)
+
+
+def layout(series: list[str], eval_folder: bool = False, prefix: str = "", name: str | None = None) -> rrb.Container:
+    """``blueprint``'s views of the entities under ``prefix`` (an episode of a demos folder: its tab)."""
+    plots = rrb.Vertical(*[rrb.TimeSeriesView(origin=f"{prefix}series/{s}", name=s) for s in series])
+    top = [rrb.Spatial2DView(origin=f"{prefix}map", name="map (top-down, metres)")]
     if not eval_folder:
         top = [
             rrb.Vertical(
-                rrb.Spatial2DView(origin="camera", name="camera"),
-                rrb.Spatial2DView(origin="network_input", name="what the network saw"),
+                rrb.Spatial2DView(origin=f"{prefix}camera", name="camera"),
+                rrb.Spatial2DView(origin=f"{prefix}network_input", name="what the network saw"),
             ),
             *top,
         ]
-    return rrb.Blueprint(
-        rrb.Vertical(rrb.Horizontal(*top), rrb.Horizontal(plots, rrb.TextLogView(origin="events", name="events"))),
-        collapse_panels=True,
-    )
+    events = rrb.TextLogView(origin=f"{prefix}events", name="events")
+    return rrb.Vertical(rrb.Horizontal(*top), rrb.Horizontal(plots, events), name=name)
+
+
+def tabs(layouts: list[rrb.Container]) -> rrb.Blueprint:
+    """One tab per layout (the episodes of a demos folder, or of a recording or DAgger run as it goes)."""
+    return rrb.Blueprint(rrb.Tabs(*layouts), collapse_panels=True)
 
 
 def to_map(xy: np.ndarray) -> np.ndarray:

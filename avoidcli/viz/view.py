@@ -2,27 +2,43 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 from avoidcli.config import Config, load_config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import load_episode
-from avoidcli.formats.world import World, WorldError, load_worlds
-from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG, SUITE_WORLDS_CACHE
+from avoidcli.formats.keys import load_keys
+from avoidcli.formats.world import World, WorldError, load_world, load_worlds
+from avoidcli.learn.policies import load_policy
+from avoidcli.stages import record
+from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG, SUITE_WORLDS_CACHE, episode_file
 
-from . import episodes, evals, rrd, suites
+from . import crashes, episodes, evals, rrd, suites
 
-KINDS = "an episode file (.npz), an eval folder (results.jsonl, trajectories.npz) or a suite report (suite.json)"
+KINDS = (
+    "an episode file (.npz), a demos folder (episode_*.npz), a keystroke file (.keys, replayed), an eval folder "
+    "(results.jsonl, trajectories.npz), a crashes folder (crashes.json) or a suite report (suite.json)"
+)
+
+# a folder's kind by the files in it, the first that matches (an eval folder holds a crashes folder)
+FOLDER_MARKS = [
+    ("eval", ("results.jsonl", "trajectories.npz")),
+    ("suite", ("suite.json",)),
+    ("crashes", ("crashes.json",)),
+]
 
 
 def kind_of(path: Path) -> str:
-    if path.is_file() and path.suffix == ".npz":
-        return "episode"
-    if path.is_dir() and (path / "results.jsonl").is_file() and (path / "trajectories.npz").is_file():
-        return "eval"
-    if (path.is_file() and path.name == "suite.json") or (path.is_dir() and (path / "suite.json").is_file()):
-        return "suite"
-    raise AvoidError(f"{path}: not a file avoid view shows; pass {KINDS}")
+    if path.is_file():
+        kind = {".npz": "episode", ".keys": "keys"}.get(path.suffix)
+        kind = kind or {"suite.json": "suite", "crashes.json": "crashes"}.get(path.name)
+    else:
+        kind = next((k for k, marks in FOLDER_MARKS if all((path / m).is_file() for m in marks)), None)
+        kind = kind or ("demos" if path.is_dir() and any(path.glob("episode_*.npz")) else None)
+    if kind is None:
+        raise AvoidError(f"{path}: not a file avoid view shows; pass {KINDS}")
+    return kind
 
 
 def world_folders(path: Path, extra: list[Path]) -> list[Path]:
@@ -56,41 +72,122 @@ def worlds_by_name(folders: list[Path], wanted: set[str]) -> dict[str, World]:
     return out
 
 
-def run(path: Path, save: Path | None, spawn: bool, serve: bool, port: int, worlds: list[Path]) -> dict:
-    """The recording of ``path`` (``kind_of``), to ``save``, a spawned viewer or a served web viewer."""
+def run(
+    path: Path, save: Path | None, spawn: bool, serve: bool, port: int, worlds: list[Path], checkpoint=None
+) -> dict:
+    """The recording of ``path`` (``kind_of``), to ``save``, a spawned viewer or a served web viewer;
+    with ``checkpoint`` (episodes, demos folders and keystroke files) that network's class
+    probabilities at every tick, from the clips it would have seen."""
     path = Path(path)
     if not path.exists():
         raise AvoidError(f"{path}: not found; pass {KINDS}")
     kind = kind_of(path)
-    cfg = Config()
-    rec = rrd.open_recording(
-        path.stem if kind == "episode" else path.resolve().parent.name if path.is_file() else path.name,
-        save,
-        spawn,
-        serve,
-        port,
-    )
-    if kind == "episode":
-        arrays = load_episode(path)
-        name = arrays["meta"].get("world", "")
-        world = worlds_by_name(world_folders(path, worlds), {name}).get(name)
-        rec.send_blueprint(rrd.blueprint(episodes.series_names(arrays)))
-        ticks = episodes.log_episode(rec, arrays, world, cfg.preprocess.image_size, cfg.preprocess.clip_length)
-        summary = {"kind": kind, "ticks": ticks, "world_found": world is not None}
-    elif kind == "eval":
-        found = worlds_by_name(world_folders(path, worlds), {r["world"] for r in evals.result_rows(path)})
-        rec.send_blueprint(rrd.blueprint(evals.SERIES, eval_folder=True))
-        summary = {"kind": kind, **evals.log_eval(rec, path, found), "worlds_found": len(found)}
+    if checkpoint is not None and kind not in ("episode", "demos", "keys"):
+        raise AvoidError(f"--checkpoint {checkpoint}: {kind} files keep paths, not frames; pass it with an episode")
+    policy = load_policy(checkpoint, threads=1) if checkpoint is not None else None
+    folder = path if path.is_dir() else path.parent
+    name = path.stem if path.is_file() and kind in ("episode", "keys") else folder.resolve().name
+    if kind == "keys":  # replayed first, so that a file that does not replay fails before a recording opens
+        with tempfile.TemporaryDirectory(prefix="avoid-view-") as tmp:
+            episode = replay_keys(path, worlds, Path(tmp))
+            rec = rrd.open_recording(name, save, spawn, serve, port)
+            summary = VIEWS["episode"](rec, episode, worlds, policy)
     else:
-        report_path = path if path.is_file() else path / "suite.json"
-        labels = [c["label"] for c in suites.read_report(report_path)["checkpoints"]]
-        names = {
-            r["world"] for lb in labels for f in suites.flight_folders(report_path, lb) for r in evals.result_rows(f)
-        }
-        found = worlds_by_name(world_folders(report_path, worlds), names)
-        rec.send_blueprint(suites.blueprint(labels))
-        summary = {"kind": kind, **suites.log_suite(rec, report_path, found), "worlds_found": len(found)}
+        rec = rrd.open_recording(name, save, spawn, serve, port)
+        summary = VIEWS[kind](rec, path, worlds, policy)
     rec.flush()
     if save is not None:
         rec.disconnect()
-    return summary
+    return {"kind": kind, **summary}
+
+
+def config_near(path: Path) -> Config:
+    """The config a file was made under: the run's config.yaml beside it or a level up (record writes
+    one into its demos folder), else the defaults (the network's input size and clip length come from it)."""
+    here = path if path.is_dir() else path.parent
+    for folder in (here, here.parent):
+        if (folder / RESOLVED_CONFIG).is_file():
+            return load_config(folder / RESOLVED_CONFIG)
+    return Config()
+
+
+def replay_keys(path: Path, extra: list[Path], tmp: Path) -> Path:
+    """The keystroke file flown again by ``avoid record --keys`` (the same replay, its checks included)
+    in the world it names, found by name and content in the usual folders; the episode file."""
+    keys = load_keys(path)
+    for folder in world_folders(path, extra):
+        files = [folder] if folder.is_file() else sorted(folder.glob("*.yaml")) if folder.is_dir() else []
+        for f in files:
+            try:
+                w = load_world(f)
+            except (AvoidError, WorldError):
+                continue
+            if w.name == keys.world_name and w.sha256 == keys.world_sha256:
+                record.run(config_near(path), f, tmp, keys_files=[str(path)], progress=False)
+                return tmp / episode_file(0)
+    raise AvoidError(
+        f"{path}: line 2: world '{keys.world_name}' (that content) not found; pass --worlds DIR that holds it"
+    )
+
+
+def input_shape(path: Path, policy) -> tuple[tuple[int, int], int]:
+    """The network input's image size and clip length: the checkpoint's where one is given, else
+    those of the config the file was made under (``config_near``)."""
+    if policy is not None:
+        return policy.image_size, policy.clip_length
+    cfg = config_near(path)
+    return cfg.preprocess.image_size, cfg.preprocess.clip_length
+
+
+def _one_episode(rec, arrays: dict, world, shape, policy, prefix: str = "") -> dict:
+    ticks = episodes.log_episode(rec, arrays, world, *shape, prefix=prefix)
+    differs = episodes.log_probabilities(rec, policy, arrays, prefix) if policy is not None else None
+    return {"ticks": ticks, "network_differs": differs}
+
+
+def _episode(rec, path: Path, worlds: list[Path], policy) -> dict:
+    arrays = load_episode(path)
+    name = arrays["meta"].get("world", "")
+    world = worlds_by_name(world_folders(path, worlds), {name}).get(name)
+    rec.send_blueprint(rrd.blueprint(episodes.series_names(arrays, policy is not None)))
+    return {**_one_episode(rec, arrays, world, input_shape(path, policy), policy), "world_found": world is not None}
+
+
+def _demos(rec, folder: Path, worlds: list[Path], policy) -> dict:
+    """Every episode of a demos folder, each under its own name (``episode_00000/camera``, ...), a tab each."""
+    files = sorted(folder.glob("episode_*.npz"))
+    shape, layouts, ticks = input_shape(folder, policy), [], 0
+    found = worlds_by_name(world_folders(folder, worlds), {load_episode(f)["meta"].get("world", "") for f in files})
+    for f in files:
+        arrays = load_episode(f)
+        world = found.get(arrays["meta"].get("world", ""))
+        ticks += _one_episode(rec, arrays, world, shape, policy, prefix=f"{f.stem}/")["ticks"]
+        series = episodes.series_names(arrays, policy is not None)
+        layouts.append(rrd.layout(series, prefix=f"{f.stem}/", name=f.stem))
+    rec.send_blueprint(rrd.tabs(layouts))
+    return {"episodes": len(files), "ticks": ticks, "worlds_found": len(found)}
+
+
+def _eval(rec, folder: Path, worlds: list[Path], _policy) -> dict:
+    found = worlds_by_name(world_folders(folder, worlds), {r["world"] for r in evals.result_rows(folder)})
+    rec.send_blueprint(rrd.blueprint(evals.SERIES, eval_folder=True))
+    return {**evals.log_eval(rec, folder, found), "worlds_found": len(found)}
+
+
+def _crashes(rec, path: Path, worlds: list[Path], _policy) -> dict:
+    folder = path if path.is_dir() else path.parent
+    found = worlds_by_name(world_folders(folder.parent, worlds), {c["world"] for c in crashes.read_crashes(folder)})
+    rec.send_blueprint(crashes.blueprint())
+    return {**crashes.log_crashes(rec, folder, found), "worlds_found": len(found)}
+
+
+def _suite(rec, path: Path, worlds: list[Path], _policy) -> dict:
+    report_path = path if path.is_file() else path / "suite.json"
+    labels = [c["label"] for c in suites.read_report(report_path)["checkpoints"]]
+    names = {r["world"] for lb in labels for f in suites.flight_folders(report_path, lb) for r in evals.result_rows(f)}
+    found = worlds_by_name(world_folders(report_path, worlds), names)
+    rec.send_blueprint(suites.blueprint(labels))
+    return {**suites.log_suite(rec, report_path, found), "worlds_found": len(found)}
+
+
+VIEWS = {"episode": _episode, "demos": _demos, "eval": _eval, "crashes": _crashes, "suite": _suite}
