@@ -77,7 +77,12 @@ def run(quick: bool = False) -> list:
     tasks = -(-n // WORLDS_PER_TASK)
     return [
         make_row(
-            f"eval --ray: {n} worlds on 2 nodes of 1 CPU (speed-up)", took[1], "1 node of 1 CPU", took[2], "s", ">= 1.7"
+            f"eval --ray: {n} worlds on 1 node of 1 CPU (speed-up of 2 nodes)",
+            took[1],
+            "2 nodes of 1 CPU",
+            took[2],
+            "s",
+            ">= 1.7",
         ),
         make_row(
             f"eval --ray on 1 node: {tasks} tasks of {WORLDS_PER_TASK} worlds (the tasks' own cost)",

@@ -115,6 +115,8 @@ def demo_run_paths() -> frozenset[str]:
             written.add(f"{run}/{variant}/{stage}")
             written |= {f"{run}/{variant}/{stage}/{name}" for name in [*files, paths.RESOLVED_CONFIG]}
         written |= {f"{run}/{variant}/{paths.DEMOS_DIR}/{paths.episode_file(i)}" for i in range(episodes)}
+        crashes = f"{run}/{variant}/{paths.EVAL_DIR}/{paths.CRASHES}"  # written by every eval, crashes or none
+        written |= {crashes, crashes.rsplit("/", 1)[0]}
     return frozenset(written)
 
 

@@ -234,22 +234,27 @@ def test_record_and_fly_with_rerun_stream_a_recording_and_write_the_same_bytes(d
 
 def test_an_episode_with_a_checkpoint_has_the_network_probabilities_it_flew_by(tiny_pipeline, tmp_path):
     """avoid view EPISODE --checkpoint: the class probabilities at every tick; where the network flew
-    the episode (a DAgger round's recording), its most probable class is the command it flew."""
+    the episode (a DAgger round's recording), its most probable class is the command it flew, but for
+    the few ticks of record's noise bursts (a network other than the one that flew agrees far less)."""
+    from avoidcli.config import load_config
+
     _, run, _ = tiny_pipeline
-    episode = sorted((run / "dagger1" / "demos").glob("episode_*.npz"))[0]
-    flew = run / "bc" / "train" / "checkpoint.pt"  # round 1 is flown by the network the rounds start from
-    out = tmp_path / "p.rrd"
-    got = CliRunner().invoke(app, ["view", str(episode), "--checkpoint", str(flew), "--save", str(out)])
-    assert got.exit_code == 0, got.output
-    arrays, rec = load_episode(episode), read_rrd(out)
-    probs = np.array(
-        [
-            [v[0] for v in by_time(rec[f"/series/probability/{c}"], "tick", "Scalars:scalars")]
-            for c in ("left", "right", "straight")
-        ]
-    ).T
-    assert probs.shape == (len(arrays["actions"]), 3) and np.allclose(probs.sum(axis=1), 1, atol=1e-5)
-    network_ticks = np.flatnonzero(arrays["controller"] == 1)
-    assert len(network_ticks) > 10
-    agree = probs.argmax(axis=1)[network_ticks] == arrays["actions"][network_ticks]
-    assert agree.mean() >= 0.98, f"{agree.mean():.3f} of the network's ticks"
+    demos = run / "dagger1" / "demos"
+    flew = load_config(demos / "config.yaml").record.checkpoint  # the network round 1 was flown by
+    agree, n = 0, 0
+    for episode in sorted(demos.glob("episode_*.npz")):
+        out = tmp_path / f"{episode.stem}.rrd"
+        got = CliRunner().invoke(app, ["view", str(episode), "--checkpoint", flew, "--save", str(out)])
+        assert got.exit_code == 0, got.output
+        arrays, rec = load_episode(episode), read_rrd(out)
+        probs = np.array(
+            [
+                [v[0] for v in by_time(rec[f"/series/probability/{c}"], "tick", "Scalars:scalars")]
+                for c in ("left", "right", "straight")
+            ]
+        ).T
+        assert probs.shape == (len(arrays["actions"]), 3) and np.allclose(probs.sum(axis=1), 1, atol=1e-5)
+        network_ticks = np.flatnonzero(arrays["controller"] == 1)
+        agree += int(np.sum(probs.argmax(axis=1)[network_ticks] == arrays["actions"][network_ticks]))
+        n += len(network_ticks)
+    assert n > 20 and agree / n >= 0.95, f"{agree} of the network's {n} ticks"
