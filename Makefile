@@ -13,7 +13,7 @@ DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 .DEFAULT_GOAL := help
 .PHONY: help lint docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   human human-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
-  ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs
+  ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs
 
 help: ## this list
 	@echo "avoid: make TARGET (the README's two commands: make demo, make test)"
@@ -291,6 +291,13 @@ worlds: setup ## the shipped worlds/ made again under runs/worlds, and compared 
 	@for f in runs/worlds/*.yaml runs/worlds/*.png; do cmp -s $$f worlds/$$(basename $$f) || \
 	  { echo "worlds: $$f differs from worlds/; to ship it: cp runs/worlds/* worlds/"; exit 1; }; done
 	@echo "worlds: runs/worlds is worlds/ byte for byte"
+
+# docs/images/viewer.png: Rerun's web viewer on a real recording (the example keystroke file replayed,
+# with the default network's class probabilities), served by avoid view --serve and captured with
+# headless Chromium (Debian: apt-get install chromium).
+viewer-docs: setup ## docs/images/viewer.png, the viewer on a real recording (needs chromium)
+	$(CLEAN_TREE)
+	$(BIN)/python docs/viewer_picture.py --out docs/images/viewer.png
 
 # The example keystroke file made again under runs/example-keys (a scripted flight of
 # worlds/train_arena_000 with no start jitter, turned into key presses and releases), and compared.

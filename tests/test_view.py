@@ -258,3 +258,40 @@ def test_an_episode_with_a_checkpoint_has_the_network_probabilities_it_flew_by(t
         agree += int(np.sum(probs.argmax(axis=1)[network_ticks] == arrays["actions"][network_ticks]))
         n += len(network_ticks)
     assert n > 20 and agree / n >= 0.95, f"{agree} of the network's {n} ticks"
+
+
+def test_serve_keeps_the_page_and_the_recording_data_listening_until_stopped(tiny_pipeline, tmp_path):
+    """avoid view --serve: the web viewer's page on PORT and the recording's relay on PORT + 1 both
+    answer while it serves (the address it prints names both), and Ctrl-C ends it."""
+    import signal
+    import socket
+    import subprocess
+    import time
+
+    from conftest import REPO
+
+    _, run, _ = tiny_pipeline
+    with socket.socket() as s:  # a free pair of ports, most likely
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    avoid = REPO / ".venv" / "bin" / "avoid"
+    episode = run / "bc" / "demos" / "episode_00000.npz"
+    proc = subprocess.Popen(
+        [str(avoid if avoid.exists() else "avoid"), "view", str(episode), "--serve", "--port", str(port)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        deadline, out = time.time() + 60, ""
+        while "press Ctrl-C" not in out and time.time() < deadline and proc.poll() is None:
+            out += proc.stdout.readline()
+        assert "press Ctrl-C" in out, out
+        assert f"http://127.0.0.1:{port}/?url=rerun%2Bhttp://127.0.0.1:{port + 1}/relay" in out.replace("\n", "")
+        time.sleep(1.0)
+        for p in (port, port + 1):
+            with socket.socket() as s:
+                assert s.connect_ex(("127.0.0.1", p)) == 0, f"nothing listens on {p} while serving"
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)

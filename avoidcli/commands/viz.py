@@ -46,7 +46,7 @@ SUMMARY_LINES = {
     "avoid view examples/keys/train_arena_000.keys --save runs/view/keys.rrd   # a keystroke file, replayed",
     "avoid view runs/quick/dagger2/eval/crashes --save runs/view/crashes.rrd   # each crash and its forensics",
     "avoid view runs/quick/dagger2/eval --save runs/view/eval.rrd    # every world flown, on a world timeline",
-    "avoid view runs/quick/dagger2/eval --serve --port 9090           # over SSH: ssh -L 9090:localhost:9090 ...",
+    "avoid view runs/quick/dagger2/eval --serve --port 9090           # over SSH: forward ports 9090 and 9091",
     "avoid view runs/quick/bc/demos/episode_00000.npz --spawn         # the native viewer, on this machine",
     "avoid view runs/suite/models-test/suite.json --save runs/view/suite.rrd   # after make suite: every family",
 )
@@ -67,7 +67,7 @@ def view_cmd(
 ) -> None:
     """Show what the drone saw and did: its camera, the network's input, the map and path, the series, the events."""
     need_rerun("avoid view")
-    from avoidcli.viz import view  # the command's module loads only when it runs
+    from avoidcli.viz import rrd, view  # the command's modules load only when it runs
 
     summary = view.run(path, save, spawn, serve, port, list(worlds or []), checkpoint)
     what = SUMMARY_LINES[summary["kind"]].format(**summary)
@@ -76,7 +76,8 @@ def view_cmd(
     if save is not None:
         console.print(f"view: {path} ({summary['kind']}, {what}) -> {save}; open it with: rerun {save}")
     elif serve:
-        console.print(f"view: serving {path}: open http://localhost:{port} (over SSH: ssh -L {port}:localhost:{port})")
+        tunnel = f"ssh -L {port}:127.0.0.1:{port} -L {port + 1}:127.0.0.1:{port + 1} HOST"
+        console.print(f"view: serving {path}: open {rrd.viewer_url(port)} (over SSH first: {tunnel})", soft_wrap=True)
         typer.echo("press Ctrl-C to stop")
         try:
             while True:

@@ -4,6 +4,7 @@ that lays out its views, and the top-down map of a world, shared by every kind o
 from __future__ import annotations
 
 import math
+import urllib.parse
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,8 @@ POLICY_RGB = {"network": (40, 90, 220), "straight": (220, 40, 40), "scripted": (
 
 def open_recording(name: str, save: Path | None, spawn: bool, serve: bool, port: int) -> rr.RecordingStream:
     """A recording named ``name`` going to ``save`` (an .rrd file), a spawned native viewer, or a web
-    viewer served on ``port`` (for a machine reached over SSH: forward the port, open the URL printed)."""
+    viewer served on ``port`` and its data on ``port + 1`` (for a machine reached over SSH: forward
+    both ports, open the URL printed)."""
     if sum([save is not None, spawn, serve]) != 1:
         raise AvoidError("avoid view: give one of --save FILE, --spawn or --serve")
     rec = rr.RecordingStream(APP_ID, recording_id=name)
@@ -33,10 +35,18 @@ def open_recording(name: str, save: Path | None, spawn: bool, serve: bool, port:
         rec.save(str(save))
     elif spawn:
         rec.spawn()
-    else:
-        uri = rec.serve_grpc()
+    else:  # the page on ``port``, the recording's gRPC stream on the next port: the browser reaches both
+        origins = [f"http://{host}:{port}" for host in ("127.0.0.1", "localhost")]
+        uri = rec.serve_relay(grpc_port=port + 1, cors_allow_origin=origins)
         rr.serve_web_viewer(web_port=port, open_browser=False, connect_to=uri)
     return rec
+
+
+def viewer_url(port: int, host: str = "127.0.0.1") -> str:
+    """The page to open for ``--serve --port PORT``: the web viewer, told where the recording's data is
+    (its bare address shows Rerun's welcome page instead). An address, not ``localhost``: a browser
+    may take that for IPv6, where the servers do not listen."""
+    return f"http://{host}:{port}/?url=" + urllib.parse.quote(f"rerun+http://{host}:{port + 1}/relay", safe=":/")
 
 
 def blueprint(series: list[str], eval_folder: bool = False) -> rrb.Blueprint:
@@ -47,7 +57,7 @@ def blueprint(series: list[str], eval_folder: bool = False) -> rrb.Blueprint:
 
 def layout(series: list[str], eval_folder: bool = False, prefix: str = "", name: str | None = None) -> rrb.Container:
     """``blueprint``'s views of the entities under ``prefix`` (an episode of a demos folder: its tab)."""
-    plots = rrb.Vertical(*[rrb.TimeSeriesView(origin=f"{prefix}series/{s}", name=s) for s in series])
+    plots = rrb.Grid(*[rrb.TimeSeriesView(origin=f"{prefix}series/{s}", name=s) for s in series], grid_columns=2)
     top = [rrb.Spatial2DView(origin=f"{prefix}map", name="map (top-down, metres)")]
     if not eval_folder:
         top = [
@@ -58,7 +68,8 @@ def layout(series: list[str], eval_folder: bool = False, prefix: str = "", name:
             *top,
         ]
     events = rrb.TextLogView(origin=f"{prefix}events", name="events")
-    return rrb.Vertical(rrb.Horizontal(*top), rrb.Horizontal(plots, events), name=name)
+    bottom = rrb.Horizontal(plots, events, column_shares=[3, 1])
+    return rrb.Vertical(rrb.Horizontal(*top), bottom, row_shares=[1, 1], name=name)
 
 
 def tabs(layouts: list[rrb.Container]) -> rrb.Blueprint:

@@ -98,7 +98,8 @@ def run(
     rec.flush()
     if save is not None:
         rec.disconnect()
-    return {"kind": kind, **summary}
+    # the stream itself too: a served recording's relay lives as long as it does (the caller keeps it)
+    return {"kind": kind, **summary, "recording": rec}
 
 
 def config_near(path: Path) -> Config:
