@@ -7,11 +7,21 @@ from typing import List, Optional
 
 import typer
 
-from avoidcli.commands.common import ConfigOpt, SetOpt, command_in, config_from, console
+from avoidcli.commands.common import ConfigOpt, SetOpt, command_in, config_from, console, fail
 from avoidcli.commands.viz import RerunOpt, RerunSaveOpt, RerunSpawnOpt, live_flight, live_recording
 
 PANEL = "Human flight"
 command = command_in(PANEL)
+# avoid fly's sticks (avoidcli/stages/gamepad.py): which input, the mapping file, and its calibration
+InputOpt = typer.Option("keyboard", "--input", help="keyboard, or gamepad (a joystick or RC transmitter; pygame).")
+MappingOpt = typer.Option(
+    "~/.config/avoid/gamepad.yaml",
+    "--mapping",
+    help="The gamepad mapping: read by --input gamepad, written by --calibrate.",
+)
+CalibrateOpt = typer.Option(
+    False, "--calibrate", help="Name the gamepads, show their axes and buttons, write --mapping; nothing flies."
+)
 
 
 @command(
@@ -24,10 +34,16 @@ command = command_in(PANEL)
     "avoid fly --world worlds/train_arena_000.yaml --out dart.keys --noise 0.04            # DART: random "
     "bursts to correct",
     "avoid record --keys my_flight.keys --worlds worlds --out runs/human/demos             # then replay it",
+    "avoid fly --calibrate                          # your gamepad: which axis steers, which button takes over",
+    "avoid fly --world worlds/train_arena_000.yaml --out pad.keys --input gamepad --checkpoint "
+    "models/quick_dagger4.pt\n                                    # HOLD the trigger to fly, let go to hand back",
 )
 def fly_cmd(
-    world: Path = typer.Option(..., "--world", "-w", help="The world file to fly."),
-    out: Path = typer.Option(..., "--out", "-o", help="Keystroke file to write (avoid-keys 2; 3 with a network)."),
+    world: Optional[Path] = typer.Option(None, "--world", "-w", help="The world file to fly."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Keystroke file to write (avoid-keys 2; 3, network)."),
+    input_: str = InputOpt,
+    mapping: str = MappingOpt,
+    calibrate: bool = CalibrateOpt,
     pilot: str = typer.Option("", "--pilot", help="Your name, kept in the file and the demos manifest."),
     front_end: str = typer.Option(
         "auto", "--front-end", help="window (needs a display), terminal, none (synthetic pilots), or auto."
@@ -54,9 +70,13 @@ def fly_cmd(
     config: Optional[Path] = ConfigOpt,
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
-    """Fly one world with the keyboard (or the synthetic human-like pilot) and save a keystroke file."""
-    from avoidcli.stages import fly
+    """Fly one world with the keyboard, a gamepad (or the synthetic human-like pilot) and save a keystroke file."""
+    from avoidcli.stages import fly, gamepad
 
+    if calibrate:
+        return gamepad.calibrate(mapping, log=lambda line: console.print(line, highlight=False)) and None
+    if world is None or out is None:
+        fail("avoid fly: give --world FILE and --out FILE.keys (or --calibrate for a gamepad's mapping)")
     cfg = config_from(config, set_)
     live = live_recording("fly", rerun, save, spawn, None, Path(out).stem)
     options = fly.FlyOptions(
@@ -70,18 +90,26 @@ def fly_cmd(
         checkpoint=checkpoint,
         handback_idle_s=handback_idle,
         noise_prob=noise,
+        input=input_,
+        mapping=mapping,
         live=live_flight(live),
     )  # refuses a bad option before anything flies
     r = fly.run(cfg, world, out, options)
     if live is not None:
         options.live.close()
+    console.print(flight_line(r, bool(checkpoint), bool(noise)), highlight=False)
+
+
+def flight_line(r: dict, with_network: bool, with_noise: bool) -> str:
+    """fly's summary of the flight written: events, ticks, outcome, who flew how long, the bursts."""
     line = f"wrote {r['out']}: {r['events']} key events, {r['ticks']} ticks, outcome {r['outcome']}"
-    if checkpoint:
+    if with_network:
         line += f", {r['takeovers']} takeovers, {r['person_ticks']} ticks in your hands"
-    line += (f", {r['noise_bursts']} noise bursts" if noise else "") + (
-        f" ({r['synthetic']})" if r["synthetic"] else ""
+    return (
+        line
+        + (f", {r['noise_bursts']} noise bursts" if with_noise else "")
+        + (f" ({r['synthetic']})" if r["synthetic"] else "")
     )
-    console.print(line, highlight=False)
 
 
 @command(

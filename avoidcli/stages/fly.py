@@ -44,6 +44,7 @@ from avoidcli.sim.control import NetworkCommander, NoiseBurst
 from avoidcli.sim.env import AvoidEnv, jittered_start
 from avoidcli.sim.pilots import GatedHumanlikePilot, HumanlikePilot
 from avoidcli.stages.front_ends import TerminalFrontEnd, WindowFrontEnd
+from avoidcli.stages.gamepad import DEFAULT_MAPPING, HOLD_HINT, GamepadFrontEnd, load_mapping, require_device
 from avoidcli.util.fileio import write_text
 
 COMMAND_NAMES = {LEFT: "left", RIGHT: "right", STRAIGHT: "straight"}
@@ -56,6 +57,9 @@ class FlyOptions:
     else the terminal; 'none' for a synthetic pilot."""
 
     front_end: str = "auto"  # window, terminal, none (synthetic pilots only) or auto
+    input: str = "keyboard"  # keyboard, or gamepad (a joystick, pygame: its own window; avoidcli[gamepad])
+    mapping: str = str(DEFAULT_MAPPING)  # with input gamepad: the mapping file avoid fly --calibrate wrote
+    no_device: bool = False  # with input gamepad: read the stick's events with no device open (tests post them)
     slowmo: float = 1.0  # wall-clock slow motion (2 = half speed); the file keeps simulation time
     pilot_name: str = ""  # who flew, kept in the file
     synthetic: str | None = None  # 'humanlike': the scripted pilot with a person's reaction lag
@@ -76,7 +80,16 @@ class FlyOptions:
     def __post_init__(self) -> None:
         if self.synthetic not in (None, "humanlike"):
             raise AvoidError(f"--synthetic {self.synthetic}: unknown; the one synthetic pilot is 'humanlike'")
-        if self.front_end not in ("auto", "terminal", "window", "none"):
+        if self.input not in ("keyboard", "gamepad"):
+            raise AvoidError(f"--input {self.input}: unknown; choose keyboard or gamepad")
+        if self.input == "gamepad":
+            if self.synthetic:
+                raise AvoidError("--input gamepad is a person's; a synthetic pilot needs no input (drop --input)")
+            self.front_end = "gamepad"  # the stick's own window; the keyboard front ends are not opened
+            if not self.no_device:
+                require_device()  # none connected: one line, before the mapping is looked for
+            load_mapping(self.mapping)  # a missing or bad mapping fails here, before anything flies
+        elif self.front_end not in ("auto", "terminal", "window", "none"):
             raise AvoidError(f"--front-end {self.front_end}: unknown; choose terminal, window, none or auto")
         if self.front_end == "auto":
             self.front_end = "none" if self.synthetic else ("window" if os.environ.get("DISPLAY") else "terminal")
@@ -112,13 +125,11 @@ def run(
     world = load_world(world_path)
     env = AvoidEnv(world, cfg.sim)
     front = opts.front_end
-    ui = (
-        TerminalFrontEnd(opts.hold_ms)
-        if front == "terminal"
-        else WindowFrontEnd(world, cfg.sim)
-        if front == "window"
-        else None
-    )
+    ui = {
+        "terminal": lambda: TerminalFrontEnd(opts.hold_ms),
+        "window": lambda: WindowFrontEnd(world, cfg.sim),
+        "gamepad": lambda: GamepadFrontEnd(load_mapping(opts.mapping), allow_no_device=opts.no_device),
+    }.get(front, lambda: None)()
     network = None
     if opts.checkpoint:
         keep_freed_buffers()  # each decision's activations reuse the last one's pages
@@ -225,7 +236,8 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
 @dataclass
 class Hands:
     """Who has the sticks during a flight with a network: the person (or stand-in) or the network;
-    each change is logged as (tick, 'takeover' | 'handback')."""
+    each change is logged as (tick, 'takeover' | 'handback'). With a gamepad, the held takeover
+    control decides; with a keyboard, a steering key takes over and n or idle time hands back."""
 
     person: bool
     last_key_tick: int = -1
@@ -236,7 +248,12 @@ class Hands:
         key = ui.command_now(keys, tick * dt)
         if key != STRAIGHT:
             self.last_key_tick = tick
-        if with_network:
+        held = ui.takeover_held() if with_network else None
+        if held is not None:  # a gamepad: the person flies exactly while the takeover control is held
+            if held != self.person:
+                self.person = held
+                log.append((tick, "takeover" if held else "handback"))
+        elif with_network:
             if not self.person and key != STRAIGHT:
                 self.person = True
                 log.append((tick, "takeover"))
@@ -267,6 +284,8 @@ def _jittered_start(world, cfg: Config, opts: FlyOptions):
 
 def _countdown(ui, obs, env, world, opts: FlyOptions, with_network: bool) -> None:
     keys = f"(left: a/<-, right: d/->, {'n: hand back, ' if with_network else ''}q: quit)"
+    if opts.front_end == "gamepad":
+        keys = f"(stick left/right{', ' + HOLD_HINT if with_network else ''}; q: quit)"
     for n in range(opts.countdown_s, 0, -1):
         ui.draw(obs, env.flight.pose, f"{world.name}: starting in {n}   {keys}", env.flight.t_s)
         time.sleep(1.0)

@@ -30,6 +30,11 @@ class FrontEnd:
     """What a front end offers ``run``: ``read()`` the keys since the last tick, ``pressed``,
     ``command_now``, ``draw(frame, pose, status)`` and ``message``."""
 
+    def takeover_held(self) -> bool | None:
+        """Whether the person holds a takeover control now; None for the keyboards, which have none
+        (their takeover is a steering key, their hand-back the n key or idle time)."""
+        return None
+
     def wait_for(self, choices: str, poll_s: float = 0.02) -> str:
         """Block until one of the keys in ``choices`` is pressed; return it."""
         while True:
