@@ -10,6 +10,7 @@
 run_dir: runs/human
 gen_world:                 # the arenas docs/HUMAN.md's run flew (the quick defaults before the density lever):
   train_count: 6           # not yet flown by the stand-in on the quick config's 24 arenas of densities 2-4
+  test_count: 100          # every variant flies 100 unseen maps: 20 could not tell bc, DART and HG-DAgger apart
   train:
     obstacle_density_max: 0.0
 preprocess:
@@ -25,5 +26,6 @@ train:
 dagger:
   rounds: 4              # as docs/HUMAN.md's run (the quick default before it became 3)
   epochs: 3              # as docs/HUMAN.md's run trained (the quick default before it became 2)
-  validation_worlds: 20  # each round also flies 20 validation corridors (their own seed, never the test worlds);
-                         # the best round there is the final network: rounds of corrections are noisy
+  validation_worlds: 100 # each round also flies 100 validation corridors (their own seed, never the test worlds);
+                         # the best round there is the final network: with 20, variants within a world or two of
+                         # each other swapped places from run to run
