@@ -295,3 +295,35 @@ def test_serve_keeps_the_page_and_the_recording_data_listening_until_stopped(tin
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=30)
+
+
+def test_dagger_with_rerun_streams_each_rounds_episodes_and_writes_the_same_bytes(data, tmp_path):
+    """dagger.run(on_episode=LiveEpisodes) (what avoid dagger --rerun hands it): each round's episodes
+    in the recording under dagger<r>/, while the round's demos are the bytes of the run without it."""
+    import rerun as rr
+    from conftest import TINY_TRAIN, tiny_config
+
+    from avoidcli.stages import dagger
+    from avoidcli.viz import live
+
+    _, tmp = data
+    c = tiny_config(tmp_path, *TINY_TRAIN, "dagger.rounds=1", "dagger.episodes=2", "dagger.epochs=1")
+    start, out = tmp / "train" / "checkpoint.pt", {}
+    for name in ("plain", "live"):
+        stream = None
+        if name == "live":
+            rec = rr.RecordingStream("avoid", recording_id="dagger")
+            rec.save(str(tmp_path / "d.rrd"))
+            stream = live.LiveEpisodes(rec, tmp_path / name, c, [tmp / "worlds"])
+        kwargs = {"on_episode": stream} if stream else {}
+        dagger.run(c, tmp / "worlds", [tmp / "demos"], start, tmp_path / name, False, False, **kwargs)
+        if stream:
+            stream.close()
+        out[name] = tmp_path / name / "dagger1" / "demos"
+    files = sorted(p.name for p in out["plain"].iterdir())
+    assert files == sorted(p.name for p in out["live"].iterdir())
+    for f in files:
+        assert (out["plain"] / f).read_bytes() == (out["live"] / f).read_bytes(), f
+    recorded = read_rrd(tmp_path / "d.rrd")
+    for f in sorted(out["live"].glob("episode_*.npz")):
+        assert sorted(recorded[f"/dagger1/{f.stem}/camera"]["tick"]) == list(range(len(load_episode(f)["actions"])))
