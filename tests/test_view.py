@@ -27,6 +27,13 @@ def read_rrd(path) -> dict[str, dict[str, list]]:
     return out
 
 
+def view_recording(path, out, *options) -> dict[str, dict[str, list]]:
+    """``avoid view PATH OPTIONS --save OUT``, which must succeed, and the recording it wrote, read back."""
+    got = CliRunner().invoke(app, ["view", str(path), *map(str, options), "--save", str(out)])
+    assert got.exit_code == 0, got.output
+    return read_rrd(out)
+
+
 def by_time(cols: dict, timeline: str, component: str) -> list:
     """A component's values in the order of the timeline (chunks may come in any order)."""
     return [v for _, v in sorted(zip(cols[timeline], cols[component]))]
@@ -36,9 +43,8 @@ def test_an_episode_recording_has_every_tick_its_commands_labels_and_map(tiny_pi
     _, run, _ = tiny_pipeline
     episode = run / "noise" / "demos" / "episode_00000.npz"  # noise bursts: commands that are not the labels
     out = tmp_path / "episode.rrd"
-    got = CliRunner().invoke(app, ["view", str(episode), "--save", str(out)])
-    assert got.exit_code == 0, got.output
-    arrays, rec = load_episode(episode), read_rrd(out)
+    rec = view_recording(episode, out)
+    arrays = load_episode(episode)
     n = len(arrays["actions"])
     assert {"/camera", "/network_input", "/map/walls", "/map/obstacles", "/map/trajectory", "/events"} <= set(rec)
     assert sorted(rec["/camera"]["tick"]) == list(range(n))
@@ -57,11 +63,9 @@ def test_an_eval_recording_has_every_world_its_paths_and_the_crash_points(tiny_p
     _, run, _ = tiny_pipeline
     folder = run / "bc" / "eval"
     out = tmp_path / "eval.rrd"
-    got = CliRunner().invoke(app, ["view", str(folder), "--save", str(out)])
-    assert got.exit_code == 0, got.output
+    rec = view_recording(folder, out)
     rows = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
     worlds = list(dict.fromkeys(r["world"] for r in rows))
-    rec = read_rrd(out)
     assert sorted(set(rec["/map/walls"]["world"])) == list(range(len(worlds)))  # every world's map was found
     strips = by_time(rec["/map/network/trajectory"], "world", "LineStrips2D:strips")
     with np.load(folder / "trajectories.npz") as z:
@@ -109,11 +113,7 @@ def test_a_suite_recording_has_every_family_and_checkpoint_with_its_flights(data
     cfg = tiny_config(tmp_path, "eval.threads=1")
     report = _run(cfg, trained / "train" / "checkpoint.pt", tmp_path)
     out = tmp_path / "suite.rrd"
-    got = CliRunner().invoke(
-        app, ["view", str(tmp_path / "out" / "suite.json"), "--save", str(out), "--worlds", str(tmp_path / "cache")]
-    )
-    assert got.exit_code == 0, got.output
-    rec = read_rrd(out)
+    rec = view_recording(tmp_path / "out" / "suite.json", out, "--worlds", tmp_path / "cache")
     families = [f for f in report["families"] if f["name"] != "all"]
     for label in ("net", "scripted", "straight"):
         rates = [r[0] for r in by_time(rec[f"/leaderboard/{label}"], "family", "Scalars:scalars")]
@@ -156,10 +156,9 @@ def test_a_keystroke_file_is_replayed_into_the_episode_record_makes_of_it(tmp_pa
 
     keys = REPO / "examples" / "keys" / "train_arena_000.keys"
     out = tmp_path / "keys.rrd"
-    got = CliRunner().invoke(app, ["view", str(keys), "--save", str(out)])
-    assert got.exit_code == 0, got.output
+    rec = view_recording(keys, out)
     record.run(Config(), REPO / "worlds", tmp_path / "demos", keys_files=[str(keys)], progress=False)
-    arrays, rec = load_episode(tmp_path / "demos" / "episode_00000.npz"), read_rrd(out)
+    arrays = load_episode(tmp_path / "demos" / "episode_00000.npz")
     assert sorted(rec["/camera"]["tick"]) == list(range(len(arrays["actions"])))
     commands = by_time(rec["/series/command"], "tick", "Scalars:scalars")
     assert [c[0] for c in commands] == arrays["actions"].astype(float).tolist()
@@ -170,9 +169,7 @@ def test_a_demos_folder_recording_has_every_episode_under_its_name(tiny_pipeline
     _, run, _ = tiny_pipeline
     demos = run / "bc" / "demos"
     out = tmp_path / "demos.rrd"
-    got = CliRunner().invoke(app, ["view", str(demos), "--save", str(out)])
-    assert got.exit_code == 0, got.output
-    rec = read_rrd(out)
+    rec = view_recording(demos, out)
     files = sorted(demos.glob("episode_*.npz"))
     assert len(files) == 3
     for f in files:
@@ -188,9 +185,7 @@ def test_a_crashes_folder_recording_has_every_crash_its_point_and_finding(tiny_p
     assert folders, "the tiny pipeline's evals crashed nowhere: nothing to show"
     crashes = json.loads((folders[0] / "crashes.json").read_text())["crashes"]
     out = tmp_path / "crashes.rrd"
-    got = CliRunner().invoke(app, ["view", str(folders[0]), "--save", str(out)])
-    assert got.exit_code == 0, got.output
-    rec = read_rrd(out)
+    rec = view_recording(folders[0], out)
     points = by_time(rec["/map/crash"], "crash", "Points2D:positions")
     assert [[round(c, 3) for c in p[0]] for p in points] == [[c["crash_xy"][0], -c["crash_xy"][1]] for c in crashes]
     texts = [t[0] for t in rec["/events"]["TextLog:text"]]
@@ -244,9 +239,8 @@ def test_an_episode_with_a_checkpoint_has_the_network_probabilities_it_flew_by(t
     agree, n = 0, 0
     for episode in sorted(demos.glob("episode_*.npz")):
         out = tmp_path / f"{episode.stem}.rrd"
-        got = CliRunner().invoke(app, ["view", str(episode), "--checkpoint", flew, "--save", str(out)])
-        assert got.exit_code == 0, got.output
-        arrays, rec = load_episode(episode), read_rrd(out)
+        rec = view_recording(episode, out, "--checkpoint", flew)
+        arrays = load_episode(episode)
         probs = np.array(
             [
                 [v[0] for v in by_time(rec[f"/series/probability/{c}"], "tick", "Scalars:scalars")]
@@ -327,3 +321,20 @@ def test_dagger_with_rerun_streams_each_rounds_episodes_and_writes_the_same_byte
     recorded = read_rrd(tmp_path / "d.rrd")
     for f in sorted(out["live"].glob("episode_*.npz")):
         assert sorted(recorded[f"/dagger1/{f.stem}/camera"]["tick"]) == list(range(len(load_episode(f)["actions"])))
+
+
+def test_a_keystroke_files_map_is_the_world_its_replay_flew(data, tmp_path):
+    """A keystroke file beside its run's worlds/ (not avoid's): the replay finds the world there, and
+    the recording's map is that world, though the replayed episode lies in a temporary folder."""
+    import shutil
+
+    _, trained = data
+    world = sorted((trained / "worlds").glob("train*.yaml"))[0]
+    (tmp_path / "run" / "worlds").mkdir(parents=True)
+    (tmp_path / "run" / "keys").mkdir()
+    shutil.copy(world, tmp_path / "run" / "worlds" / world.name)
+    keys = tmp_path / "run" / "keys" / "flight.keys"
+    fly = ["fly", "--world", str(world), "--synthetic", "humanlike", "--front-end", "none", "--out", str(keys)]
+    assert CliRunner().invoke(app, fly).exit_code == 0
+    rec = view_recording(keys, tmp_path / "k.rrd")
+    assert {"/map/walls", "/map/obstacles"} <= set(rec)

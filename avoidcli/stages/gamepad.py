@@ -51,7 +51,6 @@ NO_DEVICE = (
     "mode), check that the system lists it (ls /dev/input/js*), then run again"
 )
 HOLD_HINT = "HOLD the trigger to fly, let go to hand back"
-NAMES = {LEFT: "left", RIGHT: "right", STRAIGHT: "straight"}
 
 
 @dataclass

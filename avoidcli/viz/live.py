@@ -15,10 +15,21 @@ from avoidcli.formats.episode import load_episode
 from avoidcli.util.paths import DEMOS_DIR
 
 from . import episodes, evals, rrd
-from .view import world_folders, worlds_by_name
+from .view import episode_tab, world_folders, worlds_by_name
 
 
-class LiveEval:
+class LiveStream:
+    """What the live streams share: their recording, finished by ``close`` once the stage is done."""
+
+    rec: rr.RecordingStream
+
+    def close(self) -> None:
+        """The recording finished (a file: its footer written)."""
+        self.rec.flush()
+        self.rec.disconnect()
+
+
+class LiveEval(LiveStream):
     """A callable for ``eval.run(on_flights=...)``: each finished flight (a ``FlightRecord``) logged."""
 
     def __init__(self, rec: rr.RecordingStream, sim_dt: float):
@@ -43,13 +54,8 @@ class LiveEval:
             self.flights += 1
         self.rec.flush()
 
-    def close(self) -> None:
-        """The recording finished (a file: its footer written)."""
-        self.rec.flush()
-        self.rec.disconnect()
 
-
-class LiveEpisodes:
+class LiveEpisodes(LiveStream):
     """A callable for ``record.run(on_episode=...)`` (and DAgger's rounds): each episode file, once
     written, logged as ``avoid view`` logs a demos folder's (its entities under its name relative
     to ``root``, a tab each; the blueprint sent again with every new tab)."""
@@ -65,19 +71,15 @@ class LiveEpisodes:
         world = worlds_by_name(world_folders(path, self.worlds), {name}).get(name)
         parts = [p for p in path.relative_to(self.root).with_suffix("").parts if p != DEMOS_DIR]
         prefix = "/".join(parts) + "/"
-        image_size, clip_length = self.cfg.preprocess.image_size, self.cfg.preprocess.clip_length
-        episodes.log_episode(self.rec, arrays, world, image_size, clip_length, prefix=prefix)
-        self.layouts.append(rrd.layout(episodes.series_names(arrays), prefix=prefix, name=prefix.rstrip("/")))
+        shape = (self.cfg.preprocess.image_size, self.cfg.preprocess.clip_length)
+        _, layout = episode_tab(self.rec, arrays, world, shape, None, prefix=prefix, name=prefix.rstrip("/"))
+        self.layouts.append(layout)
         self.rec.send_blueprint(rrd.tabs(self.layouts))
         self.episodes += 1
         self.rec.flush()
 
-    def close(self) -> None:
-        self.rec.flush()
-        self.rec.disconnect()
 
-
-class LiveFlight:
+class LiveFlight(LiveStream):
     """``avoid fly --rerun``: each tick of the flight as it is flown (``FlyOptions.live``), into the
     entities ``avoid view`` gives an episode (camera, map, series, events), the ``tick`` timeline
     running on across restarted attempts. The network's command where one flies beside the person."""
@@ -120,7 +122,3 @@ class LiveFlight:
         level = "ERROR" if outcome in ("crash", "timeout") else "INFO"
         self.rec.log("events", rr.TextLog(f"tick {self.t - 1}: outcome {outcome}", level=level))
         self.rec.flush()
-
-    def close(self) -> None:
-        self.rec.flush()
-        self.rec.disconnect()

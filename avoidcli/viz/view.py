@@ -7,9 +7,9 @@ from pathlib import Path
 
 from avoidcli.config import Config, load_config
 from avoidcli.errors import AvoidError
-from avoidcli.formats.episode import load_episode
+from avoidcli.formats.episode import load_episode, read_episode_meta
 from avoidcli.formats.keys import load_keys
-from avoidcli.formats.world import World, WorldError, load_world, load_worlds
+from avoidcli.formats.world import World, WorldError, load_world
 from avoidcli.learn.policies import load_policy
 from avoidcli.stages import record
 from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG, SUITE_WORLDS_CACHE, episode_file
@@ -54,21 +54,31 @@ def world_folders(path: Path, extra: list[Path]) -> list[Path]:
     return [*found, *caches, REPO_WORLDS]
 
 
-def worlds_by_name(folders: list[Path], wanted: set[str]) -> dict[str, World]:
-    """The first world file of each wanted name found in ``folders``, or in the folders in them (a
-    suite's world cache holds a folder per family); missing ones are left out."""
-    out: dict[str, World] = {}
+def world_files(folders: list[Path]):
+    """Each world file in ``folders`` (a file itself, the ``*.yaml`` of a folder, or of the folders in
+    it: a suite's world cache holds a folder per family) with its world, in order; files that are not
+    worlds are passed over."""
     for folder in folders:
         if not folder.exists():
             continue
         inner = [folder] if folder.is_file() or any(folder.glob("*.yaml")) else sorted(folder.iterdir())
         for source in inner:
-            try:
-                for w in load_worlds(source):
-                    if w.name in wanted and w.name not in out:
-                        out[w.name] = w
-            except WorldError:
-                continue  # a folder of something else: the next one may hold the worlds
+            files = [source] if source.is_file() else sorted(source.glob("*.yaml")) if source.is_dir() else []
+            for f in files:
+                if f.name == RESOLVED_CONFIG:
+                    continue
+                try:
+                    yield f, load_world(f)
+                except (AvoidError, WorldError):
+                    continue  # something else: the next file may be the world
+
+
+def worlds_by_name(folders: list[Path], wanted: set[str]) -> dict[str, World]:
+    """The first world file of each wanted name found in ``folders`` (``world_files``); missing ones are left out."""
+    out: dict[str, World] = {}
+    for _, w in world_files(folders):
+        if w.name in wanted and w.name not in out:
+            out[w.name] = w
     return out
 
 
@@ -89,9 +99,10 @@ def run(
     name = path.stem if path.is_file() and kind in ("episode", "keys") else folder.resolve().name
     if kind == "keys":  # replayed first, so that a file that does not replay fails before a recording opens
         with tempfile.TemporaryDirectory(prefix="avoid-view-") as tmp:
-            episode = replay_keys(path, worlds, Path(tmp))
+            episode, world_file = replay_keys(path, worlds, Path(tmp))
             rec = rrd.open_recording(name, save, spawn, serve, port)
-            summary = VIEWS["episode"](rec, episode, worlds, policy)
+            # the episode lies in a temporary folder: its map is the world the replay flew
+            summary = VIEWS["episode"](rec, episode, [world_file, *worlds], policy)
     else:
         rec = rrd.open_recording(name, save, spawn, serve, port)
         summary = VIEWS[kind](rec, path, worlds, policy)
@@ -112,20 +123,15 @@ def config_near(path: Path) -> Config:
     return Config()
 
 
-def replay_keys(path: Path, extra: list[Path], tmp: Path) -> Path:
+def replay_keys(path: Path, extra: list[Path], tmp: Path) -> tuple[Path, Path]:
     """The keystroke file flown again by ``avoid record --keys`` (the same replay, its checks included)
-    in the world it names, found by name and content in the usual folders; the episode file."""
+    in the world it names, found by name and content in the usual folders: the episode file and the
+    world file."""
     keys = load_keys(path)
-    for folder in world_folders(path, extra):
-        files = [folder] if folder.is_file() else sorted(folder.glob("*.yaml")) if folder.is_dir() else []
-        for f in files:
-            try:
-                w = load_world(f)
-            except (AvoidError, WorldError):
-                continue
-            if w.name == keys.world_name and w.sha256 == keys.world_sha256:
-                record.run(config_near(path), f, tmp, keys_files=[str(path)], progress=False)
-                return tmp / episode_file(0)
+    for f, w in world_files(world_folders(path, extra)):
+        if w.name == keys.world_name and w.sha256 == keys.world_sha256:
+            record.run(config_near(path), f, tmp, keys_files=[str(path)], progress=False)
+            return tmp / episode_file(0), f
     raise AvoidError(
         f"{path}: line 2: world '{keys.world_name}' (that content) not found; pass --worlds DIR that holds it"
     )
@@ -140,10 +146,13 @@ def input_shape(path: Path, policy) -> tuple[tuple[int, int], int]:
     return cfg.preprocess.image_size, cfg.preprocess.clip_length
 
 
-def _one_episode(rec, arrays: dict, world, shape, policy, prefix: str = "") -> dict:
+def episode_tab(rec, arrays: dict, world, shape, policy, prefix: str = "", name: str | None = None):
+    """One episode logged under ``prefix`` (with ``policy``: its class probabilities too) and the
+    layout of its views: a demos folder's tab, or the whole recording's of a lone episode."""
     ticks = episodes.log_episode(rec, arrays, world, *shape, prefix=prefix)
     differs = episodes.log_probabilities(rec, policy, arrays, prefix) if policy is not None else None
-    return {"ticks": ticks, "network_differs": differs}
+    layout = rrd.layout(episodes.series_names(arrays, policy is not None), prefix=prefix, name=name)
+    return {"ticks": ticks, "network_differs": differs}, layout
 
 
 def _episode(rec, path: Path, worlds: list[Path], policy) -> dict:
@@ -151,20 +160,22 @@ def _episode(rec, path: Path, worlds: list[Path], policy) -> dict:
     name = arrays["meta"].get("world", "")
     world = worlds_by_name(world_folders(path, worlds), {name}).get(name)
     rec.send_blueprint(rrd.blueprint(episodes.series_names(arrays, policy is not None)))
-    return {**_one_episode(rec, arrays, world, input_shape(path, policy), policy), "world_found": world is not None}
+    summary, _ = episode_tab(rec, arrays, world, input_shape(path, policy), policy)
+    return {**summary, "world_found": world is not None}
 
 
 def _demos(rec, folder: Path, worlds: list[Path], policy) -> dict:
     """Every episode of a demos folder, each under its own name (``episode_00000/camera``, ...), a tab each."""
     files = sorted(folder.glob("episode_*.npz"))
     shape, layouts, ticks = input_shape(folder, policy), [], 0
-    found = worlds_by_name(world_folders(folder, worlds), {load_episode(f)["meta"].get("world", "") for f in files})
+    names = {read_episode_meta(f).get("world", "") for f in files}  # the meta alone: the frames are read below
+    found = worlds_by_name(world_folders(folder, worlds), names)
     for f in files:
         arrays = load_episode(f)
         world = found.get(arrays["meta"].get("world", ""))
-        ticks += _one_episode(rec, arrays, world, shape, policy, prefix=f"{f.stem}/")["ticks"]
-        series = episodes.series_names(arrays, policy is not None)
-        layouts.append(rrd.layout(series, prefix=f"{f.stem}/", name=f.stem))
+        summary, layout = episode_tab(rec, arrays, world, shape, policy, prefix=f"{f.stem}/", name=f.stem)
+        ticks += summary["ticks"]
+        layouts.append(layout)
     rec.send_blueprint(rrd.tabs(layouts))
     return {"episodes": len(files), "ticks": ticks, "worlds_found": len(found)}
 
