@@ -107,16 +107,37 @@ def test_calibrate_finds_the_steering_axis_its_direction_and_the_takeover(tmp_pa
     for e in [axis(-0.95, 1), axis(0.02, 1), button("JOYBUTTONDOWN", 7)]:
         pygame.event.post(pygame.event.Event(getattr(pygame, e[0]), **e[1]))
     lines = []
-    m = gamepad.calibrate(tmp_path / "m.yaml", log=lines.append, step_s=5, allow_no_device=True)
+    m = gamepad.calibrate(tmp_path / "m.yaml", log=lines.append, step_s=5, allow_no_device=True, optional_s=0.3)
     assert (m.axis, m.invert, m.takeover_button, m.takeover_axis) == (1, False, 7, None)
+    assert (m.restart_button, m.quit_button) == (None, None)  # not pressed: the keyboard's r and q
     assert gamepad.load_mapping(tmp_path / "m.yaml") == m
     pygame.display.init()
     pygame.joystick.init()
     for e in [axis(0.9, 0), axis(0.0, 0), axis(0.95, 4)]:  # left is positive here; an analog trigger
         pygame.event.post(pygame.event.Event(getattr(pygame, e[0]), **e[1]))
-    m = gamepad.calibrate(tmp_path / "t.yaml", log=lines.append, step_s=5, allow_no_device=True)
+    m = gamepad.calibrate(tmp_path / "t.yaml", log=lines.append, step_s=5, allow_no_device=True, optional_s=0.3)
     assert (m.axis, m.invert, m.takeover_button, m.takeover_axis) == (0, True, None, 4)
     assert any("push the steering stick fully LEFT" in line for line in lines)
+
+
+def test_calibrate_takes_buttons_for_restart_and_quit_and_the_window_reads_them_as_r_and_q(tmp_path):
+    """Steps 4 and 5 take the buttons for the keyboard's r and q (the takeover button pressed again
+    does not count); in a flight's window a press of either is that key, so after a crash the person
+    restarts or saves without letting go of the gamepad."""
+    pygame.display.init()
+    pygame.joystick.init()
+    held = [axis(-0.95, 0), axis(0.0, 0), button("JOYBUTTONDOWN", 5), button("JOYBUTTONUP", 5)]
+    for e in [*held, button("JOYBUTTONDOWN", 5), button("JOYBUTTONDOWN", 3), button("JOYBUTTONDOWN", 2)]:
+        pygame.event.post(pygame.event.Event(getattr(pygame, e[0]), **e[1]))
+    m = gamepad.calibrate(tmp_path / "m.yaml", log=[].append, step_s=5, allow_no_device=True, optional_s=2)
+    assert (m.takeover_button, m.restart_button, m.quit_button) == (5, 3, 2)
+    assert gamepad.load_mapping(tmp_path / "m.yaml") == m
+    with gamepad.GamepadFrontEnd(m, allow_no_device=True) as ui:
+        pygame.joystick.init()
+        for b, key in ((3, "r"), (2, "q")):
+            pygame.event.post(pygame.event.Event(pygame.JOYBUTTONDOWN, joy=0, instance_id=0, button=b))
+            assert ui.wait_for("rq") == key
+        ui.message("crashed: r to restart, q to save this flight and quit")  # names the buttons, draws
 
 
 def test_without_a_device_fly_says_none_was_found_in_one_line(tmp_path):
@@ -136,3 +157,15 @@ def test_a_bad_mapping_file_is_one_line_naming_the_field(tmp_path):
     path.write_text(path.read_text().replace("dead_zone: lots", "dead_zone: 0.7"))
     with pytest.raises(AvoidError, match="dead_zone 0.7 and threshold 0.5"):
         gamepad.load_mapping(path)
+    fixed = path.read_text().replace("dead_zone: 0.7", "dead_zone: 0.2")
+    path.write_text(fixed.replace("quit_button: null", "quit_button: 0"))
+    with pytest.raises(AvoidError, match="share a button"):  # the takeover's button 0 as quit too
+        gamepad.load_mapping(path)
+
+
+def test_a_version_1_mapping_still_loads_without_restart_and_quit_buttons(tmp_path):
+    text = mapping_file(tmp_path).read_text()
+    v1 = [line for line in text.splitlines() if not line.startswith(("restart_button", "quit_button"))]
+    (tmp_path / "v1.yaml").write_text("\n".join(v1).replace("version: 2", "version: 1") + "\n")
+    m = gamepad.load_mapping(tmp_path / "v1.yaml")
+    assert (m.restart_button, m.quit_button, m.takeover_button) == (None, None, 0)

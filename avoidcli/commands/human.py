@@ -20,7 +20,10 @@ MappingOpt = typer.Option(
     help="The gamepad mapping: read by --input gamepad, written by --calibrate.",
 )
 CalibrateOpt = typer.Option(
-    False, "--calibrate", help="Name the gamepads, show their axes and buttons, write --mapping; nothing flies."
+    False,
+    "--calibrate",
+    help="Name the gamepads, show their axes and buttons, ask for the steering axis, the takeover control "
+    "and (optional) the buttons for restart and quit, write --mapping; nothing flies.",
 )
 
 

@@ -9,11 +9,14 @@ near the threshold does not chatter). With ``--checkpoint`` the takeover control
 analog trigger pressed past ``takeover_above``) must be **held** while the person flies: pressing
 it takes over from the network, letting go hands back (the screen says so). A device unplugged
 mid-flight ends the flight as 'q' does, and the keystroke file of what was flown is written.
+Two buttons may stand for the keyboard's keys, so that the person need not let go of the sticks:
+``restart_button`` (r: fly again after a crash) and ``quit_button`` (q: save what was flown and
+quit); the window names them after a crash.
 
 The mapping file (``avoid fly --calibrate`` writes it; docs/formats.md shows it), YAML::
 
     format: avoid.gamepad
-    version: 1
+    version: 2                       # version 1 (no restart and quit buttons) still loads
     device: "Logitech Dual Action"   # the name the device reported when calibrated
     axis: 0                          # the stick's horizontal axis
     invert: false                    # true where pushing the stick left gives positive values
@@ -22,6 +25,8 @@ The mapping file (``avoid fly --calibrate`` writes it; docs/formats.md shows it)
     takeover_button: 5               # held: the person flies (or null, and an axis below)
     takeover_axis: null              # an analog trigger as the takeover control
     takeover_above: 0.5              # the trigger's value past which it counts as held
+    restart_button: 3                # the keyboard's r after a crash (or null: the keyboard only)
+    quit_button: 2                   # the keyboard's q: save what was flown and quit (or null)
 
 Events are read from pygame's event queue, so tests post them (``pygame.event.post``) under SDL's
 dummy drivers and fly without a device (``allow_no_device``).
@@ -43,7 +48,8 @@ from avoidcli.formats.header import check_header
 from avoidcli.stages.front_ends import FrontEnd
 from avoidcli.util.fileio import read_text, write_text
 
-MAPPING_FORMAT, MAPPING_VERSION = "avoid.gamepad", 1
+MAPPING_FORMAT, MAPPING_VERSION = "avoid.gamepad", 2
+READABLE_VERSIONS = (1, 2)  # version 1 has no restart_button or quit_button: they stay null
 DEFAULT_MAPPING = Path("~/.config/avoid/gamepad.yaml")
 EXTRA = "pip install -c constraints.txt -e '.[gamepad]' (pygame)"
 NO_DEVICE = (
@@ -51,6 +57,7 @@ NO_DEVICE = (
     "mode), check that the system lists it (ls /dev/input/js*), then run again"
 )
 HOLD_HINT = "HOLD the trigger to fly, let go to hand back"
+NULLABLE = ("takeover_button", "takeover_axis", "restart_button", "quit_button")  # fields that may be null
 
 
 @dataclass
@@ -65,6 +72,13 @@ class GamepadMapping:
     takeover_button: int | None = 0
     takeover_axis: int | None = None
     takeover_above: float = 0.5
+    restart_button: int | None = None
+    quit_button: int | None = None
+
+    def buttons_for_keys(self) -> dict[int, str]:
+        """The buttons that stand for keyboard keys: button -> key."""
+        pairs = ((self.restart_button, "r"), (self.quit_button, "q"))
+        return {b: key for b, key in pairs if b is not None}
 
     def check(self, source) -> GamepadMapping:
         if not 0.0 <= self.dead_zone < self.threshold <= 1.0:
@@ -74,6 +88,12 @@ class GamepadMapping:
             )
         if (self.takeover_button is None) == (self.takeover_axis is None):
             raise AvoidError(f"{source}: give one of takeover_button and takeover_axis (the other null)")
+        used = [b for b in (self.takeover_button, self.restart_button, self.quit_button) if b is not None]
+        if len(set(used)) < len(used):
+            raise AvoidError(
+                f"{source}: takeover_button, restart_button and quit_button share a button ({used}); "
+                "give each its own, or null"
+            )
         return self
 
 
@@ -86,7 +106,7 @@ def load_mapping(path: str | Path) -> GamepadMapping:
         data = yaml.safe_load(read_text(path, "gamepad mapping"))
     except yaml.YAMLError as e:
         raise AvoidError(f"{path}: not YAML ({str(e).splitlines()[0]}); run 'avoid fly --calibrate' again") from None
-    check_header(data, MAPPING_FORMAT, MAPPING_VERSION, path, "run 'avoid fly --calibrate' to write one")
+    check_header(data, MAPPING_FORMAT, READABLE_VERSIONS, path, "run 'avoid fly --calibrate' to write one")
     known = {f.name: f for f in fields(GamepadMapping)}
     values = {}
     for key, value in data.items():
@@ -96,7 +116,7 @@ def load_mapping(path: str | Path) -> GamepadMapping:
             raise AvoidError(f"{path}: field '{key}' is not a mapping field; the fields: {', '.join(known)}")
         default = getattr(GamepadMapping(), key)
         want = type(default) if default is not None else int
-        ok = value is None and key.startswith("takeover_") and key != "takeover_above"
+        ok = value is None and key in NULLABLE
         ok = ok or (isinstance(value, want) and not (isinstance(value, bool) and want is not bool))
         ok = ok or (want is float and isinstance(value, int) and not isinstance(value, bool))
         if not ok:
@@ -167,6 +187,7 @@ class GamepadFrontEnd(FrontEnd):
     def __init__(self, mapping: GamepadMapping, allow_no_device: bool = False, scale: int = 6):
         self.m, self.allow_no_device, self.scale = mapping, allow_no_device, scale
         self.stick = StickCommand(mapping)
+        self.keys_of = mapping.buttons_for_keys()
         self.axes: dict[int, float] = {}
         self.buttons: set[int] = set()
         self.unplugged = False
@@ -196,6 +217,8 @@ class GamepadFrontEnd(FrontEnd):
                 self.axes[e.axis] = float(e.value)
             elif e.type == pg.JOYBUTTONDOWN:
                 self.buttons.add(e.button)
+                if e.button in self.keys_of:  # a button that stands for a keyboard key (r, q)
+                    keys.add(self.keys_of[e.button])
             elif e.type == pg.JOYBUTTONUP:
                 self.buttons.discard(e.button)
             elif e.type == pg.JOYDEVICEREMOVED:
@@ -233,13 +256,18 @@ class GamepadFrontEnd(FrontEnd):
         pg.display.flip()
 
     def message(self, text: str) -> None:
-        self.draw(None, None, text)
+        named = ", ".join(f"button {b} = {key}" for b, key in sorted(self.keys_of.items()))
+        self.draw(None, None, f"{text}  [{named}" if named else text)
 
 
-def calibrate(out: str | Path, log=print, step_s: float = 30.0, allow_no_device: bool = False) -> GamepadMapping:
+def calibrate(
+    out: str | Path, log=print, step_s: float = 30.0, allow_no_device: bool = False, optional_s: float = 8.0
+) -> GamepadMapping:
     """``avoid fly --calibrate``: names the devices, then asks for the stick pushed fully left, let go,
-    and the takeover control held, showing the axes and buttons as they move; writes the mapping to
-    ``out`` and returns it. Each step waits up to ``step_s`` seconds for the events that answer it."""
+    the takeover control held, and (each skipped after ``optional_s`` seconds without a press) the
+    buttons for the keyboard's r and q, showing the axes and buttons as they move; writes the mapping
+    to ``out`` and returns it. Each other step waits up to ``step_s`` seconds for the events that
+    answer it."""
     pg = import_pygame()
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -251,18 +279,20 @@ def calibrate(out: str | Path, log=print, step_s: float = 30.0, allow_no_device:
             log(f"device {i}: {j.get_name()} ({j.get_numaxes()} axes, {j.get_numbuttons()} buttons)")
         rest = {i: stick.get_axis(i) for i in range(stick.get_numaxes())} if stick is not None else {}
         watch = _Watch(pg, rest, log, step_s)
-        log("1/3: push the steering stick fully LEFT and hold it")
+        log("1/5: push the steering stick fully LEFT and hold it")
         axis, value = watch.until(lambda e: e.type == pg.JOYAXISMOTION and abs(e.value - rest.get(e.axis, 0.0)) > 0.6)
         log(f"    axis {axis} (left gives {value:+.2f})")
-        log("2/3: let go of the stick")
+        log("2/5: let go of the stick")
         watch.until(lambda e: e.type == pg.JOYAXISMOTION and e.axis == axis and abs(e.value) < 0.3)
-        log("3/3: press and HOLD the takeover button or trigger (the person flies while it is held)")
+        log("3/5: press and HOLD the takeover button or trigger (the person flies while it is held)")
         took = watch.until(
             lambda e: (
                 e.type == pg.JOYBUTTONDOWN
                 or (e.type == pg.JOYAXISMOTION and e.axis != axis and abs(e.value - rest.get(e.axis, 0.0)) > 0.6)
             )
         )
+        kind = watch.kind
+        keys = _key_buttons(watch, pg, {took[0]} if kind == "button" else set(), optional_s)
     finally:
         pg.display.quit()
     noise = max((abs(v) for v in rest.values()), default=0.0)
@@ -272,7 +302,8 @@ def calibrate(out: str | Path, log=print, step_s: float = 30.0, allow_no_device:
         invert=value > 0,
         dead_zone=round(min(0.45, max(0.2, 2 * noise)), 3),
     )
-    if watch.kind == "button":
+    m.restart_button, m.quit_button = keys
+    if kind == "button":
         m.takeover_button = took[0]
     else:  # an analog trigger: held past the middle of its rest and its pressed value
         m.takeover_button, m.takeover_axis = None, took[0]
@@ -285,8 +316,22 @@ def calibrate(out: str | Path, log=print, step_s: float = 30.0, allow_no_device:
             if m.takeover_button is not None
             else f"axis {m.takeover_axis} > {m.takeover_above}"
         )
+        + "".join(f", {name} button {b}" for name, b in zip(("restart", "quit"), keys) if b is not None)
     )
     return m
+
+
+def _key_buttons(watch: _Watch, pg, taken: set, wait_s: float) -> tuple[int | None, int | None]:
+    """Calibration's optional steps: the buttons for the keyboard's r (restart after a crash) and q
+    (save and quit), each a button not yet taken, or None where none was pressed in ``wait_s``."""
+    found = []
+    for step, what in ((4, "restarts after a crash (the keyboard's r)"), (5, "saves and quits (the keyboard's q)")):
+        watch.log(f"{step}/5: press the button that {what}, or wait {wait_s:.0f} s to keep the keyboard's")
+        pressed = watch.until(lambda e, t=frozenset(taken): e.type == pg.JOYBUTTONDOWN and e.button not in t, wait_s)
+        found.append(pressed[0] if pressed is not None else None)
+        taken = taken | {found[-1]}
+        watch.log(f"    button {found[-1]}" if found[-1] is not None else "    none: the keyboard's key")
+    return found[0], found[1]
 
 
 class _Watch:
@@ -297,8 +342,10 @@ class _Watch:
         self.pg, self.axes, self.buttons, self.log, self.step_s = pg, dict(rest), set(), log, step_s
         self.kind, self.shown, self.pending = "", 0.0, []
 
-    def until(self, answers) -> tuple:
-        deadline = time.monotonic() + self.step_s
+    def until(self, answers, wait_s: float | None = None) -> tuple | None:
+        """The answer (a button and 1.0, or an axis and its value); with ``wait_s`` (an optional
+        step) None once that long passed without one, else an error after ``step_s``."""
+        deadline = time.monotonic() + (self.step_s if wait_s is None else wait_s)
         while time.monotonic() < deadline:
             self.pending += self.pg.event.get()
             while self.pending:  # the events after the answer wait for the next step
@@ -319,6 +366,8 @@ class _Watch:
                 axes = " ".join(f"{i}:{v:+.2f}" for i, v in sorted(self.axes.items()))
                 self.log(f"    axes {axes or '-'} | buttons held {sorted(self.buttons) or '-'}")
             time.sleep(0.02)
+        if wait_s is not None:
+            return None
         raise AvoidError(
             f"avoid fly --calibrate: nothing moved in {self.step_s:.0f} s; check the device and start again"
         )
