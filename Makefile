@@ -12,7 +12,7 @@ DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
 .PHONY: help lint docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
-  human human-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
+  human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs
 
 help: ## this list
@@ -97,6 +97,19 @@ human: setup ## the human path with the human-like stand-in, under runs/human
 human-docs: setup ## docs/HUMAN.md's block from runs/human
 	$(CLEAN_TREE)
 	$(AVOID) results report $(HUMAN_DIR) --block human --into docs/HUMAN.md
+
+# make human's bc, DART (noise) and final networks on the robustness suite's test seeds (suites/
+# standard.yaml: the in-distribution family's 100 corridors, the other families' 20 each), beside
+# the scripted pilot and always-straight: a second set of maps, none of them make human's. Run make
+# human first; then docs/HUMAN.md's block with make human-suite-docs.
+HUMAN_SUITE ?= runs/suite/human-test
+human-suite: setup ## make human's bc, noise and final networks on the suite's test seeds
+	$(AVOID) suite --from-run $(HUMAN_DIR) --checkpoint $(HUMAN_DIR)/noise/train/checkpoint.pt --label noise \
+	  --split test --out $(HUMAN_SUITE) --no-progress
+
+human-suite-docs: setup ## docs/HUMAN.md's suite block from runs/suite/human-test
+	$(CLEAN_TREE)
+	$(AVOID) results robustness $(HUMAN_SUITE) --block human-suite --into docs/HUMAN.md
 
 # How much a run moves with the kernels: make demo's run (A) beside the same config run with the
 # kernels limited to another instruction set (B: SSE4.1, as another processor gives other kernels),

@@ -60,6 +60,10 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
         "then avoid results report runs/paper-new --block paper-now --budget-min 25 --into docs/results.md",
     ),
     "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human && make human-docs"),
+    "human-suite": (
+        ("configs/human.yaml", "avoidcli/formats/keys.py", "suites"),
+        "make human && make human-suite && make human-suite-docs",
+    ),
     # the cards (models/README.md) are written from the suite's report, not an input to it
     "robustness": (("suites", "models", ":(exclude)models/README.md"), "make suite-models && make robustness-docs"),
     # models/README.md is the block's own file: the commit that writes it leaves the block current
