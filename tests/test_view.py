@@ -256,7 +256,9 @@ def test_an_episode_with_a_checkpoint_has_the_network_probabilities_it_flew_by(t
 
 def test_serve_keeps_the_page_and_the_recording_data_listening_until_stopped(tiny_pipeline, tmp_path):
     """avoid view --serve: the web viewer's page on PORT and the recording's relay on PORT + 1 both
-    answer while it serves (the address it prints names both), and Ctrl-C ends it."""
+    answer while it serves (the address it prints names both), and Ctrl-C ends it, even where the
+    process inherited SIGINT ignored (started in the background by a non-interactive shell, as CI
+    may: it never ended before)."""
     import signal
     import socket
     import subprocess
@@ -275,6 +277,7 @@ def test_serve_keeps_the_page_and_the_recording_data_listening_until_stopped(tin
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),  # as a background job inherits it
     )
     try:
         deadline, out = time.time() + 60, ""
@@ -288,7 +291,10 @@ def test_serve_keeps_the_page_and_the_recording_data_listening_until_stopped(tin
                 assert s.connect_ex(("127.0.0.1", p)) == 0, f"nothing listens on {p} while serving"
     finally:
         proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=30)
+        try:
+            assert proc.wait(timeout=30) == 0, "Ctrl-C did not end avoid view --serve cleanly"
+        finally:
+            proc.kill()  # never left serving, whatever failed above
 
 
 def test_dagger_with_rerun_streams_each_rounds_episodes_and_writes_the_same_bytes(data, tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
 from typing import List, Optional
@@ -79,11 +80,24 @@ def view_cmd(
         tunnel = f"ssh -L {port}:127.0.0.1:{port} -L {port + 1}:127.0.0.1:{port + 1} HOST"
         console.print(f"view: serving {path}: open {rrd.viewer_url(port)} (over SSH first: {tunnel})", soft_wrap=True)
         typer.echo("press Ctrl-C to stop")
-        try:
-            while True:
-                time.sleep(3600)
-        except KeyboardInterrupt:
-            pass
+        serve_until_stopped()
+
+
+def _stop(signum, frame):
+    raise KeyboardInterrupt
+
+
+def serve_until_stopped() -> None:
+    """Serve until Ctrl-C or a kill (SIGTERM). Both handlers are set here: a process started in the
+    background by a non-interactive shell (a script's ``avoid view ... --serve &``, CI) inherits
+    SIGINT ignored, and Python then never raises KeyboardInterrupt, so Ctrl-C sent to it did nothing."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _stop)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
 
 
 def live_recording(who: str, rerun: bool, save: Optional[Path], spawn: bool, ray: Optional[str], name: str):
