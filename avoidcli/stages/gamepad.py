@@ -57,7 +57,6 @@ NO_DEVICE = (
     "mode), check that the system lists it (ls /dev/input/js*), then run again"
 )
 HOLD_HINT = "HOLD the trigger to fly, let go to hand back"
-NULLABLE = ("takeover_button", "takeover_axis", "restart_button", "quit_button")  # fields that may be null
 
 
 @dataclass
@@ -95,6 +94,10 @@ class GamepadMapping:
                 "give each its own, or null"
             )
         return self
+
+
+# the fields that may be null: those typed ``int | None`` (read from the dataclass, so a new one is not forgotten)
+NULLABLE = tuple(f.name for f in fields(GamepadMapping) if "None" in str(f.type))
 
 
 def load_mapping(path: str | Path) -> GamepadMapping:
@@ -160,6 +163,16 @@ def import_pygame():
     return pygame
 
 
+def display_pygame():
+    """``import_pygame``'s pygame with its display up: SDL's dummy video driver where there is no
+    display (the window draws nowhere, the stick's events still come)."""
+    pg = import_pygame()
+    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    pg.display.init()
+    return pg
+
+
 def open_joystick(pygame, allow_no_device: bool = False, who: str = "avoid fly --input gamepad"):
     """The first joystick pygame sees, opened (None where ``allow_no_device`` and there is none)."""
     pygame.joystick.init()
@@ -194,10 +207,7 @@ class GamepadFrontEnd(FrontEnd):
         self.frame = None
 
     def __enter__(self):
-        self.pg = pg = import_pygame()
-        if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-            os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # no display: the window draws nowhere
-        pg.display.init()
+        self.pg = pg = display_pygame()
         pg.font.init()
         self.joystick = open_joystick(pg, self.allow_no_device)
         self.name = self.joystick.get_name() if self.joystick is not None else "(none)"
@@ -268,10 +278,7 @@ def calibrate(
     buttons for the keyboard's r and q, showing the axes and buttons as they move; writes the mapping
     to ``out`` and returns it. Each other step waits up to ``step_s`` seconds for the events that
     answer it."""
-    pg = import_pygame()
-    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    pg.display.init()
+    pg = display_pygame()
     try:
         stick = open_joystick(pg, allow_no_device, "avoid fly --calibrate")
         for i in range(pg.joystick.get_count()):
