@@ -11,8 +11,9 @@ from pathlib import Path
 from common import make_row
 
 from avoidcli.config import load_config
+from avoidcli.flights import baselines
 from avoidcli.formats.world import load_worlds
-from avoidcli.stages import baselines, gen_world
+from avoidcli.stages import gen_world
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -17,8 +17,9 @@ from pathlib import Path
 from common import make_row
 
 from avoidcli.config import load_config
+from avoidcli.experiments import manifest
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import eval_cluster, gen_world, manifest
+from avoidcli.stages import eval_cluster, gen_world
 from avoidcli.util import cluster as ray_cluster
 
 REPO = Path(__file__).resolve().parent.parent

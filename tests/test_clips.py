@@ -6,7 +6,7 @@ from conftest import tiny_config
 
 from avoidcli.formats.clips import ClipData, clip_windows
 from avoidcli.formats.episode import load_episode
-from avoidcli.learn.transforms import ClipBuffer, to_model_frames
+from avoidcli.sim.observation import ClipBuffer, to_model_frames
 from avoidcli.stages import gen_world, preprocess, record
 
 

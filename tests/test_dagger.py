@@ -9,7 +9,7 @@ from conftest import TINY_TRAIN, tiny_config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import load_episode
 from avoidcli.learn.policies import NetworkPolicy
-from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.sim.observation import ClipBuffer
 from avoidcli.stages import record
 from avoidcli.stages.train import weights_digest
 

@@ -10,8 +10,9 @@ from conftest import TINY_TRAIN, tiny_config
 from typer.testing import CliRunner
 
 from avoidcli.cli import app
-from avoidcli.stages import baselines, preprocess
+from avoidcli.flights import baselines
 from avoidcli.stages import eval as evaluate  # eval is a builtin's name
+from avoidcli.stages import preprocess
 
 runner = CliRunner()
 

@@ -83,7 +83,7 @@ def test_the_terminal_front_end_flies_and_its_file_replays_exactly(tmp_path):
 
 def test_the_synthetic_humanlike_pilot_writes_labelled_files_that_replay(tmp_path):
     from avoidcli.config import Config
-    from avoidcli.stages import fly
+    from avoidcli.human import fly
 
     a = fly.run(Config(), WORLD, tmp_path / "a.keys", synthetic="humanlike", seed=1, log=lambda m: None)
     b = fly.run(Config(), WORLD, tmp_path / "b.keys", synthetic="humanlike", seed=1, log=lambda m: None)
@@ -222,7 +222,8 @@ def test_a_takeover_through_the_terminal_front_end_replays_exactly(tmp_path):
 def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_refused(tmp_path):
     from avoidcli.config import Config
     from avoidcli.errors import AvoidError
-    from avoidcli.stages import fly, preprocess
+    from avoidcli.human import fly
+    from avoidcli.stages import preprocess
     from avoidcli.util.fileio import sha256_file
 
     world = REPO / "worlds" / "canonical_001.yaml"

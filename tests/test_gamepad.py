@@ -15,7 +15,8 @@ from avoidcli.cli import app
 from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import load_episode
 from avoidcli.formats.keys import load_keys
-from avoidcli.stages import fly, gamepad, record
+from avoidcli.human import fly, gamepad
+from avoidcli.stages import record
 
 os.environ["SDL_VIDEODRIVER"] = "dummy"  # no window, no display needed
 os.environ["SDL_AUDIODRIVER"] = "dummy"

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from avoidcli.cli import app
 from avoidcli.config import load_config
-from avoidcli.stages.manifest import RUN_MANIFEST
+from avoidcli.experiments.manifest import RUN_MANIFEST
 from avoidcli.util import paths
 
 runner = CliRunner()

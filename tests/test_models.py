@@ -77,6 +77,17 @@ def test_truncated_normal_init():
             assert torch.all(layer.bias == 0)
 
 
+def test_the_one_model_registry_names_the_classes_that_build_each_kind():
+    import avoidcli.learn.models as models
+    from avoidcli.config import MODEL_KIND_NAMES, MODEL_KINDS
+
+    assert MODEL_KIND_NAMES == tuple(MODEL_KINDS) and "cnn3d" in MODEL_KINDS
+    for kind, where in MODEL_KINDS.items():
+        cls = models.custom_model_class(where)
+        assert getattr(models, where.split(":")[1]) is cls and issubclass(cls, torch.nn.Module), kind
+        assert type(models.build_model(ModelConfig(kind=kind), 8, (16, 16))) is cls
+
+
 def test_every_model_kind_maps_clips_to_three_logits():
     from avoidcli.learn.models import MODEL_KINDS, build_model
 

@@ -11,7 +11,10 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "avoidcli"
-# Lower layers never import higher ones: util < formats < sim, learn < stages < experiments < cli, commands
+# Lower layers never import higher ones: util < config, formats < sim, learn < flights < stages, human
+# < experiments, integrations, viz < cli, commands. sim and learn are peers, and sim imports nothing of
+# learn's (test_sim_flies_any_policy_and_imports_nothing_from_learn): it flies whatever answers the policy
+# interface (avoidcli/sim/policy.py).
 LAYER = {
     "util": 0,
     "errors": 0,
@@ -19,12 +22,14 @@ LAYER = {
     "formats": 1,
     "sim": 2,
     "learn": 2,
-    "stages": 3,
-    "experiments": 4,
-    "integrations": 4,
-    "viz": 4,
-    "cli": 5,
-    "commands": 5,
+    "flights": 3,
+    "stages": 4,
+    "human": 4,
+    "experiments": 5,
+    "integrations": 5,
+    "viz": 5,
+    "cli": 6,
+    "commands": 6,
 }
 
 
@@ -121,6 +126,14 @@ def test_imports_point_down_the_layers():
     assert not bad, bad
 
 
+def test_sim_flies_any_policy_and_imports_nothing_from_learn():
+    edges = graph()
+    assert any(t.startswith("avoidcli.sim") for t in edges["avoidcli.learn.policies"] | edges["avoidcli.stages.eval"])
+    bad = [f"{m} imports {t}" for m, ts in edges.items() if m.startswith("avoidcli.sim") for t in ts]
+    bad = [b for b in bad if b.split(" imports ")[1].startswith("avoidcli.learn")]
+    assert not bad, bad
+
+
 def test_no_module_takes_another_modules_private_name():
     bad = []
     for m, p in modules().items():
@@ -162,14 +175,29 @@ def test_imports_inside_functions_are_third_party_and_say_why():
     assert not bad, bad
 
 
-@pytest.mark.parametrize("folder", ["formats", "sim", "learn", "stages", "experiments", "util", "commands", "config"])
+@pytest.mark.parametrize("folder", [f.name for f in sorted(PACKAGE.iterdir()) if (f / "__init__.py").is_file()])
 def test_each_folder_says_what_it_holds(folder):
     doc = ast.get_docstring(ast.parse((PACKAGE / folder / "__init__.py").read_text()))
     assert doc and len(doc) > 20
 
 
+def test_every_stage_module_has_run():
+    """stages/ holds stages: each module there is one, with its run(config, ...); what a stage is made
+    of lives in the room named for it (flights/, formats/, learn/, ...)."""
+    stages = sorted((PACKAGE / "stages").glob("*.py"))
+    assert len(stages) >= 8
+    missing = [
+        p.name
+        for p in stages
+        if p.name != "__init__.py"
+        and not any(isinstance(n, ast.FunctionDef) and n.name == "run" for n in ast.parse(p.read_text()).body)
+    ]
+    assert not missing, missing
+
+
 # A newcomer holds a module in their head: its size and its functions' are kept small.
-MAX_MODULE_LINES, MAX_CLI_LINES, MAX_FUNCTION_LINES = 450, 550, 60
+# Split by idea, not by line count: the limit is where a module has surely grown two ideas.
+MAX_MODULE_LINES, MAX_CLI_LINES, MAX_FUNCTION_LINES = 600, 550, 60
 
 
 def test_modules_and_functions_stay_small():

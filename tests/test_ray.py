@@ -18,9 +18,9 @@ from conftest import REPO, tiny_config
 from test_suite_sim import SUITE  # a plain family and two with simulator settings
 
 from avoidcli.errors import AvoidError
-from avoidcli.experiments import pipeline
+from avoidcli.experiments import manifest, pipeline
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import eval_cluster, manifest, record, suite
+from avoidcli.stages import eval_cluster, record, suite
 from avoidcli.util import cluster as ray_cluster
 
 pytestmark = pytest.mark.ray  # make compat-ray (make test leaves them out: each starts Ray)

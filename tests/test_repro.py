@@ -10,7 +10,7 @@ import torch
 from typer.testing import CliRunner
 
 from avoidcli.cli import app
-from avoidcli.stages import manifest
+from avoidcli.experiments import manifest
 from avoidcli.util.fileio import save_npz, sha256_file, torch_bytes
 
 
@@ -149,7 +149,7 @@ def test_a_damaged_artifact_is_a_difference_not_a_crash(tmp_path):
 
 
 def test_the_run_digest_follows_the_artifacts():
-    from avoidcli.stages.manifest import run_digest
+    from avoidcli.experiments.manifest import run_digest
 
     a = {"artifacts": {"x.json": {"sha256": "1" * 64}, "y.npz": {"sha256": "2" * 64}}}
     b = {"artifacts": dict(reversed(list(a["artifacts"].items())))}  # order does not matter

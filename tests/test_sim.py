@@ -227,7 +227,7 @@ def test_vector_envs_find_the_env_in_their_worker_processes():
 
 
 def test_the_network_view_is_the_clip_eval_assembles(world):
-    from avoidcli.learn.transforms import ClipBuffer
+    from avoidcli.sim.observation import ClipBuffer
     from avoidcli.sim.wrappers import NetworkView
 
     env = NetworkView(AvoidEnv(world, small_sim()), clip_length=4, image_size=(16, 16))

@@ -16,6 +16,7 @@ from conftest import REPO, tiny_config
 from avoidcli import STRAIGHT
 from avoidcli.config import ArenaConfig, Config, PhotometricConfig, SimConfig
 from avoidcli.errors import AvoidError
+from avoidcli.flights import forensics
 from avoidcli.formats.world import Obstacle, World, load_world, world_from_dict
 from avoidcli.learn.batches import photometric_augment
 from avoidcli.sim import worldgen
@@ -23,7 +24,7 @@ from avoidcli.sim.env import Flight
 from avoidcli.sim.env import Pose as SimPose
 from avoidcli.sim.lockstep import FlightRecord
 from avoidcli.sim.render import Renderer
-from avoidcli.stages import forensics, suite
+from avoidcli.stages import suite
 
 
 # ------------------------------------------------------------------ world format v2

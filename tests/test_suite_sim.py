@@ -1,4 +1,4 @@
-"""Suite families that set the simulator (``sim:`` in a suite file, avoidcli/stages/suite_file.py),
+"""Suite families that set the simulator (``sim:`` in a suite file, avoidcli/formats/suite_file.py),
 and the shipped realism suite."""
 
 from __future__ import annotations
@@ -9,7 +9,8 @@ import pytest
 from conftest import REPO, tiny_config
 
 from avoidcli.errors import AvoidError
-from avoidcli.stages import manifest, suite
+from avoidcli.experiments import manifest
+from avoidcli.stages import suite
 
 SUITE = """\
 format: avoid.suite

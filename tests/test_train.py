@@ -198,7 +198,7 @@ def test_tensorboard_logs_every_metrics_line_under_namespaced_tags_and_changes_n
         assert [s for s, _ in logged] == [m["step"] for m in lines]
         np.testing.assert_allclose([v for _, v in logged], [m[key] for m in lines], rtol=1e-6)
     # its wall-clock event files are not among the run's reproducible artifacts
-    from avoidcli.stages.manifest import artifacts
+    from avoidcli.experiments.manifest import artifacts
 
     assert not [p for p in artifacts(tmp_path / "tb") if "tensorboard" in p.parts]
 

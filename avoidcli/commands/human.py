@@ -12,7 +12,7 @@ from avoidcli.commands.viz import RerunOpt, RerunSaveOpt, RerunSpawnOpt, live_fl
 
 PANEL = "Human flight"
 command = command_in(PANEL)
-# avoid fly's sticks (avoidcli/stages/gamepad.py): which input, the mapping file, and its calibration
+# avoid fly's sticks (avoidcli/human/gamepad.py): which input, the mapping file, and its calibration
 InputOpt = typer.Option("keyboard", "--input", help="keyboard, or gamepad (a joystick or RC transmitter; pygame).")
 MappingOpt = typer.Option(
     "~/.config/avoid/gamepad.yaml",
@@ -74,7 +74,7 @@ def fly_cmd(
     set_: Optional[List[str]] = SetOpt,
 ) -> None:
     """Fly one world with the keyboard, a gamepad (or the synthetic human-like pilot) and save a keystroke file."""
-    from avoidcli.stages import fly, gamepad
+    from avoidcli.human import fly, gamepad
 
     if calibrate:
         return gamepad.calibrate(mapping, log=lambda line: console.print(line, highlight=False)) and None

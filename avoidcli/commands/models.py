@@ -170,7 +170,7 @@ def manifest_cmd(
     """Content hashes of every artifact of a run (wall times and paths left out), and comparisons.
 
     Exits 1 and names the first differing artifact when --compare or --check finds a difference."""
-    from avoidcli.stages import manifest
+    from avoidcli.experiments import manifest
 
     if compare is not None or check:
         result = manifest.compare(run_dir, compare) if compare is not None else manifest.check(run_dir)

@@ -12,6 +12,7 @@ from avoidcli.config.explain import config_markdown, explain, field_comments
 from avoidcli.config.loading import apply_overrides, dump_config, from_dict, load_config, to_dict
 from avoidcli.config.schema import (
     MODEL_KIND_NAMES,
+    MODEL_KINDS,
     Config,
     DaggerConfig,
     EvalConfig,
@@ -36,6 +37,7 @@ from avoidcli.config.sim import (
 
 __all__ = [
     "MODEL_KIND_NAMES",
+    "MODEL_KINDS",
     "ArenaConfig",
     "CameraConfig",
     "Config",

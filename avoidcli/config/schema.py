@@ -108,8 +108,17 @@ class PreprocessConfig:
 
 
 # ------------------------------------------------------------------------- model
-#: The built-in model families (avoidcli/learn/models.py's MODEL_KINDS); model.kind may also name a class
-MODEL_KIND_NAMES = ("cnn3d", "mlp_frame", "cnn2d_frame", "cnn2d_stack", "cnn_gru")
+#: The built-in model families, the one registry of them: model.kind -> the torch.nn.Module subclass that
+#: builds it (avoidcli/learn/models.py), named by import path as a user's own class is (docs/custom-models.md),
+#: so the config checks a kind without importing torch. model.kind may also name any class by its path.
+MODEL_KINDS = {
+    "cnn3d": "avoidcli.learn.models:Paper3DCNN",
+    "mlp_frame": "avoidcli.learn.models:FrameMLP",
+    "cnn2d_frame": "avoidcli.learn.models:Frame2DCNN",
+    "cnn2d_stack": "avoidcli.learn.models:Stacked2DCNN",
+    "cnn_gru": "avoidcli.learn.models:FrameCNNGRU",
+}
+MODEL_KIND_NAMES = tuple(MODEL_KINDS)
 _IMPORT_PATH = re.compile(r"(?:[A-Za-z_][\w]*(?:\.[A-Za-z_][\w]*)*|[^:]+\.py):[A-Za-z_]\w*")
 
 

@@ -8,14 +8,14 @@ import os
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
+from avoidcli.experiments import manifest
 from avoidcli.experiments.ablation_table import PAGE_BEGIN, PAGE_END
 from avoidcli.experiments.markdown import load_run_file
 from avoidcli.experiments.pipeline import report_markdown
 from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.header import read_json
-from avoidcli.stages import manifest
+from avoidcli.formats.suite_file import load_suite
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
-from avoidcli.stages.suite_file import load_suite
 from avoidcli.util.fileio import read_yaml, write_text
 from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUITE_JSON, SUITE_MD, SUMMARY
 from avoidcli.util.provenance import describe_code, describe_machine, refuse_dirty_docs
@@ -221,7 +221,7 @@ def suites_summary(suite_dir: Path, name: str) -> str:
 
 
 def _includes(suite_file: Path) -> list[str]:
-    data = read_yaml(suite_file, "suite file", "see avoidcli/stages/suite_file.py")
+    data = read_yaml(suite_file, "suite file", "see avoidcli/formats/suite_file.py")
     return list(data.get("include") or []) if isinstance(data, dict) else []
 
 

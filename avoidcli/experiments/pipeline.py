@@ -14,7 +14,7 @@ Writes into ``run_dir``::
     report.md             the same as a table
     baselines/            the baselines' flights (always-straight, the scripted pilot), flown once
                           per world and reused by every variant's eval (baselines.cached_baseline)
-    run-manifest.json     content hashes of every file above (avoidcli/stages/manifest.py)
+    run-manifest.json     content hashes of every file above (avoidcli/experiments/manifest.py)
 
 The network of the last variant is the run's result; its eval folder holds the trajectory
 pictures, and its train folder the loss and accuracy curves.
@@ -35,10 +35,11 @@ from pathlib import Path
 from typing import Callable
 
 from avoidcli.config import Config, dump_config
+from avoidcli.experiments import manifest
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
 from avoidcli.learn.hardware import machine_info
-from avoidcli.stages import dagger, eval_cluster, gen_world, manifest, preprocess, record, train
+from avoidcli.stages import dagger, eval_cluster, gen_world, preprocess, record, train
 from avoidcli.util.fileio import check_free_disk, loads_json, write_json, write_text
 from avoidcli.util.paths import (
     BASELINES_DIR,

@@ -1,6 +1,6 @@
 """Episode files (avoid.episode) and the demonstrations manifest (avoid.demos): their formats, and
 their checked readers. Written by `avoid record` (avoidcli/stages/record.py; each episode file by
-avoidcli/stages/episode_flight.py)."""
+avoidcli/flights/episode_flight.py)."""
 
 from __future__ import annotations
 

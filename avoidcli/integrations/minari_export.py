@@ -32,8 +32,8 @@ from avoidcli.config import Config, SimConfig, from_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import load_episode, read_manifest
 from avoidcli.formats.world import World, load_worlds
-from avoidcli.learn.transforms import ClipBuffer
 from avoidcli.sim.env import CRASH, SUCCESS, Flight, Pose
+from avoidcli.sim.observation import ClipBuffer
 from avoidcli.sim.render import Renderer
 
 OBSERVATIONS = ("frames", "clips")

@@ -1,4 +1,5 @@
-"""The paper's 3D-CNN, the model families it is compared with, and the policy that flies a checkpoint.
+"""The paper's 3D-CNN and the model families it is compared with (the policies that fly a checkpoint
+are in avoidcli/learn/policies.py).
 
 ``Paper3DCNN`` follows Park & Oh: four 3x3x3 convolutions, two 2x2x2 max-pools, one
 fully connected hidden layer and a softmax over the three commands (0 left, 1 right,
@@ -7,9 +8,10 @@ the input size or where the pools sit; ours (``ModelConfig``) are chosen for a 2
 CPU: each pool follows a convolution early (conv-pool-conv-pool-conv-conv), which keeps
 the full-resolution work to one thin layer, and the default input is 8 frames of 32x32.
 
-``model.kind`` picks the family (``MODEL_KINDS``): ``cnn3d`` (the paper's, the default),
-``mlp_frame`` and ``cnn2d_frame`` (the last frame only), ``cnn2d_stack`` (the T frames as
-channels) and ``cnn_gru`` (a 2D-CNN per frame, then a GRU); docs/RESULTS.md compares them.
+``model.kind`` picks the family (``MODEL_KINDS``, the one registry, in avoidcli/config/schema.py):
+``cnn3d`` (the paper's, the default), ``mlp_frame`` and ``cnn2d_frame`` (the last frame only),
+``cnn2d_stack`` (the T frames as channels) and ``cnn_gru`` (a 2D-CNN per frame, then a GRU);
+docs/RESULTS.md compares them.
 
 Input: uint8 clips (B, T, H, W) are normalised by the training split's mean and standard
 deviation (kept in the checkpoint) into float (B, 1, T, H, W).
@@ -29,7 +31,7 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
-from avoidcli.config import ModelConfig, from_dict
+from avoidcli.config import MODEL_KINDS, ModelConfig, from_dict
 from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import sha256_file
 
@@ -229,13 +231,11 @@ class FrameCNNGRU(nn.Module):
         return self.head(out[:, -1])
 
 
-MODEL_KINDS = {
-    "cnn3d": Paper3DCNN,
-    "mlp_frame": FrameMLP,
-    "cnn2d_frame": Frame2DCNN,
-    "cnn2d_stack": lambda cfg, t, size, n=3: Frame2DCNN(cfg, t, size, n, stacked=True),
-    "cnn_gru": FrameCNNGRU,
-}
+class Stacked2DCNN(Frame2DCNN):
+    """The 2D-CNN on all T frames as channels (``model.kind: cnn2d_stack``)."""
+
+    def __init__(self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3):
+        super().__init__(cfg, clip_length, image_size, n_classes, stacked=True)
 
 
 @functools.lru_cache(maxsize=None)  # one import per kind and process (a file is executed once)
@@ -316,7 +316,7 @@ def build_model(
                 "set model.kind=cnn3d or train.depth_weight=0"
             )
         return Paper3DCNN(cfg, clip_length, tuple(image_size), n_classes, depth_bins)
-    return MODEL_KINDS[cfg.kind](cfg, clip_length, tuple(image_size), n_classes)
+    return custom_model_class(MODEL_KINDS[cfg.kind])(cfg, clip_length, tuple(image_size), n_classes)
 
 
 def normalise(clips_uint8: torch.Tensor, mean: float, std: float) -> torch.Tensor:

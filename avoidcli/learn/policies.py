@@ -15,11 +15,39 @@ import torch
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 from avoidcli.formats.header import read_json
+from avoidcli.learn.hardware import keep_freed_buffers, torch_threads
 from avoidcli.learn.models import EXPORTED_SUFFIXES, POLICY_FORMAT, POLICY_VERSION, model_from_checkpoint, normalise
 from avoidcli.util.fileio import sha256_file, write_json
 
 
-class NetworkPolicy:
+class CpuCopy:
+    """A policy file's copy for a worker process (the simulator's ``worker_copy``, sim/policy.py):
+    picklable, and when called in the worker, the policy on the CPU on one thread."""
+
+    def __init__(self, path: str):
+        self.path = path
+
+    def __call__(self):
+        torch.set_num_threads(1)  # the share's processes split the cores between them (the process is the worker's)
+        keep_freed_buffers()  # each decision's activations reuse the last one's pages
+        return load_policy(self.path, device="cpu")
+
+
+class FilePolicy:
+    """What the simulator's policy interface asks beyond ``act`` (sim/policy.py), for a policy read
+    from a file: a worker's copy from that file where it runs on the CPU, and torch's threads."""
+
+    path: str
+
+    def worker_copy(self) -> CpuCopy | None:
+        on_cpu = str(getattr(self, "device", "cpu")).startswith("cpu")
+        return CpuCopy(self.path) if self.path and on_cpu else None
+
+    def using_threads(self, n: int):
+        return torch_threads(n)
+
+
+class NetworkPolicy(FilePolicy):
     """A checkpoint as a policy over clips: everything it needs comes from the checkpoint.
 
     ``act(clips)`` takes uint8 clips (B, T, H, W), assembled by ``clips.ClipBuffer`` exactly
@@ -73,7 +101,7 @@ ENSEMBLE_FORMAT = "avoid.ensemble"
 ENSEMBLE_VERSION = 1
 
 
-class EnsemblePolicy:
+class EnsemblePolicy(FilePolicy):
     """Several checkpoints flying as one: each tick every member scores the clip, the softmax
     probabilities are averaged, and the command is their argmax (a vote weighted by confidence).
 
@@ -160,7 +188,7 @@ def write_ensemble(members: list, out) -> dict:
     return spec
 
 
-class ExportedPolicy:
+class ExportedPolicy(FilePolicy):
     """A policy file of ``avoid export-policy`` (ONNX through onnxruntime, or TorchScript), flown as a checkpoint
     is: its metadata (format ``avoid.policy`` v1, avoidcli/learn/export.py) gives the clip it needs."""
 

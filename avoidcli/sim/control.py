@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.sim.observation import ClipBuffer
 
 
 class NetworkCommander:

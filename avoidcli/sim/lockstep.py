@@ -7,7 +7,7 @@ fly beside it, on the batch size, or on the backend that steps them:
 
 - ``together``: every world's environment here, decided together (one process);
 - ``shares``: the worlds shared out among worker processes, each with its own copy of the
-  network on one thread (a CPU network its file rebuilds: ``policy.path``), so rendering and
+  network on one thread (what the policy's ``worker_copy`` rebuilds: sim/policy.py), so rendering and
   forward passes fill every core with nothing waiting on one process;
 - ``pipelined``: the environments in worker processes, the network here (a GPU, or a policy
   object without a file): this process takes one group's reply, decides for its worlds and
@@ -32,10 +32,9 @@ import numpy as np
 from avoidcli.config import SimConfig
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import World
-from avoidcli.learn.hardware import keep_freed_buffers, torch_threads
-from avoidcli.learn.policies import load_policy
-from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.sim import policy as policy_interface
 from avoidcli.sim.env import SUCCESS, AvoidEnv, Flight
+from avoidcli.sim.observation import ClipBuffer
 
 FRAMES_KEPT = 20  # the network's last frames kept with each flight (crash forensics shows them)
 BACKENDS = ("together", "shares", "pipelined")
@@ -124,11 +123,12 @@ def _group_worker(conn, items, sim, clip_length, image_size, filmed) -> None:
         conn.close()
 
 
-def _worker_context():
+def _worker_context(*preload: str):
     """Eval's worker processes fork from a server that has imported this module (and so the
-    simulator and torch) once; never from this process's threads or PyBullet clients."""
+    simulator), and ``preload`` (the module of a policy's worker copy, and so torch), once; never
+    from this process's threads or PyBullet clients."""
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["avoidcli.sim.lockstep"])
+    ctx.set_forkserver_preload(["avoidcli.sim.lockstep", *preload])
     return ctx
 
 
@@ -265,12 +265,11 @@ def fly_lockstep(
 
 
 def choose_backend(policy, workers: int) -> str:
-    """``together`` for one worker; ``shares`` where worker processes can load their own copy of
-    ``policy`` and fly it as it flies here (a CPU network with a file); else ``pipelined``."""
+    """``together`` for one worker; ``shares`` where worker processes can build their own copy of
+    ``policy`` that flies as it flies here (its ``worker_copy``: a CPU network with a file); else ``pipelined``."""
     if workers <= 1:
         return "together"
-    rebuilt = bool(getattr(policy, "path", "")) and str(getattr(policy, "device", "cpu")).startswith("cpu")
-    return "shares" if rebuilt else "pipelined"
+    return "shares" if policy_interface.worker_copy(policy) is not None else "pipelined"
 
 
 def _fly_together(book: _Lockstep, items, sim: SimConfig, on_tick) -> None:
@@ -300,15 +299,12 @@ class _TickReporter:
             self.conn.send(("tick", self.ticks))
 
 
-def _share_worker(conn, policy_path: str, items, canonical, sim: SimConfig, batch_size: int, filmed: set) -> None:
+def _share_worker(conn, make_policy, items, canonical, sim: SimConfig, batch_size: int, filmed: set) -> None:
     """One process's share of a lockstep flight (``_fly_shares``): its worlds flown together with its
-    own copy of the network on one thread; sends ('tick', n) as it goes, then ('done', flights)."""
-    import torch  # the worker's own network
-
+    own copy of the network on one thread (``make_policy``, the policy's ``worker_copy``); sends
+    ('tick', n) as it goes, then ('done', flights)."""
     try:
-        torch.set_num_threads(1)  # the share's processes split the cores between them (this process is ours)
-        keep_freed_buffers()  # each decision's activations reuse the last one's pages
-        policy = load_policy(policy_path, device="cpu")
+        policy = make_policy()
         records = {i: FlightRecord(w, "network", c) for (i, w), c in zip(items, canonical)}
         films: dict[str, list] = {w.name: [] for i, w in items if i in filmed}
         book = _Lockstep(policy, dict(items), records, filmed, films, batch_size)
@@ -324,13 +320,16 @@ def _share_worker(conn, policy_path: str, items, canonical, sim: SimConfig, batc
 def _fly_shares(book: _Lockstep, items, sim: SimConfig, workers: int, bar) -> None:
     """Each of ``workers`` processes flies every ``workers``-th world with its own network; their
     flights land in ``book``'s records as if flown here."""
-    ctx = _worker_context()
+    make_policy = policy_interface.worker_copy(book.policy)
+    if make_policy is None:
+        raise ValueError("lockstep: the shares backend needs a policy with a worker_copy (sim/policy.py)")
+    ctx = _worker_context(type(make_policy).__module__)
     conns, procs, ticks = {}, [], [0] * workers
     for w in range(workers):
         parent, child = ctx.Pipe()
         share = items[w::workers]
         canonical = [book.records[i].canonical for i, _ in share]
-        args = (child, book.policy.path, share, canonical, sim, book.batch_size, book.filmed)
+        args = (child, make_policy, share, canonical, sim, book.batch_size, book.filmed)
         p = ctx.Process(target=_share_worker, daemon=True, args=args)
         p.start()
         child.close()
@@ -377,7 +376,7 @@ def _fly_pipelined(book: _Lockstep, items, sim: SimConfig, workers: int, threads
     policy = book.policy
     procs = ProcessGroups(items, sim, policy.clip_length, policy.image_size, book.filmed, workers)
     try:
-        with torch_threads(threads or 1):
+        with policy_interface.using_threads(policy, threads or 1):
             for w in range(workers):
                 procs.send(w, "reset")
             state: dict = {}

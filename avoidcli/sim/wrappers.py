@@ -2,7 +2,7 @@
 
 ``NetworkView`` turns the camera's RGB frame into what avoid's network sees: grayscale,
 resized, the last T frames as one clip, by the very code preprocess, record and eval use
-(``avoidcli.learn.transforms``), so a policy trained on avoid's clips flies the wrapped env
+(``avoidcli.sim.observation``), so a policy trained on avoid's clips flies the wrapped env
 unchanged::
 
     import gymnasium as gym
@@ -18,7 +18,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from avoidcli.learn.transforms import ClipBuffer
+from avoidcli.sim.observation import ClipBuffer
 
 
 class NetworkView(gym.ObservationWrapper):

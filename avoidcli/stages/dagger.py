@@ -43,9 +43,10 @@ from pathlib import Path
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.world import load_worlds
+from avoidcli.human import fly
 from avoidcli.learn.policies import write_ensemble
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import eval_cluster, fly, gen_world, preprocess, record, train
+from avoidcli.stages import eval_cluster, gen_world, preprocess, record, train
 from avoidcli.util.paths import CHECKPOINT, CLIPS_DIR, DEMOS_DIR, EVAL_DIR, TRAIN_DIR
 
 VALIDATION_DIR = "validation"  # dagger<r>/validation/: the round's flights on the validation worlds

@@ -17,7 +17,7 @@ Writes into the output folder::
       trajectories/<world>.png   the same for each world
       video_<world>.mp4   with --video: the camera view the network saw beside the map, the
                           drone's position and the command it chose
-      crashes/            crash forensics of every network crash (avoidcli/stages/forensics.py):
+      crashes/            crash forensics of every network crash (avoidcli/flights/forensics.py):
                           crashes.json, and <world>.png per crash; summary.json's 'forensics'
                           gives the shares (avoidable at k = 5, 10, 20 ticks before, out of view)
       config.yaml         the resolved config
@@ -45,6 +45,8 @@ import numpy as np
 
 from avoidcli.config import Config, dump_config
 from avoidcli.errors import AvoidError
+from avoidcli.flights import forensics
+from avoidcli.flights.baselines import cached_baseline
 from avoidcli.formats.shards import collect
 from avoidcli.formats.summaries import EVAL_FORMAT, EVAL_VERSION
 from avoidcli.formats.world import World, load_worlds
@@ -52,8 +54,7 @@ from avoidcli.learn.hardware import keep_freed_buffers, numerics, resolve_device
 from avoidcli.learn.offline import offline_accuracy
 from avoidcli.learn.policies import NetworkPolicy, load_policy
 from avoidcli.sim.lockstep import FlightRecord, fly_lockstep
-from avoidcli.stages import forensics, gen_world
-from avoidcli.stages.baselines import cached_baseline
+from avoidcli.stages import gen_world
 from avoidcli.util.fileio import copy_file, file_hashes, save_npz, sha256_file, write_json, write_text
 from avoidcli.util.paths import CRASHES, REPO_WORLDS, RESOLVED_CONFIG, RESULTS, SUMMARY, TRAJECTORIES, TRAJECTORIES_PNG
 from avoidcli.util.plots import stack_pictures, trajectories_figure, write_flight_video, write_png

@@ -56,7 +56,7 @@ from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
 from avoidcli.formats.episode import load_episode, read_manifest
-from avoidcli.learn.transforms import to_model_frames
+from avoidcli.sim.observation import to_model_frames
 from avoidcli.util.fileio import (
     atomic_path,
     check_free_disk,

@@ -3,7 +3,7 @@
 Writes into the output folder::
 
     <out>/
-      episode_00000.npz   one file per episode (its format: avoidcli/stages/episode_flight.py)
+      episode_00000.npz   one file per episode (its format: avoidcli/flights/episode_flight.py)
       episode_00001.npz
       ...
       manifest.json       format avoid.demos v1: the resolved config (sim, pilot, record),
@@ -11,7 +11,7 @@ Writes into the output folder::
                           index, seed, world, length, outcome, min clearance, sha256 of the file
       config.yaml         the resolved config of this run
 
-The episode files' format: ``avoidcli/stages/episode_flight.py``, which flies and writes them.
+The episode files' format: ``avoidcli/flights/episode_flight.py``, which flies and writes them.
 
 Episode ``i`` flies world ``i mod len(worlds)`` (keystroke replays: the world each file
 names) with rng seed ``[record.seed, i]`` for its start jitter and noise; nothing depends
@@ -31,6 +31,8 @@ from typing import Callable
 
 from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.flights.episode_flight import manifest_row, record_episode
+from avoidcli.flights.episode_specs import EpisodeSpec, episode_specs, estimate_bytes
 from avoidcli.formats.episode import (
     DEMOS_FORMAT,
     DEMOS_VERSION,
@@ -39,8 +41,6 @@ from avoidcli.formats.episode import (
 from avoidcli.formats.shards import collect
 from avoidcli.formats.world import load_world
 from avoidcli.learn.policies import policy_files
-from avoidcli.stages.episode_flight import manifest_row, record_episode
-from avoidcli.stages.episode_specs import EpisodeSpec, episode_specs, estimate_bytes
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.fileio import (
     check_free_disk,
@@ -165,7 +165,7 @@ def _record_all(todo: list[EpisodeSpec], out: Path, workers: int, progress: bool
     # clients; each worker opens its own PyBullet client (and torch, for DAgger).
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(
-        ["avoidcli.stages.episode_flight", "avoidcli.sim.env", "avoidcli.sim.pilots", "avoidcli.learn.transforms"]
+        ["avoidcli.flights.episode_flight", "avoidcli.sim.env", "avoidcli.sim.pilots", "avoidcli.sim.observation"]
     )
     with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
         futures = [pool.submit(record_episode, s, str(out)) for s in todo]

@@ -45,11 +45,12 @@ from pathlib import Path
 
 from avoidcli.config import Config, to_dict
 from avoidcli.errors import AvoidError
+from avoidcli.flights import forensics
+from avoidcli.formats.suite_file import SPLITS, Family, Suite, load_suite
 from avoidcli.formats.world import load_worlds
 from avoidcli.learn.hardware import kernel_key, resolve_device
 from avoidcli.stages import eval as evaluate
-from avoidcli.stages import eval_cluster, forensics, gen_world
-from avoidcli.stages.suite_file import SPLITS, Family, Suite, load_suite
+from avoidcli.stages import eval_cluster, gen_world
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, sha256_file, write_json, write_text

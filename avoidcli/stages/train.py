@@ -60,8 +60,8 @@ from avoidcli.learn.hardware import autocast_dtype, keep_freed_buffers, numerics
 from avoidcli.learn.models import Conv3d, build_model, model_source
 from avoidcli.learn.objective import class_weights, frame_statistics, lr_schedule, shard_dropout
 from avoidcli.learn.ranks import Ranks, end_ranks, start_ranks, sum_over_ranks
+from avoidcli.learn.train_log import TensorBoard, plot_curves, read_metrics
 from avoidcli.learn.train_loop import TrainLoop
-from avoidcli.stages.train_log import TensorBoard, plot_curves, read_metrics
 from avoidcli.util.fileio import remove_stale_temps, sha256_file, torch_bytes, write_bytes, write_json, write_text
 from avoidcli.util.paths import CHECKPOINT, CLIP_META, CURVES, KEPT_DIR, METRICS, RESOLVED_CONFIG, TENSORBOARD_DIR
 

@@ -8,7 +8,7 @@ import torch
 
 from avoidcli.formats.clips import clip_windows
 from avoidcli.formats.world import World
-from avoidcli.learn.transforms import to_model_frames
+from avoidcli.sim.observation import to_model_frames
 
 from . import rrd
 

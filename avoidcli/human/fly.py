@@ -38,13 +38,13 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import ENDED
 from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.world import load_world
+from avoidcli.human.front_ends import TerminalFrontEnd, WindowFrontEnd
+from avoidcli.human.gamepad import DEFAULT_MAPPING, HOLD_HINT, GamepadFrontEnd, load_mapping, require_device
 from avoidcli.learn.hardware import keep_freed_buffers, torch_threads
 from avoidcli.learn.policies import load_policy
 from avoidcli.sim.control import NetworkCommander, NoiseBurst
 from avoidcli.sim.env import AvoidEnv, jittered_start
 from avoidcli.sim.pilots import GatedHumanlikePilot, HumanlikePilot
-from avoidcli.stages.front_ends import TerminalFrontEnd, WindowFrontEnd
-from avoidcli.stages.gamepad import DEFAULT_MAPPING, HOLD_HINT, GamepadFrontEnd, load_mapping, require_device
 from avoidcli.util.fileio import write_text
 
 COMMAND_NAMES = {LEFT: "left", RIGHT: "right", STRAIGHT: "straight"}

@@ -34,13 +34,13 @@ import numpy as np
 
 from avoidcli.config import Config, from_dict
 from avoidcli.errors import AvoidError
+from avoidcli.flights.episode_specs import EpisodeSpec, pilot_for
 from avoidcli.formats.episode import ENDED, EPISODE_FORMAT, EPISODE_VERSION
 from avoidcli.formats.keys import trajectory_fingerprint
 from avoidcli.formats.world import load_world
 from avoidcli.learn.hardware import torch_threads
 from avoidcli.sim.control import NetworkCommander, NoiseBurst
 from avoidcli.sim.env import AvoidEnv
-from avoidcli.stages.episode_specs import EpisodeSpec, pilot_for
 from avoidcli.util.fileio import save_npz, sha256_file
 from avoidcli.util.paths import episode_file
 

@@ -47,7 +47,7 @@ from avoidcli.util.reuse import json_digest
 SUITE_FORMAT = "avoid.suite"
 SUITE_VERSION = 1
 SPLITS = ("test", "validation")
-FIX = "see the format in avoidcli/stages/suite_file.py and suites/standard.yaml"
+FIX = "see the format in avoidcli/formats/suite_file.py and suites/standard.yaml"
 
 
 @dataclass

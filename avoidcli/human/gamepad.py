@@ -45,7 +45,7 @@ import yaml
 from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
-from avoidcli.stages.front_ends import FrontEnd
+from avoidcli.human.front_ends import FrontEnd
 from avoidcli.util.fileio import read_text, write_text
 
 MAPPING_FORMAT, MAPPING_VERSION = "avoid.gamepad", 2
@@ -131,7 +131,7 @@ def load_mapping(path: str | Path) -> GamepadMapping:
 def mapping_text(m: GamepadMapping) -> str:
     head = {"format": MAPPING_FORMAT, "version": MAPPING_VERSION}
     return (
-        "# avoid fly's gamepad mapping (avoidcli/stages/gamepad.py); written by avoid fly --calibrate\n"
+        "# avoid fly's gamepad mapping (avoidcli/human/gamepad.py); written by avoid fly --calibrate\n"
         + yaml.safe_dump({**head, **asdict(m)}, sort_keys=False)
     )
 

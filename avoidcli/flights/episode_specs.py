@@ -15,11 +15,11 @@ from avoidcli.config import Config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
 from avoidcli.formats.keys import expand_keys_sources, load_keys, sim_fingerprint
+from avoidcli.formats.suite_file import load_suite
 from avoidcli.formats.world import load_world, load_worlds
 from avoidcli.learn.hardware import keep_freed_buffers
 from avoidcli.learn.policies import ensemble_members, load_policy
 from avoidcli.sim.pilots import ScriptedPilot
-from avoidcli.stages.suite_file import load_suite
 from avoidcli.util.fileio import sha256_file
 from avoidcli.util.reuse import json_digest
 
