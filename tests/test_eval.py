@@ -26,7 +26,7 @@ def test_eval_lockstep_does_not_depend_on_batch_size(data, tmp_path):
         cfg.eval.batch_size, cfg.eval.workers = bs, workers
         s = evaluate.run(
             cfg, ck, tmp_path / f"b{bs}", clips_dir=tmp / "clips", world_sources=[str(tmp / "worlds")], progress=False
-        )
+        ).summary
         outs[bs] = [json.loads(line) for line in (tmp_path / f"b{bs}" / "results.jsonl").read_text().splitlines()]
     assert outs[1] == outs[3]  # neither the batch size nor the worker processes change a flight
     rows = outs[1]
@@ -224,9 +224,9 @@ def test_eval_flies_in_chunks_with_the_same_results(data, tmp_path, monkeypatch)
 
     cfg, tmp = data
     ck = tmp / "train" / "checkpoint.pt"
-    whole = evaluate.run(cfg, ck, tmp_path / "whole", world_sources=[str(tmp / "worlds")], progress=False)
+    whole = evaluate.run(cfg, ck, tmp_path / "whole", world_sources=[str(tmp / "worlds")], progress=False).summary
     monkeypatch.setattr(evaluate, "LIVE_WORLDS", 1)
-    chunked = evaluate.run(cfg, ck, tmp_path / "chunked", world_sources=[str(tmp / "worlds")], progress=False)
+    chunked = evaluate.run(cfg, ck, tmp_path / "chunked", world_sources=[str(tmp / "worlds")], progress=False).summary
     assert (tmp_path / "whole" / "results.jsonl").read_bytes() == (tmp_path / "chunked" / "results.jsonl").read_bytes()
     assert whole["policies"] == chunked["policies"] and whole["forensics"] == chunked["forensics"]
 

@@ -148,7 +148,7 @@ def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, t
     assert type(policy.model).__name__ == "TinyClipNet"
     s = evaluate.run(
         c, tmp_path / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")], progress=False
-    )
+    ).summary
     assert s["policies"]["network"]["all"]["worlds"] >= 1
     # and exports: the ONNX file gives the checkpoint's commands
     import numpy as np

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "avoidcli"
-# Lower layers never import higher ones: util < config, formats < sim, learn < flights < stages, human
+# Lower layers never import higher ones: util < config, formats < sim, learn < flights, render < stages, human
 # < experiments, integrations, viz < cli, commands. sim and learn are peers, and sim imports nothing of
 # learn's (test_sim_flies_any_policy_and_imports_nothing_from_learn): it flies whatever answers the policy
 # interface (avoidcli/sim/policy.py).
@@ -23,6 +23,7 @@ LAYER = {
     "sim": 2,
     "learn": 2,
     "flights": 3,
+    "render": 3,
     "stages": 4,
     "human": 4,
     "experiments": 5,

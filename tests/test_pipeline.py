@@ -37,7 +37,7 @@ def test_all_five_stages_end_to_end_through_the_cli(tmp_path):
     summary = json.loads((tmp_path / "run" / "eval" / "summary.json").read_text())
     assert summary["format"] == "avoid.eval" and set(summary["policies"]) == {"network", "straight", "scripted"}
     # Every stage's manifest lists the content hash of what it wrote; readers check them
-    from avoidcli.formats.summaries import load_summary
+    from avoidcli.formats.eval_summary import load_summary
 
     run = tmp_path / "run"
     assert set(summary["files"]) >= {"results.jsonl", "trajectories.npz", "trajectories.png", "config.yaml"}

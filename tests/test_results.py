@@ -164,7 +164,7 @@ def test_the_machines_block_compares_two_runs_stage_by_stage(tiny_pipeline, tmp_
 
 def test_the_suites_summary_pools_each_included_suite_and_names_the_families_below_the_bar(tmp_path):
     from avoidcli.experiments import blocks
-    from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
+    from avoidcli.formats.suite_report import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 
     fam = "- {{name: {}, test: {{seed: {}, count: 2}}, validation: {{seed: {}, count: 1}}}}\n"
     (tmp_path / "a.yaml").write_text(

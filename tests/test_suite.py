@@ -17,6 +17,7 @@ from avoidcli import STRAIGHT
 from avoidcli.config import ArenaConfig, Config, PhotometricConfig, SimConfig
 from avoidcli.errors import AvoidError
 from avoidcli.flights import forensics
+from avoidcli.formats.forensics import share_summary
 from avoidcli.formats.world import Obstacle, World, load_world, world_from_dict
 from avoidcli.learn.batches import photometric_augment
 from avoidcli.sim import worldgen
@@ -150,7 +151,7 @@ def test_forensics_of_a_late_crash_into_a_visible_obstacle():
     # far enough ahead the teacher swerves round it; two thirds of a metre before, nothing can
     assert entry["avoidable"]["20"] is True and entry["avoidable"]["5"] is False
     assert entry["disagreements"] > 0 and set(rescues) == set(forensics.KS)
-    shares = forensics.share_summary([entry])
+    shares = share_summary([entry])
     assert shares["avoidable_share"] == {"5": 0.0, "10": shares["avoidable_share"]["10"], "20": 1.0}
     assert shares["out_of_view_share"] == 0.0
     img = forensics.picture(rec, entry, rescues)

@@ -169,7 +169,7 @@ def test_heading_input_is_read_beside_the_clip_and_mirrored_with_it(data, tmp_pa
         clips_dir=tmp_path / "clips",
         world_sources=[str(tmp / "worlds")],
         progress=False,
-    )
+    ).summary
     assert summary["policies"]["network"]["all"]["worlds"] == len(summary["worlds"]) >= 1
     # clips without headings cannot train it: one line with the fix
     with pytest.raises(AvoidError, match="preprocess.heading=true"):
@@ -220,7 +220,7 @@ def test_checkpoint_manifest_and_eval_say_where_and_in_what_precision_they_ran(d
     assert manifest["compute"] == compute
     summary = evaluate.run(
         cfg, tmp / "train" / "checkpoint.pt", tmp_path / "eval", world_sources=[str(tmp / "worlds")], progress=False
-    )
+    ).summary
     assert summary["compute"]["precision"] == "fp32" and summary["compute"]["onednn_isa"] == compute["onednn_isa"]
 
 

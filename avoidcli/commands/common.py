@@ -18,12 +18,11 @@ from typing import List, Optional
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.table import Table
 from typer.core import TyperArgument, TyperOption
 
 from avoidcli.config import Config, load_config
 from avoidcli.errors import AvoidError
-from avoidcli.util.stats import format_group
+from avoidcli.render.console import console, table, table_plain  # noqa: F401 (the commands' console and tables)
 
 # typer 0.29's help shows a value placeholder after every option, flags included (`--check <bool>`,
 # `--help <bool>`), the list type of a repeatable one (`<list[Path]>`), and a required argument in
@@ -69,8 +68,6 @@ app = typer.Typer(
     add_completion=False,
     rich_markup_mode="markdown",
 )
-# Wide enough for the summary tables when output goes to a file or CI log.
-console = Console(width=None if sys.stdout.isatty() else 120)
 err_console = Console(stderr=True, width=None if sys.stderr.isatty() else 200)
 DEBUG = bool(os.environ.get("AVOID_DEBUG"))  # set by --debug (main)
 
@@ -151,91 +148,3 @@ def set_given(section, **flags) -> None:
     for name, value in flags.items():
         if value is not None:
             setattr(section, name, value)
-
-
-def table(title: str, columns: list[str], rows: list[list]) -> None:
-    console.print(f"[bold]{title}[/]", highlight=False)
-    table_plain(columns, rows)
-
-
-def table_plain(columns: list[str], rows: list[list]) -> None:
-    t = Table()
-    for c in columns:
-        t.add_column(c, justify="right" if c not in ("name", "kind", "world", "split", "outcome") else "left")
-    for r in rows:
-        t.add_row(*[f"{v:.3f}" if isinstance(v, float) else str(v) for v in r])
-    console.print(t)
-
-
-def print_eval_summary(summary: dict, out: Path) -> None:
-    rows = []
-    for p, groups in summary["policies"].items():
-        rows.append(
-            [
-                p,
-                format_group(groups.get("unseen")),
-                format_group(groups.get("canonical")),
-                f"{groups['all']['mean_progress_frac']:.2f}",
-                f"{groups['all']['mean_min_clearance_m']:.2f}",
-            ]
-        )
-    timing = summary.get("_closed_loop")
-    speed = f", {timing['decisions'] / max(timing['elapsed_s'], 1e-9):.0f} network decisions/s" if timing else ""
-    console.print(
-        f"[bold]eval: closed loop on {len(summary['worlds'])} worlds (success, 95% Wilson interval{speed})[/]",
-        highlight=False,
-    )
-    table_plain(["policy", "unseen worlds", "canonical maps", "mean progress", "mean min clearance (m)"], rows)
-    off = summary.get("offline")
-    if off:
-        table_plain(
-            ["split", "clips", "accuracy", "paper"],
-            [
-                [s, off[s]["clips"], f"{100 * off[s]['accuracy']:.1f}%", f"{100 * off[s]['paper_accuracy']:.0f}%"]
-                for s in ("train", "test")
-            ],
-        )
-    fx = summary.get("forensics")
-    if fx and fx["crashes"]:
-        console.print(
-            f"crash forensics ({fx['crashes']} crashes of the network, {out / 'crashes'}/): {format_forensics(fx)}",
-            highlight=False,
-        )
-    console.print(
-        f"pictures: {out / 'trajectories.png'} and {out / 'trajectories'}/; "
-        f"results: {out / 'summary.json'}, {out / 'results.jsonl'}"
-    )
-
-
-def format_forensics(fx: dict) -> str:
-    pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
-    avoidable = ", ".join(f"k={k} {pct(v)}" for k, v in fx["avoidable_share"].items())
-    return (
-        f"the teacher put at the drone's state k ticks before still crosses: {avoidable}; "
-        f"obstacle never in view {pct(fx['out_of_view_share'])}; the teacher disagreed on "
-        f"{pct(fx['mean_disagreement_share'])} of the last frames"
-    )
-
-
-def print_leaderboard(report: dict, labels: list[str], split: str) -> None:
-    """The suite's table (worlds crossed per family and policy) and each checkpoint's crash forensics."""
-    cols = [*labels, "scripted", "straight"]
-    title = f"suite {report['suite']['name']} ({split} seeds): worlds crossed, 95% Wilson interval"
-    console.print(f"[bold]{title}[/]", highlight=False)
-    rows = [
-        [
-            f["name"],
-            f["worlds"],
-            *[format_group(f["policies"][c]) for c in cols],
-            f"{100 * f['ceiling']['raw_success_rate']:.0f}%",
-        ]
-        for f in report["families"]
-    ]
-    table_plain(["family", "worlds", *cols, "scripted ceiling (raw draws)"], rows)
-    for f in report["families"]:
-        if f["name"] != "all":
-            continue
-        for lb in labels:
-            fx = f["forensics"][lb]
-            if fx["crashes"]:
-                console.print(f"{lb}: {fx['crashes']} crashes; {format_forensics(fx)}", highlight=False)

@@ -22,12 +22,12 @@ from avoidcli.commands.common import (
     examples,
     fail,
     handle_errors,
-    print_leaderboard,
     table_plain,
 )
 from avoidcli.errors import AvoidError
+from avoidcli.render import console as show
 from avoidcli.util import cluster as ray_cluster
-from avoidcli.util.paths import CHECKPOINT, SUITE_WORLDS_CACHE, TRAIN_DIR
+from avoidcli.util.paths import CHECKPOINT, REPORT_MD, SUITE_WORLDS_CACHE, TRAIN_DIR
 from avoidcli.util.stats import format_group
 
 PANEL = "Pipeline and experiments"
@@ -62,31 +62,7 @@ def pipeline_cmd(
     t0 = time.perf_counter()
     log, cluster = lambda m: console.print(m, highlight=False), ray_cluster.from_option(ray, ray_cpus)
     report = pipeline.run(cfg, progress=progress, log=log, reuse_baselines=reuse_baselines, cluster=cluster)
-    pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
-    console.print(
-        f"[bold]pipeline: closed-loop success on the same unseen worlds (95% Wilson interval), "
-        f"{time.perf_counter() - t0:.0f} s[/]",
-        highlight=False,
-    )
-    table_plain(
-        ["variant", "train clips", "test acc (paper 81%)", "train acc (paper 96%)", "unseen worlds", "canonical maps"],
-        [
-            [
-                r["variant"],
-                r.get("train_clips", "-"),
-                pct(r.get("test_acc")),
-                pct(r.get("train_acc")),
-                format_group(r["unseen"]),
-                format_group(r["canonical"]),
-            ]
-            for r in report["rows"]
-        ],
-    )
-    final = report["final"]
-    console.print(
-        f"final network: {final['variant']}; trajectories: {final['eval_dir']}/trajectories.png; "
-        f"curves: {Path(final['eval_dir']).parent / 'train' / 'curves.png'}; report: {Path(cfg.run_dir) / 'report.md'}"
-    )
+    show.pipeline_report(report, time.perf_counter() - t0, Path(cfg.run_dir) / REPORT_MD)
 
 
 @command(
@@ -146,7 +122,7 @@ def suite_cmd(
         log=lambda m: console.print(m, highlight=False),
         cluster=ray_cluster.from_option(ray, ray_cpus),
     )
-    print_leaderboard(report, labels, split)
+    show.leaderboard(report)
     console.print(f"leaderboard: {out / 'suite.md'}, {out / 'suite.json'}; each checkpoint's flights: {out}/<label>/")
 
 

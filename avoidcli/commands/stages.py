@@ -21,13 +21,13 @@ from avoidcli.commands.common import (
     console,
     fail,
     out_option,
-    print_eval_summary,
     set_given,
     table,
     table_plain,
 )
 from avoidcli.commands.viz import RerunOpt, RerunSaveOpt, RerunSpawnOpt, close_live, live_episodes, live_eval
 from avoidcli.formats.shards import parse_shard
+from avoidcli.render import console as show
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.paths import (
     CHECKPOINT,
@@ -193,7 +193,7 @@ def merge_cmd(
     if any(list(Path(d).glob("eval.shard-*-of-*.json")) for d in shards):
         summary = evaluate.merge(list(shards), out)
         console.print(f"merged {len(shards)} eval shards -> {out}")
-        print_eval_summary(summary, out)
+        show.eval_summary(summary, out)
         return
     m = record.merge(list(shards), out)
     console.print(f"merged {len(shards)} shards: {len(m['episodes'])} episodes -> {out}")
@@ -346,7 +346,7 @@ def eval_cmd(
     if ray is not None and shard:
         fail("eval: --ray and --shard both split the worlds; pass one of them")
     live = live_eval(rerun, save, spawn, ray, out.name, 1.0 / cfg.sim.control_hz)
-    summary = eval_cluster.run_eval(
+    result = eval_cluster.run_eval(
         cfg,
         checkpoint,
         out,
@@ -355,14 +355,14 @@ def eval_cmd(
         world_sources=[str(w) for w in worlds] if worlds else None,
         video=video,
         progress=progress,
-        shard=parse_shard(shard),
+        **({"shard": parse_shard(shard)} if shard else {}),
         **live,
     )
     close_live(live)
-    if shard:
-        console.print(f"eval shard {shard}: {len(summary['rows'])} flights -> {out}; join them with 'avoid merge'")
+    if result.shard is not None:
+        console.print(f"eval shard {shard}: {result.flights} flights -> {out}; join them with 'avoid merge'")
         return
-    print_eval_summary(summary, out)
+    show.eval_summary(result.summary, out, result.closed_loop)
 
 
 @command(
@@ -438,5 +438,5 @@ def print_round(res: dict) -> None:
             f"{a['person_ticks']} ticks in control, {a['takeovers']} takeovers",
             highlight=False,
         )
-    if res["eval"]:
-        print_eval_summary(res["eval"], Path(res["dir"]) / EVAL_DIR)
+    if res["eval"] is not None:
+        show.eval_summary(res["eval"].summary, res["eval"].out, res["eval"].closed_loop)

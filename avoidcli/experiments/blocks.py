@@ -11,11 +11,13 @@ from avoidcli.errors import AvoidError
 from avoidcli.experiments import manifest
 from avoidcli.experiments.ablation_table import PAGE_BEGIN, PAGE_END
 from avoidcli.experiments.markdown import load_run_file
-from avoidcli.experiments.pipeline import report_markdown
+from avoidcli.experiments.pipeline import with_start_validation
 from avoidcli.formats.docblocks import dirty_note, provenance_line
+from avoidcli.formats.forensics import KS
 from avoidcli.formats.header import read_json
 from avoidcli.formats.suite_file import load_suite
-from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
+from avoidcli.formats.suite_report import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, pooled
+from avoidcli.render.markdown import forensics_cells, pipeline_report
 from avoidcli.util.fileio import read_yaml, write_text
 from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUITE_JSON, SUITE_MD, SUMMARY
 from avoidcli.util.provenance import describe_code, describe_machine, refuse_dirty_docs
@@ -55,23 +57,17 @@ def suite_command(report: dict, suite_dir: Path) -> str:
 
 def forensics_sentence(report: dict, label: str, control_hz: float = 15.0) -> str:
     """What ``label``'s crash forensics over all families (the suite's pooled 'all' row) say, computed from them."""
-    pooled = next(f for f in report["families"] if f["name"] == "all")["forensics"][label]
-    fx = {
-        "crashes": pooled["crashes"],
-        "out_of_view": pooled["out_of_view_share"],
-        "disagreed": pooled["mean_disagreement_share"],
-        **{f"k{k}": pooled["avoidable_share"][str(k)] for k in (5, 10, 20)},
-    }
-    if not fx["crashes"]:
+    shares = pooled(report)["forensics"][label]
+    if not shares["crashes"]:
         return f"`{label}` did not crash on these worlds: no forensics to read.\n"
-    pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
+    cells = forensics_cells(shares)  # crashes, avoidable at each k of KS, never in view, teacher disagreed
+    rescued = [f"{k} ticks ({k / control_hz:.1f} s) before in {c}" for k, c in zip(KS, cells[1 : 1 + len(KS)])][::-1]
     text = (
-        f"Over all families, the obstacle was never in the camera's view in {pct(fx['out_of_view'])} of `{label}`'s "
-        f"{fx['crashes']} crashes; the scripted pilot put at the drone's state 20 ticks ({20 / control_hz:.1f} s) "
-        f"before a crash still crosses in {pct(fx['k20'])} of them, 10 ticks before in {pct(fx['k10'])}, 5 ticks "
-        f"before in {pct(fx['k5'])}, and it disagreed with the network on {pct(fx['disagreed'])} of the last 20 frames"
+        f"Over all families, the obstacle was never in the camera's view in {cells[-2]} of `{label}`'s "
+        f"{shares['crashes']} crashes; the scripted pilot put at the drone's state {rescued[0]} of them still "
+        f"crosses, {', '.join(rescued[1:])}, and it disagreed with the network on {cells[-1]} of the last frames"
     )
-    late = (fx["out_of_view"] or 0) < 0.2 and (fx["k20"] or 0) >= 0.5
+    late = (shares["out_of_view_share"] or 0) < 0.2 and (shares["avoidable_share"][str(max(KS))] or 0) >= 0.5
     return text + (
         ": the crashes are decisions made too late on obstacles the camera showed, not what the camera cannot see.\n"
         if late
@@ -245,7 +241,7 @@ def report_block(run_dir: Path, name: str, budget_min: float | None = None) -> s
     if report is None:
         raise AvoidError(f"{run_dir / REPORT_JSON}: not found; run the pipeline into {run_dir} first")
     config = run_dir / RESOLVED_CONFIG
-    text = report_markdown(report)
+    text = pipeline_report(with_start_validation(report))
     note = dirty_note(report.get("code"))
     precisions = sorted({r["precision"] for r in report["rows"] if r.get("precision")})
     trained = f"; trained in {', '.join(precisions)}" if precisions else ""

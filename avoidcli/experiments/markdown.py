@@ -10,8 +10,10 @@ from typing import Callable
 
 from avoidcli.config import Config, load_config
 from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EXTRA
+from avoidcli.formats.eval_summary import load_summary
 from avoidcli.formats.header import read_json
-from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION, load_summary
+from avoidcli.formats.pipeline_report import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION
 from avoidcli.util.fileio import sha256_file
 from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUMMARY
 from avoidcli.util.stats import format_group

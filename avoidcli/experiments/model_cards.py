@@ -40,8 +40,8 @@ from avoidcli.formats.checkpoint import (
 )
 from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.header import read_json
+from avoidcli.formats.suite_report import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.learn.policies import ENSEMBLE_FORMAT, ENSEMBLE_VERSION
-from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.util.fileio import sha256_file, write_text
 from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import RESOLVED_CONFIG, SUITE_JSON

@@ -37,17 +37,18 @@ from typing import Callable
 from avoidcli.config import Config, dump_config
 from avoidcli.experiments import manifest
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST
-from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.formats.eval_summary import EvalRun, EvalSummary
+from avoidcli.formats.pipeline_report import REPORT_FORMAT, REPORT_VERSION, PipelineReport, VariantRow, write_report
 from avoidcli.learn.hardware import machine_info
+from avoidcli.render.markdown import pipeline_report
 from avoidcli.stages import dagger, eval_cluster, gen_world, preprocess, record, train
-from avoidcli.util.fileio import check_free_disk, loads_json, write_json, write_text
+from avoidcli.util.fileio import check_free_disk, loads_json, write_text
 from avoidcli.util.paths import (
     BASELINES_DIR,
     CHECKPOINT,
     CLIPS_DIR,
     DEMOS_DIR,
     EVAL_DIR,
-    REPORT_JSON,
     REPORT_MD,
     RESOLVED_CONFIG,
     SUMMARY,
@@ -58,11 +59,14 @@ from avoidcli.util.provenance import code_provenance
 from avoidcli.util.stats import format_group
 
 
-def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None) -> dict:
+def variant_row(
+    name: str, run: EvalRun, clips_meta: dict, elapsed_s: float, stages_s: dict | None = None
+) -> VariantRow:
+    summary = run.summary
     pol = summary["policies"]["network"]
     off = summary.get("offline") or {}
     # the precision the variant's network trained in (train.precision 'auto' resolved), from its train manifest
-    manifest = Path(summary.get("_dir", "")).parent / TRAIN_DIR / TRAIN_MANIFEST
+    manifest = Path(run.out).parent / TRAIN_DIR / TRAIN_MANIFEST
     compute = loads_json(manifest.read_text(), manifest).get("compute") or {} if manifest.is_file() else {}
     return {
         "variant": name,
@@ -76,12 +80,12 @@ def variant_row(name: str, summary: dict, clips_meta: dict, elapsed_s: float, st
         "all": pol.get("all"),
         "elapsed_s": round(elapsed_s, 1),
         "stages_s": {k: round(v, 1) for k, v in (stages_s or {}).items()},
-        "eval_dir": summary.get("_dir", ""),
+        "eval_dir": str(run.out),
         "precision": compute.get("precision"),
     }
 
 
-def baseline_rows(summary: dict) -> list[dict]:
+def baseline_rows(summary: EvalSummary) -> list[VariantRow]:
     return [
         {
             "variant": f"baseline: {p}",
@@ -111,7 +115,7 @@ def folder_bytes(folder: Path) -> int:
     return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
 
 
-def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True, cluster=None) -> dict:
+def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = True, cluster=None) -> PipelineReport:
     """The whole pipeline into ``cfg.run_dir``; ``reuse_baselines=False`` flies the baselines
     again in every variant's eval (the same bytes, slower: for measuring the reuse); with ``cluster``
     (a Ray cluster) every recording and eval as its tasks (the same files; training stays here)."""
@@ -145,7 +149,7 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         dagger.run(dz, worlds, [noise_demos], ck, run_dir, True, progress, p.on_round, p.baselines, cluster)
     first = p.summaries["bc"]
     rows = p.rows + baseline_rows(first)
-    report = {
+    report: PipelineReport = {
         "format": REPORT_FORMAT,
         "version": REPORT_VERSION,
         "run_dir": str(run_dir),
@@ -158,8 +162,8 @@ def run(cfg: Config, progress: bool = True, log=print, reuse_baselines: bool = T
         "final": rows[[r["variant"] for r in rows].index(p.chosen or list(p.summaries)[-1])],
         "final_chosen_by": "validation" if p.chosen else "last",
     }
-    write_json(run_dir / REPORT_JSON, report)
-    write_text(run_dir / REPORT_MD, report_markdown(report))
+    write_report(run_dir, report)
+    write_text(run_dir / REPORT_MD, pipeline_report(with_start_validation(report)))
     manifest.write(run_dir)  # content hashes of every artifact: compare two runs with 'avoid manifest A --compare B'
     return report
 
@@ -205,8 +209,7 @@ class _PipelineRun:
             vcfg, ck, d / EVAL_DIR, self.cluster, clips_dir=clips, progress=progress, baseline_cache=cache
         )
         stages["eval"] = time.perf_counter() - t
-        s["_dir"] = str(d / EVAL_DIR)
-        self.summaries[name] = s
+        self.summaries[name] = s.summary
         self.rows.append(variant_row(name, s, meta, time.perf_counter() - t0, stages))
         if attention is not None:
             self.rows[-1]["attention"] = attention
@@ -217,8 +220,7 @@ class _PipelineRun:
         """A DAgger round finished: its row (and the validation scores that choose the final variant)."""
         name = f"dagger{res['round']}"
         elapsed, self.round_start = time.perf_counter() - self.round_start, time.perf_counter()
-        res["eval"]["_dir"] = str(Path(res["dir"]) / EVAL_DIR)
-        self.summaries[name] = res["eval"]
+        self.summaries[name] = res["eval"].summary
         self.rows.append(variant_row(name, res["eval"], res["clips"], elapsed, res.get("stages_s")))
         if "attention" in res:
             self.rows[-1]["attention"] = res["attention"]
@@ -235,7 +237,7 @@ def _one_line(r: dict) -> str:
     return f"  {r['variant']}: unseen {format_group(r['unseen'])}, canonical {format_group(r['canonical'])} {acc}"
 
 
-def _start_validation(report: dict) -> dict | None:
+def _start_validation(report: PipelineReport) -> dict | None:
     """The DAgger rounds' starting network's validation group, from its flights (dagger0/validation/summary.json),
     for reports written before the pipeline put it into the noise variant's row."""
     summary = Path(report["run_dir"]) / "dagger0" / dagger.VALIDATION_DIR / SUMMARY
@@ -244,85 +246,14 @@ def _start_validation(report: dict) -> dict | None:
     return loads_json(summary.read_text(), summary)["policies"]["network"]["all"]
 
 
-def _attention_lines(rows: list[dict]) -> list[str]:
-    """What each variant cost the person (or the stand-in), for the variants that record it."""
-    if not any("attention" in r for r in rows):
-        return []
-    lines = [
-        "",
-        "What each variant cost the person (here the stand-in, flying in real time): flights, minutes of "
-        "flight watched, ticks at the keys, ticks in control, takeovers:",
-        "",
-        "| variant | flights | minutes watched | ticks at the keys | ticks in control | takeovers |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        if "attention" in r:
-            a = r["attention"]
-            lines.append(
-                f"| {r['variant']} | {a['flights']} | {a['minutes_watched']} | {a['key_ticks']} "
-                f"| {a['person_ticks']} | {a['takeovers']} |"
-            )
-    return lines
-
-
-def report_markdown(report: dict) -> str:
-    if any("validation" in r for r in report["rows"]):
-        rows = [dict(r) for r in report["rows"]]
-        start = next((r for r in rows if r["variant"] == "noise" and "validation" not in r), None)
-        if start is not None and (group := _start_validation(report)) is not None:
-            start["validation"] = group
-        report = {**report, "rows": rows}
-    validation = any("validation" in r for r in report["rows"])
-    extra = " validation worlds crossed |" if validation else ""
-    lines = [
-        "| variant | episodes | train clips | offline test acc (paper 81%) | offline train acc (paper 96%) "
-        "| unseen worlds crossed | canonical maps crossed |" + extra,
-        "|---|---|---|---|---|---|---|" + "---|" * validation,
-    ]
-    for r in report["rows"]:
-        pct = lambda v: f"{100 * v:.1f}%" if v is not None else "-"  # noqa: E731
-        lines.append(
-            f"| {r['variant']} | {r.get('episodes', '-')} | {r.get('train_clips', '-')} | {pct(r.get('test_acc'))} "
-            f"| {pct(r.get('train_acc'))} | {format_group(r['unseen'])} | {format_group(r['canonical'])} |"
-            + (f" {format_group(r.get('validation'))} |" if validation else "")
-        )
-    samples = sorted({r["train_acc_sample"] for r in report["rows"] if r.get("train_acc_sample")})
-    if samples:
-        lines += [
-            "",
-            f"Offline train accuracy: on a seeded sample of {', '.join(map(str, samples))} of each larger "
-            "train split (eval.offline_train_clips); the test accuracy on the whole test split.",
-        ]
-    lines += _attention_lines(report["rows"])
-    if report.get("final_chosen_by") == "validation":
-        lines += [
-            "",
-            f"Final network: {report['final']['variant']}, the best on the validation worlds "
-            "(dagger.validation_worlds; the test worlds choose nothing).",
-        ]
-    # wall times differ from run to run by nature: marked so that 'avoid manifest' leaves them out
-    lines += [
-        "",
-        "<!-- avoid:volatile -->",
-        f"Wall time, seconds (gen-world {report.get('gen_world_s', '-')} s, "
-        f"whole pipeline {report.get('elapsed_s', '-')} s):",
-        "",
-        *stage_time_table(report),
-        "<!-- /avoid:volatile -->",
-    ]
-    return "\n".join(lines) + "\n"
-
-
-def stage_time_table(report: dict) -> list[str]:
-    """Markdown rows of each variant's wall time per stage (report.md and docs/RESULTS.md)."""
-    lines = ["| variant | record | preprocess | train | eval | total |", "|---|---|---|---|---|---|"]
-    for r in report["rows"]:
-        if "stages_s" in r:
-            st = r["stages_s"]
-            lines.append(
-                f"| {r['variant']} | "
-                + " | ".join(str(st.get(k, "-")) for k in ("record", "preprocess", "train", "eval"))
-                + f" | {r['elapsed_s']} |"
-            )
-    return lines
+def with_start_validation(report: PipelineReport) -> PipelineReport:
+    """``report`` with the noise variant's validation group where the final network was chosen on the
+    validation worlds and the row lacks it (reports written before the pipeline put it there): what
+    report.md and the pages show."""
+    if not any("validation" in r for r in report["rows"]):
+        return report
+    rows = [dict(r) for r in report["rows"]]
+    start = next((r for r in rows if r["variant"] == "noise" and "validation" not in r), None)
+    if start is not None and (group := _start_validation(report)) is not None:
+        start["validation"] = group
+    return {**report, "rows": rows}

@@ -15,10 +15,10 @@ from pathlib import Path
 from avoidcli.errors import AvoidError
 from avoidcli.experiments.blocks import ABLATION_MD, robustness_block
 from avoidcli.experiments.markdown import RunView, copy_picture, load_run_file, metres, pct, run_config
-from avoidcli.experiments.pipeline import stage_time_table
 from avoidcli.experiments.results_studies import section_studies
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
 from avoidcli.formats.docblocks import dirty_note, provenance_line
+from avoidcli.render.markdown import stage_times
 from avoidcli.util.fileio import loads_json, sha256_file, torch_bytes, write_bytes, write_json, write_text
 from avoidcli.util.paths import (
     CHECKPOINT,
@@ -276,7 +276,7 @@ def _section_time(d: RunView) -> None:
         f"budget: {PAPER_BUDGET_MIN} min, {'within' if report['elapsed_s'] <= 60 * PAPER_BUDGET_MIN else 'over'} it).\n"
     )
 
-    L.extend(stage_time_table(report))
+    L.extend(stage_times(report))
     add("")
 
 

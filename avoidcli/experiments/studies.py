@@ -39,7 +39,8 @@ from avoidcli.config import Config, dump_config, to_dict
 from avoidcli.errors import AvoidError
 from avoidcli.formats.clips import ClipData
 from avoidcli.formats.header import read_json
-from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION, STUDY_FORMAT, STUDY_VERSION
+from avoidcli.formats.pipeline_report import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION
 from avoidcli.learn.offline import offline_accuracy
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import gen_world, preprocess, record, train

@@ -52,9 +52,9 @@ from avoidcli.errors import AvoidError
 from avoidcli.experiments.blocks import suite_command
 from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.header import read_json
-from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.formats.pipeline_report import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.formats.suite_report import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.learn.hardware import machine_info
-from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.util.fileio import write_json
 from avoidcli.util.paths import REPORT_JSON, SUITE_JSON
 from avoidcli.util.provenance import code_provenance, describe_code, describe_machine

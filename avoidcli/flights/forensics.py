@@ -18,13 +18,14 @@ For a crash after ``T`` commands (poses 0..T, the crash at pose T):
 
 A crash avoidable at k = 20 but not at k = 5 was a late decision; one with a teacher that
 disagreed on the last frames while the obstacle was in view is a perception error; one out
-of view is what the camera cannot see. ``share_summary`` gives these shares over many crashes.
+of view is what the camera cannot see. ``formats.forensics.share_summary`` gives these shares over many
+crashes, and ``formats.forensics`` writes and reads the file.
 
 Files, written by eval into ``<out>/crashes/``::
 
     crashes.json         format avoid.crashes v1: ks, frames, and one entry per crash (world,
                          world_sha256, steps, hit, out_of_view, in_view, avoidable {k: bool|null},
-                         commands, teacher, disagreements); the shares (``share_summary``)
+                         commands, teacher, disagreements); the shares (avoidcli/formats/forensics.py)
     <world>.png          the last frames (network's command above, the teacher's below, red where
                          they differ) beside the map around the crash, with the network's path
                          (blue) and the teacher's rescue paths from k ticks before (green)
@@ -40,17 +41,13 @@ import numpy as np
 
 from avoidcli import STRAIGHT
 from avoidcli.config import Config
+from avoidcli.formats.forensics import KS
 from avoidcli.formats.world import World
 from avoidcli.sim.env import SUCCESS, Pose
 from avoidcli.sim.lockstep import FRAMES_KEPT, FlightRecord
 from avoidcli.sim.pilots import ScriptedPilot, fly_scripted
-from avoidcli.util.fileio import write_json
-from avoidcli.util.paths import CRASHES
 from avoidcli.util.plots import draw_trajectory, topdown, write_png
 
-CRASHES_FORMAT = "avoid.crashes"
-CRASHES_VERSION = 1
-KS = (5, 10, 20)  # ticks before the crash the teacher is put in charge
 FRAMES = FRAMES_KEPT  # frames kept before each crash (the lockstep flight keeps them)
 LETTERS = {0: "L", 1: "R", 2: "S"}
 
@@ -158,28 +155,6 @@ def analyse(rec: FlightRecord, cfg: Config) -> tuple[dict, dict]:
     return entry, rescues
 
 
-def share_summary(entries: list[dict]) -> dict:
-    """Over crashes: how many, the share avoidable at each k (over crashes with k ticks of
-    history), the share with the obstacle out of view, and the mean teacher disagreement."""
-    out = {
-        "crashes": len(entries),
-        "avoidable_share": {},
-        "out_of_view_share": None,
-        "wall_share": None,
-        "mean_disagreement_share": None,
-    }
-    for k in KS:
-        known = [e["avoidable"][str(k)] for e in entries if e["avoidable"][str(k)] is not None]
-        out["avoidable_share"][str(k)] = sum(known) / len(known) if known else None
-    if entries:
-        out["out_of_view_share"] = sum(e["out_of_view"] for e in entries) / len(entries)
-        out["wall_share"] = sum(e["hit"]["kind"] == "wall" for e in entries) / len(entries)
-        out["mean_disagreement_share"] = float(
-            np.mean([e["disagreements"] / max(len(e["commands"]), 1) for e in entries])
-        )
-    return out
-
-
 def picture(rec: FlightRecord, entry: dict, rescues: dict, shown: int = 8) -> np.ndarray:
     """The last ``shown`` frames with both commands, beside the map around the crash."""
     views = list(rec.views)[-shown:]
@@ -243,15 +218,3 @@ def write_forensics(out: Path, crashed: list[FlightRecord], cfg: Config) -> list
         write_png(out / "crashes" / f"{rec.world.name}.png", picture(rec, entry, rescues))
         entries.append(entry)
     return entries
-
-
-def write_crashes(out: Path, crashes: list[dict]) -> dict:
-    """crashes/crashes.json (format in this module's docstring), in the run's world order; its shares."""
-    shares = share_summary(crashes)
-    (out / "crashes").mkdir(exist_ok=True)
-    header = {"format": CRASHES_FORMAT, "version": CRASHES_VERSION}
-    write_json(
-        out / CRASHES,
-        {**header, "ks": list(KS), "frames": FRAMES, "shares": shares, "crashes": crashes},
-    )
-    return shares

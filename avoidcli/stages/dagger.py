@@ -42,6 +42,7 @@ from pathlib import Path
 
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
+from avoidcli.formats.eval_summary import EvalSummary
 from avoidcli.formats.world import load_worlds
 from avoidcli.human import fly
 from avoidcli.learn.policies import write_ensemble
@@ -54,16 +55,17 @@ VALIDATION_WORLDS_DIR = "validation_worlds"
 ENSEMBLE = "ensemble.json"  # dagger<r>/ensemble.json: the round's members as one (dagger.members >= 2)
 
 
-def validation_score(summary: dict) -> tuple[float, float]:
+def validation_score(summary: EvalSummary) -> tuple[float, float]:
     """What rounds are ranked by: validation success rate, then mean progress."""
     net = summary["policies"]["network"]["all"]
     return (net["success_rate"], net["mean_progress_frac"])
 
 
-def fly_validation(cfg: Config, checkpoint, worlds: Path, out: Path, progress: bool, cluster=None) -> dict:
+def fly_validation(cfg: Config, checkpoint, worlds: Path, out: Path, progress: bool, cluster=None) -> EvalSummary:
     """``checkpoint`` on the validation worlds alone (``eval.fly_worlds``; on ``cluster``, as its tasks)."""
     vcfg = evaluate.only_these_worlds(cfg, baselines=False)
-    return eval_cluster.run_eval(vcfg, checkpoint, out, cluster, world_sources=[str(worlds)], progress=progress)
+    run = eval_cluster.run_eval(vcfg, checkpoint, out, cluster, world_sources=[str(worlds)], progress=progress)
+    return run.summary
 
 
 KEYS_DIR = "keys"  # dagger<r>/keys/: the stand-in's keystroke files (labeller human)
@@ -262,5 +264,5 @@ def _train_members(round_cfg: Config, members: list, d: Path, progress: bool) ->
     return trained
 
 
-def _validation_entry(score: tuple[float, float], summary: dict) -> dict:
+def _validation_entry(score: tuple[float, float], summary: EvalSummary) -> dict:
     return {"success_rate": score[0], "mean_progress_frac": score[1], "group": summary["policies"]["network"]["all"]}

@@ -47,16 +47,17 @@ from avoidcli.config import Config, dump_config
 from avoidcli.errors import AvoidError
 from avoidcli.flights import forensics
 from avoidcli.flights.baselines import cached_baseline
+from avoidcli.formats.eval_summary import EVAL_FORMAT, EVAL_VERSION, ClosedLoop, EvalRun, EvalSummary, write_summary
+from avoidcli.formats.forensics import write_crashes
 from avoidcli.formats.shards import collect
-from avoidcli.formats.summaries import EVAL_FORMAT, EVAL_VERSION
 from avoidcli.formats.world import World, load_worlds
 from avoidcli.learn.hardware import keep_freed_buffers, numerics, resolve_device, torch_threads
 from avoidcli.learn.offline import offline_accuracy
 from avoidcli.learn.policies import NetworkPolicy, load_policy
-from avoidcli.sim.lockstep import FlightRecord, fly_lockstep
+from avoidcli.sim.lockstep import FRAMES_KEPT, FlightRecord, fly_lockstep
 from avoidcli.stages import gen_world
 from avoidcli.util.fileio import copy_file, file_hashes, save_npz, sha256_file, write_json, write_text
-from avoidcli.util.paths import CRASHES, REPO_WORLDS, RESOLVED_CONFIG, RESULTS, SUMMARY, TRAJECTORIES, TRAJECTORIES_PNG
+from avoidcli.util.paths import CRASHES, REPO_WORLDS, RESOLVED_CONFIG, RESULTS, TRAJECTORIES, TRAJECTORIES_PNG
 from avoidcli.util.plots import stack_pictures, trajectories_figure, write_flight_video, write_png
 from avoidcli.util.stats import summarise
 
@@ -121,9 +122,11 @@ def only_these_worlds(cfg: Config, baselines: bool) -> Config:
 
 def fly_worlds(
     cfg: Config, checkpoint, worlds: str | Path, out: str | Path, baselines: bool = False, progress: bool = True
-) -> dict:
+) -> EvalSummary:
     """``checkpoint`` on exactly the worlds in ``worlds`` (``only_these_worlds``): eval's summary."""
-    return run(only_these_worlds(cfg, baselines), checkpoint, out, world_sources=[str(worlds)], progress=progress)
+    return run(
+        only_these_worlds(cfg, baselines), checkpoint, out, world_sources=[str(worlds)], progress=progress
+    ).summary
 
 
 def run(
@@ -137,7 +140,7 @@ def run(
     shard: tuple[int, int] | None = None,
     baseline_cache: str | Path | None = None,
     on_flights: Callable[[list[FlightRecord]], None] | None = None,
-) -> dict:
+) -> EvalRun:
     """Evaluate ``checkpoint``; with ``shard=(k, n)`` fly only worlds i with i % n == k and
     leave a shard file for ``merge`` (which writes what one unsharded run writes). With
     ``baseline_cache`` (a folder), the baselines' flights are reused from it where their
@@ -177,15 +180,14 @@ def run(
     ck = {"path": str(checkpoint), "sha256": sha256_file(checkpoint), "step": policy.checkpoint["step"]}
     compute = numerics(device, "fp32")  # the network flies in fp32 (NetworkPolicy)
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
+    closed_loop = ClosedLoop(decisions=stats["decisions"], elapsed_s=stats["elapsed_s"])
     if shard is not None:
         save_npz(out / f"trajectories.shard-{shard[0]}-of-{shard[1]}.npz", tracks)
         share = {"rows": rows, "offline": offline, "crashes": crashes, "compute": compute}
         header = {"format": EVAL_FORMAT + ".shard", "version": EVAL_VERSION, "shard": list(shard)}
         write_json(out / shard_file(*shard), {**header, "worlds": world_list, "checkpoint": ck, **share})
-        return {"shard": list(shard), "rows": rows, "closed_loop": stats}
-    summary = write_combined(out, world_list, rows, tracks, offline, ck, crashes, compute)
-    summary["_closed_loop"] = {"decisions": stats["decisions"], "elapsed_s": stats["elapsed_s"]}
-    return summary
+        return EvalRun(None, out, closed_loop, shard=(shard[0], shard[1]), flights=len(rows))
+    return EvalRun(write_combined(out, world_list, rows, tracks, offline, ck, crashes, compute), out, closed_loop)
 
 
 def _baselines(worlds, canonical, cfg: Config, baseline_cache, on_flights) -> list[FlightRecord]:
@@ -262,7 +264,7 @@ def write_combined(
     checkpoint: dict,
     crashes: list[dict],
     compute: dict | list | None,
-) -> dict:
+) -> EvalSummary:
     """results.jsonl, trajectories.npz, trajectories.png, crashes/crashes.json and summary.json,
     in the run's world order."""
     import cv2  # OpenCV loads only where pictures are made
@@ -277,7 +279,7 @@ def write_combined(
     canon = [w["name"] for w in world_list if w["canonical"]] or [w["name"] for w in world_list[:3]]
     figs = [cv2.imread(str(out / "trajectories" / f"{n}.png")) for n in canon]
     write_png(out / TRAJECTORIES_PNG, stack_pictures(figs))
-    shares = forensics.write_crashes(out, sorted(crashes, key=lambda e: order[e["world"]]))
+    shares = write_crashes(out, sorted(crashes, key=lambda e: order[e["world"]]), FRAMES_KEPT)
     written = [
         RESULTS,
         TRAJECTORIES,
@@ -300,11 +302,11 @@ def write_combined(
         "compute": compute,  # where the network flew (hardware.numerics); a merge lists each shard's that differs
         "files": file_hashes(out, [f for f in written if (out / f).is_file()]),
     }
-    write_json(out / SUMMARY, summary)  # last: an eval folder with summary.json is a finished one
+    write_summary(out, summary)  # last: an eval folder with summary.json is a finished one
     return summary
 
 
-def merge(shard_dirs: list[str | Path], out: str | Path) -> dict:
+def merge(shard_dirs: list[str | Path], out: str | Path) -> EvalSummary:
     """Join ``eval --shard K/N`` folders into what one unsharded eval writes."""
 
     shards = collect(shard_dirs, "eval.shard-*-of-*.json", "eval", ("worlds",))

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from avoidcli.config import Config, dump_config, to_dict
+from avoidcli.errors import AvoidError
+from avoidcli.formats.eval_summary import ClosedLoop, EvalRun
 from avoidcli.learn.models import EXPORTED_SUFFIXES
 from avoidcli.learn.offline import offline_accuracy
 from avoidcli.learn.policies import policy_files
@@ -35,10 +37,15 @@ SHARES_DIR = ".ray-shares"
 NOT_NETWORKS = (".json", *EXPORTED_SUFFIXES)  # eval.run's offline accuracy is a NetworkPolicy's only
 
 
-def run_eval(cfg: Config, checkpoint, out, cluster: ray_cluster.Cluster | None = None, **kwargs) -> dict:
-    """``eval.run``, or with ``cluster`` its shares on that cluster (the same files)."""
+def run_eval(cfg: Config, checkpoint, out, cluster: ray_cluster.Cluster | None = None, **kwargs) -> EvalRun:
+    """``eval.run``, or with ``cluster`` its shares on that cluster (the same files). ``shard`` and
+    ``on_flights`` are the local run's alone: on a cluster the worlds are shared out by this module,
+    and flown where nothing here could stream them."""
     if cluster is None:
         return evaluate.run(cfg, checkpoint, out, **kwargs)
+    for local_only in ("shard", "on_flights"):
+        if kwargs.pop(local_only, None) is not None:
+            raise AvoidError(f"eval: {local_only} is for a local eval; on a Ray cluster the worlds are shared out here")
     return run(cfg, checkpoint, out, cluster=cluster, **kwargs)
 
 
@@ -109,7 +116,7 @@ class EvalPlan:
         k = self.todo[i]
         return f"share {k} of {self.n} (worlds {', '.join(w.name for w in worlds[k :: self.n][:3])}, ...)"
 
-    def join(self) -> dict:
+    def join(self) -> EvalRun:
         return _join(self.cfg, self.checkpoint, self.out, self.stash, self.n, self.clips_dir)
 
 
@@ -156,7 +163,7 @@ def run_plans(cluster, planned: list[tuple[EvalPlan, list]], progress=True) -> N
     )
 
 
-def run(cfg: Config, checkpoint, out, progress=True, cluster=None, **kwargs) -> dict:
+def run(cfg: Config, checkpoint, out, progress=True, cluster=None, **kwargs) -> EvalRun:
     """Eval on ``cluster``: what ``eval.run(cfg, checkpoint, out, ...)`` writes, flown as shares
     (``plan``'s keyword arguments)."""
     planned = plan(cfg, checkpoint, out, **kwargs)
@@ -164,7 +171,7 @@ def run(cfg: Config, checkpoint, out, progress=True, cluster=None, **kwargs) -> 
     return planned[0].join()
 
 
-def _join(cfg: Config, checkpoint, out: Path, stash: Path, n: int, clips_dir) -> dict:
+def _join(cfg: Config, checkpoint, out: Path, stash: Path, n: int, clips_dir) -> EvalRun:
     """The shares into ``out`` as one local eval writes it: the checkpoint named as the caller named
     it, the offline accuracy computed here, the run's own config."""
     offline = None
@@ -179,5 +186,4 @@ def _join(cfg: Config, checkpoint, out: Path, stash: Path, n: int, clips_dir) ->
     write_text(stash / "0" / RESOLVED_CONFIG, dump_config(cfg))
     summary = evaluate.merge([stash / str(k) for k in range(n)], out)
     shutil.rmtree(stash)
-    summary["_closed_loop"] = {"shares": n}
-    return summary
+    return EvalRun(summary, Path(out), ClosedLoop(shares=n))

@@ -16,7 +16,8 @@ Every checkpoint flies the chosen families that set no simulator field in one ``
 and each family that sets some in an eval of its own under its settings, into
 ``<out>/<label>/sim-<family>/``; the baselines fly beside them under the same settings. The report::
 
-    <out>/suite.json   format avoid.suite-report v1: suite (name, file sha256), split,
+    <out>/suite.json   format avoid.suite-report v1 (avoidcli/formats/suite_report.py): suite
+                       (name, file sha256), split,
                        elapsed_s (the run's wall time: volatile for avoid manifest), per
                        checkpoint (label, path, sha256, step) and per family: its sim
                        overrides (where it has some), worlds, and per
@@ -26,7 +27,7 @@ and each family that sets some in an eval of its own under its settings, into
                        min_clearance_m; the scripted pilot's raw-draw ceiling (gen-world's
                        draws before the filter, ``gen_world.draw_stats``); the crash forensics
                        shares of each checkpoint (``forensics.share_summary``)
-    <out>/suite.md     the leaderboard as markdown tables
+    <out>/suite.md     the leaderboard as markdown tables (avoidcli/render/markdown.py)
     <out>/<label>/     each checkpoint's eval folder (summary.json, crashes/, ...)
     <out>/<label>/sim-<family>/   the same for a family with its own simulator settings
 
@@ -45,23 +46,28 @@ from pathlib import Path
 
 from avoidcli.config import Config, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.flights import forensics
+from avoidcli.formats.forensics import load_crashes, share_summary
 from avoidcli.formats.suite_file import SPLITS, Family, Suite, load_suite
+from avoidcli.formats.suite_report import (
+    SUITE_REPORT_FORMAT,
+    SUITE_REPORT_VERSION,
+    FamilyRow,
+    SuiteReport,
+    write_report,
+)
 from avoidcli.formats.world import load_worlds
 from avoidcli.learn.hardware import kernel_key, resolve_device
+from avoidcli.render.markdown import leaderboard
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import eval_cluster, gen_world
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, sha256_file, write_json, write_text
-from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance
-from avoidcli.util.stats import format_rate, group_stats, wilson_interval
+from avoidcli.util.stats import group_stats, wilson_interval
 
-SUITE_REPORT_FORMAT = "avoid.suite-report"
-SUITE_REPORT_VERSION = 1
-__all__ = ["SPLITS", "Family", "Suite", "load_suite", "run", "markdown"]  # the suite file's reader, re-exported
+__all__ = ["SPLITS", "Family", "Suite", "load_suite", "run"]  # the suite file's reader, re-exported
 
 
 # ---------------------------------------------------------------------- worlds
@@ -169,7 +175,7 @@ def run(
     progress: bool = True,
     log=print,
     cluster: ray_cluster.Cluster | None = None,
-) -> dict:
+) -> SuiteReport:
     """Fly each (label, checkpoint) on the suite's families; write suite.json and suite.md (with
     ``cluster``: each eval's shares as tasks on that Ray cluster, the same files)."""
     started = time.monotonic()
@@ -195,7 +201,7 @@ def run(
     jobs = [(ecfg, label, ck, sources, out / label / sub) for label, ck in checkpoints for sub, ecfg, sources in groups]
     done = _fly(jobs, cache, progress, log, cluster)
     entries = [_entry(label, done[i * len(groups) : (i + 1) * len(groups)]) for i, (label, _) in enumerate(checkpoints)]
-    report = {
+    report: SuiteReport = {
         "format": SUITE_REPORT_FORMAT,
         "version": SUITE_REPORT_VERSION,
         "code": code_provenance(),
@@ -214,8 +220,8 @@ def run(
             row["sim"] = f.sim
     report["elapsed_s"] = round(time.monotonic() - started, 1)
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "suite.json", report)
-    write_text(out / "suite.md", markdown(report))
+    write_report(out, report)
+    write_text(out / "suite.md", leaderboard(report))
     return report
 
 
@@ -299,29 +305,29 @@ def _fly(jobs: list[tuple], cache: Path, progress: bool, log, cluster=None) -> l
     for n, j in enumerate(flying):
         ecfg, _, ck, _, folder = jobs[j]
         if cluster is not None:
-            summaries[j] = planned[n][0].join()
+            summaries[j] = planned[n][0].join().summary
         else:
-            summaries[j] = eval_cluster.run_eval(ecfg, ck, folder, None, progress=progress, **kwargs(j))
+            summaries[j] = eval_cluster.run_eval(ecfg, ck, folder, None, progress=progress, **kwargs(j)).summary
         write_json(folder / FLIGHTS_KEY, keys[j])
     done = []
     for j, (_, _, _, _, folder) in enumerate(jobs):
         rows = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
-        crashes = loads_json((folder / "crashes" / "crashes.json").read_text(), folder)["crashes"]
+        crashes = load_crashes(folder)
         done.append(
             {"key": keys[j], "summary": summaries[j], "reused": j not in flying, "rows": rows, "crashes": crashes}
         )
     return done
 
 
-def _family_row(name: str, description: str, members: set, entries: list, family_of: dict, draws: dict) -> dict:
+def _family_row(name: str, description: str, members: set, entries: list, family_of: dict, draws: dict) -> FamilyRow:
     """A family's (or the pooled families') row: each checkpoint's and baseline's success, each
     checkpoint's crash forensics, and the scripted pilot's ceiling on raw draws."""
-    fam = {"name": name, "description": description, "policies": {}, "forensics": {}}
+    fam: FamilyRow = {"name": name, "description": description, "policies": {}, "forensics": {}}
     for e in entries:
         rows = [r for r in e["rows"] if family_of[r["world"]] in members]
         fam["policies"][e["label"]] = _policy_stats([r for r in rows if r["policy"] == "network"])
         crashes = [c for c in e["crashes"] if family_of[c["world"]] in members]
-        fam["forensics"][e["label"]] = forensics.share_summary(crashes)
+        fam["forensics"][e["label"]] = share_summary(crashes)
     base_rows = [r for r in entries[0]["rows"] if family_of[r["world"]] in members]
     for p in ("scripted", "straight"):
         fam["policies"][p] = _policy_stats([r for r in base_rows if r["policy"] == p])
@@ -336,59 +342,3 @@ def _family_row(name: str, description: str, members: set, entries: list, family
     }
     fam["worlds"] = fam["policies"]["scripted"]["worlds"]
     return fam
-
-
-def markdown(report: dict) -> str:
-    """The leaderboard: one row per family, one column per checkpoint and per baseline."""
-    labels = [c["label"] for c in report["checkpoints"]]
-    cols = [*labels, "scripted", "straight"]
-    lines = [
-        f"Suite `{report['suite']['name']}` ({report['split']} seeds; suite file sha256 "
-        f"{report['suite']['sha256'][:12]}): worlds crossed, 95% Wilson interval.",
-        "",
-        "| family | worlds | " + " | ".join(cols) + " | scripted ceiling (raw draws) |",
-        "|---|---|" + "---|" * len(cols) + "---|",
-    ]
-    for f in report["families"]:
-        cells = [format_rate(f["policies"][c]["successes"], f["policies"][c]["worlds"]) for c in cols]
-        ceil = f["ceiling"]
-        lines.append(
-            f"| {f['name']} | {f['worlds']} | "
-            + " | ".join(cells)
-            + f" | {format_rate(ceil['raw_crossed'], ceil['raw_draws'])} |"
-        )
-    settings = [[f["name"], f"`{json.dumps(f['sim'], sort_keys=True)}`"] for f in report["families"] if f.get("sim")]
-    if settings:
-        title = "Simulator settings a family sets over the run's config (`sim:` in the suite file):"
-        lines += ["", title, "", md_table(["family", "sim"], settings).rstrip("\n")]
-    progress = [
-        [
-            f["name"],
-            *(
-                f"{f['policies'][c]['mean_progress_frac']:.2f} / {f['policies'][c]['mean_min_clearance_m']:.2f}"
-                for c in cols
-            ),
-        ]
-        for f in report["families"]
-    ]
-    title = "Mean progress (share of the map) and mean minimum clearance (m):"
-    lines += ["", title, "", md_table(["family", *cols], progress).rstrip("\n")]
-    pct = lambda v: "-" if v is None else f"{100 * v:.0f}%"  # noqa: E731
-    lines += [
-        "",
-        "Crash forensics per checkpoint (share of its crashes): the teacher put at the drone's state "
-        "k ticks before the crash still crosses; the obstacle hit was never in the camera's view:",
-        "",
-        "| family | checkpoint | crashes | avoidable k=5 | k=10 | k=20 | never in view | teacher disagreed |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for f in report["families"]:
-        for lb in labels:
-            fx = f["forensics"][lb]
-            if fx["crashes"]:
-                a = fx["avoidable_share"]
-                lines.append(
-                    f"| {f['name']} | {lb} | {fx['crashes']} | {pct(a['5'])} | {pct(a['10'])} | {pct(a['20'])} "
-                    f"| {pct(fx['out_of_view_share'])} | {pct(fx['mean_disagreement_share'])} |"
-                )
-    return "\n".join(lines) + "\n"

@@ -11,8 +11,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from avoidcli.errors import AvoidError
+from avoidcli.formats.suite_report import SUITE_REPORT_FORMAT
 from avoidcli.formats.world import World
-from avoidcli.stages.suite import SUITE_REPORT_FORMAT
 from avoidcli.util.fileio import loads_json
 
 from . import evals
