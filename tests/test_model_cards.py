@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from avoidcli.cli import app
 from avoidcli.errors import AvoidError
 from avoidcli.experiments import docs_check, model_cards
-from avoidcli.experiments.results import ship_checkpoint
+from avoidcli.formats.shipping import ship_checkpoint
 from avoidcli.learn.policies import write_ensemble
 from avoidcli.util.fileio import sha256_file, write_json
 from avoidcli.util.stats import format_rate, wilson_interval

@@ -4,6 +4,7 @@ import json
 import shutil
 
 from avoidcli.experiments import blocks, results, studies
+from avoidcli.formats import shipping
 from avoidcli.formats.checkpoint import load_checkpoint
 
 
@@ -23,7 +24,7 @@ def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path):
     assert not (tmp_path / "models").exists() and "does not hold it yet" in text
     final_ck = run / "dagger1" / "train" / "checkpoint.pt"
     assert f"`avoid ship {final_ck} --to {tmp_path / 'models' / 'shipped.pt'}`" in text
-    results.ship_checkpoint(final_ck, tmp_path / "models" / "shipped.pt")
+    shipping.ship_checkpoint(final_ck, tmp_path / "models" / "shipped.pt")
     text = results.write(run, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "shipped.pt").read_text()
     assert f"`{tmp_path / 'models' / 'shipped.pt'}` is it (sha256 " in text
     # the page is one generated block, its provenance first inside it

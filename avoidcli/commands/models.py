@@ -32,11 +32,11 @@ def ship_cmd(
     to: Path = typer.Option(..., "--to", help="Where to ship it (models/NAME.pt); models/manifest.json lists it."),
 ) -> None:
     """Ship a checkpoint without its optimiser state, with its weights digest, listed in its folder's manifest."""
-    from avoidcli.experiments import results  # the command's stage (and its torch) loads only when it runs
+    from avoidcli.formats import shipping  # the command's stage (and its torch) loads only when it runs
 
     if not checkpoint.is_file():
         fail(f"{checkpoint}: checkpoint not found; pass the train/checkpoint.pt of a finished run")
-    sha = results.ship_checkpoint(checkpoint, to)
+    sha = shipping.ship_checkpoint(checkpoint, to)
     console.print(f"shipped {checkpoint} -> {to} (sha256 {sha[:16]}...), listed in {to.parent / 'manifest.json'}")
 
 
