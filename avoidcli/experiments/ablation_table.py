@@ -6,10 +6,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from avoidcli.formats.docblocks import provenance_line
 from avoidcli.util.fileio import write_text
 from avoidcli.util.markdown import md_table
-from avoidcli.util.provenance import describe_code
+from avoidcli.util.provenance import describe_code, provenance_line
 from avoidcli.util.stats import format_group
 
 

@@ -26,32 +26,12 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-from avoidcli.util.provenance import code_provenance
+from avoidcli.util.provenance import provenance_line
 
 BEGIN = re.compile(r"<!--\s*([\w.-]+):begin\s*-->")
 END = re.compile(r"<!--\s*([\w.-]+):end\s*-->")
 PROVENANCE = re.compile(r"<!--\s*avoid:provenance\s+(.*?)\s*-->")
 STALE_BEGIN, STALE_END = "<!-- avoid:stale -->", "<!-- /avoid:stale -->"
-
-
-def _flag(v) -> str:
-    return "unknown" if v is None else str(bool(v)).lower()
-
-
-def provenance_line(run_code) -> str:
-    """The provenance line of a block made from a run whose code was ``run_code`` (a
-    ``code_provenance`` dict, an older report's string, or None), written by this code."""
-    if isinstance(run_code, dict):
-        run, run_dirty = run_code.get("commit") or "unknown", run_code.get("dirty")
-    elif isinstance(run_code, str) and run_code not in ("", "unknown"):
-        run, run_dirty = run_code.split("+")[0], run_code.endswith("+changes")
-    else:
-        run, run_dirty = "unknown", None
-    here = code_provenance()
-    return (
-        f"<!-- avoid:provenance run={run[:12]} run_dirty={_flag(run_dirty)} written={here['commit'][:12]} "
-        f"written_dirty={_flag(here['dirty'])} -->"
-    )
 
 
 def dirty_note(run_code) -> str:

@@ -1,4 +1,4 @@
-"""What made a file: the code's commit and the machine."""
+"""What made a file: the code's commit and the machine, and the provenance line of a generated markdown block."""
 
 from __future__ import annotations
 
@@ -29,6 +29,30 @@ def code_provenance() -> dict:
         return {"commit": _git("rev-parse", "HEAD"), "dirty": bool(_git(*DIRTY_STATUS, cwd=top))}
     except Exception:
         return {"commit": "unknown", "dirty": None}
+
+
+def _flag(v) -> str:
+    return "unknown" if v is None else str(bool(v)).lower()
+
+
+def provenance_line(run_code) -> str:
+    """The line a generated markdown block carries first (docs/formats.md, generated docs blocks)::
+
+        <!-- avoid:provenance run=<commit> run_dirty=<bool|unknown> written=<commit> written_dirty=<bool> -->
+
+    for a block made from a run whose code was ``run_code`` (a ``code_provenance`` dict, an older
+    report's string, or None), written by this code."""
+    if isinstance(run_code, dict):
+        run, run_dirty = run_code.get("commit") or "unknown", run_code.get("dirty")
+    elif isinstance(run_code, str) and run_code not in ("", "unknown"):
+        run, run_dirty = run_code.split("+")[0], run_code.endswith("+changes")
+    else:
+        run, run_dirty = "unknown", None
+    here = code_provenance()
+    return (
+        f"<!-- avoid:provenance run={run[:12]} run_dirty={_flag(run_dirty)} written={here['commit'][:12]} "
+        f"written_dirty={_flag(here['dirty'])} -->"
+    )
 
 
 def describe_code(code) -> str:
