@@ -5,6 +5,8 @@ PY      ?= python3
 VENV    ?= .venv
 BIN     := $(VENV)/bin
 AVOID   := $(BIN)/avoid
+# The docs' upkeep (tools/, run from the repository's root, never installed): the *-docs and docs-check targets.
+TOOLS   := $(BIN)/python -m tools
 CONFIG  ?= configs/quick.yaml
 RUN_DIR ?= runs/quick
 # The default checkpoint: the quick config's final network (models/README.md has its card).
@@ -20,7 +22,7 @@ help: ## this list
 	@awk 'BEGIN {FS = ":.*## "} /^[a-z0-9-]+:.*## / {printf "  %-16s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
 
 # Everything from nothing: a virtual environment with the exact versions CI uses. Each step prints
-# one line and appends its wall time to $(VENV)/setup-times.jsonl (avoid results timings reads it).
+# one line and appends its wall time to $(VENV)/setup-times.jsonl (python -m tools results timings reads it).
 SETUP_TIMES := $(VENV)/setup-times.jsonl
 # milliseconds from the system python (date +%N is GNU's only)
 now_ms = $$($(PY) -c 'import time; print(int(time.time() * 1000))')
@@ -57,16 +59,16 @@ FINAL = $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; 
 # markers) from the run's report, and the picture of the final network's flights: nothing typed by hand.
 demo-docs: setup ## README's paper-vs-avoid table and docs/results.md's demo block from runs/quick
 	$(CLEAN_TREE)
-	$(AVOID) results report $(RUN_DIR) --block paper-table --into README.md
-	$(AVOID) results report $(RUN_DIR) --block demo --budget-min 5 --into docs/results.md
+	$(TOOLS) results report $(RUN_DIR) --block paper-table --into README.md
+	$(TOOLS) results report $(RUN_DIR) --block demo --budget-min 5 --into docs/results.md
 	cp "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval/trajectories.png" docs/images/quick_trajectories.png
 
 # Every generated block of the docs against git: a block whose run predates a change to the code its
-# numbers depend on must carry the mark 'From an older commit' (avoid docs-check --mark writes it);
+# numbers depend on must carry the mark 'From an older commit' (python -m tools docs-check --mark writes it);
 # and no measured figure may stand in the prose outside the blocks.
 DOCS := README.md $(wildcard docs/*.md) models/README.md
 docs-check: setup ## every generated docs block against git, and no measured figure outside them
-	$(AVOID) docs-check $(DOCS)
+	$(TOOLS) docs-check $(DOCS)
 
 # The paper's experiment at its own scale (108,000 frames; docs/getting-started.md has the time it
 # took), its studies and its final network on the suite's test seeds, all under $(PAPER_DIR); then
@@ -82,7 +84,7 @@ paper: setup ## the paper's experiment at its scale, its studies and suite, unde
 paper-docs: setup ## ship the paper run's final network to models/ and write docs/RESULTS.md
 	$(CLEAN_TREE)
 	$(AVOID) ship $(call FINAL,$(PAPER_DIR)) --to models/paper_3dcnn.pt
-	$(AVOID) results page --run $(PAPER_DIR) --out docs/RESULTS.md
+	$(TOOLS) results page --run $(PAPER_DIR) --out docs/RESULTS.md
 
 # The human path (configs/human.yaml): the person's stand-in, the gated human-like pilot, flies
 # every demonstration in real time as keystroke files that record replays (each file marked
@@ -96,7 +98,7 @@ human: setup ## the human path with the human-like stand-in, under runs/human
 
 human-docs: setup ## docs/HUMAN.md's block from runs/human
 	$(CLEAN_TREE)
-	$(AVOID) results report $(HUMAN_DIR) --block human --into docs/HUMAN.md
+	$(TOOLS) results report $(HUMAN_DIR) --block human --into docs/HUMAN.md
 
 # make human's bc, DART (noise) and final networks on the robustness suite's test seeds (suites/
 # standard.yaml: the in-distribution family's 100 corridors, the other families' 20 each), beside
@@ -109,7 +111,7 @@ human-suite: setup ## make human's bc, noise and final networks on the suite's t
 
 human-suite-docs: setup ## docs/HUMAN.md's suite block from runs/suite/human-test
 	$(CLEAN_TREE)
-	$(AVOID) results robustness $(HUMAN_SUITE) --block human-suite --into docs/HUMAN.md
+	$(TOOLS) results robustness $(HUMAN_SUITE) --block human-suite --into docs/HUMAN.md
 
 # How much a run moves with the kernels: make demo's run (A) beside the same config run with the
 # kernels limited to another instruction set (B: SSE4.1, as another processor gives other kernels),
@@ -130,7 +132,7 @@ machines: setup ## make demo's config again on other kernels, and both finals on
 
 machines-docs: setup ## docs/reproducibility.md's machines block from make demo's and make machines' runs
 	$(CLEAN_TREE)
-	$(AVOID) results machines $(RUN_DIR) $(RUN_DIR)-kernels --flights $(RUN_DIR)-maps/a/eval \
+	$(TOOLS) results machines $(RUN_DIR) $(RUN_DIR)-kernels --flights $(RUN_DIR)-maps/a/eval \
 	  --flights $(RUN_DIR)-maps/b/eval --into docs/reproducibility.md
 
 # The same stages one at a time (plain behaviour cloning), as the README shows them.
@@ -220,7 +222,7 @@ suite-models: setup ## every checkpoint in models/ on the suite's test seeds (ru
 
 models-docs: setup ## models/README.md, a card per shipped checkpoint, from make realism and make suite-models
 	$(CLEAN_TREE)
-	$(AVOID) results models models --suite $(REALISM_SUITE) --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) \
+	$(TOOLS) results models models --suite $(REALISM_SUITE) --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) \
 	  --into models/README.md
 
 # Both suites at once (suites/harder.yaml: the standard families and the realism ones, sensor noise,
@@ -237,8 +239,8 @@ realism: setup ## both suites' test seeds: make demo's bc, the quick recipe's fi
 
 realism-docs: setup ## docs/evaluation.md's realism block and the README's suites block from make realism's report
 	$(CLEAN_TREE)
-	$(AVOID) results robustness $(REALISM_SUITE) --block realism --into docs/evaluation.md
-	$(AVOID) results robustness $(REALISM_SUITE) --block suites --into README.md
+	$(TOOLS) results robustness $(REALISM_SUITE) --block realism --into docs/evaluation.md
+	$(TOOLS) results robustness $(REALISM_SUITE) --block suites --into README.md
 
 # Every training lever of ablations/quick.yaml as a whole quick pipeline (finished runs are kept and
 # not run again), each scored on the suite's validation seeds: the table in runs/ablation/ABLATION.md.
@@ -257,19 +259,19 @@ ablation-docs: setup ## docs/ABLATION.md, the record and the ablation blocks fro
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --no-run --out docs/ABLATION.md
 	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ABLATION.md
-	$(AVOID) results ablation docs/ABLATION.md --into docs/evaluation.md --into docs/RESULTS.md
+	$(TOOLS) results ablation docs/ABLATION.md --into docs/evaluation.md --into docs/RESULTS.md
 
 # The robustness block of docs/evaluation.md and docs/RESULTS.md (between their markers), from the
 # shipped checkpoints' suite report and docs/ABLATION.md; nothing in it is typed by hand.
 robustness-docs: setup ## the robustness block from make suite-models' report and docs/ABLATION.md
 	$(CLEAN_TREE)
-	$(AVOID) results robustness $(MODELS_SUITE) --into docs/evaluation.md --into docs/RESULTS.md
+	$(TOOLS) results robustness $(MODELS_SUITE) --into docs/evaluation.md --into docs/RESULTS.md
 
 # How long things take, from the latest runs' own files (set-up, make demo, make test, make repro,
 # make paper, a lever run, a suite run, make bench): the README's and docs/getting-started.md's block.
 timings-docs: setup ## the 'how long things take' table from the latest runs' files
 	$(CLEAN_TREE)
-	$(AVOID) results timings --suite $(MODELS_SUITE) --into README.md --into docs/getting-started.md
+	$(TOOLS) results timings --suite $(MODELS_SUITE) --into README.md --into docs/getting-started.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
 # random seed; prints per loader the inputs tried, loaded, refused and failures found.

@@ -12,12 +12,13 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parent.parent))  # tools/: the repository's, never installed
 
 from common import describe  # noqa: E402
 
-from avoidcli.experiments.blocks import write_block  # noqa: E402
-from avoidcli.formats.docblocks import dirty_note, provenance_line  # noqa: E402
 from avoidcli.util.provenance import describe_code, dirty_docs_refusal  # noqa: E402
+from tools.blocks import write_block  # noqa: E402
+from tools.docblocks import dirty_note, provenance_line  # noqa: E402
 
 
 def table(data: dict) -> str:

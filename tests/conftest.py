@@ -124,10 +124,10 @@ def pytest_terminal_summary(terminalreporter):
     tr.write_line("failures count every failing input, hypothesis's shrinking steps included; 0 means none found")
 
 
-# ---------------------------------------------------------------- the test run's time (avoid results timings)
+# ---------------------------------------------------------------- the test run's time (python -m tools results timings)
 # A whole default run (make test: the test paths, nothing selected, run to the end) leaves its wall
 # time, counts, commit and machine in runs/timings/test.json (format avoid.test-timing, documented in
-# avoidcli/experiments/timings.py). A run that selects tests writes nothing: a targeted run never
+# tools/timings.py). A run that selects tests writes nothing: a targeted run never
 # replaces the whole run's record. AVOID_TEST_TIMING=PATH writes it there instead; set empty, nowhere.
 # Writing it never fails the run: a problem is one line of warning.
 SELECTING_OPTIONS = ("keyword", "markexpr", "deselect", "ignore", "ignore_glob", "lf", "stepwise", "collectonly")
@@ -171,12 +171,12 @@ def pytest_sessionfinish(session, exitstatus):
         dest = os.environ.get("AVOID_TEST_TIMING")
         if dest == "" or not _SESSION_START or not whole_default_run(session, exitstatus):
             return
-        from avoidcli.experiments import timings  # imports torch: only at the end of a whole run
+        from tools import timings  # imports torch: only at the end of a whole run
 
         seconds = time.perf_counter() - _SESSION_START[0]
         command = " ".join(["python -m pytest", *session.config.invocation_params.args])
         record = timings.tests_record(seconds, _test_counts(reporter), command, exitstatus)
         path = timings.write_record(Path(dest) if dest else REPO / timings.TEST_TIMING, record)
-        say(f"test timing: {seconds:.0f} s, written to {path} (avoid results timings reads it)")
+        say(f"test timing: {seconds:.0f} s, written to {path} (python -m tools results timings reads it)")
     except Exception as e:  # a read-only checkout, a full disk: the tests' result stands as it is
         say(f"warning: the test timing was not written ({type(e).__name__}: {e})")

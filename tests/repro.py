@@ -9,7 +9,7 @@
 
 Exits 1 on any failure, with the command's own message. Run from the repository root. Once it
 passed, its wall time and the two pipelines' are in runs/repro/timing.json (format avoid.repro-timing,
-avoidcli/experiments/timings.py), which ``avoid results timings`` reads.
+tools/timings.py), which ``python -m tools results timings`` reads.
 """
 
 from __future__ import annotations
@@ -20,7 +20,9 @@ import sys
 import time
 from pathlib import Path
 
-from avoidcli.experiments import timings
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # tools/: the repository's, never installed
+
+from tools import timings  # noqa: E402
 
 ROOT = Path("runs/repro")
 AVOID = [sys.executable, "-m", "avoidcli.cli"]

@@ -3,6 +3,7 @@ from conftest import REPO, set_args
 from typer.testing import CliRunner
 
 from avoidcli.cli import app
+from tools.__main__ import app as tools_app
 
 runner = CliRunner()
 
@@ -131,20 +132,20 @@ def test_a_failed_run_loses_nothing_already_written(tmp_path):
 
 
 def _commands():
+    """(app, name, command) for each command of avoid and of the docs' tools (python -m tools)."""
     import typer.main
 
-    group = typer.main.get_command(app)
-    return sorted(group.commands.items())
+    return [(a, n, c) for a in (app, tools_app) for n, c in sorted(typer.main.get_command(a).commands.items())]
 
 
-@pytest.mark.parametrize("name, command", _commands(), ids=[n for n, _ in _commands()])
-def test_every_help_text_renders_whole(name, command):
+@pytest.mark.parametrize("cli, name, command", _commands(), ids=[n for _, n, _ in _commands()])
+def test_every_help_text_renders_whole(cli, name, command):
     """The help renderer (markdown) must not eat text: every word of each option's and argument's
     help, placeholders in angle or square brackets included, and of the command's docstring and
     examples, appears in the rendered --help."""
     import re
 
-    r = runner.invoke(app, [name, "--help"], env={"COLUMNS": "400", "TERMINAL_WIDTH": "400"})
+    r = runner.invoke(cli, [name, "--help"], env={"COLUMNS": "400", "TERMINAL_WIDTH": "400"})
     assert r.exit_code == 0, r.output
     shown = " ".join(re.sub(r"[│╭╮╰╯─]", " ", r.output).split())
     texts = [p.help for p in command.params if getattr(p, "help", None)]
@@ -153,4 +154,4 @@ def test_every_help_text_renders_whole(name, command):
         for word in text.split():
             word = word.replace("`", "").strip("*")  # code spans render without their backticks
             if word and re.search(r"[<>\[\]_]", word):
-                assert word in shown, f"avoid {name} --help lost {word!r} of: {text!r}"
+                assert word in shown, f"{name} --help lost {word!r} of: {text!r}"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from avoidcli.experiments import prose_figures
+from tools import prose_figures
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
@@ -87,7 +87,7 @@ def test_the_scan_catches_a_typed_figure_and_nothing_else(tmp_path):
 
 def test_a_page_a_command_writes_whole_is_one_block(tmp_path):
     """A provenance line alone does not make a page generated: the page is one block, markers and all
-    (avoid results page, avoid ablation --out write them)."""
+    (python -m tools results page, avoid ablation --out write them)."""
     page = tmp_path / "RESULTS.md"
     page.write_text(
         "<!-- avoid:provenance run=abc run_dirty=false written=abc written_dirty=false -->\n"

@@ -1,4 +1,4 @@
-"""avoid docs-check (experiments/docs_check.py) and the generated blocks' provenance (formats/docblocks.py),
+"""python -m tools docs-check (tools/docs_check.py) and the generated blocks' provenance (tools/docblocks.py),
 in a scratch git repository: a block whose run predates a change to the code it depends on is found and marked."""
 
 import subprocess
@@ -6,9 +6,8 @@ import subprocess
 import pytest
 from typer.testing import CliRunner
 
-from avoidcli.cli import app
-from avoidcli.experiments import docs_check
-from avoidcli.formats import docblocks
+from tools import docblocks, docs_check
+from tools.__main__ import app
 
 runner = CliRunner()
 
@@ -102,7 +101,7 @@ def test_the_provenance_line_names_the_run_and_says_when_a_tree_was_dirty():
 
 def test_writing_a_block_into_a_dirty_tree_is_refused_unless_asked(repo, monkeypatch):
     from avoidcli.errors import AvoidError
-    from avoidcli.experiments import blocks
+    from tools import blocks
 
     monkeypatch.delenv("ALLOW_DIRTY", raising=False)
     readme = repo / "README.md"

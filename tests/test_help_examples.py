@@ -1,6 +1,6 @@
 """Help that works (issue 28): every example in every command's --help names input files that a fresh
 clone holds after `make demo`, and the help shows flags and arguments as click does (no `<bool>` after a
-flag, no `{checkpoint}` on a usage line)."""
+flag, no `{checkpoint}` on a usage line); for `avoid` and for the docs' tools (`python -m tools`) alike."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from avoidcli.cli import app
 from avoidcli.config import load_config
 from avoidcli.stages.manifest import RUN_MANIFEST
 from avoidcli.util import paths
+from tools.__main__ import app as tools_app
 
 runner = CliRunner()
 
@@ -45,14 +46,15 @@ def all_commands(command=None, path=("avoid",)):
         yield from all_commands(sub, (*path, name))
 
 
-COMMANDS = list(all_commands())
+APPS = {"avoid": app, "python -m tools": tools_app}
+COMMANDS = [c for name, a in APPS.items() for c in all_commands(typer.main.get_command(a), (name,))]
 IDS = [" ".join(p) for p, _ in COMMANDS]
 
 
 def examples_of(command) -> list[str]:
     """The example lines of a command's help text and epilog (built by commands/common.py:examples)."""
     text = f"{command.help or ''}\n{command.epilog or ''}"
-    return [line.strip() for line in text.splitlines() if line.strip().startswith("avoid ")]
+    return [line.strip() for line in text.splitlines() if line.strip().startswith(tuple(f"{a} " for a in APPS))]
 
 
 def looks_like_path(token: str) -> bool:
@@ -172,15 +174,15 @@ def test_the_check_catches_missing_files():
         [
             "avoid record --keys examples/keys/train_arena_000.keys --worlds worlds --out runs/h",
             "avoid ship runs/quick/dagger2/train/checkpoint.pt --to models/x.pt && avoid eval --checkpoint models/x.pt",
-            "avoid results page --run runs/paper   # after make paper",
+            "python -m tools results page --run runs/paper   # after make paper",
         ]
     )
-    assert missing(["avoid results page --run runs/paper"])  # an allowed run needs its make target named
+    assert missing(["python -m tools results page --run runs/paper"])  # an allowed run needs its make target named
 
 
 @pytest.mark.parametrize("path, command", COMMANDS, ids=IDS)
 def test_help_shows_flags_and_arguments_as_click_does(path, command):
-    r = runner.invoke(app, [*path[1:], "--help"], env={"COLUMNS": "300", "TERMINAL_WIDTH": "300"})
+    r = runner.invoke(APPS[path[0]], [*path[1:], "--help"], env={"COLUMNS": "300", "TERMINAL_WIDTH": "300"})
     assert r.exit_code == 0, r.output
     assert "<bool>" not in r.output, f"{' '.join(path)} --help shows a value placeholder after a flag"
     usage = next(line for line in r.output.splitlines() if "Usage:" in line)

@@ -1,4 +1,4 @@
-"""avoid results models (experiments/model_cards.py): a card for every shipped file, computed from the
+"""python -m tools results models (tools/model_cards.py): a card for every shipped file, computed from the
 file and a suite report; the default's first; the suite row where the report flew that file's bytes."""
 
 import json
@@ -12,13 +12,13 @@ import torch
 from conftest import REPO
 from typer.testing import CliRunner
 
-from avoidcli.cli import app
 from avoidcli.errors import AvoidError
-from avoidcli.experiments import docs_check, model_cards
 from avoidcli.formats.shipping import ship_checkpoint
 from avoidcli.learn.policies import write_ensemble
 from avoidcli.util.fileio import sha256_file, write_json
 from avoidcli.util.stats import format_rate, wilson_interval
+from tools import docs_check, model_cards
+from tools.__main__ import app
 
 RATE = re.compile(r"\d+/\d+ \(\d+%, 95% CI \d+-\d+%\)")
 

@@ -1,11 +1,13 @@
-"""experiments/results.py: docs/RESULTS.md from a tiny run's files, with sentences that follow its numbers."""
+"""tools/results_page.py: docs/RESULTS.md from a tiny run's files, with sentences that follow its numbers."""
 
 import json
 import shutil
 
-from avoidcli.experiments import blocks, results, studies
+from avoidcli.experiments import studies
 from avoidcli.formats import shipping
 from avoidcli.formats.checkpoint import load_checkpoint
+from tools import blocks
+from tools import results_page as results
 
 
 def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path):
@@ -43,9 +45,9 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
 
     import yaml
 
-    from avoidcli.experiments import results
     from avoidcli.learn.hardware import machine_info
-    from avoidcli.util.provenance import describe_machine
+    from tools import results_page as results
+    from tools.docblocks import describe_machine
 
     assert f"Machine (from `report.json`): {describe_machine(machine_info())}." in text
     assert "training density: 2 per 100 m²" in text and "at 15 fps" in text
@@ -95,7 +97,7 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
 
 
 def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(tmp_path):
-    from avoidcli.experiments import blocks
+    from tools import blocks
 
     table = tmp_path / "ABLATION.md"
     table.write_text("| lever | x |\n|---|---|\n| a | 1/2 |\n")
@@ -113,7 +115,8 @@ def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(
 
 
 def test_two_ablations_share_one_page_each_in_its_block_and_the_robustness_block_quotes_the_quick_one(tmp_path):
-    from avoidcli.experiments import ablation_table, blocks
+    from avoidcli.experiments import ablation_table
+    from tools import blocks
 
     page = tmp_path / "ABLATION.md"
     quick, realism = (
@@ -164,8 +167,8 @@ def test_the_machines_block_compares_two_runs_stage_by_stage(tiny_pipeline, tmp_
 
 
 def test_the_suites_summary_pools_each_included_suite_and_names_the_families_below_the_bar(tmp_path):
-    from avoidcli.experiments import blocks
     from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
+    from tools import blocks
 
     fam = "- {{name: {}, test: {{seed: {}, count: 2}}, validation: {{seed: {}, count: 1}}}}\n"
     (tmp_path / "a.yaml").write_text(
@@ -203,7 +206,7 @@ def test_the_suites_summary_pools_each_included_suite_and_names_the_families_bel
 
 
 def test_a_report_block_names_the_pipelines_budget_and_whether_it_kept_within_it():
-    from avoidcli.experiments import blocks
+    from tools import blocks
 
     assert blocks.budget_lines({"elapsed_s": 290.0}, None) == []
     assert blocks.budget_lines({"elapsed_s": 290.0}, 5)[-1].endswith("4.8 min here; its budget is 5 min: within it.")

@@ -352,7 +352,7 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
 
     # the README's robustness block: the suite report and the ablation table, between their markers
     from avoidcli.errors import AvoidError
-    from avoidcli.experiments import blocks
+    from tools import blocks
 
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\nbefore\n<!-- robustness:begin -->\nold words\n<!-- robustness:end -->\nafter\n")

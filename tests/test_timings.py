@@ -1,4 +1,5 @@
-"""avoid results timings: the table from each run's own file, the 'not run' rows, and the test run's record."""
+"""python -m tools results timings: the table from each run's own file, the 'not run' rows, and the test run's
+record."""
 
 from __future__ import annotations
 
@@ -13,10 +14,10 @@ from types import SimpleNamespace
 import pytest
 from typer.testing import CliRunner
 
-from avoidcli.cli import app
-from avoidcli.experiments import docs_check, timings
 from avoidcli.formats.header import read_json
 from avoidcli.util.fileio import write_json
+from tools import docs_check, timings
+from tools.__main__ import app
 
 REPO = Path(__file__).resolve().parent.parent
 MACHINE = {"cpu": "Test CPU", "cpu_id": "x", "cores": 2, "gpu": None, "torch": "2.x", "cpu_capability": "AVX2"}
@@ -132,6 +133,8 @@ def test_the_command_writes_the_block_between_its_markers_and_says_why_not(tmp_p
 def _pytest(folder: Path, *args: str, dest: Path) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTEST_", "AVOID_"))}
     env["AVOID_TEST_TIMING"] = str(dest)
+    # the conftest hook writes the record with tools/timings.py: the repository's, never installed
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [env.get("PYTHONPATH")])])
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args]
     return subprocess.run(cmd, cwd=folder, env=env, capture_output=True, text=True, timeout=300)
 

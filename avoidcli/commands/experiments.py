@@ -1,5 +1,5 @@
-"""The experiments over the stages: the whole pipeline, the robustness suite, the ablation, the
-studies, and the results pages written from their files."""
+"""The experiments over the stages: the whole pipeline, the robustness suite, the ablation and the
+studies."""
 
 from __future__ import annotations
 
@@ -15,17 +15,13 @@ from avoidcli.commands.common import (
     RayCpusOpt,
     RayOpt,
     SetOpt,
-    app,
     command_in,
     config_from,
     console,
-    examples,
     fail,
-    handle_errors,
     print_leaderboard,
     table_plain,
 )
-from avoidcli.errors import AvoidError
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.paths import CHECKPOINT, SUITE_WORLDS_CACHE, TRAIN_DIR
 from avoidcli.util.stats import format_group
@@ -257,189 +253,3 @@ def study_cmd(
     console.print(f"[bold]study {name}[/] ({run})", highlight=False)
     table_plain(cols, [[fmt(r[c]) for c in cols] for r in rows])
     console.print(f"wrote {run / 'studies' / name}/study.json and study.png")
-
-
-results_app = typer.Typer(
-    help="Write the results pages and the docs' generated blocks from a run's own files (one subcommand each).",
-    no_args_is_help=True,
-    rich_markup_mode="markdown",
-)
-app.add_typer(results_app, name="results", rich_help_panel=PANEL)
-IntoOpt = typer.Option(..., "--into", help="A markdown file holding the block between its markers (repeatable).")
-AllowDirtyOpt = typer.Option(
-    False,
-    "--allow-dirty",
-    help="Write into a git work tree with uncommitted changes (also ALLOW_DIRTY=1); "
-    "the block says it was written from a modified tree.",
-)
-
-
-def _write_blocks(into: list[Path], name: str, make_block, allow_dirty: bool) -> None:
-    from avoidcli.experiments import blocks
-
-    for target in into:
-        blocks.write_block(target, make_block(target), name, allow_dirty)
-        console.print(f"wrote the {name} block of {target}")
-
-
-@results_app.command(
-    "page", epilog=examples("avoid results page --run runs/paper --out docs/RESULTS.md   # after make paper")
-)
-@handle_errors
-def results_page_cmd(
-    run_dir: Path = typer.Option(Path("runs/paper"), "--run", help="A finished paper-scale pipeline run."),
-    out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="The report to write."),
-    allow_dirty: bool = AllowDirtyOpt,
-) -> None:
-    """docs/RESULTS.md (and its pictures) from a paper-scale pipeline run and its studies."""
-    from avoidcli.experiments import results
-
-    console.print(f"wrote {results.write(run_dir, out, allow_dirty=allow_dirty)}")
-
-
-@results_app.command(
-    "report",
-    epilog=examples(
-        "avoid results report runs/quick --block demo --budget-min 5 --into docs/results.md   # make demo-docs",
-        "avoid results report runs/quick --block paper-table --into README.md     # make demo-docs",
-        "avoid results report runs/human --block human --into docs/HUMAN.md   # after make human",
-    ),
-)
-@handle_errors
-def results_report_cmd(
-    run: Path = typer.Argument(..., help="A pipeline run folder (its report.md)."),
-    block: str = typer.Option(
-        "report",
-        "--block",
-        help="The block's name, marked NAME:begin and NAME:end; 'paper-table': the paper against the run.",
-    ),
-    into: list[Path] = IntoOpt,
-    budget_min: Optional[float] = typer.Option(None, "--budget-min", help="The pipeline's time budget (minutes)."),
-    allow_dirty: bool = AllowDirtyOpt,
-) -> None:
-    """A block with a pipeline run's report (with --budget-min: its wall time against that budget)."""
-    from avoidcli.experiments import blocks
-
-    if block == "paper-table":
-        _write_blocks(into, block, lambda target: blocks.paper_table_block(run, block), allow_dirty)
-    else:
-        _write_blocks(into, block, lambda target: blocks.report_block(run, block, budget_min), allow_dirty)
-
-
-@results_app.command(
-    "robustness",
-    epilog=examples(
-        "avoid suite --checkpoint models/quick_cosine_dagger2.pt --out runs/suite/standard-test",
-        "avoid results robustness runs/suite/standard-test --into docs/evaluation.md --into docs/RESULTS.md",
-        "avoid results robustness runs/suite/realism-test --block realism --into docs/evaluation.md  # make realism",
-    ),
-)
-@handle_errors
-def results_robustness_cmd(
-    suite_dir: Path = typer.Argument(..., help="A suite folder (its report) to show with docs/ABLATION.md."),
-    block: str = typer.Option(
-        "robustness", "--block", help="'robustness' (with the ablation table), or another name: the suite alone."
-    ),
-    into: list[Path] = IntoOpt,
-    allow_dirty: bool = AllowDirtyOpt,
-) -> None:
-    """The robustness block: the suite's leaderboard and the ablation table (or, --block NAME, the suite alone)."""
-    from avoidcli.experiments import blocks
-
-    table = Path("docs") / blocks.ABLATION_MD
-    if block != "robustness":
-        _write_blocks(into, block, lambda target: blocks.suite_block(suite_dir, block), allow_dirty)
-        return
-    _write_blocks(into, "robustness", lambda target: blocks.robustness_block(suite_dir, table, target), allow_dirty)
-
-
-@results_app.command(
-    "ablation",
-    epilog=examples("avoid results ablation docs/ABLATION.md --into docs/evaluation.md --into docs/RESULTS.md"),
-)
-@handle_errors
-def results_ablation_cmd(
-    table: Path = typer.Argument(..., help="The ablation table (docs/ABLATION.md, written by avoid ablation)."),
-    into: list[Path] = IntoOpt,
-    allow_dirty: bool = AllowDirtyOpt,
-) -> None:
-    """The ablation block (inside the robustness block), when only the levers changed."""
-    from avoidcli.experiments import blocks
-
-    if not table.is_file():
-        raise AvoidError(f"{table}: not found; write it with 'make ablation'")
-    _write_blocks(into, "ablation", lambda target: blocks.ablation_block(table), allow_dirty)
-
-
-@results_app.command(
-    "models",
-    epilog=examples(
-        "avoid results models models --suite runs/suite/models-test --default models/quick_cosine_dagger2.pt "
-        "--into models/README.md   # after make suite-models (make models-docs)"
-    ),
-)
-@handle_errors
-def results_models_cmd(
-    models_dir: Path = typer.Argument(Path("models"), help="The folder of shipped checkpoints and ensembles."),
-    suite_dir: list[Path] = typer.Option(
-        [Path("runs/suite/standard-test")], "--suite", help="A suite folder giving test rows (repeatable: first wins)."
-    ),
-    default: Path = typer.Option(..., "--default", help="The default checkpoint (MODELS_DIR/NAME.pt): its card first."),
-    into: Optional[Path] = typer.Option(
-        None, "--into", help="The page to write (default MODELS_DIR/README.md; made with its title if missing)."
-    ),
-    allow_dirty: bool = AllowDirtyOpt,
-) -> None:
-    """The model cards page: a card per shipped checkpoint and ensemble, each with its suite row."""
-    from avoidcli.experiments import model_cards
-
-    console.print(f"wrote the models block of {model_cards.write(models_dir, suite_dir, default, into, allow_dirty)}")
-
-
-@results_app.command(
-    "machines",
-    epilog=examples(
-        "avoid results machines runs/quick runs/quick-kernels --flights runs/quick-maps/a/eval "
-        "--flights runs/quick-maps/b/eval --into docs/reproducibility.md   # after make machines"
-    ),
-)
-@handle_errors
-def results_machines_cmd(
-    run_a: Path = typer.Argument(..., help="A pipeline run made on one machine (or instruction set)."),
-    run_b: Path = typer.Argument(..., help="The same config's run on the other."),
-    flights: list[Path] = typer.Option(
-        [], "--flights", help="The eval folder of each run's final network on the same worlds (twice: A, then B)."
-    ),
-    block: str = typer.Option("machines", "--block", help="The block's name, marked NAME:begin and NAME:end."),
-    into: list[Path] = IntoOpt,
-    allow_dirty: bool = AllowDirtyOpt,
-) -> None:
-    """The machines block: one config's runs on two machines, stage by stage."""
-    from avoidcli.experiments import blocks
-
-    if len(flights) not in (0, 2):
-        raise AvoidError("results machines: give no eval folders or two (--flights EA --flights EB)")
-    ends = flights or (None, None)
-    _write_blocks(into, block, lambda target: blocks.machines_block(run_a, run_b, *ends, name=block), allow_dirty)
-
-
-@results_app.command(
-    "timings",
-    epilog=examples(
-        "avoid results timings --into README.md --into docs/getting-started.md   # make timings-docs",
-        "avoid results timings --suite runs/suite/standard-test --into /tmp/timings.md   # after make suite",
-    ),
-)
-@handle_errors
-def results_timings_cmd(
-    suite_dir: Path = typer.Option(
-        Path("runs/suite/standard-test"), "--suite", help="The suite folder whose suite.json gives the suite row."
-    ),
-    into: list[Path] = IntoOpt,
-    allow_dirty: bool = AllowDirtyOpt,
-) -> None:
-    """The timings block: how long set-up, make demo, make test, make repro, make paper, a lever, a suite
-    and make bench took, each read from its own latest file (a missing one names its command)."""
-    from avoidcli.experiments import timings
-
-    _write_blocks(into, timings.BLOCK, lambda target: timings.timings_block(Path("."), suite_dir), allow_dirty)

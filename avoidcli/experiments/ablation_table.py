@@ -20,8 +20,8 @@ def row_commit(r: dict):
     return (r.get("code") or {}).get("commit") if isinstance(r.get("code"), dict) else r.get("code")
 
 
-# The page is one generated block (avoidcli/formats/docblocks.py), so that every line of it is known
-# for generated, by docs-check and by the scan for figures typed into prose alike.
+# The page is one generated block (its provenance line first: avoidcli/util/provenance.py), so that every
+# line of it is known for generated, by docs-check and by the scan for figures typed into prose alike.
 PAGE = "ablation-page"
 PAGE_BEGIN, PAGE_END = f"<!-- {PAGE}:begin -->", f"<!-- {PAGE}:end -->"
 

@@ -1,4 +1,5 @@
-"""What made a file: the code's commit and the machine, and the provenance line of a generated markdown block."""
+"""What made a file: the code's commit, in words and as the provenance line of a generated markdown block
+(``avoid ablation --out`` writes its table as one), and the refusal to write such a block from a modified tree."""
 
 from __future__ import annotations
 
@@ -87,24 +88,6 @@ def dirty_docs_refusal(target: Path, allowed: bool) -> str | None:
             "written from a modified tree"
         )
     return None
-
-
-def describe_machine(m: dict | None, threads: bool = True) -> str:
-    """A report's machine (``learn.hardware.machine_info``) in words: 'AMD EPYC (AuthenticAMD family 25
-    model 1), 2 CPU cores; kernels: ATen AVX2, oneDNN Intel AVX2, 2 threads; no GPU; torch 2.13.0+cpu'.
-    Reports written before the instruction sets were recorded say less. ``threads`` False leaves the
-    thread count out (the machine, not how one run used it)."""
-    if not m:
-        return "not recorded"
-    gpu = f"GPU {m['gpu']}" if m.get("gpu") else "no GPU"
-    ident = f" ({m['cpu_id']})" if m.get("cpu_id") else ""
-    if m.get("onednn_isa"):
-        pins = "".join(f", {k}={v}" for k, v in (m.get("pins") or {}).items())
-        used = f", {m.get('threads')} threads" if threads else ""
-        kernels = f"; kernels: ATen {m['cpu_capability']}, oneDNN {m['onednn_isa']}{used}{pins}"
-    else:
-        kernels = f" ({m['cpu_capability']})" if m.get("cpu_capability") else ""
-    return f"{m['cpu']}{ident}, {m['cores']} CPU cores{kernels}; {gpu}; torch {m['torch']}"
 
 
 def refuse_dirty_docs(target: Path, allow_dirty: bool = False) -> None:

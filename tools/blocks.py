@@ -9,17 +9,17 @@ from pathlib import Path
 
 from avoidcli.errors import AvoidError
 from avoidcli.experiments.ablation_table import PAGE_BEGIN, PAGE_END
-from avoidcli.experiments.markdown import load_run_file
 from avoidcli.experiments.pipeline import report_markdown
-from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.header import read_json
 from avoidcli.stages import manifest
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.stages.suite_file import load_suite
 from avoidcli.util.fileio import read_yaml, write_text
 from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUITE_JSON, SUITE_MD, SUMMARY
-from avoidcli.util.provenance import describe_code, describe_machine, refuse_dirty_docs
+from avoidcli.util.provenance import describe_code, refuse_dirty_docs
 from avoidcli.util.stats import format_group
+from tools.docblocks import describe_machine, dirty_note, provenance_line
+from tools.run_view import load_run_file
 
 BLOCK_BEGIN, BLOCK_END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
 
@@ -227,7 +227,7 @@ def _includes(suite_file: Path) -> list[str]:
 
 def ablation_block(ablation_md: Path) -> str:
     """The ablation table (docs/ABLATION.md) as the block ``ablation``: inside the robustness block, and
-    rewritten on its own (``avoid results ablation``) when only the levers changed."""
+    rewritten on its own (``python -m tools results ablation``) when only the levers changed."""
     table = ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n"
     # the quick ablation's page alone (the file may hold others' after it); its own markers stay in the
     # page: inside this block, its provenance is the block's

@@ -6,10 +6,10 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from avoidcli.experiments.markdown import RunView, copy_picture, load_run_file, pct, policy_table, same_worlds
 from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import STUDIES_DIR, STUDY_JSON, WORLDS_DIR
 from avoidcli.util.stats import format_group
+from tools.run_view import RunView, copy_picture, load_run_file, pct, policy_table, same_worlds
 
 
 def section_studies(d: RunView) -> None:

@@ -1,4 +1,4 @@
-"""`avoid results timings`: how long things take, one table generated from the latest runs' own files.
+"""`python -m tools results timings`: how long things take, one table generated from the latest runs' own files.
 
 Each row is read from the file its command writes, relative to the repository root; a row whose
 file is missing says "not run on this machine" and names the command, never a number::
@@ -49,15 +49,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
-from avoidcli.experiments.blocks import suite_command
-from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.header import read_json
 from avoidcli.formats.summaries import REPORT_FORMAT, REPORT_VERSION
 from avoidcli.learn.hardware import machine_info
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.util.fileio import write_json
 from avoidcli.util.paths import REPORT_JSON, SUITE_JSON
-from avoidcli.util.provenance import code_provenance, describe_code, describe_machine
+from avoidcli.util.provenance import code_provenance, describe_code
+from tools.blocks import suite_command
+from tools.docblocks import describe_machine, dirty_note, provenance_line
 
 BLOCK = "timings"
 TEST_TIMING = Path("runs/timings/test.json")  # tests/conftest.py (AVOID_TEST_TIMING puts it elsewhere)
@@ -357,7 +357,7 @@ def _commit_time(commit: str) -> int | None:
 def oldest_code(table: list[Row]) -> dict | None:
     """The code of the oldest commit among the rows that give a number, for the block's provenance.
 
-    ``avoid docs-check`` calls a block stale when a commit after its run touches the code its numbers
+    ``python -m tools docs-check`` calls a block stale when a commit after its run touches the code its numbers
     depend on. The rows come from different commits; naming the oldest makes the block stale as
     soon as any of its numbers is, where the newest would hide an old row behind a fresh one. Rows
     without a number (missing, or no time recorded) have nothing to be stale; rows whose commit
@@ -387,7 +387,7 @@ def timings_block(root: Path = Path("."), suite_dir: Path = DEFAULT_SUITE) -> st
         f"<!-- {BLOCK}:begin -->",
         provenance_line(code),
         "How long things take: each row read from the file its command wrote last, in this checkout "
-        "(`avoid results timings`; the block names the oldest of their commits); a row without its file "
+        "(`python -m tools results timings`; the block names the oldest of their commits); a row without its file "
         "names the command that makes it." + (f" {note}" if note else ""),
         "",
         # wall times differ from run to run by nature: marked as the pipeline's report.md marks them

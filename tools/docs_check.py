@@ -1,7 +1,7 @@
-"""`avoid docs-check`: which generated docs blocks come from a run older than the code they depend on.
+"""`python -m tools docs-check`: which generated docs blocks come from a run older than the code they depend on.
 
 Every generated block names the commit of its run (its provenance line,
-avoidcli/formats/docblocks.py). A block is **stale** when a commit after its run changed a path
+tools/docblocks.py). A block is **stale** when a commit after its run changed a path
 its numbers depend on (``DEPENDS``: training, recording, the simulator, the pilots, eval, and the
 block's own config, suite or benchmark files), as ``git log RUN..HEAD -- PATHS`` tells in the
 repository that holds the file. Such a block must carry the stale mark (``--mark`` writes it and
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
-from avoidcli.formats import docblocks
 from avoidcli.util.fileio import write_text
+from tools import docblocks
 
 # The code every result's numbers depend on: what records, preprocesses, trains, flies and scores.
 RESULT_CODE = (
@@ -57,7 +57,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "paper-now": (
         ("configs/paper.yaml",),
         "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
-        "then avoid results report runs/paper-new --block paper-now --budget-min 25 --into docs/results.md",
+        "then python -m tools results report runs/paper-new --block paper-now --budget-min 25 --into docs/results.md",
     ),
     "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human && make human-docs"),
     "human-suite": (
@@ -79,7 +79,12 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     # marked old says nothing; each row names its own run's commit, the test suite's included.
     "timings": (("constraints.txt", "configs", "suites"), "make timings-docs"),
     None: (
-        ("configs/paper.yaml", "avoidcli/experiments/studies.py", "avoidcli/experiments/results.py"),
+        (
+            "configs/paper.yaml",
+            "avoidcli/experiments/studies.py",
+            "avoidcli/experiments/results.py",  # the results page, before it moved to tools/
+            "tools/results_page.py",
+        ),
         "make paper && make paper-docs",
     ),
 }
@@ -122,7 +127,7 @@ def _mark_text(commit: str, regenerate: str) -> str:
     # no count and no 'last commit' here: the mark stays true while more commits come (docs-check lists them)
     return (
         f"> **From an older commit.** This block's run is at {commit[:7]}; the code its numbers depend on has "
-        f"changed since (`avoid docs-check` lists the commits). Regenerate with `{regenerate}`."
+        f"changed since (`python -m tools docs-check` lists the commits). Regenerate with `{regenerate}`."
     )
 
 

@@ -1,7 +1,7 @@
-"""`avoid results models`: models/README.md, a card for every file the models folder ships, each
+"""`python -m tools results models`: models/README.md, a card for every file the models folder ships, each
 computed from the file itself and a suite report.
 
-The page is one generated block (``models``, avoidcli/formats/docblocks.py) under a title::
+The page is one generated block (``models``, tools/docblocks.py) under a title::
 
     # Shipped checkpoints
 
@@ -30,7 +30,6 @@ from pathlib import Path
 
 from avoidcli.config import Config, ModelConfig, to_dict
 from avoidcli.errors import AvoidError
-from avoidcli.experiments.blocks import write_block
 from avoidcli.formats.checkpoint import (
     TRAIN_MANIFEST,
     TRAIN_MANIFEST_FORMAT,
@@ -38,7 +37,6 @@ from avoidcli.formats.checkpoint import (
     load_checkpoint,
     weights_digest,
 )
-from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.header import read_json
 from avoidcli.learn.policies import ENSEMBLE_FORMAT, ENSEMBLE_VERSION
 from avoidcli.stages.suite import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
@@ -47,6 +45,8 @@ from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import RESOLVED_CONFIG, SUITE_JSON
 from avoidcli.util.provenance import describe_code, refuse_dirty_docs
 from avoidcli.util.stats import format_group
+from tools.blocks import write_block
+from tools.docblocks import dirty_note, provenance_line
 
 BLOCK = "models"
 TITLE = "# Shipped checkpoints"
@@ -336,7 +336,8 @@ def models_block(models_dir: Path, suite_dirs, default: Path, into: Path | None 
         suite_dir, report = _flown_by(reports, sha256_file(p))
         card = ensemble_card(models_dir / p.name, spec, sha256_file(p), headings, report, suite_dir)
         cards += [f"## {headings[p.name]}", "", *card, ""]
-    command = f"avoid results models {models_dir} {' '.join(f'--suite {d}' for d in suite_dirs)} --default {default}"
+    suites = " ".join(f"--suite {d}" for d in suite_dirs)
+    command = f"python -m tools results models {models_dir} {suites} --default {default}"
     note = dirty_note(code)
     sources = ", ".join(
         f"`{d / SUITE_JSON}` (suite `{r['suite']['name']}`, {r['split']} seeds, flown at "

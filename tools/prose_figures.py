@@ -1,10 +1,10 @@
 """Measured figures typed into the docs' prose, outside the generated blocks.
 
 Every number a run measured (a time, a percentage, a success count such as 19/20, a ratio, a
-rate, a size) lives in a generated block (avoidcli/formats/docblocks.py) written by a command
-from the run's own files, so it names its commit and ``avoid docs-check`` knows when it is old.
+rate, a size) lives in a generated block (tools/docblocks.py) written by a command
+from the run's own files, so it names its commit and ``python -m tools docs-check`` knows when it is old.
 A figure typed into the prose around the blocks goes stale silently and then contradicts them;
-``find`` lists each such figure, and ``avoid docs-check`` fails on any (tests/test_docs.py too).
+``find`` lists each such figure, and ``python -m tools docs-check`` fails on any (tests/test_docs.py too).
 
 What is not prose: the lines inside a block (between ``<!-- NAME:begin -->`` and
 ``<!-- NAME:end -->``; a page a command writes whole is one block: docs/RESULTS.md,
@@ -19,7 +19,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from avoidcli.formats import docblocks
+from tools import docblocks
 
 _NUM = r"\d[\d,]*(?:\.\d+)?"
 _UNITS = (

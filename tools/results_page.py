@@ -1,4 +1,4 @@
-"""`avoid results`: docs/RESULTS.md from a finished paper-scale pipeline run and its studies.
+"""`python -m tools results page`: docs/RESULTS.md from a finished paper-scale pipeline run and its studies.
 
 Every number in the report is read from the run's files (report.json, each variant's
 eval/summary.json and clips/meta.json, studies/*/study.json); nothing is typed in. The
@@ -13,11 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from avoidcli.errors import AvoidError
-from avoidcli.experiments.blocks import ABLATION_MD, robustness_block
-from avoidcli.experiments.markdown import RunView, copy_picture, load_run_file, metres, pct, run_config
 from avoidcli.experiments.pipeline import stage_time_table
-from avoidcli.experiments.results_studies import section_studies
-from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.util.fileio import sha256_file, write_text
 from avoidcli.util.paths import (
     CHECKPOINT,
@@ -32,8 +28,12 @@ from avoidcli.util.paths import (
     TRAIN_DIR,
     TRAJECTORIES_PNG,
 )
-from avoidcli.util.provenance import code_provenance, describe_code, describe_machine, refuse_dirty_docs
+from avoidcli.util.provenance import code_provenance, describe_code, refuse_dirty_docs
 from avoidcli.util.stats import format_group
+from tools.blocks import ABLATION_MD, robustness_block
+from tools.docblocks import describe_machine, dirty_note, provenance_line
+from tools.results_studies import section_studies
+from tools.run_view import RunView, copy_picture, load_run_file, metres, pct, run_config
 
 PAPER = {"train_acc": 0.96, "test_acc": 0.81, "maps": "3/3"}
 SHIPPED_CHECKPOINT = Path("models") / "paper_3dcnn.pt"
@@ -116,7 +116,8 @@ def _section_header(d: RunView) -> None:
     add(
         "Everything below was produced by `make paper`, that is `avoid pipeline --config configs/paper.yaml`, then "
         "the "
-        f"`avoid study` commands named in each section, then `avoid results page --run {run_dir} --out {out}`. Machine "
+        "`avoid study` commands named in each section, then "
+        f"`python -m tools results page --run {run_dir} --out {out}`. Machine "
         f"(from `report.json`): {machine}. Numbers are read from the run's files; see each section for the file. "
         "Code: the "
         f"pipeline ran at {describe_code(report.get('code'))}, the studies at {', '.join(study_codes) or '-'}; this "
@@ -245,7 +246,7 @@ def _section_time(d: RunView) -> None:
 
 def _section_robustness(d: RunView) -> None:
     """The robustness suite's leaderboard (make paper-studies runs it) and the ablation table, as the
-    block ``avoid results robustness`` also writes into the README."""
+    block ``python -m tools results robustness`` also writes into the README."""
     suite_dir = d.run_dir / "suite-test"
     if (suite_dir / SUITE_JSON).is_file() or (d.docs / ABLATION_MD).is_file():
         d.add(robustness_block(suite_dir, d.docs / ABLATION_MD, d.out))

@@ -1,5 +1,7 @@
-"""Generated blocks in markdown files: their markers, the provenance line each carries, and the
-mark of a block whose run is older than the code its numbers depend on.
+"""Generated blocks in markdown files: their markers, the provenance line each carries (written by
+``avoidcli.util.provenance.provenance_line``, which the product's ``avoid ablation --out`` uses too; read
+here), the mark of a block whose run is older than the code its numbers depend on, and a run's machine in
+the words the blocks use.
 
 A generated block (README.md, docs/*.md) sits between ``<!-- NAME:begin -->`` and
 ``<!-- NAME:end -->`` (blocks nest: the ablation block inside the robustness block). Its first
@@ -10,7 +12,7 @@ line inside is its provenance, written by the command that writes the block::
 ``run`` is the commit of the code that made the numbers (the run's report.json, suite.json or
 bench.json says which; 'unknown' where the run recorded none), ``written`` the commit of the
 code that wrote the block. A provenance line outside any block applies to the whole file (a
-file that a command writes whole, docs/RESULTS.md). ``avoid docs-check`` (make docs-check) reads
+file that a command writes whole, docs/RESULTS.md). ``python -m tools docs-check`` (make docs-check) reads
 these lines; with ``--mark`` it puts, right after the provenance line of each block whose run
 predates a change to the code it depends on::
 
@@ -96,3 +98,21 @@ def set_mark(text: str, block: Block, mark: str | None) -> str:
         at = (block.provenance_at if block.provenance_at is not None else block.begin) + 1
         lines[at:at] = [STALE_BEGIN, mark, STALE_END]
     return "\n".join(lines) + ("\n" if text.endswith("\n") else "")
+
+
+def describe_machine(m: dict | None, threads: bool = True) -> str:
+    """A report's machine (``learn.hardware.machine_info``) in words: 'AMD EPYC (AuthenticAMD family 25
+    model 1), 2 CPU cores; kernels: ATen AVX2, oneDNN Intel AVX2, 2 threads; no GPU; torch 2.13.0+cpu'.
+    Reports written before the instruction sets were recorded say less. ``threads`` False leaves the
+    thread count out (the machine, not how one run used it)."""
+    if not m:
+        return "not recorded"
+    gpu = f"GPU {m['gpu']}" if m.get("gpu") else "no GPU"
+    ident = f" ({m['cpu_id']})" if m.get("cpu_id") else ""
+    if m.get("onednn_isa"):
+        pins = "".join(f", {k}={v}" for k, v in (m.get("pins") or {}).items())
+        used = f", {m.get('threads')} threads" if threads else ""
+        kernels = f"; kernels: ATen {m['cpu_capability']}, oneDNN {m['onednn_isa']}{used}{pins}"
+    else:
+        kernels = f" ({m['cpu_capability']})" if m.get("cpu_capability") else ""
+    return f"{m['cpu']}{ident}, {m['cores']} CPU cores{kernels}; {gpu}; torch {m['torch']}"
