@@ -197,3 +197,67 @@ def test_importing_avoid_and_building_a_policy_change_nothing_process_wide(tmp_p
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["3", "False"]
+
+
+# The docs' upkeep (tools/: python -m tools results, docs-check) lives beside the package, never in it:
+# the product imports nothing of it, and the wheel carries none of it.
+TOOLS = PACKAGE.parent / "tools"
+MAINTENANCE = {p.stem for p in TOOLS.glob("*.py")} - {"__init__", "__main__"}
+# what the docs' tools were called inside avoidcli before they left it (results_page was results, run_view markdown)
+MOVED_OUT = {
+    "avoidcli/experiments/blocks.py",
+    "avoidcli/experiments/timings.py",
+    "avoidcli/experiments/model_cards.py",
+    "avoidcli/experiments/results.py",
+    "avoidcli/experiments/results_studies.py",
+    "avoidcli/experiments/docs_check.py",
+    "avoidcli/experiments/prose_figures.py",
+    "avoidcli/experiments/markdown.py",
+    "avoidcli/formats/docblocks.py",
+}
+
+
+def test_the_product_imports_nothing_of_the_docs_tools():
+    bad = [
+        f"{p.relative_to(PACKAGE.parent)}:{line}: {text.strip()}"
+        for m, p in modules().items()
+        for target, _, line, _, text in imports(m, p)
+        if target.split(".")[0] == "tools"
+    ]
+    assert not bad, bad
+    assert MAINTENANCE >= {"blocks", "docs_check", "docblocks", "timings", "model_cards", "results_page"}
+    assert not [m for m in modules() if m.rsplit(".", 1)[-1] in MAINTENANCE], "a docs tool's name inside avoidcli"
+
+
+def test_the_wheel_holds_the_product_and_none_of_the_docs_tools(tmp_path):
+    """``pip wheel . --no-deps`` (from a copy of the checkout: the build writes build/ and egg-info where it runs)."""
+    import importlib.util
+    import shutil
+    import subprocess
+    import zipfile
+
+    try:
+        listed = subprocess.run(
+            ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+            cwd=PACKAGE.parent,
+            capture_output=True,
+            check=True,
+        ).stdout.decode()
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git work tree: cannot tell the checkout's files from generated ones")
+    src = tmp_path / "src"
+    for rel in filter(None, listed.split("\0")):
+        if (PACKAGE.parent / rel).is_file():
+            (src / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(PACKAGE.parent / rel, src / rel)
+    cmd = [sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "-q", "-w", str(tmp_path / "out")]
+    if importlib.util.find_spec("setuptools") is not None:  # the venv's setuptools (3.12's venvs have none)
+        cmd.append("--no-build-isolation")
+    r = subprocess.run(cmd, cwd=src, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    [wheel] = (tmp_path / "out").glob("avoidcli-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    assert {"avoidcli/cli.py", "avoidcli/formats/shipping.py", "avoidcli/util/markdown.py"} <= names
+    assert not [n for n in names if n.startswith("tools/")], "tools/ is in the wheel"
+    assert not MOVED_OUT & names, sorted(MOVED_OUT & names)
+    assert not [n for n in names if n.endswith(".py") and Path(n).stem in MAINTENANCE], "a docs tool in the wheel"
