@@ -127,7 +127,7 @@ def _mark_text(commit: str, regenerate: str) -> str:
     # no count and no 'last commit' here: the mark stays true while more commits come (docs-check lists them)
     return (
         f"> **From an older commit.** This block's run is at {commit[:7]}; the code its numbers depend on has "
-        f"changed since (`python -m tools docs-check` lists the commits). Regenerate with `{regenerate}`."
+        f"changed since (`make docs-check` lists the commits). Regenerate with `{regenerate}`."
     )
 
 
