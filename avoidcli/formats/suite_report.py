@@ -74,8 +74,10 @@ def write_report(out: Path, report: SuiteReport) -> None:
     write_json(Path(out) / SUITE_JSON, report)
 
 
-def load_report(path: str | Path) -> SuiteReport:
-    """A suite.json (or the folder holding it), checked for format and version."""
+def load_report(path: str | Path, fix: str | None = None) -> SuiteReport:
+    """A suite.json (or the folder holding it), checked for format and version; ``fix`` is what the
+    error tells the reader to do (default: run the suite into its folder again)."""
     path = Path(path)
     path = path / SUITE_JSON if path.is_dir() else path
-    return read_json(path, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, f"run 'avoid suite --out {path.parent}' again")
+    fix = fix or f"run 'avoid suite --out {path.parent}' again"
+    return read_json(path, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, fix)

@@ -1,4 +1,5 @@
-"""What made a file: the code's commit and the machine."""
+"""What made a file: the code's commit, in words and as the provenance line of a generated markdown block
+(``avoid ablation --out`` writes its table as one), and the refusal to write such a block from a modified tree."""
 
 from __future__ import annotations
 
@@ -29,6 +30,30 @@ def code_provenance() -> dict:
         return {"commit": _git("rev-parse", "HEAD"), "dirty": bool(_git(*DIRTY_STATUS, cwd=top))}
     except Exception:
         return {"commit": "unknown", "dirty": None}
+
+
+def _flag(v) -> str:
+    return "unknown" if v is None else str(bool(v)).lower()
+
+
+def provenance_line(run_code) -> str:
+    """The line a generated markdown block carries first (docs/formats.md, generated docs blocks)::
+
+        <!-- avoid:provenance run=<commit> run_dirty=<bool|unknown> written=<commit> written_dirty=<bool> -->
+
+    for a block made from a run whose code was ``run_code`` (a ``code_provenance`` dict, an older
+    report's string, or None), written by this code."""
+    if isinstance(run_code, dict):
+        run, run_dirty = run_code.get("commit") or "unknown", run_code.get("dirty")
+    elif isinstance(run_code, str) and run_code not in ("", "unknown"):
+        run, run_dirty = run_code.split("+")[0], run_code.endswith("+changes")
+    else:
+        run, run_dirty = "unknown", None
+    here = code_provenance()
+    return (
+        f"<!-- avoid:provenance run={run[:12]} run_dirty={_flag(run_dirty)} written={here['commit'][:12]} "
+        f"written_dirty={_flag(here['dirty'])} -->"
+    )
 
 
 def describe_code(code) -> str:
@@ -63,24 +88,6 @@ def dirty_docs_refusal(target: Path, allowed: bool) -> str | None:
             "written from a modified tree"
         )
     return None
-
-
-def describe_machine(m: dict | None, threads: bool = True) -> str:
-    """A report's machine (``learn.hardware.machine_info``) in words: 'AMD EPYC (AuthenticAMD family 25
-    model 1), 2 CPU cores; kernels: ATen AVX2, oneDNN Intel AVX2, 2 threads; no GPU; torch 2.13.0+cpu'.
-    Reports written before the instruction sets were recorded say less. ``threads`` False leaves the
-    thread count out (the machine, not how one run used it)."""
-    if not m:
-        return "not recorded"
-    gpu = f"GPU {m['gpu']}" if m.get("gpu") else "no GPU"
-    ident = f" ({m['cpu_id']})" if m.get("cpu_id") else ""
-    if m.get("onednn_isa"):
-        pins = "".join(f", {k}={v}" for k, v in (m.get("pins") or {}).items())
-        used = f", {m.get('threads')} threads" if threads else ""
-        kernels = f"; kernels: ATen {m['cpu_capability']}, oneDNN {m['onednn_isa']}{used}{pins}"
-    else:
-        kernels = f" ({m['cpu_capability']})" if m.get("cpu_capability") else ""
-    return f"{m['cpu']}{ident}, {m['cores']} CPU cores{kernels}; {gpu}; torch {m['torch']}"
 
 
 def refuse_dirty_docs(target: Path, allow_dirty: bool = False) -> None:

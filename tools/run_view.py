@@ -14,6 +14,7 @@ from avoidcli.formats.eval_summary import load_summary
 from avoidcli.formats.header import read_json
 from avoidcli.formats.pipeline_report import REPORT_FORMAT, REPORT_VERSION
 from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION
+from avoidcli.render.markdown import percent
 from avoidcli.util.fileio import sha256_file
 from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUMMARY
 from avoidcli.util.stats import format_group
@@ -34,7 +35,8 @@ def load_run_file(path: Path) -> dict | None:
 
 
 def pct(v, digits: int = 1) -> str:
-    return "-" if v is None else f"{100 * v:.{digits}f}%"
+    """A share as the pages print it (one decimal unless told): render.markdown.percent's."""
+    return percent(v, digits)
 
 
 def metres(v) -> str:

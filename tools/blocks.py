@@ -10,18 +10,17 @@ from pathlib import Path
 from avoidcli.errors import AvoidError
 from avoidcli.experiments import manifest
 from avoidcli.experiments.ablation_table import PAGE_BEGIN, PAGE_END
-from avoidcli.experiments.markdown import load_run_file
 from avoidcli.experiments.pipeline import with_start_validation
-from avoidcli.formats.docblocks import dirty_note, provenance_line
 from avoidcli.formats.forensics import KS
-from avoidcli.formats.header import read_json
 from avoidcli.formats.suite_file import load_suite
-from avoidcli.formats.suite_report import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, pooled
+from avoidcli.formats.suite_report import load_report, pooled
 from avoidcli.render.markdown import forensics_cells, pipeline_report
 from avoidcli.util.fileio import read_yaml, write_text
 from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUITE_JSON, SUITE_MD, SUMMARY
-from avoidcli.util.provenance import describe_code, describe_machine, refuse_dirty_docs
+from avoidcli.util.provenance import describe_code, refuse_dirty_docs
 from avoidcli.util.stats import format_group
+from tools.docblocks import describe_machine, dirty_note, provenance_line
+from tools.run_view import load_run_file
 
 BLOCK_BEGIN, BLOCK_END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
 
@@ -82,9 +81,7 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
     rel = lambda p: os.path.relpath(p, Path(target).resolve().parent)  # noqa: E731
     docs = ablation_md.resolve().parent
     report = (
-        read_json(
-            suite_dir / SUITE_JSON, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, f"run the suite again into {suite_dir}"
-        )
+        load_report(suite_dir, f"run the suite again into {suite_dir}")
         if (suite_dir / SUITE_JSON).is_file()
         else None
     )
@@ -132,9 +129,7 @@ def suite_block(suite_dir: Path, name: str) -> str:
         return suites_summary(suite_dir, name)
     if not (suite_dir / SUITE_JSON).is_file():
         raise AvoidError(f"{suite_dir / SUITE_JSON}: not found; run avoid suite --out {suite_dir} first")
-    report = read_json(
-        suite_dir / SUITE_JSON, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, f"run the suite again into {suite_dir}"
-    )
+    report = load_report(suite_dir, f"run the suite again into {suite_dir}")
     code, labels = report.get("code"), [c["label"] for c in report["checkpoints"]]
     note = dirty_note(code)
     lines = [
@@ -177,9 +172,7 @@ def suites_summary(suite_dir: Path, name: str) -> str:
     number read from ``suite_dir``'s report (the README's view of both suites)."""
     if not (suite_dir / SUITE_JSON).is_file():
         raise AvoidError(f"{suite_dir / SUITE_JSON}: not found; run avoid suite --out {suite_dir} first")
-    report = read_json(
-        suite_dir / SUITE_JSON, SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, f"run the suite again into {suite_dir}"
-    )
+    report = load_report(suite_dir, f"run the suite again into {suite_dir}")
     top = Path(report["suite"]["file"])
     data = load_suite(top)  # checks the file; its includes name the parts
     parts = [load_suite(top.parent / inc) for inc in _includes(top)] or [data]
@@ -223,7 +216,7 @@ def _includes(suite_file: Path) -> list[str]:
 
 def ablation_block(ablation_md: Path) -> str:
     """The ablation table (docs/ABLATION.md) as the block ``ablation``: inside the robustness block, and
-    rewritten on its own (``avoid results ablation``) when only the levers changed."""
+    rewritten on its own (``python -m tools results ablation``) when only the levers changed."""
     table = ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n"
     # the quick ablation's page alone (the file may hold others' after it); its own markers stay in the
     # page: inside this block, its provenance is the block's
