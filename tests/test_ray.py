@@ -226,7 +226,7 @@ def test_a_search_draws_the_same_trials_and_writes_its_best_as_a_row(two_nodes, 
 def test_two_levers_side_by_side_write_the_rows_of_two_local_runs(two_nodes, tmp_path):
     """avoid ablation --ray --only a,b: each lever's pipeline and validation suite one task, one per node;
     the rows are those of the same levers run here one after the other."""
-    from avoidcli.experiments import ablation, ablation_cluster
+    from avoidcli.experiments import ablation
 
     (tmp_path / "tiny_suite.yaml").write_text(SUITE)
     rows = {}
@@ -240,7 +240,7 @@ def test_two_levers_side_by_side_write_the_rows_of_two_local_runs(two_nodes, tmp
         )
         kwargs = dict(worlds_cache=tmp_path / "cache", progress=False, log=lambda m: None)
         if where == "ray":
-            nodes = ablation_cluster.levers_side_by_side(p, ["a", "b"], cluster=ray_cluster.Cluster("auto"), **kwargs)
+            nodes = ablation.levers_side_by_side(p, ["a", "b"], cluster=ray_cluster.Cluster("auto"), **kwargs)
             assert sorted(nodes.values()) == [1, 1]  # one lever on each node, at once
         got = ablation.run(p, None, ["a", "b"], **kwargs)
         keep = (

@@ -169,9 +169,9 @@ def ablation_cmd(
     progress: bool = ProgressOpt,
 ) -> None:
     """Every training lever as a whole pipeline, scored on the suite's validation seeds, as one table."""
-    from avoidcli.experiments import ablation_cluster
+    from avoidcli.experiments import ablation
 
-    result = ablation_cluster.run(
+    result = ablation.run(
         ablation_file,
         out,
         [o.strip() for o in only.split(",")] if only else None,

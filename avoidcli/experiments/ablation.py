@@ -75,6 +75,7 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
 from avoidcli.learn.policies import write_ensemble
 from avoidcli.stages import suite
+from avoidcli.util import cluster as ray_cluster
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, sha256_file, write_json
 from avoidcli.util.paths import SUITE_JSON, SUITE_WORLDS_CACHE
@@ -168,6 +169,8 @@ def run(
             raise AvoidError(f"ablation --only: no lever '{sorted(unknown)[0]}' in {ab.path}")
     if out:
         refuse_dirty_docs(Path(out), allow_dirty)
+    if cluster is not None and run_missing:  # the levers side by side first, then their table as without Ray
+        levers_side_by_side(path, only, worlds_cache, cluster, progress, log)
     table = _Table(ab, load_record(ab), suite.load_suite(ab.suite).sha256, worlds_cache, progress, log, cluster)
     for lever in ab.levers:
         go = (not only or lever.name in only) and run_missing
@@ -206,7 +209,7 @@ def run(
 
 def run_lever(path: str | Path, name: str, worlds_cache: str | Path, cwd: str | None = None) -> dict:
     """One pipeline lever's run and validation suite, as ``run`` makes them (a Ray task of
-    ``ablation_cluster``: levers side by side); its row."""
+    ``levers_side_by_side``); its row."""
     if cwd:
         os.chdir(cwd)  # a Ray worker starts elsewhere; the ablation file's paths are the checkout's
     ab = load_ablation(path)
@@ -430,3 +433,32 @@ def _ensemble_row(
 
 def _ensemble_set(lever: Lever) -> str:
     return f"ensemble of {', '.join(lever.ensemble)}"
+
+
+# ------------------------------------------------------------------ avoid ablation --ray
+# `avoid ablation --ray`: the levers side by side, each lever's pipeline and validation suite one task
+# asking ``--ray-cpus`` of a node, so N nodes run N levers at once.
+#
+# Each task runs ``ablation.run_lever`` on its node, in the checkout at the driver's path (the lever's
+# config, the suite and the ablation file are read there), and writes the lever's run under the
+# ablation's ``runs_dir`` there. Then ``ablation.run`` makes the table as without Ray: each lever's
+# run is found under its key and not made again, and its suite flights are reused under theirs. So
+# the runs folder must be one folder for all nodes (a shared filesystem, or one machine); without
+# one, ``--ray`` spreads each lever's flights instead (``avoid ablation --ray`` with one lever).
+def levers_side_by_side(path, only, worlds_cache, cluster: ray_cluster.Cluster, progress=True, log=print) -> dict:
+    """Every pipeline lever ``only`` names (all without it) as one task each; how many each node ran."""
+    ab = load_ablation(path)
+    levers = [lv.name for lv in ab.levers if not lv.ensemble and (not only or lv.name in only)]
+    if len(levers) < 2:
+        return {}  # one lever: its flights spread over the cluster instead (ablation.run's cluster)
+    log(f"ablation: levers {', '.join(levers)} side by side on the cluster ({cluster.cpus_per_task} CPUs each)")
+    cwd, absolute = os.getcwd(), str(Path(path).resolve())
+    return ray_cluster.run_tasks(
+        cluster,
+        run_lever,
+        [(absolute, name, str(Path(worlds_cache).resolve()), cwd) for name in levers],
+        "ablation",
+        lambda i, row: log(f"ablation: lever {row['name']} finished on the cluster"),
+        lambda i: f"lever {levers[i]}",
+        progress,
+    )
