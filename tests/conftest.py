@@ -138,6 +138,13 @@ def pytest_sessionstart(session):
     _SESSION_START[:] = [time.perf_counter()]
 
 
+def default_markexpr(config) -> str | None:
+    """The -m of the ini's addopts (the Ray and end-to-end tests left to their own targets), the
+    selection of a plain ``make test``: a run with that -m and nothing else selected is a whole one."""
+    args = config.getini("addopts")
+    return next((args[i + 1] for i, a in enumerate(args[:-1]) if a == "-m"), None)
+
+
 def whole_default_run(session, exitstatus) -> bool:
     """Whether this session ran the whole default selection to its end (pytest's exit 0 or 1)."""
     config = session.config
@@ -145,7 +152,9 @@ def whole_default_run(session, exitstatus) -> bool:
         return False
     if config.args_source != pytest.Config.ArgsSource.TESTPATHS:  # files, folders or node ids named
         return False
-    if any(config.getoption(name, None) for name in SELECTING_OPTIONS):
+    if any(config.getoption(name, None) for name in SELECTING_OPTIONS if name != "markexpr"):
+        return False
+    if config.getoption("markexpr", None) != default_markexpr(config):  # the ini's -m selects the default set
         return False
     if os.environ.get("AVOID_FUZZ_PROFILE", "ci") != "ci":  # make fuzz's input counts take other times
         return False

@@ -142,7 +142,9 @@ def _pytest(folder: Path, *args: str, dest: Path) -> subprocess.CompletedProcess
 def test_the_conftest_hook_records_a_whole_run_and_no_selected_one(tmp_path):
     """The project's own conftest.py on a tiny test folder: a whole default run writes the record
     (avoid.test-timing v1); selecting runs (-k, a file) leave it as it is; an unwritable place is a warning."""
-    (tmp_path / "pytest.ini").write_text("[pytest]\ntestpaths = tests\n")
+    # the project's own ini selects with -m (the Ray and end-to-end tests have targets of their own):
+    # that -m is the whole default run's, any other a selection
+    (tmp_path / "pytest.ini").write_text('[pytest]\ntestpaths = tests\naddopts = -m "not slow"\nmarkers = slow\n')
     (tmp_path / "tests").mkdir()
     shutil.copy(REPO / "tests" / "conftest.py", tmp_path / "tests" / "conftest.py")
     (tmp_path / "tests" / "test_tiny.py").write_text(
@@ -167,7 +169,7 @@ def test_the_conftest_hook_records_a_whole_run_and_no_selected_one(tmp_path):
     assert rec["seconds"] >= 0 and rec["finished"].endswith("Z")
     assert set(rec["code"]) == {"commit", "dirty"} and "cpu" in rec["machine"]
     before = dest.read_bytes()
-    for selection in (["-k", "one"], ["tests/test_tiny.py"], ["-m", "not slow"]):
+    for selection in (["-k", "one"], ["tests/test_tiny.py"], ["-m", "slow or not slow"]):
         r = _pytest(tmp_path, *selection, dest=dest)
         assert r.returncode == 0, r.stdout + r.stderr
         assert dest.read_bytes() == before, selection
