@@ -13,7 +13,7 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help lint docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
+.PHONY: help lint test-e2e docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs
 
@@ -148,8 +148,12 @@ lint: setup ## ruff check and format check
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint ## lint, then the test suite (what CI runs first)
+test: lint ## lint, then the test suite (what CI runs first; within 5 minutes of pytest on 2 cores)
 	$(BIN)/python -m pytest
+
+# The long end-to-end checks, kept out of make test's five minutes (marker e2e); .ci/run runs them after it.
+test-e2e: setup ## the long end-to-end checks (whole command paths on real inputs; CI runs them)
+	$(BIN)/python -m pytest -q -rs -m e2e
 
 # The environment on the gymnasium that imitation 1.0 pins (0.29.1), beside the 1.x that CI installs:
 # that gymnasium goes into its own folder, put first on the path; then the environment's tests.

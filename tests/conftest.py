@@ -154,7 +154,7 @@ def whole_default_run(session, exitstatus) -> bool:
         return False
     if any(config.getoption(name, None) for name in SELECTING_OPTIONS if name != "markexpr"):
         return False
-    if config.getoption("markexpr", None) != default_markexpr(config):  # the ini's -m selects the default set
+    if (config.getoption("markexpr", None) or None) != default_markexpr(config):  # the ini's -m selects the default set
         return False
     if os.environ.get("AVOID_FUZZ_PROFILE", "ci") != "ci":  # make fuzz's input counts take other times
         return False

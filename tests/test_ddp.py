@@ -44,6 +44,8 @@ BIN = Path(sys.executable).parent
 SMALL = ["train.epochs=2", "train.threads=1", "train.eval_every=1000", "gen_world.train.obstacle_density_max=0"]
 TOLERANCE = {"fp32": 1e-4, "bfloat16": 6e-2}  # by the autocast dtype train reports
 
+# torchrun's rank processes each start torch and a process group (~55 s in all): make test-e2e runs them
+pytestmark = pytest.mark.e2e
 needs_torchrun = pytest.mark.skipif(shutil.which("torchrun", path=str(BIN)) is None, reason="torchrun not installed")
 
 

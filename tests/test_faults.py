@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from conftest import set_args, tiny_config
 
 from avoidcli.formats.checkpoint import load_checkpoint
@@ -49,6 +50,7 @@ def _files(folder):
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
 
 
+@pytest.mark.e2e  # a real kill and rerun of record (~15 s): make test-e2e
 def test_record_killed_then_rerun_is_byte_identical(tmp_path):
     sets = set_args([f"run_dir={tmp_path}", *TINY, "record.episodes=12", "record.workers=1"])
     gen_world.run(tiny_config(tmp_path, *TINY), tmp_path / "worlds", progress=False)
@@ -76,6 +78,7 @@ def test_record_killed_then_rerun_is_byte_identical(tmp_path):
     assert int(cells[4]) == len(kept) and int(cells[3]) == 12 - len(kept), row
 
 
+@pytest.mark.e2e  # a real kill and resume of training (~40 s): make test-e2e
 def test_train_killed_then_resumed_ends_with_the_same_weights(tmp_path):
     sets = set_args(
         [

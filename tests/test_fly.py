@@ -155,6 +155,7 @@ def _full_camera(tmp_path):
     return tiny_config(tmp_path, "sim.camera.width=64", "sim.camera.height=64")
 
 
+@pytest.mark.e2e  # a real-time flight through a pty (~10 s): make test-e2e
 def test_a_takeover_through_the_terminal_front_end_replays_exactly(tmp_path):
     # the network flies; steering keys take over (HG-DAgger); idling hands back; the file replays
     kf = tmp_path / "takeover.keys"
@@ -219,6 +220,7 @@ def test_a_takeover_through_the_terminal_front_end_replays_exactly(tmp_path):
     assert (ep["labelled"] == ep["is_intervention"]).all()  # the person's ticks are the labels
 
 
+@pytest.mark.e2e  # real-time flights (~18 s): make test-e2e
 def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_refused(tmp_path):
     from avoidcli.config import Config
     from avoidcli.errors import AvoidError

@@ -11,6 +11,7 @@ from avoidcli.sim.env import Flight, Pose
 from avoidcli.sim.pilots import ScriptedPilot, fly_scripted
 
 
+@pytest.mark.e2e  # 50 full corridors (~14 s): make test-e2e
 def test_scripted_pilot_crosses_50_raw_draws_of_the_test_generator(tmp_path):
     # Raw draws: the generator's worlds before gen-world's crossability filter (which keeps only
     # worlds this pilot crosses, so a test of gen-world's output would pass by construction).

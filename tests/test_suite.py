@@ -467,6 +467,7 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
         ablation.run(p, None, run_missing=False, progress=False, log=lambda m: None)
 
 
+@pytest.mark.e2e  # two lever pipelines (~9 s): make test-e2e
 def test_an_edited_lever_runs_again_and_the_record_keeps_every_other_row(tiny_pipeline, tmp_path):
     from avoidcli.experiments import ablation, ablation_file
 
