@@ -166,8 +166,8 @@ compat-gym029: setup ## the environment's tests on gymnasium 0.29.1 (the one imi
 # The Ray backend (--ray) on local clusters of two nodes: record, eval and the suite byte for byte
 # against local runs, a node removed mid-run, a driver restarted, the one-line errors. Minutes on
 # 2 cores (each test starts Ray), so not in make test; .ci/run calls it.
-compat-ray: setup ## the Ray backend's tests (tests/test_ray.py) on local two-node clusters
-	$(BIN)/python -m pytest -q -rs -m "ray and not ray_search and not ray_ablation" tests/test_ray.py
+compat-ray: setup ## the Ray backend's tests (tests/test_ray.py, and every --ray command path) on local clusters
+	$(BIN)/python -m pytest -q -rs -m "ray and not ray_search and not ray_ablation" tests/test_ray.py tests/test_commands.py
 
 # The ablation's search (Ray Tune trials, Optuna's sampler) on a local cluster: two tiny pipelines
 # and their validation suites, then the same search again from disk (a quarter of an hour here).

@@ -50,15 +50,15 @@ def ensemble_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="The ensemble file to write (avoid.ensemble v1, .json)."),
 ) -> None:
     """An ensemble file: eval and suite fly its members as one policy (softmax averaged each tick)."""
-    from avoidcli.learn import models  # the command's stage (and its torch) loads only when it runs
+    from avoidcli.learn import policies  # the command's stage (and its torch) loads only when it runs
 
     if out.suffix != ".json":
         fail(f"{out}: an ensemble file ends in .json (eval and suite tell it from a checkpoint by that)")
     missing = [m for m in members if not m.is_file()]
     if missing:
         fail(f"{missing[0]}: checkpoint not found; pass two or more trained checkpoints")
-    models.write_ensemble(members, out)
-    policy = models.EnsemblePolicy(out)  # checked as eval will check it
+    policies.write_ensemble(members, out)
+    policy = policies.EnsemblePolicy(out)  # checked as eval will check it
     console.print(
         f"ensemble of {len(policy.members)} checkpoints ({policy.clip_length} frames of "
         f"{policy.image_size[0]}x{policy.image_size[1]}) -> {out}"

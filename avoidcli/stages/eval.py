@@ -174,11 +174,11 @@ def run(
             and isinstance(policy, NetworkPolicy)
         ):
             offline = offline_accuracy(checkpoint, clips_dir, ec.device, train_sample=ec.offline_train_clips)
+        compute = numerics(device, "fp32")  # where the network flew, on the threads it flew on (fp32: NetworkPolicy)
     _write_world_files(out, worlds, records, stats["films"])
     tracks = {f"{r.policy}/{r.world.name}": np.array(r.xy, np.float32) for r in records}
     world_list = [{"name": w.name, "sha256": w.sha256, "canonical": c} for w, c in zip(all_worlds, all_canonical)]
     ck = {"path": str(checkpoint), "sha256": sha256_file(checkpoint), "step": policy.checkpoint["step"]}
-    compute = numerics(device, "fp32")  # the network flies in fp32 (NetworkPolicy)
     write_text(out / RESOLVED_CONFIG, dump_config(cfg))
     closed_loop = ClosedLoop(decisions=stats["decisions"], elapsed_s=stats["elapsed_s"])
     if shard is not None:
