@@ -81,9 +81,7 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
     rel = lambda p: os.path.relpath(p, Path(target).resolve().parent)  # noqa: E731
     docs = ablation_md.resolve().parent
     report = (
-        load_report(suite_dir, f"run the suite again into {suite_dir}")
-        if (suite_dir / SUITE_JSON).is_file()
-        else None
+        load_report(suite_dir, f"run the suite again into {suite_dir}") if (suite_dir / SUITE_JSON).is_file() else None
     )
     code = (report or {}).get("code")
     note = dirty_note(code)
