@@ -96,6 +96,7 @@ def test_malformed_keystroke_file(tmp_path):
     )
 
 
+@pytest.mark.e2e  # a fresh interpreter per case (~7 s): make test-e2e
 def test_debug_flag_shows_the_traceback(tmp_path):
     import subprocess
     import sys

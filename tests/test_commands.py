@@ -11,7 +11,8 @@ same bytes, or, where a file records where it ran, everything but that. The stag
 (test_record.py, test_eval.py, ...) check their numbers through the Python API; this file checks
 that the command line reaches them in every mode.
 
-The ``--ray local`` modes are marked ``ray`` (``pytest -m ray tests/test_commands.py``; make test
+The modes that take seconds each (worker processes, an ONNX export, a second pipeline, the studies,
+the ablation) are marked ``e2e`` (make test-e2e, which CI runs after make test). The ``--ray local`` modes are marked ``ray`` (``pytest -m ray tests/test_commands.py``; make test
 leaves them out): the first starts a local Ray in this process, the others join it, and it is shut
 down after them. Not here: the ``results`` subcommands and ``docs-check`` (moving out of the
 package); what needs a person or a device (``fly`` at the keyboard, ``--input gamepad``,
@@ -301,6 +302,7 @@ def test_gen_world_one_kind_from_a_seed_under_a_prefix_gives_the_same_files_twic
     same_bytes(tmp_path / "a", tmp_path / "b")
 
 
+@pytest.mark.e2e  # worker processes (~2 s): make test-e2e
 # ---------------------------------------------------------------- record and merge
 def test_record_with_two_workers_writes_the_episodes_of_one(tiny, tmp_path):
     r = avoid("record", "-c", tiny.cfg, "--workers", 2, "--out", tmp_path, "--no-progress")
@@ -448,6 +450,7 @@ def test_eval_fresh_worlds_and_ray_with_shard_refused(tiny, tmp_path):
     one_line_error(r, "--ray and --shard")
 
 
+@pytest.mark.e2e  # an ONNX export (~5 s): make test-e2e
 # ---------------------------------------------------------------- policies as files: exported, shipped, ensembled
 def test_export_policy_onnx_flies_the_checkpoints_flights(tiny, tmp_path):
     import onnx
@@ -515,6 +518,7 @@ def test_pipeline_writes_every_variant_its_report_and_manifest(pipe):
     assert yaml_of(pipe / "noise" / "demos" / "config.yaml")["record"]["noise"]["burst_prob"] > 0  # DART's bursts
 
 
+@pytest.mark.e2e  # a second pipeline (~3 s): make test-e2e
 def test_pipeline_without_reused_baselines_flies_the_same_results(tiny, pipe, tmp_path):
     avoid("pipeline", "-c", tiny.cfg, "--set", f"run_dir={tmp_path}", "--no-reuse-baselines", "--no-progress")
     assert not (tmp_path / "baselines").exists()
@@ -525,6 +529,7 @@ def test_pipeline_without_reused_baselines_flies_the_same_results(tiny, pipe, tm
         assert same_weights(tmp_path / v / "train" / "checkpoint.pt", pipe / v / "train" / "checkpoint.pt")
 
 
+@pytest.mark.e2e  # studies on the pipeline (~3 s): make test-e2e
 # Three of the six studies: the command is one path for all (studies.run, then its rows as a table,
 # these three's rows holding every kind of column the table leaves out); appearance, models and data
 # take seconds each more and run through the API in test_studies.py.
@@ -544,6 +549,7 @@ def test_suite_writes_the_leaderboard_and_each_checkpoints_flights(suite_run):
     assert (suite_run / "net" / "sim-late" / "summary.json").is_file()  # a family under its own simulator
 
 
+@pytest.mark.e2e  # a suite from the pipeline (~2 s): make test-e2e
 def test_suite_from_a_run_on_one_family_of_the_validation_seeds(tiny, pipe, suite_file, tmp_path):
     avoid(*suite_args(tiny, suite_file, tmp_path, "--from-run", pipe, "--families", "late", "--split", "validation"))
     report = json_of(tmp_path / "suite.json")
@@ -551,6 +557,7 @@ def test_suite_from_a_run_on_one_family_of_the_validation_seeds(tiny, pipe, suit
     assert {"bc", "final"} <= set(report["families"][0]["policies"])  # the run's bc and final checkpoints
 
 
+@pytest.mark.e2e  # a lever's pipeline and suite (~8 s): make test-e2e
 def test_ablation_runs_a_lever_then_tables_it_from_disk(ablation_run, tiny, pipe, suite_file, tmp_path):
     assert ablation_rows(ablation_run) and ablation_rows(ablation_run)[0]["status"] == "live"
     lever = ablation_run / "base"

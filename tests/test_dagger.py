@@ -68,6 +68,7 @@ def test_dagger_episodes_follow_the_checkpoints_weights_not_its_bytes(data, tmp_
     assert record.episode_specs(c, tmp / "worlds", None)[0].sha256() != before
 
 
+@pytest.mark.e2e  # three trained rounds (~7 s): make test-e2e
 def test_dagger_keeps_the_best_round_on_validation_worlds_and_stops_on_patience(data, tmp_path, monkeypatch):
     from avoidcli.stages import dagger
 
@@ -106,6 +107,7 @@ def test_dagger_keeps_the_best_round_on_validation_worlds_and_stops_on_patience(
         assert "validation_000" in summary and "test_s0" not in summary
 
 
+@pytest.mark.e2e  # members trained per round (~7 s): make test-e2e
 def test_ensemble_dagger_trains_members_and_gives_the_teacher_the_ticks_they_disagree_on(data, tmp_path):
     import json
 

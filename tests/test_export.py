@@ -23,7 +23,10 @@ def _clips(clips_dir, n=1000):
     return np.ascontiguousarray(clips[:n])
 
 
-@pytest.mark.parametrize("fmt, suffix", [("onnx", ".onnx"), ("torchscript", ".ts")])
+@pytest.mark.parametrize(
+    "fmt, suffix",
+    [pytest.param("onnx", ".onnx", marks=pytest.mark.e2e), ("torchscript", ".ts")],  # ONNX export ~12 s: make test-e2e
+)
 def test_an_exported_policy_gives_avoids_commands_and_eval_flies_it(data, tmp_path, fmt, suffix):
     from avoidcli.learn.export import export_policy
     from avoidcli.stages import eval as evaluate

@@ -25,6 +25,7 @@ def _replay(tmp_path, keys_file):
     return load_episode(tmp_path / "replay" / episode_file(0))
 
 
+@pytest.mark.e2e  # a real-time flight through a pty (~6 s): make test-e2e
 def test_the_terminal_front_end_flies_and_its_file_replays_exactly(tmp_path):
     kf = tmp_path / "flight.keys"
     master, slave = os.openpty()

@@ -90,6 +90,7 @@ def test_pipeline_and_dagger_on_a_tiny_config(tiny_pipeline):
     assert len(list((run / "baselines").glob("*.json"))) == 2 * len(report["worlds"])
 
 
+@pytest.mark.e2e  # a real-time human pipeline (~5 s): make test-e2e
 def test_the_human_pipeline_learns_only_from_what_the_stand_in_flew_in_real_time(tmp_path):
     # pipeline.labeller=human: bc, noise and the HG-DAgger rounds all come from keystroke files
     # the stand-in flew (marked synthetic), replayed by record; the report gives their attention cost

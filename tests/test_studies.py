@@ -2,10 +2,13 @@
 
 import copy
 
+import pytest
+
 from avoidcli.experiments import studies
 from avoidcli.formats.checkpoint import load_checkpoint
 
 
+@pytest.mark.e2e  # six studies (~6 s; three also in test_commands.py): make test-e2e
 def test_every_study_on_a_tiny_run(tiny_pipeline):
     cfg, run, _ = tiny_pipeline
     cfg = copy.deepcopy(cfg)  # the session's run config stays as it was

@@ -254,6 +254,7 @@ def test_an_episode_with_a_checkpoint_has_the_network_probabilities_it_flew_by(t
     assert n > 20 and agree / n >= 0.95, f"{agree} of the network's {n} ticks"
 
 
+@pytest.mark.e2e  # a served viewer (~6 s): make test-e2e
 def test_serve_keeps_the_page_and_the_recording_data_listening_until_stopped(tiny_pipeline, tmp_path):
     """avoid view --serve: the web viewer's page on PORT and the recording's relay on PORT + 1 both
     answer while it serves (the address it prints names both), and Ctrl-C ends it, even where the
