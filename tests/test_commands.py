@@ -1,26 +1,27 @@
 """Every `avoid` command in each of its modes, run through the CLI (typer's CliRunner on
-``avoidcli.cli.app``, in this process) on tiny inputs that the CLI itself made: the ``tiny``
-fixture runs gen-world, record, preprocess, train and eval in their plain modes once for the file.
+``avoidcli.cli.app``, in this process) on tiny inputs that the CLI itself made: the ``tiny`` fixture
+runs gen-world, record, preprocess, train and eval in their plain modes once for the file.
 
 What it guarantees, command by command and mode by mode: the command exits 0 (or 1, with one line,
 where a mode must refuse), writes the files it names, and they parse; and where a mode promises the
 plain mode's files (``--workers 2``, ``--shard K/N`` joined by ``avoid merge``, ``--rerun --save``,
 ``--video``, ``--device cpu``, a record run again after an interruption, ``train --resume``, an
-exported, shipped or ensembled policy, ``--no-reuse-baselines``, ``--ray local``) it writes the
-same bytes, or, where a file records where it ran, everything but that. The stages' own tests
+exported, shipped or ensembled policy, ``--no-reuse-baselines``, ``--ray local``) it writes the same
+bytes, or, where a file records where it ran, everything but that. The stages' own tests
 (test_record.py, test_eval.py, ...) check their numbers through the Python API; this file checks
 that the command line reaches them in every mode.
 
 The modes that take seconds each (worker processes, an ONNX export, a second pipeline, the studies,
-the ablation) are marked ``e2e`` (make test-e2e, which CI runs after make test). The ``--ray local`` modes are marked ``ray`` (``pytest -m ray tests/test_commands.py``; make test
-leaves them out): the first starts a local Ray in this process, the others join it, and it is shut
-down after them. Not here: the ``results`` subcommands and ``docs-check`` (moving out of the
-package); what needs a person or a device (``fly`` at the keyboard, ``--input gamepad``,
+the ablation) are marked ``e2e`` (make test-e2e, which CI runs after make test). The ``--ray local``
+modes are marked ``ray`` (make compat-ray; make test leaves them out): the first starts a local Ray
+in this process, the others join it, and it is shut down after them. Not here: ``python -m tools
+results`` and ``docs-check`` (the docs' upkeep, outside the package: test_results.py,
+test_docs_check.py); what needs a person or a device (``fly`` at the keyboard, ``--input gamepad``,
 ``--calibrate``, ``dagger --person``), ``--spawn`` and ``view --serve`` (test_view.py serves one);
 ``ablation --search`` (make compat-ray-search); torchrun's data-parallel train (test_ddp.py); and,
-for make test's time, what other files run through the API at seconds each: ``export-policy
---format torchscript`` (test_export.py), the appearance, models and data studies (test_studies.py),
-a crashes folder in ``avoid view`` (test_view.py; the tiny network crashes nowhere)."""
+for make test's time, what other files run through the API at seconds each: ``export-policy --format
+torchscript`` (test_export.py), the appearance, models and data studies (test_studies.py), a crashes
+folder in ``avoid view`` (test_view.py; the tiny network crashes nowhere)."""
 
 from __future__ import annotations
 
