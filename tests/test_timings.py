@@ -139,6 +139,7 @@ def _pytest(folder: Path, *args: str, dest: Path) -> subprocess.CompletedProcess
     return subprocess.run(cmd, cwd=folder, env=env, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.e2e  # five pytest runs in fresh interpreters (~10 s): make test-e2e
 def test_the_conftest_hook_records_a_whole_run_and_no_selected_one(tmp_path):
     """The project's own conftest.py on a tiny test folder: a whole default run writes the record
     (avoid.test-timing v1); selecting runs (-k, a file) leave it as it is; an unwritable place is a warning."""
