@@ -40,6 +40,7 @@ from avoidcli.formats.checkpoint import (
 from avoidcli.formats.header import read_json
 from avoidcli.formats.suite_report import load_report
 from avoidcli.learn.policies import ENSEMBLE_FORMAT, ENSEMBLE_VERSION
+from avoidcli.render.markdown import percent
 from avoidcli.util.fileio import sha256_file, write_text
 from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import RESOLVED_CONFIG, SUITE_JSON
@@ -159,7 +160,7 @@ def _describe_compute(c: dict | None) -> str:
 
 
 def _metrics(m: dict) -> str:
-    shown = lambda k, v: f"{100 * v:.1f}%" if k.endswith("/acc") else f"{v:.4g}"  # noqa: E731
+    shown = lambda k, v: percent(v, 1) if k.endswith("/acc") else f"{v:.4g}"  # noqa: E731
     return ", ".join(f"{k} {shown(k, v)}" for k, v in m.items() if k not in ("step", "epoch"))
 
 

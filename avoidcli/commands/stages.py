@@ -28,6 +28,7 @@ from avoidcli.commands.common import (
 from avoidcli.commands.viz import RerunOpt, RerunSaveOpt, RerunSpawnOpt, close_live, live_episodes, live_eval
 from avoidcli.formats.shards import parse_shard
 from avoidcli.render import console as show
+from avoidcli.render.markdown import percent
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util.paths import (
     CHECKPOINT,
@@ -96,7 +97,7 @@ def gen_world_cmd(
     if rows:
         console.print(
             f"{st['draws']} draws for {st['worlds']} worlds: {st['refused']} refused as not crossed by the "
-            f"scripted pilot ({100 * st['refused_share']:.1f}% of draws); the pilot crossed raw first draws "
+            f"scripted pilot ({percent(st['refused_share'], 1)} of draws); the pilot crossed raw first draws "
             f"{format_rate(st['raw_crossed'], st['raw_draws'], 1)}",
             highlight=False,
         )
@@ -427,7 +428,7 @@ def print_round(res: dict) -> None:
     """A DAgger round's line as it ends: its data, accuracy and checkpoint, the person's cost, its eval."""
     console.print(
         f"[bold]dagger round {res['round']}[/] (beta {res['beta']:.3f}): "
-        f"{res['train']['train_clips']} train clips, test acc {100 * res['train']['test/acc']:.1f}% "
+        f"{res['train']['train_clips']} train clips, test acc {percent(res['train']['test/acc'], 1)} "
         f"-> {res['checkpoint']}",
         highlight=False,
     )

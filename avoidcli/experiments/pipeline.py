@@ -40,7 +40,7 @@ from avoidcli.formats.checkpoint import TRAIN_MANIFEST
 from avoidcli.formats.eval_summary import EvalRun, EvalSummary
 from avoidcli.formats.pipeline_report import REPORT_FORMAT, REPORT_VERSION, PipelineReport, VariantRow, write_report
 from avoidcli.learn.hardware import machine_info
-from avoidcli.render.markdown import pipeline_report
+from avoidcli.render.markdown import percent, pipeline_report
 from avoidcli.stages import dagger, eval_cluster, gen_world, preprocess, record, train
 from avoidcli.util.fileio import check_free_disk, loads_json, write_text
 from avoidcli.util.paths import (
@@ -233,7 +233,7 @@ class _PipelineRun:
 
 
 def _one_line(r: dict) -> str:
-    acc = f"test acc {100 * r['test_acc']:.1f}%" if r.get("test_acc") is not None else ""
+    acc = f"test acc {percent(r['test_acc'], 1)}" if r.get("test_acc") is not None else ""
     return f"  {r['variant']}: unseen {format_group(r['unseen'])}, canonical {format_group(r['canonical'])} {acc}"
 
 
