@@ -13,7 +13,7 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help lint test-e2e docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
+.PHONY: help lint test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs
 
@@ -286,8 +286,19 @@ fuzz: setup ## the loaders' fuzz tests with many more inputs
 # Reproducibility: the tiny pipeline twice (1 and then 2 workers, two folders), compared artifact
 # by artifact with 'avoid manifest --compare'; then one flipped byte per artifact kind must be
 # caught and named (tests/repro.py). .ci/run runs it after make test.
-repro: setup ## the tiny pipeline twice (1 and 2 workers), compared artifact by artifact
+repro: setup ## the tiny pipeline twice (1 and 2 workers), compared artifact by artifact; the behaviour fingerprint
 	$(BIN)/python tests/repro.py
+	$(TOOLS) fingerprint
+
+# The behaviour fingerprint (tools/fingerprint.py): what docs-check tells a changed result by. A commit that
+# changes what runs give stores it anew (make repro fails until it does); fingerprint-at measures an older
+# commit's code in a worktree, so that its blocks are current where it gives what today's code gives.
+fingerprint: setup ## store the behaviour fingerprint of this tree for this processor kind (tools/fingerprint.json)
+	$(TOOLS) fingerprint --write
+
+fingerprint-at: setup ## the fingerprint of COMMIT's code (a worktree) into the history: make fingerprint-at COMMIT=sha
+	@[ -n "$(COMMIT)" ] || { echo "make fingerprint-at: name the commit, e.g. make fingerprint-at COMMIT=5110eea" >&2; exit 1; }
+	$(TOOLS) fingerprint $(foreach c,$(COMMIT),--at $(c))
 
 bench: setup ## every benchmark in benchmarks/, each against a baseline of the same run
 	$(BIN)/python benchmarks/run_all.py

@@ -1,6 +1,7 @@
 """python -m tools docs-check (tools/docs_check.py) and the generated blocks' provenance (tools/docblocks.py),
 in a scratch git repository: a block whose run predates a change to the code it depends on is found and marked."""
 
+import json
 import subprocess
 
 import pytest
@@ -114,3 +115,69 @@ def test_writing_a_block_into_a_dirty_tree_is_refused_unless_asked(repo, monkeyp
     assert "old" in readme.read_text()
     blocks.write_block(readme, "<!-- demo:begin -->\nnew\n<!-- demo:end -->\n", "demo", allow_dirty=True)
     assert "new" in readme.read_text()
+
+
+def _fingerprint(repo, kinds: dict, history: dict | None = None) -> None:
+    (repo / "tools").mkdir(exist_ok=True)
+    data = {"format": "avoid.fingerprint", "version": 1, "kinds": kinds, "history": history or {}}
+    (repo / "tools" / "fingerprint.json").write_text(json.dumps(data, indent=1) + "\n")
+
+
+def _status(readme) -> dict[str, str]:
+    return {f.block: f.status for f in docs_check.run([readme])}
+
+
+def test_stale_means_the_result_changed_not_the_source(repo):
+    """A comment or a refactor of result code, or a comment in a config, stales nothing; a changed
+    config value stales the blocks made from that config; a changed fingerprint part stales exactly
+    the blocks that depend on that part (realism flies the families' simulator settings, demo and
+    bench the tiny pipeline's paths alone)."""
+    kind = "AVX2/Intel AVX2"
+    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1", "commit": "x"}})
+    (repo / "configs").mkdir()
+    (repo / "configs" / "quick.yaml").write_text("train:\n  epochs: 4\n")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the fingerprint")
+    run = git(repo, "rev-parse", "HEAD")[:7]
+    readme = repo / "README.md"
+    readme.write_text("".join(block(n, run, "numbers") + "\n" for n in ("demo", "bench", "realism")))
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the blocks")
+    assert _status(readme) == {"demo": "current", "bench": "current", "realism": "current"}
+    (repo / "avoidcli" / "sim" / "env.py").write_text("SPEED = 2.0  # metres a second: a comment\n")
+    (repo / "configs" / "quick.yaml").write_text("# the quick config\ntrain: {epochs: 4}\n")  # the same values
+    git(repo, "commit", "-qam", "comments and a refactor")
+    assert _status(readme) == {"demo": "current", "bench": "current", "realism": "current"}
+    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s2", "commit": "y"}})  # fog renders otherwise
+    git(repo, "commit", "-qam", "denser fog")
+    assert _status(readme) == {"demo": "current", "bench": "current", "realism": "stale"}
+    (repo / "configs" / "quick.yaml").write_text("# the quick config\ntrain: {epochs: 5}\n")
+    git(repo, "commit", "-qam", "one more epoch")
+    assert _status(readme) == {"demo": "stale", "bench": "current", "realism": "stale"}
+    found = {f.block: f for f in docs_check.run([readme])}
+    assert "configs/quick.yaml" in found["demo"].detail and "sim fingerprint on AVX2" in found["realism"].detail
+    _fingerprint(repo, {kind: {"pipeline": "p2", "sim": "s2", "commit": "z"}, "AMX/y": {"pipeline": "q"}})
+    git(repo, "commit", "-qam", "a default changes the tiny pipeline")
+    assert _status(readme)["bench"] == "stale"
+
+
+def test_a_run_before_the_fingerprint_is_vouched_for_by_its_measured_history_or_by_its_source(repo):
+    """A run made before the fingerprint came: current where the history holds the fingerprint its
+    commit's code gives and it is today's; else stale as soon as a later commit touched result code."""
+    old = git(repo, "rev-parse", "HEAD")
+    readme = repo / "README.md"
+    readme.write_text(block("demo", old[:7], "numbers"))
+    (repo / "avoidcli" / "sim" / "env.py").write_text("SPEED = 2.0\n\n\n# reformatted\n")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "a reformat")
+    kind = "AVX2/Intel AVX2"
+    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1", "commit": "x"}})
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the fingerprint, nothing measured at the run's commit")
+    assert _status(readme) == {"demo": "stale"}  # the source rule: a commit touched avoidcli/sim
+    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1"}}, {old: {kind: {"pipeline": "p1", "sim": "s1"}}})
+    git(repo, "commit", "-qam", "measured at the run's commit: the same")
+    assert _status(readme) == {"demo": "current"}
+    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1"}}, {old: {kind: {"pipeline": "p0", "sim": "s1"}}})
+    git(repo, "commit", "-qam", "measured at the run's commit: another")
+    assert _status(readme) == {"demo": "stale"}

@@ -7,6 +7,7 @@ so that ``--help`` starts without torch."""
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 from typing import List, Optional
 
@@ -84,6 +85,53 @@ def docs_check_cmd(
         f"docs-check: {len(findings)} blocks, {stale} from an older commit (each marked as such); "
         "no measured figure outside them"
     )
+
+
+@app.command(
+    "fingerprint",
+    epilog=examples(
+        "python -m tools fingerprint                 # measure this tree's behaviour; fail where it differs from "
+        "tools/fingerprint.json (make repro)",
+        "python -m tools fingerprint --write         # store it for this processor kind (make fingerprint)",
+        "python -m tools fingerprint --at 5110eea    # what a block's run commit gave, into the history "
+        "(make fingerprint-at COMMIT=5110eea)",
+    ),
+)
+@handle_errors
+def fingerprint_cmd(
+    write: bool = typer.Option(False, "--write", help="Store the measured fingerprint for this processor kind."),
+    at: Optional[List[str]] = typer.Option(
+        None, "--at", help="Measure the code of this commit (a worktree) and keep it in the history (repeatable)."
+    ),
+) -> None:
+    """The behaviour fingerprint (tools/fingerprint.py): the tiny pipeline's run digest and its flights
+    under every suite family's simulator settings, per processor kind, that docs-check reads."""
+    from avoidcli.learn.hardware import machine_info
+    from tools import fingerprint as fp  # the command's module (and torch) loads only when it runs
+    from tools.docblocks import describe_machine
+
+    here, stored = fp.kind(), fp.load()
+    if at:
+        for commit in at:
+            full, measured = fp.measure_at(commit)
+            stored.setdefault("history", {}).setdefault(full, {})[here] = measured
+            same = not fp.differs(stored["kinds"].get(here), measured)
+            console.print(f"fingerprint at {full[:7]} on {here}: {'the same as now' if same else 'another'}")
+        fp.write(stored)
+        return
+    measured = fp.measure()
+    if write:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+        new, dropped = fp.updated(stored, here, measured, commit, describe_machine(machine_info(), threads=False))
+        fp.write(new)
+        gone = f"; dropped, as unknown under the new behaviour: {', '.join(dropped)}" if dropped else ""
+        console.print(f"fingerprint of {here} -> {fp.FINGERPRINT}{gone}")
+        return
+    why = fp.check(measured, here, stored)
+    if why:
+        fail(why)
+    known = "matches the one stored" if here in stored["kinds"] else "is new: none is stored for it (make fingerprint)"
+    console.print(f"fingerprint of {here}: {measured['pipeline'][:12]} / {measured['sim'][:12]} {known}")
 
 
 results_app = typer.Typer(

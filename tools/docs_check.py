@@ -1,25 +1,42 @@
-"""`python -m tools docs-check`: which generated docs blocks come from a run older than the code they depend on.
+"""`python -m tools docs-check`: which generated docs blocks come from a run whose result today's code
+would not give again.
 
-Every generated block names the commit of its run (its provenance line,
-tools/docblocks.py). A block is **stale** when a commit after its run changed a path
-its numbers depend on (``DEPENDS``: training, recording, the simulator, the pilots, eval, and the
-block's own config, suite or benchmark files), as ``git log RUN..HEAD -- PATHS`` tells in the
-repository that holds the file. Such a block must carry the stale mark (``--mark`` writes it and
-takes it off blocks that are current again); ``docs-check`` fails when a block has no
-provenance, or its mark does not say what git says.
+Every generated block names the commit of its run (its provenance line, tools/docblocks.py). A block
+is **stale** when the code has changed what its run gives, or an input it was made from changed:
+
+- what the code gives is the behaviour fingerprint (tools/fingerprint.py, ``tools/fingerprint.json``,
+  per processor kind): the block is stale when the fingerprint of its run's commit (stored in the
+  file at that commit, or measured there since and kept in its history) differs, on a kind both
+  know, in a part the block depends on (``PARTS``), from the one stored now. A comment, a refactor
+  or a docs change leaves the fingerprint, and so every block, as it was; ``make repro`` fails on a
+  commit that changes behaviour without saying so (``make fingerprint``).
+- a run whose commit has no fingerprint to compare (made before the fingerprint came, and never
+  measured since) falls back to the source: stale when a later commit touched the result code
+  (``RESULT_CODE``).
+- its inputs (``DEPENDS``: the block's configs, suites, models, benchmarks) are compared by content
+  between the run's commit and now: a YAML or JSON file by what it parses to (a comment changes
+  nothing), any other file by its bytes.
+
+Such a block must carry the stale mark (``--mark`` writes it and takes it off blocks that are current
+again); ``docs-check`` fails when a block has no provenance, or its mark does not say what git says.
 """
 
 from __future__ import annotations
 
+import json
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
+
 from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import write_text
 from tools import docblocks
+from tools.fingerprint import FINGERPRINT, differs
 
-# The code every result's numbers depend on: what records, preprocesses, trains, flies and scores.
+# The code every result's numbers depend on (what records, preprocesses, trains, flies and scores): read
+# only for runs that no fingerprint can vouch for.
 RESULT_CODE = (
     "avoidcli/sim",
     "avoidcli/learn",
@@ -79,6 +96,17 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
         "make paper && make paper-docs",
     ),
 }
+# the fingerprint's parts each block depends on (the rest: the tiny pipeline's alone)
+SIM_BLOCKS = (
+    "robustness",
+    "models",
+    "realism",
+    "suites",
+    "human-suite",
+    "ablation",
+    "ablation-page",
+    "ablation-realism-page",
+)
 # the pages a command writes whole, each one block: docs/RESULTS.md and docs/ABLATION.md
 DEPENDS["results-page"] = DEPENDS[None]
 DEPENDS["ablation-page"] = DEPENDS["ablation-realism-page"] = DEPENDS["ablation"]
@@ -114,11 +142,70 @@ def changes_since(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str] 
     return [line for line in out.splitlines() if line]
 
 
+def parts_of(block: str | None) -> tuple[str, ...]:
+    return ("pipeline", "sim") if block in SIM_BLOCKS else ("pipeline",)
+
+
+def _show(repo: Path, commit: str, path: str) -> str | None:
+    try:
+        return _git(repo, "show", f"{commit}:{path}")
+    except subprocess.CalledProcessError:
+        return None
+
+
+def fingerprint_at(repo: Path, commit: str) -> dict:
+    """What the code of ``commit`` gives, per processor kind: tools/fingerprint.json's kinds at that
+    commit, and what the file now keeps in its history for it (measured since in a worktree of it)."""
+    known: dict = {}
+    then = _show(repo, commit, str(FINGERPRINT))
+    if then:
+        known.update(json.loads(then).get("kinds", {}))
+    now = repo / FINGERPRINT
+    if now.is_file():
+        for k, v in json.loads(now.read_text()).get("history", {}).get(commit, {}).items():
+            known.setdefault(k, v)
+    return known
+
+
+def behaviour_changed(repo: Path, commit: str, parts: tuple[str, ...]) -> tuple[bool | None, str]:
+    """Whether today's code gives another result than ``commit``'s on the fingerprint's ``parts``
+    (None: no kind known at both to tell), and in words which kind and part."""
+    now = repo / FINGERPRINT
+    today = json.loads(now.read_text()).get("kinds", {}) if now.is_file() else {}
+    then = fingerprint_at(repo, commit)
+    shared = [k for k in today if k in then and all(p in then[k] and p in today[k] for p in parts)]
+    if not shared:
+        return None, ""
+    for k in shared:
+        changed = differs(then[k], today[k], parts)
+        if changed:
+            return True, f"its {' and '.join(changed)} fingerprint on {k} changed since"
+    return False, f"the fingerprint on {', '.join(shared)} is the same as its run's"
+
+
+def _parsed(text: str | None, path: str):
+    if text is None or not path.endswith((".yaml", ".yml", ".json")):
+        return text
+    try:
+        return yaml.safe_load(text)  # JSON is YAML: a comment, an order or a spacing changes nothing
+    except yaml.YAMLError:
+        return text
+
+
+def inputs_changed(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str]:
+    """The files under ``paths`` whose content differs between ``commit`` and the work tree's HEAD:
+    YAML and JSON by what they parse to, other files by their bytes."""
+    if not paths:
+        return []
+    names = _git(repo, "diff", "--name-only", commit, "HEAD", "--", *paths).splitlines()
+    return [n for n in names if _parsed(_show(repo, commit, n), n) != _parsed(_show(repo, "HEAD", n), n)]
+
+
 def _mark_text(commit: str, regenerate: str) -> str:
     # no count and no 'last commit' here: the mark stays true while more commits come (docs-check lists them)
     return (
-        f"> **From an older commit.** This block's run is at {commit[:7]}; the code its numbers depend on has "
-        f"changed since (`make docs-check` lists the commits). Regenerate with `{regenerate}`."
+        f"> **From an older commit.** This block's run is at {commit[:7]}; what its numbers depend on has "
+        f"changed since (`make docs-check` says what). Regenerate with `{regenerate}`."
     )
 
 
@@ -162,16 +249,25 @@ def _check_block(path: Path, repo: Path, b) -> tuple[Finding, str | None | bool]
             f"reproduce it. Regenerate with `{regenerate}`."
         )
         return Finding(path, name, run, "unrecorded", detail, marked, marked), want
-    changes = changes_since(repo, run, (*RESULT_CODE, *extra))
-    if changes is None:
+    try:
+        full = _git(repo, "rev-parse", "--verify", "--quiet", f"{run}^{{commit}}")
+    except subprocess.CalledProcessError:
         detail = f"{run} is not in this clone's history (a shallow clone?)"
         return Finding(path, name, run, "not in history", detail, marked, True), False
-    stale = bool(changes)
-    detail = (
-        f"{len(changes)} later commits touch its code, the last {changes[0]}"
-        if stale
-        else "no commit since its run touches its code"
-    )
+    changed, why = behaviour_changed(repo, full, parts_of(b.name))
+    if changed is None:  # no fingerprint vouches for its run: the source decides
+        code = changes_since(repo, run, RESULT_CODE) or []
+        why = f"{len(code)} later commits touch its code, the last {code[0]}" if code else ""
+        changed = bool(code)
+    inputs = inputs_changed(repo, full, extra)
+    stale = changed or bool(inputs)
+    if stale:
+        detail = "; ".join(
+            x for x in (why if changed else "", f"its inputs changed: {', '.join(inputs)}" if inputs else "") if x
+        )
+    else:
+        detail = why or "no commit since its run touches its code"
+        detail += "; its inputs are as they were" if extra else ""
     finding = Finding(path, name, run, "stale" if stale else "current", detail[:160], marked, marked == stale)
     return finding, _mark_text(run, regenerate) if stale else None
 
