@@ -96,3 +96,54 @@ def test_a_page_a_command_writes_whole_is_one_block(tmp_path):
     assert [f.figure for f in prose_figures.find([page])] == ["1462.3 s"]
     page.write_text("<!-- results-page:begin -->\n" + page.read_text() + "<!-- results-page:end -->\n")
     assert prose_figures.find([page]) == []
+
+
+# ------------------------------------------------------------------ the default checkpoint, named one way
+GENERATED = re.compile(r"<!-- ([\w-]+):begin -->.*?<!-- \1:end -->", re.S)  # rewritten by their commands
+CALLED_DEFAULT = (
+    re.compile(r"\bdefault\b[^.\n|]{0,60}?(models/[\w.-]+\.(?:pt|json))"),  # 'the default, `models/x.pt`'
+    re.compile(r"(models/[\w.-]+\.(?:pt|json))`?\)?,? (?:is |\()?the default\b"),  # 'models/x.pt is the default'
+)
+
+
+def default_checkpoint() -> str:
+    """The one source that names the default checkpoint: the Makefile's DEFAULT_CHECKPOINT."""
+    found = re.findall(r"^DEFAULT_CHECKPOINT \?= (\S+)$", (REPO / "Makefile").read_text(), re.M)
+    assert len(found) == 1, "the Makefile names DEFAULT_CHECKPOINT once"
+    return found[0]
+
+
+def help_texts() -> dict[str, str]:
+    """Every command's help and examples, avoid's and the docs' tools'."""
+    from avoidcli.cli import app
+    from tools.__main__ import app as tools_app
+
+    out = {}
+    for name, a in (("avoid", app), ("python -m tools", tools_app)):
+        groups = [(name, a), *((f"{name} {g.name}", g.typer_instance) for g in a.registered_groups)]
+        for prefix, group in groups:
+            for c in group.registered_commands:
+                out[f"{prefix} {c.name}"] = f"{c.callback.__doc__ or ''}\n{c.epilog or ''}"
+    return out
+
+
+def called_default(text: str) -> list[str]:
+    text = GENERATED.sub("", text)
+    return [m.group(1) for pattern in CALLED_DEFAULT for m in pattern.finditer(text)]
+
+
+def test_the_default_checkpoint_is_named_one_way_everywhere():
+    default = default_checkpoint()
+    assert (REPO / default).is_file()
+    changelog = (REPO / "CHANGELOG.md").read_text()
+    unreleased = changelog[: changelog.index("\n## ", changelog.index("## Unreleased") + 5)]
+    texts = {p.name: p.read_text() for p in [REPO / "README.md", *DOCS, REPO / "models" / "README.md"]}
+    texts |= {"CHANGELOG.md (Unreleased)": unreleased, **help_texts()}
+    wrong = [f"{where}: {name}" for where, text in texts.items() for name in called_default(text) if name != default]
+    assert not wrong, f"called the default, but the Makefile's DEFAULT_CHECKPOINT is {default}: {wrong}"
+    assert called_default("The default, `models/other.pt`, flies") == ["models/other.pt"]  # the scan bites
+    # every checkpoint a help example flies (not one it writes: --out, --to) is one that ships
+    shipped = {f"models/{p.name}" for p in (REPO / "models").iterdir()}
+    flown = r"(?<!--out )(?<!--to )(?<!-o )(models/[\w.-]+\.(?:pt|json))"
+    named = {m for text in help_texts().values() for m in re.findall(flown, text)}
+    assert named <= shipped, named - shipped

@@ -205,7 +205,7 @@ def results_report_cmd(
 @results_app.command(
     "robustness",
     epilog=examples(
-        "avoid suite --checkpoint models/quick_cosine_dagger2.pt --out runs/suite/standard-test",
+        "avoid suite --checkpoint models/quick_dagger4.pt --out runs/suite/standard-test",
         "python -m tools results robustness runs/suite/standard-test --into docs/evaluation.md --into docs/RESULTS.md",
         "python -m tools results robustness runs/suite/realism-test --block realism --into docs/evaluation.md"
         "  # make realism",
@@ -253,7 +253,7 @@ def results_ablation_cmd(
 @results_app.command(
     "models",
     epilog=examples(
-        "python -m tools results models models --suite runs/suite/models-test --default models/quick_cosine_dagger2.pt "
+        "python -m tools results models models --suite runs/suite/models-test --default models/quick_dagger4.pt "
         "--into models/README.md   # after make suite-models (make models-docs)"
     ),
 )

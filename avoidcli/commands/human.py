@@ -32,7 +32,7 @@ CalibrateOpt = typer.Option(
     "avoid fly --world worlds/train_arena_000.yaml --out my_flight.keys --pilot alice      # you fly, in the terminal",
     "avoid fly --world worlds/train_arena_000.yaml --out slow.keys --slowmo 2              # at half speed",
     "avoid fly --world worlds/train_arena_001.yaml --out synth.keys --synthetic humanlike  # no person: synthetic",
-    "avoid fly --world worlds/train_arena_000.yaml --out fix.keys --checkpoint models/quick_cosine_dagger2.pt\n"
+    "avoid fly --world worlds/train_arena_000.yaml --out fix.keys --checkpoint models/quick_dagger4.pt\n"
     "                                    # the network flies; steer to take over, n (or 1.5 s idle) hands back",
     "avoid fly --world worlds/train_arena_000.yaml --out dart.keys --noise 0.04            # DART: random "
     "bursts to correct",

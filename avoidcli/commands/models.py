@@ -25,7 +25,7 @@ command = command_in(PANEL)
 
 @command(
     "ship",
-    "avoid ship runs/quick/dagger2/train/checkpoint.pt --to models/quick_cosine_dagger2.pt",
+    "avoid ship runs/quick/dagger2/train/checkpoint.pt --to models/my_dagger2.pt",
 )
 def ship_cmd(
     checkpoint: Path = typer.Argument(..., help="A trained checkpoint."),
@@ -42,8 +42,8 @@ def ship_cmd(
 
 @command(
     "ensemble",
-    "avoid ensemble models/quick_base_dagger4.pt models/quick_all_dagger4.pt --out models/ensemble.json",
-    "avoid eval --checkpoint models/ensemble.json --worlds worlds",
+    "avoid ensemble models/quick_base_dagger4.pt models/quick_all_dagger4.pt --out runs/ensemble.json",
+    "avoid eval --checkpoint runs/ensemble.json --worlds worlds",
 )
 def ensemble_cmd(
     members: List[Path] = typer.Argument(..., help="Two or more checkpoints that see the same clips."),
@@ -129,8 +129,8 @@ def export_cmd(
 
 @command(
     "export-policy",
-    "avoid export-policy models/quick_cosine_dagger2.pt --out quick.onnx                   # ONNX, for onnxruntime",
-    "avoid export-policy models/quick_cosine_dagger2.pt --format torchscript --out quick.ts",
+    "avoid export-policy models/quick_dagger4.pt --out quick.onnx                   # ONNX, for onnxruntime",
+    "avoid export-policy models/quick_dagger4.pt --format torchscript --out quick.ts",
     "avoid eval --checkpoint quick.onnx --worlds worlds                                        # fly the exported file",
 )
 def export_policy_cmd(
