@@ -298,8 +298,7 @@ def train_cmd(
     "canonical maps",
     "avoid eval --checkpoint models/quick_dagger4.pt --fresh 100 --fresh-seed 7 --no-canonical",
     # one flight per world, whatever the batch and the processes: sharding and workers give the same results
-    "avoid eval --checkpoint models/quick_dagger4.pt --worlds worlds --video "
-    "--set eval.video_worlds=[canonical_001]",
+    "avoid eval --checkpoint models/quick_dagger4.pt --worlds worlds --video --set eval.video_worlds=[canonical_001]",
     "avoid eval --shard 0/2 --out runs/e0 && avoid eval --shard 1/2 --out runs/e1 && avoid merge runs/e0 "
     "runs/e1 --out runs/quick/eval",
     "avoid eval --checkpoint models/quick_dagger4.pt --ray auto  # shares of the worlds on the Ray cluster here",
