@@ -13,13 +13,22 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help lint test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
+.PHONY: help view lint test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs
 
+# make help's groups, in the order a newcomer needs them; a target in none is listed under the last.
+HELP_START := setup demo test stages suite view worlds clean
+HELP_LONG  := paper human human-suite realism suite-models ablation ablation-realism machines bench test-e2e repro fuzz
 help: ## this list
 	@echo "avoid: make TARGET (the README's two commands: make demo, make test)"
-	@awk 'BEGIN {FS = ":.*## "} /^[a-z0-9-]+:.*## / {printf "  %-16s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
+	@awk -v start="$(HELP_START)" -v long="$(HELP_LONG)" 'BEGIN {FS = ":.*## "} \
+	  /^[a-z0-9-]+:.*## / {desc[$$1] = $$2; order[++n] = $$1} \
+	  function show(title, names,   k, m, t) { print title; m = split(names, t, " "); \
+	    for (k = 1; k <= m; k++) if (t[k] in desc) { printf "  %-16s %s\n", t[k], desc[t[k]]; shown[t[k]] = 1 } } \
+	  END { show("start here:", start); show("the long runs (each writes under runs/ only):", long); \
+	    rest = ""; for (k = 1; k <= n; k++) if (!(order[k] in shown)) rest = rest " " order[k]; \
+	    show("docs, checks and maintenance:", rest) }' $(MAKEFILE_LIST)
 
 # Everything from nothing: a virtual environment with the exact versions CI uses. Each step prints
 # one line and appends its wall time to $(VENV)/setup-times.jsonl (python -m tools results timings reads it).
@@ -121,6 +130,7 @@ OTHER_KERNELS ?= ONEDNN_MAX_CPU_ISA=SSE41 ATEN_CPU_CAPABILITY=default
 MAPS ?= 100
 MAPS_SEED ?= 7000
 machines: setup ## make demo's config again on other kernels, and both finals on fresh maps
+	@[ -f $(RUN_DIR)/report.json ] || { echo "make machines: it compares against make demo's run ($(RUN_DIR)); make demo first" >&2; exit 1; }
 	env $(OTHER_KERNELS) $(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)-kernels --no-progress
 	$(AVOID) gen-world --kind test --count $(MAPS) --seed $(MAPS_SEED) --prefix maps --out $(RUN_DIR)-maps/worlds --no-progress
 	$(AVOID) eval --checkpoint $(call FINAL,$(RUN_DIR)) --worlds $(RUN_DIR)-maps/worlds --no-canonical --set eval.world_kind=any \
@@ -235,6 +245,7 @@ models-docs: setup ## models/README.md, a card per shipped checkpoint, from make
 REALISM_SUITE ?= runs/suite/harder-test
 TODAY_CHECKPOINT ?= models/quick_cosine_dagger2.pt
 realism: setup ## both suites' test seeds: make demo's bc, the quick recipe's final and the default (runs/suite/harder-test)
+	@[ -f $(RUN_DIR)/bc/train/checkpoint.pt ] || { echo "make realism: it flies make demo's bc ($(RUN_DIR)/bc); make demo first" >&2; exit 1; }
 	$(AVOID) suite --suite suites/harder.yaml --checkpoint $(RUN_DIR)/bc/train/checkpoint.pt --label bc \
 	  --checkpoint $(TODAY_CHECKPOINT) --label $(basename $(notdir $(TODAY_CHECKPOINT))) \
 	  --checkpoint $(DEFAULT_CHECKPOINT) --label $(basename $(notdir $(DEFAULT_CHECKPOINT))) \
@@ -339,5 +350,12 @@ example-keys: setup ## examples/keys/train_arena_000.keys made again under runs/
 	  echo "example-keys: the same bytes as examples/keys/train_arena_000.keys" || \
 	  { echo "example-keys: differs; to ship it: cp runs/example-keys/train_arena_000.keys examples/keys/"; exit 1; }
 
-clean: ## remove runs/ and bench-results/
+# What the *-docs targets read lives under runs/ and bench-results/: clean says so before it removes them.
+clean: ## remove runs/ and bench-results/ (every run the *-docs targets read: make them again first)
+	@echo "make clean: removing runs/ and bench-results/: every run and benchmark the *-docs targets read"
 	rm -rf runs bench-results
+
+# The quick run's final network's flights in the Rerun viewer (the extra avoidcli[viz]; docs/viewer.md).
+view: setup ## make demo's final network's flights as a Rerun recording (runs/view/quick.rrd)
+	@[ -f $(RUN_DIR)/report.json ] || { echo "make view: $(RUN_DIR) has no finished run; make demo first" >&2; exit 1; }
+	$(AVOID) view "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval" --save runs/view/quick.rrd
