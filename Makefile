@@ -64,12 +64,12 @@ CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- . ':(exclude)*
 changes (git status); commit them first, or ALLOW_DIRTY=1 make $@ to write blocks marked as from a modified tree" >&2; exit 1; }
 FINAL = $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(1)'))[1])")
 
-# The README's table of the paper against avoid and docs/results.md's demo block (between their
+# The README's table of the paper against avoid and docs/results-summary.md's demo block (between their
 # markers) from the run's report, and the picture of the final network's flights: nothing typed by hand.
-demo-docs: setup ## README's paper-vs-avoid table and docs/results.md's demo block from runs/quick
+demo-docs: setup ## README's paper-vs-avoid table and docs/results-summary.md's demo block from runs/quick
 	$(CLEAN_TREE)
 	$(TOOLS) results report $(RUN_DIR) --block paper-table --into README.md
-	$(TOOLS) results report $(RUN_DIR) --block demo --budget-min 5 --into docs/results.md
+	$(TOOLS) results report $(RUN_DIR) --block demo --budget-min 5 --into docs/results-summary.md
 	cp "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval/trajectories.png" docs/images/quick_trajectories.png
 
 # Every generated block of the docs against git: a block whose run predates a change to the code its

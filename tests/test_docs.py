@@ -147,3 +147,57 @@ def test_the_default_checkpoint_is_named_one_way_everywhere():
     flown = r"(?<!--out )(?<!--to )(?<!-o )(models/[\w.-]+\.(?:pt|json))"
     named = {m for text in help_texts().values() for m in re.findall(flown, text)}
     assert named <= shipped, named - shipped
+
+
+def test_no_two_tracked_paths_differ_only_by_case():
+    """A clone on a case-insensitive file system (macOS's default) would keep one of them."""
+    import subprocess
+
+    files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
+    seen: dict[str, str] = {}
+    clashes = [(seen[f.lower()], f) for f in files if seen.setdefault(f.lower(), f) != f]
+    assert not clashes, clashes
+
+
+QUOTED = re.compile(r"(?:`|^|\$ |&& |; )(avoid|python -m tools) ([a-z][a-z-]*)(?: ([a-z][a-z-]*))?", re.M)
+
+
+def quoted_commands() -> set[tuple[str, ...]]:
+    """Every `avoid CMD` (and `python -m tools CMD`) the README and the docs quote in code spans and
+    blocks, outside the generated blocks (their commands write them anew: tools/ quotes no old name)."""
+    found = set()
+    for page in [REPO / "README.md", *DOCS, REPO / "models" / "README.md"]:
+        text = GENERATED.sub("", page.read_text())
+        code = re.findall(r"```.*?```", text, re.S) + re.findall(r"`[^`\n]+`", text)
+        for chunk in code:
+            for tool, cmd, sub in QUOTED.findall(chunk.strip("`")):
+                found.add((tool, cmd, sub))
+    return found
+
+
+def test_every_quoted_command_exists():
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+    from tools.__main__ import app as tools_app
+
+    apps = {"avoid": app, "python -m tools": tools_app}
+    missing = []
+    for tool, cmd, sub in sorted(quoted_commands()):
+        a = apps[tool]
+        groups = {g.name: g.typer_instance for g in a.registered_groups}
+        names = {c.name for c in a.registered_commands}
+        if cmd in groups:
+            args = [cmd, sub, "--help"] if sub else [cmd, "--help"]
+        elif cmd in names:
+            args = [cmd, "--help"]
+        else:
+            missing.append(f"{tool} {cmd}")
+            continue
+        r = CliRunner().invoke(a, args)
+        if r.exit_code != 0:
+            missing.append(f"{tool} {' '.join(args[:-1])} (exit {r.exit_code})")
+    assert len(quoted_commands()) > 20  # the scan finds the docs' commands
+    assert not missing, missing
+    writers = "".join(p.read_text() for p in (REPO / "tools").glob("*.py"))
+    assert not re.search(r"`avoid (results|docs-check)\b", writers)  # what the blocks will say once made again

@@ -175,7 +175,7 @@ def results_page_cmd(
 @results_app.command(
     "report",
     epilog=examples(
-        "python -m tools results report runs/quick --block demo --budget-min 5 --into docs/results.md"
+        "python -m tools results report runs/quick --block demo --budget-min 5 --into docs/results-summary.md"
         "   # make demo-docs",
         "python -m tools results report runs/quick --block paper-table --into README.md     # make demo-docs",
         "python -m tools results report runs/human --block human --into docs/HUMAN.md   # after make human",
