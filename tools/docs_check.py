@@ -65,7 +65,8 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "paper-now": (
         ("configs/paper.yaml",),
         "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
-        "then python -m tools results report runs/paper-new --block paper-now --budget-min 25 --into docs/results-summary.md",
+        "then python -m tools results report runs/paper-new --block paper-now --budget-min 25 "
+        "--into docs/results-summary.md",
     ),
     "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human && make human-docs"),
     "human-suite": (
