@@ -159,6 +159,12 @@ def test_stale_means_the_result_changed_not_the_source(repo):
     _fingerprint(repo, {kind: {"pipeline": "p2", "sim": "s2", "commit": "z"}, "AMX/y": {"pipeline": "q"}})
     git(repo, "commit", "-qam", "a default changes the tiny pipeline")
     assert _status(readme)["bench"] == "stale"
+    (repo / "models").mkdir()
+    (repo / "models" / "a.pt").write_bytes(b"\x80\x02 a checkpoint is not text")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "a checkpoint")
+    full = git(repo, "rev-parse", run)
+    assert docs_check.inputs_changed(repo, full, ("models", "configs")) == ["configs/quick.yaml", "models/a.pt"]
 
 
 def test_a_run_before_the_fingerprint_is_vouched_for_by_its_measured_history_or_by_its_source(repo):

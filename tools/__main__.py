@@ -112,12 +112,17 @@ def fingerprint_cmd(
 
     here, stored = fp.kind(), fp.load()
     if at:
-        for commit in at:
-            full, measured = fp.measure_at(commit)
+        for commit in at:  # each kept as it is measured: a commit that cannot be measured costs only itself
+            try:
+                full, measured = fp.measure_at(commit)
+            except AvoidError as e:
+                err_console.print(f"fingerprint at {commit}: not measured ({e})", highlight=False)
+                continue
             stored.setdefault("history", {}).setdefault(full, {})[here] = measured
+            fp.write(stored)
+            parts = ", ".join(measured)
             same = not fp.differs(stored["kinds"].get(here), measured)
-            console.print(f"fingerprint at {full[:7]} on {here}: {'the same as now' if same else 'another'}")
-        fp.write(stored)
+            console.print(f"fingerprint at {full[:7]} on {here} ({parts}): {'the same as now' if same else 'another'}")
         return
     measured = fp.measure()
     if write:

@@ -147,11 +147,10 @@ def parts_of(block: str | None) -> tuple[str, ...]:
     return ("pipeline", "sim") if block in SIM_BLOCKS else ("pipeline",)
 
 
-def _show(repo: Path, commit: str, path: str) -> str | None:
-    try:
-        return _git(repo, "show", f"{commit}:{path}")
-    except subprocess.CalledProcessError:
-        return None
+def _show(repo: Path, commit: str, path: str) -> bytes | None:
+    """The bytes of ``path`` at ``commit`` (None where it is not there): a checkpoint is not text."""
+    r = subprocess.run(["git", "show", f"{commit}:{path}"], capture_output=True, cwd=repo)
+    return r.stdout if r.returncode == 0 else None
 
 
 def fingerprint_at(repo: Path, commit: str) -> dict:
@@ -160,7 +159,7 @@ def fingerprint_at(repo: Path, commit: str) -> dict:
     known: dict = {}
     then = _show(repo, commit, str(FINGERPRINT))
     if then:
-        known.update(json.loads(then).get("kinds", {}))
+        known.update(json.loads(then.decode()).get("kinds", {}))
     now = repo / FINGERPRINT
     if now.is_file():
         for k, v in json.loads(now.read_text()).get("history", {}).get(commit, {}).items():
@@ -184,13 +183,13 @@ def behaviour_changed(repo: Path, commit: str, parts: tuple[str, ...]) -> tuple[
     return False, f"the fingerprint on {', '.join(shared)} is the same as its run's"
 
 
-def _parsed(text: str | None, path: str):
-    if text is None or not path.endswith((".yaml", ".yml", ".json")):
-        return text
+def _parsed(data: bytes | None, path: str):
+    if data is None or not path.endswith((".yaml", ".yml", ".json")):
+        return data
     try:
-        return yaml.safe_load(text)  # JSON is YAML: a comment, an order or a spacing changes nothing
-    except yaml.YAMLError:
-        return text
+        return yaml.safe_load(data.decode())  # JSON is YAML: a comment, an order or a spacing changes nothing
+    except (yaml.YAMLError, UnicodeDecodeError):
+        return data
 
 
 def inputs_changed(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str]:

@@ -106,7 +106,12 @@ def measure(checkout: Path = Path("."), root: Path = ROOT, sims: dict[str, dict]
         out = root / "sim" / name
         where = ["--checkpoint", str(final), "--worlds", str(run / "worlds"), "--no-canonical", "--out", str(out)]
         base = ["--config", TINY, "--set", f"run_dir={root / 'no-run'}", "--no-progress"]
-        _avoid(checkout, "eval", *where, *base, *set_args("sim.", sim))
+        try:
+            _avoid(checkout, "eval", *where, *base, *set_args("sim.", sim))
+        except AvoidError:
+            if checkout == Path(".").resolve():
+                raise
+            return {"pipeline": digest}  # an older commit that cannot fly every family: its sim part is unknown
         flights.update(name.encode() + b"\0" + (out / "results.jsonl").read_bytes() + b"\0")
     return {"pipeline": digest, "sim": flights.hexdigest()}
 
