@@ -187,3 +187,24 @@ def test_a_run_before_the_fingerprint_is_vouched_for_by_its_measured_history_or_
     _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1"}}, {old: {kind: {"pipeline": "p0", "sim": "s1"}}})
     git(repo, "commit", "-qam", "measured at the run's commit: another")
     assert _status(readme) == {"demo": "stale"}
+
+
+def test_storing_a_changed_fingerprint_drops_the_other_kinds_and_the_check_names_the_part():
+    from tools import fingerprint as fp
+
+    stored = {"format": fp.FORMAT, "version": fp.VERSION, "kinds": {"A": {"pipeline": "p", "sim": "s"}, "B": {"x": 1}}}
+    assert fp.check({"pipeline": "p", "sim": "s"}, "A", stored) is None
+    assert fp.check({"pipeline": "p", "sim": "s"}, "C", stored) is None  # a kind nobody measured: nothing to hold
+    why = fp.check({"pipeline": "p", "sim": "t"}, "A", stored)
+    assert "the sim fingerprint of A changed" in why and "make fingerprint" in why
+    same, dropped = fp.updated(stored, "A", {"pipeline": "p", "sim": "s"}, "c1", "m")
+    assert dropped == [] and set(same["kinds"]) == {"A", "B"}
+    new, dropped = fp.updated(stored, "A", {"pipeline": "p2", "sim": "s"}, "c2", "m")
+    assert dropped == ["B"] and new["kinds"] == {"A": {"pipeline": "p2", "sim": "s", "commit": "c2", "machine": "m"}}
+    assert stored["kinds"]["B"] == {"x": 1}  # the stored file is left as it was
+    assert fp.set_args("sim.", {"sensor": {"drop_prob": 0.1}, "latency_ticks": 2}) == [
+        "--set",
+        "sim.sensor.drop_prob=0.1",
+        "--set",
+        "sim.latency_ticks=2",
+    ]
