@@ -201,3 +201,17 @@ def test_every_quoted_command_exists():
     assert not missing, missing
     writers = "".join(p.read_text() for p in (REPO / "tools").glob("*.py"))
     assert not re.search(r"`avoid (results|docs-check)\b", writers)  # what the blocks will say once made again
+
+
+# Pages a person reads in one sitting: 15,000 characters at most. These are still over it (generated
+# whole or around big blocks: issue 43 splits them by topic); no other page may join them.
+STILL_OVERSIZED = {"evaluation.md", "RESULTS.md", "ABLATION.md", "config.md", "HUMAN.md", "models/README.md"}
+
+
+def test_no_page_grows_past_15000_characters():
+    pages = {p.name: p for p in DOCS} | {
+        "README.md (top)": REPO / "README.md",
+        "models/README.md": REPO / "models" / "README.md",
+    }
+    over = sorted(n for n, p in pages.items() if len(p.read_text(encoding="utf-8")) > 15_000)
+    assert set(over) <= STILL_OVERSIZED, sorted(set(over) - STILL_OVERSIZED)

@@ -1,7 +1,7 @@
 """Eval's results as records: ``summary.json`` (format ``avoid.eval`` v1), the only module that
 writes or reads it, and ``EvalRun``, what ``avoid eval`` hands back to its caller.
 
-``summary.json`` (docs/formats.md, "Evaluation")::
+``summary.json`` (docs/formats-results.md, "Evaluation")::
 
     format, version       avoid.eval, 1
     checkpoint            path, sha256, step

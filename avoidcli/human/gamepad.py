@@ -13,7 +13,7 @@ Two buttons may stand for the keyboard's keys, so that the person need not let g
 ``restart_button`` (r: fly again after a crash) and ``quit_button`` (q: save what was flown and
 quit); the window names them after a crash.
 
-The mapping file (``avoid fly --calibrate`` writes it; docs/formats.md shows it), YAML::
+The mapping file (``avoid fly --calibrate`` writes it; docs/formats-demos.md shows it), YAML::
 
     format: avoid.gamepad
     version: 2                       # version 1 (no restart and quit buttons) still loads

@@ -37,7 +37,7 @@ def _flag(v) -> str:
 
 
 def provenance_line(run_code) -> str:
-    """The line a generated markdown block carries first (docs/formats.md, generated docs blocks)::
+    """The line a generated markdown block carries first (docs/formats-results.md, generated docs blocks)::
 
         <!-- avoid:provenance run=<commit> run_dirty=<bool|unknown> written=<commit> written_dirty=<bool> -->
 
