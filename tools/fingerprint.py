@@ -13,7 +13,7 @@ path the blocks' runs take, and committed in ``tools/fingerprint.json``:
   that sets some (sensor noise, blur, dropped frames, latency, speed): the realism families' paths.
 
 Training's bits depend on the CPU's kernels (AVX2, AVX-512, AMX), so each part is kept per kind of
-processor (``kind()``: ATen's and oneDNN's instruction sets). ``make repro`` measures the
+processor (``kind()``: ATen's and oneDNN's instruction sets and the CPU's family and model). ``make repro`` measures the
 fingerprint (into runs/fingerprint) and fails where this kind's stored one differs: a commit that
 changes behaviour must say so, with ``make fingerprint``, which stores the new one and drops the
 other kinds' (unknown under the new behaviour until measured there). ``docs-check`` then marks
@@ -54,11 +54,14 @@ TINY = "configs/tiny.yaml"
 
 
 def kind() -> str:
-    """This processor's kind for training's bits: 'AVX2/Intel AVX2', 'AVX512/Intel AVX-512 with AMX', ..."""
-    from avoidcli.learn.hardware import kernel_key  # torch: only where a fingerprint is measured
+    """This processor's kind for training's bits: the kernels ATen and oneDNN use, and the CPU by
+    number ('AVX2/Intel AVX2/AuthenticAMD family 25 model 1'). The number is there because oneDNN
+    also sizes its blocking by the caches: two processors with one instruction set are one kind only
+    once both have been measured equal (each stores its own; docs-check compares any kind shared)."""
+    from avoidcli.learn.hardware import cpu_identity, kernel_key  # torch: only where a fingerprint is measured
 
     k = kernel_key("cpu")
-    return f"{k['cpu_capability']}/{k['onednn_isa']}"
+    return f"{k['cpu_capability']}/{k['onednn_isa']}/{cpu_identity()['id']}"
 
 
 def family_sims(suite_files: list[Path]) -> dict[str, dict]:
