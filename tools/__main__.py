@@ -7,7 +7,6 @@ so that ``--help`` starts without torch."""
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 from typing import List, Optional
 
@@ -107,6 +106,7 @@ def fingerprint_cmd(
     """The behaviour fingerprint (tools/fingerprint.py): the tiny pipeline's run digest and its flights
     under every suite family's simulator settings, per processor kind, that docs-check reads."""
     from avoidcli.learn.hardware import machine_info
+    from avoidcli.util.provenance import code_provenance
     from tools import fingerprint as fp  # the command's module (and torch) loads only when it runs
     from tools.docblocks import describe_machine
 
@@ -126,7 +126,7 @@ def fingerprint_cmd(
         return
     measured = fp.measure()
     if write:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+        commit = code_provenance()["commit"]
         new, dropped = fp.updated(stored, here, measured, commit, describe_machine(machine_info(), threads=False))
         fp.write(new)
         gone = f"; dropped, as unknown under the new behaviour: {', '.join(dropped)}" if dropped else ""

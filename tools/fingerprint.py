@@ -94,9 +94,13 @@ def _avoid(cwd: Path, *args: str) -> None:
         raise AvoidError(f"fingerprint: 'avoid {' '.join(args[:3])} ...' failed in {cwd}: {' | '.join(tail)}")
 
 
-def measure(checkout: Path = Path("."), root: Path = ROOT, sims: dict[str, dict] | None = None) -> dict:
+def measure(
+    checkout: Path = Path("."), root: Path = ROOT, sims: dict[str, dict] | None = None, older: bool = False
+) -> dict:
     """The fingerprint's parts, measured by the code of ``checkout`` (through its command line, so a
-    worktree of an older commit measures its own behaviour) into ``root`` (under the checkout)."""
+    worktree of an older commit measures its own behaviour) into ``root`` (under the checkout).
+    ``older``: the code of an older commit, which may not know every family's settings; its sim part
+    is then left out (unknown), where today's code failing on them is an error."""
     checkout = checkout.resolve()
     root = (checkout / root).resolve()
     sims = family_sims(sorted(Path("suites").glob("*.yaml"))) if sims is None else sims
@@ -112,7 +116,7 @@ def measure(checkout: Path = Path("."), root: Path = ROOT, sims: dict[str, dict]
         try:
             _avoid(checkout, "eval", *where, *base, *set_args("sim.", sim))
         except AvoidError:
-            if checkout == Path(".").resolve():
+            if not older:
                 raise
             return {"pipeline": digest}  # an older commit that cannot fly every family: its sim part is unknown
         flights.update(name.encode() + b"\0" + (out / "results.jsonl").read_bytes() + b"\0")
@@ -176,6 +180,7 @@ def measure_at(commit: str, root: Path = ROOT) -> tuple[str, dict]:
         subprocess.run(["git", "worktree", "remove", "--force", str(tree)], capture_output=True)
     _git("worktree", "add", "--detach", "--force", str(tree), full)
     try:
-        return full, measure(tree, Path("runs/fingerprint"), family_sims(sorted(Path("suites").glob("*.yaml"))))
+        sims = family_sims(sorted(Path("suites").glob("*.yaml")))
+        return full, measure(tree, Path("runs/fingerprint"), sims, older=True)
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(tree)], capture_output=True)
