@@ -355,7 +355,7 @@ def eval_cmd(
         world_sources=[str(w) for w in worlds] if worlds else None,
         video=video,
         progress=progress,
-        **({"shard": parse_shard(shard)} if shard else {}),
+        shard=parse_shard(shard),
         **live,
     )
     close_live(live)

@@ -93,9 +93,10 @@ def leaderboard(report: SuiteReport) -> str:
 # ------------------------------------------------------------------ the pipeline report
 def _attention(rows: list[dict]) -> list[str]:
     """What each variant cost the person (or the stand-in), for the variants that record it."""
-    if not any("attention" in r for r in rows):
+    costed = [r for r in rows if "attention" in r]
+    if not costed:
         return []
-    a = [r for r in rows if "attention" in r]
+    keys = ("flights", "minutes_watched", "key_ticks", "person_ticks", "takeovers")
     return [
         "",
         "What each variant cost the person (here the stand-in, flying in real time): flights, minutes of "
@@ -103,11 +104,7 @@ def _attention(rows: list[dict]) -> list[str]:
         "",
         md_table(
             ["variant", "flights", "minutes watched", "ticks at the keys", "ticks in control", "takeovers"],
-            [
-                [r["variant"], *(r["attention"][k] for k in ("flights", "minutes_watched", "key_ticks"))]
-                + [r["attention"]["person_ticks"], r["attention"]["takeovers"]]
-                for r in a
-            ],
+            [[r["variant"], *(r["attention"][k] for k in keys)] for r in costed],
         ).rstrip("\n"),
     ]
 

@@ -186,7 +186,7 @@ def run(
         share = {"rows": rows, "offline": offline, "crashes": crashes, "compute": compute}
         header = {"format": EVAL_FORMAT + ".shard", "version": EVAL_VERSION, "shard": list(shard)}
         write_json(out / shard_file(*shard), {**header, "worlds": world_list, "checkpoint": ck, **share})
-        return EvalRun(None, out, closed_loop, shard=(shard[0], shard[1]), flights=len(rows))
+        return EvalRun(None, out, closed_loop, shard=tuple(shard), flights=len(rows))
     return EvalRun(write_combined(out, world_list, rows, tracks, offline, ck, crashes, compute), out, closed_loop)
 
 
