@@ -15,7 +15,7 @@ DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 .DEFAULT_GOAL := help
 .PHONY: help view lint test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
-  ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs
+  ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs docs
 
 # make help's groups, in the order a newcomer needs them; a target in none is listed under the last.
 HELP_START := setup demo test stages suite view worlds clean
@@ -60,7 +60,7 @@ demo: setup ## the whole quick pipeline into runs/quick, ending with its eval ta
 
 # Targets that write generated docs refuse a tree with uncommitted changes: a block names the commit of
 # the code that wrote it. ALLOW_DIRTY=1 make ... writes anyway, and the block says it came from a modified tree.
-CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- . ':(exclude)*.md' || { echo "make $@: the tree has uncommitted \
+CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- . ':(exclude)*.md' ':(exclude)docs/images' || { echo "make $@: the tree has uncommitted \
 changes (git status); commit them first, or ALLOW_DIRTY=1 make $@ to write blocks marked as from a modified tree" >&2; exit 1; }
 FINAL = $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(1)'))[1])")
 
@@ -71,6 +71,20 @@ demo-docs: setup ## README's paper-vs-avoid table and docs/results-summary.md's 
 	$(TOOLS) results report $(RUN_DIR) --block paper-table --into README.md
 	$(TOOLS) results report $(RUN_DIR) --block demo --budget-min 5 --into docs/results-summary.md
 	cp "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval/trajectories.png" docs/images/quick_trajectories.png
+
+# The front door: every block the README shows, from runs of this commit on this machine (on 2
+# cores within 30 minutes; the timings block has each run's time): make demo (the paper table),
+# make realism (the suites block: make demo's bc and the default on both suites' test seeds), make
+# test and make repro (their rows of the timings block), then the blocks. The long runs (make paper,
+# make human, make ablation, make machines, make bench) keep their own targets.
+docs: setup ## the README's every block from runs of this commit: demo, realism, test, repro, then the blocks
+	$(CLEAN_TREE)
+	$(MAKE) --no-print-directory demo
+	$(MAKE) --no-print-directory realism
+	$(MAKE) --no-print-directory test
+	$(MAKE) --no-print-directory repro
+	$(MAKE) --no-print-directory demo-docs realism-docs timings-docs
+	@echo "docs: written; make docs-check says which blocks are current, git diff what changed"
 
 # Every generated block of the docs against git: a block whose run predates a change to the code its
 # numbers depend on must carry the mark 'From an older commit' (python -m tools docs-check --mark writes it);
@@ -226,28 +240,27 @@ SPLIT ?= test
 suite: setup ## the robustness suite's test seeds on the default checkpoint (runs/suite/standard-test)
 	$(AVOID) suite --checkpoint $(SUITE_CHECKPOINT) --split $(SPLIT)
 
-# Every shipped checkpoint on the suite's test seeds (their flights are cached, so make suite after
-# this one reuses the default's): the rows of models/README.md's cards and of the robustness block.
-SHIPPED := $(sort $(wildcard models/*.pt)) models/quick_vote.json
+# Every shipped checkpoint on both suites' test seeds (suites/harder.yaml; their flights are cached,
+# so make realism's flights of the default are reused): the rows of models/README.md's cards and of
+# the robustness block.
+SHIPPED := $(sort $(wildcard models/*.pt) $(filter-out models/manifest.json,$(wildcard models/*.json)))
 MODELS_SUITE ?= runs/suite/models-test
-suite-models: setup ## every checkpoint in models/ on the suite's test seeds (runs/suite/models-test)
-	$(AVOID) suite $(foreach m,$(SHIPPED),--checkpoint $(m)) --split test --out $(MODELS_SUITE) --no-progress
+suite-models: setup ## every checkpoint in models/ on both suites' test seeds (runs/suite/models-test)
+	$(AVOID) suite --suite suites/harder.yaml $(foreach m,$(SHIPPED),--checkpoint $(m)) --split test \
+	  --out $(MODELS_SUITE) --no-progress
 	@echo "suite-models: the cards and the robustness block with: make models-docs robustness-docs"
 
-models-docs: setup ## models/README.md, a card per shipped checkpoint, from make realism and make suite-models
+models-docs: setup ## models/README.md, a card per shipped checkpoint, from make suite-models
 	$(CLEAN_TREE)
-	$(TOOLS) results models models --suite $(REALISM_SUITE) --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) \
-	  --into models/README.md
+	$(TOOLS) results models models --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) --into models/README.md
 
 # Both suites at once (suites/harder.yaml: the standard families and the realism ones, sensor noise,
-# blur, drops, latency, speed, fog, moving obstacles) on the test seeds: the paper's recipe (make demo's
-# bc), the quick config's final network as shipped before the realism issue, and the default checkpoint.
+# blur, drops, latency, speed, fog, moving obstacles) on the test seeds: the paper's recipe (make
+# demo's bc) beside the default checkpoint.
 REALISM_SUITE ?= runs/suite/harder-test
-TODAY_CHECKPOINT ?= models/quick_cosine_dagger2.pt
-realism: setup ## both suites' test seeds: make demo's bc, the quick recipe's final and the default (runs/suite/harder-test)
+realism: setup ## both suites' test seeds: make demo's bc and the default (runs/suite/harder-test)
 	@[ -f $(RUN_DIR)/bc/train/checkpoint.pt ] || { echo "make realism: it flies make demo's bc ($(RUN_DIR)/bc); make demo first" >&2; exit 1; }
 	$(AVOID) suite --suite suites/harder.yaml --checkpoint $(RUN_DIR)/bc/train/checkpoint.pt --label bc \
-	  --checkpoint $(TODAY_CHECKPOINT) --label $(basename $(notdir $(TODAY_CHECKPOINT))) \
 	  --checkpoint $(DEFAULT_CHECKPOINT) --label $(basename $(notdir $(DEFAULT_CHECKPOINT))) \
 	  --split test --out $(REALISM_SUITE) --no-progress
 	@echo "realism: its block in docs/evaluation.md with: make realism-docs"
@@ -284,9 +297,10 @@ robustness-docs: setup ## the robustness block from make suite-models' report an
 
 # How long things take, from the latest runs' own files (set-up, make demo, make test, make repro,
 # make paper, a lever run, a suite run, make bench): the README's and docs/getting-started.md's block.
+TIMINGS_SUITE ?= $(REALISM_SUITE)
 timings-docs: setup ## the 'how long things take' table from the latest runs' files
 	$(CLEAN_TREE)
-	$(TOOLS) results timings --suite $(MODELS_SUITE) --into README.md --into docs/getting-started.md
+	$(TOOLS) results timings --suite $(TIMINGS_SUITE) --into README.md --into docs/getting-started.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
 # random seed; prints per loader the inputs tried, loaded, refused and failures found.

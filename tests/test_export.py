@@ -10,7 +10,7 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.clips import ClipData
 from avoidcli.learn.policies import ExportedPolicy, NetworkPolicy
 
-SHIPPED = REPO / "models" / "quick_noswitch_dagger4.pt"
+SHIPPED = REPO / "models" / "quick_dagger4.pt"
 
 
 def _clips(clips_dir, n=1000):

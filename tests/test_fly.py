@@ -148,7 +148,7 @@ def test_the_window_front_end_starts_under_a_virtual_display(tmp_path):
     assert len(ep["poses"]) == keys.fingerprint_ticks
 
 
-CHECKPOINT = REPO / "models" / "quick_base_dagger4.pt"  # a shipped network, so the takeover has something to correct
+CHECKPOINT = REPO / "models" / "quick_dagger4.pt"  # a shipped network, so the takeover has something to correct
 
 
 def _full_camera(tmp_path):
@@ -236,7 +236,7 @@ def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_
         tmp_path / "a.keys",
         synthetic="humanlike",
         checkpoint=str(CHECKPOINT),
-        seed=3,
+        seed=4,  # a seed whose DART burst lands while the network flies, so a flown command differs from its label
         noise_prob=0.02,
         log=lambda m: None,
     )
@@ -246,7 +246,7 @@ def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_
         tmp_path / "b.keys",
         synthetic="humanlike",
         checkpoint=str(CHECKPOINT),
-        seed=3,
+        seed=4,
         noise_prob=0.02,
         log=lambda m: None,
     )
@@ -272,7 +272,7 @@ def test_the_gated_stand_in_takes_over_and_its_file_replays_byte_for_byte_or_is_
     )
     assert both["counts"]["train"]["clips"] + both["counts"]["test"]["clips"] == a["ticks"] and both["label_weights"]
     # another checkpoint, or an edited file, is refused with one line naming the file
-    other = REPO / "models" / "quick_all_dagger4.pt"
+    other = REPO / "models" / "paper_3dcnn.pt"
     with pytest.raises(AvoidError, match=r"a.keys: was flown with the network of weights sha256"):
         record.run(
             tiny_config(tmp_path, "sim.camera.width=64", "sim.camera.height=64", f"record.checkpoint={other}"),

@@ -59,7 +59,7 @@ def test_the_scripted_pilot_and_a_checkpoint_fly_as_sb3_policies(vec):
     assert outcomes == [True, True]  # the teacher crosses the test corridors it is asked on
     if vec == "subproc":
         return  # the checkpoint flies in the main process either way
-    ck = REPO / "models" / "quick_noswitch_dagger4.pt"
+    ck = REPO / "models" / "quick_dagger4.pt"
     venv = make_vec_env(
         "avoidcli:avoid/Avoid-v0",
         n_envs=2,

@@ -63,9 +63,9 @@ def pipeline_cmd(
 
 @command(
     "suite",
-    "avoid suite --checkpoint models/paper_3dcnn.pt                  # the leaderboard on the test seeds",
-    "avoid suite --checkpoint models/quick_dagger4.pt --label dagger4 --checkpoint models/quick_base_dagger4.pt "
-    "--label base --split validation   # choose between them",
+    "avoid suite --checkpoint models/quick_dagger4.pt                # the leaderboard on the test seeds",
+    "avoid suite --checkpoint models/quick_dagger4.pt --label dagger4 --checkpoint models/paper_3dcnn.pt "
+    "--label paper --split validation   # choose between them",
     "avoid suite --checkpoint models/quick_dagger4.pt --families denser_2x,textured --set eval.batch_size=128",
     "avoid suite --checkpoint models/quick_dagger4.pt --ray local   # every eval's shares as Ray tasks",
 )

@@ -42,7 +42,7 @@ def ship_cmd(
 
 @command(
     "ensemble",
-    "avoid ensemble models/quick_base_dagger4.pt models/quick_all_dagger4.pt --out runs/ensemble.json",
+    "avoid ensemble models/quick_dagger4.pt models/paper_3dcnn.pt --out runs/ensemble.json",
     "avoid eval --checkpoint runs/ensemble.json --worlds worlds",
 )
 def ensemble_cmd(

@@ -21,7 +21,7 @@ lines before the events::
 Format ``avoid-keys 3`` (written for flights where a network flew too; 1 and 2 still load) adds
 a ``checkpoint`` line and three events::
 
-    checkpoint sha256:4be1... models/quick_vote.pt  # weights digest of the network that flew, its path then
+    checkpoint sha256:4be1... models/quick_dagger4.pt  # weights digest of the network that flew, its path then
     start 2.0 -1.25 12.5                    # where the flight started (x_m, y_m, heading_deg), if not the world's start
     3.133 takeover                          # the person takes control (HG-DAgger): keys fly from here
     5.400 handback                          # control goes back to the network (a key, or idle time)
