@@ -117,24 +117,24 @@ paper-docs: setup ## ship the paper run's final network to models/ and write doc
 HUMAN_DIR ?= runs/human
 human: setup ## the human path with the human-like stand-in, under runs/human
 	$(AVOID) pipeline --config configs/human.yaml --set run_dir=$(HUMAN_DIR)
-	@echo "human: its block in docs/HUMAN.md with: make human-docs"
+	@echo "human: its block in docs/human-standin.md with: make human-docs"
 
-human-docs: setup ## docs/HUMAN.md's block from runs/human
+human-docs: setup ## docs/human-standin.md's block from runs/human
 	$(CLEAN_TREE)
-	$(TOOLS) results report $(HUMAN_DIR) --block human --into docs/HUMAN.md
+	$(TOOLS) results report $(HUMAN_DIR) --block human --into docs/human-standin.md
 
 # make human's bc, DART (noise) and final networks on the robustness suite's test seeds (suites/
 # standard.yaml: the in-distribution family's 100 corridors, the other families' 20 each), beside
 # the scripted pilot and always-straight: a second set of maps, none of them make human's. Run make
-# human first; then docs/HUMAN.md's block with make human-suite-docs.
+# human first; then docs/human-standin.md's block with make human-suite-docs.
 HUMAN_SUITE ?= runs/suite/human-test
 human-suite: setup ## make human's bc, noise and final networks on the suite's test seeds
 	$(AVOID) suite --from-run $(HUMAN_DIR) --checkpoint $(HUMAN_DIR)/noise/train/checkpoint.pt --label noise \
 	  --split test --out $(HUMAN_SUITE) --no-progress
 
-human-suite-docs: setup ## docs/HUMAN.md's suite block from runs/suite/human-test
+human-suite-docs: setup ## docs/human-standin.md's suite block from runs/suite/human-test
 	$(CLEAN_TREE)
-	$(TOOLS) results robustness $(HUMAN_SUITE) --block human-suite --into docs/HUMAN.md
+	$(TOOLS) results robustness $(HUMAN_SUITE) --block human-suite --into docs/human-standin.md
 
 # How much a run moves with the kernels: make demo's run (A) beside the same config run with the
 # kernels limited to another instruction set (B: SSE4.1, as another processor gives other kernels),
@@ -263,11 +263,11 @@ realism: setup ## both suites' test seeds: make demo's bc and the default (runs/
 	$(AVOID) suite --suite suites/harder.yaml --checkpoint $(RUN_DIR)/bc/train/checkpoint.pt --label bc \
 	  --checkpoint $(DEFAULT_CHECKPOINT) --label $(basename $(notdir $(DEFAULT_CHECKPOINT))) \
 	  --split test --out $(REALISM_SUITE) --no-progress
-	@echo "realism: its block in docs/evaluation.md with: make realism-docs"
+	@echo "realism: its blocks (docs/realism.md, the README) with: make realism-docs"
 
-realism-docs: setup ## docs/evaluation.md's realism block and the README's suites block from make realism's report
+realism-docs: setup ## docs/realism.md's block and the README's suites block from make realism's report
 	$(CLEAN_TREE)
-	$(TOOLS) results robustness $(REALISM_SUITE) --block realism --into docs/evaluation.md
+	$(TOOLS) results robustness $(REALISM_SUITE) --block realism --into docs/realism.md
 	$(TOOLS) results robustness $(REALISM_SUITE) --block suites --into README.md
 
 # Every training lever of ablations/quick.yaml as a whole quick pipeline (finished runs are kept and
@@ -283,17 +283,16 @@ ablation-realism: setup ## every lever of ablations/realism.yaml, scored on both
 	$(AVOID) ablation ablations/realism.yaml --out runs/ablation-realism/ABLATION.md --no-record
 	@echo "ablation-realism: the record and the docs' tables with: make ablation-docs"
 
-ablation-docs: setup ## docs/ABLATION.md, the record and the ablation blocks from the finished lever runs
+ablation-docs: setup ## docs/ABLATION.md and docs/ablation-realism.md, and the records, from the finished lever runs
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --no-run --out docs/ABLATION.md
-	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ABLATION.md
-	$(TOOLS) results ablation docs/ABLATION.md --into docs/evaluation.md --into docs/RESULTS.md
+	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ablation-realism.md
 
-# The robustness block of docs/evaluation.md and docs/RESULTS.md (between their markers), from the
-# shipped checkpoints' suite report and docs/ABLATION.md; nothing in it is typed by hand.
-robustness-docs: setup ## the robustness block from make suite-models' report and docs/ABLATION.md
+# The robustness block of docs/robustness.md (between its markers), from the shipped checkpoints'
+# suite report; nothing in it is typed by hand.
+robustness-docs: setup ## docs/robustness.md's block from make suite-models' report
 	$(CLEAN_TREE)
-	$(TOOLS) results robustness $(MODELS_SUITE) --into docs/evaluation.md --into docs/RESULTS.md
+	$(TOOLS) results robustness $(MODELS_SUITE) --into docs/robustness.md
 
 # How long things take, from the latest runs' own files (set-up, make demo, make test, make repro,
 # make paper, a lever run, a suite run, make bench): the README's and docs/getting-started.md's block.

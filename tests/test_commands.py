@@ -570,8 +570,12 @@ def test_ablation_runs_a_lever_then_tables_it_from_disk(ablation_run, tiny, pipe
     assert [r["name"] for r in json.loads(before)["rows"]] == ["base"]  # --record: the rows scored now
     r = avoid("ablation", ablation_file(tiny, suite_file, ablation_run), "--no-run", "--out", tmp_path / "again.md")
     assert ablation_rows(ablation_run) == rows and record.read_bytes() == before  # nothing flown, nothing recorded
-    assert table_row(r.output, "base", "noise") and "| base |" in (tmp_path / "again.md").read_text()
-    assert "| base |" in (tiny.root / "ABLATION.md").read_text()  # the first run's --out
+    assert table_row(r.output, "base", "noise") and "| **base**: " in (tmp_path / "again.md").read_text()
+    # the table per family in the page beside it, linked from the table's page
+    assert "[again-families.md](again-families.md)" in (tmp_path / "again.md").read_text()
+    assert "| base |" in (tmp_path / "again-families.md").read_text()
+    assert "| **base**: " in (tiny.root / "ABLATION.md").read_text()  # the first run's --out
+    assert "| base |" in (tiny.root / "ablation-families.md").read_text()
 
 
 # ---------------------------------------------------------------- export: demonstrations as datasets

@@ -56,9 +56,15 @@ def test_every_field_is_explained_and_docs_config_md_is_current():
 
     rows = explain(Config())
     assert rows and all(r["doc"] for r in rows), [r["field"] for r in rows if not r["doc"]]
-    assert (REPO / "docs" / "config.md").read_text() == config_markdown(), (
-        "docs/config.md is stale: avoid config --explain --markdown > docs/config.md"
-    )
+    from avoidcli.config.explain import CONFIG_PAGES
+
+    for page in CONFIG_PAGES:
+        assert (REPO / "docs" / page).read_text() == config_markdown(page), (
+            f"docs/{page} is stale: avoid config --explain --markdown --page {page} > docs/{page}"
+        )
+    # every field stands on one page: a section named on no page lands on the last
+    fields = [line for page in CONFIG_PAGES for line in config_markdown(page).splitlines() if line.startswith("| `")]
+    assert len(fields) == len(rows) and len(set(fields)) == len(rows)
 
     def leaves(obj) -> int:  # nested sections (train.photometric) count by their own fields
         return sum(

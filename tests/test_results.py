@@ -96,27 +96,8 @@ def assert_report_sentences_follow_the_files(run, tmp_path, text):
     assert "stays small here because" not in text
 
 
-def test_the_ablation_block_is_rewritten_on_its_own_inside_the_robustness_block(tmp_path):
-    from tools import blocks
-
-    table = tmp_path / "ABLATION.md"
-    table.write_text("| lever | x |\n|---|---|\n| a | 1/2 |\n")
-    readme = tmp_path / "README.md"
-    readme.write_text(
-        "<!-- robustness:begin -->\nsuite\n<!-- ablation:begin -->\nold\n<!-- ablation:end -->\n"
-        "<!-- robustness:end -->\nafter\n"
-    )
-    blocks.write_block(readme, blocks.ablation_block(table), "ablation")
-    out = readme.read_text()
-    assert "old" not in out and "| a | 1/2 |" in out and out.startswith("<!-- robustness:begin -->\nsuite\n")
-    assert out.endswith("<!-- ablation:end -->\n<!-- robustness:end -->\nafter\n")
-    blocks.write_block(readme, blocks.ablation_block(table), "ablation")
-    assert readme.read_text() == out  # the same table, the same file
-
-
-def test_two_ablations_share_one_page_each_in_its_block_and_the_robustness_block_quotes_the_quick_one(tmp_path):
+def test_two_ablations_share_one_page_each_in_its_block(tmp_path):
     from avoidcli.experiments import ablation_table
-    from tools import blocks
 
     page = tmp_path / "ABLATION.md"
     quick, realism = (
@@ -132,8 +113,6 @@ def test_two_ablations_share_one_page_each_in_its_block_and_the_robustness_block
     assert text.index("| q | 2 |") < text.index("| r | 1 |") and "| q | 1 |" not in text
     ablation_table.write_page(page, wrap(realism, "| r | 2 |"), realism)
     assert page.read_text() == text.replace("| r | 1 |", "| r | 2 |")
-    quoted = blocks.ablation_block(page)
-    assert "| q | 2 |" in quoted and "| r |" not in quoted and "ablation-page" not in quoted
 
 
 def test_the_machines_block_compares_two_runs_stage_by_stage(tiny_pipeline, tmp_path):

@@ -183,7 +183,7 @@ def results_page_cmd(
         "python -m tools results report runs/quick --block demo --budget-min 5 --into docs/results-summary.md"
         "   # make demo-docs",
         "python -m tools results report runs/quick --block paper-table --into README.md     # make demo-docs",
-        "python -m tools results report runs/human --block human --into docs/HUMAN.md   # after make human",
+        "python -m tools results report runs/human --block human --into docs/human-standin.md   # after make human",
     ),
 )
 @handle_errors
@@ -211,21 +211,23 @@ def results_report_cmd(
     "robustness",
     epilog=examples(
         "avoid suite --checkpoint models/quick_dagger4.pt --out runs/suite/standard-test",
-        "python -m tools results robustness runs/suite/standard-test --into docs/evaluation.md --into docs/RESULTS.md",
-        "python -m tools results robustness runs/suite/realism-test --block realism --into docs/evaluation.md"
-        "  # make realism",
+        "python -m tools results robustness runs/suite/models-test --into docs/robustness.md   # make robustness-docs",
+        "python -m tools results robustness runs/suite/harder-test --block realism --into docs/realism.md"
+        "  # make realism-docs",
     ),
 )
 @handle_errors
 def results_robustness_cmd(
     suite_dir: Path = typer.Argument(..., help="A suite folder (its report) to show with docs/ABLATION.md."),
     block: str = typer.Option(
-        "robustness", "--block", help="'robustness' (with the ablation table), or another name: the suite alone."
+        "robustness",
+        "--block",
+        help="'robustness' (docs/robustness.md's, linking the ablation), or another name: the suite alone.",
     ),
     into: list[Path] = IntoOpt,
     allow_dirty: bool = AllowDirtyOpt,
 ) -> None:
-    """The robustness block: the suite's leaderboard and the ablation table (or, --block NAME, the suite alone)."""
+    """The robustness block: the suite's leaderboard and forensics (or, --block NAME, the suite alone)."""
     from tools import blocks
 
     table = Path("docs") / blocks.ABLATION_MD
@@ -233,26 +235,6 @@ def results_robustness_cmd(
         _write_blocks(into, block, lambda target: blocks.suite_block(suite_dir, block), allow_dirty)
         return
     _write_blocks(into, "robustness", lambda target: blocks.robustness_block(suite_dir, table, target), allow_dirty)
-
-
-@results_app.command(
-    "ablation",
-    epilog=examples(
-        "python -m tools results ablation docs/ABLATION.md --into docs/evaluation.md --into docs/RESULTS.md"
-    ),
-)
-@handle_errors
-def results_ablation_cmd(
-    table: Path = typer.Argument(..., help="The ablation table (docs/ABLATION.md, written by avoid ablation)."),
-    into: list[Path] = IntoOpt,
-    allow_dirty: bool = AllowDirtyOpt,
-) -> None:
-    """The ablation block (inside the robustness block), when only the levers changed."""
-    from tools import blocks
-
-    if not table.is_file():
-        raise AvoidError(f"{table}: not found; write it with 'make ablation'")
-    _write_blocks(into, "ablation", lambda target: blocks.ablation_block(table), allow_dirty)
 
 
 @results_app.command(

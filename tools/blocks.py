@@ -9,7 +9,6 @@ from pathlib import Path
 
 from avoidcli.errors import AvoidError
 from avoidcli.experiments import manifest
-from avoidcli.experiments.ablation_table import PAGE_BEGIN, PAGE_END
 from avoidcli.experiments.pipeline import with_start_validation
 from avoidcli.formats.forensics import KS
 from avoidcli.formats.suite_file import load_suite
@@ -75,9 +74,9 @@ def forensics_sentence(report: dict, label: str, control_hz: float = 15.0) -> st
 
 
 def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
-    """The README's (and RESULTS.md's) robustness block, between its markers: the suite report of
-    ``suite_dir`` (prose, command, leaderboard, forensics) and the ablation table ``ablation_md``,
-    every number read from those files; links relative to ``target``'s folder."""
+    """docs/robustness.md's block, between its markers: the suite report of ``suite_dir`` (prose,
+    command, leaderboard, forensics), every number read from that report; the levers are linked, not
+    copied (``ablation_md``: a block stands in one page). Links relative to ``target``'s folder."""
     rel = lambda p: os.path.relpath(p, Path(target).resolve().parent)  # noqa: E731
     docs = ablation_md.resolve().parent
     report = (
@@ -88,7 +87,7 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
     L = [
         BLOCK_BEGIN,
         provenance_line(code),
-        "## Robustness: `avoid suite`",
+        "## The shipped checkpoints on the suites",
         "",
         SUITE_PROSE.format(formats=rel(docs / "formats.md")),
     ]
@@ -99,20 +98,16 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
             f"flown at {describe_code(code)}), checkpoints {', '.join(f'`{lb}`' for lb in labels)}:"
             + (f" {note}" if note else ""),
             "",
-            (suite_dir / SUITE_MD).read_text(),
-            forensics_sentence(report, labels[0]),
+            (suite_dir / SUITE_MD).read_text().rstrip("\n"),
+            "",
+            *(forensics_sentence(report, lb) for lb in labels),
         ]
     else:
-        L += [f"No suite report in `{suite_dir}` yet: `make suite` writes one.", ""]
+        L += [f"No suite report in `{suite_dir}` yet: `make suite-models` writes one.", ""]
     L += [
-        "### The levers",
-        "",
-        "Every lever is a whole quick pipeline, its final network scored on the suite's validation seeds "
-        f"(`make ablation`, that is `avoid ablation ablations/quick.yaml --out docs/{ABLATION_MD}`; the table is "
-        f"[{rel(ablation_md)}]({rel(ablation_md)}), generated from the runs named in it):",
-        "",
+        f"Every lever behind these recipes, scored on the validation seeds: [{rel(ablation_md)}]({rel(ablation_md)}).",
+        BLOCK_END,
     ]
-    L += [ablation_block(ablation_md).rstrip("\n"), BLOCK_END]
     return "\n".join(L) + "\n"
 
 
@@ -210,17 +205,6 @@ def suites_summary(suite_dir: Path, name: str) -> str:
 def _includes(suite_file: Path) -> list[str]:
     data = read_yaml(suite_file, "suite file", "see avoidcli/formats/suite_file.py")
     return list(data.get("include") or []) if isinstance(data, dict) else []
-
-
-def ablation_block(ablation_md: Path) -> str:
-    """The ablation table (docs/ABLATION.md) as the block ``ablation``: inside the robustness block, and
-    rewritten on its own (``python -m tools results ablation``) when only the levers changed."""
-    table = ablation_md.read_text() if ablation_md.is_file() else "No ablation table yet: `make ablation` writes one.\n"
-    # the quick ablation's page alone (the file may hold others' after it); its own markers stay in the
-    # page: inside this block, its provenance is the block's
-    if PAGE_BEGIN in table and PAGE_END in table:
-        table = table[table.index(PAGE_BEGIN) + len(PAGE_BEGIN) : table.index(PAGE_END)].strip("\n")
-    return f"<!-- ablation:begin -->\n{table.rstrip()}\n<!-- ablation:end -->\n"
 
 
 def report_block(run_dir: Path, name: str, budget_min: float | None = None) -> str:

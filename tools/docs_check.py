@@ -107,10 +107,13 @@ SIM_BLOCKS = (
     "ablation",
     "ablation-page",
     "ablation-realism-page",
+    "ablation-page-families",
+    "ablation-realism-page-families",
 )
 # the pages a command writes whole, each one block: docs/RESULTS.md and docs/ABLATION.md
 DEPENDS["results-page"] = DEPENDS[None]
-DEPENDS["ablation-page"] = DEPENDS["ablation-realism-page"] = DEPENDS["ablation"]
+for _page in ("ablation-page", "ablation-realism-page", "ablation-page-families", "ablation-realism-page-families"):
+    DEPENDS[_page] = DEPENDS["ablation"]
 DEPENDS["suites"] = DEPENDS["realism"]  # the README's summary of make realism's report
 
 

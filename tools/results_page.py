@@ -30,7 +30,7 @@ from avoidcli.util.paths import (
 )
 from avoidcli.util.provenance import code_provenance, describe_code, refuse_dirty_docs
 from avoidcli.util.stats import format_group
-from tools.blocks import ABLATION_MD, robustness_block
+from tools.blocks import ABLATION_MD, suites_summary
 from tools.docblocks import describe_machine, dirty_note, provenance_line
 from tools.results_studies import section_studies
 from tools.run_view import RunView, copy_picture, load_run_file, metres, pct, run_config
@@ -245,11 +245,19 @@ def _section_time(d: RunView) -> None:
 
 
 def _section_robustness(d: RunView) -> None:
-    """The robustness suite's leaderboard (make paper-studies runs it) and the ablation table, as the
-    block ``python -m tools results robustness`` also writes into the README."""
+    """The paper run's final network on the robustness suite (make paper's suite-test), as one row per
+    suite beside the scripted pilot; the shipped checkpoints' leaderboard and the levers are linked,
+    not copied (a block stands in one page)."""
+    d.add("## Robustness: the suite\n")
+    d.add(
+        "The shipped checkpoints on every family of both suites, with crash forensics: "
+        "[robustness.md](robustness.md); every lever behind the quick config's defaults: "
+        f"[{ABLATION_MD}]({ABLATION_MD}).\n"
+    )
     suite_dir = d.run_dir / "suite-test"
-    if (suite_dir / SUITE_JSON).is_file() or (d.docs / ABLATION_MD).is_file():
-        d.add(robustness_block(suite_dir, d.docs / ABLATION_MD, d.out))
+    if (suite_dir / SUITE_JSON).is_file():
+        summary = suites_summary(suite_dir, "paper-suite").splitlines()
+        d.add("\n".join(line for line in summary if not line.startswith("<!-- ")) + "\n")
 
 
 def _section_targets(d: RunView) -> None:

@@ -11,6 +11,7 @@ from rich.table import Table
 from avoidcli.commands.common import ConfigOpt, SetOpt, command_in, config_from, console, fail
 from avoidcli.config import config_markdown, dump_config
 from avoidcli.config import explain as explain_fields
+from avoidcli.config.explain import CONFIG_PAGES
 
 PANEL = "Tools"
 command = command_in(PANEL)
@@ -21,7 +22,7 @@ command = command_in(PANEL)
     "avoid config                                      # the built-in defaults (= configs/quick.yaml)",
     "avoid config -c configs/paper.yaml --set sim.speed_mps=3",
     "avoid config --explain train                       # every train field: type, default, value, meaning",
-    "avoid config --explain --markdown > docs/config.md",
+    "avoid config --explain --markdown > docs/config.md   # and --page config-learning.md: the docs' reference",
 )
 def config_cmd(
     config: Optional[Path] = ConfigOpt,
@@ -30,11 +31,14 @@ def config_cmd(
     section: Optional[str] = typer.Argument(
         None, help="With --explain: one section or field, e.g. train or sim.camera."
     ),
-    markdown: bool = typer.Option(False, "--markdown", help="With --explain: docs/config.md, every section."),
+    markdown: bool = typer.Option(False, "--markdown", help="With --explain: a page of the docs' config reference."),
+    page: str = typer.Option("config.md", "--page", help=f"With --markdown: which page ({', '.join(CONFIG_PAGES)})."),
 ) -> None:
     """Print the resolved config (after --config and --set) as YAML, or explain its fields."""
     if markdown:
-        typer.echo(config_markdown(), nl=False)
+        if page not in CONFIG_PAGES:
+            fail(f"--page {page}: not a page of the config reference; one of {', '.join(CONFIG_PAGES)}")
+        typer.echo(config_markdown(page), nl=False)
         return
     cfg = config_from(config, set_)
     if not explain:

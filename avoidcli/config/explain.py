@@ -86,19 +86,41 @@ def _show(value) -> str:
     return json.dumps(value) if not isinstance(value, str) else value
 
 
-def config_markdown() -> str:
-    """docs/config.md: every section and field, from the dataclasses (tests keep it current)."""
+# docs/ pages of the config reference, each within a reader's page: the run and its worlds, the
+# flight, then learning; a section named in neither lands on the last page, so none is ever left out.
+CONFIG_PAGES = {
+    "config.md": ("Configuration: the run and its worlds", ("(top level)", "gen_world")),
+    "config-flight.md": ("Configuration: the simulator, the pilot and recording", ("sim", "pilot", "record")),
+    "config-learning.md": (
+        "Configuration: learning and evaluation",
+        ("preprocess", "model", "train", "eval", "dagger", "pipeline", "study"),
+    ),
+}
+
+
+def config_markdown(page: str = "config.md") -> str:
+    """The docs/ page ``page`` of CONFIG_PAGES: its sections and their fields, from the dataclasses
+    (tests keep every page current)."""
+    if page not in CONFIG_PAGES:
+        raise ValueError(f"{page}: not a config page; one of {', '.join(CONFIG_PAGES)}")
+    title, sections = CONFIG_PAGES[page]
+    named = {s for _, secs in CONFIG_PAGES.values() for s in secs}
+    last = page == list(CONFIG_PAGES)[-1]
+    others = [f"[{p}]({p})" for p in CONFIG_PAGES if p != page]
     lines = [
-        "# Configuration",
+        f"# {title}",
         "",
-        "Generated from `avoidcli/config/` by `avoid config --explain --markdown > docs/config.md`; "
+        f"Generated from `avoidcli/config/` by `avoid config --explain --markdown --page {page} > docs/{page}`; "
         "`tests/test_config.py` fails when it is not current. Every field can be set in a YAML file "
-        "(`--config`) or on the command line (`--set section.field=value`).",
+        "(`--config`) or on the command line (`--set section.field=value`). The other sections: "
+        f"{', '.join(others)}.",
         "",
     ]
     section = None
     for r in explain(Config()):
         top = r["field"].split(".")[0] if "." in r["field"] else "(top level)"
+        if top not in sections and not (last and top not in named):
+            continue
         if top != section:
             section = top
             lines += [
