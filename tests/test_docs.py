@@ -204,8 +204,9 @@ def test_every_quoted_command_exists():
 
 
 # Pages a person reads in one sitting: 15,000 characters at most. These are still over it (generated
-# whole or around big blocks: issue 43 splits them by topic); no other page may join them.
-STILL_OVERSIZED = {"evaluation.md", "RESULTS.md", "ABLATION.md", "config.md", "HUMAN.md", "models/README.md"}
+# around big blocks, until make docs and make suite-models write them anew with two checkpoints); no
+# other page may join them.
+STILL_OVERSIZED = {"realism.md", "robustness.md", "models/README.md"}
 
 
 def test_no_page_grows_past_15000_characters():

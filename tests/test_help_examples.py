@@ -33,8 +33,9 @@ OTHER_RUNS = {
     "runs/human": "make human",
     "runs/quick-kernels": "make machines",
     "runs/quick-maps": "make machines",
-    "runs/suite/realism-test": "make realism",
-    "runs/suite": "make suite",  # and make suite-models
+    "runs/suite/harder-test": "make realism",
+    "runs/suite/models-test": "make suite-models",
+    "runs/suite": "make suite",
 }
 
 

@@ -211,9 +211,10 @@ def results_report_cmd(
     "robustness",
     epilog=examples(
         "avoid suite --checkpoint models/quick_dagger4.pt --out runs/suite/standard-test",
-        "python -m tools results robustness runs/suite/models-test --into docs/robustness.md   # make robustness-docs",
+        "python -m tools results robustness runs/suite/models-test --into docs/robustness.md"
+        "  # after make suite-models",
         "python -m tools results robustness runs/suite/harder-test --block realism --into docs/realism.md"
-        "  # make realism-docs",
+        "  # after make realism",
     ),
 )
 @handle_errors

@@ -49,7 +49,7 @@ SUMMARY_LINES = {
     "avoid view runs/quick/dagger2/eval --save runs/view/eval.rrd    # every world flown, on a world timeline",
     "avoid view runs/quick/dagger2/eval --serve --port 9090           # over SSH: forward ports 9090 and 9091",
     "avoid view runs/quick/bc/demos/episode_00000.npz --spawn         # the native viewer, on this machine",
-    "avoid view runs/suite/models-test/suite.json --save runs/view/suite.rrd   # after make suite: every family",
+    "avoid view runs/suite/standard-test/suite.json --save runs/view/suite.rrd   # after make suite: every family",
 )
 def view_cmd(
     path: Path = typer.Argument(
