@@ -62,11 +62,14 @@ demo: setup ## the whole quick pipeline into runs/quick, ending with its eval ta
 # the code that wrote it. ALLOW_DIRTY=1 make ... writes anyway, and the block says it came from a modified tree.
 CLEAN_TREE = @[ -n "$(ALLOW_DIRTY)" ] || git diff --quiet HEAD -- . ':(exclude)*.md' ':(exclude)docs/images' || { echo "make $@: the tree has uncommitted \
 changes (git status); commit them first, or ALLOW_DIRTY=1 make $@ to write blocks marked as from a modified tree" >&2; exit 1; }
+# A target that reads another's output says in one line which to run first: $(call NEEDS,file,target)
+NEEDS = @[ -e $(1) ] || { echo "make $@: it reads $(1), which make $(2) writes; run make $(2) first" >&2; exit 1; }
 FINAL = $$($(BIN)/python -c "import pathlib, avoidcli.experiments.studies as s; print(s.final_checkpoint(pathlib.Path('$(1)'))[1])")
 
 # The README's table of the paper against avoid and docs/results-summary.md's demo block (between their
 # markers) from the run's report, and the picture of the final network's flights: nothing typed by hand.
 demo-docs: setup ## README's paper-vs-avoid table and docs/results-summary.md's demo block from runs/quick
+	$(call NEEDS,$(RUN_DIR)/report.json,demo)
 	$(CLEAN_TREE)
 	$(TOOLS) results report $(RUN_DIR) --block paper-table --into README.md
 	$(TOOLS) results report $(RUN_DIR) --block demo --budget-min 5 --into docs/results-summary.md
@@ -105,6 +108,7 @@ paper: setup ## the paper's experiment at its scale, its studies and suite, unde
 	@echo "paper: ship its network and write docs/RESULTS.md with: make paper-docs"
 
 paper-docs: setup ## ship the paper run's final network to models/ and write docs/RESULTS.md
+	$(call NEEDS,$(PAPER_DIR)/report.json,paper)
 	$(CLEAN_TREE)
 	$(AVOID) ship $(call FINAL,$(PAPER_DIR)) --to models/paper_3dcnn.pt
 	$(TOOLS) results page --run $(PAPER_DIR) --out docs/RESULTS.md
@@ -120,6 +124,7 @@ human: setup ## the human path with the human-like stand-in, under runs/human
 	@echo "human: its block in docs/human-standin.md with: make human-docs"
 
 human-docs: setup ## docs/human-standin.md's block from runs/human
+	$(call NEEDS,$(HUMAN_DIR)/report.json,human)
 	$(CLEAN_TREE)
 	$(TOOLS) results report $(HUMAN_DIR) --block human --into docs/human-standin.md
 
@@ -129,10 +134,12 @@ human-docs: setup ## docs/human-standin.md's block from runs/human
 # human first; then docs/human-standin.md's block with make human-suite-docs.
 HUMAN_SUITE ?= runs/suite/human-test
 human-suite: setup ## make human's bc, noise and final networks on the suite's test seeds
+	$(call NEEDS,$(HUMAN_DIR)/report.json,human)
 	$(AVOID) suite --from-run $(HUMAN_DIR) --checkpoint $(HUMAN_DIR)/noise/train/checkpoint.pt --label noise \
 	  --split test --out $(HUMAN_SUITE) --no-progress
 
 human-suite-docs: setup ## docs/human-standin.md's suite block from runs/suite/human-test
+	$(call NEEDS,$(HUMAN_SUITE)/suite.json,human-suite)
 	$(CLEAN_TREE)
 	$(TOOLS) results robustness $(HUMAN_SUITE) --block human-suite --into docs/human-standin.md
 
@@ -155,6 +162,7 @@ machines: setup ## make demo's config again on other kernels, and both finals on
 	@echo "machines: its block in docs/reproducibility.md with: make machines-docs"
 
 machines-docs: setup ## docs/reproducibility.md's machines block from make demo's and make machines' runs
+	$(call NEEDS,$(RUN_DIR)-kernels/report.json,machines)
 	$(CLEAN_TREE)
 	$(TOOLS) results machines $(RUN_DIR) $(RUN_DIR)-kernels --flights $(RUN_DIR)-maps/a/eval \
 	  --flights $(RUN_DIR)-maps/b/eval --into docs/reproducibility.md
@@ -251,6 +259,7 @@ suite-models: setup ## every checkpoint in models/ on both suites' test seeds (r
 	@echo "suite-models: the cards and the robustness block with: make models-docs robustness-docs"
 
 models-docs: setup ## models/README.md, a card per shipped checkpoint, from make suite-models
+	$(call NEEDS,$(MODELS_SUITE)/suite.json,suite-models)
 	$(CLEAN_TREE)
 	$(TOOLS) results models models --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) --into models/README.md
 
@@ -266,6 +275,7 @@ realism: setup ## both suites' test seeds: make demo's bc and the default (runs/
 	@echo "realism: its blocks (docs/realism.md, the README) with: make realism-docs"
 
 realism-docs: setup ## docs/realism.md's block and the README's suites block from make realism's report
+	$(call NEEDS,$(REALISM_SUITE)/suite.json,realism)
 	$(CLEAN_TREE)
 	$(TOOLS) results robustness $(REALISM_SUITE) --block realism --into docs/realism.md
 	$(TOOLS) results robustness $(REALISM_SUITE) --block suites --into README.md
@@ -291,6 +301,7 @@ ablation-docs: setup ## docs/ABLATION.md and docs/ablation-realism.md, and the r
 # The robustness block of docs/robustness.md (between its markers), from the shipped checkpoints'
 # suite report; nothing in it is typed by hand.
 robustness-docs: setup ## docs/robustness.md's block from make suite-models' report
+	$(call NEEDS,$(MODELS_SUITE)/suite.json,suite-models)
 	$(CLEAN_TREE)
 	$(TOOLS) results robustness $(MODELS_SUITE) --into docs/robustness.md
 
@@ -329,6 +340,7 @@ bench: setup ## every benchmark in benchmarks/, each against a baseline of the s
 
 # docs/benchmarks.md's table (between its bench markers) from the last make bench's JSON file.
 bench-docs: setup ## docs/benchmarks.md's block from the last make bench
+	$(call NEEDS,bench-results/bench.json,bench)
 	$(CLEAN_TREE)
 	$(BIN)/python benchmarks/bench_docs.py bench-results/bench.json docs/benchmarks.md
 

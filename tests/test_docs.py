@@ -216,3 +216,48 @@ def test_no_page_grows_past_15000_characters():
     }
     over = sorted(n for n, p in pages.items() if len(p.read_text(encoding="utf-8")) > 15_000)
     assert set(over) <= STILL_OVERSIZED, sorted(set(over) - STILL_OVERSIZED)
+
+
+# Each make target that reads another's output, the variable that names what it reads, and the target
+# that writes it: on a missing input it says in one line which to run first, and writes nothing.
+NEEDS = [
+    ("demo-docs", "RUN_DIR", "demo"),
+    ("realism", "RUN_DIR", "demo"),
+    ("view", "RUN_DIR", "demo"),
+    ("machines", "RUN_DIR", "demo"),
+    ("human-docs", "HUMAN_DIR", "human"),
+    ("human-suite", "HUMAN_DIR", "human"),
+    ("human-suite-docs", "HUMAN_SUITE", "human-suite"),
+    ("models-docs", "MODELS_SUITE", "suite-models"),
+    ("robustness-docs", "MODELS_SUITE", "suite-models"),
+    ("realism-docs", "REALISM_SUITE", "realism"),
+    ("paper-docs", "PAPER_DIR", "paper"),
+]
+
+
+@pytest.mark.parametrize("target, var, first", NEEDS, ids=[t for t, _, _ in NEEDS])
+def test_a_make_target_missing_its_input_names_the_target_to_run_first(target, var, first, tmp_path):
+    import shutil
+    import subprocess
+    import sys
+
+    if shutil.which("make") is None:
+        pytest.skip("no make here")
+    venv = Path(sys.executable).parent.parent  # the venv running the tests stands in for .venv
+    r = subprocess.run(
+        [
+            "make",
+            "--no-print-directory",
+            "-o",
+            f"{venv}/.installed",
+            f"VENV={venv}",
+            f"{var}={tmp_path / 'none'}",
+            target,
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    said = [line for line in r.stderr.splitlines() if line.startswith(f"make {target}:")]
+    assert r.returncode != 0 and said and f"make {first} first" in said[0], r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
