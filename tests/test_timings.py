@@ -63,6 +63,8 @@ def _hand_made_runs(root: Path, new: str, old: str) -> None:
         75.0, [{"name": "a", "workers": 1, "seconds": 30}, {"name": "b", "workers": 2, "seconds": 25}]
     )
     write_json(root / timings.REPRO_TIMING, {**repro, "code": {"commit": new, "dirty": False}, "machine": MACHINE})
+    docs = timings.docs_record(1500.0, [("demo", 300.0), ("realism", 1000.0), ("test", 160.0), ("repro", 40.0)])
+    write_json(root / timings.DOCS_TIMING, {**docs, "code": {"commit": new, "dirty": False}, "machine": MACHINE})
     suite = {
         "format": "avoid.suite-report",
         "version": 1,
@@ -93,6 +95,8 @@ def test_the_block_reads_each_rows_time_from_its_file_and_names_the_oldest_commi
     assert f"commit {old[:7]}" in rows["demo: the quick pipeline"]
     assert "6 min 52 s (600 passed, 3 skipped)" in rows["tests"]
     assert "run a (1 worker) 30.0 s, run b (2 workers) 25.0 s" in rows["reproducibility"]
+    front = rows["the front door: every block the README shows"]
+    assert "25 min 00 s (demo 5 min 00 s, realism 16 min 40 s, test 2 min 40 s, repro 40.0 s; then" in front
     assert "not run on this machine: `make paper`" in rows["the paper's pipeline"]
     assert "--only photometric" in rows["a lever's pipeline (photometric, the newest)"]
     assert "30 min 00 s" in rows["robustness suite"] and "ck flown" in rows["robustness suite"]
@@ -108,8 +112,17 @@ def test_a_missing_file_names_the_command_that_makes_it_never_a_number(tmp_path)
     (tmp_path / "runs" / "repro" / "a" / "report.json").write_text("{}")
     block = timings.timings_block(tmp_path)
     rows = [line for line in block.splitlines() if line.startswith("| ") and not line.startswith("| what")]
-    assert len(rows) == 8
-    for command in ("make setup", "make demo", "make test", "make paper", "make ablation", "make suite", "make bench"):
+    assert len(rows) == 9
+    for command in (
+        "make setup",
+        "make docs",
+        "make demo",
+        "make test",
+        "make paper",
+        "make ablation",
+        "make suite",
+        "make bench",
+    ):
         assert f"not run on this machine: `{command}`" in block
     assert "not recorded: `runs/repro` has no `timing.json` (made before it was kept): `make repro`" in block
     assert not any(ch.isdigit() for r in rows for ch in r.split(" | ")[2]), rows

@@ -139,6 +139,35 @@ def fingerprint_cmd(
     console.print(f"fingerprint of {here}: {measured['pipeline'][:12]} / {measured['sim'][:12]} {known}")
 
 
+@app.command(
+    "record-time",
+    epilog=examples(
+        "python -m tools record-time runs/timings/docs.json --seconds 1500.2 --step demo=290.1 --step realism=1020.4"
+        "   # what make docs calls once its runs are done",
+    ),
+)
+@handle_errors
+def record_time_cmd(
+    out: Path = typer.Argument(..., help="The record to write (runs/timings/docs.json; format avoid.docs-timing)."),
+    seconds: float = typer.Option(..., "--seconds", help="The runs' wall time from the start, in seconds."),
+    step: Optional[List[str]] = typer.Option(None, "--step", help="TARGET=SECONDS, one per step in order."),
+) -> None:
+    """make docs's wall time and its steps', with this tree's commit and this machine, for the timings block."""
+    from tools import timings
+
+    steps = []
+    for s in step or []:
+        target, _, value = s.partition("=")
+        try:
+            steps.append((target, float(value)))
+        except ValueError:
+            fail(f"--step {s}: not TARGET=SECONDS; write it as demo=290.1")
+    from avoidcli.util.fileio import write_json
+
+    write_json(out, timings.docs_record(seconds, steps))
+    console.print(f"make docs's runs: {seconds:.1f} s -> {out}")
+
+
 results_app = typer.Typer(
     help="Write the results pages and the docs' generated blocks from a run's own files (one subcommand each).",
     no_args_is_help=True,

@@ -6,6 +6,7 @@ file is missing says "not run on this machine" and names the command, never a nu
     set-up      make setup       .venv/setup-times.jsonl               (the Makefile, below)
     demo        make demo        runs/quick/report.json                (avoid.report: elapsed_s, gen_world_s,
                                                                         each variant's elapsed_s)
+    front door  make docs        runs/timings/docs.json                (avoid.docs-timing, below)
     tests       make test        runs/timings/test.json                (avoid.test-timing, below)
     repro       make repro       runs/repro/timing.json                (avoid.repro-timing, below)
     paper       make paper       runs/paper/report.json                (avoid.report)
@@ -32,6 +33,13 @@ the like, writes nothing, so it never replaces a whole run's record)::
                  line counts them (null where its terminal reporter was off)
     code         util.provenance.code_provenance(): {commit, dirty}
     machine      learn.hardware.machine_info()
+
+File ``runs/timings/docs.json``, format ``avoid.docs-timing`` version 1 (``python -m tools
+record-time``, which the Makefile's ``docs`` target calls once its runs are done, before it writes
+the blocks)::
+
+    format, version, seconds (make docs's runs, from its start), finished, code, machine (as above)
+    steps        [{"target": "demo" | "realism" | "test" | "repro", "seconds": float}], in order
 
 File ``runs/repro/timing.json``, format ``avoid.repro-timing`` version 1 (tests/repro.py, once the
 check passed)::
@@ -63,6 +71,8 @@ BLOCK = "timings"
 TEST_TIMING = Path("runs/timings/test.json")  # tests/conftest.py (AVOID_TEST_TIMING puts it elsewhere)
 TEST_TIMING_FORMAT, TEST_TIMING_VERSION = "avoid.test-timing", 1
 REPRO_TIMING = Path("runs/repro/timing.json")  # tests/repro.py
+DOCS_TIMING = Path("runs/timings/docs.json")  # python -m tools record-time, from make docs
+DOCS_TIMING_FORMAT, DOCS_TIMING_VERSION = "avoid.docs-timing", 1
 REPRO_TIMING_FORMAT, REPRO_TIMING_VERSION = "avoid.repro-timing", 1
 SETUP_TIMES = Path(".venv/setup-times.jsonl")  # the Makefile's set-up
 SETUP_STEPS = ("venv", "pip", "install")
@@ -93,6 +103,19 @@ def tests_record(seconds: float, counts: dict | None, command: str, exit_status:
         "counts": None if counts is None else {k: int(counts.get(k, 0)) for k in COUNTS},
         "code": code_provenance(),
         "machine": machine_info(),
+    }
+
+
+def docs_record(seconds: float, steps: list[tuple[str, float]]) -> dict:
+    """The record of make docs's runs (format above): each step's wall time and the whole."""
+    return {
+        "format": DOCS_TIMING_FORMAT,
+        "version": DOCS_TIMING_VERSION,
+        "seconds": round(seconds, 1),
+        "finished": now_utc(),
+        "code": code_provenance(),
+        "machine": machine_info(),
+        "steps": [{"target": t, "seconds": round(s, 1)} for t, s in steps],
     }
 
 
@@ -254,6 +277,17 @@ def tests_row(root: Path) -> Row:
     return row
 
 
+def docs_row(root: Path) -> Row:
+    row = Row("the front door: every block the README shows", "`make docs` (its runs)", DOCS_TIMING)
+    rec = _timing_record(root, row, DOCS_TIMING_FORMAT, DOCS_TIMING_VERSION, "make docs")
+    if rec is None:
+        return row
+    row.detail = (
+        ", ".join(f"{s['target']} {duration(s['seconds'])}" for s in rec.get("steps", [])) + "; then the blocks"
+    )
+    return row
+
+
 def repro_row(root: Path) -> Row:
     row = Row("reproducibility", "`make repro`", REPRO_TIMING)
     rec = _timing_record(root, row, REPRO_TIMING_FORMAT, REPRO_TIMING_VERSION, "make repro")
@@ -319,6 +353,7 @@ def rows(root: Path = Path("."), suite_dir: Path = DEFAULT_SUITE) -> list[Row]:
     root = Path(root)
     return [
         setup_row(root),
+        docs_row(root),
         report_row(root, "demo: the quick pipeline", "`make demo`", QUICK_REPORT, "make demo"),
         tests_row(root),
         repro_row(root),
