@@ -621,15 +621,19 @@ def test_manifest_writes_checks_and_compares(tiny, tmp_path):
 
 
 def test_config_prints_explains_and_refuses(tiny):
+    from avoidcli.config.explain import CONFIG_PAGES
+
     assert yaml.safe_load(avoid("config").output) == yaml.safe_load(
         avoid("config", "-c", REPO / "configs" / "quick.yaml").output
     )  # the built-in defaults are the quick config
     mine = yaml.safe_load(avoid("config", "-c", tiny.cfg, "--set", "sim.speed_mps=3").output)
     assert mine["sim"]["speed_mps"] == 3 and mine["run_dir"] == str(tiny.run) and mine["record"]["episodes"] == 2
     assert "train.epochs" in avoid("config", "--explain", "train").output
-    md = avoid("config", "--explain", "--markdown").output
+    md = "".join(avoid("config", "--explain", "--markdown", "--page", p).output for p in CONFIG_PAGES)
     assert all(f"`{s}." in md for s in ("gen_world", "sim", "record", "train", "eval", "dagger"))
+    assert "`gen_world." in avoid("config", "--explain", "--markdown").output  # config.md, the first page
     one_line_error(avoid("config", "train", code=1), "--explain train")
+    one_line_error(avoid("config", "--explain", "--markdown", "--page", "other.md", code=1), "--page other.md")
 
 
 def test_view_saves_episodes_demos_evals_and_suites_as_recordings(tiny, suite_run, tmp_path):
