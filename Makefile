@@ -84,7 +84,7 @@ docs: setup ## the README's every block from runs of this commit: demo, realism,
 	$(CLEAN_TREE)
 	@t0=$(now_ms); steps=""; for step in demo realism test repro; do t=$(now_ms); \
 	  $(MAKE) --no-print-directory $$step || exit 1; steps="$$steps --step $$step=$$(( $(now_ms) - t ))e-3"; done; \
-	  $(TOOLS) record-time runs/timings/docs.json --seconds "$$(( $(now_ms) - t0 ))e-3" $$steps
+	  $(TOOLS) record-time --out runs/timings/docs.json --seconds "$$(( $(now_ms) - t0 ))e-3" $$steps
 	$(MAKE) --no-print-directory demo-docs realism-docs timings-docs
 	@echo "docs: written; make docs-check says which blocks are current, git diff what changed"
 

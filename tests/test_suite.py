@@ -350,7 +350,11 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
         suite_json["split"] == "validation" and row["families"]["all"] == suite_json["families"][-1]["policies"]["base"]
     )
     text = (tmp_path / "ABLATION.md").read_text()
-    assert "| **base**: the tiny recipe |" in text and "baseline" in text and "| **other**: never run here |" in text
+    assert "| **base**: the tiny recipe |" in text and "baseline" in text
+    # beside it, the table per family and the levers not run yet, linked from the table's page
+    assert "[ablation-families.md](ablation-families.md)" in text
+    per_family = (tmp_path / "ablation-families.md").read_text()
+    assert "| base |" in per_family and "- **other**: never run here" in per_family
 
     # the README's robustness block: the suite report and the ablation table, between their markers
     from avoidcli.errors import AvoidError
@@ -364,13 +368,11 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     assert out.startswith("# x\n\nbefore\n<!-- robustness:begin -->") and out.endswith(
         "<!-- robustness:end -->\nafter\n"
     )
-    # the page is one block of its own; inside the robustness block it sits without its page markers
+    # the page is one block of its own; the robustness block links it and copies none of it
     assert text.startswith("<!-- ablation-page:begin -->\n") and text.endswith("<!-- ablation-page:end -->\n")
-    table = text.removeprefix("<!-- ablation-page:begin -->\n").removesuffix("<!-- ablation-page:end -->\n")
-    assert "ablation-page" not in out
-    assert (
-        "old words" not in out and table in out and (runs / "base" / "suite-validation" / "suite.md").read_text() in out
-    )
+    assert "ablation-page" not in out and "| **base**: the tiny recipe |" not in out
+    assert "old words" not in out and (runs / "base" / "suite-validation" / "suite.md").read_text().rstrip() in out
+    assert "[ABLATION.md](ABLATION.md)" in out
     assert f"--label base --split validation --out {runs / 'base' / 'suite-validation'}" in out
     crashes = suite_json["families"][-1]["forensics"]["base"]["crashes"]
     assert (f"`base`'s {crashes} crashes" in out) if crashes else ("`base` did not crash" in out)

@@ -142,13 +142,15 @@ def fingerprint_cmd(
 @app.command(
     "record-time",
     epilog=examples(
-        "python -m tools record-time runs/timings/docs.json --seconds 1500.2 --step demo=290.1 --step realism=1020.4"
-        "   # what make docs calls once its runs are done",
+        "python -m tools record-time --out runs/timings/docs.json --seconds 1500.2 --step demo=290.1 "
+        "--step realism=1020.4   # what make docs calls once its runs are done",
     ),
 )
 @handle_errors
 def record_time_cmd(
-    out: Path = typer.Argument(..., help="The record to write (runs/timings/docs.json; format avoid.docs-timing)."),
+    out: Path = typer.Option(
+        ..., "--out", help="The record to write (runs/timings/docs.json; format avoid.docs-timing)."
+    ),
     seconds: float = typer.Option(..., "--seconds", help="The runs' wall time from the start, in seconds."),
     step: Optional[List[str]] = typer.Option(None, "--step", help="TARGET=SECONDS, one per step in order."),
 ) -> None:

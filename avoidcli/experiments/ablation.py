@@ -90,7 +90,7 @@ from .ablation_file import (
     load_ablation,
     result_config,
 )
-from .ablation_table import families_page, markdown, page_name, write_page
+from .ablation_table import write_pages
 from .studies import pipeline_final
 
 REPORT_FORMAT = "avoid.ablation-report"
@@ -203,10 +203,7 @@ def run(
     elif ab.record is not None and table.scored:
         log(f"ablation: {ab.record} left as it is; 'make ablation-docs' adds the rows scored now")
     if out:
-        name, families = page_name(ab.path), families_page(Path(out))
-        table, per_family = markdown(result, families.name)
-        write_page(Path(out), table, name)
-        write_page(families, per_family, f"{name}-families")
+        write_pages(Path(out), result)
     return result
 
 
