@@ -112,10 +112,12 @@ def test_a_missing_file_names_the_command_that_makes_it_never_a_number(tmp_path)
     (tmp_path / "runs" / "repro" / "a" / "report.json").write_text("{}")
     block = timings.timings_block(tmp_path)
     rows = [line for line in block.splitlines() if line.startswith("| ") and not line.startswith("| what")]
-    assert len(rows) == 9
+    assert len(rows) == 11
     for command in (
         "make setup",
         "make docs",
+        "make human",
+        "make machines",
         "make demo",
         "make test",
         "make paper",

@@ -10,6 +10,8 @@ file is missing says "not run on this machine" and names the command, never a nu
     tests       make test        runs/timings/test.json                (avoid.test-timing, below)
     repro       make repro       runs/repro/timing.json                (avoid.repro-timing, below)
     paper       make paper       runs/paper/report.json                (avoid.report)
+    human       make human       runs/human/report.json                (avoid.report)
+    machines    make machines    runs/quick-kernels/report.json        (avoid.report: its pipeline)
     a lever     make ablation    the newest runs/ablation/<lever>/report.json (avoid.report)
     suite       make suite       <suite dir>/suite.json                (its elapsed_s, where it has one)
     benchmarks  make bench       bench-results/bench.json              (its elapsed_s, where it has one)
@@ -78,6 +80,8 @@ SETUP_TIMES = Path(".venv/setup-times.jsonl")  # the Makefile's set-up
 SETUP_STEPS = ("venv", "pip", "install")
 QUICK_REPORT = Path("runs/quick") / REPORT_JSON
 PAPER_REPORT = Path("runs/paper") / REPORT_JSON
+HUMAN_REPORT = Path("runs/human") / REPORT_JSON
+KERNELS_REPORT = Path("runs/quick-kernels") / REPORT_JSON  # make machines' pipeline on other kernels
 ABLATION_RUNS = Path("runs/ablation")  # ablations/quick.yaml's runs_dir
 DEFAULT_SUITE = Path("runs/suite/standard-test")  # make suite's folder
 BENCH_JSON = Path("bench-results/bench.json")
@@ -358,6 +362,8 @@ def rows(root: Path = Path("."), suite_dir: Path = DEFAULT_SUITE) -> list[Row]:
         tests_row(root),
         repro_row(root),
         report_row(root, "the paper's pipeline", "`make paper` (its pipeline)", PAPER_REPORT, "make paper"),
+        report_row(root, "the human path", "`make human`", HUMAN_REPORT, "make human"),
+        report_row(root, "the machines comparison", "`make machines` (its pipeline)", KERNELS_REPORT, "make machines"),
         lever_row(root),
         suite_row(root, suite_dir),
         bench_row(root),
