@@ -172,3 +172,59 @@ def test_a_model_class_named_by_import_path_trains_flies_and_is_recorded(data, t
             build_model(ModelConfig(kind=bad), 8, (32, 32))
     with pytest.raises(ConfigError, match="model.kind"):
         ModelConfig(kind="not a kind")
+
+
+# ------------------------------------------------------------- seeing motion: frame differences (issue 44)
+def test_motion_channels_are_each_frame_minus_the_one_lag_frames_before():
+    from avoidcli.learn.models import motion_channels
+
+    x = torch.randn(2, 1, 8, 6, 6)
+    assert motion_channels(x, ()) is x  # no lags: the frames alone, untouched
+    out = motion_channels(x, (1, 3))
+    assert out.shape == (2, 3, 8, 6, 6) and torch.equal(out[:, :1], x)
+    for t in range(8):
+        assert torch.equal(out[:, 1, t], x[:, 0, t] - x[:, 0, max(t - 1, 0)])
+        assert torch.equal(out[:, 2, t], x[:, 0, t] - x[:, 0, max(t - 3, 0)])
+    # a still scene has no motion: every difference channel is zero
+    still = torch.randn(1, 1, 1, 6, 6).expand(1, 1, 8, 6, 6).contiguous()
+    assert not motion_channels(still, (2,))[:, 1:].any()
+
+
+def test_a_network_with_motion_lags_reads_them_and_without_keeps_the_papers_weights():
+    import pytest
+
+    from avoidcli.errors import AvoidError
+    from avoidcli.learn.models import build_model
+
+    torch.manual_seed(0)
+    paper = build_model(ModelConfig(), 8, (16, 16))
+    torch.manual_seed(0)
+    same = build_model(ModelConfig(motion_lags=()), 8, (16, 16))
+    assert all(torch.equal(a, b) for a, b in zip(paper.state_dict().values(), same.state_dict().values()))
+    m = build_model(ModelConfig(motion_lags=(2, 4)), 8, (16, 16))
+    assert m.features[0].in_channels == 3 and m(torch.randn(4, 1, 8, 16, 16)).shape == (4, 3)
+    # a moving dot and the same dot standing still: the network with differences tells them apart
+    # through its difference channels alone (its frame channel's weights zeroed)
+    with torch.no_grad():
+        m.features[0].weight[:, 0] = 0
+    moving, still = torch.zeros(1, 1, 8, 16, 16), torch.zeros(1, 1, 8, 16, 16)
+    for t in range(8):
+        moving[0, 0, t, 8, 4 + t] = 1.0
+    still[0, 0, :, 8, 11] = 1.0
+    assert not torch.equal(m(moving), m(still))
+    with pytest.raises(AvoidError, match="a lag must be shorter than the clip"):
+        build_model(ModelConfig(motion_lags=(8,)), 8, (16, 16))
+    with pytest.raises(AvoidError, match="built on the 3D-CNN only"):
+        build_model(ModelConfig(kind="cnn2d_stack", motion_lags=(2,)), 8, (16, 16))
+
+
+def test_motion_lags_are_checked_when_the_config_is_read():
+    import pytest
+
+    from avoidcli.config import load_config
+    from avoidcli.errors import AvoidError
+
+    assert load_config(None, ["model.motion_lags=[2,4]"]).model.motion_lags == (2, 4)
+    for bad in ("[0]", "[2,2]"):
+        with pytest.raises(AvoidError, match="model.motion_lags"):
+            load_config(None, [f"model.motion_lags={bad}"])

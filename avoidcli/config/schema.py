@@ -136,6 +136,10 @@ class ModelConfig:
     init_std: float = 0.0  # truncated-normal std of the weights; 0 = He scaling sqrt(2 / fan_in)
     heading_input: bool = False  # the 3D-CNN also reads the drone's heading (radians) beside the clip's features,
     # as a real drone knows its yaw; the paper's network did not (false). Needs clips made with preprocess.heading
+    motion_lags: tuple[int, ...] = ()  # the 3D-CNN also reads, per lag L, each frame minus the one L frames before
+    # (frame differences: what moved; the clip's first frames take its first frame as the earlier one), as input
+    # channels beside the frames. () = the frames alone, the paper's input. Motion at 1-1.5 m/s is a few tenths of
+    # a pixel a frame at 32x32 (issue 44): lags of 2-4 frames make it whole pixels
 
     def __post_init__(self) -> None:
         require(
@@ -147,6 +151,11 @@ class ModelConfig:
         require(all(c >= 1 for c in self.channels) and self.hidden >= 1, "model.channels/hidden", "must each be >= 1")
         require(0 <= self.dropout < 1, "model.dropout", "must lie in [0, 1)")
         require(self.init_std >= 0, "model.init_std", "must be >= 0 (0: He scaling)")
+        require(
+            all(lag >= 1 for lag in self.motion_lags) and len(set(self.motion_lags)) == len(self.motion_lags),
+            "model.motion_lags",
+            f"is {list(self.motion_lags)}: each lag a whole number of frames >= 1, none twice (e.g. [2, 4])",
+        )
 
 
 # ------------------------------------------------------------------------- train

@@ -65,6 +65,21 @@ class Conv3d(nn.Conv3d):
         return super().forward(x)
 
 
+def motion_channels(x: torch.Tensor, lags: tuple[int, ...]) -> torch.Tensor:
+    """Normalised clips (B, 1, T, H, W) with, per lag L, a channel of each frame minus the frame L
+    before it (B, 1 + len(lags), T, H, W); a frame with fewer than L before it in the clip is taken
+    against the clip's first frame, as a clip at a flight's start repeats its first frame. No lags:
+    ``x`` itself, untouched."""
+    if not lags:
+        return x
+    t = x.shape[2]
+    channels = [x]
+    for lag in lags:
+        earlier = x[:, :, [max(i - lag, 0) for i in range(t)]]
+        channels.append(x - earlier)
+    return torch.cat(channels, dim=1).contiguous(memory_format=torch.channels_last_3d)
+
+
 class Paper3DCNN(nn.Module):
     """With ``depth_bins`` > 0 an auxiliary linear head reads the hidden layer and predicts the
     depth scan of the clip's last frame (log metres per bin; train.depth_weight): the features
@@ -84,11 +99,17 @@ class Paper3DCNN(nn.Module):
                 f"{clip_length} x {image_size}; raise preprocess.clip_length or image_size"
             )
         c1, c2, c3, c4 = cfg.channels
+        self.motion_lags = tuple(cfg.motion_lags)
+        if any(lag >= clip_length for lag in self.motion_lags):
+            raise AvoidError(
+                f"model.motion_lags {list(self.motion_lags)}: a lag must be shorter than the clip "
+                f"({clip_length} frames); lower the lag or raise preprocess.clip_length"
+            )
         # Each pool comes before its ReLU: max and ReLU commute, values and gradients alike (ties
         # included), so the network is the paper's conv-ReLU-pool, but the ReLU and its backward pass
         # touch an eighth of the activations (a tenth off a CPU training step; benchmarks/bench_train_step.py).
         self.features = nn.Sequential(
-            Conv3d(1, c1, 3, padding=1),
+            Conv3d(1 + len(self.motion_lags), c1, 3, padding=1),
             nn.MaxPool3d(2),
             nn.ReLU(inplace=True),
             Conv3d(c1, c2, 3, padding=1),
@@ -126,7 +147,7 @@ class Paper3DCNN(nn.Module):
         """Logits (B, 3) for normalised clips (B, 1, T, H, W); softmax gives the command probabilities.
         ``heading`` (B,) radians, for a network with heading_input; ``with_depth``: (logits, predicted
         log-depth scan (B, depth_bins))."""
-        flat = self.head[0](self.features(x))
+        flat = self.head[0](self.features(motion_channels(x, self.motion_lags)))
         if self.heading_input:
             if heading is None:
                 raise AvoidError("this network reads the drone's heading (model.heading_input): pass it with the clips")
@@ -291,10 +312,10 @@ def build_model(
     """The model that ``cfg.kind`` names (default: the paper's 3D-CNN), with a depth head of
     ``depth_bins`` outputs where that is > 0 (the 3D-CNN only)."""
     if ":" in cfg.kind:  # a user's class, by import path
-        if cfg.heading_input or depth_bins:
+        if cfg.heading_input or depth_bins or cfg.motion_lags:
             raise AvoidError(
-                f"model.kind {cfg.kind!r}: the heading input and the depth head are built on the "
-                "3D-CNN only; set model.heading_input=false and train.depth_weight=0"
+                f"model.kind {cfg.kind!r}: the heading input, the depth head and the frame differences are built "
+                "on the 3D-CNN only; set model.heading_input=false, train.depth_weight=0 and model.motion_lags=[]"
             )
         model = custom_model_class(cfg.kind)(cfg, clip_length, tuple(image_size), n_classes)
         if not hasattr(model, "memory_format"):  # the layout its input comes in; the built-ins choose theirs
@@ -303,6 +324,11 @@ def build_model(
     if cfg.kind != "cnn3d" and (image_size[0] < 4 or image_size[1] < 4):
         raise AvoidError(
             f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size"
+        )
+    if cfg.motion_lags and cfg.kind != "cnn3d":
+        raise AvoidError(
+            f"model.motion_lags: the frame differences are built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
+            "set model.kind=cnn3d or model.motion_lags=[]"
         )
     if cfg.heading_input and cfg.kind != "cnn3d":
         raise AvoidError(
