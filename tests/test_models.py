@@ -228,3 +228,26 @@ def test_motion_lags_are_checked_when_the_config_is_read():
     for bad in ("[0]", "[2,2]"):
         with pytest.raises(AvoidError, match="model.motion_lags"):
             load_config(None, [f"model.motion_lags={bad}"])
+
+
+def test_a_strided_network_reads_every_kth_frame_ending_at_the_newest():
+    import pytest
+
+    from avoidcli.errors import AvoidError
+    from avoidcli.learn.models import build_model
+
+    torch.manual_seed(0)
+    strided = build_model(ModelConfig(frame_stride=3), 22, (16, 16))  # 8 frames over 22: 1.4 s at 15 Hz
+    assert strided.frames_read == (0, 3, 6, 9, 12, 15, 18, 21)
+    torch.manual_seed(0)
+    plain = build_model(ModelConfig(), 8, (16, 16))  # the same weights, drawn from the same seed
+    x = torch.randn(3, 1, 22, 16, 16)
+    assert torch.equal(strided(x), plain(x[:, :, list(strided.frames_read)]))
+    # the differences are taken at the full rate, then strided
+    torch.manual_seed(0)
+    both = build_model(ModelConfig(frame_stride=3, motion_lags=(1,)), 22, (16, 16))
+    y = x.clone()
+    y[:, :, 20] += 1.0  # a frame the stride skips: the difference at frame 21 sees it
+    assert not torch.equal(both(x), both(y)) and torch.equal(strided(x), strided(y))
+    with pytest.raises(AvoidError, match="lower model.frame_stride"):
+        build_model(ModelConfig(frame_stride=3), 8, (16, 16))  # 3 frames read: too few for two pools

@@ -140,6 +140,9 @@ class ModelConfig:
     # (frame differences: what moved; the clip's first frames take its first frame as the earlier one), as input
     # channels beside the frames. () = the frames alone, the paper's input. Motion at 1-1.5 m/s is a few tenths of
     # a pixel a frame at 32x32 (issue 44): lags of 2-4 frames make it whole pixels
+    frame_stride: int = 1  # the 3D-CNN reads every this-many-th frame of the clip, ending at its last (after the
+    # differences are taken at the full rate): with preprocess.clip_length 22 and 3 it sees 8 frames over 1.4 s
+    # while still deciding at 15 Hz. 1 = every frame, the paper's
 
     def __post_init__(self) -> None:
         require(
@@ -151,6 +154,7 @@ class ModelConfig:
         require(all(c >= 1 for c in self.channels) and self.hidden >= 1, "model.channels/hidden", "must each be >= 1")
         require(0 <= self.dropout < 1, "model.dropout", "must lie in [0, 1)")
         require(self.init_std >= 0, "model.init_std", "must be >= 0 (0: He scaling)")
+        require(self.frame_stride >= 1, "model.frame_stride", f"is {self.frame_stride}: must be >= 1 (1: every frame)")
         require(
             all(lag >= 1 for lag in self.motion_lags) and len(set(self.motion_lags)) == len(self.motion_lags),
             "model.motion_lags",

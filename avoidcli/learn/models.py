@@ -93,10 +93,13 @@ class Paper3DCNN(nn.Module):
         self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3, depth_bins: int = 0
     ):
         super().__init__()
-        if clip_length < 4 or image_size[0] < 4 or image_size[1] < 4:
+        # the frames it reads: every frame_stride-th, ending at the clip's last (the newest)
+        self.frames_read = tuple(range(clip_length - 1, -1, -cfg.frame_stride))[::-1]
+        if len(self.frames_read) < 4 or image_size[0] < 4 or image_size[1] < 4:
             raise AvoidError(
                 f"model: two 2x2x2 pools need clips of >= 4 frames of >= 4x4 pixels, got "
-                f"{clip_length} x {image_size}; raise preprocess.clip_length or image_size"
+                f"{len(self.frames_read)} frames (clips of {clip_length}, model.frame_stride {cfg.frame_stride}) x "
+                f"{image_size}; raise preprocess.clip_length or image_size, or lower model.frame_stride"
             )
         c1, c2, c3, c4 = cfg.channels
         self.motion_lags = tuple(cfg.motion_lags)
@@ -120,7 +123,7 @@ class Paper3DCNN(nn.Module):
             Conv3d(c3, c4, 3, padding=1),
             nn.ReLU(inplace=True),
         )
-        t, h, w = clip_length // 4, image_size[0] // 4, image_size[1] // 4
+        t, h, w = len(self.frames_read) // 4, image_size[0] // 4, image_size[1] // 4
         self.heading_input = cfg.heading_input
         self.head = nn.Sequential(
             nn.Flatten(),
@@ -147,7 +150,10 @@ class Paper3DCNN(nn.Module):
         """Logits (B, 3) for normalised clips (B, 1, T, H, W); softmax gives the command probabilities.
         ``heading`` (B,) radians, for a network with heading_input; ``with_depth``: (logits, predicted
         log-depth scan (B, depth_bins))."""
-        flat = self.head[0](self.features(motion_channels(x, self.motion_lags)))
+        x = motion_channels(x, self.motion_lags)  # at the full frame rate, before the stride
+        if len(self.frames_read) != x.shape[2]:
+            x = x[:, :, list(self.frames_read)].contiguous(memory_format=torch.channels_last_3d)
+        flat = self.head[0](self.features(x))
         if self.heading_input:
             if heading is None:
                 raise AvoidError("this network reads the drone's heading (model.heading_input): pass it with the clips")
@@ -312,10 +318,11 @@ def build_model(
     """The model that ``cfg.kind`` names (default: the paper's 3D-CNN), with a depth head of
     ``depth_bins`` outputs where that is > 0 (the 3D-CNN only)."""
     if ":" in cfg.kind:  # a user's class, by import path
-        if cfg.heading_input or depth_bins or cfg.motion_lags:
+        if cfg.heading_input or depth_bins or cfg.motion_lags or cfg.frame_stride != 1:
             raise AvoidError(
-                f"model.kind {cfg.kind!r}: the heading input, the depth head and the frame differences are built "
-                "on the 3D-CNN only; set model.heading_input=false, train.depth_weight=0 and model.motion_lags=[]"
+                f"model.kind {cfg.kind!r}: the heading input, the depth head, the frame differences and the stride "
+                "are built on the 3D-CNN only; set model.heading_input=false, train.depth_weight=0, "
+                "model.motion_lags=[] and model.frame_stride=1"
             )
         model = custom_model_class(cfg.kind)(cfg, clip_length, tuple(image_size), n_classes)
         if not hasattr(model, "memory_format"):  # the layout its input comes in; the built-ins choose theirs
@@ -325,10 +332,10 @@ def build_model(
         raise AvoidError(
             f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size"
         )
-    if cfg.motion_lags and cfg.kind != "cnn3d":
+    if (cfg.motion_lags or cfg.frame_stride != 1) and cfg.kind != "cnn3d":
         raise AvoidError(
-            f"model.motion_lags: the frame differences are built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
-            "set model.kind=cnn3d or model.motion_lags=[]"
+            f"model.motion_lags, model.frame_stride: the frame differences and the stride are built on the 3D-CNN "
+            f"only, model.kind is {cfg.kind!r}; set model.kind=cnn3d, or model.motion_lags=[] and model.frame_stride=1"
         )
     if cfg.heading_input and cfg.kind != "cnn3d":
         raise AvoidError(
