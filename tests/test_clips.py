@@ -121,3 +121,30 @@ def test_class_balance_per_pilot_and_lag_in_meta(run):
     assert lagged["label_lag_ticks"] == round(0.3 * cfg.sim.control_hz)
     a, b = ClipData(tmp / "clips").labels, ClipData(tmp / "clips_lag").labels
     assert len(a) == len(b) and not np.array_equal(a, b)
+
+
+def test_frames_near_a_switch_of_command_are_found_within_their_episode():
+    from avoidcli.stages.preprocess import near_a_switch
+
+    #               episode 0: a change at frame 3   | episode 1 (frames 7-11): changes at 8 and 11
+    labels = np.array([2, 2, 2, 0, 0, 0, 0, 1, 2, 2, 2, 0], np.uint8)
+    starts, lengths = np.array([0, 7]), np.array([7, 5])
+    near = near_a_switch(labels, starts, lengths, 1)
+    assert near.tolist() == [0, 0, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1]  # frame 7 is no change: a new episode
+    assert not near_a_switch(labels, starts, lengths, 0)[[0, 7, 9]].any()
+    assert near_a_switch(labels, starts, lengths, 0).sum() == 3
+
+
+def test_key_frames_weigh_more_in_the_clips_and_none_by_default(run):
+    cfg, tmp, meta = run
+    assert "label_weights" not in meta and "label_weight" not in ClipData(tmp / "clips").index  # the default
+    cfg = copy.deepcopy(cfg)
+    cfg.preprocess.switch_weight, cfg.preprocess.switch_window_ticks = 3.0, 2
+    keyed = preprocess.run(cfg, [tmp / "demos"], tmp / "clips_keyed", progress=False)
+    data = ClipData(tmp / "clips_keyed")
+    w = data.index["label_weight"]
+    assert keyed["label_weights"] and set(np.unique(w).tolist()) == {1.0, 3.0}
+    labels, starts = data.labels, data.index["episode_start"]
+    changed = [int(f) for f in range(1, len(labels)) if labels[f] != labels[f - 1] and f not in set(starts.tolist())]
+    assert changed and all(w[f] == 3.0 for f in changed)  # every change of command is a key frame
+    assert len(data.clips("train")) + len(data.clips("test")) == keyed["frames"]  # no clip lost

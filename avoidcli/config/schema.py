@@ -90,6 +90,10 @@ class PreprocessConfig:
     heading: bool = False  # keep each frame's heading (from the episode's poses), the input of model.heading_input
     passed_weight: float = 0.0  # the weight in the loss of a takeover file's network ticks (labelled with the
     # network's own command, which the person let pass); 0: they are no clip's label, only its history (HG-DAgger)
+    switch_weight: float = 1.0  # the weight in the loss of frames near a change of the teacher's command (within
+    # switch_window_ticks before or after it): key frames, where a network with history learns when to turn rather
+    # than to copy its last command (issue 44). 1 = every frame the same, the paper's
+    switch_window_ticks: int = 4  # how near a change a frame must be to take switch_weight
 
     def __post_init__(self) -> None:
         require(self.seed >= 0, "preprocess.seed", "must be >= 0")
@@ -105,6 +109,8 @@ class PreprocessConfig:
             "preprocess.passed_weight",
             "must lie in [0, 1] (0: labels from the person only)",
         )
+        require(0 < self.switch_weight <= 100, "preprocess.switch_weight", "must lie in (0, 100] (1: no key frames)")
+        require(self.switch_window_ticks >= 0, "preprocess.switch_window_ticks", "must be >= 0 ticks")
 
 
 # ------------------------------------------------------------------------- model

@@ -35,8 +35,10 @@ Writes into the output folder::
     heading_rad     float32 (F,)    with preprocess.heading only (meta.json version 2, heading: true):
                                  the drone's heading at each frame, from the episode's poses
     label_weight    float32 (F,)    where some frame's label is not the labeller's (takeover files'
-                                 network ticks; meta.json version 2, label_weights: true): 1, or
-                                 preprocess.passed_weight for those frames; a frame of weight 0 ends
+                                 network ticks), or preprocess.switch_weight is not 1 (meta.json
+                                 version 2, label_weights: true): 1, or preprocess.passed_weight for
+                                 those frames, times switch_weight for frames within
+                                 switch_window_ticks of a change of label; a frame of weight 0 ends
                                  no clip (it is only history), the others weigh their clip's loss
 
 Clip ``e`` is frames ``e-T+1 .. e`` of its episode, labelled with ``labels[e]``; where
@@ -141,6 +143,22 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     return meta
 
 
+def near_a_switch(labels: np.ndarray, starts: np.ndarray, lengths: np.ndarray, window: int) -> np.ndarray:
+    """Per frame: whether a change of label (the command differs from the frame before, in the same
+    episode) lies within ``window`` frames of it, before or after. Behaviour cloning from clips with
+    history copies the last command; the frames where the teacher changes its mind are the ones that
+    teach when to turn (the copycat problem, Wen et al. 2020)."""
+    near = np.zeros(len(labels), bool)
+    kernel = np.ones(2 * window + 1, np.int64)
+    for start, n in zip(starts, lengths):
+        mine = labels[start : start + n]
+        change = np.zeros(n, np.int64)
+        change[1:] = mine[1:] != mine[:-1]
+        # full[t + window] sums the changes of frames t - window .. t + window
+        near[start : start + n] = np.convolve(change, kernel, mode="full")[window : window + n] > 0
+    return near
+
+
 def _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth, heading) -> tuple[dict, dict]:
     """index.npz's arrays (and, under 'frame_split', each frame's side: 0 train, 1 test, 255 no clip
     ends there), and meta.json's fields for the optional arrays of version 2."""
@@ -150,6 +168,10 @@ def _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth
     if not labelled.all():  # takeover files: the person's ticks are the labels, the network's weigh passed_weight
         label_weight = np.where(labelled, 1.0, pp.passed_weight).astype(np.float32)
         frame_split = np.where(label_weight > 0, frame_split, 255)  # weight 0: history only, no clip ends there
+    if pp.switch_weight != 1.0:  # key frames: those near a change of the teacher's command weigh more
+        near = near_a_switch(labels, starts, lengths, pp.switch_window_ticks)
+        label_weight = (1.0 if label_weight is None else label_weight) * np.where(near, pp.switch_weight, 1.0)
+        label_weight = label_weight.astype(np.float32)
     index = {
         "episode_start": starts,
         "episode_length": lengths,
