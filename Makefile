@@ -14,12 +14,12 @@ DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
 .PHONY: help view lint test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
-  human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism \
+  human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs docs
 
 # make help's groups, in the order a newcomer needs them; a target in none is listed under the last.
 HELP_START := setup demo test stages suite view worlds clean
-HELP_LONG  := paper human human-suite realism suite-models ablation ablation-realism machines bench test-e2e repro fuzz
+HELP_LONG  := paper human human-suite realism suite-models ablation ablation-realism ablation-motion machines bench test-e2e repro fuzz
 help: ## this list
 	@echo "avoid: make TARGET (the README's two commands: make demo, make test)"
 	@awk -v start="$(HELP_START)" -v long="$(HELP_LONG)" 'BEGIN {FS = ":.*## "} \
@@ -292,10 +292,17 @@ ablation-realism: setup ## every lever of ablations/realism.yaml, scored on both
 	$(AVOID) ablation ablations/realism.yaml --out runs/ablation-realism/ABLATION.md --no-record
 	@echo "ablation-realism: the record and the docs' tables with: make ablation-docs"
 
+# Issue 44's levers (ablations/motion.yaml: frame differences, a strided clip, key frames, more
+# pixels), each against the default's recipe on both suites' validation seeds.
+ablation-motion: setup ## every lever of ablations/motion.yaml, scored on both suites' validation seeds
+	$(AVOID) ablation ablations/motion.yaml --out runs/ablation-motion/ABLATION.md --no-record
+	@echo "ablation-motion: the record and the docs' tables with: make ablation-docs"
+
 ablation-docs: setup ## docs/ABLATION.md and docs/ablation-realism.md, and the records, from the finished lever runs
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --no-run --out docs/ABLATION.md
 	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ablation-realism.md
+	$(AVOID) ablation ablations/motion.yaml --no-run --out docs/ablation-motion.md
 
 # The robustness block of docs/robustness.md (between its markers), from the shipped checkpoints'
 # suite report; nothing in it is typed by hand.

@@ -1,0 +1,34 @@
+# The levers of issue 44 (see the motion): the student crosses 2/20 of moving_fast and 15/20 of
+# speed_4mps and fog where its teacher crosses 20/20, its crashes in view and avoidable 20 ticks
+# before, not 5: late decisions, from 8 frames of 32x32 that move a few tenths of a pixel a frame.
+# Each lever is a whole quick pipeline against the shipped default's recipe (dagger4: the quick
+# config with 4 DAgger rounds of 2 epochs), each final network scored on the validation seeds of
+# both suites at once (suites/harder.yaml). Format avoid.ablation v1
+# (avoidcli/experiments/ablation.py). Run: make ablation-motion.
+format: avoid.ablation
+version: 1
+config: configs/quick.yaml
+suite: suites/harder.yaml
+split: validation
+runs_dir: runs/ablation-motion
+record: ablations/motion.record.json
+baseline: dagger4
+levers:
+- name: dagger4
+  description: "the shipped default's recipe (models/quick_dagger4.pt): the quick config with 4 DAgger rounds of 2 epochs"
+  set: [dagger.rounds=4, dagger.epochs=2]
+- name: motion_lags
+  description: "frame differences: the 3D-CNN also reads each frame minus the one 2 and 4 frames before (model.motion_lags), so an obstacle crossing at 1-1.5 m/s moves whole pixels, not tenths"
+  set: [dagger.rounds=4, dagger.epochs=2, "model.motion_lags=[2,4]"]
+- name: stride3
+  description: "a longer time span: clips of 22 frames read every third (model.frame_stride 3), 8 frames over 1.4 s where today's cover 0.5 s, the decision still at 15 Hz"
+  set: [dagger.rounds=4, dagger.epochs=2, preprocess.clip_length=22, model.frame_stride=3]
+- name: stride3_motion
+  description: "both: the differences at lags 1 and 3 taken at the full rate, then the 22-frame clip read every third frame"
+  set: [dagger.rounds=4, dagger.epochs=2, preprocess.clip_length=22, model.frame_stride=3, "model.motion_lags=[1,3]"]
+- name: keyframes
+  description: "key frames: the frames within 4 ticks of a change of the teacher's command weigh 3 in the loss (preprocess.switch_weight), so a network with history learns when to turn rather than to copy its last command"
+  set: [dagger.rounds=4, dagger.epochs=2, preprocess.switch_weight=3.0]
+- name: image64
+  description: "more pixels: 64x64 frames instead of 32x32, an obstacle 20 ticks away spans 2-4 pixels instead of 1-2"
+  set: [dagger.rounds=4, dagger.epochs=2, "preprocess.image_size=[64,64]"]
