@@ -147,7 +147,7 @@ class ModelConfig:
     # channels beside the frames. () = the frames alone, the paper's input. Motion at 1-1.5 m/s is a few tenths of
     # a pixel a frame at 32x32 (issue 44): lags of 2-4 frames make it whole pixels
     frame_stride: int = 1  # the 3D-CNN reads every this-many-th frame of the clip, ending at its last (after the
-    # differences are taken at the full rate): with preprocess.clip_length 22 and 3 it sees 8 frames over 1.4 s
+    # differences are taken at the full rate): with preprocess.clip_length 22 and 3 it sees 8 frames over 21 ticks
     # while still deciding at 15 Hz. 1 = every frame, the paper's
 
     def __post_init__(self) -> None:
