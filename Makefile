@@ -19,15 +19,17 @@ DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 # make help's groups, in the order a newcomer needs them; a target in none is listed under the last.
 HELP_START := setup demo test stages suite view worlds clean
+HELP_DOCS  := docs docs-check
 HELP_LONG  := paper human human-suite realism suite-models ablation ablation-realism ablation-motion machines bench test-e2e repro fuzz
 help: ## this list
 	@echo "avoid: make TARGET (the README's two commands: make demo, make test)"
-	@awk -v start="$(HELP_START)" -v long="$(HELP_LONG)" 'BEGIN {FS = ":.*## "} \
+	@awk -v start="$(HELP_START)" -v long="$(HELP_LONG)" -v docs="$(HELP_DOCS)" 'BEGIN {FS = ":.*## "} \
 	  /^[a-z0-9-]+:.*## / {desc[$$1] = $$2; order[++n] = $$1} \
 	  function show(title, names,   k, m, t) { print title; m = split(names, t, " "); \
 	    for (k = 1; k <= m; k++) if (t[k] in desc) { printf "  %-16s %s\n", t[k], desc[t[k]]; shown[t[k]] = 1 } } \
 	  END { show("start here:", start); show("the long runs (each writes under runs/ only):", long); \
-	    rest = ""; for (k = 1; k <= n; k++) if (!(order[k] in shown)) rest = rest " " order[k]; \
+	    m = split(docs, d, " "); for (k = 1; k <= m; k++) first[d[k]] = 1; \
+	    rest = docs; for (k = 1; k <= n; k++) if (!(order[k] in shown) && !(order[k] in first)) rest = rest " " order[k]; \
 	    show("docs, checks and maintenance:", rest) }' $(MAKEFILE_LIST)
 
 # Everything from nothing: a virtual environment with the exact versions CI uses. Each step prints
