@@ -261,3 +261,24 @@ def test_a_make_target_missing_its_input_names_the_target_to_run_first(target, v
     said = [line for line in r.stderr.splitlines() if line.startswith(f"make {target}:")]
     assert r.returncode != 0 and said and f"make {first} first" in said[0], r.stdout + r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_make_alone_lists_the_newcomers_targets_first_then_the_long_runs_then_the_docs():
+    import shutil
+    import subprocess
+
+    if shutil.which("make") is None:
+        pytest.skip("no make here")
+    out = subprocess.run(["make", "--no-print-directory"], cwd=REPO, capture_output=True, text=True, check=True).stdout
+    names = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
+    heads = [line for line in out.splitlines() if line and not line.startswith(" ")]
+    assert names[:6] == ["setup", "demo", "test", "stages", "suite", "view"], names[:6]
+    assert heads[1:] == [
+        "start here:",
+        "the long runs (each writes under runs/ only):",
+        "docs, checks and maintenance:",
+    ]
+    assert names.index("paper") < names.index("docs") < names.index("lint")
+    assert len(names) == len(set(names))  # each once
+    makefile = (REPO / "Makefile").read_text()
+    assert set(names) == set(re.findall(r"^([a-z0-9-]+):[^=\n]*## ", makefile, re.M))  # and every one with a ##
