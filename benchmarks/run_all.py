@@ -10,6 +10,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_baselines  # noqa: E402
 import bench_eval  # noqa: E402
+import bench_input_levers  # noqa: E402
 import bench_memory  # noqa: E402
 import bench_preprocess  # noqa: E402
 import bench_ray  # noqa: E402
@@ -25,6 +26,7 @@ BENCHES = [
     bench_preprocess,
     bench_train,
     bench_train_step,
+    bench_input_levers,
     bench_eval,
     bench_baselines,
     bench_memory,
