@@ -265,14 +265,13 @@ models-docs: setup ## models/README.md, a card per shipped checkpoint, from make
 	$(TOOLS) results models models --suite $(MODELS_SUITE) --default $(DEFAULT_CHECKPOINT) --into models/README.md
 
 # Both suites at once (suites/harder.yaml: the standard families and the realism ones, sensor noise,
-# blur, drops, latency, speed, fog, moving obstacles) on the test seeds: the paper's recipe (make
-# demo's bc) beside the default checkpoint.
+# blur, drops, latency, speed, fog, moving obstacles) on the test seeds: the default checkpoint beside
+# the scripted pilot and always-straight (the paper's recipe, make demo's bc, crosses about a tenth of
+# them: make suite-models and the ablation keep the comparisons).
 REALISM_SUITE ?= runs/suite/harder-test
-realism: setup ## both suites' test seeds: make demo's bc and the default (runs/suite/harder-test)
-	@[ -f $(RUN_DIR)/bc/train/checkpoint.pt ] || { echo "make realism: it flies make demo's bc ($(RUN_DIR)/bc); make demo first" >&2; exit 1; }
-	$(AVOID) suite --suite suites/harder.yaml --checkpoint $(RUN_DIR)/bc/train/checkpoint.pt --label bc \
-	  --checkpoint $(DEFAULT_CHECKPOINT) --label $(basename $(notdir $(DEFAULT_CHECKPOINT))) \
-	  --split test --out $(REALISM_SUITE) --no-progress
+realism: setup ## both suites' test seeds on the default checkpoint (runs/suite/harder-test)
+	$(AVOID) suite --suite suites/harder.yaml --checkpoint $(DEFAULT_CHECKPOINT) \
+	  --label $(basename $(notdir $(DEFAULT_CHECKPOINT))) --split test --out $(REALISM_SUITE) --no-progress
 	@echo "realism: its blocks (docs/realism.md, the README) with: make realism-docs"
 
 realism-docs: setup ## docs/realism.md's block and the README's suites block from make realism's report

@@ -222,7 +222,6 @@ def test_no_page_grows_past_15000_characters():
 # that writes it: on a missing input it says in one line which to run first, and writes nothing.
 NEEDS = [
     ("demo-docs", "RUN_DIR", "demo"),
-    ("realism", "RUN_DIR", "demo"),
     ("view", "RUN_DIR", "demo"),
     ("machines", "RUN_DIR", "demo"),
     ("human-docs", "HUMAN_DIR", "human"),
