@@ -133,7 +133,7 @@ def test_stale_means_the_result_changed_not_the_source(repo):
     the blocks that depend on that part (realism flies the families' simulator settings, demo and
     bench the tiny pipeline's paths alone)."""
     kind = "AVX2/Intel AVX2"
-    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1", "commit": "x"}})
+    _fingerprint(repo, {kind: {"pipeline": "p1", "behaviour": "b1", "sim": "s1", "commit": "x"}})
     (repo / "configs").mkdir()
     (repo / "configs" / "quick.yaml").write_text("train:\n  epochs: 4\n")
     git(repo, "add", "-A")
@@ -148,7 +148,13 @@ def test_stale_means_the_result_changed_not_the_source(repo):
     (repo / "configs" / "quick.yaml").write_text("# the quick config\ntrain: {epochs: 4}\n")  # the same values
     git(repo, "commit", "-qam", "comments and a refactor")
     assert _status(readme) == {"demo": "current", "bench": "current", "realism": "current"}
-    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s2", "commit": "y"}})  # fog renders otherwise
+    # a new config field at its default: every run's bytes change, its behaviour does not
+    _fingerprint(repo, {kind: {"pipeline": "p9", "behaviour": "b1", "sim": "s1", "commit": "w"}})
+    git(repo, "commit", "-qam", "a new config field, off by default")
+    assert _status(readme) == {"demo": "current", "bench": "current", "realism": "current"}
+    _fingerprint(
+        repo, {kind: {"pipeline": "p9", "behaviour": "b1", "sim": "s2", "commit": "y"}}
+    )  # fog renders otherwise
     git(repo, "commit", "-qam", "denser fog")
     assert _status(readme) == {"demo": "current", "bench": "current", "realism": "stale"}
     (repo / "configs" / "quick.yaml").write_text("# the quick config\ntrain: {epochs: 5}\n")
@@ -156,7 +162,9 @@ def test_stale_means_the_result_changed_not_the_source(repo):
     assert _status(readme) == {"demo": "stale", "bench": "current", "realism": "stale"}
     found = {f.block: f for f in docs_check.run([readme])}
     assert "configs/quick.yaml" in found["demo"].detail and "sim fingerprint on AVX2" in found["realism"].detail
-    _fingerprint(repo, {kind: {"pipeline": "p2", "sim": "s2", "commit": "z"}, "AMX/y": {"pipeline": "q"}})
+    _fingerprint(
+        repo, {kind: {"pipeline": "p2", "behaviour": "b2", "sim": "s2", "commit": "z"}, "AMX/y": {"pipeline": "q"}}
+    )
     git(repo, "commit", "-qam", "a default changes the tiny pipeline")
     assert _status(readme)["bench"] == "stale"
     (repo / "models").mkdir()
@@ -177,14 +185,20 @@ def test_a_run_before_the_fingerprint_is_vouched_for_by_its_measured_history_or_
     git(repo, "add", "-A")
     git(repo, "commit", "-qm", "a reformat")
     kind = "AVX2/Intel AVX2"
-    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1", "commit": "x"}})
+    _fingerprint(repo, {kind: {"pipeline": "p1", "behaviour": "b1", "sim": "s1", "commit": "x"}})
     git(repo, "add", "-A")
     git(repo, "commit", "-qm", "the fingerprint, nothing measured at the run's commit")
     assert _status(readme) == {"demo": "stale"}  # the source rule: a commit touched avoidcli/sim
-    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1"}}, {old: {kind: {"pipeline": "p1", "sim": "s1"}}})
+    # measured at the run's commit before the behaviour part came: no part to read, the source rule holds
+    _fingerprint(repo, {kind: {"pipeline": "p1", "behaviour": "b1", "sim": "s1"}}, {old: {kind: {"pipeline": "p1"}}})
+    git(repo, "commit", "-qam", "measured at the run's commit, the old way")
+    assert _status(readme) == {"demo": "stale"}
+    same = {"pipeline": "p0", "behaviour": "b1", "sim": "s1"}  # other bytes, the same behaviour
+    _fingerprint(repo, {kind: {"pipeline": "p1", "behaviour": "b1", "sim": "s1"}}, {old: {kind: same}})
     git(repo, "commit", "-qam", "measured at the run's commit: the same")
     assert _status(readme) == {"demo": "current"}
-    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1"}}, {old: {kind: {"pipeline": "p0", "sim": "s1"}}})
+    other = {"pipeline": "p0", "behaviour": "b0", "sim": "s1"}
+    _fingerprint(repo, {kind: {"pipeline": "p1", "behaviour": "b1", "sim": "s1"}}, {old: {kind: other}})
     git(repo, "commit", "-qam", "measured at the run's commit: another")
     assert _status(readme) == {"demo": "stale"}
 

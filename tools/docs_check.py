@@ -147,7 +147,9 @@ def changes_since(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str] 
 
 
 def parts_of(block: str | None) -> tuple[str, ...]:
-    return ("pipeline", "sim") if block in SIM_BLOCKS else ("pipeline",)
+    # the run's behaviour, not its bytes: a new config field at a default that changes nothing is no
+    # change of result (tools/fingerprint.py: behaviour against pipeline)
+    return ("behaviour", "sim") if block in SIM_BLOCKS else ("behaviour",)
 
 
 def _show(repo: Path, commit: str, path: str) -> bytes | None:

@@ -8,6 +8,12 @@ path the blocks' runs take, and committed in ``tools/fingerprint.json``:
 - ``pipeline``: the run digest (``avoid manifest``'s canonical digest of every artifact) of the tiny
   pipeline, ``configs/tiny.yaml`` (gen-world, record, preprocess, train, eval, noise injection, a
   DAgger round, with the built-in defaults wherever the tiny config sets nothing);
+- ``behaviour``: the same run's behaviour alone, what was flown, learnt and scored: its worlds, its
+  episodes, its clips' frames and index, each network's weights (not the resolved config a
+  checkpoint carries), its training curves, its eval flights and trajectories, the baselines'
+  flights (``BEHAVIOUR``). A new config field at a default that changes nothing changes the
+  ``pipeline`` part (every resolved config and checkpoint writes it) but not this one, so
+  ``docs-check`` reads ``behaviour``, and ``make repro`` both;
 - ``sim``: the sha256 of the flights (``results.jsonl``) of that pipeline's final network and both
   baselines on its test worlds under the simulator settings of every family of ``suites/*.yaml``
   that sets some (sensor noise, blur, dropped frames, latency, speed): the realism families' paths.
@@ -26,8 +32,12 @@ the parts it depends on equal to the ones stored now, reproduces with today's co
 File format ``avoid.fingerprint`` v1 (JSON)::
 
     {"format": "avoid.fingerprint", "version": 1,
-     "kinds": {KIND: {"pipeline": sha256, "sim": sha256, "commit": sha, "machine": words}},
-     "history": {COMMIT: {KIND: {"pipeline": sha256, "sim": sha256}}}}
+     "kinds": {KIND: {"pipeline": sha256, "behaviour": sha256, "sim": sha256, "commit": sha,
+                      "machine": words}},
+     "history": {COMMIT: {KIND: {"pipeline": sha256, "behaviour": sha256, "sim": sha256}}}}
+
+(an entry measured before ``behaviour`` came has the other two; docs-check then has no part to read
+and falls back to the source rule).
 """
 
 from __future__ import annotations
@@ -48,7 +58,20 @@ from avoidcli.util.fileio import write_json
 
 FINGERPRINT = Path("tools/fingerprint.json")
 FORMAT, VERSION = "avoid.fingerprint", 1
-PARTS = ("pipeline", "sim")
+PARTS = ("pipeline", "behaviour", "sim")
+# the tiny run's artifacts that are its behaviour (names relative to the run's folder); a checkpoint
+# counts by its weights, the baselines' files by their flights whatever their names' hashes
+BEHAVIOUR = (
+    "worlds/*.yaml",
+    "*/demos/episode_*.npz",
+    "*/clips/frames.npy",
+    "*/clips/index.npz",
+    "*/train/checkpoint.pt",
+    "*/train/metrics.jsonl",
+    "*/eval/results.jsonl",
+    "*/eval/trajectories.npz",
+    "baselines/*.json",
+)
 ROOT = Path("runs/fingerprint")
 TINY = "configs/tiny.yaml"
 
@@ -106,7 +129,8 @@ def measure(
     sims = family_sims(sorted(Path("suites").glob("*.yaml"))) if sims is None else sims
     run = root / "pipeline"
     _avoid(checkout, "pipeline", "--config", TINY, "--set", f"run_dir={run}", "--no-progress")
-    digest = manifest.run_digest(manifest.build(run))
+    built = manifest.build(run)
+    digest, behaviour = manifest.run_digest(built), behaviour_digest(run, built)
     final = run / "dagger1" / "train" / "checkpoint.pt"
     flights = hashlib.sha256()
     for name, sim in sims.items():
@@ -118,9 +142,49 @@ def measure(
         except AvoidError:
             if not older:
                 raise
-            return {"pipeline": digest}  # an older commit that cannot fly every family: its sim part is unknown
+            # an older commit that cannot fly every family: its sim part is unknown
+            return {"pipeline": digest, "behaviour": behaviour}
         flights.update(name.encode() + b"\0" + (out / "results.jsonl").read_bytes() + b"\0")
-    return {"pipeline": digest, "sim": flights.hexdigest()}
+    return {"pipeline": digest, "behaviour": behaviour, "sim": flights.hexdigest()}
+
+
+def _arrays_digest(path: Path, skip: tuple[str, ...] = ()) -> str:
+    import numpy as np
+
+    h = hashlib.sha256()
+    with np.load(path, allow_pickle=False) as z:
+        for key in sorted(set(z.files) - set(skip)):
+            a = z[key]
+            h.update(f"{key} {a.dtype.str} {a.shape}\n".encode() + np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def behaviour_digest(run: Path, built: dict) -> str:
+    """One sha256 over the run's ``BEHAVIOUR`` artifacts: each by its canonical digest (avoid
+    manifest's), a checkpoint by its weights, the baselines' files by their flights, sorted."""
+    import fnmatch
+
+    import torch
+
+    from avoidcli.formats.checkpoint import weights_digest
+
+    entries = []
+    for name, art in built["artifacts"].items():
+        if not any(fnmatch.fnmatch(name, p) for p in BEHAVIOUR):
+            continue
+        if name.endswith(".pt"):
+            ck = torch.load(run / name, map_location="cpu", weights_only=False)
+            entries.append(f"{name} {weights_digest(ck['model_state'])}")
+        elif name.startswith("baselines/"):  # its flights; the key it was cached under echoes the config
+            flown = {k: v for k, v in json.loads((run / name).read_text()).items() if k not in ("key", "code_sha256")}
+            entries.append(f"baselines {hashlib.sha256(json.dumps(flown, sort_keys=True).encode()).hexdigest()}")
+        elif name.endswith(".npz") and "/demos/" in name:  # its arrays; its meta names the spec's hash
+            entries.append(f"{name} {_arrays_digest(run / name, skip=('meta',))}")
+        else:
+            entries.append(f"{name} {art['sha256']}")
+    if not entries:
+        raise AvoidError(f"{run}: none of its artifacts is behaviour (BEHAVIOUR); did the tiny pipeline run?")
+    return hashlib.sha256("\n".join(sorted(entries)).encode()).hexdigest()
 
 
 def load(path: Path = FINGERPRINT) -> dict:
