@@ -222,3 +222,42 @@ def test_storing_a_changed_fingerprint_drops_the_other_kinds_and_the_check_names
         "--set",
         "sim.latency_ticks=2",
     ]
+
+
+def test_the_behaviour_digest_reads_what_a_run_did_not_the_config_it_echoes(tiny_pipeline, tmp_path):
+    """A resolved config with one more field, an episode's meta, a baseline's cache key: the same
+    behaviour. Another action in an episode, another weight: another."""
+    import shutil
+
+    import numpy as np
+    import torch
+    import yaml
+
+    from avoidcli.experiments import manifest
+    from tools.fingerprint import behaviour_digest
+
+    _, shared, _ = tiny_pipeline
+    run = tmp_path / "run"
+    shutil.copytree(shared, run)
+    digest = lambda: behaviour_digest(run, manifest.build(run))  # noqa: E731
+    before = digest()
+    for config in run.rglob("config.yaml"):  # a new field at its default, as every run writes it
+        data = yaml.safe_load(config.read_text())
+        data.setdefault("model", {})["a_new_field"] = 0
+        config.write_text(yaml.safe_dump(data))
+    ck_path = run / "bc" / "train" / "checkpoint.pt"
+    ck = torch.load(ck_path, map_location="cpu", weights_only=False)
+    ck["model_config"] = {**ck["model_config"], "a_new_field": 0}
+    torch.save(ck, ck_path)
+    episode = next(run.glob("bc/demos/episode_*.npz"))
+    with np.load(episode, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    np.savez(episode, **{**arrays, "meta": np.array('{"spec_sha256": "another"}')})
+    assert digest() == before
+    np.savez(episode, **{**arrays, "actions": (arrays["actions"] + 1) % 3})
+    assert digest() != before
+    np.savez(episode, **arrays)
+    key = next(iter(ck["model_state"]))
+    ck["model_state"][key] = ck["model_state"][key] + 1e-3
+    torch.save(ck, ck_path)
+    assert digest() != before
