@@ -121,8 +121,9 @@ def fingerprint_cmd(
             stored.setdefault("history", {}).setdefault(full, {})[here] = measured
             fp.write(stored)
             parts = ", ".join(measured)
-            same = not fp.differs(stored["kinds"].get(here), measured)
-            console.print(f"fingerprint at {full[:7]} on {here} ({parts}): {'the same as now' if same else 'another'}")
+            changed = fp.differs(stored["kinds"].get(here), measured)
+            said = f"differs from now in {', '.join(changed)}" if changed else "the same as now"
+            console.print(f"fingerprint at {full[:7]} on {here} ({parts}): {said}")
         return
     measured = fp.measure()
     if write:
