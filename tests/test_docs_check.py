@@ -173,6 +173,18 @@ def test_stale_means_the_result_changed_not_the_source(repo):
     git(repo, "commit", "-qm", "a checkpoint")
     full = git(repo, "rev-parse", run)
     assert docs_check.inputs_changed(repo, full, ("models", "configs")) == ["configs/quick.yaml", "models/a.pt"]
+    # a Python input: its docstrings and comments change nothing, its code does
+    (repo / "tools").mkdir(exist_ok=True)
+    (repo / "tools" / "keys.py").write_text('"""Keys."""\n\ndef f():\n    """Once."""\n    return 1\n')
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "a python input")
+    base = git(repo, "rev-parse", "HEAD")
+    (repo / "tools" / "keys.py").write_text('"""Keys, said otherwise."""\n\n\ndef f():  # why\n    return 1\n')
+    git(repo, "commit", "-qam", "its docstrings and a comment")
+    assert docs_check.inputs_changed(repo, base, ("tools/keys.py",)) == []
+    (repo / "tools" / "keys.py").write_text('"""Keys."""\n\ndef f():\n    return 2\n')
+    git(repo, "commit", "-qam", "its code")
+    assert docs_check.inputs_changed(repo, base, ("tools/keys.py",)) == ["tools/keys.py"]
 
 
 def test_a_run_before_the_fingerprint_is_vouched_for_by_its_measured_history_or_by_its_source(repo):

@@ -14,8 +14,9 @@ is **stale** when the code has changed what its run gives, or an input it was ma
   measured since) falls back to the source: stale when a later commit touched the result code
   (``RESULT_CODE``).
 - its inputs (``DEPENDS``: the block's configs, suites, models, benchmarks) are compared by content
-  between the run's commit and now: a YAML or JSON file by what it parses to (a comment changes
-  nothing), any other file by its bytes.
+  between the run's commit and now: a YAML or JSON file by what it parses to, a Python file by its
+  syntax tree without docstrings (a comment or a docstring changes nothing), any other file by its
+  bytes.
 
 Such a block must carry the stale mark (``--mark`` writes it and takes it off blocks that are current
 again); ``docs-check`` fails when a block has no provenance, or its mark does not say what git says.
@@ -188,7 +189,30 @@ def behaviour_changed(repo: Path, commit: str, parts: tuple[str, ...]) -> tuple[
     return False, f"the fingerprint on {', '.join(shared)} is the same as its run's"
 
 
+def _code(data: bytes):
+    """A Python file as what it does: its syntax tree without comments and docstrings."""
+    import ast
+
+    tree = ast.parse(data.decode())
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(body, list)
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(getattr(body[0], "value", None), ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
 def _parsed(data: bytes | None, path: str):
+    if data is not None and path.endswith(".py"):
+        try:
+            return _code(data)  # a comment or a docstring changes nothing
+        except (SyntaxError, UnicodeDecodeError, ValueError):
+            return data
     if data is None or not path.endswith((".yaml", ".yml", ".json")):
         return data
     try:
