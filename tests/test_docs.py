@@ -203,10 +203,9 @@ def test_every_quoted_command_exists():
     assert not re.search(r"`avoid (results|docs-check)\b", writers)  # what the blocks will say once made again
 
 
-# Pages a person reads in one sitting: 15,000 characters at most. These are still over it (generated
-# around big blocks, until make docs and make suite-models write them anew with two checkpoints); no
-# other page may join them.
-STILL_OVERSIZED = {"realism.md", "robustness.md", "models/README.md"}
+# Pages a person reads in one sitting: 15,000 characters at most (a page that grows past it is split
+# by topic, a generated one by its generator: the ablation's page per family, say).
+STILL_OVERSIZED: set[str] = set()
 
 
 def test_no_page_grows_past_15000_characters():
