@@ -70,6 +70,7 @@ def measure(fields: dict, clip_length: int, image_size: tuple[int, int], steps: 
 
 def run(quick: bool = False) -> list:
     steps = 20 if quick else 60
+    measure(*PAPER[1:], steps)  # the process's first network warms its allocator and thread pool: not a figure
     paper_train, paper_decide = measure(*PAPER[1:], steps)
     rows = []
     for label, fields, clip_length, image_size in LEVERS:
