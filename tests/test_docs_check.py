@@ -273,3 +273,16 @@ def test_the_behaviour_digest_reads_what_a_run_did_not_the_config_it_echoes(tiny
     ck["model_state"][key] = ck["model_state"][key] + 1e-3
     torch.save(ck, ck_path)
     assert digest() != before
+
+
+def test_every_page_avoid_ablation_writes_depends_on_what_the_ablation_does():
+    """Not only the pages named when the rule was written: ablation_table.page_name's every page, and
+    each page beside it, reads the ablation's inputs and the sim part of the fingerprint."""
+    from avoidcli.experiments import ablation_table
+
+    for stem in ("quick", *sorted(ablation_table.OWN_PAGES), "another"):
+        page = ablation_table.page_name(f"ablations/{stem}.yaml")
+        for block in (page, f"{page}-families"):
+            assert docs_check.parts_of(block) == ("behaviour", "sim"), block
+            assert docs_check._kind(block) == "ablation", block
+    assert docs_check.parts_of("demo") == ("behaviour",) and docs_check._kind("demo") == "demo"

@@ -82,7 +82,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "bench": (("benchmarks",), "make bench && make bench-docs"),
     "realism": (
         ("suites", "configs/quick.yaml", "models", ":(exclude)models/README.md"),
-        "make demo && make realism && make realism-docs",
+        "make realism && make realism-docs",
     ),
     # wall times: the code every block depends on, the versions installed, the configs and suites the runs
     # use. Not tests/, Makefile or pyproject.toml: they change with nearly every commit, and a block always
@@ -99,23 +99,17 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     ),
 }
 # the fingerprint's parts each block depends on (the rest: the tiny pipeline's alone)
-SIM_BLOCKS = (
-    "robustness",
-    "models",
-    "realism",
-    "suites",
-    "human-suite",
-    "ablation",
-    "ablation-page",
-    "ablation-realism-page",
-    "ablation-page-families",
-    "ablation-realism-page-families",
-)
-# the pages a command writes whole, each one block: docs/RESULTS.md and docs/ABLATION.md
+SIM_BLOCKS = ("robustness", "models", "realism", "suites", "human-suite", "ablation")
+# the pages a command writes whole, each one block: docs/RESULTS.md, and every page avoid ablation
+# writes (ablation_table.page_name: ablation-page, ablation-<stem>-page, each with its -families page),
+# which depends on what the block 'ablation' does
 DEPENDS["results-page"] = DEPENDS[None]
-for _page in ("ablation-page", "ablation-realism-page", "ablation-page-families", "ablation-realism-page-families"):
-    DEPENDS[_page] = DEPENDS["ablation"]
 DEPENDS["suites"] = DEPENDS["realism"]  # the README's summary of make realism's report
+
+
+def _kind(block: str | None) -> str | None:
+    """The name ``DEPENDS`` and ``SIM_BLOCKS`` know ``block`` by: an ablation page by 'ablation'."""
+    return "ablation" if block and block.startswith("ablation-") and block.endswith(("-page", "-families")) else block
 
 
 @dataclass
@@ -150,7 +144,7 @@ def changes_since(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str] 
 def parts_of(block: str | None) -> tuple[str, ...]:
     # the run's behaviour, not its bytes: a new config field at a default that changes nothing is no
     # change of result (tools/fingerprint.py: behaviour against pipeline)
-    return ("behaviour", "sim") if block in SIM_BLOCKS else ("behaviour",)
+    return ("behaviour", "sim") if _kind(block) in SIM_BLOCKS else ("behaviour",)
 
 
 def _show(repo: Path, commit: str, path: str) -> bytes | None:
@@ -223,7 +217,8 @@ def _parsed(data: bytes | None, path: str):
 
 def inputs_changed(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str]:
     """The files under ``paths`` whose content differs between ``commit`` and the work tree's HEAD:
-    YAML and JSON by what they parse to, other files by their bytes."""
+    YAML and JSON by what they parse to, Python by its syntax tree without docstrings, other files by
+    their bytes."""
     if not paths:
         return []
     names = _git(repo, "diff", "--name-only", commit, "HEAD", "--", *paths).splitlines()
@@ -264,7 +259,7 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
 
 def _check_block(path: Path, repo: Path, b) -> tuple[Finding, str | None | bool]:
     """The block's finding, and the mark it should carry (text, None for none, False: leave it as it is)."""
-    extra, regenerate = DEPENDS.get(b.name, DEPENDS[None] if b.name is None else ((), "its generating command"))
+    extra, regenerate = DEPENDS.get(_kind(b.name), DEPENDS[None] if b.name is None else ((), "its generating command"))
     name = b.name or "(whole file)"
     run = b.provenance.get("run")
     marked = b.stale_span is not None
