@@ -79,9 +79,9 @@ demo-docs: setup ## README's paper-vs-avoid table and docs/results-summary.md's 
 
 # The front door: every block the README shows, from runs of this commit on this machine (on 2
 # cores within 30 minutes; the timings block has each run's time): make demo (the paper table),
-# make realism (the suites block: make demo's bc and the default on both suites' test seeds), make
-# test and make repro (their rows of the timings block), then the blocks. The long runs (make paper,
-# make human, make ablation, make machines, make bench) keep their own targets.
+# make realism (the suites block: the default on both suites' test seeds), make test and make repro
+# (their rows of the timings block), then the blocks. The long runs (make paper, make human, make
+# ablation, make machines, make bench) keep their own targets.
 docs: setup ## the README's every block from runs of this commit: demo, realism, test, repro, then the blocks
 	$(CLEAN_TREE)
 	@t0=$(now_ms); steps=""; for step in demo realism test repro; do t=$(now_ms); \
@@ -152,7 +152,7 @@ OTHER_KERNELS ?= ONEDNN_MAX_CPU_ISA=SSE41 ATEN_CPU_CAPABILITY=default
 MAPS ?= 100
 MAPS_SEED ?= 7000
 machines: setup ## make demo's config again on other kernels, and both finals on fresh maps
-	@[ -f $(RUN_DIR)/report.json ] || { echo "make machines: it compares against make demo's run ($(RUN_DIR)); make demo first" >&2; exit 1; }
+	$(call NEEDS,$(RUN_DIR)/report.json,demo)
 	env $(OTHER_KERNELS) $(AVOID) pipeline --config $(CONFIG) --set run_dir=$(RUN_DIR)-kernels --no-progress
 	$(AVOID) gen-world --kind test --count $(MAPS) --seed $(MAPS_SEED) --prefix maps --out $(RUN_DIR)-maps/worlds --no-progress
 	$(AVOID) eval --checkpoint $(call FINAL,$(RUN_DIR)) --worlds $(RUN_DIR)-maps/worlds --no-canonical --set eval.world_kind=any \
@@ -249,9 +249,9 @@ SPLIT ?= test
 suite: setup ## the robustness suite's test seeds on the default checkpoint (runs/suite/standard-test)
 	$(AVOID) suite --checkpoint $(SUITE_CHECKPOINT) --split $(SPLIT)
 
-# Every shipped checkpoint on both suites' test seeds (suites/harder.yaml; their flights are cached,
-# so make realism's flights of the default are reused): the rows of models/README.md's cards and of
-# the robustness block.
+# Every shipped checkpoint on both suites' test seeds (suites/harder.yaml; the worlds and baselines
+# are cached, the checkpoints' flights only within this folder, so the default flies again here
+# after make realism): the rows of models/README.md's cards and of the robustness block.
 SHIPPED := $(sort $(wildcard models/*.pt) $(filter-out models/manifest.json,$(wildcard models/*.json)))
 MODELS_SUITE ?= runs/suite/models-test
 suite-models: setup ## every checkpoint in models/ on both suites' test seeds (runs/suite/models-test)
@@ -299,7 +299,7 @@ ablation-motion: setup ## every lever of ablations/motion.yaml, scored on both s
 	$(AVOID) ablation ablations/motion.yaml --out runs/ablation-motion/ABLATION.md --no-record
 	@echo "ablation-motion: the record and the docs' tables with: make ablation-docs"
 
-ablation-docs: setup ## docs/ABLATION.md and docs/ablation-realism.md, and the records, from the finished lever runs
+ablation-docs: setup ## docs/ABLATION.md, ablation-realism.md and ablation-motion.md, and the records, from the lever runs
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --no-run --out docs/ABLATION.md
 	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ablation-realism.md
@@ -389,5 +389,5 @@ clean: ## remove runs/ and bench-results/ (every run the *-docs targets read: ma
 
 # The quick run's final network's flights in the Rerun viewer (the extra avoidcli[viz]; docs/viewer.md).
 view: setup ## make demo's final network's flights as a Rerun recording (runs/view/quick.rrd)
-	@[ -f $(RUN_DIR)/report.json ] || { echo "make view: $(RUN_DIR) has no finished run; make demo first" >&2; exit 1; }
+	$(call NEEDS,$(RUN_DIR)/report.json,demo)
 	$(AVOID) view "$$(dirname $(call FINAL,$(RUN_DIR)))/../eval" --save runs/view/quick.rrd
