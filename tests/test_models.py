@@ -216,6 +216,9 @@ def test_a_network_with_motion_lags_reads_them_and_without_keeps_the_papers_weig
         build_model(ModelConfig(motion_lags=(8,)), 8, (16, 16))
     with pytest.raises(AvoidError, match="built on the 3D-CNN only"):
         build_model(ModelConfig(kind="cnn2d_stack", motion_lags=(2,)), 8, (16, 16))
+    # a model named by import path is refused by the same check, before its module is imported
+    with pytest.raises(AvoidError, match=r"model.frame_stride: built on the 3D-CNN only.*model.frame_stride=1"):
+        build_model(ModelConfig(kind="no/such/file.py:Net", frame_stride=2), 8, (16, 16))
 
 
 def test_motion_lags_are_checked_when_the_config_is_read():

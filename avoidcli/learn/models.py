@@ -317,13 +317,23 @@ def build_model(
 ) -> nn.Module:
     """The model that ``cfg.kind`` names (default: the paper's 3D-CNN), with a depth head of
     ``depth_bins`` outputs where that is > 0 (the 3D-CNN only)."""
+    # what only the 3D-CNN is built with: each field set away from its default, and how to unset it
+    only_3d = [
+        (field, unset)
+        for field, unset, on in (
+            ("model.heading_input", "model.heading_input=false", cfg.heading_input),
+            ("train.depth_weight", "train.depth_weight=0", depth_bins),
+            ("model.motion_lags", "model.motion_lags=[]", cfg.motion_lags),
+            ("model.frame_stride", "model.frame_stride=1", cfg.frame_stride != 1),
+        )
+        if on
+    ]
+    if only_3d and cfg.kind != "cnn3d":
+        raise AvoidError(
+            f"{', '.join(f for f, _ in only_3d)}: built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
+            f"set model.kind=cnn3d, or {' and '.join(u for _, u in only_3d)}"
+        )
     if ":" in cfg.kind:  # a user's class, by import path
-        if cfg.heading_input or depth_bins or cfg.motion_lags or cfg.frame_stride != 1:
-            raise AvoidError(
-                f"model.kind {cfg.kind!r}: the heading input, the depth head, the frame differences and the stride "
-                "are built on the 3D-CNN only; set model.heading_input=false, train.depth_weight=0, "
-                "model.motion_lags=[] and model.frame_stride=1"
-            )
         model = custom_model_class(cfg.kind)(cfg, clip_length, tuple(image_size), n_classes)
         if not hasattr(model, "memory_format"):  # the layout its input comes in; the built-ins choose theirs
             model.memory_format = torch.contiguous_format
@@ -332,22 +342,7 @@ def build_model(
         raise AvoidError(
             f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size"
         )
-    if (cfg.motion_lags or cfg.frame_stride != 1) and cfg.kind != "cnn3d":
-        raise AvoidError(
-            f"model.motion_lags, model.frame_stride: the frame differences and the stride are built on the 3D-CNN "
-            f"only, model.kind is {cfg.kind!r}; set model.kind=cnn3d, or model.motion_lags=[] and model.frame_stride=1"
-        )
-    if cfg.heading_input and cfg.kind != "cnn3d":
-        raise AvoidError(
-            f"model.heading_input: the heading input is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
-            "set model.kind=cnn3d or model.heading_input=false"
-        )
     if depth_bins:
-        if cfg.kind != "cnn3d":
-            raise AvoidError(
-                f"train.depth_weight: the depth head is built on the 3D-CNN only, model.kind is {cfg.kind!r}; "
-                "set model.kind=cnn3d or train.depth_weight=0"
-            )
         return Paper3DCNN(cfg, clip_length, tuple(image_size), n_classes, depth_bins)
     return custom_model_class(MODEL_KINDS[cfg.kind])(cfg, clip_length, tuple(image_size), n_classes)
 
