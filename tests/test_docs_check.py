@@ -286,3 +286,24 @@ def test_every_page_avoid_ablation_writes_depends_on_what_the_ablation_does():
             assert docs_check.parts_of(block) == ("behaviour", "sim"), block
             assert docs_check._kind(block) == "ablation", block
     assert docs_check.parts_of("demo") == ("behaviour",) and docs_check._kind("demo") == "demo"
+
+
+def test_a_part_measured_later_at_a_runs_commit_joins_the_fingerprint_its_file_had(repo):
+    """The file at the run's commit had no behaviour part; one measured there since (the history)
+    does: the block is read by it, not by the source rule, so a later change of result code's form
+    stales nothing."""
+    kind = "AVX2/Intel AVX2"
+    _fingerprint(repo, {kind: {"pipeline": "p1", "sim": "s1", "commit": "x"}})
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the fingerprint, before its behaviour part")
+    run = git(repo, "rev-parse", "HEAD")
+    readme = repo / "README.md"
+    readme.write_text(block("demo", run[:7], "numbers"))
+    (repo / "avoidcli" / "sim" / "env.py").write_text("SPEED = 2.0  # a refactor of result code\n")
+    _fingerprint(repo, {kind: {"pipeline": "p2", "behaviour": "b1", "sim": "s1"}}, {run: {kind: {"behaviour": "b1"}}})
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "a refactor; the behaviour part, and measured at the run's commit")
+    assert _status(readme) == {"demo": "current"}
+    _fingerprint(repo, {kind: {"pipeline": "p2", "behaviour": "b2", "sim": "s1"}}, {run: {kind: {"behaviour": "b1"}}})
+    git(repo, "commit", "-qam", "another behaviour")
+    assert _status(readme) == {"demo": "stale"}

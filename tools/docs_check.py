@@ -162,8 +162,10 @@ def fingerprint_at(repo: Path, commit: str) -> dict:
         known.update(json.loads(then.decode()).get("kinds", {}))
     now = repo / FINGERPRINT
     if now.is_file():
+        # measured since in a worktree of the same code: its parts join the file's (the behaviour part,
+        # say, that the file at that commit did not have yet)
         for k, v in json.loads(now.read_text()).get("history", {}).get(commit, {}).items():
-            known.setdefault(k, v)
+            known[k] = {**known.get(k, {}), **v}
     return known
 
 
