@@ -6,7 +6,10 @@
 # both baselines alike.
 # Run it: avoid suite --suite suites/realism.yaml --checkpoint models/<name>.pt   (--split validation
 # for choosing anything). Seeds: test 75100 + 100 i, validation 85100 + 100 i for family i, apart
-# from suites/standard.yaml's 70100.. and 80100..
+# from suites/standard.yaml's 70100.. and 80100.. A world is drawn from its seed and index, so a
+# family's first worlds stay the same when its count grows: speed_4mps, fog and moving_fast (the
+# families a student is furthest behind its teacher on) have 50 test and 30 validation worlds,
+# enough to tell 90% from 80%, since issue 44; their first 20 and 10 are the worlds they had.
 format: avoid.suite
 version: 1
 name: realism
@@ -56,13 +59,13 @@ families:
 - name: speed_4mps
   description: 4 m/s (training 2 m/s) at the paper's turn rate of 45 degrees per second
   sim: {speed_mps: 4.0, turn_rate_dps: 45.0}
-  test: {seed: 75800, count: 20}
-  validation: {seed: 85800, count: 10}
+  test: {seed: 75800, count: 50}
+  validation: {seed: 85800, count: 30}
 - name: fog
   description: fog of visibility 25 m (contrast e^-3 of clear air at 25 m), grey 0.7
   sim: {fog_visibility_m: 25.0, fog_grey: 0.7}
-  test: {seed: 75900, count: 20}
-  validation: {seed: 85900, count: 10}
+  test: {seed: 75900, count: 50}
+  validation: {seed: 85900, count: 30}
 - name: moving_slow
   description: three tenths of the obstacles moving across the corridor, back and forth, at 0.3-0.6 m/s
   arena: {moving_share: 0.3, moving_speed_mps: [0.3, 0.6]}
@@ -71,5 +74,5 @@ families:
 - name: moving_fast
   description: three tenths of the obstacles moving across the corridor, back and forth, at 1.0-1.5 m/s
   arena: {moving_share: 0.3, moving_speed_mps: [1.0, 1.5]}
-  test: {seed: 76100, count: 20}
-  validation: {seed: 86100, count: 10}
+  test: {seed: 76100, count: 50}
+  validation: {seed: 86100, count: 30}

@@ -121,7 +121,11 @@ def test_the_realism_suite_loads_with_seeds_of_its_own():
     # every family changes the simulator, but the moving ones, which change the world
     assert all(f.sim and f.arena.moving_share == 0 for f in real.families if f.name not in moving)
     assert all(f.arena.moving_share > 0 and not f.sim for f in real.families if f.name in moving)
-    assert all(f.seeds["test"][1] == 20 and f.seeds["validation"][1] == 10 for f in real.families)
+    # the families the student is furthest behind on have enough worlds to tell 90% from 80%
+    counts = {f.name: (f.seeds["test"][1], f.seeds["validation"][1]) for f in real.families}
+    large = {"speed_4mps", "fog", "moving_fast"}
+    assert all(counts[n] == (50, 30) for n in large)
+    assert all(c == (20, 10) for n, c in counts.items() if n not in large)
     seeds = lambda s: {f.seeds[split][0] for f in s.families for split in suite.SPLITS}  # noqa: E731
     assert len(seeds(real)) == 2 * len(real.families) and not seeds(real) & seeds(standard)
 
