@@ -233,6 +233,10 @@ class SimConfig:
     turn_rate_dps: float = written_when_set(0.0)  # the turn rate as a physical quantity, degrees per second:
     # the heading changes by turn_rate_dps / control_hz per tick (so a faster drone or another control rate
     # keeps the rate, and a faster drone turns on a wider circle); 0 = heading_step_deg per tick
+    privileged_flow: bool = written_when_set(False)  # a diagnostic, never shipped: beside each camera frame
+    # (to its right, the frame twice as wide) the true sideways image motion of every pixel, from the
+    # simulator's state, not the pixels (avoidcli/sim/render.py image_flow): the bound of what a network
+    # that perceived motion perfectly could fly; preprocess.image_size then needs width = 2 x height
 
     def __post_init__(self) -> None:
         require(self.speed_mps > 0, "speed_mps", "must be > 0")

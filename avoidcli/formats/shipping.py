@@ -8,6 +8,7 @@ from pathlib import Path
 
 import torch
 
+from avoidcli.errors import AvoidError
 from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
 from avoidcli.util.fileio import loads_json, sha256_file, torch_bytes, write_bytes, write_json
 
@@ -21,6 +22,11 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
             write_shipped_manifest(dst)
             return sha256_file(dst)
     ck = torch.load(src, map_location="cpu", weights_only=False)
+    if ck.get("config", {}).get("sim", {}).get("privileged_flow"):
+        raise AvoidError(
+            f"{src}: trained with sim.privileged_flow, the simulator's own motion beside each frame: a "
+            "diagnostic's bound, never a network to ship; ship one trained on the camera alone"
+        )
     ck.pop("optimizer_state", None)
     ck["shipped_from"] = {"path": str(src), "sha256": src_sha}
     # no training manifest travels with it: the embedded digest is what verifies it on load

@@ -71,6 +71,8 @@ class NetworkPolicy(FilePolicy):
         self.mean, self.std = float(data["norm_mean"]), float(data["norm_std"])
         # whether the network also reads the drone's heading (model.heading_input); callers pass it always
         self.heading_input = bool(getattr(model, "heading_input", False))
+        # trained on frames with the privileged flow beside them (sim.privileged_flow): it must fly with it
+        self.privileged_flow = bool(ck.get("config", {}).get("sim", {}).get("privileged_flow", False))
         self.checkpoint = ck
         # what identifies the network that flies (not the file's bytes, which also hold metrics and paths)
         self.weights_sha256 = ck.get("weights_sha256") or weights_digest(ck["model_state"])

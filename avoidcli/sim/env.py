@@ -183,7 +183,8 @@ class AvoidEnv(gym.Env):
     (through fog and the sensor model where ``sim`` sets them: ``avoidcli.sim.sensor``, its
     draws seeded by the world and the reset's seed);
     ``(3, height, width)`` with ``channels_first=True`` (what Stable-Baselines3's CNN
-    policies take). ``avoidcli.sim.wrappers.NetworkView`` gives what avoid's network sees.
+    policies take). ``avoidcli.sim.wrappers.NetworkView`` gives what avoid's network sees. With
+    ``sim.privileged_flow`` (a diagnostic) twice as wide: the true image motion beside the frame.
 
     ## Starting state
     The world's start pose. ``start_jitter=(y_m, heading_deg)`` draws the start y and
@@ -245,7 +246,8 @@ class AvoidEnv(gym.Env):
         self.channels_first = channels_first
         self.metadata = {**self.metadata, "render_fps": self.sim.control_hz}
         cam = self.sim.camera
-        shape = (3, cam.height, cam.width) if channels_first else (cam.height, cam.width, 3)
+        width = cam.width * (2 if self.sim.privileged_flow else 1)  # the flow image beside the frame
+        shape = (3, cam.height, width) if channels_first else (cam.height, width, 3)
         self.observation_space = gym.spaces.Box(0, 255, shape, dtype=np.uint8)
         self.action_space = gym.spaces.Discrete(3)
         self.flight = Flight(world, self.sim) if world is not None else None

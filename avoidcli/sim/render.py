@@ -86,6 +86,7 @@ class Renderer:
         # tan of half the horizontal field of view, widened a little so nothing pops at the edges
         self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
         self._ray_lengths: np.ndarray | None = None  # per pixel, its ray's length per metre of depth (distance_m)
+        self.t_s = 0.0  # seconds into the flight of the moving obstacles' places (move_obstacles)
 
     def _add_body(self, shape: int, pos, rgb, radius_2d: float, texture: str | None = None, **kw) -> None:
         c = self.client
@@ -150,6 +151,7 @@ class Renderer:
     def move_obstacles(self, t_s: float) -> None:
         """Put every moving obstacle where its path has it ``t_s`` seconds into the flight (its bounding
         circle too, for the view culling); a world without any is left as it was built."""
+        self.t_s = t_s  # where image_flow takes the moving obstacles' velocities
         for b, o in self.movers:
             y = o.y_at(t_s)
             if y != self.circles[b, 1]:
@@ -214,17 +216,19 @@ class Renderer:
         cam = self.sim.camera
         if cam.cull:
             self.cull(pose)
-        _, _, rgba, depth, _ = pb.getCameraImage(
+        _, _, rgba, depth, segmentation = pb.getCameraImage(
             cam.width,
             cam.height,
             self.view_matrix(pose),
             self.projection,
             renderer=pb.ER_TINY_RENDERER,
-            flags=pb.ER_NO_SEGMENTATION_MASK,
+            # which body each pixel shows only where the privileged flow asks (image_flow)
+            flags=0 if self.sim.privileged_flow else pb.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.client,
             **self.light,
         )
         self.last_depth_buffer = depth  # the same draw's z-buffer: depth_scan reads it (a privileged target)
+        self.last_segmentation = segmentation
         return np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
 
     def depth_scan(self) -> np.ndarray:
@@ -241,6 +245,46 @@ class Renderer:
         # camera's plane (a straight flight crossing a panel boundary): read as nothing within range
         metres = np.where(np.isfinite(metres) & (metres > 0), np.minimum(metres, cam.far_m), cam.far_m)
         return metres.min(axis=0).astype(np.float32)
+
+    def image_flow(self, pose: Pose, last_pose: Pose, t_s: float, dt_s: float) -> np.ndarray:
+        """Per pixel of the last ``render`` (at ``pose``), how far the surface it shows moves sideways in
+        the image per tick, in pixels (positive: to the right), from the simulator's state, not from the
+        pixels: privileged (``sim.privileged_flow``), a diagnostic a shipped network never sees.
+
+        Each pixel's point comes from the z-buffer (its depth along the camera's axis, pitch taken as
+        0) and its column; its velocity is its obstacle's (a moving one's, from ``Obstacle.y_at``, by
+        the body each pixel shows) or nothing; the camera's velocity is the drone's over the last tick
+        (``last_pose`` to ``pose``). The camera's own turn is left out (the network knows its command):
+        what is left is the flow of translation, which grows with nearness and bearing, and of the
+        obstacles' own motion, the cue of a crossing obstacle that 8 frames of 32x32 show as tenths of a
+        pixel. A point at bearing u/f (u pixels right of centre, f the focal length in pixels) and
+        depth d moves by f (u' d - u d') / d^2 with u' = d(right)/dt over the point's lateral offset
+        ``right = u d / f``. Sky and fog beyond far_m: 0."""
+        cam = self.sim.camera
+        z = np.asarray(self.last_depth_buffer, dtype=np.float64).reshape(cam.height, cam.width)
+        depth = self._linear_depth(z)
+        hit = (z < 1.0) & np.isfinite(depth) & (depth > 0)
+        tan_h = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2)
+        focal_px = (cam.width / 2) / tan_h
+        u = ((np.arange(cam.width) + 0.5) - cam.width / 2)[None, :]  # pixels right of the centre
+        d = np.where(hit, depth, 1.0)
+        right = u * d / focal_px
+        # the points' velocity in the world: a moving obstacle's along y, everything else still
+        vy = np.zeros_like(d)
+        seg = np.asarray(self.last_segmentation, dtype=np.int64).reshape(cam.height, cam.width)
+        eps = 1e-3
+        for b, o in self.movers:
+            v = (o.y_at(t_s + eps) - o.y_at(t_s - eps)) / (2 * eps)
+            if v:
+                vy[seg == self.bodies[b]] = v
+        h = pose.heading_rad
+        cvx = (pose.x_m - last_pose.x_m) / dt_s  # the camera's velocity over the last tick
+        cvy = (pose.y_m - last_pose.y_m) / dt_s
+        rvx, rvy = -cvx, vy - cvy  # the points' velocity relative to the camera, in the world
+        forward_dot = rvx * math.cos(h) + rvy * math.sin(h)
+        right_dot = rvx * math.sin(h) - rvy * math.cos(h)  # the camera's right is (sin h, -cos h)
+        flow = focal_px * (right_dot * d - right * forward_dot) / d**2 * dt_s
+        return np.where(hit, flow, 0.0)
 
     def _linear_depth(self, z: np.ndarray) -> np.ndarray:
         """Metres along the camera's axis of z-buffer values ``z``: PyBullet's z-buffer holds

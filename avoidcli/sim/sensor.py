@@ -17,6 +17,12 @@ One ``Sensor`` per environment turns the renderer's scene into the observation, 
 4. the episode's tone curve ``255 (g / 255)^gamma`` (a table over the 256 levels);
 5. a dropped frame: with chance ``drop_prob`` the last frame delivered is delivered again.
 
+With ``sim.privileged_flow`` (a diagnostic, never shipped) the frame delivered is twice as wide: the
+camera's frame as above, and to its right the true sideways image motion of each pixel
+(``Renderer.image_flow``, from the simulator's state) as grey levels, 128 + FLOW_GREY_PER_PIXEL per
+pixel a tick (right brighter, left darker, clipped to 0-255): what a network would see if it
+perceived motion perfectly. The flow is the tick's own even when the camera's frame is dropped.
+
 Randomness: the gain and gamma come from ``[DRIFT, world, seed]``, a tick's noise from ``[NOISE,
 world, seed, tick]`` and its drop from ``[DROP, world, seed, tick]`` (``world`` from the world's
 sha256, ``seed`` the episode's reset seed): a frame depends on its world, its episode's seed and
@@ -36,6 +42,9 @@ from avoidcli.config import SimConfig
 from avoidcli.sim.pose import Pose
 
 DRIFT, NOISE, DROP = 0, 1, 2  # the random streams, each its own generator (module docstring)
+# grey levels per pixel a tick of the privileged flow image: +-2 pixels a tick (a crossing obstacle at
+# 1.5 m/s about 3 m away, at the camera's 64 pixels) fill the range
+FLOW_GREY_PER_PIXEL = 64.0
 
 
 def world_key(world_sha256: str) -> int:
@@ -76,7 +85,8 @@ class Sensor:
         self.sim = sim
         self.cfg = sim.sensor
         self.fog = sim.fog_visibility_m > 0
-        self.active = self.cfg.active or self.fog  # off: the renderer's frame, untouched
+        self.flow = sim.privileged_flow
+        self.active = self.cfg.active or self.fog or self.flow  # off: the renderer's frame, untouched
         self.started = False
 
     def start(self, world_sha256: str, seed: int, pose: Pose) -> None:
@@ -106,7 +116,11 @@ class Sensor:
             frame = self.last_frame
         else:
             frame = self._develop(self._expose(renderer, pose), stream(NOISE, self.world, self.seed, tick))
-        self.last_pose, self.last_frame = pose, frame
+        last_pose, self.last_pose, self.last_frame = self.last_pose, pose, frame
+        if self.flow:
+            flow = renderer.image_flow(pose, last_pose, renderer.t_s, 1.0 / self.sim.control_hz)
+            grey = np.clip(np.rint(128.0 + FLOW_GREY_PER_PIXEL * flow), 0, 255).astype(np.uint8)
+            return np.concatenate([frame, np.repeat(grey[:, :, None], 3, axis=2)], axis=1)
         return frame.copy()
 
     def _expose(self, renderer, pose: Pose) -> np.ndarray:
