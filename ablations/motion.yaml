@@ -29,9 +29,9 @@ levers:
 - name: keyframes
   description: "key frames: the frames within 4 ticks of a change of the teacher's command weigh 3 in the loss (preprocess.switch_weight), so a network with history learns when to turn rather than to copy its last command"
   set: [dagger.rounds=4, dagger.epochs=2, preprocess.switch_weight=3.0]
-- name: image64
-  description: "more pixels: 64x64 frames instead of 32x32, an obstacle 20 ticks away spans 2-4 pixels instead of 1-2"
-  set: [dagger.rounds=4, dagger.epochs=2, "preprocess.image_size=[64,64]"]
 - name: privileged_flow
   description: "the diagnostic, never shipped: beside each frame the true sideways image motion of every pixel from the simulator's state (sim.privileged_flow), 32x64 inputs: the bound of what a network that perceived motion perfectly could fly"
   set: [dagger.rounds=4, dagger.epochs=2, sim.privileged_flow=true, "preprocess.image_size=[32,64]"]
+- name: image64
+  description: "more pixels: 64x64 frames instead of 32x32, an obstacle 20 ticks away spans 2-4 pixels instead of 1-2"
+  set: [dagger.rounds=4, dagger.epochs=2, "preprocess.image_size=[64,64]"]

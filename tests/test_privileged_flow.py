@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from test_moving import crossing, still
 
-from avoidcli.config import ConfigError, SimConfig, load_config
+from avoidcli.config import SimConfig, load_config
 from avoidcli.sim.env import AvoidEnv
 from avoidcli.sim.pose import Pose
 from avoidcli.sim.render import Renderer
@@ -96,13 +96,16 @@ def test_the_frame_beside_the_flow_is_the_camera_frame_as_it_was():
 
 
 def test_the_flow_needs_an_image_twice_as_wide_as_high(tmp_path):
+    from avoidcli.errors import AvoidError
+    from avoidcli.stages import preprocess
+
     p = tmp_path / "c.yaml"
     p.write_text("sim:\n  privileged_flow: true\n")
-    with pytest.raises(ConfigError, match=r"preprocess.image_size.*\[32, 64\]"):
-        load_config(p)
-    p.write_text("sim:\n  privileged_flow: true\npreprocess:\n  image_size: [32, 64]\n")
-    assert load_config(p).sim.privileged_flow
-    assert math.isclose(load_config(p).sim.speed_mps, 2.0)
+    cfg = load_config(p)
+    assert cfg.sim.privileged_flow and math.isclose(cfg.sim.speed_mps, 2.0)
+    with pytest.raises(AvoidError, match=r"preprocess.image_size is \[32, 32\].*image_size=\[32,64\]"):
+        preprocess.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+    assert not (tmp_path / "clips").exists()
 
 
 def test_a_network_trained_on_the_flow_flies_only_with_it_and_is_never_shipped(tmp_path):
@@ -125,3 +128,29 @@ def test_a_network_trained_on_the_flow_flies_only_with_it_and_is_never_shipped(t
     with pytest.raises(AvoidError, match="never a network to ship"):
         ship_checkpoint(tmp_path / "flow.pt", tmp_path / "models" / "flow.pt")
     assert not (tmp_path / "models").exists()
+
+
+def test_a_network_learns_and_flies_with_the_flow_through_every_stage(tmp_path):
+    # gen-world, the teacher's demonstrations, the clips, training, a DAgger round and the closed-loop
+    # eval, all with the flow beside the frames: what the ablation's diagnostic row runs, small
+    from conftest import TINY_TRAIN, tiny_config
+
+    from avoidcli.formats.clips import ClipData
+    from avoidcli.stages import dagger, gen_world, preprocess, record, train
+    from avoidcli.stages import eval as evaluate
+
+    flow = ["sim.privileged_flow=true", "preprocess.image_size=[16,32]"]
+    cfg = tiny_config(tmp_path, *TINY_TRAIN, *flow, "dagger.rounds=1", "dagger.episodes=2", "dagger.epochs=1")
+    gen_world.run(cfg, tmp_path / "worlds", progress=False)
+    record.run(cfg, tmp_path / "worlds", tmp_path / "demos", progress=False)
+    preprocess.run(cfg, [tmp_path / "demos"], tmp_path / "clips", progress=False)
+    frames = np.asarray(ClipData(tmp_path / "clips").frames)
+    assert frames.shape[1:] == (16, 32)
+    right = frames[:, :, 16:].astype(int)
+    assert right[:, :, 0].mean() < 120 and right[:, :, -1].mean() > 136  # flying forwards: outwards
+    train.run(cfg, tmp_path / "clips", tmp_path / "train", progress=False)
+    ck = tmp_path / "train" / "checkpoint.pt"
+    dagger.run(cfg, tmp_path / "worlds", [tmp_path / "demos"], ck, tmp_path / "dagger", False, progress=False)
+    assert any((tmp_path / "dagger").rglob("checkpoint.pt"))
+    s = evaluate.run(cfg, ck, tmp_path / "eval", world_sources=[str(tmp_path / "worlds")], progress=False).summary
+    assert len(s["worlds"]) == 2 and (tmp_path / "eval" / "summary.json").is_file()

@@ -384,11 +384,4 @@ class Config:
             f"is {self.preprocess.clip_length}, but model.kind cnn3d pools time twice (2x2x2): use clips of >= 4 "
             "frames",
         )
-        h, w = self.preprocess.image_size
-        require(
-            not self.sim.privileged_flow or w == 2 * h,
-            "preprocess.image_size",
-            f"is {[h, w]}, but sim.privileged_flow sets the flow image beside each frame, twice as wide: use "
-            f"[{h}, {2 * h}] (height, width)",
-        )
         require(self.run_dir.strip() != "", "run_dir", "must name a folder")

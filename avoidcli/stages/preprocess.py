@@ -101,6 +101,12 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     out = Path(out)
     if not demo_dirs:
         raise AvoidError("preprocess: no demonstrations given; pass --demos DIR (repeatable)")
+    h, w = pp.image_size
+    if cfg.sim.privileged_flow and w != 2 * h:  # the flow image lies beside each frame: twice as wide
+        raise AvoidError(
+            f"preprocess: preprocess.image_size is [{h}, {w}], but sim.privileged_flow puts the flow beside "
+            f"each frame, twice as wide; use --set preprocess.image_size=[{h},{2 * h}]"
+        )
     episodes, sources = _gather_episodes(demo_dirs)
     kept, excluded = _usable_episodes(episodes, pp, demo_dirs)
     # the 7:3 split by episode, drawn per source folder (aggregating more folders keeps each one's split)
