@@ -345,3 +345,35 @@ def test_a_keystroke_files_map_is_the_world_its_replay_flew(data, tmp_path):
     assert CliRunner().invoke(app, fly).exit_code == 0
     rec = view_recording(keys, tmp_path / "k.rrd")
     assert {"/map/walls", "/map/obstacles"} <= set(rec)
+
+
+def test_the_viewer_shows_the_strided_frames_and_the_differences_the_network_reads(tiny_pipeline, tmp_path):
+    import shutil
+
+    from avoidcli.config import dump_config, load_config
+    from avoidcli.learn.models import build_model
+    from avoidcli.viz.episodes import NetworkInput
+
+    # a clip of 9 frames, each a flat grey 10 t: every difference at lag L is 10 L grey levels
+    clip = np.stack([np.full((4, 6), 10 * t, np.uint8) for t in range(9)])
+    cfg = load_config(None, ["preprocess.clip_length=9", "model.frame_stride=2", "model.motion_lags=[1,3]"])
+    net = NetworkInput.of_model(build_model(cfg.model, 9, (4, 6)), (4, 6), 9)
+    assert net.frames_read == (0, 2, 4, 6, 8) and net.motion_lags == (1, 3)
+    frames, motion = net.views(clip)
+    assert frames.shape == (4, 30) and frames[0, ::6].tolist() == [0, 20, 40, 60, 80]  # oldest left, the newest
+    assert motion.shape == (8, 30)  # a row of frames per lag
+    # the clip's first frames are taken against its first frame, as the network takes them
+    assert motion[0, ::6].tolist() == [128, 133, 133, 133, 133]  # lag 1: 10 levels, half a level each
+    assert motion[4, ::6].tolist() == [128, 138, 143, 143, 143]  # lag 3: 20 at frame 2, then 30
+    plain = NetworkInput.of_model(build_model(load_config(None).model, 8, (4, 6)), (4, 6), 8)
+    assert plain.frames_read == () and plain.views(clip[:8])[1] is None
+
+    # an episode viewed under that config (the run's config.yaml beside it): the differences are logged
+    _, run, _ = tiny_pipeline
+    folder = tmp_path / "demos"
+    folder.mkdir()
+    shutil.copy(run / "noise" / "demos" / "episode_00000.npz", folder)
+    (folder / "config.yaml").write_text(dump_config(cfg))
+    rec = view_recording(folder / "episode_00000.npz", tmp_path / "motion.rrd")
+    n = len(load_episode(folder / "episode_00000.npz")["actions"])
+    assert sorted(rec["/network_motion"]["tick"]) == sorted(rec["/network_input"]["tick"]) == list(range(n))

@@ -6,7 +6,10 @@ eval folders) and logs them with ``rerun-sdk``; without the extra, ``avoid view`
 Entities of a recording (the blueprint, ``rrd.blueprint``, lays them out)::
 
     camera                 the RGB frame at each tick (episodes)
-    network_input          the clip the network decided on, at its resolution (episodes)
+    network_input          the frames of the clip the network read, at its resolution, oldest left
+                           (every frame_stride-th where the network strides; episodes)
+    network_motion         the frame differences it read (model.motion_lags), a row per lag, under the
+                           same frames: 128 no change, half a grey level a level (episodes)
     map/walls, map/goal    the corridor's walls and goal line (static), in metres, x along the corridor
     map/obstacles          each obstacle's outline in its grey (static; moving ones drawn where they start)
     map/obstacle_paths     a moving obstacle's path across the corridor (static)

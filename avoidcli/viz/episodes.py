@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import rerun as rr
 import torch
 
 from avoidcli.formats.clips import clip_windows
 from avoidcli.formats.world import World
+from avoidcli.learn.models import motion_channels
 from avoidcli.sim.observation import to_model_frames
 
 from . import rrd
@@ -22,6 +25,46 @@ def series_names(arrays: dict, with_network: bool = False) -> list[str]:
         + (["depth_m"] if "depth_scan_m" in arrays else [])
         + (["probability", "network"] if with_network else [])
     )
+
+
+@dataclass(frozen=True)
+class NetworkInput:
+    """What a network reads of a flight: its frames' size, the clip it is given, the frames of the clip
+    it reads (model.frame_stride: every k-th, ending at the newest) and the lags of the frame
+    differences it also reads (model.motion_lags), as the network itself says (``of_model``)."""
+
+    image_size: tuple[int, int]
+    clip_length: int
+    frames_read: tuple[int, ...] = ()  # () every frame of the clip
+    motion_lags: tuple[int, ...] = ()
+
+    @classmethod
+    def of_model(cls, model, image_size, clip_length) -> NetworkInput:
+        """A built network's reading (a Paper3DCNN's frames_read and motion_lags; another family reads
+        every frame and no differences)."""
+        every = tuple(range(clip_length))
+        read = tuple(getattr(model, "frames_read", every))
+        return cls(
+            tuple(image_size), int(clip_length), () if read == every else read, tuple(getattr(model, "motion_lags", ()))
+        )
+
+    @property
+    def read(self) -> list[int]:
+        return list(self.frames_read) or list(range(self.clip_length))
+
+    def views(self, clip: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """A tick's clip (T, h, w) uint8 as the network reads it: the frames read side by side (oldest
+        left), and the difference channels (one row per lag, the same frames; 128 no change, brighter
+        where the frame grew brighter, half a grey level a level), or None without lags. The
+        differences are the network's own (``motion_channels``), taken at the full frame rate before
+        the stride, as it takes them."""
+        frames = np.concatenate(list(clip[self.read]), axis=1)
+        if not self.motion_lags:
+            return frames, None
+        x = torch.from_numpy(np.ascontiguousarray(clip, np.float32))[None, None]
+        diffs = motion_channels(x, self.motion_lags)[0, 1:, self.read].numpy()  # (lags, read, h, w)
+        rows = [np.concatenate(list(d), axis=1) for d in diffs]
+        return frames, np.clip(np.rint(128.0 + np.concatenate(rows, axis=0) / 2.0), 0, 255).astype(np.uint8)
 
 
 def tick_clips(model_frames: np.ndarray, clip_length: int) -> np.ndarray:
@@ -58,21 +101,16 @@ def log_probabilities(rec: rr.RecordingStream, policy, arrays: dict, prefix: str
     return int(np.count_nonzero(probs.argmax(axis=1) != arrays["labels"])) if len(probs) else 0
 
 
-def log_episode(
-    rec: rr.RecordingStream,
-    arrays: dict,
-    world: World | None,
-    image_size: tuple[int, int],
-    clip_length: int,
-    prefix: str = "",
-) -> int:
-    """Every tick of an episode (``load_episode``'s arrays): its frames, the network's input at
-    ``image_size``, the map and path, the series and events; the number of ticks logged."""
+def log_episode(rec: rr.RecordingStream, arrays: dict, world: World | None, net: NetworkInput, prefix: str = "") -> int:
+    """Every tick of an episode (``load_episode``'s arrays): its frames, the network's input as ``net``
+    reads it (the frames read and, with motion lags, the differences), the map and path, the series
+    and events; the number of ticks logged."""
     meta, n = arrays["meta"], len(arrays["actions"])
     if world is not None:
         rrd.log_world(rec, world, f"{prefix}map")
-    model_frames = to_model_frames(arrays["frames"], image_size) if n else np.zeros((0, *image_size), np.uint8)
-    clips = tick_clips(model_frames, clip_length)
+    size = net.image_size
+    model_frames = to_model_frames(arrays["frames"], size) if n else np.zeros((0, *size), np.uint8)
+    clips = tick_clips(model_frames, net.clip_length)
     xy, heading = arrays["poses"][:, :2], arrays["poses"][:, 2]
     controller = arrays.get("controller", np.zeros(n, np.uint8))
     # the whole path once (static), coloured by the command flown; the drone's point moves along it per tick
@@ -81,7 +119,10 @@ def log_episode(
         rec.set_time("tick", sequence=i)
         rec.set_time("time", duration=float(arrays["t_s"][i]))
         rec.log(f"{prefix}camera", rr.Image(arrays["frames"][i]))
-        rec.log(f"{prefix}network_input", rr.Image(np.concatenate(list(clips[i]), axis=1)))  # oldest frame left
+        frames, motion = net.views(clips[i])
+        rec.log(f"{prefix}network_input", rr.Image(frames))  # oldest frame left
+        if motion is not None:
+            rec.log(f"{prefix}network_motion", rr.Image(motion))
         rec.log(f"{prefix}series/heading_deg", rr.Scalars(float(np.degrees(heading[i]))))
         rec.log(f"{prefix}series/clearance_m", rr.Scalars(float(arrays["clearance_m"][i])))
         rec.log(f"{prefix}series/command", rr.Scalars(float(arrays["actions"][i])))

@@ -15,7 +15,7 @@ from avoidcli.formats.episode import load_episode
 from avoidcli.util.paths import DEMOS_DIR
 
 from . import episodes, evals, rrd
-from .view import episode_tab, world_folders, worlds_by_name
+from .view import episode_tab, network_input, world_folders, worlds_by_name
 
 
 class LiveStream:
@@ -71,7 +71,7 @@ class LiveEpisodes(LiveStream):
         world = worlds_by_name(world_folders(path, self.worlds), {name}).get(name)
         parts = [p for p in path.relative_to(self.root).with_suffix("").parts if p != DEMOS_DIR]
         prefix = "/".join(parts) + "/"
-        shape = (self.cfg.preprocess.image_size, self.cfg.preprocess.clip_length)
+        shape = network_input(None, None, self.cfg)
         _, layout = episode_tab(self.rec, arrays, world, shape, None, prefix=prefix, name=prefix.rstrip("/"))
         self.layouts.append(layout)
         self.rec.send_blueprint(rrd.tabs(self.layouts))

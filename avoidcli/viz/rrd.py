@@ -49,24 +49,27 @@ def viewer_url(port: int, host: str = "127.0.0.1") -> str:
     return f"http://{host}:{port}/?url=" + urllib.parse.quote(f"rerun+http://{host}:{port + 1}/relay", safe=":/")
 
 
-def blueprint(series: list[str], eval_folder: bool = False) -> rrb.Blueprint:
-    """What a recording shows, laid out: the camera and the network's input beside the map, the time
-    series under them, the events last (an eval folder: the map, the per-world series and the events)."""
-    return rrb.Blueprint(layout(series, eval_folder), collapse_panels=True)
+def blueprint(series: list[str], eval_folder: bool = False, motion: bool = False) -> rrb.Blueprint:
+    """What a recording shows, laid out: the camera and the network's input beside the map (with
+    ``motion``, the frame differences it reads too), the time series under them, the events last (an
+    eval folder: the map, the per-world series and the events)."""
+    return rrb.Blueprint(layout(series, eval_folder, motion=motion), collapse_panels=True)
 
 
-def layout(series: list[str], eval_folder: bool = False, prefix: str = "", name: str | None = None) -> rrb.Container:
+def layout(
+    series: list[str], eval_folder: bool = False, prefix: str = "", name: str | None = None, motion: bool = False
+) -> rrb.Container:
     """``blueprint``'s views of the entities under ``prefix`` (an episode of a demos folder: its tab)."""
     plots = rrb.Grid(*[rrb.TimeSeriesView(origin=f"{prefix}series/{s}", name=s) for s in series], grid_columns=2)
     top = [rrb.Spatial2DView(origin=f"{prefix}map", name="map (top-down, metres)")]
     if not eval_folder:
-        top = [
-            rrb.Vertical(
-                rrb.Spatial2DView(origin=f"{prefix}camera", name="camera"),
-                rrb.Spatial2DView(origin=f"{prefix}network_input", name="what the network saw"),
-            ),
-            *top,
+        seen = [
+            rrb.Spatial2DView(origin=f"{prefix}camera", name="camera"),
+            rrb.Spatial2DView(origin=f"{prefix}network_input", name="what the network saw"),
         ]
+        if motion:
+            seen.append(rrb.Spatial2DView(origin=f"{prefix}network_motion", name="the frame differences it read"))
+        top = [rrb.Vertical(*seen), *top]
     events = rrb.TextLogView(origin=f"{prefix}events", name="events")
     bottom = rrb.Horizontal(plots, events, column_shares=[3, 1])
     return rrb.Vertical(rrb.Horizontal(*top), bottom, row_shares=[1, 1], name=name)

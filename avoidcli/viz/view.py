@@ -10,6 +10,7 @@ from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import load_episode, read_episode_meta
 from avoidcli.formats.keys import load_keys
 from avoidcli.formats.world import World, WorldError, load_world
+from avoidcli.learn.models import build_model
 from avoidcli.learn.policies import load_policy
 from avoidcli.stages import record
 from avoidcli.util.paths import REPO_WORLDS, RESOLVED_CONFIG, SUITE_WORLDS_CACHE, episode_file
@@ -137,21 +138,24 @@ def replay_keys(path: Path, extra: list[Path], tmp: Path) -> tuple[Path, Path]:
     )
 
 
-def input_shape(path: Path, policy) -> tuple[tuple[int, int], int]:
-    """The network input's image size and clip length: the checkpoint's where one is given, else
-    those of the config the file was made under (``config_near``)."""
+def network_input(path: Path | None, policy, cfg: Config | None = None) -> episodes.NetworkInput:
+    """What the network reads (``episodes.NetworkInput``): the checkpoint's network where one is given,
+    else the network that the config the file was made under (``config_near``), or ``cfg``, builds."""
     if policy is not None:
-        return policy.image_size, policy.clip_length
-    cfg = config_near(path)
-    return cfg.preprocess.image_size, cfg.preprocess.clip_length
+        model = getattr(policy, "model", None)  # an ensemble or an exported file: clips as they come
+        return episodes.NetworkInput.of_model(model, policy.image_size, policy.clip_length)
+    cfg = cfg or config_near(path)
+    size, length = tuple(cfg.preprocess.image_size), cfg.preprocess.clip_length
+    return episodes.NetworkInput.of_model(build_model(cfg.model, length, size), size, length)
 
 
-def episode_tab(rec, arrays: dict, world, shape, policy, prefix: str = "", name: str | None = None):
-    """One episode logged under ``prefix`` (with ``policy``: its class probabilities too) and the
-    layout of its views: a demos folder's tab, or the whole recording's of a lone episode."""
-    ticks = episodes.log_episode(rec, arrays, world, *shape, prefix=prefix)
+def episode_tab(rec, arrays: dict, world, net, policy, prefix: str = "", name: str | None = None):
+    """One episode logged under ``prefix`` as ``net`` reads it (with ``policy``: its class probabilities
+    too) and the layout of its views: a demos folder's tab, or the whole recording's of a lone episode."""
+    ticks = episodes.log_episode(rec, arrays, world, net, prefix=prefix)
     differs = episodes.log_probabilities(rec, policy, arrays, prefix) if policy is not None else None
-    layout = rrd.layout(episodes.series_names(arrays, policy is not None), prefix=prefix, name=name)
+    series = episodes.series_names(arrays, policy is not None)
+    layout = rrd.layout(series, prefix=prefix, name=name, motion=bool(net.motion_lags))
     return {"ticks": ticks, "network_differs": differs}, layout
 
 
@@ -159,15 +163,16 @@ def _episode(rec, path: Path, worlds: list[Path], policy) -> dict:
     arrays = load_episode(path)
     name = arrays["meta"].get("world", "")
     world = worlds_by_name(world_folders(path, worlds), {name}).get(name)
-    rec.send_blueprint(rrd.blueprint(episodes.series_names(arrays, policy is not None)))
-    summary, _ = episode_tab(rec, arrays, world, input_shape(path, policy), policy)
+    net = network_input(path, policy)
+    rec.send_blueprint(rrd.blueprint(episodes.series_names(arrays, policy is not None), motion=bool(net.motion_lags)))
+    summary, _ = episode_tab(rec, arrays, world, net, policy)
     return {**summary, "world_found": world is not None}
 
 
 def _demos(rec, folder: Path, worlds: list[Path], policy) -> dict:
     """Every episode of a demos folder, each under its own name (``episode_00000/camera``, ...), a tab each."""
     files = sorted(folder.glob("episode_*.npz"))
-    shape, layouts, ticks = input_shape(folder, policy), [], 0
+    shape, layouts, ticks = network_input(folder, policy), [], 0
     names = {read_episode_meta(f).get("world", "") for f in files}  # the meta alone: the frames are read below
     found = worlds_by_name(world_folders(folder, worlds), names)
     for f in files:
