@@ -13,6 +13,9 @@ split: validation
 runs_dir: runs/ablation-motion
 record: ablations/motion.record.json
 baseline: dagger4
+# the families the student is furthest behind its teacher on: pooled in a column of their own, and
+# each lever's crash forensics on each in docs/ablation-motion-families.md
+focus: [moving_fast, speed_4mps, fog]
 levers:
 - name: dagger4
   description: "the shipped default's recipe (models/quick_dagger4.pt): the quick config with 4 DAgger rounds of 2 epochs"

@@ -310,6 +310,7 @@ def _ablation_file(tmp_path, runs_dir, levers: str, baseline: str = "base"):
 
 def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(tiny_pipeline, tmp_path):
     from avoidcli.experiments import ablation, ablation_file
+    from avoidcli.util.stats import format_group
 
     _, run, _ = tiny_pipeline
     runs = tmp_path / "runs"
@@ -325,6 +326,7 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
         "- {name: other, description: never run here, set: [train.epochs=2]}\n"
         "- {name: vote, description: base and twin as one, ensemble: [base, twin]}\n",
     )
+    p.write_text(p.read_text() + "focus: [light]\n")  # the family the levers are about
     ab = ablation.load_ablation(p)
     for lever in ab.levers[:2]:  # as the ablation leaves a run it made: with the key it ran under
         (runs / lever.name / ablation_file.LEVER_KEY).write_text(
@@ -355,6 +357,16 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     assert "[ablation-families.md](ablation-families.md)" in text
     per_family = (tmp_path / "ablation-families.md").read_text()
     assert "| base |" in per_family and "- **other**: never run here" in per_family
+    # the focus family pooled in a column of its own, and each lever's crash forensics there
+    light = next(f for f in suite_json["families"] if f["name"] == "light")
+    assert row["forensics"] == {"light": light["forensics"].get("base")}
+    assert "| against the baseline | light | against the baseline there |" in text
+    base_line = next(line for line in text.splitlines() if line.startswith("| **base**"))
+    assert base_line.endswith(f"| baseline | {format_group(light['policies']['base'])} | baseline |")
+    twin_line = next(line for line in text.splitlines() if line.startswith("| **twin**"))
+    assert twin_line.endswith("| +0 points (inside the noise) |")
+    if light["forensics"].get("base"):
+        assert "| base | light | " in per_family and "Crash forensics on the families" in per_family
 
     # the README's robustness block: the suite report and the ablation table, between their markers
     from avoidcli.errors import AvoidError
@@ -521,6 +533,19 @@ def test_a_bad_ablation_file_is_one_line(tmp_path, levers, baseline, message):
     p.write_text(p.read_text().replace("split: validation", "split: test"))
     with pytest.raises(AvoidError, match="chosen on validation seeds only"):
         ablation.load_ablation(p)
+
+
+def test_an_ablation_focus_on_no_family_of_its_suite_is_one_line(tmp_path):
+    from avoidcli.experiments import ablation
+
+    p = _ablation_file(tmp_path, tmp_path / "runs", "- {name: a, set: []}\n", "a")
+    p.write_text(p.read_text() + "focus: [light, light]\n")
+    with pytest.raises(AvoidError, match="field 'focus' must list suite families, each once"):
+        ablation.load_ablation(p)
+    p.write_text(p.read_text().replace("focus: [light, light]", "focus: [fog]"))
+    with pytest.raises(AvoidError, match=r"field 'focus' names 'fog', no family of .*tiny_suite.yaml") as e:
+        ablation.run(p, worlds_cache=tmp_path / "cache", progress=False, log=lambda m: None)
+    assert "\n" not in str(e.value) and not (tmp_path / "runs").exists()
 
 
 # ---------------------------------------------------------------------- ensembles

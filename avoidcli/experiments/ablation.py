@@ -30,6 +30,8 @@ Ablation file, format ``avoid.ablation`` version 1 (YAML; ``ablations/quick.yaml
       params:                         # low/high (log, integer) or choices (values as --set takes them)
       - {key: train.lr, low: 0.0003, high: 0.003, log: true}
       - {key: dagger.rounds, choices: ["2", "3", "4"]}
+    focus: [moving_fast, fog]         # optional: families the levers are about (pooled in a column of
+                                      # their own; each lever's crash forensics on each, per family)
 
 For each lever, in order: ``avoid pipeline`` into ``<runs_dir>/NAME`` unless a finished run is
 there whose key (``lever-key.json``, ``reuse.make_key``: the lever's resolved config, the
@@ -52,7 +54,8 @@ checkpoint, worlds, settings, code). Then the table, from those files only::
                                ablation file it names (its ``file`` field).
 
 A row: name, description, set, split, run, final, unseen, canonical, checkpoint_sha256, suite
-(file, sha256, dir), families, and its provenance: ``config`` (the lever's resolved config, without
+(file, sha256, dir), families, forensics (its crash forensics' shares on each focus family), and its
+provenance: ``config`` (the lever's resolved config, without
 run_dir and worker counts) and ``config_sha256``, ``code`` (commit, dirty), ``code_sha256``
 (``reuse.code_digest`` of the pipeline and the suite), ``date``. A row comes from this disk's run
 (status *live*), or from the record when the lever's run is not here and the row's key (config,
@@ -171,7 +174,11 @@ def run(
         refuse_dirty_docs(Path(out), allow_dirty)
     if cluster is not None and run_missing:  # the levers side by side first, then their table as without Ray
         levers_side_by_side(path, only, worlds_cache, cluster, progress, log)
-    table = _Table(ab, load_record(ab), suite.load_suite(ab.suite).sha256, worlds_cache, progress, log, cluster)
+    the_suite = suite.load_suite(ab.suite)
+    unknown = [f for f in ab.focus if f not in {g.name for g in the_suite.families}]
+    if unknown:
+        raise AvoidError(f"{ab.path}: field 'focus' names '{unknown[0]}', no family of {ab.suite}")
+    table = _Table(ab, load_record(ab), the_suite.sha256, worlds_cache, progress, log, cluster)
     for lever in ab.levers:
         go = (not only or lever.name in only) and run_missing
         if lever.ensemble:
@@ -192,6 +199,7 @@ def run(
         "code": code_provenance(),
         "baseline": ab.baseline,
         "split": ab.split,
+        "focus": ab.focus,
         "record": str(ab.record) if ab.record else None,
         "rows": table.rows,
         "not_run": table.not_run,
@@ -344,6 +352,7 @@ def _lever_row(ab: Ablation, lever: Lever, run_dir: Path, report: dict, have: di
             "dir": str(run_dir / f"suite-{ab.split}"),
         },
         "families": {n: f["policies"][lever.name] for n, f in fams.items()},
+        "forensics": _focus_forensics(ab, fams, lever.name),
         **provenance(config),
         "code": report.get("code"),
         "status": "live",
@@ -428,7 +437,13 @@ def _ensemble_row(
         "checkpoint_sha256": have["checkpoints"][0]["sha256"],
         "suite": {"file": have["suite"]["file"], "sha256": have["suite"]["sha256"], "dir": str(suite_dir)},
         "families": {n: f["policies"][lever.name] for n, f in fams.items()},
+        "forensics": _focus_forensics(ab, fams, lever.name),
     }
+
+
+def _focus_forensics(ab: Ablation, fams: dict, label: str) -> dict:
+    """The lever's crash forensics (avoid.forensics' shares) on each focus family of the ablation file."""
+    return {n: fams[n].get("forensics", {}).get(label) for n in ab.focus if n in fams}
 
 
 def _ensemble_set(lever: Lever) -> str:

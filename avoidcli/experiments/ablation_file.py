@@ -69,6 +69,7 @@ class Ablation:
     levers: list[Lever]
     record: Path | None = None  # the committed copy of the report (rows of runs not on this disk)
     search: Search | None = None
+    focus: list[str] = field(default_factory=list)  # the families the levers are about (AblationFile.focus)
 
 
 @dataclass
@@ -95,6 +96,10 @@ class AblationFile:
     baseline: str = ""  # the lever the others are read against
     levers: list[LeverFile] = field(default_factory=list)
     search: Search = field(default_factory=Search)  # optional: no params, no search
+    # optional: the suite families the levers are about; the table pools them in a column of their own
+    # (with the interval and the difference to the baseline), and the page per family shows each lever's
+    # crash forensics on each of them
+    focus: list[str] = field(default_factory=list)
 
 
 def load_ablation(path: str | Path) -> Ablation:
@@ -124,6 +129,8 @@ def load_ablation(path: str | Path) -> Ablation:
     if raw.baseline not in names:
         raise AvoidError(f"{path}: field 'baseline' {raw.baseline!r} names no lever; pick one of {', '.join(names)}")
     search = _checked_search(path, raw.search, names) if raw.search.params else None
+    if len(set(raw.focus)) != len(raw.focus) or not all(raw.focus):
+        raise AvoidError(f"{path}: field 'focus' must list suite families, each once; {FIX}")
     return Ablation(
         path,
         Path(raw.config),
@@ -134,6 +141,7 @@ def load_ablation(path: str | Path) -> Ablation:
         levers,
         Path(raw.record) if raw.record else None,
         search,
+        list(raw.focus),
     )
 
 
