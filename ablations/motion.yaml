@@ -35,6 +35,15 @@ levers:
 - name: privileged_flow
   description: "the diagnostic, never shipped: beside each frame the true sideways image motion of every pixel from the simulator's state (sim.privileged_flow), 32x64 inputs: the bound of what a network that perceived motion perfectly could fly"
   set: [dagger.rounds=4, dagger.epochs=2, sim.privileged_flow=true, "preprocess.image_size=[32,64]"]
+- name: privileged_moving
+  description: "the diagnostic among moving obstacles: the privileged flow beside each frame, and three tenths of the training arenas' obstacles moving across the corridor at 0.3-1.5 m/s (the teacher plans against where they will be): with static arenas a network never meets a moving obstacle in training, whatever it sees"
+  set: [dagger.rounds=4, dagger.epochs=2, sim.privileged_flow=true, "preprocess.image_size=[32,64]", gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
+- name: motion_lags_moving
+  description: "frame differences at lags 2 and 4, and three tenths of the training arenas' obstacles moving across the corridor at 0.3-1.5 m/s: motion to see, and motion to learn from"
+  set: [dagger.rounds=4, dagger.epochs=2, "model.motion_lags=[2,4]", gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
+- name: dagger4_moving
+  description: "the default's recipe with three tenths of the training arenas' obstacles moving across the corridor at 0.3-1.5 m/s, its images as today's: what training among moving obstacles gives without a motion input"
+  set: [dagger.rounds=4, dagger.epochs=2, gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
 - name: gru_long
   description: "a recurrent policy: a 2D-CNN encodes each of 22 frames (1.4 s at 15 Hz, model.kind cnn_gru), a GRU runs over them, the command from its last state"
   set: [dagger.rounds=4, dagger.epochs=2, model.kind=cnn_gru, preprocess.clip_length=22]
