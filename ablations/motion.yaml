@@ -35,6 +35,9 @@ levers:
 - name: privileged_flow
   description: "the diagnostic, never shipped: beside each frame the true sideways image motion of every pixel from the simulator's state (sim.privileged_flow), 32x64 inputs: the bound of what a network that perceived motion perfectly could fly"
   set: [dagger.rounds=4, dagger.epochs=2, sim.privileged_flow=true, "preprocess.image_size=[32,64]"]
+- name: motion_head
+  description: "a motion head: the network also predicts, per 16 image regions, how fast the nearest surface there moves sideways in the image (the simulator's flow scan of each clip's last frame, record.flow_scan, train.flow_weight 1), the cue of a crossing obstacle, and flies from frames alone"
+  set: [dagger.rounds=4, dagger.epochs=2, record.flow_scan=true, preprocess.flow_bins=16, train.flow_weight=1.0]
 - name: gru_long
   description: "a recurrent policy: a 2D-CNN encodes each of 22 frames (1.4 s at 15 Hz, model.kind cnn_gru), a GRU runs over them, the command from its last state"
   set: [dagger.rounds=4, dagger.epochs=2, model.kind=cnn_gru, preprocess.clip_length=22]

@@ -52,6 +52,9 @@ class RecordConfig:
     # [seed, i, 1]: demonstrations and DAgger rounds under the harder simulator. Families without a sim
     # mapping (moving obstacles live in the worlds: gen_world.train.moving_share) are not drawn; '' = off
     sim_mix_share: float = written_when_set(0.5)  # with sim_mix: the chance per episode of a harder sim
+    flow_scan: bool = written_when_set(False)  # also keep each frame's flow scan in the episode file: per image
+    # column, how fast the nearest surface at the camera's height moves sideways in the image (pixels a tick,
+    # from the simulator's state: Renderer.flow_scan), a privileged target for train.flow_weight, never an input
     gate_std: float = written_when_set(0.0)  # with pilot 'network' and an ensemble checkpoint (avoid ensemble):
     # the scripted pilot also flies each tick where the members disagree by more than this (the largest std of
     # their softmax probabilities over the commands; EnsembleDAgger, Menda et al. 2019); 0 = off
@@ -88,6 +91,8 @@ class PreprocessConfig:
     depth_bins: int = 0  # > 0: keep each frame's depth scan (the renderer's distances per image column), min-pooled
     # into this many bins, as a privileged target for train.depth_weight; 0: none
     heading: bool = False  # keep each frame's heading (from the episode's poses), the input of model.heading_input
+    flow_bins: int = written_when_set(0)  # > 0: keep each frame's flow scan (episodes recorded with record.flow_scan),
+    # in this many bins (each bin the flow of its nearest surface), as a privileged target for train.flow_weight
     passed_weight: float = 0.0  # the weight in the loss of a takeover file's network ticks (labelled with the
     # network's own command, which the person let pass); 0: they are no clip's label, only its history (HG-DAgger)
     switch_weight: float = 1.0  # the weight in the loss of frames near a change of the teacher's command (within
@@ -104,6 +109,7 @@ class PreprocessConfig:
         )
         require(all(4 <= s <= 512 for s in self.image_size), "image_size", "each side in [4, 512]")
         require(0 <= self.depth_bins <= 512, "preprocess.depth_bins", "must lie in [0, 512] (0: no depth targets)")
+        require(0 <= self.flow_bins <= 512, "preprocess.flow_bins", "must lie in [0, 512] (0: no flow targets)")
         require(
             0 <= self.passed_weight <= 1,
             "preprocess.passed_weight",
@@ -229,10 +235,15 @@ class TrainConfig:
     depth_weight: float = 0.0  # > 0: an auxiliary head on the hidden layer predicts the depth scan of the clip's
     # last frame (needs clips made with preprocess.depth_bins), its loss (smooth L1 on log metres) weighted by
     # this; the network still flies from grayscale frames alone (DoShiCo's auxiliary depth)
+    flow_weight: float = written_when_set(0.0)  # > 0: a motion head on the hidden layer predicts the flow scan
+    # of the clip's last frame (needs clips made with preprocess.flow_bins): how fast each image region's
+    # nearest surface moves sideways, a crossing obstacle's cue; its loss (smooth L1 on pixels a tick) weighted
+    # by this. The network still flies from grayscale frames alone
 
     def __post_init__(self) -> None:
         require(self.epochs >= 1, "train.epochs", "must be >= 1")
         require(self.depth_weight >= 0, "train.depth_weight", "must be >= 0 (0: no depth head)")
+        require(self.flow_weight >= 0, "train.flow_weight", "must be >= 0 (0: no motion head)")
         require(self.batch_size >= 1, "train.batch_size", "must be >= 1")
         require(self.lr > 0, "train.lr", "must be > 0")
         require(self.seed >= 0, "train.seed", "must be >= 0")

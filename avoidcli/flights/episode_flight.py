@@ -20,6 +20,11 @@ Episode file, format ``avoid.episode`` version 2 (uncompressed ``.npz``; N ticks
                                        ticks, whose label is the network's own command the person let
                                        pass (preprocess.passed_weight decides what they count)
     The last four are new in version 2; version 1 files (without them) still load.
+    flow_scan_px float32 (N, W)        with record.flow_scan only: per image column, how far the surface
+                                       of the depth scan moves sideways in the image over the tick
+                                       (pixels, right positive; ``Renderer.flow_scan``, from the
+                                       simulator's state): a privileged training target
+                                       (train.flow_weight), never a policy's input
     meta         str     ()            JSON: format, version, index, seed, world, world_sha256,
                                        pilot, labeller, outcome, length, spec_sha256; sim_family
                                        where record.sim_mix flew it under that family's simulator
@@ -89,6 +94,7 @@ def _env_for(spec: EpisodeSpec, cfg: Config) -> AvoidEnv:
             old.close()
         _ENV_CACHE.clear()
         env = _ENV_CACHE[key] = AvoidEnv(load_world(spec.world_file), cfg.sim)
+    env.flow_scans = cfg.record.flow_scan
     return env
 
 
@@ -162,6 +168,7 @@ TRACE_KEYS = (
     "clear",
     "times",
     "depth",
+    "flow",
     "controller",
     "intervention",
     "labelled",
@@ -180,6 +187,7 @@ def _append(
         ("poses", (info["x_m"], info["y_m"], np.radians(info["heading_deg"]))),
         ("times", info["t_s"]),
         ("depth", env.depth_scan()),
+        ("flow", env.flow_scan() if env.flow_scans else None),
         ("controller", controller),
         ("intervention", intervention),
         ("labelled", labelled),
@@ -226,6 +234,12 @@ def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: 
             "controller": np.array(trace["controller"], np.uint8),
             "is_intervention": np.array(trace["intervention"], bool),
             "labelled": np.array(trace["labelled"], bool),
+            # only where asked: every other episode keeps its bytes
+            **(
+                {"flow_scan_px": np.array(trace["flow"], np.float32).reshape(-1, cam.width)}
+                if cfg.record.flow_scan
+                else {}
+            ),
             "meta": np.array(json.dumps(meta)),
         },
     )

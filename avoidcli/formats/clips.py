@@ -15,7 +15,9 @@ CLIPS_FORMAT = "avoid.clips"
 
 
 CLIPS_VERSION = 1  # written when the clips carry no extra per-frame arrays (the bytes of before)
-CLIPS_VERSION_EXTRA = 2  # adds index.npz depth_scan (meta depth_bins) and/or heading_rad (meta heading)
+CLIPS_VERSION_EXTRA = (
+    2  # adds index.npz depth_scan (meta depth_bins), heading_rad (meta heading), flow_scan (meta flow_bins)
+)
 
 
 # ----------------------------------------------------------------- the dataset
@@ -41,6 +43,9 @@ class ClipData:
         # (F, depth_bins) float16 metres, the depth scan at each frame; None without preprocess.depth_bins
         self.depth = self.index.get("depth_scan")
         self.depth_bins = int(self.meta.get("depth_bins", 0))
+        # (F, flow_bins) float16 pixels a tick, the flow scan at each frame; None without preprocess.flow_bins
+        self.flow = self.index.get("flow_scan")
+        self.flow_bins = int(self.meta.get("flow_bins", 0))
         # (F,) float32, the drone's heading at each frame (radians, 0 along the corridor, left positive);
         # None without preprocess.heading
         self.heading = self.index.get("heading_rad")

@@ -23,6 +23,7 @@ class Batches:
         self.data = data
         self.last_depth: torch.Tensor | None = None  # the depth targets of the last batch (clips with depth scans)
         self.last_heading: torch.Tensor | None = None  # the headings of the last batch (clips with headings)
+        self.last_flow: torch.Tensor | None = None  # the flow targets of the last batch (clips with flow scans)
         self.last_weight: torch.Tensor | None = None  # the label weights of the last batch (None: all 1)
         self.seed = seed
         self.batch_size = batch_size
@@ -58,6 +59,8 @@ class Batches:
             else None
         )
         heading = self.heading(ends)
+        # the flow scan of each clip's last frame, pixels a tick: the motion head's target
+        flow = torch.from_numpy(self.data.flow[ends].astype(np.float32)) if self.data.flow is not None else None
         if self.flip:
             g = torch.Generator().manual_seed(int(np.random.default_rng([self.seed, step, 1]).integers(2**62)))
             flip = torch.rand(len(y), generator=g) < 0.5
@@ -68,7 +71,9 @@ class Batches:
                 depth = torch.where(flip[:, None], depth.flip(-1), depth)
             if heading is not None:  # and its heading mirrored: left is right
                 heading = torch.where(flip, -heading, heading)
-        self.last_depth, self.last_heading = depth, heading
+            if flow is not None:  # its flow scan mirrored: bins right to left, and moving the other way
+                flow = torch.where(flip[:, None], -flow.flip(-1), flow)
+        self.last_depth, self.last_heading, self.last_flow = depth, heading, flow
         lw = self.data.label_weight
         self.last_weight = torch.from_numpy(lw[ends].astype(np.float32)) if lw is not None else None
         if self.photometric is not None:

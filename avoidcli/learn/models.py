@@ -90,7 +90,13 @@ class Paper3DCNN(nn.Module):
     number per clip, that of its last frame) beside the flattened features: ``forward(x, heading)``."""
 
     def __init__(
-        self, cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3, depth_bins: int = 0
+        self,
+        cfg: ModelConfig,
+        clip_length: int,
+        image_size: tuple[int, int],
+        n_classes: int = 3,
+        depth_bins: int = 0,
+        flow_bins: int = 0,
     ):
         super().__init__()
         # the frames it reads: every frame_stride-th, ending at the clip's last (the newest)
@@ -143,13 +149,20 @@ class Paper3DCNN(nn.Module):
         if depth_bins:
             self.depth_head = nn.Linear(cfg.hidden, depth_bins)
             _init(self.depth_head, cfg)
+        self.flow_head = None  # after the depth head, for the same reason
+        if flow_bins:
+            self.flow_head = nn.Linear(cfg.hidden, flow_bins)
+            _init(self.flow_head, cfg)
 
     memory_format = torch.channels_last_3d  # its fastest layout on CPU (oneDNN)
 
-    def forward(self, x: torch.Tensor, heading: torch.Tensor | None = None, with_depth: bool = False):
+    def forward(
+        self, x: torch.Tensor, heading: torch.Tensor | None = None, with_depth: bool = False, with_flow: bool = False
+    ):
         """Logits (B, 3) for normalised clips (B, 1, T, H, W); softmax gives the command probabilities.
         ``heading`` (B,) radians, for a network with heading_input; ``with_depth``: (logits, predicted
-        log-depth scan (B, depth_bins))."""
+        log-depth scan (B, depth_bins)); ``with_flow``: (logits, the depth prediction or None, predicted
+        flow scan (B, flow_bins), pixels a tick)."""
         x = motion_channels(x, self.motion_lags)  # at the full frame rate, before the stride
         if len(self.frames_read) != x.shape[2]:
             x = x[:, :, list(self.frames_read)].contiguous(memory_format=torch.channels_last_3d)
@@ -160,7 +173,10 @@ class Paper3DCNN(nn.Module):
             flat = torch.cat([flat, heading.to(flat.dtype).reshape(-1, 1)], dim=1)
         hidden = self.head[1:4](flat)  # linear, ReLU, dropout: the layer both heads read
         logits = self.head[4](hidden)
-        return (logits, self.depth_head(hidden)) if with_depth else logits
+        depth = self.depth_head(hidden) if with_depth else None
+        if with_flow:
+            return logits, depth, self.flow_head(hidden)
+        return (logits, depth) if with_depth else logits
 
 
 # --------------------------------------------------------------------- the other families
@@ -313,16 +329,22 @@ def model_source(kind: str) -> dict | None:
 
 
 def build_model(
-    cfg: ModelConfig, clip_length: int, image_size: tuple[int, int], n_classes: int = 3, depth_bins: int = 0
+    cfg: ModelConfig,
+    clip_length: int,
+    image_size: tuple[int, int],
+    n_classes: int = 3,
+    depth_bins: int = 0,
+    flow_bins: int = 0,
 ) -> nn.Module:
     """The model that ``cfg.kind`` names (default: the paper's 3D-CNN), with a depth head of
-    ``depth_bins`` outputs where that is > 0 (the 3D-CNN only)."""
+    ``depth_bins`` outputs and a motion head of ``flow_bins`` where those are > 0 (the 3D-CNN only)."""
     # what only the 3D-CNN is built with: each field set away from its default, and how to unset it
     only_3d = [
         (field, unset)
         for field, unset, on in (
             ("model.heading_input", "model.heading_input=false", cfg.heading_input),
             ("train.depth_weight", "train.depth_weight=0", depth_bins),
+            ("train.flow_weight", "train.flow_weight=0", flow_bins),
             ("model.motion_lags", "model.motion_lags=[]", cfg.motion_lags),
             ("model.frame_stride", "model.frame_stride=1", cfg.frame_stride != 1),
         )
@@ -342,8 +364,8 @@ def build_model(
         raise AvoidError(
             f"model: two 2x2 pools need images of >= 4x4 pixels, got {image_size}; raise preprocess.image_size"
         )
-    if depth_bins:
-        return Paper3DCNN(cfg, clip_length, tuple(image_size), n_classes, depth_bins)
+    if depth_bins or flow_bins:
+        return Paper3DCNN(cfg, clip_length, tuple(image_size), n_classes, depth_bins, flow_bins)
     return custom_model_class(MODEL_KINDS[cfg.kind])(cfg, clip_length, tuple(image_size), n_classes)
 
 
@@ -357,7 +379,12 @@ def model_from_checkpoint(ck: dict) -> nn.Module:
     mcfg = from_dict(ModelConfig, ck["model_config"], "checkpoint model_config")
     data = ck["data"]
     model = build_model(
-        mcfg, data["clip_length"], tuple(data["image_size"]), len(data["class_names"]), int(data.get("depth_bins", 0))
+        mcfg,
+        data["clip_length"],
+        tuple(data["image_size"]),
+        len(data["class_names"]),
+        int(data.get("depth_bins", 0)),
+        int(data.get("flow_bins", 0)),
     )
     model.load_state_dict(ck["model_state"])
     model.eval()

@@ -33,9 +33,11 @@ class TrainLoop:
     amp_dtype: torch.dtype | None
     channels_last: bool
     depth_weight: float = 0.0
+    flow_weight: float = 0.0
     lr_at: Callable[[int], float] | None = None  # the learning rate of each step (train.lr_schedule); None: Adam's own
     run_loss: float = 0.0
     run_depth_loss: float = 0.0
+    run_flow_loss: float = 0.0
     run_correct: float = 0.0
     run_n: float = 0.0
     t_start: float = field(default_factory=time.perf_counter)
@@ -45,6 +47,7 @@ class TrainLoop:
         ranks, device = self.ranks, self.ranks.device
         x, y = self.batches.batch(step)
         depth = self.batches.last_depth if self.depth_weight > 0 else None
+        flow = self.batches.last_flow if self.flow_weight > 0 else None
         heading = self.batches.last_heading if getattr(self.core, "heading_input", False) else None
         label_weight = self.batches.last_weight
         lw_global = label_weight.to(device) if label_weight is not None else None
@@ -55,6 +58,8 @@ class TrainLoop:
             x, y = x[ranks.rank :: ranks.world_size], y[ranks.rank :: ranks.world_size]
             if depth is not None:
                 depth = depth[ranks.rank :: ranks.world_size]
+            if flow is not None:
+                flow = flow[ranks.rank :: ranks.world_size]
             if heading is not None:
                 heading = heading[ranks.rank :: ranks.world_size]
             if label_weight is not None:
@@ -65,9 +70,13 @@ class TrainLoop:
             x = x.contiguous(memory_format=torch.channels_last_3d)
         with torch.autocast(device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
             inputs = (x,) if heading is None else (x, heading.to(device, non_blocking=True))
-            logits, depth_pred = (
-                self.model(*inputs, with_depth=True) if depth is not None else (self.model(*inputs), None)
-            )
+            if flow is not None:  # the motion head too (and the depth head where it has one)
+                logits, depth_pred, flow_pred = self.model(*inputs, with_depth=depth is not None, with_flow=True)
+            else:
+                flow_pred = None
+                logits, depth_pred = (
+                    self.model(*inputs, with_depth=True) if depth is not None else (self.model(*inputs), None)
+                )
         if ranks.distributed:
             loss, share = rank_loss(
                 logits,
@@ -91,6 +100,10 @@ class TrainLoop:
             depth_loss = F.smooth_l1_loss(depth_pred.float(), depth.to(device, non_blocking=True))
             loss = loss + self.depth_weight * depth_loss
             self.run_depth_loss += depth_loss.item() * len(y)
+        if flow_pred is not None:  # smooth L1 on pixels a tick, the same mean
+            flow_loss = F.smooth_l1_loss(flow_pred.float(), flow.to(device, non_blocking=True))
+            loss = loss + self.flow_weight * flow_loss
+            self.run_flow_loss += flow_loss.item() * len(y)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if self.lr_at is not None:
@@ -125,10 +138,11 @@ class TrainLoop:
             "train/loss": self.run_loss / max(self.run_n, 1),
             "train/acc": self.run_correct / max(self.run_n, 1),
             **({"train/depth_loss": self.run_depth_loss / max(self.run_n, 1)} if self.depth_weight > 0 else {}),
+            **({"train/flow_loss": self.run_flow_loss / max(self.run_n, 1)} if self.flow_weight > 0 else {}),
             "test/loss": test["loss"],
             "test/acc": test["acc"],
         }
 
     def reset_running(self) -> None:
-        self.run_loss = self.run_correct = self.run_n = self.run_depth_loss = 0.0
+        self.run_loss = self.run_correct = self.run_n = self.run_depth_loss = self.run_flow_loss = 0.0
         self.t_last = time.perf_counter()

@@ -252,6 +252,8 @@ class AvoidEnv(gym.Env):
         self.action_space = gym.spaces.Discrete(3)
         self.flight = Flight(world, self.sim) if world is not None else None
         self.renderer: Renderer | None = None
+        self.flow_scans = False  # whether flow_scan() will be asked (record.flow_scan): the renderer then segments
+        self._last_pose = None  # the pose a tick before the observation's (flow_scan's camera motion)
         self.sensor = Sensor(self.sim)  # every frame comes through it: the one place the camera's effects live
         self._frame: np.ndarray | None = None
         self._world_sha256 = world.sha256 if world is not None else None  # once per world, not per tick
@@ -259,6 +261,7 @@ class AvoidEnv(gym.Env):
     def _observe(self) -> np.ndarray:
         if self.renderer is None:
             self.renderer = Renderer(self.world, self.sim)
+        self.renderer.segmentation = self.renderer.segmentation or self.flow_scans
         if not self.sensor.started:  # a frame before the first reset
             self.sensor.start(self._world_sha256, 0, self.flight.pose)
         self.renderer.move_obstacles(self.flight.t_s)  # the camera sees a moving obstacle where it is now
@@ -271,6 +274,18 @@ class AvoidEnv(gym.Env):
     def depth_scan(self) -> np.ndarray:
         """The depth scan (``Renderer.depth_scan``) of the last observation: (width,) float32 metres."""
         return self.renderer.depth_scan()
+
+    def flow_scan(self) -> np.ndarray:
+        """The flow scan (``Renderer.flow_scan``) of the last observation, (width,) float32 pixels a tick:
+        the camera's motion over the tick before it (at the start, the tick it came in at)."""
+        if not self.flow_scans:
+            raise RuntimeError("flow_scan() of an env made without flow_scans = True (the renderer must segment)")
+        p = self.flight.pose
+        last = self._last_pose
+        if last is None:  # the drone is already flying at the first frame, as the sensor takes it
+            back = self.sim.speed_mps / self.sim.control_hz
+            last = Pose(p.x_m - back * math.cos(p.heading_rad), p.y_m - back * math.sin(p.heading_rad), p.heading_rad)
+        return self.renderer.flow_scan(p, last, self.flight.t_s, 1.0 / self.sim.control_hz)
 
     def _draw_world(self, seed: int | None) -> None:
         """The source's world of index ``seed`` (or of one drawn from the env's rng), its scene built anew."""
@@ -295,6 +310,7 @@ class AvoidEnv(gym.Env):
         if jitter:
             x, y, hdeg = jittered_start(w, self.sim, self.np_random, (x, y, hdeg), jitter)
         self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)))
+        self._last_pose = None
         if self.sensor.active:  # the episode's draws: from the reset's seed, else one from the env's rng
             episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**63 - 1))
             self.sensor.start(self._world_sha256, episode_seed, self.flight.pose)
@@ -311,7 +327,7 @@ class AvoidEnv(gym.Env):
             raise RuntimeError("step() before reset(): this env draws its world on reset")
         if not (isinstance(action, (int, np.integer)) and 0 <= action <= 2) and not self.action_space.contains(action):
             raise ValueError(f"action must be 0 (left), 1 (right) or 2 (straight), got {action!r}")
-        x0 = self.flight.pose.x_m
+        x0, self._last_pose = self.flight.pose.x_m, self.flight.pose
         outcome = self.flight.step(int(action))
         reward = self.flight.pose.x_m - x0 - (10.0 if outcome == CRASH else 0.0)
         terminated = outcome in (CRASH, SUCCESS)

@@ -87,6 +87,8 @@ class Renderer:
         self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
         self._ray_lengths: np.ndarray | None = None  # per pixel, its ray's length per metre of depth (distance_m)
         self.t_s = 0.0  # seconds into the flight of the moving obstacles' places (move_obstacles)
+        # which body each pixel shows, drawn only where image_flow needs it (the privileged flow, flow scans)
+        self.segmentation = sim.privileged_flow
 
     def _add_body(self, shape: int, pos, rgb, radius_2d: float, texture: str | None = None, **kw) -> None:
         c = self.client
@@ -223,7 +225,7 @@ class Renderer:
             self.projection,
             renderer=pb.ER_TINY_RENDERER,
             # which body each pixel shows only where the privileged flow asks (image_flow)
-            flags=0 if self.sim.privileged_flow else pb.ER_NO_SEGMENTATION_MASK,
+            flags=0 if self.segmentation else pb.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.client,
             **self.light,
         )
@@ -285,6 +287,18 @@ class Renderer:
         right_dot = rvx * math.sin(h) - rvy * math.cos(h)  # the camera's right is (sin h, -cos h)
         flow = focal_px * (right_dot * d - right * forward_dot) / d**2 * dt_s
         return np.where(hit, flow, 0.0)
+
+    def flow_scan(self, pose: Pose, last_pose: Pose, t_s: float, dt_s: float) -> np.ndarray:
+        """Per image column, the sideways image motion (``image_flow``, pixels a tick) of the surface
+        ``depth_scan`` measures: the nearest in the two middle rows; 0 where nothing is within range.
+        (width,) float32. Privileged: a training target (train.flow_weight), never a policy's input."""
+        cam = self.sim.camera
+        flow = self.image_flow(pose, last_pose, t_s, dt_s)
+        z = np.asarray(self.last_depth_buffer, dtype=np.float64).reshape(cam.height, cam.width)
+        mid = cam.height // 2
+        rows = slice(max(0, mid - 1), mid + 1)
+        nearest = z[rows].argmin(axis=0)  # the z-buffer grows with depth: the smallest is the nearest
+        return flow[rows][nearest, np.arange(cam.width)].astype(np.float32)
 
     def _linear_depth(self, z: np.ndarray) -> np.ndarray:
         """Metres along the camera's axis of z-buffer values ``z``: PyBullet's z-buffer holds

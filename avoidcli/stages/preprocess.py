@@ -34,6 +34,9 @@ Writes into the output folder::
                                  episode's depth_scan_m, columns min-pooled into D bins, left to right)
     heading_rad     float32 (F,)    with preprocess.heading only (meta.json version 2, heading: true):
                                  the drone's heading at each frame, from the episode's poses
+    flow_scan       float16 (F, B)  with preprocess.flow_bins = B only (meta.json version 2, flow_bins):
+                                 each frame's flow scan in pixels a tick (the episode's flow_scan_px,
+                                 each of B bins of columns the flow of its nearest surface)
     label_weight    float32 (F,)    where some frame's label is not the labeller's (takeover files'
                                  network ticks), or preprocess.switch_weight is not 1 (meta.json
                                  version 2, label_weights: true): 1, or preprocess.passed_weight for
@@ -118,13 +121,13 @@ def run(cfg: Config, demo_dirs: list[str | Path], out: str | Path, progress: boo
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     total = int(lengths.sum())
     lag_ticks = int(round(pp.label_lag_ms / 1000.0 * cfg.sim.control_hz))
-    labels, depth, heading, labelled = _write_frames(out, kept, starts, lengths, pp, lag_ticks, progress)
+    labels, depth, heading, labelled, flow = _write_frames(out, kept, starts, lengths, pp, lag_ticks, progress)
     if pp.split == "clip":  # every clip on its own: the leaky split, for comparison only
         frame_split = (np.random.default_rng([pp.seed, 7]).random(total) < pp.test_fraction).astype(np.uint8)
         split = np.full(len(kept), 2, np.uint8)  # 2: the episode's clips are on both sides
     else:
         frame_split = np.repeat(split, lengths)
-    index, extra = _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth, heading)
+    index, extra = _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth, heading, flow)
     save_npz(out / CLIP_INDEX, {k: v for k, v in index.items() if k != "frame_split"})
     meta = {
         "format": CLIPS_FORMAT,
@@ -165,7 +168,7 @@ def near_a_switch(labels: np.ndarray, starts: np.ndarray, lengths: np.ndarray, w
     return near
 
 
-def _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth, heading) -> tuple[dict, dict]:
+def _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth, heading, flow) -> tuple[dict, dict]:
     """index.npz's arrays (and, under 'frame_split', each frame's side: 0 train, 1 test, 255 no clip
     ends there), and meta.json's fields for the optional arrays of version 2."""
     total = int(lengths.sum())
@@ -191,6 +194,8 @@ def _clip_index(pp, starts, lengths, split, labels, frame_split, labelled, depth
         index["depth_scan"], extra["depth_bins"] = depth, pp.depth_bins
     if heading is not None:
         index["heading_rad"], extra["heading"] = heading, True
+    if flow is not None:
+        index["flow_scan"], extra["flow_bins"] = flow, pp.flow_bins
     if label_weight is not None:
         index["label_weight"], extra["label_weights"] = label_weight, True
     index["frame_split"] = frame_split
@@ -256,11 +261,23 @@ def pool_depth_scan(scan_m: np.ndarray, bins: int) -> np.ndarray:
     return np.stack([part.min(axis=1) for part in np.array_split(scan_m, bins, axis=1)], axis=1).astype(np.float16)
 
 
-def _write_frames(
-    out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: int, progress: bool
-) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+def pool_flow_scan(flow_px: np.ndarray, scan_m: np.ndarray, bins: int) -> np.ndarray:
+    """(N, W) flow scans in (N, bins) float16: in each bin of columns, the flow of its nearest surface
+    (the column ``pool_depth_scan`` takes the bin's depth from), so an obstacle's motion is not averaged
+    away with the wall behind it."""
+    if flow_px.shape[1] < bins:
+        raise ValueError(f"a flow scan of {flow_px.shape[1]} columns cannot fill {bins} bins")
+    out = [
+        np.take_along_axis(f, d.argmin(axis=1)[:, None], axis=1)[:, 0]
+        for f, d in zip(np.array_split(flow_px, bins, axis=1), np.array_split(scan_m, bins, axis=1))
+    ]
+    return np.stack(out, axis=1).astype(np.float16)
+
+
+def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: int, progress: bool) -> tuple:
     """frames.npy, every kept frame once as the network sees it, written through a memory map; the
-    labels; the depth scans (preprocess.depth_bins) and the headings (preprocess.heading), or None."""
+    labels; the depth scans (preprocess.depth_bins) and the headings (preprocess.heading), or None;
+    whether each label is the labeller's; the flow scans (preprocess.flow_bins), or None."""
     from tqdm import tqdm  # only long loops show progress
 
     total = int(lengths.sum())
@@ -268,6 +285,7 @@ def _write_frames(
     labels = np.empty(total, np.uint8)
     depth = np.empty((total, pp.depth_bins), np.float16) if pp.depth_bins else None
     heading = np.empty(total, np.float32) if pp.heading else None
+    flow = np.empty((total, pp.flow_bins), np.float16) if pp.flow_bins else None
     labelled = np.ones(total, bool)  # whether each frame's label is the labeller's (episode v2's labelled)
     check_free_disk(out, total * (h * w + 17), f"preprocessing {total} frames at {h}x{w}")  # frames, labels, index
     out.mkdir(parents=True, exist_ok=True)
@@ -298,6 +316,13 @@ def _write_frames(
                         f"columns, fewer than preprocess.depth_bins={pp.depth_bins}; lower depth_bins"
                     )
                 depth[s : s + n] = pool_depth_scan(ep["depth_scan_m"], pp.depth_bins)
+            if flow is not None:
+                if "flow_scan_px" not in ep:
+                    raise AvoidError(
+                        f"{Path(e['source']) / e['file']}: has no flow scan; record it with "
+                        "--set record.flow_scan=true, or set preprocess.flow_bins=0"
+                    )
+                flow[s : s + n] = pool_flow_scan(ep["flow_scan_px"], ep["depth_scan_m"], pp.flow_bins)
             if heading is not None:
                 heading[s : s + n] = ep["poses"][:, 2]
             if "labelled" in ep:  # shifted with the labels: frame t is labelled where tick t + lag was
@@ -313,7 +338,7 @@ def _write_frames(
                 pass
         frames.flush()
         frames = None  # release the memory map before the file is renamed
-    return labels, depth, heading, labelled
+    return labels, depth, heading, labelled, flow
 
 
 def _pilot_balance(kept: list[dict], starts, lengths, labels: np.ndarray) -> dict[str, dict]:

@@ -139,6 +139,7 @@ def run(
         amp_dtype=amp_dtype,
         channels_last=tc.channels_last,
         depth_weight=tc.depth_weight,
+        flow_weight=tc.flow_weight,
         lr_at=lr_schedule(tc.lr, tc.lr_schedule, total_steps),
     )
     record = _Record(out, cfg, data_info, compute, metrics)
@@ -156,7 +157,14 @@ def _training_data(data: ClipData, clips_dir, tc, ranks: Ranks):
     (none of them draws from torch's generator: the weights drawn next are the seed's)."""
     batches = Batches(data, seed=tc.seed, batch_size=tc.batch_size, flip=tc.flip_augment, photometric=tc.photometric)
     mean, std = frame_statistics(data.frames, np.unique(data.windows(data.clips("train"))))
-    data_info = _data_info(data, clips_dir, mean, std, data.depth_bins if tc.depth_weight > 0 else 0)
+    data_info = _data_info(
+        data,
+        clips_dir,
+        mean,
+        std,
+        data.depth_bins if tc.depth_weight > 0 else 0,
+        data.flow_bins if tc.flow_weight > 0 else 0,
+    )
     weights = class_weights(data.labels[data.clips("train")], tc.class_weights)
     return batches, mean, std, data_info, weights.to(ranks.device) if weights is not None else None
 
@@ -183,7 +191,9 @@ def _prepare_model(cfg: Config, data: ClipData, ranks: Ranks, data_info: dict, r
     layout and precision it trains in, wrapped for data parallelism where it runs on several ranks;
     and the step and metric lines a resumed run starts from."""
     tc = cfg.train
-    core, opt, dropouts = _model_and_optimiser(cfg, data, ranks, data_info.get("depth_bins", 0))
+    core, opt, dropouts = _model_and_optimiser(
+        cfg, data, ranks, data_info.get("depth_bins", 0), data_info.get("flow_bins", 0)
+    )
     step, metrics = _restore(core, opt, tc, resume, out / CHECKPOINT, out, data_info, cfg.model)
     if tc.channels_last:
         core = core.to(memory_format=core.memory_format)
@@ -254,7 +264,7 @@ def _run_steps(loop, record: _Record, data: ClipData, step: int, stop: int, tota
     return step
 
 
-def _data_info(data: ClipData, clips_dir, mean: float, std: float, depth_bins: int = 0) -> dict:
+def _data_info(data: ClipData, clips_dir, mean: float, std: float, depth_bins: int = 0, flow_bins: int = 0) -> dict:
     """What the checkpoint records of its data: enough to rebuild the policy's input exactly."""
     return {
         "clip_length": data.clip_length,
@@ -268,11 +278,17 @@ def _data_info(data: ClipData, clips_dir, mean: float, std: float, depth_bins: i
         "test_clips": int(len(data.clips("test"))),
         # the depth head's outputs (train.depth_weight); absent where there is none, as in checkpoints of before
         **({"depth_bins": data.depth_bins} if depth_bins else {}),
+        **({"flow_bins": data.flow_bins} if flow_bins else {}),  # the motion head's (train.flow_weight)
     }
 
 
-def _model_and_optimiser(cfg: Config, data: ClipData, ranks: Ranks, depth_bins: int):
+def _model_and_optimiser(cfg: Config, data: ClipData, ranks: Ranks, depth_bins: int, flow_bins: int = 0):
     tc = cfg.train
+    if tc.flow_weight > 0 and data.flow is None:
+        raise AvoidError(
+            f"train.flow_weight={tc.flow_weight} needs flow targets, and {data.folder} has none; record with "
+            "record.flow_scan=true and preprocess with preprocess.flow_bins=16 (say), or set train.flow_weight=0"
+        )
     if tc.depth_weight > 0 and data.depth is None:
         raise AvoidError(
             f"train.depth_weight={tc.depth_weight} needs depth targets, and {data.folder} has none; "
@@ -283,7 +299,8 @@ def _model_and_optimiser(cfg: Config, data: ClipData, ranks: Ranks, depth_bins: 
             f"model.heading_input needs each frame's heading, and {data.folder} has none; "
             "preprocess with preprocess.heading=true, or set model.heading_input=false"
         )
-    model = build_model(cfg.model, data.clip_length, data.image_size, depth_bins=depth_bins).to(ranks.device)
+    model = build_model(cfg.model, data.clip_length, data.image_size, depth_bins=depth_bins, flow_bins=flow_bins)
+    model = model.to(ranks.device)
     dropouts = []
     if ranks.distributed:
         if tc.batch_size < ranks.world_size:
@@ -328,12 +345,13 @@ def _restore(
 def _check_depth_head(ck: dict, data_info: dict, path: Path) -> None:
     """Training on from a checkpoint needs its depth head (or its lack) to be this training's:
     the weights must fit. Flying and scoring never read the head, so only training checks it."""
-    theirs, ours = ck["data"].get("depth_bins", 0), data_info.get("depth_bins", 0)
-    if theirs != ours:
-        raise AvoidError(
-            f"{path}: checkpoint has a depth head of {theirs} bins, this training {ours} (0: none); "
-            "match train.depth_weight and preprocess.depth_bins to the checkpoint's, or train a new one"
-        )
+    for head, what in (("depth", "a depth head"), ("flow", "a motion head")):
+        theirs, ours = ck["data"].get(f"{head}_bins", 0), data_info.get(f"{head}_bins", 0)
+        if theirs != ours:
+            raise AvoidError(
+                f"{path}: checkpoint has {what} of {theirs} bins, this training {ours} (0: none); match "
+                f"train.{head}_weight and preprocess.{head}_bins to the checkpoint's, or train a new one"
+            )
 
 
 def _test_clips(data: ClipData, tc) -> tuple[np.ndarray, np.ndarray]:
