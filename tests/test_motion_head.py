@@ -83,8 +83,8 @@ def test_a_network_learns_the_flow_of_its_frames_through_the_stages(tmp_path):
     from avoidcli.formats.clips import ClipData
     from avoidcli.formats.episode import load_episode
     from avoidcli.learn.batches import Batches
-    from avoidcli.stages import gen_world, preprocess, record, train
     from avoidcli.stages import eval as evaluate
+    from avoidcli.stages import gen_world, preprocess, record, train
 
     head = ["record.flow_scan=true", "preprocess.flow_bins=4", "train.flow_weight=1.0", "train.flip_augment=true"]
     cfg = tiny_config(tmp_path, *TINY_TRAIN, *head)
