@@ -1,6 +1,7 @@
 """What each of issue 44's input levers costs, against the paper's network in the same run.
 
-For each lever (frame differences, a strided 22-frame clip, both, 64x64 frames) two figures beside
+For each lever (frame differences, a strided 22-frame clip, both, 64x64 frames, the privileged flow
+image beside each frame, a GRU over 22 frames) two figures beside
 the paper's 3D-CNN on 8 frames of 32x32, each the same run's: the training step (forward, backward
 and Adam at the quick config's batch of 64, channels-last, fp32) and the decisions per second of a
 lockstep eval's batched forward pass (23 worlds at once, as make demo's eval flies them, no grad).
@@ -29,6 +30,10 @@ LEVERS = [
     ("a 22-frame clip read every third frame", {"frame_stride": 3}, 22, (32, 32)),
     ("both (differences at lags 1 and 3, then the stride)", {"frame_stride": 3, "motion_lags": (1, 3)}, 22, (32, 32)),
     ("64x64 frames", {}, 8, (64, 64)),
+    # the diagnostic (sim.privileged_flow, never shipped): the flow image beside each frame
+    ("the privileged flow beside each frame (32x64)", {}, 8, (32, 64)),
+    # the recurrent lever: a 2D-CNN per frame, a GRU over 22 of them (model.kind cnn_gru)
+    ("a GRU over 22 frames", {"kind": "cnn_gru"}, 22, (32, 32)),
 ]
 EVAL_WORLDS = 23  # make demo's eval: 20 unseen and 3 canonical worlds, one batched forward pass a tick
 
@@ -42,9 +47,11 @@ def measure(fields: dict, clip_length: int, image_size: tuple[int, int], steps: 
     from avoidcli.learn.models import build_model
 
     torch.manual_seed(0)
-    model = build_model(ModelConfig(**fields), clip_length, image_size).to(memory_format=torch.channels_last_3d)
+    model = build_model(ModelConfig(**fields), clip_length, image_size)
+    layout = torch.channels_last_3d if model.memory_format is torch.channels_last_3d else torch.contiguous_format
+    model = model.to(memory_format=model.memory_format)  # each family's own layout, as training takes it
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    x = torch.randn(64, 1, clip_length, *image_size).contiguous(memory_format=torch.channels_last_3d)
+    x = torch.randn(64, 1, clip_length, *image_size).contiguous(memory_format=layout)
     y = torch.randint(0, 3, (64,))
     warm = 10  # oneDNN picks and caches its kernels in the first steps
     for step in range(warm + steps):
@@ -56,7 +63,7 @@ def measure(fields: dict, clip_length: int, image_size: tuple[int, int], steps: 
         opt.step()
     train = steps / (time.perf_counter() - t)
     model.eval()
-    ticks = torch.randn(EVAL_WORLDS, 1, clip_length, *image_size).contiguous(memory_format=torch.channels_last_3d)
+    ticks = torch.randn(EVAL_WORLDS, 1, clip_length, *image_size).contiguous(memory_format=layout)
     with torch.no_grad():
         for _ in range(warm):
             model(ticks)
