@@ -14,13 +14,13 @@ DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
 .PHONY: help view lint test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
-  human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion \
+  default-model human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs docs
 
 # make help's groups, in the order a newcomer needs them; a target in none is listed under the last.
 HELP_START := setup demo test stages suite view worlds clean
 HELP_DOCS  := docs docs-check
-HELP_LONG  := paper human human-suite realism suite-models ablation ablation-realism ablation-motion machines bench test-e2e repro fuzz
+HELP_LONG  := paper default-model human human-suite realism suite-models ablation ablation-realism ablation-motion machines bench test-e2e repro fuzz
 help: ## this list
 	@echo "avoid: make TARGET (the README's two commands: make demo, make test)"
 	@awk -v start="$(HELP_START)" -v long="$(HELP_LONG)" -v docs="$(HELP_DOCS)" 'BEGIN {FS = ":.*## "} \
@@ -269,6 +269,12 @@ models-docs: setup ## models/README.md, a card per shipped checkpoint, from make
 # the scripted pilot and always-straight (the paper's recipe, make demo's bc, crosses about a tenth of
 # them: make suite-models and the ablation keep the comparisons).
 REALISM_SUITE ?= runs/suite/harder-test
+# The default checkpoint's recipe is a config of its own (configs/default.yaml: what it changes of
+# configs/quick.yaml); this makes it again and ships its final network as the default.
+default-model: setup ## the default checkpoint made again from configs/default.yaml and shipped to models/
+	$(AVOID) pipeline --config configs/default.yaml --no-progress
+	$(AVOID) ship $(call FINAL,runs/default-model) --to $(DEFAULT_CHECKPOINT)
+
 realism: setup ## both suites' test seeds on the default checkpoint (runs/suite/harder-test)
 	$(AVOID) suite --suite suites/harder.yaml --checkpoint $(DEFAULT_CHECKPOINT) \
 	  --label $(basename $(notdir $(DEFAULT_CHECKPOINT))) --split test --out $(REALISM_SUITE) --no-progress

@@ -94,3 +94,28 @@ def test_config_explain_prints_the_documented_fields(monkeypatch):
     assert "sim.speed_mps" not in r.output
     bad = CliRunner().invoke(app, ["config", "--explain", "trian"])
     assert bad.exit_code == 1 and "no such config section; did you mean 'train'?" in bad.stderr
+
+
+def test_a_config_names_its_base_and_says_only_what_it_changes(tmp_path):
+    from avoidcli.config import to_dict
+
+    # the shipped default's recipe is the quick config with its DAgger schedule
+    recipe = load_config(REPO / "configs" / "default.yaml")
+    quick = load_config(REPO / "configs" / "quick.yaml", ["dagger.rounds=4", "dagger.epochs=2"])
+    assert {**to_dict(recipe), "run_dir": ""} == {**to_dict(quick), "run_dir": ""}
+    assert recipe.run_dir != quick.run_dir  # its own folder, not make demo's
+    # a mapping merges section by section, over a base of a base; --set goes over all of them
+    (tmp_path / "a.yaml").write_text("train:\n  lr: 0.002\n  epochs: 3\nsim:\n  speed_mps: 3.0\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\ntrain:\n  epochs: 5\n")
+    (tmp_path / "c.yaml").write_text("base: b.yaml\nsim: {speed_mps: 2.5}\n")
+    c = load_config(tmp_path / "c.yaml", ["train.lr=0.001"])
+    assert (c.train.epochs, c.train.lr, c.sim.speed_mps) == (5, 0.001, 2.5)
+    for text, message in (
+        ("base: c.yaml\n", "leads back to itself"),
+        ("base: nowhere.yaml\n", "nowhere.yaml: config file not found"),
+        ("base: 3\n", "field 'base' must name a config file"),
+    ):
+        (tmp_path / "a.yaml").write_text(text)
+        with pytest.raises(ConfigError, match=message) as e:
+            load_config(tmp_path / "c.yaml")
+        assert "\n" not in str(e.value)

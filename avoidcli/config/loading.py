@@ -168,22 +168,45 @@ def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> 
     return data
 
 
+def merged(base: dict, over: dict) -> dict:
+    """``over``'s values over ``base``'s, section by section (a mapping merges, anything else replaces)."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _config_data(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    """A config file's mapping, over the file its ``base:`` names (relative to it), recursively: a
+    recipe says what it changes of another config, and nothing else."""
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found; pass an existing file, e.g. --config configs/quick.yaml")
+    # the pure-Python loader, as before: PyYAML's C loader reads some odd scalars differently
+    loaded = read_yaml(path, "config file", "fix the syntax there", ConfigError, yaml.SafeLoader)
+    if loaded is None:
+        loaded = {}
+    if not isinstance(loaded, dict):
+        raise ConfigError(f"{path}: a config must be a mapping of sections, e.g. 'sim:'")
+    if "base" not in loaded:
+        return loaded
+    base = loaded.pop("base")
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{path}: field 'base' must name a config file, e.g. base: quick.yaml")
+    base_path = (path.parent / base).resolve()
+    if base_path in seen or base_path == path.resolve():
+        raise ConfigError(f"{path}: field 'base' {base!r} leads back to itself; name a config without that loop")
+    return merged(_config_data(base_path, (*seen, path.resolve())), loaded)
+
+
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> Config:
-    """Load a pipeline config from YAML (or the defaults), then apply overrides."""
+    """Load a pipeline config from YAML (or the defaults), then apply overrides. A file may name
+    ``base: other.yaml`` (relative to it): its own values then go over that file's."""
     data: dict = {}
     source = "defaults"
     if path is not None:
         path = Path(path)
         source = str(path)
-        if not path.is_file():
-            raise ConfigError(f"{path}: config file not found; pass an existing file, e.g. --config configs/quick.yaml")
-        # the pure-Python loader, as before: PyYAML's C loader reads some odd scalars differently
-        loaded = read_yaml(path, "config file", "fix the syntax there", ConfigError, yaml.SafeLoader)
-        if loaded is None:
-            loaded = {}
-        if not isinstance(loaded, dict):
-            raise ConfigError(f"{path}: a config must be a mapping of sections, e.g. 'sim:'")
-        data = loaded
+        data = _config_data(path)
     if overrides:
         data = apply_overrides(data, overrides)
         source += " (with --set)"
