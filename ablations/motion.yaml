@@ -44,6 +44,9 @@ levers:
 - name: dagger4_moving
   description: "the default's recipe with three tenths of the training arenas' obstacles moving across the corridor at 0.3-1.5 m/s, its images as today's: what training among moving obstacles gives without a motion input"
   set: [dagger.rounds=4, dagger.epochs=2, gen_world.train.moving_share=0.3, "gen_world.train.moving_speed_mps=[0.3,1.5]"]
+- name: motion_head
+  description: "a motion head: the network also predicts, per 16 image regions, how fast the nearest surface there moves sideways in the image (the simulator's flow scan of each clip's last frame, record.flow_scan, train.flow_weight 1), the cue of a crossing obstacle, and flies from frames alone"
+  set: [dagger.rounds=4, dagger.epochs=2, record.flow_scan=true, preprocess.flow_bins=16, train.flow_weight=1.0]
 - name: gru_long
   description: "a recurrent policy: a 2D-CNN encodes each of 22 frames (1.4 s at 15 Hz, model.kind cnn_gru), a GRU runs over them, the command from its last state"
   set: [dagger.rounds=4, dagger.epochs=2, model.kind=cnn_gru, preprocess.clip_length=22]
