@@ -174,10 +174,7 @@ def run(
         refuse_dirty_docs(Path(out), allow_dirty)
     if cluster is not None and run_missing:  # the levers side by side first, then their table as without Ray
         levers_side_by_side(path, only, worlds_cache, cluster, progress, log)
-    the_suite = suite.load_suite(ab.suite)
-    unknown = [f for f in ab.focus if f not in {g.name for g in the_suite.families}]
-    if unknown:
-        raise AvoidError(f"{ab.path}: field 'focus' names '{unknown[0]}', no family of {ab.suite}")
+    the_suite = _checked_focus(ab)
     table = _Table(ab, load_record(ab), the_suite.sha256, worlds_cache, progress, log, cluster)
     for lever in ab.levers:
         go = (not only or lever.name in only) and run_missing
@@ -191,7 +188,30 @@ def run(
     for name, row in table.recorded.items():  # rows of levers this file no longer names: kept, shown as such
         if name not in names:
             table.rows.append({**row, "status": "stale", "stale_reason": f"no lever '{name}' in {ab.path}"})
-    result = {
+    result = _report(ab, table)
+    ab.runs_dir.mkdir(parents=True, exist_ok=True)
+    write_json(ab.runs_dir / "ablation.json", result)
+    if ab.record is not None and update_record:
+        _update_record(ab, result, table.scored, log)
+    elif ab.record is not None and table.scored:
+        log(f"ablation: {ab.record} left as it is; 'make ablation-docs' adds the rows scored now")
+    if out:
+        write_pages(Path(out), result)
+    return result
+
+
+def _checked_focus(ab: Ablation):
+    """The ablation's suite, each family its ``focus`` names checked to be one of it."""
+    the_suite = suite.load_suite(ab.suite)
+    unknown = [f for f in ab.focus if f not in {g.name for g in the_suite.families}]
+    if unknown:
+        raise AvoidError(f"{ab.path}: field 'focus' names '{unknown[0]}', no family of {ab.suite}")
+    return the_suite
+
+
+def _report(ab: Ablation, table) -> dict:
+    """The ablation report (avoid.ablation-report v1) of the rows the table holds."""
+    return {
         "format": REPORT_FORMAT,
         "version": REPORT_VERSION,
         "file": str(ab.path),
@@ -204,15 +224,6 @@ def run(
         "rows": table.rows,
         "not_run": table.not_run,
     }
-    ab.runs_dir.mkdir(parents=True, exist_ok=True)
-    write_json(ab.runs_dir / "ablation.json", result)
-    if ab.record is not None and update_record:
-        _update_record(ab, result, table.scored, log)
-    elif ab.record is not None and table.scored:
-        log(f"ablation: {ab.record} left as it is; 'make ablation-docs' adds the rows scored now")
-    if out:
-        write_pages(Path(out), result)
-    return result
 
 
 def run_lever(path: str | Path, name: str, worlds_cache: str | Path, cwd: str | None = None) -> dict:

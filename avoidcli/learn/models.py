@@ -144,15 +144,9 @@ class Paper3DCNN(nn.Module):
                 std = cfg.init_std or math.sqrt(2.0 / fan_in)
                 nn.init.trunc_normal_(m.weight, std=std, a=-2 * std, b=2 * std)
                 nn.init.zeros_(m.bias)
-        # made (and drawn) last, so that the rest draws the same weights from the same seed as without it
-        self.depth_head = None
-        if depth_bins:
-            self.depth_head = nn.Linear(cfg.hidden, depth_bins)
-            _init(self.depth_head, cfg)
-        self.flow_head = None  # after the depth head, for the same reason
-        if flow_bins:
-            self.flow_head = nn.Linear(cfg.hidden, flow_bins)
-            _init(self.flow_head, cfg)
+        # made (and drawn) last, so that the rest draws the same weights from the same seed as without
+        # them; the depth head before the motion head
+        self.depth_head, self.flow_head = (_aux_head(cfg, bins) for bins in (depth_bins, flow_bins))
 
     memory_format = torch.channels_last_3d  # its fastest layout on CPU (oneDNN)
 
@@ -183,6 +177,15 @@ class Paper3DCNN(nn.Module):
 # For the comparison the journal version of the paper made (docs/RESULTS.md): the same input
 # (B, 1, T, H, W), the same widths (ModelConfig.channels, hidden), the same initialisation and
 # head; only how time is seen differs. Selected by model.kind.
+def _aux_head(cfg: ModelConfig, bins: int) -> nn.Linear | None:
+    """An auxiliary linear head of ``bins`` outputs on the hidden layer (None for 0), initialised as the rest."""
+    if not bins:
+        return None
+    head = nn.Linear(cfg.hidden, bins)
+    _init(head, cfg)
+    return head
+
+
 def _init(module: nn.Module, cfg: ModelConfig) -> None:
     for m in module.modules():
         if isinstance(m, (nn.Conv2d, nn.Conv3d, nn.Linear)):

@@ -43,6 +43,14 @@ class TrainLoop:
     t_start: float = field(default_factory=time.perf_counter)
     t_last: float = field(default_factory=time.perf_counter)
 
+    def _forward(self, inputs: tuple, with_depth: bool, with_flow: bool) -> tuple:
+        """(logits, the depth head's prediction or None, the motion head's or None) of the batch."""
+        if with_flow:  # the motion head too (and the depth head where it has one)
+            return self.model(*inputs, with_depth=with_depth, with_flow=True)
+        if with_depth:
+            return (*self.model(*inputs, with_depth=True), None)
+        return self.model(*inputs), None, None
+
     def step(self, step: int) -> None:
         ranks, device = self.ranks, self.ranks.device
         x, y = self.batches.batch(step)
@@ -55,28 +63,17 @@ class TrainLoop:
             y_global = y.to(device)
             for d in self.dropouts:
                 d.global_batch = len(y)
-            x, y = x[ranks.rank :: ranks.world_size], y[ranks.rank :: ranks.world_size]
-            if depth is not None:
-                depth = depth[ranks.rank :: ranks.world_size]
-            if flow is not None:
-                flow = flow[ranks.rank :: ranks.world_size]
-            if heading is not None:
-                heading = heading[ranks.rank :: ranks.world_size]
-            if label_weight is not None:
-                label_weight = label_weight[ranks.rank :: ranks.world_size]
+            x, y, depth, flow, heading, label_weight = (
+                None if t is None else t[ranks.rank :: ranks.world_size]
+                for t in (x, y, depth, flow, heading, label_weight)
+            )
         x = normalise(x.to(device, non_blocking=True), self.mean, self.std)
         y = y.to(device, non_blocking=True)
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last_3d)
         with torch.autocast(device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
             inputs = (x,) if heading is None else (x, heading.to(device, non_blocking=True))
-            if flow is not None:  # the motion head too (and the depth head where it has one)
-                logits, depth_pred, flow_pred = self.model(*inputs, with_depth=depth is not None, with_flow=True)
-            else:
-                flow_pred = None
-                logits, depth_pred = (
-                    self.model(*inputs, with_depth=True) if depth is not None else (self.model(*inputs), None)
-                )
+            logits, depth_pred, flow_pred = self._forward(inputs, depth is not None, flow is not None)
         if ranks.distributed:
             loss, share = rank_loss(
                 logits,

@@ -129,6 +129,18 @@ def fly_worlds(
     ).summary
 
 
+def _check_privileged_flow(policy, cfg: Config, checkpoint) -> None:
+    """A network trained with the privileged flow beside its frames flies only with it, and one
+    trained without it only without (the frames would be another width)."""
+    flow = getattr(policy, "privileged_flow", False)
+    if flow != cfg.sim.privileged_flow:
+        raise AvoidError(
+            f"{checkpoint}: trained {'with' if flow else 'without'} the privileged flow beside its frames, "
+            f"flown {'with' if cfg.sim.privileged_flow else 'without'} it; fly it with "
+            f"--set sim.privileged_flow={str(flow).lower()}" + (" --set preprocess.image_size=[32,64]" if flow else "")
+        )
+
+
 def run(
     cfg: Config,
     checkpoint: str | Path,
@@ -154,14 +166,7 @@ def run(
         if device.type == "cpu":
             keep_freed_buffers()  # each decision's activations reuse the last one's pages
         policy = load_policy(checkpoint, device=str(device))
-        flow = getattr(policy, "privileged_flow", False)
-        if flow != cfg.sim.privileged_flow:
-            raise AvoidError(
-                f"{checkpoint}: trained {'with' if flow else 'without'} the privileged flow beside its frames, "
-                f"flown {'with' if cfg.sim.privileged_flow else 'without'} it; fly it with "
-                f"--set sim.privileged_flow={str(flow).lower()}"
-                + (" --set preprocess.image_size=[32,64]" if flow else "")
-            )
+        _check_privileged_flow(policy, cfg, checkpoint)
         all_worlds, all_canonical = gather_worlds(cfg, out, world_sources)
         mine = [i for i in range(len(all_worlds)) if shard is None or i % shard[1] == shard[0]]
         worlds, canonical = [all_worlds[i] for i in mine], [all_canonical[i] for i in mine]

@@ -274,6 +274,24 @@ def pool_flow_scan(flow_px: np.ndarray, scan_m: np.ndarray, bins: int) -> np.nda
     return np.stack(out, axis=1).astype(np.float16)
 
 
+def _checked_scans(ep: dict, path: Path, pp) -> None:
+    """The episode has the privileged scans preprocess.depth_bins and flow_bins pool, wide enough."""
+    if "depth_scan_m" not in ep:
+        raise AvoidError(
+            f"{path}: has no depth scan (an avoid.episode v1 file); record it again with this avoid, or set "
+            "preprocess.depth_bins=0 and preprocess.flow_bins=0"
+        )
+    if ep["depth_scan_m"].shape[1] < max(pp.depth_bins, pp.flow_bins):
+        raise AvoidError(
+            f"{path}: its depth scan has {ep['depth_scan_m'].shape[1]} columns, fewer than preprocess.depth_bins="
+            f"{pp.depth_bins} or flow_bins={pp.flow_bins}; lower them"
+        )
+    if pp.flow_bins and "flow_scan_px" not in ep:
+        raise AvoidError(
+            f"{path}: has no flow scan; record it with --set record.flow_scan=true, or set preprocess.flow_bins=0"
+        )
+
+
 def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: int, progress: bool) -> tuple:
     """frames.npy, every kept frame once as the network sees it, written through a memory map; the
     labels; the depth scans (preprocess.depth_bins) and the headings (preprocess.heading), or None;
@@ -304,24 +322,11 @@ def _write_frames(out: Path, kept: list[dict], starts, lengths, pp, lag_ticks: i
                 )
             frames[s : s + n] = to_model_frames(ep["frames"], (h, w))
             labels[s : s + n] = shift_labels(ep["labels"], lag_ticks)
+            if depth is not None or flow is not None:
+                _checked_scans(ep, Path(e["source"]) / e["file"], pp)
             if depth is not None:
-                if "depth_scan_m" not in ep:
-                    raise AvoidError(
-                        f"{Path(e['source']) / e['file']}: has no depth scan (an avoid.episode v1 file); "
-                        "record it again with this avoid, or set preprocess.depth_bins=0"
-                    )
-                if ep["depth_scan_m"].shape[1] < pp.depth_bins:
-                    raise AvoidError(
-                        f"{Path(e['source']) / e['file']}: its depth scan has {ep['depth_scan_m'].shape[1]} "
-                        f"columns, fewer than preprocess.depth_bins={pp.depth_bins}; lower depth_bins"
-                    )
                 depth[s : s + n] = pool_depth_scan(ep["depth_scan_m"], pp.depth_bins)
             if flow is not None:
-                if "flow_scan_px" not in ep:
-                    raise AvoidError(
-                        f"{Path(e['source']) / e['file']}: has no flow scan; record it with "
-                        "--set record.flow_scan=true, or set preprocess.flow_bins=0"
-                    )
                 flow[s : s + n] = pool_flow_scan(ep["flow_scan_px"], ep["depth_scan_m"], pp.flow_bins)
             if heading is not None:
                 heading[s : s + n] = ep["poses"][:, 2]
