@@ -168,17 +168,7 @@ def apply_overrides(data: dict, overrides: list[str], source: str = "--set") -> 
     return data
 
 
-def merged(base: dict, over: dict) -> dict:
-    """``over``'s values over ``base``'s, section by section (a mapping merges, anything else replaces)."""
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def _config_data(path: Path, seen: tuple[Path, ...] = ()) -> dict:
-    """A config file's mapping, over the file its ``base:`` names (relative to it), recursively: a
-    recipe says what it changes of another config, and nothing else."""
+def _read_config_file(path: Path) -> dict:
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found; pass an existing file, e.g. --config configs/quick.yaml")
     # the pure-Python loader, as before: PyYAML's C loader reads some odd scalars differently
@@ -187,30 +177,40 @@ def _config_data(path: Path, seen: tuple[Path, ...] = ()) -> dict:
         loaded = {}
     if not isinstance(loaded, dict):
         raise ConfigError(f"{path}: a config must be a mapping of sections, e.g. 'sim:'")
-    if "base" not in loaded:
-        return loaded
-    base = loaded.pop("base")
+    return loaded
+
+
+def _base_config(path: Path, data: dict, seen: tuple[Path, ...]) -> Config | None:
+    """The config that ``data`` (the file ``path``'s mapping) names as its ``base:`` (relative to it),
+    itself loaded so (a base of a base), or None where it names none; ``base`` is taken out of ``data``."""
+    if "base" not in data:
+        return None
+    base = data.pop("base")
     if not isinstance(base, str) or not base:
         raise ConfigError(f"{path}: field 'base' must name a config file, e.g. base: quick.yaml")
     base_path = (path.parent / base).resolve()
     if base_path in seen or base_path == path.resolve():
         raise ConfigError(f"{path}: field 'base' {base!r} leads back to itself; name a config without that loop")
-    return merged(_config_data(base_path, (*seen, path.resolve())), loaded)
+    base_data = _read_config_file(base_path)
+    below = _base_config(base_path, base_data, (*seen, path.resolve()))
+    return from_dict(Config, base_data, str(base_path), base=below)
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> Config:
     """Load a pipeline config from YAML (or the defaults), then apply overrides. A file may name
-    ``base: other.yaml`` (relative to it): its own values then go over that file's."""
+    ``base: other.yaml`` (relative to it): a recipe that says only what it changes of another config,
+    its values over that config's as a partial section goes over the defaults (``from_dict``'s base)."""
     data: dict = {}
-    source = "defaults"
+    source, base = "defaults", None
     if path is not None:
         path = Path(path)
         source = str(path)
-        data = _config_data(path)
+        data = _read_config_file(path)
+        base = _base_config(path, data, ())
     if overrides:
         data = apply_overrides(data, overrides)
         source += " (with --set)"
-    return from_dict(Config, data, source)
+    return from_dict(Config, data, source, base=base)
 
 
 def dump_config(cfg: Any) -> str:
