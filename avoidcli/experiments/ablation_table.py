@@ -211,18 +211,8 @@ def _lever_line(r: dict, base: dict | None, families: list[str], notes: dict[str
     """A lever's row: its overrides, its run and where it was scored, its success pooled, in and out of
     distribution, and its difference to the baseline (inside the noise or not)."""
     allg, ind = r["families"].get("all"), r["families"].get("in_distribution")
-    ood = [r["families"][f] for f in families if f != "in_distribution"]
-    k, n = sum(g["successes"] for g in ood), sum(g["worlds"] for g in ood)
-    oodg = {"successes": k, "worlds": n} if n else None
-    if base is None or r is base:
-        verdict = "baseline" if r is base else "-"
-    else:
-        b = base["families"]["all"]
-        diff = allg["success_rate"] - b["success_rate"]
-        noise = (
-            " (inside the noise)" if overlap(allg, b) else f" ({'better' if diff > 0 else 'worse'}, outside the noise)"
-        )
-        verdict = f"{100 * diff:+.0f} points" + noise
+    oodg = pooled(r, [f for f in families if f != "in_distribution"])
+    verdict = "baseline" if r is base else "-" if base is None else against(allg, base["families"]["all"])
     sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
     state = r.get("status", "recorded" if r.get("recorded") else "live")
     made = describe_code(r.get("code")) + (f", {_note(notes, r['source'])}" if r.get("source") else "")
