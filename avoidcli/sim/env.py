@@ -281,10 +281,8 @@ class AvoidEnv(gym.Env):
         if not self.flow_scans:
             raise RuntimeError("flow_scan() of an env made without flow_scans = True (the renderer must segment)")
         p = self.flight.pose
-        last = self._last_pose
-        if last is None:  # the drone is already flying at the first frame, as the sensor takes it
-            back = self.sim.speed_mps / self.sim.control_hz
-            last = Pose(p.x_m - back * math.cos(p.heading_rad), p.y_m - back * math.sin(p.heading_rad), p.heading_rad)
+        # at the first frame the drone is already flying, as the sensor takes it
+        last = self._last_pose or p.moved_back(self.sim.speed_mps / self.sim.control_hz)
         return self.renderer.flow_scan(p, last, self.flight.t_s, 1.0 / self.sim.control_hz)
 
     def _draw_world(self, seed: int | None) -> None:

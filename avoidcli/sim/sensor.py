@@ -34,8 +34,6 @@ With every effect off the renderer's frame is returned as it is, byte for byte.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from avoidcli.config import SimConfig
@@ -97,10 +95,7 @@ class Sensor:
         self.gamma = float(drift.uniform(*self.cfg.gamma_range))
         self.tone = tone_table(self.gamma) if self.gamma != 1.0 else None
         # The drone is already flying at the first frame: the shutter opened while it came to the start
-        back = self.sim.speed_mps / self.sim.control_hz
-        self.last_pose = Pose(
-            pose.x_m - back * math.cos(pose.heading_rad), pose.y_m - back * math.sin(pose.heading_rad), pose.heading_rad
-        )
+        self.last_pose = pose.moved_back(self.sim.speed_mps / self.sim.control_hz)
         self.last_frame: np.ndarray | None = None
         self.started = True
 
