@@ -48,6 +48,12 @@ def _check_train_manifest(path) -> bool:
     return bool(want)
 
 
+def trained_with_privileged_flow(ck: dict) -> bool:
+    """Whether the checkpoint's network was trained with the privileged flow beside its frames
+    (sim.privileged_flow): a diagnostic's network, that flies only with it and never ships."""
+    return bool(ck.get("config", {}).get("sim", {}).get("privileged_flow", False))
+
+
 def weights_digest(model_state: dict) -> str:
     """SHA-256 over a state dict's tensors: equal digests, equal weights."""
 

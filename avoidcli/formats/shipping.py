@@ -9,7 +9,13 @@ from pathlib import Path
 import torch
 
 from avoidcli.errors import AvoidError
-from avoidcli.formats.checkpoint import TRAIN_MANIFEST, TRAIN_MANIFEST_FORMAT, TRAIN_MANIFEST_VERSION, weights_digest
+from avoidcli.formats.checkpoint import (
+    TRAIN_MANIFEST,
+    TRAIN_MANIFEST_FORMAT,
+    TRAIN_MANIFEST_VERSION,
+    trained_with_privileged_flow,
+    weights_digest,
+)
 from avoidcli.util.fileio import loads_json, sha256_file, torch_bytes, write_bytes, write_json
 
 
@@ -22,7 +28,7 @@ def ship_checkpoint(src: Path, dst: Path) -> str:
             write_shipped_manifest(dst)
             return sha256_file(dst)
     ck = torch.load(src, map_location="cpu", weights_only=False)
-    if ck.get("config", {}).get("sim", {}).get("privileged_flow"):
+    if trained_with_privileged_flow(ck):
         raise AvoidError(
             f"{src}: trained with sim.privileged_flow, the simulator's own motion beside each frame: a "
             "diagnostic's bound, never a network to ship; ship one trained on the camera alone"

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from avoidcli.errors import AvoidError
-from avoidcli.formats.checkpoint import load_checkpoint, weights_digest
+from avoidcli.formats.checkpoint import load_checkpoint, trained_with_privileged_flow, weights_digest
 from avoidcli.formats.header import read_json
 from avoidcli.learn.hardware import keep_freed_buffers, torch_threads
 from avoidcli.learn.models import EXPORTED_SUFFIXES, POLICY_FORMAT, POLICY_VERSION, model_from_checkpoint, normalise
@@ -72,7 +72,7 @@ class NetworkPolicy(FilePolicy):
         # whether the network also reads the drone's heading (model.heading_input); callers pass it always
         self.heading_input = bool(getattr(model, "heading_input", False))
         # trained on frames with the privileged flow beside them (sim.privileged_flow): it must fly with it
-        self.privileged_flow = bool(ck.get("config", {}).get("sim", {}).get("privileged_flow", False))
+        self.privileged_flow = trained_with_privileged_flow(ck)
         self.checkpoint = ck
         # what identifies the network that flies (not the file's bytes, which also hold metrics and paths)
         self.weights_sha256 = ck.get("weights_sha256") or weights_digest(ck["model_state"])
