@@ -14,8 +14,10 @@ so the runs made before them keep their bytes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from avoidcli.config.checks import require, written_when_set
+from avoidcli.config.dynamics import QuadrotorConfig, WindConfig
 
 
 # --------------------------------------------------------------------------- worlds
@@ -147,6 +149,9 @@ class CameraConfig:
     pitch_deg: float = 0.0  # positive looks down
     panel_m: float = 4.0  # walls and ground are drawn as panels this long
     cull: bool = True  # leave out of the renderer what the camera cannot see (same picture, faster)
+    mount_m: tuple[float, float, float] = written_when_set((0.0, 0.0, 0.0))  # where the camera sits on the body,
+    # metres forward, left and up of the drone's centre (its pitch is pitch_deg); under sim.dynamics
+    # quadrotor it turns with the body, so the image tilts as the drone banks and pitches
 
     def __post_init__(self) -> None:
         require(8 <= self.width <= 1024 and 8 <= self.height <= 1024, "width/height", "must lie in [8, 1024] pixels")
@@ -237,6 +242,14 @@ class SimConfig:
     # (to its right, the frame twice as wide) the true sideways image motion of every pixel, from the
     # simulator's state, not the pixels (avoidcli/sim/render.py image_flow): the bound of what a network
     # that perceived motion perfectly could fly; preprocess.image_size then needs width = 2 x height
+    dynamics: Literal["kinematic", "quadrotor"] = written_when_set("kinematic")  # kinematic: the paper's drone,
+    # a point at constant speed and altitude whose heading follows the commands by the rule above, the camera
+    # level; quadrotor: a rigid body with motors (sim.quadrotor), the commands setpoints of a cascaded
+    # controller (heading rate and forward speed, the altitude held), the camera fixed to the body, the
+    # wind felt (sim.wind); avoidcli/sim/quadrotor.py, docs/simulator.md
+    quadrotor: QuadrotorConfig = written_when_set(default_factory=QuadrotorConfig)  # the body and its
+    # controller, with sim.dynamics quadrotor
+    wind: WindConfig = written_when_set(default_factory=WindConfig)  # steady wind and gusts; quadrotor only
 
     def __post_init__(self) -> None:
         require(self.speed_mps > 0, "speed_mps", "must be > 0")
@@ -257,6 +270,11 @@ class SimConfig:
         require(self.latency_ticks in (0, 1, 2, 3), "sim.latency_ticks", "must be 0 (off), 1, 2 or 3 control ticks")
         require(self.fog_visibility_m >= 0, "sim.fog_visibility_m", "must be >= 0 metres (0 = no fog)")
         require(0 <= self.fog_grey <= 1, "sim.fog_grey", "must be a grey level in [0, 1]")
+        require(
+            self.dynamics == "quadrotor" or not self.wind.blows,
+            "sim.wind",
+            "needs sim.dynamics=quadrotor (the kinematic drone is a point on a rail: nothing pushes it)",
+        )
 
     @property
     def turn_step_deg(self) -> float:

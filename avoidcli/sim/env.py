@@ -19,6 +19,7 @@ from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import SimConfig
 from avoidcli.formats.world import World, load_world
 from avoidcli.sim.pose import Pose
+from avoidcli.sim.quadrotor import Gusts, Quadrotor
 from avoidcli.sim.render import Renderer
 from avoidcli.sim.sensor import Sensor
 
@@ -65,6 +66,12 @@ class Flight:
     commands wait in a queue that starts each flight holding k straights (the start command).
     The one place the dynamics are stepped, so every flier (a network in eval, the scripted
     pilot in record, a person in avoid fly) flies with the same delay.
+
+    With ``sim.dynamics: quadrotor`` the command steers a body instead (``avoidcli.sim.quadrotor``): it
+    moves the controller's heading reference by the same rule, and the body, its controller and the
+    wind of the episode (``Gusts``, from the world and ``reset``'s ``seed``) fly the tick; the pose
+    then carries the body's height and attitude, and touching the ground (height below the drone's
+    radius) is a crash too. A reset puts the body in steady level flight at the pose.
     """
 
     def __init__(self, world: World, sim: SimConfig):
@@ -76,15 +83,23 @@ class Flight:
         self.limit_rad = math.radians(sim.heading_limit_deg)
         crossing_s = (world.goal_x_m - world.start_x_m) / sim.speed_mps
         self.max_steps = int(math.ceil(sim.time_limit_factor * crossing_s * sim.control_hz))
+        self.body = Quadrotor(sim) if sim.dynamics == "quadrotor" else None
         self.reset()
 
-    def reset(self, pose: Pose | None = None, step: int = 0, pending: tuple[int, ...] | None = None) -> None:
+    def reset(
+        self, pose: Pose | None = None, step: int = 0, pending: tuple[int, ...] | None = None, seed: int = 0
+    ) -> None:
         """Start at ``pose`` (default: the world's start) at tick ``step`` (where the moving obstacles
         are, and the time limit counts from), with ``pending`` commands queued under latency (default:
-        k straights): crash forensics puts the teacher in the drone's place mid-flight this way."""
+        k straights): crash forensics puts the teacher in the drone's place mid-flight this way.
+        ``seed``: the episode's (its gusts, under quadrotor dynamics)."""
         w = self.world
         self.pose = pose or Pose(w.start_x_m, w.start_y_m, math.radians(w.start_heading_deg))
         self.pose.heading_rad = float(np.clip(self.pose.heading_rad, -self.limit_rad, self.limit_rad))
+        if self.body is not None:
+            self.body.reset(self.pose)
+            self.pose = self.body.pose
+            self.gusts = Gusts(self.sim, int(w.sha256[:15], 16), seed)
         self.steps = step
         if pending is not None and len(pending) != self.sim.latency_ticks:
             raise ValueError(f"{len(pending)} commands pending under a latency of {self.sim.latency_ticks} ticks")
@@ -114,13 +129,19 @@ class Flight:
         if self.pending:  # latency: the command given k ticks ago steers now
             self.pending.append(int(action))
             action = self.pending.popleft()
-        self.pose = Pose(
-            *advance(p.x_m, p.y_m, p.heading_rad, action, self.step_rad, self.limit_rad, self.sim.speed_mps * self.dt)
-        )
+        if self.body is None:
+            self.pose = Pose(
+                *advance(
+                    p.x_m, p.y_m, p.heading_rad, action, self.step_rad, self.limit_rad, self.sim.speed_mps * self.dt
+                )
+            )
+        else:
+            self.body.tick(action, self.gusts.at(self.steps))
+            self.pose = self.body.pose
         self.steps += 1
         self.clearance_m = self._clearance()
         self.min_clearance_m = min(self.min_clearance_m, self.clearance_m)
-        if self.clearance_m <= 0:
+        if self.clearance_m <= 0 or (self.body is not None and self.pose.z_m < self.sim.drone_radius_m):
             self.outcome = CRASH
         elif self.pose.x_m >= self.world.goal_x_m:
             self.outcome = SUCCESS
@@ -146,6 +167,18 @@ class Flight:
         }
         if self.pending:  # latency: what will steer before a command given now does (the scripted pilot plans
             info["pending"] = tuple(self.pending)  # from there); absent without latency, as before
+        if self.body is not None:  # the body's state (the scripted pilot plans from it too); absent when kinematic
+            b = self.body
+            info.update(
+                z_m=p.z_m,
+                roll_deg=math.degrees(p.roll_rad),
+                pitch_deg=math.degrees(p.pitch_rad),
+                vx_mps=b.v[0],
+                vy_mps=b.v[1],
+                yaw_rate_dps=math.degrees(b.yaw_rate),
+                heading_ref_deg=math.degrees(b.heading_ref),
+                wind_mps=self.gusts.at(self.steps),
+            )
         return info
 
 
@@ -307,10 +340,12 @@ class AvoidEnv(gym.Env):
         jitter = options.get("jitter", self.start_jitter)
         if jitter:
             x, y, hdeg = jittered_start(w, self.sim, self.np_random, (x, y, hdeg), jitter)
-        self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)))
+        episode_seed = 0
+        if self.sensor.active or self.sim.wind.blows:  # the episode's draws: from the reset's seed, else one
+            episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**63 - 1))  # from the rng
+        self.flight.reset(Pose(float(x), float(y), math.radians(hdeg)), seed=episode_seed)
         self._last_pose = None
-        if self.sensor.active:  # the episode's draws: from the reset's seed, else one from the env's rng
-            episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**63 - 1))
+        if self.sensor.active:
             self.sensor.start(self._world_sha256, episode_seed, self.flight.pose)
         if self._expert is not None:
             if self._expert.world is self.world:

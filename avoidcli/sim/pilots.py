@@ -28,6 +28,7 @@ from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import PilotConfig, SimConfig
 from avoidcli.formats.world import World
 from avoidcli.sim.env import Flight, Pose, advance, step_heading
+from avoidcli.sim.quadrotor import BodyState, ClosedLoopModel
 
 
 class StraightPilot:
@@ -94,6 +95,8 @@ class ScriptedPilot:
         self._turn_term = self.cfg.weight_turn * (self.first != STRAIGHT)
         self._switch_terms = {c: self.cfg.weight_switch * (self.first != c) for c in (LEFT, RIGHT, STRAIGHT)}
         self.last = STRAIGHT
+        # under quadrotor dynamics the rollouts go through the body's closed-loop model, from its state
+        self.model = ClosedLoopModel(sim) if sim.dynamics == "quadrotor" else None
 
     def reset(self) -> None:
         self.last = STRAIGHT
@@ -127,18 +130,32 @@ class ScriptedPilot:
             self._heading_terms[heading_key] = terms
         return terms
 
-    def choose(self, x: float, y: float, heading_rad: float, step: int = 0) -> int:
-        return int(self.first[int(np.argmin(self.costs(x, y, heading_rad, step)))])
+    def _body_terms(self, x: float, y: float, heading_rad: float, body: BodyState | None) -> tuple:
+        """``_terms`` under quadrotor dynamics: the rollouts through the closed-loop model from the body's
+        state (steady flight along the heading where none is given), computed afresh each tick."""
+        if body is None:
+            v = self.sim.speed_mps
+            body = BodyState(v * math.cos(heading_rad), v * math.sin(heading_rad), 0.0, heading_rad)
+        px, py, h_end, _ = self.model.rollout(self.plans, x, y, heading_rad, body)
+        keep = _scored(self.horizon)
+        ox, oy = np.ascontiguousarray(px[:, keep] - x), np.ascontiguousarray(py[:, keep] - y)
+        return ox, oy, float(ox.max()), self.cfg.weight_heading * (h_end / self.limit_rad) ** 2
 
-    def costs(self, x: float, y: float, heading_rad: float, step: int = 0) -> np.ndarray:
+    def choose(self, x: float, y: float, heading_rad: float, step: int = 0, body: BodyState | None = None) -> int:
+        return int(self.first[int(np.argmin(self.costs(x, y, heading_rad, step, body)))])
+
+    def costs(self, x: float, y: float, heading_rad: float, step: int = 0, body: BodyState | None = None) -> np.ndarray:
         """The cost of every candidate manoeuvre from this state, ``step`` ticks into the flight (where
         the moving obstacles are; ``self.first[k]`` is candidate k's first command); a candidate that
-        hits something costs >= 100."""
+        hits something costs >= 100. ``body``: the quadrotor's state beyond the pose (``planning_state``)."""
         # Every array below is computed exactly as the plain formula would (same operations,
         # same order): the constant terms are cached, never pre-summed, so the bits and the
         # choices do not change with the caching.
         cfg = self.cfg
-        ox, oy, ox_max, heading_term = self._terms(round(heading_rad, 9))
+        if self.model is None:
+            ox, oy, ox_max, heading_term = self._terms(round(heading_rad, 9))
+        else:
+            ox, oy, ox_max, heading_term = self._body_terms(x, y, heading_rad, body)
         px, py = x + ox, y + oy
         reach = self.sim.speed_mps * cfg.horizon_s + 2.0
         local = self.geometry.window(x - 1.0, x + reach)
@@ -178,13 +195,27 @@ class ScriptedPilot:
         (``info['pending']``) are flown, by the dynamics of ``Flight.step``. The queued ticks are the
         same for every candidate, so each rollout is the queue, then the candidate's horizon, scored
         from the queue's end (moving obstacles where they will be then). A state without a tick count
-        is taken at time 0 (a static world's plan does not depend on it)."""
+        is taken at time 0 (a static world's plan does not depend on it). Under quadrotor dynamics a fifth
+        element, the body's state (``BodyState``), the queue flown through the closed-loop model."""
         x, y, heading = info["x_m"], info["y_m"], math.radians(info["heading_deg"])
-        dist = self.sim.speed_mps * (1.0 / self.sim.control_hz)
         pending = info.get("pending", ())
+        if self.model is not None:
+            return self._body_planning_state(info, x, y, heading, pending)
+        dist = self.sim.speed_mps * (1.0 / self.sim.control_hz)
         for command in pending:
             x, y, heading = advance(x, y, heading, command, self.step_rad, self.limit_rad, dist)
         return x, y, heading, info.get("step", 0) + len(pending)
+
+    def _body_planning_state(self, info: dict, x: float, y: float, heading: float, pending: tuple) -> tuple:
+        r = math.radians
+        body = BodyState(info["vx_mps"], info["vy_mps"], r(info["yaw_rate_dps"]), r(info["heading_ref_deg"]))
+        if pending:
+            px, py, h, after = self.model.rollout(np.array([pending], dtype=np.int64), x, y, heading, body)
+            x, y, heading = float(px[0, -1]), float(py[0, -1]), float(h[0])
+            body = BodyState(
+                *(float(v[0]) for v in (after.vx_mps, after.vy_mps, after.yaw_rate_rad_s, after.heading_ref_rad))
+            )
+        return x, y, heading, info.get("step", 0) + len(pending), body
 
     def flown(self, command: int) -> None:
         """Told the command flown this tick where someone else flies (a network under DAgger, a

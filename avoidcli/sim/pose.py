@@ -3,6 +3,7 @@ pilots plan from."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -12,12 +13,22 @@ class Pose:
     x_m: float
     y_m: float
     heading_rad: float
+    # a body's attitude and height (sim.dynamics quadrotor); None and 0: the kinematic drone, level at
+    # sim.altitude_m
+    z_m: float | None = None
+    roll_rad: float = 0.0  # positive: the right side down
+    pitch_rad: float = 0.0  # positive: the nose down
+
+    @property
+    def level(self) -> bool:
+        """Whether the camera sees from the kinematic drone's place: level, at the fixed altitude."""
+        return self.z_m is None and self.roll_rad == 0.0 and self.pitch_rad == 0.0
 
     def moved_back(self, dist_m: float) -> Pose:
-        """Where a drone at this pose was ``dist_m`` metres earlier along its heading (its heading kept):
-        the pose a tick before the first frame, for a drone that is already flying there."""
-        return Pose(
-            self.x_m - dist_m * math.cos(self.heading_rad),
-            self.y_m - dist_m * math.sin(self.heading_rad),
-            self.heading_rad,
+        """Where a drone at this pose was ``dist_m`` metres earlier along its heading (its heading and
+        attitude kept): the pose a tick before the first frame, for a drone that is already flying there."""
+        return dataclasses.replace(
+            self,
+            x_m=self.x_m - dist_m * math.cos(self.heading_rad),
+            y_m=self.y_m - dist_m * math.sin(self.heading_rad),
         )

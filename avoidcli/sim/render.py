@@ -23,6 +23,23 @@ WALL_THICKNESS_M = 0.1  # of the walls and the ground
 TEXTURE_PIXELS = 64  # side of a texture image; PyBullet stretches it over each face
 
 
+def body_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """The body's attitude as a rotation matrix (body to world): Rz(yaw) Ry(pitch) Rx(roll), the world's
+    z up, the body's x forward and y left, pitch positive nose down (avoidcli/sim/quadrotor.py)."""
+    cy, sy, cp, sp, cr, sr = (
+        math.cos(yaw),
+        math.sin(yaw),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(roll),
+        math.sin(roll),
+    )
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
+
+
 def texture_image(name: str) -> np.ndarray:
     """The pattern of texture ``name`` as a (64, 64) uint8 image. The renderer multiplies it
     with the surface's colour, so 255 keeps the colour and 128 halves it. Fixed patterns (no
@@ -85,6 +102,7 @@ class Renderer:
         self.pitch = math.radians(cam.pitch_deg)
         # tan of half the horizontal field of view, widened a little so nothing pops at the edges
         self.tan_half_hfov = cam.width / cam.height * math.tan(math.radians(cam.fov_deg) / 2) * 1.05
+        self.tan_half_diagonal = math.hypot(self.tan_half_hfov, math.tan(math.radians(cam.fov_deg) / 2) * 1.05)
         self._ray_lengths: np.ndarray | None = None  # per pixel, its ray's length per metre of depth (distance_m)
         self.t_s = 0.0  # seconds into the flight of the moving obstacles' places (move_obstacles)
         # which body each pixel shows, drawn only where image_flow needs it (the privileged flow, flow scans)
@@ -171,7 +189,9 @@ class Renderer:
         side = np.abs(-dx * sh + dy * ch)
         r = c[:, 2]
         in_range = (ahead + r > 0) & (ahead - r < self.sim.camera.far_m)
-        in_fov = side - r <= np.maximum(ahead + r, 0) * self.tan_half_hfov + r
+        # a banked camera sees as far sideways as its diagonal: culled against that where the pose tilts
+        tan_half = self.tan_half_hfov if pose.level else self.tan_half_diagonal
+        in_fov = side - r <= np.maximum(ahead + r, 0) * tan_half + r
         return in_range & in_fov
 
     def place_panels(self, pose: Pose) -> None:
@@ -204,6 +224,8 @@ class Renderer:
         self.shown = want
 
     def view_matrix(self, pose: Pose):
+        if not pose.level or any(self.sim.camera.mount_m):
+            return self._body_view_matrix(pose)
         eye = [pose.x_m, pose.y_m, self.sim.altitude_m]
         cp = math.cos(self.pitch)
         target = [
@@ -212,6 +234,18 @@ class Renderer:
             eye[2] - math.sin(self.pitch),
         ]
         return pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=self.client)
+
+    def _body_view_matrix(self, pose: Pose):
+        """The view of a camera fixed to the body (``sim.camera.mount_m``, ``pitch_deg``): it turns with the
+        body's yaw, pitch and roll, so a bank tilts the horizon."""
+        r = body_rotation(pose.heading_rad, pose.pitch_rad, pose.roll_rad)
+        mx, my, mz = self.sim.camera.mount_m
+        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
+        z = self.sim.altitude_m if pose.z_m is None else pose.z_m
+        eye = [pose.x_m, pose.y_m, z] + r @ np.array([mx, my, mz])
+        forward = r @ np.array([cp, 0.0, -sp])  # the camera's axis, pitched down in the body
+        up = r @ np.array([sp, 0.0, cp])
+        return pb.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist(), physicsClientId=self.client)
 
     def render(self, pose: Pose) -> np.ndarray:
         """The camera frame at ``pose``: (height, width, 3) uint8 RGB."""
