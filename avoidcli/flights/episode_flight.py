@@ -25,6 +25,8 @@ Episode file, format ``avoid.episode`` version 2 (uncompressed ``.npz``; N ticks
                                        (pixels, right positive; ``Renderer.flow_scan``, from the
                                        simulator's state): a privileged training target
                                        (train.flow_weight), never a policy's input
+    attitude     float32 (N, 3)        under sim.dynamics quadrotor only: the body's z_m, roll_rad (right
+                                       side down positive) and pitch_rad (nose down positive) at the frame
     meta         str     ()            JSON: format, version, index, seed, world, world_sha256,
                                        pilot, labeller, outcome, length, spec_sha256; sim_family
                                        where record.sim_mix flew it under that family's simulator
@@ -169,6 +171,7 @@ TRACE_KEYS = (
     "times",
     "depth",
     "flow",
+    "attitude",
     "controller",
     "intervention",
     "labelled",
@@ -188,6 +191,7 @@ def _append(
         ("times", info["t_s"]),
         ("depth", env.depth_scan()),
         ("flow", env.flow_scan() if env.flow_scans else None),
+        ("attitude", (info["z_m"], np.radians(info["roll_deg"]), np.radians(info["pitch_deg"])) if "z_m" in info else None),
         ("controller", controller),
         ("intervention", intervention),
         ("labelled", labelled),
@@ -238,6 +242,11 @@ def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: 
             **(
                 {"flow_scan_px": np.array(trace["flow"], np.float32).reshape(-1, cam.width)}
                 if cfg.record.flow_scan
+                else {}
+            ),
+            **(
+                {"attitude": np.array(trace["attitude"], np.float32).reshape(-1, 3)}
+                if trace["attitude"] and trace["attitude"][0] is not None
                 else {}
             ),
             "meta": np.array(json.dumps(meta)),

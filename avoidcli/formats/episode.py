@@ -74,8 +74,9 @@ def load_episode(
             for k in ("depth_scan_m", "controller", "is_intervention", "labelled"):  # version 2
                 if k in z.files:
                     out[k] = z[k]
-            if "flow_scan_px" in z.files:  # with record.flow_scan only
-                out["flow_scan_px"] = z["flow_scan_px"]
+            for k in ("flow_scan_px", "attitude"):  # with record.flow_scan, under quadrotor dynamics only
+                if k in z.files:
+                    out[k] = z[k]
     except AvoidError:
         raise
     except Exception as e:  # a torn or foreign file: numpy and zipfile raise many kinds; --debug shows which

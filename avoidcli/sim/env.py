@@ -71,7 +71,7 @@ class Flight:
     moves the controller's heading reference by the same rule, and the body, its controller and the
     wind of the episode (``Gusts``, from the world and ``reset``'s ``seed``) fly the tick; the pose
     then carries the body's height and attitude, and touching the ground (height below the drone's
-    radius) is a crash too. A reset puts the body in steady level flight at the pose.
+    radius) is a crash too. A reset puts the body in steady flight at the pose, trimmed for the wind there.
     """
 
     def __init__(self, world: World, sim: SimConfig):
@@ -96,10 +96,10 @@ class Flight:
         w = self.world
         self.pose = pose or Pose(w.start_x_m, w.start_y_m, math.radians(w.start_heading_deg))
         self.pose.heading_rad = float(np.clip(self.pose.heading_rad, -self.limit_rad, self.limit_rad))
-        if self.body is not None:
-            self.body.reset(self.pose)
-            self.pose = self.body.pose
+        if self.body is not None:  # trimmed for the wind it starts in
             self.gusts = Gusts(self.sim, int(w.sha256[:15], 16), seed)
+            self.body.reset(self.pose, wind=self.gusts.at(step))
+            self.pose = self.body.pose
         self.steps = step
         if pending is not None and len(pending) != self.sim.latency_ticks:
             raise ValueError(f"{len(pending)} commands pending under a latency of {self.sim.latency_ticks} ticks")

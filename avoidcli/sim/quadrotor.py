@@ -23,8 +23,9 @@ The controller, at the same rate, cascaded as PX4's multicopter controller is:
 2. the velocity loop: the forward-speed setpoint ``sim.speed_mps`` along the body's heading (no sideways
    speed) and the altitude ``sim.altitude_m`` (altitude, then climb-rate loops), a PI controller with
    the drag at hover fed forward, asks for an acceleration, tilted at most ``max_tilt_deg``;
-3. the attitude loop: that thrust direction with the heading reference as yaw, a geometric controller
-   on SO(3) (Lee, Leok and McClamroch 2010) with the yaw rate fed forward;
+3. the attitude loop: that thrust direction at the heading reference (yaw-pitch-roll, so the heading
+   seen from above is the reference), a geometric controller on SO(3) (Lee, Leok and McClamroch
+   2010) with the yaw rate fed forward;
 4. the mixer: collective thrust and the three torques to the four rotors' thrusts, clipped to
    [0, thrust_to_weight x weight / 4].
 
@@ -35,9 +36,10 @@ streams): the same episode, the same gusts, whatever flies beside it.
 
 The pilot's model (``ClosedLoopModel``): the heading follows its reference as the yaw loop's
 second-order response (natural frequency ``yaw_bandwidth_rad_s``, ``damping``, the rate fed forward),
-exact over a tick; the horizontal velocity follows the forward-speed setpoint along the heading at the
-velocity loop's first-order rate (``velocity_gain``). The attitude loop is taken as instant and the
-wind as absent: what it leaves out is what the teacher's ceiling on the dynamics families measures.
+exact over a tick; the horizontal velocity follows the forward-speed setpoint along the heading through
+the velocity loop's PI (``velocity_gain``, ``velocity_integral``, its integral counted from now) and
+the attitude loop's second-order lag (``attitude_bandwidth_rad_s``, ``damping``). The wind is taken as
+absent: what it leaves out is what the teacher's ceiling on the dynamics families measures.
 """
 
 from __future__ import annotations
@@ -88,20 +90,26 @@ class Quadrotor:
 
         self.step_heading = step_heading
 
-    def reset(self, pose: Pose) -> None:
-        """Steady flight at ``pose`` (its x, y and heading; ``sim.altitude_m``): the forward speed along
-        the heading, pitched down just enough against the drag, the rotors at the thrust that holds it."""
-        v = self.sim.speed_mps
+    def reset(self, pose: Pose, speed_mps: float | None = None, wind: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Steady flight at ``pose`` (its x, y and heading; ``sim.altitude_m``) in the wind ``wind``: the
+        forward speed along the heading (``sim.speed_mps``, or ``speed_mps``: 0 hovers), tilted just
+        enough against the drag of that airspeed, the rotors at the thrust that holds it and the velocity
+        loop's integral holding what its feedforward of still air leaves out."""
+        self.speed = v = self.sim.speed_mps if speed_mps is None else float(speed_mps)
         h = pose.heading_rad
-        pitch = math.atan2(self.drag_hover * v, self.m * GRAVITY)
-        ch, sh, cp, sp = math.cos(h), math.sin(h), math.cos(pitch), math.sin(pitch)
-        self.R = [ch * cp, -sh, ch * sp, sh * cp, ch, sh * sp, -sp, 0.0, cp]  # Rz(h) Ry(pitch), row-major
+        vx, vy = v * math.cos(h), v * math.sin(h)
+        d, m = self.drag_hover, self.m
+        fx, fy, fz = d * (vx - wind[0]), d * (vy - wind[1]), m * GRAVITY
+        b1, b2, b3 = thrust_frame(fx, fy, fz, h)
+        self.R = [b1[0], b2[0], b3[0], b1[1], b2[1], b3[1], b1[2], b2[2], b3[2]]
         self.p = [pose.x_m, pose.y_m, self.sim.altitude_m]
-        self.v = [v * ch, v * sh, 0.0]
+        self.v = [vx, vy, 0.0]
         self.w = [0.0, 0.0, 0.0]  # body rates
-        self.rpm = [math.sqrt(self.m * GRAVITY / cp / 4.0 / self.kf)] * 4
-        self.integral = [0.0, 0.0, 0.0]  # the velocity loop's (x, y) and the climb loop's
-        self.heading_ref, self.ref_rate = h, 0.0
+        self.rpm = [math.sqrt(math.sqrt(fx * fx + fy * fy + fz * fz) / 4.0 / self.kf)] * 4
+        ki = self.q.velocity_integral
+        # the velocity loop's (x, y) and the climb loop's: ki x integral = the wind's drag, d w / m
+        self.integral = [-d * wind[0] / m / ki if ki else 0.0, -d * wind[1] / m / ki if ki else 0.0, 0.0]
+        self.heading_ref, self.setpoint, self.ref_rate = h, h, 0.0
 
     @property
     def pose(self) -> Pose:
@@ -121,14 +129,18 @@ class Quadrotor:
         r, w = self.R, self.w
         return r[6] * w[0] + r[7] * w[1] + r[8] * w[2]
 
-    def tick(self, command: int, wind: tuple[float, float]) -> None:
-        """One control tick: the command moves the heading reference, then ``substeps`` steps of the
-        controller and the body in the wind ``wind`` (m/s along x and y, held over the tick)."""
-        ref = self.step_heading(float(self.heading_ref), int(command), self.step_rad, self.limit_rad)
-        self.ref_rate = (ref - self.heading_ref) / self.tick_s
-        self.heading_ref = ref
-        for _ in range(self.substeps):
+    def tick(self, command: int | None, wind: tuple[float, float]) -> None:
+        """One control tick: the command moves the heading reference (None: it stays where it is, for a
+        step response), then ``substeps`` steps of the controller and the body in the wind ``wind``
+        (m/s along x and y, held over the tick)."""
+        start = self.heading_ref
+        ref = start if command is None else self.step_heading(float(start), int(command), self.step_rad, self.limit_rad)
+        self.ref_rate = (ref - start) / self.tick_s
+        for k in range(self.substeps):
+            # the yaw-rate setpoint integrated: the reference moves through the tick, not in one jump
+            self.setpoint = start + (ref - start) * (k + 1) / self.substeps if command is not None else ref
             self._step(self._control(), wind)
+        self.heading_ref = ref
         self._orthonormalise()
 
     def _control(self) -> tuple[float, float, float, float]:
@@ -137,7 +149,7 @@ class Quadrotor:
         q = self.q
         # velocity loop: the forward speed along the body's heading, none sideways; the altitude held
         yaw = math.atan2(r[3], r[0])
-        speed = self.sim.speed_mps
+        speed = self.speed
         vdx, vdy = speed * math.cos(yaw), speed * math.sin(yaw)
         ex, ey = vdx - v[0], vdy - v[1]
         climb = q.altitude_gain * (self.sim.altitude_m - self.p[2])
@@ -153,14 +165,8 @@ class Quadrotor:
         side = math.hypot(fx, fy)
         if side > fz * self.tan_tilt:  # tilt limit: the vertical force is kept, the horizontal cut
             fx, fy = fx * fz * self.tan_tilt / side, fy * fz * self.tan_tilt / side
-        # attitude loop: the thrust along that force, the heading reference as yaw (Lee et al. 2010)
-        n = math.sqrt(fx * fx + fy * fy + fz * fz)
-        b3 = (fx / n, fy / n, fz / n)
-        c1x, c1y = math.cos(self.heading_ref), math.sin(self.heading_ref)
-        b2 = (-b3[2] * c1y, b3[2] * c1x, b3[0] * c1y - b3[1] * c1x)  # b3 x c1
-        nb2 = math.sqrt(b2[0] ** 2 + b2[1] ** 2 + b2[2] ** 2)
-        b2 = (b2[0] / nb2, b2[1] / nb2, b2[2] / nb2)
-        b1 = (b2[1] * b3[2] - b2[2] * b3[1], b2[2] * b3[0] - b2[0] * b3[2], b2[0] * b3[1] - b2[1] * b3[0])
+        # attitude loop: the thrust along that force at the heading reference (Lee et al. 2010's error)
+        b1, b2, b3 = thrust_frame(fx, fy, fz, self.setpoint)
         thrust = fx * r[2] + fy * r[5] + fz * r[8]
         # the attitude error 1/2 vee(Rd^T R - R^T Rd), M = Rd^T R: M[a][b] = (Rd's column a) . (R's column b)
         m21 = b3[0] * r[1] + b3[1] * r[4] + b3[2] * r[7]
@@ -228,6 +234,23 @@ class Quadrotor:
         self.R = [x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2]]
 
 
+def thrust_frame(fx: float, fy: float, fz: float, yaw: float) -> tuple[tuple, tuple, tuple]:
+    """The attitude (its columns b1, b2, b3) that points the thrust along the force (fx, fy, fz) at the
+    heading ``yaw``: yaw-pitch-roll ``Rz(yaw) Ry(pitch) Rx(roll)`` with b3 along the force, so that the body's
+    x seen from above points exactly along ``yaw`` (the heading is what the pilot commands)."""
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    a, b, c = (cy * fx + sy * fy) / n, (-sy * fx + cy * fy) / n, fz / n  # the force in the heading's frame
+    sr = -b  # b3 = Rz(yaw) (sin p cos r, -sin r, cos p cos r)
+    cr = math.sqrt(max(0.0, 1.0 - sr * sr))
+    p = math.atan2(a, c)
+    cp, sp = math.cos(p), math.sin(p)
+    b1 = (cy * cp, sy * cp, -sp)
+    b2 = (cy * sp * sr - sy * cr, sy * sp * sr + cy * cr, cp * sr)
+    b3 = (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
+    return b1, b2, b3
+
+
 def _rotated(r: list[float], ax: float, ay: float, az: float) -> list[float]:
     """``R exp([a]x)``: R turned by the body-frame rotation vector ``a`` (Rodrigues), row-major."""
     angle2 = ax * ax + ay * ay + az * az
@@ -286,9 +309,8 @@ class ClosedLoopModel:
     """The quadrotor and its controller as the scripted pilot rolls them out (module docstring).
 
     Both parts are linear in the state, so a rollout is a few matrix products rather than a loop: the
-    heading after tick t is the free response of the heading and its rate (``free``) plus the
-    response to the references the commands set (``yaw_from_ref``, ``yaw_from_rate``, lower-triangular
-    over the ticks); the velocity after tick t is the first-order filter (``velocity_filter``) of the
+    heading after tick t is the free response of the heading, its rate and its reference (``free``)
+    plus the response to the reference's rates the commands set (lower-triangular over the ticks); the velocity after tick t is the velocity loop's response (``velocity``) to the
     speed setpoint along those headings. The references' part depends on the first reference only, so
     it is kept per reference for the pilot's own candidates."""
 
@@ -296,33 +318,51 @@ class ClosedLoopModel:
         q = sim.quadrotor
         self.sim, self.dt = sim, 1.0 / sim.control_hz
         w, z = q.yaw_bandwidth_rad_s, q.damping
-        # yaw: d/dt (yaw, rate) = A (yaw, rate) + B (ref, ref_rate), the reference held over the tick:
-        # exact over a tick by the exponential of the augmented matrix [[A, B], [0, 0]]
+        # yaw: d/dt (yaw, rate, ref) = (rate, w^2 (ref - yaw) + 2 z w (ref_rate - rate), ref_rate), the
+        # reference moving at the commanded rate through the tick (the controller's setpoint): exact over a
+        # tick by the exponential of the augmented matrix [[A, B], [0, 0]]
         aug = np.zeros((4, 4))
         aug[0, 1] = 1.0
         aug[1] = [-w * w, -2 * z * w, w * w, 2 * z * w]
+        aug[2, 3] = 1.0
         e = _expm(aug * self.dt)
-        self.ad, self.bd = e[:2, :2], e[:2, 2:]
-        self.decay = math.exp(-q.velocity_gain * self.dt)
+        self.ad, self.bd = e[:3, :3], e[:3, 3]
+        # the velocity loop, per axis, state (v, j, a, da/dt): the acceleration asked, kp (vd - v) + ki j (j
+        # the integral of vd - v since now), reached through the attitude loop's second-order lag; the
+        # setpoint vd held over the tick
+        kp, ki, wa = q.velocity_gain, q.velocity_integral, q.attitude_bandwidth_rad_s
+        aug = np.zeros((5, 5))
+        aug[0, 2] = 1.0
+        aug[1] = [-1.0, 0.0, 0.0, 0.0, 1.0]
+        aug[2, 3] = 1.0
+        aug[3] = [-wa * wa * kp, wa * wa * ki, -wa * wa, -2 * z * wa, wa * wa * kp]
+        e = _expm(aug * self.dt)
+        self.av, self.bv = e[:4, :4], e[:4, 4]
         self.step_rad = math.radians(sim.turn_step_deg)
         self.limit_rad = math.radians(sim.heading_limit_deg)
         self._matrices: dict[int, tuple] = {}
         self._forced: dict[tuple, tuple] = {}
 
     def matrices(self, horizon: int) -> tuple:
-        """Per horizon: the free response (H, 2, 2), the references' responses of heading and rate (2, 2,
-        H, H), and the velocity filter (H, H) with its initial-velocity weights (H,)."""
+        """Per horizon: the free response of (heading, rate, reference) (H, 3, 3), the responses of heading,
+        rate and reference to the reference's rates (3, H, H), and the velocity loop's response (H, H) with
+        its initial-velocity weights (H,)."""
         if horizon not in self._matrices:
-            powers = [np.eye(2)]
+            powers = [np.eye(3)]
             for _ in range(horizon):
                 powers.append(self.ad @ powers[-1])
-            free = np.array(powers[1:])  # after tick t: Ad^(t+1)
-            impulse = np.array([p @ self.bd for p in powers[:horizon]])  # (H, 2, 2): Ad^j Bd
+            free = np.array(powers[1:])  # after tick t: Ad^(t+1), of (yaw, rate, ref) now
+            impulse = np.array([p @ self.bd for p in powers[:horizon]])  # (H, 3): Ad^j Bd
             lag = np.subtract.outer(np.arange(horizon), np.arange(horizon))  # t - k
-            ref = np.where(lag[None, None] >= 0, impulse[np.maximum(lag, 0)].transpose(2, 3, 0, 1), 0.0)
-            d = self.decay
-            velocity = np.where(lag >= 0, (1 - d) * d ** np.maximum(lag, 0), 0.0)
-            self._matrices[horizon] = (free, ref, velocity, d ** np.arange(1, horizon + 1))
+            ref = np.where(lag[None] >= 0, impulse[np.maximum(lag, 0)].transpose(2, 0, 1), 0.0)  # (3, H, H)
+            vpowers = [np.eye(4)]
+            for _ in range(horizon):
+                vpowers.append(self.av @ vpowers[-1])
+            vimpulse = np.array([(p @ self.bv)[0] for p in vpowers[:horizon]])  # v after j more ticks
+            velocity = np.where(lag >= 0, vimpulse[np.maximum(lag, 0)], 0.0)
+            # the velocity now, its integral since now 0, its acceleration the steady turn's (taken as 0)
+            v0 = np.array([p[0, 0] for p in vpowers[1:]])
+            self._matrices[horizon] = (free, ref, velocity, v0)
         return self._matrices[horizon]
 
     def forced(self, plans: np.ndarray, ref0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -339,9 +379,9 @@ class ClosedLoopModel:
             for t in range(horizon):
                 new = step_heading(ref, plans[:, t], self.step_rad, self.limit_rad)
                 refs[:, t], rates[:, t], ref = new, (new - ref) / self.dt, new
-            _, m, _, _ = self.matrices(horizon)
-            yaw = refs @ m[0, 0].T + rates @ m[0, 1].T
-            rate = refs @ m[1, 0].T + rates @ m[1, 1].T
+            free, m, _, _ = self.matrices(horizon)
+            yaw = rates @ m[0].T + free[:, 0, 2] * ref0
+            rate = rates @ m[1].T + free[:, 1, 2] * ref0
             if len(self._forced) > 8192:
                 self._forced.clear()
             hit = self._forced[key] = (yaw, rate, refs)

@@ -130,6 +130,11 @@ def log_episode(rec: rr.RecordingStream, arrays: dict, world: World | None, net:
         rec.log(f"{prefix}series/controller", rr.Scalars(float(controller[i])))
         if "depth_scan_m" in arrays:
             rec.log(f"{prefix}series/depth_m", rr.Scalars(arrays["depth_scan_m"][i].astype(np.float64)))
+        if "attitude" in arrays:  # under quadrotor dynamics: the body's bank, pitch and height beside the camera
+            z, roll, pitch = arrays["attitude"][i].astype(np.float64)
+            rec.log(f"{prefix}series/attitude/roll_deg", rr.Scalars(float(np.degrees(roll))))
+            rec.log(f"{prefix}series/attitude/pitch_deg", rr.Scalars(float(np.degrees(pitch))))
+            rec.log(f"{prefix}series/altitude_m", rr.Scalars(float(z)))
         rec.log(f"{prefix}map/drone", rr.Points2D(rrd.to_map(xy[i]), radii=0.25, colors=[(0, 0, 0)]))
         _events(rec, prefix, i, arrays, controller)
     _ending(rec, prefix, n, meta, xy, arrays)
