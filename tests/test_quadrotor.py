@@ -120,13 +120,13 @@ def test_a_steady_wind_drifts_a_level_body_as_the_drag_model_says():
     sim = quad(mean_mps=(0.0, 2.0))
     body = Quadrotor(sim)
     body.reset(Pose(0.0, 0.0, 0.0), wind=(0.0, 2.0))
-    for t in range(150):
+    for _ in range(150):
         body.tick(STRAIGHT, (0.0, 2.0))
         assert abs(body.p[1]) < 0.05
     assert body.pose.roll_rad > math.radians(1)
     body.reset(Pose(0.0, 0.0, 0.0))
     ys = []
-    for t in range(150):
+    for _ in range(150):
         body.tick(STRAIGHT, (0.0, 2.0))
         ys.append(body.p[1])
     assert 0.3 < max(ys) < 1.5 and abs(body.v[1]) < 0.05  # pushed, then held

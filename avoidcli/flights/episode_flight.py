@@ -191,12 +191,19 @@ def _append(
         ("times", info["t_s"]),
         ("depth", env.depth_scan()),
         ("flow", env.flow_scan() if env.flow_scans else None),
-        ("attitude", (info["z_m"], np.radians(info["roll_deg"]), np.radians(info["pitch_deg"])) if "z_m" in info else None),
+        ("attitude", _attitude(info)),
         ("controller", controller),
         ("intervention", intervention),
         ("labelled", labelled),
     ):
         trace[k].append(v)
+
+
+def _attitude(info: dict) -> tuple[float, float, float] | None:
+    """The body's height, roll and pitch (radians) under quadrotor dynamics; None for the kinematic drone."""
+    if "z_m" not in info:
+        return None
+    return info["z_m"], float(np.radians(info["roll_deg"])), float(np.radians(info["pitch_deg"]))
 
 
 def _write_episode(spec: EpisodeSpec, cfg: Config, world, trace: dict, outcome: str, info: dict, keys, out_dir) -> dict:

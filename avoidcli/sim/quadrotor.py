@@ -310,8 +310,9 @@ class ClosedLoopModel:
 
     Both parts are linear in the state, so a rollout is a few matrix products rather than a loop: the
     heading after tick t is the free response of the heading, its rate and its reference (``free``)
-    plus the response to the reference's rates the commands set (lower-triangular over the ticks); the velocity after tick t is the velocity loop's response (``velocity``) to the
-    speed setpoint along those headings. The references' part depends on the first reference only, so
+    plus the response to the reference's rates the commands set (lower-triangular over the ticks);
+    the velocity after tick t is the velocity loop's response (``velocity``) to the speed setpoint
+    along those headings. The references' part depends on the first reference only, so
     it is kept per reference for the pilot's own candidates."""
 
     def __init__(self, sim: SimConfig):
