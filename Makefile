@@ -15,7 +15,7 @@ DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 .DEFAULT_GOAL := help
 .PHONY: help view lint test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   default-model human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion \
-  ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs docs
+  ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs dynamics-docs docs
 
 # make help's groups, in the order a newcomer needs them; a target in none is listed under the last.
 HELP_START := setup demo test stages suite view worlds clean
@@ -352,6 +352,11 @@ bench: setup ## every benchmark in benchmarks/, each against a baseline of the s
 	$(BIN)/python benchmarks/run_all.py
 
 # docs/benchmarks.md's table (between its bench markers) from the last make bench's JSON file.
+dynamics-docs: setup ## docs/dynamics.md's block: the quadrotor's measured response (avoid dynamics)
+	$(CLEAN_TREE)
+	$(BIN)/avoid dynamics --out runs/dynamics
+	$(BIN)/python -m tools results dynamics runs/dynamics --into docs/dynamics.md
+
 bench-docs: setup ## docs/benchmarks.md's block from the last make bench
 	$(call NEEDS,bench-results/bench.json,bench)
 	$(CLEAN_TREE)

@@ -9,14 +9,17 @@
 # from suites/standard.yaml's 70100.. and 80100.. A world is drawn from its seed and index, so a
 # family's first worlds stay the same when its count grows: speed_4mps, fog and moving_fast (the
 # families a student is furthest behind its teacher on) have 50 test and 30 validation worlds,
-# enough to tell 90% from 80%, since issue 44; their first 20 and 10 are the worlds they had.
+# enough to tell 90% from 80%, since issue 44; their first 20 and 10 are the worlds they had. The
+# dynamics families (issue 45) fly the quadrotor of sim.dynamics (docs/simulator.md) under a network
+# trained on the kinematic drone unless its config says otherwise.
 format: avoid.suite
 version: 1
 name: realism
 description: >-
   The quick and paper configs' test corridors (100 m, 10 m wide, 2 obstacles per 100 m^2), each
   family flown under one harder simulator setting: sensor noise, motion blur, dropped frames,
-  1-3 ticks of latency, 3 and 4 m/s at the paper's turn rate, fog, obstacles moving slow and fast.
+  1-3 ticks of latency, 3 and 4 m/s at the paper's turn rate, fog, obstacles moving slow and fast,
+  and a quadrotor with a body instead of the paper's kinematic drone, at 2 and 4 m/s, in wind and gusts.
 base:
   length_m: 100.0
 max_attempts: 50
@@ -76,3 +79,23 @@ families:
   arena: {moving_share: 0.3, moving_speed_mps: [1.0, 1.5]}
   test: {seed: 76100, count: 50}
   validation: {seed: 86100, count: 30}
+- name: dynamics
+  description: the quadrotor (sim.dynamics quadrotor; training flew the kinematic drone) at 2 m/s, in still air, its camera on the body
+  sim: {dynamics: quadrotor}
+  test: {seed: 76200, count: 20}
+  validation: {seed: 86200, count: 10}
+- name: dynamics_4mps
+  description: the quadrotor at 4 m/s at the paper's turn rate of 45 degrees per second
+  sim: {dynamics: quadrotor, speed_mps: 4.0, turn_rate_dps: 45.0}
+  test: {seed: 76300, count: 20}
+  validation: {seed: 86300, count: 10}
+- name: wind
+  description: the quadrotor in a steady crosswind of 3 m/s (towards the corridor's left), banked into it
+  sim: {dynamics: quadrotor, wind: {mean_mps: [0.0, 3.0]}}
+  test: {seed: 76400, count: 20}
+  validation: {seed: 86400, count: 10}
+- name: wind_gusts
+  description: the quadrotor in a crosswind of 2 m/s gusting 1.5 m/s (standard deviation per axis, Dryden's first-order filter, 1 s)
+  sim: {dynamics: quadrotor, wind: {mean_mps: [0.0, 2.0], gust_std_mps: 1.5, gust_time_s: 1.0}}
+  test: {seed: 76500, count: 20}
+  validation: {seed: 86500, count: 10}

@@ -636,6 +636,22 @@ def test_config_prints_explains_and_refuses(tiny):
     one_line_error(avoid("config", "--explain", "--markdown", "--page", "other.md", code=1), "--page other.md")
 
 
+def test_dynamics_measures_the_quadrotor_and_refuses_bad_gains(tmp_path):
+    r = avoid("dynamics", "--out", tmp_path / "d")
+    result = json.loads((tmp_path / "d" / "response.json").read_text())
+    assert result["format"] == "avoid.dynamics" and result["version"] == 1
+    assert (tmp_path / "d" / "response.png").read_bytes()[:4] == b"\x89PNG"
+    assert [s["speed_mps"] for s in result["heading_step"]] == [0.0, 2.0, 4.0]
+    assert "heading step of 10 degrees" in r.said and "rise, 10 to 90 per cent" in r.said
+    soft = json.loads(
+        (avoid("dynamics", "--out", tmp_path / "s", *sets("sim.quadrotor.yaw_bandwidth_rad_s=4")) and tmp_path / "s")
+        .joinpath("response.json")
+        .read_text()
+    )  # a softer yaw loop rises later: the gain reaches the body
+    assert soft["heading_step"][0]["rise_ticks"] > result["heading_step"][0]["rise_ticks"]
+    one_line_error(avoid("dynamics", "--out", tmp_path / "x", *sets("sim.quadrotor.damping=-1"), code=1), "damping")
+
+
 def test_view_saves_episodes_demos_evals_and_suites_as_recordings(tiny, suite_run, tmp_path):
     """Each kind of file avoid view shows, as a recording with what it names (a keystroke file's
     is in the fly test)."""

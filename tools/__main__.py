@@ -323,6 +323,27 @@ def results_machines_cmd(
 
 
 @results_app.command(
+    "dynamics",
+    epilog=examples(
+        "avoid dynamics --out runs/dynamics && python -m tools results dynamics runs/dynamics --into docs/dynamics.md"
+        "   # make dynamics-docs"
+    ),
+)
+@handle_errors
+def results_dynamics_cmd(
+    run_dir: Path = typer.Argument(Path("runs/dynamics"), help="The folder avoid dynamics wrote."),
+    into: list[Path] = IntoOpt,
+    allow_dirty: bool = AllowDirtyOpt,
+) -> None:
+    """The dynamics block: the quadrotor's measured response, from avoid dynamics' response.json."""
+    from tools import dynamics_block
+
+    _write_blocks(
+        into, dynamics_block.BLOCK, lambda target: dynamics_block.dynamics_block(run_dir, target), allow_dirty
+    )
+
+
+@results_app.command(
     "timings",
     epilog=examples(
         "python -m tools results timings --into README.md --into docs/getting-started.md   # make timings-docs",

@@ -80,6 +80,11 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "models": (("models", "suites", ":(exclude)models/README.md"), "make models-docs"),
     "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation && make ablation-docs"),
     "bench": (("benchmarks",), "make bench && make bench-docs"),
+    # the quadrotor flown alone: its model and its manoeuvres, not the pipeline's fingerprint
+    "dynamics": (
+        ("avoidcli/sim/quadrotor.py", "avoidcli/sim/response.py", "avoidcli/config/dynamics.py"),
+        "make dynamics-docs",
+    ),
     "realism": (
         ("suites", "configs/quick.yaml", "models", ":(exclude)models/README.md"),
         "make realism && make realism-docs",

@@ -1,4 +1,4 @@
-"""Tools: the resolved config and its explainer."""
+"""Tools: the resolved config and its explainer, and the quadrotor's measured response."""
 
 from __future__ import annotations
 
@@ -54,3 +54,30 @@ def config_cmd(
         changed = r["value"] != r["default"]
         t.add_row(r["field"], r["type"], r["default"], f"[bold]{r['value']}[/]" if changed else r["value"], r["doc"])
     console.print(t)
+
+
+@command(
+    "dynamics",
+    "avoid dynamics                                    # the quadrotor's response: runs/dynamics/response.json, .png",
+    "avoid dynamics --set sim.quadrotor.yaw_bandwidth_rad_s=6 --out runs/dynamics-soft   # a softer yaw loop",
+    "avoid dynamics --set sim.speed_mps=4              # the heading steps at 0, 4 and 8 m/s",
+)
+def dynamics_cmd(
+    config: Optional[Path] = ConfigOpt,
+    set_: Optional[List[str]] = SetOpt,
+    out: Path = typer.Option(Path("runs/dynamics"), "--out", help="Folder for response.json and response.png."),
+) -> None:
+    """Fly the quadrotor of sim.dynamics (sim.quadrotor's body and controller, whatever sim.dynamics says)
+    through hover, heading steps, the paper's commands and gusts, and show its response: the figures as
+    a table, the series as response.png."""
+    from avoidcli.render.console import table
+    from avoidcli.sim import response
+    from avoidcli.util.fileio import write_json
+
+    cfg = config_from(config, set_)
+    result = response.measure(cfg.sim)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "response.json", result)
+    response.plot(result, out / "response.png")
+    table("quadrotor response", ["manoeuvre", "figure", "value"], response.rows(result))
+    console.print(f"written: {out / 'response.json'}, {out / 'response.png'}")

@@ -84,8 +84,8 @@ class WindConfig:
     mean_mps: tuple[float, float] = (0.0, 0.0)  # the steady wind, m/s along the world's x (down the corridor)
     # and y (across it, to the left)
     gust_std_mps: float = 0.0  # the gusts' standard deviation per horizontal axis, m/s; 0 = no gusts
-    gust_time_s: float = 1.0  # their correlation time T (Dryden's L / V: about 1 s for L of a few metres at
-    # the drone's speed, near the ground)
+    gust_time_s: float = 1.0  # their correlation time T in seconds (Dryden's L / V: a scale length of a few
+    # metres near the ground over the drone's speed)
 
     def __post_init__(self) -> None:
         require(all(abs(w) <= 15 for w in self.mean_mps), "sim.wind.mean_mps", "must be [x, y] m/s within +-15")

@@ -15,10 +15,10 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from avoidcli import LEFT, RIGHT, STRAIGHT
+from avoidcli import STRAIGHT
 from avoidcli.config import SimConfig
 from avoidcli.formats.world import World, load_world
-from avoidcli.sim.pose import Pose
+from avoidcli.sim.pose import Pose, step_heading
 from avoidcli.sim.quadrotor import Gusts, Quadrotor
 from avoidcli.sim.render import Renderer
 from avoidcli.sim.sensor import Sensor
@@ -28,23 +28,6 @@ FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
 
 
 # --------------------------------------------------------------------- dynamics
-def step_heading(heading: np.ndarray | float, action: np.ndarray | int, step: float, limit: float):
-    """The paper's heading rule, vectorised: left/right turn by ``step`` up to +-``limit``;
-    straight returns the heading towards 0 by ``step`` (and lands exactly on 0)."""
-    if isinstance(heading, float) and isinstance(action, int):  # one drone: plain floats are 10x faster
-        if action == LEFT:
-            return min(heading + step, limit)
-        if action == RIGHT:
-            return max(heading - step, -limit)
-        return heading - math.copysign(min(abs(heading), step), heading) if heading else 0.0
-    h = np.asarray(heading, dtype=np.float64)
-    a = np.asarray(action)
-    left = np.minimum(h + step, limit)
-    right = np.maximum(h - step, -limit)
-    straight = h - np.sign(h) * np.minimum(np.abs(h), step)
-    return np.where(a == LEFT, left, np.where(a == RIGHT, right, straight))
-
-
 def advance(x_m: float, y_m: float, heading_rad: float, action: int, step_rad: float, limit_rad: float, dist_m: float):
     """One tick of the drone's dynamics: the heading rule, then ``dist_m`` along the new heading.
     The one copy of it: the flight steps with it, the scripted pilot plans through a latency queue
@@ -208,7 +191,8 @@ class AvoidEnv(gym.Env):
     ## Action space
     ``Discrete(3)``: 0 left (heading += step, up to the limit), 1 right (heading -= step),
     2 straight (heading returns towards 0 by one step). One action per control tick
-    (``sim.control_hz``, 15 Hz by default).
+    (``sim.control_hz``, 15 Hz by default). Under ``sim.dynamics: quadrotor`` the action moves the
+    controller's heading reference by that rule and the body follows (``avoidcli.sim.quadrotor``).
 
     ## Observation space
     ``Box(0, 255, (camera.height, camera.width, 3), uint8)``: the RGB frame of the
@@ -239,7 +223,9 @@ class AvoidEnv(gym.Env):
     minus the drone's radius), ``min_clearance_m``, ``progress_m``, ``step``, ``t_s``,
     ``outcome`` ('flying', 'crash', 'success' or 'timeout'), ``is_success`` and
     ``is_crash`` (booleans), ``world`` (its name) and ``world_sha256``. With ``sim.latency_ticks``
-    k > 0 also ``pending``: the k commands given and not yet steering, the next to steer first.
+    k > 0 also ``pending``: the k commands given and not yet steering, the next to steer first. Under
+    ``sim.dynamics: quadrotor`` also the body's ``z_m``, ``roll_deg``, ``pitch_deg``, ``vx_mps``,
+    ``vy_mps``, ``yaw_rate_dps``, ``heading_ref_deg`` and ``wind_mps`` (the next tick's wind, x and y).
 
     ## Expert
     ``expert_command()`` gives the scripted pilot's command at the current state (with the env

@@ -1,11 +1,16 @@
 """Where the drone is and where it heads: the state the dynamics step, the camera renders from and the
-pilots plan from."""
+pilots plan from, and the paper's rule that moves the heading (the kinematic drone's, and the quadrotor
+controller's heading reference)."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
 from dataclasses import dataclass
+
+import numpy as np
+
+from avoidcli import LEFT, RIGHT
 
 
 @dataclass
@@ -32,3 +37,20 @@ class Pose:
             x_m=self.x_m - dist_m * math.cos(self.heading_rad),
             y_m=self.y_m - dist_m * math.sin(self.heading_rad),
         )
+
+
+def step_heading(heading: np.ndarray | float, action: np.ndarray | int, step: float, limit: float):
+    """The paper's heading rule, vectorised: left/right turn by ``step`` up to +-``limit``;
+    straight returns the heading towards 0 by ``step`` (and lands exactly on 0)."""
+    if isinstance(heading, float) and isinstance(action, int):  # one drone: plain floats are 10x faster
+        if action == LEFT:
+            return min(heading + step, limit)
+        if action == RIGHT:
+            return max(heading - step, -limit)
+        return heading - math.copysign(min(abs(heading), step), heading) if heading else 0.0
+    h = np.asarray(heading, dtype=np.float64)
+    a = np.asarray(action)
+    left = np.minimum(h + step, limit)
+    right = np.maximum(h - step, -limit)
+    straight = h - np.sign(h) * np.minimum(np.abs(h), step)
+    return np.where(a == LEFT, left, np.where(a == RIGHT, right, straight))

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avoidcli.config import SimConfig
-from avoidcli.sim.pose import Pose
+from avoidcli.sim.pose import Pose, step_heading
 
 GRAVITY = 9.80665  # m/s^2 (gym-pybullet-drones' G)
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -86,8 +86,6 @@ class Quadrotor:
         self.tan_tilt = math.tan(math.radians(q.max_tilt_deg))
         self.step_rad = math.radians(sim.turn_step_deg)
         self.limit_rad = math.radians(sim.heading_limit_deg)
-        from avoidcli.sim.env import step_heading  # the env imports this module
-
         self.step_heading = step_heading
 
     def reset(self, pose: Pose, speed_mps: float | None = None, wind: tuple[float, float] = (0.0, 0.0)) -> None:
@@ -372,8 +370,6 @@ class ClosedLoopModel:
         key = (plans.shape, hash(plans.tobytes()), round(ref0, 9))
         hit = self._forced.get(key)
         if hit is None:
-            from avoidcli.sim.env import step_heading
-
             n, horizon = plans.shape
             refs, rates = np.empty((n, horizon)), np.empty((n, horizon))
             ref = np.full(n, ref0)
