@@ -351,12 +351,12 @@ fingerprint-at: setup ## the fingerprint of COMMIT's code (a worktree) into the 
 bench: setup ## every benchmark in benchmarks/, each against a baseline of the same run
 	$(BIN)/python benchmarks/run_all.py
 
-# docs/benchmarks.md's table (between its bench markers) from the last make bench's JSON file.
 dynamics-docs: setup ## docs/dynamics.md's block: the quadrotor's measured response (avoid dynamics)
 	$(CLEAN_TREE)
 	$(BIN)/avoid dynamics --out runs/dynamics
 	$(BIN)/python -m tools results dynamics runs/dynamics --into docs/dynamics.md
 
+# docs/benchmarks.md's table (between its bench markers) from the last make bench's JSON file.
 bench-docs: setup ## docs/benchmarks.md's block from the last make bench
 	$(call NEEDS,bench-results/bench.json,bench)
 	$(CLEAN_TREE)

@@ -3,10 +3,12 @@ processes, eval.workers' default, each flying its worlds with its own copy of th
 at a time, and against the render-only rate of the same flights (each world's environment stepped
 through the commands the network chose,
 one process, no network: what the renderer and the physics allow); and the latency of a single
-decision (one clip through the network on one CPU thread)."""
+decision (one clip through the network on one CPU thread); and the same 32 worlds in lockstep under
+the quadrotor's dynamics (sim.dynamics) against the kinematic drone's."""
 
 from __future__ import annotations
 
+import copy
 import tempfile
 import time
 from pathlib import Path
@@ -93,6 +95,22 @@ def run(quick: bool = False) -> list:
                     ">= 5.0",
                 )
             )
+        # the same worlds under the quadrotor (sim.dynamics): the body's 16 steps a tick against the kinematic step
+        quad = copy.deepcopy(cfg.sim)
+        quad.dynamics = "quadrotor"
+        t = time.perf_counter()
+        _, quad_stats = fly_lockstep(policy, worlds, quad, batch_size=64, progress=False, workers=1)
+        t_quad = time.perf_counter() - t
+        rows.append(
+            make_row(
+                f"eval, {n} worlds in lockstep (in-process) under sim.dynamics quadrotor, decisions/s",
+                quad_stats["decisions"] / t_quad,
+                "the same under kinematic",
+                locks[1][1]["decisions"] / locks[1][2],
+                "decisions/s",
+                ">= 0.7",
+            )
+        )
         same = all(a.xy == b.xy for a, b in zip(piped[0], locks[3][0]))
         rows.append(
             make_row(

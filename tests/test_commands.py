@@ -376,6 +376,21 @@ def test_fly_without_a_person_writes_files_that_record_replays(tiny, tmp_path):
     assert "(keys, replayed: " in r.said and "/camera" in rrd_entities(tmp_path / "keys.rrd")
 
 
+def test_fly_record_and_view_under_quadrotor_dynamics(tiny, tmp_path):
+    """The stand-in flies the quadrotor in gusts (sim.dynamics quadrotor), record replays its file under
+    the same settings, and the episode's attitude reaches the viewer's series."""
+    quad = sets("sim.dynamics=quadrotor", "sim.wind.gust_std_mps=1.0")
+    fly = ["fly", "-c", tiny.cfg, *quad, "--world", tiny.arena, "--synthetic", "humanlike", "--front-end", "none"]
+    r = avoid(*fly, "--seed", 1, "--out", tmp_path / "q.keys")
+    assert re.search(r": \d+ key events, \d+ ticks, outcome \w+", r.said), r.output
+    out = tmp_path / "replay"
+    avoid("record", "-c", tiny.cfg, *quad, "--keys", tmp_path / "q.keys", "--worlds", tiny.worlds, "--out", out)
+    with np.load(out / "episode_00000.npz") as ep:
+        assert ep["attitude"].shape == (len(ep["actions"]), 3)
+    avoid("view", out / "episode_00000.npz", "--worlds", tiny.worlds, "--save", tmp_path / "q.rrd")
+    assert "/series/attitude/roll_deg" in rrd_entities(tmp_path / "q.rrd")
+
+
 def test_keys_from_episode_gives_a_file_that_replays_the_episode(tiny, tmp_path):
     """An episode flown from the world's start pose (no start jitter, as make example-keys records
     it) becomes a fingerprinted keystroke file, and record replays it into the same flight."""

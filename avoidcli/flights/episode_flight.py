@@ -43,7 +43,7 @@ from avoidcli.config import Config, from_dict
 from avoidcli.errors import AvoidError
 from avoidcli.flights.episode_specs import EpisodeSpec, pilot_for
 from avoidcli.formats.episode import ENDED, EPISODE_FORMAT, EPISODE_VERSION
-from avoidcli.formats.keys import trajectory_fingerprint
+from avoidcli.formats.keys import FLOWN_SEED, trajectory_fingerprint
 from avoidcli.formats.world import load_world
 from avoidcli.learn.hardware import torch_threads
 from avoidcli.sim.control import NetworkCommander, NoiseBurst
@@ -65,7 +65,9 @@ def record_episode(spec: EpisodeSpec, out_dir: str) -> dict:
     env = _env_for(spec, cfg)
     rng = np.random.default_rng([cfg.record.seed, spec.index])
     pilot, options, keys, network = pilot_for(spec, cfg, env.world)
-    obs, info = env.reset(seed=int(rng.integers(2**31)), options=options)
+    seed = int(rng.integers(2**31))
+    # a keystroke file replays the flight avoid fly flew, at its reset seed 0: the same sensor draws and gusts
+    obs, info = env.reset(seed=FLOWN_SEED if keys is not None else seed, options=options)
     if keys is not None:  # flown as the file says: its keys, takeovers and bursts; record's own noise never
         trace, outcome, info = _fly_keys(env, obs, info, keys, network)
     else:

@@ -73,6 +73,9 @@ COMMAND_CODES = {"left": LEFT, "right": RIGHT, "straight": STRAIGHT}
 COMMAND_WORDS = {v: k for k, v in COMMAND_CODES.items()}
 KEY_CODES = {"left": LEFT, "right": RIGHT}
 MAX_FLIGHT_S = 24 * 3600.0  # a longer recording is a typo (and would be replayed tick by tick)
+# the reset seed of every flight avoid fly flies, so of every keystroke file: record replays a file at
+# it, in the same sensor draws and gusts as the person flew
+FLOWN_SEED = 0
 
 
 class KeysError(AvoidError):

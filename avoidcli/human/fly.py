@@ -36,7 +36,7 @@ from avoidcli import LEFT, RIGHT, STRAIGHT
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.episode import ENDED
-from avoidcli.formats.keys import keys_from_commands, sim_fingerprint, trajectory_fingerprint
+from avoidcli.formats.keys import FLOWN_SEED, keys_from_commands, sim_fingerprint, trajectory_fingerprint
 from avoidcli.formats.world import load_world
 from avoidcli.human.front_ends import TerminalFrontEnd, WindowFrontEnd
 from avoidcli.human.gamepad import DEFAULT_MAPPING, HOLD_HINT, GamepadFrontEnd, load_mapping, require_device
@@ -184,7 +184,7 @@ def _fly_once(env, world, cfg: Config, opts: FlyOptions, ui, network):
     the person's keys, reacting to them, stay the labels."""
     dt = 1.0 / cfg.sim.control_hz
     start = _jittered_start(world, cfg, opts)
-    obs, info = env.reset(seed=0, options={"start": start} if start else None)
+    obs, info = env.reset(seed=FLOWN_SEED, options={"start": start} if start else None)
     pilot = None
     if opts.synthetic:
         pilot = (GatedHumanlikePilot if network is not None else HumanlikePilot)(world, cfg.sim, cfg.pilot, opts.seed)
