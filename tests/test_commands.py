@@ -381,8 +381,9 @@ def test_fly_record_and_view_under_quadrotor_dynamics(tiny, tmp_path):
     the same settings, and the episode's attitude reaches the viewer's series."""
     quad = sets("sim.dynamics=quadrotor", "sim.wind.gust_std_mps=1.0")
     fly = ["fly", "-c", tiny.cfg, *quad, "--world", tiny.arena, "--synthetic", "humanlike", "--front-end", "none"]
-    r = avoid(*fly, "--seed", 1, "--out", tmp_path / "q.keys")
+    r = avoid(*fly, "--seed", 1, "--out", tmp_path / "q.keys", "--rerun", "--save", tmp_path / "live.rrd")
     assert re.search(r": \d+ key events, \d+ ticks, outcome \w+", r.said), r.output
+    assert "/series/attitude/roll_deg" in rrd_entities(tmp_path / "live.rrd")  # the live view shows the bank
     out = tmp_path / "replay"
     avoid("record", "-c", tiny.cfg, *quad, "--keys", tmp_path / "q.keys", "--worlds", tiny.worlds, "--out", out)
     with np.load(out / "episode_00000.npz") as ep:

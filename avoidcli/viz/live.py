@@ -110,6 +110,10 @@ class LiveFlight(LiveStream):
         if network is not None:
             rec.log("series/network", rr.Scalars(float(network)))
         rec.log("series/controller", rr.Scalars(0.0 if person else 1.0))
+        if "roll_deg" in info:  # under quadrotor dynamics: the body's bank, pitch and height, as avoid view plots them
+            rec.log("series/attitude/roll_deg", rr.Scalars(float(info["roll_deg"])))
+            rec.log("series/attitude/pitch_deg", rr.Scalars(float(info["pitch_deg"])))
+            rec.log("series/altitude_m", rr.Scalars(float(info["z_m"])))
         if person != self.person:
             who = "the person takes over" if person else "hand-back: the network flies"
             rec.log("events", rr.TextLog(f"tick {self.t}: {who}", level="INFO"))
