@@ -258,3 +258,23 @@ def test_the_body_is_physical():
     assert 4 * body.f_max / (0.027 * GRAVITY) == pytest.approx(2.25)
     body.reset(Pose(0.0, 0.0, 0.0))
     assert 0 < body.pose.pitch_rad < math.radians(5)
+
+
+def test_motion_blur_renders_along_the_bodys_attitude():
+    """Under quadrotor dynamics the blur's sub-frames are rendered at the body's height and attitude, blended
+    over the tick like the position; a level pair of poses blends as before."""
+    from avoidcli.sim.sensor import blend_pose
+
+    a = Pose(0.0, 0.0, 0.0, z_m=1.0, roll_rad=0.0, pitch_rad=0.04)
+    b = Pose(1.0, 0.0, 0.2, z_m=1.2, roll_rad=-0.2, pitch_rad=0.04)
+    mid = blend_pose(a, b, 0.5)
+    assert (mid.z_m, mid.roll_rad, mid.pitch_rad) == pytest.approx((1.1, -0.1, 0.04))
+    assert blend_pose(Pose(0.0, 0.0, 0.0), Pose(1.0, 0.0, 0.2), 0.5).level
+    sim = SimConfig(dynamics="quadrotor")
+    sim.sensor.motion_blur_samples = 2
+    env = AvoidEnv(CANONICAL, sim)
+    env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(LEFT)
+    assert obs.shape == (64, 64, 3)
+    env.close()

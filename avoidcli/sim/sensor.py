@@ -56,10 +56,17 @@ def stream(kind: int, world: int, seed: int, tick: int | None = None) -> np.rand
 
 
 def blend_pose(a: Pose, b: Pose, f: float) -> Pose:
-    """The pose a fraction ``f`` of the way from ``a`` to ``b`` (x, y and heading linearly)."""
-    return Pose(
+    """The pose a fraction ``f`` of the way from ``a`` to ``b`` (x, y and heading linearly; a body's height
+    and attitude too, under quadrotor dynamics)."""
+    pose = Pose(
         a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m), a.heading_rad + f * (b.heading_rad - a.heading_rad)
     )
+    if not (a.level and b.level):
+        za, zb = (p.z_m if p.z_m is not None else b.z_m for p in (a, b))
+        pose.z_m = None if za is None else za + f * (zb - za)
+        pose.roll_rad = a.roll_rad + f * (b.roll_rad - a.roll_rad)
+        pose.pitch_rad = a.pitch_rad + f * (b.pitch_rad - a.pitch_rad)
+    return pose
 
 
 def fogged(rgb: np.ndarray, distance_m: np.ndarray, visibility_m: float, grey: float) -> np.ndarray:
