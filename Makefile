@@ -14,13 +14,13 @@ DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
 .PHONY: help view lint test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
-  default-model human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion \
+  default-model human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion ablation-dynamics \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs dynamics-docs docs
 
 # make help's groups, in the order a newcomer needs them; a target in none is listed under the last.
 HELP_START := setup demo test stages suite view worlds clean
 HELP_DOCS  := docs docs-check
-HELP_LONG  := paper default-model human human-suite realism suite-models ablation ablation-realism ablation-motion machines bench test-e2e repro fuzz
+HELP_LONG  := paper default-model human human-suite realism suite-models ablation ablation-realism ablation-motion ablation-dynamics machines bench test-e2e repro fuzz
 help: ## this list
 	@echo "avoid: make TARGET (the README's two commands: make demo, make test)"
 	@awk -v start="$(HELP_START)" -v long="$(HELP_LONG)" -v docs="$(HELP_DOCS)" 'BEGIN {FS = ":.*## "} \
@@ -304,6 +304,12 @@ ablation-realism: setup ## every lever of ablations/realism.yaml, scored on both
 ablation-motion: setup ## every lever of ablations/motion.yaml, scored on both suites' validation seeds
 	$(AVOID) ablation ablations/motion.yaml --out runs/ablation-motion/ABLATION.md --no-record
 	@echo "ablation-motion: the record and the docs' tables with: make ablation-docs"
+
+# Issue 45's levers (ablations/dynamics.yaml: the student trained and corrected under the quadrotor),
+# against the default's recipe on both suites' validation seeds.
+ablation-dynamics: setup ## every lever of ablations/dynamics.yaml, scored on both suites' validation seeds
+	$(AVOID) ablation ablations/dynamics.yaml --out runs/ablation-dynamics/ABLATION.md --no-record
+	@echo "ablation-dynamics: its record and page with: $(AVOID) ablation ablations/dynamics.yaml --no-run --out docs/ablation-dynamics.md"
 
 ablation-docs: setup ## docs/ABLATION.md, ablation-realism.md and ablation-motion.md, and the records, from the lever runs
 	$(CLEAN_TREE)

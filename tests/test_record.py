@@ -297,3 +297,11 @@ def test_sim_mix_flies_a_share_of_the_episodes_under_a_harder_simulator_named_in
     bad = tiny_config(tmp_path, "record.episodes=2", f"record.sim_mix={tmp_path / 'missing.yaml'}")
     with pytest.raises(AvoidError, match="suite file not found"):
         record.run(bad, worlds, tmp_path / "bad", progress=False)
+    # only the families named: every mixed episode late, none noisy; a name the suite lacks refused
+    late = tiny_config(tmp_path, "record.episodes=6", f"record.sim_mix={suite_file}", "record.sim_mix_share=0.6")
+    late.record.sim_mix_families = ("late",)
+    rows = record.run(late, worlds, tmp_path / "late", progress=False)["manifest"]["episodes"]
+    assert {row.get("sim_family") for row in rows} == {"late", None}
+    late.record.sim_mix_families = ("quadrotor",)
+    with pytest.raises(AvoidError, match="sim_mix_families' names quadrotor, not a family of that suite"):
+        record.run(late, worlds, tmp_path / "nope", progress=False)

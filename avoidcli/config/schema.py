@@ -52,6 +52,8 @@ class RecordConfig:
     # [seed, i, 1]: demonstrations and DAgger rounds under the harder simulator. Families without a sim
     # mapping (moving obstacles live in the worlds: gen_world.train.moving_share) are not drawn; '' = off
     sim_mix_share: float = written_when_set(0.5)  # with sim_mix: the chance per episode of a harder sim
+    sim_mix_families: tuple[str, ...] = written_when_set(())  # with sim_mix: only these of its families
+    # (e.g. [dynamics, dynamics_4mps, wind, wind_gusts]: training under the quadrotor); () = every one with a sim
     flow_scan: bool = written_when_set(False)  # also keep each frame's flow scan in the episode file: per image
     # column, how fast the nearest surface at the camera's height moves sideways in the image (pixels a tick,
     # from the simulator's state: Renderer.flow_scan), a privileged target for train.flow_weight, never an input

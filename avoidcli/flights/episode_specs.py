@@ -148,7 +148,14 @@ def sim_variants(cfg: Config) -> list[tuple[str, object]]:
     if not cfg.record.sim_mix:
         return []
     suite = load_suite(cfg.record.sim_mix)
-    variants = [(f.name, f.sim_over(cfg.sim)) for f in suite.families if f.sim]
+    chosen = set(cfg.record.sim_mix_families)
+    unknown = sorted(chosen - {f.name for f in suite.families})
+    if unknown:
+        raise AvoidError(
+            f"{cfg.record.sim_mix}: config field 'record.sim_mix_families' names {', '.join(unknown)}, not a family "
+            f"of that suite; its families: {', '.join(f.name for f in suite.families)}"
+        )
+    variants = [(f.name, f.sim_over(cfg.sim)) for f in suite.families if f.sim and (not chosen or f.name in chosen)]
     if not variants:
         raise AvoidError(
             f"{cfg.record.sim_mix}: config field 'record.sim_mix' names a suite without a family that sets "
