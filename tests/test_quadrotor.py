@@ -278,3 +278,27 @@ def test_motion_blur_renders_along_the_bodys_attitude():
         obs, *_ = env.step(LEFT)
     assert obs.shape == (64, 64, 3)
     env.close()
+
+
+def test_lockstep_eval_under_gusts_is_the_same_over_two_worker_processes(data):
+    """A world's gusts depend on its world and seed only: eval's backends fly the quadrotor in gusts as
+    ``together`` flies it, the same commands and poses, with 1 process or 2."""
+    import copy
+
+    from avoidcli.formats.world import load_worlds
+    from avoidcli.learn.policies import NetworkPolicy
+    from avoidcli.sim import lockstep
+
+    cfg, tmp = data
+    sim = copy.deepcopy(cfg.sim)
+    sim.dynamics = "quadrotor"
+    sim.wind.mean_mps, sim.wind.gust_std_mps = (0.0, 1.0), 1.0
+    net = NetworkPolicy(tmp / "train" / "checkpoint.pt")
+    worlds = load_worlds(tmp / "worlds", kind="test")
+    alone, _ = lockstep.fly_lockstep(net, worlds, sim, batch_size=4, progress=False, backend="together")
+    other, _ = lockstep.fly_lockstep(net, worlds, sim, batch_size=3, progress=False, workers=2, backend="shares")
+    assert [r.actions for r in other] == [r.actions for r in alone] and [r.poses for r in other] == [
+        r.poses for r in alone
+    ]
+    still, _ = lockstep.fly_lockstep(net, worlds, cfg.sim, batch_size=4, progress=False, backend="together")
+    assert [r.poses for r in still] != [r.poses for r in alone]  # the body and the wind fly otherwise
