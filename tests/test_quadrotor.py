@@ -302,3 +302,15 @@ def test_lockstep_eval_under_gusts_is_the_same_over_two_worker_processes(data):
     ]
     still, _ = lockstep.fly_lockstep(net, worlds, cfg.sim, batch_size=4, progress=False, backend="together")
     assert [r.poses for r in still] != [r.poses for r in alone]  # the body and the wind fly otherwise
+
+
+def test_the_teacher_plans_from_a_flight_record_without_the_bodys_state():
+    """Crash forensics asks the teacher at states rebuilt from a flight's record (pose and tick): under
+    quadrotor dynamics it plans those from steady flight along the heading, latency's queue included."""
+    sim = quad()
+    sim.latency_ticks = 1
+    pilot = ScriptedPilot(load_world(CANONICAL), sim, Config().pilot)
+    state = {"x_m": 2.0, "y_m": 0.0, "heading_deg": 0.0, "step": 0, "pending": (STRAIGHT,)}
+    *_, body = pilot.planning_state(state)
+    assert body.vx_mps == pytest.approx(sim.speed_mps) and body.yaw_rate_rad_s == 0.0
+    assert pilot.act(None, state) in (0, 1, 2)

@@ -208,7 +208,11 @@ class ScriptedPilot:
 
     def _body_planning_state(self, info: dict, x: float, y: float, heading: float, pending: tuple) -> tuple:
         r = math.radians
-        body = BodyState(info["vx_mps"], info["vy_mps"], r(info["yaw_rate_dps"]), r(info["heading_ref_deg"]))
+        if "vx_mps" in info:
+            body = BodyState(info["vx_mps"], info["vy_mps"], r(info["yaw_rate_dps"]), r(info["heading_ref_deg"]))
+        else:  # a state without the body's (crash forensics' from a flight's record): steady flight along the heading
+            v = self.sim.speed_mps
+            body = BodyState(v * math.cos(heading), v * math.sin(heading), 0.0, heading)
         if pending:
             px, py, h, after = self.model.rollout(np.array([pending], dtype=np.int64), x, y, heading, body)
             x, y, heading = float(px[0, -1]), float(py[0, -1]), float(h[0])
