@@ -74,7 +74,9 @@ def markdown(result: dict, families_name: str) -> tuple[str, str]:
     commits = {row_commit(r) for r in rows}
     one = next(iter(commits)) if len(commits) == 1 and None not in commits else None
     name = page_name(result["file"])
-    families = [f for f in (rows[0]["families"] if rows else {}) if f != "all"]
+    # every family of any row, in the order rows name them: rows scored on a suite that has grown since
+    # (stale) lack the new families, whose cells are then '-'
+    families = [f for f in dict.fromkeys(f for r in rows for f in r["families"]) if f != "all"]
     return _table(result, name, one, families, families_name), _families(result, name, one, families)
 
 
@@ -165,7 +167,10 @@ def _families(result: dict, name: str, one, families: list[str]) -> str:
     per_family = [
         [
             r["name"],
-            *(f"{r['families'][f]['successes']}/{r['families'][f]['worlds']}" for f in families),
+            *(
+                f"{r['families'][f]['successes']}/{r['families'][f]['worlds']}" if f in r["families"] else "-"
+                for f in families
+            ),
             format_group(r["unseen"]),
             format_group(r["canonical"]),
         ]
