@@ -592,6 +592,10 @@ def test_ablation_runs_a_lever_then_tables_it_from_disk(ablation_run, tiny, pipe
     assert "| base |" in (tmp_path / "again-families.md").read_text()
     assert "| **base**: " in (tiny.root / "ABLATION.md").read_text()  # the first run's --out
     assert "| base |" in (tiny.root / "ablation-families.md").read_text()
+    # --only repeated reads every value, as the comma-separated form does: the second one is checked too
+    for only in (["--only", "base", "--only", "nosuch"], ["--only", "base,nosuch"]):
+        bad = avoid("ablation", ablation_file(tiny, suite_file, ablation_run), *only, "--no-run", code=1)
+        one_line_error(bad, "no lever 'nosuch'")
 
 
 # ---------------------------------------------------------------- export: demonstrations as datasets

@@ -153,8 +153,8 @@ def ablation_cmd(
     out: Optional[Path] = typer.Option(
         None, "--out", "-o", help="Write the markdown table here (e.g. docs/ABLATION.md)."
     ),
-    only: Optional[str] = typer.Option(
-        None, "--only", help="Comma-separated levers to run (the table lists every finished one)."
+    only: Optional[List[str]] = typer.Option(
+        None, "--only", help="Levers to run, comma-separated or repeated (the table lists every finished one)."
     ),
     run_missing: bool = typer.Option(
         True, "--run/--no-run", help="Run missing pipelines and suites (--no-run: only the table)."
@@ -174,7 +174,7 @@ def ablation_cmd(
     result = ablation.run(
         ablation_file,
         out,
-        [o.strip() for o in only.split(",")] if only else None,
+        [o.strip() for part in only for o in part.split(",") if o.strip()] if only else None,
         run_missing,
         worlds_cache,
         progress,
