@@ -53,6 +53,9 @@ levers:
 - name: gru_harder
   description: "gru_long trained and corrected under the harder simulators: half the episodes of the demonstrations and the DAgger rounds each flown under one of the realism suite's sim families (latency 1-3 ticks, 3 and 4 m/s, fog, noise, blur, drops; record.sim_mix), and since issue 45 also its quadrotor families (the body at 2 and 4 m/s, in wind and gusts)"
   set: [dagger.rounds=4, dagger.epochs=2, model.kind=cnn_gru, preprocess.clip_length=22, record.sim_mix=suites/realism.yaml, record.sim_mix_share=0.5]
+- name: keyframes_motion_lags
+  description: "the two nearest the default combined: key frames weighing 3 (preprocess.switch_weight) and frame differences at lags 2 and 4 (model.motion_lags)"
+  set: [dagger.rounds=4, dagger.epochs=2, preprocess.switch_weight=3.0, "model.motion_lags=[2,4]"]
 - name: image64
   description: "more pixels: 64x64 frames instead of 32x32, an obstacle 20 ticks away spans 2-4 pixels instead of 1-2"
   set: [dagger.rounds=4, dagger.epochs=2, "preprocess.image_size=[64,64]"]
