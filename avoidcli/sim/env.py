@@ -21,7 +21,7 @@ from avoidcli.formats.world import World, load_world
 from avoidcli.sim.pose import Pose, step_heading
 from avoidcli.sim.quadrotor import Gusts, Quadrotor
 from avoidcli.sim.render import Renderer
-from avoidcli.sim.sensor import Sensor
+from avoidcli.sim.sensor import Sensor, world_key
 
 #: Episode outcomes, as stored in episode files and results.
 FLYING, CRASH, SUCCESS, TIMEOUT = "flying", "crash", "success", "timeout"
@@ -80,7 +80,7 @@ class Flight:
         self.pose = pose or Pose(w.start_x_m, w.start_y_m, math.radians(w.start_heading_deg))
         self.pose.heading_rad = float(np.clip(self.pose.heading_rad, -self.limit_rad, self.limit_rad))
         if self.body is not None:  # trimmed for the wind it starts in
-            self.gusts = Gusts(self.sim, int(w.sha256[:15], 16), seed)
+            self.gusts = Gusts(self.sim, world_key(w.sha256), seed)
             self.body.reset(self.pose, wind=self.gusts.at(step))
             self.pose = self.body.pose
         self.steps = step

@@ -134,8 +134,7 @@ class ScriptedPilot:
         """``_terms`` under quadrotor dynamics: the rollouts through the closed-loop model from the body's
         state (steady flight along the heading where none is given), computed afresh each tick."""
         if body is None:
-            v = self.sim.speed_mps
-            body = BodyState(v * math.cos(heading_rad), v * math.sin(heading_rad), 0.0, heading_rad)
+            body = BodyState.steady(self.sim.speed_mps, heading_rad)
         px, py, h_end, _ = self.model.rollout(self.plans, x, y, heading_rad, body)
         keep = _scored(self.horizon)
         ox, oy = np.ascontiguousarray(px[:, keep] - x), np.ascontiguousarray(py[:, keep] - y)
@@ -211,8 +210,7 @@ class ScriptedPilot:
         if "vx_mps" in info:
             body = BodyState(info["vx_mps"], info["vy_mps"], r(info["yaw_rate_dps"]), r(info["heading_ref_deg"]))
         else:  # a state without the body's (crash forensics' from a flight's record): steady flight along the heading
-            v = self.sim.speed_mps
-            body = BodyState(v * math.cos(heading), v * math.sin(heading), 0.0, heading)
+            body = BodyState.steady(self.sim.speed_mps, heading)
         if pending:
             px, py, h, after = self.model.rollout(np.array([pending], dtype=np.int64), x, y, heading, body)
             x, y, heading = float(px[0, -1]), float(py[0, -1]), float(h[0])

@@ -58,8 +58,8 @@ WIND = 3  # the gusts' random stream (after the sensor's DRIFT, NOISE and DROP)
 
 
 class Quadrotor:
-    """One quadrotor and its controller (module docstring). ``reset`` puts it in steady level flight at
-    a pose; ``tick(command, wind)`` flies one control tick; ``pose`` is where it is, attitude included."""
+    """One quadrotor and its controller (module docstring). ``reset`` puts it in steady flight at a pose
+    (trimmed for a wind); ``tick(command, wind)`` flies one control tick; ``pose`` is where it is, attitude included."""
 
     def __init__(self, sim: SimConfig):
         q = sim.quadrotor
@@ -86,7 +86,6 @@ class Quadrotor:
         self.tan_tilt = math.tan(math.radians(q.max_tilt_deg))
         self.step_rad = math.radians(sim.turn_step_deg)
         self.limit_rad = math.radians(sim.heading_limit_deg)
-        self.step_heading = step_heading
 
     def reset(self, pose: Pose, speed_mps: float | None = None, wind: tuple[float, float] = (0.0, 0.0)) -> None:
         """Steady flight at ``pose`` (its x, y and heading; ``sim.altitude_m``) in the wind ``wind``: the
@@ -132,11 +131,11 @@ class Quadrotor:
         step response), then ``substeps`` steps of the controller and the body in the wind ``wind``
         (m/s along x and y, held over the tick)."""
         start = self.heading_ref
-        ref = start if command is None else self.step_heading(float(start), int(command), self.step_rad, self.limit_rad)
+        ref = start if command is None else step_heading(float(start), int(command), self.step_rad, self.limit_rad)
         self.ref_rate = (ref - start) / self.tick_s
         for k in range(self.substeps):
             # the yaw-rate setpoint integrated: the reference moves through the tick, not in one jump
-            self.setpoint = start + (ref - start) * (k + 1) / self.substeps if command is not None else ref
+            self.setpoint = start + (ref - start) * (k + 1) / self.substeps
             self._step(self._control(), wind)
         self.heading_ref = ref
         self._orthonormalise()
@@ -301,6 +300,11 @@ class BodyState:
     vy_mps: float
     yaw_rate_rad_s: float
     heading_ref_rad: float
+
+    @classmethod
+    def steady(cls, speed_mps: float, heading_rad: float) -> BodyState:
+        """Steady straight flight at ``speed_mps`` along ``heading_rad`` (where a state says nothing of the body)."""
+        return cls(speed_mps * math.cos(heading_rad), speed_mps * math.sin(heading_rad), 0.0, heading_rad)
 
 
 class ClosedLoopModel:

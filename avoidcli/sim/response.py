@@ -33,10 +33,15 @@ STEP_DEG = 10.0
 GUST_MEAN_MPS, GUST_STD_MPS = (0.0, 2.0), 1.0
 
 
-def _body(sim: SimConfig) -> Quadrotor:
+def _quadrotor_sim(sim: SimConfig) -> SimConfig:
+    """``sim`` with the quadrotor's dynamics, whatever its own say (a copy: the caller's is left as it is)."""
     flown = copy.deepcopy(sim)
     flown.dynamics = "quadrotor"
-    return Quadrotor(flown)
+    return flown
+
+
+def _body(sim: SimConfig) -> Quadrotor:
+    return Quadrotor(_quadrotor_sim(sim))
 
 
 def hover(sim: SimConfig) -> dict:
@@ -93,8 +98,7 @@ def paper_commands(sim: SimConfig) -> dict:
 
 
 def gusts(sim: SimConfig) -> dict:
-    flown = copy.deepcopy(sim)
-    flown.dynamics = "quadrotor"
+    flown = _quadrotor_sim(sim)
     flown.wind.mean_mps, flown.wind.gust_std_mps = GUST_MEAN_MPS, GUST_STD_MPS
     body, wind = Quadrotor(flown), Gusts(flown, 0, 0)
     body.reset(Pose(0.0, 0.0, 0.0), wind=wind.at(0))

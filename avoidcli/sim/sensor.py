@@ -61,9 +61,8 @@ def blend_pose(a: Pose, b: Pose, f: float) -> Pose:
     pose = Pose(
         a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m), a.heading_rad + f * (b.heading_rad - a.heading_rad)
     )
-    if not (a.level and b.level):
-        za, zb = (p.z_m if p.z_m is not None else b.z_m for p in (a, b))
-        pose.z_m = None if za is None else za + f * (zb - za)
+    if not (a.level and b.level):  # a body's poses: both have a height
+        pose.z_m = a.z_m + f * (b.z_m - a.z_m)
         pose.roll_rad = a.roll_rad + f * (b.roll_rad - a.roll_rad)
         pose.pitch_rad = a.pitch_rad + f * (b.pitch_rad - a.pitch_rad)
     return pose
