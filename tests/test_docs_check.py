@@ -187,6 +187,45 @@ def test_stale_means_the_result_changed_not_the_source(repo):
     assert docs_check.inputs_changed(repo, base, ("tools/keys.py",)) == ["tools/keys.py"]
 
 
+def test_the_quadrotors_block_is_stale_when_its_response_changes_not_its_code(repo):
+    """docs/dynamics.md's block is avoid dynamics' response: a refactor of the quadrotor's code that
+    gives the same response (the fingerprint's dynamics part) leaves it current, a changed response
+    stales it, and a change to the pipeline's behaviour leaves it as it was."""
+    kind = "AVX2/Intel AVX2"
+    parts = {"pipeline": "p1", "behaviour": "b1", "sim": "s1", "dynamics": "d1", "commit": "x"}
+    _fingerprint(repo, {kind: parts})
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the fingerprint")
+    run = git(repo, "rev-parse", "HEAD")[:7]
+    readme = repo / "README.md"
+    readme.write_text(block("dynamics", run, "a response") + "\n" + block("demo", run, "numbers") + "\n")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the blocks")
+    (repo / "avoidcli" / "sim" / "quadrotor.py").write_text("def thrust(u):\n    return 2 * u  # refactored\n")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the quadrotor refactored: the same response")
+    assert _status(readme) == {"dynamics": "current", "demo": "current"}
+    _fingerprint(repo, {kind: {**parts, "behaviour": "b2"}})
+    git(repo, "commit", "-qam", "the pipeline learns otherwise")
+    assert _status(readme) == {"dynamics": "current", "demo": "stale"}
+    _fingerprint(repo, {kind: {**parts, "behaviour": "b2", "dynamics": "d2"}})
+    git(repo, "commit", "-qam", "a stiffer yaw loop")
+    found = {f.block: f for f in docs_check.run([readme])}
+    assert found["dynamics"].status == "stale" and "dynamics fingerprint on AVX2" in found["dynamics"].detail
+    assert docs_check.parts_of("dynamics") == ("dynamics",)
+
+
+def test_the_dynamics_part_digests_the_response_not_the_commit_that_wrote_it(tmp_path):
+    from tools.fingerprint import response_digest
+
+    response = {"format": "avoid.dynamics", "version": 1, "hover": {"altitude_error_max_m": 0.01}}
+    a, b, c = (tmp_path / n for n in ("a.json", "b.json", "c.json"))
+    a.write_text(json.dumps({**response, "code": {"commit": "1" * 40, "dirty": False}}))
+    b.write_text(json.dumps({**response, "code": {"commit": "2" * 40, "dirty": True}}))
+    c.write_text(json.dumps({**response, "hover": {"altitude_error_max_m": 0.02}, "code": {"commit": "1" * 40}}))
+    assert response_digest(a) == response_digest(b) != response_digest(c)
+
+
 def test_a_run_before_the_fingerprint_is_vouched_for_by_its_measured_history_or_by_its_source(repo):
     """A run made before the fingerprint came: current where the history holds the fingerprint its
     commit's code gives and it is today's; else stale as soon as a later commit touched result code."""

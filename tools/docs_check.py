@@ -80,11 +80,9 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "models": (("models", "suites", ":(exclude)models/README.md"), "make models-docs"),
     "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation && make ablation-docs"),
     "bench": (("benchmarks",), "make bench && make bench-docs"),
-    # the quadrotor flown alone: its model and its manoeuvres, not the pipeline's fingerprint
-    "dynamics": (
-        ("avoidcli/sim/quadrotor.py", "avoidcli/sim/response.py", "avoidcli/config/dynamics.py"),
-        "make dynamics-docs",
-    ),
+    # the quadrotor flown alone: its response is the fingerprint's dynamics part (parts_of), the code that
+    # gives it no input of its own
+    "dynamics": ((), "make dynamics-docs"),
     "realism": (
         ("suites", "configs/quick.yaml", "models", ":(exclude)models/README.md"),
         "make realism && make realism-docs",
@@ -149,6 +147,8 @@ def changes_since(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str] 
 def parts_of(block: str | None) -> tuple[str, ...]:
     # the run's behaviour, not its bytes: a new config field at a default that changes nothing is no
     # change of result (tools/fingerprint.py: behaviour against pipeline)
+    if _kind(block) == "dynamics":
+        return ("dynamics",)  # avoid dynamics' response alone: no pipeline runs under that block
     return ("behaviour", "sim") if _kind(block) in SIM_BLOCKS else ("behaviour",)
 
 

@@ -16,7 +16,10 @@ path the blocks' runs take, and committed in ``tools/fingerprint.json``:
   ``docs-check`` reads ``behaviour``, and ``make repro`` both;
 - ``sim``: the sha256 of the flights (``results.jsonl``) of that pipeline's final network and both
   baselines on its test worlds under the simulator settings of every family of ``suites/*.yaml``
-  that sets some (sensor noise, blur, dropped frames, latency, speed): the realism families' paths.
+  that sets some (sensor noise, blur, dropped frames, latency, speed): the realism families' paths;
+- ``dynamics``: the sha256 of what ``avoid dynamics`` measures of the quadrotor flown alone (its
+  response.json without the commit that wrote it): docs/dynamics.md's block reads this part, so a
+  refactor of the quadrotor that leaves its response as it was leaves the block current.
 
 Training's bits depend on the CPU's kernels (AVX2, AVX-512, AMX), so each part is kept per kind of
 processor (``kind()``: ATen's and oneDNN's instruction sets and the CPU's family and model). ``make repro`` measures the
@@ -32,12 +35,12 @@ the parts it depends on equal to the ones stored now, reproduces with today's co
 File format ``avoid.fingerprint`` v1 (JSON)::
 
     {"format": "avoid.fingerprint", "version": 1,
-     "kinds": {KIND: {"pipeline": sha256, "behaviour": sha256, "sim": sha256, "commit": sha,
-                      "machine": words}},
-     "history": {COMMIT: {KIND: {"pipeline": sha256, "behaviour": sha256, "sim": sha256}}}}
+     "kinds": {KIND: {"pipeline": sha256, "behaviour": sha256, "sim": sha256, "dynamics": sha256,
+                      "commit": sha, "machine": words}},
+     "history": {COMMIT: {KIND: {"pipeline": sha256, "behaviour": sha256, "sim": sha256, ...}}}}
 
-(an entry measured before ``behaviour`` came has the other two; docs-check then has no part to read
-and falls back to the source rule).
+(an entry measured before a part came lacks it; a block that reads that part then has no fingerprint
+to vouch for its run and docs-check falls back to the source rule).
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ from avoidcli.util.fileio import write_json
 
 FINGERPRINT = Path("tools/fingerprint.json")
 FORMAT, VERSION = "avoid.fingerprint", 1
-PARTS = ("pipeline", "behaviour", "sim")
+PARTS = ("pipeline", "behaviour", "sim", "dynamics")
 # the tiny run's artifacts that are its behaviour (names relative to the run's folder); a checkpoint
 # counts by its weights, the baselines' files by their flights whatever their names' hashes
 BEHAVIOUR = (
@@ -145,7 +148,21 @@ def measure(
             # an older commit that cannot fly every family: its sim part is unknown
             return {"pipeline": digest, "behaviour": behaviour}
         flights.update(name.encode() + b"\0" + (out / "results.jsonl").read_bytes() + b"\0")
-    return {"pipeline": digest, "behaviour": behaviour, "sim": flights.hexdigest()}
+    measured = {"pipeline": digest, "behaviour": behaviour, "sim": flights.hexdigest()}
+    try:
+        _avoid(checkout, "dynamics", "--out", str(root / "dynamics"))
+    except AvoidError:
+        if not older:
+            raise
+        return measured  # an older commit without the quadrotor: its dynamics part is unknown
+    return {**measured, "dynamics": response_digest(root / "dynamics" / "response.json")}
+
+
+def response_digest(path: Path) -> str:
+    """One sha256 over what ``avoid dynamics`` measured (response.json without the commit that wrote it:
+    the same response from other code is the same result)."""
+    measured = {k: v for k, v in json.loads(path.read_text()).items() if k != "code"}
+    return hashlib.sha256(json.dumps(measured, sort_keys=True).encode()).hexdigest()
 
 
 def _arrays_digest(path: Path, skip: tuple[str, ...] = ()) -> str:
