@@ -309,13 +309,14 @@ ablation-motion: setup ## every lever of ablations/motion.yaml, scored on both s
 # against the default's recipe on both suites' validation seeds.
 ablation-dynamics: setup ## every lever of ablations/dynamics.yaml, scored on both suites' validation seeds
 	$(AVOID) ablation ablations/dynamics.yaml --out runs/ablation-dynamics/ABLATION.md --no-record
-	@echo "ablation-dynamics: its record and page with: $(AVOID) ablation ablations/dynamics.yaml --no-run --out docs/ablation-dynamics.md"
+	@echo "ablation-dynamics: the record and the docs' tables with: make ablation-docs"
 
-ablation-docs: setup ## docs/ABLATION.md, ablation-realism.md and ablation-motion.md, and the records, from the lever runs
+ablation-docs: setup ## docs/ABLATION.md, ablation-realism.md, -motion.md and -dynamics.md, and the records, from the lever runs
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --no-run --out docs/ABLATION.md
 	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ablation-realism.md
 	$(AVOID) ablation ablations/motion.yaml --no-run --out docs/ablation-motion.md
+	$(AVOID) ablation ablations/dynamics.yaml --no-run --out docs/ablation-dynamics.md
 
 # The robustness block of docs/robustness.md (between its markers), from the shipped checkpoints'
 # suite report; nothing in it is typed by hand.
