@@ -215,6 +215,36 @@ def test_the_quadrotors_block_is_stale_when_its_response_changes_not_its_code(re
     assert docs_check.parts_of("dynamics") == ("dynamics",)
 
 
+def test_an_ablation_page_reads_its_own_ablation_file_and_record_not_the_others(repo):
+    """A row recorded into ablations/motion.record.json stales the motion page, not the dynamics page
+    beside it; a change to the config the dynamics levers build on stales the dynamics page."""
+    kind = "AVX2/Intel AVX2"
+    _fingerprint(repo, {kind: {"pipeline": "p1", "behaviour": "b1", "sim": "s1", "commit": "x"}})
+    (repo / "ablations").mkdir()
+    (repo / "configs").mkdir()
+    (repo / "configs" / "quick.yaml").write_text("train: {epochs: 4}\n")
+    for stem in ("motion", "dynamics"):
+        (repo / "ablations" / f"{stem}.yaml").write_text(f"config: configs/quick.yaml\nbaseline: {stem}\n")
+        (repo / "ablations" / f"{stem}.record.json").write_text('{"rows": []}\n')
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "two ablations")
+    run = git(repo, "rev-parse", "HEAD")[:7]
+    pages = repo / "README.md"
+    pages.write_text("".join(block(f"ablation-{s}-page", run, "rows") + "\n" for s in ("motion", "dynamics")))
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the pages")
+    (repo / "ablations" / "motion.record.json").write_text('{"rows": [{"name": "image64"}]}\n')
+    git(repo, "commit", "-qam", "a motion row recorded")
+    assert _status(pages) == {"ablation-motion-page": "stale", "ablation-dynamics-page": "current"}
+    (repo / "configs" / "quick.yaml").write_text("train: {epochs: 5}\n")
+    git(repo, "commit", "-qam", "the quick config trains longer")
+    assert _status(pages) == {"ablation-motion-page": "stale", "ablation-dynamics-page": "stale"}
+    assert docs_check.ablation_inputs(repo, "ablation-page-families")[:2] == (
+        "ablations/quick.yaml",
+        "ablations/quick.record.json",
+    )
+
+
 def test_the_dynamics_part_digests_the_response_not_the_commit_that_wrote_it(tmp_path):
     from tools.fingerprint import response_digest
 

@@ -26,6 +26,8 @@ from avoidcli.sim.env import Pose as SimPose
 from avoidcli.sim.lockstep import FlightRecord
 from avoidcli.sim.render import Renderer
 from avoidcli.stages import suite
+from avoidcli.util.provenance import code_provenance
+from tools import docblocks
 
 
 # ------------------------------------------------------------------ world format v2
@@ -464,6 +466,9 @@ def test_a_lever_whose_run_is_gone_keeps_its_row_from_the_committed_record(tmp_p
         and "(*stale*: config.lever.train.epochs: 1 -> 2)" in text
     )
     assert "1 from `" in text and "4 *stale*" in text
+    # rows from several commits, one of them none: the page's run is the code that judged them
+    page = docblocks.blocks(text)[0]
+    assert page.provenance["run"] == code_provenance()["commit"][:12] != "unknown"
     # a table from what is there never rewrites the record
     assert (tmp_path / "record.json").read_bytes() == before
     # other code on the pipeline's path: the recorded row goes stale too, and says why

@@ -78,7 +78,8 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "robustness": (("suites", "models", ":(exclude)models/README.md"), "make suite-models && make robustness-docs"),
     # models/README.md is the block's own file: the commit that writes it leaves the block current
     "models": (("models", "suites", ":(exclude)models/README.md"), "make models-docs"),
-    "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation && make ablation-docs"),
+    # an ablation page reads its own ablation file, config and record (ablation_inputs) beside these
+    "ablation": (("ablations", "suites", "avoidcli/experiments/ablation.py"), "make ablation-docs"),
     "bench": (("benchmarks",), "make bench && make bench-docs"),
     # the quadrotor flown alone: its response is the fingerprint's dynamics part (parts_of), the code that
     # gives it no input of its own
@@ -108,6 +109,21 @@ SIM_BLOCKS = ("robustness", "models", "realism", "suites", "human-suite", "ablat
 # which depends on what the block 'ablation' does
 DEPENDS["results-page"] = DEPENDS[None]
 DEPENDS["suites"] = DEPENDS["realism"]  # the README's summary of make realism's report
+
+
+def ablation_inputs(repo: Path, block: str) -> tuple[str, ...]:
+    """What an ablation page is made from: its own ablation file, the config its levers build on (its
+    ``config:``) and its record (``ablation-page`` is ablations/quick.yaml's, ``ablation-<stem>-page``
+    that of ablations/<stem>.yaml, each with its -families page), the suites and the table's code; not
+    the other ablation files."""
+    stem = block.removesuffix("-families").removesuffix("-page").removeprefix("ablation")
+    own = f"ablations/{stem.removeprefix('-') or 'quick'}.yaml"
+    try:
+        base = (yaml.safe_load((repo / own).read_text()) or {}).get("config")
+    except (OSError, yaml.YAMLError, AttributeError):
+        base = None  # a file gone or unreadable: its own path still says it changed
+    record = own.removesuffix(".yaml") + ".record.json"
+    return (own, record, *([base] if isinstance(base, str) else []), *DEPENDS["ablation"][0][1:])
 
 
 def _kind(block: str | None) -> str | None:
@@ -267,6 +283,8 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
 def _check_block(path: Path, repo: Path, b) -> tuple[Finding, str | None | bool]:
     """The block's finding, and the mark it should carry (text, None for none, False: leave it as it is)."""
     extra, regenerate = DEPENDS.get(_kind(b.name), DEPENDS[None] if b.name is None else ((), "its generating command"))
+    if _kind(b.name) == "ablation":
+        extra, regenerate = ablation_inputs(repo, b.name), "make ablation-docs"
     name = b.name or "(whole file)"
     run = b.provenance.get("run")
     marked = b.stale_span is not None

@@ -71,8 +71,11 @@ def markdown(result: dict, families_name: str) -> tuple[str, str]:
     """The lever table (the block ``page_name``) and, for the page ``families_name`` beside it, the
     table per family and the levers not run yet (the block ``page_name``-families)."""
     rows = result["rows"]
-    commits = {row_commit(r) for r in rows}
-    one = next(iter(commits)) if len(commits) == 1 and None not in commits else None
+    # The page's run is the code that judged its rows: each row names the commit that scored it, and is
+    # shown live or recorded only where its key (config, suite, the pipeline's code) is this code's, stale
+    # with its reason where not. So the page says what this commit's code gives, and docs-check reads it
+    # against this commit (its fingerprint, its own ablation file and record), not the rows' oldest.
+    one = result.get("code")
     name = page_name(result["file"])
     # every family of any row, in the order rows name them: rows scored on a suite that has grown since
     # (stale) lack the new families, whose cells are then '-'
