@@ -47,5 +47,7 @@ def run(quick: bool = False) -> list:
             1000 * min(flown),
             "ms",
             "<= 0.5",
+            "reading the flights' files, near nothing beside flying them",
+            0.0,
         )
     ]

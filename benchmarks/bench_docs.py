@@ -14,7 +14,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(1, str(Path(__file__).resolve().parent.parent))  # tools/: the repository's, never installed
 
-from common import describe  # noqa: E402
+from common import baseline_text, bound_text, describe, value_text  # noqa: E402
 
 from avoidcli.util.provenance import describe_code, dirty_docs_refusal  # noqa: E402
 from tools.blocks import write_block  # noqa: E402
@@ -32,14 +32,19 @@ def table(data: dict) -> str:
         f"One run of `make bench` ({describe_code(code)}; on {where}):",
         *([note] if note else []),
         "",
-        "| figure | value | baseline (same run) | ratio | target |",
-        "|---|---|---|---|---|",
+        "| figure | value | baseline (same run) | ratio | bound | target |",
+        "|---|---|---|---|---|---|",
     ]
     for r in data["rows"]:
         met = {True: "", False: " (not met)", None: ""}[r["passed"]]
+        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2f}"
+        bound, share = r.get("bound_ratio"), ""
+        if r["target"] and bound:  # the target as a fraction of the bound
+            share = f" ({float(r['target'].split()[1]) / bound:.2f} of the bound)"
+        value = value_text(r) + (f" ({r['note']})" if r.get("note") and r["value"] is None else "")
         lines.append(
-            f"| {r['figure']} | {r['value']:,.1f} {r['unit']} | {r['baseline_name']}: {r['baseline']:,.1f} | "
-            f"{r['ratio']:.2f} | {(r['target'] or '') + met} |"
+            f"| {r['figure']} | {value} | {r['baseline_name']}: {baseline_text(r)} | "
+            f"{ratio} | {bound_text(r)} | {(r['target'] or '') + share + met} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -1,6 +1,6 @@
 """Closed-loop evaluation: 32 worlds in lockstep (in-process, and shared out over three
-processes, eval.workers' default, each flying its worlds with its own copy of the network) against the same 32 one
-at a time, and against the render-only rate of the same flights (each world's environment stepped
+processes, eval.workers' default, each flying its worlds with its own copy of the network) against
+the environment-only rate of the same flights (each world's environment stepped
 through the commands the network chose,
 one process, no network: what the renderer and the physics allow); and the latency of a single
 decision (one clip through the network on one CPU thread); and the same 32 worlds in lockstep under
@@ -9,6 +9,7 @@ the quadrotor's dynamics (sim.dynamics) against the kinematic drone's."""
 from __future__ import annotations
 
 import copy
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -62,37 +63,23 @@ def run(quick: bool = False) -> list:
         t = time.perf_counter()
         piped = fly_lockstep(policy, worlds, cfg.sim, batch_size=64, progress=False, workers=3, backend="pipelined")
         t_piped = time.perf_counter() - t
-        t = time.perf_counter()
-        single = []
-        for w in worlds:
-            recs, _ = fly_lockstep(policy, [w], cfg.sim, batch_size=1, progress=False)
-            single += recs
-        t_single = time.perf_counter() - t
         ticks, t_render = render_only(worlds, locks[1][0], cfg)
+        cores = os.cpu_count() or 1
         for workers, (_lock, stats, t_lock) in locks.items():
             where = "in-process" if workers == 1 else f"shared out over {workers} processes"
+            # one process: the environment alone is the limit; shared out, that limit on every core used
+            n_cores = min(workers, cores)
+            bound = "the environment alone, the network free" + ("" if n_cores == 1 else f", on {n_cores} cores")
             rows.append(
                 make_row(
-                    f"eval, {n} worlds in lockstep ({where}), decisions/s against the render-only rate",
+                    f"eval, {n} worlds in lockstep ({where}), decisions/s against the environment-only rate",
                     stats["decisions"] / t_lock,
-                    "the same flights, environment only",
+                    "the same flights, environment only, one process",
                     ticks / t_render,
                     "ticks/s",
-                    ">= 0.8",
-                )
-            )
-        for workers, (lock, stats, t_lock) in locks.items():
-            same = all(a.outcome == b.outcome and a.xy == b.xy for a, b in zip(lock, single))
-            d = stats["decisions"]
-            where = "in-process" if workers == 1 else f"{workers} processes"
-            rows.append(
-                make_row(
-                    f"eval, {n} worlds in lockstep ({where}), decisions/s (same outcomes: {same})",
-                    d / t_lock,
-                    f"{n} worlds one at a time",
-                    d / t_single,
-                    "decisions/s",
-                    ">= 5.0",
+                    ">= 0.8" if n_cores == 1 else f">= {0.6 * n_cores:.1f}",
+                    bound,
+                    float(n_cores),
                 )
             )
         # the same worlds under the quadrotor (sim.dynamics): the body's 16 steps a tick against the kinematic step
@@ -109,6 +96,8 @@ def run(quick: bool = False) -> list:
                 locks[1][1]["decisions"] / locks[1][2],
                 "decisions/s",
                 ">= 0.7",
+                "the kinematic drone's rate: the same flights with the body's physics added",
+                1.0,
             )
         )
         same = all(a.xy == b.xy for a, b in zip(piped[0], locks[3][0]))
@@ -120,6 +109,7 @@ def run(quick: bool = False) -> list:
                 locks[3][1]["decisions"] / locks[3][2],
                 "decisions/s",
                 ">= 0.5",
+                "reference (another backend, for a network workers cannot rebuild), not a limit",
             )
         )
         # ---- one decision, one thread
@@ -141,6 +131,8 @@ def run(quick: bool = False) -> list:
                 1000 / 15,
                 "ms",
                 "<= 0.25",
+                "no time at all; the budget is 1/15 s, a quarter of it leaves the rest to camera and controller",
+                0.0,
             )
         )
         torch.set_num_threads(threads)

@@ -107,6 +107,8 @@ def run(quick: bool = False) -> list:
             small[stage][0],
             "MB",
             "<= 1.2",
+            "the same peak for any data size: the frames are mapped, never all in memory",
+            1.0,
         )
         for stage in ("preprocess", "train")
     ]

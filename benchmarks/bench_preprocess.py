@@ -39,7 +39,9 @@ def run(quick: bool = False) -> list:
             "reading the episode files",
             frames / t_read,
             "frames/s",
-            ">= 1.0",
+            "",  # no target: preprocess is under 2% of make demo's time (0.4 s of it)
+            "reading the same bytes (preprocess reads every frame, then resizes and writes them)",
+            1.0,
         )
     ]
 

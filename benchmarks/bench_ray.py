@@ -84,6 +84,8 @@ def run(quick: bool = False) -> list:
             took[2],
             "s",
             ">= 1.7",
+            "a linear speed-up: 2 nodes",
+            2.0,
         ),
         make_row(
             f"eval --ray on 1 node: {tasks} tasks of {WORLDS_PER_TASK} worlds (the tasks' own cost)",
@@ -92,6 +94,8 @@ def run(quick: bool = False) -> list:
             share_s,
             "s",
             "<= 1.25",
+            "the same worlds in the same batches flown locally: a task adds only its shipping",
+            1.0,
         ),
         make_row(
             f"eval, 1 process: {n} worlds in lockstep batches of {WORLDS_PER_TASK} (what a share gives up)",
@@ -100,5 +104,7 @@ def run(quick: bool = False) -> list:
             local_s,
             "s",
             "<= 1.5",
+            "one batch of all the worlds: smaller batches cost more forward passes",
+            1.0,
         ),
     ]

@@ -22,6 +22,8 @@ from avoidcli.sim.render import Renderer, pb
 from avoidcli.stages import record
 from avoidcli.util.paths import REPO_WORLDS, episode_file
 
+TARGET = ">= 0.85"  # issue 46: record within 15% of its renderer
+
 
 def raw_render_fps(world, cfg: Config, poses: np.ndarray) -> float:
     r = Renderer(world, cfg.sim)
@@ -71,9 +73,11 @@ def run(quick: bool = False) -> list:
         "raw TinyRenderer",
         float(np.median(raw)),
         "frames/s",
-        ">= 0.80",
+        TARGET,
+        "the raw renderer's rate for the same frames (record draws each of them, then plans and writes)",
+        1.0,
     )
-    row.passed = ratio >= 0.80
+    row.passed = ratio >= float(TARGET.split()[1])
     return [row]
 
 

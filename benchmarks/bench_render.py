@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -54,6 +55,8 @@ def run(quick: bool = False) -> list:
                 c_short,
                 "ms",
                 "<= 1.2",
+                "the same cost as on the short map: with culling a frame draws what is in view, not the map",
+                1.0,
             )
         )
         cfg_nocull = bench_config(tmp, "sim.camera.cull=false")
@@ -70,7 +73,18 @@ def run(quick: bool = False) -> list:
         one = record.run(rc, tmp / "worlds", tmp / "d1", progress=False)
         rc.record.workers = 2
         two = record.run(rc, tmp / "worlds", tmp / "d2", progress=False)
-        rows.append(make_row("record, 2 workers, frames/s", two["fps"], "1 worker", one["fps"], "frames/s", ">= 1.8"))
+        rows.append(
+            make_row(
+                "record, 2 workers, frames/s",
+                two["fps"],
+                "1 worker",
+                one["fps"],
+                "frames/s",
+                ">= 1.8",
+                f"a linear speed-up: {rc.record.workers} workers on {os.cpu_count()} cores",
+                float(min(rc.record.workers, os.cpu_count() or 1)),
+            )
+        )
         # gym-pybullet-drones' camera env: ~160 frames/s at 64x64 on this machine (the issue's
         # figure, not measured here: that project is not installed)
         rows.append(

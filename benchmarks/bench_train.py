@@ -66,6 +66,8 @@ def run(quick: bool = False) -> list:
             plain_cps,
             "clips/s",
             ">= 2.5" if r["amp"] != "fp32" else ">= 1.2",
+            "reference (another loop, not a limit); the limit is the step's convolutions' own rate, "
+            "the row 'train step against its convolutions alone'",
         ),
         make_row(
             f"train, test accuracy after {epochs} epochs, %",
@@ -74,6 +76,8 @@ def run(quick: bool = False) -> list:
             100 * plain_acc,
             "%",
             ">= 0.99",
+            "the plain loop's accuracy: the same network and clips learn as well at best (one run's noise aside)",
+            1.0,
         ),
     ]
 

@@ -13,6 +13,12 @@ Two rows: the processor's own instruction set, and the instruction set limited t
 (ONEDNN_MAX_CPU_ISA=AVX2, ATEN_CPU_CAPABILITY=avx2: the kernels an AVX2-only processor such as
 AMD Zen 3 gets, at this processor's clock). On an AVX2-only machine the two are the same kernels.
 
+A third row sets the step against its bound: the step's own four convolutions, forward and
+backward, at the shapes, layout and threads they run at in the step, timed alone on the same
+inputs (``time_convs``; the first convolution's backward computes the weights' gradient only,
+as in the step). A step is that plus the pools, ReLUs, the head, the loss, the gather and the
+optimiser, so its rate can only approach the convolutions' own.
+
 Run alone: .venv/bin/python benchmarks/bench_train_step.py [--quick]
 """
 
@@ -86,6 +92,46 @@ def time_steps(clips_dir: str, side: str, steps: int) -> dict:
     return {"ms": (time.perf_counter() - t) / steps * 1e3, "precision": n["precision"], "isa": n["onednn_isa"]}
 
 
+def time_convs(clips_dir: str, steps: int) -> dict:
+    """Milliseconds per step of the step's convolutions alone: each of the network's Conv3d at the
+    input shape it sees in the step (found by hooks on one real batch), forward then backward."""
+    import torch
+
+    from avoidcli.config import Config
+    from avoidcli.formats.clips import ClipData
+    from avoidcli.learn.batches import Batches
+    from avoidcli.learn.hardware import keep_freed_buffers
+    from avoidcli.learn.models import Conv3d, Paper3DCNN, normalise
+
+    keep_freed_buffers()
+    data = ClipData(clips_dir)
+    torch.manual_seed(0)
+    model = Paper3DCNN(Config().model, data.clip_length, data.image_size).to(memory_format=torch.channels_last_3d)
+    convs = [m for m in model.modules() if isinstance(m, Conv3d)]
+    shapes = {}
+
+    def keep_shape(module, args, output) -> None:  # a hook that returns something replaces the output
+        shapes.setdefault(module, tuple(args[0].shape))
+
+    hooks = [c.register_forward_hook(keep_shape) for c in convs]
+    x, _ = Batches(data, seed=0, batch_size=64, flip=True).batch(0)
+    model(normalise(x, 128.0, 50.0).contiguous(memory_format=torch.channels_last_3d))
+    for h in hooks:
+        h.remove()
+    inputs = []
+    for k, c in enumerate(convs):
+        inp = torch.randn(shapes[c]).contiguous(memory_format=torch.channels_last_3d)
+        inputs.append(inp.requires_grad_(k > 0))  # the clip itself needs no gradient, as in the step
+    warm = 15
+    for step in range(warm + steps):
+        if step == warm:
+            t = time.perf_counter()
+        for c, inp in zip(convs, inputs):
+            out = c(inp)
+            out.backward(torch.ones_like(out))
+    return {"ms": (time.perf_counter() - t) / steps * 1e3}
+
+
 # the environment that limits the kernels to AVX2 (oneDNN's convolutions, ATen's vectorised loops)
 AVX2_ONLY = {"ONEDNN_MAX_CPU_ISA": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}
 
@@ -97,6 +143,7 @@ def run(quick: bool = False) -> list:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         _, clips_dir = clip_data(Path(tmp), 8)
+        native_ours = None
         for label, env in (("native instruction set", {}), ("instruction set limited to AVX2", AVX2_ONLY)):
             ms: dict[str, list[float]] = {"day": [], "ours": []}
             for _ in range(2):
@@ -111,6 +158,7 @@ def run(quick: bool = False) -> list:
                     got = json.loads(out.strip().splitlines()[-1])
                     ms[side].append(got["ms"])
             day, ours = min(ms["day"]), min(ms["ours"])
+            native_ours = ours if native_ours is None else native_ours
             # the bar: 2x was set for bf16 on AMX (issue 17); an fp32 step keeps the pool-order and allocator gains only
             rows.append(
                 make_row(
@@ -122,15 +170,43 @@ def run(quick: bool = False) -> list:
                     1e3 / day,
                     "steps/s",
                     ">= 2.0" if got["precision"] != "fp32" else ">= 1.1",
+                    "reference (an older step, not a limit); the limit is the next row's: its convolutions alone",
                 )
             )
+        # the bound: the same step's convolutions alone, on the native instruction set (alternated with a step run)
+        conv_ms, step_ms = [], [native_ours]
+        for _ in range(2):
+            for side in ("convs", "ours"):
+                out = subprocess.run(
+                    [sys.executable, __file__, "--side", side, "--clips", str(clips_dir), "--steps", str(steps)],
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                ).stdout
+                (conv_ms if side == "convs" else step_ms).append(json.loads(out.strip().splitlines()[-1])["ms"])
+        rows.append(
+            make_row(
+                f"train step against its convolutions alone, steps/s (fp32, batch 64; runs in ms: step "
+                f"{', '.join(f'{m:.1f}' for m in step_ms)}, convolutions {', '.join(f'{m:.1f}' for m in conv_ms)})",
+                1e3 / min(step_ms),
+                "the step's four convolutions alone, forward and backward",
+                1e3 / min(conv_ms),
+                "steps/s",
+                ">= 0.7",
+                "its convolutions' own rate: a step is those plus everything else",
+                1.0,
+            )
+        )
     return rows
 
 
 if __name__ == "__main__":
     if "--side" in sys.argv:
         args = dict(zip(sys.argv[1::2], sys.argv[2::2]))
-        print(json.dumps(time_steps(args["--clips"], args["--side"], int(args["--steps"]))))
+        if args["--side"] == "convs":
+            print(json.dumps(time_convs(args["--clips"], int(args["--steps"]))))
+        else:
+            print(json.dumps(time_steps(args["--clips"], args["--side"], int(args["--steps"]))))
     else:
         from common import print_table
 

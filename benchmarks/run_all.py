@@ -9,6 +9,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_baselines  # noqa: E402
+import bench_device  # noqa: E402
 import bench_eval  # noqa: E402
 import bench_input_levers  # noqa: E402
 import bench_memory  # noqa: E402
@@ -31,6 +32,7 @@ BENCHES = [
     bench_baselines,
     bench_memory,
     bench_ray,
+    bench_device,
 ]
 
 
