@@ -67,15 +67,21 @@ def run(quick: bool = False) -> list:
             )
         )
         # ---- workers
-        rc = bench_config(tmp, f"record.episodes={12 if quick else 32}")
+        # interleaved rounds of 1 worker then 2 on the same episodes, the median of the rounds' ratios:
+        # one round each way straddled the bar by this machine's drift alone (1.48 and 1.8 on one commit)
+        rc = bench_config(tmp, f"record.episodes={8 if quick else 32}")  # 32: the quick pipeline's own
         gen_world.run(rc, tmp / "worlds", kinds=("train",), count=2, progress=False)
-        rc.record.workers = 1
-        one = record.run(rc, tmp / "worlds", tmp / "d1", progress=False)
+        fps: dict[int, list[float]] = {1: [], 2: []}
+        for k in range(3):
+            for workers in (1, 2):
+                rc.record.workers = workers
+                fps[workers].append(record.run(rc, tmp / "worlds", tmp / f"d{workers}-{k}", progress=False)["fps"])
+        pick = int(np.argsort(np.array(fps[2]) / np.array(fps[1]))[1])  # the round of the median ratio
+        one, two = {"fps": fps[1][pick]}, {"fps": fps[2][pick]}
         rc.record.workers = 2
-        two = record.run(rc, tmp / "worlds", tmp / "d2", progress=False)
         rows.append(
             make_row(
-                "record, 2 workers, frames/s",
+                "record, 2 workers, frames/s (the median of 3 interleaved rounds)",
                 two["fps"],
                 "1 worker",
                 one["fps"],
