@@ -39,7 +39,7 @@ def run(quick: bool = False) -> list:
             "reading the episode files",
             frames / t_read,
             "frames/s",
-            "",  # no target: preprocess is under 2% of make demo's time (0.4 s of it)
+            "",  # no target: preprocess is under 2% of make demo's time (issue 46: its bound, no bar)
             "reading the same bytes (preprocess reads every frame, then resizes and writes them)",
             1.0,
         )
