@@ -13,7 +13,7 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help view lint bench-device test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
+.PHONY: help view lint bench-device ablation-speed test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
   default-model human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion ablation-dynamics \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs dynamics-docs docs
 
@@ -305,18 +305,25 @@ ablation-motion: setup ## every lever of ablations/motion.yaml, scored on both s
 	$(AVOID) ablation ablations/motion.yaml --out runs/ablation-motion/ABLATION.md --no-record
 	@echo "ablation-motion: the record and the docs' tables with: make ablation-docs"
 
+# Issue 46's levers (ablations/speed.yaml: make demo's recipe against recipes that do less work), on
+# the standard suite's validation seeds; each lever's pipeline time is in its run's report.json.
+ablation-speed: setup ## every lever of ablations/speed.yaml, scored on the standard suite's validation seeds
+	$(AVOID) ablation ablations/speed.yaml --out runs/ablation-speed/ABLATION.md --no-record
+	@echo "ablation-speed: the record and the docs' tables with: make ablation-docs"
+
 # Issue 45's levers (ablations/dynamics.yaml: the student trained and corrected under the quadrotor),
 # against the default's recipe on both suites' validation seeds.
 ablation-dynamics: setup ## every lever of ablations/dynamics.yaml, scored on both suites' validation seeds
 	$(AVOID) ablation ablations/dynamics.yaml --out runs/ablation-dynamics/ABLATION.md --no-record
 	@echo "ablation-dynamics: the record and the docs' tables with: make ablation-docs"
 
-ablation-docs: setup ## docs/ABLATION.md, ablation-realism.md, -motion.md and -dynamics.md, and the records, from the lever runs
+ablation-docs: setup ## docs/ABLATION.md, ablation-realism.md, -motion.md, -dynamics.md and -speed.md, and the records, from the lever runs
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --no-run --out docs/ABLATION.md
 	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ablation-realism.md
 	$(AVOID) ablation ablations/motion.yaml --no-run --out docs/ablation-motion.md
 	$(AVOID) ablation ablations/dynamics.yaml --no-run --out docs/ablation-dynamics.md
+	$(AVOID) ablation ablations/speed.yaml --no-run --out docs/ablation-speed.md
 
 # The robustness block of docs/robustness.md (between its markers), from the shipped checkpoints'
 # suite report; nothing in it is typed by hand.

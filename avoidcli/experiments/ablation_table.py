@@ -30,13 +30,14 @@ PAGE_BEGIN, PAGE_END = f"<!-- {PAGE}:begin -->", f"<!-- {PAGE}:end -->"
 
 def page_name(ablation_file) -> str:
     """The block an ablation file's table is: ``ablation-<stem>-page`` for those of OWN_PAGES
-    (ablations/realism.yaml, motion.yaml, dynamics.yaml), ``ablation-page`` for any other
+    (ablations/realism.yaml, motion.yaml, dynamics.yaml, speed.yaml), ``ablation-page`` for any other
     (ablations/quick.yaml), so that one page can hold several."""
     stem = Path(str(ablation_file)).stem
     return f"ablation-{stem}-page" if stem in OWN_PAGES else PAGE
 
 
-OWN_PAGES = {"realism", "motion", "dynamics"}  # ablation files whose table is a block of its own beside the quick one's
+# ablation files whose table is a block of its own beside the quick one's
+OWN_PAGES = {"realism", "motion", "dynamics", "speed"}
 
 
 def families_page(out: Path) -> Path:

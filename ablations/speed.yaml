@@ -1,0 +1,24 @@
+# The quick recipe's levers of issue 46 (the quick pipeline near its limit): make demo's recipe as it is
+# against recipes that do less work, each a whole quick pipeline, its final network scored on the
+# validation seeds of the standard suite. Training is about half of the pipeline's time (the pipeline
+# report's stage times), so the levers cut training first. Each lever's pipeline time is in its
+# runs/ablation-speed/<lever>/report.json (elapsed_s), on the processor that ran it.
+# Format avoid.ablation v1 (avoidcli/experiments/ablation.py). Run: make ablation-speed.
+format: avoid.ablation
+version: 1
+config: configs/quick.yaml
+suite: suites/standard.yaml
+split: validation
+runs_dir: runs/ablation-speed
+record: ablations/speed.record.json
+baseline: quick
+levers:
+- name: quick
+  description: "make demo's recipe as it is (configs/quick.yaml): bc and noise train 4 epochs, 2 DAgger rounds of 24 episodes and 1 epoch"
+  set: []
+- name: epochs2
+  description: bc and noise train 2 epochs instead of 4 (the DAgger rounds as they are, each warm-started from the one before)
+  set: [train.epochs=2]
+- name: lean
+  description: "epochs2, and DAgger rounds of 16 episodes instead of 24"
+  set: [train.epochs=2, dagger.episodes=16]
