@@ -22,3 +22,9 @@ levers:
 - name: lean
   description: "epochs2, and DAgger rounds of 16 episodes instead of 24"
   set: [train.epochs=2, dagger.episodes=16]
+- name: epochs3
+  description: bc and noise train 3 epochs instead of 4 (between the recipe and epochs2)
+  set: [train.epochs=3]
+- name: leaner
+  description: "lean, and 24 demonstration episodes for bc and noise instead of 32"
+  set: [train.epochs=2, dagger.episodes=16, record.episodes=24]

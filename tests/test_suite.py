@@ -362,11 +362,17 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     # the focus family pooled in a column of its own, and each lever's crash forensics there
     light = next(f for f in suite_json["families"] if f["name"] == "light")
     assert row["forensics"] == {"light": light["forensics"].get("base")}
-    assert "| against the baseline | light | against the baseline there |" in text
+    assert "| against the baseline | light | against the baseline there | pipeline time |" in text
+    # each pipeline's wall time and processor, from its report (a lever's cost beside its quality)
+    report = json.loads((runs / "base" / "report.json").read_text())
+    assert row["pipeline_s"] == report["elapsed_s"] > 0 and row["cpu_id"] == report["machine"]["cpu_id"]
+    timing = f" {report['elapsed_s']:.0f} s ({report['machine']['cpu_id']}) |"
     base_line = next(line for line in text.splitlines() if line.startswith("| **base**"))
-    assert base_line.endswith(f"| baseline | {format_group(light['policies']['base'])} | baseline |")
+    assert base_line.endswith(f"| baseline | {format_group(light['policies']['base'])} | baseline |" + timing)
     twin_line = next(line for line in text.splitlines() if line.startswith("| **twin**"))
-    assert twin_line.endswith("| +0 points (inside the noise) |")
+    assert twin_line.endswith("| +0 points (inside the noise) |" + timing)
+    vote_line = next(line for line in text.splitlines() if line.startswith("| **vote**"))
+    assert vote_line.endswith("| - |")  # an ensemble has no pipeline of its own
     if light["forensics"].get("base"):
         assert "| base | light | " in per_family and "Crash forensics on the families" in per_family
 

@@ -54,8 +54,9 @@ checkpoint, worlds, settings, code). Then the table, from those files only::
                                ablation file it names (its ``file`` field).
 
 A row: name, description, set, split, run, final, unseen, canonical, checkpoint_sha256, suite
-(file, sha256, dir), families, forensics (its crash forensics' shares on each focus family), and its
-provenance: ``config`` (the lever's resolved config, without
+(file, sha256, dir), families, forensics (its crash forensics' shares on each focus family),
+pipeline_s and cpu_id (its pipeline's wall time, and the processor that ran it; rows scored before
+they were kept lack both), and its provenance: ``config`` (the lever's resolved config, without
 run_dir and worker counts) and ``config_sha256``, ``code`` (commit, dirty), ``code_sha256``
 (``reuse.code_digest`` of the pipeline and the suite), ``date``. A row comes from this disk's run
 (status *live*), or from the record when the lever's run is not here and the row's key (config,
@@ -364,6 +365,9 @@ def _lever_row(ab: Ablation, lever: Lever, run_dir: Path, report: dict, have: di
         },
         "families": {n: f["policies"][lever.name] for n, f in fams.items()},
         "forensics": _focus_forensics(ab, fams, lever.name),
+        # the whole pipeline's wall time, and the processor it ran on: a lever's cost beside its quality
+        "pipeline_s": report.get("elapsed_s"),
+        "cpu_id": (report.get("machine") or {}).get("cpu_id"),
         **provenance(config),
         "code": report.get("code"),
         "status": "live",
