@@ -7,7 +7,7 @@ BIN     := $(VENV)/bin
 AVOID   := $(BIN)/avoid
 # The docs' upkeep (tools/, run from the repository's root, never installed): the *-docs and docs-check targets.
 TOOLS   := $(BIN)/python -m tools
-CONFIG  ?= configs/quick.yaml
+CONFIG  ?= configs/demo.yaml
 RUN_DIR ?= runs/quick
 # The default checkpoint: the quick config's final network (models/README.md has its card).
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
@@ -53,7 +53,8 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 
 setup: $(VENV)/.installed ## create .venv with the pinned versions (make demo and make test do it first)
 
-# The main job on the quick config: gen-world, then plain behaviour cloning and each remedy
+# The main job on the quick config with make demo's recipe (configs/demo.yaml: the lever chosen for time
+# in ablations/speed.yaml): gen-world, then plain behaviour cloning and each remedy
 # (noise injection, DAgger rounds), every stage reading and writing files under $(RUN_DIR),
 # ending with the eval table. Progress bars go to stderr.
 demo: setup ## the whole quick pipeline into runs/quick, ending with its eval table

@@ -3,7 +3,8 @@
 # validation seeds of the standard suite. Training is about half of the pipeline's time (the pipeline
 # report's stage times), so the levers cut training first. Each lever's pipeline time is in its
 # runs/ablation-speed/<lever>/report.json (elapsed_s), on the processor that ran it.
-# Format avoid.ablation v1 (avoidcli/experiments/ablation.py). Run: make ablation-speed.
+# The rule: make demo takes the fastest lever whose validation success lies inside the noise of the best
+# lever's (configs/demo.yaml: lean). Format avoid.ablation v1 (avoidcli/experiments/ablation.py). Run: make ablation-speed.
 format: avoid.ablation
 version: 1
 config: configs/quick.yaml
@@ -14,7 +15,7 @@ record: ablations/speed.record.json
 baseline: quick
 levers:
 - name: quick
-  description: "make demo's recipe as it is (configs/quick.yaml): bc and noise train 4 epochs, 2 DAgger rounds of 24 episodes and 1 epoch"
+  description: "configs/quick.yaml's recipe (make demo's until lean was chosen): bc and noise train 4 epochs, 2 DAgger rounds of 24 episodes and 1 epoch"
   set: []
 - name: epochs2
   description: bc and noise train 2 epochs instead of 4 (the DAgger rounds as they are, each warm-started from the one before)

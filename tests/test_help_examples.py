@@ -97,9 +97,9 @@ def repo_files() -> tuple[str, ...]:
 
 @lru_cache(maxsize=1)
 def demo_run_paths() -> frozenset[str]:
-    """Every path `make demo` writes (avoid pipeline on configs/quick.yaml), from the config (run_dir,
+    """Every path `make demo` writes (avoid pipeline on configs/demo.yaml), from the config (run_dir,
     DAgger rounds, episodes) and the stage layout's names (avoidcli/util/paths.py)."""
-    cfg = load_config(REPO / "configs" / "quick.yaml")
+    cfg = load_config(REPO / "configs" / "demo.yaml")
     run = str(cfg.run_dir)
     variants = {"bc": cfg.record.episodes, "noise": cfg.record.episodes}  # avoidcli/experiments/pipeline.py
     if cfg.pipeline.dagger:

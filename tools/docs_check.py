@@ -60,9 +60,12 @@ RESULT_CODE = (
 )
 # block name -> (what else it depends on, the command that writes it anew)
 DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
-    "demo": (("configs/quick.yaml",), "make demo && make demo-docs"),
-    "paper-table": (("configs/quick.yaml",), "make demo && make demo-docs"),
-    "machines": (("configs/quick.yaml", "Makefile"), "make demo && make machines && make machines-docs"),
+    "demo": (("configs/quick.yaml", "configs/demo.yaml"), "make demo && make demo-docs"),
+    "paper-table": (("configs/quick.yaml", "configs/demo.yaml"), "make demo && make demo-docs"),
+    "machines": (
+        ("configs/quick.yaml", "configs/demo.yaml", "Makefile"),
+        "make demo && make machines && make machines-docs",
+    ),
     "paper-now": (
         ("configs/paper.yaml",),
         "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
