@@ -106,16 +106,7 @@ def against(g: dict | None, b: dict | None) -> str:
 def _table(result: dict, name: str, one, families: list[str], families_name: str) -> str:
     rows = result["rows"]
     base = next((r for r in rows if r["name"] == result["baseline"]), None)
-    status = {
-        s: sum(r.get("status", "recorded" if r.get("recorded") else "live") == s for r in rows)
-        for s in ("live", "recorded", "stale")
-    }
-    where = (
-        f"{status['live']} from this disk's runs, {status['recorded']} from `{result['record']}` (scored under "
-        f"the same config, suite file and code as the file and the code say now), {status['stale']} *stale*: "
-        "scored under other settings or code than now, or before rows kept their provenance (the row says "
-        "why); stale rows are kept, not dropped, until their lever is run again"
-    )
+    where = _where(result)
     focus = result.get("focus") or []
     focus_head = f" | {', '.join(focus)} | against the baseline there" if focus else ""
     # the pipelines' wall time, where any row kept it (a lever's cost beside its quality: ablations/speed.yaml)
@@ -226,6 +217,21 @@ def _note(notes: dict[str, int], text: str) -> str:
     if not notes[text]:
         notes[text] = 1 + max(notes.values())
     return f"note {notes[text]}"
+
+
+def _where(result: dict) -> str:
+    """Where the table's rows come from: this disk's runs, the committed record, or neither (stale)."""
+    rows = result["rows"]
+    status = {
+        s: sum(r.get("status", "recorded" if r.get("recorded") else "live") == s for r in rows)
+        for s in ("live", "recorded", "stale")
+    }
+    return (
+        f"{status['live']} from this disk's runs, {status['recorded']} from `{result['record']}` (scored under "
+        f"the same config, suite file and code as the file and the code say now), {status['stale']} *stale*: "
+        "scored under other settings or code than now, or before rows kept their provenance (the row says "
+        "why); stale rows are kept, not dropped, until their lever is run again"
+    )
 
 
 def _lever_line(r: dict, base: dict | None, families: list[str], notes: dict[str, int]) -> str:
