@@ -14,7 +14,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(1, str(Path(__file__).resolve().parent.parent))  # tools/: the repository's, never installed
 
-from common import baseline_text, bound_text, describe, value_text  # noqa: E402
+from common import baseline_text, bound_text, describe, target_share, value_text  # noqa: E402
 
 from avoidcli.util.provenance import describe_code, dirty_docs_refusal  # noqa: E402
 from tools.blocks import write_block  # noqa: E402
@@ -38,9 +38,8 @@ def table(data: dict) -> str:
     for r in data["rows"]:
         met = {True: "", False: " (not met)", None: ""}[r["passed"]]
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2f}"
-        bound, share = r.get("bound_ratio"), ""
-        if r["target"] and bound:  # the target as a fraction of the bound
-            share = f" ({float(r['target'].split()[1]) / bound:.2f} of the bound)"
+        fraction = target_share(r["target"], r.get("bound_ratio"))
+        share = "" if fraction is None else f" ({fraction:.2f} of the bound)"  # the target as a fraction of it
         value = value_text(r) + (f" ({r['note']})" if r.get("note") and r["value"] is None else "")
         lines.append(
             f"| {r['figure']} | {value} | {r['baseline_name']}: {baseline_text(r)} | "

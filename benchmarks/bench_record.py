@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from common import make_row, timer
+from common import check, make_row, timer
 
 from avoidcli.config import Config
 from avoidcli.formats.world import load_world
@@ -77,7 +77,7 @@ def run(quick: bool = False) -> list:
         "the raw renderer's rate for the same frames (record draws each of them, then plans and writes)",
         1.0,
     )
-    row.passed = ratio >= float(TARGET.split()[1])
+    row.passed = check(ratio, TARGET)  # the median of the rounds' ratios, not the ratio of the medians
     return [row]
 
 

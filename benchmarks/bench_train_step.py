@@ -136,6 +136,18 @@ def time_convs(clips_dir: str, steps: int) -> dict:
 AVX2_ONLY = {"ONEDNN_MAX_CPU_ISA": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}
 
 
+def run_side(side: str, clips_dir, steps: int, env: dict | None = None) -> dict:
+    """One side's timing in a fresh interpreter (an allocator setting lasts for a process's life)."""
+    out = subprocess.run(
+        [sys.executable, __file__, "--side", side, "--clips", str(clips_dir), "--steps", str(steps)],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+    ).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def run(quick: bool = False) -> list:
     from fixtures import clip_data
 
@@ -143,22 +155,15 @@ def run(quick: bool = False) -> list:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         _, clips_dir = clip_data(Path(tmp), 8)
-        native_ours = None
         for label, env in (("native instruction set", {}), ("instruction set limited to AVX2", AVX2_ONLY)):
             ms: dict[str, list[float]] = {"day": [], "ours": []}
             for _ in range(2):
                 for side in ("day", "ours"):
-                    out = subprocess.run(
-                        [sys.executable, __file__, "--side", side, "--clips", str(clips_dir), "--steps", str(steps)],
-                        check=True,
-                        capture_output=True,
-                        text=True,
-                        env={**os.environ, **env},
-                    ).stdout
-                    got = json.loads(out.strip().splitlines()[-1])
+                    got = run_side(side, clips_dir, steps, env)
                     ms[side].append(got["ms"])
             day, ours = min(ms["day"]), min(ms["ours"])
-            native_ours = ours if native_ours is None else native_ours
+            if not env:  # the native step: the convolutions' row below sets it against its bound
+                native_ours = ours
             # the bar: 2x was set for bf16 on AMX (issue 17); an fp32 step keeps the pool-order and allocator gains only
             rows.append(
                 make_row(
@@ -177,13 +182,7 @@ def run(quick: bool = False) -> list:
         conv_ms, step_ms = [], [native_ours]
         for _ in range(2):
             for side in ("convs", "ours"):
-                out = subprocess.run(
-                    [sys.executable, __file__, "--side", side, "--clips", str(clips_dir), "--steps", str(steps)],
-                    check=True,
-                    capture_output=True,
-                    text=True,
-                ).stdout
-                (conv_ms if side == "convs" else step_ms).append(json.loads(out.strip().splitlines()[-1])["ms"])
+                (conv_ms if side == "convs" else step_ms).append(run_side(side, clips_dir, steps)["ms"])
         rows.append(
             make_row(
                 f"train step against its convolutions alone, steps/s (fp32, batch 64; runs in ms: step "

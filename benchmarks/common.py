@@ -41,9 +41,13 @@ class Row:
 
     def target_of_bound(self) -> str:
         """The target as a fraction of the bound, e.g. '0.90 of 2.00' ('' without both)."""
-        if not self.target or not self.bound_ratio:
-            return ""
-        return f"{float(self.target.split()[1]) / self.bound_ratio:.2f} of {self.bound_ratio:.2f}"
+        share = target_share(self.target, self.bound_ratio)
+        return "" if share is None else f"{share:.2f} of {self.bound_ratio:.2f}"
+
+
+def target_share(target: str, bound_ratio: float | None) -> float | None:
+    """A target's bar as a share of its bound's ratio (None without a target or a nonzero bound)."""
+    return float(target.split()[1]) / bound_ratio if target and bound_ratio else None
 
 
 def check(ratio: float, target: str) -> bool:
