@@ -47,6 +47,18 @@ def test_set_overrides_nested_fields_and_keeps_section_defaults():
     assert cfg.sim.camera.width == 48
 
 
+def test_a_number_in_exponent_form_is_a_number_from_set_and_from_yaml(tmp_path):
+    """PyYAML reads 1e-4 (no dot) as a string; a float field takes it as the number it is, and nothing else."""
+    assert load_config(None, ["train.lr=1e-4"]).train.lr == pytest.approx(1e-4)
+    p = tmp_path / "c.yaml"
+    p.write_text("train:\n  lr: 3E-4\n")
+    assert load_config(p).train.lr == pytest.approx(3e-4)
+    with pytest.raises(ConfigError, match="train.lr' must be a number, got '1e-x'"):
+        load_config(None, ["train.lr=1e-x"])
+    with pytest.raises(ConfigError, match="record.episodes' must be an integer"):
+        load_config(None, ["record.episodes=1e3"])  # an integer field stays strict
+
+
 def test_validation_message_says_how_to_fix():
     with pytest.raises(ConfigError, match="heading_step_deg"):
         load_config(None, ["sim.heading_step_deg=90", "sim.heading_limit_deg=45"])

@@ -242,6 +242,33 @@ def test_cosine_schedule_runs_from_lr_to_zero_and_trains_other_weights_than_cons
     assert load_checkpoint(tmp_path / "constant" / "checkpoint.pt")["weights_sha256"] != a
 
 
+def test_a_loss_gone_non_finite_stops_avoid_train_with_one_line_naming_the_step_and_the_fix(data, tmp_path):
+    """An exploding lr makes the loss NaN: avoid train exits 1 with the step and the fix, no traceback, and
+    writes no checkpoint past the last good one."""
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+
+    cfg, tmp = data
+    out = tmp_path / "t"
+    args = ["train", "--config", str(tmp / "train" / "config.yaml"), "--clips", str(tmp / "clips"), "--out", str(out)]
+    r = CliRunner().invoke(app, [*args, "--set", "train.lr=1e30", "--no-progress"])
+    assert r.exit_code == 1, r.output
+    assert "train: the loss is not finite at step" in r.output and "train.lr" in r.output
+    assert "Traceback" not in r.output and not (out / "checkpoint.pt").exists()
+
+
+def test_auto_precision_trains_bf16_on_a_cpu_only_where_amx_runs_it(monkeypatch):
+    """'auto' on a CPU: bf16 with AMX; fp32 with AVX-512 BF16 alone (its conv3d weight gradients went NaN)."""
+    from avoidcli.learn import hardware
+
+    cpu = torch.device("cpu")
+    for flags, want in ((" avx512f avx512_bf16 ", None), (" avx512_bf16 amx_bf16 amx_tile ", torch.bfloat16)):
+        monkeypatch.setattr(hardware.Path, "read_text", lambda self, flags=flags: flags)
+        assert hardware.autocast_dtype("auto", cpu) is want
+        assert hardware.autocast_dtype("bf16", cpu) is torch.bfloat16 and hardware.autocast_dtype("fp32", cpu) is None
+
+
 def test_offline_train_accuracy_from_a_seeded_sample_names_the_split_it_came_from(data):
 
     _, tmp = data

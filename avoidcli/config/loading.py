@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import types
 import typing
 from pathlib import Path
@@ -68,6 +69,9 @@ def _coerce(value: Any, tp: Any, where: str, source: str) -> Any:
     return _coerce_scalar(value, tp, bad)
 
 
+_EXPONENT_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
 def _coerce_scalar(value: Any, tp: Any, bad) -> Any:
     """A leaf value checked against its type (bool, int, float, str, dict, None); any other type passes."""
     if tp is bool:
@@ -81,6 +85,8 @@ def _coerce_scalar(value: Any, tp: Any, bad) -> Any:
             raise bad(f"must fit in 64 bits, got {value!r}")
         return value
     if tp is float:
+        if isinstance(value, str) and _EXPONENT_NUMBER.fullmatch(value):
+            value = float(value)  # YAML 1.1 (PyYAML) reads 1e-4 as a string: it has no dot
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise bad(f"must be a number, got {value!r}")
         if not math.isfinite(value):

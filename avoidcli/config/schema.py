@@ -224,8 +224,8 @@ class TrainConfig:
     device: str = "auto"  # 'auto' (CUDA if present), 'cpu', 'cuda', 'cuda:1', ...
     threads: int = 0  # intra-op CPU threads; 0 = torch's default (all cores)
     precision: Literal["auto", "fp32", "bf16"] = "fp32"  # 'fp32': the same arithmetic on every machine, so two
-    # processors train the same network; 'auto': bf16 autocast where the CPU has it natively (AMX,
-    # AVX512-BF16) and on CUDA, fp32 elsewhere; 'bf16': always
+    # processors train the same network; 'auto': bf16 autocast on CUDA and on a CPU with AMX, fp32 elsewhere
+    # (AVX-512 BF16 alone went NaN: hardware.cpu_bf16_training); 'bf16': always
     channels_last: bool = True  # channels-last 3D layout (faster convolutions on CPU)
     first_conv_fp32: bool = True  # under bf16/fp16 autocast, the 3D-CNN's first convolution (one input channel)
     # runs in fp32: low precision gains nothing there, and on CPU its backward pays a reorder of the largest

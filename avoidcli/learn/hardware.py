@@ -77,13 +77,15 @@ def keep_freed_buffers() -> bool:
     return _BUFFERS_KEPT
 
 
-def cpu_has_native_bf16() -> bool:
-    """AVX-512 BF16 or AMX: bfloat16 matmuls and convolutions run natively (oneDNN)."""
+def cpu_bf16_training() -> bool:
+    """Whether 'auto' trains in bf16 on this CPU: only where AMX runs it. With AVX-512 BF16 alone
+    (AMD family 25 model 17, torch 2.13's oneDNN) the weight gradient of a 32-channel 3x3x3 conv3d in bf16
+    came back non-finite in 6 of 20 calls, and training went NaN within 25 steps; capped at AVX2 it did not."""
     try:
         flags = Path("/proc/cpuinfo").read_text()
     except OSError:
         return False
-    return any(f in flags for f in (" amx_bf16", " avx512_bf16"))
+    return " amx_bf16" in flags
 
 
 def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
@@ -92,9 +94,9 @@ def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
         return None
     if device.type == "cuda":
         return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
-    if precision == "bf16" or cpu_has_native_bf16():
+    if precision == "bf16" or cpu_bf16_training():
         return torch.bfloat16
-    return None  # 'auto' on a CPU without native bf16: fp32 is faster there
+    return None  # 'auto' on a CPU without AMX: fp32 (cpu_bf16_training says why)
 
 
 # ------------------------------------------------------------- what decided the bits

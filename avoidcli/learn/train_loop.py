@@ -3,6 +3,7 @@ at the step's learning rate) and the evaluation of a metrics line: the loop ``av
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -11,10 +12,23 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from avoidcli.errors import AvoidError
 from avoidcli.learn.batches import Batches, evaluate_clips
+from avoidcli.learn.hardware import precision_name
 from avoidcli.learn.models import normalise
 from avoidcli.learn.objective import rank_loss
 from avoidcli.learn.ranks import Ranks
+
+
+def non_finite_loss(step: int, amp_dtype: torch.dtype | None) -> str:
+    """The one-line error for a loss that became NaN or infinite at ``step``, with the likely fix."""
+    if amp_dtype is not None:
+        # seen with torch 2.13's oneDNN on AVX-512 without AMX (AMD family 25 model 17): a 32-channel conv3d's
+        # weight gradient in bf16 comes back non-finite on some calls (hardware.autocast_dtype)
+        fix = "rerun with --set train.precision=fp32 (a low-precision kernel or an overflow)"
+    else:
+        fix = "rerun with a lower train.lr (--set train.lr=...)"
+    return f"train: the loss is not finite at step {step} ({precision_name(amp_dtype)}); {fix}"
 
 
 @dataclass
@@ -51,6 +65,19 @@ class TrainLoop:
             return (*self.model(*inputs, with_depth=True), None)
         return self.model(*inputs), None, None
 
+    def _class_loss(self, logits, y, y_global, label_weight, lw_global) -> tuple[torch.Tensor, torch.Tensor]:
+        """(this rank's loss to differentiate, its share of the global batch's loss) of the commands."""
+        if self.ranks.distributed:
+            lw = label_weight.to(self.ranks.device) if label_weight is not None else None
+            return rank_loss(logits, y, y_global, self.weights, self.ranks.world_size, lw, lw_global)
+        # one process: the global batch is the batch (label weights: takeover files' passed ticks)
+        loss = (
+            F.cross_entropy(logits.float(), y, weight=self.weights)
+            if lw_global is None
+            else rank_loss(logits, y, y, self.weights, 1, lw_global, lw_global)[1]
+        )
+        return loss, loss
+
     def step(self, step: int) -> None:
         ranks, device = self.ranks, self.ranks.device
         x, y = self.batches.batch(step)
@@ -74,23 +101,7 @@ class TrainLoop:
         with torch.autocast(device.type, dtype=self.amp_dtype or torch.float32, enabled=self.amp_dtype is not None):
             inputs = (x,) if heading is None else (x, heading.to(device, non_blocking=True))
             logits, depth_pred, flow_pred = self._forward(inputs, depth is not None, flow is not None)
-        if ranks.distributed:
-            loss, share = rank_loss(
-                logits,
-                y,
-                y_global,
-                self.weights,
-                ranks.world_size,
-                label_weight.to(device) if label_weight is not None else None,
-                lw_global,
-            )
-        else:
-            # one process: the global batch is the batch (label weights: takeover files' passed ticks)
-            loss = share = (
-                F.cross_entropy(logits.float(), y, weight=self.weights)
-                if lw_global is None
-                else rank_loss(logits, y, y, self.weights, 1, lw_global, lw_global)[1]
-            )
+        loss, share = self._class_loss(logits, y, y_global if ranks.distributed else y, label_weight, lw_global)
         if depth_pred is not None:
             # the auxiliary target: smooth L1 on log metres, a mean over this process's clips and bins
             # (under DDP each rank's slice mean; DDP averages the ranks' gradients)
@@ -101,13 +112,16 @@ class TrainLoop:
             flow_loss = F.smooth_l1_loss(flow_pred.float(), flow.to(device, non_blocking=True))
             loss = loss + self.flow_weight * flow_loss
             self.run_flow_loss += flow_loss.item() * len(y)
+        value = share.item()
+        if not math.isfinite(value):  # stop before the optimiser step: the last checkpoint's weights stay good
+            raise AvoidError(non_finite_loss(step, self.amp_dtype))
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if self.lr_at is not None:
             for group in self.opt.param_groups:
                 group["lr"] = self.lr_at(step)
         self.opt.step()
-        self.run_loss += share.item() * (len(y_global) if ranks.distributed else len(y))
+        self.run_loss += value * (len(y_global) if ranks.distributed else len(y))
         self.run_correct += (logits.argmax(1) == y).sum().item()
         self.run_n += len(y)
 
