@@ -13,7 +13,7 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help view lint bench-device ablation-speed test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs \
+.PHONY: help view lint bench-device ablation-speed test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs paper-now-docs \
   default-model human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion ablation-dynamics \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs dynamics-docs docs
 
@@ -108,6 +108,12 @@ paper: setup ## the paper's experiment at its scale, its studies and suite, unde
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
 	$(AVOID) suite --from-run $(PAPER_DIR) --out $(PAPER_DIR)/suite-test --no-progress
 	@echo "paper: ship its network and write docs/RESULTS.md with: make paper-docs"
+
+# docs/results-summary.md's paper-now block: the paper config's pipeline alone (make paper's first step)
+paper-now-docs: setup ## docs/results-summary.md's paper-now block from runs/paper's pipeline report
+	$(call NEEDS,$(PAPER_DIR)/report.json,paper)
+	$(CLEAN_TREE)
+	$(TOOLS) results report $(PAPER_DIR) --block paper-now --budget-min 15 --into docs/results-summary.md
 
 paper-docs: setup ## ship the paper run's final network to models/ and write docs/RESULTS.md
 	$(call NEEDS,$(PAPER_DIR)/report.json,paper)

@@ -239,7 +239,7 @@ def report_block(run_dir: Path, name: str, budget_min: float | None = None) -> s
 
 
 def budget_lines(report: dict, budget_min: float | None) -> list[str]:
-    """The whole pipeline's wall time against its budget (``--budget-min``: 5 for make demo, 25 for the
+    """The whole pipeline's wall time against its budget (``--budget-min``: 5 for make demo, 15 for the
     paper config), as the report block's last line; nothing without a budget."""
     if budget_min is None:
         return []

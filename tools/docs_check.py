@@ -68,9 +68,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     ),
     "paper-now": (
         ("configs/paper.yaml",),
-        "avoid pipeline --config configs/paper.yaml --set run_dir=runs/paper-new, "
-        "then python -m tools results report runs/paper-new --block paper-now --budget-min 25 "
-        "--into docs/results-summary.md",
+        "avoid pipeline --config configs/paper.yaml && make paper-now-docs",
     ),
     "human": (("configs/human.yaml", "avoidcli/formats/keys.py"), "make human && make human-docs"),
     "human-suite": (
