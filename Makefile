@@ -13,7 +13,7 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help view lint bench-device ablation-speed test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs paper-now-docs \
+.PHONY: help view lint bench-device ablation-speed ablation-speed-avx2 test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs paper-now-docs \
   default-model human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion ablation-dynamics \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs dynamics-docs docs
 
@@ -318,19 +318,26 @@ ablation-speed: setup ## every lever of ablations/speed.yaml, scored on the stan
 	$(AVOID) ablation ablations/speed.yaml --out runs/ablation-speed/ABLATION.md --no-record
 	@echo "ablation-speed: the record and the docs' tables with: make ablation-docs"
 
+# the same levers with the AVX2 kernels an AVX2-only processor runs (ablations/speed-avx2.yaml says why)
+ablation-speed-avx2: setup ## ablations/speed.yaml's levers again with the AVX2 kernels (ablations/speed-avx2.yaml)
+	ONEDNN_MAX_CPU_ISA=AVX2 ATEN_CPU_CAPABILITY=avx2 $(AVOID) ablation ablations/speed-avx2.yaml \
+	  --out runs/ablation-speed-avx2/ABLATION.md --no-record
+	@echo "ablation-speed-avx2: the record and the docs' tables with: make ablation-docs"
+
 # Issue 45's levers (ablations/dynamics.yaml: the student trained and corrected under the quadrotor),
 # against the default's recipe on both suites' validation seeds.
 ablation-dynamics: setup ## every lever of ablations/dynamics.yaml, scored on both suites' validation seeds
 	$(AVOID) ablation ablations/dynamics.yaml --out runs/ablation-dynamics/ABLATION.md --no-record
 	@echo "ablation-dynamics: the record and the docs' tables with: make ablation-docs"
 
-ablation-docs: setup ## docs/ABLATION.md, ablation-realism.md, -motion.md, -dynamics.md and -speed.md, and the records, from the lever runs
+ablation-docs: setup ## docs/ABLATION.md, ablation-realism.md, -motion.md, -dynamics.md, -speed.md and -speed-avx2.md, and the records, from the lever runs
 	$(CLEAN_TREE)
 	$(AVOID) ablation ablations/quick.yaml --no-run --out docs/ABLATION.md
 	$(AVOID) ablation ablations/realism.yaml --no-run --out docs/ablation-realism.md
 	$(AVOID) ablation ablations/motion.yaml --no-run --out docs/ablation-motion.md
 	$(AVOID) ablation ablations/dynamics.yaml --no-run --out docs/ablation-dynamics.md
 	$(AVOID) ablation ablations/speed.yaml --no-run --out docs/ablation-speed.md
+	$(AVOID) ablation ablations/speed-avx2.yaml --no-run --out docs/ablation-speed-avx2.md
 
 # The robustness block of docs/robustness.md (between its markers), from the shipped checkpoints'
 # suite report; nothing in it is typed by hand.

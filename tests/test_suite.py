@@ -366,7 +366,9 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     # each pipeline's wall time and processor, from its report (a lever's cost beside its quality)
     report = json.loads((runs / "base" / "report.json").read_text())
     assert row["pipeline_s"] == report["elapsed_s"] > 0 and row["cpu_id"] == report["machine"]["cpu_id"]
-    timing = f" {report['elapsed_s']:.0f} s ({report['machine']['cpu_id']}) |"
+    machine = report["machine"]
+    assert row["kernels"] == machine["onednn_isa"]
+    timing = f" {report['elapsed_s']:.0f} s ({machine['cpu_id']}, oneDNN {machine['onednn_isa']}) |"
     base_line = next(line for line in text.splitlines() if line.startswith("| **base**"))
     assert base_line.endswith(f"| baseline | {format_group(light['policies']['base'])} | baseline |" + timing)
     twin_line = next(line for line in text.splitlines() if line.startswith("| **twin**"))
@@ -544,6 +546,41 @@ def test_a_bad_ablation_file_is_one_line(tmp_path, levers, baseline, message):
     p.write_text(p.read_text().replace("split: validation", "split: test"))
     with pytest.raises(AvoidError, match="chosen on validation seeds only"):
         ablation.load_ablation(p)
+
+
+def test_an_ablation_that_names_kernels_scores_and_uses_only_runs_flown_with_them(tiny_pipeline, tmp_path):
+    """ablations/speed-avx2.yaml's guard: with other kernels in this process avoid ablation refuses in one line
+    and flies nothing; --no-run takes no row from a run flown with other kernels; its own kernels give the row."""
+    from typer.testing import CliRunner
+
+    from avoidcli.cli import app
+    from avoidcli.experiments import ablation, ablation_file
+    from avoidcli.learn.hardware import numerics
+
+    _, run, _ = tiny_pipeline
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    shutil.copytree(run, runs / "base")
+    p = _ablation_file(tmp_path, runs, "- {name: base, description: the tiny recipe, set: []}\n")
+    p.write_text(p.read_text() + "kernels: SSE9\n")
+    ab = ablation.load_ablation(p)  # the run as the ablation leaves one it made: with the key it ran under
+    (runs / "base" / ablation_file.LEVER_KEY).write_text(
+        json.dumps(ablation_file.lever_key(ablation.lever_config(ab, ab.levers[0])))
+    )
+    r = CliRunner().invoke(app, ["ablation", str(p), "--no-record", "--no-progress"])
+    assert r.exit_code == 1 and "field 'kernels' is SSE9" in r.output and "ONEDNN_MAX_CPU_ISA=SSE9" in r.output
+    assert "Traceback" not in r.output and not (runs / "base" / "suite-validation").exists()
+    logs: list[str] = []
+    kw = dict(run_missing=False, update_record=False, worlds_cache=tmp_path / "cache", progress=False, log=logs.append)
+    result = ablation.run(p, **kw)
+    assert [r["name"] for r in result["not_run"]] == ["base"] and not result["rows"]
+    assert any("cannot be used (its kernels are ATen" in m and "not SSE9" in m for m in logs)
+    here = numerics("cpu")["aten_isa"]  # AVX2 or AVX512: the kernels this process runs
+    p.write_text(p.read_text().replace("kernels: SSE9", f"kernels: {here}"))
+    ablation.run(p, None, run_missing=True, update_record=False, worlds_cache=tmp_path / "cache", progress=False)
+    result = ablation.run(p, **kw)
+    (row,) = result["rows"]
+    assert row["status"] == "live" and row["kernels"] == numerics("cpu")["onednn_isa"]
 
 
 def test_an_ablation_focus_on_no_family_of_its_suite_is_one_line(tmp_path):

@@ -55,8 +55,9 @@ checkpoint, worlds, settings, code). Then the table, from those files only::
 
 A row: name, description, set, split, run, final, unseen, canonical, checkpoint_sha256, suite
 (file, sha256, dir), families, forensics (its crash forensics' shares on each focus family),
-pipeline_s and cpu_id (its pipeline's wall time, and the processor that ran it; rows scored before
-they were kept lack both), and its provenance: ``config`` (the lever's resolved config, without
+pipeline_s, cpu_id and kernels (its pipeline's wall time, the processor that ran it, and the
+instruction set oneDNN's kernels used there, which decides training's bits; rows scored before they
+were kept lack them), and its provenance: ``config`` (the lever's resolved config, without
 run_dir and worker counts) and ``config_sha256``, ``code`` (commit, dirty), ``code_sha256``
 (``reuse.code_digest`` of the pipeline and the suite), ``date``. A row comes from this disk's run
 (status *live*), or from the record when the lever's run is not here and the row's key (config,
@@ -77,12 +78,13 @@ from typing import Callable
 from avoidcli.config import Config
 from avoidcli.errors import AvoidError
 from avoidcli.formats.header import check_header
+from avoidcli.learn.hardware import numerics
 from avoidcli.learn.policies import write_ensemble
 from avoidcli.stages import suite
 from avoidcli.util import cluster as ray_cluster
 from avoidcli.util import reuse
 from avoidcli.util.fileio import loads_json, sha256_file, write_json
-from avoidcli.util.paths import SUITE_JSON, SUITE_WORLDS_CACHE
+from avoidcli.util.paths import REPORT_JSON, SUITE_JSON, SUITE_WORLDS_CACHE
 from avoidcli.util.provenance import code_provenance, refuse_dirty_docs
 
 from . import lever_runs, search
@@ -90,6 +92,7 @@ from .ablation_file import (
     PIPELINE_CODE,
     Ablation,
     Lever,
+    kernels_mismatch,
     lever_config,
     load_ablation,
     result_config,
@@ -175,6 +178,8 @@ def run(
         refuse_dirty_docs(Path(out), allow_dirty)
     if cluster is not None and run_missing:  # the levers side by side first, then their table as without Ray
         levers_side_by_side(path, only, worlds_cache, cluster, progress, log)
+    if ab.kernels and run_missing:
+        _check_kernels_here(ab)
     the_suite = _checked_focus(ab)
     table = _Table(ab, load_record(ab), the_suite.sha256, worlds_cache, progress, log, cluster)
     for lever in ab.levers:
@@ -199,6 +204,17 @@ def run(
     if out:
         write_pages(Path(out), result)
     return result
+
+
+def _check_kernels_here(ab: Ablation) -> None:
+    """A file that names ``kernels`` scores levers only in a process whose kernels are those."""
+    why = kernels_mismatch(ab.kernels, numerics("cpu"))
+    if why:
+        env = f"ONEDNN_MAX_CPU_ISA={ab.kernels} ATEN_CPU_CAPABILITY={ab.kernels.lower()}"
+        raise AvoidError(
+            f"{ab.path}: field 'kernels' is {ab.kernels}, but this process: {why}; run it with {env} "
+            f"(as make ablation-speed-avx2 does), or with --no-run for the table alone"
+        )
 
 
 def _checked_focus(ab: Ablation):
@@ -286,7 +302,7 @@ class _Table:
         run_dir, config = Path(cfg.run_dir), result_config(cfg)
         if go:
             lever_runs.ensure_run(cfg, lever.name, self.log, self.progress, self.cluster)
-        why = lever_runs.why_not_usable(cfg)
+        why = lever_runs.why_not_usable(cfg) or self.wrong_kernels(run_dir)
         if why:
             self.from_record(lever, config, f"its run in {run_dir} cannot be used ({why})")
             return
@@ -297,6 +313,13 @@ class _Table:
             self.from_record(lever, config, why_not)
             return
         self.rows.append(_lever_row(self.ab, lever, run_dir, report, have, config))
+
+    def wrong_kernels(self, run_dir: Path) -> str | None:
+        """Why the lever's run did not fly with the file's ``kernels`` (None where it did, or the file names none)."""
+        if not self.ab.kernels:
+            return None
+        report = loads_json((run_dir / REPORT_JSON).read_text(), run_dir / REPORT_JSON)
+        return kernels_mismatch(self.ab.kernels, report.get("machine") or {})
 
     def search_lever(self, go: bool) -> None:
         """The search's row: its best trial's run and validation suite (searched now when ``go``)."""
@@ -368,6 +391,7 @@ def _lever_row(ab: Ablation, lever: Lever, run_dir: Path, report: dict, have: di
         # the whole pipeline's wall time, and the processor it ran on: a lever's cost beside its quality
         "pipeline_s": report.get("elapsed_s"),
         "cpu_id": (report.get("machine") or {}).get("cpu_id"),
+        "kernels": (report.get("machine") or {}).get("onednn_isa"),
         **provenance(config),
         "code": report.get("code"),
         "status": "live",

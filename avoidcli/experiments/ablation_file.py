@@ -70,6 +70,7 @@ class Ablation:
     record: Path | None = None  # the committed copy of the report (rows of runs not on this disk)
     search: Search | None = None
     focus: list[str] = field(default_factory=list)  # the families the levers are about (AblationFile.focus)
+    kernels: str = ""  # the instruction set every lever's kernels run with (AblationFile.kernels); '' any
 
 
 @dataclass
@@ -100,6 +101,19 @@ class AblationFile:
     # (with the interval and the difference to the baseline), and the page per family shows each lever's
     # crash forensics on each of them
     focus: list[str] = field(default_factory=list)
+    # optional: the instruction set (e.g. AVX2) ATen's and oneDNN's kernels must use in every lever's run:
+    # training's bits follow it. A run flown with other kernels gives no row, and none is flown here with them
+    kernels: str = ""
+
+
+def kernels_mismatch(kernels: str, machine: dict) -> str | None:
+    """Why a run's or this process's machine (``numerics``/``machine_info`` fields) did not use ``kernels``."""
+    aten = machine.get("cpu_capability") or machine.get("aten_isa") or ""
+    onednn = machine.get("onednn_isa") or ""
+    want = kernels.lower().replace("-", "")  # ATen says AVX512, oneDNN AVX-512
+    if not kernels or all(want in have.lower().replace("-", "") for have in (aten, onednn)):
+        return None
+    return f"its kernels are ATen {aten or 'unknown'} and oneDNN {onednn or 'unknown'}, not {kernels}"
 
 
 def load_ablation(path: str | Path) -> Ablation:
@@ -142,6 +156,7 @@ def load_ablation(path: str | Path) -> Ablation:
         Path(raw.record) if raw.record else None,
         search,
         list(raw.focus),
+        raw.kernels,
     )
 
 

@@ -30,14 +30,14 @@ PAGE_BEGIN, PAGE_END = f"<!-- {PAGE}:begin -->", f"<!-- {PAGE}:end -->"
 
 def page_name(ablation_file) -> str:
     """The block an ablation file's table is: ``ablation-<stem>-page`` for those of OWN_PAGES
-    (ablations/realism.yaml, motion.yaml, dynamics.yaml, speed.yaml), ``ablation-page`` for any other
+    (ablations/realism.yaml, motion.yaml, dynamics.yaml, speed.yaml, speed-avx2.yaml), ``ablation-page`` for any other
     (ablations/quick.yaml), so that one page can hold several."""
     stem = Path(str(ablation_file)).stem
     return f"ablation-{stem}-page" if stem in OWN_PAGES else PAGE
 
 
 # ablation files whose table is a block of its own beside the quick one's
-OWN_PAGES = {"realism", "motion", "dynamics", "speed"}
+OWN_PAGES = {"realism", "motion", "dynamics", "speed", "speed-avx2"}
 
 
 def families_page(out: Path) -> Path:
@@ -147,8 +147,9 @@ def _table(result: dict, name: str, one, families: list[str], families_name: str
             verdict = "baseline" if r is base else against(mine, base_focus)
             line += f" {format_group(mine)} | {verdict} |"
         if timed:
-            s, cpu = r.get("pipeline_s"), r.get("cpu_id")
-            line += f" {s:.0f} s ({cpu or 'processor not kept'}) |" if s else " - |"
+            s, cpu, kernels = r.get("pipeline_s"), r.get("cpu_id"), r.get("kernels")
+            where = (cpu or "processor not kept") + (f", oneDNN {kernels}" if kernels else "")
+            line += f" {s:.0f} s ({where}) |" if s else " - |"
         lines.append(line)
     if any(notes.values()):
         said_once = sorted((n, text) for text, n in notes.items() if n)  # numbered as the rows met them
