@@ -4,7 +4,8 @@
 # report's stage times), so the levers cut training first. Each lever's pipeline time is in its
 # runs/ablation-speed/<lever>/report.json (elapsed_s), on the processor that ran it.
 # The rule: make demo takes the fastest lever whose validation success lies inside the noise of the best
-# lever's (configs/demo.yaml: lean). Format avoid.ablation v1 (avoidcli/experiments/ablation.py). Run: make ablation-speed.
+# lever's, here and in ablations/speed-avx2.yaml's table (the same levers with AVX2 kernels; configs/demo.yaml:
+# leaner). Format avoid.ablation v1 (avoidcli/experiments/ablation.py). Run: make ablation-speed.
 format: avoid.ablation
 version: 1
 config: configs/quick.yaml

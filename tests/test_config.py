@@ -10,10 +10,10 @@ def test_quick_yaml_is_the_builtin_default():
 
 
 def test_demo_yaml_is_the_quick_config_with_the_lever_chosen_for_time():
-    # make demo's recipe is ablations/speed.yaml's lean lever over the quick config, nothing else
+    # make demo's recipe is ablations/speed.yaml's leaner lever over the quick config, nothing else
     from avoidcli.experiments.ablation_file import load_ablation
 
-    lean = next(lv for lv in load_ablation(REPO / "ablations" / "speed.yaml").levers if lv.name == "lean")
+    lean = next(lv for lv in load_ablation(REPO / "ablations" / "speed.yaml").levers if lv.name == "leaner")
     demo = to_dict(load_config(REPO / "configs" / "demo.yaml"))
     assert demo == to_dict(load_config(REPO / "configs" / "quick.yaml", lean.overrides))
     assert demo != to_dict(Config())  # it is not the built-in default: that stays quick.yaml's
