@@ -33,7 +33,7 @@ import yaml
 
 from avoidcli.errors import AvoidError
 from avoidcli.util.fileio import write_text
-from tools import docblocks
+from tools import docblocks, timings
 from tools.fingerprint import FINGERPRINT, differs
 
 # The code every result's numbers depend on (what records, preprocesses, trains, flies and scores): read
@@ -271,7 +271,7 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
     findings = []
     # from the last block to the first, so that a mark written below leaves the lines above in place
     for b in reversed(docblocks.blocks(text)):
-        finding, want = _check_block(path, repo, b)
+        finding, want = _check_block(path, repo, b, text.splitlines())
         findings.append(finding)
         if mark and want is not False:
             text = docblocks.set_mark(text, b, want)
@@ -281,8 +281,9 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
     return list(reversed(findings))
 
 
-def _check_block(path: Path, repo: Path, b) -> tuple[Finding, str | None | bool]:
-    """The block's finding, and the mark it should carry (text, None for none, False: leave it as it is)."""
+def _check_block(path: Path, repo: Path, b, text_lines: list[str]) -> tuple[Finding, str | None | bool]:
+    """The block's finding, and the mark it should carry (text, None for none, False: leave it as it is).
+    The timings block's rows come from runs at several commits: each row's inputs count from its own."""
     extra, regenerate = DEPENDS.get(_kind(b.name), DEPENDS[None] if b.name is None else ((), "its generating command"))
     if _kind(b.name) == "ablation":
         extra, regenerate = ablation_inputs(repo, b.name), "make ablation-docs"
@@ -309,7 +310,11 @@ def _check_block(path: Path, repo: Path, b) -> tuple[Finding, str | None | bool]
         code = changes_since(repo, run, RESULT_CODE) or []
         why = f"{len(code)} later commits touch its code, the last {code[0]}" if code else ""
         changed = bool(code)
-    inputs = inputs_changed(repo, full, extra)
+    rows = timings.parse_row_inputs(text_lines[b.begin : b.end]) if _kind(b.name) == "timings" else None
+    if rows is not None:  # each row's inputs since its own run (the code: since the oldest, above)
+        inputs = sorted({n for commit, paths in rows for n in inputs_changed(repo, commit, paths)})
+    else:
+        inputs = inputs_changed(repo, full, extra)
     stale = changed or bool(inputs)
     if stale:
         detail = "; ".join(

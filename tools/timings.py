@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import re
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -155,6 +156,46 @@ class Row:
     code: dict | str | None = None
     machine: str = ""  # the machine, in words
     finished: str = ""  # when, UTC
+    inputs: tuple[str, ...] = ()  # besides the code: the files whose change makes this row's time an old one
+
+
+# what each row's time depends on besides the code (docs-check reads them per row from ROW_INPUTS' line): a
+# paper run stays current when make demo's config changes, and the other way round
+DEPS = "constraints.txt"
+INPUTS = {
+    "set-up": (DEPS,),
+    "the front door": ("configs", "suites", DEPS),
+    "demo: the quick pipeline": ("configs/quick.yaml", "configs/demo.yaml", DEPS),
+    "tests": (DEPS,),
+    "reproducibility": ("configs/tiny.yaml", DEPS),
+    "the paper's pipeline": ("configs/paper.yaml", DEPS),
+    "the human path": ("configs/human.yaml", DEPS),
+    "the machines comparison": ("configs/quick.yaml", "configs/demo.yaml", DEPS),
+    "a lever's pipeline": ("ablations/quick.yaml", "ablations/quick-base.yaml", "configs", DEPS),
+    "robustness suite": ("suites", "configs/quick.yaml", "models", DEPS),
+    "benchmarks": ("benchmarks", DEPS),
+}
+ROW_INPUTS = re.compile(r"<!--\s*avoid:row-inputs\s+(.*?)\s*-->")
+
+
+def row_inputs_line(table: list[Row]) -> str:
+    """``<!-- avoid:row-inputs <commit>=<path>,<path> ... -->``: each timed row's commit and its inputs."""
+    pairs = []
+    for r in table:
+        commit = _commit(r.code)[0] if r.seconds is not None else None
+        if commit is not None:
+            pairs.append(f"{commit[:12]}={','.join(r.inputs)}")
+    return f"<!-- avoid:row-inputs {' '.join(pairs)} -->"
+
+
+def parse_row_inputs(lines: list[str]) -> list[tuple[str, tuple[str, ...]]] | None:
+    """The (commit, inputs) of each row from a block's lines, or None for a block written before they were kept."""
+    for line in lines:
+        m = ROW_INPUTS.search(line)
+        if m:
+            pairs = (kv.split("=", 1) for kv in m.group(1).split() if "=" in kv)
+            return [(commit, tuple(p for p in paths.split(",") if p)) for commit, paths in pairs]
+    return None
 
 
 def duration(seconds: float) -> str:
@@ -354,7 +395,13 @@ def bench_row(root: Path) -> Row:
 
 
 def rows(root: Path = Path("."), suite_dir: Path = DEFAULT_SUITE) -> list[Row]:
-    root = Path(root)
+    table = _rows(Path(root), suite_dir)
+    for r in table:
+        r.inputs = next(v for k, v in INPUTS.items() if r.what.startswith(k))
+    return table
+
+
+def _rows(root: Path, suite_dir: Path) -> list[Row]:
     return [
         setup_row(root),
         docs_row(root),
@@ -427,6 +474,7 @@ def timings_block(root: Path = Path("."), suite_dir: Path = DEFAULT_SUITE) -> st
     lines = [
         f"<!-- {BLOCK}:begin -->",
         provenance_line(code),
+        row_inputs_line(table),
         "How long things take: each row read from the file its command wrote last, in this checkout "
         "(`python -m tools results timings`; the block names the oldest of their commits); a row without its file "
         "names the command that makes it." + (f" {note}" if note else ""),
