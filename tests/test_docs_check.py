@@ -115,6 +115,15 @@ def test_writing_a_block_into_a_dirty_tree_is_refused_unless_asked(repo, monkeyp
     assert "old" in readme.read_text()
     blocks.write_block(readme, "<!-- demo:begin -->\nnew\n<!-- demo:end -->\n", "demo", allow_dirty=True)
     assert "new" in readme.read_text()
+    # a picture a docs target writes beside its page (docs/images) is docs, not code: the next block is written
+    (repo / "docs" / "images").mkdir(parents=True)
+    (repo / "docs" / "images" / "plot.png").write_bytes(b"one")
+    git(repo, "checkout", "--", "avoidcli")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "picture")
+    (repo / "docs" / "images" / "plot.png").write_bytes(b"two")
+    blocks.write_block(readme, "<!-- demo:begin -->\nnewer\n<!-- demo:end -->\n", "demo")
+    assert "newer" in readme.read_text()
 
 
 def _fingerprint(repo, kinds: dict, history: dict | None = None) -> None:

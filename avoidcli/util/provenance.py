@@ -9,9 +9,9 @@ from pathlib import Path
 
 from avoidcli.errors import AvoidError
 
-# tracked files that differ from the commit, the markdown docs aside (a block written into README.md
-# does not change the code that writes the next one)
-DIRTY_STATUS = ("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)*.md")
+# tracked files that differ from the commit, the markdown docs and their pictures aside (a block written into
+# README.md, or the picture written beside it, does not change the code that writes the next one)
+DIRTY_STATUS = ("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)*.md", ":(exclude)docs/images")
 
 
 def _git(*args, cwd: Path | None = None) -> str:
