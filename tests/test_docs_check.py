@@ -413,3 +413,24 @@ def test_the_timings_block_counts_each_rows_inputs_from_its_own_run(repo):
     git(repo, "commit", "-qam", "a new paper recipe")
     per_row, _ = docs_check.run([readme])
     assert per_row.status == "stale" and "its inputs changed: configs/paper.yaml" in per_row.detail
+
+
+def test_the_realism_block_reads_the_default_checkpoint_alone_among_the_shipped_files(repo):
+    """make realism flies the Makefile's DEFAULT_CHECKPOINT: shipping another network leaves its block current."""
+    (repo / "Makefile").write_text("DEFAULT_CHECKPOINT ?= models/default.pt\n")
+    (repo / "models").mkdir()
+    (repo / "models" / "default.pt").write_bytes(b"default")
+    (repo / "models" / "paper.pt").write_bytes(b"paper")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "models")
+    readme = repo / "README.md"
+    readme.write_text(block("realism", git(repo, "rev-parse", "HEAD")[:12], "numbers"))
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the block")
+    (repo / "models" / "paper.pt").write_bytes(b"paper, trained again")
+    git(repo, "commit", "-qam", "a new paper network")
+    assert [f.status for f in docs_check.run([readme])] == ["current"]
+    (repo / "models" / "default.pt").write_bytes(b"a new default")
+    git(repo, "commit", "-qam", "a new default")
+    (found,) = docs_check.run([readme])
+    assert found.status == "stale" and "models/default.pt" in found.detail

@@ -25,6 +25,7 @@ again); ``docs-check`` fails when a block has no provenance, or its mark does no
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +59,16 @@ RESULT_CODE = (
     *(f"avoidcli/stages/{s}.py" for s in ("gen_world", "record", "preprocess", "train", "eval", "dagger", "suite")),
     "avoidcli/experiments/pipeline.py",
 )
+DEFAULT_MODEL = "$(DEFAULT_CHECKPOINT)"  # read from the Makefile of the checked repository (default_model)
+
+
+def default_model(repo: Path) -> str:
+    """The Makefile's DEFAULT_CHECKPOINT in ``repo`` (the one place that names the default checkpoint)."""
+    make = repo / "Makefile"
+    found = re.findall(r"^DEFAULT_CHECKPOINT \?= (\S+)$", make.read_text(), re.M) if make.is_file() else []
+    return found[0] if found else "models"
+
+
 # block name -> (what else it depends on, the command that writes it anew)
 DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "demo": (("configs/quick.yaml", "configs/demo.yaml"), "make demo && make demo-docs"),
@@ -85,8 +96,10 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     # the quadrotor flown alone: its response is the fingerprint's dynamics part (parts_of), the code that
     # gives it no input of its own
     "dynamics": ((), "make dynamics-docs"),
+    # make realism flies the default checkpoint alone (DEFAULT_MODEL: the Makefile's DEFAULT_CHECKPOINT):
+    # shipping another file leaves its numbers as they are
     "realism": (
-        ("suites", "configs/quick.yaml", "models", ":(exclude)models/README.md"),
+        ("suites", "configs/quick.yaml", DEFAULT_MODEL),
         "make realism && make realism-docs",
     ),
     # wall times: the code every block depends on, the versions installed, the configs and suites the runs
@@ -287,6 +300,7 @@ def _check_block(path: Path, repo: Path, b, text_lines: list[str]) -> tuple[Find
     extra, regenerate = DEPENDS.get(_kind(b.name), DEPENDS[None] if b.name is None else ((), "its generating command"))
     if _kind(b.name) == "ablation":
         extra, regenerate = ablation_inputs(repo, b.name), "make ablation-docs"
+    extra = tuple(default_model(repo) if x == DEFAULT_MODEL else x for x in extra)
     name = b.name or "(whole file)"
     run = b.provenance.get("run")
     marked = b.stale_span is not None
