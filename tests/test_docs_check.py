@@ -389,8 +389,7 @@ def test_a_part_measured_later_at_a_runs_commit_joins_the_fingerprint_its_file_h
 
 def test_the_timings_block_counts_each_rows_inputs_from_its_own_run(repo):
     """A row's time goes old when its own inputs change after its own run: a new make demo config leaves the
-    paper pipeline's row current, and the block with it; the paper config's change makes it stale. A block
-    written before rows kept their inputs falls back to every row's inputs from the oldest run."""
+    paper pipeline's row current, and the block with it; the paper config's change makes it stale."""
     (repo / "configs").mkdir()
     (repo / "configs" / "paper.yaml").write_text("train:\n  epochs: 2\n")
     (repo / "configs" / "demo.yaml").write_text("train:\n  epochs: 4\n")
@@ -402,17 +401,15 @@ def test_the_timings_block_counts_each_rows_inputs_from_its_own_run(repo):
     demo_run = git(repo, "rev-parse", "HEAD")
     rows = f"<!-- avoid:row-inputs {paper_run[:12]}=configs/paper.yaml {demo_run[:12]}=configs/demo.yaml -->"
     readme = repo / "README.md"
-    per_row_block = block("timings", paper_run[:12], rows + "\n| demo | 2 min |")
-    readme.write_text(per_row_block + block("timings", paper_run[:12], "| demo | 2 min |"))
+    readme.write_text(block("timings", paper_run[:12], rows + "\n| demo | 2 min |"))
     git(repo, "add", "-A")
-    git(repo, "commit", "-qm", "the blocks")
-    per_row, whole = docs_check.run([readme])
-    assert per_row.status == "current" and "its inputs are as they were" in per_row.detail
-    assert whole.status == "stale" and "configs/demo.yaml" in whole.detail  # no rows line: from the oldest run
+    git(repo, "commit", "-qm", "the block")
+    (found,) = docs_check.run([readme])
+    assert found.status == "current"
     (repo / "configs" / "paper.yaml").write_text("train:\n  epochs: 3\n")
     git(repo, "commit", "-qam", "a new paper recipe")
-    per_row, _ = docs_check.run([readme])
-    assert per_row.status == "stale" and "its inputs changed: configs/paper.yaml" in per_row.detail
+    (found,) = docs_check.run([readme])
+    assert found.status == "stale" and "its inputs changed: configs/paper.yaml" in found.detail
 
 
 def test_the_realism_block_reads_the_default_checkpoint_alone_among_the_shipped_files(repo):

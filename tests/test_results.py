@@ -39,6 +39,28 @@ def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path):
     assert_report_sentences_follow_the_files(run, tmp_path, text)
 
 
+def test_the_results_page_leads_with_each_part_from_its_own_run_or_the_command_that_makes_it(
+    tiny_pipeline, tmp_path, monkeypatch
+):
+    """The lead (tools/results_lead.py): the paper against avoid at both scales from each run's report, the
+    parts whose runs are not here named by their command; the row-inputs line names each part's run."""
+    from tools import results_page as results
+    from tools import timings
+
+    _, shared, _ = tiny_pipeline
+    monkeypatch.chdir(tmp_path)  # the lead reads runs/... where the page is written from
+    shutil.copytree(shared, tmp_path / "runs" / "quick")  # a whole pipeline run, as make demo leaves one
+    text = results.write(shared, tmp_path / "docs" / "RESULTS.md", ship_to=tmp_path / "models" / "p.pt").read_text()
+    lead = text[text.index("## At a glance") : text.index("## 1. ")]
+    assert "### The paper against avoid, at the quick scale\n\nFrom `make demo`:" in lead
+    assert lead.count("| offline train accuracy | 96% |") == 2  # both scales, beside the paper's figure
+    for command in ("make suite-models", "make human", "make realism"):
+        assert f"Not run on this disk: `{command}` makes it" in lead
+    code = json.loads((shared / "report.json").read_text())["code"]
+    rows = timings.parse_row_inputs(text.splitlines()[:3])
+    assert rows == [(code["commit"][:12], ("configs/quick.yaml", "configs/demo.yaml"))]
+
+
 def assert_report_sentences_follow_the_files(run, tmp_path, text):
     """The results report's words come from the run's files: change the numbers, the words follow."""
     import re

@@ -214,6 +214,15 @@ def test_the_records_carry_their_header(tmp_path):
 
 
 def test_docs_check_knows_what_the_timings_depend_on():
+    """Each row's own inputs (the block's row-inputs line), none for the block as a whole."""
     extra, regenerate = docs_check.DEPENDS[timings.BLOCK]
-    assert regenerate == "make timings-docs"
-    assert {"constraints.txt", "configs", "suites"} <= set(extra)
+    assert regenerate == "make timings-docs" and extra == ()
+    inputs = {r.what: r.inputs for r in timings.rows(REPO)}
+    assert all("constraints.txt" in i for i in inputs.values())
+    assert "configs/paper.yaml" in inputs["the paper's pipeline"]
+    assert "configs/demo.yaml" in inputs["demo: the quick pipeline"]
+    assert "configs/demo.yaml" not in inputs["the paper's pipeline"]
+    line = timings.row_inputs_line(timings.rows(REPO))
+    assert timings.parse_row_inputs([line]) == [
+        (timings._commit(r.code)[0][:12], r.inputs) for r in timings.rows(REPO) if r.seconds is not None
+    ]

@@ -102,16 +102,19 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
         ("suites", "configs/quick.yaml", DEFAULT_MODEL),
         "make realism && make realism-docs",
     ),
-    # wall times: the code every block depends on, the versions installed, the configs and suites the runs
-    # use. Not tests/, Makefile or pyproject.toml: they change with nearly every commit, and a block always
-    # marked old says nothing; each row names its own run's commit, the test suite's included.
-    "timings": (("constraints.txt", "configs", "suites"), "make timings-docs"),
+    # wall times: the code every block depends on, and each row's own inputs from its own run's commit (the
+    # versions installed, the configs and suites it uses: tools/timings.INPUTS, the block's row-inputs line).
+    # Not tests/, Makefile or pyproject.toml: they change with nearly every commit, and a block always marked
+    # old says nothing.
+    "timings": ((), "make timings-docs"),
     None: (
         (
             "configs/paper.yaml",
             "avoidcli/experiments/studies.py",
             "avoidcli/experiments/results.py",  # the results page, before it moved to tools/
             "tools/results_page.py",
+            # its lead reads other runs too: each part's inputs from its own run (the page's row-inputs line)
+            "tools/results_lead.py",
         ),
         "make paper && make paper-docs",
     ),
@@ -324,11 +327,10 @@ def _check_block(path: Path, repo: Path, b, text_lines: list[str]) -> tuple[Find
         code = changes_since(repo, run, RESULT_CODE) or []
         why = f"{len(code)} later commits touch its code, the last {code[0]}" if code else ""
         changed = bool(code)
-    rows = timings.parse_row_inputs(text_lines[b.begin : b.end]) if _kind(b.name) == "timings" else None
-    if rows is not None:  # each row's inputs since its own run (the code: since the oldest, above)
-        inputs = sorted({n for commit, paths in rows for n in inputs_changed(repo, commit, paths)})
-    else:
-        inputs = inputs_changed(repo, full, extra)
+    # a block made from several runs (the timings, the results page's lead) names each one's commit and inputs:
+    # those count from that run; the block's own inputs from its run (the code: since the oldest, above)
+    rows = timings.parse_row_inputs(text_lines[b.begin : b.end]) or []
+    inputs = sorted({*inputs_changed(repo, full, extra), *(n for c, p in rows for n in inputs_changed(repo, c, p))})
     stale = changed or bool(inputs)
     if stale:
         detail = "; ".join(

@@ -32,6 +32,7 @@ from avoidcli.util.provenance import code_provenance, describe_code, refuse_dirt
 from avoidcli.util.stats import format_group
 from tools.blocks import ABLATION_MD, suites_summary
 from tools.docblocks import describe_machine, dirty_note, provenance_line
+from tools.results_lead import lead_row_inputs, section_lead
 from tools.results_studies import section_studies
 from tools.run_view import RunView, copy_picture, load_run_file, metres, pct, run_config
 
@@ -58,6 +59,7 @@ def write(
         )
     d = _view(run_dir, out, ship_to, report)
     _section_header(d)
+    section_lead(d)
     _section_paper(d)
     _section_closed_loop(d)
     _section_time(d)
@@ -108,6 +110,7 @@ def _section_header(d: RunView) -> None:
     """The title, and what made the report: commands, machine, code versions."""
     run_dir, out, report, add, machine = d.run_dir, d.out, d.report, d.add, d.machine
     add(provenance_line(report.get("code")))
+    add(lead_row_inputs())
     add("# Results: the paper's experiment at its own scale, and beyond\n")
     study_codes = sorted(
         {describe_code(load_run_file(p).get("code")) for p in sorted((run_dir / STUDIES_DIR).glob("*/study.json"))}
@@ -226,7 +229,7 @@ def _section_closed_loop(d: RunView) -> None:
         add(f"![bc trajectories]({copy_picture(bc_traj, images, 'bc_trajectories.png', docs)})\n")
 
 
-PAPER_BUDGET_MIN = 25  # the paper config's pipeline on 2 CPU cores (the realism issue's bar; 60 before it)
+PAPER_BUDGET_MIN = 15  # the paper config's pipeline on 2 CPU cores (issue 46; 25 before it, 60 before that)
 
 
 def _section_time(d: RunView) -> None:

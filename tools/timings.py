@@ -178,14 +178,16 @@ INPUTS = {
 ROW_INPUTS = re.compile(r"<!--\s*avoid:row-inputs\s+(.*?)\s*-->")
 
 
-def row_inputs_line(table: list[Row]) -> str:
-    """``<!-- avoid:row-inputs <commit>=<path>,<path> ... -->``: each timed row's commit and its inputs."""
-    pairs = []
-    for r in table:
-        commit = _commit(r.code)[0] if r.seconds is not None else None
-        if commit is not None:
-            pairs.append(f"{commit[:12]}={','.join(r.inputs)}")
+def row_inputs_comment(runs: list[tuple[object, tuple[str, ...]]]) -> str:
+    """``<!-- avoid:row-inputs <commit>=<path>,<path> ... -->`` for a block made from several runs: each run's
+    code (a ``code_provenance`` dict or an older report's string) and the files its numbers depend on."""
+    pairs = [f"{commit[:12]}={','.join(paths)}" for code, paths in runs if (commit := _commit(code)[0])]
     return f"<!-- avoid:row-inputs {' '.join(pairs)} -->"
+
+
+def row_inputs_line(table: list[Row]) -> str:
+    """The timings block's row-inputs line: each timed row's commit and its inputs."""
+    return row_inputs_comment([(r.code, r.inputs) for r in table if r.seconds is not None])
 
 
 def parse_row_inputs(lines: list[str]) -> list[tuple[str, tuple[str, ...]]] | None:
