@@ -13,7 +13,7 @@ RUN_DIR ?= runs/quick
 DEFAULT_CHECKPOINT ?= models/quick_dagger4.pt
 
 .DEFAULT_GOAL := help
-.PHONY: help view lint bench-device ablation-speed ablation-speed-avx2 test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-docs paper-now-docs \
+.PHONY: help view lint bench-device ablation-speed ablation-speed-avx2 test-e2e fingerprint fingerprint-at docs-check compat-gym029 compat-ray compat-ray-search compat-ray-ablation compat-imitation compat-lerobot setup demo demo-docs paper paper-ship paper-docs paper-now-docs \
   default-model human human-docs human-suite human-suite-docs stages test fuzz repro bench bench-docs worlds example-keys clean suite suite-models ablation ablation-realism ablation-motion ablation-dynamics \
   ablation-docs robustness-docs machines machines-docs models-docs timings-docs realism realism-docs viewer-docs dynamics-docs docs
 
@@ -100,14 +100,14 @@ docs-check: setup ## every generated docs block against git, and no measured fig
 
 # The paper's experiment at its own scale (108,000 frames; docs/getting-started.md has the time it
 # took), its studies and its final network on the suite's test seeds, all under $(PAPER_DIR); then
-# make paper-docs ships the network to models/ (avoid ship) and writes docs/RESULTS.md.
+# make paper-ship ships the network to models/ (avoid ship); make paper-docs writes docs/RESULTS.md.
 PAPER_DIR ?= runs/paper
 paper: setup ## the paper's experiment at its scale, its studies and suite, under runs/paper
 	$(AVOID) pipeline --config configs/paper.yaml --set run_dir=$(PAPER_DIR)
 	for s in density appearance checkpoints split models data; do \
 	  $(AVOID) study $$s --config configs/paper.yaml --run $(PAPER_DIR) --no-progress || exit 1; done
 	$(AVOID) suite --from-run $(PAPER_DIR) --out $(PAPER_DIR)/suite-test --no-progress
-	@echo "paper: ship its network and write docs/RESULTS.md with: make paper-docs"
+	@echo "paper: ship its network with make paper-ship (commit it), then write docs/RESULTS.md with make paper-docs"
 
 # docs/results-summary.md's paper-now block: the paper config's pipeline alone (make paper's first step)
 paper-now-docs: setup ## docs/results-summary.md's paper-now block from runs/paper's pipeline report
@@ -115,10 +115,15 @@ paper-now-docs: setup ## docs/results-summary.md's paper-now block from runs/pap
 	$(CLEAN_TREE)
 	$(TOOLS) results report $(PAPER_DIR) --block paper-now --budget-min 15 --into docs/results-summary.md
 
-paper-docs: setup ## ship the paper run's final network to models/ and write docs/RESULTS.md
+# shipping writes models/, which the page then reads as committed: ship, commit, then write the page
+paper-ship: setup ## ship the paper run's final network to models/paper_3dcnn.pt (commit it, then make paper-docs)
+	$(call NEEDS,$(PAPER_DIR)/report.json,paper)
+	$(AVOID) ship $(call FINAL,$(PAPER_DIR)) --to models/paper_3dcnn.pt
+	@echo "paper-ship: commit models/, then write docs/RESULTS.md with: make paper-docs"
+
+paper-docs: setup ## docs/RESULTS.md from the paper run and its studies (after make paper-ship, committed)
 	$(call NEEDS,$(PAPER_DIR)/report.json,paper)
 	$(CLEAN_TREE)
-	$(AVOID) ship $(call FINAL,$(PAPER_DIR)) --to models/paper_3dcnn.pt
 	$(TOOLS) results page --run $(PAPER_DIR) --out docs/RESULTS.md
 
 # The human path (configs/human.yaml): the person's stand-in, the gated human-like pilot, flies

@@ -116,7 +116,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
             # its lead reads other runs too: each part's inputs from its own run (the page's row-inputs line)
             "tools/results_lead.py",
         ),
-        "make paper && make paper-docs",
+        "make paper && make paper-ship && make paper-docs",
     ),
 }
 # the fingerprint's parts each block depends on (the rest: the tiny pipeline's alone)
