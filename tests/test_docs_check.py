@@ -431,3 +431,29 @@ def test_the_realism_block_reads_the_default_checkpoint_alone_among_the_shipped_
     git(repo, "commit", "-qam", "a new default")
     (found,) = docs_check.run([readme])
     assert found.status == "stale" and "models/default.pt" in found.detail
+
+
+def test_the_code_that_writes_a_block_counts_from_the_commit_that_wrote_it(repo):
+    """docs/RESULTS.md's writer (tools/results_page.py) changed after the paper run and before the page was
+    written: current. Changed after the page: stale."""
+    (repo / "tools").mkdir()
+    (repo / "tools" / "results_page.py").write_text("TITLE = 'Results'\n")
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the writer")
+    run = git(repo, "rev-parse", "HEAD")
+    (repo / "tools" / "results_page.py").write_text("TITLE = 'Results, and more'\n")
+    git(repo, "commit", "-qam", "the writer grows")
+    written = git(repo, "rev-parse", "HEAD")
+    page = repo / "RESULTS.md"
+    page.write_text(
+        f"<!-- results-page:begin -->\n<!-- avoid:provenance run={run[:12]} run_dirty=false written={written[:12]} "
+        "written_dirty=false -->\n# Results\n<!-- results-page:end -->\n"
+    )
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", "the page")
+    (found,) = docs_check.run([page])
+    assert found.status == "current", found.detail
+    (repo / "tools" / "results_page.py").write_text("TITLE = 'Other results'\n")
+    git(repo, "commit", "-qam", "the writer changes again")
+    (found,) = docs_check.run([page])
+    assert found.status == "stale" and "tools/results_page.py" in found.detail

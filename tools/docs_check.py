@@ -330,6 +330,12 @@ def _check_block(path: Path, repo: Path, b, text_lines: list[str]) -> tuple[Find
     # a block made from several runs (the timings, the results page's lead) names each one's commit and inputs:
     # those count from that run; the block's own inputs from its run (the code: since the oldest, above)
     rows = timings.parse_row_inputs(text_lines[b.begin : b.end]) or []
+    # the code that writes a block (tools/) counts from the commit that wrote it, what its run read from the run's
+    writer = tuple(x for x in extra if x.startswith("tools/"))
+    written = b.provenance.get("written")
+    if writer and written not in (None, "unknown"):
+        rows = [*rows, (written, writer)]
+        extra = tuple(x for x in extra if x not in writer)
     inputs = sorted({*inputs_changed(repo, full, extra), *(n for c, p in rows for n in inputs_changed(repo, c, p))})
     stale = changed or bool(inputs)
     if stale:
