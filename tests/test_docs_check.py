@@ -387,23 +387,26 @@ def test_a_part_measured_later_at_a_runs_commit_joins_the_fingerprint_its_file_h
     assert _status(readme) == {"demo": "stale"}
 
 
+def commit(repo, message: str) -> str:
+    """Every change in ``repo`` committed as ``message``; the new commit's sha."""
+    git(repo, "add", "-A")
+    git(repo, "commit", "-qm", message)
+    return git(repo, "rev-parse", "HEAD")
+
+
 def test_the_timings_block_counts_each_rows_inputs_from_its_own_run(repo):
     """A row's time goes old when its own inputs change after its own run: a new make demo config leaves the
     paper pipeline's row current, and the block with it; the paper config's change makes it stale."""
     (repo / "configs").mkdir()
     (repo / "configs" / "paper.yaml").write_text("train:\n  epochs: 2\n")
     (repo / "configs" / "demo.yaml").write_text("train:\n  epochs: 4\n")
-    git(repo, "add", "-A")
-    git(repo, "commit", "-qm", "configs")
-    paper_run = git(repo, "rev-parse", "HEAD")
+    paper_run = commit(repo, "configs")
     (repo / "configs" / "demo.yaml").write_text("train:\n  epochs: 2\n")
-    git(repo, "commit", "-qam", "a new demo recipe")
-    demo_run = git(repo, "rev-parse", "HEAD")
+    demo_run = commit(repo, "a new demo recipe")
     rows = f"<!-- avoid:row-inputs {paper_run[:12]}=configs/paper.yaml {demo_run[:12]}=configs/demo.yaml -->"
     readme = repo / "README.md"
     readme.write_text(block("timings", paper_run[:12], rows + "\n| demo | 2 min |"))
-    git(repo, "add", "-A")
-    git(repo, "commit", "-qm", "the block")
+    commit(repo, "the block")
     (found,) = docs_check.run([readme])
     assert found.status == "current"
     (repo / "configs" / "paper.yaml").write_text("train:\n  epochs: 3\n")
@@ -418,12 +421,9 @@ def test_the_realism_block_reads_the_default_checkpoint_alone_among_the_shipped_
     (repo / "models").mkdir()
     (repo / "models" / "default.pt").write_bytes(b"default")
     (repo / "models" / "paper.pt").write_bytes(b"paper")
-    git(repo, "add", "-A")
-    git(repo, "commit", "-qm", "models")
     readme = repo / "README.md"
-    readme.write_text(block("realism", git(repo, "rev-parse", "HEAD")[:12], "numbers"))
-    git(repo, "add", "-A")
-    git(repo, "commit", "-qm", "the block")
+    readme.write_text(block("realism", commit(repo, "models")[:12], "numbers"))
+    commit(repo, "the block")
     (repo / "models" / "paper.pt").write_bytes(b"paper, trained again")
     git(repo, "commit", "-qam", "a new paper network")
     assert [f.status for f in docs_check.run([readme])] == ["current"]
@@ -438,19 +438,15 @@ def test_the_code_that_writes_a_block_counts_from_the_commit_that_wrote_it(repo)
     written: current. Changed after the page: stale."""
     (repo / "tools").mkdir()
     (repo / "tools" / "results_page.py").write_text("TITLE = 'Results'\n")
-    git(repo, "add", "-A")
-    git(repo, "commit", "-qm", "the writer")
-    run = git(repo, "rev-parse", "HEAD")
+    run = commit(repo, "the writer")
     (repo / "tools" / "results_page.py").write_text("TITLE = 'Results, and more'\n")
-    git(repo, "commit", "-qam", "the writer grows")
-    written = git(repo, "rev-parse", "HEAD")
+    written = commit(repo, "the writer grows")
     page = repo / "RESULTS.md"
     page.write_text(
         f"<!-- results-page:begin -->\n<!-- avoid:provenance run={run[:12]} run_dirty=false written={written[:12]} "
         "written_dirty=false -->\n# Results\n<!-- results-page:end -->\n"
     )
-    git(repo, "add", "-A")
-    git(repo, "commit", "-qm", "the page")
+    commit(repo, "the page")
     (found,) = docs_check.run([page])
     assert found.status == "current", found.detail
     (repo / "tools" / "results_page.py").write_text("TITLE = 'Other results'\n")

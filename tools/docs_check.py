@@ -69,6 +69,11 @@ def default_model(repo: Path) -> str:
     return found[0] if found else "models"
 
 
+def resolve_inputs(repo: Path, paths: tuple[str, ...]) -> tuple[str, ...]:
+    """``paths`` with DEFAULT_MODEL read from ``repo``'s Makefile."""
+    return tuple(default_model(repo) if x == DEFAULT_MODEL else x for x in paths)
+
+
 # block name -> (what else it depends on, the command that writes it anew)
 DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "demo": (("configs/quick.yaml", "configs/demo.yaml"), "make demo && make demo-docs"),
@@ -299,11 +304,11 @@ def check_file(path: Path, mark: bool) -> list[Finding]:
 
 def _check_block(path: Path, repo: Path, b, text_lines: list[str]) -> tuple[Finding, str | None | bool]:
     """The block's finding, and the mark it should carry (text, None for none, False: leave it as it is).
-    The timings block's rows come from runs at several commits: each row's inputs count from its own."""
+    A block made from runs at several commits (its row-inputs line) counts each run's inputs from its own."""
     extra, regenerate = DEPENDS.get(_kind(b.name), DEPENDS[None] if b.name is None else ((), "its generating command"))
     if _kind(b.name) == "ablation":
         extra, regenerate = ablation_inputs(repo, b.name), "make ablation-docs"
-    extra = tuple(default_model(repo) if x == DEFAULT_MODEL else x for x in extra)
+    extra = resolve_inputs(repo, extra)
     name = b.name or "(whole file)"
     run = b.provenance.get("run")
     marked = b.stale_span is not None

@@ -17,49 +17,64 @@ from pathlib import Path
 
 from avoidcli.util.paths import REPORT_JSON, SUITE_JSON
 from tools.blocks import paper_table_block, report_block, suite_block, suites_summary
-from tools.docs_check import DEFAULT_MODEL, default_model
+from tools.docs_check import DEFAULT_MODEL, resolve_inputs
 from tools.run_view import RunView, load_run_file
 from tools.timings import row_inputs_comment
 
-QUICK_RUN = Path("runs/quick")  # make demo (the Makefile's RUN_DIR)
-HUMAN_RUN = Path("runs/human")  # make human (HUMAN_DIR)
-MODELS_SUITE = Path("runs/suite/models-test")  # make suite-models
-REALISM_SUITE = Path("runs/suite/harder-test")  # make realism
-
-
-# each part's run, and the files besides the code its numbers depend on (docs-check reads them from the page's
-# row-inputs line, each from its own run's commit)
+# each part after the paper scale's: its heading, the command that makes its run, the file that run leaves,
+# the files besides the code its numbers depend on (docs-check reads them from the page's row-inputs line,
+# each from its own run's commit), and its table from the run's folder
 PARTS = (
-    (QUICK_RUN / REPORT_JSON, ("configs/quick.yaml", "configs/demo.yaml")),
-    (MODELS_SUITE / SUITE_JSON, ("suites", "models", ":(exclude)models/README.md")),
-    (HUMAN_RUN / REPORT_JSON, ("configs/human.yaml", "avoidcli/formats/keys.py")),
-    (REALISM_SUITE / SUITE_JSON, ("suites", "configs/quick.yaml", DEFAULT_MODEL)),
+    (
+        "The paper against avoid, at the quick scale",
+        "make demo",
+        Path("runs/quick") / REPORT_JSON,  # the Makefile's RUN_DIR
+        ("configs/quick.yaml", "configs/demo.yaml"),
+        lambda run: paper_table_block(run, "quick-scale"),
+    ),
+    (
+        "Both suites' leaderboards: every shipped checkpoint",
+        "make suite-models",
+        Path("runs/suite/models-test") / SUITE_JSON,  # MODELS_SUITE
+        ("suites", "models", ":(exclude)models/README.md"),
+        lambda run: suites_summary(run, "leaderboards"),
+    ),
+    (
+        "The human path",
+        "make human",
+        Path("runs/human") / REPORT_JSON,  # HUMAN_DIR
+        ("configs/human.yaml", "avoidcli/formats/keys.py"),
+        lambda run: report_block(run, "human-path"),
+    ),
+    (
+        "The realism and dynamics families: the default checkpoint",
+        "make realism",
+        Path("runs/suite/harder-test") / SUITE_JSON,  # REALISM_SUITE
+        ("suites", "configs/quick.yaml", DEFAULT_MODEL),
+        lambda run: suite_block(run, "families"),
+    ),
 )
 
 
 def lead_row_inputs() -> str:
     """The page's row-inputs line: the commit of each lead part's run on this disk, and that part's inputs."""
-    model = default_model(Path("."))  # make realism flies the default checkpoint alone
     runs = [
-        ((load_run_file(path) or {}).get("code"), tuple(model if x == DEFAULT_MODEL else x for x in inputs))
-        for path, inputs in PARTS
-        if path.is_file()
+        ((load_run_file(file) or {}).get("code"), resolve_inputs(Path("."), inputs))
+        for _, _, file, inputs, _ in PARTS
+        if file.is_file()
     ]
     return row_inputs_comment(runs)
 
 
-def _inner(block: str) -> list[str]:
-    """A block's lines without its markers and provenance line: this page is one block of its own."""
-    return [line for line in block.splitlines() if not line.startswith("<!-- ")]
-
-
-def _part(d: RunView, heading: str, made_by: str, have: bool, lines) -> None:
+def _part(d: RunView, heading: str, made_by: str, file: Path, table) -> None:
+    """One part: its table from the run that left ``file``, or the command that makes that run."""
     d.add(f"### {heading}\n")
-    if not have:
+    if not file.is_file():
         d.add(f"Not run on this disk: `{made_by}` makes it, then `make paper-docs` writes this page again.\n")
         return
     d.add(f"From `{made_by}`:\n")
-    d.lines.extend(lines())
+    # a block's lines without its markers and provenance line: this page is one block of its own
+    d.lines.extend(line for line in table(file.parent).splitlines() if not line.startswith("<!-- "))
     d.add("")
 
 
@@ -71,38 +86,7 @@ def section_lead(d: RunView) -> None:
         "Each part below is read from its own run's files, which name the commit and the processor that made "
         "them; the numbered sections after it are the paper-scale run's alone.\n"
     )
-    _part(
-        d,
-        "The paper against avoid, at the paper's scale",
-        "make paper",
-        (d.run_dir / REPORT_JSON).is_file(),
-        lambda: _inner(paper_table_block(d.run_dir, "paper-scale")),
-    )
-    _part(
-        d,
-        "The paper against avoid, at the quick scale",
-        "make demo",
-        (QUICK_RUN / REPORT_JSON).is_file(),
-        lambda: _inner(paper_table_block(QUICK_RUN, "quick-scale")),
-    )
-    _part(
-        d,
-        "Both suites' leaderboards: every shipped checkpoint",
-        "make suite-models",
-        (MODELS_SUITE / SUITE_JSON).is_file(),
-        lambda: _inner(suites_summary(MODELS_SUITE, "leaderboards")),
-    )
-    _part(
-        d,
-        "The human path",
-        "make human",
-        (HUMAN_RUN / REPORT_JSON).is_file(),
-        lambda: _inner(report_block(HUMAN_RUN, "human-path")),
-    )
-    _part(
-        d,
-        "The realism and dynamics families: the default checkpoint",
-        "make realism",
-        (REALISM_SUITE / SUITE_JSON).is_file(),
-        lambda: _inner(suite_block(REALISM_SUITE, "families")),
-    )
+    paper = "The paper against avoid, at the paper's scale"
+    _part(d, paper, "make paper", d.run_dir / REPORT_JSON, lambda run: paper_table_block(run, "paper-scale"))
+    for heading, made_by, file, _, table in PARTS:
+        _part(d, heading, made_by, file, table)

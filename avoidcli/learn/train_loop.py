@@ -24,7 +24,7 @@ def non_finite_loss(step: int, amp_dtype: torch.dtype | None) -> str:
     """The one-line error for a loss that became NaN or infinite at ``step``, with the likely fix."""
     if amp_dtype is not None:
         # seen with torch 2.13's oneDNN on AVX-512 without AMX (AMD family 25 model 17): a 32-channel conv3d's
-        # weight gradient in bf16 comes back non-finite on some calls (hardware.autocast_dtype)
+        # weight gradient in bf16 comes back non-finite on some calls (hardware.cpu_bf16_training)
         fix = "rerun with --set train.precision=fp32 (a low-precision kernel or an overflow)"
     else:
         fix = "rerun with a lower train.lr (--set train.lr=...)"
