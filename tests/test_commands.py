@@ -662,6 +662,7 @@ def test_dynamics_measures_the_quadrotor_and_refuses_bad_gains(tmp_path):
     assert result["format"] == "avoid.dynamics" and result["version"] == 1
     assert (tmp_path / "d" / "response.png").read_bytes()[:4] == b"\x89PNG"
     assert [s["speed_mps"] for s in result["heading_step"]] == [0.0, 2.0, 4.0]
+    assert result["machine"]["cpu_id"] and result["machine"]["cores"] >= 1  # the block names the processor
     assert "heading step of 10 degrees" in r.said and "rise, 10 to 90 per cent" in r.said
     soft = json.loads(
         (avoid("dynamics", "--out", tmp_path / "s", *sets("sim.quadrotor.yaw_bandwidth_rad_s=4")) and tmp_path / "s")

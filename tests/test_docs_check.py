@@ -260,7 +260,7 @@ def test_the_dynamics_part_digests_the_response_not_the_commit_that_wrote_it(tmp
     response = {"format": "avoid.dynamics", "version": 1, "hover": {"altitude_error_max_m": 0.01}}
     a, b, c = (tmp_path / n for n in ("a.json", "b.json", "c.json"))
     a.write_text(json.dumps({**response, "code": {"commit": "1" * 40, "dirty": False}}))
-    b.write_text(json.dumps({**response, "code": {"commit": "2" * 40, "dirty": True}}))
+    b.write_text(json.dumps({**response, "code": {"commit": "2" * 40, "dirty": True}, "machine": {"cpu": "other"}}))
     c.write_text(json.dumps({**response, "hover": {"altitude_error_max_m": 0.02}, "code": {"commit": "1" * 40}}))
     assert response_digest(a) == response_digest(b) != response_digest(c)
 

@@ -203,6 +203,7 @@ def test_the_suites_summary_pools_each_included_suite_and_names_the_families_bel
     # 'late' 85% under a teacher at 100%: below it
     assert "| 20/20 (100%" in net and "| 1/1 |" in net and "33/40 (82%" in net and "1/2 (not: late)" in net
     assert blocks.meets_bar(group(18), group(20)) and not blocks.meets_bar(group(17), group(20))
+    assert "; machine: not recorded)" in block  # a report from before suites kept their machine says so
     assert blocks.meets_bar(group(14), group(15)) and not blocks.meets_bar(group(13), group(15))
 
 

@@ -26,7 +26,7 @@ from avoidcli.sim.env import Pose as SimPose
 from avoidcli.sim.lockstep import FlightRecord
 from avoidcli.sim.render import Renderer
 from avoidcli.stages import suite
-from avoidcli.util.provenance import code_provenance
+from avoidcli.util.provenance import code_provenance, describe_code
 from tools import docblocks
 
 
@@ -368,8 +368,11 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     assert row["pipeline_s"] == report["elapsed_s"] > 0 and row["cpu_id"] == report["machine"]["cpu_id"]
     machine = report["machine"]
     assert row["kernels"] == machine["onednn_isa"]
-    timing = f" {report['elapsed_s']:.0f} s ({machine['cpu_id']}, oneDNN {machine['onednn_isa']}) |"
+    timing = f" {report['elapsed_s']:.0f} s (oneDNN {machine['onednn_isa']}) |"
     base_line = next(line for line in text.splitlines() if line.startswith("| **base**"))
+    # the run column names the commit and the processor that scored the row; so does the families page
+    assert f"({describe_code(report['code'])}, {machine['cpu_id']})" in base_line
+    assert f"{describe_code(report['code'])}, {machine['cpu_id']} |" in per_family
     assert base_line.endswith(f"| baseline | {format_group(light['policies']['base'])} | baseline |" + timing)
     twin_line = next(line for line in text.splitlines() if line.startswith("| **twin**"))
     assert twin_line.endswith("| +0 points (inside the noise) |" + timing)
@@ -394,6 +397,9 @@ def test_the_ablation_table_comes_from_each_levers_run_and_its_validation_suite(
     assert text.startswith("<!-- ablation-page:begin -->\n") and text.endswith("<!-- ablation-page:end -->\n")
     assert "ablation-page" not in out and "| **base**: the tiny recipe |" not in out
     assert "old words" not in out and (runs / "base" / "suite-validation" / "suite.md").read_text().rstrip() in out
+    # the suite report keeps the machine that flew it, and the block names the commit and that processor
+    assert suite_json["machine"]["cpu_id"] == machine["cpu_id"]
+    assert f"; machine: {suite_json['machine']['cpu']} ({machine['cpu_id']})" in out
     assert "[ABLATION.md](ABLATION.md)" in out
     assert f"--label base --split validation --out {runs / 'base' / 'suite-validation'}" in out
     crashes = suite_json["families"][-1]["forensics"]["base"]["crashes"]

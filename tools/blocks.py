@@ -53,6 +53,13 @@ def suite_command(report: dict, suite_dir: Path) -> str:
     return " ".join([*parts, f"--out {suite_dir}"])
 
 
+def flown_at(report: dict) -> str:
+    """Where a suite report's flights ran: 'flown at commit abc1234; machine: AMD EPYC (...)' (a report
+    written before suites kept their machine says 'machine: not recorded')."""
+    machine = describe_machine(report.get("machine"), threads=False)
+    return f"flown at {describe_code(report.get('code'))}; machine: {machine}"
+
+
 def forensics_sentence(report: dict, label: str, control_hz: float = 15.0) -> str:
     """What ``label``'s crash forensics over all families (the suite's pooled 'all' row) say, computed from them."""
     shares = pooled(report)["forensics"][label]
@@ -95,8 +102,7 @@ def robustness_block(suite_dir: Path, ablation_md: Path, target: Path) -> str:
         labels = [c["label"] for c in report["checkpoints"]]
         L += [
             f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; `{suite_dir / SUITE_MD}`; "
-            f"flown at {describe_code(code)}), checkpoints {', '.join(f'`{lb}`' for lb in labels)}:"
-            + (f" {note}" if note else ""),
+            f"{flown_at(report)}), checkpoints {', '.join(f'`{lb}`' for lb in labels)}:" + (f" {note}" if note else ""),
             "",
             (suite_dir / SUITE_MD).read_text().rstrip("\n"),
             "",
@@ -129,8 +135,7 @@ def suite_block(suite_dir: Path, name: str) -> str:
         f"<!-- {name}:begin -->",
         provenance_line(code),
         f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; `{suite_dir / SUITE_MD}`; "
-        f"flown at {describe_code(code)}), checkpoints {', '.join(f'`{lb}`' for lb in labels)}:"
-        + (f" {note}" if note else ""),
+        f"{flown_at(report)}), checkpoints {', '.join(f'`{lb}`' for lb in labels)}:" + (f" {note}" if note else ""),
         "",
         (suite_dir / SUITE_MD).read_text().rstrip("\n"),
         "",
@@ -177,8 +182,8 @@ def suites_summary(suite_dir: Path, name: str) -> str:
     lines = [
         f"<!-- {name}:begin -->",
         provenance_line(report.get("code")),
-        f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; flown at "
-        f"{describe_code(report.get('code'))}). A family is at the bar where the checkpoint crosses "
+        f"On the {report['split']} seeds (`{suite_command(report, suite_dir)}`; "
+        f"{flown_at(report)}). A family is at the bar where the checkpoint crosses "
         f"{BAR_RATE:.0%} of its worlds or more, or, where the scripted pilot crosses less than "
         f"{BAR_TEACHER_BELOW:.0%}, no more than {BAR_WITHIN * 100:.0f} points below it; those not at it are named.",
         "",

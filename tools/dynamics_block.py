@@ -10,7 +10,7 @@ from avoidcli.formats.header import check_header
 from avoidcli.sim import response
 from avoidcli.util.fileio import loads_json, write_bytes
 from avoidcli.util.provenance import describe_code
-from tools.docblocks import dirty_note, provenance_line
+from tools.docblocks import describe_machine, dirty_note, provenance_line
 
 BLOCK = "dynamics"
 PICTURE = "images/quadrotor_response.png"  # beside the docs page the block goes into
@@ -32,7 +32,8 @@ def dynamics_block(run_dir: Path, target: Path) -> str:
     lines = [
         f"<!-- {BLOCK}:begin -->",
         provenance_line(result["code"]),
-        f"Measured by `avoid dynamics --out {run_dir}` at {describe_code(result['code'])} (the default "
+        f"Measured by `avoid dynamics --out {run_dir}` at {describe_code(result['code'])} on "
+        f"{describe_machine(result.get('machine'), threads=False)} (the default "
         "`sim.quadrotor`; the manoeuvres in `avoidcli/sim/response.py`):" + (f" {note}" if note else ""),
         "",
         "| manoeuvre | figure | value |",

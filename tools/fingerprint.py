@@ -159,9 +159,9 @@ def measure(
 
 
 def response_digest(path: Path) -> str:
-    """One sha256 over what ``avoid dynamics`` measured (response.json without the commit that wrote it:
-    the same response from other code is the same result)."""
-    measured = {k: v for k, v in json.loads(path.read_text()).items() if k != "code"}
+    """One sha256 over what ``avoid dynamics`` measured (response.json without the commit and machine
+    that wrote it: the same response from other code, or on another processor, is the same result)."""
+    measured = {k: v for k, v in json.loads(path.read_text()).items() if k not in ("code", "machine")}
     return hashlib.sha256(json.dumps(measured, sort_keys=True).encode()).hexdigest()
 
 

@@ -70,12 +70,13 @@ def dynamics_cmd(
     """Fly the quadrotor of sim.dynamics (sim.quadrotor's body and controller, whatever sim.dynamics says)
     through hover, heading steps, the paper's commands and gusts, and show its response: the figures as
     a table, the series as response.png."""
+    from avoidcli.learn.hardware import machine_info
     from avoidcli.render.console import table
     from avoidcli.sim import response
     from avoidcli.util.fileio import write_json
 
     cfg = config_from(config, set_)
-    result = response.measure(cfg.sim)
+    result = response.measure(cfg.sim, machine_info())
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "response.json", result)
     response.plot(result, out / "response.png")

@@ -119,14 +119,14 @@ def _table(result: dict, name: str, one, families: list[str], families_name: str
         f"Each lever is a whole quick pipeline (`{result['file']}`), its final network flown on the "
         f"{result['split']} seeds of the suite (never the test seeds). Success with 95% Wilson intervals; "
         "'inside the noise' where the pooled interval overlaps the baseline's, 'outside the noise' where not. "
-        f"Rows: {where}. Each row names the commit of the code that scored it."
+        f"Rows: {where}. Each row names the commit of the code that scored it and the processor it ran on."
         + (
             f" The families the levers are about ({', '.join(focus)}) are pooled in a column of their own."
             if focus
             else ""
         )
         + (
-            " The pipeline time is the whole pipeline's wall time on the processor named, which drifts "
+            " The pipeline time is the whole pipeline's wall time on the row's processor, which drifts "
             "between runs on a shared machine: compare rows run on one machine, one after the other."
             if timed
             else ""
@@ -147,9 +147,8 @@ def _table(result: dict, name: str, one, families: list[str], families_name: str
             verdict = "baseline" if r is base else against(mine, base_focus)
             line += f" {format_group(mine)} | {verdict} |"
         if timed:
-            s, cpu, kernels = r.get("pipeline_s"), r.get("cpu_id"), r.get("kernels")
-            where = (cpu or "processor not kept") + (f", oneDNN {kernels}" if kernels else "")
-            line += f" {s:.0f} s ({where}) |" if s else " - |"
+            s, kernels = r.get("pipeline_s"), r.get("kernels")  # the processor stands in the run column
+            line += (f" {s:.0f} s" + (f" (oneDNN {kernels})" if kernels else "") + " |") if s else " - |"
         lines.append(line)
     if any(notes.values()):
         said_once = sorted((n, text) for text, n in notes.items() if n)  # numbered as the rows met them
@@ -181,10 +180,12 @@ def _families(result: dict, name: str, one, families: list[str]) -> str:
             ),
             format_group(r["unseen"]),
             format_group(r["canonical"]),
+            describe_code(r.get("code")) + f", {r.get('cpu_id') or 'processor not kept'}",
         ]
         for r in rows
     ]
-    fam.append(md_table(["lever", *families, "run's unseen", "run's canonical"], per_family).rstrip("\n"))
+    head = ["lever", *families, "run's unseen", "run's canonical", "scored at"]
+    fam.append(md_table(head, per_family).rstrip("\n"))
     focus = result.get("focus") or []
     crashes = [
         [r["name"], f, *forensics_cells(r["forensics"][f])]
@@ -243,7 +244,8 @@ def _lever_line(r: dict, base: dict | None, families: list[str], notes: dict[str
     verdict = "baseline" if r is base else "-" if base is None else against(allg, base["families"]["all"])
     sets = "<br>".join(f"`{s}`" for s in r["set"]) or "(none)"
     state = r.get("status", "recorded" if r.get("recorded") else "live")
-    made = describe_code(r.get("code")) + (f", {_note(notes, r['source'])}" if r.get("source") else "")
+    cpu = r.get("cpu_id") or "processor not kept"  # rows scored before rows kept it have none
+    made = describe_code(r.get("code")) + f", {cpu}" + (f", {_note(notes, r['source'])}" if r.get("source") else "")
     stale = {"live": "", "recorded": " (*recorded*)", "stale": f" (*stale*: {_note(notes, r.get('stale_reason'))})"}[
         state
     ]

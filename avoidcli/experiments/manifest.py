@@ -62,7 +62,7 @@ VOLATILE_KEYS = {
     # bytes from another commit are what a refactoring must show)
     REPORT_JSON: ("elapsed_s", "stages_s", "gen_world_s", "machine", "code"),
     STUDY_JSON: ("code",),
-    SUITE_JSON: ("elapsed_s",),  # avoid suite (a lever's validation suite in its run): its wall time
+    SUITE_JSON: ("elapsed_s", "machine"),  # avoid suite (a lever's validation suite in its run): wall time, machine
     # the baselines' stored flights: the digest of the code that flew them (reuse.code_digest)
     "straight-*.json": ("code_sha256",),
     "scripted-*.json": ("code_sha256",),

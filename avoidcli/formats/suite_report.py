@@ -3,6 +3,8 @@ only module that writes or reads it (``avoid suite`` makes it: avoidcli/stages/s
 
     format, version    avoid.suite-report, 1
     code               the commit that flew it (util.provenance.code_provenance)
+    machine            the machine that ran avoid suite (learn.hardware.machine_info); reports
+                       written before it was kept have none
     suite              name, file, sha256 of the suite file
     split              test (reporting) or validation (choosing)
     checkpoints        [{label, path, sha256, step, flights: flown|reused, key_sha256}]
@@ -17,7 +19,7 @@ family's simulator settings) where it sets some.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TypedDict
+from typing import NotRequired, TypedDict
 
 from avoidcli.formats.eval_summary import GroupStats
 from avoidcli.formats.forensics import CrashShares
@@ -52,6 +54,7 @@ class SuiteReport(TypedDict):
     format: str
     version: int
     code: dict
+    machine: NotRequired[dict]
     suite: dict
     split: str
     checkpoints: list[dict]

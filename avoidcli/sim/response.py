@@ -13,7 +13,8 @@ Four manoeuvres, each flown by the body and its controller alone (``avoidcli.sim
   model, seed 0): how far the altitude and the line stray.
 
 Written as ``response.json`` (format ``avoid.dynamics`` version 1: the sim section flown, the code's
-commit, and per manoeuvre its figures and its series) and ``response.png`` (the series)."""
+commit, the machine (absent from files written before it was kept), and per manoeuvre its figures and
+its series) and ``response.png`` (the series)."""
 
 from __future__ import annotations
 
@@ -114,12 +115,14 @@ def gusts(sim: SimConfig) -> dict:
     }
 
 
-def measure(sim: SimConfig) -> dict:
-    """Every manoeuvre of the module docstring, flown under ``sim`` (its ``quadrotor`` section)."""
+def measure(sim: SimConfig, machine: dict | None = None) -> dict:
+    """Every manoeuvre of the module docstring, flown under ``sim`` (its ``quadrotor`` section);
+    ``machine`` (learn.hardware.machine_info, which sim does not import) says what ran it."""
     return {
         "format": FORMAT,
         "version": VERSION,
         "code": code_provenance(),
+        "machine": machine,
         "sim": to_dict(sim),
         "control_hz": sim.control_hz,
         "hover": hover(sim),

@@ -17,7 +17,7 @@ and each family that sets some in an eval of its own under its settings, into
 ``<out>/<label>/sim-<family>/``; the baselines fly beside them under the same settings. The report::
 
     <out>/suite.json   format avoid.suite-report v1 (avoidcli/formats/suite_report.py): suite
-                       (name, file sha256), split,
+                       (name, file sha256), split, the commit and machine that ran it,
                        elapsed_s (the run's wall time: volatile for avoid manifest), per
                        checkpoint (label, path, sha256, step) and per family: its sim
                        overrides (where it has some), worlds, and per
@@ -56,7 +56,7 @@ from avoidcli.formats.suite_report import (
     write_report,
 )
 from avoidcli.formats.world import load_worlds
-from avoidcli.learn.hardware import kernel_key, resolve_device
+from avoidcli.learn.hardware import kernel_key, machine_info, resolve_device
 from avoidcli.render.markdown import leaderboard
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import eval_cluster, gen_world
@@ -205,6 +205,7 @@ def run(
         "format": SUITE_REPORT_FORMAT,
         "version": SUITE_REPORT_VERSION,
         "code": code_provenance(),
+        "machine": machine_info(),  # the machine that ran avoid suite (with --ray, its flights ran on the cluster's)
         "suite": {"name": suite.name, "file": str(suite.path), "sha256": suite.sha256},
         "split": split,
         "checkpoints": [{"label": e["label"], **e["checkpoint"]} for e in entries],
