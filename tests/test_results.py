@@ -22,6 +22,15 @@ def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path):
         "## 4. Harder than the paper: obstacle density" in text and "_Not run yet._" in text
     )  # appearance was not run
     assert (tmp_path / "docs" / "images" / "results" / "study_split.png").is_file()
+    # each study's section names the commit and the machine that ran that study, from its study.json
+    from avoidcli.learn.hardware import machine_info
+    from avoidcli.util.provenance import describe_code
+    from tools.docblocks import describe_machine
+
+    split = json.loads((run / "studies" / "split" / "study.json").read_text())
+    assert split["machine"]["cpu_id"] == machine_info()["cpu_id"]
+    file = run / "studies" / "split" / "study.json"
+    assert f"`{file}`; {describe_code(split['code'])}; machine: {describe_machine(split['machine'])})" in text
     # the report writes nothing but itself and its pictures: shipping is avoid ship's alone
     assert not (tmp_path / "models").exists() and "does not hold it yet" in text
     final_ck = run / "dagger1" / "train" / "checkpoint.pt"

@@ -8,7 +8,9 @@ from typing import Callable
 
 from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import STUDIES_DIR, STUDY_JSON, WORLDS_DIR
+from avoidcli.util.provenance import describe_code
 from avoidcli.util.stats import format_group
+from tools.docblocks import describe_machine
 from tools.run_view import RunView, copy_picture, load_run_file, pct, policy_table, same_worlds
 
 
@@ -67,7 +69,10 @@ def _study_section(d: RunView, name: str, heading: str, about, body: Callable[[d
     study = load_run_file(studies / name / STUDY_JSON)
     d.add(heading)
     about = about(study) if callable(about) else about
-    d.add(f"Command: `avoid study {name} --config configs/paper.yaml` (file `{studies}/{name}/study.json`){about}\n")
+    # each study names the commit and machine that ran it: studies run after the pipeline, at commits of their own
+    ran = f"; {describe_code(study.get('code'))}; machine: {describe_machine(study.get('machine'))}" if study else ""
+    file = f"`{studies}/{name}/study.json`{ran}"
+    d.add(f"Command: `avoid study {name} --config configs/paper.yaml` (file {file}){about}\n")
     if study:
         body(study)
         d.add(f"![{name}]({copy_picture(studies / name / 'study.png', d.images, f'study_{name}.png', d.docs)})\n")

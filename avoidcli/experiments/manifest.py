@@ -61,7 +61,7 @@ VOLATILE_KEYS = {
     # pipeline: wall time per stage, and what ran it: the machine and the code's commit (the same
     # bytes from another commit are what a refactoring must show)
     REPORT_JSON: ("elapsed_s", "stages_s", "gen_world_s", "machine", "code"),
-    STUDY_JSON: ("code",),
+    STUDY_JSON: ("code", "machine"),
     SUITE_JSON: ("elapsed_s", "machine"),  # avoid suite (a lever's validation suite in its run): wall time, machine
     # the baselines' stored flights: the digest of the code that flew them (reuse.code_digest)
     "straight-*.json": ("code_sha256",),

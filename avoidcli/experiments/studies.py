@@ -3,7 +3,8 @@
 Each study reads a finished ``avoid pipeline`` run folder and writes::
 
     <run_dir>/studies/<name>/
-      study.json    format avoid.study v1: name, run_dir, checkpoint(s) and their sha256,
+      study.json    format avoid.study v1: name, run_dir, the commit and machine that ran it (a file
+                    written before the machine was kept has none), checkpoint(s) and their sha256,
                     the config section used, and one row per point measured (below)
       study.png     the plot of those rows
       ...           the eval / preprocess / train folders each point wrote, kept for inspection
@@ -41,6 +42,7 @@ from avoidcli.formats.clips import ClipData
 from avoidcli.formats.header import read_json
 from avoidcli.formats.pipeline_report import REPORT_FORMAT, REPORT_VERSION
 from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION
+from avoidcli.learn.hardware import machine_info
 from avoidcli.learn.offline import offline_accuracy
 from avoidcli.stages import eval as evaluate
 from avoidcli.stages import gen_world, preprocess, record, train
@@ -135,6 +137,7 @@ def run(cfg: Config, name: str, run_dir: str | Path, progress: bool = True, log=
         "name": name,
         "run_dir": str(run_dir),
         "code": code_provenance(),
+        "machine": machine_info(),
         "study_config": to_dict(sc),
     }
     if name in ("density", "appearance"):
