@@ -10,8 +10,9 @@ from tools import blocks
 from tools import results_page as results
 
 
-def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path):
+def test_the_report_and_the_shipped_checkpoint(tiny_pipeline, tmp_path, monkeypatch):
     cfg, shared, _ = tiny_pipeline
+    monkeypatch.chdir(tmp_path)  # the page's lead reads runs/...: not this checkout's
     run = tmp_path / "run"  # a copy: this test edits the run's files
     shutil.copytree(shared, run)
     if not (run / "studies" / "split" / "study.json").is_file():
@@ -68,6 +69,16 @@ def test_the_results_page_leads_with_each_part_from_its_own_run_or_the_command_t
     code = json.loads((shared / "report.json").read_text())["code"]
     rows = timings.parse_row_inputs(text.splitlines()[:3])
     assert rows == [(code["commit"][:12], ("configs/quick.yaml", "configs/demo.yaml"))]
+    # a suite part's run (suite.json, avoid.suite-report) names its commit in the line too
+    from avoidcli.formats.suite_report import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
+    from tools.results_lead import lead_row_inputs
+
+    suite = tmp_path / "runs" / "suite" / "models-test"
+    suite.mkdir(parents=True)
+    header = {"format": SUITE_REPORT_FORMAT, "version": SUITE_REPORT_VERSION}
+    (suite / "suite.json").write_text(json.dumps({**header, "code": {"commit": "5" * 40, "dirty": False}}))
+    rows = timings.parse_row_inputs([lead_row_inputs()])
+    assert [r[0] for r in rows] == [code["commit"][:12], "5" * 12] and "suites" in rows[1][1]
 
 
 def assert_report_sentences_follow_the_files(run, tmp_path, text):

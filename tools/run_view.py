@@ -13,10 +13,11 @@ from avoidcli.formats.clips import CLIPS_FORMAT, CLIPS_VERSION, CLIPS_VERSION_EX
 from avoidcli.formats.eval_summary import load_summary
 from avoidcli.formats.header import read_json
 from avoidcli.formats.pipeline_report import REPORT_FORMAT, REPORT_VERSION
+from avoidcli.formats.suite_report import SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION
 from avoidcli.formats.summaries import STUDY_FORMAT, STUDY_VERSION
 from avoidcli.render.markdown import percent
 from avoidcli.util.fileio import sha256_file
-from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUMMARY
+from avoidcli.util.paths import REPORT_JSON, RESOLVED_CONFIG, SUITE_JSON, SUMMARY
 from avoidcli.util.stats import format_group
 
 
@@ -30,6 +31,7 @@ def load_run_file(path: Path) -> dict | None:
         REPORT_JSON: (REPORT_FORMAT, REPORT_VERSION, "run 'avoid pipeline' again"),
         "meta.json": (CLIPS_FORMAT, (CLIPS_VERSION, CLIPS_VERSION_EXTRA), "run 'avoid preprocess' again"),
         "study.json": (STUDY_FORMAT, STUDY_VERSION, "run 'avoid study' again"),
+        SUITE_JSON: (SUITE_REPORT_FORMAT, SUITE_REPORT_VERSION, "run 'avoid suite' again"),  # the lead's suites
     }[path.name]
     return read_json(path, fmt, version, fix)
 
