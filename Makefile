@@ -37,8 +37,11 @@ help: ## this list
 SETUP_TIMES := $(VENV)/setup-times.jsonl
 # milliseconds from the system python (date +%N is GNU's only)
 now_ms = $$($(PY) -c 'import time; print(int(time.time() * 1000))')
-log_step = printf '{"step": "%s", "seconds": %s, "finished": "%s", "commit": "%s"}\n' $(1) "$$(( $(now_ms) - t ))e-3" \
-  "$$(date -u +%Y-%m-%dT%H:%M:%SZ)" "$$(git rev-parse HEAD 2>/dev/null || echo unknown)" >> $(SETUP_TIMES)
+# $(2): more fields; the install step's line names the machine it ran on (torch is there by then)
+log_step = printf '{"step": "%s", "seconds": %s, "finished": "%s", "commit": "%s"%s}\n' $(1) "$$(( $(now_ms) - t ))e-3" \
+  "$$(date -u +%Y-%m-%dT%H:%M:%SZ)" "$$(git rev-parse HEAD 2>/dev/null || echo unknown)" "$(2)" >> $(SETUP_TIMES)
+MACHINE_FIELD = , \"machine\": $$($(BIN)/python -c 'import json; from avoidcli.learn.hardware import machine_info; \
+  print(json.dumps(machine_info()))')
 $(VENV)/.installed: pyproject.toml constraints.txt
 	@echo "setup 1/3: a virtual environment in $(VENV) (a few seconds)"
 	@t=$(now_ms); $(PY) -m venv $(VENV) && : > $(SETUP_TIMES) && $(call log_step,venv)
@@ -47,7 +50,7 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	@echo "setup 3/3: avoid and its pinned dependencies (constraints.txt: torch's CPU build, PyBullet, OpenCV," \
 	  "gymnasium, the test tools and the integrations' extras): the longest step, minutes on 2 cores;" \
 	  "docs/getting-started.md has the last measured time"
-	@t=$(now_ms); $(BIN)/pip install --quiet -c constraints.txt -e ".[test,all]" && $(call log_step,install)
+	@t=$(now_ms); $(BIN)/pip install --quiet -c constraints.txt -e ".[test,all]" && $(call log_step,install,$(MACHINE_FIELD))
 	@touch $@
 	@echo "setup: done; run avoid as $(AVOID), or 'source $(BIN)/activate' once per shell"
 

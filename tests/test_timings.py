@@ -52,7 +52,8 @@ def _hand_made_runs(root: Path, new: str, old: str) -> None:
         '{"step": "venv", "seconds": 99e-3, "finished": "2024-01-01T00:00:00Z"}',
         '{"step": "venv", "seconds": 2500e-3, "finished": "2024-02-01T10:00:00Z"}',
         '{"step": "pip", "seconds": 4000e-3, "finished": "2024-02-01T10:00:04Z"}',
-        '{"step": "install", "seconds": 180000e-3, "finished": "2024-02-01T10:03:04Z"}',
+        '{"step": "install", "seconds": 180000e-3, "finished": "2024-02-01T10:03:04Z", "machine": %s}'
+        % json.dumps(MACHINE),  # the install step's line names the machine
     ]
     (venv / "setup-times.jsonl").write_text("\n".join(lines) + "\n")
     _report(root / timings.QUICK_REPORT, old, 256.7)
@@ -90,7 +91,7 @@ def test_the_block_reads_each_rows_time_from_its_file_and_names_the_oldest_commi
     assert "<!-- avoid:volatile -->" in block and "<!-- /avoid:volatile -->" in block
     # the last set-up only: 2.5 + 4 + 180 s
     assert "3 min 07 s (venv 2.5 s, pip 4.0 s, install 3 min 00 s)" in rows["set-up"]
-    assert "2024-02-01 10:03 UTC, commit not recorded" in rows["set-up"]
+    assert "2024-02-01 10:03 UTC, commit not recorded | A |" in rows["set-up"]
     assert "4 min 17 s (gen-world 3.2 s; bc 1 min 01 s)" in rows["demo: the quick pipeline"]
     assert f"commit {old[:7]}" in rows["demo: the quick pipeline"]
     assert "6 min 52 s (600 passed, 3 skipped)" in rows["tests"]

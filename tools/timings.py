@@ -260,7 +260,7 @@ def setup_row(root: Path) -> Row:
     last = list(steps.values())[-1]
     row.finished = last.get("finished", "")
     row.code = last.get("commit")
-    row.machine = last.get("machine") or ""
+    row.machine = _machine(last.get("machine"))  # the install step's line names it; older set-ups none
     return row
 
 
