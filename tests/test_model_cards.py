@@ -89,6 +89,7 @@ def test_a_card_per_file_the_default_first_and_the_suite_row_by_sha(shipped):
     assert list(found) == ["b.pt (default)", "a.pt", "vote.json"]  # the default first, marked; then by name
     assert "The default checkpoint is `models/b.pt`" in text and "manifest.json` has no card" in text
     assert text.splitlines()[1].startswith(f"<!-- avoid:provenance run={'ab' * 6} ")  # the suite report's commit
+    assert f"test seeds, flown at commit {'ab' * 3}a; machine: not recorded)" in text  # and what flew it, where kept
     a, b, vote = found["a.pt"], found["b.pt (default)"], found["vote.json"]
     assert f"| all | 6 | {format_rate(4, 6)} |" in a and f"| in_distribution | 4 | {format_rate(3, 4)} |" in a
     assert a.index("| all |") < a.index("| in_distribution |") < a.index("| denser_2x |")

@@ -46,7 +46,7 @@ from avoidcli.util.markdown import md_table
 from avoidcli.util.paths import RESOLVED_CONFIG, SUITE_JSON
 from avoidcli.util.provenance import describe_code, refuse_dirty_docs
 from avoidcli.util.stats import format_group
-from tools.blocks import write_block
+from tools.blocks import flown_at, write_block
 from tools.docblocks import dirty_note, provenance_line
 
 BLOCK = "models"
@@ -337,9 +337,7 @@ def models_block(models_dir: Path, suite_dirs, default: Path, into: Path | None 
     command = f"python -m tools results models {models_dir} {suites} --default {default}"
     note = dirty_note(code)
     sources = ", ".join(
-        f"`{d / SUITE_JSON}` (suite `{r['suite']['name']}`, {r['split']} seeds, flown at "
-        f"{describe_code(r.get('code'))})"
-        for d, r in reports
+        f"`{d / SUITE_JSON}` (suite `{r['suite']['name']}`, {r['split']} seeds, {flown_at(r)})" for d, r in reports
     )
     head = [
         f"<!-- {BLOCK}:begin -->",
