@@ -355,11 +355,11 @@ robustness-docs: setup ## docs/robustness.md's block from make suite-models' rep
 	$(TOOLS) results robustness $(MODELS_SUITE) --into docs/robustness.md
 
 # How long things take, from the latest runs' own files (set-up, make demo, make test, make repro,
-# make paper, a lever run, a suite run, make bench): the README's and docs/getting-started.md's block.
+# make paper, a lever run, a suite run, make bench): docs/getting-started.md's block (the README links it).
 TIMINGS_SUITE ?= $(REALISM_SUITE)
 timings-docs: setup ## the 'how long things take' table from the latest runs' files
 	$(CLEAN_TREE)
-	$(TOOLS) results timings --suite $(TIMINGS_SUITE) --into README.md --into docs/getting-started.md
+	$(TOOLS) results timings --suite $(TIMINGS_SUITE) --into docs/getting-started.md
 
 # The fuzz tests of make test with many more inputs (FUZZ_EXAMPLES per loader) from a fresh
 # random seed; prints per loader the inputs tried, loaded, refused and failures found.

@@ -433,6 +433,43 @@ def test_the_realism_block_reads_the_default_checkpoint_alone_among_the_shipped_
     assert found.status == "stale" and "models/default.pt" in found.detail
 
 
+def test_the_machines_block_reads_its_own_make_target_not_the_whole_makefile(repo):
+    """make machines' block depends on its target's recipe and the variables it names: a change to the set-up's
+    recipe leaves it current, a change to MAPS makes it stale."""
+    make = "MAPS ?= 100\nmachines: setup ## help\n\tavoid eval --count $(MAPS)\n\nsetup:\n\tpip install\n"
+    (repo / "Makefile").write_text(make)
+    readme = repo / "README.md"
+    readme.write_text(block("machines", commit(repo, "the Makefile")[:12], "numbers"))
+    commit(repo, "the block")
+    (repo / "Makefile").write_text(make.replace("pip install", "pip install -q").replace("## help", "## more help"))
+    git(repo, "commit", "-qam", "another set-up recipe")
+    assert [f.status for f in docs_check.run([readme])] == ["current"]
+    (repo / "Makefile").write_text(make.replace("MAPS ?= 100", "MAPS ?= 50"))
+    git(repo, "commit", "-qam", "fewer maps")
+    (found,) = docs_check.run([readme])
+    assert found.status == "stale" and "Makefile:machines" in found.detail
+
+
+def test_a_row_inputs_line_may_name_the_default_checkpoint(repo):
+    """The timings' suite row flies the default checkpoint: its row names DEFAULT_MODEL, read from the Makefile."""
+    (repo / "Makefile").write_text("DEFAULT_CHECKPOINT ?= models/default.pt\n")
+    (repo / "models").mkdir()
+    (repo / "models" / "default.pt").write_bytes(b"default")
+    (repo / "models" / "README.md").write_text("cards\n")
+    run = commit(repo, "models")
+    readme = repo / "README.md"
+    line = f"<!-- avoid:row-inputs {run[:12]}=suites,{docs_check.DEFAULT_MODEL} -->"
+    readme.write_text(block("timings", run[:12], line + "\n| suite | 9 min |"))
+    commit(repo, "the block")
+    (repo / "models" / "README.md").write_text("cards, written again\n")
+    git(repo, "commit", "-qam", "the cards")
+    assert [f.status for f in docs_check.run([readme])] == ["current"]
+    (repo / "models" / "default.pt").write_bytes(b"a new default")
+    git(repo, "commit", "-qam", "a new default")
+    (found,) = docs_check.run([readme])
+    assert found.status == "stale" and "models/default.pt" in found.detail
+
+
 def test_the_code_that_writes_a_block_counts_from_the_commit_that_wrote_it(repo):
     """docs/RESULTS.md's writer (tools/results_page.py) changed after the paper run and before the page was
     written: current. Changed after the page: stale."""

@@ -100,6 +100,11 @@ def set_mark(text: str, block: Block, mark: str | None) -> str:
     return "\n".join(lines) + ("\n" if text.endswith("\n") else "")
 
 
+# an input that names the default checkpoint (the Makefile's DEFAULT_CHECKPOINT) rather than every file in
+# models/, resolved by docs_check.resolve_inputs: shipping another file leaves a block that flies the default as it is
+DEFAULT_MODEL = "$(DEFAULT_CHECKPOINT)"
+
+
 def describe_machine(m: dict | None, threads: bool = True) -> str:
     """A report's machine (``learn.hardware.machine_info``) in words: 'AMD EPYC (AuthenticAMD family 25
     model 1), 2 CPU cores; kernels: ATen AVX2, oneDNN Intel AVX2, 2 threads; no GPU; torch 2.13.0+cpu'.

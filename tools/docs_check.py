@@ -24,6 +24,7 @@ again); ``docs-check`` fails when a block has no provenance, or its mark does no
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 import subprocess
@@ -59,7 +60,9 @@ RESULT_CODE = (
     *(f"avoidcli/stages/{s}.py" for s in ("gen_world", "record", "preprocess", "train", "eval", "dagger", "suite")),
     "avoidcli/experiments/pipeline.py",
 )
-DEFAULT_MODEL = "$(DEFAULT_CHECKPOINT)"  # read from the Makefile of the checked repository (default_model)
+DEFAULT_MODEL = docblocks.DEFAULT_MODEL  # read from the Makefile of the checked repository (default_model)
+# an input 'Makefile:<target>' is that target's recipe and the variables it names, not the whole Makefile
+MAKE_TARGET = "Makefile:"
 
 
 def default_model(repo: Path) -> str:
@@ -79,7 +82,7 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     "demo": (("configs/quick.yaml", "configs/demo.yaml"), "make demo && make demo-docs"),
     "paper-table": (("configs/quick.yaml", "configs/demo.yaml"), "make demo && make demo-docs"),
     "machines": (
-        ("configs/quick.yaml", "configs/demo.yaml", "Makefile"),
+        ("configs/quick.yaml", "configs/demo.yaml", f"{MAKE_TARGET}machines"),
         "make demo && make machines && make machines-docs",
     ),
     "paper-now": (
@@ -115,7 +118,8 @@ DEPENDS: dict[str | None, tuple[tuple[str, ...], str]] = {
     None: (
         (
             "configs/paper.yaml",
-            "avoidcli/experiments/studies.py",
+            # each study's code counts from that study's own commit (the page's row-inputs line): studies run
+            # after the pipeline, and run again without it
             "avoidcli/experiments/results.py",  # the results page, before it moved to tools/
             "tools/results_page.py",
             # its lead reads other runs too: each part's inputs from its own run (the page's row-inputs line)
@@ -260,14 +264,42 @@ def _parsed(data: bytes | None, path: str):
         return data
 
 
+def make_target(makefile: bytes | None, target: str) -> tuple[str, ...] | None:
+    """A Makefile's ``target`` as what it does: its rule and recipe lines, and the definitions of the
+    variables they name, and of those theirs (None without the file or the target)."""
+    if makefile is None:
+        return None
+    lines = makefile.decode(errors="replace").replace("\\\n", " ").splitlines()
+    start = next((i for i, line in enumerate(lines) if line.startswith(f"{target}:")), None)
+    if start is None:
+        return None
+    recipe = itertools.takewhile(lambda line: line.startswith("\t"), lines[start + 1 :])
+    rule = [lines[start].split("##")[0].rstrip(), *recipe]  # the help text after ## changes nothing
+    defined = {m.group(1): line for line in lines if (m := re.match(r"^(\w+)\s*(?:\?|:)?=", line))}
+    named, todo = set(), list(rule)
+    while todo:
+        for name in re.findall(r"\$\((?:call )?(\w+)", todo.pop()):
+            if name in defined and name not in named:
+                named.add(name)
+                todo.append(defined[name])
+    return tuple(rule) + tuple(sorted(defined[n] for n in named))
+
+
 def inputs_changed(repo: Path, commit: str, paths: tuple[str, ...]) -> list[str]:
     """The files under ``paths`` whose content differs between ``commit`` and the work tree's HEAD:
     YAML and JSON by what they parse to, Python by its syntax tree without docstrings, other files by
-    their bytes."""
+    their bytes; 'Makefile:<target>' by that target's recipe and variables (make_target)."""
+    targets = [p for p in paths if p.startswith(MAKE_TARGET)]
+    paths = tuple(p for p in paths if p not in targets)
+    out = []
+    for t in targets:
+        name = t[len(MAKE_TARGET) :]
+        if make_target(_show(repo, commit, "Makefile"), name) != make_target(_show(repo, "HEAD", "Makefile"), name):
+            out.append(t)
     if not paths:
-        return []
+        return out
     names = _git(repo, "diff", "--name-only", commit, "HEAD", "--", *paths).splitlines()
-    return [n for n in names if _parsed(_show(repo, commit, n), n) != _parsed(_show(repo, "HEAD", n), n)]
+    return out + [n for n in names if _parsed(_show(repo, commit, n), n) != _parsed(_show(repo, "HEAD", n), n)]
 
 
 def _mark_text(commit: str, regenerate: str) -> str:
@@ -341,7 +373,8 @@ def _check_block(path: Path, repo: Path, b, text_lines: list[str]) -> tuple[Find
     if writer and written not in (None, "unknown"):
         rows = [*rows, (written, writer)]
         extra = tuple(x for x in extra if x not in writer)
-    inputs = sorted({*inputs_changed(repo, full, extra), *(n for c, p in rows for n in inputs_changed(repo, c, p))})
+    each = (n for c, p in rows for n in inputs_changed(repo, c, resolve_inputs(repo, p)))
+    inputs = sorted({*inputs_changed(repo, full, extra), *each})
     stale = changed or bool(inputs)
     if stale:
         detail = "; ".join(

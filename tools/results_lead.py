@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from avoidcli.util.paths import REPORT_JSON, SUITE_JSON
+from avoidcli.util.paths import REPORT_JSON, STUDIES_DIR, STUDY_JSON, SUITE_JSON
 from tools.blocks import paper_table_block, report_block, suite_block, suites_summary
 from tools.docs_check import DEFAULT_MODEL, resolve_inputs
 from tools.run_view import RunView, load_run_file
@@ -55,12 +55,21 @@ PARTS = (
     ),
 )
 
+# what a study's numbers depend on besides the code every block depends on
+STUDY_INPUTS = ("avoidcli/experiments/studies.py", "configs/paper.yaml")
 
-def lead_row_inputs() -> str:
-    """The page's row-inputs line: the commit of each lead part's run on this disk, and that part's inputs."""
+
+def lead_row_inputs(paper_run: Path | None = None) -> str:
+    """The page's row-inputs line: the commit of each lead part's run on this disk, and that part's inputs;
+    with ``paper_run``, also each of its studies' (their code and config) and its suite's (the suites): they
+    run after the pipeline, each at a commit of its own."""
+    parts = [(file, inputs) for _, _, file, inputs, _ in PARTS]
+    if paper_run is not None:
+        parts += [(p, STUDY_INPUTS) for p in sorted((paper_run / STUDIES_DIR).glob(f"*/{STUDY_JSON}"))]
+        parts.append((paper_run / "suite-test" / SUITE_JSON, ("suites",)))
     runs = [
         ((load_run_file(file) or {}).get("code"), resolve_inputs(Path("."), inputs))
-        for _, _, file, inputs, _ in PARTS
+        for file, inputs in parts
         if file.is_file()
     ]
     return row_inputs_comment(runs)

@@ -110,7 +110,7 @@ def _section_header(d: RunView) -> None:
     """The title, and what made the report: commands, machine, code versions."""
     run_dir, out, report, add, machine = d.run_dir, d.out, d.report, d.add, d.machine
     add(provenance_line(report.get("code")))
-    add(lead_row_inputs())
+    add(lead_row_inputs(run_dir))
     add("# Results: the paper's experiment at its own scale, and beyond\n")
     study_codes = sorted(
         {describe_code(load_run_file(p).get("code")) for p in sorted((run_dir / STUDIES_DIR).glob("*/study.json"))}

@@ -68,7 +68,7 @@ from avoidcli.util.fileio import write_json
 from avoidcli.util.paths import REPORT_JSON, SUITE_JSON
 from avoidcli.util.provenance import code_provenance, describe_code
 from tools.blocks import suite_command
-from tools.docblocks import describe_machine, dirty_note, provenance_line
+from tools.docblocks import DEFAULT_MODEL, describe_machine, dirty_note, provenance_line
 
 BLOCK = "timings"
 TEST_TIMING = Path("runs/timings/test.json")  # tests/conftest.py (AVOID_TEST_TIMING puts it elsewhere)
@@ -172,7 +172,7 @@ INPUTS = {
     "the human path": ("configs/human.yaml", DEPS),
     "the machines comparison": ("configs/quick.yaml", "configs/demo.yaml", DEPS),
     "a lever's pipeline": ("ablations/quick.yaml", "ablations/quick-base.yaml", "configs", DEPS),
-    "robustness suite": ("suites", "configs/quick.yaml", "models", DEPS),
+    "robustness suite": ("suites", "configs/quick.yaml", DEFAULT_MODEL, DEPS),  # TIMINGS_SUITE: the default's
     "benchmarks": ("benchmarks", DEPS),
 }
 ROW_INPUTS = re.compile(r"<!--\s*avoid:row-inputs\s+(.*?)\s*-->")
@@ -429,18 +429,26 @@ def _commit(code) -> tuple[str | None, bool | None]:
     return None, None
 
 
-def _commit_time(commit: str) -> int | None:
-    """The commit's committer time (seconds), or None where this repository does not have it."""
+def _commit_time(commit: str) -> tuple[int, int] | None:
+    """The commit's committer time (seconds) and its depth (the commits it has: two commits made in one
+    second, a cherry-pick's, still sort by history), or None where this repository does not have it."""
     try:
         out = subprocess.run(
-            ["git", "show", "-s", "--format=%ct", f"{commit}^{{commit}}"],
+            ["git", "log", "-1", "--format=%ct", f"{commit}^{{commit}}"],
             capture_output=True,
             text=True,
             check=True,
             cwd=Path(__file__).parent,
         ).stdout.strip()
-        return int(out)
-    except (subprocess.CalledProcessError, FileNotFoundError, ValueError):
+        depth = subprocess.run(
+            ["git", "rev-list", "--count", f"{commit}^{{commit}}"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+        return int(out), int(depth)
+    except (subprocess.CalledProcessError, ValueError, OSError):
         return None
 
 
@@ -457,7 +465,7 @@ def oldest_code(table: list[Row]) -> dict | None:
         commit, dirty = _commit(r.code) if r.seconds is not None else (None, None)
         if commit is not None:
             when = _commit_time(commit)
-            found.append((when is None, when or 0, {"commit": commit, "dirty": dirty}))
+            found.append((when is None, when or (0, 0), {"commit": commit, "dirty": dirty}))
     return min(found, key=lambda f: f[:2])[2] if found else None
 
 
