@@ -415,6 +415,18 @@ def test_the_timings_block_counts_each_rows_inputs_from_its_own_run(repo):
     assert found.status == "stale" and "its inputs changed: configs/paper.yaml" in found.detail
 
 
+def current_then_stale(repo, readme, harmless, changed: str) -> None:
+    """After ``harmless()`` is committed the block is current; after ``changed`` (a path, then written anew)
+    is committed it is stale, naming ``changed``: a change that cannot move the result marks nothing."""
+    harmless()
+    git(repo, "commit", "-qam", "a change that cannot move the result")
+    assert [f.status for f in docs_check.run([readme])] == ["current"]
+    (repo / changed).write_bytes(b"a new default")
+    git(repo, "commit", "-qam", "a change that can")
+    (found,) = docs_check.run([readme])
+    assert found.status == "stale" and changed in found.detail
+
+
 def test_the_realism_block_reads_the_default_checkpoint_alone_among_the_shipped_files(repo):
     """make realism flies the Makefile's DEFAULT_CHECKPOINT: shipping another network leaves its block current."""
     (repo / "Makefile").write_text("DEFAULT_CHECKPOINT ?= models/default.pt\n")
@@ -424,13 +436,7 @@ def test_the_realism_block_reads_the_default_checkpoint_alone_among_the_shipped_
     readme = repo / "README.md"
     readme.write_text(block("realism", commit(repo, "models")[:12], "numbers"))
     commit(repo, "the block")
-    (repo / "models" / "paper.pt").write_bytes(b"paper, trained again")
-    git(repo, "commit", "-qam", "a new paper network")
-    assert [f.status for f in docs_check.run([readme])] == ["current"]
-    (repo / "models" / "default.pt").write_bytes(b"a new default")
-    git(repo, "commit", "-qam", "a new default")
-    (found,) = docs_check.run([readme])
-    assert found.status == "stale" and "models/default.pt" in found.detail
+    current_then_stale(repo, readme, lambda: (repo / "models" / "paper.pt").write_bytes(b"again"), "models/default.pt")
 
 
 def test_the_machines_block_reads_its_own_make_target_not_the_whole_makefile(repo):
@@ -461,13 +467,7 @@ def test_a_row_inputs_line_may_name_the_default_checkpoint(repo):
     line = f"<!-- avoid:row-inputs {run[:12]}=suites,{docs_check.DEFAULT_MODEL} -->"
     readme.write_text(block("timings", run[:12], line + "\n| suite | 9 min |"))
     commit(repo, "the block")
-    (repo / "models" / "README.md").write_text("cards, written again\n")
-    git(repo, "commit", "-qam", "the cards")
-    assert [f.status for f in docs_check.run([readme])] == ["current"]
-    (repo / "models" / "default.pt").write_bytes(b"a new default")
-    git(repo, "commit", "-qam", "a new default")
-    (found,) = docs_check.run([readme])
-    assert found.status == "stale" and "models/default.pt" in found.detail
+    current_then_stale(repo, readme, lambda: (repo / "models" / "README.md").write_text("again\n"), "models/default.pt")
 
 
 def test_the_code_that_writes_a_block_counts_from_the_commit_that_wrote_it(repo):
