@@ -17,7 +17,7 @@ from pathlib import Path
 
 from avoidcli.util.paths import REPORT_JSON, STUDIES_DIR, STUDY_JSON, SUITE_JSON
 from tools.blocks import paper_table_block, report_block, suite_block, suites_summary
-from tools.docs_check import DEFAULT_MODEL, resolve_inputs
+from tools.docblocks import DEFAULT_MODEL
 from tools.run_view import RunView, load_run_file
 from tools.timings import row_inputs_comment
 
@@ -67,11 +67,8 @@ def lead_row_inputs(paper_run: Path | None = None) -> str:
     if paper_run is not None:
         parts += [(p, STUDY_INPUTS) for p in sorted((paper_run / STUDIES_DIR).glob(f"*/{STUDY_JSON}"))]
         parts.append((paper_run / "suite-test" / SUITE_JSON, ("suites",)))
-    runs = [
-        ((load_run_file(file) or {}).get("code"), resolve_inputs(Path("."), inputs))
-        for file, inputs in parts
-        if file.is_file()
-    ]
+    # DEFAULT_MODEL stays as it is: docs-check resolves it from the checked repository's Makefile
+    runs = [((load_run_file(file) or {}).get("code"), inputs) for file, inputs in parts if file.is_file()]
     return row_inputs_comment(runs)
 
 
